@@ -1,0 +1,1 @@
+"""fjr_bringup."""

@@ -1,0 +1,155 @@
+"""The ``fjr`` command: simulate, run (node graph), report, demo."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+import time
+from typing import Sequence
+
+from fjr_bringup.errors import FjrError
+from fjr_bringup.scenario import SCENARIO_NAMES
+
+DEFAULT_OUT = Path('runs')
+
+
+def _scenario_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument('scenario', help=f'scenario id ({", ".join(SCENARIO_NAMES)}) or a ROS 2 '
+                   'params file (node-name keyed, ros__parameters)')
+    p.add_argument('--duration', type=float, default=None, metavar='S',
+                   help='simulated duration [s] (default: the scenario\'s plant.duration_s)')
+    p.add_argument('--set', dest='sets', action='append', default=[],
+                   metavar='[NODE:]NAME=VALUE',
+                   help='override a parameter in every node that has it (or in NODE only); '
+                   'repeatable, e.g. --set kp=600 --set joint2_controller:kd=15')
+
+
+def _out_dir(args: argparse.Namespace, name: str) -> Path:
+    if args.out is not None:
+        return Path(args.out)
+    return DEFAULT_OUT / f'{name}-{time.strftime("%Y%m%d-%H%M%S")}'
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Offline simulation of a scenario (all sweep values for Sim 2)."""
+    from fjr_bringup.report import report_text
+    from fjr_bringup.scenario import load_scenario
+    from fjr_bringup.simulate import progress_printer, simulate, sweep_runs
+
+    scenario = load_scenario(args.scenario, args.sets)
+    out = _out_dir(args, scenario.name)
+    if out.exists() and any(out.iterdir()):
+        raise FjrError(f'{out} exists and is not empty; choose a new --out')
+    for sub, sc in sweep_runs(scenario):
+        target = out / sub if sub else out
+        label = f'{sc.name}{" " + sub if sub else ""}'
+        res = simulate(sc, target, args.duration,
+                       None if args.quiet else progress_printer(label))
+        sim_s = res.metrics['duration_s']
+        print(f'{label}: {sim_s:g} s simulated in {res.wall_s:.2f} s wall '
+              f'({sim_s / res.wall_s:.1f}x real time) -> {res.bag}')
+    text, _, _ = report_text([out])
+    print(text)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Metrics and claims from bags."""
+    from fjr_bringup.report import report_text, write_metrics_json
+
+    text, rows, _ = report_text(args.dirs)
+    print(text)
+    if args.out is not None:
+        from fjr_bringup.figures import write_report
+        index = write_report(Path(args.out), args.dirs, text, rows)
+        print(f'report written: {index}')
+    elif args.json is not None:
+        write_metrics_json(rows, Path(args.json))
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Run a scenario as a ROS 2 node graph."""
+    from fjr_bringup.graph import run_graph_cli
+    return run_graph_cli(args)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The main job: Sim 1 as the lockstep node graph, recorded and reported."""
+    from fjr_bringup.graph import run_graph_cli
+    ns = argparse.Namespace(scenario='sim1', duration=args.duration, sets=[], out=args.out,
+                            realtime=False, composed=False, domain_id=None,
+                            network=False, quiet=False, report_dir=None)
+    return run_graph_cli(ns)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``fjr`` (one sub-command per job)."""
+    parser = argparse.ArgumentParser(
+        prog='fjr', description='Simulate and control a flexible-joint robot arm with '
+        "Fateh's robust voltage control law (ROS 2 Jazzy).")
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+
+    p = sub.add_parser('simulate', help='offline simulation (one process) into a bag',
+                       description=cmd_simulate.__doc__)
+    _scenario_arg(p)
+    p.add_argument('--out', default=None, metavar='DIR', help='output directory '
+                   '(default runs/<scenario>-<time>); sim2 writes one sub-directory per ε')
+    p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser('run', help='run a scenario as a ROS 2 node graph',
+                       description=cmd_run.__doc__)
+    _scenario_arg(p)
+    p.add_argument('--out', default=None, metavar='DIR', help='output directory')
+    p.add_argument('--realtime', action='store_true',
+                   help='free-running against the wall clock instead of simulated-time lockstep')
+    p.add_argument('--composed', action='store_true',
+                   help='all nodes in one process on one executor (faster)')
+    p.add_argument('--domain-id', type=int, default=None, metavar='ID',
+                   help='ROS_DOMAIN_ID to use (default: a free one in 0-101)')
+    p.add_argument('--network', action='store_true',
+                   help='allow DDS discovery beyond localhost (default: LOCALHOST only)')
+    p.add_argument('--report-dir', default=None, metavar='DIR',
+                   help='also write the HTML/PNG report there')
+    p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser('report', help='metrics and paper claims from bags',
+                       description=cmd_report.__doc__)
+    p.add_argument('dirs', nargs='+', type=Path, metavar='DIR',
+                   help='bag directories or directories containing bags')
+    p.add_argument('--out', default=None, metavar='REPORT_DIR',
+                   help='write report.md, figures and index.html there')
+    p.add_argument('--json', default=None, metavar='FILE', help='write the metrics as JSON')
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser('demo', help='Sim 1 as the lockstep node graph, recorded and reported',
+                       description=cmd_demo.__doc__)
+    p.add_argument('--duration', type=float, default=None, metavar='S')
+    p.add_argument('--out', default=None, metavar='DIR')
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``fjr``."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except FjrError as exc:
+        print(f'fjr: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('fjr: interrupted', file=sys.stderr)
+        return 130
+
+
+def run_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``bringup`` (= ``fjr run``)."""
+    return main(['run', *(sys.argv[1:] if argv is None else argv)])
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,13 @@
+"""Errors of the tools (scenario loading, simulation, recording, reporting)."""
+
+
+class FjrError(Exception):
+    """Base class of every tool error; the CLI prints its message and exits non-zero."""
+
+
+class ScenarioError(FjrError, ValueError):
+    """A scenario or params file is missing, malformed or names an unknown parameter."""
+
+
+class BagError(FjrError):
+    """A bag cannot be read or lacks a topic the tool needs."""

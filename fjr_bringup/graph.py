@@ -1,0 +1,242 @@
+"""``fjr run``: the scenario as a ROS 2 node graph (launch is not available, so we start it).
+
+Starts the recorder, one voltage controller per joint, the trajectory node and the plant as
+separate processes (or, with ``--composed``, all in one process on one executor), waits
+until the run's duration is simulated, stops every process cleanly, checks exit codes and
+reports on the recorded bag.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+import json
+
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Any, IO
+
+from fjr_bringup.errors import FjrError
+from fjr_bringup.rosenv import lease_domain, ros_env
+from fjr_bringup.scenario import load_scenario, Scenario, write_params_file
+from fjr_bringup.simulate import run_info, steps_for
+from fjr_msgs_py.contract import controller_node_name
+from fjr_msgs_py.convert import period_ns
+
+#: Wall seconds allowed for start-up (discovery, imports, numba cache load).
+STARTUP_ALLOWANCE_S = 60.0
+#: Wall seconds per simulated second allowed before the bringup gives up (lockstep).
+WALL_PER_SIM_S = 30.0
+#: Wall seconds to wait for a process to exit after SIGINT before SIGKILL.
+STOP_GRACE_S = 15.0
+
+
+@dataclass
+class NodeProcess:
+    """One child process of the graph."""
+
+    name: str
+    argv: list[str]
+    log_path: Path
+    proc: subprocess.Popen[bytes] | None = None
+    log: IO[bytes] | None = None
+    returncode: int | None = None
+
+
+@dataclass
+class GraphPlan:
+    """What to start: module, node name and ROS arguments of each node."""
+
+    nodes: list[tuple[str, str, list[str]]] = field(default_factory=list)
+    expect_self_exit: tuple[str, ...] = ('plant', 'recorder')
+
+
+def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: bool) -> GraphPlan:
+    """Node modules and ``--ros-args`` for the scenario (params file written to ``out_dir``)."""
+    names = scenario.joint_names
+    eps = scenario.control_period
+    n_steps = steps_for(duration, eps)
+    params_file = write_params_file(scenario.node_params_for_graph(), out_dir / 'params.yaml')
+    info_file = out_dir / 'run_info.json'
+    info = run_info(scenario, 'realtime' if realtime else 'lockstep', duration)
+    info_file.write_text(json.dumps(info, sort_keys=True))
+    mode = 'realtime' if realtime else 'lockstep'
+    sim_time = 'false' if realtime else 'true'
+    n = len(names)
+
+    def ros_args(node: str, *extra: str) -> list[str]:
+        args = ['--ros-args', '--params-file', str(params_file), '-r', f'__node:={node}']
+        for e in extra:
+            args += ['-p', e]
+        return args
+
+    plan = GraphPlan()
+    jn = '[' + ','.join(names) + ']'
+    plan.nodes.append(('fjr_bringup.recorder', 'recorder', ros_args(
+        'recorder', f'bag_path:={out_dir / "bag"}', f'joint_names:={jn}',
+        f'run_info_file:={info_file}',
+        f'stop_after_stamp_ns:={0 if realtime else n_steps * period_ns(eps)}')))
+    for j in names:
+        node = controller_node_name(j)
+        plan.nodes.append(('fjr_controller.node', node, ros_args(
+            node, f'joint:={j}', f'mode:={mode}', f'use_sim_time:={sim_time}',
+            'min_command_subscribers:=2')))
+    plan.nodes.append(('fjr_controller.trajectory_node', 'trajectory', ros_args(
+        'trajectory', f'mode:={mode}', f'use_sim_time:={sim_time}',
+        f'min_subscribers:={n + 1}')))
+    plan.nodes.append(('fjr_plant.node', 'plant', ros_args(
+        'plant', f'mode:={mode}', f'duration_s:={duration!r}',
+        f'lockstep.min_subscribers:={n + 1}')))
+    if realtime:
+        plan.expect_self_exit = ('plant',)
+    return plan
+
+
+def _start(np_: NodeProcess, env: dict[str, str], echo: bool) -> None:
+    np_.log = open(np_.log_path, 'wb')  # noqa: SIM115 - closed in _close
+    np_.proc = subprocess.Popen(np_.argv, env=env, stdin=subprocess.DEVNULL,
+                                stdout=np_.log, stderr=None if echo else subprocess.STDOUT)
+
+
+def _close(np_: NodeProcess) -> None:
+    if np_.log is not None:
+        np_.log.close()
+        np_.log = None
+
+
+def _wait(np_: NodeProcess, deadline: float) -> int | None:
+    assert np_.proc is not None
+    try:
+        np_.returncode = np_.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        return None
+    return np_.returncode
+
+
+def _stop(np_: NodeProcess) -> None:
+    proc = np_.proc
+    if proc is None or proc.poll() is not None:
+        if proc is not None:
+            np_.returncode = proc.returncode
+        return
+    proc.send_signal(signal.SIGINT)
+    try:
+        np_.returncode = proc.wait(timeout=STOP_GRACE_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        np_.returncode = proc.wait()
+
+
+def _tail(path: Path, lines: int = 15) -> str:
+    try:
+        return '\n'.join(path.read_text(errors='replace').splitlines()[-lines:])
+    except OSError:
+        return ''
+
+
+@dataclass(frozen=True)
+class GraphResult:
+    """Outcome of a graph run."""
+
+    out_dir: Path
+    bag: Path
+    wall_s: float
+    returncodes: dict[str, int | None]
+    domain_id: int
+
+
+def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
+              realtime: bool = False, composed: bool = False, domain_id: int | None = None,
+              network: bool = False, echo_plant: bool = True) -> GraphResult:
+    """Run the node graph of ``scenario`` into ``out_dir``; raise FjrError on any fault."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and any(out_dir.iterdir()):
+        raise FjrError(f'{out_dir} exists and is not empty; choose a new --out')
+    (out_dir / 'logs').mkdir(parents=True, exist_ok=True)
+    duration = scenario.duration if duration is None else float(duration)
+    plan = plan_graph(scenario, out_dir, duration, realtime)
+    lease = lease_domain(domain_id)
+    env = ros_env(lease.domain_id, network)
+    py = sys.executable
+    if composed:
+        spec = out_dir / 'composed.json'
+        spec.write_text(json.dumps([[m, n, a] for m, n, a in plan.nodes]))
+        procs = [NodeProcess('composed', [py, '-m', 'fjr_bringup.composed', str(spec)],
+                             out_dir / 'logs' / 'composed.log')]
+        self_exit = ['composed']
+    else:
+        procs = [NodeProcess(name, [py, '-m', module, *args], out_dir / 'logs' / f'{name}.log')
+                 for module, name, args in plan.nodes]
+        self_exit = list(plan.expect_self_exit)
+    by_name = {p.name: p for p in procs}
+    t0 = time.monotonic()
+    deadline = t0 + STARTUP_ALLOWANCE_S + WALL_PER_SIM_S * duration + (
+        duration if realtime else 0.0)
+    failed: list[str] = []
+    try:
+        for p in procs:
+            _start(p, env, echo=echo_plant and p.name in ('plant', 'composed'))
+        for name in self_exit:
+            p = by_name[name]
+            code = _wait(p, deadline)
+            if code is None:
+                failed.append(f'{name} did not finish in time')
+                break
+            if code != 0:
+                failed.append(f'{name} exited with code {code}')
+                break
+            if name == 'plant' and realtime:
+                _stop(by_name['recorder'])
+    finally:
+        for p in procs:
+            _stop(p)
+            _close(p)
+        lease.release()
+    wall = time.monotonic() - t0
+    codes = {p.name: p.returncode for p in procs}
+    for p in procs:
+        if p.returncode not in (0, None) and not any(p.name in f for f in failed):
+            failed.append(f'{p.name} exited with code {p.returncode}')
+    if failed:
+        details = '\n'.join(f'--- {p.name} (last lines of {p.log_path}):\n{_tail(p.log_path)}'
+                            for p in procs if p.returncode != 0)
+        raise FjrError('node graph failed: ' + '; '.join(failed) + '\n' + details)
+    return GraphResult(out_dir, out_dir / 'bag', wall, codes, lease.domain_id)
+
+
+def run_graph_cli(args: argparse.Namespace) -> int:
+    """``fjr run`` / ``fjr demo``: run, then report on the bag."""
+    from fjr_bringup.bag import read_run
+    from fjr_bringup.metrics import run_metrics
+    from fjr_bringup.report import report_text
+
+    scenario = load_scenario(args.scenario, args.sets)
+    if scenario.sweep() is not None:
+        raise FjrError(f'{scenario.name} declares a sweep; run each value with --set, e.g. '
+                       f'--set control_period_s=0.005')
+    out = Path(args.out) if args.out else Path('runs') / (
+        f'{scenario.name}-graph-{time.strftime("%Y%m%d-%H%M%S")}')
+    duration = scenario.duration if args.duration is None else args.duration
+    mode = 'real time' if args.realtime else 'lockstep (simulated time)'
+    print(f'fjr run {scenario.name}: {duration:g} s, {mode}, '
+          f'{"composed" if args.composed else "separate processes"} -> {out}', flush=True)
+    res = run_graph(scenario, out, duration, realtime=args.realtime, composed=args.composed,
+                    domain_id=args.domain_id, network=args.network, echo_plant=not args.quiet)
+    metrics = run_metrics(read_run(res.bag))
+    metrics.update(wall_s=res.wall_s, real_time_factor=duration / res.wall_s,
+                   domain_id=res.domain_id)
+    (out / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    print(f'{duration:g} s simulated in {res.wall_s:.1f} s wall (real-time factor '
+          f'{duration / res.wall_s:.2f}); exit codes {res.returncodes}; bag {res.bag}')
+    text, rows, _ = report_text([res.bag])
+    print(text)
+    report_dir = getattr(args, 'report_dir', None)
+    if report_dir:
+        from fjr_bringup.figures import write_report
+        print(f'report: {write_report(Path(report_dir), [res.bag], text, rows)}')
+    return 0
+
+

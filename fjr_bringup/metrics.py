@@ -1,0 +1,108 @@
+"""Metrics of SPEC §5, computed from recorded data only (a :class:`~fjr_bringup.bag.Run`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fjr_bringup.bag import Run
+from fjr_bringup.errors import BagError
+
+#: Voltage jump [V] between consecutive steps counted by the chattering index.
+CHATTER_JUMP_V = 2.0
+#: Start of the chattering window [s].
+CHATTER_FROM_S = 1.0
+#: Start of the "after the transient" window [s].
+SETTLED_FROM_S = 5.0
+#: Relative tolerance for "|v| = u_max" (saturated).
+SATURATION_RTOL = 1e-12
+
+
+def tracking_error(run: Run) -> tuple[np.ndarray, np.ndarray]:
+    """Joint error e = θd − θ on the stamps that have both a state and a reference.
+
+    Returns
+    -------
+    t : ndarray, shape (N,) [s]
+    e : ndarray, shape (N, n) [rad]
+    """
+    common, i_state, i_ref = np.intersect1d(np.round(run.t * 1e9).astype(np.int64),
+                                            np.round(run.t_ref * 1e9).astype(np.int64),
+                                            return_indices=True)
+    if common.size == 0:
+        raise BagError(f'{run.path}: no reference stamp matches a joint-state stamp')
+    return common / 1e9, run.theta_d[i_ref] - run.theta[i_state]
+
+
+def joint_metrics(run: Run) -> dict[str, dict[str, float]]:
+    """Per-joint metrics of SPEC §5, keyed by joint name.
+
+    Keys: ``max_abs_error_rad``, ``max_abs_error_after_5s_rad``, ``rms_error_rad``,
+    ``final_abs_error_rad``, ``initial_max_abs_error_rad`` (t < 1 s),
+    ``max_abs_voltage_v``, ``saturated_fraction``, ``chattering_steps_per_s``,
+    ``max_abs_joint_torque_nm``, ``max_abs_current_a``, ``max_abs_motor_velocity_rad_per_s``.
+    """
+    t, e = tracking_error(run)
+    u_max = run.info.get('u_max_v', {})
+    out: dict[str, dict[str, float]] = {}
+    late = t >= SETTLED_FROM_S - 1e-12
+    early = t < CHATTER_FROM_S - 1e-12
+    for j, name in enumerate(run.joint_names):
+        ej = e[:, j]
+        v = run.voltage[:, j] if run.voltage.size else np.zeros(0)
+        umax = float(u_max.get(name, np.nan))
+        sat = (np.abs(np.abs(v) - umax) <= SATURATION_RTOL * umax) if v.size else np.zeros(0)
+        tv = run.t_cmd
+        win = tv >= CHATTER_FROM_S - 1e-12
+        jumps = np.abs(np.diff(v)) > CHATTER_JUMP_V if v.size > 1 else np.zeros(0, bool)
+        jumps_win = jumps[win[1:]] if v.size > 1 else jumps
+        span = (tv[-1] - CHATTER_FROM_S) if tv.size and tv[-1] > CHATTER_FROM_S else np.nan
+        out[name] = {
+            'max_abs_error_rad': float(np.max(np.abs(ej))),
+            'max_abs_error_after_5s_rad': (float(np.max(np.abs(ej[late]))) if late.any()
+                                           else float('nan')),
+            'rms_error_rad': float(np.sqrt(np.mean(ej ** 2))),
+            'final_abs_error_rad': float(abs(ej[-1])),
+            'initial_max_abs_error_rad': (float(np.max(np.abs(ej[early]))) if early.any()
+                                          else float('nan')),
+            'max_abs_voltage_v': float(np.max(np.abs(v))) if v.size else float('nan'),
+            'saturated_fraction': float(np.mean(sat)) if v.size else float('nan'),
+            'chattering_steps_per_s': (float(np.sum(jumps_win) / span) if np.isfinite(span)
+                                       else float('nan')),
+            'max_abs_joint_torque_nm': float(np.max(np.abs(run.joint_torque[:, j]))),
+            'max_abs_current_a': float(np.nanmax(np.abs(run.current[:, j]))),
+            'max_abs_motor_velocity_rad_per_s': float(np.max(np.abs(run.theta_m_dot[:, j]))),
+        }
+    return out
+
+
+def all_finite(run: Run) -> bool:
+    """True when every recorded state, reference and command value is finite."""
+    arrays = [run.theta, run.theta_dot, run.theta_m, run.theta_m_dot, run.current,
+              run.joint_torque, run.voltage, run.theta_d]
+    return all(bool(np.all(np.isfinite(a))) for a in arrays if a.size)
+
+
+def run_metrics(run: Run) -> dict[str, Any]:
+    """Everything ``metrics.json`` holds for one run."""
+    t, _ = tracking_error(run)
+    return {
+        'scenario': run.info.get('scenario'),
+        'mode': run.info.get('mode'),
+        'control_period_s': run.info.get('control_period_s'),
+        'duration_s': float(t[-1]) if t.size else 0.0,
+        'samples': int(run.t.size),
+        'all_finite': all_finite(run),
+        'u_max_v': dict(run.info.get('u_max_v', {})),
+        'motor_velocity_bound_rad_per_s': motor_velocity_bound(run.info),
+        'joints': joint_metrics(run),
+    }
+
+
+def motor_velocity_bound(info: dict[str, Any]) -> dict[str, float]:
+    """The paper's bound (30) on |θ̇m|: (u_max + φmax) / kb [rad/s], per joint."""
+    phi = abs(float(info.get('disturbance_amplitude_v', 0.0)))
+    kb = info.get('kb_v_s_per_rad', {})
+    return {j: (float(u) + phi) / float(kb[j]) for j, u in info.get('u_max_v', {}).items()
+            if j in kb}

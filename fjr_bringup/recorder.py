@@ -1,0 +1,292 @@
+"""The recorder node: writes every contract topic, as serialised CDR, into a rosbag2 (MCAP) bag.
+
+Run it with ``ros2 run fjr recorder --ros-args -p bag_path:=runs/x -p joint_names:=[...]`` or
+``python -m fjr_bringup.recorder --ros-args ...``. Messages are taken with ``raw=True`` (no
+deserialisation) and written with their header stamp as the bag's log time, so the bag is
+keyed by simulated time like the offline simulator's bags.
+
+The bag is finalised (MCAP summary and ``metadata.yaml``) on SIGINT, on SIGTERM and, when
+``stop_after_stamp_ns`` is set, once every stream topic has reached that stamp. After a
+signal the messages already received are drained before closing. A SIGKILL leaves an MCAP
+file without summary and without ``metadata.yaml``; the messages of the chunk being filled
+(up to 1 MiB, about half a second of a three-joint run at 1 kHz) are lost.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from fjr_bringup.bag import BagWriter
+from fjr_bringup.errors import FjrError
+from fjr_msgs_py.contract import (
+    CLOCK_TYPE,
+    DIAGNOSTICS,
+    DIAGNOSTICS_TYPE,
+    JOINT_STATE_TYPE,
+    RUN_INFO,
+    QosSpec,
+    contract_topics,
+)
+from fjr_msgs_py.ros import msg_class, qos_profile, stamp_ns_of_cdr
+
+#: Message types whose CDR starts with a Time or a Header: the stamp is read from the bytes.
+STAMPED_TYPES = frozenset({JOINT_STATE_TYPE, CLOCK_TYPE, DIAGNOSTICS_TYPE})
+#: Subscription depth of every non-latched topic: 1 s of backlog at 1 kHz.
+RECORD_DEPTH = 1000
+#: Non-stream topics of the contract (sporadic; not waited for by ``stop_after_stamp_ns``).
+NON_STREAM_TOPICS = frozenset({DIAGNOSTICS, RUN_INFO})
+
+
+class RecorderError(FjrError):
+    """The recorder cannot start: a parameter is missing or invalid."""
+
+
+def _descriptor(description: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, read_only=True)
+
+
+class Recorder(Node):
+    """Records every topic of :func:`~fjr_msgs_py.contract.contract_topics` into one bag.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``, ``context``).
+
+    Attributes
+    ----------
+    finished : bool
+        True once ``stop_after_stamp_ns`` has been reached by every stream topic.
+    received : int
+        Messages received so far (all topics).
+
+    Raises
+    ------
+    RecorderError
+        If ``bag_path`` is empty, ``joint_names`` is empty or ``run_info_file`` is unreadable.
+    BagError
+        If the bag directory exists already.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('recorder', **kwargs)
+        names = self.declare_parameter(
+            'joint_names', Parameter.Type.STRING_ARRAY,
+            _descriptor('joint names (string array) whose /<joint>/... topics are recorded')
+        ).value
+        bag_path = self.declare_parameter(
+            'bag_path', '', _descriptor('bag directory to create (string, required; '
+                                        'must not exist)')).value
+        run_info_file = self.declare_parameter(
+            'run_info_file', '', _descriptor('optional JSON file recorded once on '
+                                             f'{RUN_INFO} (string path; empty = none)')).value
+        self.stop_after_stamp_ns: int = self.declare_parameter(
+            'stop_after_stamp_ns', 0, _descriptor(
+                'header stamp [ns]: close the bag and exit once every stream topic has '
+                'delivered a message stamped at or after it (int; 0 = until signalled)')).value
+        self.min_publishers: int = self.declare_parameter(
+            'min_publishers', 0, _descriptor(
+                'log readiness once every stream topic has at least this many publishers '
+                '(int count; 0 = no readiness check)')).value
+        if not names:
+            raise RecorderError('parameter joint_names is required (e.g. [joint1,joint2])')
+        if not bag_path:
+            raise RecorderError('parameter bag_path is required (the bag directory to create)')
+        if self.stop_after_stamp_ns < 0 or self.min_publishers < 0:
+            raise RecorderError('stop_after_stamp_ns and min_publishers must be >= 0')
+        self.joint_names: list[str] = list(names)
+        info = self._load_run_info(run_info_file) if run_info_file else None
+
+        self._bag: BagWriter | None = BagWriter(Path(bag_path), self.joint_names)
+        self.bag_path = self._bag.path
+        self._counts = self._bag.counts
+        self.finished = False
+        self.received = 0
+        self._specs = contract_topics(self.joint_names)
+        self.stream_topics = [s.name for s in self._specs if s.name not in NON_STREAM_TOPICS]
+        self._waiting = set(self.stream_topics) if self.stop_after_stamp_ns else set()
+        self._warned_stamp: set[str] = set()
+        if info is not None:
+            self._bag.write_run_info(self._now_ns(), info)
+        self._subs = [
+            self.create_subscription(msg_class(s.msgtype), s.name, self._callback(s.name,
+                                     s.msgtype), qos_profile(self._record_qos(s.qos)),
+                                     raw=True)
+            for s in self._specs]
+        self._ready_timer = (self.create_timer(0.2, self._check_ready)
+                             if self.min_publishers > 0 else None)
+        self.get_logger().info(
+            f'recording {len(self._specs)} topics to {self.bag_path}'
+            + (f' until stamp {self.stop_after_stamp_ns} ns' if self.stop_after_stamp_ns
+               else ' until SIGINT/SIGTERM'))
+
+    @staticmethod
+    def _record_qos(spec: QosSpec) -> QosSpec:
+        if spec.transient_local:
+            return spec
+        return QosSpec(reliable=spec.reliable, depth=max(spec.depth, RECORD_DEPTH),
+                       transient_local=False)
+
+    def _load_run_info(self, path: str) -> dict[str, Any]:
+        try:
+            info = json.loads(Path(path).read_text(encoding='utf-8'))
+        except (OSError, ValueError) as exc:
+            raise RecorderError(f'run_info_file {path}: {exc}') from exc
+        if not isinstance(info, dict):
+            raise RecorderError(f'run_info_file {path}: expected a JSON object')
+        return info
+
+    def _now_ns(self) -> int:
+        return max(0, self.get_clock().now().nanoseconds)
+
+    def _callback(self, topic: str, msgtype: str) -> Callable[[bytes], None]:
+        stamped = msgtype in STAMPED_TYPES
+
+        def on_message(data: bytes) -> None:
+            self.received += 1
+            stamp = stamp_ns_of_cdr(data) if stamped else None
+            if stamp is None or stamp < 0:
+                if stamped and topic not in self._warned_stamp:
+                    self._warned_stamp.add(topic)
+                    self.get_logger().warning(
+                        f'{topic}: unreadable or negative header stamp; using the node clock')
+                stamp = self._now_ns()
+            if self._bag is None:
+                return
+            self._bag.write_raw(topic, stamp, data)
+            if topic in self._waiting and stamp >= self.stop_after_stamp_ns:
+                self._waiting.discard(topic)
+                if not self._waiting:
+                    self.finished = True
+        return on_message
+
+    def _check_ready(self) -> None:
+        counts = {t: self.count_publishers(t) for t in self.stream_topics}
+        if all(c >= self.min_publishers for c in counts.values()):
+            self.get_logger().info(
+                f'ready: every stream topic has >= {self.min_publishers} publisher(s)')
+            if self._ready_timer is not None:
+                self._ready_timer.cancel()
+
+    def drain(self, executor: Executor, max_s: float = 5.0, idle_spins: int = 3) -> int:
+        """Process what has already arrived: ``spin_once(0)`` until nothing is pending.
+
+        Parameters
+        ----------
+        executor : rclpy.executors.Executor
+            The executor this node is added to.
+        max_s : float
+            Upper bound on the drain [s] (wall time), should publishers keep publishing.
+        idle_spins : int
+            Consecutive spins without a new message that count as "nothing pending".
+
+        Returns
+        -------
+        int
+            Messages received during the drain.
+        """
+        start = self.received
+        deadline = time.monotonic() + max_s
+        idle = 0
+        while idle < idle_spins and time.monotonic() < deadline:
+            before = self.received
+            executor.spin_once(timeout_sec=0.0)
+            idle = idle + 1 if self.received == before else 0
+        return self.received - start
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic so far."""
+        return dict(self._counts)
+
+    def close(self) -> dict[str, int]:
+        """Finalise the bag (idempotent) and log the messages written per topic.
+
+        Returns
+        -------
+        dict of str to int
+            Messages written per topic.
+        """
+        if self._bag is None:
+            return self.counts
+        bag, self._bag = self._bag, None
+        bag.close()
+        total = sum(bag.counts.values())
+        per_topic = ', '.join(f'{t}={n}' for t, n in bag.counts.items())
+        self.get_logger().info(f'closed {bag.path}: {total} messages ({per_topic})')
+        return self.counts
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; the spin loop polls it (handlers must not close the bag)."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signal_name = ''
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.signal_name = signal.Signals(signum).name
+        self.event.set()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until the stop stamp is reached or SIGINT/SIGTERM arrives.
+
+    Parameters
+    ----------
+    args : list of str, optional
+        Command-line arguments (``--ros-args ...``); default ``sys.argv``.
+
+    Returns
+    -------
+    int
+        0 after a clean close, 1 if the recorder could not start.
+    """
+    # rclpy's own handlers would shut the context down at once, leaving nothing to drain:
+    # install Python handlers that only ask the spin loop to stop.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = _StopFlag()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    node: Recorder | None = None
+    code = 0
+    try:
+        node = Recorder()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not (stop.event.is_set() or node.finished) and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        reason = stop.signal_name or ('stop stamp reached' if node.finished else 'shutdown')
+        drained = node.drain(executor)
+        node.get_logger().info(f'stopping ({reason}); drained {drained} message(s)')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except FjrError as exc:
+        print(f'recorder: {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,106 @@
+"""``fjr report``: metrics and the paper's claims from bags alone."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Iterable
+
+from fjr_bringup.bag import read_run
+from fjr_bringup.claims import Claim, check_claims
+from fjr_bringup.errors import BagError
+from fjr_bringup.metrics import run_metrics
+
+METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ('max_abs_error_rad', 'max|e| [rad]', '.4f'),
+    ('max_abs_error_after_5s_rad', 'max|e| t≥5s [rad]', '.4f'),
+    ('rms_error_rad', 'RMS e [rad]', '.4f'),
+    ('final_abs_error_rad', '|e| end [rad]', '.2e'),
+    ('max_abs_voltage_v', 'max|v| [V]', '.2f'),
+    ('saturated_fraction', 'sat. [%]', 'pct'),
+    ('chattering_steps_per_s', 'chatter [1/s]', '.2f'),
+)
+
+
+def find_bags(paths: Iterable[Path]) -> list[Path]:
+    """Bag directories (holding ``metadata.yaml``) at or below the given paths, sorted."""
+    bags: list[Path] = []
+    for p in map(Path, paths):
+        if not p.exists():
+            raise BagError(f'{p}: no such file or directory')
+        if (p / 'metadata.yaml').is_file():
+            bags.append(p)
+        else:
+            found = sorted(m.parent for m in p.rglob('metadata.yaml'))
+            if not found:
+                raise BagError(f'{p}: no rosbag2 bag (metadata.yaml) found')
+            bags.extend(found)
+    return bags
+
+
+def label(metrics: dict[str, Any]) -> str:
+    """Row label of a run: scenario, plus ε when not 1 ms."""
+    eps = metrics.get('control_period_s')
+    name = str(metrics.get('scenario'))
+    return name if eps in (None, 0.001) else f'{name} ε={eps:g}s'
+
+
+def metrics_table(rows: list[dict[str, Any]]) -> str:
+    """A Markdown table: one row per (run, joint)."""
+    head = '| run | joint | ' + ' | '.join(c[1] for c in METRIC_COLUMNS) + ' |'
+    sep = '|' + '---|' * (len(METRIC_COLUMNS) + 2)
+    lines = [head, sep]
+    for m in rows:
+        for joint, jm in m['joints'].items():
+            cells = []
+            for key, _, fmt in METRIC_COLUMNS:
+                val = jm[key]
+                cells.append(f'{100 * val:.2f}' if fmt == 'pct' else f'{val:{fmt}}')
+            lines.append(f'| {label(m)} | {joint} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def claims_table(claims: list[Claim]) -> str:
+    """A Markdown table of checked claims."""
+    lines = ['| scenario | claim | verdict | measured |', '|---|---|---|---|']
+    for c in claims:
+        lines.append(f'| {c.scenario} | {c.claim} | **{c.verdict}** | {c.measured} |')
+    return '\n'.join(lines)
+
+
+def collect(paths: Iterable[Path]) -> list[dict[str, Any]]:
+    """Metrics of every bag found under ``paths`` (computed from the bags)."""
+    out = []
+    for bag in find_bags(paths):
+        m = run_metrics(read_run(bag))
+        m['bag'] = str(bag)
+        out.append(m)
+    return out
+
+
+def group_for_claims(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[float, Any]]:
+    """Split runs into per-scenario metrics (ε = 1 ms) and the Sim 2 sweep (by ε)."""
+    runs: dict[str, Any] = {}
+    sweep: dict[float, Any] = {}
+    for m in rows:
+        sid = str(m['scenario'])
+        if sid == 'sim2':
+            sweep[float(m['control_period_s'])] = m
+        else:
+            runs[sid] = m
+    return runs, sweep
+
+
+def report_text(paths: Iterable[Path]) -> tuple[str, list[dict[str, Any]], list[Claim]]:
+    """The Markdown report (metrics, then claims) of the bags under ``paths``."""
+    rows = collect(paths)
+    runs, sweep = group_for_claims(rows)
+    claims = check_claims(runs, sweep)
+    text = '## Metrics (SPEC §5)\n\n' + metrics_table(rows) + '\n\n'
+    text += "## The paper's claims (SPEC §6)\n\n" + claims_table(claims) + '\n'
+    return text, rows, claims
+
+
+def write_metrics_json(rows: list[dict[str, Any]], path: Path) -> None:
+    """Write the metrics of several runs as JSON."""
+    Path(path).write_text(json.dumps(rows, indent=2, sort_keys=True))

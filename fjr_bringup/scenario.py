@@ -1,0 +1,269 @@
+"""Scenarios: ROS 2 params files (``--ros-args --params-file`` format) for sim and graph.
+
+A scenario is ``config/robot.yaml`` followed by one node-name keyed file (``sim1`` …
+``sim6`` in ``config/scenarios/`` or any path). Later files override earlier ones; ``/**``
+holds parameters that every node shares. ``--set [node:]name=value`` overrides a parameter in
+every node block that has it (or only in ``node``).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import yaml
+
+from fjr_bringup.errors import ScenarioError
+from fjr_controller.errors import ControllerParameterError
+from fjr_controller.law import VoltageLawParams
+from fjr_controller.params import (control_period_from_ros, law_params_from_ros,
+                                   trajectory_params_from_ros)
+from fjr_controller.trajectory import TrajectoryParams
+from fjr_msgs_py.contract import controller_node_name
+from fjr_plant.errors import PlantParameterError
+from fjr_plant.params import PlantParams, plant_params_from_ros
+
+WILDCARD = '/**'
+SWEEP_NODE = 'fjr_sweep'
+SCENARIO_NAMES: tuple[str, ...] = ('sim1', 'sim2', 'sim3', 'sim4', 'sim5', 'sim6')
+
+NodeParams = dict[str, dict[str, Any]]
+
+
+def config_dir() -> Path:
+    """The directory holding ``robot.yaml`` and ``scenarios/``.
+
+    ``$FJR_CONFIG_DIR`` if set, else the source checkout's ``config/``, else the installed
+    ``share/fjr/config`` of a colcon workspace.
+    """
+    env = os.environ.get('FJR_CONFIG_DIR')
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve().parents[1] / 'config'
+    if (here / 'robot.yaml').is_file():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory('fjr')) / 'config'
+    except Exception as exc:  # noqa: BLE001 - any failure means: not found
+        raise ScenarioError('cannot find fjr config/ (set FJR_CONFIG_DIR)') from exc
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f'{prefix}{k}'
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + '.'))
+        else:
+            out[key] = v
+    return out
+
+
+def _unflatten(flat: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, v in flat.items():
+        node = out
+        *parents, leaf = key.split('.')
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = v
+    return out
+
+
+def load_params_file(path: Path) -> NodeParams:
+    """Read one params file into ``{node_name: {flat.param.name: value}}``.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file and the offending key when the layout is not that of a ROS 2 params
+        file.
+    """
+    try:
+        raw = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise ScenarioError(f'{path}: cannot read: {exc.strerror}') from exc
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{path}: not valid YAML: {exc}') from exc
+    if not isinstance(raw, Mapping):
+        raise ScenarioError(f'{path}: expected a mapping of node names to ros__parameters')
+    out: NodeParams = {}
+    for node, body in raw.items():
+        if not isinstance(body, Mapping) or set(body) != {'ros__parameters'}:
+            raise ScenarioError(f"{path}: node '{node}' must hold exactly 'ros__parameters'")
+        params = body['ros__parameters']
+        if not isinstance(params, Mapping):
+            raise ScenarioError(f"{path}: '{node}.ros__parameters' must be a mapping")
+        out[str(node).lstrip('/') if node != WILDCARD else WILDCARD] = _flatten(params)
+    return out
+
+
+def merge(layers: Iterable[NodeParams]) -> NodeParams:
+    """Merge params files, later ones overriding earlier ones per node and parameter."""
+    out: NodeParams = {}
+    for layer in layers:
+        for node, params in layer.items():
+            out.setdefault(node, {}).update(copy.deepcopy(params))
+    return out
+
+
+def parse_set(item: str) -> tuple[str | None, str, Any]:
+    """Parse ``[node:]name=value`` (value parsed as YAML: numbers, lists, strings)."""
+    if '=' not in item:
+        raise ScenarioError(f"--set {item!r}: expected [node:]name=value")
+    lhs, rhs = item.split('=', 1)
+    node, _, name = lhs.rpartition(':')
+    if not name:
+        raise ScenarioError(f'--set {item!r}: empty parameter name')
+    try:
+        value = yaml.safe_load(rhs)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'--set {item!r}: cannot parse value: {exc}') from exc
+    return (node or None), name, value
+
+
+def apply_sets(params: NodeParams, sets: Iterable[str]) -> NodeParams:
+    """Apply ``--set`` overrides; an unknown node or parameter is an error."""
+    out = copy.deepcopy(params)
+    for item in sets:
+        node, name, value = parse_set(item)
+        if node is not None:
+            if node not in out:
+                raise ScenarioError(f'--set {item!r}: no node {node!r} in the scenario '
+                                    f'(nodes: {", ".join(sorted(out))})')
+            targets = [node]
+        else:
+            targets = [n for n, p in out.items() if name in p]
+        if not targets or not all(name in out[n] for n in targets):
+            raise ScenarioError(f'--set {item!r}: unknown parameter {name!r}')
+        for n in targets:
+            out[n][name] = value
+    return out
+
+
+def node_params(params: NodeParams, node: str) -> dict[str, Any]:
+    """Effective parameters of one node: ``/**`` overlaid by the node's own block."""
+    return {**params.get(WILDCARD, {}), **params.get(node, {})}
+
+
+def write_params_file(params: NodeParams, path: Path) -> Path:
+    """Write merged parameters as one ROS 2 params file (nested keys)."""
+    doc = {node: {'ros__parameters': _unflatten(p)} for node, p in params.items()}
+    Path(path).write_text(yaml.safe_dump(doc, sort_keys=False))
+    return Path(path)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully resolved scenario.
+
+    Attributes
+    ----------
+    name : str
+        Scenario id (``sim1`` …) or the params file's stem.
+    files : tuple of Path
+        The params files, in override order.
+    params : dict
+        ``{node: {param: value}}`` after ``--set``.
+    """
+
+    name: str
+    files: tuple[Path, ...]
+    params: NodeParams = field(repr=False)
+
+    # -- views used by the simulator and the bringup -----------------------------------
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names of the robot (plant ``joint_names``)."""
+        return tuple(node_params(self.params, 'plant')['joint_names'])
+
+    @property
+    def control_period(self) -> float:
+        """ε [s]: the plant's control period (every controller must use the same)."""
+        return self._wrap(lambda: control_period_from_ros(node_params(self.params, 'plant')))
+
+    @property
+    def duration(self) -> float:
+        """Simulated duration [s] (plant ``duration_s``)."""
+        d = node_params(self.params, 'plant').get('duration_s')
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0:
+            raise ScenarioError(f'{self.name}: plant.duration_s must be > 0, got {d!r}')
+        return float(d)
+
+    def plant_params(self) -> PlantParams:
+        """The plant's physical parameters."""
+        return self._wrap(lambda: plant_params_from_ros(node_params(self.params, 'plant')))
+
+    def law_params(self, joint: str) -> VoltageLawParams:
+        """Voltage-law parameters of one joint's controller node."""
+        return self._wrap(lambda: law_params_from_ros(self.controller_params(joint)))
+
+    def controller_params(self, joint: str) -> dict[str, Any]:
+        """Raw parameters of ``<joint>_controller``; checks ``joint`` and ε agree."""
+        node = controller_node_name(joint)
+        if node not in self.params:
+            raise ScenarioError(f'{self.name}: no parameters for node {node!r}')
+        p = node_params(self.params, node)
+        if p.get('joint', joint) != joint:
+            raise ScenarioError(f'{self.name}: {node}.joint is {p.get("joint")!r}, not {joint!r}')
+        eps = self._wrap(lambda: control_period_from_ros(p))
+        if eps != self.control_period:
+            raise ScenarioError(f'{self.name}: {node}.control_period_s = {eps} differs from '
+                                f'the plant\'s {self.control_period}')
+        return p
+
+    def trajectory_params(self) -> TrajectoryParams:
+        """Reference trajectory of the trajectory node."""
+        p = node_params(self.params, 'trajectory')
+        tp = self._wrap(lambda: trajectory_params_from_ros(p))
+        if tuple(p['joint_names']) != self.joint_names:
+            raise ScenarioError(f'{self.name}: trajectory.joint_names {p["joint_names"]} differ '
+                                f'from the plant\'s {list(self.joint_names)}')
+        return tp
+
+    def sweep(self) -> tuple[str, list[Any]] | None:
+        """``(parameter, values)`` when the scenario declares a sweep (Sim 2), else None."""
+        s = self.params.get(SWEEP_NODE)
+        if not s:
+            return None
+        return str(s['parameter']), list(s['values'])
+
+    def with_sets(self, sets: Iterable[str]) -> 'Scenario':
+        """A copy with ``--set`` overrides applied."""
+        return Scenario(self.name, self.files, apply_sets(self.params, sets))
+
+    def node_params_for_graph(self) -> NodeParams:
+        """The params to hand to the node processes (without the sweep block)."""
+        return {n: p for n, p in self.params.items() if n != SWEEP_NODE}
+
+    def _wrap(self, fn: Any) -> Any:
+        try:
+            return fn()
+        except (PlantParameterError, ControllerParameterError) as exc:
+            raise ScenarioError(f'{self.name}: {exc}') from exc
+        except KeyError as exc:
+            raise ScenarioError(f'{self.name}: missing parameter {exc}') from exc
+
+
+def resolve_files(scenario: str) -> tuple[str, tuple[Path, ...]]:
+    """Scenario id or path -> ``(name, files)``; robot.yaml always comes first."""
+    cdir = config_dir()
+    robot = cdir / 'robot.yaml'
+    if scenario in SCENARIO_NAMES:
+        return scenario, (robot, cdir / 'scenarios' / f'{scenario}.yaml')
+    path = Path(scenario)
+    if not path.is_file():
+        raise ScenarioError(f'{scenario!r} is neither a scenario ({", ".join(SCENARIO_NAMES)}) '
+                            'nor an existing params file')
+    return path.stem, (robot, path)
+
+
+def load_scenario(scenario: str, sets: Iterable[str] = ()) -> Scenario:
+    """Load a scenario by id or params-file path and apply ``--set`` overrides."""
+    name, files = resolve_files(scenario)
+    params = merge(load_params_file(f) for f in files)
+    return Scenario(name, files, params).with_sets(sets)

@@ -1,0 +1,9 @@
+"""Errors raised by the controller side (part of the public API)."""
+
+
+class ControllerError(Exception):
+    """Base class of every error raised by :mod:`fjr_controller`."""
+
+
+class ControllerParameterError(ControllerError, ValueError):
+    """A gain, limit or trajectory parameter is invalid; the message names the parameter."""

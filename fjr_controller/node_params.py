@@ -1,0 +1,44 @@
+"""Parameter specifications of the controller-side nodes (ROS-free data)."""
+
+from __future__ import annotations
+
+from fjr_msgs_py.params import ParamSpec
+
+MODES = ('lockstep', 'realtime')
+
+CONTROLLER_SPECS: list[ParamSpec] = [
+    ParamSpec('joint', 'string', 'name of the one joint this controller drives'),
+    ParamSpec('control_period_s', 'double', 'control period ε [s] (the paper\'s delay)',
+              0.001, 1e-6, 1.0),
+    ParamSpec('kp', 'double', 'PID proportional gain kp [rad_motor/rad], > 0', None, 0.0, 1e7,
+              read_only=False),
+    ParamSpec('kd', 'double', 'PID derivative gain kd [rad_motor s/rad], >= 0', None, 0.0,
+              1e7, read_only=False),
+    ParamSpec('ki', 'double', 'PID integral gain ki [rad_motor/(rad s)], >= 0', None, 0.0,
+              1e8, read_only=False),
+    ParamSpec('beta', 'double', 'inner-loop gain β [1/s], > 0', None, 0.0, 1e6,
+              read_only=False),
+    ParamSpec('kb_hat_v_s_per_rad', 'double', 'nominal back-emf constant k̂b [V s/rad], > 0',
+              None, 0.0, 1e3, read_only=False),
+    ParamSpec('r_hat_ohm', 'double', 'nominal armature resistance R̂ [ohm] (v̂d only)', 0.0,
+              0.0, 1e6, read_only=False),
+    ParamSpec('u_max_v', 'double', 'voltage limit u_max [V], > 0', None, 0.0, 1e4,
+              read_only=False),
+    ParamSpec('mode', 'string', 'lockstep (simulated time, one answer per plant step) or '
+              'realtime (free running, ε measured from stamps)', 'lockstep'),
+    ParamSpec('min_command_subscribers', 'int', 'hold the first command until this many '
+              'subscribers (plant, recorder) are matched', 1, 0, 100),
+]
+
+TRAJECTORY_SPECS: list[ParamSpec] = [
+    ParamSpec('joint_names', 'string_array', 'joints of the reference, in order'),
+    ParamSpec('shape', 'string', 'cosine | setpoint | sine', 'cosine'),
+    ParamSpec('amplitude_rad', 'double_array', 'amplitude A per joint [rad]'),
+    ParamSpec('omega_rad_per_s', 'double', 'angular frequency ω [rad/s]', 0.6283185307179586,
+              0.0, 1e4),
+    ParamSpec('control_period_s', 'double', 'control period ε [s]; θd is evaluated at t_k = k ε',
+              0.001, 1e-6, 1.0),
+    ParamSpec('mode', 'string', 'lockstep or realtime', 'lockstep'),
+    ParamSpec('min_subscribers', 'int', 'hold the first reference until this many subscribers '
+              'are matched', 1, 0, 100),
+]

@@ -1,0 +1,56 @@
+"""ROS parameter names of the controller side and their conversion to core parameters.
+
+ROS-free: the controller node declares these names (with descriptors) and the offline
+simulator reads the same names from the same params files, so both build identical
+:class:`~fjr_controller.law.VoltageLawParams` and
+:class:`~fjr_controller.trajectory.TrajectoryParams`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from fjr_controller.errors import ControllerParameterError
+from fjr_controller.law import VoltageLawParams
+from fjr_controller.trajectory import TrajectoryParams
+
+#: Voltage-law parameter name -> VoltageLawParams field.
+LAW_PARAMETER_FIELDS: dict[str, str] = {
+    'kp': 'kp',
+    'kd': 'kd',
+    'ki': 'ki',
+    'beta': 'beta',
+    'kb_hat_v_s_per_rad': 'kb_hat',
+    'u_max_v': 'u_max',
+    'r_hat_ohm': 'r_hat',
+}
+
+
+def _get(p: Mapping[str, Any], name: str) -> Any:
+    if name not in p:
+        raise ControllerParameterError(f'{name}: missing parameter')
+    return p[name]
+
+
+def law_params_from_ros(p: Mapping[str, Any]) -> VoltageLawParams:
+    """Build :class:`VoltageLawParams` from ROS parameter values (names as in the scenarios)."""
+    return VoltageLawParams(**{f: _get(p, name) for name, f in LAW_PARAMETER_FIELDS.items()})
+
+
+def control_period_from_ros(p: Mapping[str, Any]) -> float:
+    """The control period ε [s] (``control_period_s``), validated > 0 and finite."""
+    eps = _get(p, 'control_period_s')
+    if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not 0.0 < eps < 1e3:
+        raise ControllerParameterError(f'control_period_s: must be in (0, 1000) s, got {eps!r}')
+    return float(eps)
+
+
+def trajectory_params_from_ros(p: Mapping[str, Any]) -> TrajectoryParams:
+    """Build :class:`TrajectoryParams` from ``shape``, ``amplitude_rad``, ``omega_rad_per_s``."""
+    amp = _get(p, 'amplitude_rad')
+    names = list(_get(p, 'joint_names'))
+    if len(amp) != len(names):
+        raise ControllerParameterError(
+            f'amplitude_rad: {len(amp)} values for {len(names)} joints {names}')
+    return TrajectoryParams(shape=str(_get(p, 'shape')), amplitude=tuple(amp),
+                            omega=float(_get(p, 'omega_rad_per_s')))

@@ -1,0 +1,76 @@
+"""Desired joint trajectories θd(t), θ̇d(t) of SPEC §3 (pure functions)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from fjr_controller.errors import ControllerParameterError
+
+#: Trajectory shapes understood by :func:`evaluate`.
+SHAPES: tuple[str, ...] = ('cosine', 'setpoint', 'sine')
+
+
+@dataclass(frozen=True)
+class TrajectoryParams:
+    """Shape and size of the reference, per joint.
+
+    Attributes
+    ----------
+    shape : str
+        ``'cosine'``: θd = A (1 - cos ωt) (SPEC Sim 1-4, 6); ``'setpoint'``: θd = A for t >= 0
+        (Sim 5); ``'sine'``: θd = A sin ωt.
+    amplitude : tuple of float, length n
+        A per joint [rad].
+    omega : float
+        Angular frequency ω [rad/s], > 0 (ignored by 'setpoint').
+    """
+
+    shape: str
+    amplitude: tuple[float, ...]
+    omega: float = math.pi / 5.0
+
+    def __post_init__(self) -> None:
+        if self.shape not in SHAPES:
+            raise ControllerParameterError(
+                f'shape: must be one of {", ".join(SHAPES)}, got {self.shape!r}')
+        amp = tuple(float(a) for a in self.amplitude)
+        if not amp or not all(math.isfinite(a) for a in amp):
+            raise ControllerParameterError(
+                f'amplitude_rad: need one finite value per joint, got {self.amplitude!r}')
+        object.__setattr__(self, 'amplitude', amp)
+        if not (math.isfinite(self.omega) and self.omega > 0.0):
+            raise ControllerParameterError(
+                f'omega_rad_per_s: must be finite and > 0, got {self.omega}')
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.amplitude)
+
+
+def evaluate(params: TrajectoryParams, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Desired angles and velocities at time t.
+
+    Parameters
+    ----------
+    params : TrajectoryParams
+    t : float
+        Time [s], t >= 0.
+
+    Returns
+    -------
+    theta_d : ndarray, shape (n,)
+        Desired joint angles [rad].
+    theta_d_dot : ndarray, shape (n,)
+        Desired joint velocities [rad/s].
+    """
+    amp = np.asarray(params.amplitude)
+    w = params.omega
+    if params.shape == 'cosine':
+        return amp * (1.0 - math.cos(w * t)), amp * (w * math.sin(w * t))
+    if params.shape == 'sine':
+        return amp * math.sin(w * t), amp * (w * math.cos(w * t))
+    return amp.copy(), np.zeros_like(amp)

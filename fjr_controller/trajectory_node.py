@@ -1,0 +1,111 @@
+"""The trajectory node: publishes θd, θ̇d on ``/reference`` for every plant sample.
+
+It is driven by ``/joint_states``: for a sample stamped t_k (lockstep: t_k = k ε in
+simulated time) it publishes the reference at t_k with the same stamp, so each controller
+pairs state and reference exactly. In real-time mode t is measured from the first sample.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from fjr_controller.errors import ControllerParameterError
+from fjr_controller.node_params import MODES, TRAJECTORY_SPECS
+from fjr_controller.params import trajectory_params_from_ros
+from fjr_controller.trajectory import evaluate
+from fjr_msgs_py.contract import JOINT_STATES, REFERENCE, STREAM_QOS
+from fjr_msgs_py.convert import NS_PER_S, period_ns, reference_message, stamp_to_ns
+from fjr_msgs_py.ros import qos_profile, RCLPY_CLASSES
+from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+
+HOLD_POLL_S = 0.002
+
+
+class TrajectoryNode(Node):
+    """Publishes the desired joint trajectory of SPEC §3."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('trajectory', **kwargs)
+        p = declare_specs(self, TRAJECTORY_SPECS)
+        if p['mode'] not in MODES:
+            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
+        try:
+            self.traj = trajectory_params_from_ros(p)
+        except ControllerParameterError as exc:
+            raise ParameterStartupError(f'parameter {exc}') from exc
+        self.names = list(p['joint_names'])
+        self.mode = p['mode']
+        self.eps = p['control_period_s']
+        self.period_ns = period_ns(self.eps)
+        self.min_subscribers = p['min_subscribers']
+        qos = qos_profile(STREAM_QOS)
+        self.pub = self.create_publisher(JointState, REFERENCE, qos)
+        self.create_subscription(JointState, JOINT_STATES, self._on_state, qos)
+        self._t0: int | None = None
+        self._last: int | None = None
+        self._held: list[Any] = []
+        self._timer = None
+        self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}')
+
+    def _on_state(self, msg: JointState) -> None:
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self._t0 is None:
+            self._t0 = 0 if self.mode == 'lockstep' else stamp
+        if self._last is not None and stamp < self._last:
+            return
+        if self.mode == 'lockstep':
+            # t_k = k * ε exactly as the offline simulator computes it (SPEC §1-2).
+            k, rem = divmod(stamp - self._t0, self.period_ns)
+            t = k * self.eps if rem == 0 else (stamp - self._t0) / NS_PER_S
+        else:
+            t = (stamp - self._t0) / NS_PER_S
+        self._last = stamp
+        thd, thdd = evaluate(self.traj, t)
+        self._send(reference_message(RCLPY_CLASSES, stamp, self.names, thd, thdd))
+
+    def _send(self, msg: Any) -> None:
+        if self._held or self.pub.get_subscription_count() < self.min_subscribers:
+            self._held.append(msg)
+            if self._timer is None:
+                self._timer = self.create_timer(HOLD_POLL_S, self._release)
+            return
+        self.pub.publish(msg)
+
+    def _release(self) -> None:
+        if self.pub.get_subscription_count() >= self.min_subscribers:
+            for msg in self._held:
+                self.pub.publish(msg)
+            self._held.clear()
+            self.destroy_timer(self._timer)
+            self._timer = None
+            self.min_subscribers = 0
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``trajectory``."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = TrajectoryNode()
+        rclpy.spin(node)
+    except ParameterStartupError as exc:
+        print(f'trajectory: error: {exc}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,120 @@
+"""The plant's step loop: the one object the offline simulator and the plant node both call."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fjr_plant.disturbance import disturbance_at_step
+from fjr_plant.errors import PlantDivergedError, PlantParameterError
+from fjr_plant.model import PlantKernel
+from fjr_plant.params import PlantParams
+
+#: Bounds beyond which the state is declared diverged (absurd for this arm).
+DEFAULT_STATE_BOUNDS: dict[str, float] = {
+    'theta_rad': 1e3,
+    'theta_dot_rad_per_s': 1e4,
+    'theta_m_rad': 1e6,
+    'theta_m_dot_rad_per_s': 1e6,
+    'current_a': 1e4,
+}
+
+
+@dataclass(frozen=True)
+class PlantSample:
+    """Measurements at one sampling instant; every array has shape (n,).
+
+    Attributes
+    ----------
+    theta, theta_dot : joint angle [rad], velocity [rad/s]
+    theta_m, theta_m_dot : rotor angle [rad], velocity [rad/s]
+    current : armature current Ia [A]
+    joint_torque : transmitted torque K (r θm − θ) [N m]
+    motor_torque : km Ia [N m]
+    """
+
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    theta_m: np.ndarray
+    theta_m_dot: np.ndarray
+    current: np.ndarray
+    joint_torque: np.ndarray
+    motor_torque: np.ndarray
+
+
+class PlantCore:
+    """Plant integrated one control period at a time, voltages held (zero-order hold).
+
+    Parameters
+    ----------
+    params : PlantParams
+    eps : float
+        Control period ε [s] (> 0).
+    x0 : ndarray, shape (5n,), optional
+        Initial state [θ, θ̇, θm, θ̇m, Ia]; zeros (SPEC §1) by default.
+    bounds : dict, optional
+        Divergence bounds, see :data:`DEFAULT_STATE_BOUNDS`.
+    """
+
+    def __init__(self, params: PlantParams, eps: float, x0: np.ndarray | None = None,
+                 bounds: dict[str, float] | None = None) -> None:
+        if not (np.isfinite(eps) and eps > 0):
+            raise PlantParameterError(f'control_period_s: must be > 0, got {eps}')
+        self.params = params
+        self.eps = float(eps)
+        self.kernel = PlantKernel(params)
+        n = params.n
+        self.x = np.zeros(5 * n) if x0 is None else np.array(x0, dtype=float)
+        if self.x.shape != (5 * n,):
+            raise PlantParameterError(f'initial state: expected shape ({5 * n},)')
+        self.k = 0
+        b = {**DEFAULT_STATE_BOUNDS, **(bounds or {})}
+        self._bounds = np.repeat([b['theta_rad'], b['theta_dot_rad_per_s'], b['theta_m_rad'],
+                                  b['theta_m_dot_rad_per_s'], b['current_a']], n)
+        m = params.motor
+        self._r, self._k, self._km = m.r, m.k, m.km
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.params.n
+
+    @property
+    def t(self) -> float:
+        """Current time t_k = k ε [s]."""
+        return self.k * self.eps
+
+    def sample(self) -> PlantSample:
+        """Measurements of the current state (copies)."""
+        n = self.n
+        x = self.x
+        th, thd, thm, thmd, ia = (x[i * n:(i + 1) * n].copy() for i in range(5))
+        return PlantSample(theta=th, theta_dot=thd, theta_m=thm, theta_m_dot=thmd, current=ia,
+                           joint_torque=self._k * (self._r * thm - th),
+                           motor_torque=self._km * ia)
+
+    def disturbance(self) -> float:
+        """φ_k [V] held over the current period."""
+        return disturbance_at_step(self.params.disturbance, self.k, self.eps)
+
+    def advance(self, v: np.ndarray) -> None:
+        """Integrate from t_k to t_{k+1} with voltages ``v`` (shape (n,), [V]) held.
+
+        Raises
+        ------
+        PlantDivergedError
+            When the new state is non-finite or beyond the stated bounds; the state is
+            left at t_k.
+        """
+        v = np.asarray(v, dtype=float)
+        if v.shape != (self.n,) or not np.all(np.isfinite(v)):
+            raise PlantParameterError(f'voltages: expected {self.n} finite values, got {v}')
+        x_next = self.kernel.step(self.x, v, self.disturbance(), self.eps)
+        if not np.all(np.isfinite(x_next)) or np.any(np.abs(x_next) > self._bounds):
+            bad = np.flatnonzero(~np.isfinite(x_next) | (np.abs(x_next) > self._bounds))
+            raise PlantDivergedError(
+                f'plant state diverged at t = {self.t + self.eps:.6f} s '
+                f'(state indices {bad.tolist()} non-finite or beyond bounds)')
+        self.x = x_next
+        self.k += 1

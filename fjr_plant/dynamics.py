@@ -1,0 +1,510 @@
+"""Rigid-body dynamics of a standard-DH serial chain of revolute joints (general n).
+
+The core is a recursive Newton–Euler algorithm (Luh–Walker–Paul form) expressed in the link
+frames: velocities and accelerations run outwards from the base, forces and moments run back
+inwards, and joint torque i is the moment about joint axis i (the z axis of frame i-1).
+Gravity (magnitude ``arm.gravity``, along -z0) enters as an upward acceleration of the base.
+
+Two layers:
+
+* Numba kernels (``@njit(cache=True, error_model='numpy')``, no fastmath, hence
+  bit-for-bit reproducible) that take a packed arm array ``P`` of shape ``(n, >= ARM_COLS)``
+  (see :func:`pack_arm`) and plain arrays.  The ``*_core`` kernels work in caller-provided buffers and never allocate, so they
+  can be called from the plant integrator (:mod:`fjr_plant.model`) without overhead.
+* Typed Python wrappers taking :class:`~fjr_plant.params.ArmParams`:
+  :func:`rnea`, :func:`mass_matrix`, :func:`bias_forces`, :func:`gravity_torque` and
+  :func:`forward_dynamics`.
+
+Equation of motion: ``D(q) qdd + C(q, qd) qd + g(q) = tau``; ``bias = C(q, qd) qd + g(q)``.
+Units: q [rad], qd [rad/s], qdd [rad/s^2], tau [N m], D [kg m^2].
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike
+
+from fjr_plant.errors import PlantDivergedError, PlantParameterError
+from fjr_plant.params import ArmParams
+
+#: Columns of the packed arm array: d, a, sin(alpha), cos(alpha), mass, com(x, y, z),
+#: inertia (Ixx, Iyy, Izz).  Kernels read only these leading columns, so a wider array whose
+#: first ARM_COLS columns follow this layout (the plant pack of fjr_plant.model) also works.
+ARM_COLS = 11
+_D, _A, _SA, _CA, _M, _CX, _CY, _CZ, _IXX, _IYY, _IZZ = range(ARM_COLS)
+
+
+def pack_arm(arm: ArmParams) -> np.ndarray:
+    """Pack an arm into the array layout the kernels expect (cached per ``arm`` object).
+
+    Parameters
+    ----------
+    arm : ArmParams
+        n-joint arm.
+
+    Returns
+    -------
+    ndarray, shape (n, ARM_COLS), C-contiguous float64
+        Columns ``d [m], a [m], sin(alpha), cos(alpha), m [kg], com_x, com_y, com_z [m],
+        Ixx, Iyy, Izz [kg m^2]``.  Treat as read-only.
+    """
+    key = id(arm)
+    hit = _PACK_CACHE.get(key)
+    if hit is not None and hit[0]() is arm:
+        return hit[1]
+    p = np.empty((arm.n, ARM_COLS))
+    p[:, _D] = arm.d
+    p[:, _A] = arm.a
+    p[:, _SA] = np.sin(arm.alpha)
+    p[:, _CA] = np.cos(arm.alpha)
+    p[:, _M] = arm.mass
+    p[:, _CX:_CZ + 1] = arm.com
+    p[:, _IXX:_IZZ + 1] = arm.inertia
+    _PACK_CACHE[key] = (weakref.ref(arm, lambda _r, k=key: _PACK_CACHE.pop(k, None)), p)
+    return p
+
+
+_PACK_CACHE: dict[int, tuple[weakref.ref, np.ndarray]] = {}
+
+
+# --------------------------------------------------------------------------------------------
+# Numba kernels
+# --------------------------------------------------------------------------------------------
+
+@njit(cache=True, error_model='numpy', inline='always')
+def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.ndarray,
+              qdd: np.ndarray, ws: np.ndarray, tau: np.ndarray) -> None:
+    """Recursive Newton–Euler inverse dynamics, in place (no allocation).
+
+    Parameters
+    ----------
+    P : ndarray, shape (n, >= ARM_COLS)
+        Packed arm (:func:`pack_arm`).
+    gz : float
+        Gravity magnitude along -z0 [m/s^2]; 0 disables gravity.
+    sq, cq : ndarray, shape (n,)
+        sin and cos of the joint angles.
+    qd, qdd : ndarray, shape (n,)
+        Joint velocities [rad/s] and accelerations [rad/s^2].
+    ws : ndarray, shape (n, >= 6)
+        Scratch space (overwritten).
+    tau : ndarray, shape (n,)
+        Output joint torques [N m].
+    """
+    n = P.shape[0]
+    # Frame i-1 quantities: angular velocity w, angular acceleration dw, origin accel (ax..az).
+    wx = 0.0
+    wy = 0.0
+    wz = 0.0
+    dwx = 0.0
+    dwy = 0.0
+    dwz = 0.0
+    ax = 0.0
+    ay = 0.0
+    az = gz  # base accelerates upwards: equivalent to gravity along -z0
+    for i in range(n):
+        c = cq[i]
+        s = sq[i]
+        sa = P[i, _SA]
+        ca = P[i, _CA]
+        qdi = qd[i]
+        # in frame i-1: add the joint rate about z_{i-1}
+        ux = wx
+        uy = wy
+        uz = wz + qdi
+        vx = dwx + wy * qdi
+        vy = dwy - wx * qdi
+        vz = dwz + qdd[i]
+        # rotate into frame i: R_i^T = Rx(alpha)^T Rz(q)^T
+        t0 = c * ux + s * uy
+        t1 = c * uy - s * ux
+        wx = t0
+        wy = ca * t1 + sa * uz
+        wz = ca * uz - sa * t1
+        t0 = c * vx + s * vy
+        t1 = c * vy - s * vx
+        dwx = t0
+        dwy = ca * t1 + sa * vz
+        dwz = ca * vz - sa * t1
+        t0 = c * ax + s * ay
+        t1 = c * ay - s * ax
+        bx = t0
+        by = ca * t1 + sa * az
+        bz = ca * az - sa * t1
+        # p* = origin i-1 -> origin i, in frame i
+        px = P[i, _A]
+        py = P[i, _D] * sa
+        pz = P[i, _D] * ca
+        # origin acceleration a_i = R^T a_{i-1} + dw x p + w x (w x p)
+        ex = wy * pz - wz * py
+        ey = wz * px - wx * pz
+        ez = wx * py - wy * px
+        ax = bx + (dwy * pz - dwz * py) + (wy * ez - wz * ey)
+        ay = by + (dwz * px - dwx * pz) + (wz * ex - wx * ez)
+        az = bz + (dwx * py - dwy * px) + (wx * ey - wy * ex)
+        # CoM acceleration
+        rx = P[i, _CX]
+        ry = P[i, _CY]
+        rz = P[i, _CZ]
+        ex = wy * rz - wz * ry
+        ey = wz * rx - wx * rz
+        ez = wx * ry - wy * rx
+        m = P[i, _M]
+        ws[i, 0] = m * (ax + (dwy * rz - dwz * ry) + (wy * ez - wz * ey))
+        ws[i, 1] = m * (ay + (dwz * rx - dwx * rz) + (wz * ex - wx * ez))
+        ws[i, 2] = m * (az + (dwx * ry - dwy * rx) + (wx * ey - wy * ex))
+        # Euler: I dw + w x (I w), about the CoM
+        ix = P[i, _IXX]
+        iy = P[i, _IYY]
+        iz = P[i, _IZZ]
+        ws[i, 3] = ix * dwx + (wy * (iz * wz) - wz * (iy * wy))
+        ws[i, 4] = iy * dwy + (wz * (ix * wx) - wx * (iz * wz))
+        ws[i, 5] = iz * dwz + (wx * (iy * wy) - wy * (ix * wx))
+    _backward(P, sq, cq, ws, tau, 0)
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def _backward(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
+              tau: np.ndarray, stop: int) -> None:
+    # ws[i, 0:3] = m a_c (frame i), ws[i, 3:6] = I dw + w x I w (frame i).
+    # Computes tau[i] for i = n-1 down to stop (tau[:stop] is left untouched).
+    n = P.shape[0]
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    nx = 0.0
+    ny = 0.0
+    nz = 0.0
+    for i in range(n - 1, stop - 1, -1):
+        sa = P[i, _SA]
+        ca = P[i, _CA]
+        if i < n - 1:
+            # rotate force/moment of link i+1 into frame i: R_{i+1} = Rz(q) Rx(alpha)
+            j = i + 1
+            c = cq[j]
+            s = sq[j]
+            sb = P[j, _SA]
+            cb = P[j, _CA]
+            t1 = cb * fy - sb * fz
+            t2 = sb * fy + cb * fz
+            gx = c * fx - s * t1
+            fy = s * fx + c * t1
+            fx = gx
+            fz = t2
+            t1 = cb * ny - sb * nz
+            t2 = sb * ny + cb * nz
+            gx = c * nx - s * t1
+            ny = s * nx + c * t1
+            nx = gx
+            nz = t2
+        px = P[i, _A]
+        py = P[i, _D] * sa
+        pz = P[i, _D] * ca
+        sx = px + P[i, _CX]
+        sy = py + P[i, _CY]
+        sz = pz + P[i, _CZ]
+        Fx = ws[i, 0]
+        Fy = ws[i, 1]
+        Fz = ws[i, 2]
+        # moment about origin i-1: R n_{i+1} + p* x R f_{i+1} + (p* + r_c) x F + N
+        mx = nx + (py * fz - pz * fy) + (sy * Fz - sz * Fy) + ws[i, 3]
+        my = ny + (pz * fx - px * fz) + (sz * Fx - sx * Fz) + ws[i, 4]
+        mz = nz + (px * fy - py * fx) + (sx * Fy - sy * Fx) + ws[i, 5]
+        fx = fx + Fx
+        fy = fy + Fy
+        fz = fz + Fz
+        nx = mx
+        ny = my
+        nz = mz
+        # joint axis z_{i-1} in frame i is (0, sin alpha, cos alpha)
+        tau[i] = sa * ny + ca * nz
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def mass_matrix_core(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
+                     D: np.ndarray) -> None:
+    """Joint-space inertia matrix by n acceleration-only Newton–Euler passes, in place.
+
+    Column j is the torque for ``qdd = e_j`` at ``qd = 0`` without gravity.  Only its rows
+    i >= j are computed (links before j are at rest, and the backward pass stops at link j);
+    the upper triangle is the mirror image, so D is exactly symmetric.
+
+    Parameters
+    ----------
+    P : ndarray, shape (n, >= ARM_COLS)
+        Packed arm.
+    sq, cq : ndarray, shape (n,)
+        sin and cos of the joint angles.
+    ws : ndarray, shape (n, >= 6)
+        Scratch space.
+    D : ndarray, shape (n, n)
+        Output inertia matrix [kg m^2].
+    """
+    n = P.shape[0]
+    for j in range(n):
+        dwx = 0.0
+        dwy = 0.0
+        dwz = 0.0
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for i in range(j, n):
+            c = cq[i]
+            s = sq[i]
+            sa = P[i, _SA]
+            ca = P[i, _CA]
+            vz = dwz + 1.0 if i == j else dwz
+            t0 = c * dwx + s * dwy
+            t1 = c * dwy - s * dwx
+            dwx = t0
+            dwy = ca * t1 + sa * vz
+            dwz = ca * vz - sa * t1
+            t0 = c * ax + s * ay
+            t1 = c * ay - s * ax
+            bx = t0
+            by = ca * t1 + sa * az
+            bz = ca * az - sa * t1
+            px = P[i, _A]
+            py = P[i, _D] * sa
+            pz = P[i, _D] * ca
+            ax = bx + (dwy * pz - dwz * py)
+            ay = by + (dwz * px - dwx * pz)
+            az = bz + (dwx * py - dwy * px)
+            rx = P[i, _CX]
+            ry = P[i, _CY]
+            rz = P[i, _CZ]
+            m = P[i, _M]
+            ws[i, 0] = m * (ax + (dwy * rz - dwz * ry))
+            ws[i, 1] = m * (ay + (dwz * rx - dwx * rz))
+            ws[i, 2] = m * (az + (dwx * ry - dwy * rx))
+            ws[i, 3] = P[i, _IXX] * dwx
+            ws[i, 4] = P[i, _IYY] * dwy
+            ws[i, 5] = P[i, _IZZ] * dwz
+        _backward(P, sq, cq, ws, D[:, j], j)  # rows j..n-1: the lower triangle
+    for j in range(n):
+        for i in range(j + 1, n):
+            D[j, i] = D[i, j]
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def cholesky_solve_core(D: np.ndarray, b: np.ndarray) -> bool:
+    """Solve ``D x = b`` for symmetric positive definite D, in place.
+
+    Only the lower triangle of D is read; it is overwritten by the Cholesky factor, and b by
+    the solution.  Returns False (leaving b undefined) if D is not positive definite.
+    """
+    n = D.shape[0]
+    for j in range(n):
+        s = D[j, j]
+        for k in range(j):
+            s -= D[j, k] * D[j, k]
+        if not s > 0.0:
+            return False
+        ljj = math.sqrt(s)
+        D[j, j] = ljj
+        for i in range(j + 1, n):
+            s = D[i, j]
+            for k in range(j):
+                s -= D[i, k] * D[j, k]
+            D[i, j] = s / ljj
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= D[i, k] * b[k]
+        b[i] = s / D[i, i]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= D[k, i] * b[k]
+        b[i] = s / D[i, i]
+    return True
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def forward_dynamics_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray,
+                          qd: np.ndarray, tau: np.ndarray, ws: np.ndarray, D: np.ndarray,
+                          zeros: np.ndarray, qdd: np.ndarray) -> bool:
+    """Joint accelerations ``qdd = D^-1 (tau - C qd - g)``, in place (no allocation).
+
+    Parameters
+    ----------
+    P, gz, sq, cq, qd : as :func:`rnea_core`.
+    tau : ndarray, shape (n,)
+        Applied joint torques [N m].
+    ws : ndarray, shape (n, >= 6)
+        Scratch space.
+    D : ndarray, shape (n, n)
+        Scratch space (receives the Cholesky factor of the inertia matrix).
+    zeros : ndarray, shape (n,)
+        Must hold zeros (used as qdd = 0 for the bias pass).
+    qdd : ndarray, shape (n,)
+        Output accelerations [rad/s^2].
+
+    Returns
+    -------
+    bool
+        False if the inertia matrix was not positive definite (qdd is then NaN).
+    """
+    n = P.shape[0]
+    rnea_core(P, gz, sq, cq, qd, zeros, ws, qdd)
+    for i in range(n):
+        qdd[i] = tau[i] - qdd[i]
+    mass_matrix_core(P, sq, cq, ws, D)
+    if not cholesky_solve_core(D, qdd):
+        qdd[:] = np.nan
+        return False
+    return True
+
+
+@njit(cache=True, error_model='numpy')
+def rnea_kernel(P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray,
+                qdd: np.ndarray) -> np.ndarray:
+    """Allocating RNEA: joint torques [N m], shape (n,), for state (q, qd, qdd)."""
+    n = P.shape[0]
+    tau = np.empty(n)
+    rnea_core(P, gz, np.sin(q), np.cos(q), qd, qdd, np.empty((n, 6)), tau)
+    return tau
+
+
+@njit(cache=True, error_model='numpy')
+def mass_matrix_kernel(P: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Allocating inertia matrix D(q) [kg m^2], shape (n, n)."""
+    n = P.shape[0]
+    D = np.empty((n, n))
+    mass_matrix_core(P, np.sin(q), np.cos(q), np.empty((n, 6)), D)
+    return D
+
+
+@njit(cache=True, error_model='numpy')
+def forward_dynamics_kernel(P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray,
+                            tau: np.ndarray) -> np.ndarray:
+    """Allocating forward dynamics: qdd [rad/s^2], shape (n,) (NaN if D is not PD)."""
+    n = P.shape[0]
+    qdd = np.empty(n)
+    forward_dynamics_core(P, gz, np.sin(q), np.cos(q), qd, tau, np.empty((n, 6)),
+                          np.empty((n, n)), np.zeros(n), qdd)
+    return qdd
+
+
+# --------------------------------------------------------------------------------------------
+# Typed wrappers
+# --------------------------------------------------------------------------------------------
+
+def _vec(arm: ArmParams, name: str, x: ArrayLike) -> np.ndarray:
+    v = np.array(x, dtype=np.float64).reshape(-1)
+    if v.shape != (arm.n,):
+        raise PlantParameterError(f'{name}: expected shape ({arm.n},), got {v.shape}')
+    return v
+
+
+def rnea(arm: ArmParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
+         with_gravity: bool = True) -> np.ndarray:
+    """Inverse dynamics ``tau = D(q) qdd + C(q, qd) qd [+ g(q)]``.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        n-joint arm.
+    q, qd, qdd : array_like, shape (n,)
+        Joint angles [rad], velocities [rad/s], accelerations [rad/s^2].
+    with_gravity : bool
+        Include the gravity torque g(q).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Joint torques [N m].
+    """
+    gz = float(arm.gravity) if with_gravity else 0.0
+    return rnea_kernel(pack_arm(arm), gz, _vec(arm, 'q', q), _vec(arm, 'qd', qd),
+                       _vec(arm, 'qdd', qdd))
+
+
+def mass_matrix(arm: ArmParams, q: ArrayLike) -> np.ndarray:
+    """Joint-space inertia matrix D(q).
+
+    Parameters
+    ----------
+    arm : ArmParams
+        n-joint arm.
+    q : array_like, shape (n,)
+        Joint angles [rad].
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        Symmetric positive definite inertia matrix [kg m^2].
+    """
+    return mass_matrix_kernel(pack_arm(arm), _vec(arm, 'q', q))
+
+
+def bias_forces(arm: ArmParams, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
+    """Coriolis, centrifugal and gravity torques ``C(q, qd) qd + g(q)``.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        n-joint arm.
+    q, qd : array_like, shape (n,)
+        Joint angles [rad] and velocities [rad/s].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Bias torques [N m].
+    """
+    return rnea(arm, q, qd, np.zeros(arm.n), with_gravity=True)
+
+
+def gravity_torque(arm: ArmParams, q: ArrayLike) -> np.ndarray:
+    """Gravity torque g(q) = dV/dq, V the potential energy of the links.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        n-joint arm (gravity ``arm.gravity`` along -z0).
+    q : array_like, shape (n,)
+        Joint angles [rad].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Torque the joints must supply to hold the arm still [N m].
+    """
+    z = np.zeros(arm.n)
+    return rnea(arm, q, z, z, with_gravity=True)
+
+
+def forward_dynamics(arm: ArmParams, q: ArrayLike, qd: ArrayLike,
+                     tau: ArrayLike) -> np.ndarray:
+    """Joint accelerations from ``D(q) qdd = tau - C(q, qd) qd - g(q)``.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        n-joint arm.
+    q, qd : array_like, shape (n,)
+        Joint angles [rad] and velocities [rad/s].
+    tau : array_like, shape (n,)
+        Applied joint torques [N m].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Joint accelerations [rad/s^2].
+
+    Raises
+    ------
+    PlantDivergedError
+        If D(q) is not positive definite (only possible for non-finite input).
+    """
+    qdd = forward_dynamics_kernel(pack_arm(arm), float(arm.gravity), _vec(arm, 'q', q),
+                                  _vec(arm, 'qd', qd), _vec(arm, 'tau', tau))
+    if not np.all(np.isfinite(qdd)):
+        raise PlantDivergedError('forward dynamics: inertia matrix not positive definite '
+                                 'or non-finite state')
+    return qdd

@@ -1,0 +1,13 @@
+"""Errors raised by the plant model (part of the public API)."""
+
+
+class PlantError(Exception):
+    """Base class of every error raised by :mod:`fjr_plant`."""
+
+
+class PlantParameterError(PlantError, ValueError):
+    """A physical or integrator parameter is missing, of the wrong shape or out of range."""
+
+
+class PlantDivergedError(PlantError, ArithmeticError):
+    """The integrated state became non-finite or left its stated bounds."""

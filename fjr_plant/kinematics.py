@@ -1,0 +1,95 @@
+"""Standard Denavit–Hartenberg forward kinematics of the arm (SPEC §1).
+
+``A_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``; frame 0 is the base (z0 vertical) and frame i
+sits at the distal end of link i.  These functions are plain NumPy, written literally from the
+DH product, and serve both the energy bookkeeping and as an independent reference for the
+Newton–Euler kernels of :mod:`fjr_plant.dynamics`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from fjr_plant.errors import PlantParameterError
+from fjr_plant.params import ArmParams
+
+
+def _joint_vector(arm: ArmParams, q: ArrayLike) -> np.ndarray:
+    qv = np.asarray(q, dtype=float).reshape(-1)
+    if qv.shape != (arm.n,):
+        raise PlantParameterError(f'q: expected {arm.n} joint angles, got shape {qv.shape}')
+    return qv
+
+
+def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
+    """One standard-DH link transform ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``.
+
+    Parameters
+    ----------
+    theta : float
+        Joint angle [rad].
+    d, a : float
+        Link offset and link length [m].
+    alpha : float
+        Link twist [rad].
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+        Homogeneous transform of frame i relative to frame i-1.
+    """
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    rz = np.array([[ct, -st, 0.0, 0.0], [st, ct, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
+                   [0.0, 0.0, 0.0, 1.0]])
+    tz = np.eye(4)
+    tz[2, 3] = d
+    tx = np.eye(4)
+    tx[0, 3] = a
+    rx = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, ca, -sa, 0.0], [0.0, sa, ca, 0.0],
+                   [0.0, 0.0, 0.0, 1.0]])
+    return rz @ tz @ tx @ rx
+
+
+def link_transforms(arm: ArmParams, q: ArrayLike) -> np.ndarray:
+    """Poses of all link frames in the base frame.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        DH geometry (n joints).
+    q : array_like, shape (n,)
+        Joint angles [rad].
+
+    Returns
+    -------
+    ndarray, shape (n, 4, 4)
+        ``T[i] = T_0^{i+1} = A_1 ... A_{i+1}`` (rotation part dimensionless, translation [m]).
+    """
+    qv = _joint_vector(arm, q)
+    out = np.empty((arm.n, 4, 4))
+    t = np.eye(4)
+    for i in range(arm.n):
+        t = t @ dh_transform(qv[i], arm.d[i], arm.a[i], arm.alpha[i])
+        out[i] = t
+    return out
+
+
+def com_positions(arm: ArmParams, q: ArrayLike) -> np.ndarray:
+    """Centres of mass of all links in the base frame.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        DH geometry and link CoMs (``arm.com[i]`` in frame i) [m].
+    q : array_like, shape (n,)
+        Joint angles [rad].
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        CoM of link i in frame 0 [m].
+    """
+    t = link_transforms(arm, q)
+    return np.einsum('ijk,ik->ij', t[:, :3, :3], arm.com) + t[:, :3, 3]

@@ -1,0 +1,273 @@
+"""The plant node: integrates the electro-mechanical model and publishes its measurements.
+
+Publishes ``/joint_states``, ``/motor_states``, ``/motor_currents`` (and ``/clock`` in
+lockstep mode, ``/diagnostics`` always); subscribes one ``/<joint>/voltage_command`` per
+joint. A hardware driver that replaces it speaks the same topics.
+
+Lockstep (default): the plant publishes the state at t_k, waits until it holds every
+joint's command stamped t_k, integrates one period and publishes t_{k+1}. Real time: a wall
+timer at the control rate integrates with the latest commands (0 V for a stale one).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS,
+                                  JOINT_STATES, MOTOR_CURRENTS, MOTOR_STATES, STREAM_QOS,
+                                  command_topic)
+from fjr_msgs_py.convert import (make_clock, make_time, NS_PER_S, period_ns, plant_messages,
+                                 read_command, stamp_to_ns)
+from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.ros import qos_profile, RCLPY_CLASSES
+from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+from fjr_plant.core import PlantCore
+from fjr_plant.errors import PlantDivergedError, PlantError
+from fjr_plant.node_params import MODES, PLANT_SPECS
+from fjr_plant.params import plant_params_from_ros
+
+#: Wall period [s] of the lockstep watchdog (start-up wait, retransmission, timeout).
+WATCHDOG_PERIOD_S = 0.01
+
+
+class RunFinished(Exception):
+    """Raised inside a callback to leave the spin loop; carries the exit code."""
+
+    def __init__(self, code: int, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+class PlantNode(Node):
+    """The simulated robot as a ROS 2 node."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('plant', **kwargs)
+        p = declare_specs(self, PLANT_SPECS)
+        if p['mode'] not in MODES:
+            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
+        try:
+            self.params = plant_params_from_ros(p)
+            self.core = PlantCore(self.params, p['control_period_s'])
+        except PlantError as exc:
+            raise ParameterStartupError(str(exc)) from exc
+        self.mode: str = p['mode']
+        self.names = list(self.params.joint_names)
+        self.eps: float = p['control_period_s']
+        self.period_ns = period_ns(self.eps)
+        self.n_steps = round(p['duration_s'] / self.eps) if p['duration_s'] > 0 else 0
+        self.p = p
+
+        state_qos = qos_profile(STREAM_QOS)
+        self.pub_js = self.create_publisher(JointState, JOINT_STATES, state_qos)
+        self.pub_ms = self.create_publisher(JointState, MOTOR_STATES, state_qos)
+        self.pub_cur = self.create_publisher(JointState, MOTOR_CURRENTS, state_qos)
+        self.pub_clock = self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS))
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
+                                              qos_profile(DIAGNOSTICS_QOS))
+        self._pubs = {JOINT_STATES: self.pub_js, MOTOR_STATES: self.pub_ms,
+                      MOTOR_CURRENTS: self.pub_cur}
+        for j in self.names:
+            self.create_subscription(JointState, command_topic(j),
+                                     lambda msg, joint=j: self._on_command(joint, msg),
+                                     state_qos)
+        self.commands: dict[str, float] = {}
+        self.command_stamp: dict[str, int] = {}
+        self.rejected = 0
+        self.finished: RunFinished | None = None
+        self._started = False
+        self._published_at = 0.0
+        self._wall0 = time.monotonic()
+        self._last_progress = self._wall0
+        self._latencies: list[float] = []
+        self._round_trips: list[float] = []
+        self._missed = 0
+        self.v = np.zeros(len(self.names))
+        if self.mode == 'lockstep':
+            self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._lockstep_watchdog)
+        else:
+            self._next_tick = None
+            self._timer = self.create_timer(self.eps, self._realtime_tick)
+        self.get_logger().info(
+            f'{self.mode} plant, {len(self.names)} joints, ε = {self.eps} s, '
+            f'{self.core.kernel.substeps(self.eps)} RK4 substeps, '
+            + (f'{self.n_steps} steps' if self.n_steps else 'no end'))
+
+    # -- publishing ---------------------------------------------------------------------
+    def _stamp(self) -> int:
+        if self.mode == 'lockstep':
+            return self.core.k * self.period_ns
+        return self.get_clock().now().nanoseconds
+
+    def _publish_state(self, stamp: int) -> None:
+        if self.mode == 'lockstep':
+            self.pub_clock.publish(make_clock(RCLPY_CLASSES, stamp))
+        for topic, msg in plant_messages(RCLPY_CLASSES, stamp, self.names, self.core.sample()):
+            self._pubs[topic].publish(msg)
+        self._published_at = time.monotonic()
+
+    def _finish(self, code: int, message: str, level: bytes = DiagnosticStatus.OK) -> None:
+        self._diagnostics(level, message)
+        (self.get_logger().info if code == 0 else self.get_logger().error)(message)
+        self.finished = RunFinished(code, message)
+        raise self.finished
+
+    def _diagnostics(self, level: bytes, message: str, extra: dict[str, Any] | None = None) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = make_time(RCLPY_CLASSES, self._stamp())
+        values = {'step': self.core.k, 'sim_time_s': self.core.t,
+                  'wall_time_s': time.monotonic() - self._wall0,
+                  'rejected_messages': self.rejected}
+        if extra:
+            values.update(extra)
+        st = DiagnosticStatus(level=level, name='plant', message=message,
+                              hardware_id='fjr_sim')
+        st.values = [KeyValue(key=k, value=f'{v:.9g}' if isinstance(v, float) else str(v))
+                     for k, v in values.items()]
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def _progress(self) -> None:
+        now = time.monotonic()
+        if now - self._last_progress < self.p['progress_period_s']:
+            return
+        self._last_progress = now
+        wall = now - self._wall0
+        extra: dict[str, Any] = {'real_time_factor': self.core.t / wall if wall > 0 else 0.0}
+        if self._latencies:
+            lat = np.array(self._latencies) * 1e3
+            extra.update({'latency_p50_ms': float(np.percentile(lat, 50)),
+                          'latency_p99_ms': float(np.percentile(lat, 99)),
+                          'latency_max_ms': float(lat.max()), 'missed_steps': self._missed})
+            self._latencies.clear()
+        if self._round_trips:
+            rt = np.array(self._round_trips) * 1e3
+            extra.update({'round_trip_p50_ms': float(np.percentile(rt, 50)),
+                          'round_trip_p99_ms': float(np.percentile(rt, 99)),
+                          'round_trip_max_ms': float(rt.max())})
+            self._round_trips.clear()
+        self._diagnostics(DiagnosticStatus.OK, 'running', extra)
+        total = f'/{self.n_steps * self.eps:g}' if self.n_steps else ''
+        self.get_logger().info(f't = {self.core.t:.3f}{total} s simulated, '
+                               f'real-time factor {extra["real_time_factor"]:.2f}')
+
+    # -- commands -----------------------------------------------------------------------
+    def _on_command(self, joint: str, msg: JointState) -> None:
+        try:
+            v = read_command(msg, joint, command_topic(joint))
+        except ContractError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f'ignored command: {exc}', throttle_duration_sec=1.0)
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self.mode == 'realtime':
+            self.commands[joint] = v
+            self.command_stamp[joint] = stamp
+            return
+        if not self._started or stamp != self._stamp():
+            return  # an answer to an earlier (retransmitted) state, or not for us
+        self.commands[joint] = v
+        if len(self.commands) == len(self.names):
+            self._lockstep_advance()
+
+    def _lockstep_advance(self) -> None:
+        if self.n_steps and self.core.k >= self.n_steps:
+            self._finish(0, f'run complete: {self.core.t:.6f} s simulated in '
+                         f'{time.monotonic() - self._wall0:.2f} s wall')
+        t_start = time.monotonic()
+        self._round_trips.append(t_start - self._published_at)
+        v = np.array([self.commands[j] for j in self.names])
+        self.commands.clear()
+        try:
+            self.core.advance(v)
+        except PlantDivergedError as exc:
+            self._finish(3, str(exc), DiagnosticStatus.ERROR)
+        self._publish_state(self._stamp())
+        self._latencies.append(time.monotonic() - t_start)
+        self._progress()
+
+    def _lockstep_watchdog(self) -> None:
+        now = time.monotonic()
+        if not self._started:
+            n = self.p['lockstep.min_subscribers']
+            if all(pub.get_subscription_count() >= n for pub in self._pubs.values()) and all(
+                    self.count_publishers(command_topic(j)) >= 1 for j in self.names):
+                self._started = True
+                self._wall0 = now
+                self._last_progress = now
+                self._publish_state(self._stamp())
+            return
+        waited = now - self._published_at
+        if waited > self.p['lockstep.command_timeout_s']:
+            missing = [j for j in self.names if j not in self.commands]
+            self._finish(4, f'no command from {", ".join(missing)} for step {self.core.k} '
+                         f'within {self.p["lockstep.command_timeout_s"]} s; stopping',
+                         DiagnosticStatus.ERROR)
+        if waited > self.p['lockstep.retransmit_period_s'] and self.core.k == 0:
+            self._publish_state(self._stamp())
+
+    # -- real time ----------------------------------------------------------------------
+    def _realtime_tick(self) -> None:
+        now = time.monotonic()
+        if self._next_tick is None:
+            self._next_tick = now
+            self._wall0 = now
+        late = now - self._next_tick
+        if late > self.eps:
+            missed = int(late // self.eps)
+            self._missed += missed
+            self._next_tick += missed * self.eps
+        self._next_tick += self.eps
+        stamp_now = self.get_clock().now().nanoseconds
+        timeout_ns = self.p['realtime.command_timeout_s'] * NS_PER_S
+        for i, j in enumerate(self.names):
+            fresh = j in self.commands and stamp_now - self.command_stamp[j] <= timeout_ns
+            self.v[i] = self.commands[j] if fresh else 0.0
+        if self.n_steps and self.core.k >= self.n_steps:
+            self._finish(0, f'run complete: {self.core.t:.3f} s at real time, '
+                         f'{self._missed} missed steps')
+        if self.core.k == 0:
+            self._publish_state(stamp_now)
+        try:
+            self.core.advance(self.v)
+        except PlantDivergedError as exc:
+            self._finish(3, str(exc), DiagnosticStatus.ERROR)
+        self._publish_state(self.get_clock().now().nanoseconds)
+        self._latencies.append(time.monotonic() - now)
+        self._progress()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``plant``; exits 0 at the end of ``duration_s``, non-zero on faults."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = PlantNode()
+        rclpy.spin(node)
+    except RunFinished as fin:
+        code = fin.code
+    except ParameterStartupError as exc:
+        print(f'plant: error: {exc}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,52 @@
+"""Parameter specifications of the plant node (ROS-free data)."""
+
+from __future__ import annotations
+
+from fjr_msgs_py.params import ParamSpec
+
+MODES = ('lockstep', 'realtime')
+
+_ARR = 'double_array'
+PLANT_SPECS: list[ParamSpec] = [
+    ParamSpec('joint_names', 'string_array', 'joint names, base to tip'),
+    ParamSpec('gravity_mps2', 'double', 'gravity magnitude along -z0 [m/s^2]', 9.81, 0.0, 100.0),
+    ParamSpec('dh.d_m', _ARR, 'DH link offsets d [m]'),
+    ParamSpec('dh.a_m', _ARR, 'DH link lengths a [m]'),
+    ParamSpec('dh.alpha_rad', _ARR, 'DH link twists α [rad]'),
+    ParamSpec('link.mass_kg', _ARR, 'link masses [kg]'),
+    ParamSpec('link.com_x_m', _ARR, 'CoM x in frame i [m]'),
+    ParamSpec('link.com_y_m', _ARR, 'CoM y in frame i [m]'),
+    ParamSpec('link.com_z_m', _ARR, 'CoM z in frame i [m]'),
+    ParamSpec('link.ixx_kgm2', _ARR, 'principal inertia Ixx about the CoM [kg m^2]'),
+    ParamSpec('link.iyy_kgm2', _ARR, 'principal inertia Iyy about the CoM [kg m^2]'),
+    ParamSpec('link.izz_kgm2', _ARR, 'principal inertia Izz about the CoM [kg m^2]'),
+    ParamSpec('motor.resistance_ohm', _ARR, 'armature resistance R [ohm]'),
+    ParamSpec('motor.inductance_h', _ARR, 'armature inductance L [H]'),
+    ParamSpec('motor.back_emf_v_s_per_rad', _ARR, 'back-emf constant kb [V s/rad]'),
+    ParamSpec('motor.torque_constant_nm_per_a', _ARR, 'torque constant km [N m/A]'),
+    ParamSpec('motor.rotor_inertia_kgm2', _ARR, 'rotor inertia J [kg m^2]'),
+    ParamSpec('motor.rotor_damping_nm_s_per_rad', _ARR, 'rotor viscous damping B [N m s/rad]'),
+    ParamSpec('motor.gear_ratio', _ARR, 'gear reduction r (θ ≈ r θm) [-]'),
+    ParamSpec('joint.stiffness_nm_per_rad', _ARR, 'joint stiffness k [N m/rad]'),
+    ParamSpec('integrator.max_substep_s', 'double', 'RK4 substep bound [s]', 1e-4, 1e-9, 1.0),
+    ParamSpec('disturbance.amplitude_v', 'double', 'pulse disturbance amplitude φ [V]', 1.0,
+              -1e3, 1e3),
+    ParamSpec('disturbance.period_s', 'double', 'pulse period [s]', 10.0, 1e-6, 1e6),
+    ParamSpec('disturbance.on_time_s', 'double', 'pulse on-time per period [s]', 5.0, 0.0, 1e6),
+    ParamSpec('control_period_s', 'double', 'control period ε: the plant advances this much '
+              'per step [s]', 0.001, 1e-6, 1.0),
+    ParamSpec('duration_s', 'double', 'simulated duration [s]; the node exits 0 at its end '
+              '(0 = run until stopped)', 0.0, 0.0, 1e7),
+    ParamSpec('mode', 'string', 'lockstep (simulated time, /clock, waits for every command) '
+              'or realtime (wall clock at the control rate)', 'lockstep'),
+    ParamSpec('lockstep.min_subscribers', 'int', 'wait until every state topic has this many '
+              'subscribers before step 0', 1, 0, 1000),
+    ParamSpec('lockstep.command_timeout_s', 'double', 'wall time [s] to wait for the commands '
+              'of one step before stopping the run with an error', 10.0, 1e-3, 1e6),
+    ParamSpec('lockstep.retransmit_period_s', 'double', 'wall time [s] after which an '
+              'unanswered state is published again (start-up races)', 0.25, 1e-3, 1e3),
+    ParamSpec('realtime.command_timeout_s', 'double', 'a motor whose last command is older '
+              'than this [s] gets 0 V', 0.05, 1e-6, 1e3),
+    ParamSpec('progress_period_s', 'double', 'wall period [s] of progress and timing '
+              'diagnostics', 2.0, 0.01, 1e4),
+]
