@@ -54,11 +54,15 @@ def check_claims(runs: dict[str, dict[str, Any]],
     for sid, m in sorted(runs.items()):
         vmax = _j(m, 'max_abs_motor_velocity_rad_per_s')
         bound = m.get('motor_velocity_bound_rad_per_s', {})
-        ok = m['all_finite'] and all(vmax[j] <= bound.get(j, float('inf')) for j in vmax)
-        claims.append(Claim('(a) all signals bounded (finite; |θ̇m| ≤ (u_max+φmax)/kb, eq. 30)',
-                            sid, ok, 'max |θ̇m|: ' + _fmt(vmax, 'rad/s', '.1f')
-                            + (f'; bound {next(iter(bound.values())):.1f} rad/s' if bound
-                               else '')))
+        claims.append(Claim('(a) all signals bounded (every recorded value finite, plant '
+                            'within its divergence bounds)', sid, bool(m['all_finite']),
+                            'max |θ̇m|: ' + _fmt(vmax, 'rad/s', '.1f') + '; max |Ia|: '
+                            + _fmt(_j(m, 'max_abs_current_a'), 'A', '.1f')))
+        if bound:
+            claims.append(Claim('(a) eq. (30): |θ̇m| ≤ (u_max + φmax)/kb', sid,
+                                all(vmax[j] <= bound.get(j, float('inf')) for j in vmax),
+                                'max |θ̇m|: ' + _fmt(vmax, 'rad/s', '.1f')
+                                + f'; bound {next(iter(bound.values())):.1f} rad/s'))
         vm = _j(m, 'max_abs_voltage_v')
         ch = _j(m, 'chattering_steps_per_s')
         sat = _j(m, 'saturated_fraction')
@@ -111,7 +115,8 @@ def check_claims(runs: dict[str, dict[str, Any]],
                             + _fmt(m6)))
     if sweep and len(sweep) > 1:
         eps_sorted = sorted(sweep, reverse=True)
-        joint = list(next(iter(sweep.values()))['joints'])[min(1, len(sweep) - 1)]
+        joints = list(next(iter(sweep.values()))['joints'])
+        joint = joints[min(1, len(joints) - 1)]
         err = [sweep[e]['joints'][joint]['max_abs_error_rad'] for e in eps_sorted]
         claims.append(Claim(f'(e) smaller ε gives smaller {joint} error (max |e| over ε = '
                             + ', '.join(f'{e:g}' for e in eps_sorted) + ' s)', 'sim2',

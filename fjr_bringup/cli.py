@@ -8,6 +8,7 @@ import sys
 import time
 from typing import Sequence
 
+from fjr_bringup.cli_report import add_compare_parser, add_export_parser
 from fjr_bringup.errors import FjrError
 from fjr_bringup.scenario import SCENARIO_NAMES
 
@@ -130,6 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--duration', type=float, default=None, metavar='S')
     p.add_argument('--out', default=None, metavar='DIR')
     p.set_defaults(func=cmd_demo)
+    add_compare_parser(sub)
+    add_export_parser(sub)
     return parser
 
 

@@ -31,24 +31,25 @@ them). Metrics are never computed from decimated data.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import html
 import math
-from pathlib import Path
 import re
-from typing import Any, Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use('Agg')
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-from fjr_bringup.bag import read_run, Run  # noqa: E402
-from fjr_bringup.metrics import tracking_error  # noqa: E402
-from fjr_bringup.report import find_bags, label  # noqa: E402
+from fjr_bringup.bag import Run, read_run
+from fjr_bringup.metrics import tracking_error
+from fjr_bringup.report import find_bags, label
 
 #: Resolution of every PNG [dots per inch].
 DPI = 110
@@ -59,6 +60,8 @@ FIG_WIDTH_IN = 9.0
 #: Height of one joint's subplot [in], and the extra height for title and axis label [in].
 SUBPLOT_HEIGHT_IN = 1.55
 FIG_EXTRA_HEIGHT_IN = 1.0
+#: Latency axes become logarithmic when max/min of the plotted latencies exceeds this.
+LOG_SPAN = 20.0
 #: Line styles cycled through (with the colour cycle) when several runs share one axes.
 LINE_STYLES: tuple[str, ...] = ('-', '--', '-.', ':')
 
@@ -112,7 +115,7 @@ def envelope(t: np.ndarray, y: np.ndarray,
     if n <= max_points or max_points < 4:
         return t, y
     n_buckets = max(1, (max_points - 2) // 2)
-    size = int(math.ceil(n / n_buckets))
+    size = math.ceil(n / n_buckets)
     pad = (-n) % size
     lo = np.concatenate([np.where(np.isnan(y), np.inf, y), np.full(pad, np.inf)])
     hi = np.concatenate([np.where(np.isnan(y), -np.inf, y), np.full(pad, -np.inf)])
@@ -188,7 +191,8 @@ def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = N
                ) -> list[str]:
     """Unique, human-readable labels of several runs.
 
-    The base label is :func:`fjr_bringup.report.label` (scenario, plus ε when not 1 ms).
+    The base label is :func:`fjr_bringup.report.label` (scenario, plus ε when not 1 ms, or
+    always when runs of the same scenario differ in ε).
     Runs sharing a base label get the parameters in which they differ appended
     (``'sim1 kp=600'``); if that does not tell them apart, their directory name, then a
     counter.
@@ -204,6 +208,12 @@ def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = N
         metrics = [{'scenario': r.info.get('scenario'),
                     'control_period_s': r.info.get('control_period_s')} for r in runs]
     labels = [label(m) for m in metrics]
+    periods = [m.get('control_period_s') for m in metrics]
+    scenarios = [m.get('scenario') for m in metrics]
+    for i, (lab, eps) in enumerate(zip(labels, periods)):
+        swept = {p for p, sc in zip(periods, scenarios) if sc == scenarios[i]}
+        if len(swept) > 1 and 'ε=' not in lab and isinstance(eps, (int, float)):
+            labels[i] = f'{lab} ε={eps:g}s'  # an ε sweep: name ε in every label, also 1 ms
     groups: dict[str, list[int]] = {}
     for i, lab in enumerate(labels):
         groups.setdefault(lab, []).append(i)
@@ -240,11 +250,13 @@ def _new_figure(n_rows: int, height_per_row: float = SUBPLOT_HEIGHT_IN,
     return fig, list(axes)
 
 
-def _finish(fig: Figure, axes: Sequence[Any], title: str, xlabel: str = 't [s]') -> None:
+def _finish(fig: Figure, axes: Sequence[Any], title: str, xlabel: str = 't [s]',
+            legend_on: Sequence[Any] | None = None) -> None:
+    """Grid, legends right of the axes (of ``legend_on``, default all), x label, title."""
     for ax in axes:
         ax.grid(True, alpha=0.3)
         handles, _ = ax.get_legend_handles_labels()
-        if handles:
+        if handles and (legend_on is None or ax in legend_on):
             ax.legend(loc='center left', bbox_to_anchor=(1.01, 0.5), fontsize='small',
                       frameon=False)
     axes[-1].set_xlabel(xlabel)
@@ -350,7 +362,7 @@ def _latency_scale_ms(key: str) -> float:
 
 def _is_latency_key(key: str) -> bool:
     k = key.lower()
-    return 'latency' in k or 'jitter' in k
+    return 'latency' in k or 'jitter' in k or 'round_trip' in k
 
 
 def _is_rtf_key(key: str) -> bool:
@@ -366,8 +378,9 @@ def timing_series(run: Run) -> tuple[dict[str, list[tuple[float, float]]],
     Returns
     -------
     latency : dict
-        ``key -> [(t [s], value [ms]), ...]`` for every key containing ``latency`` or
-        ``jitter`` (units from the suffix ``_ms``, ``_us``, ``_ns``, ``_s``; ms if none).
+        ``key -> [(t [s], value [ms]), ...]`` for every key containing ``latency``,
+        ``jitter`` or ``round_trip`` (units from the suffix ``_ms``, ``_us``, ``_ns``, ``_s``;
+        ms if none).
     rtf : dict
         ``key -> [(t, value), ...]`` for real-time-factor keys.
     """
@@ -390,7 +403,9 @@ def timing_series(run: Run) -> tuple[dict[str, list[tuple[float, float]]],
 def fig_timing(run: Run, run_label: str) -> Figure | None:
     """Step latencies (over time and histogram) and real-time factor of a node-graph run.
 
-    Returns None for offline runs and when ``/diagnostics`` holds no numeric timing value.
+    One marker per diagnostics report and key; latency axes are logarithmic when the values
+    span more than :data:`LOG_SPAN`. Returns None for offline runs and when ``/diagnostics``
+    holds no numeric timing value.
     """
     if run.info.get('mode') == 'offline':
         return None
@@ -405,11 +420,16 @@ def fig_timing(run: Run, run_label: str) -> Figure | None:
         row = 2
         all_vals = np.concatenate([np.array([v for _, v in s]) for s in latency.values()])
         lo, hi = float(np.min(all_vals)), float(np.max(all_vals))
-        bins = np.linspace(lo, hi if hi > lo else lo + 1e-3, 41)
+        log = lo > 0 and hi / lo > LOG_SPAN  # outliers would squash the bulk to one bin
+        bins = (np.geomspace(lo, hi, 61) if log
+                else np.linspace(lo, hi if hi > lo else lo + 1e-3, 61))
+        if log:
+            ax_t.set_yscale('log')
+            ax_h.set_xscale('log')
         for i, (key, series) in enumerate(sorted(latency.items())):
             arr = np.array(series)
-            style = dict(color=f'C{i % 10}', label=key)
-            ax_t.plot(arr[:, 0], arr[:, 1], marker='.', ms=3, lw=0.6, **style)
+            style = {'color': f'C{i % 10}', 'label': key}
+            ax_t.plot(arr[:, 0], arr[:, 1], marker='.', ms=4, ls='none', **style)
             ax_h.hist(arr[:, 1], bins=bins, histtype='step', lw=1.2, **style)
         ax_t.set_xlabel('t [s]')
         ax_t.set_ylabel('latency [ms]')
@@ -419,7 +439,7 @@ def fig_timing(run: Run, run_label: str) -> Figure | None:
         ax_r = axes[row]
         for i, (key, series) in enumerate(sorted(rtf.items())):
             arr = np.array(series)
-            ax_r.plot(arr[:, 0], arr[:, 1], marker='.', ms=3, lw=0.8, color=f'C{i % 10}',
+            ax_r.plot(arr[:, 0], arr[:, 1], marker='.', ms=4, ls='none', color=f'C{i % 10}',
                       label=key)
         ax_r.axhline(1.0, color='0.35', ls='--', lw=0.9, label='real time')
         ax_r.set_xlabel('t [s]')
@@ -448,13 +468,13 @@ def run_figures(run: Run, run_label: str) -> list[FigureSpec]:
          fig_joint_torque),
         ('current', 'Motor currents', f'{run_label}: armature currents Ia [A].', fig_current),
         ('vd_hat', 'Lumped-uncertainty estimate',
-         f'{run_label}: lumped-uncertainty estimate v̂d = v(t−ε) − R̂ Ia − k̂b θ̇m [V] '
-         '(paper Fig. 10).', fig_vd_hat),
+         (f'{run_label}: lumped-uncertainty estimate v̂d = v(t−ε) − R̂ Ia − k̂b θ̇m [V] '
+          '(paper Fig. 10).'), fig_vd_hat),
         ('tracking', 'Desired and actual joint angles',
          f'{run_label}: desired θd (dashed) and actual θ joint angles [rad].', fig_tracking),
         ('timing', 'Step timing',
-         f'{run_label}: control-step latencies from /diagnostics over time and as a '
-         'histogram, and the real-time factor (node graph).', fig_timing),
+         (f'{run_label}: control-step latencies from /diagnostics over time and as a '
+          'histogram, and the real-time factor (node graph).'), fig_timing),
     ]
     out = []
     for key, title, caption, make in specs:
@@ -491,8 +511,8 @@ def fig_overlay(runs: Sequence[Run], labels: Sequence[str], joints: Sequence[str
             t, y = run.t_cmd, run.voltage
         else:
             raise ValueError(f'unknown quantity {quantity!r}')
-        style = dict(color=f'C{i % 10}', ls=LINE_STYLES[(i // 10 + i) % len(LINE_STYLES)],
-                     lw=1.1, label=lab)
+        style = {'color': f'C{i % 10}', 'ls': LINE_STYLES[i % len(LINE_STYLES)],
+                 'lw': 1.1, 'label': lab}
         for ax, name in zip(axes, joints):
             if name in run.joint_names and y.size:
                 _plot(ax, t, y[:, run.joint_names.index(name)], **style)
@@ -500,7 +520,7 @@ def fig_overlay(runs: Sequence[Run], labels: Sequence[str], joints: Sequence[str
     for ax, name in zip(axes, joints):
         ax.set_ylabel(f'{name}\n{unit}')
     what = 'joint tracking error' if quantity == 'error' else 'motor voltage'
-    _finish(fig, axes, title or f'{what} per run')
+    _finish(fig, axes, title or f'{what} per run', legend_on=axes[:1])  # same lines below
     return fig
 
 
@@ -527,7 +547,7 @@ def split_table_row(line: str, n_cols: int | None = None) -> list[str]:
     give ``n_cols`` cells but a plain split on every ``|`` does, the plain split wins.
     """
     s = line.strip()
-    s = s[1:] if s.startswith('|') else s
+    s = s.removeprefix('|')
     s = s[:-1] if s.endswith('|') and not s.endswith('\\|') else s
     s = s.replace('\\|', '\x00')
     cells = [c.strip().replace('\x00', '|') for c in re.split(r'(?<=\s)\|(?=\s)', f' {s} ')]
@@ -709,11 +729,10 @@ def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict]) -
                           'joint tracking error e = θd − θ, all runs')
         name = 'overlay_tracking_error.png'
         save_figure(fig, out_dir / name)
+        caption = ('Joint tracking errors e = θd − θ [rad] of all runs overlaid, one line per '
+                   'run (cf. paper Fig. 6).')
         md += ['### All runs', '',
-               figure_markdown([(name, ('Tracking error, all runs',
-                                        'Joint tracking errors e = θd − θ [rad] of all runs '
-                                        'overlaid, one line per run (cf. paper Fig. 6).'))],
-                               k)]
+               figure_markdown([(name, ('Tracking error, all runs', caption))], k)]
         k += 1
     for run, lab in zip(runs, labels):
         stem = slug(lab)
@@ -723,9 +742,9 @@ def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict]) -
             name = f'{stem}_{spec.key}.png'
             save_figure(spec.figure, out_dir / name)
             files.append((name, spec))
-        md += [f'### {lab}', '', f'Bag: `{run.path}` ({run.info.get("mode", "?")} mode, '
-               f'{len(run.joint_names)} joints, {run.t.size} samples).', '',
-               figure_markdown(files, k)]
+        where = (f'Bag: `{run.path}` ({run.info.get("mode", "?")} mode, '
+                 f'{len(run.joint_names)} joints, {run.t.size} samples).')
+        md += [f'### {lab}', '', where, '', figure_markdown(files, k)]
         k += len(files)
     report_md = '\n'.join(md).rstrip('\n') + '\n'
     (out_dir / 'report.md').write_text(report_md, encoding='utf-8')

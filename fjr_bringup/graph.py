@@ -9,6 +9,7 @@ reports on the recorded bag.
 from __future__ import annotations
 
 import argparse
+import copy
 from dataclasses import dataclass, field
 import json
 
@@ -59,37 +60,37 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     names = scenario.joint_names
     eps = scenario.control_period
     n_steps = steps_for(duration, eps)
-    params_file = write_params_file(scenario.node_params_for_graph(), out_dir / 'params.yaml')
     info_file = out_dir / 'run_info.json'
     info = run_info(scenario, 'realtime' if realtime else 'lockstep', duration)
     info_file.write_text(json.dumps(info, sort_keys=True))
     mode = 'realtime' if realtime else 'lockstep'
-    sim_time = 'false' if realtime else 'true'
+    sim_time = not realtime
     n = len(names)
+    # Per-node settings go into the generated params file itself: a node-specific entry
+    # there would take precedence over a `-p` on the command line.
+    params = copy.deepcopy(scenario.node_params_for_graph())
+    params['recorder'] = {'bag_path': str(out_dir / 'bag'), 'joint_names': list(names),
+                          'run_info_file': str(info_file),
+                          'stop_after_stamp_ns': 0 if realtime else n_steps * period_ns(eps)}
+    for j in names:
+        params.setdefault(controller_node_name(j), {}).update(
+            joint=j, mode=mode, use_sim_time=sim_time, min_command_subscribers=2)
+    params.setdefault('trajectory', {}).update(mode=mode, use_sim_time=sim_time,
+                                               min_subscribers=n + 1)
+    params.setdefault('plant', {}).update({'mode': mode, 'duration_s': float(duration),
+                                           'lockstep.min_subscribers': n + 1})
+    params_file = write_params_file(params, out_dir / 'params.yaml')
 
-    def ros_args(node: str, *extra: str) -> list[str]:
-        args = ['--ros-args', '--params-file', str(params_file), '-r', f'__node:={node}']
-        for e in extra:
-            args += ['-p', e]
-        return args
+    def ros_args(node: str) -> list[str]:
+        return ['--ros-args', '--params-file', str(params_file), '-r', f'__node:={node}']
 
     plan = GraphPlan()
-    jn = '[' + ','.join(names) + ']'
-    plan.nodes.append(('fjr_bringup.recorder', 'recorder', ros_args(
-        'recorder', f'bag_path:={out_dir / "bag"}', f'joint_names:={jn}',
-        f'run_info_file:={info_file}',
-        f'stop_after_stamp_ns:={0 if realtime else n_steps * period_ns(eps)}')))
+    plan.nodes.append(('fjr_bringup.recorder', 'recorder', ros_args('recorder')))
     for j in names:
         node = controller_node_name(j)
-        plan.nodes.append(('fjr_controller.node', node, ros_args(
-            node, f'joint:={j}', f'mode:={mode}', f'use_sim_time:={sim_time}',
-            'min_command_subscribers:=2')))
-    plan.nodes.append(('fjr_controller.trajectory_node', 'trajectory', ros_args(
-        'trajectory', f'mode:={mode}', f'use_sim_time:={sim_time}',
-        f'min_subscribers:={n + 1}')))
-    plan.nodes.append(('fjr_plant.node', 'plant', ros_args(
-        'plant', f'mode:={mode}', f'duration_s:={duration!r}',
-        f'lockstep.min_subscribers:={n + 1}')))
+        plan.nodes.append(('fjr_controller.node', node, ros_args(node)))
+    plan.nodes.append(('fjr_controller.trajectory_node', 'trajectory', ros_args('trajectory')))
+    plan.nodes.append(('fjr_plant.node', 'plant', ros_args('plant')))
     if realtime:
         plan.expect_self_exit = ('plant',)
     return plan

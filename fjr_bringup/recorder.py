@@ -52,6 +52,37 @@ RECORD_DEPTH = 1000
 NON_STREAM_TOPICS = frozenset({DIAGNOSTICS, RUN_INFO})
 
 
+def _events_executor() -> Executor:
+    from rclpy.experimental import EventsExecutor  # Jazzy >= 7.1.4
+    return EventsExecutor()
+
+
+#: Executor factories selectable with the ``executor`` parameter.
+EXECUTORS: dict[str, Callable[[], Executor]] = {
+    'events': _events_executor,
+    'single': SingleThreadedExecutor,
+}
+
+
+def make_executor(kind: str) -> Executor:
+    """An executor of the given kind; falls back to SingleThreadedExecutor if unavailable.
+
+    Parameters
+    ----------
+    kind : {'events', 'single'}
+
+    Returns
+    -------
+    rclpy.executors.Executor
+        ``rclpy.experimental.EventsExecutor`` (C++ event queue; much less per-message
+        overhead) or :class:`rclpy.executors.SingleThreadedExecutor`.
+    """
+    try:
+        return EXECUTORS[kind]()
+    except ImportError:
+        return SingleThreadedExecutor()
+
+
 class RecorderError(FjrError):
     """The recorder cannot start: a parameter is missing or invalid."""
 
@@ -103,12 +134,20 @@ class Recorder(Node):
             'min_publishers', 0, _descriptor(
                 'log readiness once every stream topic has at least this many publishers '
                 '(int count; 0 = no readiness check)')).value
+        self.executor_kind: str = self.declare_parameter(
+            'executor', 'events', _descriptor(
+                "rclpy executor (string): 'events' = rclpy.experimental.EventsExecutor "
+                "(about 30 us of CPU per message), 'single' = SingleThreadedExecutor "
+                '(about 80 us per message)')).value
         if not names:
             raise RecorderError('parameter joint_names is required (e.g. [joint1,joint2])')
         if not bag_path:
             raise RecorderError('parameter bag_path is required (the bag directory to create)')
         if self.stop_after_stamp_ns < 0 or self.min_publishers < 0:
             raise RecorderError('stop_after_stamp_ns and min_publishers must be >= 0')
+        if self.executor_kind not in EXECUTORS:
+            raise RecorderError(f'executor must be one of {sorted(EXECUTORS)}, '
+                                f'not {self.executor_kind!r}')
         self.joint_names: list[str] = list(names)
         info = self._load_run_info(run_info_file) if run_info_file else None
 
@@ -263,10 +302,11 @@ def main(args: list[str] | None = None) -> int:
     stop = _StopFlag()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     node: Recorder | None = None
+    executor: Executor | None = None
     code = 0
     try:
         node = Recorder()
-        executor = SingleThreadedExecutor()
+        executor = make_executor(node.executor_kind)
         executor.add_node(node)
         while not (stop.event.is_set() or node.finished) and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
@@ -280,6 +320,8 @@ def main(args: list[str] | None = None) -> int:
         code = 1
     finally:
         if node is not None:
+            if executor is not None:
+                executor.remove_node(node)
             node.close()
             node.destroy_node()
         for s, handler in previous.items():

@@ -22,6 +22,11 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
 )
 
 
+def md_cell(text: str) -> str:
+    """Escape ``|`` for a Markdown table cell."""
+    return text.replace('|', '\\|')
+
+
 def find_bags(paths: Iterable[Path]) -> list[Path]:
     """Bag directories (holding ``metadata.yaml``) at or below the given paths, sorted."""
     bags: list[Path] = []
@@ -47,7 +52,7 @@ def label(metrics: dict[str, Any]) -> str:
 
 def metrics_table(rows: list[dict[str, Any]]) -> str:
     """A Markdown table: one row per (run, joint)."""
-    head = '| run | joint | ' + ' | '.join(c[1] for c in METRIC_COLUMNS) + ' |'
+    head = '| run | joint | ' + ' | '.join(md_cell(c[1]) for c in METRIC_COLUMNS) + ' |'
     sep = '|' + '---|' * (len(METRIC_COLUMNS) + 2)
     lines = [head, sep]
     for m in rows:
@@ -64,7 +69,8 @@ def claims_table(claims: list[Claim]) -> str:
     """A Markdown table of checked claims."""
     lines = ['| scenario | claim | verdict | measured |', '|---|---|---|---|']
     for c in claims:
-        lines.append(f'| {c.scenario} | {c.claim} | **{c.verdict}** | {c.measured} |')
+        lines.append(f'| {c.scenario} | {md_cell(c.claim)} | **{c.verdict}** | '
+                     f'{md_cell(c.measured)} |')
     return '\n'.join(lines)
 
 

@@ -138,7 +138,7 @@ def apply_sets(params: NodeParams, sets: Iterable[str]) -> NodeParams:
             targets = [node]
         else:
             targets = [n for n, p in out.items() if name in p]
-        if not targets or not all(name in out[n] for n in targets):
+        if not targets or not all(name in node_params(out, n) for n in targets):
             raise ScenarioError(f'--set {item!r}: unknown parameter {name!r}')
         for n in targets:
             out[n][name] = value

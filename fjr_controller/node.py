@@ -28,6 +28,7 @@ from fjr_msgs_py.convert import (command_message, controller_state_message, NS_P
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.ros import qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+from fjr_msgs_py.spin import spin
 
 LAW_NAMES = ('kp', 'kd', 'ki', 'beta', 'kb_hat_v_s_per_rad', 'r_hat_ohm', 'u_max_v')
 #: How many unanswered stamps are kept while waiting for the other inputs.
@@ -188,7 +189,7 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = VoltageController()
-        rclpy.spin(node)
+        spin(node)
     except ParameterStartupError as exc:
         print(f'voltage_controller: error: {exc}', file=sys.stderr)
         code = 2

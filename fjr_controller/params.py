@@ -33,8 +33,21 @@ def _get(p: Mapping[str, Any], name: str) -> Any:
 
 
 def law_params_from_ros(p: Mapping[str, Any]) -> VoltageLawParams:
-    """Build :class:`VoltageLawParams` from ROS parameter values (names as in the scenarios)."""
-    return VoltageLawParams(**{f: _get(p, name) for name, f in LAW_PARAMETER_FIELDS.items()})
+    """Build :class:`VoltageLawParams` from ROS parameter values (names as in the scenarios).
+
+    Raises
+    ------
+    ControllerParameterError
+        Whose message starts with the ROS parameter name (e.g. ``u_max_v: must be > 0``).
+    """
+    try:
+        return VoltageLawParams(**{f: _get(p, name) for name, f in LAW_PARAMETER_FIELDS.items()})
+    except ControllerParameterError as exc:
+        field, sep, reason = str(exc).partition(':')
+        ros_name = {f: n for n, f in LAW_PARAMETER_FIELDS.items()}.get(field)
+        if ros_name is None or not sep:
+            raise
+        raise ControllerParameterError(f'{ros_name}:{reason}') from exc
 
 
 def control_period_from_ros(p: Mapping[str, Any]) -> float:
@@ -49,8 +62,10 @@ def trajectory_params_from_ros(p: Mapping[str, Any]) -> TrajectoryParams:
     """Build :class:`TrajectoryParams` from ``shape``, ``amplitude_rad``, ``omega_rad_per_s``."""
     amp = _get(p, 'amplitude_rad')
     names = list(_get(p, 'joint_names'))
+    if not isinstance(amp, (list, tuple)):
+        raise ControllerParameterError(f'amplitude_rad: expected a list, got {amp!r}')
     if len(amp) != len(names):
         raise ControllerParameterError(
             f'amplitude_rad: {len(amp)} values for {len(names)} joints {names}')
     return TrajectoryParams(shape=str(_get(p, 'shape')), amplitude=tuple(amp),
-                            omega=float(_get(p, 'omega_rad_per_s')))
+                            omega=_get(p, 'omega_rad_per_s'))

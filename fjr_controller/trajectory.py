@@ -36,12 +36,17 @@ class TrajectoryParams:
         if self.shape not in SHAPES:
             raise ControllerParameterError(
                 f'shape: must be one of {", ".join(SHAPES)}, got {self.shape!r}')
-        amp = tuple(float(a) for a in self.amplitude)
+        try:
+            amp = tuple(float(a) for a in self.amplitude)
+        except (TypeError, ValueError) as exc:
+            raise ControllerParameterError(
+                f'amplitude_rad: need one number per joint, got {self.amplitude!r}') from exc
         if not amp or not all(math.isfinite(a) for a in amp):
             raise ControllerParameterError(
                 f'amplitude_rad: need one finite value per joint, got {self.amplitude!r}')
         object.__setattr__(self, 'amplitude', amp)
-        if not (math.isfinite(self.omega) and self.omega > 0.0):
+        if isinstance(self.omega, bool) or not isinstance(self.omega, (int, float)) or not (
+                math.isfinite(self.omega) and self.omega > 0.0):
             raise ControllerParameterError(
                 f'omega_rad_per_s: must be finite and > 0, got {self.omega}')
 

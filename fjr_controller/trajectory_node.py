@@ -23,6 +23,7 @@ from fjr_msgs_py.contract import JOINT_STATES, REFERENCE, STREAM_QOS
 from fjr_msgs_py.convert import NS_PER_S, period_ns, reference_message, stamp_to_ns
 from fjr_msgs_py.ros import qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+from fjr_msgs_py.spin import spin
 
 HOLD_POLL_S = 0.002
 
@@ -94,7 +95,7 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = TrajectoryNode()
-        rclpy.spin(node)
+        spin(node)
     except ParameterStartupError as exc:
         print(f'trajectory: error: {exc}', file=sys.stderr)
         code = 2

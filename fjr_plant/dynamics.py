@@ -37,6 +37,9 @@ from fjr_plant.params import ArmParams
 ARM_COLS = 11
 _D, _A, _SA, _CA, _M, _CX, _CY, _CZ, _IXX, _IYY, _IZZ = range(ARM_COLS)
 
+# id(arm) -> (weak reference to arm, packed array); entries vanish with their arm.
+_PACK_CACHE: dict[int, tuple[weakref.ref, np.ndarray]] = {}
+
 
 def pack_arm(arm: ArmParams) -> np.ndarray:
     """Pack an arm into the array layout the kernels expect (cached per ``arm`` object).
@@ -64,11 +67,8 @@ def pack_arm(arm: ArmParams) -> np.ndarray:
     p[:, _M] = arm.mass
     p[:, _CX:_CZ + 1] = arm.com
     p[:, _IXX:_IZZ + 1] = arm.inertia
-    _PACK_CACHE[key] = (weakref.ref(arm, lambda _r, k=key: _PACK_CACHE.pop(k, None)), p)
+    _PACK_CACHE[key] = (weakref.ref(arm, lambda _r, k=key, c=_PACK_CACHE: c.pop(k, None)), p)
     return p
-
-
-_PACK_CACHE: dict[int, tuple[weakref.ref, np.ndarray]] = {}
 
 
 # --------------------------------------------------------------------------------------------

@@ -12,6 +12,11 @@ fixed-step RK4 with :func:`substeps` equal substeps per control period, the volt
 the disturbance ``phi`` held constant over the period (zero-order hold).  One control period
 runs inside a single Numba call (:class:`PlantKernel`); the kernels use no fastmath, so a given
 (x, v, phi, eps) always gives the same bits.
+
+Numba's on-disk cache (``cache=True``) keys each kernel on its own source file only: the
+kernels here compile the Newton-Euler cores of :mod:`fjr_plant.dynamics` into themselves, so
+after editing ``dynamics.py`` delete ``fjr_plant/__pycache__/model.*.nbi`` (or touch this file)
+to avoid running a stale cached build.
 """
 
 from __future__ import annotations
@@ -230,6 +235,8 @@ class PlantKernel:
         ns = self._nsub.get(eps)
         if ns is None:
             ns = substeps(eps, self.params.max_substep)
+            if len(self._nsub) >= 256:  # free-running callers pass a new eps every period
+                self._nsub.clear()
             self._nsub[eps] = ns
         return ns
 
@@ -262,7 +269,8 @@ class PlantKernel:
         open_circuit : bool
             Motors electrically disconnected (Ia frozen, no motor torque).
         out : ndarray, shape (5n,), optional
-            Float64 C-contiguous buffer for the result (may not alias x).
+            Float64 C-contiguous writeable buffer for the result; may be ``x`` itself
+            (in-place step).
 
         Returns
         -------
@@ -277,6 +285,9 @@ class PlantKernel:
         n5 = 5 * self.n
         if out is None:
             out = np.empty(n5)
+        elif not (type(out) is np.ndarray and out.dtype == np.float64 and out.shape == (n5,)
+                  and out.flags.c_contiguous and out.flags.writeable):
+            raise PlantParameterError(f'out: expected a writeable float64 array of shape ({n5},)')
         ok = rk4_period_kernel(self._packed, self._gz, _f64(x, n5, 'x'),
                                _f64(v, self.n, 'v'), float(phi), float(eps),
                                self.substeps(eps), bool(open_circuit), out)
@@ -295,7 +306,7 @@ def plant_kernel(params: PlantParams) -> PlantKernel:
     if hit is not None and hit[0]() is params:
         return hit[1]
     kern = PlantKernel(params)
-    _KERNELS[key] = (weakref.ref(params, lambda _r, k=key: _KERNELS.pop(k, None)), kern)
+    _KERNELS[key] = (weakref.ref(params, lambda _r, k=key, c=_KERNELS: c.pop(k, None)), kern)
     return kern
 
 

@@ -31,6 +31,7 @@ from fjr_msgs_py.convert import (make_clock, make_time, NS_PER_S, period_ns, pla
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.ros import qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+from fjr_msgs_py.spin import spin
 from fjr_plant.core import PlantCore
 from fjr_plant.errors import PlantDivergedError, PlantError
 from fjr_plant.node_params import MODES, PLANT_SPECS
@@ -254,7 +255,7 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = PlantNode()
-        rclpy.spin(node)
+        spin(node)
     except RunFinished as fin:
         code = fin.code
     except ParameterStartupError as exc:

@@ -1,0 +1,1 @@
+"""fjr benchmarks: ``python -m bench`` (see bench/README.md)."""

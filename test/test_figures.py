@@ -1,0 +1,247 @@
+"""Figures, HTML/Markdown report, run comparison and CSV export from short offline runs."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import re
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from fjr_bringup.bag import Run, read_run
+from fjr_bringup.cli_report import add_compare_parser, add_export_parser
+from fjr_bringup.compare import compare, compare_report
+from fjr_bringup.errors import BagError
+from fjr_bringup.export import export_csv
+from fjr_bringup.figures import (
+    envelope,
+    fig_timing,
+    markdown_to_html,
+    run_labels,
+    split_table_row,
+    write_report,
+)
+from fjr_bringup.report import METRIC_COLUMNS, report_text
+from fjr_bringup.scenario import load_scenario
+from fjr_bringup.simulate import simulate
+
+DURATION = 0.3
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+RUN_FIGURES = ('tracking_error', 'voltage', 'joint_torque', 'current', 'vd_hat', 'tracking')
+
+
+@pytest.fixture(scope='module')
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Two short Sim 1 runs: the scenario's gains and kp = 600."""
+    base = tmp_path_factory.mktemp('runs')
+    simulate(load_scenario('sim1'), base / 'run', duration=DURATION)
+    simulate(load_scenario('sim1', ['kp=600']), base / 'run_kp600', duration=DURATION)
+    return {'default': base / 'run', 'kp600': base / 'run_kp600'}
+
+
+def assert_valid_png(path: Path) -> None:
+    """A real, decodable, non-trivial PNG that is not a single colour."""
+    assert path.is_file(), path
+    assert path.read_bytes()[:8] == PNG_MAGIC, path
+    assert path.stat().st_size > 5_000, path
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+    assert np.ptp(img[..., :3]) > 0, f'{path} is a single colour'
+
+
+def png_refs(html_text: str) -> set[str]:
+    return set(re.findall(r'<img src="([^"]+\.png)"', html_text))
+
+
+def fmt_metric(val: float, fmt: str) -> str:
+    return f'{100 * val:.2f}' if fmt == 'pct' else f'{val:{fmt}}'
+
+
+# --------------------------------------------------------------------------- report
+
+
+def test_report_figures_html_and_numbers(runs: dict[str, Path], tmp_path: Path) -> None:
+    run_dir = runs['default']
+    text, rows, _ = report_text([run_dir])
+    out = tmp_path / 'report'
+    index = write_report(out, [run_dir], text, rows)
+    assert index == out / 'index.html'
+
+    pngs = sorted(p.name for p in out.glob('*.png'))
+    assert pngs == sorted(f'sim1_{k}.png' for k in RUN_FIGURES)  # offline: no timing figure
+    for name in pngs:
+        assert_valid_png(out / name)
+
+    html_text = index.read_text(encoding='utf-8')
+    assert png_refs(html_text) == set(pngs)
+    assert html_text.count('<table>') == 2
+    report_md = (out / 'report.md').read_text(encoding='utf-8')
+    assert report_md.startswith(text.rstrip('\n'))
+    assert set(re.findall(r'\]\(([^)]+\.png)\)', report_md)) == set(pngs)
+
+    # The numbers of the metrics table equal metrics.json, formatted the same way.
+    saved = json.loads((run_dir / 'metrics.json').read_text())
+    metrics_md = report_md.split('## Metrics', 1)[1].split('\n## ', 1)[0]
+    table_rows = [ln for ln in metrics_md.splitlines() if ln.startswith('| sim1 |')]
+    assert len(table_rows) == len(saved['joints']) == 3
+    for line in table_rows:
+        cells = [c.strip() for c in line.strip().strip('|').split('|')]
+        joint, values = cells[1], cells[2:]
+        expected = [fmt_metric(saved['joints'][joint][key], fmt)
+                    for key, _, fmt in METRIC_COLUMNS]
+        assert values == expected, joint
+
+    # The HTML metrics table shows the same cells.
+    for joint in saved['joints']:
+        row = re.search(rf'<tr><td>sim1</td><td>{joint}</td>(.*?)</tr>', html_text)
+        assert row is not None
+        cells = re.findall(r'<td[^>]*>(.*?)</td>', row.group(1))
+        assert cells == [fmt_metric(saved['joints'][joint][key], fmt)
+                         for key, _, fmt in METRIC_COLUMNS]
+
+
+def test_timing_figure_for_graph_runs(runs: dict[str, Path]) -> None:
+    run = read_run(runs['default'] / 'bag')
+    assert fig_timing(run, 'sim1') is None  # offline
+    diags = [{'t': 0.1 * k, 'name': 'joint1_controller: timing', 'level': 0, 'message': '',
+              'values': {'latency_p50_ms': f'{0.2 + 0.01 * k}', 'latency_p99_ms': '0.9',
+                         'real_time_factor': '0.98', 'status': 'ok'}} for k in range(10)]
+    graph = dataclasses.replace(run, info={**run.info, 'mode': 'lockstep'}, diagnostics=diags)
+    fig = fig_timing(graph, 'sim1')
+    assert fig is not None and len(fig.axes) == 3
+    no_numbers = [{**d, 'values': {'status': 'ok'}} for d in diags]
+    assert fig_timing(dataclasses.replace(graph, diagnostics=no_numbers), 'sim1') is None
+
+
+def test_envelope_keeps_extremes() -> None:
+    t = np.arange(50_001) * 1e-3
+    y = np.sin(t)
+    y[12_345], y[40_000] = 5.0, -7.0
+    tt, yy = envelope(t, y)
+    assert tt.size <= 20_000
+    assert yy.max() == 5.0 and yy.min() == -7.0
+    assert tt[0] == t[0] and tt[-1] == t[-1] and np.all(np.diff(tt) > 0)
+    short_t, _ = envelope(t[:100], y[:100])
+    assert short_t.size == 100
+
+
+def test_markdown_table_cells_with_pipes() -> None:
+    assert split_table_row('| a | max|e| [rad] | |e| end |', 3) == ['a', 'max|e| [rad]',
+                                                                    '|e| end']
+    assert split_table_row(r'| x \| y | z |', 2) == ['x | y', 'z']
+    html_text = markdown_to_html('# T\n\n| h1 | h2 |\n|---|---|\n| **b** | 1.5 |\n')
+    assert '<h1>T</h1>' in html_text
+    assert '<td><strong>b</strong></td><td class="num">1.5</td>' in html_text
+
+
+# --------------------------------------------------------------------------- compare
+
+
+def test_compare_two_runs(runs: dict[str, Path], tmp_path: Path) -> None:
+    dirs = [runs['default'], runs['kp600']]
+    out = tmp_path / 'cmp'
+    table, written = compare_report(dirs, 'joint2', out)
+    header = split_table_row(table.splitlines()[0])
+    assert header == ['joint', 'metric', 'sim1 kp=500', 'sim1 kp=600']
+    saved = [json.loads((d / 'metrics.json').read_text()) for d in dirs]
+    row = next(ln for ln in table.splitlines() if ln.startswith('| joint2 | RMS e'))
+    assert split_table_row(row)[2:] == [f"{m['joints']['joint2']['rms_error_rad']:.4f}"
+                                        for m in saved]
+    assert {p.name for p in written} == {'compare.md', 'compare.html',
+                                         'compare_tracking_error_joint2.png',
+                                         'compare_voltage_joint2.png'}
+    pngs = {p.name for p in out.glob('*.png')}
+    for name in pngs:
+        assert_valid_png(out / name)
+    assert png_refs((out / 'compare.html').read_text(encoding='utf-8')) == pngs
+    assert table in (out / 'compare.md').read_text(encoding='utf-8')
+
+    all_joints = compare(dirs, None, None)
+    for joint in ('joint1', 'joint2', 'joint3'):
+        assert f'| {joint} | RMS e [rad] |' in all_joints
+    with pytest.raises(BagError):
+        compare(dirs, 'joint9', None)
+
+
+def test_run_labels_disambiguate(runs: dict[str, Path]) -> None:
+    run = read_run(runs['default'] / 'bag')
+    assert run_labels([run]) == ['sim1']
+    twin = dataclasses.replace(run, path=Path('/x/other/bag'))
+    assert run_labels([run, twin]) == ['sim1 (run)', 'sim1 (other)']
+    fast = dataclasses.replace(run, info={**run.info, 'control_period_s': 0.005})
+    assert run_labels([run, fast]) == ['sim1 ε=0.001s', 'sim1 ε=0.005s']
+
+
+# --------------------------------------------------------------------------- export
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    with path.open(newline='') as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def test_export_csv(runs: dict[str, Path], tmp_path: Path) -> None:
+    bag = runs['default'] / 'bag'
+    run: Run = read_run(bag)
+    out = tmp_path / 'csv'
+    paths = export_csv(bag, out)
+    names = ['joint1', 'joint2', 'joint3']
+    assert [p.name for p in paths] == ['joint_states.csv', 'motor_states.csv',
+                                       'motor_currents.csv', 'reference.csv',
+                                       'voltage_commands.csv', 'controller_state.csv']
+    expect_cols = {
+        'joint_states.csv': ['position', 'velocity', 'effort'],
+        'motor_states.csv': ['position', 'velocity', 'effort'],
+        'motor_currents.csv': ['effort'],
+        'reference.csv': ['position', 'velocity'],
+        'voltage_commands.csv': ['voltage'],
+        'controller_state.csv': ['u_unclipped', 'vd_hat', 'theta_md', 'theta_md_dot',
+                                 'error', 'integral', 'saturated'],
+    }
+    counts = {'joint_states.csv': '/joint_states', 'motor_states.csv': '/motor_states',
+              'motor_currents.csv': '/motor_currents', 'reference.csv': '/reference',
+              'voltage_commands.csv': '/joint1/voltage_command',
+              'controller_state.csv': '/joint1/controller_state'}
+    data = {}
+    for p in paths:
+        header, values = read_csv(p)
+        assert header == ['time_s'] + [f'{f}_{j}' for j in names for f in expect_cols[p.name]]
+        assert values.shape == (run.counts[counts[p.name]], len(header))
+        data[p.name] = dict(zip(header, values.T))
+
+    js, cs = data['joint_states.csv'], data['controller_state.csv']
+    np.testing.assert_array_equal(js['time_s'], run.t)
+    for j, name in enumerate(names):
+        np.testing.assert_array_equal(js[f'position_{name}'], run.theta[:, j])
+        np.testing.assert_array_equal(js[f'effort_{name}'], run.joint_torque[:, j])
+        np.testing.assert_array_equal(data['motor_states.csv'][f'velocity_{name}'],
+                                      run.theta_m_dot[:, j])
+        np.testing.assert_array_equal(data['motor_currents.csv'][f'effort_{name}'],
+                                      run.current[:, j])
+        np.testing.assert_array_equal(data['reference.csv'][f'position_{name}'],
+                                      run.theta_d[:, j])
+        np.testing.assert_array_equal(data['voltage_commands.csv'][f'voltage_{name}'],
+                                      run.voltage[:, j])
+        np.testing.assert_array_equal(cs[f'vd_hat_{name}'], run.controller_state['vd_hat'][:, j])
+    assert not (out / 'diagnostics.csv').exists()
+
+
+def test_cli_sub_commands(runs: dict[str, Path], tmp_path: Path,
+                          capsys: pytest.CaptureFixture[str]) -> None:
+    parser = argparse.ArgumentParser(prog='fjr')
+    sub = parser.add_subparsers(dest='command', required=True)
+    add_compare_parser(sub)
+    add_export_parser(sub)
+    args = parser.parse_args(['export', str(runs['default']), '--csv', str(tmp_path / 'c')])
+    assert args.func(args) == 0
+    assert 'joint_states.csv' in capsys.readouterr().out
+    args = parser.parse_args(['compare', str(runs['default']), str(runs['kp600']),
+                              '--joint', 'joint2'])
+    assert args.func(args) == 0
+    assert 'sim1 kp=600' in capsys.readouterr().out

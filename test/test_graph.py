@@ -1,0 +1,154 @@
+"""Real multi-process node graphs (rclpy), bounded by timeouts, no sleeps as synchronisation."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from fjr_bringup.bag import read_run
+from fjr_bringup.graph import run_graph
+from fjr_bringup.scenario import load_scenario
+from fjr_bringup.simulate import simulate
+
+DURATION = 0.3
+
+
+@pytest.fixture(scope='module')
+def offline(tmp_path_factory):
+    out = tmp_path_factory.mktemp('offline')
+    simulate(load_scenario('sim1'), out, duration=DURATION)
+    return read_run(out / 'bag')
+
+
+@pytest.fixture(scope='module')
+def lockstep(tmp_path_factory, ros_domain_id):
+    out = tmp_path_factory.mktemp('graph') / 'run'
+    res = run_graph(load_scenario('sim1'), out, duration=DURATION, domain_id=ros_domain_id,
+                    echo_plant=False)
+    return res, read_run(res.bag)
+
+
+def test_lockstep_graph_exits_cleanly(lockstep):
+    res, run = lockstep
+    assert all(code == 0 for code in res.returncodes.values()), res.returncodes
+    assert set(res.returncodes) == {'recorder', 'joint1_controller', 'joint2_controller',
+                                    'joint3_controller', 'trajectory', 'plant'}
+    n = round(DURATION / 0.001) + 1
+    assert run.t.size == n
+    np.testing.assert_array_equal(np.round(run.t * 1e9), np.arange(n) * 1_000_000)
+    assert run.voltage.shape == (n, 3)
+
+
+def test_lockstep_graph_equals_offline_simulator(lockstep, offline):
+    _, run = lockstep
+    assert run.theta.shape == offline.theta.shape
+    assert np.max(np.abs(run.theta - offline.theta)) <= 1e-9
+    # In fact the same code path gives the same bits.
+    np.testing.assert_array_equal(run.theta, offline.theta)
+    np.testing.assert_array_equal(run.voltage, offline.voltage)
+    np.testing.assert_array_equal(run.controller_state['vd_hat'],
+                                  offline.controller_state['vd_hat'])
+
+
+def test_composed_graph_is_bit_identical(lockstep, tmp_path, ros_domain_id):
+    _, separate = lockstep
+    res = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=DURATION, composed=True,
+                    domain_id=ros_domain_id, echo_plant=False)
+    run = read_run(res.bag)
+    np.testing.assert_array_equal(run.theta, separate.theta)
+    np.testing.assert_array_equal(run.current, separate.current)
+
+
+def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, offline):
+    """kp of joint2 is changed on the running controller; the recorded commands follow."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from sensor_msgs.msg import JointState
+
+    duration = 0.6
+    result: dict = {}
+
+    def run() -> None:
+        try:
+            result['res'] = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=duration,
+                                      domain_id=ros_domain_id, echo_plant=False)
+        except Exception as exc:  # noqa: BLE001 - reported by the assertion below
+            result['error'] = exc
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    rclpy.init()
+    node = rclpy.create_node('gain_tuner')
+    try:
+        seen = {'stamp': -1}
+        node.create_subscription(JointState, '/joint_states',
+                                 lambda m: seen.__setitem__('stamp', m.header.stamp.nanosec), 100)
+        deadline = time.monotonic() + 120
+        while seen['stamp'] < 100_000_000 and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        assert seen['stamp'] >= 100_000_000, 'graph did not reach t = 0.1 s'
+        client = AsyncParameterClient(node, 'joint2_controller')
+        assert client.wait_for_services(timeout_sec=30)
+        future = client.set_parameters([Parameter('kp', value=2000.0)])
+        rclpy.spin_until_future_complete(node, future, timeout_sec=30)
+        assert future.result() is not None and future.result().results[0].successful
+        changed_at = seen['stamp'] / 1e9
+        bad = client.set_parameters([Parameter('kp', value=-1.0)])
+        rclpy.spin_until_future_complete(node, bad, timeout_sec=30)
+        rejected = bad.result().results[0]
+        assert not rejected.successful and 'kp' in rejected.reason
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        thread.join(timeout=300)
+    assert 'error' not in result, result.get('error')
+    run = read_run(result['res'].bag)
+    ref = offline  # kp = 500 throughout, first DURATION s
+    n = ref.voltage.shape[0]
+    before = run.t_cmd[:n] < changed_at - 1e-9
+    np.testing.assert_array_equal(run.voltage[:n][before, 1], ref.voltage[before, 1])
+    # After the change joint2's commands leave the kp = 500 trajectory.
+    after = run.t_cmd[:n] > changed_at + 0.05
+    assert after.any()
+    assert np.max(np.abs(run.voltage[:n][after, 1] - ref.voltage[after, 1])) > 1e-3
+
+
+def test_controller_side_never_imports_the_plant():
+    code = ('import sys, fjr_controller.node, fjr_controller.trajectory_node, '
+            'fjr_controller.law, fjr_controller.trajectory; '
+            'bad = [m for m in sys.modules if m.startswith("fjr_plant")]; '
+            'print(bad); sys.exit(1 if bad else 0)')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize('name, value', [('kp', -5.0), ('u_max_v', 0.0), ('beta', 0.0),
+                                         ('kb_hat_v_s_per_rad', -0.1), ('kd', 'fast')])
+def test_bad_gain_at_startup_exits_nonzero_naming_it(tmp_path, name, value):
+    from fjr_bringup.scenario import load_scenario, write_params_file
+    params = load_scenario('sim1', [f'joint1_controller:{name}={value}']).node_params_for_graph()
+    pfile = write_params_file(params, tmp_path / 'bad.yaml')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'fjr_controller.node', '--ros-args', '--params-file',
+         str(pfile), '-r', '__node:=joint1_controller'], capture_output=True, text=True,
+        timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert name in proc.stderr
+
+
+def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
+    res = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=1.0, realtime=True,
+                    domain_id=ros_domain_id, echo_plant=False)
+    run = read_run(res.bag)
+    assert run.t.size > 100
+    stats = [d['values'] for d in run.diagnostics if 'latency_p99_ms' in d['values']]
+    assert stats, 'no timing statistics recorded on /diagnostics'
+    assert all(float(s['missed_steps']) >= 0 for s in stats)
+    assert np.all(np.isfinite(run.theta))
