@@ -26,6 +26,7 @@ demo: venv
 	$(BIN)/fjr demo
 
 bench: venv
+	$(BIN)/pip install -q -r bench/requirements.txt
 	$(BIN)/python -m bench
 
 clean:

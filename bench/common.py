@@ -28,7 +28,9 @@ def log(msg: str) -> None:
 
 def set_ros_env(domain_id: int) -> None:
     """Localhost-only discovery and our own domain for this process and its children."""
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    from fjr_bringup.rosenv import localhost_env
+
+    localhost_env(os.environ)
     os.environ['ROS_DOMAIN_ID'] = str(domain_id)
 
 

@@ -161,11 +161,16 @@ def time_arm(params: PlantParams, binary: Any, n_time: int, n_py: int,
     xo = np.empty_like(X)
     rhs_loop(pp, gz, X[:4], V[:4], xo[:4])
     fjr_njit = cpp_aba = cpp_rnea = rhs = float('inf')
+    cpp_check = None
     for _ in range(rounds):
         fjr_njit = min(fjr_njit, best_of(lambda: fd_loop(P, gz, Q, QD, T, out), 5) / n_time)
         rhs = min(rhs, best_of(lambda: rhs_loop(pp, gz, X, V, xo), 3) / n_time)
         c = _cpp_time(binary, arm, n_time)
         if c is not None:
+            if cpp_check is None and 'ddq' in c:
+                ref = forward_dynamics(arm, c['q'], c['v'], c['tau'])
+                cpp_check = float(np.max(np.abs(ref - np.array(c['ddq'])))
+                                  / np.max(np.abs(ref)))
             cpp_aba = min(cpp_aba, c['aba_ns'] * 1e-9)
             cpp_rnea = min(cpp_rnea, c['rnea_ns'] * 1e-9)
     model = pinocchio_model(arm)
@@ -194,6 +199,7 @@ def time_arm(params: PlantParams, binary: Any, n_time: int, n_py: int,
         'fjr_wrapper_py_us': rnd(wrap_py * us),
         'pin_py_aba_us': rnd(pin_py * us),
         'numba_dispatch_floor_py_us': rnd(floor * us),
+        'cpp_model_rel_err_qdd_vs_fjr': rnd(cpp_check, 3),
     }
     res['ratio_fjr_njit_over_pin_cpp'] = ratio(res['fjr_njit_us'], res['pin_cpp_aba_us'])
     res['ratio_fjr_kernel_py_over_pin_py'] = ratio(res['fjr_kernel_py_us'], res['pin_py_aba_us'])

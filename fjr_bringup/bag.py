@@ -3,16 +3,24 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from io import BytesIO
 import json
 from pathlib import Path
-from typing import Any, Iterable
+import struct
+from typing import Any, Iterable, Iterator, NamedTuple
+import warnings
 
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.records import Channel as McapChannel, Chunk as McapChunk, Schema as McapSchema
+from mcap.stream_reader import get_chunk_data_stream
 import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
 from rosbags.interfaces import QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import get_typestore, Stores
+from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 
 from fjr_bringup.errors import BagError
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, MOTOR_CURRENTS,
@@ -112,6 +120,11 @@ class Run:
 
     ``t`` holds the stamps [s] of the plant samples; command arrays hold one entry per
     recorded command (their own stamps in ``t_cmd``).
+
+    ``recovered`` is True when the bag was not finalised (no ``metadata.yaml`` or no MCAP
+    summary, e.g. the recorder was SIGKILLed) and was read by :func:`recover_mcap`;
+    ``recovery`` then describes what was salvaged. ``messages_read`` counts the messages
+    read from the bag, either way.
     """
 
     path: Path
@@ -133,6 +146,9 @@ class Run:
     controller_state: dict[str, np.ndarray] = field(default_factory=dict)
     diagnostics: list[dict[str, Any]] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
+    recovered: bool = False
+    messages_read: int = 0
+    recovery: dict[str, Any] = field(default_factory=dict)
 
 
 def _stack_by_stamp(rows: dict[int, Any], what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -148,24 +164,344 @@ def read_run(path: Path) -> Run:
     Messages are keyed by their header stamp; a message repeated with the same stamp (a
     retransmission) is kept once.
 
+    A bag that was never finalised -- a directory with a ``*.mcap`` file but no
+    ``metadata.yaml``, or whose MCAP file has no summary (the recorder was SIGKILLed) -- is
+    recovered with :func:`recover_mcap`: every complete message of the file is read up to the
+    truncation. The run is then flagged (``run.recovered``, ``run.recovery``) and a
+    :class:`BagRecoveredWarning` is issued. ``path`` may also be such a ``.mcap`` file.
+
     Raises
     ------
     BagError
-        If the bag cannot be opened or lacks ``/fjr/run_info`` or ``/joint_states``.
+        If the bag cannot be opened or recovered, or lacks ``/fjr/run_info`` or
+        ``/joint_states``.
     """
     path = Path(path)
+    if path.is_file() and path.suffix == '.mcap':
+        return _read_recovered(path, [path], f'{path.name} read without its bag directory')
+    mcaps = sorted(path.glob('*.mcap')) if path.is_dir() else []
+    if not (path / 'metadata.yaml').is_file():
+        if mcaps:
+            return _read_recovered(path, mcaps, 'no metadata.yaml: the bag was not closed')
+        raise BagError(f'{path}: not a rosbag2 bag: neither metadata.yaml nor a *.mcap file')
     try:
         reader = AnyReader([path], default_typestore=TYPESTORE)
         reader.open()
     except Exception as exc:  # noqa: BLE001 - rosbags raises several types
+        if mcaps:
+            return _read_recovered(path, mcaps, f'metadata.yaml present but rosbags cannot '
+                                   f'open the bag ({exc})')
         raise BagError(f'{path}: not a readable rosbag2 bag: {exc}') from exc
     try:
-        return _read(reader, path)
+        run = _read(reader, path)
     finally:
         reader.close()
+    run.messages_read = sum(run.counts.values())
+    return run
 
 
-def _read(reader: AnyReader, path: Path) -> Run:
+class BagRecoveredWarning(UserWarning):
+    """:func:`read_run` read an unfinalised bag; messages after the truncation are lost."""
+
+
+# -- recovery of unfinalised MCAP files ---------------------------------------------------------
+
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+_RECORD_HEAD = struct.Struct('<BQ')      # opcode, record length (MCAP record framing)
+_MESSAGE_HEAD = struct.Struct('<HIQQ')   # channel id, sequence, log time, publish time
+_CHUNK_HEAD = struct.Struct('<QQQII')    # start, end, uncompressed size, crc, len(compression)
+
+
+class McapMessage(NamedTuple):
+    """One recovered message record: channel id, log time [ns], serialised data."""
+
+    channel_id: int
+    log_time: int
+    data: bytes
+
+
+@dataclass
+class RecoveredMcap:
+    """What :func:`recover_mcap` read from one (possibly truncated) MCAP file.
+
+    Attributes
+    ----------
+    path : Path
+    size : int
+        File size [bytes] when it was read.
+    valid_bytes : int
+        Offset just after the last record that was read completely (in a truncated last
+        chunk: after its last complete message); the bytes after it were unusable. For a
+        complete file, the end of its data section.
+    complete : bool
+        True when the data section ended properly (a DataEnd or Footer record was reached):
+        nothing was lost.
+    chunks : int
+        Complete chunk records read.
+    partial_chunk_messages : int
+        Messages salvaged from a truncated last chunk (uncompressed chunks only).
+    schemas, channels : dict
+        Schema and Channel records by id (mcap's record classes).
+    messages : list of McapMessage
+        Every complete message, in file order.
+    orphans : int
+        Messages whose channel record was not found (not included in ``messages``).
+    note : str
+        Why the scan stopped.
+    """
+
+    path: Path
+    size: int
+    valid_bytes: int = 0
+    complete: bool = False
+    chunks: int = 0
+    partial_chunk_messages: int = 0
+    schemas: dict[int, McapSchema] = field(default_factory=dict)
+    channels: dict[int, McapChannel] = field(default_factory=dict)
+    messages: list[McapMessage] = field(default_factory=list)
+    orphans: int = 0
+    note: str = ''
+
+
+def _framed(buf: bytes | memoryview, pos: int = 0) -> Iterator[tuple[int, memoryview, int]]:
+    """``(opcode, body, end offset)`` of each complete record in ``buf`` from ``pos`` on."""
+    view = memoryview(buf)
+    size = len(view)
+    while pos + _RECORD_HEAD.size <= size:
+        op, length = _RECORD_HEAD.unpack_from(view, pos)
+        body_start = pos + _RECORD_HEAD.size
+        if length > size - body_start:
+            return  # a truncated record: stop cleanly before it
+        pos = body_start + length
+        yield op, view[body_start:pos], pos
+
+
+def _stream(body: memoryview) -> ReadDataStream:
+    return ReadDataStream(BytesIO(body))
+
+
+class _Scan:
+    """Collects the records of one MCAP file into a :class:`RecoveredMcap`."""
+
+    def __init__(self, out: RecoveredMcap) -> None:
+        self.out = out
+        self.pending: list[tuple[int, int, bytes]] = []  # before their channel is known
+
+    def record(self, op: int, body: memoryview) -> int:
+        """Take one complete record; returns the number of messages it held."""
+        if op == Opcode.MESSAGE:
+            if len(body) < _MESSAGE_HEAD.size:
+                raise McapError(f'message record of {len(body)} bytes')
+            cid, _, log_time, _ = _MESSAGE_HEAD.unpack_from(body)
+            self.pending.append((cid, log_time, bytes(body[_MESSAGE_HEAD.size:])))
+            return 1
+        if op == Opcode.SCHEMA:
+            schema = McapSchema.read(_stream(body))
+            self.out.schemas[schema.id] = schema
+        elif op == Opcode.CHANNEL:
+            channel = McapChannel.read(_stream(body))
+            self.out.channels[channel.id] = channel
+        return 0
+
+    def records(self, buf: bytes | memoryview) -> tuple[int, int]:
+        """Take every complete record of a chunk's records; ``(messages, bytes used)``."""
+        n = used = 0
+        for op, body, end in _framed(buf):
+            n += self.record(op, body)
+            used = end
+        return n, used
+
+    def finish(self) -> RecoveredMcap:
+        for cid, log_time, data in self.pending:
+            if cid in self.out.channels:
+                self.out.messages.append(McapMessage(cid, log_time, data))
+            else:
+                self.out.orphans += 1
+        self.pending.clear()
+        return self.out
+
+
+def _chunk_records(body: memoryview) -> bytes:
+    """The (decompressed) records of a complete Chunk record body."""
+    chunk = McapChunk.read(_stream(body))
+    if not chunk.compression:
+        return chunk.data
+    stream, _ = get_chunk_data_stream(chunk)  # zstd / lz4; raises if unsupported
+    return stream.read(chunk.uncompressed_size)
+
+
+def _partial_chunk(scan: _Scan, body: memoryview) -> tuple[int, int, str]:
+    """Salvage the complete records at the start of a truncated chunk record's body.
+
+    Returns ``(messages, bytes of the body used, note)``.
+    """
+    if len(body) < _CHUNK_HEAD.size:
+        return 0, 0, 'truncated inside a chunk header'
+    *_, comp_len = _CHUNK_HEAD.unpack_from(body)
+    data_start = _CHUNK_HEAD.size + comp_len + 8
+    if len(body) < data_start:
+        return 0, 0, 'truncated inside a chunk header'
+    compression = bytes(body[_CHUNK_HEAD.size:_CHUNK_HEAD.size + comp_len]).decode()
+    if compression:
+        return 0, 0, f'truncated inside a {compression}-compressed chunk (not salvaged)'
+    n, used = scan.records(body[data_start:])
+    return (n, data_start + used if used else 0,
+            f'truncated inside a chunk; {n} complete message(s) salvaged from it')
+
+
+def recover_mcap(path: Path) -> RecoveredMcap:
+    """Read every complete record of an MCAP file that may lack its summary or be truncated.
+
+    The file is read front to back (streaming; neither the summary nor the footer is
+    needed); Schema, Channel and Message records are taken from the data section and from
+    inside each Chunk record. The scan stops cleanly at the first record the file does not
+    hold completely. From a truncated *uncompressed* last chunk the complete messages at its
+    start are kept as well.
+
+    Parameters
+    ----------
+    path : Path
+        The ``.mcap`` file.
+
+    Returns
+    -------
+    RecoveredMcap
+
+    Raises
+    ------
+    BagError
+        If the file cannot be read or does not start with the MCAP magic.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise BagError(f'{path}: cannot read: {exc}') from exc
+    out = RecoveredMcap(path=path, size=len(data))
+    if data[:len(MCAP_MAGIC)] != MCAP_MAGIC[:len(data)]:
+        raise BagError(f'{path}: not an MCAP file (bad magic)')
+    if len(data) < len(MCAP_MAGIC):
+        out.note = f'only {len(data)} bytes: nothing was ever flushed to the file'
+        return out
+    scan = _Scan(out)
+    out.valid_bytes = len(MCAP_MAGIC)
+    out.note = 'truncated at a record boundary'
+    try:
+        for op, body, end in _framed(data, len(MCAP_MAGIC)):
+            if op == Opcode.CHUNK:
+                scan.records(_chunk_records(body))
+                out.chunks += 1
+            elif op in (Opcode.DATA_END, Opcode.FOOTER):
+                out.complete = True
+                out.note = 'complete data section'
+                out.valid_bytes = end
+                break
+            else:
+                scan.record(op, body)
+            out.valid_bytes = end
+        else:
+            head = data[out.valid_bytes:out.valid_bytes + _RECORD_HEAD.size]
+            if len(head) == _RECORD_HEAD.size and head[0] == Opcode.CHUNK:
+                body_start = out.valid_bytes + _RECORD_HEAD.size
+                out.partial_chunk_messages, used, out.note = _partial_chunk(
+                    scan, memoryview(data)[body_start:])
+                if used:
+                    out.valid_bytes = body_start + used
+            elif len(head):
+                out.note = f'truncated inside a record (opcode {head[0]:#04x})'
+    except (McapError, ValueError, struct.error, UnicodeDecodeError) as exc:
+        out.note = f'corrupt record after byte {out.valid_bytes}: {exc}'
+    return scan.finish()
+
+
+class _Conn(NamedTuple):
+    """The parts of a rosbags Connection that :func:`_read` uses."""
+
+    id: int
+    topic: str
+    msgtype: str
+
+
+class _RecoveredReader:
+    """Presents recovered MCAP messages like :class:`~rosbags.highlevel.AnyReader`."""
+
+    def __init__(self, recs: list[RecoveredMcap]) -> None:
+        self.connections: list[_Conn] = []
+        self._messages: list[tuple[int, _Conn, bytes]] = []
+        self._store = get_typestore(Stores.EMPTY)
+        by_key: dict[tuple[str, str], _Conn] = {}
+        for rec in recs:
+            local: dict[int, _Conn] = {}
+            for cid, ch in rec.channels.items():
+                schema = rec.schemas.get(ch.schema_id)
+                msgtype = schema.name if schema is not None else ''
+                if schema is not None:
+                    self._register(schema)
+                key = (ch.topic, msgtype)
+                if key not in by_key:
+                    by_key[key] = _Conn(len(by_key) + 1, ch.topic, msgtype)
+                    self.connections.append(by_key[key])
+                local[cid] = by_key[key]
+            self._messages.extend((m.log_time, local[m.channel_id], m.data)
+                                  for m in rec.messages)
+        self._messages.sort(key=lambda m: m[0])  # stable: file order within a stamp
+
+    def _register(self, schema: McapSchema) -> None:
+        """Add the message definition stored in the file (falls back to TYPESTORE)."""
+        if schema.name in self._store.fielddefs:
+            return
+        try:
+            text = schema.data.decode()
+            types = (get_types_from_msg(text, schema.name) if schema.encoding == 'ros2msg'
+                     else get_types_from_idl(text))
+            self._store.register(types)
+        except Exception:  # noqa: BLE001 - a bad stored definition: use the Jazzy store
+            pass
+
+    def messages(self, connections: Iterable[_Conn] | None = None
+                 ) -> Iterator[tuple[_Conn, int, bytes]]:
+        wanted = None if connections is None else set(connections)
+        for log_time, conn, data in self._messages:
+            if wanted is None or conn in wanted:
+                yield conn, log_time, data
+
+    def deserialize(self, raw: bytes, msgtype: str) -> Any:
+        store = self._store if msgtype in self._store.fielddefs else TYPESTORE
+        return store.deserialize_cdr(raw, msgtype)
+
+
+def _read_recovered(path: Path, mcaps: list[Path], reason: str) -> Run:
+    recs = [recover_mcap(m) for m in mcaps]
+    n = sum(len(r.messages) for r in recs)
+    summary = '; '.join(
+        f'{r.path.name}: {len(r.messages)} messages from {r.chunks} complete chunk(s)'
+        + (f' + {r.partial_chunk_messages} from a truncated chunk'
+           if r.partial_chunk_messages else '')
+        + (f', {r.orphans} without channel' if r.orphans else '')
+        + f', {r.valid_bytes} of {r.size} bytes usable ({r.note})' for r in recs)
+    if n == 0:
+        raise BagError(f'{path}: {reason}, and recovery found no complete message ({summary})'
+                       '; a SIGKILL before the first chunk is written loses everything')
+    try:
+        run = _read(_RecoveredReader(recs), path)
+    except BagError as exc:
+        raise BagError(f'{exc} ({reason}; recovered {n} messages: {summary})') from exc
+    except Exception as exc:  # noqa: BLE001 - a message that does not deserialise
+        raise BagError(f'{path}: recovered {n} messages but cannot decode them: {exc}') from exc
+    run.recovered = True
+    run.messages_read = n
+    run.recovery = {
+        'reason': reason, 'messages': n, 'complete': all(r.complete for r in recs),
+        'files': [{'file': str(r.path), 'size': r.size, 'valid_bytes': r.valid_bytes,
+                   'complete': r.complete, 'chunks': r.chunks,
+                   'partial_chunk_messages': r.partial_chunk_messages,
+                   'orphans': r.orphans, 'note': r.note} for r in recs]}
+    warnings.warn(f'{path}: recovered an unfinalised bag ({reason}): {summary}',
+                  BagRecoveredWarning, stacklevel=3)
+    return run
+
+
+def _read(reader: Any, path: Path) -> Run:
     info: dict[str, Any] = {}
     for conn, _, raw in reader.messages([c for c in reader.connections
                                          if c.topic == RUN_INFO]):

@@ -24,6 +24,12 @@ class Claim:
     holds: bool | None
     measured: str
 
+    def __post_init__(self) -> None:
+        # A claim whose measured figures are missing (nan: e.g. a run shorter than 5 s for
+        # "t ≥ 5 s") is not checked rather than failed.
+        if 'nan' in self.measured:
+            object.__setattr__(self, 'holds', None)
+
     @property
     def verdict(self) -> str:
         """'holds', 'does not hold' or 'not checked'."""
@@ -66,8 +72,10 @@ def check_claims(runs: dict[str, dict[str, Any]],
         vm = _j(m, 'max_abs_voltage_v')
         ch = _j(m, 'chattering_steps_per_s')
         sat = _j(m, 'saturated_fraction')
+        u_max = m.get('u_max_v') or {}
         claims.append(Claim('(d) voltages within ±u_max', sid,
-                            all(vm[j] <= m['u_max_v'][j] for j in vm),
+                            all(vm[j] <= u_max[j] for j in vm) if set(vm) <= set(u_max)
+                            else None,
                             'max |v|: ' + _fmt(vm, 'V', '.2f') + '; saturated: '
                             + _fmt({j: 100 * s for j, s in sat.items()}, '%', '.2f')))
         claims.append(Claim(f'(d) no chattering (< {NO_CHATTER_PER_S:g} jumps > 2 V per s, '
@@ -75,8 +83,9 @@ def check_claims(runs: dict[str, dict[str, Any]],
                             _fmt(ch, '/s', '.2f')))
         if sid == 'sim5':
             fin = _j(m, 'final_abs_error_rad')
-            claims.append(Claim(f'(b) set-point error → 0 (final |e| < {SETPOINT_FINAL_RAD:g} rad)',
-                                sid, all(v < SETPOINT_FINAL_RAD for v in fin.values()),
+            claims.append(Claim('(b) set-point error → 0 (final |e| < '
+                                f'{SETPOINT_FINAL_RAD:g} rad)', sid,
+                                all(v < SETPOINT_FINAL_RAD for v in fin.values()),
                                 'final |e|: ' + _fmt(fin, 'rad', '.3g')))
         else:
             mx = _j(m, 'max_abs_error_rad')

@@ -11,9 +11,10 @@ from pathlib import Path
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 
 from fjr_msgs_py.ros_params import ParameterStartupError
+from fjr_msgs_py.spin import make_executor
 
 #: Module of the plan -> the node class it runs.
 NODE_CLASSES = {
@@ -28,15 +29,13 @@ def main(argv: list[str] | None = None) -> int:
     """Run the planned nodes until the plant finishes and the recorder has closed its bag."""
     import importlib
 
-    from fjr_plant.node import RunFinished
-
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
         print('usage: python -m fjr_bringup.composed SPEC.json', file=sys.stderr)
         return 2
     plan = json.loads(Path(argv[0]).read_text())
     rclpy.init()
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     nodes = {}
     code = 0
     try:
@@ -48,13 +47,13 @@ def main(argv: list[str] | None = None) -> int:
             executor.add_node(node)
         recorder = nodes.get('recorder')
         plant_done = False
+        plant = nodes['plant']
         while rclpy.ok():
-            try:
-                executor.spin_once(timeout_sec=0.5)
-            except RunFinished as fin:
+            executor.spin_once(timeout_sec=0.5)
+            if not plant_done and plant.finished is not None:
                 plant_done = True
-                code = fin.code
-                executor.remove_node(nodes['plant'])
+                code = plant.finished.code
+                executor.remove_node(plant)
                 if code != 0:
                     break
             if plant_done and (recorder is None or recorder.finished):

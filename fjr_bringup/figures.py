@@ -540,7 +540,7 @@ _IMAGE = re.compile(r'^!\[([^\]]*)\]\(([^)\s]+)\)$')
 
 
 def split_table_row(line: str, n_cols: int | None = None) -> list[str]:
-    """Cells of one Markdown table row.
+    r"""Cells of one Markdown table row.
 
     A cell boundary is a ``|`` with white space on both sides (or at the line ends); a ``|``
     touching text (``max|e|``) or escaped (``\\|``) belongs to the cell. When that does not

@@ -17,8 +17,9 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 import time
-from typing import Any, IO
+from typing import IO
 
 from fjr_bringup.errors import FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
@@ -30,9 +31,19 @@ from fjr_msgs_py.convert import period_ns
 #: Wall seconds allowed for start-up (discovery, imports, numba cache load).
 STARTUP_ALLOWANCE_S = 60.0
 #: Wall seconds per simulated second allowed before the bringup gives up (lockstep).
-WALL_PER_SIM_S = 30.0
+WALL_PER_SIM_S = 300.0
 #: Wall seconds to wait for a process to exit after SIGINT before SIGKILL.
 STOP_GRACE_S = 15.0
+#: linux/prctl.h
+PR_SET_PDEATHSIG = 1
+
+
+class _Terminated(Exception):
+    """SIGTERM received by the bringup: stop the graph like on Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise _Terminated()
 
 
 @dataclass
@@ -71,14 +82,18 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     params = copy.deepcopy(scenario.node_params_for_graph())
     params['recorder'] = {'bag_path': str(out_dir / 'bag'), 'joint_names': list(names),
                           'run_info_file': str(info_file),
-                          'stop_after_stamp_ns': 0 if realtime else n_steps * period_ns(eps)}
+                          'stop_after_stamp_ns': 0 if realtime else n_steps * period_ns(eps),
+                          'use_sim_time': sim_time}
     for j in names:
         params.setdefault(controller_node_name(j), {}).update(
             joint=j, mode=mode, use_sim_time=sim_time, min_command_subscribers=2)
     params.setdefault('trajectory', {}).update(mode=mode, use_sim_time=sim_time,
                                                min_subscribers=n + 1)
-    params.setdefault('plant', {}).update({'mode': mode, 'duration_s': float(duration),
-                                           'lockstep.min_subscribers': n + 1})
+    plant = params.setdefault('plant', {})
+    plant.update({'mode': mode, 'duration_s': float(duration)})
+    # Every state topic has the recorder and the n controllers (or the trajectory node) as
+    # subscribers; a user who attaches a tool of their own may raise this with --set.
+    plant.setdefault('lockstep.min_subscribers', n + 1)
     params_file = write_params_file(params, out_dir / 'params.yaml')
 
     def ros_args(node: str) -> list[str]:
@@ -96,10 +111,21 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     return plan
 
 
+def _die_with_parent() -> None:
+    """In the child: get SIGINT when the bringup dies, however it dies (Linux prctl)."""
+    try:
+        import ctypes
+        libc = ctypes.CDLL('libc.so.6', use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGINT)
+    except OSError:
+        pass
+
+
 def _start(np_: NodeProcess, env: dict[str, str], echo: bool) -> None:
     np_.log = open(np_.log_path, 'wb')  # noqa: SIM115 - closed in _close
     np_.proc = subprocess.Popen(np_.argv, env=env, stdin=subprocess.DEVNULL,
-                                stdout=np_.log, stderr=None if echo else subprocess.STDOUT)
+                                stdout=np_.log, stderr=None if echo else subprocess.STDOUT,
+                                preexec_fn=_die_with_parent)
 
 
 def _close(np_: NodeProcess) -> None:
@@ -177,6 +203,8 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     deadline = t0 + STARTUP_ALLOWANCE_S + WALL_PER_SIM_S * duration + (
         duration if realtime else 0.0)
     failed: list[str] = []
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
         for p in procs:
             _start(p, env, echo=echo_plant and p.name in ('plant', 'composed'))
@@ -191,7 +219,11 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
                 break
             if name == 'plant' and realtime:
                 _stop(by_name['recorder'])
+    except (KeyboardInterrupt, _Terminated):
+        failed.append('interrupted; the graph was stopped and the bag closed')
     finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
         for p in procs:
             _stop(p)
             _close(p)

@@ -46,8 +46,9 @@ from fjr_msgs_py.ros import msg_class, qos_profile, stamp_ns_of_cdr
 
 #: Message types whose CDR starts with a Time or a Header: the stamp is read from the bytes.
 STAMPED_TYPES = frozenset({JOINT_STATE_TYPE, CLOCK_TYPE, DIAGNOSTICS_TYPE})
-#: Subscription depth of every non-latched topic: 1 s of backlog at 1 kHz.
-RECORD_DEPTH = 1000
+#: Subscription depth of every non-latched topic: 10 s of backlog at 1 kHz (memory grows only
+#: when the backlog does, about 0.3 kB per queued message).
+RECORD_DEPTH = 10_000
 #: Non-stream topics of the contract (sporadic; not waited for by ``stop_after_stamp_ns``).
 NON_STREAM_TOPICS = frozenset({DIAGNOSTICS, RUN_INFO})
 
@@ -109,7 +110,8 @@ class Recorder(Node):
     Raises
     ------
     RecorderError
-        If ``bag_path`` is empty, ``joint_names`` is empty or ``run_info_file`` is unreadable.
+        If ``bag_path`` or ``joint_names`` is empty, an integer parameter is negative,
+        ``executor`` is unknown or ``run_info_file`` is not a readable JSON object.
     BagError
         If the bag directory exists already.
     """
@@ -160,14 +162,19 @@ class Recorder(Node):
         self.stream_topics = [s.name for s in self._specs if s.name not in NON_STREAM_TOPICS]
         self._waiting = set(self.stream_topics) if self.stop_after_stamp_ns else set()
         self._warned_stamp: set[str] = set()
-        if info is not None:
-            self._bag.write_run_info(self._now_ns(), info)
-        self._subs = [
-            self.create_subscription(msg_class(s.msgtype), s.name, self._callback(s.name,
-                                     s.msgtype), qos_profile(self._record_qos(s.qos)),
-                                     raw=True)
-            for s in self._specs]
-        self._ready_timer = (self.create_timer(0.2, self._check_ready)
+        try:
+            if info is not None:
+                self._bag.write_run_info(self._now_ns(), info)
+            self._subs = [
+                self.create_subscription(msg_class(s.msgtype), s.name,
+                                         self._callback(s.name, s.msgtype),
+                                         qos_profile(self._record_qos(s.qos)), raw=True)
+                for s in self._specs]
+        except BaseException:
+            self._bag.close()
+            raise
+        self._ready_timer = (self.create_timer(0.2, self._check_ready, clock=rclpy.clock.Clock(
+                                 clock_type=rclpy.clock.ClockType.STEADY_TIME))
                              if self.min_publishers > 0 else None)
         self.get_logger().info(
             f'recording {len(self._specs)} topics to {self.bag_path}'
@@ -322,6 +329,7 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             if executor is not None:
                 executor.remove_node(node)
+                executor.shutdown()
             node.close()
             node.destroy_node()
         for s, handler in previous.items():

@@ -27,18 +27,28 @@ def md_cell(text: str) -> str:
     return text.replace('|', '\\|')
 
 
+def _is_bag_dir(p: Path) -> bool:
+    """A finalised bag (``metadata.yaml``) or an unfinalised one (a ``*.mcap`` file)."""
+    return p.is_dir() and ((p / 'metadata.yaml').is_file() or any(p.glob('*.mcap')))
+
+
 def find_bags(paths: Iterable[Path]) -> list[Path]:
-    """Bag directories (holding ``metadata.yaml``) at or below the given paths, sorted."""
+    """Bag directories at or below the given paths, sorted per path.
+
+    A bag directory holds ``metadata.yaml`` or, when the recorder could not close it (e.g.
+    SIGKILL), only a ``*.mcap`` file; :func:`~fjr_bringup.bag.read_run` recovers those.
+    """
     bags: list[Path] = []
     for p in map(Path, paths):
         if not p.exists():
             raise BagError(f'{p}: no such file or directory')
-        if (p / 'metadata.yaml').is_file():
+        if _is_bag_dir(p):
             bags.append(p)
         else:
-            found = sorted(m.parent for m in p.rglob('metadata.yaml'))
+            found = sorted({m.parent for pattern in ('metadata.yaml', '*.mcap')
+                            for m in p.rglob(pattern)})
             if not found:
-                raise BagError(f'{p}: no rosbag2 bag (metadata.yaml) found')
+                raise BagError(f'{p}: no rosbag2 bag (metadata.yaml or *.mcap) found')
             bags.extend(found)
     return bags
 

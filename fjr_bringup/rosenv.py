@@ -6,7 +6,7 @@ import fcntl
 import os
 from pathlib import Path
 import tempfile
-from typing import IO
+from typing import IO, MutableMapping
 
 #: Domain IDs fjr allocates from (0-101 are valid on every RMW and leave room for ports).
 DOMAIN_RANGE = range(1, 102)
@@ -53,6 +53,26 @@ def lease_domain(preferred: int | None = None) -> DomainLease:
     raise RuntimeError('no free ROS_DOMAIN_ID in 1-101 on this machine')
 
 
+def localhost_env(env: MutableMapping[str, str]) -> MutableMapping[str, str]:
+    """Keep DDS discovery of ``env`` on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
+
+    Pass ``os.environ`` to configure the current process (before it starts rclpy).
+
+    Parameters
+    ----------
+    env : mutable mapping
+        Environment to update in place.
+
+    Returns
+    -------
+    mutable mapping
+        ``env``.
+    """
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    return env
+
+
 def ros_env(domain_id: int, network: bool = False,
             base: dict[str, str] | None = None) -> dict[str, str]:
     """Environment for a child process: the domain, and discovery on localhost only.
@@ -71,7 +91,7 @@ def ros_env(domain_id: int, network: bool = False,
         env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
         env.pop('ROS_LOCALHOST_ONLY', None)
     else:
-        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        localhost_env(env)
     env.setdefault('PYTHONUNBUFFERED', '1')
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
     return env

@@ -19,11 +19,14 @@ import yaml
 from fjr_bringup.errors import ScenarioError
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
+from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
 from fjr_controller.params import (control_period_from_ros, law_params_from_ros,
                                    trajectory_params_from_ros)
 from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
+from fjr_msgs_py.params import ParamSpec
 from fjr_plant.errors import PlantParameterError
+from fjr_plant.node_params import PLANT_SPECS
 from fjr_plant.params import PlantParams, plant_params_from_ros
 
 WILDCARD = '/**'
@@ -31,6 +34,70 @@ SWEEP_NODE = 'fjr_sweep'
 SCENARIO_NAMES: tuple[str, ...] = ('sim1', 'sim2', 'sim3', 'sim4', 'sim5', 'sim6')
 
 NodeParams = dict[str, dict[str, Any]]
+
+#: Parameters of the recorder node (declared in fjr_bringup/recorder.py).
+RECORDER_PARAMETERS = frozenset({'joint_names', 'bag_path', 'run_info_file',
+                                 'stop_after_stamp_ns', 'min_publishers', 'executor'})
+#: Parameters every rclpy node has.
+COMMON_PARAMETERS = frozenset({'use_sim_time'})
+SWEEP_PARAMETERS = frozenset({'parameter', 'values'})
+
+
+def _names(specs: list[ParamSpec]) -> frozenset[str]:
+    return frozenset(s.name for s in specs)
+
+
+def known_parameters(node: str, joint_names: Iterable[str]) -> frozenset[str] | None:
+    """Parameter names node ``node`` accepts, or None if the graph has no such node."""
+    controllers = {controller_node_name(j) for j in joint_names}
+    if node == 'plant':
+        names = _names(PLANT_SPECS)
+    elif node in controllers:
+        names = _names(CONTROLLER_SPECS)
+    elif node == 'trajectory':
+        names = _names(TRAJECTORY_SPECS)
+    elif node == 'recorder':
+        names = RECORDER_PARAMETERS
+    elif node == SWEEP_NODE:
+        return SWEEP_PARAMETERS
+    elif node == WILDCARD:
+        names = (_names(PLANT_SPECS) | _names(CONTROLLER_SPECS) | _names(TRAJECTORY_SPECS)
+                 | RECORDER_PARAMETERS)
+    else:
+        return None
+    return names | COMMON_PARAMETERS
+
+
+def check_keys(layers: list[tuple[Path, NodeParams]]) -> None:
+    """Fail on an unknown node or parameter (naming file and key) or a missing one.
+
+    Raises
+    ------
+    ScenarioError
+        ``<file>: unknown parameter '<node>.<key>'``, ``<file>: unknown node '<node>'``, or
+        ``missing parameter '<node>.<key>' (searched: files)``.
+    """
+    merged = merge(layer for _, layer in layers)
+    joints = merged.get('plant', {}).get('joint_names') or []
+    for path, layer in layers:
+        for node, params in layer.items():
+            known = known_parameters(node, joints)
+            if known is None:
+                raise ScenarioError(f"{path}: unknown node '{node}' (the graph has plant, "
+                                    'trajectory, recorder, <joint>_controller, /**)')
+            for key in params:
+                if key not in known:
+                    raise ScenarioError(f"{path}: unknown parameter '{node}.{key}'")
+    searched = ', '.join(str(p) for p, _ in layers)
+    required = [('plant', PLANT_SPECS), ('trajectory', TRAJECTORY_SPECS)] + [
+        (controller_node_name(j), CONTROLLER_SPECS) for j in joints]
+    for node, specs in required:
+        eff = node_params(merged, node)
+        for spec in specs:
+            if spec.default is None and spec.name not in eff and not (
+                    spec.name == 'joint' and node.endswith('_controller')):
+                raise ScenarioError(f"missing parameter '{node}.{spec.name}' "
+                                    f'(searched: {searched})')
 
 
 def config_dir() -> Path:
@@ -138,11 +205,18 @@ def apply_sets(params: NodeParams, sets: Iterable[str]) -> NodeParams:
             targets = [node]
         else:
             targets = [n for n, p in out.items() if name in p]
-        if not targets or not all(name in node_params(out, n) for n in targets):
+        joints = out.get('plant', {}).get('joint_names', [])
+        if not targets or not all(_accepts(out, n, name, joints) for n in targets):
             raise ScenarioError(f'--set {item!r}: unknown parameter {name!r}')
         for n in targets:
             out[n][name] = value
     return out
+
+
+def _accepts(params: NodeParams, node: str, name: str, joints: Iterable[str]) -> bool:
+    """Whether ``node`` sets or declares parameter ``name``."""
+    known = known_parameters(node, joints)
+    return name in node_params(params, node) or (known is not None and name in known)
 
 
 def node_params(params: NodeParams, node: str) -> dict[str, Any]:
@@ -265,5 +339,7 @@ def resolve_files(scenario: str) -> tuple[str, tuple[Path, ...]]:
 def load_scenario(scenario: str, sets: Iterable[str] = ()) -> Scenario:
     """Load a scenario by id or params-file path and apply ``--set`` overrides."""
     name, files = resolve_files(scenario)
-    params = merge(load_params_file(f) for f in files)
+    layers = [(f, load_params_file(f)) for f in files]
+    check_keys(layers)
+    params = merge(layer for _, layer in layers)
     return Scenario(name, files, params).with_sets(sets)

@@ -14,15 +14,17 @@ import sys
 import time
 from typing import Any, Callable, TextIO
 
-from fjr_bringup.bag import BagWriter, read_run, ROSBAGS_CLASSES
+from fjr_bringup.bag import BagWriter, read_run
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.scenario import Scenario, write_params_file
 from fjr_controller.law import VoltageLaw
 from fjr_controller.trajectory import evaluate
-from fjr_msgs_py.contract import CLOCK, REFERENCE, command_topic, controller_state_topic
-from fjr_msgs_py.convert import (command_message, controller_state_message, make_clock,
-                                 period_ns, plant_messages, reference_message)
+from fjr_msgs_py.cdr import ContractEncoder, encode_clock
+from fjr_msgs_py.contract import (CLOCK, CONTROLLER_STATE_FIELDS, JOINT_STATES, MOTOR_CURRENTS,
+                                  MOTOR_STATES, REFERENCE, command_topic,
+                                  controller_state_topic)
+from fjr_msgs_py.convert import period_ns
 from fjr_plant.core import PlantCore
 
 ProgressFn = Callable[[int, int, float], None]
@@ -75,7 +77,7 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
     laws = [VoltageLaw(scenario.law_params(j)) for j in names]
     traj = scenario.trajectory_params()
     pns = period_ns(eps)
-    cls = ROSBAGS_CLASSES
+    enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
     cmd_topics = [command_topic(j) for j in names]
     cs_topics = [controller_state_topic(j) for j in names]
     t0 = time.perf_counter()
@@ -84,19 +86,20 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
         for k in range(n_steps + 1):
             stamp = k * pns
             s = plant.sample()
-            bag.write(CLOCK, stamp, make_clock(cls, stamp))
-            for topic, msg in plant_messages(cls, stamp, names, s):
-                bag.write(topic, stamp, msg)
+            bag.write_raw(CLOCK, stamp, encode_clock(stamp))
+            for topic, data in zip((JOINT_STATES, MOTOR_STATES, MOTOR_CURRENTS),
+                                   enc.plant(stamp, s)):
+                bag.write_raw(topic, stamp, data)
             thd, thdd = evaluate(traj, k * eps)
-            bag.write(REFERENCE, stamp, reference_message(cls, stamp, names, thd, thdd))
+            bag.write_raw(REFERENCE, stamp, enc.reference(stamp, thd.tolist(), thdd.tolist()))
+            th, thdot, thm = s.theta.tolist(), s.theta_dot.tolist(), s.theta_m.tolist()
+            thmd, cur, ref, refd = (s.theta_m_dot.tolist(), s.current.tolist(), thd.tolist(),
+                                    thdd.tolist())
             v = []
             for j, law in enumerate(laws):
-                out = law.step(float(thd[j]), float(thdd[j]), float(s.theta[j]),
-                               float(s.theta_dot[j]), float(s.theta_m[j]),
-                               float(s.theta_m_dot[j]), float(s.current[j]), eps)
-                bag.write(cmd_topics[j], stamp, command_message(cls, stamp, names[j], out.v))
-                bag.write(cs_topics[j], stamp,
-                          controller_state_message(cls, stamp, names[j], out))
+                out = law.step(ref[j], refd[j], th[j], thdot[j], thm[j], thmd[j], cur[j], eps)
+                bag.write_raw(cmd_topics[j], stamp, enc.command(names[j], stamp, out.v))
+                bag.write_raw(cs_topics[j], stamp, enc.controller_state(names[j], stamp, out))
                 v.append(out.v)
             if k == n_steps:
                 break

@@ -8,10 +8,13 @@ in real-time mode it acts on every joint state it receives, with ε taken from t
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import rclpy.clock
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -21,12 +24,14 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLaw
 from fjr_controller.node_params import CONTROLLER_SPECS, MODES
 from fjr_controller.params import law_params_from_ros
-from fjr_msgs_py.contract import (JOINT_STATES, MOTOR_CURRENTS, MOTOR_STATES, REFERENCE,
-                                  STREAM_QOS, command_topic, controller_state_topic)
-from fjr_msgs_py.convert import (command_message, controller_state_message, NS_PER_S,
-                                 period_ns, read_joint_state, stamp_to_ns)
+from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
+                                  controller_state_topic, DIAGNOSTICS,
+                                  DIAGNOSTICS_QOS, JOINT_STATES, MOTOR_CURRENTS, MOTOR_STATES,
+                                  REFERENCE, STREAM_QOS)
+from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState
+from fjr_msgs_py.convert import NS_PER_S, period_ns, read_joint_state
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.ros import qos_profile, RCLPY_CLASSES
+from fjr_msgs_py.ros import qos_profile
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import spin
 
@@ -35,6 +40,14 @@ LAW_NAMES = ('kp', 'kd', 'ki', 'beta', 'kb_hat_v_s_per_rad', 'r_hat_ohm', 'u_max
 MAX_PENDING = 1000
 #: Wall period [s] of the check that holds a first output until subscribers match.
 HOLD_POLL_S = 0.002
+#: Lockstep: a stamp more than this many periods ahead of the last answered one is rejected.
+MAX_PERIODS_AHEAD = 1000
+#: Real time: a stamp further than this ahead of the node's clock is rejected [ns].
+MAX_FUTURE_NS = 1_000_000_000
+#: Inputs beyond this magnitude are rejected as absurd (SI units).
+MAX_ABS_INPUT = 1e9
+#: Wall period [s] of the controller's /diagnostics report.
+DIAGNOSTICS_PERIOD_S = 1.0
 
 
 class VoltageController(Node):
@@ -69,10 +82,20 @@ class VoltageController(Node):
         self._latest: dict[str, Any] = {}
         self.rejected = 0
         self.steps = 0
+        self.saturated_steps = 0
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
+                                              qos_profile(DIAGNOSTICS_QOS))
+        # Wall-clock (steady) timer: reports also while simulated time stands still.
+        self._steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report,
+                                             clock=self._steady)
+        self._enc = ContractEncoder([self.joint], [f for f, _ in CONTROLLER_STATE_FIELDS])
+        # Raw CDR in and out (fjr_msgs_py.cdr): the same bytes the offline simulator writes.
         for topic, key in ((JOINT_STATES, 'js'), (MOTOR_STATES, 'ms'),
                            (MOTOR_CURRENTS, 'cur'), (REFERENCE, 'ref')):
             self.create_subscription(JointState, topic,
-                                     lambda msg, k=key, t=topic: self._on_input(k, t, msg), qos)
+                                     lambda data, k=key, t=topic: self._on_input(k, t, data),
+                                     qos, raw=True)
         self._hold_timer = None
         self.get_logger().info(
             f'{self.joint}: {self.mode} voltage law, ε = {self.eps} s, {self.law.params}')
@@ -98,24 +121,33 @@ class VoltageController(Node):
             self.get_logger().info(f'{self.joint}: gains now {self.law.params}')
 
     # -- inputs -------------------------------------------------------------------------
-    def _parse(self, key: str, topic: str, msg: JointState) -> Any:
-        j = [self.joint]
-        if key == 'js':
-            return read_joint_state(msg, j, ('position', 'velocity'), topic)
-        if key == 'ms':
-            return read_joint_state(msg, j, ('position', 'velocity'), topic)
-        if key == 'cur':
-            return read_joint_state(msg, j, ('effort',), topic)
-        return read_joint_state(msg, j, ('position', 'velocity'), topic)
+    def _parse(self, key: str, topic: str, msg: DecodedJointState) -> Any:
+        values = self._fields(key, topic, msg)
+        for arr in values:
+            if abs(float(arr[0])) > MAX_ABS_INPUT:
+                raise ContractError(f'{topic}: |value| {abs(float(arr[0])):.3g} beyond '
+                                    f'{MAX_ABS_INPUT:g}')
+        return values
 
-    def _on_input(self, key: str, topic: str, msg: JointState) -> None:
+    def _fields(self, key: str, topic: str, msg: DecodedJointState) -> Any:
+        fields = ('effort',) if key == 'cur' else ('position', 'velocity')
+        return read_joint_state(msg, [self.joint], fields, topic)
+
+    def _on_input(self, key: str, topic: str, data: bytes) -> None:
         try:
+            msg = DecodedJointState(data)
             values = self._parse(key, topic, msg)
         except ContractError as exc:
             self.rejected += 1
             self.get_logger().warning(f'ignored message: {exc}', throttle_duration_sec=1.0)
             return
-        stamp = stamp_to_ns(msg.header.stamp)
+        stamp = msg.stamp_ns
+        reason = self._bad_stamp(key, stamp)
+        if reason:
+            self.rejected += 1
+            self.get_logger().warning(f'ignored {topic} message: {reason}',
+                                      throttle_duration_sec=1.0)
+            return
         if self.mode == 'realtime':
             self._latest[key] = (stamp, values)
             if key == 'js' and all(k in self._latest for k in ('ms', 'cur', 'ref')):
@@ -133,37 +165,86 @@ class VoltageController(Node):
         elif len(self._pending) > MAX_PENDING:
             self._pending.pop(min(self._pending))
 
-    def _compute(self, stamp: int, slot: dict[str, Any], dt: float) -> tuple[Any, Any]:
-        (th,), (thd,) = ((slot['js'][0][0],), (slot['js'][1][0],))
+    def _bad_stamp(self, key: str, stamp: int) -> str:
+        """Why a stamp is unacceptable ('' when it is fine)."""
+        last = self._last_stamp
+        if self.mode == 'realtime':
+            if key == 'js' and last is not None and stamp <= last:
+                return f'stamp {stamp} ns not after the last sample {last} ns (out of order)'
+            if stamp > self.get_clock().now().nanoseconds + MAX_FUTURE_NS:
+                return f'stamp {stamp} ns is in the future'
+            return ''
+        if stamp % self.period_ns:
+            return f'stamp {stamp} ns is not on the {self.period_ns} ns control grid'
+        if last is not None and stamp < last:
+            return f'stamp {stamp} ns is older than the last answered step {last} ns'
+        base = -self.period_ns if last is None else last
+        if stamp > base + MAX_PERIODS_AHEAD * self.period_ns:
+            return f'stamp {stamp} ns is too far ahead of step {last} ns'
+        return ''
+
+    def _report(self) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        st = DiagnosticStatus(level=DiagnosticStatus.OK if not self.rejected
+                              else DiagnosticStatus.WARN,
+                              name=self.get_name(), message='running',
+                              hardware_id=self.joint)
+        sat = self.saturated_steps
+        st.values = [KeyValue(key='steps', value=str(self.steps)),
+                     KeyValue(key='rejected_messages', value=str(self.rejected)),
+                     KeyValue(key='saturated_steps', value=str(sat))]
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def _compute(self, stamp: int, slot: dict[str, Any], dt: float) -> tuple[Any, Any] | None:
+        th, thd = slot['js'][0][0], slot['js'][1][0]
         thm, thmd = slot['ms'][0][0], slot['ms'][1][0]
         ia = slot['cur'][0][0]
         ref, refd = slot['ref'][0][0], slot['ref'][1][0]
-        out = self.law.step(float(ref), float(refd), float(th), float(thd), float(thm),
-                            float(thmd), float(ia), dt)
+        law = self.law
+        saved = (law.v_prev, law.integral, law.theta_md_prev)
+        out = law.step(float(ref), float(refd), float(th), float(thd), float(thm),
+                       float(thmd), float(ia), dt)
+        if not all(math.isfinite(x) for x in (out.v, out.u_unclipped, out.vd_hat, out.theta_md,
+                                              out.theta_md_dot, out.integral)):
+            law.v_prev, law.integral, law.theta_md_prev = saved  # keep the last safe state
+            self.rejected += 1
+            self.get_logger().error(f'{self.joint}: inputs at stamp {stamp} ns give a '
+                                    'non-finite voltage; step ignored', throttle_duration_sec=1.0)
+            return None
         self.steps += 1
-        cmd = command_message(RCLPY_CLASSES, stamp, self.joint, out.v)
-        state = controller_state_message(RCLPY_CLASSES, stamp, self.joint, out)
+        self.saturated_steps += int(out.saturated)
+        cmd = self._enc.command(self.joint, stamp, out.v)
+        state = self._enc.controller_state(self.joint, stamp, out)
         return cmd, state
 
     def _step_lockstep(self, stamp: int, slot: dict[str, Any]) -> None:
+        out = self._compute(stamp, slot, self.eps)
+        if out is None:
+            return
         self._last_stamp = stamp
-        self._last_out = self._compute(stamp, slot, self.eps)
-        self._publish(*self._last_out)
+        self._last_out = out
+        self._publish(*out)
 
     def _step_realtime(self, stamp: int) -> None:
         prev = self._last_stamp
         if prev is not None and stamp <= prev:
             return
         dt = self.eps if prev is None else (stamp - prev) / NS_PER_S
-        self._last_stamp = stamp
         slot = {k: v[1] for k, v in self._latest.items()}
-        self._publish(*self._compute(stamp, slot, dt))
+        out = self._compute(stamp, slot, dt)
+        if out is not None:
+            self._last_stamp = stamp
+            self._publish(*out)
 
     def _publish(self, cmd: Any, state: Any) -> None:
         if self._held is None and self.pub_cmd.get_subscription_count() < self.min_subscribers:
             self._held = (cmd, state)
             if self._hold_timer is None:
-                self._hold_timer = self.create_timer(HOLD_POLL_S, self._release_held)
+                # Steady clock: in lockstep, simulated time stands still until we answer.
+                self._hold_timer = self.create_timer(HOLD_POLL_S, self._release_held,
+                                                     clock=self._steady)
             return
         if self._held is not None:
             self._held = (cmd, state)  # newer output replaces a held one

@@ -20,8 +20,10 @@ from fjr_controller.node_params import MODES, TRAJECTORY_SPECS
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import evaluate
 from fjr_msgs_py.contract import JOINT_STATES, REFERENCE, STREAM_QOS
-from fjr_msgs_py.convert import NS_PER_S, period_ns, reference_message, stamp_to_ns
-from fjr_msgs_py.ros import qos_profile, RCLPY_CLASSES
+from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState
+from fjr_msgs_py.convert import NS_PER_S, period_ns
+from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.ros import qos_profile
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import spin
 
@@ -47,15 +49,22 @@ class TrajectoryNode(Node):
         self.min_subscribers = p['min_subscribers']
         qos = qos_profile(STREAM_QOS)
         self.pub = self.create_publisher(JointState, REFERENCE, qos)
-        self.create_subscription(JointState, JOINT_STATES, self._on_state, qos)
+        self._enc = ContractEncoder(self.names, ())
+        self.create_subscription(JointState, JOINT_STATES, self._on_state, qos, raw=True)
         self._t0: int | None = None
         self._last: int | None = None
         self._held: list[Any] = []
+        self.rejected = 0
         self._timer = None
         self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}')
 
-    def _on_state(self, msg: JointState) -> None:
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _on_state(self, data: bytes) -> None:
+        try:
+            stamp = DecodedJointState(data).stamp_ns
+        except ContractError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f'ignored joint state: {exc}', throttle_duration_sec=1.0)
+            return
         if self._t0 is None:
             self._t0 = 0 if self.mode == 'lockstep' else stamp
         if self._last is not None and stamp < self._last:
@@ -68,13 +77,16 @@ class TrajectoryNode(Node):
             t = (stamp - self._t0) / NS_PER_S
         self._last = stamp
         thd, thdd = evaluate(self.traj, t)
-        self._send(reference_message(RCLPY_CLASSES, stamp, self.names, thd, thdd))
+        self._send(self._enc.reference(stamp, thd.tolist(), thdd.tolist()))
 
     def _send(self, msg: Any) -> None:
         if self._held or self.pub.get_subscription_count() < self.min_subscribers:
             self._held.append(msg)
             if self._timer is None:
-                self._timer = self.create_timer(HOLD_POLL_S, self._release)
+                # Steady clock: in lockstep, simulated time stands still until we answer.
+                self._timer = self.create_timer(
+                    HOLD_POLL_S, self._release,
+                    clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
             return
         self.pub.publish(msg)
 

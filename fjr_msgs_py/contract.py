@@ -96,9 +96,9 @@ class QosSpec:
 
 
 #: State, reference and command topics: reliable, so the lockstep graph loses nothing.
-STREAM_QOS = QosSpec(reliable=True, depth=100)
+STREAM_QOS = QosSpec(reliable=True, depth=1000)
 #: /clock as the plant offers it (reliable; rclpy's time source subscribes best effort).
-CLOCK_QOS = QosSpec(reliable=True, depth=100)
+CLOCK_QOS = QosSpec(reliable=True, depth=1000)
 #: Latched run description.
 LATCHED_QOS = QosSpec(reliable=True, depth=1, transient_local=True)
 #: Diagnostics, as diagnostic_updater publishes them.

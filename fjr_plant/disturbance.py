@@ -13,7 +13,7 @@ def disturbance(params: DisturbanceParams, t: float) -> float:
 
 
 def disturbance_at_step(params: DisturbanceParams, k: int, eps: float) -> float:
-    """phi held over control period k: phi_k = phi(t_k + eps/2), t_k = k * eps (SPEC §1).
+    """Phi held over control period k: phi_k = phi(t_k + eps/2), t_k = k * eps (SPEC §1).
 
     Parameters
     ----------

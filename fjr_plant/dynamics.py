@@ -9,8 +9,9 @@ Two layers:
 
 * Numba kernels (``@njit(cache=True, error_model='numpy')``, no fastmath, hence
   bit-for-bit reproducible) that take a packed arm array ``P`` of shape ``(n, >= ARM_COLS)``
-  (see :func:`pack_arm`) and plain arrays.  The ``*_core`` kernels work in caller-provided buffers and never allocate, so they
-  can be called from the plant integrator (:mod:`fjr_plant.model`) without overhead.
+  (see :func:`pack_arm`) and plain arrays.  The ``*_core`` kernels work in caller-provided
+  buffers and never allocate, so they can be called from the
+  plant integrator (:mod:`fjr_plant.model`) without overhead.
 * Typed Python wrappers taking :class:`~fjr_plant.params.ArmParams`:
   :func:`rnea`, :func:`mass_matrix`, :func:`bias_forces`, :func:`gravity_torque` and
   :func:`forward_dynamics`.

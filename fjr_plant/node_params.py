@@ -47,6 +47,17 @@ PLANT_SPECS: list[ParamSpec] = [
               'unanswered state is published again (start-up races)', 0.25, 1e-3, 1e3),
     ParamSpec('realtime.command_timeout_s', 'double', 'a motor whose last command is older '
               'than this [s] gets 0 V', 0.05, 1e-6, 1e3),
+    ParamSpec('lockstep.startup_timeout_s', 'double', 'wall time [s] to wait for the '
+              'subscribers and command publishers before giving up', 120.0, 1e-3, 1e6),
+    ParamSpec('limits.theta_rad', 'double', 'divergence bound on |θ| [rad]', 1e3, 0.0, 1e12),
+    ParamSpec('limits.theta_dot_rad_per_s', 'double', 'divergence bound on |θ̇| [rad/s]', 1e4,
+              0.0, 1e12),
+    ParamSpec('limits.theta_m_rad', 'double', 'divergence bound on |θm| [rad]', 1e6, 0.0, 1e12),
+    ParamSpec('limits.theta_m_dot_rad_per_s', 'double', 'divergence bound on |θ̇m| [rad/s]',
+              1e6, 0.0, 1e12),
+    ParamSpec('limits.command_v', 'double', 'a voltage command with |v| above this [V] is '
+              'rejected as garbage (the controllers saturate far below)', 1e3, 0.0, 1e9),
+    ParamSpec('limits.current_a', 'double', 'divergence bound on |Ia| [A]', 1e4, 0.0, 1e12),
     ParamSpec('progress_period_s', 'double', 'wall period [s] of progress and timing '
               'diagnostics', 2.0, 0.01, 1e4),
 ]

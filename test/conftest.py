@@ -6,19 +6,61 @@ process inherits it; parallel test sessions lease different domains (fjr_bringup
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from dataclasses import dataclass
 import os
+from typing import Any
 
 import pytest
 
-from fjr_bringup.rosenv import lease_domain
+from fjr_bringup.rosenv import lease_domain, localhost_env
 
 _LEASE = lease_domain()
 os.environ['ROS_DOMAIN_ID'] = str(_LEASE.domain_id)
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.pop('ROS_LOCALHOST_ONLY', None)
+localhost_env(os.environ)
 
 
 @pytest.fixture(scope='session')
 def ros_domain_id() -> int:
     """The ROS_DOMAIN_ID of this test session."""
     return _LEASE.domain_id
+
+
+@dataclass
+class StreamGraph:
+    """The test process's ROS side: a node with one publisher per stream topic."""
+
+    env: dict[str, str]
+    context: Any
+    node: Any
+    pubs: dict[str, Any]
+
+
+@pytest.fixture(scope='session')
+def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
+    """Publishers of every stream topic of a 3-joint graph, in a private rclpy context.
+
+    Stands in for plant, controllers and trajectory when a test drives a real recorder.
+    """
+    import rclpy
+    from rclpy.context import Context
+
+    from fjr_bringup.rosenv import ros_env
+    from fjr_msgs_py.contract import contract_topics, DIAGNOSTICS, RUN_INFO
+    from fjr_msgs_py.ros import msg_class, qos_profile
+
+    specs = [s for s in contract_topics(['joint1', 'joint2', 'joint3'])
+             if s.name not in (DIAGNOSTICS, RUN_INFO)]
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    node = rclpy.create_node('test_stream_publisher', context=context)
+    try:
+        pubs = {}
+        for spec in specs:
+            qos = qos_profile(spec.qos)
+            qos.depth = 10_000  # a deep writer history lets DDS repair a sample lost under load
+            pubs[spec.name] = node.create_publisher(msg_class(spec.msgtype), spec.name, qos)
+        yield StreamGraph(env=ros_env(ros_domain_id), context=context, node=node, pubs=pubs)
+    finally:
+        node.destroy_node()
+        context.try_shutdown()

@@ -69,30 +69,39 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, offlin
     import rclpy
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
+
+    def msg_class_of(topic: str) -> type:
+        return Clock if topic == '/clock' else JointState
 
     duration = 0.6
     result: dict = {}
+    # The tuner subscribes to every state topic and the plant waits for one subscriber more
+    # than the graph has, so step 0 waits until the tuner is discovered (no race).
+    scenario = load_scenario('sim1', ['plant:lockstep.min_subscribers=5'])
 
     def run() -> None:
         try:
-            result['res'] = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=duration,
+            result['res'] = run_graph(scenario, tmp_path / 'run', duration=duration,
                                       domain_id=ros_domain_id, echo_plant=False)
         except Exception as exc:  # noqa: BLE001 - reported by the assertion below
             result['error'] = exc
 
-    thread = threading.Thread(target=run)
-    thread.start()
     rclpy.init()
     node = rclpy.create_node('gain_tuner')
+    thread = threading.Thread(target=run)
     try:
         seen = {'stamp': -1}
         node.create_subscription(JointState, '/joint_states',
                                  lambda m: seen.__setitem__('stamp', m.header.stamp.nanosec), 100)
+        for topic in ('/clock', '/motor_states', '/motor_currents'):
+            node.create_subscription(msg_class_of(topic), topic, lambda m: None, 100)
+        thread.start()
         deadline = time.monotonic() + 120
         while seen['stamp'] < 100_000_000 and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
-        assert seen['stamp'] >= 100_000_000, 'graph did not reach t = 0.1 s'
+        assert seen["stamp"] >= 100_000_000, "graph did not reach t = 0.1 s"
         client = AsyncParameterClient(node, 'joint2_controller')
         assert client.wait_for_services(timeout_sec=30)
         future = client.set_parameters([Parameter('kp', value=2000.0)])
@@ -106,7 +115,8 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, offlin
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-        thread.join(timeout=300)
+        if thread.ident is not None:
+            thread.join(timeout=300)
     assert 'error' not in result, result.get('error')
     run = read_run(result['res'].bag)
     ref = offline  # kp = 500 throughout, first DURATION s

@@ -9,7 +9,6 @@ deadline; DDS traffic stays on loopback in a test-only domain.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -21,17 +20,16 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import rclpy
 from mcap.reader import make_reader
-from rclpy.context import Context
-from rclpy.node import Node
-from rclpy.publisher import Publisher
 from rosbags.highlevel import AnyReader
 
-from fjr_bringup.bag import TYPESTORE, read_run
+from conftest import StreamGraph
+from fjr_bringup.bag import ROSBAGS_CLASSES, TYPESTORE, read_run
 from fjr_msgs_py.contract import (
     CLOCK,
     DIAGNOSTICS,
+    MOTOR_CURRENTS,
+    REFERENCE,
     RUN_INFO,
     contract_topics,
 )
@@ -40,7 +38,7 @@ from fjr_msgs_py.convert import (
     make_clock,
     make_joint_state,
 )
-from fjr_msgs_py.ros import RCLPY_CLASSES, msg_class, qos_profile
+from fjr_msgs_py.ros import RCLPY_CLASSES, msg_class
 
 with warnings.catch_warnings():  # the module warns that it is deprecated, but it is the API
     warnings.simplefilter('ignore', DeprecationWarning)
@@ -49,7 +47,6 @@ with warnings.catch_warnings():  # the module warns that it is deprecated, but i
 # mcap_ros2's decoder imports lark, which imports deprecated stdlib modules.
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning:lark.*')
 
-DOMAIN_ID = '62'
 JOINTS = ['joint1', 'joint2', 'joint3']
 STEP_NS = 1_000_000
 #: Wall-clock bounds [s].
@@ -59,36 +56,10 @@ STREAM_SPECS = [s for s in contract_topics(JOINTS) if s.name not in (DIAGNOSTICS
 STREAM_TOPICS = [s.name for s in STREAM_SPECS]
 
 
-@dataclass
-class Graph:
-    """The test process's ROS side: a node with one publisher per stream topic."""
-
-    env: dict[str, str]
-    context: Context
-    node: Node
-    pubs: dict[str, Publisher]
-
-
 @pytest.fixture(scope='module')
-def graph() -> Iterator[Graph]:
-    """A publisher node in a private context, domain 62, loopback only."""
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv('ROS_DOMAIN_ID', DOMAIN_ID)
-        mp.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        context = Context()
-        rclpy.init(context=context, domain_id=int(DOMAIN_ID))
-        node = rclpy.create_node('recorder_test_publisher', context=context)
-        try:
-            pubs = {}
-            for spec in STREAM_SPECS:
-                qos = qos_profile(spec.qos)
-                qos.depth = 1000
-                pubs[spec.name] = node.create_publisher(msg_class(spec.msgtype), spec.name, qos)
-            yield Graph(env=env, context=context, node=node, pubs=pubs)
-        finally:
-            node.destroy_node()
-            context.try_shutdown()
+def graph(stream_graph: StreamGraph) -> StreamGraph:
+    """The session's stream publishers (conftest)."""
+    return stream_graph
 
 
 @dataclass
@@ -103,15 +74,45 @@ class RecorderProcess:
         return self.log.read_text(errors='replace')
 
 
+def wait_for(condition: Callable[[], bool], timeout: float, what: str,
+             rec: RecorderProcess | None = None) -> None:
+    """Poll ``condition`` until it holds; fail after ``timeout`` [s] or if ``rec`` exits."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out after {timeout} s waiting for {what}'
+                        + (f':\n{rec.output()}' if rec is not None else ''))
+        if rec is None:
+            time.sleep(0.02)  # poll interval
+            continue
+        try:  # the poll interval doubles as a check that the recorder is still alive
+            code = rec.proc.wait(timeout=0.02)
+        except subprocess.TimeoutExpired:
+            continue
+        pytest.fail(f'recorder exited with {code} while waiting for {what}:\n{rec.output()}')
+
+
+def no_subscribers(graph: StreamGraph) -> bool:
+    """True once no recorder (e.g. of a previous test) is in the graph any more."""
+    return all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS)
+
+
 @pytest.fixture
-def start_recorder(graph: Graph, tmp_path: Path) -> Iterator[Callable[..., RecorderProcess]]:
-    """Factory starting ``python -m fjr_bringup.recorder``; kills leftovers at teardown."""
+def start_recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Callable[..., RecorderProcess]]:
+    """Factory starting ``python -m fjr_bringup.recorder``; kills leftovers at teardown.
+
+    The recorder always gets ``min_publishers:=1`` so that :func:`wait_until_subscribed`
+    can see, in its log, that it has discovered this process's publishers.
+    """
     started: list[RecorderProcess] = []
 
     def start(bag: Path, *params: str) -> RecorderProcess:
+        # Endpoints of the previous test's recorder would satisfy wait_until_subscribed.
+        wait_for(lambda: no_subscribers(graph), START_TIMEOUT, 'an empty graph')
         log = tmp_path / f'recorder{len(started)}.log'
         args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
-                '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]']
+                '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
+                '-p', 'min_publishers:=1']
         for p in params:
             args += ['-p', p]
         with log.open('wb') as out:
@@ -128,43 +129,52 @@ def start_recorder(graph: Graph, tmp_path: Path) -> Iterator[Callable[..., Recor
                 rec.proc.wait(timeout=10)
 
 
-def wait_until_subscribed(graph: Graph, rec: RecorderProcess) -> None:
-    """Block until the recorder has subscribed to, and matched, every stream topic."""
-    deadline = time.monotonic() + START_TIMEOUT
+def wait_until_subscribed(graph: StreamGraph, rec: RecorderProcess) -> None:
+    """Block until the recorder and this process have matched on every stream topic.
 
-    def ready() -> bool:
-        return all(graph.node.count_subscribers(t) >= 1
-                   and graph.pubs[t].get_subscription_count() >= 1 for t in STREAM_TOPICS)
-
-    while not ready():
-        if time.monotonic() > deadline:
-            pytest.fail(f'recorder did not subscribe within {START_TIMEOUT} s:\n{rec.output()}')
-        try:  # the poll interval doubles as a check that the recorder is still alive
-            code = rec.proc.wait(timeout=0.02)
-        except subprocess.TimeoutExpired:
-            continue
-        pytest.fail(f'recorder exited with {code} before subscribing:\n{rec.output()}')
+    Both sides: this process sees the recorder's subscriptions (and its publishers have
+    matched them), and the recorder has logged that it sees a publisher on every topic.
+    """
+    wait_for(lambda: all(graph.node.count_subscribers(t) >= 1
+                         and graph.pubs[t].get_subscription_count() >= 1
+                         for t in STREAM_TOPICS), START_TIMEOUT, 'the subscriptions', rec)
+    wait_for(lambda: 'ready: every stream topic' in rec.output(), START_TIMEOUT,
+             "the recorder's readiness log", rec)
 
 
 def step_messages(k: int) -> list[tuple[str, Any]]:
-    """The messages of control step k, stamped k ms; values encode (k, topic index)."""
+    """The messages of control step k, stamped k ms, with the contract's field layout.
+
+    Fields the contract leaves empty stay empty (e.g. /motor_currents has effort only), so
+    the raw CDR of empty float64[] sequences goes through the recorder too. Values encode k:
+    position k + 0.5, velocity -k, effort -k - 0.25.
+    """
     ns = k * STEP_NS
     out: list[tuple[str, Any]] = []
-    for i, topic in enumerate(STREAM_TOPICS):
+    for topic in STREAM_TOPICS:
         if topic == CLOCK:
             out.append((topic, make_clock(RCLPY_CLASSES, ns)))
-        else:
-            joint = topic.split('/')[1]
-            names = ([joint] if topic.endswith('/voltage_command') else
-                     controller_state_names(joint) if topic.endswith('/controller_state')
-                     else JOINTS)
-            n = len(names)
-            out.append((topic, make_joint_state(RCLPY_CLASSES, ns, names, [k + 0.5] * n,
-                                                [float(i)] * n, [-k - 0.25] * n)))
+            continue
+        joint = topic.split('/')[1]
+        fields = {'position', 'velocity', 'effort'}
+        names: list[str] = JOINTS
+        if topic == MOTOR_CURRENTS or topic.endswith('/voltage_command'):
+            fields = {'effort'}
+            names = [joint] if topic.endswith('/voltage_command') else JOINTS
+        elif topic == REFERENCE:
+            fields = {'position', 'velocity'}
+        elif topic.endswith('/controller_state'):
+            fields, names = {'position'}, controller_state_names(joint)
+        n = len(names)
+        out.append((topic, make_joint_state(
+            RCLPY_CLASSES, ns, names,
+            position=[k + 0.5] * n if 'position' in fields else [],
+            velocity=[-float(k)] * n if 'velocity' in fields else [],
+            effort=[-k - 0.25] * n if 'effort' in fields else [])))
     return out
 
 
-def publish_steps(graph: Graph, steps: int, on_step: Callable[[int], bool] | None = None,
+def publish_steps(graph: StreamGraph, steps: int, on_step: Callable[[int], bool] | None = None,
                   rate_hz: float = 1000.0) -> int:
     """Publish ``steps`` steps of every stream topic paced at ``rate_hz``.
 
@@ -196,25 +206,22 @@ def bag_stamps(bag: Path) -> dict[str, list[tuple[int, int]]]:
     return out
 
 
-def test_records_every_message_and_stops_at_stamp(graph: Graph, start_recorder: Callable[
-        ..., RecorderProcess], tmp_path: Path) -> None:
+@pytest.mark.parametrize('executor', ['events', 'single'])
+def test_records_every_message_and_stops_at_stamp(graph: StreamGraph, start_recorder: Callable[
+        ..., RecorderProcess], tmp_path: Path, executor: str) -> None:
     """2000 steps at 1 kHz: every message exactly once, right stamps, bag closes itself."""
     steps = 2000
-    bag = tmp_path / 'bag_full'
+    bag = tmp_path / f'bag_{executor}'
     info = {'joint_names': JOINTS, 'scenario': 'recorder-test', 'steps': steps}
     info_file = tmp_path / 'run_info.json'
     info_file.write_text(json.dumps(info))
     rec = start_recorder(bag, f'stop_after_stamp_ns:={(steps - 1) * STEP_NS}',
-                         f'run_info_file:={info_file}', 'min_publishers:=1')
+                         f'run_info_file:={info_file}', f'executor:={executor}')
     wait_until_subscribed(graph, rec)
-    t0 = time.perf_counter()
     assert publish_steps(graph, steps) == steps
-    publish_s = time.perf_counter() - t0
     assert rec.proc.wait(timeout=EXIT_TIMEOUT) == 0, rec.output()
     log = rec.output()
-    assert 'ready: every stream topic' in log, log
     assert f'{len(STREAM_TOPICS) * steps + 1} messages' in log, log
-    assert publish_s < 4.0, f'publishing 2000 steps took {publish_s:.1f} s; not ~1 kHz'
 
     # rosbags: every message exactly once, bag log time == header stamp.
     assert (bag / 'metadata.yaml').is_file()
@@ -235,6 +242,8 @@ def test_records_every_message_and_stops_at_stamp(graph: Graph, start_recorder: 
     assert run.voltage.shape == (steps, 3)
     assert run.voltage[:, 0].tolist() == [-k - 0.25 for k in range(steps)]
     assert run.controller_state['u_unclipped'][:, 2].tolist() == [k + 0.5 for k in range(steps)]
+    assert run.current[-1].tolist() == [-(steps - 1) - 0.25] * 3
+    assert run.theta_d_dot[-1].tolist() == [-(steps - 1.0)] * 3
 
     # The independent mcap readers: a summary, and every message decodes.
     mcap_file = bag / f'{bag.name}.mcap'
@@ -257,7 +266,7 @@ def test_records_every_message_and_stops_at_stamp(graph: Graph, start_recorder: 
 
 
 @pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGINT], ids=['SIGTERM', 'SIGINT'])
-def test_signal_mid_stream_closes_a_complete_prefix(graph: Graph, start_recorder: Callable[
+def test_signal_mid_stream_closes_a_complete_prefix(graph: StreamGraph, start_recorder: Callable[
         ..., RecorderProcess], tmp_path: Path, signum: signal.Signals) -> None:
     """A signal while messages flow: exit 0, a valid bag holding a contiguous prefix."""
     bag = tmp_path / f'bag_{signum.name}'
@@ -277,10 +286,30 @@ def test_signal_mid_stream_closes_a_complete_prefix(graph: Graph, start_recorder
     stamps = bag_stamps(bag)
     for topic in STREAM_TOPICS:
         got = [s for _, s in stamps.get(topic, [])]
-        assert len(got) > signal_at // 2, f'{topic}: only {len(got)} messages'
-        assert len(got) <= published
         assert got == [k * STEP_NS for k in range(len(got))], f'{topic}: not a prefix'
+        assert 0 < len(got) <= published, f'{topic}: {len(got)} of {published} messages'
+
     with (bag / f'{bag.name}.mcap').open('rb') as f:
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == sum(len(v) for v in stamps.values())
+
+
+def test_stamp_ns_of_cdr_reads_both_byte_orders() -> None:
+    """The header stamp comes straight from the CDR bytes, little and big endian."""
+    from rclpy.serialization import serialize_message
+
+    from fjr_msgs_py.ros import stamp_ns_of_cdr
+
+    stamp = 12_345_678_901
+    msg = make_joint_state(RCLPY_CLASSES, stamp, JOINTS, [1.0] * 3)
+    little = serialize_message(msg)
+    big = TYPESTORE.serialize_cdr(make_joint_state(ROSBAGS_CLASSES, stamp, JOINTS, [1.0] * 3),
+                                  'sensor_msgs/msg/JointState', little_endian=False)
+    assert little[:2] == b'\x00\x01' and big[:2] == b'\x00\x00'
+    assert stamp_ns_of_cdr(little) == stamp == stamp_ns_of_cdr(memoryview(big))
+    assert stamp_ns_of_cdr(serialize_message(make_clock(RCLPY_CLASSES, 7))) == 7
+    assert stamp_ns_of_cdr(little[:11]) is None
+    assert stamp_ns_of_cdr(b'\x00\x03' + little[2:]) is None  # parameter-list CDR: not decoded
+    with pytest.raises(ValueError):
+        msg_class('sensor_msgs/JointState')

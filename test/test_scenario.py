@@ -221,7 +221,8 @@ def test_params_file_node_without_ros_parameters(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match=re.escape(f"{p}: node 'plant'")):
         load_params_file(p)
     p = _write(tmp_path, 'joint1_controller:\n  ros__parameters: [1, 2]\n', 'list.yaml')
-    with pytest.raises(ScenarioError, match=re.escape(f"{p}: 'joint1_controller.ros__parameters'")):
+    msg = re.escape(f"{p}: 'joint1_controller.ros__parameters'")
+    with pytest.raises(ScenarioError, match=msg):
         load_params_file(p)
 
 

@@ -20,6 +20,7 @@ from rosbags.highlevel import AnyReader
 from fjr_bringup.bag import TYPESTORE, Run, read_run
 from fjr_bringup.claims import check_claims
 from fjr_bringup.cli import build_parser, main
+from fjr_msgs_py.contract import contract_topics
 from fjr_bringup.errors import BagError
 from fjr_bringup.metrics import joint_metrics, motor_velocity_bound, run_metrics
 from fjr_bringup.scenario import load_params_file, load_scenario
@@ -183,10 +184,13 @@ def test_stored_qos_profiles(metadata: dict[str, Any]) -> None:
         p = profiles[0]
         assert p['reliability'] == 'reliable'
         assert p['history'] == 'keep_last'
+        spec = {t.name: t.qos for t in contract_topics(['joint1', 'joint2', 'joint3'])}
+        qos = spec[tm['name']]
         if tm['name'] == '/fjr/run_info':
             assert (p['durability'], p['depth']) == ('transient_local', 1)
         else:
-            assert (p['durability'], p['depth']) == ('volatile', 100), tm['name']
+            assert (p['durability'], p['depth']) == ('volatile', qos.depth), tm['name']
+            assert qos.depth >= 100
         assert tm['serialization_format'] == 'cdr'
 
 

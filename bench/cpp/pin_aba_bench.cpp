@@ -5,6 +5,7 @@
 // stdout: one JSON line {"aba_ns": ..., "rnea_ns": ..., "checksum": ...}.
 #include <chrono>
 #include <cstdio>
+#include <string>
 #include <iostream>
 #include <random>
 #include <vector>
@@ -59,7 +60,19 @@ int main() {
     best_aba = std::min(best_aba, std::chrono::duration<double, std::nano>(t1 - t0).count() / N);
     best_rnea = std::min(best_rnea, std::chrono::duration<double, std::nano>(t2 - t1).count() / N);
   }
-  std::printf("{\"aba_ns\": %.3f, \"rnea_ns\": %.3f, \"checksum\": %.17g}\n", best_aba,
-              best_rnea, checksum);
+  // Echo the first state and its ddq so the caller can check this C++ model against fjr.
+  pinocchio::aba(model, data, Q[0], V[0], T[0]);
+  auto vec = [](const Eigen::VectorXd &x) {
+    std::string s = "[";
+    char buf[40];
+    for (int i = 0; i < x.size(); ++i) {
+      std::snprintf(buf, sizeof buf, "%s%.17g", i ? ", " : "", x[i]);
+      s += buf;
+    }
+    return s + "]";
+  };
+  std::printf("{\"aba_ns\": %.3f, \"rnea_ns\": %.3f, \"checksum\": %.17g, \"q\": %s, "
+              "\"v\": %s, \"tau\": %s, \"ddq\": %s}\n", best_aba, best_rnea, checksum,
+              vec(Q[0]).c_str(), vec(V[0]).c_str(), vec(T[0]).c_str(), vec(data.ddq).c_str());
   return 0;
 }

@@ -1,0 +1,210 @@
+"""Fast CDR encoding and decoding of the contract's ``sensor_msgs/JointState`` and ``Clock``.
+
+ROS-free and allocation-light: a JointState of fixed names and array lengths always has the
+same layout, so :class:`JointStateLayout` computes the byte offsets once and each message is a
+copy of a template with the stamp and the float64 arrays written in. The bytes are exactly
+what rosbags' and rclpy's serialisers produce (XCDR1, little endian; tested), so they can be
+published raw with rclpy (``Publisher.publish(bytes)``) and written to a bag as they are.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+import struct
+from typing import Sequence
+
+import numpy as np
+
+from fjr_msgs_py.convert import NS_PER_S
+from fjr_msgs_py.errors import ContractError
+
+#: CDR encapsulation header: plain CDR, little endian.
+ENCAPSULATION = b'\x00\x01\x00\x00'
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+
+
+def _align(offset: int, n: int) -> int:
+    return (offset + n - 1) // n * n
+
+
+def _string(out: bytearray, s: str) -> None:
+    data = s.encode() + b'\x00'
+    out += b'\x00' * (_align(len(out) - 4, 4) - (len(out) - 4))
+    out += _U32.pack(len(data)) + data
+
+
+class JointStateLayout:
+    """Byte layout of a JointState with given names and array lengths (frame_id empty).
+
+    Parameters
+    ----------
+    names : sequence of str
+    n_position, n_velocity, n_effort : int
+        Lengths of the three float64 arrays (each 0 or len(names) in the contract).
+    """
+
+    def __init__(self, names: Sequence[str], n_position: int, n_velocity: int,
+                 n_effort: int) -> None:
+        out = bytearray(ENCAPSULATION)
+        out += b'\x00' * 8  # stamp
+        _string(out, '')  # frame_id
+        out += b'\x00' * (_align(len(out) - 4, 4) - (len(out) - 4))
+        out += _U32.pack(len(names))
+        for s in names:
+            _string(out, s)
+        self.offsets: list[int] = []
+        self.lengths = (n_position, n_velocity, n_effort)
+        for count in self.lengths:
+            out += b'\x00' * (_align(len(out) - 4, 4) - (len(out) - 4))
+            out += _U32.pack(count)
+            if count:
+                out += b'\x00' * (_align(len(out) - 4, 8) - (len(out) - 4))
+            self.offsets.append(len(out))
+            out += b'\x00' * (8 * count)
+        self.template = bytes(out)
+        self.names = tuple(names)
+        self._packers = [(off, count, struct.Struct(f'<{count}d'))
+                         for off, count in zip(self.offsets, self.lengths)]
+
+    def encode(self, stamp_ns: int, position: Sequence[float] = (),
+               velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
+        """Serialised JointState [CDR bytes]; arrays must have the layout's lengths."""
+        buf = bytearray(self.template)
+        sec, nsec = divmod(stamp_ns, NS_PER_S)
+        _STAMP.pack_into(buf, 4, sec, nsec)
+        for (off, count, packer), arr in zip(self._packers, (position, velocity, effort)):
+            if count:
+                if len(arr) != count:
+                    raise ContractError(f'expected {count} values, got {len(arr)}')
+                packer.pack_into(buf, off, *arr)
+        return bytes(buf)
+
+
+@lru_cache(maxsize=256)
+def joint_state_layout(names: tuple[str, ...], n_position: int, n_velocity: int,
+                       n_effort: int) -> JointStateLayout:
+    """Cached :class:`JointStateLayout`."""
+    return JointStateLayout(names, n_position, n_velocity, n_effort)
+
+
+def encode_joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[float] = (),
+                       velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
+    """Serialise a JointState (empty frame_id) to CDR bytes."""
+    layout = joint_state_layout(tuple(names), len(position), len(velocity), len(effort))
+    return layout.encode(stamp_ns, position, velocity, effort)
+
+
+def encode_clock(stamp_ns: int) -> bytes:
+    """Serialise a ``rosgraph_msgs/Clock`` to CDR bytes."""
+    sec, nsec = divmod(stamp_ns, NS_PER_S)
+    return ENCAPSULATION + _STAMP.pack(sec, nsec)
+
+
+def decode_joint_state(data: bytes | memoryview) -> tuple[int, list[str], np.ndarray,
+                                                           np.ndarray, np.ndarray]:
+    """Parse CDR bytes of a JointState.
+
+    Returns
+    -------
+    stamp_ns : int
+    names : list of str
+    position, velocity, effort : ndarray, shape (k,) each, float64 (read-only views copied)
+
+    Raises
+    ------
+    ContractError
+        If the bytes are not a well-formed little-endian CDR JointState.
+    """
+    mv = memoryview(data)
+    try:
+        if bytes(mv[:2]) != b'\x00\x01':
+            raise ContractError('JointState: not little-endian plain CDR')
+        sec, nsec = _STAMP.unpack_from(mv, 4)
+        off = 12
+        (flen,) = _U32.unpack_from(mv, off)
+        off += 4 + flen
+        off = 4 + _align(off - 4, 4)
+        (count,) = _U32.unpack_from(mv, off)
+        off += 4
+        if count > 10_000:
+            raise ContractError(f'JointState: absurd name count {count}')
+        names = []
+        for _ in range(count):
+            off = 4 + _align(off - 4, 4)
+            (slen,) = _U32.unpack_from(mv, off)
+            if slen < 1 or off + 4 + slen > len(mv):
+                raise ContractError('JointState: truncated name')
+            names.append(bytes(mv[off + 4:off + 3 + slen]).decode())
+            off += 4 + slen
+        arrays = []
+        for _ in range(3):
+            off = 4 + _align(off - 4, 4)
+            (n,) = _U32.unpack_from(mv, off)
+            off += 4
+            if n:
+                off = 4 + _align(off - 4, 8)
+            if off + 8 * n > len(mv):
+                raise ContractError('JointState: truncated array')
+            arrays.append(np.frombuffer(mv, dtype='<f8', count=n, offset=off).copy())
+            off += 8 * n
+    except (struct.error, UnicodeDecodeError, ValueError) as exc:
+        raise ContractError(f'JointState: malformed CDR ({exc})') from exc
+    if sec < 0:
+        raise ContractError('JointState: negative stamp')
+    return sec * NS_PER_S + nsec, names, arrays[0], arrays[1], arrays[2]
+
+
+class DecodedJointState:
+    """A decoded JointState with the field names of the message (for ``read_joint_state``)."""
+
+    __slots__ = ('stamp_ns', 'name', 'position', 'velocity', 'effort')
+
+    def __init__(self, data: bytes | memoryview) -> None:
+        (self.stamp_ns, self.name, self.position, self.velocity,
+         self.effort) = decode_joint_state(data)
+
+
+class ContractEncoder:
+    """CDR bytes of every message of one control step, shared by the nodes and the simulator.
+
+    Parameters
+    ----------
+    joint_names : sequence of str
+    state_fields : sequence of str
+        Names of the controller-state fields (``contract.CONTROLLER_STATE_FIELDS``).
+    """
+
+    def __init__(self, joint_names: Sequence[str], state_fields: Sequence[str]) -> None:
+        names = tuple(joint_names)
+        n = len(names)
+        self.names = names
+        self._js = joint_state_layout(names, n, n, n)
+        self._cur = joint_state_layout(names, 0, 0, n)
+        self._ref = joint_state_layout(names, n, n, 0)
+        self._fields = tuple(state_fields)
+        self._cmd = {j: joint_state_layout((j,), 0, 0, 1) for j in names}
+        self._cs = {j: joint_state_layout(tuple(f'{j}/{f}' for f in self._fields),
+                                          len(self._fields), 0, 0) for j in names}
+
+    def plant(self, stamp_ns: int, sample: object) -> tuple[bytes, bytes, bytes]:
+        """``/joint_states``, ``/motor_states``, ``/motor_currents`` of a ``PlantSample``."""
+        s = sample
+        return (self._js.encode(stamp_ns, s.theta.tolist(), s.theta_dot.tolist(),
+                                s.joint_torque.tolist()),
+                self._js.encode(stamp_ns, s.theta_m.tolist(), s.theta_m_dot.tolist(),
+                                s.motor_torque.tolist()),
+                self._cur.encode(stamp_ns, (), (), s.current.tolist()))
+
+    def reference(self, stamp_ns: int, theta_d: Sequence[float],
+                  theta_d_dot: Sequence[float]) -> bytes:
+        """``/reference``: θd [rad], θ̇d [rad/s]."""
+        return self._ref.encode(stamp_ns, list(theta_d), list(theta_d_dot))
+
+    def command(self, joint: str, stamp_ns: int, v: float) -> bytes:
+        """``/<joint>/voltage_command``: v [V] in effort."""
+        return self._cmd[joint].encode(stamp_ns, (), (), (v,))
+
+    def controller_state(self, joint: str, stamp_ns: int, out: object) -> bytes:
+        """``/<joint>/controller_state`` from a ``LawOutput``."""
+        return self._cs[joint].encode(stamp_ns, [float(getattr(out, f)) for f in self._fields])

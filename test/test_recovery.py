@@ -1,0 +1,555 @@
+"""Recovery of bags the recorder could not close (SIGKILL): ``fjr_bringup.bag.read_run``.
+
+rosbags' MCAP writer (0.11.9, ``rosbags/rosbag2/storage_mcap.py``, ``McapWriter.write``)
+collects messages in an in-memory chunk and writes the chunk to the file only once it holds
+more than ``2**20`` bytes (1 MiB, a literal, not configurable); ``close`` writes the last chunk,
+the summary and, in ``Writer.close``, ``metadata.yaml``. Nothing is flushed per message, and
+even the file header stays in Python's write buffer until the first chunk is written. So a
+SIGKILL loses every message of the chunk being filled -- at most 1 MiB of message records
+(31 bytes of framing + the CDR each), about 0.55 s of a three-joint run at 1 kHz -- plus what
+the recorder had not yet taken from DDS; before the first chunk is written it loses everything.
+
+Unit tests cut properly closed bags at many offsets and compare the recovered messages with
+an oracle computed from the intact file's MCAP index (the ``mcap`` library); integration tests
+SIGKILL a real recorder subprocess. Every wait is a condition with a deadline.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import time
+import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, HealthCheck, settings, strategies as st
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Chunk, Message, MessageIndex
+from mcap.stream_reader import breakup_chunk, StreamReader
+from rclpy.duration import Duration
+from rclpy.serialization import serialize_message
+
+from fjr_bringup import cli
+from fjr_bringup.bag import BagRecoveredWarning, BagWriter, read_run, recover_mcap, Run
+from fjr_bringup.errors import BagError
+from fjr_bringup.report import find_bags
+from conftest import StreamGraph
+from fjr_bringup.scenario import load_scenario
+from fjr_bringup.simulate import simulate
+from fjr_msgs_py.contract import CLOCK, DIAGNOSTICS, JOINT_STATES, RUN_INFO, contract_topics
+from fjr_msgs_py.convert import controller_state_names, make_clock, make_joint_state
+from fjr_msgs_py.ros import RCLPY_CLASSES, stamp_ns_of_cdr
+
+JOINTS = ['joint1', 'joint2', 'joint3']
+STEP_NS = 1_000_000
+#: rosbags' McapWriter closes its in-memory chunk once it holds more than this [bytes].
+CHUNK_BYTES = 2 ** 20
+#: Bytes an MCAP Message record adds to the CDR: opcode 1 + length 8 + channel 2 + sequence 4
+#: + log time 8 + publish time 8.
+RECORD_OVERHEAD = 31
+#: Wall-clock bounds [s].
+START_TIMEOUT = 20.0
+FLUSH_TIMEOUT = 20.0
+STREAM_SPECS = [s for s in contract_topics(JOINTS) if s.name not in (DIAGNOSTICS, RUN_INFO)]
+STREAM_TOPICS = [s.name for s in STREAM_SPECS]
+
+# rosbags' message-definition parser imports lark, which imports deprecated stdlib modules.
+pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning:lark.*')
+
+
+def read_recovered(path: Path) -> Run:
+    """``read_run`` of an unfinalised bag: must warn that it recovered."""
+    with pytest.warns(BagRecoveredWarning, match='recovered an unfinalised bag'):
+        run = read_run(path)
+    assert run.recovered
+    return run
+
+
+# -- the oracle: where each message record of an intact MCAP file ends -------------------------
+
+@dataclass(frozen=True)
+class Extent:
+    """One message of an intact MCAP file: the file offset where its record ends."""
+
+    end: int
+    topic: str
+    log_time: int
+    data: bytes
+
+
+def message_extents(mcap_file: Path) -> list[Extent]:
+    """Every message with the file offset of its record's end, in file order.
+
+    Computed from the summary's chunk indexes and the message index records (mcap library)
+    and the MCAP record layout, independently of :func:`fjr_bringup.bag.recover_mcap`.
+    """
+    with mcap_file.open('rb') as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None, 'the oracle needs a finalised file'
+    topics = {cid: ch.topic for cid, ch in summary.channels.items()}
+    chunks: list[Chunk] = []
+    indexes: list[list[MessageIndex]] = []
+    with mcap_file.open('rb') as f:
+        for rec in StreamReader(f, emit_chunks=True).records:
+            if isinstance(rec, Chunk):
+                chunks.append(rec)
+                indexes.append([])
+            elif isinstance(rec, MessageIndex):
+                indexes[-1].append(rec)
+    assert len(chunks) == len(summary.chunk_indexes)
+    out: list[Extent] = []
+    for ci, chunk, idx in zip(summary.chunk_indexes, chunks, indexes):
+        assert chunk.compression == ''
+        # Chunk record: opcode, length, start, end, uncompressed size, crc, compression, size.
+        data_start = ci.chunk_start_offset + 9 + 8 + 8 + 8 + 4 + 4 + len(ci.compression) + 8
+        messages = [r for r in breakup_chunk(chunk) if isinstance(r, Message)]
+        offsets = sorted(off for mi in idx for _, off in mi.records)
+        assert len(offsets) == len(messages)
+        for off, msg in zip(offsets, messages):
+            end = data_start + off + RECORD_OVERHEAD + len(msg.data)
+            out.append(Extent(end, topics[msg.channel_id], msg.log_time, msg.data))
+    assert [e.end for e in out] == sorted(e.end for e in out)
+    return out
+
+
+def cut_copy(mcap_file: Path, offset: int, bag_dir: Path) -> Path:
+    """A bag directory holding only the first ``offset`` bytes of ``mcap_file``."""
+    if bag_dir.exists():
+        shutil.rmtree(bag_dir)
+    bag_dir.mkdir(parents=True)
+    with mcap_file.open('rb') as f:
+        (bag_dir / f'{bag_dir.name}.mcap').write_bytes(f.read(offset))
+    return bag_dir
+
+
+def recovered_triples(path: Path) -> list[tuple[str, int, bytes]]:
+    rec = recover_mcap(path)
+    return [(rec.channels[m.channel_id].topic, m.log_time, m.data) for m in rec.messages]
+
+
+RUN_ARRAYS = ('t', 'theta', 'theta_dot', 'joint_torque', 'theta_m', 'theta_m_dot',
+              'motor_torque', 'current', 't_ref', 'theta_d', 'theta_d_dot', 't_cmd', 'voltage')
+
+
+def assert_prefix_of(run: Run, ref: Run) -> None:
+    """Every array of the recovered ``run`` is the start of the intact ``ref``'s."""
+    for name in RUN_ARRAYS:
+        got, full = getattr(run, name), getattr(ref, name)
+        assert len(got) <= len(full) and np.array_equal(got, full[:len(got)]), name
+    assert run.info == ref.info
+
+
+def check_cut(mcap_file: Path, extents: list[Extent], ref: Run, offset: int,
+              bag_dir: Path) -> None:
+    """Cut at ``offset``: exactly the messages whose records end by then come back."""
+    bag = cut_copy(mcap_file, offset, bag_dir)
+    expected = [(e.topic, e.log_time, e.data) for e in extents if e.end <= offset]
+    assert recovered_triples(bag / f'{bag.name}.mcap') == expected, offset
+    topics = [t for t, _, _ in expected]
+    if RUN_INFO not in topics or JOINT_STATES not in topics:
+        with pytest.raises(BagError, match='no metadata.yaml'):
+            read_run(bag)
+        return
+    run = read_recovered(bag)
+    assert run.messages_read == len(expected)
+    assert run.counts == {t: topics.count(t) for t in set(topics)}
+    assert_prefix_of(run, ref)
+
+
+@dataclass
+class SimBag:
+    bag: Path
+    mcap: Path
+    ref: Run
+    extents: list[Extent]
+
+
+def sim_bag(root: Path, duration: float) -> SimBag:
+    res = simulate(load_scenario('sim1'), root, duration=duration)
+    mcap_file = res.bag / f'{res.bag.name}.mcap'
+    return SimBag(res.bag, mcap_file, read_run(res.bag), message_extents(mcap_file))
+
+
+@pytest.fixture(scope='module')
+def short_bag(tmp_path_factory: pytest.TempPathFactory) -> SimBag:
+    """Sim 1 for 0.2 s: 2212 messages, all in one chunk (plus the summary)."""
+    return sim_bag(tmp_path_factory.mktemp('sim1_short'), 0.2)
+
+
+@pytest.fixture(scope='module')
+def long_bag(tmp_path_factory: pytest.TempPathFactory) -> SimBag:
+    """Sim 1 for 1.2 s: about 2.2 MB, three chunks."""
+    return sim_bag(tmp_path_factory.mktemp('sim1_long'), 1.2)
+
+
+def test_intact_bag_reads_normally(short_bag: SimBag) -> None:
+    assert not short_bag.ref.recovered
+    assert short_bag.ref.messages_read == len(short_bag.extents) == 1 + 11 * 201
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', BagRecoveredWarning)
+        assert not read_run(short_bag.bag).recovered
+
+
+def test_bag_without_metadata_recovers_everything(short_bag: SimBag, tmp_path: Path) -> None:
+    size = short_bag.mcap.stat().st_size
+    bag = cut_copy(short_bag.mcap, size, tmp_path / 'whole')
+    run = read_recovered(bag)
+    assert run.recovery['complete'] and run.messages_read == len(short_bag.extents)
+    assert run.counts == short_bag.ref.counts
+    assert_prefix_of(run, short_bag.ref)
+    assert np.array_equal(run.t, short_bag.ref.t)
+    assert np.array_equal(run.voltage, short_bag.ref.voltage)
+    assert run.diagnostics == short_bag.ref.diagnostics
+    for key, arr in short_bag.ref.controller_state.items():
+        assert np.array_equal(run.controller_state[key], arr), key
+
+
+def test_truncated_single_chunk_at_chosen_offsets(short_bag: SimBag, tmp_path: Path) -> None:
+    """Inside the header, the schemas, at message boundaries (±1 byte), in the summary."""
+    ext = short_bag.extents
+    size = short_bag.mcap.stat().st_size
+    offsets = {0, 5, 8, 20, 60, ext[0].end - 1, ext[0].end, ext[1].end, ext[12].end - 1,
+               ext[12].end, ext[12].end + 1, ext[len(ext) // 2].end, ext[-1].end - 1,
+               ext[-1].end, ext[-1].end + 10, size - 1}
+    for off in sorted(offsets):
+        check_cut(short_bag.mcap, ext, short_bag.ref, off, tmp_path / f'cut{off}')
+
+
+def test_truncated_multi_chunk_at_chunk_boundaries(long_bag: SimBag, tmp_path: Path) -> None:
+    """Exactly at, just before and just after each chunk record; inside message indexes."""
+    with long_bag.mcap.open('rb') as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) >= 3
+    offsets: set[int] = set()
+    for ci in summary.chunk_indexes:
+        start, end = ci.chunk_start_offset, ci.chunk_start_offset + ci.chunk_length
+        offsets |= {start, start + 50, end - 1, end, end + ci.message_index_length // 2}
+    for off in sorted(offsets):
+        check_cut(long_bag.mcap, long_bag.extents, long_bag.ref, off, tmp_path / f'cut{off}')
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(fraction=st.floats(0.0, 1.0))
+def test_truncated_anywhere_gives_the_complete_prefix(short_bag: SimBag, tmp_path: Path,
+                                                      fraction: float) -> None:
+    size = short_bag.mcap.stat().st_size
+    check_cut(short_bag.mcap, short_bag.extents, short_bag.ref, round(fraction * size),
+              tmp_path / 'cut')
+
+
+def test_metadata_present_but_mcap_truncated_falls_back(long_bag: SimBag,
+                                                        tmp_path: Path) -> None:
+    off = long_bag.extents[len(long_bag.extents) // 2].end
+    bag = cut_copy(long_bag.mcap, off, tmp_path / 'bag')
+    shutil.copy(long_bag.bag / 'metadata.yaml', bag / 'metadata.yaml')
+    run = read_recovered(bag)
+    assert 'metadata.yaml present' in run.recovery['reason']
+    assert run.messages_read == len(long_bag.extents) // 2 + 1
+    assert_prefix_of(run, long_bag.ref)
+
+
+def test_mcap_file_path_and_find_bags(short_bag: SimBag, long_bag: SimBag,
+                                      tmp_path: Path) -> None:
+    root = tmp_path / 'runs'
+    shutil.copytree(short_bag.bag, root / 'closed')
+    killed = cut_copy(long_bag.mcap, long_bag.extents[-1].end, root / 'killed')
+    assert find_bags([root]) == [root / 'closed', killed]
+    assert find_bags([killed]) == [killed]
+    run = read_recovered(killed / 'killed.mcap')
+    assert run.messages_read == len(long_bag.extents)
+    assert cli.main(['report', str(root)]) == 0
+
+
+def test_not_recoverable(tmp_path: Path) -> None:
+    bag = tmp_path / 'junk'
+    bag.mkdir()
+    (bag / 'junk.mcap').write_bytes(b'PK\x03\x04 not an mcap file')
+    with pytest.raises(BagError, match='not an MCAP file'):
+        read_run(bag)
+    (bag / 'junk.mcap').write_bytes(b'')
+    with pytest.raises(BagError, match='nothing was ever flushed'):
+        read_run(bag)
+    assert cli.main(['report', str(bag)]) == 2
+    with pytest.raises(BagError, match='neither metadata.yaml nor'):
+        read_run(tmp_path)
+
+
+def test_writer_keeps_everything_in_memory_until_a_chunk_is_full(tmp_path: Path) -> None:
+    """The loss bound's premise, checked on rosbags itself: the file stays empty until more
+    than 1 MiB of records has been written, then holds whole chunks only."""
+    bag = tmp_path / 'bag'
+    cdr = serialize_message(make_joint_state(RCLPY_CLASSES, 0, JOINTS, [1.0] * 3, [2.0] * 3,
+                                             [3.0] * 3))
+    record = RECORD_OVERHEAD + len(cdr)
+    mcap_file = bag / 'bag.mcap'
+    with BagWriter(bag, JOINTS) as writer:
+        k = 0
+        while mcap_file.stat().st_size == 0:
+            writer.write_raw(JOINT_STATES, k * STEP_NS, cdr)
+            k += 1
+        assert (k - 1) * record <= CHUNK_BYTES < (k + 1) * record + 20_000  # + definitions
+        rec = recover_mcap(mcap_file)
+        assert rec.chunks == 1 and len(rec.messages) == k and not rec.partial_chunk_messages
+        size = mcap_file.stat().st_size
+        for j in range(k, k + CHUNK_BYTES // record - 1):
+            writer.write_raw(JOINT_STATES, j * STEP_NS, cdr)
+        assert mcap_file.stat().st_size == size  # no flush per message
+    assert (bag / 'metadata.yaml').is_file()
+
+
+# -- SIGKILL of a real recorder ---------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def graph(stream_graph: StreamGraph) -> StreamGraph:
+    """The session's stream publishers (conftest)."""
+    return stream_graph
+
+
+@dataclass
+class Recorder:
+    proc: subprocess.Popen[bytes]
+    log: Path
+    bag: Path
+
+    @property
+    def mcap(self) -> Path:
+        return self.bag / f'{self.bag.name}.mcap'
+
+    def output(self) -> str:
+        return self.log.read_text(errors='replace')
+
+
+def wait_for(condition: Callable[[], bool], timeout: float, what: str,
+             rec: Recorder | None = None) -> None:
+    """Poll ``condition`` until it holds; fail after ``timeout`` [s] or if ``rec`` exits."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out after {timeout} s waiting for {what}'
+                        + (f':\n{rec.output()}' if rec is not None else ''))
+        if rec is not None and rec.proc.poll() is not None:
+            pytest.fail(f'recorder exited with {rec.proc.returncode} while waiting for '
+                        f'{what}:\n{rec.output()}')
+        time.sleep(0.02)  # poll interval
+
+
+@pytest.fixture
+def recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Recorder]:
+    """``python -m fjr_bringup.recorder`` with a run_info file, matched with ``graph``."""
+    wait_for(lambda: all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS),
+             START_TIMEOUT, 'an empty graph (no recorder of a previous test)')
+    info_file = tmp_path / 'run_info.json'
+    info_file.write_text(json.dumps({'joint_names': JOINTS, 'scenario': 'recovery-test'}))
+    bag, log = tmp_path / 'bag', tmp_path / 'recorder.log'
+    args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
+            '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
+            '-p', f'run_info_file:={info_file}', '-p', 'min_publishers:=1']
+    with log.open('wb') as out:
+        proc = subprocess.Popen(args, env=graph.env, stdout=out, stderr=subprocess.STDOUT)
+    rec = Recorder(proc, log, bag)
+    try:
+        wait_for(lambda: all(graph.node.count_subscribers(t) >= 1
+                             and graph.pubs[t].get_subscription_count() >= 1
+                             for t in STREAM_TOPICS), START_TIMEOUT, 'the subscriptions', rec)
+        wait_for(lambda: 'ready: every stream topic' in rec.output(), START_TIMEOUT,
+                 "the recorder's readiness log", rec)
+        yield rec
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
+
+
+def step_messages(k: int) -> list[tuple[str, Any]]:
+    """The messages of control step k, stamped k ms; values encode (k, topic index)."""
+    ns = k * STEP_NS
+    out: list[tuple[str, Any]] = []
+    for i, topic in enumerate(STREAM_TOPICS):
+        if topic == CLOCK:
+            out.append((topic, make_clock(RCLPY_CLASSES, ns)))
+            continue
+        joint = topic.split('/')[1]
+        names = ([joint] if topic.endswith('/voltage_command') else
+                 controller_state_names(joint) if topic.endswith('/controller_state')
+                 else JOINTS)
+        n = len(names)
+        out.append((topic, make_joint_state(RCLPY_CLASSES, ns, names, [k + 0.5] * n,
+                                            [float(i)] * n, [-k - 0.25] * n)))
+    return out
+
+
+@dataclass
+class Published:
+    """What the test process published: record sizes per topic, in publishing order."""
+
+    sizes: dict[str, list[int]]
+
+    def steps(self) -> int:
+        return len(self.sizes[CLOCK])
+
+
+def publish(graph: StreamGraph, steps: int, on_step: Callable[[int], bool] | None = None,
+            rate_hz: float = 1000.0) -> Published:
+    """Publish up to ``steps`` steps at ``rate_hz``; ``on_step(k)`` False stops after step k.
+
+    The pacing sleep sets the rate; it synchronises nothing.
+    """
+    sizes: dict[str, list[int]] = {t: [] for t in STREAM_TOPICS}
+    t0 = time.perf_counter()
+    for k in range(steps):
+        for topic, msg in step_messages(k):
+            graph.pubs[topic].publish(msg)
+            sizes[topic].append(RECORD_OVERHEAD + len(serialize_message(msg)))
+        if on_step is not None and not on_step(k):
+            break
+        lag = t0 + (k + 1) / rate_hz - time.perf_counter()
+        if lag > 0:
+            time.sleep(lag)
+    return Published(sizes)
+
+
+@dataclass
+class OnDisk:
+    """What the (possibly still growing) bag file holds, against what was published."""
+
+    stamps: dict[str, list[int]]
+    lost_messages: int
+    lost_bytes: int
+
+
+def on_disk(rec: Recorder, published: Published) -> OnDisk:
+    """Recover the bag file as it is now; every stream topic must hold a prefix."""
+    stamps: dict[str, list[int]] = {t: [] for t in STREAM_TOPICS}
+    sizes_on_disk: dict[str, list[int]] = {t: [] for t in STREAM_TOPICS}
+    if rec.mcap.exists():
+        r = recover_mcap(rec.mcap)
+        for m in r.messages:
+            topic = r.channels[m.channel_id].topic
+            if topic in stamps:
+                stamps[topic].append(stamp_ns_of_cdr(m.data))
+                sizes_on_disk[topic].append(RECORD_OVERHEAD + len(m.data))
+    lost_messages = lost_bytes = 0
+    for topic, got in stamps.items():
+        assert got == [k * STEP_NS for k in range(len(got))], f'{topic}: not a prefix'
+        sizes = published.sizes[topic]
+        assert len(got) <= len(sizes)
+        assert sizes_on_disk[topic] == sizes[:len(got)], f'{topic}: CDR sizes differ'
+        lost_messages += len(sizes) - len(got)
+        lost_bytes += sum(sizes[len(got):])
+    return OnDisk(stamps, lost_messages, lost_bytes)
+
+
+def max_messages_in(published: Published, budget: int) -> int:
+    """Most published messages whose records fit into ``budget`` bytes (smallest first):
+    a bound on the messages of one chunk, whatever order they were written in."""
+    n = total = 0
+    for size in sorted(s for sizes in published.sizes.values() for s in sizes):
+        total += size
+        if total > budget:
+            break
+        n += 1
+    return n
+
+
+def stream_reader_messages(mcap_file: Path) -> int:
+    """Messages the ``mcap`` library's StreamReader yields before the truncation stops it."""
+    n = 0
+    with mcap_file.open('rb') as f:
+        try:
+            for rec in StreamReader(f).records:
+                n += isinstance(rec, Message)
+        except (McapError, struct.error, ValueError):
+            pass
+    return n
+
+
+def check_killed_bag(rec: Recorder, published: Published) -> tuple[Run, OnDisk]:
+    """The common checks after a SIGKILL: a recovered contiguous prefix; report works."""
+    assert not (rec.bag / 'metadata.yaml').exists()
+    disk = on_disk(rec, published)
+    run = read_recovered(rec.bag)
+    files = run.recovery['files']
+    assert len(files) == 1 and not files[0]['complete']
+    assert run.messages_read == (stream_reader_messages(rec.mcap) + files[0]
+                                 ['partial_chunk_messages'])
+    assert run.messages_read == 1 + sum(len(s) for s in disk.stamps.values())  # + run_info
+    assert run.info == {'joint_names': JOINTS, 'scenario': 'recovery-test'}
+    n = len(disk.stamps[JOINT_STATES])
+    assert n > 0
+    assert np.array_equal(run.t, np.arange(n) * STEP_NS / 1e9)
+    assert run.theta.tolist() == [[k + 0.5] * 3 for k in range(n)]
+    n_cmd = min(len(disk.stamps[f'/{j}/voltage_command']) for j in JOINTS)
+    assert run.voltage.tolist() == [[-k - 0.25] * 3 for k in range(n_cmd)]
+    assert cli.main(['report', str(rec.bag)]) == 0
+    return run, disk
+
+
+def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph, recorder: Recorder) -> None:
+    """3000 steps (about 5 MiB of records), every message delivered, then SIGKILL.
+
+    Bound: the messages lost are those of the chunk rosbags was filling, at most
+    ``CHUNK_BYTES`` of records (here at most ``max_messages_in(..., CHUNK_BYTES)`` messages,
+    about 0.55 s of steps).
+    """
+    published = publish(graph, 3000)
+    for topic, pub in graph.pubs.items():  # the recorder's DDS readers hold everything
+        assert pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT)), topic
+    # The recorder needs a moment to write what DDS delivered; once it has, at most one
+    # chunk's worth is missing from the file (if rosbags kept more, this times out).
+    wait_for(lambda: on_disk(recorder, published).lost_bytes <= CHUNK_BYTES, FLUSH_TIMEOUT,
+             f'the bag file to hold all but <= {CHUNK_BYTES} bytes of records', recorder)
+    before = on_disk(recorder, published)
+    recorder.proc.send_signal(signal.SIGKILL)
+    assert recorder.proc.wait(timeout=10) == -signal.SIGKILL
+    run, disk = check_killed_bag(recorder, published)
+    assert disk.stamps == before.stamps  # the kill took nothing that was on disk
+    bound = max_messages_in(published, CHUNK_BYTES)
+    assert 0 < disk.lost_messages <= bound, (disk.lost_messages, bound)
+    assert disk.lost_bytes <= CHUNK_BYTES
+    step_bytes = sum(s[0] for s in published.sizes.values())
+    lost_steps = published.steps() - len(disk.stamps[CLOCK])
+    assert lost_steps <= CHUNK_BYTES // step_bytes + 1, (lost_steps, step_bytes)
+    assert len(run.t) >= published.steps() - (CHUNK_BYTES // step_bytes + 1)
+
+
+def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
+                                                         recorder: Recorder) -> None:
+    """SIGKILL while messages flow at 1 kHz: a contiguous prefix of whole chunks survives."""
+    kill_at = 2500  # about 4.5 MiB of records published by then: >= 3 chunks written
+
+    def on_step(k: int) -> bool:
+        if k == kill_at:
+            recorder.proc.send_signal(signal.SIGKILL)
+        return k < kill_at + 200  # keep publishing past the kill
+
+    published = publish(graph, 3000, on_step)
+    assert recorder.proc.wait(timeout=10) == -signal.SIGKILL
+    run, disk = check_killed_bag(recorder, published)
+    assert run.recovery['files'][0]['chunks'] >= 1
+    assert disk.lost_messages >= 200 * len(STREAM_TOPICS)  # published after the kill
+
+
+def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,
+                                                         recorder: Recorder) -> None:
+    """Fewer than 1 MiB of records: rosbags has written nothing, not even the MCAP header."""
+    published = publish(graph, 100)
+    for topic, pub in graph.pubs.items():
+        assert pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT)), topic
+    assert sum(sum(s) for s in published.sizes.values()) < CHUNK_BYTES // 2
+    recorder.proc.send_signal(signal.SIGKILL)
+    assert recorder.proc.wait(timeout=10) == -signal.SIGKILL
+    assert recorder.mcap.stat().st_size == 0
+    with pytest.raises(BagError, match='nothing was ever flushed'):
+        read_run(recorder.bag)
+    assert cli.main(['report', str(recorder.bag)]) == 2
