@@ -56,6 +56,7 @@ class NodeProcess:
     proc: subprocess.Popen[bytes] | None = None
     log: IO[bytes] | None = None
     returncode: int | None = None
+    tee: threading.Thread | None = None
 
 
 @dataclass
@@ -124,11 +125,27 @@ def _die_with_parent() -> None:
 def _start(np_: NodeProcess, env: dict[str, str], echo: bool) -> None:
     np_.log = open(np_.log_path, 'wb')  # noqa: SIM115 - closed in _close
     np_.proc = subprocess.Popen(np_.argv, env=env, stdin=subprocess.DEVNULL,
-                                stdout=np_.log, stderr=None if echo else subprocess.STDOUT,
+                                stdout=np_.log,
+                                stderr=subprocess.PIPE if echo else subprocess.STDOUT,
                                 preexec_fn=_die_with_parent)
+    if echo:  # the node's log lines go to the log file and to our stderr
+        np_.tee = threading.Thread(target=_tee, args=(np_.proc.stderr, np_.log), daemon=True)
+        np_.tee.start()
+
+
+def _tee(src: IO[bytes], log: IO[bytes]) -> None:
+    for line in iter(src.readline, b''):
+        log.write(line)
+        log.flush()
+        sys.stderr.buffer.write(line)
+        sys.stderr.buffer.flush()
+    src.close()
 
 
 def _close(np_: NodeProcess) -> None:
+    if np_.tee is not None:
+        np_.tee.join(timeout=5.0)
+        np_.tee = None
     if np_.log is not None:
         np_.log.close()
         np_.log = None

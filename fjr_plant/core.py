@@ -113,8 +113,13 @@ class PlantCore:
         x_next = self.kernel.step(self.x, v, self.disturbance(), self.eps)
         if not np.all(np.isfinite(x_next)) or np.any(np.abs(x_next) > self._bounds):
             bad = np.flatnonzero(~np.isfinite(x_next) | (np.abs(x_next) > self._bounds))
+            keys = list(DEFAULT_STATE_BOUNDS)
+            names = self.params.joint_names
+            what = '; '.join(
+                f'{keys[i // self.n]} of {names[i % self.n]} = {x_next[i]:.6g} '
+                f'(bound {self._bounds[i]:g})' for i in bad[:6])
             raise PlantDivergedError(
-                f'plant state diverged at t = {self.t + self.eps:.6f} s '
-                f'(state indices {bad.tolist()} non-finite or beyond bounds)')
+                f'plant state diverged at t = {self.t + self.eps:.6f} s: {what}; '
+                'state kept at the last good step')
         self.x = x_next
         self.k += 1

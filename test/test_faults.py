@@ -1,0 +1,255 @@
+"""Faults in real node graphs: dead and restarted controllers, divergence, signals, CPU load.
+
+Every wait is a condition polled against a deadline; processes started here are always
+stopped in ``finally``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import Any, Callable
+
+import numpy as np
+import pytest
+
+from fjr_bringup.bag import read_run
+from fjr_bringup.errors import FjrError
+from fjr_bringup.graph import run_graph
+from fjr_bringup.scenario import load_scenario
+from fjr_bringup.simulate import simulate
+
+WAIT_S = 120.0
+
+
+def wait_for(cond: Callable[[], Any], what: str, timeout: float = WAIT_S) -> Any:
+    """Poll ``cond`` until it returns something truthy; fail naming ``what`` on timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = cond()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
+
+def node_pid(out_dir: Path, node: str) -> int | None:
+    """PID of the graph process running ``node`` for the run in ``out_dir``."""
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / 'cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if f'__node:={node}'.encode() in argv and any(str(out_dir).encode() in a
+                                                       for a in argv):
+            return int(entry.name)
+    return None
+
+
+def plant_time(out_dir: Path) -> float:
+    """Last simulated time [s] the plant's progress log line reported (-1 before any)."""
+    log = out_dir / 'logs' / 'plant.log'
+    if not log.exists():
+        return -1.0
+    times = [float(line.split('t = ')[1].split('/')[0].split(' ')[0])
+             for line in log.read_text().splitlines() if ' t = ' in line]
+    return times[-1] if times else -1.0
+
+
+class GraphThread:
+    """``run_graph`` in a thread; ``result`` or ``error`` once it has returned."""
+
+    def __init__(self, scenario: Any, out_dir: Path, duration: float, domain_id: int,
+                 realtime: bool = False) -> None:
+        self.out_dir = out_dir
+        self.result: Any = None
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, args=(scenario, duration, domain_id,
+                                                               realtime))
+        self.thread.start()
+
+    def _run(self, scenario: Any, duration: float, domain_id: int, realtime: bool) -> None:
+        try:
+            self.result = run_graph(scenario, self.out_dir, duration=duration,
+                                    realtime=realtime, domain_id=domain_id, echo_plant=False)
+        except BaseException as exc:  # noqa: BLE001 - inspected by the test
+            self.error = exc
+
+    def join(self, timeout: float = 600.0) -> None:
+        self.thread.join(timeout)
+        assert not self.thread.is_alive(), 'run_graph did not return'
+
+
+def plant_statuses(bag: Path) -> list[tuple[int, str, dict[str, str]]]:
+    """(level, message, values) of every recorded plant diagnostic."""
+    return [(d['level'], d['message'], d['values']) for d in read_run(bag).diagnostics
+            if d['name'] == 'plant']
+
+
+def test_lockstep_dead_controller_stops_the_run_naming_its_joint(tmp_path, ros_domain_id):
+    out = tmp_path / 'run'
+    scenario = load_scenario('sim1', ['plant:lockstep.command_timeout_s=2.0',
+                                      'plant:progress_period_s=0.2'])
+    g = GraphThread(scenario, out, 60.0, ros_domain_id)
+    try:
+        wait_for(lambda: plant_time(out) > 0.0, 'the plant to make progress')
+        pid = wait_for(lambda: node_pid(out, 'joint2_controller'), 'joint2_controller')
+        os.kill(pid, signal.SIGKILL)
+        killed_at = time.monotonic()
+    finally:
+        g.join()
+    assert isinstance(g.error, FjrError), g.error
+    assert 'plant exited with code 4' in str(g.error)
+    assert 'no command from joint2' in str(g.error)
+    assert time.monotonic() - killed_at < 60.0
+    run = read_run(out / 'bag')  # the bag is closed and readable
+    assert 0.0 < run.t[-1] < 60.0
+    assert np.all(np.diff(np.round(run.t * 1e9)) == 1_000_000)  # no step lost or repeated
+    errors = [m for level, m, _ in plant_statuses(out / 'bag') if level == 2]
+    assert any('joint2' in m for m in errors), errors
+
+
+def test_lockstep_divergence_stops_with_an_error_and_a_readable_bag(tmp_path, ros_domain_id):
+    out = tmp_path / 'run'
+    # A divergence bound the healthy run crosses within a few steps.
+    scenario = load_scenario('sim1', ['plant:limits.theta_m_dot_rad_per_s=1.0'])
+    with pytest.raises(FjrError, match='plant exited with code 3') as info:
+        run_graph(scenario, out, duration=5.0, domain_id=ros_domain_id, echo_plant=False)
+    assert 'theta_m_dot_rad_per_s of joint' in str(info.value), str(info.value)
+    run = read_run(out / 'bag')
+    assert run.t.size >= 1 and run.t[-1] < 5.0
+    assert np.all(np.isfinite(run.theta))
+    errors = [m for level, m, _ in plant_statuses(out / 'bag') if level == 2]
+    assert errors, 'no error diagnostic recorded'
+
+
+def _fjr_run(out: Path, duration: float, domain_id: int, *extra: str) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    return subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1',
+                             '--duration', str(duration), '--out', str(out),
+                             '--domain-id', str(domain_id), '--set',
+                             'plant:progress_period_s=0.2', *extra],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_to_fjr_run_closes_a_complete_bag(tmp_path, ros_domain_id, sig):
+    out = tmp_path / 'run'
+    proc = _fjr_run(out, 60.0, ros_domain_id)
+    try:
+        wait_for(lambda: plant_time(out) > 0.2, 'the plant to make progress')
+        proc.send_signal(sig)
+        text, _ = proc.communicate(timeout=WAIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode not in (0, None), text
+    assert 'interrupted' in text, text
+    assert (out / 'bag' / 'metadata.yaml').exists(), 'bag not closed'
+    run = read_run(out / 'bag')
+    assert run.t[-1] > 0.2
+    # Complete up to the signal: every step from 0 on, none missing.
+    np.testing.assert_array_equal(np.round(run.t * 1e9), np.arange(run.t.size) * 1_000_000)
+    assert run.voltage.shape[0] >= run.t.size - 1
+    for name in ('plant', 'recorder', 'joint1_controller', 'trajectory'):
+        assert node_pid(out, name) is None, f'{name} still running'
+
+
+@pytest.fixture
+def cpu_hog():
+    """Two busy processes, one per core of the CI machine, for the duration of a test."""
+    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(os.cpu_count() or 2)]
+    try:
+        yield hogs
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+
+
+def test_lockstep_is_identical_under_cpu_load(tmp_path, ros_domain_id, cpu_hog):
+    duration = 0.3
+    simulate(load_scenario('sim1'), tmp_path / 'offline', duration=duration)
+    offline = read_run(tmp_path / 'offline' / 'bag')
+    assert all(h.poll() is None for h in cpu_hog)
+    res = run_graph(load_scenario('sim1'), tmp_path / 'graph', duration=duration,
+                    domain_id=ros_domain_id, echo_plant=False)
+    assert all(h.poll() is None for h in cpu_hog), 'the load stopped during the run'
+    run = read_run(res.bag)
+    np.testing.assert_array_equal(run.theta, offline.theta)
+    np.testing.assert_array_equal(run.voltage, offline.voltage)
+
+
+def test_realtime_reports_missed_steps_under_cpu_load(tmp_path, ros_domain_id, cpu_hog):
+    duration = 2.0
+    res = run_graph(load_scenario('sim1'), tmp_path / 'rt', duration=duration, realtime=True,
+                    domain_id=ros_domain_id, echo_plant=False)
+    final = plant_statuses(res.bag)[-1][2]
+    steps, missed = int(final['step']), int(final['missed_steps'])
+    wall = float(final['wall_time_s'])
+    # Every control period of the wall time is either a step taken or a step reported
+    # missed: a plant that hid late steps would have steps * ε well short of its wall time.
+    assert steps == round(duration / 0.001)
+    assert abs((steps + missed) * 0.001 - wall) <= 0.05 * wall + 0.01, (steps, missed, wall)
+
+
+def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
+    """Kill joint2's controller at ~2 s: its motor gets 0 V; restarted, it tracks again.
+
+    Stated recovery: from 3 s after its first new command on, joint2 tracks about as well as
+    the joints whose controllers never stopped (max |e| within 1.5x theirs + 0.05 rad).
+    """
+    out = tmp_path / 'run'
+    duration = 12.0
+    scenario = load_scenario('sim1', ['plant:progress_period_s=0.1'])
+    g = GraphThread(scenario, out, duration, ros_domain_id, realtime=True)
+    restarted = None
+    try:
+        wait_for(lambda: plant_time(out) > 2.0, 'the real-time plant to reach t = 2 s', 60)
+        pid = wait_for(lambda: node_pid(out, 'joint2_controller'), 'joint2_controller')
+        argv = [a.decode() for a in Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0') if a]
+        env = dict(e.decode().split('=', 1) for e in
+                   Path(f'/proc/{pid}/environ').read_bytes().split(b'\0') if b'=' in e)
+        os.kill(pid, signal.SIGKILL)
+        killed_at = plant_time(out)
+        wait_for(lambda: plant_time(out) > killed_at + 0.5, 'the plant to run on without joint2',
+                 60)
+        log = open(out / 'logs' / 'joint2_controller.restarted.log', 'w')  # noqa: SIM115
+        restarted = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)
+    finally:
+        g.join()
+        if restarted is not None:
+            restarted.send_signal(signal.SIGINT)
+            try:
+                restarted.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                restarted.kill()
+                restarted.wait()
+    # The bringup reports the killed process (nothing silently lost); the plant finished.
+    assert isinstance(g.error, FjrError), g.error
+    assert 'joint2_controller exited with code -9' in str(g.error), g.error
+    assert 'plant exited' not in str(g.error), g.error
+    run = read_run(out / 'bag')
+    assert run.t[-1] - run.t[0] > duration - 0.5
+    statuses = plant_statuses(out / 'bag')
+    assert any(level == 1 and 'joint2' in m for level, m, _ in statuses), \
+        'the plant did not report joint2 at 0 V'
+    gap = np.diff(run.t_cmd)  # t_cmd: stamps every joint answered
+    assert gap.max() > 0.4, 'no gap in joint2 commands: the kill did not take effect'
+    resumed_at = run.t_cmd[np.argmax(gap) + 1]
+    err = np.abs(run.theta - np.array([np.interp(run.t, run.t_ref, run.theta_d[:, j])
+                                       for j in range(3)]).T)
+    window = run.t > resumed_at + 3.0
+    assert window.sum() > 500, (resumed_at - run.t[0], run.t[-1] - run.t[0])
+    healthy = max(err[window, 0].max(), err[window, 2].max())
+    assert err[window, 1].max() <= 1.5 * healthy + 0.05, (err[window].max(axis=0), healthy)
