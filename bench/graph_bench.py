@@ -197,4 +197,4 @@ def run_realtime(quick: bool, domain: int) -> dict[str, Any]:
     return {'what': 'sim1 real-time node graph (run_graph realtime=True, separate processes): '
                     'plant on a 1 kHz wall timer',
             'separate': rt,
-            'executor': os.environ.get('FJR_EXECUTOR', 'single (project default)')}
+            'executor': os.environ.get('FJR_EXECUTOR', 'events (project default)')}

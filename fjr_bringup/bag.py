@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from importlib.metadata import version as _dist_version
 from io import BytesIO
 import json
 from pathlib import Path
@@ -19,14 +20,16 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
 from rosbags.interfaces import QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 
 from fjr_bringup.errors import BagError
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, MOTOR_CURRENTS,
                                   MOTOR_STATES, QosSpec, REFERENCE, RUN_INFO, STRING_TYPE,
                                   command_topic, contract_topics, controller_state_topic)
+from fjr_msgs_py.cdr import decode_joint_state, decode_joint_states
 from fjr_msgs_py.convert import MessageClasses, NS_PER_S, stamp_to_ns
+from fjr_msgs_py.errors import ContractError
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -52,6 +55,14 @@ def rosbags_qos(spec: QosSpec) -> Qos:
         liveliness_lease_duration=_INF, avoid_ros_namespace_conventions=False)
 
 
+ROSBAGS_VERSION = _dist_version('rosbags')
+#: rosbags release whose McapWriter.write the fast path of BagWriter.write_raw reproduces.
+_FAST_WRITE_VERSION = '0.11.9'
+_MCAP_MESSAGE = struct.Struct('<BQHIQQ')
+#: rosbags' McapWriter closes a chunk once it holds more than this many bytes.
+_MCAP_CHUNK_BYTES = 2 ** 20
+
+
 class BagWriter:
     """Writes the contract topics of one run into a new rosbag2 directory (MCAP storage).
 
@@ -66,7 +77,7 @@ class BagWriter:
     Use as a context manager; :meth:`close` finalises the bag (summary and metadata).
     """
 
-    def __init__(self, path: Path, joint_names: Iterable[str]) -> None:
+    def __init__(self, path: Path, joint_names: Iterable[str], fast: bool = True) -> None:
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f'{self.path} exists already; choose a new --out directory')
@@ -81,6 +92,13 @@ class BagWriter:
                 offered_qos_profiles=[rosbags_qos(spec.qos)])
             self._types[spec.name] = spec.msgtype
         self.counts: dict[str, int] = {name: 0 for name in self._conns}
+        storage = getattr(self._writer, 'storage', None)
+        # The fast path writes the very bytes rosbags' McapWriter.write does (tested), without
+        # its per-message BytesIO and its linear search of the connection list.
+        self._fast = (fast and ROSBAGS_VERSION == _FAST_WRITE_VERSION
+                      and type(storage).__name__ == 'McapWriter'
+                      and self._writer.compression_mode != CompressionMode.MESSAGE)
+        self._storage = storage
 
     @property
     def topics(self) -> list[str]:
@@ -93,7 +111,30 @@ class BagWriter:
 
     def write_raw(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
         """Write an already CDR-serialised message (as rclpy delivers it with ``raw=True``)."""
-        self._writer.write(self._conns[topic], stamp_ns, data)
+        conn = self._conns[topic]
+        if not self._fast:
+            self._writer.write(conn, stamp_ns, data)
+            self.counts[topic] += 1
+            return
+        st = self._storage
+        cid = conn.id
+        st.message_start_time = min(stamp_ns, st.message_start_time)
+        st.message_end_time = max(stamp_ns, st.message_end_time)
+        st.channel_stats[cid] += 1
+        chunk = st.chunk
+        chunk.message_start_time = min(stamp_ns, chunk.message_start_time)
+        chunk.message_end_time = max(stamp_ns, chunk.message_end_time)
+        bio = chunk.bio
+        chunk.msgs[cid].append((stamp_ns, bio.tell()))
+        # MCAP Message record: opcode 0x05, length, channel id, sequence 0, log and publish time.
+        bio.write(_MCAP_MESSAGE.pack(0x05, 22 + len(data), cid, 0, stamp_ns, stamp_ns))
+        bio.write(data)
+        if bio.tell() > _MCAP_CHUNK_BYTES:
+            st.close_chunk()
+        w = self._writer
+        w.counts[cid] += 1
+        w.min_timestamp = min(stamp_ns, w.min_timestamp)
+        w.max_timestamp = max(stamp_ns, w.max_timestamp)
         self.counts[topic] += 1
 
     def write_run_info(self, stamp_ns: int, info: dict[str, Any]) -> None:
@@ -501,6 +542,32 @@ def _read_recovered(path: Path, mcaps: list[Path], reason: str) -> Run:
     return run
 
 
+def _joint_states(reader: Any, msgtype: str, datas: list[bytes]) -> Iterator[
+        tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray]]:
+    """(stamp_ns, names, position, velocity, effort) of each JointState message in ``datas``.
+
+    fjr's own messages (one layout per topic) are parsed in one vectorised pass; anything else
+    (other layouts, big-endian CDR) message by message.
+    """
+    try:
+        batch = decode_joint_states(datas)
+    except ContractError:
+        batch = None
+    if batch is not None:
+        stamps, names, pos, vel, eff = batch
+        for i, stamp in enumerate(stamps.tolist()):
+            yield stamp, names, pos[i], vel[i], eff[i]
+        return
+    for raw in datas:
+        try:
+            yield decode_joint_state(raw)
+        except ContractError:
+            msg = reader.deserialize(raw, msgtype)
+            yield (stamp_to_ns(msg.header.stamp), list(msg.name),
+                   *(np.asarray(a, dtype=float) for a in (msg.position, msg.velocity,
+                                                           msg.effort)))
+
+
 def _read(reader: Any, path: Path) -> Run:
     info: dict[str, Any] = {}
     for conn, _, raw in reader.messages([c for c in reader.connections
@@ -518,11 +585,16 @@ def _read(reader: Any, path: Path) -> Run:
     cs_topics = {controller_state_topic(j): j for j in names}
     diags: list[dict[str, Any]] = []
     counts: dict[str, int] = {}
+    raws: dict[str, list[bytes]] = {}
+    msgtypes = {c.topic: c.msgtype for c in reader.connections}
     for conn, _, raw in reader.messages():
         topic = conn.topic
         counts[topic] = counts.get(topic, 0) + 1
         if topic not in plant and topic not in cmd_topics and topic not in cs_topics \
                 and topic != '/diagnostics':
+            continue
+        if topic != '/diagnostics':
+            raws.setdefault(topic, []).append(raw)  # decoded below, a topic at a time
             continue
         msg = reader.deserialize(raw, conn.msgtype)
         if topic == '/diagnostics':
@@ -531,19 +603,17 @@ def _read(reader: Any, path: Path) -> Run:
                               'level': int(st.level), 'message': st.message,
                               'values': {kv.key: kv.value for kv in st.values}})
             continue
-        stamp = stamp_to_ns(msg.header.stamp)
-        if topic in plant:
-            idx = [list(msg.name).index(j) for j in names]
-            plant[topic][stamp] = (np.asarray(msg.position)[idx] if len(msg.position) else
-                                   np.full(n, np.nan),
-                                   np.asarray(msg.velocity)[idx] if len(msg.velocity) else
-                                   np.full(n, np.nan),
-                                   np.asarray(msg.effort)[idx] if len(msg.effort) else
-                                   np.full(n, np.nan))
-        elif topic in cmd_topics:
-            cmds[cmd_topics[topic]][stamp] = float(msg.effort[0])
-        else:
-            cstate[cs_topics[topic]][stamp] = np.asarray(msg.position, dtype=float)
+    for topic, datas in raws.items():
+        for stamp, mnames, mpos, mvel, meff in _joint_states(reader, msgtypes[topic], datas):
+            if topic in plant:
+                idx = [mnames.index(j) for j in names]
+                plant[topic][stamp] = (mpos[idx] if len(mpos) else np.full(n, np.nan),
+                                       mvel[idx] if len(mvel) else np.full(n, np.nan),
+                                       meff[idx] if len(meff) else np.full(n, np.nan))
+            elif topic in cmd_topics:
+                cmds[cmd_topics[topic]][stamp] = float(meff[0])
+            else:
+                cstate[cs_topics[topic]][stamp] = mpos
     if not plant[JOINT_STATES]:
         raise BagError(f'{path}: no {JOINT_STATES} messages')
 

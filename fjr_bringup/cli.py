@@ -81,7 +81,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from fjr_bringup.graph import run_graph_cli
     ns = argparse.Namespace(scenario='sim1', duration=args.duration, sets=[], out=args.out,
                             realtime=False, composed=False, domain_id=None,
-                            network=False, quiet=False, report_dir=None)
+                            network=False, quiet=False, report_dir='<out>/report')
     return run_graph_cli(ns)
 
 

@@ -25,6 +25,8 @@ def tracking_error(run: Run) -> tuple[np.ndarray, np.ndarray]:
     Returns
     -------
     t : ndarray, shape (N,) [s]
+        Time since the first plant sample (lockstep stamps start at 0; real-time stamps are
+        wall-clock times).
     e : ndarray, shape (N, n) [rad]
     """
     common, i_state, i_ref = np.intersect1d(np.round(run.t * 1e9).astype(np.int64),
@@ -32,7 +34,8 @@ def tracking_error(run: Run) -> tuple[np.ndarray, np.ndarray]:
                                             return_indices=True)
     if common.size == 0:
         raise BagError(f'{run.path}: no reference stamp matches a joint-state stamp')
-    return common / 1e9, run.theta_d[i_ref] - run.theta[i_state]
+    t0 = int(np.round(run.t[0] * 1e9)) if run.t.size else 0
+    return (common - t0) / 1e9, run.theta_d[i_ref] - run.theta[i_state]
 
 
 def joint_metrics(run: Run) -> dict[str, dict[str, float]]:
@@ -53,7 +56,7 @@ def joint_metrics(run: Run) -> dict[str, dict[str, float]]:
         v = run.voltage[:, j] if run.voltage.size else np.zeros(0)
         umax = float(u_max.get(name, np.nan))
         sat = (np.abs(np.abs(v) - umax) <= SATURATION_RTOL * umax) if v.size else np.zeros(0)
-        tv = run.t_cmd
+        tv = run.t_cmd - (run.t[0] if run.t.size else 0.0)
         win = tv >= CHATTER_FROM_S - 1e-12
         jumps = np.abs(np.diff(v)) > CHATTER_JUMP_V if v.size > 1 else np.zeros(0, bool)
         jumps_win = jumps[win[1:]] if v.size > 1 else jumps

@@ -208,3 +208,67 @@ class ContractEncoder:
     def controller_state(self, joint: str, stamp_ns: int, out: object) -> bytes:
         """``/<joint>/controller_state`` from a ``LawOutput``."""
         return self._cs[joint].encode(stamp_ns, [float(getattr(out, f)) for f in self._fields])
+
+
+def _array_layout(data: bytes | memoryview) -> list[tuple[int, int]]:
+    """Byte offset and length of position, velocity and effort in one JointState's CDR."""
+    mv = memoryview(data)
+    off = 12
+    (flen,) = _U32.unpack_from(mv, off)
+    off = 4 + _align(off + 4 + flen - 4, 4)
+    (count,) = _U32.unpack_from(mv, off)
+    off += 4
+    for _ in range(count):
+        off = 4 + _align(off - 4, 4)
+        (slen,) = _U32.unpack_from(mv, off)
+        off += 4 + slen
+    layout = []
+    for _ in range(3):
+        off = 4 + _align(off - 4, 4)
+        (n,) = _U32.unpack_from(mv, off)
+        off += 4
+        if n:
+            off = 4 + _align(off - 4, 8)
+        layout.append((off, n))
+        off += 8 * n
+    return layout
+
+
+def decode_joint_states(datas: Sequence[bytes | memoryview]) -> tuple[
+        np.ndarray, list[str], np.ndarray, np.ndarray, np.ndarray] | None:
+    """Parse many JointState CDR messages of one layout (same names and array sizes) at once.
+
+    Parameters
+    ----------
+    datas : sequence of bytes, length N >= 1
+
+    Returns
+    -------
+    tuple or None
+        ``(stamps_ns (N,) int64, names, position (N, a), velocity (N, b), effort (N, c))``,
+        or None when the messages do not share one layout (decode them one by one then).
+
+    Raises
+    ------
+    ContractError
+        If the first message is not a well-formed little-endian CDR JointState.
+    """
+    _, names, _, _, _ = decode_joint_state(datas[0])
+    size = len(datas[0])
+    if any(len(d) != size for d in datas):
+        return None
+    layout = _array_layout(datas[0])
+    buf = np.frombuffer(b''.join(datas), dtype=np.uint8).reshape(len(datas), size)
+    fixed = np.ones(size, dtype=bool)  # bytes every message of this layout shares
+    fixed[4:12] = False
+    for off, n in layout:
+        fixed[off:off + 8 * n] = False
+    if not np.array_equal(buf[:, fixed], np.broadcast_to(buf[0, fixed], buf[:, fixed].shape)):
+        return None
+    sec = buf[:, 4:8].copy().view('<i4').ravel().astype(np.int64)
+    nsec = buf[:, 8:12].copy().view('<u4').ravel().astype(np.int64)
+    if np.any(sec < 0):
+        raise ContractError('JointState: negative stamp')
+    arrays = [buf[:, off:off + 8 * n].copy().view('<f8').reshape(len(datas), n)
+              for off, n in layout]
+    return sec * NS_PER_S + nsec, names, arrays[0], arrays[1], arrays[2]

@@ -269,8 +269,10 @@ class PlantNode(Node):
             self._next_tick = now
             self._wall0 = now
         late = now - self._next_tick
-        if late > self.eps:
-            missed = int(late // self.eps)
+        missed = int(late // self.eps) if late > self.eps else 0
+        if missed:
+            # The physics does not wait: the periods this tick came too late for are
+            # integrated with the held voltages (no sample published for them) and counted.
             self._missed += missed
             self._next_tick += missed * self.eps
         self._next_tick += self.eps
@@ -300,6 +302,9 @@ class PlantNode(Node):
         if self.core.k == 0:
             self._publish_state(stamp_now)
         try:
+            for _ in range(min(missed, self.n_steps - self.core.k - 1 if self.n_steps
+                               else missed)):
+                self.core.advance(self.v)
             self.core.advance(self.v)
         except PlantDivergedError as exc:
             self._finish(3, str(exc), DiagnosticStatus.ERROR)

@@ -291,3 +291,29 @@ def test_topic_helpers() -> None:
     assert c.command_topic('joint2') == '/joint2/voltage_command'
     assert c.controller_state_topic('joint2') == '/joint2/controller_state'
     assert c.controller_node_name('joint2') == 'joint2_controller'
+
+
+@given(st.lists(st.tuples(st.integers(0, 2**40),
+                          st.lists(st.floats(allow_nan=False), min_size=3, max_size=3)),
+                min_size=1, max_size=20))
+def test_batch_decode_equals_one_by_one(rows) -> None:
+    from fjr_msgs_py.cdr import decode_joint_state, decode_joint_states, encode_joint_state
+    names = ['joint1', 'joint2', 'joint3']
+    datas = [encode_joint_state(s, names, v, v[::-1]) for s, v in rows]
+    stamps, got_names, pos, vel, eff = decode_joint_states(datas)
+    assert got_names == names
+    for i, data in enumerate(datas):
+        s, _, p, v, e = decode_joint_state(data)
+        assert stamps[i] == s
+        np.testing.assert_array_equal(pos[i], p)
+        np.testing.assert_array_equal(vel[i], v)
+        assert eff.shape == (len(datas), 0) and e.size == 0
+
+
+def test_batch_decode_refuses_mixed_layouts() -> None:
+    from fjr_msgs_py.cdr import decode_joint_states, encode_joint_state
+    a = encode_joint_state(0, ['joint1', 'joint2'], [1.0, 2.0])
+    b = encode_joint_state(1, ['joint2', 'joint1'], [1.0, 2.0])  # same size, other names
+    c = encode_joint_state(2, ['joint1'], [1.0])
+    assert decode_joint_states([a, b]) is None
+    assert decode_joint_states([a, c]) is None

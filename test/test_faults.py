@@ -197,10 +197,13 @@ def test_realtime_reports_missed_steps_under_cpu_load(tmp_path, ros_domain_id, c
     final = plant_statuses(res.bag)[-1][2]
     steps, missed = int(final['step']), int(final['missed_steps'])
     wall = float(final['wall_time_s'])
-    # Every control period of the wall time is either a step taken or a step reported
-    # missed: a plant that hid late steps would have steps * ε well short of its wall time.
+    run = read_run(res.bag)
+    # The physics keeps pace with the wall clock, late ticks or not ...
     assert steps == round(duration / 0.001)
-    assert abs((steps + missed) * 0.001 - wall) <= 0.05 * wall + 0.01, (steps, missed, wall)
+    assert abs(steps * 0.001 - wall) <= 0.05 * wall + 0.01, (steps, wall)
+    # ... and every period without a published sample is reported as missed: recorded
+    # samples (after the initial one) plus reported misses account for every step.
+    assert abs((run.t.size - 1) + missed - steps) <= 2, (run.t.size, missed, steps)
 
 
 def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
