@@ -80,17 +80,17 @@ def kernel_loop_s(params: Any, steps: int, eps: float, repeat: int = 3) -> dict[
 
 def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
     """Microseconds per simulator step of each ingredient, timed in isolation."""
-    from fjr_bringup.bag import BagWriter, ROSBAGS_CLASSES, TYPESTORE
+    from fjr_bringup.bag import BagWriter
     from fjr_controller.law import VoltageLaw
     from fjr_controller.trajectory import evaluate
-    from fjr_msgs_py.contract import CLOCK, REFERENCE, command_topic, controller_state_topic
-    from fjr_msgs_py.convert import (command_message, controller_state_message, make_clock,
-                                     plant_messages, reference_message)
+    from fjr_msgs_py.cdr import ContractEncoder, encode_clock
+    from fjr_msgs_py.contract import (CLOCK, CONTROLLER_STATE_FIELDS, JOINT_STATES,
+                                      MOTOR_CURRENTS, MOTOR_STATES, REFERENCE, command_topic,
+                                      controller_state_topic)
 
     eps = scenario.control_period
     names = scenario.joint_names
     params = scenario.plant_params()
-    cls = ROSBAGS_CLASSES
     core = PlantCore(params, eps)
     x, v = _state(params.n)
     core.x = x.copy()
@@ -119,31 +119,23 @@ def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
                 law.step(float(thd[j]), float(thdd[j]), float(s.theta[j]), float(s.theta_dot[j]),
                          float(s.theta_m[j]), float(s.theta_m_dot[j]), float(s.current[j]), eps)
 
-    def build(stamp: int) -> list[tuple[str, Any]]:
-        msgs = [(CLOCK, make_clock(cls, stamp))]
-        msgs += plant_messages(cls, stamp, names, s)
-        msgs.append((REFERENCE, reference_message(cls, stamp, names, thd, thdd)))
+    enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
+
+    def encode(stamp: int) -> list[tuple[str, bytes]]:
+        """The 11 messages of one step, as the simulator and the nodes encode them."""
+        msgs = [(CLOCK, encode_clock(stamp))]
+        msgs += list(zip((JOINT_STATES, MOTOR_STATES, MOTOR_CURRENTS), enc.plant(stamp, s)))
+        msgs.append((REFERENCE, enc.reference(stamp, thd.tolist(), thdd.tolist())))
         for j in names:
-            msgs.append((command_topic(j), command_message(cls, stamp, j, out.v)))
-            msgs.append((controller_state_topic(j),
-                         controller_state_message(cls, stamp, j, out)))
+            msgs.append((command_topic(j), enc.command(j, stamp, out.v)))
+            msgs.append((controller_state_topic(j), enc.controller_state(j, stamp, out)))
         return msgs
 
-    def f_build() -> None:
+    def f_encode() -> None:
         for k in range(steps):
-            build(k)
+            encode(k)
 
-    msgs = build(0)
-    types = {}
-    from fjr_msgs_py.contract import contract_topics
-    for spec in contract_topics(list(names)):
-        types[spec.name] = spec.msgtype
-    raw = [(t, TYPESTORE.serialize_cdr(m, types[t])) for t, m in msgs]
-
-    def f_serialize() -> None:
-        for _ in range(steps):
-            for t, m in msgs:
-                TYPESTORE.serialize_cdr(m, types[t])
+    raw = encode(0)
 
     with tempfile.TemporaryDirectory() as tmp:
         with BagWriter(Path(tmp) / 'bag', names) as bag:
@@ -157,9 +149,8 @@ def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
            'plant_sample': best_of(f_sample, 2) * us,
            'trajectory_evaluate': best_of(f_traj, 2) * us,
            'voltage_laws_x3': best_of(f_laws, 2) * us,
-           'build_13_messages': best_of(f_build, 2) * us,
-           'serialize_13_messages_cdr': best_of(f_serialize, 2) * us,
-           'bag_write_13_messages': write_s * us}
+           'encode_11_messages_cdr': best_of(f_encode, 2) * us,
+           'bag_write_11_messages': write_s * us}
     res['sum'] = sum(res.values())
     return {k: rnd(v) for k, v in res.items()}
 
