@@ -11,6 +11,7 @@ import sys
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -19,7 +20,8 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.node_params import MODES, TRAJECTORY_SPECS
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import evaluate
-from fjr_msgs_py.contract import JOINT_STATES, REFERENCE, STREAM_QOS
+from fjr_msgs_py.contract import (DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, REFERENCE,
+                                  STREAM_QOS)
 from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState
 from fjr_msgs_py.convert import NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
@@ -28,6 +30,8 @@ from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import spin
 
 HOLD_POLL_S = 0.002
+#: Wall period [s] of the /diagnostics report (rejected messages, references sent).
+DIAGNOSTICS_PERIOD_S = 1.0
 
 
 class TrajectoryNode(Node):
@@ -55,7 +59,14 @@ class TrajectoryNode(Node):
         self._last: int | None = None
         self._held: list[Any] = []
         self.rejected = 0
+        self.sent = 0
         self._timer = None
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
+                                              qos_profile(DIAGNOSTICS_QOS))
+        # Steady clock: reports also while simulated time stands still.
+        self._diag_timer = self.create_timer(
+            DIAGNOSTICS_PERIOD_S, self._report,
+            clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
         self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}')
 
     def _on_state(self, data: bytes) -> None:
@@ -68,6 +79,10 @@ class TrajectoryNode(Node):
         if self._t0 is None:
             self._t0 = 0 if self.mode == 'lockstep' else stamp
         if self._last is not None and stamp < self._last:
+            self.rejected += 1
+            self.get_logger().warning(f'ignored joint state: stamp {stamp} ns before the last '
+                                      f'one {self._last} ns (out of order)',
+                                      throttle_duration_sec=1.0)
             return
         if self.mode == 'lockstep':
             # t_k = k * ε exactly as the offline simulator computes it (SPEC §1-2).
@@ -79,7 +94,19 @@ class TrajectoryNode(Node):
         thd, thdd = evaluate(self.traj, t)
         self._send(self._enc.reference(stamp, thd.tolist(), thdd.tolist()))
 
+    def _report(self) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        st = DiagnosticStatus(level=DiagnosticStatus.OK if not self.rejected
+                              else DiagnosticStatus.WARN,
+                              name=self.get_name(), message='running', hardware_id='fjr')
+        st.values = [KeyValue(key='references_sent', value=str(self.sent)),
+                     KeyValue(key='rejected_messages', value=str(self.rejected))]
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
     def _send(self, msg: Any) -> None:
+        self.sent += 1
         if self._held or self.pub.get_subscription_count() < self.min_subscribers:
             self._held.append(msg)
             if self._timer is None:

@@ -273,8 +273,10 @@ class PlantNode(Node):
         if missed:
             # The physics does not wait: the periods this tick came too late for are
             # integrated with the held voltages (no sample published for them) and counted.
-            self._missed += missed
             self._next_tick += missed * self.eps
+            if self.n_steps:
+                missed = min(missed, max(0, self.n_steps - self.core.k - 1))
+            self._missed += missed
         self._next_tick += self.eps
         stamp_now = self.get_clock().now().nanoseconds
         timeout_ns = self.p['realtime.command_timeout_s'] * NS_PER_S
@@ -302,8 +304,7 @@ class PlantNode(Node):
         if self.core.k == 0:
             self._publish_state(stamp_now)
         try:
-            for _ in range(min(missed, self.n_steps - self.core.k - 1 if self.n_steps
-                               else missed)):
+            for _ in range(missed):
                 self.core.advance(self.v)
             self.core.advance(self.v)
         except PlantDivergedError as exc:

@@ -206,30 +206,67 @@ def test_realtime_reports_missed_steps_under_cpu_load(tmp_path, ros_domain_id, c
     assert abs((run.t.size - 1) + missed - steps) <= 2, (run.t.size, missed, steps)
 
 
+def command_stamps(bag: Path, joint: str) -> np.ndarray:
+    """Stamps [s] of every recorded command of ``joint`` (sorted)."""
+    from rosbags.highlevel import AnyReader
+
+    from fjr_bringup.bag import TYPESTORE
+    from fjr_msgs_py.cdr import decode_joint_state
+    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+        cons = [c for c in reader.connections if c.topic == f'/{joint}/voltage_command']
+        return np.sort([decode_joint_state(raw)[0] / 1e9
+                        for _, _, raw in reader.messages(connections=cons)])
+
+
+def stale_reported(out_dir: Path, joint: str, after_line: int) -> bool:
+    """Whether the plant logged 0 V for ``joint`` after line ``after_line`` of its log."""
+    lines = (out_dir / 'logs' / 'plant.log').read_text().splitlines()[after_line:]
+    return any('applying 0 V' in ln and joint in ln.split('from ')[-1] for ln in lines)
+
+
 def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
-    """Kill joint2's controller at ~2 s: its motor gets 0 V; restarted, it tracks again.
+    """Kill joint2's controller mid-run: its motor gets 0 V; restarted, it tracks again.
 
     Stated recovery: from 3 s after its first new command on, joint2 tracks about as well as
     the joints whose controllers never stopped (max |e| within 1.5x theirs + 0.05 rad).
     """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
     out = tmp_path / 'run'
-    duration = 12.0
+    duration = 14.0
     scenario = load_scenario('sim1', ['plant:progress_period_s=0.1'])
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('restart_watcher', context=context)
+    seen: list[int] = []
+    node.create_subscription(JointState, '/joint2/voltage_command',
+                             lambda m: seen.append(m.header.stamp.sec), 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
     g = GraphThread(scenario, out, duration, ros_domain_id, realtime=True)
     restarted = None
     try:
-        wait_for(lambda: plant_time(out) > 2.0, 'the real-time plant to reach t = 2 s', 60)
+        deadline = time.monotonic() + 60
+        while len(seen) < 200 and time.monotonic() < deadline:  # joint2 is under control
+            executor.spin_once(timeout_sec=0.1)
+        assert len(seen) >= 200, 'joint2_controller never commanded'
         pid = wait_for(lambda: node_pid(out, 'joint2_controller'), 'joint2_controller')
         argv = [a.decode() for a in Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0') if a]
         env = dict(e.decode().split('=', 1) for e in
                    Path(f'/proc/{pid}/environ').read_bytes().split(b'\0') if b'=' in e)
+        lines_before = len((out / 'logs' / 'plant.log').read_text().splitlines())
         os.kill(pid, signal.SIGKILL)
-        killed_at = plant_time(out)
-        wait_for(lambda: plant_time(out) > killed_at + 0.5, 'the plant to run on without joint2',
-                 60)
+        wait_for(lambda: stale_reported(out, 'joint2', lines_before),
+                 'the plant to report joint2 at 0 V', 60)
         log = open(out / 'logs' / 'joint2_controller.restarted.log', 'w')  # noqa: SIM115
         restarted = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)
     finally:
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
         g.join()
         if restarted is not None:
             restarted.send_signal(signal.SIGINT)
@@ -247,9 +284,10 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
     statuses = plant_statuses(out / 'bag')
     assert any(level == 1 and 'joint2' in m for level, m, _ in statuses), \
         'the plant did not report joint2 at 0 V'
-    gap = np.diff(run.t_cmd)  # t_cmd: stamps every joint answered
-    assert gap.max() > 0.4, 'no gap in joint2 commands: the kill did not take effect'
-    resumed_at = run.t_cmd[np.argmax(gap) + 1]
+    t2 = command_stamps(out / 'bag', 'joint2')
+    gap = np.diff(t2)
+    assert gap.max() > 0.2, 'no gap in joint2 commands: the kill did not take effect'
+    resumed_at = t2[np.argmax(gap) + 1]
     err = np.abs(run.theta - np.array([np.interp(run.t, run.t_ref, run.theta_d[:, j])
                                        for j in range(3)]).T)
     window = run.t > resumed_at + 3.0

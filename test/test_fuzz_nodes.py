@@ -22,6 +22,7 @@ from hypothesis import given, HealthCheck, settings, strategies as st
 from rclpy.context import Context
 
 from fjr_msgs_py.cdr import decode_joint_state, encode_joint_state
+from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.contract import JOINT_STATES, MOTOR_CURRENTS, MOTOR_STATES, REFERENCE
 
 JOINTS = ['joint1', 'joint2', 'joint3']
@@ -67,6 +68,15 @@ class Capture:
 def _finite_payload(data: bytes) -> bool:
     _, _, pos, vel, eff = decode_joint_state(data)
     return all(np.all(np.isfinite(a)) for a in (pos, vel, eff))
+
+
+def _unparseable(data: bytes) -> bool:
+    """True if ``data`` is not a well-formed JointState (random bytes rarely are)."""
+    try:
+        decode_joint_state(data)
+    except ContractError:
+        return True
+    return False
 
 
 def clean_inputs(k: int, rng: np.random.Generator) -> list[tuple[str, bytes]]:
@@ -199,11 +209,17 @@ def test_trajectory_node_ignores_malformed_joint_states(context, params_file, da
     cap = Capture()
     node.pub.publish = cap
     try:
-        garbage = data.draw(st.lists(st.binary(max_size=120), max_size=10))
+        garbage = data.draw(st.lists(st.binary(max_size=120).filter(_unparseable),
+                                     max_size=10))
         for g in garbage:
             node._on_state(g)
         node._on_state(encode_joint_state(0, JOINTS, [0.0] * 3, [0.0] * 3, [0.0] * 3))
         assert len(cap.sent) == 1 and _finite_payload(cap.sent[0])
+        assert node.rejected == len(garbage)
+        node._on_state(encode_joint_state(5 * STEP_NS, JOINTS, [0.0] * 3, [0.0] * 3))
+        node._on_state(encode_joint_state(2 * STEP_NS, JOINTS, [0.0] * 3, [0.0] * 3))
+        assert len(cap.sent) == 2  # the out-of-order sample got no reference
+        assert node.rejected == len(garbage) + 1
     finally:
         node.destroy_node()
 
