@@ -33,6 +33,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from fjr_bringup.bag import BagWriter
 from fjr_bringup.errors import FjrError
+from fjr_msgs_py.params import node_help, wants_help
 from fjr_msgs_py.contract import (
     CLOCK_TYPE,
     DIAGNOSTICS,
@@ -305,6 +306,14 @@ def main(args: list[str] | None = None) -> int:
     """
     # rclpy's own handlers would shut the context down at once, leaving nothing to drain:
     # install Python handlers that only ask the spin loop to stop.
+    argv = sys.argv if args is None else args
+    if wants_help(argv):
+        print(node_help('recorder', __doc__.strip().splitlines()[0], None,
+                        'parameters: joint_names (string array, required), bag_path (string, '
+                        'required: a new directory), run_info_file, stop_after_stamp_ns, '
+                        'min_publishers, executor (events|single). SIGINT/SIGTERM close the '
+                        'bag.'))
+        return 0
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopFlag()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}

@@ -24,6 +24,7 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLaw
 from fjr_controller.node_params import CONTROLLER_SPECS, MODES
 from fjr_controller.params import law_params_from_ros
+from fjr_msgs_py.params import node_help, wants_help
 from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
                                   controller_state_topic, DIAGNOSTICS,
                                   DIAGNOSTICS_QOS, JOINT_STATES, MOTOR_CURRENTS, MOTOR_STATES,
@@ -265,6 +266,12 @@ class VoltageController(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``voltage_controller``; the node name is ``<joint>_controller``."""
+    argv = sys.argv if args is None else args
+    if wants_help(argv):
+        print(node_help('voltage_controller', __doc__.strip().splitlines()[0]
+                        + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller.',
+                        CONTROLLER_SPECS))
+        return 0
     rclpy.init(args=args)
     node = None
     code = 0

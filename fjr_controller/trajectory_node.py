@@ -20,6 +20,7 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.node_params import MODES, TRAJECTORY_SPECS
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import evaluate
+from fjr_msgs_py.params import node_help, wants_help
 from fjr_msgs_py.contract import (DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, REFERENCE,
                                   STREAM_QOS)
 from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState
@@ -129,6 +130,10 @@ class TrajectoryNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``trajectory``."""
+    argv = sys.argv if args is None else args
+    if wants_help(argv):
+        print(node_help('trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS))
+        return 0
     rclpy.init(args=args)
     node = None
     code = 0

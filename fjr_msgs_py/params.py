@@ -52,3 +52,27 @@ def spec_table(specs: list[ParamSpec]) -> str:
         lines.append(f'| `{s.name}` | {s.type} | {dflt} | {rng} | '
                      f'{"no" if s.read_only else "yes"} | {s.description} |')
     return '\n'.join(lines)
+
+
+def wants_help(argv: list[str]) -> bool:
+    """Whether a node's command line asks for help (``-h``/``--help`` before ``--ros-args``)."""
+    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    return '-h' in own or '--help' in own
+
+
+def node_help(executable: str, summary: str, specs: list[ParamSpec] | None,
+              extra: str = '') -> str:
+    """The ``--help`` text of a node executable: usage, what it does, its parameters."""
+    lines = [f'usage: {executable} --ros-args [--params-file FILE] [-p NAME:=VALUE ...] '
+             '[-r __node:=NAME]', '', summary, '']
+    if specs:
+        lines += ['parameters:']
+        for s in specs:
+            default = 'required' if s.default is None else repr(s.default)
+            lines.append(f'  {s.name} ({s.type}, {default}): {s.description}')
+    if extra:
+        lines += ['', extra]
+    lines += ['', 'Every fjr process keeps DDS on loopback when started by fjr; set '
+              'ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_DOMAIN_ID yourself when you start it by '
+              'hand.']
+    return '\n'.join(lines)

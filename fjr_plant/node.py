@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from fjr_msgs_py.params import node_help, wants_help
 from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState, encode_clock
 from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_STATE_FIELDS,
                                   DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, MOTOR_CURRENTS,
@@ -317,6 +318,12 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``plant``; exits 0 at the end of ``duration_s``, non-zero on faults."""
+    argv = sys.argv if args is None else args
+    if wants_help(argv):
+        print(node_help('plant', __doc__.strip().splitlines()[0] + ' Exit codes: 0 done, 2 bad '
+                        'parameter, 3 divergence, 4 command timeout, 5 graph not ready.',
+                        PLANT_SPECS))
+        return 0
     rclpy.init(args=args)
     node = None
     code = 0

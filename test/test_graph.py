@@ -162,3 +162,14 @@ def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
     assert stats, 'no timing statistics recorded on /diagnostics'
     assert all(float(s['missed_steps']) >= 0 for s in stats)
     assert np.all(np.isfinite(run.theta))
+
+
+@pytest.mark.parametrize('module, param', [('fjr_plant.node', 'lockstep.command_timeout_s'),
+                                           ('fjr_controller.node', 'kb_hat_v_s_per_rad'),
+                                           ('fjr_controller.trajectory_node', 'omega_rad_per_s'),
+                                           ('fjr_bringup.recorder', 'bag_path')])
+def test_every_node_has_help(module, param):
+    proc = subprocess.run([sys.executable, '-m', module, '--help'], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith('usage:') and param in proc.stdout
