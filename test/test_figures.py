@@ -245,3 +245,40 @@ def test_cli_sub_commands(runs: dict[str, Path], tmp_path: Path,
                               '--joint', 'joint2'])
     assert args.func(args) == 0
     assert 'sim1 kp=600' in capsys.readouterr().out
+
+
+def test_figures_stay_readable_at_seven_joints(runs: dict[str, Path], tmp_path: Path) -> None:
+    """A 7-joint run (Sim 1's columns repeated) gets one labelled row per joint, each as tall
+    as at 3 joints, so nothing is squeezed."""
+    import dataclasses
+
+    from fjr_bringup.figures import FIG_EXTRA_HEIGHT_IN, run_figures, save_figure
+
+    run3 = read_run(runs['default'] / 'bag')
+    names = [f'joint{i + 1}' for i in range(7)]
+    cols = [i % 3 for i in range(7)]
+
+    def widen(a: np.ndarray) -> np.ndarray:
+        return a[:, cols] if a.ndim == 2 else a
+
+    info = dict(run3.info, joint_names=names,
+                u_max_v={n: 50.0 for n in names})
+    cs = {k: widen(v) for k, v in run3.controller_state.items()}
+    run7 = dataclasses.replace(
+        run3, info=info, joint_names=names,
+        **{f.name: widen(getattr(run3, f.name)) for f in dataclasses.fields(run3)
+           if isinstance(getattr(run3, f.name), np.ndarray)}, controller_state=cs)
+    figs3 = {f.key: f.figure for f in run_figures(run3, 'sim1')}
+    figs7 = {f.key: f.figure for f in run_figures(run7, 'arm7')}
+    assert set(figs7) == set(figs3)
+    for key in ('tracking_error', 'voltage', 'current', 'tracking'):
+        f3, f7 = figs3[key], figs7[key]
+        axes = [ax for ax in f7.axes if ax.get_ylabel()]
+        assert len(axes) == 7, key
+        row3 = (f3.get_figheight() - FIG_EXTRA_HEIGHT_IN) / 3
+        row7 = (f7.get_figheight() - FIG_EXTRA_HEIGHT_IN) / 7
+        assert row7 >= 0.9 * row3 and row7 >= 1.0, key  # rows keep a readable height [in]
+        labels = {t.get_text() for ax in f7.axes for t in
+                  (ax.get_legend().get_texts() if ax.get_legend() else [])}
+        assert all(any(lab.startswith(n) for lab in labels) for n in names), (key, labels)
+        assert_valid_png(save_figure(f7, tmp_path / f'{key}.png'))
