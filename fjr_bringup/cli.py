@@ -109,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--composed', action='store_true',
                    help='all nodes in one process on one executor (faster)')
     p.add_argument('--domain-id', type=int, default=None, metavar='ID',
-                   help='ROS_DOMAIN_ID to use (default: a free one in 0-101)')
+                   help='ROS_DOMAIN_ID to use (default: a free one in 1-101)')
     p.add_argument('--network', action='store_true',
                    help='allow DDS discovery beyond localhost (default: LOCALHOST only)')
     p.add_argument('--report-dir', default=None, metavar='DIR',

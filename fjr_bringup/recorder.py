@@ -302,7 +302,7 @@ def main(args: list[str] | None = None) -> int:
     Returns
     -------
     int
-        0 after a clean close, 1 if the recorder could not start.
+        0 after a clean close, 2 if the recorder could not start (bad parameter).
     """
     # rclpy's own handlers would shut the context down at once, leaving nothing to drain:
     # install Python handlers that only ask the spin loop to stop.
@@ -332,8 +332,8 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except FjrError as exc:
-        print(f'recorder: {exc}', file=sys.stderr)
-        code = 1
+        print(f'recorder: error: {exc}', file=sys.stderr)
+        code = 2
     finally:
         if node is not None:
             if executor is not None:

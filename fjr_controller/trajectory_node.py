@@ -31,6 +31,10 @@ from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import spin
 
 HOLD_POLL_S = 0.002
+#: Lockstep: a stamp more than this many periods ahead of the last sample is rejected.
+MAX_PERIODS_AHEAD = 1000
+#: Real time: a stamp further than this ahead of the node's clock is rejected [ns].
+MAX_FUTURE_NS = 1_000_000_000
 #: Wall period [s] of the /diagnostics report (rejected messages, references sent).
 DIAGNOSTICS_PERIOD_S = 1.0
 
@@ -77,6 +81,11 @@ class TrajectoryNode(Node):
             self.rejected += 1
             self.get_logger().warning(f'ignored joint state: {exc}', throttle_duration_sec=1.0)
             return
+        reason = self._bad_stamp(stamp)
+        if reason:
+            self.rejected += 1
+            self.get_logger().warning(f'ignored joint state: {reason}', throttle_duration_sec=1.0)
+            return
         if self._t0 is None:
             self._t0 = 0 if self.mode == 'lockstep' else stamp
         if self._last is not None and stamp < self._last:
@@ -94,6 +103,19 @@ class TrajectoryNode(Node):
         self._last = stamp
         thd, thdd = evaluate(self.traj, t)
         self._send(self._enc.reference(stamp, thd.tolist(), thdd.tolist()))
+
+    def _bad_stamp(self, stamp: int) -> str:
+        """Why a sample's stamp is unacceptable ('' when it is fine)."""
+        if self.mode == 'lockstep':
+            if stamp % self.period_ns:
+                return f'stamp {stamp} ns is not on the {self.period_ns} ns control grid'
+            base = -self.period_ns if self._last is None else self._last
+            if stamp > base + MAX_PERIODS_AHEAD * self.period_ns:
+                return f'stamp {stamp} ns is too far ahead of the last sample {self._last} ns'
+            return ''
+        if stamp > self.get_clock().now().nanoseconds + MAX_FUTURE_NS:
+            return f'stamp {stamp} ns is in the future'
+        return ''
 
     def _report(self) -> None:
         arr = DiagnosticArray()

@@ -49,8 +49,9 @@ def spec_table(specs: list[ParamSpec]) -> str:
     for s in specs:
         rng = '' if s.min is None and s.max is None else f'[{s.min}, {s.max}]'
         dflt = 'required' if s.default is None else f'`{s.default}`'
+        desc = s.description.replace('|', '\\|')
         lines.append(f'| `{s.name}` | {s.type} | {dflt} | {rng} | '
-                     f'{"no" if s.read_only else "yes"} | {s.description} |')
+                     f'{"no" if s.read_only else "yes"} | {desc} |')
     return '\n'.join(lines)
 
 

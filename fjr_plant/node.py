@@ -158,7 +158,9 @@ class PlantNode(Node):
             return
         self._last_progress = now
         extra = self._stats()
-        self._diagnostics(DiagnosticStatus.OK, 'running', extra)
+        self._diagnostics(DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
+                          f'running; {self.rejected} malformed message(s) ignored'
+                          if self.rejected else 'running', extra)
         total = f'/{self.n_steps * self.eps:g}' if self.n_steps else ''
         self.get_logger().info(f't = {self.core.t:.3f}{total} s simulated, '
                                f'real-time factor {extra["real_time_factor"]:.2f}')
@@ -206,8 +208,14 @@ class PlantNode(Node):
             self.commands[joint] = v
             self.command_stamp[joint] = stamp
             return
-        if not self._started or stamp != self._stamp():
-            return  # an answer to an earlier (retransmitted) state, or not for us
+        if not self._started or stamp < self._stamp():
+            return  # a late answer to an earlier (re-sent) state: harmless, not counted
+        if stamp != self._stamp():
+            self.rejected += 1
+            self.get_logger().warning(f'ignored command from {joint}: stamp {stamp} ns is not '
+                                      f'the current step {self._stamp()} ns',
+                                      throttle_duration_sec=1.0)
+            return
         self.commands[joint] = v
         if len(self.commands) == len(self.names):
             self._lockstep_advance()
@@ -249,10 +257,14 @@ class PlantNode(Node):
                              f'subscribers on {short or "-"}', DiagnosticStatus.ERROR)
             return
         waited = now - self._published_at
-        if now - self._step_published_at > self.p['lockstep.command_timeout_s']:
+        # Step 0's answers include the controllers' start-up (discovery, first matching), so
+        # they get the start-up allowance; every later step the command timeout.
+        limit_name = 'lockstep.startup_timeout_s' if self.core.k == 0 else \
+            'lockstep.command_timeout_s'
+        if now - self._step_published_at > self.p[limit_name]:
             missing = [j for j in self.names if j not in self.commands]
             self._finish(4, f'no command from {", ".join(missing)} for step {self.core.k} '
-                         f'within {self.p["lockstep.command_timeout_s"]} s; stopping',
+                         f'within {limit_name} = {self.p[limit_name]} s; stopping',
                          DiagnosticStatus.ERROR)
             return
         if waited > self.p['lockstep.retransmit_period_s']:

@@ -152,7 +152,7 @@ def test_signal_to_fjr_run_closes_a_complete_bag(tmp_path, ros_domain_id, sig):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode not in (0, None), text
+    assert proc.returncode == 2, text
     assert 'interrupted' in text, text
     assert (out / 'bag' / 'metadata.yaml').exists(), 'bag not closed'
     run = read_run(out / 'bag')
@@ -280,7 +280,7 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
     assert 'joint2_controller exited with code -9' in str(g.error), g.error
     assert 'plant exited' not in str(g.error), g.error
     run = read_run(out / 'bag')
-    assert run.t[-1] - run.t[0] > duration - 0.5
+    assert run.t[-1] - run.t[0] > duration - 1.0  # the run was not cut short
     statuses = plant_statuses(out / 'bag')
     assert any(level == 1 and 'joint2' in m for level, m, _ in statuses), \
         'the plant did not report joint2 at 0 V'

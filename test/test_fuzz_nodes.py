@@ -220,6 +220,12 @@ def test_trajectory_node_ignores_malformed_joint_states(context, params_file, da
         node._on_state(encode_joint_state(2 * STEP_NS, JOINTS, [0.0] * 3, [0.0] * 3))
         assert len(cap.sent) == 2  # the out-of-order sample got no reference
         assert node.rejected == len(garbage) + 1
+        # Off-grid and far-future stamps are rejected too, and do not poison what follows.
+        node._on_state(encode_joint_state(5 * STEP_NS + 1, JOINTS, [0.0] * 3, [0.0] * 3))
+        node._on_state(encode_joint_state(10**9 * STEP_NS, JOINTS, [0.0] * 3, [0.0] * 3))
+        assert node.rejected == len(garbage) + 3
+        node._on_state(encode_joint_state(6 * STEP_NS, JOINTS, [0.0] * 3, [0.0] * 3))
+        assert len(cap.sent) == 3 and decode_joint_state(cap.sent[-1])[0] == 6 * STEP_NS
     finally:
         node.destroy_node()
 
@@ -237,11 +243,17 @@ def test_plant_ignores_malformed_commands(context, params_file, data):
         stamp = node._stamp()
         for _ in range(data.draw(st.integers(1, 10))):
             joint = data.draw(st.sampled_from(JOINTS))
-            kind = data.draw(st.sampled_from(['bytes', 'nonfinite', 'name', 'length']))
+            kind = data.draw(st.sampled_from(['bytes', 'nonfinite', 'name', 'length',
+                                              'absurd', 'future']))
             if kind == 'bytes':
                 msg = data.draw(st.binary(max_size=120))
             elif kind == 'nonfinite':
                 msg = encode_joint_state(stamp, [joint], effort=[data.draw(bad_float)])
+            elif kind == 'absurd':
+                msg = encode_joint_state(stamp, [joint], effort=[1e6])  # > limits.command_v
+            elif kind == 'future':
+                msg = encode_joint_state(stamp + data.draw(st.integers(1, 10**6)) * STEP_NS,
+                                         [joint], effort=[1.0])
             elif kind == 'name':
                 msg = encode_joint_state(stamp, ['other'], effort=[1.0])
             else:

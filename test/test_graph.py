@@ -62,6 +62,9 @@ def test_composed_graph_is_bit_identical(lockstep, tmp_path, ros_domain_id):
     run = read_run(res.bag)
     np.testing.assert_array_equal(run.theta, separate.theta)
     np.testing.assert_array_equal(run.current, separate.current)
+    np.testing.assert_array_equal(run.voltage, separate.voltage)
+    np.testing.assert_array_equal(run.controller_state['vd_hat'],
+                                  separate.controller_state['vd_hat'])
 
 
 def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, offline):
@@ -173,3 +176,35 @@ def test_every_node_has_help(module, param):
                           text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith('usage:') and param in proc.stdout
+
+
+@pytest.mark.parametrize('module, node, drop, match', [
+    ('fjr_plant.node', 'plant', 'motor.inductance_h', "'motor.inductance_h' is required"),
+    ('fjr_controller.trajectory_node', 'trajectory', 'joint_names',
+     "'joint_names' is required"),
+    ('fjr_bringup.recorder', 'recorder', 'bag_path', 'bag_path is required')])
+def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, drop, match):
+    from fjr_bringup.scenario import load_scenario, write_params_file
+    params = load_scenario('sim1').node_params_for_graph()
+    params['recorder'] = {'joint_names': ['joint1', 'joint2', 'joint3'],
+                          'bag_path': str(tmp_path / 'bag')}
+    del params[node][drop]
+    if drop in params.get('/**', {}):
+        del params['/**'][drop]
+    pfile = write_params_file(params, tmp_path / 'missing.yaml')
+    proc = subprocess.run([sys.executable, '-m', module, '--ros-args', '--params-file',
+                           str(pfile), '-r', f'__node:={node}'], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert match in proc.stderr, proc.stderr
+
+
+def test_readme_parameter_tables_are_generated_from_the_specs():
+    from pathlib import Path
+
+    from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
+    from fjr_msgs_py.params import spec_table
+    from fjr_plant.node_params import PLANT_SPECS
+    readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    for specs in (PLANT_SPECS, CONTROLLER_SPECS, TRAJECTORY_SPECS):
+        assert spec_table(specs) in readme

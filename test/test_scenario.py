@@ -324,3 +324,25 @@ def test_disturbance_sampled_at_period_midpoint() -> None:
     d = DisturbanceParams(1.0, 10.0, 5.0)
     assert disturbance_at_step(d, 49999, 0.0003) == 1.0
     assert disturbance_at_step(d, 50000, 0.0003) == 0.0
+
+
+@pytest.mark.parametrize('node, key, match', [
+    ('plant', 'motor.resistence_ohm', "typo.yaml: unknown parameter 'plant.motor.resistence_ohm'"),
+    ('joint2_controller', 'kq', "typo.yaml: unknown parameter 'joint2_controller.kq'"),
+    ('joint9_controller', 'kp', "typo.yaml: unknown node 'joint9_controller'")])
+def test_params_file_unknown_key_names_file_and_key(tmp_path: Path, node: str, key: str,
+                                                    match: str) -> None:
+    doc = yaml.safe_load((config_dir() / 'scenarios' / 'sim1.yaml').read_text())
+    doc.setdefault(node, {'ros__parameters': {}})['ros__parameters'][key] = 1.0
+    p = _write(tmp_path, yaml.safe_dump(doc), 'typo.yaml')
+    with pytest.raises(ScenarioError, match=re.escape(match)):
+        load_scenario(str(p))
+
+
+def test_params_file_missing_key_names_node_key_and_files(tmp_path: Path) -> None:
+    doc = yaml.safe_load((config_dir() / 'scenarios' / 'sim1.yaml').read_text())
+    del doc['joint2_controller']['ros__parameters']['kp']
+    p = _write(tmp_path, yaml.safe_dump(doc), 'nokp.yaml')
+    with pytest.raises(ScenarioError, match=r"missing parameter 'joint2_controller\.kp' "
+                                            r"\(searched: .*robot\.yaml.*nokp\.yaml\)"):
+        load_scenario(str(p))
