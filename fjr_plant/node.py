@@ -107,8 +107,11 @@ class PlantNode(Node):
         if self.mode == 'lockstep':
             self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._lockstep_watchdog)
         else:
+            # The wall clock starts once the graph is connected (as in lockstep), so that a
+            # slow start-up under load is not integrated as 0 V on every motor.
             self._next_tick = None
-            self._timer = self.create_timer(self.eps, self._realtime_tick)
+            self._timer = None
+            self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._realtime_start)
         self.get_logger().info(
             f'{self.mode} plant, {len(self.names)} joints, ε = {self.eps} s, '
             f'{self.core.kernel.substeps(self.eps)} RK4 substeps, '
@@ -238,23 +241,41 @@ class PlantNode(Node):
         self._latencies.append(time.monotonic() - t_start)
         self._progress()
 
+    def _graph_ready(self, now: float) -> bool:
+        """Whether every state topic has its subscribers and every joint a commander.
+
+        Stops the run with exit code 5 once ``lockstep.startup_timeout_s`` has passed.
+        """
+        n = self.p['lockstep.min_subscribers']
+        short = [t for t, pub in self._pubs.items() if pub.get_subscription_count() < n]
+        silent = [j for j in self.names if self.count_publishers(command_topic(j)) < 1]
+        if not short and not silent:
+            return True
+        if now - self._wall0 > self.p['lockstep.startup_timeout_s']:
+            self._finish(5, f'graph not ready after {self.p["lockstep.startup_timeout_s"]} s: '
+                         f'no command publisher for {silent or "-"}; fewer than {n} '
+                         f'subscribers on {short or "-"}', DiagnosticStatus.ERROR)
+        return False
+
+    def _realtime_start(self) -> None:
+        if self.finished is not None or self._started:
+            return
+        now = time.monotonic()
+        if self._graph_ready(now):
+            self._started = True
+            self._watchdog.cancel()
+            self._timer = self.create_timer(self.eps, self._realtime_tick)
+
     def _lockstep_watchdog(self) -> None:
         if self.finished is not None:
             return
         now = time.monotonic()
         if not self._started:
-            n = self.p['lockstep.min_subscribers']
-            short = [t for t, pub in self._pubs.items() if pub.get_subscription_count() < n]
-            silent = [j for j in self.names if self.count_publishers(command_topic(j)) < 1]
-            if not short and not silent:
+            if self._graph_ready(now):
                 self._started = True
                 self._wall0 = now
                 self._last_progress = now
                 self._publish_state(self._stamp())
-            elif now - self._wall0 > self.p['lockstep.startup_timeout_s']:
-                self._finish(5, f'graph not ready after {self.p["lockstep.startup_timeout_s"]} s: '
-                             f'no command publisher for {silent or "-"}; fewer than {n} '
-                             f'subscribers on {short or "-"}', DiagnosticStatus.ERROR)
             return
         waited = now - self._published_at
         # Step 0's answers include the controllers' start-up (discovery, first matching), so

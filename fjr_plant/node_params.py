@@ -40,7 +40,8 @@ PLANT_SPECS: list[ParamSpec] = [
     ParamSpec('mode', 'string', 'lockstep (simulated time, /clock, waits for every command) '
               'or realtime (wall clock at the control rate)', 'lockstep'),
     ParamSpec('lockstep.min_subscribers', 'int', 'wait until every state topic has this many '
-              'subscribers before step 0', 1, 0, 1000),
+              'subscribers (and every joint a command publisher) before step 0; in real time '
+              'too, before the clock starts', 1, 0, 1000),
     ParamSpec('lockstep.command_timeout_s', 'double', 'wall time [s] to wait for the commands '
               'of one step before stopping the run with an error', 10.0, 1e-3, 1e6),
     ParamSpec('lockstep.retransmit_period_s', 'double', 'wall time [s] after which an '
@@ -48,7 +49,8 @@ PLANT_SPECS: list[ParamSpec] = [
     ParamSpec('realtime.command_timeout_s', 'double', 'a motor whose last command is older '
               'than this [s] gets 0 V', 0.05, 1e-6, 1e3),
     ParamSpec('lockstep.startup_timeout_s', 'double', 'wall time [s] to wait for the '
-              'subscribers and command publishers before giving up', 120.0, 1e-3, 1e6),
+              'subscribers and command publishers before giving up (exit 5), both modes; '
+              'also the answer timeout of step 0', 120.0, 1e-3, 1e6),
     ParamSpec('limits.theta_rad', 'double', 'divergence bound on |θ| [rad]', 1e3, 0.0, 1e12),
     ParamSpec('limits.theta_dot_rad_per_s', 'double', 'divergence bound on |θ̇| [rad/s]', 1e4,
               0.0, 1e12),
