@@ -15,7 +15,6 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import rclpy.clock
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import JointState
@@ -24,7 +23,7 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLaw
 from fjr_controller.node_params import CONTROLLER_SPECS, MODES
 from fjr_controller.params import law_params_from_ros
-from fjr_msgs_py.params import node_help, wants_help
+from fjr_msgs_py.params import node_help
 from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
                                   controller_state_topic, DIAGNOSTICS,
                                   DIAGNOSTICS_QOS, JOINT_STATES, MOTOR_CURRENTS, MOTOR_STATES,
@@ -34,7 +33,7 @@ from fjr_msgs_py.convert import NS_PER_S, period_ns, read_joint_state
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.ros import qos_profile
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
-from fjr_msgs_py.spin import spin
+from fjr_msgs_py.spin import run_node
 
 LAW_NAMES = ('kp', 'kd', 'ki', 'beta', 'kb_hat_v_s_per_rad', 'r_hat_ohm', 'u_max_v')
 #: How many unanswered stamps are kept while waiting for the other inputs.
@@ -266,28 +265,11 @@ class VoltageController(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``voltage_controller``; the node name is ``<joint>_controller``."""
-    argv = sys.argv if args is None else args
-    if wants_help(argv):
-        print(node_help('voltage_controller', __doc__.strip().splitlines()[0]
-                        + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller.',
-                        CONTROLLER_SPECS))
-        return 0
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = VoltageController()
-        spin(node)
-    except ParameterStartupError as exc:
-        print(f'voltage_controller: error: {exc}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node('voltage_controller', VoltageController, lambda: node_help(
+        'voltage_controller', __doc__.strip().splitlines()[0]
+        + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller.',
+        CONTROLLER_SPECS), args)
+
 
 
 if __name__ == '__main__':

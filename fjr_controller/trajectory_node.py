@@ -12,7 +12,6 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -20,7 +19,7 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.node_params import MODES, TRAJECTORY_SPECS
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import evaluate
-from fjr_msgs_py.params import node_help, wants_help
+from fjr_msgs_py.params import node_help
 from fjr_msgs_py.contract import (DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, REFERENCE,
                                   STREAM_QOS)
 from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState
@@ -28,7 +27,7 @@ from fjr_msgs_py.convert import NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.ros import qos_profile
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
-from fjr_msgs_py.spin import spin
+from fjr_msgs_py.spin import run_node
 
 HOLD_POLL_S = 0.002
 #: Lockstep: a stamp more than this many periods ahead of the last sample is rejected.
@@ -152,26 +151,9 @@ class TrajectoryNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``trajectory``."""
-    argv = sys.argv if args is None else args
-    if wants_help(argv):
-        print(node_help('trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS))
-        return 0
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = TrajectoryNode()
-        spin(node)
-    except ParameterStartupError as exc:
-        print(f'trajectory: error: {exc}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node('trajectory', TrajectoryNode, lambda: node_help(
+        'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS), args)
+
 
 
 if __name__ == '__main__':

@@ -17,13 +17,11 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from fjr_msgs_py.params import node_help, wants_help
+from fjr_msgs_py.params import node_help
 from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState, encode_clock
 from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_STATE_FIELDS,
                                   DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, MOTOR_CURRENTS,
@@ -32,7 +30,7 @@ from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns, read_command
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.ros import qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
-from fjr_msgs_py.spin import spin
+from fjr_msgs_py.spin import run_node
 from fjr_plant.core import DEFAULT_STATE_BOUNDS, PlantCore
 from fjr_plant.errors import PlantDivergedError, PlantError
 from fjr_plant.node_params import MODES, PLANT_SPECS
@@ -351,29 +349,13 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``plant``; exits 0 at the end of ``duration_s``, non-zero on faults."""
-    argv = sys.argv if args is None else args
-    if wants_help(argv):
-        print(node_help('plant', __doc__.strip().splitlines()[0] + ' Exit codes: 0 done, 2 bad '
-                        'parameter, 3 divergence, 4 command timeout, 5 graph not ready.',
-                        PLANT_SPECS))
-        return 0
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = PlantNode()
-        spin(node, until=lambda: node.finished is not None)
-        code = node.finished.code if node.finished is not None else 0
-    except ParameterStartupError as exc:
-        print(f'plant: error: {exc}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(
+        'plant', PlantNode,
+        lambda: node_help('plant', __doc__.strip().splitlines()[0] + ' Exit codes: 0 done, '
+                          '2 bad parameter, 3 divergence, 4 command timeout, 5 graph not '
+                          'ready.', PLANT_SPECS),
+        args, exit_code=lambda node: node.finished.code if node.finished is not None else None)
+
 
 
 if __name__ == '__main__':
