@@ -137,6 +137,36 @@ class BagWriter:
         w.max_timestamp = max(stamp_ns, w.max_timestamp)
         self.counts[topic] += 1
 
+    def write_step(self, stamp_ns: int, items: Iterable[tuple[str, bytes]]) -> None:
+        """Write several CDR messages that share one stamp (one control step).
+
+        The same bytes as :meth:`write_raw` per message, with the bookkeeping done once.
+        """
+        if not self._fast:
+            for topic, data in items:
+                self.write_raw(topic, stamp_ns, data)
+            return
+        st, w, conns, counts = self._storage, self._writer, self._conns, self.counts
+        st.message_start_time = min(stamp_ns, st.message_start_time)
+        st.message_end_time = max(stamp_ns, st.message_end_time)
+        w.min_timestamp = min(stamp_ns, w.min_timestamp)
+        w.max_timestamp = max(stamp_ns, w.max_timestamp)
+        pack = _MCAP_MESSAGE.pack
+        for topic, data in items:
+            cid = conns[topic].id
+            chunk = st.chunk
+            chunk.message_start_time = min(stamp_ns, chunk.message_start_time)
+            chunk.message_end_time = max(stamp_ns, chunk.message_end_time)
+            bio = chunk.bio
+            chunk.msgs[cid].append((stamp_ns, bio.tell()))
+            bio.write(pack(0x05, 22 + len(data), cid, 0, stamp_ns, stamp_ns))
+            bio.write(data)
+            st.channel_stats[cid] += 1
+            w.counts[cid] += 1
+            counts[topic] += 1
+            if bio.tell() > _MCAP_CHUNK_BYTES:
+                st.close_chunk()
+
     def write_run_info(self, stamp_ns: int, info: dict[str, Any]) -> None:
         """Record the run description (JSON in a std_msgs/String) on ``/fjr/run_info``."""
         msg = TYPESTORE.types[STRING_TYPE](data=json.dumps(info, sort_keys=True))

@@ -86,21 +86,21 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
         for k in range(n_steps + 1):
             stamp = k * pns
             s = plant.sample()
-            bag.write_raw(CLOCK, stamp, encode_clock(stamp))
-            for topic, data in zip((JOINT_STATES, MOTOR_STATES, MOTOR_CURRENTS),
-                                   enc.plant(stamp, s)):
-                bag.write_raw(topic, stamp, data)
+            js, ms, cur = enc.plant(stamp, s)
             thd, thdd = evaluate(traj, k * eps)
-            bag.write_raw(REFERENCE, stamp, enc.reference(stamp, thd.tolist(), thdd.tolist()))
+            msgs = [(CLOCK, encode_clock(stamp)), (JOINT_STATES, js), (MOTOR_STATES, ms),
+                    (MOTOR_CURRENTS, cur),
+                    (REFERENCE, enc.reference(stamp, thd.tolist(), thdd.tolist()))]
             th, thdot, thm = s.theta.tolist(), s.theta_dot.tolist(), s.theta_m.tolist()
-            thmd, cur, ref, refd = (s.theta_m_dot.tolist(), s.current.tolist(), thd.tolist(),
-                                    thdd.tolist())
+            thmd, ia, ref, refd = (s.theta_m_dot.tolist(), s.current.tolist(), thd.tolist(),
+                                   thdd.tolist())
             v = []
             for j, law in enumerate(laws):
-                out = law.step(ref[j], refd[j], th[j], thdot[j], thm[j], thmd[j], cur[j], eps)
-                bag.write_raw(cmd_topics[j], stamp, enc.command(names[j], stamp, out.v))
-                bag.write_raw(cs_topics[j], stamp, enc.controller_state(names[j], stamp, out))
+                out = law.step(ref[j], refd[j], th[j], thdot[j], thm[j], thmd[j], ia[j], eps)
+                msgs.append((cmd_topics[j], enc.command(names[j], stamp, out.v)))
+                msgs.append((cs_topics[j], enc.controller_state(names[j], stamp, out)))
                 v.append(out.v)
+            bag.write_step(stamp, msgs)
             if k == n_steps:
                 break
             plant.advance(v)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
@@ -43,6 +44,15 @@ class PlantSample:
     motor_torque: np.ndarray
 
 
+@njit(cache=True)
+def _first_outside(x: np.ndarray, bounds: np.ndarray) -> int:  # pragma: no cover - numba
+    """Index of the first entry of ``x`` that is non-finite or beyond ``bounds``, else -1."""
+    for i in range(x.size):
+        if not np.isfinite(x[i]) or abs(x[i]) > bounds[i]:
+            return i
+    return -1
+
+
 class PlantCore:
     """Plant integrated one control period at a time, voltages held (zero-order hold).
 
@@ -72,6 +82,7 @@ class PlantCore:
         b = {**DEFAULT_STATE_BOUNDS, **(bounds or {})}
         self._bounds = np.repeat([b['theta_rad'], b['theta_dot_rad_per_s'], b['theta_m_rad'],
                                   b['theta_m_dot_rad_per_s'], b['current_a']], n)
+        self._no_bounds = np.full(n, np.inf)
         m = params.motor
         self._r, self._k, self._km = m.r, m.k, m.km
 
@@ -108,10 +119,10 @@ class PlantCore:
             left at t_k.
         """
         v = np.asarray(v, dtype=float)
-        if v.shape != (self.n,) or not np.all(np.isfinite(v)):
+        if v.shape != (self.n,) or _first_outside(v, self._no_bounds) >= 0:
             raise PlantParameterError(f'voltages: expected {self.n} finite values, got {v}')
         x_next = self.kernel.step(self.x, v, self.disturbance(), self.eps)
-        if not np.all(np.isfinite(x_next)) or np.any(np.abs(x_next) > self._bounds):
+        if _first_outside(x_next, self._bounds) >= 0:
             bad = np.flatnonzero(~np.isfinite(x_next) | (np.abs(x_next) > self._bounds))
             keys = list(DEFAULT_STATE_BOUNDS)
             names = self.params.joint_names

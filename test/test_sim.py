@@ -526,7 +526,7 @@ def test_claim_a_needs_finite_signals() -> None:
 
 
 def test_fast_bag_writer_writes_the_bytes_rosbags_writes(tmp_path: Path) -> None:
-    """BagWriter's fast path reproduces rosbags' McapWriter.write byte for byte."""
+    """BagWriter's fast paths (write_raw, write_step) reproduce rosbags' writer byte for byte."""
     from fjr_bringup.bag import BagWriter
     from fjr_msgs_py.cdr import encode_joint_state
 
@@ -541,8 +541,11 @@ def test_fast_bag_writer_writes_the_bytes_rosbags_writes(tmp_path: Path) -> None
             data = encode_joint_state(k * 1_000_000, joints, rng.normal(size=3),
                                       rng.normal(size=3), rng.normal(size=3))
             w.write_raw('/joint_states', k * 1_000_000, data)
-            w.write_raw('/joint2/voltage_command', k * 1_000_000,
-                        encode_joint_state(k * 1_000_000, ['joint2'], effort=[float(k)]))
+            w.write_step(k * 1_000_000, [
+                ('/joint2/voltage_command',
+                 encode_joint_state(k * 1_000_000, ['joint2'], effort=[float(k)])),
+                ('/motor_currents', encode_joint_state(k * 1_000_000, joints,
+                                                       effort=rng.normal(size=3)))])
         w.close()
         outs.append(tmp_path / str(fast) / 'bag')
     fast_bag, slow_bag = outs
