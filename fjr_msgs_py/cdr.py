@@ -101,22 +101,16 @@ def encode_clock(stamp_ns: int) -> bytes:
     return ENCAPSULATION + _STAMP.pack(sec, nsec)
 
 
-def decode_joint_state(data: bytes | memoryview) -> tuple[int, list[str], np.ndarray,
-                                                           np.ndarray, np.ndarray]:
-    """Parse CDR bytes of a JointState.
+def _parse_joint_state(mv: memoryview) -> tuple[int, int, list[str], list[tuple[int, int]]]:
+    """Walk a JointState's CDR: ``(sec, nanosec, names, [(offset, length)] * 3)``.
 
-    Returns
-    -------
-    stamp_ns : int
-    names : list of str
-    position, velocity, effort : ndarray, shape (k,) each, float64 (read-only views copied)
+    The three pairs give the byte offset and element count of position, velocity and effort.
 
     Raises
     ------
     ContractError
         If the bytes are not a well-formed little-endian CDR JointState.
     """
-    mv = memoryview(data)
     try:
         if bytes(mv[:2]) != b'\x00\x01':
             raise ContractError('JointState: not little-endian plain CDR')
@@ -137,7 +131,7 @@ def decode_joint_state(data: bytes | memoryview) -> tuple[int, list[str], np.nda
                 raise ContractError('JointState: truncated name')
             names.append(bytes(mv[off + 4:off + 3 + slen]).decode())
             off += 4 + slen
-        arrays = []
+        layout = []
         for _ in range(3):
             off = 4 + _align(off - 4, 4)
             (n,) = _U32.unpack_from(mv, off)
@@ -146,13 +140,35 @@ def decode_joint_state(data: bytes | memoryview) -> tuple[int, list[str], np.nda
                 off = 4 + _align(off - 4, 8)
             if off + 8 * n > len(mv):
                 raise ContractError('JointState: truncated array')
-            arrays.append(np.frombuffer(mv, dtype='<f8', count=n, offset=off).copy())
+            layout.append((off, n))
             off += 8 * n
     except (struct.error, UnicodeDecodeError, ValueError) as exc:
         raise ContractError(f'JointState: malformed CDR ({exc})') from exc
     if sec < 0:
         raise ContractError('JointState: negative stamp')
-    return sec * NS_PER_S + nsec, names, arrays[0], arrays[1], arrays[2]
+    return sec, nsec, names, layout
+
+
+def decode_joint_state(data: bytes | memoryview) -> tuple[int, list[str], np.ndarray,
+                                                           np.ndarray, np.ndarray]:
+    """Parse CDR bytes of a JointState.
+
+    Returns
+    -------
+    stamp_ns : int
+    names : list of str
+    position, velocity, effort : ndarray, shape (k,) each, float64 (read-only views copied)
+
+    Raises
+    ------
+    ContractError
+        If the bytes are not a well-formed little-endian CDR JointState.
+    """
+    mv = memoryview(data)
+    sec, nsec, names, layout = _parse_joint_state(mv)
+    pos, vel, eff = (np.frombuffer(mv, dtype='<f8', count=n, offset=off).copy()
+                     for off, n in layout)
+    return sec * NS_PER_S + nsec, names, pos, vel, eff
 
 
 class DecodedJointState:
@@ -210,30 +226,6 @@ class ContractEncoder:
         return self._cs[joint].encode(stamp_ns, [float(getattr(out, f)) for f in self._fields])
 
 
-def _array_layout(data: bytes | memoryview) -> list[tuple[int, int]]:
-    """Byte offset and length of position, velocity and effort in one JointState's CDR."""
-    mv = memoryview(data)
-    off = 12
-    (flen,) = _U32.unpack_from(mv, off)
-    off = 4 + _align(off + 4 + flen - 4, 4)
-    (count,) = _U32.unpack_from(mv, off)
-    off += 4
-    for _ in range(count):
-        off = 4 + _align(off - 4, 4)
-        (slen,) = _U32.unpack_from(mv, off)
-        off += 4 + slen
-    layout = []
-    for _ in range(3):
-        off = 4 + _align(off - 4, 4)
-        (n,) = _U32.unpack_from(mv, off)
-        off += 4
-        if n:
-            off = 4 + _align(off - 4, 8)
-        layout.append((off, n))
-        off += 8 * n
-    return layout
-
-
 def decode_joint_states(datas: Sequence[bytes | memoryview]) -> tuple[
         np.ndarray, list[str], np.ndarray, np.ndarray, np.ndarray] | None:
     """Parse many JointState CDR messages of one layout (same names and array sizes) at once.
@@ -253,11 +245,10 @@ def decode_joint_states(datas: Sequence[bytes | memoryview]) -> tuple[
     ContractError
         If the first message is not a well-formed little-endian CDR JointState.
     """
-    _, names, _, _, _ = decode_joint_state(datas[0])
+    _, _, names, layout = _parse_joint_state(memoryview(datas[0]))
     size = len(datas[0])
     if any(len(d) != size for d in datas):
         return None
-    layout = _array_layout(datas[0])
     buf = np.frombuffer(b''.join(datas), dtype=np.uint8).reshape(len(datas), size)
     fixed = np.ones(size, dtype=bool)  # bytes every message of this layout shares
     fixed[4:12] = False
