@@ -13,7 +13,7 @@ import sys
 from typing import Any
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy.clock
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -29,9 +29,10 @@ from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
                                   DIAGNOSTICS_QOS, JOINT_STATES, MOTOR_CURRENTS, MOTOR_STATES,
                                   REFERENCE, STREAM_QOS)
 from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState
-from fjr_msgs_py.convert import NS_PER_S, period_ns, read_joint_state
+from fjr_msgs_py.convert import (lockstep_stamp_problem, MAX_FUTURE_NS, NS_PER_S, period_ns,
+                                 read_joint_state)
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.ros import qos_profile
+from fjr_msgs_py.ros import diagnostic_array, qos_profile
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import run_node
 
@@ -40,10 +41,6 @@ LAW_NAMES = ('kp', 'kd', 'ki', 'beta', 'kb_hat_v_s_per_rad', 'r_hat_ohm', 'u_max
 MAX_PENDING = 1000
 #: Wall period [s] of the check that holds a first output until subscribers match.
 HOLD_POLL_S = 0.002
-#: Lockstep: a stamp more than this many periods ahead of the last answered one is rejected.
-MAX_PERIODS_AHEAD = 1000
-#: Real time: a stamp further than this ahead of the node's clock is rejected [ns].
-MAX_FUTURE_NS = 1_000_000_000
 #: Inputs beyond this magnitude are rejected as absurd (SI units).
 MAX_ABS_INPUT = 1e9
 #: Wall period [s] of the controller's /diagnostics report.
@@ -174,28 +171,17 @@ class VoltageController(Node):
             if stamp > self.get_clock().now().nanoseconds + MAX_FUTURE_NS:
                 return f'stamp {stamp} ns is in the future'
             return ''
-        if stamp % self.period_ns:
-            return f'stamp {stamp} ns is not on the {self.period_ns} ns control grid'
-        if last is not None and stamp < last:
-            return f'stamp {stamp} ns is older than the last answered step {last} ns'
-        base = -self.period_ns if last is None else last
-        if stamp > base + MAX_PERIODS_AHEAD * self.period_ns:
-            return f'stamp {stamp} ns is too far ahead of step {last} ns'
-        return ''
+        problem = lockstep_stamp_problem(stamp, last, self.period_ns)
+        if not problem and last is not None and stamp < last:
+            problem = f'stamp {stamp} ns is older than the last answered step {last} ns'
+        return problem
 
     def _report(self) -> None:
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        st = DiagnosticStatus(level=DiagnosticStatus.OK if not self.rejected
-                              else DiagnosticStatus.WARN,
-                              name=self.get_name(), message='running',
-                              hardware_id=self.joint)
-        sat = self.saturated_steps
-        st.values = [KeyValue(key='steps', value=str(self.steps)),
-                     KeyValue(key='rejected_messages', value=str(self.rejected)),
-                     KeyValue(key='saturated_steps', value=str(sat))]
-        arr.status = [st]
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), self.get_name(),
+            DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running',
+            self.joint, {'steps': self.steps, 'rejected_messages': self.rejected,
+                         'saturated_steps': self.saturated_steps}))
 
     def _compute(self, stamp: int, slot: dict[str, Any], dt: float) -> tuple[Any, Any] | None:
         th, thd = slot['js'][0][0], slot['js'][1][0]

@@ -11,7 +11,7 @@ import sys
 from typing import Any
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -23,17 +23,13 @@ from fjr_msgs_py.params import node_help
 from fjr_msgs_py.contract import (DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, REFERENCE,
                                   STREAM_QOS)
 from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState
-from fjr_msgs_py.convert import NS_PER_S, period_ns
+from fjr_msgs_py.convert import lockstep_stamp_problem, MAX_FUTURE_NS, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.ros import qos_profile
+from fjr_msgs_py.ros import diagnostic_array, qos_profile
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import run_node
 
 HOLD_POLL_S = 0.002
-#: Lockstep: a stamp more than this many periods ahead of the last sample is rejected.
-MAX_PERIODS_AHEAD = 1000
-#: Real time: a stamp further than this ahead of the node's clock is rejected [ns].
-MAX_FUTURE_NS = 1_000_000_000
 #: Wall period [s] of the /diagnostics report (rejected messages, references sent).
 DIAGNOSTICS_PERIOD_S = 1.0
 
@@ -67,10 +63,11 @@ class TrajectoryNode(Node):
         self._timer = None
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
-        # Steady clock: reports also while simulated time stands still.
-        self._diag_timer = self.create_timer(
-            DIAGNOSTICS_PERIOD_S, self._report,
-            clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
+        # Steady clock: reports (and releases held references) while simulated time stands
+        # still.
+        self._steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report,
+                                             clock=self._steady)
         self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}')
 
     def _on_state(self, data: bytes) -> None:
@@ -106,26 +103,16 @@ class TrajectoryNode(Node):
     def _bad_stamp(self, stamp: int) -> str:
         """Why a sample's stamp is unacceptable ('' when it is fine)."""
         if self.mode == 'lockstep':
-            if stamp % self.period_ns:
-                return f'stamp {stamp} ns is not on the {self.period_ns} ns control grid'
-            base = -self.period_ns if self._last is None else self._last
-            if stamp > base + MAX_PERIODS_AHEAD * self.period_ns:
-                return f'stamp {stamp} ns is too far ahead of the last sample {self._last} ns'
-            return ''
+            return lockstep_stamp_problem(stamp, self._last, self.period_ns)
         if stamp > self.get_clock().now().nanoseconds + MAX_FUTURE_NS:
             return f'stamp {stamp} ns is in the future'
         return ''
 
     def _report(self) -> None:
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        st = DiagnosticStatus(level=DiagnosticStatus.OK if not self.rejected
-                              else DiagnosticStatus.WARN,
-                              name=self.get_name(), message='running', hardware_id='fjr')
-        st.values = [KeyValue(key='references_sent', value=str(self.sent)),
-                     KeyValue(key='rejected_messages', value=str(self.rejected))]
-        arr.status = [st]
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), self.get_name(),
+            DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running', 'fjr',
+            {'references_sent': self.sent, 'rejected_messages': self.rejected}))
 
     def _send(self, msg: Any) -> None:
         self.sent += 1
@@ -133,9 +120,7 @@ class TrajectoryNode(Node):
             self._held.append(msg)
             if self._timer is None:
                 # Steady clock: in lockstep, simulated time stands still until we answer.
-                self._timer = self.create_timer(
-                    HOLD_POLL_S, self._release,
-                    clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
+                self._timer = self.create_timer(HOLD_POLL_S, self._release, clock=self._steady)
             return
         self.pub.publish(msg)
 

@@ -47,6 +47,32 @@ def period_ns(eps: float) -> int:
     return ns
 
 
+#: Lockstep: a stamp more than this many periods ahead of the last one is rejected.
+MAX_PERIODS_AHEAD = 1000
+#: Real time: a stamp further than this ahead of the receiver's clock is rejected [ns].
+MAX_FUTURE_NS = 1_000_000_000
+
+
+def lockstep_stamp_problem(stamp: int, last: int | None, period: int) -> str:
+    """Why a lockstep stamp is unacceptable: off the control grid or too far ahead ('' if fine).
+
+    Parameters
+    ----------
+    stamp : int
+        The message's stamp [ns].
+    last : int or None
+        The last stamp the receiver accepted [ns] (None before the first).
+    period : int
+        Control period [ns].
+    """
+    if stamp % period:
+        return f'stamp {stamp} ns is not on the {period} ns control grid'
+    base = -period if last is None else last
+    if stamp > base + MAX_PERIODS_AHEAD * period:
+        return f'stamp {stamp} ns is too far ahead of the last one ({last} ns)'
+    return ''
+
+
 def stamp_to_ns(stamp: Any) -> int:
     """``builtin_interfaces/Time`` -> integer nanoseconds."""
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)

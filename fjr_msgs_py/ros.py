@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import builtin_interfaces.msg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 import rosgraph_msgs.msg
 import sensor_msgs.msg
@@ -21,6 +22,28 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from fjr_msgs_py.contract import QosSpec
 from fjr_msgs_py.convert import NS_PER_S, MessageClasses
+
+
+def diagnostic_array(stamp: Any, name: str, level: bytes, message: str, hardware_id: str,
+                     values: dict[str, Any]) -> Any:
+    """A ``/diagnostics`` message with one status; floats as ``%.9g``, the rest as ``str``.
+
+    Parameters
+    ----------
+    stamp : builtin_interfaces.msg.Time
+    name, message, hardware_id : str
+    level : bytes
+        ``DiagnosticStatus.OK`` / ``WARN`` / ``ERROR``.
+    values : dict
+        Key -> value of the status.
+    """
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp
+    st = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
+    st.values = [KeyValue(key=k, value=f'{v:.9g}' if isinstance(v, float) else str(v))
+                 for k, v in values.items()]
+    arr.status = [st]
+    return arr
 
 
 def qos_profile(spec: QosSpec) -> QoSProfile:

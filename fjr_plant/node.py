@@ -15,7 +15,7 @@ import sys
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -28,7 +28,7 @@ from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_ST
                                   MOTOR_STATES, STREAM_QOS)
 from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns, read_command
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.ros import qos_profile, RCLPY_CLASSES
+from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import run_node
 from fjr_plant.core import DEFAULT_STATE_BOUNDS, PlantCore
@@ -139,19 +139,13 @@ class PlantNode(Node):
 
     def _diagnostics(self, level: bytes, message: str,
                      extra: dict[str, Any] | None = None) -> None:
-        arr = DiagnosticArray()
-        arr.header.stamp = make_time(RCLPY_CLASSES, self._stamp())
         values = {'step': self.core.k, 'sim_time_s': self.core.t,
                   'wall_time_s': time.monotonic() - self._wall0,
                   'rejected_messages': self.rejected, 'retransmits': self._retransmits}
         if extra:
             values.update(extra)
-        st = DiagnosticStatus(level=level, name='plant', message=message,
-                              hardware_id='fjr_sim')
-        st.values = [KeyValue(key=k, value=f'{v:.9g}' if isinstance(v, float) else str(v))
-                     for k, v in values.items()]
-        arr.status = [st]
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(diagnostic_array(make_time(RCLPY_CLASSES, self._stamp()), 'plant',
+                                               level, message, 'fjr_sim', values))
 
     def _progress(self) -> None:
         now = time.monotonic()
