@@ -111,40 +111,19 @@ class BagWriter:
 
     def write_raw(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
         """Write an already CDR-serialised message (as rclpy delivers it with ``raw=True``)."""
-        conn = self._conns[topic]
-        if not self._fast:
-            self._writer.write(conn, stamp_ns, data)
-            self.counts[topic] += 1
-            return
-        st = self._storage
-        cid = conn.id
-        st.message_start_time = min(stamp_ns, st.message_start_time)
-        st.message_end_time = max(stamp_ns, st.message_end_time)
-        st.channel_stats[cid] += 1
-        chunk = st.chunk
-        chunk.message_start_time = min(stamp_ns, chunk.message_start_time)
-        chunk.message_end_time = max(stamp_ns, chunk.message_end_time)
-        bio = chunk.bio
-        chunk.msgs[cid].append((stamp_ns, bio.tell()))
-        # MCAP Message record: opcode 0x05, length, channel id, sequence 0, log and publish time.
-        bio.write(_MCAP_MESSAGE.pack(0x05, 22 + len(data), cid, 0, stamp_ns, stamp_ns))
-        bio.write(data)
-        if bio.tell() > _MCAP_CHUNK_BYTES:
-            st.close_chunk()
-        w = self._writer
-        w.counts[cid] += 1
-        w.min_timestamp = min(stamp_ns, w.min_timestamp)
-        w.max_timestamp = max(stamp_ns, w.max_timestamp)
-        self.counts[topic] += 1
+        self.write_step(stamp_ns, ((topic, data),))
 
-    def write_step(self, stamp_ns: int, items: Iterable[tuple[str, bytes]]) -> None:
-        """Write several CDR messages that share one stamp (one control step).
+    def write_step(self, stamp_ns: int,
+                   items: Iterable[tuple[str, bytes | memoryview]]) -> None:
+        """Write CDR messages that share one stamp (one control step), in order.
 
-        The same bytes as :meth:`write_raw` per message, with the bookkeeping done once.
+        The fast path writes the very bytes rosbags' ``Writer.write`` does per message, with
+        the per-stamp bookkeeping done once.
         """
         if not self._fast:
             for topic, data in items:
-                self.write_raw(topic, stamp_ns, data)
+                self._writer.write(self._conns[topic], stamp_ns, data)
+                self.counts[topic] += 1
             return
         st, w, conns, counts = self._storage, self._writer, self._conns, self.counts
         st.message_start_time = min(stamp_ns, st.message_start_time)
@@ -159,6 +138,8 @@ class BagWriter:
             chunk.message_end_time = max(stamp_ns, chunk.message_end_time)
             bio = chunk.bio
             chunk.msgs[cid].append((stamp_ns, bio.tell()))
+            # MCAP Message record: opcode 0x05, length, channel id, sequence 0, log and
+            # publish time, then the CDR.
             bio.write(pack(0x05, 22 + len(data), cid, 0, stamp_ns, stamp_ns))
             bio.write(data)
             st.channel_stats[cid] += 1
