@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import os
+import sys
 from typing import Callable
 
 import rclpy
-from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+
+from fjr_msgs_py.params import wants_help
+from fjr_msgs_py.ros_params import ParameterStartupError
 
 #: Environment variable selecting the executor: ``events`` (default) is rclpy's C++
 #: ``rclpy.experimental.EventsExecutor``; ``single`` is the SingleThreadedExecutor.
@@ -67,13 +71,6 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
     int
         The process exit code.
     """
-    import sys
-
-    from rclpy.executors import ExternalShutdownException
-
-    from fjr_msgs_py.params import wants_help
-    from fjr_msgs_py.ros_params import ParameterStartupError
-
     if wants_help(sys.argv if args is None else args):
         print(help_text())
         return 0
