@@ -135,12 +135,18 @@ def malformed(draw: Any, k: int) -> tuple[str, bytes]:
     return key, data
 
 
+def make_node(cls: type, context: Context, params_file: str, name: str, *overrides: str) -> Any:
+    """``cls`` in ``context`` under node name ``name``, with ``-p`` ``overrides``."""
+    args = ['--ros-args', '--params-file', params_file, '-r', f'__node:={name}']
+    for item in overrides:
+        args += ['-p', item]
+    return cls(context=context, cli_args=args, use_global_arguments=False)
+
+
 def make_controller(context: Context, params_file: str) -> tuple[Any, Capture]:
     from fjr_controller.node import VoltageController
-    node = VoltageController(context=context, cli_args=[
-        '--ros-args', '--params-file', params_file, '-p', 'joint:=joint2',
-        '-p', 'min_command_subscribers:=0', '-r', '__node:=fuzz_controller'],
-        use_global_arguments=False)
+    node = make_node(VoltageController, context, params_file, 'fuzz_controller',
+                     'joint:=joint2', 'min_command_subscribers:=0')
     cap = Capture()
     node.pub_cmd.publish = cap
     node.pub_state.publish = cap
@@ -202,10 +208,8 @@ def test_controller_never_raises_nor_publishes_non_finite(context, params_file, 
 @given(data=st.data())
 def test_trajectory_node_ignores_malformed_joint_states(context, params_file, data):
     from fjr_controller.trajectory_node import TrajectoryNode
-    node = TrajectoryNode(context=context, cli_args=[
-        '--ros-args', '--params-file', params_file, '-p', 'min_subscribers:=0',
-        '-r', '__node:=fuzz_trajectory'],
-        use_global_arguments=False)
+    node = make_node(TrajectoryNode, context, params_file, 'fuzz_trajectory',
+                     'min_subscribers:=0')
     cap = Capture()
     node.pub.publish = cap
     try:
@@ -234,10 +238,8 @@ def test_trajectory_node_ignores_malformed_joint_states(context, params_file, da
 @given(data=st.data())
 def test_plant_ignores_malformed_commands(context, params_file, data):
     from fjr_plant.node import PlantNode
-    node = PlantNode(context=context, cli_args=[
-        '--ros-args', '--params-file', params_file, '-p', 'lockstep.min_subscribers:=0',
-        '-r', '__node:=fuzz_plant'],
-        use_global_arguments=False)
+    node = make_node(PlantNode, context, params_file, 'fuzz_plant',
+                     'lockstep.min_subscribers:=0')
     try:
         node._started = True
         stamp = node._stamp()
