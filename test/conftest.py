@@ -6,9 +6,12 @@ process inherits it; parallel test sessions lease different domains (fjr_bringup
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 import os
+from pathlib import Path
+import subprocess
+import time
 from typing import Any
 
 import pytest
@@ -64,3 +67,44 @@ def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
     finally:
         node.destroy_node()
         context.try_shutdown()
+
+
+@dataclass
+class RecorderProcess:
+    """A recorder subprocess with its log file (and the bag directory it writes)."""
+
+    proc: subprocess.Popen[bytes]
+    log: Path
+    bag: Path | None = None
+
+    @property
+    def mcap(self) -> Path:
+        """The bag's MCAP file."""
+        assert self.bag is not None
+        return self.bag / f'{self.bag.name}.mcap'
+
+    def output(self) -> str:
+        """Everything the recorder wrote to stdout and stderr so far."""
+        return self.log.read_text(errors='replace')
+
+
+def wait_for(condition: Callable[[], Any], timeout: float, what: str,
+             rec: RecorderProcess | None = None) -> Any:
+    """Poll ``condition`` until it returns something truthy, and return that.
+
+    Fails after ``timeout`` [s] naming ``what``, or as soon as ``rec`` exits.
+    """
+    deadline = time.monotonic() + timeout
+    while not (value := condition()):
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out after {timeout} s waiting for {what}'
+                        + (f':\n{rec.output()}' if rec is not None else ''))
+        if rec is None:
+            time.sleep(0.02)  # poll interval
+            continue
+        try:  # the poll interval doubles as a check that the recorder is still alive
+            code = rec.proc.wait(timeout=0.02)
+        except subprocess.TimeoutExpired:
+            continue
+        pytest.fail(f'recorder exited with {code} while waiting for {what}:\n{rec.output()}')
+    return value

@@ -13,7 +13,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -24,18 +24,9 @@ from fjr_bringup.graph import run_graph
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
 
+from conftest import wait_for
+
 WAIT_S = 120.0
-
-
-def wait_for(cond: Callable[[], Any], what: str, timeout: float = WAIT_S) -> Any:
-    """Poll ``cond`` until it returns something truthy; fail naming ``what`` on timeout."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = cond()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
 
 
 def node_pid(out_dir: Path, node: str) -> int | None:
@@ -99,8 +90,8 @@ def test_lockstep_dead_controller_stops_the_run_naming_its_joint(tmp_path, ros_d
                                       'plant:progress_period_s=0.2'])
     g = GraphThread(scenario, out, 60.0, ros_domain_id)
     try:
-        wait_for(lambda: plant_time(out) > 0.0, 'the plant to make progress')
-        pid = wait_for(lambda: node_pid(out, 'joint2_controller'), 'joint2_controller')
+        wait_for(lambda: plant_time(out) > 0.0, WAIT_S, 'the plant to make progress')
+        pid = wait_for(lambda: node_pid(out, 'joint2_controller'), WAIT_S, 'joint2_controller')
         os.kill(pid, signal.SIGKILL)
         killed_at = time.monotonic()
     finally:
@@ -145,7 +136,7 @@ def test_signal_to_fjr_run_closes_a_complete_bag(tmp_path, ros_domain_id, sig):
     out = tmp_path / 'run'
     proc = _fjr_run(out, 60.0, ros_domain_id)
     try:
-        wait_for(lambda: plant_time(out) > 0.2, 'the plant to make progress')
+        wait_for(lambda: plant_time(out) > 0.2, WAIT_S, 'the plant to make progress')
         proc.send_signal(sig)
         text, _ = proc.communicate(timeout=WAIT_S)
     finally:
@@ -253,14 +244,14 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
         while len(seen) < 200 and time.monotonic() < deadline:  # joint2 is under control
             executor.spin_once(timeout_sec=0.1)
         assert len(seen) >= 200, 'joint2_controller never commanded'
-        pid = wait_for(lambda: node_pid(out, 'joint2_controller'), 'joint2_controller')
+        pid = wait_for(lambda: node_pid(out, 'joint2_controller'), WAIT_S, 'joint2_controller')
         argv = [a.decode() for a in Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0') if a]
         env = dict(e.decode().split('=', 1) for e in
                    Path(f'/proc/{pid}/environ').read_bytes().split(b'\0') if b'=' in e)
         lines_before = len((out / 'logs' / 'plant.log').read_text().splitlines())
         os.kill(pid, signal.SIGKILL)
-        wait_for(lambda: stale_reported(out, 'joint2', lines_before),
-                 'the plant to report joint2 at 0 V', 60)
+        wait_for(lambda: stale_reported(out, 'joint2', lines_before), 60,
+                 'the plant to report joint2 at 0 V')
         log = open(out / 'logs' / 'joint2_controller.restarted.log', 'w')  # noqa: SIM115
         restarted = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)
     finally:

@@ -15,7 +15,6 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,7 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from conftest import StreamGraph
+from conftest import RecorderProcess, StreamGraph, wait_for
 from fjr_bringup.bag import ROSBAGS_CLASSES, TYPESTORE, read_run
 from fjr_msgs_py.contract import (
     CLOCK,
@@ -60,36 +59,6 @@ STREAM_TOPICS = [s.name for s in STREAM_SPECS]
 def graph(stream_graph: StreamGraph) -> StreamGraph:
     """The session's stream publishers (conftest)."""
     return stream_graph
-
-
-@dataclass
-class RecorderProcess:
-    """A recorder subprocess with its log file."""
-
-    proc: subprocess.Popen[bytes]
-    log: Path
-
-    def output(self) -> str:
-        """Everything the recorder wrote to stdout and stderr so far."""
-        return self.log.read_text(errors='replace')
-
-
-def wait_for(condition: Callable[[], bool], timeout: float, what: str,
-             rec: RecorderProcess | None = None) -> None:
-    """Poll ``condition`` until it holds; fail after ``timeout`` [s] or if ``rec`` exits."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            pytest.fail(f'timed out after {timeout} s waiting for {what}'
-                        + (f':\n{rec.output()}' if rec is not None else ''))
-        if rec is None:
-            time.sleep(0.02)  # poll interval
-            continue
-        try:  # the poll interval doubles as a check that the recorder is still alive
-            code = rec.proc.wait(timeout=0.02)
-        except subprocess.TimeoutExpired:
-            continue
-        pytest.fail(f'recorder exited with {code} while waiting for {what}:\n{rec.output()}')
 
 
 def no_subscribers(graph: StreamGraph) -> bool:

@@ -43,7 +43,7 @@ from fjr_bringup import cli
 from fjr_bringup.bag import BagRecoveredWarning, BagWriter, read_run, recover_mcap, Run
 from fjr_bringup.errors import BagError
 from fjr_bringup.report import find_bags
-from conftest import StreamGraph
+from conftest import RecorderProcess, StreamGraph, wait_for
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
 from fjr_msgs_py.contract import CLOCK, DIAGNOSTICS, JOINT_STATES, RUN_INFO, contract_topics
@@ -316,36 +316,8 @@ def graph(stream_graph: StreamGraph) -> StreamGraph:
     return stream_graph
 
 
-@dataclass
-class Recorder:
-    proc: subprocess.Popen[bytes]
-    log: Path
-    bag: Path
-
-    @property
-    def mcap(self) -> Path:
-        return self.bag / f'{self.bag.name}.mcap'
-
-    def output(self) -> str:
-        return self.log.read_text(errors='replace')
-
-
-def wait_for(condition: Callable[[], bool], timeout: float, what: str,
-             rec: Recorder | None = None) -> None:
-    """Poll ``condition`` until it holds; fail after ``timeout`` [s] or if ``rec`` exits."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            pytest.fail(f'timed out after {timeout} s waiting for {what}'
-                        + (f':\n{rec.output()}' if rec is not None else ''))
-        if rec is not None and rec.proc.poll() is not None:
-            pytest.fail(f'recorder exited with {rec.proc.returncode} while waiting for '
-                        f'{what}:\n{rec.output()}')
-        time.sleep(0.02)  # poll interval
-
-
 @pytest.fixture
-def recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Recorder]:
+def recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[RecorderProcess]:
     """``python -m fjr_bringup.recorder`` with a run_info file, matched with ``graph``."""
     wait_for(lambda: all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS),
              START_TIMEOUT, 'an empty graph (no recorder of a previous test)')
@@ -357,7 +329,7 @@ def recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Recorder]:
             '-p', f'run_info_file:={info_file}', '-p', 'min_publishers:=1']
     with log.open('wb') as out:
         proc = subprocess.Popen(args, env=graph.env, stdout=out, stderr=subprocess.STDOUT)
-    rec = Recorder(proc, log, bag)
+    rec = RecorderProcess(proc, log, bag)
     try:
         wait_for(lambda: all(graph.node.count_subscribers(t) >= 1
                              and graph.pubs[t].get_subscription_count() >= 1
@@ -428,7 +400,7 @@ class OnDisk:
     lost_bytes: int
 
 
-def on_disk(rec: Recorder, published: Published) -> OnDisk:
+def on_disk(rec: RecorderProcess, published: Published) -> OnDisk:
     """Recover the bag file as it is now; every stream topic must hold a prefix."""
     stamps: dict[str, list[int]] = {t: [] for t in STREAM_TOPICS}
     sizes_on_disk: dict[str, list[int]] = {t: [] for t in STREAM_TOPICS}
@@ -474,7 +446,7 @@ def stream_reader_messages(mcap_file: Path) -> int:
     return n
 
 
-def check_killed_bag(rec: Recorder, published: Published) -> tuple[Run, OnDisk]:
+def check_killed_bag(rec: RecorderProcess, published: Published) -> tuple[Run, OnDisk]:
     """The common checks after a SIGKILL: a recovered contiguous prefix; report works."""
     assert not (rec.bag / 'metadata.yaml').exists()
     disk = on_disk(rec, published)
@@ -495,7 +467,8 @@ def check_killed_bag(rec: Recorder, published: Published) -> tuple[Run, OnDisk]:
     return run, disk
 
 
-def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph, recorder: Recorder) -> None:
+def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph,
+                                                   recorder: RecorderProcess) -> None:
     """3000 steps (about 5 MiB of records), every message delivered, then SIGKILL.
 
     Bound: the messages lost are those of the chunk rosbags was filling, at most
@@ -524,7 +497,7 @@ def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph, recorder:
 
 
 def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
-                                                         recorder: Recorder) -> None:
+                                                         recorder: RecorderProcess) -> None:
     """SIGKILL while messages flow at 1 kHz: a contiguous prefix of whole chunks survives."""
     kill_at = 2500  # about 4.5 MiB of records published by then: >= 3 chunks written
 
@@ -541,7 +514,7 @@ def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
 
 
 def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,
-                                                         recorder: Recorder) -> None:
+                                                         recorder: RecorderProcess) -> None:
     """Fewer than 1 MiB of records: rosbags has written nothing, not even the MCAP header."""
     published = publish(graph, 100)
     for topic, pub in graph.pubs.items():
