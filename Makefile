@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test lint demo bench clean
+.PHONY: venv test stress lint demo bench clean
 
 venv: $(STAMP)
 
@@ -18,6 +18,10 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 
 test: venv
 	$(BIN)/python -m pytest -q test
+
+# The suite three times from a clean clone of HEAD, then once under a two-core CPU hog (slow).
+stress:
+	PY=$(PY) bash .ci/stress
 
 lint: venv
 	$(BIN)/ruff check .

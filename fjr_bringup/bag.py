@@ -24,12 +24,13 @@ from rosbags.rosbag2 import CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 
 from fjr_bringup.errors import BagError
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, MOTOR_CURRENTS,
-                                  MOTOR_STATES, QosSpec, REFERENCE, RUN_INFO, STRING_TYPE,
-                                  command_topic, contract_topics, controller_state_topic)
+from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, motor_name, QosSpec,
+                                  REFERENCE, RUN_INFO, STRING_TYPE, command_topic,
+                                  contract_topics, controller_state_topic)
 from fjr_msgs_py.cdr import decode_joint_state, decode_joint_states
 from fjr_msgs_py.convert import MessageClasses, NS_PER_S, stamp_to_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.reference import decode_window, ReferenceTrack
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -588,8 +589,7 @@ def _read(reader: Any, path: Path) -> Run:
         raise BagError(f'{path}: no {RUN_INFO} message; not an fjr run')
     names = list(info['joint_names'])
     n = len(names)
-    plant: dict[str, dict[int, Any]] = {JOINT_STATES: {}, MOTOR_STATES: {}, MOTOR_CURRENTS: {},
-                                        REFERENCE: {}}
+    samples: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     cmds: dict[str, dict[int, float]] = {j: {} for j in names}
     cstate: dict[str, dict[int, Any]] = {j: {} for j in names}
     cmd_topics = {command_topic(j): j for j in names}
@@ -597,61 +597,70 @@ def _read(reader: Any, path: Path) -> Run:
     diags: list[dict[str, Any]] = []
     counts: dict[str, int] = {}
     raws: dict[str, list[bytes]] = {}
+    windows = []
     msgtypes = {c.topic: c.msgtype for c in reader.connections}
     for conn, _, raw in reader.messages():
         topic = conn.topic
         counts[topic] = counts.get(topic, 0) + 1
-        if topic not in plant and topic not in cmd_topics and topic not in cs_topics \
-                and topic != '/diagnostics':
-            continue
-        if topic != '/diagnostics':
-            raws.setdefault(topic, []).append(raw)  # decoded below, a topic at a time
-            continue
-        msg = reader.deserialize(raw, conn.msgtype)
-        if topic == '/diagnostics':
+        if topic == REFERENCE:
+            windows.append(decode_window(raw))
+        elif topic == '/diagnostics':
+            msg = reader.deserialize(raw, conn.msgtype)
             for st in msg.status:
                 diags.append({'t': stamp_to_ns(msg.header.stamp) / NS_PER_S, 'name': st.name,
                               'level': int(st.level), 'message': st.message,
+                              'hardware_id': st.hardware_id,
                               'values': {kv.key: kv.value for kv in st.values}})
-            continue
+        elif topic == JOINT_STATES or topic in cmd_topics or topic in cs_topics:
+            raws.setdefault(topic, []).append(raw)  # decoded below, a topic at a time
+    wanted = [*names, *(motor_name(j) for j in names)]
     for topic, datas in raws.items():
         for stamp, mnames, mpos, mvel, meff in _joint_states(reader, msgtypes[topic], datas):
-            if topic in plant:
-                idx = [mnames.index(j) for j in names]
-                plant[topic][stamp] = (mpos[idx] if len(mpos) else np.full(n, np.nan),
-                                       mvel[idx] if len(mvel) else np.full(n, np.nan),
-                                       meff[idx] if len(meff) else np.full(n, np.nan))
+            if topic == JOINT_STATES:
+                idx = [mnames.index(j) for j in wanted]
+                samples[stamp] = (mpos[idx], mvel[idx], meff[idx])
             elif topic in cmd_topics:
                 cmds[cmd_topics[topic]][stamp] = float(meff[0])
             else:
                 cstate[cs_topics[topic]][stamp] = mpos
-    if not plant[JOINT_STATES]:
+    if not samples:
         raise BagError(f'{path}: no {JOINT_STATES} messages')
-
-    def fields(topic: str) -> tuple[np.ndarray, ...]:
-        stamps = sorted(plant[topic])
-        if not stamps:
-            empty = np.zeros((0, n))
-            return np.zeros(0), empty, empty, empty
-        arr = np.array([plant[topic][s] for s in stamps])  # (N, 3, n)
-        return (np.array(stamps) / NS_PER_S, arr[:, 0], arr[:, 1], arr[:, 2])
-
-    t, th, thd, tau = fields(JOINT_STATES)
-    _, thm, thmd, mtau = fields(MOTOR_STATES)
-    _, _, _, cur = fields(MOTOR_CURRENTS)
-    t_ref, thr, thrd, _ = fields(REFERENCE)
-    # Commands: align on the stamps every joint answered.
-    common = sorted(set.intersection(*(set(c) for c in cmds.values()))) if names else []
-    t_cmd = np.array(common, dtype=float) / NS_PER_S
-    volt = np.array([[cmds[j][s] for j in names] for s in common]).reshape(len(common), n)
+    stamps = sorted(samples)
+    arr = np.array([samples[s] for s in stamps])  # (N, 3, 2n)
+    t = np.array(stamps) / NS_PER_S
+    th, thm = arr[:, 0, :n], arr[:, 0, n:]
+    thd, thmd = arr[:, 1, :n], arr[:, 1, n:]
+    tau, cur = arr[:, 2, :n], arr[:, 2, n:]
+    km = np.asarray(info.get('km_nm_per_a', [np.nan] * n), dtype=float)
+    # The reference the controllers used: the windows sampled at each sample's stamp.
+    track = ReferenceTrack(names, keep=max(1, len(windows)))
+    for win in windows:
+        track.add(win)
+    refs = [(s, track.sample(s)) for s in stamps]
+    refs = [(s, r) for s, r in refs if r is not None]
+    t_ref = np.array([s for s, _ in refs], dtype=float) / NS_PER_S
+    thr = np.array([r[0] for _, r in refs]).reshape(len(refs), n)
+    thrd = np.array([r[1] for _, r in refs]).reshape(len(refs), n)
+    # Voltages in force at each sample: each joint's newest command stamped at or before it
+    # (zero-order hold; 0 V before a joint's first command).
+    volt = np.zeros((len(stamps), n))
+    st_arr = np.array(stamps, dtype=np.int64)
+    for i, j in enumerate(names):
+        if cmds[j]:
+            cs_st = np.array(sorted(cmds[j]), dtype=np.int64)
+            vals = np.array([cmds[j][s] for s in cs_st])
+            pos = np.searchsorted(cs_st, st_arr, side='right') - 1
+            volt[:, i] = np.where(pos >= 0, vals[np.maximum(pos, 0)], 0.0)
+    last_cmd = max((max(c) for c in cmds.values() if c), default=-1)
+    keep = st_arr <= last_cmd
     cs: dict[str, np.ndarray] = {}
     cs_common = sorted(set.intersection(*(set(c) for c in cstate.values()))) if names else []
     if cs_common:
-        arr = np.array([[cstate[j][s] for j in names] for s in cs_common])  # (N, n, F)
+        carr = np.array([[cstate[j][s] for j in names] for s in cs_common])  # (N, n, F)
         for i, (f, _) in enumerate(CONTROLLER_STATE_FIELDS):
-            cs[f] = arr[:, :, i]
+            cs[f] = carr[:, :, i]
         cs['t'] = np.array(cs_common, dtype=float) / NS_PER_S
     return Run(path=path, info=info, joint_names=names, t=t, theta=th, theta_dot=thd,
-               joint_torque=tau, theta_m=thm, theta_m_dot=thmd, motor_torque=mtau,
-               current=cur, t_ref=t_ref, theta_d=thr, theta_d_dot=thrd, t_cmd=t_cmd,
-               voltage=volt, controller_state=cs, diagnostics=diags, counts=counts)
+               joint_torque=tau, theta_m=thm, theta_m_dot=thmd, motor_torque=km * cur,
+               current=cur, t_ref=t_ref, theta_d=thr, theta_d_dot=thrd, t_cmd=t[keep],
+               voltage=volt[keep], controller_state=cs, diagnostics=diags, counts=counts)

@@ -18,12 +18,52 @@ DEFAULT_OUT = Path('runs')
 def _scenario_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument('scenario', help=f'scenario id ({", ".join(SCENARIO_NAMES)}) or a ROS 2 '
                    'params file (node-name keyed, ros__parameters)')
-    p.add_argument('--duration', type=float, default=None, metavar='S',
+    p.add_argument('--duration', type=_positive_duration, default=None, metavar='S',
                    help='simulated duration [s] (default: the scenario\'s plant.duration_s)')
     p.add_argument('--set', dest='sets', action='append', default=[],
                    metavar='[NODE:]NAME=VALUE',
                    help='override a parameter in every node that has it (or in NODE only); '
                    'repeatable, e.g. --set kp=600 --set joint2_controller:kd=15')
+
+
+def _positive_duration(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
+    if not (value > 0 and value < float('inf')):
+        raise argparse.ArgumentTypeError(f'must be a finite number of seconds > 0, got {text}')
+    return value
+
+
+def _domain_id(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+    if not 0 <= value <= 101:
+        raise argparse.ArgumentTypeError(f'ROS_DOMAIN_ID must be in 0-101, got {value}')
+    return value
+
+
+def _non_negative_ms(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of milliseconds') from None
+    if not (0 <= value < float('inf')):
+        raise argparse.ArgumentTypeError(f'must be a finite number of ms >= 0, got {text}')
+    return value
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not 0 <= value < 1:
+        raise argparse.ArgumentTypeError(f'must be in [0, 1), got {text}')
+    return value
 
 
 def _out_dir(args: argparse.Namespace, name: str) -> Path:
@@ -38,15 +78,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from fjr_bringup.scenario import load_scenario
     from fjr_bringup.simulate import progress_printer, simulate, sweep_runs
 
+    from fjr_bringup.simulate import LatencyModel
+
     scenario = load_scenario(args.scenario, args.sets)
     out = _out_dir(args, scenario.name)
     if out.exists() and any(out.iterdir()):
         raise FjrError(f'{out} exists and is not empty; choose a new --out')
+    latency = None
+    if args.latency is not None or args.jitter or args.drop:
+        latency = LatencyModel(latency_s=(args.latency or 0.0) / 1e3,
+                               jitter_s=args.jitter / 1e3, drop=args.drop, seed=args.seed)
     for sub, sc in sweep_runs(scenario):
         target = out / sub if sub else out
         label = f'{sc.name}{" " + sub if sub else ""}'
         res = simulate(sc, target, args.duration,
-                       None if args.quiet else progress_printer(label))
+                       None if args.quiet else progress_printer(label), latency=latency)
         sim_s = res.metrics['duration_s']
         print(f'{label}: {sim_s:g} s simulated in {res.wall_s:.2f} s wall '
               f'({sim_s / res.wall_s:.1f}x real time) -> {res.bag}')
@@ -98,6 +144,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default=None, metavar='DIR', help='output directory '
                    '(default runs/<scenario>-<time>); sim2 writes one sub-directory per ε')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    lat = p.add_argument_group(
+        'latency emulator', 'emulate a real-time loop: each command takes effect part-way '
+        'through its period, as on hardware (default: at the sample, as in lockstep)')
+    lat.add_argument('--latency', type=_non_negative_ms, default=None, metavar='MS',
+                     help='sample-to-command latency [ms] (may exceed one period)')
+    lat.add_argument('--jitter', type=_non_negative_ms, default=0.0, metavar='MS',
+                     help='extra latency, uniform in [0, MS) per joint and step')
+    lat.add_argument('--drop', type=_probability, default=0.0, metavar='P',
+                     help='probability that a controller skips a sample (voltage held)')
+    lat.add_argument('--seed', type=int, default=0, help='seed of jitter and drops')
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser('run', help='run a scenario as a ROS 2 node graph',
@@ -108,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='free-running against the wall clock instead of simulated-time lockstep')
     p.add_argument('--composed', action='store_true',
                    help='all nodes in one process on one executor (faster)')
-    p.add_argument('--domain-id', type=int, default=None, metavar='ID',
+    p.add_argument('--domain-id', type=_domain_id, default=None, metavar='ID',
                    help='ROS_DOMAIN_ID to use (default: a free one in 1-101)')
     p.add_argument('--network', action='store_true',
                    help='allow DDS discovery beyond localhost (default: LOCALHOST only)')
@@ -128,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser('demo', help='Sim 1 as the lockstep node graph, recorded and reported',
                        description=cmd_demo.__doc__)
-    p.add_argument('--duration', type=float, default=None, metavar='S')
+    p.add_argument('--duration', type=_positive_duration, default=None, metavar='S')
     p.add_argument('--out', default=None, metavar='DIR')
     p.set_defaults(func=cmd_demo)
     add_compare_parser(sub)

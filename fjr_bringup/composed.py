@@ -6,15 +6,32 @@ Usage: ``python -m fjr_bringup.composed SPEC.json`` where the JSON lists
 
 from __future__ import annotations
 
+import gc
 import json
+import os
 from pathlib import Path
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
+from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.ros_params import ParameterStartupError
 from fjr_msgs_py.spin import make_executor
+
+#: Wall bound [s] on one executor wait (shutdown requests are seen within it).
+SPIN_PERIOD_S = 0.1
+#: SCHED_FIFO priority of the composed real-time control loop (ros2_control uses 50).
+RT_PRIORITY = 50
+#: Composed real time: the last stretch [s] before a tick waited out without the executor.
+TICK_GUARD_S = 0.0003
+#: Composed real time: a young-generation collection every GC_PERIOD_S [s], when the next
+#: tick is at least GC_BUDGET_S [s] + TICK_GUARD_S away.
+GC_PERIOD_S = 0.05
+GC_BUDGET_S = 0.0003
+#: Wall time [s] the recorder gets, after the plant finished, to receive the last stamp.
+RECORDER_DRAIN_S = 10.0
 
 #: Module of the plan -> the node class it runs.
 NODE_CLASSES = {
@@ -23,6 +40,29 @@ NODE_CLASSES = {
     'fjr_controller.trajectory_node': ('fjr_controller.trajectory_node', 'TrajectoryNode'),
     'fjr_plant.node': ('fjr_plant.node', 'PlantNode'),
 }
+
+
+def realtime_priority() -> str:
+    """Give this (control-loop) thread the last CPU and SCHED_FIFO where the OS allows it.
+
+    What real-time setups do (ros2_control's controller manager asks for SCHED_FIFO): the
+    loop then is not preempted by the recorder or other processes. Each step that the OS
+    refuses is skipped and said so; nothing else changes.
+    """
+    said = []
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) > 1:
+        try:
+            os.sched_setaffinity(0, {cpus[-1]})
+            said.append(f'control loop on CPU {cpus[-1]}')
+        except OSError as exc:
+            said.append(f'no CPU affinity ({exc.strerror})')
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+        said.append(f'SCHED_FIFO priority {RT_PRIORITY}')
+    except (OSError, AttributeError) as exc:
+        said.append(f'no SCHED_FIFO ({getattr(exc, "strerror", exc)})')
+    return '; '.join(said)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,19 +86,47 @@ def main(argv: list[str] | None = None) -> int:
             nodes[name] = node
             executor.add_node(node)
         recorder = nodes.get('recorder')
-        plant_done = False
         plant = nodes['plant']
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.5)
-            if not plant_done and plant.finished is not None:
-                plant_done = True
-                code = plant.finished.code
-                executor.remove_node(plant)
-                if code != 0:
-                    break
-            if plant_done and (recorder is None or recorder.finished):
-                break
+        controllers = [nodes[controller_node_name(j)] for j in plant.names
+                       if controller_node_name(j) in nodes]
+        if len(controllers) == len(plant.names):
+            plant.attach_local(controllers)
+        gc.freeze()  # what start-up built is never collected: shorter collector pauses
+        paced = plant.mode == 'realtime' and bool(plant.local)
+        if paced:
+            print(f'composed: {realtime_priority()}', file=sys.stderr, flush=True)
+            # No collector pauses inside the loop: a young-generation pass between ticks.
+            gc.disable()
+        last_gc = time.monotonic()
+        while rclpy.ok() and plant.finished is None:
+            due = plant.loop.next_due() if paced else None
+            if due is None:
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+                continue
+            # The loop keeps the control rate itself (as ros2_control's controller manager):
+            # other callbacks run while the next tick is more than TICK_GUARD_S away, the
+            # last stretch is waited out on the clock.
+            now = time.monotonic()
+            remaining = due - now
+            if remaining > TICK_GUARD_S + GC_BUDGET_S and now - last_gc > GC_PERIOD_S:
+                gc.collect(0)
+                last_gc = now
+                continue
+            if remaining > TICK_GUARD_S:
+                executor.spin_once(timeout_sec=remaining - TICK_GUARD_S)
+                continue
+            while time.monotonic() < due:
+                pass
+            plant.loop.tick()
+        code = plant.finished.code if plant.finished is not None else 0
+        executor.remove_node(plant)
         if recorder is not None:
+            # Lockstep: the recorder stops by itself at the last stamp; real time (no stop
+            # stamp): what has arrived is drained. Either way within RECORDER_DRAIN_S.
+            deadline = time.monotonic() + RECORDER_DRAIN_S
+            while (code == 0 and recorder.stop_after_stamp_ns and not recorder.finished
+                   and rclpy.ok() and time.monotonic() < deadline):
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
             recorder.drain(executor)
             recorder.close()
     except ParameterStartupError as exc:
@@ -67,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        gc.enable()
         for node in nodes.values():
             node.destroy_node()
         rclpy.try_shutdown()

@@ -67,7 +67,8 @@ class GraphPlan:
     expect_self_exit: tuple[str, ...] = ('plant', 'recorder')
 
 
-def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: bool) -> GraphPlan:
+def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: bool,
+               composed: bool = False) -> GraphPlan:
     """Node modules and ``--ros-args`` for the scenario (params file written to ``out_dir``)."""
     names = scenario.joint_names
     eps = scenario.control_period
@@ -76,25 +77,25 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     info = run_info(scenario, 'realtime' if realtime else 'lockstep', duration)
     info_file.write_text(json.dumps(info, sort_keys=True))
     mode = 'realtime' if realtime else 'lockstep'
-    sim_time = not realtime
     n = len(names)
     # Per-node settings go into the generated params file itself: a node-specific entry
-    # there would take precedence over a `-p` on the command line.
+    # there would take precedence over a `-p` on the command line. No node uses simulated
+    # time: every computation runs on sample stamps, and /clock is for outside tools.
     params = copy.deepcopy(scenario.node_params_for_graph())
     params['recorder'] = {'bag_path': str(out_dir / 'bag'), 'joint_names': list(names),
                           'run_info_file': str(info_file),
-                          'stop_after_stamp_ns': 0 if realtime else n_steps * period_ns(eps),
-                          'use_sim_time': sim_time}
+                          'stop_after_stamp_ns': 0 if realtime else n_steps * period_ns(eps)}
     for j in names:
         params.setdefault(controller_node_name(j), {}).update(
-            joint=j, mode=mode, use_sim_time=sim_time, min_command_subscribers=2)
-    params.setdefault('trajectory', {}).update(mode=mode, use_sim_time=sim_time,
-                                               min_subscribers=n + 1)
+            joint=j, mode=mode, min_command_subscribers=2)
+    params.setdefault('trajectory', {}).update(mode=mode)
     plant = params.setdefault('plant', {})
     plant.update({'mode': mode, 'duration_s': float(duration)})
-    # Every state topic has the recorder and the n controllers (or the trajectory node) as
-    # subscribers; a user who attaches a tool of their own may raise this with --set.
-    plant.setdefault('lockstep.min_subscribers', n + 1)
+    # /joint_states has the recorder and the n controllers as subscribers (composed: the
+    # controllers get the samples in memory) and in real time the trajectory node, until
+    # the first sample; a user who attaches a tool of their own may raise this with --set.
+    plant.setdefault('lockstep.min_subscribers',
+                     (0 if composed else n) + (2 if realtime else 1))
     params_file = write_params_file(params, out_dir / 'params.yaml')
 
     def ros_args(node: str) -> list[str]:
@@ -201,20 +202,25 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
         raise FjrError(f'{out_dir} exists and is not empty; choose a new --out')
     (out_dir / 'logs').mkdir(parents=True, exist_ok=True)
     duration = scenario.duration if duration is None else float(duration)
-    plan = plan_graph(scenario, out_dir, duration, realtime)
+    plan = plan_graph(scenario, out_dir, duration, realtime, composed)
     lease = lease_domain(domain_id)
     env = ros_env(lease.domain_id, network)
     py = sys.executable
+    procs = [NodeProcess(name, [py, '-m', module, *args], out_dir / 'logs' / f'{name}.log')
+             for module, name, args in plan.nodes]
+    self_exit = list(plan.expect_self_exit)
     if composed:
+        # Plant and controllers share one process and one loop, as ros2_control's controller
+        # manager runs hardware and controllers. Lockstep: the recorder and the trajectory
+        # node too, on the same executor, which paces the loop to what the recorder takes.
+        # Real time: they keep processes of their own, off the control loop's CPU.
         spec = out_dir / 'composed.json'
-        spec.write_text(json.dumps([[m, n, a] for m, n, a in plan.nodes]))
-        procs = [NodeProcess('composed', [py, '-m', 'fjr_bringup.composed', str(spec)],
-                             out_dir / 'logs' / 'composed.log')]
-        self_exit = ['composed']
-    else:
-        procs = [NodeProcess(name, [py, '-m', module, *args], out_dir / 'logs' / f'{name}.log')
-                 for module, name, args in plan.nodes]
-        self_exit = list(plan.expect_self_exit)
+        own = ('recorder', 'trajectory') if realtime else ()
+        spec.write_text(json.dumps([[m, n, a] for m, n, a in plan.nodes if n not in own]))
+        procs = [p for p in procs if p.name in own] + [
+            NodeProcess('composed', [py, '-m', 'fjr_bringup.composed', str(spec)],
+                        out_dir / 'logs' / 'composed.log')]
+        self_exit = ['composed'] + [n for n in self_exit if n in own]
     by_name = {p.name: p for p in procs}
     t0 = time.monotonic()
     deadline = t0 + STARTUP_ALLOWANCE_S + WALL_PER_SIM_S * duration + (
@@ -234,7 +240,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
             if code != 0:
                 failed.append(f'{name} exited with code {code}')
                 break
-            if name == 'plant' and realtime:
+            if name in ('plant', 'composed') and realtime and 'recorder' in by_name:
                 _stop(by_name['recorder'])
     except (KeyboardInterrupt, _Terminated):
         failed.append('interrupted; the graph was stopped and the bag closed')

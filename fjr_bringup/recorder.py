@@ -36,22 +36,22 @@ from fjr_bringup.errors import FjrError
 from fjr_msgs_py.params import node_help, wants_help
 from fjr_msgs_py.contract import (
     CLOCK_TYPE,
-    DIAGNOSTICS,
+    command_topic,
     DIAGNOSTICS_TYPE,
     JOINT_STATE_TYPE,
-    RUN_INFO,
+    JOINT_STATES,
     QosSpec,
+    RUN_INFO,
     contract_topics,
+    TRAJECTORY_TYPE,
 )
 from fjr_msgs_py.ros import msg_class, qos_profile, stamp_ns_of_cdr
 
 #: Message types whose CDR starts with a Time or a Header: the stamp is read from the bytes.
-STAMPED_TYPES = frozenset({JOINT_STATE_TYPE, CLOCK_TYPE, DIAGNOSTICS_TYPE})
+STAMPED_TYPES = frozenset({JOINT_STATE_TYPE, CLOCK_TYPE, DIAGNOSTICS_TYPE, TRAJECTORY_TYPE})
 #: Subscription depth of every non-latched topic: 10 s of backlog at 1 kHz (memory grows only
 #: when the backlog does, about 0.3 kB per queued message).
 RECORD_DEPTH = 10_000
-#: Non-stream topics of the contract (sporadic; not waited for by ``stop_after_stamp_ns``).
-NON_STREAM_TOPICS = frozenset({DIAGNOSTICS, RUN_INFO})
 
 
 def _events_executor() -> Executor:
@@ -160,12 +160,14 @@ class Recorder(Node):
         self.finished = False
         self.received = 0
         self._specs = contract_topics(self.joint_names)
-        self.stream_topics = [s.name for s in self._specs if s.name not in NON_STREAM_TOPICS]
+        # The topics of every step: the samples and the commands (controller states are
+        # decimated, reference windows and diagnostics sporadic).
+        self.stream_topics = [JOINT_STATES, *(command_topic(j) for j in self.joint_names)]
         self._waiting = set(self.stream_topics) if self.stop_after_stamp_ns else set()
         self._warned_stamp: set[str] = set()
         try:
             if info is not None:
-                self._bag.write_run_info(self._now_ns(), info)
+                self._bag.write_run_info(0, info)
             self._subs = [
                 self.create_subscription(msg_class(s.msgtype), s.name,
                                          self._callback(s.name, s.msgtype),

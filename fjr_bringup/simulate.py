@@ -9,32 +9,37 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import json
+import math
 from pathlib import Path
 import sys
 import time
 from typing import Any, Callable, TextIO
 
+import numpy as np
+
 from fjr_bringup.bag import BagWriter, read_run
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
-from fjr_bringup.scenario import Scenario, write_params_file
+from fjr_bringup.scenario import node_params, Scenario, write_params_file
 from fjr_controller.law import VoltageLaw
-from fjr_controller.trajectory import evaluate
-from fjr_msgs_py.cdr import ContractEncoder, encode_clock
-from fjr_msgs_py.contract import (CLOCK, CONTROLLER_STATE_FIELDS, JOINT_STATES, MOTOR_CURRENTS,
-                                  MOTOR_STATES, REFERENCE, command_topic,
-                                  controller_state_topic)
-from fjr_msgs_py.convert import period_ns
+from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
+from fjr_controller.trajectory import window_points, window_steps
+from fjr_msgs_py.cdr import ContractEncoder
+from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
+                                  command_topic, controller_state_topic)
+from fjr_msgs_py.convert import NS_PER_S, period_ns
+from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
 from fjr_plant.core import PlantCore
 
 ProgressFn = Callable[[int, int, float], None]
 
 
-def run_info(scenario: Scenario, mode: str, duration: float) -> dict[str, Any]:
+def run_info(scenario: Scenario, mode: str, duration: float,
+             latency: 'LatencyModel | None' = None) -> dict[str, Any]:
     """The run description recorded on ``/fjr/run_info`` (what reports need besides data)."""
     names = scenario.joint_names
     plant = scenario.plant_params()
-    return {
+    info = {
         'scenario': scenario.name,
         'mode': mode,
         'joint_names': list(names),
@@ -43,9 +48,13 @@ def run_info(scenario: Scenario, mode: str, duration: float) -> dict[str, Any]:
         'u_max_v': {j: scenario.law_params(j).u_max for j in names},
         'kb_hat_v_s_per_rad': {j: scenario.law_params(j).kb_hat for j in names},
         'kb_v_s_per_rad': dict(zip(names, plant.motor.kb.tolist())),
+        'km_nm_per_a': plant.motor.km.tolist(),
         'disturbance_amplitude_v': plant.disturbance.amplitude,
         'params': scenario.node_params_for_graph(),
     }
+    if latency is not None:
+        info['latency'] = latency.as_dict()
+    return info
 
 
 def steps_for(duration: float, eps: float) -> int:
@@ -54,6 +63,46 @@ def steps_for(duration: float, eps: float) -> int:
     if n < 1:
         raise ScenarioError(f'duration {duration} s is shorter than one control period {eps} s')
     return n
+
+
+@dataclass(frozen=True)
+class LatencyModel:
+    """How late commands take effect in an emulated real-time loop (``fjr simulate --latency``).
+
+    Every joint's command for sample k takes effect at t_k + d with d uniform in
+    [``latency_s``, ``latency_s`` + ``jitter_s``], drawn independently per joint and step
+    from a seeded generator, never before the joint's previous command; with probability
+    ``drop`` a joint's controller does not get sample k at all (it skips it: no step of its
+    law, the motor holds its voltage, and the next step's ε is the time since the last
+    sample it used) — as the real-time controller node does.
+
+    Attributes
+    ----------
+    latency_s, jitter_s : float
+        [s], >= 0 and finite.
+    drop : float
+        Probability in [0, 1).
+    seed : int
+    """
+
+    latency_s: float = 0.0
+    jitter_s: float = 0.0
+    drop: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ('latency_s', 'jitter_s'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ScenarioError(f'{name.replace("_s", "")}: must be finite and >= 0 s, '
+                                    f'got {value}')
+        if not 0.0 <= self.drop < 1.0:
+            raise ScenarioError(f'drop: must be in [0, 1), got {self.drop}')
+
+    def as_dict(self) -> dict[str, float]:
+        """For run_info."""
+        return {'latency_s': self.latency_s, 'jitter_s': self.jitter_s, 'drop': self.drop,
+                'seed': self.seed}
 
 
 @dataclass(frozen=True)
@@ -66,44 +115,100 @@ class SimResult:
     wall_s: float
 
 
+def controller_setting(scenario: Scenario, joint: str, name: str) -> Any:
+    """A controller parameter of the scenario, or its declared default."""
+    value = scenario.controller_params(joint).get(name)
+    if value is None:
+        value = next(s.default for s in CONTROLLER_SPECS if s.name == name)
+    return value
+
+
 def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
-                    progress: ProgressFn | None = None) -> float:
-    """Run one scenario offline and record it; returns the wall time [s] of the loop."""
+                    progress: ProgressFn | None = None,
+                    latency: LatencyModel | None = None) -> float:
+    """Run one scenario offline and record it; returns the wall time [s] of the loop.
+
+    The loop does what the lockstep graph does, in its order: the trajectory's windows
+    (published when the run enters the previous one), the plant's sample, each joint's law
+    on that sample and the reference sampled at its stamp, the commands, the controller
+    states every n-th step, one period of the plant. With ``latency`` the commands take
+    effect part-way through the period instead (:class:`LatencyModel`).
+    """
     eps = scenario.control_period
     duration = scenario.duration if duration is None else float(duration)
     n_steps = steps_for(duration, eps)
     names = scenario.joint_names
+    n = len(names)
     plant = PlantCore(scenario.plant_params(), eps)
     laws = [VoltageLaw(scenario.law_params(j)) for j in names]
     traj = scenario.trajectory_params()
+    tparams = node_params(scenario.params, 'trajectory')
+    W = window_steps(tparams.get('window_s', next(
+        s.default for s in TRAJECTORY_SPECS if s.name == 'window_s')), eps)
+    every = [int(controller_setting(scenario, j, 'controller_state_every_n')) for j in names]
     pns = period_ns(eps)
     enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
+    track = ReferenceTrack(names)
     cmd_topics = [command_topic(j) for j in names]
     cs_topics = [controller_state_topic(j) for j in names]
+    rng = np.random.default_rng(latency.seed) if latency is not None else None
+    last_used: list[int | None] = [None] * n
+    last_apply = [0.0] * n
+    events: list[tuple[float, int, float]] = []
+    v_now = np.zeros(n)
+    next_window = 0
+
+    def window(j: int) -> bytes:
+        pos, vel = window_points(traj, j * W, W + 1, eps)
+        win = grid_window(0, names, j * W, pns, pos, vel)
+        track.add(win)
+        return encode_window(win)
+
     t0 = time.perf_counter()
     with BagWriter(bag_path, names) as bag:
-        bag.write_run_info(0, run_info(scenario, 'offline', duration))
+        bag.write_run_info(0, run_info(scenario, 'offline', duration, latency))
         for k in range(n_steps + 1):
             stamp = k * pns
+            while next_window <= k // W + 1:  # as the trajectory node does on /clock
+                bag.write_step(0, ((REFERENCE, window(next_window)),))
+                next_window += 1
             s = plant.sample()
-            js, ms, cur = enc.plant(stamp, s)
-            thd, thdd = evaluate(traj, k * eps)
-            msgs = [(CLOCK, encode_clock(stamp)), (JOINT_STATES, js), (MOTOR_STATES, ms),
-                    (MOTOR_CURRENTS, cur),
-                    (REFERENCE, enc.reference(stamp, thd.tolist(), thdd.tolist()))]
+            msgs = [(JOINT_STATES, enc.state(stamp, s))]
             th, thdot, thm = s.theta.tolist(), s.theta_dot.tolist(), s.theta_m.tolist()
-            thmd, ia, ref, refd = (s.theta_m_dot.tolist(), s.current.tolist(), thd.tolist(),
-                                   thdd.tolist())
+            thmd, ia = s.theta_m_dot.tolist(), s.current.tolist()
+            ref = track.sample(stamp)
+            assert ref is not None
+            thd, thdd = ref[0].tolist(), ref[1].tolist()
             v = []
             for j, law in enumerate(laws):
-                out = law.step(ref[j], refd[j], th[j], thdot[j], thm[j], thmd[j], ia[j], eps)
+                if rng is not None and latency.drop and rng.random() < latency.drop:
+                    continue  # this controller skips sample k
+                prev = last_used[j]
+                dt = eps if prev is None or stamp - prev == pns else (stamp - prev) / NS_PER_S
+                out = law.step(thd[j], thdd[j], th[j], thdot[j], thm[j], thmd[j], ia[j], dt)
+                last_used[j] = stamp
                 msgs.append((cmd_topics[j], enc.command(names[j], stamp, out.v)))
-                msgs.append((cs_topics[j], enc.controller_state(names[j], stamp, out)))
-                v.append(out.v)
+                if every[j] and k % every[j] == 0:
+                    msgs.append((cs_topics[j], enc.controller_state(names[j], stamp, out)))
+                if rng is None:
+                    v.append(out.v)
+                    continue
+                d = latency.latency_s + (latency.jitter_s * rng.random()
+                                         if latency.jitter_s else 0.0)
+                at = max(k * eps + d, last_apply[j])
+                last_apply[j] = at
+                events.append((at, j, out.v))
             bag.write_step(stamp, msgs)
             if k == n_steps:
                 break
-            plant.advance(v)
+            if rng is None:
+                plant.advance(v)
+            else:
+                events.sort(key=lambda e: e[0])
+                end = (k + 1) * eps
+                switches = [(at - k * eps, j, volts) for at, j, volts in events if at < end]
+                events = [e for e in events if e[0] >= end]
+                v_now = plant.advance(v_now, switches)
             if progress is not None:
                 progress(k + 1, n_steps, time.perf_counter() - t0)
     return time.perf_counter() - t0
@@ -126,13 +231,14 @@ def progress_printer(label: str, stream: TextIO = sys.stderr,
 
 
 def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
-             progress: ProgressFn | None = None) -> SimResult:
+             progress: ProgressFn | None = None,
+             latency: LatencyModel | None = None) -> SimResult:
     """Simulate one scenario into ``out_dir`` (``bag/``, ``metrics.json``, ``params.yaml``)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_params_file(scenario.node_params_for_graph(), out_dir / 'params.yaml')
     bag = out_dir / 'bag'
-    wall = simulate_to_bag(scenario, bag, duration, progress)
+    wall = simulate_to_bag(scenario, bag, duration, progress, latency)
     metrics = run_metrics(read_run(bag))
     metrics['wall_s'] = wall
     (out_dir / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))

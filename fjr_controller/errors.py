@@ -7,3 +7,7 @@ class ControllerError(Exception):
 
 class ControllerParameterError(ControllerError, ValueError):
     """A gain, limit or trajectory parameter is invalid; the message names the parameter."""
+
+
+class NonFiniteOutputError(ControllerError, ArithmeticError):
+    """Inputs made a law step non-finite; the law's state was left unchanged."""

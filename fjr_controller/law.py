@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from fjr_controller.errors import ControllerParameterError
+from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 
 
 @dataclass(frozen=True)
@@ -150,6 +150,12 @@ class VoltageLaw:
         Returns
         -------
         LawOutput
+
+        Raises
+        ------
+        NonFiniteOutputError
+            If the inputs make any output non-finite; the state is then left unchanged, so
+            the law keeps its last safe state.
         """
         if not dt > 0.0:
             raise ControllerParameterError(f'dt: must be > 0, got {dt}')
@@ -171,6 +177,11 @@ class VoltageLaw:
         else:
             v, saturated = u, False
         vd_hat = v_prev - p.r_hat * i_a - p.kb_hat * theta_m_dot
+        if not (math.isfinite(u) and math.isfinite(vd_hat) and math.isfinite(theta_md_dot)
+                and math.isfinite(integral)):
+            raise NonFiniteOutputError(
+                f'non-finite step (U = {u}, v̂d = {vd_hat}, θ̇md = {theta_md_dot}); '
+                'state unchanged')
         self.v_prev = v
         self.integral = integral
         self.theta_md_prev = theta_md

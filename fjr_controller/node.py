@@ -1,50 +1,72 @@
 """The voltage-controller node: one instance per joint (``-p joint:=joint2``).
 
-Subscribes ``/joint_states``, ``/motor_states``, ``/motor_currents`` and ``/reference``;
-publishes ``/<joint>/voltage_command`` and ``/<joint>/controller_state``. In lockstep mode it
-answers each plant sample exactly once, with the sample's stamp and ε = the nominal period;
-in real-time mode it acts on every joint state it receives, with ε taken from the stamps.
+Subscribes ``/joint_states`` (one message per sample: its joint's θ, θ̇ and its motor's θm,
+θ̇m, Ia) and ``/reference`` (windows of θd, θ̇d, sampled at the sample's stamp); publishes
+``/<joint>/voltage_command`` stamped with the sample it answers, and every n-th step
+``/<joint>/controller_state``. Every input of a step comes from one sample. Lockstep: it
+answers each sample exactly once with ε = the nominal period (a re-sent sample gets the same
+answer again) and waits for the reference if it is not there yet. Real time: the newest
+sample wins (KEEP_LAST 1); a sample older than ``realtime.max_sample_age_periods`` on arrival,
+or one without reference, is skipped, never queued; ε = the time between the samples used.
 """
 
 from __future__ import annotations
 
-import math
 import sys
+import time
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
 import rclpy.clock
-from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
-from fjr_controller.errors import ControllerParameterError
-from fjr_controller.law import VoltageLaw
-from fjr_controller.node_params import CONTROLLER_SPECS, MODES
-from fjr_controller.params import law_params_from_ros
-from fjr_msgs_py.params import node_help
+from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
+from fjr_controller.law import LawOutput, VoltageLaw
+from fjr_controller.node_params import CONTROLLER_SPECS
+from fjr_controller.params import LAW_PARAMETER_FIELDS, law_params_from_ros
+from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
-                                  controller_state_topic, DIAGNOSTICS,
-                                  DIAGNOSTICS_QOS, JOINT_STATES, MOTOR_CURRENTS, MOTOR_STATES,
-                                  REFERENCE, STREAM_QOS)
-from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState
-from fjr_msgs_py.convert import (lockstep_stamp_problem, MAX_FUTURE_NS, NS_PER_S, period_ns,
-                                 read_joint_state)
+                                  controller_state_topic, DIAGNOSTICS, DIAGNOSTICS_QOS,
+                                  JOINT_STATES, MODES, motor_name, reader_qos, REFERENCE,
+                                  REFERENCE_QOS, STREAM_QOS)
+from fjr_msgs_py.convert import lockstep_stamp_problem, MAX_FUTURE_NS, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.params import node_help
+from fjr_msgs_py.reference import decode_window, ReferenceTrack
 from fjr_msgs_py.ros import diagnostic_array, qos_profile
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import run_node
 
-LAW_NAMES = ('kp', 'kd', 'ki', 'beta', 'kb_hat_v_s_per_rad', 'r_hat_ohm', 'u_max_v')
-#: How many unanswered stamps are kept while waiting for the other inputs.
-MAX_PENDING = 1000
 #: Wall period [s] of the check that holds a first output until subscribers match.
 HOLD_POLL_S = 0.002
 #: Inputs beyond this magnitude are rejected as absurd (SI units).
 MAX_ABS_INPUT = 1e9
 #: Wall period [s] of the controller's /diagnostics report.
 DIAGNOSTICS_PERIOD_S = 1.0
+
+
+class Inputs:
+    """One sample's inputs for one joint, all stamped t_k.
+
+    Attributes
+    ----------
+    stamp : int
+        t_k [ns].
+    theta, theta_dot, theta_m, theta_m_dot, current : float
+        [rad], [rad/s], [rad], [rad/s], [A].
+    """
+
+    __slots__ = ('stamp', 'theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current')
+
+    def __init__(self, stamp: int, pos: np.ndarray, vel: np.ndarray, eff: np.ndarray) -> None:
+        self.stamp = stamp
+        self.theta, self.theta_m = float(pos[0]), float(pos[1])
+        self.theta_dot, self.theta_m_dot = float(vel[0]), float(vel[1])
+        self.current = float(eff[1])
 
 
 class VoltageController(Node):
@@ -60,46 +82,46 @@ class VoltageController(Node):
         self.eps: float = p['control_period_s']
         self.period_ns = period_ns(self.eps)
         try:
-            self.law = VoltageLaw(law_params_from_ros({n: p[n] for n in LAW_NAMES}))
+            self.law = VoltageLaw(law_params_from_ros({n: p[n] for n in LAW_PARAMETER_FIELDS}))
         except ControllerParameterError as exc:
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.min_subscribers: int = p['min_command_subscribers']
+        self.state_every: int = p['controller_state_every_n']
 
-        qos = qos_profile(STREAM_QOS)
-        self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint), qos)
+        self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint),
+                                             qos_profile(STREAM_QOS))
         self.pub_state = self.create_publisher(JointState, controller_state_topic(self.joint),
-                                               qos)
-        # stamp_ns -> partial inputs {'js': (θ, θ̇), 'ms': (θm, θ̇m), 'cur': Ia, 'ref': (...)}
-        self._pending: dict[int, dict[str, Any]] = {}
-        self._last_stamp: int | None = None
-        self._last_out: tuple[Any, Any] | None = None
-        self._held: tuple[Any, Any] | None = None
-        self._latest: dict[str, Any] = {}
+                                               qos_profile(STREAM_QOS))
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
+                                              qos_profile(DIAGNOSTICS_QOS))
+        self._enc = ContractEncoder([self.joint], [f for f, _ in CONTROLLER_STATE_FIELDS])
+        self._reader = JointStateReader([self.joint, motor_name(self.joint)], JOINT_STATES)
+        self.track = ReferenceTrack([self.joint])
         self.rejected = 0
         self.steps = 0
         self.saturated_steps = 0
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
-                                              qos_profile(DIAGNOSTICS_QOS))
-        # Wall-clock (steady) timer: reports also while simulated time stands still.
-        self._steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+        self.stepper: LockstepStepper | RealtimeStepper = (
+            LockstepStepper(self, p['min_command_subscribers']) if self.mode == 'lockstep'
+            else RealtimeStepper(self, p['realtime.max_sample_age_periods']))
+        # Steady clock: reports also while simulated time stands still.
+        self.steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report,
-                                             clock=self._steady)
-        self._enc = ContractEncoder([self.joint], [f for f, _ in CONTROLLER_STATE_FIELDS])
+                                             clock=self.steady)
         # Raw CDR in and out (fjr_msgs_py.cdr): the same bytes the offline simulator writes.
-        for topic, key in ((JOINT_STATES, 'js'), (MOTOR_STATES, 'ms'),
-                           (MOTOR_CURRENTS, 'cur'), (REFERENCE, 'ref')):
-            self.create_subscription(JointState, topic,
-                                     lambda data, k=key, t=topic: self._on_input(k, t, data),
-                                     qos, raw=True)
-        self._hold_timer = None
+        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference,
+                                 qos_profile(REFERENCE_QOS), raw=True)
+        self._sample_sub: Any = self.create_subscription(
+            JointState, JOINT_STATES, self._on_sample, qos_profile(reader_qos(self.mode)),
+            raw=True)
+        self.answer: float | None = None
+        self._outbox: list[tuple[Any, bytes]] | None = None  # composed: publish after the tick
         self.get_logger().info(
             f'{self.joint}: {self.mode} voltage law, ε = {self.eps} s, {self.law.params}')
 
-    # -- parameters ---------------------------------------------------------------------
+    # -- parameters ------------------------------------------------------------------------
     def _candidate(self, params: list[Any]) -> dict[str, Any]:
-        values = {n: self.get_parameter(n).value for n in LAW_NAMES}
+        values = {n: self.get_parameter(n).value for n in LAW_PARAMETER_FIELDS}
         for prm in params:
             if prm.name in values:
                 values[prm.name] = prm.value
@@ -113,140 +135,260 @@ class VoltageController(Node):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Any]) -> None:
-        if any(prm.name in LAW_NAMES for prm in params):
+        if any(prm.name in LAW_PARAMETER_FIELDS for prm in params):
             self.law.params = law_params_from_ros(self._candidate([]))
             self.get_logger().info(f'{self.joint}: gains now {self.law.params}')
 
-    # -- inputs -------------------------------------------------------------------------
-    def _parse(self, key: str, topic: str, msg: DecodedJointState) -> Any:
-        values = self._fields(key, topic, msg)
-        for arr in values:
-            if abs(float(arr[0])) > MAX_ABS_INPUT:
-                raise ContractError(f'{topic}: |value| {abs(float(arr[0])):.3g} beyond '
-                                    f'{MAX_ABS_INPUT:g}')
-        return values
+    # -- inputs ----------------------------------------------------------------------------
+    def reject(self, why: str) -> None:
+        """Count and (throttled) log an ignored input."""
+        self.rejected += 1
+        self.get_logger().warning(f'ignored input: {why}', throttle_duration_sec=1.0)
 
-    def _fields(self, key: str, topic: str, msg: DecodedJointState) -> Any:
-        fields = ('effort',) if key == 'cur' else ('position', 'velocity')
-        return read_joint_state(msg, [self.joint], fields, topic)
-
-    def _on_input(self, key: str, topic: str, data: bytes) -> None:
+    def _on_reference(self, data: bytes) -> None:
         try:
-            msg = DecodedJointState(data)
-            values = self._parse(key, topic, msg)
+            self.track.add(decode_window(data))
         except ContractError as exc:
-            self.rejected += 1
-            self.get_logger().warning(f'ignored message: {exc}', throttle_duration_sec=1.0)
+            self.reject(f'{REFERENCE}: {exc}')
             return
-        stamp = msg.stamp_ns
-        reason = self._bad_stamp(key, stamp)
-        if reason:
-            self.rejected += 1
-            self.get_logger().warning(f'ignored {topic} message: {reason}',
-                                      throttle_duration_sec=1.0)
-            return
-        if self.mode == 'realtime':
-            self._latest[key] = (stamp, values)
-            if key == 'js' and all(k in self._latest for k in ('ms', 'cur', 'ref')):
-                self._step_realtime(stamp)
-            return
-        if self._last_stamp is not None and stamp <= self._last_stamp:
-            if stamp == self._last_stamp and key == 'js' and self._last_out is not None:
-                self._publish(*self._last_out)  # the plant retransmitted: answer again
-            return
-        slot = self._pending.setdefault(stamp, {})
-        slot[key] = values
-        if len(slot) == 4:
-            del self._pending[stamp]
-            self._step_lockstep(stamp, slot)
-        elif len(self._pending) > MAX_PENDING:
-            self._pending.pop(min(self._pending))
+        self.stepper.reference_arrived()
 
-    def _bad_stamp(self, key: str, stamp: int) -> str:
-        """Why a stamp is unacceptable ('' when it is fine)."""
-        last = self._last_stamp
-        if self.mode == 'realtime':
-            if key == 'js' and last is not None and stamp <= last:
-                return f'stamp {stamp} ns not after the last sample {last} ns (out of order)'
-            if stamp > self.get_clock().now().nanoseconds + MAX_FUTURE_NS:
-                return f'stamp {stamp} ns is in the future'
-            return ''
-        problem = lockstep_stamp_problem(stamp, last, self.period_ns)
-        if not problem and last is not None and stamp < last:
-            problem = f'stamp {stamp} ns is older than the last answered step {last} ns'
-        return problem
+    def _on_sample(self, data: bytes) -> None:
+        try:
+            stamp, pos, vel, eff = self._reader.read(data)
+            inputs = Inputs(stamp, pos, vel, eff)
+            values = (inputs.theta, inputs.theta_dot, inputs.theta_m, inputs.theta_m_dot,
+                      inputs.current)
+            if not all(abs(x) <= MAX_ABS_INPUT for x in values):  # False for NaN too
+                raise ContractError(f'{JOINT_STATES}: position, velocity and effort of '
+                                    f'{self.joint} and its motor required, each within '
+                                    f'{MAX_ABS_INPUT:g}')
+        except ContractError as exc:
+            self.reject(str(exc))
+            return
+        self.stepper.sample(inputs)
 
-    def _report(self) -> None:
-        self.pub_diag.publish(diagnostic_array(
-            self.get_clock().now().to_msg(), self.get_name(),
-            DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running',
-            self.joint, {'steps': self.steps, 'rejected_messages': self.rejected,
-                         'saturated_steps': self.saturated_steps}))
+    # -- composed: samples in memory -------------------------------------------------------
+    def serve_locally(self) -> None:
+        """Take samples from :meth:`step_local` (same process as the plant), not the topic.
 
-    def _compute(self, stamp: int, slot: dict[str, Any], dt: float) -> tuple[Any, Any] | None:
-        th, thd = slot['js'][0][0], slot['js'][1][0]
-        thm, thmd = slot['ms'][0][0], slot['ms'][1][0]
-        ia = slot['cur'][0][0]
-        ref, refd = slot['ref'][0][0], slot['ref'][1][0]
-        law = self.law
-        saved = (law.v_prev, law.integral, law.theta_md_prev)
-        out = law.step(float(ref), float(refd), float(th), float(thd), float(thm),
-                       float(thmd), float(ia), dt)
-        if not all(math.isfinite(x) for x in (out.v, out.u_unclipped, out.vd_hat, out.theta_md,
-                                              out.theta_md_dot, out.integral)):
-            law.v_prev, law.integral, law.theta_md_prev = saved  # keep the last safe state
-            self.rejected += 1
-            self.get_logger().error(f'{self.joint}: inputs at stamp {stamp} ns give a '
-                                    'non-finite voltage; step ignored', throttle_duration_sec=1.0)
+        As in ros2_control, the plant (or driver) and the controllers of one process exchange
+        samples and commands in memory at each tick; the commands still go out on their
+        topic for recorders and tools.
+        """
+        if self._sample_sub is not None:
+            self.destroy_subscription(self._sample_sub)
+            self._sample_sub = None
+        self._outbox = []
+        if isinstance(self.stepper, LockstepStepper):  # the plant no longer subscribes
+            self.stepper.min_subscribers = max(0, self.stepper.min_subscribers - 1)
+
+    def emit(self, pub: Any, data: bytes) -> None:
+        """Publish now, or (composed) once the plant's tick is done: :meth:`flush`."""
+        if self._outbox is None:
+            pub.publish(data)
+        else:
+            self._outbox.append((pub, data))
+
+    def flush(self) -> None:
+        """Publish what :meth:`emit` held back (composed, after the plant applied it)."""
+        if self._outbox:
+            for pub, data in self._outbox:
+                pub.publish(data)
+            self._outbox.clear()
+
+    def step_local(self, stamp: int, theta: float, theta_dot: float, theta_m: float,
+                   theta_m_dot: float, current: float) -> float | None:
+        """Answer one sample given in memory: the voltage [V], or None (no answer yet)."""
+        inputs = Inputs.__new__(Inputs)
+        inputs.stamp, inputs.theta, inputs.theta_dot = stamp, theta, theta_dot
+        inputs.theta_m, inputs.theta_m_dot, inputs.current = theta_m, theta_m_dot, current
+        self.answer = None
+        self.stepper.sample(inputs, local=True)
+        return self.answer
+
+    # -- one step ----------------------------------------------------------------------------
+    def compute(self, inputs: Inputs, dt: float) -> tuple[bytes, LawOutput] | None:
+        """Run the law on one sample: the command bytes and the law's output.
+
+        None when no reference covers the sample or the result would be non-finite (the
+        law then keeps its state).
+        """
+        ref = self.track.sample(inputs.stamp)
+        if ref is None:
+            return None
+        try:
+            out = self.law.step(float(ref[0][0]), float(ref[1][0]), inputs.theta,
+                                inputs.theta_dot, inputs.theta_m, inputs.theta_m_dot,
+                                inputs.current, dt)
+        except NonFiniteOutputError as exc:
+            self.reject(f'{self.joint}: sample {inputs.stamp} ns: {exc}')
             return None
         self.steps += 1
         self.saturated_steps += int(out.saturated)
-        cmd = self._enc.command(self.joint, stamp, out.v)
-        state = self._enc.controller_state(self.joint, stamp, out)
-        return cmd, state
+        return self._enc.command(self.joint, inputs.stamp, out.v), out
 
-    def _step_lockstep(self, stamp: int, slot: dict[str, Any]) -> None:
-        out = self._compute(stamp, slot, self.eps)
-        if out is None:
+    def publish_state(self, stamp: int, out: LawOutput, index: int) -> None:
+        """``/<joint>/controller_state`` for the ``index``-th step, every n-th only."""
+        if self.state_every and index % self.state_every == 0:
+            self.emit(self.pub_state, self._enc.controller_state(self.joint, stamp, out))
+
+    def _report(self) -> None:
+        values = {'steps': self.steps, 'rejected_messages': self.rejected,
+                  'saturated_steps': self.saturated_steps, **self.stepper.stats()}
+        self.pub_diag.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), self.get_name(),
+            DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running',
+            self.joint, values))
+
+
+class LockstepStepper:
+    """Answers each sample stamp exactly once, ε nominal; waits for the reference."""
+
+    def __init__(self, node: VoltageController, min_subscribers: int) -> None:
+        self.node = node
+        self.min_subscribers = min_subscribers
+        self.last_stamp: int | None = None
+        self.last_cmd: bytes | None = None
+        self.last_v = 0.0
+        self.pending: Inputs | None = None
+        self.waiting_for_reference = 0
+        self._held: bytes | None = None
+        self._hold_timer: Any = None
+
+    def sample(self, inputs: Inputs, local: bool = False) -> None:
+        """Answer a new sample, re-send the answer to a repeated one, ignore an older one.
+
+        ``local``: the plant asks in memory and asks again until answered; nothing waits.
+        """
+        node, last = self.node, self.last_stamp
+        stamp = inputs.stamp
+        problem = lockstep_stamp_problem(stamp, last, node.period_ns)
+        if problem:
+            node.reject(problem)
             return
-        self._last_stamp = stamp
-        self._last_out = out
-        self._publish(*out)
-
-    def _step_realtime(self, stamp: int) -> None:
-        prev = self._last_stamp
-        if prev is not None and stamp <= prev:
+        if last is not None and stamp <= last:
+            if stamp == last and self.last_cmd is not None:
+                if local:
+                    node.answer = self.last_v
+                else:
+                    self._publish(self.last_cmd)  # the plant retransmitted: answer again
             return
-        dt = self.eps if prev is None else (stamp - prev) / NS_PER_S
-        slot = {k: v[1] for k, v in self._latest.items()}
-        out = self._compute(stamp, slot, dt)
-        if out is not None:
-            self._last_stamp = stamp
-            self._publish(*out)
+        self.pending = inputs
+        self._try()
+        if local:
+            self.pending = None
 
-    def _publish(self, cmd: Any, state: Any) -> None:
-        if self._held is None and self.pub_cmd.get_subscription_count() < self.min_subscribers:
-            self._held = (cmd, state)
+    def reference_arrived(self) -> None:
+        """A window came: answer the sample that was waiting for it."""
+        self._try()
+
+    def _try(self) -> None:
+        inputs = self.pending
+        if inputs is None:
+            return
+        node = self.node
+        result = node.compute(inputs, node.eps)
+        if result is None:
+            if node.track.sample(inputs.stamp) is None:
+                self.waiting_for_reference += 1
+            return
+        self.pending = None
+        cmd, out = result
+        self.last_stamp = inputs.stamp
+        self.last_cmd = cmd
+        self.last_v = node.answer = out.v
+        self._publish(cmd)
+        node.publish_state(inputs.stamp, out, inputs.stamp // node.period_ns)
+
+    def _publish(self, cmd: bytes) -> None:
+        node = self.node
+        if self._held is None and node.pub_cmd.get_subscription_count() < self.min_subscribers:
+            self._held = cmd
             if self._hold_timer is None:
                 # Steady clock: in lockstep, simulated time stands still until we answer.
-                self._hold_timer = self.create_timer(HOLD_POLL_S, self._release_held,
-                                                     clock=self._steady)
+                self._hold_timer = node.create_timer(HOLD_POLL_S, self._release_held,
+                                                     clock=node.steady)
             return
         if self._held is not None:
-            self._held = (cmd, state)  # newer output replaces a held one
+            self._held = cmd  # a newer output replaces a held one
             return
-        self.pub_cmd.publish(cmd)
-        self.pub_state.publish(state)
+        node.emit(node.pub_cmd, cmd)
 
     def _release_held(self) -> None:
-        if self.pub_cmd.get_subscription_count() >= self.min_subscribers and self._held:
-            cmd, state = self._held
-            self._held = None
-            self.destroy_timer(self._hold_timer)
+        node = self.node
+        if node.pub_cmd.get_subscription_count() >= self.min_subscribers and self._held:
+            cmd, self._held = self._held, None
+            node.destroy_timer(self._hold_timer)
             self._hold_timer = None
             self.min_subscribers = 0
-            self.pub_cmd.publish(cmd)
-            self.pub_state.publish(state)
+            node.pub_cmd.publish(cmd)
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for ``/diagnostics``."""
+        return {'samples_waiting_for_reference': self.waiting_for_reference}
+
+
+class RealtimeStepper:
+    """Acts on the newest sample only; skips a late or reference-less one; ε from stamps."""
+
+    def __init__(self, node: VoltageController, max_age_periods: float) -> None:
+        self.node = node
+        self.max_age_ns = max_age_periods * node.period_ns
+        self.last_stamp: int | None = None
+        self.skipped_late = 0
+        self.skipped_no_reference = 0
+        self.unseen = 0
+        self.latencies: list[float] = []
+        self.index = 0
+
+    def reference_arrived(self) -> None:
+        """Nothing waits for the reference in real time."""
+
+    def sample(self, inputs: Inputs, local: bool = False) -> None:
+        """Answer a sample now, or skip it (``local``: asked in memory by the plant)."""
+        node = self.node
+        now = time.time_ns()  # the ROS system clock (no simulated time in real time)
+        stamp, last = inputs.stamp, self.last_stamp
+        if last is not None and stamp <= last:
+            node.reject(f'stamp {stamp} ns not after the last sample {last} ns (out of order)')
+            return
+        if stamp > now + MAX_FUTURE_NS:
+            node.reject(f'stamp {stamp} ns is in the future')
+            return
+        if self.max_age_ns and now - stamp > self.max_age_ns:
+            self.skipped_late += 1
+            return
+        gap = 1 if last is None else (stamp - last)
+        dt = node.eps if last is None or gap == node.period_ns else gap / NS_PER_S
+        result = node.compute(inputs, dt)
+        if result is None:
+            self.skipped_no_reference += 1
+            return
+        cmd, out = result
+        node.answer = out.v
+        node.emit(node.pub_cmd, cmd)
+        self.latencies.append((time.time_ns() - stamp) / NS_PER_S)
+        if last is not None and gap % node.period_ns == 0:
+            self.unseen += gap // node.period_ns - 1
+        self.last_stamp = stamp
+        node.publish_state(stamp, out, self.index)
+        self.index += 1
+
+    def stats(self) -> dict[str, Any]:
+        """Counters and the sample→publish latency [ms] since the last report."""
+        out: dict[str, Any] = {
+            'skipped_samples': self.skipped_late + self.skipped_no_reference + self.unseen,
+            'skipped_late': self.skipped_late,
+            'skipped_no_reference': self.skipped_no_reference,
+            'unseen_samples': self.unseen}
+        if self.latencies:
+            a = np.asarray(self.latencies) * 1e3
+            out.update({'latency_p50_ms': float(np.percentile(a, 50)),
+                        'latency_p99_ms': float(np.percentile(a, 99)),
+                        'latency_max_ms': float(a.max())})
+            self.latencies.clear()
+        return out
 
 
 def main(args: list[str] | None = None) -> int:
@@ -255,7 +397,6 @@ def main(args: list[str] | None = None) -> int:
         'voltage_controller', __doc__.strip().splitlines()[0]
         + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller.',
         CONTROLLER_SPECS), args)
-
 
 
 if __name__ == '__main__':

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+from fjr_msgs_py.contract import MODES  # noqa: F401 - re-exported
 from fjr_msgs_py.params import ParamSpec
-
-MODES = ('lockstep', 'realtime')
 
 CONTROLLER_SPECS: list[ParamSpec] = [
     ParamSpec('joint', 'string', 'name of the one joint this controller drives'),
@@ -26,8 +25,14 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               read_only=False),
     ParamSpec('mode', 'string', 'lockstep (simulated time, one answer per plant step) or '
               'realtime (free running, ε measured from stamps)', 'lockstep'),
-    ParamSpec('min_command_subscribers', 'int', 'hold the first command until this many '
-              'subscribers (plant, recorder) are matched', 1, 0, 100),
+    ParamSpec('min_command_subscribers', 'int', 'lockstep: hold the first command until this '
+              'many subscribers (plant, recorder) are matched', 1, 0, 100),
+    ParamSpec('controller_state_every_n', 'int', 'publish /<joint>/controller_state for every '
+              'n-th sample answered (lockstep: samples k with k mod n = 0); 0 = never', 10, 0,
+              1000000),
+    ParamSpec('realtime.max_sample_age_periods', 'double', 'real time: a sample older than this '
+              'many control periods on arrival (receipt clock minus stamp) is skipped, not '
+              'answered late; 0 = never skip by age', 1.0, 0.0, 1e6),
 ]
 
 TRAJECTORY_SPECS: list[ParamSpec] = [
@@ -38,7 +43,9 @@ TRAJECTORY_SPECS: list[ParamSpec] = [
               0.0, 1e4),
     ParamSpec('control_period_s', 'double', 'control period ε [s]; θd is evaluated at t_k = k ε',
               0.001, 1e-6, 1.0),
-    ParamSpec('mode', 'string', 'lockstep or realtime', 'lockstep'),
-    ParamSpec('min_subscribers', 'int', 'hold the first reference until this many subscribers '
-              'are matched', 1, 0, 100),
+    ParamSpec('mode', 'string', 'lockstep (progress from /clock) or realtime (t0 = stamp of '
+              'the first /joint_states sample, then the wall clock)', 'lockstep'),
+    ParamSpec('window_s', 'double', 'length of one /reference window [s] (rounded to whole '
+              'control periods); the next window is published when the run enters the '
+              'current one', 0.5, 1e-6, 1e4),
 ]

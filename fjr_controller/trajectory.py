@@ -79,3 +79,34 @@ def evaluate(params: TrajectoryParams, t: float) -> tuple[np.ndarray, np.ndarray
     if params.shape == 'sine':
         return amp * math.sin(w * t), amp * (w * math.cos(w * t))
     return amp.copy(), np.zeros_like(amp)
+
+
+def window_points(params: TrajectoryParams, k0: int, count: int,
+                  eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """θd and θ̇d at the grid points k0 … k0 + count − 1 (t_k = k ε, as the simulator has it).
+
+    Parameters
+    ----------
+    params : TrajectoryParams
+    k0 : int
+        First step index, >= 0.
+    count : int
+        Number of points, >= 1.
+    eps : float
+        Control period ε [s].
+
+    Returns
+    -------
+    positions, velocities : ndarray, shape (count, n)
+        [rad] and [rad/s]; row i is :func:`evaluate` at t = (k0 + i) · ε, bit for bit.
+    """
+    pos = np.empty((count, params.n))
+    vel = np.empty((count, params.n))
+    for i in range(count):
+        pos[i], vel[i] = evaluate(params, (k0 + i) * eps)
+    return pos, vel
+
+
+def window_steps(window_s: float, eps: float) -> int:
+    """Periods per reference window W (>= 1): ``window_s`` [s] in whole control periods ε."""
+    return max(1, round(window_s / eps))

@@ -1,8 +1,13 @@
-"""The trajectory node: publishes θd, θ̇d on ``/reference`` for every plant sample.
+"""The trajectory node: publishes θd, θ̇d ahead of time as windows on ``/reference``.
 
-It is driven by ``/joint_states``: for a sample stamped t_k (lockstep: t_k = k ε in
-simulated time) it publishes the reference at t_k with the same stamp, so each controller
-pairs state and reference exactly. In real-time mode t is measured from the first sample.
+Each window is a ``trajectory_msgs/JointTrajectory`` whose header stamp is the trajectory's
+start t_0 and whose points lie on the control grid (point k at ``time_from_start`` k ε,
+θd(k ε) of SPEC §3), so a controller samples the reference at any sample's stamp and the
+trajectory node is off the control loop's critical path. Window j holds the points
+j W … (j + 1) W (W = ``window_s`` / ε); windows 0 and 1 go out at the start, window j + 1
+as soon as the run enters window j. Lockstep: t_0 = 0 and the run's progress comes from
+``/clock``. Real time: t_0 is the stamp of the first ``/joint_states`` sample, then the
+ROS clock tells the progress.
 """
 
 from __future__ import annotations
@@ -10,32 +15,34 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import rclpy.clock
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.node_params import MODES, TRAJECTORY_SPECS
+from fjr_controller.node_params import TRAJECTORY_SPECS
 from fjr_controller.params import trajectory_params_from_ros
-from fjr_controller.trajectory import evaluate
+from fjr_controller.trajectory import window_points, window_steps
+from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, MODES,
+                                  REALTIME_READER_QOS, REFERENCE, REFERENCE_QOS)
+from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.params import node_help
-from fjr_msgs_py.contract import (DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, REFERENCE,
-                                  STREAM_QOS)
-from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState
-from fjr_msgs_py.convert import lockstep_stamp_problem, MAX_FUTURE_NS, NS_PER_S, period_ns
-from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.ros import diagnostic_array, qos_profile
+from fjr_msgs_py.reference import encode_window, grid_window
+from fjr_msgs_py.ros import diagnostic_array, qos_profile, stamp_ns_of_cdr
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import run_node
 
-HOLD_POLL_S = 0.002
-#: Wall period [s] of the /diagnostics report (rejected messages, references sent).
+#: Wall period [s] of the /diagnostics report (windows sent, rejected messages).
 DIAGNOSTICS_PERIOD_S = 1.0
+#: Real time: progress checks per window.
+CHECKS_PER_WINDOW = 4
 
 
 class TrajectoryNode(Node):
-    """Publishes the desired joint trajectory of SPEC §3."""
+    """Publishes the desired joint trajectory of SPEC §3 as windows."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('trajectory', **kwargs)
@@ -50,95 +57,85 @@ class TrajectoryNode(Node):
         self.mode = p['mode']
         self.eps = p['control_period_s']
         self.period_ns = period_ns(self.eps)
-        self.min_subscribers = p['min_subscribers']
-        qos = qos_profile(STREAM_QOS)
-        self.pub = self.create_publisher(JointState, REFERENCE, qos)
-        self._enc = ContractEncoder(self.names, ())
-        self.create_subscription(JointState, JOINT_STATES, self._on_state, qos, raw=True)
-        self._t0: int | None = None
-        self._last: int | None = None
-        self._held: list[Any] = []
-        self.rejected = 0
-        self.sent = 0
-        self._timer = None
+        self.W = window_steps(p['window_s'], self.eps)
+        self.pub = self.create_publisher(JointTrajectory, REFERENCE, qos_profile(REFERENCE_QOS))
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
-        # Steady clock: reports (and releases held references) while simulated time stands
-        # still.
-        self._steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
-        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report,
-                                             clock=self._steady)
-        self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}')
-
-    def _on_state(self, data: bytes) -> None:
-        try:
-            stamp = DecodedJointState(data).stamp_ns
-        except ContractError as exc:
-            self.rejected += 1
-            self.get_logger().warning(f'ignored joint state: {exc}', throttle_duration_sec=1.0)
-            return
-        reason = self._bad_stamp(stamp)
-        if reason:
-            self.rejected += 1
-            self.get_logger().warning(f'ignored joint state: {reason}', throttle_duration_sec=1.0)
-            return
-        if self._t0 is None:
-            self._t0 = 0 if self.mode == 'lockstep' else stamp
-        if self._last is not None and stamp < self._last:
-            self.rejected += 1
-            self.get_logger().warning(f'ignored joint state: stamp {stamp} ns before the last '
-                                      f'one {self._last} ns (out of order)',
-                                      throttle_duration_sec=1.0)
-            return
+        self.t0: int | None = None
+        self.next_window = 0
+        self.rejected = 0
+        self._timer: Any = None
+        self._sub: Any = None
+        steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=steady)
+        qos = qos_profile(REALTIME_READER_QOS)
         if self.mode == 'lockstep':
-            # t_k = k * ε exactly as the offline simulator computes it (SPEC §1-2).
-            k, rem = divmod(stamp - self._t0, self.period_ns)
-            t = k * self.eps if rem == 0 else (stamp - self._t0) / NS_PER_S
+            self._begin(0)
+            self._sub = self.create_subscription(Clock, CLOCK, self._on_clock, qos, raw=True)
         else:
-            t = (stamp - self._t0) / NS_PER_S
-        self._last = stamp
-        thd, thdd = evaluate(self.traj, t)
-        self._send(self._enc.reference(stamp, thd.tolist(), thdd.tolist()))
+            self._sub = self.create_subscription(JointState, JOINT_STATES, self._on_first,
+                                                 qos, raw=True)
+        self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}, '
+                               f'windows of {self.W} periods')
 
-    def _bad_stamp(self, stamp: int) -> str:
-        """Why a sample's stamp is unacceptable ('' when it is fine)."""
-        if self.mode == 'lockstep':
-            return lockstep_stamp_problem(stamp, self._last, self.period_ns)
-        if stamp > self.get_clock().now().nanoseconds + MAX_FUTURE_NS:
-            return f'stamp {stamp} ns is in the future'
-        return ''
+    def _begin(self, t0: int) -> None:
+        self.t0 = t0
+        self._publish_window()
+        self._publish_window()
+
+    def _publish_window(self) -> None:
+        j = self.next_window
+        pos, vel = window_points(self.traj, j * self.W, self.W + 1, self.eps)
+        assert self.t0 is not None
+        self.pub.publish(encode_window(grid_window(self.t0, self.names, j * self.W,
+                                                   self.period_ns, pos, vel)))
+        self.next_window += 1
+
+    def _progress(self, k: int) -> None:
+        # The run is in window k // W; keep the one after it published.
+        while self.next_window <= k // self.W + 1:
+            self._publish_window()
+
+    def _bad(self, what: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f'ignored {what}', throttle_duration_sec=1.0)
+
+    def _on_clock(self, data: bytes) -> None:
+        stamp = stamp_ns_of_cdr(data)
+        if stamp is None or stamp < 0:
+            self._bad('/clock message: unreadable or negative stamp')
+            return
+        self._progress(stamp // self.period_ns)
+
+    def _on_first(self, data: bytes) -> None:
+        stamp = stamp_ns_of_cdr(data)
+        if stamp is None or stamp <= 0:
+            self._bad(f'{JOINT_STATES} sample: unreadable or non-positive stamp')
+            return
+        if self.t0 is not None:
+            return
+        self.destroy_subscription(self._sub)
+        self._sub = None
+        self._begin(stamp)
+        self._timer = self.create_timer(self.W * self.eps / CHECKS_PER_WINDOW, self._on_timer)
+
+    def _on_timer(self) -> None:
+        assert self.t0 is not None
+        now = self.get_clock().now().nanoseconds
+        self._progress(max(0, now - self.t0) // self.period_ns)
 
     def _report(self) -> None:
         self.pub_diag.publish(diagnostic_array(
             self.get_clock().now().to_msg(), self.get_name(),
             DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running', 'fjr',
-            {'references_sent': self.sent, 'rejected_messages': self.rejected}))
-
-    def _send(self, msg: Any) -> None:
-        self.sent += 1
-        if self._held or self.pub.get_subscription_count() < self.min_subscribers:
-            self._held.append(msg)
-            if self._timer is None:
-                # Steady clock: in lockstep, simulated time stands still until we answer.
-                self._timer = self.create_timer(HOLD_POLL_S, self._release, clock=self._steady)
-            return
-        self.pub.publish(msg)
-
-    def _release(self) -> None:
-        if self.pub.get_subscription_count() >= self.min_subscribers:
-            for msg in self._held:
-                self.pub.publish(msg)
-            self._held.clear()
-            self.destroy_timer(self._timer)
-            self._timer = None
-            self.min_subscribers = 0
+            {'windows_sent': self.next_window, 'rejected_messages': self.rejected,
+             't0_ns': -1 if self.t0 is None else self.t0}))
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``trajectory``."""
     return run_node('trajectory', TrajectoryNode, lambda: node_help(
         'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS), args)
-
 
 
 if __name__ == '__main__':

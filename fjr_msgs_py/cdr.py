@@ -10,6 +10,7 @@ published raw with rclpy (``Publisher.publish(bytes)``) and written to a bag as 
 from __future__ import annotations
 
 from functools import lru_cache
+import math
 import struct
 from typing import Sequence
 
@@ -192,30 +193,23 @@ class ContractEncoder:
     """
 
     def __init__(self, joint_names: Sequence[str], state_fields: Sequence[str]) -> None:
+        from fjr_msgs_py.contract import state_names
         names = tuple(joint_names)
-        n = len(names)
         self.names = names
-        self._js = joint_state_layout(names, n, n, n)
-        self._cur = joint_state_layout(names, 0, 0, n)
-        self._ref = joint_state_layout(names, n, n, 0)
+        self._state = joint_state_layout(tuple(state_names(names)), 2 * len(names),
+                                         2 * len(names), 2 * len(names))
         self._fields = tuple(state_fields)
         self._cmd = {j: joint_state_layout((j,), 0, 0, 1) for j in names}
         self._cs = {j: joint_state_layout(tuple(f'{j}/{f}' for f in self._fields),
                                           len(self._fields), 0, 0) for j in names}
 
-    def plant(self, stamp_ns: int, sample: object) -> tuple[bytes, bytes, bytes]:
-        """``/joint_states``, ``/motor_states``, ``/motor_currents`` of a ``PlantSample``."""
+    def state(self, stamp_ns: int, sample: object) -> bytes:
+        """``/joint_states`` of a ``PlantSample``: the joints, then their motors."""
         s = sample
-        return (self._js.encode(stamp_ns, s.theta.tolist(), s.theta_dot.tolist(),
-                                s.joint_torque.tolist()),
-                self._js.encode(stamp_ns, s.theta_m.tolist(), s.theta_m_dot.tolist(),
-                                s.motor_torque.tolist()),
-                self._cur.encode(stamp_ns, (), (), s.current.tolist()))
-
-    def reference(self, stamp_ns: int, theta_d: Sequence[float],
-                  theta_d_dot: Sequence[float]) -> bytes:
-        """``/reference``: θd [rad], θ̇d [rad/s]."""
-        return self._ref.encode(stamp_ns, list(theta_d), list(theta_d_dot))
+        return self._state.encode(
+            stamp_ns, s.theta.tolist() + s.theta_m.tolist(),
+            s.theta_dot.tolist() + s.theta_m_dot.tolist(),
+            s.joint_torque.tolist() + s.current.tolist())
 
     def command(self, joint: str, stamp_ns: int, v: float) -> bytes:
         """``/<joint>/voltage_command``: v [V] in effort."""
@@ -224,6 +218,96 @@ class ContractEncoder:
     def controller_state(self, joint: str, stamp_ns: int, out: object) -> bytes:
         """``/<joint>/controller_state`` from a ``LawOutput``."""
         return self._cs[joint].encode(stamp_ns, [float(getattr(out, f)) for f in self._fields])
+
+
+class JointStateReader:
+    """Reads chosen entries of JointState CDR messages, fast for a repeated layout.
+
+    Parameters
+    ----------
+    wanted : sequence of str
+        Entry names to read, in the order wanted.
+    topic : str
+        Used in error messages.
+
+    Notes
+    -----
+    The first message of a layout is walked in full (:func:`decode_joint_state`) and every
+    name and length check applies; a later message whose bytes outside the stamp and the
+    float arrays equal that first one's has the same layout, so its values are read at the
+    known offsets. Every value read is checked finite either way.
+    """
+
+    def __init__(self, wanted: Sequence[str], topic: str = 'JointState') -> None:
+        self.wanted = tuple(wanted)
+        self.topic = topic
+        self._size = -1
+        self._fixed: list[tuple[int, int, bytes]] = []
+        self._slices: list[tuple[int, struct.Struct | None, list[int]]] = []
+        self._nan = np.zeros(0)
+
+    def read(self, data: bytes | memoryview) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """``(stamp_ns, position, velocity, effort)`` of the wanted entries (each (k,)).
+
+        An array the message leaves empty reads as NaN.
+
+        Raises
+        ------
+        ContractError
+            Malformed CDR, a wanted name missing or duplicated, a wrong array length, or a
+            non-finite value.
+        """
+        mv = memoryview(data)
+        if len(mv) == self._size and all(mv[a:b] == ref for a, b, ref in self._fixed):
+            sec, nsec = _STAMP.unpack_from(mv, 4)
+            if sec < 0:
+                raise ContractError(f'{self.topic}: negative stamp')
+            out = []
+            for off, packer, idx in self._slices:
+                if packer is None:
+                    out.append(self._nan)
+                    continue
+                vals = packer.unpack_from(mv, off)
+                picked = [vals[i] for i in idx]
+                if not all(map(math.isfinite, picked)):
+                    raise ContractError(f'{self.topic}: non-finite value')
+                out.append(np.array(picked))
+            return sec * NS_PER_S + nsec, out[0], out[1], out[2]
+        return self._learn(mv)
+
+    def _learn(self, mv: memoryview) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        sec, nsec, names, layout = _parse_joint_state(mv)
+        if len(set(names)) != len(names):
+            raise ContractError(f'{self.topic}: duplicate joint names {names}')
+        try:
+            idx = [names.index(j) for j in self.wanted]
+        except ValueError as exc:
+            missing = [j for j in self.wanted if j not in names]
+            raise ContractError(f'{self.topic}: joint(s) {missing} missing from '
+                                f'{names}') from exc
+        slices = []
+        out = []
+        for off, count in layout:
+            if count == 0:
+                out.append(np.full(len(idx), np.nan))
+            elif count != len(names):
+                raise ContractError(f'{self.topic}: {count} values for {len(names)} names')
+            else:
+                vals = np.frombuffer(mv, dtype='<f8', count=count, offset=off)[idx]
+                if not np.all(np.isfinite(vals)):
+                    raise ContractError(f'{self.topic}: non-finite value')
+                out.append(vals)
+            slices.append((off, struct.Struct(f'<{count}d') if count else None, idx))
+        # Every byte but the stamp and the float arrays identifies the layout.
+        fixed, pos = [], 12
+        for off, count in layout:
+            if count:
+                fixed.append((pos, off, bytes(mv[pos:off])))
+                pos = off + 8 * count
+        fixed.append((pos, len(mv), bytes(mv[pos:])))
+        self._size, self._fixed, self._slices = len(mv), fixed, slices
+        self._nan = np.full(len(idx), np.nan)
+        return sec * NS_PER_S + nsec, out[0], out[1], out[2]
 
 
 def decode_joint_states(datas: Sequence[bytes | memoryview]) -> tuple[

@@ -1,35 +1,25 @@
 """The topic contract shared by the plant (or a hardware driver), controllers and tools.
 
-ROS-free: names, message types, QoS and field meanings. Every message carries a header stamp
-in simulated time (or, in real-time mode, wall time). Standard message types only:
+ROS-free: names, message types, QoS and field meanings. Standard message types only:
 
-=========================  ==========================  ===========================================
-topic                      type                        fields (units)
-=========================  ==========================  ===========================================
-``/joint_states``          sensor_msgs/msg/JointState  name = joint names; position θ [rad];
-                                                       velocity θ̇ [rad/s]; effort = transmitted
-                                                       joint torque K (r θm − θ) [N m]
-``/motor_states``          sensor_msgs/msg/JointState  name = joint names (motor of that joint);
-                                                       position θm [rad]; velocity θ̇m [rad/s]
-                                                       (rotor side of the gear); effort = motor
-                                                       torque km Ia [N m]
-``/motor_currents``        sensor_msgs/msg/JointState  name = joint names; effort = armature
-                                                       current Ia [A]; position, velocity empty
-``/reference``             sensor_msgs/msg/JointState  name = joint names; position θd [rad];
-                                                       velocity θ̇d [rad/s]
-``/<joint>/voltage_command``  sensor_msgs/msg/JointState  name = [joint]; effort = [v] motor
-                                                       voltage [V] to hold until the next command
-``/<joint>/controller_state`` sensor_msgs/msg/JointState  name = ['<joint>/<field>' ...] for
-                                                       :data:`CONTROLLER_STATE_FIELDS`;
-                                                       position = their values
-``/clock``                 rosgraph_msgs/msg/Clock     simulated time (lockstep mode only)
-``/diagnostics``           diagnostic_msgs/msg/DiagnosticArray  timing and fault reports
-``/fjr/run_info``          std_msgs/msg/String         JSON: scenario, parameters (latched)
-=========================  ==========================  ===========================================
+- ``/joint_states`` (sensor_msgs/msg/JointState), **one message per sample**: ``name`` = the
+  joint names, then ``<joint>_motor`` for each; joint entries: position θ [rad], velocity θ̇
+  [rad/s], effort = joint torque K (r θm − θ) [N m]; motor entries: position θm [rad],
+  velocity θ̇m [rad/s] (rotor side of the gear), effort = armature current Ia [A].
+- ``/reference`` (trajectory_msgs/msg/JointTrajectory): windows of θd [rad], θ̇d [rad/s] on
+  the control grid; header stamp = the trajectory's start t_0, point k at
+  ``time_from_start`` = k · period_ns.
+- ``/<joint>/voltage_command`` (sensor_msgs/msg/JointState): name = [joint], effort = [v]
+  [V] to hold until the next command; stamp = the sample it answers.
+- ``/<joint>/controller_state`` (sensor_msgs/msg/JointState), every n-th answered sample:
+  name = ['<joint>/<field>' ...] (:data:`CONTROLLER_STATE_FIELDS`), position = their values.
+- ``/clock`` (rosgraph_msgs/msg/Clock): simulated time, lockstep only.
+- ``/diagnostics`` (diagnostic_msgs/msg/DiagnosticArray): timing and fault reports.
+- ``/fjr/run_info`` (std_msgs/msg/String): JSON run description, bags only.
 
-Stamps: in lockstep mode the state of control step k is stamped t_k = k · period_ns, with
-``period_ns = round(ε · 1e9)``; a command or reference answering that state carries the same
-stamp.
+Stamps: the sample of control step k is stamped t_k = t_0 + k · period_ns with
+``period_ns = round(ε · 1e9)``; t_0 = 0 in lockstep (simulated time), the wall-clock time of
+the first sample in real time. A command answering sample k carries the stamp t_k.
 """
 
 from __future__ import annotations
@@ -37,17 +27,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 JOINT_STATES = '/joint_states'
-MOTOR_STATES = '/motor_states'
-MOTOR_CURRENTS = '/motor_currents'
 REFERENCE = '/reference'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
 RUN_INFO = '/fjr/run_info'
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
+TRAJECTORY_TYPE = 'trajectory_msgs/msg/JointTrajectory'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 STRING_TYPE = 'std_msgs/msg/String'
+
+#: Suffix of the motor entries of ``/joint_states`` (``joint2`` -> ``joint2_motor``).
+MOTOR_SUFFIX = '_motor'
 
 #: Fields of ``/<joint>/controller_state`` in order, with units.
 CONTROLLER_STATE_FIELDS: tuple[tuple[str, str], ...] = (
@@ -59,6 +51,19 @@ CONTROLLER_STATE_FIELDS: tuple[tuple[str, str], ...] = (
     ('integral', 'rad s'),
     ('saturated', '1 if |U| > u_max else 0'),
 )
+
+#: The two modes every node runs in.
+MODES: tuple[str, ...] = ('lockstep', 'realtime')
+
+
+def motor_name(joint: str) -> str:
+    """Name of a joint's motor entry in ``/joint_states``, ``<joint>_motor``."""
+    return f'{joint}{MOTOR_SUFFIX}'
+
+
+def state_names(joints: tuple[str, ...] | list[str]) -> list[str]:
+    """``name`` of a ``/joint_states`` sample: the joints, then their motors."""
+    return [*joints, *(motor_name(j) for j in joints)]
 
 
 def command_topic(joint: str) -> str:
@@ -95,14 +100,28 @@ class QosSpec:
     transient_local: bool = False
 
 
-#: State, reference and command topics: reliable, so the lockstep graph loses nothing.
+#: What publishers of samples and commands offer: reliable with a deep writer history, so
+#: that a recorder (and the lockstep graph) loses nothing, while a reader that asks for
+#: KEEP_LAST 1 never builds a backlog.
 STREAM_QOS = QosSpec(reliable=True, depth=1000)
-#: /clock as the plant offers it (reliable; rclpy's time source subscribes best effort).
-CLOCK_QOS = QosSpec(reliable=True, depth=1000)
+#: Lockstep readers (controllers, plant): reliable; only one sample is in flight at a time.
+LOCKSTEP_READER_QOS = QosSpec(reliable=True, depth=10)
+#: Real-time readers (controllers of samples, plant of commands): the newest sample wins.
+#: Best effort, KEEP_LAST 1: a late reader takes the newest sample, never a queue.
+REALTIME_READER_QOS = QosSpec(reliable=False, depth=1)
+#: Reference windows: latched, so that a late-joining controller gets the current ones.
+REFERENCE_QOS = QosSpec(reliable=True, depth=4, transient_local=True)
+#: /clock as the plant offers it (lockstep).
+CLOCK_QOS = QosSpec(reliable=True, depth=10)
 #: Latched run description.
 LATCHED_QOS = QosSpec(reliable=True, depth=1, transient_local=True)
 #: Diagnostics, as diagnostic_updater publishes them.
 DIAGNOSTICS_QOS = QosSpec(reliable=True, depth=100)
+
+
+def reader_qos(mode: str) -> QosSpec:
+    """QoS of a controller's sample subscription or the plant's command subscriptions."""
+    return REALTIME_READER_QOS if mode == 'realtime' else LOCKSTEP_READER_QOS
 
 
 @dataclass(frozen=True)
@@ -116,15 +135,16 @@ class TopicSpec:
 
 
 def contract_topics(joint_names: tuple[str, ...] | list[str]) -> list[TopicSpec]:
-    """Every topic of the contract for the given joints, in a stable order."""
+    """Every recorded topic of the contract for the given joints, in a stable order.
+
+    ``/clock`` is not among them: it carries nothing the sample stamps do not.
+    """
     topics = [
-        TopicSpec(CLOCK, CLOCK_TYPE, CLOCK_QOS, 'simulated time'),
         TopicSpec(JOINT_STATES, JOINT_STATE_TYPE, STREAM_QOS,
-                  'θ [rad], θ̇ [rad/s], transmitted torque [N m]'),
-        TopicSpec(MOTOR_STATES, JOINT_STATE_TYPE, STREAM_QOS,
-                  'θm [rad], θ̇m [rad/s], motor torque km·Ia [N m]'),
-        TopicSpec(MOTOR_CURRENTS, JOINT_STATE_TYPE, STREAM_QOS, 'Ia [A] in effort'),
-        TopicSpec(REFERENCE, JOINT_STATE_TYPE, STREAM_QOS, 'θd [rad], θ̇d [rad/s]'),
+                  'θ [rad], θ̇ [rad/s], joint torque [N m]; <joint>_motor: θm [rad], '
+                  'θ̇m [rad/s], Ia [A]'),
+        TopicSpec(REFERENCE, TRAJECTORY_TYPE, REFERENCE_QOS,
+                  'windows of θd [rad], θ̇d [rad/s] on the control grid'),
     ]
     for j in joint_names:
         topics.append(TopicSpec(command_topic(j), JOINT_STATE_TYPE, STREAM_QOS,

@@ -186,28 +186,20 @@ def is_finite_all(values: Sequence[float]) -> bool:
 
 def plant_messages(classes: MessageClasses, stamp_ns: int, names: Sequence[str],
                    sample: Any) -> list[tuple[str, Any]]:
-    """``(topic, message)`` pairs the plant publishes for one sample (clock excluded).
+    """``(topic, message)`` pairs the plant publishes for one sample: one ``/joint_states``.
 
     Parameters
     ----------
     sample : object
         With arrays (n,) ``theta``, ``theta_dot``, ``joint_torque``, ``theta_m``,
-        ``theta_m_dot``, ``motor_torque``, ``current`` (a ``fjr_plant.core.PlantSample``).
+        ``theta_m_dot``, ``current`` (a ``fjr_plant.core.PlantSample``).
     """
-    from fjr_msgs_py.contract import JOINT_STATES, MOTOR_CURRENTS, MOTOR_STATES
-    return [
-        (JOINT_STATES, make_joint_state(classes, stamp_ns, names, sample.theta,
-                                        sample.theta_dot, sample.joint_torque)),
-        (MOTOR_STATES, make_joint_state(classes, stamp_ns, names, sample.theta_m,
-                                        sample.theta_m_dot, sample.motor_torque)),
-        (MOTOR_CURRENTS, make_joint_state(classes, stamp_ns, names, effort=sample.current)),
-    ]
-
-
-def reference_message(classes: MessageClasses, stamp_ns: int, names: Sequence[str],
-                      theta_d: Sequence[float], theta_d_dot: Sequence[float]) -> Any:
-    """``/reference``: θd [rad] in position, θ̇d [rad/s] in velocity."""
-    return make_joint_state(classes, stamp_ns, names, theta_d, theta_d_dot)
+    from fjr_msgs_py.contract import JOINT_STATES, state_names
+    cat = np.concatenate
+    return [(JOINT_STATES, make_joint_state(
+        classes, stamp_ns, state_names(list(names)), cat([sample.theta, sample.theta_m]),
+        cat([sample.theta_dot, sample.theta_m_dot]),
+        cat([sample.joint_torque, sample.current])))]
 
 
 def command_message(classes: MessageClasses, stamp_ns: int, joint: str, v: float) -> Any:

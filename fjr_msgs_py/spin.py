@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
+from types import FrameType
 from typing import Callable
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from fjr_msgs_py.params import wants_help
 from fjr_msgs_py.ros_params import ParameterStartupError
@@ -18,6 +22,8 @@ from fjr_msgs_py.ros_params import ParameterStartupError
 EXECUTOR_ENV = 'FJR_EXECUTOR'
 #: Upper bound [s] on one wait, so shutdown requests are seen promptly.
 SPIN_PERIOD_S = 0.1
+#: The signals that ask a node process to stop.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def make_executor() -> Executor:
@@ -43,15 +49,67 @@ def spin(node: Node, until: Callable[[], bool] = lambda: False) -> None:
         executor.shutdown()
 
 
+class StopRequest:
+    """A SIGINT/SIGTERM handler that only records the request; the spin loop polls it.
+
+    It never raises and never touches ROS, so a signal cannot interrupt ``destroy_node`` or
+    ``rclpy.try_shutdown``, however many arrive and whenever they arrive.
+    """
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signal_name = ''
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        """Record the (first) signal and set :attr:`event`."""
+        if not self.signal_name:
+            self.signal_name = signal.Signals(signum).name
+        self.event.set()
+
+    def install(self) -> bool:
+        """Handle :data:`STOP_SIGNALS` with this object; False (and nothing done) off main."""
+        if threading.current_thread() is not threading.main_thread():
+            return False
+        for s in STOP_SIGNALS:
+            signal.signal(s, self)
+        return True
+
+    @staticmethod
+    def ignore() -> None:
+        """Ignore :data:`STOP_SIGNALS` from now on.
+
+        Unlike a Python handler, ``SIG_IGN`` survives the interpreter's finalization (which
+        resets Python handlers to ``SIG_DFL``), so a late signal cannot kill the exiting process.
+        """
+        for s in STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+
+
 def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable[[], str],
              args: list[str] | None = None,
              exit_code: Callable[[Node], int | None] = lambda node: None) -> int:
     """The ``main()`` of an fjr node executable, in the shape of ros2/examples.
 
     ``--help`` prints ``help_text()``; otherwise ``rclpy.init``, build the node, spin until
-    shutdown (or until ``exit_code(node)`` returns a code), ``destroy_node`` and
+    SIGINT/SIGTERM, an external shutdown or until ``exit_code(node)`` returns a code, call
+    ``node.on_shutdown()`` if the node has that method, then ``destroy_node`` and
     ``rclpy.try_shutdown``. A :class:`~fjr_msgs_py.ros_params.ParameterStartupError` prints
-    ``<executable>: error: ...`` and returns 2; Ctrl-C and an external shutdown return 0.
+    ``<executable>: error: ...`` and returns 2.
+
+    Signals: rclpy's own handlers are not installed (they would shut the context down inside
+    the signal, so the node's last log lines and publications would fail). Instead SIGINT and
+    SIGTERM only set a flag the spin loop polls every :data:`SPIN_PERIOD_S`; further signals
+    are ignored, so the clean-up always runs to completion and the process returns 0 (or the
+    node's own exit code) without a traceback. After the clean-up SIGINT and SIGTERM are
+    ignored (``SIG_IGN``), so a late signal cannot kill the interpreter's exit either; a caller
+    that carries on after ``run_node`` must install its own handlers again. Called off the
+    main thread, rclpy's default handlers are used instead.
+
+    Shutdown hook: ``node.on_shutdown()`` (no arguments, return value ignored), when defined,
+    is called once after spinning stopped and before ``destroy_node``, while the context is
+    still valid, so a node can publish and log a final report. It is skipped if the node
+    could not be built or the context was shut down from outside; an exception it raises
+    propagates after ``destroy_node`` and ``rclpy.try_shutdown`` have run.
 
     Parameters
     ----------
@@ -74,12 +132,15 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
     if wants_help(sys.argv if args is None else args):
         print(help_text())
         return 0
-    rclpy.init(args=args)
+    stop = StopRequest()
+    own_handlers = stop.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO if own_handlers
+               else None)
     node = None
     code = 0
     try:
         node = make_node()
-        spin(node, until=lambda: exit_code(node) is not None)
+        spin(node, until=lambda: stop.event.is_set() or exit_code(node) is not None)
         code = exit_code(node) or 0
     except ParameterStartupError as exc:
         print(f'{executable}: error: {exc}', file=sys.stderr)
@@ -87,7 +148,16 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            hook = getattr(node, 'on_shutdown', None)
+            if callable(hook) and rclpy.ok(context=node.context):
+                hook()
+        finally:
+            try:
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
+            finally:
+                if own_handlers:
+                    stop.ignore()
     return code

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 from numba import njit
@@ -85,6 +86,9 @@ class PlantCore:
         self._no_bounds = np.full(n, np.inf)
         m = params.motor
         self._r, self._k, self._km = m.r, m.k, m.km
+        # Load (or compile) the piecewise kernel now, not in the first real-time period.
+        self.kernel.step_piecewise(self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),), 0.0,
+                                   self.eps)
 
     @property
     def n(self) -> int:
@@ -109,8 +113,26 @@ class PlantCore:
         """φ_k [V] held over the current period."""
         return disturbance_at_step(self.params.disturbance, self.k, self.eps)
 
-    def advance(self, v: np.ndarray) -> None:
+    def advance(self, v: np.ndarray,
+                switches: Sequence[tuple[float, int, float]] = ()) -> np.ndarray:
         """Integrate from t_k to t_{k+1} with voltages ``v`` (shape (n,), [V]) held.
+
+        Parameters
+        ----------
+        v : ndarray, shape (n,)
+            Voltages [V] in force at t_k.
+        switches : sequence of (offset [s], joint index, volts [V]), optional
+            Commands that take effect part-way through the period, in time order: from
+            ``t_k + offset`` on, the joint's motor gets the new voltage (how a real loop
+            applies a command that arrives after its sample). Offsets are clipped to
+            [0, ε]. Each piece is integrated with RK4 at the substep bound; the disturbance
+            stays φ_k over the whole period. Without switches the period is one RK4 call,
+            as in lockstep.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The voltages in force at t_{k+1}.
 
         Raises
         ------
@@ -118,10 +140,20 @@ class PlantCore:
             When the new state is non-finite or beyond the stated bounds; the state is
             left at t_k.
         """
-        v = np.asarray(v, dtype=float)
+        v = np.array(v, dtype=float)
         if v.shape != (self.n,) or _first_outside(v, self._no_bounds) >= 0:
             raise PlantParameterError(f'voltages: expected {self.n} finite values, got {v}')
-        x_next = self.kernel.step(self.x, v, self.disturbance(), self.eps)
+        phi = self.disturbance()
+        if not switches:
+            x_next = self.kernel.step(self.x, v, phi, self.eps)
+        else:
+            x_next, v = self.kernel.step_piecewise(self.x, v, switches, phi, self.eps)
+        self._check(x_next)
+        self.x = x_next
+        self.k += 1
+        return v
+
+    def _check(self, x_next: np.ndarray) -> None:
         if _first_outside(x_next, self._bounds) >= 0:
             bad = np.flatnonzero(~np.isfinite(x_next) | (np.abs(x_next) > self._bounds))
             keys = list(DEFAULT_STATE_BOUNDS)
@@ -132,5 +164,3 @@ class PlantCore:
             raise PlantDivergedError(
                 f'plant state diverged at t = {self.t + self.eps:.6f} s: {what}; '
                 'state kept at the last good step')
-        self.x = x_next
-        self.k += 1

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from typing import Sequence
 
 import numpy as np
 from numba import njit
@@ -171,6 +172,47 @@ def rk4_period_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v: np.ndarray, p
     return True
 
 
+@njit(cache=True, error_model='numpy')
+def rk4_piecewise_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v0: np.ndarray,
+                         sw_t: np.ndarray, sw_j: np.ndarray, sw_v: np.ndarray, phi: float,
+                         eps: float, max_substep: float, open_circuit: bool, out: np.ndarray,
+                         v_out: np.ndarray) -> bool:
+    """One control period in pieces: voltages switch part-way through it.
+
+    From ``x0`` with voltages ``v0``; at offset ``sw_t[i]`` [s] (sorted, clipped to
+    [0, eps]) joint ``sw_j[i]`` switches to ``sw_v[i]``. Each piece of length h gets
+    ``max(1, ceil(h / max_substep - 1e-9))`` RK4 substeps (as :func:`substeps`). ``out``
+    receives the final state, ``v_out`` the final voltages. False if the state became
+    non-finite.
+    """
+    m = x0.shape[0]
+    for j in range(m):
+        out[j] = x0[j]
+    for j in range(v0.shape[0]):
+        v_out[j] = v0[j]
+    piece = np.empty(m)
+    t = 0.0
+    for i in range(sw_t.shape[0]):
+        off = min(max(sw_t[i], 0.0), eps)
+        if off > t:
+            h = off - t
+            for j in range(m):
+                piece[j] = out[j]
+            if not rk4_period_kernel(P, gz, piece, v_out, phi, h,
+                                     max(1, math.ceil(h / max_substep - 1e-9)),
+                                     open_circuit, out):
+                return False
+            t = off
+        v_out[sw_j[i]] = sw_v[i]
+    if eps > t:
+        h = eps - t
+        for j in range(m):
+            piece[j] = out[j]
+        return rk4_period_kernel(P, gz, piece, v_out, phi, h,
+                                 max(1, math.ceil(h / max_substep - 1e-9)), open_circuit, out)
+    return True
+
+
 # --------------------------------------------------------------------------------------------
 # Python API
 # --------------------------------------------------------------------------------------------
@@ -294,6 +336,43 @@ class PlantKernel:
         if not ok:
             raise PlantDivergedError('plant state became non-finite during an RK4 period')
         return out
+
+
+    def step_piecewise(self, x: np.ndarray, v: np.ndarray,
+                       switches: Sequence[tuple[float, int, float]], phi: float,
+                       eps: float) -> tuple[np.ndarray, np.ndarray]:
+        """One period with voltages switching part-way (see :func:`rk4_piecewise_kernel`).
+
+        Parameters
+        ----------
+        x : ndarray, shape (5n,)
+        v : ndarray, shape (n,)
+            Voltages [V] at the start of the period.
+        switches : sequence of (offset [s], joint index, volts [V]), in time order
+        phi, eps : float
+            Disturbance [V] held over the period; period [s].
+
+        Returns
+        -------
+        x_next : ndarray, shape (5n,)
+        v_next : ndarray, shape (n,)
+            The voltages in force at the end.
+        """
+        n5 = 5 * self.n
+        sw_t = np.array([s[0] for s in switches], dtype=np.float64)
+        sw_j = np.array([s[1] for s in switches], dtype=np.int64)
+        sw_v = np.array([s[2] for s in switches], dtype=np.float64)
+        if sw_j.size and (sw_j.min() < 0 or sw_j.max() >= self.n
+                          or not np.all(np.isfinite(sw_v))):
+            raise PlantParameterError(f'switches: bad joint index or voltage in {switches}')
+        out = np.empty(n5)
+        v_out = np.empty(self.n)
+        ok = rk4_piecewise_kernel(self._packed, self._gz, _f64(x, n5, 'x'),
+                                  _f64(v, self.n, 'v'), sw_t, sw_j, sw_v, float(phi),
+                                  float(eps), float(self.params.max_substep), False, out, v_out)
+        if not ok:
+            raise PlantDivergedError('plant state became non-finite during an RK4 period')
+        return out, v_out
 
 
 _KERNELS: dict[int, tuple[weakref.ref, PlantKernel]] = {}

@@ -1,12 +1,15 @@
 """The plant node: integrates the electro-mechanical model and publishes its measurements.
 
-Publishes ``/joint_states``, ``/motor_states``, ``/motor_currents`` (and ``/clock`` in
-lockstep mode, ``/diagnostics`` always); subscribes one ``/<joint>/voltage_command`` per
-joint. A hardware driver that replaces it speaks the same topics.
+Publishes one ``/joint_states`` message per sample (joints, then ``<joint>_motor``
+entries; ``/clock`` too in lockstep) and ``/diagnostics``; subscribes one
+``/<joint>/voltage_command`` per joint. A hardware driver that replaces it speaks the same
+topics.
 
-Lockstep (default): the plant publishes the state at t_k, waits until it holds every
-joint's command stamped t_k, integrates one period and publishes t_{k+1}. Real time: a wall
-timer at the control rate integrates with the latest commands (0 V for a stale one).
+Lockstep (default): the plant publishes the sample at t_k, waits until it holds every
+joint's command stamped t_k, integrates one period and publishes t_{k+1}. Real time: a
+steady timer at the control rate; each sample is stamped with its nominal instant
+t_0 + k ε; a command takes effect when it arrives, part-way through the period (as on real
+hardware), and 0 V replaces a command older than ``realtime.command_timeout_s``.
 """
 
 from __future__ import annotations
@@ -17,27 +20,37 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
+import rclpy.clock
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from fjr_msgs_py.params import node_help
-from fjr_msgs_py.cdr import ContractEncoder, DecodedJointState, encode_clock
+from fjr_msgs_py.cdr import ContractEncoder, encode_clock, JointStateReader
 from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_STATE_FIELDS,
-                                  DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, MOTOR_CURRENTS,
-                                  MOTOR_STATES, STREAM_QOS)
-from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns, read_command
+                                  DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, MODES,
+                                  reader_qos, STREAM_QOS)
+from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.params import node_help
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import run_node
 from fjr_plant.core import DEFAULT_STATE_BOUNDS, PlantCore
 from fjr_plant.errors import PlantDivergedError, PlantError
-from fjr_plant.node_params import MODES, PLANT_SPECS
+from fjr_plant.node_params import PLANT_SPECS
 from fjr_plant.params import plant_params_from_ros
 
-#: Wall period [s] of the lockstep watchdog (start-up wait, retransmission, timeout).
+#: Wall period [s] of the watchdog (start-up wait, lockstep retransmission and timeout).
 WATCHDOG_PERIOD_S = 0.01
+#: Composed lockstep: wall period [s] of the in-memory stepping loop, and the wall time [s]
+#: it steps before it lets the executor run the other callbacks.
+LOCAL_POLL_S = 0.001
+LOCAL_SLICE_S = 0.02
+#: Real time: a tick this fraction of a period early still takes its sample (float rounding).
+TICK_TOLERANCE = 1e-6
+#: Wall time [s] the final diagnostics may take to be acknowledged before the node exits.
+FINAL_REPORT_ACK_S = 2.0
 
 
 class RunFinished(Exception):
@@ -48,8 +61,17 @@ class RunFinished(Exception):
         self.code = code
 
 
+def _percentiles_ms(samples: list[float], prefix: str, suffix: str = '') -> dict[str, float]:
+    if not samples:
+        return {}
+    a = np.asarray(samples) * 1e3
+    return {f'{prefix}_p50_ms{suffix}': float(np.percentile(a, 50)),
+            f'{prefix}_p99_ms{suffix}': float(np.percentile(a, 99)),
+            f'{prefix}_max_ms{suffix}': float(a.max())}
+
+
 class PlantNode(Node):
-    """The simulated robot as a ROS 2 node."""
+    """The simulated robot as a ROS 2 node (lockstep or real time)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('plant', **kwargs)
@@ -69,276 +91,505 @@ class PlantNode(Node):
         self.n_steps = round(p['duration_s'] / self.eps) if p['duration_s'] > 0 else 0
         self.p = p
 
-        state_qos = qos_profile(STREAM_QOS)
-        self.pub_js = self.create_publisher(JointState, JOINT_STATES, state_qos)
-        self.pub_ms = self.create_publisher(JointState, MOTOR_STATES, state_qos)
-        self.pub_cur = self.create_publisher(JointState, MOTOR_CURRENTS, state_qos)
+        self.pub_state = self.create_publisher(JointState, JOINT_STATES,
+                                               qos_profile(STREAM_QOS))
         self.pub_clock = self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS))
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
-        self._pubs = {JOINT_STATES: self.pub_js, MOTOR_STATES: self.pub_ms,
-                      MOTOR_CURRENTS: self.pub_cur}
         # Messages travel as CDR bytes (raw): built and parsed by fjr_msgs_py.cdr, the very
         # encoder the offline simulator writes its bags with.
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
-        for j in self.names:
-            self.create_subscription(JointState, command_topic(j),
-                                     lambda data, joint=j: self._on_command(joint, data),
-                                     state_qos, raw=True)
-        self.commands: dict[str, float] = {}
-        self.command_stamp: dict[str, int] = {}
+        self._readers = {j: JointStateReader([j], command_topic(j)) for j in self.names}
+        cmd_qos = qos_profile(reader_qos(self.mode))
+        self._cmd_subs = [self.create_subscription(JointState, command_topic(j),
+                                                   lambda data, i=i: self._on_command(i, data),
+                                                   cmd_qos, raw=True)
+                          for i, j in enumerate(self.names)]
         self.rejected = 0
         self.finished: RunFinished | None = None
+        self.local: list[Any] = []  # composed: the controllers served in memory, per joint
         self._started = False
-        self._published_at = 0.0  # last (re)transmission of the current state [s, monotonic]
-        self._stale: list[str] = []  # real time: joints whose motor gets 0 V right now
-        self._stale_steps = {j: 0 for j in self.names}  # real time: steps at 0 V, per joint
-        self._step_stamp: int | None = None  # stamp of the current state
-        self._step_published_at = 0.0  # its first transmission: the command timeout counts here
         self._wall0 = time.monotonic()
         self._last_progress = self._wall0
-        self._latencies: list[float] = []
-        self._round_trips: list[float] = []
-        self._retransmits = 0
-        self._missed = 0
-        self.v = np.zeros(len(self.names))
-        if self.mode == 'lockstep':
-            self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._lockstep_watchdog)
-        else:
-            # The wall clock starts once the graph is connected (as in lockstep), so that a
-            # slow start-up under load is not integrated as 0 V on every motor.
-            self._next_tick = None
-            self._timer = None
-            self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._realtime_start)
+        self.loop: LockstepLoop | RealtimeLoop = (
+            LockstepLoop(self) if self.mode == 'lockstep' else RealtimeLoop(self))
+        steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+        self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=steady)
         self.get_logger().info(
             f'{self.mode} plant, {len(self.names)} joints, ε = {self.eps} s, '
             f'{self.core.kernel.substeps(self.eps)} RK4 substeps, '
             + (f'{self.n_steps} steps' if self.n_steps else 'no end'))
 
-    # -- publishing ---------------------------------------------------------------------
-    def _stamp(self) -> int:
-        if self.mode == 'lockstep':
-            return self.core.k * self.period_ns
-        return self.get_clock().now().nanoseconds
+    def attach_local(self, controllers: list[Any]) -> None:
+        """Composed: serve these controllers (one per joint, in joint order) in memory.
 
-    def _publish_state(self, stamp: int) -> None:
+        Each must have ``step_local(stamp, theta, theta_dot, theta_m, theta_m_dot, current)``
+        returning the voltage [V] or None, as
+        :meth:`fjr_controller.node.VoltageController.step_local`. Their commands still go
+        out on the command topics (for recorders); the plant applies the in-memory answer.
+        """
+        if len(controllers) != len(self.names):
+            raise ValueError(f'need one controller per joint {self.names}')
+        self.local = list(controllers)
+        for c in controllers:
+            c.serve_locally()
+        for sub in self._cmd_subs:  # the answers come in memory
+            self.destroy_subscription(sub)
+        self._cmd_subs = []
         if self.mode == 'lockstep':
-            self.pub_clock.publish(encode_clock(stamp))
-        for pub, data in zip((self.pub_js, self.pub_ms, self.pub_cur),
-                             self._enc.plant(stamp, self.core.sample())):
-            pub.publish(data)
-        now = time.monotonic()
-        if stamp != self._step_stamp:
-            self._step_stamp, self._step_published_at = stamp, now
-        self._published_at = now
+            steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+            self._local_timer = self.create_timer(LOCAL_POLL_S, self.loop.run_local,
+                                                  clock=steady)
 
-    def _finish(self, code: int, message: str, level: bytes = DiagnosticStatus.OK) -> None:
-        self._diagnostics(level, message, self._stats())
+    def ask_local(self, i: int, stamp: int) -> float | None:
+        """Joint i's local controller's answer to the current sample (None: not yet)."""
+        x, n = self.core.x, len(self.names)
+        return self.local[i].step_local(stamp, float(x[i]), float(x[n + i]),
+                                        float(x[2 * n + i]), float(x[3 * n + i]),
+                                        float(x[4 * n + i]))
+
+    # -- shared by both loops --------------------------------------------------------------
+    def publish_sample(self, stamp: int) -> None:
+        """Publish the current state as the sample stamped ``stamp`` [ns]."""
+        self.pub_state.publish(self._enc.state(stamp, self.core.sample()))
+
+    def finish(self, code: int, message: str, level: bytes = DiagnosticStatus.OK) -> None:
+        """End the run: final diagnostics (waited for), log, exit code."""
+        self.diagnostics(level, message, self.loop.stats(final=True))
+        self.pub_diag.wait_for_all_acked(Duration(seconds=FINAL_REPORT_ACK_S))
         (self.get_logger().info if code == 0 else self.get_logger().error)(message)
         self.finished = RunFinished(code, message)
 
-    def _diagnostics(self, level: bytes, message: str,
-                     extra: dict[str, Any] | None = None) -> None:
+    def diagnostics(self, level: bytes, message: str,
+                    extra: dict[str, Any] | None = None) -> None:
+        """Publish one plant status on ``/diagnostics``."""
         values = {'step': self.core.k, 'sim_time_s': self.core.t,
                   'wall_time_s': time.monotonic() - self._wall0,
-                  'rejected_messages': self.rejected, 'retransmits': self._retransmits}
+                  'rejected_messages': self.rejected}
         if extra:
             values.update(extra)
-        self.pub_diag.publish(diagnostic_array(make_time(RCLPY_CLASSES, self._stamp()), 'plant',
-                                               level, message, 'fjr_sim', values))
+        self.pub_diag.publish(diagnostic_array(
+            make_time(RCLPY_CLASSES, self.loop.diagnostics_stamp()), 'plant', level, message,
+            'fjr_sim', values))
 
-    def _progress(self) -> None:
+    def progress(self) -> None:
+        """Progress and timing on ``/diagnostics`` and the log, every progress period."""
         now = time.monotonic()
         if now - self._last_progress < self.p['progress_period_s']:
             return
         self._last_progress = now
-        extra = self._stats()
-        self._diagnostics(DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
-                          f'running; {self.rejected} malformed message(s) ignored'
-                          if self.rejected else 'running', extra)
+        extra = self.loop.stats(final=False)
+        wall = now - self._wall0
+        rtf = self.core.t / wall if wall > 0 else 0.0
+        extra['real_time_factor'] = rtf
+        level, message = self.loop.health()
+        if self.rejected:
+            level = max(level, DiagnosticStatus.WARN)
+            message += f'; {self.rejected} malformed message(s) ignored'
+        self.diagnostics(level, message, extra)
         total = f'/{self.n_steps * self.eps:g}' if self.n_steps else ''
         self.get_logger().info(f't = {self.core.t:.3f}{total} s simulated, '
-                               f'real-time factor {extra["real_time_factor"]:.2f}')
+                               f'real-time factor {rtf:.2f}')
 
-    def _stats(self, clear: bool = True) -> dict[str, Any]:
-        """Timing statistics since the last report (and clear the samples unless told)."""
-        wall = time.monotonic() - self._wall0
-        extra: dict[str, Any] = {'real_time_factor': self.core.t / wall if wall > 0 else 0.0,
-                                 'missed_steps': self._missed}
-        if self.mode == 'realtime':
-            extra['stale_command_joints'] = ','.join(self._stale) or '-'
-            extra.update({f'stale_command_steps.{j}': n for j, n in self._stale_steps.items()})
-        if not clear:
-            return extra
-        if self._latencies:
-            lat = np.array(self._latencies) * 1e3
-            extra.update({'latency_p50_ms': float(np.percentile(lat, 50)),
-                          'latency_p99_ms': float(np.percentile(lat, 99)),
-                          'latency_max_ms': float(lat.max())})
-            self._latencies.clear()
-        if self._round_trips:
-            rt = np.array(self._round_trips) * 1e3
-            extra.update({'round_trip_p50_ms': float(np.percentile(rt, 50)),
-                          'round_trip_p99_ms': float(np.percentile(rt, 99)),
-                          'round_trip_max_ms': float(rt.max())})
-            self._round_trips.clear()
-        return extra
+    def reject(self, why: str) -> None:
+        """Count and (throttled) log an ignored message."""
+        self.rejected += 1
+        self.get_logger().warning(f'ignored command: {why}', throttle_duration_sec=1.0)
 
-    # -- commands -----------------------------------------------------------------------
-    def _on_command(self, joint: str, data: bytes) -> None:
-        if self.finished is not None:
-            return
-        try:
-            msg = DecodedJointState(data)
-            v = read_command(msg, joint, command_topic(joint))
-            if abs(v) > self.p['limits.command_v']:
-                raise ContractError(f'{command_topic(joint)}: |v| = {abs(v):.3g} V beyond '
-                                    f"limits.command_v = {self.p['limits.command_v']:g} V")
-        except ContractError as exc:
-            self.rejected += 1
-            self.get_logger().warning(f'ignored command: {exc}', throttle_duration_sec=1.0)
-            return
-        stamp = msg.stamp_ns
-        if self.mode == 'realtime':
-            self.commands[joint] = v
-            self.command_stamp[joint] = stamp
-            return
-        if not self._started or stamp < self._stamp():
-            return  # a late answer to an earlier (re-sent) state: harmless, not counted
-        if stamp != self._stamp():
-            self.rejected += 1
-            self.get_logger().warning(f'ignored command from {joint}: stamp {stamp} ns is not '
-                                      f'the current step {self._stamp()} ns',
-                                      throttle_duration_sec=1.0)
-            return
-        self.commands[joint] = v
-        if len(self.commands) == len(self.names):
-            self._lockstep_advance()
-
-    def _lockstep_advance(self) -> None:
-        if self.n_steps and self.core.k >= self.n_steps:
-            self._finish(0, f'run complete: {self.core.t:.6f} s simulated in '
-                         f'{time.monotonic() - self._wall0:.2f} s wall')
-            return
-        t_start = time.monotonic()
-        self._round_trips.append(t_start - self._published_at)
-        v = np.array([self.commands[j] for j in self.names])
-        self.commands.clear()
-        try:
-            self.core.advance(v)
-        except PlantDivergedError as exc:
-            self._finish(3, str(exc), DiagnosticStatus.ERROR)
-            return
-        self._publish_state(self._stamp())
-        self._latencies.append(time.monotonic() - t_start)
-        self._progress()
-
-    def _graph_ready(self, now: float) -> bool:
-        """Whether every state topic has its subscribers and every joint a commander.
+    def graph_ready(self, now: float) -> bool:
+        """Whether the sample topic has its subscribers and every joint a commander.
 
         Stops the run with exit code 5 once ``lockstep.startup_timeout_s`` has passed.
         """
         n = self.p['lockstep.min_subscribers']
-        short = [t for t, pub in self._pubs.items() if pub.get_subscription_count() < n]
+        short = self.pub_state.get_subscription_count() < n
         silent = [j for j in self.names if self.count_publishers(command_topic(j)) < 1]
         if not short and not silent:
             return True
         if now - self._wall0 > self.p['lockstep.startup_timeout_s']:
-            self._finish(5, f'graph not ready after {self.p["lockstep.startup_timeout_s"]} s: '
-                         f'no command publisher for {silent or "-"}; fewer than {n} '
-                         f'subscribers on {short or "-"}', DiagnosticStatus.ERROR)
+            self.finish(5, f'graph not ready after {self.p["lockstep.startup_timeout_s"]} s: '
+                        f'no command publisher for {silent or "-"}; '
+                        f'{self.pub_state.get_subscription_count()} of {n} subscribers on '
+                        f'{JOINT_STATES}', DiagnosticStatus.ERROR)
         return False
 
-    def _realtime_start(self) -> None:
-        if self.finished is not None or self._started:
-            return
-        now = time.monotonic()
-        if self._graph_ready(now):
-            self._started = True
-            self._watchdog.cancel()
-            self._timer = self.create_timer(self.eps, self._realtime_tick)
-
-    def _lockstep_watchdog(self) -> None:
+    def _on_watchdog(self) -> None:
         if self.finished is not None:
             return
         now = time.monotonic()
         if not self._started:
-            if self._graph_ready(now):
+            if self.graph_ready(now):
                 self._started = True
                 self._wall0 = now
                 self._last_progress = now
-                self._publish_state(self._stamp())
+                self.loop.start(now)
             return
-        waited = now - self._published_at
+        self.loop.watchdog(now)
+
+    def _on_command(self, joint: int, data: bytes) -> None:
+        if self.finished is not None or self.local:
+            return  # composed: the answers came in memory already
+        name = self.names[joint]
+        try:
+            stamp, _, _, effort = self._readers[name].read(data)
+            v = float(effort[0])
+            if not np.isfinite(v):
+                raise ContractError(f'{command_topic(name)}: no effort value')
+            if abs(v) > self.p['limits.command_v']:
+                raise ContractError(f'{command_topic(name)}: |v| = {abs(v):.3g} V beyond '
+                                    f"limits.command_v = {self.p['limits.command_v']:g} V")
+        except ContractError as exc:
+            self.reject(str(exc))
+            return
+        if self._started:
+            self.loop.command(joint, stamp, v)
+
+
+class LockstepLoop:
+    """Simulated time: one period per complete set of commands for the current sample."""
+
+    def __init__(self, node: PlantNode) -> None:
+        self.node = node
+        self.commands: dict[int, float] = {}
+        self.published_at = 0.0  # last (re)transmission of the current sample [s, monotonic]
+        self.step_published_at = 0.0  # its first transmission: the timeout counts from here
+        self.retransmits = 0
+        self.latencies: list[float] = []
+        self.round_trips: list[float] = []
+
+    def stamp(self) -> int:
+        """Stamp of the current sample, k · period_ns."""
+        return self.node.core.k * self.node.period_ns
+
+    def diagnostics_stamp(self) -> int:
+        """Simulated time of the current sample [ns]."""
+        return self.stamp()
+
+    def start(self, now: float) -> None:
+        """Publish sample 0."""
+        self._publish(now)
+
+    def _publish(self, now: float, first: bool = True) -> None:
+        node = self.node
+        stamp = self.stamp()
+        node.pub_clock.publish(encode_clock(stamp))
+        node.publish_sample(stamp)
+        if first:
+            self.step_published_at = now
+        self.published_at = now
+
+    def command(self, joint: int, stamp: int, v: float) -> None:
+        """Take joint's command; advance once every joint answered the current sample."""
+        node = self.node
+        current = self.stamp()
+        if stamp < current:
+            return  # a late answer to an earlier (re-sent) sample: harmless, not counted
+        if stamp != current:
+            node.reject(f'command from {node.names[joint]}: stamp {stamp} ns is not the '
+                        f'current step {current} ns')
+            return
+        self.commands[joint] = v
+        if len(self.commands) == len(node.names):
+            self._advance()
+
+    def _advance(self) -> None:
+        node, core = self.node, self.node.core
+        if node.n_steps and core.k >= node.n_steps:
+            node.finish(0, f'run complete: {core.t:.6f} s simulated in '
+                        f'{time.monotonic() - node._wall0:.2f} s wall')
+            return
+        t_start = time.monotonic()
+        self.round_trips.append(t_start - self.published_at)
+        v = np.array([self.commands[i] for i in range(len(node.names))])
+        self.commands.clear()
+        try:
+            core.advance(v)
+        except PlantDivergedError as exc:
+            node.finish(3, str(exc), DiagnosticStatus.ERROR)
+            return
+        self._publish(time.monotonic())
+        self.latencies.append(time.monotonic() - t_start)
+        node.progress()
+
+    def run_local(self) -> None:
+        """Composed: step while every local controller answers, for one time slice."""
+        node, core = self.node, self.node.core
+        if not node._started or node.finished is not None:
+            return
+        deadline = time.monotonic() + LOCAL_SLICE_S
+        n = len(node.names)
+        while node.finished is None and time.monotonic() < deadline:
+            stamp = self.stamp()
+            for i in range(n):
+                if i not in self.commands:
+                    v = node.ask_local(i, stamp)
+                    if v is None:
+                        return  # waits for a reference window; asked again next poll
+                    self.commands[i] = v
+            for c in node.local:
+                c.flush()
+            self._advance()
+
+    def watchdog(self, now: float) -> None:
+        """Command timeout (exit 4) and retransmission of an unanswered sample."""
+        node = self.node
         # Step 0's answers include the controllers' start-up (discovery, first matching), so
         # they get the start-up allowance; every later step the command timeout.
-        limit_name = 'lockstep.startup_timeout_s' if self.core.k == 0 else \
+        limit = 'lockstep.startup_timeout_s' if node.core.k == 0 else \
             'lockstep.command_timeout_s'
-        if now - self._step_published_at > self.p[limit_name]:
-            missing = [j for j in self.names if j not in self.commands]
-            self._finish(4, f'no command from {", ".join(missing)} for step {self.core.k} '
-                         f'within {limit_name} = {self.p[limit_name]} s; stopping',
-                         DiagnosticStatus.ERROR)
+        if now - self.step_published_at > node.p[limit]:
+            missing = [j for i, j in enumerate(node.names) if i not in self.commands]
+            node.finish(4, f'no command from {", ".join(missing)} for step {node.core.k} '
+                        f'within {limit} = {node.p[limit]} s; stopping',
+                        DiagnosticStatus.ERROR)
             return
-        if waited > self.p['lockstep.retransmit_period_s']:
-            # Start-up race or a sample lost under load: send the same state again; the
+        if not node.local and now - self.published_at > node.p['lockstep.retransmit_period_s']:
+            # Start-up race or a sample lost under load: send the same sample again; the
             # controllers answer a repeated stamp with the same command.
-            self._retransmits += 1
-            self._publish_state(self._stamp())
+            self.retransmits += 1
+            self._publish(now, first=False)
 
-    # -- real time ----------------------------------------------------------------------
-    def _realtime_tick(self) -> None:
-        if self.finished is not None:
+    def health(self) -> tuple[bytes, str]:
+        """Level and message of a progress report."""
+        return DiagnosticStatus.OK, 'running'
+
+    def stats(self, final: bool) -> dict[str, Any]:
+        """Timing since the last report: step latency and round trip [ms]."""
+        out: dict[str, Any] = {'retransmits': self.retransmits, 'missed_steps': 0}
+        out.update(_percentiles_ms(self.latencies, 'latency'))
+        out.update(_percentiles_ms(self.round_trips, 'round_trip'))
+        self.latencies.clear()
+        self.round_trips.clear()
+        return out
+
+
+class RealtimeLoop:
+    """Wall clock: a sample every period; commands applied on arrival, part-way through.
+
+    Sample k is stamped ``t0 + k · period_ns`` (t0: the ROS clock when the run starts) and
+    taken at the steady-clock instant ``wall0 + k ε``. A command is accepted only if it
+    answers a sample this plant published and is newer than the joint's last one; it takes
+    effect at its arrival, measured on the steady clock. Its latency is the arrival minus its
+    sample's instant; it is *late* when it arrives after the next sample's instant.
+    """
+
+    def __init__(self, node: PlantNode) -> None:
+        self.node = node
+        n = len(node.names)
+        self.t0_ns = 0
+        self.wall0 = 0.0
+        self.published_k = -1
+        self.v = np.zeros(n)
+        self.events: list[tuple[float, int, float]] = []  # (time since wall0 [s], joint, v)
+        self.last_cmd_k = [-1] * n
+        self.on_time: dict[int, int] = {}
+        self.served = 0
+        self.missed = 0
+        self.published = 0
+        self.late = [0] * n
+        self.answered = [0] * n
+        self.stale_steps = [0] * n
+        self.stale: list[str] = []
+        self.latency: list[list[float]] = [[] for _ in range(n)]
+        self.reported = [0] * n  # latencies already summarised in a progress report
+        self.tick_lateness: list[float] = []
+        self._timer: Any = None
+        self.started = False
+
+    def diagnostics_stamp(self) -> int:
+        """The ROS clock now [ns]."""
+        return self.node.get_clock().now().nanoseconds
+
+    def start(self, now: float) -> None:
+        """Start the steady timer at the control rate; its first tick takes sample 0.
+
+        Composed (controllers served in memory), the process's own loop keeps the time
+        instead, as a controller manager does: :meth:`next_due` and :meth:`tick`.
+        """
+        self.started = True
+        if self.node.local:
             return
+        steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+        self._timer = self.node.create_timer(self.node.eps, self._tick, clock=steady)
+
+    def next_due(self) -> float | None:
+        """Steady-clock time [s] of the next sample (None before the start)."""
+        if not self.started:
+            return None
+        if self.published_k < 0:
+            return time.monotonic()
+        return self.wall0 + (self.node.core.k + 1) * self.node.eps
+
+    def tick(self) -> None:
+        """One tick driven by the caller's clock (composed)."""
+        self._tick()
+
+    def _anchor(self) -> None:
+        """At the first tick: anchor the sample grid on the timer's own schedule.
+
+        rcl timers keep their phase, so a tick's lateness is then the executor's, not the
+        timer's phase.
+        """
+        node = self.node
         now = time.monotonic()
-        if self._next_tick is None:
-            self._next_tick = now
-            self._wall0 = now
-        late = now - self._next_tick
-        missed = int(late // self.eps) if late > self.eps else 0
-        if missed:
-            # The physics does not wait: the periods this tick came too late for are
-            # integrated with the held voltages (no sample published for them) and counted.
-            self._next_tick += missed * self.eps
-            if self.n_steps:
-                missed = min(missed, max(0, self.n_steps - self.core.k - 1))
-            self._missed += missed
-        self._next_tick += self.eps
-        stamp_now = self.get_clock().now().nanoseconds
-        timeout_ns = self.p['realtime.command_timeout_s'] * NS_PER_S
-        stale = []
-        for i, j in enumerate(self.names):
-            fresh = j in self.commands and stamp_now - self.command_stamp[j] <= timeout_ns
-            self.v[i] = self.commands[j] if fresh else 0.0
-            if not fresh and self.core.k > 0:
-                stale.append(j)
-                self._stale_steps[j] += 1
-        if stale != self._stale:
-            self._stale = stale
-            if stale:
-                self.get_logger().warning(
-                    f'no command within realtime.command_timeout_s = '
-                    f"{self.p['realtime.command_timeout_s']} s from {', '.join(stale)}: "
-                    f'applying 0 V to its motor', throttle_duration_sec=1.0)
-            self._diagnostics(DiagnosticStatus.WARN if stale else DiagnosticStatus.OK,
-                              f'0 V (stale command): {", ".join(stale)}' if stale
-                              else 'every motor commanded', self._stats(clear=False))
-        if self.n_steps and self.core.k >= self.n_steps:
-            self._finish(0, f'run complete: {self.core.t:.3f} s at real time, '
-                         f'{self._missed} missed steps')
+        ros_now = node.get_clock().now().nanoseconds
+        until_next = (self._timer.time_until_next_call() or 0) if self._timer else node.period_ns
+        scheduled = now + until_next / NS_PER_S - node.eps
+        if not now - node.eps < scheduled <= now:
+            scheduled = now
+        self.wall0 = scheduled
+        self.t0_ns = ros_now - round((now - scheduled) * NS_PER_S)
+        self._publish(0)
+
+    def _publish(self, k: int) -> None:
+        self.node.publish_sample(self.t0_ns + k * self.node.period_ns)
+        self.published_k = k
+        self.published += 1
+        if k == 0 and self.node.local:
+            for i in range(len(self.node.names)):
+                v = self.node.ask_local(i, self.t0_ns)
+                if v is not None:
+                    self.command(i, self.t0_ns, v)
+            for c in self.node.local:
+                c.flush()
+
+    def watchdog(self, now: float) -> None:
+        """Nothing to watch: the timer drives the loop."""
+
+    def command(self, joint: int, stamp: int, v: float) -> None:
+        """Apply a command from now on, if it answers a published sample newer than the last."""
+        node = self.node
+        arrival = time.monotonic() - self.wall0
+        k, rem = divmod(stamp - self.t0_ns, node.period_ns)
+        if rem or k < 0 or k > self.published_k:
+            node.reject(f'command from {node.names[joint]}: stamp {stamp} ns answers no '
+                        'sample this plant published')
             return
-        if self.core.k == 0:
-            self._publish_state(stamp_now)
+        if k <= self.last_cmd_k[joint]:
+            node.reject(f'command from {node.names[joint]}: sample {k} already answered')
+            return
+        self.last_cmd_k[joint] = k
+        self.events.append((arrival, joint, v))
+        latency = arrival - k * node.eps
+        self.latency[joint].append(latency)
+        self.answered[joint] += 1
+        if latency > node.eps:
+            self.late[joint] += 1
+            return
+        count = self.on_time.get(k, 0) + 1
+        if count == len(node.names):
+            self.served += 1
+            self.on_time.pop(k, None)
+        else:
+            self.on_time[k] = count
+        if len(self.on_time) > 1000:  # samples never completed: forget the oldest
+            self.on_time.pop(min(self.on_time))
+
+    def _tick(self) -> None:
+        node, core = self.node, self.node.core
+        if node.finished is not None:
+            return
+        if self.published_k < 0:
+            self._anchor()
+            return
+        now = time.monotonic() - self.wall0
+        k_due = int(now / node.eps + TICK_TOLERANCE)
+        if node.n_steps:
+            k_due = min(k_due, node.n_steps)
+        if k_due <= core.k:
+            return
+        self.tick_lateness.append(now - k_due * node.eps)
+        timeout = node.p['realtime.command_timeout_s']
+        first = core.k
         try:
-            for _ in range(missed):
-                self.core.advance(self.v)
-            self.core.advance(self.v)
+            while core.k < k_due:
+                p = core.k
+                self._timeouts(p, timeout)
+                end = (p + 1) * node.eps
+                switches = []
+                while self.events and self.events[0][0] < end:
+                    t, j, v = self.events.pop(0)
+                    switches.append((t - p * node.eps, j, v))
+                self.v = core.advance(self.v, switches)
         except PlantDivergedError as exc:
-            self._finish(3, str(exc), DiagnosticStatus.ERROR)
+            node.finish(3, str(exc), DiagnosticStatus.ERROR)
             return
-        self._publish_state(self.get_clock().now().nanoseconds)
-        self._latencies.append(time.monotonic() - now)
-        self._progress()
+        self.missed += k_due - first - 1
+        if node.n_steps and core.k >= node.n_steps:
+            self._publish(core.k)
+            node.finish(0, f'run complete: {core.t:.3f} s at real time, '
+                        f'{self.served} of {core.k} periods served, {self.missed} samples '
+                        'missed')
+            return
+        if node.local:
+            # As a controller manager does: read, update every controller, write; then the
+            # sample and the commands go out on their topics for the record.
+            stamp = self.t0_ns + core.k * node.period_ns
+            self.published_k = core.k  # what the controllers answer is this sample
+            for i in range(len(node.names)):
+                v = node.ask_local(i, stamp)
+                if v is not None:
+                    self.command(i, stamp, v)
+        self._publish(core.k)
+        for c in node.local:
+            c.flush()
+        node.progress()
+
+    def _timeouts(self, p: int, timeout: float) -> None:
+        """0 V for a motor whose last command answers a sample older than ``timeout``."""
+        node = self.node
+        stale = []
+        for j, name in enumerate(node.names):
+            k = max(self.last_cmd_k[j], 0)  # before a first command: from the start
+            if (p - k) * node.eps > timeout:
+                self.v[j] = 0.0
+                stale.append(name)
+                self.stale_steps[j] += 1
+        if stale != self.stale:
+            self.stale = stale
+            if stale:
+                node.get_logger().warning(
+                    f'no command within realtime.command_timeout_s = {timeout} s from '
+                    f'{", ".join(stale)}: applying 0 V to its motor', throttle_duration_sec=1.0)
+            node.diagnostics(DiagnosticStatus.WARN if stale else DiagnosticStatus.OK,
+                             f'0 V (stale command): {", ".join(stale)}' if stale
+                             else 'every motor commanded', self.counters())
+
+    def health(self) -> tuple[bytes, str]:
+        """Level and message of a progress report."""
+        if self.stale:
+            return DiagnosticStatus.WARN, f'0 V (stale command): {", ".join(self.stale)}'
+        return DiagnosticStatus.OK, 'running'
+
+    def counters(self) -> dict[str, Any]:
+        """Cumulative counters of the run, per joint where they are per joint."""
+        node = self.node
+        periods = node.core.k
+        out: dict[str, Any] = {
+            'periods': periods, 'served_periods': self.served,
+            'served_fraction': self.served / periods if periods else 0.0,
+            'missed_steps': self.missed, 'published_samples': self.published,
+            'stale_command_joints': ','.join(self.stale) or '-'}
+        for j, name in enumerate(node.names):
+            out[f'skipped_samples.{name}'] = max(0, self.published - self.answered[j])
+            out[f'late_commands.{name}'] = self.late[j]
+            out[f'stale_command_steps.{name}'] = self.stale_steps[j]
+        return out
+
+    def stats(self, final: bool) -> dict[str, Any]:
+        """Counters, plus latency [ms] per joint: whole run if ``final``, else since last."""
+        out = self.counters()
+        lateness: list[float] = self.tick_lateness
+        out.update(_percentiles_ms(lateness, 'tick_lateness'))
+        self.tick_lateness = []
+        everyone: list[float] = []
+        for j, name in enumerate(self.node.names):
+            samples = self.latency[j] if final else self.latency[j][self.reported[j]:]
+            self.reported[j] = len(self.latency[j])
+            out.update(_percentiles_ms(samples, 'latency', f'.{name}'))
+            everyone.extend(samples)
+        out.update(_percentiles_ms(everyone, 'latency'))
+        return out
 
 
 def main(args: list[str] | None = None) -> int:
@@ -349,7 +600,6 @@ def main(args: list[str] | None = None) -> int:
                           '2 bad parameter, 3 divergence, 4 command timeout, 5 graph not '
                           'ready.', PLANT_SPECS),
         args, exit_code=lambda node: node.finished.code if node.finished is not None else None)
-
 
 
 if __name__ == '__main__':

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+from fjr_msgs_py.contract import MODES  # noqa: F401 - re-exported
 from fjr_msgs_py.params import ParamSpec
-
-MODES = ('lockstep', 'realtime')
 
 _ARR = 'double_array'
 PLANT_SPECS: list[ParamSpec] = [
