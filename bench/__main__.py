@@ -12,7 +12,8 @@ from typing import Any, Callable
 
 from bench.common import bench_domain, LoadMonitor, log, set_ros_env, system_info
 
-SECTIONS = ('dynamics', 'offline', 'graph_lockstep', 'graph_realtime')
+SECTIONS = ('dynamics', 'offline', 'graph_lockstep', 'graph_realtime', 'realtime',
+            'latency_budget')
 
 #: Project targets (stated by the project lead) and how each is judged here.
 TARGETS: dict[str, dict[str, Any]] = {
@@ -40,7 +41,44 @@ TARGETS: dict[str, dict[str, Any]] = {
         'target': 'real-time graph: step latency p99 <= 0.5 ms',
         'judged_on': 'graph_realtime.separate.latency_ms.p99_ms_median_of_windows '
                      '(worst window shown too)', 'limit': 0.5},
+    'rt_composed_served': {
+        'target': 'real time, composed, 20 s: >= 99.5 % of periods served',
+        'judged_on': 'realtime.realtime.composed.served_fraction', 'limit': 0.995},
+    'rt_composed_latency_p99': {
+        'target': 'real time, composed: p99 sample->command latency <= 0.4 ms',
+        'judged_on': 'realtime.realtime.composed.latency_p99_ms', 'limit': 0.4},
+    'rt_composed_error_ratio': {
+        'target': 'real time, composed: per-joint max |e| <= 1.05x lockstep',
+        'judged_on': 'worst joint of realtime.realtime.composed.per_joint.'
+                     'max_abs_error_ratio_to_lockstep', 'limit': 1.05},
+    'rt_composed_chatter': {
+        'target': 'real time, composed: chatter <= 1 jump/s',
+        'judged_on': 'worst joint chattering_steps_per_s', 'limit': 1.0},
+    'rt_separate_served': {
+        'target': 'real time, six processes: >= 95 % of periods served',
+        'judged_on': 'realtime.realtime.separate.served_fraction', 'limit': 0.95},
+    'rt_separate_latency_p99': {
+        'target': 'real time, six processes: p99 latency <= 2 ms',
+        'judged_on': 'realtime.realtime.separate.latency_p99_ms', 'limit': 2.0},
+    'rt_separate_error_ratio': {
+        'target': 'real time, six processes: per-joint max |e| <= 1.25x lockstep',
+        'judged_on': 'worst joint max_abs_error_ratio_to_lockstep', 'limit': 1.25},
+    'rt_separate_chatter': {
+        'target': 'real time, six processes: chatter <= 5 jumps/s',
+        'judged_on': 'worst joint chattering_steps_per_s', 'limit': 5.0},
+    'lockstep10_composed_wall': {
+        'target': 'lockstep 10 s, composed, whole command <= 5 s wall (bit-identical)',
+        'judged_on': 'realtime.lockstep.composed.whole_command_wall_s', 'limit': 5.0},
+    'lockstep10_separate_wall': {
+        'target': 'lockstep 10 s, six processes, whole command <= 12 s wall (bit-identical)',
+        'judged_on': 'realtime.lockstep.separate.whole_command_wall_s', 'limit': 12.0},
 }
+
+
+def _worst(doc: dict[str, Any], mode: str, key: str) -> Any:
+    joints = _get(doc, 'realtime', 'realtime', mode, 'per_joint') or {}
+    vals = [j.get(key) for j in joints.values() if j.get(key) is not None]
+    return max(vals) if vals else None
 
 
 def _get(doc: dict[str, Any], *path: Any) -> Any:
@@ -96,6 +134,18 @@ def evaluate_targets(doc: dict[str, Any]) -> dict[str, Any]:
           _get(doc, 'graph_realtime', 'separate', 'latency_ms', 'p99_ms_median_of_windows'),
           True, {'p99_ms_worst_window':
                  _get(doc, 'graph_realtime', 'separate', 'latency_ms', 'p99_ms_worst_window')})
+    for mode in ('composed', 'separate'):
+        judge(f'rt_{mode}_served', _get(doc, 'realtime', 'realtime', mode, 'served_fraction'),
+              False)
+        judge(f'rt_{mode}_latency_p99',
+              _get(doc, 'realtime', 'realtime', mode, 'latency_p99_ms'), True)
+        judge(f'rt_{mode}_error_ratio', _worst(doc, mode, 'max_abs_error_ratio_to_lockstep'),
+              True)
+        judge(f'rt_{mode}_chatter', _worst(doc, mode, 'chattering_steps_per_s'), True)
+        judge(f'lockstep10_{mode}_wall',
+              _get(doc, 'realtime', 'lockstep', mode, 'whole_command_wall_s'), True,
+              {'bit_identical': _get(doc, 'realtime', 'lockstep', mode,
+                                     'bit_identical_to_simulate')})
     return out
 
 
@@ -127,6 +177,9 @@ def main(argv: list[str] | None = None) -> int:
         return go
     runners['graph_lockstep'] = graph(graph_bench.run_lockstep)
     runners['graph_realtime'] = graph(graph_bench.run_realtime)
+    from bench import realtime_bench
+    runners['realtime'] = graph(realtime_bench.run_realtime)
+    runners['latency_budget'] = lambda: realtime_bench.run_latency_budget(args.quick)
     for name in only:
         log(f'=== {name}')
         mon = LoadMonitor().start()

@@ -125,14 +125,17 @@ def controller_setting(scenario: Scenario, joint: str, name: str) -> Any:
 
 def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
                     progress: ProgressFn | None = None,
-                    latency: LatencyModel | None = None) -> float:
+                    latency: LatencyModel | None = None,
+                    before_step: Callable[[int, list[VoltageLaw]], None] | None = None) -> float:
     """Run one scenario offline and record it; returns the wall time [s] of the loop.
 
     The loop does what the lockstep graph does, in its order: the trajectory's windows
     (published when the run enters the previous one), the plant's sample, each joint's law
     on that sample and the reference sampled at its stamp, the commands, the controller
     states every n-th step, one period of the plant. With ``latency`` the commands take
-    effect part-way through the period instead (:class:`LatencyModel`).
+    effect part-way through the period instead (:class:`LatencyModel`). ``before_step(k,
+    laws)`` is called before the laws answer sample k (e.g. to replay a live gain change:
+    assign ``laws[j].params``).
     """
     eps = scenario.control_period
     duration = scenario.duration if duration is None else float(duration)
@@ -178,6 +181,8 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
             thmd, ia = s.theta_m_dot.tolist(), s.current.tolist()
             ref = track.sample(stamp)
             assert ref is not None
+            if before_step is not None:
+                before_step(k, laws)
             thd, thdd = ref[0].tolist(), ref[1].tolist()
             v = []
             for j, law in enumerate(laws):

@@ -101,6 +101,9 @@ class VoltageController(Node):
         self.rejected = 0
         self.steps = 0
         self.saturated_steps = 0
+        self._gains_pending = False
+        #: Stamp [ns] of the first sample answered with the newest live gains (-1: none).
+        self.gains_changed_at = -1
         self.stepper: LockstepStepper | RealtimeStepper = (
             LockstepStepper(self, p['min_command_subscribers']) if self.mode == 'lockstep'
             else RealtimeStepper(self, p['realtime.max_sample_age_periods']))
@@ -137,6 +140,7 @@ class VoltageController(Node):
     def _apply_parameters(self, params: list[Any]) -> None:
         if any(prm.name in LAW_PARAMETER_FIELDS for prm in params):
             self.law.params = law_params_from_ros(self._candidate([]))
+            self._gains_pending = True
             self.get_logger().info(f'{self.joint}: gains now {self.law.params}')
 
     # -- inputs ----------------------------------------------------------------------------
@@ -226,6 +230,10 @@ class VoltageController(Node):
             return None
         self.steps += 1
         self.saturated_steps += int(out.saturated)
+        if self._gains_pending:  # say at once (and so in the bag) from which sample on
+            self._gains_pending = False
+            self.gains_changed_at = inputs.stamp
+            self._report()
         return self._enc.command(self.joint, inputs.stamp, out.v), out
 
     def publish_state(self, stamp: int, out: LawOutput, index: int) -> None:
@@ -235,7 +243,8 @@ class VoltageController(Node):
 
     def _report(self) -> None:
         values = {'steps': self.steps, 'rejected_messages': self.rejected,
-                  'saturated_steps': self.saturated_steps, **self.stepper.stats()}
+                  'saturated_steps': self.saturated_steps,
+                  'gains_changed_at_stamp_ns': self.gains_changed_at, **self.stepper.stats()}
         self.pub_diag.publish(diagnostic_array(
             self.get_clock().now().to_msg(), self.get_name(),
             DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running',

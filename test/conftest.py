@@ -7,7 +7,7 @@ process inherits it; parallel test sessions lease different domains (fjr_bringup
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import os
 from pathlib import Path
 import subprocess
@@ -31,12 +31,33 @@ def ros_domain_id() -> int:
 
 @dataclass
 class StreamGraph:
-    """The test process's ROS side: a node with one publisher per stream topic."""
+    """The test process's ROS side: a node with one publisher per stream topic.
+
+    ``pubs`` is keyed by topic: ``/joint_states`` (sensor_msgs/JointState, one message per
+    sample), ``/reference`` (trajectory_msgs/JointTrajectory windows, transient local as the
+    contract has it), ``/<joint>/voltage_command`` and ``/<joint>/controller_state``.
+    """
 
     env: dict[str, str]
     context: Any
     node: Any
     pubs: dict[str, Any]
+    specs: dict[str, Any] = field(default_factory=dict)
+
+    def renew_latched(self) -> None:
+        """Replace the transient-local publishers (``/reference``) by new ones.
+
+        A latched publisher hands its history to every subscriber that joins later; a test
+        starting a new recorder calls this first, so that the recorder does not get the
+        windows an earlier test published.
+        """
+        from fjr_msgs_py.ros import msg_class, qos_profile
+
+        for name, spec in self.specs.items():
+            if spec.qos.transient_local:
+                self.node.destroy_publisher(self.pubs[name])
+                self.pubs[name] = self.node.create_publisher(
+                    msg_class(spec.msgtype), name, qos_profile(spec.qos))
 
 
 @pytest.fixture(scope='session')
@@ -44,6 +65,8 @@ def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
     """Publishers of every stream topic of a 3-joint graph, in a private rclpy context.
 
     Stands in for plant, controllers and trajectory when a test drives a real recorder.
+    Volatile topics get a deep writer history (DDS can repair a sample lost under load);
+    the latched ``/reference`` keeps the contract's QoS, as the trajectory node offers it.
     """
     import rclpy
     from rclpy.context import Context
@@ -61,9 +84,11 @@ def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
         pubs = {}
         for spec in specs:
             qos = qos_profile(spec.qos)
-            qos.depth = 10_000  # a deep writer history lets DDS repair a sample lost under load
+            if not spec.qos.transient_local:
+                qos.depth = 10_000  # a deep writer history lets DDS repair a lost sample
             pubs[spec.name] = node.create_publisher(msg_class(spec.msgtype), spec.name, qos)
-        yield StreamGraph(env=ros_env(ros_domain_id), context=context, node=node, pubs=pubs)
+        yield StreamGraph(env=ros_env(ros_domain_id), context=context, node=node, pubs=pubs,
+                          specs={s.name: s for s in specs})
     finally:
         node.destroy_node()
         context.try_shutdown()

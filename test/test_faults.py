@@ -209,56 +209,76 @@ def command_stamps(bag: Path, joint: str) -> np.ndarray:
                         for _, _, raw in reader.messages(connections=cons)])
 
 
-def stale_reported(out_dir: Path, joint: str, after_line: int) -> bool:
-    """Whether the plant logged 0 V for ``joint`` after line ``after_line`` of its log."""
-    lines = (out_dir / 'logs' / 'plant.log').read_text().splitlines()[after_line:]
-    return any('applying 0 V' in ln and joint in ln.split('from ')[-1] for ln in lines)
-
-
 def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
     """Kill joint2's controller mid-run: its motor gets 0 V; restarted, it tracks again.
 
     Stated recovery: from 3 s after its first new command on, joint2 tracks about as well as
     the joints whose controllers never stopped (max |e| within 1.5x theirs + 0.05 rad).
+    Every phase waits for its event (commands seen, the plant's 0 V report, 4.5 s of new
+    commands), then ``fjr run`` is stopped with SIGINT: no phase depends on how fast the
+    machine starts a process.
     """
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
+    from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
 
     out = tmp_path / 'run'
-    duration = 14.0
-    scenario = load_scenario('sim1', ['plant:progress_period_s=0.1'])
     context = Context()
     rclpy.init(context=context)
     node = rclpy.create_node('restart_watcher', context=context)
-    seen: list[int] = []
-    node.create_subscription(JointState, '/joint2/voltage_command',
-                             lambda m: seen.append(m.header.stamp.sec), 10)
+    seen: list[int] = []  # stamps [ns] of joint2's commands
+    node.create_subscription(
+        JointState, '/joint2/voltage_command',
+        lambda m: seen.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 10)
+    stale: list[str] = []  # the plant's stale-command joints, as it reports them
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == 'plant':
+                stale.extend(kv.value for kv in st.values if kv.key == 'stale_command_joints')
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 100)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    g = GraphThread(scenario, out, duration, ros_domain_id, realtime=True)
+
+    def spin_until(cond: Any, timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > deadline or proc.poll() is not None:
+                pytest.fail(f'{what} (fjr run exit code {proc.poll()})')
+            executor.spin_once(timeout_sec=0.1)
+
+    proc = _fjr_run(out, 600.0, ros_domain_id, '--realtime')
     restarted = None
     try:
-        deadline = time.monotonic() + 60
-        while len(seen) < 200 and time.monotonic() < deadline:  # joint2 is under control
-            executor.spin_once(timeout_sec=0.1)
-        assert len(seen) >= 200, 'joint2_controller never commanded'
+        spin_until(lambda: len(seen) >= 200, WAIT_S, 'joint2_controller never commanded')
         pid = wait_for(lambda: node_pid(out, 'joint2_controller'), WAIT_S, 'joint2_controller')
         argv = [a.decode() for a in Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0') if a]
         env = dict(e.decode().split('=', 1) for e in
                    Path(f'/proc/{pid}/environ').read_bytes().split(b'\0') if b'=' in e)
-        lines_before = len((out / 'logs' / 'plant.log').read_text().splitlines())
         os.kill(pid, signal.SIGKILL)
-        wait_for(lambda: stale_reported(out, 'joint2', lines_before), 60,
-                 'the plant to report joint2 at 0 V')
+        stale.clear()
+        # The event itself: the plant's diagnostic (not its throttled log) naming joint2.
+        spin_until(lambda: any('joint2' in v for v in stale), WAIT_S,
+                   'the plant never reported joint2 at 0 V')
+        before = len(seen)
         log = open(out / 'logs' / 'joint2_controller.restarted.log', 'w')  # noqa: SIM115
         restarted = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)
+        spin_until(lambda: len(seen) > before, WAIT_S, 'the restarted controller never commanded')
+        first_new = seen[before]
+        spin_until(lambda: seen[-1] > first_new + 4.5e9, WAIT_S,
+                   'the restarted controller did not command for 4.5 s')
+        proc.send_signal(signal.SIGINT)
+        text, _ = proc.communicate(timeout=WAIT_S)
     finally:
         executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
-        g.join()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
         if restarted is not None:
             restarted.send_signal(signal.SIGINT)
             try:
@@ -266,12 +286,11 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
             except subprocess.TimeoutExpired:
                 restarted.kill()
                 restarted.wait()
-    # The bringup reports the killed process (nothing silently lost); the plant finished.
-    assert isinstance(g.error, FjrError), g.error
-    assert 'joint2_controller exited with code -9' in str(g.error), g.error
-    assert 'plant exited' not in str(g.error), g.error
+    # The bringup reports the killed process (nothing silently lost).
+    assert proc.returncode == 2, text
+    assert 'joint2_controller exited with code -9' in text, text
+    assert 'plant exited' not in text, text
     run = read_run(out / 'bag')
-    assert run.t[-1] - run.t[0] > duration - 1.0  # the run was not cut short
     statuses = plant_statuses(out / 'bag')
     assert any(level == 1 and 'joint2' in m for level, m, _ in statuses), \
         'the plant did not report joint2 at 0 V'

@@ -7,13 +7,14 @@ import csv
 import dataclasses
 import json
 import re
+import shutil
 from pathlib import Path
 
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from fjr_bringup.bag import Run, read_run
+from fjr_bringup.bag import BagRecoveredWarning, Run, read_run
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser
 from fjr_bringup.compare import compare, compare_report
 from fjr_bringup.errors import BagError
@@ -29,6 +30,7 @@ from fjr_bringup.figures import (
 from fjr_bringup.report import METRIC_COLUMNS, report_text
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
+from fjr_controller.trajectory import evaluate
 
 DURATION = 0.3
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
@@ -192,44 +194,104 @@ def test_export_csv(runs: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / 'csv'
     paths = export_csv(bag, out)
     names = ['joint1', 'joint2', 'joint3']
-    assert [p.name for p in paths] == ['joint_states.csv', 'motor_states.csv',
-                                       'motor_currents.csv', 'reference.csv',
+    assert [p.name for p in paths] == ['joint_states.csv', 'motor_states.csv', 'reference.csv',
                                        'voltage_commands.csv', 'controller_state.csv']
     expect_cols = {
         'joint_states.csv': ['position', 'velocity', 'effort'],
-        'motor_states.csv': ['position', 'velocity', 'effort'],
-        'motor_currents.csv': ['effort'],
+        'motor_states.csv': ['position', 'velocity', 'current'],
         'reference.csv': ['position', 'velocity'],
         'voltage_commands.csv': ['voltage'],
         'controller_state.csv': ['u_unclipped', 'vd_hat', 'theta_md', 'theta_md_dot',
                                  'error', 'integral', 'saturated'],
     }
-    counts = {'joint_states.csv': '/joint_states', 'motor_states.csv': '/motor_states',
-              'motor_currents.csv': '/motor_currents', 'reference.csv': '/reference',
-              'voltage_commands.csv': '/joint1/voltage_command',
-              'controller_state.csv': '/joint1/controller_state'}
+    # Rows: one per sample (the windows sampled at each sample's stamp, the voltage in force
+    # at each sample up to the last command), one per controller-state stamp.
+    n = run.counts['/joint_states']
+    rows = {'joint_states.csv': n, 'motor_states.csv': n, 'reference.csv': n,
+            'voltage_commands.csv': n,
+            'controller_state.csv': run.counts['/joint1/controller_state']}
+    assert n == round(DURATION / 0.001) + 1 and rows['controller_state.csv'] == (n - 1) // 10 + 1
     data = {}
     for p in paths:
         header, values = read_csv(p)
         assert header == ['time_s'] + [f'{f}_{j}' for j in names for f in expect_cols[p.name]]
-        assert values.shape == (run.counts[counts[p.name]], len(header))
+        assert values.shape == (rows[p.name], len(header)), p.name
         data[p.name] = dict(zip(header, values.T))
 
-    js, cs = data['joint_states.csv'], data['controller_state.csv']
-    np.testing.assert_array_equal(js['time_s'], run.t)
+    js, ms, cs = data['joint_states.csv'], data['motor_states.csv'], data['controller_state.csv']
+    ref, volt = data['reference.csv'], data['voltage_commands.csv']
+    for table in (js, ms, ref, volt):
+        np.testing.assert_array_equal(table['time_s'], run.t)
+    np.testing.assert_array_equal(cs['time_s'], run.controller_state['t'])
+    tp = load_scenario('sim1').trajectory_params()
+    theta_d = np.array([evaluate(tp, k * 0.001)[0] for k in range(n)])
     for j, name in enumerate(names):
-        np.testing.assert_array_equal(js[f'position_{name}'], run.theta[:, j])
-        np.testing.assert_array_equal(js[f'effort_{name}'], run.joint_torque[:, j])
-        np.testing.assert_array_equal(data['motor_states.csv'][f'velocity_{name}'],
-                                      run.theta_m_dot[:, j])
-        np.testing.assert_array_equal(data['motor_currents.csv'][f'effort_{name}'],
-                                      run.current[:, j])
-        np.testing.assert_array_equal(data['reference.csv'][f'position_{name}'],
-                                      run.theta_d[:, j])
-        np.testing.assert_array_equal(data['voltage_commands.csv'][f'voltage_{name}'],
-                                      run.voltage[:, j])
-        np.testing.assert_array_equal(cs[f'vd_hat_{name}'], run.controller_state['vd_hat'][:, j])
+        for table, field, arr in ((js, 'position', run.theta), (js, 'velocity', run.theta_dot),
+                                  (js, 'effort', run.joint_torque),
+                                  (ms, 'position', run.theta_m),
+                                  (ms, 'velocity', run.theta_m_dot),
+                                  (ms, 'current', run.current),
+                                  (ref, 'position', run.theta_d),
+                                  (ref, 'velocity', run.theta_d_dot),
+                                  (volt, 'voltage', run.voltage)):
+            np.testing.assert_array_equal(table[f'{field}_{name}'], arr[:, j],
+                                          err_msg=f'{field}_{name}')
+        for f in expect_cols['controller_state.csv']:
+            np.testing.assert_array_equal(cs[f'{f}_{name}'], run.controller_state[f][:, j])
+        np.testing.assert_array_equal(ref[f'position_{name}'], theta_d[:, j])  # independent
     assert not (out / 'diagnostics.csv').exists()
+
+    # An unfinalised bag (no metadata.yaml) is recovered and exports the same files.
+    killed = tmp_path / 'killed'
+    killed.mkdir()
+    shutil.copy(bag / 'bag.mcap', killed / 'killed.mcap')
+    with pytest.warns(BagRecoveredWarning):
+        again = export_csv(killed, tmp_path / 'csv_killed')
+    assert [p.name for p in again] == [p.name for p in paths]
+    for p, q in zip(paths, again):
+        assert p.read_bytes() == q.read_bytes(), p.name
+
+    # A directory of runs: one sub-directory per run.
+    both = export_csv(runs['default'].parent, tmp_path / 'all')
+    assert sorted({p.parent.name for p in both}) == ['run', 'run_kp600']
+    assert (tmp_path / 'all' / 'run' / 'joint_states.csv').read_bytes() == \
+        (out / 'joint_states.csv').read_bytes()
+
+
+def test_export_csv_diagnostics(tmp_path: Path) -> None:
+    """A bag with /diagnostics gets diagnostics.csv: one row per status, a column per key."""
+    from fjr_bringup.bag import BagWriter, TYPESTORE
+    from fjr_msgs_py.cdr import encode_joint_state
+    from fjr_msgs_py.contract import state_names
+
+    t = TYPESTORE.types
+    joints = ['joint1']
+    bag = tmp_path / 'bag'
+    with BagWriter(bag, joints) as w:
+        w.write_run_info(0, {'joint_names': joints, 'km_nm_per_a': [0.5]})
+        for k in range(3):
+            w.write_raw('/joint_states', k * 1_000_000, encode_joint_state(
+                k * 1_000_000, state_names(joints), [k, 2.0 * k], [0.0, 0.0], [0.0, 1.0]))
+        for k, (level, key) in enumerate(((0, 'latency_p50_ms'), (1, 'real_time_factor'))):
+            status = t['diagnostic_msgs/msg/DiagnosticStatus'](
+                level=level, name=f'node{k}: timing', message=f'm{k}', hardware_id='fjr',
+                values=[t['diagnostic_msgs/msg/KeyValue'](key=key, value=f'{k}.5')])
+            stamp = t['builtin_interfaces/msg/Time'](sec=k, nanosec=0)
+            w.write('/diagnostics', k * 1_000_000_000, t['diagnostic_msgs/msg/DiagnosticArray'](
+                header=t['std_msgs/msg/Header'](stamp=stamp, frame_id=''), status=[status]))
+    paths = export_csv(bag, tmp_path / 'csv')
+    assert [p.name for p in paths] == ['joint_states.csv', 'motor_states.csv',
+                                       'diagnostics.csv']
+    with (tmp_path / 'csv' / 'diagnostics.csv').open(newline='') as fh:
+        rows = list(csv.reader(fh))
+    assert rows == [['time_s', 'name', 'level', 'message', 'hardware_id', 'latency_p50_ms',
+                     'real_time_factor'],
+                    ['0.0', 'node0: timing', '0', 'm0', 'fjr', '0.5', ''],
+                    ['1.0', 'node1: timing', '1', 'm1', 'fjr', '', '1.5']]
+    header, values = read_csv(tmp_path / 'csv' / 'motor_states.csv')
+    assert header == ['time_s', 'position_joint1', 'velocity_joint1', 'current_joint1']
+    assert values.tolist() == [[0.0, 0.0, 0.0, 1.0], [0.001, 2.0, 0.0, 1.0],
+                               [0.002, 4.0, 0.0, 1.0]]
 
 
 def test_cli_sub_commands(runs: dict[str, Path], tmp_path: Path,

@@ -67,20 +67,27 @@ def test_composed_graph_is_bit_identical(lockstep, tmp_path, ros_domain_id):
                                   separate.controller_state['vd_hat'])
 
 
-def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, offline):
-    """kp of joint2 is changed on the running controller; the recorded commands follow."""
+def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id):
+    """kp of joint2 is changed on the running controller; the recorded run follows.
+
+    Bounds that hold however the processes are scheduled: the tuner sends the request after
+    it saw sample s0, and the plant publishes s0 only after every controller answered
+    s0 - 1, so every command before s0 used kp = 500. The change then takes effect at one
+    step k1 >= s0; the recorded run must be bit-identical to the offline simulator replaying
+    the change at k1 (so nothing but the gain changed, and only from k1 on).
+    """
+    import dataclasses
+
     import rclpy
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
-    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    def msg_class_of(topic: str) -> type:
-        return Clock if topic == '/clock' else JointState
+    from fjr_bringup.simulate import simulate_to_bag
 
     duration = 0.6
     result: dict = {}
-    # The tuner subscribes to every state topic and the plant waits for one subscriber more
+    # The tuner subscribes to /joint_states and the plant waits for one subscriber more
     # than the graph has, so step 0 waits until the tuner is discovered (no race).
     scenario = load_scenario('sim1', ['plant:lockstep.min_subscribers=5'])
 
@@ -96,21 +103,21 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, offlin
     thread = threading.Thread(target=run)
     try:
         seen = {'stamp': -1}
-        node.create_subscription(JointState, '/joint_states',
-                                 lambda m: seen.__setitem__('stamp', m.header.stamp.nanosec), 100)
-        for topic in ('/clock', '/motor_states', '/motor_currents'):
-            node.create_subscription(msg_class_of(topic), topic, lambda m: None, 100)
+        node.create_subscription(
+            JointState, '/joint_states',
+            lambda m: seen.__setitem__('stamp', m.header.stamp.sec * 10**9
+                                       + m.header.stamp.nanosec), 100)
         thread.start()
         deadline = time.monotonic() + 120
         while seen['stamp'] < 100_000_000 and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
-        assert seen["stamp"] >= 100_000_000, "graph did not reach t = 0.1 s"
+        assert seen['stamp'] >= 100_000_000, 'graph did not reach t = 0.1 s'
         client = AsyncParameterClient(node, 'joint2_controller')
         assert client.wait_for_services(timeout_sec=30)
+        s0 = seen['stamp'] // 1_000_000  # step index of the last sample seen
         future = client.set_parameters([Parameter('kp', value=2000.0)])
         rclpy.spin_until_future_complete(node, future, timeout_sec=30)
         assert future.result() is not None and future.result().results[0].successful
-        changed_at = seen['stamp'] / 1e9
         bad = client.set_parameters([Parameter('kp', value=-1.0)])
         rclpy.spin_until_future_complete(node, bad, timeout_sec=30)
         rejected = bad.result().results[0]
@@ -122,14 +129,28 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, offlin
             thread.join(timeout=300)
     assert 'error' not in result, result.get('error')
     run = read_run(result['res'].bag)
-    ref = offline  # kp = 500 throughout, first DURATION s
-    n = ref.voltage.shape[0]
-    before = run.t_cmd[:n] < changed_at - 1e-9
-    np.testing.assert_array_equal(run.voltage[:n][before, 1], ref.voltage[before, 1])
-    # After the change joint2's commands leave the kp = 500 trajectory.
-    after = run.t_cmd[:n] > changed_at + 0.05
-    assert after.any()
-    assert np.max(np.abs(run.voltage[:n][after, 1] - ref.voltage[after, 1])) > 1e-3
+    base = tmp_path / 'base'
+    simulate_to_bag(scenario, base, duration)
+    ref = read_run(base)
+    changed = np.flatnonzero(run.voltage[:, 1] != ref.voltage[:, 1])
+    assert changed.size, 'the gain change had no effect'
+    # The controller reports (on /diagnostics, so in the bag) the first sample it answered
+    # with the new gains.
+    at = [int(d['values']['gains_changed_at_stamp_ns']) for d in run.diagnostics
+          if d['name'] == 'joint2_controller']
+    k1 = max(at) // 1_000_000
+    assert k1 >= s0, (k1, s0)  # nothing changed before the request was sent
+    assert int(changed[0]) >= k1
+
+    def change_at_k1(k: int, laws: list) -> None:
+        if k == k1:
+            laws[1].params = dataclasses.replace(laws[1].params, kp=2000.0)
+
+    replay = tmp_path / 'replay'
+    simulate_to_bag(scenario, replay, duration, before_step=change_at_k1)
+    rep = read_run(replay)
+    np.testing.assert_array_equal(run.voltage, rep.voltage)
+    np.testing.assert_array_equal(run.theta, rep.theta)
 
 
 def test_controller_side_never_imports_the_plant():
@@ -161,7 +182,8 @@ def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
                     domain_id=ros_domain_id, echo_plant=False)
     run = read_run(res.bag)
     assert run.t.size > 100
-    stats = [d['values'] for d in run.diagnostics if 'latency_p99_ms' in d['values']]
+    stats = [d['values'] for d in run.diagnostics
+             if d['name'] == 'plant' and 'latency_p99_ms' in d['values']]
     assert stats, 'no timing statistics recorded on /diagnostics'
     assert all(float(s['missed_steps']) >= 0 for s in stats)
     assert np.all(np.isfinite(run.theta))

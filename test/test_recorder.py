@@ -14,29 +14,35 @@ import subprocess
 import sys
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
+from rclpy.duration import Duration
 from rosbags.highlevel import AnyReader
 
 from conftest import RecorderProcess, StreamGraph, wait_for
 from fjr_bringup.bag import ROSBAGS_CLASSES, TYPESTORE, read_run
 from fjr_msgs_py.contract import (
-    CLOCK,
+    CONTROLLER_STATE_FIELDS,
     DIAGNOSTICS,
-    MOTOR_CURRENTS,
+    JOINT_STATES,
     REFERENCE,
     RUN_INFO,
+    command_topic,
     contract_topics,
+    controller_state_topic,
+    state_names,
 )
 from fjr_msgs_py.convert import (
     controller_state_names,
     make_clock,
     make_joint_state,
 )
+from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import RCLPY_CLASSES, msg_class
 
 with warnings.catch_warnings():  # the module warns that it is deprecated, but it is the API
@@ -47,12 +53,24 @@ with warnings.catch_warnings():  # the module warns that it is deprecated, but i
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning:lark.*')
 
 JOINTS = ['joint1', 'joint2', 'joint3']
+N = len(JOINTS)
 STEP_NS = 1_000_000
+#: Controller states go out for every CS_EVERY-th step (the controllers' default).
+CS_EVERY = 10
+#: Steps per reference window; window j holds the points j W ... (j + 1) W.
+WINDOW = 500
+#: Motor constants [N m/A] recorded in the run description.
+KM = [0.5, 0.25, 2.0]
 #: Wall-clock bounds [s].
 START_TIMEOUT = 20.0
 EXIT_TIMEOUT = 20.0
+ACK_TIMEOUT = 20.0
 STREAM_SPECS = [s for s in contract_topics(JOINTS) if s.name not in (DIAGNOSTICS, RUN_INFO)]
 STREAM_TOPICS = [s.name for s in STREAM_SPECS]
+CMD_TOPICS = [command_topic(j) for j in JOINTS]
+CS_TOPICS = [controller_state_topic(j) for j in JOINTS]
+#: The topics of every step, the ones ``stop_after_stamp_ns`` waits for.
+PER_STEP_TOPICS = [JOINT_STATES, *CMD_TOPICS]
 
 
 @pytest.fixture(scope='module')
@@ -71,13 +89,16 @@ def start_recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Callable[...,
     """Factory starting ``python -m fjr_bringup.recorder``; kills leftovers at teardown.
 
     The recorder always gets ``min_publishers:=1`` so that :func:`wait_until_subscribed`
-    can see, in its log, that it has discovered this process's publishers.
+    can see, in its log, that it has discovered this process's publishers. The latched
+    ``/reference`` publisher is renewed first, so that the recorder gets no window of an
+    earlier test.
     """
     started: list[RecorderProcess] = []
 
     def start(bag: Path, *params: str) -> RecorderProcess:
         # Endpoints of the previous test's recorder would satisfy wait_until_subscribed.
         wait_for(lambda: no_subscribers(graph), START_TIMEOUT, 'an empty graph')
+        graph.renew_latched()
         log = tmp_path / f'recorder{len(started)}.log'
         args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
                 '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
@@ -111,127 +132,236 @@ def wait_until_subscribed(graph: StreamGraph, rec: RecorderProcess) -> None:
              "the recorder's readiness log", rec)
 
 
-def step_messages(k: int) -> list[tuple[str, Any]]:
-    """The messages of control step k, stamped k ms, with the contract's field layout.
+def wait_all_acked(graph: StreamGraph) -> None:
+    """Block until the recorder's readers have acknowledged everything published so far."""
+    for topic, pub in graph.pubs.items():
+        assert pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT)), topic
 
-    Fields the contract leaves empty stay empty (e.g. /motor_currents has effort only), so
-    the raw CDR of empty float64[] sequences goes through the recorder too. Values encode k:
-    position k + 0.5, velocity -k, effort -k - 0.25.
+
+# -- what this process publishes; values encode the step (exact binary fractions) -----------
+
+def state_values(k: int) -> tuple[list[float], list[float], list[float]]:
+    """``/joint_states`` of step k: position, velocity, effort of the 2n entries
+    (the joints, then their motors: θ, θ̇, torque; θm, θ̇m, Ia)."""
+    return ([k + 0.5 + e for e in range(2 * N)], [-k - e / 8 for e in range(2 * N)],
+            [-k - 0.25 - e for e in range(2 * N)])
+
+
+def command_value(k: int, i: int) -> float:
+    """Voltage command of joint i answering step k."""
+    return -k - 0.25 - 10 * i
+
+
+def controller_state_values(k: int, i: int) -> list[float]:
+    """``/<joint i>/controller_state`` of step k, one value per field."""
+    return [k + 0.5 + 100 * i + f for f in range(len(CONTROLLER_STATE_FIELDS))]
+
+
+def reference_point(k: int) -> tuple[list[float], list[float]]:
+    """θd and θ̇d of every joint at grid point k."""
+    return [k / 4 + i for i in range(N)], [-k / 8 - i for i in range(N)]
+
+
+def reference_window(j: int) -> bytes:
+    """Window j (points j W ... (j + 1) W, t_0 = 0) as the trajectory node encodes it."""
+    ks = range(j * WINDOW, (j + 1) * WINDOW + 1)
+    pos = np.array([reference_point(k)[0] for k in ks])
+    vel = np.array([reference_point(k)[1] for k in ks])
+    return encode_window(grid_window(0, JOINTS, j * WINDOW, STEP_NS, pos, vel))
+
+
+def windows_at(k: int) -> list[int]:
+    """Windows published at step k: 0 and 1 at the start, j + 1 when the run enters j."""
+    return [0, 1] if k == 0 else [k // WINDOW + 1] if k % WINDOW == 0 else []
+
+
+def step_messages(k: int, topics: Iterable[str] | None = None) -> list[tuple[str, Any]]:
+    """The messages of control step k as the graph publishes them, stamped k ms.
+
+    ``/reference`` windows are published as raw CDR (as the trajectory node does; their
+    header stamp is t_0 = 0), the JointStates as rclpy messages. Controller states go out
+    every :data:`CS_EVERY`-th step, with position only (velocity and effort stay empty, so
+    the raw CDR of empty float64[] sequences goes through the recorder too); commands have
+    effort only. ``topics`` limits the step to those topics.
     """
     ns = k * STEP_NS
-    out: list[tuple[str, Any]] = []
-    for topic in STREAM_TOPICS:
-        if topic == CLOCK:
-            out.append((topic, make_clock(RCLPY_CLASSES, ns)))
-            continue
-        joint = topic.split('/')[1]
-        fields = {'position', 'velocity', 'effort'}
-        names: list[str] = JOINTS
-        if topic == MOTOR_CURRENTS or topic.endswith('/voltage_command'):
-            fields = {'effort'}
-            names = [joint] if topic.endswith('/voltage_command') else JOINTS
-        elif topic == REFERENCE:
-            fields = {'position', 'velocity'}
-        elif topic.endswith('/controller_state'):
-            fields, names = {'position'}, controller_state_names(joint)
-        n = len(names)
-        out.append((topic, make_joint_state(
-            RCLPY_CLASSES, ns, names,
-            position=[k + 0.5] * n if 'position' in fields else [],
-            velocity=[-float(k)] * n if 'velocity' in fields else [],
-            effort=[-k - 0.25] * n if 'effort' in fields else [])))
+    out: list[tuple[str, Any]] = [(REFERENCE, reference_window(j)) for j in windows_at(k)]
+    out.append((JOINT_STATES, make_joint_state(RCLPY_CLASSES, ns, state_names(JOINTS),
+                                               *state_values(k))))
+    for i, joint in enumerate(JOINTS):
+        out.append((CMD_TOPICS[i], make_joint_state(RCLPY_CLASSES, ns, [joint],
+                                                    effort=[command_value(k, i)])))
+        if k % CS_EVERY == 0:
+            out.append((CS_TOPICS[i], make_joint_state(
+                RCLPY_CLASSES, ns, controller_state_names(joint),
+                position=controller_state_values(k, i))))
+    return [(t, m) for t, m in out if topics is None or t in topics]
+
+
+def expected_stamps(steps: int) -> dict[str, list[int]]:
+    """Per stream topic, the header stamps of ``steps`` steps, in publishing order."""
+    out: dict[str, list[int]] = {t: [] for t in STREAM_TOPICS}
+    for k in range(steps):
+        for topic, _ in step_messages(k):
+            out[topic].append(0 if topic == REFERENCE else k * STEP_NS)
     return out
 
 
 def publish_steps(graph: StreamGraph, steps: int, on_step: Callable[[int], bool] | None = None,
-                  rate_hz: float = 1000.0) -> int:
-    """Publish ``steps`` steps of every stream topic paced at ``rate_hz``.
+                  rate_hz: float = 1000.0, first: int = 0) -> int:
+    """Publish steps ``first`` ... ``steps - 1`` of every stream topic paced at ``rate_hz``.
 
     ``on_step(k)`` is called after step k; returning False stops publishing. Returns the
     number of steps published. The pacing sleep sets the rate; it synchronises nothing.
     """
     t0 = time.perf_counter()
-    for k in range(steps):
+    for k in range(first, steps):
         for topic, msg in step_messages(k):
             graph.pubs[topic].publish(msg)
         if on_step is not None and not on_step(k):
-            return k + 1
-        lag = t0 + (k + 1) / rate_hz - time.perf_counter()
+            return k + 1 - first
+        lag = t0 + (k + 1 - first) / rate_hz - time.perf_counter()
         if lag > 0:
             time.sleep(lag)
-    return steps
+    return steps - first
 
 
 def bag_stamps(bag: Path) -> dict[str, list[tuple[int, int]]]:
-    """Per topic, ``(log time, header stamp)`` of every message, in bag order (rosbags)."""
+    """Per topic, ``(log time, header stamp)`` of every message, in bag order (rosbags);
+    the header stamp is -1 for a message without header."""
     out: dict[str, list[tuple[int, int]]] = {}
     with AnyReader([bag], default_typestore=TYPESTORE) as reader:
         for conn, log_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
-            stamp = msg.clock if conn.topic == CLOCK else getattr(msg, 'header', None)
-            stamp = getattr(stamp, 'stamp', stamp)
-            ns = -1 if stamp is None else stamp.sec * 1_000_000_000 + stamp.nanosec
+            stamp = getattr(msg, 'header', None)
+            ns = -1 if stamp is None else stamp.stamp.sec * 1_000_000_000 + stamp.stamp.nanosec
             out.setdefault(conn.topic, []).append((log_ns, ns))
     return out
+
+
+def check_run(bag: Path, steps: int, info: dict[str, Any]) -> None:
+    """``read_run`` of a bag holding ``steps`` complete steps gives back what was published."""
+    run = read_run(bag)
+    assert run.info == info and run.joint_names == JOINTS
+    ks = np.arange(steps)
+    assert np.array_equal(run.t, ks * STEP_NS / 1e9)
+    pos, vel, eff = (np.array([state_values(k)[f] for k in ks]) for f in range(3))
+    for name, want in (('theta', pos[:, :N]), ('theta_m', pos[:, N:]),
+                       ('theta_dot', vel[:, :N]), ('theta_m_dot', vel[:, N:]),
+                       ('joint_torque', eff[:, :N]), ('current', eff[:, N:])):
+        assert np.array_equal(getattr(run, name), want), name
+    assert np.array_equal(run.motor_torque, np.array(KM) * eff[:, N:])
+    # Every sample answered by every joint: the voltage in force is that step's command.
+    assert np.array_equal(run.t_cmd, run.t)
+    assert run.voltage.tolist() == [[command_value(k, i) for i in range(N)] for k in ks]
+    # The windows sampled at each sample's stamp (on the grid: the points themselves).
+    assert np.array_equal(run.t_ref, run.t)
+    assert run.theta_d.tolist() == [reference_point(k)[0] for k in ks]
+    assert run.theta_d_dot.tolist() == [reference_point(k)[1] for k in ks]
+    cs = run.controller_state
+    cs_ks = ks[ks % CS_EVERY == 0]
+    assert np.array_equal(cs['t'], cs_ks * STEP_NS / 1e9)
+    for f, (field, _) in enumerate(CONTROLLER_STATE_FIELDS):
+        assert cs[field].tolist() == [[controller_state_values(k, i)[f] for i in range(N)]
+                                      for k in cs_ks], field
 
 
 @pytest.mark.parametrize('executor', ['events', 'single'])
 def test_records_every_message_and_stops_at_stamp(graph: StreamGraph, start_recorder: Callable[
         ..., RecorderProcess], tmp_path: Path, executor: str) -> None:
-    """2000 steps at 1 kHz: every message exactly once, right stamps, bag closes itself."""
+    """2000 steps at 1 kHz: every message exactly once, right stamps, bag closes itself.
+
+    The recorder stops on the samples and commands alone: the last controller state is
+    stamped 1990 ms and every reference window t_0 = 0, both before the stop stamp.
+    """
     steps = 2000
     bag = tmp_path / f'bag_{executor}'
-    info = {'joint_names': JOINTS, 'scenario': 'recorder-test', 'steps': steps}
+    info = {'joint_names': JOINTS, 'scenario': 'recorder-test', 'steps': steps,
+            'km_nm_per_a': KM}
     info_file = tmp_path / 'run_info.json'
     info_file.write_text(json.dumps(info))
     rec = start_recorder(bag, f'stop_after_stamp_ns:={(steps - 1) * STEP_NS}',
                          f'run_info_file:={info_file}', f'executor:={executor}')
     wait_until_subscribed(graph, rec)
-    assert publish_steps(graph, steps) == steps
+    assert publish_steps(graph, steps - 1) == steps - 1
+    # The recorder does not wait for the decimated and sporadic topics: once its readers
+    # hold all of them, the last step (which ends the recording) goes out.
+    wait_all_acked(graph)
+    assert rec.proc.poll() is None, rec.output()
+    assert publish_steps(graph, steps, first=steps - 1) == 1
     assert rec.proc.wait(timeout=EXIT_TIMEOUT) == 0, rec.output()
     log = rec.output()
-    assert f'{len(STREAM_TOPICS) * steps + 1} messages' in log, log
+    expected = expected_stamps(steps)
+    total = sum(len(v) for v in expected.values()) + 1  # + run_info
+    assert len(expected[REFERENCE]) == 2 + (steps - 1) // WINDOW
+    assert len(expected[CS_TOPICS[0]]) == steps // CS_EVERY
+    assert f'{total} messages' in log, log
 
-    # rosbags: every message exactly once, bag log time == header stamp.
+    # rosbags: every message exactly once, bag log time == header stamp; run_info at 0.
     assert (bag / 'metadata.yaml').is_file()
     stamps = bag_stamps(bag)
-    expected = [k * STEP_NS for k in range(steps)]
     for topic in STREAM_TOPICS:
         got = stamps.get(topic, [])
-        assert [s for _, s in got] == expected, f'{topic}: {len(got)} of {steps} messages'
+        assert [s for _, s in got] == expected[topic], f'{topic}: {len(got)} messages'
         assert all(log_ns == s for log_ns, s in got), topic
-    assert len(stamps[RUN_INFO]) == 1
+    assert stamps[RUN_INFO] == [(0, -1)]
     assert DIAGNOSTICS not in stamps
 
     # fjr_bringup.bag.read_run: the run description and the arrays come back.
-    run = read_run(bag)
-    assert run.info == info
-    assert run.t.shape == (steps,)
-    assert run.theta[-1].tolist() == [steps - 1 + 0.5] * 3
-    assert run.voltage.shape == (steps, 3)
-    assert run.voltage[:, 0].tolist() == [-k - 0.25 for k in range(steps)]
-    assert run.controller_state['u_unclipped'][:, 2].tolist() == [k + 0.5 for k in range(steps)]
-    assert run.current[-1].tolist() == [-(steps - 1) - 0.25] * 3
-    assert run.theta_d_dot[-1].tolist() == [-(steps - 1.0)] * 3
+    check_run(bag, steps, info)
 
     # The independent mcap readers: a summary, and every message decodes.
     mcap_file = bag / f'{bag.name}.mcap'
     with mcap_file.open('rb') as f:
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics is not None
-    assert summary.statistics.message_count == len(STREAM_TOPICS) * steps + 1
+    assert summary.statistics.message_count == total
     counts: dict[str, int] = {}
     for m in read_ros2_messages(mcap_file):
-        counts[m.channel.topic] = counts.get(m.channel.topic, 0) + 1
-        if m.channel.topic == CLOCK:
-            stamp = m.ros_msg.clock
-        elif m.channel.topic == RUN_INFO:
-            assert json.loads(m.ros_msg.data) == info
+        topic = m.channel.topic
+        counts[topic] = counts.get(topic, 0) + 1
+        if topic == RUN_INFO:
+            assert json.loads(m.ros_msg.data) == info and m.log_time_ns == 0
             continue
-        else:
-            stamp = m.ros_msg.header.stamp
+        stamp = m.ros_msg.header.stamp
         assert stamp.sec * 1_000_000_000 + stamp.nanosec == m.log_time_ns
-    assert counts == {**{t: steps for t in STREAM_TOPICS}, RUN_INFO: 1}
+        if topic == REFERENCE:
+            j = counts[topic] - 1
+            points = m.ros_msg.points
+            assert list(m.ros_msg.joint_names) == JOINTS and len(points) == WINDOW + 1
+            for i in (0, WINDOW):
+                k = j * WINDOW + i
+                tfs = points[i].time_from_start
+                assert tfs.sec * 1_000_000_000 + tfs.nanosec == k * STEP_NS
+                assert list(points[i].positions) == reference_point(k)[0]
+                assert list(points[i].velocities) == reference_point(k)[1]
+        elif topic == JOINT_STATES:
+            assert list(m.ros_msg.name) == state_names(JOINTS)
+    assert counts == {**{t: len(v) for t, v in expected.items()}, RUN_INFO: 1}
+
+
+def test_stop_stamp_waits_for_every_command(graph: StreamGraph, start_recorder: Callable[
+        ..., RecorderProcess], tmp_path: Path) -> None:
+    """The stop stamp needs the sample and every joint's command: one command short, the
+    recorder keeps recording; the missing command ends it."""
+    steps = 300
+    bag = tmp_path / 'bag'
+    rec = start_recorder(bag, f'stop_after_stamp_ns:={(steps - 1) * STEP_NS}')
+    wait_until_subscribed(graph, rec)
+    publish_steps(graph, steps - 1)
+    last = steps - 1
+    for topic, msg in step_messages(last, [JOINT_STATES, *CMD_TOPICS[:-1]]):
+        graph.pubs[topic].publish(msg)
+    wait_all_acked(graph)
+    assert rec.proc.poll() is None, rec.output()
+    [(topic, msg)] = step_messages(last, [CMD_TOPICS[-1]])
+    graph.pubs[topic].publish(msg)
+    assert rec.proc.wait(timeout=EXIT_TIMEOUT) == 0, rec.output()
+    assert 'stop stamp reached' in rec.output()
+    stamps = bag_stamps(bag)
+    for topic, want in expected_stamps(steps).items():
+        assert [s for _, s in stamps.get(topic, [])] == want, topic
+    assert RUN_INFO not in stamps  # no run_info_file: nothing on /fjr/run_info
 
 
 @pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGINT], ids=['SIGTERM', 'SIGINT'])
@@ -253,10 +383,13 @@ def test_signal_mid_stream_closes_a_complete_prefix(graph: StreamGraph, start_re
     assert 'closed' in rec.output()
     assert (bag / 'metadata.yaml').is_file()
     stamps = bag_stamps(bag)
+    expected = expected_stamps(published)
     for topic in STREAM_TOPICS:
         got = [s for _, s in stamps.get(topic, [])]
-        assert got == [k * STEP_NS for k in range(len(got))], f'{topic}: not a prefix'
-        assert 0 < len(got) <= published, f'{topic}: {len(got)} of {published} messages'
+        assert got == expected[topic][:len(got)], f'{topic}: not a prefix'
+        assert 0 < len(got), f'{topic}: nothing recorded'
+    for topic in PER_STEP_TOPICS:
+        assert len(stamps[topic]) <= published
 
     with (bag / f'{bag.name}.mcap').open('rb') as f:
         summary = make_reader(f).get_summary()
@@ -267,6 +400,7 @@ def test_signal_mid_stream_closes_a_complete_prefix(graph: StreamGraph, start_re
 def test_stamp_ns_of_cdr_reads_both_byte_orders() -> None:
     """The header stamp comes straight from the CDR bytes, little and big endian."""
     from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     from fjr_msgs_py.ros import stamp_ns_of_cdr
 
@@ -280,5 +414,12 @@ def test_stamp_ns_of_cdr_reads_both_byte_orders() -> None:
     assert stamp_ns_of_cdr(serialize_message(make_clock(RCLPY_CLASSES, 7))) == 7
     assert stamp_ns_of_cdr(little[:11]) is None
     assert stamp_ns_of_cdr(b'\x00\x03' + little[2:]) is None  # parameter-list CDR: not decoded
+    # A reference window's stamp is its t_0, from fjr's encoder and from rclpy's.
+    window = grid_window(stamp, JOINTS, 3, STEP_NS, np.ones((2, 3)), np.zeros((2, 3)))
+    assert stamp_ns_of_cdr(encode_window(window)) == stamp
+    traj = JointTrajectory(joint_names=JOINTS, points=[JointTrajectoryPoint(positions=[1.0] * 3)])
+    traj.header.stamp.sec, traj.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+    assert stamp_ns_of_cdr(serialize_message(traj)) == stamp
     with pytest.raises(ValueError):
         msg_class('sensor_msgs/JointState')
+    assert msg_class('trajectory_msgs/msg/JointTrajectory') is JointTrajectory

@@ -6,7 +6,7 @@ more than ``2**20`` bytes (1 MiB, a literal, not configurable); ``close`` writes
 the summary and, in ``Writer.close``, ``metadata.yaml``. Nothing is flushed per message, and
 even the file header stays in Python's write buffer until the first chunk is written. So a
 SIGKILL loses every message of the chunk being filled -- at most 1 MiB of message records
-(31 bytes of framing + the CDR each), about 0.55 s of a three-joint run at 1 kHz -- plus what
+(31 bytes of framing + the CDR each), about 1.2 s of a three-joint run at 1 kHz -- plus what
 the recorder had not yet taken from DDS; before the first chunk is written it loses everything.
 
 Unit tests cut properly closed bags at many offsets and compare the recovered messages with
@@ -46,8 +46,11 @@ from fjr_bringup.report import find_bags
 from conftest import RecorderProcess, StreamGraph, wait_for
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
-from fjr_msgs_py.contract import CLOCK, DIAGNOSTICS, JOINT_STATES, RUN_INFO, contract_topics
-from fjr_msgs_py.convert import controller_state_names, make_clock, make_joint_state
+from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, DIAGNOSTICS, JOINT_STATES,
+                                  REFERENCE, RUN_INFO, command_topic, contract_topics,
+                                  controller_state_topic, state_names)
+from fjr_msgs_py.convert import controller_state_names, make_joint_state
+from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import RCLPY_CLASSES, stamp_ns_of_cdr
 
 JOINTS = ['joint1', 'joint2', 'joint3']
@@ -62,6 +65,16 @@ START_TIMEOUT = 20.0
 FLUSH_TIMEOUT = 20.0
 STREAM_SPECS = [s for s in contract_topics(JOINTS) if s.name not in (DIAGNOSTICS, RUN_INFO)]
 STREAM_TOPICS = [s.name for s in STREAM_SPECS]
+CMD_TOPICS = [command_topic(j) for j in JOINTS]
+CS_TOPICS = [controller_state_topic(j) for j in JOINTS]
+#: The topics of every step: the sample and the commands.
+PER_STEP_TOPICS = [JOINT_STATES, *CMD_TOPICS]
+#: Controller states go out every CS_EVERY-th step (the controllers' default, and Sim 1's).
+CS_EVERY = 10
+#: Steps per reference window (Sim 1's 0.5 s at 1 ms); window j holds points j W ... (j+1) W.
+WINDOW = 500
+#: Motor constants [N m/A] in the recorder's run description.
+KM = [0.5, 0.25, 2.0]
 
 # rosbags' message-definition parser imports lark, which imports deprecated stdlib modules.
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning:lark.*')
@@ -142,11 +155,35 @@ RUN_ARRAYS = ('t', 'theta', 'theta_dot', 'joint_torque', 'theta_m', 'theta_m_dot
 
 
 def assert_prefix_of(run: Run, ref: Run) -> None:
-    """Every array of the recovered ``run`` is the start of the intact ``ref``'s."""
+    """The recovered ``run`` is what the intact ``ref`` holds up to the truncation.
+
+    Samples, reference and controller states are prefixes. The voltages are zero-order held
+    on the sample stamps: a joint whose command of the last recorded samples was cut off
+    holds its last recorded command there (``ref`` has every command of every step).
+    """
     for name in RUN_ARRAYS:
+        if name in ('t_cmd', 'voltage'):
+            continue
         got, full = getattr(run, name), getattr(ref, name)
         assert len(got) <= len(full) and np.array_equal(got, full[:len(got)]), name
     assert run.info == ref.info
+    n_cmd = [run.counts.get(t, 0) for t in CMD_TOPICS]  # commands: a prefix per joint
+    rows = min(len(run.t), max(n_cmd))
+    assert np.array_equal(run.t_cmd, ref.t[:rows])
+    want = np.zeros((rows, len(JOINTS)))
+    for j, n in enumerate(n_cmd):
+        if n:
+            want[:, j] = ref.voltage[np.minimum(np.arange(rows), n - 1), j]
+    assert np.array_equal(run.voltage, want)
+    if not ref.controller_state:
+        return
+    n_cs = min(len(ref.controller_state['t']), *(run.counts.get(t, 0) for t in CS_TOPICS))
+    if n_cs == 0:
+        assert run.controller_state == {}
+        return
+    assert run.controller_state.keys() == ref.controller_state.keys()
+    for key, full in ref.controller_state.items():
+        assert np.array_equal(run.controller_state[key], full[:n_cs]), key
 
 
 def check_cut(mcap_file: Path, extents: list[Extent], ref: Run, offset: int,
@@ -182,19 +219,27 @@ def sim_bag(root: Path, duration: float) -> SimBag:
 
 @pytest.fixture(scope='module')
 def short_bag(tmp_path_factory: pytest.TempPathFactory) -> SimBag:
-    """Sim 1 for 0.2 s: 2212 messages, all in one chunk (plus the summary)."""
+    """Sim 1 for 0.2 s: 870 messages, all in one chunk (plus the summary)."""
     return sim_bag(tmp_path_factory.mktemp('sim1_short'), 0.2)
 
 
 @pytest.fixture(scope='module')
 def long_bag(tmp_path_factory: pytest.TempPathFactory) -> SimBag:
-    """Sim 1 for 1.2 s: about 2.2 MB, three chunks."""
-    return sim_bag(tmp_path_factory.mktemp('sim1_long'), 1.2)
+    """Sim 1 for 3 s: about 2.6 MB, three chunks."""
+    return sim_bag(tmp_path_factory.mktemp('sim1_long'), 3.0)
 
 
 def test_intact_bag_reads_normally(short_bag: SimBag) -> None:
     assert not short_bag.ref.recovered
-    assert short_bag.ref.messages_read == len(short_bag.extents) == 1 + 11 * 201
+    steps = 201  # t_0 ... t_200
+    per_step = 1 + len(JOINTS)  # the sample, the commands
+    states = len(JOINTS) * len(range(0, steps, CS_EVERY))
+    windows = 2  # windows 0 and 1 (0 ... 1 s) cover the run
+    assert short_bag.ref.counts == {
+        JOINT_STATES: steps, **dict.fromkeys(CMD_TOPICS, steps),
+        **dict.fromkeys(CS_TOPICS, states // len(JOINTS)), REFERENCE: windows, RUN_INFO: 1}
+    assert short_bag.ref.messages_read == len(short_bag.extents) == (
+        1 + per_step * steps + states + windows)
     with warnings.catch_warnings():
         warnings.simplefilter('error', BagRecoveredWarning)
         assert not read_run(short_bag.bag).recovered
@@ -289,8 +334,8 @@ def test_writer_keeps_everything_in_memory_until_a_chunk_is_full(tmp_path: Path)
     """The loss bound's premise, checked on rosbags itself: the file stays empty until more
     than 1 MiB of records has been written, then holds whole chunks only."""
     bag = tmp_path / 'bag'
-    cdr = serialize_message(make_joint_state(RCLPY_CLASSES, 0, JOINTS, [1.0] * 3, [2.0] * 3,
-                                             [3.0] * 3))
+    cdr = serialize_message(make_joint_state(RCLPY_CLASSES, 0, state_names(JOINTS), [1.0] * 6,
+                                             [2.0] * 6, [3.0] * 6))
     record = RECORD_OVERHEAD + len(cdr)
     mcap_file = bag / 'bag.mcap'
     with BagWriter(bag, JOINTS) as writer:
@@ -321,8 +366,9 @@ def recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[RecorderProcess]:
     """``python -m fjr_bringup.recorder`` with a run_info file, matched with ``graph``."""
     wait_for(lambda: all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS),
              START_TIMEOUT, 'an empty graph (no recorder of a previous test)')
+    graph.renew_latched()  # no reference window of an earlier test for this recorder
     info_file = tmp_path / 'run_info.json'
-    info_file.write_text(json.dumps({'joint_names': JOINTS, 'scenario': 'recovery-test'}))
+    info_file.write_text(json.dumps(RUN_INFO_DOC))
     bag, log = tmp_path / 'bag', tmp_path / 'recorder.log'
     args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
             '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
@@ -343,32 +389,57 @@ def recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[RecorderProcess]:
         proc.wait(timeout=10)
 
 
-def step_messages(k: int) -> list[tuple[str, Any]]:
-    """The messages of control step k, stamped k ms; values encode (k, topic index)."""
+RUN_INFO_DOC = {'joint_names': JOINTS, 'scenario': 'recovery-test', 'km_nm_per_a': KM}
+
+
+def reference_point(k: int) -> tuple[list[float], list[float]]:
+    """θd and θ̇d of every joint at grid point k."""
+    return [k / 4 + i for i in range(len(JOINTS))], [-k / 8 - i for i in range(len(JOINTS))]
+
+
+def reference_window(j: int) -> bytes:
+    """Window j (points j W ... (j + 1) W, t_0 = 0), encoded as the trajectory node does."""
+    ks = range(j * WINDOW, (j + 1) * WINDOW + 1)
+    return encode_window(grid_window(0, JOINTS, j * WINDOW, STEP_NS,
+                                     np.array([reference_point(k)[0] for k in ks]),
+                                     np.array([reference_point(k)[1] for k in ks])))
+
+
+def step_messages(k: int) -> list[tuple[str, Any, int]]:
+    """``(topic, message, header stamp)`` of control step k as the graph publishes them.
+
+    Samples and commands every step, stamped k ms; controller states every CS_EVERY-th
+    step; reference windows 0 and 1 at the start and window j + 1 when the run enters
+    window j, stamped t_0 = 0 (raw CDR, as the trajectory node publishes them). JointState
+    values encode (k, topic index).
+    """
     ns = k * STEP_NS
-    out: list[tuple[str, Any]] = []
+    out: list[tuple[str, Any, int]] = []
+    windows = [0, 1] if k == 0 else [k // WINDOW + 1] if k % WINDOW == 0 else []
+    out += [(REFERENCE, reference_window(j), 0) for j in windows]
     for i, topic in enumerate(STREAM_TOPICS):
-        if topic == CLOCK:
-            out.append((topic, make_clock(RCLPY_CLASSES, ns)))
+        if topic == REFERENCE or (topic in CS_TOPICS and k % CS_EVERY):
             continue
         joint = topic.split('/')[1]
-        names = ([joint] if topic.endswith('/voltage_command') else
-                 controller_state_names(joint) if topic.endswith('/controller_state')
-                 else JOINTS)
+        names = ([joint] if topic in CMD_TOPICS else
+                 controller_state_names(joint) if topic in CS_TOPICS
+                 else state_names(JOINTS))
         n = len(names)
         out.append((topic, make_joint_state(RCLPY_CLASSES, ns, names, [k + 0.5] * n,
-                                            [float(i)] * n, [-k - 0.25] * n)))
+                                            [float(i)] * n, [-k - 0.25] * n), ns))
     return out
 
 
 @dataclass
 class Published:
-    """What the test process published: record sizes per topic, in publishing order."""
+    """What the test process published: per topic, in publishing order, the record size
+    and the header stamp of each message."""
 
     sizes: dict[str, list[int]]
+    stamps: dict[str, list[int]]
 
     def steps(self) -> int:
-        return len(self.sizes[CLOCK])
+        return len(self.sizes[JOINT_STATES])
 
 
 def publish(graph: StreamGraph, steps: int, on_step: Callable[[int], bool] | None = None,
@@ -378,17 +449,20 @@ def publish(graph: StreamGraph, steps: int, on_step: Callable[[int], bool] | Non
     The pacing sleep sets the rate; it synchronises nothing.
     """
     sizes: dict[str, list[int]] = {t: [] for t in STREAM_TOPICS}
+    stamps: dict[str, list[int]] = {t: [] for t in STREAM_TOPICS}
     t0 = time.perf_counter()
     for k in range(steps):
-        for topic, msg in step_messages(k):
+        for topic, msg, stamp in step_messages(k):
             graph.pubs[topic].publish(msg)
-            sizes[topic].append(RECORD_OVERHEAD + len(serialize_message(msg)))
+            data = msg if isinstance(msg, bytes) else serialize_message(msg)
+            sizes[topic].append(RECORD_OVERHEAD + len(data))
+            stamps[topic].append(stamp)
         if on_step is not None and not on_step(k):
             break
         lag = t0 + (k + 1) / rate_hz - time.perf_counter()
         if lag > 0:
             time.sleep(lag)
-    return Published(sizes)
+    return Published(sizes, stamps)
 
 
 @dataclass
@@ -396,6 +470,7 @@ class OnDisk:
     """What the (possibly still growing) bag file holds, against what was published."""
 
     stamps: dict[str, list[int]]
+    lost: dict[str, int]
     lost_messages: int
     lost_bytes: int
 
@@ -411,15 +486,16 @@ def on_disk(rec: RecorderProcess, published: Published) -> OnDisk:
             if topic in stamps:
                 stamps[topic].append(stamp_ns_of_cdr(m.data))
                 sizes_on_disk[topic].append(RECORD_OVERHEAD + len(m.data))
-    lost_messages = lost_bytes = 0
+    lost: dict[str, int] = {}
+    lost_bytes = 0
     for topic, got in stamps.items():
-        assert got == [k * STEP_NS for k in range(len(got))], f'{topic}: not a prefix'
         sizes = published.sizes[topic]
         assert len(got) <= len(sizes)
+        assert got == published.stamps[topic][:len(got)], f'{topic}: not a prefix'
         assert sizes_on_disk[topic] == sizes[:len(got)], f'{topic}: CDR sizes differ'
-        lost_messages += len(sizes) - len(got)
+        lost[topic] = len(sizes) - len(got)
         lost_bytes += sum(sizes[len(got):])
-    return OnDisk(stamps, lost_messages, lost_bytes)
+    return OnDisk(stamps, lost, sum(lost.values()), lost_bytes)
 
 
 def max_messages_in(published: Published, budget: int) -> int:
@@ -456,26 +532,47 @@ def check_killed_bag(rec: RecorderProcess, published: Published) -> tuple[Run, O
     assert run.messages_read == (stream_reader_messages(rec.mcap) + files[0]
                                  ['partial_chunk_messages'])
     assert run.messages_read == 1 + sum(len(s) for s in disk.stamps.values())  # + run_info
-    assert run.info == {'joint_names': JOINTS, 'scenario': 'recovery-test'}
+    assert run.info == RUN_INFO_DOC
     n = len(disk.stamps[JOINT_STATES])
     assert n > 0
     assert np.array_equal(run.t, np.arange(n) * STEP_NS / 1e9)
-    assert run.theta.tolist() == [[k + 0.5] * 3 for k in range(n)]
-    n_cmd = min(len(disk.stamps[f'/{j}/voltage_command']) for j in JOINTS)
-    assert run.voltage.tolist() == [[-k - 0.25] * 3 for k in range(n_cmd)]
+    assert run.theta.tolist() == run.theta_m.tolist() == [[k + 0.5] * 3 for k in range(n)]
+    assert run.current.tolist() == [[-k - 0.25] * 3 for k in range(n)]
+    assert np.array_equal(run.motor_torque, np.array(KM) * run.current)
+    # Voltages: zero-order hold of each joint's recorded commands (a prefix per joint) on
+    # the samples up to the newest command.
+    n_cmd = [len(disk.stamps[t]) for t in CMD_TOPICS]
+    rows = min(n, max(n_cmd))
+    assert np.array_equal(run.t_cmd, run.t[:rows])
+    assert run.voltage.tolist() == [[-min(k, c - 1) - 0.25 if c else 0.0 for c in n_cmd]
+                                    for k in range(rows)]
+    # The reference: the windows on disk (a prefix, 0 ... w - 1) cover the points up to w W.
+    w = len(disk.stamps[REFERENCE])
+    covered = min(n, w * WINDOW + 1) if w else 0
+    assert np.array_equal(run.t_ref, run.t[:covered])
+    assert run.theta_d.tolist() == [reference_point(k)[0] for k in range(covered)]
+    assert run.theta_d_dot.tolist() == [reference_point(k)[1] for k in range(covered)]
+    # Controller states: the stamps every joint's prefix holds.
+    n_cs = min(len(disk.stamps[t]) for t in CS_TOPICS)
+    if n_cs:
+        cs_ks = [CS_EVERY * i for i in range(n_cs)]
+        assert np.array_equal(run.controller_state['t'], np.array(cs_ks) * STEP_NS / 1e9)
+        for field, _ in CONTROLLER_STATE_FIELDS:
+            assert run.controller_state[field].tolist() == [[k + 0.5] * 3 for k in cs_ks]
     assert cli.main(['report', str(rec.bag)]) == 0
     return run, disk
 
 
 def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph,
                                                    recorder: RecorderProcess) -> None:
-    """3000 steps (about 5 MiB of records), every message delivered, then SIGKILL.
+    """3000 steps (about 2.5 MiB of records), every message delivered, then SIGKILL.
 
     Bound: the messages lost are those of the chunk rosbags was filling, at most
     ``CHUNK_BYTES`` of records (here at most ``max_messages_in(..., CHUNK_BYTES)`` messages,
-    about 0.55 s of steps).
+    about 1.2 s of steps).
     """
     published = publish(graph, 3000)
+    assert sum(sum(s) for s in published.sizes.values()) > 2 * CHUNK_BYTES
     for topic, pub in graph.pubs.items():  # the recorder's DDS readers hold everything
         assert pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT)), topic
     # The recorder needs a moment to write what DDS delivered; once it has, at most one
@@ -490,16 +587,20 @@ def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph,
     bound = max_messages_in(published, CHUNK_BYTES)
     assert 0 < disk.lost_messages <= bound, (disk.lost_messages, bound)
     assert disk.lost_bytes <= CHUNK_BYTES
-    step_bytes = sum(s[0] for s in published.sizes.values())
-    lost_steps = published.steps() - len(disk.stamps[CLOCK])
-    assert lost_steps <= CHUNK_BYTES // step_bytes + 1, (lost_steps, step_bytes)
-    assert len(run.t) >= published.steps() - (CHUNK_BYTES // step_bytes + 1)
+    # Whatever order the recorder wrote them in, the lost records fit into one chunk: the
+    # steps lost on every per-step topic, and the samples lost, are bounded by it.
+    step_bytes = sum(published.sizes[t][0] for t in PER_STEP_TOPICS)
+    assert min(disk.lost[t] for t in PER_STEP_TOPICS) <= CHUNK_BYTES // step_bytes
+    lost_samples = published.steps() - len(disk.stamps[JOINT_STATES])
+    assert lost_samples == disk.lost[JOINT_STATES]
+    assert lost_samples <= CHUNK_BYTES // published.sizes[JOINT_STATES][0]
+    assert len(run.t) == published.steps() - lost_samples
 
 
 def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
                                                          recorder: RecorderProcess) -> None:
     """SIGKILL while messages flow at 1 kHz: a contiguous prefix of whole chunks survives."""
-    kill_at = 2500  # about 4.5 MiB of records published by then: >= 3 chunks written
+    kill_at = 2500  # about 2.1 MiB of records published by then: >= 2 chunks written
 
     def on_step(k: int) -> bool:
         if k == kill_at:
@@ -510,7 +611,7 @@ def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
     assert recorder.proc.wait(timeout=10) == -signal.SIGKILL
     run, disk = check_killed_bag(recorder, published)
     assert run.recovery['files'][0]['chunks'] >= 1
-    assert disk.lost_messages >= 200 * len(STREAM_TOPICS)  # published after the kill
+    assert disk.lost_messages >= 200 * len(PER_STEP_TOPICS)  # published after the kill
 
 
 def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,

@@ -346,3 +346,22 @@ def test_params_file_missing_key_names_node_key_and_files(tmp_path: Path) -> Non
     with pytest.raises(ScenarioError, match=r"missing parameter 'joint2_controller\.kp' "
                                             r"\(searched: .*robot\.yaml.*nokp\.yaml\)"):
         load_scenario(str(p))
+
+
+def test_set_parameters_of_the_new_contract() -> None:
+    """Decimation of the controller states and the reference window length are node
+    parameters like any other: settable per node, refused where the node lacks them."""
+    sets = [f'{j}_controller:controller_state_every_n={i + 1}' for i, j in enumerate(JOINTS)]
+    s = load_scenario('sim1', [*sets, 'trajectory:window_s=0.25',
+                               'joint2_controller:realtime.max_sample_age_periods=2.5'])
+    assert [s.controller_params(j)['controller_state_every_n'] for j in JOINTS] == [1, 2, 3]
+    assert s.controller_params('joint2')['realtime.max_sample_age_periods'] == 2.5
+    assert node_params(s.params, 'trajectory')['window_s'] == 0.25
+    graph = s.node_params_for_graph()
+    assert graph['trajectory']['window_s'] == 0.25
+    assert graph['joint3_controller']['controller_state_every_n'] == 3
+    for item in ('plant:window_s=1', 'joint1_controller:window_s=1',
+                 'trajectory:controller_state_every_n=1', 'plant:controller_state_every_n=1',
+                 'trajectory:min_subscribers=1'):  # the trajectory node no longer waits
+        with pytest.raises(ScenarioError, match='unknown parameter'):
+            load_scenario('sim1', [item])

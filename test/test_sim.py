@@ -20,20 +20,35 @@ from rosbags.highlevel import AnyReader
 from fjr_bringup.bag import TYPESTORE, Run, read_run
 from fjr_bringup.claims import check_claims
 from fjr_bringup.cli import build_parser, main
-from fjr_msgs_py.contract import contract_topics
-from fjr_bringup.errors import BagError
+from fjr_bringup.errors import BagError, ScenarioError
 from fjr_bringup.metrics import joint_metrics, motor_velocity_bound, run_metrics
 from fjr_bringup.scenario import load_params_file, load_scenario
-from fjr_bringup.simulate import SimResult, simulate
+from fjr_bringup.simulate import LatencyModel, SimResult, simulate
 from fjr_controller.law import VoltageLaw
 from fjr_controller.trajectory import evaluate
+from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE, RUN_INFO,
+                                  command_topic, contract_topics, controller_state_topic,
+                                  state_names)
 from fjr_msgs_py.convert import stamp_to_ns
+from fjr_msgs_py.reference import decode_window
+from fjr_plant.core import PlantCore
 
 DURATION = 0.2
 N_STEPS = 200  # 0.2 s at eps = 1 ms
 JOINTS = ['joint1', 'joint2', 'joint3']
-STREAMS = ['/clock', '/joint_states', '/motor_states', '/motor_currents', '/reference'] + [
-    f'/{j}/{kind}' for j in JOINTS for kind in ('voltage_command', 'controller_state')]
+CMD_TOPICS = [command_topic(j) for j in JOINTS]
+CS_TOPICS = [controller_state_topic(j) for j in JOINTS]
+#: Topics with one message per control step, stamped t_k.
+PER_STEP = [JOINT_STATES, *CMD_TOPICS]
+#: The controllers' default controller_state_every_n (Sim 1 keeps it).
+CS_EVERY = 10
+#: Steps per reference window: the trajectory's default window_s = 0.5 s at 1 ms.
+WINDOW = 500
+#: Windows 0 and 1 at the start, then one each time the run enters a window.
+N_WINDOWS = N_STEPS // WINDOW + 2
+#: Fields of a Run that hold recorded data.
+RUN_ARRAYS = ('t', 'theta', 'theta_dot', 'joint_torque', 'theta_m', 'theta_m_dot',
+              'motor_torque', 'current', 't_ref', 'theta_d', 'theta_d_dot', 't_cmd', 'voltage')
 
 
 @pytest.fixture(scope='module')
@@ -95,8 +110,10 @@ def test_metrics_json_equals_recomputed(sim: SimResult, run: Run) -> None:
 
 def test_metadata_counts(metadata: dict[str, Any]) -> None:
     counts = _meta_counts(metadata)
-    assert counts == {**dict.fromkeys(STREAMS, N_STEPS + 1), '/diagnostics': 0,
-                      '/fjr/run_info': 1}
+    assert counts == {**dict.fromkeys(PER_STEP, N_STEPS + 1),
+                      **dict.fromkeys(CS_TOPICS, N_STEPS // CS_EVERY + 1),
+                      REFERENCE: N_WINDOWS, '/diagnostics': 0, RUN_INFO: 1}
+    assert set(counts) == {t.name for t in contract_topics(JOINTS)}  # no /clock
     assert metadata['message_count'] == sum(counts.values())
     assert metadata['storage_identifier'] == 'mcap'
 
@@ -111,17 +128,25 @@ def test_bag_opens_with_rosbags_anyreader(sim: SimResult, metadata: dict[str, An
         for conn, log_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             counts[conn.topic] += 1
-            if conn.topic == '/clock':
-                stamp = stamp_to_ns(msg.clock)
-            elif hasattr(msg, 'header'):
-                stamp = stamp_to_ns(msg.header.stamp)
-            else:
+            if not hasattr(msg, 'header'):
+                assert conn.topic == RUN_INFO and log_ns == 0  # written at log time 0
                 continue
+            stamp = stamp_to_ns(msg.header.stamp)
             assert stamp == log_ns, conn.topic  # log time = header stamp
             stamps.setdefault(conn.topic, []).append(stamp)
+            if conn.topic == REFERENCE:  # rosbags' decoder agrees with fjr's
+                win = decode_window(raw)
+                assert list(msg.joint_names) == JOINTS == list(win.joint_names)
+                assert [stamp_to_ns(p.time_from_start) for p in msg.points] == \
+                    win.tfs_ns.tolist()
+                assert_array_equal([p.positions for p in msg.points], win.positions)
+                assert_array_equal([p.velocities for p in msg.points], win.velocities)
     assert {t: counts.get(t, 0) for t in types} == _meta_counts(metadata)
-    for topic in STREAMS:
+    for topic in PER_STEP:
         assert stamps[topic] == [k * 1_000_000 for k in range(N_STEPS + 1)], topic
+    for topic in CS_TOPICS:
+        assert stamps[topic] == [k * 1_000_000 for k in range(0, N_STEPS + 1, CS_EVERY)]
+    assert stamps[REFERENCE] == [0] * N_WINDOWS  # header stamp t_0 = 0
 
 
 def test_bag_opens_with_mcap_reader(sim: SimResult, metadata: dict[str, Any],
@@ -159,19 +184,40 @@ def test_bag_opens_with_mcap_reader(sim: SimResult, metadata: dict[str, Any],
         warnings.simplefilter('ignore', DeprecationWarning)
         from mcap_ros2.reader import read_ros2_messages
     counts: Counter[str] = Counter()
-    positions = []
+    states = []
+    tp = load_scenario('sim1').trajectory_params()
     for m in read_ros2_messages(str(path)):  # decodes every message
         counts[m.channel.topic] += 1
         assert m.schema.name == meta_types[m.channel.topic]
-        if m.channel.topic == '/joint_states':
-            assert list(m.ros_msg.name) == JOINTS
+        if m.channel.topic == JOINT_STATES:
+            assert list(m.ros_msg.name) == state_names(JOINTS)
             assert m.ros_msg.header.stamp.sec * 10**9 + m.ros_msg.header.stamp.nanosec == \
                 m.log_time_ns
-            positions.append(list(m.ros_msg.position))
-        elif m.channel.topic == '/fjr/run_info':
+            states.append([list(m.ros_msg.position), list(m.ros_msg.velocity),
+                           list(m.ros_msg.effort)])
+        elif m.channel.topic == REFERENCE:
+            msg = m.ros_msg
+            assert list(msg.joint_names) == JOINTS
+            assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 0)
+            j = counts[REFERENCE] - 1  # window j: points j W ... (j + 1) W
+            assert len(msg.points) == WINDOW + 1
+            for i in (0, 1, WINDOW):
+                p, k = msg.points[i], j * WINDOW + i
+                assert (p.time_from_start.sec, p.time_from_start.nanosec) == divmod(
+                    k * 1_000_000, 10**9)
+                th, thd = evaluate(tp, k * 0.001)
+                assert list(p.positions) == th.tolist()
+                assert list(p.velocities) == thd.tolist()
+                assert list(p.accelerations) == [] and list(p.effort) == []
+        elif m.channel.topic == RUN_INFO:
             assert json.loads(m.ros_msg.data)['scenario'] == 'sim1'
     assert {t: counts.get(t, 0) for t in meta_types} == _meta_counts(metadata)
-    assert_array_equal(np.array(positions), run.theta)  # independent decoder agrees
+    # The independent decoder agrees: joints first, then their motors.
+    st = np.array(states)  # (N, 3 fields, 2n)
+    for got, want in ((st[:, 0, :3], run.theta), (st[:, 0, 3:], run.theta_m),
+                      (st[:, 1, :3], run.theta_dot), (st[:, 1, 3:], run.theta_m_dot),
+                      (st[:, 2, :3], run.joint_torque), (st[:, 2, 3:], run.current)):
+        assert_array_equal(got, want)
 
 
 def test_stored_qos_profiles(metadata: dict[str, Any]) -> None:
@@ -186,8 +232,11 @@ def test_stored_qos_profiles(metadata: dict[str, Any]) -> None:
         assert p['history'] == 'keep_last'
         spec = {t.name: t.qos for t in contract_topics(['joint1', 'joint2', 'joint3'])}
         qos = spec[tm['name']]
-        if tm['name'] == '/fjr/run_info':
+        if tm['name'] == RUN_INFO:
             assert (p['durability'], p['depth']) == ('transient_local', 1)
+        elif tm['name'] == REFERENCE:  # latched windows, for late-joining controllers
+            assert (p['durability'], p['depth']) == ('transient_local', qos.depth)
+            assert qos.depth >= 2  # the current window and the next
         else:
             assert (p['durability'], p['depth']) == ('volatile', qos.depth), tm['name']
             assert qos.depth >= 100
@@ -207,7 +256,11 @@ def test_read_run_samples_and_stamps(run: Run) -> None:
         assert arr.shape == (n, 3)
     assert_array_equal(run.t_ref, run.t)
     assert_array_equal(run.t_cmd, run.t)
-    assert_array_equal(run.controller_state['t'], run.t)
+    assert_array_equal(run.controller_state['t'], run.t[::CS_EVERY])
+    for f, _ in CONTROLLER_STATE_FIELDS:
+        assert run.controller_state[f].shape == (N_STEPS // CS_EVERY + 1, 3), f
+    assert run.counts[JOINT_STATES] == N_STEPS + 1 and run.messages_read == sum(
+        run.counts.values())
     assert run.info['scenario'] == 'sim1' and run.info['mode'] == 'offline'
     assert run.info['control_period_s'] == 0.001 and run.info['duration_s'] == DURATION
     # SPEC §1: initial state all zero
@@ -218,16 +271,24 @@ def test_read_run_samples_and_stamps(run: Run) -> None:
 def test_recorded_data_is_consistent(run: Run) -> None:
     s = load_scenario('sim1')
     tp = s.trajectory_params()
-    ref = np.array([evaluate(tp, k * 0.001)[0] for k in range(N_STEPS + 1)])
-    assert_array_equal(run.theta_d, ref)
+    ref = [evaluate(tp, k * 0.001) for k in range(N_STEPS + 1)]
+    assert_array_equal(run.theta_d, np.array([r[0] for r in ref]))  # windows sampled on grid
+    assert_array_equal(run.theta_d_dot, np.array([r[1] for r in ref]))
     cs = run.controller_state
     assert_array_equal(np.abs(run.voltage) <= 50.0, True)
-    assert_array_equal(run.voltage, np.clip(cs['u_unclipped'], -50.0, 50.0))
+    # Controller states every CS_EVERY-th step, consistent with that step's sample/command.
+    every = slice(None, None, CS_EVERY)
+    assert_array_equal(run.voltage[every], np.clip(cs['u_unclipped'], -50.0, 50.0))
     assert_array_equal(cs['saturated'], (np.abs(cs['u_unclipped']) > 50.0).astype(float))
-    assert_array_equal(cs['error'], run.theta_d - run.theta)
-    km = s.plant_params().motor.km
-    assert_allclose(run.motor_torque, km * run.current, rtol=1e-15, atol=0)
+    assert_array_equal(cs['error'], run.theta_d[every] - run.theta[every])
+    plant = s.plant_params()
+    km = plant.motor.km
+    assert run.info['km_nm_per_a'] == km.tolist()
+    assert_array_equal(run.motor_torque, km * run.current)  # km Ia, km from run_info
+    assert_allclose(run.joint_torque, plant.motor.k * (plant.motor.r * run.theta_m - run.theta),
+                    rtol=1e-12, atol=1e-12)
     # joint 2 carries gravity: the sim1 start saturates it (the metric sees it)
+    assert np.any(np.abs(run.voltage[:, 1]) == 50.0)
     assert np.any(cs['saturated'][:, 1] == 1.0)
 
 
@@ -247,6 +308,242 @@ def test_simulation_is_deterministic(tmp_path: Path, run: Run) -> None:
     assert run.theta.tobytes() == again.theta.tobytes()
     assert run.voltage.tobytes() == again.voltage.tobytes()
     assert run.current.tobytes() == again.current.tobytes()
+
+
+def test_controller_state_decimation_changes_nothing_else(tmp_path: Path, run: Run) -> None:
+    """controller_state_every_n sets how often /<joint>/controller_state goes out (steps k
+    with k mod n = 0; 0 = never), and nothing else: the run is the default run's prefix."""
+    n = 51  # t_0 ... t_50
+    for every in (1, 7, 0):
+        sets = [f'{j}_controller:controller_state_every_n={every}' for j in JOINTS]
+        r = read_run(simulate(load_scenario('sim1', sets), tmp_path / f'every{every}',
+                              0.05).bag)
+        ks = list(range(0, n, every)) if every else []
+        assert {t: r.counts.get(t, 0) for t in CS_TOPICS} == dict.fromkeys(CS_TOPICS, len(ks))
+        for name in RUN_ARRAYS:
+            assert_array_equal(getattr(r, name), getattr(run, name)[:n], err_msg=name)
+        if not every:
+            assert r.controller_state == {}
+            continue
+        assert_array_equal(r.controller_state['t'], run.t[ks])
+        if every == 1:  # the default run's states are every CS_EVERY-th of these
+            for f, _ in CONTROLLER_STATE_FIELDS:
+                assert_array_equal(r.controller_state[f][::CS_EVERY],
+                                   run.controller_state[f][:len(ks[::CS_EVERY])], err_msg=f)
+
+
+def test_reference_window_length_changes_nothing_but_the_windows(tmp_path: Path,
+                                                                 run: Run) -> None:
+    """Shorter windows: more /reference messages, each of W + 1 grid points; the same θd at
+    every sample, so the same run."""
+    n, w = 51, 20
+    r = read_run(simulate(load_scenario('sim1', ['trajectory:window_s=0.02']), tmp_path / 'w',
+                          0.05).bag)
+    assert r.counts[REFERENCE] == (n - 1) // w + 2
+    for name in RUN_ARRAYS:
+        assert_array_equal(getattr(r, name), getattr(run, name)[:n], err_msg=name)
+    with AnyReader([r.path], default_typestore=TYPESTORE) as reader:
+        conns = [c for c in reader.connections if c.topic == REFERENCE]
+        wins = [decode_window(raw) for _, _, raw in reader.messages(conns)]
+    for j, win in enumerate(wins):
+        assert win.t0_ns == 0 and win.joint_names == tuple(JOINTS)
+        assert win.tfs_ns.tolist() == [k * 1_000_000 for k in range(j * w, (j + 1) * w + 1)]
+
+
+# -- the latency emulator ----------------------------------------------------------------------
+
+def _latency_run(tmp_path: Path, name: str, latency: LatencyModel | None) -> Run:
+    return read_run(simulate(load_scenario('sim1'), tmp_path / name, DURATION,
+                             latency=latency).bag)
+
+
+def _same_data(a: Run, b: Run) -> bool:
+    """Bit for bit the same recorded data (run_info aside)."""
+    return (all(getattr(a, f).tobytes() == getattr(b, f).tobytes() for f in RUN_ARRAYS)
+            and a.controller_state.keys() == b.controller_state.keys()
+            and all(a.controller_state[k].tobytes() == b.controller_state[k].tobytes()
+                    for k in a.controller_state)
+            and a.counts == b.counts)
+
+
+def _command_stamps(run: Run) -> dict[str, list[int]]:
+    """Per joint, the stamps [ns] of its recorded commands, in bag order."""
+    from fjr_msgs_py.cdr import decode_joint_state
+
+    out: dict[str, list[int]] = {j: [] for j in JOINTS}
+    with AnyReader([run.path], default_typestore=TYPESTORE) as reader:
+        conns = [c for c in reader.connections if c.topic in CMD_TOPICS]
+        for conn, _, raw in reader.messages(conns):
+            out[conn.topic.split('/')[1]].append(decode_joint_state(raw)[0])
+    return out
+
+
+def _replay_law(run: Run) -> None:
+    """Each recorded command is the law applied to the sample it answers, ε being the time
+    since the joint's previous answered sample; the voltage in force at a skipped sample is
+    the joint's previous command (zero-order hold, 0 V before the first)."""
+    s = load_scenario('sim1')
+    stamps = np.round(run.t * 1e9).astype(np.int64).tolist()
+    cmd = _command_stamps(run)
+    for j, name in enumerate(JOINTS):
+        law = VoltageLaw(s.law_params(name))
+        answered = set(cmd[name])
+        assert answered <= set(stamps)
+        prev, held = None, 0.0
+        for k, stamp in enumerate(stamps[:len(run.t_cmd)]):
+            if stamp in answered:
+                dt = 0.001 if prev is None or stamp - prev == 1_000_000 else (
+                    stamp - prev) / 1e9
+                held = law.step(run.theta_d[k, j], run.theta_d_dot[k, j], run.theta[k, j],
+                                run.theta_dot[k, j], run.theta_m[k, j], run.theta_m_dot[k, j],
+                                run.current[k, j], dt).v
+                prev = stamp
+            assert run.voltage[k, j] == held, (name, k)
+
+
+def test_zero_latency_model_is_lockstep(tmp_path: Path, run: Run) -> None:
+    """LatencyModel() applies every command at its sample: bit for bit the lockstep run."""
+    r = _latency_run(tmp_path, 'zero', LatencyModel())
+    assert _same_data(r, run)
+    assert r.info['latency'] == {'latency_s': 0.0, 'jitter_s': 0.0, 'drop': 0.0, 'seed': 0}
+    assert {k: v for k, v in r.info.items() if k != 'latency'} == run.info
+
+
+def test_latency_changes_the_run_within_bounds(tmp_path: Path, run: Run) -> None:
+    """Commands 0.4 ms late: the same law on every sample, a different but close run."""
+    r = _latency_run(tmp_path, 'late', LatencyModel(latency_s=0.4e-3))
+    assert r.info['latency']['latency_s'] == 0.4e-3
+    assert r.counts == run.counts  # no sample skipped
+    assert_array_equal(r.t, run.t)
+    assert_array_equal(r.theta[0], run.theta[0])  # the initial state, and its answer
+    assert_array_equal(r.voltage[0], run.voltage[0])
+    assert not np.array_equal(r.theta, run.theta)
+    assert not np.array_equal(r.voltage, run.voltage)
+    _replay_law(r)
+    assert np.all(np.isfinite(r.theta)) and np.all(np.abs(r.voltage) <= 50.0)
+    # 0.4 ms of the previous voltage per 1 ms period moves the arm by far less than the
+    # motion itself (about 0.015 rad at the joints, 6 rad at the rotors in these 0.2 s).
+    assert np.abs(r.theta - run.theta).max() < 2e-3
+    assert np.abs(r.theta_m - run.theta_m).max() < 1.0
+    m, m0 = run_metrics(r)['joints'], run_metrics(run)['joints']
+    for j in JOINTS:
+        assert m[j]['max_abs_error_rad'] == pytest.approx(m0[j]['max_abs_error_rad'], rel=0.1)
+
+
+def test_latency_seed_reproduces_the_run(tmp_path: Path) -> None:
+    """Jitter and drops come from the seed: the same seed gives the same bits, another
+    seed another run."""
+    model = LatencyModel(latency_s=0.4e-3, jitter_s=0.2e-3, drop=0.1, seed=3)
+    a = _latency_run(tmp_path, 'a', model)
+    b = _latency_run(tmp_path, 'b', model)
+    assert _same_data(a, b) and a.info == b.info
+    assert a.info['latency'] == model.as_dict()
+    c = _latency_run(tmp_path, 'c', LatencyModel(latency_s=0.4e-3, jitter_s=0.2e-3, drop=0.1,
+                                                 seed=4))
+    assert not np.array_equal(a.theta, c.theta)
+    # Jitter alone (no drop) depends on the seed too.
+    d = _latency_run(tmp_path, 'd', LatencyModel(latency_s=0.4e-3, jitter_s=0.2e-3, seed=3))
+    e = _latency_run(tmp_path, 'e', LatencyModel(latency_s=0.4e-3, jitter_s=0.2e-3, seed=4))
+    assert d.counts == e.counts and not np.array_equal(d.theta, e.theta)
+
+
+def test_dropped_samples_are_skipped_not_answered(tmp_path: Path, run: Run) -> None:
+    """drop > 0: a controller skips some samples (no command, no law step, voltage held);
+    the plant still samples every period."""
+    r = _latency_run(tmp_path, 'drop', LatencyModel(latency_s=0.4e-3, drop=0.1, seed=1))
+    assert r.counts[JOINT_STATES] == N_STEPS + 1 and r.counts[REFERENCE] == N_WINDOWS
+    cmd = _command_stamps(r)
+    for j, topic in enumerate(CMD_TOPICS):
+        assert 0 < r.counts[topic] < N_STEPS + 1, topic
+        assert len(cmd[JOINTS[j]]) == r.counts[topic]
+        assert cmd[JOINTS[j]] == sorted(set(cmd[JOINTS[j]]))  # each sample at most once
+        # controller states only for answered samples k with k mod n = 0
+        assert r.counts[CS_TOPICS[j]] == sum(1 for s in cmd[JOINTS[j]]
+                                             if s % (CS_EVERY * 1_000_000) == 0)
+    assert len({tuple(c) for c in cmd.values()}) == 3  # each joint skips its own samples
+    last = max(max(c) for c in cmd.values())
+    assert_array_equal(r.t_cmd, r.t[r.t <= last / 1e9])
+    _replay_law(r)
+
+
+@pytest.mark.parametrize('kwargs', [
+    {'latency_s': -1e-3}, {'latency_s': math.nan}, {'latency_s': math.inf},
+    {'jitter_s': -1e-6}, {'jitter_s': math.inf}, {'drop': 1.0}, {'drop': -0.1},
+    {'drop': 1.5}, {'drop': math.nan}])
+def test_bad_latency_model_raises_scenario_error(kwargs: dict[str, float]) -> None:
+    name = next(iter(kwargs)).removesuffix('_s')
+    with pytest.raises(ScenarioError, match=name):
+        LatencyModel(**kwargs)
+
+
+def test_cli_simulate_with_latency(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / 'lat'
+    assert main(['simulate', 'sim1', '--duration', '0.2', '--latency', '0.4', '--jitter', '0.2',
+                 '--drop', '0.1', '--seed', '3', '--out', str(out)]) == 0
+    assert 'sim1: 0.2 s simulated' in capsys.readouterr().out
+    r = read_run(out / 'bag')
+    model = LatencyModel(latency_s=0.4 / 1e3, jitter_s=0.2 / 1e3, drop=0.1, seed=3)
+    assert r.info['latency'] == model.as_dict()
+    assert _same_data(r, _latency_run(tmp_path, 'api', model))  # the CLI is the API
+
+
+@pytest.mark.parametrize('args, what', [(['--latency', '-1'], '--latency'),
+                                        (['--drop', '1.5'], '--drop'),
+                                        (['--jitter', 'x'], '--jitter')])
+def test_cli_bad_latency_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                          args: list[str], what: str) -> None:
+    out = tmp_path / 'x'
+    with pytest.raises(SystemExit) as exc:
+        main(['simulate', 'sim1', *args, '--out', str(out), '--quiet'])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert 'Traceback' not in err
+    [line] = [ln for ln in err.splitlines() if 'error' in ln]
+    assert line.startswith(f'fjr simulate: error: argument {what}: ') and args[1] in line
+    assert not out.exists()
+
+
+def test_plant_advance_switch_limits() -> None:
+    """A switch at offset 0 is the new voltage held over the period, one at offset ε the old
+    one (bit for bit); offsets outside [0, ε] are clipped to it."""
+    s = load_scenario('sim1')
+    params, eps = s.plant_params(), s.control_period
+    warm = PlantCore(params, eps)
+    for _ in range(30):
+        warm.advance(np.array([5.0, -3.0, 2.0]))
+    v_old, v_new = np.array([5.0, -3.0, 2.0]), np.array([-4.0, 6.0, 1.5])
+
+    def step(v: np.ndarray, switches: list[tuple[float, int, float]] = ()) -> tuple[
+            bytes, np.ndarray]:
+        core = PlantCore(params, eps, x0=warm.x)
+        v_end = core.advance(v, switches)
+        assert core.k == 1
+        return core.x.tobytes(), v_end
+
+    def all_at(offset: float) -> list[tuple[float, int, float]]:
+        return [(offset, j, float(v_new[j])) for j in range(3)]
+
+    held_new, v = step(v_new)
+    assert_array_equal(v, v_new)
+    held_old, v = step(v_old)
+    assert_array_equal(v, v_old)
+    assert held_new != held_old
+    for offset in (0.0, -1e-3, -1.0):  # at the start, or clipped to it
+        x, v = step(v_old, all_at(offset))
+        assert x == held_new, offset
+        assert_array_equal(v, v_new)
+    for offset in (eps, 1.5 * eps, 1.0):  # at the end, or clipped to it
+        x, v = step(v_old, all_at(offset))
+        assert x == held_old, offset
+        assert_array_equal(v, v_new)  # in force from t_{k+1} on
+    mid, v = step(v_old, all_at(0.5 * eps))
+    assert mid not in (held_new, held_old)
+    assert_array_equal(v, v_new)
+    # One joint's switch at 0 is that joint's new voltage held; a later switch at the same
+    # instant overrides an earlier one.
+    v_one = v_old.copy()
+    v_one[1] = v_new[1]
+    assert step(v_old, [(0.0, 1, 99.0), (0.0, 1, float(v_new[1]))])[0] == step(v_one)[0]
 
 
 def test_simulate_refuses_existing_bag(tmp_path: Path) -> None:
@@ -529,6 +826,7 @@ def test_fast_bag_writer_writes_the_bytes_rosbags_writes(tmp_path: Path) -> None
     """BagWriter's fast paths (write_raw, write_step) reproduce rosbags' writer byte for byte."""
     from fjr_bringup.bag import BagWriter
     from fjr_msgs_py.cdr import encode_joint_state
+    from fjr_msgs_py.reference import encode_window, grid_window
 
     joints = ['joint1', 'joint2', 'joint3']
     outs = []
@@ -538,14 +836,19 @@ def test_fast_bag_writer_writes_the_bytes_rosbags_writes(tmp_path: Path) -> None
         assert w._fast is fast
         w.write_run_info(0, {'joint_names': joints})
         for k in range(12_000):  # several 1 MiB chunks
-            data = encode_joint_state(k * 1_000_000, joints, rng.normal(size=3),
-                                      rng.normal(size=3), rng.normal(size=3))
+            data = encode_joint_state(k * 1_000_000, state_names(joints), rng.normal(size=6),
+                                      rng.normal(size=6), rng.normal(size=6))
             w.write_raw('/joint_states', k * 1_000_000, data)
             w.write_step(k * 1_000_000, [
                 ('/joint2/voltage_command',
                  encode_joint_state(k * 1_000_000, ['joint2'], effort=[float(k)])),
-                ('/motor_currents', encode_joint_state(k * 1_000_000, joints,
-                                                       effort=rng.normal(size=3)))])
+                ('/joint3/controller_state', encode_joint_state(
+                    k * 1_000_000, [f'joint3/{f}' for f, _ in CONTROLLER_STATE_FIELDS],
+                    rng.normal(size=len(CONTROLLER_STATE_FIELDS))))])
+            if k % 5000 == 0:
+                w.write_step(0, [(REFERENCE, encode_window(grid_window(
+                    0, joints, k, 1_000_000, rng.normal(size=(501, 3)),
+                    rng.normal(size=(501, 3)))))])
         w.close()
         outs.append(tmp_path / str(fast) / 'bag')
     fast_bag, slow_bag = outs

@@ -1,0 +1,74 @@
+"""The example hardware driver (examples/, written from the README) drives the controllers.
+
+The controllers and the trajectory node run as their own processes, started by hand as a
+user with a real driver would (``python -m fjr_controller.node --ros-args ...``); the
+driver is ``examples/hardware_driver.py``, which imports nothing from fjr.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from fjr_bringup.scenario import load_scenario, write_params_file
+from fjr_msgs_py.contract import controller_node_name
+
+DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
+JOINTS = ['joint1', 'joint2', 'joint3']
+#: Wall bound [s] on each process (start-up included).
+WAIT_S = 150.0
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.stdout.read() if proc.stdout else ''
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_example_driver_drives_the_controllers(tmp_path, mode):
+    params = load_scenario('sim1').node_params_for_graph()
+    for j in JOINTS:
+        # Only the driver subscribes to the commands (no recorder here).
+        params[controller_node_name(j)].update(joint=j, mode=mode, min_command_subscribers=1)
+    params['trajectory'].update(mode=mode)
+    pfile = write_params_file(params, tmp_path / 'params.yaml')
+    env = dict(os.environ)
+    nodes = []
+    try:
+        for name, module in [(controller_node_name(j), 'fjr_controller.node') for j in JOINTS] \
+                + [('trajectory', 'fjr_controller.trajectory_node')]:
+            nodes.append(subprocess.Popen(
+                [sys.executable, '-m', module, '--ros-args', '--params-file', str(pfile), '-r',
+                 f'__node:={name}'], env=env, stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT, text=True))
+        duration = 0.5
+        driver = subprocess.run([sys.executable, str(DRIVER), '--mode', mode, '--duration',
+                                 str(duration)], env=env, capture_output=True, text=True,
+                                timeout=WAIT_S)
+    finally:
+        logs = [_stop(p) for p in nodes]
+    assert driver.returncode == 0, driver.stdout + driver.stderr + '\n'.join(logs)
+    summary = json.loads(driver.stdout.strip().splitlines()[-1])
+    steps = round(duration / 0.001)
+    assert summary['unknown_stamps'] == 0, summary  # every command answers a sample stamp
+    if mode == 'lockstep':
+        # Every sample 0..N answered by every joint, exactly once each.
+        assert summary['stamps_answered_by_all'] == steps + 1, summary
+        assert summary['received'] == {j: steps + 1 for j in JOINTS}, summary
+    else:
+        # Real time: never more answers than samples, and the controllers answered.
+        assert all(0 < n <= summary['published'] for n in summary['received'].values()), \
+            summary
+    assert all(p.returncode == 0 for p in nodes), [p.returncode for p in nodes]
