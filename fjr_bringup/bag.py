@@ -617,6 +617,11 @@ def _read(reader: Any, path: Path) -> Run:
     for topic, datas in raws.items():
         for stamp, mnames, mpos, mvel, meff in _joint_states(reader, msgtypes[topic], datas):
             if topic == JOINT_STATES:
+                missing = [j for j in wanted if j not in mnames]
+                if missing:
+                    raise BagError(f'{path}: {JOINT_STATES} at {stamp} ns lacks {missing} (an '
+                                   'fjr bag has the joints, then <joint>_motor entries; bags '
+                                   'recorded before that contract are not readable)')
                 idx = [mnames.index(j) for j in wanted]
                 samples[stamp] = (mpos[idx], mvel[idx], meff[idx])
             elif topic in cmd_topics:

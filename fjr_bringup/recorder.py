@@ -9,7 +9,7 @@ The bag is finalised (MCAP summary and ``metadata.yaml``) on SIGINT, on SIGTERM 
 ``stop_after_stamp_ns`` is set, once every stream topic has reached that stamp. After a
 signal the messages already received are drained before closing. A SIGKILL leaves an MCAP
 file without summary and without ``metadata.yaml``; the messages of the chunk being filled
-(up to 1 MiB, about half a second of a three-joint run at 1 kHz) are lost.
+(up to 1 MiB, about 1.2 s of a three-joint run at 1 kHz) are lost.
 """
 
 from __future__ import annotations

@@ -205,6 +205,10 @@ def apply_sets(params: NodeParams, sets: Iterable[str]) -> NodeParams:
             targets = [node]
         else:
             targets = [n for n, p in out.items() if name in p]
+            if not targets:  # set nowhere yet: every node of the graph that declares it
+                joints = out.get('plant', {}).get('joint_names', [])
+                targets = [n for n in out if n not in (WILDCARD, SWEEP_NODE)
+                           and name in (known_parameters(n, joints) or ())]
         joints = out.get('plant', {}).get('joint_names', [])
         if not targets or not all(_accepts(out, n, name, joints) for n in targets):
             raise ScenarioError(f'--set {item!r}: unknown parameter {name!r}')

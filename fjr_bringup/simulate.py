@@ -123,6 +123,17 @@ def controller_setting(scenario: Scenario, joint: str, name: str) -> Any:
     return value
 
 
+def _checked(value: Any, where: str, specs: list[Any]) -> Any:
+    """A node parameter the simulator reads itself, checked as the node's descriptor does."""
+    spec = next(s for s in specs if s.name == where.split('.', 1)[1])
+    ok_type = (isinstance(value, int) and not isinstance(value, bool) if spec.type == 'int'
+               else isinstance(value, (int, float)) and not isinstance(value, bool))
+    if not ok_type or not (spec.min <= value <= spec.max):
+        raise ScenarioError(f'{where}: expected {spec.type} in [{spec.min}, {spec.max}], '
+                            f'got {value!r}')
+    return value
+
+
 def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
                     progress: ProgressFn | None = None,
                     latency: LatencyModel | None = None,
@@ -146,9 +157,12 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
     laws = [VoltageLaw(scenario.law_params(j)) for j in names]
     traj = scenario.trajectory_params()
     tparams = node_params(scenario.params, 'trajectory')
-    W = window_steps(tparams.get('window_s', next(
-        s.default for s in TRAJECTORY_SPECS if s.name == 'window_s')), eps)
-    every = [int(controller_setting(scenario, j, 'controller_state_every_n')) for j in names]
+    W = window_steps(_checked(tparams.get('window_s', next(
+        s.default for s in TRAJECTORY_SPECS if s.name == 'window_s')), 'trajectory.window_s',
+        TRAJECTORY_SPECS), eps)
+    every = [_checked(controller_setting(scenario, j, 'controller_state_every_n'),
+                      f'{j}_controller.controller_state_every_n', CONTROLLER_SPECS)
+             for j in names]
     pns = period_ns(eps)
     enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
     track = ReferenceTrack(names)

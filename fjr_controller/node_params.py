@@ -32,7 +32,8 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               1000000),
     ParamSpec('realtime.max_sample_age_periods', 'double', 'real time: a sample older than this '
               'many control periods on arrival (receipt clock minus stamp) is skipped, not '
-              'answered late; 0 = never skip by age', 1.0, 0.0, 1e6),
+              'answered late (a stalled transport; the newest sample always wins anyway); '
+              '0 = never skip by age', 2.0, 0.0, 1e6),
 ]
 
 TRAJECTORY_SPECS: list[ParamSpec] = [

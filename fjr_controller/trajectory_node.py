@@ -26,9 +26,11 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.node_params import TRAJECTORY_SPECS
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import window_points, window_steps
+from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, MODES,
-                                  REALTIME_READER_QOS, REFERENCE, REFERENCE_QOS)
-from fjr_msgs_py.convert import period_ns
+                                  REALTIME_READER_QOS, REFERENCE, REFERENCE_QOS, state_names)
+from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
+from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, stamp_ns_of_cdr
@@ -39,6 +41,10 @@ from fjr_msgs_py.spin import run_node
 DIAGNOSTICS_PERIOD_S = 1.0
 #: Real time: progress checks per window.
 CHECKS_PER_WINDOW = 4
+#: Lockstep: a /clock further ahead than this many windows of the next one is rejected.
+MAX_WINDOWS_AHEAD = 100
+#: Size of a rosgraph_msgs/Clock in CDR (encapsulation + int32 sec + uint32 nanosec).
+CLOCK_CDR_BYTES = 12
 
 
 class TrajectoryNode(Node):
@@ -59,6 +65,7 @@ class TrajectoryNode(Node):
         self.period_ns = period_ns(self.eps)
         self.W = window_steps(p['window_s'], self.eps)
         self.pub = self.create_publisher(JointTrajectory, REFERENCE, qos_profile(REFERENCE_QOS))
+        self._reader = JointStateReader(state_names(self.names), JOINT_STATES)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
         self.t0: int | None = None
@@ -102,15 +109,25 @@ class TrajectoryNode(Node):
 
     def _on_clock(self, data: bytes) -> None:
         stamp = stamp_ns_of_cdr(data)
-        if stamp is None or stamp < 0:
-            self._bad('/clock message: unreadable or negative stamp')
+        if stamp is None or stamp < 0 or len(data) != CLOCK_CDR_BYTES:
+            self._bad('/clock message: not a Clock, or a negative stamp')
             return
-        self._progress(stamp // self.period_ns)
+        k = stamp // self.period_ns
+        if k // self.W > self.next_window + MAX_WINDOWS_AHEAD:
+            self._bad(f'/clock stamp {stamp} ns: more than {MAX_WINDOWS_AHEAD} windows ahead')
+            return
+        self._progress(k)
 
     def _on_first(self, data: bytes) -> None:
-        stamp = stamp_ns_of_cdr(data)
-        if stamp is None or stamp <= 0:
-            self._bad(f'{JOINT_STATES} sample: unreadable or non-positive stamp')
+        try:
+            stamp = self._reader.read(data)[0]
+        except ContractError as exc:
+            self._bad(f'{JOINT_STATES} sample: {exc}')
+            return
+        now = self.get_clock().now().nanoseconds
+        if stamp <= 0 or stamp > now + MAX_FUTURE_NS:
+            self._bad(f'{JOINT_STATES} sample: stamp {stamp} ns not in (0, now + '
+                      f'{MAX_FUTURE_NS} ns]')
             return
         if self.t0 is not None:
             return

@@ -229,6 +229,8 @@ class JointStateReader:
         Entry names to read, in the order wanted.
     topic : str
         Used in error messages.
+    exact : bool
+        The message must name exactly ``wanted``, in that order (a command names its joint).
 
     Notes
     -----
@@ -238,9 +240,11 @@ class JointStateReader:
     known offsets. Every value read is checked finite either way.
     """
 
-    def __init__(self, wanted: Sequence[str], topic: str = 'JointState') -> None:
+    def __init__(self, wanted: Sequence[str], topic: str = 'JointState',
+                 exact: bool = False) -> None:
         self.wanted = tuple(wanted)
         self.topic = topic
+        self.exact = exact
         self._size = -1
         self._fixed: list[tuple[int, int, bytes]] = []
         self._slices: list[tuple[int, struct.Struct | None, list[int]]] = []
@@ -279,6 +283,8 @@ class JointStateReader:
         sec, nsec, names, layout = _parse_joint_state(mv)
         if len(set(names)) != len(names):
             raise ContractError(f'{self.topic}: duplicate joint names {names}')
+        if self.exact and tuple(names) != self.wanted:
+            raise ContractError(f'{self.topic}: expected name {list(self.wanted)}, got {names}')
         try:
             idx = [names.index(j) for j in self.wanted]
         except ValueError as exc:
@@ -299,7 +305,7 @@ class JointStateReader:
                 out.append(vals)
             slices.append((off, struct.Struct(f'<{count}d') if count else None, idx))
         # Every byte but the stamp and the float arrays identifies the layout.
-        fixed, pos = [], 12
+        fixed, pos = [(0, 4, bytes(mv[0:4]))], 12  # encapsulation, then all but stamp/floats
         for off, count in layout:
             if count:
                 fixed.append((pos, off, bytes(mv[pos:off])))

@@ -30,6 +30,8 @@ _STAMP = struct.Struct('<iI')
 #: Windows and points beyond these sizes are rejected as absurd.
 MAX_POINTS = 1_000_000
 MAX_JOINTS = 10_000
+#: The smallest CDR point: four array counts and a Duration [bytes].
+MIN_POINT_BYTES = 24
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,8 @@ class ReferenceWindow:
     def __post_init__(self) -> None:
         m = self.tfs_ns.shape[0]
         n = len(self.joint_names)
+        if n < 1:
+            raise ContractError('reference window: no joints')
         if m < 1 or self.positions.shape != (m, n) or self.velocities.shape != (m, n):
             raise ContractError(f'reference window: {m} points, positions '
                                 f'{self.positions.shape}, velocities {self.velocities.shape} '
@@ -286,8 +290,10 @@ def decode_window(data: bytes | memoryview) -> ReferenceWindow:
         t0, names, off = _walk_names(mv)
         (m,) = _U32.unpack_from(mv, off)
         off += 4
-        if not 1 <= m <= MAX_POINTS:
-            raise ContractError(f'JointTrajectory: {m} points')
+        if not 1 <= m <= MAX_POINTS or m * MIN_POINT_BYTES > len(mv) - off:
+            raise ContractError(f'JointTrajectory: {m} points in {len(mv)} bytes')
+        if not names:
+            raise ContractError('JointTrajectory: no joints')
         if len(set(names)) != len(names):
             raise ContractError(f'JointTrajectory: duplicate joint names {names}')
         n = len(names)

@@ -47,6 +47,8 @@ WATCHDOG_PERIOD_S = 0.01
 #: it steps before it lets the executor run the other callbacks.
 LOCAL_POLL_S = 0.001
 LOCAL_SLICE_S = 0.02
+#: Real time: samples whose answers are still being counted.
+PENDING_SAMPLES = 1000
 #: Real time: a tick this fraction of a period early still takes its sample (float rounding).
 TICK_TOLERANCE = 1e-6
 #: Wall time [s] the final diagnostics may take to be acknowledged before the node exits.
@@ -99,7 +101,8 @@ class PlantNode(Node):
         # Messages travel as CDR bytes (raw): built and parsed by fjr_msgs_py.cdr, the very
         # encoder the offline simulator writes its bags with.
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
-        self._readers = {j: JointStateReader([j], command_topic(j)) for j in self.names}
+        self._readers = {j: JointStateReader([j], command_topic(j), exact=True)
+                         for j in self.names}
         cmd_qos = qos_profile(reader_qos(self.mode))
         self._cmd_subs = [self.create_subscription(JointState, command_topic(j),
                                                    lambda data, i=i: self._on_command(i, data),
@@ -313,7 +316,7 @@ class LockstepLoop:
 
     def run_local(self) -> None:
         """Composed: step while every local controller answers, for one time slice."""
-        node, core = self.node, self.node.core
+        node = self.node
         if not node._started or node.finished is not None:
             return
         deadline = time.monotonic() + LOCAL_SLICE_S
@@ -370,7 +373,9 @@ class RealtimeLoop:
     taken at the steady-clock instant ``wall0 + k ε``. A command is accepted only if it
     answers a sample this plant published and is newer than the joint's last one; it takes
     effect at its arrival, measured on the steady clock. Its latency is the arrival minus its
-    sample's instant; it is *late* when it arrives after the next sample's instant.
+    sample's instant; it is *late* when it arrives after the next sample's instant. A period k
+    is *served* when every joint answered sample k, *served in time* when every answer arrived
+    before t_{k+1}.
     """
 
     def __init__(self, node: PlantNode) -> None:
@@ -382,8 +387,9 @@ class RealtimeLoop:
         self.v = np.zeros(n)
         self.events: list[tuple[float, int, float]] = []  # (time since wall0 [s], joint, v)
         self.last_cmd_k = [-1] * n
-        self.on_time: dict[int, int] = {}
+        self.pending: dict[int, tuple[int, int]] = {}  # sample -> (answers, answers in time)
         self.served = 0
+        self.served_in_time = 0
         self.missed = 0
         self.published = 0
         self.late = [0] * n
@@ -473,17 +479,19 @@ class RealtimeLoop:
         latency = arrival - k * node.eps
         self.latency[joint].append(latency)
         self.answered[joint] += 1
-        if latency > node.eps:
+        late = latency > node.eps
+        if late:
             self.late[joint] += 1
-            return
-        count = self.on_time.get(k, 0) + 1
-        if count == len(node.names):
+        answered, in_time = self.pending.get(k, (0, 0))
+        answered, in_time = answered + 1, in_time + (not late)
+        if answered == len(node.names):
             self.served += 1
-            self.on_time.pop(k, None)
+            self.served_in_time += in_time == answered
+            self.pending.pop(k, None)
         else:
-            self.on_time[k] = count
-        if len(self.on_time) > 1000:  # samples never completed: forget the oldest
-            self.on_time.pop(min(self.on_time))
+            self.pending[k] = (answered, in_time)
+        if len(self.pending) > PENDING_SAMPLES:  # samples never completed: forget the oldest
+            self.pending.pop(min(self.pending))
 
     def _tick(self) -> None:
         node, core = self.node, self.node.core
@@ -568,6 +576,8 @@ class RealtimeLoop:
         out: dict[str, Any] = {
             'periods': periods, 'served_periods': self.served,
             'served_fraction': self.served / periods if periods else 0.0,
+            'served_in_time_periods': self.served_in_time,
+            'served_in_time_fraction': self.served_in_time / periods if periods else 0.0,
             'missed_steps': self.missed, 'published_samples': self.published,
             'stale_command_joints': ','.join(self.stale) or '-'}
         for j, name in enumerate(node.names):

@@ -198,6 +198,10 @@ class PlantParams:
                 'parameters must describe the same number of joints')
         if len(set(names)) != len(names) or not all(names):
             raise PlantParameterError(f'joint_names: must be unique and non-empty, got {names}')
+        clash = sorted(set(names) & {f'{j}_motor' for j in names})
+        if clash:
+            raise PlantParameterError(f'joint_names: {clash} would collide with the motor entries '
+                                      '<joint>_motor of /joint_states')
         if not (math.isfinite(self.max_substep) and self.max_substep > 0):
             raise PlantParameterError(
                 f'integrator.max_substep_s: must be > 0, got {self.max_substep}')
