@@ -49,6 +49,8 @@ from fjr_msgs_py.ros import msg_class, qos_profile, stamp_ns_of_cdr
 
 #: Message types whose CDR starts with a Time or a Header: the stamp is read from the bytes.
 STAMPED_TYPES = frozenset({JOINT_STATE_TYPE, CLOCK_TYPE, DIAGNOSTICS_TYPE, TRAJECTORY_TYPE})
+#: Upper bound [s] on draining what arrived before the bag is closed (fjr run waits 15 s).
+DRAIN_MAX_S = 10.0
 #: Subscription depth of every non-latched topic: 10 s of backlog at 1 kHz (memory grows only
 #: when the backlog does, about 0.3 kB per queued message).
 RECORD_DEPTH = 10_000
@@ -232,7 +234,7 @@ class Recorder(Node):
             if self._ready_timer is not None:
                 self._ready_timer.cancel()
 
-    def drain(self, executor: Executor, max_s: float = 5.0, idle_spins: int = 3) -> int:
+    def drain(self, executor: Executor, max_s: float = DRAIN_MAX_S, idle_spins: int = 3) -> int:
         """Process what has already arrived: ``spin_once(0)`` until nothing is pending.
 
         Parameters

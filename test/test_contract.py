@@ -295,7 +295,8 @@ def test_plant_params_reject_joint_named_like_a_motor(joints: list) -> None:
     good = load_scenario('sim1').plant_params()
     assert len(good.joint_names) == len(joints)
     assert len(set(c.state_names(good.joint_names))) == 2 * len(joints)
-    assert dataclasses.replace(good, joint_names=tuple(good.joint_names)) == good
+    other = ('a', 'a_motor_', 'motor')  # no joint is another's motor: accepted
+    assert dataclasses.replace(good, joint_names=other).joint_names == other
     # state_names stays a pure helper: the collision is the parameters' to reject
     assert len(set(c.state_names(joints))) < 2 * len(joints)
     with pytest.raises(PlantParameterError, match='joint_names'):
@@ -745,6 +746,26 @@ def _rows(*tfs: int) -> list:
 def test_decode_window_rejects(data: bytes, match: str) -> None:
     with pytest.raises(ContractError, match=match):
         decode_window(data)
+
+
+@pytest.mark.parametrize('claim', ['one_more', 'fits_max', 'over_max', 'u32_max'])
+def test_decode_window_rejects_point_count_beyond_the_message(claim: str) -> None:
+    """Regression: a point count that cannot fit in the bytes left (24 bytes at least per
+    point) is rejected before anything of that size is allocated."""
+    names = [f'j{i:04d}' for i in range(1000)]
+    n = len(names)
+    raw = bytearray(encode_window(grid_window(0, names, 0, 1_000_000, np.zeros((2, n)),
+                                              np.zeros((2, n)))))
+    off = len(_ser(_traj_msg(0, names, []), TRAJ)) - 4  # the point count ends the header
+    assert raw[off:off + 4] == (2).to_bytes(4, 'little')
+    left = len(raw) - off - 4
+    m = {'one_more': left // 24 + 1, 'fits_max': 10**6, 'over_max': 10**6 + 1,
+         'u32_max': 2**32 - 1}[claim]
+    assert m * 24 > left
+    raw[off:off + 4] = m.to_bytes(4, 'little')
+    with pytest.raises(ContractError,
+                       match=f'JointTrajectory: {m} points in {len(raw)} bytes'):
+        decode_window(bytes(raw))
 
 
 @settings(max_examples=30, deadline=None)

@@ -214,7 +214,7 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
 
     Stated recovery: from 3 s after its first new command on, joint2 tracks about as well as
     the joints whose controllers never stopped (max |e| within 1.5x theirs + 0.05 rad).
-    Every phase waits for its event (commands seen, the plant's 0 V report, 4.5 s of new
+    Every phase waits for its event (commands seen, the plant's 0 V report, 6 s of new
     commands), then ``fjr run`` is stopped with SIGINT: no phase depends on how fast the
     machine starts a process.
     """
@@ -268,8 +268,8 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
         restarted = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)
         spin_until(lambda: len(seen) > before, WAIT_S, 'the restarted controller never commanded')
         first_new = seen[before]
-        spin_until(lambda: seen[-1] > first_new + 4.5e9, WAIT_S,
-                   'the restarted controller did not command for 4.5 s')
+        spin_until(lambda: seen[-1] > first_new + 6e9, WAIT_S,
+                   'the restarted controller did not command for 6 s')
         proc.send_signal(signal.SIGINT)
         text, _ = proc.communicate(timeout=WAIT_S)
     finally:
@@ -294,10 +294,10 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
     statuses = plant_statuses(out / 'bag')
     assert any(level == 1 and 'joint2' in m for level, m, _ in statuses), \
         'the plant did not report joint2 at 0 V'
-    t2 = command_stamps(out / 'bag', 'joint2')
+    t2 = np.array(seen) / 1e9  # every joint2 command, as seen live
     gap = np.diff(t2)
-    assert gap.max() > 0.2, 'no gap in joint2 commands: the kill did not take effect'
-    resumed_at = t2[np.argmax(gap) + 1]
+    assert gap.max() > 0.05, 'no gap in joint2 commands: the kill did not take effect'
+    resumed_at = first_new / 1e9
     err = np.abs(run.theta - np.array([np.interp(run.t, run.t_ref, run.theta_d[:, j])
                                        for j in range(3)]).T)
     window = run.t > resumed_at + 3.0

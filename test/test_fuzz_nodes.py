@@ -33,7 +33,7 @@ from rclpy.publisher import Publisher
 from fjr_bringup.bag import TYPESTORE
 from fjr_msgs_py.cdr import decode_joint_state, encode_clock, encode_joint_state, JointStateReader
 from fjr_msgs_py.contract import motor_name, state_names, TRAJECTORY_TYPE
-from fjr_msgs_py.convert import NS_PER_S
+from fjr_msgs_py.convert import MAX_FUTURE_NS, NS_PER_S
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.reference import decode_window, encode_window, grid_window, ReferenceTrack
 
@@ -43,8 +43,9 @@ NAMES = state_names(JOINTS)  # joint1..3, joint1_motor..joint3_motor
 J_IDX, M_IDX = NAMES.index(JOINT), NAMES.index(motor_name(JOINT))
 STEP_NS = 1_000_000  # sim 1: ε = 1 ms
 W = 4  # points per window in these tests (window_s = W ε)
-RT_BASE = 10**15  # real-time stamps: long past (only the future check looks at the clock)
+RT_BASE = 10**15  # real-time stamps: long past (only the future checks look at the clock)
 COMMAND_V = 1e3  # plant parameter limits.command_v (default)
+WINDOWS_AHEAD = 100  # trajectory_node.MAX_WINDOWS_AHEAD: a /clock further ahead is rejected
 SETTINGS = settings(max_examples=25, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow,
@@ -264,9 +265,11 @@ def _bad_window(draw: Any, t0: int) -> tuple[bytes, int]:
     rows = [([0.1] * n, [0.2] * n, [], [], k * STEP_NS) for k in range(m)]
     kind = draw(st.sampled_from(['bytes', 'truncated', 'missing', 'renamed', 'duplicate',
                                  'nonfinite', 'ragged', 'order', 'negative_tfs',
-                                 'negative_t0', 'empty']))
+                                 'negative_t0', 'empty', 'no_joints']))
     if kind == 'bytes':
         return draw(st.binary(max_size=300).filter(window_rejected)), 1
+    if kind == 'no_joints':  # well formed but for naming no joint at all
+        return trajectory_cdr(t0, [], [([], [], [], [], s) for *_, s in rows]), 1
     if kind == 'truncated':
         full = trajectory_cdr(t0, JOINTS, rows)
         return full[:draw(st.integers(0, len(full) - 1))], 1
@@ -363,7 +366,7 @@ def any_window(draw: Any) -> bytes:
     names = draw(st.one_of(st.permutations(JOINTS), st.lists(st.sampled_from(JOINTS + ['x']),
                                                               unique=True, max_size=4)))
     m, n = draw(st.integers(1, 6)), len(names)
-    if draw(st.booleans()):  # well formed, any finite value (huge ones overflow the law)
+    if names and draw(st.booleans()):  # well formed, any finite value (huge ones overflow)
         vals = st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=m * n,
                         max_size=m * n).map(lambda v: np.reshape(np.array(v), (m, n)))
         t0 = draw(st.sampled_from([0, RT_BASE, 5 * STEP_NS]))
@@ -406,25 +409,22 @@ def _huge_window() -> bytes:
     return bytes(data)
 
 
-@pytest.mark.xfail(raises=MemoryError, strict=False,
-                   reason='BUG fjr_msgs_py/reference.py _decode_generic: np.empty((m, n)) for '
-                          'the header counts (10^6 x 10^4 float64 = 80 GB) before any check '
-                          'against the message size; MemoryError escapes the callback')
 def test_controller_survives_a_window_claiming_absurd_sizes(context, params_file):
-    with intercept():
+    """Regression: the point count is checked against the message size before decode_window
+    allocates (10^6 x 10^4 float64 would be 80 GB): ContractError, counted, nothing sent."""
+    huge = _huge_window()
+    with pytest.raises(ContractError, match='points in'):
+        decode_window(huge)
+    with intercept() as sent:
         node = make_controller(context, params_file, 'lockstep')
         try:
-            node._on_reference(_huge_window())
+            node._on_reference(huge)
             assert node.rejected == 1
+            assert sent_by(sent, node.pub_cmd, node.pub_state) == []
         finally:
             node.destroy_node()
 
 
-@pytest.mark.xfail(strict=True,
-                   reason='BUG fjr_msgs_py/cdr.py JointStateReader.read: the cached-layout '
-                          'check skips bytes 0-3, so once a layout is learned a message '
-                          'flagged big-endian (00 00) is read as little endian; a fresh '
-                          'reader rejects it')
 def test_controller_rejects_big_endian_sample_after_a_good_one(context, params_file):
     with intercept() as sent:
         node = make_controller(context, params_file, 'lockstep')
@@ -477,6 +477,20 @@ def unreadable_stamp(draw: Any, allow_zero: bool) -> bytes:
             + nsec.to_bytes(4, 'big')) + tail
 
 
+@st.composite
+def bad_clock(draw: Any, next_window: int) -> bytes:
+    """A /clock message the lockstep trajectory node at ``next_window`` must reject: an
+    unusable stamp, not 12 bytes, or more than WINDOWS_AHEAD windows past ``next_window``."""
+    kind = draw(st.sampled_from(['stamp', 'length', 'ahead']))
+    if kind == 'stamp':
+        return draw(unreadable_stamp(False))
+    if kind == 'length':  # a usable stamp, but not (only) a Clock
+        return (encode_clock(draw(st.integers(0, 6 * W * STEP_NS)))
+                + draw(st.binary(min_size=1, max_size=40)))
+    first_bad = (next_window + WINDOWS_AHEAD + 1) * W * STEP_NS
+    return encode_clock(draw(st.integers(first_bad, (2**31 - 1) * NS_PER_S)))
+
+
 @SETTINGS
 @given(data=st.data())
 def test_trajectory_lockstep_windows_follow_the_clock(context, params_file, data):
@@ -488,7 +502,7 @@ def test_trajectory_lockstep_windows_follow_the_clock(context, params_file, data
             rejected = 0
             furthest = 0
             for k in clocks:
-                for g in data.draw(st.lists(unreadable_stamp(False), max_size=2)):
+                for g in data.draw(st.lists(bad_clock(node.next_window), max_size=2)):
                     before = node.next_window
                     node._on_clock(g)
                     rejected += 1
@@ -520,14 +534,45 @@ def test_trajectory_lockstep_windows_follow_the_clock(context, params_file, data
             node.destroy_node()
 
 
+@st.composite
+def bad_first_sample(draw: Any) -> bytes:
+    """A first sample the real-time trajectory node must reject: not a JointState with every
+    joint and its motor (finite, consistent lengths), or a stamp not in (0, now + MAX_FUTURE_NS].
+    """
+    kind = draw(st.sampled_from(['stamp', 'names', 'length', 'nonfinite', 'zero', 'negative',
+                                 'future']))
+    n = len(NAMES)
+    arrays = [[0.0] * n for _ in range(3)]
+    if kind == 'stamp':
+        return draw(unreadable_stamp(True))
+    if kind == 'names':  # a joint or a motor missing, or a name twice
+        names = draw(st.lists(st.sampled_from(NAMES + ['x']), max_size=8).filter(
+            lambda ns: not set(NAMES) <= set(ns) or len(set(ns)) != len(ns)))
+        k = len(names)
+        return encode_joint_state(RT_BASE, names, [0.0] * k, [0.0] * k, [0.0] * k)
+    if kind == 'length':
+        arrays[draw(st.integers(0, 2))] = [0.0] * draw(st.sampled_from([1, n - 1, n + 1]))
+        return encode_joint_state(RT_BASE, NAMES, *arrays)
+    if kind == 'nonfinite':
+        arrays[draw(st.integers(0, 2))][draw(st.integers(0, n - 1))] = draw(bad_float)
+        return encode_joint_state(RT_BASE, NAMES, *arrays)
+    if kind == 'zero':
+        return encode_joint_state(0, NAMES, *arrays)
+    if kind == 'negative':
+        return encode_joint_state(-draw(st.integers(1, 2**31 * NS_PER_S)), NAMES, *arrays)
+    # future: beyond now + MAX_FUTURE_NS by at least 10 s (the node reads its clock later)
+    ahead = time.time_ns() + MAX_FUTURE_NS + draw(st.integers(10, 10**6)) * NS_PER_S
+    return encode_joint_state(min(ahead, (2**31 - 1) * NS_PER_S), NAMES, *arrays)
+
+
 @SETTINGS
-@given(data=st.data(), t0=st.integers(1, (2**31 - 2) * NS_PER_S))
+@given(data=st.data(), t0=st.integers(1, time.time_ns()))  # not after now
 def test_trajectory_realtime_starts_at_the_first_sample(context, params_file, data, t0):
     with intercept() as sent:
         node = make_trajectory(context, params_file, 'realtime')
         try:
             assert sent_by(sent, node.pub) == []  # nothing before the first sample
-            garbage = data.draw(st.lists(unreadable_stamp(True), max_size=6))
+            garbage = data.draw(st.lists(bad_first_sample(), max_size=6))
             for g in garbage:
                 node._on_first(g)
             assert node.rejected == len(garbage) and node.t0 is None
@@ -544,12 +589,6 @@ def test_trajectory_realtime_starts_at_the_first_sample(context, params_file, da
             node.destroy_node()
 
 
-def _clock_in_range(data: bytes) -> bool:
-    from fjr_msgs_py.ros import stamp_ns_of_cdr
-    stamp = stamp_ns_of_cdr(data)
-    return stamp is None or stamp < 100 * W * STEP_NS
-
-
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 @SETTINGS
 @given(msgs=st.lists(st.one_of(
@@ -557,8 +596,6 @@ def _clock_in_range(data: bytes) -> bool:
     st.integers(-(2**31) * NS_PER_S, 2**31 * NS_PER_S - 1).map(encode_clock),
     any_sample()), max_size=20))
 def test_trajectory_never_raises_nor_publishes_non_finite(context, params_file, mode, msgs):
-    if mode == 'lockstep':  # far-future clocks: see the xfail test below
-        msgs = [m for m in msgs if _clock_in_range(m)]
     with intercept() as sent:
         node = make_trajectory(context, params_file, mode)
         try:
@@ -576,11 +613,9 @@ class Runaway(Exception):
     """Raised by a publisher that was asked for too many messages."""
 
 
-@pytest.mark.xfail(raises=Runaway, strict=True,
-                   reason='BUG fjr_controller/trajectory_node.py _on_clock/_progress: no bound '
-                          'on a /clock stamp; one far-future stamp publishes every window up '
-                          'to it (2^31 s / 0.5 s = 4e9 windows), blocking the node')
 def test_trajectory_far_future_clock_is_bounded(context, params_file):
+    """Regression: one far-future /clock (2^31 s / 4 ms = 5e11 windows) is rejected, not
+    answered with every window up to it."""
     with intercept():
         node = make_trajectory(context, params_file, 'lockstep')
         limit = 1000 // W + 3  # the controllers accept stamps <= 1000 periods ahead
@@ -594,25 +629,52 @@ def test_trajectory_far_future_clock_is_bounded(context, params_file):
         node.pub.publish = publish
         try:
             node._on_clock(encode_clock((2**31 - 1) * NS_PER_S))
-            assert count[0] <= limit
+            assert count[0] == 0 and node.rejected == 1 and node.next_window == 2
         finally:
             node.destroy_node()
 
 
-@pytest.mark.xfail(strict=True,
-                   reason='BUG fjr_controller/trajectory_node.py _on_first: only the stamp is '
-                          'read (stamp_ns_of_cdr), so 12 bytes that are no JointState, or a '
-                          'stamp far in the future, become the trajectory start t0')
+def test_trajectory_clock_bound_is_max_windows_ahead(context, params_file):
+    """A /clock in window next_window + MAX_WINDOWS_AHEAD is answered with the windows up to
+    the one after it; one a period later is rejected."""
+    from fjr_controller.trajectory_node import MAX_WINDOWS_AHEAD
+    assert MAX_WINDOWS_AHEAD == WINDOWS_AHEAD
+    with intercept() as sent:
+        node = make_trajectory(context, params_file, 'lockstep')
+        try:
+            assert node.next_window == 2  # windows 0 and 1 at start
+            first_bad = (2 + WINDOWS_AHEAD + 1) * W * STEP_NS
+            for bad in (encode_clock(first_bad), encode_clock(0) + b'\x00',
+                        encode_clock(0)[:-1]):
+                node._on_clock(bad)
+            assert node.rejected == 3 and node.next_window == 2
+            node._on_clock(encode_clock(first_bad - 1))  # the last period still accepted
+            assert node.rejected == 3 and node.next_window == 2 + WINDOWS_AHEAD + 2
+            assert sent_by(sent, node.pub) == [expected_window(node, j, 0)
+                                               for j in range(node.next_window)]
+            node._on_clock(encode_clock(first_bad))  # now within the bound: one window more
+            assert node.rejected == 3 and node.next_window == 2 + WINDOWS_AHEAD + 3
+            assert len(sent_by(sent, node.pub)) == node.next_window
+        finally:
+            node.destroy_node()
+
+
 @pytest.mark.parametrize('first', [
     b'\x00\x01\x00\x00' + (5).to_bytes(4, 'little') + bytes(4),  # a stamp, no JointState
     encode_joint_state((2**31 - 1) * NS_PER_S, NAMES, *([0.0] * 6,) * 3),  # year 2038
-], ids=['not_a_joint_state', 'far_future'])
+    encode_joint_state(RT_BASE, JOINTS, *([0.0] * 3,) * 3),  # no <joint>_motor entries
+    encode_joint_state(RT_BASE, NAMES[1:], *([0.0] * 5,) * 3),  # joint1 missing
+    encode_joint_state(0, NAMES, *([0.0] * 6,) * 3),  # stamp 0
+], ids=['not_a_joint_state', 'far_future', 'no_motors', 'joint_missing', 'zero_stamp'])
 def test_trajectory_realtime_rejects_bad_first_sample(context, params_file, first):
-    with intercept():
+    """Regression: the first sample must be a /joint_states JointState with every joint and
+    its motor, stamped in (0, now + MAX_FUTURE_NS]; else it is counted and t0 stays unset."""
+    with intercept() as sent:
         node = make_trajectory(context, params_file, 'realtime')
         try:
             node._on_first(first)
             assert node.t0 is None and node.rejected == 1
+            assert sent_by(sent, node.pub) == []
         finally:
             node.destroy_node()
 
@@ -636,9 +698,9 @@ def command(stamp: int, joint: str, v: float) -> bytes:
 
 def _bad_command(draw: Any, joint: str, stamp: int) -> tuple[bytes, int]:
     """A command for ``joint`` the lockstep plant at sample ``stamp`` must ignore."""
-    reader = lambda: JointStateReader([joint])  # noqa: E731
+    reader = lambda: JointStateReader([joint], exact=True)  # noqa: E731
     kind = draw(st.sampled_from(['bytes', 'truncated', 'nonfinite', 'absurd', 'name',
-                                 'no_names', 'duplicate', 'no_effort', 'length',
+                                 'extra_name', 'no_names', 'duplicate', 'no_effort', 'length',
                                  'bad_position', 'negative', 'future', 'stale']))
     if kind == 'stale' and stamp == 0:
         kind = 'future'
@@ -655,6 +717,11 @@ def _bad_command(draw: Any, joint: str, stamp: int) -> tuple[bytes, int]:
     if kind == 'name':
         return command(stamp, draw(st.sampled_from(['other', f'/{joint}', joint.upper()])),
                        1.0), 1
+    if kind == 'extra_name':  # the joint and another entry, in either order
+        names = [joint, draw(st.sampled_from([j for j in JOINTS if j != joint] + ['x']))]
+        if draw(st.booleans()):
+            names.reverse()
+        return encode_joint_state(stamp, names, effort=[1.0, 1.0]), 1
     if kind == 'no_names':
         return encode_joint_state(stamp, [], effort=[]), 1
     if kind == 'duplicate':
@@ -712,16 +779,17 @@ def test_plant_ignores_malformed_commands(context, params_file, data, steps, see
             node.destroy_node()
 
 
-@pytest.mark.xfail(strict=True,
-                   reason='BUG fjr_plant/node.py _on_command: JointStateReader([joint]) only '
-                          'looks the joint up, so a voltage_command whose name is not exactly '
-                          '[joint] (contract: name = [joint]) is applied')
-def test_plant_rejects_command_with_extra_names(context, params_file):
+@pytest.mark.parametrize('names', [['joint1', 'joint2'], ['joint2', 'joint1'],
+                                   ['joint1', 'x', 'joint3']])
+def test_plant_rejects_command_with_extra_names(context, params_file, names):
+    """Regression: a voltage_command must name exactly [joint] (contract: name = [joint])."""
     with intercept():
         node = make_plant(context, params_file)
         try:
-            node._on_command(0, encode_joint_state(0, ['joint1', 'joint2'], effort=[1.0, 2.0]))
+            node._on_command(0, encode_joint_state(0, names, effort=[1.0] * len(names)))
             assert node.rejected == 1 and node.loop.commands == {}
+            node._on_command(0, command(0, 'joint1', 1.0))  # the plain command still applies
+            assert node.rejected == 1 and node.loop.commands != {}
         finally:
             node.destroy_node()
 

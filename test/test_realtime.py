@@ -1,0 +1,197 @@
+"""Real-time behaviour that holds on any machine: one sample per step, skip not queue, exits.
+
+No test here asserts a latency or a rate (those are in ``bench/``): what is asserted is what
+the controller computes from, that a late controller never works through a backlog, and that
+real-time runs end by themselves.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fjr_bringup.bag import read_run
+from fjr_bringup.graph import run_graph
+from fjr_bringup.scenario import load_scenario, write_params_file
+from fjr_controller.law import VoltageLaw
+from fjr_controller.trajectory import window_points
+from fjr_msgs_py.cdr import encode_joint_state
+from fjr_msgs_py.contract import controller_node_name, state_names
+from fjr_msgs_py.reference import encode_window, grid_window
+
+JOINTS = ['joint1', 'joint2', 'joint3']
+PERIOD_NS = 1_000_000
+WAIT_S = 120.0
+
+
+@pytest.fixture(scope='module')
+def rclpy_context():
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()
+
+
+def _controller(ctx, mode: str, **extra):
+    from rclpy.parameter import Parameter
+
+    from fjr_controller.node import VoltageController
+    p = load_scenario('sim1').controller_params('joint2')
+    p = {k: v for k, v in p.items() if k not in ('joint',)}
+    p.update(joint='joint2', mode=mode, **extra)
+    overrides = [Parameter(k, value=float(v) if isinstance(v, int) and k not in (
+        'min_command_subscribers', 'controller_state_every_n') else v) for k, v in p.items()]
+    node = VoltageController(context=ctx, parameter_overrides=overrides)
+    sent: list[bytes] = []
+    node.pub_cmd.publish = sent.append  # capture what the node would publish
+    node.pub_state.publish = lambda data: None
+    return node, sent
+
+
+def _sample(stamp: int, rng: np.random.Generator) -> tuple[bytes, np.ndarray]:
+    pos, vel, eff = (rng.normal(size=6) for _ in range(3))
+    return encode_joint_state(stamp, state_names(JOINTS), pos, vel, eff), np.stack([pos, vel,
+                                                                                     eff])
+
+
+def test_realtime_controller_computes_from_one_sample_only(rclpy_context):
+    """Each command equals the law stepped on exactly that sample and the reference at it."""
+    from fjr_msgs_py.cdr import decode_joint_state
+    node, sent = _controller(rclpy_context, 'realtime',
+                             **{'realtime.max_sample_age_periods': 0.0})
+    try:
+        traj = load_scenario('sim1').trajectory_params()
+        t0 = time.time_ns() - 50 * PERIOD_NS
+        pos, vel = window_points(traj, 0, 501, 0.001)
+        node._on_reference(encode_window(grid_window(t0, JOINTS, 0, PERIOD_NS, pos, vel)))
+        law = VoltageLaw(load_scenario('sim1').law_params('joint2'))
+        rng = np.random.default_rng(7)
+        ks = [0, 1, 2, 4, 5, 9, 10, 30]  # gaps: samples the controller never saw
+        expected = []
+        last = None
+        for k in ks:
+            data, vals = _sample(t0 + k * PERIOD_NS, rng)
+            node._on_sample(data)
+            dt = 0.001 if last is None or k - last == 1 else (k - last) * PERIOD_NS / 1e9
+            out = law.step(pos[k, 1], vel[k, 1], vals[0, 1], vals[1, 1], vals[0, 4],
+                           vals[1, 4], vals[2, 4], dt)
+            expected.append((t0 + k * PERIOD_NS, out.v))
+            last = k
+        got = [(decode_joint_state(b)[0], float(decode_joint_state(b)[4][0])) for b in sent]
+        assert got == expected
+        assert node.stepper.unseen == (ks[-1] - ks[0] + 1) - len(ks)
+    finally:
+        node.destroy_node()
+
+
+def test_realtime_controller_skips_a_stale_sample_instead_of_answering_late(rclpy_context):
+    node, sent = _controller(rclpy_context, 'realtime')  # max age: 2 periods (default)
+    try:
+        traj = load_scenario('sim1').trajectory_params()
+        t0 = time.time_ns() - 10_000 * PERIOD_NS
+        pos, vel = window_points(traj, 0, 20_001, 0.001)
+        node._on_reference(encode_window(grid_window(t0, JOINTS, 0, PERIOD_NS, pos, vel)))
+        rng = np.random.default_rng(1)
+        for k in range(100):  # 10 s old: a backlog that must not be worked through
+            node._on_sample(_sample(t0 + k * PERIOD_NS, rng)[0])
+        assert sent == [] and node.stepper.skipped_late == 100
+        now_k = (time.time_ns() - t0) // PERIOD_NS
+        node._on_sample(_sample(t0 + now_k * PERIOD_NS, rng)[0])  # fresh: answered at once
+        assert len(sent) == 1
+    finally:
+        node.destroy_node()
+
+
+def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain_id):
+    """SIGSTOP a real-time controller process, publish 1000 samples, SIGCONT: it answers at
+    most the newest few (KEEP_LAST 1 and the age rule), never the 1000 (a queue would)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from fjr_msgs_py.contract import REFERENCE_QOS, STREAM_QOS
+    from fjr_msgs_py.ros import qos_profile
+
+    params = load_scenario('sim1').node_params_for_graph()
+    params[controller_node_name('joint2')].update(joint='joint2', mode='realtime',
+                                                  min_command_subscribers=0)
+    pfile = write_params_file(params, tmp_path / 'params.yaml')
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('backlog_publisher', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    answers: list[int] = []
+    node.create_subscription(
+        JointState, '/joint2/voltage_command',
+        lambda m: answers.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 1000)
+    pub = node.create_publisher(JointState, '/joint_states', qos_profile(STREAM_QOS))
+    ref = node.create_publisher(JointTrajectory, '/reference', qos_profile(REFERENCE_QOS))
+    traj = load_scenario('sim1').trajectory_params()
+    t0 = time.time_ns()
+    pos, vel = window_points(traj, 0, 30_001, 0.001)
+    ref.publish(encode_window(grid_window(t0, JOINTS, 0, PERIOD_NS, pos, vel)))
+    proc = subprocess.Popen([sys.executable, '-m', 'fjr_controller.node', '--ros-args',
+                             '--params-file', str(pfile), '-r', '__node:=joint2_controller'],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    rng = np.random.default_rng(3)
+
+    def publish_now() -> int:
+        k = (time.time_ns() - t0) // PERIOD_NS
+        pub.publish(_sample(t0 + k * PERIOD_NS, rng)[0])
+        return t0 + k * PERIOD_NS
+
+    try:
+        deadline = time.monotonic() + WAIT_S
+        while not answers:  # the controller is up and answering fresh samples
+            assert time.monotonic() < deadline and proc.poll() is None, 'no answer'
+            publish_now()
+            ex.spin_once(timeout_sec=0.01)
+        os.kill(proc.pid, signal.SIGSTOP)
+        first = publish_now()
+        for _ in range(999):
+            last = publish_now()
+        os.kill(proc.pid, signal.SIGCONT)
+        deadline = time.monotonic() + WAIT_S
+        while not any(a > last for a in answers):  # it answers fresh samples again
+            assert time.monotonic() < deadline and proc.poll() is None, 'no answer after CONT'
+            publish_now()
+            ex.spin_once(timeout_sec=0.01)
+        during = [a for a in answers if first <= a <= last]
+        assert len(during) <= 3, len(during)
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGCONT)
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        ex.shutdown()
+        node.destroy_node()
+        ctx.try_shutdown()
+
+
+def test_composed_realtime_run_exits_by_itself(tmp_path, ros_domain_id):
+    res = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=1.0, realtime=True,
+                    composed=True, domain_id=ros_domain_id, echo_plant=False)
+    assert all(code == 0 for code in res.returncodes.values()), res.returncodes
+    run = read_run(res.bag)
+    final = [d for d in run.diagnostics if d['name'] == 'plant'
+             and d['message'].startswith('run complete')]
+    assert final, 'no final plant report in the bag'
+    v = final[-1]['values']
+    assert int(v['periods']) == 1000
+    assert int(v['served_periods']) <= int(v['periods'])
+    assert all(np.isfinite(run.theta).ravel())
