@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import gc
 import json
-import os
 from pathlib import Path
 import sys
 import time
@@ -18,12 +17,10 @@ from rclpy.executors import ExternalShutdownException
 
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.ros_params import ParameterStartupError
-from fjr_msgs_py.spin import make_executor
+from fjr_msgs_py.spin import make_executor, realtime_priority
 
 #: Wall bound [s] on one executor wait (shutdown requests are seen within it).
 SPIN_PERIOD_S = 0.1
-#: SCHED_FIFO priority of the composed real-time control loop (ros2_control uses 50).
-RT_PRIORITY = 50
 #: Composed real time: the last stretch [s] before a tick waited out without the executor.
 TICK_GUARD_S = 0.0003
 #: Composed real time: a young-generation collection every GC_PERIOD_S [s], when the next
@@ -40,29 +37,6 @@ NODE_CLASSES = {
     'fjr_controller.trajectory_node': ('fjr_controller.trajectory_node', 'TrajectoryNode'),
     'fjr_plant.node': ('fjr_plant.node', 'PlantNode'),
 }
-
-
-def realtime_priority() -> str:
-    """Give this (control-loop) thread the last CPU and SCHED_FIFO where the OS allows it.
-
-    What real-time setups do (ros2_control's controller manager asks for SCHED_FIFO): the
-    loop then is not preempted by the recorder or other processes. Each step that the OS
-    refuses is skipped and said so; nothing else changes.
-    """
-    said = []
-    cpus = sorted(os.sched_getaffinity(0))
-    if len(cpus) > 1:
-        try:
-            os.sched_setaffinity(0, {cpus[-1]})
-            said.append(f'control loop on CPU {cpus[-1]}')
-        except OSError as exc:
-            said.append(f'no CPU affinity ({exc.strerror})')
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
-        said.append(f'SCHED_FIFO priority {RT_PRIORITY}')
-    except (OSError, AttributeError) as exc:
-        said.append(f'no SCHED_FIFO ({getattr(exc, "strerror", exc)})')
-    return '; '.join(said)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         gc.freeze()  # what start-up built is never collected: shorter collector pauses
         paced = plant.mode == 'realtime' and bool(plant.local)
         if paced:
-            print(f'composed: {realtime_priority()}', file=sys.stderr, flush=True)
+            print(f'composed: {realtime_priority(pin_cpu=True)}', file=sys.stderr, flush=True)
             # No collector pauses inside the loop: a young-generation pass between ticks.
             gc.disable()
         last_gc = time.monotonic()

@@ -39,7 +39,7 @@ from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import decode_window, ReferenceTrack
 from fjr_msgs_py.ros import diagnostic_array, qos_profile
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
-from fjr_msgs_py.spin import run_node
+from fjr_msgs_py.spin import realtime_priority, run_node
 
 #: Wall period [s] of the check that holds a first output until subscribers match.
 HOLD_POLL_S = 0.002
@@ -121,6 +121,8 @@ class VoltageController(Node):
         self._outbox: list[tuple[Any, bytes]] | None = None  # composed: publish after the tick
         self.get_logger().info(
             f'{self.joint}: {self.mode} voltage law, ε = {self.eps} s, {self.law.params}')
+        if self.mode == 'realtime' and p['realtime.priority'] > 0:
+            self.get_logger().info(realtime_priority(priority=p['realtime.priority']))
 
     # -- parameters ------------------------------------------------------------------------
     def _candidate(self, params: list[Any]) -> dict[str, Any]:

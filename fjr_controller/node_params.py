@@ -34,6 +34,8 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               'many control periods on arrival (receipt clock minus stamp) is skipped, not '
               'answered late (a stalled transport; the newest sample always wins anyway); '
               '0 = never skip by age', 2.0, 0.0, 1e6),
+    ParamSpec('realtime.priority', 'int', 'real time: SCHED_FIFO priority of the node\'s thread '
+              '(where the OS allows; logged either way); 0 = normal scheduling', 0, 0, 99),
 ]
 
 TRAJECTORY_SPECS: list[ParamSpec] = [

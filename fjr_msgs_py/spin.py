@@ -161,3 +161,31 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
                 if own_handlers:
                     stop.ignore()
     return code
+
+
+#: SCHED_FIFO priority of real-time control loops (ros2_control's controller manager: 50).
+RT_PRIORITY = 50
+
+
+def realtime_priority(pin_cpu: bool = False, priority: int = 0) -> str:
+    """Give this (control-loop) thread SCHED_FIFO (and the last CPU) where the OS allows it.
+
+    What real-time setups do (ros2_control's controller manager asks for SCHED_FIFO): the
+    loop then is not preempted by the recorder or other processes. Each step that the OS
+    refuses is skipped and said so; nothing else changes.
+    """
+    said = []
+    priority = priority or RT_PRIORITY
+    cpus = sorted(os.sched_getaffinity(0))
+    if pin_cpu and len(cpus) > 1:
+        try:
+            os.sched_setaffinity(0, {cpus[-1]})
+            said.append(f'control loop on CPU {cpus[-1]}')
+        except OSError as exc:
+            said.append(f'no CPU affinity ({exc.strerror})')
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        said.append(f'SCHED_FIFO priority {priority}')
+    except (OSError, AttributeError) as exc:
+        said.append(f'no SCHED_FIFO ({getattr(exc, "strerror", exc)})')
+    return '; '.join(said)

@@ -35,7 +35,7 @@ from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
-from fjr_msgs_py.spin import run_node
+from fjr_msgs_py.spin import realtime_priority, run_node
 from fjr_plant.core import DEFAULT_STATE_BOUNDS, PlantCore
 from fjr_plant.errors import PlantDivergedError, PlantError
 from fjr_plant.node_params import PLANT_SPECS
@@ -118,6 +118,8 @@ class PlantNode(Node):
             LockstepLoop(self) if self.mode == 'lockstep' else RealtimeLoop(self))
         steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=steady)
+        if self.mode == 'realtime' and p['realtime.priority'] > 0:
+            self.get_logger().info(realtime_priority(priority=p['realtime.priority']))
         self.get_logger().info(
             f'{self.mode} plant, {len(self.names)} joints, ε = {self.eps} s, '
             f'{self.core.kernel.substeps(self.eps)} RK4 substeps, '

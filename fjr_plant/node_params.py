@@ -59,6 +59,8 @@ PLANT_SPECS: list[ParamSpec] = [
     ParamSpec('limits.command_v', 'double', 'a voltage command with |v| above this [V] is '
               'rejected as garbage (the controllers saturate far below)', 1e3, 0.0, 1e9),
     ParamSpec('limits.current_a', 'double', 'divergence bound on |Ia| [A]', 1e4, 0.0, 1e12),
+    ParamSpec('realtime.priority', 'int', 'real time: SCHED_FIFO priority of the plant\'s thread '
+              '(where the OS allows; logged either way); 0 = normal scheduling', 0, 0, 99),
     ParamSpec('progress_period_s', 'double', 'wall period [s] of progress and timing '
               'diagnostics', 2.0, 0.01, 1e4),
 ]
