@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import signal
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -34,6 +33,7 @@ from rclpy.signals import SignalHandlerOptions
 from fjr_bringup.bag import BagWriter
 from fjr_bringup.errors import FjrError
 from fjr_msgs_py.params import node_help, wants_help
+from fjr_msgs_py.spin import StopFlag
 from fjr_msgs_py.contract import (
     CLOCK_TYPE,
     command_topic,
@@ -287,7 +287,7 @@ class _StopFlag:
     """Set by SIGINT/SIGTERM; the spin loop polls it (handlers must not close the bag)."""
 
     def __init__(self) -> None:
-        self.event = threading.Event()
+        self.event = StopFlag()  # no lock: a handler may run inside another
         self.signal_name = ''
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:

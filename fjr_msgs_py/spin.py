@@ -49,15 +49,37 @@ def spin(node: Node, until: Callable[[], bool] = lambda: False) -> None:
         executor.shutdown()
 
 
+class StopFlag:
+    """A flag a signal handler may set: a plain attribute, no lock.
+
+    ``threading.Event.set`` takes a lock; a second signal arriving while the first handler
+    is inside it runs the handler again in the same thread and deadlocks on that lock (seen:
+    SIGINT then SIGTERM, once in several hundred runs). Assigning an attribute cannot block.
+    """
+
+    __slots__ = ('_set',)
+
+    def __init__(self) -> None:
+        self._set = False
+
+    def set(self) -> None:
+        """Raise the flag."""
+        self._set = True
+
+    def is_set(self) -> bool:
+        """Whether the flag is raised."""
+        return self._set
+
+
 class StopRequest:
     """A SIGINT/SIGTERM handler that only records the request; the spin loop polls it.
 
-    It never raises and never touches ROS, so a signal cannot interrupt ``destroy_node`` or
-    ``rclpy.try_shutdown``, however many arrive and whenever they arrive.
+    It never raises, never takes a lock and never touches ROS, so a signal cannot interrupt
+    ``destroy_node`` or ``rclpy.try_shutdown``, however many arrive and whenever they arrive.
     """
 
     def __init__(self) -> None:
-        self.event = threading.Event()
+        self.event = StopFlag()
         self.signal_name = ''
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
