@@ -24,7 +24,7 @@ from typing import IO
 from fjr_bringup.errors import FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
 from fjr_bringup.scenario import load_scenario, Scenario, write_params_file
-from fjr_bringup.simulate import run_info, steps_for
+from fjr_bringup.simulate import controller_setting, run_info, steps_for
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.convert import period_ns
 
@@ -85,6 +85,11 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     params['recorder'] = {'bag_path': str(out_dir / 'bag'), 'joint_names': list(names),
                           'run_info_file': str(info_file),
                           'stop_after_stamp_ns': 0 if realtime else n_steps * period_ns(eps)}
+    every = [int(controller_setting(scenario, j, 'controller_state_every_n')) for j in names]
+    if not realtime and all(every):
+        # the last decimated controller state of each joint, the earliest of them
+        params['recorder']['controller_state_stop_stamp_ns'] = min(
+            n_steps // e * e for e in every) * period_ns(eps)
     for j in names:
         params.setdefault(controller_node_name(j), {}).update(
             joint=j, mode=mode, min_command_subscribers=2)

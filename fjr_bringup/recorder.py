@@ -37,6 +37,7 @@ from fjr_msgs_py.spin import StopFlag
 from fjr_msgs_py.contract import (
     CLOCK_TYPE,
     command_topic,
+    controller_state_topic,
     DIAGNOSTICS_TYPE,
     JOINT_STATE_TYPE,
     JOINT_STATES,
@@ -135,6 +136,11 @@ class Recorder(Node):
             'stop_after_stamp_ns', 0, _descriptor(
                 'header stamp [ns]: close the bag and exit once every stream topic has '
                 'delivered a message stamped at or after it (int; 0 = until signalled)')).value
+        self.state_stop_ns: int = self.declare_parameter(
+            'controller_state_stop_stamp_ns', 0, _descriptor(
+                'header stamp [ns]: with stop_after_stamp_ns, also wait until every '
+                '/<joint>/controller_state (decimated) delivered this stamp, its last before '
+                'the stop (int; 0 = do not wait for controller states)')).value
         self.min_publishers: int = self.declare_parameter(
             'min_publishers', 0, _descriptor(
                 'log readiness once every stream topic has at least this many publishers '
@@ -148,8 +154,9 @@ class Recorder(Node):
             raise RecorderError('parameter joint_names is required (e.g. [joint1,joint2])')
         if not bag_path:
             raise RecorderError('parameter bag_path is required (the bag directory to create)')
-        if self.stop_after_stamp_ns < 0 or self.min_publishers < 0:
-            raise RecorderError('stop_after_stamp_ns and min_publishers must be >= 0')
+        if self.stop_after_stamp_ns < 0 or self.min_publishers < 0 or self.state_stop_ns < 0:
+            raise RecorderError('stop_after_stamp_ns, controller_state_stop_stamp_ns and '
+                                'min_publishers must be >= 0')
         if self.executor_kind not in EXECUTORS:
             raise RecorderError(f'executor must be one of {sorted(EXECUTORS)}, '
                                 f'not {self.executor_kind!r}')
@@ -165,7 +172,13 @@ class Recorder(Node):
         # The topics of every step: the samples and the commands (controller states are
         # decimated, reference windows and diagnostics sporadic).
         self.stream_topics = [JOINT_STATES, *(command_topic(j) for j in self.joint_names)]
-        self._waiting = set(self.stream_topics) if self.stop_after_stamp_ns else set()
+        # topic -> the stamp it must deliver before the bag closes by itself
+        self._waiting: dict[str, int] = {}
+        if self.stop_after_stamp_ns:
+            self._waiting = {t: self.stop_after_stamp_ns for t in self.stream_topics}
+            if self.state_stop_ns:
+                self._waiting.update({controller_state_topic(j): self.state_stop_ns
+                                      for j in self.joint_names})
         self._warned_stamp: set[str] = set()
         try:
             if info is not None:
@@ -220,8 +233,8 @@ class Recorder(Node):
             if self._bag is None:
                 return
             self._bag.write_raw(topic, stamp, data)
-            if topic in self._waiting and stamp >= self.stop_after_stamp_ns:
-                self._waiting.discard(topic)
+            if topic in self._waiting and stamp >= self._waiting[topic]:
+                del self._waiting[topic]
                 if not self._waiting:
                     self.finished = True
         return on_message

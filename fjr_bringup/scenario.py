@@ -37,7 +37,8 @@ NodeParams = dict[str, dict[str, Any]]
 
 #: Parameters of the recorder node (declared in fjr_bringup/recorder.py).
 RECORDER_PARAMETERS = frozenset({'joint_names', 'bag_path', 'run_info_file',
-                                 'stop_after_stamp_ns', 'min_publishers', 'executor'})
+                                 'stop_after_stamp_ns', 'controller_state_stop_stamp_ns',
+                                 'min_publishers', 'executor'})
 #: Parameters every rclpy node has.
 COMMON_PARAMETERS = frozenset({'use_sim_time'})
 SWEEP_PARAMETERS = frozenset({'parameter', 'values'})
