@@ -98,8 +98,13 @@ class Driver(Node):
         self.timer = self.create_timer(0.01 if mode == 'lockstep' else period, self.on_timer)
 
     def ready(self) -> bool:
-        """Every controller subscribed to the samples, every joint has a commander."""
-        return (self.pub.get_subscription_count() >= len(self.joints)
+        """Whether the graph is connected.
+
+        Every controller (in real time the trajectory node too) subscribed to the samples,
+        and every joint has a commander.
+        """
+        wanted = len(self.joints) + (1 if self.mode == 'realtime' else 0)
+        return (self.pub.get_subscription_count() >= wanted
                 and all(self.count_publishers(f'/{j}/voltage_command') > 0
                         for j in self.joints))
 
@@ -168,15 +173,15 @@ class Driver(Node):
         # The grid is anchored on the first tick (the timer keeps its phase), so a sample is
         # published right after its instant; round() absorbs the timer's jitter.
         k_due = round((time.monotonic() - self.wall0) / self.period)
-        while self.k < min(k_due, self.n_steps):
+        while self.k < k_due:
             timeout_ns = 50_000_000
             for i, j in enumerate(self.joints):
                 if self.t0 + self.k * self.period_ns - self.last_cmd_ns[j] > timeout_ns:
                     self.v[i] = 0.0  # no fresh command: 0 V
             self.arm.step(self.v, self.period)
             self.k += 1
-        if self.k >= self.n_steps:
-            self.done = True
+        if self.k >= self.n_steps and all(self.received.values()):
+            self.done = True  # the duration is over and every joint has answered
             return
         self.sample(self.t0 + self.k * self.period_ns)
 
@@ -202,6 +207,10 @@ def main() -> int:
             if not node.started and time.monotonic() - start > args.startup_timeout:
                 print('driver: graph not ready', file=sys.stderr)
                 code = 5
+                break
+            if time.monotonic() - start > 2 * args.startup_timeout + args.duration:
+                print(f'driver: no answer from every joint: {node.received}', file=sys.stderr)
+                code = 4
                 break
             executor.spin_once(timeout_sec=0.1)
         if node.failed:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
@@ -72,46 +71,58 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id):
 
     Bounds that hold however the processes are scheduled: the tuner sends the request after
     it saw sample s0, and the plant publishes s0 only after every controller answered
-    s0 - 1, so every command before s0 used kp = 500. The change then takes effect at one
-    step k1 >= s0; the recorded run must be bit-identical to the offline simulator replaying
-    the change at k1 (so nothing but the gain changed, and only from k1 on).
+    s0 - 1, so every command before s0 used kp = 500. The controller reports (on
+    /diagnostics, so in the bag) the first sample k1 it answered with the new gains; the
+    recorded run must be bit-identical to the offline simulator replaying the change at k1.
+    The run is long and is stopped (SIGINT) once 100 samples after k1 were seen: no phase
+    depends on how fast the machine is.
     """
     import dataclasses
+    import os
+    import signal
 
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     from sensor_msgs.msg import JointState
 
     from fjr_bringup.simulate import simulate_to_bag
 
-    duration = 0.6
-    result: dict = {}
-    # The tuner subscribes to /joint_states and the plant waits for one subscriber more
+    out = tmp_path / 'run'
+    # The tuner subscribes to /joint_states, and the plant waits for one subscriber more
     # than the graph has, so step 0 waits until the tuner is discovered (no race).
-    scenario = load_scenario('sim1', ['plant:lockstep.min_subscribers=5'])
-
-    def run() -> None:
-        try:
-            result['res'] = run_graph(scenario, tmp_path / 'run', duration=duration,
-                                      domain_id=ros_domain_id, echo_plant=False)
-        except Exception as exc:  # noqa: BLE001 - reported by the assertion below
-            result['error'] = exc
-
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id))
+    proc = subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1',
+                             '--duration', '600', '--out', str(out), '--domain-id',
+                             str(ros_domain_id), '--quiet', '--set',
+                             'plant:lockstep.min_subscribers=5'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
     rclpy.init()
     node = rclpy.create_node('gain_tuner')
-    thread = threading.Thread(target=run)
+    seen = {'stamp': -1, 'k1': -1}
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == 'joint2_controller':
+                for kv in st.values:
+                    if kv.key == 'gains_changed_at_stamp_ns' and int(kv.value) >= 0:
+                        seen['k1'] = int(kv.value) // 1_000_000
+
+    def spin_until(cond, what: str) -> None:
+        deadline = time.monotonic() + 120
+        while not cond():
+            assert time.monotonic() < deadline and proc.poll() is None, what
+            rclpy.spin_once(node, timeout_sec=0.1)
+
     try:
-        seen = {'stamp': -1}
         node.create_subscription(
             JointState, '/joint_states',
             lambda m: seen.__setitem__('stamp', m.header.stamp.sec * 10**9
                                        + m.header.stamp.nanosec), 100)
-        thread.start()
-        deadline = time.monotonic() + 120
-        while seen['stamp'] < 100_000_000 and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        assert seen['stamp'] >= 100_000_000, 'graph did not reach t = 0.1 s'
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 100)
+        spin_until(lambda: seen['stamp'] >= 100_000_000, 'graph did not reach t = 0.1 s')
         client = AsyncParameterClient(node, 'joint2_controller')
         assert client.wait_for_services(timeout_sec=30)
         s0 = seen['stamp'] // 1_000_000  # step index of the last sample seen
@@ -122,35 +133,37 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id):
         rclpy.spin_until_future_complete(node, bad, timeout_sec=30)
         rejected = bad.result().results[0]
         assert not rejected.successful and 'kp' in rejected.reason
+        spin_until(lambda: seen['k1'] >= 0, 'the controller never reported the change')
+        spin_until(lambda: seen['stamp'] // 1_000_000 > seen['k1'] + 100,
+                   'the graph did not go on after the change')
+        proc.send_signal(signal.SIGINT)
+        text, _ = proc.communicate(timeout=120)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-        if thread.ident is not None:
-            thread.join(timeout=300)
-    assert 'error' not in result, result.get('error')
-    run = read_run(result['res'].bag)
-    base = tmp_path / 'base'
-    simulate_to_bag(scenario, base, duration)
-    ref = read_run(base)
-    changed = np.flatnonzero(run.voltage[:, 1] != ref.voltage[:, 1])
-    assert changed.size, 'the gain change had no effect'
-    # The controller reports (on /diagnostics, so in the bag) the first sample it answered
-    # with the new gains.
-    at = [int(d['values']['gains_changed_at_stamp_ns']) for d in run.diagnostics
-          if d['name'] == 'joint2_controller']
-    k1 = max(at) // 1_000_000
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 2 and 'interrupted' in text, text
+    k1 = seen['k1']
     assert k1 >= s0, (k1, s0)  # nothing changed before the request was sent
-    assert int(changed[0]) >= k1
+    run = read_run(out / 'bag')
+    assert run.t.size > k1 + 100
+    duration = (run.t.size - 1) * 0.001
+    scenario = load_scenario('sim1')
 
     def change_at_k1(k: int, laws: list) -> None:
         if k == k1:
             laws[1].params = dataclasses.replace(laws[1].params, kp=2000.0)
 
-    replay = tmp_path / 'replay'
-    simulate_to_bag(scenario, replay, duration, before_step=change_at_k1)
-    rep = read_run(replay)
-    np.testing.assert_array_equal(run.voltage, rep.voltage)
-    np.testing.assert_array_equal(run.theta, rep.theta)
+    simulate_to_bag(scenario, tmp_path / 'base', duration)
+    simulate_to_bag(scenario, tmp_path / 'replay', duration, before_step=change_at_k1)
+    ref, rep = read_run(tmp_path / 'base'), read_run(tmp_path / 'replay')
+    n = run.voltage.shape[0]
+    changed = np.flatnonzero(run.voltage[:, 1] != ref.voltage[:n, 1])
+    assert changed.size and changed[0] >= k1, 'the gain change had no (or an early) effect'
+    np.testing.assert_array_equal(run.voltage, rep.voltage[:n])
+    np.testing.assert_array_equal(run.theta, rep.theta[:run.theta.shape[0]])
 
 
 def test_controller_side_never_imports_the_plant():
