@@ -159,10 +159,13 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id):
     simulate_to_bag(scenario, tmp_path / 'base', duration)
     simulate_to_bag(scenario, tmp_path / 'replay', duration, before_step=change_at_k1)
     ref, rep = read_run(tmp_path / 'base'), read_run(tmp_path / 'replay')
-    n = run.voltage.shape[0]
-    changed = np.flatnonzero(run.voltage[:, 1] != ref.voltage[:n, 1])
+    # The run was cut by SIGINT: the recorder may hold only some joints' commands of the
+    # last sample (lockstep: all commands of sample k precede sample k + 1), so that row,
+    # zero-order held for the others, is left out.
+    n = run.voltage.shape[0] - 1
+    changed = np.flatnonzero(run.voltage[:n, 1] != ref.voltage[:n, 1])
     assert changed.size and changed[0] >= k1, 'the gain change had no (or an early) effect'
-    np.testing.assert_array_equal(run.voltage, rep.voltage[:n])
+    np.testing.assert_array_equal(run.voltage[:n], rep.voltage[:n])
     np.testing.assert_array_equal(run.theta, rep.theta[:run.theta.shape[0]])
 
 
