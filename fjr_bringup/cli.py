@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 import sys
 import time
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser
 from fjr_bringup.errors import FjrError
@@ -26,44 +27,27 @@ def _scenario_arg(p: argparse.ArgumentParser) -> None:
                    'repeatable, e.g. --set kp=600 --set joint2_controller:kd=15')
 
 
-def _positive_duration(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
-    if not (value > 0 and value < float('inf')):
-        raise argparse.ArgumentTypeError(f'must be a finite number of seconds > 0, got {text}')
-    return value
+def _number(convert: Callable[[str], Any], ok: Callable[[Any], bool], what: str,
+            rule: str) -> Callable[[str], Any]:
+    """An argparse ``type``: ``convert(text)``, refused with one line unless ``ok(value)``."""
+    def parse(text: str) -> Any:
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not {what}') from None
+        if not ok(value):
+            raise argparse.ArgumentTypeError(f'{rule}, got {text}')
+        return value
+    return parse
 
 
-def _domain_id(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
-    if not 0 <= value <= 101:
-        raise argparse.ArgumentTypeError(f'ROS_DOMAIN_ID must be in 0-101, got {value}')
-    return value
-
-
-def _non_negative_ms(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number of milliseconds') from None
-    if not (0 <= value < float('inf')):
-        raise argparse.ArgumentTypeError(f'must be a finite number of ms >= 0, got {text}')
-    return value
-
-
-def _probability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not 0 <= value < 1:
-        raise argparse.ArgumentTypeError(f'must be in [0, 1), got {text}')
-    return value
+_positive_duration = _number(float, lambda v: 0 < v < math.inf, 'a number of seconds',
+                             'must be a finite number of seconds > 0')
+_domain_id = _number(int, lambda v: 0 <= v <= 101, 'an integer',
+                     'ROS_DOMAIN_ID must be in 0-101')
+_non_negative_ms = _number(float, lambda v: 0 <= v < math.inf, 'a number of milliseconds',
+                           'must be a finite number of ms >= 0')
+_probability = _number(float, lambda v: 0 <= v < 1, 'a number', 'must be in [0, 1)')
 
 
 def _out_dir(args: argparse.Namespace, name: str) -> Path:

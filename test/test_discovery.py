@@ -12,6 +12,8 @@ import sys
 from fjr_bringup.rosenv import ros_env
 
 N_PROCESSES = 8
+#: Wall bound [s] for each process to exit once its stdin is closed.
+EXIT_TIMEOUT_S = 180
 
 CHILD = r'''
 import sys, time
@@ -47,6 +49,15 @@ def test_every_local_process_discovers_every_other(ros_domain_id):
     finally:
         for p in procs:
             p.stdin.close()
-        codes = [p.wait(timeout=60) for p in procs]
+        codes = []
+        for i, p in enumerate(procs):
+            # Eight DDS participants leaving at once on two busy cores can take a while;
+            # bounded, and a process that does not leave is named, not waited for forever.
+            try:
+                codes.append(p.wait(timeout=EXIT_TIMEOUT_S))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+                codes.append(f'peer{i} did not exit within {EXIT_TIMEOUT_S} s')
     assert lines == ['missing []'] * N_PROCESSES, lines
     assert codes == [0] * N_PROCESSES
