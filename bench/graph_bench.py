@@ -63,7 +63,8 @@ def _windows(diags: list[dict[str, Any]], prefix: str) -> dict[str, Any] | None:
 
 
 _COMPLETE = re.compile(r'run complete: ([0-9.]+) s simulated in ([0-9.]+) s wall')
-_COMPLETE_RT = re.compile(r'run complete: ([0-9.]+) s at real time, (\d+) missed steps')
+_COMPLETE_RT = re.compile(r'run complete: ([0-9.]+) s at real time, \d+ of \d+ periods served, '
+                          r'(\d+) samples missed')
 
 
 def _stepping(out_dir: Path, diags: list[dict[str, Any]], composed: bool) -> dict[str, Any]:

@@ -197,18 +197,6 @@ def test_realtime_reports_missed_steps_under_cpu_load(tmp_path, ros_domain_id, c
     assert abs((run.t.size - 1) + missed - steps) <= 2, (run.t.size, missed, steps)
 
 
-def command_stamps(bag: Path, joint: str) -> np.ndarray:
-    """Stamps [s] of every recorded command of ``joint`` (sorted)."""
-    from rosbags.highlevel import AnyReader
-
-    from fjr_bringup.bag import TYPESTORE
-    from fjr_msgs_py.cdr import decode_joint_state
-    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
-        cons = [c for c in reader.connections if c.topic == f'/{joint}/voltage_command']
-        return np.sort([decode_joint_state(raw)[0] / 1e9
-                        for _, _, raw in reader.messages(connections=cons)])
-
-
 def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
     """Kill joint2's controller mid-run: its motor gets 0 V; restarted, it tracks again.
 
