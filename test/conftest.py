@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 import os
+import signal
 from pathlib import Path
 import subprocess
 import time
@@ -111,6 +112,17 @@ class RecorderProcess:
     def output(self) -> str:
         """Everything the recorder wrote to stdout and stderr so far."""
         return self.log.read_text(errors='replace')
+
+
+def stop_process(proc: subprocess.Popen, timeout: float = 30.0) -> None:
+    """SIGINT a child still running, wait up to ``timeout`` [s], then SIGKILL it."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def wait_for(condition: Callable[[], Any], timeout: float, what: str,

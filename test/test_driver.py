@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 
@@ -19,6 +18,8 @@ import pytest
 from fjr_bringup.scenario import load_scenario, write_params_file
 from fjr_msgs_py.contract import controller_node_name
 
+from conftest import stop_process
+
 DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
 JOINTS = ['joint1', 'joint2', 'joint3']
 #: Wall bound [s] on each process (start-up included).
@@ -26,13 +27,7 @@ WAIT_S = 150.0
 
 
 def _stop(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    stop_process(proc)
     return proc.stdout.read() if proc.stdout else ''
 
 

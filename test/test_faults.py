@@ -24,7 +24,7 @@ from fjr_bringup.graph import run_graph
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
 
-from conftest import wait_for
+from conftest import stop_process, wait_for
 
 WAIT_S = 120.0
 
@@ -268,12 +268,7 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
             proc.kill()
             proc.wait()
         if restarted is not None:
-            restarted.send_signal(signal.SIGINT)
-            try:
-                restarted.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                restarted.kill()
-                restarted.wait()
+            stop_process(restarted)
     # The bringup reports the killed process (nothing silently lost).
     assert proc.returncode == 2, text
     assert 'joint2_controller exited with code -9' in text, text

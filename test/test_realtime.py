@@ -25,6 +25,8 @@ from fjr_msgs_py.cdr import encode_joint_state
 from fjr_msgs_py.contract import controller_node_name, state_names
 from fjr_msgs_py.reference import encode_window, grid_window
 
+from conftest import stop_process
+
 JOINTS = ['joint1', 'joint2', 'joint3']
 PERIOD_NS = 1_000_000
 WAIT_S = 120.0
@@ -172,12 +174,7 @@ def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain
     finally:
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGCONT)
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_process(proc)
         ex.shutdown()
         node.destroy_node()
         ctx.try_shutdown()
