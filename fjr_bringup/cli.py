@@ -58,11 +58,9 @@ def _out_dir(args: argparse.Namespace, name: str) -> Path:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Offline simulation of a scenario (all sweep values for Sim 2)."""
-    from fjr_bringup.report import report_text
+    from fjr_bringup.report import rows_report
     from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import progress_printer, simulate, sweep_runs
-
-    from fjr_bringup.simulate import LatencyModel
+    from fjr_bringup.simulate import LatencyModel, progress_printer, simulate, sweep_runs
 
     scenario = load_scenario(args.scenario, args.sets)
     out = _out_dir(args, scenario.name)
@@ -72,15 +70,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.latency is not None or args.jitter or args.drop:
         latency = LatencyModel(latency_s=(args.latency or 0.0) / 1e3,
                                jitter_s=args.jitter / 1e3, drop=args.drop, seed=args.seed)
+    rows = []
     for sub, sc in sweep_runs(scenario):
         target = out / sub if sub else out
         label = f'{sc.name}{" " + sub if sub else ""}'
         res = simulate(sc, target, args.duration,
-                       None if args.quiet else progress_printer(label), latency=latency)
+                       None if args.quiet else progress_printer(label), latency=latency,
+                       bag=not args.no_bag)
         sim_s = res.metrics['duration_s']
+        where = res.bag if res.bag is not None else target / 'record.npz'
         print(f'{label}: {sim_s:g} s simulated in {res.wall_s:.2f} s wall '
-              f'({sim_s / res.wall_s:.1f}x real time) -> {res.bag}')
-    text, _, _ = report_text([out])
+              f'({sim_s / res.wall_s:.1f}x real time) -> {where}')
+        rows.append({**res.metrics, 'bag': str(where)})
+    text, _, _ = rows_report(rows)
     print(text)
     return 0
 
@@ -128,6 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default=None, metavar='DIR', help='output directory '
                    '(default runs/<scenario>-<time>); sim2 writes one sub-directory per ε')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.add_argument('--no-bag', action='store_true',
+                   help='write no bag: metrics.json and the compact record.npz only (studies)')
     lat = p.add_argument_group(
         'latency emulator', 'emulate a real-time loop: each command takes effect part-way '
         'through its period, as on hardware (default: at the sample, as in lockstep)')

@@ -109,7 +109,11 @@ def group_for_claims(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[f
 
 def report_text(paths: Iterable[Path]) -> tuple[str, list[dict[str, Any]], list[Claim]]:
     """The Markdown report (metrics, then claims) of the bags under ``paths``."""
-    rows = collect(paths)
+    return rows_report(collect(paths))
+
+
+def rows_report(rows: list[dict[str, Any]]) -> tuple[str, list[dict[str, Any]], list[Claim]]:
+    """The Markdown report of runs given by their metrics (as :func:`collect` returns them)."""
     runs, sweep = group_for_claims(rows)
     claims = check_claims(runs, sweep)
     text = '## Metrics (SPEC §5)\n\n' + metrics_table(rows) + '\n\n'

@@ -9,6 +9,7 @@ every node block that has it (or only in ``node``).
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -188,10 +189,34 @@ def parse_set(item: str) -> tuple[str | None, str, Any]:
     if not name:
         raise ScenarioError(f'--set {item!r}: empty parameter name')
     try:
-        value = yaml.safe_load(rhs)
+        value = _numbers(yaml.safe_load(rhs))
     except yaml.YAMLError as exc:
         raise ScenarioError(f'--set {item!r}: cannot parse value: {exc}') from exc
     return (node or None), name, value
+
+
+def _numbers(value: Any) -> Any:
+    """YAML 1.1 reads ``1e9`` (no dot) as a string: take such a string as the float it is."""
+    if isinstance(value, list):
+        return [_numbers(v) for v in value]
+    if isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            return value
+        return number if math.isfinite(number) else value
+    return value
+
+
+def _broadcast(value: Any, current: Any, declared_array: bool, joints: list[str]) -> Any:
+    """A single number for a per-joint array parameter means that value for every joint."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return value
+    if isinstance(current, list):
+        return [float(value)] * len(current)
+    if declared_array and joints:
+        return [float(value)] * len(joints)
+    return value
 
 
 def apply_sets(params: NodeParams, sets: Iterable[str]) -> NodeParams:
@@ -213,9 +238,17 @@ def apply_sets(params: NodeParams, sets: Iterable[str]) -> NodeParams:
         joints = out.get('plant', {}).get('joint_names', [])
         if not targets or not all(_accepts(out, n, name, joints) for n in targets):
             raise ScenarioError(f'--set {item!r}: unknown parameter {name!r}')
+        arrays = _array_parameters()
         for n in targets:
-            out[n][name] = value
+            out[n][name] = _broadcast(value, node_params(out, n).get(name), name in arrays,
+                                      list(joints))
     return out
+
+
+def _array_parameters() -> frozenset[str]:
+    """Names of the declared per-joint array parameters (double arrays)."""
+    return frozenset(s.name for s in (*PLANT_SPECS, *CONTROLLER_SPECS, *TRAJECTORY_SPECS)
+                     if s.type == 'double_array')
 
 
 def _accepts(params: NodeParams, node: str, name: str, joints: Iterable[str]) -> bool:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import json
 import math
 from pathlib import Path
+import shutil
 import sys
 import time
 from typing import Any, Callable, TextIO
@@ -110,7 +111,7 @@ class SimResult:
     """Where a run went and what it measured."""
 
     out_dir: Path
-    bag: Path
+    bag: Path | None
     metrics: dict[str, Any]
     wall_s: float
 
@@ -134,11 +135,28 @@ def _checked(value: Any, where: str, specs: list[Any]) -> Any:
     return value
 
 
+def loop_settings(scenario: Scenario) -> tuple[int, list[int]]:
+    """The trajectory's window W [periods] and each controller's controller-state every-n."""
+    eps = scenario.control_period
+    tparams = node_params(scenario.params, 'trajectory')
+    W = window_steps(_checked(tparams.get('window_s', next(
+        s.default for s in TRAJECTORY_SPECS if s.name == 'window_s')), 'trajectory.window_s',
+        TRAJECTORY_SPECS), eps)
+    every = [_checked(controller_setting(scenario, j, 'controller_state_every_n'),
+                      f'{j}_controller.controller_state_every_n', CONTROLLER_SPECS)
+             for j in scenario.joint_names]
+    return W, every
+
+
 def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
                     progress: ProgressFn | None = None,
                     latency: LatencyModel | None = None,
                     before_step: Callable[[int, list[VoltageLaw]], None] | None = None) -> float:
-    """Run one scenario offline and record it; returns the wall time [s] of the loop.
+    """Run one scenario offline, step by step, and record it; returns the loop's wall time [s].
+
+    This is the general loop (any latency model, a per-step hook); :func:`simulate` runs a
+    plain lockstep run through the compiled loop of :mod:`fjr_bringup.fastsim` instead,
+    which writes the same bag byte for byte.
 
     The loop does what the lockstep graph does, in its order: the trajectory's windows
     (published when the run enters the previous one), the plant's sample, each joint's law
@@ -156,13 +174,7 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
     plant = PlantCore(scenario.plant_params(), eps)
     laws = [VoltageLaw(scenario.law_params(j)) for j in names]
     traj = scenario.trajectory_params()
-    tparams = node_params(scenario.params, 'trajectory')
-    W = window_steps(_checked(tparams.get('window_s', next(
-        s.default for s in TRAJECTORY_SPECS if s.name == 'window_s')), 'trajectory.window_s',
-        TRAJECTORY_SPECS), eps)
-    every = [_checked(controller_setting(scenario, j, 'controller_state_every_n'),
-                      f'{j}_controller.controller_state_every_n', CONTROLLER_SPECS)
-             for j in names]
+    W, every = loop_settings(scenario)
     pns = period_ns(eps)
     enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
     track = ReferenceTrack(names)
@@ -250,18 +262,57 @@ def progress_printer(label: str, stream: TextIO = sys.stderr,
 
 
 def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
-             progress: ProgressFn | None = None,
-             latency: LatencyModel | None = None) -> SimResult:
-    """Simulate one scenario into ``out_dir`` (``bag/``, ``metrics.json``, ``params.yaml``)."""
+             progress: ProgressFn | None = None, latency: LatencyModel | None = None, *,
+             bag: bool = True) -> SimResult:
+    """Simulate one scenario into ``out_dir``.
+
+    Writes ``params.yaml``, ``metrics.json`` and either the bag (``bag/``) or, with
+    ``bag=False``, the compact ``record.npz`` (:meth:`~fjr_bringup.fastsim.SimArrays.save_npz`).
+    A lockstep run goes through the compiled loop and its metrics come from the arrays it
+    holds (the bag is not read back); with ``latency`` the step-by-step loop runs and the
+    metrics are read from its bag.
+
+    Raises
+    ------
+    PlantDivergedError, NonFiniteOutputError
+        When the run fails; what was run up to the failure is written first.
+    """
+    from fjr_bringup.fastsim import FailedRun, run_lockstep, save_record, write_bag
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_params_file(scenario.node_params_for_graph(), out_dir / 'params.yaml')
-    bag = out_dir / 'bag'
-    wall = simulate_to_bag(scenario, bag, duration, progress, latency)
-    metrics = run_metrics(read_run(bag))
+    bag_path = out_dir / 'bag'
+    duration = scenario.duration if duration is None else float(duration)
+    t0 = time.perf_counter()
+    if latency is not None:
+        simulate_to_bag(scenario, bag_path, duration, progress, latency)
+        run = read_run(bag_path)
+        if not bag:
+            save_record(run, out_dir / 'record.npz')
+            shutil.rmtree(bag_path)
+    else:
+        W, every = loop_settings(scenario)
+        info = run_info(scenario, 'offline', duration)
+        error: Exception | None = None
+        try:
+            arrays = run_lockstep(scenario, steps_for(duration, scenario.control_period),
+                                  progress)
+        except FailedRun as failed:
+            arrays, error = failed.arrays, failed.error
+        run = arrays.to_run(info, bag_path, every)
+        if bag:
+            with BagWriter(bag_path, scenario.joint_names) as writer:
+                write_bag(arrays, writer, scenario, info, W, every)
+        else:
+            save_record(run, out_dir / 'record.npz')
+        if error is not None:
+            raise error
+    wall = time.perf_counter() - t0
+    metrics = run_metrics(run)
     metrics['wall_s'] = wall
     (out_dir / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
-    return SimResult(out_dir, bag, metrics, wall)
+    return SimResult(out_dir, bag_path if bag else None, metrics, wall)
 
 
 def sweep_runs(scenario: Scenario) -> list[tuple[str, Scenario]]:

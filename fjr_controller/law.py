@@ -10,15 +10,19 @@ measurements. At step k, with measurements taken at t_k::
     U_k     = v_{k-1} + kb_hat (dthmd_k - dthm_k + beta (thmd_k - thm_k))   (16)
     v_k     = clip(U_k, -u_max, u_max)                                   (14), (15)
 
-v_{k-1} is the previously *applied* (clipped) voltage, the paper's v(t - eps). The class is
-pure Python on floats, so the offline simulator and the controller node run the very same
-arithmetic.
+v_{k-1} is the previously *applied* (clipped) voltage, the paper's v(t - eps). The arithmetic
+is one Numba kernel, :func:`law_step_kernel` (no fastmath: IEEE double, in the order written
+above); the controller node calls it through :class:`VoltageLaw`, and the offline simulator's
+compiled loop calls it directly, so both run the very same code.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+
+from numba import njit
+import numpy as np
 
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 
@@ -70,6 +74,10 @@ class VoltageLawParams:
                 raise ControllerParameterError(
                     f'{name}: must be >= 0, got {getattr(self, name)}')
 
+    def packed(self) -> np.ndarray:
+        """The gains as a float64 row in :data:`GAIN_FIELDS` order (for the kernels)."""
+        return np.array([getattr(self, f) for f in GAIN_FIELDS], dtype=np.float64)
+
 
 @dataclass(frozen=True)
 class LawOutput:
@@ -105,6 +113,74 @@ class LawOutput:
     integral: float
 
 
+#: Columns of a packed gain row (:meth:`VoltageLawParams.packed`).
+GAIN_FIELDS = ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat')
+#: Entries of the law's state vector: v_{k-1} [V], S_{k-1} [rad s], θmd_{k-1} [rad], and 1.0
+#: once θmd_{k-1} exists (after the first step), else 0.0.
+STATE_FIELDS = ('v_prev', 'integral', 'theta_md_prev', 'has_prev')
+#: Entries of the output vector of :func:`law_step_kernel`, as the :class:`LawOutput` fields.
+OUTPUT_FIELDS = ('v', 'u_unclipped', 'saturated', 'vd_hat', 'theta_md', 'theta_md_dot',
+                 'error', 'integral')
+
+
+@njit(cache=True, error_model='numpy')
+def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: float,
+                    theta: float, theta_dot: float, theta_m: float, theta_m_dot: float,
+                    i_a: float, dt: float, out: np.ndarray) -> bool:  # pragma: no cover
+    """One step of SPEC §2 (see the module docstring), in place.
+
+    Parameters
+    ----------
+    g : ndarray, shape (7,)
+        Gains in :data:`GAIN_FIELDS` order.
+    s : ndarray, shape (4,)
+        State in :data:`STATE_FIELDS` order; updated only when the step is finite.
+    theta_d, theta_d_dot, theta, theta_dot, theta_m, theta_m_dot, i_a, dt : float
+        As :meth:`VoltageLaw.step`.
+    out : ndarray, shape (8,)
+        Receives the outputs in :data:`OUTPUT_FIELDS` order (``saturated`` as 0.0 / 1.0).
+
+    Returns
+    -------
+    bool
+        False when an output is non-finite (``s`` is then unchanged).
+    """
+    kp, kd, ki, beta, kb_hat, u_max, r_hat = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
+    e = theta_d - theta
+    e_dot = theta_d_dot - theta_dot
+    integral = s[1] + dt * e
+    theta_md = kd * e_dot + kp * e + ki * integral
+    if s[3] == 0.0:
+        theta_md_dot = 0.0
+    else:
+        theta_md_dot = (theta_md - s[2]) / dt
+    v_prev = s[0]
+    u = v_prev + kb_hat * (theta_md_dot - theta_m_dot + beta * (theta_md - theta_m))
+    if u > u_max:
+        v, saturated = u_max, 1.0
+    elif u < -u_max:
+        v, saturated = -u_max, 1.0
+    else:
+        v, saturated = u, 0.0
+    vd_hat = v_prev - r_hat * i_a - kb_hat * theta_m_dot
+    out[0] = v
+    out[1] = u
+    out[2] = saturated
+    out[3] = vd_hat
+    out[4] = theta_md
+    out[5] = theta_md_dot
+    out[6] = e
+    out[7] = integral
+    if not (math.isfinite(u) and math.isfinite(vd_hat) and math.isfinite(theta_md_dot)
+            and math.isfinite(integral)):
+        return False
+    s[0] = v
+    s[1] = integral
+    s[2] = theta_md
+    s[3] = 1.0
+    return True
+
+
 class VoltageLaw:
     """Stateful discrete voltage law of one joint (SPEC §2).
 
@@ -116,18 +192,44 @@ class VoltageLaw:
 
     Notes
     -----
-    State: the previous applied voltage v_{k-1}, the integral S_{k-1} and θmd_{k-1}.
+    State: the previous applied voltage v_{k-1}, the integral S_{k-1} and θmd_{k-1}, held in
+    one float64 vector (:data:`STATE_FIELDS`) that :func:`law_step_kernel` updates.
     """
 
     def __init__(self, params: VoltageLawParams) -> None:
+        self._state = np.zeros(len(STATE_FIELDS))
+        self._out = np.zeros(len(OUTPUT_FIELDS))
         self.params = params
         self.reset()
 
+    @property
+    def params(self) -> VoltageLawParams:
+        """Gains and limits in use; assigning new ones keeps the state (live tuning)."""
+        return self._params
+
+    @params.setter
+    def params(self, params: VoltageLawParams) -> None:
+        self._params = params
+        self._gains = params.packed()
+
     def reset(self) -> None:
         """Return to the state before step 0 (v_{-1} = 0, S_{-1} = 0, no θmd_{-1})."""
-        self.v_prev = 0.0
-        self.integral = 0.0
-        self.theta_md_prev: float | None = None
+        self._state[:] = 0.0
+
+    @property
+    def v_prev(self) -> float:
+        """v_{k-1}: the last applied voltage [V]."""
+        return float(self._state[0])
+
+    @property
+    def integral(self) -> float:
+        """S_{k-1} [rad s]."""
+        return float(self._state[1])
+
+    @property
+    def theta_md_prev(self) -> float | None:
+        """θmd_{k-1} [rad], None before the first step."""
+        return float(self._state[2]) if self._state[3] else None
 
     def step(self, theta_d: float, theta_d_dot: float, theta: float, theta_dot: float,
              theta_m: float, theta_m_dot: float, i_a: float, dt: float) -> LawOutput:
@@ -159,32 +261,12 @@ class VoltageLaw:
         """
         if not dt > 0.0:
             raise ControllerParameterError(f'dt: must be > 0, got {dt}')
-        p = self.params
-        e = theta_d - theta
-        e_dot = theta_d_dot - theta_dot
-        integral = self.integral + dt * e
-        theta_md = p.kd * e_dot + p.kp * e + p.ki * integral
-        if self.theta_md_prev is None:
-            theta_md_dot = 0.0
-        else:
-            theta_md_dot = (theta_md - self.theta_md_prev) / dt
-        v_prev = self.v_prev
-        u = v_prev + p.kb_hat * (theta_md_dot - theta_m_dot + p.beta * (theta_md - theta_m))
-        if u > p.u_max:
-            v, saturated = p.u_max, True
-        elif u < -p.u_max:
-            v, saturated = -p.u_max, True
-        else:
-            v, saturated = u, False
-        vd_hat = v_prev - p.r_hat * i_a - p.kb_hat * theta_m_dot
-        if not (math.isfinite(u) and math.isfinite(vd_hat) and math.isfinite(theta_md_dot)
-                and math.isfinite(integral)):
+        o = self._out
+        if not law_step_kernel(self._gains, self._state, theta_d, theta_d_dot, theta,
+                               theta_dot, theta_m, theta_m_dot, i_a, dt, o):
             raise NonFiniteOutputError(
-                f'non-finite step (U = {u}, v̂d = {vd_hat}, θ̇md = {theta_md_dot}); '
-                'state unchanged')
-        self.v_prev = v
-        self.integral = integral
-        self.theta_md_prev = theta_md
-        return LawOutput(v=v, u_unclipped=u, saturated=saturated, vd_hat=vd_hat,
+                f'non-finite step (U = {o[1]}, v̂d = {o[3]}, θ̇md = {o[5]}); state unchanged')
+        v, u, sat, vd_hat, theta_md, theta_md_dot, e, integral = o.tolist()
+        return LawOutput(v=v, u_unclipped=u, saturated=bool(sat), vd_hat=vd_hat,
                          theta_md=theta_md, theta_md_dot=theta_md_dot, error=e,
                          integral=integral)

@@ -100,11 +100,21 @@ def window_points(params: TrajectoryParams, k0: int, count: int,
     positions, velocities : ndarray, shape (count, n)
         [rad] and [rad/s]; row i is :func:`evaluate` at t = (k0 + i) · ε, bit for bit.
     """
-    pos = np.empty((count, params.n))
-    vel = np.empty((count, params.n))
-    for i in range(count):
-        pos[i], vel[i] = evaluate(params, (k0 + i) * eps)
-    return pos, vel
+    if count < 1:
+        raise ValueError(f'count: must be >= 1, got {count}')
+    # The same IEEE operations as evaluate(), elementwise: t and w t as Python floats would
+    # be, sin/cos from the math module (numpy's vectorised trig may differ in the last bit).
+    t = (k0 + np.arange(count, dtype=np.int64)) * eps
+    amp = np.asarray(params.amplitude, dtype=float)[None, :]
+    w = params.omega
+    if params.shape in ('cosine', 'sine'):
+        wt = (w * t).tolist()
+        sin = np.fromiter(map(math.sin, wt), float, count)[:, None]
+        cos = np.fromiter(map(math.cos, wt), float, count)[:, None]
+        if params.shape == 'cosine':
+            return amp * (1.0 - cos), amp * (w * sin)
+        return amp * sin, amp * (w * cos)
+    return np.repeat(amp, count, axis=0), np.zeros((count, params.n))
 
 
 def window_steps(window_s: float, eps: float) -> int:

@@ -82,6 +82,39 @@ class JointStateLayout:
         return bytes(buf)
 
 
+    def encode_many(self, stamps_ns: np.ndarray, position: np.ndarray | None = None,
+                    velocity: np.ndarray | None = None,
+                    effort: np.ndarray | None = None) -> np.ndarray:
+        """Many messages at once: row i is ``encode(stamps_ns[i], position[i], …)``, bit for bit.
+
+        Parameters
+        ----------
+        stamps_ns : ndarray, shape (N,), int
+            Header stamps [ns], >= 0.
+        position, velocity, effort : ndarray, shape (N, k), optional
+            The arrays, k as the layout's lengths (None for an empty one).
+
+        Returns
+        -------
+        ndarray, shape (N, len(template)), uint8
+        """
+        stamps = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
+        if stamps.size and stamps.min() < 0:
+            raise ContractError('encode_many: negative stamp')
+        out = np.tile(np.frombuffer(self.template, dtype=np.uint8), (stamps.size, 1))
+        sec, nsec = np.divmod(stamps, NS_PER_S)
+        out[:, 4:8] = sec.astype('<i4').view(np.uint8).reshape(-1, 4)
+        out[:, 8:12] = nsec.astype('<u4').view(np.uint8).reshape(-1, 4)
+        for (off, count, _), arr in zip(self._packers, (position, velocity, effort)):
+            if not count:
+                continue
+            a = np.ascontiguousarray(arr, dtype='<f8')
+            if a.shape != (stamps.size, count):
+                raise ContractError(f'encode_many: expected shape ({stamps.size}, {count}), '
+                                    f'got {a.shape}')
+            out[:, off:off + 8 * count] = a.view(np.uint8).reshape(stamps.size, 8 * count)
+        return out
+
 @lru_cache(maxsize=256)
 def joint_state_layout(names: tuple[str, ...], n_position: int, n_velocity: int,
                        n_effort: int) -> JointStateLayout:
@@ -218,6 +251,26 @@ class ContractEncoder:
     def controller_state(self, joint: str, stamp_ns: int, out: object) -> bytes:
         """``/<joint>/controller_state`` from a ``LawOutput``."""
         return self._cs[joint].encode(stamp_ns, [float(getattr(out, f)) for f in self._fields])
+
+    def states(self, stamps_ns: np.ndarray, x: np.ndarray, joint_torque: np.ndarray) -> np.ndarray:
+        """Many ``/joint_states`` rows (uint8, shape (N, size)) from plant states.
+
+        ``x`` has shape (N, 5n) ([θ, θ̇, θm, θ̇m, Ia] blocks), ``joint_torque`` (N, n).
+        """
+        n = len(self.names)
+        return self._state.encode_many(
+            stamps_ns, np.hstack([x[:, :n], x[:, 2 * n:3 * n]]),
+            np.hstack([x[:, n:2 * n], x[:, 3 * n:4 * n]]),
+            np.hstack([joint_torque, x[:, 4 * n:5 * n]]))
+
+    def commands(self, joint: str, stamps_ns: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Many ``/<joint>/voltage_command`` rows from voltages ``v`` (shape (N,))."""
+        return self._cmd[joint].encode_many(stamps_ns, effort=np.reshape(v, (-1, 1)))
+
+    def controller_states(self, joint: str, stamps_ns: np.ndarray,
+                          values: np.ndarray) -> np.ndarray:
+        """Many ``/<joint>/controller_state`` rows; ``values`` (N, F) in the fields' order."""
+        return self._cs[joint].encode_many(stamps_ns, position=values)
 
 
 class JointStateReader:

@@ -66,10 +66,13 @@ class PlantCore:
         Initial state [θ, θ̇, θm, θ̇m, Ia]; zeros (SPEC §1) by default.
     bounds : dict, optional
         Divergence bounds, see :data:`DEFAULT_STATE_BOUNDS`.
+    warm_up : bool
+        Load the piecewise kernel at once (so that a real-time loop's first period does not
+        pay for it); the offline compiled loop, which does not use it, passes False.
     """
 
     def __init__(self, params: PlantParams, eps: float, x0: np.ndarray | None = None,
-                 bounds: dict[str, float] | None = None) -> None:
+                 bounds: dict[str, float] | None = None, *, warm_up: bool = True) -> None:
         if not (np.isfinite(eps) and eps > 0):
             raise PlantParameterError(f'control_period_s: must be > 0, got {eps}')
         self.params = params
@@ -86,14 +89,19 @@ class PlantCore:
         self._no_bounds = np.full(n, np.inf)
         m = params.motor
         self._r, self._k, self._km = m.r, m.k, m.km
-        # Load (or compile) the piecewise kernel now, not in the first real-time period.
-        self.kernel.step_piecewise(self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),), 0.0,
-                                   self.eps)
+        if warm_up:  # load (or compile) the piecewise kernel now, not in a real-time period
+            self.kernel.step_piecewise(self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),),
+                                       0.0, self.eps)
 
     @property
     def n(self) -> int:
         """Number of joints."""
         return self.params.n
+
+    @property
+    def state_bounds(self) -> np.ndarray:
+        """Divergence bounds per state entry, shape (5n,) (a copy)."""
+        return self._bounds.copy()
 
     @property
     def t(self) -> float:

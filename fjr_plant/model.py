@@ -272,6 +272,18 @@ class PlantKernel:
         self._gz = float(params.arm.gravity)
         self._nsub: dict[float, int] = {}
 
+    @property
+    def packed(self) -> np.ndarray:
+        """The packed plant array (read-only view) the kernels take, see :func:`pack_plant`."""
+        view = self._packed.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def gravity(self) -> float:
+        """Gravity along the base z axis the kernels take [m/s^2]."""
+        return self._gz
+
     def substeps(self, eps: float) -> int:
         """RK4 substeps per control period eps [s] (see :func:`substeps`)."""
         ns = self._nsub.get(eps)

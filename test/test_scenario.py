@@ -156,6 +156,23 @@ def test_parse_set() -> None:
     assert parse_set('a=b=c') == (None, 'a', 'b=c')
 
 
+def test_set_reads_exponents_without_a_dot_as_numbers() -> None:
+    # YAML 1.1 (PyYAML) reads 1e9 as a string; --set takes it as the number meant.
+    assert parse_set('kp=1e9') == (None, 'kp', 1e9)
+    assert parse_set('amplitude_rad=[1e-1, 2E0]') == (None, 'amplitude_rad', [0.1, 2.0])
+    assert parse_set('shape=inf') == (None, 'shape', 'inf')
+    assert load_scenario('sim1', ['kp=2e3']).law_params('joint1').kp == 2000.0
+
+
+def test_a_single_value_sets_every_joint_of_an_array_parameter() -> None:
+    s = load_scenario('sim1', ['motor.rotor_inertia_kgm2=2e-4', 'amplitude_rad=0.5'])
+    assert s.plant_params().motor.J.tolist() == [2e-4, 2e-4, 2e-4]
+    assert list(s.trajectory_params().amplitude) == [0.5, 0.5, 0.5]
+    # a list still has to have one value per joint
+    with pytest.raises(ScenarioError, match='expected 3 values'):
+        load_scenario('sim1', ['motor.rotor_inertia_kgm2=[1e-5, 2e-5]']).plant_params()
+
+
 def test_set_value_validated_by_views() -> None:
     s = load_scenario('sim1', ['joint1_controller:kp=-5'])
     with pytest.raises(ScenarioError, match='sim1: kp: must be > 0'):
@@ -179,7 +196,7 @@ def test_set_value_validated_by_views() -> None:
 
 
 @pytest.mark.parametrize('item', ['omega_rad_per_s=fast', 'amplitude_rad=abc',
-                                  'amplitude_rad=[[1], [2], [3]]', 'amplitude_rad=5'])
+                                  'amplitude_rad=[[1], [2], [3]]', 'amplitude_rad=[5]'])
 def test_bad_trajectory_set_raises_scenario_error(item: str) -> None:
     s = load_scenario('sim1', [item])
     with pytest.raises(ScenarioError, match='amplitude_rad|omega_rad_per_s'):
