@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 import sys
 import time
@@ -47,6 +48,7 @@ _domain_id = _number(int, lambda v: 0 <= v <= 101, 'an integer',
                      'ROS_DOMAIN_ID must be in 0-101')
 _non_negative_ms = _number(float, lambda v: 0 <= v < math.inf, 'a number of milliseconds',
                            'must be a finite number of ms >= 0')
+_count = _number(int, lambda v: v >= 1, 'an integer', 'must be an integer >= 1')
 _probability = _number(float, lambda v: 0 <= v < 1, 'a number', 'must be in [0, 1)')
 
 
@@ -87,10 +89,50 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_report(args: argparse.Namespace) -> int:
-    """Metrics and claims from bags."""
-    from fjr_bringup.report import report_text, write_metrics_json
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """A study: the scenario over a grid of parameter values and/or Monte-Carlo samples.
 
+    Each run is an offline simulation into DIR/runs/<run id>/; DIR/results.csv has one row per
+    run (the varied values, every SPEC metric per joint, the claim verdicts, the wall time, or
+    the run's error). Started again with the same arguments, it runs only what is missing.
+    """
+    from fjr_bringup.sweep import make_study, progress_line, run_study
+
+    study = make_study(args.scenario, sets=args.sets, duration=args.duration, vary=args.vary,
+                       sample=args.sample, samples=args.samples, seed=args.seed,
+                       bag=not args.no_bag)
+    out = _out_dir(args, f'sweep-{Path(args.scenario).stem}')
+    runs = study.runs()
+    where = f'Dask scheduler {args.scheduler}' if args.scheduler else (
+        f'{args.workers or os.cpu_count()} local worker(s)')
+    print(f'sweep: {len(runs)} runs of {args.scenario} on {where} -> {out}', file=sys.stderr)
+    t0 = time.perf_counter()
+    rows = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
+                     progress=None if args.quiet else progress_line())
+    failed = [r for r in rows if r['status'] != 'ok']
+    print(f'sweep: {len(rows)} runs, {len(failed)} failed, {time.perf_counter() - t0:.1f} s '
+          f'wall -> {out / "results.csv"}')
+    for r in failed[:10]:
+        print(f'  {r["run_id"]}: {r["error"]}')
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Metrics and claims from bags, or the summary and figures of a study (fjr sweep).
+
+    A study gets heatmaps over two varied parameters, lines over one, Monte-Carlo histograms.
+    """
+    from fjr_bringup.report import report_text, write_metrics_json
+    from fjr_bringup.study_report import is_study, study_text, write_study_report
+
+    studies = [d for d in args.dirs if is_study(d)]
+    if studies:
+        if len(studies) != len(args.dirs) or len(studies) > 1:
+            raise FjrError('a study directory (fjr sweep) is reported alone: give one')
+        print(study_text(studies[0]))
+        if args.out is not None:
+            print(f'report written: {write_study_report(studies[0], Path(args.out))}')
+        return 0
     text, rows, _ = report_text(args.dirs)
     print(text)
     if args.out is not None:
@@ -161,7 +203,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--quiet', action='store_true', help='no progress line')
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser('report', help='metrics and paper claims from bags',
+    p = sub.add_parser('sweep', help='a grid / Monte-Carlo study of offline runs',
+                       description=cmd_sweep.__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    _scenario_arg(p)
+    p.add_argument('--vary', action='append', default=[], metavar='NAME=V1,V2,...',
+                   help='values of a parameter (NAME as in --set; a single value sets every '
+                   'joint of a per-joint array); repeatable: the cartesian grid')
+    p.add_argument('--sample', action='append', default=[],
+                   metavar='NAME=uniform:LO:HI|normal:MU:SIGMA',
+                   help='a Monte-Carlo parameter; repeatable (drawn together, --samples times)')
+    p.add_argument('--samples', type=_count, default=0, metavar='N',
+                   help='Monte-Carlo draws (per grid point)')
+    p.add_argument('--seed', type=int, default=0, help='seed of the Monte-Carlo draws')
+    p.add_argument('--out', default=None, metavar='DIR',
+                   help='study directory (default runs/sweep-<scenario>-<time>); give the '
+                   'same DIR and arguments again to resume')
+    p.add_argument('--workers', type=_count, default=None, metavar='N',
+                   help='local worker processes (default: every core)')
+    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                   help='run on this Dask distributed scheduler (e.g. tcp://127.0.0.1:8786) '
+                   'instead of local workers')
+    p.add_argument('--no-bag', action='store_true',
+                   help='no bag per run: metrics.json and record.npz only')
+    p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser('report', help='metrics and paper claims from bags, or a study',
                        description=cmd_report.__doc__)
     p.add_argument('dirs', nargs='+', type=Path, metavar='DIR',
                    help='bag directories or directories containing bags')
