@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test stress lint demo bench clean
+.PHONY: venv test stress lint demo bench stability-map clean
 
 venv: $(STAMP)
 
@@ -32,6 +32,18 @@ demo: venv
 bench: venv
 	$(BIN)/pip install -q -r bench/requirements.txt
 	$(BIN)/python -m bench
+
+# The README's stability map: Sim 1 over rotor inertia J x control period eps x inductance L
+# (72 runs of 20 s, no bags; resumable), reported, and its two heatmaps copied to docs/img.
+STABILITY := runs/stability-map
+stability-map: venv
+	$(BIN)/fjr sweep sim1 --no-bag --out $(STABILITY) \
+	  --vary motor.rotor_inertia_kgm2=1e-5,2e-5,5e-5,1e-4,2e-4,4e-4 \
+	  --vary control_period_s=0.0005,0.001,0.002,0.005 \
+	  --vary motor.inductance_h=2.5e-4,1e-3,4e-3
+	$(BIN)/fjr report $(STABILITY) --out $(STABILITY)/report > /dev/null
+	cp $(STABILITY)/report/heatmap_chattering_steps_per_s.png docs/img/stability_chatter.png
+	cp $(STABILITY)/report/heatmap_max_abs_error_rad.png docs/img/stability_max_error.png
 
 clean:
 	rm -rf build install log runs .pytest_cache

@@ -12,7 +12,7 @@ from typing import Any, Callable
 
 from bench.common import bench_domain, LoadMonitor, log, set_ros_env, system_info
 
-SECTIONS = ('dynamics', 'offline', 'graph_lockstep', 'graph_realtime', 'realtime',
+SECTIONS = ('dynamics', 'offline', 'studies', 'graph_lockstep', 'graph_realtime', 'realtime',
             'latency_budget')
 
 #: Project targets (stated by the project lead) and how each is judged here.
@@ -26,6 +26,17 @@ TARGETS: dict[str, dict[str, Any]] = {
         'target': 'offline sim1 20 s in <= 1 s wall',
         'judged_on': 'offline.runs[sim_s=20].loop_wall_s (--quick: projected from 1 s)',
         'limit': 1.0},
+    'simulate_sim1_whole_bag': {
+        'target': 'fjr simulate sim1 (20 s, bag and metrics) <= 1.0 s whole command, warm',
+        'judged_on': 'studies.simulate.whole_command_bag_warm_s (cold run shown too)',
+        'limit': 1.0},
+    'simulate_sim1_whole_no_bag': {
+        'target': 'fjr simulate sim1 --no-bag <= 0.6 s whole command, warm',
+        'judged_on': 'studies.simulate.whole_command_no_bag_warm_s', 'limit': 0.6},
+    'sweep64_local': {
+        'target': 'fjr sweep sim1 --duration 5, 64-run grid, --no-bag: <= 15 s wall',
+        'judged_on': 'studies.sweep.local_whole_command_s (Dask run and identity shown too)',
+        'limit': 15.0},
     'lockstep_separate_rtf': {
         'target': 'lockstep graph, separate processes, RTF >= 1.0',
         'judged_on': 'graph_lockstep.separate.rtf_stepping (rtf_total shown too)',
@@ -124,6 +135,16 @@ def evaluate_targets(doc: dict[str, Any]) -> dict[str, Any]:
     else:
         judge('offline_sim1_20s', _get(doc, 'offline', 'projected_20_s_loop_wall_s'), True,
               {'projected': True})
+    judge('simulate_sim1_whole_bag',
+          _get(doc, 'studies', 'simulate', 'whole_command_bag_warm_s'), True,
+          {'cold_s': _get(doc, 'studies', 'simulate', 'whole_command_bag_cold_s')})
+    judge('simulate_sim1_whole_no_bag',
+          _get(doc, 'studies', 'simulate', 'whole_command_no_bag_warm_s'), True,
+          {'cold_s': _get(doc, 'studies', 'simulate', 'whole_command_no_bag_cold_s')})
+    judge('sweep64_local', _get(doc, 'studies', 'sweep', 'local_whole_command_s'), True,
+          {'dask_whole_command_s': _get(doc, 'studies', 'sweep', 'dask_whole_command_s'),
+           'dask_results_identical_to_local':
+           _get(doc, 'studies', 'sweep', 'dask_results_identical_to_local')})
     for sec, name, key in (('separate', 'lockstep_separate_rtf', 'rtf_stepping'),
                            ('composed', 'lockstep_composed_rtf', 'rtf_stepping')):
         judge(name, _get(doc, 'graph_lockstep', sec, key), False,
@@ -167,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     from bench import dynamics, graph_bench, offline
     runners['dynamics'] = lambda: dynamics.run(args.quick)
     runners['offline'] = lambda: offline.run(args.quick)
+    from bench import studies_bench
+    runners['studies'] = lambda: studies_bench.run(args.quick)
 
     def graph(fn: Callable[[bool, int], dict[str, Any]]) -> Callable[[], dict[str, Any]]:
         def go() -> dict[str, Any]:

@@ -2,8 +2,9 @@
 
 Figures (per metric, the worst joint of each run):
 
-- two or more grid parameters: a heatmap over the first two; a cell holds the worst value
-  over the other grid parameters and the samples;
+- two or more grid parameters: a heatmap over the first two (y: the first, x: the second),
+  one panel per value of a third; a cell holds the worst value over any further grid
+  parameters and the samples;
 - one grid parameter: the metric over it, one line per joint (median and range of the
   samples when there are samples);
 - Monte-Carlo samples: a histogram per metric, with the paper's gains' run marked if known.
@@ -123,46 +124,70 @@ def _sortable(values: list[Any]) -> list[Any]:
         return values
 
 
-def fig_heatmap(rows: Sequence[dict[str, Any]], x: str, y: str, metric: str, label: str,
-                log: bool, joints: Sequence[str], title: str) -> Any:
-    """Heatmap of the worst-joint ``metric`` over grid parameters x and y."""
-    from matplotlib.colors import LogNorm
-    from matplotlib.figure import Figure
-
-    xs, ys = _sortable(_values(rows, x)), _sortable(_values(rows, y))
+def _cells(rows: Sequence[dict[str, Any]], x: str, y: str, xs: list[Any], ys: list[Any],
+           metric: str, joints: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Worst value per (y, x) cell, and where every run of a cell failed."""
     grid = np.full((len(ys), len(xs)), np.nan)
-    failed = np.zeros_like(grid, dtype=bool)
+    bad = np.zeros_like(grid, dtype=bool)
+    good = np.zeros_like(grid, dtype=bool)
     for r in rows:
         i, j = ys.index(r.get(y)), xs.index(r.get(x))
         v = worst(r, metric, joints)
         if r.get('status') != 'ok' or not math.isfinite(v):
-            failed[i, j] = True
+            bad[i, j] = True
             continue
+        good[i, j] = True
         grid[i, j] = v if math.isnan(grid[i, j]) else max(grid[i, j], v)
-    fig = Figure(figsize=(1.6 + 0.9 * len(xs), 1.4 + 0.55 * len(ys)), layout='constrained')
-    ax = fig.add_subplot()
-    finite = grid[np.isfinite(grid)]
-    norm = (LogNorm(vmin=max(finite.min(), 1e-12), vmax=max(finite.max(), 1e-12))
-            if log and finite.size and finite.max() > 0 else None)
-    im = ax.imshow(grid if norm is None else np.where(grid > 0, grid, np.nan), origin='lower',
-                   aspect='auto', cmap='viridis', norm=norm)
-    for i in range(len(ys)):
-        for j in range(len(xs)):
-            text = 'failed' if failed[i, j] and math.isnan(grid[i, j]) else (
-                f'{grid[i, j]:.3g}' if math.isfinite(grid[i, j]) else '')
-            ax.text(j, i, text, ha='center', va='center', fontsize=7,
-                    color='white' if text == 'failed' else 'black',
-                    bbox=None if text == 'failed' else dict(boxstyle='round,pad=0.1',
-                                                            fc='white', alpha=0.6, lw=0))
-    if failed.any():
-        ax.imshow(np.where(failed & np.isnan(grid), 1.0, np.nan), origin='lower',
-                  aspect='auto', cmap='Reds', vmin=0, vmax=1.2)
-    ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, ha='right')
-    ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    ax.set_title(title, fontsize=9)
-    fig.colorbar(im, ax=ax, label=f'worst joint {label}')
+    return grid, bad & ~good
+
+
+def fig_heatmap(rows: Sequence[dict[str, Any]], x: str, y: str, metric: str, label: str,
+                log: bool, joints: Sequence[str], title: str, facet: str | None = None) -> Any:
+    """Heatmap of the worst-joint ``metric`` over grid parameters x and y.
+
+    With ``facet``, one panel per value of that parameter, on one colour scale.
+    """
+    from matplotlib.colors import LogNorm, Normalize
+    from matplotlib.figure import Figure
+
+    xs, ys = _sortable(_values(rows, x)), _sortable(_values(rows, y))
+    panels = _sortable(_values(rows, facet)) if facet else [None]
+    cells = [_cells([r for r in rows if facet is None or r.get(facet) == f], x, y, xs, ys,
+                    metric, joints) for f in panels]
+    finite = np.concatenate([g[np.isfinite(g)] for g, _ in cells])
+    if log and finite.size and finite.min() > 0:
+        norm: Any = LogNorm(vmin=finite.min(), vmax=max(finite.max(), finite.min() * 1.001))
+    else:
+        norm = Normalize(vmin=finite.min() if finite.size else 0.0,
+                         vmax=finite.max() if finite.size else 1.0)
+    width = 1.2 + (0.75 * len(xs) + 0.6) * len(panels)
+    fig = Figure(figsize=(max(4.5, width), 1.6 + 0.5 * len(ys)), layout='constrained')
+    axes = fig.subplots(1, len(panels), squeeze=False, sharey=True)[0]
+    im = None
+    for ax, f, (grid, failed) in zip(axes, panels, cells):
+        im = ax.imshow(grid, origin='lower', aspect='auto', cmap='viridis', norm=norm)
+        if failed.any():
+            ax.imshow(np.where(failed, 1.0, np.nan), origin='lower', aspect='auto',
+                      cmap='Reds', vmin=0, vmax=1.2)
+        for i in range(len(ys)):
+            for j in range(len(xs)):
+                if failed[i, j]:
+                    ax.text(j, i, 'failed', ha='center', va='center', fontsize=6,
+                            color='white')
+                elif math.isfinite(grid[i, j]):
+                    v = grid[i, j]
+                    ax.text(j, i, f'{v:.0f}' if v >= 10 else f'{v:.2g}', ha='center',
+                            va='center', fontsize=6,
+                            bbox=dict(boxstyle='round,pad=0.1', fc='white', alpha=0.6, lw=0))
+        ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, ha='right',
+                      fontsize=7)
+        ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys], fontsize=7)
+        ax.set_xlabel(x, fontsize=8)
+        if f is not None:
+            ax.set_title(f'{facet} = {_fmt(f)}', fontsize=8)
+    axes[0].set_ylabel(y, fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.colorbar(im, ax=list(axes), label=f'worst joint {label}')
     return fig
 
 
@@ -243,13 +268,16 @@ def write_study_report(path: Path, out_dir: Path,
     for metric, label, log in chosen:
         if len(grid) >= 2:
             x, y = grid[1], grid[0]
-            others = [n for n in grid[2:]] + (['the samples'] if study['sample'] else [])
+            facet = grid[2] if len(grid) >= 3 else None
+            others = grid[3:] + (['the samples'] if study['sample'] else [])
             note = f'; each cell the worst over {", ".join(others)}' if others else ''
+            note += f'; one panel per {facet}' if facet else ''
             fig = fig_heatmap(rows, x, y, metric, label, log, joints,
-                              f'{study["scenario"]}: worst-joint {label}')
+                              f'{study["scenario"]}: worst-joint {label}', facet)
             name = f'heatmap_{metric}.png'
             figs.append((name, (f'{label} over {y} × {x}',
-                                f'Worst joint {label} over {y} × {x}{note}.')))
+                                f'Worst joint {label} over {y} × {x}{note}; red: the run '
+                                'failed (diverged).')))
         elif len(grid) == 1:
             fig = fig_lines(rows, grid[0], metric, label, log, joints)
             name = f'lines_{metric}.png'
