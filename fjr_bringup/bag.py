@@ -253,6 +253,24 @@ def read_run(path: Path) -> Run:
     return run
 
 
+def _usable(topic: str, decoded: tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray],
+            wanted: list[str], cmd_topics: dict[str, str], fields: int) -> bool:
+    """Whether a decoded JointState has the contract's layout for its topic."""
+    stamp, mnames, mpos, mvel, meff = decoded
+    if stamp < 0 or len(set(mnames)) != len(mnames):
+        return False
+    if topic == JOINT_STATES:
+        n = len(mnames)
+        return (all(j in mnames for j in wanted) and len(mpos) == len(mvel) == len(meff) == n)
+    if topic in cmd_topics:
+        return list(mnames) == [cmd_topics[topic]] and len(meff) == 1
+    return len(mpos) == fields == len(mnames)
+
+
+class BagMalformedWarning(UserWarning):
+    """:func:`read_run` skipped messages whose layout is not the contract's (counted)."""
+
+
 class BagRecoveredWarning(UserWarning):
     """:func:`read_run` read an unfinalised bag; messages after the truncation are lost."""
 
@@ -555,11 +573,11 @@ def _read_recovered(path: Path, mcaps: list[Path], reason: str) -> Run:
 
 
 def _joint_states(reader: Any, msgtype: str, datas: list[bytes]) -> Iterator[
-        tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray]]:
+        tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray] | None]:
     """(stamp_ns, names, position, velocity, effort) of each JointState message in ``datas``.
 
     fjr's own messages (one layout per topic) are parsed in one vectorised pass; anything else
-    (other layouts, big-endian CDR) message by message.
+    (other layouts, big-endian CDR) message by message; None for bytes that are no JointState.
     """
     try:
         batch = decode_joint_states(datas)
@@ -574,7 +592,11 @@ def _joint_states(reader: Any, msgtype: str, datas: list[bytes]) -> Iterator[
         try:
             yield decode_joint_state(raw)
         except ContractError:
-            msg = reader.deserialize(raw, msgtype)
+            try:
+                msg = reader.deserialize(raw, msgtype)
+            except Exception:  # noqa: BLE001 - rosbags raises several types: not a message
+                yield None
+                continue
             yield (stamp_to_ns(msg.header.stamp), list(msg.name),
                    *(np.asarray(a, dtype=float) for a in (msg.position, msg.velocity,
                                                            msg.effort)))
@@ -614,22 +636,30 @@ def _read(reader: Any, path: Path) -> Run:
         elif topic == JOINT_STATES or topic in cmd_topics or topic in cs_topics:
             raws.setdefault(topic, []).append(raw)  # decoded below, a topic at a time
     wanted = [*names, *(motor_name(j) for j in names)]
+    fields = len(CONTROLLER_STATE_FIELDS)
+    malformed: dict[str, int] = {}
     for topic, datas in raws.items():
-        for stamp, mnames, mpos, mvel, meff in _joint_states(reader, msgtypes[topic], datas):
+        for decoded in _joint_states(reader, msgtypes[topic], datas):
+            if decoded is None or not _usable(topic, decoded, wanted, cmd_topics, fields):
+                malformed[topic] = malformed.get(topic, 0) + 1
+                continue
+            stamp, mnames, mpos, mvel, meff = decoded
             if topic == JOINT_STATES:
-                missing = [j for j in wanted if j not in mnames]
-                if missing:
-                    raise BagError(f'{path}: {JOINT_STATES} at {stamp} ns lacks {missing} (an '
-                                   'fjr bag has the joints, then <joint>_motor entries; bags '
-                                   'recorded before that contract are not readable)')
                 idx = [mnames.index(j) for j in wanted]
-                samples[stamp] = (mpos[idx], mvel[idx], meff[idx])
+                samples.setdefault(stamp, (mpos[idx], mvel[idx], meff[idx]))
             elif topic in cmd_topics:
-                cmds[cmd_topics[topic]][stamp] = float(meff[0])
+                cmds[cmd_topics[topic]].setdefault(stamp, float(meff[0]))
             else:
-                cstate[cs_topics[topic]][stamp] = mpos
+                cstate[cs_topics[topic]].setdefault(stamp, mpos)
+    if malformed:
+        warnings.warn(BagMalformedWarning(
+            f'{path}: skipped messages that are not the contract\'s: '
+            + ', '.join(f'{t} {k}' for t, k in sorted(malformed.items()))), stacklevel=3)
     if not samples:
-        raise BagError(f'{path}: no {JOINT_STATES} messages')
+        raise BagError(f'{path}: no usable {JOINT_STATES} messages'
+                       + (f' ({malformed[JOINT_STATES]} skipped: an fjr bag has the joints, '
+                          'then <joint>_motor entries; bags recorded before that contract are '
+                          'not readable)' if malformed.get(JOINT_STATES) else ''))
     stamps = sorted(samples)
     arr = np.array([samples[s] for s in stamps])  # (N, 3, 2n)
     t = np.array(stamps) / NS_PER_S

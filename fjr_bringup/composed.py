@@ -72,7 +72,12 @@ def main(argv: list[str] | None = None) -> int:
             # No collector pauses inside the loop: a young-generation pass between ticks.
             gc.disable()
         last_gc = time.monotonic()
-        while rclpy.ok() and plant.finished is None:
+        stoppers = [n for n in nodes.values() if hasattr(n, 'stop_code')]
+
+        def stopped() -> int | None:
+            return next((n.stop_code for n in stoppers if n.stop_code is not None), None)
+
+        while rclpy.ok() and plant.finished is None and stopped() is None:
             due = plant.loop.next_due() if paced else None
             if due is None:
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
@@ -92,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             while time.monotonic() < due:
                 pass
             plant.loop.tick()
-        code = plant.finished.code if plant.finished is not None else 0
+        code = plant.finished.code if plant.finished is not None else (stopped() or 0)
         executor.remove_node(plant)
         if recorder is not None:
             # Lockstep: the recorder stops by itself at the last stamp; real time (no stop

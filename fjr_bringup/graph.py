@@ -19,19 +19,22 @@ import subprocess
 import sys
 import threading
 import time
-from typing import IO
+from typing import IO, Sequence
 
 from fjr_bringup.errors import FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
-from fjr_bringup.scenario import load_scenario, Scenario, write_params_file
+from fjr_bringup.scenario import load_scenario, node_params, Scenario, write_params_file
 from fjr_bringup.simulate import controller_setting, run_info, steps_for
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.convert import period_ns
+from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
 
 #: Wall seconds allowed for start-up (discovery, imports, numba cache load).
 STARTUP_ALLOWANCE_S = 60.0
 #: Wall seconds per simulated second allowed before the bringup gives up (lockstep).
 WALL_PER_SIM_S = 300.0
+#: Wall seconds between checks of the other processes while waiting for one to exit.
+OTHERS_POLL_S = 0.2
 #: Wall seconds to wait for a process to exit after SIGINT before SIGKILL.
 STOP_GRACE_S = 15.0
 #: linux/prctl.h
@@ -82,7 +85,11 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     # there would take precedence over a `-p` on the command line. No node uses simulated
     # time: every computation runs on sample stamps, and /clock is for outside tools.
     params = copy.deepcopy(scenario.node_params_for_graph())
-    params['recorder'] = {'bag_path': str(out_dir / 'bag'), 'joint_names': list(names),
+    # The recorder follows the graph's foreign-publisher settings (as the plant has them).
+    plant_p = node_params(scenario.params, 'plant')
+    guard = {s.name: plant_p[s.name] for s in GUARD_SPECS if s.name in plant_p}
+    params['recorder'] = {**guard, **params.get('recorder', {}),
+                          'bag_path': str(out_dir / 'bag'), 'joint_names': list(names),
                           'run_info_file': str(info_file),
                           'stop_after_stamp_ns': 0 if realtime else n_steps * period_ns(eps)}
     every = [int(controller_setting(scenario, j, 'controller_state_every_n')) for j in names]
@@ -157,13 +164,27 @@ def _close(np_: NodeProcess) -> None:
         np_.log = None
 
 
-def _wait(np_: NodeProcess, deadline: float) -> int | None:
+def _wait(np_: NodeProcess, deadline: float,
+          others: Sequence[NodeProcess] = ()) -> tuple[str, int | None]:
+    """Wait for ``np_`` to exit: ``(its name, its code)``, or the code None at the deadline.
+
+    One of ``others`` exiting with a non-zero code (e.g. a controller that stopped for a
+    foreign publisher) ends the wait early: the name and code are then that process's.
+    """
     assert np_.proc is not None
-    try:
-        np_.returncode = np_.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-    except subprocess.TimeoutExpired:
-        return None
-    return np_.returncode
+    while True:
+        try:
+            np_.returncode = np_.proc.wait(timeout=min(
+                OTHERS_POLL_S, max(0.0, deadline - time.monotonic())))
+            return np_.name, np_.returncode
+        except subprocess.TimeoutExpired:
+            pass
+        for q in others:
+            if q.proc is not None and q.proc.poll() not in (None, 0):
+                q.returncode = q.proc.returncode
+                return q.name, q.returncode
+        if time.monotonic() >= deadline:
+            return np_.name, None
 
 
 def _stop(np_: NodeProcess) -> None:
@@ -238,12 +259,14 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
             _start(p, env, echo=echo_plant and p.name in ('plant', 'composed'))
         for name in self_exit:
             p = by_name[name]
-            code = _wait(p, deadline)
+            who, code = _wait(p, deadline, [q for q in procs if q is not p])
             if code is None:
                 failed.append(f'{name} did not finish in time')
                 break
             if code != 0:
-                failed.append(f'{name} exited with code {code}')
+                failed.append(f'{who} exited with code {code}'
+                              + (' (foreign publisher)' if code == EXIT_FOREIGN_PUBLISHER
+                                 else ''))
                 break
             if name in ('plant', 'composed') and realtime and 'recorder' in by_name:
                 _stop(by_name['recorder'])

@@ -31,17 +31,23 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from fjr_bringup.bag import BagWriter
+from fjr_bringup.record_filter import StreamFilter
 from fjr_bringup.errors import FjrError
+from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
+                              GUARD_SPECS, PublisherGuard, watch)
+from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.params import node_help, wants_help
 from fjr_msgs_py.spin import StopFlag
 from fjr_msgs_py.contract import (
     CLOCK_TYPE,
     command_topic,
     controller_state_topic,
+    DIAGNOSTICS,
     DIAGNOSTICS_TYPE,
     JOINT_STATE_TYPE,
     JOINT_STATES,
     QosSpec,
+    REFERENCE,
     RUN_INFO,
     contract_topics,
     TRAJECTORY_TYPE,
@@ -150,6 +156,13 @@ class Recorder(Node):
                 "rclpy executor (string): 'events' = rclpy.experimental.EventsExecutor "
                 "(about 30 us of CPU per message), 'single' = SingleThreadedExecutor "
                 '(about 80 us per message)')).value
+        guard_params = {spec.name: self.declare_parameter(
+            spec.name, spec.default, _descriptor(spec.description)).value
+            for spec in GUARD_SPECS}
+        try:  # recorded in the run's description only: the recorder never stops the run
+            self.foreign_policy = check_policy(guard_params['foreign_publishers'])
+        except ValueError as exc:
+            raise RecorderError(str(exc)) from exc
         if not names:
             raise RecorderError('parameter joint_names is required (e.g. [joint1,joint2])')
         if not bag_path:
@@ -180,6 +193,20 @@ class Recorder(Node):
                 self._waiting.update({controller_state_topic(j): self.state_stop_ns
                                       for j in self.joint_names})
         self._warned_stamp: set[str] = set()
+        # Expected publishers of the recorded data: a message that arrives while more
+        # publishers than expected are matched on its topic is not recorded as data (it may
+        # be foreign: rclpy cannot tell who sent it); it is counted instead.
+        roles = {JOINT_STATES: 'states', REFERENCE: 'reference'}
+        for j in self.joint_names:
+            roles[command_topic(j)] = f'command:{j}'
+            roles[controller_state_topic(j)] = f'command:{j}'
+        self.guard = PublisherGuard(self, expected_from_params(guard_params, self.joint_names,
+                                                               roles))
+        self.filter = StreamFilter(
+            self.joint_names, period_ns(float(info['control_period_s']))
+            if info and info.get('control_period_s') else None,
+            str(info.get('mode', 'lockstep')) if info else 'lockstep', self.stop_after_stamp_ns)
+        self._sub_of: dict[str, Any] = {}
         try:
             if info is not None:
                 self._bag.write_run_info(0, info)
@@ -188,9 +215,13 @@ class Recorder(Node):
                                          self._callback(s.name, s.msgtype),
                                          qos_profile(self._record_qos(s.qos)), raw=True)
                 for s in self._specs]
+            self._sub_of = {s.name: sub for s, sub in zip(self._specs, self._subs)}
         except BaseException:
             self._bag.close()
             raise
+        self._guard_timer = watch(self, self.guard,
+                                  guard_params['foreign_publishers_check_period_s'],
+                                  self._on_foreign)
         self._ready_timer = (self.create_timer(0.2, self._check_ready, clock=rclpy.clock.Clock(
                                  clock_type=rclpy.clock.ClockType.STEADY_TIME))
                              if self.min_publishers > 0 else None)
@@ -232,12 +263,55 @@ class Recorder(Node):
                 stamp = self._now_ns()
             if self._bag is None:
                 return
-            self._bag.write_raw(topic, stamp, data)
-            if topic in self._waiting and stamp >= self._waiting[topic]:
+            sub = self._sub_of.get(topic)
+            accepted = True
+            if sub is None or topic not in self.guard.expected:
+                self._bag.write_raw(topic, stamp, data)
+            elif self.guard.clean(topic, sub):
+                for st, d in self.filter.clean(topic, stamp, data):
+                    self._bag.write_raw(topic, st, d)
+            else:
+                for st, d in self.filter.dirty(topic, stamp, data, self._now_ns()):
+                    self._bag.write_raw(topic, st, d)
+                accepted = stamp in self.filter.held.get(topic, {})
+            if accepted and topic in self._waiting and stamp >= self._waiting[topic]:
                 del self._waiting[topic]
                 if not self._waiting:
                     self.finished = True
         return on_message
+
+    def _on_foreign(self, found: list[ForeignPublisher]) -> None:
+        self.get_logger().error(
+            'while foreign publishers are matched on a topic, only messages that fit the run '
+            'are recorded as data (the rest is counted as suspect): '
+            f'{PublisherGuard.describe(found)}')
+
+    def _write_guard_report(self, bag: BagWriter) -> None:
+        """Foreign publishers seen, suspect and conflicting messages: a status in the bag."""
+        rep = self.filter.report
+        if not self.guard.foreign and not rep.suspect and not rep.conflicts:
+            return
+        from fjr_bringup.bag import TYPESTORE
+        T = TYPESTORE.types
+        kv = T['diagnostic_msgs/msg/KeyValue']
+        values = [kv(key=f'suspect_messages.{t}', value=str(n))
+                  for t, n in sorted(rep.suspect.items())]
+        values += [kv(key=f'conflicting_messages.{t}', value=str(n))
+                   for t, n in sorted(rep.conflicts.items())]
+        values += [kv(key=f'conflict_stamps_ns.{t}', value=' '.join(map(str, st)))
+                   for t, st in sorted(rep.conflict_stamps.items())]
+        values.append(kv(key='foreign_publishers',
+                         value=PublisherGuard.describe(self.guard.foreign)))
+        stamp = self._now_ns()
+        sec, nsec = divmod(stamp, 1_000_000_000)
+        status = T['diagnostic_msgs/msg/DiagnosticStatus'](
+            level=2, name='recorder', hardware_id='fjr',
+            message=f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) not '
+            f'recorded, {sum(rep.conflicts.values())} conflicting', values=values)
+        msg = T['diagnostic_msgs/msg/DiagnosticArray'](
+            header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+                sec=sec, nanosec=nsec), frame_id=''), status=[status])
+        bag.write(DIAGNOSTICS, stamp, msg)
 
     def _check_ready(self) -> None:
         counts = {t: self.count_publishers(t) for t in self.stream_topics}
@@ -289,6 +363,9 @@ class Recorder(Node):
         if self._bag is None:
             return self.counts
         bag, self._bag = self._bag, None
+        for topic, st, d in self.filter.flush():
+            bag.write_raw(topic, st, d)
+        self._write_guard_report(bag)
         bag.close()
         total = sum(bag.counts.values())
         per_topic = ', '.join(f'{t}={n}' for t, n in bag.counts.items())

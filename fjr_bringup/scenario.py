@@ -39,7 +39,10 @@ NodeParams = dict[str, dict[str, Any]]
 #: Parameters of the recorder node (declared in fjr_bringup/recorder.py).
 RECORDER_PARAMETERS = frozenset({'joint_names', 'bag_path', 'run_info_file',
                                  'stop_after_stamp_ns', 'controller_state_stop_stamp_ns',
-                                 'min_publishers', 'executor'})
+                                 'min_publishers', 'executor', 'expected_publishers.states',
+                                 'expected_publishers.reference',
+                                 'expected_publishers.commands', 'foreign_publishers',
+                                 'foreign_publishers_check_period_s'})
 #: Parameters every rclpy node has.
 COMMON_PARAMETERS = frozenset({'use_sim_time'})
 SWEEP_PARAMETERS = frozenset({'parameter', 'values'})

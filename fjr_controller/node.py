@@ -19,6 +19,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import rclpy.clock
+import rclpy.duration
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -35,6 +36,8 @@ from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
                                   REFERENCE_QOS, STREAM_QOS)
 from fjr_msgs_py.convert import lockstep_stamp_problem, MAX_FUTURE_NS, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
+                              ForeignPublisher, PublisherGuard, watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import decode_window, ReferenceTrack
 from fjr_msgs_py.ros import diagnostic_array, qos_profile
@@ -79,6 +82,12 @@ class VoltageController(Node):
         if p['mode'] not in MODES:
             raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
         self.mode: str = p['mode']
+        try:
+            self.foreign_policy = check_policy(p['foreign_publishers'])
+        except ValueError as exc:
+            raise ParameterStartupError(str(exc)) from exc
+        #: Exit code once the node stopped by itself (a foreign publisher), else None.
+        self.stop_code: int | None = None
         self.eps: float = p['control_period_s']
         self.period_ns = period_ns(self.eps)
         try:
@@ -119,6 +128,10 @@ class VoltageController(Node):
             raw=True)
         self.answer: float | None = None
         self._outbox: list[tuple[Any, bytes]] | None = None  # composed: publish after the tick
+        self.guard = PublisherGuard(self, expected_from_params(
+            p, [self.joint], {JOINT_STATES: 'states', REFERENCE: 'reference'}))
+        self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
+                                  self.on_foreign)
         self.get_logger().info(
             f'{self.joint}: {self.mode} voltage law, ε = {self.eps} s, {self.law.params}')
         if self.mode == 'realtime' and p['realtime.priority'] > 0:
@@ -160,6 +173,8 @@ class VoltageController(Node):
         self.stepper.reference_arrived()
 
     def _on_sample(self, data: bytes) -> None:
+        if self.stop_code is not None:
+            return
         try:
             stamp, pos, vel, eff = self._reader.read(data)
             inputs = Inputs(stamp, pos, vel, eff)
@@ -203,9 +218,28 @@ class VoltageController(Node):
                 pub.publish(data)
             self._outbox.clear()
 
+    def on_foreign(self, found: list[ForeignPublisher]) -> None:
+        """A foreign publisher of states or reference: report; with ``stop``, stop answering.
+
+        The node then exits with :data:`~fjr_msgs_py.guard.EXIT_FOREIGN_PUBLISHER`; in real
+        time the plant's command timeout puts the motor at 0 V.
+        """
+        stop = self.foreign_policy == 'stop'
+        what = (f'{self.joint}: foreign publisher(s): {PublisherGuard.describe(found)}; '
+                + ('stopped (foreign_publishers = stop)' if stop
+                   else 'going on (foreign_publishers = warn)'))
+        self.pub_diag.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), self.get_name(), DiagnosticStatus.ERROR, what,
+            self.joint, {'foreign_publishers': PublisherGuard.describe(self.guard.foreign)}))
+        if stop and self.stop_code is None:
+            self.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
+            self.stop_code = EXIT_FOREIGN_PUBLISHER
+
     def step_local(self, stamp: int, theta: float, theta_dot: float, theta_m: float,
                    theta_m_dot: float, current: float) -> float | None:
         """Answer one sample given in memory: the voltage [V], or None (no answer yet)."""
+        if self.stop_code is not None:
+            return None
         inputs = Inputs.__new__(Inputs)
         inputs.stamp, inputs.theta, inputs.theta_dot = stamp, theta, theta_dot
         inputs.theta_m, inputs.theta_m_dot, inputs.current = theta_m, theta_m_dot, current
@@ -407,7 +441,7 @@ def main(args: list[str] | None = None) -> int:
     return run_node('voltage_controller', VoltageController, lambda: node_help(
         'voltage_controller', __doc__.strip().splitlines()[0]
         + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller.',
-        CONTROLLER_SPECS), args)
+        CONTROLLER_SPECS), args, exit_code=lambda node: node.stop_code)
 
 
 if __name__ == '__main__':

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fjr_msgs_py.contract import MODES  # noqa: F401 - re-exported
+from fjr_msgs_py.guard import GUARD_SPECS
 from fjr_msgs_py.params import ParamSpec
 
 CONTROLLER_SPECS: list[ParamSpec] = [
@@ -36,6 +37,7 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               '0 = never skip by age', 2.0, 0.0, 1e6),
     ParamSpec('realtime.priority', 'int', 'real time: SCHED_FIFO priority of the node\'s thread '
               '(where the OS allows; logged either way); 0 = normal scheduling', 0, 0, 99),
+    *GUARD_SPECS,
 ]
 
 TRAJECTORY_SPECS: list[ParamSpec] = [
@@ -51,4 +53,5 @@ TRAJECTORY_SPECS: list[ParamSpec] = [
     ParamSpec('window_s', 'double', 'length of one /reference window [s] (rounded to whole '
               'control periods); the next window is published when the run enters the '
               'current one', 0.5, 1e-6, 1e4),
+    *GUARD_SPECS,
 ]

@@ -17,6 +17,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy.clock
+import rclpy.duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -31,6 +32,8 @@ from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STA
                                   REALTIME_READER_QOS, REFERENCE, REFERENCE_QOS, state_names)
 from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
+                              ForeignPublisher, PublisherGuard, watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, stamp_ns_of_cdr
@@ -61,6 +64,12 @@ class TrajectoryNode(Node):
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.names = list(p['joint_names'])
         self.mode = p['mode']
+        try:
+            self.foreign_policy = check_policy(p['foreign_publishers'])
+        except ValueError as exc:
+            raise ParameterStartupError(str(exc)) from exc
+        #: Exit code once the node stopped by itself (a foreign publisher), else None.
+        self.stop_code: int | None = None
         self.eps = p['control_period_s']
         self.period_ns = period_ns(self.eps)
         self.W = window_steps(p['window_s'], self.eps)
@@ -82,8 +91,25 @@ class TrajectoryNode(Node):
         else:
             self._sub = self.create_subscription(JointState, JOINT_STATES, self._on_first,
                                                  qos, raw=True)
+        self.guard = PublisherGuard(self, expected_from_params(
+            p, self.names, {CLOCK if self.mode == 'lockstep' else JOINT_STATES: 'states'}))
+        self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
+                                  self.on_foreign)
         self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}, '
                                f'windows of {self.W} periods')
+
+    def on_foreign(self, found: list[ForeignPublisher]) -> None:
+        """A foreign publisher of the clock or the samples: report; with ``stop``, exit."""
+        stop = self.foreign_policy == 'stop'
+        what = (f'foreign publisher(s): {PublisherGuard.describe(found)}; '
+                + ('stopped (foreign_publishers = stop)' if stop
+                   else 'going on (foreign_publishers = warn)'))
+        self.pub_diag.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), self.get_name(), DiagnosticStatus.ERROR, what,
+            'fjr', {'foreign_publishers': PublisherGuard.describe(self.guard.foreign)}))
+        if stop and self.stop_code is None:
+            self.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
+            self.stop_code = EXIT_FOREIGN_PUBLISHER
 
     def _begin(self, t0: int) -> None:
         self.t0 = t0
@@ -116,7 +142,8 @@ class TrajectoryNode(Node):
         if k // self.W > self.next_window + MAX_WINDOWS_AHEAD:
             self._bad(f'/clock stamp {stamp} ns: more than {MAX_WINDOWS_AHEAD} windows ahead')
             return
-        self._progress(k)
+        if self.stop_code is None:
+            self._progress(k)
 
     def _on_first(self, data: bytes) -> None:
         try:
@@ -152,7 +179,8 @@ class TrajectoryNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``trajectory``."""
     return run_node('trajectory', TrajectoryNode, lambda: node_help(
-        'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS), args)
+        'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS), args,
+        exit_code=lambda node: node.stop_code)
 
 
 if __name__ == '__main__':

@@ -32,6 +32,8 @@ from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_ST
                                   reader_qos, STREAM_QOS)
 from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
+                              ForeignPublisher, PublisherGuard, watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
@@ -87,6 +89,10 @@ class PlantNode(Node):
         except PlantError as exc:
             raise ParameterStartupError(str(exc)) from exc
         self.mode: str = p['mode']
+        try:
+            self.foreign_policy = check_policy(p['foreign_publishers'])
+        except ValueError as exc:
+            raise ParameterStartupError(str(exc)) from exc
         self.names = list(self.params.joint_names)
         self.eps: float = p['control_period_s']
         self.period_ns = period_ns(self.eps)
@@ -118,6 +124,10 @@ class PlantNode(Node):
             LockstepLoop(self) if self.mode == 'lockstep' else RealtimeLoop(self))
         steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=steady)
+        self.guard = PublisherGuard(self, expected_from_params(
+            p, self.names, {command_topic(j): f'command:{j}' for j in self.names}))
+        self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
+                                  self.on_foreign)
         if self.mode == 'realtime' and p['realtime.priority'] > 0:
             self.get_logger().info(realtime_priority(priority=p['realtime.priority']))
         self.get_logger().info(
@@ -195,6 +205,27 @@ class PlantNode(Node):
         total = f'/{self.n_steps * self.eps:g}' if self.n_steps else ''
         self.get_logger().info(f't = {self.core.t:.3f}{total} s simulated, '
                                f'real-time factor {rtf:.2f}')
+
+    def on_foreign(self, found: list[ForeignPublisher]) -> None:
+        """A foreign publisher on a command topic: report; with ``stop``, end the run.
+
+        Real time: the affected motors get 0 V at once, then the run ends (exit code
+        :data:`~fjr_msgs_py.guard.EXIT_FOREIGN_PUBLISHER`); lockstep: the run ends before the
+        next step.
+        """
+        what = f'foreign publisher(s): {PublisherGuard.describe(found)}'
+        extra = {'foreign_publishers': PublisherGuard.describe(self.guard.foreign)}
+        if self.foreign_policy == 'warn' or self.finished is not None:
+            self.diagnostics(DiagnosticStatus.ERROR, what + ' (foreign_publishers = warn: '
+                             'the run goes on)', extra)
+            return
+        joints = [i for i, j in enumerate(self.names)
+                  if any(f.topic == command_topic(j) for f in found)]
+        if self.mode == 'realtime' and joints:
+            self.loop.zero(joints)
+            what += '; 0 V applied to ' + ', '.join(self.names[i] for i in joints)
+        self.finish(EXIT_FOREIGN_PUBLISHER, what + '; run stopped (foreign_publishers = stop)',
+                    DiagnosticStatus.ERROR)
 
     def reject(self, why: str) -> None:
         """Count and (throttled) log an ignored message."""
@@ -460,6 +491,12 @@ class RealtimeLoop:
                     self.command(i, self.t0_ns, v)
             for c in self.node.local:
                 c.flush()
+
+    def zero(self, joints: list[int]) -> None:
+        """0 V on these motors from now on (pending commands for them dropped)."""
+        self.events = [e for e in self.events if e[1] not in joints]
+        for i in joints:
+            self.v[i] = 0.0
 
     def watchdog(self, now: float) -> None:
         """Nothing to watch: the timer drives the loop."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fjr_msgs_py.contract import MODES  # noqa: F401 - re-exported
+from fjr_msgs_py.guard import GUARD_SPECS
 from fjr_msgs_py.params import ParamSpec
 
 _ARR = 'double_array'
@@ -63,4 +64,5 @@ PLANT_SPECS: list[ParamSpec] = [
               '(where the OS allows; logged either way); 0 = normal scheduling', 0, 0, 99),
     ParamSpec('progress_period_s', 'double', 'wall period [s] of progress and timing '
               'diagnostics', 2.0, 0.01, 1e4),
+    *GUARD_SPECS,
 ]

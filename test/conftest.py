@@ -30,6 +30,13 @@ def ros_domain_id() -> int:
     return _LEASE.domain_id
 
 
+#: The stream graph's publisher node publishes every contract topic: a recorder started
+#: against it expects that node there (``-p`` arguments).
+STREAM_PUBLISHER = 'test_stream_publisher'
+STREAM_PUBLISHER_EXPECTED = [arg for role in ('states', 'reference', 'commands')
+                             for arg in ('-p', f'expected_publishers.{role}:={STREAM_PUBLISHER}')]
+
+
 @dataclass
 class StreamGraph:
     """The test process's ROS side: a node with one publisher per stream topic.
@@ -61,11 +68,13 @@ class StreamGraph:
                     msg_class(spec.msgtype), name, qos_profile(spec.qos))
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope='module')
 def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
     """Publishers of every stream topic of a 3-joint graph, in a private rclpy context.
 
-    Stands in for plant, controllers and trajectory when a test drives a real recorder.
+    Stands in for plant, controllers and trajectory when a test drives a real recorder. One
+    per test module: gone (and out of the graph, waited for) before the next module, whose
+    node graphs would see its publishers as foreign.
     Volatile topics get a deep writer history (DDS can repair a sample lost under load);
     the latched ``/reference`` keeps the contract's QoS, as the trajectory node offers it.
     """
@@ -80,7 +89,7 @@ def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
              if s.name not in (DIAGNOSTICS, RUN_INFO)]
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain_id)
-    node = rclpy.create_node('test_stream_publisher', context=context)
+    node = rclpy.create_node(STREAM_PUBLISHER, context=context)
     try:
         pubs = {}
         for spec in specs:
@@ -92,6 +101,24 @@ def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
                           specs={s.name: s for s in specs})
     finally:
         node.destroy_node()
+        context.try_shutdown()
+        _wait_gone(ros_domain_id, STREAM_PUBLISHER, [s.name for s in specs])
+
+
+def _wait_gone(domain_id: int, name: str, topics: list[str], timeout: float = 60.0) -> None:
+    """Wait until no publisher of node ``name`` is left on ``topics`` in the graph."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    probe = rclpy.create_node('test_graph_probe', context=context)
+    try:
+        wait_for(lambda: not any(i.node_name == name for t in topics
+                                 for i in probe.get_publishers_info_by_topic(t)),
+                 timeout, f'the publishers of {name} to leave the graph')
+    finally:
+        probe.destroy_node()
         context.try_shutdown()
 
 

@@ -98,8 +98,13 @@ def sent_by(sent: list[tuple[Any, Any]], *pubs: Any) -> list[bytes]:
 
 
 def make_node(cls: type, context: Context, params_file: str, name: str, *overrides: str) -> Any:
-    """``cls`` in ``context`` under node name ``name``, with ``-p`` ``overrides``."""
-    args = ['--ros-args', '--params-file', params_file, '-r', f'__node:={name}']
+    """``cls`` in ``context`` under node name ``name``, with ``-p`` ``overrides``.
+
+    The test's own publishers are foreign to these nodes: they report them and go on
+    (``foreign_publishers:=warn``); test_foreign.py covers the ``stop`` default.
+    """
+    args = ['--ros-args', '--params-file', params_file, '-r', f'__node:={name}',
+            '-p', 'foreign_publishers:=warn']
     for item in overrides:
         args += ['-p', item]
     return cls(context=context, cli_args=args, use_global_arguments=False)

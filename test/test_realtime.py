@@ -48,7 +48,8 @@ def _controller(ctx, mode: str, **extra):
     from fjr_controller.node import VoltageController
     p = load_scenario('sim1').controller_params('joint2')
     p = {k: v for k, v in p.items() if k not in ('joint',)}
-    p.update(joint='joint2', mode=mode, **extra)
+    # Publishers of other tests' nodes are foreign to it: reported, and it goes on.
+    p.update(joint='joint2', mode=mode, foreign_publishers='warn', **extra)
     overrides = [Parameter(k, value=float(v) if isinstance(v, int) and k not in (
         'min_command_subscribers', 'controller_state_every_n') else v) for k, v in p.items()]
     node = VoltageController(context=ctx, parameter_overrides=overrides)
@@ -125,8 +126,10 @@ def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain
     from fjr_msgs_py.ros import qos_profile
 
     params = load_scenario('sim1').node_params_for_graph()
-    params[controller_node_name('joint2')].update(joint='joint2', mode='realtime',
-                                                  min_command_subscribers=0)
+    params[controller_node_name('joint2')].update(
+        joint='joint2', mode='realtime', min_command_subscribers=0,
+        # other tests' publishers may still be on the session's domain: reported, tolerated
+        foreign_publishers='warn')
     pfile = write_params_file(params, tmp_path / 'params.yaml')
     ctx = Context()
     rclpy.init(context=ctx)

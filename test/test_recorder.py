@@ -24,7 +24,7 @@ from mcap.reader import make_reader
 from rclpy.duration import Duration
 from rosbags.highlevel import AnyReader
 
-from conftest import RecorderProcess, StreamGraph, wait_for
+from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
 from fjr_bringup.bag import ROSBAGS_CLASSES, TYPESTORE, read_run
 from fjr_msgs_py.contract import (
     CONTROLLER_STATE_FIELDS,
@@ -102,7 +102,7 @@ def start_recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Callable[...,
         log = tmp_path / f'recorder{len(started)}.log'
         args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
                 '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
-                '-p', 'min_publishers:=1']
+                '-p', 'min_publishers:=1', *STREAM_PUBLISHER_EXPECTED]
         for p in params:
             args += ['-p', p]
         with log.open('wb') as out:

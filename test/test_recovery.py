@@ -43,7 +43,7 @@ from fjr_bringup import cli
 from fjr_bringup.bag import BagRecoveredWarning, BagWriter, read_run, recover_mcap, Run
 from fjr_bringup.errors import BagError
 from fjr_bringup.report import find_bags
-from conftest import RecorderProcess, StreamGraph, wait_for
+from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, DIAGNOSTICS, JOINT_STATES,
@@ -372,7 +372,8 @@ def recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[RecorderProcess]:
     bag, log = tmp_path / 'bag', tmp_path / 'recorder.log'
     args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
             '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
-            '-p', f'run_info_file:={info_file}', '-p', 'min_publishers:=1']
+            '-p', f'run_info_file:={info_file}', '-p', 'min_publishers:=1',
+            *STREAM_PUBLISHER_EXPECTED]
     with log.open('wb') as out:
         proc = subprocess.Popen(args, env=graph.env, stdout=out, stderr=subprocess.STDOUT)
     rec = RecorderProcess(proc, log, bag)

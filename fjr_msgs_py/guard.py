@@ -1,0 +1,198 @@
+"""Only the graph may publish what a node consumes: expected publishers, checked on the graph.
+
+DDS security (SROS2) is not available in the PyPI wheels, and rclpy does not tell a callback
+which publisher sent a message, so a node protects itself with what ROS 2 does offer: it
+knows which node may publish each topic it consumes (the plant for states and ``/clock``,
+``<joint>_controller`` for a joint's commands, ``trajectory`` for the reference; overridable,
+e.g. for a hardware driver of another name) and checks the ROS graph
+(``Node.get_publishers_info_by_topic``) on a steady timer. A publisher of any other node,
+or more publishers than expected, is a **foreign publisher**: the node reports it (ERROR on
+``/diagnostics`` naming the node and the topic, and in its log) and, with
+``foreign_publishers = stop`` (the default), ends the run with exit code
+:data:`EXIT_FOREIGN_PUBLISHER`; with ``warn`` it goes on.
+
+For a message at hand, :meth:`PublisherGuard.clean` answers whether only expected
+publishers are matched on its topic (``Subscription.get_publisher_count``, one cheap call):
+a message can only come from a matched publisher, so while the count is as expected the
+message is the graph's own. The recorder uses it to keep foreign data out of the bag.
+
+What this does not protect against (the README's threat model): a process that names its
+node like the expected one *and* replaces it, or one that only subscribes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+from fjr_msgs_py.params import ParamSpec
+
+#: Values of the ``foreign_publishers`` parameter.
+FOREIGN_POLICIES: tuple[str, ...] = ('stop', 'warn')
+#: Exit code of a node that stopped the run because of a foreign publisher.
+EXIT_FOREIGN_PUBLISHER = 6
+#: The name rmw gives an endpoint whose node is not discovered yet.
+UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
+#: Default node names of the graph's publishers.
+DEFAULT_STATES_PUBLISHER = 'plant'
+DEFAULT_REFERENCE_PUBLISHER = 'trajectory'
+DEFAULT_COMMAND_PUBLISHER = '{joint}_controller'
+
+#: The parameters every node that consumes contract topics declares.
+GUARD_SPECS: list[ParamSpec] = [
+    ParamSpec('foreign_publishers', 'string', 'what a publisher of a node other than the '
+              'expected one on a consumed topic does: stop (report and end the run) or warn '
+              '(report and go on)', 'stop'),
+    ParamSpec('foreign_publishers_check_period_s', 'double', 'period of the check of the ROS '
+              'graph for foreign publishers [s, steady clock]', 0.5, 0.01, 60.0),
+    ParamSpec('expected_publishers.states', 'string', 'node that publishes /joint_states and '
+              '/clock (the plant, or a hardware driver)', DEFAULT_STATES_PUBLISHER),
+    ParamSpec('expected_publishers.reference', 'string', 'node that publishes /reference',
+              DEFAULT_REFERENCE_PUBLISHER),
+    ParamSpec('expected_publishers.commands', 'string', 'node that publishes '
+              "/<joint>/voltage_command and /<joint>/controller_state; '{joint}' is replaced "
+              'by the joint name', DEFAULT_COMMAND_PUBLISHER),
+]
+
+
+@dataclass(frozen=True)
+class ForeignPublisher:
+    """A publisher on a consumed topic that the graph does not expect."""
+
+    topic: str
+    node: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f'{self.topic} <- {self.node} ({self.reason})'
+
+
+def _fq(namespace: str, name: str) -> str:
+    ns = namespace.rstrip('/')
+    return f'{ns}/{name}' if name else ns
+
+
+def _matches(allowed: str, namespace: str, name: str) -> bool:
+    """``allowed`` is a node name (any namespace) or a fully qualified ``/ns/name``."""
+    if allowed.startswith('/'):
+        return _fq(namespace, name) == allowed
+    return name == allowed
+
+
+def check_policy(value: str) -> str:
+    """The ``foreign_publishers`` value, or ValueError naming the choices."""
+    if value not in FOREIGN_POLICIES:
+        raise ValueError(f"foreign_publishers: must be one of {', '.join(FOREIGN_POLICIES)}, "
+                         f'got {value!r}')
+    return value
+
+
+def expected_from_params(p: Mapping[str, Any], joint_names: Sequence[str],
+                         topics: Mapping[str, str]) -> dict[str, list[str]]:
+    """Topic -> allowed publisher names, from the ``expected_publishers.*`` parameters.
+
+    ``topics`` maps each consumed topic to its role: ``states``, ``reference`` or
+    ``command:<joint>``.
+    """
+    out: dict[str, list[str]] = {}
+    for topic, role in topics.items():
+        if role == 'states':
+            out[topic] = [str(p['expected_publishers.states'])]
+        elif role == 'reference':
+            out[topic] = [str(p['expected_publishers.reference'])]
+        elif role.startswith('command:'):
+            joint = role.split(':', 1)[1]
+            out[topic] = [str(p['expected_publishers.commands']).replace('{joint}', joint)]
+        else:
+            raise ValueError(f'unknown publisher role {role!r} for {topic}')
+    return out
+
+
+class PublisherGuard:
+    """The expected publishers of a node's consumed topics, checked against the ROS graph.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    expected : mapping of str to sequence of str
+        Topic -> the node names that may publish it (one publisher each).
+    """
+
+    def __init__(self, node: Any, expected: Mapping[str, Sequence[str]]) -> None:
+        self.node = node
+        self.expected = {t: list(names) for t, names in expected.items()}
+        self._seen: set[tuple[str, str, bytes]] = set()
+        self._previous: set[tuple[str, str, bytes]] = set()
+        self.foreign: list[ForeignPublisher] = []
+
+    def scan(self) -> list[ForeignPublisher]:
+        """Every foreign publisher on the graph now."""
+        found = []
+        for topic, allowed in self.expected.items():
+            budget = {a: 1 for a in allowed}
+            for info in self.node.get_publishers_info_by_topic(topic):
+                ns, name = info.node_namespace, info.node_name
+                if name == UNKNOWN_NODE_NAME:  # discovered, its node not yet: next check
+                    continue
+                hit = next((a for a in allowed if _matches(a, ns, name)), None)
+                if hit is not None and budget[hit] > 0:
+                    budget[hit] -= 1
+                    continue
+                reason = ('a second publisher of that name' if hit is not None
+                          else f'expected {" or ".join(allowed)}')
+                gid = bytes(getattr(info, 'endpoint_gid', b'') or b'')
+                found.append((topic, _fq(ns, name), gid, reason))
+        return [ForeignPublisher(t, n, r) for t, n, _, r in found]
+
+    def check(self) -> list[ForeignPublisher]:
+        """Foreign publishers not reported before, each once.
+
+        A publisher counts once two consecutive checks found it: an endpoint of a process
+        that just ended can linger in the graph for a moment, and is not a fault.
+        """
+        new = []
+        now = set()
+        for fp in self.scan():
+            key = (fp.topic, fp.node, fp.reason.encode())
+            now.add(key)
+            if key in self._seen or key not in self._previous:
+                continue
+            self._seen.add(key)
+            self.foreign.append(fp)
+            new.append(fp)
+        self._previous = now
+        return new
+
+    def clean(self, topic: str, subscription: Any) -> bool:
+        """Whether no more publishers than expected are matched on ``topic`` right now."""
+        allowed = self.expected.get(topic)
+        if allowed is None:
+            return True
+        return subscription.get_publisher_count() <= len(allowed)
+
+    @staticmethod
+    def describe(found: Iterable[ForeignPublisher]) -> str:
+        """One line naming the foreign publishers."""
+        return '; '.join(str(f) for f in found)
+
+
+def watch(node: Any, guard: PublisherGuard, period_s: float,
+          on_new: Any) -> Any:
+    """Check the graph every ``period_s`` [s, steady clock]; ``on_new(found)`` on new ones.
+
+    The first check runs at once, so a foreign publisher present before the node is found
+    one period later (two consecutive checks, :meth:`PublisherGuard.check`). Logs each new
+    foreign publisher as an error. Returns the timer.
+    """
+    import rclpy.clock
+
+    def tick() -> None:
+        found = guard.check()
+        if found:
+            node.get_logger().error(f'foreign publisher(s): {guard.describe(found)}')
+            on_new(found)
+
+    steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+    timer = node.create_timer(period_s, tick, clock=steady)
+    tick()
+    return timer
