@@ -168,8 +168,10 @@ def _wait(np_: NodeProcess, deadline: float,
           others: Sequence[NodeProcess] = ()) -> tuple[str, int | None]:
     """Wait for ``np_`` to exit: ``(its name, its code)``, or the code None at the deadline.
 
-    One of ``others`` exiting with a non-zero code (e.g. a controller that stopped for a
-    foreign publisher) ends the wait early: the name and code are then that process's.
+    One of ``others`` exiting because of a foreign publisher
+    (:data:`~fjr_msgs_py.guard.EXIT_FOREIGN_PUBLISHER`) ends the wait early: the name and
+    code are then that process's. Any other exit of theirs is left to the plant to handle
+    (lockstep: its command timeout; real time: 0 V, and a restarted controller resumes).
     """
     assert np_.proc is not None
     while True:
@@ -180,7 +182,7 @@ def _wait(np_: NodeProcess, deadline: float,
         except subprocess.TimeoutExpired:
             pass
         for q in others:
-            if q.proc is not None and q.proc.poll() not in (None, 0):
+            if q.proc is not None and q.proc.poll() == EXIT_FOREIGN_PUBLISHER:
                 q.returncode = q.proc.returncode
                 return q.name, q.returncode
         if time.monotonic() >= deadline:

@@ -5,8 +5,8 @@ which publisher sent a message, so a node protects itself with what ROS 2 does o
 knows which node may publish each topic it consumes (the plant for states and ``/clock``,
 ``<joint>_controller`` for a joint's commands, ``trajectory`` for the reference; overridable,
 e.g. for a hardware driver of another name) and checks the ROS graph
-(``Node.get_publishers_info_by_topic``) on a steady timer. A publisher of any other node,
-or more publishers than expected, is a **foreign publisher**: the node reports it (ERROR on
+(``Node.get_publishers_info_by_topic``) on a steady timer. A publisher of any other node
+is a **foreign publisher**: the node reports it (ERROR on
 ``/diagnostics`` naming the node and the topic, and in its log) and, with
 ``foreign_publishers = stop`` (the default), ends the run with exit code
 :data:`EXIT_FOREIGN_PUBLISHER`; with ``warn`` it goes on.
@@ -129,20 +129,17 @@ class PublisherGuard:
         """Every foreign publisher on the graph now."""
         found = []
         for topic, allowed in self.expected.items():
-            budget = {a: 1 for a in allowed}
             for info in self.node.get_publishers_info_by_topic(topic):
                 ns, name = info.node_namespace, info.node_name
                 if name == UNKNOWN_NODE_NAME:  # discovered, its node not yet: next check
                     continue
-                hit = next((a for a in allowed if _matches(a, ns, name)), None)
-                if hit is not None and budget[hit] > 0:
-                    budget[hit] -= 1
-                    continue
-                reason = ('a second publisher of that name' if hit is not None
-                          else f'expected {" or ".join(allowed)}')
-                gid = bytes(getattr(info, 'endpoint_gid', b'') or b'')
-                found.append((topic, _fq(ns, name), gid, reason))
-        return [ForeignPublisher(t, n, r) for t, n, _, r in found]
+                # Several publishers of an expected name are not a fault: a killed process's
+                # endpoints stay in the graph until its DDS lease ends, next to those of its
+                # restarted successor (and a name cannot prove identity anyway).
+                if not any(_matches(a, ns, name) for a in allowed):
+                    found.append(ForeignPublisher(topic, _fq(ns, name),
+                                                  f'expected {" or ".join(allowed)}'))
+        return found
 
     def check(self) -> list[ForeignPublisher]:
         """Foreign publishers not reported before, each once.
