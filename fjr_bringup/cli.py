@@ -12,6 +12,7 @@ from typing import Any, Callable, Sequence
 
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser
 from fjr_bringup.errors import FjrError
+from fjr_controller.baselines import CONTROLLERS
 from fjr_bringup.scenario import SCENARIO_NAMES
 
 DEFAULT_OUT = Path('runs')
@@ -26,6 +27,20 @@ def _scenario_arg(p: argparse.ArgumentParser) -> None:
                    metavar='[NODE:]NAME=VALUE',
                    help='override a parameter in every node that has it (or in NODE only); '
                    'repeatable, e.g. --set kp=600 --set joint2_controller:kd=15')
+    p.add_argument('--controller', choices=CONTROLLERS, default=None,
+                   action=_ControllerAction,
+                   help='the law of every joint (= --set controller=NAME): voltage (the '
+                   "paper's), cascade or composite (baselines, tuned by their rule unless "
+                   'cascade.* gains are set)')
+
+
+class _ControllerAction(argparse.Action):
+    """``--controller NAME``: appended to ``--set`` as ``controller=NAME``."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        setattr(namespace, self.dest, values)
+        namespace.sets = [*getattr(namespace, 'sets', []), f'controller={values}']
 
 
 def _number(convert: Callable[[str], Any], ok: Callable[[Any], bool], what: str,

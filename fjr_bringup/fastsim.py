@@ -23,8 +23,9 @@ import numpy as np
 
 from fjr_bringup.bag import BagWriter, Run
 from fjr_bringup.scenario import Scenario
+from fjr_controller.baselines import cascade_step_kernel, GAIN_WIDTH, STATE_WIDTH
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_controller.law import law_step_kernel, OUTPUT_FIELDS, STATE_FIELDS
+from fjr_controller.law import law_step_kernel, OUTPUT_FIELDS
 from fjr_controller.trajectory import window_points
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
@@ -43,7 +44,8 @@ _V = OUTPUT_FIELDS.index('v')
 @njit(cache=True, error_model='numpy')
 def lockstep_loop_kernel(P: np.ndarray, gz: float, x: np.ndarray, s: np.ndarray, eps: float,
                          nsub: int, phi: np.ndarray, theta_d: np.ndarray,
-                         theta_d_dot: np.ndarray, gains: np.ndarray, bounds: np.ndarray,
+                         theta_d_dot: np.ndarray, kinds: np.ndarray, gains: np.ndarray,
+                         bounds: np.ndarray,
                          X: np.ndarray, LO: np.ndarray, k0: int,
                          k1: int) -> tuple[int, int, int]:  # pragma: no cover - numba
     """Steps k0 … k1 − 1 of a lockstep run of N = ``phi.shape[0]`` periods (k1 <= N + 1).
@@ -64,8 +66,12 @@ def lockstep_loop_kernel(P: np.ndarray, gz: float, x: np.ndarray, s: np.ndarray,
         Disturbance φ_k [V] held over period k.
     theta_d, theta_d_dot : ndarray, shape (N + 1, n)
         Reference at the sample stamps [rad], [rad/s].
-    gains : ndarray, shape (n, 7)
-        Each joint's packed gains (``VoltageLawParams.packed``).
+    kinds : ndarray, shape (n,), int64
+        Each joint's law: 0 the voltage law, 1 cascade / composite
+        (:data:`fjr_controller.baselines.KIND`).
+    gains : ndarray, shape (n, GAIN_WIDTH)
+        Each joint's packed gains (``VoltageLawParams.packed`` / ``CascadeParams.packed``,
+        zero-padded).
     bounds : ndarray, shape (5n,)
         Divergence bounds (``PlantCore.state_bounds``).
     X : ndarray, shape (N + 1, 5n)
@@ -85,9 +91,15 @@ def lockstep_loop_kernel(P: np.ndarray, gz: float, x: np.ndarray, s: np.ndarray,
     for k in range(k0, k1):
         X[k, :] = x
         for j in range(n):
-            if not law_step_kernel(gains[j], s[j], theta_d[k, j], theta_d_dot[k, j], x[j],
-                                   x[n + j], x[2 * n + j], x[3 * n + j], x[4 * n + j], eps,
-                                   LO[k, j]):
+            if kinds[j] == 0:
+                ok = law_step_kernel(gains[j], s[j], theta_d[k, j], theta_d_dot[k, j], x[j],
+                                     x[n + j], x[2 * n + j], x[3 * n + j], x[4 * n + j], eps,
+                                     LO[k, j])
+            else:
+                ok = cascade_step_kernel(gains[j], s[j], theta_d[k, j], theta_d_dot[k, j],
+                                         x[j], x[n + j], x[2 * n + j], x[3 * n + j],
+                                         x[4 * n + j], eps, LO[k, j])
+            if not ok:
                 return LAW_NON_FINITE, k, j
             v[j] = LO[k, j, 0]
         if k == steps:
@@ -223,18 +235,22 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     kern = plant.kernel
     phi = np.array([disturbance_at_step(params.disturbance, k, eps) for k in range(n_steps)])
     thd, thdd = window_points(scenario.trajectory_params(), 0, n_steps + 1, eps)
-    gains = np.array([scenario.law_params(j).packed() for j in names])
+    kinds = np.zeros(n, dtype=np.int64)
+    gains = np.zeros((n, GAIN_WIDTH))
+    for i, j in enumerate(names):
+        kinds[i], row = scenario.law_gains(j)
+        gains[i, :row.size] = row
     X = np.zeros((n_steps + 1, 5 * n))
     LO = np.zeros((n_steps + 1, n, len(OUTPUT_FIELDS)))
     x = plant.x.copy()
-    s = np.zeros((n, len(STATE_FIELDS)))
+    s = np.zeros((n, STATE_WIDTH))
     packed, bounds, nsub = np.array(kern.packed), plant.state_bounds, kern.substeps(eps)
     k0 = 0
     status, k, j = OK, 0, -1
     while k0 <= n_steps:
         k1 = min(n_steps + 1, k0 + chunk_steps)
         status, k, j = lockstep_loop_kernel(packed, kern.gravity, x, s, eps, nsub, phi, thd,
-                                            thdd, gains, bounds, X, LO, k0, k1)
+                                            thdd, kinds, gains, bounds, X, LO, k0, k1)
         if status != OK:
             break
         if progress is not None:
@@ -256,7 +272,9 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     if status == LAW_NON_FINITE:
         o = LO[k, j]
         error: Exception = NonFiniteOutputError(
-            f'non-finite step (U = {o[1]}, v̂d = {o[3]}, θ̇md = {o[5]}); state unchanged')
+            f'non-finite step (U = {o[1]}, v̂d = {o[3]}, θ̇md = {o[5]}); state unchanged'
+            if kinds[j] == 0 else
+            f'non-finite step (U = {o[1]}, i* = {o[4]}); state unchanged')
     else:
         # Replay the failing period through PlantCore: the very error the loop raises.
         replay = PlantCore(params, eps, x0=X[k], warm_up=False)

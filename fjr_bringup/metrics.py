@@ -92,6 +92,7 @@ def run_metrics(run: Run) -> dict[str, Any]:
     t, _ = tracking_error(run)
     return {
         'scenario': run.info.get('scenario'),
+        'controller': _controller(run.info),
         'mode': run.info.get('mode'),
         'control_period_s': run.info.get('control_period_s'),
         'duration_s': float(t[-1]) if t.size else 0.0,
@@ -109,3 +110,14 @@ def motor_velocity_bound(info: dict[str, Any]) -> dict[str, float]:
     kb = info.get('kb_v_s_per_rad', {})
     return {j: (float(u) + phi) / float(kb[j]) for j, u in info.get('u_max_v', {}).items()
             if j in kb}
+
+
+def _controller(info: dict[str, Any]) -> str:
+    """The run's law: one name, or ``joint=name`` pairs when the joints differ."""
+    per = info.get('controller') or {}
+    names = sorted(set(per.values()))
+    if not names:
+        return 'voltage'
+    if len(names) == 1:
+        return names[0]
+    return ', '.join(f'{j}={c}' for j, c in per.items())

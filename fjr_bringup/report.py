@@ -57,6 +57,9 @@ def label(metrics: dict[str, Any]) -> str:
     """Row label of a run: scenario, plus ε when not 1 ms."""
     eps = metrics.get('control_period_s')
     name = str(metrics.get('scenario'))
+    ctrl = metrics.get('controller', 'voltage')
+    if ctrl not in (None, 'voltage'):
+        name = f'{name} [{ctrl}]'
     return name if eps in (None, 0.001) else f'{name} ε={eps:g}s'
 
 
@@ -95,10 +98,15 @@ def collect(paths: Iterable[Path]) -> list[dict[str, Any]]:
 
 
 def group_for_claims(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[float, Any]]:
-    """Split runs into per-scenario metrics (ε = 1 ms) and the Sim 2 sweep (by ε)."""
+    """Split runs into per-scenario metrics (ε = 1 ms) and the Sim 2 sweep (by ε).
+
+    Only runs of the voltage law: the claims are the paper's, about its law.
+    """
     runs: dict[str, Any] = {}
     sweep: dict[float, Any] = {}
     for m in rows:
+        if m.get('controller', 'voltage') != 'voltage':
+            continue
         sid = str(m['scenario'])
         if sid == 'sim2':
             sweep[float(m['control_period_s'])] = m

@@ -15,12 +15,15 @@ import os
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+import numpy as np
 import yaml
 
 from fjr_bringup.errors import ScenarioError
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
+from fjr_controller.baselines import KIND
+from fjr_controller.params import (cascade_params_from_ros, controller_from_ros, make_law)
 from fjr_controller.params import (control_period_from_ros, law_params_from_ros,
                                    trajectory_params_from_ros)
 from fjr_controller.trajectory import TrajectoryParams
@@ -329,7 +332,33 @@ class Scenario:
         if eps != self.control_period:
             raise ScenarioError(f'{self.name}: {node}.control_period_s = {eps} differs from '
                                 f'the plant\'s {self.control_period}')
-        return p
+        return self._with_baseline_gains(joint, p)
+
+    def controller_name(self, joint: str) -> str:
+        """The law ``<joint>_controller`` runs (``controller``: voltage, cascade, composite)."""
+        return self._wrap(lambda: controller_from_ros(
+            node_params(self.params, controller_node_name(joint))))
+
+    def law(self, joint: str) -> Any:
+        """The law of one joint, ready to step (VoltageLaw or CascadeLaw)."""
+        return self._wrap(lambda: make_law(self.controller_params(joint)))
+
+    def law_gains(self, joint: str) -> tuple[int, Any]:
+        """``(kernel kind, packed gain row)`` of one joint's law (the compiled loop's input)."""
+        p = self.controller_params(joint)
+        name = self._wrap(lambda: controller_from_ros(p))
+        built = self._wrap(lambda: law_params_from_ros(p) if name == 'voltage'
+                           else cascade_params_from_ros(p))
+        return KIND[name], built.packed()
+
+    def _with_baseline_gains(self, joint: str, p: dict[str, Any]) -> dict[str, Any]:
+        """A baseline controller's params, gains missing filled in by its tuning rule."""
+        name = self._wrap(lambda: controller_from_ros(p))
+        if name == 'voltage':
+            return p
+        rule = baseline_gains(self.plant_params(), list(self.joint_names).index(joint),
+                              self.control_period, p, composite=name == 'composite')
+        return {**rule, **p}
 
     def trajectory_params(self) -> TrajectoryParams:
         """Reference trajectory of the trajectory node."""
@@ -352,8 +381,17 @@ class Scenario:
         return Scenario(self.name, self.files, apply_sets(self.params, sets))
 
     def node_params_for_graph(self) -> NodeParams:
-        """The params to hand to the node processes (without the sweep block)."""
-        return {n: p for n, p in self.params.items() if n != SWEEP_NODE}
+        """The params to hand to the node processes (without the sweep block).
+
+        A baseline controller's node gets its tuning rule's gains where none are given.
+        """
+        out = {n: dict(p) for n, p in self.params.items() if n != SWEEP_NODE}
+        for j in self.joint_names:
+            node = controller_node_name(j)
+            if node in out and self.controller_name(j) != 'voltage':
+                filled = self.controller_params(j)
+                out[node].update({k: v for k, v in filled.items() if k.startswith('cascade.')})
+        return out
 
     def _wrap(self, fn: Any) -> Any:
         try:
@@ -384,3 +422,28 @@ def load_scenario(scenario: str, sets: Iterable[str] = ()) -> Scenario:
     check_keys(layers)
     params = merge(layer for _, layer in layers)
     return Scenario(name, files, params).with_sets(sets)
+
+
+def baseline_gains(plant: PlantParams, i: int, eps: float, p: dict[str, Any],
+                   composite: bool) -> dict[str, float]:
+    """The ``cascade.*`` gains of joint ``i`` by the baselines' tuning rule.
+
+    Nominal values: the arm's mass matrix at θ = 0 plus the rotor reflected through the gear
+    (M̂ = D_ii(0) + J / r²), the plant's stiffness, gear, k_m, R and L, and the controller's
+    own ``kb_hat_v_s_per_rad``, ``r_hat_ohm`` (when set) and ``u_max_v``.
+    """
+    from fjr_controller.baselines import TuningInputs, tuning_rule
+    from fjr_controller.params import CASCADE_PARAMETER_FIELDS
+    from fjr_plant.dynamics import mass_matrix
+
+    m = plant.motor
+    D = mass_matrix(plant.arm, np.zeros(plant.n))
+    r = float(m.r[i])
+    r_ohm = float(p.get('r_hat_ohm') or m.R[i])
+    rule = tuning_rule(TuningInputs(
+        inertia=float(D[i, i]) + float(m.J[i]) / r ** 2, stiffness=float(m.k[i]), r_hat=r,
+        km_hat=float(m.km[i]), r_ohm_hat=r_ohm, l_hat=float(m.L[i]),
+        kb_hat=float(p.get('kb_hat_v_s_per_rad', m.kb[i])),
+        u_max=float(p.get('u_max_v', 24.0)), eps=eps), composite=composite)
+    return {name: getattr(rule, f) for name, f in CASCADE_PARAMETER_FIELDS.items()
+            if name.startswith('cascade.')}

@@ -22,7 +22,6 @@ from fjr_bringup.bag import BagWriter, read_run
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.scenario import node_params, Scenario, write_params_file
-from fjr_controller.law import VoltageLaw
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
 from fjr_controller.trajectory import window_points, window_steps
 from fjr_msgs_py.cdr import ContractEncoder
@@ -46,6 +45,7 @@ def run_info(scenario: Scenario, mode: str, duration: float,
         'joint_names': list(names),
         'control_period_s': scenario.control_period,
         'duration_s': duration,
+        'controller': {j: scenario.controller_name(j) for j in names},
         'u_max_v': {j: scenario.law_params(j).u_max for j in names},
         'kb_hat_v_s_per_rad': {j: scenario.law_params(j).kb_hat for j in names},
         'kb_v_s_per_rad': dict(zip(names, plant.motor.kb.tolist())),
@@ -151,7 +151,7 @@ def loop_settings(scenario: Scenario) -> tuple[int, list[int]]:
 def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
                     progress: ProgressFn | None = None,
                     latency: LatencyModel | None = None,
-                    before_step: Callable[[int, list[VoltageLaw]], None] | None = None) -> float:
+                    before_step: Callable[[int, list[Any]], None] | None = None) -> float:
     """Run one scenario offline, step by step, and record it; returns the loop's wall time [s].
 
     This is the general loop (any latency model, a per-step hook); :func:`simulate` runs a
@@ -172,7 +172,7 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
     names = scenario.joint_names
     n = len(names)
     plant = PlantCore(scenario.plant_params(), eps)
-    laws = [VoltageLaw(scenario.law_params(j)) for j in names]
+    laws = [scenario.law(j) for j in names]
     traj = scenario.trajectory_params()
     W, every = loop_settings(scenario)
     pns = period_ns(eps)

@@ -26,9 +26,11 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
-from fjr_controller.law import LawOutput, VoltageLaw
+from fjr_controller.law import LawOutput
 from fjr_controller.node_params import CONTROLLER_SPECS
-from fjr_controller.params import LAW_PARAMETER_FIELDS, law_params_from_ros
+from fjr_controller.params import (CASCADE_PARAMETER_FIELDS, cascade_params_from_ros,
+                                   controller_from_ros, LAW_PARAMETER_FIELDS,
+                                   law_params_from_ros, make_law)
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
                                   controller_state_topic, DIAGNOSTICS, DIAGNOSTICS_QOS,
@@ -91,7 +93,13 @@ class VoltageController(Node):
         self.eps: float = p['control_period_s']
         self.period_ns = period_ns(self.eps)
         try:
-            self.law = VoltageLaw(law_params_from_ros({n: p[n] for n in LAW_PARAMETER_FIELDS}))
+            self.controller = controller_from_ros(p)
+            if self.controller == 'voltage':
+                self._law_fields, self._law_params = LAW_PARAMETER_FIELDS, law_params_from_ros
+            else:
+                self._law_fields = CASCADE_PARAMETER_FIELDS
+                self._law_params = cascade_params_from_ros
+            self.law = make_law(p)
         except ControllerParameterError as exc:
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -133,13 +141,14 @@ class VoltageController(Node):
         self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
                                   self.on_foreign)
         self.get_logger().info(
-            f'{self.joint}: {self.mode} voltage law, ε = {self.eps} s, {self.law.params}')
+            f'{self.joint}: {self.mode} {self.controller} law, ε = {self.eps} s, '
+            f'{self.law.params}')
         if self.mode == 'realtime' and p['realtime.priority'] > 0:
             self.get_logger().info(realtime_priority(priority=p['realtime.priority']))
 
     # -- parameters ------------------------------------------------------------------------
     def _candidate(self, params: list[Any]) -> dict[str, Any]:
-        values = {n: self.get_parameter(n).value for n in LAW_PARAMETER_FIELDS}
+        values = {n: self.get_parameter(n).value for n in self._law_fields}
         for prm in params:
             if prm.name in values:
                 values[prm.name] = prm.value
@@ -147,14 +156,14 @@ class VoltageController(Node):
 
     def _validate_parameters(self, params: list[Any]) -> SetParametersResult:
         try:
-            law_params_from_ros(self._candidate(params))
+            self._law_params(self._candidate(params))
         except ControllerParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Any]) -> None:
-        if any(prm.name in LAW_PARAMETER_FIELDS for prm in params):
-            self.law.params = law_params_from_ros(self._candidate([]))
+        if any(prm.name in self._law_fields for prm in params):
+            self.law.params = self._law_params(self._candidate([]))
             self._gains_pending = True
             self.get_logger().info(f'{self.joint}: gains now {self.law.params}')
 

@@ -26,6 +26,25 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               read_only=False),
     ParamSpec('mode', 'string', 'lockstep (simulated time, one answer per plant step) or '
               'realtime (free running, ε measured from stamps)', 'lockstep'),
+    ParamSpec('controller', 'string', 'the law: voltage (the paper\'s), cascade (position PID '
+              '-> PI current loop) or composite (cascade + spring-deflection damping; '
+              'fjr_controller/baselines.py)', 'voltage'),
+    ParamSpec('cascade.kp_a_per_rad', 'double', 'cascade/composite: position gain [A/rad]',
+              0.0, 0.0, 1e6, read_only=False),
+    ParamSpec('cascade.kd_a_s_per_rad', 'double', 'cascade/composite: velocity gain [A s/rad]',
+              0.0, 0.0, 1e6, read_only=False),
+    ParamSpec('cascade.ki_a_per_rad_s', 'double', 'cascade/composite: integral gain '
+              '[A/(rad s)]', 0.0, 0.0, 1e7, read_only=False),
+    ParamSpec('cascade.kf_a_s_per_rad', 'double', 'composite: deflection-rate damping kf '
+              '[A s/rad] (0: plain cascade)', 0.0, 0.0, 1e6, read_only=False),
+    ParamSpec('cascade.gear_ratio', 'double', 'cascade/composite: nominal gear ratio r '
+              '(θ ≈ r θm, read_only=False), > 0', 0.01, 0.0, 1e3),
+    ParamSpec('cascade.kpi_v_per_a', 'double', 'cascade/composite: current-loop proportional '
+              'gain [V/A], > 0', 0.0, 0.0, 1e6, read_only=False),
+    ParamSpec('cascade.kii_v_per_a_s', 'double', 'cascade/composite: current-loop integral '
+              'gain [V/(A s)]', 0.0, 0.0, 1e8, read_only=False),
+    ParamSpec('cascade.i_max_a', 'double', 'cascade/composite: current-reference limit [A], '
+              '> 0', 0.0, 0.0, 1e5, read_only=False),
     ParamSpec('min_command_subscribers', 'int', 'lockstep: hold the first command until this '
               'many subscribers (plant, recorder) are matched', 1, 0, 100),
     ParamSpec('controller_state_every_n', 'int', 'publish /<joint>/controller_state for every '

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
+from fjr_controller.baselines import CascadeParams, CONTROLLERS
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.trajectory import TrajectoryParams
@@ -69,3 +70,57 @@ def trajectory_params_from_ros(p: Mapping[str, Any]) -> TrajectoryParams:
             f'amplitude_rad: {len(amp)} values for {len(names)} joints {names}')
     return TrajectoryParams(shape=str(_get(p, 'shape')), amplitude=tuple(amp),
                             omega=_get(p, 'omega_rad_per_s'))
+
+
+#: Cascade / composite parameter name -> CascadeParams field (k̂b and u_max are shared with
+#: the voltage law's ``kb_hat_v_s_per_rad`` and ``u_max_v``).
+CASCADE_PARAMETER_FIELDS: dict[str, str] = {
+    'cascade.kp_a_per_rad': 'kp',
+    'cascade.kd_a_s_per_rad': 'kd',
+    'cascade.ki_a_per_rad_s': 'ki',
+    'cascade.kf_a_s_per_rad': 'kf',
+    'cascade.gear_ratio': 'r_hat',
+    'cascade.kpi_v_per_a': 'kpi',
+    'cascade.kii_v_per_a_s': 'kii',
+    'cascade.i_max_a': 'i_max',
+    'kb_hat_v_s_per_rad': 'kb_hat',
+    'u_max_v': 'u_max',
+}
+
+
+def controller_from_ros(p: Mapping[str, Any]) -> str:
+    """The ``controller`` parameter, checked against :data:`CONTROLLERS`."""
+    name = p.get('controller', 'voltage')
+    if name not in CONTROLLERS:
+        raise ControllerParameterError(
+            f"controller: must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+    return str(name)
+
+
+def cascade_params_from_ros(p: Mapping[str, Any]) -> CascadeParams:
+    """Build :class:`CascadeParams` from the ``cascade.*`` ROS parameters.
+
+    Raises
+    ------
+    ControllerParameterError
+        Whose message starts with the ROS parameter name.
+    """
+    try:
+        return CascadeParams(**{f: _get(p, name)
+                                for name, f in CASCADE_PARAMETER_FIELDS.items()})
+    except ControllerParameterError as exc:
+        field, sep, reason = str(exc).partition(':')
+        ros_name = {f: n for n, f in CASCADE_PARAMETER_FIELDS.items()}.get(field)
+        if ros_name is None or not sep:
+            raise
+        raise ControllerParameterError(f'{ros_name}:{reason}') from exc
+
+
+def make_law(p: Mapping[str, Any]) -> Any:
+    """The law a controller's parameters select: VoltageLaw or CascadeLaw."""
+    from fjr_controller.baselines import CascadeLaw
+    from fjr_controller.law import VoltageLaw
+
+    if controller_from_ros(p) == 'voltage':
+        return VoltageLaw(law_params_from_ros(p))
+    return CascadeLaw(cascade_params_from_ros(p))

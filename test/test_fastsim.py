@@ -28,6 +28,9 @@ CASES = {
     'no-states': ('sim1', ['controller_state_every_n=0'], 0.05),
     'eps-0.5ms': ('sim1', ['control_period_s=0.0005', 'window_s=0.1'], 0.3),
     'setpoint': ('sim5', [], 0.2),
+    'cascade': ('sim1', ['controller=cascade'], 0.3),
+    'composite-mixed': ('sim1', ['controller=composite', 'joint1_controller:controller=voltage'],
+                        0.3),
 }
 FAILING = {
     'plant-bounds': (['u_max_v=1e12', 'kp=1e9'], PlantDivergedError, 'diverged at t = 0.002'),
