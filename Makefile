@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test stress lint demo bench stability-map clean
+.PHONY: venv test stress lint demo bench stability-map baselines clean
 
 venv: $(STAMP)
 
@@ -44,6 +44,29 @@ stability-map: venv
 	$(BIN)/fjr report $(STABILITY) --out $(STABILITY)/report > /dev/null
 	cp $(STABILITY)/report/heatmap_chattering_steps_per_s.png docs/img/stability_chatter.png
 	cp $(STABILITY)/report/heatmap_max_abs_error_rad.png docs/img/stability_max_error.png
+
+# The README's comparison of the voltage law with the baselines: each controller tuned on
+# Sim 1 (differential evolution, chatter penalised), Sims 1, 4 and 6 with the paper's gains
+# and the baselines' tuning rule, the tuned gains on Sim 1, and a Monte-Carlo of +-20 % on the
+# motor and link parameters; then one report and one table (runs/baselines/summary.md).
+BASE := runs/baselines
+MC := --sample motor.resistance_ohm=scale:0.8:1.2 --sample motor.inductance_h=scale:0.8:1.2 \
+      --sample motor.back_emf_v_s_per_rad=scale:0.8:1.2 \
+      --sample motor.rotor_inertia_kgm2=scale:0.8:1.2 \
+      --sample motor.rotor_damping_nm_s_per_rad=scale:0.8:1.2 \
+      --sample link.mass_kg=scale:0.8:1.2 --samples 40 --seed 1
+baselines: venv
+	set -e; for c in voltage cascade composite; do \
+	  test -f $(BASE)/tune-$$c/tuned.yaml || $(BIN)/fjr tune sim1 --controller $$c --duration 5 \
+	    --penalty chatter --maxiter 15 --popsize 8 --quiet --out $(BASE)/tune-$$c; \
+	  for s in sim1 sim4 sim6; do test -d $(BASE)/$$s-$$c || \
+	    $(BIN)/fjr simulate $$s --controller $$c --quiet --out $(BASE)/$$s-$$c > /dev/null; done; \
+	  test -d $(BASE)/tuned-$$c || $(BIN)/fjr simulate $(BASE)/tune-$$c/tuned.yaml --quiet \
+	    --out $(BASE)/tuned-$$c > /dev/null; \
+	  $(BIN)/fjr sweep sim1 --controller $$c $(MC) --no-bag --quiet --out $(BASE)/mc-$$c; \
+	done
+	$(BIN)/python -m bench.baselines $(BASE) > $(BASE)/summary.md
+	cat $(BASE)/summary.md
 
 clean:
 	rm -rf build install log runs .pytest_cache

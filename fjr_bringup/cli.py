@@ -63,6 +63,7 @@ _domain_id = _number(int, lambda v: 0 <= v <= 101, 'an integer',
                      'ROS_DOMAIN_ID must be in 0-101')
 _non_negative_ms = _number(float, lambda v: 0 <= v < math.inf, 'a number of milliseconds',
                            'must be a finite number of ms >= 0')
+_non_negative = _number(float, lambda v: 0 <= v < math.inf, 'a number', 'must be >= 0')
 _count = _number(int, lambda v: v >= 1, 'an integer', 'must be an integer >= 1')
 _probability = _number(float, lambda v: 0 <= v < 1, 'a number', 'must be in [0, 1)')
 
@@ -129,6 +130,30 @@ def cmd_sweep(args: argparse.Namespace) -> int:
           f'wall -> {out / "results.csv"}')
     for r in failed[:10]:
         print(f'  {r["run_id"]}: {r["error"]}')
+    return 0
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """Tune a controller's gains (shared by every joint) by differential evolution.
+
+    Each candidate is an offline run scored by the worst joint's objective (plus a chatter
+    penalty with --penalty chatter); candidates run in parallel on local workers or a Dask
+    cluster. Writes DIR/tuned.yaml (a params file fjr simulate / fjr run accept),
+    DIR/convergence.png, DIR/history.csv and DIR/tune.json.
+    """
+    from fjr_bringup.tune import print_progress, tune
+
+    out = _out_dir(args, f'tune-{Path(args.scenario).stem}-{args.controller or "voltage"}')
+    sets = [s for s in args.sets if not s.startswith('controller=')]
+    summary = tune(args.scenario, out, sets=sets, controller=args.controller or 'voltage',
+                   duration=args.duration, objective=args.objective, penalty=args.penalty,
+                   penalty_weight=args.penalty_weight, maxiter=args.maxiter,
+                   popsize=args.popsize, seed=args.seed, workers=args.workers,
+                   scheduler=args.scheduler, progress=None if args.quiet else print_progress)
+    print(f'tune: {summary["evaluations"]} runs, {summary["wall_s"]:.0f} s: score '
+          f'{summary["start_score"]:.6g} (the scenario\'s gains) -> {summary["best_score"]:.6g}')
+    print('  ' + ', '.join(f'{k} = {v:.6g}' for k, v in summary['best'].items()))
+    print(f'  -> {out / "tuned.yaml"} (fjr simulate {out / "tuned.yaml"})')
     return 0
 
 
@@ -243,6 +268,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help='no bag per run: metrics.json and record.npz only')
     p.add_argument('--quiet', action='store_true', help='no progress line')
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser('tune', help="tune a controller's gains by differential evolution",
+                       description=cmd_tune.__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    _scenario_arg(p)
+    p.add_argument('--objective', choices=('rms_error', 'max_error'), default='rms_error',
+                   help='worst-joint RMS or max |e| [rad] (default rms_error)')
+    p.add_argument('--penalty', choices=('chatter',), default=None,
+                   help='add --penalty-weight x the worst joint\'s chatter [jumps/s]')
+    p.add_argument('--penalty-weight', type=_non_negative, default=1e-3, metavar='W',
+                   help='rad per (jump/s) (default 1e-3)')
+    p.add_argument('--maxiter', type=_count, default=20, metavar='N', help='generations')
+    p.add_argument('--popsize', type=_count, default=10, metavar='M',
+                   help='population = M x the number of gains')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--out', default=None, metavar='DIR')
+    p.add_argument('--workers', type=_count, default=None, metavar='N',
+                   help='local worker processes (default: every core)')
+    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                   help='evaluate on this Dask distributed scheduler instead')
+    p.add_argument('--quiet', action='store_true', help='no progress lines')
+    p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser('report', help='metrics and paper claims from bags, or a study',
                        description=cmd_report.__doc__)

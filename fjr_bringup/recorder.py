@@ -289,7 +289,12 @@ class Recorder(Node):
     def _write_guard_report(self, bag: BagWriter) -> None:
         """Foreign publishers seen, suspect and conflicting messages: a status in the bag."""
         rep = self.filter.report
-        if not self.guard.foreign and not rep.suspect and not rep.conflicts:
+        try:  # also those on the graph now, not yet confirmed by a second check
+            foreign = list({str(f): f for f in [*self.guard.foreign,
+                                                *self.guard.scan()]}.values())
+        except Exception:  # noqa: BLE001 - the context may be shutting down
+            foreign = list(self.guard.foreign)
+        if not foreign and not rep.suspect and not rep.conflicts:
             return
         from fjr_bringup.bag import TYPESTORE
         T = TYPESTORE.types
@@ -300,8 +305,7 @@ class Recorder(Node):
                    for t, n in sorted(rep.conflicts.items())]
         values += [kv(key=f'conflict_stamps_ns.{t}', value=' '.join(map(str, st)))
                    for t, st in sorted(rep.conflict_stamps.items())]
-        values.append(kv(key='foreign_publishers',
-                         value=PublisherGuard.describe(self.guard.foreign)))
+        values.append(kv(key='foreign_publishers', value=PublisherGuard.describe(foreign)))
         stamp = self._now_ns()
         sec, nsec = divmod(stamp, 1_000_000_000)
         status = T['diagnostic_msgs/msg/DiagnosticStatus'](

@@ -37,12 +37,18 @@ from fjr_bringup.errors import FjrError, ScenarioError
 STUDY_FILE = 'sweep.json'
 RESULTS_FILE = 'results.csv'
 ROW_FILE = 'row.json'
-DISTRIBUTIONS = ('uniform', 'normal')
+DISTRIBUTIONS = ('uniform', 'normal', 'scale')
 
 
 @dataclass(frozen=True)
 class Sampled:
-    """One Monte-Carlo parameter: ``NAME=uniform:LO:HI`` or ``NAME=normal:MU:SIGMA``."""
+    """One Monte-Carlo parameter.
+
+    ``NAME=uniform:LO:HI`` or ``NAME=normal:MU:SIGMA`` draw the value itself (one value for
+    every joint of an array parameter); ``NAME=scale:LO:HI`` draws a factor, uniform in
+    [LO, HI], that multiplies the scenario's own value (each joint's, for an array), e.g.
+    ``link.mass_kg=scale:0.8:1.2`` for ±20 %.
+    """
 
     name: str
     kind: str
@@ -50,8 +56,8 @@ class Sampled:
     b: float
 
     def draw(self, rng: np.random.Generator, count: int) -> np.ndarray:
-        """``count`` values."""
-        if self.kind == 'uniform':
+        """``count`` values (factors for ``scale``)."""
+        if self.kind in ('uniform', 'scale'):
             return rng.uniform(self.a, self.b, count)
         return rng.normal(self.a, self.b, count)
 
@@ -82,6 +88,8 @@ class Study:
     samples: int = 0
     seed: int = 0
     bag: bool = True
+    #: The scenario's own values of the ``scale``-sampled parameters.
+    base: tuple[tuple[str, Any], ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-able form (``sweep.json``)."""
@@ -102,7 +110,9 @@ class Study:
         if self.sample:
             rng = np.random.default_rng(self.seed)
             draws = [s.draw(rng, self.samples) for s in self.sample]
-            points = [{s.name: float(d[i]) for s, d in zip(self.sample, draws)}
+            base = dict(self.base)
+            points = [{s.name: _scaled(base.get(s.name), float(d[i])) if s.kind == 'scale'
+                       else float(d[i]) for s, d in zip(self.sample, draws)}
                       for i in range(self.samples)]
             grid = [{**g, **p, 'sample': i} for g in grid for i, p in enumerate(points)]
         out = []
@@ -114,6 +124,13 @@ class Study:
             out.append(RunSpec(i, f'r{i:04d}-{digest}', {**sets, **(
                 {'sample': values['sample']} if 'sample' in values else {})}))
         return out
+
+
+def _scaled(value: Any, factor: float) -> Any:
+    """``value`` (a number or a per-joint list) times ``factor``."""
+    if isinstance(value, list):
+        return [float(v) * factor for v in value]
+    return float(value) * factor
 
 
 def _text(value: Any) -> str:
@@ -145,15 +162,15 @@ def parse_sample(item: str) -> Sampled:
     name, sep, rhs = item.partition('=')
     parts = rhs.split(':')
     if not sep or not name or len(parts) != 3 or parts[0] not in DISTRIBUTIONS:
-        raise ScenarioError(f'--sample {item!r}: expected NAME=uniform:LO:HI or '
-                            'NAME=normal:MU:SIGMA')
+        raise ScenarioError(f'--sample {item!r}: expected NAME=uniform:LO:HI, '
+                            'NAME=normal:MU:SIGMA or NAME=scale:LO:HI')
     try:
         a, b = float(parts[1]), float(parts[2])
     except ValueError:
         raise ScenarioError(f'--sample {item!r}: bounds must be numbers') from None
     if not (math.isfinite(a) and math.isfinite(b)):
         raise ScenarioError(f'--sample {item!r}: bounds must be finite')
-    if parts[0] == 'uniform' and not a < b:
+    if parts[0] in ('uniform', 'scale') and not a < b:
         raise ScenarioError(f'--sample {item!r}: need LO < HI')
     if parts[0] == 'normal' and not b > 0:
         raise ScenarioError(f'--sample {item!r}: need SIGMA > 0')
@@ -192,13 +209,26 @@ def make_study(scenario: str, *, sets: Sequence[str] = (), duration: float | Non
         raise ScenarioError('--samples needs at least one --sample NAME=DIST')
     if not grid and not sampled:
         raise ScenarioError('nothing to sweep: give --vary NAME=V1,V2,... or --sample')
+    base_values = []
+    for s in sampled:
+        if s.kind == 'scale':
+            from fjr_bringup.scenario import node_params
+            owners = [n for n in base.params if s.name.split(':')[-1] in node_params(
+                base.params, n)] if ':' not in s.name else [s.name.split(':')[0]]
+            if not owners:
+                raise ScenarioError(f'--sample {s.name}=scale:...: the scenario does not set '
+                                    f'{s.name!r}, so there is nothing to scale')
+            base_values.append((s.name, node_params(base.params, owners[0])[
+                s.name.split(':')[-1]]))
     study = Study(scenario=scenario, sets=tuple(sets), duration=duration, vary=tuple(grid),
-                  sample=sampled, samples=samples, seed=seed, bag=bag)
+                  sample=sampled, samples=samples, seed=seed, bag=bag,
+                  base=tuple(base_values))
     for name, values in grid:  # every value must be a valid override (fail before running)
         for v in values:
             base.with_sets([f'{name}={_text(v)}'])
     for s in sampled:
-        base.with_sets([f'{s.name}={_text(s.a)}'])
+        if s.kind != 'scale':
+            base.with_sets([f'{s.name}={_text(s.a)}'])
     return study
 
 

@@ -1,9 +1,11 @@
 """A foreign process for the tests: publishes on a contract topic from a node of its own.
 
-``python test/foreign_publisher.py TOPIC RATE_HZ KIND [NODE_NAME]``: KIND ``spoof`` sends
+``python test/foreign_publisher.py TOPIC RATE_HZ KIND [NODE_NAME [listen]]``: KIND ``spoof`` sends
 well-formed ``/joint_states`` samples (the sim1 joints, stamps on the 1 ms grid but ahead of
 the run); ``garbage`` sends JointState messages with wrong lengths, unknown names and NaN.
-It prints ``publishing`` once its publisher exists and runs until SIGINT/SIGTERM.
+It prints ``publishing`` once its publisher exists and runs until SIGINT/SIGTERM. With
+``listen`` it also subscribes ``/joint_states``, so that a plant told to wait for one more
+subscriber (``lockstep.min_subscribers``) starts only once the graph has discovered it.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ def main(argv: list[str]) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     node = rclpy.create_node(name)
     pub = node.create_publisher(JointState, topic, 10)
+    if len(argv) > 5 and argv[5] == 'listen':
+        node.create_subscription(JointState, '/joint_states', lambda _msg: None, 1)
     print('publishing', flush=True)
     k = 0
     period = 1.0 / rate

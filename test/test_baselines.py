@@ -115,3 +115,26 @@ def test_graph_runs_a_baseline_bit_identically_to_simulate(tmp_path, ros_domain_
     np.testing.assert_array_equal(graph.theta, offline.theta)
     np.testing.assert_array_equal(graph.voltage, offline.voltage)
     assert graph.info['controller'] == {j: 'composite' for j in sc.joint_names}
+
+
+def test_tuning_improves_the_objective_and_its_params_file_runs_in_the_graph(tmp_path,
+                                                                            ros_domain_id):
+    import json
+
+    from fjr_bringup.bag import read_run
+    from fjr_bringup.graph import run_graph
+    from fjr_bringup.scenario import load_scenario
+    from fjr_bringup.simulate import simulate
+    from fjr_bringup.tune import tune
+
+    summary = tune('sim1', tmp_path / 'tune', controller='composite', duration=0.5,
+                   maxiter=2, popsize=3, seed=1, workers=1)
+    assert summary['best_score'] < summary['start_score']
+    assert json.loads((tmp_path / 'tune' / 'tune.json').read_text())['best'] == summary['best']
+    assert (tmp_path / 'tune' / 'convergence.png').stat().st_size > 1000
+    sc = load_scenario(str(tmp_path / 'tune' / 'tuned.yaml'))
+    assert sc.law('joint2').params.kp == summary['best']['cascade.kp_a_per_rad']
+    res = run_graph(sc, tmp_path / 'graph', duration=0.2, composed=True,
+                    domain_id=ros_domain_id, echo_plant=False)
+    offline = read_run(simulate(sc, tmp_path / 'offline', 0.2).bag)
+    np.testing.assert_array_equal(read_run(res.bag).voltage, offline.voltage)

@@ -156,8 +156,9 @@ def test_filter_never_writes_a_spoof_whatever_the_order(data):
 # -- real graphs with an intruder -----------------------------------------------------------
 
 def _intruder(env: dict[str, str], topic: str, rate: float, kind: str,
-              name: str = 'intruder') -> subprocess.Popen[str]:
-    proc = subprocess.Popen([sys.executable, str(INTRUDER), topic, str(rate), kind, name],
+              name: str = 'intruder', listen: bool = False) -> subprocess.Popen[str]:
+    proc = subprocess.Popen([sys.executable, str(INTRUDER), topic, str(rate), kind, name,
+                             *(['listen'] if listen else [])],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     assert proc.stdout is not None
@@ -234,10 +235,12 @@ def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ro
     from fjr_bringup.simulate import simulate
 
     env = ros_env(ros_domain_id)
-    floods = [_intruder(env, JOINT_STATES, 3000, 'garbage', 'flood_states'),
-              _intruder(env, CMD, 2000, 'garbage', 'flood_commands')]
+    # The floods also subscribe /joint_states and the plant waits for the recorder and both
+    # of them: the run starts only once the graph has discovered the floods.
+    floods = [_intruder(env, JOINT_STATES, 3000, 'garbage', 'flood_states', listen=True),
+              _intruder(env, CMD, 2000, 'garbage', 'flood_commands', listen=True)]
     try:
-        sc = load_scenario('sim1', ['foreign_publishers=warn'])
+        sc = load_scenario('sim1', ['foreign_publishers=warn', 'plant:lockstep.min_subscribers=3'])
         res = run_graph(sc, tmp_path / 'run', duration=1.0, composed=True,
                         domain_id=ros_domain_id, echo_plant=False)
     finally:
