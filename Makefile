@@ -48,13 +48,16 @@ stability-map: venv
 # The README's comparison of the voltage law with the baselines: each controller tuned on
 # Sim 1 (differential evolution, chatter penalised), Sims 1, 4 and 6 with the paper's gains
 # and the baselines' tuning rule, the tuned gains on Sim 1, and a Monte-Carlo of +-20 % on the
-# motor and link parameters; then one report and one table (runs/baselines/summary.md).
+# motor and link parameters, a grid over the sensors (encoder counts, velocities measured or
+# by differences, angle noise); then one table (runs/baselines/summary.md).
 BASE := runs/baselines
 MC := --sample motor.resistance_ohm=scale:0.8:1.2 --sample motor.inductance_h=scale:0.8:1.2 \
       --sample motor.back_emf_v_s_per_rad=scale:0.8:1.2 \
       --sample motor.rotor_inertia_kgm2=scale:0.8:1.2 \
       --sample motor.rotor_damping_nm_s_per_rad=scale:0.8:1.2 \
       --sample link.mass_kg=scale:0.8:1.2 --samples 40 --seed 1
+SENSORS := --vary sensor.encoder_counts_per_rev=0,16384,4096 \
+      --vary sensor.velocity=measured,difference --vary sensor.noise_rad=0,1e-4
 baselines: venv
 	set -e; for c in voltage cascade composite; do \
 	  test -f $(BASE)/tune-$$c/tuned.yaml || $(BIN)/fjr tune sim1 --controller $$c --duration 5 \
@@ -64,6 +67,8 @@ baselines: venv
 	  test -d $(BASE)/tuned-$$c || $(BIN)/fjr simulate $(BASE)/tune-$$c/tuned.yaml --quiet \
 	    --out $(BASE)/tuned-$$c > /dev/null; \
 	  $(BIN)/fjr sweep sim1 --controller $$c $(MC) --no-bag --quiet --out $(BASE)/mc-$$c; \
+	  $(BIN)/fjr sweep sim1 --controller $$c $(SENSORS) --no-bag --quiet \
+	    --out $(BASE)/sensors-$$c; \
 	done
 	$(BIN)/python -m bench.baselines $(BASE) > $(BASE)/summary.md
 	cat $(BASE)/summary.md

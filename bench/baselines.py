@@ -82,6 +82,26 @@ def main(argv: list[str]) -> int:
         ch = np.array([worst(r, 'chattering_steps_per_s', js) for r in ok])
         out.append(f'| {c} | {len(rows) - len(ok)} of {len(rows)} | {_q(e, 50):.4f} | '
                    f'{_q(e, 90):.4f} | {_q(ch, 50):.1f} | {_q(ch, 90):.1f} |')
+    out += ['', '### Sensors: encoder counts on θ and θm (0: exact), velocities measured or '
+            'by differences, angle noise σ (Sim 1, 20 s)', '',
+            '| controller | counts/rev | velocity | σ [rad] | max \\|e\\| [rad] | '
+            'chatter [1/s] | saturated [%] |', '|---|---|---|---|---|---|---|']
+    for c in CONTROLLERS:
+        f = base / f'sensors-{c}' / 'results.csv'
+        if not f.is_file():
+            continue
+        rows = read_results(f)
+        js = joints_of(rows)
+        for r in rows:
+            cpr = int(r['sensor.encoder_counts_per_rev'])
+            if r['status'] != 'ok':
+                out.append(f'| {c} | {cpr} | {r["sensor.velocity"]} | '
+                           f'{r["sensor.noise_rad"]:g} | failed: {r["error"][:60]} | | |')
+                continue
+            out.append(f'| {c} | {cpr} | {r["sensor.velocity"]} | {r["sensor.noise_rad"]:g} | '
+                       f'{worst(r, "max_abs_error_rad", js):.4f} | '
+                       f'{worst(r, "chattering_steps_per_s", js):.1f} | '
+                       f'{100 * worst(r, "saturated_fraction", js):.1f} |')
     out += ['', '### What each controller needs', '', '| controller | measured signals | '
             'model parameters |', '|---|---|---|']
     out += [f'| {c} | {s} | {p} |' for c, (s, p) in NEEDS.items()]

@@ -35,6 +35,7 @@ from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_plant.core import PlantCore
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.model import rk4_period_kernel
+from fjr_plant.sensor import measure_kernel
 
 #: Status codes of :func:`lockstep_loop_kernel`.
 OK, LAW_NON_FINITE, PLANT_NON_FINITE, PLANT_OUT_OF_BOUNDS = range(4)
@@ -45,7 +46,7 @@ _V = OUTPUT_FIELDS.index('v')
 def lockstep_loop_kernel(P: np.ndarray, gz: float, x: np.ndarray, s: np.ndarray, eps: float,
                          nsub: int, phi: np.ndarray, theta_d: np.ndarray,
                          theta_d_dot: np.ndarray, kinds: np.ndarray, gains: np.ndarray,
-                         bounds: np.ndarray,
+                         bounds: np.ndarray, ideal: bool, sp: np.ndarray, prev: np.ndarray,
                          X: np.ndarray, LO: np.ndarray, k0: int,
                          k1: int) -> tuple[int, int, int]:  # pragma: no cover - numba
     """Steps k0 … k1 − 1 of a lockstep run of N = ``phi.shape[0]`` periods (k1 <= N + 1).
@@ -74,8 +75,11 @@ def lockstep_loop_kernel(P: np.ndarray, gz: float, x: np.ndarray, s: np.ndarray,
         zero-padded).
     bounds : ndarray, shape (5n,)
         Divergence bounds (``PlantCore.state_bounds``).
+    ideal, sp, prev : bool, ndarray (4,), ndarray (2n,)
+        The sensor model (:mod:`fjr_plant.sensor`): ideal (the laws see the state), else its
+        packed parameters and the previous measured angles (updated).
     X : ndarray, shape (N + 1, 5n)
-        Receives the state of every sample run.
+        Receives every sample as measured (the true state with ideal sensors).
     LO : ndarray, shape (N + 1, n, 8)
         Receives every law output (``OUTPUT_FIELDS`` order).
 
@@ -88,17 +92,22 @@ def lockstep_loop_kernel(P: np.ndarray, gz: float, x: np.ndarray, s: np.ndarray,
     steps = phi.shape[0]
     xn = np.empty_like(x)
     v = np.empty(n)
+    m = np.empty_like(x)
     for k in range(k0, k1):
-        X[k, :] = x
+        if ideal:
+            m[:] = x
+        else:
+            measure_kernel(x, prev, sp, k, eps, m)
+        X[k, :] = m
         for j in range(n):
             if kinds[j] == 0:
-                ok = law_step_kernel(gains[j], s[j], theta_d[k, j], theta_d_dot[k, j], x[j],
-                                     x[n + j], x[2 * n + j], x[3 * n + j], x[4 * n + j], eps,
+                ok = law_step_kernel(gains[j], s[j], theta_d[k, j], theta_d_dot[k, j], m[j],
+                                     m[n + j], m[2 * n + j], m[3 * n + j], m[4 * n + j], eps,
                                      LO[k, j])
             else:
                 ok = cascade_step_kernel(gains[j], s[j], theta_d[k, j], theta_d_dot[k, j],
-                                         x[j], x[n + j], x[2 * n + j], x[3 * n + j],
-                                         x[4 * n + j], eps, LO[k, j])
+                                         m[j], m[n + j], m[2 * n + j], m[3 * n + j],
+                                         m[4 * n + j], eps, LO[k, j])
             if not ok:
                 return LAW_NON_FINITE, k, j
             v[j] = LO[k, j, 0]
@@ -244,13 +253,15 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     LO = np.zeros((n_steps + 1, n, len(OUTPUT_FIELDS)))
     x = plant.x.copy()
     s = np.zeros((n, STATE_WIDTH))
+    prev = np.zeros(2 * n)
     packed, bounds, nsub = np.array(kern.packed), plant.state_bounds, kern.substeps(eps)
     k0 = 0
     status, k, j = OK, 0, -1
     while k0 <= n_steps:
         k1 = min(n_steps + 1, k0 + chunk_steps)
         status, k, j = lockstep_loop_kernel(packed, kern.gravity, x, s, eps, nsub, phi, thd,
-                                            thdd, kinds, gains, bounds, X, LO, k0, k1)
+                                            thdd, kinds, gains, bounds, params.sensor.ideal,
+                                            params.sensor.packed(), prev, X, LO, k0, k1)
         if status != OK:
             break
         if progress is not None:
@@ -277,7 +288,7 @@ def run_lockstep(scenario: Scenario, n_steps: int,
             f'non-finite step (U = {o[1]}, i* = {o[4]}); state unchanged')
     else:
         # Replay the failing period through PlantCore: the very error the loop raises.
-        replay = PlantCore(params, eps, x0=X[k], warm_up=False)
+        replay = PlantCore(params, eps, x0=x, warm_up=False)  # x: the true state at k
         replay.k = k
         try:
             replay.advance(LO[k, :, _V])

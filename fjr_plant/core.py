@@ -12,6 +12,7 @@ from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.model import PlantKernel
 from fjr_plant.params import PlantParams
+from fjr_plant.sensor import measure_kernel
 
 #: Bounds beyond which the state is declared diverged (absurd for this arm).
 DEFAULT_STATE_BOUNDS: dict[str, float] = {
@@ -89,6 +90,11 @@ class PlantCore:
         self._no_bounds = np.full(n, np.inf)
         m = params.motor
         self._r, self._k, self._km = m.r, m.k, m.km
+        self._sensor = params.sensor
+        self._sensor_packed = params.sensor.packed()
+        self._prev_meas = np.zeros(2 * n)
+        self._meas = np.zeros(5 * n)
+        self._meas_k = -1
         if warm_up:  # load (or compile) the piecewise kernel now, not in a real-time period
             self.kernel.step_piecewise(self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),),
                                        0.0, self.eps)
@@ -108,10 +114,23 @@ class PlantCore:
         """Current time t_k = k ε [s]."""
         return self.k * self.eps
 
+    def measured(self) -> np.ndarray:
+        """What the sensors report of the current state, shape (5n,).
+
+        The state itself when they are ideal (:mod:`fjr_plant.sensor`); computed once per step.
+        """
+        if self._sensor.ideal:
+            return self.x
+        if self._meas_k != self.k:
+            measure_kernel(self.x, self._prev_meas, self._sensor_packed, self.k, self.eps,
+                           self._meas)
+            self._meas_k = self.k
+        return self._meas
+
     def sample(self) -> PlantSample:
         """Measurements of the current state (copies)."""
         n = self.n
-        x = self.x
+        x = self.measured()
         th, thd, thm, thmd, ia = (x[i * n:(i + 1) * n].copy() for i in range(5))
         return PlantSample(theta=th, theta_dot=thd, theta_m=thm, theta_m_dot=thmd, current=ia,
                            joint_torque=self._k * (self._r * thm - th),

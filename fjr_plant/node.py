@@ -158,7 +158,7 @@ class PlantNode(Node):
 
     def ask_local(self, i: int, stamp: int) -> float | None:
         """Joint i's local controller's answer to the current sample (None: not yet)."""
-        x, n = self.core.x, len(self.names)
+        x, n = self.core.measured(), len(self.names)
         return self.local[i].step_local(stamp, float(x[i]), float(x[n + i]),
                                         float(x[2 * n + i]), float(x[3 * n + i]),
                                         float(x[4 * n + i]))

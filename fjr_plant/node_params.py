@@ -33,6 +33,14 @@ PLANT_SPECS: list[ParamSpec] = [
               -1e3, 1e3),
     ParamSpec('disturbance.period_s', 'double', 'pulse period [s]', 10.0, 1e-6, 1e6),
     ParamSpec('disturbance.on_time_s', 'double', 'pulse on-time per period [s]', 5.0, 0.0, 1e6),
+    ParamSpec('sensor.encoder_counts_per_rev', 'int', 'encoder counts per revolution on θ and '
+              'θm in /joint_states (0: the true angles)', 0, 0, 2 ** 31 - 1),
+    ParamSpec('sensor.noise_rad', 'double', 'σ of white noise on the published θ and θm [rad]',
+              0.0, 0.0, 1.0),
+    ParamSpec('sensor.velocity', 'string', 'published θ̇, θ̇m: measured (the true ones) or '
+              'difference (backward differences of the published angles over ε)',
+              'measured'),
+    ParamSpec('sensor.seed', 'int', 'seed of the sensor noise', 0, 0, 2 ** 31 - 1),
     ParamSpec('control_period_s', 'double', 'control period ε: the plant advances this much '
               'per step [s]', 0.001, 1e-6, 1.0),
     ParamSpec('duration_s', 'double', 'simulated duration [s]; the node exits 0 at its end '

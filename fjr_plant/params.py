@@ -9,11 +9,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, TYPE_CHECKING
 
 import numpy as np
 
 from fjr_plant.errors import PlantParameterError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from fjr_plant.sensor import SensorParams
 
 
 def _vec(name: str, value: Any, n: int | None = None, *, positive: bool = False,
@@ -176,6 +179,8 @@ class PlantParams:
     disturbance : DisturbanceParams
     max_substep : float
         RK4 substep bound [s]; n_sub = smallest integer with eps / n_sub <= max_substep.
+    sensor : SensorParams
+        What the sensors report (:mod:`fjr_plant.sensor`; ideal by default).
     """
 
     joint_names: tuple[str, ...]
@@ -183,6 +188,7 @@ class PlantParams:
     motor: MotorParams
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
     max_substep: float = 1e-4
+    sensor: 'SensorParams' = field(default_factory=lambda: _sensor_default())
 
     @property
     def n(self) -> int:
@@ -216,6 +222,19 @@ ROBOT_PARAMETER_NAMES: tuple[str, ...] = (
     'motor.rotor_damping_nm_s_per_rad', 'motor.gear_ratio', 'joint.stiffness_nm_per_rad',
     'integrator.max_substep_s',
 )
+
+def _sensor_default() -> 'SensorParams':
+    from fjr_plant.sensor import SensorParams
+    return SensorParams()
+
+
+#: Sensor parameter names with their defaults (ideal sensors).
+SENSOR_DEFAULTS: dict[str, Any] = {
+    'sensor.encoder_counts_per_rev': 0,
+    'sensor.noise_rad': 0.0,
+    'sensor.velocity': 'measured',
+    'sensor.seed': 0,
+}
 
 #: Disturbance parameter names with their defaults (SPEC §1).
 DISTURBANCE_DEFAULTS: dict[str, float] = {
@@ -265,9 +284,14 @@ def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
         disturbance = DisturbanceParams(amplitude=dist['disturbance.amplitude_v'],
                                         period=dist['disturbance.period_s'],
                                         on_time=dist['disturbance.on_time_s'])
+        from fjr_plant.sensor import SensorParams
+        sn = {k: p.get(k, dflt) for k, dflt in SENSOR_DEFAULTS.items()}
+        sensor = SensorParams(counts_per_rev=sn['sensor.encoder_counts_per_rev'],
+                              noise_rad=float(sn['sensor.noise_rad']),
+                              velocity=str(sn['sensor.velocity']), seed=sn['sensor.seed'])
         return PlantParams(joint_names=tuple(p['joint_names']), arm=arm, motor=motor,
                            disturbance=disturbance,
-                           max_substep=float(p['integrator.max_substep_s']))
+                           max_substep=float(p['integrator.max_substep_s']), sensor=sensor)
     except (TypeError, ValueError) as exc:
         if isinstance(exc, PlantParameterError):
             raise

@@ -31,6 +31,8 @@ CASES = {
     'cascade': ('sim1', ['controller=cascade'], 0.3),
     'composite-mixed': ('sim1', ['controller=composite', 'joint1_controller:controller=voltage'],
                         0.3),
+    'sensors': ('sim1', ['sensor.encoder_counts_per_rev=4096', 'sensor.velocity=difference',
+                         'sensor.noise_rad=1e-4', 'sensor.seed=3'], 0.3),
 }
 FAILING = {
     'plant-bounds': (['u_max_v=1e12', 'kp=1e9'], PlantDivergedError, 'diverged at t = 0.002'),
