@@ -25,8 +25,8 @@ from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestor
 
 from fjr_bringup.errors import BagError
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, motor_name, QosSpec,
-                                  REFERENCE, RUN_INFO, STRING_TYPE, command_topic,
-                                  contract_topics, controller_state_topic)
+                                  REFERENCE, ROBOT_DESCRIPTION, RUN_INFO, STRING_TYPE, TF,
+                                  command_topic, contract_topics, controller_state_topic)
 from fjr_msgs_py.cdr import decode_joint_state, decode_joint_states
 from fjr_msgs_py.convert import MessageClasses, NS_PER_S, stamp_to_ns
 from fjr_msgs_py.errors import ContractError
@@ -165,6 +165,40 @@ class BagWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class BagExtras:
+    """What every fjr bag carries for ROS tools: ``/robot_description`` and ``/tf``.
+
+    Parameters
+    ----------
+    params : PlantParams
+        The arm (its URDF and link frames).
+    period_ns : int
+        Sample period [ns]; ``/tf`` goes with every :func:`~fjr_msgs_py.contract.tf_every`-th
+        sample (k counted from the run's first sample).
+    """
+
+    def __init__(self, params: Any, period_ns: int) -> None:
+        from fjr_bringup.tf import TfEncoder
+        from fjr_msgs_py.contract import tf_every
+
+        self.params = params
+        self.every = tf_every(period_ns)
+        self._tf = TfEncoder(params)
+
+    def write_description(self, bag: 'BagWriter', stamp_ns: int = 0) -> None:
+        """``/robot_description`` (the URDF) once."""
+        from fjr_plant.urdf import to_urdf
+
+        bag.write(ROBOT_DESCRIPTION, stamp_ns, TYPESTORE.types[STRING_TYPE](
+            data=to_urdf(self.params)))
+
+    def tf(self, k: int, stamp_ns: int, theta: Any) -> list[tuple[str, bytes]]:
+        """``[(/tf, bytes)]`` for sample k when it is a /tf sample, else ``[]``."""
+        if k % self.every:
+            return []
+        return [(TF, self._tf.encode(stamp_ns, [float(v) for v in theta]))]
 
 
 @dataclass

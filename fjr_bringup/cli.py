@@ -157,6 +157,24 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_urdf(args: argparse.Namespace) -> int:
+    """The arm as a URDF robot description (fjr_plant/urdf.py).
+
+    Links with their inertials, revolute joints, and the motors, joint springs and gears in a
+    <ros2_control> block.
+    """
+    from fjr_bringup.scenario import robot_params
+    from fjr_plant.urdf import to_urdf
+
+    text = to_urdf(robot_params(args.robot))
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        Path(args.out).write_text(text)
+        print(f'urdf written: {args.out}', file=sys.stderr)
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     """Metrics and claims from bags, or the summary and figures of a study (fjr sweep).
 
@@ -290,6 +308,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help='evaluate on this Dask distributed scheduler instead')
     p.add_argument('--quiet', action='store_true', help='no progress lines')
     p.set_defaults(func=cmd_tune)
+
+    p = sub.add_parser('urdf', help='the arm as a URDF robot description',
+                       description=cmd_urdf.__doc__)
+    p.add_argument('--robot', default=None, metavar='FILE',
+                   help='robot params file (plant: ros__parameters; default config/robot.yaml)'
+                   ' or a scenario id')
+    p.add_argument('--out', default=None, metavar='FILE', help='write there (default: stdout)')
+    p.set_defaults(func=cmd_urdf)
 
     p = sub.add_parser('report', help='metrics and paper claims from bags, or a study',
                        description=cmd_report.__doc__)

@@ -21,7 +21,7 @@ from typing import Any, Callable
 from numba import njit
 import numpy as np
 
-from fjr_bringup.bag import BagWriter, Run
+from fjr_bringup.bag import BagExtras, BagWriter, Run
 from fjr_bringup.scenario import Scenario
 from fjr_controller.baselines import cascade_step_kernel, GAIN_WIDTH, STATE_WIDTH
 from fjr_controller.errors import NonFiniteOutputError
@@ -325,6 +325,8 @@ def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[
     cmd_topics = [command_topic(j) for j in names]
     cs_topics = [controller_state_topic(j) for j in names]
     bag.write_run_info(0, info)
+    extras = BagExtras(scenario.plant_params(), pns)
+    extras.write_description(bag)
     next_window = 0
     for k in range(max(K, arrays.reached + 1)):
         while next_window <= k // W + 1:
@@ -340,6 +342,7 @@ def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[
             row = cs[i].get(k)
             if row is not None:
                 msgs.append((cs_topics[i], row.tobytes()))
+        msgs.extend(extras.tf(k, int(stamps[k]), arrays.x[k, :len(names)]))
         bag.write_step(int(stamps[k]), msgs)
 
 

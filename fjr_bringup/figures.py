@@ -47,6 +47,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from fjr_bringup.animation import write_arm_gif
 from fjr_bringup.bag import Run, read_run
 from fjr_bringup.metrics import tracking_error
 from fjr_bringup.report import find_bags, label
@@ -742,6 +743,10 @@ def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict]) -
             name = f'{stem}_{spec.key}.png'
             save_figure(spec.figure, out_dir / name)
             files.append((name, spec))
+        gif = write_arm_gif(run, out_dir / f'{stem}_arm.gif', lab)
+        if gif is not None:
+            files.append((gif.name, ('The arm', 'The arm following its reference: θ solid, '
+                                     'θd ghosted (link frames of the URDF, as /tf has them).')))
         where = (f'Bag: `{run.path}` ({run.info.get("mode", "?")} mode, '
                  f'{len(run.joint_names)} joints, {run.t.size} samples).')
         md += [f'### {lab}', '', where, '', figure_markdown(files, k)]

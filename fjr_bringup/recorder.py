@@ -35,7 +35,9 @@ from fjr_bringup.record_filter import StreamFilter
 from fjr_bringup.errors import FjrError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
                               GUARD_SPECS, PublisherGuard, watch)
+from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.convert import period_ns
+from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.params import node_help, wants_help
 from fjr_msgs_py.spin import StopFlag
 from fjr_msgs_py.contract import (
@@ -202,6 +204,13 @@ class Recorder(Node):
             roles[controller_state_topic(j)] = f'command:{j}'
         self.guard = PublisherGuard(self, expected_from_params(guard_params, self.joint_names,
                                                                roles))
+        # /tf from the recorded samples (every tf_every-th, counted from the first), when the
+        # run description says which arm this is.
+        self._extras = _extras(info)
+        self._sample_period = (period_ns(float(info['control_period_s']))
+                               if self._extras is not None and info else 1)
+        self._theta = JointStateReader(self.joint_names, JOINT_STATES)
+        self._tf_t0: int | None = None
         self.filter = StreamFilter(
             self.joint_names, period_ns(float(info['control_period_s']))
             if info and info.get('control_period_s') else None,
@@ -210,12 +219,13 @@ class Recorder(Node):
         try:
             if info is not None:
                 self._bag.write_run_info(0, info)
+            live = [s for s in self._specs if s.live]
             self._subs = [
                 self.create_subscription(msg_class(s.msgtype), s.name,
                                          self._callback(s.name, s.msgtype),
                                          qos_profile(self._record_qos(s.qos)), raw=True)
-                for s in self._specs]
-            self._sub_of = {s.name: sub for s, sub in zip(self._specs, self._subs)}
+                for s in live]
+            self._sub_of = {s.name: sub for s, sub in zip(live, self._subs)}
         except BaseException:
             self._bag.close()
             raise
@@ -269,16 +279,34 @@ class Recorder(Node):
                 self._bag.write_raw(topic, stamp, data)
             elif self.guard.clean(topic, sub):
                 for st, d in self.filter.clean(topic, stamp, data):
-                    self._bag.write_raw(topic, st, d)
+                    self._write(topic, st, d)
             else:
                 for st, d in self.filter.dirty(topic, stamp, data, self._now_ns()):
-                    self._bag.write_raw(topic, st, d)
+                    self._write(topic, st, d)
                 accepted = stamp in self.filter.held.get(topic, {})
             if accepted and topic in self._waiting and stamp >= self._waiting[topic]:
                 del self._waiting[topic]
                 if not self._waiting:
                     self.finished = True
         return on_message
+
+    def _write(self, topic: str, stamp: int, data: bytes) -> None:
+        """Write one data message; a recorded sample may bring its /tf message along."""
+        assert self._bag is not None
+        self._bag.write_raw(topic, stamp, data)
+        if topic != JOINT_STATES or self._extras is None:
+            return
+        if self._tf_t0 is None:
+            self._tf_t0 = stamp
+        k, rest = divmod(stamp - self._tf_t0, self._sample_period)
+        if rest or k < 0 or k % self._extras.every:
+            return
+        try:
+            theta = self._theta.read(data)[1]
+        except ContractError:
+            return
+        for t, d in self._extras.tf(k, stamp, theta):
+            self._bag.write_raw(t, stamp, d)
 
     def _on_foreign(self, found: list[ForeignPublisher]) -> None:
         self.get_logger().error(
@@ -367,8 +395,10 @@ class Recorder(Node):
         if self._bag is None:
             return self.counts
         bag, self._bag = self._bag, None
+        self._bag = bag
         for topic, st, d in self.filter.flush():
-            bag.write_raw(topic, st, d)
+            self._write(topic, st, d)
+        self._bag = None
         self._write_guard_report(bag)
         bag.close()
         total = sum(bag.counts.values())
@@ -447,3 +477,17 @@ def main(args: list[str] | None = None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
+
+
+def _extras(info: dict[str, Any] | None) -> Any:
+    """The /tf writer of the arm a run description names (None without one)."""
+    if not info or 'params' not in info or not info.get('control_period_s'):
+        return None
+    from fjr_bringup.bag import BagExtras
+    from fjr_bringup.scenario import node_params
+    from fjr_plant.params import plant_params_from_ros
+    try:
+        params = plant_params_from_ros(node_params(info['params'], 'plant'))
+    except Exception:  # noqa: BLE001 - a run description without the arm: no /tf
+        return None
+    return BagExtras(params, period_ns(float(info['control_period_s'])))

@@ -447,3 +447,25 @@ def baseline_gains(plant: PlantParams, i: int, eps: float, p: dict[str, Any],
         u_max=float(p.get('u_max_v', 24.0)), eps=eps), composite=composite)
     return {name: getattr(rule, f) for name, f in CASCADE_PARAMETER_FIELDS.items()
             if name.startswith('cascade.')}
+
+
+def robot_params(robot: str | None = None) -> PlantParams:
+    """The plant's physical parameters from a robot params file or a scenario id.
+
+    None: ``config/robot.yaml``. A file needs a ``plant`` block with every robot parameter.
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or lacks parameters.
+    """
+    if robot is None or robot in SCENARIO_NAMES:
+        return load_scenario(robot or 'sim1').plant_params()
+    path = Path(robot)
+    if not path.is_file():
+        raise ScenarioError(f'{robot}: no such robot params file or scenario id')
+    layer = load_params_file(path)
+    try:
+        return plant_params_from_ros(node_params(layer, 'plant'))
+    except PlantParameterError as exc:
+        raise ScenarioError(f'{path}: {exc}') from exc

@@ -18,7 +18,7 @@ from typing import Any, Callable, TextIO
 
 import numpy as np
 
-from fjr_bringup.bag import BagWriter, read_run
+from fjr_bringup.bag import BagExtras, BagWriter, read_run
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.scenario import node_params, Scenario, write_params_file
@@ -194,8 +194,10 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
         return encode_window(win)
 
     t0 = time.perf_counter()
+    extras = BagExtras(scenario.plant_params(), pns)
     with BagWriter(bag_path, names) as bag:
         bag.write_run_info(0, run_info(scenario, 'offline', duration, latency))
+        extras.write_description(bag)
         for k in range(n_steps + 1):
             stamp = k * pns
             while next_window <= k // W + 1:  # as the trajectory node does on /clock
@@ -229,6 +231,7 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
                 at = max(k * eps + d, last_apply[j])
                 last_apply[j] = at
                 events.append((at, j, out.v))
+            msgs.extend(extras.tf(k, stamp, th))
             bag.write_step(stamp, msgs)
             if k == n_steps:
                 break

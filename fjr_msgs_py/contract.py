@@ -16,6 +16,10 @@ ROS-free: names, message types, QoS and field meanings. Standard message types o
 - ``/clock`` (rosgraph_msgs/msg/Clock): simulated time, lockstep only.
 - ``/diagnostics`` (diagnostic_msgs/msg/DiagnosticArray): timing and fault reports.
 - ``/fjr/run_info`` (std_msgs/msg/String): JSON run description, bags only.
+- ``/robot_description`` (std_msgs/msg/String, latched): the arm's URDF, published by the
+  plant (as robot_state_publisher does) and in every bag.
+- ``/tf`` (tf2_msgs/msg/TFMessage): the link frames from the recorded θ, every
+  :data:`TF_PERIOD_S` of sample stamps; bags only (written by the simulator and the recorder).
 
 Stamps: the sample of control step k is stamped t_k = t_0 + k · period_ns with
 ``period_ns = round(ε · 1e9)``; t_0 = 0 in lockstep (simulated time), the wall-clock time of
@@ -31,6 +35,11 @@ REFERENCE = '/reference'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
 RUN_INFO = '/fjr/run_info'
+ROBOT_DESCRIPTION = '/robot_description'
+TF = '/tf'
+#: /tf in bags: one message per TF_PERIOD_S [s] of sample stamps (what a 3D view needs).
+TF_PERIOD_S = 0.02
+TF_TYPE = 'tf2_msgs/msg/TFMessage'
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 TRAJECTORY_TYPE = 'trajectory_msgs/msg/JointTrajectory'
@@ -132,6 +141,8 @@ class TopicSpec:
     msgtype: str
     qos: QosSpec
     description: str
+    #: False for topics written into bags only (the recorder does not subscribe them).
+    live: bool = True
 
 
 def contract_topics(joint_names: tuple[str, ...] | list[str]) -> list[TopicSpec]:
@@ -154,4 +165,12 @@ def contract_topics(joint_names: tuple[str, ...] | list[str]) -> list[TopicSpec]
     topics.append(TopicSpec(DIAGNOSTICS, DIAGNOSTICS_TYPE, DIAGNOSTICS_QOS,
                             'timing and fault reports'))
     topics.append(TopicSpec(RUN_INFO, STRING_TYPE, LATCHED_QOS, 'run description (JSON)'))
+    topics.append(TopicSpec(ROBOT_DESCRIPTION, STRING_TYPE, LATCHED_QOS, 'the arm as URDF'))
+    topics.append(TopicSpec(TF, TF_TYPE, STREAM_QOS, 'link frames from θ (bags only)',
+                            live=False))
     return topics
+
+
+def tf_every(period_ns: int) -> int:
+    """Samples per /tf message in a bag (>= 1)."""
+    return max(1, round(TF_PERIOD_S * 1e9 / period_ns))

@@ -25,13 +25,15 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from fjr_msgs_py.cdr import ContractEncoder, encode_clock, JointStateReader
 from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_STATE_FIELDS,
-                                  DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, MODES,
-                                  reader_qos, STREAM_QOS)
+                                  DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, LATCHED_QOS,
+                                  MODES, reader_qos, ROBOT_DESCRIPTION, STREAM_QOS)
 from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_plant.urdf import to_urdf
 from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
                               ForeignPublisher, PublisherGuard, watch)
 from fjr_msgs_py.params import node_help
@@ -104,6 +106,10 @@ class PlantNode(Node):
         self.pub_clock = self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS))
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
+        # The arm's URDF, latched, as robot_state_publisher offers it.
+        self.pub_description = self.create_publisher(String, ROBOT_DESCRIPTION,
+                                                     qos_profile(LATCHED_QOS))
+        self.pub_description.publish(String(data=to_urdf(self.params)))
         # Messages travel as CDR bytes (raw): built and parsed by fjr_msgs_py.cdr, the very
         # encoder the offline simulator writes its bags with.
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
