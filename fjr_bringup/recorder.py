@@ -104,6 +104,21 @@ def _descriptor(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=description, read_only=True)
 
 
+
+def _extras(info: dict[str, Any] | None) -> Any:
+    """The /tf writer of the arm a run description names (None without one)."""
+    if not info or 'params' not in info or not info.get('control_period_s'):
+        return None
+    from fjr_bringup.bag import BagExtras
+    from fjr_bringup.scenario import node_params
+    from fjr_plant.params import plant_params_from_ros
+    try:
+        params = plant_params_from_ros(node_params(info['params'], 'plant'))
+    except Exception:  # noqa: BLE001 - a run description without the arm: no /tf
+        return None
+    return BagExtras(params, period_ns(float(info['control_period_s'])))
+
+
 class Recorder(Node):
     """Records every topic of :func:`~fjr_msgs_py.contract.contract_topics` into one bag.
 
@@ -478,16 +493,3 @@ def main(args: list[str] | None = None) -> int:
 if __name__ == '__main__':
     sys.exit(main())
 
-
-def _extras(info: dict[str, Any] | None) -> Any:
-    """The /tf writer of the arm a run description names (None without one)."""
-    if not info or 'params' not in info or not info.get('control_period_s'):
-        return None
-    from fjr_bringup.bag import BagExtras
-    from fjr_bringup.scenario import node_params
-    from fjr_plant.params import plant_params_from_ros
-    try:
-        params = plant_params_from_ros(node_params(info['params'], 'plant'))
-    except Exception:  # noqa: BLE001 - a run description without the arm: no /tf
-        return None
-    return BagExtras(params, period_ns(float(info['control_period_s'])))

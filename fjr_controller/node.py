@@ -283,8 +283,15 @@ class VoltageController(Node):
 
     def publish_state(self, stamp: int, out: LawOutput, index: int) -> None:
         """``/<joint>/controller_state`` for the ``index``-th step, every n-th only."""
+        data = self.state_bytes(stamp, out, index)
+        if data is not None:
+            self.emit(self.pub_state, data)
+
+    def state_bytes(self, stamp: int, out: LawOutput, index: int) -> bytes | None:
+        """The controller state of the ``index``-th step, when it is an n-th one."""
         if self.state_every and index % self.state_every == 0:
-            self.emit(self.pub_state, self._enc.controller_state(self.joint, stamp, out))
+            return self._enc.controller_state(self.joint, stamp, out)
+        return None
 
     def _report(self) -> None:
         values = {'steps': self.steps, 'rejected_messages': self.rejected,
@@ -306,6 +313,7 @@ class LockstepStepper:
         self.last_cmd: bytes | None = None
         self.last_v = 0.0
         self.pending: Inputs | None = None
+        self._held_states: list[bytes] = []
         self.waiting_for_reference = 0
         self._held: bytes | None = None
         self._hold_timer: Any = None
@@ -326,7 +334,7 @@ class LockstepStepper:
                 if local:
                     node.answer = self.last_v
                 else:
-                    self._publish(self.last_cmd)  # the plant retransmitted: answer again
+                    self._publish(self.last_cmd, None)  # the plant retransmitted: answer again
             return
         self.pending = inputs
         self._try()
@@ -352,13 +360,22 @@ class LockstepStepper:
         self.last_stamp = inputs.stamp
         self.last_cmd = cmd
         self.last_v = node.answer = out.v
-        self._publish(cmd)
-        node.publish_state(inputs.stamp, out, inputs.stamp // node.period_ns)
+        self._publish(cmd, node.state_bytes(inputs.stamp, out, inputs.stamp // node.period_ns))
 
-    def _publish(self, cmd: bytes) -> None:
+    def _ready(self) -> bool:
+        """Whether the first outputs may go (their subscribers are matched).
+
+        The command's: plant and recorder; the controller state's: the recorder (one fewer).
+        """
         node = self.node
-        if self._held is None and node.pub_cmd.get_subscription_count() < self.min_subscribers:
+        return (node.pub_cmd.get_subscription_count() >= self.min_subscribers
+                and node.pub_state.get_subscription_count() >= self.min_subscribers - 1)
+
+    def _publish(self, cmd: bytes, state: bytes | None) -> None:
+        node = self.node
+        if self._held is None and self.min_subscribers and not self._ready():
             self._held = cmd
+            self._held_states = [state] if state is not None else []
             if self._hold_timer is None:
                 # Steady clock: in lockstep, simulated time stands still until we answer.
                 self._hold_timer = node.create_timer(HOLD_POLL_S, self._release_held,
@@ -366,17 +383,24 @@ class LockstepStepper:
             return
         if self._held is not None:
             self._held = cmd  # a newer output replaces a held one
+            if state is not None and state not in self._held_states:
+                self._held_states.append(state)
             return
         node.emit(node.pub_cmd, cmd)
+        if state is not None:
+            node.emit(node.pub_state, state)
 
     def _release_held(self) -> None:
         node = self.node
-        if node.pub_cmd.get_subscription_count() >= self.min_subscribers and self._held:
+        if self._ready() and self._held:
             cmd, self._held = self._held, None
             node.destroy_timer(self._hold_timer)
             self._hold_timer = None
             self.min_subscribers = 0
             node.pub_cmd.publish(cmd)
+            for state in self._held_states:
+                node.pub_state.publish(state)
+            self._held_states = []
 
     def stats(self) -> dict[str, Any]:
         """Counters for ``/diagnostics``."""

@@ -82,11 +82,11 @@ def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
     from rclpy.context import Context
 
     from fjr_bringup.rosenv import ros_env
-    from fjr_msgs_py.contract import contract_topics, DIAGNOSTICS, RUN_INFO
+    from fjr_msgs_py.contract import contract_topics, DIAGNOSTICS, ROBOT_DESCRIPTION, RUN_INFO
     from fjr_msgs_py.ros import msg_class, qos_profile
 
     specs = [s for s in contract_topics(['joint1', 'joint2', 'joint3'])
-             if s.name not in (DIAGNOSTICS, RUN_INFO)]
+             if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, ROBOT_DESCRIPTION)]
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain_id)
     node = rclpy.create_node(STREAM_PUBLISHER, context=context)

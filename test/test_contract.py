@@ -391,7 +391,8 @@ def test_contract_topics_each_once_with_standard_types(joints: tuple) -> None:
     topics = c.contract_topics(joints)
     names = [t.name for t in topics]
     assert len(names) == len(set(names))
-    expected = {'/joint_states', '/reference', '/diagnostics', '/fjr/run_info'}
+    expected = {'/joint_states', '/reference', '/diagnostics', '/fjr/run_info',
+                '/robot_description', '/tf'}
     for j in joints:
         expected |= {f'/{j}/voltage_command', f'/{j}/controller_state'}
     assert set(names) == expected  # no /clock (the stamps carry it), no motor topics
@@ -407,7 +408,11 @@ def test_contract_topics_each_once_with_standard_types(joints: tuple) -> None:
     assert by_name['/fjr/run_info'].msgtype == 'std_msgs/msg/String'
     assert by_name['/fjr/run_info'].qos.transient_local
     assert by_name['/fjr/run_info'].qos.depth == 1
-    for name in expected - {'/reference', '/diagnostics', '/fjr/run_info'}:
+    assert by_name['/robot_description'].msgtype == 'std_msgs/msg/String'
+    assert by_name['/robot_description'].qos.transient_local
+    assert by_name['/tf'].msgtype == 'tf2_msgs/msg/TFMessage' and not by_name['/tf'].live
+    for name in expected - {'/reference', '/diagnostics', '/fjr/run_info', '/robot_description',
+                            '/tf'}:
         assert by_name[name].msgtype == 'sensor_msgs/msg/JointState', name
         assert by_name[name].qos == c.STREAM_QOS and c.STREAM_QOS.reliable
         assert not by_name[name].qos.transient_local

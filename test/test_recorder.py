@@ -65,7 +65,8 @@ KM = [0.5, 0.25, 2.0]
 START_TIMEOUT = 20.0
 EXIT_TIMEOUT = 20.0
 ACK_TIMEOUT = 20.0
-STREAM_SPECS = [s for s in contract_topics(JOINTS) if s.name not in (DIAGNOSTICS, RUN_INFO)]
+STREAM_SPECS = [s for s in contract_topics(JOINTS)
+                if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, '/robot_description')]
 STREAM_TOPICS = [s.name for s in STREAM_SPECS]
 CMD_TOPICS = [command_topic(j) for j in JOINTS]
 CS_TOPICS = [controller_state_topic(j) for j in JOINTS]

@@ -63,7 +63,8 @@ RECORD_OVERHEAD = 31
 #: Wall-clock bounds [s].
 START_TIMEOUT = 20.0
 FLUSH_TIMEOUT = 20.0
-STREAM_SPECS = [s for s in contract_topics(JOINTS) if s.name not in (DIAGNOSTICS, RUN_INFO)]
+STREAM_SPECS = [s for s in contract_topics(JOINTS)
+                if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, '/robot_description')]
 STREAM_TOPICS = [s.name for s in STREAM_SPECS]
 CMD_TOPICS = [command_topic(j) for j in JOINTS]
 CS_TOPICS = [controller_state_topic(j) for j in JOINTS]
@@ -235,11 +236,13 @@ def test_intact_bag_reads_normally(short_bag: SimBag) -> None:
     per_step = 1 + len(JOINTS)  # the sample, the commands
     states = len(JOINTS) * len(range(0, steps, CS_EVERY))
     windows = 2  # windows 0 and 1 (0 ... 1 s) cover the run
+    tf = len(range(0, steps, 20))  # /tf every 20 ms of samples
     assert short_bag.ref.counts == {
         JOINT_STATES: steps, **dict.fromkeys(CMD_TOPICS, steps),
-        **dict.fromkeys(CS_TOPICS, states // len(JOINTS)), REFERENCE: windows, RUN_INFO: 1}
+        **dict.fromkeys(CS_TOPICS, states // len(JOINTS)), REFERENCE: windows, RUN_INFO: 1,
+        '/robot_description': 1, '/tf': tf}
     assert short_bag.ref.messages_read == len(short_bag.extents) == (
-        1 + per_step * steps + states + windows)
+        2 + per_step * steps + states + windows + tf)
     with warnings.catch_warnings():
         warnings.simplefilter('error', BagRecoveredWarning)
         assert not read_run(short_bag.bag).recovered

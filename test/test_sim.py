@@ -112,7 +112,8 @@ def test_metadata_counts(metadata: dict[str, Any]) -> None:
     counts = _meta_counts(metadata)
     assert counts == {**dict.fromkeys(PER_STEP, N_STEPS + 1),
                       **dict.fromkeys(CS_TOPICS, N_STEPS // CS_EVERY + 1),
-                      REFERENCE: N_WINDOWS, '/diagnostics': 0, RUN_INFO: 1}
+                      REFERENCE: N_WINDOWS, '/diagnostics': 0, RUN_INFO: 1,
+                      '/robot_description': 1, '/tf': N_STEPS // 20 + 1}
     assert set(counts) == {t.name for t in contract_topics(JOINTS)}  # no /clock
     assert metadata['message_count'] == sum(counts.values())
     assert metadata['storage_identifier'] == 'mcap'
@@ -128,8 +129,12 @@ def test_bag_opens_with_rosbags_anyreader(sim: SimResult, metadata: dict[str, An
         for conn, log_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             counts[conn.topic] += 1
+            if conn.topic == '/tf':  # stamped in each transform, every 20 ms of samples
+                assert {stamp_to_ns(t.header.stamp) for t in msg.transforms} == {log_ns}
+                assert log_ns % 20_000_000 == 0
+                continue
             if not hasattr(msg, 'header'):
-                assert conn.topic == RUN_INFO and log_ns == 0  # written at log time 0
+                assert conn.topic in (RUN_INFO, '/robot_description') and log_ns == 0
                 continue
             stamp = stamp_to_ns(msg.header.stamp)
             assert stamp == log_ns, conn.topic  # log time = header stamp
@@ -232,7 +237,7 @@ def test_stored_qos_profiles(metadata: dict[str, Any]) -> None:
         assert p['history'] == 'keep_last'
         spec = {t.name: t.qos for t in contract_topics(['joint1', 'joint2', 'joint3'])}
         qos = spec[tm['name']]
-        if tm['name'] == RUN_INFO:
+        if tm['name'] in (RUN_INFO, '/robot_description'):
             assert (p['durability'], p['depth']) == ('transient_local', 1)
         elif tm['name'] == REFERENCE:  # latched windows, for late-joining controllers
             assert (p['durability'], p['depth']) == ('transient_local', qos.depth)
