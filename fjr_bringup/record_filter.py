@@ -25,6 +25,7 @@ hold. A message with the same stamp and bytes as one held or written is a repeti
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -92,6 +93,7 @@ class StreamFilter:
         self.known: dict[str, dict[int, bytes | None]] = {}
         #: Per topic: stamp -> bytes held back.
         self.held: dict[str, dict[int, bytes]] = {}
+        self._order: dict[str, deque[int]] = {}
         self.newest: dict[str, int] = {}
         self.newest_state = -1
         self.newest_command = -1
@@ -192,10 +194,12 @@ class StreamFilter:
 
     def _note(self, topic: str, stamp: int, data: bytes) -> None:
         known = self.known.setdefault(topic, {})
+        if stamp not in known:
+            order = self._order.setdefault(topic, deque())
+            order.append(stamp)
+            if len(order) > REMEMBER:  # forget the oldest noted (O(1) per message)
+                known.pop(order.popleft(), None)
         known[stamp] = bytes(data)
-        if len(known) > REMEMBER:
-            for old in sorted(known)[:len(known) - REMEMBER]:
-                del known[old]
         self.newest[topic] = max(self.newest.get(topic, stamp), stamp)
         kind = self._kind.get(topic)
         if kind == 'state':

@@ -226,6 +226,7 @@ class Recorder(Node):
                                if self._extras is not None and info else 1)
         self._theta = JointStateReader(self.joint_names, JOINT_STATES)
         self._tf_t0: int | None = None
+        self._last_tf = -1
         self.filter = StreamFilter(
             self.joint_names, period_ns(float(info['control_period_s']))
             if info and info.get('control_period_s') else None,
@@ -314,8 +315,9 @@ class Recorder(Node):
         if self._tf_t0 is None:
             self._tf_t0 = stamp
         k, rest = divmod(stamp - self._tf_t0, self._sample_period)
-        if rest or k < 0 or k % self._extras.every:
-            return
+        if rest or k < 0 or k % self._extras.every or stamp <= self._last_tf:
+            return  # not a /tf sample, or one written already (a lockstep retransmission)
+        self._last_tf = stamp
         try:
             theta = self._theta.read(data)[1]
         except ContractError:
