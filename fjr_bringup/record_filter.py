@@ -171,8 +171,20 @@ class StreamFilter:
         return [(stamp, data)]
 
     def flush(self) -> list[tuple[str, int, bytes]]:
-        """Every message still held back (at the end of the recording), in stamp order."""
-        out = [(t, st, d) for t in sorted(self.held) for st, d in sorted(self.held[t].items())]
+        """The messages still held back at the end of the recording that the run confirms.
+
+        A held sample is written when a command answering it (or a later one) arrived, a held
+        command when its sample (or a later one) did; the rest (stamps the run never reached,
+        e.g. a spoof running ahead of a run that stopped) is counted as suspect.
+        """
+        out = []
+        for t in sorted(self.held):
+            other = self._other(self._kind[t])
+            for st, d in sorted(self.held[t].items()):
+                if st <= other:
+                    out.append((t, st, d))
+                else:
+                    self._suspect(t)
         self.held.clear()
         return out
 

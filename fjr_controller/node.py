@@ -100,6 +100,9 @@ class VoltageController(Node):
                 self._law_fields = CASCADE_PARAMETER_FIELDS
                 self._law_params = cascade_params_from_ros
             self.law = make_law(p)
+            # Load (or compile) the law's kernel now, not while the first samples arrive
+            # (real time: a first call inside a callback would miss the run's start).
+            make_law(p).step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.eps)
         except ControllerParameterError as exc:
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.add_on_set_parameters_callback(self._validate_parameters)

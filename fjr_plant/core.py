@@ -95,6 +95,9 @@ class PlantCore:
         self._prev_meas = np.zeros(2 * n)
         self._meas = np.zeros(5 * n)
         self._meas_k = -1
+        if warm_up and not self._sensor.ideal:  # the sensor kernel too, on scratch arrays
+            measure_kernel(self.x.copy(), np.zeros(2 * n), self._sensor_packed, 0, self.eps,
+                           np.zeros(5 * n))
         if warm_up:  # load (or compile) the piecewise kernel now, not in a real-time period
             self.kernel.step_piecewise(self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),),
                                        0.0, self.eps)
