@@ -39,7 +39,7 @@ from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
 from fjr_msgs_py.convert import lockstep_stamp_problem, MAX_FUTURE_NS, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
-                              ForeignPublisher, PublisherGuard, watch)
+                              FINAL_REPORT_ACK_S, ForeignPublisher, PublisherGuard, watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import decode_window, ReferenceTrack
 from fjr_msgs_py.ros import diagnostic_array, qos_profile
@@ -244,7 +244,7 @@ class VoltageController(Node):
             self.get_clock().now().to_msg(), self.get_name(), DiagnosticStatus.ERROR, what,
             self.joint, {'foreign_publishers': PublisherGuard.describe(self.guard.foreign)}))
         if stop and self.stop_code is None:
-            self.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
+            self.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=FINAL_REPORT_ACK_S))
             self.stop_code = EXIT_FOREIGN_PUBLISHER
 
     def step_local(self, stamp: int, theta: float, theta_dot: float, theta_m: float,

@@ -33,7 +33,7 @@ from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STA
 from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
-                              ForeignPublisher, PublisherGuard, watch)
+                              FINAL_REPORT_ACK_S, ForeignPublisher, PublisherGuard, watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, stamp_ns_of_cdr
@@ -108,7 +108,7 @@ class TrajectoryNode(Node):
             self.get_clock().now().to_msg(), self.get_name(), DiagnosticStatus.ERROR, what,
             'fjr', {'foreign_publishers': PublisherGuard.describe(self.guard.foreign)}))
         if stop and self.stop_code is None:
-            self.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0))
+            self.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=FINAL_REPORT_ACK_S))
             self.stop_code = EXIT_FOREIGN_PUBLISHER
 
     def _begin(self, t0: int) -> None:

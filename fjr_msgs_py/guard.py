@@ -31,6 +31,8 @@ from fjr_msgs_py.params import ParamSpec
 FOREIGN_POLICIES: tuple[str, ...] = ('stop', 'warn')
 #: Exit code of a node that stopped the run because of a foreign publisher.
 EXIT_FOREIGN_PUBLISHER = 6
+#: How long [s] a stopping node waits for its ERROR report to be acknowledged (recorded).
+FINAL_REPORT_ACK_S = 5.0
 #: The name rmw gives an endpoint whose node is not discovered yet.
 UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
 #: Default node names of the graph's publishers.

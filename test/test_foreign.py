@@ -196,10 +196,12 @@ def test_lockstep_stops_on_a_spoofing_publisher_and_keeps_it_out_of_the_bag(tmp_
     assert 'exited with code 6 (foreign publisher)' in str(g.error), g.error
     run = read_run(out / 'bag')
     assert run.t.size > 0 and not np.any(np.all(run.theta == 0.5, axis=1))
-    named = [m for _, m, _ in _statuses(out / 'bag', 'joint1_controller')
-             + _statuses(out / 'bag', 'recorder')]
-    rec = [v for _, _, v in _statuses(out / 'bag', 'recorder')]
-    assert rec and '/joint_states <- /intruder' in rec[-1]['foreign_publishers'], named
+    # named on /diagnostics (and so in the bag) at ERROR by the nodes that stopped: each waits
+    # until its report is acknowledged before it exits
+    errors = [(name, m) for name in ('joint1_controller', 'joint2_controller',
+                                     'joint3_controller')
+              for level, m, _ in _statuses(out / 'bag', name) if level == 2]
+    assert any('/joint_states <- /intruder' in m for _, m in errors), errors
 
 
 def test_realtime_plant_zeroes_the_motor_and_stops_on_a_foreign_commander(tmp_path,
