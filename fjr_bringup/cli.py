@@ -43,6 +43,15 @@ class _ControllerAction(argparse.Action):
         namespace.sets = [*getattr(namespace, 'sets', []), f'controller={values}']
 
 
+def _engine_args(p: argparse.ArgumentParser) -> None:
+    """Where the runs of a study or a tuning go: local workers or a Dask scheduler."""
+    p.add_argument('--workers', type=_count, default=None, metavar='N',
+                   help='local worker processes (default: every core)')
+    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                   help='run on this Dask distributed scheduler (e.g. tcp://127.0.0.1:8786) '
+                   'instead of local workers')
+
+
 def _number(convert: Callable[[str], Any], ok: Callable[[Any], bool], what: str,
             rule: str) -> Callable[[str], Any]:
     """An argparse ``type``: ``convert(text)``, refused with one line unless ``ok(value)``."""
@@ -277,11 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default=None, metavar='DIR',
                    help='study directory (default runs/sweep-<scenario>-<time>); give the '
                    'same DIR and arguments again to resume')
-    p.add_argument('--workers', type=_count, default=None, metavar='N',
-                   help='local worker processes (default: every core)')
-    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
-                   help='run on this Dask distributed scheduler (e.g. tcp://127.0.0.1:8786) '
-                   'instead of local workers')
+    _engine_args(p)
     p.add_argument('--no-bag', action='store_true',
                    help='no bag per run: metrics.json and record.npz only')
     p.add_argument('--quiet', action='store_true', help='no progress line')
@@ -302,10 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='population = M x the number of gains')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--out', default=None, metavar='DIR')
-    p.add_argument('--workers', type=_count, default=None, metavar='N',
-                   help='local worker processes (default: every core)')
-    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
-                   help='evaluate on this Dask distributed scheduler instead')
+    _engine_args(p)
     p.add_argument('--quiet', action='store_true', help='no progress lines')
     p.set_defaults(func=cmd_tune)
 

@@ -23,9 +23,10 @@ import numpy as np
 
 from fjr_bringup.bag import BagExtras, BagWriter, Run
 from fjr_bringup.scenario import Scenario
-from fjr_controller.baselines import cascade_step_kernel, GAIN_WIDTH, STATE_WIDTH
+from fjr_controller.baselines import (cascade_failure, cascade_step_kernel, GAIN_WIDTH,
+                                      STATE_WIDTH)
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_controller.law import law_step_kernel, OUTPUT_FIELDS
+from fjr_controller.law import law_step_kernel, OUTPUT_FIELDS, voltage_failure
 from fjr_controller.trajectory import window_points
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
@@ -283,9 +284,7 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     if status == LAW_NON_FINITE:
         o = LO[k, j]
         error: Exception = NonFiniteOutputError(
-            f'non-finite step (U = {o[1]}, v̂d = {o[3]}, θ̇md = {o[5]}); state unchanged'
-            if kinds[j] == 0 else
-            f'non-finite step (U = {o[1]}, i* = {o[4]}); state unchanged')
+            voltage_failure(o) if kinds[j] == 0 else cascade_failure(o))
     else:
         # Replay the failing period through PlantCore: the very error the loop raises.
         replay = PlantCore(params, eps, x0=x, warm_up=False)  # x: the true state at k

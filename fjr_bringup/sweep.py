@@ -25,6 +25,7 @@ import math
 import multiprocessing
 import os
 from pathlib import Path
+import shutil
 import sys
 import time
 from typing import Any, Callable, Iterable, Iterator, Sequence, TextIO
@@ -248,7 +249,7 @@ def run_one(study: Study, spec: RunSpec, out_dir: str) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         if run_dir.exists():  # a run cut short before: start it afresh
-            _remove_tree(run_dir)
+            shutil.rmtree(run_dir)
         sc = load_scenario(study.scenario, [*study.sets, *spec.sets])
         res = simulate(sc, run_dir, study.duration, bag=study.bag)
         row['status'] = 'ok'
@@ -268,11 +269,6 @@ def run_one(study: Study, spec: RunSpec, out_dir: str) -> dict[str, Any]:
     tmp.write_text(json.dumps(row, sort_keys=True))
     os.replace(tmp, run_dir / ROW_FILE)
     return row
-
-
-def _remove_tree(path: Path) -> None:
-    import shutil
-    shutil.rmtree(path)
 
 
 # -- executors --------------------------------------------------------------------------------
@@ -372,22 +368,18 @@ def run_study(study: Study, out_dir: Path, *, workers: int | None = None,
     failed = sum(r['status'] != 'ok' for r in rows.values())
     if progress is not None:
         progress(len(rows), failed, len(specs), 0.0)
-    if todo:
-        _warm_up(study)
-        if scheduler:
-            source = _dask(study, todo, str(out_dir), scheduler)
-        else:
-            source = _local(study, todo, str(out_dir),
-                            max(1, min(workers or os.cpu_count() or 1, len(todo))))
-        try:
+    try:
+        if todo:
+            _warm_up(study)
+            source = (_dask(study, todo, str(out_dir), scheduler) if scheduler else
+                      _local(study, todo, str(out_dir),
+                             max(1, min(workers or os.cpu_count() or 1, len(todo)))))
             for row in source:
                 rows[row['run']] = row
                 failed += row['status'] != 'ok'
                 if progress is not None:
                     progress(len(rows), failed, len(specs), time.perf_counter() - t0)
-        finally:
-            write_results(out_dir / RESULTS_FILE, study, [rows[i] for i in sorted(rows)])
-    else:
+    finally:  # what has finished, also when interrupted
         write_results(out_dir / RESULTS_FILE, study, [rows[i] for i in sorted(rows)])
     return [rows[i] for i in sorted(rows)]
 

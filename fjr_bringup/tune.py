@@ -92,10 +92,6 @@ def score(problem: Problem, x: Sequence[float]) -> float:
     return float(value) if math.isfinite(value) else FAILED_SCORE
 
 
-def _score_args(args: tuple[Problem, Sequence[float]]) -> float:
-    return score(*args)
-
-
 class _Mapper:
     """A map-like callable for differential_evolution's ``workers`` (pool or Dask)."""
 

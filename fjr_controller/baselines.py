@@ -36,15 +36,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import TYPE_CHECKING
 
 from numba import njit
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from fjr_controller.law import LawOutput
+from fjr_controller.law import KernelLaw
 
 #: Controllers a controller node (and ``fjr simulate --controller``) can run.
 CONTROLLERS: tuple[str, ...] = ('voltage', 'cascade', 'composite')
@@ -238,52 +235,23 @@ def tuning_rule(t: TuningInputs, composite: bool) -> CascadeParams:
                          i_max=t.u_max / t.r_ohm_hat, u_max=t.u_max)
 
 
-class CascadeLaw:
-    """Stateful cascade / composite controller of one joint (same interface as VoltageLaw).
+def cascade_failure(out: np.ndarray) -> str:
+    """The message of a non-finite cascade / composite step, from its output vector."""
+    return f'non-finite step (U = {out[1]}, i* = {out[4]}); state unchanged'
+
+
+class CascadeLaw(KernelLaw):
+    """Stateful cascade / composite controller of one joint (VoltageLaw's interface).
 
     Parameters
     ----------
     params : CascadeParams
+
+    Notes
+    -----
+    Its LawOutput carries the current reference i* [A] in ``theta_md`` and the current error
+    i* − Ia [A] in ``theta_md_dot`` (:func:`cascade_step_kernel`).
     """
 
-    def __init__(self, params: CascadeParams) -> None:
-        self._state = np.zeros(STATE_WIDTH)
-        self._out = np.zeros(8)
-        self.params = params
-
-    @property
-    def params(self) -> CascadeParams:
-        """Gains and limits in use; assigning new ones keeps the state."""
-        return self._params
-
-    @params.setter
-    def params(self, params: CascadeParams) -> None:
-        self._params = params
-        self._gains = params.packed()
-
-    def reset(self) -> None:
-        """Back to the state before step 0."""
-        self._state[:] = 0.0
-
-    def step(self, theta_d: float, theta_d_dot: float, theta: float, theta_dot: float,
-             theta_m: float, theta_m_dot: float, i_a: float, dt: float) -> 'LawOutput':
-        """v_k from the measurements at t_k (arguments as :meth:`VoltageLaw.step`).
-
-        Raises
-        ------
-        NonFiniteOutputError
-            If an output would be non-finite (the state is left unchanged).
-        """
-        from fjr_controller.errors import NonFiniteOutputError
-        from fjr_controller.law import LawOutput
-
-        if not dt > 0.0:
-            raise ControllerParameterError(f'dt: must be > 0, got {dt}')
-        o = self._out
-        if not cascade_step_kernel(self._gains, self._state, theta_d, theta_d_dot, theta,
-                                   theta_dot, theta_m, theta_m_dot, i_a, dt, o):
-            raise NonFiniteOutputError(
-                f'non-finite step (U = {o[1]}, i* = {o[4]}); state unchanged')
-        v, u, sat, vd_hat, i_ref, i_err, e, integral = o.tolist()
-        return LawOutput(v=v, u_unclipped=u, saturated=bool(sat), vd_hat=vd_hat,
-                         theta_md=i_ref, theta_md_dot=i_err, error=e, integral=integral)
+    kernel = staticmethod(cascade_step_kernel)
+    failure = staticmethod(cascade_failure)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Any
 
 from numba import njit
 import numpy as np
@@ -181,55 +182,46 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
     return True
 
 
-class VoltageLaw:
-    """Stateful discrete voltage law of one joint (SPEC §2).
+def voltage_failure(out: np.ndarray) -> str:
+    """The message of a non-finite voltage-law step, from its output vector."""
+    return (f'non-finite step (U = {out[1]}, v̂d = {out[3]}, θ̇md = {out[5]}); '
+            'state unchanged')
+
+
+class KernelLaw:
+    """A per-joint law whose step is one Numba kernel of :func:`law_step_kernel`'s signature.
+
+    Holds the gains (packed once per assignment), the state vector and the output vector;
+    subclasses set :attr:`kernel` and :attr:`failure` (the message of a non-finite step).
 
     Parameters
     ----------
-    params : VoltageLawParams
-        Gains and limits; may be replaced between steps via :attr:`params` (live tuning),
-        which keeps the state.
-
-    Notes
-    -----
-    State: the previous applied voltage v_{k-1}, the integral S_{k-1} and θmd_{k-1}, held in
-    one float64 vector (:data:`STATE_FIELDS`) that :func:`law_step_kernel` updates.
+    params
+        Gains and limits with a ``packed()`` row; may be replaced between steps via
+        :attr:`params` (live tuning), which keeps the state.
     """
 
-    def __init__(self, params: VoltageLawParams) -> None:
+    kernel: Any = None
+    failure: Any = None
+
+    def __init__(self, params: Any) -> None:
         self._state = np.zeros(len(STATE_FIELDS))
         self._out = np.zeros(len(OUTPUT_FIELDS))
         self.params = params
-        self.reset()
 
     @property
-    def params(self) -> VoltageLawParams:
+    def params(self) -> Any:
         """Gains and limits in use; assigning new ones keeps the state (live tuning)."""
         return self._params
 
     @params.setter
-    def params(self, params: VoltageLawParams) -> None:
+    def params(self, params: Any) -> None:
         self._params = params
         self._gains = params.packed()
 
     def reset(self) -> None:
-        """Return to the state before step 0 (v_{-1} = 0, S_{-1} = 0, no θmd_{-1})."""
+        """Return to the state before step 0."""
         self._state[:] = 0.0
-
-    @property
-    def v_prev(self) -> float:
-        """v_{k-1}: the last applied voltage [V]."""
-        return float(self._state[0])
-
-    @property
-    def integral(self) -> float:
-        """S_{k-1} [rad s]."""
-        return float(self._state[1])
-
-    @property
-    def theta_md_prev(self) -> float | None:
-        """θmd_{k-1} [rad], None before the first step."""
-        return float(self._state[2]) if self._state[3] else None
 
     def step(self, theta_d: float, theta_d_dot: float, theta: float, theta_dot: float,
              theta_m: float, theta_m_dot: float, i_a: float, dt: float) -> LawOutput:
@@ -244,7 +236,7 @@ class VoltageLaw:
         theta_m, theta_m_dot : float
             Measured rotor angle [rad] and velocity [rad/s] (motor side of the gear).
         i_a : float
-            Measured armature current [A] (used only for v̂d).
+            Measured armature current [A].
         dt : float
             Time since the previous sample [s]: the nominal period ε in lockstep, the
             measured interval in free-running mode. Must be > 0.
@@ -262,11 +254,45 @@ class VoltageLaw:
         if not dt > 0.0:
             raise ControllerParameterError(f'dt: must be > 0, got {dt}')
         o = self._out
-        if not law_step_kernel(self._gains, self._state, theta_d, theta_d_dot, theta,
-                               theta_dot, theta_m, theta_m_dot, i_a, dt, o):
-            raise NonFiniteOutputError(
-                f'non-finite step (U = {o[1]}, v̂d = {o[3]}, θ̇md = {o[5]}); state unchanged')
+        if not self.kernel(self._gains, self._state, theta_d, theta_d_dot, theta, theta_dot,
+                           theta_m, theta_m_dot, i_a, dt, o):
+            raise NonFiniteOutputError(self.failure(o))
         v, u, sat, vd_hat, theta_md, theta_md_dot, e, integral = o.tolist()
         return LawOutput(v=v, u_unclipped=u, saturated=bool(sat), vd_hat=vd_hat,
                          theta_md=theta_md, theta_md_dot=theta_md_dot, error=e,
                          integral=integral)
+
+
+class VoltageLaw(KernelLaw):
+    """Stateful discrete voltage law of one joint (SPEC §2).
+
+    Parameters
+    ----------
+    params : VoltageLawParams
+        Gains and limits; may be replaced between steps via :attr:`params` (live tuning),
+        which keeps the state.
+
+    Notes
+    -----
+    State: the previous applied voltage v_{k-1}, the integral S_{k-1} and θmd_{k-1}, held in
+    one float64 vector (:data:`STATE_FIELDS`) that :func:`law_step_kernel` updates; Ia is
+    used only for the v̂d estimate.
+    """
+
+    kernel = staticmethod(law_step_kernel)
+    failure = staticmethod(voltage_failure)
+
+    @property
+    def v_prev(self) -> float:
+        """v_{k-1}: the last applied voltage [V]."""
+        return float(self._state[0])
+
+    @property
+    def integral(self) -> float:
+        """S_{k-1} [rad s]."""
+        return float(self._state[1])
+
+    @property
+    def theta_md_prev(self) -> float | None:
+        """θmd_{k-1} [rad], None before the first step."""
+        return float(self._state[2]) if self._state[3] else None

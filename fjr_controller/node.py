@@ -19,7 +19,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import rclpy.clock
-import rclpy.duration
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -38,8 +37,8 @@ from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
                                   REFERENCE_QOS, STREAM_QOS)
 from fjr_msgs_py.convert import lockstep_stamp_problem, MAX_FUTURE_NS, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
-                              FINAL_REPORT_ACK_S, ForeignPublisher, PublisherGuard, watch)
+from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
+                              PublisherGuard, report_foreign, watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import decode_window, ReferenceTrack
 from fjr_msgs_py.ros import diagnostic_array, qos_profile
@@ -236,16 +235,10 @@ class VoltageController(Node):
         The node then exits with :data:`~fjr_msgs_py.guard.EXIT_FOREIGN_PUBLISHER`; in real
         time the plant's command timeout puts the motor at 0 V.
         """
-        stop = self.foreign_policy == 'stop'
-        what = (f'{self.joint}: foreign publisher(s): {PublisherGuard.describe(found)}; '
-                + ('stopped (foreign_publishers = stop)' if stop
-                   else 'going on (foreign_publishers = warn)'))
-        self.pub_diag.publish(diagnostic_array(
-            self.get_clock().now().to_msg(), self.get_name(), DiagnosticStatus.ERROR, what,
-            self.joint, {'foreign_publishers': PublisherGuard.describe(self.guard.foreign)}))
-        if stop and self.stop_code is None:
-            self.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=FINAL_REPORT_ACK_S))
-            self.stop_code = EXIT_FOREIGN_PUBLISHER
+        code = report_foreign(self, found, self.foreign_policy, self.joint,
+                              prefix=f'{self.joint}: ', wait=self.stop_code is None)
+        if self.stop_code is None:
+            self.stop_code = code
 
     def step_local(self, stamp: int, theta: float, theta_dot: float, theta_m: float,
                    theta_m_dot: float, current: float) -> float | None:

@@ -33,6 +33,18 @@ def _get(p: Mapping[str, Any], name: str) -> Any:
     return p[name]
 
 
+def _build(cls: Any, fields: dict[str, str], p: Mapping[str, Any]) -> Any:
+    """``cls(**fields from p)``; an error names the ROS parameter, not the field."""
+    try:
+        return cls(**{f: _get(p, name) for name, f in fields.items()})
+    except ControllerParameterError as exc:
+        field, sep, reason = str(exc).partition(':')
+        ros_name = {f: n for n, f in fields.items()}.get(field)
+        if ros_name is None or not sep:
+            raise
+        raise ControllerParameterError(f'{ros_name}:{reason}') from exc
+
+
 def law_params_from_ros(p: Mapping[str, Any]) -> VoltageLawParams:
     """Build :class:`VoltageLawParams` from ROS parameter values (names as in the scenarios).
 
@@ -41,14 +53,7 @@ def law_params_from_ros(p: Mapping[str, Any]) -> VoltageLawParams:
     ControllerParameterError
         Whose message starts with the ROS parameter name (e.g. ``u_max_v: must be > 0``).
     """
-    try:
-        return VoltageLawParams(**{f: _get(p, name) for name, f in LAW_PARAMETER_FIELDS.items()})
-    except ControllerParameterError as exc:
-        field, sep, reason = str(exc).partition(':')
-        ros_name = {f: n for n, f in LAW_PARAMETER_FIELDS.items()}.get(field)
-        if ros_name is None or not sep:
-            raise
-        raise ControllerParameterError(f'{ros_name}:{reason}') from exc
+    return _build(VoltageLawParams, LAW_PARAMETER_FIELDS, p)
 
 
 def control_period_from_ros(p: Mapping[str, Any]) -> float:
@@ -105,15 +110,7 @@ def cascade_params_from_ros(p: Mapping[str, Any]) -> CascadeParams:
     ControllerParameterError
         Whose message starts with the ROS parameter name.
     """
-    try:
-        return CascadeParams(**{f: _get(p, name)
-                                for name, f in CASCADE_PARAMETER_FIELDS.items()})
-    except ControllerParameterError as exc:
-        field, sep, reason = str(exc).partition(':')
-        ros_name = {f: n for n, f in CASCADE_PARAMETER_FIELDS.items()}.get(field)
-        if ros_name is None or not sep:
-            raise
-        raise ControllerParameterError(f'{ros_name}:{reason}') from exc
+    return _build(CascadeParams, CASCADE_PARAMETER_FIELDS, p)
 
 
 def make_law(p: Mapping[str, Any]) -> Any:

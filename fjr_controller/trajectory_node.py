@@ -17,7 +17,6 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy.clock
-import rclpy.duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -32,8 +31,8 @@ from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STA
                                   REALTIME_READER_QOS, REFERENCE, REFERENCE_QOS, state_names)
 from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
-                              FINAL_REPORT_ACK_S, ForeignPublisher, PublisherGuard, watch)
+from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
+                              PublisherGuard, report_foreign, watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, stamp_ns_of_cdr
@@ -100,16 +99,10 @@ class TrajectoryNode(Node):
 
     def on_foreign(self, found: list[ForeignPublisher]) -> None:
         """A foreign publisher of the clock or the samples: report; with ``stop``, exit."""
-        stop = self.foreign_policy == 'stop'
-        what = (f'foreign publisher(s): {PublisherGuard.describe(found)}; '
-                + ('stopped (foreign_publishers = stop)' if stop
-                   else 'going on (foreign_publishers = warn)'))
-        self.pub_diag.publish(diagnostic_array(
-            self.get_clock().now().to_msg(), self.get_name(), DiagnosticStatus.ERROR, what,
-            'fjr', {'foreign_publishers': PublisherGuard.describe(self.guard.foreign)}))
-        if stop and self.stop_code is None:
-            self.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=FINAL_REPORT_ACK_S))
-            self.stop_code = EXIT_FOREIGN_PUBLISHER
+        code = report_foreign(self, found, self.foreign_policy, 'fjr',
+                              wait=self.stop_code is None)
+        if self.stop_code is None:
+            self.stop_code = code
 
     def _begin(self, t0: int) -> None:
         self.t0 = t0

@@ -195,3 +195,30 @@ def watch(node: Any, guard: PublisherGuard, period_s: float,
     timer = node.create_timer(period_s, tick, clock=steady)
     tick()
     return timer
+
+
+def report_foreign(node: Any, found: list[ForeignPublisher], policy: str, hardware_id: str,
+                   *, prefix: str = '', wait: bool = True) -> int | None:
+    """A consuming node's reaction: an ERROR on ``node.pub_diag`` naming ``found``.
+
+    With ``policy`` ``stop`` the report is waited for when ``wait`` (acknowledged by the
+    recorder, up to :data:`FINAL_REPORT_ACK_S`) and :data:`EXIT_FOREIGN_PUBLISHER` returned,
+    the node's exit code; with ``warn``, None.
+    """
+    import rclpy.duration
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from fjr_msgs_py.ros import diagnostic_array
+
+    stop = policy == 'stop'
+    what = (f'{prefix}foreign publisher(s): {PublisherGuard.describe(found)}; '
+            + ('stopped (foreign_publishers = stop)' if stop
+               else 'going on (foreign_publishers = warn)'))
+    node.pub_diag.publish(diagnostic_array(
+        node.get_clock().now().to_msg(), node.get_name(), DiagnosticStatus.ERROR, what,
+        hardware_id, {'foreign_publishers': PublisherGuard.describe(node.guard.foreign)}))
+    if not stop:
+        return None
+    if wait:
+        node.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=FINAL_REPORT_ACK_S))
+    return EXIT_FOREIGN_PUBLISHER
