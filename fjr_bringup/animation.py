@@ -21,14 +21,13 @@ MAX_FRAMES = 80
 
 def arm_params(run: Run) -> Any:
     """The plant parameters of a run (from its run description), or None."""
-    from fjr_bringup.scenario import node_params
-    from fjr_plant.params import plant_params_from_ros
+    from fjr_bringup.scenario import plant_params_of
 
     params = run.info.get('params')
     if not params:
         return None
     try:
-        return plant_params_from_ros(node_params(params, 'plant'))
+        return plant_params_of(params)
     except Exception:  # noqa: BLE001 - a bag without the arm: no animation
         return None
 
@@ -36,7 +35,7 @@ def arm_params(run: Run) -> Any:
 def _points(params: Any, q: np.ndarray) -> np.ndarray:
     from fjr_plant.urdf import link_frames
 
-    return np.array([[0.0, 0.0, 0.0]] + [T[:3, 3] for T in link_frames(params, q)])
+    return np.array([params.arm.base[:3, 3]] + [T[:3, 3] for T in link_frames(params, q)])
 
 
 def write_arm_gif(run: Run, path: Path, title: str) -> Path | None:

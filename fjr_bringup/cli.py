@@ -13,14 +13,23 @@ from typing import Any, Callable, Sequence
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser
 from fjr_bringup.errors import FjrError
 from fjr_controller.baselines import CONTROLLERS
-from fjr_bringup.scenario import SCENARIO_NAMES
+from fjr_bringup.scenario import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 
 DEFAULT_OUT = Path('runs')
 
 
+def _robot_arg(p: argparse.ArgumentParser, default: str) -> None:
+    p.add_argument('--robot', default=None, metavar='FILE',
+                   help='the robot: a URDF (links, revolute joints, inertials; motors, gears and '
+                   'springs in its <ros2_control> block) or a robot params file (plant: '
+                   f'ros__parameters); default {default}')
+
+
 def _scenario_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument('scenario', help=f'scenario id ({", ".join(SCENARIO_NAMES)}) or a ROS 2 '
-                   'params file (node-name keyed, ros__parameters)')
+    ids = ', '.join((*SCENARIO_NAMES, *EXAMPLE_SCENARIOS))
+    p.add_argument('scenario', help=f'scenario id ({ids}) or a ROS 2 params file (node-name '
+                   'keyed, ros__parameters)')
+    _robot_arg(p, 'config/robot.yaml (arm6: config/arm6.urdf)')
     p.add_argument('--duration', type=_positive_duration, default=None, metavar='S',
                    help='simulated duration [s] (default: the scenario\'s plant.duration_s)')
     p.add_argument('--set', dest='sets', action='append', default=[],
@@ -89,7 +98,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from fjr_bringup.scenario import load_scenario
     from fjr_bringup.simulate import LatencyModel, progress_printer, simulate, sweep_runs
 
-    scenario = load_scenario(args.scenario, args.sets)
+    scenario = load_scenario(args.scenario, args.sets, args.robot)
     out = _out_dir(args, scenario.name)
     if out.exists() and any(out.iterdir()):
         raise FjrError(f'{out} exists and is not empty; choose a new --out')
@@ -123,7 +132,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """
     from fjr_bringup.sweep import make_study, progress_line, run_study
 
-    study = make_study(args.scenario, sets=args.sets, duration=args.duration, vary=args.vary,
+    study = make_study(args.scenario, robot=args.robot, sets=args.sets, duration=args.duration,
+                       vary=args.vary,
                        sample=args.sample, samples=args.samples, seed=args.seed,
                        bag=not args.no_bag)
     out = _out_dir(args, f'sweep-{Path(args.scenario).stem}')
@@ -154,7 +164,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     out = _out_dir(args, f'tune-{Path(args.scenario).stem}-{args.controller or "voltage"}')
     sets = [s for s in args.sets if not s.startswith('controller=')]
-    summary = tune(args.scenario, out, sets=sets, controller=args.controller or 'voltage',
+    summary = tune(args.scenario, out, robot=args.robot, sets=sets,
+                   controller=args.controller or 'voltage',
                    duration=args.duration, objective=args.objective, penalty=args.penalty,
                    penalty_weight=args.penalty_weight, maxiter=args.maxiter,
                    popsize=args.popsize, seed=args.seed, workers=args.workers,
@@ -314,8 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('urdf', help='the arm as a URDF robot description',
                        description=cmd_urdf.__doc__)
     p.add_argument('--robot', default=None, metavar='FILE',
-                   help='robot params file (plant: ros__parameters; default config/robot.yaml)'
-                   ' or a scenario id')
+                   help='robot params file (plant: ros__parameters; default config/robot.yaml),'
+                   ' a URDF (printed as it is) or a scenario id')
     p.add_argument('--out', default=None, metavar='FILE', help='write there (default: stdout)')
     p.set_defaults(func=cmd_urdf)
 

@@ -299,7 +299,7 @@ def run_graph_cli(args: argparse.Namespace) -> int:
     from fjr_bringup.metrics import run_metrics
     from fjr_bringup.report import report_text
 
-    scenario = load_scenario(args.scenario, args.sets)
+    scenario = load_scenario(args.scenario, args.sets, getattr(args, 'robot', None))
     if scenario.sweep() is not None:
         raise FjrError(f'{scenario.name} declares a sweep; run each value with --set, e.g. '
                        f'--set control_period_s=0.005')

@@ -110,10 +110,9 @@ def _extras(info: dict[str, Any] | None) -> Any:
     if not info or 'params' not in info or not info.get('control_period_s'):
         return None
     from fjr_bringup.bag import BagExtras
-    from fjr_bringup.scenario import node_params
-    from fjr_plant.params import plant_params_from_ros
+    from fjr_bringup.scenario import plant_params_of
     try:
-        params = plant_params_from_ros(node_params(info['params'], 'plant'))
+        params = plant_params_of(info['params'])
     except Exception:  # noqa: BLE001 - a run description without the arm: no /tf
         return None
     return BagExtras(params, period_ns(float(info['control_period_s'])))

@@ -1,9 +1,14 @@
 """Scenarios: ROS 2 params files (``--ros-args --params-file`` format) for sim and graph.
 
-A scenario is ``config/robot.yaml`` followed by one node-name keyed file (``sim1`` …
-``sim6`` in ``config/scenarios/`` or any path). Later files override earlier ones; ``/**``
-holds parameters that every node shares. ``--set [node:]name=value`` overrides a parameter in
-every node block that has it (or only in ``node``).
+A scenario is a robot followed by one node-name keyed file (``sim1`` … ``sim6``, ``arm6`` in
+``config/scenarios/`` or any path). The robot is ``config/robot.yaml`` (``arm6``:
+``config/arm6.urdf``) unless ``--robot FILE`` names another: a params file with a ``plant``
+block, or a URDF, which becomes the plant's ``robot_description`` with the motor, gear and
+spring parameters of its ``<ros2_control>`` block as the ``motor.*`` / ``joint.*`` parameters.
+Later files override earlier ones, and a layer that sets ``plant.robot_description`` replaces
+the robot of the layers before it (their ``dh.*`` / ``link.*`` are dropped); ``/**`` holds
+parameters that every node shares. ``--set [node:]name=value`` overrides a parameter in every
+node block that has it (or only in ``node``).
 """
 
 from __future__ import annotations
@@ -28,14 +33,17 @@ from fjr_controller.params import (control_period_from_ros, law_params_from_ros,
                                    trajectory_params_from_ros)
 from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
-from fjr_msgs_py.params import ParamSpec
+from fjr_msgs_py.params import ParamSpec, with_defaults
 from fjr_plant.errors import PlantParameterError
 from fjr_plant.node_params import PLANT_SPECS
-from fjr_plant.params import PlantParams, plant_params_from_ros
+from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, PlantParams, plant_params_from_ros
 
 WILDCARD = '/**'
 SWEEP_NODE = 'fjr_sweep'
+#: The paper's scenarios (SPEC §4).
 SCENARIO_NAMES: tuple[str, ...] = ('sim1', 'sim2', 'sim3', 'sim4', 'sim5', 'sim6')
+#: Example scenarios beyond the paper, with the robot file each runs on (in config/).
+EXAMPLE_SCENARIOS: dict[str, str] = {'arm6': 'arm6.urdf'}
 
 NodeParams = dict[str, dict[str, Any]]
 
@@ -90,6 +98,10 @@ def check_keys(layers: list[tuple[Path, NodeParams]]) -> None:
     for path, layer in layers:
         for node, params in layer.items():
             known = known_parameters(node, joints)
+            if known is None and node.endswith('_controller'):
+                raise ScenarioError(f"{path}: node '{node}' controls no joint of the robot "
+                                    f"(its joints: {', '.join(joints)}); is the scenario "
+                                    'written for another robot (--robot)?')
             if known is None:
                 raise ScenarioError(f"{path}: unknown node '{node}' (the graph has plant, "
                                     'trajectory, recorder, <joint>_controller, /**)')
@@ -102,7 +114,7 @@ def check_keys(layers: list[tuple[Path, NodeParams]]) -> None:
     for node, specs in required:
         eff = node_params(merged, node)
         for spec in specs:
-            if spec.default is None and spec.name not in eff and not (
+            if spec.default is None and not spec.optional and spec.name not in eff and not (
                     spec.name == 'joint' and node.endswith('_controller')):
                 raise ScenarioError(f"missing parameter '{node}.{spec.name}' "
                                     f'(searched: {searched})')
@@ -178,12 +190,45 @@ def load_params_file(path: Path) -> NodeParams:
 
 
 def merge(layers: Iterable[NodeParams]) -> NodeParams:
-    """Merge params files, later ones overriding earlier ones per node and parameter."""
+    """Merge params files, later ones overriding earlier ones per node and parameter.
+
+    A layer whose ``plant`` block sets a ``robot_description`` replaces the robot before it:
+    the earlier ``dh.*`` / ``link.*`` parameters are dropped.
+    """
     out: NodeParams = {}
     for layer in layers:
+        if layer.get('plant', {}).get('robot_description'):
+            for name in GEOMETRY_PARAMETER_NAMES:
+                out.get('plant', {}).pop(name, None)
         for node, params in layer.items():
             out.setdefault(node, {}).update(copy.deepcopy(params))
     return out
+
+
+def robot_layer(path: Path) -> NodeParams:
+    """A robot file as a params layer: a params file as it is, a URDF (``.urdf``) as plant params.
+
+    A URDF gives the plant's ``robot_description``, ``joint_names`` and its ``<ros2_control>``
+    values as the ``motor.*`` / ``joint.*`` parameters.
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or is not a URDF fjr can model.
+    """
+    path = Path(path)
+    if path.suffix.lower() != '.urdf':
+        return load_params_file(path)
+    from fjr_plant.urdf import motor_params_from_urdf, read_urdf
+
+    try:
+        robot = read_urdf(path)
+        plant: dict[str, Any] = {'robot_description': robot.text,
+                                 'joint_names': [j.name for j in robot.chain]}
+        plant.update(motor_params_from_urdf(robot))
+    except PlantParameterError as exc:
+        raise ScenarioError(str(exc)) from exc
+    return {'plant': plant}
 
 
 def parse_set(item: str) -> tuple[str | None, str, Any]:
@@ -268,6 +313,17 @@ def node_params(params: NodeParams, node: str) -> dict[str, Any]:
     return {**params.get(WILDCARD, {}), **params.get(node, {})}
 
 
+def plant_params_of(params: NodeParams) -> PlantParams:
+    """The plant's parameters in ``params`` (the plant node's defaults for what is unset).
+
+    Raises
+    ------
+    PlantParameterError
+        Naming the first missing or invalid parameter.
+    """
+    return plant_params_from_ros(with_defaults(PLANT_SPECS, node_params(params, 'plant')))
+
+
 def write_params_file(params: NodeParams, path: Path) -> Path:
     """Write merged parameters as one ROS 2 params file (nested keys)."""
     doc = {node: {'ros__parameters': _unflatten(p)} for node, p in params.items()}
@@ -314,7 +370,7 @@ class Scenario:
 
     def plant_params(self) -> PlantParams:
         """The plant's physical parameters."""
-        return self._wrap(lambda: plant_params_from_ros(node_params(self.params, 'plant')))
+        return self._wrap(lambda: plant_params_of(self.params))
 
     def law_params(self, joint: str) -> VoltageLawParams:
         """Voltage-law parameters of one joint's controller node."""
@@ -402,23 +458,39 @@ class Scenario:
             raise ScenarioError(f'{self.name}: missing parameter {exc}') from exc
 
 
-def resolve_files(scenario: str) -> tuple[str, tuple[Path, ...]]:
-    """Scenario id or path -> ``(name, files)``; robot.yaml always comes first."""
+def resolve_files(scenario: str, robot: str | None = None) -> tuple[str, tuple[Path, ...]]:
+    """Scenario id or path -> ``(name, files)``; the robot file always comes first.
+
+    ``robot``: a robot params file or URDF; None: ``config/robot.yaml`` (an example
+    scenario's own robot for the ids of :data:`EXAMPLE_SCENARIOS`).
+    """
     cdir = config_dir()
-    robot = cdir / 'robot.yaml'
-    if scenario in SCENARIO_NAMES:
-        return scenario, (robot, cdir / 'scenarios' / f'{scenario}.yaml')
-    path = Path(scenario)
-    if not path.is_file():
-        raise ScenarioError(f'{scenario!r} is neither a scenario ({", ".join(SCENARIO_NAMES)}) '
-                            'nor an existing params file')
-    return path.stem, (robot, path)
+    if scenario in SCENARIO_NAMES or scenario in EXAMPLE_SCENARIOS:
+        name, path = scenario, cdir / 'scenarios' / f'{scenario}.yaml'
+    else:
+        path = Path(scenario)
+        if not path.is_file():
+            known = ', '.join((*SCENARIO_NAMES, *EXAMPLE_SCENARIOS))
+            raise ScenarioError(
+                f'{scenario!r} is neither a scenario ({known}) nor an existing params file')
+        name = path.stem
+    if robot is None:
+        robot_file = cdir / EXAMPLE_SCENARIOS.get(scenario, 'robot.yaml')
+    else:
+        robot_file = Path(robot)
+        if not robot_file.is_file():
+            raise ScenarioError(f'--robot {robot}: no such file')
+    return name, (robot_file, path)
 
 
-def load_scenario(scenario: str, sets: Iterable[str] = ()) -> Scenario:
-    """Load a scenario by id or params-file path and apply ``--set`` overrides."""
-    name, files = resolve_files(scenario)
-    layers = [(f, load_params_file(f)) for f in files]
+def load_scenario(scenario: str, sets: Iterable[str] = (),
+                  robot: str | None = None) -> Scenario:
+    """Load a scenario by id or params-file path and apply ``--set`` overrides.
+
+    ``robot``: the robot file to run it on (see :func:`resolve_files`).
+    """
+    name, files = resolve_files(scenario, robot)
+    layers = [(files[0], robot_layer(files[0]))] + [(f, load_params_file(f)) for f in files[1:]]
     check_keys(layers)
     params = merge(layer for _, layer in layers)
     return Scenario(name, files, params).with_sets(sets)
@@ -450,22 +522,23 @@ def baseline_gains(plant: PlantParams, i: int, eps: float, p: dict[str, Any],
 
 
 def robot_params(robot: str | None = None) -> PlantParams:
-    """The plant's physical parameters from a robot params file or a scenario id.
+    """The plant's physical parameters from a robot file (params file or URDF) or scenario id.
 
-    None: ``config/robot.yaml``. A file needs a ``plant`` block with every robot parameter.
+    None: ``config/robot.yaml``. A params file needs a ``plant`` block with every robot
+    parameter; a URDF needs the ``<ros2_control>`` values of :data:`fjr_plant.urdf.MOTOR_PARAMS`.
 
     Raises
     ------
     ScenarioError
         If the file cannot be read or lacks parameters.
     """
-    if robot is None or robot in SCENARIO_NAMES:
+    if robot is None or robot in SCENARIO_NAMES or robot in EXAMPLE_SCENARIOS:
         return load_scenario(robot or 'sim1').plant_params()
     path = Path(robot)
     if not path.is_file():
-        raise ScenarioError(f'{robot}: no such robot params file or scenario id')
-    layer = load_params_file(path)
+        raise ScenarioError(f'{robot}: no such robot file or scenario id')
+    layer = robot_layer(path)
     try:
-        return plant_params_from_ros(node_params(layer, 'plant'))
+        return plant_params_of(layer)
     except PlantParameterError as exc:
         raise ScenarioError(f'{path}: {exc}') from exc

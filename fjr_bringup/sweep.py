@@ -91,13 +91,16 @@ class Study:
     bag: bool = True
     #: The scenario's own values of the ``scale``-sampled parameters.
     base: tuple[tuple[str, Any], ...] = ()
+    #: The robot file (``--robot``; None: the scenario's own).
+    robot: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-able form (``sweep.json``)."""
         return {'scenario': self.scenario, 'sets': list(self.sets), 'duration_s': self.duration,
                 'vary': [[n, list(v)] for n, v in self.vary],
                 'sample': [[s.name, s.kind, s.a, s.b] for s in self.sample],
-                'samples': self.samples, 'seed': self.seed, 'bag': self.bag}
+                'samples': self.samples, 'seed': self.seed, 'bag': self.bag,
+                **({'robot': self.robot} if self.robot else {})}
 
     @property
     def varied(self) -> list[str]:
@@ -120,7 +123,8 @@ class Study:
         for i, values in enumerate(grid):
             sets = {k: v for k, v in values.items() if k != 'sample'}
             digest = hashlib.sha1(json.dumps(
-                [self.scenario, list(self.sets), self.duration, sorted(values.items())],
+                [self.scenario, list(self.sets), self.duration, sorted(values.items()),
+                 *([self.robot] if self.robot else [])],
                 default=str).encode()).hexdigest()[:8]
             out.append(RunSpec(i, f'r{i:04d}-{digest}', {**sets, **(
                 {'sample': values['sample']} if 'sample' in values else {})}))
@@ -178,7 +182,8 @@ def parse_sample(item: str) -> Sampled:
     return Sampled(name, parts[0], a, b)
 
 
-def make_study(scenario: str, *, sets: Sequence[str] = (), duration: float | None = None,
+def make_study(scenario: str, *, robot: str | None = None, sets: Sequence[str] = (),
+               duration: float | None = None,
                vary: Sequence[str] = (), sample: Sequence[str] = (), samples: int = 0,
                seed: int = 0, bag: bool = True) -> Study:
     """Parse and check a study's arguments (every run's overrides are tried first).
@@ -194,7 +199,7 @@ def make_study(scenario: str, *, sets: Sequence[str] = (), duration: float | Non
     """
     from fjr_bringup.scenario import load_scenario
 
-    base = load_scenario(scenario, sets)
+    base = load_scenario(scenario, sets, robot)
     grid = [parse_vary(v) for v in vary]
     sampled = tuple(parse_sample(s) for s in sample)
     declared = base.sweep()
@@ -223,7 +228,7 @@ def make_study(scenario: str, *, sets: Sequence[str] = (), duration: float | Non
                 s.name.split(':')[-1]]))
     study = Study(scenario=scenario, sets=tuple(sets), duration=duration, vary=tuple(grid),
                   sample=sampled, samples=samples, seed=seed, bag=bag,
-                  base=tuple(base_values))
+                  base=tuple(base_values), robot=robot)
     for name, values in grid:  # every value must be a valid override (fail before running)
         for v in values:
             base.with_sets([f'{name}={_text(v)}'])
@@ -250,7 +255,7 @@ def run_one(study: Study, spec: RunSpec, out_dir: str) -> dict[str, Any]:
     try:
         if run_dir.exists():  # a run cut short before: start it afresh
             shutil.rmtree(run_dir)
-        sc = load_scenario(study.scenario, [*study.sets, *spec.sets])
+        sc = load_scenario(study.scenario, [*study.sets, *spec.sets], study.robot)
         res = simulate(sc, run_dir, study.duration, bag=study.bag)
         row['status'] = 'ok'
         row['error'] = ''
@@ -389,7 +394,7 @@ def _warm_up(study: Study) -> None:
     from fjr_bringup.fastsim import run_lockstep
     from fjr_bringup.scenario import load_scenario
     try:
-        run_lockstep(load_scenario(study.scenario, study.sets), 1)
+        run_lockstep(load_scenario(study.scenario, study.sets, study.robot), 1)
     except Exception:  # noqa: BLE001 - a run's own error shows in its row
         pass
 

@@ -8,36 +8,14 @@ the arm moving from any fjr bag together with ``/robot_description``.
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
-import numpy as np
 from scipy.spatial.transform import Rotation
 
 from fjr_msgs_py.contract import TF_TYPE
 from fjr_msgs_py.convert import NS_PER_S
 from fjr_plant.params import PlantParams
-from fjr_plant.urdf import fixed_part
-
-
-def _rz(q: float) -> np.ndarray:
-    c, s = math.cos(q), math.sin(q)
-    return np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
-                     [0.0, 0.0, 0.0, 1.0]])
-
-
-def joint_transforms(params: PlantParams, q: Sequence[float]) -> list[tuple[str, str,
-                                                                             np.ndarray]]:
-    """``(parent, child, 4 × 4 transform)`` of every URDF joint at angles ``q`` [rad]."""
-    arm = params.arm
-    out = []
-    parent, origin = 'base_link', np.eye(4)
-    for i in range(params.n):
-        child = f'link{i + 1}'
-        out.append((parent, child, origin @ _rz(float(q[i]))))
-        parent, origin = child, fixed_part(arm.d[i], arm.a[i], arm.alpha[i])
-    out.append((parent, 'tool0', origin))
-    return out
+from fjr_plant.urdf import joint_transforms
 
 
 class TfEncoder:

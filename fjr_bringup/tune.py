@@ -61,6 +61,7 @@ class Problem:
     names: tuple[str, ...]
     objective: str
     penalty_weight: float
+    robot: str | None = None
 
     def sets_for(self, x: Sequence[float]) -> list[str]:
         """The ``--set`` items of candidate ``x`` (every joint's controller)."""
@@ -76,7 +77,7 @@ def score(problem: Problem, x: Sequence[float]) -> float:
     from fjr_bringup.simulate import loop_settings, run_info, steps_for
 
     try:
-        sc = load_scenario(problem.scenario, problem.sets_for(x))
+        sc = load_scenario(problem.scenario, problem.sets_for(x), problem.robot)
         duration = sc.duration if problem.duration is None else problem.duration
         arrays = run_lockstep(sc, steps_for(duration, sc.control_period))
         run = arrays.to_run(run_info(sc, 'offline', duration), Path('-'), loop_settings(sc)[1])
@@ -134,7 +135,8 @@ class _Objective:
         return score(self.problem, x)
 
 
-def tune(scenario: str, out_dir: Path, *, sets: Sequence[str] = (), controller: str = 'voltage',
+def tune(scenario: str, out_dir: Path, *, robot: str | None = None, sets: Sequence[str] = (),
+         controller: str = 'voltage',
          duration: float | None = None, objective: str = 'rms_error',
          penalty: str | None = None, penalty_weight: float = 1e-3, maxiter: int = 20,
          popsize: int = 10, seed: int = 0, workers: int | None = None,
@@ -161,11 +163,11 @@ def tune(scenario: str, out_dir: Path, *, sets: Sequence[str] = (), controller: 
     if out_dir.exists() and any(out_dir.iterdir()):
         raise FjrError(f'{out_dir} exists and is not empty; choose a new --out')
     out_dir.mkdir(parents=True, exist_ok=True)
-    base = load_scenario(scenario, [*sets, f'controller={controller}'])
+    base = load_scenario(scenario, [*sets, f'controller={controller}'], robot)
     names = tuple(n for n, _, _ in SEARCH[controller])
     bounds = [(lo, hi) for _, lo, hi in SEARCH[controller]]
     problem = Problem(scenario, tuple(sets), duration, controller, names, objective,
-                      penalty_weight if penalty == 'chatter' else 0.0)
+                      penalty_weight if penalty == 'chatter' else 0.0, robot)
     joint0 = base.controller_params(base.joint_names[0])
     start = [float(joint0[n]) for n in names]
     start_score = score(problem, start)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Mapping
 
 #: Parameter types understood by :class:`ParamSpec`.
 TYPES = ('bool', 'int', 'double', 'string', 'double_array', 'string_array')
@@ -22,11 +22,14 @@ class ParamSpec:
     description : str
         What it is, with its unit.
     default : object or None
-        Default value; None means required (the node fails at start-up, naming it).
+        Default value; None means required (the node fails at start-up, naming it), unless
+        ``optional``.
     min, max : float or None
         Inclusive range advertised in the descriptor (validation may be stricter).
     read_only : bool
         True where a live change is unsafe.
+    optional : bool
+        With no default: the parameter may stay unset (its value is then None).
     """
 
     name: str
@@ -36,6 +39,7 @@ class ParamSpec:
     min: float | None = None
     max: float | None = None
     read_only: bool = True
+    optional: bool = False
 
     def __post_init__(self) -> None:
         if self.type not in TYPES:
@@ -48,11 +52,17 @@ def spec_table(specs: list[ParamSpec]) -> str:
              '|---|---|---|---|---|---|']
     for s in specs:
         rng = '' if s.min is None and s.max is None else f'[{s.min}, {s.max}]'
-        dflt = 'required' if s.default is None else f'`{s.default}`'
+        dflt = (('unset' if s.optional else 'required') if s.default is None
+                else f'`{s.default}`')
         desc = s.description.replace('|', '\\|')
         lines.append(f'| `{s.name}` | {s.type} | {dflt} | {rng} | '
                      f'{"no" if s.read_only else "yes"} | {desc} |')
     return '\n'.join(lines)
+
+
+def with_defaults(specs: list[ParamSpec], values: Mapping[str, Any]) -> dict[str, Any]:
+    """The parameters a node declaring ``specs`` would hold: defaults overlaid by ``values``."""
+    return {**{s.name: s.default for s in specs if s.default is not None}, **values}
 
 
 def wants_help(argv: list[str]) -> bool:
@@ -69,7 +79,8 @@ def node_help(executable: str, summary: str, specs: list[ParamSpec] | None,
     if specs:
         lines += ['parameters:']
         for s in specs:
-            default = 'required' if s.default is None else repr(s.default)
+            default = (('unset' if s.optional else 'required') if s.default is None
+                       else repr(s.default))
             lines.append(f'  {s.name} ({s.type}, {default}): {s.description}')
     if extra:
         lines += ['', extra]

@@ -67,11 +67,12 @@ def declare_specs(node: Node, specs: list[ParamSpec]) -> dict[str, Any]:
                 # the (coerced) override with its type and range checks.
                 value = _coerce(spec, overrides[spec.name].value)
                 overrides[spec.name] = Parameter(spec.name, value=value)
-            elif spec.default is None:
+            elif spec.default is None and not spec.optional:
                 raise ParameterStartupError(
                     f'parameter {spec.name!r} is required ({spec.description})')
             else:
-                value = spec.default
+                # an optional parameter without default is declared unset (value None)
+                value = _RCL_TYPES[spec.type] if spec.default is None else spec.default
             p = node.declare_parameter(spec.name, value, desc)
         except ParameterStartupError:
             raise

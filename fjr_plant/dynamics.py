@@ -32,11 +32,16 @@ from numpy.typing import ArrayLike
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.params import ArmParams
 
-#: Columns of the packed arm array: d, a, sin(alpha), cos(alpha), mass, com(x, y, z),
-#: inertia (Ixx, Iyy, Izz).  Kernels read only these leading columns, so a wider array whose
-#: first ARM_COLS columns follow this layout (the plant pack of fjr_plant.model) also works.
-ARM_COLS = 11
-_D, _A, _SA, _CA, _M, _CX, _CY, _CZ, _IXX, _IYY, _IZZ = range(ARM_COLS)
+#: Columns of the packed arm array, one row per joint i (frame i = frame i-1 · Rz(q_i) · B_i,
+#: see :class:`~fjr_plant.params.ArmParams`): the rotation of B_i row-major (R00 … R22), the
+#: origin of frame i from the origin of frame i-1 expressed in frame i (p*), the mass, the CoM
+#: in frame i, the inertia tensor about the CoM in frame i (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), and
+#: the unit vector opposite to gravity in frame 0 (the same in every row).  Kernels read only
+#: these leading columns, so a wider array whose first ARM_COLS columns follow this layout (the
+#: plant pack of fjr_plant.model) also works.
+ARM_COLS = 25
+(_R00, _R01, _R02, _R10, _R11, _R12, _R20, _R21, _R22, _PX, _PY, _PZ, _M, _CX, _CY, _CZ,
+ _IXX, _IYY, _IZZ, _IXY, _IXZ, _IYZ, _UX, _UY, _UZ) = range(ARM_COLS)
 
 # id(arm) -> (weak reference to arm, packed array); entries vanish with their arm.
 _PACK_CACHE: dict[int, tuple[weakref.ref, np.ndarray]] = {}
@@ -53,21 +58,28 @@ def pack_arm(arm: ArmParams) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n, ARM_COLS), C-contiguous float64
-        Columns ``d [m], a [m], sin(alpha), cos(alpha), m [kg], com_x, com_y, com_z [m],
-        Ixx, Iyy, Izz [kg m^2]``.  Treat as read-only.
+        The columns listed at :data:`ARM_COLS` (lengths [m], mass [kg], inertia [kg m^2]).
+        Treat as read-only.
     """
     key = id(arm)
     hit = _PACK_CACHE.get(key)
     if hit is not None and hit[0]() is arm:
         return hit[1]
     p = np.empty((arm.n, ARM_COLS))
-    p[:, _D] = arm.d
-    p[:, _A] = arm.a
-    p[:, _SA] = np.sin(arm.alpha)
-    p[:, _CA] = np.cos(arm.alpha)
+    rot = arm.frames[:, :3, :3]
+    t = arm.frames[:, :3, 3]
+    p[:, _R00:_R22 + 1] = rot.reshape(arm.n, 9)
+    # p* = R^T t term by term (no BLAS, no fused multiply-add): a DH arm gets exactly
+    # (a, d sin(alpha), d cos(alpha)).
+    for k in range(3):
+        p[:, _PX + k] = rot[:, 0, k] * t[:, 0] + rot[:, 1, k] * t[:, 1] + rot[:, 2, k] * t[:, 2]
     p[:, _M] = arm.mass
     p[:, _CX:_CZ + 1] = arm.com
-    p[:, _IXX:_IZZ + 1] = arm.inertia
+    tensor = arm.inertia_tensor
+    entries = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+    for col, (r, c) in zip(range(_IXX, _IYZ + 1), entries):
+        p[:, col] = tensor[:, r, c]
+    p[:, _UX:_UZ + 1] = arm.up
     _PACK_CACHE[key] = (weakref.ref(arm, lambda _r, k=key, c=_PACK_CACHE: c.pop(k, None)), p)
     return p
 
@@ -75,6 +87,39 @@ def pack_arm(arm: ArmParams) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # Numba kernels
 # --------------------------------------------------------------------------------------------
+# Each sum below has all nine rotation entries and all six inertia entries in a fixed order;
+# for a DH arm (B_i rotation Rx(alpha), diagonal inertia: exact zeros and ones) the kernels
+# give bit for bit what the DH-specialised recursion of fjr <= 0.x gave (test_dynamics).
+
+@njit(cache=True, error_model='numpy', inline='always')
+def _into_frame(P: np.ndarray, i: int, c: float, s: float, x: float, y: float,
+                z: float) -> tuple[float, float, float]:
+    # R_i^T Rz(q_i)^T v: a vector given in frame i-1, expressed in frame i.
+    t0 = c * x + s * y
+    t1 = c * y - s * x
+    return (P[i, _R00] * t0 + P[i, _R10] * t1 + P[i, _R20] * z,
+            P[i, _R01] * t0 + P[i, _R11] * t1 + P[i, _R21] * z,
+            P[i, _R02] * t0 + P[i, _R12] * t1 + P[i, _R22] * z)
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def _out_of_frame(P: np.ndarray, i: int, c: float, s: float, x: float, y: float,
+                  z: float) -> tuple[float, float, float]:
+    # Rz(q_i) R_i v: a vector given in frame i, expressed in frame i-1.
+    t0 = P[i, _R00] * x + P[i, _R01] * y + P[i, _R02] * z
+    t1 = P[i, _R10] * x + P[i, _R11] * y + P[i, _R12] * z
+    t2 = P[i, _R20] * x + P[i, _R21] * y + P[i, _R22] * z
+    return c * t0 - s * t1, s * t0 + c * t1, t2
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def _inertia_times(P: np.ndarray, i: int, x: float, y: float,
+                   z: float) -> tuple[float, float, float]:
+    # I_i v: the inertia tensor of link i about its CoM (frame i) times v.
+    return (P[i, _IXX] * x + P[i, _IXY] * y + P[i, _IXZ] * z,
+            P[i, _IXY] * x + P[i, _IYY] * y + P[i, _IYZ] * z,
+            P[i, _IXZ] * x + P[i, _IYZ] * y + P[i, _IZZ] * z)
+
 
 @njit(cache=True, error_model='numpy', inline='always')
 def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.ndarray,
@@ -86,7 +131,7 @@ def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.n
     P : ndarray, shape (n, >= ARM_COLS)
         Packed arm (:func:`pack_arm`).
     gz : float
-        Gravity magnitude along -z0 [m/s^2]; 0 disables gravity.
+        Gravity magnitude [m/s^2], acting against the arm's "up" vector; 0 disables gravity.
     sq, cq : ndarray, shape (n,)
         sin and cos of the joint angles.
     qd, qdd : ndarray, shape (n,)
@@ -104,42 +149,25 @@ def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.n
     dwx = 0.0
     dwy = 0.0
     dwz = 0.0
-    ax = 0.0
-    ay = 0.0
-    az = gz  # base accelerates upwards: equivalent to gravity along -z0
+    # the base accelerates upwards: equivalent to gravity
+    ax = gz * P[0, _UX]
+    ay = gz * P[0, _UY]
+    az = gz * P[0, _UZ]
     for i in range(n):
         c = cq[i]
         s = sq[i]
-        sa = P[i, _SA]
-        ca = P[i, _CA]
         qdi = qd[i]
-        # in frame i-1: add the joint rate about z_{i-1}
-        ux = wx
-        uy = wy
-        uz = wz + qdi
+        # in frame i-1: add the joint rate about z_{i-1} (dw uses the old w), then into frame i
         vx = dwx + wy * qdi
         vy = dwy - wx * qdi
         vz = dwz + qdd[i]
-        # rotate into frame i: R_i^T = Rx(alpha)^T Rz(q)^T
-        t0 = c * ux + s * uy
-        t1 = c * uy - s * ux
-        wx = t0
-        wy = ca * t1 + sa * uz
-        wz = ca * uz - sa * t1
-        t0 = c * vx + s * vy
-        t1 = c * vy - s * vx
-        dwx = t0
-        dwy = ca * t1 + sa * vz
-        dwz = ca * vz - sa * t1
-        t0 = c * ax + s * ay
-        t1 = c * ay - s * ax
-        bx = t0
-        by = ca * t1 + sa * az
-        bz = ca * az - sa * t1
+        wx, wy, wz = _into_frame(P, i, c, s, wx, wy, wz + qdi)
+        dwx, dwy, dwz = _into_frame(P, i, c, s, vx, vy, vz)
+        bx, by, bz = _into_frame(P, i, c, s, ax, ay, az)
         # p* = origin i-1 -> origin i, in frame i
-        px = P[i, _A]
-        py = P[i, _D] * sa
-        pz = P[i, _D] * ca
+        px = P[i, _PX]
+        py = P[i, _PY]
+        pz = P[i, _PZ]
         # origin acceleration a_i = R^T a_{i-1} + dw x p + w x (w x p)
         ex = wy * pz - wz * py
         ey = wz * px - wx * pz
@@ -159,12 +187,11 @@ def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.n
         ws[i, 1] = m * (ay + (dwz * rx - dwx * rz) + (wz * ex - wx * ez))
         ws[i, 2] = m * (az + (dwx * ry - dwy * rx) + (wx * ey - wy * ex))
         # Euler: I dw + w x (I w), about the CoM
-        ix = P[i, _IXX]
-        iy = P[i, _IYY]
-        iz = P[i, _IZZ]
-        ws[i, 3] = ix * dwx + (wy * (iz * wz) - wz * (iy * wy))
-        ws[i, 4] = iy * dwy + (wz * (ix * wx) - wx * (iz * wz))
-        ws[i, 5] = iz * dwz + (wx * (iy * wy) - wy * (ix * wx))
+        jx, jy, jz = _inertia_times(P, i, dwx, dwy, dwz)
+        hx, hy, hz = _inertia_times(P, i, wx, wy, wz)
+        ws[i, 3] = jx + (wy * hz - wz * hy)
+        ws[i, 4] = jy + (wz * hx - wx * hz)
+        ws[i, 5] = jz + (wx * hy - wy * hx)
     _backward(P, sq, cq, ws, tau, 0)
 
 
@@ -181,30 +208,14 @@ def _backward(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
     ny = 0.0
     nz = 0.0
     for i in range(n - 1, stop - 1, -1):
-        sa = P[i, _SA]
-        ca = P[i, _CA]
         if i < n - 1:
-            # rotate force/moment of link i+1 into frame i: R_{i+1} = Rz(q) Rx(alpha)
+            # force/moment of link i+1 into frame i: R_{i+1} = Rz(q_{i+1}) B_{i+1}
             j = i + 1
-            c = cq[j]
-            s = sq[j]
-            sb = P[j, _SA]
-            cb = P[j, _CA]
-            t1 = cb * fy - sb * fz
-            t2 = sb * fy + cb * fz
-            gx = c * fx - s * t1
-            fy = s * fx + c * t1
-            fx = gx
-            fz = t2
-            t1 = cb * ny - sb * nz
-            t2 = sb * ny + cb * nz
-            gx = c * nx - s * t1
-            ny = s * nx + c * t1
-            nx = gx
-            nz = t2
-        px = P[i, _A]
-        py = P[i, _D] * sa
-        pz = P[i, _D] * ca
+            fx, fy, fz = _out_of_frame(P, j, cq[j], sq[j], fx, fy, fz)
+            nx, ny, nz = _out_of_frame(P, j, cq[j], sq[j], nx, ny, nz)
+        px = P[i, _PX]
+        py = P[i, _PY]
+        pz = P[i, _PZ]
         sx = px + P[i, _CX]
         sy = py + P[i, _CY]
         sz = pz + P[i, _CZ]
@@ -221,8 +232,8 @@ def _backward(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
         nx = mx
         ny = my
         nz = mz
-        # joint axis z_{i-1} in frame i is (0, sin alpha, cos alpha)
-        tau[i] = sa * ny + ca * nz
+        # joint axis z_{i-1} in frame i is R_i^T e_z, the last row of B_i's rotation
+        tau[i] = P[i, _R20] * nx + P[i, _R21] * ny + P[i, _R22] * nz
 
 
 @njit(cache=True, error_model='numpy', inline='always')
@@ -256,22 +267,12 @@ def mass_matrix_core(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarr
         for i in range(j, n):
             c = cq[i]
             s = sq[i]
-            sa = P[i, _SA]
-            ca = P[i, _CA]
             vz = dwz + 1.0 if i == j else dwz
-            t0 = c * dwx + s * dwy
-            t1 = c * dwy - s * dwx
-            dwx = t0
-            dwy = ca * t1 + sa * vz
-            dwz = ca * vz - sa * t1
-            t0 = c * ax + s * ay
-            t1 = c * ay - s * ax
-            bx = t0
-            by = ca * t1 + sa * az
-            bz = ca * az - sa * t1
-            px = P[i, _A]
-            py = P[i, _D] * sa
-            pz = P[i, _D] * ca
+            dwx, dwy, dwz = _into_frame(P, i, c, s, dwx, dwy, vz)
+            bx, by, bz = _into_frame(P, i, c, s, ax, ay, az)
+            px = P[i, _PX]
+            py = P[i, _PY]
+            pz = P[i, _PZ]
             ax = bx + (dwy * pz - dwz * py)
             ay = by + (dwz * px - dwx * pz)
             az = bz + (dwx * py - dwy * px)
@@ -282,9 +283,7 @@ def mass_matrix_core(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarr
             ws[i, 0] = m * (ax + (dwy * rz - dwz * ry))
             ws[i, 1] = m * (ay + (dwz * rx - dwx * rz))
             ws[i, 2] = m * (az + (dwx * ry - dwy * rx))
-            ws[i, 3] = P[i, _IXX] * dwx
-            ws[i, 4] = P[i, _IYY] * dwy
-            ws[i, 5] = P[i, _IZZ] * dwz
+            ws[i, 3], ws[i, 4], ws[i, 5] = _inertia_times(P, i, dwx, dwy, dwz)
         _backward(P, sq, cq, ws, D[:, j], j)  # rows j..n-1: the lower triangle
     for j in range(n):
         for i in range(j + 1, n):

@@ -11,3 +11,7 @@ class PlantParameterError(PlantError, ValueError):
 
 class PlantDivergedError(PlantError, ArithmeticError):
     """The integrated state became non-finite or left its stated bounds."""
+
+
+class UrdfError(PlantParameterError):
+    """A robot description (URDF) cannot be read or is not a chain fjr can model."""

@@ -1,9 +1,10 @@
-"""Standard Denavit–Hartenberg forward kinematics of the arm (SPEC §1).
+"""Forward kinematics of the arm (SPEC §1): ``T_i = T_{i-1} Rz(q_i) B_i``, ``T_0 = base``.
 
-``A_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``; frame 0 is the base (z0 vertical) and frame i
-sits at the distal end of link i.  These functions are plain NumPy, written literally from the
-DH product, and serve both the energy bookkeeping and as an independent reference for the
-Newton–Euler kernels of :mod:`fjr_plant.dynamics`.
+Standard DH is ``B_i = Tz(d_i) Tx(a_i) Rx(alpha_i)`` with the base at the world origin
+(z0 vertical); frame i sits at the distal end of link i.  These functions are plain NumPy,
+written literally from the transform product (for DH from the DH product itself), and serve
+both the energy bookkeeping and as an independent reference for the Newton–Euler kernels of
+:mod:`fjr_plant.dynamics`.
 """
 
 from __future__ import annotations
@@ -58,20 +59,27 @@ def link_transforms(arm: ArmParams, q: ArrayLike) -> np.ndarray:
     Parameters
     ----------
     arm : ArmParams
-        DH geometry (n joints).
+        Geometry (n joints).
     q : array_like, shape (n,)
         Joint angles [rad].
 
     Returns
     -------
     ndarray, shape (n, 4, 4)
-        ``T[i] = T_0^{i+1} = A_1 ... A_{i+1}`` (rotation part dimensionless, translation [m]).
+        ``T[i] = T_{i+1}``, the pose of frame i+1 in the world (for DH ``A_1 ... A_{i+1}``;
+        rotation part dimensionless, translation [m]).
     """
     qv = _joint_vector(arm, q)
     out = np.empty((arm.n, 4, 4))
-    t = np.eye(4)
+    t = np.eye(4) if arm.is_dh else arm.base
     for i in range(arm.n):
-        t = t @ dh_transform(qv[i], arm.d[i], arm.a[i], arm.alpha[i])
+        if arm.is_dh:
+            t = t @ dh_transform(qv[i], arm.d[i], arm.a[i], arm.alpha[i])
+        else:
+            ct, st = np.cos(qv[i]), np.sin(qv[i])
+            rz = np.array([[ct, -st, 0.0, 0.0], [st, ct, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
+                           [0.0, 0.0, 0.0, 1.0]])
+            t = t @ rz @ arm.frames[i]
         out[i] = t
     return out
 
@@ -89,7 +97,7 @@ def com_positions(arm: ArmParams, q: ArrayLike) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n, 3)
-        CoM of link i in frame 0 [m].
+        CoM of link i in the world [m] (frame 0 for DH).
     """
     t = link_transforms(arm, q)
     return np.einsum('ijk,ik->ij', t[:, :3, :3], arm.com) + t[:, :3, 3]

@@ -8,18 +8,21 @@ from fjr_msgs_py.params import ParamSpec
 
 _ARR = 'double_array'
 PLANT_SPECS: list[ParamSpec] = [
-    ParamSpec('joint_names', 'string_array', 'joint names, base to tip'),
+    ParamSpec('robot_description', 'string', 'the arm as URDF text (links, revolute joints, '
+              'inertials; fjr_plant/urdf.py); empty: the dh.* and link.* parameters give it',
+              ''),
+    ParamSpec('joint_names', 'string_array', 'joint names, base to tip (unset with a '
+              "robot_description: its revolute joints)", optional=True),
     ParamSpec('gravity_mps2', 'double', 'gravity magnitude along -z0 [m/s^2]', 9.81, 0.0, 100.0),
-    ParamSpec('dh.d_m', _ARR, 'DH link offsets d [m]'),
-    ParamSpec('dh.a_m', _ARR, 'DH link lengths a [m]'),
-    ParamSpec('dh.alpha_rad', _ARR, 'DH link twists α [rad]'),
-    ParamSpec('link.mass_kg', _ARR, 'link masses [kg]'),
-    ParamSpec('link.com_x_m', _ARR, 'CoM x in frame i [m]'),
-    ParamSpec('link.com_y_m', _ARR, 'CoM y in frame i [m]'),
-    ParamSpec('link.com_z_m', _ARR, 'CoM z in frame i [m]'),
-    ParamSpec('link.ixx_kgm2', _ARR, 'principal inertia Ixx about the CoM [kg m^2]'),
-    ParamSpec('link.iyy_kgm2', _ARR, 'principal inertia Iyy about the CoM [kg m^2]'),
-    ParamSpec('link.izz_kgm2', _ARR, 'principal inertia Izz about the CoM [kg m^2]'),
+    *(ParamSpec(name, _ARR, f'{text} (unset with a robot_description)', optional=True)
+      for name, text in (
+          ('dh.d_m', 'DH link offsets d [m]'), ('dh.a_m', 'DH link lengths a [m]'),
+          ('dh.alpha_rad', 'DH link twists α [rad]'), ('link.mass_kg', 'link masses [kg]'),
+          ('link.com_x_m', 'CoM x in frame i [m]'), ('link.com_y_m', 'CoM y in frame i [m]'),
+          ('link.com_z_m', 'CoM z in frame i [m]'),
+          ('link.ixx_kgm2', 'principal inertia Ixx about the CoM [kg m^2]'),
+          ('link.iyy_kgm2', 'principal inertia Iyy about the CoM [kg m^2]'),
+          ('link.izz_kgm2', 'principal inertia Izz about the CoM [kg m^2]'))),
     ParamSpec('motor.resistance_ohm', _ARR, 'armature resistance R [ohm]'),
     ParamSpec('motor.inductance_h', _ARR, 'armature inductance L [H]'),
     ParamSpec('motor.back_emf_v_s_per_rad', _ARR, 'back-emf constant kb [V s/rad]'),

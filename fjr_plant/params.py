@@ -39,63 +39,134 @@ def _vec(name: str, value: Any, n: int | None = None, *, positive: bool = False,
 
 @dataclass(frozen=True)
 class ArmParams:
-    """Rigid-link arm: standard DH geometry and link inertials.
+    """Rigid-link serial arm of revolute joints: joint frames and link inertials.
+
+    Frame i (attached to link i) follows frame i-1 by the joint rotation about z_{i-1}, then a
+    constant transform: ``T_i = T_{i-1} Rz(q_i) B_i``. Standard DH is the special case
+    ``B_i = Tz(d_i) Tx(a_i) Rx(alpha_i)``; a URDF chain (:func:`fjr_plant.urdf.arm_from_urdf`)
+    gives general ``B_i``.
+
+    Give either the DH arrays ``d, a, alpha`` or ``frames`` (with ``base``).
 
     Attributes
     ----------
-    d, a, alpha : ndarray, shape (n,)
-        DH link offset [m], link length [m], link twist [rad];
-        ``A_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``.
     mass : ndarray, shape (n,)
         Link masses [kg].
     com : ndarray, shape (n, 3)
-        Centre of mass of link i in frame i (distal frame) [m].
-    inertia : ndarray, shape (n, 3)
-        Principal moments (Ixx, Iyy, Izz) about the CoM, along the axes of frame i [kg m^2].
+        Centre of mass of link i in frame i [m].
+    inertia : ndarray, shape (n, 3) or (n, 3, 3)
+        Inertia about the CoM in the axes of frame i [kg m^2]: principal moments
+        (Ixx, Iyy, Izz) along those axes, or the full symmetric tensor.
     gravity : float
-        Magnitude of gravity [m/s^2], acting along -z0.
+        Magnitude of gravity [m/s^2], acting along -z of the world (``base`` frame's parent).
+    d, a, alpha : ndarray, shape (n,), or None
+        DH link offset [m], link length [m], link twist [rad] (None for a URDF arm).
+    frames : ndarray, shape (n, 4, 4), or None
+        The constant transforms ``B_i`` (derived from DH when not given).
+    base : ndarray, shape (4, 4), or None
+        Pose of frame 0 in the world (identity when not given: z0 vertical).
     """
 
-    d: np.ndarray
-    a: np.ndarray
-    alpha: np.ndarray
     mass: np.ndarray
     com: np.ndarray
     inertia: np.ndarray
     gravity: float = 9.81
+    d: np.ndarray | None = None
+    a: np.ndarray | None = None
+    alpha: np.ndarray | None = None
+    frames: np.ndarray | None = None
+    base: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         """Number of joints."""
-        return int(self.d.shape[0])
+        return int(self.mass.shape[0])
+
+    @property
+    def is_dh(self) -> bool:
+        """Whether the arm was given by standard DH parameters."""
+        return self.d is not None
+
+    @property
+    def inertia_tensor(self) -> np.ndarray:
+        """Inertia tensors about the CoMs in frame i, shape (n, 3, 3) [kg m^2]."""
+        if self.inertia.ndim == 3:
+            return self.inertia
+        out = np.zeros((self.n, 3, 3))
+        for k in range(3):
+            out[:, k, k] = self.inertia[:, k]
+        return out
+
+    @property
+    def up(self) -> np.ndarray:
+        """Unit vector opposite to gravity, in frame 0, shape (3,)."""
+        return self.base[2, :3].copy()
 
     def __post_init__(self) -> None:
-        n = int(np.size(self.d))
+        n = int(np.size(self.mass))
         if n < 1:
-            raise PlantParameterError('dh.d_m: at least one joint is needed')
-        object.__setattr__(self, 'd', _vec('dh.d_m', self.d, n))
-        object.__setattr__(self, 'a', _vec('dh.a_m', self.a, n))
-        object.__setattr__(self, 'alpha', _vec('dh.alpha_rad', self.alpha, n))
+            raise PlantParameterError('link.mass_kg: at least one joint is needed')
+        dh = (self.d, self.a, self.alpha)
+        if all(x is not None for x in dh) == (self.frames is not None) or (
+                any(x is None for x in dh) and any(x is not None for x in dh)):
+            raise PlantParameterError('arm: give either all of d, a, alpha (DH) or frames')
         object.__setattr__(self, 'mass', _vec('link.mass_kg', self.mass, n, positive=True))
+        if self.frames is None:
+            object.__setattr__(self, 'd', _vec('dh.d_m', self.d, n))
+            object.__setattr__(self, 'a', _vec('dh.a_m', self.a, n))
+            object.__setattr__(self, 'alpha', _vec('dh.alpha_rad', self.alpha, n))
+            c, s = np.cos(self.alpha), np.sin(self.alpha)
+            frames = np.zeros((n, 4, 4))
+            frames[:, 0, 0] = 1.0
+            frames[:, 1, 1], frames[:, 1, 2] = c, -s
+            frames[:, 2, 1], frames[:, 2, 2] = s, c
+            frames[:, 0, 3], frames[:, 2, 3] = self.a, self.d
+            frames[:, 3, 3] = 1.0
+        else:
+            frames = _transforms('arm.frames', self.frames, (n, 4, 4))
+        frames.setflags(write=False)
+        object.__setattr__(self, 'frames', frames)
+        base = _transforms('arm.base', np.eye(4) if self.base is None else self.base, (4, 4))
+        base.setflags(write=False)
+        object.__setattr__(self, 'base', base)
         com = np.array(self.com, dtype=float)
         if com.shape != (n, 3) or not np.all(np.isfinite(com)):
             raise PlantParameterError(f'link.com: expected finite shape ({n}, 3), got {com.shape}')
         com.setflags(write=False)
         object.__setattr__(self, 'com', com)
         inertia = np.array(self.inertia, dtype=float)
-        if inertia.shape != (n, 3) or not np.all(np.isfinite(inertia)) or np.any(inertia < 0):
+        if inertia.shape not in ((n, 3), (n, 3, 3)) or not np.all(np.isfinite(inertia)):
             raise PlantParameterError(
-                f'link.inertia: expected finite, non-negative shape ({n}, 3), got {inertia!r}')
-        # A rigid body's principal moments obey the triangle inequality.
-        for i, (ixx, iyy, izz) in enumerate(inertia):
-            if ixx + iyy < izz - 1e-12 or iyy + izz < ixx - 1e-12 or ixx + izz < iyy - 1e-12:
+                f'link.inertia: expected finite shape ({n}, 3) or ({n}, 3, 3), got {inertia!r}')
+        if inertia.ndim == 3 and not np.array_equal(inertia, inertia.transpose(0, 2, 1)):
+            raise PlantParameterError('link.inertia: the inertia tensors must be symmetric')
+        # A rigid body's principal moments are >= 0 and obey the triangle inequality.
+        moments = inertia if inertia.ndim == 2 else np.linalg.eigvalsh(inertia)
+        for i, (ixx, iyy, izz) in enumerate(moments):
+            tol = 1e-12 * max(1.0, ixx + iyy + izz)
+            if min(ixx, iyy, izz) < -tol or ixx + iyy < izz - tol or iyy + izz < ixx - tol \
+                    or ixx + izz < iyy - tol:
                 raise PlantParameterError(
-                    f'link.inertia of link {i + 1}: ({ixx}, {iyy}, {izz}) violates the '
-                    'triangle inequality of a rigid body')
+                    f'link.inertia of link {i + 1}: principal moments ({ixx}, {iyy}, {izz}) '
+                    'are not those of a rigid body (>= 0, triangle inequality)')
         inertia.setflags(write=False)
         object.__setattr__(self, 'inertia', inertia)
         if not (math.isfinite(self.gravity) and self.gravity >= 0):
             raise PlantParameterError(f'gravity_mps2: must be finite and >= 0, got {self.gravity}')
+
+
+def _transforms(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """Validated rigid homogeneous transform(s) of the given shape."""
+    T = np.array(value, dtype=float)
+    if T.shape != shape or not np.all(np.isfinite(T)):
+        raise PlantParameterError(f'{name}: expected finite shape {shape}, got {T.shape}')
+    R = T[..., :3, :3]
+    ok = np.allclose(R @ np.swapaxes(R, -1, -2), np.eye(3), atol=1e-9) and np.allclose(
+        np.linalg.det(R), 1.0, atol=1e-9) and np.allclose(T[..., 3, :], [0, 0, 0, 1])
+    if not ok:
+        raise PlantParameterError(f'{name}: not a rigid transform (rotation must be orthonormal, '
+                                  'det +1; last row 0 0 0 1)')
+    return T
 
 
 @dataclass(frozen=True)
@@ -181,6 +252,8 @@ class PlantParams:
         RK4 substep bound [s]; n_sub = smallest integer with eps / n_sub <= max_substep.
     sensor : SensorParams
         What the sensors report (:mod:`fjr_plant.sensor`; ideal by default).
+    description : str
+        The URDF the arm was read from ('' for an arm given by DH parameters).
     """
 
     joint_names: tuple[str, ...]
@@ -189,6 +262,7 @@ class PlantParams:
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
     max_substep: float = 1e-4
     sensor: 'SensorParams' = field(default_factory=lambda: _sensor_default())
+    description: str = ''
 
     @property
     def n(self) -> int:
@@ -213,15 +287,21 @@ class PlantParams:
                 f'integrator.max_substep_s: must be > 0, got {self.max_substep}')
 
 
+#: Flat ROS parameter names of the arm's geometry and inertials in DH form (config/robot.yaml);
+#: a plant given ``robot_description`` (a URDF) takes these from the URDF instead.
+GEOMETRY_PARAMETER_NAMES: tuple[str, ...] = (
+    'dh.d_m', 'dh.a_m', 'dh.alpha_rad', 'link.mass_kg', 'link.com_x_m', 'link.com_y_m',
+    'link.com_z_m', 'link.ixx_kgm2', 'link.iyy_kgm2', 'link.izz_kgm2',
+)
+
 #: Flat ROS parameter names of the physical model (as in config/robot.yaml).
 ROBOT_PARAMETER_NAMES: tuple[str, ...] = (
-    'joint_names', 'gravity_mps2', 'dh.d_m', 'dh.a_m', 'dh.alpha_rad', 'link.mass_kg',
-    'link.com_x_m', 'link.com_y_m', 'link.com_z_m', 'link.ixx_kgm2', 'link.iyy_kgm2',
-    'link.izz_kgm2', 'motor.resistance_ohm', 'motor.inductance_h', 'motor.back_emf_v_s_per_rad',
-    'motor.torque_constant_nm_per_a', 'motor.rotor_inertia_kgm2',
-    'motor.rotor_damping_nm_s_per_rad', 'motor.gear_ratio', 'joint.stiffness_nm_per_rad',
-    'integrator.max_substep_s',
+    'joint_names', 'gravity_mps2', *GEOMETRY_PARAMETER_NAMES, 'motor.resistance_ohm',
+    'motor.inductance_h', 'motor.back_emf_v_s_per_rad', 'motor.torque_constant_nm_per_a',
+    'motor.rotor_inertia_kgm2', 'motor.rotor_damping_nm_s_per_rad', 'motor.gear_ratio',
+    'joint.stiffness_nm_per_rad', 'integrator.max_substep_s',
 )
+
 
 def _sensor_default() -> 'SensorParams':
     from fjr_plant.sensor import SensorParams
@@ -250,30 +330,52 @@ def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
     Parameters
     ----------
     p : mapping
-        Parameter name -> value, with every name of :data:`ROBOT_PARAMETER_NAMES`;
-        the disturbance names of :data:`DISTURBANCE_DEFAULTS` are optional.
+        Parameter name -> value, with every name of :data:`ROBOT_PARAMETER_NAMES` (a value
+        None counts as not set); with a non-empty ``robot_description`` (URDF text) the arm
+        and the joint names come from it and the :data:`GEOMETRY_PARAMETER_NAMES` must not be
+        set. The disturbance names of :data:`DISTURBANCE_DEFAULTS` are optional.
 
     Raises
     ------
     PlantParameterError
         Naming the first missing or invalid parameter.
     """
-    missing = [k for k in ROBOT_PARAMETER_NAMES if k not in p]
+    description = str(p.get('robot_description') or '')
+    given = {k for k, val in p.items() if val is not None}
+    if description:
+        clash = [k for k in GEOMETRY_PARAMETER_NAMES if k in given]
+        if clash:
+            raise PlantParameterError(
+                f'robot_description (a URDF) gives the arm: do not also set {", ".join(clash)}')
+        from fjr_plant.urdf import arm_from_urdf, parse_urdf
+
+        names, arm = arm_from_urdf(parse_urdf(description), float(p['gravity_mps2']))
+        if 'joint_names' in given and tuple(p['joint_names']) != names:
+            raise PlantParameterError(f'joint_names {list(p["joint_names"])} differ from the '
+                                      f"robot description's revolute joints {list(names)}")
+        needed = [k for k in ROBOT_PARAMETER_NAMES
+                  if k not in GEOMETRY_PARAMETER_NAMES and k != 'joint_names']
+    else:
+        needed = list(ROBOT_PARAMETER_NAMES)
+    missing = [k for k in needed if k not in given]
     if missing:
         raise PlantParameterError(f'missing robot parameter(s): {", ".join(missing)}')
-    n = len(p['joint_names'])
+    if not description:
+        names = tuple(p['joint_names'])
+    n = len(names)
 
     def v(name: str) -> np.ndarray:
         return _vec(name, p[name], n)
 
     try:
-        arm = ArmParams(
-            d=v('dh.d_m'), a=v('dh.a_m'), alpha=v('dh.alpha_rad'), mass=v('link.mass_kg'),
-            com=np.stack([v('link.com_x_m'), v('link.com_y_m'), v('link.com_z_m')], axis=1),
-            inertia=np.stack([v('link.ixx_kgm2'), v('link.iyy_kgm2'), v('link.izz_kgm2')],
-                             axis=1),
-            gravity=float(p['gravity_mps2']),
-        )
+        if not description:
+            arm = ArmParams(
+                d=v('dh.d_m'), a=v('dh.a_m'), alpha=v('dh.alpha_rad'), mass=v('link.mass_kg'),
+                com=np.stack([v('link.com_x_m'), v('link.com_y_m'), v('link.com_z_m')], axis=1),
+                inertia=np.stack([v('link.ixx_kgm2'), v('link.iyy_kgm2'), v('link.izz_kgm2')],
+                                 axis=1),
+                gravity=float(p['gravity_mps2']),
+            )
         motor = MotorParams(
             R=v('motor.resistance_ohm'), L=v('motor.inductance_h'),
             kb=v('motor.back_emf_v_s_per_rad'), km=v('motor.torque_constant_nm_per_a'),
@@ -289,9 +391,9 @@ def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
         sensor = SensorParams(counts_per_rev=sn['sensor.encoder_counts_per_rev'],
                               noise_rad=float(sn['sensor.noise_rad']),
                               velocity=str(sn['sensor.velocity']), seed=sn['sensor.seed'])
-        return PlantParams(joint_names=tuple(p['joint_names']), arm=arm, motor=motor,
-                           disturbance=disturbance,
-                           max_substep=float(p['integrator.max_substep_s']), sensor=sensor)
+        return PlantParams(joint_names=names, arm=arm, motor=motor, disturbance=disturbance,
+                           max_substep=float(p['integrator.max_substep_s']), sensor=sensor,
+                           description=description)
     except (TypeError, ValueError) as exc:
         if isinstance(exc, PlantParameterError):
             raise

@@ -346,7 +346,7 @@ def test_disturbance_sampled_at_period_midpoint() -> None:
 @pytest.mark.parametrize('node, key, match', [
     ('plant', 'motor.resistence_ohm', "typo.yaml: unknown parameter 'plant.motor.resistence_ohm'"),
     ('joint2_controller', 'kq', "typo.yaml: unknown parameter 'joint2_controller.kq'"),
-    ('joint9_controller', 'kp', "typo.yaml: unknown node 'joint9_controller'")])
+    ('joint9_controller', 'kp', "typo.yaml: node 'joint9_controller' controls no joint")])
 def test_params_file_unknown_key_names_file_and_key(tmp_path: Path, node: str, key: str,
                                                     match: str) -> None:
     doc = yaml.safe_load((config_dir() / 'scenarios' / 'sim1.yaml').read_text())
