@@ -203,7 +203,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     text, rows, _ = report_text(args.dirs)
     print(text)
     if args.out is not None:
-        from fjr_bringup.figures import write_report
+        from fjr_bringup.run_report import write_report
         index = write_report(Path(args.out), args.dirs, text, rows)
         print(f'report written: {index}')
     elif args.json is not None:

@@ -2,7 +2,7 @@
 
 The metrics table has one column per run and one row per metric of the chosen joint (or of
 every joint); the figures overlay the runs' tracking errors and voltages, one line per run,
-labelled by run label (:func:`fjr_bringup.figures.run_labels`).
+labelled by run label (:func:`fjr_bringup.labels.run_labels`).
 """
 
 from __future__ import annotations
@@ -14,22 +14,11 @@ from typing import Any
 
 from fjr_bringup.bag import Run, read_run
 from fjr_bringup.errors import BagError
-from fjr_bringup.figures import (
-    fig_overlay,
-    figure_markdown,
-    html_page,
-    markdown_to_html,
-    run_labels,
-    save_figure,
-    slug,
-)
+from fjr_bringup.figures import fig_overlay, save_figure
+from fjr_bringup.labels import run_labels, slug
 from fjr_bringup.metrics import run_metrics
-from fjr_bringup.report import METRIC_COLUMNS, find_bags
-
-
-def _md_escape(text: str) -> str:
-    """Escape ``|`` for a Markdown table cell."""
-    return text.replace('|', '\\|')
+from fjr_bringup.report import find_bags, md_cell, METRIC_COLUMNS
+from fjr_bringup.report_page import figure_markdown, markdown_page
 
 
 #: Row label and format of every per-joint metric, in table order.
@@ -66,7 +55,7 @@ def comparison_table(metrics: Sequence[dict[str, Any]], labels: Sequence[str],
         Joint whose metrics to list; None lists every joint of the first run.
     """
     joints = [joint] if joint is not None else list(metrics[0]['joints'])
-    head = '| joint | metric | ' + ' | '.join(_md_escape(lab) for lab in labels) + ' |'
+    head = '| joint | metric | ' + ' | '.join(md_cell(lab) for lab in labels) + ' |'
     lines = [head, '|' + '---|' * (len(labels) + 2)]
     run_rows = (('control_period_s', 'ε [s]', 'g'), ('duration_s', 'duration [s]', 'g'),
                 ('mode', 'mode', ''))
@@ -76,7 +65,7 @@ def comparison_table(metrics: Sequence[dict[str, Any]], labels: Sequence[str],
     for j in joints:
         for key, name, fmt in COMPARE_ROWS:
             cells = [_fmt(m['joints'].get(j, {}).get(key), fmt) for m in metrics]
-            lines.append(f'| {j} | {_md_escape(name)} | ' + ' | '.join(cells) + ' |')
+            lines.append(f'| {j} | {md_cell(name)} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 
@@ -142,8 +131,7 @@ def compare_report(dirs: Sequence[Path], joint: str | None = None,
     md = (f'# Comparison of {len(runs)} runs ({which})\n\n{runs_md}\n\n## Metrics\n\n'
           f'{table}\n\n## Figures\n\n{figure_markdown(entries)}')
     (out_dir / 'compare.md').write_text(md, encoding='utf-8')
-    (out_dir / 'compare.html').write_text(
-        html_page('fjr compare', markdown_to_html(md)), encoding='utf-8')
+    (out_dir / 'compare.html').write_text(markdown_page('fjr compare', md), encoding='utf-8')
     return table, [out_dir / 'compare.md', out_dir / 'compare.html', *written]
 
 

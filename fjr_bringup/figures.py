@@ -1,4 +1,4 @@
-"""Figures of recorded runs (the paper's Figs. 3–6 and 10) and the HTML/Markdown report.
+"""Figures of recorded runs (the paper's Figs. 3–6 and 10), drawn from a :class:`Run`.
 
 Everything is drawn with matplotlib's Agg backend (set explicitly, no display needed) on
 :class:`matplotlib.figure.Figure` objects, so nothing depends on pyplot's global state.
@@ -18,9 +18,10 @@ file stem suffix       content
                        step latencies over time, their histogram, real-time factor
 =====================  ============================================================
 
-Files are named ``<run-label-slug>_<suffix>.png``; labels are made unique across the runs of
-one report (:func:`run_labels`). Several runs additionally get an overlay of their tracking
-errors (``overlay_tracking_error.png``, cf. paper Fig. 6).
+The report (:func:`fjr_bringup.run_report.write_report`) names the files
+``<run-label-slug>_<suffix>.png``, with labels made unique across its runs
+(:func:`fjr_bringup.labels.run_labels`); several runs additionally get an overlay of their
+tracking errors (:func:`fig_overlay`, ``overlay_tracking_error.png``, cf. paper Fig. 6).
 
 Long series are decimated for plotting only, when a line has more than
 :data:`MAX_PLOT_POINTS` points: the series is cut into equal buckets of consecutive samples and
@@ -31,10 +32,8 @@ them). Metrics are never computed from decimated data.
 
 from __future__ import annotations
 
-import html
 import math
-import re
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,10 +46,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from fjr_bringup.animation import write_arm_gif
-from fjr_bringup.bag import Run, read_run
+from fjr_bringup.bag import Run
 from fjr_bringup.metrics import tracking_error
-from fjr_bringup.report import find_bags, label
+from fjr_bringup.report_page import to_float
 
 #: Resolution of every PNG [dots per inch].
 DPI = 110
@@ -133,108 +131,6 @@ def _plot(ax: Any, t: np.ndarray, y: np.ndarray, **kw: Any) -> None:
     tt, yy = envelope(t, y)
     ax.plot(tt, yy, **kw)
 
-
-# --------------------------------------------------------------------------- labels
-
-
-def slug(text: str) -> str:
-    """A file-name-safe form of a run label (``'sim2 ε=0.01s'`` -> ``'sim2_eps_0.01s'``)."""
-    s = text.replace('ε', 'eps').replace('β', 'beta')
-    s = re.sub(r'[^A-Za-z0-9.+-]+', '_', s).strip('_.')
-    return s or 'run'
-
-
-def _fmt_value(v: Any) -> str:
-    if isinstance(v, float):
-        return f'{v:g}'
-    if isinstance(v, (list, tuple)):
-        return '[' + ','.join(_fmt_value(x) for x in v) + ']'
-    return str(v)
-
-
-def _param_differences(infos: Sequence[dict[str, Any]], limit: int = 3) -> list[str]:
-    """Per run, a short description of the parameters in which the runs differ."""
-    flat: list[dict[str, dict[str, Any]]] = []  # per run: {param: {node: value}}
-    for info in infos:
-        per: dict[str, dict[str, Any]] = {}
-        for node, params in (info.get('params') or {}).items():
-            if isinstance(params, dict):
-                for key, val in params.items():
-                    per.setdefault(key, {})[node] = val
-        flat.append(per)
-    keys = sorted({k for per in flat for k in per})
-    differing = [k for k in keys
-                 if len({repr(sorted(per.get(k, {}).items())) for per in flat}) > 1]
-    out = []
-    for per in flat:
-        parts = []
-        for key in differing:
-            nodes = per.get(key, {})
-            values = {repr(v) for v in nodes.values()}
-            if not nodes:
-                parts.append(f'{key}=–')
-            elif len(values) == 1:
-                parts.append(f'{key}={_fmt_value(next(iter(nodes.values())))}')
-            else:
-                parts.extend(f'{node}:{key}={_fmt_value(v)}' for node, v in sorted(nodes.items()))
-        if len(parts) > limit:
-            parts = parts[:limit] + ['…']
-        out.append(' '.join(parts))
-    return out
-
-
-def _run_dir_name(run: Run) -> str:
-    path = Path(run.path)
-    return path.parent.name if path.name == 'bag' else path.name
-
-
-def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = None
-               ) -> list[str]:
-    """Unique, human-readable labels of several runs.
-
-    The base label is :func:`fjr_bringup.report.label` (scenario, plus ε when not 1 ms, or
-    always when runs of the same scenario differ in ε).
-    Runs sharing a base label get the parameters in which they differ appended
-    (``'sim1 kp=600'``); if that does not tell them apart, their directory name, then a
-    counter.
-
-    Parameters
-    ----------
-    runs : sequence of Run
-    metrics : sequence of dict, optional
-        Their :func:`~fjr_bringup.metrics.run_metrics` (only scenario and ε are used); taken
-        from ``run.info`` when omitted.
-    """
-    if metrics is None:
-        metrics = [{'scenario': r.info.get('scenario'),
-                    'control_period_s': r.info.get('control_period_s')} for r in runs]
-    labels = [label(m) for m in metrics]
-    periods = [m.get('control_period_s') for m in metrics]
-    scenarios = [m.get('scenario') for m in metrics]
-    for i, (lab, eps) in enumerate(zip(labels, periods)):
-        swept = {p for p, sc in zip(periods, scenarios) if sc == scenarios[i]}
-        if len(swept) > 1 and 'ε=' not in lab and isinstance(eps, (int, float)):
-            labels[i] = f'{lab} ε={eps:g}s'  # an ε sweep: name ε in every label, also 1 ms
-    groups: dict[str, list[int]] = {}
-    for i, lab in enumerate(labels):
-        groups.setdefault(lab, []).append(i)
-    for lab, idx in groups.items():
-        if len(idx) < 2:
-            continue
-        diffs = _param_differences([runs[i].info for i in idx])
-        for i, d in zip(idx, diffs):
-            if d:
-                labels[i] = f'{lab} {d}'
-    dup = [labels.count(lab) > 1 for lab in labels]
-    labels = [f'{lab} ({_run_dir_name(r)})' if d else lab
-              for lab, r, d in zip(labels, runs, dup)]
-    dup = [labels.count(lab) > 1 for lab in labels]
-    seen: dict[str, int] = {}
-    for i, lab in enumerate(labels):
-        if dup[i]:
-            seen[lab] = seen.get(lab, 0) + 1
-            labels[i] = f'{lab} #{seen[lab]}'
-    return labels
 
 
 # --------------------------------------------------------------------------- figure helpers
@@ -341,13 +237,6 @@ def fig_tracking(run: Run, run_label: str) -> Figure:
     return fig
 
 
-def _to_float(text: Any) -> float | None:
-    try:
-        v = float(str(text).strip())
-    except ValueError:
-        return None
-    return v if math.isfinite(v) else None
-
 
 def _latency_scale_ms(key: str) -> float:
     """Factor turning a latency value into milliseconds, from the key's unit suffix."""
@@ -391,7 +280,7 @@ def timing_series(run: Run) -> tuple[dict[str, list[tuple[float, float]]],
         t = float(entry.get('t', float('nan')))
         for key, raw in (entry.get('values') or {}).items():
             key = str(key)
-            v = _to_float(raw)
+            v = to_float(raw)
             if v is None:
                 continue
             if _is_latency_key(key):
@@ -533,227 +422,3 @@ def save_figure(fig: Figure, path: Path) -> Path:
     fig.clear()
     return path
 
-
-# --------------------------------------------------------------------------- markdown -> HTML
-
-_SEP_CELL = re.compile(r'^\s*:?-{3,}:?\s*$')
-_IMAGE = re.compile(r'^!\[([^\]]*)\]\(([^)\s]+)\)$')
-
-
-def split_table_row(line: str, n_cols: int | None = None) -> list[str]:
-    r"""Cells of one Markdown table row.
-
-    A cell boundary is a ``|`` with white space on both sides (or at the line ends); a ``|``
-    touching text (``max|e|``) or escaped (``\\|``) belongs to the cell. When that does not
-    give ``n_cols`` cells but a plain split on every ``|`` does, the plain split wins.
-    """
-    s = line.strip()
-    s = s.removeprefix('|')
-    s = s[:-1] if s.endswith('|') and not s.endswith('\\|') else s
-    s = s.replace('\\|', '\x00')
-    cells = [c.strip().replace('\x00', '|') for c in re.split(r'(?<=\s)\|(?=\s)', f' {s} ')]
-    if n_cols is not None and len(cells) != n_cols:
-        plain = [c.strip().replace('\x00', '|') for c in s.split('|')]
-        if len(plain) == n_cols:
-            return plain
-        if len(cells) > n_cols:
-            cells = cells[:n_cols - 1] + [' | '.join(cells[n_cols - 1:])]
-        cells += [''] * (n_cols - len(cells))
-    return cells
-
-
-def _inline(text: str) -> str:
-    """Escape HTML, then render ``**bold**``, ``*em*`` and ```code```."""
-    out = html.escape(text, quote=False)
-    out = re.sub(r'`([^`]+)`', r'<code>\1</code>', out)
-    out = re.sub(r'\*\*(.+?)\*\*', r'<strong>\1</strong>', out)
-    out = re.sub(r'(?<![\w*])\*(?!\s)([^*]+?)\*(?![\w*])', r'<em>\1</em>', out)
-    return out
-
-
-def _is_table_start(lines: list[str], i: int) -> bool:
-    if i + 1 >= len(lines) or not lines[i].lstrip().startswith('|'):
-        return False
-    sep = lines[i + 1].strip()
-    if not sep.startswith('|'):
-        return False
-    return all(_SEP_CELL.match(c) for c in sep.strip('|').split('|'))
-
-
-def _num_class(cell: str) -> str:
-    return ' class="num"' if _to_float(cell.replace('%', '')) is not None else ''
-
-
-def markdown_to_html(md: str) -> str:
-    """HTML body of the Markdown subset the reports use.
-
-    Handles ATX headings, pipe tables, images on their own line (``![alt](src)``),
-    paragraphs, ``- `` lists and the inline ``**bold**``, ``*em*`` and ```code```.
-    """
-    lines = md.splitlines()
-    out: list[str] = []
-    para: list[str] = []
-
-    def flush() -> None:
-        if para:
-            out.append('<p>' + _inline(' '.join(para)) + '</p>')
-            para.clear()
-
-    i = 0
-    while i < len(lines):
-        line = lines[i]
-        stripped = line.strip()
-        if not stripped:
-            flush()
-            i += 1
-            continue
-        m = re.match(r'^(#{1,6})\s+(.*)$', stripped)
-        if m:
-            flush()
-            level = len(m.group(1))
-            out.append(f'<h{level}>{_inline(m.group(2))}</h{level}>')
-            i += 1
-            continue
-        if _is_table_start(lines, i):
-            flush()
-            n_cols = len(lines[i + 1].strip().strip('|').split('|'))
-            head = split_table_row(lines[i], n_cols)
-            rows = []
-            i += 2
-            while i < len(lines) and lines[i].lstrip().startswith('|'):
-                rows.append(split_table_row(lines[i], n_cols))
-                i += 1
-            out.append('<table>')
-            out.append('<thead><tr>' + ''.join(f'<th>{_inline(c)}</th>' for c in head)
-                       + '</tr></thead>')
-            out.append('<tbody>')
-            for r in rows:
-                out.append('<tr>' + ''.join(f'<td{_num_class(c)}>{_inline(c)}</td>'
-                                            for c in r) + '</tr>')
-            out.append('</tbody></table>')
-            continue
-        m = _IMAGE.match(stripped)
-        if m:
-            flush()
-            alt, src = m.group(1), m.group(2)
-            out.append(f'<figure><img src="{html.escape(src)}" alt="{html.escape(alt)}">'
-                       '</figure>')
-            i += 1
-            continue
-        if stripped.startswith('- '):
-            flush()
-            out.append('<ul>')
-            while i < len(lines) and lines[i].strip().startswith('- '):
-                out.append(f'<li>{_inline(lines[i].strip()[2:])}</li>')
-                i += 1
-            out.append('</ul>')
-            continue
-        para.append(stripped)
-        i += 1
-    flush()
-    return '\n'.join(out) + '\n'
-
-
-_CSS = """
-body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px;
-       padding: 0 1em; color: #222; }
-table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
-th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: left;
-         vertical-align: top; }
-th { background: #eee; }
-td.num { text-align: right; font-variant-numeric: tabular-nums; }
-tbody tr:nth-child(even) { background: #f8f8f8; }
-figure { margin: 1.5em 0 0.3em 0; }
-img { max-width: 100%; height: auto; border: 1px solid #ddd; }
-p em { color: #444; }
-code { background: #f3f3f3; padding: 0 0.2em; }
-"""
-
-
-def html_page(title: str, body: str) -> str:
-    """A self-contained HTML document (inline CSS) around ``body``."""
-    return ('<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-            f'<title>{html.escape(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n'
-            f'{body}</body>\n</html>\n')
-
-
-def figure_markdown(files: Iterable[tuple[str, FigureSpec | tuple[str, str]]],
-                    start: int = 1) -> str:
-    """Markdown embedding figures: ``![title](file)`` then ``*Figure k. caption*``."""
-    parts = []
-    for k, (name, spec) in enumerate(files, start):
-        title, caption = ((spec.title, spec.caption) if isinstance(spec, FigureSpec)
-                          else spec)
-        parts.append(f'![{title}]({name})\n\n*Figure {k}. {caption}*\n')
-    return '\n'.join(parts)
-
-
-# --------------------------------------------------------------------------- the report
-
-
-def _runs_for(dirs: Sequence[Path], rows: Sequence[dict[str, Any]]) -> list[Run]:
-    """The runs behind ``rows`` (their ``bag`` keys), else every bag under ``dirs``."""
-    bags = [Path(r['bag']) for r in rows if 'bag' in r]
-    if len(bags) != len(rows) or not bags:
-        bags = find_bags(dirs)
-    return [read_run(b) for b in bags]
-
-
-def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict]) -> Path:
-    """Write ``report.md``, one PNG per figure and ``index.html`` into ``out_dir``.
-
-    Parameters
-    ----------
-    out_dir : Path
-        Report directory (created if needed; existing files of the same name are replaced).
-    dirs : list of Path
-        The bag directories the report covers (used when ``rows`` lack ``bag`` keys).
-    text : str
-        The Markdown of :func:`fjr_bringup.report.report_text` (metrics and claims); it
-        opens ``report.md`` unchanged.
-    rows : list of dict
-        The runs' metrics from :func:`fjr_bringup.report.collect` (one per bag).
-
-    Returns
-    -------
-    Path
-        The ``index.html`` written.
-    """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    runs = _runs_for(dirs, rows)
-    labels = run_labels(runs, rows if len(rows) == len(runs) else None)
-    md = [text.rstrip('\n'), '', '## Figures', '']
-    k = 1
-    if len(runs) > 1:
-        fig = fig_overlay(runs, labels, None, 'error',
-                          'joint tracking error e = θd − θ, all runs')
-        name = 'overlay_tracking_error.png'
-        save_figure(fig, out_dir / name)
-        caption = ('Joint tracking errors e = θd − θ [rad] of all runs overlaid, one line per '
-                   'run (cf. paper Fig. 6).')
-        md += ['### All runs', '',
-               figure_markdown([(name, ('Tracking error, all runs', caption))], k)]
-        k += 1
-    for run, lab in zip(runs, labels):
-        stem = slug(lab)
-        specs = run_figures(run, lab)
-        files = []
-        for spec in specs:
-            name = f'{stem}_{spec.key}.png'
-            save_figure(spec.figure, out_dir / name)
-            files.append((name, spec))
-        gif = write_arm_gif(run, out_dir / f'{stem}_arm.gif', lab)
-        if gif is not None:
-            files.append((gif.name, ('The arm', 'The arm following its reference: θ solid, '
-                                     'θd ghosted (link frames of the URDF, as /tf has them).')))
-        where = (f'Bag: `{run.path}` ({run.info.get("mode", "?")} mode, '
-                 f'{len(run.joint_names)} joints, {run.t.size} samples).')
-        md += [f'### {lab}', '', where, '', figure_markdown(files, k)]
-        k += len(files)
-    report_md = '\n'.join(md).rstrip('\n') + '\n'
-    (out_dir / 'report.md').write_text(report_md, encoding='utf-8')
-    body = '<h1>fjr report</h1>\n' + markdown_to_html(report_md)
-    index = out_dir / 'index.html'
-    index.write_text(html_page('fjr report', body), encoding='utf-8')
-    return index

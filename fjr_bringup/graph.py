@@ -321,7 +321,7 @@ def run_graph_cli(args: argparse.Namespace) -> int:
     print(text)
     report_dir = getattr(args, 'report_dir', None)
     if report_dir:
-        from fjr_bringup.figures import write_report
+        from fjr_bringup.run_report import write_report
         report_dir = str(report_dir).replace('<out>', str(out))
         print(f'report: {write_report(Path(report_dir), [res.bag], text, rows)}')
     return 0

@@ -255,7 +255,8 @@ def fig_histogram(rows: Sequence[dict[str, Any]], metric: str, label: str,
 def write_study_report(path: Path, out_dir: Path,
                        metrics: Sequence[str] | None = None) -> Path:
     """``report.md``, the figures and ``index.html`` of a study into ``out_dir``."""
-    from fjr_bringup.figures import figure_markdown, html_page, markdown_to_html, save_figure
+    from fjr_bringup.figures import save_figure
+    from fjr_bringup.report_page import figure_markdown, markdown_page
 
     study, rows = load_study(path)
     joints = joints_of(rows)
@@ -300,5 +301,5 @@ def write_study_report(path: Path, out_dir: Path,
     text = '\n'.join(md) + '\n'
     (out_dir / 'report.md').write_text(text)
     index = out_dir / 'index.html'
-    index.write_text(html_page(f'fjr study: {study["scenario"]}', markdown_to_html(text)))
+    index.write_text(markdown_page(f'fjr study: {study["scenario"]}', text))
     return index

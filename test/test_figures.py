@@ -19,15 +19,11 @@ from fjr_bringup.cli_report import add_compare_parser, add_export_parser
 from fjr_bringup.compare import compare, compare_report
 from fjr_bringup.errors import BagError
 from fjr_bringup.export import export_csv
-from fjr_bringup.figures import (
-    envelope,
-    fig_timing,
-    markdown_to_html,
-    run_labels,
-    split_table_row,
-    write_report,
-)
+from fjr_bringup.figures import envelope, fig_timing
+from fjr_bringup.labels import run_labels
 from fjr_bringup.report import METRIC_COLUMNS, report_text
+from fjr_bringup.report_page import markdown_to_html, split_table_row
+from fjr_bringup.run_report import write_report
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
 from fjr_controller.trajectory import evaluate
