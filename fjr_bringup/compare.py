@@ -17,8 +17,8 @@ from fjr_bringup.errors import BagError
 from fjr_bringup.figures import fig_overlay, save_figure
 from fjr_bringup.labels import run_labels, slug
 from fjr_bringup.metrics import run_metrics
-from fjr_bringup.report import find_bags, md_cell, METRIC_COLUMNS
-from fjr_bringup.report_page import figure_markdown, markdown_page
+from fjr_bringup.report import find_bags, METRIC_COLUMNS
+from fjr_bringup.report_page import figure_markdown, markdown_page, md_cell
 
 
 #: Row label and format of every per-joint metric, in table order.

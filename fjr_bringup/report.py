@@ -10,6 +10,7 @@ from fjr_bringup.bag import read_run
 from fjr_bringup.claims import Claim, check_claims
 from fjr_bringup.errors import BagError
 from fjr_bringup.metrics import run_metrics
+from fjr_bringup.report_page import md_cell
 
 METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ('max_abs_error_rad', 'max|e| [rad]', '.4f'),
@@ -20,11 +21,6 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ('saturated_fraction', 'sat. [%]', 'pct'),
     ('chattering_steps_per_s', 'chatter [1/s]', '.2f'),
 )
-
-
-def md_cell(text: str) -> str:
-    """Escape ``|`` for a Markdown table cell."""
-    return text.replace('|', '\\|')
 
 
 def _is_bag_dir(p: Path) -> bool:

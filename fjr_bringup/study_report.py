@@ -19,6 +19,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from fjr_bringup.report_page import md_cell
 from fjr_bringup.sweep import read_results, RESULTS_FILE, STUDY_FILE
 
 #: Metrics drawn by default: (key in SPEC §5 metrics, label, log colour scale).
@@ -79,14 +80,15 @@ def study_text(path: Path, max_rows: int = 40) -> str:
     lines.append(f'- duration: {dur:g} s' if dur else "- duration: the scenario's")
     lines.append('')
     cols = [m for m, _, _ in STUDY_METRICS]
-    head = '| run | ' + ' | '.join(varied) + ' | ' + ' | '.join(
-        f'worst {lab}' for _, lab, _ in STUDY_METRICS) + ' | status |'
+    head = '| run | ' + ' | '.join(map(md_cell, varied)) + ' | ' + ' | '.join(
+        md_cell(f'worst {lab}') for _, lab, _ in STUDY_METRICS) + ' | status |'
     sep = '|' + '---|' * (len(varied) + len(cols) + 2)
 
     def line(r: dict[str, Any]) -> str:
         return (f'| {r["run_id"]} | ' + ' | '.join(_fmt(r.get(v)) for v in varied) + ' | '
                 + ' | '.join(_fmt(worst(r, m, joints)) for m in cols) + ' | '
-                + (r['status'] if r['status'] == 'ok' else f'error: {r["error"]}') + ' |')
+                + md_cell(r['status'] if r['status'] == 'ok' else f'error: {r["error"]}')
+                + ' |')
 
     if len(rows) <= max_rows:
         lines += [head, sep, *(line(r) for r in rows)]
@@ -104,8 +106,8 @@ def study_text(path: Path, max_rows: int = 40) -> str:
             v = np.array([worst(r, m, joints) for r in ok])
             v = v[np.isfinite(v)]
             if v.size:
-                lines.append(f'| worst {lab} | {v.min():.4g} | {np.median(v):.4g} | '
-                             f'{v.max():.4g} |')
+                lines.append(f'| {md_cell(f"worst {lab}")} | {v.min():.4g} | '
+                             f'{np.median(v):.4g} | {v.max():.4g} |')
     return '\n'.join(lines) + '\n'
 
 

@@ -8,6 +8,7 @@ import dataclasses
 import json
 import re
 import shutil
+from html.parser import HTMLParser
 from pathlib import Path
 
 import matplotlib.image as mpimg
@@ -22,7 +23,7 @@ from fjr_bringup.export import export_csv
 from fjr_bringup.figures import envelope, fig_timing
 from fjr_bringup.labels import run_labels
 from fjr_bringup.report import METRIC_COLUMNS, report_text
-from fjr_bringup.report_page import markdown_to_html, split_table_row
+from fjr_bringup.report_page import markdown_page, markdown_to_html
 from fjr_bringup.run_report import write_report
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
@@ -53,7 +54,54 @@ def assert_valid_png(path: Path) -> None:
 
 
 def png_refs(html_text: str) -> set[str]:
-    return set(re.findall(r'<img src="([^"]+\.png)"', html_text))
+    return {img['src'] for img in HtmlDoc(html_text).images if img['src'].endswith('.png')}
+
+
+#: HTML elements without an end tag.
+VOID_ELEMENTS = {'meta', 'img', 'br', 'hr', 'link', 'input', 'col', 'wbr'}
+
+
+class HtmlDoc(HTMLParser):
+    """An HTML document parsed: asserts that every element is closed in order, and collects
+    its images' attributes and its tables (rows of ``(cell text, class)``)."""
+
+    def __init__(self, text: str) -> None:
+        super().__init__(convert_charrefs=True)
+        self.open: list[str] = []
+        self.images: list[dict[str, str | None]] = []
+        self.tables: list[list[list[tuple[str, str | None]]]] = []
+        self.cell: list[str] | None = None
+        self.cell_class: str | None = None
+        self.feed(text)
+        self.close()
+        assert not self.open, f'unclosed elements: {self.open}'
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        if tag == 'img':
+            self.images.append(dict(attrs))
+        if tag not in VOID_ELEMENTS:
+            self.open.append(tag)
+        if tag == 'table':
+            self.tables.append([])
+        elif tag == 'tr':
+            self.tables[-1].append([])
+        elif tag in ('td', 'th'):
+            self.cell, self.cell_class = [], dict(attrs).get('class')
+
+    def handle_endtag(self, tag: str) -> None:
+        assert self.open and self.open[-1] == tag, f'</{tag}> closes {self.open}'
+        self.open.pop()
+        if tag in ('td', 'th') and self.cell is not None:
+            self.tables[-1][-1].append((''.join(self.cell).strip(), self.cell_class))
+            self.cell = None
+
+    def handle_data(self, data: str) -> None:
+        if self.cell is not None:
+            self.cell.append(data)
+
+
+def cell_texts(table: list[list[tuple[str, str | None]]]) -> list[list[str]]:
+    return [[text for text, _ in row] for row in table]
 
 
 def fmt_metric(val: float, fmt: str) -> str:
@@ -76,8 +124,10 @@ def test_report_figures_html_and_numbers(runs: dict[str, Path], tmp_path: Path) 
         assert_valid_png(out / name)
 
     html_text = index.read_text(encoding='utf-8')
+    doc = HtmlDoc(html_text)  # well formed
     assert png_refs(html_text) == set(pngs)
-    assert html_text.count('<table>') == 2
+    assert len(doc.tables) == 2 and '<h1>fjr report</h1>' in html_text
+    assert all(img['alt'] for img in doc.images)
     report_md = (out / 'report.md').read_text(encoding='utf-8')
     assert report_md.startswith(text.rstrip('\n'))
     assert set(re.findall(r'\]\(([^)]+\.png)\)', report_md)) == set(pngs)
@@ -94,13 +144,29 @@ def test_report_figures_html_and_numbers(runs: dict[str, Path], tmp_path: Path) 
                     for key, _, fmt in METRIC_COLUMNS]
         assert values == expected, joint
 
-    # The HTML metrics table shows the same cells.
-    for joint in saved['joints']:
-        row = re.search(rf'<tr><td>sim1</td><td>{joint}</td>(.*?)</tr>', html_text)
-        assert row is not None
-        cells = re.findall(r'<td[^>]*>(.*?)</td>', row.group(1))
-        assert cells == [fmt_metric(saved['joints'][joint][key], fmt)
-                         for key, _, fmt in METRIC_COLUMNS]
+    # The HTML metrics table shows the same cells, numbers right-aligned (class "num").
+    head, *body = doc.tables[0]
+    assert cell_texts([head])[0] == ['run', 'joint', *(name for _, name, _ in METRIC_COLUMNS)]
+    assert [row[1][0] for row in body] == list(saved['joints'])
+    for row in body:
+        expected = [fmt_metric(saved['joints'][row[1][0]][key], fmt)
+                    for key, _, fmt in METRIC_COLUMNS]
+        assert [text for text, _ in row[2:]] == expected
+        assert [cls for _, cls in row[2:]] == ['num' if v != 'nan' else None for v in expected]
+
+
+def test_report_escapes_run_names(runs: dict[str, Path], tmp_path: Path) -> None:
+    """Two runs told apart by their directories; HTML special characters there are escaped."""
+    odd = tmp_path / 'r<&>"x'
+    shutil.copytree(runs['default'], odd)
+    dirs = [runs['default'], odd]
+    text, rows, _ = report_text(dirs)
+    out = tmp_path / 'report'
+    html_text = write_report(out, dirs, text, rows).read_text(encoding='utf-8')
+    HtmlDoc(html_text)
+    assert '<h3>sim1 (r&lt;&amp;&gt;&quot;x)</h3>' in html_text
+    assert '<&>' not in html_text and '### sim1 (r<&>"x)' in (out / 'report.md').read_text()
+    assert (out / 'sim1_r_x_tracking_error.png').is_file()
 
 
 def test_timing_figure_for_graph_runs(runs: dict[str, Path]) -> None:
@@ -128,13 +194,26 @@ def test_envelope_keeps_extremes() -> None:
     assert short_t.size == 100
 
 
-def test_markdown_table_cells_with_pipes() -> None:
-    assert split_table_row('| a | max|e| [rad] | |e| end |', 3) == ['a', 'max|e| [rad]',
-                                                                    '|e| end']
-    assert split_table_row(r'| x \| y | z |', 2) == ['x | y', 'z']
-    html_text = markdown_to_html('# T\n\n| h1 | h2 |\n|---|---|\n| **b** | 1.5 |\n')
-    assert '<h1>T</h1>' in html_text
-    assert '<td><strong>b</strong></td><td class="num">1.5</td>' in html_text
+def test_markdown_page_renders_what_the_reports_use() -> None:
+    md = ('# T & <x>\n\n'
+          '| h1 | max \\|e\\| [rad] | sat. [%] |\n|---|---|---|\n'
+          '| **b** `c` | 1.5 | 12.5% |\n'
+          '| sim1 <script>alert(1)</script> | nan | 1e-3 |\n\n'
+          '![Tracking [rad]](sim1_tracking.png)\n\n*Figure 1. caption θd − θ*\n\n'
+          '- bag: `runs/a_b/bag`\n- [compare](compare.html)\n')
+    page = markdown_page('t <1>', md)
+    doc = HtmlDoc(page)
+    assert '<title>t &lt;1&gt;</title>' in page and '<h1>T &amp; &lt;x&gt;</h1>' in page
+    assert doc.tables == [[[('h1', None), ('max |e| [rad]', None), ('sat. [%]', None)],
+                           [('b c', None), ('1.5', 'num'), ('12.5%', 'num')],
+                           [('sim1 <script>alert(1)</script>', None), ('nan', None),
+                            ('1e-3', 'num')]]]
+    assert '<td><strong>b</strong> <code>c</code></td>' in page and '<script>' not in page
+    assert doc.images == [{'src': 'sim1_tracking.png', 'alt': 'Tracking [rad]'}]
+    assert '<p><em>Figure 1. caption θd − θ</em></p>' in page
+    assert '<li>bag: <code>runs/a_b/bag</code></li>' in page
+    assert '<li><a href="compare.html">compare</a></li>' in page
+    assert markdown_to_html('plain') == '<p>plain</p>\n'
 
 
 # --------------------------------------------------------------------------- compare
@@ -144,12 +223,12 @@ def test_compare_two_runs(runs: dict[str, Path], tmp_path: Path) -> None:
     dirs = [runs['default'], runs['kp600']]
     out = tmp_path / 'cmp'
     table, written = compare_report(dirs, 'joint2', out)
-    header = split_table_row(table.splitlines()[0])
+    header, *body = cell_texts(HtmlDoc(markdown_to_html(table)).tables[0])
     assert header == ['joint', 'metric', 'sim1 kp=500', 'sim1 kp=600']
     saved = [json.loads((d / 'metrics.json').read_text()) for d in dirs]
-    row = next(ln for ln in table.splitlines() if ln.startswith('| joint2 | RMS e'))
-    assert split_table_row(row)[2:] == [f"{m['joints']['joint2']['rms_error_rad']:.4f}"
-                                        for m in saved]
+    row = next(r for r in body if r[:2] == ['joint2', 'RMS e [rad]'])
+    assert row[2:] == [f"{m['joints']['joint2']['rms_error_rad']:.4f}" for m in saved]
+    assert ['joint2', 'max|e| [rad]'] in [r[:2] for r in body]
     assert {p.name for p in written} == {'compare.md', 'compare.html',
                                          'compare_tracking_error_joint2.png',
                                          'compare_voltage_joint2.png'}

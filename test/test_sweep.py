@@ -6,6 +6,7 @@ import csv
 import json
 import math
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -149,7 +150,13 @@ def test_sweep_cli_and_study_report(tmp_path, capsys):
     text = capsys.readouterr().out
     assert 'Study of sim1 (4 runs, 0 failed)' in text
     assert (tmp_path / 'rep' / 'heatmap_max_abs_error_rad.png').stat().st_size > 1000
-    assert 'heatmap_max_abs_error_rad.png' in (tmp_path / 'rep' / 'index.html').read_text()
+    html_text = (tmp_path / 'rep' / 'index.html').read_text()
+    # Every figure is shown, also those whose alt text has brackets ('max |e| [rad] over ...'),
+    # and 'max |e|' stays one cell of the runs table.
+    pngs = {p.name for p in (tmp_path / 'rep').glob('*.png')}
+    assert 'heatmap_max_abs_error_rad.png' in pngs
+    assert set(re.findall(r'<img src="([^"]+)"', html_text)) == pngs
+    assert '<th>worst max |e| [rad]</th>' in html_text
 
 
 def test_study_report_lines_and_histograms(tmp_path):
