@@ -333,6 +333,28 @@ def test_export_csv(runs: dict[str, Path], tmp_path: Path) -> None:
         (out / 'joint_states.csv').read_bytes()
 
 
+def test_export_csv_of_a_truncated_bag(runs: dict[str, Path], tmp_path: Path) -> None:
+    """A bag cut mid-file (a recorder killed while writing) exports what ``fjr report`` reads:
+    the messages before the cut."""
+    bag = runs['default'] / 'bag'
+    export_csv(bag, tmp_path / 'full')
+    cut = tmp_path / 'cut'
+    cut.mkdir()
+    data = (bag / 'bag.mcap').read_bytes()
+    (cut / 'cut.mcap').write_bytes(data[:len(data) * 2 // 3])
+    with pytest.warns(BagRecoveredWarning):
+        paths = export_csv(cut, tmp_path / 'csv')
+    with pytest.warns(BagRecoveredWarning):
+        run = read_run(cut)
+    assert run.recovered and paths[:2] == [tmp_path / 'csv' / 'joint_states.csv',
+                                           tmp_path / 'csv' / 'motor_states.csv']
+    for name in ('joint_states.csv', 'motor_states.csv'):
+        header, values = read_csv(tmp_path / 'csv' / name)
+        full_header, full = read_csv(tmp_path / 'full' / name)
+        assert header == full_header and 0 < len(values) == run.t.size < len(full), name
+        np.testing.assert_array_equal(values, full[:len(values)], err_msg=name)
+
+
 def test_export_csv_diagnostics(tmp_path: Path) -> None:
     """A bag with /diagnostics gets diagnostics.csv: one row per status, a column per key."""
     from fjr_bringup.bag import BagWriter, TYPESTORE
