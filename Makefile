@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test stress lint demo bench stability-map baselines clean
+.PHONY: venv test test-unit stress lint demo bench stability-map baselines clean
 
 venv: $(STAMP)
 
@@ -18,6 +18,10 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 
 test: venv
 	$(BIN)/python -m pytest -q test
+
+# The tests that start no ROS 2 (marker unit, set in test/conftest.py; -m graph: the others).
+test-unit: venv
+	$(BIN)/python -m pytest -q -m unit test
 
 # The suite three times from a clean clone of HEAD, then once under a two-core CPU hog (slow).
 stress:

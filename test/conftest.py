@@ -2,6 +2,12 @@
 
 Set at import time, before any test starts rclpy, so every in-process node and every child
 process inherits it; parallel test sessions lease different domains (fjr_bringup.rosenv).
+
+Test tiers (markers): ``graph`` for a test that starts ROS 2 -- rclpy in this process, or
+node processes -- and ``unit`` for every other test (``pytest -m unit``: quick, no DDS).
+A test is ``graph`` when it uses a fixture of :data:`GRAPH_FIXTURES` (directly or through
+another fixture), lies in a module of :data:`GRAPH_MODULES` or is marked so itself; a
+``unit`` test that initialises rclpy fails, naming the marker.
 """
 
 from __future__ import annotations
@@ -19,9 +25,49 @@ import pytest
 
 from fjr_bringup.rosenv import lease_domain, localhost_env
 
+#: A test using one of these fixtures starts ROS 2 (they hand out the session's domain or an
+#: initialised rclpy context).
+GRAPH_FIXTURES = frozenset({'ros_domain_id', 'stream_graph', 'rclpy_context'})
+#: Modules whose every test starts ROS 2 without one of those fixtures (node processes on
+#: the inherited ROS_DOMAIN_ID, or rclpy contexts of their own).
+GRAPH_MODULES = frozenset({'test_driver', 'test_fuzz_nodes', 'test_signals'})
+
 _LEASE = lease_domain()
 os.environ['ROS_DOMAIN_ID'] = str(_LEASE.domain_id)
 localhost_env(os.environ)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Register the test tiers."""
+    config.addinivalue_line('markers', 'graph: starts ROS 2 (rclpy, nodes, node graphs)')
+    config.addinivalue_line('markers', 'unit: starts no ROS 2 (every test not marked graph)')
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark every test ``graph`` or ``unit`` (see the module docstring)."""
+    for item in items:
+        module = item.module.__name__ if getattr(item, 'module', None) else ''
+        if (item.get_closest_marker('graph') is None
+                and (GRAPH_FIXTURES & set(getattr(item, 'fixturenames', ()))
+                     or module.rpartition('.')[2] in GRAPH_MODULES)):
+            item.add_marker(pytest.mark.graph)
+        if item.get_closest_marker('graph') is None:
+            item.add_marker(pytest.mark.unit)
+
+
+@pytest.fixture(autouse=True)
+def _unit_tests_start_no_rclpy(request: pytest.FixtureRequest,
+                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """In a ``unit`` test, initialising an rclpy context fails (the test is ``graph``)."""
+    if request.node.get_closest_marker('unit') is None:
+        return
+    from rclpy.context import Context
+
+    def refuse(*args: Any, **kwargs: Any) -> None:
+        pytest.fail(f'{request.node.nodeid} initialises rclpy: mark it graph '
+                    '(@pytest.mark.graph) or list it in test/conftest.py', pytrace=False)
+
+    monkeypatch.setattr(Context, 'init', refuse)
 
 
 @pytest.fixture(scope='session')

@@ -179,6 +179,7 @@ def test_controller_side_never_imports_the_plant():
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
+@pytest.mark.graph  # a controller node process (on the session's domain)
 @pytest.mark.parametrize('name, value', [('kp', -5.0), ('u_max_v', 0.0), ('beta', 0.0),
                                          ('kb_hat_v_s_per_rad', -0.1), ('kd', 'fast')])
 def test_bad_gain_at_startup_exits_nonzero_naming_it(tmp_path, name, value):
@@ -216,6 +217,7 @@ def test_every_node_has_help(module, param):
     assert proc.stdout.startswith('usage:') and param in proc.stdout
 
 
+@pytest.mark.graph  # node processes (on the session's domain)
 @pytest.mark.parametrize('module, node, drop, match', [
     ('fjr_plant.node', 'plant', 'motor.inductance_h', "'motor.inductance_h' is required"),
     ('fjr_controller.trajectory_node', 'trajectory', 'joint_names',
