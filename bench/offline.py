@@ -98,7 +98,8 @@ def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
     traj = scenario.trajectory_params()
     s = core.sample()
     thd, thdd = evaluate(traj, 0.1)
-    out = laws[0].step(0.1, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, eps)
+    out = laws[0].step(theta_d=0.1, theta_d_dot=0.1, theta=0.0, theta_dot=0.0, theta_m=0.0,
+                       theta_m_dot=0.0, i_a=0.0, dt=eps)
 
     def f_advance() -> None:
         for _ in range(steps):
@@ -116,8 +117,10 @@ def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
     def f_laws() -> None:
         for _ in range(steps):
             for j, law in enumerate(laws):
-                law.step(float(thd[j]), float(thdd[j]), float(s.theta[j]), float(s.theta_dot[j]),
-                         float(s.theta_m[j]), float(s.theta_m_dot[j]), float(s.current[j]), eps)
+                law.step(theta_d=float(thd[j]), theta_d_dot=float(thdd[j]),
+                         theta=float(s.theta[j]), theta_dot=float(s.theta_dot[j]),
+                         theta_m=float(s.theta_m[j]), theta_m_dot=float(s.theta_m_dot[j]),
+                         i_a=float(s.current[j]), dt=eps)
 
     enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
 

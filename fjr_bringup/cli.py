@@ -12,6 +12,8 @@ from typing import Any, Callable, Sequence
 
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser
 from fjr_bringup.errors import FjrError
+from fjr_controller.errors import NonFiniteOutputError
+from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
 from fjr_controller.baselines import CONTROLLERS
 from fjr_bringup.scenario import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 
@@ -224,17 +226,17 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run a scenario as a ROS 2 node graph."""
-    from fjr_bringup.graph import run_graph_cli
-    return run_graph_cli(args)
+    from fjr_bringup.graph import run_and_report
+    return run_and_report(args.scenario, sets=args.sets, robot=args.robot,
+                          duration=args.duration, out=args.out, realtime=args.realtime,
+                          composed=args.composed, domain_id=args.domain_id,
+                          network=args.network, quiet=args.quiet)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job: Sim 1 as the lockstep node graph, recorded and reported."""
-    from fjr_bringup.graph import run_graph_cli
-    ns = argparse.Namespace(scenario='sim1', duration=args.duration, sets=[], out=args.out,
-                            realtime=False, composed=False, domain_id=None,
-                            network=False, quiet=False, report_dir='<out>/report')
-    return run_graph_cli(ns)
+    from fjr_bringup.graph import run_and_report
+    return run_and_report('sim1', duration=args.duration, out=args.out, report=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -357,6 +359,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FjrError as exc:
         print(f'fjr: error: {exc}', file=sys.stderr)
         return 2
+    except (PlantDivergedError, NonFiniteOutputError) as exc:
+        # an offline run that diverged: what ran is kept (bag or record.npz), as the graph's
+        # plant keeps its bag and exits 3
+        print(f'fjr: error: the run failed: {exc} (the recording up to it is kept)',
+              file=sys.stderr)
+        return EXIT_DIVERGED
     except KeyboardInterrupt:
         print('fjr: interrupted', file=sys.stderr)
         return 130

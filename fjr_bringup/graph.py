@@ -8,7 +8,6 @@ reports on the recorded bag.
 
 from __future__ import annotations
 
-import argparse
 import copy
 from dataclasses import dataclass, field
 import json
@@ -19,7 +18,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import IO, Sequence
+from typing import IO, NamedTuple, Sequence
 
 from fjr_bringup.errors import FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
@@ -62,11 +61,19 @@ class NodeProcess:
     tee: threading.Thread | None = None
 
 
+class NodeLaunch(NamedTuple):
+    """One node to start: ``python -m module`` named ``name`` with ``ros_args``."""
+
+    module: str
+    name: str
+    ros_args: list[str]
+
+
 @dataclass
 class GraphPlan:
     """What to start: module, node name and ROS arguments of each node."""
 
-    nodes: list[tuple[str, str, list[str]]] = field(default_factory=list)
+    nodes: list[NodeLaunch] = field(default_factory=list)
     expect_self_exit: tuple[str, ...] = ('plant', 'recorder')
 
 
@@ -114,12 +121,13 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
         return ['--ros-args', '--params-file', str(params_file), '-r', f'__node:={node}']
 
     plan = GraphPlan()
-    plan.nodes.append(('fjr_bringup.recorder', 'recorder', ros_args('recorder')))
+    plan.nodes.append(NodeLaunch('fjr_bringup.recorder', 'recorder', ros_args('recorder')))
     for j in names:
         node = controller_node_name(j)
-        plan.nodes.append(('fjr_controller.node', node, ros_args(node)))
-    plan.nodes.append(('fjr_controller.trajectory_node', 'trajectory', ros_args('trajectory')))
-    plan.nodes.append(('fjr_plant.node', 'plant', ros_args('plant')))
+        plan.nodes.append(NodeLaunch('fjr_controller.node', node, ros_args(node)))
+    plan.nodes.append(NodeLaunch('fjr_controller.trajectory_node', 'trajectory',
+                                 ros_args('trajectory')))
+    plan.nodes.append(NodeLaunch('fjr_plant.node', 'plant', ros_args('plant')))
     if realtime:
         plan.expect_self_exit = ('plant',)
     return plan
@@ -234,8 +242,8 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     lease = lease_domain(domain_id)
     env = ros_env(lease.domain_id, network)
     py = sys.executable
-    procs = [NodeProcess(name, [py, '-m', module, *args], out_dir / 'logs' / f'{name}.log')
-             for module, name, args in plan.nodes]
+    procs = [NodeProcess(n.name, [py, '-m', n.module, *n.ros_args],
+                         out_dir / 'logs' / f'{n.name}.log') for n in plan.nodes]
     self_exit = list(plan.expect_self_exit)
     if composed:
         # Plant and controllers share one process and one loop, as ros2_control's controller
@@ -244,7 +252,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
         # Real time: they keep processes of their own, off the control loop's CPU.
         spec = out_dir / 'composed.json'
         own = ('recorder', 'trajectory') if realtime else ()
-        spec.write_text(json.dumps([[m, n, a] for m, n, a in plan.nodes if n not in own]))
+        spec.write_text(json.dumps([list(n) for n in plan.nodes if n.name not in own]))
         procs = [p for p in procs if p.name in own] + [
             NodeProcess('composed', [py, '-m', 'fjr_bringup.composed', str(spec)],
                         out_dir / 'logs' / 'composed.log')]
@@ -293,24 +301,31 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     return GraphResult(out_dir, out_dir / 'bag', wall, codes, lease.domain_id)
 
 
-def run_graph_cli(args: argparse.Namespace) -> int:
-    """``fjr run`` / ``fjr demo``: run, then report on the bag."""
+def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | None = None,
+                   duration: float | None = None, out: Path | None = None,
+                   realtime: bool = False, composed: bool = False,
+                   domain_id: int | None = None, network: bool = False, quiet: bool = False,
+                   report: bool = False) -> int:
+    """``fjr run`` / ``fjr demo``: run the graph, print the metrics tables, optionally report.
+
+    ``report``: also write the HTML/PNG report into ``<out>/report``. Returns the exit code.
+    """
     from fjr_bringup.bag import read_run
     from fjr_bringup.metrics import run_metrics
     from fjr_bringup.report import report_text
 
-    scenario = load_scenario(args.scenario, args.sets, getattr(args, 'robot', None))
+    scenario = load_scenario(scenario_id, sets, robot)
     if scenario.sweep() is not None:
         raise FjrError(f'{scenario.name} declares a sweep; run each value with --set, e.g. '
                        f'--set control_period_s=0.005')
-    out = Path(args.out) if args.out else Path('runs') / (
+    out = Path(out) if out else Path('runs') / (
         f'{scenario.name}-graph-{time.strftime("%Y%m%d-%H%M%S")}')
-    duration = scenario.duration if args.duration is None else args.duration
-    mode = 'real time' if args.realtime else 'lockstep (simulated time)'
+    duration = scenario.duration if duration is None else duration
+    mode = 'real time' if realtime else 'lockstep (simulated time)'
     print(f'fjr run {scenario.name}: {duration:g} s, {mode}, '
-          f'{"composed" if args.composed else "separate processes"} -> {out}', flush=True)
-    res = run_graph(scenario, out, duration, realtime=args.realtime, composed=args.composed,
-                    domain_id=args.domain_id, network=args.network, echo_plant=not args.quiet)
+          f'{"composed" if composed else "separate processes"} -> {out}', flush=True)
+    res = run_graph(scenario, out, duration, realtime=realtime, composed=composed,
+                    domain_id=domain_id, network=network, echo_plant=not quiet)
     metrics = run_metrics(read_run(res.bag))
     metrics.update(wall_s=res.wall_s, real_time_factor=duration / res.wall_s,
                    domain_id=res.domain_id)
@@ -319,11 +334,9 @@ def run_graph_cli(args: argparse.Namespace) -> int:
           f'{duration / res.wall_s:.2f}); exit codes {res.returncodes}; bag {res.bag}')
     text, rows, _ = report_text([res.bag])
     print(text)
-    report_dir = getattr(args, 'report_dir', None)
-    if report_dir:
+    if report:
         from fjr_bringup.run_report import write_report
-        report_dir = str(report_dir).replace('<out>', str(out))
-        print(f'report: {write_report(Path(report_dir), [res.bag], text, rows)}')
+        print(f'report: {write_report(out / "report", [res.bag], text, rows)}')
     return 0
 
 

@@ -24,14 +24,13 @@ from types import FrameType
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from fjr_bringup.bag import BagWriter
 from fjr_bringup.record_filter import StreamFilter
+from fjr_bringup.recorder_params import EXECUTORS, RECORDER_SPECS
 from fjr_bringup.errors import FjrError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
                               GUARD_SPECS, PublisherGuard, watch)
@@ -39,6 +38,7 @@ from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.params import node_help, wants_help
+from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import StopFlag
 from fjr_msgs_py.contract import (
     CLOCK_TYPE,
@@ -50,7 +50,6 @@ from fjr_msgs_py.contract import (
     JOINT_STATES,
     QosSpec,
     REFERENCE,
-    RUN_INFO,
     contract_topics,
     TRAJECTORY_TYPE,
 )
@@ -70,8 +69,8 @@ def _events_executor() -> Executor:
     return EventsExecutor()
 
 
-#: Executor factories selectable with the ``executor`` parameter.
-EXECUTORS: dict[str, Callable[[], Executor]] = {
+#: Executor factories selectable with the ``executor`` parameter (``EXECUTORS``).
+_EXECUTOR_FACTORIES: dict[str, Callable[[], Executor]] = {
     'events': _events_executor,
     'single': SingleThreadedExecutor,
 }
@@ -91,17 +90,13 @@ def make_executor(kind: str) -> Executor:
         overhead) or :class:`rclpy.executors.SingleThreadedExecutor`.
     """
     try:
-        return EXECUTORS[kind]()
+        return _EXECUTOR_FACTORIES[kind]()
     except ImportError:
         return SingleThreadedExecutor()
 
 
 class RecorderError(FjrError):
     """The recorder cannot start: a parameter is missing or invalid."""
-
-
-def _descriptor(description: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=True)
 
 
 
@@ -144,37 +139,16 @@ class Recorder(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recorder', **kwargs)
-        names = self.declare_parameter(
-            'joint_names', Parameter.Type.STRING_ARRAY,
-            _descriptor('joint names (string array) whose /<joint>/... topics are recorded')
-        ).value
-        bag_path = self.declare_parameter(
-            'bag_path', '', _descriptor('bag directory to create (string, required; '
-                                        'must not exist)')).value
-        run_info_file = self.declare_parameter(
-            'run_info_file', '', _descriptor('optional JSON file recorded once on '
-                                             f'{RUN_INFO} (string path; empty = none)')).value
-        self.stop_after_stamp_ns: int = self.declare_parameter(
-            'stop_after_stamp_ns', 0, _descriptor(
-                'header stamp [ns]: close the bag and exit once every stream topic has '
-                'delivered a message stamped at or after it (int; 0 = until signalled)')).value
-        self.state_stop_ns: int = self.declare_parameter(
-            'controller_state_stop_stamp_ns', 0, _descriptor(
-                'header stamp [ns]: with stop_after_stamp_ns, also wait until every '
-                '/<joint>/controller_state (decimated) delivered this stamp, its last before '
-                'the stop (int; 0 = do not wait for controller states)')).value
-        self.min_publishers: int = self.declare_parameter(
-            'min_publishers', 0, _descriptor(
-                'log readiness once every stream topic has at least this many publishers '
-                '(int count; 0 = no readiness check)')).value
-        self.executor_kind: str = self.declare_parameter(
-            'executor', 'events', _descriptor(
-                "rclpy executor (string): 'events' = rclpy.experimental.EventsExecutor "
-                "(about 30 us of CPU per message), 'single' = SingleThreadedExecutor "
-                '(about 80 us per message)')).value
-        guard_params = {spec.name: self.declare_parameter(
-            spec.name, spec.default, _descriptor(spec.description)).value
-            for spec in GUARD_SPECS}
+        try:
+            p = declare_specs(self, RECORDER_SPECS, strict=False)
+        except ParameterStartupError as exc:
+            raise RecorderError(str(exc)) from exc
+        names, bag_path, run_info_file = p['joint_names'], p['bag_path'], p['run_info_file']
+        self.stop_after_stamp_ns: int = p['stop_after_stamp_ns']
+        self.state_stop_ns: int = p['controller_state_stop_stamp_ns']
+        self.min_publishers: int = p['min_publishers']
+        self.executor_kind: str = p['executor']
+        guard_params = {spec.name: p[spec.name] for spec in GUARD_SPECS}
         try:  # recorded in the run's description only: the recorder never stops the run
             self.foreign_policy = check_policy(guard_params['foreign_publishers'])
         except ValueError as exc:
@@ -183,11 +157,8 @@ class Recorder(Node):
             raise RecorderError('parameter joint_names is required (e.g. [joint1,joint2])')
         if not bag_path:
             raise RecorderError('parameter bag_path is required (the bag directory to create)')
-        if self.stop_after_stamp_ns < 0 or self.min_publishers < 0 or self.state_stop_ns < 0:
-            raise RecorderError('stop_after_stamp_ns, controller_state_stop_stamp_ns and '
-                                'min_publishers must be >= 0')
         if self.executor_kind not in EXECUTORS:
-            raise RecorderError(f'executor must be one of {sorted(EXECUTORS)}, '
+            raise RecorderError(f'executor must be one of {list(EXECUTORS)}, '
                                 f'not {self.executor_kind!r}')
         self.joint_names: list[str] = list(names)
         info = self._load_run_info(run_info_file) if run_info_file else None
@@ -452,11 +423,8 @@ def main(args: list[str] | None = None) -> int:
     # install Python handlers that only ask the spin loop to stop.
     argv = sys.argv if args is None else args
     if wants_help(argv):
-        print(node_help('recorder', __doc__.strip().splitlines()[0], None,
-                        'parameters: joint_names (string array, required), bag_path (string, '
-                        'required: a new directory), run_info_file, stop_after_stamp_ns, '
-                        'min_publishers, executor (events|single). SIGINT/SIGTERM close the '
-                        'bag.'))
+        print(node_help('recorder', __doc__.strip().splitlines()[0], RECORDER_SPECS,
+                        'SIGINT/SIGTERM close the bag.'))
         return 0
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopFlag()

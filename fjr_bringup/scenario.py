@@ -24,6 +24,7 @@ import numpy as np
 import yaml
 
 from fjr_bringup.errors import ScenarioError
+from fjr_bringup.recorder_params import RECORDER_SPECS
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
@@ -47,13 +48,6 @@ EXAMPLE_SCENARIOS: dict[str, str] = {'arm6': 'arm6.urdf'}
 
 NodeParams = dict[str, dict[str, Any]]
 
-#: Parameters of the recorder node (declared in fjr_bringup/recorder.py).
-RECORDER_PARAMETERS = frozenset({'joint_names', 'bag_path', 'run_info_file',
-                                 'stop_after_stamp_ns', 'controller_state_stop_stamp_ns',
-                                 'min_publishers', 'executor', 'expected_publishers.states',
-                                 'expected_publishers.reference',
-                                 'expected_publishers.commands', 'foreign_publishers',
-                                 'foreign_publishers_check_period_s'})
 #: Parameters every rclpy node has.
 COMMON_PARAMETERS = frozenset({'use_sim_time'})
 SWEEP_PARAMETERS = frozenset({'parameter', 'values'})
@@ -73,12 +67,12 @@ def known_parameters(node: str, joint_names: Iterable[str]) -> frozenset[str] | 
     elif node == 'trajectory':
         names = _names(TRAJECTORY_SPECS)
     elif node == 'recorder':
-        names = RECORDER_PARAMETERS
+        names = _names(RECORDER_SPECS)
     elif node == SWEEP_NODE:
         return SWEEP_PARAMETERS
     elif node == WILDCARD:
         names = (_names(PLANT_SPECS) | _names(CONTROLLER_SPECS) | _names(TRAJECTORY_SPECS)
-                 | RECORDER_PARAMETERS)
+                 | _names(RECORDER_SPECS))
     else:
         return None
     return names | COMMON_PARAMETERS

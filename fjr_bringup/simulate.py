@@ -218,7 +218,9 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
                     continue  # this controller skips sample k
                 prev = last_used[j]
                 dt = eps if prev is None or stamp - prev == pns else (stamp - prev) / NS_PER_S
-                out = law.step(thd[j], thdd[j], th[j], thdot[j], thm[j], thmd[j], ia[j], dt)
+                out = law.step(theta_d=thd[j], theta_d_dot=thdd[j], theta=th[j],
+                               theta_dot=thdot[j], theta_m=thm[j], theta_m_dot=thmd[j], i_a=ia[j],
+                               dt=dt)
                 last_used[j] = stamp
                 msgs.append((cmd_topics[j], enc.command(names[j], stamp, out.v)))
                 if every[j] and k % every[j] == 0:

@@ -223,9 +223,9 @@ class KernelLaw:
         """Return to the state before step 0."""
         self._state[:] = 0.0
 
-    def step(self, theta_d: float, theta_d_dot: float, theta: float, theta_dot: float,
+    def step(self, *, theta_d: float, theta_d_dot: float, theta: float, theta_dot: float,
              theta_m: float, theta_m_dot: float, i_a: float, dt: float) -> LawOutput:
-        """Compute v_k from the measurements at t_k.
+        """Compute v_k from the measurements at t_k (keyword arguments only).
 
         Parameters
         ----------

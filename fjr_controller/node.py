@@ -101,7 +101,8 @@ class VoltageController(Node):
             self.law = make_law(p)
             # Load (or compile) the law's kernel now, not while the first samples arrive
             # (real time: a first call inside a callback would miss the run's start).
-            make_law(p).step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.eps)
+            make_law(p).step(theta_d=0.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
+                             theta_m_dot=0.0, i_a=0.0, dt=self.eps)
         except ControllerParameterError as exc:
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -263,9 +264,10 @@ class VoltageController(Node):
         if ref is None:
             return None
         try:
-            out = self.law.step(float(ref[0][0]), float(ref[1][0]), inputs.theta,
-                                inputs.theta_dot, inputs.theta_m, inputs.theta_m_dot,
-                                inputs.current, dt)
+            out = self.law.step(theta_d=float(ref[0][0]), theta_d_dot=float(ref[1][0]),
+                                theta=inputs.theta, theta_dot=inputs.theta_dot,
+                                theta_m=inputs.theta_m, theta_m_dot=inputs.theta_m_dot,
+                                i_a=inputs.current, dt=dt)
         except NonFiniteOutputError as exc:
             self.reject(f'{self.joint}: sample {inputs.stamp} ns: {exc}')
             return None

@@ -9,68 +9,69 @@ from fjr_msgs_py.params import ParamSpec
 CONTROLLER_SPECS: list[ParamSpec] = [
     ParamSpec('joint', 'string', 'name of the one joint this controller drives'),
     ParamSpec('control_period_s', 'double', 'control period ε [s] (the paper\'s delay)',
-              0.001, 1e-6, 1.0),
-    ParamSpec('kp', 'double', 'PID proportional gain kp [rad_motor/rad], > 0', None, 0.0, 1e7,
+              default=0.001, min=1e-6, max=1.0),
+    ParamSpec('kp', 'double', 'PID proportional gain kp [rad_motor/rad], > 0', min=0.0, max=1e7,
               read_only=False),
-    ParamSpec('kd', 'double', 'PID derivative gain kd [rad_motor s/rad], >= 0', None, 0.0,
-              1e7, read_only=False),
-    ParamSpec('ki', 'double', 'PID integral gain ki [rad_motor/(rad s)], >= 0', None, 0.0,
-              1e8, read_only=False),
-    ParamSpec('beta', 'double', 'inner-loop gain β [1/s], > 0', None, 0.0, 1e6,
+    ParamSpec('kd', 'double', 'PID derivative gain kd [rad_motor s/rad], >= 0', min=0.0,
+              max=1e7, read_only=False),
+    ParamSpec('ki', 'double', 'PID integral gain ki [rad_motor/(rad s)], >= 0', min=0.0,
+              max=1e8, read_only=False),
+    ParamSpec('beta', 'double', 'inner-loop gain β [1/s], > 0', min=0.0, max=1e6,
               read_only=False),
     ParamSpec('kb_hat_v_s_per_rad', 'double', 'nominal back-emf constant k̂b [V s/rad], > 0',
-              None, 0.0, 1e3, read_only=False),
-    ParamSpec('r_hat_ohm', 'double', 'nominal armature resistance R̂ [ohm] (v̂d only)', 0.0,
-              0.0, 1e6, read_only=False),
-    ParamSpec('u_max_v', 'double', 'voltage limit u_max [V], > 0', None, 0.0, 1e4,
+              min=0.0, max=1e3, read_only=False),
+    ParamSpec('r_hat_ohm', 'double', 'nominal armature resistance R̂ [ohm] (v̂d only)',
+              default=0.0, min=0.0, max=1e6, read_only=False),
+    ParamSpec('u_max_v', 'double', 'voltage limit u_max [V], > 0', min=0.0, max=1e4,
               read_only=False),
     ParamSpec('mode', 'string', 'lockstep (simulated time, one answer per plant step) or '
-              'realtime (free running, ε measured from stamps)', 'lockstep'),
+              'realtime (free running, ε measured from stamps)', default='lockstep'),
     ParamSpec('controller', 'string', 'the law: voltage (the paper\'s), cascade (position PID '
               '-> PI current loop) or composite (cascade + spring-deflection damping; '
-              'fjr_controller/baselines.py)', 'voltage'),
+              'fjr_controller/baselines.py)', default='voltage'),
     ParamSpec('cascade.kp_a_per_rad', 'double', 'cascade/composite: position gain [A/rad]',
-              0.0, 0.0, 1e6, read_only=False),
+              default=0.0, min=0.0, max=1e6, read_only=False),
     ParamSpec('cascade.kd_a_s_per_rad', 'double', 'cascade/composite: velocity gain [A s/rad]',
-              0.0, 0.0, 1e6, read_only=False),
+              default=0.0, min=0.0, max=1e6, read_only=False),
     ParamSpec('cascade.ki_a_per_rad_s', 'double', 'cascade/composite: integral gain '
-              '[A/(rad s)]', 0.0, 0.0, 1e7, read_only=False),
+              '[A/(rad s)]', default=0.0, min=0.0, max=1e7, read_only=False),
     ParamSpec('cascade.kf_a_s_per_rad', 'double', 'composite: deflection-rate damping kf '
-              '[A s/rad] (0: plain cascade)', 0.0, 0.0, 1e6, read_only=False),
+              '[A s/rad] (0: plain cascade)', default=0.0, min=0.0, max=1e6, read_only=False),
     ParamSpec('cascade.gear_ratio', 'double', 'cascade/composite: nominal gear ratio r '
-              '(θ ≈ r θm, read_only=False), > 0', 0.01, 0.0, 1e3),
+              '(θ ≈ r θm, read_only=False), > 0', default=0.01, min=0.0, max=1e3),
     ParamSpec('cascade.kpi_v_per_a', 'double', 'cascade/composite: current-loop proportional '
-              'gain [V/A], > 0', 0.0, 0.0, 1e6, read_only=False),
+              'gain [V/A], > 0', default=0.0, min=0.0, max=1e6, read_only=False),
     ParamSpec('cascade.kii_v_per_a_s', 'double', 'cascade/composite: current-loop integral '
-              'gain [V/(A s)]', 0.0, 0.0, 1e8, read_only=False),
+              'gain [V/(A s)]', default=0.0, min=0.0, max=1e8, read_only=False),
     ParamSpec('cascade.i_max_a', 'double', 'cascade/composite: current-reference limit [A], '
-              '> 0', 0.0, 0.0, 1e5, read_only=False),
+              '> 0', default=0.0, min=0.0, max=1e5, read_only=False),
     ParamSpec('min_command_subscribers', 'int', 'lockstep: hold the first command until this '
-              'many subscribers (plant, recorder) are matched', 1, 0, 100),
+              'many subscribers (plant, recorder) are matched', default=1, min=0, max=100),
     ParamSpec('controller_state_every_n', 'int', 'publish /<joint>/controller_state for every '
-              'n-th sample answered (lockstep: samples k with k mod n = 0); 0 = never', 10, 0,
-              1000000),
+              'n-th sample answered (lockstep: samples k with k mod n = 0); 0 = never',
+              default=10, min=0, max=1000000),
     ParamSpec('realtime.max_sample_age_periods', 'double', 'real time: a sample older than this '
               'many control periods on arrival (receipt clock minus stamp) is skipped, not '
               'answered late (a stalled transport; the newest sample always wins anyway); '
-              '0 = never skip by age', 2.0, 0.0, 1e6),
+              '0 = never skip by age', default=2.0, min=0.0, max=1e6),
     ParamSpec('realtime.priority', 'int', 'real time: SCHED_FIFO priority of the node\'s thread '
-              '(where the OS allows; logged either way); 0 = normal scheduling', 0, 0, 99),
+              '(where the OS allows; logged either way); 0 = normal scheduling',
+              default=0, min=0, max=99),
     *GUARD_SPECS,
 ]
 
 TRAJECTORY_SPECS: list[ParamSpec] = [
     ParamSpec('joint_names', 'string_array', 'joints of the reference, in order'),
-    ParamSpec('shape', 'string', 'cosine | setpoint | sine', 'cosine'),
+    ParamSpec('shape', 'string', 'cosine | setpoint | sine', default='cosine'),
     ParamSpec('amplitude_rad', 'double_array', 'amplitude A per joint [rad]'),
-    ParamSpec('omega_rad_per_s', 'double', 'angular frequency ω [rad/s]', 0.6283185307179586,
-              0.0, 1e4),
+    ParamSpec('omega_rad_per_s', 'double', 'angular frequency ω [rad/s]',
+              default=0.6283185307179586, min=0.0, max=1e4),
     ParamSpec('control_period_s', 'double', 'control period ε [s]; θd is evaluated at t_k = k ε',
-              0.001, 1e-6, 1.0),
+              default=0.001, min=1e-6, max=1.0),
     ParamSpec('mode', 'string', 'lockstep (progress from /clock) or realtime (t0 = stamp of '
-              'the first /joint_states sample, then the wall clock)', 'lockstep'),
+              'the first /joint_states sample, then the wall clock)', default='lockstep'),
     ParamSpec('window_s', 'double', 'length of one /reference window [s] (rounded to whole '
               'control periods); the next window is published when the run enters the '
-              'current one', 0.5, 1e-6, 1e4),
+              'current one', default=0.5, min=1e-6, max=1e4),
     *GUARD_SPECS,
 ]

@@ -44,16 +44,16 @@ DEFAULT_COMMAND_PUBLISHER = '{joint}_controller'
 GUARD_SPECS: list[ParamSpec] = [
     ParamSpec('foreign_publishers', 'string', 'what a publisher of a node other than the '
               'expected one on a consumed topic does: stop (report and end the run) or warn '
-              '(report and go on)', 'stop'),
+              '(report and go on)', default='stop'),
     ParamSpec('foreign_publishers_check_period_s', 'double', 'period of the check of the ROS '
-              'graph for foreign publishers [s, steady clock]', 0.5, 0.01, 60.0),
+              'graph for foreign publishers [s, steady clock]', default=0.5, min=0.01, max=60.0),
     ParamSpec('expected_publishers.states', 'string', 'node that publishes /joint_states and '
-              '/clock (the plant, or a hardware driver)', DEFAULT_STATES_PUBLISHER),
+              '/clock (the plant, or a hardware driver)', default=DEFAULT_STATES_PUBLISHER),
     ParamSpec('expected_publishers.reference', 'string', 'node that publishes /reference',
-              DEFAULT_REFERENCE_PUBLISHER),
+              default=DEFAULT_REFERENCE_PUBLISHER),
     ParamSpec('expected_publishers.commands', 'string', 'node that publishes '
               "/<joint>/voltage_command and /<joint>/controller_state; '{joint}' is replaced "
-              'by the joint name', DEFAULT_COMMAND_PUBLISHER),
+              'by the joint name', default=DEFAULT_COMMAND_PUBLISHER),
 ]
 
 

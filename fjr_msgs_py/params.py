@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, KW_ONLY
 from typing import Any, Mapping
 
 #: Parameter types understood by :class:`ParamSpec`.
@@ -22,8 +22,8 @@ class ParamSpec:
     description : str
         What it is, with its unit.
     default : object or None
-        Default value; None means required (the node fails at start-up, naming it), unless
-        ``optional``.
+        Default value (this and the following are keyword-only); None means required (the
+        node fails at start-up, naming it), unless ``optional``.
     min, max : float or None
         Inclusive range advertised in the descriptor (validation may be stricter).
     read_only : bool
@@ -35,6 +35,7 @@ class ParamSpec:
     name: str
     type: str
     description: str
+    _: KW_ONLY
     default: Any = None
     min: float | None = None
     max: float | None = None

@@ -48,8 +48,11 @@ def _coerce(spec: ParamSpec, value: Any) -> Any:
     return value
 
 
-def declare_specs(node: Node, specs: list[ParamSpec]) -> dict[str, Any]:
+def declare_specs(node: Node, specs: list[ParamSpec], *, strict: bool = True) -> dict[str, Any]:
     """Declare every spec and return ``{name: value}``.
+
+    ``strict``: a parameter the params file sets that is not in ``specs`` is an error (False:
+    ignored, for a node that shares the graph's params file without owning its ``/**`` block).
 
     Raises
     ------
@@ -81,7 +84,7 @@ def declare_specs(node: Node, specs: list[ParamSpec]) -> dict[str, Any]:
         values[spec.name] = p.value
     known = {s.name for s in specs} | {'use_sim_time', 'start_type_description_service'}
     unknown = sorted(set(overrides) - known)
-    if unknown:
+    if unknown and strict:
         raise ParameterStartupError(
             f'unknown parameter(s) for node {node.get_name()!r}: {", ".join(unknown)}')
     return values

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Sequence
 
 import numpy as np
@@ -11,18 +11,10 @@ from numba import njit
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.model import PlantKernel
-from fjr_plant.params import PlantParams
+from fjr_plant.params import DivergenceBounds, PlantParams
 from fjr_plant.sensor import measure_kernel
 
-#: Bounds beyond which the state is declared diverged (absurd for this arm).
-DEFAULT_STATE_BOUNDS: dict[str, float] = {
-    'theta_rad': 1e3,
-    'theta_dot_rad_per_s': 1e4,
-    'theta_m_rad': 1e6,
-    'theta_m_dot_rad_per_s': 1e6,
-    'current_a': 1e4,
-}
-
+_BOUND_FIELDS = fields(DivergenceBounds)
 
 @dataclass(frozen=True)
 class PlantSample:
@@ -65,15 +57,13 @@ class PlantCore:
         Control period ε [s] (> 0).
     x0 : ndarray, shape (5n,), optional
         Initial state [θ, θ̇, θm, θ̇m, Ia]; zeros (SPEC §1) by default.
-    bounds : dict, optional
-        Divergence bounds, see :data:`DEFAULT_STATE_BOUNDS`.
     warm_up : bool
         Load the piecewise kernel at once (so that a real-time loop's first period does not
         pay for it); the offline compiled loop, which does not use it, passes False.
     """
 
-    def __init__(self, params: PlantParams, eps: float, x0: np.ndarray | None = None,
-                 bounds: dict[str, float] | None = None, *, warm_up: bool = True) -> None:
+    def __init__(self, params: PlantParams, eps: float, x0: np.ndarray | None = None, *,
+                 warm_up: bool = True) -> None:
         if not (np.isfinite(eps) and eps > 0):
             raise PlantParameterError(f'control_period_s: must be > 0, got {eps}')
         self.params = params
@@ -84,9 +74,8 @@ class PlantCore:
         if self.x.shape != (5 * n,):
             raise PlantParameterError(f'initial state: expected shape ({5 * n},)')
         self.k = 0
-        b = {**DEFAULT_STATE_BOUNDS, **(bounds or {})}
-        self._bounds = np.repeat([b['theta_rad'], b['theta_dot_rad_per_s'], b['theta_m_rad'],
-                                  b['theta_m_dot_rad_per_s'], b['current_a']], n)
+        # in the order of the state vector [θ, θ̇, θm, θ̇m, Ia]
+        self._bounds = np.repeat([getattr(params.bounds, f.name) for f in _BOUND_FIELDS], n)
         self._no_bounds = np.full(n, np.inf)
         m = params.motor
         self._r, self._k, self._km = m.r, m.k, m.km
@@ -186,7 +175,7 @@ class PlantCore:
     def _check(self, x_next: np.ndarray) -> None:
         if _first_outside(x_next, self._bounds) >= 0:
             bad = np.flatnonzero(~np.isfinite(x_next) | (np.abs(x_next) > self._bounds))
-            keys = list(DEFAULT_STATE_BOUNDS)
+            keys = [f.name for f in _BOUND_FIELDS]
             names = self.params.joint_names
             what = '; '.join(
                 f'{keys[i // self.n]} of {names[i % self.n]} = {x_next[i]:.6g} '

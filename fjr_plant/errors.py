@@ -15,3 +15,11 @@ class PlantDivergedError(PlantError, ArithmeticError):
 
 class UrdfError(PlantParameterError):
     """A robot description (URDF) cannot be read or is not a chain fjr can model."""
+
+
+#: Exit codes of the plant node (and of ``fjr simulate`` for a diverged run).
+EXIT_DIVERGED = 3
+#: Lockstep: a controller did not answer within ``lockstep.command_timeout_s``.
+EXIT_NO_COMMAND = 4
+#: The graph was not ready within ``lockstep.startup_timeout_s``.
+EXIT_NOT_READY = 5

@@ -40,8 +40,9 @@ from fjr_msgs_py.params import node_help
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 from fjr_msgs_py.spin import realtime_priority, run_node
-from fjr_plant.core import DEFAULT_STATE_BOUNDS, PlantCore
-from fjr_plant.errors import PlantDivergedError, PlantError
+from fjr_plant.core import PlantCore
+from fjr_plant.errors import (EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY, PlantDivergedError,
+                              PlantError)
 from fjr_plant.node_params import PLANT_SPECS
 from fjr_plant.params import plant_params_from_ros
 
@@ -86,8 +87,7 @@ class PlantNode(Node):
             raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
         try:
             self.params = plant_params_from_ros(p)
-            bounds = {k: p[f'limits.{k}'] for k in DEFAULT_STATE_BOUNDS}
-            self.core = PlantCore(self.params, p['control_period_s'], bounds=bounds)
+            self.core = PlantCore(self.params, p['control_period_s'])
         except PlantError as exc:
             raise ParameterStartupError(str(exc)) from exc
         self.mode: str = p['mode']
@@ -249,8 +249,9 @@ class PlantNode(Node):
         if not short and not silent:
             return True
         if now - self._wall0 > self.p['lockstep.startup_timeout_s']:
-            self.finish(5, f'graph not ready after {self.p["lockstep.startup_timeout_s"]} s: '
-                        f'no command publisher for {silent or "-"}; '
+            self.finish(EXIT_NOT_READY, 'graph not ready after '
+                        f'{self.p["lockstep.startup_timeout_s"]} s: no command publisher for '
+                        f'{silent or "-"}; '
                         f'{self.pub_state.get_subscription_count()} of {n} subscribers on '
                         f'{JOINT_STATES}', DiagnosticStatus.ERROR)
         return False
@@ -347,7 +348,7 @@ class LockstepLoop:
         try:
             core.advance(v)
         except PlantDivergedError as exc:
-            node.finish(3, str(exc), DiagnosticStatus.ERROR)
+            node.finish(EXIT_DIVERGED, str(exc), DiagnosticStatus.ERROR)
             return
         self._publish(time.monotonic())
         self.latencies.append(time.monotonic() - t_start)
@@ -381,8 +382,8 @@ class LockstepLoop:
             'lockstep.command_timeout_s'
         if now - self.step_published_at > node.p[limit]:
             missing = [j for i, j in enumerate(node.names) if i not in self.commands]
-            node.finish(4, f'no command from {", ".join(missing)} for step {node.core.k} '
-                        f'within {limit} = {node.p[limit]} s; stopping',
+            node.finish(EXIT_NO_COMMAND, f'no command from {", ".join(missing)} for step '
+                        f'{node.core.k} within {limit} = {node.p[limit]} s; stopping',
                         DiagnosticStatus.ERROR)
             return
         if not node.local and now - self.published_at > node.p['lockstep.retransmit_period_s']:
@@ -565,7 +566,7 @@ class RealtimeLoop:
                     switches.append((t - p * node.eps, j, v))
                 self.v = core.advance(self.v, switches)
         except PlantDivergedError as exc:
-            node.finish(3, str(exc), DiagnosticStatus.ERROR)
+            node.finish(EXIT_DIVERGED, str(exc), DiagnosticStatus.ERROR)
             return
         self.missed += k_due - first - 1
         if node.n_steps and core.k >= node.n_steps:

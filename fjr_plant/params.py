@@ -7,16 +7,23 @@ from the flat, dotted ROS parameter names used there (and by the plant node).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 import math
 from typing import Any, Mapping, TYPE_CHECKING
 
 import numpy as np
 
+from fjr_msgs_py.params import with_defaults
 from fjr_plant.errors import PlantParameterError
+from fjr_plant.node_params import PLANT_SPECS
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_plant.sensor import SensorParams
+
+
+#: Default of every plant parameter that has one (the specs of fjr_plant/node_params.py are
+#: the one place where a default is written).
+PLANT_DEFAULTS: dict[str, Any] = with_defaults(PLANT_SPECS, {})
 
 
 def _vec(name: str, value: Any, n: int | None = None, *, positive: bool = False,
@@ -70,7 +77,7 @@ class ArmParams:
     mass: np.ndarray
     com: np.ndarray
     inertia: np.ndarray
-    gravity: float = 9.81
+    gravity: float = PLANT_DEFAULTS['gravity_mps2']
     d: np.ndarray | None = None
     a: np.ndarray | None = None
     alpha: np.ndarray | None = None
@@ -224,9 +231,9 @@ class DisturbanceParams:
     on_time : float  [s], in [0, period]
     """
 
-    amplitude: float = 1.0
-    period: float = 10.0
-    on_time: float = 5.0
+    amplitude: float = PLANT_DEFAULTS['disturbance.amplitude_v']
+    period: float = PLANT_DEFAULTS['disturbance.period_s']
+    on_time: float = PLANT_DEFAULTS['disturbance.on_time_s']
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.amplitude):
@@ -236,6 +243,30 @@ class DisturbanceParams:
         if not (0.0 <= self.on_time <= self.period):
             raise PlantParameterError(
                 f'disturbance.on_time_s: must lie in [0, period], got {self.on_time}')
+
+
+@dataclass(frozen=True)
+class DivergenceBounds:
+    """Bounds beyond which the integrated state is declared diverged (``limits.*``).
+
+    Attributes
+    ----------
+    theta_rad, theta_dot_rad_per_s, theta_m_rad, theta_m_dot_rad_per_s, current_a : float
+        Bounds on |θ| [rad], |θ̇| [rad/s], |θm| [rad], |θ̇m| [rad/s], |Ia| [A], in the order of
+        the state vector.
+    """
+
+    theta_rad: float = PLANT_DEFAULTS['limits.theta_rad']
+    theta_dot_rad_per_s: float = PLANT_DEFAULTS['limits.theta_dot_rad_per_s']
+    theta_m_rad: float = PLANT_DEFAULTS['limits.theta_m_rad']
+    theta_m_dot_rad_per_s: float = PLANT_DEFAULTS['limits.theta_m_dot_rad_per_s']
+    current_a: float = PLANT_DEFAULTS['limits.current_a']
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not v > 0:
+                raise PlantParameterError(f'limits.{f.name}: must be > 0, got {v}')
 
 
 @dataclass(frozen=True)
@@ -254,15 +285,18 @@ class PlantParams:
         What the sensors report (:mod:`fjr_plant.sensor`; ideal by default).
     description : str
         The URDF the arm was read from ('' for an arm given by DH parameters).
+    bounds : DivergenceBounds
+        Where the integrated state counts as diverged.
     """
 
     joint_names: tuple[str, ...]
     arm: ArmParams
     motor: MotorParams
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
-    max_substep: float = 1e-4
+    max_substep: float = PLANT_DEFAULTS['integrator.max_substep_s']
     sensor: 'SensorParams' = field(default_factory=lambda: _sensor_default())
     description: str = ''
+    bounds: DivergenceBounds = field(default_factory=DivergenceBounds)
 
     @property
     def n(self) -> int:
@@ -308,22 +342,6 @@ def _sensor_default() -> 'SensorParams':
     return SensorParams()
 
 
-#: Sensor parameter names with their defaults (ideal sensors).
-SENSOR_DEFAULTS: dict[str, Any] = {
-    'sensor.encoder_counts_per_rev': 0,
-    'sensor.noise_rad': 0.0,
-    'sensor.velocity': 'measured',
-    'sensor.seed': 0,
-}
-
-#: Disturbance parameter names with their defaults (SPEC §1).
-DISTURBANCE_DEFAULTS: dict[str, float] = {
-    'disturbance.amplitude_v': 1.0,
-    'disturbance.period_s': 10.0,
-    'disturbance.on_time_s': 5.0,
-}
-
-
 def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
     """Build :class:`PlantParams` from flat ROS parameter values.
 
@@ -333,13 +351,14 @@ def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
         Parameter name -> value, with every name of :data:`ROBOT_PARAMETER_NAMES` (a value
         None counts as not set); with a non-empty ``robot_description`` (URDF text) the arm
         and the joint names come from it and the :data:`GEOMETRY_PARAMETER_NAMES` must not be
-        set. The disturbance names of :data:`DISTURBANCE_DEFAULTS` are optional.
+        set. Parameters with a default (:data:`PLANT_DEFAULTS`) are optional.
 
     Raises
     ------
     PlantParameterError
         Naming the first missing or invalid parameter.
     """
+    p = with_defaults(PLANT_SPECS, p)
     description = str(p.get('robot_description') or '')
     given = {k for k, val in p.items() if val is not None}
     if description:
@@ -382,18 +401,18 @@ def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
             J=v('motor.rotor_inertia_kgm2'), B=v('motor.rotor_damping_nm_s_per_rad'),
             r=v('motor.gear_ratio'), k=v('joint.stiffness_nm_per_rad'),
         )
-        dist = {k: float(p.get(k, dflt)) for k, dflt in DISTURBANCE_DEFAULTS.items()}
-        disturbance = DisturbanceParams(amplitude=dist['disturbance.amplitude_v'],
-                                        period=dist['disturbance.period_s'],
-                                        on_time=dist['disturbance.on_time_s'])
+        disturbance = DisturbanceParams(amplitude=float(p['disturbance.amplitude_v']),
+                                        period=float(p['disturbance.period_s']),
+                                        on_time=float(p['disturbance.on_time_s']))
         from fjr_plant.sensor import SensorParams
-        sn = {k: p.get(k, dflt) for k, dflt in SENSOR_DEFAULTS.items()}
-        sensor = SensorParams(counts_per_rev=sn['sensor.encoder_counts_per_rev'],
-                              noise_rad=float(sn['sensor.noise_rad']),
-                              velocity=str(sn['sensor.velocity']), seed=sn['sensor.seed'])
+        sensor = SensorParams(counts_per_rev=p['sensor.encoder_counts_per_rev'],
+                              noise_rad=float(p['sensor.noise_rad']),
+                              velocity=str(p['sensor.velocity']), seed=p['sensor.seed'])
+        bounds = DivergenceBounds(**{f.name: float(p[f'limits.{f.name}'])
+                                     for f in fields(DivergenceBounds)})
         return PlantParams(joint_names=names, arm=arm, motor=motor, disturbance=disturbance,
                            max_substep=float(p['integrator.max_substep_s']), sensor=sensor,
-                           description=description)
+                           description=description, bounds=bounds)
     except (TypeError, ValueError) as exc:
         if isinstance(exc, PlantParameterError):
             raise

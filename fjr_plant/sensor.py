@@ -25,6 +25,7 @@ from numba import njit
 import numpy as np
 
 from fjr_plant.errors import PlantParameterError
+from fjr_plant.params import PLANT_DEFAULTS
 
 VELOCITY_MODES = ('measured', 'difference')
 
@@ -45,10 +46,10 @@ class SensorParams:
         Seed of the noise, >= 0.
     """
 
-    counts_per_rev: int = 0
-    noise_rad: float = 0.0
-    velocity: str = 'measured'
-    seed: int = 0
+    counts_per_rev: int = PLANT_DEFAULTS['sensor.encoder_counts_per_rev']
+    noise_rad: float = PLANT_DEFAULTS['sensor.noise_rad']
+    velocity: str = PLANT_DEFAULTS['sensor.velocity']
+    seed: int = PLANT_DEFAULTS['sensor.seed']
 
     def __post_init__(self) -> None:
         if isinstance(self.counts_per_rev, bool) or not isinstance(self.counts_per_rev, int) \

@@ -22,7 +22,8 @@ def params(**kw: float) -> CascadeParams:
 def test_hand_worked_first_step():
     law = CascadeLaw(params(kf=0.4))
     # e = 0.1, ė = 0.2, deflection rate r θ̇m − θ̇ = 0.01·30 − 0.1 = 0.2
-    o = law.step(0.3, 0.3, 0.2, 0.1, 25.0, 30.0, 1.0, 0.001)
+    o = law.step(theta_d=0.3, theta_d_dot=0.3, theta=0.2, theta_dot=0.1, theta_m=25.0,
+                 theta_m_dot=30.0, i_a=1.0, dt=0.001)
     S = 0.001 * 0.1
     i_ref = 2.0 * 0.1 + 0.5 * 0.2 + 1.0 * S - 0.4 * 0.2
     ei = i_ref - 1.0
@@ -35,7 +36,8 @@ def test_hand_worked_first_step():
 def test_at_rest_on_the_reference_only_the_back_emf_feed_forward_acts():
     law = CascadeLaw(params())
     for _ in range(5):
-        o = law.step(0.5, 0.0, 0.5, 0.0, 50.0, 4.0, 0.0, 0.001)
+        o = law.step(theta_d=0.5, theta_d_dot=0.0, theta=0.5, theta_dot=0.0, theta_m=50.0,
+                     theta_m_dot=4.0, i_a=0.0, dt=0.001)
     assert_allclose(o.v, 0.25 * 4.0, rtol=1e-15)
     assert o.integral == 0.0 and o.theta_md == 0.0
 
@@ -44,7 +46,8 @@ def test_saturation_clips_and_holds_the_integrators():
     law = CascadeLaw(params(u_max=1.0, i_max=0.5))
     held = []
     for k in range(200):
-        o = law.step(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.001)
+        o = law.step(theta_d=1.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
+                     theta_m_dot=0.0, i_a=0.0, dt=0.001)
         assert abs(o.v) <= 1.0 and o.theta_md == 0.5  # i* at its limit
         if k in (100, 199):
             held.append(float(law._state[1]))
@@ -53,15 +56,17 @@ def test_saturation_clips_and_holds_the_integrators():
     assert o.integral == 0.0
     assert held[0] == held[1] and 50.0 * held[1] <= 1.0
     big = CascadeLaw(params(u_max=1.0, kpi=10.0))
-    assert big.step(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.001).saturated
+    assert big.step(theta_d=1.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
+                    theta_m_dot=0.0, i_a=0.0, dt=0.001).saturated
 
 
 def test_composite_with_kf_zero_is_the_cascade():
     a, b = CascadeLaw(params(kf=0.0)), CascadeLaw(params(kf=0.0))
     rng = np.random.default_rng(0)
     for _ in range(50):
-        args = rng.normal(size=7).tolist()
-        assert a.step(*args, 0.001) == b.step(*args, 0.001)
+        args = dict(zip(('theta_d', 'theta_d_dot', 'theta', 'theta_dot', 'theta_m',
+                         'theta_m_dot', 'i_a'), rng.normal(size=7).tolist()))
+        assert a.step(**args, dt=0.001) == b.step(**args, dt=0.001)
 
 
 def test_bad_gains_and_non_finite_steps_are_refused():
@@ -71,7 +76,8 @@ def test_bad_gains_and_non_finite_steps_are_refused():
         params(kf=-1.0)
     law = CascadeLaw(params())
     with pytest.raises(NonFiniteOutputError):
-        law.step(math.inf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.001)
+        law.step(theta_d=math.inf, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
+                 theta_m_dot=0.0, i_a=0.0, dt=0.001)
     assert (law._state == 0.0).all()
 
 

@@ -24,7 +24,8 @@ def params(**changes: object) -> VoltageLawParams:
 def step(law: VoltageLaw, thd: float = 0.0, thdd: float = 0.0, th: float = 0.0,
          thdot: float = 0.0, thm: float = 0.0, thmdot: float = 0.0, ia: float = 0.0,
          dt: float = 0.1) -> LawOutput:
-    return law.step(thd, thdd, th, thdot, thm, thmdot, ia, dt)
+    return law.step(theta_d=thd, theta_d_dot=thdd, theta=th, theta_dot=thdot, theta_m=thm,
+                    theta_m_dot=thmdot, i_a=ia, dt=dt)
 
 
 # -- a worked example over three steps, computed by hand -----------------------------------

@@ -84,8 +84,9 @@ def test_realtime_controller_computes_from_one_sample_only(rclpy_context):
             data, vals = _sample(t0 + k * PERIOD_NS, rng)
             node._on_sample(data)
             dt = 0.001 if last is None or k - last == 1 else (k - last) * PERIOD_NS / 1e9
-            out = law.step(pos[k, 1], vel[k, 1], vals[0, 1], vals[1, 1], vals[0, 4],
-                           vals[1, 4], vals[2, 4], dt)
+            out = law.step(theta_d=pos[k, 1], theta_d_dot=vel[k, 1], theta=vals[0, 1],
+                           theta_dot=vals[1, 1], theta_m=vals[0, 4], theta_m_dot=vals[1, 4],
+                           i_a=vals[2, 4], dt=dt)
             expected.append((t0 + k * PERIOD_NS, out.v))
             last = k
         got = [(decode_joint_state(b)[0], float(decode_joint_state(b)[4][0])) for b in sent]

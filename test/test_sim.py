@@ -302,9 +302,10 @@ def test_replaying_the_law_on_recorded_measurements_reproduces_the_voltages(run:
     s = load_scenario('sim1')
     for j, name in enumerate(JOINTS):
         law = VoltageLaw(s.law_params(name))
-        v = [law.step(run.theta_d[k, j], run.theta_d_dot[k, j], run.theta[k, j],
-                      run.theta_dot[k, j], run.theta_m[k, j], run.theta_m_dot[k, j],
-                      run.current[k, j], 0.001).v for k in range(N_STEPS + 1)]
+        v = [law.step(theta_d=run.theta_d[k, j], theta_d_dot=run.theta_d_dot[k, j],
+                      theta=run.theta[k, j], theta_dot=run.theta_dot[k, j],
+                      theta_m=run.theta_m[k, j], theta_m_dot=run.theta_m_dot[k, j],
+                      i_a=run.current[k, j], dt=0.001).v for k in range(N_STEPS + 1)]
         assert_array_equal(np.array(v), run.voltage[:, j])
 
 
@@ -399,9 +400,10 @@ def _replay_law(run: Run) -> None:
             if stamp in answered:
                 dt = 0.001 if prev is None or stamp - prev == 1_000_000 else (
                     stamp - prev) / 1e9
-                held = law.step(run.theta_d[k, j], run.theta_d_dot[k, j], run.theta[k, j],
-                                run.theta_dot[k, j], run.theta_m[k, j], run.theta_m_dot[k, j],
-                                run.current[k, j], dt).v
+                held = law.step(theta_d=run.theta_d[k, j], theta_d_dot=run.theta_d_dot[k, j],
+                                theta=run.theta[k, j], theta_dot=run.theta_dot[k, j],
+                                theta_m=run.theta_m[k, j], theta_m_dot=run.theta_m_dot[k, j],
+                                i_a=run.current[k, j], dt=dt).v
                 prev = stamp
             assert run.voltage[k, j] == held, (name, k)
 
@@ -859,3 +861,17 @@ def test_fast_bag_writer_writes_the_bytes_rosbags_writes(tmp_path: Path) -> None
     fast_bag, slow_bag = outs
     assert (fast_bag / 'bag.mcap').read_bytes() == (slow_bag / 'bag.mcap').read_bytes()
     assert (fast_bag / 'metadata.yaml').read_text() == (slow_bag / 'metadata.yaml').read_text()
+
+
+def test_offline_run_honours_the_limits_and_exits_3_keeping_the_bag(tmp_path, capsys):
+    """``limits.*`` bound the offline run as they bound the plant node (one PlantParams)."""
+    from fjr_bringup.cli import main
+
+    out = tmp_path / 'diverged'
+    assert main(['simulate', 'sim1', '--set', 'limits.theta_rad=0.01', '--duration', '1',
+                 '--out', str(out), '--quiet']) == 3
+    err = capsys.readouterr().err
+    assert 'theta_rad of joint' in err and '(bound 0.01)' in err and 'Traceback' not in err
+    run = read_run(out / 'bag')
+    assert 0 < run.t.size < 1001
+    assert np.max(np.abs(run.theta)) <= 0.01
