@@ -222,7 +222,7 @@ def test_every_node_has_help(module, param):
     ('fjr_plant.node', 'plant', 'motor.inductance_h', "'motor.inductance_h' is required"),
     ('fjr_controller.trajectory_node', 'trajectory', 'joint_names',
      "'joint_names' is required"),
-    ('fjr_bringup.recorder', 'recorder', 'bag_path', 'bag_path is required')])
+    ('fjr_bringup.recorder', 'recorder', 'bag_path', "'bag_path' is required")])
 def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, drop, match):
     from fjr_bringup.scenario import load_scenario, write_params_file
     params = load_scenario('sim1').node_params_for_graph()
