@@ -10,7 +10,7 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
-from fjr_bringup.cli_report import add_compare_parser, add_export_parser
+from fjr_bringup.cli_report import add_compare_parser, add_export_parser, add_runs_arguments
 from fjr_bringup.errors import FjrError
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
@@ -230,13 +230,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     return run_and_report(args.scenario, sets=args.sets, robot=args.robot,
                           duration=args.duration, out=args.out, realtime=args.realtime,
                           composed=args.composed, domain_id=args.domain_id,
-                          network=args.network, quiet=args.quiet)
+                          network=args.network, quiet=args.quiet, report_dir=args.report_dir)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job: Sim 1 as the lockstep node graph, recorded and reported."""
-    from fjr_bringup.graph import run_and_report
-    return run_and_report('sim1', duration=args.duration, out=args.out, report=True)
+    from fjr_bringup.graph import default_graph_out, run_and_report
+    out = Path(args.out) if args.out else default_graph_out('sim1')
+    return run_and_report('sim1', duration=args.duration, out=out, report_dir=out / 'report')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -334,10 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser('report', help='metrics and paper claims from bags, or a study',
                        description=cmd_report.__doc__)
-    p.add_argument('dirs', nargs='+', type=Path, metavar='DIR',
-                   help='bag directories or directories containing bags')
-    p.add_argument('--out', default=None, metavar='REPORT_DIR',
-                   help='write report.md, figures and index.html there')
+    add_runs_arguments(p, 'bag directories or directories containing bags, or a study',
+                       'write report.md, figures and index.html there')
     p.add_argument('--json', default=None, metavar='FILE', help='write the metrics as JSON')
     p.set_defaults(func=cmd_report)
 

@@ -28,44 +28,29 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_runs_arguments(p: argparse.ArgumentParser, dirs_help: str, out_help: str) -> None:
+    """The ``DIR...`` and ``--out REPORT_DIR`` arguments of ``report`` and ``compare``."""
+    p.add_argument('dirs', nargs='+', type=Path, metavar='DIR', help=dirs_help)
+    p.add_argument('--out', default=None, metavar='REPORT_DIR', help=out_help)
+
+
 def add_compare_parser(sub: Any) -> argparse.ArgumentParser:
-    """Add ``compare DIR DIR... [--joint J] [--out REPORT_DIR]`` to ``sub``.
+    """Add ``compare DIR DIR... [--joint J] [--out REPORT_DIR]`` to ``sub``; return it.
 
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        What ``ArgumentParser.add_subparsers`` returned.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The new sub-parser.
+    ``sub`` is what ``ArgumentParser.add_subparsers`` returned.
     """
     p = sub.add_parser('compare', help='several runs side by side (e.g. the Sim 2 ε sweep)',
                        description=cmd_compare.__doc__)
-    p.add_argument('dirs', nargs='+', type=Path, metavar='DIR',
-                   help='bag directories or directories containing bags; one run per bag')
+    add_runs_arguments(p, 'bag directories or directories containing bags; one run per bag',
+                       'write compare.md, compare.html and the overlay PNGs there')
     p.add_argument('--joint', default=None, metavar='JOINT',
                    help='compare this joint only, e.g. joint2 (default: every joint)')
-    p.add_argument('--out', default=None, metavar='REPORT_DIR',
-                   help='write compare.md, compare.html and the overlay PNGs there')
     p.set_defaults(func=cmd_compare)
     return p
 
 
 def add_export_parser(sub: Any) -> argparse.ArgumentParser:
-    """Add ``export DIR --csv OUT`` to ``sub``.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-        What ``ArgumentParser.add_subparsers`` returned.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The new sub-parser.
-    """
+    """Add ``export DIR --csv OUT`` to ``sub`` (what ``add_subparsers`` returned); return it."""
     p = sub.add_parser('export', help='export a bag as CSV files (one per topic family)',
                        description=cmd_export.__doc__)
     p.add_argument('dir', type=Path, metavar='DIR',

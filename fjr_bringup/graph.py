@@ -301,14 +301,20 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     return GraphResult(out_dir, out_dir / 'bag', wall, codes, lease.domain_id)
 
 
+def default_graph_out(name: str) -> Path:
+    """``runs/<name>-graph-<time>``: where a graph run goes without ``--out``."""
+    return Path('runs') / f'{name}-graph-{time.strftime("%Y%m%d-%H%M%S")}'
+
+
 def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | None = None,
                    duration: float | None = None, out: Path | None = None,
                    realtime: bool = False, composed: bool = False,
                    domain_id: int | None = None, network: bool = False, quiet: bool = False,
-                   report: bool = False) -> int:
+                   report_dir: Path | None = None) -> int:
     """``fjr run`` / ``fjr demo``: run the graph, print the metrics tables, optionally report.
 
-    ``report``: also write the HTML/PNG report into ``<out>/report``. Returns the exit code.
+    ``out``: the run directory (default :func:`default_graph_out`); ``report_dir``: also write
+    the HTML/PNG report there. Returns the exit code.
     """
     from fjr_bringup.bag import read_run
     from fjr_bringup.metrics import run_metrics
@@ -318,8 +324,7 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     if scenario.sweep() is not None:
         raise FjrError(f'{scenario.name} declares a sweep; run each value with --set, e.g. '
                        f'--set control_period_s=0.005')
-    out = Path(out) if out else Path('runs') / (
-        f'{scenario.name}-graph-{time.strftime("%Y%m%d-%H%M%S")}')
+    out = Path(out) if out else default_graph_out(scenario.name)
     duration = scenario.duration if duration is None else duration
     mode = 'real time' if realtime else 'lockstep (simulated time)'
     print(f'fjr run {scenario.name}: {duration:g} s, {mode}, '
@@ -334,9 +339,9 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
           f'{duration / res.wall_s:.2f}); exit codes {res.returncodes}; bag {res.bag}')
     text, rows, _ = report_text([res.bag])
     print(text)
-    if report:
+    if report_dir is not None:
         from fjr_bringup.run_report import write_report
-        print(f'report: {write_report(out / "report", [res.bag], text, rows)}')
+        print(f'report: {write_report(Path(report_dir), [res.bag], text, rows)}')
     return 0
 
 

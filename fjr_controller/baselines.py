@@ -41,7 +41,7 @@ from numba import njit
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.law import KernelLaw
+from fjr_controller.law import clip_voltage, finite_number, KernelLaw
 
 #: Controllers a controller node (and ``fjr simulate --controller``) can run.
 CONTROLLERS: tuple[str, ...] = ('voltage', 'cascade', 'composite')
@@ -96,12 +96,8 @@ class CascadeParams:
 
     def __post_init__(self) -> None:
         for name in CASCADE_FIELDS:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ControllerParameterError(f'{name}: expected a number, got {value!r}')
-            if not math.isfinite(value):
-                raise ControllerParameterError(f'{name}: must be finite, got {value}')
-            object.__setattr__(self, name, float(value))
+            value = finite_number(name, getattr(self, name))
+            object.__setattr__(self, name, value)
             if value < 0.0:
                 raise ControllerParameterError(f'{name}: must be >= 0, got {value}')
         for name in ('r_hat', 'kpi', 'i_max', 'u_max'):
@@ -147,12 +143,7 @@ def cascade_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_do
     if (u > u_max or u < -u_max) and ei * u > 0.0:
         Si = s[1]  # the voltage is saturated: hold the current integral
         u = kpi * ei + kii * Si + kb_hat * theta_m_dot
-    if u > u_max:
-        v, saturated = u_max, 1.0
-    elif u < -u_max:
-        v, saturated = -u_max, 1.0
-    else:
-        v, saturated = u, 0.0
+    v, saturated = clip_voltage(u, u_max)
     out[0] = v
     out[1] = u
     out[2] = saturated

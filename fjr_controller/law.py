@@ -28,6 +28,21 @@ import numpy as np
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 
 
+def finite_number(name: str, value: Any) -> float:
+    """``value`` as a float, refused unless it is a finite int or float (bool is not).
+
+    Raises
+    ------
+    ControllerParameterError
+        Naming ``name``.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ControllerParameterError(f'{name}: expected a number, got {value!r}')
+    if not math.isfinite(value):
+        raise ControllerParameterError(f'{name}: must be finite, got {value}')
+    return float(value)
+
+
 @dataclass(frozen=True)
 class VoltageLawParams:
     """Gains and limits of one joint's voltage law.
@@ -60,12 +75,7 @@ class VoltageLawParams:
 
     def __post_init__(self) -> None:
         for name in ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ControllerParameterError(f'{name}: expected a number, got {value!r}')
-            if not math.isfinite(value):
-                raise ControllerParameterError(f'{name}: must be finite, got {value}')
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, finite_number(name, getattr(self, name)))
         for name in ('kp', 'beta', 'kb_hat', 'u_max'):
             if getattr(self, name) <= 0.0:
                 raise ControllerParameterError(
@@ -124,6 +134,16 @@ OUTPUT_FIELDS = ('v', 'u_unclipped', 'saturated', 'vd_hat', 'theta_md', 'theta_m
                  'error', 'integral')
 
 
+@njit(cache=True, error_model='numpy', inline='always')
+def clip_voltage(u: float, u_max: float) -> tuple[float, float]:
+    """``(v, saturated)``: ``u`` [V] clipped to ±``u_max``, and 1.0 if it was clipped else 0.0."""
+    if u > u_max:
+        return u_max, 1.0
+    if u < -u_max:
+        return -u_max, 1.0
+    return u, 0.0
+
+
 @njit(cache=True, error_model='numpy')
 def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: float,
                     theta: float, theta_dot: float, theta_m: float, theta_m_dot: float,
@@ -157,12 +177,7 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
         theta_md_dot = (theta_md - s[2]) / dt
     v_prev = s[0]
     u = v_prev + kb_hat * (theta_md_dot - theta_m_dot + beta * (theta_md - theta_m))
-    if u > u_max:
-        v, saturated = u_max, 1.0
-    elif u < -u_max:
-        v, saturated = -u_max, 1.0
-    else:
-        v, saturated = u, 0.0
+    v, saturated = clip_voltage(u, u_max)
     vd_hat = v_prev - r_hat * i_a - kb_hat * theta_m_dot
     out[0] = v
     out[1] = u

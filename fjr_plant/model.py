@@ -449,15 +449,7 @@ def step_period(params: PlantParams, x: ArrayLike, v: ArrayLike, phi: float, eps
     open_circuit : bool
         See :func:`state_derivative`.
 
-    Returns
-    -------
-    ndarray, shape (5n,)
-        State at the end of the period.
-
-    Raises
-    ------
-    PlantDivergedError
-        If the state became non-finite.
+    Returns and raises as :meth:`PlantKernel.step`.
     """
     return plant_kernel(params).step(x, v, phi, eps, open_circuit)
 
