@@ -1,9 +1,11 @@
-"""rosbag2 (MCAP, Jazzy typestore) writing and reading of the topic contract with rosbags."""
+"""rosbag2 (MCAP, Jazzy typestore) writing and reading of the topic contract.
+
+Bags are written by :mod:`fjr_bringup.bag_write` (re-exported here) and read with rosbags.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from importlib.metadata import version as _dist_version
 from io import BytesIO
 import json
 from pathlib import Path
@@ -18,187 +20,18 @@ from mcap.records import Channel as McapChannel, Chunk as McapChunk, Schema as M
 from mcap.stream_reader import get_chunk_data_stream
 import numpy as np
 from rosbags.highlevel import AnyReader
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
-from rosbags.interfaces import QosTime
-from rosbags.rosbag2 import CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 
+from fjr_bringup.bag_write import (bag_metadata, BagExtras, BagWriter,  # noqa: F401 - public
+                                   qos_profile, ROSBAGS_CLASSES, TYPESTORE)
 from fjr_bringup.errors import BagError
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, motor_name, QosSpec,
-                                  REFERENCE, ROBOT_DESCRIPTION, RUN_INFO, STRING_TYPE, TF,
-                                  command_topic, contract_topics, controller_state_topic)
+from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, motor_name, REFERENCE,
+                                  RUN_INFO, command_topic, controller_state_topic)
 from fjr_msgs_py.cdr import decode_joint_state, decode_joint_states
-from fjr_msgs_py.convert import MessageClasses, NS_PER_S, stamp_to_ns
+from fjr_msgs_py.convert import NS_PER_S, stamp_to_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.reference import decode_window, ReferenceTrack
 
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-
-ROSBAGS_CLASSES = MessageClasses(
-    JointState=TYPESTORE.types['sensor_msgs/msg/JointState'],
-    Header=TYPESTORE.types['std_msgs/msg/Header'],
-    Time=TYPESTORE.types['builtin_interfaces/msg/Time'],
-    Clock=TYPESTORE.types['rosgraph_msgs/msg/Clock'],
-    array=lambda s: np.asarray(s, dtype=np.float64),
-)
-
-_INF = QosTime(sec=2147483647, nsec=4294967295)
-
-
-def rosbags_qos(spec: QosSpec) -> Qos:
-    """The offered QoS profile stored in the bag's metadata for a contract topic."""
-    return Qos(
-        history=QosHistory.KEEP_LAST, depth=spec.depth,
-        reliability=QosReliability.RELIABLE if spec.reliable else QosReliability.BEST_EFFORT,
-        durability=(QosDurability.TRANSIENT_LOCAL if spec.transient_local
-                    else QosDurability.VOLATILE),
-        deadline=_INF, lifespan=_INF, liveliness=QosLiveliness.AUTOMATIC,
-        liveliness_lease_duration=_INF, avoid_ros_namespace_conventions=False)
-
-
-ROSBAGS_VERSION = _dist_version('rosbags')
-#: rosbags release whose McapWriter.write the fast path of BagWriter.write_raw reproduces.
-_FAST_WRITE_VERSION = '0.11.9'
-_MCAP_MESSAGE = struct.Struct('<BQHIQQ')
-#: rosbags' McapWriter closes a chunk once it holds more than this many bytes.
-_MCAP_CHUNK_BYTES = 2 ** 20
-
-
-class BagWriter:
-    """Writes the contract topics of one run into a new rosbag2 directory (MCAP storage).
-
-    Parameters
-    ----------
-    path : Path
-        Bag directory to create (must not exist).
-    joint_names : sequence of str
-    chunk_size : int, optional
-        MCAP chunk size [bytes]; a smaller chunk loses less on a hard kill.
-
-    Use as a context manager; :meth:`close` finalises the bag (summary and metadata).
-    """
-
-    def __init__(self, path: Path, joint_names: Iterable[str], fast: bool = True) -> None:
-        self.path = Path(path)
-        if self.path.exists():
-            raise BagError(f'{self.path} exists already; choose a new --out directory')
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._writer.open()
-        self._conns: dict[str, Any] = {}
-        self._types: dict[str, str] = {}
-        for spec in contract_topics(list(joint_names)):
-            self._conns[spec.name] = self._writer.add_connection(
-                spec.name, spec.msgtype, typestore=TYPESTORE,
-                offered_qos_profiles=[rosbags_qos(spec.qos)])
-            self._types[spec.name] = spec.msgtype
-        self.counts: dict[str, int] = {name: 0 for name in self._conns}
-        storage = getattr(self._writer, 'storage', None)
-        # The fast path writes the very bytes rosbags' McapWriter.write does (tested), without
-        # its per-message BytesIO and its linear search of the connection list.
-        self._fast = (fast and ROSBAGS_VERSION == _FAST_WRITE_VERSION
-                      and type(storage).__name__ == 'McapWriter'
-                      and self._writer.compression_mode != CompressionMode.MESSAGE)
-        self._storage = storage
-
-    @property
-    def topics(self) -> list[str]:
-        """Topics this bag records."""
-        return list(self._conns)
-
-    def write(self, topic: str, stamp_ns: int, msg: Any) -> None:
-        """Serialise a rosbags message and write it with log time ``stamp_ns``."""
-        self.write_raw(topic, stamp_ns, TYPESTORE.serialize_cdr(msg, self._types[topic]))
-
-    def write_raw(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
-        """Write an already CDR-serialised message (as rclpy delivers it with ``raw=True``)."""
-        self.write_step(stamp_ns, ((topic, data),))
-
-    def write_step(self, stamp_ns: int,
-                   items: Iterable[tuple[str, bytes | memoryview]]) -> None:
-        """Write CDR messages that share one stamp (one control step), in order.
-
-        The fast path writes the very bytes rosbags' ``Writer.write`` does per message, with
-        the per-stamp bookkeeping done once.
-        """
-        if not self._fast:
-            for topic, data in items:
-                self._writer.write(self._conns[topic], stamp_ns, data)
-                self.counts[topic] += 1
-            return
-        st, w, conns, counts = self._storage, self._writer, self._conns, self.counts
-        st.message_start_time = min(stamp_ns, st.message_start_time)
-        st.message_end_time = max(stamp_ns, st.message_end_time)
-        w.min_timestamp = min(stamp_ns, w.min_timestamp)
-        w.max_timestamp = max(stamp_ns, w.max_timestamp)
-        pack = _MCAP_MESSAGE.pack
-        for topic, data in items:
-            cid = conns[topic].id
-            chunk = st.chunk
-            chunk.message_start_time = min(stamp_ns, chunk.message_start_time)
-            chunk.message_end_time = max(stamp_ns, chunk.message_end_time)
-            bio = chunk.bio
-            chunk.msgs[cid].append((stamp_ns, bio.tell()))
-            # MCAP Message record: opcode 0x05, length, channel id, sequence 0, log and
-            # publish time, then the CDR.
-            bio.write(pack(0x05, 22 + len(data), cid, 0, stamp_ns, stamp_ns))
-            bio.write(data)
-            st.channel_stats[cid] += 1
-            w.counts[cid] += 1
-            counts[topic] += 1
-            if bio.tell() > _MCAP_CHUNK_BYTES:
-                st.close_chunk()
-
-    def write_run_info(self, stamp_ns: int, info: dict[str, Any]) -> None:
-        """Record the run description (JSON in a std_msgs/String) on ``/fjr/run_info``."""
-        msg = TYPESTORE.types[STRING_TYPE](data=json.dumps(info, sort_keys=True))
-        self.write(RUN_INFO, stamp_ns, msg)
-
-    def close(self) -> None:
-        """Finalise the bag (idempotent)."""
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
-
-    def __enter__(self) -> 'BagWriter':
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-class BagExtras:
-    """What every fjr bag carries for ROS tools: ``/robot_description`` and ``/tf``.
-
-    Parameters
-    ----------
-    params : PlantParams
-        The arm (its URDF and link frames).
-    period_ns : int
-        Sample period [ns]; ``/tf`` goes with every :func:`~fjr_msgs_py.contract.tf_every`-th
-        sample (k counted from the run's first sample).
-    """
-
-    def __init__(self, params: Any, period_ns: int) -> None:
-        from fjr_bringup.tf import TfEncoder
-        from fjr_msgs_py.contract import tf_every
-
-        self.params = params
-        self.every = tf_every(period_ns)
-        self._tf = TfEncoder(params)
-
-    def write_description(self, bag: 'BagWriter', stamp_ns: int = 0) -> None:
-        """``/robot_description`` (the URDF) once."""
-        from fjr_plant.urdf import to_urdf
-
-        bag.write(ROBOT_DESCRIPTION, stamp_ns, TYPESTORE.types[STRING_TYPE](
-            data=to_urdf(self.params)))
-
-    def tf(self, k: int, stamp_ns: int, theta: Any) -> list[tuple[str, bytes]]:
-        """``[(/tf, bytes)]`` for sample k when it is a /tf sample, else ``[]``."""
-        if k % self.every:
-            return []
-        return [(TF, self._tf.encode(stamp_ns, [float(v) for v in theta]))]
 
 
 @dataclass

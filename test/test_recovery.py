@@ -1,13 +1,14 @@
 """Recovery of bags the recorder could not close (SIGKILL): ``fjr_bringup.bag.read_run``.
 
-rosbags' MCAP writer (0.11.9, ``rosbags/rosbag2/storage_mcap.py``, ``McapWriter.write``)
+fjr's bag writer (``fjr_bringup.bag_write.BagWriter``, its MCAP file by
+``fjr_bringup.mcap_write.ChunkedMcapWriter``, the bytes of the ``mcap`` library's Writer)
 collects messages in an in-memory chunk and writes the chunk to the file only once it holds
-more than ``2**20`` bytes (1 MiB, a literal, not configurable); ``close`` writes the last chunk,
-the summary and, in ``Writer.close``, ``metadata.yaml``. Nothing is flushed per message, and
-even the file header stays in Python's write buffer until the first chunk is written. So a
-SIGKILL loses every message of the chunk being filled -- at most 1 MiB of message records
-(31 bytes of framing + the CDR each), about 1.2 s of a three-joint run at 1 kHz -- plus what
-the recorder had not yet taken from DDS; before the first chunk is written it loses everything.
+more than ``2**20`` bytes (1 MiB, ``bag_write.MCAP_CHUNK_BYTES``); ``close`` writes the last
+chunk, the summary and then ``metadata.yaml``. Nothing is flushed per message, and even the
+file header stays in Python's write buffer until the first chunk is written. So a SIGKILL
+loses every message of the chunk being filled -- at most 1 MiB of message records (31 bytes
+of framing + the CDR each), about 1.2 s of a three-joint run at 1 kHz -- plus what the
+recorder had not yet taken from DDS; before the first chunk is written it loses everything.
 
 Unit tests cut properly closed bags at many offsets and compare the recovered messages with
 an oracle computed from the intact file's MCAP index (the ``mcap`` library); integration tests
@@ -55,7 +56,7 @@ from fjr_msgs_py.ros import RCLPY_CLASSES, stamp_ns_of_cdr
 
 JOINTS = ['joint1', 'joint2', 'joint3']
 STEP_NS = 1_000_000
-#: rosbags' McapWriter closes its in-memory chunk once it holds more than this [bytes].
+#: The bag writer closes its in-memory chunk once it holds more than this [bytes].
 CHUNK_BYTES = 2 ** 20
 #: Bytes an MCAP Message record adds to the CDR: opcode 1 + length 8 + channel 2 + sequence 4
 #: + log time 8 + publish time 8.
@@ -334,7 +335,7 @@ def test_not_recoverable(tmp_path: Path) -> None:
 
 
 def test_writer_keeps_everything_in_memory_until_a_chunk_is_full(tmp_path: Path) -> None:
-    """The loss bound's premise, checked on rosbags itself: the file stays empty until more
+    """The loss bound's premise, checked on the writer itself: the file stays empty until more
     than 1 MiB of records has been written, then holds whole chunks only."""
     bag = tmp_path / 'bag'
     cdr = serialize_message(make_joint_state(RCLPY_CLASSES, 0, state_names(JOINTS), [1.0] * 6,
@@ -571,7 +572,7 @@ def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph,
                                                    recorder: RecorderProcess) -> None:
     """3000 steps (about 2.5 MiB of records), every message delivered, then SIGKILL.
 
-    Bound: the messages lost are those of the chunk rosbags was filling, at most
+    Bound: the messages lost are those of the chunk the writer was filling, at most
     ``CHUNK_BYTES`` of records (here at most ``max_messages_in(..., CHUNK_BYTES)`` messages,
     about 1.2 s of steps).
     """
@@ -580,7 +581,7 @@ def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph,
     for topic, pub in graph.pubs.items():  # the recorder's DDS readers hold everything
         assert pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT)), topic
     # The recorder needs a moment to write what DDS delivered; once it has, at most one
-    # chunk's worth is missing from the file (if rosbags kept more, this times out).
+    # chunk's worth is missing from the file (if the writer kept more, this times out).
     wait_for(lambda: on_disk(recorder, published).lost_bytes <= CHUNK_BYTES, FLUSH_TIMEOUT,
              f'the bag file to hold all but <= {CHUNK_BYTES} bytes of records', recorder)
     before = on_disk(recorder, published)
@@ -620,7 +621,7 @@ def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
 
 def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,
                                                          recorder: RecorderProcess) -> None:
-    """Fewer than 1 MiB of records: rosbags has written nothing, not even the MCAP header."""
+    """Fewer than 1 MiB of records: the writer has written nothing, not even the MCAP header."""
     published = publish(graph, 100)
     for topic, pub in graph.pubs.items():
         assert pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT)), topic

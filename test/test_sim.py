@@ -825,37 +825,3 @@ def test_claim_a_needs_finite_signals() -> None:
     at = _metrics('sim1', [_jm(thm=196.0), _jm(), _jm()])
     [b] = [c for c in check_claims({'sim1': at}) if c.claim.startswith('(a) eq. (30)')]
     assert b.holds is True
-
-
-def test_fast_bag_writer_writes_the_bytes_rosbags_writes(tmp_path: Path) -> None:
-    """BagWriter's fast paths (write_raw, write_step) reproduce rosbags' writer byte for byte."""
-    from fjr_bringup.bag import BagWriter
-    from fjr_msgs_py.cdr import encode_joint_state
-    from fjr_msgs_py.reference import encode_window, grid_window
-
-    joints = ['joint1', 'joint2', 'joint3']
-    outs = []
-    for fast in (True, False):
-        rng = np.random.default_rng(7)
-        w = BagWriter(tmp_path / str(fast) / 'bag', joints, fast=fast)
-        assert w._fast is fast
-        w.write_run_info(0, {'joint_names': joints})
-        for k in range(12_000):  # several 1 MiB chunks
-            data = encode_joint_state(k * 1_000_000, state_names(joints), rng.normal(size=6),
-                                      rng.normal(size=6), rng.normal(size=6))
-            w.write_raw('/joint_states', k * 1_000_000, data)
-            w.write_step(k * 1_000_000, [
-                ('/joint2/voltage_command',
-                 encode_joint_state(k * 1_000_000, ['joint2'], effort=[float(k)])),
-                ('/joint3/controller_state', encode_joint_state(
-                    k * 1_000_000, [f'joint3/{f}' for f, _ in CONTROLLER_STATE_FIELDS],
-                    rng.normal(size=len(CONTROLLER_STATE_FIELDS))))])
-            if k % 5000 == 0:
-                w.write_step(0, [(REFERENCE, encode_window(grid_window(
-                    0, joints, k, 1_000_000, rng.normal(size=(501, 3)),
-                    rng.normal(size=(501, 3)))))])
-        w.close()
-        outs.append(tmp_path / str(fast) / 'bag')
-    fast_bag, slow_bag = outs
-    assert (fast_bag / 'bag.mcap').read_bytes() == (slow_bag / 'bag.mcap').read_bytes()
-    assert (fast_bag / 'metadata.yaml').read_text() == (slow_bag / 'metadata.yaml').read_text()
