@@ -80,7 +80,7 @@ def kernel_loop_s(params: Any, steps: int, eps: float, repeat: int = 3) -> dict[
 
 def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
     """Microseconds per simulator step of each ingredient, timed in isolation."""
-    from fjr_bringup.bag import BagWriter
+    from fjr_bringup.bag_write import BagWriter
     from fjr_controller.law import VoltageLaw
     from fjr_controller.trajectory import evaluate
     from fjr_msgs_py.cdr import ContractEncoder, encode_clock

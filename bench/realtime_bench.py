@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from bench.common import log, rnd
-from fjr_bringup.bag import read_run
+from fjr_bringup.bag_read import read_run
 from fjr_bringup.graph import run_graph
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.scenario import load_scenario

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from fjr_bringup.bag import Run
+from fjr_bringup.bag_read import Run
 
 #: Frames per second of the GIF and the most frames one GIF gets.
 FPS = 8

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fjr_bringup.bag import Run, read_run
+from fjr_bringup.bag_read import Run, read_run
 from fjr_bringup.errors import BagError
 from fjr_bringup.figures import (
     fig_overlay,

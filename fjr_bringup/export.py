@@ -19,7 +19,7 @@ file                       columns after ``time_s`` (sample stamp [s])
 =========================  ==========================================================
 
 Columns are ordered joint by joint (``position_joint1, velocity_joint1, …, position_joint2``).
-Every file comes from :func:`fjr_bringup.bag.read_run`, the reader behind ``fjr report`` and
+Every file comes from :func:`fjr_bringup.bag_read.read_run`, the reader behind ``fjr report`` and
 ``fjr compare``, so an unfinalised bag is recovered here too. Values are written with
 Python's shortest round-trip float representation, so reading them back gives the recorded
 numbers.
@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from fjr_bringup.bag import read_run, Run
+from fjr_bringup.bag_read import read_run, Run
 from fjr_bringup.report import find_bags
 
 

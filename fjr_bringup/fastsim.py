@@ -21,7 +21,8 @@ from typing import Any, Callable
 from numba import njit
 import numpy as np
 
-from fjr_bringup.bag import BagExtras, BagWriter, Run
+from fjr_bringup.bag_read import Run
+from fjr_bringup.bag_write import BagExtras, BagWriter
 from fjr_bringup.scenario import Scenario
 from fjr_controller.baselines import (cascade_failure, cascade_step_kernel, GAIN_WIDTH,
                                       STATE_WIDTH)

@@ -48,7 +48,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from fjr_bringup.animation import write_arm_gif
-from fjr_bringup.bag import Run, read_run
+from fjr_bringup.bag_read import Run, read_run
 from fjr_bringup.metrics import tracking_error
 from fjr_bringup.report import find_bags, label
 

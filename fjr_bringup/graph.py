@@ -295,7 +295,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
 
 def run_graph_cli(args: argparse.Namespace) -> int:
     """``fjr run`` / ``fjr demo``: run, then report on the bag."""
-    from fjr_bringup.bag import read_run
+    from fjr_bringup.bag_read import read_run
     from fjr_bringup.metrics import run_metrics
     from fjr_bringup.report import report_text
 

@@ -1,4 +1,4 @@
-"""Metrics of SPEC §5, computed from recorded data only (a :class:`~fjr_bringup.bag.Run`)."""
+"""Metrics of SPEC §5, computed from recorded data only (a :class:`~fjr_bringup.bag_read.Run`)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from fjr_bringup.bag import Run
+from fjr_bringup.bag_read import Run
 from fjr_bringup.errors import BagError
 
 #: Voltage jump [V] between consecutive steps counted by the chattering index.

@@ -30,7 +30,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from fjr_bringup.bag import BagWriter
+from fjr_bringup.bag_write import BagWriter
 from fjr_bringup.record_filter import StreamFilter
 from fjr_bringup.errors import FjrError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
@@ -109,7 +109,7 @@ def _extras(info: dict[str, Any] | None) -> Any:
     """The /tf writer of the arm a run description names (None without one)."""
     if not info or 'params' not in info or not info.get('control_period_s'):
         return None
-    from fjr_bringup.bag import BagExtras
+    from fjr_bringup.bag_write import BagExtras
     from fjr_bringup.scenario import node_params
     from fjr_plant.params import plant_params_from_ros
     try:
@@ -341,7 +341,7 @@ class Recorder(Node):
             foreign = list(self.guard.foreign)
         if not foreign and not rep.suspect and not rep.conflicts:
             return
-        from fjr_bringup.bag import TYPESTORE
+        from fjr_bringup.bag_write import TYPESTORE
         T = TYPESTORE.types
         kv = T['diagnostic_msgs/msg/KeyValue']
         values = [kv(key=f'suspect_messages.{t}', value=str(n))

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any, Iterable
 
-from fjr_bringup.bag import read_run
+from fjr_bringup.bag_read import read_run
 from fjr_bringup.claims import Claim, check_claims
 from fjr_bringup.errors import BagError
 from fjr_bringup.metrics import run_metrics
@@ -36,7 +36,7 @@ def find_bags(paths: Iterable[Path]) -> list[Path]:
     """Bag directories at or below the given paths, sorted per path.
 
     A bag directory holds ``metadata.yaml`` or, when the recorder could not close it (e.g.
-    SIGKILL), only a ``*.mcap`` file; :func:`~fjr_bringup.bag.read_run` recovers those.
+    SIGKILL), only a ``*.mcap`` file; :func:`~fjr_bringup.bag_read.read_run` recovers those.
     """
     bags: list[Path] = []
     for p in map(Path, paths):

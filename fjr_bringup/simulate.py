@@ -18,7 +18,8 @@ from typing import Any, Callable, TextIO
 
 import numpy as np
 
-from fjr_bringup.bag import BagExtras, BagWriter, read_run
+from fjr_bringup.bag_read import read_run
+from fjr_bringup.bag_write import BagExtras, BagWriter
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.scenario import node_params, Scenario, write_params_file

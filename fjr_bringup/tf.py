@@ -44,7 +44,7 @@ class TfEncoder:
     """CDR bytes of ``/tf`` messages of one arm (the message classes looked up once)."""
 
     def __init__(self, params: PlantParams) -> None:
-        from fjr_bringup.bag import TYPESTORE
+        from fjr_bringup.bag_write import TYPESTORE
 
         self.params = params
         self._store = TYPESTORE

@@ -23,7 +23,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.interfaces import QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer as RosbagsWriter
 
-from fjr_bringup.bag import recover_mcap
+from fjr_bringup.bag_recover import recover_mcap
 from fjr_bringup.bag_write import BagWriter, ROS_DISTRO, TYPESTORE
 from fjr_bringup.errors import BagError
 from fjr_bringup.mcap_write import ChunkedMcapWriter

@@ -102,7 +102,7 @@ def test_scenario_fills_the_rule_unless_a_gain_is_given():
 
 
 def test_graph_runs_a_baseline_bit_identically_to_simulate(tmp_path, ros_domain_id):
-    from fjr_bringup.bag import read_run
+    from fjr_bringup.bag_read import read_run
     from fjr_bringup.graph import run_graph
     from fjr_bringup.scenario import load_scenario
     from fjr_bringup.simulate import simulate
@@ -121,7 +121,7 @@ def test_tuning_improves_the_objective_and_its_params_file_runs_in_the_graph(tmp
                                                                             ros_domain_id):
     import json
 
-    from fjr_bringup.bag import read_run
+    from fjr_bringup.bag_read import read_run
     from fjr_bringup.graph import run_graph
     from fjr_bringup.scenario import load_scenario
     from fjr_bringup.simulate import simulate

@@ -16,7 +16,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
-from fjr_bringup.bag import ROSBAGS_CLASSES, TYPESTORE
+from fjr_bringup.bag_write import ROSBAGS_CLASSES, TYPESTORE
 from fjr_msgs_py import contract as c
 from fjr_msgs_py import convert
 from fjr_msgs_py.cdr import (

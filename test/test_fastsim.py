@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fjr_bringup.bag import read_run
+from fjr_bringup.bag_read import read_run
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate, simulate_to_bag

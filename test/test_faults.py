@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from fjr_bringup.bag import read_run
+from fjr_bringup.bag_read import read_run
 from fjr_bringup.errors import FjrError
 from fjr_bringup.graph import run_graph
 from fjr_bringup.scenario import load_scenario

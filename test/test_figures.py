@@ -14,7 +14,7 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from fjr_bringup.bag import BagRecoveredWarning, Run, read_run
+from fjr_bringup.bag_read import BagRecoveredWarning, Run, read_run
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser
 from fjr_bringup.compare import compare, compare_report
 from fjr_bringup.errors import BagError
@@ -260,7 +260,7 @@ def test_export_csv(runs: dict[str, Path], tmp_path: Path) -> None:
 
 def test_export_csv_diagnostics(tmp_path: Path) -> None:
     """A bag with /diagnostics gets diagnostics.csv: one row per status, a column per key."""
-    from fjr_bringup.bag import BagWriter, TYPESTORE
+    from fjr_bringup.bag_write import BagWriter, TYPESTORE
     from fjr_msgs_py.cdr import encode_joint_state
     from fjr_msgs_py.contract import state_names
 

@@ -168,14 +168,14 @@ def _intruder(env: dict[str, str], topic: str, rate: float, kind: str,
 
 
 def _statuses(bag: Path, name: str) -> list[tuple[int, str, dict[str, str]]]:
-    from fjr_bringup.bag import read_run
+    from fjr_bringup.bag_read import read_run
     return [(d['level'], d['message'], d['values']) for d in read_run(bag).diagnostics
             if d['name'] == name]
 
 
 def test_lockstep_stops_on_a_spoofing_publisher_and_keeps_it_out_of_the_bag(tmp_path,
                                                                            ros_domain_id):
-    from fjr_bringup.bag import read_run
+    from fjr_bringup.bag_read import read_run
     from fjr_bringup.errors import FjrError
     from fjr_bringup.rosenv import ros_env
     from fjr_bringup.scenario import load_scenario
@@ -230,7 +230,7 @@ def test_realtime_plant_zeroes_the_motor_and_stops_on_a_foreign_commander(tmp_pa
 
 
 def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ros_domain_id):
-    from fjr_bringup.bag import read_run
+    from fjr_bringup.bag_read import read_run
     from fjr_bringup.graph import run_graph
     from fjr_bringup.rosenv import ros_env
     from fjr_bringup.scenario import load_scenario
@@ -261,7 +261,8 @@ def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ro
 def test_readers_skip_and_count_malformed_messages_in_a_bag(tmp_path):
     import warnings
 
-    from fjr_bringup.bag import BagMalformedWarning, BagWriter, read_run
+    from fjr_bringup.bag_read import BagMalformedWarning, read_run
+    from fjr_bringup.bag_write import BagWriter
     from fjr_bringup.scenario import load_scenario
     from fjr_bringup.simulate import run_info
     from fjr_msgs_py.cdr import encode_joint_state

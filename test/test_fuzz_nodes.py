@@ -30,7 +30,7 @@ from hypothesis import given, HealthCheck, settings, strategies as st
 from rclpy.context import Context
 from rclpy.publisher import Publisher
 
-from fjr_bringup.bag import TYPESTORE
+from fjr_bringup.bag_write import TYPESTORE
 from fjr_msgs_py.cdr import decode_joint_state, encode_clock, encode_joint_state, JointStateReader
 from fjr_msgs_py.contract import motor_name, state_names, TRAJECTORY_TYPE
 from fjr_msgs_py.convert import MAX_FUTURE_NS, NS_PER_S

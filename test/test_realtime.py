@@ -16,7 +16,7 @@ import time
 import numpy as np
 import pytest
 
-from fjr_bringup.bag import read_run
+from fjr_bringup.bag_read import read_run
 from fjr_bringup.graph import run_graph
 from fjr_bringup.scenario import load_scenario, write_params_file
 from fjr_controller.law import VoltageLaw

@@ -1,7 +1,7 @@
 """Multi-process tests of the recorder node (``fjr_bringup.recorder``) with real rclpy.
 
 The recorder runs as a subprocess; this process publishes every stream topic of the contract
-at about 1 kHz and then reads the bag with rosbags (:mod:`fjr_bringup.bag`) and with the
+at about 1 kHz and then reads the bag with rosbags (:mod:`fjr_bringup.bag_read`) and with the
 independent ``mcap`` / ``mcap_ros2`` readers. Every wait is a condition polled against a
 deadline; DDS traffic stays on loopback in a test-only domain.
 """
@@ -25,7 +25,8 @@ from rclpy.duration import Duration
 from rosbags.highlevel import AnyReader
 
 from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
-from fjr_bringup.bag import ROSBAGS_CLASSES, TYPESTORE, read_run
+from fjr_bringup.bag_read import read_run
+from fjr_bringup.bag_write import ROSBAGS_CLASSES, TYPESTORE
 from fjr_msgs_py.contract import (
     CONTROLLER_STATE_FIELDS,
     DIAGNOSTICS,
@@ -308,7 +309,7 @@ def test_records_every_message_and_stops_at_stamp(graph: StreamGraph, start_reco
     assert stamps[RUN_INFO] == [(0, -1)]
     assert DIAGNOSTICS not in stamps
 
-    # fjr_bringup.bag.read_run: the run description and the arrays come back.
+    # fjr_bringup.bag_read.read_run: the run description and the arrays come back.
     check_run(bag, steps, info)
 
     # The independent mcap readers: a summary, and every message decodes.

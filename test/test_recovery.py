@@ -1,4 +1,4 @@
-"""Recovery of bags the recorder could not close (SIGKILL): ``fjr_bringup.bag.read_run``.
+"""Recovery of bags the recorder could not close (SIGKILL): ``fjr_bringup.bag_read.read_run``.
 
 fjr's bag writer (``fjr_bringup.bag_write.BagWriter``, its MCAP file by
 ``fjr_bringup.mcap_write.ChunkedMcapWriter``, the bytes of the ``mcap`` library's Writer)
@@ -41,7 +41,9 @@ from rclpy.duration import Duration
 from rclpy.serialization import serialize_message
 
 from fjr_bringup import cli
-from fjr_bringup.bag import BagRecoveredWarning, BagWriter, read_run, recover_mcap, Run
+from fjr_bringup.bag_read import BagRecoveredWarning, read_run, Run
+from fjr_bringup.bag_recover import recover_mcap
+from fjr_bringup.bag_write import BagWriter
 from fjr_bringup.errors import BagError
 from fjr_bringup.report import find_bags
 from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
@@ -106,7 +108,7 @@ def message_extents(mcap_file: Path) -> list[Extent]:
     """Every message with the file offset of its record's end, in file order.
 
     Computed from the summary's chunk indexes and the message index records (mcap library)
-    and the MCAP record layout, independently of :func:`fjr_bringup.bag.recover_mcap`.
+    and the MCAP record layout, independently of :func:`fjr_bringup.bag_recover.recover_mcap`.
     """
     with mcap_file.open('rb') as f:
         summary = make_reader(f).get_summary()

@@ -72,7 +72,7 @@ def test_bad_sensor_parameters(kw, match):
 
 
 def test_graph_with_sensors_equals_simulate(tmp_path, ros_domain_id):
-    from fjr_bringup.bag import read_run
+    from fjr_bringup.bag_read import read_run
     from fjr_bringup.graph import run_graph
     from fjr_bringup.scenario import load_scenario
     from fjr_bringup.simulate import simulate

@@ -17,7 +17,8 @@ from mcap.reader import make_reader
 from numpy.testing import assert_allclose, assert_array_equal
 from rosbags.highlevel import AnyReader
 
-from fjr_bringup.bag import TYPESTORE, Run, read_run
+from fjr_bringup.bag_read import Run, read_run
+from fjr_bringup.bag_write import TYPESTORE
 from fjr_bringup.claims import check_claims
 from fjr_bringup.cli import build_parser, main
 from fjr_bringup.errors import BagError, ScenarioError
