@@ -77,7 +77,9 @@ class VoltageController(Node):
     """One joint's voltage law as a ROS 2 node."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('voltage_controller', **kwargs)
+        # declare_specs sees what the params file sets as declared parameters
+        super().__init__('voltage_controller',
+                         automatically_declare_parameters_from_overrides=True, **kwargs)
         p = declare_specs(self, CONTROLLER_SPECS)
         self.joint: str = p['joint']
         if p['mode'] not in MODES:

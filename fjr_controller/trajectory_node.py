@@ -53,7 +53,9 @@ class TrajectoryNode(Node):
     """Publishes the desired joint trajectory of SPEC §3 as windows."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('trajectory', **kwargs)
+        # declare_specs sees what the params file sets as declared parameters
+        super().__init__('trajectory',
+                         automatically_declare_parameters_from_overrides=True, **kwargs)
         p = declare_specs(self, TRAJECTORY_SPECS)
         if p['mode'] not in MODES:
             raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")

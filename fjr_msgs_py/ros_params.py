@@ -5,6 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.srv import ListParameters
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -15,6 +17,9 @@ _RCL_TYPES = {
     'double': Parameter.Type.DOUBLE, 'string': Parameter.Type.STRING,
     'double_array': Parameter.Type.DOUBLE_ARRAY, 'string_array': Parameter.Type.STRING_ARRAY,
 }
+
+#: Parameters rclpy declares on every node itself (allowed in a params file).
+_RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
 
 
 class ParameterStartupError(RuntimeError):
@@ -48,8 +53,41 @@ def _coerce(spec: ParamSpec, value: Any) -> Any:
     return value
 
 
+def _check_type(spec: ParamSpec, value: Any) -> None:
+    """Raise rclpy's type error unless ``value`` has the spec's parameter type.
+
+    ``declare_parameter`` takes the type from the value it is given, so a value that is set
+    (not the spec's default) is checked here, as rclpy checks an override against the
+    declared type.
+    """
+    expected = _RCL_TYPES[spec.type]
+    param = Parameter(spec.name, value=value)  # TypeError: no parameter type at all
+    if param.type_ != expected:
+        raise InvalidParameterTypeException(param, expected.name)
+
+
 def declare_specs(node: Node, specs: list[ParamSpec]) -> dict[str, Any]:
     """Declare every spec and return ``{name: value}``.
+
+    The node must have been created with ``automatically_declare_parameters_from_overrides=
+    True``: rclpy then declares every parameter the params file (or ``parameter_overrides``)
+    sets, with the type of its value, and its public API (``list_parameters``,
+    ``has_parameter``, ``get_parameter``) tells which were set and to what. Each spec's
+    parameter is then declared again with the spec's descriptor (type, range, read-only) and
+    the value set -- YAML integers coerced to doubles where doubles are declared, then checked
+    for the spec's type -- or the spec's default; rclpy checks the range. A parameter set but
+    not among the specs is an error, not silently ignored.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        Created with ``automatically_declare_parameters_from_overrides=True``.
+    specs : list of ParamSpec
+
+    Returns
+    -------
+    dict
+        The declared value of every spec, by name.
 
     Raises
     ------
@@ -57,29 +95,29 @@ def declare_specs(node: Node, specs: list[ParamSpec]) -> dict[str, Any]:
         Naming the parameter: a required one is not set, a value has the wrong type or is
         out of range, or the params file sets a parameter this node does not have.
     """
+    given = set(node.list_parameters([], ListParameters.Request.DEPTH_RECURSIVE).names)
     values: dict[str, Any] = {}
-    overrides = getattr(node, '_parameter_overrides', {})
     for spec in specs:
-        desc = descriptor(spec)
         try:
-            if spec.name in overrides:
-                # Coerce YAML integers where doubles are declared, then let rclpy apply
-                # the (coerced) override with its type and range checks.
-                value = _coerce(spec, overrides[spec.name].value)
-                overrides[spec.name] = Parameter(spec.name, value=value)
+            if spec.name in given:
+                # rclpy declared the override with the type of its YAML value: re-declare it
+                # with the spec's descriptor and the coerced value.
+                value = _coerce(spec, node.get_parameter(spec.name).value)
+                _check_type(spec, value)
+                node.undeclare_parameter(spec.name)
             elif spec.default is None:
                 raise ParameterStartupError(
                     f'parameter {spec.name!r} is required ({spec.description})')
             else:
                 value = spec.default
-            p = node.declare_parameter(spec.name, value, desc)
+            p = node.declare_parameter(spec.name, value, descriptor(spec), ignore_override=True)
         except ParameterStartupError:
             raise
         except Exception as exc:  # noqa: BLE001 - rclpy raises several exception types
             raise ParameterStartupError(f'parameter {spec.name!r}: {exc}') from exc
         values[spec.name] = p.value
-    known = {s.name for s in specs} | {'use_sim_time', 'start_type_description_service'}
-    unknown = sorted(set(overrides) - known)
+    known = {s.name for s in specs} | _RCLPY_PARAMETERS
+    unknown = sorted(given - known)
     if unknown:
         raise ParameterStartupError(
             f'unknown parameter(s) for node {node.get_name()!r}: {", ".join(unknown)}')

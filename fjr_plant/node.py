@@ -80,7 +80,9 @@ class PlantNode(Node):
     """The simulated robot as a ROS 2 node (lockstep or real time)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('plant', **kwargs)
+        # declare_specs sees what the params file sets as declared parameters
+        super().__init__('plant',
+                         automatically_declare_parameters_from_overrides=True, **kwargs)
         p = declare_specs(self, PLANT_SPECS)
         if p['mode'] not in MODES:
             raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
