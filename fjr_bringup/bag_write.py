@@ -2,9 +2,10 @@
 
 A bag is what ``ros2 bag record -s mcap`` writes (rosbag2 metadata version 9):
 
-* ``<bag>/<bag>.mcap`` -- MCAP profile ``ros2``, written with the ``mcap`` library's public
-  :class:`mcap.writer.Writer`: one ``ros2msg`` schema per message type (the definition text
-  of rosbags' Jazzy typestore), one ``cdr`` channel per topic whose ``offered_qos_profiles``
+* ``<bag>/<bag>.mcap`` -- MCAP profile ``ros2``, written by
+  :class:`~fjr_bringup.mcap_write.ChunkedMcapWriter` (the bytes the ``mcap`` library's
+  public Writer writes): one ``ros2msg`` schema per message type (the definition text of
+  rosbags' Jazzy typestore), one ``cdr`` channel per topic whose ``offered_qos_profiles``
   user data is the YAML of its QoS, uncompressed chunks of :data:`MCAP_CHUNK_BYTES`, message
   indexes, a summary, and the ``rosbag2`` metadata record (``serialized_metadata``);
 * ``<bag>/metadata.yaml`` -- :func:`bag_metadata`, written when the bag is closed.
@@ -96,8 +97,8 @@ def bag_metadata(file_name: str, topics: list[TopicSpec], counts: dict[str, int]
     counts : dict
         Messages written per topic.
     start_ns, end_ns : int
-        Log times [ns] of the earliest and the latest message (any values when no message
-        was written: the bag then starts at 0 and lasts 0 ns).
+        Log times [ns] of the earliest and the latest message (ignored when no message was
+        written: the bag then starts at 0 and lasts 0 ns).
 
     Returns
     -------
@@ -192,8 +193,6 @@ class BagWriter:
                 spec.name, 'cdr', schemas[spec.msgtype],
                 {'offered_qos_profiles': _yaml([qos_profile(spec.qos)]).strip()})
         self.counts: dict[str, int] = {name: 0 for name in self._ids}
-        self._start_ns = 2 ** 63 - 1
-        self._end_ns = 0
 
     @property
     def topics(self) -> list[str]:
@@ -223,10 +222,6 @@ class BagWriter:
         for topic, data in items:
             add(ids[topic], stamp_ns, data)
             counts[topic] += 1
-        if stamp_ns < self._start_ns:
-            self._start_ns = stamp_ns
-        if stamp_ns > self._end_ns:
-            self._end_ns = stamp_ns
 
     def write_run_info(self, stamp_ns: int, info: dict[str, Any]) -> None:
         """Record the run description (JSON in a std_msgs/String) on ``/fjr/run_info``."""
@@ -237,9 +232,10 @@ class BagWriter:
         """Finalise the bag (idempotent): last chunk, summary, then ``metadata.yaml``."""
         if self._file is None:
             return
-        name = f'{self.path.name}.mcap'
-        metadata = bag_metadata(name, self._specs, self.counts, self._start_ns, self._end_ns)
         self._mcap.close_chunk()  # the last chunk, before the metadata record
+        start_ns, end_ns = self._mcap.message_span()
+        metadata = bag_metadata(f'{self.path.name}.mcap', self._specs, self.counts, start_ns,
+                                end_ns)
         self._mcap.add_metadata('rosbag2', {'serialized_metadata': _yaml(
             metadata['rosbag2_bagfile_information']).strip()})
         self._mcap.finish()

@@ -149,6 +149,13 @@ class ChunkedMcapWriter:
         self._buf = bytearray()
         self._index = defaultdict(list)
 
+    def message_span(self) -> tuple[int, int]:
+        """Log times [ns] of the earliest and the latest message in the chunks written.
+
+        ``(0, 0)`` before any chunk with a message was written (as the Statistics record).
+        """
+        return min(self._times[0::2], default=0), max(self._times[1::2], default=0)
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A Metadata record (``name``, string map) in the data section, indexed."""
         record = self._bytes(Metadata(name=name, metadata=data))
@@ -164,12 +171,12 @@ class ChunkedMcapWriter:
         self.close_chunk()
         self._emit(self._bytes(DataEnd(data_section_crc=0)))
         summary_start = self._pos
+        start, end = self.message_span()
         stats = Statistics(
             message_count=sum(self._counts.values()), schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=0,
             metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
-            message_start_time=min(self._times[0::2], default=0),
-            message_end_time=max(self._times[1::2], default=0),
+            message_start_time=start, message_end_time=end,
             channel_message_counts=dict(self._counts))
         groups = [(Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
                   (Opcode.STATISTICS, [stats]), (Opcode.CHUNK_INDEX, self._chunk_indexes),

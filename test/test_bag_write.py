@@ -204,7 +204,7 @@ def test_bag_bytes_depend_on_the_messages_only(tmp_path: Path) -> None:
 
 def test_empty_bag_and_existing_path(tmp_path: Path) -> None:
     with BagWriter(tmp_path / 'empty', JOINTS) as w:
-        pass
+        w.write_step(10**9, [])  # no message: no time span
     meta = _metadata(tmp_path / 'empty')
     assert meta['message_count'] == 0 and meta['duration'] == {'nanoseconds': 0}
     assert meta['starting_time'] == {'nanoseconds_since_epoch': 0}
