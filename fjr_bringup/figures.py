@@ -46,7 +46,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from fjr_bringup.bag import Run
+from fjr_bringup.bag_read import Run
 from fjr_bringup.metrics import tracking_error
 from fjr_bringup.report_page import to_float
 

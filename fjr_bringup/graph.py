@@ -316,7 +316,7 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     ``out``: the run directory (default :func:`default_graph_out`); ``report_dir``: also write
     the HTML/PNG report there. Returns the exit code.
     """
-    from fjr_bringup.bag import read_run
+    from fjr_bringup.bag_read import read_run
     from fjr_bringup.metrics import run_metrics
     from fjr_bringup.report import report_text
 

@@ -28,7 +28,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from fjr_bringup.bag import BagWriter
+from fjr_bringup.bag_write import BagWriter
 from fjr_bringup.record_filter import StreamFilter
 from fjr_bringup.recorder_params import EXECUTORS, RECORDER_SPECS
 from fjr_bringup.errors import FjrError
@@ -104,7 +104,7 @@ def _extras(info: dict[str, Any] | None) -> Any:
     """The /tf writer of the arm a run description names (None without one)."""
     if not info or 'params' not in info or not info.get('control_period_s'):
         return None
-    from fjr_bringup.bag import BagExtras
+    from fjr_bringup.bag_write import BagExtras
     from fjr_bringup.scenario import plant_params_of
     try:
         params = plant_params_of(info['params'])
@@ -138,7 +138,8 @@ class Recorder(Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('recorder', **kwargs)
+        super().__init__('recorder', automatically_declare_parameters_from_overrides=True,
+                         **kwargs)
         try:
             p = declare_specs(self, RECORDER_SPECS, strict=False)
         except ParameterStartupError as exc:
@@ -311,7 +312,7 @@ class Recorder(Node):
             foreign = list(self.guard.foreign)
         if not foreign and not rep.suspect and not rep.conflicts:
             return
-        from fjr_bringup.bag import TYPESTORE
+        from fjr_bringup.bag_write import TYPESTORE
         T = TYPESTORE.types
         kv = T['diagnostic_msgs/msg/KeyValue']
         values = [kv(key=f'suspect_messages.{t}', value=str(n))
