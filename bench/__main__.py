@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 import sys
 import time
 import traceback
@@ -15,75 +16,9 @@ from bench.common import bench_domain, LoadMonitor, log, set_ros_env, system_inf
 SECTIONS = ('dynamics', 'offline', 'studies', 'graph_lockstep', 'graph_realtime', 'realtime',
             'latency_budget')
 
-#: Project targets (stated by the project lead) and how each is judged here.
-TARGETS: dict[str, dict[str, Any]] = {
-    'dynamics_vs_pinocchio': {
-        'target': 'fjr forward dynamics <= 2x pinocchio aba',
-        'judged_on': 'dynamics.headline_3_joints.ratio_fjr_njit_over_pin_cpp (both without '
-                     'Python call overhead); the Python-level ratio is reported alongside',
-        'limit': 2.0},
-    'offline_sim1_20s': {
-        'target': 'offline sim1 20 s in <= 1 s wall',
-        'judged_on': 'offline.runs[sim_s=20].loop_wall_s (--quick: projected from 1 s)',
-        'limit': 1.0},
-    'simulate_sim1_whole_bag': {
-        'target': 'fjr simulate sim1 (20 s, bag and metrics) <= 1.0 s whole command, warm',
-        'judged_on': 'studies.simulate.whole_command_bag_warm_s (cold run shown too)',
-        'limit': 1.0},
-    'simulate_sim1_whole_no_bag': {
-        'target': 'fjr simulate sim1 --no-bag <= 0.6 s whole command, warm',
-        'judged_on': 'studies.simulate.whole_command_no_bag_warm_s', 'limit': 0.6},
-    'sweep64_local': {
-        'target': 'fjr sweep sim1 --duration 5, 64-run grid, --no-bag: <= 15 s wall',
-        'judged_on': 'studies.sweep.local_whole_command_s (Dask run and identity shown too)',
-        'limit': 15.0},
-    'lockstep_separate_rtf': {
-        'target': 'lockstep graph, separate processes, RTF >= 1.0',
-        'judged_on': 'graph_lockstep.separate.rtf_stepping (rtf_total shown too)',
-        'limit': 1.0},
-    'lockstep_composed_rtf': {
-        'target': 'lockstep graph, composed, RTF >= 2.0',
-        'judged_on': 'graph_lockstep.composed.rtf_stepping (rtf_total shown too)',
-        'limit': 2.0},
-    'realtime_missed_steps': {
-        'target': 'real-time graph: <= 0.1 % missed steps',
-        'judged_on': 'graph_realtime.separate.missed_fraction', 'limit': 0.001},
-    'realtime_latency_p99': {
-        'target': 'real-time graph: step latency p99 <= 0.5 ms',
-        'judged_on': 'graph_realtime.separate.latency_ms.p99_ms_median_of_windows '
-                     '(worst window shown too)', 'limit': 0.5},
-    'rt_composed_served': {
-        'target': 'real time, composed, 20 s: >= 99.5 % of periods served',
-        'judged_on': 'realtime.realtime.composed.served_fraction', 'limit': 0.995},
-    'rt_composed_latency_p99': {
-        'target': 'real time, composed: p99 sample->command latency <= 0.4 ms',
-        'judged_on': 'realtime.realtime.composed.latency_p99_ms', 'limit': 0.4},
-    'rt_composed_error_ratio': {
-        'target': 'real time, composed: per-joint max |e| <= 1.05x lockstep',
-        'judged_on': 'worst joint of realtime.realtime.composed.per_joint.'
-                     'max_abs_error_ratio_to_lockstep', 'limit': 1.05},
-    'rt_composed_chatter': {
-        'target': 'real time, composed: chatter <= 1 jump/s',
-        'judged_on': 'worst joint chattering_steps_per_s', 'limit': 1.0},
-    'rt_separate_served': {
-        'target': 'real time, six processes: >= 95 % of periods served',
-        'judged_on': 'realtime.realtime.separate.served_fraction', 'limit': 0.95},
-    'rt_separate_latency_p99': {
-        'target': 'real time, six processes: p99 latency <= 2 ms',
-        'judged_on': 'realtime.realtime.separate.latency_p99_ms', 'limit': 2.0},
-    'rt_separate_error_ratio': {
-        'target': 'real time, six processes: per-joint max |e| <= 1.25x lockstep',
-        'judged_on': 'worst joint max_abs_error_ratio_to_lockstep', 'limit': 1.25},
-    'rt_separate_chatter': {
-        'target': 'real time, six processes: chatter <= 5 jumps/s',
-        'judged_on': 'worst joint chattering_steps_per_s', 'limit': 5.0},
-    'lockstep10_composed_wall': {
-        'target': 'lockstep 10 s, composed, whole command <= 5 s wall (bit-identical)',
-        'judged_on': 'realtime.lockstep.composed.whole_command_wall_s', 'limit': 5.0},
-    'lockstep10_separate_wall': {
-        'target': 'lockstep 10 s, six processes, whole command <= 12 s wall (bit-identical)',
-        'judged_on': 'realtime.lockstep.separate.whole_command_wall_s', 'limit': 12.0},
-}
+#: Project targets (stated by the project lead) and how each is judged: bench/targets.json.
+TARGETS: dict[str, dict[str, Any]] = json.loads(
+    Path(__file__).with_name('targets.json').read_text())
 
 
 def _worst(doc: dict[str, Any], mode: str, key: str) -> Any:

@@ -42,6 +42,17 @@ def _row(label: str, m: dict[str, Any]) -> str:
             f'{_worst(m, "max_abs_voltage_v"):.1f} |')
 
 
+def _studies(base: Path, prefix: str) -> list[tuple[str, list[dict[str, Any]], list[str]]]:
+    """``(controller, results.csv rows, joints)`` of each ``<prefix>-<controller>`` study run."""
+    out = []
+    for c in CONTROLLERS:
+        f = base / f'{prefix}-{c}' / 'results.csv'
+        if f.is_file():
+            rows = read_results(f)
+            out.append((c, rows, joints_of(rows)))
+    return out
+
+
 def main(argv: list[str]) -> int:
     base = Path(argv[1] if len(argv) > 1 else 'runs/baselines')
     out = ['### Tracking, effort and chatter (worst joint; 20 s each)', '',
@@ -71,12 +82,7 @@ def main(argv: list[str]) -> int:
             '(40 runs of Sim 1 each, the controllers\' nominal values unchanged)', '',
             '| controller | failed | max \\|e\\| median [rad] | max \\|e\\| 90 % [rad] | '
             'chatter median [1/s] | chatter 90 % [1/s] |', '|---|---|---|---|---|---|']
-    for c in CONTROLLERS:
-        f = base / f'mc-{c}' / 'results.csv'
-        if not f.is_file():
-            continue
-        rows = read_results(f)
-        js = joints_of(rows)
+    for c, rows, js in _studies(base, 'mc'):
         ok = [r for r in rows if r['status'] == 'ok']
         e = np.array([worst(r, 'max_abs_error_rad', js) for r in ok])
         ch = np.array([worst(r, 'chattering_steps_per_s', js) for r in ok])
@@ -86,12 +92,7 @@ def main(argv: list[str]) -> int:
             'by differences, angle noise σ (Sim 1, 20 s)', '',
             '| controller | counts/rev | velocity | σ [rad] | max \\|e\\| [rad] | '
             'chatter [1/s] | saturated [%] |', '|---|---|---|---|---|---|---|']
-    for c in CONTROLLERS:
-        f = base / f'sensors-{c}' / 'results.csv'
-        if not f.is_file():
-            continue
-        rows = read_results(f)
-        js = joints_of(rows)
+    for c, rows, js in _studies(base, 'sensors'):
         for r in rows:
             cpr = int(r['sensor.encoder_counts_per_rev'])
             if r['status'] != 'ok':

@@ -29,22 +29,19 @@ CONTROLLER_SPECS: list[ParamSpec] = [
     ParamSpec('controller', 'string', 'the law: voltage (the paper\'s), cascade (position PID '
               '-> PI current loop) or composite (cascade + spring-deflection damping; '
               'fjr_controller/baselines.py)', default='voltage'),
-    ParamSpec('cascade.kp_a_per_rad', 'double', 'cascade/composite: position gain [A/rad]',
-              default=0.0, min=0.0, max=1e6, read_only=False),
-    ParamSpec('cascade.kd_a_s_per_rad', 'double', 'cascade/composite: velocity gain [A s/rad]',
-              default=0.0, min=0.0, max=1e6, read_only=False),
-    ParamSpec('cascade.ki_a_per_rad_s', 'double', 'cascade/composite: integral gain '
-              '[A/(rad s)]', default=0.0, min=0.0, max=1e7, read_only=False),
-    ParamSpec('cascade.kf_a_s_per_rad', 'double', 'composite: deflection-rate damping kf '
-              '[A s/rad] (0: plain cascade)', default=0.0, min=0.0, max=1e6, read_only=False),
-    ParamSpec('cascade.gear_ratio', 'double', 'cascade/composite: nominal gear ratio r '
-              '(θ ≈ r θm, read_only=False), > 0', default=0.01, min=0.0, max=1e3),
-    ParamSpec('cascade.kpi_v_per_a', 'double', 'cascade/composite: current-loop proportional '
-              'gain [V/A], > 0', default=0.0, min=0.0, max=1e6, read_only=False),
-    ParamSpec('cascade.kii_v_per_a_s', 'double', 'cascade/composite: current-loop integral '
-              'gain [V/(A s)]', default=0.0, min=0.0, max=1e8, read_only=False),
-    ParamSpec('cascade.i_max_a', 'double', 'cascade/composite: current-reference limit [A], '
-              '> 0', default=0.0, min=0.0, max=1e5, read_only=False),
+    # the baselines' gains (fjr_controller/baselines.py), live-tunable: name, description, max
+    *(ParamSpec(f'cascade.{name}', 'double', text, default=default, min=0.0, max=hi,
+                read_only=False) for name, text, default, hi in (
+        ('kp_a_per_rad', 'cascade/composite: position gain [A/rad]', 0.0, 1e6),
+        ('kd_a_s_per_rad', 'cascade/composite: velocity gain [A s/rad]', 0.0, 1e6),
+        ('ki_a_per_rad_s', 'cascade/composite: integral gain [A/(rad s)]', 0.0, 1e7),
+        ('kf_a_s_per_rad', 'composite: deflection-rate damping kf [A s/rad] (0: plain '
+         'cascade)', 0.0, 1e6),
+        ('gear_ratio', 'cascade/composite: nominal gear ratio r (θ ≈ r θm), > 0', 0.01, 1e3),
+        ('kpi_v_per_a', 'cascade/composite: current-loop proportional gain [V/A], > 0', 0.0,
+         1e6),
+        ('kii_v_per_a_s', 'cascade/composite: current-loop integral gain [V/(A s)]', 0.0, 1e8),
+        ('i_max_a', 'cascade/composite: current-reference limit [A], > 0', 0.0, 1e5))),
     ParamSpec('min_command_subscribers', 'int', 'lockstep: hold the first command until this '
               'many subscribers (plant, recorder) are matched', default=1, min=0, max=100),
     ParamSpec('controller_state_every_n', 'int', 'publish /<joint>/controller_state for every '

@@ -22,11 +22,11 @@ from fjr_msgs_py.params import ParamSpec
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 
 SPECS = [
-    ParamSpec('gain', 'double', 'a gain [1/s]', 1.5, min=0.0, max=10.0),
-    ParamSpec('count', 'int', 'a count', 3),
+    ParamSpec('gain', 'double', 'a gain [1/s]', default=1.5, min=0.0, max=10.0),
+    ParamSpec('count', 'int', 'a count', default=3),
     ParamSpec('names', 'string_array', 'names (required)'),
-    ParamSpec('weights', 'double_array', 'weights [-]', [1.0, 2.0], read_only=False),
-    ParamSpec('mode', 'string', 'a mode', 'a'),
+    ParamSpec('weights', 'double_array', 'weights [-]', default=[1.0, 2.0], read_only=False),
+    ParamSpec('mode', 'string', 'a mode', default='a'),
 ]
 
 
