@@ -30,7 +30,7 @@ from bench import cpp_build
 from fjr_plant.dynamics import (forward_dynamics, forward_dynamics_core, forward_dynamics_kernel,
                                 mass_matrix, pack_arm, rnea)
 from fjr_plant.kinematics import link_transforms
-from fjr_plant.model import _derivative_core, pack_plant
+from fjr_plant.model import _derivative_core, pack_plant, workspace
 from fjr_plant.params import ArmParams, PlantParams
 
 CROSS_CHECK_STATES = 100
@@ -39,14 +39,9 @@ CROSS_CHECK_TOL = 1e-9
 
 @njit(cache=True, error_model='numpy')
 def fd_loop(P, gz, Q, QD, T, OUT):  # noqa: ANN001 - numba
-    n = P.shape[0]
-    sq = np.empty(n)
-    cq = np.empty(n)
-    ws = np.empty((n, 6))
-    D = np.empty((n, n))
-    zeros = np.zeros(n)
+    sq, cq, _, ws, D, zeros = workspace(P.shape[0])
     for k in range(Q.shape[0]):
-        for i in range(n):
+        for i in range(P.shape[0]):
             sq[i] = math.sin(Q[k, i])
             cq[i] = math.cos(Q[k, i])
         forward_dynamics_core(P, gz, sq, cq, QD[k], T[k], ws, D, zeros, OUT[k])
@@ -54,15 +49,9 @@ def fd_loop(P, gz, Q, QD, T, OUT):  # noqa: ANN001 - numba
 
 @njit(cache=True, error_model='numpy')
 def rhs_loop(P, gz, X, V, OUT):  # noqa: ANN001 - numba
-    n = P.shape[0]
-    sq = np.empty(n)
-    cq = np.empty(n)
-    tau = np.empty(n)
-    ws = np.empty((n, 6))
-    D = np.empty((n, n))
-    zeros = np.zeros(n)
+    work = workspace(P.shape[0])
     for k in range(X.shape[0]):
-        _derivative_core(P, gz, X[k], V[k], 0.5, False, sq, cq, tau, ws, D, zeros, OUT[k])
+        _derivative_core(P, gz, X[k], V[k], 0.5, False, work, OUT[k])
 
 
 @njit(cache=True)

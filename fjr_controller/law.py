@@ -26,6 +26,7 @@ from numba import njit
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
+from fjr_controller.node_params import CONTROLLER_DEFAULTS
 
 
 def finite_number(name: str, value: Any) -> float:
@@ -71,7 +72,7 @@ class VoltageLawParams:
     beta: float
     kb_hat: float
     u_max: float
-    r_hat: float = 0.0
+    r_hat: float = CONTROLLER_DEFAULTS['r_hat_ohm']
 
     def __post_init__(self) -> None:
         for name in ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat'):

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError
+from fjr_controller.node_params import TRAJECTORY_DEFAULTS
 
 #: Trajectory shapes understood by :func:`evaluate`.
 SHAPES: tuple[str, ...] = ('cosine', 'setpoint', 'sine')
@@ -30,7 +31,7 @@ class TrajectoryParams:
 
     shape: str
     amplitude: tuple[float, ...]
-    omega: float = math.pi / 5.0
+    omega: float = TRAJECTORY_DEFAULTS['omega_rad_per_s']
 
     def __post_init__(self) -> None:
         if self.shape not in SHAPES:

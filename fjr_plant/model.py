@@ -92,11 +92,22 @@ def initial_state(n: int) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 @njit(cache=True, error_model='numpy')
+def workspace(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                               np.ndarray]:
+    """Scratch arrays of one state-derivative evaluation (the kernels' "Data", as pinocchio's).
+
+    ``(sin q, cos q, spring torque, Newton–Euler scratch (n, 6), inertia matrix (n, n),
+    zeros (n,))``; the packed plant ``P`` is the constant "Model".
+    """
+    return (np.empty(n), np.empty(n), np.empty(n), np.empty((n, 6)), np.empty((n, n)),
+            np.zeros(n))
+
+
+@njit(cache=True, error_model='numpy')
 def _derivative_core(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi: float,
-                     open_circuit: bool, sq: np.ndarray, cq: np.ndarray, tau: np.ndarray,
-                     ws: np.ndarray, D: np.ndarray, zeros: np.ndarray,
-                     xdot: np.ndarray) -> bool:
+                     open_circuit: bool, work: tuple, xdot: np.ndarray) -> bool:
     n = P.shape[0]
+    sq, cq, tau, ws, D, zeros = work
     for i in range(n):
         sq[i] = math.sin(x[i])
         cq[i] = math.cos(x[i])
@@ -121,9 +132,7 @@ def _derivative_core(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi
 def derivative_kernel(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi: float,
                       open_circuit: bool, xdot: np.ndarray) -> bool:
     """State derivative into ``xdot`` (shape (5n,)); False if D(theta) was not PD."""
-    n = P.shape[0]
-    return _derivative_core(P, gz, x, v, phi, open_circuit, np.empty(n), np.empty(n),
-                            np.empty(n), np.empty((n, 6)), np.empty((n, n)), np.zeros(n), xdot)
+    return _derivative_core(P, gz, x, v, phi, open_circuit, workspace(P.shape[0]), xdot)
 
 
 @njit(cache=True, error_model='numpy')
@@ -139,12 +148,7 @@ def rk4_period_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v: np.ndarray, p
     h = eps / nsub
     h2 = 0.5 * h
     h6 = h / 6.0
-    sq = np.empty(n)
-    cq = np.empty(n)
-    tau = np.empty(n)
-    ws = np.empty((n, 6))
-    D = np.empty((n, n))
-    zeros = np.zeros(n)
+    work = workspace(n)
     k1 = np.empty(m)
     k2 = np.empty(m)
     k3 = np.empty(m)
@@ -153,16 +157,16 @@ def rk4_period_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v: np.ndarray, p
     for j in range(m):
         out[j] = x0[j]
     for _ in range(nsub):
-        ok = _derivative_core(P, gz, out, v, phi, open_circuit, sq, cq, tau, ws, D, zeros, k1)
+        ok = _derivative_core(P, gz, out, v, phi, open_circuit, work, k1)
         for j in range(m):
             xt[j] = out[j] + h2 * k1[j]
-        ok &= _derivative_core(P, gz, xt, v, phi, open_circuit, sq, cq, tau, ws, D, zeros, k2)
+        ok &= _derivative_core(P, gz, xt, v, phi, open_circuit, work, k2)
         for j in range(m):
             xt[j] = out[j] + h2 * k2[j]
-        ok &= _derivative_core(P, gz, xt, v, phi, open_circuit, sq, cq, tau, ws, D, zeros, k3)
+        ok &= _derivative_core(P, gz, xt, v, phi, open_circuit, work, k3)
         for j in range(m):
             xt[j] = out[j] + h * k3[j]
-        ok &= _derivative_core(P, gz, xt, v, phi, open_circuit, sq, cq, tau, ws, D, zeros, k4)
+        ok &= _derivative_core(P, gz, xt, v, phi, open_circuit, work, k4)
         finite = True
         for j in range(m):
             out[j] = out[j] + h6 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])

@@ -36,7 +36,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from fjr_plant.errors import UrdfError
-from fjr_plant.params import ArmParams, PlantParams
+from fjr_plant.params import ArmParams, PLANT_DEFAULTS, PlantParams
 
 #: Joint limits written into the URDF (the model itself has none) [rad].
 JOINT_LIMIT_RAD = math.pi
@@ -341,7 +341,8 @@ def _combined(robot: UrdfRobot, body: dict[str, np.ndarray]) -> tuple[float, np.
     return float(mass), com, tensor
 
 
-def arm_from_urdf(robot: UrdfRobot, gravity: float = 9.81) -> tuple[tuple[str, ...],
+def arm_from_urdf(robot: UrdfRobot, gravity: float = PLANT_DEFAULTS['gravity_mps2']
+                  ) -> tuple[tuple[str, ...],
                                                                       ArmParams]:
     """The fjr arm of a URDF chain (see the module docstring for the frames).
 
