@@ -42,6 +42,12 @@ def _row(label: str, m: dict[str, Any]) -> str:
             f'{_worst(m, "max_abs_voltage_v"):.1f} |')
 
 
+def _heading(title: str, columns: list[str]) -> list[str]:
+    """A blank line, ``### title``, a blank line and a table header of ``columns``."""
+    return ['', f'### {title}', '', '| ' + ' | '.join(columns) + ' |',
+            '|' + '---|' * len(columns)]
+
+
 def _studies(base: Path, prefix: str) -> list[tuple[str, list[dict[str, Any]], list[str]]]:
     """``(controller, results.csv rows, joints)`` of each ``<prefix>-<controller>`` study run."""
     out = []
@@ -55,9 +61,9 @@ def _studies(base: Path, prefix: str) -> list[tuple[str, list[dict[str, Any]], l
 
 def main(argv: list[str]) -> int:
     base = Path(argv[1] if len(argv) > 1 else 'runs/baselines')
-    out = ['### Tracking, effort and chatter (worst joint; 20 s each)', '',
-           '| run | max \\|e\\| [rad] | RMS e [rad] | chatter [1/s] | saturated [%] | '
-           'max \\|v\\| [V] |', '|---|---|---|---|---|---|']
+    out = _heading('Tracking, effort and chatter (worst joint; 20 s each)',
+                   ['run', 'max \\|e\\| [rad]', 'RMS e [rad]', 'chatter [1/s]', 'saturated [%]',
+                    'max \\|v\\| [V]'])[1:]
     for sim in ('sim1', 'sim4', 'sim6'):
         for c in CONTROLLERS:
             f = base / f'{sim}-{c}' / 'metrics.json'
@@ -68,9 +74,9 @@ def main(argv: list[str]) -> int:
         f = base / f'tuned-{c}' / 'metrics.json'
         if f.is_file():
             out.append(_row(f'sim1 {c} (tuned)', json.loads(f.read_text())))
-    out += ['', '### Tuning (`fjr tune sim1 --duration 5 --penalty chatter`, differential '
-            'evolution)', '', '| controller | score before | score after | runs | wall [s] | '
-            'tuned gains |', '|---|---|---|---|---|---|']
+    out += _heading('Tuning (`fjr tune sim1 --duration 5 --penalty chatter`, differential '
+                    'evolution)', ['controller', 'score before', 'score after', 'runs',
+                                   'wall [s]', 'tuned gains'])
     for c in CONTROLLERS:
         f = base / f'tune-{c}' / 'tune.json'
         if f.is_file():
@@ -78,20 +84,20 @@ def main(argv: list[str]) -> int:
             gains = ', '.join(f'{k.replace("cascade.", "")} {v:.4g}' for k, v in t['best'].items())
             out.append(f'| {c} | {t["start_score"]:.4f} | {t["best_score"]:.4f} | '
                        f'{t["evaluations"]} | {t["wall_s"]:.0f} | {gains} |')
-    out += ['', '### Robustness: Monte-Carlo, ±20 % on R, L, kb, J, B and the link masses '
-            '(40 runs of Sim 1 each, the controllers\' nominal values unchanged)', '',
-            '| controller | failed | max \\|e\\| median [rad] | max \\|e\\| 90 % [rad] | '
-            'chatter median [1/s] | chatter 90 % [1/s] |', '|---|---|---|---|---|---|']
+    out += _heading('Robustness: Monte-Carlo, ±20 % on R, L, kb, J, B and the link masses '
+                    '(40 runs of Sim 1 each, the controllers\' nominal values unchanged)',
+                    ['controller', 'failed', 'max \\|e\\| median [rad]', 'max \\|e\\| 90 % [rad]',
+                     'chatter median [1/s]', 'chatter 90 % [1/s]'])
     for c, rows, js in _studies(base, 'mc'):
         ok = [r for r in rows if r['status'] == 'ok']
         e = np.array([worst(r, 'max_abs_error_rad', js) for r in ok])
         ch = np.array([worst(r, 'chattering_steps_per_s', js) for r in ok])
         out.append(f'| {c} | {len(rows) - len(ok)} of {len(rows)} | {_q(e, 50):.4f} | '
                    f'{_q(e, 90):.4f} | {_q(ch, 50):.1f} | {_q(ch, 90):.1f} |')
-    out += ['', '### Sensors: encoder counts on θ and θm (0: exact), velocities measured or '
-            'by differences, angle noise σ (Sim 1, 20 s)', '',
-            '| controller | counts/rev | velocity | σ [rad] | max \\|e\\| [rad] | '
-            'chatter [1/s] | saturated [%] |', '|---|---|---|---|---|---|---|']
+    out += _heading('Sensors: encoder counts on θ and θm (0: exact), velocities measured or '
+                    'by differences, angle noise σ (Sim 1, 20 s)',
+                    ['controller', 'counts/rev', 'velocity', 'σ [rad]', 'max \\|e\\| [rad]',
+                     'chatter [1/s]', 'saturated [%]'])
     for c, rows, js in _studies(base, 'sensors'):
         for r in rows:
             cpr = int(r['sensor.encoder_counts_per_rev'])
@@ -103,8 +109,8 @@ def main(argv: list[str]) -> int:
                        f'{worst(r, "max_abs_error_rad", js):.4f} | '
                        f'{worst(r, "chattering_steps_per_s", js):.1f} | '
                        f'{100 * worst(r, "saturated_fraction", js):.1f} |')
-    out += ['', '### What each controller needs', '', '| controller | measured signals | '
-            'model parameters |', '|---|---|---|']
+    out += _heading('What each controller needs',
+                    ['controller', 'measured signals', 'model parameters'])
     out += [f'| {c} | {s} | {p} |' for c, (s, p) in NEEDS.items()]
     print('\n'.join(out))
     return 0

@@ -11,7 +11,7 @@ import time
 from typing import Any, Callable, Sequence
 
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser, add_runs_arguments
-from fjr_bringup.errors import FjrError
+from fjr_bringup.errors import EXIT_USAGE, FjrError
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
 from fjr_controller.baselines import CONTROLLERS
@@ -240,6 +240,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run_and_report('sim1', duration=args.duration, out=out, report_dir=out / 'report')
 
 
+def _command(sub: Any, name: str, summary: str, func: Callable[[argparse.Namespace], int],
+             raw: bool = False) -> argparse.ArgumentParser:
+    """A sub-command parser: ``summary`` in the list, ``func``'s docstring as its ``--help``."""
+    p = sub.add_parser(name, help=summary, description=func.__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter if raw
+                       else argparse.HelpFormatter)
+    p.set_defaults(func=func)
+    return p
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``fjr`` (one sub-command per job)."""
     parser = argparse.ArgumentParser(
@@ -247,8 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
         "Fateh's robust voltage control law (ROS 2 Jazzy).")
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
-    p = sub.add_parser('simulate', help='offline simulation (one process) into a bag',
-                       description=cmd_simulate.__doc__)
+    p = _command(sub, 'simulate', 'offline simulation (one process) into a bag', cmd_simulate)
     _scenario_arg(p)
     p.add_argument('--out', default=None, metavar='DIR', help='output directory '
                    '(default runs/<scenario>-<time>); sim2 writes one sub-directory per ε')
@@ -265,10 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     lat.add_argument('--drop', type=_probability, default=0.0, metavar='P',
                      help='probability that a controller skips a sample (voltage held)')
     lat.add_argument('--seed', type=int, default=0, help='seed of jitter and drops')
-    p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser('run', help='run a scenario as a ROS 2 node graph',
-                       description=cmd_run.__doc__)
+    p = _command(sub, 'run', 'run a scenario as a ROS 2 node graph', cmd_run)
     _scenario_arg(p)
     p.add_argument('--out', default=None, metavar='DIR', help='output directory')
     p.add_argument('--realtime', action='store_true',
@@ -282,11 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--report-dir', default=None, metavar='DIR',
                    help='also write the HTML/PNG report there')
     p.add_argument('--quiet', action='store_true', help='no progress line')
-    p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser('sweep', help='a grid / Monte-Carlo study of offline runs',
-                       description=cmd_sweep.__doc__,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _command(sub, 'sweep', 'a grid / Monte-Carlo study of offline runs', cmd_sweep, raw=True)
     _scenario_arg(p)
     p.add_argument('--vary', action='append', default=[], metavar='NAME=V1,V2,...',
                    help='values of a parameter (NAME as in --set; a single value sets every '
@@ -304,11 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-bag', action='store_true',
                    help='no bag per run: metrics.json and record.npz only')
     p.add_argument('--quiet', action='store_true', help='no progress line')
-    p.set_defaults(func=cmd_sweep)
 
-    p = sub.add_parser('tune', help="tune a controller's gains by differential evolution",
-                       description=cmd_tune.__doc__,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _command(sub, 'tune', "tune a controller's gains by differential evolution", cmd_tune,
+                 raw=True)
     _scenario_arg(p)
     p.add_argument('--objective', choices=('rms_error', 'max_error'), default='rms_error',
                    help='worst-joint RMS or max |e| [rad] (default rms_error)')
@@ -323,28 +325,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default=None, metavar='DIR')
     _engine_args(p)
     p.add_argument('--quiet', action='store_true', help='no progress lines')
-    p.set_defaults(func=cmd_tune)
 
-    p = sub.add_parser('urdf', help='the arm as a URDF robot description',
-                       description=cmd_urdf.__doc__)
+    p = _command(sub, 'urdf', 'the arm as a URDF robot description', cmd_urdf)
     p.add_argument('--robot', default=None, metavar='FILE',
                    help='robot params file (plant: ros__parameters; default config/robot.yaml),'
                    ' a URDF (printed as it is) or a scenario id')
     p.add_argument('--out', default=None, metavar='FILE', help='write there (default: stdout)')
-    p.set_defaults(func=cmd_urdf)
 
-    p = sub.add_parser('report', help='metrics and paper claims from bags, or a study',
-                       description=cmd_report.__doc__)
+    p = _command(sub, 'report', 'metrics and paper claims from bags, or a study', cmd_report)
     add_runs_arguments(p, 'bag directories or directories containing bags, or a study',
                        'write report.md, figures and index.html there')
     p.add_argument('--json', default=None, metavar='FILE', help='write the metrics as JSON')
-    p.set_defaults(func=cmd_report)
 
-    p = sub.add_parser('demo', help='Sim 1 as the lockstep node graph, recorded and reported',
-                       description=cmd_demo.__doc__)
+    p = _command(sub, 'demo', 'Sim 1 as the lockstep node graph, recorded and reported', cmd_demo)
     p.add_argument('--duration', type=_positive_duration, default=None, metavar='S')
     p.add_argument('--out', default=None, metavar='DIR')
-    p.set_defaults(func=cmd_demo)
     add_compare_parser(sub)
     add_export_parser(sub)
     return parser
@@ -357,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except FjrError as exc:
         print(f'fjr: error: {exc}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except (PlantDivergedError, NonFiniteOutputError) as exc:
         # an offline run that diverged: what ran is kept (bag or record.npz), as the graph's
         # plant keeps its bag and exits 3

@@ -16,7 +16,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 from fjr_msgs_py.contract import controller_node_name
-from fjr_msgs_py.ros_params import ParameterStartupError
+from fjr_msgs_py.ros_params import (EXIT_BAD_PARAMETER, ParameterStartupError,
+                                   report_startup_error)
 from fjr_msgs_py.spin import make_executor, realtime_priority
 
 #: Wall bound [s] on one executor wait (shutdown requests are seen within it).
@@ -46,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
         print('usage: python -m fjr_bringup.composed SPEC.json', file=sys.stderr)
-        return 2
+        return EXIT_BAD_PARAMETER
     plan = json.loads(Path(argv[0]).read_text())
     rclpy.init()
     executor = make_executor()
@@ -109,8 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             recorder.drain(executor)
             recorder.close()
     except ParameterStartupError as exc:
-        print(f'composed: error: {exc}', file=sys.stderr)
-        code = 2
+        code = report_startup_error('composed', exc)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -1,5 +1,9 @@
 """Errors of the tools (scenario loading, simulation, recording, reporting)."""
 
+#: Exit code of ``fjr`` for a refused command (bad argument, scenario, parameter, a failed
+#: graph); the nodes use the same code for a bad parameter.
+EXIT_USAGE = 2
+
 
 class FjrError(Exception):
     """Base class of every tool error; the CLI prints its message and exits non-zero."""

@@ -38,7 +38,7 @@ from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.params import node_help, wants_help
-from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError, report_startup_error
 from fjr_msgs_py.spin import StopFlag
 from fjr_msgs_py.contract import (
     CLOCK_TYPE,
@@ -445,8 +445,7 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except FjrError as exc:
-        print(f'recorder: error: {exc}', file=sys.stderr)
-        code = 2
+        code = report_startup_error('recorder', exc)
     finally:
         if node is not None:
             if executor is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -22,8 +23,18 @@ _RCL_TYPES = {
 _RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
 
 
+#: Exit code of a node (and of ``fjr``) that cannot start: a bad parameter or argument.
+EXIT_BAD_PARAMETER = 2
+
+
 class ParameterStartupError(RuntimeError):
     """A node cannot start because a parameter is missing, unknown or invalid."""
+
+
+def report_startup_error(executable: str, exc: Exception) -> int:
+    """Print ``<executable>: error: <exc>`` on stderr; return :data:`EXIT_BAD_PARAMETER`."""
+    print(f'{executable}: error: {exc}', file=sys.stderr)
+    return EXIT_BAD_PARAMETER
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:

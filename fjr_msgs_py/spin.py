@@ -15,7 +15,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from fjr_msgs_py.params import wants_help
-from fjr_msgs_py.ros_params import ParameterStartupError
+from fjr_msgs_py.ros_params import ParameterStartupError, report_startup_error
 
 #: Environment variable selecting the executor: ``events`` (default) is rclpy's C++
 #: ``rclpy.experimental.EventsExecutor``; ``single`` is the SingleThreadedExecutor.
@@ -165,8 +165,7 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
         spin(node, until=lambda: stop.event.is_set() or exit_code(node) is not None)
         code = exit_code(node) or 0
     except ParameterStartupError as exc:
-        print(f'{executable}: error: {exc}', file=sys.stderr)
-        code = 2
+        code = report_startup_error(executable, exc)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -1,9 +1,11 @@
-"""Rigid-body dynamics of a standard-DH serial chain of revolute joints (general n).
+"""Rigid-body dynamics of a serial chain of revolute joints (general n; DH or URDF frames).
 
 The core is a recursive Newton–Euler algorithm (Luh–Walker–Paul form) expressed in the link
 frames: velocities and accelerations run outwards from the base, forces and moments run back
-inwards, and joint torque i is the moment about joint axis i (the z axis of frame i-1).
-Gravity (magnitude ``arm.gravity``, along -z0) enters as an upward acceleration of the base.
+inwards, and joint torque i is the moment about joint axis i (the z axis of frame i-1), with
+frame i = frame i-1 · Rz(q_i) · B_i (:class:`~fjr_plant.params.ArmParams`; DH: ``B_i = Tz(d)
+Tx(a) Rx(α)``). Gravity (magnitude ``arm.gravity``, along the world's -z) enters as an upward
+acceleration of the base.
 
 Two layers:
 
@@ -122,6 +124,20 @@ def _inertia_times(P: np.ndarray, i: int, x: float, y: float,
 
 
 @njit(cache=True, error_model='numpy', inline='always')
+def _point_accel(ax: float, ay: float, az: float, dwx: float, dwy: float, dwz: float, wx: float,
+                 wy: float, wz: float, rx: float, ry: float,
+                 rz: float) -> tuple[float, float, float]:
+    # a + dw x r + w x (w x r): the acceleration of the point r of a body whose origin
+    # accelerates by a, turning at w with dw (all in one frame), summed in this order.
+    ex = wy * rz - wz * ry
+    ey = wz * rx - wx * rz
+    ez = wx * ry - wy * rx
+    return (ax + (dwy * rz - dwz * ry) + (wy * ez - wz * ey),
+            ay + (dwz * rx - dwx * rz) + (wz * ex - wx * ez),
+            az + (dwx * ry - dwy * rx) + (wx * ey - wy * ex))
+
+
+@njit(cache=True, error_model='numpy', inline='always')
 def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.ndarray,
               qdd: np.ndarray, ws: np.ndarray, tau: np.ndarray) -> None:
     """Recursive Newton–Euler inverse dynamics, in place (no allocation).
@@ -164,28 +180,16 @@ def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.n
         wx, wy, wz = _into_frame(P, i, c, s, wx, wy, wz + qdi)
         dwx, dwy, dwz = _into_frame(P, i, c, s, vx, vy, vz)
         bx, by, bz = _into_frame(P, i, c, s, ax, ay, az)
-        # p* = origin i-1 -> origin i, in frame i
-        px = P[i, _PX]
-        py = P[i, _PY]
-        pz = P[i, _PZ]
-        # origin acceleration a_i = R^T a_{i-1} + dw x p + w x (w x p)
-        ex = wy * pz - wz * py
-        ey = wz * px - wx * pz
-        ez = wx * py - wy * px
-        ax = bx + (dwy * pz - dwz * py) + (wy * ez - wz * ey)
-        ay = by + (dwz * px - dwx * pz) + (wz * ex - wx * ez)
-        az = bz + (dwx * py - dwy * px) + (wx * ey - wy * ex)
-        # CoM acceleration
-        rx = P[i, _CX]
-        ry = P[i, _CY]
-        rz = P[i, _CZ]
-        ex = wy * rz - wz * ry
-        ey = wz * rx - wx * rz
-        ez = wx * ry - wy * rx
+        # origin acceleration a_i = R^T a_{i-1} + dw x p* + w x (w x p*), p* = origin i-1 ->
+        # origin i in frame i; then the CoM's, a_i + dw x r_c + w x (w x r_c)
+        ax, ay, az = _point_accel(bx, by, bz, dwx, dwy, dwz, wx, wy, wz, P[i, _PX], P[i, _PY],
+                                  P[i, _PZ])
+        cx, cy, cz = _point_accel(ax, ay, az, dwx, dwy, dwz, wx, wy, wz, P[i, _CX], P[i, _CY],
+                                  P[i, _CZ])
         m = P[i, _M]
-        ws[i, 0] = m * (ax + (dwy * rz - dwz * ry) + (wy * ez - wz * ey))
-        ws[i, 1] = m * (ay + (dwz * rx - dwx * rz) + (wz * ex - wx * ez))
-        ws[i, 2] = m * (az + (dwx * ry - dwy * rx) + (wx * ey - wy * ex))
+        ws[i, 0] = m * cx
+        ws[i, 1] = m * cy
+        ws[i, 2] = m * cz
         # Euler: I dw + w x (I w), about the CoM
         jx, jy, jz = _inertia_times(P, i, dwx, dwy, dwz)
         hx, hy, hz = _inertia_times(P, i, wx, wy, wz)
@@ -364,18 +368,16 @@ def forward_dynamics_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarr
 def rnea_kernel(P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray,
                 qdd: np.ndarray) -> np.ndarray:
     """Allocating RNEA: joint torques [N m], shape (n,), for state (q, qd, qdd)."""
-    n = P.shape[0]
-    tau = np.empty(n)
-    rnea_core(P, gz, np.sin(q), np.cos(q), qd, qdd, np.empty((n, 6)), tau)
+    tau = np.empty(P.shape[0])
+    rnea_core(P, gz, np.sin(q), np.cos(q), qd, qdd, np.empty((P.shape[0], 6)), tau)
     return tau
 
 
 @njit(cache=True, error_model='numpy')
 def mass_matrix_kernel(P: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Allocating inertia matrix D(q) [kg m^2], shape (n, n)."""
-    n = P.shape[0]
-    D = np.empty((n, n))
-    mass_matrix_core(P, np.sin(q), np.cos(q), np.empty((n, 6)), D)
+    D = np.empty((P.shape[0], P.shape[0]))
+    mass_matrix_core(P, np.sin(q), np.cos(q), np.empty((P.shape[0], 6)), D)
     return D
 
 
@@ -466,7 +468,7 @@ def gravity_torque(arm: ArmParams, q: ArrayLike) -> np.ndarray:
     Parameters
     ----------
     arm : ArmParams
-        n-joint arm (gravity ``arm.gravity`` along -z0).
+        n-joint arm (gravity ``arm.gravity`` against the world's z, see ``arm.base``).
     q : array_like, shape (n,)
         Joint angles [rad].
 
@@ -485,10 +487,8 @@ def forward_dynamics(arm: ArmParams, q: ArrayLike, qd: ArrayLike,
 
     Parameters
     ----------
-    arm : ArmParams
-        n-joint arm.
-    q, qd : array_like, shape (n,)
-        Joint angles [rad] and velocities [rad/s].
+    arm, q, qd
+        As :func:`bias_forces`.
     tau : array_like, shape (n,)
         Applied joint torques [N m].
 
