@@ -125,9 +125,11 @@ class PlantNode(Node):
         self.rejected = 0
         self.finished: RunFinished | None = None
         self.local: list[Any] = []  # composed: the controllers served in memory, per joint
-        self._started = False
-        self._wall0 = time.monotonic()
-        self._last_progress = self._wall0
+        #: True once the clock started (every subscriber and command publisher matched).
+        self.started = False
+        #: Steady-clock time [s] of the start (node creation, then the clock's start).
+        self.wall0 = time.monotonic()
+        self._last_progress = self.wall0
         self.loop: LockstepLoop | RealtimeLoop = (
             LockstepLoop(self) if self.mode == 'lockstep' else RealtimeLoop(self))
         steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
@@ -187,7 +189,7 @@ class PlantNode(Node):
                     extra: dict[str, Any] | None = None) -> None:
         """Publish one plant status on ``/diagnostics``."""
         values = {'step': self.core.k, 'sim_time_s': self.core.t,
-                  'wall_time_s': time.monotonic() - self._wall0,
+                  'wall_time_s': time.monotonic() - self.wall0,
                   'rejected_messages': self.rejected}
         if extra:
             values.update(extra)
@@ -202,7 +204,7 @@ class PlantNode(Node):
             return
         self._last_progress = now
         extra = self.loop.stats(final=False)
-        wall = now - self._wall0
+        wall = now - self.wall0
         rtf = self.core.t / wall if wall > 0 else 0.0
         extra['real_time_factor'] = rtf
         level, message = self.loop.health()
@@ -250,7 +252,7 @@ class PlantNode(Node):
         silent = [j for j in self.names if self.count_publishers(command_topic(j)) < 1]
         if not short and not silent:
             return True
-        if now - self._wall0 > self.p['lockstep.startup_timeout_s']:
+        if now - self.wall0 > self.p['lockstep.startup_timeout_s']:
             self.finish(EXIT_NOT_READY, 'graph not ready after '
                         f'{self.p["lockstep.startup_timeout_s"]} s: no command publisher for '
                         f'{silent or "-"}; '
@@ -262,10 +264,10 @@ class PlantNode(Node):
         if self.finished is not None:
             return
         now = time.monotonic()
-        if not self._started:
+        if not self.started:
             if self.graph_ready(now):
-                self._started = True
-                self._wall0 = now
+                self.started = True
+                self.wall0 = now
                 self._last_progress = now
                 self.loop.start(now)
             return
@@ -286,7 +288,7 @@ class PlantNode(Node):
         except ContractError as exc:
             self.reject(str(exc))
             return
-        if self._started:
+        if self.started:
             self.loop.command(joint, stamp, v)
 
 
@@ -341,7 +343,7 @@ class LockstepLoop:
         node, core = self.node, self.node.core
         if node.n_steps and core.k >= node.n_steps:
             node.finish(0, f'run complete: {core.t:.6f} s simulated in '
-                        f'{time.monotonic() - node._wall0:.2f} s wall')
+                        f'{time.monotonic() - node.wall0:.2f} s wall')
             return
         t_start = time.monotonic()
         self.round_trips.append(t_start - self.published_at)
@@ -359,7 +361,7 @@ class LockstepLoop:
     def run_local(self) -> None:
         """Composed: step while every local controller answers, for one time slice."""
         node = self.node
-        if not node._started or node.finished is not None:
+        if not node.started or node.finished is not None:
             return
         deadline = time.monotonic() + LOCAL_SLICE_S
         n = len(node.names)
