@@ -691,7 +691,7 @@ def make_plant(context: Context, params_file: str, mode: str = 'lockstep') -> An
     from fjr_plant.node import PlantNode
     node = make_node(PlantNode, context, params_file, 'fuzz_plant', f'mode:={mode}',
                      'lockstep.min_subscribers:=0')
-    node._started = True
+    node.started = True
     if mode == 'lockstep':
         node.loop.start(time.monotonic())
     return node
