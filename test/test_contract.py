@@ -26,21 +26,11 @@ from fjr_msgs_py.cdr import (
     encode_joint_state,
     JointStateReader,
 )
-from fjr_msgs_py.convert import (
-    NS_PER_S,
-    command_message,
-    controller_state_message,
-    controller_state_names,
-    make_clock,
-    make_joint_state,
-    make_time,
-    period_ns,
-    plant_messages,
-    read_command,
-    read_joint_state,
-    stamp_to_ns,
-)
+from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns, stamp_to_ns
 from fjr_msgs_py.errors import ContractError
+from message_reference import (command_message, controller_state_message,
+                               controller_state_names, make_clock, make_joint_state,
+                               plant_messages, read_command, read_joint_state)
 from fjr_msgs_py.reference import (
     decode_window,
     encode_window,

@@ -38,11 +38,7 @@ from fjr_msgs_py.contract import (
     controller_state_topic,
     state_names,
 )
-from fjr_msgs_py.convert import (
-    controller_state_names,
-    make_clock,
-    make_joint_state,
-)
+from message_reference import controller_state_names, make_clock, make_joint_state
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import RCLPY_CLASSES, msg_class
 

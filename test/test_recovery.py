@@ -52,7 +52,7 @@ from fjr_bringup.simulate import simulate
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, DIAGNOSTICS, JOINT_STATES,
                                   REFERENCE, RUN_INFO, command_topic, contract_topics,
                                   controller_state_topic, state_names)
-from fjr_msgs_py.convert import controller_state_names, make_joint_state
+from message_reference import controller_state_names, make_joint_state
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import RCLPY_CLASSES, stamp_ns_of_cdr
 
