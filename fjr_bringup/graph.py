@@ -263,7 +263,11 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
         duration if realtime else 0.0)
     failed: list[str] = []
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    # SIGINT and SIGTERM stop the graph cleanly, also where this process inherited SIGINT
+    # ignored (a background job of a non-interactive shell starts with SIGINT ignored).
+    previous = ((signal.signal(signal.SIGTERM, _on_sigterm),
+                 signal.signal(signal.SIGINT, signal.default_int_handler))
+                if main_thread else None)
     try:
         for p in procs:
             _start(p, env, echo=echo_plant and p.name in ('plant', 'composed'))
@@ -283,8 +287,9 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     except (KeyboardInterrupt, _Terminated):
         failed.append('interrupted; the graph was stopped and the bag closed')
     finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous[0])
+            signal.signal(signal.SIGINT, previous[1])
         for p in procs:
             _stop(p)
             _close(p)

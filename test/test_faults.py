@@ -122,13 +122,18 @@ def test_lockstep_divergence_stops_with_an_error_and_a_readable_bag(tmp_path, ro
 
 
 def _fjr_run(out: Path, duration: float, domain_id: int, *extra: str) -> subprocess.Popen:
+    """``fjr run sim1``, started with SIGINT ignored (as a script's background job starts).
+
+    fjr must still stop the graph on SIGINT: it installs its own handler.
+    """
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     return subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1',
                              '--duration', str(duration), '--out', str(out),
                              '--domain-id', str(domain_id), '--set',
                              'plant:progress_period_s=0.2', *extra],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+                            text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
