@@ -41,6 +41,7 @@ from fjr_msgs_py.params import node_help, wants_help
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError, report_startup_error
 from fjr_msgs_py.spin import StopFlag
 from fjr_msgs_py.contract import (
+    CLOCK,
     CLOCK_TYPE,
     command_topic,
     controller_state_topic,
@@ -51,6 +52,7 @@ from fjr_msgs_py.contract import (
     QosSpec,
     REFERENCE,
     contract_topics,
+    TF,
     TRAJECTORY_TYPE,
 )
 from fjr_msgs_py.ros import msg_class, qos_profile, stamp_ns_of_cdr
@@ -198,6 +200,14 @@ class Recorder(Node):
         self._theta = JointStateReader(self.joint_names, JOINT_STATES)
         self._tf_t0: int | None = None
         self._last_tf = -1
+        # The bag's time line is the run's (sample stamps). Messages off that grid -- the nodes'
+        # /diagnostics (stamped by their wall clocks), the unstamped /robot_description -- are
+        # logged at the newest sample stamp recorded so far (0 before the first), so a tool that
+        # plays the bag sees one time line; their own header stamps stay in the data.
+        self._grid_topics = {JOINT_STATES, CLOCK, REFERENCE, TF, *(
+            t for j in self.joint_names
+            for t in (command_topic(j), controller_state_topic(j)))}
+        self._latest = 0
         self.filter = StreamFilter(
             self.joint_names, period_ns(float(info['control_period_s']))
             if info and info.get('control_period_s') else None,
@@ -260,6 +270,8 @@ class Recorder(Node):
                 stamp = self._now_ns()
             if self._bag is None:
                 return
+            if topic not in self._grid_topics:
+                stamp = self._latest
             sub = self._sub_of.get(topic)
             accepted = True
             if sub is None or topic not in self.guard.expected:
@@ -281,6 +293,8 @@ class Recorder(Node):
         """Write one data message; a recorded sample may bring its /tf message along."""
         assert self._bag is not None
         self._bag.write_raw(topic, stamp, data)
+        if topic in self._grid_topics and stamp > self._latest:
+            self._latest = stamp
         if topic != JOINT_STATES or self._extras is None:
             return
         if self._tf_t0 is None:
@@ -331,7 +345,7 @@ class Recorder(Node):
         msg = T['diagnostic_msgs/msg/DiagnosticArray'](
             header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
                 sec=sec, nanosec=nsec), frame_id=''), status=[status])
-        bag.write(DIAGNOSTICS, stamp, msg)
+        bag.write(DIAGNOSTICS, self._latest, msg)
 
     def _check_ready(self) -> None:
         counts = {t: self.count_publishers(t) for t in self.stream_topics}

@@ -43,6 +43,22 @@ def test_lockstep_graph_exits_cleanly(lockstep):
     assert run.voltage.shape == (n, 3)
 
 
+def test_the_recorded_bag_has_one_time_line(lockstep):
+    """Every message is logged on the run's sample time line (the nodes' wall-clock stamped
+    /diagnostics and the unstamped /robot_description too): the bag spans the run only."""
+    import yaml
+    from mcap.reader import make_reader
+
+    res, _ = lockstep
+    meta = yaml.safe_load((res.bag / 'metadata.yaml').read_text())
+    span = meta['rosbag2_bagfile_information']['duration']['nanoseconds']
+    assert span == round(DURATION * 1e9)
+    with next(res.bag.glob('*.mcap')).open('rb') as f:
+        times = {ch.topic: m.log_time for _, ch, m in make_reader(f).iter_messages()}
+    assert {'/diagnostics', '/robot_description'} <= set(times)
+    assert max(times.values()) <= round(DURATION * 1e9)
+
+
 def test_lockstep_graph_equals_offline_simulator(lockstep, offline):
     _, run = lockstep
     assert run.theta.shape == offline.theta.shape
