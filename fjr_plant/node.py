@@ -179,9 +179,17 @@ class PlantNode(Node):
         self.pub_state.publish(self._enc.state(stamp, self.core.sample()))
 
     def finish(self, code: int, message: str, level: bytes = DiagnosticStatus.OK) -> None:
-        """End the run: final diagnostics (waited for), log, exit code."""
+        """End the run: final diagnostics, log, exit code.
+
+        The plant is the first node to exit: before it does, every subscriber must have
+        acknowledged what it published (the last samples, /clock, the final report), or a
+        subscriber that lags -- the recorder on a loaded machine -- would lose the samples still
+        in flight when the process ends. Waited for up to FINAL_REPORT_ACK_S in all.
+        """
         self.diagnostics(level, message, self.loop.stats(final=True))
-        self.pub_diag.wait_for_all_acked(Duration(seconds=FINAL_REPORT_ACK_S))
+        deadline = time.monotonic() + FINAL_REPORT_ACK_S
+        for pub in (self.pub_state, self.pub_clock, self.pub_diag):
+            pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
         (self.get_logger().info if code == 0 else self.get_logger().error)(message)
         self.finished = RunFinished(code, message)
 

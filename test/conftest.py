@@ -218,3 +218,18 @@ def wait_for(condition: Callable[[], Any], timeout: float, what: str,
             continue
         pytest.fail(f'recorder exited with {code} while waiting for {what}:\n{rec.output()}')
     return value
+
+
+@pytest.fixture(scope='module')
+def rclpy_context() -> Iterator[Any]:
+    """An initialised rclpy context of this module's own (a ``graph`` test uses it)."""
+    from rclpy.context import Context
+
+    import rclpy
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        ctx.try_shutdown()

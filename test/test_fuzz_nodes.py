@@ -25,7 +25,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import rclpy
 from hypothesis import given, HealthCheck, settings, strategies as st
 from rclpy.context import Context
 from rclpy.publisher import Publisher
@@ -66,13 +65,9 @@ def params_file(tmp_path_factory: pytest.TempPathFactory) -> str:
 
 
 @pytest.fixture(scope='module')
-def context() -> Iterator[Context]:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        ctx.try_shutdown()
+def context(rclpy_context: Context) -> Context:
+    """The module's rclpy context (test/conftest.py)."""
+    return rclpy_context
 
 
 @contextmanager

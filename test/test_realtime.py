@@ -14,7 +14,6 @@ import sys
 import time
 
 import numpy as np
-import pytest
 
 from fjr_bringup.bag_read import read_run
 from fjr_bringup.graph import run_graph
@@ -30,16 +29,6 @@ from conftest import stop_process
 JOINTS = ['joint1', 'joint2', 'joint3']
 PERIOD_NS = 1_000_000
 WAIT_S = 120.0
-
-
-@pytest.fixture(scope='module')
-def rclpy_context():
-    import rclpy
-    from rclpy.context import Context
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
 
 
 def _controller(ctx, mode: str, **extra):

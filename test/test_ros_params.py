@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import rclpy
 import yaml
 from rclpy.context import Context
 from rclpy.node import Node
@@ -31,13 +30,9 @@ SPECS = [
 
 
 @pytest.fixture(scope='module')
-def context() -> Iterator[Context]:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        ctx.try_shutdown()
+def context(rclpy_context: Context) -> Context:
+    """The module's rclpy context (test/conftest.py)."""
+    return rclpy_context
 
 
 @contextmanager
