@@ -34,7 +34,7 @@ from fjr_controller.params import (control_period_from_ros, law_params_from_ros,
                                    trajectory_params_from_ros)
 from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
-from fjr_msgs_py.params import ParamSpec, with_defaults
+from fjr_msgs_py.params import ParamSpec
 from fjr_plant.errors import PlantParameterError
 from fjr_plant.node_params import PLANT_SPECS
 from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, PlantParams, plant_params_from_ros
@@ -315,7 +315,7 @@ def plant_params_of(params: NodeParams) -> PlantParams:
     PlantParameterError
         Naming the first missing or invalid parameter.
     """
-    return plant_params_from_ros(with_defaults(PLANT_SPECS, node_params(params, 'plant')))
+    return plant_params_from_ros(node_params(params, 'plant'))
 
 
 def write_params_file(params: NodeParams, path: Path) -> Path:

@@ -16,6 +16,7 @@ from fjr_plant.sensor import measure_kernel
 
 _BOUND_FIELDS = fields(DivergenceBounds)
 
+
 @dataclass(frozen=True)
 class PlantSample:
     """Measurements at one sampling instant; every array has shape (n,).

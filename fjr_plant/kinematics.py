@@ -9,6 +9,8 @@ both the energy bookkeeping and as an independent reference for the Newton–Eul
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -21,6 +23,13 @@ def _joint_vector(arm: ArmParams, q: ArrayLike) -> np.ndarray:
     if qv.shape != (arm.n,):
         raise PlantParameterError(f'q: expected {arm.n} joint angles, got shape {qv.shape}')
     return qv
+
+
+def rz(q: float) -> np.ndarray:
+    """``Rz(q)``, a rotation by ``q`` [rad] about z, as a 4 × 4 homogeneous transform."""
+    c, s = math.cos(q), math.sin(q)
+    return np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
+                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
@@ -76,10 +85,7 @@ def link_transforms(arm: ArmParams, q: ArrayLike) -> np.ndarray:
         if arm.is_dh:
             t = t @ dh_transform(qv[i], arm.d[i], arm.a[i], arm.alpha[i])
         else:
-            ct, st = np.cos(qv[i]), np.sin(qv[i])
-            rz = np.array([[ct, -st, 0.0, 0.0], [st, ct, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
-                           [0.0, 0.0, 0.0, 1.0]])
-            t = t @ rz @ arm.frames[i]
+            t = t @ rz(float(qv[i])) @ arm.frames[i]
         out[i] = t
     return out
 

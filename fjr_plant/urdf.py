@@ -36,6 +36,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from fjr_plant.errors import UrdfError
+from fjr_plant.kinematics import link_transforms, rz
 from fjr_plant.params import ArmParams, PLANT_DEFAULTS, PlantParams
 
 #: Joint limits written into the URDF (the model itself has none) [rad].
@@ -67,13 +68,6 @@ def _fmt(v: float) -> str:
 
 def _xyz(v: np.ndarray) -> str:
     return ' '.join(_fmt(x) for x in v)
-
-
-def rz(q: float) -> np.ndarray:
-    """``Rz(q)`` as a 4 × 4 homogeneous transform."""
-    c, s = math.cos(q), math.sin(q)
-    return np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
-                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -167,6 +161,12 @@ class UrdfRobot:
         from its ``SimpleTransmission``.
     text : str
         The URDF text itself.
+    chain : tuple of UrdfJoint
+        The movable joints, base to tip.
+    bodies : tuple of dict of str to ndarray
+        The rigid bodies, the base's first, then the one each joint of ``chain`` moves: its
+        links (the joint's child and what is fixed to it) with their poses (4 × 4) in the
+        frame of the body's first link.
     """
 
     name: str
@@ -175,11 +175,8 @@ class UrdfRobot:
     joints: tuple[UrdfJoint, ...]
     hardware: dict[str, dict[str, float]]
     text: str
-
-    @property
-    def chain(self) -> tuple[UrdfJoint, ...]:
-        """The movable joints, base to tip (see :func:`_chain`)."""
-        return _chain(self)[0]
+    chain: tuple[UrdfJoint, ...]
+    bodies: tuple[dict[str, np.ndarray], ...]
 
 
 def _floats(el: ET.Element | None, attr: str, default: str, n: int, where: str) -> np.ndarray:
@@ -284,45 +281,45 @@ def parse_urdf(text: str) -> UrdfRobot:
     roots = [name for name in inertials if name not in children]
     if len(roots) != 1:
         raise UrdfError(f'expected one root link, found {roots}')
-    robot = UrdfRobot(root.get('name', ''), roots[0], inertials, tuple(joints),
-                      _hardware(root), text)
-    _chain(robot)  # refuse branches early
-    return robot
+    chain, bodies = _chain(tuple(joints), roots[0])
+    return UrdfRobot(root.get('name', ''), roots[0], inertials, tuple(joints), _hardware(root),
+                     text, chain, bodies)
 
 
-def _rigid_body(robot: UrdfRobot, link: str) -> dict[str, np.ndarray]:
+def _rigid_body(joints: tuple[UrdfJoint, ...], link: str) -> dict[str, np.ndarray]:
     """The links fixed to ``link`` (itself included) with their poses in its frame."""
     poses = {link: np.eye(4)}
     todo = [link]
     while todo:
         cur = todo.pop()
-        for j in robot.joints:
+        for j in joints:
             if j.parent == cur and j.type == 'fixed':
                 poses[j.child] = poses[cur] @ j.origin
                 todo.append(j.child)
     return poses
 
 
-def _chain(robot: UrdfRobot) -> tuple[tuple[UrdfJoint, ...], list[dict[str, np.ndarray]]]:
+def _chain(joints: tuple[UrdfJoint, ...], root: str) -> tuple[tuple[UrdfJoint, ...],
+                                                              tuple[dict[str, np.ndarray], ...]]:
     """The movable joints base to tip, and the rigid bodies (body 0 is the base's)."""
-    bodies = [_rigid_body(robot, robot.root)]
+    bodies = [_rigid_body(joints, root)]
     chain: list[UrdfJoint] = []
     while True:
-        nxt = [j for j in robot.joints if j.type in _MOVABLE and j.parent in bodies[-1]]
+        nxt = [j for j in joints if j.type in _MOVABLE and j.parent in bodies[-1]]
         if not nxt:
             break
         if len(nxt) > 1:
             raise UrdfError(f'joints {[j.name for j in nxt]} branch from one body: fjr models '
                             'a serial chain')
         chain.append(nxt[0])
-        bodies.append(_rigid_body(robot, nxt[0].child))
-    movable = [j.name for j in robot.joints if j.type in _MOVABLE]
+        bodies.append(_rigid_body(joints, nxt[0].child))
+    movable = [j.name for j in joints if j.type in _MOVABLE]
     if len(movable) != len(chain):
         stray = sorted(set(movable) - {j.name for j in chain})
-        raise UrdfError(f'joints {stray} are not on the serial chain from {robot.root!r}')
+        raise UrdfError(f'joints {stray} are not on the serial chain from {root!r}')
     if not chain:
         raise UrdfError('the robot has no revolute joint')
-    return tuple(chain), bodies
+    return tuple(chain), tuple(bodies)
 
 
 def _combined(robot: UrdfRobot, body: dict[str, np.ndarray]) -> tuple[float, np.ndarray,
@@ -365,7 +362,7 @@ def arm_from_urdf(robot: UrdfRobot, gravity: float = PLANT_DEFAULTS['gravity_mps
     UrdfError
         If a moving body has no mass.
     """
-    chain, bodies = _chain(robot)
+    chain, bodies = robot.chain, robot.bodies
     n = len(chain)
     Q = [_transform(axis_alignment(j.axis), np.zeros(3)) for j in chain]
     # G[k]: pose of joint k's frame (origin, then Q_k) in the body it hangs from
@@ -540,17 +537,11 @@ def link_frames(params: PlantParams, q: np.ndarray) -> list[np.ndarray]:
     """World poses (4 × 4) of the frames right after each joint's rotation, then the tip.
 
     ``T_{i-1} Rz(q_i)`` for i = 1 … n, then ``T_n`` (for fjr's own URDF: ``link1`` …
-    ``link<n>`` and ``tool0``).
+    ``link<n>`` and ``tool0``), from :func:`fjr_plant.kinematics.link_transforms`.
     """
-    arm = params.arm
-    out = []
-    T = arm.base
-    for i in range(params.n):
-        T = T @ rz(q[i])
-        out.append(T.copy())
-        T = T @ arm.frames[i]
-    out.append(T)
-    return out
+    T = link_transforms(params.arm, q)
+    starts = [params.arm.base, *T[:-1]]
+    return [start @ rz(float(qi)) for start, qi in zip(starts, q)] + [T[-1]]
 
 
 def write_urdf(params: PlantParams, path: Path, name: str = 'fjr_arm') -> Path:
