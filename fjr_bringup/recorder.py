@@ -71,11 +71,9 @@ def _events_executor() -> Executor:
     return EventsExecutor()
 
 
-#: Executor factories selectable with the ``executor`` parameter (``EXECUTORS``).
-_EXECUTOR_FACTORIES: dict[str, Callable[[], Executor]] = {
-    'events': _events_executor,
-    'single': SingleThreadedExecutor,
-}
+#: Executor factory of each name of ``EXECUTORS`` (the ``executor`` parameter), in order.
+_EXECUTOR_FACTORIES: dict[str, Callable[[], Executor]] = dict(
+    zip(EXECUTORS, (_events_executor, SingleThreadedExecutor), strict=True))
 
 
 def make_executor(kind: str) -> Executor:

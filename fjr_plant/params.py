@@ -265,8 +265,8 @@ class DivergenceBounds:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if not v > 0:
-                raise PlantParameterError(f'limits.{f.name}: must be > 0, got {v}')
+            if not v >= 0:  # as the limits.* specs' range: [0, ...]
+                raise PlantParameterError(f'limits.{f.name}: must be >= 0, got {v}')
 
 
 @dataclass(frozen=True)
