@@ -1,0 +1,1 @@
+"""Hardware interfaces: the robot behind the controller manager (:mod:`.interface`)."""

@@ -1,0 +1,158 @@
+"""The hardware interface: what the controller manager asks of a robot, simulated or real.
+
+ROS-free and plant-free (the controller side may import it). The shape is ros2_control's
+``hardware_interface::SystemInterface`` reduced to what a voltage-driven arm needs: a
+lifecycle (init, configure, activate, deactivate, cleanup, error) and one ``read`` / one
+``write`` per control period, called by the manager's loop in this order::
+
+    sample_k = hw.read(t_k, period)          # measurements taken at t_k
+    v_k      = [c.update(sample_k, ...) ...] # every controller, pure
+    hw.write(t_k, period, v_k)               # v_k applied from now until the next write
+
+A class implementing it is chosen by the ``<ros2_control><hardware><plugin>`` element of the
+robot description or by the manager's ``hardware.plugin`` parameter, either by a registered
+name (``fjr/SimPlant``, ``fjr/Mock``, ``fjr/TopicBridge``) or as ``module:Class``.
+
+Rules every implementation keeps (the manager relies on them; a driver author must too):
+
+- ``read`` returns the measurements of one instant, stamped with that instant
+  (:attr:`JointSample.stamp_ns`, on the manager's clock: simulated time in lockstep, the ROS
+  system clock in real time). It never returns a sample older than the previous one.
+- ``write`` takes one finite voltage per joint [V], in :attr:`HardwareInfo.joint_names`
+  order, to hold until the next ``write``. The manager clips nothing: the controllers do.
+- Any exception from ``read``/``write`` is a hardware fault: the manager calls
+  :meth:`HardwareInterface.on_error`, which must leave 0 V on every motor it can reach.
+- :meth:`HardwareInterface.on_deactivate` must leave 0 V on every motor.
+- In lockstep the manager's time is simulated: ``read(t_k, ε)`` with t_k = k·period_ns, and
+  a simulated hardware advances its model by ``period`` with the voltages last written
+  before it returns the sample. In real time ``time_ns`` is the manager's clock at the call
+  and ``period_ns`` the time since the previous ``read``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Literal, Mapping
+
+import numpy as np
+
+#: The loop's two modes: simulated time (each step when every party is done) or wall clock.
+Mode = Literal['lockstep', 'realtime']
+
+
+class HardwareError(RuntimeError):
+    """A fault of the hardware (a failed read or write, a lost driver); names what failed."""
+
+
+@dataclass(frozen=True)
+class HardwareInfo:
+    """What the manager tells a hardware class at ``on_init``.
+
+    Attributes
+    ----------
+    name : str
+        The ``<hardware>`` name (or the manager's ``hardware.name``).
+    plugin : str
+        The plugin string the class was found by.
+    joint_names : tuple of str
+        The joints this hardware drives, in the order of every array it reads and writes.
+    parameters : mapping of str to str
+        The ``<hardware><param name=...>`` entries and ``hardware.param.*`` overrides, as
+        strings (as ros2_control hands them to C++ hardware).
+    control_period_s : float
+        The loop's nominal period ε [s].
+    mode : {'lockstep', 'realtime'}
+        How the manager paces the loop.
+    robot_description : str
+        The URDF text, '' if none was given.
+    """
+
+    name: str
+    plugin: str
+    joint_names: tuple[str, ...]
+    parameters: Mapping[str, str] = field(default_factory=dict)
+    control_period_s: float = 0.001
+    mode: Mode = 'lockstep'
+    robot_description: str = ''
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.joint_names)
+
+
+@dataclass(frozen=True)
+class JointSample:
+    """The measurements of one instant, every array of shape (n,) in joint order.
+
+    Attributes
+    ----------
+    stamp_ns : int
+        The instant the measurements were taken [ns] on the manager's clock.
+    theta, theta_dot : ndarray
+        Joint (link-side) angle [rad] and velocity [rad/s].
+    theta_m, theta_m_dot : ndarray
+        Rotor angle [rad] and velocity [rad/s] (motor side of the gear).
+    current : ndarray
+        Armature current Ia [A].
+    joint_torque : ndarray
+        Transmitted joint torque [N m]; zeros where the hardware has no torque sensor.
+    """
+
+    stamp_ns: int
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    theta_m: np.ndarray
+    theta_m_dot: np.ndarray
+    current: np.ndarray
+    joint_torque: np.ndarray
+
+    def is_finite(self) -> bool:
+        """True when every measurement is finite."""
+        return bool(all(np.all(np.isfinite(a)) for a in (
+            self.theta, self.theta_dot, self.theta_m, self.theta_m_dot, self.current,
+            self.joint_torque)))
+
+
+class HardwareInterface(ABC):
+    """A robot's hardware as the controller manager drives it (see the module docstring).
+
+    The lifecycle methods have safe defaults; ``read`` and ``write`` must be implemented.
+    Lifecycle order: ``on_init`` → ``on_configure`` → ``on_activate`` → (read/write)* →
+    ``on_deactivate`` → ``on_cleanup``; ``on_error`` at any fault.
+    """
+
+    info: HardwareInfo
+
+    def on_init(self, info: HardwareInfo) -> None:
+        """Take the configuration; check the parameters (raise ``ValueError`` with a reason)."""
+        self.info = info
+
+    def on_configure(self) -> None:
+        """Open the connection to the hardware (ports, sockets, processes); no motion yet."""
+        return None
+
+    def on_activate(self) -> None:
+        """Make the motors ready to take voltages (the first ``read`` follows)."""
+        return None
+
+    def on_deactivate(self) -> None:
+        """Stop driving the motors: leave 0 V on every one (the default writes zeros)."""
+        self.write(0, 0, np.zeros(self.info.n))
+
+    def on_cleanup(self) -> None:
+        """Release what ``on_configure`` opened."""
+        return None
+
+    def on_error(self) -> None:
+        """After a fault: try to leave 0 V on every motor (the default writes zeros)."""
+        self.write(0, 0, np.zeros(self.info.n))
+
+    @abstractmethod
+    def read(self, time_ns: int, period_ns: int) -> JointSample:
+        """The measurements of this instant (see the module docstring's rules)."""
+
+    @abstractmethod
+    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
+        """Apply ``voltages`` [V], shape (n,), until the next ``write``."""
