@@ -37,7 +37,7 @@ bench: venv
 	$(BIN)/pip install -q -r bench/requirements.txt
 	$(BIN)/python -m bench
 
-# The README's stability map: Sim 1 over rotor inertia J x control period eps x inductance L
+# The stability map of docs/results.md: Sim 1 over rotor inertia J x control period eps x inductance L
 # (72 runs of 20 s, no bags; resumable), reported, and its two heatmaps copied to docs/img.
 STABILITY := runs/stability-map
 stability-map: venv
@@ -49,7 +49,7 @@ stability-map: venv
 	cp $(STABILITY)/report/heatmap_chattering_steps_per_s.png docs/img/stability_chatter.png
 	cp $(STABILITY)/report/heatmap_max_abs_error_rad.png docs/img/stability_max_error.png
 
-# The README's comparison of the voltage law with the baselines: each controller tuned on
+# The comparison (docs/results.md) of the voltage law with the baselines: each controller tuned on
 # Sim 1 (differential evolution, chatter penalised), Sims 1, 4 and 6 with the paper's gains
 # and the baselines' tuning rule, the tuned gains on Sim 1, and a Monte-Carlo of +-20 % on the
 # motor and link parameters, a grid over the sensors (encoder counts, velocities measured or

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""A minimal hardware driver for fjr's controllers, written from the README's contract alone.
+"""A minimal hardware driver for fjr's controllers, written from the documented contract (docs/contract.md) alone.
 
 It imports nothing from fjr: only rclpy and the standard messages. Its "hardware" is a toy
 (per joint, a geared DC motor driving a rigid inertia, no gravity, no spring), integrated
@@ -68,7 +68,7 @@ class ToyArm:
 
 
 class Driver(Node):
-    """Publishes /joint_states, subscribes /<joint>/voltage_command (README contract)."""
+    """Publishes /joint_states, subscribes /<joint>/voltage_command (docs/contract.md)."""
 
     def __init__(self, mode: str, joints: list[str], period: float, duration: float) -> None:
         super().__init__('plant')  # the name the controllers' graph expects of the driver

@@ -16,7 +16,7 @@ publishers are matched on its topic (``Subscription.get_publisher_count``, one c
 a message can only come from a matched publisher, so while the count is as expected the
 message is the graph's own. The recorder uses it to keep foreign data out of the bag.
 
-What this does not protect against (the README's threat model): a process that names its
+What this does not protect against (docs/safety.md's threat model): a process that names its
 node like the expected one *and* replaces it, or one that only subscribes.
 """
 

@@ -48,7 +48,7 @@ class ParamSpec:
 
 
 def spec_table(specs: list[ParamSpec]) -> str:
-    """A Markdown table of parameters (for the README)."""
+    """A Markdown table of parameters (for docs/nodes.md)."""
     lines = ['| parameter | type | default | range | live | description |',
              '|---|---|---|---|---|---|']
     for s in specs:

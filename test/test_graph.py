@@ -255,13 +255,13 @@ def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, 
     assert match in proc.stderr, proc.stderr
 
 
-def test_readme_parameter_tables_are_generated_from_the_specs():
+def test_docs_parameter_tables_are_generated_from_the_specs():
     from pathlib import Path
 
     from fjr_bringup.recorder_params import RECORDER_SPECS
     from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
     from fjr_msgs_py.params import spec_table
     from fjr_plant.node_params import PLANT_SPECS
-    readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    readme = (Path(__file__).resolve().parents[1] / 'docs' / 'nodes.md').read_text()
     for specs in (PLANT_SPECS, CONTROLLER_SPECS, TRAJECTORY_SPECS, RECORDER_SPECS):
         assert spec_table(specs) in readme
