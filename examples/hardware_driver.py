@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""A minimal hardware driver for fjr's controllers, written from the documented contract (docs/contract.md) alone.
+"""A minimal hardware driver for fjr's controllers, written from docs/contract.md alone.
 
 It imports nothing from fjr: only rclpy and the standard messages. Its "hardware" is a toy
 (per joint, a geared DC motor driving a rigid inertia, no gravity, no spring), integrated
