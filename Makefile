@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test test-unit stress lint demo bench stability-map baselines clean
+.PHONY: venv test test-unit test-graph stress lint docs demo bench stability-map baselines clean
 
 venv: $(STAMP)
 
@@ -16,12 +16,17 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	$(BIN)/pip install -q --no-deps -e .
 	touch $(STAMP)
 
+# The fast tier (no ROS 2) first; the graph tier only when it passed.
 test: venv
-	$(BIN)/python -m pytest -q test
+	$(BIN)/python -m pytest -q -m unit test
+	$(BIN)/python -m pytest -q -m graph test
 
 # The tests that start no ROS 2 (marker unit, set in test/conftest.py; -m graph: the others).
 test-unit: venv
 	$(BIN)/python -m pytest -q -m unit test
+
+test-graph: venv
+	$(BIN)/python -m pytest -q -m graph test
 
 # The suite three times from a clean clone of HEAD, then once under a two-core CPU hog (slow).
 stress:
@@ -29,6 +34,10 @@ stress:
 
 lint: venv
 	$(BIN)/ruff check .
+
+# The reference pages of docs/ as HTML in build/docs (MkDocs --strict: broken links fail).
+docs: venv
+	$(BIN)/mkdocs build --strict --quiet
 
 demo: venv
 	$(BIN)/fjr demo
