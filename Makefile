@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test test-unit test-graph stress lint docs demo bench stability-map baselines clean
+.PHONY: venv test test-unit test-graph stress lint typecheck docs demo bench stability-map baselines clean
 
 venv: $(STAMP)
 
@@ -34,6 +34,10 @@ stress:
 
 lint: venv
 	$(BIN)/ruff check .
+
+# mypy on the ROS-free packages (the files and exclusions are in mypy.ini).
+typecheck: venv
+	$(BIN)/mypy
 
 # The reference pages of docs/ as HTML in build/docs (MkDocs --strict: broken links fail).
 docs: venv

@@ -12,7 +12,7 @@ from __future__ import annotations
 from functools import lru_cache
 import math
 import struct
-from typing import Sequence
+from typing import Protocol, Sequence
 
 import numpy as np
 
@@ -215,6 +215,34 @@ class DecodedJointState:
          self.effort) = decode_joint_state(data)
 
 
+class StateSample(Protocol):
+    """What :meth:`ContractEncoder.state` reads (``fjr_plant.core.PlantSample`` is one)."""
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Joint angles [rad], shape (n,)."""
+
+    @property
+    def theta_dot(self) -> np.ndarray:
+        """Joint velocities [rad/s], shape (n,)."""
+
+    @property
+    def theta_m(self) -> np.ndarray:
+        """Rotor angles [rad], shape (n,)."""
+
+    @property
+    def theta_m_dot(self) -> np.ndarray:
+        """Rotor velocities [rad/s], shape (n,)."""
+
+    @property
+    def joint_torque(self) -> np.ndarray:
+        """Transmitted joint torques [N m], shape (n,)."""
+
+    @property
+    def current(self) -> np.ndarray:
+        """Armature currents [A], shape (n,)."""
+
+
 class ContractEncoder:
     """CDR bytes of every message of one control step, shared by the nodes and the simulator.
 
@@ -236,7 +264,7 @@ class ContractEncoder:
         self._cs = {j: joint_state_layout(tuple(f'{j}/{f}' for f in self._fields),
                                           len(self._fields), 0, 0) for j in names}
 
-    def state(self, stamp_ns: int, sample: object) -> bytes:
+    def state(self, stamp_ns: int, sample: StateSample) -> bytes:
         """``/joint_states`` of a ``PlantSample``: the joints, then their motors."""
         s = sample
         return self._state.encode(

@@ -82,7 +82,8 @@ def pack_arm(arm: ArmParams) -> np.ndarray:
     for col, (r, c) in zip(range(_IXX, _IYZ + 1), entries):
         p[:, col] = tensor[:, r, c]
     p[:, _UX:_UZ + 1] = arm.up
-    _PACK_CACHE[key] = (weakref.ref(arm, lambda _r, k=key, c=_PACK_CACHE: c.pop(k, None)), p)
+    cache = _PACK_CACHE  # bound now, for a callback at interpreter exit
+    _PACK_CACHE[key] = (weakref.ref(arm, lambda _r: cache.pop(key, None)), p)
     return p
 
 

@@ -80,10 +80,12 @@ def link_transforms(arm: ArmParams, q: ArrayLike) -> np.ndarray:
     """
     qv = _joint_vector(arm, q)
     out = np.empty((arm.n, 4, 4))
-    t = np.eye(4) if arm.is_dh else arm.base
+    dh = arm.dh
+    t = np.eye(4) if dh is not None else arm.base
     for i in range(arm.n):
-        if arm.is_dh:
-            t = t @ dh_transform(qv[i], arm.d[i], arm.a[i], arm.alpha[i])
+        if dh is not None:
+            d, a, alpha = dh
+            t = t @ dh_transform(qv[i], d[i], a[i], alpha[i])
         else:
             t = t @ rz(float(qv[i])) @ arm.frames[i]
         out[i] = t

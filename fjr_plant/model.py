@@ -401,7 +401,8 @@ def plant_kernel(params: PlantParams) -> PlantKernel:
     if hit is not None and hit[0]() is params:
         return hit[1]
     kern = PlantKernel(params)
-    _KERNELS[key] = (weakref.ref(params, lambda _r, k=key, c=_KERNELS: c.pop(k, None)), kern)
+    cache = _KERNELS  # bound now, for a callback at interpreter exit
+    _KERNELS[key] = (weakref.ref(params, lambda _r: cache.pop(key, None)), kern)
     return kern
 
 

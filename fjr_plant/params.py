@@ -81,8 +81,9 @@ class ArmParams:
     d: np.ndarray | None = None
     a: np.ndarray | None = None
     alpha: np.ndarray | None = None
-    frames: np.ndarray | None = None
-    base: np.ndarray | None = None
+    # None: derived in __post_init__, which always sets an ndarray (the type readers see)
+    frames: np.ndarray = None  # type: ignore[assignment]
+    base: np.ndarray = None  # type: ignore[assignment]
 
     @property
     def n(self) -> int:
@@ -93,6 +94,13 @@ class ArmParams:
     def is_dh(self) -> bool:
         """Whether the arm was given by standard DH parameters."""
         return self.d is not None
+
+    @property
+    def dh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The DH arrays ``(d, a, alpha)``, each shape (n,), or None for an arm given by frames."""
+        if self.d is None or self.a is None or self.alpha is None:
+            return None
+        return self.d, self.a, self.alpha
 
     @property
     def inertia_tensor(self) -> np.ndarray:

@@ -30,10 +30,11 @@ from dataclasses import dataclass
 import functools
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Sequence
 from xml.etree import ElementTree as ET
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from fjr_plant.errors import UrdfError
 from fjr_plant.kinematics import link_transforms, rz
@@ -66,7 +67,7 @@ def _fmt(v: float) -> str:
     return repr(float(v) + 0.0)  # + 0.0: no "-0.0" in the file
 
 
-def _xyz(v: np.ndarray) -> str:
+def _xyz(v: Iterable[float]) -> str:
     return ' '.join(_fmt(x) for x in v)
 
 
@@ -86,7 +87,7 @@ def matrix_rpy(R: np.ndarray) -> tuple[float, float, float]:
             math.atan2(R[1, 0], R[0, 0]))
 
 
-def _transform(R: np.ndarray, p: Sequence[float]) -> np.ndarray:
+def _transform(R: np.ndarray, p: ArrayLike) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, p
     return T
@@ -261,9 +262,9 @@ def parse_urdf(text: str) -> UrdfRobot:
         if parent is None or child is None:
             raise UrdfError(f'{where}: needs <parent link=…> and <child link=…>')
         p, c = parent.get('link', ''), child.get('link', '')
-        for link in (p, c):
-            if link not in inertials:
-                raise UrdfError(f'{where}: unknown link {link!r}')
+        for link_name in (p, c):
+            if link_name not in inertials:
+                raise UrdfError(f'{where}: unknown link {link_name!r}')
         if jtype not in (*_MOVABLE, 'fixed'):
             raise UrdfError(f'{where}: type {jtype!r} is not supported: fjr models serial '
                             'chains of revolute joints (revolute, continuous, fixed)')
