@@ -10,6 +10,7 @@ nav:
   - Specification (SPEC): spec.md
   - Driver contract: contract.md
   - Nodes and parameters: nodes.md
+  - Scenarios and overrides: scenarios.md
   - Results: results.md
   - Robots: robots.md
   - Performance: performance.md

@@ -30,7 +30,8 @@ def _robot_arg(p: argparse.ArgumentParser, default: str) -> None:
 def _scenario_arg(p: argparse.ArgumentParser) -> None:
     ids = ', '.join((*SCENARIO_NAMES, *EXAMPLE_SCENARIOS))
     p.add_argument('scenario', help=f'scenario id ({ids}) or a ROS 2 params file (node-name '
-                   'keyed, ros__parameters)')
+                   'keyed, ros__parameters); a file of overrides names the scenario it layers '
+                   'on: fjr_scenario: {ros__parameters: {base: sim1}} (docs/scenarios.md)')
     _robot_arg(p, 'config/robot.yaml (arm6: config/arm6.urdf)')
     p.add_argument('--duration', type=_positive_duration, default=None, metavar='S',
                    help='simulated duration [s] (default: the scenario\'s plant.duration_s)')

@@ -7,7 +7,9 @@ block, or a URDF, which becomes the plant's ``robot_description`` with the motor
 spring parameters of its ``<ros2_control>`` block as the ``motor.*`` / ``joint.*`` parameters.
 Later files override earlier ones, and a layer that sets ``plant.robot_description`` replaces
 the robot of the layers before it (their ``dh.*`` / ``link.*`` are dropped); ``/**`` holds
-parameters that every node shares. ``--set [node:]name=value`` overrides a parameter in every
+parameters that every node shares. A file of overrides names the scenario it layers on,
+``fjr_scenario: {ros__parameters: {base: sim1}}`` (an id or a file): :func:`resolve_layers`
+loads that base before it. ``--set [node:]name=value`` overrides a parameter in every
 node block that has it (or only in ``node``).
 """
 
@@ -41,6 +43,9 @@ from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, PlantParams, plant_params
 
 WILDCARD = '/**'
 SWEEP_NODE = 'fjr_sweep'
+#: Not a node either: ``fjr_scenario.base`` names the scenario a params file layers on.
+SCENARIO_NODE = 'fjr_scenario'
+SCENARIO_PARAMETERS = frozenset({'base'})
 #: The paper's scenarios (SPEC §4).
 SCENARIO_NAMES: tuple[str, ...] = ('sim1', 'sim2', 'sim3', 'sim4', 'sim5', 'sim6')
 #: Example scenarios beyond the paper, with the robot file each runs on (in config/).
@@ -103,6 +108,10 @@ def check_keys(layers: list[tuple[Path, NodeParams]]) -> None:
                 if key not in known:
                     raise ScenarioError(f"{path}: unknown parameter '{node}.{key}'")
     searched = ', '.join(str(p) for p, _ in layers)
+    hint = ''
+    if len(layers) == 2:  # the robot and one file: perhaps overrides without their base
+        hint = (f'; a file of overrides names the scenario it layers on: '
+                f'{SCENARIO_NODE}: {{ros__parameters: {{base: sim1}}}}')
     required = [('plant', PLANT_SPECS), ('trajectory', TRAJECTORY_SPECS)] + [
         (controller_node_name(j), CONTROLLER_SPECS) for j in joints]
     for node, specs in required:
@@ -111,7 +120,7 @@ def check_keys(layers: list[tuple[Path, NodeParams]]) -> None:
             if spec.default is None and not spec.optional and spec.name not in eff and not (
                     spec.name == 'joint' and node.endswith('_controller')):
                 raise ScenarioError(f"missing parameter '{node}.{spec.name}' "
-                                    f'(searched: {searched})')
+                                    f'(searched: {searched}){hint}')
 
 
 def config_dir() -> Path:
@@ -452,42 +461,88 @@ class Scenario:
             raise ScenarioError(f'{self.name}: missing parameter {exc}') from exc
 
 
-def resolve_files(scenario: str, robot: str | None = None) -> tuple[str, tuple[Path, ...]]:
-    """Scenario id or path -> ``(name, files)``; the robot file always comes first.
+def _scenario_path(ref: str, cdir: Path, where: str,
+                   relative_to: Path | None = None) -> tuple[str | None, Path]:
+    """``(id, path)`` of a scenario id, or ``(None, path)`` of an existing params file."""
+    if ref in SCENARIO_NAMES or ref in EXAMPLE_SCENARIOS:
+        return ref, cdir / 'scenarios' / f'{ref}.yaml'
+    path = Path(ref)
+    if relative_to is not None and not path.is_absolute():
+        path = relative_to / path
+    if not path.is_file():
+        known = ', '.join((*SCENARIO_NAMES, *EXAMPLE_SCENARIOS))
+        raise ScenarioError(
+            f'{where}{ref!r} is neither a scenario ({known}) nor an existing params file')
+    return None, path
 
-    ``robot``: a robot params file or URDF; None: ``config/robot.yaml`` (an example
-    scenario's own robot for the ids of :data:`EXAMPLE_SCENARIOS`).
+
+def _base_of(path: Path, layer: NodeParams) -> str | None:
+    """Take the ``fjr_scenario`` block out of ``layer``: the scenario it layers on, or None."""
+    block = layer.pop(SCENARIO_NODE, None)
+    if block is None:
+        return None
+    for key in block:
+        if key not in SCENARIO_PARAMETERS:
+            raise ScenarioError(f"{path}: unknown parameter '{SCENARIO_NODE}.{key}' "
+                                f"({SCENARIO_NODE} holds only 'base')")
+    base = block.get('base')
+    if not isinstance(base, str) or not base:
+        raise ScenarioError(f'{path}: {SCENARIO_NODE}.base must name a scenario id or a '
+                            f'params file, got {base!r}')
+    return base
+
+
+def resolve_layers(scenario: str,
+                   robot: str | None = None) -> tuple[str, list[tuple[Path, NodeParams]]]:
+    """Scenario id or path -> ``(name, layers)``: the robot, each base, then the file itself.
+
+    A params file names the scenario it layers on in ``fjr_scenario: {ros__parameters:
+    {base: …}}`` (a scenario id, or a params file relative to the naming file); that base is
+    loaded before it, and so on down to a file without a base. ``robot``: a robot params file
+    or URDF; None: ``config/robot.yaml`` (an example scenario's own robot when the chain
+    starts at one of the ids of :data:`EXAMPLE_SCENARIOS`).
+
+    Raises
+    ------
+    ScenarioError
+        If a file is missing or unreadable, its ``fjr_scenario`` block is wrong, or the bases
+        loop.
     """
     cdir = config_dir()
-    if scenario in SCENARIO_NAMES or scenario in EXAMPLE_SCENARIOS:
-        name, path = scenario, cdir / 'scenarios' / f'{scenario}.yaml'
-    else:
-        path = Path(scenario)
-        if not path.is_file():
-            known = ', '.join((*SCENARIO_NAMES, *EXAMPLE_SCENARIOS))
-            raise ScenarioError(
-                f'{scenario!r} is neither a scenario ({known}) nor an existing params file')
-        name = path.stem
+    sid, path = _scenario_path(scenario, cdir, '')
+    name = sid or path.stem
+    chain: list[tuple[Path, NodeParams]] = []
+    while True:
+        if any(path.resolve() == p.resolve() for p, _ in chain):
+            raise ScenarioError(f"{chain[-1][0]}: {SCENARIO_NODE}.base leads back to {path} "
+                                f"(bases: {' <- '.join(str(p) for p, _ in chain)})")
+        layer = load_params_file(path)
+        chain.append((path, layer))
+        base = _base_of(path, layer)
+        if base is None:
+            break
+        sid, path = _scenario_path(base, cdir, f'{path}: {SCENARIO_NODE}.base ', path.parent)
     if robot is None:
-        robot_file = cdir / EXAMPLE_SCENARIOS.get(scenario, 'robot.yaml')
+        robot_file = cdir / EXAMPLE_SCENARIOS.get(sid or '', 'robot.yaml')
     else:
         robot_file = Path(robot)
         if not robot_file.is_file():
             raise ScenarioError(f'--robot {robot}: no such file')
-    return name, (robot_file, path)
+    return name, [(robot_file, robot_layer(robot_file)), *reversed(chain)]
 
 
 def load_scenario(scenario: str, sets: Iterable[str] = (),
                   robot: str | None = None) -> Scenario:
     """Load a scenario by id or params-file path and apply ``--set`` overrides.
 
-    ``robot``: the robot file to run it on (see :func:`resolve_files`).
+    The layers (see :func:`resolve_layers`) are checked -- every node and parameter of every
+    file known, none required missing -- and merged, later ones winning; ``robot``: the robot
+    file to run it on.
     """
-    name, files = resolve_files(scenario, robot)
-    layers = [(files[0], robot_layer(files[0]))] + [(f, load_params_file(f)) for f in files[1:]]
+    name, layers = resolve_layers(scenario, robot)
     check_keys(layers)
     params = merge(layer for _, layer in layers)
-    return Scenario(name, files, params).with_sets(sets)
+    return Scenario(name, tuple(p for p, _ in layers), params).with_sets(sets)
 
 
 def baseline_gains(plant: PlantParams, i: int, eps: float, p: dict[str, Any],
