@@ -12,7 +12,8 @@ import math
 from typing import Any
 
 from fjr_bringup.scenario import load_scenario, node_params
-from fjr_plant.params import PlantParams, plant_params_from_ros
+from fjr_plant.from_ros import plant_params_from_ros
+from fjr_plant.params import PlantParams
 
 _PI2 = math.pi / 2
 #: (d, a, alpha, mass) per joint.

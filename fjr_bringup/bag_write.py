@@ -268,7 +268,7 @@ class BagExtras:
 
         self.params = params
         self.every = tf_every(period_ns)
-        self._tf = TfEncoder(params)
+        self._tf = TfEncoder(params, TYPESTORE)
 
     def write_description(self, bag: BagWriter, stamp_ns: int = 0) -> None:
         """``/robot_description`` (the URDF) once, at ``stamp_ns`` [ns]."""

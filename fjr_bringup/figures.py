@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +47,7 @@ from matplotlib.figure import Figure
 
 from fjr_bringup.bag_read import Run
 from fjr_bringup.metrics import tracking_error
-from fjr_bringup.report_page import to_float
+from fjr_bringup.report_page import FigureSpec, to_float
 
 #: Resolution of every PNG [dots per inch].
 DPI = 110
@@ -63,28 +62,6 @@ FIG_EXTRA_HEIGHT_IN = 1.0
 LOG_SPAN = 20.0
 #: Line styles cycled through (with the colour cycle) when several runs share one axes.
 LINE_STYLES: tuple[str, ...] = ('-', '--', '-.', ':')
-
-
-@dataclass(frozen=True)
-class FigureSpec:
-    """One figure of a report.
-
-    Attributes
-    ----------
-    key : str
-        File stem suffix (``tracking_error`` …).
-    title : str
-        Short title (used as image alt text).
-    caption : str
-        Caption shown under the image in ``report.md`` and ``index.html``.
-    figure : Figure
-        The matplotlib figure (Agg canvas attached).
-    """
-
-    key: str
-    title: str
-    caption: str
-    figure: Figure
 
 
 # --------------------------------------------------------------------------- decimation

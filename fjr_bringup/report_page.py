@@ -13,6 +13,7 @@ from __future__ import annotations
 import html
 import math
 from collections.abc import Iterable, MutableMapping, Sequence
+from dataclasses import dataclass
 from typing import Any, TYPE_CHECKING
 
 from markdown_it import MarkdownIt
@@ -21,7 +22,29 @@ from markdown_it.token import Token
 from markdown_it.utils import OptionsDict
 
 if TYPE_CHECKING:
-    from fjr_bringup.figures import FigureSpec
+    from matplotlib.figure import Figure
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """One figure of a report.
+
+    Attributes
+    ----------
+    key : str
+        File stem suffix (``tracking_error`` …).
+    title : str
+        Short title (used as image alt text).
+    caption : str
+        Caption shown under the image in ``report.md`` and ``index.html``.
+    figure : Figure
+        The matplotlib figure (Agg canvas attached).
+    """
+
+    key: str
+    title: str
+    caption: str
+    figure: Figure
 
 
 def to_float(text: Any) -> float | None:
@@ -110,7 +133,7 @@ def figure_markdown(files: Iterable[tuple[str, FigureSpec | tuple[str, str]]],
     ----------
     files : iterable of (str, FigureSpec or (str, str))
         Per figure its file name (relative to the page) and its
-        :class:`~fjr_bringup.figures.FigureSpec` or ``(title, caption)``.
+        :class:`FigureSpec` or ``(title, caption)``.
     start : int, optional
         Number of the first figure.
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+from rosbags.typesys.store import Typestore
 from scipy.spatial.transform import Rotation
 
 from fjr_msgs_py.contract import TF_TYPE
@@ -19,14 +20,16 @@ from fjr_plant.urdf import joint_transforms
 
 
 class TfEncoder:
-    """CDR bytes of ``/tf`` messages of one arm (the message classes looked up once)."""
+    """CDR bytes of ``/tf`` messages of one arm (the message classes looked up once).
 
-    def __init__(self, params: PlantParams) -> None:
-        from fjr_bringup.bag_write import TYPESTORE
+    ``store`` is the rosbags typestore that serialises them (the bag's,
+    :data:`fjr_bringup.bag_write.TYPESTORE`).
+    """
 
+    def __init__(self, params: PlantParams, store: Typestore) -> None:
         self.params = params
-        self._store = TYPESTORE
-        T = TYPESTORE.types
+        self._store = store
+        T = store.types
         self._msg, self._ts = T[TF_TYPE], T['geometry_msgs/msg/TransformStamped']
         self._tf, self._v3 = T['geometry_msgs/msg/Transform'], T['geometry_msgs/msg/Vector3']
         self._quat, self._hdr = T['geometry_msgs/msg/Quaternion'], T['std_msgs/msg/Header']

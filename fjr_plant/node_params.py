@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from fjr_msgs_py.contract import MODES  # noqa: F401 - re-exported
 from fjr_msgs_py.guard import GUARD_SPECS
-from fjr_msgs_py.params import ParamSpec
+from fjr_msgs_py.params import ParamSpec, with_defaults
 
 _ARR = 'double_array'
 PLANT_SPECS: list[ParamSpec] = [
@@ -88,3 +90,7 @@ PLANT_SPECS: list[ParamSpec] = [
               'diagnostics', default=2.0, min=0.01, max=1e4),
     *GUARD_SPECS,
 ]
+
+#: Default of every plant parameter that has one (the specs above are the one place where a
+#: default is written).
+PLANT_DEFAULTS: dict[str, Any] = with_defaults(PLANT_SPECS, {})

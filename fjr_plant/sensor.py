@@ -25,7 +25,7 @@ from numba import njit
 import numpy as np
 
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.params import PLANT_DEFAULTS
+from fjr_plant.node_params import PLANT_DEFAULTS
 
 VELOCITY_MODES = ('measured', 'difference')
 

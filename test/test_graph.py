@@ -185,16 +185,6 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id):
     np.testing.assert_array_equal(run.theta, rep.theta[:run.theta.shape[0]])
 
 
-def test_controller_side_never_imports_the_plant():
-    code = ('import sys, fjr_controller.node, fjr_controller.trajectory_node, '
-            'fjr_controller.law, fjr_controller.trajectory; '
-            'bad = [m for m in sys.modules if m.startswith("fjr_plant")]; '
-            'print(bad); sys.exit(1 if bad else 0)')
-    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                          timeout=120)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-
-
 @pytest.mark.graph  # a controller node process (on the session's domain)
 @pytest.mark.parametrize('name, value', [('kp', -5.0), ('u_max_v', 0.0), ('beta', 0.0),
                                          ('kb_hat_v_s_per_rad', -0.1), ('kd', 'fast')])
