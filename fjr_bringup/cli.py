@@ -12,6 +12,7 @@ from typing import Any, Callable, Sequence
 
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser, add_runs_arguments
 from fjr_bringup.errors import EXIT_USAGE, FjrError
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
 from fjr_controller.baselines import CONTROLLERS
@@ -362,7 +363,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_DIVERGED
     except KeyboardInterrupt:
         print('fjr: interrupted', file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
 
 
 def run_main(argv: Sequence[str] | None = None) -> int:

@@ -1,8 +1,10 @@
 """Errors of the tools (scenario loading, simulation, recording, reporting)."""
 
+from fjr_msgs_py.exit_codes import ExitCode
+
 #: Exit code of ``fjr`` for a refused command (bad argument, scenario, parameter, a failed
 #: graph); the nodes use the same code for a bad parameter.
-EXIT_USAGE = 2
+EXIT_USAGE = ExitCode.USAGE
 
 
 class FjrError(Exception):

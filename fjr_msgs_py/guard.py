@@ -25,12 +25,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.params import ParamSpec
 
 #: Values of the ``foreign_publishers`` parameter.
 FOREIGN_POLICIES: tuple[str, ...] = ('stop', 'warn')
 #: Exit code of a node that stopped the run because of a foreign publisher.
-EXIT_FOREIGN_PUBLISHER = 6
+EXIT_FOREIGN_PUBLISHER = ExitCode.FOREIGN_PUBLISHER
 #: How long [s] a stopping node waits for its ERROR report to be acknowledged (recorded).
 FINAL_REPORT_ACK_S = 5.0
 #: The name rmw gives an endpoint whose node is not discovered yet.

@@ -11,6 +11,7 @@ from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.params import ParamSpec
 
 _RCL_TYPES = {
@@ -24,7 +25,7 @@ _RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'}
 
 
 #: Exit code of a node (and of ``fjr``) that cannot start: a bad parameter or argument.
-EXIT_BAD_PARAMETER = 2
+EXIT_BAD_PARAMETER = ExitCode.USAGE
 
 
 class ParameterStartupError(RuntimeError):

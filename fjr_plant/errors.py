@@ -1,5 +1,7 @@
 """Errors raised by the plant model (part of the public API)."""
 
+from fjr_msgs_py.exit_codes import ExitCode
+
 
 class PlantError(Exception):
     """Base class of every error raised by :mod:`fjr_plant`."""
@@ -17,9 +19,8 @@ class UrdfError(PlantParameterError):
     """A robot description (URDF) cannot be read or is not a chain fjr can model."""
 
 
-#: Exit codes of the plant node (and of ``fjr simulate`` for a diverged run).
-EXIT_DIVERGED = 3
-#: Lockstep: a controller did not answer within ``lockstep.command_timeout_s``.
-EXIT_NO_COMMAND = 4
-#: The graph was not ready within ``lockstep.startup_timeout_s``.
-EXIT_NOT_READY = 5
+#: Exit codes of the plant node (and of ``fjr simulate`` for a diverged run): aliases of
+#: :class:`~fjr_msgs_py.exit_codes.ExitCode` members.
+EXIT_DIVERGED = ExitCode.DIVERGED
+EXIT_NO_COMMAND = ExitCode.NO_COMMAND
+EXIT_NOT_READY = ExitCode.NOT_READY
