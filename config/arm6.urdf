@@ -114,7 +114,7 @@
   </joint>
   <ros2_control name="fjr" type="system">
     <hardware>
-      <plugin>fjr/VoltageDrivenFlexibleJoints</plugin>
+      <plugin>fjr/SimPlant</plugin>
     </hardware>
     <joint name="shoulder_pan_joint">
       <command_interface name="voltage"/>

@@ -28,9 +28,12 @@ from fjr_controller.trajectory import window_points, window_steps
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
                                   command_topic, controller_state_topic)
-from fjr_msgs_py.convert import NS_PER_S, period_ns
+from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
-from fjr_plant.core import PlantCore
+from fjr_hardware.interface import HardwareInfo, JointSample
+from fjr_manager.controllers import LawController, SharedReference
+from fjr_manager.loop import ControlLoop
+from fjr_plant.hardware import SimPlant
 
 ProgressFn = Callable[[int, int, float], None]
 
@@ -149,6 +152,71 @@ def loop_settings(scenario: Scenario) -> tuple[int, list[int]]:
     return W, every
 
 
+class _Emulation:
+    """The latency model's random draws, in the order the loop has always made them.
+
+    Per joint: the drop, then (if it answered) the delay.
+    """
+
+    def __init__(self, latency: LatencyModel, n: int) -> None:
+        self.model = latency
+        self.rng = np.random.default_rng(latency.seed)
+        self.delays: list[tuple[int, float]] = []  # (joint, delay [s]) of this step
+        self.last_apply = [0.0] * n
+
+
+class _EmulatedController(LawController):
+    """A law that skips a sample with probability ``drop`` and answers with a delay.
+
+    The controller side of :class:`LatencyModel`.
+    """
+
+    def __init__(self, law: Any, reference: SharedReference, j: int, emu: _Emulation) -> None:
+        super().__init__(law, reference, j)
+        self.emu = emu
+
+    def update(self, inputs: Any, reference: tuple[float, float], dt: float) -> float | None:
+        m, rng = self.emu.model, self.emu.rng
+        if m.drop and rng.random() < m.drop:
+            return None  # this controller skips the sample
+        v = super().update(inputs, reference, dt)
+        self.emu.delays.append((self.j, m.latency_s + (m.jitter_s * rng.random()
+                                                       if m.jitter_s else 0.0)))
+        return v
+
+
+class _DelayedSimPlant(SimPlant):
+    """SimPlant in simulated time whose commands take effect at t_k + their delay."""
+
+    def __init__(self, params: Any, eps: float, emu: _Emulation) -> None:
+        super().__init__()
+        self._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
+                                 joint_names=tuple(params.joint_names), control_period_s=eps,
+                                 mode='lockstep'), params)
+        self.emu = emu
+        self.pending: list[tuple[float, int, float]] = []
+        self.v_now = np.zeros(len(params.joint_names))
+
+    def read(self, time_ns: int, period_ns: int) -> JointSample:
+        core = self.core
+        if time_ns == (core.k + 1) * self.period_ns:
+            k, eps = core.k, core.eps
+            self.pending.sort(key=lambda e: e[0])
+            end = (k + 1) * eps
+            switches = [(at - k * eps, j, volts) for at, j, volts in self.pending if at < end]
+            self.pending = [e for e in self.pending if e[0] >= end]
+            self.v_now = core.advance(self.v_now, switches)
+        return self._sample(time_ns)
+
+    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
+        k_eps = self.core.k * self.core.eps
+        for j, d in self.emu.delays:
+            at = max(k_eps + d, self.emu.last_apply[j])
+            self.emu.last_apply[j] = at
+            self.pending.append((at, j, float(voltages[j])))
+        self.emu.delays.clear()
+
+
 def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
                     progress: ProgressFn | None = None,
                     latency: LatencyModel | None = None,
@@ -159,33 +227,39 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
     plain lockstep run through the compiled loop of :mod:`fjr_bringup.fastsim` instead,
     which writes the same bag byte for byte.
 
-    The loop does what the lockstep graph does, in its order: the trajectory's windows
-    (published when the run enters the previous one), the plant's sample, each joint's law
-    on that sample and the reference sampled at its stamp, the commands, the controller
-    states every n-th step, one period of the plant. With ``latency`` the commands take
-    effect part-way through the period instead (:class:`LatencyModel`). ``before_step(k,
-    laws)`` is called before the laws answer sample k (e.g. to replay a live gain change:
-    assign ``laws[j].params``).
+    Each step is the control loop's (:class:`fjr_manager.loop.ControlLoop`, the controller
+    manager's): the ``fjr/SimPlant`` hardware's sample, each joint's law on that sample and
+    the reference sampled at its stamp, the write. Around it, as the lockstep graph does:
+    the trajectory's windows (published when the run enters the previous one), the sample,
+    the commands and the controller states every n-th step go into the bag. With
+    ``latency`` the commands take effect part-way through the period instead
+    (:class:`LatencyModel`). ``before_step(k, laws)`` is called before the laws answer
+    sample k (e.g. to replay a live gain change: assign ``laws[j].params``).
     """
     eps = scenario.control_period
     duration = scenario.duration if duration is None else float(duration)
     n_steps = steps_for(duration, eps)
     names = scenario.joint_names
-    n = len(names)
-    plant = PlantCore(scenario.plant_params(), eps)
-    laws = [scenario.law(j) for j in names]
+    plant_params = scenario.plant_params()
     traj = scenario.trajectory_params()
     W, every = loop_settings(scenario)
     pns = period_ns(eps)
     enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
     track = ReferenceTrack(names)
+    shared = SharedReference(track)
     cmd_topics = [command_topic(j) for j in names]
     cs_topics = [controller_state_topic(j) for j in names]
-    rng = np.random.default_rng(latency.seed) if latency is not None else None
-    last_used: list[int | None] = [None] * n
-    last_apply = [0.0] * n
-    events: list[tuple[float, int, float]] = []
-    v_now = np.zeros(n)
+    if latency is None:
+        hardware: SimPlant = SimPlant.from_params(plant_params, eps)
+        controllers = [LawController(scenario.law(j), shared, i) for i, j in enumerate(names)]
+    else:
+        emu = _Emulation(latency, len(names))
+        hardware = _DelayedSimPlant(plant_params, eps, emu)
+        controllers = [_EmulatedController(scenario.law(j), shared, i, emu)
+                       for i, j in enumerate(names)]
+    loop = ControlLoop(hardware, controllers, period_ns=pns, eps=eps,
+                       hold_unanswered=latency is not None)
+    laws = [c.law for c in controllers]
     next_window = 0
 
     def window(j: int) -> bytes:
@@ -195,7 +269,7 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
         return encode_window(win)
 
     t0 = time.perf_counter()
-    extras = BagExtras(scenario.plant_params(), pns)
+    extras = BagExtras(plant_params, pns)
     with BagWriter(bag_path, names) as bag:
         bag.write_run_info(0, run_info(scenario, 'offline', duration, latency))
         extras.write_description(bag)
@@ -204,50 +278,23 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
             while next_window <= k // W + 1:  # as the trajectory node does on /clock
                 bag.write_step(0, ((REFERENCE, window(next_window)),))
                 next_window += 1
-            s = plant.sample()
+            s = loop.read(stamp)
+            if k and progress is not None:
+                progress(k, n_steps, time.perf_counter() - t0)
             msgs = [(JOINT_STATES, enc.state(stamp, s))]
-            th, thdot, thm = s.theta.tolist(), s.theta_dot.tolist(), s.theta_m.tolist()
-            thmd, ia = s.theta_m_dot.tolist(), s.current.tolist()
-            ref = track.sample(stamp)
-            assert ref is not None
             if before_step is not None:
                 before_step(k, laws)
-            thd, thdd = ref[0].tolist(), ref[1].tolist()
-            v = []
-            for j, law in enumerate(laws):
-                if rng is not None and latency.drop and rng.random() < latency.drop:
-                    continue  # this controller skips sample k
-                prev = last_used[j]
-                dt = eps if prev is None or stamp - prev == pns else (stamp - prev) / NS_PER_S
-                out = law.step(theta_d=thd[j], theta_d_dot=thdd[j], theta=th[j],
-                               theta_dot=thdot[j], theta_m=thm[j], theta_m_dot=thmd[j], i_a=ia[j],
-                               dt=dt)
-                last_used[j] = stamp
-                msgs.append((cmd_topics[j], enc.command(names[j], stamp, out.v)))
-                if every[j] and k % every[j] == 0:
-                    msgs.append((cs_topics[j], enc.controller_state(names[j], stamp, out)))
-                if rng is None:
-                    v.append(out.v)
+            if not loop.update():
+                raise ScenarioError(f'no reference at step {k}')
+            answered = loop.write(stamp).answered
+            for j, c in enumerate(controllers):
+                if not answered[j]:
                     continue
-                d = latency.latency_s + (latency.jitter_s * rng.random()
-                                         if latency.jitter_s else 0.0)
-                at = max(k * eps + d, last_apply[j])
-                last_apply[j] = at
-                events.append((at, j, out.v))
-            msgs.extend(extras.tf(k, stamp, th))
+                msgs.append((cmd_topics[j], enc.command(names[j], stamp, c.last.v)))
+                if every[j] and k % every[j] == 0:
+                    msgs.append((cs_topics[j], enc.controller_state(names[j], stamp, c.last)))
+            msgs.extend(extras.tf(k, stamp, s.theta.tolist()))
             bag.write_step(stamp, msgs)
-            if k == n_steps:
-                break
-            if rng is None:
-                plant.advance(v)
-            else:
-                events.sort(key=lambda e: e[0])
-                end = (k + 1) * eps
-                switches = [(at - k * eps, j, volts) for at, j, volts in events if at < end]
-                events = [e for e in events if e[0] >= end]
-                v_now = plant.advance(v_now, switches)
-            if progress is not None:
-                progress(k + 1, n_steps, time.perf_counter() - t0)
     return time.perf_counter() - t0
 
 

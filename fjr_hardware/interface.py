@@ -33,7 +33,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Literal, Mapping
+from typing import Any, Literal, Mapping
 
 import numpy as np
 
@@ -57,9 +57,12 @@ class HardwareInfo:
         The plugin string the class was found by.
     joint_names : tuple of str
         The joints this hardware drives, in the order of every array it reads and writes.
-    parameters : mapping of str to str
-        The ``<hardware><param name=...>`` entries and ``hardware.param.*`` overrides, as
-        strings (as ros2_control hands them to C++ hardware).
+    parameters : mapping of str to object
+        The ``<hardware><param name=...>`` entries of the robot description, as strings
+        (as ros2_control hands them to C++ hardware), updated by the manager's
+        ``hardware.params.<name>`` ROS parameters, which keep their ROS type (bool, int,
+        float, str or a list of them). A class should accept both forms of a value:
+        :func:`param_value` parses a string as YAML (``'0.5'`` -> 0.5, ``'[1, 2]'`` -> a list).
     control_period_s : float
         The loop's nominal period ε [s].
     mode : {'lockstep', 'realtime'}
@@ -71,7 +74,7 @@ class HardwareInfo:
     name: str
     plugin: str
     joint_names: tuple[str, ...]
-    parameters: Mapping[str, str] = field(default_factory=dict)
+    parameters: Mapping[str, Any] = field(default_factory=dict)
     control_period_s: float = 0.001
     mode: Mode = 'lockstep'
     robot_description: str = ''
@@ -113,6 +116,57 @@ class JointSample:
         return bool(all(np.all(np.isfinite(a)) for a in (
             self.theta, self.theta_dot, self.theta_m, self.theta_m_dot, self.current,
             self.joint_torque)))
+
+
+@dataclass(frozen=True, slots=True)
+class JointInputs:
+    """One joint's measurements of one sample: what a controller's ``update`` takes.
+
+    Attributes
+    ----------
+    stamp : int
+        The sample's instant t_k [ns].
+    theta, theta_dot, theta_m, theta_m_dot, current : float
+        θ [rad], θ̇ [rad/s], θm [rad], θ̇m [rad/s], Ia [A].
+    """
+
+    stamp: int
+    theta: float
+    theta_dot: float
+    theta_m: float
+    theta_m_dot: float
+    current: float
+
+    @classmethod
+    def of(cls, sample: JointSample, i: int) -> JointInputs:
+        """Joint ``i`` of ``sample`` (Python floats, as the controller nodes read messages)."""
+        return cls(sample.stamp_ns, float(sample.theta[i]), float(sample.theta_dot[i]),
+                   float(sample.theta_m[i]), float(sample.theta_m_dot[i]),
+                   float(sample.current[i]))
+
+
+def param_value(value: Any) -> Any:
+    """A :attr:`HardwareInfo.parameters` value as a Python value: strings are parsed as YAML.
+
+    Raises
+    ------
+    ValueError
+        When a string is not valid YAML.
+    """
+    if not isinstance(value, str):
+        return value
+    import yaml
+
+    try:
+        out = yaml.safe_load(value)
+    except yaml.YAMLError as exc:
+        raise ValueError(f'not a YAML value: {value!r}') from exc
+    if isinstance(out, str):  # YAML 1.1 reads '1e-05' as a string
+        try:
+            return float(out)
+        except ValueError:
+            return out
+    return out
 
 
 class HardwareInterface(ABC):

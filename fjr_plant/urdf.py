@@ -26,11 +26,11 @@ are refused (fjr's model is a serial chain of revolute, elastic joints).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import functools
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 from xml.etree import ElementTree as ET
 
 import numpy as np
@@ -437,6 +437,23 @@ def _origin_el(parent: ET.Element, T: np.ndarray) -> None:
     ET.SubElement(parent, 'origin', xyz=_xyz(T[:3, 3]), rpy=_xyz(matrix_rpy(T[:3, :3])))
 
 
+def sim_plant_hardware_params(params: PlantParams) -> dict[str, str]:
+    """The ``fjr/SimPlant`` ``<hardware><param>`` entries of a generated URDF.
+
+    The model's settings that are neither the arm nor the motors (gravity, integrator,
+    disturbance, sensor model, divergence bounds), so that the URDF alone gives the SimPlant.
+    """
+    d, sp, b = params.disturbance, params.sensor, params.bounds
+    values: dict[str, Any] = {
+        'gravity_mps2': params.arm.gravity, 'integrator.max_substep_s': params.max_substep,
+        'disturbance.amplitude_v': d.amplitude, 'disturbance.period_s': d.period,
+        'disturbance.on_time_s': d.on_time,
+        'sensor.encoder_counts_per_rev': sp.counts_per_rev, 'sensor.noise_rad': sp.noise_rad,
+        'sensor.velocity': sp.velocity, 'sensor.seed': sp.seed}
+    values.update({f'limits.{f.name}': getattr(b, f.name) for f in fields(b)})
+    return {k: v if isinstance(v, str) else repr(v) for k, v in values.items()}
+
+
 def to_urdf(params: PlantParams, name: str = 'fjr_arm') -> str:
     """The URDF (XML text) of the plant: the one it was read from, else generated.
 
@@ -476,7 +493,9 @@ def to_urdf(params: PlantParams, name: str = 'fjr_arm') -> str:
     ET.SubElement(robot, 'link', name='tool0')
     rc = ET.SubElement(robot, 'ros2_control', name='fjr', type='system')
     hw = ET.SubElement(rc, 'hardware')
-    ET.SubElement(hw, 'plugin').text = 'fjr/VoltageDrivenFlexibleJoints'
+    ET.SubElement(hw, 'plugin').text = 'fjr/SimPlant'
+    for key, value in sim_plant_hardware_params(params).items():
+        ET.SubElement(hw, 'param', name=key).text = value
     for i, joint in enumerate(params.joint_names):
         je = ET.SubElement(rc, 'joint', name=joint)
         ET.SubElement(je, 'command_interface', name='voltage')

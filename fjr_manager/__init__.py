@@ -1,0 +1,1 @@
+"""The controller manager: the control loop, its statistics, and the node that owns it."""

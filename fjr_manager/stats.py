@@ -1,0 +1,190 @@
+"""Loop statistics and their thresholds, as ros2_control's controller manager keeps them.
+
+:class:`LoopStats` accumulates, per step, without allocating containers (no collector
+work inside the loop): the periodicity (time between successive reads), the execution time
+(read start to write end), overruns, missed periods, served periods and the sample→command
+latency. :meth:`LoopStats.values` gives the ``/diagnostics`` keys documented in
+docs/manager.md; :func:`verdict` compares them with :class:`Thresholds`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+#: Latencies kept for the percentiles: the last this many periods (131 s at 1 kHz).
+LATENCY_WINDOW = 1 << 17
+#: Diagnostic levels (diagnostic_msgs/DiagnosticStatus: OK, WARN, ERROR).
+OK, WARN, ERROR = 0, 1, 2
+
+
+class _Running:
+    """Count, mean, variance (Welford), min and max of a stream of numbers."""
+
+    __slots__ = ('n', 'mean', 'm2', 'min', 'max')
+
+    def __init__(self) -> None:
+        self.n, self.mean, self.m2 = 0, 0.0, 0.0
+        self.min, self.max = math.inf, -math.inf
+
+    def add(self, x: float) -> None:
+        self.n += 1
+        d = x - self.mean
+        self.mean += d / self.n
+        self.m2 += d * (x - self.mean)
+        if x < self.min:
+            self.min = x
+        if x > self.max:
+            self.max = x
+
+    @property
+    def std(self) -> float:
+        return math.sqrt(self.m2 / (self.n - 1)) if self.n > 1 else 0.0
+
+
+class LoopStats:
+    """Statistics of a control loop (all times in ns in, ms out).
+
+    Parameters
+    ----------
+    joint_names : list of str
+    period_ns : int
+        The nominal period.
+    jump_v : float
+        A change of a joint's voltage above this [V] between consecutive steps is a jump.
+    """
+
+    def __init__(self, joint_names: list[str], period_ns: int, jump_v: float = 2.0) -> None:
+        n = len(joint_names)
+        self.names = joint_names
+        self.period_ns = period_ns
+        self.jump_v = jump_v
+        self.periodicity = _Running()
+        self.execution = _Running()
+        self.steps = 0
+        self.served = 0
+        self.served_in_time = 0
+        self.missed = 0
+        self.overruns = 0
+        self.first_stamp: int | None = None
+        self.last_stamp: int | None = None
+        self._last_read: int | None = None
+        self.latency = np.zeros(LATENCY_WINDOW)
+        self._lat_i = 0
+        self.jumps = np.zeros(n, dtype=np.int64)
+        self.zeroed = [0] * n
+        self._v_prev = np.zeros(n)
+        self._dv = np.zeros(n)
+
+    def record(self, stamp_ns: int, t_read_ns: int, t_end_ns: int, latency_ns: int,
+               v: np.ndarray, served: bool) -> None:
+        """One step: its sample stamp, wall read start and write end, latency, voltages."""
+        period = self.period_ns
+        if self.last_stamp is not None:
+            gap = round((stamp_ns - self.last_stamp) / period)
+            if gap > 1:
+                self.missed += gap - 1
+        else:
+            self.first_stamp = stamp_ns
+        self.last_stamp = stamp_ns
+        if self._last_read is not None:
+            self.periodicity.add(t_read_ns - self._last_read)
+        self._last_read = t_read_ns
+        execution = t_end_ns - t_read_ns
+        self.execution.add(execution)
+        if execution > period:
+            self.overruns += 1
+        self.steps += 1
+        if served:
+            self.served += 1
+            if latency_ns <= period:
+                self.served_in_time += 1
+        self.latency[self._lat_i % LATENCY_WINDOW] = latency_ns
+        self._lat_i += 1
+        if self.steps > 1:
+            np.subtract(v, self._v_prev, out=self._dv)
+            np.abs(self._dv, out=self._dv)
+            self.jumps += self._dv > self.jump_v
+        self._v_prev[:] = v
+
+    @property
+    def periods(self) -> int:
+        """Periods the run spanned: the steps taken plus the missed ones."""
+        return self.steps + self.missed
+
+    def values(self) -> dict[str, float | int | str]:
+        """The statistics as ``/diagnostics`` values (keys in docs/manager.md)."""
+        ms = 1e-6
+        p, e = self.periodicity, self.execution
+        periods = self.periods
+        span_s = periods * self.period_ns / 1e9
+        out: dict[str, float | int | str] = {
+            'periods': periods, 'steps': self.steps, 'missed_periods': self.missed,
+            'overruns': self.overruns, 'served_periods': self.served,
+            'served_fraction': self.served / periods if periods else 0.0,
+            'served_in_time_fraction': self.served_in_time / periods if periods else 0.0,
+            'periodicity.mean_ms': p.mean * ms, 'periodicity.std_ms': p.std * ms,
+            'periodicity.min_ms': (p.min if p.n else 0.0) * ms,
+            'periodicity.max_ms': (p.max if p.n else 0.0) * ms,
+            'execution_time.mean_ms': e.mean * ms, 'execution_time.std_ms': e.std * ms,
+            'execution_time.max_ms': (e.max if e.n else 0.0) * ms,
+        }
+        k = min(self._lat_i, LATENCY_WINDOW)
+        if k:
+            lat = self.latency[:k] * ms
+            out.update({'latency.p50_ms': float(np.percentile(lat, 50)),
+                        'latency.p99_ms': float(np.percentile(lat, 99)),
+                        'latency.max_ms': float(lat.max())})
+        worst = int(np.argmax(self.jumps)) if self.jumps.size else 0
+        out['chatter.jumps_per_s'] = float(self.jumps[worst] / span_s) if span_s else 0.0
+        out['chatter.worst_joint'] = self.names[worst] if self.names else '-'
+        for j, name in enumerate(self.names):
+            out[f'zeroed_periods.{name}'] = self.zeroed[j]
+        return out
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Warn / error thresholds on a real-time run's statistics (0 disables a threshold).
+
+    Attributes
+    ----------
+    served_fraction_warn, served_fraction_error : float
+        Minimum fraction of periods served (every controller answered).
+    latency_p99_ms_warn, latency_p99_ms_error : float
+        Maximum p99 sample→command latency [ms].
+    chatter_warn, chatter_error : float
+        Maximum voltage jumps per second of the worst joint.
+    """
+
+    served_fraction_warn: float = 0.999
+    served_fraction_error: float = 0.95
+    latency_p99_ms_warn: float = 0.5
+    latency_p99_ms_error: float = 1.0
+    chatter_warn: float = 5.0
+    chatter_error: float = 50.0
+
+
+def verdict(values: dict[str, float | int | str], t: Thresholds) -> tuple[int, list[str]]:
+    """The level (OK, WARN, ERROR) of a run's statistics and what crossed which threshold."""
+    level, said = OK, []
+    checks = (
+        ('served_fraction', values.get('served_fraction'), t.served_fraction_warn,
+         t.served_fraction_error, -1),
+        ('latency.p99_ms', values.get('latency.p99_ms'), t.latency_p99_ms_warn,
+         t.latency_p99_ms_error, 1),
+        ('chatter.jumps_per_s', values.get('chatter.jumps_per_s'), t.chatter_warn,
+         t.chatter_error, 1))
+    for key, value, warn, error, sign in checks:
+        if value is None:
+            continue
+        value = float(value)
+        for lvl, limit, name in ((ERROR, error, 'error'), (WARN, warn, 'warn')):
+            if limit and sign * value > sign * limit:
+                said.append(f'{key} = {value:.4g} {"<" if sign < 0 else ">"} {name} '
+                            f'threshold {limit:g}')
+                level = max(level, lvl)
+                break
+    return level, said

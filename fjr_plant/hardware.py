@@ -1,0 +1,167 @@
+"""``fjr/SimPlant``: the simulated arm as a hardware interface of the controller manager.
+
+The model is :class:`fjr_plant.core.PlantCore` (the electro-mechanical model, RK4, the
+divergence bounds and the sensor model), the very object the offline simulator steps.
+
+Parameters (:attr:`HardwareInfo.parameters`): the plant parameters of docs/nodes.md's
+``plant`` table that describe the robot and the model (:data:`SIM_PLANT_PARAMETERS`: the
+arm, motors, joint springs, integrator, disturbance, sensor model, divergence bounds), as
+strings (``<param>`` entries) or typed values (``hardware.params.*``);
+``limits.command_v`` is accepted and unused (the plant node's filter of command messages).
+With a robot description (``HardwareInfo.robot_description``) and no DH parameters, the
+arm comes from the URDF and the motor parameters from its ``<ros2_control>`` joints, as
+``fjr urdf`` writes them.
+
+Timing:
+
+- lockstep: ``read(t_k)`` first integrates one period with the voltages last written
+  (except at k = 0), then returns the sample of t_k = k ε, stamped k ε (``time_ns`` must be
+  on that grid; a read at the same t_k again returns the same sample);
+- real time: the first ``read`` fixes t_0 = its ``time_ns``; each later read integrates from
+  the last read's period to the newest grid instant t_0 + k ε <= ``time_ns`` and returns the
+  sample stamped there. Each ``write`` takes effect at its ``time_ns`` (part-way through a
+  period, as a real motor driver applies a command the moment it arrives).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
+                                    JointSample, param_value)
+from fjr_plant.core import PlantCore
+from fjr_plant.errors import PlantError
+from fjr_plant.node_params import PLANT_SPECS
+from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, plant_params_from_ros, PlantParams
+
+#: A real-time read this fraction of a period before a grid instant still takes it.
+TICK_TOLERANCE = 1e-6
+#: The plant parameters a SimPlant takes (the model's, not the plant node's loop settings).
+SIM_PLANT_PARAMETERS: tuple[str, ...] = tuple(
+    s.name for s in PLANT_SPECS
+    if s.name.split('.')[0] in ('robot_description', 'joint_names', 'gravity_mps2', 'dh',
+                                'link', 'motor', 'joint', 'integrator', 'disturbance',
+                                'sensor', 'limits'))
+
+
+def sim_plant_params(info: HardwareInfo) -> PlantParams:
+    """The model's parameters from a :class:`HardwareInfo` (see the module docstring).
+
+    Raises
+    ------
+    ValueError
+        Naming an unknown or invalid parameter, or joints that differ from the model's.
+    """
+    unknown = sorted(set(info.parameters) - set(SIM_PLANT_PARAMETERS))
+    if unknown:
+        raise ValueError(f'fjr/SimPlant: unknown parameter(s) {", ".join(unknown)} '
+                         f'(known: {", ".join(SIM_PLANT_PARAMETERS)})')
+    p = {k: param_value(v) for k, v in info.parameters.items()}
+    if 'robot_description' not in p and info.robot_description and not any(
+            k in p for k in GEOMETRY_PARAMETER_NAMES):
+        p['robot_description'] = info.robot_description
+    if p.get('robot_description') and not any(k.startswith('motor.') for k in p):
+        from fjr_plant.urdf import motor_params_from_urdf, parse_urdf
+        p.update(motor_params_from_urdf(parse_urdf(p['robot_description'])))
+    if 'joint_names' not in p and not p.get('robot_description'):
+        p['joint_names'] = list(info.joint_names)
+    try:
+        params = plant_params_from_ros(p)
+    except PlantError as exc:
+        raise ValueError(f'fjr/SimPlant: {exc}') from exc
+    if tuple(params.joint_names) != tuple(info.joint_names):
+        raise ValueError(f'fjr/SimPlant: the model has joints {list(params.joint_names)}, the '
+                         f'manager drives {list(info.joint_names)}')
+    return params
+
+
+class SimPlant(HardwareInterface):
+    """The simulated arm (module docstring): ``PlantCore`` behind ``read`` / ``write``."""
+
+    core: PlantCore
+
+    @classmethod
+    def from_params(cls, params: PlantParams, eps: float, mode: str = 'lockstep') -> SimPlant:
+        """A SimPlant of an existing :class:`PlantParams` (the offline simulator), active."""
+        hw = cls()
+        hw._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
+                               joint_names=tuple(params.joint_names),
+                               control_period_s=eps, mode=mode), params)  # type: ignore[arg-type]
+        hw.on_activate()
+        return hw
+
+    def on_init(self, info: HardwareInfo) -> None:
+        """Build the model from the parameters (``ValueError`` naming a bad one)."""
+        self._start(info, sim_plant_params(info))
+
+    def _start(self, info: HardwareInfo, params: PlantParams) -> None:
+        super().on_init(info)
+        self.params = params
+        try:
+            self.core = PlantCore(self.params, info.control_period_s,
+                                  warm_up=info.mode == 'realtime')
+        except PlantError as exc:
+            raise ValueError(f'fjr/SimPlant: {exc}') from exc
+        self.period_ns = round(info.control_period_s * 1e9)
+        self._v = np.zeros(info.n)
+        self._written = False
+        self._t0: int | None = None
+        self._events: list[tuple[float, int, float]] = []  # (s since t0, joint, volts)
+        self._stamp = 0
+
+    def on_activate(self) -> None:
+        """Start from the model's initial state (t = 0, 0 V)."""
+        self._v[:] = 0.0
+        self._written = False
+        self._t0 = None
+        self._events.clear()
+
+    def on_deactivate(self) -> None:
+        """0 V on every motor from now on (pending writes dropped)."""
+        self._events.clear()
+        self._v = np.zeros(self.info.n)
+
+    on_error = on_deactivate
+
+    def _sample(self, stamp: int) -> JointSample:
+        s = self.core.sample()
+        return JointSample(stamp, s.theta, s.theta_dot, s.theta_m, s.theta_m_dot, s.current,
+                           s.joint_torque)
+
+    def read(self, time_ns: int, period_ns: int) -> JointSample:
+        """The sample of ``time_ns`` (module docstring); raises ``PlantDivergedError``."""
+        if self.info.mode == 'lockstep':
+            k, rem = divmod(time_ns, self.period_ns)
+            if rem or k not in (self.core.k, self.core.k + 1):
+                raise HardwareError(f'fjr/SimPlant: lockstep read at {time_ns} ns is not the '
+                                    f'current or next step of the {self.period_ns} ns grid '
+                                    f'(step {self.core.k})')
+            if k == self.core.k + 1:
+                self.core.advance(self._v)
+            return self._sample(time_ns)
+        if self._t0 is None:
+            self._t0 = time_ns
+            return self._sample(time_ns)
+        eps = self.core.eps
+        k_due = int((time_ns - self._t0) / self.period_ns + TICK_TOLERANCE)
+        while self.core.k < k_due:
+            p = self.core.k
+            end = (p + 1) * eps
+            switches = []
+            while self._events and self._events[0][0] < end:
+                t, j, v = self._events.pop(0)
+                switches.append((t - p * eps, j, v))
+            self._v = self.core.advance(self._v, switches)
+        return self._sample(self._t0 + self.core.k * self.period_ns)
+
+    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
+        """Hold ``voltages`` from ``time_ns`` on (lockstep: over the next period)."""
+        v = np.asarray(voltages, dtype=float)
+        if v.shape != (self.info.n,) or not np.all(np.isfinite(v)):
+            raise HardwareError(f'fjr/SimPlant: voltages {v.tolist()} are not {self.info.n} '
+                                'finite values')
+        if self.info.mode == 'lockstep' or self._t0 is None:
+            self._v = v.copy()
+            return
+        at = max(0.0, (time_ns - self._t0) / 1e9, self._events[-1][0] if self._events else 0.0)
+        self._events.extend((at, j, float(v[j])) for j in range(self.info.n))
