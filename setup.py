@@ -14,6 +14,7 @@ EXECUTABLES = {
     'trajectory': 'fjr_controller.trajectory_node:main',
     'recorder': 'fjr_bringup.recorder:main',
     'bringup': 'fjr_bringup.cli:run_main',
+    'controller_manager': 'fjr_manager.node:main',
 }
 
 setup(

@@ -8,6 +8,12 @@ answers each sample exactly once with ε = the nominal period (a re-sent sample 
 answer again) and waits for the reference if it is not there yet. Real time: the newest
 sample wins (KEEP_LAST 1); a sample older than ``realtime.max_sample_age_periods`` on arrival,
 or one without reference, is skipped, never queued; ε = the time between the samples used.
+
+Hosted by the controller manager (``VoltageController(hosted=True)``, ``fjr_manager``): the
+node keeps its parameters, live gains, ``/reference`` subscription, controller state and
+diagnostics, but takes no samples: the manager's loop calls
+:meth:`VoltageController.reference` and :meth:`VoltageController.update`, then
+:meth:`VoltageController.publish_output` once the step is written.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from fjr_controller.node_params import CONTROLLER_SPECS
 from fjr_controller.params import (CASCADE_PARAMETER_FIELDS, cascade_params_from_ros,
                                    controller_from_ros, LAW_PARAMETER_FIELDS,
                                    law_params_from_ros, make_law)
+from fjr_hardware.interface import JointInputs
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
                                   controller_state_topic, DIAGNOSTICS, DIAGNOSTICS_QOS,
@@ -53,30 +60,10 @@ MAX_ABS_INPUT = 1e9
 DIAGNOSTICS_PERIOD_S = 1.0
 
 
-class Inputs:
-    """One sample's inputs for one joint, all stamped t_k.
-
-    Attributes
-    ----------
-    stamp : int
-        t_k [ns].
-    theta, theta_dot, theta_m, theta_m_dot, current : float
-        [rad], [rad/s], [rad], [rad/s], [A].
-    """
-
-    __slots__ = ('stamp', 'theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current')
-
-    def __init__(self, stamp: int, pos: np.ndarray, vel: np.ndarray, eff: np.ndarray) -> None:
-        self.stamp = stamp
-        self.theta, self.theta_m = float(pos[0]), float(pos[1])
-        self.theta_dot, self.theta_m_dot = float(vel[0]), float(vel[1])
-        self.current = float(eff[1])
-
-
 class VoltageController(Node):
-    """One joint's voltage law as a ROS 2 node."""
+    """One joint's voltage law as a ROS 2 node (``hosted``: inside the controller manager)."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, hosted: bool = False, **kwargs: Any) -> None:
         # declare_specs sees what the params file sets as declared parameters
         super().__init__('voltage_controller',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
@@ -110,6 +97,10 @@ class VoltageController(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.state_every: int = p['controller_state_every_n']
+        #: Hosted by the controller manager (module docstring).
+        self.hosted = hosted
+        #: The law's output of the last :meth:`update` (LawOutput), None before the first.
+        self.last_output: LawOutput | None = None
 
         self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint),
                                              qos_profile(STREAM_QOS))
@@ -126,8 +117,9 @@ class VoltageController(Node):
         self._gains_pending = False
         #: Stamp [ns] of the first sample answered with the newest live gains (-1: none).
         self.gains_changed_at = -1
-        self.stepper: LockstepStepper | RealtimeStepper = (
-            LockstepStepper(self, p['min_command_subscribers']) if self.mode == 'lockstep'
+        self.stepper: LockstepStepper | RealtimeStepper | None = (
+            None if hosted
+            else LockstepStepper(self, p['min_command_subscribers']) if self.mode == 'lockstep'
             else RealtimeStepper(self, p['realtime.max_sample_age_periods']))
         # Steady clock: reports also while simulated time stands still.
         self.steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
@@ -136,19 +128,18 @@ class VoltageController(Node):
         # Raw CDR in and out (fjr_msgs_py.cdr): the same bytes the offline simulator writes.
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference,
                                  qos_profile(REFERENCE_QOS), raw=True)
-        self._sample_sub: Any = self.create_subscription(
-            JointState, JOINT_STATES, self._on_sample, qos_profile(reader_qos(self.mode)),
-            raw=True)
-        self.answer: float | None = None
-        self._outbox: list[tuple[Any, bytes]] | None = None  # composed: publish after the tick
-        self.guard = PublisherGuard(self, expected_from_params(
-            p, [self.joint], {JOINT_STATES: 'states', REFERENCE: 'reference'}))
+        if not hosted:
+            self.create_subscription(JointState, JOINT_STATES, self._on_sample,
+                                     qos_profile(reader_qos(self.mode)), raw=True)
+        consumed = {REFERENCE: 'reference'} if hosted else {JOINT_STATES: 'states',
+                                                             REFERENCE: 'reference'}
+        self.guard = PublisherGuard(self, expected_from_params(p, [self.joint], consumed))
         self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
                                   self.on_foreign)
         self.get_logger().info(
             f'{self.joint}: {self.mode} {self.controller} law, ε = {self.eps} s, '
-            f'{self.law.params}')
-        if self.mode == 'realtime' and p['realtime.priority'] > 0:
+            f'{"hosted by the controller manager, " if hosted else ""}{self.law.params}')
+        if self.mode == 'realtime' and p['realtime.priority'] > 0 and not hosted:
             self.get_logger().info(realtime_priority(priority=p['realtime.priority']))
 
     # -- parameters ------------------------------------------------------------------------
@@ -184,14 +175,16 @@ class VoltageController(Node):
         except ContractError as exc:
             self.reject(f'{REFERENCE}: {exc}')
             return
-        self.stepper.reference_arrived()
+        if self.stepper is not None:
+            self.stepper.reference_arrived()
 
     def _on_sample(self, data: bytes) -> None:
         if self.stop_code is not None:
             return
         try:
             stamp, pos, vel, eff = self._reader.read(data)
-            inputs = Inputs(stamp, pos, vel, eff)
+            inputs = JointInputs(stamp, float(pos[0]), float(vel[0]), float(pos[1]),
+                                 float(vel[1]), float(eff[1]))
             values = (inputs.theta, inputs.theta_dot, inputs.theta_m, inputs.theta_m_dot,
                       inputs.current)
             if not all(abs(x) <= MAX_ABS_INPUT for x in values):  # False for NaN too
@@ -201,36 +194,8 @@ class VoltageController(Node):
         except ContractError as exc:
             self.reject(str(exc))
             return
+        assert self.stepper is not None
         self.stepper.sample(inputs)
-
-    # -- composed: samples in memory -------------------------------------------------------
-    def serve_locally(self) -> None:
-        """Take samples from :meth:`step_local` (same process as the plant), not the topic.
-
-        As in ros2_control, the plant (or driver) and the controllers of one process exchange
-        samples and commands in memory at each tick; the commands still go out on their
-        topic for recorders and tools.
-        """
-        if self._sample_sub is not None:
-            self.destroy_subscription(self._sample_sub)
-            self._sample_sub = None
-        self._outbox = []
-        if isinstance(self.stepper, LockstepStepper):  # the plant no longer subscribes
-            self.stepper.min_subscribers = max(0, self.stepper.min_subscribers - 1)
-
-    def emit(self, pub: Any, data: bytes) -> None:
-        """Publish now, or (composed) once the plant's tick is done: :meth:`flush`."""
-        if self._outbox is None:
-            pub.publish(data)
-        else:
-            self._outbox.append((pub, data))
-
-    def flush(self) -> None:
-        """Publish what :meth:`emit` held back (composed, after the plant applied it)."""
-        if self._outbox:
-            for pub, data in self._outbox:
-                pub.publish(data)
-            self._outbox.clear()
 
     def on_foreign(self, found: list[ForeignPublisher]) -> None:
         """A foreign publisher of states or reference: report; with ``stop``, stop answering.
@@ -243,49 +208,68 @@ class VoltageController(Node):
         if self.stop_code is None:
             self.stop_code = code
 
-    def step_local(self, stamp: int, theta: float, theta_dot: float, theta_m: float,
-                   theta_m_dot: float, current: float) -> float | None:
-        """Answer one sample given in memory: the voltage [V], or None (no answer yet)."""
-        if self.stop_code is not None:
-            return None
-        inputs = Inputs.__new__(Inputs)
-        inputs.stamp, inputs.theta, inputs.theta_dot = stamp, theta, theta_dot
-        inputs.theta_m, inputs.theta_m_dot, inputs.current = theta_m, theta_m_dot, current
-        self.answer = None
-        self.stepper.sample(inputs, local=True)
-        return self.answer
-
     # -- one step ----------------------------------------------------------------------------
-    def compute(self, inputs: Inputs, dt: float) -> tuple[bytes, LawOutput] | None:
-        """Run the law on one sample: the command bytes and the law's output.
-
-        None when no reference covers the sample or the result would be non-finite (the
-        law then keeps its state).
-        """
-        ref = self.track.sample(inputs.stamp)
+    def reference(self, stamp_ns: int) -> tuple[float, float] | None:
+        """(θd [rad], θ̇d [rad/s]) at ``stamp_ns`` from the windows received, else None."""
+        ref = self.track.sample(stamp_ns)
         if ref is None:
             return None
-        try:
-            out = self.law.step(theta_d=float(ref[0][0]), theta_d_dot=float(ref[1][0]),
-                                theta=inputs.theta, theta_dot=inputs.theta_dot,
-                                theta_m=inputs.theta_m, theta_m_dot=inputs.theta_m_dot,
-                                i_a=inputs.current, dt=dt)
-        except NonFiniteOutputError as exc:
-            self.reject(f'{self.joint}: sample {inputs.stamp} ns: {exc}')
-            return None
+        return float(ref[0][0]), float(ref[1][0])
+
+    def update(self, inputs: JointInputs, reference: tuple[float, float], dt: float) -> float:
+        """The pure core of a step: the law on one sample, the voltage [V].
+
+        What the controller manager calls (and :meth:`compute` for the node's own steppers):
+        no message goes out; :attr:`last_output` keeps the law's output.
+
+        Raises
+        ------
+        NonFiniteOutputError
+            When the result would be non-finite (the law keeps its state).
+        """
+        out = self.law.step(theta_d=reference[0], theta_d_dot=reference[1],
+                            theta=inputs.theta, theta_dot=inputs.theta_dot,
+                            theta_m=inputs.theta_m, theta_m_dot=inputs.theta_m_dot,
+                            i_a=inputs.current, dt=dt)
+        self.last_output = out
         self.steps += 1
         self.saturated_steps += int(out.saturated)
         if self._gains_pending:  # say at once (and so in the bag) from which sample on
             self._gains_pending = False
             self.gains_changed_at = inputs.stamp
             self._report()
+        return out.v
+
+    def compute(self, inputs: JointInputs, dt: float) -> tuple[bytes, LawOutput] | None:
+        """Run the law on one sample: the command bytes and the law's output.
+
+        None when no reference covers the sample or the result would be non-finite (the
+        law then keeps its state).
+        """
+        ref = self.reference(inputs.stamp)
+        if ref is None:
+            return None
+        try:
+            self.update(inputs, ref, dt)
+        except NonFiniteOutputError as exc:
+            self.reject(f'{self.joint}: sample {inputs.stamp} ns: {exc}')
+            return None
+        out = self.last_output
+        assert out is not None
         return self._enc.command(self.joint, inputs.stamp, out.v), out
+
+    def publish_output(self, stamp: int, index: int) -> None:
+        """Hosted: the command of the last :meth:`update` and (every n-th) the controller state."""
+        out = self.last_output
+        assert out is not None, 'update() first'
+        self.pub_cmd.publish(self._enc.command(self.joint, stamp, out.v))
+        self.publish_state(stamp, out, index)
 
     def publish_state(self, stamp: int, out: LawOutput, index: int) -> None:
         """``/<joint>/controller_state`` for the ``index``-th step, every n-th only."""
         data = self.state_bytes(stamp, out, index)
         if data is not None:
-            self.emit(self.pub_state, data)
+            self.pub_state.publish(data)
 
     def state_bytes(self, stamp: int, out: LawOutput, index: int) -> bytes | None:
         """The controller state of the ``index``-th step, when it is an n-th one."""
@@ -296,7 +280,8 @@ class VoltageController(Node):
     def _report(self) -> None:
         values = {'steps': self.steps, 'rejected_messages': self.rejected,
                   'saturated_steps': self.saturated_steps,
-                  'gains_changed_at_stamp_ns': self.gains_changed_at, **self.stepper.stats()}
+                  'gains_changed_at_stamp_ns': self.gains_changed_at,
+                  **(self.stepper.stats() if self.stepper is not None else {})}
         self.pub_diag.publish(diagnostic_array(
             self.get_clock().now().to_msg(), self.get_name(),
             DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running',
@@ -311,18 +296,14 @@ class LockstepStepper:
         self.min_subscribers = min_subscribers
         self.last_stamp: int | None = None
         self.last_cmd: bytes | None = None
-        self.last_v = 0.0
-        self.pending: Inputs | None = None
+        self.pending: JointInputs | None = None
         self._held_states: list[bytes] = []
         self.waiting_for_reference = 0
         self._held: bytes | None = None
         self._hold_timer: Any = None
 
-    def sample(self, inputs: Inputs, local: bool = False) -> None:
-        """Answer a new sample, re-send the answer to a repeated one, ignore an older one.
-
-        ``local``: the plant asks in memory and asks again until answered; nothing waits.
-        """
+    def sample(self, inputs: JointInputs) -> None:
+        """Answer a new sample, re-send the answer to a repeated one, ignore an older one."""
         node, last = self.node, self.last_stamp
         stamp = inputs.stamp
         problem = lockstep_stamp_problem(stamp, last, node.period_ns)
@@ -331,15 +312,10 @@ class LockstepStepper:
             return
         if last is not None and stamp <= last:
             if stamp == last and self.last_cmd is not None:
-                if local:
-                    node.answer = self.last_v
-                else:
-                    self._publish(self.last_cmd, None)  # the plant retransmitted: answer again
+                self._publish(self.last_cmd, None)  # the plant retransmitted: answer again
             return
         self.pending = inputs
         self._try()
-        if local:
-            self.pending = None
 
     def reference_arrived(self) -> None:
         """A window came: answer the sample that was waiting for it."""
@@ -359,7 +335,6 @@ class LockstepStepper:
         cmd, out = result
         self.last_stamp = inputs.stamp
         self.last_cmd = cmd
-        self.last_v = node.answer = out.v
         self._publish(cmd, node.state_bytes(inputs.stamp, out, inputs.stamp // node.period_ns))
 
     def _ready(self) -> bool:
@@ -386,9 +361,9 @@ class LockstepStepper:
             if state is not None and state not in self._held_states:
                 self._held_states.append(state)
             return
-        node.emit(node.pub_cmd, cmd)
+        node.pub_cmd.publish(cmd)
         if state is not None:
-            node.emit(node.pub_state, state)
+            node.pub_state.publish(state)
 
     def _release_held(self) -> None:
         node = self.node
@@ -423,8 +398,8 @@ class RealtimeStepper:
     def reference_arrived(self) -> None:
         """Nothing waits for the reference in real time."""
 
-    def sample(self, inputs: Inputs, local: bool = False) -> None:
-        """Answer a sample now, or skip it (``local``: asked in memory by the plant)."""
+    def sample(self, inputs: JointInputs) -> None:
+        """Answer a sample now, or skip it."""
         node = self.node
         now = time.time_ns()  # the ROS system clock (no simulated time in real time)
         stamp, last = inputs.stamp, self.last_stamp
@@ -444,8 +419,7 @@ class RealtimeStepper:
             self.skipped_no_reference += 1
             return
         cmd, out = result
-        node.answer = out.v
-        node.emit(node.pub_cmd, cmd)
+        node.pub_cmd.publish(cmd)
         self.latencies.append((time.time_ns() - stamp) / NS_PER_S)
         if last is not None and gap % node.period_ns == 0:
             self.unseen += gap // node.period_ns - 1

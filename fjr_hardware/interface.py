@@ -25,8 +25,10 @@ Rules every implementation keeps (the manager relies on them; a driver author mu
 - :meth:`HardwareInterface.on_deactivate` must leave 0 V on every motor.
 - In lockstep the manager's time is simulated: ``read(t_k, ε)`` with t_k = k·period_ns, and
   a simulated hardware advances its model by ``period`` with the voltages last written
-  before it returns the sample. In real time ``time_ns`` is the manager's clock at the call
-  and ``period_ns`` the time since the previous ``read``.
+  before it returns the sample. In real time the manager's clock is the ROS system clock at
+  its start, then the steady clock (no jumps); ``read``'s ``time_ns`` is the instant the
+  period began, t_0 + k·period (the call comes at or just after it; after missed periods k
+  jumps), ``write``'s ``time_ns`` the clock at the call, and ``period_ns`` the nominal period.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ import importlib
 from typing import Any, Mapping
 import xml.etree.ElementTree as ET
 
-from fjr_hardware.interface import HardwareInfo, HardwareInterface
+from fjr_hardware.interface import HardwareError, HardwareInfo, HardwareInterface
 
 #: Registered names -> ``module:Class``.
 REGISTRY: dict[str, str] = {
@@ -148,7 +148,10 @@ def load_hardware(plugin: str, *, joint_names: tuple[str, ...] = (),
     try:
         hw = cls()
         hw.on_init(info)
-        hw.on_configure()
     except (ValueError, TypeError) as exc:
         raise HardwareConfigError(f'hardware {chosen!r}: {exc}') from exc
+    try:
+        hw.on_configure()
+    except (ValueError, TypeError, HardwareError) as exc:
+        raise HardwareConfigError(f'hardware {chosen!r}: on_configure failed: {exc}') from exc
     return hw

@@ -180,8 +180,9 @@ class ControlLoop:
         assert sample is not None, 'read() first'
         stamp = sample.stamp_ns
         for j, c in enumerate(self.controllers):
-            if self.answered[j]:
-                continue
+            if self.answered[j] or (self.last_used[j] is not None
+                                    and stamp <= self.last_used[j]):
+                continue  # answered, or a sample not newer than the last one used
             ref = c.reference(stamp)
             if ref is None:
                 continue

@@ -73,6 +73,7 @@ class LoopStats:
         self._last_read: int | None = None
         self.latency = np.zeros(LATENCY_WINDOW)
         self._lat_i = 0
+        self._reported_i = 0
         self.jumps = np.zeros(n, dtype=np.int64)
         self.zeroed = [0] * n
         self._v_prev = np.zeros(n)
@@ -114,8 +115,12 @@ class LoopStats:
         """Periods the run spanned: the steps taken plus the missed ones."""
         return self.steps + self.missed
 
-    def values(self) -> dict[str, float | int | str]:
-        """The statistics as ``/diagnostics`` values (keys in docs/manager.md)."""
+    def values(self, since_last: bool = False) -> dict[str, float | int | str]:
+        """The statistics as ``/diagnostics`` values (keys in docs/manager.md).
+
+        Counters and moments are of the whole run; the latency percentiles too, or, with
+        ``since_last``, of the steps since the last such call (cheap enough between periods).
+        """
         ms = 1e-6
         p, e = self.periodicity, self.execution
         periods = self.periods
@@ -131,9 +136,12 @@ class LoopStats:
             'execution_time.mean_ms': e.mean * ms, 'execution_time.std_ms': e.std * ms,
             'execution_time.max_ms': (e.max if e.n else 0.0) * ms,
         }
-        k = min(self._lat_i, LATENCY_WINDOW)
+        k = min(self._lat_i - (self._reported_i if since_last else 0), LATENCY_WINDOW)
+        if since_last:
+            self._reported_i = self._lat_i
         if k:
-            lat = self.latency[:k] * ms
+            idx = np.arange(self._lat_i - k, self._lat_i) % LATENCY_WINDOW
+            lat = self.latency[idx] * ms
             out.update({'latency.p50_ms': float(np.percentile(lat, 50)),
                         'latency.p99_ms': float(np.percentile(lat, 99)),
                         'latency.max_ms': float(lat.max())})

@@ -109,7 +109,8 @@ class StopRequest:
 
 def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable[[], str],
              args: list[str] | None = None,
-             exit_code: Callable[[Node], int | None] = lambda node: None) -> int:
+             exit_code: Callable[[Node], int | None] = lambda node: None,
+             spin_with: Callable[[Node, Callable[[], bool]], None] | None = None) -> int:
     """The ``main()`` of an fjr node executable, in the shape of ros2/examples.
 
     ``--help`` prints ``help_text()``; otherwise ``rclpy.init``, build the node, spin until
@@ -145,6 +146,9 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
         Command line (default ``sys.argv``).
     exit_code : callable, optional
         The node's own exit code once it has finished, else None (keep spinning).
+    spin_with : callable, optional
+        ``spin_with(node, until)`` instead of :func:`spin` (a node that keeps its own pace:
+        the controller manager).
 
     Returns
     -------
@@ -162,7 +166,7 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
     code = 0
     try:
         node = make_node()
-        spin(node, until=lambda: stop.event.is_set() or exit_code(node) is not None)
+        (spin_with or spin)(node, lambda: stop.event.is_set() or exit_code(node) is not None)
         code = exit_code(node) or 0
     except ParameterStartupError as exc:
         code = report_startup_error(executable, exc)

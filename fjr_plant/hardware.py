@@ -98,8 +98,7 @@ class SimPlant(HardwareInterface):
         super().on_init(info)
         self.params = params
         try:
-            self.core = PlantCore(self.params, info.control_period_s,
-                                  warm_up=info.mode == 'realtime')
+            self.core = PlantCore(self.params, info.control_period_s)
         except PlantError as exc:
             raise ValueError(f'fjr/SimPlant: {exc}') from exc
         self.period_ns = round(info.control_period_s * 1e9)
@@ -115,6 +114,12 @@ class SimPlant(HardwareInterface):
         self._written = False
         self._t0 = None
         self._events.clear()
+
+    @property
+    def robot_description(self) -> str:
+        """The model as URDF (what the manager publishes on ``/robot_description``)."""
+        from fjr_plant.urdf import to_urdf
+        return to_urdf(self.params)
 
     def on_deactivate(self) -> None:
         """0 V on every motor from now on (pending writes dropped)."""

@@ -48,10 +48,6 @@ from fjr_plant.params import plant_params_from_ros
 
 #: Wall period [s] of the watchdog (start-up wait, lockstep retransmission and timeout).
 WATCHDOG_PERIOD_S = 0.01
-#: Composed lockstep: wall period [s] of the in-memory stepping loop, and the wall time [s]
-#: it steps before it lets the executor run the other callbacks.
-LOCAL_POLL_S = 0.001
-LOCAL_SLICE_S = 0.02
 #: Real time: samples whose answers are still being counted.
 PENDING_SAMPLES = 1000
 #: Real time: a tick this fraction of a period early still takes its sample (float rounding).
@@ -124,7 +120,6 @@ class PlantNode(Node):
                           for i, j in enumerate(self.names)]
         self.rejected = 0
         self.finished: RunFinished | None = None
-        self.local: list[Any] = []  # composed: the controllers served in memory, per joint
         #: True once the clock started (every subscriber and command publisher matched).
         self.started = False
         #: Steady-clock time [s] of the start (node creation, then the clock's start).
@@ -144,34 +139,6 @@ class PlantNode(Node):
             f'{self.mode} plant, {len(self.names)} joints, ε = {self.eps} s, '
             f'{self.core.kernel.substeps(self.eps)} RK4 substeps, '
             + (f'{self.n_steps} steps' if self.n_steps else 'no end'))
-
-    def attach_local(self, controllers: list[Any]) -> None:
-        """Composed: serve these controllers (one per joint, in joint order) in memory.
-
-        Each must have ``step_local(stamp, theta, theta_dot, theta_m, theta_m_dot, current)``
-        returning the voltage [V] or None, as
-        :meth:`fjr_controller.node.VoltageController.step_local`. Their commands still go
-        out on the command topics (for recorders); the plant applies the in-memory answer.
-        """
-        if len(controllers) != len(self.names):
-            raise ValueError(f'need one controller per joint {self.names}')
-        self.local = list(controllers)
-        for c in controllers:
-            c.serve_locally()
-        for sub in self._cmd_subs:  # the answers come in memory
-            self.destroy_subscription(sub)
-        self._cmd_subs = []
-        if self.mode == 'lockstep':
-            steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
-            self._local_timer = self.create_timer(LOCAL_POLL_S, self.loop.run_local,
-                                                  clock=steady)
-
-    def ask_local(self, i: int, stamp: int) -> float | None:
-        """Joint i's local controller's answer to the current sample (None: not yet)."""
-        x, n = self.core.measured(), len(self.names)
-        return self.local[i].step_local(stamp, float(x[i]), float(x[n + i]),
-                                        float(x[2 * n + i]), float(x[3 * n + i]),
-                                        float(x[4 * n + i]))
 
     # -- shared by both loops --------------------------------------------------------------
     def publish_sample(self, stamp: int) -> None:
@@ -282,8 +249,8 @@ class PlantNode(Node):
         self.loop.watchdog(now)
 
     def _on_command(self, joint: int, data: bytes) -> None:
-        if self.finished is not None or self.local:
-            return  # composed: the answers came in memory already
+        if self.finished is not None:
+            return
         name = self.names[joint]
         try:
             stamp, _, _, effort = self._readers[name].read(data)
@@ -366,25 +333,6 @@ class LockstepLoop:
         self.latencies.append(time.monotonic() - t_start)
         node.progress()
 
-    def run_local(self) -> None:
-        """Composed: step while every local controller answers, for one time slice."""
-        node = self.node
-        if not node.started or node.finished is not None:
-            return
-        deadline = time.monotonic() + LOCAL_SLICE_S
-        n = len(node.names)
-        while node.finished is None and time.monotonic() < deadline:
-            stamp = self.stamp()
-            for i in range(n):
-                if i not in self.commands:
-                    v = node.ask_local(i, stamp)
-                    if v is None:
-                        return  # waits for a reference window; asked again next poll
-                    self.commands[i] = v
-            for c in node.local:
-                c.flush()
-            self._advance()
-
     def watchdog(self, now: float) -> None:
         """Command timeout (exit 4) and retransmission of an unanswered sample."""
         node = self.node
@@ -398,7 +346,7 @@ class LockstepLoop:
                         f'{node.core.k} within {limit} = {node.p[limit]} s; stopping',
                         DiagnosticStatus.ERROR)
             return
-        if not node.local and now - self.published_at > node.p['lockstep.retransmit_period_s']:
+        if now - self.published_at > node.p['lockstep.retransmit_period_s']:
             # Start-up race or a sample lost under load: send the same sample again; the
             # controllers answer a repeated stamp with the same command.
             self.retransmits += 1
@@ -459,28 +407,10 @@ class RealtimeLoop:
         return self.node.get_clock().now().nanoseconds
 
     def start(self, now: float) -> None:
-        """Start the steady timer at the control rate; its first tick takes sample 0.
-
-        Composed (controllers served in memory), the process's own loop keeps the time
-        instead, as a controller manager does: :meth:`next_due` and :meth:`tick`.
-        """
+        """Start the steady timer at the control rate; its first tick takes sample 0."""
         self.started = True
-        if self.node.local:
-            return
         steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._timer = self.node.create_timer(self.node.eps, self._tick, clock=steady)
-
-    def next_due(self) -> float | None:
-        """Steady-clock time [s] of the next sample (None before the start)."""
-        if not self.started:
-            return None
-        if self.published_k < 0:
-            return time.monotonic()
-        return self.wall0 + (self.node.core.k + 1) * self.node.eps
-
-    def tick(self) -> None:
-        """One tick driven by the caller's clock (composed)."""
-        self._tick()
 
     def _anchor(self) -> None:
         """At the first tick: anchor the sample grid on the timer's own schedule.
@@ -491,7 +421,7 @@ class RealtimeLoop:
         node = self.node
         now = time.monotonic()
         ros_now = node.get_clock().now().nanoseconds
-        until_next = (self._timer.time_until_next_call() or 0) if self._timer else node.period_ns
+        until_next = self._timer.time_until_next_call() or 0
         scheduled = now + until_next / NS_PER_S - node.eps
         if not now - node.eps < scheduled <= now:
             scheduled = now
@@ -503,13 +433,6 @@ class RealtimeLoop:
         self.node.publish_sample(self.t0_ns + k * self.node.period_ns)
         self.published_k = k
         self.published += 1
-        if k == 0 and self.node.local:
-            for i in range(len(self.node.names)):
-                v = self.node.ask_local(i, self.t0_ns)
-                if v is not None:
-                    self.command(i, self.t0_ns, v)
-            for c in self.node.local:
-                c.flush()
 
     def zero(self, joints: list[int]) -> None:
         """0 V on these motors from now on (pending commands for them dropped)."""
@@ -587,18 +510,7 @@ class RealtimeLoop:
                         f'{self.served} of {core.k} periods served, {self.missed} samples '
                         'missed')
             return
-        if node.local:
-            # As a controller manager does: read, update every controller, write; then the
-            # sample and the commands go out on their topics for the record.
-            stamp = self.t0_ns + core.k * node.period_ns
-            self.published_k = core.k  # what the controllers answer is this sample
-            for i in range(len(node.names)):
-                v = node.ask_local(i, stamp)
-                if v is not None:
-                    self.command(i, stamp, v)
         self._publish(core.k)
-        for c in node.local:
-            c.flush()
         node.progress()
 
     def _timeouts(self, p: int, timeout: float) -> None:

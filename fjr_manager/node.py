@@ -1,0 +1,298 @@
+"""The controller manager node: owns the control loop (read hardware, update controllers, write).
+
+Loads the hardware class its configuration names (``hardware.plugin`` or the robot
+description's ``<ros2_control>`` block) and hosts one ``VoltageController`` node per joint
+(each keeps its parameters, live gains, controller state and diagnostics). It publishes
+``/joint_states``, ``/clock`` (lockstep) and its loop statistics on ``/diagnostics``; each
+hosted controller publishes its ``/<joint>/voltage_command`` once the step is written.
+Lockstep: simulated time, one step whenever every controller has its reference (bit-for-bit
+the same as ``fjr simulate`` with fjr/SimPlant). Real time: the manager keeps the period
+itself (fjr_manager/runner.py). Faults and the end put 0 V on every motor. Exit codes: 0
+done, 2 bad parameter, 3 divergence, 4 no reference, 5 not ready, 6 foreign publisher, 7
+hardware or controller fault, 8 statistics beyond error thresholds.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.srv import ListParameters
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from fjr_controller.node import VoltageController
+from fjr_hardware.loader import HardwareConfigError, load_hardware
+from fjr_manager.loop import ControlLoop
+from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS, thresholds_of
+from fjr_manager.stats import ERROR, verdict
+from fjr_msgs_py.cdr import ContractEncoder, encode_clock
+from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, CONTROLLER_STATE_FIELDS,
+                                  controller_node_name, DIAGNOSTICS, DIAGNOSTICS_QOS,
+                                  JOINT_STATES, LATCHED_QOS, MODES, ROBOT_DESCRIPTION,
+                                  STREAM_QOS)
+from fjr_msgs_py.convert import make_time, period_ns
+from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
+from fjr_msgs_py.params import node_help
+from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
+from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+from fjr_msgs_py.spin import run_node
+from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY, PlantDivergedError
+
+#: Exit code of a hardware or controller fault, and of statistics beyond an error threshold.
+EXIT_FAULT = 7
+EXIT_THRESHOLDS = 8
+#: Wall time [s] the final report may take to be acknowledged by every subscriber.
+FINAL_REPORT_ACK_S = 2.0
+_LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
+
+
+def _controller_args(cli_args: list[str] | None, name: str) -> list[str]:
+    """The manager's own ``--ros-args`` (params files, ``-p``) for a hosted controller."""
+    args = list(cli_args or [])
+    out = [a for i, a in enumerate(args) if not (a.startswith('__node:=') or (
+        a in ('-r', '--remap') and i + 1 < len(args) and args[i + 1].startswith('__node:=')))]
+    return (out or ['--ros-args']) + ['-r', f'__node:={name}']
+
+
+class ControllerManager(Node):
+    """The loop's owner (module docstring); stepped by :mod:`fjr_manager.runner`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('controller_manager',
+                         automatically_declare_parameters_from_overrides=True, **kwargs)
+        given = set(self.list_parameters([], ListParameters.Request.DEPTH_RECURSIVE).names)
+        p = declare_specs(self, MANAGER_SPECS, strict=False)
+        prefix = HARDWARE_PARAMS_PREFIX + '.'
+        unknown = sorted(n for n in given - {s.name for s in MANAGER_SPECS}
+                         if not n.startswith(prefix) and n != 'use_sim_time'
+                         and n != 'start_type_description_service')
+        if unknown:
+            raise ParameterStartupError(f'unknown parameter(s) for node {self.get_name()!r}: '
+                                        f'{", ".join(unknown)}')
+        if p['mode'] not in MODES:
+            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
+        self.p, self.mode, self.eps = p, p['mode'], p['control_period_s']
+        self.period_ns = period_ns(self.eps)
+        hw_params = {n[len(prefix):]: self.get_parameter(n).value for n in given
+                     if n.startswith(prefix)}
+        joints = tuple(p['joint_names'] or hw_params.get('joint_names') or ())
+        try:
+            self.hardware = load_hardware(p['hardware.plugin'], joint_names=joints,
+                                          parameters=hw_params, control_period_s=self.eps,
+                                          mode=self.mode,
+                                          robot_description=p['robot_description'])
+        except HardwareConfigError as exc:
+            raise ParameterStartupError(str(exc)) from exc
+        self.plugin = self.hardware.info.plugin
+        self.names = list(self.hardware.info.joint_names)
+        names = list(p['controllers'] or [controller_node_name(j) for j in self.names])
+        if len(names) != len(self.names):
+            raise ParameterStartupError(f"parameter 'controllers': one per joint {self.names}")
+        overrides = [Parameter('mode', value=self.mode),
+                     Parameter('control_period_s', value=self.eps)]
+        self.controllers = [VoltageController(
+            hosted=True, cli_args=_controller_args(kwargs.get('cli_args'), name),
+            parameter_overrides=[Parameter('joint', value=j), *overrides])
+            for name, j in zip(names, self.names)]
+        self.n_steps = round(p['duration_s'] / self.eps) if p['duration_s'] > 0 else 0
+        rt = self.mode == 'realtime'
+        self.loop = ControlLoop(
+            self.hardware, self.controllers, period_ns=self.period_ns, eps=self.eps,
+            hold_unanswered=rt, clock_ns=self.now_ns if rt else None,
+            command_timeout_ns=round(p['realtime.command_timeout_s'] * 1e9) if rt else 0,
+            jump_v=p['thresholds.chatter_jump_v'])
+        self.thresholds = thresholds_of(p)
+        self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
+        q = qos_profile(STREAM_QOS)
+        self.pub_state = self.create_publisher(JointState, JOINT_STATES, q)
+        self.pub_clock = self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS))
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
+                                              qos_profile(DIAGNOSTICS_QOS))
+        description = p['robot_description'] or getattr(self.hardware, 'robot_description', '')
+        if description:
+            self.create_publisher(String, ROBOT_DESCRIPTION, qos_profile(LATCHED_QOS)).publish(
+                String(data=description))
+        self.k = 0  # the next step (lockstep); real time: the last sample's grid index
+        self.t0_ns: int | None = None
+        self.started = False
+        self.finished: tuple[int, str] | None = None
+        self.wall0 = time.monotonic()
+        self.mono0_ns, self.ros0_ns = time.monotonic_ns(), time.time_ns()
+        self._waiting_since: float | None = None
+        self._answers = [0] * len(self.names)
+        self._last_report = self.wall0
+        self.get_logger().info(
+            f'{self.mode} controller manager: hardware {self.plugin}, joints {self.names}, '
+            f'ε = {self.eps} s, ' + (f'{self.n_steps} steps' if self.n_steps else 'no end'))
+
+    # -- start, one step, the end ------------------------------------------------------------
+    def ready(self) -> bool:
+        """Whether step 0 may go: every subscriber there (exit 5 after the startup timeout)."""
+        n, m = self.p['lockstep.min_subscribers'], self.p['lockstep.min_command_subscribers']
+        short = [JOINT_STATES] if self.pub_state.get_subscription_count() < n else []
+        short += [c.pub_cmd.topic_name for c in self.controllers
+                  if c.pub_cmd.get_subscription_count() < m]
+        short += [c.pub_state.topic_name for c in self.controllers
+                  if c.state_every and c.pub_state.get_subscription_count() < m]
+        if not short:
+            self.hardware.on_activate()
+            self.started, self.wall0 = True, time.monotonic()
+            self.mono0_ns, self.ros0_ns = time.monotonic_ns(), time.time_ns()
+            return True
+        if time.monotonic() - self.wall0 > self.p['lockstep.startup_timeout_s']:
+            self.finish(EXIT_NOT_READY, f'not ready after lockstep.startup_timeout_s = '
+                        f'{self.p["lockstep.startup_timeout_s"]} s: too few subscribers on '
+                        f'{", ".join(short)}', ERROR)
+        return False
+
+    def now_ns(self) -> int:
+        """The manager's real-time clock [ns]: the ROS system clock at the start, then steady."""
+        return self.ros0_ns + time.monotonic_ns() - self.mono0_ns
+
+    def step(self, period: int = 0) -> bool:
+        """One step (lockstep: False while a reference window is awaited); publishes it.
+
+        Real time: ``period`` is the index of the period the runner woke up for; the
+        hardware reads the instant it began, ``ros0_ns + period · ε``, and writes now.
+        """
+        loop = self.loop
+        stop = next((c.stop_code for c in self.controllers if c.stop_code is not None), None)
+        if stop is not None:
+            self.finish(EXIT_FOREIGN_PUBLISHER, 'a hosted controller stopped (foreign '
+                        'publisher); 0 V on every motor', ERROR)
+            return False
+        try:
+            if self.mode == 'lockstep':
+                if loop.sample is None:
+                    stamp = self.k * self.period_ns
+                    self.pub_clock.publish(encode_clock(stamp))
+                    loop.read(stamp)
+                    self._waiting_since = time.monotonic()
+                if not loop.update():
+                    return self._awaiting_reference()
+                res = loop.write(loop.sample.stamp_ns)
+            else:
+                loop.read(self.ros0_ns + period * self.period_ns)
+                loop.update()
+                res = loop.write(self.now_ns())
+                if self.t0_ns is None:
+                    self.t0_ns = res.sample.stamp_ns
+                self.k = round((res.sample.stamp_ns - self.t0_ns) / self.period_ns)
+        except Exception as exc:  # noqa: BLE001 - every fault ends the run at 0 V
+            self.finish(EXIT_DIVERGED if isinstance(exc, PlantDivergedError) else EXIT_FAULT,
+                        f'{loop.fault or exc}; run stopped', ERROR)
+            return False
+        self._publish(res)
+        if self.mode == 'lockstep':
+            self.k += 1
+            if self.n_steps and self.k > self.n_steps:
+                self.finish(0, f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
+                            f'{time.monotonic() - self.wall0:.2f} s wall')
+        elif self.n_steps and self.k >= self.n_steps:
+            self.finish_realtime()
+        return True
+
+    def _awaiting_reference(self) -> bool:
+        if time.monotonic() - self._waiting_since > self.p['lockstep.reference_timeout_s']:
+            missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
+            self.finish(EXIT_NO_COMMAND, f'no reference for {", ".join(missing)} at step '
+                        f'{self.k} within lockstep.reference_timeout_s = '
+                        f'{self.p["lockstep.reference_timeout_s"]} s (is the trajectory node '
+                        'running?)', ERROR)
+        return False
+
+    def _publish(self, res: Any) -> None:
+        stamp = res.sample.stamp_ns
+        self.pub_state.publish(self._enc.state(stamp, res.sample))
+        for j, c in enumerate(self.controllers):
+            if res.answered[j]:
+                c.publish_output(stamp, stamp // self.period_ns if self.mode == 'lockstep'
+                                 else self._answers[j])
+                self._answers[j] += 1
+
+    def finish_realtime(self) -> None:
+        """End a real-time run: its statistics against the error thresholds."""
+        level, crossed = verdict(self.loop.stats.values(), self.thresholds)
+        s = self.loop.stats
+        summary = (f'run complete: {self.k * self.eps:.3f} s at real time, {s.served} of '
+                   f'{s.periods} periods served, {s.missed} missed')
+        if level == ERROR:
+            self.finish(EXIT_THRESHOLDS, summary + '; statistics beyond the error thresholds: '
+                        + '; '.join(crossed), ERROR)
+        else:
+            self.finish(0, summary + ''.join('; ' + c for c in crossed), _LEVELS[level])
+
+    def finish(self, code: int, message: str, level: bytes | int = 0) -> None:
+        """End the run: 0 V on every motor (deactivate), the final report, the exit code."""
+        if self.finished is not None:
+            return
+        self.finished = (code, message)
+        try:
+            if self.started and self.loop.fault is None:
+                self.loop.deactivate()
+        except Exception:  # noqa: BLE001 - the fault is in loop.fault, reported below
+            message += f'; {self.loop.fault}'
+        message += '; 0 V on every motor'
+        self.report(level, message)
+        deadline = time.monotonic() + FINAL_REPORT_ACK_S
+        for pub in (self.pub_state, self.pub_clock, self.pub_diag,
+                    *(c.pub_cmd for c in self.controllers)):
+            pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
+        (self.get_logger().info if code == 0 else self.get_logger().error)(message)
+
+    def report(self, level: bytes | int, message: str, stats: dict | None = None) -> None:
+        """The loop statistics on ``/diagnostics`` (docs/manager.md); None: the whole run's."""
+        values: dict[str, Any] = {'hardware': self.plugin, 'fault': self.loop.fault or '-',
+                                  'sim_time_s': self.k * self.eps,
+                                  'wall_time_s': time.monotonic() - self.wall0,
+                                  **(stats or self.loop.stats.values())}
+        if isinstance(level, int):
+            level = _LEVELS[level]
+        stamp = (self.k * self.period_ns if self.mode == 'lockstep'
+                 else self.get_clock().now().nanoseconds)
+        self.pub_diag.publish(diagnostic_array(make_time(RCLPY_CLASSES, stamp),
+                                               'controller_manager', level, message,
+                                               self.plugin, values))
+
+    def progress(self) -> None:
+        """Every ``progress_period_s``: the statistics (and their threshold level)."""
+        now = time.monotonic()
+        if now - self._last_report < self.p['progress_period_s'] or self.finished:
+            return
+        self._last_report = now
+        stats = self.loop.stats.values(since_last=True)
+        level, crossed = verdict(stats, self.thresholds) if self.mode == 'realtime' else (0, [])
+        self.report(level, '; '.join(crossed) or 'running', stats)
+        self.get_logger().info(f't = {self.k * self.eps:.3f} s, {now - self.wall0:.1f} s wall')
+
+    def on_shutdown(self) -> None:
+        """Stopped from outside (a signal): 0 V on every motor and a final report."""
+        self.finish(0, 'stopped')
+
+    def destroy_node(self) -> None:
+        """Destroy the hosted controllers too."""
+        for c in self.controllers:
+            c.destroy_node()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``controller_manager``."""
+    from fjr_manager.runner import spin_manager
+    return run_node('controller_manager', ControllerManager, lambda: node_help(
+        'controller_manager', __doc__.strip().splitlines()[0] + ' ' + ' '.join(
+            __doc__.strip().split('\n\n')[1].split()), MANAGER_SPECS, extra=(
+            'Hardware parameters: hardware.params.<name>:=VALUE (see docs/manager.md).')),
+        args, exit_code=lambda node: node.finished[0] if node.finished else None,
+        spin_with=spin_manager)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

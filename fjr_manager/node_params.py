@@ -1,0 +1,73 @@
+"""Parameter specifications of the controller manager node (ROS-free data)."""
+
+from __future__ import annotations
+
+from fjr_manager.stats import Thresholds
+from fjr_msgs_py.params import ParamSpec
+
+#: Prefix of the parameters handed to the hardware class (``hardware.params.<name>``).
+HARDWARE_PARAMS_PREFIX = 'hardware.params'
+_T = Thresholds()
+_LEVEL_TEXT = {'warn': 'WARN', 'error': 'ERROR (and a non-zero exit)'}
+
+MANAGER_SPECS: list[ParamSpec] = [
+    ParamSpec('mode', 'string', 'lockstep (simulated time: each step when every controller '
+              'answered; /clock) or realtime (the manager paces the loop on the wall clock)',
+              default='lockstep'),
+    ParamSpec('control_period_s', 'double', 'control period ε of the loop [s]',
+              default=0.001, min=1e-6, max=1.0),
+    ParamSpec('duration_s', 'double', 'run length [s]; the manager exits at its end (0 = run '
+              'until stopped)', default=0.0, min=0.0, max=1e7),
+    ParamSpec('robot_description', 'string', 'the robot as URDF text: its <ros2_control> '
+              'block names the hardware plugin, its <param>s and the joints (fjr urdf writes '
+              'one)', default=''),
+    ParamSpec('joint_names', 'string_array', 'joints the loop drives (unset: the robot '
+              "description's <ros2_control> joints, else hardware.params.joint_names)",
+              optional=True),
+    ParamSpec('hardware.plugin', 'string', "the hardware class: fjr/SimPlant, fjr/Mock, "
+              "fjr/TopicBridge or package.module:Class ('': the robot description's "
+              '<plugin>, else fjr/SimPlant); hardware.params.<name> are its parameters',
+              default=''),
+    ParamSpec('controllers', 'string_array', 'node names of the hosted controllers, one per '
+              "joint in joint order (unset: '<joint>_controller')", optional=True),
+    ParamSpec('lockstep.min_subscribers', 'int', 'before step 0 (both modes), wait until '
+              '/joint_states has this many subscribers', default=0, min=0, max=1000),
+    ParamSpec('lockstep.min_command_subscribers', 'int', 'before step 0, wait until every '
+              'command topic (and controller-state topic) has this many subscribers (the '
+              'recorder)', default=0, min=0, max=1000),
+    ParamSpec('lockstep.startup_timeout_s', 'double', 'wall time [s] to wait for those '
+              'subscribers before giving up (exit 5)', default=120.0, min=1e-3, max=1e6),
+    ParamSpec('lockstep.reference_timeout_s', 'double', 'lockstep: wall time [s] a step may '
+              'wait for a reference window before the run stops (exit 4)',
+              default=10.0, min=1e-3, max=1e6),
+    ParamSpec('realtime.command_timeout_s', 'double', 'real time: a motor whose controller '
+              'has not answered for this long [s] gets 0 V', default=0.05, min=1e-6, max=1e3),
+    ParamSpec('realtime.priority', 'int', 'real time: SCHED_FIFO priority of the loop thread '
+              '(where the OS allows; logged either way); 0 = normal scheduling',
+              default=50, min=0, max=99),
+    ParamSpec('realtime.pin_cpu', 'bool', 'real time: run the loop on a CPU of its own (the '
+              'last one) where the OS allows', default=True),
+    ParamSpec('progress_period_s', 'double', 'wall period [s] of the statistics on '
+              '/diagnostics and the progress log line', default=2.0, min=0.01, max=1e4),
+    *(ParamSpec(f'thresholds.{key}.{level}', 'double',
+                f'real time: {_LEVEL_TEXT[level]} {what} (0 = off)', default=default, min=0.0,
+                max=top)
+      for key, what, top, warn, error in (
+          ('served_fraction', 'below this fraction of periods served', 1.0,
+           _T.served_fraction_warn, _T.served_fraction_error),
+          ('latency_p99_ms', 'above this p99 sample→command latency [ms]', 1e6,
+           _T.latency_p99_ms_warn, _T.latency_p99_ms_error),
+          ('chatter_jumps_per_s', 'above this many voltage jumps per second on the worst '
+           'joint', 1e6, _T.chatter_warn, _T.chatter_error))
+      for level, default in (('warn', warn), ('error', error))),
+    ParamSpec('thresholds.chatter_jump_v', 'double', 'a voltage change above this [V] between '
+              'consecutive periods is a jump', default=2.0, min=0.0, max=1e6),
+]
+
+
+def thresholds_of(p: dict) -> Thresholds:
+    """The :class:`Thresholds` of the declared parameter values."""
+    return Thresholds(p['thresholds.served_fraction.warn'], p['thresholds.served_fraction.error'],
+                      p['thresholds.latency_p99_ms.warn'], p['thresholds.latency_p99_ms.error'],
+                      p['thresholds.chatter_jumps_per_s.warn'],
+                      p['thresholds.chatter_jumps_per_s.error'])
