@@ -227,10 +227,12 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     """Run a scenario as a ROS 2 node graph."""
     from fjr_bringup.graph import run_and_report
+    from fjr_bringup.graph import manager_params_of
     return run_and_report(args.scenario, sets=args.sets, robot=args.robot,
                           duration=args.duration, out=args.out, realtime=args.realtime,
                           composed=args.composed, domain_id=args.domain_id,
-                          network=args.network, quiet=args.quiet, report_dir=args.report_dir)
+                          network=args.network, quiet=args.quiet, report_dir=args.report_dir,
+                          manager_params=manager_params_of(args.hardware, args.manager_sets))
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -281,7 +283,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--realtime', action='store_true',
                    help='free-running against the wall clock instead of simulated-time lockstep')
     p.add_argument('--composed', action='store_true',
-                   help='all nodes in one process on one executor (faster)')
+                   help='the controller manager: hardware (fjr/SimPlant by default) and '
+                   'controllers in one loop, one process (faster; docs/manager.md)')
+    p.add_argument('--hardware', default=None, metavar='PLUGIN',
+                   help='with --composed: the hardware class (fjr/SimPlant, fjr/Mock, '
+                   'fjr/TopicBridge or package.module:Class)')
+    p.add_argument('--manager-set', dest='manager_sets', action='append', default=[],
+                   metavar='NAME=VALUE', help='with --composed: a controller manager parameter '
+                   '(hardware.params.<name>, thresholds.* ...); repeatable')
     p.add_argument('--domain-id', type=_domain_id, default=None, metavar='ID',
                    help='ROS_DOMAIN_ID to use (default: a free one in 1-101)')
     p.add_argument('--network', action='store_true',

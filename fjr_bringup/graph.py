@@ -1,9 +1,11 @@
 """``fjr run``: the scenario as a ROS 2 node graph (launch is not available, so we start it).
 
 Starts the recorder, one voltage controller per joint, the trajectory node and the plant as
-separate processes (or, with ``--composed``, all in one process on one executor), waits
-until the run's duration is simulated, stops every process cleanly, checks exit codes and
-reports on the recorded bag.
+separate processes, or, with ``--composed``, the controller manager (``fjr_manager``: the
+loop, the hardware -- fjr/SimPlant by default -- and the controllers in one process; in
+lockstep the recorder and the trajectory node join it on its executor), waits until the
+run's duration is simulated, stops every process cleanly, checks exit codes and reports on
+the recorded bag.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ from fjr_bringup.simulate import controller_setting, run_info, steps_for
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
+
+#: The controller manager's node name (and process name in ``fjr run --composed``).
+MANAGER = 'controller_manager'
 
 #: Wall seconds allowed for start-up (discovery, imports, numba cache load).
 STARTUP_ALLOWANCE_S = 60.0
@@ -78,8 +83,15 @@ class GraphPlan:
 
 
 def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: bool,
-               composed: bool = False) -> GraphPlan:
-    """Node modules and ``--ros-args`` for the scenario (params file written to ``out_dir``)."""
+               composed: bool = False,
+               manager_params: dict[str, object] | None = None) -> GraphPlan:
+    """Node modules and ``--ros-args`` for the scenario (params file written to ``out_dir``).
+
+    ``composed``: the controller manager instead of the plant and the controller processes;
+    ``manager_params`` are its parameters (``hardware.plugin``, ``hardware.params.*``,
+    ``thresholds.*`` ...). With fjr/SimPlant (the default) the plant's model parameters
+    become its ``hardware.params.*``.
+    """
     names = scenario.joint_names
     eps = scenario.control_period
     n_steps = steps_for(duration, eps)
@@ -115,6 +127,8 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     # the first sample; a user who attaches a tool of their own may raise this with --set.
     plant.setdefault('lockstep.min_subscribers',
                      (0 if composed else n) + (2 if realtime else 1))
+    if composed:
+        _plan_manager(params, names, mode, duration, realtime, dict(manager_params or {}))
     params_file = write_params_file(params, out_dir / 'params.yaml')
 
     def ros_args(node: str) -> list[str]:
@@ -122,6 +136,13 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
 
     plan = GraphPlan()
     plan.nodes.append(NodeLaunch('fjr_bringup.recorder', 'recorder', ros_args('recorder')))
+    if composed:  # no __node remap: it would rename the hosted controllers too
+        plan.nodes.append(NodeLaunch('fjr_manager.node', MANAGER,
+                                     ['--ros-args', '--params-file', str(params_file)]))
+        plan.nodes.insert(1, NodeLaunch('fjr_controller.trajectory_node', 'trajectory',
+                                        ros_args('trajectory')))
+        plan.expect_self_exit = (MANAGER,) if realtime else (MANAGER, 'recorder')
+        return plan
     for j in names:
         node = controller_node_name(j)
         plan.nodes.append(NodeLaunch('fjr_controller.node', node, ros_args(node)))
@@ -131,6 +152,47 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     if realtime:
         plan.expect_self_exit = ('plant',)
     return plan
+
+
+def manager_params_of(hardware: str | None, sets: Sequence[str]) -> dict[str, object]:
+    """The controller manager's parameters of ``fjr run --hardware P --manager-set N=V``.
+
+    Raises
+    ------
+    FjrError
+        A parameter the manager does not declare (``hardware.params.*`` are passed through).
+    """
+    from fjr_bringup.scenario import parse_set
+    from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
+
+    out: dict[str, object] = {} if hardware is None else {'hardware.plugin': hardware}
+    known = {s.name for s in MANAGER_SPECS}
+    for item in sets:
+        node, name, value = parse_set(item)
+        if node not in (None, MANAGER) or not (
+                name in known or name.startswith(HARDWARE_PARAMS_PREFIX + '.')):
+            raise FjrError(f'--manager-set {item!r}: the controller manager has no parameter '
+                           f'{name!r} (see docs/manager.md)')
+        out[name] = value
+    return out
+
+
+def _plan_manager(params: dict, names: Sequence[str], mode: str, duration: float,
+                  realtime: bool, manager: dict[str, object]) -> None:
+    """The controller manager's section of the params file (see :func:`plan_graph`)."""
+    from fjr_hardware.loader import DEFAULT_PLUGIN
+    from fjr_plant.hardware import SIM_PLANT_PARAMETERS
+
+    cm = params.setdefault(MANAGER, {})
+    cm.update({'mode': mode, 'duration_s': float(duration), 'joint_names': list(names),
+               'lockstep.min_subscribers': 2 if realtime else 1,
+               'lockstep.min_command_subscribers': 1})
+    if manager.get('hardware.plugin', '') in ('', DEFAULT_PLUGIN):
+        cm.update({f'hardware.params.{k}': copy.deepcopy(v)
+                   for k, v in node_params(params, 'plant').items() if k in SIM_PLANT_PARAMETERS})
+    cm.update(copy.deepcopy(manager))
+    for node in ('recorder', 'trajectory'):  # /joint_states and /clock come from the manager
+        params.setdefault(node, {}).setdefault('expected_publishers.states', MANAGER)
 
 
 def _die_with_parent() -> None:
@@ -231,32 +293,34 @@ class GraphResult:
 
 def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
               realtime: bool = False, composed: bool = False, domain_id: int | None = None,
-              network: bool = False, echo_plant: bool = True) -> GraphResult:
-    """Run the node graph of ``scenario`` into ``out_dir``; raise FjrError on any fault."""
+              network: bool = False, echo_plant: bool = True,
+              manager_params: dict[str, object] | None = None) -> GraphResult:
+    """Run the node graph of ``scenario`` into ``out_dir``; raise FjrError on any fault.
+
+    ``composed``: the controller manager with ``manager_params`` (:func:`plan_graph`).
+    """
     out_dir = Path(out_dir)
     if out_dir.exists() and any(out_dir.iterdir()):
         raise FjrError(f'{out_dir} exists and is not empty; choose a new --out')
     (out_dir / 'logs').mkdir(parents=True, exist_ok=True)
     duration = scenario.duration if duration is None else float(duration)
-    plan = plan_graph(scenario, out_dir, duration, realtime, composed)
+    plan = plan_graph(scenario, out_dir, duration, realtime, composed, manager_params)
     lease = lease_domain(domain_id)
     env = ros_env(lease.domain_id, network)
     py = sys.executable
     procs = [NodeProcess(n.name, [py, '-m', n.module, *n.ros_args],
                          out_dir / 'logs' / f'{n.name}.log') for n in plan.nodes]
     self_exit = list(plan.expect_self_exit)
-    if composed:
-        # Plant and controllers share one process and one loop, as ros2_control's controller
-        # manager runs hardware and controllers. Lockstep: the recorder and the trajectory
-        # node too, on the same executor, which paces the loop to what the recorder takes.
-        # Real time: they keep processes of their own, off the control loop's CPU.
+    if composed and not realtime:
+        # Lockstep: the recorder and the trajectory node join the controller manager's
+        # process and executor, which paces the loop to what the recorder takes. Real time:
+        # they keep processes of their own, off the control loop's CPU, and the manager runs
+        # as `ros2 run fjr controller_manager` does.
         spec = out_dir / 'composed.json'
-        own = ('recorder', 'trajectory') if realtime else ()
-        spec.write_text(json.dumps([list(n) for n in plan.nodes if n.name not in own]))
-        procs = [p for p in procs if p.name in own] + [
-            NodeProcess('composed', [py, '-m', 'fjr_bringup.composed', str(spec)],
-                        out_dir / 'logs' / 'composed.log')]
-        self_exit = ['composed'] + [n for n in self_exit if n in own]
+        spec.write_text(json.dumps([list(n) for n in plan.nodes]))
+        procs = [NodeProcess(MANAGER, [py, '-m', 'fjr_bringup.composed', str(spec)],
+                             out_dir / 'logs' / f'{MANAGER}.log')]
+        self_exit = [MANAGER]
     by_name = {p.name: p for p in procs}
     t0 = time.monotonic()
     deadline = t0 + STARTUP_ALLOWANCE_S + WALL_PER_SIM_S * duration + (
@@ -270,7 +334,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
                 if main_thread else None)
     try:
         for p in procs:
-            _start(p, env, echo=echo_plant and p.name in ('plant', 'composed'))
+            _start(p, env, echo=echo_plant and p.name in ('plant', MANAGER))
         for name in self_exit:
             p = by_name[name]
             who, code = _wait(p, deadline, [q for q in procs if q is not p])
@@ -282,7 +346,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
                               + (' (foreign publisher)' if code == EXIT_FOREIGN_PUBLISHER
                                  else ''))
                 break
-            if name in ('plant', 'composed') and realtime and 'recorder' in by_name:
+            if name in ('plant', MANAGER) and realtime and 'recorder' in by_name:
                 _stop(by_name['recorder'])
     except (KeyboardInterrupt, _Terminated):
         failed.append('interrupted; the graph was stopped and the bag closed')
@@ -315,7 +379,8 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
                    duration: float | None = None, out: Path | None = None,
                    realtime: bool = False, composed: bool = False,
                    domain_id: int | None = None, network: bool = False, quiet: bool = False,
-                   report_dir: Path | None = None) -> int:
+                   report_dir: Path | None = None,
+                   manager_params: dict[str, object] | None = None) -> int:
     """``fjr run`` / ``fjr demo``: run the graph, print the metrics tables, optionally report.
 
     ``out``: the run directory (default :func:`default_graph_out`); ``report_dir``: also write
@@ -333,9 +398,12 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     duration = scenario.duration if duration is None else duration
     mode = 'real time' if realtime else 'lockstep (simulated time)'
     print(f'fjr run {scenario.name}: {duration:g} s, {mode}, '
-          f'{"composed" if composed else "separate processes"} -> {out}', flush=True)
+          f'{"controller manager" if composed else "separate processes"} -> {out}', flush=True)
+    if manager_params and not composed:
+        raise FjrError('--hardware and --manager-set need --composed (the controller manager)')
     res = run_graph(scenario, out, duration, realtime=realtime, composed=composed,
-                    domain_id=domain_id, network=network, echo_plant=not quiet)
+                    domain_id=domain_id, network=network, echo_plant=not quiet,
+                    manager_params=manager_params)
     metrics = run_metrics(read_run(res.bag))
     metrics.update(wall_s=res.wall_s, real_time_factor=duration / res.wall_s,
                    domain_id=res.domain_id)

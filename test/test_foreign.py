@@ -237,14 +237,15 @@ def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ro
     from fjr_bringup.simulate import simulate
 
     env = ros_env(ros_domain_id)
-    # The floods also subscribe /joint_states and the plant waits for the recorder and both
-    # of them: the run starts only once the graph has discovered the floods.
+    # The floods also subscribe /joint_states and the controller manager waits for the
+    # recorder and both of them: the run starts only once the graph has discovered the floods.
     floods = [_intruder(env, JOINT_STATES, 3000, 'garbage', 'flood_states', listen=True),
               _intruder(env, CMD, 2000, 'garbage', 'flood_commands', listen=True)]
     try:
-        sc = load_scenario('sim1', ['foreign_publishers=warn', 'plant:lockstep.min_subscribers=3'])
+        sc = load_scenario('sim1', ['foreign_publishers=warn'])
         res = run_graph(sc, tmp_path / 'run', duration=1.0, composed=True,
-                        domain_id=ros_domain_id, echo_plant=False)
+                        domain_id=ros_domain_id, echo_plant=False,
+                        manager_params={'lockstep.min_subscribers': 3})
     finally:
         for f in floods:
             stop_process(f)

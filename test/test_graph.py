@@ -262,6 +262,9 @@ def test_docs_parameter_tables_are_generated_from_the_specs():
     from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
     from fjr_msgs_py.params import spec_table
     from fjr_plant.node_params import PLANT_SPECS
-    readme = (Path(__file__).resolve().parents[1] / 'docs' / 'nodes.md').read_text()
+    from fjr_manager.node_params import MANAGER_SPECS
+    docs = Path(__file__).resolve().parents[1] / 'docs'
+    readme = (docs / 'nodes.md').read_text()
     for specs in (PLANT_SPECS, CONTROLLER_SPECS, TRAJECTORY_SPECS, RECORDER_SPECS):
         assert spec_table(specs) in readme
+    assert spec_table(MANAGER_SPECS) in (docs / 'manager.md').read_text()

@@ -14,8 +14,10 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from fjr_bringup.bag_read import read_run
+from fjr_bringup.errors import FjrError
 from fjr_bringup.graph import run_graph
 from fjr_bringup.scenario import load_scenario, write_params_file
 from fjr_controller.law import VoltageLaw
@@ -173,15 +175,37 @@ def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain
         ctx.try_shutdown()
 
 
+#: Thresholds off: a loaded machine must not fail a functional test.
+NO_THRESHOLDS = {f'thresholds.{k}.error': 0.0
+                 for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')}
+
+
 def test_composed_realtime_run_exits_by_itself(tmp_path, ros_domain_id):
+    """The controller manager in real time: it ends by itself, its statistics in the bag."""
     res = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=1.0, realtime=True,
-                    composed=True, domain_id=ros_domain_id, echo_plant=False)
+                    composed=True, domain_id=ros_domain_id, echo_plant=False,
+                    manager_params=NO_THRESHOLDS)
     assert all(code == 0 for code in res.returncodes.values()), res.returncodes
     run = read_run(res.bag)
-    final = [d for d in run.diagnostics if d['name'] == 'plant'
+    final = [d for d in run.diagnostics if d['name'] == 'controller_manager'
              and d['message'].startswith('run complete')]
-    assert final, 'no final plant report in the bag'
+    assert final, 'no final controller_manager report in the bag'
     v = final[-1]['values']
-    assert int(v['periods']) == 1000
-    assert int(v['served_periods']) <= int(v['periods'])
+    assert int(v['periods']) == 1001  # samples 0 … 1000, missed ones included
+    assert int(v['steps']) + int(v['missed_periods']) == 1001
+    assert int(v['served_periods']) <= int(v['steps'])
+    for key in ('periodicity.mean_ms', 'execution_time.max_ms', 'latency.p99_ms',
+                'served_fraction', 'overruns', 'chatter.jumps_per_s'):
+        assert key in v, key
+    assert v['fault'] == '-'
     assert all(np.isfinite(run.theta).ravel())
+
+
+def test_a_realtime_run_beyond_an_error_threshold_ends_non_zero(tmp_path, ros_domain_id):
+    """A p99 latency error threshold of 1 ns is crossed on any machine: exit 8, said so."""
+    with pytest.raises(FjrError) as err:
+        run_graph(load_scenario('sim1'), tmp_path / 'run', duration=0.3, realtime=True,
+                  composed=True, domain_id=ros_domain_id, echo_plant=False,
+                  manager_params={**NO_THRESHOLDS, 'thresholds.latency_p99_ms.error': 1e-6})
+    assert 'controller_manager exited with code 8' in str(err.value)
+    assert 'statistics beyond the error thresholds: latency.p99_ms' in str(err.value)
