@@ -74,7 +74,7 @@ def _stepping(out_dir: Path, diags: list[dict[str, Any]], composed: bool) -> dic
             v = d['values']
             return {'sim_s': _f(v.get('sim_time_s')), 'wall_s': _f(v.get('wall_time_s')),
                     'source': 'final /diagnostics'}
-    log_file = out_dir / 'logs' / ('composed.log' if composed else 'plant.log')
+    log_file = out_dir / 'logs' / ('controller_manager.log' if composed else 'plant.log')
     try:
         text = log_file.read_text(errors='replace')
     except OSError:
@@ -107,7 +107,7 @@ def graph_run(scenario: Scenario, duration: float, domain: int, realtime: bool,
                 'wall_s': rnd(time.monotonic() - t0)}
     cpu_children = children_rusage_s() - ru0
     run = read_run(res.bag)
-    diags = [d for d in run.diagnostics if d['name'] == 'plant']
+    diags = [d for d in run.diagnostics if d['name'] in ('plant', 'controller_manager')]
     step = _stepping(out_dir, diags, composed)
     out: dict[str, Any] = {
         'duration_s': duration, 'wall_s': rnd(res.wall_s),

@@ -52,9 +52,15 @@ def _offline(duration: float, root: Path, label: str, **sets: Any) -> dict[str, 
 
 
 def _plant_final(run: Any) -> dict[str, str]:
+    """The plant's final report, or the controller manager's in the plant's key names."""
+    from bench.manager_bench import manager_final
     final = [d for d in run.diagnostics if d['name'] == 'plant'
              and d['message'].startswith('run complete')]
-    return final[-1]['values'] if final else {}
+    if final:
+        return final[-1]['values']
+    v = manager_final(run)
+    return {**v, 'missed_steps': v.get('missed_periods', 0),
+            **{f'latency_{q}_ms': v.get(f'latency.{q}_ms', 'nan') for q in ('p50', 'p99', 'max')}}
 
 
 def _cli_wall(args: list[str], env: dict[str, str]) -> tuple[float, int, str]:
