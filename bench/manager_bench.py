@@ -5,10 +5,10 @@
   subprocesses one after the other, and bit-identity of the two bags;
 * real time at 1 kHz, 20 s: the manager with fjr/SimPlant, and with the UDP motor board of
   ``examples/udp_motor_board.py`` (a user class over real I/O, the board in its own
-  process): periods served, sample→command latency p50/p99/max, missed periods, overruns,
-  periodicity and execution time (the manager's final report), per-joint max |e| against
-  the offline (= lockstep) run of the same length, and chatter (jumps > 2 V per second,
-  t >= 1 s, from the bag).
+  process, SCHED_FIFO 40 where allowed): periods served, sample→command latency
+  p50/p99/max, missed periods, overruns, periodicity and execution time (the manager's
+  final report), per-joint max |e| against the offline (= lockstep) run of the same
+  length, and chatter (jumps > 2 V per second, t >= 1 s, from the bag).
 
 The machine may be shared: ``machine_load_during_section`` says how loaded it was.
 """
@@ -121,7 +121,8 @@ def run(quick: bool, domain: int) -> dict[str, Any]:
     base = simulate(load_scenario('sim1'), root / 'offline_rt', rt_s, bag=False).metrics['joints']
     rt = {'simplant': _realtime('simplant', rt_s, root, domain, base, {})}
     board = subprocess.Popen([sys.executable, str(ROOT / 'examples' / 'udp_motor_board.py'),
-                              '--port', '0', '--mode', 'realtime'], stdout=subprocess.PIPE,
+                              '--port', '0', '--mode', 'realtime', '--priority', '40'],
+                             stdout=subprocess.PIPE,
                              text=True, env=env)
     try:
         line = board.stdout.readline()

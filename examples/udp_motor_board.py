@@ -148,7 +148,15 @@ def board_main(argv: list[str] | None = None) -> int:
     ap.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     ap.add_argument('--period', type=float, default=0.001, help='control period [s]')
     ap.add_argument('--joints', default='joint1,joint2,joint3', help='toy model: joints')
+    ap.add_argument('--priority', type=int, default=0,
+                    help='SCHED_FIFO priority of the board process where the OS allows (0: none)')
     args = ap.parse_args(argv)
+    if args.priority:
+        import os
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.priority))
+        except (OSError, AttributeError) as exc:
+            print(f'board: no SCHED_FIFO ({exc})', file=sys.stderr)
     if args.model == 'full':
         model = _full_board(args.scenario, args.mode)
         names = tuple(model.info.joint_names)

@@ -47,6 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init()
     executor = make_executor()
     nodes = {}
+    manager = recorder = None
     code = 0
     try:
         for module, name, ros_args in plan:
@@ -81,6 +82,13 @@ def main(argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if manager is not None and manager.finished is None:
+            if rclpy.ok():
+                manager.on_shutdown()  # interrupted: 0 V on every motor, a final report
+            else:
+                manager.stop_hardware()  # the context is gone: 0 V on every motor at least
+        if recorder is not None:
+            recorder.close()  # idempotent: interrupted, what arrived is kept
         for node in nodes.values():
             node.destroy_node()
         rclpy.try_shutdown()

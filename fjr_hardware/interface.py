@@ -54,7 +54,7 @@ class HardwareInfo:
     Attributes
     ----------
     name : str
-        The ``<hardware>`` name (or the manager's ``hardware.name``).
+        The ``<ros2_control name=...>`` of the robot description ('hardware' without one).
     plugin : str
         The plugin string the class was found by.
     joint_names : tuple of str
@@ -64,7 +64,7 @@ class HardwareInfo:
         (as ros2_control hands them to C++ hardware), updated by the manager's
         ``hardware.params.<name>`` ROS parameters, which keep their ROS type (bool, int,
         float, str or a list of them). A class should accept both forms of a value:
-        :func:`param_value` parses a string as YAML (``'0.5'`` -> 0.5, ``'[1, 2]'`` -> a list).
+        :func:`param_value` reads both.
     control_period_s : float
         The loop's nominal period ε [s].
     mode : {'lockstep', 'realtime'}
@@ -148,12 +148,11 @@ class JointInputs:
 
 
 def param_value(value: Any) -> Any:
-    """A :attr:`HardwareInfo.parameters` value as a Python value: strings are parsed as YAML.
+    """A :attr:`HardwareInfo.parameters` value as a Python value.
 
-    Raises
-    ------
-    ValueError
-        When a string is not valid YAML.
+    A string is parsed as YAML (``'0.5'`` -> 0.5, ``'[1, 2]'`` -> a list, ``'1e-05'`` ->
+    1e-05, ``'measured'`` -> itself); a string YAML cannot parse (an XML document) stays the
+    string it is; any other value is returned as it is.
     """
     if not isinstance(value, str):
         return value
@@ -161,13 +160,13 @@ def param_value(value: Any) -> Any:
 
     try:
         out = yaml.safe_load(value)
-    except yaml.YAMLError as exc:
-        raise ValueError(f'not a YAML value: {value!r}') from exc
+    except yaml.YAMLError:
+        return value
     if isinstance(out, str):  # YAML 1.1 reads '1e-05' as a string
         try:
             return float(out)
         except ValueError:
-            return out
+            return value  # a string stays the string it was (not YAML-folded)
     return out
 
 

@@ -37,6 +37,7 @@ from fjr_hardware.interface import HardwareError, HardwareInterface, JointInputs
 from fjr_manager.stats import LoopStats
 
 NS_PER_S = 1_000_000_000
+_SAMPLE_FIELDS = ('theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current', 'joint_torque')
 
 
 class Controller(Protocol):
@@ -104,14 +105,16 @@ class ControlLoop:
     clock_ns : callable
         The clock sample stamps are on, for the sample→command latency (real time:
         ``time.time_ns``); None: latency = the step's own execution time (lockstep).
-    jump_v : float
-        A voltage change above this [V] between consecutive writes counts as a chatter jump.
+    jump_v, chatter_from_s : float
+        A voltage change above ``jump_v`` [V] between consecutive writes, ``chatter_from_s``
+        [s] or more after the first sample, counts as a chatter jump.
     """
 
     def __init__(self, hardware: HardwareInterface, controllers: Sequence[Controller], *,
                  period_ns: int, eps: float | None = None, hold_unanswered: bool = False,
                  command_timeout_ns: int = 0,
-                 clock_ns: Callable[[], int] | None = None, jump_v: float = 2.0) -> None:
+                 clock_ns: Callable[[], int] | None = None, jump_v: float = 2.0,
+                 chatter_from_s: float = 1.0) -> None:
         n = hardware.info.n
         if len(controllers) != n:
             raise ValueError(f'need one controller per joint {list(hardware.info.joint_names)}, '
@@ -129,7 +132,8 @@ class ControlLoop:
         self.answered = [False] * n
         self.sample: JointSample | None = None
         self.fault: str | None = None
-        self.stats = LoopStats(list(hardware.info.joint_names), self.period_ns, jump_v=jump_v)
+        self.stats = LoopStats(list(hardware.info.joint_names), self.period_ns, jump_v=jump_v,
+                               chatter_from_s=chatter_from_s)
         self._first_stamp: int | None = None
         self._t_read = 0
 
@@ -266,7 +270,14 @@ def _sample_problem(sample: JointSample, n: int) -> str:
     """Why ``sample`` is not a good one of n joints ('' when it is)."""
     if not isinstance(sample, JointSample):
         return f'read returned {type(sample).__name__}, not a JointSample'
-    for name in ('theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current', 'joint_torque'):
+    arrays = (sample.theta, sample.theta_dot, sample.theta_m, sample.theta_m_dot,
+              sample.current, sample.joint_torque)
+    try:
+        if np.isfinite(np.concatenate(arrays)).all() and all(a.shape == (n,) for a in arrays):
+            return ''  # the common case in one check
+    except (ValueError, TypeError, AttributeError):
+        pass
+    for name in _SAMPLE_FIELDS:
         a = getattr(sample, name)
         if np.shape(a) != (n,):
             return f'{name} has shape {np.shape(a)}, expected ({n},)'

@@ -19,29 +19,27 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.srv import ListParameters
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from fjr_controller.node import VoltageController
 from fjr_hardware.loader import HardwareConfigError, load_hardware
+from fjr_manager.hosting import declare_manager_parameters, host_controllers
 from fjr_manager.loop import ControlLoop
-from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS, thresholds_of
+from fjr_manager.node_params import MANAGER_SPECS, thresholds_of
 from fjr_manager.stats import ERROR, verdict
 from fjr_msgs_py.cdr import ContractEncoder, encode_clock
 from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, CONTROLLER_STATE_FIELDS,
-                                  controller_node_name, DIAGNOSTICS, DIAGNOSTICS_QOS,
+                                  DIAGNOSTICS, DIAGNOSTICS_QOS,
                                   JOINT_STATES, LATCHED_QOS, MODES, ROBOT_DESCRIPTION,
                                   STREAM_QOS)
 from fjr_msgs_py.convert import make_time, period_ns
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
-from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+from fjr_msgs_py.ros_params import ParameterStartupError
 from fjr_msgs_py.spin import run_node
 from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY, PlantDivergedError
 
@@ -53,35 +51,17 @@ FINAL_REPORT_ACK_S = 2.0
 _LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 
-def _controller_args(cli_args: list[str] | None, name: str) -> list[str]:
-    """The manager's own ``--ros-args`` (params files, ``-p``) for a hosted controller."""
-    args = list(cli_args or [])
-    out = [a for i, a in enumerate(args) if not (a.startswith('__node:=') or (
-        a in ('-r', '--remap') and i + 1 < len(args) and args[i + 1].startswith('__node:=')))]
-    return (out or ['--ros-args']) + ['-r', f'__node:={name}']
-
-
 class ControllerManager(Node):
     """The loop's owner (module docstring); stepped by :mod:`fjr_manager.runner`."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('controller_manager',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
-        given = set(self.list_parameters([], ListParameters.Request.DEPTH_RECURSIVE).names)
-        p = declare_specs(self, MANAGER_SPECS, strict=False)
-        prefix = HARDWARE_PARAMS_PREFIX + '.'
-        unknown = sorted(n for n in given - {s.name for s in MANAGER_SPECS}
-                         if not n.startswith(prefix) and n != 'use_sim_time'
-                         and n != 'start_type_description_service')
-        if unknown:
-            raise ParameterStartupError(f'unknown parameter(s) for node {self.get_name()!r}: '
-                                        f'{", ".join(unknown)}')
+        p, hw_params = declare_manager_parameters(self)
         if p['mode'] not in MODES:
             raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
         self.p, self.mode, self.eps = p, p['mode'], p['control_period_s']
         self.period_ns = period_ns(self.eps)
-        hw_params = {n[len(prefix):]: self.get_parameter(n).value for n in given
-                     if n.startswith(prefix)}
         joints = tuple(p['joint_names'] or hw_params.get('joint_names') or ())
         try:
             self.hardware = load_hardware(p['hardware.plugin'], joint_names=joints,
@@ -92,15 +72,8 @@ class ControllerManager(Node):
             raise ParameterStartupError(str(exc)) from exc
         self.plugin = self.hardware.info.plugin
         self.names = list(self.hardware.info.joint_names)
-        names = list(p['controllers'] or [controller_node_name(j) for j in self.names])
-        if len(names) != len(self.names):
-            raise ParameterStartupError(f"parameter 'controllers': one per joint {self.names}")
-        overrides = [Parameter('mode', value=self.mode),
-                     Parameter('control_period_s', value=self.eps)]
-        self.controllers = [VoltageController(
-            hosted=True, cli_args=_controller_args(kwargs.get('cli_args'), name),
-            parameter_overrides=[Parameter('joint', value=j), *overrides])
-            for name, j in zip(names, self.names)]
+        self.controllers = host_controllers(p['controllers'], self.names, self.mode, self.eps,
+                                            kwargs.get('cli_args'))
         self.n_steps = round(p['duration_s'] / self.eps) if p['duration_s'] > 0 else 0
         rt = self.mode == 'realtime'
         self.loop = ControlLoop(
@@ -126,6 +99,7 @@ class ControllerManager(Node):
         self.wall0 = time.monotonic()
         self.mono0_ns, self.ros0_ns = time.monotonic_ns(), time.time_ns()
         self._waiting_since: float | None = None
+        self._stopped = False
         self._answers = [0] * len(self.names)
         self._last_report = self.wall0
         self.get_logger().info(
@@ -224,8 +198,9 @@ class ControllerManager(Node):
         summary = (f'run complete: {self.k * self.eps:.3f} s at real time, {s.served} of '
                    f'{s.periods} periods served, {s.missed} missed')
         if level == ERROR:
+            errors = [c for c in crossed if 'error threshold' in c]
             self.finish(EXIT_THRESHOLDS, summary + '; statistics beyond the error thresholds: '
-                        + '; '.join(crossed), ERROR)
+                        + '; '.join(errors + [c for c in crossed if c not in errors]), ERROR)
         else:
             self.finish(0, summary + ''.join('; ' + c for c in crossed), _LEVELS[level])
 
@@ -234,10 +209,7 @@ class ControllerManager(Node):
         if self.finished is not None:
             return
         self.finished = (code, message)
-        try:
-            if self.started and self.loop.fault is None:
-                self.loop.deactivate()
-        except Exception:  # noqa: BLE001 - the fault is in loop.fault, reported below
+        if not self.stop_hardware():
             message += f'; {self.loop.fault}'
         message += '; 0 V on every motor'
         self.report(level, message)
@@ -246,6 +218,16 @@ class ControllerManager(Node):
                     *(c.pub_cmd for c in self.controllers)):
             pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
         (self.get_logger().info if code == 0 else self.get_logger().error)(message)
+
+    def stop_hardware(self) -> bool:
+        """0 V on every motor: deactivate the hardware, once (False if that failed)."""
+        if self.started and self.loop.fault is None and not self._stopped:
+            self._stopped = True
+            try:
+                self.loop.deactivate()
+            except Exception:  # noqa: BLE001 - the fault is in loop.fault
+                return False
+        return True
 
     def report(self, level: bytes | int, message: str, stats: dict | None = None) -> None:
         """The loop statistics on ``/diagnostics`` (docs/manager.md); None: the whole run's."""

@@ -54,9 +54,13 @@ class LoopStats:
         The nominal period.
     jump_v : float
         A change of a joint's voltage above this [V] between consecutive steps is a jump.
+    chatter_from_s : float
+        Jumps are counted from this long after the first sample on (the start-up transient
+        is not chatter; the metrics' chattering index starts at 1 s too).
     """
 
-    def __init__(self, joint_names: list[str], period_ns: int, jump_v: float = 2.0) -> None:
+    def __init__(self, joint_names: list[str], period_ns: int, jump_v: float = 2.0,
+                 chatter_from_s: float = 1.0) -> None:
         n = len(joint_names)
         self.names = joint_names
         self.period_ns = period_ns
@@ -75,6 +79,7 @@ class LoopStats:
         self._lat_i = 0
         self._reported_i = 0
         self.jumps = np.zeros(n, dtype=np.int64)
+        self.chatter_from_ns = round(chatter_from_s * 1e9)
         self.zeroed = [0] * n
         self._v_prev = np.zeros(n)
         self._dv = np.zeros(n)
@@ -104,7 +109,7 @@ class LoopStats:
                 self.served_in_time += 1
         self.latency[self._lat_i % LATENCY_WINDOW] = latency_ns
         self._lat_i += 1
-        if self.steps > 1:
+        if self.steps > 1 and stamp_ns - self.first_stamp >= self.chatter_from_ns:
             np.subtract(v, self._v_prev, out=self._dv)
             np.abs(self._dv, out=self._dv)
             self.jumps += self._dv > self.jump_v
@@ -124,7 +129,8 @@ class LoopStats:
         ms = 1e-6
         p, e = self.periodicity, self.execution
         periods = self.periods
-        span_s = periods * self.period_ns / 1e9
+        span_s = (self.last_stamp - self.first_stamp - self.chatter_from_ns) / 1e9 \
+            if self.steps else 0.0
         out: dict[str, float | int | str] = {
             'periods': periods, 'steps': self.steps, 'missed_periods': self.missed,
             'overruns': self.overruns, 'served_periods': self.served,
@@ -146,7 +152,7 @@ class LoopStats:
                         'latency.p99_ms': float(np.percentile(lat, 99)),
                         'latency.max_ms': float(lat.max())})
         worst = int(np.argmax(self.jumps)) if self.jumps.size else 0
-        out['chatter.jumps_per_s'] = float(self.jumps[worst] / span_s) if span_s else 0.0
+        out['chatter.jumps_per_s'] = float(self.jumps[worst] / span_s) if span_s > 0 else 0.0
         out['chatter.worst_joint'] = self.names[worst] if self.names else '-'
         for j, name in enumerate(self.names):
             out[f'zeroed_periods.{name}'] = self.zeroed[j]

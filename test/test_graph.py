@@ -82,8 +82,11 @@ def test_composed_graph_is_bit_identical(lockstep, tmp_path, ros_domain_id):
                                   separate.controller_state['vd_hat'])
 
 
-def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id):
+@pytest.mark.parametrize('composed', [False, True], ids=['six_processes', 'manager'])
+def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, composed):
     """kp of joint2 is changed on the running controller; the recorded run follows.
+
+    Six processes, or the controller manager (the controller hosted in its process).
 
     Bounds that hold however the processes are scheduled: the tuner sends the request after
     it saw sample s0, and the plant publishes s0 only after every controller answered
@@ -109,10 +112,11 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id):
     # The tuner subscribes to /joint_states, and the plant waits for one subscriber more
     # than the graph has, so step 0 waits until the tuner is discovered (no race).
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id))
+    wait = (['--composed', '--manager-set', 'lockstep.min_subscribers=2'] if composed
+            else ['--set', 'plant:lockstep.min_subscribers=5'])
     proc = subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1',
                              '--duration', '600', '--out', str(out), '--domain-id',
-                             str(ros_domain_id), '--quiet', '--set',
-                             'plant:lockstep.min_subscribers=5'],
+                             str(ros_domain_id), '--quiet', *wait],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     rclpy.init()

@@ -224,7 +224,7 @@ def test_lockstep_step_refuses_a_missing_reference():
 
 
 def test_loop_statistics_and_thresholds():
-    st = LoopStats(list(NAMES), PNS, jump_v=2.0)
+    st = LoopStats(list(NAMES), PNS, jump_v=2.0, chatter_from_s=0.0)
     v = np.zeros(3)
     t = 0
     for k in (0, 1, 2, 5, 6):  # periods 3 and 4 missed
@@ -237,13 +237,21 @@ def test_loop_statistics_and_thresholds():
     assert out['periodicity.mean_ms'] == pytest.approx(1.0)
     assert out['execution_time.max_ms'] == pytest.approx(0.2)
     assert out['latency.p99_ms'] == pytest.approx(0.3)
-    assert out['chatter.jumps_per_s'] == pytest.approx(1 / 0.007)
+    assert out['chatter.jumps_per_s'] == pytest.approx(1 / 0.006)  # one jump in t0 … t6
     assert out['overruns'] == 0
     assert verdict(out, Thresholds(0, 0, 0, 0, 0, 0)) == (OK, [])
     level, said = verdict(out, Thresholds(0.9, 0.5, 0, 0, 0, 0))
     assert level == WARN and 'served_fraction' in said[0]
     level, said = verdict(out, Thresholds(0, 0, 0, 0.25, 0, 0))
     assert level == ERROR and any('latency.p99_ms' in s for s in said)
+    late = LoopStats(list(NAMES), PNS, chatter_from_s=0.004)  # the jump at t5 counts, …
+    early = LoopStats(list(NAMES), PNS, chatter_from_s=0.0055)  # … or not
+    for st in (late, early):
+        v = np.zeros(3)
+        for k in (0, 1, 2, 5, 6):
+            v = v + (3.0 if k == 5 else 0.0)
+            st.record(k * PNS, k * PNS, k * PNS + 1, 1, v, served=True)
+    assert late.jumps.tolist() == [1, 1, 1] and early.jumps.tolist() == [0, 0, 0]
 
 
 # -- the plugin loader ------------------------------------------------------------------------

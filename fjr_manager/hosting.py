@@ -1,0 +1,60 @@
+"""What the controller manager node builds at its start: its parameters, its controllers."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+from rcl_interfaces.srv import ListParameters
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from fjr_controller.node import VoltageController
+from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
+from fjr_msgs_py.contract import controller_node_name
+from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+
+#: Parameters rclpy declares on every node itself.
+_RCLPY = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+def declare_manager_parameters(node: Node) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Declare :data:`MANAGER_SPECS`; return their values and the ``hardware.params.*``.
+
+    Raises
+    ------
+    ParameterStartupError
+        A parameter set that is neither declared nor ``hardware.params.<name>``.
+    """
+    given = set(node.list_parameters([], ListParameters.Request.DEPTH_RECURSIVE).names)
+    p = declare_specs(node, MANAGER_SPECS, strict=False)
+    prefix = HARDWARE_PARAMS_PREFIX + '.'
+    unknown = sorted(n for n in given - {s.name for s in MANAGER_SPECS} - _RCLPY
+                     if not n.startswith(prefix))
+    if unknown:
+        raise ParameterStartupError(f'unknown parameter(s) for node {node.get_name()!r}: '
+                                    f'{", ".join(unknown)}')
+    return p, {n[len(prefix):]: node.get_parameter(n).value for n in given
+               if n.startswith(prefix)}
+
+
+def controller_args(cli_args: Sequence[str] | None, name: str) -> list[str]:
+    """The manager's own ``--ros-args`` (params files, ``-p``) for a hosted controller."""
+    args = list(cli_args or [])
+    out = [a for i, a in enumerate(args) if not (a.startswith('__node:=') or (
+        a in ('-r', '--remap') and i + 1 < len(args) and args[i + 1].startswith('__node:=')))]
+    return (out or ['--ros-args']) + ['-r', f'__node:={name}']
+
+
+def host_controllers(names: Sequence[str] | None, joints: Sequence[str], mode: str, eps: float,
+                     cli_args: Sequence[str] | None) -> list[VoltageController]:
+    """One hosted ``VoltageController`` per joint, with the manager's mode and period.
+
+    ``names``: their node names (default ``<joint>_controller``).
+    """
+    names = list(names or [controller_node_name(j) for j in joints])
+    if len(names) != len(joints):
+        raise ParameterStartupError(f"parameter 'controllers': one per joint {list(joints)}")
+    common = [Parameter('mode', value=mode), Parameter('control_period_s', value=eps)]
+    return [VoltageController(hosted=True, cli_args=controller_args(cli_args, name),
+                              parameter_overrides=[Parameter('joint', value=j), *common])
+            for name, j in zip(names, joints)]
