@@ -1,8 +1,9 @@
 """Section ``manager``: the controller manager's targets (issue 20), side by side in one run.
 
 * lockstep, 10 s of sim1: the whole ``fjr run sim1 --composed`` command (the manager with
-  fjr/SimPlant, start-up included) against the whole ``fjr simulate sim1`` command, timed as
-  subprocesses one after the other, and bit-identity of the two bags;
+  fjr/SimPlant, start-up included) and the six-process ``fjr run sim1`` against the whole
+  ``fjr simulate sim1`` command, timed as subprocesses one after the other, and
+  bit-identity of the manager's bag with simulate's;
 * real time at 1 kHz, 20 s: the manager with fjr/SimPlant, and with the UDP motor board of
   ``examples/udp_motor_board.py`` (a user class over real I/O, the board in its own
   process, SCHED_FIFO 40 where allowed): periods served, sample→command latency
@@ -68,6 +69,13 @@ def _lockstep(duration: float, root: Path, env: dict[str, str], domain: int) -> 
                                   '--out', str(root / 'manager'), '--domain-id', str(domain),
                                   '--quiet'], env)
     out['manager'] = {'whole_command_wall_s': rnd(wall), 'exit_code': code}
+    log(f'manager lockstep: fjr run sim1 --duration {duration:g} (six processes)')
+    wall6, code6, _ = _cli_wall(['run', 'sim1', '--duration', str(duration), '--out',
+                                 str(root / 'six'), '--domain-id', str(domain), '--quiet'], env)
+    out['six_processes'] = {'whole_command_wall_s': rnd(wall6), 'exit_code': code6}
+    if code6 == 0:
+        out['ratio_six_processes_over_simulate'] = rnd(wall6 / out['simulate'][
+            'whole_command_wall_s'], 3)
     if code == 0 and out['simulate']['exit_code'] == 0:
         a, b = read_run(root / 'simulate' / 'bag'), read_run(root / 'manager' / 'bag')
         out['manager']['bit_identical_to_simulate'] = bool(all(

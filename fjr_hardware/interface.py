@@ -6,8 +6,11 @@ lifecycle (init, configure, activate, deactivate, cleanup, error) and one ``read
 ``write`` per control period, called by the manager's loop in this order::
 
     sample_k = hw.read(t_k, period)          # measurements taken at t_k
-    v_k      = [c.update(sample_k, ...) ...] # every controller, pure
-    hw.write(t_k, period, v_k)               # v_k applied from now until the next write
+    v_k      = [c.update(JointInputs.of(sample_k, j), reference_j, dt_j) ...]  # pure
+    hw.write(t, period, v_k)                 # v_k applied from now until the next write
+
+(``fjr_manager.loop.ControlLoop`` is that loop; docs/manager.md the guide for driver
+writers.)
 
 A class implementing it is chosen by the ``<ros2_control><hardware><plugin>`` element of the
 robot description or by the manager's ``hardware.plugin`` parameter, either by a registered
@@ -16,12 +19,16 @@ name (``fjr/SimPlant``, ``fjr/Mock``, ``fjr/TopicBridge``) or as ``module:Class`
 Rules every implementation keeps (the manager relies on them; a driver author must too):
 
 - ``read`` returns the measurements of one instant, stamped with that instant
-  (:attr:`JointSample.stamp_ns`, on the manager's clock: simulated time in lockstep, the ROS
-  system clock in real time). It never returns a sample older than the previous one.
+  (:attr:`JointSample.stamp_ns`, on the manager's clock: simulated time in lockstep, see
+  below in real time), every array of shape (n,) and finite (else the manager writes 0 V to
+  every motor and stops). It never returns a sample older than the previous one.
 - ``write`` takes one finite voltage per joint [V], in :attr:`HardwareInfo.joint_names`
   order, to hold until the next ``write``. The manager clips nothing: the controllers do.
-- Any exception from ``read``/``write`` is a hardware fault: the manager calls
-  :meth:`HardwareInterface.on_error`, which must leave 0 V on every motor it can reach.
+- Any exception from ``read``/``write`` is a hardware fault (raise :class:`HardwareError`
+  with a message a user can act on): the manager calls :meth:`HardwareInterface.on_error`,
+  which must leave 0 V on every motor it can reach, and stops. ``on_init`` raises
+  ``ValueError`` naming a bad parameter; ``on_configure`` ``HardwareError`` or
+  ``ValueError`` (the manager then exits 2, naming the plugin).
 - :meth:`HardwareInterface.on_deactivate` must leave 0 V on every motor.
 - In lockstep the manager's time is simulated: ``read(t_k, ε)`` with t_k = k·period_ns, and
   a simulated hardware advances its model by ``period`` with the voltages last written
