@@ -102,6 +102,22 @@ def evaluate_targets(doc: dict[str, Any]) -> dict[str, Any]:
               _get(doc, 'realtime', 'lockstep', mode, 'whole_command_wall_s'), True,
               {'bit_identical': _get(doc, 'realtime', 'lockstep', mode,
                                      'bit_identical_to_simulate')})
+    for hw, prefix in (('simplant', 'manager_rt'), ('udp_board', 'manager_udp')):
+        rt = _get(doc, 'manager', 'realtime', hw) or {}
+        joints = (rt.get('per_joint') or {}).values()
+        if f'{prefix}_served' in TARGETS:
+            judge(f'{prefix}_served', rt.get('served_fraction'), False)
+        if f'{prefix}_latency_p99' in TARGETS:
+            judge(f'{prefix}_latency_p99', rt.get('latency_p99_ms'), True)
+        for key, name in (('max_abs_error_ratio_to_lockstep', 'error_ratio'),
+                          ('chattering_steps_per_s', 'chatter')):
+            judge(f'{prefix}_{name}', max((j[key] for j in joints), default=None), True)
+    judge('manager_lockstep_ratio',
+          _get(doc, 'manager', 'lockstep', 'ratio_manager_over_simulate'), True,
+          {'bit_identical': _get(doc, 'manager', 'lockstep', 'manager',
+                                 'bit_identical_to_simulate')})
+    judge('six_processes_lockstep_ratio',
+          _get(doc, 'manager', 'lockstep', 'ratio_six_processes_over_simulate'), True)
     return out
 
 
