@@ -108,3 +108,11 @@ def test_manager_set_refuses_an_unknown_name():
         manager_params_of(None, ['nope=1'])
     assert manager_params_of('fjr/Mock', ['hardware.params.amps_per_volt=2']) == {
         'hardware.plugin': 'fjr/Mock', 'hardware.params.amps_per_volt': 2}
+
+
+def test_hardware_options_need_the_manager(tmp_path):
+    from fjr_bringup.graph import run_and_report
+
+    with pytest.raises(FjrError, match='need --composed'):
+        run_and_report('sim1', out=tmp_path / 'run',
+                       manager_params={'hardware.plugin': 'fjr/Mock'})
