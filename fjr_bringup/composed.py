@@ -24,6 +24,8 @@ from fjr_msgs_py.spin import make_executor
 SPIN_PERIOD_S = 0.1
 #: Wall time [s] the recorder gets, after the manager finished, to receive the last stamp.
 RECORDER_DRAIN_S = 10.0
+#: Wall time [s] without a new message after which what has arrived counts as recorded.
+DRAIN_IDLE_S = 0.2
 
 #: Module of the plan -> the node class it runs.
 NODE_CLASSES = {
@@ -75,6 +77,16 @@ def main(argv: list[str] | None = None) -> int:
             while (code == 0 and recorder.stop_after_stamp_ns and not recorder.finished
                    and rclpy.ok() and time.monotonic() < deadline):
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            # Then until nothing new arrived for DRAIN_IDLE_S: after a fault the manager's
+            # final report is the last message, and other callbacks on this executor (the
+            # trajectory's timers) must not count as "nothing pending".
+            idle_since = time.monotonic()
+            while (rclpy.ok() and time.monotonic() - idle_since < DRAIN_IDLE_S
+                   and time.monotonic() < deadline):
+                before = recorder.received
+                executor.spin_once(timeout_sec=DRAIN_IDLE_S / 4)
+                if recorder.received != before:
+                    idle_since = time.monotonic()
             recorder.drain(executor)
             recorder.close()
     except ParameterStartupError as exc:
