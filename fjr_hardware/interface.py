@@ -186,6 +186,10 @@ class HardwareInterface(ABC):
     """
 
     info: HardwareInfo
+    #: True for a hardware whose own driver publishes ``/joint_states`` (and ``/clock`` in
+    #: lockstep) on the graph, as the topic contract's driver does (``fjr/TopicBridge``):
+    #: the manager then does not publish them a second time.
+    publishes_states: bool = False
 
     def on_init(self, info: HardwareInfo) -> None:
         """Take the configuration; check the parameters (raise ``ValueError`` with a reason)."""

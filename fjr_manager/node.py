@@ -146,7 +146,8 @@ class ControllerManager(Node):
             if self.mode == 'lockstep':
                 if loop.sample is None:
                     stamp = self.k * self.period_ns
-                    self.pub_clock.publish(encode_clock(stamp))
+                    if not self.hardware.publishes_states:
+                        self.pub_clock.publish(encode_clock(stamp))
                     loop.read(stamp)
                     self._waiting_since = time.monotonic()
                 if not loop.update():
@@ -184,7 +185,8 @@ class ControllerManager(Node):
 
     def _publish(self, res: Any) -> None:
         stamp = res.sample.stamp_ns
-        self.pub_state.publish(self._enc.state(stamp, res.sample))
+        if not self.hardware.publishes_states:
+            self.pub_state.publish(self._enc.state(stamp, res.sample))
         for j, c in enumerate(self.controllers):
             if res.answered[j]:
                 c.publish_output(stamp, stamp // self.period_ns if self.mode == 'lockstep'
