@@ -140,7 +140,7 @@ class ControllerManager(Node):
         stop = next((c.stop_code for c in self.controllers if c.stop_code is not None), None)
         if stop is not None:
             self.finish(EXIT_FOREIGN_PUBLISHER, 'a hosted controller stopped (foreign '
-                        'publisher); 0 V on every motor', ERROR)
+                        'publisher)', ERROR)
             return False
         try:
             if self.mode == 'lockstep':
