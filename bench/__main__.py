@@ -14,7 +14,7 @@ from typing import Any, Callable
 from bench.common import bench_domain, LoadMonitor, log, set_ros_env, system_info
 
 SECTIONS = ('dynamics', 'offline', 'studies', 'graph_lockstep', 'graph_realtime', 'realtime',
-            'latency_budget')
+            'latency_budget', 'manager')
 
 #: Project targets (stated by the project lead) and how each is judged: bench/targets.json.
 TARGETS: dict[str, dict[str, Any]] = json.loads(
@@ -102,6 +102,22 @@ def evaluate_targets(doc: dict[str, Any]) -> dict[str, Any]:
               _get(doc, 'realtime', 'lockstep', mode, 'whole_command_wall_s'), True,
               {'bit_identical': _get(doc, 'realtime', 'lockstep', mode,
                                      'bit_identical_to_simulate')})
+    for hw, prefix in (('simplant', 'manager_rt'), ('udp_board', 'manager_udp')):
+        rt = _get(doc, 'manager', 'realtime', hw) or {}
+        joints = (rt.get('per_joint') or {}).values()
+        if f'{prefix}_served' in TARGETS:
+            judge(f'{prefix}_served', rt.get('served_fraction'), False)
+        if f'{prefix}_latency_p99' in TARGETS:
+            judge(f'{prefix}_latency_p99', rt.get('latency_p99_ms'), True)
+        for key, name in (('max_abs_error_ratio_to_lockstep', 'error_ratio'),
+                          ('chattering_steps_per_s', 'chatter')):
+            judge(f'{prefix}_{name}', max((j[key] for j in joints), default=None), True)
+    judge('manager_lockstep_ratio',
+          _get(doc, 'manager', 'lockstep', 'ratio_manager_over_simulate'), True,
+          {'bit_identical': _get(doc, 'manager', 'lockstep', 'manager',
+                                 'bit_identical_to_simulate')})
+    judge('six_processes_lockstep_ratio',
+          _get(doc, 'manager', 'lockstep', 'ratio_six_processes_over_simulate'), True)
     return out
 
 
@@ -138,6 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     from bench import realtime_bench
     runners['realtime'] = graph(realtime_bench.run_realtime)
     runners['latency_budget'] = lambda: realtime_bench.run_latency_budget(args.quick)
+    from bench import manager_bench
+    runners['manager'] = graph(manager_bench.run)
     for name in only:
         log(f'=== {name}')
         mon = LoadMonitor().start()

@@ -35,12 +35,20 @@ class ExitCode(IntEnum):
                    'last good state, the recording up to it is kept.')
     NO_COMMAND = 4, ('Lockstep: a controller did not answer within '
                      '`lockstep.command_timeout_s` (step 0: `lockstep.startup_timeout_s`); the '
-                     'plant names the joint and the step.')
+                     'plant names the joint and the step. The controller manager: no reference '
+                     'window within its timeout (is the trajectory node running?).')
     NOT_READY = 5, ('The graph (every state subscriber and command publisher) was not ready '
                     'within `lockstep.startup_timeout_s`.')
     FOREIGN_PUBLISHER = 6, ('A foreign publisher on a consumed topic with `foreign_publishers '
                             '= stop`: the consuming node names topic and node and ends the '
                             'run (the real-time plant puts 0 V on the affected motors first).')
+    HARDWARE_FAULT = 7, ('The controller manager stopped on a fault: a hardware `read`/`write` '
+                         'error, a non-finite sample, a failing controller or a non-finite '
+                         'voltage; 0 V was written to every motor first and the fault is '
+                         'named on `/diagnostics` (ERROR) and in the last line.')
+    THRESHOLDS = 8, ('A real-time controller-manager run whose loop statistics crossed an '
+                     'error threshold (served fraction, sample->command latency p99, chatter); '
+                     'the last line names each one.')
     INTERRUPTED = 130, ('`fjr` stopped by Ctrl-C in a command that does not handle it itself '
                         '(128 + SIGINT, the shell\'s convention); `fjr run` stops its graph '
                         'and returns 2 instead.')
