@@ -54,6 +54,19 @@ class _ControllerAction(argparse.Action):
         namespace.sets = [*getattr(namespace, 'sets', []), f'controller={values}']
 
 
+def _latency_args(p: argparse.ArgumentParser) -> None:
+    """``--latency``, ``--jitter``, ``--drop``: the latency emulator (simulate, tune)."""
+    lat = p.add_argument_group(
+        'latency emulator', 'emulate a real-time loop: each command takes effect part-way '
+        'through its period, as on hardware (default: at the sample, as in lockstep)')
+    lat.add_argument('--latency', type=_non_negative_ms, default=None, metavar='MS',
+                     help='sample-to-command latency [ms] (may exceed one period)')
+    lat.add_argument('--jitter', type=_non_negative_ms, default=0.0, metavar='MS',
+                     help='extra latency, uniform in [0, MS) per joint and step')
+    lat.add_argument('--drop', type=_probability, default=0.0, metavar='P',
+                     help='probability that a controller skips a sample (voltage held)')
+
+
 def _engine_args(p: argparse.ArgumentParser) -> None:
     """Where the runs of a study or a tuning go: local workers or a Dask scheduler."""
     p.add_argument('--workers', type=_count, default=None, metavar='N',
@@ -104,10 +117,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = _out_dir(args, scenario.name)
     if out.exists() and any(out.iterdir()):
         raise FjrError(f'{out} exists and is not empty; choose a new --out')
-    latency = None
-    if args.latency is not None or args.jitter or args.drop:
-        latency = LatencyModel(latency_s=(args.latency or 0.0) / 1e3,
-                               jitter_s=args.jitter / 1e3, drop=args.drop, seed=args.seed)
+    settings = _latency(args)
+    latency = None if settings is None else LatencyModel(**settings)
     rows = []
     for sub, sc in sweep_runs(scenario):
         target = out / sub if sub else out
@@ -132,8 +143,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     run (the varied values, every SPEC metric per joint, the claim verdicts, the wall time, or
     the run's error). Started again with the same arguments, it runs only what is missing.
     """
+    from fjr_bringup.pool import interruptible
     from fjr_bringup.sweep import make_study, progress_line, run_study
 
+    interruptible()
     study = make_study(args.scenario, robot=args.robot, sets=args.sets, duration=args.duration,
                        vary=args.vary,
                        sample=args.sample, samples=args.samples, seed=args.seed,
@@ -155,28 +168,63 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    """Tune a controller's gains (shared by every joint) by differential evolution.
+    """Tune a controller's gains (shared by every joint) on Optuna, resumable.
 
-    Each candidate is an offline run scored by the worst joint's objective (plus a chatter
-    penalty with --penalty chatter); candidates run in parallel on local workers or a Dask
-    cluster. Writes DIR/tuned.yaml (a params file fjr simulate / fjr run accept),
-    DIR/convergence.png, DIR/history.csv and DIR/tune.json.
+    Each trial is an offline run scored by the worst joint's objective (plus a chatter
+    penalty with --penalty chatter), its score reported every --report-every simulated
+    seconds so that a poor trial is pruned early. Trials run in batches on local workers or a
+    Dask cluster; every finished trial goes to --storage (default DIR/study.db, SQLite) at
+    once, so the same command started again resumes where it stopped (no trial is run twice).
+    Writes DIR/tuned.yaml (a params file fjr simulate / fjr run accept), DIR/history.csv (one
+    row per trial), DIR/convergence.png and DIR/tune.json. Query the trials with Optuna:
+    optuna.load_study(study_name='fjr-tune', storage='sqlite:///DIR/study.db').
     """
+    from fjr_bringup.pool import interruptible
     from fjr_bringup.tune import print_progress, tune
 
+    interruptible()
     out = _out_dir(args, f'tune-{Path(args.scenario).stem}-{args.controller or "voltage"}')
     sets = [s for s in args.sets if not s.startswith('controller=')]
     summary = tune(args.scenario, out, robot=args.robot, sets=sets,
-                   controller=args.controller or 'voltage',
+                   controller=args.controller or 'voltage', search=args.search,
                    duration=args.duration, objective=args.objective, penalty=args.penalty,
-                   penalty_weight=args.penalty_weight, maxiter=args.maxiter,
-                   popsize=args.popsize, seed=args.seed, workers=args.workers,
+                   penalty_weight=args.penalty_weight, trials=args.trials,
+                   sampler=args.sampler, pruner=args.pruner, batch=args.batch,
+                   report_every_s=args.report_every, max_chatter=args.max_chatter,
+                   latency=_latency(args), maxiter=args.maxiter, popsize=args.popsize,
+                   seed=args.seed, storage=args.storage, workers=args.workers,
                    scheduler=args.scheduler, progress=None if args.quiet else print_progress)
-    print(f'tune: {summary["evaluations"]} runs, {summary["wall_s"]:.0f} s: score '
-          f'{summary["start_score"]:.6g} (the scenario\'s gains) -> {summary["best_score"]:.6g}')
-    print('  ' + ', '.join(f'{k} = {v:.6g}' for k, v in summary['best'].items()))
-    print(f'  -> {out / "tuned.yaml"} (fjr simulate {out / "tuned.yaml"})')
+    print(tune_text(summary, out))
     return 0
+
+
+def tune_text(summary: dict[str, Any], out: Path) -> str:
+    """What ``fjr tune`` prints at the end: scores, gains, gains on a bound, files."""
+    from fjr_bringup.tune import search_space
+
+    if summary['best'] is None:
+        return f'tune: no trial finished; {out / "tune.json"}'
+    lines = [f'tune: {summary["trials"]} trials ({summary["ran_now"]} run now, '
+             f'{summary["kept"]} kept), {summary["wall_s"]:.0f} s, sampler '
+             f'{summary["sampler"]}: score {summary["start_score"]:.6g} (the scenario\'s gains) '
+             f'-> {summary["best_score"]:.6g}']
+    bounds = {b.name: b for b in search_space(summary['controller'], summary['search'])}
+    for k, v in summary['best'].items():
+        side = summary['on_bound'].get(k)
+        b = bounds[k]
+        note = (f'  <- at the {side} bound of [{b.low:g}, {b.high:g}]: the optimum may lie '
+                f'beyond; widen --search {k}=LO:HI' if side else '')
+        lines.append(f'  {k} = {v:.6g}{note}')
+    lines.append(f'  -> {out / "tuned.yaml"} (fjr simulate {out / "tuned.yaml"})')
+    return '\n'.join(lines)
+
+
+def _latency(args: argparse.Namespace) -> dict[str, float] | None:
+    """The latency emulator's settings of --latency/--jitter/--drop (None: none)."""
+    if args.latency is None and not args.jitter and not args.drop:
+        return None
+    return {'latency_s': (args.latency or 0.0) / 1e3, 'jitter_s': args.jitter / 1e3,
+            'drop': args.drop, 'seed': args.seed}
 
 
 def cmd_urdf(args: argparse.Namespace) -> int:
@@ -264,16 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--quiet', action='store_true', help='no progress line')
     p.add_argument('--no-bag', action='store_true',
                    help='write no bag: metrics.json and the compact record.npz only (studies)')
-    lat = p.add_argument_group(
-        'latency emulator', 'emulate a real-time loop: each command takes effect part-way '
-        'through its period, as on hardware (default: at the sample, as in lockstep)')
-    lat.add_argument('--latency', type=_non_negative_ms, default=None, metavar='MS',
-                     help='sample-to-command latency [ms] (may exceed one period)')
-    lat.add_argument('--jitter', type=_non_negative_ms, default=0.0, metavar='MS',
-                     help='extra latency, uniform in [0, MS) per joint and step')
-    lat.add_argument('--drop', type=_probability, default=0.0, metavar='P',
-                     help='probability that a controller skips a sample (voltage held)')
-    lat.add_argument('--seed', type=int, default=0, help='seed of jitter and drops')
+    _latency_args(p)
+    p.add_argument('--seed', type=int, default=0, help='seed of jitter and drops')
 
     p = _command(sub, 'run', 'run a scenario as a ROS 2 node graph', cmd_run)
     _scenario_arg(p)
@@ -309,20 +349,47 @@ def build_parser() -> argparse.ArgumentParser:
                    help='no bag per run: metrics.json and record.npz only')
     p.add_argument('--quiet', action='store_true', help='no progress line')
 
-    p = _command(sub, 'tune', "tune a controller's gains by differential evolution", cmd_tune,
+    p = _command(sub, 'tune', "tune a controller's gains (Optuna; resumable)", cmd_tune,
                  raw=True)
     _scenario_arg(p)
+    p.add_argument('--search', action='append', default=[], metavar='NAME=LO:HI[:log]',
+                   help='search NAME (any numeric controller parameter) in [LO, HI], on a log '
+                   'scale with :log; repeatable (default per controller: voltage kp=50:3000 '
+                   'kd=0:60 ki=0:2000 beta=0.1:20; cascade/composite the cascade.* gains)')
     p.add_argument('--objective', choices=('rms_error', 'max_error'), default='rms_error',
                    help='worst-joint RMS or max |e| [rad] (default rms_error)')
     p.add_argument('--penalty', choices=('chatter',), default=None,
                    help='add --penalty-weight x the worst joint\'s chatter [jumps/s]')
     p.add_argument('--penalty-weight', type=_non_negative, default=1e-3, metavar='W',
                    help='rad per (jump/s) (default 1e-3)')
-    p.add_argument('--maxiter', type=_count, default=20, metavar='N', help='generations')
+    p.add_argument('--sampler', choices=('tpe', 'cmaes', 'random', 'qmc', 'de'), default='tpe',
+                   help='Optuna TPE (default), CMA-ES, random, quasi-Monte-Carlo, or SciPy\'s '
+                   'differential evolution (de; no pruning)')
+    p.add_argument('--trials', type=_count, default=None, metavar='N',
+                   help='trial budget (default 200, or with --maxiter: popsize x gains x '
+                   '(maxiter + 1)); a larger N on resume extends the tuning')
+    p.add_argument('--batch', type=_count, default=4, metavar='N',
+                   help='trials proposed and run together (default 4; the proposals do not '
+                   'depend on --workers)')
+    p.add_argument('--pruner', choices=('median', 'none'), default='median',
+                   help='stop a trial whose score so far is worse than the median of the '
+                   'finished trials at the same time (default median)')
+    p.add_argument('--report-every', type=_positive_duration, default=1.0, metavar='S',
+                   help='simulated seconds between a trial\'s intermediate scores (default 1)')
+    p.add_argument('--max-chatter', type=_non_negative, default=None, metavar='C',
+                   help='stop a trial whose worst chatter passes C jumps/s (default: never)')
+    p.add_argument('--maxiter', type=_count, default=None, metavar='N',
+                   help='DE generations (sets the default --trials)')
     p.add_argument('--popsize', type=_count, default=10, metavar='M',
-                   help='population = M x the number of gains')
-    p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--out', default=None, metavar='DIR')
+                   help='DE population = M x the number of gains (default 10)')
+    p.add_argument('--seed', type=int, default=0,
+                   help='seed of the sampler (and of the latency emulator\'s jitter and drops)')
+    p.add_argument('--storage', default=None, metavar='URL|FILE',
+                   help='Optuna storage: an SQLAlchemy URL or an SQLite file (default '
+                   'DIR/study.db)')
+    p.add_argument('--out', default=None, metavar='DIR',
+                   help='output directory; give the same DIR and arguments again to resume')
+    _latency_args(p)
     _engine_args(p)
     p.add_argument('--quiet', action='store_true', help='no progress lines')
 

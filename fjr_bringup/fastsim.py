@@ -224,10 +224,13 @@ class FailedRun(Exception):
 
 def run_lockstep(scenario: Scenario, n_steps: int,
                  progress: Callable[[int, int, float], None] | None = None,
-                 chunk_steps: int = 5000) -> SimArrays:
+                 chunk_steps: int = 5000,
+                 on_chunk: Callable[[SimArrays], None] | None = None) -> SimArrays:
     """Run steps 0 … ``n_steps`` of a scenario in lockstep, compiled.
 
-    ``progress(k, n_steps, wall_s)`` is called after every ``chunk_steps`` steps.
+    ``progress(k, n_steps, wall_s)`` is called after every ``chunk_steps`` steps, and so is
+    ``on_chunk(arrays)`` with the samples so far (views; an exception it raises ends the run
+    there and propagates, e.g. to prune a tuning trial). Chunking does not change the result.
 
     Raises
     ------
@@ -257,6 +260,15 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     s = np.zeros((n, STATE_WIDTH))
     prev = np.zeros(2 * n)
     packed, bounds, nsub = np.array(kern.packed), plant.state_bounds, kern.substeps(eps)
+    m = params.motor
+
+    def arrays(upto: int, reached: int) -> SimArrays:
+        x = X[:upto]
+        return SimArrays(joint_names=names, eps=eps, period_ns=period_ns(eps), x=x,
+                         joint_torque=m.k * (m.r * x[:, 2 * n:3 * n] - x[:, :n]),
+                         km=np.asarray(m.km, dtype=float), theta_d=thd[:upto],
+                         theta_d_dot=thdd[:upto], law=LO[:upto], reached=reached)
+
     k0 = 0
     status, k, j = OK, 0, -1
     while k0 <= n_steps:
@@ -268,20 +280,12 @@ def run_lockstep(scenario: Scenario, n_steps: int,
             break
         if progress is not None:
             progress(min(k1, n_steps), n_steps, time.perf_counter() - t_start)
+        if on_chunk is not None:
+            on_chunk(arrays(k1, k1 - 1))
         k0 = k1
-    m = params.motor
     samples = n_steps + 1 if status == OK else (k if status == LAW_NON_FINITE else k + 1)
-
-    def arrays(upto: int) -> SimArrays:
-        x = X[:upto]
-        return SimArrays(joint_names=names, eps=eps, period_ns=period_ns(eps), x=x,
-                         joint_torque=m.k * (m.r * x[:, 2 * n:3 * n] - x[:, :n]),
-                         km=np.asarray(m.km, dtype=float), theta_d=thd[:upto],
-                         theta_d_dot=thdd[:upto], law=LO[:upto],
-                         reached=k if status != OK else n_steps)
-
     if status == OK:
-        return arrays(samples)
+        return arrays(samples, n_steps)
     if status == LAW_NON_FINITE:
         o = LO[k, j]
         error: Exception = NonFiniteOutputError(
@@ -296,7 +300,7 @@ def run_lockstep(scenario: Scenario, n_steps: int,
             error = exc
         else:  # pragma: no cover - the kernel and PlantCore disagree: a bug
             raise AssertionError(f'compiled loop failed at step {k}, PlantCore did not')
-    raise FailedRun(arrays(samples), error)
+    raise FailedRun(arrays(samples, k), error)
 
 
 def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[str, Any],

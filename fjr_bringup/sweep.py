@@ -22,7 +22,6 @@ import hashlib
 import itertools
 import json
 import math
-import multiprocessing
 import os
 from pathlib import Path
 import shutil
@@ -280,23 +279,17 @@ def run_one(study: Study, spec: RunSpec, out_dir: str) -> dict[str, Any]:
 
 def _local(study: Study, specs: list[RunSpec], out_dir: str,
            workers: int) -> Iterator[dict[str, Any]]:
-    """Rows as runs finish, from a local process pool (fork where there is one)."""
+    """Rows as runs finish, from a local process pool (:func:`fjr_bringup.pool.worker_pool`)."""
     if workers == 1:
         for spec in specs:
             yield run_one(study, spec, out_dir)
         return
-    methods = multiprocessing.get_all_start_methods()
-    # fork: the workers inherit the loaded compiled kernels (no per-worker start-up)
-    ctx = multiprocessing.get_context('fork' if 'fork' in methods else 'spawn')
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    from fjr_bringup.pool import worker_pool
+
+    with worker_pool(workers) as pool:  # on Ctrl-C: queued runs cancelled, workers stopped
         futures = [pool.submit(run_one, study, spec, out_dir) for spec in specs]
-        try:
-            for fut in cf.as_completed(futures):
-                yield fut.result()
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            raise
+        for fut in cf.as_completed(futures):
+            yield fut.result()
 
 
 def _dask(study: Study, specs: list[RunSpec], out_dir: str,
@@ -379,11 +372,14 @@ def run_study(study: Study, out_dir: Path, *, workers: int | None = None,
             source = (_dask(study, todo, str(out_dir), scheduler) if scheduler else
                       _local(study, todo, str(out_dir),
                              max(1, min(workers or os.cpu_count() or 1, len(todo)))))
-            for row in source:
-                rows[row['run']] = row
-                failed += row['status'] != 'ok'
-                if progress is not None:
-                    progress(len(rows), failed, len(specs), time.perf_counter() - t0)
+            try:
+                for row in source:
+                    rows[row['run']] = row
+                    failed += row['status'] != 'ok'
+                    if progress is not None:
+                        progress(len(rows), failed, len(specs), time.perf_counter() - t0)
+            finally:  # on Ctrl-C: the workers stop now, not when the generator is collected
+                source.close()
     finally:  # what has finished, also when interrupted
         write_results(out_dir / RESULTS_FILE, study, [rows[i] for i in sorted(rows)])
     return [rows[i] for i in sorted(rows)]
