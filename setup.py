@@ -19,7 +19,7 @@ EXECUTABLES = {
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=['fjr_plant', 'fjr_controller', 'fjr_msgs_py', 'fjr_hardware', 'fjr_bringup'],
+    packages=['fjr', 'fjr_plant', 'fjr_controller', 'fjr_msgs_py', 'fjr_hardware', 'fjr_bringup'],
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

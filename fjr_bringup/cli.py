@@ -371,9 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--batch', type=_count, default=4, metavar='N',
                    help='trials proposed and run together (default 4; the proposals do not '
                    'depend on --workers)')
-    p.add_argument('--pruner', choices=('median', 'none'), default='median',
-                   help='stop a trial whose score so far is worse than the median of the '
-                   'finished trials at the same time (default median)')
+    p.add_argument('--pruner', choices=('median', 'best', 'none'), default='median',
+                   help='stop a trial as soon as it cannot end better than the median '
+                   '(default) or the best of the finished trials')
     p.add_argument('--report-every', type=_positive_duration, default=1.0, metavar='S',
                    help='simulated seconds between a trial\'s intermediate scores (default 1)')
     p.add_argument('--max-chatter', type=_non_negative, default=None, metavar='C',

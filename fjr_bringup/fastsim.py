@@ -14,6 +14,7 @@ message. The bag it writes is byte-identical to the step-by-step loop's (tested)
 from __future__ import annotations
 
 from dataclasses import dataclass
+import json
 from pathlib import Path
 import time
 from typing import Any, Callable
@@ -188,15 +189,17 @@ class SimArrays:
 def save_record(run: Run, path: Path) -> None:
     """The compact record of a run without a bag: ``record.npz`` (NumPy, uncompressed).
 
-    Keys: ``joint_names``; ``t_s`` (K,) and, (K, n) each, ``theta``, ``theta_dot``,
-    ``theta_m``, ``theta_m_dot``, ``current``, ``joint_torque``, ``theta_d``,
-    ``theta_d_dot``; ``t_cmd_s`` and ``voltage``; ``controller_state_<field>`` and
+    Keys: ``run_info`` (the run description as JSON text), ``joint_names``; ``t_s`` (K,)
+    and, (K, n) each, ``theta``, ``theta_dot``, ``theta_m``, ``theta_m_dot``, ``current``,
+    ``joint_torque``, ``theta_d``, ``theta_d_dot``; ``t_cmd_s`` and ``voltage``;
+    ``controller_state_<field>`` and
     ``controller_state_t_s`` (every n-th step). Units as in the bag: rad, rad/s, A, N m, V, s.
     """
     cs = {f'controller_state_{k if k != "t" else "t_s"}': v
           for k, v in run.controller_state.items()}
     np.savez(
-        path, joint_names=np.array(run.joint_names), t_s=run.t, theta=run.theta,
+        path, run_info=np.array(json.dumps(run.info)),
+        joint_names=np.array(run.joint_names), t_s=run.t, theta=run.theta,
         theta_dot=run.theta_dot, theta_m=run.theta_m, theta_m_dot=run.theta_m_dot,
         current=run.current, joint_torque=run.joint_torque, theta_d=run.theta_d,
         theta_d_dot=run.theta_d_dot, t_cmd_s=run.t_cmd, voltage=run.voltage, **cs)

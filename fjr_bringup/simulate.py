@@ -18,7 +18,7 @@ from typing import Any, Callable, TextIO
 
 import numpy as np
 
-from fjr_bringup.bag_read import read_run
+from fjr_bringup.bag_read import read_run, Run
 from fjr_bringup.bag_write import BagExtras, BagWriter
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
@@ -115,6 +115,8 @@ class SimResult:
     bag: Path | None
     metrics: dict[str, Any]
     wall_s: float
+    #: The run's arrays (what reading its bag or record back gives).
+    run: Run | None = None
 
 
 def controller_setting(scenario: Scenario, joint: str, name: str) -> Any:
@@ -318,7 +320,7 @@ def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
     metrics = run_metrics(run)
     metrics['wall_s'] = wall
     (out_dir / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
-    return SimResult(out_dir, bag_path if bag else None, metrics, wall)
+    return SimResult(out_dir, bag_path if bag else None, metrics, wall, run)
 
 
 def sweep_runs(scenario: Scenario) -> list[tuple[str, Scenario]]:

@@ -11,10 +11,11 @@ A trial
     One run of the scenario (the compiled lockstep loop, no bag; with a latency, the
     step-by-step loop), scored by the worst joint's ``--objective`` plus ``--penalty-weight`` ×
     the worst joint's chatter with ``--penalty chatter``. The score of the run so far is
-    reported every ``report_every_s`` simulated seconds, so a trial can be pruned early
-    (``--pruner median``: Optuna's :class:`~optuna.pruners.MedianPruner`); a trial whose
-    chatter passes ``--max-chatter`` stops there, and one whose plant diverges scores
-    :data:`FAILED_SCORE`.
+    reported every ``report_every_s`` simulated seconds as a lower bound of the final score
+    (:func:`score_bound`), so a trial is pruned as soon as it cannot end better than the
+    median (``--pruner median``) or the best (``--pruner best``) of the finished trials of
+    the batches before; a trial whose chatter passes ``--max-chatter`` stops there, and one
+    whose plant diverges scores :data:`FAILED_SCORE`.
 
 Samplers
     ``tpe`` (default), ``cmaes``, ``random``, ``qmc`` (Optuna) and ``de`` (SciPy's
@@ -56,7 +57,7 @@ from fjr_bringup.errors import FjrError
 FAILED_SCORE = 1e3
 OBJECTIVES = ('rms_error', 'max_error')
 SAMPLERS = ('tpe', 'cmaes', 'random', 'qmc', 'de')
-PRUNERS = ('median', 'none')
+PRUNERS = ('median', 'best', 'none')
 STUDY_NAME = 'fjr-tune'
 STORAGE_FILE = 'study.db'
 #: A best value within this fraction of its range from a bound is reported as on that bound.
@@ -228,33 +229,64 @@ class _Stop(Exception):
         self.status = status
 
 
-def make_pruner(name: str) -> Any:
-    """An Optuna pruner by name (``median``: 5 trials before it prunes, not at step 1)."""
-    import optuna
-
-    if name == 'median':
-        return optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=2)
-    return optuna.pruners.NopPruner()
+#: Finished trials a pruner needs before it prunes.
+PRUNER_STARTUP_TRIALS = 5
 
 
-class _Pruning:
-    """The pruner's decision in a worker, against the finished trials of earlier batches."""
+def prune_threshold(name: str, finals: Sequence[float]) -> float | None:
+    """The score above which a trial is stopped (None: none is).
 
-    def __init__(self, name: str, history: Sequence[Any]) -> None:
-        import optuna
+    ``median``: the median of the finished trials' final scores, ``best``: the best of them
+    (a trial is stopped only once it cannot become the best); none before
+    :data:`PRUNER_STARTUP_TRIALS` trials have finished.
+    """
+    finals = sorted(f for f in finals if math.isfinite(f))
+    if name == 'none' or len(finals) < PRUNER_STARTUP_TRIALS:
+        return None
+    if name == 'best':
+        return finals[0]
+    mid = len(finals) // 2
+    return finals[mid] if len(finals) % 2 else 0.5 * (finals[mid - 1] + finals[mid])
 
-        optuna.logging.set_verbosity(optuna.logging.WARNING)
-        self.study = optuna.create_study(direction='minimize', pruner=make_pruner(name))
-        self.study.add_trials(history)
-        self.trial = self.study.ask()
 
-    def __call__(self, step: int, value: float) -> bool:
-        self.trial.report(value, step)
-        return self.trial.should_prune()
+def score_bound(arrays: Any, n_steps: int, objective: str,
+                penalty_weight: float) -> tuple[float, dict[str, float]]:
+    """A lower bound of a run's final score from its first samples (what a trial reports).
+
+    The RMS error of the whole run is at least sqrt(Σ e² so far / (N + 1)), its max |e| at
+    least the max so far, its chatter at least the jumps so far over the whole window; so
+    the bound grows with every step and ends at the score. A trial whose bound passes the
+    pruning threshold cannot end below it.
+
+    Returns
+    -------
+    (bound, metrics)
+        The bound and, per :data:`HISTORY_COLUMNS`, the worst joint's bounds.
+    """
+    import numpy as np
+
+    from fjr_bringup.metrics import CHATTER_FROM_S, CHATTER_JUMP_V
+    from fjr_controller.law import OUTPUT_FIELDS
+
+    n = len(arrays.joint_names)
+    e = arrays.theta_d - arrays.x[:, :n]
+    rms = np.sqrt(np.sum(e ** 2, axis=0) / (n_steps + 1))
+    mx = np.max(np.abs(e), axis=0)
+    t = arrays.stamps_ns / 1e9
+    v = arrays.law[:, :, OUTPUT_FIELDS.index('v')]
+    jumps = (np.abs(np.diff(v, axis=0)) > CHATTER_JUMP_V) & (
+        t[1:, None] >= CHATTER_FROM_S - 1e-12)
+    span = n_steps * arrays.period_ns / 1e9 - CHATTER_FROM_S
+    chatter = jumps.sum(axis=0) / span if span > 0 else np.full(n, np.nan)
+    err = float(np.max(rms if objective == 'rms_error' else mx))
+    worst_chatter = float(np.max(chatter)) if span > 0 else math.nan
+    bound = err + (penalty_weight * worst_chatter if penalty_weight and span > 0 else 0.0)
+    return bound, {'rms_error_rad': float(np.max(rms)), 'max_abs_error_rad': float(np.max(mx)),
+                   'chattering_steps_per_s': worst_chatter}
 
 
 def evaluate(problem: Problem, params: dict[str, float],
-             history: Sequence[Any] | None = None) -> dict[str, Any]:
+             threshold: float | None = None) -> dict[str, Any]:
     """Run one trial; never raises for a run's failure.
 
     Parameters
@@ -262,15 +294,16 @@ def evaluate(problem: Problem, params: dict[str, float],
     problem : Problem
     params : dict
         The searched parameters' values.
-    history : sequence of optuna.trial.FrozenTrial, optional
-        Finished trials the pruner compares with (None: no pruning).
+    threshold : float, optional
+        Stop the run once the lower bound of its score (:func:`score_bound`, every
+        ``report_every_s``) passes this (None: never).
 
     Returns
     -------
     dict
-        ``status`` (ok, diverged, pruned, chatter, error), ``value`` (the score; for a pruned
-        trial its last intermediate score), ``intermediate`` ({step: score}), ``metrics``
-        (worst joint), ``error`` and ``wall_s``.
+        ``status`` (ok, diverged, pruned, chatter, error), ``value`` (the score; for a stopped
+        trial the bound it was stopped with), ``intermediate`` ({step: bound}), ``metrics``
+        (worst joint; bounds for a stopped trial), ``error`` and ``wall_s``.
     """
     from fjr_bringup.fastsim import FailedRun, run_lockstep
     from fjr_bringup.metrics import run_metrics
@@ -290,21 +323,18 @@ def evaluate(problem: Problem, params: dict[str, float],
             every = loop_settings(sc)[1]
             n_steps = steps_for(duration, sc.control_period)
             chunk = max(1, round(problem.report_every_s / sc.control_period))
-            prune = (_Pruning(problem.pruner, history)
-                     if history is not None and problem.pruner != 'none' else None)
 
             def on_chunk(arrays: Any) -> None:
                 if arrays.x.shape[0] > n_steps:
                     return  # the whole run: its score is the final one
-                m = run_metrics(arrays.to_run(info, Path('-'), every))
-                step = len(out['intermediate']) + 1
-                value = objective_of(m, problem.objective, problem.penalty_weight)
-                out['intermediate'][step] = value
-                out['value'], out['metrics'] = value, _worst(m)
-                chatter = out['metrics']['chattering_steps_per_s']
+                value, bounds = score_bound(arrays, n_steps, problem.objective,
+                                            problem.penalty_weight)
+                out['intermediate'][len(out['intermediate']) + 1] = value
+                out['value'], out['metrics'] = value, bounds
+                chatter = bounds['chattering_steps_per_s']
                 if problem.max_chatter is not None and chatter > problem.max_chatter:
                     raise _Stop('chatter')
-                if prune is not None and prune(step, value):
+                if threshold is not None and value > threshold:
                     raise _Stop('pruned')
 
             arrays = run_lockstep(sc, n_steps, chunk_steps=chunk, on_chunk=on_chunk)
@@ -369,11 +399,11 @@ class _Engine:
             self._ctx.__exit__(*exc)
 
     def run(self, problem: Problem, tasks: list[tuple[int, dict[str, float]]],
-            history: Sequence[Any] | None) -> Iterator[tuple[int, dict[str, Any]]]:
+            threshold: float | None) -> Iterator[tuple[int, dict[str, Any]]]:
         """``(key, outcome)`` of each ``(key, params)`` task, as they finish."""
         if self.client is not None:
             from dask.distributed import as_completed
-            futs = {self.client.submit(evaluate, problem, p, history, pure=False): k
+            futs = {self.client.submit(evaluate, problem, p, threshold, pure=False): k
                     for k, p in tasks}
             try:
                 for fut in as_completed(list(futs)):
@@ -382,12 +412,12 @@ class _Engine:
                 self.client.cancel(list(futs))
                 raise
         elif self.pool is not None:
-            futs = {self.pool.submit(evaluate, problem, p, history): k for k, p in tasks}
+            futs = {self.pool.submit(evaluate, problem, p, threshold): k for k, p in tasks}
             for fut in cf.as_completed(futs):
                 yield futs[fut], fut.result()
         else:
             for k, p in tasks:
-                yield k, evaluate(problem, p, history)
+                yield k, evaluate(problem, p, threshold)
 
 
 # -- the tuning --------------------------------------------------------------------------------
@@ -508,10 +538,11 @@ def _run_optuna(state: _State, engine: _Engine, batch_size: int, start: dict[str
         if all((batch, s) in done for s in range(size)):
             continue
         proposals = _propose(state, batch, size, start, seed)
-        history = (tuple(_order(t for t in state.finished if t.user_attrs['batch'] < batch))
-                   if problem.pruner != 'none' else None)
+        threshold = prune_threshold(problem.pruner, [
+            t.value for t in state.finished
+            if t.user_attrs['batch'] < batch and t.state.name == 'COMPLETE'])
         tasks = [(slot, p) for slot, (p, _) in enumerate(proposals) if (batch, slot) not in done]
-        for slot, out in engine.run(problem, tasks, history):
+        for slot, out in engine.run(problem, tasks, threshold):
             state.record(batch, slot, proposals[slot][0], out, proposals[slot][1])
 
 

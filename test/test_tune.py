@@ -19,7 +19,8 @@ import pytest
 
 from fjr_bringup.cli import main
 from fjr_bringup.errors import FjrError
-from fjr_bringup.tune import Bound, parse_search, search_space, storage_url, tune
+from fjr_bringup.tune import (Bound, parse_search, prune_threshold, search_space, storage_url,
+                              tune)
 
 FAST = dict(duration=0.5, report_every_s=0.1)
 #: Generous bounds [s] for a command to react (the machine may be loaded).
@@ -44,6 +45,14 @@ def _history(out: Path) -> list[list[str]]:
 def test_bad_search_items(item, match):
     with pytest.raises(FjrError, match=match):
         parse_search(item)
+
+
+def test_prune_thresholds():
+    assert prune_threshold('median', [3, 1, 2, 5]) is None  # fewer than 5 finished
+    assert prune_threshold('median', [3, 1, 2, 5, 4]) == 3
+    assert prune_threshold('median', [3, 1, 2, 5, 4, 6]) == 3.5
+    assert prune_threshold('best', [3, 1, 2, 5, 4]) == 1
+    assert prune_threshold('none', range(9)) is None
 
 
 def test_search_bounds_are_any_controller_parameter():
@@ -82,9 +91,15 @@ def test_trials_are_stored_queryable_pruned_and_independent_of_workers(tmp_path)
     pruned = [t for t in trials if t.state == optuna.trial.TrialState.PRUNED]
     assert pruned and all(t.user_attrs['status'] == 'pruned' for t in pruned)
     assert one['states']['pruned'] == len(pruned)
-    for t in pruned:  # not at the first report; the score is the one it was stopped with
+    complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
+    for t in complete:  # intermediate scores: lower bounds growing to the final score
+        steps = [t.intermediate_values[k] for k in sorted(t.intermediate_values)]
+        assert steps == sorted(steps) and steps[-1] <= t.value
+    for t in pruned:  # stopped once it could no longer beat the median of earlier batches
         last = max(t.intermediate_values)
-        assert last >= 2 and t.user_attrs['score'] == t.intermediate_values[last]
+        assert t.user_attrs['score'] == t.intermediate_values[last]
+        earlier = [c.value for c in complete if c.user_attrs['batch'] < t.user_attrs['batch']]
+        assert t.user_attrs['score'] > prune_threshold('median', earlier)
 
 
 def test_a_larger_budget_extends_the_tuning_as_if_run_at_once(tmp_path):

@@ -1,0 +1,141 @@
+"""``import fjr``: the public API equals the commands, reads every run, and its notebook runs."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import fjr
+from fjr_bringup.bag_read import read_run as read_bag
+from fjr_bringup.cli import main
+
+DURATION = 0.5
+ROOT = Path(__file__).resolve().parents[1]
+ARRAYS = ('time', 'theta', 'theta_d', 'theta_m', 'current', 'voltage')
+RAW = ('t', 'theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current', 'joint_torque',
+       't_ref', 'theta_d', 'theta_d_dot', 't_cmd', 'voltage')
+
+
+def _assert_same(a, b) -> None:
+    """Two runs' arrays equal bit for bit (the public ones and every raw one)."""
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for name in RAW:
+        np.testing.assert_array_equal(getattr(a.raw, name), getattr(b.raw, name), err_msg=name)
+    assert a.joint_names == b.joint_names
+    assert json.dumps(a.metrics()['joints']) == json.dumps(b.metrics()['joints'])  # NaN too
+
+
+@pytest.fixture(scope='module')
+def cli_runs(tmp_path_factory):
+    """``fjr simulate sim1`` with a bag and with --no-bag (DURATION s)."""
+    base = tmp_path_factory.mktemp('api')
+    for name, extra in (('bag', []), ('nobag', ['--no-bag'])):
+        assert main(['simulate', 'sim1', '--duration', str(DURATION), '--quiet', '--out',
+                     str(base / name), *extra]) == 0
+    return base
+
+
+def test_simulate_equals_the_command_bit_for_bit(cli_runs):
+    run = fjr.simulate(fjr.load_scenario('sim1'), duration=DURATION)
+    assert run.path is None and run.time.shape == (501,) and run.theta.shape == (501, 3)
+    _assert_same(run, fjr.read_run(cli_runs / 'bag' / 'bag'))
+    assert json.dumps(run.metrics()['joints'], sort_keys=True) == json.dumps(json.loads(
+        (cli_runs / 'bag' / 'metrics.json').read_text())['joints'], sort_keys=True)
+
+
+def test_read_run_reads_bags_run_directories_and_records_alike(cli_runs):
+    run = fjr.read_run(cli_runs / 'bag')  # the run directory: its bag/
+    _assert_same(run, fjr.read_run(cli_runs / 'nobag'))  # the --no-bag record.npz
+    _assert_same(run, fjr.read_run(cli_runs / 'nobag' / 'record.npz'))
+    assert fjr.read_run(cli_runs / 'nobag').info == read_bag(cli_runs / 'bag' / 'bag').info
+
+
+def test_read_run_of_an_old_record_rebuilds_its_run_info(cli_runs, tmp_path):
+    import shutil
+
+    old = tmp_path / 'old'
+    shutil.copytree(cli_runs / 'nobag', old)
+    with np.load(old / 'record.npz') as z:
+        data = {k: z[k] for k in z.files if k != 'run_info'}
+    np.savez(old / 'record.npz', **data)
+    _assert_same(fjr.read_run(old), fjr.read_run(cli_runs / 'bag'))
+
+
+def test_simulate_with_out_controller_latency_and_sets(tmp_path):
+    run = fjr.simulate('sim1', duration=0.2, out=tmp_path / 'r', bag=False, set=['kp=600'])
+    assert run.path == tmp_path / 'r' / 'record.npz'
+    assert run.info['params']['joint1_controller']['kp'] == 600
+    _assert_same(run, fjr.read_run(tmp_path / 'r'))
+    casc = fjr.simulate('sim1', duration=0.2, controller='cascade')
+    assert set(casc.info['controller'].values()) == {'cascade'}
+    late = fjr.simulate('sim1', duration=0.2, latency=5e-4)
+    assert late.info['latency']['latency_s'] == 5e-4 and late.path is None
+    assert not np.array_equal(late.voltage, fjr.simulate('sim1', duration=0.2).voltage)
+
+
+def test_run_table_claims_and_plots():
+    run = fjr.simulate('sim1', duration=DURATION)
+    df = run.to_pandas()
+    assert list(df.columns) == ['time_s', 'joint', 'theta_rad', 'theta_d_rad', 'error_rad',
+                                'theta_m_rad', 'current_a', 'voltage_v']
+    assert len(df) == 501 * 3
+    j2 = df[df.joint == 'joint2']
+    np.testing.assert_array_equal(j2.error_rad.to_numpy(), run.theta_d[:, 1] - run.theta[:, 1])
+    assert all(c.verdict in ('holds', 'does not hold', 'not checked') for c in run.claims())
+    fig = run.plot('voltage')
+    assert len(fig.axes) >= 3
+    assert run.plot('timing') is None  # an offline run has no /diagnostics
+    with pytest.raises(ValueError, match='kind'):
+        run.plot('nonsense')
+
+
+def test_sweep_and_tune_return_tables():
+    df = fjr.sweep('sim1', vary=['kp=400,600'], duration=0.2, workers=1)
+    assert list(df.kp) == [400, 600] and set(df.status) == {'ok'}
+    assert 'joint1.max_abs_error_rad' in df.columns
+    res = fjr.tune('sim1', duration=0.2, trials=4, workers=1)
+    assert len(res.history) == 4 and res.best_score <= res.start_score
+    assert set(res.best) == {'kp', 'kd', 'ki', 'beta'} and res.out is None
+
+
+def test_import_fjr_is_lazy():
+    code = ('import sys, fjr; print(sorted(m for m in ("numpy", "numba", "fjr_bringup", '
+            '"optuna") if m in sys.modules))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == '[]'
+
+
+def test_the_example_notebook_runs_and_shows_what_it_says():
+    import nbclient
+    import nbformat
+
+    nb = nbformat.read(ROOT / 'docs' / 'examples' / 'api.ipynb', as_version=4)
+    nbclient.NotebookClient(nb, timeout=600, kernel_name='python3',
+                            resources={'metadata': {'path': str(ROOT)}}).execute()
+    code = [c for c in nb.cells if c.cell_type == 'code']
+    for c in code:
+        assert not [o for o in c.outputs if o.output_type == 'error'], c.source
+
+    def text(cell) -> str:
+        return ''.join(o.get('text', '') + o.get('data', {}).get('text/plain', '')
+                       for o in cell.outputs)
+
+    assert text(code[0]).startswith('<fjr.Run sim1: 3 joints, 2001 samples, 2 s>'), text(code[0])
+    e1 = fjr.simulate('sim1', duration=2.0).metrics()['joints']['joint1']['max_abs_error_rad']
+    assert f'joint1 max |e| = {e1:.6f} rad' in text(code[1])
+    rms = [float(x) for x in __import__('re').findall(r'RMS error ([\d.]+) rad', text(code[2]))]
+    assert len(rms) == 2 and rms[1] < rms[0]  # the higher gain tracks better
+    for c in code[3:5]:  # the report's figure and the overlay: PNG images
+        assert any('image/png' in o.get('data', {}) for o in c.outputs), c.source
+    table = text(code[5])
+    assert table.count(' ok ') == 3 and all(k in table for k in ('400', '600', '800'))
+    head = text(code[6])
+    assert 'joint1' in head and 'voltage_v' in head and not math.isnan(e1)
