@@ -14,6 +14,7 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -r requirements.txt
 	$(BIN)/pip install -q --no-deps -e .
+	$(BIN)/python -m fjr_bringup.warm
 	touch $(STAMP)
 
 test: venv

@@ -13,8 +13,8 @@ from typing import Any, Callable
 
 from bench.common import bench_domain, LoadMonitor, log, set_ros_env, system_info
 
-SECTIONS = ('dynamics', 'offline', 'studies', 'graph_lockstep', 'graph_realtime', 'realtime',
-            'latency_budget')
+SECTIONS = ('dynamics', 'offline', 'studies', 'startup', 'graph_lockstep', 'graph_realtime',
+            'realtime', 'latency_budget')
 
 #: Project targets (stated by the project lead) and how each is judged: bench/targets.json.
 TARGETS: dict[str, dict[str, Any]] = json.loads(
@@ -56,6 +56,8 @@ def evaluate_targets(doc: dict[str, Any]) -> dict[str, Any]:
             t.update(extra)
         out[name] = t
 
+    judge('startup_help', _get(doc, 'startup', 'slowest_help_s'), True)
+    judge('startup_simulate_overhead', _get(doc, 'startup', 'overhead_s'), True)
     judge('dynamics_vs_pinocchio',
           _get(doc, 'dynamics', 'headline_3_joints', 'ratio_fjr_njit_over_pin_cpp'), True,
           {'python_level_ratio_fjr_kernel_over_pin_aba':
@@ -125,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     runners['offline'] = lambda: offline.run(args.quick)
     from bench import studies_bench
     runners['studies'] = lambda: studies_bench.run(args.quick)
+    from bench import startup
+    runners['startup'] = lambda: startup.run(args.quick)
 
     def graph(fn: Callable[[bool, int], dict[str, Any]]) -> Callable[[], dict[str, Any]]:
         def go() -> dict[str, Any]:

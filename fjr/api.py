@@ -104,7 +104,7 @@ class Run:
         Returns
         -------
         list of fjr_bringup.claims.Claim
-            ``.claim``, ``.scenario``, ``.holds`` (True, False or None: not checked) and
+            ``.claim``, ``.scenario``, ``.holds`` (True, False or None: not judged) and
             ``.verdict``, ``.measured``. Claims comparing scenarios need several runs: see
             :func:`fjr_bringup.claims.check_claims`.
         """

@@ -25,15 +25,15 @@ class Claim:
     measured: str
 
     def __post_init__(self) -> None:
-        # A claim whose measured figures are missing (nan: e.g. a run shorter than 5 s for
-        # "t ≥ 5 s") is not checked rather than failed.
+        # A claim whose measured figures are missing (nan: a run too short for its window,
+        # e.g. "t ≥ 5 s" needs 6 s) is not judged rather than failed or passed.
         if 'nan' in self.measured:
             object.__setattr__(self, 'holds', None)
 
     @property
     def verdict(self) -> str:
-        """'holds', 'does not hold' or 'not checked'."""
-        return {True: 'holds', False: 'does not hold', None: 'not checked'}[self.holds]
+        """'holds', 'does not hold' or 'not judged'."""
+        return {True: 'holds', False: 'does not hold', None: 'not judged'}[self.holds]
 
 
 def _j(m: dict[str, Any], key: str) -> dict[str, float]:

@@ -14,8 +14,8 @@ from fjr_bringup.cli_report import add_compare_parser, add_export_parser, add_ru
 from fjr_bringup.errors import EXIT_USAGE, FjrError
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
-from fjr_controller.baselines import CONTROLLERS
-from fjr_bringup.scenario import EXAMPLE_SCENARIOS, SCENARIO_NAMES
+from fjr_controller.controllers import CONTROLLERS
+from fjr_bringup.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 
 DEFAULT_OUT = Path('runs')
 

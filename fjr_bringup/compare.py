@@ -12,7 +12,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fjr_bringup.bag_read import Run, read_run
+from fjr_bringup.bag_read import Run
+from fjr_bringup.record import read_any
 from fjr_bringup.errors import BagError
 from fjr_bringup.figures import fig_overlay, save_figure
 from fjr_bringup.labels import run_labels, slug
@@ -70,7 +71,7 @@ def comparison_table(metrics: Sequence[dict[str, Any]], labels: Sequence[str],
 
 
 def _load(dirs: Sequence[Path], joint: str | None) -> tuple[list[Run], list[dict[str, Any]]]:
-    runs = [read_run(b) for b in find_bags(dirs)]
+    runs = [read_any(b) for b in find_bags(dirs)]
     if joint is not None:
         for r in runs:
             if joint not in r.joint_names:

@@ -34,7 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from fjr_bringup.bag_read import read_run, Run
+from fjr_bringup.bag_read import Run
+from fjr_bringup.record import read_any
 from fjr_bringup.report import find_bags
 
 
@@ -61,7 +62,7 @@ def _per_joint(run: Run, fields: list[tuple[str, np.ndarray]]) -> list[tuple[str
 
 
 def _export_one(bag: Path, out_dir: Path) -> list[Path]:
-    run = read_run(bag)
+    run = read_any(bag)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [
         _table(out_dir / 'joint_states.csv', run.t, _per_joint(
@@ -122,6 +123,7 @@ def export_csv(bag_dir: Path, out_dir: Path) -> list[Path]:
     written: list[Path] = []
     for bag in bags:
         rel = bag.relative_to(bag_dir)
-        parts = rel.parts[:-1] if rel.name == 'bag' and len(rel.parts) > 1 else rel.parts
+        parts = (rel.parts[:-1] if rel.name in ('bag', 'record.npz') and len(rel.parts) > 1
+                 else rel.parts)
         written += _export_one(bag, out_dir.joinpath(*parts))
     return written

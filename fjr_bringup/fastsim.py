@@ -28,6 +28,7 @@ from fjr_bringup.scenario import Scenario
 from fjr_controller.baselines import (cascade_failure, cascade_step_kernel, GAIN_WIDTH,
                                       STATE_WIDTH)
 from fjr_controller.errors import NonFiniteOutputError
+from fjr_controller.jit import resolve
 from fjr_controller.law import law_step_kernel, OUTPUT_FIELDS, voltage_failure
 from fjr_controller.trajectory import window_points
 from fjr_msgs_py.cdr import ContractEncoder
@@ -39,6 +40,8 @@ from fjr_plant.core import PlantCore
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.model import rk4_period_kernel
 from fjr_plant.sensor import measure_kernel
+
+resolve(globals())  # the laws' kernels: real dispatchers for the compiled loop below
 
 #: Status codes of :func:`lockstep_loop_kernel`.
 OK, LAW_NON_FINITE, PLANT_NON_FINITE, PLANT_OUT_OF_BOUNDS = range(4)
@@ -243,6 +246,9 @@ def run_lockstep(scenario: Scenario, n_steps: int,
         raises (:class:`~fjr_plant.errors.PlantDivergedError` or
         :class:`~fjr_controller.errors.NonFiniteOutputError`).
     """
+    from fjr_bringup.warm import compile_notice
+
+    compile_notice()
     t_start = time.perf_counter()
     eps = scenario.control_period
     names = list(scenario.joint_names)

@@ -92,7 +92,7 @@ def param_differences(infos: Sequence[dict[str, Any]], limit: int = 3) -> list[s
 
 def _run_dir_name(run: Run) -> str:
     path = Path(run.path)
-    return path.parent.name if path.name == 'bag' else path.name
+    return path.parent.name if path.name in ('bag', 'record.npz') else path.name
 
 
 def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = None
@@ -119,8 +119,12 @@ def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = N
         One unique label per run, in the order of ``runs``.
     """
     if metrics is None:
+        from fjr_bringup.metrics import controller_of
         metrics = [{'scenario': r.info.get('scenario'),
-                    'control_period_s': r.info.get('control_period_s')} for r in runs]
+                    'control_period_s': r.info.get('control_period_s'),
+                    'controller': controller_of(r.info),
+                    'overrides': r.info.get('overrides', []),
+                    'latency': r.info.get('latency')} for r in runs]
     labels = [label(m) for m in metrics]
     periods = [m.get('control_period_s') for m in metrics]
     scenarios = [m.get('scenario') for m in metrics]

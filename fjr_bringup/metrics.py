@@ -15,6 +15,8 @@ CHATTER_JUMP_V = 2.0
 CHATTER_FROM_S = 1.0
 #: Start of the "after the transient" window [s].
 SETTLED_FROM_S = 5.0
+#: A windowed metric needs a window this long [s]; a shorter run leaves it not judged (NaN).
+MIN_WINDOW_S = 1.0
 #: Relative tolerance for "|v| = u_max" (saturated).
 SATURATION_RTOL = 1e-12
 
@@ -49,8 +51,10 @@ def joint_metrics(run: Run) -> dict[str, dict[str, float]]:
     t, e = tracking_error(run)
     u_max = run.info.get('u_max_v', {})
     out: dict[str, dict[str, float]] = {}
-    late = t >= SETTLED_FROM_S - 1e-12
-    early = t < CHATTER_FROM_S - 1e-12
+    end = float(t[-1]) if t.size else 0.0
+    # a window shorter than MIN_WINDOW_S (a 5 s run's t >= 5 s holds one sample) is not judged
+    late = (t >= SETTLED_FROM_S - 1e-12) & (end - SETTLED_FROM_S >= MIN_WINDOW_S - 1e-12)
+    early = (t < CHATTER_FROM_S - 1e-12) & (end >= CHATTER_FROM_S - 1e-12)
     for j, name in enumerate(run.joint_names):
         ej = e[:, j]
         v = run.voltage[:, j] if run.voltage.size else np.zeros(0)
@@ -60,7 +64,7 @@ def joint_metrics(run: Run) -> dict[str, dict[str, float]]:
         win = tv >= CHATTER_FROM_S - 1e-12
         jumps = np.abs(np.diff(v)) > CHATTER_JUMP_V if v.size > 1 else np.zeros(0, bool)
         jumps_win = jumps[win[1:]] if v.size > 1 else jumps
-        span = (tv[-1] - CHATTER_FROM_S) if tv.size and tv[-1] > CHATTER_FROM_S else np.nan
+        span = chatter_span(tv[-1]) if tv.size else np.nan
         out[name] = {
             'max_abs_error_rad': float(np.max(np.abs(ej))),
             'max_abs_error_after_5s_rad': (float(np.max(np.abs(ej[late]))) if late.any()
@@ -80,6 +84,12 @@ def joint_metrics(run: Run) -> dict[str, dict[str, float]]:
     return out
 
 
+def chatter_span(t_end: float) -> float:
+    """The chattering window [1 s, ``t_end``] [s], or NaN when shorter than MIN_WINDOW_S."""
+    span = float(t_end) - CHATTER_FROM_S
+    return span if span >= MIN_WINDOW_S - 1e-12 else float('nan')
+
+
 def all_finite(run: Run) -> bool:
     """True when every recorded state, reference and command value is finite."""
     arrays = [run.theta, run.theta_dot, run.theta_m, run.theta_m_dot, run.current,
@@ -92,7 +102,7 @@ def run_metrics(run: Run) -> dict[str, Any]:
     t, _ = tracking_error(run)
     return {
         'scenario': run.info.get('scenario'),
-        'controller': _controller(run.info),
+        'controller': controller_of(run.info),
         'mode': run.info.get('mode'),
         'control_period_s': run.info.get('control_period_s'),
         'duration_s': float(t[-1]) if t.size else 0.0,
@@ -101,6 +111,9 @@ def run_metrics(run: Run) -> dict[str, Any]:
         'u_max_v': dict(run.info.get('u_max_v', {})),
         'motor_velocity_bound_rad_per_s': motor_velocity_bound(run.info),
         'joints': joint_metrics(run),
+        # what differs from the scenario's files (run labels name it), only when something does
+        **({'overrides': list(run.info['overrides'])} if run.info.get('overrides') else {}),
+        **({'latency': dict(run.info['latency'])} if run.info.get('latency') else {}),
     }
 
 
@@ -112,7 +125,7 @@ def motor_velocity_bound(info: dict[str, Any]) -> dict[str, float]:
             if j in kb}
 
 
-def _controller(info: dict[str, Any]) -> str:
+def controller_of(info: dict[str, Any]) -> str:
     """The run's law: one name, or ``joint=name`` pairs when the joints differ."""
     per = info.get('controller') or {}
     names = sorted(set(per.values()))

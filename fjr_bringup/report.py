@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any, Iterable
 
-from fjr_bringup.bag_read import read_run
+from fjr_bringup.record import read_any
 from fjr_bringup.claims import Claim, check_claims
 from fjr_bringup.errors import BagError
 from fjr_bringup.metrics import run_metrics
@@ -23,40 +23,66 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
 )
 
 
+#: A metric the run is too short to judge (its window shorter than metrics.MIN_WINDOW_S).
+NOT_JUDGED = 'not judged'
+
+
 def _is_bag_dir(p: Path) -> bool:
     """A finalised bag (``metadata.yaml``) or an unfinalised one (a ``*.mcap`` file)."""
     return p.is_dir() and ((p / 'metadata.yaml').is_file() or any(p.glob('*.mcap')))
 
 
 def find_bags(paths: Iterable[Path]) -> list[Path]:
-    """Bag directories at or below the given paths, sorted per path.
+    """The runs at or below the given paths: bag directories and bag-less records, sorted.
 
     A bag directory holds ``metadata.yaml`` or, when the recorder could not close it (e.g.
     SIGKILL), only a ``*.mcap`` file; :func:`~fjr_bringup.bag_read.read_run` recovers those.
+    A run of ``fjr simulate --no-bag`` is its ``record.npz``
+    (:func:`~fjr_bringup.record.read_any` reads either).
     """
+    from fjr_bringup.record import is_record, RECORD_FILE
+
     bags: list[Path] = []
     for p in map(Path, paths):
         if not p.exists():
             raise BagError(f'{p}: no such file or directory')
         if _is_bag_dir(p):
             bags.append(p)
+        elif is_record(p):
+            bags.append(p if p.is_file() else p / RECORD_FILE)
         else:
             found = sorted({m.parent for pattern in ('metadata.yaml', '*.mcap')
-                            for m in p.rglob(pattern)})
+                            for m in p.rglob(pattern)}
+                           | {r for r in p.rglob(RECORD_FILE) if is_record(r.parent)})
             if not found:
-                raise BagError(f'{p}: no rosbag2 bag (metadata.yaml or *.mcap) found')
+                raise BagError(f'{p}: no run found (a rosbag2 bag: metadata.yaml or *.mcap; '
+                               'or a --no-bag record.npz)')
             bags.extend(found)
     return bags
 
 
 def label(metrics: dict[str, Any]) -> str:
-    """Row label of a run: scenario, plus ε when not 1 ms."""
+    """Row label of a run: scenario, [controller], ε when not 1 ms, then what differs.
+
+    What differs from the scenario's files: its ``--set`` overrides (``kp=600``; the
+    controller and ε are named already) and the latency emulator (``latency 0.4+0.2 ms``,
+    ``drop 1 %``).
+    """
     eps = metrics.get('control_period_s')
     name = str(metrics.get('scenario'))
     ctrl = metrics.get('controller', 'voltage')
     if ctrl not in (None, 'voltage'):
         name = f'{name} [{ctrl}]'
-    return name if eps in (None, 0.001) else f'{name} ε={eps:g}s'
+    if eps not in (None, 0.001):
+        name = f'{name} ε={eps:g}s'
+    sets = [o for o in metrics.get('overrides', ())
+            if o.partition('=')[0].rpartition(':')[2] not in ('controller', 'control_period_s')]
+    lat = metrics.get('latency')
+    if lat:
+        text = f'latency {1e3 * lat["latency_s"]:g}'
+        text += f'+{1e3 * lat["jitter_s"]:g} ms' if lat.get('jitter_s') else ' ms'
+        sets.append(text + (f', drop {100 * lat["drop"]:g} %' if lat.get('drop') else ''))
+    return ' '.join([name, *sets])
 
 
 def metrics_table(rows: list[dict[str, Any]]) -> str:
@@ -69,7 +95,8 @@ def metrics_table(rows: list[dict[str, Any]]) -> str:
             cells = []
             for key, _, fmt in METRIC_COLUMNS:
                 val = jm[key]
-                cells.append(f'{100 * val:.2f}' if fmt == 'pct' else f'{val:{fmt}}')
+                cells.append(NOT_JUDGED if val != val else  # NaN: the run is too short for it
+                             f'{100 * val:.2f}' if fmt == 'pct' else f'{val:{fmt}}')
             lines.append(f'| {label(m)} | {joint} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
@@ -87,7 +114,7 @@ def collect(paths: Iterable[Path]) -> list[dict[str, Any]]:
     """Metrics of every bag found under ``paths`` (computed from the bags)."""
     out = []
     for bag in find_bags(paths):
-        m = run_metrics(read_run(bag))
+        m = run_metrics(read_any(bag))
         m['bag'] = str(bag)
         out.append(m)
     return out

@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from fjr_bringup.animation import write_arm_gif
-from fjr_bringup.bag import Run, read_run
+from fjr_bringup.bag import Run
+from fjr_bringup.record import read_any
 from fjr_bringup.figures import fig_overlay, run_figures, save_figure
 from fjr_bringup.labels import run_labels, slug
 from fjr_bringup.report import find_bags
@@ -25,7 +26,7 @@ def _runs_for(dirs: Sequence[Path], rows: Sequence[dict[str, Any]]) -> list[Run]
     bags = [Path(r['bag']) for r in rows if 'bag' in r]
     if len(bags) != len(rows) or not bags:
         bags = find_bags(dirs)
-    return [read_run(b) for b in bags]
+    return [read_any(b) for b in bags]
 
 
 def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict]) -> Path:

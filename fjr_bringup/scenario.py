@@ -25,6 +25,7 @@ import yaml
 
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.recorder_params import RECORDER_SPECS
+from fjr_bringup.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
@@ -41,10 +42,6 @@ from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, PlantParams, plant_params
 
 WILDCARD = '/**'
 SWEEP_NODE = 'fjr_sweep'
-#: The paper's scenarios (SPEC §4).
-SCENARIO_NAMES: tuple[str, ...] = ('sim1', 'sim2', 'sim3', 'sim4', 'sim5', 'sim6')
-#: Example scenarios beyond the paper, with the robot file each runs on (in config/).
-EXAMPLE_SCENARIOS: dict[str, str] = {'arm6': 'arm6.urdf'}
 
 NodeParams = dict[str, dict[str, Any]]
 
@@ -337,11 +334,14 @@ class Scenario:
         The params files, in override order.
     params : dict
         ``{node: {param: value}}`` after ``--set``.
+    overrides : tuple of str
+        The ``--set`` items applied to the files, in order (what run labels name).
     """
 
     name: str
     files: tuple[Path, ...]
     params: NodeParams = field(repr=False)
+    overrides: tuple[str, ...] = ()
 
     # -- views used by the simulator and the bringup -----------------------------------
     @property
@@ -428,7 +428,9 @@ class Scenario:
 
     def with_sets(self, sets: Iterable[str]) -> 'Scenario':
         """A copy with ``--set`` overrides applied."""
-        return Scenario(self.name, self.files, apply_sets(self.params, sets))
+        sets = list(sets)
+        return Scenario(self.name, self.files, apply_sets(self.params, sets),
+                        self.overrides + tuple(sets))
 
     def node_params_for_graph(self) -> NodeParams:
         """The params to hand to the node processes (without the sweep block).

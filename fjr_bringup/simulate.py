@@ -54,6 +54,8 @@ def run_info(scenario: Scenario, mode: str, duration: float,
         'disturbance_amplitude_v': plant.disturbance.amplitude,
         'params': scenario.node_params_for_graph(),
     }
+    if scenario.overrides:
+        info['overrides'] = list(scenario.overrides)
     if latency is not None:
         info['latency'] = latency.as_dict()
     return info

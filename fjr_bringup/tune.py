@@ -265,7 +265,7 @@ def score_bound(arrays: Any, n_steps: int, objective: str,
     """
     import numpy as np
 
-    from fjr_bringup.metrics import CHATTER_FROM_S, CHATTER_JUMP_V
+    from fjr_bringup.metrics import CHATTER_FROM_S, CHATTER_JUMP_V, chatter_span
     from fjr_controller.law import OUTPUT_FIELDS
 
     n = len(arrays.joint_names)
@@ -276,11 +276,12 @@ def score_bound(arrays: Any, n_steps: int, objective: str,
     v = arrays.law[:, :, OUTPUT_FIELDS.index('v')]
     jumps = (np.abs(np.diff(v, axis=0)) > CHATTER_JUMP_V) & (
         t[1:, None] >= CHATTER_FROM_S - 1e-12)
-    span = n_steps * arrays.period_ns / 1e9 - CHATTER_FROM_S
-    chatter = jumps.sum(axis=0) / span if span > 0 else np.full(n, np.nan)
+    span = chatter_span(n_steps * arrays.period_ns / 1e9)  # the final run's window
+    judged = math.isfinite(span)
+    chatter = jumps.sum(axis=0) / span if judged else np.full(n, np.nan)
     err = float(np.max(rms if objective == 'rms_error' else mx))
-    worst_chatter = float(np.max(chatter)) if span > 0 else math.nan
-    bound = err + (penalty_weight * worst_chatter if penalty_weight and span > 0 else 0.0)
+    worst_chatter = float(np.max(chatter)) if judged else math.nan
+    bound = err + (penalty_weight * worst_chatter if penalty_weight and judged else 0.0)
     return bound, {'rms_error_rad': float(np.max(rms)), 'max_abs_error_rad': float(np.max(mx)),
                    'chattering_steps_per_s': worst_chatter}
 

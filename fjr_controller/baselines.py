@@ -37,16 +37,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from numba import njit
 import numpy as np
 
+from fjr_controller.controllers import CONTROLLERS, KIND  # noqa: F401 - re-exported
+from fjr_controller.jit import lazy_njit
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import clip_voltage, finite_number, KernelLaw
-
-#: Controllers a controller node (and ``fjr simulate --controller``) can run.
-CONTROLLERS: tuple[str, ...] = ('voltage', 'cascade', 'composite')
-#: Kernel codes of the controllers (:func:`fjr_bringup.fastsim.lockstep_loop_kernel`).
-KIND = {'voltage': 0, 'cascade': 1, 'composite': 1}
 
 #: Columns of a packed cascade gain row.
 CASCADE_FIELDS = ('kp', 'kd', 'ki', 'kf', 'r_hat', 'kpi', 'kii', 'kb_hat', 'i_max', 'u_max')
@@ -110,7 +106,7 @@ class CascadeParams:
         return np.array([getattr(self, f) for f in CASCADE_FIELDS], dtype=np.float64)
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def cascade_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: float,
                         theta: float, theta_dot: float, theta_m: float, theta_m_dot: float,
                         i_a: float, dt: float, out: np.ndarray) -> bool:  # pragma: no cover

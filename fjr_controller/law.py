@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import math
 from typing import Any
 
-from numba import njit
 import numpy as np
 
+from fjr_controller.jit import dispatcher, lazy_njit
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 from fjr_controller.node_params import CONTROLLER_DEFAULTS
 
@@ -135,7 +135,7 @@ OUTPUT_FIELDS = ('v', 'u_unclipped', 'saturated', 'vd_hat', 'theta_md', 'theta_m
                  'error', 'integral')
 
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def clip_voltage(u: float, u_max: float) -> tuple[float, float]:
     """``(v, saturated)``: ``u`` [V] clipped to ±``u_max``, and 1.0 if it was clipped else 0.0."""
     if u > u_max:
@@ -145,7 +145,7 @@ def clip_voltage(u: float, u_max: float) -> tuple[float, float]:
     return u, 0.0
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: float,
                     theta: float, theta_dot: float, theta_m: float, theta_m_dot: float,
                     i_a: float, dt: float, out: np.ndarray) -> bool:  # pragma: no cover
@@ -221,6 +221,7 @@ class KernelLaw:
     failure: Any = None
 
     def __init__(self, params: Any) -> None:
+        self.kernel = dispatcher(type(self).kernel)  # the compiled one, called directly
         self._state = np.zeros(len(STATE_FIELDS))
         self._out = np.zeros(len(OUTPUT_FIELDS))
         self.params = params

@@ -88,7 +88,7 @@ def test_run_table_claims_and_plots():
     assert len(df) == 501 * 3
     j2 = df[df.joint == 'joint2']
     np.testing.assert_array_equal(j2.error_rad.to_numpy(), run.theta_d[:, 1] - run.theta[:, 1])
-    assert all(c.verdict in ('holds', 'does not hold', 'not checked') for c in run.claims())
+    assert all(c.verdict in ('holds', 'does not hold', 'not judged') for c in run.claims())
     fig = run.plot('voltage')
     assert len(fig.axes) >= 3
     assert run.plot('timing') is None  # an offline run has no /diagnostics
@@ -139,3 +139,60 @@ def test_the_example_notebook_runs_and_shows_what_it_says():
     assert table.count(' ok ') == 3 and all(k in table for k in ('400', '600', '800'))
     head = text(code[6])
     assert 'joint1' in head and 'voltage_v' in head and not math.isnan(e1)
+
+
+def test_report_compare_and_export_read_a_no_bag_run(cli_runs, tmp_path, capsys):
+    bag, nobag = cli_runs / 'bag', cli_runs / 'nobag'
+    assert main(['report', str(nobag), '--json', str(tmp_path / 'm.json')]) == 0
+    assert main(['report', str(bag), '--json', str(tmp_path / 'b.json')]) == 0
+    metrics = [json.loads((tmp_path / f).read_text())[0] for f in ('m.json', 'b.json')]
+    assert json.dumps(metrics[0]['joints']) == json.dumps(metrics[1]['joints'])
+    assert main(['compare', str(bag), str(nobag)]) == 0
+    assert '(nobag)' in capsys.readouterr().out  # told apart by their directories
+    for name, run in (('n', nobag), ('b', bag)):
+        assert main(['export', str(run), '--csv', str(tmp_path / name)]) == 0
+    for f in ('joint_states.csv', 'motor_states.csv', 'reference.csv', 'voltage_commands.csv',
+              'controller_state.csv'):
+        assert (tmp_path / 'n' / f).read_text() == (tmp_path / 'b' / f).read_text(), f
+
+
+def test_nothing_heavy_is_imported_for_help_or_a_scenario():
+    code = ('import sys, fjr_bringup.cli, fjr_bringup.scenario; '
+            'print(sorted(m for m in ("numba", "optuna", "matplotlib", "rosbags", "pandas") '
+            'if m in sys.modules))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == '[]'
+
+
+def test_a_run_that_must_compile_says_so_once(monkeypatch):
+    import io
+
+    from fjr_bringup import warm
+
+    monkeypatch.setattr(warm, '_noticed', False)
+    monkeypatch.setattr(warm, '_cached', lambda *a: False)
+    err = io.StringIO()
+    warm.compile_notice(err)
+    warm.compile_notice(err)
+    assert err.getvalue().count('compiling the simulation kernels') == 1
+    monkeypatch.setattr(warm, '_noticed', False)
+    monkeypatch.setattr(warm, '_cached', lambda *a: True)
+    quiet = io.StringIO()
+    warm.compile_notice(quiet)
+    assert quiet.getvalue() == ''
+
+
+def test_labels_say_what_differs_from_the_scenario(tmp_path, capsys):
+    out = tmp_path / 'r'
+    assert main(['simulate', 'sim1', '--duration', '0.2', '--set', 'kp=600', '--latency', '0.4',
+                 '--jitter', '0.2', '--quiet', '--no-bag', '--out', str(out)]) == 0
+    capsys.readouterr()
+    assert main(['report', str(out)]) == 0
+    assert '| sim1 kp=600 latency 0.4+0.2 ms | joint1 |' in capsys.readouterr().out
+    plain = fjr.simulate('sim1', duration=0.2)
+    assert 'overrides' not in plain.info and 'overrides' not in plain.metrics()
+    casc = fjr.read_run(fjr.simulate('sim1', duration=0.2, controller='cascade',
+                                     out=tmp_path / 'c', bag=False).path)
+    from fjr_bringup.labels import run_labels
+    assert run_labels([casc.raw]) == ['sim1 [cascade]']

@@ -105,6 +105,8 @@ def cell_texts(table: list[list[tuple[str, str | None]]]) -> list[list[str]]:
 
 
 def fmt_metric(val: float, fmt: str) -> str:
+    if val != val:  # NaN: the run is too short to judge it
+        return 'not judged'
     return f'{100 * val:.2f}' if fmt == 'pct' else f'{val:{fmt}}'
 
 
@@ -152,7 +154,8 @@ def test_report_figures_html_and_numbers(runs: dict[str, Path], tmp_path: Path) 
         expected = [fmt_metric(saved['joints'][row[1][0]][key], fmt)
                     for key, _, fmt in METRIC_COLUMNS]
         assert [text for text, _ in row[2:]] == expected
-        assert [cls for _, cls in row[2:]] == ['num' if v != 'nan' else None for v in expected]
+        assert [cls for _, cls in row[2:]] == ['num' if v != 'not judged' else None
+                                               for v in expected]
 
 
 def test_report_escapes_run_names(runs: dict[str, Path], tmp_path: Path) -> None:
@@ -224,7 +227,7 @@ def test_compare_two_runs(runs: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / 'cmp'
     table, written = compare_report(dirs, 'joint2', out)
     header, *body = cell_texts(HtmlDoc(markdown_to_html(table)).tables[0])
-    assert header == ['joint', 'metric', 'sim1 kp=500', 'sim1 kp=600']
+    assert header == ['joint', 'metric', 'sim1', 'sim1 kp=600']  # what differs from sim1
     saved = [json.loads((d / 'metrics.json').read_text()) for d in dirs]
     row = next(r for r in body if r[:2] == ['joint2', 'RMS e [rad]'])
     assert row[2:] == [f"{m['joints']['joint2']['rms_error_rad']:.4f}" for m in saved]

@@ -1,0 +1,85 @@
+"""Compile every Numba kernel ahead of use: ``python -m fjr_bringup.warm`` (``make venv`` runs it).
+
+Numba compiles a kernel on its first call and caches the machine code next to the sources
+(``__pycache__/*.nbi``, ``*.nbc``); after an install, or a change of a kernel's source, the
+first ``fjr simulate`` would otherwise spend some 20-30 s compiling, silently. This module
+makes that cost visible and movable: :func:`warm` calls each kernel once (the plant and sensor
+of a plant node, each law of a controller node, the compiled lockstep loop of
+``fjr simulate``/``sweep``/``tune``), printing one line per group; :func:`compile_notice` says on
+stderr, before the first lockstep run of a process, that a compilation is coming when the
+loop's cache is missing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import sys
+import time
+from typing import Callable, TextIO
+
+_noticed = False
+
+
+def _cached(module_file: str, kernel: str) -> bool:
+    """Whether Numba's cache holds an index of ``kernel`` of the module at ``module_file``."""
+    src = Path(module_file)
+    return any((src.parent / '__pycache__').glob(f'{src.stem}.{kernel}-*.nbi'))
+
+
+def compile_notice(stream: TextIO = sys.stderr) -> None:
+    """Once per process: say on ``stream`` that the lockstep loop must be compiled first."""
+    global _noticed
+    if _noticed:
+        return
+    _noticed = True
+    from fjr_bringup import fastsim
+
+    if not _cached(fastsim.__file__, 'lockstep_loop_kernel'):
+        stream.write('fjr: compiling the simulation kernels (once after an install or a '
+                     'change of their sources; 20-30 s; `python -m fjr_bringup.warm` does it '
+                     'ahead)...\n')
+        stream.flush()
+
+
+def warm(stream: TextIO = sys.stderr) -> float:
+    """Call every kernel once (compiling what the cache lacks); the wall time [s]."""
+    from fjr_bringup.fastsim import run_lockstep
+    from fjr_bringup.scenario import load_scenario
+    from fjr_plant.core import PlantCore
+
+    global _noticed
+    _noticed = True
+    t0 = time.perf_counter()
+    sim1 = load_scenario('sim1')
+
+    def step(what: str, work: Callable[[], object]) -> None:
+        t = time.perf_counter()
+        stream.write(f'fjr warm: {what}...')
+        stream.flush()
+        work()
+        stream.write(f' {time.perf_counter() - t:.1f} s\n')
+        stream.flush()
+
+    noisy = sim1.with_sets(['sensor.encoder_counts_per_rev=4096'])
+    step('plant and sensor (plant node)', lambda: PlantCore(noisy.plant_params(),
+                                                            noisy.control_period))
+    for name in ('voltage', 'cascade'):
+        law = sim1.with_sets([f'controller={name}']).law('joint1')
+        step(f'{name} law (controller node)', lambda law=law: law.step(
+            theta_d=0.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
+            theta_m_dot=0.0, i_a=0.0, dt=sim1.control_period))
+    step('lockstep loop (fjr simulate, sweep, tune)', lambda: run_lockstep(sim1, 2))
+    wall = time.perf_counter() - t0
+    stream.write(f'fjr warm: every kernel ready in {wall:.1f} s\n')
+    return wall
+
+
+def main() -> int:
+    """Entry point of ``python -m fjr_bringup.warm``."""
+    warm()
+    return 0
+
+
+if __name__ == '__main__':  # the importable module, not __main__: one notice flag
+    from fjr_bringup import warm as _module
+    sys.exit(_module.main())
