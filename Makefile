@@ -46,7 +46,7 @@ stability-map: venv
 	  --vary motor.rotor_inertia_kgm2=1e-5,2e-5,5e-5,1e-4,2e-4,4e-4 \
 	  --vary control_period_s=0.0005,0.001,0.002,0.005 \
 	  --vary motor.inductance_h=2.5e-4,1e-3,4e-3
-	$(BIN)/fjr report $(STABILITY) --out $(STABILITY)/report > /dev/null
+	$(BIN)/fjr report $(STABILITY) --out $(STABILITY)/report --force > /dev/null
 	cp $(STABILITY)/report/heatmap_chattering_steps_per_s.png docs/img/stability_chatter.png
 	cp $(STABILITY)/report/heatmap_max_abs_error_rad.png docs/img/stability_max_error.png
 
@@ -66,7 +66,7 @@ SENSORS := --vary sensor.encoder_counts_per_rev=0,16384,4096 \
 baselines: venv
 	set -e; for c in voltage cascade composite; do \
 	  test -f $(BASE)/tune-$$c/tuned.yaml || $(BIN)/fjr tune sim1 --controller $$c --duration 5 \
-	    --penalty chatter --maxiter 15 --popsize 8 --quiet --out $(BASE)/tune-$$c; \
+	    --penalty chatter --sampler de --maxiter 15 --popsize 8 --quiet --out $(BASE)/tune-$$c; \
 	  for s in sim1 sim4 sim6; do test -d $(BASE)/$$s-$$c || \
 	    $(BIN)/fjr simulate $$s --controller $$c --quiet --out $(BASE)/$$s-$$c > /dev/null; done; \
 	  test -d $(BASE)/tuned-$$c || $(BIN)/fjr simulate $(BASE)/tune-$$c/tuned.yaml --quiet \

@@ -14,10 +14,7 @@ from typing import Any, Iterator
 import warnings
 
 import numpy as np
-from rosbags.highlevel import AnyReader
 
-from fjr_bringup.bag_recover import recover_mcap, RecoveredReader
-from fjr_bringup.bag_write import TYPESTORE
 from fjr_bringup.errors import BagError
 from fjr_msgs_py.cdr import decode_joint_state, decode_joint_states
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, motor_name, REFERENCE,
@@ -92,6 +89,9 @@ def read_run(path: Path) -> Run:
             return _read_recovered(path, mcaps, 'no metadata.yaml: the bag was not closed')
         raise BagError(f'{path}: not a rosbag2 bag: neither metadata.yaml nor a *.mcap file')
     try:
+        from rosbags.highlevel import AnyReader  # here: importing Run costs no rosbags
+
+        from fjr_bringup.bag_write import TYPESTORE
         reader = AnyReader([path], default_typestore=TYPESTORE)
         reader.open()
     except Exception as exc:  # noqa: BLE001 - rosbags raises several types
@@ -131,6 +131,8 @@ class BagRecoveredWarning(UserWarning):
 
 
 def _read_recovered(path: Path, mcaps: list[Path], reason: str) -> Run:
+    from fjr_bringup.bag_recover import recover_mcap, RecoveredReader
+
     recs = [recover_mcap(m) for m in mcaps]
     n = sum(len(r.messages) for r in recs)
     summary = '; '.join(

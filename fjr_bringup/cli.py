@@ -10,7 +10,8 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
-from fjr_bringup.cli_report import add_compare_parser, add_export_parser, add_runs_arguments
+from fjr_bringup.cli_report import (add_compare_parser, add_export_parser, add_force,
+                                   add_runs_arguments, prepare_out)
 from fjr_bringup.errors import EXIT_USAGE, FjrError
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
@@ -115,8 +116,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario, args.sets, args.robot)
     out = _out_dir(args, scenario.name)
-    if out.exists() and any(out.iterdir()):
-        raise FjrError(f'{out} exists and is not empty; choose a new --out')
+    prepare_out(out, args.force, [Path(args.scenario)])
     settings = _latency(args)
     latency = None if settings is None else LatencyModel(**settings)
     rows = []
@@ -152,6 +152,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                        sample=args.sample, samples=args.samples, seed=args.seed,
                        bag=not args.no_bag)
     out = _out_dir(args, f'sweep-{Path(args.scenario).stem}')
+    prepare_out(out, args.force, [Path(args.scenario)], resumable=True)
     runs = study.runs()
     where = f'Dask scheduler {args.scheduler}' if args.scheduler else (
         f'{args.workers or os.cpu_count()} local worker(s)')
@@ -184,6 +185,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     interruptible()
     out = _out_dir(args, f'tune-{Path(args.scenario).stem}-{args.controller or "voltage"}')
+    prepare_out(out, args.force, [Path(args.scenario)], resumable=True)
     sets = [s for s in args.sets if not s.startswith('controller=')]
     summary = tune(args.scenario, out, robot=args.robot, sets=sets,
                    controller=args.controller or 'voltage', search=args.search,
@@ -259,8 +261,11 @@ def cmd_report(args: argparse.Namespace) -> int:
             raise FjrError('a study directory (fjr sweep) is reported alone: give one')
         print(study_text(studies[0]))
         if args.out is not None:
+            prepare_out(Path(args.out), args.force, args.dirs)
             print(f'report written: {write_study_report(studies[0], Path(args.out))}')
         return 0
+    if args.out is not None:
+        prepare_out(Path(args.out), args.force, args.dirs)
     text, rows, _ = report_text(args.dirs)
     print(text)
     if args.out is not None:
@@ -275,6 +280,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     """Run a scenario as a ROS 2 node graph."""
     from fjr_bringup.graph import run_and_report
+    if args.out is not None:
+        prepare_out(Path(args.out), args.force, [Path(args.scenario)])
     return run_and_report(args.scenario, sets=args.sets, robot=args.robot,
                           duration=args.duration, out=args.out, realtime=args.realtime,
                           composed=args.composed, domain_id=args.domain_id,
@@ -285,6 +292,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """The main job: Sim 1 as the lockstep node graph, recorded and reported."""
     from fjr_bringup.graph import default_graph_out, run_and_report
     out = Path(args.out) if args.out else default_graph_out('sim1')
+    prepare_out(out, args.force)
     return run_and_report('sim1', duration=args.duration, out=out, report_dir=out / 'report')
 
 
@@ -310,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default=None, metavar='DIR', help='output directory '
                    '(default runs/<scenario>-<time>); sim2 writes one sub-directory per ε')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    add_force(p)
     p.add_argument('--no-bag', action='store_true',
                    help='write no bag: metrics.json and the compact record.npz only (studies)')
     _latency_args(p)
@@ -329,6 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--report-dir', default=None, metavar='DIR',
                    help='also write the HTML/PNG report there')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    add_force(p)
 
     p = _command(sub, 'sweep', 'a grid / Monte-Carlo study of offline runs', cmd_sweep, raw=True)
     _scenario_arg(p)
@@ -348,6 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-bag', action='store_true',
                    help='no bag per run: metrics.json and record.npz only')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    add_force(p, 'DIR (start the study afresh instead of resuming it)')
 
     p = _command(sub, 'tune', "tune a controller's gains (Optuna; resumable)", cmd_tune,
                  raw=True)
@@ -392,6 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
     _latency_args(p)
     _engine_args(p)
     p.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_force(p, 'DIR (start afresh instead of resuming; an external --storage is kept)')
 
     p = _command(sub, 'urdf', 'the arm as a URDF robot description', cmd_urdf)
     p.add_argument('--robot', default=None, metavar='FILE',
@@ -403,10 +415,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_runs_arguments(p, 'bag directories or directories containing bags, or a study',
                        'write report.md, figures and index.html there')
     p.add_argument('--json', default=None, metavar='FILE', help='write the metrics as JSON')
+    add_force(p, 'REPORT_DIR')
 
     p = _command(sub, 'demo', 'Sim 1 as the lockstep node graph, recorded and reported', cmd_demo)
     p.add_argument('--duration', type=_positive_duration, default=None, metavar='S')
     p.add_argument('--out', default=None, metavar='DIR')
+    add_force(p)
     add_compare_parser(sub)
     add_export_parser(sub)
     return parser

@@ -4,7 +4,48 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
+
+
+def prepare_out(out: Path | None, force: bool, inputs: Sequence[Path] = (),
+                resumable: bool = False) -> None:
+    """The one rule for output directories: a non-empty one is refused unless ``--force``.
+
+    ``--force`` empties it first (never one that holds an input of the command); a
+    ``resumable`` command (sweep, tune) checks a non-empty one itself: the same job resumes.
+
+    Raises
+    ------
+    FjrError
+        When ``out`` exists and is not empty (and no ``--force``), is not a directory, or
+        ``--force`` would delete an input.
+    """
+    import shutil
+
+    from fjr_bringup.errors import FjrError
+
+    if out is None or not out.exists():
+        return
+    if not out.is_dir():
+        raise FjrError(f'{out} exists and is not a directory')
+    if not any(out.iterdir()):
+        return
+    if not force:
+        if resumable:
+            return
+        raise FjrError(f'{out} exists and is not empty; give --force to replace its contents, '
+                       'or choose a new --out')
+    held = [i for i in inputs if Path(i).resolve().is_relative_to(out.resolve())]
+    if held:
+        raise FjrError(f'--force would delete {held[0]}, an input of this command, with {out}')
+    shutil.rmtree(out)
+
+
+def add_force(p: argparse.ArgumentParser, what: str = 'the output directory') -> None:
+    """``--force``: replace a non-empty output directory (the rule of :func:`prepare_out`)."""
+    p.add_argument('--force', action='store_true',
+                   help=f'replace the contents of {what} if it exists and is not empty '
+                   '(default: refuse)')
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -12,6 +53,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from fjr_bringup.compare import compare_report
 
     out = Path(args.out) if args.out is not None else None
+    prepare_out(out, args.force, args.dirs)
     table, written = compare_report(args.dirs, args.joint, out)
     print(table)
     for path in written:
@@ -23,6 +65,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     """A bag's topics as tidy CSV files, one per topic family."""
     from fjr_bringup.export import export_csv
 
+    prepare_out(Path(args.csv), args.force, [args.dir])
     for path in export_csv(Path(args.dir), Path(args.csv)):
         print(f'written: {path}')
     return 0
@@ -45,6 +88,7 @@ def add_compare_parser(sub: Any) -> argparse.ArgumentParser:
                        'write compare.md, compare.html and the overlay PNGs there')
     p.add_argument('--joint', default=None, metavar='JOINT',
                    help='compare this joint only, e.g. joint2 (default: every joint)')
+    add_force(p, 'REPORT_DIR')
     p.set_defaults(func=cmd_compare)
     return p
 
@@ -57,5 +101,6 @@ def add_export_parser(sub: Any) -> argparse.ArgumentParser:
                    help='a bag directory or a run directory containing bags')
     p.add_argument('--csv', required=True, metavar='OUT',
                    help='output directory for joint_states.csv, motor_states.csv, ...')
+    add_force(p, 'OUT')
     p.set_defaults(func=cmd_export)
     return p

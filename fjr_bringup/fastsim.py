@@ -17,13 +17,12 @@ from dataclasses import dataclass
 import json
 from pathlib import Path
 import time
-from typing import Any, Callable
+from typing import Any, Callable, TYPE_CHECKING
 
 from numba import njit
 import numpy as np
 
 from fjr_bringup.bag_read import Run
-from fjr_bringup.bag_write import BagExtras, BagWriter
 from fjr_bringup.scenario import Scenario
 from fjr_controller.baselines import (cascade_failure, cascade_step_kernel, GAIN_WIDTH,
                                       STATE_WIDTH)
@@ -40,6 +39,9 @@ from fjr_plant.core import PlantCore
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.model import rk4_period_kernel
 from fjr_plant.sensor import measure_kernel
+
+if TYPE_CHECKING:
+    from fjr_bringup.bag_write import BagWriter
 
 resolve(globals())  # the laws' kernels: real dispatchers for the compiled loop below
 
@@ -338,6 +340,8 @@ def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[
     cmd_topics = [command_topic(j) for j in names]
     cs_topics = [controller_state_topic(j) for j in names]
     bag.write_run_info(0, info)
+    from fjr_bringup.bag_write import BagExtras
+
     extras = BagExtras(scenario.plant_params(), pns)
     extras.write_description(bag)
     next_window = 0

@@ -6,11 +6,10 @@ import json
 from pathlib import Path
 from typing import Any, Iterable
 
-from fjr_bringup.record import read_any
 from fjr_bringup.claims import Claim, check_claims
 from fjr_bringup.errors import BagError
 from fjr_bringup.metrics import run_metrics
-from fjr_bringup.report_page import md_cell
+from fjr_bringup.md import md_cell
 
 METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ('max_abs_error_rad', 'max|e| [rad]', '.4f'),
@@ -55,8 +54,8 @@ def find_bags(paths: Iterable[Path]) -> list[Path]:
                             for m in p.rglob(pattern)}
                            | {r for r in p.rglob(RECORD_FILE) if is_record(r.parent)})
             if not found:
-                raise BagError(f'{p}: no run found (a rosbag2 bag: metadata.yaml or *.mcap; '
-                               'or a --no-bag record.npz)')
+                raise BagError(f'{p}: no rosbag2 bag (metadata.yaml or *.mcap) and no '
+                               '--no-bag record.npz found')
             bags.extend(found)
     return bags
 
@@ -112,6 +111,8 @@ def claims_table(claims: list[Claim]) -> str:
 
 def collect(paths: Iterable[Path]) -> list[dict[str, Any]]:
     """Metrics of every bag found under ``paths`` (computed from the bags)."""
+    from fjr_bringup.record import read_any
+
     out = []
     for bag in find_bags(paths):
         m = run_metrics(read_any(bag))

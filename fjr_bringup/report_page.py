@@ -20,6 +20,8 @@ from markdown_it.renderer import RendererHTML
 from markdown_it.token import Token
 from markdown_it.utils import OptionsDict
 
+from fjr_bringup.md import md_cell  # noqa: F401 - re-exported (figure captions, tables)
+
 if TYPE_CHECKING:
     from fjr_bringup.figures import FigureSpec
 
@@ -31,14 +33,6 @@ def to_float(text: Any) -> float | None:
     except ValueError:
         return None
     return v if math.isfinite(v) else None
-
-
-def md_cell(text: str) -> str:
-    r"""``text`` for a Markdown table cell: ``|`` escaped, line breaks made spaces.
-
-    ``'max|e|'`` becomes ``'max\|e\|'``, which renders as ``max|e|`` in one cell.
-    """
-    return text.replace('|', '\\|').replace('\n', ' ')
 
 
 class _ReportRenderer(RendererHTML):

@@ -14,12 +14,10 @@ from pathlib import Path
 import shutil
 import sys
 import time
-from typing import Any, Callable, TextIO
+from typing import Any, Callable, TextIO, TYPE_CHECKING
 
 import numpy as np
 
-from fjr_bringup.bag_read import read_run, Run
-from fjr_bringup.bag_write import BagExtras, BagWriter
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.scenario import node_params, Scenario, write_params_file
@@ -31,6 +29,9 @@ from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFEREN
 from fjr_msgs_py.convert import NS_PER_S, period_ns
 from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
 from fjr_plant.core import PlantCore
+
+if TYPE_CHECKING:
+    from fjr_bringup.bag_read import Run
 
 ProgressFn = Callable[[int, int, float], None]
 
@@ -199,6 +200,8 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
         return encode_window(win)
 
     t0 = time.perf_counter()
+    from fjr_bringup.bag_write import BagExtras, BagWriter
+
     extras = BagExtras(scenario.plant_params(), pns)
     with BagWriter(bag_path, names) as bag:
         bag.write_run_info(0, run_info(scenario, 'offline', duration, latency))
@@ -297,6 +300,7 @@ def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
     t0 = time.perf_counter()
     if latency is not None:
         simulate_to_bag(scenario, bag_path, duration, progress, latency)
+        from fjr_bringup.bag_read import read_run
         run = read_run(bag_path)
         if not bag:
             save_record(run, out_dir / 'record.npz')
@@ -312,6 +316,7 @@ def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
             arrays, error = failed.arrays, failed.error
         run = arrays.to_run(info, bag_path, every)
         if bag:
+            from fjr_bringup.bag_write import BagWriter
             with BagWriter(bag_path, scenario.joint_names) as writer:
                 write_bag(arrays, writer, scenario, info, W, every)
         else:

@@ -196,3 +196,24 @@ def test_labels_say_what_differs_from_the_scenario(tmp_path, capsys):
                                      out=tmp_path / 'c', bag=False).path)
     from fjr_bringup.labels import run_labels
     assert run_labels([casc.raw]) == ['sim1 [cascade]']
+
+
+def test_one_rule_for_existing_output_directories(cli_runs, tmp_path, capsys):
+    run = cli_runs / 'nobag'
+    commands = {
+        'simulate': ['simulate', 'sim1', '--duration', '0.1', '--quiet', '--no-bag', '--out'],
+        'report': ['report', str(run), '--out'],
+        'compare': ['compare', str(run), str(cli_runs / 'bag'), '--out'],
+        'export': ['export', str(run), '--csv'],
+    }
+    for name, argv in commands.items():
+        out = tmp_path / name
+        out.mkdir()
+        (out / 'old.txt').write_text('x')
+        assert main([*argv, str(out)]) == 2, name
+        assert 'exists and is not empty; give --force' in capsys.readouterr().err
+        assert main([*argv, str(out), '--force']) == 0, name
+        assert not (out / 'old.txt').exists() and any(out.iterdir())
+    # --force never deletes an input of the command
+    assert main(['export', str(run), '--csv', str(cli_runs), '--force']) == 2
+    assert 'an input of this command' in capsys.readouterr().err and run.is_dir()

@@ -18,6 +18,7 @@ import psutil
 import pytest
 
 from fjr_bringup.cli import main
+from test_sweep import dask_cluster  # noqa: F401, F811 - the fixture: a scheduler, a worker
 from fjr_bringup.errors import FjrError
 from fjr_bringup.tune import (Bound, parse_search, prune_threshold, search_space, storage_url,
                               tune)
@@ -254,3 +255,10 @@ def test_a_killed_tuning_resumes_without_rerunning_a_trial_and_ends_as_if_uninte
     whole = json.loads((tmp_path / 'whole' / 'tune.json').read_text())
     assert (resumed['best'], resumed['best_score']) == (whole['best'], whole['best_score'])
     assert _history(tmp_path / 'killed') == _history(tmp_path / 'whole')
+
+
+def test_dask_gives_the_local_pools_trials(tmp_path, dask_cluster):  # noqa: F811
+    kw = dict(trials=8, batch=4, seed=4, **FAST)
+    tune('sim1', tmp_path / 'local', workers=2, **kw)
+    tune('sim1', tmp_path / 'dask', scheduler=dask_cluster, **kw)
+    assert _history(tmp_path / 'dask') == _history(tmp_path / 'local')
