@@ -491,7 +491,7 @@ def _seed(seed: int, batch: int) -> int:
     return (seed * 1_000_003 + batch * 7_919) % 2 ** 32
 
 
-def make_sampler(name: str, seed: int, start: dict[str, float]) -> Any:
+def make_sampler(name: str, seed: int) -> Any:
     """An Optuna sampler by name, seeded (``qmc``: one scrambled sequence, indexed by trial)."""
     import optuna
 
@@ -517,7 +517,7 @@ def _propose(state: _State, batch: int, size: int, start: dict[str, float],
     history = _order(t for t in state.finished if t.user_attrs['batch'] < batch)
     sampler_seed = seed if state.sampler == 'qmc' else _seed(seed, batch)
     mem = optuna.create_study(direction='minimize',
-                              sampler=make_sampler(state.sampler, sampler_seed, start))
+                              sampler=make_sampler(state.sampler, sampler_seed))
     mem.add_trials(history)
     if batch == 0:
         mem.enqueue_trial(start)
