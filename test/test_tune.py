@@ -116,6 +116,10 @@ def test_another_tuning_in_the_same_directory_is_refused(tmp_path):
     tune('sim1', tmp_path / 't', trials=2, workers=1, **FAST)
     with pytest.raises(FjrError, match='holds another tuning.*seed'):
         tune('sim1', tmp_path / 't', trials=2, workers=1, seed=5, **FAST)
+    # --force starts afresh: the old storage goes with the directory
+    assert main(['tune', 'sim1', '--duration', '0.5', '--trials', '2', '--workers', '1',
+                 '--seed', '5', '--quiet', '--force', '--out', str(tmp_path / 't')]) == 0
+    assert json.loads((tmp_path / 't' / 'tune.json').read_text())['kept'] == 0
     (tmp_path / 'other').mkdir()
     (tmp_path / 'other' / 'x').write_text('x')
     with pytest.raises(FjrError, match='holds no tuning'):
