@@ -11,6 +11,7 @@ nav:
   - Driver contract: contract.md
   - Nodes and parameters: nodes.md
   - Controller manager: manager.md
+  - Python API: python_api.md
   - Scenarios and overrides: scenarios.md
   - Results: results.md
   - Robots: robots.md

@@ -14,19 +14,20 @@ message. The bag it writes is byte-identical to the step-by-step loop's (tested)
 from __future__ import annotations
 
 from dataclasses import dataclass
+import json
 from pathlib import Path
 import time
-from typing import Any, Callable
+from typing import Any, Callable, TYPE_CHECKING
 
 from numba import njit
 import numpy as np
 
 from fjr_bringup.bag_read import Run
-from fjr_bringup.bag_write import BagExtras, BagWriter
 from fjr_bringup.scenario import Scenario
 from fjr_controller.baselines import (cascade_failure, cascade_step_kernel, GAIN_WIDTH,
                                       STATE_WIDTH)
 from fjr_controller.errors import NonFiniteOutputError
+from fjr_controller.jit import resolve
 from fjr_controller.law import law_step_kernel, OUTPUT_FIELDS, voltage_failure
 from fjr_controller.trajectory import window_points
 from fjr_msgs_py.cdr import ContractEncoder
@@ -38,6 +39,11 @@ from fjr_plant.core import PlantCore
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.model import rk4_period_kernel
 from fjr_plant.sensor import measure_kernel
+
+if TYPE_CHECKING:
+    from fjr_bringup.bag_write import BagWriter
+
+resolve(globals())  # the laws' kernels: real dispatchers for the compiled loop below
 
 #: Status codes of :func:`lockstep_loop_kernel`.
 OK, LAW_NON_FINITE, PLANT_NON_FINITE, PLANT_OUT_OF_BOUNDS = range(4)
@@ -188,15 +194,17 @@ class SimArrays:
 def save_record(run: Run, path: Path) -> None:
     """The compact record of a run without a bag: ``record.npz`` (NumPy, uncompressed).
 
-    Keys: ``joint_names``; ``t_s`` (K,) and, (K, n) each, ``theta``, ``theta_dot``,
-    ``theta_m``, ``theta_m_dot``, ``current``, ``joint_torque``, ``theta_d``,
-    ``theta_d_dot``; ``t_cmd_s`` and ``voltage``; ``controller_state_<field>`` and
+    Keys: ``run_info`` (the run description as JSON text), ``joint_names``; ``t_s`` (K,)
+    and, (K, n) each, ``theta``, ``theta_dot``, ``theta_m``, ``theta_m_dot``, ``current``,
+    ``joint_torque``, ``theta_d``, ``theta_d_dot``; ``t_cmd_s`` and ``voltage``;
+    ``controller_state_<field>`` and
     ``controller_state_t_s`` (every n-th step). Units as in the bag: rad, rad/s, A, N m, V, s.
     """
     cs = {f'controller_state_{k if k != "t" else "t_s"}': v
           for k, v in run.controller_state.items()}
     np.savez(
-        path, joint_names=np.array(run.joint_names), t_s=run.t, theta=run.theta,
+        path, run_info=np.array(json.dumps(run.info)),
+        joint_names=np.array(run.joint_names), t_s=run.t, theta=run.theta,
         theta_dot=run.theta_dot, theta_m=run.theta_m, theta_m_dot=run.theta_m_dot,
         current=run.current, joint_torque=run.joint_torque, theta_d=run.theta_d,
         theta_d_dot=run.theta_d_dot, t_cmd_s=run.t_cmd, voltage=run.voltage, **cs)
@@ -224,10 +232,13 @@ class FailedRun(Exception):
 
 def run_lockstep(scenario: Scenario, n_steps: int,
                  progress: Callable[[int, int, float], None] | None = None,
-                 chunk_steps: int = 5000) -> SimArrays:
+                 chunk_steps: int = 5000,
+                 on_chunk: Callable[[SimArrays], None] | None = None) -> SimArrays:
     """Run steps 0 … ``n_steps`` of a scenario in lockstep, compiled.
 
-    ``progress(k, n_steps, wall_s)`` is called after every ``chunk_steps`` steps.
+    ``progress(k, n_steps, wall_s)`` is called after every ``chunk_steps`` steps, and so is
+    ``on_chunk(arrays)`` with the samples so far (views; an exception it raises ends the run
+    there and propagates, e.g. to prune a tuning trial). Chunking does not change the result.
 
     Raises
     ------
@@ -237,6 +248,9 @@ def run_lockstep(scenario: Scenario, n_steps: int,
         raises (:class:`~fjr_plant.errors.PlantDivergedError` or
         :class:`~fjr_controller.errors.NonFiniteOutputError`).
     """
+    from fjr_bringup.warm import compile_notice
+
+    compile_notice()
     t_start = time.perf_counter()
     eps = scenario.control_period
     names = list(scenario.joint_names)
@@ -257,6 +271,15 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     s = np.zeros((n, STATE_WIDTH))
     prev = np.zeros(2 * n)
     packed, bounds, nsub = np.array(kern.packed), plant.state_bounds, kern.substeps(eps)
+    m = params.motor
+
+    def arrays(upto: int, reached: int) -> SimArrays:
+        x = X[:upto]
+        return SimArrays(joint_names=names, eps=eps, period_ns=period_ns(eps), x=x,
+                         joint_torque=m.k * (m.r * x[:, 2 * n:3 * n] - x[:, :n]),
+                         km=np.asarray(m.km, dtype=float), theta_d=thd[:upto],
+                         theta_d_dot=thdd[:upto], law=LO[:upto], reached=reached)
+
     k0 = 0
     status, k, j = OK, 0, -1
     while k0 <= n_steps:
@@ -268,20 +291,12 @@ def run_lockstep(scenario: Scenario, n_steps: int,
             break
         if progress is not None:
             progress(min(k1, n_steps), n_steps, time.perf_counter() - t_start)
+        if on_chunk is not None:
+            on_chunk(arrays(k1, k1 - 1))
         k0 = k1
-    m = params.motor
     samples = n_steps + 1 if status == OK else (k if status == LAW_NON_FINITE else k + 1)
-
-    def arrays(upto: int) -> SimArrays:
-        x = X[:upto]
-        return SimArrays(joint_names=names, eps=eps, period_ns=period_ns(eps), x=x,
-                         joint_torque=m.k * (m.r * x[:, 2 * n:3 * n] - x[:, :n]),
-                         km=np.asarray(m.km, dtype=float), theta_d=thd[:upto],
-                         theta_d_dot=thdd[:upto], law=LO[:upto],
-                         reached=k if status != OK else n_steps)
-
     if status == OK:
-        return arrays(samples)
+        return arrays(samples, n_steps)
     if status == LAW_NON_FINITE:
         o = LO[k, j]
         error: Exception = NonFiniteOutputError(
@@ -296,7 +311,7 @@ def run_lockstep(scenario: Scenario, n_steps: int,
             error = exc
         else:  # pragma: no cover - the kernel and PlantCore disagree: a bug
             raise AssertionError(f'compiled loop failed at step {k}, PlantCore did not')
-    raise FailedRun(arrays(samples), error)
+    raise FailedRun(arrays(samples, k), error)
 
 
 def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[str, Any],
@@ -325,6 +340,8 @@ def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[
     cmd_topics = [command_topic(j) for j in names]
     cs_topics = [controller_state_topic(j) for j in names]
     bag.write_run_info(0, info)
+    from fjr_bringup.bag_write import BagExtras
+
     extras = BagExtras(scenario.plant_params(), pns)
     extras.write_description(bag)
     next_window = 0

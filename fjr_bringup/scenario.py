@@ -27,6 +27,7 @@ import yaml
 
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.recorder_params import RECORDER_SPECS
+from fjr_bringup.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
@@ -47,10 +48,6 @@ SWEEP_NODE = 'fjr_sweep'
 #: Not a node either: ``fjr_scenario.base`` names the scenario a params file layers on.
 SCENARIO_NODE = 'fjr_scenario'
 SCENARIO_PARAMETERS = frozenset({'base'})
-#: The paper's scenarios (SPEC §4).
-SCENARIO_NAMES: tuple[str, ...] = ('sim1', 'sim2', 'sim3', 'sim4', 'sim5', 'sim6')
-#: Example scenarios beyond the paper, with the robot file each runs on (in config/).
-EXAMPLE_SCENARIOS: dict[str, str] = {'arm6': 'arm6.urdf'}
 
 NodeParams = dict[str, dict[str, Any]]
 
@@ -347,11 +344,14 @@ class Scenario:
         The params files, in override order.
     params : dict
         ``{node: {param: value}}`` after ``--set``.
+    overrides : tuple of str
+        The ``--set`` items applied to the files, in order (what run labels name).
     """
 
     name: str
     files: tuple[Path, ...]
     params: NodeParams = field(repr=False)
+    overrides: tuple[str, ...] = ()
 
     # -- views used by the simulator and the bringup -----------------------------------
     @property
@@ -438,7 +438,9 @@ class Scenario:
 
     def with_sets(self, sets: Iterable[str]) -> 'Scenario':
         """A copy with ``--set`` overrides applied."""
-        return Scenario(self.name, self.files, apply_sets(self.params, sets))
+        sets = list(sets)
+        return Scenario(self.name, self.files, apply_sets(self.params, sets),
+                        self.overrides + tuple(sets))
 
     def node_params_for_graph(self) -> NodeParams:
         """The params to hand to the node processes (without the sweep block).

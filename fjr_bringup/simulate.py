@@ -14,12 +14,10 @@ from pathlib import Path
 import shutil
 import sys
 import time
-from typing import Any, Callable, TextIO
+from typing import Any, Callable, TextIO, TYPE_CHECKING
 
 import numpy as np
 
-from fjr_bringup.bag_read import read_run
-from fjr_bringup.bag_write import BagExtras, BagWriter
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.scenario import node_params, Scenario, write_params_file
@@ -34,6 +32,9 @@ from fjr_hardware.interface import HardwareInfo, JointSample
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_manager.loop import ControlLoop
 from fjr_plant.hardware import SimPlant
+
+if TYPE_CHECKING:
+    from fjr_bringup.bag_read import Run
 
 ProgressFn = Callable[[int, int, float], None]
 
@@ -57,6 +58,8 @@ def run_info(scenario: Scenario, mode: str, duration: float,
         'disturbance_amplitude_v': plant.disturbance.amplitude,
         'params': scenario.node_params_for_graph(),
     }
+    if scenario.overrides:
+        info['overrides'] = list(scenario.overrides)
     if latency is not None:
         info['latency'] = latency.as_dict()
     return info
@@ -118,6 +121,8 @@ class SimResult:
     bag: Path | None
     metrics: dict[str, Any]
     wall_s: float
+    #: The run's arrays (what reading its bag or record back gives).
+    run: Run | None = None
 
 
 def controller_setting(scenario: Scenario, joint: str, name: str) -> Any:
@@ -269,6 +274,8 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
         return encode_window(win)
 
     t0 = time.perf_counter()
+    from fjr_bringup.bag_write import BagExtras, BagWriter
+
     extras = BagExtras(plant_params, pns)
     with BagWriter(bag_path, names) as bag:
         bag.write_run_info(0, run_info(scenario, 'offline', duration, latency))
@@ -340,6 +347,7 @@ def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
     t0 = time.perf_counter()
     if latency is not None:
         simulate_to_bag(scenario, bag_path, duration, progress, latency)
+        from fjr_bringup.bag_read import read_run
         run = read_run(bag_path)
         if not bag:
             save_record(run, out_dir / 'record.npz')
@@ -355,6 +363,7 @@ def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
             arrays, error = failed.arrays, failed.error
         run = arrays.to_run(info, bag_path, every)
         if bag:
+            from fjr_bringup.bag_write import BagWriter
             with BagWriter(bag_path, scenario.joint_names) as writer:
                 write_bag(arrays, writer, scenario, info, W, every)
         else:
@@ -365,7 +374,7 @@ def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
     metrics = run_metrics(run)
     metrics['wall_s'] = wall
     (out_dir / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
-    return SimResult(out_dir, bag_path if bag else None, metrics, wall)
+    return SimResult(out_dir, bag_path if bag else None, metrics, wall, run)
 
 
 def sweep_runs(scenario: Scenario) -> list[tuple[str, Scenario]]:
