@@ -7,14 +7,19 @@ with explicit Euler; a real driver would read encoders and a current sensor inst
 write the voltages to its amplifiers.
 
     python examples/hardware_driver.py --mode lockstep --period 0.001 --duration 1.0
-    python examples/hardware_driver.py --mode realtime ...
+    python examples/hardware_driver.py --mode realtime --wait-for topic_bridge,trajectory
 
-Lockstep: publish sample k (stamped k * period_ns, and ``/clock``), wait until every joint
-answered stamp k, advance one period with those voltages, repeat; re-send a sample left
-unanswered. Real time: a steady timer every period; sample k is stamped t0 + k * period_ns
-on the system clock; a command takes effect when it arrives; 0 V after a command timeout.
-At the end it prints one JSON line: samples published, commands received per joint, and
-how many answered which stamp.
+Start-up (both modes): wait until every node of ``--wait-for`` (default: the controllers
+``<joint>_controller``, and ``trajectory`` in real time) subscribes ``/joint_states`` and is
+matched to this publisher, and every command topic has a publisher; then sample 0. Lockstep:
+publish sample k (stamped k * period_ns, and ``/clock``), wait until every joint answered
+stamp k, advance one period with those voltages, repeat; re-send a sample left unanswered.
+Real time: a steady timer every period; sample k is stamped t0 + k * period_ns on the system
+clock; a command takes effect when it arrives; 0 V after a command timeout. One executor:
+rclpy's EventsExecutor (the default SingleThreadedExecutor loses commands at 1 kHz).
+It reports on ``/diagnostics`` (status name = its node name) at the start, at the end and on a
+fault, and at the end prints one JSON line: samples published, commands received per joint,
+how many answered which stamp, t_0 and the reference's t_0, sample->command latency.
 """
 
 from __future__ import annotations
@@ -23,28 +28,46 @@ import argparse
 import json
 import math
 import os
+import struct
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 NS = 1_000_000_000
 R, L, KB, KM, J, GEAR = 1.26, 2.5e-4, 0.26, 0.26, 1.0e-5, 0.01  # toy motor and gear
 LINK_INERTIA = 0.05  # kg m^2 seen by each joint (toy)
 COMMAND_TIMEOUT_S = 20.0  # lockstep: give up (exit 4) when a sample stays unanswered
+RETRANSMIT_S = 0.25  # lockstep: re-send an unanswered sample after this
+REALTIME_COMMAND_TIMEOUT_NS = 50_000_000  # real time: 0 V on a motor without a fresh command
 
 
-def qos(reliable: bool, depth: int) -> QoSProfile:
-    """KEEP_LAST ``depth``, VOLATILE; RELIABLE or BEST_EFFORT."""
+def qos(reliable: bool, depth: int, latched: bool = False) -> QoSProfile:
+    """KEEP_LAST ``depth``; RELIABLE or BEST_EFFORT; VOLATILE or TRANSIENT_LOCAL."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      durability=DurabilityPolicy.VOLATILE,
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE),
                       reliability=(ReliabilityPolicy.RELIABLE if reliable
                                    else ReliabilityPolicy.BEST_EFFORT))
+
+
+def percentiles_ms(seconds: list[float]) -> dict[str, float]:
+    """p50, p99 and max [ms] of a list of durations [s] (empty: {})."""
+    if not seconds:
+        return {}
+    s = sorted(seconds)
+    return {'p50_ms': round(1e3 * s[len(s) // 2], 4),
+            'p99_ms': round(1e3 * s[int(0.99 * (len(s) - 1))], 4),
+            'max_ms': round(1e3 * s[-1], 4)}
 
 
 class ToyArm:
@@ -70,26 +93,38 @@ class ToyArm:
 class Driver(Node):
     """Publishes /joint_states, subscribes /<joint>/voltage_command (docs/contract.md)."""
 
-    def __init__(self, mode: str, joints: list[str], period: float, duration: float) -> None:
-        super().__init__('plant')  # the name the controllers' graph expects of the driver
+    def __init__(self, mode: str, joints: list[str], period: float, duration: float,
+                 wait_for: list[str], name: str = 'plant') -> None:
+        super().__init__(name)  # the name the controllers' graph expects of the driver
         self.mode, self.joints, self.period = mode, joints, period
+        self.wait_for = wait_for
         self.period_ns = round(period * NS)
         self.n_steps = round(duration / period)
         self.arm = ToyArm(len(joints))
         self.v = [0.0] * len(joints)
         self.k = 0
         self.t0 = 0
+        self.reference_t0: int | None = None
         self.done = False
         self.answers: dict[int, set[str]] = {}
         self.received = {j: 0 for j in joints}
         self.last_cmd_ns = {j: -1 for j in joints}
         self.published = 0
+        self.latency: list[float] = []  # real time: command arrival - its sample's publish
+        self.round_trip: list[float] = []  # lockstep: sample k's publish -> its last answer
+        self.published_at: dict[int, float] = {}
         self.pub = self.create_publisher(JointState, '/joint_states', qos(True, 1000))
         self.clock_pub = self.create_publisher(Clock, '/clock', qos(True, 10))
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos(True, 100))
         for j in joints:
             self.create_subscription(JointState, f'/{j}/voltage_command',
                                      lambda m, j=j: self.on_command(j, m),
                                      qos(mode == 'lockstep', 10 if mode == 'lockstep' else 1))
+        # Optional check of the start-up handshake: the reference's t_0 is our sample 0. Raw
+        # bytes: deserialising a window of 500 points in Python takes milliseconds.
+        self.ref_sub = self.create_subscription(JointTrajectory, '/reference',
+                                                self.on_reference, qos(True, 4, latched=True),
+                                                raw=True)
         self.started = False
         self.failed = ''
         self.sent_at = 0.0
@@ -97,14 +132,24 @@ class Driver(Node):
         self.wall0 = 0.0
         self.timer = self.create_timer(0.01 if mode == 'lockstep' else period, self.on_timer)
 
-    def ready(self) -> bool:
-        """Whether the graph is connected.
+    def report(self, level: bytes, message: str, values: dict | None = None) -> None:
+        """One status on /diagnostics: name = this node, hardware_id = the toy."""
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [DiagnosticStatus(
+            level=level, name=self.get_name(), message=message, hardware_id='toy_arm',
+            values=[KeyValue(key=k, value=str(v)) for k, v in (values or {}).items()])]
+        self.diag_pub.publish(arr)
 
-        Every controller (in real time the trajectory node too) subscribed to the samples,
-        and every joint has a commander.
+    def ready(self) -> bool:
+        """Whether the graph is connected (the contract's start-up handshake).
+
+        Every node of ``wait_for`` has a subscription on /joint_states, this publisher is
+        matched to at least that many readers, and every joint has a commander.
         """
-        wanted = len(self.joints) + (1 if self.mode == 'realtime' else 0)
-        return (self.pub.get_subscription_count() >= wanted
+        readers = {i.node_name for i in self.get_subscriptions_info_by_topic('/joint_states')}
+        return (all(n in readers for n in self.wait_for)
+                and self.pub.get_subscription_count() >= len(self.wait_for)
                 and all(self.count_publishers(f'/{j}/voltage_command') > 0
                         for j in self.joints))
 
@@ -125,30 +170,44 @@ class Driver(Node):
         self.pub.publish(msg)
         self.published += 1
         self.sent_at = time.monotonic()
+        self.published_at.setdefault(stamp, self.sent_at)
+
+    def on_reference(self, data: bytes) -> None:
+        """Keep the t_0 of the first reference window (its header stamp), then unsubscribe.
+
+        The stamp is the first field after the 4-byte CDR encapsulation (little endian).
+        """
+        if self.reference_t0 is None and len(data) >= 12 and data[1] == 1:
+            sec, nanosec = struct.unpack_from('<iI', data, 4)
+            self.reference_t0 = sec * NS + nanosec
 
     def on_command(self, joint: str, msg: JointState) -> None:
         """Check name, stamp and value; lockstep: advance once every joint answered k."""
         stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
         if list(msg.name) != [joint] or len(msg.effort) != 1 or not math.isfinite(
-                msg.effort[0]) or stamp <= self.last_cmd_ns[joint] or self.done:
-            return
+                msg.effort[0]) or stamp <= self.last_cmd_ns[joint] or self.done \
+                or stamp not in self.published_at:
+            return  # only answers to our own samples, newer than the joint's last one
+        now = time.monotonic()
         self.last_cmd_ns[joint] = stamp
         self.received[joint] += 1
         i = self.joints.index(joint)
         self.answers.setdefault(stamp, set()).add(joint)
         if self.mode == 'realtime':
-            self.v[i] = float(msg.effort[0])
+            self.v[i] = float(msg.effort[0])  # applied the moment it arrives
+            self.latency.append(now - self.published_at[stamp])
             return
         if stamp != self.k * self.period_ns:
             return
         self.v[i] = float(msg.effort[0])
         if len(self.answers[stamp]) == len(self.joints):
+            self.round_trip.append(now - self.published_at[stamp])
             if self.k >= self.n_steps:
                 self.done = True
                 return
             self.arm.step(self.v, self.period)
             self.k += 1
-            self.step_at = time.monotonic()
+            self.step_at = now
             self.sample(self.k * self.period_ns)
 
     def on_timer(self) -> None:
@@ -161,22 +220,27 @@ class Driver(Node):
                 self.wall0 = time.monotonic()
                 self.t0 = time.time_ns() if self.mode == 'realtime' else 0
                 self.step_at = self.wall0
+                self.report(DiagnosticStatus.OK, f'{self.mode} driver started')
                 self.sample(self.t0)
             return
         if self.mode == 'lockstep':
             if time.monotonic() - self.step_at > COMMAND_TIMEOUT_S:
-                self.failed = f'no complete answer to sample {self.k} in {COMMAND_TIMEOUT_S} s'
+                missing = [j for j in self.joints
+                           if j not in self.answers.get(self.k * self.period_ns, set())]
+                self.failed = (f'no command from {", ".join(missing)} for sample {self.k} '
+                               f'within {COMMAND_TIMEOUT_S} s')
+                self.v = [0.0] * len(self.joints)  # lockstep's 0 V: the run ends here
                 self.done = True
-            elif time.monotonic() - self.sent_at > 0.25:
+            elif time.monotonic() - self.sent_at > RETRANSMIT_S:
                 self.sample(self.k * self.period_ns)  # unanswered: send it again
             return
         # The grid is anchored on the first tick (the timer keeps its phase), so a sample is
         # published right after its instant; round() absorbs the timer's jitter.
         k_due = round((time.monotonic() - self.wall0) / self.period)
         while self.k < k_due:
-            timeout_ns = 50_000_000
             for i, j in enumerate(self.joints):
-                if self.t0 + self.k * self.period_ns - self.last_cmd_ns[j] > timeout_ns:
+                if self.t0 + self.k * self.period_ns - max(self.last_cmd_ns[j], self.t0) \
+                        > REALTIME_COMMAND_TIMEOUT_NS:
                     self.v[i] = 0.0  # no fresh command: 0 V
             self.arm.step(self.v, self.period)
             self.k += 1
@@ -184,6 +248,20 @@ class Driver(Node):
             self.done = True  # the duration is over and every joint has answered
             return
         self.sample(self.t0 + self.k * self.period_ns)
+
+    def summary(self) -> dict:
+        """The JSON summary of the run."""
+        return {'mode': self.mode, 'published': self.published, 'received': self.received,
+                'stamps_answered_by_all': sum(
+                    len(v) == len(self.joints) for v in self.answers.values()),
+                'unknown_stamps': sum(1 for s in self.answers
+                                      if (s - self.t0) % self.period_ns or s < self.t0),
+                't0_ns': self.t0, 'reference_t0_ns': self.reference_t0,
+                'latency': percentiles_ms(self.latency),
+                'round_trip': percentiles_ms(self.round_trip),
+                'slowest_steps_ms': sorted(
+                    ((round(1e3 * x, 3), k) for k, x in enumerate(self.round_trip)),
+                    reverse=True)[:5]}
 
 
 def main() -> int:
@@ -194,38 +272,49 @@ def main() -> int:
     ap.add_argument('--period', type=float, default=0.001, help='control period [s]')
     ap.add_argument('--duration', type=float, default=1.0, help='run length [s]')
     ap.add_argument('--startup-timeout', type=float, default=120.0, help='[s]')
+    ap.add_argument('--name', default='plant', help='node name (default: plant)')
+    ap.add_argument('--wait-for', default='',
+                    help='comma-separated nodes that must subscribe /joint_states before '
+                    'sample 0 (default: <joint>_controller per joint, and trajectory in real '
+                    'time)')
     args = ap.parse_args()
+    joints = args.joints.split(',')
+    wait_for = [n for n in args.wait_for.split(',') if n] or (
+        [f'{j}_controller' for j in joints] + (['trajectory'] if args.mode == 'realtime'
+                                               else []))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rclpy.init()
-    node = Driver(args.mode, args.joints.split(','), args.period, args.duration)
-    executor = SingleThreadedExecutor()
+    node = Driver(args.mode, joints, args.period, args.duration, wait_for, args.name)
+    executor = EventsExecutor()
     executor.add_node(node)
     start = time.monotonic()
     code = 0
     try:
         while not node.done and rclpy.ok():
             if not node.started and time.monotonic() - start > args.startup_timeout:
-                print('driver: graph not ready', file=sys.stderr)
+                node.failed = (f'graph not ready after {args.startup_timeout} s: waiting for '
+                               f'/joint_states readers {wait_for} and a commander per joint')
                 code = 5
                 break
             if time.monotonic() - start > 2 * args.startup_timeout + args.duration:
-                print(f'driver: no answer from every joint: {node.received}', file=sys.stderr)
+                node.failed = f'no answer from every joint: {node.received}'
                 code = 4
                 break
             executor.spin_once(timeout_sec=0.1)
         if node.failed:
-            print(f'driver: {node.failed}', file=sys.stderr)
-            code = 4
+            code = code or 4
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        print(json.dumps({'mode': args.mode, 'published': node.published,
-                          'received': node.received,
-                          'stamps_answered_by_all': sum(
-                              len(v) == len(node.joints) for v in node.answers.values()),
-                          'unknown_stamps': sum(
-                              1 for s in node.answers
-                              if (s - node.t0) % node.period_ns or s < node.t0)}), flush=True)
+        if rclpy.ok():
+            if node.failed:
+                print(f'driver: {node.failed}', file=sys.stderr)
+                node.report(DiagnosticStatus.ERROR, node.failed)
+            else:
+                node.report(DiagnosticStatus.OK, 'run complete',
+                            {'published_samples': node.published})
+            node.diag_pub.wait_for_all_acked(Duration(seconds=1.0))
+        print(json.dumps(node.summary()), flush=True)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -1,0 +1,418 @@
+"""``fjr/TopicBridge``: the robot is an external driver process that speaks the topic contract.
+
+What topic_based_ros2_control does for C++ robots: the hardware behind the controller manager
+is a separate process -- a robot's ROS driver, or fjr's own ``plant`` node -- that publishes
+``/joint_states`` (one message per sample) and subscribes ``/<joint>/voltage_command``
+(docs/contract.md). The bridge subscribes the samples, hands them to the manager from
+:meth:`TopicBridge.read` and publishes the manager's voltages from :meth:`TopicBridge.write`,
+each command stamped with the stamp of the sample it answers.
+
+**Lockstep** (``HardwareInfo.mode == 'lockstep'``): ``read(t_k)`` waits until the driver's
+sample stamped exactly t_k = k · period_ns has arrived (up to ``timeout_s`` wall time;
+``startup_timeout_s`` for the first one) and returns it. The driver publishes sample k + 1
+only once it holds every joint's command for sample k, so manager and driver step together.
+**Real time**: ``read`` returns the newest sample newer than the previous one, waiting for it
+if none is there yet: the driver's sampling clock paces the loop (:attr:`paces_loop`), so a
+manager that calls ``read`` again right after ``write`` answers each sample as soon as it
+arrives. A driver that sends no new sample within ``realtime.sample_timeout_s`` is silent or
+dead: :class:`~fjr_hardware.interface.HardwareError`.
+
+Every failure is a ``HardwareError`` naming its cause: no publisher of ``/joint_states`` (the
+driver not running, or on another ROS_DOMAIN_ID), a publisher whose QoS cannot match, a
+lockstep stamp that is not the expected one (not starting at 0, off the grid, ahead), a
+malformed or non-finite sample, an ERROR the driver reported on ``/diagnostics`` (status
+``name`` = ``driver_node``).
+
+**The manager's side** (what a controller manager must do with this class):
+
+- before ``on_configure``, optionally :meth:`TopicBridge.attach` the rclpy context the
+  manager runs on (default: rclpy's default context, which must be initialised);
+- never add the bridge's node to its own executor: the bridge spins a private executor
+  (``executor``: rclpy's EventsExecutor by default) inside ``read`` and ``write`` only, so a
+  sample is taken the moment it arrives and nothing else runs in between;
+- not publish ``/joint_states``, ``/clock`` or the command topics itself
+  (:attr:`publishes_contract_topics`): the driver and the bridge already put them on the
+  graph, and the nodes of the graph treat a second publisher as foreign;
+- in real time, not sleep between ticks (:attr:`paces_loop`): ``read`` waits for the driver.
+
+Parameters (``<hardware><param name=...>`` strings): :data:`TOPIC_BRIDGE_SPECS`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from fjr_hardware.interface import HardwareError, HardwareInfo, HardwareInterface, JointSample
+from fjr_hardware.params import hardware_params
+from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
+from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS, DIAGNOSTICS,
+                                  DIAGNOSTICS_QOS, JOINT_STATES, reader_qos, state_names,
+                                  STREAM_QOS)
+from fjr_msgs_py.convert import lockstep_stamp_problem, period_ns
+from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.params import ParamSpec
+from fjr_msgs_py.ros import qos_profile
+
+#: The plugin name the manager finds this class by.
+PLUGIN = 'fjr/TopicBridge'
+#: Upper bound [s] on one executor wait inside ``read`` (the deadlines are checked between).
+WAIT_SLICE_S = 0.1
+#: At most this many ready events are taken per drain of the executor.
+MAX_DRAIN = 64
+
+TOPIC_BRIDGE_SPECS = [
+    ParamSpec('node_name', 'string', "the bridge's rclpy node: the publisher of every "
+              '/<joint>/voltage_command (a driver that checks its commander expects it)',
+              default='topic_bridge'),
+    ParamSpec('driver_node', 'string', 'node that publishes /joint_states (and /clock in '
+              'lockstep): named in errors; an ERROR status of that name on /diagnostics is '
+              'a hardware fault', default='plant'),
+    ParamSpec('timeout_s', 'double', "lockstep: wall time [s] read(t_k) waits for the "
+              "driver's sample stamped t_k", default=10.0, min=0.001, max=1e6),
+    ParamSpec('startup_timeout_s', 'double', "wall time [s] the first read waits for the "
+              "driver's first sample (its start-up and discovery), both modes",
+              default=120.0, min=0.001, max=1e6),
+    ParamSpec('realtime.sample_timeout_s', 'double', 'real time: no new sample for this long '
+              '[s, steady clock] means the driver is silent or dead (HardwareError)',
+              default=0.1, min=1e-6, max=1e6),
+    ParamSpec('zero_wait_s', 'double', 'on deactivate or error: wall time [s] to wait for a '
+              'sample the 0 V commands can answer (a driver accepts only answers to its '
+              'samples)', default=0.05, min=0.0, max=1e3),
+    ParamSpec('executor', 'string', "executor of the bridge's node, spun inside read and "
+              "write: events (rclpy's EventsExecutor) or single (SingleThreadedExecutor)",
+              default='events'),
+]
+
+EXECUTORS = ('events', 'single')
+
+
+def _make_executor(kind: str, context: Context) -> Any:
+    if kind == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=context)
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor(context=context)
+
+
+class _Sample:
+    """A received sample: stamp [ns], the 2n-arrays, and its arrival [s, steady clock]."""
+
+    __slots__ = ('stamp', 'pos', 'vel', 'eff', 'arrival')
+
+    def __init__(self, stamp: int, pos: np.ndarray, vel: np.ndarray, eff: np.ndarray,
+                 arrival: float) -> None:
+        self.stamp, self.pos, self.vel, self.eff, self.arrival = stamp, pos, vel, eff, arrival
+
+
+class TopicBridge(HardwareInterface):
+    """The hardware is a driver process on the topic contract (see the module docstring)."""
+
+    #: Real time: ``read`` waits for the driver's next sample, so the driver paces the loop.
+    paces_loop = True
+    #: ``/joint_states``, ``/clock`` and the commands are on the graph already.
+    publishes_contract_topics = True
+
+    def __init__(self) -> None:
+        self._context: Context | None = None
+        self._node: Node | None = None
+        self._executor: Any = None
+        self.p: dict[str, Any] = {}
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def attach(self, context: Context) -> None:
+        """Create the bridge's node on this rclpy context (the manager's); before configure."""
+        if self._node is not None:
+            raise HardwareError('TopicBridge.attach: call it before on_configure')
+        self._context = context
+
+    def on_init(self, info: HardwareInfo) -> None:
+        """Check the parameters (``ValueError`` naming a bad one)."""
+        super().on_init(info)
+        self.p = hardware_params(TOPIC_BRIDGE_SPECS, info.parameters, PLUGIN)
+        if self.p['executor'] not in EXECUTORS:
+            raise ValueError(f"{PLUGIN}: hardware parameter 'executor': expected one of "
+                             f"{EXECUTORS}, got {self.p['executor']!r}")
+        if not info.joint_names:
+            raise ValueError(f'{PLUGIN}: no joints')
+        self.period_ns = period_ns(info.control_period_s)
+        self._reader = JointStateReader(state_names(list(info.joint_names)), JOINT_STATES)
+        self._enc = ContractEncoder(info.joint_names, [f for f, _ in CONTROLLER_STATE_FIELDS])
+        self._reset()
+
+    def _reset(self) -> None:
+        self._latest: _Sample | None = None  # the newest sample received
+        self._returned: int | None = None  # stamp of the sample read last returned
+        self._answered: int | None = None  # stamp the last commands carried
+        self._fault = ''  # a contract violation seen by a callback, raised by read
+        self._driver_error = ''
+        self._first_stamp: int | None = None
+        self._activated_at = time.monotonic()
+        self.counters = {'samples_received': 0, 'samples_returned': 0, 'samples_skipped': 0,
+                         'samples_ignored': 0, 'commands_sent': 0}
+
+    def on_configure(self) -> None:
+        """Create the node: the sample reader, the command writers, the diagnostics reader."""
+        context = self._context or rclpy.get_default_context()
+        if not context.ok():
+            raise HardwareError(f'{PLUGIN}: rclpy is not initialised: call rclpy.init() '
+                                'first, or hand the bridge a context (TopicBridge.attach)')
+        info = self.info
+        node = Node(self.p['node_name'], context=context, start_parameter_services=False)
+        self._node = node
+        self._sub = node.create_subscription(JointState, JOINT_STATES, self._on_sample,
+                                             qos_profile(reader_qos(info.mode)), raw=True)
+        self._pubs = [node.create_publisher(JointState, command_topic(j),
+                                            qos_profile(STREAM_QOS))
+                      for j in info.joint_names]
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
+                                 qos_profile(DIAGNOSTICS_QOS))
+        self._executor = _make_executor(self.p['executor'], context)
+        self._executor.add_node(node)
+
+    def on_activate(self) -> None:
+        """Start the clock of the first ``read`` (``startup_timeout_s``).
+
+        What arrived since ``on_configure`` is kept: a lockstep driver may have sent sample 0
+        already (and a fault seen meanwhile is still raised by ``read``).
+        """
+        self._require_node()
+        self._activated_at = time.monotonic()
+
+    def on_deactivate(self) -> None:
+        """0 V on every motor: 0 V commands answering the newest unanswered sample."""
+        self._zero()
+
+    def on_error(self) -> None:
+        """After a fault: 0 V commands, as :meth:`on_deactivate`."""
+        self._zero()
+
+    def on_cleanup(self) -> None:
+        """Destroy the node and the executor."""
+        if self._executor is not None:
+            self._executor.shutdown()
+            self._executor = None
+        if self._node is not None:
+            self._node.destroy_node()
+            self._node = None
+
+    # -- read / write ------------------------------------------------------------------------
+    def read(self, time_ns: int, period_ns: int) -> JointSample:
+        """Lockstep: the sample stamped ``time_ns``; real time: the newest new sample.
+
+        Raises
+        ------
+        HardwareError
+            Timeout (naming why no sample came), a bad stamp, a malformed sample, a fault the
+            driver reported.
+        """
+        self._require_node()
+        if self.info.mode == 'lockstep':
+            sample = self._wait(lambda s: s is not None and s.stamp >= time_ns,
+                                self._lockstep_deadline(), f'sample stamped {time_ns} ns')
+            if sample.stamp != time_ns:
+                raise HardwareError(
+                    f"{PLUGIN}: lockstep: driver '{self.p['driver_node']}' published sample "
+                    f'{sample.stamp} ns while the manager waits for {time_ns} ns: it ran '
+                    'ahead without the commands (is it running in real time?)')
+        else:
+            last = self._returned
+            sample = self._wait(lambda s: s is not None and (last is None or s.stamp > last),
+                                self._realtime_deadline(), 'new sample')
+            if last is not None and sample.stamp > last + self.period_ns:
+                self.counters['samples_skipped'] += round((sample.stamp - last)
+                                                          / self.period_ns) - 1
+        self._returned = sample.stamp
+        self.counters['samples_returned'] += 1
+        n = self.info.n
+        return JointSample(stamp_ns=sample.stamp, theta=sample.pos[:n], theta_dot=sample.vel[:n],
+                           theta_m=sample.pos[n:], theta_m_dot=sample.vel[n:],
+                           current=sample.eff[n:], joint_torque=sample.eff[:n])
+
+    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
+        """Publish one command per joint, stamped with the sample ``read`` returned last."""
+        self._require_node()
+        v = np.asarray(voltages, dtype=float)
+        if v.shape != (self.info.n,):
+            raise HardwareError(f'{PLUGIN}: write: need {self.info.n} voltages, got shape '
+                                f'{v.shape}')
+        if not np.all(np.isfinite(v)):
+            raise HardwareError(f'{PLUGIN}: write: non-finite voltage {v.tolist()}')
+        if self._returned is None:
+            raise HardwareError(f'{PLUGIN}: write before any read: a command answers a sample')
+        self._publish(self._returned, v)
+
+    @property
+    def node(self) -> Node | None:
+        """The bridge's rclpy node (None before ``on_configure``)."""
+        return self._node
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for the manager's ``/diagnostics``.
+
+        Samples received, returned, skipped (real time: grid periods between two returned
+        samples), ignored (not newer than the newest: re-sent or reordered), commands sent.
+        """
+        return dict(self.counters)
+
+    # -- internals ---------------------------------------------------------------------------
+    def _require_node(self) -> None:
+        if self._node is None:
+            raise HardwareError(f'{PLUGIN}: not configured (on_configure creates the node)')
+
+    def _publish(self, stamp: int, v: np.ndarray) -> None:
+        for pub, joint, x in zip(self._pubs, self.info.joint_names, v.tolist()):
+            pub.publish(self._enc.command(joint, stamp, x))
+        self._answered = stamp
+        self.counters['commands_sent'] += len(self._pubs)
+
+    def _first_deadline(self) -> float | None:
+        if self._latest is None and self._returned is None:
+            return self._activated_at + self.p['startup_timeout_s']
+        return None
+
+    def _lockstep_deadline(self) -> tuple[float, str]:
+        first = self._first_deadline()
+        if first is not None:
+            return first, f"startup_timeout_s = {self.p['startup_timeout_s']} s"
+        return time.monotonic() + self.p['timeout_s'], f"timeout_s = {self.p['timeout_s']} s"
+
+    def _realtime_deadline(self) -> tuple[float, str]:
+        first = self._first_deadline()
+        if first is not None:
+            return first, f"startup_timeout_s = {self.p['startup_timeout_s']} s"
+        assert self._latest is not None
+        limit = self.p['realtime.sample_timeout_s']
+        return self._latest.arrival + limit, f'realtime.sample_timeout_s = {limit} s'
+
+    def _raise_faults(self) -> None:
+        if self._fault:
+            raise HardwareError(self._fault)
+        if self._driver_error:
+            raise HardwareError(self._driver_error)
+
+    def _wait(self, ready: Any, deadline: tuple[float, str], what: str) -> _Sample:
+        """Spin the private executor until ``ready(latest)``, a fault, or the deadline."""
+        until, limit = deadline
+        self._drain()
+        while True:
+            self._raise_faults()
+            if ready(self._latest):
+                assert self._latest is not None
+                return self._latest
+            remaining = until - time.monotonic()
+            if remaining <= 0:
+                raise HardwareError(f'{PLUGIN}: no {what} within {limit}: '
+                                    + self._why_silent())
+            self._executor.spin_once(timeout_sec=min(remaining, WAIT_SLICE_S))
+
+    def _drain(self) -> None:
+        """Take what has arrived since the last spin, without waiting."""
+        for _ in range(MAX_DRAIN):
+            before = self.counters['samples_received'] + self.counters['samples_ignored']
+            self._executor.spin_once(timeout_sec=0)
+            if before == self.counters['samples_received'] + self.counters['samples_ignored']:
+                return
+
+    def _why_silent(self) -> str:
+        """Why no sample came, from what the graph shows."""
+        node, driver = self._node, self.p['driver_node']
+        assert node is not None
+        pubs = node.get_publishers_info_by_topic(JOINT_STATES)
+        domain = os.environ.get('ROS_DOMAIN_ID', '0 (unset)')
+        if not pubs:
+            return (f"no node publishes {JOINT_STATES}: the driver '{driver}' is not running, "
+                    f'not started yet, or on another ROS_DOMAIN_ID (this process: {domain})')
+        names = ', '.join(sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                                  for i in pubs}))
+        lockstep = self.info.mode == 'lockstep'
+        best_effort = [i.node_name for i in pubs
+                       if i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT]
+        if lockstep and best_effort:
+            return (f'{JOINT_STATES} publisher(s) of {best_effort} offer BEST_EFFORT: the '
+                    'contract requires RELIABLE (this lockstep reader asks RELIABLE, so they '
+                    'never match)')
+        if self._sub.get_publisher_count() == 0:
+            return (f'{names} publish(es) {JOINT_STATES} but none is matched to this reader '
+                    '(incompatible QoS, or discovery not complete)')
+        seen = ('no sample received' if self._latest is None
+                else f'last sample received: stamp {self._latest.stamp} ns, '
+                f'{self.counters["samples_received"]} in all')
+        hint = (' In lockstep the driver publishes sample k + 1 only after every joint '
+                "answered sample k, and sample 0 only once its start-up wait is over: check "
+                'its log.' if lockstep else ' The driver stopped or stalls.')
+        return f'{names} publish(es) {JOINT_STATES}; {seen}.{hint}'
+
+    def _on_sample(self, data: bytes) -> None:
+        try:
+            stamp, pos, vel, eff = self._reader.read(data)
+        except ContractError as exc:
+            self._fault = (f"{PLUGIN}: malformed sample from driver '{self.p['driver_node']}' "
+                           f'on {JOINT_STATES}: {exc}')
+            return
+        if self._latest is not None and stamp <= self._latest.stamp:
+            self.counters['samples_ignored'] += 1  # a re-sent or reordered sample
+            return
+        if self.info.mode == 'lockstep' and not self._fault:
+            self._fault = self._lockstep_stamp_fault(stamp)
+        self.counters['samples_received'] += 1
+        self._latest = _Sample(stamp, pos, vel, eff, time.monotonic())
+
+    def _lockstep_stamp_fault(self, stamp: int) -> str:
+        """Why a new lockstep sample stamp breaks the contract ('' if it does not)."""
+        driver = self.p['driver_node']
+        if self._first_stamp is None:
+            self._first_stamp = stamp
+            if stamp != 0:
+                return (f"{PLUGIN}: lockstep: driver '{driver}''s first sample is stamped "
+                        f'{stamp} ns; lockstep stamps are simulated time and start at 0 '
+                        '(sample k at k * period_ns): is the driver in real-time mode, or '
+                        'stamping with the system clock?')
+        problem = lockstep_stamp_problem(stamp, self._latest.stamp if self._latest else None,
+                                         self.period_ns)
+        if problem:
+            return (f"{PLUGIN}: lockstep: driver '{driver}': {problem} (the manager's control "
+                    f'period is {self.period_ns} ns: do the periods agree?)')
+        return ''
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        driver = self.p['driver_node']
+        for st in msg.status:
+            if st.name == driver and st.level == DiagnosticStatus.ERROR and \
+                    not self._driver_error:
+                self._driver_error = (f"{PLUGIN}: driver '{driver}' reports ERROR on "
+                                      f'{DIAGNOSTICS}: {st.message}')
+
+    def _zero(self) -> bool:
+        """0 V commands answering the newest sample not answered yet; True if sent.
+
+        A driver accepts only commands that answer a sample it published and are newer than
+        the last one, so the 0 V must answer a sample: the newest unanswered one, waited for
+        up to ``zero_wait_s`` in real time. In lockstep, only the current sample can be
+        answered. When none can, the driver's own command timeout applies 0 V.
+        """
+        if self._node is None or self._executor is None or not self._node.context.ok():
+            return False
+        self._drain()
+
+        def unanswered(s: _Sample | None) -> bool:
+            return s is not None and (self._answered is None or s.stamp > self._answered)
+
+        if not unanswered(self._latest) and self.info.mode == 'realtime':
+            deadline = time.monotonic() + self.p['zero_wait_s']
+            while not unanswered(self._latest) and time.monotonic() < deadline:
+                self._executor.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))
+        if not unanswered(self._latest):
+            return False
+        assert self._latest is not None
+        self._publish(self._latest.stamp, np.zeros(self.info.n))
+        return True

@@ -1,0 +1,350 @@
+"""fjr/TopicBridge: the hardware interface over the topic contract, against real drivers.
+
+The bridge's lifecycle, ``read`` and ``write`` are called directly in a small loop, as the
+controller manager calls them. The drivers: a minimal fake in this process (its own rclpy
+context, spun by a thread), which can also misbehave, and ``examples/hardware_driver.py`` in a
+process of its own. Nothing here is timed: every wait is for an event, bounded.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+
+from fjr_hardware.interface import HardwareError, HardwareInfo
+from fjr_hardware.params import hardware_params
+from fjr_hardware.topic_bridge import PLUGIN, TOPIC_BRIDGE_SPECS, TopicBridge
+from fjr_msgs_py.cdr import decode_joint_state, encode_joint_state
+from fjr_msgs_py.contract import command_topic, state_names
+
+from conftest import stop_process, wait_for
+
+JOINTS = ('joint1', 'joint2', 'joint3')
+PERIOD_NS = 1_000_000
+DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
+#: Wall bound [s] on start-up waits (discovery on a loaded machine).
+WAIT_S = 60.0
+
+
+def _info(mode: str, **params: str) -> HardwareInfo:
+    base = {'startup_timeout_s': str(WAIT_S), 'realtime.sample_timeout_s': '2.0'}
+    base.update(params)
+    return HardwareInfo(name='arm', plugin=PLUGIN, joint_names=JOINTS, parameters=base,
+                        control_period_s=PERIOD_NS / 1e9, mode=mode)
+
+
+def _bridge(ctx: Any, mode: str, **params: str) -> TopicBridge:
+    hw = TopicBridge()
+    hw.attach(ctx)
+    hw.on_init(_info(mode, **params))
+    hw.on_configure()
+    hw.on_activate()
+    return hw
+
+
+class FakeDriver:
+    """A driver on the contract in this process: its own context, node and spinning thread.
+
+    Lockstep: sample k (stamp ``first_stamp + k * period``) once every joint answered k - 1.
+    Real time: a sample every period stamped with the system clock (off the grid), until
+    ``n_samples`` went out. Commands are recorded by stamp.
+    """
+
+    def __init__(self, mode: str, first_stamp: int = 0, n_samples: int = 10**9,
+                 reliable: bool = True, nan: bool = False) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.experimental import EventsExecutor
+        from rclpy.qos import ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        from fjr_msgs_py.contract import STREAM_QOS
+        from fjr_msgs_py.ros import qos_profile
+
+        self.mode, self.stamp, self.n_samples, self.nan = mode, first_stamp, n_samples, nan
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node('plant', context=self.ctx)
+        qos = qos_profile(STREAM_QOS)
+        if not reliable:
+            qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        self.pub = self.node.create_publisher(JointState, '/joint_states', qos)
+        self.commands: dict[int, dict[str, float]] = {}
+        self.published: list[tuple[int, np.ndarray]] = []
+        self.lock = threading.Lock()
+        # A recording fake: a reliable, deep reader in both modes, so that it loses nothing.
+        record = qos_profile(STREAM_QOS)
+        for j in JOINTS:
+            self.node.create_subscription(JointState, command_topic(j),
+                                          lambda data, j=j: self._on_command(j, data),
+                                          record, raw=True)
+        self.rng = np.random.default_rng(1)
+        self.started = False
+        self.stop = False
+        self.node.create_timer(PERIOD_NS / 1e9 if mode == 'realtime' else 0.01, self._tick)
+        self.executor = EventsExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self.stop and self.ctx.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _publish(self) -> None:
+        values = self.rng.normal(size=(3, 2 * len(JOINTS)))
+        if self.nan:
+            values[0, 1] = np.nan
+        stamp = self.stamp if self.mode == 'lockstep' else time.time_ns()
+        with self.lock:
+            self.published.append((stamp, values))
+        self.pub.publish(encode_joint_state(stamp, state_names(JOINTS), *values))
+
+    def _tick(self) -> None:
+        if not self.started:
+            if self.pub.get_subscription_count() >= 1 and all(
+                    self.node.count_publishers(command_topic(j)) for j in JOINTS):
+                self.started = True
+                self._publish()
+            return
+        if self.mode == 'realtime' and len(self.published) < self.n_samples:
+            self._publish()
+
+    def _on_command(self, joint: str, data: bytes) -> None:
+        stamp, names, _, _, effort = decode_joint_state(data)
+        assert names == [joint]
+        with self.lock:
+            got = self.commands.setdefault(stamp, {})
+            got[joint] = float(effort[0])
+            complete = len(got) == len(JOINTS)
+        if self.mode == 'lockstep' and complete and stamp == self.stamp:
+            self.stamp += PERIOD_NS
+            self._publish()
+
+    def close(self) -> None:
+        self.stop = True
+        self.thread.join(10)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+
+
+@pytest.fixture
+def driver_factory():
+    made: list[FakeDriver] = []
+
+    def make(*args: Any, **kwargs: Any) -> FakeDriver:
+        made.append(FakeDriver(*args, **kwargs))
+        return made[-1]
+    yield make
+    for d in made:
+        d.close()
+
+
+@pytest.fixture
+def bridges(rclpy_context):
+    made: list[TopicBridge] = []
+
+    def make(mode: str, **params: str) -> TopicBridge:
+        made.append(_bridge(rclpy_context, mode, **params))
+        return made[-1]
+    yield make
+    for hw in made:
+        hw.on_cleanup()
+
+
+def _sample_values(s: Any) -> np.ndarray:
+    return np.stack([np.concatenate([s.theta, s.theta_m]),
+                     np.concatenate([s.theta_dot, s.theta_m_dot]),
+                     np.concatenate([s.joint_torque, s.current])])
+
+
+# -- parameters (no ROS) ---------------------------------------------------------------------
+def test_hardware_params_convert_and_name_the_bad_one():
+    p = hardware_params(TOPIC_BRIDGE_SPECS, {'timeout_s': '2.5', 'node_name': 'b'}, PLUGIN)
+    assert p['timeout_s'] == 2.5 and p['node_name'] == 'b'
+    assert p['realtime.sample_timeout_s'] == 0.1  # the default
+    for given, match in [({'timeout': '1'}, 'unknown hardware parameter'),
+                         ({'timeout_s': 'soon'}, "'timeout_s': expected double"),
+                         ({'timeout_s': '0'}, r"'timeout_s': 0.0 outside"),
+                         ({'timeout_s': 'nan'}, 'not finite')]:
+        with pytest.raises(ValueError, match=match):
+            hardware_params(TOPIC_BRIDGE_SPECS, given, PLUGIN)
+
+
+def test_bridge_checks_its_configuration_before_any_ros():
+    hw = TopicBridge()
+    with pytest.raises(ValueError, match="'executor'"):
+        hw.on_init(_info('lockstep', executor='fast'))
+    hw.on_init(_info('lockstep'))
+    with pytest.raises(HardwareError, match='not configured'):
+        hw.read(0, PERIOD_NS)
+
+
+# -- against the in-test driver --------------------------------------------------------------
+def test_lockstep_bridge_steps_with_the_driver(bridges, driver_factory):
+    """read(t_k) returns exactly the driver's sample t_k; write answers it, bit for bit."""
+    drv = driver_factory('lockstep')
+    hw = bridges('lockstep')
+    sent = {}
+    for k in range(40):
+        s = hw.read(k * PERIOD_NS, PERIOD_NS)
+        assert s.stamp_ns == k * PERIOD_NS
+        with drv.lock:
+            stamp, values = drv.published[k]
+        assert stamp == s.stamp_ns
+        np.testing.assert_array_equal(_sample_values(s), values)
+        v = np.array([0.1 * k, -0.2 * k, 1.0 / (k + 1)])
+        hw.write(k * PERIOD_NS, PERIOD_NS, v)
+        sent[s.stamp_ns] = v
+    wait_for(lambda: len(drv.commands.get(39 * PERIOD_NS, {})) == 3, WAIT_S, 'the last answer')
+    for stamp, v in sent.items():
+        assert [drv.commands[stamp][j] for j in JOINTS] == v.tolist()
+    assert hw.stats()['commands_sent'] == 3 * 40
+
+
+def test_lockstep_stamps_not_starting_at_0_are_an_error(bridges, driver_factory):
+    driver_factory('lockstep', first_stamp=1_700_000_000 * 10**9)  # a system-clock stamp
+    hw = bridges('lockstep')
+    with pytest.raises(HardwareError, match='stamps are simulated time and start at 0'):
+        hw.read(0, PERIOD_NS)
+
+
+def test_no_driver_is_an_error_naming_the_cause(bridges):
+    hw = bridges('lockstep', startup_timeout_s='0.2')
+    wait_for(lambda: not hw.node.count_publishers('/joint_states'), WAIT_S,
+             "earlier tests' drivers to leave the graph")
+    with pytest.raises(HardwareError, match='no node publishes /joint_states'):
+        hw.read(0, PERIOD_NS)
+
+
+def test_a_best_effort_driver_is_named_in_lockstep(bridges, driver_factory):
+    driver_factory('lockstep', reliable=False)
+    hw = bridges('lockstep', startup_timeout_s='0.2')
+    wait_for(lambda: hw.node.count_publishers('/joint_states'), WAIT_S, 'the driver in the graph')
+    with pytest.raises(HardwareError, match='offer BEST_EFFORT'):
+        hw.read(0, PERIOD_NS)
+
+
+def test_a_non_finite_sample_is_a_hardware_error(bridges, driver_factory):
+    driver_factory('lockstep', nan=True)
+    hw = bridges('lockstep')
+    with pytest.raises(HardwareError, match='malformed sample.*non-finite'):
+        hw.read(0, PERIOD_NS)
+
+
+def test_realtime_bridge_answers_the_newest_sample_then_names_a_silent_driver(
+        bridges, driver_factory):
+    """Off-grid stamps are taken as they are; each command echoes its sample's stamp."""
+    drv = driver_factory('realtime', n_samples=60)
+    hw = bridges('realtime', **{'realtime.sample_timeout_s': '1.0'})
+    stamps = []
+    with pytest.raises(HardwareError, match='no new sample within realtime.sample_timeout_s'):
+        while True:
+            s = hw.read(time.time_ns(), PERIOD_NS)
+            assert not stamps or s.stamp_ns > stamps[-1]  # never older than the previous
+            stamps.append(s.stamp_ns)
+            hw.write(time.time_ns(), PERIOD_NS, np.full(3, float(len(stamps))))
+    with drv.lock:
+        published = [st for st, _ in drv.published]
+    assert set(stamps) <= set(published)
+    wait_for(lambda: len(drv.commands.get(stamps[-1], {})) == 3, WAIT_S, 'the last answer')
+    with drv.lock:
+        assert set(drv.commands) == set(stamps)  # every command answers a returned sample
+        for i, st in enumerate(stamps):
+            assert drv.commands[st] == {j: float(i + 1) for j in JOINTS}
+
+
+def test_deactivate_and_error_answer_the_newest_sample_with_0_V(bridges, driver_factory):
+    drv = driver_factory('lockstep')
+    hw = bridges('lockstep')
+    s = hw.read(0, PERIOD_NS)
+    hw.write(0, PERIOD_NS, np.ones(3))
+    s = hw.read(PERIOD_NS, PERIOD_NS)
+    hw.on_error()  # after a read, before its write: 0 V answers that sample
+    wait_for(lambda: len(drv.commands.get(s.stamp_ns, {})) == 3, WAIT_S, 'the 0 V answer')
+    assert drv.commands[s.stamp_ns] == {j: 0.0 for j in JOINTS}
+    assert drv.commands[0] == {j: 1.0 for j in JOINTS}
+
+
+def test_realtime_deactivate_sends_0_V_answering_a_newer_sample(bridges, driver_factory):
+    drv = driver_factory('realtime')
+    hw = bridges('realtime')
+    s = hw.read(time.time_ns(), PERIOD_NS)
+    hw.write(time.time_ns(), PERIOD_NS, np.ones(3))
+    hw.on_deactivate()
+
+    def zeros() -> list[int]:
+        with drv.lock:
+            return [st for st, c in drv.commands.items()
+                    if st > s.stamp_ns and c == {j: 0.0 for j in JOINTS}]
+    assert wait_for(zeros, WAIT_S, 'the 0 V commands')
+
+
+def test_driver_error_on_diagnostics_is_a_hardware_fault(bridges, driver_factory):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    from fjr_msgs_py.contract import DIAGNOSTICS_QOS
+    from fjr_msgs_py.ros import qos_profile
+    drv = driver_factory('lockstep')
+    hw = bridges('lockstep')
+    hw.read(0, PERIOD_NS)
+    pub = drv.node.create_publisher(DiagnosticArray, '/diagnostics', qos_profile(DIAGNOSTICS_QOS))
+    wait_for(lambda: pub.get_subscription_count() >= 1, WAIT_S, 'the bridge on /diagnostics')
+    pub.publish(DiagnosticArray(status=[DiagnosticStatus(
+        level=DiagnosticStatus.ERROR, name='plant', message='amplifier 2 over temperature')]))
+    hw.write(0, PERIOD_NS, np.zeros(3))
+    with pytest.raises(HardwareError, match="driver 'plant' reports ERROR.*over temperature"):
+        while True:  # the fault is raised by the first read after it arrived
+            hw.read(PERIOD_NS, PERIOD_NS)
+
+
+# -- against examples/hardware_driver.py in its own process ----------------------------------
+def _start_example(mode: str, duration: float) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, str(DRIVER), '--mode', mode, '--duration',
+                             str(duration), '--wait-for', 'topic_bridge'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _summary(proc: subprocess.Popen) -> dict:
+    out, err = proc.communicate(timeout=WAIT_S)
+    assert proc.returncode == 0, out + err
+    return json.loads(out.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_bridge_drives_the_example_driver(bridges, mode):
+    proc = _start_example(mode, 0.3)
+    try:
+        hw = bridges(mode)
+        writes = 0
+        if mode == 'lockstep':
+            for k in range(301):
+                s = hw.read(k * PERIOD_NS, PERIOD_NS)
+                hw.write(k * PERIOD_NS, PERIOD_NS, -0.01 * s.theta_m_dot)
+                writes += 1
+        else:
+            with pytest.raises(HardwareError, match='no new sample within realtime.sample_t'):
+                while True:  # until the driver is done and exits: it falls silent
+                    s = hw.read(time.time_ns(), PERIOD_NS)
+                    hw.write(time.time_ns(), PERIOD_NS, -0.01 * s.theta_m_dot)
+                    writes += 1
+        summary = _summary(proc)
+    finally:
+        stop_process(proc)
+    assert summary['unknown_stamps'] == 0, summary  # every command answers a sample stamp
+    if mode == 'lockstep':
+        assert summary['stamps_answered_by_all'] == 301, summary
+        assert summary['received'] == {j: 301 for j in JOINTS}, summary
+    else:
+        # Each command the driver took answers a sample the bridge returned, once.
+        assert all(0 < n <= writes for n in summary['received'].values()), (summary, writes)
+        assert hw.stats()['samples_returned'] == writes
