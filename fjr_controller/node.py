@@ -121,6 +121,8 @@ class VoltageController(Node):
         self._reader = JointStateReader([self.joint, motor_name(self.joint)], JOINT_STATES)
         self.track = ReferenceTrack([self.joint])
         self.rejected = 0
+        #: Why no sample can be answered (a contract violation of the driver), '' if none.
+        self.contract_problem = ''
         self.steps = 0
         self.saturated_steps = 0
         self._gains_pending = False
@@ -293,14 +295,34 @@ class VoltageController(Node):
             return self._enc.controller_state(self.joint, stamp, out)
         return None
 
+    def contract_error(self, message: str) -> None:
+        """A sample publisher breaks the contract so that the run cannot start: say why.
+
+        Counted as a rejected input; logged as an ERROR once and reported as the ERROR of
+        every ``/diagnostics`` status (at once, then each report) until a sample is accepted.
+        """
+        self.rejected += 1
+        if not self.contract_problem:
+            self.contract_problem = message
+            self.get_logger().error(message)
+            self._report()
+
     def _report(self) -> None:
         values = {'steps': self.steps, 'rejected_messages': self.rejected,
                   'saturated_steps': self.saturated_steps,
                   'gains_changed_at_stamp_ns': self.gains_changed_at, **self.stepper.stats()}
+        level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
         self.pub_diag.publish(diagnostic_array(
             self.get_clock().now().to_msg(), self.get_name(),
-            DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running',
-            self.joint, values))
+            DiagnosticStatus.ERROR if self.contract_problem else level,
+            self.contract_problem or 'running', self.joint, values))
+
+
+def first_stamp_error(problem: str) -> str:
+    """The error for a lockstep run whose first sample has an unacceptable stamp."""
+    return (f'lockstep: first sample rejected: {problem}; lockstep samples are stamped with '
+            'simulated time, sample k at k * period_ns from 0 (is the driver running in real '
+            'time, or stamping with the system clock?)')
 
 
 class LockstepStepper:
@@ -326,9 +348,13 @@ class LockstepStepper:
         node, last = self.node, self.last_stamp
         stamp = inputs.stamp
         problem = lockstep_stamp_problem(stamp, last, node.period_ns)
+        if problem and last is None:
+            node.contract_error(first_stamp_error(problem))
+            return
         if problem:
             node.reject(problem)
             return
+        node.contract_problem = ''
         if last is not None and stamp <= last:
             if stamp == last and self.last_cmd is not None:
                 if local:
@@ -473,7 +499,8 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``voltage_controller``; the node name is ``<joint>_controller``."""
     return run_node('voltage_controller', VoltageController, lambda: node_help(
         'voltage_controller', __doc__.strip().splitlines()[0]
-        + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller.',
+        + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller (default node '
+        'name voltage_controller; drivers and the recorder expect <joint>_controller).',
         CONTROLLER_SPECS), args, exit_code=lambda node: node.stop_code)
 
 

@@ -27,8 +27,9 @@ from fjr_controller.node_params import TRAJECTORY_SPECS
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import window_points, window_steps
 from fjr_msgs_py.cdr import JointStateReader
-from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, MODES,
-                                  REALTIME_READER_QOS, REFERENCE, REFERENCE_QOS, state_names)
+from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, FIRST_SAMPLE_QOS,
+                                  JOINT_STATES, MODES, REALTIME_READER_QOS, REFERENCE,
+                                  REFERENCE_QOS, state_names)
 from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
@@ -81,17 +82,18 @@ class TrajectoryNode(Node):
         self.t0: int | None = None
         self.next_window = 0
         self.rejected = 0
+        self._clock_missing = 0  # reports in a row that saw samples but no /clock publisher
         self._timer: Any = None
         self._sub: Any = None
         steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=steady)
-        qos = qos_profile(REALTIME_READER_QOS)
         if self.mode == 'lockstep':
             self._begin(0)
-            self._sub = self.create_subscription(Clock, CLOCK, self._on_clock, qos, raw=True)
+            self._sub = self.create_subscription(Clock, CLOCK, self._on_clock,
+                                                 qos_profile(REALTIME_READER_QOS), raw=True)
         else:
             self._sub = self.create_subscription(JointState, JOINT_STATES, self._on_first,
-                                                 qos, raw=True)
+                                                 qos_profile(FIRST_SAMPLE_QOS), raw=True)
         self.guard = PublisherGuard(self, expected_from_params(
             p, self.names, {CLOCK if self.mode == 'lockstep' else JOINT_STATES: 'states'}))
         self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
@@ -164,17 +166,49 @@ class TrajectoryNode(Node):
         self._progress(max(0, now - self.t0) // self.period_ns)
 
     def _report(self) -> None:
+        level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
+        message = self._clock_problem() or 'running'
         self.pub_diag.publish(diagnostic_array(
             self.get_clock().now().to_msg(), self.get_name(),
-            DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running', 'fjr',
+            DiagnosticStatus.ERROR if message != 'running' else level, message, 'fjr',
             {'windows_sent': self.next_window, 'rejected_messages': self.rejected,
              't0_ns': -1 if self.t0 is None else self.t0}))
+
+    def _clock_problem(self) -> str:
+        """Lockstep: why the run will stall for want of ``/clock`` ('' if it will not).
+
+        A ``/joint_states`` publisher without a ``/clock`` publisher in two reports in a row
+        (not a discovery race): the windows stop after 0 and 1, so the controllers wait for
+        the reference of step 2 W + 1 forever. Said in the log once, on every report after.
+        """
+        if self.mode != 'lockstep':
+            return ''
+        missing = self.count_publishers(JOINT_STATES) > 0 and self.count_publishers(CLOCK) == 0
+        self._clock_missing = self._clock_missing + 1 if missing else 0
+        if self._clock_missing < 2:
+            return ''
+        message = (f'lockstep: {JOINT_STATES} has a publisher but {CLOCK} has none: the '
+                   f'reference advances only on {CLOCK}, so the run stalls at step '
+                   f'{2 * self.W + 1}; the driver must publish rosgraph_msgs/Clock with '
+                   "every sample's stamp")
+        if self._clock_missing == 2:
+            self.get_logger().error(message)
+        return message
+
+
+#: What ``--help`` says beyond the parameters: the node's name and what it waits on.
+HELP_NOTES = ('Node name: trajectory (the default; the controllers and the recorder expect '
+              'it: their expected_publishers.reference). Lockstep: t_0 = 0, progress from '
+              '/clock, which the driver must publish with every sample (without a /clock '
+              'publisher the node reports an ERROR on /diagnostics). Real time: t_0 = the '
+              'stamp of the first /joint_states sample, read RELIABLE, so a driver that waits '
+              'for this subscription before its sample 0 fixes t_0 exactly.')
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``trajectory``."""
     return run_node('trajectory', TrajectoryNode, lambda: node_help(
-        'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS), args,
+        'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS, HELP_NOTES), args,
         exit_code=lambda node: node.stop_code)
 
 

@@ -118,6 +118,11 @@ LOCKSTEP_READER_QOS = QosSpec(reliable=True, depth=10)
 #: Real-time readers (controllers of samples, plant of commands): the newest sample wins.
 #: Best effort, KEEP_LAST 1: a late reader takes the newest sample, never a queue.
 REALTIME_READER_QOS = QosSpec(reliable=False, depth=1)
+#: The trajectory node's first-sample reader (real time): RELIABLE and deep, so that the
+#: driver's sample 0, published once this reader is matched on the driver's side, is
+#: delivered even while the reader's side of discovery is still under way (a best-effort
+#: reader drops it, and t_0 came 1-36 samples late); the first sample taken is sample 0.
+FIRST_SAMPLE_QOS = QosSpec(reliable=True, depth=1000)
 #: Reference windows: latched, so that a late-joining controller gets the current ones.
 REFERENCE_QOS = QosSpec(reliable=True, depth=4, transient_local=True)
 #: /clock as the plant offers it (lockstep).
@@ -174,3 +179,34 @@ def contract_topics(joint_names: tuple[str, ...] | list[str]) -> list[TopicSpec]
 def tf_every(period_ns: int) -> int:
     """Samples per /tf message in a bag (>= 1)."""
     return max(1, round(TF_PERIOD_S * 1e9 / period_ns))
+
+
+#: Every QoS of the contract by topic and role: the table of docs/contract.md.
+QOS_ROLES: tuple[tuple[str, str, QosSpec], ...] = (
+    (JOINT_STATES, 'driver (writer)', STREAM_QOS),
+    (JOINT_STATES, 'controller or TopicBridge reader, lockstep', LOCKSTEP_READER_QOS),
+    (JOINT_STATES, 'controller or TopicBridge reader, real time', REALTIME_READER_QOS),
+    (JOINT_STATES, 'trajectory reader, real time (until the first sample)', FIRST_SAMPLE_QOS),
+    ('/<joint>/voltage_command', 'controller or TopicBridge (writer)', STREAM_QOS),
+    ('/<joint>/voltage_command', 'driver reader, lockstep', LOCKSTEP_READER_QOS),
+    ('/<joint>/voltage_command', 'driver reader, real time', REALTIME_READER_QOS),
+    ('/<joint>/controller_state', 'controller (writer)', STREAM_QOS),
+    (CLOCK, 'driver (writer), lockstep only', CLOCK_QOS),
+    (CLOCK, 'trajectory reader, lockstep', REALTIME_READER_QOS),
+    (REFERENCE, 'trajectory (writer) and every reader', REFERENCE_QOS),
+    (DIAGNOSTICS, 'every writer (driver, nodes); readers the same', DIAGNOSTICS_QOS),
+    (ROBOT_DESCRIPTION, 'driver or plant (writer), latched', LATCHED_QOS),
+)
+
+
+def describe_qos(q: QosSpec) -> str:
+    """``RELIABLE, KEEP_LAST 1000, VOLATILE`` and the like."""
+    return (f'{"RELIABLE" if q.reliable else "BEST_EFFORT"}, KEEP_LAST {q.depth}, '
+            f'{"TRANSIENT_LOCAL" if q.transient_local else "VOLATILE"}')
+
+
+def qos_table() -> str:
+    """A Markdown table of :data:`QOS_ROLES` (docs/contract.md holds it; a test checks)."""
+    lines = ['| topic | who | QoS |', '|---|---|---|']
+    lines += [f'| `{t}` | {who} | {describe_qos(q)} |' for t, who, q in QOS_ROLES]
+    return '\n'.join(lines)

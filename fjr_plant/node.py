@@ -664,7 +664,8 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``plant``; exits 0 at the end of ``duration_s``, non-zero on faults."""
     return run_node(
         'plant', PlantNode,
-        lambda: node_help('plant', __doc__.strip().splitlines()[0] + ' Exit codes: 0 done, '
+        lambda: node_help('plant', __doc__.strip().splitlines()[0] + ' Node name: plant (the '
+                          "other nodes' expected_publishers.states). Exit codes: 0 done, "
                           '2 bad parameter, 3 divergence, 4 command timeout, 5 graph not '
                           'ready.', PLANT_SPECS),
         args, exit_code=lambda node: node.finished.code if node.finished is not None else None)

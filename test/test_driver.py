@@ -58,6 +58,8 @@ def test_example_driver_drives_the_controllers(tmp_path, mode):
     summary = json.loads(driver.stdout.strip().splitlines()[-1])
     steps = round(duration / 0.001)
     assert summary['unknown_stamps'] == 0, summary  # every command answers a sample stamp
+    # The start-up handshake: the trajectory's t_0 is exactly the driver's sample 0.
+    assert summary['reference_t0_ns'] == summary['t0_ns'], summary
     if mode == 'lockstep':
         # Every sample 0..N answered by every joint, exactly once each.
         assert summary['stamps_answered_by_all'] == steps + 1, summary

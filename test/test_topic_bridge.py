@@ -348,3 +348,9 @@ def test_bridge_drives_the_example_driver(bridges, mode):
         # Each command the driver took answers a sample the bridge returned, once.
         assert all(0 < n <= writes for n in summary['received'].values()), (summary, writes)
         assert hw.stats()['samples_returned'] == writes
+
+
+def test_contract_page_lists_the_bridge_parameters():
+    from fjr_msgs_py.params import spec_table
+    page = (Path(__file__).resolve().parents[1] / 'docs' / 'contract.md').read_text()
+    assert spec_table(TOPIC_BRIDGE_SPECS) in page
