@@ -14,7 +14,7 @@ from typing import Any, Callable
 from bench.common import bench_domain, LoadMonitor, log, set_ros_env, system_info
 
 SECTIONS = ('dynamics', 'offline', 'studies', 'graph_lockstep', 'graph_realtime', 'realtime',
-            'latency_budget')
+            'latency_budget', 'topic_bridge')
 
 #: Project targets (stated by the project lead) and how each is judged: bench/targets.json.
 TARGETS: dict[str, dict[str, Any]] = json.loads(
@@ -138,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     from bench import realtime_bench
     runners['realtime'] = graph(realtime_bench.run_realtime)
     runners['latency_budget'] = lambda: realtime_bench.run_latency_budget(args.quick)
+    from bench import topic_bridge_bench
+    runners['topic_bridge'] = graph(topic_bridge_bench.run)
     for name in only:
         log(f'=== {name}')
         mon = LoadMonitor().start()
