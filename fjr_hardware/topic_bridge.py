@@ -18,7 +18,8 @@ arrives. A driver that sends no new sample within ``realtime.sample_timeout_s`` 
 dead: :class:`~fjr_hardware.interface.HardwareError`.
 
 Every failure is a ``HardwareError`` naming its cause: no publisher of ``/joint_states`` (the
-driver not running, or on another ROS_DOMAIN_ID), a publisher whose QoS cannot match, a
+driver not running, or on another ROS_DOMAIN_ID), a second publisher besides the driver
+(checked at the first sample), a publisher whose QoS cannot match, a
 lockstep stamp that is not the expected one (not starting at 0, off the grid, ahead), a
 malformed or non-finite sample, an ERROR the driver reported on ``/diagnostics`` (status
 ``name`` = ``driver_node``).
@@ -60,6 +61,7 @@ from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS, DIAGNO
                                   STREAM_QOS)
 from fjr_msgs_py.convert import lockstep_stamp_problem, period_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.guard import UNKNOWN_NODE_NAME
 from fjr_msgs_py.params import ParamSpec
 from fjr_msgs_py.ros import qos_profile
 
@@ -231,6 +233,8 @@ class TopicBridge(HardwareInterface):
             if last is not None and sample.stamp > last + self.period_ns:
                 self.counters['samples_skipped'] += round((sample.stamp - last)
                                                           / self.period_ns) - 1
+        if self._returned is None:
+            self._check_publishers()
         self._returned = sample.stamp
         self.counters['samples_returned'] += 1
         n = self.info.n
@@ -303,7 +307,8 @@ class TopicBridge(HardwareInterface):
     def _wait(self, ready: Any, deadline: tuple[float, str], what: str) -> _Sample:
         """Spin the private executor until ``ready(latest)``, a fault, or the deadline."""
         until, limit = deadline
-        self._drain()
+        # No drain first: an idle spin_once(0) costs ~0.1 ms, and the real-time reader keeps
+        # only the newest sample (KEEP_LAST 1), which the next event's take returns.
         while True:
             self._raise_faults()
             if ready(self._latest):
@@ -322,6 +327,19 @@ class TopicBridge(HardwareInterface):
             self._executor.spin_once(timeout_sec=0)
             if before == self.counters['samples_received'] + self.counters['samples_ignored']:
                 return
+
+    def _check_publishers(self) -> None:
+        """At the first sample: no node but the driver may publish ``/joint_states``."""
+        assert self._node is not None
+        driver = self.p['driver_node']
+        others = sorted({i.node_name for i in self._node.get_publishers_info_by_topic(
+            JOINT_STATES) if i.node_name not in (driver, UNKNOWN_NODE_NAME)})
+        if others:
+            raise HardwareError(
+                f'{PLUGIN}: {JOINT_STATES} has publisher(s) {others} besides the driver '
+                f"'{driver}': their samples would mix with the driver's (with a TopicBridge "
+                f'the controller manager must not publish {JOINT_STATES}; a driver of another '
+                "name: set the hardware parameter 'driver_node')")
 
     def _why_silent(self) -> str:
         """Why no sample came, from what the graph shows."""

@@ -55,10 +55,11 @@ class FakeDriver:
 
     Lockstep: sample k (stamp ``first_stamp + k * period``) once every joint answered k - 1.
     Real time: a sample every period stamped with the system clock (off the grid), until
-    ``n_samples`` went out. Commands are recorded by stamp.
+    ``answers`` samples were answered by every joint (then it falls silent). Commands are
+    recorded by stamp.
     """
 
-    def __init__(self, mode: str, first_stamp: int = 0, n_samples: int = 10**9,
+    def __init__(self, mode: str, first_stamp: int = 0, answers: int = 10**9,
                  reliable: bool = True, nan: bool = False) -> None:
         import rclpy
         from rclpy.context import Context
@@ -69,7 +70,8 @@ class FakeDriver:
         from fjr_msgs_py.contract import STREAM_QOS
         from fjr_msgs_py.ros import qos_profile
 
-        self.mode, self.stamp, self.n_samples, self.nan = mode, first_stamp, n_samples, nan
+        self.mode, self.stamp, self.answers, self.nan = mode, first_stamp, answers, nan
+        self.complete = 0  # samples every joint answered
         self.ctx = Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node('plant', context=self.ctx)
@@ -115,7 +117,7 @@ class FakeDriver:
                 self.started = True
                 self._publish()
             return
-        if self.mode == 'realtime' and len(self.published) < self.n_samples:
+        if self.mode == 'realtime' and self.complete < self.answers:
             self._publish()
 
     def _on_command(self, joint: str, data: bytes) -> None:
@@ -125,6 +127,7 @@ class FakeDriver:
             got = self.commands.setdefault(stamp, {})
             got[joint] = float(effort[0])
             complete = len(got) == len(JOINTS)
+            self.complete += complete
         if self.mode == 'lockstep' and complete and stamp == self.stamp:
             self.stamp += PERIOD_NS
             self._publish()
@@ -234,6 +237,24 @@ def test_a_best_effort_driver_is_named_in_lockstep(bridges, driver_factory):
         hw.read(0, PERIOD_NS)
 
 
+def test_a_second_publisher_of_samples_is_named(bridges, driver_factory, rclpy_context):
+    import rclpy
+    from sensor_msgs.msg import JointState
+    other = rclpy.create_node('controller_manager', context=rclpy_context)
+    try:
+        other.create_publisher(JointState, '/joint_states', 10)
+        hw = bridges('lockstep')
+        wait_for(lambda: any(i.node_name == 'controller_manager' for i in
+                             hw.node.get_publishers_info_by_topic('/joint_states')),
+                 WAIT_S, 'the second publisher in the graph')
+        driver_factory('lockstep')
+        with pytest.raises(HardwareError, match=r"publisher\(s\) \['controller_manager'\] "
+                           "besides the driver 'plant'"):
+            hw.read(0, PERIOD_NS)
+    finally:
+        other.destroy_node()
+
+
 def test_a_non_finite_sample_is_a_hardware_error(bridges, driver_factory):
     driver_factory('lockstep', nan=True)
     hw = bridges('lockstep')
@@ -244,7 +265,7 @@ def test_a_non_finite_sample_is_a_hardware_error(bridges, driver_factory):
 def test_realtime_bridge_answers_the_newest_sample_then_names_a_silent_driver(
         bridges, driver_factory):
     """Off-grid stamps are taken as they are; each command echoes its sample's stamp."""
-    drv = driver_factory('realtime', n_samples=60)
+    drv = driver_factory('realtime', answers=30)
     hw = bridges('realtime', **{'realtime.sample_timeout_s': '1.0'})
     stamps = []
     with pytest.raises(HardwareError, match='no new sample within realtime.sample_timeout_s'):
