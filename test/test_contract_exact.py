@@ -170,3 +170,49 @@ def test_fjr_domain_prints_and_holds_until_signalled():
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_realtime_controller_answers_off_grid_stamps_echoing_them(rclpy_context):
+    """Real time: a sample stamped at its true (jittery) instant is answered, stamp echoed,
+    with ε the time between the stamps used and the reference between grid points."""
+    import numpy as np
+
+    from fjr_controller.law import VoltageLaw
+    from fjr_controller.node import VoltageController
+    from fjr_controller.trajectory import window_points
+    from fjr_msgs_py.cdr import decode_joint_state
+    from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
+
+    scenario = load_scenario('sim1')
+    p = scenario.controller_params('joint2')
+    p.update(joint='joint2', mode='realtime', foreign_publishers='warn',
+             **{'realtime.max_sample_age_periods': 0.0})
+    node = VoltageController(context=rclpy_context, parameter_overrides=_overrides(p))
+    sent: list[bytes] = []
+    node.pub_cmd.publish = sent.append
+    node.pub_state.publish = lambda data: None
+    try:
+        period = 1_000_000
+        t0 = 1_700_000_000 * 10**9
+        pos, vel = window_points(scenario.trajectory_params(), 0, 501, 0.001)
+        window = grid_window(t0, JOINTS, 0, period, pos, vel)
+        node._on_reference(encode_window(window))
+        track = ReferenceTrack(['joint2'])
+        track.add(window)
+        law = VoltageLaw(scenario.law_params('joint2'))
+        stamps = [t0 + 3 * period + 137_000, t0 + 4 * period + 611_003, t0 + 5 * period + 2]
+        expected, last = [], None
+        for i, st in enumerate(stamps):
+            vals = np.full((3, 6), 0.01 * (i + 1))
+            node._on_sample(encode_joint_state(st, state_names(JOINTS), *vals))
+            ref = track.sample(st)
+            dt = 0.001 if last is None else (st - last) / 1e9
+            out = law.step(theta_d=float(ref[0][0]), theta_d_dot=float(ref[1][0]),
+                           theta=vals[0, 1], theta_dot=vals[1, 1], theta_m=vals[0, 4],
+                           theta_m_dot=vals[1, 4], i_a=vals[2, 4], dt=dt)
+            expected.append((st, out.v))
+            last = st
+        got = [(decode_joint_state(b)[0], float(decode_joint_state(b)[4][0])) for b in sent]
+        assert got == expected and node.rejected == 0
+    finally:
+        node.destroy_node()
