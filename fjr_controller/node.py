@@ -201,7 +201,8 @@ class VoltageController(Node):
                                     f'{self.joint} and its motor required, each within '
                                     f'{MAX_ABS_INPUT:g}')
         except ContractError as exc:
-            self.reject(str(exc))
+            # Before any answer a malformed sample is the driver's layout: the run cannot start.
+            (self.contract_error if self.steps == 0 else self.reject)(str(exc))
             return
         self.stepper.sample(inputs)
 
@@ -276,6 +277,7 @@ class VoltageController(Node):
             self.reject(f'{self.joint}: sample {inputs.stamp} ns: {exc}')
             return None
         self.steps += 1
+        self.contract_problem = ''
         self.saturated_steps += int(out.saturated)
         if self._gains_pending:  # say at once (and so in the bag) from which sample on
             self._gains_pending = False
@@ -295,13 +297,14 @@ class VoltageController(Node):
             return self._enc.controller_state(self.joint, stamp, out)
         return None
 
-    def contract_error(self, message: str) -> None:
+    def contract_error(self, message: str, count: bool = True) -> None:
         """A sample publisher breaks the contract so that the run cannot start: say why.
 
-        Counted as a rejected input; logged as an ERROR once and reported as the ERROR of
-        every ``/diagnostics`` status (at once, then each report) until a sample is accepted.
+        Counted as a rejected input (unless ``count`` is False); logged as an ERROR once and
+        reported as the ERROR of every ``/diagnostics`` status (at once, then each report)
+        until a sample is answered.
         """
-        self.rejected += 1
+        self.rejected += count
         if not self.contract_problem:
             self.contract_problem = message
             self.get_logger().error(message)
@@ -323,6 +326,13 @@ def first_stamp_error(problem: str) -> str:
     return (f'lockstep: first sample rejected: {problem}; lockstep samples are stamped with '
             'simulated time, sample k at k * period_ns from 0 (is the driver running in real '
             'time, or stamping with the system clock?)')
+
+
+def stale_stamp_error(stamp: int, now: int) -> str:
+    """The error for real-time samples far older than any transport delay."""
+    return (f'real time: sample stamped {stamp} ns is {(now - stamp) / NS_PER_S:.6g} s old on '
+            'arrival: stamp samples with the system clock (ROS time, use_sim_time false) on a '
+            'host sharing this clock; a steady-clock or simulated-time stamp looks this old')
 
 
 class LockstepStepper:
@@ -354,7 +364,6 @@ class LockstepStepper:
         if problem:
             node.reject(problem)
             return
-        node.contract_problem = ''
         if last is not None and stamp <= last:
             if stamp == last and self.last_cmd is not None:
                 if local:
@@ -461,6 +470,8 @@ class RealtimeStepper:
             node.reject(f'stamp {stamp} ns is in the future')
             return
         if self.max_age_ns and now - stamp > self.max_age_ns:
+            if now - stamp > MAX_FUTURE_NS and node.steps == 0:
+                node.contract_error(stale_stamp_error(stamp, now), count=False)
             self.skipped_late += 1
             return
         gap = 1 if last is None else (stamp - last)

@@ -216,3 +216,32 @@ def test_realtime_controller_answers_off_grid_stamps_echoing_them(rclpy_context)
         assert got == expected and node.rejected == 0
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('mode, stamp, names, match', [
+    ('lockstep', 0, ['joint1', 'joint2', 'joint3'], r"joint\(s\) \['joint2_motor'\] missing"),
+    ('realtime', 5 * 3600 * 10**9, state_names(JOINTS), 'stamp samples with the system clock'),
+])
+def test_a_sample_the_run_cannot_start_with_is_one_error(rclpy_context, mode, stamp, names,
+                                                         match):
+    """A layout without motor entries, or real-time stamps from a steady clock (hours since
+    boot): an ERROR naming the cause, once, while nothing was answered."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from fjr_controller.node import VoltageController
+    p = load_scenario('sim1').controller_params('joint2')
+    p.update(joint='joint2', mode=mode, foreign_publishers='warn')
+    node = VoltageController(context=rclpy_context, parameter_overrides=_overrides(p))
+    diags: list = []
+    node.pub_diag.publish = diags.append
+    errors: list[str] = []
+    node.get_logger().error = errors.append
+    try:
+        n = len(names)
+        sample = encode_joint_state(stamp, names, [0.0] * n, [0.0] * n, [0.0] * n)
+        for _ in range(3):
+            node._on_sample(sample)
+        assert len(errors) == 1 and re.search(match, errors[0]), errors
+        assert diags and diags[-1].status[0].level == DiagnosticStatus.ERROR
+    finally:
+        node.destroy_node()
