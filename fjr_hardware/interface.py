@@ -6,8 +6,11 @@ lifecycle (init, configure, activate, deactivate, cleanup, error) and one ``read
 ``write`` per control period, called by the manager's loop in this order::
 
     sample_k = hw.read(t_k, period)          # measurements taken at t_k
-    v_k      = [c.update(sample_k, ...) ...] # every controller, pure
-    hw.write(t_k, period, v_k)               # v_k applied from now until the next write
+    v_k      = [c.update(JointInputs.of(sample_k, j), reference_j, dt_j) ...]  # pure
+    hw.write(t, period, v_k)                 # v_k applied from now until the next write
+
+(``fjr_manager.loop.ControlLoop`` is that loop; docs/manager.md the guide for driver
+writers.)
 
 A class implementing it is chosen by the ``<ros2_control><hardware><plugin>`` element of the
 robot description or by the manager's ``hardware.plugin`` parameter, either by a registered
@@ -16,24 +19,30 @@ name (``fjr/SimPlant``, ``fjr/Mock``, ``fjr/TopicBridge``) or as ``module:Class`
 Rules every implementation keeps (the manager relies on them; a driver author must too):
 
 - ``read`` returns the measurements of one instant, stamped with that instant
-  (:attr:`JointSample.stamp_ns`, on the manager's clock: simulated time in lockstep, the ROS
-  system clock in real time). It never returns a sample older than the previous one.
+  (:attr:`JointSample.stamp_ns`, on the manager's clock: simulated time in lockstep, see
+  below in real time), every array of shape (n,) and finite (else the manager writes 0 V to
+  every motor and stops). It never returns a sample older than the previous one.
 - ``write`` takes one finite voltage per joint [V], in :attr:`HardwareInfo.joint_names`
   order, to hold until the next ``write``. The manager clips nothing: the controllers do.
-- Any exception from ``read``/``write`` is a hardware fault: the manager calls
-  :meth:`HardwareInterface.on_error`, which must leave 0 V on every motor it can reach.
+- Any exception from ``read``/``write`` is a hardware fault (raise :class:`HardwareError`
+  with a message a user can act on): the manager calls :meth:`HardwareInterface.on_error`,
+  which must leave 0 V on every motor it can reach, and stops. ``on_init`` raises
+  ``ValueError`` naming a bad parameter; ``on_configure`` ``HardwareError`` or
+  ``ValueError`` (the manager then exits 2, naming the plugin).
 - :meth:`HardwareInterface.on_deactivate` must leave 0 V on every motor.
 - In lockstep the manager's time is simulated: ``read(t_k, ε)`` with t_k = k·period_ns, and
   a simulated hardware advances its model by ``period`` with the voltages last written
-  before it returns the sample. In real time ``time_ns`` is the manager's clock at the call
-  and ``period_ns`` the time since the previous ``read``.
+  before it returns the sample. In real time the manager's clock is the ROS system clock at
+  its start, then the steady clock (no jumps); ``read``'s ``time_ns`` is the instant the
+  period began, t_0 + k·period (the call comes at or just after it; after missed periods k
+  jumps), ``write``'s ``time_ns`` the clock at the call, and ``period_ns`` the nominal period.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Literal, Mapping
+from typing import Any, Literal, Mapping
 
 import numpy as np
 
@@ -52,14 +61,17 @@ class HardwareInfo:
     Attributes
     ----------
     name : str
-        The ``<hardware>`` name (or the manager's ``hardware.name``).
+        The ``<ros2_control name=...>`` of the robot description ('hardware' without one).
     plugin : str
         The plugin string the class was found by.
     joint_names : tuple of str
         The joints this hardware drives, in the order of every array it reads and writes.
-    parameters : mapping of str to str
-        The ``<hardware><param name=...>`` entries and ``hardware.param.*`` overrides, as
-        strings (as ros2_control hands them to C++ hardware).
+    parameters : mapping of str to object
+        The ``<hardware><param name=...>`` entries of the robot description, as strings
+        (as ros2_control hands them to C++ hardware), updated by the manager's
+        ``hardware.params.<name>`` ROS parameters, which keep their ROS type (bool, int,
+        float, str or a list of them). A class should accept both forms of a value:
+        :func:`param_value` reads both.
     control_period_s : float
         The loop's nominal period ε [s].
     mode : {'lockstep', 'realtime'}
@@ -71,7 +83,7 @@ class HardwareInfo:
     name: str
     plugin: str
     joint_names: tuple[str, ...]
-    parameters: Mapping[str, str] = field(default_factory=dict)
+    parameters: Mapping[str, Any] = field(default_factory=dict)
     control_period_s: float = 0.001
     mode: Mode = 'lockstep'
     robot_description: str = ''
@@ -113,6 +125,56 @@ class JointSample:
         return bool(all(np.all(np.isfinite(a)) for a in (
             self.theta, self.theta_dot, self.theta_m, self.theta_m_dot, self.current,
             self.joint_torque)))
+
+
+@dataclass(frozen=True, slots=True)
+class JointInputs:
+    """One joint's measurements of one sample: what a controller's ``update`` takes.
+
+    Attributes
+    ----------
+    stamp : int
+        The sample's instant t_k [ns].
+    theta, theta_dot, theta_m, theta_m_dot, current : float
+        θ [rad], θ̇ [rad/s], θm [rad], θ̇m [rad/s], Ia [A].
+    """
+
+    stamp: int
+    theta: float
+    theta_dot: float
+    theta_m: float
+    theta_m_dot: float
+    current: float
+
+    @classmethod
+    def of(cls, sample: JointSample, i: int) -> JointInputs:
+        """Joint ``i`` of ``sample`` (Python floats, as the controller nodes read messages)."""
+        return cls(sample.stamp_ns, float(sample.theta[i]), float(sample.theta_dot[i]),
+                   float(sample.theta_m[i]), float(sample.theta_m_dot[i]),
+                   float(sample.current[i]))
+
+
+def param_value(value: Any) -> Any:
+    """A :attr:`HardwareInfo.parameters` value as a Python value.
+
+    A string is parsed as YAML (``'0.5'`` -> 0.5, ``'[1, 2]'`` -> a list, ``'1e-05'`` ->
+    1e-05, ``'measured'`` -> itself); a string YAML cannot parse (an XML document) stays the
+    string it is; any other value is returned as it is.
+    """
+    if not isinstance(value, str):
+        return value
+    import yaml
+
+    try:
+        out = yaml.safe_load(value)
+    except yaml.YAMLError:
+        return value
+    if isinstance(out, str):  # YAML 1.1 reads '1e-05' as a string
+        try:
+            return float(out)
+        except ValueError:
+            return value  # a string stays the string it was (not YAML-folded)
+    return out
 
 
 class HardwareInterface(ABC):
