@@ -84,8 +84,14 @@ class ControllerManager(Node):
         self.thresholds = thresholds_of(p)
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
         q = qos_profile(STREAM_QOS)
-        self.pub_state = self.create_publisher(JointState, JOINT_STATES, q)
-        self.pub_clock = self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS))
+        #: False with a hardware that is itself on the topic contract (fjr/TopicBridge: the
+        #: driver publishes /joint_states and /clock, the bridge the commands): the manager
+        #: then publishes none of them (a second publisher would be foreign to the graph).
+        self.contract_topics = not getattr(self.hardware, 'publishes_contract_topics', False)
+        self.pub_state = (self.create_publisher(JointState, JOINT_STATES, q)
+                          if self.contract_topics else None)
+        self.pub_clock = (self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS))
+                          if self.contract_topics else None)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
         description = p['robot_description'] or getattr(self.hardware, 'robot_description', '')
@@ -110,7 +116,8 @@ class ControllerManager(Node):
     def ready(self) -> bool:
         """Whether step 0 may go: every subscriber there (exit 5 after the startup timeout)."""
         n, m = self.p['lockstep.min_subscribers'], self.p['lockstep.min_command_subscribers']
-        short = [JOINT_STATES] if self.pub_state.get_subscription_count() < n else []
+        short = [JOINT_STATES] if self.pub_state is not None and \
+            self.pub_state.get_subscription_count() < n else []
         short += [c.pub_cmd.topic_name for c in self.controllers
                   if c.pub_cmd.get_subscription_count() < m]
         short += [c.pub_state.topic_name for c in self.controllers
@@ -146,7 +153,8 @@ class ControllerManager(Node):
             if self.mode == 'lockstep':
                 if loop.sample is None:
                     stamp = self.k * self.period_ns
-                    self.pub_clock.publish(encode_clock(stamp))
+                    if self.pub_clock is not None:
+                        self.pub_clock.publish(encode_clock(stamp))
                     loop.read(stamp)
                     self._waiting_since = time.monotonic()
                 if not loop.update():
@@ -184,11 +192,15 @@ class ControllerManager(Node):
 
     def _publish(self, res: Any) -> None:
         stamp = res.sample.stamp_ns
-        self.pub_state.publish(self._enc.state(stamp, res.sample))
+        if self.pub_state is not None:
+            self.pub_state.publish(self._enc.state(stamp, res.sample))
         for j, c in enumerate(self.controllers):
             if res.answered[j]:
-                c.publish_output(stamp, stamp // self.period_ns if self.mode == 'lockstep'
-                                 else self._answers[j])
+                index = stamp // self.period_ns if self.mode == 'lockstep' else self._answers[j]
+                if self.contract_topics:
+                    c.publish_output(stamp, index)
+                else:  # the hardware published the command: the controller state only
+                    c.publish_state(stamp, c.last_output, index)
                 self._answers[j] += 1
 
     def finish_realtime(self) -> None:
@@ -216,6 +228,8 @@ class ControllerManager(Node):
         deadline = time.monotonic() + FINAL_REPORT_ACK_S
         for pub in (self.pub_state, self.pub_clock, self.pub_diag,
                     *(c.pub_cmd for c in self.controllers)):
+            if pub is None:
+                continue
             pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
         (self.get_logger().info if code == 0 else self.get_logger().error)(message)
 

@@ -1,0 +1,84 @@
+"""End to end: the controller manager with ``fjr/TopicBridge`` drives examples/hardware_driver.py.
+
+Three processes started by hand, as a user with a robot would: the trajectory node, the
+controller manager (``hardware.plugin: fjr/TopicBridge``, its controllers hosted) and the
+example driver, which waits for the bridge's subscription (and, in real time, the trajectory
+node's) before its sample 0. Nothing is timed: each process ends by itself, bounded.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+from fjr_bringup.scenario import load_scenario, write_params_file
+
+from conftest import stop_process
+
+DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
+JOINTS = ['joint1', 'joint2', 'joint3']
+WAIT_S = 150.0
+
+
+def _params(tmp_path: Path, mode: str, duration: float) -> Path:
+    params = load_scenario('sim1').node_params_for_graph()
+    params.pop('plant')
+    params['trajectory'].update(mode=mode)
+    params['controller_manager'] = {
+        'mode': mode, 'duration_s': duration, 'joint_names': JOINTS,
+        'hardware.plugin': 'fjr/TopicBridge',
+        # no recorder here: the commands' only reader is the driver, controller states none
+        'lockstep.min_command_subscribers': 0,
+        # a loaded machine may starve the driver for a while; and no SCHED_FIFO busy loop on
+        # a CPU the driver and the other jobs need
+        'hardware.params.realtime.sample_timeout_s': 5.0,
+        'realtime.priority': 0, 'realtime.pin_cpu': False,
+        # the figures of a loaded machine are not what this test judges
+        **{f'thresholds.{k}.{lv}': 0.0 for k in ('served_fraction', 'latency_p99_ms',
+                                                 'chatter_jumps_per_s')
+           for lv in ('warn', 'error')}}
+    return write_params_file(params, tmp_path / 'params.yaml')
+
+
+def _start(args: list[str]) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domain_id, mode):
+    # Real time: the manager's run is shorter than the driver's, so it ends before the
+    # driver falls silent (which would be a fault: a silent driver).
+    manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 1.5)
+    pfile = _params(tmp_path, mode, manager_s)
+    procs = {'trajectory': _start(['-m', 'fjr_controller.trajectory_node', '--ros-args',
+                                   '--params-file', str(pfile)]),
+             'manager': _start(['-m', 'fjr_manager.node', '--ros-args', '--params-file',
+                                str(pfile)])}
+    try:
+        wait_for = 'topic_bridge' + (',trajectory' if mode == 'realtime' else '')
+        driver = subprocess.run([sys.executable, str(DRIVER), '--mode', mode, '--duration',
+                                 str(driver_s), '--wait-for', wait_for],
+                                capture_output=True, text=True, timeout=WAIT_S)
+        manager_code = procs['manager'].wait(WAIT_S)
+    finally:
+        for p in procs.values():
+            stop_process(p)
+        logs = {n: p.stdout.read() if p.stdout else '' for n, p in procs.items()}
+    assert driver.returncode == 0, driver.stdout + driver.stderr + logs['manager']
+    assert manager_code == 0, logs['manager']
+    summary = json.loads(driver.stdout.strip().splitlines()[-1])
+    assert summary['unknown_stamps'] == 0, summary  # every command answers a sample stamp
+    assert summary['reference_t0_ns'] == summary['t0_ns'], summary  # t_0 = sample 0
+    if mode == 'lockstep':
+        steps = round(manager_s / 0.001) + 1
+        assert summary['stamps_answered_by_all'] == steps, summary
+        assert summary['received'] == {j: steps for j in JOINTS}, summary
+    else:
+        assert all(0 < n <= summary['published'] for n in summary['received'].values()), \
+            summary
