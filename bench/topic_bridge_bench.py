@@ -1,11 +1,14 @@
 """fjr/TopicBridge against ``examples/hardware_driver.py`` in its own process, real time.
 
-``python -m bench.topic_bridge_bench [--quick] [--duration S]`` prints one JSON document:
-the driver's sample→command latency (command arrival at the driver minus its sample's
-publication, on the driver's steady clock) when this process answers every sample through
-the bridge's ``read``/``write`` in a loop (a damping law, no controller manager), the fraction
-of samples answered, and, in the same run, the inter-process ping-pong round trip
-(``bench.pingpong``, EventsExecutor) measured just before and just after. The issue-20 target:
+``python -m bench.topic_bridge_bench [--quick]`` prints one JSON document: the driver's
+sample→command latency (command arrival at the driver minus its sample's publication, on the
+driver's steady clock) and the fraction of samples answered, (1) when this process answers
+every sample through the bridge's ``read``/``write`` in a loop (a damping law), (2) with the
+controller manager (``fjr/TopicBridge``, Sim 1's controllers hosted, its default real-time
+settings, then without SCHED_FIFO and CPU pinning) and the trajectory node, each in a process
+of its own; and, in the same run, the
+inter-process ping-pong round trip (``bench.pingpong``, EventsExecutor) just before and just
+after. The issue-20 target:
 p99 sample→command <= 1.5x the ping-pong p99. Also a lockstep run: steps per second through
 the bridge. Figures on a shared machine are noisy: compare the ratio, not the values.
 """
@@ -107,6 +110,70 @@ def bridge_run(mode: str, duration: float) -> dict[str, Any]:
     return res
 
 
+def manager_params(out_dir: Path, mode: str, duration: float,
+                   **manager: Any) -> Path:
+    """A params file for trajectory + controller manager with ``fjr/TopicBridge`` (Sim 1).
+
+    No recorder: the commands' only reader is the driver (``min_command_subscribers`` 0);
+    the real-time thresholds off (0); ``manager`` adds or overrides manager parameters.
+    """
+    from fjr_bringup.scenario import load_scenario, write_params_file
+
+    params = load_scenario('sim1').node_params_for_graph()
+    params.pop('plant')
+    params['trajectory'].update(mode=mode)
+    params['controller_manager'] = {
+        'mode': mode, 'duration_s': duration, 'joint_names': list(JOINTS),
+        'hardware.plugin': 'fjr/TopicBridge', 'lockstep.min_command_subscribers': 0,
+        **{f'thresholds.{k}.{lv}': 0.0 for k in ('served_fraction', 'latency_p99_ms',
+                                                 'chatter_jumps_per_s')
+           for lv in ('warn', 'error')}, **manager}
+    return write_params_file(params, out_dir / 'params.yaml')
+
+
+def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
+    """Real time: trajectory, controller manager (TopicBridge) and the example driver.
+
+    The manager runs ``duration``, the driver 1 s longer (so the manager never sees it fall
+    silent); answered = the fewest commands of a joint / the manager's periods.
+    """
+    import tempfile
+
+    out = Path(tempfile.mkdtemp(prefix='fjr-bridge-bench-'))
+    pfile = manager_params(out, 'realtime', duration,
+                           **{'hardware.params.realtime.sample_timeout_s': 1.0, **manager})
+    procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
+                               str(pfile)], stdout=open(out / f'{name}.log', 'w'),
+                              stderr=subprocess.STDOUT, env=dict(os.environ))
+             for name, module in (('trajectory', 'fjr_controller.trajectory_node'),
+                                  ('manager', 'fjr_manager.node'))]
+    try:
+        drv = subprocess.run([sys.executable, str(DRIVER), '--mode', 'realtime', '--duration',
+                              str(duration + 1.0), '--wait-for', 'topic_bridge,trajectory'],
+                             capture_output=True, text=True, timeout=600, env=dict(os.environ))
+        manager_code = procs[1].wait(120)
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(60)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    lines = [ln for ln in drv.stdout.splitlines() if ln.startswith('{')]
+    if drv.returncode != 0 or not lines:
+        raise RuntimeError(f'driver exited {drv.returncode}: {drv.stderr[-2000:]}')
+    summary = json.loads(lines[-1])
+    log_tail = (out / 'manager.log').read_text(errors='replace').strip().splitlines()[-1:]
+    return {'duration_s': duration, 'manager_exit_code': manager_code,
+            'manager_last_line': log_tail[0][-300:] if log_tail else '',
+            'received': summary['received'], 'unknown_stamps': summary['unknown_stamps'],
+            'answered_fraction': round(min(summary['received'].values())
+                                       / round(duration / PERIOD_S), 4),
+            'sample_to_command_ms': summary['latency']}
+
+
 def run(quick: bool, domain_id: int | None = None) -> dict[str, Any]:
     """Ping-pong, real-time bridge run, ping-pong again; a lockstep run; ratios."""
     duration = 3.0 if quick else 20.0
@@ -115,14 +182,21 @@ def run(quick: bool, domain_id: int | None = None) -> dict[str, Any]:
     before = pingpong(n)
     log(f'topic_bridge: real time, {duration} s')
     rt = bridge_run('realtime', duration)
+    log(f'topic_bridge: controller manager + TopicBridge, real time, {duration} s')
+    mgr = manager_run(duration)
+    log('topic_bridge: the same without SCHED_FIFO and CPU pinning')
+    mgr_plain = manager_run(duration, **{'realtime.priority': 0, 'realtime.pin_cpu': False})
     log('topic_bridge: ping-pong (after)')
     after = pingpong(n)
     log('topic_bridge: lockstep')
     lock = bridge_run('lockstep', 2.0 if quick else 5.0)
     pp99 = [p.get('p99_ms') for p in (before, after) if p.get('p99_ms') is not None]
     b99 = rt.get('sample_to_command_ms', {}).get('p99_ms')
+    m99 = mgr.get('sample_to_command_ms', {}).get('p99_ms')
     return {'pingpong_before': before, 'pingpong_after': after, 'realtime': rt,
-            'lockstep': lock,
+            'manager_realtime': mgr, 'manager_realtime_no_fifo': mgr_plain, 'lockstep': lock,
+            'ratio_p99_manager_over_pingpong_mean': (round(m99 / (sum(pp99) / len(pp99)), 3)
+                                                     if m99 and pp99 else None),
             'ratio_p99_bridge_over_pingpong_mean': (round(b99 / (sum(pp99) / len(pp99)), 3)
                                                     if b99 and pp99 else None),
             'ratio_p99_bridge_over_pingpong_before_after': [

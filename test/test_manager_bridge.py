@@ -15,33 +15,13 @@ import sys
 
 import pytest
 
-from fjr_bringup.scenario import load_scenario, write_params_file
+from bench.topic_bridge_bench import manager_params
 
 from conftest import stop_process
 
 DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
 JOINTS = ['joint1', 'joint2', 'joint3']
 WAIT_S = 150.0
-
-
-def _params(tmp_path: Path, mode: str, duration: float) -> Path:
-    params = load_scenario('sim1').node_params_for_graph()
-    params.pop('plant')
-    params['trajectory'].update(mode=mode)
-    params['controller_manager'] = {
-        'mode': mode, 'duration_s': duration, 'joint_names': JOINTS,
-        'hardware.plugin': 'fjr/TopicBridge',
-        # no recorder here: the commands' only reader is the driver, controller states none
-        'lockstep.min_command_subscribers': 0,
-        # a loaded machine may starve the driver for a while; and no SCHED_FIFO busy loop on
-        # a CPU the driver and the other jobs need
-        'hardware.params.realtime.sample_timeout_s': 5.0,
-        'realtime.priority': 0, 'realtime.pin_cpu': False,
-        # the figures of a loaded machine are not what this test judges
-        **{f'thresholds.{k}.{lv}': 0.0 for k in ('served_fraction', 'latency_p99_ms',
-                                                 'chatter_jumps_per_s')
-           for lv in ('warn', 'error')}}
-    return write_params_file(params, tmp_path / 'params.yaml')
 
 
 def _start(args: list[str]) -> subprocess.Popen:
@@ -55,7 +35,11 @@ def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domai
     # Real time: the manager's run is shorter than the driver's, so it ends before the
     # driver falls silent (which would be a fault: a silent driver).
     manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 1.5)
-    pfile = _params(tmp_path, mode, manager_s)
+    pfile = manager_params(tmp_path, mode, manager_s, **{
+        # a loaded machine may starve the driver for a while; and no SCHED_FIFO busy loop on
+        # a CPU the driver and the other jobs need
+        'hardware.params.realtime.sample_timeout_s': 5.0,
+        'realtime.priority': 0, 'realtime.pin_cpu': False})
     procs = {'trajectory': _start(['-m', 'fjr_controller.trajectory_node', '--ros-args',
                                    '--params-file', str(pfile)]),
              'manager': _start(['-m', 'fjr_manager.node', '--ros-args', '--params-file',
