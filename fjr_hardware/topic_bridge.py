@@ -9,8 +9,10 @@ each command stamped with the stamp of the sample it answers.
 
 **Lockstep** (``HardwareInfo.mode == 'lockstep'``): ``read(t_k)`` waits until the driver's
 sample stamped exactly t_k = k · period_ns has arrived (up to ``timeout_s`` wall time;
-``startup_timeout_s`` for the first one) and returns it. The driver publishes sample k + 1
-only once it holds every joint's command for sample k, so manager and driver step together.
+``startup_timeout_s`` for the first one) and returns it; a sample the driver re-sends after
+it was answered (the answer was lost, e.g. in a start-up race) is answered again, the same.
+The driver publishes sample k + 1 only once it holds every joint's command for sample k, so
+manager and driver step together.
 **Real time**: ``read`` returns the newest sample newer than the previous one, waiting for it
 if none is there yet: the driver's sampling clock paces the loop (:attr:`paces_loop`), so a
 manager that calls ``read`` again right after ``write`` answers each sample as soon as it
@@ -31,9 +33,10 @@ malformed or non-finite sample, an ERROR the driver reported on ``/diagnostics``
 - never add the bridge's node to its own executor: the bridge spins a private executor
   (``executor``: rclpy's EventsExecutor by default) inside ``read`` and ``write`` only, so a
   sample is taken the moment it arrives and nothing else runs in between;
-- not publish ``/joint_states``, ``/clock`` or the command topics itself
-  (:attr:`publishes_contract_topics`): the driver and the bridge already put them on the
-  graph, and the nodes of the graph treat a second publisher as foreign;
+- not publish (nor create publishers of) ``/joint_states``, ``/clock`` or the command
+  topics itself (:attr:`publishes_states`, :attr:`publishes_commands`): the driver and the
+  bridge already put them on the graph, and the nodes of the graph treat a second publisher
+  as foreign;
 - in real time, not sleep between ticks (:attr:`paces_loop`): ``read`` waits for the driver.
 
 Parameters (``<hardware><param name=...>`` strings): :data:`TOPIC_BRIDGE_SPECS`.
@@ -121,8 +124,10 @@ class TopicBridge(HardwareInterface):
 
     #: Real time: ``read`` waits for the driver's next sample, so the driver paces the loop.
     paces_loop = True
-    #: ``/joint_states``, ``/clock`` and the commands are on the graph already.
-    publishes_contract_topics = True
+    #: The driver publishes ``/joint_states`` and ``/clock``: the manager must not.
+    publishes_states = True
+    #: ``write`` publishes the commands (from this class's node): the manager must not.
+    publishes_commands = True
 
     def __init__(self) -> None:
         self._context: Context | None = None
@@ -159,8 +164,9 @@ class TopicBridge(HardwareInterface):
         self._driver_error = ''
         self._first_stamp: int | None = None
         self._activated_at = time.monotonic()
+        self._sent: list[bytes] = []  # the last commands' bytes (re-sent in lockstep)
         self.counters = {'samples_received': 0, 'samples_returned': 0, 'samples_skipped': 0,
-                         'samples_ignored': 0, 'commands_sent': 0}
+                         'samples_ignored': 0, 'commands_sent': 0, 'commands_resent': 0}
 
     def on_configure(self) -> None:
         """Create the node: the sample reader, the command writers, the diagnostics reader."""
@@ -264,7 +270,8 @@ class TopicBridge(HardwareInterface):
         """Counters for the manager's ``/diagnostics``.
 
         Samples received, returned, skipped (real time: grid periods between two returned
-        samples), ignored (not newer than the newest: re-sent or reordered), commands sent.
+        samples), ignored (not newer than the newest: re-sent or reordered), commands sent,
+        commands re-sent (lockstep: a re-sent sample we had answered is answered again).
         """
         return dict(self.counters)
 
@@ -274,10 +281,18 @@ class TopicBridge(HardwareInterface):
             raise HardwareError(f'{PLUGIN}: not configured (on_configure creates the node)')
 
     def _publish(self, stamp: int, v: np.ndarray) -> None:
-        for pub, joint, x in zip(self._pubs, self.info.joint_names, v.tolist()):
-            pub.publish(self._enc.command(joint, stamp, x))
+        self._sent = [self._enc.command(joint, stamp, x)
+                      for joint, x in zip(self.info.joint_names, v.tolist())]
+        for pub, data in zip(self._pubs, self._sent):
+            pub.publish(data)
         self._answered = stamp
         self.counters['commands_sent'] += len(self._pubs)
+
+    def _resend(self) -> None:
+        """Lockstep: the driver re-sent the sample we answered; answer it again, the same."""
+        for pub, data in zip(self._pubs, self._sent):
+            pub.publish(data)
+        self.counters['commands_resent'] += len(self._pubs)
 
     def _first_deadline(self) -> float | None:
         if self._latest is None and self._returned is None:
@@ -379,6 +394,8 @@ class TopicBridge(HardwareInterface):
             return
         if self._latest is not None and stamp <= self._latest.stamp:
             self.counters['samples_ignored'] += 1  # a re-sent or reordered sample
+            if stamp == self._answered and self.info.mode == 'lockstep':
+                self._resend()  # re-sent because unanswered: our answer was lost, send again
             return
         if self.info.mode == 'lockstep' and not self._fault:
             self._fault = self._lockstep_stamp_fault(stamp)

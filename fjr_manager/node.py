@@ -84,14 +84,15 @@ class ControllerManager(Node):
         self.thresholds = thresholds_of(p)
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
         q = qos_profile(STREAM_QOS)
-        #: False with a hardware that is itself on the topic contract (fjr/TopicBridge: the
-        #: driver publishes /joint_states and /clock, the bridge the commands): the manager
-        #: then publishes none of them (a second publisher would be foreign to the graph).
-        self.contract_topics = not getattr(self.hardware, 'publishes_contract_topics', False)
-        self.pub_state = (self.create_publisher(JointState, JOINT_STATES, q)
-                          if self.contract_topics else None)
-        self.pub_clock = (self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS))
-                          if self.contract_topics else None)
+        # A hardware on the topic contract (fjr/TopicBridge): its driver publishes
+        # /joint_states and /clock (publishes_states), the bridge the commands
+        # (publishes_commands). The manager then does not even create those publishers: a
+        # second publisher in the graph is foreign to the trajectory node and the recorder.
+        self.pub_state = (None if self.hardware.publishes_states
+                          else self.create_publisher(JointState, JOINT_STATES, q))
+        self.pub_clock = (None if self.hardware.publishes_states
+                          else self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS)))
+        self.publish_commands = not getattr(self.hardware, 'publishes_commands', False)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
         description = p['robot_description'] or getattr(self.hardware, 'robot_description', '')
@@ -147,7 +148,7 @@ class ControllerManager(Node):
         stop = next((c.stop_code for c in self.controllers if c.stop_code is not None), None)
         if stop is not None:
             self.finish(EXIT_FOREIGN_PUBLISHER, 'a hosted controller stopped (foreign '
-                        'publisher); 0 V on every motor', ERROR)
+                        'publisher)', ERROR)
             return False
         try:
             if self.mode == 'lockstep':
@@ -197,7 +198,7 @@ class ControllerManager(Node):
         for j, c in enumerate(self.controllers):
             if res.answered[j]:
                 index = stamp // self.period_ns if self.mode == 'lockstep' else self._answers[j]
-                if self.contract_topics:
+                if self.publish_commands:
                     c.publish_output(stamp, index)
                 else:  # the hardware published the command: the controller state only
                     c.publish_state(stamp, c.last_output, index)
