@@ -12,6 +12,7 @@ from typing import Any, Callable, Sequence
 
 from fjr_bringup.cli_report import (add_compare_parser, add_export_parser, add_force,
                                    add_runs_arguments, prepare_out)
+from fjr_bringup.domain_cmd import add_domain_parser
 from fjr_bringup.errors import EXIT_USAGE, FjrError
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_controller.errors import NonFiniteOutputError
@@ -434,6 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_force(p)
     add_compare_parser(sub)
     add_export_parser(sub)
+    add_domain_parser(sub)
     return parser
 
 

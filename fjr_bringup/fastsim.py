@@ -248,7 +248,7 @@ def run_lockstep(scenario: Scenario, n_steps: int,
         raises (:class:`~fjr_plant.errors.PlantDivergedError` or
         :class:`~fjr_controller.errors.NonFiniteOutputError`).
     """
-    from fjr_bringup.warm import compile_notice
+    from fjr_bringup.kernel_notice import compile_notice
 
     compile_notice()
     t_start = time.perf_counter()

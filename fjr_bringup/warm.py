@@ -17,28 +17,10 @@ import sys
 import time
 from typing import Callable, TextIO
 
-_noticed = False
+from fjr_bringup import kernel_notice
+from fjr_bringup.kernel_notice import compile_notice
 
-
-def _cached(module_file: str, kernel: str) -> bool:
-    """Whether Numba's cache holds an index of ``kernel`` of the module at ``module_file``."""
-    src = Path(module_file)
-    return any((src.parent / '__pycache__').glob(f'{src.stem}.{kernel}-*.nbi'))
-
-
-def compile_notice(stream: TextIO = sys.stderr) -> None:
-    """Once per process: say on ``stream`` that the lockstep loop must be compiled first."""
-    global _noticed
-    if _noticed:
-        return
-    _noticed = True
-    from fjr_bringup import fastsim
-
-    if not _cached(fastsim.__file__, 'lockstep_loop_kernel'):
-        stream.write('fjr: compiling the simulation kernels (once after an install or a '
-                     'change of their sources; 20-30 s; `python -m fjr_bringup.warm` does it '
-                     'ahead)...\n')
-        stream.flush()
+__all__ = ['compile_notice', 'warm']
 
 
 def warm(stream: TextIO = sys.stderr) -> float:
@@ -47,8 +29,7 @@ def warm(stream: TextIO = sys.stderr) -> float:
     from fjr_bringup.scenario import load_scenario
     from fjr_plant.core import PlantCore
 
-    global _noticed
-    _noticed = True
+    kernel_notice.mark_noticed()
     t0 = time.perf_counter()
     sim1 = load_scenario('sim1')
 

@@ -112,6 +112,8 @@ class VoltageController(Node):
         self._reader = JointStateReader([self.joint, motor_name(self.joint)], JOINT_STATES)
         self.track = ReferenceTrack([self.joint])
         self.rejected = 0
+        #: Why no sample can be answered (a contract violation of the driver), '' if none.
+        self.contract_problem = ''
         self.steps = 0
         self.saturated_steps = 0
         self._gains_pending = False
@@ -192,7 +194,8 @@ class VoltageController(Node):
                                     f'{self.joint} and its motor required, each within '
                                     f'{MAX_ABS_INPUT:g}')
         except ContractError as exc:
-            self.reject(str(exc))
+            # Before any answer a malformed sample is the driver's layout: the run cannot start.
+            (self.contract_error if self.steps == 0 else self.reject)(str(exc))
             return
         assert self.stepper is not None
         self.stepper.sample(inputs)
@@ -233,6 +236,7 @@ class VoltageController(Node):
                             i_a=inputs.current, dt=dt)
         self.last_output = out
         self.steps += 1
+        self.contract_problem = ''
         self.saturated_steps += int(out.saturated)
         if self._gains_pending:  # say at once (and so in the bag) from which sample on
             self._gains_pending = False
@@ -277,15 +281,43 @@ class VoltageController(Node):
             return self._enc.controller_state(self.joint, stamp, out)
         return None
 
+    def contract_error(self, message: str, count: bool = True) -> None:
+        """A sample publisher breaks the contract so that the run cannot start: say why.
+
+        Counted as a rejected input (unless ``count`` is False); logged as an ERROR once and
+        reported as the ERROR of every ``/diagnostics`` status (at once, then each report)
+        until a sample is answered.
+        """
+        self.rejected += count
+        if not self.contract_problem:
+            self.contract_problem = message
+            self.get_logger().error(message)
+            self._report()
+
     def _report(self) -> None:
         values = {'steps': self.steps, 'rejected_messages': self.rejected,
                   'saturated_steps': self.saturated_steps,
                   'gains_changed_at_stamp_ns': self.gains_changed_at,
                   **(self.stepper.stats() if self.stepper is not None else {})}
+        level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
         self.pub_diag.publish(diagnostic_array(
             self.get_clock().now().to_msg(), self.get_name(),
-            DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK, 'running',
-            self.joint, values))
+            DiagnosticStatus.ERROR if self.contract_problem else level,
+            self.contract_problem or 'running', self.joint, values))
+
+
+def first_stamp_error(problem: str) -> str:
+    """The error for a lockstep run whose first sample has an unacceptable stamp."""
+    return (f'lockstep: first sample rejected: {problem}; lockstep samples are stamped with '
+            'simulated time, sample k at k * period_ns from 0 (is the driver running in real '
+            'time, or stamping with the system clock?)')
+
+
+def stale_stamp_error(stamp: int, now: int) -> str:
+    """The error for real-time samples far older than any transport delay."""
+    return (f'real time: sample stamped {stamp} ns is {(now - stamp) / NS_PER_S:.6g} s old on '
+            'arrival: stamp samples with the system clock (ROS time, use_sim_time false) on a '
+            'host sharing this clock; a steady-clock or simulated-time stamp looks this old')
 
 
 class LockstepStepper:
@@ -307,6 +339,9 @@ class LockstepStepper:
         node, last = self.node, self.last_stamp
         stamp = inputs.stamp
         problem = lockstep_stamp_problem(stamp, last, node.period_ns)
+        if problem and last is None:
+            node.contract_error(first_stamp_error(problem))
+            return
         if problem:
             node.reject(problem)
             return
@@ -410,6 +445,8 @@ class RealtimeStepper:
             node.reject(f'stamp {stamp} ns is in the future')
             return
         if self.max_age_ns and now - stamp > self.max_age_ns:
+            if now - stamp > MAX_FUTURE_NS and node.steps == 0:
+                node.contract_error(stale_stamp_error(stamp, now), count=False)
             self.skipped_late += 1
             return
         gap = 1 if last is None else (stamp - last)
@@ -447,7 +484,8 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``voltage_controller``; the node name is ``<joint>_controller``."""
     return run_node('voltage_controller', VoltageController, lambda: node_help(
         'voltage_controller', __doc__.strip().splitlines()[0]
-        + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller.',
+        + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller (default node '
+        'name voltage_controller; drivers and the recorder expect <joint>_controller).',
         CONTROLLER_SPECS), args, exit_code=lambda node: node.stop_code)
 
 

@@ -85,8 +85,15 @@ class ControllerManager(Node):
         self.thresholds = thresholds_of(p)
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
         q = qos_profile(STREAM_QOS)
-        self.pub_state = self.create_publisher(JointState, JOINT_STATES, q)
-        self.pub_clock = self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS))
+        # A hardware on the topic contract (fjr/TopicBridge): its driver publishes
+        # /joint_states and /clock (publishes_states), the bridge the commands
+        # (publishes_commands). The manager then does not even create those publishers: a
+        # second publisher in the graph is foreign to the trajectory node and the recorder.
+        self.pub_state = (None if self.hardware.publishes_states
+                          else self.create_publisher(JointState, JOINT_STATES, q))
+        self.pub_clock = (None if self.hardware.publishes_states
+                          else self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS)))
+        self.publish_commands = not getattr(self.hardware, 'publishes_commands', False)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
         description = p['robot_description'] or getattr(self.hardware, 'robot_description', '')
@@ -111,7 +118,8 @@ class ControllerManager(Node):
     def ready(self) -> bool:
         """Whether step 0 may go: every subscriber there (exit 5 after the startup timeout)."""
         n, m = self.p['lockstep.min_subscribers'], self.p['lockstep.min_command_subscribers']
-        short = [JOINT_STATES] if self.pub_state.get_subscription_count() < n else []
+        short = [JOINT_STATES] if self.pub_state is not None and \
+            self.pub_state.get_subscription_count() < n else []
         short += [c.pub_cmd.topic_name for c in self.controllers
                   if c.pub_cmd.get_subscription_count() < m]
         short += [c.pub_state.topic_name for c in self.controllers
@@ -147,7 +155,7 @@ class ControllerManager(Node):
             if self.mode == 'lockstep':
                 if loop.sample is None:
                     stamp = self.k * self.period_ns
-                    if not self.hardware.publishes_states:
+                    if self.pub_clock is not None:
                         self.pub_clock.publish(encode_clock(stamp))
                     loop.read(stamp)
                     self._waiting_since = time.monotonic()
@@ -186,12 +194,15 @@ class ControllerManager(Node):
 
     def _publish(self, res: Any) -> None:
         stamp = res.sample.stamp_ns
-        if not self.hardware.publishes_states:
+        if self.pub_state is not None:
             self.pub_state.publish(self._enc.state(stamp, res.sample))
         for j, c in enumerate(self.controllers):
             if res.answered[j]:
-                c.publish_output(stamp, stamp // self.period_ns if self.mode == 'lockstep'
-                                 else self._answers[j])
+                index = stamp // self.period_ns if self.mode == 'lockstep' else self._answers[j]
+                if self.publish_commands:
+                    c.publish_output(stamp, index)
+                else:  # the hardware published the command: the controller state only
+                    c.publish_state(stamp, c.last_output, index)
                 self._answers[j] += 1
 
     def finish_realtime(self) -> None:
@@ -219,6 +230,8 @@ class ControllerManager(Node):
         deadline = time.monotonic() + FINAL_REPORT_ACK_S
         for pub in (self.pub_state, self.pub_clock, self.pub_diag,
                     *(c.pub_cmd for c in self.controllers)):
+            if pub is None:
+                continue
             pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
         (self.get_logger().info if code == 0 else self.get_logger().error)(message)
 

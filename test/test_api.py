@@ -168,18 +168,18 @@ def test_nothing_heavy_is_imported_for_help_or_a_scenario():
 def test_a_run_that_must_compile_says_so_once(monkeypatch):
     import io
 
-    from fjr_bringup import warm
+    from fjr_bringup import kernel_notice
 
-    monkeypatch.setattr(warm, '_noticed', False)
-    monkeypatch.setattr(warm, '_cached', lambda *a: False)
+    monkeypatch.setattr(kernel_notice, '_noticed', False)
+    monkeypatch.setattr(kernel_notice, '_cached', lambda *a: False)
     err = io.StringIO()
-    warm.compile_notice(err)
-    warm.compile_notice(err)
+    kernel_notice.compile_notice(err)
+    kernel_notice.compile_notice(err)
     assert err.getvalue().count('compiling the simulation kernels') == 1
-    monkeypatch.setattr(warm, '_noticed', False)
-    monkeypatch.setattr(warm, '_cached', lambda *a: True)
+    monkeypatch.setattr(kernel_notice, '_noticed', False)
+    monkeypatch.setattr(kernel_notice, '_cached', lambda *a: True)
     quiet = io.StringIO()
-    warm.compile_notice(quiet)
+    kernel_notice.compile_notice(quiet)
     assert quiet.getvalue() == ''
 
 

@@ -1,0 +1,222 @@
+"""fjr/TopicBridge against ``examples/hardware_driver.py`` in its own process, real time.
+
+``python -m bench.topic_bridge_bench [--quick]`` prints one JSON document: the driver's
+sample→command latency (command arrival at the driver minus its sample's publication, on the
+driver's steady clock) and the fraction of samples answered, (1) when this process answers
+every sample through the bridge's ``read``/``write`` in a loop (a damping law), (2) with the
+controller manager (``fjr/TopicBridge``, Sim 1's controllers hosted, its default real-time
+settings, then without SCHED_FIFO and CPU pinning) and the trajectory node, each in a process
+of its own; and, in the same run, the
+inter-process ping-pong round trip (``bench.pingpong``, EventsExecutor) just before and just
+after. The issue-20 target:
+p99 sample→command <= 1.5x the ping-pong p99. Also a lockstep run: steps per second through
+the bridge. Figures on a shared machine are noisy: compare the ratio, not the values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+from typing import Any
+
+from bench.common import bench_domain, log
+
+DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
+JOINTS = ('joint1', 'joint2', 'joint3')
+PERIOD_S = 0.001
+#: Damping gain of the bench's stand-in law [V s/rad]: v = -K_DAMP * θ̇m (keeps the toy still).
+K_DAMP = 0.01
+
+
+def pingpong(n: int) -> dict[str, Any]:
+    """One ``bench.pingpong`` run between two processes (EventsExecutor), its JSON line."""
+    out = subprocess.run([sys.executable, '-m', 'bench.pingpong', '--executor', 'events',
+                          '--n', str(n)], capture_output=True, text=True, timeout=300,
+                         env=dict(os.environ))
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith('{')]
+    if not lines:
+        raise RuntimeError(f'bench.pingpong failed: {out.stderr[-2000:]}')
+    return json.loads(lines[-1])
+
+
+def bridge_run(mode: str, duration: float) -> dict[str, Any]:
+    """The example driver in its own process, answered through a TopicBridge here."""
+    import numpy as np
+    import rclpy
+    from rclpy.context import Context
+
+    from fjr_hardware.interface import HardwareError, HardwareInfo
+    from fjr_hardware.topic_bridge import PLUGIN, TopicBridge
+
+    proc = subprocess.Popen([sys.executable, str(DRIVER), '--mode', mode, '--duration',
+                             str(duration), '--wait-for', 'topic_bridge'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ))
+    ctx = Context()
+    rclpy.init(context=ctx)
+    hw = TopicBridge()
+    hw.attach(ctx)
+    hw.on_init(HardwareInfo(name='bench', plugin=PLUGIN, joint_names=JOINTS,
+                            parameters={'realtime.sample_timeout_s': '1.0'},
+                            control_period_s=PERIOD_S, mode=mode))
+    steps = 0
+    ended = ''
+    try:
+        hw.on_configure()
+        hw.on_activate()
+        t_first = None
+        k = 0
+        while True:
+            try:
+                s = hw.read(k * round(PERIOD_S * 1e9) if mode == 'lockstep' else time.time_ns(),
+                            round(PERIOD_S * 1e9))
+            except HardwareError as exc:  # the driver finished and fell silent
+                ended = str(exc)
+                break
+            t_first = t_first or time.monotonic()
+            hw.write(0, 0, -K_DAMP * np.asarray(s.theta_m_dot))
+            steps += 1
+            k += 1
+            if mode == 'lockstep' and k > round(duration / PERIOD_S):
+                break
+        wall = time.monotonic() - (t_first or time.monotonic())
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        hw.on_cleanup()
+        ctx.try_shutdown()
+    lines = [ln for ln in out.splitlines() if ln.startswith('{')]
+    if proc.returncode != 0 or not lines:
+        raise RuntimeError(f'driver exited {proc.returncode}: {err[-2000:]}')
+    summary = json.loads(lines[-1])
+    res: dict[str, Any] = {'mode': mode, 'duration_s': duration, 'steps_answered': steps,
+                           'published': summary['published'], 'received': summary['received'],
+                           'unknown_stamps': summary['unknown_stamps'],
+                           'bridge': hw.stats(), 'ended_by': ended[:200]}
+    if mode == 'realtime':
+        res['answered_fraction'] = round(min(summary['received'].values())
+                                         / max(1, summary['published']), 4)
+        res['sample_to_command_ms'] = summary['latency']
+    else:
+        res['steps_per_s'] = round(steps / wall, 1) if wall > 0 else None
+        res['round_trip_ms'] = summary['round_trip']
+    return res
+
+
+def manager_params(out_dir: Path, mode: str, duration: float,
+                   **manager: Any) -> Path:
+    """A params file for trajectory + controller manager with ``fjr/TopicBridge`` (Sim 1).
+
+    No recorder: the commands' only reader is the driver (``min_command_subscribers`` 0);
+    the real-time thresholds off (0); ``manager`` adds or overrides manager parameters.
+    """
+    from fjr_bringup.scenario import load_scenario, write_params_file
+
+    params = load_scenario('sim1').node_params_for_graph()
+    params.pop('plant')
+    params['trajectory'].update(mode=mode)
+    params['controller_manager'] = {
+        'mode': mode, 'duration_s': duration, 'joint_names': list(JOINTS),
+        'hardware.plugin': 'fjr/TopicBridge', 'lockstep.min_command_subscribers': 0,
+        **{f'thresholds.{k}.{lv}': 0.0 for k in ('served_fraction', 'latency_p99_ms',
+                                                 'chatter_jumps_per_s')
+           for lv in ('warn', 'error')}, **manager}
+    return write_params_file(params, out_dir / 'params.yaml')
+
+
+def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
+    """Real time: trajectory, controller manager (TopicBridge) and the example driver.
+
+    The manager runs ``duration``, the driver 1 s longer (so the manager never sees it fall
+    silent); answered = the fewest commands of a joint / the manager's periods.
+    """
+    import tempfile
+
+    out = Path(tempfile.mkdtemp(prefix='fjr-bridge-bench-'))
+    pfile = manager_params(out, 'realtime', duration,
+                           **{'hardware.params.realtime.sample_timeout_s': 1.0, **manager})
+    procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
+                               str(pfile)], stdout=open(out / f'{name}.log', 'w'),
+                              stderr=subprocess.STDOUT, env=dict(os.environ))
+             for name, module in (('trajectory', 'fjr_controller.trajectory_node'),
+                                  ('manager', 'fjr_manager.node'))]
+    try:
+        drv = subprocess.run([sys.executable, str(DRIVER), '--mode', 'realtime', '--duration',
+                              str(duration + 1.0), '--wait-for', 'topic_bridge,trajectory'],
+                             capture_output=True, text=True, timeout=600, env=dict(os.environ))
+        manager_code = procs[1].wait(120)
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(60)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    lines = [ln for ln in drv.stdout.splitlines() if ln.startswith('{')]
+    if drv.returncode != 0 or not lines:
+        raise RuntimeError(f'driver exited {drv.returncode}: {drv.stderr[-2000:]}')
+    summary = json.loads(lines[-1])
+    log_tail = (out / 'manager.log').read_text(errors='replace').strip().splitlines()[-1:]
+    return {'duration_s': duration, 'manager_exit_code': manager_code,
+            'manager_last_line': log_tail[0][-300:] if log_tail else '',
+            'received': summary['received'], 'unknown_stamps': summary['unknown_stamps'],
+            'answered_fraction': round(min(summary['received'].values())
+                                       / round(duration / PERIOD_S), 4),
+            'sample_to_command_ms': summary['latency']}
+
+
+def run(quick: bool, domain_id: int | None = None) -> dict[str, Any]:
+    """Ping-pong, real-time bridge run, ping-pong again; a lockstep run; ratios."""
+    duration = 3.0 if quick else 20.0
+    n = 1000 if quick else 3000
+    log('topic_bridge: ping-pong (before)')
+    before = pingpong(n)
+    log(f'topic_bridge: real time, {duration} s')
+    rt = bridge_run('realtime', duration)
+    log(f'topic_bridge: controller manager + TopicBridge, real time, {duration} s')
+    mgr = manager_run(duration)
+    log('topic_bridge: the same without SCHED_FIFO and CPU pinning')
+    mgr_plain = manager_run(duration, **{'realtime.priority': 0, 'realtime.pin_cpu': False})
+    log('topic_bridge: ping-pong (after)')
+    after = pingpong(n)
+    log('topic_bridge: lockstep')
+    lock = bridge_run('lockstep', 2.0 if quick else 5.0)
+    pp99 = [p.get('p99_ms') for p in (before, after) if p.get('p99_ms') is not None]
+    b99 = rt.get('sample_to_command_ms', {}).get('p99_ms')
+    m99 = mgr.get('sample_to_command_ms', {}).get('p99_ms')
+    return {'pingpong_before': before, 'pingpong_after': after, 'realtime': rt,
+            'manager_realtime': mgr, 'manager_realtime_no_fifo': mgr_plain, 'lockstep': lock,
+            'ratio_p99_manager_over_pingpong_mean': (round(m99 / (sum(pp99) / len(pp99)), 3)
+                                                     if m99 and pp99 else None),
+            'ratio_p99_bridge_over_pingpong_mean': (round(b99 / (sum(pp99) / len(pp99)), 3)
+                                                    if b99 and pp99 else None),
+            'ratio_p99_bridge_over_pingpong_before_after': [
+                round(b99 / p, 3) if b99 and p else None for p in pp99],
+            'target': 'p99 sample->command <= 1.5x the inter-process ping-pong p99; '
+                      '>= 99 % of samples answered',
+            'load_average_at_end': list(os.getloadavg())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m bench.topic_bridge_bench', description=__doc__)
+    ap.add_argument('--quick', action='store_true', help='3 s instead of 20 s')
+    args = ap.parse_args(argv)
+    with bench_domain() as did:
+        doc = run(args.quick, did)
+        doc['ros_domain_id'] = did
+    json.dump(doc, sys.stdout, indent=2)
+    sys.stdout.write('\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
