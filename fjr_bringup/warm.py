@@ -12,7 +12,6 @@ loop's cache is missing.
 
 from __future__ import annotations
 
-from pathlib import Path
 import sys
 import time
 from typing import Callable, TextIO
