@@ -44,7 +44,9 @@ SWEEP_NODE = 'fjr_sweep'
 #: The paper's scenarios (SPEC §4).
 SCENARIO_NAMES: tuple[str, ...] = ('sim1', 'sim2', 'sim3', 'sim4', 'sim5', 'sim6')
 #: Example scenarios beyond the paper, with the robot file each runs on (in config/).
-EXAMPLE_SCENARIOS: dict[str, str] = {'arm6': 'arm6.urdf'}
+EXAMPLE_SCENARIOS: dict[str, str] = {'arm6': 'arm6.urdf', 'sim1_hardware': 'robot.yaml'}
+#: Example scenarios that are a layer over a paper scenario: id -> the scenario under it.
+LAYERED_SCENARIOS: dict[str, str] = {'sim1_hardware': 'sim1'}
 
 NodeParams = dict[str, dict[str, Any]]
 
@@ -474,6 +476,9 @@ def resolve_files(scenario: str, robot: str | None = None) -> tuple[str, tuple[P
         robot_file = Path(robot)
         if not robot_file.is_file():
             raise ScenarioError(f'--robot {robot}: no such file')
+    under = LAYERED_SCENARIOS.get(scenario)
+    if under is not None:
+        return name, (robot_file, cdir / 'scenarios' / f'{under}.yaml', path)
     return name, (robot_file, path)
 
 

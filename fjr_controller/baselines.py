@@ -41,7 +41,8 @@ from numba import njit
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.law import clip_voltage, finite_number, KernelLaw
+from fjr_controller.law import (clip_voltage, finite_number, GAIN_FIELDS, KernelLaw,
+                                STATE_FIELDS)
 
 #: Controllers a controller node (and ``fjr simulate --controller``) can run.
 CONTROLLERS: tuple[str, ...] = ('voltage', 'cascade', 'composite')
@@ -51,8 +52,8 @@ KIND = {'voltage': 0, 'cascade': 1, 'composite': 1}
 #: Columns of a packed cascade gain row.
 CASCADE_FIELDS = ('kp', 'kd', 'ki', 'kf', 'r_hat', 'kpi', 'kii', 'kb_hat', 'i_max', 'u_max')
 #: Width of a packed gain row and of a law state (every controller's fits).
-GAIN_WIDTH = len(CASCADE_FIELDS)
-STATE_WIDTH = 4
+GAIN_WIDTH = max(len(CASCADE_FIELDS), len(GAIN_FIELDS))
+STATE_WIDTH = len(STATE_FIELDS)
 
 
 @dataclass(frozen=True)

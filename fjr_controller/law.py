@@ -46,7 +46,7 @@ def finite_number(name: str, value: Any) -> float:
 
 @dataclass(frozen=True)
 class VoltageLawParams:
-    """Gains and limits of one joint's voltage law.
+    """Gains and limits of one joint's voltage law, and its opt-in hardware settings.
 
     Attributes
     ----------
@@ -64,6 +64,23 @@ class VoltageLawParams:
         Voltage limit [V], > 0.
     r_hat : float
         Nominal armature resistance R̂ [ohm], >= 0; used only for the v̂d estimate (9).
+    observer_bandwidth : float
+        ω_o [rad/s] of the joint observer that estimates θ and θ̇ from the measured joint
+        and rotor angles (:func:`observer_step`); 0 (default): θ and θ̇ as measured.
+    spring_rate : float
+        K̂/M̂ [1/s²]: the joint stiffness over the link inertia it moves, the observer's
+        model of the link's acceleration; 0: no model (an α-β-γ tracker of θ).
+    gear_ratio : float
+        r̂ (θ ≈ r̂ θm) of the observer's model, > 0.
+    md_filter_tau : float
+        τ [s] of the low-pass filter whose output and exact derivative replace θmd and its
+        backward difference (:func:`md_filter_step`); 0 (default): the paper's difference.
+    md_filter_order : int
+        1 or 2: first-order, or critically damped second-order (two poles at −1/τ).
+    latency : float
+        d [s], the known delay from a sample to its command taking effect, in [0, 2 dt);
+        > 0: the law's v_{k−1} term is the mean voltage the motor actually received over
+        the last interval (:func:`received_voltage`); 0 (default): v_{k−1}.
     """
 
     kp: float
@@ -73,18 +90,34 @@ class VoltageLawParams:
     kb_hat: float
     u_max: float
     r_hat: float = CONTROLLER_DEFAULTS['r_hat_ohm']
+    observer_bandwidth: float = CONTROLLER_DEFAULTS['hw.observer_bandwidth_rad_per_s']
+    spring_rate: float = CONTROLLER_DEFAULTS['hw.observer_spring_rate_per_s2']
+    gear_ratio: float = CONTROLLER_DEFAULTS['hw.observer_gear_ratio']
+    md_filter_tau: float = CONTROLLER_DEFAULTS['hw.md_filter_s']
+    md_filter_order: int = CONTROLLER_DEFAULTS['hw.md_filter_order']
+    latency: float = CONTROLLER_DEFAULTS['hw.latency_s']
 
     def __post_init__(self) -> None:
-        for name in ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat'):
+        for name in GAIN_FIELDS:
             object.__setattr__(self, name, finite_number(name, getattr(self, name)))
         for name in ('kp', 'beta', 'kb_hat', 'u_max'):
             if getattr(self, name) <= 0.0:
                 raise ControllerParameterError(
                     f'{name}: must be > 0, got {getattr(self, name)}')
-        for name in ('kd', 'ki', 'r_hat'):
+        for name in ('kd', 'ki', 'r_hat', 'observer_bandwidth', 'spring_rate', 'gear_ratio',
+                     'md_filter_tau', 'latency'):
             if getattr(self, name) < 0.0:
                 raise ControllerParameterError(
                     f'{name}: must be >= 0, got {getattr(self, name)}')
+        if self.md_filter_order not in (1.0, 2.0):
+            raise ControllerParameterError(
+                f'md_filter_order: must be 1 or 2, got {self.md_filter_order}')
+        object.__setattr__(self, 'md_filter_order', int(self.md_filter_order))
+
+    @property
+    def paper(self) -> bool:
+        """True when every hardware setting is off: the step is the paper's law exactly."""
+        return not (self.observer_bandwidth or self.md_filter_tau or self.latency)
 
     def packed(self) -> np.ndarray:
         """The gains as a float64 row in :data:`GAIN_FIELDS` order (for the kernels)."""
@@ -126,10 +159,16 @@ class LawOutput:
 
 
 #: Columns of a packed gain row (:meth:`VoltageLawParams.packed`).
-GAIN_FIELDS = ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat')
-#: Entries of the law's state vector: v_{k-1} [V], S_{k-1} [rad s], θmd_{k-1} [rad], and 1.0
-#: once θmd_{k-1} exists (after the first step), else 0.0.
-STATE_FIELDS = ('v_prev', 'integral', 'theta_md_prev', 'has_prev')
+GAIN_FIELDS = ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat', 'observer_bandwidth',
+               'spring_rate', 'gear_ratio', 'md_filter_tau', 'md_filter_order', 'latency')
+#: Entries of the law's state vector: v_{k-1} [V], S_{k-1} [rad s], θmd_{k-1} [rad], 1.0
+#: once θmd_{k-1} exists (after the first step), else 0.0; then the hardware settings'
+#: state: the tracker's θ̂ [rad] and θ̂̇ [rad/s], the θmd filter's output [rad] and its
+#: derivative [rad/s], v_{k-2} and v_{k-3} [V], the previous interval dt_{k-1} [s] and the
+#: observer's acceleration b̂ [rad/s²].
+STATE_FIELDS = ('v_prev', 'integral', 'theta_md_prev', 'has_prev', 'theta_hat',
+                'theta_hat_dot', 'md_filtered', 'md_filtered_dot', 'v_prev2', 'v_prev3',
+                'dt_prev', 'accel_bias')
 #: Entries of the output vector of :func:`law_step_kernel`, as the :class:`LawOutput` fields.
 OUTPUT_FIELDS = ('v', 'u_unclipped', 'saturated', 'vd_hat', 'theta_md', 'theta_md_dot',
                  'error', 'integral')
@@ -145,17 +184,92 @@ def clip_voltage(u: float, u_max: float) -> tuple[float, float]:
     return u, 0.0
 
 
+@njit(cache=True, error_model='numpy', inline='always')
+def observer_gains(w: float, dt: float) -> tuple[float, float, float]:
+    """``(l1, l2, l3)`` of the 3-state joint observer with all poles at z = exp(−ω dt).
+
+    States θ̂, θ̂̇ and an acceleration b̂ (what the spring model does not explain: gravity,
+    coupling, model error); scaled by dt the error dynamics are (I − l cᵀ) Ã with
+    Ã = [[1, 1, ½], [0, 1, 1], [0, 0, 1]], whose characteristic polynomial is (z − p)³ for
+    l1 = 1 − p³, l2 = 1.5 (1 − p)² (1 + p), l3 = (1 − p)³ (bandwidth parameterisation, Gao
+    2003; with no model input this is the α-β-γ tracker, Kalata 1984). Unscaled, the
+    corrections are l1 r, (l2 / dt) r and (l3 / dt²) r for the innovation r.
+    """
+    p = math.exp(-w * dt)
+    q = 1.0 - p
+    return 1.0 - p * p * p, 1.5 * q * q * (1.0 + p), q * q * q
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def observer_step(th: float, th_dot: float, bias: float, theta: float, theta_m: float,
+                  w: float, spring_rate: float, gear: float,
+                  dt: float) -> tuple[float, float, float]:
+    """One predict-correct step of the joint observer: the new θ̂, θ̂̇, b̂.
+
+    The model: θ̈ = a + b with a = (K̂/M̂)(r̂ θm − θ̂) the spring's acceleration of the link
+    (``spring_rate`` = K̂/M̂ [1/s²], ``gear`` = r̂; 0: no model) and b a constant;
+    ``theta`` is the measured joint angle, ``theta_m`` the measured rotor angle.
+    """
+    a = spring_rate * (gear * theta_m - th) + bias
+    pred = th + dt * th_dot + 0.5 * dt * dt * a
+    pred_dot = th_dot + dt * a
+    l1, l2, l3 = observer_gains(w, dt)
+    r = theta - pred
+    return pred + l1 * r, pred_dot + l2 / dt * r, bias + l3 / (dt * dt) * r
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def md_filter_step(y: float, yd: float, u: float, tau: float, order: float,
+                   dt: float) -> tuple[float, float]:
+    """One exact (zero-order-hold) step of the θmd low-pass: the new output and derivative.
+
+    ``u`` is held over the interval ``dt`` [s]. Order 1: ẏ = (u − y)/τ, so
+    y = u + e^(−dt/τ)(y − u) and ẏ = (u − y)/τ. Order 2, two poles at −ω = −1/τ:
+    the deviation (y − u, ẏ) is multiplied by e^(−ω dt) [[1 + ω dt, dt], [−ω² dt, 1 − ω dt]]
+    (the step response is 1 − (1 + t/τ) e^(−t/τ)).
+    """
+    if order == 1.0:
+        yn = u + math.exp(-dt / tau) * (y - u)
+        return yn, (u - yn) / tau
+    w = 1.0 / tau
+    a = math.exp(-w * dt)
+    z0, z1 = y - u, yd
+    return (u + a * ((1.0 + w * dt) * z0 + dt * z1),
+            a * (-w * w * dt * z0 + (1.0 - w * dt) * z1))
+
+
+@njit(cache=True, error_model='numpy', inline='always')
+def received_voltage(v1: float, v2: float, v3: float, d: float, dt: float,
+                     dt_prev: float) -> float:
+    """The mean voltage [V] the motor received over the last interval (t_{k−1}, t_k].
+
+    Command v_j (computed at t_j) takes effect at t_j + d: in the interval, of length
+    ``dt``, the motor had v3 = v_{k−3} until t_{k−2} + d, then v2 = v_{k−2} until
+    t_{k−1} + d, then v1 = v_{k−1}. Exact for 0 <= d < dt + dt_prev (and v_{k−4} = v3).
+    """
+    t1 = d                # v1 takes effect, measured from t_{k−1}
+    t2 = d - dt_prev      # v2 took effect
+    len1 = min(max(dt - t1, 0.0), dt)
+    len3 = min(max(t2, 0.0), dt)
+    return (len1 * v1 + (dt - len1 - len3) * v2 + len3 * v3) / dt
+
+
 @njit(cache=True, error_model='numpy')
 def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: float,
                     theta: float, theta_dot: float, theta_m: float, theta_m_dot: float,
                     i_a: float, dt: float, out: np.ndarray) -> bool:  # pragma: no cover
     """One step of SPEC §2 (see the module docstring), in place.
 
+    With the hardware settings of ``g`` (each 0: off) the step differs in three places
+    only: θ, θ̇ are the joint observer's estimates; θmd and θ̇md are the low-pass filter's
+    output and derivative; v_{k−1} is the voltage the motor received (:func:`received_voltage`).
+    With all three off the arithmetic is the paper's, operation for operation.
+
     Parameters
     ----------
-    g : ndarray, shape (7,)
+    g : ndarray, shape (13,)
         Gains in :data:`GAIN_FIELDS` order.
-    s : ndarray, shape (4,)
+    s : ndarray, shape (12,)
         State in :data:`STATE_FIELDS` order; updated only when the step is finite.
     theta_d, theta_d_dot, theta, theta_dot, theta_m, theta_m_dot, i_a, dt : float
         As :meth:`VoltageLaw.step`.
@@ -168,33 +282,41 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
         False when an output is non-finite (``s`` is then unchanged).
     """
     kp, kd, ki, beta, kb_hat, u_max, r_hat = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
-    e = theta_d - theta
-    e_dot = theta_d_dot - theta_dot
+    w_obs, spring_rate, gear, tau, order, delay = g[7], g[8], g[9], g[10], g[11], g[12]
+    first = s[3] == 0.0
+    th, th_dot, bias = theta, theta_dot, 0.0
+    if w_obs > 0.0 and not first:
+        th, th_dot, bias = observer_step(s[4], s[5], s[11], theta, theta_m, w_obs,
+                                         spring_rate, gear, dt)
+    e = theta_d - th
+    e_dot = theta_d_dot - th_dot
     integral = s[1] + dt * e
     theta_md = kd * e_dot + kp * e + ki * integral
-    if s[3] == 0.0:
-        theta_md_dot = 0.0
-    else:
-        theta_md_dot = (theta_md - s[2]) / dt
+    md, md_dot = theta_md, 0.0
+    if tau > 0.0:
+        if not first:
+            md, md_dot = md_filter_step(s[6], s[7], theta_md, tau, order, dt)
+    elif not first:
+        md_dot = (theta_md - s[2]) / dt
     v_prev = s[0]
-    u = v_prev + kb_hat * (theta_md_dot - theta_m_dot + beta * (theta_md - theta_m))
+    if delay > 0.0:
+        v_prev = received_voltage(s[0], s[8], s[9], delay, dt, s[10])
+    u = v_prev + kb_hat * (md_dot - theta_m_dot + beta * (md - theta_m))
     v, saturated = clip_voltage(u, u_max)
     vd_hat = v_prev - r_hat * i_a - kb_hat * theta_m_dot
     out[0] = v
     out[1] = u
     out[2] = saturated
     out[3] = vd_hat
-    out[4] = theta_md
-    out[5] = theta_md_dot
+    out[4] = md
+    out[5] = md_dot
     out[6] = e
     out[7] = integral
-    if not (math.isfinite(u) and math.isfinite(vd_hat) and math.isfinite(theta_md_dot)
-            and math.isfinite(integral)):
+    if not (math.isfinite(u) and math.isfinite(vd_hat) and math.isfinite(md_dot)
+            and math.isfinite(integral) and math.isfinite(md) and math.isfinite(th_dot)):
         return False
-    s[0] = v
-    s[1] = integral
-    s[2] = theta_md
-    s[3] = 1.0
+    s[9], s[8], s[0], s[1], s[2], s[3] = s[8], s[0], v, integral, theta_md, 1.0
+    s[4], s[5], s[6], s[7], s[10], s[11] = th, th_dot, md, md_dot, dt, bias
     return True
 
 

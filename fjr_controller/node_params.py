@@ -26,6 +26,27 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               default=0.0, min=0.0, max=1e6, read_only=False),
     ParamSpec('u_max_v', 'double', 'voltage limit u_max [V], > 0', min=0.0, max=1e4,
               read_only=False),
+    # the law's opt-in hardware settings (docs/hardware_law.md); each 0 = the paper's law
+    ParamSpec('hw.observer_bandwidth_rad_per_s', 'double', 'hardware: bandwidth ω_o [rad/s] of '
+              'the joint observer estimating θ and θ̇ from the measured joint and rotor angles '
+              '(lower: less encoder and noise ripple, slower correction of the model); 0 = θ, '
+              'θ̇ as measured (the paper)', default=0.0, min=0.0, max=1e5, read_only=False),
+    ParamSpec('hw.observer_spring_rate_per_s2', 'double', 'hardware: the observer\'s model '
+              'K̂/M̂ [1/s²] (joint stiffness over the link inertia it moves): the link '
+              'accelerates by K̂/M̂ (r̂ θm − θ); 0 = no model (an α-β-γ tracker)', default=0.0,
+              min=0.0, max=1e9, read_only=False),
+    ParamSpec('hw.observer_gear_ratio', 'double', 'hardware: the observer\'s gear ratio r̂ '
+              '(θ ≈ r̂ θm)', default=0.01, min=0.0, max=1e3, read_only=False),
+    ParamSpec('hw.md_filter_s', 'double', 'hardware: time constant τ [s] of the low-pass '
+              'filter whose output and exact derivative replace θmd and its backward '
+              'difference (longer: smoother voltage, more inner-loop lag); 0 = the paper\'s '
+              'difference', default=0.0, min=0.0, max=10.0, read_only=False),
+    ParamSpec('hw.md_filter_order', 'int', 'hardware: order of the θmd filter, 1 or 2 '
+              '(critically damped)', default=2, min=1, max=2, read_only=False),
+    ParamSpec('hw.latency_s', 'double', 'hardware: known delay d [s] from a sample to its '
+              'command taking effect, < 2 ε; > 0: v_{k-1} in the law is the mean voltage the '
+              'motor received over the last interval; 0 = v_{k-1} (the paper)', default=0.0,
+              min=0.0, max=1.0, read_only=False),
     ParamSpec('mode', 'string', 'lockstep (simulated time, one answer per plant step) or '
               'realtime (free running, ε measured from stamps)', default='lockstep'),
     ParamSpec('controller', 'string', 'the law: voltage (the paper\'s), cascade (position PID '

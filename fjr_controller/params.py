@@ -24,7 +24,18 @@ LAW_PARAMETER_FIELDS: dict[str, str] = {
     'kb_hat_v_s_per_rad': 'kb_hat',
     'u_max_v': 'u_max',
     'r_hat_ohm': 'r_hat',
+    'hw.observer_bandwidth_rad_per_s': 'observer_bandwidth',
+    'hw.observer_spring_rate_per_s2': 'spring_rate',
+    'hw.observer_gear_ratio': 'gear_ratio',
+    'hw.md_filter_s': 'md_filter_tau',
+    'hw.md_filter_order': 'md_filter_order',
+    'hw.latency_s': 'latency',
 }
+#: Voltage-law parameters that may be absent (their declared defaults apply): the opt-in
+#: hardware settings.
+LAW_OPTIONAL = frozenset(('hw.observer_bandwidth_rad_per_s', 'hw.observer_spring_rate_per_s2',
+                          'hw.observer_gear_ratio', 'hw.md_filter_s',
+                          'hw.md_filter_order', 'hw.latency_s'))
 
 
 def _get(p: Mapping[str, Any], name: str) -> Any:
@@ -53,7 +64,10 @@ def law_params_from_ros(p: Mapping[str, Any]) -> VoltageLawParams:
     ControllerParameterError
         Whose message starts with the ROS parameter name (e.g. ``u_max_v: must be > 0``).
     """
-    return _build(VoltageLawParams, LAW_PARAMETER_FIELDS, p)
+    from fjr_controller.node_params import CONTROLLER_DEFAULTS
+
+    full = {**{n: CONTROLLER_DEFAULTS[n] for n in LAW_OPTIONAL}, **p}
+    return _build(VoltageLawParams, LAW_PARAMETER_FIELDS, full)
 
 
 def control_period_from_ros(p: Mapping[str, Any]) -> float:

@@ -31,6 +31,7 @@ CASES = {
     'cascade': ('sim1', ['controller=cascade'], 0.3),
     'composite-mixed': ('sim1', ['controller=composite', 'joint1_controller:controller=voltage'],
                         0.3),
+    'hardware-law': ('sim1_hardware', ['controller_state_every_n=1'], 0.3),
     'sensors': ('sim1', ['sensor.encoder_counts_per_rev=4096', 'sensor.velocity=difference',
                          'sensor.noise_rad=1e-4', 'sensor.seed=3'], 0.3),
 }
