@@ -12,6 +12,7 @@ from typing import Any, Callable, Sequence
 
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser, add_runs_arguments
 from fjr_bringup.errors import EXIT_USAGE, FjrError
+from fjr_bringup.readiness import add_ready_parser
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
 from fjr_controller.baselines import CONTROLLERS
@@ -342,6 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default=None, metavar='DIR')
     add_compare_parser(sub)
     add_export_parser(sub)
+    add_ready_parser(sub)
     return parser
 
 

@@ -3,10 +3,10 @@
 # 16 384 counts per revolution on θ and θm, angle noise σ = 1e-4 rad, velocities by backward
 # differences; the law keeps the paper's gains and adds
 # - the joint observer (hw.observer_*): θ, θ̇ estimated from the measured joint and rotor
-#   angles with the spring model θ̈ = K̂/M̂ (r̂ θm − θ) + b̂, bandwidth 10 rad/s. K̂/M̂ is the
+#   angles with the spring model θ̈ = K̂/M̂ (r̂ θm − θ) + b̂, bandwidth 5 rad/s. K̂/M̂ is the
 #   joint stiffness over the SMALLEST link inertia the joint moves in Sim 1's workspace
 #   (over-estimating K/M is safe, under-estimating is not: docs/hardware_law.md);
-# - a first-order low-pass of τ = 2 ms on θmd, whose exact derivative replaces the difference.
+# - a first-order low-pass of τ = 10 ms on θmd, whose exact derivative replaces the difference.
 # hw.latency_s stays 0 (lockstep); set it to the measured sample-to-command delay in real time.
 plant:
   ros__parameters:
@@ -18,27 +18,27 @@ plant:
 joint1_controller:
   ros__parameters:
     hw:
-      observer_bandwidth_rad_per_s: 10.0
+      observer_bandwidth_rad_per_s: 5.0
       # K / min D_11 = 500 N m/rad / 0.0667 kg m^2
       observer_spring_rate_per_s2: 7500.0
       observer_gear_ratio: 0.01
-      md_filter_s: 0.002
+      md_filter_s: 0.01
       md_filter_order: 1
 joint2_controller:
   ros__parameters:
     hw:
-      observer_bandwidth_rad_per_s: 10.0
+      observer_bandwidth_rad_per_s: 5.0
       # K / min D_22 = 500 / 0.918
       observer_spring_rate_per_s2: 545.0
       observer_gear_ratio: 0.01
-      md_filter_s: 0.002
+      md_filter_s: 0.01
       md_filter_order: 1
 joint3_controller:
   ros__parameters:
     hw:
-      observer_bandwidth_rad_per_s: 10.0
+      observer_bandwidth_rad_per_s: 5.0
       # K / D_33 = 500 / 0.25 (constant)
       observer_spring_rate_per_s2: 2000.0
       observer_gear_ratio: 0.01
-      md_filter_s: 0.002
+      md_filter_s: 0.01
       md_filter_order: 1
