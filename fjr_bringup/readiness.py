@@ -1,4 +1,4 @@
-"""``fjr ready``: will the voltage law track without chattering on this robot's sensors and timing?
+"""``fjr ready``: whether the voltage law tracks without chattering on a robot's sensors.
 
 Given the facts of a robot (encoder counts per revolution, angle noise σ, velocities measured or
 by differences, sample-to-command latency and its jitter, the control period), one short study
@@ -86,8 +86,11 @@ class Facts:
 
 @dataclass(frozen=True)
 class Case:
-    """One run of the study: a role (``reference``, ``candidate``, ``edge``, ``fix``), a name,
-    the facts and the law's settings (``--set`` overrides)."""
+    """One run of the study.
+
+    A role (``reference``, ``candidate``, ``edge``, ``fix``), a name, the facts and the law's
+    settings (``--set`` overrides).
+    """
 
     role: str
     name: str
@@ -139,8 +142,11 @@ def smallest_inertias(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.
 
 
 def hardware_settings(scenario: Scenario) -> tuple[str, ...]:
-    """The hardware settings of every joint: the scenario's own where it sets an observer,
-    else suggested (K̂/M̂ = K / smallest D_ii, r̂ = the gear, τ and ω_o as suggested)."""
+    """The hardware settings of every joint as ``--set`` overrides.
+
+    None (``()``) when the scenario sets an observer on every joint (its own settings are
+    used); else suggested: K̂/M̂ = K / smallest D_ii, r̂ = the gear, τ and ω_o as suggested.
+    """
     names = scenario.joint_names
     if all(scenario.law_params(j).observer_bandwidth > 0 for j in names):
         return ()
@@ -354,7 +360,7 @@ def figure(v: Verdict, path: Path, criteria: Criteria) -> Path:
 
 
 def cmd_ready(args: argparse.Namespace) -> int:
-    """Will the voltage law track without chattering on a robot with these sensors and timing?
+    """Whether the voltage law tracks without chattering on a robot's sensors and timing.
 
     Runs a short offline study around the facts (fjr_bringup/readiness.py): a reference with
     ideal sensors, the paper's law and the hardware settings on the facts, harsher facts for
