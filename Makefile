@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test test-unit stress lint demo bench stability-map baselines clean
+.PHONY: venv test test-unit stress lint demo bench stability-map baselines hardware-study clean
 
 venv: $(STAMP)
 
@@ -40,11 +40,11 @@ bench: venv
 # The stability map of docs/results.md: Sim 1 over rotor inertia J x control period eps x inductance L
 # (72 runs of 20 s, no bags; resumable), reported, and its two heatmaps copied to docs/img.
 STABILITY := runs/stability-map
-stability-map: venv
-	$(BIN)/fjr sweep sim1 --no-bag --out $(STABILITY) \
-	  --vary motor.rotor_inertia_kgm2=1e-5,2e-5,5e-5,1e-4,2e-4,4e-4 \
+STAB_GRID := --vary motor.rotor_inertia_kgm2=1e-5,2e-5,5e-5,1e-4,2e-4,4e-4 \
 	  --vary control_period_s=0.0005,0.001,0.002,0.005 \
 	  --vary motor.inductance_h=2.5e-4,1e-3,4e-3
+stability-map: venv
+	$(BIN)/fjr sweep sim1 --no-bag --out $(STABILITY) $(STAB_GRID)
 	$(BIN)/fjr report $(STABILITY) --out $(STABILITY)/report > /dev/null
 	cp $(STABILITY)/report/heatmap_chattering_steps_per_s.png docs/img/stability_chatter.png
 	cp $(STABILITY)/report/heatmap_max_abs_error_rad.png docs/img/stability_max_error.png
@@ -76,6 +76,28 @@ baselines: venv
 	done
 	$(BIN)/python -m bench.baselines $(BASE) > $(BASE)/summary.md
 	cat $(BASE)/summary.md
+
+# The hardware-law study (docs/hardware_law.md): the paper's law, the hardware law (sim1_hardware)
+# and the composite baseline against encoder resolution, noise and velocity source (20 runs of
+# 20 s each), against latency (bench/hardware_study.py, 27 runs), and the stability map for the
+# hardware law (with ideal and with realistic sensors); tables in $(HW)/summary.md, figures
+# docs/img/hardware_*.png. Resumable (each sweep resumes, the latency runs are kept).
+HW := runs/hardware-study
+HW_SENSORS := --vary sensor.encoder_counts_per_rev=4096,16384,65536,262144,1048576 \
+	  --vary sensor.noise_rad=0,1e-4 --vary sensor.velocity=measured,difference
+IDEAL := --set sensor.encoder_counts_per_rev=0 --set sensor.noise_rad=0 --set sensor.velocity=measured
+hardware-study: venv
+	$(BIN)/fjr sweep sim1 $(HW_SENSORS) --no-bag --quiet --out $(HW)/sensors-paper
+	$(BIN)/fjr sweep sim1_hardware $(HW_SENSORS) --no-bag --quiet --out $(HW)/sensors-hardware
+	$(BIN)/fjr sweep sim1 --controller composite $(HW_SENSORS) --no-bag --quiet \
+	  --out $(HW)/sensors-composite
+	test -f $(HW)/latency.json || $(BIN)/python -m bench.hardware_study latency $(HW)
+	$(BIN)/fjr sweep sim1 $(STAB_GRID) --no-bag --quiet --out $(HW)/stability-paper
+	$(BIN)/fjr sweep sim1_hardware $(IDEAL) $(STAB_GRID) --no-bag --quiet \
+	  --out $(HW)/stability-hardware-ideal-sensors
+	$(BIN)/fjr sweep sim1_hardware $(STAB_GRID) --no-bag --quiet --out $(HW)/stability-hardware
+	$(BIN)/python -m bench.hardware_study report $(HW) > $(HW)/summary.md
+	cat $(HW)/summary.md
 
 clean:
 	rm -rf build install log runs .pytest_cache
