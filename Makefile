@@ -96,6 +96,9 @@ hardware-study: venv
 	$(BIN)/fjr sweep sim1_hardware $(IDEAL) $(STAB_GRID) --no-bag --quiet \
 	  --out $(HW)/stability-hardware-ideal-sensors
 	$(BIN)/fjr sweep sim1_hardware $(STAB_GRID) --no-bag --quiet --out $(HW)/stability-hardware
+	$(BIN)/fjr sweep sim1 --set sensor.encoder_counts_per_rev=16384 --set sensor.noise_rad=1e-4 \
+	  --set sensor.velocity=difference $(STAB_GRID) --no-bag --quiet \
+	  --out $(HW)/stability-paper-realistic-sensors
 	$(BIN)/python -m bench.hardware_study report $(HW) > $(HW)/summary.md
 	cat $(HW)/summary.md
 

@@ -8,14 +8,18 @@ of offline runs answers (docs/hardware_law.md):
 2. the candidates on the facts: the paper's law, and the law with its hardware settings (the
    scenario's own, else suggested: the joint observer with K̂/M̂ from the robot, the θmd
    filter of 10 ms);
-3. the edge: the hardware candidate on harsher facts (a 4× coarser encoder, twice the
-   noise, half a period more latency) and with its filter τ halved and doubled;
+3. the margin: the hardware candidate on harsher facts (``edge``: a 4× coarser encoder,
+   twice the noise, half a period more latency) and with its filter τ halved and doubled
+   (``tuning``);
 4. only when no candidate passes: each fact improved on its own (4× the counts, a quarter of
    the noise, velocities measured, no latency, half the period), to say which one to change.
 
 A run passes when its worst joint chatters at most ``max_chatter`` jumps/s, saturates at most
 ``max_saturation`` of the steps and its max |e| is at most ``max_error_ratio`` × the
-reference's. Exit 0 when a candidate passes on the facts, 1 when none does.
+reference's. The answer is yes (exit 0) when a candidate passes on the facts and the hardware
+candidate also passes at least one harsher fact (a candidate that passes only exactly at the
+facts is at the edge: short runs miss the sporadic chatter a 20-s run shows there); else no
+(exit 1).
 """
 
 from __future__ import annotations
@@ -88,8 +92,8 @@ class Facts:
 class Case:
     """One run of the study.
 
-    A role (``reference``, ``candidate``, ``edge``, ``fix``), a name, the facts and the law's
-    settings (``--set`` overrides).
+    A role (``reference``, ``candidate``, ``edge``, ``tuning``, ``fix``), a name, the facts
+    and the law's settings (``--set`` overrides).
     """
 
     role: str
@@ -184,8 +188,8 @@ def plan(scenario: Scenario, facts: Facts) -> tuple[list[Case], list[Case]]:
         Case('edge', f'encoder {coarser} counts', replace(facts, counts=coarser), hw),
         Case('edge', 'noise × 2', replace(facts, noise_rad=max(2 * facts.noise_rad, 5e-5)), hw),
         Case('edge', 'latency + ε/2', replace(facts, latency_s=facts.latency_s + eps / 2), hw),
-        Case('edge', f'τ = {tau / 2 * 1e3:g} ms', facts, (*hw, f'hw.md_filter_s={tau / 2}')),
-        Case('edge', f'τ = {tau * 2 * 1e3:g} ms', facts, (*hw, f'hw.md_filter_s={tau * 2}')),
+        Case('tuning', f'τ = {tau / 2 * 1e3:g} ms', facts, (*hw, f'hw.md_filter_s={tau / 2}')),
+        Case('tuning', f'τ = {tau * 2 * 1e3:g} ms', facts, (*hw, f'hw.md_filter_s={tau * 2}')),
     ]
     fixes = []
     if facts.counts and facts.counts < 1 << 20:
@@ -255,6 +259,7 @@ class Verdict:
 
     ready: bool
     facts: Facts
+    edge: bool = False
     settings: str
     outcomes: list[Outcome] = field(default_factory=list)
     fixes: list[str] = field(default_factory=list)
@@ -275,16 +280,17 @@ class Verdict:
     def summary(self) -> str:
         """The answer in words."""
         if self.ready:
-            edge = [o for o in self.outcomes if o.case.role == 'edge']
+            edge = [o for o in self.outcomes if o.case.role in ('edge', 'tuning')]
             held = sum(o.passed for o in edge)
             return (f'READY: the law tracks without chattering on {self.facts.describe()} '
-                    f'with the {self.settings}; margin: {held} of {len(edge)} harsher cases '
-                    'still pass (table).')
+                    f'with the {self.settings}; margin: {held} of {len(edge)} harsher facts '
+                    'and filter settings still pass (table).')
         fix = ('; it would with ' + ' or '.join(self.fixes)) if self.fixes else (
             '; no single fact changed makes it pass (closest: ' + self.nearest
             + '; change it and run again)')
-        return (f'NOT READY: no setting tracks without chattering on {self.facts.describe()}'
-                f'{fix}.')
+        why = ('the hardware settings pass only exactly at the facts, at the edge (no harsher '
+               'fact passes)' if self.edge else 'no setting tracks without chattering')
+        return f'NOT READY: {why} on {self.facts.describe()}{fix}.'
 
 
 def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
@@ -312,11 +318,14 @@ def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
     if ref.error:
         raise FjrError(f'the reference run failed: {ref.error}')
     _judge(outcomes, ref.max_error_rad, criteria)
-    passing = [o for o in outcomes if o.case.role == 'candidate' and o.passed]
+    margin = any(o.passed for o in outcomes if o.case.role == 'edge')
+    passing = [o for o in outcomes if o.case.role == 'candidate' and o.passed
+               and (margin or o.case.name == 'paper\'s law')]
     best = min(passing, key=lambda o: o.max_error_rad) if passing else None
     v = Verdict(ready=best is not None, facts=facts,
                 settings=(f'{best.case.name} ({describe_settings(scenario, best.case)})'
                           if best else ''), outcomes=outcomes)
+    v.edge = best is None and any(o.passed for o in outcomes if o.case.role == 'candidate')
     if best is None:
         extra = run(fixes, len(cases))
         _judge(extra, ref.max_error_rad, criteria)

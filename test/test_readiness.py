@@ -29,7 +29,8 @@ def test_suggested_settings_use_the_smallest_link_inertia() -> None:
 def test_plan_improves_each_fact_alone() -> None:
     f = Facts(counts=4096, noise_rad=1e-4, velocity='difference', latency_s=5e-4)
     study, fixes = plan(load_scenario('sim1_hardware'), f)
-    assert [c.role for c in study[:3]] == ['reference', 'candidate', 'candidate']
+    assert [c.role for c in study] == ['reference', 'candidate', 'candidate', 'edge', 'edge',
+                                       'edge', 'tuning', 'tuning']
     assert study[0].facts == Facts()
     got = {c.name.split(':')[0]: c.facts for c in fixes}
     assert got['encoder counts'].counts == 16384
