@@ -259,11 +259,11 @@ class Verdict:
 
     ready: bool
     facts: Facts
-    edge: bool = False
     settings: str
     outcomes: list[Outcome] = field(default_factory=list)
     fixes: list[str] = field(default_factory=list)
     nearest: str = ''
+    edge: bool = False
 
     def table(self) -> str:
         """Every case as a Markdown table."""
