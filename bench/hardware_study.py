@@ -164,7 +164,8 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
     fig.savefig(IMG / 'hardware_latency.png', dpi=100)
     plt.close(fig)
 
-    fig, axes = plt.subplots(len(maps), 3, figsize=(12, 3 * len(maps)), squeeze=False)
+    fig, axes = plt.subplots(len(maps), 3, figsize=(13, 3.4 * len(maps)), squeeze=False,
+                             constrained_layout=True)
     Js = sorted({k[0] for k, *_ in next(iter(maps.values()))})
     eps = sorted({k[1] for k, *_ in next(iter(maps.values()))})
     Ls = sorted({k[2] for k, *_ in next(iter(maps.values()))})
