@@ -10,10 +10,17 @@ measurements. At step k, with measurements taken at t_k::
     U_k     = v_{k-1} + kb_hat (dthmd_k - dthm_k + beta (thmd_k - thm_k))   (16)
     v_k     = clip(U_k, -u_max, u_max)                                   (14), (15)
 
-v_{k-1} is the previously *applied* (clipped) voltage, the paper's v(t - eps). The arithmetic
-is one Numba kernel, :func:`law_step_kernel` (no fastmath: IEEE double, in the order written
-above); the controller node calls it through :class:`VoltageLaw`, and the offline simulator's
-compiled loop calls it directly, so both run the very same code.
+v_{k-1} is the previously *applied* (clipped) voltage, the paper's v(t - eps).
+
+Opt-in hardware settings (:class:`VoltageLawParams`, docs/hardware_law.md; each 0 = off, and
+all off is the paper's law operation for operation): a joint observer replaces th, dth by
+estimates from the measured joint and rotor angles (:func:`observer_step`); a low-pass filter
+replaces thmd and its difference by its output and exact derivative (:func:`md_filter_step`);
+a known latency makes v_{k-1} the mean voltage the motor received (:func:`received_voltage`).
+
+The arithmetic is one Numba kernel, :func:`law_step_kernel` (no fastmath: IEEE double, in the
+order written above); the controller node calls it through :class:`VoltageLaw`, and the
+offline simulator's compiled loop calls it directly, so both run the very same code.
 """
 
 from __future__ import annotations
