@@ -293,8 +293,19 @@ class Verdict:
         return f'NOT READY: {why} on {self.facts.describe()}{fix}.'
 
 
+def study_duration(scenario: Scenario) -> float:
+    """The runs' length [s] when not given.
+
+    1.5 s past the reference's first velocity reversal (t = π/ω, where the encoder stops
+    dithering and chatter shows first), at least 4 s, at most the scenario's duration.
+    """
+    w = scenario.trajectory_params().omega
+    reversal = math.pi / w if w > 0 else 0.0
+    return min(scenario.duration, max(4.0, reversal + 1.5))
+
+
 def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
-          sets: Sequence[str] = (), duration: float = 4.0, workers: int = 2,
+          sets: Sequence[str] = (), duration: float | None = None, workers: int = 2,
           criteria: Criteria = Criteria(), out: Path) -> Verdict:
     """Run the study (module docstring) into ``out``; the verdict.
 
@@ -304,6 +315,8 @@ def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
         When the reference run itself fails.
     """
     scenario = load_scenario(scenario_id, sets, robot)
+    if duration is None:
+        duration = study_duration(scenario)
     cases, fixes = plan(scenario, facts)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -426,8 +439,9 @@ def add_ready_parser(sub: Any) -> argparse.ArgumentParser:
                    help='latency jitter, uniform in [0, MS) [ms]')
     p.add_argument('--period', type=float, default=None, metavar='MS',
                    help='control period ε [ms] (default: the scenario\'s)')
-    p.add_argument('--duration', type=float, default=4.0, metavar='S',
-                   help='simulated seconds per run (default 4)')
+    p.add_argument('--duration', type=float, default=None, metavar='S',
+                   help='simulated seconds per run (default: 1.5 s past the reference\'s '
+                   'first velocity reversal, at least 4; Sim 1: 6.5)')
     p.add_argument('--workers', type=int, default=2, metavar='N', help='parallel runs')
     p.add_argument('--max-chatter', type=float, default=1.0, metavar='PER_S',
                    help='pass: at most this many jumps > 2 V per s (default 1)')
