@@ -42,7 +42,8 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               'difference (longer: smoother voltage, more inner-loop lag); 0 = the paper\'s '
               'difference', default=0.0, min=0.0, max=10.0, read_only=False),
     ParamSpec('hw.md_filter_order', 'int', 'hardware: order of the θmd filter, 1 or 2 '
-              '(critically damped)', default=2, min=1, max=2, read_only=False),
+              '(critically damped; unstable from τ = 3 ms on in Sim 1)', default=1, min=1,
+              max=2, read_only=False),
     ParamSpec('hw.latency_s', 'double', 'hardware: known delay d [s] from a sample to its '
               'command taking effect, < 2 ε; > 0: v_{k-1} in the law is the mean voltage the '
               'motor received over the last interval; 0 = v_{k-1} (the paper)', default=0.0,

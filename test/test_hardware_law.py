@@ -170,7 +170,7 @@ def test_bad_hardware_settings_are_refused_by_name(name, value, match) -> None:
 def test_absent_hardware_settings_default_to_off() -> None:
     p = law_params_from_ros({'kp': 1.0, 'kd': 0.0, 'ki': 0.0, 'beta': 1.0,
                              'kb_hat_v_s_per_rad': 0.2, 'u_max_v': 10.0, 'r_hat_ohm': 0.0})
-    assert p.paper and p.md_filter_order == 2
+    assert p.paper and p.md_filter_order == 1
 
 
 def test_sim1_hardware_compiled_loop_equals_the_step_loop(tmp_path: Path) -> None:
