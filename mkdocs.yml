@@ -12,6 +12,7 @@ nav:
   - Nodes and parameters: nodes.md
   - Controller manager: manager.md
   - Python API: python_api.md
+  - The law on hardware: hardware_law.md
   - Scenarios and overrides: scenarios.md
   - Results: results.md
   - Robots: robots.md

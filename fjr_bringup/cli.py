@@ -15,6 +15,7 @@ from fjr_bringup.cli_report import (add_compare_parser, add_export_parser, add_f
 from fjr_bringup.domain_cmd import add_domain_parser
 from fjr_bringup.errors import EXIT_USAGE, FjrError
 from fjr_msgs_py.exit_codes import ExitCode
+from fjr_bringup.readiness import add_ready_parser
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
 from fjr_controller.controllers import CONTROLLERS
@@ -436,6 +437,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_compare_parser(sub)
     add_export_parser(sub)
     add_domain_parser(sub)
+    add_ready_parser(sub)
     return parser
 
 

@@ -42,13 +42,14 @@ import numpy as np
 from fjr_controller.controllers import CONTROLLERS, KIND  # noqa: F401 - re-exported
 from fjr_controller.jit import lazy_njit
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.law import clip_voltage, finite_number, KernelLaw
+from fjr_controller.law import (clip_voltage, finite_number, GAIN_FIELDS, KernelLaw,
+                                STATE_FIELDS)
 
 #: Columns of a packed cascade gain row.
 CASCADE_FIELDS = ('kp', 'kd', 'ki', 'kf', 'r_hat', 'kpi', 'kii', 'kb_hat', 'i_max', 'u_max')
 #: Width of a packed gain row and of a law state (every controller's fits).
-GAIN_WIDTH = len(CASCADE_FIELDS)
-STATE_WIDTH = 4
+GAIN_WIDTH = max(len(CASCADE_FIELDS), len(GAIN_FIELDS))
+STATE_WIDTH = len(STATE_FIELDS)
 
 
 @dataclass(frozen=True)
