@@ -14,6 +14,7 @@ import sys
 import time
 
 from fjr_bringup.rosenv import lease_domain, ros_env
+from fjr_msgs_py.exit_codes import ExitCode
 
 #: Wall period [s] at which the holding loop looks at its stop flag.
 HOLD_POLL_S = 0.2
@@ -40,7 +41,7 @@ def cmd_domain(args: argparse.Namespace) -> int:
                 return subprocess.call(command, env=ros_env(lease.domain_id))
             except FileNotFoundError as exc:
                 print(f'fjr domain: {exc}', file=sys.stderr)
-                return 127
+                return ExitCode.COMMAND_NOT_FOUND
         stop: list[int] = []
         for s in (signal.SIGINT, signal.SIGTERM):  # before the line: a reader may signal
             signal.signal(s, lambda signum, frame: stop.append(signum))

@@ -49,6 +49,8 @@ class ExitCode(IntEnum):
     THRESHOLDS = 8, ('A real-time controller-manager run whose loop statistics crossed an '
                      'error threshold (served fraction, sample->command latency p99, chatter); '
                      'the last line names each one.')
+    COMMAND_NOT_FOUND = 127, ('`fjr domain -- CMD` could not start CMD (not found; the '
+                              'shell\'s convention).')
     INTERRUPTED = 130, ('`fjr` stopped by Ctrl-C in a command that does not handle it itself '
                         '(128 + SIGINT, the shell\'s convention); `fjr run` stops its graph '
                         'and returns 2 instead.')

@@ -18,8 +18,6 @@ from fjr_plant.node_params import PLANT_SPECS
 from fjr_plant.params import (_vec, ArmParams, DisturbanceParams, DivergenceBounds,
                               GEOMETRY_PARAMETER_NAMES, MotorParams, PlantParams,
                               ROBOT_PARAMETER_NAMES)
-from fjr_plant.sensor import SensorParams
-from fjr_plant.urdf import arm_from_urdf, parse_urdf
 
 
 def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
@@ -39,6 +37,10 @@ def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
     PlantParameterError
         Naming the first missing or invalid parameter.
     """
+    # numba-backed modules, imported when parameters are built (not to load a scenario)
+    from fjr_plant.sensor import SensorParams
+    from fjr_plant.urdf import arm_from_urdf, parse_urdf
+
     p = with_defaults(PLANT_SPECS, p)
     description = str(p.get('robot_description') or '')
     given = {k for k, val in p.items() if val is not None}
