@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             while (code == 0 and recorder.stop_after_stamp_ns and not recorder.finished
                    and rclpy.ok() and time.monotonic() < deadline):
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-            recorder.drain(executor)
+            recorder.drain(executor, wait_for_producers=False)  # they are in this process
             recorder.close()
     except ParameterStartupError as exc:
         code = report_startup_error('composed', exc)

@@ -197,18 +197,39 @@ def _wait(np_: NodeProcess, deadline: float,
             return np_.name, None
 
 
-def _stop(np_: NodeProcess) -> None:
-    proc = np_.proc
-    if proc is None or proc.poll() is not None:
-        if proc is not None:
-            np_.returncode = proc.returncode
-        return
-    proc.send_signal(signal.SIGINT)
-    try:
-        np_.returncode = proc.wait(timeout=STOP_GRACE_S)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        np_.returncode = proc.wait()
+def _stop_all(group: Sequence[NodeProcess]) -> None:
+    """SIGINT every process of ``group`` at once, then wait for each (SIGKILL after grace)."""
+    running = [q for q in group if q.proc is not None and q.proc.poll() is None]
+    for q in group:
+        if q.proc is not None and q not in running:
+            q.returncode = q.proc.returncode
+    for q in running:
+        assert q.proc is not None
+        q.proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + STOP_GRACE_S
+    for q in running:
+        assert q.proc is not None
+        try:
+            q.returncode = q.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            q.proc.kill()
+            q.returncode = q.proc.wait()
+
+
+def stop_graph(procs: Sequence[NodeProcess]) -> None:
+    """Stop the graph along its data flow: the plant, then the other nodes, the recorder last.
+
+    The plant (or the composed process) first: no new sample, so nothing new to answer;
+    then the controllers and the trajectory node together; the recorder last, once every
+    publisher has exited, each after its subscribers acknowledged what it published
+    (:func:`fjr_msgs_py.spin.flush_publishers`): the bag holds everything the graph
+    published up to the stop. (Stopping the recorder first lost what was still in flight
+    to it: on a loaded machine, hundreds of samples or commands.)
+    """
+    def stage(p: NodeProcess) -> int:
+        return 0 if p.name in ('plant', 'composed') else 2 if p.name == 'recorder' else 1
+    for k in range(3):
+        _stop_all([p for p in procs if stage(p) == k])
 
 
 def _tail(path: Path, lines: int = 15) -> str:
@@ -283,15 +304,15 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
                                  else ''))
                 break
             if name in ('plant', 'composed') and realtime and 'recorder' in by_name:
-                _stop(by_name['recorder'])
+                stop_graph(procs)  # the recorder last: it drains what is in flight
     except (KeyboardInterrupt, _Terminated):
         failed.append('interrupted; the graph was stopped and the bag closed')
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous[0])
             signal.signal(signal.SIGINT, previous[1])
+        stop_graph(procs)
         for p in procs:
-            _stop(p)
             _close(p)
         lease.release()
     wall = time.monotonic() - t0

@@ -7,7 +7,9 @@ keyed by simulated time like the offline simulator's bags.
 
 The bag is finalised (MCAP summary and ``metadata.yaml``) on SIGINT, on SIGTERM and, when
 ``stop_after_stamp_ns`` is set, once every stream topic has reached that stamp. After a
-signal the messages already received are drained before closing. A SIGKILL leaves an MCAP
+signal the recorder drains before closing: until the graph's publishers of the stream
+topics have left (each acknowledges what it published before it exits) and nothing is
+pending, within :data:`DRAIN_MAX_S`. A SIGKILL leaves an MCAP
 file without summary and without ``metadata.yaml``; the messages of the chunk being filled
 (up to 1 MiB, about 1.2 s of a three-joint run at 1 kHz) are lost.
 """
@@ -61,6 +63,8 @@ from fjr_msgs_py.ros import msg_class, qos_profile, stamp_ns_of_cdr
 STAMPED_TYPES = frozenset({JOINT_STATE_TYPE, CLOCK_TYPE, DIAGNOSTICS_TYPE, TRAJECTORY_TYPE})
 #: Upper bound [s] on draining what arrived before the bag is closed (fjr run waits 15 s).
 DRAIN_MAX_S = 10.0
+#: Wall period [s] of the drain's spins while the graph's publishers are still there.
+DRAIN_POLL_S = 0.05
 #: Subscription depth of every non-latched topic: 10 s of backlog at 1 kHz (memory grows only
 #: when the backlog does, about 0.3 kB per queued message).
 RECORD_DEPTH = 10_000
@@ -169,6 +173,8 @@ class Recorder(Node):
         self._counts = self._bag.counts
         self.finished = False
         self.received = 0
+        #: True when the last drain ended at its time bound, not because all had arrived.
+        self.drain_timed_out = False
         self._specs = contract_topics(self.joint_names)
         # The topics of every step: the samples and the commands (controller states are
         # decimated, reference windows and diagnostics sporadic).
@@ -353,8 +359,17 @@ class Recorder(Node):
             if self._ready_timer is not None:
                 self._ready_timer.cancel()
 
-    def drain(self, executor: Executor, max_s: float = DRAIN_MAX_S, idle_spins: int = 3) -> int:
-        """Process what has already arrived: ``spin_once(0)`` until nothing is pending.
+    def drain(self, executor: Executor, max_s: float = DRAIN_MAX_S, idle_spins: int = 3,
+              wait_for_producers: bool = True) -> int:
+        """Process what has arrived and what the graph's publishers still deliver.
+
+        With ``wait_for_producers``, the drain lasts until no expected publisher (the
+        guard's, e.g. ``plant``, ``<joint>_controller``, ``trajectory``) of a stream topic is
+        left in the graph -- a node process that stops acknowledges everything it published
+        before it exits (:func:`fjr_msgs_py.spin.flush_publishers`), so its endpoints leave
+        only once its last messages are in this node's queues -- and then until nothing is
+        pending (``idle_spins`` spins in a row without a message). Without it (one process:
+        the producers are in it), only until nothing is pending.
 
         Parameters
         ----------
@@ -364,6 +379,8 @@ class Recorder(Node):
             Upper bound on the drain [s] (wall time), should publishers keep publishing.
         idle_spins : int
             Consecutive spins without a new message that count as "nothing pending".
+        wait_for_producers : bool
+            Wait for the expected publishers of the stream topics to leave the graph.
 
         Returns
         -------
@@ -375,9 +392,21 @@ class Recorder(Node):
         idle = 0
         while idle < idle_spins and time.monotonic() < deadline:
             before = self.received
-            executor.spin_once(timeout_sec=0.0)
-            idle = idle + 1 if self.received == before else 0
+            producing = wait_for_producers and self.producers_left()
+            executor.spin_once(timeout_sec=DRAIN_POLL_S if producing else 0.0)
+            idle = idle + 1 if self.received == before and not producing else 0
+        self.drain_timed_out = idle < idle_spins
         return self.received - start
+
+    def producers_left(self) -> list[str]:
+        """The expected publishers (node names) still in the graph on a stream topic."""
+        left = set()
+        for topic in self.stream_topics:
+            allowed = self.guard.expected.get(topic, [])
+            for info in self.get_publishers_info_by_topic(topic):
+                if any(a.rsplit('/', 1)[-1] == info.node_name for a in allowed):
+                    left.add(info.node_name)
+        return sorted(left)
 
     @property
     def counts(self) -> dict[str, int]:
@@ -452,8 +481,12 @@ def main(args: list[str] | None = None) -> int:
         while not (stop.event.is_set() or node.finished) and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         reason = stop.signal_name or ('stop stamp reached' if node.finished else 'shutdown')
-        drained = node.drain(executor)
-        node.get_logger().info(f'stopping ({reason}); drained {drained} message(s)')
+        # At the stop stamp everything has arrived; after a signal, what is in flight too.
+        drained = node.drain(executor, wait_for_producers=not node.finished)
+        (node.get_logger().warning if node.drain_timed_out else node.get_logger().info)(
+            f'stopping ({reason}); drained {drained} message(s)' + (
+                f' in {DRAIN_MAX_S} s; still publishing: {", ".join(node.producers_left())}'
+                if node.drain_timed_out else ''))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except FjrError as exc:

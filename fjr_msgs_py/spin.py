@@ -6,6 +6,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from types import FrameType
 from typing import Callable
 
@@ -24,6 +25,31 @@ EXECUTOR_ENV = 'FJR_EXECUTOR'
 SPIN_PERIOD_S = 0.1
 #: The signals that ask a node process to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Upper bound [s] on the wait, at a node's exit, for its subscribers to acknowledge what it
+#: published (a recorder that lags on a loaded machine still gets the last messages).
+FLUSH_S = 2.0
+
+
+def flush_publishers(node: Node, timeout_s: float = FLUSH_S) -> bool:
+    """Wait until every reliable subscriber acknowledged all that ``node`` published.
+
+    Without it, the messages still in flight when a process ends are lost: DDS drops a
+    writer's unacknowledged history when the writer goes. Bounded by ``timeout_s`` [s] in
+    all (a subscriber that died stays matched until its lease ends and never acknowledges).
+
+    Returns
+    -------
+    bool
+        True when everything was acknowledged in time.
+    """
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    acked = True
+    for pub in list(node.publishers):
+        left = max(0.0, deadline - time.monotonic())
+        acked = bool(pub.wait_for_all_acked(Duration(seconds=left))) and acked
+    return acked
 
 
 def make_executor() -> Executor:
@@ -129,9 +155,12 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
 
     Shutdown hook: ``node.on_shutdown()`` (no arguments, return value ignored), when defined,
     is called once after spinning stopped and before ``destroy_node``, while the context is
-    still valid, so a node can publish and log a final report. It is skipped if the node
-    could not be built or the context was shut down from outside; an exception it raises
-    propagates after ``destroy_node`` and ``rclpy.try_shutdown`` have run.
+    still valid, so a node can publish and log a final report. Then
+    :func:`flush_publishers` waits (up to :data:`FLUSH_S`) until the subscribers
+    acknowledged everything the node published, so a lagging recorder loses nothing at the
+    exit. Both are skipped if the node could not be built or the context was shut down from
+    outside; an exception the hook raises propagates after ``destroy_node`` and
+    ``rclpy.try_shutdown`` have run.
 
     Parameters
     ----------
@@ -173,6 +202,8 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
             hook = getattr(node, 'on_shutdown', None)
             if callable(hook) and rclpy.ok(context=node.context):
                 hook()
+            if node is not None and rclpy.ok(context=node.context):
+                flush_publishers(node)
         finally:
             try:
                 if node is not None:

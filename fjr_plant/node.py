@@ -193,6 +193,12 @@ class PlantNode(Node):
         (self.get_logger().info if code == 0 else self.get_logger().error)(message)
         self.finished = RunFinished(code, message)
 
+    def on_shutdown(self) -> None:
+        """Stopped by a signal: the final report, naming the last step, as at a run's end."""
+        if self.finished is None and self.started:
+            self.diagnostics(DiagnosticStatus.OK, f'interrupted at step {self.core.k}',
+                             self.loop.stats(final=True))
+
     def diagnostics(self, level: bytes, message: str,
                     extra: dict[str, Any] | None = None) -> None:
         """Publish one plant status on ``/diagnostics``."""

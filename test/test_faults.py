@@ -156,6 +156,10 @@ def test_signal_to_fjr_run_closes_a_complete_bag(tmp_path, ros_domain_id, sig):
     # Complete up to the signal: every step from 0 on, none missing.
     np.testing.assert_array_equal(np.round(run.t * 1e9), np.arange(run.t.size) * 1_000_000)
     assert run.voltage.shape[0] >= run.t.size - 1
+    # Nothing in flight lost: the bag ends at the very sample the plant says it stopped at.
+    final = [v for _, m, v in plant_statuses(out / 'bag') if m.startswith('interrupted')]
+    assert final, 'no final plant report in the bag'
+    assert round(run.t[-1] * 1e9) == int(final[-1]['step']) * 1_000_000, final[-1]
     for name in ('plant', 'recorder', 'joint1_controller', 'trajectory'):
         assert node_pid(out, name) is None, f'{name} still running'
 
