@@ -10,6 +10,7 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
+from fjr_bringup.cli_bag import add_bag_parser
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser, add_runs_arguments
 from fjr_bringup.errors import EXIT_USAGE, FjrError
 from fjr_controller.errors import NonFiniteOutputError
@@ -342,6 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default=None, metavar='DIR')
     add_compare_parser(sub)
     add_export_parser(sub)
+    add_bag_parser(sub)
     return parser
 
 

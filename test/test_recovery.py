@@ -35,6 +35,7 @@ import pytest
 from hypothesis import given, HealthCheck, settings, strategies as st
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
 from mcap.records import Chunk, Message, MessageIndex
 from mcap.stream_reader import breakup_chunk, StreamReader
 from rclpy.duration import Duration
@@ -43,7 +44,7 @@ from rclpy.serialization import serialize_message
 from fjr_bringup import cli
 from fjr_bringup.bag_read import BagRecoveredWarning, read_run, Run
 from fjr_bringup.bag_recover import recover_mcap
-from fjr_bringup.bag_write import BagWriter
+from fjr_bringup.bag_write import BagWriter, TYPESTORE
 from fjr_bringup.errors import BagError
 from fjr_bringup.report import find_bags
 from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
@@ -205,6 +206,78 @@ def check_cut(mcap_file: Path, extents: list[Extent], ref: Run, offset: int,
     assert run.messages_read == len(expected)
     assert run.counts == {t: topics.count(t) for t in set(topics)}
     assert_prefix_of(run, ref)
+
+
+def assert_recovered_copy_is_closed(damaged: Path, out: Path) -> Run:
+    """``fjr bag recover``: a closed bag that stock readers open, holding what fjr recovers.
+
+    rosbags' AnyReader (with ``metadata.yaml``) and the mcap library's indexed reader
+    (summary, chunk and message indexes) must each give, per topic, as many messages as
+    fjr's own recovery reads from the damaged bag; ``read_run`` of the copy is not flagged
+    recovered and equals the recovered run.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', BagRecoveredWarning)
+        damaged_run = read_run(damaged)
+    assert damaged_run.recovered
+    with pytest.raises(Exception):  # noqa: B017, PT011 - rosbags refuses it, in its own way
+        AnyReader([damaged], default_typestore=TYPESTORE).open()
+    assert cli.main(['bag', 'recover', str(damaged), '--out', str(out)]) == 0
+    assert (out / 'metadata.yaml').is_file()
+    with AnyReader([out], default_typestore=TYPESTORE) as reader:
+        by_stock: dict[str, int] = {}
+        for conn, _, _ in reader.messages():
+            by_stock[conn.topic] = by_stock.get(conn.topic, 0) + 1
+        assert reader.message_count == damaged_run.messages_read
+    assert by_stock == damaged_run.counts
+    mcap_file = out / f'{out.name}.mcap'
+    with mcap_file.open('rb') as f:
+        mreader = make_reader(f)
+        summary = mreader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert summary.statistics.message_count == damaged_run.messages_read
+        by_mcap: dict[str, int] = {}
+        for _, channel, _ in mreader.iter_messages():  # through the chunk indexes
+            by_mcap[channel.topic] = by_mcap.get(channel.topic, 0) + 1
+    assert by_mcap == damaged_run.counts
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', BagRecoveredWarning)
+        copy = read_run(out)
+    assert not copy.recovered and copy.counts == damaged_run.counts
+    for name in RUN_ARRAYS:
+        assert np.array_equal(getattr(copy, name), getattr(damaged_run, name)), name
+    return copy
+
+
+def test_bag_recover_rewrites_a_truncated_bag_as_a_closed_one(long_bag: SimBag,
+                                                              tmp_path: Path) -> None:
+    """Cut inside the second chunk, at a chunk's end, and in the summary (metadata lost)."""
+    with long_bag.mcap.open('rb') as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    ci = summary.chunk_indexes
+    size = long_bag.mcap.stat().st_size
+    for off in (ci[1].chunk_start_offset + ci[1].chunk_length // 2,
+                ci[1].chunk_start_offset + ci[1].chunk_length, size - 100):
+        bag = cut_copy(long_bag.mcap, off, tmp_path / f'cut{off}')
+        copy = assert_recovered_copy_is_closed(bag, tmp_path / f'closed{off}')
+        assert 0 < copy.t.size <= long_bag.ref.t.size
+        assert_prefix_of(copy, long_bag.ref)
+    assert copy.t.size == long_bag.ref.t.size  # cut in the summary: nothing lost
+
+
+def test_bag_recover_refuses_what_it_cannot_recover(short_bag: SimBag, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    bag = cut_copy(short_bag.mcap, 8, tmp_path / 'empty')  # the magic only
+    assert cli.main(['bag', 'recover', str(bag)]) == 2
+    assert 'no complete message' in capsys.readouterr().err
+    assert cli.main(['bag', 'recover', str(tmp_path / 'missing')]) == 2
+    assert 'no *.mcap file' in capsys.readouterr().err
+    whole = cut_copy(short_bag.mcap, short_bag.mcap.stat().st_size, tmp_path / 'whole')
+    assert cli.main(['bag', 'recover', str(whole)]) == 0  # default out: whole-recovered
+    assert (tmp_path / 'whole-recovered' / 'metadata.yaml').is_file()
+    assert cli.main(['bag', 'recover', str(whole)]) == 2  # it exists now: not overwritten
+    assert 'exists already' in capsys.readouterr().err
 
 
 @dataclass
@@ -619,6 +692,10 @@ def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
     run, disk = check_killed_bag(recorder, published)
     assert run.recovery['files'][0]['chunks'] >= 1
     assert disk.lost_messages >= 200 * len(PER_STEP_TOPICS)  # published after the kill
+    # fjr bag recover: a closed bag with what the recovery reads, for stock tools too.
+    assert recorder.bag is not None
+    closed = assert_recovered_copy_is_closed(recorder.bag, recorder.bag.with_name('closed'))
+    assert closed.t.size == run.t.size
 
 
 def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,
