@@ -243,6 +243,20 @@ class BagWriter:
         self._file = None
         write_metadata(self.path, metadata)
 
+    def abandon(self) -> None:
+        """Close the file without finalising the bag (after a write error, e.g. a full disk).
+
+        What reached the disk stays as it is -- whole chunks, perhaps the start of one, no
+        summary and no ``metadata.yaml`` -- for :func:`fjr_bringup.bag_read.read_run` and
+        ``fjr bag recover``. Idempotent; a further error while closing is ignored.
+        """
+        f, self._file = self._file, None
+        if f is not None:
+            try:
+                f.close()  # flushes what it can; the descriptor is closed either way
+            except OSError:
+                pass
+
     def __enter__(self) -> 'BagWriter':
         return self
 

@@ -3,6 +3,8 @@
 #: Exit code of ``fjr`` for a refused command (bad argument, scenario, parameter, a failed
 #: graph); the nodes use the same code for a bad parameter.
 EXIT_USAGE = 2
+#: Exit code of the recorder when it cannot write its bag (a full disk, an I/O error).
+EXIT_RECORD_FAILED = 7
 
 
 class FjrError(Exception):

@@ -20,7 +20,7 @@ import threading
 import time
 from typing import IO, NamedTuple, Sequence
 
-from fjr_bringup.errors import FjrError
+from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
 from fjr_bringup.scenario import load_scenario, node_params, Scenario, write_params_file
 from fjr_bringup.simulate import controller_setting, run_info, steps_for
@@ -36,6 +36,10 @@ WALL_PER_SIM_S = 300.0
 OTHERS_POLL_S = 0.2
 #: Wall seconds to wait for a process to exit after SIGINT before SIGKILL.
 STOP_GRACE_S = 15.0
+#: Exit codes of any node that end the run at once (what the failure says about them): a
+#: foreign publisher, a recorder that cannot write its bag (nothing would be recorded).
+STOPS_THE_RUN = {EXIT_FOREIGN_PUBLISHER: ' (foreign publisher)',
+                 EXIT_RECORD_FAILED: ' (the recorder cannot write the bag)'}
 #: linux/prctl.h
 PR_SET_PDEATHSIG = 1
 
@@ -176,8 +180,8 @@ def _wait(np_: NodeProcess, deadline: float,
           others: Sequence[NodeProcess] = ()) -> tuple[str, int | None]:
     """Wait for ``np_`` to exit: ``(its name, its code)``, or the code None at the deadline.
 
-    One of ``others`` exiting because of a foreign publisher
-    (:data:`~fjr_msgs_py.guard.EXIT_FOREIGN_PUBLISHER`) ends the wait early: the name and
+    One of ``others`` exiting with a code of :data:`STOPS_THE_RUN` (a foreign publisher,
+    a recorder that cannot write) ends the wait early: the name and
     code are then that process's. Any other exit of theirs is left to the plant to handle
     (lockstep: its command timeout; real time: 0 V, and a restarted controller resumes).
     """
@@ -190,7 +194,7 @@ def _wait(np_: NodeProcess, deadline: float,
         except subprocess.TimeoutExpired:
             pass
         for q in others:
-            if q.proc is not None and q.proc.poll() == EXIT_FOREIGN_PUBLISHER:
+            if q.proc is not None and q.proc.poll() in STOPS_THE_RUN:
                 q.returncode = q.proc.returncode
                 return q.name, q.returncode
         if time.monotonic() >= deadline:
@@ -300,8 +304,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
                 break
             if code != 0:
                 failed.append(f'{who} exited with code {code}'
-                              + (' (foreign publisher)' if code == EXIT_FOREIGN_PUBLISHER
-                                 else ''))
+                              + STOPS_THE_RUN.get(code, ''))
                 break
             if name in ('plant', 'composed') and realtime and 'recorder' in by_name:
                 stop_graph(procs)  # the recorder last: it drains what is in flight

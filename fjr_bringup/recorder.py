@@ -16,7 +16,9 @@ file without summary and without ``metadata.yaml``; the messages of the chunk be
 
 from __future__ import annotations
 
+import errno
 import json
+import shutil
 import signal
 import sys
 import time
@@ -33,7 +35,7 @@ from rclpy.signals import SignalHandlerOptions
 from fjr_bringup.bag_write import BagWriter
 from fjr_bringup.record_filter import StreamFilter
 from fjr_bringup.recorder_params import EXECUTORS, RECORDER_SPECS
-from fjr_bringup.errors import FjrError
+from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
                               GUARD_SPECS, PublisherGuard, watch)
 from fjr_msgs_py.cdr import JointStateReader
@@ -175,6 +177,10 @@ class Recorder(Node):
         self.received = 0
         #: True when the last drain ended at its time bound, not because all had arrived.
         self.drain_timed_out = False
+        #: The error that stopped the writing (a full disk), else None.
+        self.write_error: OSError | None = None
+        #: Messages received after the writing stopped (not in the bag).
+        self.unwritten = 0
         self._specs = contract_topics(self.joint_names)
         # The topics of every step: the samples and the commands (controller states are
         # decimated, reference windows and diagnostics sporadic).
@@ -273,25 +279,55 @@ class Recorder(Node):
                         f'{topic}: unreadable or negative header stamp; using the node clock')
                 stamp = self._now_ns()
             if self._bag is None:
+                self.unwritten += self.write_error is not None
                 return
-            if topic not in self._grid_topics:
-                stamp = self._latest
-            sub = self._sub_of.get(topic)
-            accepted = True
-            if sub is None or topic not in self.guard.expected:
-                self._bag.write_raw(topic, stamp, data)
-            elif self.guard.clean(topic, sub):
-                for st, d in self.filter.clean(topic, stamp, data):
-                    self._write(topic, st, d)
-            else:
-                for st, d in self.filter.dirty(topic, stamp, data, self._now_ns()):
-                    self._write(topic, st, d)
-                accepted = stamp in self.filter.held.get(topic, {})
-            if accepted and topic in self._waiting and stamp >= self._waiting[topic]:
-                del self._waiting[topic]
-                if not self._waiting:
-                    self.finished = True
+            try:
+                self._record(topic, stamp, data)
+            except OSError as exc:
+                self.write_failed(exc)
         return on_message
+
+    def _record(self, topic: str, stamp: int, data: bytes) -> None:
+        """Write one received message (or hold or count it: the guard and the filter)."""
+        assert self._bag is not None
+        if topic not in self._grid_topics:
+            stamp = self._latest
+        sub = self._sub_of.get(topic)
+        accepted = True
+        if sub is None or topic not in self.guard.expected:
+            self._bag.write_raw(topic, stamp, data)
+        elif self.guard.clean(topic, sub):
+            for st, d in self.filter.clean(topic, stamp, data):
+                self._write(topic, st, d)
+        else:
+            for st, d in self.filter.dirty(topic, stamp, data, self._now_ns()):
+                self._write(topic, st, d)
+            accepted = stamp in self.filter.held.get(topic, {})
+        if accepted and topic in self._waiting and stamp >= self._waiting[topic]:
+            del self._waiting[topic]
+            if not self._waiting:
+                self.finished = True
+
+    def write_failed(self, exc: OSError) -> None:
+        """The bag cannot be written (a full disk): stop recording, say where and why.
+
+        The file is closed as it is (:meth:`BagWriter.abandon`): it holds every message up
+        to its last complete chunk, which ``fjr bag recover`` turns into a closed bag.
+        """
+        if self._bag is None:
+            return
+        bag, self._bag = self._bag, None
+        bag.abandon()
+        self.write_error = exc
+        try:
+            free = f', {shutil.disk_usage(bag.path).free} bytes free on its file system'
+        except OSError:
+            free = ''
+        self.get_logger().error(
+            f'cannot write the bag {bag.path}: {exc.strerror or exc} '
+            f'({errno.errorcode.get(exc.errno or 0, exc.errno)}){free}; recording stopped '
+            f'after {sum(bag.counts.values())} messages. The bag holds every message up to '
+            f'its last complete chunk: fjr bag recover {bag.path}')
 
     def _write(self, topic: str, stamp: int, data: bytes) -> None:
         """Write one data message; a recorded sample may bring its /tf message along."""
@@ -423,17 +459,24 @@ class Recorder(Node):
         """
         if self._bag is None:
             return self.counts
-        bag, self._bag = self._bag, None
-        self._bag = bag
-        for topic, st, d in self.filter.flush():
-            self._write(topic, st, d)
+        bag = self._bag
+        try:
+            for topic, st, d in self.filter.flush():
+                self._write(topic, st, d)
+            self._write_guard_report(bag)
+            bag.close()
+        except OSError as exc:  # a full disk while finalising: the chunks written stay
+            self.write_failed(exc)
+            return self.counts
         self._bag = None
-        self._write_guard_report(bag)
-        bag.close()
         total = sum(bag.counts.values())
         per_topic = ', '.join(f'{t}={n}' for t, n in bag.counts.items())
         self.get_logger().info(f'closed {bag.path}: {total} messages ({per_topic})')
         return self.counts
+
+
+class _WriteFailed(Exception):
+    """The bag could not be written: stop at once (nothing more can be recorded)."""
 
 
 class _StopFlag:
@@ -459,7 +502,9 @@ def main(args: list[str] | None = None) -> int:
     Returns
     -------
     int
-        0 after a clean close, 2 if the recorder could not start (bad parameter).
+        0 after a clean close, 2 if the recorder could not start (bad parameter),
+        :data:`~fjr_bringup.errors.EXIT_RECORD_FAILED` (7) if it could not write the bag
+        (a full disk: the bag is left unfinalised, recoverable up to its last chunk).
     """
     # rclpy's own handlers would shut the context down at once, leaving nothing to drain:
     # install Python handlers that only ask the spin loop to stop.
@@ -478,8 +523,10 @@ def main(args: list[str] | None = None) -> int:
         node = Recorder()
         executor = make_executor(node.executor_kind)
         executor.add_node(node)
-        while not (stop.event.is_set() or node.finished) and rclpy.ok():
+        while not (stop.event.is_set() or node.finished or node.write_error) and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+        if node.write_error is not None:
+            raise _WriteFailed()
         reason = stop.signal_name or ('stop stamp reached' if node.finished else 'shutdown')
         # At the stop stamp everything has arrived; after a signal, what is in flight too.
         drained = node.drain(executor, wait_for_producers=not node.finished)
@@ -489,6 +536,8 @@ def main(args: list[str] | None = None) -> int:
                 if node.drain_timed_out else ''))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _WriteFailed:
+        pass
     except FjrError as exc:
         code = report_startup_error('recorder', exc)
     finally:
@@ -497,6 +546,8 @@ def main(args: list[str] | None = None) -> int:
                 executor.remove_node(node)
                 executor.shutdown()
             node.close()
+            if node.write_error is not None:
+                code = EXIT_RECORD_FAILED
             node.destroy_node()
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -440,15 +440,39 @@ def graph(stream_graph: StreamGraph) -> StreamGraph:
     return stream_graph
 
 
+#: Size of the file system of the full-disk test: room for the first chunk, not the second.
+SMALL_DISK = '2m'
+
+
 @pytest.fixture
-def recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[RecorderProcess]:
+def bag_dir(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Path]:
+    """Where the recorder writes its bag: ``tmp_path``, or (``param`` ``'small-disk'``) a
+    :data:`SMALL_DISK` tmpfs mounted for the test (skipped where mounting is not allowed)."""
+    if getattr(request, 'param', None) != 'small-disk':
+        yield tmp_path / 'bag'
+        return
+    disk = tmp_path / 'disk'
+    disk.mkdir()
+    mounted = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={SMALL_DISK}', 'tmpfs',
+                              str(disk)], capture_output=True, text=True)
+    if mounted.returncode:
+        pytest.skip(f'cannot mount a {SMALL_DISK} tmpfs (needs root or CAP_SYS_ADMIN): '
+                    f'{mounted.stderr.strip()}')
+    try:
+        yield disk / 'bag'
+    finally:
+        subprocess.run(['umount', str(disk)], check=True)
+
+
+@pytest.fixture
+def recorder(graph: StreamGraph, tmp_path: Path, bag_dir: Path) -> Iterator[RecorderProcess]:
     """``python -m fjr_bringup.recorder`` with a run_info file, matched with ``graph``."""
     wait_for(lambda: all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS),
              START_TIMEOUT, 'an empty graph (no recorder of a previous test)')
     graph.renew_latched()  # no reference window of an earlier test for this recorder
     info_file = tmp_path / 'run_info.json'
     info_file.write_text(json.dumps(RUN_INFO_DOC))
-    bag, log = tmp_path / 'bag', tmp_path / 'recorder.log'
+    bag, log = bag_dir, tmp_path / 'recorder.log'
     args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
             '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
             '-p', f'run_info_file:={info_file}', '-p', 'min_publishers:=1',
@@ -711,3 +735,25 @@ def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,
     with pytest.raises(BagError, match='nothing was ever flushed'):
         read_run(recorder.bag)
     assert cli.main(['report', str(recorder.bag)]) == 2
+
+
+@pytest.mark.parametrize('bag_dir', ['small-disk'], indirect=True)
+def test_full_disk_stops_the_recorder_with_a_recoverable_bag(graph: StreamGraph,
+                                                             recorder: RecorderProcess,
+                                                             tmp_path: Path) -> None:
+    """The disk fills while the recorder writes its second chunk: it says so, naming the bag
+    and the error, exits 7, and leaves a bag that reads up to its last complete chunk."""
+    from fjr_bringup.errors import EXIT_RECORD_FAILED
+
+    published = publish(graph, 6000, lambda k: recorder.proc.poll() is None)
+    assert recorder.proc.wait(timeout=FLUSH_TIMEOUT) == EXIT_RECORD_FAILED, recorder.output()
+    assert published.steps() < 6000, 'the recorder never stopped: the disk did not fill'
+    text = recorder.output()
+    assert f'cannot write the bag {recorder.bag}' in text, text
+    assert 'No space left on device (ENOSPC)' in text, text
+    assert f'fjr bag recover {recorder.bag}' in text, text
+    assert 'Traceback' not in text, text
+    run, disk = check_killed_bag(recorder, published)
+    assert run.recovery['files'][0]['chunks'] >= 1
+    closed = assert_recovered_copy_is_closed(recorder.bag, tmp_path / 'closed')
+    assert closed.t.size == run.t.size > 0
