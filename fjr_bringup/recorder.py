@@ -34,6 +34,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from fjr_bringup.bag_write import BagWriter
 from fjr_bringup.record_filter import StreamFilter
+from fjr_bringup.record_health import LAG_WARN_S, RecordHealth
 from fjr_bringup.recorder_params import EXECUTORS, RECORDER_SPECS
 from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
@@ -104,6 +105,22 @@ def make_executor(kind: str) -> Executor:
 class RecorderError(FjrError):
     """The recorder cannot start: a parameter is missing or invalid."""
 
+
+
+def diagnostics_message(stamp_ns: int, name: str, level: int, message: str,
+                        values: dict[str, Any]) -> Any:
+    """A rosbags ``diagnostic_msgs/DiagnosticArray`` of one status, for writing into a bag."""
+    from fjr_bringup.bag_write import TYPESTORE
+    T = TYPESTORE.types
+    kv = T['diagnostic_msgs/msg/KeyValue']
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    status = T['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=level, name=name, hardware_id='fjr', message=message,
+        values=[kv(key=k, value=f'{v:g}' if isinstance(v, float) else str(v))
+                for k, v in values.items()])
+    return T['diagnostic_msgs/msg/DiagnosticArray'](
+        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+            sec=sec, nanosec=nsec), frame_id=''), status=[status])
 
 
 def _extras(info: dict[str, Any] | None) -> Any:
@@ -222,6 +239,8 @@ class Recorder(Node):
             self.joint_names, period_ns(float(info['control_period_s']))
             if info and info.get('control_period_s') else None,
             str(info.get('mode', 'lockstep')) if info else 'lockstep', self.stop_after_stamp_ns)
+        self._health: dict[str, Any] = {}
+        self.health = RecordHealth(bool(info) and info.get('mode') == 'realtime')
         self._sub_of: dict[str, Any] = {}
         try:
             if info is not None:
@@ -230,7 +249,8 @@ class Recorder(Node):
             self._subs = [
                 self.create_subscription(msg_class(s.msgtype), s.name,
                                          self._callback(s.name, s.msgtype),
-                                         qos_profile(self._record_qos(s.qos)), raw=True)
+                                         qos_profile(self._record_qos(s.qos)), raw=True,
+                                         event_callbacks=self._lost_events(s.name))
                 for s in live]
             self._sub_of = {s.name: sub for s, sub in zip(live, self._subs)}
         except BaseException:
@@ -263,6 +283,17 @@ class Recorder(Node):
             raise RecorderError(f'run_info_file {path}: expected a JSON object')
         return info
 
+    def _lost_events(self, topic: str) -> Any:
+        """QoS events of one subscription: messages DDS lost are counted, never silent."""
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        def lost(status: Any) -> None:
+            self.health.message_lost(topic, int(status.total_count_change))
+            self.get_logger().error(f'{topic}: DDS lost {status.total_count_change} '
+                                    'message(s) before the recorder took them',
+                                    throttle_duration_sec=1.0)
+        return SubscriptionEventCallbacks(message_lost=lost)
+
     def _now_ns(self) -> int:
         return max(0, self.get_clock().now().nanoseconds)
 
@@ -278,6 +309,14 @@ class Recorder(Node):
                     self.get_logger().warning(
                         f'{topic}: unreadable or negative header stamp; using the node clock')
                 stamp = self._now_ns()
+            if topic == JOINT_STATES:
+                self.health.sample(stamp, time.time_ns())
+                if self.health.behind():
+                    self.get_logger().warning(
+                        f'behind the run by {(time.time_ns() - stamp) / 1e9:.1f} s '
+                        f'({self.received} messages received, {sum(self._counts.values())} '
+                        'written); nothing is dropped while the queues hold',
+                        throttle_duration_sec=5.0)
             if self._bag is None:
                 self.unwritten += self.write_error is not None
                 return
@@ -366,26 +405,36 @@ class Recorder(Node):
             foreign = list(self.guard.foreign)
         if not foreign and not rep.suspect and not rep.conflicts:
             return
-        from fjr_bringup.bag_write import TYPESTORE
-        T = TYPESTORE.types
-        kv = T['diagnostic_msgs/msg/KeyValue']
-        values = [kv(key=f'suspect_messages.{t}', value=str(n))
-                  for t, n in sorted(rep.suspect.items())]
-        values += [kv(key=f'conflicting_messages.{t}', value=str(n))
-                   for t, n in sorted(rep.conflicts.items())]
-        values += [kv(key=f'conflict_stamps_ns.{t}', value=' '.join(map(str, st)))
-                   for t, st in sorted(rep.conflict_stamps.items())]
-        values.append(kv(key='foreign_publishers', value=PublisherGuard.describe(foreign)))
-        stamp = self._now_ns()
-        sec, nsec = divmod(stamp, 1_000_000_000)
-        status = T['diagnostic_msgs/msg/DiagnosticStatus'](
-            level=2, name='recorder', hardware_id='fjr',
-            message=f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) not '
-            f'recorded, {sum(rep.conflicts.values())} conflicting', values=values)
-        msg = T['diagnostic_msgs/msg/DiagnosticArray'](
-            header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
-                sec=sec, nanosec=nsec), frame_id=''), status=[status])
-        bag.write(DIAGNOSTICS, self._latest, msg)
+        values: dict[str, Any] = {f'suspect_messages.{t}': n
+                                  for t, n in sorted(rep.suspect.items())}
+        values.update({f'conflicting_messages.{t}': n for t, n in sorted(rep.conflicts.items())})
+        values.update({f'conflict_stamps_ns.{t}': ' '.join(map(str, st))
+                       for t, st in sorted(rep.conflict_stamps.items())})
+        values['foreign_publishers'] = PublisherGuard.describe(foreign)
+        bag.write(DIAGNOSTICS, self._latest, diagnostics_message(
+            self._now_ns(), 'recorder', 2,
+            f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) not '
+            f'recorded, {sum(rep.conflicts.values())} conflicting', values))
+
+    def _write_health_report(self, bag: BagWriter) -> None:
+        """Received, written, lost, lag: a status in the bag (real time, or if any was lost).
+
+        Written into the bag directly, like the foreign-publisher report: the recorder
+        publishes no /diagnostics of its own.
+        """
+        self._health = self.health.values(self.received, sum(bag.counts.values()))
+        if not self.health.realtime and not self.health.lost:
+            return
+        lost = int(self._health['lost_messages'])
+        lag = float(self._health.get('lag_max_ms', 0.0))
+        level = 1 if lost or lag > LAG_WARN_S * 1e3 else 0
+        message = (f'recorded {self._health["written_messages"]} of '
+                   f'{self._health["received_messages"]} messages received'
+                   + (f'; DDS lost {lost}' if lost else '')
+                   + (f'; at most {lag / 1e3:.3f} s behind the run' if self.health.realtime
+                      else ''))
+        bag.write(DIAGNOSTICS, self._latest, diagnostics_message(
+            self._now_ns(), 'recorder', level, message, self._health))
 
     def _check_ready(self) -> None:
         counts = {t: self.count_publishers(t) for t in self.stream_topics}
@@ -464,6 +513,7 @@ class Recorder(Node):
             for topic, st, d in self.filter.flush():
                 self._write(topic, st, d)
             self._write_guard_report(bag)
+            self._write_health_report(bag)
             bag.close()
         except OSError as exc:  # a full disk while finalising: the chunks written stay
             self.write_failed(exc)
@@ -471,7 +521,9 @@ class Recorder(Node):
         self._bag = None
         total = sum(bag.counts.values())
         per_topic = ', '.join(f'{t}={n}' for t, n in bag.counts.items())
-        self.get_logger().info(f'closed {bag.path}: {total} messages ({per_topic})')
+        self.get_logger().info(f'closed {bag.path}: {total} messages ({per_topic}); '
+                               + ', '.join(f'{k} {v:g}' if isinstance(v, float) else
+                                           f'{k} {v}' for k, v in self._health.items()))
         return self.counts
 
 

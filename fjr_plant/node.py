@@ -10,6 +10,9 @@ joint's command stamped t_k, integrates one period and publishes t_{k+1}. Real t
 steady timer at the control rate; each sample is stamped with its nominal instant
 t_0 + k ε; a command takes effect when it arrives, part-way through the period (as on real
 hardware), and 0 V replaces a command older than ``realtime.command_timeout_s``.
+
+Services ``~/emergency_stop`` and ``~/reset`` (``std_srvs/srv/Trigger``): 0 V on every
+motor from the next period on, latched until reset (:mod:`fjr_msgs_py.estop`).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 from fjr_msgs_py.cdr import ContractEncoder, encode_clock, JointStateReader
 from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_STATE_FIELDS,
@@ -33,6 +37,7 @@ from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_ST
                                   MODES, reader_qos, ROBOT_DESCRIPTION, STREAM_QOS)
 from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.estop import EmergencyStop
 from fjr_plant.urdf import to_urdf
 from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
                               ForeignPublisher, PublisherGuard, watch)
@@ -132,6 +137,10 @@ class PlantNode(Node):
         self._last_progress = self.wall0
         self.loop: LockstepLoop | RealtimeLoop = (
             LockstepLoop(self) if self.mode == 'lockstep' else RealtimeLoop(self))
+        # Emergency stop (fjr_msgs_py.estop): 0 V on every motor, latched until ~/reset.
+        self.estop = EmergencyStop()
+        self.create_service(Trigger, '~/emergency_stop', self._on_emergency_stop)
+        self.create_service(Trigger, '~/reset', self._on_reset)
         steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=steady)
         self.guard = PublisherGuard(self, expected_from_params(
@@ -193,6 +202,25 @@ class PlantNode(Node):
         (self.get_logger().info if code == 0 else self.get_logger().error)(message)
         self.finished = RunFinished(code, message)
 
+    def _on_emergency_stop(self, request: Any, response: Any) -> Any:
+        """``~/emergency_stop``: 0 V on every motor from the next period on, latched."""
+        if not self.estop.engaged:
+            step = self.loop.stop_all()
+            response.success, response.message = self.estop.trigger(step)
+            self.get_logger().error(response.message)
+            self.diagnostics(DiagnosticStatus.ERROR, response.message)
+        else:
+            response.success, response.message = self.estop.trigger(self.estop.stop_step)
+        return response
+
+    def _on_reset(self, request: Any, response: Any) -> Any:
+        """``~/reset``: release the emergency stop; later commands take effect again."""
+        response.success, response.message = self.estop.reset(self.loop.current_step())
+        if response.success:
+            self.get_logger().info(response.message)
+            self.diagnostics(DiagnosticStatus.OK, response.message)
+        return response
+
     def on_shutdown(self) -> None:
         """Stopped by a signal: the final report, naming the last step, as at a run's end."""
         if self.finished is None and self.started:
@@ -207,6 +235,9 @@ class PlantNode(Node):
                   'rejected_messages': self.rejected}
         if extra:
             values.update(extra)
+        if self.estop.stops:
+            values.update(self.estop.status(),
+                          emergency_stop_stamp_ns=self.loop.stamp_of(self.estop.stop_step))
         self.pub_diag.publish(diagnostic_array(
             make_time(RCLPY_CLASSES, self.loop.diagnostics_stamp()), 'plant', level, message,
             'fjr_sim', values))
@@ -222,6 +253,9 @@ class PlantNode(Node):
         rtf = self.core.t / wall if wall > 0 else 0.0
         extra['real_time_factor'] = rtf
         level, message = self.loop.health()
+        if self.estop.engaged:
+            level, message = DiagnosticStatus.ERROR, (
+                f'emergency stop: 0 V on every motor since step {self.estop.stop_step}')
         if self.rejected:
             level = max(level, DiagnosticStatus.WARN)
             message += f'; {self.rejected} malformed message(s) ignored'
@@ -326,6 +360,18 @@ class LockstepLoop:
         """Simulated time of the current sample [ns]."""
         return self.stamp()
 
+    def current_step(self) -> int:
+        """Index of the current sample."""
+        return self.node.core.k
+
+    def stamp_of(self, k: int) -> int:
+        """Stamp [ns] of sample ``k``."""
+        return k * self.node.period_ns
+
+    def stop_all(self) -> int:
+        """Emergency stop: the current sample's period is integrated at 0 V; its index."""
+        return self.node.core.k
+
     def start(self, now: float) -> None:
         """Publish sample 0."""
         self._publish(now)
@@ -362,6 +408,8 @@ class LockstepLoop:
         t_start = time.monotonic()
         self.round_trips.append(t_start - self.published_at)
         v = np.array([self.commands[i] for i in range(len(node.names))])
+        if node.estop.engaged:
+            v[:] = 0.0
         self.commands.clear()
         try:
             core.advance(v)
@@ -517,6 +565,26 @@ class RealtimeLoop:
             for c in self.node.local:
                 c.flush()
 
+    def current_step(self) -> int:
+        """Index of the newest published sample."""
+        return self.published_k
+
+    def stamp_of(self, k: int) -> int:
+        """Stamp [ns] of sample ``k``."""
+        return self.t0_ns + k * self.node.period_ns
+
+    def stop_all(self) -> int:
+        """Emergency stop: 0 V on every motor from this instant (a switch now, in its period).
+
+        Returns the first step whose period is at 0 V throughout: the next one.
+        """
+        if self.published_k < 0:
+            self.v[:] = 0.0
+            return 0
+        arrival = time.monotonic() - self.wall0
+        self.events += [(arrival, j, 0.0) for j in range(len(self.node.names))]
+        return int(arrival / self.node.eps) + 1
+
     def zero(self, joints: list[int]) -> None:
         """0 V on these motors from now on (pending commands for them dropped)."""
         self.events = [e for e in self.events if e[1] not in joints]
@@ -539,7 +607,8 @@ class RealtimeLoop:
             node.reject(f'command from {node.names[joint]}: sample {k} already answered')
             return
         self.last_cmd_k[joint] = k
-        self.events.append((arrival, joint, v))
+        if node.estop.admits(k):
+            self.events.append((arrival, joint, v))
         latency = arrival - k * node.eps
         self.latency[joint].append(latency)
         self.answered[joint] += 1

@@ -230,21 +230,32 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
         JointState, '/joint2/voltage_command',
         lambda m: seen.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 10)
     stale: list[str] = []  # the plant's stale-command joints, as it reports them
+    latest: dict[str, str] = {}  # the newest status of plant and joint2_controller, for a failure
 
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
             if st.name == 'plant':
                 stale.extend(kv.value for kv in st.values if kv.key == 'stale_command_joints')
+            if st.name in ('plant', 'joint2_controller'):
+                latest[st.name] = f'{st.message}: ' + ', '.join(
+                    f'{kv.key}={kv.value}' for kv in st.values)
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 100)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
 
     def spin_until(cond: Any, timeout: float, what: str) -> None:
+        """Spin until ``cond()``; fail at the deadline, or as soon as fjr run or the restarted
+        controller exits, with what the nodes last said (so a failure names its cause)."""
         deadline = time.monotonic() + timeout
         while not cond():
-            if time.monotonic() > deadline or proc.poll() is not None:
-                pytest.fail(f'{what} (fjr run exit code {proc.poll()})')
+            gone = restarted is not None and restarted.poll() is not None
+            if time.monotonic() > deadline or proc.poll() is not None or gone:
+                log = out / 'logs' / 'joint2_controller.restarted.log'
+                tail = log.read_text(errors='replace')[-3000:] if log.exists() else ''
+                state = 'not started' if restarted is None else f'exit code {restarted.poll()}'
+                pytest.fail(f'{what} (fjr run exit code {proc.poll()}, restarted controller '
+                            f'{state}); last statuses: {latest}; restarted log:\n{tail}')
             executor.spin_once(timeout_sec=0.1)
 
     proc = _fjr_run(out, 600.0, ros_domain_id, '--realtime')
@@ -296,3 +307,93 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
     assert window.sum() > 500, (resumed_at - run.t[0], run.t[-1] - run.t[0])
     healthy = max(err[window, 0].max(), err[window, 2].max())
     assert err[window, 1].max() <= 1.5 * healthy + 0.05, (err[window].max(axis=0), healthy)
+
+
+def _zero_volt_period(core: Any, run: Any, i: int, k: int) -> bool:
+    """Whether recorded sample ``i + 1`` is sample ``i`` integrated one period at 0 V.
+
+    ``k`` is sample i's index (the disturbance φ_k); the replay is bit-exact (same kernel,
+    same state from the recorded float64 values), so any volt on any motor shows.
+    """
+    state = [run.theta, run.theta_dot, run.theta_m, run.theta_m_dot, run.current]
+    core.x = np.concatenate([a[i] for a in state])
+    core.k = k
+    core.advance(np.zeros(core.n))
+    return bool(np.array_equal(core.x, np.concatenate([a[i + 1] for a in state])))
+
+
+def test_realtime_emergency_stop_puts_every_motor_at_0_v_until_reset(tmp_path, ros_domain_id):
+    """``/plant/emergency_stop`` mid-run: from the next period on every motor gets 0 V --
+    checked on the recorded samples (each period replayed at 0 V reproduces the next sample
+    exactly), not by time -- latched while the controllers keep commanding, until
+    ``/plant/reset``; the stop and the reset are in the bag as plant statuses."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    from fjr_bringup.scenario import plant_params_of
+    from fjr_plant.core import PlantCore
+
+    out = tmp_path / 'run'
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    node = rclpy.create_node('estop_operator', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    stop = node.create_client(Trigger, '/plant/emergency_stop')
+    reset = node.create_client(Trigger, '/plant/reset')
+
+    def call(client: Any) -> Any:
+        deadline = time.monotonic() + WAIT_S
+        while not client.service_is_ready():
+            assert time.monotonic() < deadline, f'{client.srv_name} never appeared'
+            executor.spin_once(timeout_sec=0.1)
+        future = client.call_async(Trigger.Request())
+        executor.spin_until_future_complete(future, timeout_sec=WAIT_S)
+        assert future.done(), f'{client.srv_name}: no response'
+        return future.result()
+
+    scenario = load_scenario('sim1', ['plant:progress_period_s=0.2'])
+    g = GraphThread(scenario, out, 600.0, ros_domain_id, realtime=True)
+    try:
+        wait_for(lambda: plant_time(out) > 0.5, WAIT_S, 'the plant to make progress')
+        stopped = call(stop)
+        assert stopped.success and 'emergency stop: 0 V on every motor' in stopped.message
+        again = call(stop)  # latched: a second call changes nothing
+        assert again.success and 'already engaged' in again.message
+        t_stop = plant_time(out)
+        wait_for(lambda: plant_time(out) > t_stop + 0.6, WAIT_S, 'the stop to last')
+        released = call(reset)
+        assert released.success, released.message
+        assert not call(reset).success  # nothing to reset any more
+        t_reset = plant_time(out)
+        wait_for(lambda: plant_time(out) > t_reset + 0.6, WAIT_S, 'the run after the reset')
+        pid = wait_for(lambda: node_pid(out, 'plant'), WAIT_S, 'the plant process')
+        os.kill(pid, signal.SIGINT)  # ends the run: the bringup stops the rest
+    finally:
+        g.join()
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+    run = read_run(out / 'bag')
+    statuses = plant_statuses(out / 'bag')
+    assert any(level == 2 and m.startswith('emergency stop: 0 V') for level, m, _ in statuses)
+    assert any(level == 0 and 'emergency stop reset' in m for level, m, _ in statuses)
+    final = statuses[-1][2]
+    s, r = int(final['emergency_stop_step']), int(final['emergency_stop_reset_step'])
+    assert final['emergency_stop'] == 'released' and final['emergency_stops'] == '1'
+    assert int(final['emergency_stop_ignored_commands']) > 0  # they kept commanding
+    period = 1_000_000
+    # sample indices (run.t holds float seconds: about 0.2 us off at today's wall clock)
+    k = np.round((run.t - int(final['emergency_stop_stamp_ns']) / 1e9) * 1e9 / period
+                 ).astype(np.int64) + s
+    core = PlantCore(plant_params_of(run.info['params']), 0.001)
+    pairs = [i for i in range(k.size - 1) if k[i + 1] == k[i] + 1]
+    during = [i for i in pairs if s <= k[i] < r]
+    before = [i for i in pairs if k[i] < s - 1]
+    after = [i for i in pairs if k[i] > r + 1]
+    assert len(during) > 100 and before and after, (len(during), len(before), len(after))
+    assert all(_zero_volt_period(core, run, i, int(k[i])) for i in during)
+    assert not all(_zero_volt_period(core, run, i, int(k[i])) for i in before)  # driven
+    assert not all(_zero_volt_period(core, run, i, int(k[i])) for i in after)  # driven again

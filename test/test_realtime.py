@@ -185,3 +185,10 @@ def test_composed_realtime_run_exits_by_itself(tmp_path, ros_domain_id):
     assert int(v['periods']) == 1000
     assert int(v['served_periods']) <= int(v['periods'])
     assert all(np.isfinite(run.theta).ravel())
+    # The recorder's own account: how far behind it was, what DDS lost (never silent).
+    rec = [d['values'] for d in run.diagnostics if d['name'] == 'recorder']
+    assert rec, 'no recorder report in the bag'
+    lost = int(rec[-1]['lost_messages'])
+    assert lost == sum(int(n) for k, n in rec[-1].items() if k.startswith('lost_messages.'))
+    assert float(rec[-1]['lag_max_ms']) >= 0.0
+    assert int(rec[-1]['received_messages']) >= run.counts['/joint_states']
