@@ -40,6 +40,9 @@ STOP_GRACE_S = 15.0
 #: foreign publisher, a recorder that cannot write its bag (nothing would be recorded).
 STOPS_THE_RUN = {EXIT_FOREIGN_PUBLISHER: ' (foreign publisher)',
                  EXIT_RECORD_FAILED: ' (the recorder cannot write the bag)'}
+#: Wall seconds to wait for the recorder, stopped last: it may work through a backlog
+#: (recorder.BACKLOG_MAX_S) before it closes the bag.
+STOP_GRACE_RECORDER_S = 60.0
 #: linux/prctl.h
 PR_SET_PDEATHSIG = 1
 
@@ -201,7 +204,7 @@ def _wait(np_: NodeProcess, deadline: float,
             return np_.name, None
 
 
-def _stop_all(group: Sequence[NodeProcess]) -> None:
+def _stop_all(group: Sequence[NodeProcess], grace_s: float = STOP_GRACE_S) -> None:
     """SIGINT every process of ``group`` at once, then wait for each (SIGKILL after grace)."""
     running = [q for q in group if q.proc is not None and q.proc.poll() is None]
     for q in group:
@@ -210,7 +213,7 @@ def _stop_all(group: Sequence[NodeProcess]) -> None:
     for q in running:
         assert q.proc is not None
         q.proc.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + STOP_GRACE_S
+    deadline = time.monotonic() + grace_s
     for q in running:
         assert q.proc is not None
         try:
@@ -233,7 +236,8 @@ def stop_graph(procs: Sequence[NodeProcess]) -> None:
     def stage(p: NodeProcess) -> int:
         return 0 if p.name in ('plant', 'composed') else 2 if p.name == 'recorder' else 1
     for k in range(3):
-        _stop_all([p for p in procs if stage(p) == k])
+        _stop_all([p for p in procs if stage(p) == k],
+                  STOP_GRACE_RECORDER_S if k == 2 else STOP_GRACE_S)
 
 
 def _tail(path: Path, lines: int = 15) -> str:

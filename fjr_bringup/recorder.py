@@ -9,7 +9,8 @@ The bag is finalised (MCAP summary and ``metadata.yaml``) on SIGINT, on SIGTERM 
 ``stop_after_stamp_ns`` is set, once every stream topic has reached that stamp. After a
 signal the recorder drains before closing: until the graph's publishers of the stream
 topics have left (each acknowledges what it published before it exits) and nothing is
-pending, within :data:`DRAIN_MAX_S`. A SIGKILL leaves an MCAP
+pending, within :data:`DRAIN_MAX_S` (:data:`BACKLOG_MAX_S` while a backlog still
+arrives after they left). A SIGKILL leaves an MCAP
 file without summary and without ``metadata.yaml``; the messages of the chunk being filled
 (up to 1 MiB, about 1.2 s of a three-joint run at 1 kHz) are lost.
 """
@@ -66,6 +67,9 @@ from fjr_msgs_py.ros import msg_class, qos_profile, stamp_ns_of_cdr
 STAMPED_TYPES = frozenset({JOINT_STATE_TYPE, CLOCK_TYPE, DIAGNOSTICS_TYPE, TRAJECTORY_TYPE})
 #: Upper bound [s] on draining what arrived before the bag is closed (fjr run waits 15 s).
 DRAIN_MAX_S = 10.0
+#: Upper bound [s] on the drain while it still takes messages after the publishers left: a
+#: recorder that fell behind works through its queues (fjr run waits STOP_GRACE_RECORDER_S).
+BACKLOG_MAX_S = 40.0
 #: Wall period [s] of the drain's spins while the graph's publishers are still there.
 DRAIN_POLL_S = 0.05
 #: Subscription depth of every non-latched topic: 10 s of backlog at 1 kHz (memory grows only
@@ -395,8 +399,8 @@ class Recorder(Node):
             'are recorded as data (the rest is counted as suspect): '
             f'{PublisherGuard.describe(found)}')
 
-    def _write_guard_report(self, bag: BagWriter) -> None:
-        """Foreign publishers seen, suspect and conflicting messages: a status in the bag."""
+    def _guard_report(self) -> tuple[dict[str, Any], str] | None:
+        """Foreign publishers seen, suspect and conflicting messages (None: nothing to say)."""
         rep = self.filter.report
         try:  # also those on the graph now, not yet confirmed by a second check
             foreign = list({str(f): f for f in [*self.guard.foreign,
@@ -404,37 +408,42 @@ class Recorder(Node):
         except Exception:  # noqa: BLE001 - the context may be shutting down
             foreign = list(self.guard.foreign)
         if not foreign and not rep.suspect and not rep.conflicts:
-            return
+            return None
         values: dict[str, Any] = {f'suspect_messages.{t}': n
                                   for t, n in sorted(rep.suspect.items())}
         values.update({f'conflicting_messages.{t}': n for t, n in sorted(rep.conflicts.items())})
         values.update({f'conflict_stamps_ns.{t}': ' '.join(map(str, st))
                        for t, st in sorted(rep.conflict_stamps.items())})
         values['foreign_publishers'] = PublisherGuard.describe(foreign)
-        bag.write(DIAGNOSTICS, self._latest, diagnostics_message(
-            self._now_ns(), 'recorder', 2,
-            f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) not '
-            f'recorded, {sum(rep.conflicts.values())} conflicting', values))
+        return values, (f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) '
+                        f'not recorded, {sum(rep.conflicts.values())} conflicting')
 
-    def _write_health_report(self, bag: BagWriter) -> None:
-        """Received, written, lost, lag: a status in the bag (real time, or if any was lost).
+    def _write_report(self, bag: BagWriter) -> None:
+        """The recorder's one status in the bag, at the close (it publishes none of its own).
 
-        Written into the bag directly, like the foreign-publisher report: the recorder
-        publishes no /diagnostics of its own.
+        ERROR with the foreign-publisher counts when there were any; WARN when DDS lost
+        messages or (real time) the recorder was more than ``LAG_WARN_S`` behind; with the
+        health counters (received, written, lost, lag) in real time or when any was lost.
+        Nothing in a clean lockstep run.
         """
         self._health = self.health.values(self.received, sum(bag.counts.values()))
-        if not self.health.realtime and not self.health.lost:
-            return
+        guard = self._guard_report()
         lost = int(self._health['lost_messages'])
         lag = float(self._health.get('lag_max_ms', 0.0))
-        level = 1 if lost or lag > LAG_WARN_S * 1e3 else 0
-        message = (f'recorded {self._health["written_messages"]} of '
-                   f'{self._health["received_messages"]} messages received'
-                   + (f'; DDS lost {lost}' if lost else '')
-                   + (f'; at most {lag / 1e3:.3f} s behind the run' if self.health.realtime
-                      else ''))
+        health = self.health.realtime or lost
+        if guard is None and not health:
+            return
+        level = 2 if guard else 1 if lost or lag > LAG_WARN_S * 1e3 else 0
+        messages = [guard[1]] if guard else []
+        if health:
+            messages.append(f'recorded {self._health["written_messages"]} messages of '
+                            f'{self._health["received_messages"]} received'
+                            + (f'; DDS lost {lost}' if lost else '')
+                            + (f'; at most {lag / 1e3:.3f} s behind the run'
+                               if self.health.realtime else ''))
+        values = {**(guard[0] if guard else {}), **(self._health if health else {})}
         bag.write(DIAGNOSTICS, self._latest, diagnostics_message(
-            self._now_ns(), 'recorder', level, message, self._health))
+            self._now_ns(), 'recorder', level, '; '.join(messages), values))
 
     def _check_ready(self) -> None:
         counts = {t: self.count_publishers(t) for t in self.stream_topics}
@@ -461,7 +470,9 @@ class Recorder(Node):
         executor : rclpy.executors.Executor
             The executor this node is added to.
         max_s : float
-            Upper bound on the drain [s] (wall time), should publishers keep publishing.
+            Upper bound on the drain [s] (wall time), should publishers keep publishing;
+            once they have left, a backlog still arriving extends it to
+            :data:`BACKLOG_MAX_S`.
         idle_spins : int
             Consecutive spins without a new message that count as "nothing pending".
         wait_for_producers : bool
@@ -473,13 +484,18 @@ class Recorder(Node):
             Messages received during the drain.
         """
         start = self.received
-        deadline = time.monotonic() + max_s
+        t0 = time.monotonic()
+        deadline = t0 + max_s
         idle = 0
         while idle < idle_spins and time.monotonic() < deadline:
             before = self.received
             producing = wait_for_producers and self.producers_left()
             executor.spin_once(timeout_sec=DRAIN_POLL_S if producing else 0.0)
             idle = idle + 1 if self.received == before and not producing else 0
+            if not producing and idle == 0:
+                # What is queued is finite (RECORD_DEPTH a topic): a backlog is worked
+                # through, up to BACKLOG_MAX_S from the start, not cut at max_s.
+                deadline = max(deadline, t0 + BACKLOG_MAX_S)
         self.drain_timed_out = idle < idle_spins
         return self.received - start
 
@@ -512,8 +528,7 @@ class Recorder(Node):
         try:
             for topic, st, d in self.filter.flush():
                 self._write(topic, st, d)
-            self._write_guard_report(bag)
-            self._write_health_report(bag)
+            self._write_report(bag)
             bag.close()
         except OSError as exc:  # a full disk while finalising: the chunks written stay
             self.write_failed(exc)
@@ -584,7 +599,8 @@ def main(args: list[str] | None = None) -> int:
         drained = node.drain(executor, wait_for_producers=not node.finished)
         (node.get_logger().warning if node.drain_timed_out else node.get_logger().info)(
             f'stopping ({reason}); drained {drained} message(s)' + (
-                f' in {DRAIN_MAX_S} s; still publishing: {", ".join(node.producers_left())}'
+                '; the drain ran out of time: messages may still be queued (still '
+                f'publishing: {", ".join(node.producers_left()) or "-"})'
                 if node.drain_timed_out else ''))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
