@@ -224,20 +224,18 @@ def _stop_all(group: Sequence[NodeProcess], grace_s: float = STOP_GRACE_S) -> No
 
 
 def stop_graph(procs: Sequence[NodeProcess]) -> None:
-    """Stop the graph along its data flow: the plant, then the other nodes, the recorder last.
+    """Stop the graph along its data flow: every publishing node together, the recorder last.
 
-    The plant (or the composed process) first: no new sample, so nothing new to answer;
-    then the controllers and the trajectory node together; the recorder last, once every
-    publisher has exited, each after its subscribers acknowledged what it published
-    (:func:`fjr_msgs_py.spin.flush_publishers`): the bag holds everything the graph
+    Plant, controllers and trajectory node (or the composed process) get SIGINT at once --
+    none answers or publishes anything new from then on -- and each exits once its
+    subscribers acknowledged what it published (:func:`fjr_msgs_py.spin.flush_publishers`);
+    then the recorder, which drains what is still queued: the bag holds everything the graph
     published up to the stop. (Stopping the recorder first lost what was still in flight
-    to it: on a loaded machine, hundreds of samples or commands.)
+    to it: on a loaded machine, hundreds of samples or commands. Stopping the plant alone
+    first would let the controllers answer a spoofing publisher's samples meanwhile.)
     """
-    def stage(p: NodeProcess) -> int:
-        return 0 if p.name in ('plant', 'composed') else 2 if p.name == 'recorder' else 1
-    for k in range(3):
-        _stop_all([p for p in procs if stage(p) == k],
-                  STOP_GRACE_RECORDER_S if k == 2 else STOP_GRACE_S)
+    _stop_all([p for p in procs if p.name != 'recorder'])
+    _stop_all([p for p in procs if p.name == 'recorder'], STOP_GRACE_RECORDER_S)
 
 
 def _tail(path: Path, lines: int = 15) -> str:

@@ -14,8 +14,8 @@ graph's own and is recorded as it is. While a foreign one is matched too (the to
   later than the newest recorded sample.
 
 Anything else is *suspect*: counted per topic, never recorded. A plausible message is held
-back until the causally following stream (commands for a sample, samples for a command) is
-:data:`HOLD_PERIODS` periods past it: a second message with its stamp
+back until the causally following stream (every joint's commands for a sample, samples for
+a command) is :data:`HOLD_PERIODS` periods past it: a second message with its stamp
 but other bytes is a *conflict* (one of the two is foreign), and then neither is recorded;
 conflicts are counted and their stamps listed. So a spoof with the stamp of a real sample
 never reaches the data, whichever arrives first, as long as the real one arrives within the
@@ -146,9 +146,15 @@ class StreamFilter:
 
         A sample is answered by commands, a command follows its sample: once the other
         stream is :data:`HOLD_PERIODS` past a held stamp, the graph's own message for it has
-        long been published.
+        long been published. For a sample that is *every* joint's command stream (the
+        oldest of their newest stamps): a spoofed sample that one controller answered before
+        it noticed the spoof is not confirmed by that answer alone -- the plant's samples are
+        answered by all.
         """
-        return self.newest_command if kind == 'state' else self.newest_state
+        if kind == 'state':
+            return min((self.newest.get(command_topic(j), -1) for j in self.joints),
+                       default=-1)
+        return self.newest_state
 
     def _window(self, topic: str, stamp: int, data: bytes) -> list[tuple[int, bytes]]:
         """A reference window: kept unless its start was seen with other bytes (conflict).

@@ -107,6 +107,27 @@ def _run(filt: StreamFilter, events: list[tuple[str, int, bytes]]) -> dict[tuple
     return out
 
 
+def _answers(k: int, joints: list[str] = JOINTS) -> list[tuple[str, int, bytes]]:
+    """The commands of ``joints`` answering sample k."""
+    return [(command_topic(j), k * PERIOD_NS, ENC.command(j, k * PERIOD_NS, 1.0))
+            for j in joints]
+
+
+def test_filter_needs_every_joint_to_answer_a_sample():
+    """A spoofed sample past the run that one controller answered (it had not noticed the
+    spoof yet) stays out: the plant's samples are answered by every controller."""
+    filt = StreamFilter(JOINTS, PERIOD_NS, 'lockstep', stop_ns=200 * PERIOD_NS)
+    events = []
+    for k in range(60):
+        events += [(JOINT_STATES, k * PERIOD_NS, _state(k)), *_answers(k)]
+    for k in range(60, 100):  # the run stopped at 59; the spoofer goes on, joint2 answers
+        events += [(JOINT_STATES, k * PERIOD_NS, _state(k, value=0.5)),
+                   *_answers(k, ['joint2'])]
+    states = {s for t, s in _run(filt, events) if t == JOINT_STATES}
+    assert states == {k * PERIOD_NS for k in range(60)}
+    assert filt.report.suspect[JOINT_STATES] == 40
+
+
 def test_filter_keeps_the_run_and_drops_garbage_and_spoofs():
     filt = StreamFilter(JOINTS, PERIOD_NS, 'lockstep', stop_ns=200 * PERIOD_NS)
     events = []
@@ -115,7 +136,7 @@ def test_filter_keeps_the_run_and_drops_garbage_and_spoofs():
         if k == 10:  # a spoof of sample 11 before the real one, and garbage
             events.append((JOINT_STATES, 11 * PERIOD_NS, _state(11, value=0.5)))
             events.append((JOINT_STATES, 12 * PERIOD_NS, b'\x00\x01\x00\x00garbage'))
-        events.append((CMD, k * PERIOD_NS, ENC.command('joint2', k * PERIOD_NS, 1.0)))
+        events += _answers(k)
     events.append((JOINT_STATES, 5 * PERIOD_NS, _state(5)))  # a retransmission: silent
     events.append((JOINT_STATES, 500 * PERIOD_NS, _state(500)))  # past the run's end
     events.append((JOINT_STATES, 70 * PERIOD_NS + 7, _state(70)))  # off the grid
@@ -137,8 +158,8 @@ def test_filter_never_writes_a_spoof_whatever_the_order(data):
     """Real samples and commands, spoofs with real stamps, in any order within the hold."""
     n = 40
     real = [(JOINT_STATES, k * PERIOD_NS, _state(k)) for k in range(n)]
-    real += [(CMD, k * PERIOD_NS, ENC.command('joint2', k * PERIOD_NS, float(k)))
-             for k in range(n)]
+    real += [(command_topic(j), k * PERIOD_NS, ENC.command(j, k * PERIOD_NS, float(k)))
+             for k in range(n) for j in JOINTS]
     spoofed = data.draw(st.sets(st.integers(1, n - 1), max_size=8))
     spoofs = [(JOINT_STATES, k * PERIOD_NS, _state(k, value=0.5)) for k in spoofed]
     # each message may arrive up to HOLD_PERIODS / 2 periods late relative to its stamp
