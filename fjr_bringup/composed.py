@@ -18,7 +18,7 @@ from rclpy.executors import ExternalShutdownException
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.ros_params import (EXIT_BAD_PARAMETER, ParameterStartupError,
                                    report_startup_error)
-from fjr_msgs_py.spin import make_executor, realtime_priority
+from fjr_msgs_py.spin import FLUSH_S, flush_publishers, make_executor, realtime_priority
 
 #: Wall bound [s] on one executor wait (shutdown requests are seen within it).
 SPIN_PERIOD_S = 0.1
@@ -115,7 +115,10 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         gc.enable()
+        flush_until = time.monotonic() + FLUSH_S  # what is in flight reaches its subscribers
         for node in nodes.values():
+            if rclpy.ok():
+                flush_publishers(node, max(0.0, flush_until - time.monotonic()))
             node.destroy_node()
         rclpy.try_shutdown()
     return code
