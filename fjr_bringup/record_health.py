@@ -20,10 +20,12 @@ import numpy as np
 
 #: A lag beyond this [s] is reported as a warning (the recorder is behind the run).
 LAG_WARN_S = 1.0
+#: Lags kept for the percentile of the report (the newest samples).
+RECENT_LAGS = 10_000
 
 
 class RecordHealth:
-    """Counters of one recording.
+    """Counters of one recording; O(1) per message, bounded memory.
 
     Parameters
     ----------
@@ -35,16 +37,18 @@ class RecordHealth:
         self.realtime = realtime
         self.lost: dict[str, int] = {}
         self.lag_max_ns = 0
+        self.lag_ns = 0
         self.samples = 0
-        self._window: list[int] = []
+        self._recent = np.zeros(RECENT_LAGS, dtype=np.int64)  # ring of the newest lags
 
     def sample(self, stamp_ns: int, now_ns: int) -> None:
         """A sample stamped ``stamp_ns`` was received at ``now_ns`` (system clock) [ns]."""
         if not self.realtime:
             return
         lag = now_ns - stamp_ns
+        self._recent[self.samples % RECENT_LAGS] = lag
         self.samples += 1
-        self._window.append(lag)
+        self.lag_ns = lag
         if lag > self.lag_max_ns:
             self.lag_max_ns = lag
 
@@ -54,11 +58,11 @@ class RecordHealth:
             self.lost[topic] = self.lost.get(topic, 0) + count
 
     def behind(self) -> bool:
-        """Whether the largest lag since the last :meth:`values` exceeds :data:`LAG_WARN_S`."""
-        return bool(self._window) and max(self._window) > LAG_WARN_S * 1e9
+        """Whether the newest sample's lag exceeds :data:`LAG_WARN_S`."""
+        return self.lag_ns > LAG_WARN_S * 1e9
 
     def values(self, received: int, written: int) -> dict[str, float | int]:
-        """The counters for a status (the window's lag percentiles, then a new window).
+        """The counters for a status.
 
         Parameters
         ----------
@@ -71,9 +75,7 @@ class RecordHealth:
         out.update({f'lost_messages.{t}': n for t, n in sorted(self.lost.items())})
         if self.realtime:
             out['lag_max_ms'] = self.lag_max_ns / 1e6
-            if self._window:
-                a = np.asarray(self._window) / 1e6
-                out['lag_p99_ms.window'] = float(np.percentile(a, 99))
-                out['lag_max_ms.window'] = float(a.max())
-            self._window = []
+            if self.samples:
+                recent = self._recent[:min(self.samples, RECENT_LAGS)] / 1e6
+                out['lag_p99_ms.recent'] = float(np.percentile(recent, 99))
         return out
