@@ -510,6 +510,15 @@ class Recorder(Node):
         return sorted(left)
 
     @property
+    def stop_code(self) -> int | None:
+        """The exit code that ends the run once the bag cannot be written (else None).
+
+        A composed process (``fjr_bringup.composed``) ends its loop on it, as on a node that
+        stopped for a foreign publisher.
+        """
+        return EXIT_RECORD_FAILED if self.write_error is not None else None
+
+    @property
     def counts(self) -> dict[str, int]:
         """Messages written per topic so far."""
         return dict(self._counts)

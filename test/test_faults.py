@@ -397,3 +397,30 @@ def test_realtime_emergency_stop_puts_every_motor_at_0_v_until_reset(tmp_path, r
     assert all(_zero_volt_period(core, run, i, int(k[i])) for i in during)
     assert not all(_zero_volt_period(core, run, i, int(k[i])) for i in before)  # driven
     assert not all(_zero_volt_period(core, run, i, int(k[i])) for i in after)  # driven again
+
+
+def test_composed_run_on_a_full_disk_stops_with_the_recorders_code(tmp_path, ros_domain_id):
+    """Lockstep, composed (the recorder in the control loop's process): the disk fills, the
+    run ends at once with exit code 7 naming the bag, and the bag recovers to a prefix."""
+    from fjr_bringup.bag_repair import recover_bag
+    from fjr_bringup.errors import EXIT_RECORD_FAILED
+
+    disk = tmp_path / 'disk'
+    disk.mkdir()
+    mounted = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=2m', 'tmpfs', str(disk)],
+                             capture_output=True, text=True)
+    if mounted.returncode:
+        pytest.skip(f'cannot mount a 2 MiB tmpfs: {mounted.stderr.strip()}')
+    try:
+        with pytest.raises(FjrError, match=f'composed exited with code {EXIT_RECORD_FAILED} '
+                           r'\(the recorder cannot write the bag\)') as info:
+            run_graph(load_scenario('sim1'), disk / 'run', duration=10.0, composed=True,
+                      domain_id=ros_domain_id, echo_plant=False)
+        assert 'No space left on device' in str(info.value)
+        report = recover_bag(disk / 'run' / 'bag', tmp_path / 'closed')
+        assert report.messages > 0 and report.chunks >= 1
+        run = read_run(tmp_path / 'closed')
+        assert not run.recovered and 0 < run.t[-1] < 10.0
+        np.testing.assert_array_equal(np.round(run.t * 1e9), np.arange(run.t.size) * 1_000_000)
+    finally:
+        subprocess.run(['umount', str(disk)], check=True)
