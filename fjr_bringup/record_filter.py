@@ -2,8 +2,10 @@
 
 rclpy does not say which publisher sent a message. While only the expected publishers are
 matched on a topic (:meth:`fjr_msgs_py.guard.PublisherGuard.clean`), every message is the
-graph's own and is recorded as it is. While a foreign one is matched too (the topic is
-*dirty*), a message is recorded as data only if it could be the graph's own:
+graph's own and is recorded as it is. Once a foreign one was matched too, the topic is
+*dirty* for the rest of the recording (when the expected publisher has left, a lone foreign
+one would look clean by the count), and a message is recorded as data only if it could be
+the graph's own:
 
 - its layout is the contract's for that topic (the exact names, finite values; a reference
   window carries every joint);

@@ -246,6 +246,8 @@ class Recorder(Node):
         self._health: dict[str, Any] = {}
         self.health = RecordHealth(bool(info) and info.get('mode') == 'realtime')
         self._sub_of: dict[str, Any] = {}
+        #: Topics on which a foreign publisher was matched: filtered to the end.
+        self._dirty: set[str] = set()
         try:
             if info is not None:
                 self._bag.write_run_info(0, info)
@@ -339,10 +341,13 @@ class Recorder(Node):
         accepted = True
         if sub is None or topic not in self.guard.expected:
             self._bag.write_raw(topic, stamp, data)
-        elif self.guard.clean(topic, sub):
+        elif topic not in self._dirty and self.guard.clean(topic, sub):
             for st, d in self.filter.clean(topic, stamp, data):
                 self._write(topic, st, d)
         else:
+            # Dirty for the rest of the recording: once the expected publisher has gone (the
+            # plant exited first), a lone foreign one would count as "clean".
+            self._dirty.add(topic)
             for st, d in self.filter.dirty(topic, stamp, data, self._now_ns()):
                 self._write(topic, st, d)
             accepted = stamp in self.filter.held.get(topic, {})
