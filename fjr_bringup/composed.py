@@ -18,7 +18,7 @@ from rclpy.executors import ExternalShutdownException
 
 from fjr_msgs_py.ros_params import (EXIT_BAD_PARAMETER, ParameterStartupError,
                                    report_startup_error)
-from fjr_msgs_py.spin import make_executor
+from fjr_msgs_py.spin import FLUSH_S, flush_publishers, make_executor
 
 #: Wall bound [s] on one executor wait (shutdown requests are seen within it).
 SPIN_PERIOD_S = 0.1
@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
                 executor.spin_once(timeout_sec=DRAIN_IDLE_S / 4)
                 if recorder.received != before:
                     idle_since = time.monotonic()
-            recorder.drain(executor)
+            recorder.drain(executor, wait_for_producers=False)  # they are in this process
             recorder.close()
     except ParameterStartupError as exc:
         code = report_startup_error('composed', exc)
@@ -101,7 +101,10 @@ def main(argv: list[str] | None = None) -> int:
                 manager.stop_hardware()  # the context is gone: 0 V on every motor at least
         if recorder is not None:
             recorder.close()  # idempotent: interrupted, what arrived is kept
+        flush_until = time.monotonic() + FLUSH_S  # what is in flight reaches its subscribers
         for node in nodes.values():
+            if rclpy.ok():
+                flush_publishers(node, max(0.0, flush_until - time.monotonic()))
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -5,6 +5,8 @@ from fjr_msgs_py.exit_codes import ExitCode
 #: Exit code of ``fjr`` for a refused command (bad argument, scenario, parameter, a failed
 #: graph); the nodes use the same code for a bad parameter.
 EXIT_USAGE = ExitCode.USAGE
+#: Exit code of the recorder when it cannot write its bag (a full disk, an I/O error).
+EXIT_RECORD_FAILED = ExitCode.RECORD_FAILED
 
 
 class FjrError(Exception):

@@ -22,7 +22,7 @@ import threading
 import time
 from typing import IO, NamedTuple, Sequence
 
-from fjr_bringup.errors import FjrError
+from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
 from fjr_bringup.scenario import load_scenario, node_params, Scenario, write_params_file
 from fjr_bringup.simulate import controller_setting, run_info, steps_for
@@ -41,6 +41,13 @@ WALL_PER_SIM_S = 300.0
 OTHERS_POLL_S = 0.2
 #: Wall seconds to wait for a process to exit after SIGINT before SIGKILL.
 STOP_GRACE_S = 15.0
+#: Exit codes of any node that end the run at once (what the failure says about them): a
+#: foreign publisher, a recorder that cannot write its bag (nothing would be recorded).
+STOPS_THE_RUN = {EXIT_FOREIGN_PUBLISHER: ' (foreign publisher)',
+                 EXIT_RECORD_FAILED: ' (the recorder cannot write the bag)'}
+#: Wall seconds to wait for the recorder, stopped last: it may work through a backlog
+#: (recorder.BACKLOG_MAX_S) before it closes the bag.
+STOP_GRACE_RECORDER_S = 60.0
 #: linux/prctl.h
 PR_SET_PDEATHSIG = 1
 
@@ -238,8 +245,8 @@ def _wait(np_: NodeProcess, deadline: float,
           others: Sequence[NodeProcess] = ()) -> tuple[str, int | None]:
     """Wait for ``np_`` to exit: ``(its name, its code)``, or the code None at the deadline.
 
-    One of ``others`` exiting because of a foreign publisher
-    (:data:`~fjr_msgs_py.guard.EXIT_FOREIGN_PUBLISHER`) ends the wait early: the name and
+    One of ``others`` exiting with a code of :data:`STOPS_THE_RUN` (a foreign publisher,
+    a recorder that cannot write) ends the wait early: the name and
     code are then that process's. Any other exit of theirs is left to the plant to handle
     (lockstep: its command timeout; real time: 0 V, and a restarted controller resumes).
     """
@@ -252,25 +259,45 @@ def _wait(np_: NodeProcess, deadline: float,
         except subprocess.TimeoutExpired:
             pass
         for q in others:
-            if q.proc is not None and q.proc.poll() == EXIT_FOREIGN_PUBLISHER:
+            if q.proc is not None and q.proc.poll() in STOPS_THE_RUN:
                 q.returncode = q.proc.returncode
                 return q.name, q.returncode
         if time.monotonic() >= deadline:
             return np_.name, None
 
 
-def _stop(np_: NodeProcess) -> None:
-    proc = np_.proc
-    if proc is None or proc.poll() is not None:
-        if proc is not None:
-            np_.returncode = proc.returncode
-        return
-    proc.send_signal(signal.SIGINT)
-    try:
-        np_.returncode = proc.wait(timeout=STOP_GRACE_S)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        np_.returncode = proc.wait()
+def _stop_all(group: Sequence[NodeProcess], grace_s: float = STOP_GRACE_S) -> None:
+    """SIGINT every process of ``group`` at once, then wait for each (SIGKILL after grace)."""
+    running = [q for q in group if q.proc is not None and q.proc.poll() is None]
+    for q in group:
+        if q.proc is not None and q not in running:
+            q.returncode = q.proc.returncode
+    for q in running:
+        assert q.proc is not None
+        q.proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace_s
+    for q in running:
+        assert q.proc is not None
+        try:
+            q.returncode = q.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            q.proc.kill()
+            q.returncode = q.proc.wait()
+
+
+def stop_graph(procs: Sequence[NodeProcess]) -> None:
+    """Stop the graph along its data flow: every publishing node together, the recorder last.
+
+    Plant, controllers and trajectory node (or the composed process) get SIGINT at once --
+    none answers or publishes anything new from then on -- and each exits once its
+    subscribers acknowledged what it published (:func:`fjr_msgs_py.spin.flush_publishers`);
+    then the recorder, which drains what is still queued: the bag holds everything the graph
+    published up to the stop. (Stopping the recorder first lost what was still in flight
+    to it: on a loaded machine, hundreds of samples or commands. Stopping the plant alone
+    first would let the controllers answer a spoofing publisher's samples meanwhile.)
+    """
+    _stop_all([p for p in procs if p.name != 'recorder'])
+    _stop_all([p for p in procs if p.name == 'recorder'], STOP_GRACE_RECORDER_S)
 
 
 def _tail(path: Path, lines: int = 15) -> str:
@@ -343,19 +370,18 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
                 break
             if code != 0:
                 failed.append(f'{who} exited with code {code}'
-                              + (' (foreign publisher)' if code == EXIT_FOREIGN_PUBLISHER
-                                 else ''))
+                              + STOPS_THE_RUN.get(code, ''))
                 break
             if name in ('plant', MANAGER) and realtime and 'recorder' in by_name:
-                _stop(by_name['recorder'])
+                stop_graph(procs)  # the recorder last: it drains what is in flight
     except (KeyboardInterrupt, _Terminated):
         failed.append('interrupted; the graph was stopped and the bag closed')
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous[0])
             signal.signal(signal.SIGINT, previous[1])
+        stop_graph(procs)
         for p in procs:
-            _stop(p)
             _close(p)
         lease.release()
     wall = time.monotonic() - t0

@@ -2,8 +2,10 @@
 
 rclpy does not say which publisher sent a message. While only the expected publishers are
 matched on a topic (:meth:`fjr_msgs_py.guard.PublisherGuard.clean`), every message is the
-graph's own and is recorded as it is. While a foreign one is matched too (the topic is
-*dirty*), a message is recorded as data only if it could be the graph's own:
+graph's own and is recorded as it is. Once a foreign one was matched too, the topic is
+*dirty* for the rest of the recording (when the expected publisher has left, a lone foreign
+one would look clean by the count), and a message is recorded as data only if it could be
+the graph's own:
 
 - its layout is the contract's for that topic (the exact names, finite values; a reference
   window carries every joint);
@@ -14,8 +16,8 @@ graph's own and is recorded as it is. While a foreign one is matched too (the to
   later than the newest recorded sample.
 
 Anything else is *suspect*: counted per topic, never recorded. A plausible message is held
-back until the causally following stream (commands for a sample, samples for a command) is
-:data:`HOLD_PERIODS` periods past it: a second message with its stamp
+back until the causally following stream (every joint's commands for a sample, samples for
+a command) is :data:`HOLD_PERIODS` periods past it: a second message with its stamp
 but other bytes is a *conflict* (one of the two is foreign), and then neither is recorded;
 conflicts are counted and their stamps listed. So a spoof with the stamp of a real sample
 never reaches the data, whichever arrives first, as long as the real one arrives within the
@@ -146,9 +148,15 @@ class StreamFilter:
 
         A sample is answered by commands, a command follows its sample: once the other
         stream is :data:`HOLD_PERIODS` past a held stamp, the graph's own message for it has
-        long been published.
+        long been published. For a sample that is *every* joint's command stream (the
+        oldest of their newest stamps): a spoofed sample that one controller answered before
+        it noticed the spoof is not confirmed by that answer alone -- the plant's samples are
+        answered by all.
         """
-        return self.newest_command if kind == 'state' else self.newest_state
+        if kind == 'state':
+            return min((self.newest.get(command_topic(j), -1) for j in self.joints),
+                       default=-1)
+        return self.newest_state
 
     def _window(self, topic: str, stamp: int, data: bytes) -> list[tuple[int, bytes]]:
         """A reference window: kept unless its start was seen with other bytes (conflict).

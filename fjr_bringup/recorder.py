@@ -7,14 +7,19 @@ keyed by simulated time like the offline simulator's bags.
 
 The bag is finalised (MCAP summary and ``metadata.yaml``) on SIGINT, on SIGTERM and, when
 ``stop_after_stamp_ns`` is set, once every stream topic has reached that stamp. After a
-signal the messages already received are drained before closing. A SIGKILL leaves an MCAP
+signal the recorder drains before closing: until the graph's publishers of the stream
+topics have left (each acknowledges what it published before it exits) and nothing is
+pending, within :data:`DRAIN_MAX_S` (:data:`BACKLOG_MAX_S` while a backlog still
+arrives after they left). A SIGKILL leaves an MCAP
 file without summary and without ``metadata.yaml``; the messages of the chunk being filled
 (up to 1 MiB, about 1.2 s of a three-joint run at 1 kHz) are lost.
 """
 
 from __future__ import annotations
 
+import errno
 import json
+import shutil
 import signal
 import sys
 import time
@@ -30,8 +35,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from fjr_bringup.bag_write import BagWriter
 from fjr_bringup.record_filter import StreamFilter
+from fjr_bringup.record_health import LAG_WARN_S, RecordHealth
 from fjr_bringup.recorder_params import EXECUTORS, RECORDER_SPECS
-from fjr_bringup.errors import FjrError
+from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
                               GUARD_SPECS, PublisherGuard, watch)
 from fjr_msgs_py.cdr import JointStateReader
@@ -61,6 +67,11 @@ from fjr_msgs_py.ros import msg_class, qos_profile, stamp_ns_of_cdr
 STAMPED_TYPES = frozenset({JOINT_STATE_TYPE, CLOCK_TYPE, DIAGNOSTICS_TYPE, TRAJECTORY_TYPE})
 #: Upper bound [s] on draining what arrived before the bag is closed (fjr run waits 15 s).
 DRAIN_MAX_S = 10.0
+#: Upper bound [s] on the drain while it still takes messages after the publishers left: a
+#: recorder that fell behind works through its queues (fjr run waits STOP_GRACE_RECORDER_S).
+BACKLOG_MAX_S = 40.0
+#: Wall period [s] of the drain's spins while the graph's publishers are still there.
+DRAIN_POLL_S = 0.05
 #: Subscription depth of every non-latched topic: 10 s of backlog at 1 kHz (memory grows only
 #: when the backlog does, about 0.3 kB per queued message).
 RECORD_DEPTH = 10_000
@@ -98,6 +109,22 @@ def make_executor(kind: str) -> Executor:
 class RecorderError(FjrError):
     """The recorder cannot start: a parameter is missing or invalid."""
 
+
+
+def diagnostics_message(stamp_ns: int, name: str, level: int, message: str,
+                        values: dict[str, Any]) -> Any:
+    """A rosbags ``diagnostic_msgs/DiagnosticArray`` of one status, for writing into a bag."""
+    from fjr_bringup.bag_write import TYPESTORE
+    T = TYPESTORE.types
+    kv = T['diagnostic_msgs/msg/KeyValue']
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    status = T['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=level, name=name, hardware_id='fjr', message=message,
+        values=[kv(key=k, value=f'{v:g}' if isinstance(v, float) else str(v))
+                for k, v in values.items()])
+    return T['diagnostic_msgs/msg/DiagnosticArray'](
+        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+            sec=sec, nanosec=nsec), frame_id=''), status=[status])
 
 
 def _extras(info: dict[str, Any] | None) -> Any:
@@ -169,6 +196,12 @@ class Recorder(Node):
         self._counts = self._bag.counts
         self.finished = False
         self.received = 0
+        #: True when the last drain ended at its time bound, not because all had arrived.
+        self.drain_timed_out = False
+        #: The error that stopped the writing (a full disk), else None.
+        self.write_error: OSError | None = None
+        #: Messages received after the writing stopped (not in the bag).
+        self.unwritten = 0
         self._specs = contract_topics(self.joint_names)
         # The topics of every step: the samples and the commands (controller states are
         # decimated, reference windows and diagnostics sporadic).
@@ -210,7 +243,11 @@ class Recorder(Node):
             self.joint_names, period_ns(float(info['control_period_s']))
             if info and info.get('control_period_s') else None,
             str(info.get('mode', 'lockstep')) if info else 'lockstep', self.stop_after_stamp_ns)
+        self._health: dict[str, Any] = {}
+        self.health = RecordHealth(bool(info) and info.get('mode') == 'realtime')
         self._sub_of: dict[str, Any] = {}
+        #: Topics on which a foreign publisher was matched: filtered to the end.
+        self._dirty: set[str] = set()
         try:
             if info is not None:
                 self._bag.write_run_info(0, info)
@@ -218,7 +255,8 @@ class Recorder(Node):
             self._subs = [
                 self.create_subscription(msg_class(s.msgtype), s.name,
                                          self._callback(s.name, s.msgtype),
-                                         qos_profile(self._record_qos(s.qos)), raw=True)
+                                         qos_profile(self._record_qos(s.qos)), raw=True,
+                                         event_callbacks=self._lost_events(s.name))
                 for s in live]
             self._sub_of = {s.name: sub for s, sub in zip(live, self._subs)}
         except BaseException:
@@ -251,6 +289,17 @@ class Recorder(Node):
             raise RecorderError(f'run_info_file {path}: expected a JSON object')
         return info
 
+    def _lost_events(self, topic: str) -> Any:
+        """QoS events of one subscription: messages DDS lost are counted, never silent."""
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        def lost(status: Any) -> None:
+            self.health.message_lost(topic, int(status.total_count_change))
+            self.get_logger().error(f'{topic}: DDS lost {status.total_count_change} '
+                                    'message(s) before the recorder took them',
+                                    throttle_duration_sec=1.0)
+        return SubscriptionEventCallbacks(message_lost=lost)
+
     def _now_ns(self) -> int:
         return max(0, self.get_clock().now().nanoseconds)
 
@@ -266,26 +315,67 @@ class Recorder(Node):
                     self.get_logger().warning(
                         f'{topic}: unreadable or negative header stamp; using the node clock')
                 stamp = self._now_ns()
+            if topic == JOINT_STATES:
+                self.health.sample(stamp, time.time_ns())
+                if self.health.behind():
+                    self.get_logger().warning(
+                        f'behind the run by {(time.time_ns() - stamp) / 1e9:.1f} s '
+                        f'({self.received} messages received, {sum(self._counts.values())} '
+                        'written); nothing is dropped while the queues hold',
+                        throttle_duration_sec=5.0)
             if self._bag is None:
+                self.unwritten += self.write_error is not None
                 return
-            if topic not in self._grid_topics:
-                stamp = self._latest
-            sub = self._sub_of.get(topic)
-            accepted = True
-            if sub is None or topic not in self.guard.expected:
-                self._bag.write_raw(topic, stamp, data)
-            elif self.guard.clean(topic, sub):
-                for st, d in self.filter.clean(topic, stamp, data):
-                    self._write(topic, st, d)
-            else:
-                for st, d in self.filter.dirty(topic, stamp, data, self._now_ns()):
-                    self._write(topic, st, d)
-                accepted = stamp in self.filter.held.get(topic, {})
-            if accepted and topic in self._waiting and stamp >= self._waiting[topic]:
-                del self._waiting[topic]
-                if not self._waiting:
-                    self.finished = True
+            try:
+                self._record(topic, stamp, data)
+            except OSError as exc:
+                self.write_failed(exc)
         return on_message
+
+    def _record(self, topic: str, stamp: int, data: bytes) -> None:
+        """Write one received message (or hold or count it: the guard and the filter)."""
+        assert self._bag is not None
+        if topic not in self._grid_topics:
+            stamp = self._latest
+        sub = self._sub_of.get(topic)
+        accepted = True
+        if sub is None or topic not in self.guard.expected:
+            self._bag.write_raw(topic, stamp, data)
+        elif topic not in self._dirty and self.guard.clean(topic, sub):
+            for st, d in self.filter.clean(topic, stamp, data):
+                self._write(topic, st, d)
+        else:
+            # Dirty for the rest of the recording: once the expected publisher has gone (the
+            # plant exited first), a lone foreign one would count as "clean".
+            self._dirty.add(topic)
+            for st, d in self.filter.dirty(topic, stamp, data, self._now_ns()):
+                self._write(topic, st, d)
+            accepted = stamp in self.filter.held.get(topic, {})
+        if accepted and topic in self._waiting and stamp >= self._waiting[topic]:
+            del self._waiting[topic]
+            if not self._waiting:
+                self.finished = True
+
+    def write_failed(self, exc: OSError) -> None:
+        """The bag cannot be written (a full disk): stop recording, say where and why.
+
+        The file is closed as it is (:meth:`BagWriter.abandon`): it holds every message up
+        to its last complete chunk, which ``fjr bag recover`` turns into a closed bag.
+        """
+        if self._bag is None:
+            return
+        bag, self._bag = self._bag, None
+        bag.abandon()
+        self.write_error = exc
+        try:
+            free = f', {shutil.disk_usage(bag.path).free} bytes free on its file system'
+        except OSError:
+            free = ''
+        self.get_logger().error(
+            f'cannot write the bag {bag.path}: {exc.strerror or exc} '
+            f'({errno.errorcode.get(exc.errno or 0, exc.errno)}){free}; recording stopped '
+            f'after {sum(bag.counts.values())} messages. The bag holds every message up to '
+            f'its last complete chunk: fjr bag recover {bag.path}')
 
     def _write(self, topic: str, stamp: int, data: bytes) -> None:
         """Write one data message; a recorded sample may bring its /tf message along."""
@@ -314,8 +404,8 @@ class Recorder(Node):
             'are recorded as data (the rest is counted as suspect): '
             f'{PublisherGuard.describe(found)}')
 
-    def _write_guard_report(self, bag: BagWriter) -> None:
-        """Foreign publishers seen, suspect and conflicting messages: a status in the bag."""
+    def _guard_report(self) -> tuple[dict[str, Any], str] | None:
+        """Foreign publishers seen, suspect and conflicting messages (None: nothing to say)."""
         rep = self.filter.report
         try:  # also those on the graph now, not yet confirmed by a second check
             foreign = list({str(f): f for f in [*self.guard.foreign,
@@ -323,27 +413,42 @@ class Recorder(Node):
         except Exception:  # noqa: BLE001 - the context may be shutting down
             foreign = list(self.guard.foreign)
         if not foreign and not rep.suspect and not rep.conflicts:
+            return None
+        values: dict[str, Any] = {f'suspect_messages.{t}': n
+                                  for t, n in sorted(rep.suspect.items())}
+        values.update({f'conflicting_messages.{t}': n for t, n in sorted(rep.conflicts.items())})
+        values.update({f'conflict_stamps_ns.{t}': ' '.join(map(str, st))
+                       for t, st in sorted(rep.conflict_stamps.items())})
+        values['foreign_publishers'] = PublisherGuard.describe(foreign)
+        return values, (f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) '
+                        f'not recorded, {sum(rep.conflicts.values())} conflicting')
+
+    def _write_report(self, bag: BagWriter) -> None:
+        """The recorder's one status in the bag, at the close (it publishes none of its own).
+
+        ERROR with the foreign-publisher counts when there were any; WARN when DDS lost
+        messages or (real time) the recorder was more than ``LAG_WARN_S`` behind; with the
+        health counters (received, written, lost, lag) in real time or when any was lost.
+        Nothing in a clean lockstep run.
+        """
+        self._health = self.health.values(self.received, sum(bag.counts.values()))
+        guard = self._guard_report()
+        lost = int(self._health['lost_messages'])
+        lag = float(self._health.get('lag_max_ms', 0.0))
+        health = self.health.realtime or lost
+        if guard is None and not health:
             return
-        from fjr_bringup.bag_write import TYPESTORE
-        T = TYPESTORE.types
-        kv = T['diagnostic_msgs/msg/KeyValue']
-        values = [kv(key=f'suspect_messages.{t}', value=str(n))
-                  for t, n in sorted(rep.suspect.items())]
-        values += [kv(key=f'conflicting_messages.{t}', value=str(n))
-                   for t, n in sorted(rep.conflicts.items())]
-        values += [kv(key=f'conflict_stamps_ns.{t}', value=' '.join(map(str, st)))
-                   for t, st in sorted(rep.conflict_stamps.items())]
-        values.append(kv(key='foreign_publishers', value=PublisherGuard.describe(foreign)))
-        stamp = self._now_ns()
-        sec, nsec = divmod(stamp, 1_000_000_000)
-        status = T['diagnostic_msgs/msg/DiagnosticStatus'](
-            level=2, name='recorder', hardware_id='fjr',
-            message=f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) not '
-            f'recorded, {sum(rep.conflicts.values())} conflicting', values=values)
-        msg = T['diagnostic_msgs/msg/DiagnosticArray'](
-            header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
-                sec=sec, nanosec=nsec), frame_id=''), status=[status])
-        bag.write(DIAGNOSTICS, self._latest, msg)
+        level = 2 if guard else 1 if lost or lag > LAG_WARN_S * 1e3 else 0
+        messages = [guard[1]] if guard else []
+        if health:
+            messages.append(f'recorded {self._health["written_messages"]} messages of '
+                            f'{self._health["received_messages"]} received'
+                            + (f'; DDS lost {lost}' if lost else '')
+                            + (f'; at most {lag / 1e3:.3f} s behind the run'
+                               if self.health.realtime else ''))
+        values = {**(guard[0] if guard else {}), **(self._health if health else {})}
+        bag.write(DIAGNOSTICS, self._latest, diagnostics_message(
+            self._now_ns(), 'recorder', level, '; '.join(messages), values))
 
     def _check_ready(self) -> None:
         counts = {t: self.count_publishers(t) for t in self.stream_topics}
@@ -353,17 +458,30 @@ class Recorder(Node):
             if self._ready_timer is not None:
                 self._ready_timer.cancel()
 
-    def drain(self, executor: Executor, max_s: float = DRAIN_MAX_S, idle_spins: int = 3) -> int:
-        """Process what has already arrived: ``spin_once(0)`` until nothing is pending.
+    def drain(self, executor: Executor, max_s: float = DRAIN_MAX_S, idle_spins: int = 3,
+              wait_for_producers: bool = True) -> int:
+        """Process what has arrived and what the graph's publishers still deliver.
+
+        With ``wait_for_producers``, the drain lasts until no expected publisher (the
+        guard's, e.g. ``plant``, ``<joint>_controller``, ``trajectory``) of a stream topic is
+        left in the graph -- a node process that stops acknowledges everything it published
+        before it exits (:func:`fjr_msgs_py.spin.flush_publishers`), so its endpoints leave
+        only once its last messages are in this node's queues -- and then until nothing is
+        pending (``idle_spins`` spins in a row without a message). Without it (one process:
+        the producers are in it), only until nothing is pending.
 
         Parameters
         ----------
         executor : rclpy.executors.Executor
             The executor this node is added to.
         max_s : float
-            Upper bound on the drain [s] (wall time), should publishers keep publishing.
+            Upper bound on the drain [s] (wall time), should publishers keep publishing;
+            once they have left, a backlog still arriving extends it to
+            :data:`BACKLOG_MAX_S`.
         idle_spins : int
             Consecutive spins without a new message that count as "nothing pending".
+        wait_for_producers : bool
+            Wait for the expected publishers of the stream topics to leave the graph.
 
         Returns
         -------
@@ -371,13 +489,39 @@ class Recorder(Node):
             Messages received during the drain.
         """
         start = self.received
-        deadline = time.monotonic() + max_s
+        t0 = time.monotonic()
+        deadline = t0 + max_s
         idle = 0
         while idle < idle_spins and time.monotonic() < deadline:
             before = self.received
-            executor.spin_once(timeout_sec=0.0)
-            idle = idle + 1 if self.received == before else 0
+            producing = wait_for_producers and self.producers_left()
+            executor.spin_once(timeout_sec=DRAIN_POLL_S if producing else 0.0)
+            idle = idle + 1 if self.received == before and not producing else 0
+            if not producing and idle == 0:
+                # What is queued is finite (RECORD_DEPTH a topic): a backlog is worked
+                # through, up to BACKLOG_MAX_S from the start, not cut at max_s.
+                deadline = max(deadline, t0 + BACKLOG_MAX_S)
+        self.drain_timed_out = idle < idle_spins
         return self.received - start
+
+    def producers_left(self) -> list[str]:
+        """The expected publishers (node names) still in the graph on a stream topic."""
+        left = set()
+        for topic in self.stream_topics:
+            allowed = self.guard.expected.get(topic, [])
+            for info in self.get_publishers_info_by_topic(topic):
+                if any(a.rsplit('/', 1)[-1] == info.node_name for a in allowed):
+                    left.add(info.node_name)
+        return sorted(left)
+
+    @property
+    def stop_code(self) -> int | None:
+        """The exit code that ends the run once the bag cannot be written (else None).
+
+        A composed process (``fjr_bringup.composed``) ends its loop on it, as on a node that
+        stopped for a foreign publisher.
+        """
+        return EXIT_RECORD_FAILED if self.write_error is not None else None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -394,17 +538,26 @@ class Recorder(Node):
         """
         if self._bag is None:
             return self.counts
-        bag, self._bag = self._bag, None
-        self._bag = bag
-        for topic, st, d in self.filter.flush():
-            self._write(topic, st, d)
+        bag = self._bag
+        try:
+            for topic, st, d in self.filter.flush():
+                self._write(topic, st, d)
+            self._write_report(bag)
+            bag.close()
+        except OSError as exc:  # a full disk while finalising: the chunks written stay
+            self.write_failed(exc)
+            return self.counts
         self._bag = None
-        self._write_guard_report(bag)
-        bag.close()
         total = sum(bag.counts.values())
         per_topic = ', '.join(f'{t}={n}' for t, n in bag.counts.items())
-        self.get_logger().info(f'closed {bag.path}: {total} messages ({per_topic})')
+        self.get_logger().info(f'closed {bag.path}: {total} messages ({per_topic}); '
+                               + ', '.join(f'{k} {v:g}' if isinstance(v, float) else
+                                           f'{k} {v}' for k, v in self._health.items()))
         return self.counts
+
+
+class _WriteFailed(Exception):
+    """The bag could not be written: stop at once (nothing more can be recorded)."""
 
 
 class _StopFlag:
@@ -430,7 +583,9 @@ def main(args: list[str] | None = None) -> int:
     Returns
     -------
     int
-        0 after a clean close, 2 if the recorder could not start (bad parameter).
+        0 after a clean close, 2 if the recorder could not start (bad parameter),
+        :data:`~fjr_bringup.errors.EXIT_RECORD_FAILED` (9) if it could not write the bag
+        (a full disk: the bag is left unfinalised, recoverable up to its last chunk).
     """
     # rclpy's own handlers would shut the context down at once, leaving nothing to drain:
     # install Python handlers that only ask the spin loop to stop.
@@ -449,12 +604,21 @@ def main(args: list[str] | None = None) -> int:
         node = Recorder()
         executor = make_executor(node.executor_kind)
         executor.add_node(node)
-        while not (stop.event.is_set() or node.finished) and rclpy.ok():
+        while not (stop.event.is_set() or node.finished or node.write_error) and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+        if node.write_error is not None:
+            raise _WriteFailed()
         reason = stop.signal_name or ('stop stamp reached' if node.finished else 'shutdown')
-        drained = node.drain(executor)
-        node.get_logger().info(f'stopping ({reason}); drained {drained} message(s)')
+        # At the stop stamp everything has arrived; after a signal, what is in flight too.
+        drained = node.drain(executor, wait_for_producers=not node.finished)
+        (node.get_logger().warning if node.drain_timed_out else node.get_logger().info)(
+            f'stopping ({reason}); drained {drained} message(s)' + (
+                '; the drain ran out of time: messages may still be queued (still '
+                f'publishing: {", ".join(node.producers_left()) or "-"})'
+                if node.drain_timed_out else ''))
     except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except _WriteFailed:
         pass
     except FjrError as exc:
         code = report_startup_error('recorder', exc)
@@ -464,6 +628,8 @@ def main(args: list[str] | None = None) -> int:
                 executor.remove_node(node)
                 executor.shutdown()
             node.close()
+            if node.write_error is not None:
+                code = EXIT_RECORD_FAILED
             node.destroy_node()
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -49,6 +49,9 @@ class ExitCode(IntEnum):
     THRESHOLDS = 8, ('A real-time controller-manager run whose loop statistics crossed an '
                      'error threshold (served fraction, sample->command latency p99, chatter); '
                      'the last line names each one.')
+    RECORD_FAILED = 9, ('The recorder could not write its bag (a full disk, an I/O error): it '
+                        'stopped at the first failed write naming the bag, the error and the '
+                        '`fjr bag recover` command; `fjr run` then ends the graph.')
     COMMAND_NOT_FOUND = 127, ('`fjr domain -- CMD` could not start CMD (not found; the '
                               'shell\'s convention).')
     INTERRUPTED = 130, ('`fjr` stopped by Ctrl-C in a command that does not handle it itself '

@@ -35,6 +35,7 @@ import pytest
 from hypothesis import given, HealthCheck, settings, strategies as st
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
 from mcap.records import Chunk, Message, MessageIndex
 from mcap.stream_reader import breakup_chunk, StreamReader
 from rclpy.duration import Duration
@@ -43,7 +44,7 @@ from rclpy.serialization import serialize_message
 from fjr_bringup import cli
 from fjr_bringup.bag_read import BagRecoveredWarning, read_run, Run
 from fjr_bringup.bag_recover import recover_mcap
-from fjr_bringup.bag_write import BagWriter
+from fjr_bringup.bag_write import BagWriter, TYPESTORE
 from fjr_bringup.errors import BagError
 from fjr_bringup.report import find_bags
 from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
@@ -207,6 +208,78 @@ def check_cut(mcap_file: Path, extents: list[Extent], ref: Run, offset: int,
     assert_prefix_of(run, ref)
 
 
+def assert_recovered_copy_is_closed(damaged: Path, out: Path) -> Run:
+    """``fjr bag recover``: a closed bag that stock readers open, holding what fjr recovers.
+
+    rosbags' AnyReader (with ``metadata.yaml``) and the mcap library's indexed reader
+    (summary, chunk and message indexes) must each give, per topic, as many messages as
+    fjr's own recovery reads from the damaged bag; ``read_run`` of the copy is not flagged
+    recovered and equals the recovered run.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', BagRecoveredWarning)
+        damaged_run = read_run(damaged)
+    assert damaged_run.recovered
+    with pytest.raises(Exception):  # noqa: B017, PT011 - rosbags refuses it, in its own way
+        AnyReader([damaged], default_typestore=TYPESTORE).open()
+    assert cli.main(['bag', 'recover', str(damaged), '--out', str(out)]) == 0
+    assert (out / 'metadata.yaml').is_file()
+    with AnyReader([out], default_typestore=TYPESTORE) as reader:
+        by_stock: dict[str, int] = {}
+        for conn, _, _ in reader.messages():
+            by_stock[conn.topic] = by_stock.get(conn.topic, 0) + 1
+        assert reader.message_count == damaged_run.messages_read
+    assert by_stock == damaged_run.counts
+    mcap_file = out / f'{out.name}.mcap'
+    with mcap_file.open('rb') as f:
+        mreader = make_reader(f)
+        summary = mreader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert summary.statistics.message_count == damaged_run.messages_read
+        by_mcap: dict[str, int] = {}
+        for _, channel, _ in mreader.iter_messages():  # through the chunk indexes
+            by_mcap[channel.topic] = by_mcap.get(channel.topic, 0) + 1
+    assert by_mcap == damaged_run.counts
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', BagRecoveredWarning)
+        copy = read_run(out)
+    assert not copy.recovered and copy.counts == damaged_run.counts
+    for name in RUN_ARRAYS:
+        assert np.array_equal(getattr(copy, name), getattr(damaged_run, name)), name
+    return copy
+
+
+def test_bag_recover_rewrites_a_truncated_bag_as_a_closed_one(long_bag: SimBag,
+                                                              tmp_path: Path) -> None:
+    """Cut inside the second chunk, at a chunk's end, and in the summary (metadata lost)."""
+    with long_bag.mcap.open('rb') as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    ci = summary.chunk_indexes
+    size = long_bag.mcap.stat().st_size
+    for off in (ci[1].chunk_start_offset + ci[1].chunk_length // 2,
+                ci[1].chunk_start_offset + ci[1].chunk_length, size - 100):
+        bag = cut_copy(long_bag.mcap, off, tmp_path / f'cut{off}')
+        copy = assert_recovered_copy_is_closed(bag, tmp_path / f'closed{off}')
+        assert 0 < copy.t.size <= long_bag.ref.t.size
+        assert_prefix_of(copy, long_bag.ref)
+    assert copy.t.size == long_bag.ref.t.size  # cut in the summary: nothing lost
+
+
+def test_bag_recover_refuses_what_it_cannot_recover(short_bag: SimBag, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    bag = cut_copy(short_bag.mcap, 8, tmp_path / 'empty')  # the magic only
+    assert cli.main(['bag', 'recover', str(bag)]) == 2
+    assert 'no complete message' in capsys.readouterr().err
+    assert cli.main(['bag', 'recover', str(tmp_path / 'missing')]) == 2
+    assert 'no *.mcap file' in capsys.readouterr().err
+    whole = cut_copy(short_bag.mcap, short_bag.mcap.stat().st_size, tmp_path / 'whole')
+    assert cli.main(['bag', 'recover', str(whole)]) == 0  # default out: whole-recovered
+    assert (tmp_path / 'whole-recovered' / 'metadata.yaml').is_file()
+    assert cli.main(['bag', 'recover', str(whole)]) == 2  # it exists now: not overwritten
+    assert 'exists already' in capsys.readouterr().err
+
+
 @dataclass
 class SimBag:
     bag: Path
@@ -367,15 +440,39 @@ def graph(stream_graph: StreamGraph) -> StreamGraph:
     return stream_graph
 
 
+#: Size of the file system of the full-disk test: room for the first chunk, not the second.
+SMALL_DISK = '2m'
+
+
 @pytest.fixture
-def recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[RecorderProcess]:
+def bag_dir(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Path]:
+    """Where the recorder writes its bag: ``tmp_path``, or (``param`` ``'small-disk'``) a
+    :data:`SMALL_DISK` tmpfs mounted for the test (skipped where mounting is not allowed)."""
+    if getattr(request, 'param', None) != 'small-disk':
+        yield tmp_path / 'bag'
+        return
+    disk = tmp_path / 'disk'
+    disk.mkdir()
+    mounted = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={SMALL_DISK}', 'tmpfs',
+                              str(disk)], capture_output=True, text=True)
+    if mounted.returncode:
+        pytest.skip(f'cannot mount a {SMALL_DISK} tmpfs (needs root or CAP_SYS_ADMIN): '
+                    f'{mounted.stderr.strip()}')
+    try:
+        yield disk / 'bag'
+    finally:
+        subprocess.run(['umount', str(disk)], check=True)
+
+
+@pytest.fixture
+def recorder(graph: StreamGraph, tmp_path: Path, bag_dir: Path) -> Iterator[RecorderProcess]:
     """``python -m fjr_bringup.recorder`` with a run_info file, matched with ``graph``."""
     wait_for(lambda: all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS),
              START_TIMEOUT, 'an empty graph (no recorder of a previous test)')
     graph.renew_latched()  # no reference window of an earlier test for this recorder
     info_file = tmp_path / 'run_info.json'
     info_file.write_text(json.dumps(RUN_INFO_DOC))
-    bag, log = tmp_path / 'bag', tmp_path / 'recorder.log'
+    bag, log = bag_dir, tmp_path / 'recorder.log'
     args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
             '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
             '-p', f'run_info_file:={info_file}', '-p', 'min_publishers:=1',
@@ -619,6 +716,10 @@ def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
     run, disk = check_killed_bag(recorder, published)
     assert run.recovery['files'][0]['chunks'] >= 1
     assert disk.lost_messages >= 200 * len(PER_STEP_TOPICS)  # published after the kill
+    # fjr bag recover: a closed bag with what the recovery reads, for stock tools too.
+    assert recorder.bag is not None
+    closed = assert_recovered_copy_is_closed(recorder.bag, recorder.bag.with_name('closed'))
+    assert closed.t.size == run.t.size
 
 
 def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,
@@ -634,3 +735,25 @@ def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,
     with pytest.raises(BagError, match='nothing was ever flushed'):
         read_run(recorder.bag)
     assert cli.main(['report', str(recorder.bag)]) == 2
+
+
+@pytest.mark.parametrize('bag_dir', ['small-disk'], indirect=True)
+def test_full_disk_stops_the_recorder_with_a_recoverable_bag(graph: StreamGraph,
+                                                             recorder: RecorderProcess,
+                                                             tmp_path: Path) -> None:
+    """The disk fills while the recorder writes its second chunk: it says so, naming the bag
+    and the error, exits 9, and leaves a bag that reads up to its last complete chunk."""
+    from fjr_bringup.errors import EXIT_RECORD_FAILED
+
+    published = publish(graph, 6000, lambda k: recorder.proc.poll() is None)
+    assert recorder.proc.wait(timeout=FLUSH_TIMEOUT) == EXIT_RECORD_FAILED, recorder.output()
+    assert published.steps() < 6000, 'the recorder never stopped: the disk did not fill'
+    text = recorder.output()
+    assert f'cannot write the bag {recorder.bag}' in text, text
+    assert 'No space left on device (ENOSPC)' in text, text
+    assert f'fjr bag recover {recorder.bag}' in text, text
+    assert 'Traceback' not in text, text
+    run, disk = check_killed_bag(recorder, published)
+    assert run.recovery['files'][0]['chunks'] >= 1
+    closed = assert_recovered_copy_is_closed(recorder.bag, tmp_path / 'closed')
+    assert closed.t.size == run.t.size > 0
