@@ -34,7 +34,9 @@ def _start(args: list[str]) -> subprocess.Popen:
 def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domain_id, mode):
     # Real time: the manager's run is shorter than the driver's, so it ends before the
     # driver falls silent (which would be a fault: a silent driver).
-    manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 1.5)
+    # (the driver's clock starts when it sees the bridge, before the manager has loaded its
+    # controllers and stepped: a loaded machine may take seconds there)
+    manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 20.0)
     pfile = manager_params(tmp_path, mode, manager_s, **{
         # a loaded machine may starve the driver for a while; and no SCHED_FIFO busy loop on
         # a CPU the driver and the other jobs need

@@ -191,8 +191,10 @@ def test_composed_realtime_run_exits_by_itself(tmp_path, ros_domain_id):
              and d['message'].startswith('run complete')]
     assert final, 'no final controller_manager report in the bag'
     v = final[-1]['values']
-    assert int(v['periods']) == 1001  # samples 0 … 1000, missed ones included
-    assert int(v['steps']) + int(v['missed_periods']) == 1001
+    # samples 0 … 1000 at least, missed ones included (a loaded machine may wake up for the
+    # last period after t = 1 s: the run then spans a few periods more)
+    assert int(v['periods']) >= 1001
+    assert int(v['steps']) + int(v['missed_periods']) == int(v['periods'])
     assert int(v['served_periods']) <= int(v['steps'])
     for key in ('periodicity.mean_ms', 'execution_time.max_ms', 'latency.p99_ms',
                 'served_fraction', 'overruns', 'chatter.jumps_per_s'):

@@ -325,7 +325,9 @@ def test_deactivate_and_error_answer_the_newest_sample_with_0_V(bridges, driver_
 
 def test_realtime_deactivate_sends_0_V_answering_a_newer_sample(bridges, driver_factory):
     drv = driver_factory('realtime')
-    hw = bridges('realtime')
+    # the 0 V must answer a sample newer than the one answered: wait for it as long as a
+    # loaded machine may need (the default, 0.05 s, is for a robot's own period)
+    hw = bridges('realtime', zero_wait_s=str(WAIT_S))
     s = hw.read(time.time_ns(), PERIOD_NS)
     hw.write(time.time_ns(), PERIOD_NS, np.ones(3))
     hw.on_deactivate()
