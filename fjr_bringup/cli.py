@@ -257,7 +257,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     A study gets heatmaps over two varied parameters, lines over one, Monte-Carlo histograms.
     """
-    from fjr_bringup.report import report_text, write_metrics_json
+    from fjr_bringup.report import report_text, stderr_progress, write_metrics_json
     from fjr_bringup.study_report import is_study, study_text, write_study_report
 
     studies = [d for d in args.dirs if is_study(d)]
@@ -271,11 +271,15 @@ def cmd_report(args: argparse.Namespace) -> int:
         return 0
     if args.out is not None:
         prepare_out(Path(args.out), args.force, args.dirs)
+    progress = None if args.quiet else stderr_progress
+    if progress is not None:
+        progress('reading the runs and their metrics…')
     text, rows, _ = report_text(args.dirs)
     print(text)
     if args.out is not None:
         from fjr_bringup.run_report import write_report
-        index = write_report(Path(args.out), args.dirs, text, rows)
+        index = write_report(Path(args.out), args.dirs, text, rows, gif=not args.no_gif,
+                             progress=progress)
         print(f'report written: {index}')
     elif args.json is not None:
         write_metrics_json(rows, Path(args.json))
@@ -429,6 +433,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_runs_arguments(p, 'bag directories or directories containing bags, or a study',
                        'write report.md, figures and index.html there')
     p.add_argument('--json', default=None, metavar='FILE', help='write the metrics as JSON')
+    p.add_argument('--no-gif', action='store_true',
+                   help="with --out: no GIF of the arm (its slowest part, seconds per run)")
+    p.add_argument('--quiet', action='store_true',
+                   help='no progress lines on stderr (one per run and artefact)')
     add_force(p, 'REPORT_DIR')
 
     p = _command(sub, 'demo', 'Sim 1 as the lockstep node graph, recorded and reported', cmd_demo)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -24,6 +25,11 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
 
 #: A metric the run is too short to judge (its window shorter than metrics.MIN_WINDOW_S).
 NOT_JUDGED = 'not judged'
+
+
+def stderr_progress(line: str) -> None:
+    """A progress line of ``fjr report`` on stderr, flushed at once (stdout is the report)."""
+    print(f'report: {line}', file=sys.stderr, flush=True)
 
 
 def _is_bag_dir(p: Path) -> bool:

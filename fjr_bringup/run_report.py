@@ -2,13 +2,14 @@
 
 The report opens with the metrics and claims of :func:`fjr_bringup.report.report_text`, then
 an overlay of every run's tracking errors (several runs) and per run its figures
-(:func:`fjr_bringup.figures.run_figures`) and the arm GIF; a study (``fjr sweep``) has its own
+(:func:`fjr_bringup.figures.run_figures`) and the arm GIF (unless ``gif=False``, ``fjr report
+--no-gif``); a study (``fjr sweep``) has its own
 report, :func:`fjr_bringup.study_report.write_study_report`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,8 @@ def _runs_for(dirs: Sequence[Path], rows: Sequence[dict[str, Any]]) -> list[Run]
     return [read_any(b) for b in bags]
 
 
-def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict]) -> Path:
+def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict], *,
+                 gif: bool = True, progress: Callable[[str], None] | None = None) -> Path:
     """Write ``report.md``, one PNG per figure and ``index.html`` into ``out_dir``.
 
     Parameters
@@ -43,12 +45,19 @@ def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict]) -
         opens ``report.md`` unchanged.
     rows : list of dict
         The runs' metrics from :func:`fjr_bringup.report.collect` (one per bag).
+    gif : bool, optional
+        Also draw each run's arm as a GIF (the slowest part: seconds per run); False writes
+        none and the page names none.
+    progress : callable, optional
+        Called with one line before each artefact is made (``'sim1: figures…'``,
+        ``'sim1: GIF…'``); e.g. :func:`fjr_bringup.report.stderr_progress`. None: silent.
 
     Returns
     -------
     Path
         The ``index.html`` written.
     """
+    say = progress or (lambda line: None)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = _runs_for(dirs, rows)
@@ -56,6 +65,7 @@ def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict]) -
     md = [text.rstrip('\n'), '', '## Figures', '']
     k = 1
     if len(runs) > 1:
+        say(f'overlay of {len(runs)} runs…')
         fig = fig_overlay(runs, labels, None, 'error',
                           'joint tracking error e = θd − θ, all runs')
         name = 'overlay_tracking_error.png'
@@ -67,15 +77,18 @@ def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict]) -
         k += 1
     for run, lab in zip(runs, labels):
         stem = slug(lab)
+        say(f'{lab}: figures…')
         specs = run_figures(run, lab)
         files = []
         for spec in specs:
             name = f'{stem}_{spec.key}.png'
             save_figure(spec.figure, out_dir / name)
             files.append((name, spec))
-        gif = write_arm_gif(run, out_dir / f'{stem}_arm.gif', lab)
-        if gif is not None:
-            files.append((gif.name, ('The arm', 'The arm following its reference: θ solid, '
+        if gif:
+            say(f'{lab}: GIF…')
+        path = write_arm_gif(run, out_dir / f'{stem}_arm.gif', lab) if gif else None
+        if path is not None:
+            files.append((path.name, ('The arm', 'The arm following its reference: θ solid, '
                                      'θd ghosted (link frames of the URDF, as /tf has them).')))
         where = (f'Bag: `{run.path}` ({run.info.get("mode", "?")} mode, '
                  f'{len(run.joint_names)} joints, {run.t.size} samples).')

@@ -158,6 +158,41 @@ def test_report_figures_html_and_numbers(runs: dict[str, Path], tmp_path: Path) 
                                                for v in expected]
 
 
+def test_report_progress_and_no_gif(runs: dict[str, Path], tmp_path: Path,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """``fjr report --out`` says on stderr what it makes, per run and artefact; ``--no-gif``
+    writes no GIF and its page names no file that is missing; ``--quiet`` is silent."""
+    from fjr_bringup.cli import build_parser
+
+    dirs = [str(runs['default']), str(runs['kp600'])]
+    parser = build_parser()
+
+    def report(out: Path, *flags: str) -> tuple[str, str]:
+        args = parser.parse_args(['report', *dirs, '--out', str(out), *flags])
+        assert args.func(args) == 0
+        captured = capsys.readouterr()
+        return captured.out, captured.err
+
+    def assert_page_complete(out: Path) -> set[str]:
+        srcs = {img['src'] for img in HtmlDoc((out / 'index.html').read_text()).images}
+        assert srcs and all((out / str(src)).is_file() for src in srcs), srcs
+        return {str(s) for s in srcs}
+
+    stdout, err = report(tmp_path / 'nogif', '--no-gif')
+    assert not list((tmp_path / 'nogif').glob('*.gif'))
+    assert not any(src.endswith('.gif') for src in assert_page_complete(tmp_path / 'nogif'))
+    lines = err.splitlines()
+    for lab in ('sim1', 'sim1 kp=600'):
+        assert f'report: {lab}: figures…' in lines, err
+    assert 'report: overlay of 2 runs…' in lines and 'GIF' not in err
+    assert 'report:' not in stdout  # stdout stays the report
+
+    _, err = report(tmp_path / 'quiet', '--quiet')
+    assert err == ''
+    gifs = {p.name for p in (tmp_path / 'quiet').glob('*.gif')}
+    assert len(gifs) == 2 and gifs <= assert_page_complete(tmp_path / 'quiet')
+
+
 def test_report_escapes_run_names(runs: dict[str, Path], tmp_path: Path) -> None:
     """Two runs told apart by their directories; HTML special characters there are escaped."""
     odd = tmp_path / 'r<&>"x'
