@@ -13,6 +13,8 @@ MARKEDLY_FRACTION = 0.5
 SETPOINT_FINAL_RAD = 1e-3
 #: "No chattering": chattering index below this [steps/s].
 NO_CHATTER_PER_S = 1.0
+#: What a table shows for a claim or metric whose window the run is too short for.
+NOT_JUDGED = 'not judged'
 
 
 @dataclass(frozen=True)
@@ -25,9 +27,10 @@ class Claim:
     measured: str
 
     def __post_init__(self) -> None:
-        # A claim whose measured figures are missing (nan: a run too short for its window,
-        # e.g. "t ≥ 5 s" needs 6 s) is not judged rather than failed or passed.
-        if 'nan' in self.measured:
+        # A claim whose measured figures are missing (NaN: a run too short for its window,
+        # e.g. "t ≥ 5 s" needs 6 s; _fmt writes them NOT_JUDGED) is not judged rather than
+        # failed or passed.
+        if NOT_JUDGED in self.measured or 'nan' in self.measured:
             object.__setattr__(self, 'holds', None)
 
     @property
@@ -41,7 +44,8 @@ def _j(m: dict[str, Any], key: str) -> dict[str, float]:
 
 
 def _fmt(d: dict[str, float], unit: str = 'rad', prec: str = '.4g') -> str:
-    return ', '.join(f'{j} {v:{prec}} {unit}' for j, v in d.items())
+    return ', '.join(f'{j} {v:{prec}} {unit}' if v == v else f'{j} {NOT_JUDGED}'
+                     for j, v in d.items())
 
 
 def check_claims(runs: dict[str, dict[str, Any]],

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from fjr_bringup.bag_read import Run
+from fjr_bringup.claims import NOT_JUDGED
 from fjr_bringup.record import read_any
 from fjr_bringup.errors import BagError
 from fjr_bringup.figures import fig_overlay, save_figure
@@ -37,6 +38,8 @@ def _fmt(val: Any, fmt: str) -> str:
         return '–'
     if isinstance(val, bool) or not isinstance(val, (int, float)):
         return str(val)
+    if val != val:  # NaN: a window the run is too short for
+        return NOT_JUDGED
     if fmt == 'pct':
         return f'{100 * val:.2f}' if math.isfinite(val) else f'{val}'
     return f'{val:{fmt}}'

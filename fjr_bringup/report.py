@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any, Iterable
 
-from fjr_bringup.claims import Claim, check_claims
+from fjr_bringup.claims import Claim, check_claims, NOT_JUDGED
 from fjr_bringup.errors import BagError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.md import md_cell
@@ -23,8 +23,6 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
 )
 
 
-#: A metric the run is too short to judge (its window shorter than metrics.MIN_WINDOW_S).
-NOT_JUDGED = 'not judged'
 
 
 def stderr_progress(line: str) -> None:

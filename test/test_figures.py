@@ -187,6 +187,10 @@ def test_report_progress_and_no_gif(runs: dict[str, Path], tmp_path: Path,
     assert 'report: overlay of 2 runs…' in lines and 'GIF' not in err
     assert 'report:' not in stdout  # stdout stays the report
 
+    page = (tmp_path / 'nogif' / 'index.html').read_text(encoding='utf-8')
+    assert not re.search(r'\bnan\b', page, re.I)  # 0.3 s runs: windows "not judged"
+    assert 'not judged' in page
+
     _, err = report(tmp_path / 'quiet', '--quiet')
     assert err == ''
     gifs = {p.name for p in (tmp_path / 'quiet').glob('*.gif')}
@@ -275,6 +279,9 @@ def test_compare_two_runs(runs: dict[str, Path], tmp_path: Path) -> None:
         assert_valid_png(out / name)
     assert png_refs((out / 'compare.html').read_text(encoding='utf-8')) == pngs
     assert table in (out / 'compare.md').read_text(encoding='utf-8')
+    # 0.3 s runs: the windowed metrics are "not judged", never nan
+    assert '| joint2 | chatter [1/s] | not judged | not judged |' in table
+    assert not re.search(r'\bnan\b', (out / 'compare.html').read_text(encoding='utf-8'), re.I)
 
     all_joints = compare(dirs, None, None)
     for joint in ('joint1', 'joint2', 'joint3'):
