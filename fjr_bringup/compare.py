@@ -123,7 +123,12 @@ def compare_report(dirs: Sequence[Path], joint: str | None = None,
          f'{which}: tracking error e = θd − θ per run', 'Tracking error per run',
          f'Tracking error e = θd − θ [rad] of {which}, one line per run (cf. paper Fig. 6).'),
         (f'compare_voltage_{tag}.png', 'voltage', f'{which}: motor voltage per run',
-         'Motor voltage per run', f'Motor voltage v [V] of {which}, one line per run.'),
+         'Motor voltage per run',
+         f'Motor voltage v [V] of {which}, one line per run; dashed: ±u_max. A run whose '
+         'voltage chatters (chattering index above claim (d)\'s 1 jump > 2 V per s) is drawn '
+         'underneath as its moving mean, the voltage its motor\'s inductance averages, with '
+         'the band it switches within shaded; its legend entry names the index and the '
+         'window. The runs that do not chatter are drawn as recorded, on top.'),
     ]
     written: list[Path] = []
     entries = []

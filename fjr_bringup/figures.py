@@ -42,7 +42,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from fjr_bringup.bag_read import Run
-from fjr_bringup.metrics import tracking_error
+from fjr_bringup.claims import NO_CHATTER_PER_S
+from fjr_bringup.metrics import chattering_index, tracking_error
 from fjr_bringup.report_page import FigureSpec, to_float
 
 #: Resolution of every PNG [dots per inch].
@@ -58,6 +59,10 @@ FIG_EXTRA_HEIGHT_IN = 1.0
 LOG_SPAN = 20.0
 #: Line styles cycled through (with the colour cycle) when several runs share one axes.
 LINE_STYLES: tuple[str, ...] = ('-', '--', '-.', ':')
+#: A chattering voltage in an overlay is drawn as its moving mean over at least this [s] ...
+CHATTER_WINDOW_S = 0.1
+#: ... and over at least this many control steps.
+CHATTER_WINDOW_STEPS = 20
 
 
 # --------------------------------------------------------------------------- decimation
@@ -159,16 +164,20 @@ def fig_tracking_error(run: Run, run_label: str) -> Figure:
                                 r'joint tracking error $e = \theta_d - \theta$')
 
 
+def _u_max_lines(ax: Any, u: float) -> None:
+    """±u_max [V] as dashed lines (one legend entry), the y range just beyond them."""
+    ax.axhline(u, color='0.35', ls='--', lw=0.9, label=rf'$\pm u_{{max}}$ = {u:g} V')
+    ax.axhline(-u, color='0.35', ls='--', lw=0.9)
+    ax.set_ylim(-1.15 * u, 1.15 * u)
+
+
 def fig_voltage(run: Run, run_label: str) -> Figure:
     """Motor voltages [V] with ±u_max as dashed lines (paper Fig. 4)."""
     u_max = run.info.get('u_max_v', {})
 
     def bounds(ax: Any, j: int, name: str) -> None:
         if name in u_max:
-            u = float(u_max[name])
-            ax.axhline(u, color='0.35', ls='--', lw=0.9, label=rf'$\pm u_{{max}}$ = {u:g} V')
-            ax.axhline(-u, color='0.35', ls='--', lw=0.9)
-            ax.set_ylim(-1.15 * u, 1.15 * u)
+            _u_max_lines(ax, float(u_max[name]))
 
     return _joint_series_figure(run, run_label, run.t_cmd, run.voltage, r'$v$ [V]',
                                 'motor voltage', bounds)
@@ -350,6 +359,66 @@ def run_figures(run: Run, run_label: str) -> list[FigureSpec]:
 # --------------------------------------------------------------------------- overlays
 
 
+def moving_window(t: np.ndarray, y: np.ndarray,
+                  window_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centred moving mean, minimum and maximum of a uniformly sampled series.
+
+    Parameters
+    ----------
+    t, y : ndarray, shape (N,)
+        Sample times [s] (uniform spacing, e.g. the control steps) and values.
+    window_s : float
+        Window length [s]; at least one sample.
+
+    Returns
+    -------
+    mean, lo, hi : ndarray, shape (N,)
+        The mean, minimum and maximum of the samples ``i − h … i + h − 1`` around each
+        sample ``i``: an even number 2h of samples (so a voltage switching every step averages
+        to its mean, not to a ripple), at least 2; near the ends the window shrinks to the
+        samples there are (no end value repeated into the mean).
+    """
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    dt = float(np.median(np.diff(t))) if t.size > 1 else window_s
+    half = max(1, int(round(window_s / dt / 2))) if dt > 0 else 1
+    y = np.asarray(y, dtype=float)
+    i = np.arange(y.size)
+    start, stop = np.maximum(i - half, 0), np.minimum(i + half, y.size)
+    csum = np.concatenate([[0.0], np.cumsum(y)])
+    return ((csum[stop] - csum[start]) / (stop - start),  # scipy centres 2h on i - h … i + h - 1
+            minimum_filter1d(y, 2 * half, mode='nearest'),
+            maximum_filter1d(y, 2 * half, mode='nearest'))
+
+
+def _plot_voltage(ax: Any, run: Run, j: int, style: dict[str, Any]) -> None:
+    """One run's voltage in an overlay: raw, or, when it chatters, its moving mean and band.
+
+    A voltage whose chattering index (:func:`~fjr_bringup.metrics.chattering_index`) exceeds
+    claim (d)'s :data:`~fjr_bringup.claims.NO_CHATTER_PER_S` switches between the bounds
+    faster than the eye can follow and would cover every other run: it is drawn underneath
+    as its moving mean (the voltage the motor's inductance averages) over
+    max(:data:`CHATTER_WINDOW_S`, :data:`CHATTER_WINDOW_STEPS` steps), with the band of its
+    moving minimum…maximum shaded, and the index named in its legend entry. Other runs are
+    drawn raw on top.
+    """
+    t = run.t_cmd - (run.t[0] if run.t.size else 0.0)
+    v = run.voltage[:, j]
+    index = chattering_index(t, v)
+    if not index > NO_CHATTER_PER_S:  # smooth, or too short to judge: raw, on top
+        _plot(ax, run.t_cmd, v, zorder=3, **style)
+        return
+    dt = float(np.median(np.diff(t)))
+    window = max(CHATTER_WINDOW_S, CHATTER_WINDOW_STEPS * dt)
+    mean, lo, hi = moving_window(t, v, window)
+    tt, lo_e = envelope(run.t_cmd, lo)
+    _, hi_e = envelope(run.t_cmd, hi)
+    ax.fill_between(tt, lo_e, hi_e, color=style['color'], alpha=0.12, lw=0, zorder=1)
+    _plot(ax, run.t_cmd, mean, zorder=2, **dict(style, alpha=0.85, ls='-', label=(
+        f"{style['label']}: chatters {index:.0f}/s,\n{1e3 * window:g} ms mean, "
+        'band min…max')))
+
+
 def fig_overlay(runs: Sequence[Run], labels: Sequence[str], joints: Sequence[str] | None,
                 quantity: str = 'error', title: str | None = None) -> Figure:
     """One subplot per joint, one line per run (paper Fig. 6 for the ε sweep).
@@ -361,29 +430,36 @@ def fig_overlay(runs: Sequence[Run], labels: Sequence[str], joints: Sequence[str
     joints : sequence of str or None
         Joints to show (None: the first run's joints).
     quantity : {'error', 'voltage'}
-        Tracking error e = θd − θ [rad] or motor voltage v [V].
+        Tracking error e = θd − θ [rad] or motor voltage v [V]. A chattering voltage is
+        drawn underneath as its moving mean and band (:func:`_plot_voltage`), the others raw
+        on top; ±u_max dashed when every run has the same; one legend per joint (the
+        chattering runs may differ per joint).
     title : str, optional
     """
+    if quantity not in ('error', 'voltage'):
+        raise ValueError(f'unknown quantity {quantity!r}')
     joints = list(joints) if joints is not None else list(runs[0].joint_names)
     fig, axes = _new_figure(len(joints), height_per_row=max(SUBPLOT_HEIGHT_IN,
                                                             3.2 / len(joints)))
     for i, (run, lab) in enumerate(zip(runs, labels)):
-        if quantity == 'error':
-            t, y = tracking_error(run)
-        elif quantity == 'voltage':
-            t, y = run.t_cmd, run.voltage
-        else:
-            raise ValueError(f'unknown quantity {quantity!r}')
+        t, y = tracking_error(run) if quantity == 'error' else (run.t_cmd, run.voltage)
         style = {'color': f'C{i % 10}', 'ls': LINE_STYLES[i % len(LINE_STYLES)],
                  'lw': 1.1, 'label': lab}
         for ax, name in zip(axes, joints):
             if name in run.joint_names and y.size:
-                _plot(ax, t, y[:, run.joint_names.index(name)], **style)
+                if quantity == 'voltage':
+                    _plot_voltage(ax, run, run.joint_names.index(name), style)
+                else:
+                    _plot(ax, t, y[:, run.joint_names.index(name)], **style)
     unit = r'$e$ [rad]' if quantity == 'error' else r'$v$ [V]'
     for ax, name in zip(axes, joints):
         ax.set_ylabel(f'{name}\n{unit}')
+        bounds = {r.info.get('u_max_v', {}).get(name) for r in runs}
+        if quantity == 'voltage' and len(bounds) == 1 and None not in bounds:
+            _u_max_lines(ax, float(bounds.pop()))
     what = 'joint tracking error' if quantity == 'error' else 'motor voltage'
-    _finish(fig, axes, title or f'{what} per run', legend_on=axes[:1])  # same lines below
+    _finish(fig, axes, title or f'{what} per run',  # the error's lines are the same below
+            legend_on=axes[:1] if quantity == 'error' else None)
     return fig
 
 

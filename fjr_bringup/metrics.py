@@ -61,10 +61,6 @@ def joint_metrics(run: Run) -> dict[str, dict[str, float]]:
         umax = float(u_max.get(name, np.nan))
         sat = (np.abs(np.abs(v) - umax) <= SATURATION_RTOL * umax) if v.size else np.zeros(0)
         tv = run.t_cmd - (run.t[0] if run.t.size else 0.0)
-        win = tv >= CHATTER_FROM_S - 1e-12
-        jumps = np.abs(np.diff(v)) > CHATTER_JUMP_V if v.size > 1 else np.zeros(0, bool)
-        jumps_win = jumps[win[1:]] if v.size > 1 else jumps
-        span = chatter_span(tv[-1]) if tv.size else np.nan
         out[name] = {
             'max_abs_error_rad': float(np.max(np.abs(ej))),
             'max_abs_error_after_5s_rad': (float(np.max(np.abs(ej[late]))) if late.any()
@@ -75,13 +71,36 @@ def joint_metrics(run: Run) -> dict[str, dict[str, float]]:
                                           else float('nan')),
             'max_abs_voltage_v': float(np.max(np.abs(v))) if v.size else float('nan'),
             'saturated_fraction': float(np.mean(sat)) if v.size else float('nan'),
-            'chattering_steps_per_s': (float(np.sum(jumps_win) / span) if np.isfinite(span)
-                                       else float('nan')),
+            'chattering_steps_per_s': chattering_index(tv, v),
             'max_abs_joint_torque_nm': float(np.max(np.abs(run.joint_torque[:, j]))),
             'max_abs_current_a': float(np.nanmax(np.abs(run.current[:, j]))),
             'max_abs_motor_velocity_rad_per_s': float(np.max(np.abs(run.theta_m_dot[:, j]))),
         }
     return out
+
+
+def chattering_index(t: np.ndarray, v: np.ndarray) -> float:
+    """The chattering index of SPEC §5: steps per second with a jump > CHATTER_JUMP_V.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Command times since the run's start [s].
+    v : ndarray, shape (N,)
+        One motor's voltage [V].
+
+    Returns
+    -------
+    float
+        Jumps |v_k − v_{k−1}| > :data:`CHATTER_JUMP_V` with t_k ≥ :data:`CHATTER_FROM_S`,
+        per second of the window [1/s]; NaN (not judged) when the window is shorter than
+        :data:`MIN_WINDOW_S`.
+    """
+    win = t >= CHATTER_FROM_S - 1e-12
+    jumps = np.abs(np.diff(v)) > CHATTER_JUMP_V if v.size > 1 else np.zeros(0, bool)
+    jumps_win = jumps[win[1:]] if v.size > 1 else jumps
+    span = chatter_span(t[-1]) if t.size else np.nan
+    return float(np.sum(jumps_win) / span) if np.isfinite(span) else float('nan')
 
 
 def chatter_span(t_end: float) -> float:

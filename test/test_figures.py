@@ -14,6 +14,7 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from fjr_bringup.bag_read import BagRecoveredWarning, Run, read_run
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser
@@ -288,6 +289,60 @@ def test_compare_two_runs(runs: dict[str, Path], tmp_path: Path) -> None:
         assert f'| {joint} | RMS e [rad] |' in all_joints
     with pytest.raises(BagError):
         compare(dirs, 'joint9', None)
+
+
+def test_moving_window_of_a_ramp() -> None:
+    """Mean, min and max over samples i−2 … i+1 of y = t: the ramp half a step back inside,
+    near the ends the mean of the samples there are (no end value repeated into the mean);
+    a voltage switching ±50 V every step has mean 0 away from the ends."""
+    from fjr_bringup.figures import moving_window
+
+    t = np.arange(10) * 0.01
+    mean, lo, hi = moving_window(t, t, 0.04)
+    assert_allclose(mean[2:-1], t[2:-1] - 0.005, atol=1e-15)
+    assert_allclose(mean[[0, 1, -1]], [0.005, 0.01, 0.08], atol=1e-15)
+    assert_allclose(lo, np.maximum(t - 0.02, 0.0), atol=1e-15)
+    assert_allclose(hi, np.minimum(t + 0.01, 0.09), atol=1e-15)
+    mean, lo, hi = moving_window(t, np.where(np.arange(10) % 2, 50.0, -50.0), 0.04)
+    assert_allclose(mean[2:-1], 0.0, atol=1e-12)
+    assert_allclose(lo, -50.0)
+    assert_allclose(hi, 50.0)
+
+
+def test_voltage_overlay_keeps_a_smooth_run_visible_over_a_chattering_one(
+        runs: dict[str, Path], tmp_path: Path) -> None:
+    """A run chattering at ±50 V every step would cover a smooth one: it is drawn underneath
+    as its moving mean and min…max band, named in the legend; the smooth run stays on top,
+    as recorded, and its colour is visible in the PNG."""
+    import matplotlib.colors as mcolors
+
+    from fjr_bringup.figures import fig_overlay, save_figure
+
+    base = read_run(runs['default'] / 'bag')
+    t = np.arange(3000) * 1e-3  # 3 s of 1 ms steps: the chattering index is judged
+    n = len(base.joint_names)
+    smooth_v = np.tile(10 * np.sin(2 * np.pi * t / 3)[:, None], (1, n))
+    chatter_v = np.tile(np.where(np.arange(t.size) % 2, 50.0, -50.0)[:, None], (1, n))
+    smooth = dataclasses.replace(base, t_cmd=t + base.t[0], voltage=smooth_v)
+    chatter = dataclasses.replace(base, t_cmd=t + base.t[0], voltage=chatter_v)
+    fig = fig_overlay([smooth, chatter], ['smooth', 'chattering'], ['joint2'], 'voltage')
+    ax = fig.axes[0]
+    by_label = {line.get_label(): line for line in ax.lines}
+    [mean_label] = [k for k in by_label if k.startswith('chattering: chatters 100')]
+    assert 'mean' in mean_label and 'band' in mean_label
+    assert np.max(np.abs(by_label[mean_label].get_ydata())) < 1.0  # mean of ±50 V: ≈ 0
+    bands = ax.collections
+    assert len(bands) == 1
+    top = by_label['smooth']
+    assert_allclose(top.get_ydata(), smooth_v[:, 1])  # drawn as recorded
+    assert top.get_zorder() > max(by_label[mean_label].get_zorder(), bands[0].get_zorder())
+    legend = [txt.get_text() for txt in ax.get_legend().get_texts()]
+    assert legend[0] == 'smooth' and legend[1] == mean_label
+
+    png = save_figure(fig, tmp_path / 'v.png')
+    img = mpimg.imread(png)[..., :3]
+    blue = np.array(mcolors.to_rgb(top.get_color()))
+    assert np.sum(np.all(np.abs(img - blue) < 0.08, axis=-1)) > 300  # the smooth line shows
 
 
 def test_run_labels_disambiguate(runs: dict[str, Path]) -> None:
