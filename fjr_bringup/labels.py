@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from fjr_bringup.bag import Run
-from fjr_bringup.report import label
+from fjr_bringup.report import label, run_dir_name
 
 
 def slug(text: str) -> str:
@@ -90,11 +89,6 @@ def param_differences(infos: Sequence[dict[str, Any]], limit: int = 3) -> list[s
     return out
 
 
-def _run_dir_name(run: Run) -> str:
-    path = Path(run.path)
-    return path.parent.name if path.name in ('bag', 'record.npz') else path.name
-
-
 def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = None
                ) -> list[str]:
     """Unique, human-readable labels of several runs.
@@ -143,7 +137,7 @@ def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = N
             if d:
                 labels[i] = f'{lab} {d}'
     dup = [labels.count(lab) > 1 for lab in labels]
-    labels = [f'{lab} ({_run_dir_name(r)})' if d else lab
+    labels = [f'{lab} ({run_dir_name(r.path)})' if d else lab
               for lab, r, d in zip(labels, runs, dup)]
     dup = [labels.count(lab) > 1 for lab in labels]
     seen: dict[str, int] = {}

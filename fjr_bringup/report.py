@@ -88,19 +88,36 @@ def label(metrics: dict[str, Any]) -> str:
     return ' '.join([name, *sets])
 
 
+def run_dir_name(path: Path | str) -> str:
+    """The name a run goes by: its directory (the parent of ``bag/`` or ``record.npz``)."""
+    path = Path(path)
+    return path.parent.name if path.name in ('bag', 'record.npz') else path.name
+
+
+def row_labels(rows: list[dict[str, Any]]) -> list[str]:
+    """The row labels of runs: :func:`label`, made unique by the run's directory.
+
+    Rows sharing a label get their run's directory name appended (``'sim1 (s1_5)'``), as
+    :func:`fjr_bringup.labels.run_labels` names their figures.
+    """
+    labels = [label(m) for m in rows]
+    return [f'{lab} ({run_dir_name(m["bag"])})' if labels.count(lab) > 1 and 'bag' in m
+            else lab for lab, m in zip(labels, rows)]
+
+
 def metrics_table(rows: list[dict[str, Any]]) -> str:
-    """A Markdown table: one row per (run, joint)."""
+    """A Markdown table: one row per (run, joint), runs named by :func:`row_labels`."""
     head = '| run | joint | ' + ' | '.join(md_cell(c[1]) for c in METRIC_COLUMNS) + ' |'
     sep = '|' + '---|' * (len(METRIC_COLUMNS) + 2)
     lines = [head, sep]
-    for m in rows:
+    for m, run in zip(rows, row_labels(rows)):
         for joint, jm in m['joints'].items():
             cells = []
             for key, _, fmt in METRIC_COLUMNS:
                 val = jm[key]
                 cells.append(NOT_JUDGED if val != val else  # NaN: the run is too short for it
                              f'{100 * val:.2f}' if fmt == 'pct' else f'{val:{fmt}}')
-            lines.append(f'| {label(m)} | {joint} | ' + ' | '.join(cells) + ' |')
+            lines.append(f'| {md_cell(run)} | {joint} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 

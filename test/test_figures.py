@@ -206,7 +206,9 @@ def test_report_escapes_run_names(runs: dict[str, Path], tmp_path: Path) -> None
     text, rows, _ = report_text(dirs)
     out = tmp_path / 'report'
     html_text = write_report(out, dirs, text, rows).read_text(encoding='utf-8')
-    HtmlDoc(html_text)
+    doc = HtmlDoc(html_text)
+    # the metrics table names the runs as their figures' headings do
+    assert {row[0][0] for row in doc.tables[0][1:]} == {'sim1 (run)', 'sim1 (r<&>"x)'}
     assert '<h3>sim1 (r&lt;&amp;&gt;&quot;x)</h3>' in html_text
     assert '<&>' not in html_text and '### sim1 (r<&>"x)' in (out / 'report.md').read_text()
     assert (out / 'sim1_r_x_tracking_error.png').is_file()
