@@ -194,6 +194,10 @@ def test_report_progress_and_no_gif(runs: dict[str, Path], tmp_path: Path,
 
     _, err = report(tmp_path / 'quiet', '--quiet')
     assert err == ''
+    said: list[str] = []
+    text, rows, _ = report_text([runs['default']])
+    write_report(tmp_path / 'one', [runs['default']], text, rows, progress=said.append)
+    assert said == ['sim1: figures…', 'sim1: GIF…']
     gifs = {p.name for p in (tmp_path / 'quiet').glob('*.gif')}
     assert len(gifs) == 2 and gifs <= assert_page_complete(tmp_path / 'quiet')
 
