@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from fjr_bringup.bag import Run
-from fjr_bringup.report import label, run_dir_name
+from fjr_bringup.report import run_dir_name, sweep_labels
 
 
 def slug(text: str) -> str:
@@ -119,13 +119,7 @@ def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = N
                     'controller': controller_of(r.info),
                     'overrides': r.info.get('overrides', []),
                     'latency': r.info.get('latency')} for r in runs]
-    labels = [label(m) for m in metrics]
-    periods = [m.get('control_period_s') for m in metrics]
-    scenarios = [m.get('scenario') for m in metrics]
-    for i, (lab, eps) in enumerate(zip(labels, periods)):
-        swept = {p for p, sc in zip(periods, scenarios) if sc == scenarios[i]}
-        if len(swept) > 1 and 'ε=' not in lab and isinstance(eps, (int, float)):
-            labels[i] = f'{lab} ε={eps:g}s'  # an ε sweep: name ε in every label, also 1 ms
+    labels = sweep_labels(list(metrics))  # an ε sweep names ε in every label, also 1 ms
     groups: dict[str, list[int]] = {}
     for i, lab in enumerate(labels):
         groups.setdefault(lab, []).append(i)

@@ -100,9 +100,24 @@ def row_labels(rows: list[dict[str, Any]]) -> list[str]:
     Rows sharing a label get their run's directory name appended (``'sim1 (s1_5)'``), as
     :func:`fjr_bringup.labels.run_labels` names their figures.
     """
-    labels = [label(m) for m in rows]
+    labels = sweep_labels(rows)
     return [f'{lab} ({run_dir_name(m["bag"])})' if labels.count(lab) > 1 and 'bag' in m
             else lab for lab, m in zip(labels, rows)]
+
+
+def sweep_labels(rows: list[dict[str, Any]]) -> list[str]:
+    """:func:`label` of each run, with ε named in every run of a scenario run at several ε.
+
+    An ε sweep names ε in every label, 1 ms too (``'sim2 ε=0.001s'``, not ``'sim2'``).
+    """
+    labels = [label(m) for m in rows]
+    periods = [m.get('control_period_s') for m in rows]
+    scenarios = [m.get('scenario') for m in rows]
+    for i, (lab, eps) in enumerate(zip(labels, periods)):
+        swept = {p for p, sc in zip(periods, scenarios) if sc == scenarios[i]}
+        if len(swept) > 1 and 'ε=' not in lab and isinstance(eps, (int, float)):
+            labels[i] = f'{lab} ε={eps:g}s'
+    return labels
 
 
 def metrics_table(rows: list[dict[str, Any]]) -> str:

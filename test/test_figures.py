@@ -351,6 +351,16 @@ def test_voltage_overlay_keeps_a_smooth_run_visible_over_a_chattering_one(
     assert np.sum(np.all(np.abs(img - blue) < 0.08, axis=-1)) > 300  # the smooth line shows
 
 
+def test_metrics_table_names_the_eps_of_a_sweep(runs: dict[str, Path]) -> None:
+    """An ε sweep names ε in every row, 1 ms too (as its figures do), not just 'sim2'."""
+    from fjr_bringup.report import metrics_table
+
+    saved = json.loads((runs['default'] / 'metrics.json').read_text())
+    rows = [dict(saved, scenario='sim2', control_period_s=eps) for eps in (0.001, 0.01)]
+    names = {ln.split(' | ')[0].strip('| ') for ln in metrics_table(rows).splitlines()[2:]}
+    assert names == {'sim2 ε=0.001s', 'sim2 ε=0.01s'}
+
+
 def test_run_labels_disambiguate(runs: dict[str, Path]) -> None:
     run = read_run(runs['default'] / 'bag')
     assert run_labels([run]) == ['sim1']
