@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from fjr_bringup.bag_read import Run
+from fjr_bringup.claims import NOT_JUDGED
 from fjr_bringup.record import read_any
 from fjr_bringup.errors import BagError
 from fjr_bringup.figures import fig_overlay, save_figure
@@ -37,6 +38,8 @@ def _fmt(val: Any, fmt: str) -> str:
         return '–'
     if isinstance(val, bool) or not isinstance(val, (int, float)):
         return str(val)
+    if val != val:  # NaN: a window the run is too short for
+        return NOT_JUDGED
     if fmt == 'pct':
         return f'{100 * val:.2f}' if math.isfinite(val) else f'{val}'
     return f'{val:{fmt}}'
@@ -120,7 +123,12 @@ def compare_report(dirs: Sequence[Path], joint: str | None = None,
          f'{which}: tracking error e = θd − θ per run', 'Tracking error per run',
          f'Tracking error e = θd − θ [rad] of {which}, one line per run (cf. paper Fig. 6).'),
         (f'compare_voltage_{tag}.png', 'voltage', f'{which}: motor voltage per run',
-         'Motor voltage per run', f'Motor voltage v [V] of {which}, one line per run.'),
+         'Motor voltage per run',
+         f'Motor voltage v [V] of {which}, one line per run; dashed: ±u_max. A run whose '
+         'voltage chatters (chattering index above claim (d)\'s 1 jump > 2 V per s) is drawn '
+         'underneath as its moving mean, the voltage its motor\'s inductance averages, with '
+         'the band it switches within shaded; its legend entry names the index and the '
+         'window. The runs that do not chatter are drawn as recorded, on top.'),
     ]
     written: list[Path] = []
     entries = []

@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from fjr_bringup.bag import Run
-from fjr_bringup.report import label
+from fjr_bringup.report import run_dir_name, sweep_labels
 
 
 def slug(text: str) -> str:
@@ -90,11 +89,6 @@ def param_differences(infos: Sequence[dict[str, Any]], limit: int = 3) -> list[s
     return out
 
 
-def _run_dir_name(run: Run) -> str:
-    path = Path(run.path)
-    return path.parent.name if path.name in ('bag', 'record.npz') else path.name
-
-
 def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = None
                ) -> list[str]:
     """Unique, human-readable labels of several runs.
@@ -125,13 +119,7 @@ def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = N
                     'controller': controller_of(r.info),
                     'overrides': r.info.get('overrides', []),
                     'latency': r.info.get('latency')} for r in runs]
-    labels = [label(m) for m in metrics]
-    periods = [m.get('control_period_s') for m in metrics]
-    scenarios = [m.get('scenario') for m in metrics]
-    for i, (lab, eps) in enumerate(zip(labels, periods)):
-        swept = {p for p, sc in zip(periods, scenarios) if sc == scenarios[i]}
-        if len(swept) > 1 and 'ε=' not in lab and isinstance(eps, (int, float)):
-            labels[i] = f'{lab} ε={eps:g}s'  # an ε sweep: name ε in every label, also 1 ms
+    labels = sweep_labels(list(metrics))  # an ε sweep names ε in every label, also 1 ms
     groups: dict[str, list[int]] = {}
     for i, lab in enumerate(labels):
         groups.setdefault(lab, []).append(i)
@@ -143,7 +131,7 @@ def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = N
             if d:
                 labels[i] = f'{lab} {d}'
     dup = [labels.count(lab) > 1 for lab in labels]
-    labels = [f'{lab} ({_run_dir_name(r)})' if d else lab
+    labels = [f'{lab} ({run_dir_name(r.path)})' if d else lab
               for lab, r, d in zip(labels, runs, dup)]
     dup = [labels.count(lab) > 1 for lab in labels]
     seen: dict[str, int] = {}

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any, Iterable
 
-from fjr_bringup.claims import Claim, check_claims
+from fjr_bringup.claims import Claim, check_claims, NOT_JUDGED
 from fjr_bringup.errors import BagError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.md import md_cell
@@ -22,8 +23,11 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
 )
 
 
-#: A metric the run is too short to judge (its window shorter than metrics.MIN_WINDOW_S).
-NOT_JUDGED = 'not judged'
+
+
+def stderr_progress(line: str) -> None:
+    """A progress line of ``fjr report`` on stderr, flushed at once (stdout is the report)."""
+    print(f'report: {line}', file=sys.stderr, flush=True)
 
 
 def _is_bag_dir(p: Path) -> bool:
@@ -84,19 +88,51 @@ def label(metrics: dict[str, Any]) -> str:
     return ' '.join([name, *sets])
 
 
+def run_dir_name(path: Path | str) -> str:
+    """The name a run goes by: its directory (the parent of ``bag/`` or ``record.npz``)."""
+    path = Path(path)
+    return path.parent.name if path.name in ('bag', 'record.npz') else path.name
+
+
+def row_labels(rows: list[dict[str, Any]]) -> list[str]:
+    """The row labels of runs: :func:`label`, made unique by the run's directory.
+
+    Rows sharing a label get their run's directory name appended (``'sim1 (s1_5)'``), as
+    :func:`fjr_bringup.labels.run_labels` names their figures.
+    """
+    labels = sweep_labels(rows)
+    return [f'{lab} ({run_dir_name(m["bag"])})' if labels.count(lab) > 1 and 'bag' in m
+            else lab for lab, m in zip(labels, rows)]
+
+
+def sweep_labels(rows: list[dict[str, Any]]) -> list[str]:
+    """:func:`label` of each run, with ε named in every run of a scenario run at several ε.
+
+    An ε sweep names ε in every label, 1 ms too (``'sim2 ε=0.001s'``, not ``'sim2'``).
+    """
+    labels = [label(m) for m in rows]
+    periods = [m.get('control_period_s') for m in rows]
+    scenarios = [m.get('scenario') for m in rows]
+    for i, (lab, eps) in enumerate(zip(labels, periods)):
+        swept = {p for p, sc in zip(periods, scenarios) if sc == scenarios[i]}
+        if len(swept) > 1 and 'ε=' not in lab and isinstance(eps, (int, float)):
+            labels[i] = f'{lab} ε={eps:g}s'
+    return labels
+
+
 def metrics_table(rows: list[dict[str, Any]]) -> str:
-    """A Markdown table: one row per (run, joint)."""
+    """A Markdown table: one row per (run, joint), runs named by :func:`row_labels`."""
     head = '| run | joint | ' + ' | '.join(md_cell(c[1]) for c in METRIC_COLUMNS) + ' |'
     sep = '|' + '---|' * (len(METRIC_COLUMNS) + 2)
     lines = [head, sep]
-    for m in rows:
+    for m, run in zip(rows, row_labels(rows)):
         for joint, jm in m['joints'].items():
             cells = []
             for key, _, fmt in METRIC_COLUMNS:
                 val = jm[key]
                 cells.append(NOT_JUDGED if val != val else  # NaN: the run is too short for it
                              f'{100 * val:.2f}' if fmt == 'pct' else f'{val:{fmt}}')
-            lines.append(f'| {label(m)} | {joint} | ' + ' | '.join(cells) + ' |')
+            lines.append(f'| {md_cell(run)} | {joint} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 

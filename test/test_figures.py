@@ -14,6 +14,7 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from fjr_bringup.bag_read import BagRecoveredWarning, Run, read_run
 from fjr_bringup.cli_report import add_compare_parser, add_export_parser
@@ -158,6 +159,49 @@ def test_report_figures_html_and_numbers(runs: dict[str, Path], tmp_path: Path) 
                                                for v in expected]
 
 
+def test_report_progress_and_no_gif(runs: dict[str, Path], tmp_path: Path,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """``fjr report --out`` says on stderr what it makes, per run and artefact; ``--no-gif``
+    writes no GIF and its page names no file that is missing; ``--quiet`` is silent."""
+    from fjr_bringup.cli import build_parser
+
+    dirs = [str(runs['default']), str(runs['kp600'])]
+    parser = build_parser()
+
+    def report(out: Path, *flags: str) -> tuple[str, str]:
+        args = parser.parse_args(['report', *dirs, '--out', str(out), *flags])
+        assert args.func(args) == 0
+        captured = capsys.readouterr()
+        return captured.out, captured.err
+
+    def assert_page_complete(out: Path) -> set[str]:
+        srcs = {img['src'] for img in HtmlDoc((out / 'index.html').read_text()).images}
+        assert srcs and all((out / str(src)).is_file() for src in srcs), srcs
+        return {str(s) for s in srcs}
+
+    stdout, err = report(tmp_path / 'nogif', '--no-gif')
+    assert not list((tmp_path / 'nogif').glob('*.gif'))
+    assert not any(src.endswith('.gif') for src in assert_page_complete(tmp_path / 'nogif'))
+    lines = err.splitlines()
+    for lab in ('sim1', 'sim1 kp=600'):
+        assert f'report: {lab}: figures…' in lines, err
+    assert 'report: overlay of 2 runs…' in lines and 'GIF' not in err
+    assert 'report:' not in stdout  # stdout stays the report
+
+    page = (tmp_path / 'nogif' / 'index.html').read_text(encoding='utf-8')
+    assert not re.search(r'\bnan\b', page, re.I)  # 0.3 s runs: windows "not judged"
+    assert 'not judged' in page
+
+    _, err = report(tmp_path / 'quiet', '--quiet')
+    assert err == ''
+    said: list[str] = []
+    text, rows, _ = report_text([runs['default']])
+    write_report(tmp_path / 'one', [runs['default']], text, rows, progress=said.append)
+    assert said == ['sim1: figures…', 'sim1: GIF…']
+    gifs = {p.name for p in (tmp_path / 'quiet').glob('*.gif')}
+    assert len(gifs) == 2 and gifs <= assert_page_complete(tmp_path / 'quiet')
+
+
 def test_report_escapes_run_names(runs: dict[str, Path], tmp_path: Path) -> None:
     """Two runs told apart by their directories; HTML special characters there are escaped."""
     odd = tmp_path / 'r<&>"x'
@@ -166,7 +210,9 @@ def test_report_escapes_run_names(runs: dict[str, Path], tmp_path: Path) -> None
     text, rows, _ = report_text(dirs)
     out = tmp_path / 'report'
     html_text = write_report(out, dirs, text, rows).read_text(encoding='utf-8')
-    HtmlDoc(html_text)
+    doc = HtmlDoc(html_text)
+    # the metrics table names the runs as their figures' headings do
+    assert {row[0][0] for row in doc.tables[0][1:]} == {'sim1 (run)', 'sim1 (r<&>"x)'}
     assert '<h3>sim1 (r&lt;&amp;&gt;&quot;x)</h3>' in html_text
     assert '<&>' not in html_text and '### sim1 (r<&>"x)' in (out / 'report.md').read_text()
     assert (out / 'sim1_r_x_tracking_error.png').is_file()
@@ -240,12 +286,79 @@ def test_compare_two_runs(runs: dict[str, Path], tmp_path: Path) -> None:
         assert_valid_png(out / name)
     assert png_refs((out / 'compare.html').read_text(encoding='utf-8')) == pngs
     assert table in (out / 'compare.md').read_text(encoding='utf-8')
+    # 0.3 s runs: the windowed metrics are "not judged", never nan
+    assert '| joint2 | chatter [1/s] | not judged | not judged |' in table
+    assert not re.search(r'\bnan\b', (out / 'compare.html').read_text(encoding='utf-8'), re.I)
 
     all_joints = compare(dirs, None, None)
     for joint in ('joint1', 'joint2', 'joint3'):
         assert f'| {joint} | RMS e [rad] |' in all_joints
     with pytest.raises(BagError):
         compare(dirs, 'joint9', None)
+
+
+def test_moving_window_of_a_ramp() -> None:
+    """Mean, min and max over samples i−2 … i+1 of y = t: the ramp half a step back inside,
+    near the ends the mean of the samples there are (no end value repeated into the mean);
+    a voltage switching ±50 V every step has mean 0 away from the ends."""
+    from fjr_bringup.figures import moving_window
+
+    t = np.arange(10) * 0.01
+    mean, lo, hi = moving_window(t, t, 0.04)
+    assert_allclose(mean[2:-1], t[2:-1] - 0.005, atol=1e-15)
+    assert_allclose(mean[[0, 1, -1]], [0.005, 0.01, 0.08], atol=1e-15)
+    assert_allclose(lo, np.maximum(t - 0.02, 0.0), atol=1e-15)
+    assert_allclose(hi, np.minimum(t + 0.01, 0.09), atol=1e-15)
+    mean, lo, hi = moving_window(t, np.where(np.arange(10) % 2, 50.0, -50.0), 0.04)
+    assert_allclose(mean[2:-1], 0.0, atol=1e-12)
+    assert_allclose(lo, -50.0)
+    assert_allclose(hi, 50.0)
+
+
+def test_voltage_overlay_keeps_a_smooth_run_visible_over_a_chattering_one(
+        runs: dict[str, Path], tmp_path: Path) -> None:
+    """A run chattering at ±50 V every step would cover a smooth one: it is drawn underneath
+    as its moving mean and min…max band, named in the legend; the smooth run stays on top,
+    as recorded, and its colour is visible in the PNG."""
+    import matplotlib.colors as mcolors
+
+    from fjr_bringup.figures import fig_overlay, save_figure
+
+    base = read_run(runs['default'] / 'bag')
+    t = np.arange(3000) * 1e-3  # 3 s of 1 ms steps: the chattering index is judged
+    n = len(base.joint_names)
+    smooth_v = np.tile(10 * np.sin(2 * np.pi * t / 3)[:, None], (1, n))
+    chatter_v = np.tile(np.where(np.arange(t.size) % 2, 50.0, -50.0)[:, None], (1, n))
+    smooth = dataclasses.replace(base, t_cmd=t + base.t[0], voltage=smooth_v)
+    chatter = dataclasses.replace(base, t_cmd=t + base.t[0], voltage=chatter_v)
+    fig = fig_overlay([smooth, chatter], ['smooth', 'chattering'], ['joint2'], 'voltage')
+    ax = fig.axes[0]
+    by_label = {line.get_label(): line for line in ax.lines}
+    [mean_label] = [k for k in by_label if k.startswith('chattering: chatters 100')]
+    assert 'mean' in mean_label and 'band' in mean_label
+    assert np.max(np.abs(by_label[mean_label].get_ydata())) < 1.0  # mean of ±50 V: ≈ 0
+    bands = ax.collections
+    assert len(bands) == 1
+    top = by_label['smooth']
+    assert_allclose(top.get_ydata(), smooth_v[:, 1])  # drawn as recorded
+    assert top.get_zorder() > max(by_label[mean_label].get_zorder(), bands[0].get_zorder())
+    legend = [txt.get_text() for txt in ax.get_legend().get_texts()]
+    assert legend[0] == 'smooth' and legend[1] == mean_label
+
+    png = save_figure(fig, tmp_path / 'v.png')
+    img = mpimg.imread(png)[..., :3]
+    blue = np.array(mcolors.to_rgb(top.get_color()))
+    assert np.sum(np.all(np.abs(img - blue) < 0.08, axis=-1)) > 300  # the smooth line shows
+
+
+def test_metrics_table_names_the_eps_of_a_sweep(runs: dict[str, Path]) -> None:
+    """An ε sweep names ε in every row, 1 ms too (as its figures do), not just 'sim2'."""
+    from fjr_bringup.report import metrics_table
+
+    saved = json.loads((runs['default'] / 'metrics.json').read_text())
+    rows = [dict(saved, scenario='sim2', control_period_s=eps) for eps in (0.001, 0.01)]
+    names = {ln.split(' | ')[0].strip('| ') for ln in metrics_table(rows).splitlines()[2:]}
+    assert names == {'sim2 ε=0.001s', 'sim2 ε=0.01s'}
 
 
 def test_run_labels_disambiguate(runs: dict[str, Path]) -> None:
