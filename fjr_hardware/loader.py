@@ -23,6 +23,7 @@ REGISTRY: dict[str, str] = {
     'fjr/SimPlant': 'fjr_plant.hardware:SimPlant',
     'fjr/Mock': 'fjr_hardware.mock:Mock',
     'fjr/TopicBridge': 'fjr_hardware.topic_bridge:TopicBridge',
+    'fjr/Faulty': 'fjr_hardware.faulty:Faulty',
 }
 #: The plugin when neither the parameter nor the robot description names one.
 DEFAULT_PLUGIN = 'fjr/SimPlant'

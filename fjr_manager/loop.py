@@ -19,9 +19,25 @@ dt = the nominal period. Real time (``hold_unanswered=True``): a controller that
 reference for the sample, or skips it (``update`` returns None), leaves its motor at the
 voltage it holds; after ``command_timeout_ns`` without an answer the motor gets 0 V.
 
-Faults: an exception from ``read``/``write`` calls the hardware's ``on_error`` (0 V on every
-motor); a non-finite or mis-shaped sample and a controller's exception write 0 V to every
-motor. Either way :attr:`ControlLoop.fault` names the cause and the exception propagates.
+Faults (:attr:`ControlLoop.fault` names the cause, :attr:`ControlLoop.fault_kind` its kind,
+:attr:`ControlLoop.fault_joints` the joints; the exception propagates):
+
+- ``read_error``/``write_error``: an exception from ``read``/``write`` calls the hardware's
+  ``on_error`` (0 V on every motor);
+- ``deadline``: a ``read``/``write`` that took longer than ``deadline_ns`` (checked when it
+  returns, then ``on_error``); one that has not returned after the deadline is caught by a
+  watchdog thread (:class:`fjr_manager.watchdog.IoWatchdog`) that calls ``on_error`` from its
+  own thread, while the call still blocks;
+- ``non_finite``/``bad_sample``, ``frozen`` (a joint's six measurements bit-identical for
+  ``frozen_periods`` consecutive samples after the first), ``past_sample`` (a stamp not newer
+  than the previous sample's): 0 V written to every motor;
+- ``controller_error``/``controller_non_finite``: a controller that raises or answers a
+  non-finite voltage: 0 V on every motor (``on_controller_fault='stop'``), or
+  (``'hold_joint'``) 0 V on its joint from this sample on, the others going on
+  (:attr:`ControlLoop.held` names them, nothing raised).
+
+The emergency stop (:attr:`ControlLoop.estop`, :meth:`ControlLoop.emergency_stop`): 0 V
+written at once and in every write until reset; the controllers are not stepped meanwhile.
 """
 
 from __future__ import annotations
@@ -35,6 +51,8 @@ import numpy as np
 
 from fjr_hardware.interface import HardwareError, HardwareInterface, JointInputs, JointSample
 from fjr_manager.stats import LoopStats
+from fjr_manager.watchdog import IoWatchdog
+from fjr_msgs_py.estop import EmergencyStop
 
 NS_PER_S = 1_000_000_000
 _SAMPLE_FIELDS = ('theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current', 'joint_torque')
@@ -53,6 +71,18 @@ class Controller(Protocol):
 
 class NonFiniteSampleError(HardwareError):
     """The hardware returned a non-finite or mis-shaped sample."""
+
+
+class BadSampleError(HardwareError):
+    """The hardware returned a frozen sample or one from the past."""
+
+
+class DeadlineError(HardwareError):
+    """A hardware call took longer than the loop's deadline."""
+
+
+#: How a controller's fault is handled.
+CONTROLLER_FAULT_POLICIES = ('stop', 'hold_joint')
 
 
 def step_dt(last_stamp: int | None, stamp: int, period_ns: int, eps: float) -> float:
@@ -108,14 +138,29 @@ class ControlLoop:
     jump_v, chatter_from_s : float
         A voltage change above ``jump_v`` [V] between consecutive writes, ``chatter_from_s``
         [s] or more after the first sample, counts as a chatter jump.
+    deadline_ns : int
+        A ``read``/``write`` longer than this [ns] is a fault (0: no deadline, no watchdog).
+    frozen_periods : int
+        A joint whose measurements repeat bit for bit this many samples in a row is a fault
+        (0: off).
+    on_controller_fault : {'stop', 'hold_joint'}
+        What a controller's exception or non-finite output does (module docstring).
+    on_watchdog : callable
+        Called (from the watchdog thread, with the fault text) when a call has not returned
+        within the deadline, after ``on_error``.
     """
 
     def __init__(self, hardware: HardwareInterface, controllers: Sequence[Controller], *,
                  period_ns: int, eps: float | None = None, hold_unanswered: bool = False,
                  command_timeout_ns: int = 0,
                  clock_ns: Callable[[], int] | None = None, jump_v: float = 2.0,
-                 chatter_from_s: float = 1.0) -> None:
+                 chatter_from_s: float = 1.0, deadline_ns: int = 0, frozen_periods: int = 0,
+                 on_controller_fault: str = 'stop',
+                 on_watchdog: Callable[[str], None] | None = None) -> None:
         n = hardware.info.n
+        if on_controller_fault not in CONTROLLER_FAULT_POLICIES:
+            raise ValueError(f'on_controller_fault must be one of {CONTROLLER_FAULT_POLICIES}, '
+                             f'got {on_controller_fault!r}')
         if len(controllers) != n:
             raise ValueError(f'need one controller per joint {list(hardware.info.joint_names)}, '
                              f'got {len(controllers)}')
@@ -132,6 +177,20 @@ class ControlLoop:
         self.answered = [False] * n
         self.sample: JointSample | None = None
         self.fault: str | None = None
+        self.fault_kind = ''
+        self.fault_joints: list[str] = []
+        self.deadline_ns = int(deadline_ns)
+        self.frozen_periods = int(frozen_periods)
+        self.on_controller_fault = on_controller_fault
+        self.held: dict[str, str] = {}  # joint -> its controller's fault (hold_joint)
+        self.estop = EmergencyStop()
+        self.steps = 0  # samples read (the e-stop's step index)
+        self._repeats = np.zeros(n, dtype=int)
+        self._prev: np.ndarray | None = None
+        self._prev_stamp: int | None = None
+        self.watchdog = (IoWatchdog(self.deadline_ns, self._watchdog_fired)
+                         if self.deadline_ns > 0 else None)
+        self._on_watchdog = on_watchdog
         self.stats = LoopStats(list(hardware.info.joint_names), self.period_ns, jump_v=jump_v,
                                chatter_from_s=chatter_from_s)
         self._first_stamp: int | None = None
@@ -158,16 +217,29 @@ class ControlLoop:
         """Phase 1: the hardware's sample of ``time_ns`` (checked: shape (n,), finite)."""
         period = self.period_ns if period_ns is None else period_ns
         self._t_read = time.perf_counter_ns()
+        wd = self.watchdog
         try:
+            if wd is not None:
+                wd.arm(f'hardware read at {time_ns} ns')
             sample = self.hardware.read(time_ns, period)
         except Exception as exc:
             self._hardware_fault(f'hardware read failed at {time_ns} ns: '
-                                 f'{type(exc).__name__}: {exc}')
+                                 f'{type(exc).__name__}: {exc}', 'read_error')
             raise
-        problem = _sample_problem(sample, self.n)
+        finally:
+            if wd is not None:
+                wd.disarm()
+        self._check_deadline(f'hardware read at {time_ns} ns', self._t_read)
+        problem, kind, joints = _sample_problem(sample, self.n)
+        if not problem:
+            problem, kind, joints = self._sequence_problem(sample)
         if problem:
-            self._zero(time_ns, f'non-finite or bad sample at {time_ns} ns: {problem}')
-            raise NonFiniteSampleError(self.fault)
+            names = [self.hardware.info.joint_names[j] for j in joints]
+            self._zero(time_ns, f'{problem} at {time_ns} ns (joints: {", ".join(names)})',
+                       kind, names)
+            raise (NonFiniteSampleError if kind in ('non_finite', 'bad_sample')
+                   else BadSampleError)(self.fault)
+        self.steps += 1
         self.sample = sample
         self.answered = [False] * self.n
         if self._first_stamp is None:
@@ -183,10 +255,13 @@ class ControlLoop:
         sample = self.sample
         assert sample is not None, 'read() first'
         stamp = sample.stamp_ns
+        if self.estop.engaged:
+            return True  # written as 0 V, the controllers not stepped
+        names = self.hardware.info.joint_names
         for j, c in enumerate(self.controllers):
             if self.answered[j] or (self.last_used[j] is not None
-                                    and stamp <= self.last_used[j]):
-                continue  # answered, or a sample not newer than the last one used
+                                    and stamp <= self.last_used[j]) or names[j] in self.held:
+                continue  # answered, a sample not newer than the last one used, or held
             ref = c.reference(stamp)
             if ref is None:
                 continue
@@ -194,21 +269,31 @@ class ControlLoop:
                 v = c.update(JointInputs.of(sample, j), ref,
                              step_dt(self.last_used[j], stamp, self.period_ns, self.eps))
             except Exception as exc:
-                name = self.hardware.info.joint_names[j]
-                self._zero(stamp, f'controller of {name} failed at {stamp} ns: '
-                           f'{type(exc).__name__}: {exc}')
+                if self._controller_fault(j, stamp, f'controller of {names[j]} failed at '
+                                          f'{stamp} ns: {type(exc).__name__}: {exc}',
+                                          'controller_error'):
+                    continue
                 raise
             if v is None:
                 continue
             if not math.isfinite(v):
-                name = self.hardware.info.joint_names[j]
-                self._zero(stamp, f'non-finite voltage {v} from the controller of {name} '
-                           f'at {stamp} ns')
+                if self._controller_fault(j, stamp, f'non-finite voltage {v} from the '
+                                          f'controller of {names[j]} at {stamp} ns',
+                                          'controller_non_finite'):
+                    continue
                 raise ArithmeticError(self.fault)
             self.v[j] = v
             self.last_used[j] = stamp
             self.answered[j] = True
+        if self.held:
+            return True  # a held joint never answers: the others go on
         return self.hold_unanswered or all(self.answered)
+
+    def forced_zero(self) -> list[bool]:
+        """Per joint: whether its motor is forced to 0 V (emergency stop, held joint)."""
+        if self.estop.engaged:
+            return [True] * self.n
+        return [name in self.held for name in self.hardware.info.joint_names]
 
     def write(self, time_ns: int, period_ns: int | None = None) -> StepResult:
         """Phase 3: write the voltages in force (real time: stale motors at 0 V)."""
@@ -221,12 +306,22 @@ class ControlLoop:
                 if not self.answered[j] and sample.stamp_ns - since > self.command_timeout_ns:
                     self.v[j] = 0.0
                     self.stats.zeroed[j] += 1
+        if self.estop.engaged:
+            self.v[:] = 0.0
+        wd = self.watchdog
+        t_write = time.perf_counter_ns()
         try:
+            if wd is not None:
+                wd.arm(f'hardware write at {time_ns} ns')
             self.hardware.write(time_ns, period, self.v)
         except Exception as exc:
             self._hardware_fault(f'hardware write failed at {time_ns} ns: '
-                                 f'{type(exc).__name__}: {exc}')
+                                 f'{type(exc).__name__}: {exc}', 'write_error')
             raise
+        finally:
+            if wd is not None:
+                wd.disarm()
+        self._check_deadline(f'hardware write at {time_ns} ns', t_write)
         t_end = time.perf_counter_ns()
         latency = (self.clock_ns() - sample.stamp_ns if self.clock_ns is not None
                    else t_end - self._t_read)
@@ -236,23 +331,96 @@ class ControlLoop:
         return StepResult(sample, self.v.copy(), list(self.answered))
 
     # -- faults and the end ---------------------------------------------------------------
-    def _hardware_fault(self, what: str) -> None:
+    def emergency_stop(self, reason: str = 'emergency_stop service') -> tuple[bool, str]:
+        """Engage the latch and write 0 V to every motor now (the Trigger response)."""
+        if not self.estop.engaged:
+            self.v[:] = 0.0
+            try:
+                self.hardware.write(self.clock_ns() if self.clock_ns else 0, self.period_ns,
+                                    np.zeros(self.n))
+            except Exception as exc:  # noqa: BLE001 - on_error is the other path to 0 V
+                self._hardware_fault(f'emergency stop: the 0 V write failed: '
+                                     f'{type(exc).__name__}: {exc}', 'write_error')
+        return self.estop.trigger(self.steps, reason)
+
+    def reset_emergency_stop(self) -> tuple[bool, str]:
+        """Release the latch: the controllers answer the next samples again."""
+        return self.estop.reset(self.steps)
+
+    def close(self) -> None:
+        """Stop the watchdog thread."""
+        if self.watchdog is not None:
+            self.watchdog.stop()
+
+    def _check_deadline(self, call: str, t0: int) -> None:
+        took = time.perf_counter_ns() - t0
+        if self.deadline_ns and took > self.deadline_ns:
+            self._hardware_fault(f'{call} took {took / 1e6:.3f} ms, beyond the deadline '
+                                 f'{self.deadline_ns / 1e6:.3f} ms', 'deadline')
+            raise DeadlineError(self.fault)
+
+    def _watchdog_fired(self, call: str) -> None:
+        """The watchdog's thread: a call is still blocked past the deadline: ``on_error``."""
+        what = (f'{call} has not returned within the deadline {self.deadline_ns / 1e6:.3f} '
+                'ms; on_error called from the watchdog: 0 V on every motor')
+        try:
+            self.hardware.on_error()
+        except Exception as exc:  # noqa: BLE001 - said in the report
+            what += f'; on_error failed: {type(exc).__name__}: {exc}'
+        if self._on_watchdog is not None:
+            self._on_watchdog(what)
+
+    def _sequence_problem(self, sample: JointSample) -> tuple[str, str, list[int]]:
+        """A stamp not newer than the last, or a joint frozen for ``frozen_periods``."""
+        prev_stamp, self._prev_stamp = self._prev_stamp, sample.stamp_ns
+        if prev_stamp is not None and sample.stamp_ns <= prev_stamp:
+            return (f'sample from the past: stamp {sample.stamp_ns} ns not newer than the '
+                    f'previous {prev_stamp} ns', 'past_sample', list(range(self.n)))
+        if not self.frozen_periods:
+            return '', '', []
+        m = np.stack((sample.theta, sample.theta_dot, sample.theta_m, sample.theta_m_dot,
+                      sample.current, sample.joint_torque))
+        if self._prev is not None:
+            same = np.all(m == self._prev, axis=0)
+            self._repeats = np.where(same, self._repeats + 1, 0)
+        self._prev = m
+        frozen = np.flatnonzero(self._repeats >= self.frozen_periods).tolist()
+        if frozen:
+            names = ', '.join(self.hardware.info.joint_names[j] for j in frozen)
+            return (f'frozen sample: the measurements of {names} repeated bit for bit '
+                    f'{self.frozen_periods} times (fault_detection.frozen_periods)', 'frozen',
+                    frozen)
+        return '', '', []
+
+    def _controller_fault(self, j: int, stamp: int, what: str, kind: str) -> bool:
+        """Joint j's controller failed: True when its joint is held at 0 V and the loop goes on."""
+        name = self.hardware.info.joint_names[j]
+        if self.on_controller_fault == 'hold_joint':
+            self.held[name] = what + f'; {name} held at 0 V'
+            self.v[j] = 0.0
+            return True
+        self._zero(stamp, what, kind, [name])
+        return False
+
+    def _hardware_fault(self, what: str, kind: str = 'hardware') -> None:
         """The hardware failed: its ``on_error`` leaves 0 V on every motor."""
         self.fault = what
+        self.fault_kind, self.fault_joints = kind, list(self.hardware.info.joint_names)
         self.v[:] = 0.0
         try:
             self.hardware.on_error()
         except Exception as exc:  # noqa: BLE001 - reported, the first fault propagates
             self.fault += f'; on_error failed too: {type(exc).__name__}: {exc}'
 
-    def _zero(self, time_ns: int, what: str) -> None:
+    def _zero(self, time_ns: int, what: str, kind: str, joints: list[str]) -> None:
         """A bad value (the hardware works): write 0 V to every motor."""
         self.fault = what + '; 0 V written to every motor'
+        self.fault_kind, self.fault_joints = kind, joints
         self.v[:] = 0.0
         try:
             self.hardware.write(time_ns, self.period_ns, np.zeros(self.n))
         except Exception as exc:  # noqa: BLE001
-            self._hardware_fault(self.fault + f'; the 0 V write failed: {exc}')
+            self._hardware_fault(self.fault + f'; the 0 V write failed: {exc}', kind)
 
     def deactivate(self) -> None:
         """The end: the hardware's ``on_deactivate`` (0 V on every motor), then cleanup."""
@@ -260,27 +428,34 @@ class ControlLoop:
         try:
             self.hardware.on_deactivate()
         except Exception as exc:
-            self._hardware_fault(f'hardware deactivate failed: {type(exc).__name__}: {exc}')
+            self._hardware_fault(f'hardware deactivate failed: {type(exc).__name__}: {exc}',
+                                 'write_error')
             raise
         finally:
+            self.close()
             self.hardware.on_cleanup()
 
 
-def _sample_problem(sample: JointSample, n: int) -> str:
-    """Why ``sample`` is not a good one of n joints ('' when it is)."""
+def _sample_problem(sample: JointSample, n: int) -> tuple[str, str, list[int]]:
+    """Why ``sample`` is not a good one of n joints: (text, kind, joints); ('', '', [])."""
+    every = list(range(n))
     if not isinstance(sample, JointSample):
-        return f'read returned {type(sample).__name__}, not a JointSample'
+        return (f'bad sample: read returned {type(sample).__name__}, not a JointSample',
+                'bad_sample', every)
     arrays = (sample.theta, sample.theta_dot, sample.theta_m, sample.theta_m_dot,
               sample.current, sample.joint_torque)
     try:
         if np.isfinite(np.concatenate(arrays)).all() and all(a.shape == (n,) for a in arrays):
-            return ''  # the common case in one check
+            return '', '', []  # the common case in one check
     except (ValueError, TypeError, AttributeError):
         pass
     for name in _SAMPLE_FIELDS:
         a = getattr(sample, name)
         if np.shape(a) != (n,):
-            return f'{name} has shape {np.shape(a)}, expected ({n},)'
-        if not np.all(np.isfinite(a)):
-            return f'{name} = {np.asarray(a).tolist()}'
-    return ''
+            return (f'non-finite or bad sample: {name} has shape {np.shape(a)}, expected '
+                    f'({n},)', 'bad_sample', every)
+        bad = np.flatnonzero(~np.isfinite(np.asarray(a, dtype=float))).tolist()
+        if bad:
+            return (f'non-finite or bad sample: {name} = {np.asarray(a).tolist()}',
+                    'non_finite', bad)
+    return '', '', []

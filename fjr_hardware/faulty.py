@@ -1,0 +1,151 @@
+"""``fjr/Faulty``: any hardware plugin with faults injected, to test and to rehearse them.
+
+Wraps the plugin ``faulty.plugin`` (default ``fjr/Mock``; every parameter not named
+``faulty.*`` or ``fault.*`` is the wrapped plugin's) and, counting its calls from 0:
+
+- ``fault.read_error_at`` = k: the k-th ``read`` raises :class:`HardwareError`;
+- ``fault.write_error_at`` = k: the k-th ``write`` raises;
+- ``fault.read_block_at`` / ``fault.write_block_at`` = k: the k-th call blocks for
+  ``fault.block_s`` [s] (default 1; < 0: until :meth:`Faulty.release`), then goes on — a
+  bus that hangs (the manager's ``fault_detection.io_deadline_s`` catches it);
+- ``fault.nan_at`` = k: the k-th sample has NaN angles on ``fault.joint``;
+- ``fault.frozen_at`` = k: from the k-th read on, ``fault.joint``'s measurements repeat
+  those of read k (a dead encoder or a bus that replays its last frame), the stamp advancing;
+- ``fault.past_at`` = k: the k-th sample carries the stamp of the one before (a sample from
+  the past);
+
+``fault.joint``: the joint name the per-joint faults hit ('' = every joint). -1 (default)
+turns a fault off. ``on_error`` is the wrapped plugin's, callable while a call blocks (the
+separate safe path the manager's watchdog uses).
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
+                                    JointSample, param_value)
+
+#: The injecting parameters and their defaults (the rest go to the wrapped plugin).
+FAULTY_PARAMETERS = {'faulty.plugin': 'fjr/Mock', 'fault.joint': '', 'fault.block_s': 1.0,
+                     **{f'fault.{k}': -1 for k in ('read_error_at', 'write_error_at',
+                                                   'read_block_at', 'write_block_at',
+                                                   'nan_at', 'frozen_at', 'past_at')}}
+_AT = tuple(k for k in FAULTY_PARAMETERS if k.endswith('_at'))
+
+
+class Faulty(HardwareInterface):
+    """A hardware plugin with injected faults (module docstring)."""
+
+    def on_init(self, info: HardwareInfo) -> None:
+        """Split the parameters, build and ``on_init`` the wrapped plugin."""
+        from fjr_hardware.loader import resolve
+
+        super().on_init(info)
+        own = {k for k in info.parameters if k.startswith(('faulty.', 'fault.'))}
+        unknown = sorted(own - set(FAULTY_PARAMETERS))
+        if unknown:
+            raise ValueError(f'fjr/Faulty: unknown parameter(s) {", ".join(unknown)} '
+                             f'(known: {", ".join(FAULTY_PARAMETERS)})')
+        p = {k: param_value(info.parameters.get(k, d)) for k, d in FAULTY_PARAMETERS.items()}
+        for k in (*_AT, 'fault.block_s'):
+            if isinstance(p[k], bool) or not isinstance(p[k], (int, float)):
+                raise ValueError(f'fjr/Faulty: {k} must be a number, got {p[k]!r}')
+        self.at = {k[len('fault.'):]: int(p[k]) for k in _AT}
+        self.block_s = float(p['fault.block_s'])
+        joint = str(p['fault.joint'] or '')
+        if joint and joint not in info.joint_names:
+            raise ValueError(f'fjr/Faulty: fault.joint {joint!r} is not one of '
+                             f'{list(info.joint_names)}')
+        self.mask = (np.array([j == joint for j in info.joint_names]) if joint
+                     else np.ones(info.n, dtype=bool))
+        plugin = str(p['faulty.plugin'])
+        if plugin in ('fjr/Faulty', __name__ + ':Faulty'):
+            raise ValueError('fjr/Faulty: faulty.plugin cannot be fjr/Faulty')
+        self.inner = resolve(plugin)()
+        self.inner.on_init(HardwareInfo(
+            info.name, plugin, info.joint_names,
+            {k: v for k, v in info.parameters.items() if k not in own},
+            info.control_period_s, info.mode, info.robot_description))
+        self.publishes_states = self.inner.publishes_states
+        self.reads = self.n_writes = 0
+        self.blocked = threading.Event()  # set while an injected block lasts
+        self._release = threading.Event()
+        self._frozen: JointSample | None = None
+        self._last_stamp: int | None = None
+
+    def __getattr__(self, name: str):
+        """The wrapped plugin's attributes (e.g. Mock's ``writes``, a bridge's counters)."""
+        if name == 'inner':
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def release(self) -> None:
+        """End an injected block now (``fault.block_s`` < 0 waits for this)."""
+        self._release.set()
+
+    def _block(self, what: str) -> None:
+        self.blocked.set()
+        try:
+            self._release.wait(None if self.block_s < 0 else self.block_s)
+        finally:
+            self.blocked.clear()
+
+    # -- lifecycle: the wrapped plugin's ----------------------------------------------------
+    def on_configure(self) -> None:
+        """The wrapped plugin's."""
+        self.inner.on_configure()
+
+    def on_activate(self) -> None:
+        """The wrapped plugin's."""
+        self.inner.on_activate()
+
+    def on_deactivate(self) -> None:
+        """The wrapped plugin's (0 V on every motor)."""
+        self.inner.on_deactivate()
+
+    def on_cleanup(self) -> None:
+        """The wrapped plugin's."""
+        self.inner.on_cleanup()
+
+    def on_error(self) -> None:
+        """The wrapped plugin's (0 V on every motor; never an injected fault)."""
+        self.inner.on_error()
+
+    # -- I/O with the faults ----------------------------------------------------------------
+    def read(self, time_ns: int, period_ns: int) -> JointSample:
+        """The wrapped plugin's sample, with the faults of this call (module docstring)."""
+        k, self.reads = self.reads, self.reads + 1
+        if k == self.at['read_error_at']:
+            raise HardwareError(f'fjr/Faulty: injected read error at read {k}')
+        if k == self.at['read_block_at']:
+            self._block(f'read {k}')
+        s = self.inner.read(time_ns, period_ns)
+        fields = [np.array(a, dtype=float) for a in (s.theta, s.theta_dot, s.theta_m,
+                                                     s.theta_m_dot, s.current, s.joint_torque)]
+        stamp = s.stamp_ns
+        if k == self.at['frozen_at']:
+            self._frozen = s
+        if self._frozen is not None:
+            old = self._frozen
+            for a, b in zip(fields, (old.theta, old.theta_dot, old.theta_m, old.theta_m_dot,
+                                     old.current, old.joint_torque)):
+                a[self.mask] = np.asarray(b)[self.mask]
+        if k == self.at['nan_at']:
+            fields[0][self.mask] = np.nan
+            fields[2][self.mask] = np.nan
+        if k == self.at['past_at'] and self._last_stamp is not None:
+            stamp = self._last_stamp
+        self._last_stamp = s.stamp_ns
+        return JointSample(stamp, *fields)
+
+    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
+        """The wrapped plugin's write, with the faults of this call."""
+        k, self.n_writes = self.n_writes, self.n_writes + 1
+        if k == self.at['write_error_at']:
+            raise HardwareError(f'fjr/Faulty: injected write error at write {k}')
+        if k == self.at['write_block_at']:
+            self._block(f'write {k}')
+        self.inner.write(time_ns, period_ns, voltages)
