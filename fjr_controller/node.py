@@ -269,6 +269,10 @@ class VoltageController(Node):
         self.pub_cmd.publish(self._enc.command(self.joint, stamp, out.v))
         self.publish_state(stamp, out, index)
 
+    def publish_command(self, stamp: int, v: float) -> None:
+        """Hosted: a command of ``v`` [V] for the sample ``stamp`` (the manager forced it)."""
+        self.pub_cmd.publish(self._enc.command(self.joint, stamp, v))
+
     def publish_state(self, stamp: int, out: LawOutput, index: int) -> None:
         """``/<joint>/controller_state`` for the ``index``-th step, every n-th only."""
         data = self.state_bytes(stamp, out, index)

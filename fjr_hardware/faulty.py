@@ -13,6 +13,9 @@ Wraps the plugin ``faulty.plugin`` (default ``fjr/Mock``; every parameter not na
   those of read k (a dead encoder or a bus that replays its last frame), the stamp advancing;
 - ``fault.past_at`` = k: the k-th sample carries the stamp of the one before (a sample from
   the past);
+- ``fault.glitch_at`` = k: the k-th sample has angles ``fault.glitch_rad`` (default 1e308,
+  finite) on ``fault.joint``: an encoder glitch that passes the sample checks and makes a
+  controller's law overflow (a controller fault, to rehearse ``on_controller_fault``);
 
 ``fault.joint``: the joint name the per-joint faults hit ('' = every joint). -1 (default)
 turns a fault off. ``on_error`` is the wrapped plugin's, callable while a call blocks (the
@@ -30,9 +33,11 @@ from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterfa
 
 #: The injecting parameters and their defaults (the rest go to the wrapped plugin).
 FAULTY_PARAMETERS = {'faulty.plugin': 'fjr/Mock', 'fault.joint': '', 'fault.block_s': 1.0,
+                     'fault.glitch_rad': 1e308,
                      **{f'fault.{k}': -1 for k in ('read_error_at', 'write_error_at',
                                                    'read_block_at', 'write_block_at',
-                                                   'nan_at', 'frozen_at', 'past_at')}}
+                                                   'nan_at', 'frozen_at', 'past_at',
+                                                   'glitch_at')}}
 _AT = tuple(k for k in FAULTY_PARAMETERS if k.endswith('_at'))
 
 
@@ -50,11 +55,12 @@ class Faulty(HardwareInterface):
             raise ValueError(f'fjr/Faulty: unknown parameter(s) {", ".join(unknown)} '
                              f'(known: {", ".join(FAULTY_PARAMETERS)})')
         p = {k: param_value(info.parameters.get(k, d)) for k, d in FAULTY_PARAMETERS.items()}
-        for k in (*_AT, 'fault.block_s'):
+        for k in (*_AT, 'fault.block_s', 'fault.glitch_rad'):
             if isinstance(p[k], bool) or not isinstance(p[k], (int, float)):
                 raise ValueError(f'fjr/Faulty: {k} must be a number, got {p[k]!r}')
         self.at = {k[len('fault.'):]: int(p[k]) for k in _AT}
         self.block_s = float(p['fault.block_s'])
+        self.glitch = float(p['fault.glitch_rad'])
         joint = str(p['fault.joint'] or '')
         if joint and joint not in info.joint_names:
             raise ValueError(f'fjr/Faulty: fault.joint {joint!r} is not one of '
@@ -136,6 +142,9 @@ class Faulty(HardwareInterface):
         if k == self.at['nan_at']:
             fields[0][self.mask] = np.nan
             fields[2][self.mask] = np.nan
+        if k == self.at['glitch_at']:
+            fields[0][self.mask] = self.glitch
+            fields[2][self.mask] = self.glitch
         if k == self.at['past_at'] and self._last_stamp is not None:
             stamp = self._last_stamp
         self._last_stamp = s.stamp_ns

@@ -285,8 +285,9 @@ class ControlLoop:
             self.v[j] = v
             self.last_used[j] = stamp
             self.answered[j] = True
-        if self.held:
-            return True  # a held joint never answers: the others go on
+        if self.held:  # a held joint never answers: the others go on
+            return self.hold_unanswered or all(
+                a or name in self.held for a, name in zip(self.answered, names))
         return self.hold_unanswered or all(self.answered)
 
     def forced_zero(self) -> list[bool]:
@@ -342,6 +343,10 @@ class ControlLoop:
                 self._hardware_fault(f'emergency stop: the 0 V write failed: '
                                      f'{type(exc).__name__}: {exc}', 'write_error')
         return self.estop.trigger(self.steps, reason)
+
+    def stats_last_stamp(self) -> int:
+        """The stamp [ns] of the last sample read (-1 before the first)."""
+        return -1 if self._prev_stamp is None else self._prev_stamp
 
     def reset_emergency_stop(self) -> tuple[bool, str]:
         """Release the latch: the controllers answer the next samples again."""

@@ -9,7 +9,9 @@ Lockstep: simulated time, one step whenever every controller has its reference (
 the same as ``fjr simulate`` with fjr/SimPlant). Real time: the manager keeps the period
 itself (fjr_manager/runner.py). Faults and the end put 0 V on every motor. Exit codes: 0
 done, 2 bad parameter, 3 divergence, 4 no reference, 5 not ready, 6 foreign publisher, 7
-hardware or controller fault, 8 statistics beyond error thresholds.
+hardware fault, 8 statistics beyond error thresholds, 9 controller fault. Services
+``~/emergency_stop`` and ``~/reset`` (std_srvs/Trigger): 0 V on every motor at once and in
+every period, latched until reset.
 """
 
 from __future__ import annotations
@@ -24,11 +26,12 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 from fjr_hardware.loader import HardwareConfigError, load_hardware
 from fjr_manager.hosting import declare_manager_parameters, host_controllers
 from fjr_manager.loop import ControlLoop
-from fjr_manager.node_params import MANAGER_SPECS, thresholds_of
+from fjr_manager.node_params import CHOICES, MANAGER_SPECS, thresholds_of
 from fjr_manager.stats import ERROR, verdict
 from fjr_msgs_py.cdr import ContractEncoder, encode_clock
 from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, CONTROLLER_STATE_FIELDS,
@@ -46,6 +49,7 @@ from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY, Pla
 
 #: Exit code of a hardware or controller fault, and of statistics beyond an error threshold.
 EXIT_FAULT = ExitCode.HARDWARE_FAULT
+EXIT_CONTROLLER_FAULT = ExitCode.CONTROLLER_FAULT
 EXIT_THRESHOLDS = ExitCode.THRESHOLDS
 #: Wall time [s] the final report may take to be acknowledged by every subscriber.
 FINAL_REPORT_ACK_S = 2.0
@@ -61,6 +65,10 @@ class ControllerManager(Node):
         p, hw_params = declare_manager_parameters(self)
         if p['mode'] not in MODES:
             raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
+        for name, choices in CHOICES.items():
+            if p[name] not in choices:
+                raise ParameterStartupError(f"parameter '{name}': must be one of {choices}, "
+                                            f'got {p[name]!r}')
         self.p, self.mode, self.eps = p, p['mode'], p['control_period_s']
         self.period_ns = period_ns(self.eps)
         joints = tuple(p['joint_names'] or hw_params.get('joint_names') or ())
@@ -81,7 +89,15 @@ class ControllerManager(Node):
             self.hardware, self.controllers, period_ns=self.period_ns, eps=self.eps,
             hold_unanswered=rt, clock_ns=self.now_ns if rt else None,
             command_timeout_ns=round(p['realtime.command_timeout_s'] * 1e9) if rt else 0,
-            jump_v=p['thresholds.chatter_jump_v'])
+            jump_v=p['thresholds.chatter_jump_v'],
+            deadline_ns=round(p['fault_detection.io_deadline_s'] * 1e9) if rt else 0,
+            frozen_periods=p['fault_detection.frozen_periods'],
+            on_controller_fault=p['on_controller_fault'], on_watchdog=self._on_watchdog)
+        self.holding: tuple[int, str] | None = None  # on_fault = hold: (code, message)
+        self._held_reported = 0
+        self._estop_stamps = [-1, -1]  # the last sample stamp before the trigger, the reset
+        self.create_service(Trigger, '~/emergency_stop', self._on_emergency_stop)
+        self.create_service(Trigger, '~/reset', self._on_reset)
         self.thresholds = thresholds_of(p)
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
         q = qos_profile(STREAM_QOS)
@@ -146,6 +162,8 @@ class ControllerManager(Node):
         hardware reads the instant it began, ``ros0_ns + period · ε``, and writes now.
         """
         loop = self.loop
+        if self.holding is not None:
+            return False  # on_fault = hold: 0 V written, nothing stepped until stopped
         stop = next((c.stop_code for c in self.controllers if c.stop_code is not None), None)
         if stop is not None:
             self.finish(EXIT_FOREIGN_PUBLISHER, 'a hosted controller stopped (foreign '
@@ -170,18 +188,64 @@ class ControllerManager(Node):
                     self.t0_ns = res.sample.stamp_ns
                 self.k = round((res.sample.stamp_ns - self.t0_ns) / self.period_ns)
         except Exception as exc:  # noqa: BLE001 - every fault ends the run at 0 V
-            self.finish(EXIT_DIVERGED if isinstance(exc, PlantDivergedError) else EXIT_FAULT,
-                        f'{loop.fault or exc}; run stopped', ERROR)
+            self._fault(exc)
             return False
+        if len(loop.held) > self._held_reported:  # on_controller_fault = hold_joint
+            self._held_reported = len(loop.held)
+            said = '; '.join(loop.held.values())
+            self.get_logger().error(said)
+            self.report(ERROR, said)
         self._publish(res)
         if self.mode == 'lockstep':
             self.k += 1
-            if self.n_steps and self.k > self.n_steps:
+            if self.n_steps and self.k > self.n_steps and self.loop.held:
+                self.finish(EXIT_CONTROLLER_FAULT, 'run complete; ' + '; '.join(
+                    self.loop.held.values()), ERROR)
+            elif self.n_steps and self.k > self.n_steps:
                 self.finish(0, f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
                             f'{time.monotonic() - self.wall0:.2f} s wall')
         elif self.n_steps and self.k >= self.n_steps:
             self.finish_realtime()
         return True
+
+    def _fault(self, exc: Exception) -> None:
+        """A fault in the step: end the run, or (on_fault = hold) hold 0 V and wait."""
+        loop = self.loop
+        kind = loop.fault_kind
+        code = (EXIT_DIVERGED if isinstance(exc, PlantDivergedError) else
+                EXIT_CONTROLLER_FAULT if kind.startswith('controller') else EXIT_FAULT)
+        what = f'{loop.fault or exc}'
+        if code == EXIT_FAULT and self.p['on_fault'] == 'hold':
+            self.holding = (code, what)
+            what += '; 0 V on every motor, holding (on_fault = hold) until stopped'
+            self.get_logger().error(what)
+            self.report(ERROR, what)
+            return
+        self.finish(code, what + '; run stopped', ERROR)
+
+    def _on_watchdog(self, what: str) -> None:
+        """The I/O watchdog's thread: a hardware call blocks past the deadline (0 V sent)."""
+        self.get_logger().error(what)
+        self.report(ERROR, what)
+
+    def _on_emergency_stop(self, request: Any, response: Any) -> Any:
+        """``~/emergency_stop``: 0 V on every motor now and in every period, latched."""
+        engaged = self.loop.estop.engaged
+        response.success, response.message = self.loop.emergency_stop()
+        if not engaged:
+            self._estop_stamps[0] = self.loop.stats_last_stamp()
+            self.get_logger().error(response.message)
+            self.report(ERROR, response.message)
+        return response
+
+    def _on_reset(self, request: Any, response: Any) -> Any:
+        """``~/reset``: release the emergency stop; the controllers answer again."""
+        response.success, response.message = self.loop.reset_emergency_stop()
+        if response.success:
+            self._estop_stamps[1] = self.loop.stats_last_stamp()
+            self.get_logger().info(response.message)
+            self.report(0, response.message)
+        return response
 
     def _awaiting_reference(self) -> bool:
         if time.monotonic() - self._waiting_since > self.p['lockstep.reference_timeout_s']:
@@ -196,8 +260,12 @@ class ControllerManager(Node):
         stamp = res.sample.stamp_ns
         if self.pub_state is not None:
             self.pub_state.publish(self._enc.state(stamp, res.sample))
+        zero = self.loop.forced_zero() if self.loop.held or self.loop.estop.engaged else None
         for j, c in enumerate(self.controllers):
-            if res.answered[j]:
+            if zero is not None and zero[j]:  # what was written: 0 V, on the record
+                if self.publish_commands:
+                    c.publish_command(stamp, 0.0)
+            elif res.answered[j]:
                 index = stamp // self.period_ns if self.mode == 'lockstep' else self._answers[j]
                 if self.publish_commands:
                     c.publish_output(stamp, index)
@@ -211,7 +279,10 @@ class ControllerManager(Node):
         s = self.loop.stats
         summary = (f'run complete: {self.k * self.eps:.3f} s at real time, {s.served} of '
                    f'{s.periods} periods served, {s.missed} missed')
-        if level == ERROR:
+        if self.loop.held:
+            self.finish(EXIT_CONTROLLER_FAULT, summary + '; ' + '; '.join(
+                self.loop.held.values()), ERROR)
+        elif level == ERROR:
             errors = [c for c in crossed if 'error threshold' in c]
             self.finish(EXIT_THRESHOLDS, summary + '; statistics beyond the error thresholds: '
                         + '; '.join(errors + [c for c in crossed if c not in errors]), ERROR)
@@ -223,6 +294,7 @@ class ControllerManager(Node):
         if self.finished is not None:
             return
         self.finished = (code, message)
+        self.loop.close()
         if not self.stop_hardware():
             message += f'; {self.loop.fault}'
         message += '; 0 V on every motor'
@@ -247,7 +319,14 @@ class ControllerManager(Node):
 
     def report(self, level: bytes | int, message: str, stats: dict | None = None) -> None:
         """The loop statistics on ``/diagnostics`` (docs/manager.md); None: the whole run's."""
-        values: dict[str, Any] = {'hardware': self.plugin, 'fault': self.loop.fault or '-',
+        loop = self.loop
+        values: dict[str, Any] = {'hardware': self.plugin, 'fault': loop.fault or '-',
+                                  'fault_kind': loop.fault_kind or '-',
+                                  'fault_joints': ','.join(loop.fault_joints) or '-',
+                                  'held_joints': ','.join(loop.held) or '-',
+                                  **loop.estop.status(),
+                                  'emergency_stop_after_stamp_ns': self._estop_stamps[0],
+                                  'emergency_stop_reset_after_stamp_ns': self._estop_stamps[1],
                                   'sim_time_s': self.k * self.eps,
                                   'wall_time_s': time.monotonic() - self.wall0,
                                   **(stats or self.loop.stats.values())}
@@ -267,11 +346,21 @@ class ControllerManager(Node):
         self._last_report = now
         stats = self.loop.stats.values(since_last=True)
         level, crossed = verdict(stats, self.thresholds) if self.mode == 'realtime' else (0, [])
-        self.report(level, '; '.join(crossed) or 'running', stats)
+        said = '; '.join(crossed) or 'running'
+        if self.holding is not None or self.loop.estop.engaged or self.loop.held:
+            level = ERROR
+            said = ('; '.join(filter(None, (
+                self.holding and self.holding[1] + '; holding 0 V (on_fault = hold)',
+                self.loop.estop.engaged and (f'emergency stop engaged since step '
+                                             f'{self.loop.estop.stop_step}: 0 V on every motor'),
+                '; '.join(self.loop.held.values())))) + '; ' + said)
+        self.report(level, said, stats)
         self.get_logger().info(f't = {self.k * self.eps:.3f} s, {now - self.wall0:.1f} s wall')
 
     def on_shutdown(self) -> None:
         """Stopped from outside (a signal): 0 V on every motor and a final report."""
+        if self.holding is not None:
+            self.finish(self.holding[0], self.holding[1] + '; held 0 V until stopped', ERROR)
         self.finish(0, 'stopped')
 
     def destroy_node(self) -> None:

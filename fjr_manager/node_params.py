@@ -47,6 +47,20 @@ MANAGER_SPECS: list[ParamSpec] = [
               default=50, min=0, max=99),
     ParamSpec('realtime.pin_cpu', 'bool', 'real time: run the loop on a CPU of its own (the '
               'last one) where the OS allows', default=True),
+    ParamSpec('fault_detection.io_deadline_s', 'double', 'real time: a hardware read or '
+              'write longer than this [s] is a fault (checked at its return; a watchdog '
+              "thread calls the hardware's on_error while one blocks past it); 0 = off",
+              default=0.05, min=0.0, max=1e3),
+    ParamSpec('fault_detection.frozen_periods', 'int', "a joint whose six measurements repeat "
+              'bit for bit in this many consecutive samples is a fault (frozen encoder or '
+              'bus; 0 = off)', default=0, min=0, max=1_000_000),
+    ParamSpec('on_fault', 'string', 'a hardware fault: stop (0 V on every motor, the run ends, '
+              'exit 7) or hold (0 V on every motor, the manager stops stepping and waits, '
+              'reporting the fault, until it is stopped)', default='stop'),
+    ParamSpec('on_controller_fault', 'string', 'a controller that raises or answers a '
+              'non-finite voltage: stop (0 V on every motor, exit 9) or hold_joint (0 V on its '
+              'joint from then on, the others go on; the run ends with exit 9)',
+              default='stop'),
     ParamSpec('progress_period_s', 'double', 'wall period [s] of the statistics on '
               '/diagnostics and the progress log line', default=2.0, min=0.01, max=1e4),
     *(ParamSpec(f'thresholds.{key}.{level}', 'double',
@@ -63,6 +77,10 @@ MANAGER_SPECS: list[ParamSpec] = [
     ParamSpec('thresholds.chatter_jump_v', 'double', 'a voltage change above this [V] between '
               'consecutive periods is a jump', default=2.0, min=0.0, max=1e6),
 ]
+
+
+#: Choices of the string parameters (checked at start-up).
+CHOICES = {'on_fault': ('stop', 'hold'), 'on_controller_fault': ('stop', 'hold_joint')}
 
 
 def thresholds_of(p: dict) -> Thresholds:

@@ -67,6 +67,8 @@ def spin_manager(manager: ControllerManager, until: Callable[[], bool] = lambda:
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     finally:
         gc.enable()
+        if getattr(manager, 'holding', None) is not None:  # on_fault = hold, now stopped
+            manager.on_shutdown()
         if timer is not None:
             manager.destroy_timer(timer)
         if own:

@@ -42,13 +42,20 @@ class ExitCode(IntEnum):
     FOREIGN_PUBLISHER = 6, ('A foreign publisher on a consumed topic with `foreign_publishers '
                             '= stop`: the consuming node names topic and node and ends the '
                             'run (the real-time plant puts 0 V on the affected motors first).')
-    HARDWARE_FAULT = 7, ('The controller manager stopped on a fault: a hardware `read`/`write` '
-                         'error, a non-finite sample, a failing controller or a non-finite '
-                         'voltage; 0 V was written to every motor first and the fault is '
-                         'named on `/diagnostics` (ERROR) and in the last line.')
+    HARDWARE_FAULT = 7, ('The controller manager stopped on a hardware fault: a `read`/'
+                         '`write` error, a call past `fault_detection.io_deadline_s`, a '
+                         'non-finite, frozen or past sample (with `on_fault = hold`: when it '
+                         'is stopped after one); 0 V was written to every motor first and the '
+                         'fault (kind and joints) is named on `/diagnostics` (ERROR) and in '
+                         'the last line.')
     THRESHOLDS = 8, ('A real-time controller-manager run whose loop statistics crossed an '
                      'error threshold (served fraction, sample->command latency p99, chatter); '
                      'the last line names each one.')
+    CONTROLLER_FAULT = 9, ('The controller manager stopped on a controller fault: a hosted '
+                           "controller's `update` raised or answered a non-finite voltage; 0 "
+                           'V on every motor (`on_controller_fault = stop`), or on its joint '
+                           'while the others ran on to the end (`hold_joint`); named on '
+                           '`/diagnostics` (ERROR) and in the last line.')
     COMMAND_NOT_FOUND = 127, ('`fjr domain -- CMD` could not start CMD (not found; the '
                               'shell\'s convention).')
     INTERRUPTED = 130, ('`fjr` stopped by Ctrl-C in a command that does not handle it itself '

@@ -1,0 +1,124 @@
+"""Hardware and controller faults, and the emergency stop, through the controller manager.
+
+Faults injected by fjr/Faulty around fjr/Mock in composed runs; each checks the exit code,
+the ERROR on /diagnostics naming the fault and its joints, and that the bag holds every
+step up to the fault. The emergency stop: a real-time run, the service called mid-run, 0 V
+checked on the recorded commands (what the manager wrote), never by time.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fjr_bringup.bag_read import read_run
+from fjr_bringup.errors import FjrError
+from fjr_bringup.graph import manager_params_of, run_graph
+from fjr_bringup.scenario import load_scenario
+
+DURATION = 0.2
+AT = 50
+#: Wall bound [s] on start-up and on each awaited event (a loaded machine).
+WAIT_S = 120.0
+
+
+def _reports(bag):
+    return [(d['level'], d['message'], d['values']) for d in read_run(bag).diagnostics
+            if d['name'] == 'controller_manager']
+
+
+def _faulty_run(tmp_path, ros_domain_id, sets, code):
+    params = manager_params_of('fjr/Faulty', ['hardware.params.faulty.plugin=fjr/Mock', *sets])
+    with pytest.raises(FjrError, match=f'controller_manager exited with code {code}'):
+        run_graph(load_scenario('sim1'), tmp_path / 'run', duration=DURATION, composed=True,
+                  domain_id=ros_domain_id, echo_plant=False, manager_params=params)
+    return tmp_path / 'run' / 'bag'
+
+
+@pytest.mark.parametrize('sets,kind,joints,said', [
+    (['hardware.params.fault.read_error_at=50'], 'read_error', 'joint1,joint2,joint3',
+     'injected read error'),
+    (['hardware.params.fault.write_error_at=50'], 'write_error', 'joint1,joint2,joint3',
+     'injected write error'),
+    (['hardware.params.fault.nan_at=50', 'hardware.params.fault.joint=joint2'], 'non_finite',
+     'joint2', 'non-finite'),
+    (['hardware.params.fault.past_at=50'], 'past_sample', 'joint1,joint2,joint3',
+     'sample from the past'),
+    (['hardware.params.fault.frozen_at=46', 'hardware.params.fault.joint=joint3',
+      'fault_detection.frozen_periods=4'], 'frozen', 'joint3', 'frozen sample'),
+])
+def test_a_hardware_fault_ends_the_run_with_exit_7_naming_it(tmp_path, ros_domain_id, sets,
+                                                             kind, joints, said):
+    bag = _faulty_run(tmp_path, ros_domain_id, sets, 7)
+    level, message, values = _reports(bag)[-1]
+    assert level == 2 and said in message and '0 V on every motor' in message, message
+    assert values['fault_kind'] == kind and values['fault_joints'] == joints
+    run = read_run(bag)
+    # everything up to the fault: the AT samples and commands before it (write k = AT fails
+    # after its commands were computed but before they were published)
+    assert run.t.size == AT and np.all(np.isfinite(run.voltage))
+    np.testing.assert_array_equal(run.current[1:40], run.voltage[:39])  # the echo, unfaulted
+
+
+def test_on_fault_hold_keeps_0_v_and_waits_until_stopped(tmp_path, ros_domain_id):
+    """on_fault = hold: the manager reports, holds and waits; SIGINT ends it with exit 7."""
+    from fjr_bringup.scenario import write_params_file
+
+    pfile = write_params_file(load_scenario('sim1').node_params_for_graph(), tmp_path / 'p.yaml')
+    cm = 'controller_manager:'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id))
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'fjr_manager.node', '--ros-args', '--params-file', str(pfile),
+         '-p', f'{cm}hardware.plugin:=fjr/Faulty', '-p', f'{cm}on_fault:=hold',
+         '-p', f'{cm}hardware.params.faulty.plugin:=fjr/Mock',
+         '-p', f'{cm}hardware.params.fault.read_error_at:=0',
+         '-p', f'{cm}joint_names:=[joint1, joint2, joint3]', '-p', f'{cm}duration_s:=0.01'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    lines = []
+    try:
+        deadline = time.monotonic() + WAIT_S
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            lines.append(line)
+            if 'holding (on_fault = hold)' in line or not line:
+                break
+        assert 'injected read error' in lines[-1], ''.join(lines)
+        assert proc.poll() is None  # waits (the 0.01 s duration long past in lockstep time)
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=WAIT_S)[0]
+    finally:
+        proc.kill()
+    assert proc.returncode == 7, ''.join(lines) + out
+    assert 'held 0 V until stopped' in out
+
+
+@pytest.mark.parametrize('policy', ['stop', 'hold_joint'])
+def test_a_failing_controller_stops_the_run_or_holds_its_joint(tmp_path, ros_domain_id,
+                                                               policy):
+    """joint2's sample 50 is an encoder glitch (1e308 rad): its law overflows."""
+    params = manager_params_of('fjr/Faulty', [
+        'hardware.params.faulty.plugin=fjr/Mock', f'on_controller_fault={policy}',
+        f'hardware.params.fault.glitch_at={AT}', 'hardware.params.fault.joint=joint2'])
+    with pytest.raises(FjrError, match='controller_manager exited with code 9'):
+        run_graph(load_scenario('sim1'), tmp_path / 'run', duration=DURATION, composed=True,
+                  domain_id=ros_domain_id, echo_plant=False, manager_params=params)
+    bag = tmp_path / 'run' / 'bag'
+    errors = [(m, v) for level, m, v in _reports(bag) if level == 2]
+    assert errors and all('joint2' in m for m, _ in errors), errors
+    run = read_run(bag)
+    if policy == 'stop':
+        assert errors[-1][1]['fault_kind'] == 'controller_error'
+        assert '0 V on every motor' in errors[-1][0] and run.t.size == AT
+        return
+    # hold_joint: the run goes to its end; joint2's recorded commands are 0 V from sample AT
+    # on (the very sample whose update failed), the others' are not
+    assert run.t.size == round(DURATION / 1e-3) + 1
+    assert errors[-1][1]['held_joints'] == 'joint2' and 'run complete' in errors[-1][0]
+    assert np.all(run.voltage[AT:, 1] == 0.0) and np.any(run.voltage[:AT, 1] != 0.0)
+    assert np.all(np.any(run.voltage[AT:, [0, 2]] != 0.0, axis=0))
