@@ -122,3 +122,82 @@ def test_a_failing_controller_stops_the_run_or_holds_its_joint(tmp_path, ros_dom
     assert errors[-1][1]['held_joints'] == 'joint2' and 'run complete' in errors[-1][0]
     assert np.all(run.voltage[AT:, 1] == 0.0) and np.any(run.voltage[:AT, 1] != 0.0)
     assert np.all(np.any(run.voltage[AT:, [0, 2]] != 0.0, axis=0))
+
+
+def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
+                                                                       ros_domain_id):
+    """Real time, fjr/Mock: ~/emergency_stop mid-run, ~/reset later, then SIGINT.
+
+    From the record: every sample after the last one read before the trigger, up to the
+    last one read before the reset, has 0 V in force on every motor (the manager publishes
+    what it wrote); the run drove the motors before and after.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+
+    from fjr_msgs_py.contract import STREAM_QOS
+    from fjr_msgs_py.ros import qos_profile
+
+    out = tmp_path / 'run'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id))
+    proc = subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1',
+                             '--composed', '--realtime', '--hardware', 'fjr/Mock',
+                             '--duration', '600', '--out', str(out),
+                             '--domain-id', str(ros_domain_id)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('estop_operator', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    seen = [0]
+    node.create_subscription(JointState, '/joint_states', lambda m: seen.__setitem__(
+        0, seen[0] + 1), qos_profile(STREAM_QOS))
+    clients = {n: node.create_client(Trigger, f'/controller_manager/{n}')
+               for n in ('emergency_stop', 'reset')}
+
+    def wait(cond, what):
+        deadline = time.monotonic() + WAIT_S
+        while not cond():
+            assert time.monotonic() < deadline and proc.poll() is None, f'no {what}'
+            ex.spin_once(timeout_sec=0.05)
+
+    def call(name):
+        future = clients[name].call_async(Trigger.Request())
+        wait(future.done, f'{name} response')
+        return future.result()
+
+    try:
+        wait(lambda: seen[0] > 300, 'samples')
+        res = call('emergency_stop')
+        assert res.success and 'emergency stop' in res.message
+        n = seen[0]
+        wait(lambda: seen[0] > n + 300, 'samples while stopped')
+        assert call('reset').success
+        n = seen[0]
+        wait(lambda: seen[0] > n + 300, 'samples after the reset')
+        proc.send_signal(signal.SIGINT)
+        text = proc.communicate(timeout=WAIT_S)[0]
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert (out / 'bag' / 'metadata.yaml').exists(), text
+    run = read_run(out / 'bag')
+    values = [v for _, _, v in _reports(out / 'bag')][-1]
+    assert int(values['emergency_stops']) == 1 and values['emergency_stop'] == 'released'
+    stop_after = int(values['emergency_stop_after_stamp_ns']) / 1e9
+    reset_after = int(values['emergency_stop_reset_after_stamp_ns']) / 1e9
+    assert 0 < stop_after < reset_after
+    held = (run.t_cmd > stop_after) & (run.t_cmd <= reset_after)
+    assert held.sum() >= 300
+    np.testing.assert_array_equal(run.voltage[held], 0.0)
+    assert np.any(run.voltage[run.t_cmd <= stop_after] != 0.0)
+    assert np.any(run.voltage[run.t_cmd > reset_after] != 0.0)
+    assert any(level == 2 and 'emergency stop' in m for level, m, _ in _reports(out / 'bag'))
