@@ -9,6 +9,7 @@ checked on the recorded commands (what the manager wrote), never by time.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
@@ -201,3 +202,47 @@ def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
     assert np.any(run.voltage[run.t_cmd <= stop_after] != 0.0)
     assert np.any(run.voltage[run.t_cmd > reset_after] != 0.0)
     assert any(level == 2 and 'emergency stop' in m for level, m, _ in _reports(out / 'bag'))
+
+
+def test_a_blocked_write_in_real_time_is_caught_by_the_deadline(tmp_path, ros_domain_id):
+    """Write 300 blocks 2 s, io_deadline 0.1 s: the watchdog's ERROR, then exit 7 (deadline)."""
+    params = manager_params_of('fjr/Faulty', [
+        'hardware.params.faulty.plugin=fjr/Mock', 'hardware.params.fault.write_block_at=300',
+        'hardware.params.fault.block_s=2.0', 'fault_detection.io_deadline_s=0.1'])
+    with pytest.raises(FjrError, match='controller_manager exited with code 7'):
+        run_graph(load_scenario('sim1'), tmp_path / 'run', duration=30.0, composed=True,
+                  realtime=True, domain_id=ros_domain_id, echo_plant=False,
+                  manager_params=params)
+    reports = _reports(tmp_path / 'run' / 'bag')
+    level, message, values = reports[-1]
+    assert level == 2 and values['fault_kind'] == 'deadline', message
+    assert 'beyond the deadline' in message and '0 V on every motor' in message
+    assert any('has not returned within the deadline' in m for _, m, _ in reports)
+
+
+@pytest.mark.graph
+def test_a_topic_bridge_driver_that_ends_is_a_hardware_fault(tmp_path, ros_domain_id):
+    """Real time: the example driver stops after 0.3 s; the manager names a silent driver."""
+    from bench.topic_bridge_bench import manager_params
+    from conftest import stop_process
+
+    driver_path = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
+    pfile = manager_params(tmp_path, 'realtime', 600.0, **{
+        'hardware.params.realtime.sample_timeout_s': 0.5,
+        'realtime.priority': 0, 'realtime.pin_cpu': False})
+    procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
+                               str(pfile)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True)
+             for module in ('fjr_controller.trajectory_node', 'fjr_manager.node')]
+    try:
+        driver = subprocess.run([sys.executable, str(driver_path), '--mode', 'realtime',
+                                 '--duration', '0.3', '--wait-for', 'topic_bridge,trajectory'],
+                                capture_output=True, text=True, timeout=WAIT_S)
+        code = procs[1].wait(WAIT_S)
+    finally:
+        for p in procs:
+            stop_process(p)
+        log = procs[1].stdout.read()
+    assert driver.returncode == 0, driver.stdout + driver.stderr
+    assert code == 7, log
+    assert 'hardware read failed' in log and '0 V on every motor' in log, log
