@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test test-unit test-graph stress lint typecheck docs demo bench stability-map baselines hardware-study clean
+.PHONY: venv test test-unit test-graph stress lint typecheck docs demo bench soak stability-map baselines hardware-study clean
 
 venv: $(STAMP)
 
@@ -32,6 +32,11 @@ test-graph: venv
 # The suite three times from a clean clone of HEAD, then once under a two-core CPU hog (slow).
 stress:
 	PY=$(PY) bash .ci/stress
+
+# One hour of the real-time manager with fjr/SimPlant at 1 kHz, recorded (bench/soak.py; a
+# benchmark, not part of `make test`): JSON per 5-minute window. SOAK_ARGS='--duration 180 --window 60'.
+soak: venv
+	$(BIN)/fjr domain -- $(BIN)/python -m bench.soak $(SOAK_ARGS)
 
 lint: venv
 	$(BIN)/ruff check .

@@ -1,0 +1,154 @@
+"""``make soak``: the real-time controller manager with fjr/SimPlant at 1 kHz, recorded, long.
+
+``python -m bench.soak [--duration S] [--window S] [--out DIR]`` (defaults 3600 s, 300 s)
+runs ``fjr run sim1 --composed --realtime`` (error thresholds off: the soak reports, it does
+not stop) and prints one JSON document: per window of ``--window`` seconds of the run (wall
+time since step 0) the served fraction (from the manager's cumulative counters at the last
+report of the window), the p99 sample→command latency (the largest p99 of the window's
+reports, each over its ``progress_period_s`` ≤ 100 s of steps: an upper bound of the
+window's p99), the manager process's resident memory and the bag's size (both sampled by
+this script when the manager logs its report, within ``POLL_S``), and the targets of issue
+23 judged: p99 of the last window ≤ 1.2× the first, RSS growth ≤ 20 MB, served ≥ 99.9 % in
+every window, the bag holding every served sample (commands per joint ≥ served periods,
+samples = steps). The machine may be shared: ``load_average`` says how loaded it was.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any
+
+from bench.manager_bench import NO_THRESHOLDS
+from fjr_bringup.bag_read import read_run
+
+#: Poll period [s] of the manager's log, its memory and the bag's size.
+POLL_S = 0.5
+#: Limits of issue 23.
+P99_RATIO_MAX, RSS_GROWTH_MB_MAX, SERVED_MIN = 1.2, 20.0, 0.999
+_PROGRESS = re.compile(r't = [\d.]+ s, ([\d.]+) s wall')
+
+
+def _rss_mb(pid: int) -> float:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024
+    return float('nan')
+
+
+def _dir_bytes(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.glob('*') if f.is_file()) if path.exists() else 0
+
+
+def _manager_pid(parent: int) -> int | None:
+    for d in Path('/proc').iterdir():
+        if d.name.isdigit():
+            try:
+                cmd = (d / 'cmdline').read_bytes()
+                if b'fjr_manager.node' in cmd and f'{parent}'.encode() in (
+                        d / 'stat').read_bytes().split(b')')[-1].split()[1]:
+                    return int(d.name)
+            except (OSError, IndexError):
+                continue
+    return None
+
+
+def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
+    """Run the soak into ``out`` and return the report (module docstring)."""
+    progress = min(window, 100.0)
+    sets = [f'{k}={v}' for k, v in {**NO_THRESHOLDS, 'progress_period_s': progress}.items()]
+    argv = [sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1', '--composed', '--realtime',
+            '--duration', str(duration), '--out', str(out)]
+    for s in sets:
+        argv += ['--manager-set', s]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log_path = out / 'logs' / 'controller_manager.log'
+    samples: list[dict[str, float]] = []  # at each progress line: wall, rss, bag bytes
+    pid, seen = None, 0
+    while proc.poll() is None:
+        time.sleep(POLL_S)  # a benchmark's sampling clock, not a synchronisation
+        pid = pid or _manager_pid(proc.pid)
+        if pid is None or not log_path.exists():
+            continue
+        lines = _PROGRESS.findall(log_path.read_text(errors='replace'))
+        for wall in lines[seen:]:
+            try:
+                samples.append({'wall_s': float(wall), 'rss_mb': _rss_mb(pid),
+                                'bag_bytes': _dir_bytes(out / 'bag')})
+            except OSError:
+                pass
+        seen = len(lines)
+    text = proc.communicate()[0]
+    run = read_run(out / 'bag')
+    reports = [d['values'] for d in run.diagnostics if d['name'] == 'controller_manager']
+    final = reports[-1]
+    windows = []
+    n_windows = int(duration // window)
+    prev = {'served_periods': 0.0, 'periods': 0.0}
+    for w in range(n_windows):
+        lo, hi = w * window, (w + 1) * window
+        inside = [r for r in reports[:-1] if lo < float(r['wall_time_s']) <= hi + POLL_S]
+        at = [s for s in samples if lo < s['wall_s'] <= hi + POLL_S]
+        if not inside:
+            continue
+        last = inside[-1]
+        served = float(last['served_periods']) - prev['served_periods']
+        periods = float(last['periods']) - prev['periods']
+        prev = {'served_periods': float(last['served_periods']),
+                'periods': float(last['periods'])}
+        windows.append({
+            'window': w, 'wall_s': [lo, hi], 'periods': int(periods),
+            'served_fraction': served / periods if periods else 0.0,
+            'latency_p99_ms': max(float(r['latency.p99_ms']) for r in inside),
+            'rss_mb': at[-1]['rss_mb'] if at else None,
+            'bag_mb': at[-1]['bag_bytes'] / 2**20 if at else None})
+    steps, served = int(final['steps']), int(final['served_periods'])
+    commands = [run.counts.get(f'/{j}/voltage_command', 0) for j in run.joint_names]
+    rss = [w['rss_mb'] for w in windows if w['rss_mb'] is not None]
+    judged = {
+        'p99_last_over_first': (windows[-1]['latency_p99_ms'] / windows[0]['latency_p99_ms']
+                                if len(windows) > 1 else None),
+        'rss_growth_mb': rss[-1] - rss[0] if len(rss) > 1 else None,
+        'served_min': min(w['served_fraction'] for w in windows) if windows else None,
+        'bag_samples': int(run.t.size), 'steps': steps, 'served_periods': served,
+        'bag_commands_per_joint': commands}
+    judged['met'] = {
+        'p99_ratio': judged['p99_last_over_first'] is not None
+        and judged['p99_last_over_first'] <= P99_RATIO_MAX,
+        'rss_growth': judged['rss_growth_mb'] is not None
+        and judged['rss_growth_mb'] <= RSS_GROWTH_MB_MAX,
+        'served': judged['served_min'] is not None and judged['served_min'] >= SERVED_MIN,
+        'bag_holds_every_served_sample': run.t.size >= steps and min(commands) >= served}
+    return {'duration_s': duration, 'window_s': window, 'exit_code': proc.returncode,
+            'last_line': text.strip().splitlines()[-1] if text.strip() else '',
+            'load_average': os.getloadavg(), 'cpus': os.cpu_count(), 'windows': windows,
+            'judged': judged,
+            'limits': {'p99_last_over_first': P99_RATIO_MAX,
+                       'rss_growth_mb': RSS_GROWTH_MB_MAX, 'served_min': SERVED_MIN}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: the JSON report on stdout."""
+    ap = argparse.ArgumentParser(prog='python -m bench.soak', description=__doc__.split(
+        '\n\n')[0])
+    ap.add_argument('--duration', type=float, default=3600.0, help='run length [s]')
+    ap.add_argument('--window', type=float, default=300.0, help='window length [s]')
+    ap.add_argument('--out', type=Path, default=None, help='run directory (default: a temp)')
+    a = ap.parse_args(argv)
+    if a.duration <= 0 or a.window <= 0 or a.window > a.duration:
+        ap.error('need 0 < --window <= --duration')
+    if a.out is None:
+        a.out = Path(tempfile.mkdtemp(prefix='fjr-soak-')) / 'run'
+    print(json.dumps(soak(a.duration, a.window, a.out), indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
