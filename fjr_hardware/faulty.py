@@ -25,6 +25,7 @@ separate safe path the manager's watchdog uses).
 from __future__ import annotations
 
 import threading
+from typing import Any
 
 import numpy as np
 
@@ -82,7 +83,7 @@ class Faulty(HardwareInterface):
         self._frozen: JointSample | None = None
         self._last_stamp: int | None = None
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Any:
         """The wrapped plugin's attributes (e.g. Mock's ``writes``, a bridge's counters)."""
         if name == 'inner':
             raise AttributeError(name)

@@ -347,13 +347,14 @@ class ControllerManager(Node):
         stats = self.loop.stats.values(since_last=True)
         level, crossed = verdict(stats, self.thresholds) if self.mode == 'realtime' else (0, [])
         said = '; '.join(crossed) or 'running'
-        if self.holding is not None or self.loop.estop.engaged or self.loop.held:
-            level = ERROR
-            said = ('; '.join(filter(None, (
-                self.holding and self.holding[1] + '; holding 0 V (on_fault = hold)',
-                self.loop.estop.engaged and (f'emergency stop engaged since step '
-                                             f'{self.loop.estop.stop_step}: 0 V on every motor'),
-                '; '.join(self.loop.held.values())))) + '; ' + said)
+        faults = [*self.loop.held.values()]
+        if self.holding is not None:
+            faults.insert(0, self.holding[1] + '; holding 0 V (on_fault = hold)')
+        if self.loop.estop.engaged:
+            faults.insert(0, f'emergency stop engaged since step {self.loop.estop.stop_step}: '
+                          '0 V on every motor')
+        if faults:
+            level, said = ERROR, '; '.join(faults + [said])
         self.report(level, said, stats)
         self.get_logger().info(f't = {self.k * self.eps:.3f} s, {now - self.wall0:.1f} s wall')
 
