@@ -65,7 +65,8 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
     progress = min(window, 100.0)
     sets = [f'{k}={v}' for k, v in {**NO_THRESHOLDS, 'progress_period_s': progress}.items()]
     argv = [sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1', '--composed', '--realtime',
-            '--duration', str(duration), '--out', str(out)]
+            # one progress period more, so that the last window ends with a progress report
+            '--duration', str(duration + progress), '--out', str(out)]
     for s in sets:
         argv += ['--manager-set', s]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -90,12 +91,16 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
     reports = [d['values'] for d in run.diagnostics if d['name'] == 'controller_manager']
     final = reports[-1]
     windows = []
-    n_windows = int(duration // window)
+    n_windows = int(duration // window + 1e-9)
     prev = {'served_periods': 0.0, 'periods': 0.0}
+    def window_of(wall_s: float) -> int:
+        """The window of a report made at ``wall_s`` (≈ i · progress_period_s)."""
+        return int(round(wall_s / progress) * progress / window - 1e-9)
+
     for w in range(n_windows):
         lo, hi = w * window, (w + 1) * window
-        inside = [r for r in reports[:-1] if lo < float(r['wall_time_s']) <= hi + POLL_S]
-        at = [s for s in samples if lo < s['wall_s'] <= hi + POLL_S]
+        inside = [r for r in reports[:-1] if window_of(float(r['wall_time_s'])) == w]
+        at = [s for s in samples if window_of(s['wall_s']) == w]
         if not inside:
             continue
         last = inside[-1]
