@@ -49,8 +49,9 @@ MANAGER_SPECS: list[ParamSpec] = [
               'last one) where the OS allows', default=True),
     ParamSpec('fault_detection.io_deadline_s', 'double', 'real time: a hardware read or '
               'write longer than this [s] is a fault (checked at its return; a watchdog '
-              "thread calls the hardware's on_error while one blocks past it; on a real-time "
-              'kernel set a few periods); 0 = off', default=0.2, min=0.0, max=1e3),
+              "thread calls the hardware's on_error while one blocks past it); 0 = off (the "
+              "hardware's own timeouts only, e.g. fjr/TopicBridge's realtime.sample_timeout_s)",
+              default=0.0, min=0.0, max=1e3),
     ParamSpec('fault_detection.frozen_periods', 'int', "a joint whose six measurements repeat "
               'bit for bit in this many consecutive samples is a fault (frozen encoder or '
               'bus; 0 = off)', default=0, min=0, max=1_000_000),
