@@ -95,10 +95,15 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         if manager is not None and manager.finished is None:
-            if rclpy.ok():
-                manager.on_shutdown()  # interrupted: 0 V on every motor, a final report
-            else:
-                manager.stop_hardware()  # the context is gone: 0 V on every motor at least
+            try:
+                # interrupted: 0 V on every motor, a final report -- unless the signal
+                # handler invalidates the context meanwhile (a race with rclpy.ok())
+                if rclpy.ok():
+                    manager.on_shutdown()
+                else:
+                    manager.stop_hardware()
+            except Exception:  # noqa: BLE001 - the context went away: 0 V at least
+                manager.stop_hardware()
         if recorder is not None:
             recorder.close()  # idempotent: interrupted, what arrived is kept
         flush_until = time.monotonic() + FLUSH_S  # what is in flight reaches its subscribers

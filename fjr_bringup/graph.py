@@ -296,8 +296,12 @@ def stop_graph(procs: Sequence[NodeProcess]) -> None:
     to it: on a loaded machine, hundreds of samples or commands. Stopping the plant alone
     first would let the controllers answer a spoofing publisher's samples meanwhile.)
     """
-    _stop_all([p for p in procs if p.name != 'recorder'])
-    _stop_all([p for p in procs if p.name == 'recorder'], STOP_GRACE_RECORDER_S)
+    recorders = [p for p in procs if p.name == 'recorder']
+    # With no recorder process of its own (composed lockstep), the recorder lives in the
+    # composed process: that one closes the bag, and gets the recorder's grace to do it.
+    _stop_all([p for p in procs if p.name != 'recorder'],
+              STOP_GRACE_S if recorders else STOP_GRACE_RECORDER_S)
+    _stop_all(recorders, STOP_GRACE_RECORDER_S)
 
 
 def _tail(path: Path, lines: int = 15) -> str:
