@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import threading
@@ -52,6 +53,18 @@ def bench_domain() -> Iterator[int]:
             handle.close()
         return
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {BENCH_DOMAINS.start}-{BENCH_DOMAINS.stop - 1}')
+
+
+def stop_processes(procs: list[subprocess.Popen], grace_s: float = 60.0) -> None:
+    """SIGTERM every process of ``procs``, then wait for each (SIGKILL after ``grace_s``)."""
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        try:
+            p.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 def best_of(fn: Callable[[], Any], repeat: int) -> float:

@@ -24,7 +24,7 @@ import sys
 import time
 from typing import Any
 
-from bench.common import bench_domain, log
+from bench.common import bench_domain, log, stop_processes
 
 DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
 JOINTS = ('joint1', 'joint2', 'joint3')
@@ -153,14 +153,7 @@ def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
                              capture_output=True, text=True, timeout=600, env=dict(os.environ))
         manager_code = procs[1].wait(120)
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(60)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes(procs)
     lines = [ln for ln in drv.stdout.splitlines() if ln.startswith('{')]
     if drv.returncode != 0 or not lines:
         raise RuntimeError(f'driver exited {drv.returncode}: {drv.stderr[-2000:]}')

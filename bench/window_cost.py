@@ -22,6 +22,8 @@ import subprocess
 import sys
 import tempfile
 
+from bench.common import stop_processes
+
 ROOT = Path(__file__).resolve().parents[1]
 DRIVER = ROOT / 'examples' / 'hardware_driver.py'
 JOINTS = ('joint1', 'joint2', 'joint3')
@@ -93,14 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         out = subprocess.run(cmd, capture_output=True, text=True, timeout=600,
                              env=dict(os.environ))
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(60)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes(procs)
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith('{')]
     if out.returncode != 0 or not lines:
         print(out.stderr[-3000:], file=sys.stderr)

@@ -45,7 +45,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import time
-from typing import Callable, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -213,23 +213,35 @@ class ControlLoop:
                               f'{self.sample.stamp_ns} ns')
         return self.write(time_ns, period_ns)
 
-    def read(self, time_ns: int, period_ns: int | None = None) -> JointSample:
-        """Phase 1: the hardware's sample of ``time_ns`` (checked: shape (n,), finite)."""
-        period = self.period_ns if period_ns is None else period_ns
-        self._t_read = time.perf_counter_ns()
+    def _hardware_call(self, what: str, time_ns: int, t_start_ns: int,
+                       call: Callable[..., Any], *args: Any) -> Any:
+        """``call(*args)``: the hardware's ``read`` or ``write`` (``what``) of ``time_ns``.
+
+        Watched by the watchdog while it runs and checked against the I/O deadline from
+        ``t_start_ns`` (``perf_counter_ns``) after it returned; an exception is a
+        ``<what>_error`` hardware fault (0 V on every motor), raised again.
+        """
         wd = self.watchdog
         try:
             if wd is not None:
-                wd.arm(f'hardware read at {time_ns} ns')
-            sample = self.hardware.read(time_ns, period)
+                wd.arm(f'hardware {what} at {time_ns} ns')
+            result = call(*args)
         except Exception as exc:
-            self._hardware_fault(f'hardware read failed at {time_ns} ns: '
-                                 f'{type(exc).__name__}: {exc}', 'read_error')
+            self._hardware_fault(f'hardware {what} failed at {time_ns} ns: '
+                                 f'{type(exc).__name__}: {exc}', f'{what}_error')
             raise
         finally:
             if wd is not None:
                 wd.disarm()
-        self._check_deadline(f'hardware read at {time_ns} ns', self._t_read)
+        self._check_deadline(f'hardware {what} at {time_ns} ns', t_start_ns)
+        return result
+
+    def read(self, time_ns: int, period_ns: int | None = None) -> JointSample:
+        """Phase 1: the hardware's sample of ``time_ns`` (checked: shape (n,), finite)."""
+        period = self.period_ns if period_ns is None else period_ns
+        self._t_read = time.perf_counter_ns()
+        sample = self._hardware_call('read', time_ns, self._t_read, self.hardware.read,
+                                     time_ns, period)
         problem, kind, joints = _sample_problem(sample, self.n)
         if not problem:
             problem, kind, joints = self._sequence_problem(sample)
@@ -309,20 +321,8 @@ class ControlLoop:
                     self.stats.zeroed[j] += 1
         if self.estop.engaged:
             self.v[:] = 0.0
-        wd = self.watchdog
-        t_write = time.perf_counter_ns()
-        try:
-            if wd is not None:
-                wd.arm(f'hardware write at {time_ns} ns')
-            self.hardware.write(time_ns, period, self.v)
-        except Exception as exc:
-            self._hardware_fault(f'hardware write failed at {time_ns} ns: '
-                                 f'{type(exc).__name__}: {exc}', 'write_error')
-            raise
-        finally:
-            if wd is not None:
-                wd.disarm()
-        self._check_deadline(f'hardware write at {time_ns} ns', t_write)
+        self._hardware_call('write', time_ns, time.perf_counter_ns(), self.hardware.write,
+                            time_ns, period, self.v)
         t_end = time.perf_counter_ns()
         latency = (self.clock_ns() - sample.stamp_ns if self.clock_ns is not None
                    else t_end - self._t_read)
