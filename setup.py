@@ -12,7 +12,7 @@ EXECUTABLES = {
     'plant': 'fjr_plant.node:main',
     'voltage_controller': 'fjr_controller.node:main',
     'trajectory': 'fjr_controller.trajectory_node:main',
-    'recorder': 'fjr_bringup.recorder:main',
+    'recorder': 'fjr_bag.recorder:main',
     'bringup': 'fjr_bringup.cli:run_main',
     'controller_manager': 'fjr_manager.node:main',
 }
@@ -20,8 +20,8 @@ EXECUTABLES = {
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=['fjr', 'fjr_plant', 'fjr_controller', 'fjr_msgs_py', 'fjr_hardware', 'fjr_manager',
-              'fjr_bringup'],
+    packages=['fjr', 'fjr_msgs_py', 'fjr_robot', 'fjr_plant', 'fjr_controller', 'fjr_hardware',
+              'fjr_manager', 'fjr_bag', 'fjr_sim', 'fjr_study', 'fjr_report', 'fjr_bringup'],
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

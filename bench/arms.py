@@ -11,9 +11,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from fjr_bringup.scenario import load_scenario, node_params
+from fjr_sim.scenario import load_scenario, node_params
 from fjr_plant.from_ros import plant_params_from_ros
-from fjr_plant.params import PlantParams
+from fjr_robot.params import PlantParams
 
 _PI2 = math.pi / 2
 #: (d, a, alpha, mass) per joint.

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from fjr_bringup.sweep import read_results
-from fjr_bringup.study_report import joints_of, worst
+from fjr_study.sweep import read_results
+from fjr_report.study_report import joints_of, worst
 
 CONTROLLERS = ('voltage', 'cascade', 'composite')
 NEEDS = {

@@ -19,10 +19,10 @@ import subprocess
 import sys
 import tempfile
 
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
 from fjr_bringup.rosenv import lease_domain, ros_env
-from fjr_bringup.scenario import load_scenario
+from fjr_sim.scenario import load_scenario
 
 INTRUDER = Path(__file__).resolve().parents[1] / 'test' / 'foreign_publisher.py'
 FLOODS = (('/joint_states', 3000, 'flood_states'),

@@ -27,9 +27,9 @@ from typing import Any
 import numpy as np
 
 from bench.common import ChildCpuSampler, children_rusage_s, log, ratio, rnd, summarize
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
-from fjr_bringup.scenario import load_scenario, Scenario
+from fjr_sim.scenario import load_scenario, Scenario
 
 PROGRESS_PERIOD_S = 0.5
 

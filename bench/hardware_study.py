@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from fjr_bringup.study_report import joints_of, worst
-from fjr_bringup.sweep import read_results
+from fjr_report.study_report import joints_of, worst
+from fjr_study.sweep import read_results
 
 #: law -> (scenario, --set overrides): the three laws of the study.
 REALISTIC = ('sensor.encoder_counts_per_rev=16384', 'sensor.noise_rad=1e-4',
@@ -44,8 +44,8 @@ IMG = Path(__file__).resolve().parents[1] / 'docs' / 'img'
 
 
 def _latency_run(job: tuple[str, float, float]) -> dict[str, Any]:
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import LatencyModel, simulate
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import LatencyModel, simulate
 
     law, lat, jit = job
     sid, sets = LAWS[law]

@@ -27,11 +27,11 @@ from typing import Any
 import numpy as np
 
 from bench.common import log, rnd
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
-from fjr_bringup.metrics import run_metrics
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import simulate
+from fjr_sim.metrics import run_metrics
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 UDP_PLUGIN = 'examples.udp_motor_board:UdpMotorBoard'

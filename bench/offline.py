@@ -1,4 +1,4 @@
-"""Section ``offline``: wall time of the offline simulator (``fjr_bringup.simulate``) for sim1,
+"""Section ``offline``: wall time of the offline simulator (``fjr_sim.simulate``) for sim1,
 split into the plant kernel and everything else, and plant-kernel scaling with joint count.
 
 Figures per run length L (simulated seconds):
@@ -25,8 +25,8 @@ from numba import njit
 
 from bench.arms import plant_params
 from bench.common import best_of, log, ratio, rnd
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import simulate
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate
 from fjr_plant.core import PlantCore
 from fjr_plant.model import PlantKernel, pack_plant, rk4_period_kernel
 
@@ -80,7 +80,7 @@ def kernel_loop_s(params: Any, steps: int, eps: float, repeat: int = 3) -> dict[
 
 def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
     """Microseconds per simulator step of each ingredient, timed in isolation."""
-    from fjr_bringup.bag_write import BagWriter
+    from fjr_bag.bag_write import BagWriter
     from fjr_controller.law import VoltageLaw
     from fjr_controller.trajectory import evaluate
     from fjr_msgs_py.cdr import ContractEncoder, encode_clock
@@ -203,7 +203,7 @@ def run(quick: bool) -> dict[str, Any]:
         row['ratio_to_3_joints'] = ratio(row['plant_kernel_us_per_step'], base)
     last = runs[-1]
     return {
-        'what': 'offline simulator sim1 (fjr_bringup.simulate.simulate): wall seconds per '
+        'what': 'offline simulator sim1 (fjr_sim.simulate.simulate): wall seconds per '
                 'simulated second; plant kernel alone (bare PlantKernel.step loop) vs total',
         'runs': runs,
         'per_step_breakdown_us': breakdown,

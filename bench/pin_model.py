@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from fjr_plant.params import ArmParams
+from fjr_robot.params import ArmParams
 
 
 def dh_placement(d: float, a: float, alpha: float) -> pin.SE3:

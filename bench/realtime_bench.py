@@ -28,11 +28,11 @@ from typing import Any
 import numpy as np
 
 from bench.common import log, rnd
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
-from fjr_bringup.metrics import run_metrics
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import LatencyModel, simulate
+from fjr_sim.metrics import run_metrics
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import LatencyModel, simulate
 
 LATENCIES_MS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.5)
 EPSILONS_S = (0.0005, 0.001, 0.002)

@@ -27,7 +27,7 @@ import time
 from typing import Any
 
 from bench.manager_bench import NO_THRESHOLDS
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 
 #: Poll period [s] of the manager's log, its memory and the bag's size.
 POLL_S = 0.5

@@ -41,8 +41,8 @@ def _timed(cmd: list[str], env: dict[str, str] | None = None) -> float:
 
 
 def _simulate(tmp: Path, quick: bool) -> dict[str, Any]:
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import simulate, simulate_to_bag
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import simulate, simulate_to_bag
 
     duration = '5' if quick else '20'
     out: dict[str, Any] = {'sim_s': float(duration)}

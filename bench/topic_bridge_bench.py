@@ -117,7 +117,7 @@ def manager_params(out_dir: Path, mode: str, duration: float,
     No recorder: the commands' only reader is the driver (``min_command_subscribers`` 0);
     the real-time thresholds off (0); ``manager`` adds or overrides manager parameters.
     """
-    from fjr_bringup.scenario import load_scenario, write_params_file
+    from fjr_sim.scenario import load_scenario, write_params_file
 
     params = load_scenario('sim1').node_params_for_graph()
     params.pop('plant')

@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.role == 'driver':
         return _driver_main(args)
-    from fjr_bringup.scenario import load_scenario, write_params_file
+    from fjr_sim.scenario import load_scenario, write_params_file
     from fjr_msgs_py.contract import controller_node_name
 
     params = load_scenario('sim1').node_params_for_graph()

@@ -93,7 +93,7 @@ class ToyBoard:
 
 
 def _full_board(scenario: str, mode: str) -> HardwareInterface:
-    from fjr_bringup.scenario import load_scenario
+    from fjr_sim.scenario import load_scenario
     from fjr_plant.hardware import SimPlant
 
     sc = load_scenario(scenario)

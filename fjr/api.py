@@ -15,8 +15,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from fjr_bringup.scenario import Scenario
-from fjr_bringup.simulate import LatencyModel
+from fjr_sim.scenario import Scenario
+from fjr_sim.simulate import LatencyModel
 
 __all__ = ['LatencyModel', 'Run', 'Scenario', 'TuneResult', 'load_scenario', 'read_run',
            'simulate', 'sweep', 'tune']
@@ -43,7 +43,7 @@ def load_scenario(name_or_path: str | Path, *, set: Iterable[str] | None = None,
     Returns
     -------
     Scenario
-        The resolved scenario (:class:`fjr_bringup.scenario.Scenario`; ``.with_sets`` makes
+        The resolved scenario (:class:`fjr_sim.scenario.Scenario`; ``.with_sets`` makes
         variants).
 
     Raises
@@ -51,7 +51,7 @@ def load_scenario(name_or_path: str | Path, *, set: Iterable[str] | None = None,
     fjr_bringup.errors.ScenarioError
         On an unknown scenario, file, node or parameter.
     """
-    from fjr_bringup.scenario import load_scenario as _load
+    from fjr_sim.scenario import load_scenario as _load
 
     return _load(str(name_or_path), list(set or ()), None if robot is None else str(robot))
 
@@ -72,7 +72,7 @@ class Run:
         The run description (scenario, controller, ε, parameters, latency).
     path : Path or None
         Where the run is stored (bag or record), None for a run kept in memory.
-    raw : fjr_bringup.bag_read.Run
+    raw : fjr_bag.bag_read.Run
         Every recorded array (velocities, torques, controller states, diagnostics).
     """
 
@@ -95,7 +95,7 @@ class Run:
 
     def metrics(self) -> dict[str, Any]:
         """The metrics of SPEC §5 (``metrics.json``): per joint under ``'joints'``."""
-        from fjr_bringup.metrics import run_metrics
+        from fjr_sim.metrics import run_metrics
         return run_metrics(self.raw)
 
     def claims(self) -> list[Any]:
@@ -103,12 +103,12 @@ class Run:
 
         Returns
         -------
-        list of fjr_bringup.claims.Claim
+        list of fjr_sim.claims.Claim
             ``.claim``, ``.scenario``, ``.holds`` (True, False or None: not judged) and
             ``.verdict``, ``.measured``. Claims comparing scenarios need several runs: see
-            :func:`fjr_bringup.claims.check_claims`.
+            :func:`fjr_sim.claims.check_claims`.
         """
-        from fjr_bringup.claims import check_claims
+        from fjr_sim.claims import check_claims
         m = self.metrics()
         return check_claims({str(m['scenario']): m})
 
@@ -144,7 +144,7 @@ class Run:
         matplotlib.figure.Figure or None
             None when the run lacks the data (``timing`` of an offline run).
         """
-        from fjr_bringup import figures
+        from fjr_report import figures
 
         if kind not in PLOT_KINDS:
             raise ValueError(f'kind: one of {", ".join(PLOT_KINDS)}, got {kind!r}')
@@ -214,8 +214,8 @@ def simulate(scenario: Scenario | str, *, duration: float | None = None,
     PlantDivergedError, NonFiniteOutputError
         When the run fails (with ``out``, what ran is written first).
     """
-    from fjr_bringup.simulate import progress_printer
-    from fjr_bringup.simulate import simulate as _simulate
+    from fjr_sim.simulate import progress_printer
+    from fjr_sim.simulate import simulate as _simulate
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sets = [*(set or ()), *([f'controller={controller}'] if controller else [])]
@@ -239,8 +239,8 @@ def simulate(scenario: Scenario | str, *, duration: float | None = None,
 
 def _in_memory(sc: Scenario, duration: float | None, progress: Any) -> Any:
     """The compiled lockstep run of ``simulate`` without files (the arrays its bag holds)."""
-    from fjr_bringup.fastsim import FailedRun, run_lockstep
-    from fjr_bringup.simulate import loop_settings, run_info, steps_for
+    from fjr_sim.fastsim import FailedRun, run_lockstep
+    from fjr_sim.simulate import loop_settings, run_info, steps_for
 
     d = sc.duration if duration is None else float(duration)
     try:
@@ -265,7 +265,7 @@ def read_run(path: str | Path) -> Run:
     fjr_bringup.errors.BagError
         If ``path`` holds no run.
     """
-    from fjr_bringup.record import read_any
+    from fjr_sim.record import read_any
     return Run(read_any(Path(path)))
 
 
@@ -300,7 +300,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
     """
     import pandas as pd
 
-    from fjr_bringup.sweep import make_study, run_study
+    from fjr_study.sweep import make_study, run_study
 
     study = make_study(scenario, robot=robot, sets=list(set or ()), duration=duration,
                        vary=list(vary), sample=list(sample), samples=samples, seed=seed,
@@ -311,7 +311,7 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
         with tempfile.TemporaryDirectory(prefix='fjr-sweep-') as tmp:
             rows = run_study(study, Path(tmp) / 'study', workers=workers,
                              scheduler=scheduler)
-    from fjr_bringup.sweep import columns
+    from fjr_study.sweep import columns
     return pd.DataFrame(rows, columns=columns(study, rows))
 
 
@@ -356,7 +356,7 @@ def tune(scenario: str, *, out: str | Path | None = None, **options: Any) -> Tun
     out : str or Path, optional
         Output directory holding the Optuna storage ``study.db`` (None: a temporary one).
     **options
-        The keywords of :func:`fjr_bringup.tune.tune`: ``controller``, ``search``
+        The keywords of :func:`fjr_study.tune.tune`: ``controller``, ``search``
         (``['kp=100:3000', 'ki=1:2000:log']``), ``sets``, ``robot``, ``duration``,
         ``objective``, ``penalty``, ``trials``, ``sampler`` (tpe, cmaes, random, qmc, de),
         ``pruner``, ``batch``, ``seed``, ``latency``, ``storage``, ``workers``, ``scheduler``.
@@ -367,7 +367,7 @@ def tune(scenario: str, *, out: str | Path | None = None, **options: Any) -> Tun
     """
     import pandas as pd
 
-    from fjr_bringup.tune import tune as _tune
+    from fjr_study.tune import tune as _tune
 
     def result(d: Path, keep: bool) -> TuneResult:
         s = _tune(scenario, d, **options)

@@ -1,5 +1,1 @@
-"""fjr_bringup."""
-
-from fjr_msgs_py.kernel_cache import purge_stale_kernels
-
-purge_stale_kernels()
+"""fjr_bringup: the ``fjr`` command line and process management (``fjr run``)."""

@@ -10,17 +10,17 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
-from fjr_bringup.cli_report import (add_compare_parser, add_export_parser, add_force,
+from fjr_report.cli_report import (add_compare_parser, add_export_parser, add_force,
                                    add_runs_arguments, prepare_out)
 from fjr_bringup.cli_bag import add_bag_parser
 from fjr_bringup.domain_cmd import add_domain_parser
 from fjr_bringup.errors import EXIT_USAGE, FjrError
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_bringup.readiness import add_ready_parser
+from fjr_study.readiness import add_ready_parser
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
 from fjr_controller.controllers import CONTROLLERS
-from fjr_bringup.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
+from fjr_sim.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 
 DEFAULT_OUT = Path('runs')
 
@@ -115,9 +115,9 @@ def _out_dir(args: argparse.Namespace, name: str) -> Path:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Offline simulation of a scenario (all sweep values for Sim 2)."""
-    from fjr_bringup.report import rows_report
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import LatencyModel, progress_printer, simulate, sweep_runs
+    from fjr_report.report import rows_report
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import LatencyModel, progress_printer, simulate, sweep_runs
 
     scenario = load_scenario(args.scenario, args.sets, args.robot)
     out = _out_dir(args, scenario.name)
@@ -148,8 +148,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     run (the varied values, every SPEC metric per joint, the claim verdicts, the wall time, or
     the run's error). Started again with the same arguments, it runs only what is missing.
     """
-    from fjr_bringup.pool import interruptible
-    from fjr_bringup.sweep import make_study, progress_line, run_study
+    from fjr_study.pool import interruptible
+    from fjr_study.sweep import make_study, progress_line, run_study
 
     interruptible()
     study = make_study(args.scenario, robot=args.robot, sets=args.sets, duration=args.duration,
@@ -185,8 +185,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     row per trial), DIR/convergence.png and DIR/tune.json. Query the trials with Optuna:
     optuna.load_study(study_name='fjr-tune', storage='sqlite:///DIR/study.db').
     """
-    from fjr_bringup.pool import interruptible
-    from fjr_bringup.tune import print_progress, tune
+    from fjr_study.pool import interruptible
+    from fjr_study.tune import print_progress, tune
 
     interruptible()
     out = _out_dir(args, f'tune-{Path(args.scenario).stem}-{args.controller or "voltage"}')
@@ -207,7 +207,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 def tune_text(summary: dict[str, Any], out: Path) -> str:
     """What ``fjr tune`` prints at the end: scores, gains, gains on a bound, files."""
-    from fjr_bringup.tune import search_space
+    from fjr_study.tune import search_space
 
     if summary['best'] is None:
         return f'tune: no trial finished; {out / "tune.json"}'
@@ -235,13 +235,13 @@ def _latency(args: argparse.Namespace) -> dict[str, float] | None:
 
 
 def cmd_urdf(args: argparse.Namespace) -> int:
-    """The arm as a URDF robot description (fjr_plant/urdf.py).
+    """The arm as a URDF robot description (fjr_robot/urdf.py).
 
     Links with their inertials, revolute joints, and the motors, joint springs and gears in a
     <ros2_control> block.
     """
-    from fjr_bringup.scenario import robot_params
-    from fjr_plant.urdf import to_urdf
+    from fjr_sim.scenario import robot_params
+    from fjr_robot.urdf import to_urdf
 
     text = to_urdf(robot_params(args.robot))
     if args.out is None:
@@ -257,8 +257,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     A study gets heatmaps over two varied parameters, lines over one, Monte-Carlo histograms.
     """
-    from fjr_bringup.report import report_text, stderr_progress, write_metrics_json
-    from fjr_bringup.study_report import is_study, study_text, write_study_report
+    from fjr_report.report import report_text, stderr_progress, write_metrics_json
+    from fjr_report.study_report import is_study, study_text, write_study_report
 
     studies = [d for d in args.dirs if is_study(d)]
     if studies:
@@ -277,7 +277,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     text, rows, _ = report_text(args.dirs)
     print(text)
     if args.out is not None:
-        from fjr_bringup.run_report import write_report
+        from fjr_report.run_report import write_report
         index = write_report(Path(args.out), args.dirs, text, rows, gif=not args.no_gif,
                              progress=progress)
         print(f'report written: {index}')

@@ -15,7 +15,7 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
     MCAP summary, indexes and metadata.yaml, which rosbags' AnyReader and the mcap
     library's readers open. The damaged bag is not modified. Prints what was salvaged.
     """
-    from fjr_bringup.bag_repair import recover_bag
+    from fjr_bag.bag_repair import recover_bag
 
     report = recover_bag(Path(args.dir), Path(args.out) if args.out else None)
     print(report.summary())

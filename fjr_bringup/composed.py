@@ -29,7 +29,7 @@ DRAIN_IDLE_S = 0.2
 
 #: Module of the plan -> the node class it runs.
 NODE_CLASSES = {
-    'fjr_bringup.recorder': ('fjr_bringup.recorder', 'Recorder'),
+    'fjr_bag.recorder': ('fjr_bag.recorder', 'Recorder'),
     'fjr_controller.trajectory_node': ('fjr_controller.trajectory_node', 'TrajectoryNode'),
     'fjr_manager.node': ('fjr_manager.node', 'ControllerManager'),
 }

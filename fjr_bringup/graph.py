@@ -24,8 +24,8 @@ from typing import IO, NamedTuple, Sequence
 
 from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
-from fjr_bringup.scenario import load_scenario, node_params, Scenario, write_params_file
-from fjr_bringup.simulate import controller_setting, run_info, steps_for
+from fjr_sim.scenario import load_scenario, node_params, Scenario, write_params_file
+from fjr_sim.simulate import controller_setting, run_info, steps_for
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
@@ -142,7 +142,7 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
         return ['--ros-args', '--params-file', str(params_file), '-r', f'__node:={node}']
 
     plan = GraphPlan()
-    plan.nodes.append(NodeLaunch('fjr_bringup.recorder', 'recorder', ros_args('recorder')))
+    plan.nodes.append(NodeLaunch('fjr_bag.recorder', 'recorder', ros_args('recorder')))
     if composed:  # no __node remap: it would rename the hosted controllers too
         plan.nodes.append(NodeLaunch('fjr_manager.node', MANAGER,
                                      ['--ros-args', '--params-file', str(params_file)]))
@@ -169,7 +169,7 @@ def manager_params_of(hardware: str | None, sets: Sequence[str]) -> dict[str, ob
     FjrError
         A parameter the manager does not declare (``hardware.params.*`` are passed through).
     """
-    from fjr_bringup.scenario import parse_set
+    from fjr_sim.scenario import parse_set
     from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
 
     out: dict[str, object] = {} if hardware is None else {'hardware.plugin': hardware}
@@ -416,9 +416,9 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     ``out``: the run directory (default :func:`default_graph_out`); ``report_dir``: also write
     the HTML/PNG report there. Returns the exit code.
     """
-    from fjr_bringup.bag_read import read_run
-    from fjr_bringup.metrics import run_metrics
-    from fjr_bringup.report import report_text
+    from fjr_bag.bag_read import read_run
+    from fjr_sim.metrics import run_metrics
+    from fjr_report.report import report_text
 
     scenario = load_scenario(scenario_id, sets, robot)
     if scenario.sweep() is not None:
@@ -443,7 +443,7 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     text, rows, _ = report_text([res.bag])
     print(text)
     if report_dir is not None:
-        from fjr_bringup.run_report import write_report
+        from fjr_report.run_report import write_report
         print(f'report: {write_report(Path(report_dir), [res.bag], text, rows)}')
     return 0
 

@@ -16,16 +16,16 @@ import sys
 import time
 from typing import Callable, TextIO
 
-from fjr_bringup import kernel_notice
-from fjr_bringup.kernel_notice import compile_notice
+from fjr_sim import kernel_notice
+from fjr_sim.kernel_notice import compile_notice
 
 __all__ = ['compile_notice', 'warm']
 
 
 def warm(stream: TextIO = sys.stderr) -> float:
     """Call every kernel once (compiling what the cache lacks); the wall time [s]."""
-    from fjr_bringup.fastsim import run_lockstep
-    from fjr_bringup.scenario import load_scenario
+    from fjr_sim.fastsim import run_lockstep
+    from fjr_sim.scenario import load_scenario
     from fjr_plant.core import PlantCore
 
     kernel_notice.mark_noticed()

@@ -9,9 +9,9 @@ A step k, as ros2_control's controller manager runs it::
 :meth:`ControlLoop.step` is that step; its three phases (:meth:`~ControlLoop.read`,
 :meth:`~ControlLoop.update`, :meth:`~ControlLoop.write`) are public for the callers that
 act between them (the manager waits for a reference window there in lockstep, the offline
-simulator calls its per-step hook). The offline simulator (``fjr_bringup.simulate``), the
+simulator calls its per-step hook). The offline simulator (``fjr_sim.simulate``), the
 latency emulator and the controller manager node (``fjr_manager.node``) all run this class;
-the compiled loop of ``fjr_bringup.fastsim`` is an optimisation of the same step, proven
+the compiled loop of ``fjr_sim.fastsim`` is an optimisation of the same step, proven
 identical by test.
 
 Lockstep (``hold_unanswered=False``): every controller answers every sample, with

@@ -11,8 +11,8 @@ from numba import njit
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.model import PlantKernel
-from fjr_plant.params import DivergenceBounds, PlantParams
-from fjr_plant.sensor import measure_kernel
+from fjr_robot.params import DivergenceBounds, PlantParams
+from fjr_robot.sensor import measure_kernel
 
 _BOUND_FIELDS = fields(DivergenceBounds)
 
@@ -110,7 +110,7 @@ class PlantCore:
     def measured(self) -> np.ndarray:
         """What the sensors report of the current state, shape (5n,).
 
-        The state itself when they are ideal (:mod:`fjr_plant.sensor`); computed once per step.
+        The state itself when they are ideal (:mod:`fjr_robot.sensor`); computed once per step.
         """
         if self._sensor.ideal:
             return self.x

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from fjr_plant.params import DisturbanceParams
+from fjr_robot.params import DisturbanceParams
 
 
 def disturbance(params: DisturbanceParams, t: float) -> float:

@@ -3,7 +3,7 @@
 The core is a recursive Newton–Euler algorithm (Luh–Walker–Paul form) expressed in the link
 frames: velocities and accelerations run outwards from the base, forces and moments run back
 inwards, and joint torque i is the moment about joint axis i (the z axis of frame i-1), with
-frame i = frame i-1 · Rz(q_i) · B_i (:class:`~fjr_plant.params.ArmParams`; DH: ``B_i = Tz(d)
+frame i = frame i-1 · Rz(q_i) · B_i (:class:`~fjr_robot.params.ArmParams`; DH: ``B_i = Tz(d)
 Tx(a) Rx(α)``). Gravity (magnitude ``arm.gravity``, along the world's -z) enters as an upward
 acceleration of the base.
 
@@ -14,7 +14,7 @@ Two layers:
   (see :func:`pack_arm`) and plain arrays.  The ``*_core`` kernels work in caller-provided
   buffers and never allocate, so they can be called from the
   plant integrator (:mod:`fjr_plant.model`) without overhead.
-* Typed Python wrappers taking :class:`~fjr_plant.params.ArmParams`:
+* Typed Python wrappers taking :class:`~fjr_robot.params.ArmParams`:
   :func:`rnea`, :func:`mass_matrix`, :func:`bias_forces`, :func:`gravity_torque` and
   :func:`forward_dynamics`.
 
@@ -32,10 +32,10 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
-from fjr_plant.params import ArmParams
+from fjr_robot.params import ArmParams
 
 #: Columns of the packed arm array, one row per joint i (frame i = frame i-1 · Rz(q_i) · B_i,
-#: see :class:`~fjr_plant.params.ArmParams`): the rotation of B_i row-major (R00 … R22), the
+#: see :class:`~fjr_robot.params.ArmParams`): the rotation of B_i row-major (R00 … R22), the
 #: origin of frame i from the origin of frame i-1 expressed in frame i (p*), the mass, the CoM
 #: in frame i, the inertia tensor about the CoM in frame i (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), and
 #: the unit vector opposite to gravity in frame 0 (the same in every row).  Kernels read only

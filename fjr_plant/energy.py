@@ -13,8 +13,8 @@ from numpy.typing import ArrayLike
 
 from fjr_plant.dynamics import mass_matrix
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.kinematics import com_positions
-from fjr_plant.params import PlantParams
+from fjr_robot.kinematics import com_positions
+from fjr_robot.params import PlantParams
 
 
 def mechanical_energy(params: PlantParams, x: ArrayLike) -> float:

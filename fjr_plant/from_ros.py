@@ -1,7 +1,7 @@
 """The plant's typed parameters from its flat ROS parameter values (``config/robot.yaml``).
 
 :func:`plant_params_from_ros` stands above both the parameter classes
-(:mod:`fjr_plant.params`) and the URDF reader (:mod:`fjr_plant.urdf`, which builds those
+(:mod:`fjr_robot.params`) and the URDF reader (:mod:`fjr_robot.urdf`, which builds those
 classes), so neither of them imports the other back.
 """
 
@@ -14,23 +14,23 @@ import numpy as np
 
 from fjr_msgs_py.params import with_defaults
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.node_params import PLANT_SPECS
-from fjr_plant.params import (_vec, ArmParams, DisturbanceParams, DivergenceBounds,
+from fjr_robot.node_params import PLANT_SPECS
+from fjr_robot.params import (_vec, ArmParams, DisturbanceParams, DivergenceBounds,
                               GEOMETRY_PARAMETER_NAMES, MotorParams, PlantParams,
                               ROBOT_PARAMETER_NAMES)
 
 
 def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
-    """Build :class:`~fjr_plant.params.PlantParams` from flat ROS parameter values.
+    """Build :class:`~fjr_robot.params.PlantParams` from flat ROS parameter values.
 
     Parameters
     ----------
     p : mapping
         Parameter name -> value, with every name of
-        :data:`~fjr_plant.params.ROBOT_PARAMETER_NAMES` (a value None counts as not set); with
+        :data:`~fjr_robot.params.ROBOT_PARAMETER_NAMES` (a value None counts as not set); with
         a non-empty ``robot_description`` (URDF text) the arm and the joint names come from it
-        and the :data:`~fjr_plant.params.GEOMETRY_PARAMETER_NAMES` must not be set. Parameters
-        with a default (:data:`~fjr_plant.node_params.PLANT_DEFAULTS`) are optional.
+        and the :data:`~fjr_robot.params.GEOMETRY_PARAMETER_NAMES` must not be set. Parameters
+        with a default (:data:`~fjr_robot.node_params.PLANT_DEFAULTS`) are optional.
 
     Raises
     ------
@@ -38,8 +38,8 @@ def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
         Naming the first missing or invalid parameter.
     """
     # numba-backed modules, imported when parameters are built (not to load a scenario)
-    from fjr_plant.sensor import SensorParams
-    from fjr_plant.urdf import arm_from_urdf, parse_urdf
+    from fjr_robot.sensor import SensorParams
+    from fjr_robot.urdf import arm_from_urdf, parse_urdf
 
     p = with_defaults(PLANT_SPECS, p)
     description = str(p.get('robot_description') or '')

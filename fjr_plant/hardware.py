@@ -31,9 +31,9 @@ from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterfa
                                     JointSample, param_value)
 from fjr_plant.core import PlantCore
 from fjr_plant.errors import PlantError
-from fjr_plant.node_params import PLANT_SPECS
+from fjr_robot.node_params import PLANT_SPECS
 from fjr_plant.from_ros import plant_params_from_ros
-from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, PlantParams
+from fjr_robot.params import GEOMETRY_PARAMETER_NAMES, PlantParams
 
 #: A real-time read this fraction of a period before a grid instant still takes it.
 TICK_TOLERANCE = 1e-6
@@ -62,7 +62,7 @@ def sim_plant_params(info: HardwareInfo) -> PlantParams:
             k in p for k in GEOMETRY_PARAMETER_NAMES):
         p['robot_description'] = info.robot_description
     if p.get('robot_description') and not any(k.startswith('motor.') for k in p):
-        from fjr_plant.urdf import motor_params_from_urdf, parse_urdf
+        from fjr_robot.urdf import motor_params_from_urdf, parse_urdf
         p.update(motor_params_from_urdf(parse_urdf(p['robot_description'])))
     if 'joint_names' not in p and not p.get('robot_description'):
         p['joint_names'] = list(info.joint_names)
@@ -119,7 +119,7 @@ class SimPlant(HardwareInterface):
     @property
     def robot_description(self) -> str:
         """The model as URDF (what the manager publishes on ``/robot_description``)."""
-        from fjr_plant.urdf import to_urdf
+        from fjr_robot.urdf import to_urdf
         return to_urdf(self.params)
 
     def on_deactivate(self) -> None:

@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike
 
 from fjr_plant.dynamics import ARM_COLS, forward_dynamics_core, pack_arm
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
-from fjr_plant.params import PlantParams
+from fjr_robot.params import PlantParams
 
 # Packed plant array: the ARM_COLS arm columns of fjr_plant.dynamics.pack_arm, then these.
 _R, _L, _KB, _KM, _J, _B, _GR, _K = range(ARM_COLS, ARM_COLS + 8)

@@ -38,7 +38,7 @@ from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_ST
 from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.estop import EmergencyStop
-from fjr_plant.urdf import to_urdf
+from fjr_robot.urdf import to_urdf
 from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
                               ForeignPublisher, PublisherGuard, watch)
 from fjr_msgs_py.params import node_help
@@ -48,7 +48,7 @@ from fjr_msgs_py.spin import realtime_priority, run_node
 from fjr_plant.core import PlantCore
 from fjr_plant.errors import (EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY, PlantDivergedError,
                               PlantError)
-from fjr_plant.node_params import PLANT_SPECS
+from fjr_robot.node_params import PLANT_SPECS
 from fjr_plant.from_ros import plant_params_from_ros
 
 #: Wall period [s] of the watchdog (start-up wait, lockstep retransmission and timeout).

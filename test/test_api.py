@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import fjr
-from fjr_bringup.bag_read import read_run as read_bag
+from fjr_bag.bag_read import read_run as read_bag
 from fjr_bringup.cli import main
 
 DURATION = 0.5
@@ -157,7 +157,7 @@ def test_report_compare_and_export_read_a_no_bag_run(cli_runs, tmp_path, capsys)
 
 
 def test_nothing_heavy_is_imported_for_help_or_a_scenario():
-    code = ('import sys, fjr_bringup.cli, fjr_bringup.scenario; '
+    code = ('import sys, fjr_bringup.cli, fjr_sim.scenario; '
             'print(sorted(m for m in ("numba", "optuna", "matplotlib", "rosbags", "pandas") '
             'if m in sys.modules))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
@@ -168,7 +168,7 @@ def test_nothing_heavy_is_imported_for_help_or_a_scenario():
 def test_a_run_that_must_compile_says_so_once(monkeypatch):
     import io
 
-    from fjr_bringup import kernel_notice
+    from fjr_sim import kernel_notice
 
     monkeypatch.setattr(kernel_notice, '_noticed', False)
     monkeypatch.setattr(kernel_notice, '_cached', lambda *a: False)
@@ -194,7 +194,7 @@ def test_labels_say_what_differs_from_the_scenario(tmp_path, capsys):
     assert 'overrides' not in plain.info and 'overrides' not in plain.metrics()
     casc = fjr.read_run(fjr.simulate('sim1', duration=0.2, controller='cascade',
                                      out=tmp_path / 'c', bag=False).path)
-    from fjr_bringup.labels import run_labels
+    from fjr_report.labels import run_labels
     assert run_labels([casc.raw]) == ['sim1 [cascade]']
 
 

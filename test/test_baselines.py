@@ -97,7 +97,7 @@ def test_tuning_rule_places_the_rigid_position_loop_poles():
 
 
 def test_scenario_fills_the_rule_unless_a_gain_is_given():
-    from fjr_bringup.scenario import load_scenario
+    from fjr_sim.scenario import load_scenario
 
     sc = load_scenario('sim1', ['controller=composite',
                                 'joint2_controller:cascade.kp_a_per_rad=7'])
@@ -108,10 +108,10 @@ def test_scenario_fills_the_rule_unless_a_gain_is_given():
 
 
 def test_graph_runs_a_baseline_bit_identically_to_simulate(tmp_path, ros_domain_id):
-    from fjr_bringup.bag_read import read_run
+    from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import simulate
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import simulate
 
     sc = load_scenario('sim1', ['controller=composite'])
     res = run_graph(sc, tmp_path / 'graph', duration=0.3, composed=True,
@@ -127,11 +127,11 @@ def test_tuning_improves_the_objective_and_its_params_file_runs_in_the_graph(tmp
                                                                             ros_domain_id):
     import json
 
-    from fjr_bringup.bag_read import read_run
+    from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import simulate
-    from fjr_bringup.tune import tune
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import simulate
+    from fjr_study.tune import tune
 
     summary = tune('sim1', tmp_path / 'tune', controller='composite', duration=0.5,
                    maxiter=2, popsize=3, seed=1, workers=1)

@@ -16,7 +16,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
-from fjr_bringup.bag_write import ROSBAGS_CLASSES, TYPESTORE
+from fjr_bag.bag_write import ROSBAGS_CLASSES, TYPESTORE
 from fjr_msgs_py import contract as c
 from fjr_msgs_py import convert
 from fjr_msgs_py.cdr import (
@@ -280,7 +280,7 @@ def test_plant_params_reject_joint_named_like_a_motor(joints: list) -> None:
     """Joints ['j', 'j_motor'] would put 'j_motor' twice in /joint_states, which every
     JointStateReader rejects (duplicate names): the plant refuses such joint names."""
     import dataclasses
-    from fjr_bringup.scenario import load_scenario
+    from fjr_sim.scenario import load_scenario
     from fjr_plant.errors import PlantParameterError
     good = load_scenario('sim1').plant_params()
     assert len(good.joint_names) == len(joints)

@@ -16,7 +16,7 @@ import sys
 
 import pytest
 
-from fjr_bringup.scenario import load_scenario
+from fjr_sim.scenario import load_scenario
 from fjr_msgs_py.cdr import encode_joint_state, JointStateReader
 from fjr_msgs_py.contract import qos_table, state_names
 

@@ -15,7 +15,7 @@ import sys
 
 import pytest
 
-from fjr_bringup.scenario import load_scenario, write_params_file
+from fjr_sim.scenario import load_scenario, write_params_file
 from fjr_msgs_py.contract import controller_node_name
 
 from conftest import stop_process

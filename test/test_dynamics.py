@@ -1,4 +1,4 @@
-"""Tests of fjr_plant.kinematics and fjr_plant.dynamics (rigid-body part of SPEC §1)."""
+"""Tests of fjr_robot.kinematics and fjr_plant.dynamics (rigid-body part of SPEC §1)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from numpy.testing import assert_allclose
 from fjr_plant import dynamics as dyn
 from fjr_plant.errors import PlantParameterError
 from fjr_plant.from_ros import plant_params_from_ros
-from fjr_plant.kinematics import com_positions, link_transforms
-from fjr_plant.params import ArmParams, PlantParams
+from fjr_robot.kinematics import com_positions, link_transforms
+from fjr_robot.params import ArmParams, PlantParams
 
 ROBOT_YAML = Path(__file__).resolve().parents[1] / 'config' / 'robot.yaml'
 G = 9.81

@@ -1,4 +1,4 @@
-"""The compiled offline loop (fjr_bringup.fastsim) against the step-by-step loop it replaces.
+"""The compiled offline loop (fjr_sim.fastsim) against the step-by-step loop it replaces.
 
 The step-by-step loop (``simulate_to_bag``) runs the very objects the nodes run; the compiled
 loop must write the same bag byte for byte, give the same Run as reading that bag back, and
@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fjr_bringup.bag_read import read_run
-from fjr_bringup.metrics import run_metrics
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import simulate, simulate_to_bag
+from fjr_bag.bag_read import read_run
+from fjr_sim.metrics import run_metrics
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate, simulate_to_bag
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_plant.errors import PlantDivergedError
 
@@ -67,8 +67,8 @@ def test_compiled_loop_writes_the_step_loops_bag(tmp_path, case):
 
 
 def test_run_from_arrays_equals_the_bag_read_back(tmp_path):
-    from fjr_bringup.fastsim import run_lockstep
-    from fjr_bringup.simulate import loop_settings, run_info
+    from fjr_sim.fastsim import run_lockstep
+    from fjr_sim.simulate import loop_settings, run_info
 
     sc = load_scenario('sim1', ['controller_state_every_n=4'])
     arrays = run_lockstep(sc, 300)
@@ -116,7 +116,7 @@ def test_no_bag_keeps_the_record_and_the_same_metrics(tmp_path):
 
 
 def test_no_bag_with_the_latency_emulator(tmp_path):
-    from fjr_bringup.simulate import LatencyModel
+    from fjr_sim.simulate import LatencyModel
 
     res = simulate(load_scenario('sim1'), tmp_path / 'run', 0.1, bag=False,
                    latency=LatencyModel(latency_s=3e-4, jitter_s=1e-4, seed=2))

@@ -16,18 +16,18 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from fjr_bringup.bag_read import BagRecoveredWarning, Run, read_run
-from fjr_bringup.cli_report import add_compare_parser, add_export_parser
-from fjr_bringup.compare import compare, compare_report
+from fjr_bag.bag_read import BagRecoveredWarning, Run, read_run
+from fjr_report.cli_report import add_compare_parser, add_export_parser
+from fjr_report.compare import compare, compare_report
 from fjr_bringup.errors import BagError
-from fjr_bringup.export import export_csv
-from fjr_bringup.figures import envelope, fig_timing
-from fjr_bringup.labels import run_labels
-from fjr_bringup.report import METRIC_COLUMNS, report_text
-from fjr_bringup.report_page import markdown_page, markdown_to_html
-from fjr_bringup.run_report import write_report
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import simulate
+from fjr_report.export import export_csv
+from fjr_report.figures import envelope, fig_timing
+from fjr_report.labels import run_labels
+from fjr_report.report import METRIC_COLUMNS, report_text
+from fjr_report.report_page import markdown_page, markdown_to_html
+from fjr_report.run_report import write_report
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate
 from fjr_controller.trajectory import evaluate
 
 DURATION = 0.3
@@ -301,7 +301,7 @@ def test_moving_window_of_a_ramp() -> None:
     """Mean, min and max over samples i−2 … i+1 of y = t: the ramp half a step back inside,
     near the ends the mean of the samples there are (no end value repeated into the mean);
     a voltage switching ±50 V every step has mean 0 away from the ends."""
-    from fjr_bringup.figures import moving_window
+    from fjr_report.figures import moving_window
 
     t = np.arange(10) * 0.01
     mean, lo, hi = moving_window(t, t, 0.04)
@@ -322,7 +322,7 @@ def test_voltage_overlay_keeps_a_smooth_run_visible_over_a_chattering_one(
     as recorded, and its colour is visible in the PNG."""
     import matplotlib.colors as mcolors
 
-    from fjr_bringup.figures import fig_overlay, save_figure
+    from fjr_report.figures import fig_overlay, save_figure
 
     base = read_run(runs['default'] / 'bag')
     t = np.arange(3000) * 1e-3  # 3 s of 1 ms steps: the chattering index is judged
@@ -353,7 +353,7 @@ def test_voltage_overlay_keeps_a_smooth_run_visible_over_a_chattering_one(
 
 def test_metrics_table_names_the_eps_of_a_sweep(runs: dict[str, Path]) -> None:
     """An ε sweep names ε in every row, 1 ms too (as its figures do), not just 'sim2'."""
-    from fjr_bringup.report import metrics_table
+    from fjr_report.report import metrics_table
 
     saved = json.loads((runs['default'] / 'metrics.json').read_text())
     rows = [dict(saved, scenario='sim2', control_period_s=eps) for eps in (0.001, 0.01)]
@@ -473,7 +473,7 @@ def test_export_csv_of_a_truncated_bag(runs: dict[str, Path], tmp_path: Path) ->
 
 def test_export_csv_diagnostics(tmp_path: Path) -> None:
     """A bag with /diagnostics gets diagnostics.csv: one row per status, a column per key."""
-    from fjr_bringup.bag_write import BagWriter, TYPESTORE
+    from fjr_bag.bag_write import BagWriter, TYPESTORE
     from fjr_msgs_py.cdr import encode_joint_state
     from fjr_msgs_py.contract import state_names
 
@@ -527,7 +527,7 @@ def test_figures_stay_readable_at_seven_joints(runs: dict[str, Path], tmp_path: 
     as at 3 joints, so nothing is squeezed."""
     import dataclasses
 
-    from fjr_bringup.figures import FIG_EXTRA_HEIGHT_IN, run_figures, save_figure
+    from fjr_report.figures import FIG_EXTRA_HEIGHT_IN, run_figures, save_figure
 
     run3 = read_run(runs['default'] / 'bag')
     names = [f'joint{i + 1}' for i in range(7)]

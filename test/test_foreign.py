@@ -11,7 +11,7 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 
 from conftest import stop_process, wait_for
-from fjr_bringup.record_filter import HOLD_PERIODS, StreamFilter
+from fjr_bag.record_filter import HOLD_PERIODS, StreamFilter
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, JOINT_STATES, command_topic
 from fjr_msgs_py.guard import PublisherGuard, UNKNOWN_NODE_NAME
@@ -189,17 +189,17 @@ def _intruder(env: dict[str, str], topic: str, rate: float, kind: str,
 
 
 def _statuses(bag: Path, name: str) -> list[tuple[int, str, dict[str, str]]]:
-    from fjr_bringup.bag_read import read_run
+    from fjr_bag.bag_read import read_run
     return [(d['level'], d['message'], d['values']) for d in read_run(bag).diagnostics
             if d['name'] == name]
 
 
 def test_lockstep_stops_on_a_spoofing_publisher_and_keeps_it_out_of_the_bag(tmp_path,
                                                                            ros_domain_id):
-    from fjr_bringup.bag_read import read_run
+    from fjr_bag.bag_read import read_run
     from fjr_bringup.errors import FjrError
     from fjr_bringup.rosenv import ros_env
-    from fjr_bringup.scenario import load_scenario
+    from fjr_sim.scenario import load_scenario
     from test_faults import GraphThread, plant_time, WAIT_S
 
     out = tmp_path / 'run'
@@ -229,7 +229,7 @@ def test_realtime_plant_zeroes_the_motor_and_stops_on_a_foreign_commander(tmp_pa
                                                                         ros_domain_id):
     from fjr_bringup.errors import FjrError
     from fjr_bringup.rosenv import ros_env
-    from fjr_bringup.scenario import load_scenario
+    from fjr_sim.scenario import load_scenario
     from test_faults import GraphThread, plant_time, WAIT_S
 
     out = tmp_path / 'run'
@@ -251,11 +251,11 @@ def test_realtime_plant_zeroes_the_motor_and_stops_on_a_foreign_commander(tmp_pa
 
 
 def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ros_domain_id):
-    from fjr_bringup.bag_read import read_run
+    from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
     from fjr_bringup.rosenv import ros_env
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import simulate
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import simulate
 
     env = ros_env(ros_domain_id)
     # The floods also subscribe /joint_states and the controller manager waits for the
@@ -283,10 +283,10 @@ def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ro
 def test_readers_skip_and_count_malformed_messages_in_a_bag(tmp_path):
     import warnings
 
-    from fjr_bringup.bag_read import BagMalformedWarning, read_run
-    from fjr_bringup.bag_write import BagWriter
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import run_info
+    from fjr_bag.bag_read import BagMalformedWarning, read_run
+    from fjr_bag.bag_write import BagWriter
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import run_info
     from fjr_msgs_py.cdr import encode_joint_state
 
     with BagWriter(tmp_path / 'bag', JOINTS) as bag:

@@ -29,7 +29,7 @@ from hypothesis import given, HealthCheck, settings, strategies as st
 from rclpy.context import Context
 from rclpy.publisher import Publisher
 
-from fjr_bringup.bag_write import TYPESTORE
+from fjr_bag.bag_write import TYPESTORE
 from fjr_msgs_py.cdr import decode_joint_state, encode_clock, encode_joint_state, JointStateReader
 from fjr_msgs_py.contract import motor_name, state_names, TRAJECTORY_TYPE
 from fjr_msgs_py.convert import MAX_FUTURE_NS, NS_PER_S
@@ -56,7 +56,7 @@ absurd = st.floats(1.01 * 1e9, 1e300).flatmap(lambda x: st.sampled_from([x, -x])
 @pytest.fixture(scope='module')
 def params_file(tmp_path_factory: pytest.TempPathFactory) -> str:
     """Sim 1's parameters for every node, renamed to the fuzz nodes' names."""
-    from fjr_bringup.scenario import load_scenario, write_params_file
+    from fjr_sim.scenario import load_scenario, write_params_file
     params = load_scenario('sim1').node_params_for_graph()
     renamed = {'/**': params.get('/**', {}),
                'fuzz_controller': params['joint2_controller'],

@@ -9,10 +9,10 @@ import time
 import numpy as np
 import pytest
 
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import simulate
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate
 
 DURATION = 0.3
 
@@ -106,7 +106,7 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, compos
     from rclpy.parameter_client import AsyncParameterClient
     from sensor_msgs.msg import JointState
 
-    from fjr_bringup.simulate import simulate_to_bag
+    from fjr_sim.simulate import simulate_to_bag
 
     out = tmp_path / 'run'
     # The tuner subscribes to /joint_states, and the plant waits for one subscriber more
@@ -193,7 +193,7 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, compos
 @pytest.mark.parametrize('name, value', [('kp', -5.0), ('u_max_v', 0.0), ('beta', 0.0),
                                          ('kb_hat_v_s_per_rad', -0.1), ('kd', 'fast')])
 def test_bad_gain_at_startup_exits_nonzero_naming_it(tmp_path, name, value):
-    from fjr_bringup.scenario import load_scenario, write_params_file
+    from fjr_sim.scenario import load_scenario, write_params_file
     params = load_scenario('sim1', [f'joint1_controller:{name}={value}']).node_params_for_graph()
     pfile = write_params_file(params, tmp_path / 'bad.yaml')
     proc = subprocess.run(
@@ -219,7 +219,7 @@ def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
 @pytest.mark.parametrize('module, param', [('fjr_plant.node', 'lockstep.command_timeout_s'),
                                            ('fjr_controller.node', 'kb_hat_v_s_per_rad'),
                                            ('fjr_controller.trajectory_node', 'omega_rad_per_s'),
-                                           ('fjr_bringup.recorder', 'bag_path')])
+                                           ('fjr_bag.recorder', 'bag_path')])
 def test_every_node_has_help(module, param):
     proc = subprocess.run([sys.executable, '-m', module, '--help'], capture_output=True,
                           text=True, timeout=120)
@@ -232,9 +232,9 @@ def test_every_node_has_help(module, param):
     ('fjr_plant.node', 'plant', 'motor.inductance_h', "'motor.inductance_h' is required"),
     ('fjr_controller.trajectory_node', 'trajectory', 'joint_names',
      "'joint_names' is required"),
-    ('fjr_bringup.recorder', 'recorder', 'bag_path', "'bag_path' is required")])
+    ('fjr_bag.recorder', 'recorder', 'bag_path', "'bag_path' is required")])
 def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, drop, match):
-    from fjr_bringup.scenario import load_scenario, write_params_file
+    from fjr_sim.scenario import load_scenario, write_params_file
     params = load_scenario('sim1').node_params_for_graph()
     params['recorder'] = {'joint_names': ['joint1', 'joint2', 'joint3'],
                           'bag_path': str(tmp_path / 'bag')}
@@ -252,10 +252,10 @@ def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, 
 def test_docs_parameter_tables_are_generated_from_the_specs():
     from pathlib import Path
 
-    from fjr_bringup.recorder_params import RECORDER_SPECS
+    from fjr_bag.recorder_params import RECORDER_SPECS
     from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
     from fjr_msgs_py.params import spec_table
-    from fjr_plant.node_params import PLANT_SPECS
+    from fjr_robot.node_params import PLANT_SPECS
     from fjr_manager.node_params import MANAGER_SPECS
     docs = Path(__file__).resolve().parents[1] / 'docs'
     readme = (docs / 'nodes.md').read_text()

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from fjr_bringup.bag_read import read_run
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import LatencyModel, simulate, simulate_to_bag
+from fjr_bag.bag_read import read_run
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import LatencyModel, simulate, simulate_to_bag
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import (md_filter_step, observer_gains, observer_step, received_voltage,
                                 VoltageLaw, VoltageLawParams)

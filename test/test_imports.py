@@ -2,7 +2,7 @@
 
 The graph is read from the source with :mod:`ast` (no module is imported), so it holds every
 import a module can make: module level, under ``TYPE_CHECKING`` and inside functions. A node
-is a module (``fjr_plant.urdf``; a package is its ``__init__``); importing ``a.b.c`` also
+is a module (``fjr_robot.urdf``; a package is its ``__init__``); importing ``a.b.c`` also
 runs ``a`` and ``a.b``, so an edge goes to each of them as well.
 """
 

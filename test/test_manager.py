@@ -9,11 +9,11 @@ import sys
 import numpy as np
 import pytest
 
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 from fjr_bringup.errors import FjrError
 from fjr_bringup.graph import manager_params_of, run_graph
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import simulate
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate
 
 DURATION = 0.2
 
@@ -73,7 +73,7 @@ def test_a_lockstep_manager_without_a_trajectory_node_says_so(ros_domain_id, tmp
     ``ros2 run fjr controller_manager`` with the scenario's params file (the hosted
     controllers' gains) and its own parameters qualified by its node name.
     """
-    from fjr_bringup.scenario import write_params_file
+    from fjr_sim.scenario import write_params_file
 
     pfile = write_params_file(load_scenario('sim1').node_params_for_graph(), tmp_path / 'p.yaml')
     cm = 'controller_manager:'

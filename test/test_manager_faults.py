@@ -18,10 +18,10 @@ import time
 import numpy as np
 import pytest
 
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 from fjr_bringup.errors import FjrError
 from fjr_bringup.graph import manager_params_of, run_graph
-from fjr_bringup.scenario import load_scenario
+from fjr_sim.scenario import load_scenario
 
 DURATION = 0.2
 AT = 50
@@ -69,7 +69,7 @@ def test_a_hardware_fault_ends_the_run_with_exit_7_naming_it(tmp_path, ros_domai
 
 def test_on_fault_hold_keeps_0_v_and_waits_until_stopped(tmp_path, ros_domain_id):
     """on_fault = hold: the manager reports, holds and waits; SIGINT ends it with exit 7."""
-    from fjr_bringup.scenario import write_params_file
+    from fjr_sim.scenario import write_params_file
 
     pfile = write_params_file(load_scenario('sim1').node_params_for_graph(), tmp_path / 'p.yaml')
     cm = 'controller_manager:'

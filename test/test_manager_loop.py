@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fjr_bringup.fastsim import run_lockstep
-from fjr_bringup.scenario import load_scenario
+from fjr_sim.fastsim import run_lockstep
+from fjr_sim.scenario import load_scenario
 from fjr_controller.trajectory import window_points
 from fjr_hardware.interface import HardwareError, HardwareInfo, HardwareInterface, JointSample
 from fjr_hardware.loader import (describe, HardwareConfigError, load_hardware, REGISTRY,
@@ -17,7 +17,7 @@ from fjr_manager.loop import ControlLoop, NonFiniteSampleError
 from fjr_manager.stats import ERROR, LoopStats, OK, Thresholds, verdict, WARN
 from fjr_msgs_py.reference import grid_window, ReferenceTrack
 from fjr_plant.hardware import SimPlant
-from fjr_plant.urdf import to_urdf
+from fjr_robot.urdf import to_urdf
 
 NAMES = ('joint1', 'joint2', 'joint3')
 PNS = 1_000_000

@@ -1,4 +1,4 @@
-"""``fjr ready`` (fjr_bringup/readiness.py): its plan, its suggestion, a yes and a no case."""
+"""``fjr ready`` (fjr_study/readiness.py): its plan, its suggestion, a yes and a no case."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from numpy.testing import assert_allclose
 import pytest
 
 from fjr_bringup.cli import main
-from fjr_bringup.readiness import Facts, hardware_settings, plan, smallest_inertias
-from fjr_bringup.scenario import load_scenario
+from fjr_study.readiness import Facts, hardware_settings, plan, smallest_inertias
+from fjr_sim.scenario import load_scenario
 
 
 def test_suggested_settings_use_the_smallest_link_inertia() -> None:

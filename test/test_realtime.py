@@ -16,10 +16,10 @@ import time
 import numpy as np
 import pytest
 
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 from fjr_bringup.errors import FjrError
 from fjr_bringup.graph import run_graph
-from fjr_bringup.scenario import load_scenario, write_params_file
+from fjr_sim.scenario import load_scenario, write_params_file
 from fjr_controller.law import VoltageLaw
 from fjr_controller.trajectory import window_points
 from fjr_msgs_py.cdr import encode_joint_state

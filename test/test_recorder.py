@@ -1,7 +1,7 @@
-"""Multi-process tests of the recorder node (``fjr_bringup.recorder``) with real rclpy.
+"""Multi-process tests of the recorder node (``fjr_bag.recorder``) with real rclpy.
 
 The recorder runs as a subprocess; this process publishes every stream topic of the contract
-at about 1 kHz and then reads the bag with rosbags (:mod:`fjr_bringup.bag_read`) and with the
+at about 1 kHz and then reads the bag with rosbags (:mod:`fjr_bag.bag_read`) and with the
 independent ``mcap`` / ``mcap_ros2`` readers. Every wait is a condition polled against a
 deadline; DDS traffic stays on loopback in a test-only domain.
 """
@@ -25,8 +25,8 @@ from rclpy.duration import Duration
 from rosbags.highlevel import AnyReader
 
 from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
-from fjr_bringup.bag_read import read_run
-from fjr_bringup.bag_write import ROSBAGS_CLASSES, TYPESTORE
+from fjr_bag.bag_read import read_run
+from fjr_bag.bag_write import ROSBAGS_CLASSES, TYPESTORE
 from fjr_msgs_py.contract import (
     CONTROLLER_STATE_FIELDS,
     DIAGNOSTICS,
@@ -84,7 +84,7 @@ def no_subscribers(graph: StreamGraph) -> bool:
 
 @pytest.fixture
 def start_recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Callable[..., RecorderProcess]]:
-    """Factory starting ``python -m fjr_bringup.recorder``; kills leftovers at teardown.
+    """Factory starting ``python -m fjr_bag.recorder``; kills leftovers at teardown.
 
     The recorder always gets ``min_publishers:=1`` so that :func:`wait_until_subscribed`
     can see, in its log, that it has discovered this process's publishers. The latched
@@ -98,7 +98,7 @@ def start_recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Callable[...,
         wait_for(lambda: no_subscribers(graph), START_TIMEOUT, 'an empty graph')
         graph.renew_latched()
         log = tmp_path / f'recorder{len(started)}.log'
-        args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
+        args = [sys.executable, '-m', 'fjr_bag.recorder', '--ros-args',
                 '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
                 '-p', 'min_publishers:=1', *STREAM_PUBLISHER_EXPECTED]
         for p in params:
@@ -305,7 +305,7 @@ def test_records_every_message_and_stops_at_stamp(graph: StreamGraph, start_reco
     assert stamps[RUN_INFO] == [(0, -1)]
     assert DIAGNOSTICS not in stamps
 
-    # fjr_bringup.bag_read.read_run: the run description and the arrays come back.
+    # fjr_bag.bag_read.read_run: the run description and the arrays come back.
     check_run(bag, steps, info)
 
     # The independent mcap readers: a summary, and every message decodes.

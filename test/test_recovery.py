@@ -1,7 +1,7 @@
-"""Recovery of bags the recorder could not close (SIGKILL): ``fjr_bringup.bag_read.read_run``.
+"""Recovery of bags the recorder could not close (SIGKILL): ``fjr_bag.bag_read.read_run``.
 
-fjr's bag writer (``fjr_bringup.bag_write.BagWriter``, its MCAP file by
-``fjr_bringup.mcap_write.ChunkedMcapWriter``, the bytes of the ``mcap`` library's Writer)
+fjr's bag writer (``fjr_bag.bag_write.BagWriter``, its MCAP file by
+``fjr_bag.mcap_write.ChunkedMcapWriter``, the bytes of the ``mcap`` library's Writer)
 collects messages in an in-memory chunk and writes the chunk to the file only once it holds
 more than ``2**20`` bytes (1 MiB, ``bag_write.MCAP_CHUNK_BYTES``); ``close`` writes the last
 chunk, the summary and then ``metadata.yaml``. Nothing is flushed per message, and even the
@@ -42,14 +42,14 @@ from rclpy.duration import Duration
 from rclpy.serialization import serialize_message
 
 from fjr_bringup import cli
-from fjr_bringup.bag_read import BagRecoveredWarning, read_run, Run
-from fjr_bringup.bag_recover import recover_mcap
-from fjr_bringup.bag_write import BagWriter, TYPESTORE
+from fjr_bag.bag_read import BagRecoveredWarning, read_run, Run
+from fjr_bag.bag_recover import recover_mcap
+from fjr_bag.bag_write import BagWriter, TYPESTORE
 from fjr_bringup.errors import BagError
-from fjr_bringup.report import find_bags
+from fjr_report.report import find_bags
 from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import simulate
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, DIAGNOSTICS, JOINT_STATES,
                                   REFERENCE, RUN_INFO, command_topic, contract_topics,
                                   controller_state_topic, state_names)
@@ -109,7 +109,7 @@ def message_extents(mcap_file: Path) -> list[Extent]:
     """Every message with the file offset of its record's end, in file order.
 
     Computed from the summary's chunk indexes and the message index records (mcap library)
-    and the MCAP record layout, independently of :func:`fjr_bringup.bag_recover.recover_mcap`.
+    and the MCAP record layout, independently of :func:`fjr_bag.bag_recover.recover_mcap`.
     """
     with mcap_file.open('rb') as f:
         summary = make_reader(f).get_summary()
@@ -466,14 +466,14 @@ def bag_dir(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Path]:
 
 @pytest.fixture
 def recorder(graph: StreamGraph, tmp_path: Path, bag_dir: Path) -> Iterator[RecorderProcess]:
-    """``python -m fjr_bringup.recorder`` with a run_info file, matched with ``graph``."""
+    """``python -m fjr_bag.recorder`` with a run_info file, matched with ``graph``."""
     wait_for(lambda: all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS),
              START_TIMEOUT, 'an empty graph (no recorder of a previous test)')
     graph.renew_latched()  # no reference window of an earlier test for this recorder
     info_file = tmp_path / 'run_info.json'
     info_file.write_text(json.dumps(RUN_INFO_DOC))
     bag, log = bag_dir, tmp_path / 'recorder.log'
-    args = [sys.executable, '-m', 'fjr_bringup.recorder', '--ros-args',
+    args = [sys.executable, '-m', 'fjr_bag.recorder', '--ros-args',
             '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
             '-p', f'run_info_file:={info_file}', '-p', 'min_publishers:=1',
             *STREAM_PUBLISHER_EXPECTED]

@@ -12,7 +12,7 @@ import yaml
 from numpy.testing import assert_allclose
 
 from fjr_bringup.errors import ScenarioError
-from fjr_bringup.scenario import (
+from fjr_sim.scenario import (
     SCENARIO_NAMES,
     Scenario,
     apply_sets,
@@ -24,9 +24,9 @@ from fjr_bringup.scenario import (
     parse_set,
     write_params_file,
 )
-from fjr_bringup.simulate import sweep_runs
+from fjr_sim.simulate import sweep_runs
 from fjr_plant.disturbance import disturbance, disturbance_at_step
-from fjr_plant.params import DisturbanceParams
+from fjr_robot.params import DisturbanceParams
 
 KB = 0.26
 JOINTS = ('joint1', 'joint2', 'joint3')

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from fjr_bringup.errors import ScenarioError
-from fjr_bringup.scenario import load_scenario
+from fjr_sim.scenario import load_scenario
 
 JOINTS = ('joint1', 'joint2', 'joint3')
 

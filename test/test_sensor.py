@@ -1,4 +1,4 @@
-"""The sensor model: quantisation, noise, velocities by differences (fjr_plant.sensor)."""
+"""The sensor model: quantisation, noise, velocities by differences (fjr_robot.sensor)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose
 import pytest
 
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.sensor import measure_kernel, SensorParams
+from fjr_robot.sensor import measure_kernel, SensorParams
 
 N = 3
 
@@ -72,10 +72,10 @@ def test_bad_sensor_parameters(kw, match):
 
 
 def test_graph_with_sensors_equals_simulate(tmp_path, ros_domain_id):
-    from fjr_bringup.bag_read import read_run
+    from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import simulate
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import simulate
 
     sc = load_scenario('sim1', ['sensor.encoder_counts_per_rev=4096',
                                 'sensor.velocity=difference', 'sensor.noise_rad=1e-4'])

@@ -19,7 +19,7 @@ import time
 
 import pytest
 
-from fjr_bringup.scenario import load_scenario, write_params_file
+from fjr_sim.scenario import load_scenario, write_params_file
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Bound [s] on start-up (import of rclpy and node construction, on a loaded machine).

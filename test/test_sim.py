@@ -17,14 +17,14 @@ from mcap.reader import make_reader
 from numpy.testing import assert_allclose, assert_array_equal
 from rosbags.highlevel import AnyReader
 
-from fjr_bringup.bag_read import Run, read_run
-from fjr_bringup.bag_write import TYPESTORE
-from fjr_bringup.claims import check_claims
+from fjr_bag.bag_read import Run, read_run
+from fjr_bag.bag_write import TYPESTORE
+from fjr_sim.claims import check_claims
 from fjr_bringup.cli import build_parser, main
 from fjr_bringup.errors import BagError, ScenarioError
-from fjr_bringup.metrics import joint_metrics, motor_velocity_bound, run_metrics
-from fjr_bringup.scenario import load_params_file, load_scenario
-from fjr_bringup.simulate import LatencyModel, SimResult, simulate
+from fjr_sim.metrics import joint_metrics, motor_velocity_bound, run_metrics
+from fjr_sim.scenario import load_params_file, load_scenario
+from fjr_sim.simulate import LatencyModel, SimResult, simulate
 from fjr_controller.law import VoltageLaw
 from fjr_controller.trajectory import evaluate
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE, RUN_INFO,

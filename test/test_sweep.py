@@ -14,9 +14,9 @@ import pytest
 
 from fjr_bringup.cli import main
 from fjr_bringup.errors import FjrError, ScenarioError
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import simulate
-from fjr_bringup.sweep import (make_study, parse_sample, parse_vary, read_results,
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate
+from fjr_study.sweep import (make_study, parse_sample, parse_vary, read_results,
                                run_study)
 
 DURATION = 0.2
@@ -160,7 +160,7 @@ def test_sweep_cli_and_study_report(tmp_path, capsys):
 
 
 def test_study_report_lines_and_histograms(tmp_path):
-    from fjr_bringup.study_report import write_study_report
+    from fjr_report.study_report import write_study_report
 
     run_study(make_study('sim1', duration=DURATION, vary=['kp=400,600'], bag=False),
               tmp_path / 'one', workers=1)

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from fjr_bringup.scenario import load_scenario
+from fjr_sim.scenario import load_scenario
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import SHAPES, TrajectoryParams, evaluate

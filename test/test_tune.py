@@ -20,7 +20,7 @@ import pytest
 from fjr_bringup.cli import main
 from test_sweep import dask_cluster  # noqa: F401, F811 - the fixture: a scheduler, a worker
 from fjr_bringup.errors import FjrError
-from fjr_bringup.tune import (Bound, parse_search, prune_threshold, search_space, storage_url,
+from fjr_study.tune import (Bound, parse_search, prune_threshold, search_space, storage_url,
                               tune)
 
 FAST = dict(duration=0.5, report_every_s=0.1)

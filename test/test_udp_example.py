@@ -10,10 +10,10 @@ import sys
 import numpy as np
 import pytest
 
-from fjr_bringup.bag_read import read_run
+from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import simulate
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate
 
 from conftest import stop_process
 

@@ -11,10 +11,10 @@ import pinocchio as pin  # the independent URDF consumer (a pinned test dependen
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fjr_bringup.scenario import load_scenario
+from fjr_sim.scenario import load_scenario
 from fjr_plant.dynamics import gravity_torque, mass_matrix
-from fjr_plant.kinematics import dh_transform
-from fjr_plant.urdf import link_frames, to_urdf
+from fjr_robot.kinematics import dh_transform
+from fjr_robot.urdf import link_frames, to_urdf
 
 
 
@@ -111,7 +111,7 @@ def _check_bag(bag, params) -> None:
 
 def test_offline_and_graph_bags_carry_the_urdf_and_tf(tmp_path, ros_domain_id):
     from fjr_bringup.graph import run_graph
-    from fjr_bringup.simulate import simulate
+    from fjr_sim.simulate import simulate
 
     sc = load_scenario('sim1')
     params = sc.plant_params()
@@ -153,7 +153,7 @@ def _pin_q(m, q):
 def _check_against_pinocchio(text: str, seed: int, configs: int = 30) -> None:
     """fjr's dynamics of the URDF equal pinocchio's, from the same text, to 1e-12."""
     from fjr_plant.dynamics import rnea
-    from fjr_plant.urdf import arm_from_urdf, parse_urdf
+    from fjr_robot.urdf import arm_from_urdf, parse_urdf
 
     names, arm = arm_from_urdf(parse_urdf(text), 9.81)
     m = pin.buildModelFromXML(text)
@@ -238,7 +238,7 @@ def test_random_urdf_chains_equal_pinocchio(seed):
 def test_fjr_urdf_round_trip_gives_the_dh_dynamics(model):
     """fjr's own URDF read back: the same arm (frames instead of DH), to rounding."""
     from fjr_plant.dynamics import rnea
-    from fjr_plant.urdf import arm_from_urdf, parse_urdf
+    from fjr_robot.urdf import arm_from_urdf, parse_urdf
 
     params, _ = model
     names, arm = arm_from_urdf(parse_urdf(to_urdf(params)), params.arm.gravity)
@@ -286,7 +286,7 @@ _BASE = ('<robot name="r"><link name="a"><inertial><mass value="1"/><inertia ixx
 ])
 def test_urdfs_fjr_cannot_model_are_refused(body, message):
     from fjr_plant.errors import UrdfError
-    from fjr_plant.urdf import arm_from_urdf, parse_urdf
+    from fjr_robot.urdf import arm_from_urdf, parse_urdf
 
     with pytest.raises(UrdfError, match=message):
         arm_from_urdf(parse_urdf(body))
@@ -322,7 +322,7 @@ def test_robot_description_and_dh_parameters_are_exclusive():
 
 def test_a_params_file_with_a_urdf_robot_replaces_robot_yaml(tmp_path):
     """tuned.yaml / params.yaml of a URDF run: read again on top of robot.yaml, same robot."""
-    from fjr_bringup.scenario import write_params_file
+    from fjr_sim.scenario import write_params_file
 
     sc = load_scenario('arm6')
     path = write_params_file(sc.params, tmp_path / 'again.yaml')
@@ -333,9 +333,9 @@ def test_a_params_file_with_a_urdf_robot_replaces_robot_yaml(tmp_path):
 
 def test_arm6_offline_and_graph_are_bit_identical(tmp_path, ros_domain_id):
     """Sim 1's controller on the six-joint URDF arm: graph = offline, /tf has the URDF's links."""
-    from fjr_bringup.bag import read_run
+    from fjr_bag.bag import read_run
     from fjr_bringup.graph import run_graph
-    from fjr_bringup.simulate import simulate
+    from fjr_sim.simulate import simulate
 
     sc = load_scenario('arm6')
     offline = simulate(sc, tmp_path / 'offline', 0.2).bag

@@ -1,0 +1,1 @@
+"""fjr_bag: recording (the recorder node) and the bag format (write, read, recover, /tf)."""

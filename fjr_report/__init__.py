@@ -1,0 +1,1 @@
+"""fjr_report: reports, figures, comparisons and exports of recorded runs."""

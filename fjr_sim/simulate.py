@@ -1,0 +1,386 @@
+"""Offline simulator: plant, one voltage law per joint and the trajectory in one process.
+
+It runs the very objects the nodes run (``PlantCore``, ``VoltageLaw``, ``trajectory.evaluate``
+and the contract's message builders), in the order the lockstep graph runs them, and records
+the same topics with the same stamps into a rosbag2 bag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import json
+import math
+from pathlib import Path
+import shutil
+import sys
+import time
+from typing import Any, Callable, TextIO, TYPE_CHECKING
+
+import numpy as np
+
+from fjr_bringup.errors import ScenarioError
+from fjr_sim.metrics import run_metrics
+from fjr_sim.scenario import node_params, Scenario, write_params_file
+from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
+from fjr_controller.trajectory import window_points, window_steps
+from fjr_msgs_py.cdr import ContractEncoder
+from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
+                                  command_topic, controller_state_topic)
+from fjr_msgs_py.convert import period_ns
+from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
+from fjr_hardware.interface import HardwareInfo, JointSample
+from fjr_manager.controllers import LawController, SharedReference
+from fjr_manager.loop import ControlLoop
+from fjr_plant.hardware import SimPlant
+
+if TYPE_CHECKING:
+    from fjr_bag.bag_read import Run
+
+ProgressFn = Callable[[int, int, float], None]
+
+
+def run_info(scenario: Scenario, mode: str, duration: float,
+             latency: 'LatencyModel | None' = None) -> dict[str, Any]:
+    """The run description recorded on ``/fjr/run_info`` (what reports need besides data)."""
+    names = scenario.joint_names
+    plant = scenario.plant_params()
+    info = {
+        'scenario': scenario.name,
+        'mode': mode,
+        'joint_names': list(names),
+        'control_period_s': scenario.control_period,
+        'duration_s': duration,
+        'controller': {j: scenario.controller_name(j) for j in names},
+        'u_max_v': {j: scenario.law_params(j).u_max for j in names},
+        'kb_hat_v_s_per_rad': {j: scenario.law_params(j).kb_hat for j in names},
+        'kb_v_s_per_rad': dict(zip(names, plant.motor.kb.tolist())),
+        'km_nm_per_a': plant.motor.km.tolist(),
+        'disturbance_amplitude_v': plant.disturbance.amplitude,
+        'params': scenario.node_params_for_graph(),
+    }
+    if scenario.overrides:
+        info['overrides'] = list(scenario.overrides)
+    if latency is not None:
+        info['latency'] = latency.as_dict()
+    return info
+
+
+def steps_for(duration: float, eps: float) -> int:
+    """Number of control periods N in a run of ``duration`` [s] (the run ends at t_N)."""
+    n = round(duration / eps)
+    if n < 1:
+        raise ScenarioError(f'duration {duration} s is shorter than one control period {eps} s')
+    return n
+
+
+@dataclass(frozen=True)
+class LatencyModel:
+    """How late commands take effect in an emulated real-time loop (``fjr simulate --latency``).
+
+    Every joint's command for sample k takes effect at t_k + d with d uniform in
+    [``latency_s``, ``latency_s`` + ``jitter_s``], drawn independently per joint and step
+    from a seeded generator, never before the joint's previous command; with probability
+    ``drop`` a joint's controller does not get sample k at all (it skips it: no step of its
+    law, the motor holds its voltage, and the next step's ε is the time since the last
+    sample it used) — as the real-time controller node does.
+
+    Attributes
+    ----------
+    latency_s, jitter_s : float
+        [s], >= 0 and finite.
+    drop : float
+        Probability in [0, 1).
+    seed : int
+    """
+
+    latency_s: float = 0.0
+    jitter_s: float = 0.0
+    drop: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ('latency_s', 'jitter_s'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ScenarioError(f'{name.replace("_s", "")}: must be finite and >= 0 s, '
+                                    f'got {value}')
+        if not 0.0 <= self.drop < 1.0:
+            raise ScenarioError(f'drop: must be in [0, 1), got {self.drop}')
+
+    def as_dict(self) -> dict[str, float]:
+        """For run_info."""
+        return {'latency_s': self.latency_s, 'jitter_s': self.jitter_s, 'drop': self.drop,
+                'seed': self.seed}
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Where a run went and what it measured."""
+
+    out_dir: Path
+    bag: Path | None
+    metrics: dict[str, Any]
+    wall_s: float
+    #: The run's arrays (what reading its bag or record back gives).
+    run: Run | None = None
+
+
+def controller_setting(scenario: Scenario, joint: str, name: str) -> Any:
+    """A controller parameter of the scenario, or its declared default."""
+    value = scenario.controller_params(joint).get(name)
+    if value is None:
+        value = next(s.default for s in CONTROLLER_SPECS if s.name == name)
+    return value
+
+
+def _checked(value: Any, where: str, specs: list[Any]) -> Any:
+    """A node parameter the simulator reads itself, checked as the node's descriptor does."""
+    spec = next(s for s in specs if s.name == where.split('.', 1)[1])
+    ok_type = (isinstance(value, int) and not isinstance(value, bool) if spec.type == 'int'
+               else isinstance(value, (int, float)) and not isinstance(value, bool))
+    if not ok_type or not (spec.min <= value <= spec.max):
+        raise ScenarioError(f'{where}: expected {spec.type} in [{spec.min}, {spec.max}], '
+                            f'got {value!r}')
+    return value
+
+
+def loop_settings(scenario: Scenario) -> tuple[int, list[int]]:
+    """The trajectory's window W [periods] and each controller's controller-state every-n."""
+    eps = scenario.control_period
+    tparams = node_params(scenario.params, 'trajectory')
+    W = window_steps(_checked(tparams.get('window_s', next(
+        s.default for s in TRAJECTORY_SPECS if s.name == 'window_s')), 'trajectory.window_s',
+        TRAJECTORY_SPECS), eps)
+    every = [_checked(controller_setting(scenario, j, 'controller_state_every_n'),
+                      f'{j}_controller.controller_state_every_n', CONTROLLER_SPECS)
+             for j in scenario.joint_names]
+    return W, every
+
+
+class _Emulation:
+    """The latency model's random draws, in the order the loop has always made them.
+
+    Per joint: the drop, then (if it answered) the delay.
+    """
+
+    def __init__(self, latency: LatencyModel, n: int) -> None:
+        self.model = latency
+        self.rng = np.random.default_rng(latency.seed)
+        self.delays: list[tuple[int, float]] = []  # (joint, delay [s]) of this step
+        self.last_apply = [0.0] * n
+
+
+class _EmulatedController(LawController):
+    """A law that skips a sample with probability ``drop`` and answers with a delay.
+
+    The controller side of :class:`LatencyModel`.
+    """
+
+    def __init__(self, law: Any, reference: SharedReference, j: int, emu: _Emulation) -> None:
+        super().__init__(law, reference, j)
+        self.emu = emu
+
+    def update(self, inputs: Any, reference: tuple[float, float], dt: float) -> float | None:
+        m, rng = self.emu.model, self.emu.rng
+        if m.drop and rng.random() < m.drop:
+            return None  # this controller skips the sample
+        v = super().update(inputs, reference, dt)
+        self.emu.delays.append((self.j, m.latency_s + (m.jitter_s * rng.random()
+                                                       if m.jitter_s else 0.0)))
+        return v
+
+
+class _DelayedSimPlant(SimPlant):
+    """SimPlant in simulated time whose commands take effect at t_k + their delay."""
+
+    def __init__(self, params: Any, eps: float, emu: _Emulation) -> None:
+        super().__init__()
+        self._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
+                                 joint_names=tuple(params.joint_names), control_period_s=eps,
+                                 mode='lockstep'), params)
+        self.emu = emu
+        self.pending: list[tuple[float, int, float]] = []
+        self.v_now = np.zeros(len(params.joint_names))
+
+    def read(self, time_ns: int, period_ns: int) -> JointSample:
+        core = self.core
+        if time_ns == (core.k + 1) * self.period_ns:
+            k, eps = core.k, core.eps
+            self.pending.sort(key=lambda e: e[0])
+            end = (k + 1) * eps
+            switches = [(at - k * eps, j, volts) for at, j, volts in self.pending if at < end]
+            self.pending = [e for e in self.pending if e[0] >= end]
+            self.v_now = core.advance(self.v_now, switches)
+        return self._sample(time_ns)
+
+    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
+        k_eps = self.core.k * self.core.eps
+        for j, d in self.emu.delays:
+            at = max(k_eps + d, self.emu.last_apply[j])
+            self.emu.last_apply[j] = at
+            self.pending.append((at, j, float(voltages[j])))
+        self.emu.delays.clear()
+
+
+def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
+                    progress: ProgressFn | None = None,
+                    latency: LatencyModel | None = None,
+                    before_step: Callable[[int, list[Any]], None] | None = None) -> float:
+    """Run one scenario offline, step by step, and record it; returns the loop's wall time [s].
+
+    This is the general loop (any latency model, a per-step hook); :func:`simulate` runs a
+    plain lockstep run through the compiled loop of :mod:`fjr_sim.fastsim` instead,
+    which writes the same bag byte for byte.
+
+    Each step is the control loop's (:class:`fjr_manager.loop.ControlLoop`, the controller
+    manager's): the ``fjr/SimPlant`` hardware's sample, each joint's law on that sample and
+    the reference sampled at its stamp, the write. Around it, as the lockstep graph does:
+    the trajectory's windows (published when the run enters the previous one), the sample,
+    the commands and the controller states every n-th step go into the bag. With
+    ``latency`` the commands take effect part-way through the period instead
+    (:class:`LatencyModel`). ``before_step(k, laws)`` is called before the laws answer
+    sample k (e.g. to replay a live gain change: assign ``laws[j].params``).
+    """
+    eps = scenario.control_period
+    duration = scenario.duration if duration is None else float(duration)
+    n_steps = steps_for(duration, eps)
+    names = scenario.joint_names
+    plant_params = scenario.plant_params()
+    traj = scenario.trajectory_params()
+    W, every = loop_settings(scenario)
+    pns = period_ns(eps)
+    enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
+    track = ReferenceTrack(names)
+    shared = SharedReference(track)
+    cmd_topics = [command_topic(j) for j in names]
+    cs_topics = [controller_state_topic(j) for j in names]
+    if latency is None:
+        hardware: SimPlant = SimPlant.from_params(plant_params, eps)
+        controllers = [LawController(scenario.law(j), shared, i) for i, j in enumerate(names)]
+    else:
+        emu = _Emulation(latency, len(names))
+        hardware = _DelayedSimPlant(plant_params, eps, emu)
+        controllers = [_EmulatedController(scenario.law(j), shared, i, emu)
+                       for i, j in enumerate(names)]
+    loop = ControlLoop(hardware, controllers, period_ns=pns, eps=eps,
+                       hold_unanswered=latency is not None)
+    laws = [c.law for c in controllers]
+    next_window = 0
+
+    def window(j: int) -> bytes:
+        pos, vel = window_points(traj, j * W, W + 1, eps)
+        win = grid_window(0, names, j * W, pns, pos, vel)
+        track.add(win)
+        return encode_window(win)
+
+    t0 = time.perf_counter()
+    from fjr_bag.bag_write import BagExtras, BagWriter
+
+    extras = BagExtras(plant_params, pns)
+    with BagWriter(bag_path, names) as bag:
+        bag.write_run_info(0, run_info(scenario, 'offline', duration, latency))
+        extras.write_description(bag)
+        for k in range(n_steps + 1):
+            stamp = k * pns
+            while next_window <= k // W + 1:  # as the trajectory node does on /clock
+                bag.write_step(0, ((REFERENCE, window(next_window)),))
+                next_window += 1
+            s = loop.read(stamp)
+            if k and progress is not None:
+                progress(k, n_steps, time.perf_counter() - t0)
+            msgs = [(JOINT_STATES, enc.state(stamp, s))]
+            if before_step is not None:
+                before_step(k, laws)
+            if not loop.update():
+                raise ScenarioError(f'no reference at step {k}')
+            answered = loop.write(stamp).answered
+            for j, c in enumerate(controllers):
+                if not answered[j]:
+                    continue
+                msgs.append((cmd_topics[j], enc.command(names[j], stamp, c.last.v)))
+                if every[j] and k % every[j] == 0:
+                    msgs.append((cs_topics[j], enc.controller_state(names[j], stamp, c.last)))
+            msgs.extend(extras.tf(k, stamp, s.theta.tolist()))
+            bag.write_step(stamp, msgs)
+    return time.perf_counter() - t0
+
+
+def progress_printer(label: str, stream: TextIO = sys.stderr,
+                     every_s: float = 1.0) -> ProgressFn:
+    """A progress callback printing one updating line at most every ``every_s`` wall seconds."""
+    state = {'next': every_s}
+
+    def show(k: int, n: int, wall: float) -> None:
+        if wall >= state['next'] or k == n:
+            state['next'] = wall + every_s
+            tty = stream.isatty()
+            end = '\n' if (k == n or not tty) else ''
+            stream.write(f'{chr(13) if tty else ""}{label}: step {k}/{n} '
+                         f'({100.0 * k / n:5.1f} %), {wall:6.1f} s wall{end}')
+            stream.flush()
+    return show
+
+
+def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
+             progress: ProgressFn | None = None, latency: LatencyModel | None = None, *,
+             bag: bool = True) -> SimResult:
+    """Simulate one scenario into ``out_dir``.
+
+    Writes ``params.yaml``, ``metrics.json`` and either the bag (``bag/``) or, with
+    ``bag=False``, the compact ``record.npz`` (:meth:`~fjr_sim.fastsim.SimArrays.save_npz`).
+    A lockstep run goes through the compiled loop and its metrics come from the arrays it
+    holds (the bag is not read back); with ``latency`` the step-by-step loop runs and the
+    metrics are read from its bag.
+
+    Raises
+    ------
+    PlantDivergedError, NonFiniteOutputError
+        When the run fails; what was run up to the failure is written first.
+    """
+    from fjr_sim.fastsim import FailedRun, run_lockstep, save_record, write_bag
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_params_file(scenario.node_params_for_graph(), out_dir / 'params.yaml')
+    bag_path = out_dir / 'bag'
+    duration = scenario.duration if duration is None else float(duration)
+    t0 = time.perf_counter()
+    if latency is not None:
+        simulate_to_bag(scenario, bag_path, duration, progress, latency)
+        from fjr_bag.bag_read import read_run
+        run = read_run(bag_path)
+        if not bag:
+            save_record(run, out_dir / 'record.npz')
+            shutil.rmtree(bag_path)
+    else:
+        W, every = loop_settings(scenario)
+        info = run_info(scenario, 'offline', duration)
+        error: Exception | None = None
+        try:
+            arrays = run_lockstep(scenario, steps_for(duration, scenario.control_period),
+                                  progress)
+        except FailedRun as failed:
+            arrays, error = failed.arrays, failed.error
+        run = arrays.to_run(info, bag_path, every)
+        if bag:
+            from fjr_bag.bag_write import BagWriter
+            with BagWriter(bag_path, scenario.joint_names) as writer:
+                write_bag(arrays, writer, scenario, info, W, every)
+        else:
+            save_record(run, out_dir / 'record.npz')
+        if error is not None:
+            raise error
+    wall = time.perf_counter() - t0
+    metrics = run_metrics(run)
+    metrics['wall_s'] = wall
+    (out_dir / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    return SimResult(out_dir, bag_path if bag else None, metrics, wall, run)
+
+
+def sweep_runs(scenario: Scenario) -> list[tuple[str, Scenario]]:
+    """``(sub-directory, scenario)`` per value of a declared sweep, or one run ``('', s)``."""
+    sweep = scenario.sweep()
+    if sweep is None:
+        return [('', scenario)]
+    name, values = sweep
+    return [(f'{name}_{v}', scenario.with_sets([f'{name}={v}'])) for v in values]

@@ -1,0 +1,1 @@
+"""fjr_study: studies of offline runs -- sweeps, tuning, readiness, their worker pool."""
