@@ -12,7 +12,7 @@ import math
 from typing import Any
 
 from fjr_sim.scenario import load_scenario, node_params
-from fjr_plant.from_ros import plant_params_from_ros
+from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.params import PlantParams
 
 _PI2 = math.pi / 2

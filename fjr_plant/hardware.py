@@ -32,7 +32,7 @@ from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterfa
 from fjr_plant.core import PlantCore
 from fjr_plant.errors import PlantError
 from fjr_robot.node_params import PLANT_SPECS
-from fjr_plant.from_ros import plant_params_from_ros
+from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.params import GEOMETRY_PARAMETER_NAMES, PlantParams
 
 #: A real-time read this fraction of a period before a grid instant still takes it.

@@ -49,7 +49,7 @@ from fjr_plant.core import PlantCore
 from fjr_plant.errors import (EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY, PlantDivergedError,
                               PlantError)
 from fjr_robot.node_params import PLANT_SPECS
-from fjr_plant.from_ros import plant_params_from_ros
+from fjr_robot.from_ros import plant_params_from_ros
 
 #: Wall period [s] of the watchdog (start-up wait, lockstep retransmission and timeout).
 WATCHDOG_PERIOD_S = 0.01

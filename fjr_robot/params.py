@@ -1,7 +1,7 @@
 """Frozen, validated parameter sets of the electro-mechanical plant (SPEC §1).
 
 All arrays have shape ``(n,)`` (one entry per joint) unless stated otherwise; SI units.
-The values live in ``config/robot.yaml``; :func:`fjr_plant.from_ros.plant_params_from_ros`
+The values live in ``config/robot.yaml``; :func:`fjr_robot.from_ros.plant_params_from_ros`
 builds these objects from the flat, dotted ROS parameter names used there (and by the plant
 node).
 """

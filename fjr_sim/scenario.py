@@ -39,7 +39,7 @@ from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.params import ParamSpec
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.from_ros import plant_params_from_ros
+from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.node_params import PLANT_SPECS
 from fjr_robot.params import GEOMETRY_PARAMETER_NAMES, PlantParams
 

@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 
 from fjr_plant import dynamics as dyn
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.from_ros import plant_params_from_ros
+from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.kinematics import com_positions, link_transforms
 from fjr_robot.params import ArmParams, PlantParams
 

@@ -24,7 +24,7 @@ from fjr_plant.model import (
     substeps,
     transmitted_torque,
 )
-from fjr_plant.from_ros import plant_params_from_ros
+from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.params import PlantParams
 
 ROBOT_YAML = Path(__file__).resolve().parents[1] / 'config' / 'robot.yaml'

@@ -307,7 +307,7 @@ def test_ros2_control_values_missing_or_inconsistent_are_refused(tmp_path):
 
 def test_robot_description_and_dh_parameters_are_exclusive():
     from fjr_plant.errors import PlantParameterError
-    from fjr_plant.from_ros import plant_params_from_ros
+    from fjr_robot.from_ros import plant_params_from_ros
 
     p = dict(load_scenario('arm6').params['plant'], **{'gravity_mps2': 9.81,
                                                      'integrator.max_substep_s': 1e-4})
