@@ -48,7 +48,7 @@ def load_scenario(name_or_path: str | Path, *, set: Iterable[str] | None = None,
 
     Raises
     ------
-    fjr_bringup.errors.ScenarioError
+    fjr_sim.errors.ScenarioError
         On an unknown scenario, file, node or parameter.
     """
     from fjr_sim.scenario import load_scenario as _load
@@ -209,7 +209,7 @@ def simulate(scenario: Scenario | str, *, duration: float | None = None,
 
     Raises
     ------
-    fjr_bringup.errors.ScenarioError
+    fjr_sim.errors.ScenarioError
         On a bad scenario or override.
     PlantDivergedError, NonFiniteOutputError
         When the run fails (with ``out``, what ran is written first).
@@ -262,7 +262,7 @@ def read_run(path: str | Path) -> Run:
 
     Raises
     ------
-    fjr_bringup.errors.BagError
+    fjr_bag.errors.BagError
         If ``path`` holds no run.
     """
     from fjr_sim.record import read_any
@@ -367,10 +367,14 @@ def tune(scenario: str, *, out: str | Path | None = None, **options: Any) -> Tun
     """
     import pandas as pd
 
+    from fjr_report.tune_report import write_convergence_figure
     from fjr_study.tune import tune as _tune
 
     def result(d: Path, keep: bool) -> TuneResult:
-        s = _tune(scenario, d, **options)
+        try:
+            s = _tune(scenario, d, **options)
+        finally:
+            write_convergence_figure(d)
         hist = pd.read_csv(d / 'history.csv')
         return TuneResult(s['best'], s['best_score'], s['start_score'], s['on_bound'], hist,
                           s, d if keep else None)

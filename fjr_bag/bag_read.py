@@ -15,7 +15,7 @@ import warnings
 
 import numpy as np
 
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 from fjr_msgs_py.cdr import decode_joint_state, decode_joint_states
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, motor_name, REFERENCE,
                                   RUN_INFO, command_topic, controller_state_topic)

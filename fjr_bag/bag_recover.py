@@ -24,7 +24,7 @@ from mcap.stream_reader import get_chunk_data_stream
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 
 from fjr_bag.bag_write import TYPESTORE
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 from fjr_bag.mcap_write import MCAP_MAGIC
 
 _RECORD_HEAD = struct.Struct('<BQ')      # opcode, record length (MCAP record framing)

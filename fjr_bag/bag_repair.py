@@ -19,7 +19,7 @@ from pathlib import Path
 
 from fjr_bag.bag_recover import recover_mcap, RecoveredMcap
 from fjr_bag.bag_write import BagWriter, TYPESTORE
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 from fjr_msgs_py.contract import command_topic, RUN_INFO, STRING_TYPE
 
 _COMMAND_SUFFIX = command_topic('x')[len('/x'):]  # '/voltage_command'

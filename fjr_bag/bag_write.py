@@ -26,7 +26,7 @@ import numpy as np
 from rosbags.typesys import get_typestore, Stores
 import yaml
 
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 from fjr_bag.mcap_write import ChunkedMcapWriter
 from fjr_msgs_py.contract import (contract_topics, QosSpec, ROBOT_DESCRIPTION, RUN_INFO,
                                   STRING_TYPE, TF, TopicSpec)

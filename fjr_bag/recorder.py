@@ -37,7 +37,8 @@ from fjr_bag.bag_write import BagWriter
 from fjr_bag.record_filter import StreamFilter
 from fjr_bag.record_health import LAG_WARN_S, RecordHealth
 from fjr_bag.recorder_params import EXECUTORS, RECORDER_SPECS
-from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
+from fjr_bag.errors import EXIT_RECORD_FAILED
+from fjr_msgs_py.errors import FjrError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
                               GUARD_SPECS, PublisherGuard, watch)
 from fjr_msgs_py.cdr import JointStateReader
@@ -132,7 +133,7 @@ def _extras(info: dict[str, Any] | None) -> Any:
     if not info or 'params' not in info or not info.get('control_period_s'):
         return None
     from fjr_bag.bag_write import BagExtras
-    from fjr_sim.scenario import plant_params_of
+    from fjr_robot.from_ros import plant_params_of
     try:
         params = plant_params_of(info['params'])
     except Exception:  # noqa: BLE001 - a run description without the arm: no /tf
@@ -584,7 +585,7 @@ def main(args: list[str] | None = None) -> int:
     -------
     int
         0 after a clean close, 2 if the recorder could not start (bad parameter),
-        :data:`~fjr_bringup.errors.EXIT_RECORD_FAILED` (9) if it could not write the bag
+        :data:`~fjr_bag.errors.EXIT_RECORD_FAILED` (9) if it could not write the bag
         (a full disk: the bag is left unfinalised, recoverable up to its last chunk).
     """
     # rclpy's own handlers would shut the context down at once, leaving nothing to drain:

@@ -186,21 +186,26 @@ def cmd_tune(args: argparse.Namespace) -> int:
     optuna.load_study(study_name='fjr-tune', storage='sqlite:///DIR/study.db').
     """
     from fjr_study.pool import interruptible
+    from fjr_report.tune_report import write_convergence_figure
     from fjr_study.tune import print_progress, tune
 
     interruptible()
     out = _out_dir(args, f'tune-{Path(args.scenario).stem}-{args.controller or "voltage"}')
     prepare_out(out, args.force, [Path(args.scenario)], resumable=True)
     sets = [s for s in args.sets if not s.startswith('controller=')]
-    summary = tune(args.scenario, out, robot=args.robot, sets=sets,
-                   controller=args.controller or 'voltage', search=args.search,
-                   duration=args.duration, objective=args.objective, penalty=args.penalty,
-                   penalty_weight=args.penalty_weight, trials=args.trials,
-                   sampler=args.sampler, pruner=args.pruner, batch=args.batch,
-                   report_every_s=args.report_every, max_chatter=args.max_chatter,
-                   latency=_latency(args), maxiter=args.maxiter, popsize=args.popsize,
-                   seed=args.seed, storage=args.storage, workers=args.workers,
-                   scheduler=args.scheduler, progress=None if args.quiet else print_progress)
+    try:
+        summary = tune(args.scenario, out, robot=args.robot, sets=sets,
+                       controller=args.controller or 'voltage', search=args.search,
+                       duration=args.duration, objective=args.objective, penalty=args.penalty,
+                       penalty_weight=args.penalty_weight, trials=args.trials,
+                       sampler=args.sampler, pruner=args.pruner, batch=args.batch,
+                       report_every_s=args.report_every, max_chatter=args.max_chatter,
+                       latency=_latency(args), maxiter=args.maxiter, popsize=args.popsize,
+                       seed=args.seed, storage=args.storage, workers=args.workers,
+                       scheduler=args.scheduler,
+                       progress=None if args.quiet else print_progress)
+    finally:  # what the tuning wrote (also when interrupted), drawn
+        write_convergence_figure(out)
     print(tune_text(summary, out))
     return 0
 

@@ -66,6 +66,18 @@ def with_defaults(specs: list[ParamSpec], values: Mapping[str, Any]) -> dict[str
     return {**{s.name: s.default for s in specs if s.default is not None}, **values}
 
 
+#: The block of a params file that every node reads.
+WILDCARD = '/**'
+
+#: A graph's parameters: node name -> flat (dotted) parameter name -> value.
+NodeParams = dict[str, dict[str, Any]]
+
+
+def node_params(params: NodeParams, node: str) -> dict[str, Any]:
+    """Effective parameters of one node: ``/**`` overlaid by the node's own block."""
+    return {**params.get(WILDCARD, {}), **params.get(node, {})}
+
+
 def wants_help(argv: list[str]) -> bool:
     """Whether a node's command line asks for help (``-h``/``--help`` before ``--ros-args``)."""
     own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]

@@ -1,22 +1,15 @@
 """Errors raised by the plant model (part of the public API)."""
 
 from fjr_msgs_py.exit_codes import ExitCode
+# the parameter errors are the robot's (fjr_robot.errors), re-exported: one family
+from fjr_robot.errors import PlantError, PlantParameterError, UrdfError
 
-
-class PlantError(Exception):
-    """Base class of every error raised by :mod:`fjr_plant`."""
-
-
-class PlantParameterError(PlantError, ValueError):
-    """A physical or integrator parameter is missing, of the wrong shape or out of range."""
+__all__ = ['EXIT_DIVERGED', 'EXIT_NO_COMMAND', 'EXIT_NOT_READY', 'PlantDivergedError',
+           'PlantError', 'PlantParameterError', 'UrdfError']
 
 
 class PlantDivergedError(PlantError, ArithmeticError):
     """The integrated state became non-finite or left its stated bounds."""
-
-
-class UrdfError(PlantParameterError):
-    """A robot description (URDF) cannot be read or is not a chain fjr can model."""
 
 
 #: Exit codes of the plant node (and of ``fjr simulate`` for a diverged run): aliases of

@@ -21,7 +21,7 @@ MAX_FRAMES = 80
 
 def arm_params(run: Run) -> Any:
     """The plant parameters of a run (from its run description), or None."""
-    from fjr_sim.scenario import plant_params_of
+    from fjr_robot.from_ros import plant_params_of
 
     params = run.info.get('params')
     if not params:

@@ -22,7 +22,7 @@ def prepare_out(out: Path | None, force: bool, inputs: Sequence[Path] = (),
     """
     import shutil
 
-    from fjr_bringup.errors import FjrError
+    from fjr_msgs_py.errors import FjrError
 
     if out is None or not out.exists():
         return

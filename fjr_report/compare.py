@@ -15,7 +15,7 @@ from typing import Any
 from fjr_bag.bag_read import Run
 from fjr_sim.claims import NOT_JUDGED
 from fjr_sim.record import read_any
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 from fjr_report.figures import fig_overlay, save_figure
 from fjr_report.labels import run_labels, slug
 from fjr_sim.metrics import run_metrics

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from fjr_sim.claims import Claim, check_claims, NOT_JUDGED
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 from fjr_sim.metrics import run_metrics
 from fjr_report.md import md_cell
 

@@ -12,8 +12,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from fjr_msgs_py.params import with_defaults
-from fjr_plant.errors import PlantParameterError
+from fjr_msgs_py.params import node_params, NodeParams, with_defaults
+from fjr_robot.errors import PlantParameterError
 from fjr_robot.node_params import PLANT_SPECS
 from fjr_robot.params import (_vec, ArmParams, DisturbanceParams, DivergenceBounds,
                               GEOMETRY_PARAMETER_NAMES, MotorParams, PlantParams,
@@ -97,3 +97,14 @@ def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
         if isinstance(exc, PlantParameterError):
             raise
         raise PlantParameterError(str(exc)) from exc
+
+
+def plant_params_of(params: NodeParams) -> PlantParams:
+    """The plant's parameters in a graph's ``params`` (the plant's defaults where unset).
+
+    Raises
+    ------
+    PlantParameterError
+        Naming the first missing or invalid parameter.
+    """
+    return plant_params_from_ros(node_params(params, 'plant'))

@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_plant.errors import PlantParameterError
+from fjr_robot.errors import PlantParameterError
 from fjr_robot.params import ArmParams
 
 

@@ -14,7 +14,7 @@ from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
-from fjr_plant.errors import PlantParameterError
+from fjr_robot.errors import PlantParameterError
 from fjr_robot.node_params import PLANT_DEFAULTS
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -24,7 +24,7 @@ import math
 from numba import njit
 import numpy as np
 
-from fjr_plant.errors import PlantParameterError
+from fjr_robot.errors import PlantParameterError
 from fjr_robot.node_params import PLANT_DEFAULTS
 
 VELOCITY_MODES = ('measured', 'difference')

@@ -36,7 +36,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_plant.errors import UrdfError
+from fjr_robot.errors import UrdfError
 from fjr_robot.kinematics import link_transforms, rz
 from fjr_robot.params import ArmParams, PLANT_DEFAULTS, PlantParams
 

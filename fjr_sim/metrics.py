@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from fjr_bag.bag_read import Run
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 
 #: Voltage jump [V] between consecutive steps counted by the chattering index.
 CHATTER_JUMP_V = 2.0

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from fjr_bag.bag_read import read_run, Run
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 
 RECORD_FILE = 'record.npz'
 _ARRAYS = ('theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current', 'joint_torque',

@@ -25,7 +25,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import yaml
 
-from fjr_bringup.errors import ScenarioError
+from fjr_sim.errors import ScenarioError
 from fjr_bag.recorder_params import RECORDER_SPECS
 from fjr_sim.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 from fjr_controller.errors import ControllerParameterError
@@ -37,19 +37,16 @@ from fjr_controller.params import (control_period_from_ros, law_params_from_ros,
                                    trajectory_params_from_ros)
 from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
-from fjr_msgs_py.params import ParamSpec
+from fjr_msgs_py.params import node_params, NodeParams, ParamSpec, WILDCARD
 from fjr_plant.errors import PlantParameterError
-from fjr_robot.from_ros import plant_params_from_ros
+from fjr_robot.from_ros import plant_params_of
 from fjr_robot.node_params import PLANT_SPECS
 from fjr_robot.params import GEOMETRY_PARAMETER_NAMES, PlantParams
 
-WILDCARD = '/**'
 SWEEP_NODE = 'fjr_sweep'
 #: Not a node either: ``fjr_scenario.base`` names the scenario a params file layers on.
 SCENARIO_NODE = 'fjr_scenario'
 SCENARIO_PARAMETERS = frozenset({'base'})
-
-NodeParams = dict[str, dict[str, Any]]
 
 #: Parameters every rclpy node has.
 COMMON_PARAMETERS = frozenset({'use_sim_time'})
@@ -307,22 +304,6 @@ def _accepts(params: NodeParams, node: str, name: str, joints: Iterable[str]) ->
     """Whether ``node`` sets or declares parameter ``name``."""
     known = known_parameters(node, joints)
     return name in node_params(params, node) or (known is not None and name in known)
-
-
-def node_params(params: NodeParams, node: str) -> dict[str, Any]:
-    """Effective parameters of one node: ``/**`` overlaid by the node's own block."""
-    return {**params.get(WILDCARD, {}), **params.get(node, {})}
-
-
-def plant_params_of(params: NodeParams) -> PlantParams:
-    """The plant's parameters in ``params`` (the plant node's defaults for what is unset).
-
-    Raises
-    ------
-    PlantParameterError
-        Naming the first missing or invalid parameter.
-    """
-    return plant_params_from_ros(node_params(params, 'plant'))
 
 
 def write_params_file(params: NodeParams, path: Path) -> Path:

@@ -18,7 +18,7 @@ from typing import Any, Callable, TextIO, TYPE_CHECKING
 
 import numpy as np
 
-from fjr_bringup.errors import ScenarioError
+from fjr_sim.errors import ScenarioError
 from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import node_params, Scenario, write_params_file
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS

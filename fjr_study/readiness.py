@@ -36,7 +36,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from fjr_bringup.errors import FjrError
+from fjr_msgs_py.errors import FjrError
 from fjr_sim.scenario import load_scenario, Scenario
 
 #: The θmd filter τ [s] and observer bandwidth ω_o [rad/s] suggested when a scenario has none

@@ -31,7 +31,9 @@ from typing import Any, Callable, Iterable, Iterator, Sequence, TextIO
 
 import numpy as np
 
-from fjr_bringup.errors import FjrError, ScenarioError
+from fjr_msgs_py.errors import FjrError
+
+from fjr_sim.errors import ScenarioError
 
 #: File of a study's definition (what resume compares).
 STUDY_FILE = 'sweep.json'

@@ -33,7 +33,8 @@ Storage and resume
     runs only the trials that are missing (a larger ``--trials`` extends the study); DE replays
     its generations from the stored scores. Written at the end (also when interrupted):
     ``DIR/tuned.yaml`` (the whole scenario as a params file with the best gains),
-    ``DIR/history.csv`` (one row per trial), ``DIR/convergence.png`` and ``DIR/tune.json``.
+    ``DIR/history.csv`` (one row per trial) and ``DIR/tune.json``; ``fjr tune`` then draws
+    ``DIR/convergence.png`` from them (:mod:`fjr_report.tune_report`).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ import time
 from typing import Any, Callable, Iterable, Iterator, Sequence
 import warnings
 
-from fjr_bringup.errors import FjrError
+from fjr_msgs_py.errors import FjrError
 
 #: Score of a trial whose run failed (diverged, non-finite law output, chattering for DE).
 FAILED_SCORE = 1e3
@@ -732,7 +733,7 @@ def _warm_up(base: Any) -> None:
 def _write_outputs(state: _State, base: Any, out_dir: Path, definition: dict[str, Any],
                    url: str, start: dict[str, float], kept: int,
                    interrupted: bool) -> dict[str, Any]:
-    """``tuned.yaml``, ``history.csv``, ``tune.json``, ``convergence.png``; the summary."""
+    """``tuned.yaml``, ``history.csv``, ``tune.json``; the summary (drawn by fjr_report)."""
     from fjr_sim.scenario import write_params_file
 
     trials = _order(state.finished)
@@ -761,8 +762,6 @@ def _write_outputs(state: _State, base: Any, out_dir: Path, definition: dict[str
         write_params_file(tuned.node_params_for_graph(), out_dir / 'tuned.yaml')
     write_history(out_dir / 'history.csv', trials, state.problem.names)
     (out_dir / 'tune.json').write_text(json.dumps(summary, indent=2))
-    if trials:
-        _convergence_figure(trials, summary, out_dir / 'convergence.png')
     return summary
 
 
@@ -787,36 +786,6 @@ def write_history(path: Path, trials: Sequence[Any], names: Sequence[str]) -> No
                         repr(best) if math.isfinite(best) else '',
                         *(repr(a.get(k, math.nan)) for k in HISTORY_COLUMNS[7:10]),
                         max(steps) if steps else '', repr(a['wall_s']), a['error']])
-
-
-def _convergence_figure(trials: Sequence[Any], summary: dict[str, Any], path: Path) -> None:
-    import numpy as np
-    from matplotlib.figure import Figure
-
-    from fjr_report.figures import save_figure
-
-    fig = Figure(figsize=(6.5, 3.4), layout='constrained')
-    ax = fig.add_subplot()
-    scores = np.array([t.user_attrs['score'] for t in trials])
-    complete = np.array([t.state.name == 'COMPLETE' for t in trials])
-    idx = np.arange(len(trials))
-    best = np.minimum.accumulate(np.where(complete, scores, np.inf))
-    ax.semilogy(idx[complete], scores[complete], '.', ms=4, alpha=0.5, label='trial')
-    if (~complete).any():
-        ax.semilogy(idx[~complete], scores[~complete], 'x', ms=4, alpha=0.5,
-                    label='pruned / failed (score when stopped)')
-    ax.semilogy(idx, best, lw=1.5, label='best so far')
-    if summary['start_score'] is not None:
-        ax.axhline(summary['start_score'], color='k', ls='--', lw=1,
-                   label="the scenario's own gains")
-    ax.set_xlabel('trial')
-    ax.set_ylabel(f'worst-joint {summary["objective"]}'
-                  + (' + penalty' if summary['penalty_weight'] else ''))
-    ax.set_title(f'fjr tune {summary["scenario"]} --controller {summary["controller"]} '
-                 f'--sampler {summary["sampler"]}', fontsize=9)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    save_figure(fig, path)
 
 
 def print_progress(line: str) -> None:

@@ -25,7 +25,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer as RosbagsWriter
 
 from fjr_bag.bag_recover import recover_mcap
 from fjr_bag.bag_write import BagWriter, ROS_DISTRO, TYPESTORE
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 from fjr_bag.mcap_write import ChunkedMcapWriter
 from fjr_msgs_py.cdr import encode_joint_state
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, contract_topics, JOINT_STATES,

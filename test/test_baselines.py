@@ -131,13 +131,14 @@ def test_tuning_improves_the_objective_and_its_params_file_runs_in_the_graph(tmp
     from fjr_bringup.graph import run_graph
     from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import simulate
+    from fjr_report.tune_report import write_convergence_figure
     from fjr_study.tune import tune
 
     summary = tune('sim1', tmp_path / 'tune', controller='composite', duration=0.5,
                    maxiter=2, popsize=3, seed=1, workers=1)
     assert summary['best_score'] < summary['start_score']
     assert json.loads((tmp_path / 'tune' / 'tune.json').read_text())['best'] == summary['best']
-    assert (tmp_path / 'tune' / 'convergence.png').stat().st_size > 1000
+    assert write_convergence_figure(tmp_path / 'tune').stat().st_size > 1000
     sc = load_scenario(str(tmp_path / 'tune' / 'tuned.yaml'))
     assert sc.law('joint2').params.kp == summary['best']['cascade.kp_a_per_rad']
     res = run_graph(sc, tmp_path / 'graph', duration=0.2, composed=True,

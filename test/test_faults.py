@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from fjr_bag.bag_read import read_run
-from fjr_bringup.errors import FjrError
+from fjr_msgs_py.errors import FjrError
 from fjr_bringup.graph import run_graph
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate
@@ -332,7 +332,7 @@ def test_realtime_emergency_stop_puts_every_motor_at_0_v_until_reset(tmp_path, r
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
-    from fjr_sim.scenario import plant_params_of
+    from fjr_robot.from_ros import plant_params_of
     from fjr_plant.core import PlantCore
 
     out = tmp_path / 'run'
@@ -403,7 +403,7 @@ def test_composed_run_on_a_full_disk_stops_with_the_recorders_code(tmp_path, ros
     """Lockstep, composed (the recorder in the control loop's process): the disk fills, the
     run ends at once with exit code 9 naming the bag, and the bag recovers to a prefix."""
     from fjr_bag.bag_repair import recover_bag
-    from fjr_bringup.errors import EXIT_RECORD_FAILED
+    from fjr_bag.errors import EXIT_RECORD_FAILED
 
     disk = tmp_path / 'disk'
     disk.mkdir()

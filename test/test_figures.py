@@ -19,7 +19,7 @@ from numpy.testing import assert_allclose
 from fjr_bag.bag_read import BagRecoveredWarning, Run, read_run
 from fjr_report.cli_report import add_compare_parser, add_export_parser
 from fjr_report.compare import compare, compare_report
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 from fjr_report.export import export_csv
 from fjr_report.figures import envelope, fig_timing
 from fjr_report.labels import run_labels

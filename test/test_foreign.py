@@ -197,7 +197,7 @@ def _statuses(bag: Path, name: str) -> list[tuple[int, str, dict[str, str]]]:
 def test_lockstep_stops_on_a_spoofing_publisher_and_keeps_it_out_of_the_bag(tmp_path,
                                                                            ros_domain_id):
     from fjr_bag.bag_read import read_run
-    from fjr_bringup.errors import FjrError
+    from fjr_msgs_py.errors import FjrError
     from fjr_bringup.rosenv import ros_env
     from fjr_sim.scenario import load_scenario
     from test_faults import GraphThread, plant_time, WAIT_S
@@ -227,7 +227,7 @@ def test_lockstep_stops_on_a_spoofing_publisher_and_keeps_it_out_of_the_bag(tmp_
 
 def test_realtime_plant_zeroes_the_motor_and_stops_on_a_foreign_commander(tmp_path,
                                                                         ros_domain_id):
-    from fjr_bringup.errors import FjrError
+    from fjr_msgs_py.errors import FjrError
     from fjr_bringup.rosenv import ros_env
     from fjr_sim.scenario import load_scenario
     from test_faults import GraphThread, plant_time, WAIT_S

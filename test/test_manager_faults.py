@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from fjr_bag.bag_read import read_run
-from fjr_bringup.errors import FjrError
+from fjr_msgs_py.errors import FjrError
 from fjr_bringup.graph import manager_params_of, run_graph
 from fjr_sim.scenario import load_scenario
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from fjr_bag.bag_read import read_run
-from fjr_bringup.errors import FjrError
+from fjr_msgs_py.errors import FjrError
 from fjr_bringup.graph import run_graph
 from fjr_sim.scenario import load_scenario, write_params_file
 from fjr_controller.law import VoltageLaw

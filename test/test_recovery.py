@@ -45,7 +45,7 @@ from fjr_bringup import cli
 from fjr_bag.bag_read import BagRecoveredWarning, read_run, Run
 from fjr_bag.bag_recover import recover_mcap
 from fjr_bag.bag_write import BagWriter, TYPESTORE
-from fjr_bringup.errors import BagError
+from fjr_bag.errors import BagError
 from fjr_report.report import find_bags
 from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
 from fjr_sim.scenario import load_scenario
@@ -743,7 +743,7 @@ def test_full_disk_stops_the_recorder_with_a_recoverable_bag(graph: StreamGraph,
                                                              tmp_path: Path) -> None:
     """The disk fills while the recorder writes its second chunk: it says so, naming the bag
     and the error, exits 9, and leaves a bag that reads up to its last complete chunk."""
-    from fjr_bringup.errors import EXIT_RECORD_FAILED
+    from fjr_bag.errors import EXIT_RECORD_FAILED
 
     published = publish(graph, 6000, lambda k: recorder.proc.poll() is None)
     assert recorder.proc.wait(timeout=FLUSH_TIMEOUT) == EXIT_RECORD_FAILED, recorder.output()

@@ -11,7 +11,7 @@ import pytest
 import yaml
 from numpy.testing import assert_allclose
 
-from fjr_bringup.errors import ScenarioError
+from fjr_sim.errors import ScenarioError
 from fjr_sim.scenario import (
     SCENARIO_NAMES,
     Scenario,

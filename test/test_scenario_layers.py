@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import pytest
 import yaml
 
-from fjr_bringup.errors import ScenarioError
+from fjr_sim.errors import ScenarioError
 from fjr_sim.scenario import load_scenario
 
 JOINTS = ('joint1', 'joint2', 'joint3')

@@ -21,7 +21,8 @@ from fjr_bag.bag_read import Run, read_run
 from fjr_bag.bag_write import TYPESTORE
 from fjr_sim.claims import check_claims
 from fjr_bringup.cli import build_parser, main
-from fjr_bringup.errors import BagError, ScenarioError
+from fjr_bag.errors import BagError
+from fjr_sim.errors import ScenarioError
 from fjr_sim.metrics import joint_metrics, motor_velocity_bound, run_metrics
 from fjr_sim.scenario import load_params_file, load_scenario
 from fjr_sim.simulate import LatencyModel, SimResult, simulate

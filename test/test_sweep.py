@@ -13,7 +13,8 @@ import sys
 import pytest
 
 from fjr_bringup.cli import main
-from fjr_bringup.errors import FjrError, ScenarioError
+from fjr_msgs_py.errors import FjrError
+from fjr_sim.errors import ScenarioError
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate
 from fjr_study.sweep import (make_study, parse_sample, parse_vary, read_results,

@@ -19,7 +19,7 @@ import pytest
 
 from fjr_bringup.cli import main
 from test_sweep import dask_cluster  # noqa: F401, F811 - the fixture: a scheduler, a worker
-from fjr_bringup.errors import FjrError
+from fjr_msgs_py.errors import FjrError
 from fjr_study.tune import (Bound, parse_search, prune_threshold, search_space, storage_url,
                               tune)
 
