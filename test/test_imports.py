@@ -1,5 +1,8 @@
 """The import graph of the package code: no circles, and the floors are kept.
 
+Each package imports only the packages below it (:data:`LAYERS`), holds at most
+:data:`MAX_PACKAGE_LINES` lines, and the controller side never reaches the plant.
+
 The graph is read from the source with :mod:`ast` (no module is imported), so it holds every
 import a module can make: module level, under ``TYPE_CHECKING`` and inside functions. A node
 is a module (``fjr_robot.urdf``; a package is its ``__init__``); importing ``a.b.c`` also
@@ -22,6 +25,45 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: Packages the controller side must never reach, by any chain of imports.
 PLANT_FREE = ('fjr_controller', 'fjr_hardware')
+#: What the controller side must not know: the plant, and the robot's parameters and
+#: description that it is built from (fjr_robot held them as part of fjr_plant once).
+PLANT_PACKAGES = ('fjr_plant', 'fjr_robot')
+
+#: The floors of the package code: each package and the packages it may import directly,
+#: the ground floor first. A package imports only what stands below it; none of this table's
+#: sets may hold a package listed after it (checked), so the packages form no circle.
+LAYERS: dict[str, frozenset[str]] = {
+    # the topic contract, CDR, parameter specs, exit codes, spinning: the ground floor
+    'fjr_msgs_py': frozenset(),
+    # the robot: parameter declaration and typed parameters, URDF, kinematics, sensors
+    'fjr_robot': frozenset({'fjr_msgs_py'}),
+    # the hardware interface of the controller manager
+    'fjr_hardware': frozenset({'fjr_msgs_py'}),
+    # the control laws, trajectories and their nodes: never the plant (PLANT_FREE)
+    'fjr_controller': frozenset({'fjr_msgs_py', 'fjr_hardware'}),
+    # the simulated plant: model, integrator, its node and its hardware plugin
+    'fjr_plant': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware'}),
+    # the controller manager (it knows the plant's divergence error and exit codes)
+    'fjr_manager': frozenset({'fjr_msgs_py', 'fjr_hardware', 'fjr_controller', 'fjr_plant'}),
+    # recording and the bag format
+    'fjr_bag': frozenset({'fjr_msgs_py', 'fjr_robot'}),
+    # scenarios, the offline simulator, metrics and claims
+    'fjr_sim': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware', 'fjr_controller',
+                          'fjr_plant', 'fjr_manager', 'fjr_bag'}),
+    # sweeps, tuning, readiness: studies of offline runs
+    'fjr_study': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware', 'fjr_controller',
+                            'fjr_plant', 'fjr_manager', 'fjr_bag', 'fjr_sim'}),
+    # reports, figures, comparisons and exports of recorded runs and studies
+    'fjr_report': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware', 'fjr_controller',
+                             'fjr_plant', 'fjr_manager', 'fjr_bag', 'fjr_sim', 'fjr_study'}),
+    # the `fjr` command and process management: the top floor
+    'fjr_bringup': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware', 'fjr_controller',
+                              'fjr_plant', 'fjr_manager', 'fjr_bag', 'fjr_sim', 'fjr_study',
+                              'fjr_report'}),
+}
+
+#: No package holds more lines than this (``cat PKG/*.py | wc -l``): a room a reader can see.
+MAX_PACKAGE_LINES = 2500
 
 
 @dataclass(frozen=True)
@@ -128,6 +170,25 @@ def chain_between(edges: list[Edge], start: str, prefix: str) -> list[Edge]:
     return []
 
 
+def layer_violations(edges: Iterable[Edge], layers: dict[str, frozenset[str]]) -> list[Edge]:
+    """The imports of one package by another that ``layers`` does not allow."""
+    bad = []
+    for e in edges:
+        source, target = e.source.partition('.')[0], e.target.partition('.')[0]
+        if source != target and target not in layers.get(source, frozenset()):
+            bad.append(e)
+    return bad
+
+
+def package_lines(root: Path) -> dict[str, int]:
+    """Lines of each top-level ``fjr_*`` package under ``root`` (as ``cat PKG/*.py | wc -l``)."""
+    lines: dict[str, int] = {}
+    for init in sorted(root.glob('fjr_*/__init__.py')):
+        lines[init.parent.name] = sum(path.read_bytes().count(b'\n')
+                                      for path in init.parent.rglob('*.py'))
+    return lines
+
+
 EDGES = import_edges(ROOT)
 
 
@@ -143,19 +204,43 @@ def test_package_code_has_no_import_circle():
     assert not cycle, 'an import circle:\n' + describe(cycle)
 
 
+def test_every_package_has_its_floor():
+    assert set(LAYERS) == {p.parent.name for p in ROOT.glob('fjr_*/__init__.py')}
+
+
+def test_the_floors_form_no_circle():
+    order = list(LAYERS)
+    for i, (package, below) in enumerate(LAYERS.items()):
+        above = below - set(order[:i])
+        assert not above, f'{package} may import {sorted(above)}, which stand above it'
+
+
+def test_each_package_imports_only_the_floors_below_it():
+    bad = layer_violations(EDGES, LAYERS)
+    assert not bad, 'imports running the wrong way (see LAYERS):\n' + describe(bad)
+
+
+@pytest.mark.parametrize('package', sorted(LAYERS))
+def test_no_package_exceeds_the_line_budget(package):
+    lines = package_lines(ROOT)[package]
+    assert lines <= MAX_PACKAGE_LINES, (
+        f'{package} holds {lines} lines (> {MAX_PACKAGE_LINES}): split it by concern')
+
+
 @pytest.mark.parametrize('package', PLANT_FREE)
-def test_controller_side_never_reaches_the_plant_statically(package):
+@pytest.mark.parametrize('plant', PLANT_PACKAGES)
+def test_controller_side_never_reaches_the_plant_statically(package, plant):
     for module in package_modules(ROOT):
         if module.partition('.')[0] == package:
-            chain = chain_between(EDGES, module, 'fjr_plant')
-            assert not chain, f'{module} reaches fjr_plant:\n' + describe(chain)
+            chain = chain_between(EDGES, module, plant)
+            assert not chain, f'{module} reaches {plant}:\n' + describe(chain)
 
 
 def test_controller_side_never_imports_the_plant():
     # at run time too: an import made by name (importlib) escapes the graph above
     code = ('import sys, fjr_controller.node, fjr_controller.trajectory_node, '
             'fjr_controller.law, fjr_controller.trajectory, fjr_hardware.interface; '
-            'bad = [m for m in sys.modules if m.startswith("fjr_plant")]; '
+            f'bad = [m for m in sys.modules if m.startswith({PLANT_PACKAGES!r})]; '
             'print(bad); sys.exit(1 if bad else 0)')
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=120, cwd=ROOT)
@@ -198,3 +283,19 @@ def test_a_planted_plant_import_is_found(tmp_path):
     chain = chain_between(edges, 'fjr_controller.law', 'fjr_plant')
     assert [e.target for e in chain][-1].startswith('fjr_plant')
     assert chain[0].source == 'fjr_controller.law'
+
+
+def test_a_planted_wrong_way_import_and_a_big_package_are_found(tmp_path):
+    edges = _plant(tmp_path, {
+        'fjr_low/__init__.py': '',
+        'fjr_low/util.py': 'def f():\n    from fjr_top.cli import main\n',  # runs back up
+        'fjr_top/__init__.py': '',
+        'fjr_top/cli.py': 'from fjr_low.util import f\n' + 'x = 1\n' * 20,
+    })
+    layers = {'fjr_low': frozenset(), 'fjr_top': frozenset({'fjr_low'})}
+    bad = layer_violations(edges, layers)
+    assert [(e.source, e.target) for e in bad] == [('fjr_low.util', 'fjr_top'),
+                                                   ('fjr_low.util', 'fjr_top.cli')]
+    assert 'fjr_low/util.py:2' in describe(bad)
+    assert layer_violations([e for e in edges if e.source != 'fjr_low.util'], layers) == []
+    assert package_lines(tmp_path) == {'fjr_low': 2, 'fjr_top': 21}
