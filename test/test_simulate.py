@@ -1,8 +1,9 @@
-"""End-to-end tests of the offline simulator, its bag, metrics, claims and the ``fjr`` CLI."""
+"""End-to-end tests of the offline simulator (fjr_sim/simulate.py): its outputs, its bag (read
+with rosbags, the independent mcap reader and read_run), determinism and the latency emulator.
+"""
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import warnings
@@ -19,11 +20,10 @@ from rosbags.highlevel import AnyReader
 
 from fjr_bag.bag_read import Run, read_run
 from fjr_bag.bag_write import TYPESTORE
-from fjr_sim.claims import check_claims
-from fjr_bringup.cli import build_parser, main
+from fjr_bringup.cli import main
 from fjr_bag.errors import BagError
 from fjr_sim.errors import ScenarioError
-from fjr_sim.metrics import joint_metrics, motor_velocity_bound, run_metrics
+from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import load_params_file, load_scenario
 from fjr_sim.simulate import LatencyModel, SimResult, simulate
 from fjr_controller.law import VoltageLaw
@@ -33,11 +33,11 @@ from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFEREN
                                   state_names)
 from fjr_msgs_py.convert import stamp_to_ns
 from fjr_msgs_py.reference import decode_window
-from fjr_plant.core import PlantCore
+from sim_cases import JOINTS
+
 
 DURATION = 0.2
 N_STEPS = 200  # 0.2 s at eps = 1 ms
-JOINTS = ['joint1', 'joint2', 'joint3']
 CMD_TOPICS = [command_topic(j) for j in JOINTS]
 CS_TOPICS = [controller_state_topic(j) for j in JOINTS]
 #: Topics with one message per control step, stamped t_k.
@@ -512,323 +512,10 @@ def test_cli_bad_latency_is_a_usage_error(tmp_path: Path, capsys: pytest.Capture
     assert not out.exists()
 
 
-def test_plant_advance_switch_limits() -> None:
-    """A switch at offset 0 is the new voltage held over the period, one at offset ε the old
-    one (bit for bit); offsets outside [0, ε] are clipped to it."""
-    s = load_scenario('sim1')
-    params, eps = s.plant_params(), s.control_period
-    warm = PlantCore(params, eps)
-    for _ in range(30):
-        warm.advance(np.array([5.0, -3.0, 2.0]))
-    v_old, v_new = np.array([5.0, -3.0, 2.0]), np.array([-4.0, 6.0, 1.5])
-
-    def step(v: np.ndarray, switches: list[tuple[float, int, float]] = ()) -> tuple[
-            bytes, np.ndarray]:
-        core = PlantCore(params, eps, x0=warm.x)
-        v_end = core.advance(v, switches)
-        assert core.k == 1
-        return core.x.tobytes(), v_end
-
-    def all_at(offset: float) -> list[tuple[float, int, float]]:
-        return [(offset, j, float(v_new[j])) for j in range(3)]
-
-    held_new, v = step(v_new)
-    assert_array_equal(v, v_new)
-    held_old, v = step(v_old)
-    assert_array_equal(v, v_old)
-    assert held_new != held_old
-    for offset in (0.0, -1e-3, -1.0):  # at the start, or clipped to it
-        x, v = step(v_old, all_at(offset))
-        assert x == held_new, offset
-        assert_array_equal(v, v_new)
-    for offset in (eps, 1.5 * eps, 1.0):  # at the end, or clipped to it
-        x, v = step(v_old, all_at(offset))
-        assert x == held_old, offset
-        assert_array_equal(v, v_new)  # in force from t_{k+1} on
-    mid, v = step(v_old, all_at(0.5 * eps))
-    assert mid not in (held_new, held_old)
-    assert_array_equal(v, v_new)
-    # One joint's switch at 0 is that joint's new voltage held; a later switch at the same
-    # instant overrides an earlier one.
-    v_one = v_old.copy()
-    v_one[1] = v_new[1]
-    assert step(v_old, [(0.0, 1, 99.0), (0.0, 1, float(v_new[1]))])[0] == step(v_one)[0]
-
-
 def test_simulate_refuses_existing_bag(tmp_path: Path) -> None:
     (tmp_path / 'o' / 'bag').mkdir(parents=True)
     with pytest.raises(BagError, match='exists already'):
         simulate(load_scenario('sim1'), tmp_path / 'o', duration=0.01)
-
-
-def test_read_run_rejects_non_bags(tmp_path: Path) -> None:
-    with pytest.raises(BagError):
-        read_run(tmp_path)
-
-
-# -- the CLI -----------------------------------------------------------------------------------
-
-def test_cli_simulate_and_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / 'cli'
-    assert main(['simulate', 'sim1', '--duration', '0.05', '--out', str(out), '--quiet']) == 0
-    text = capsys.readouterr().out
-    assert 'sim1: 0.05 s simulated' in text
-    assert (out / 'bag' / 'metadata.yaml').is_file()
-    assert json.loads((out / 'metrics.json').read_text())['samples'] == 51
-    assert main(['report', str(out)]) == 0
-    rep = capsys.readouterr().out
-    assert '## Metrics (SPEC §5)' in rep and "## The paper's claims (SPEC §6)" in rep
-    assert '| run | joint | max' in rep and 'RMS e [rad]' in rep
-    assert '| scenario | claim | verdict | measured |' in rep
-    for j in JOINTS:
-        assert f'| sim1 | {j} |' in rep
-    assert '**holds**' in rep or '**does not hold**' in rep
-    # the stored metrics and the report agree on joint 2's max error
-    m = json.loads((out / 'metrics.json').read_text())['joints']['joint2']
-    assert f"{m['max_abs_error_rad']:.4f}" in rep.split('| sim1 | joint2 |')[1].split('\n')[0]
-    json_out = tmp_path / 'm.json'
-    assert main(['report', str(out), '--json', str(json_out)]) == 0
-    rows = json.loads(json_out.read_text())
-    assert len(rows) == 1 and rows[0]['scenario'] == 'sim1'
-
-
-def test_cli_simulate_sim2_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / 'sweep'
-    assert main(['simulate', 'sim2', '--duration', '0.02', '--out', str(out), '--quiet']) == 0
-    capsys.readouterr()
-    subs = sorted(p.name for p in out.iterdir())
-    assert subs == sorted(f'control_period_s_{e}' for e in (0.01, 0.005, 0.001, 0.0005))
-    for eps in (0.01, 0.005, 0.001, 0.0005):
-        r = read_run(out / f'control_period_s_{eps}' / 'bag')
-        assert r.info['control_period_s'] == eps
-        n = round(0.02 / eps)
-        stamps = np.round(r.t * 1e9).astype(np.int64)
-        assert_array_equal(stamps, np.arange(n + 1) * round(eps * 1e9))
-
-
-def _subcommands() -> list[str]:
-    [sub] = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
-    return sorted(sub.choices)
-
-
-def test_cli_has_the_documented_subcommands() -> None:
-    assert {'simulate', 'run', 'report', 'demo'} <= set(_subcommands())
-
-
-@pytest.mark.parametrize('cmd', [[]] + [[c] for c in _subcommands()])
-def test_cli_help(cmd: list[str], capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main([*cmd, '--help'])
-    assert exc.value.code == 0
-    out = capsys.readouterr().out
-    assert out.startswith('usage: fjr' + (f' {cmd[0]}' if cmd else ''))
-
-
-def test_cli_without_command_is_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main([])
-    assert exc.value.code == 2
-    assert 'usage: fjr' in capsys.readouterr().err
-
-
-def test_cli_bad_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / 'x'
-    assert main(['simulate', 'sim9', '--out', str(out), '--quiet']) == 2
-    err = capsys.readouterr().err
-    assert err.startswith('fjr: error:') and "'sim9'" in err
-    assert not out.exists()
-
-
-def test_cli_bad_set(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / 'x'
-    assert main(['simulate', 'sim1', '--set', 'nonsense=1', '--out', str(out), '--quiet']) == 2
-    err = capsys.readouterr().err
-    assert err.startswith('fjr: error:') and "'nonsense'" in err
-    assert main(['simulate', 'sim1', '--set', 'kp600', '--out', str(out), '--quiet']) == 2
-    assert 'kp600' in capsys.readouterr().err
-
-
-def test_cli_bad_trajectory_value_is_a_clean_error(tmp_path: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / 'x'
-    assert main(['simulate', 'sim1', '--set', 'omega_rad_per_s=fast', '--duration', '0.01',
-                 '--out', str(out), '--quiet']) == 2
-    assert 'omega_rad_per_s' in capsys.readouterr().err
-
-
-def test_cli_refuses_non_empty_out(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / 'busy'
-    out.mkdir()
-    (out / 'file').write_text('x')
-    assert main(['simulate', 'sim1', '--out', str(out), '--quiet']) == 2
-    assert 'not empty' in capsys.readouterr().err
-
-
-def test_cli_report_missing_dir(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(['report', str(tmp_path / 'nothing')]) == 2
-    assert 'no such file' in capsys.readouterr().err
-    assert main(['report', str(tmp_path)]) == 2
-    assert 'no rosbag2 bag' in capsys.readouterr().err
-
-
-# -- metrics on a hand-made run ----------------------------------------------------------------
-
-def _synthetic_run() -> Run:
-    t = np.arange(13) * 0.5  # 0, 0.5, ..., 6.0 s
-    e_a = np.array([0.5, -0.3, 0.2, 0.1, 0.0, -0.1, 0.1, 0.05, 0.02, -0.01, 0.03, -0.04, 0.02])
-    e_b = np.array([-0.1, 0.2, -0.6, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -0.3])
-    theta_d = np.column_stack([np.linspace(0, 1, 13), np.full(13, 2.0)])
-    theta = theta_d - np.column_stack([e_a, e_b])
-    v_a = np.array([0, 10, -10, 9, 9, 6, 6.5, 3, 1, 1, -10, -10, 0], dtype=float)
-    v_b = np.full(13, -5.0)
-    z = np.zeros((13, 2))
-    return Run(path=Path('synthetic'), info={'u_max_v': {'a': 10.0, 'b': 5.0}},
-               joint_names=['a', 'b'], t=t, theta=theta, theta_dot=z,
-               joint_torque=np.column_stack([np.linspace(-3, 2, 13), np.full(13, 0.5)]),
-               theta_m=z, theta_m_dot=np.column_stack([np.full(13, 7.0), -np.arange(13.0)]),
-               motor_torque=z,
-               current=np.column_stack([[np.nan, 0.5, -2.5] + [0.0] * 10,
-                                       np.linspace(0, 1.2, 13)]),
-               t_ref=t, theta_d=theta_d, theta_d_dot=z, t_cmd=t,
-               voltage=np.column_stack([v_a, v_b]))
-
-
-def test_joint_metrics_by_hand() -> None:
-    """Joint a:
-    max|e| = 0.5; t >= 5 s: samples 10..12 (0.03, -0.04, 0.02) -> 0.04; final 0.02;
-    t < 1 s: (0.5, -0.3) -> 0.5; RMS = sqrt(sum e^2 / 13) = sqrt(0.4159 / 13).
-    v: max 10, |v| = 10 at 4 of 13 steps; jumps |dv| > 2 V stamped t >= 1 s:
-    t=1 (20), 1.5 (19), 2.5 (3), 3.5 (3.5), 5 (11), 6 (10) = 6 (t=4: exactly 2, not counted;
-    t=0.5: 10, before the window) over 6 - 1 = 5 s -> 1.2 /s.
-    Joint b: max|e| 0.6 (t=1), t >= 5 s: 0.3, final 0.3, initial 0.2; RMS sqrt(0.51/13);
-    saturated all the time at -5 V (fraction 1), no jumps (0 /s).
-    """
-    m = joint_metrics(_synthetic_run())
-    a, b = m['a'], m['b']
-    assert_allclose([a['max_abs_error_rad'], a['max_abs_error_after_5s_rad'],
-                     a['final_abs_error_rad'], a['initial_max_abs_error_rad'],
-                     a['rms_error_rad']],
-                    [0.5, 0.04, 0.02, 0.5, math.sqrt(0.4159 / 13)], rtol=1e-12)
-    assert_allclose([a['max_abs_voltage_v'], a['saturated_fraction'],
-                     a['chattering_steps_per_s']], [10.0, 4 / 13, 1.2], rtol=1e-12)
-    assert_allclose([b['max_abs_error_rad'], b['max_abs_error_after_5s_rad'],
-                     b['final_abs_error_rad'], b['initial_max_abs_error_rad'],
-                     b['rms_error_rad']],
-                    [0.6, 0.3, 0.3, 0.2, math.sqrt(0.51 / 13)], rtol=1e-12)
-    assert_allclose([b['max_abs_voltage_v'], b['saturated_fraction'],
-                     b['chattering_steps_per_s']], [5.0, 1.0, 0.0], rtol=0, atol=0)
-    assert_allclose([a['max_abs_joint_torque_nm'], b['max_abs_joint_torque_nm']], [3.0, 0.5])
-    assert_allclose([a['max_abs_motor_velocity_rad_per_s'],
-                     b['max_abs_motor_velocity_rad_per_s']], [7.0, 12.0])
-    assert_allclose([a['max_abs_current_a'], b['max_abs_current_a']], [2.5, 1.2])  # NaN-safe
-
-
-def test_run_metrics_on_synthetic_run() -> None:
-    r = _synthetic_run()
-    m = run_metrics(r)
-    assert m['samples'] == 13 and m['duration_s'] == 6.0 and m['all_finite'] is False  # NaN Ia
-    r.current = np.zeros((13, 2))
-    assert run_metrics(r)['all_finite'] is True
-
-
-def test_metrics_use_only_matching_reference_stamps() -> None:
-    r = _synthetic_run()
-    r.t_ref, r.theta_d = r.t[::2], r.theta_d[::2]  # reference only at t = 0, 1, ..., 6
-    m = joint_metrics(r)
-    assert_allclose(m['a']['max_abs_error_rad'], 0.5)
-    assert_allclose(m['a']['rms_error_rad'],
-                    math.sqrt(np.mean(np.array([0.5, 0.2, 0.0, 0.1, 0.02, 0.03, 0.02]) ** 2)))
-    r.t_ref = r.t_ref + 0.25
-    with pytest.raises(BagError, match='no reference stamp'):
-        joint_metrics(r)
-
-
-def test_motor_velocity_bound() -> None:
-    info = {'u_max_v': {'a': 50.0}, 'kb_v_s_per_rad': {'a': 0.26},
-            'disturbance_amplitude_v': -1.0}
-    assert_allclose(motor_velocity_bound(info)['a'], 51.0 / 0.26, rtol=1e-15)
-
-
-# -- claims on hand-made metrics ---------------------------------------------------------------
-
-def _jm(max_e: float = 0.05, late: float = 0.01, rms: float = 0.5, final: float = 0.01,
-        init: float = 0.02, vmax: float = 40.0, chat: float = 0.0,
-        thm: float = 100.0) -> dict[str, float]:
-    return {'max_abs_error_rad': max_e, 'max_abs_error_after_5s_rad': late,
-            'rms_error_rad': rms, 'final_abs_error_rad': final,
-            'initial_max_abs_error_rad': init, 'max_abs_voltage_v': vmax,
-            'saturated_fraction': 0.0, 'chattering_steps_per_s': chat,
-            'max_abs_motor_velocity_rad_per_s': thm, 'max_abs_current_a': 3.0}
-
-
-def _metrics(sid: str, joints: list[dict[str, float]] | None = None,
-             all_finite: bool = True) -> dict[str, Any]:
-    if joints is None:
-        joints = [_jm(init=0.01), _jm(init=0.02), _jm(init=0.03)]
-    return {'scenario': sid, 'all_finite': all_finite,
-            'u_max_v': dict.fromkeys(JOINTS, 50.0),
-            'motor_velocity_bound_rad_per_s': dict.fromkeys(JOINTS, 196.0),
-            'joints': dict(zip(JOINTS, joints))}
-
-
-def test_claims_hold() -> None:
-    runs = {'sim1': _metrics('sim1'),
-            'sim3': _metrics('sim3', [_jm(init=0.01, rms=0.25), _jm(init=0.02, rms=0.25),
-                                      _jm(init=0.03, rms=0.25)]),
-            'sim4': _metrics('sim4', [_jm(init=0.01, rms=0.625), _jm(init=0.02, rms=0.375),
-                                      _jm(init=0.03, rms=0.5)]),
-            'sim5': _metrics('sim5', [_jm(final=9e-4)] * 3),
-            'sim6': _metrics('sim6', [_jm(init=0.01, max_e=0.06), _jm(init=0.02, max_e=0.06),
-                                      _jm(init=0.03, max_e=0.06)])}
-    sweep = {eps: _metrics('sim2', [_jm(), _jm(max_e=x), _jm()])
-             for eps, x in ((0.01, 0.3), (0.005, 0.1), (0.001, 0.05), (0.0005, 0.049))}
-    claims = check_claims(runs, sweep)
-    assert claims and all(c.holds is True for c in claims), [
-        (c.scenario, c.claim, c.measured) for c in claims if not c.holds]
-    names = {(c.scenario, c.claim[:9]) for c in claims}
-    assert ('sim3', 'Sim 3: hi') in names and ('sim4', 'Sim 4: k̂') in names
-    assert ('sim6', 'Sim 6: la') in names
-    assert sum(c.scenario == 'sim2' for c in claims) == 2
-    assert any('set-point' in c.claim for c in claims if c.scenario == 'sim5')
-
-
-def test_claims_do_not_hold() -> None:
-    bad1 = _metrics('sim1', [_jm(init=0.03, max_e=0.05, late=0.05, vmax=50.5, chat=1.0),
-                             _jm(init=0.02), _jm(init=0.01, thm=200.0)], all_finite=False)
-    runs = {'sim1': bad1,
-            'sim3': _metrics('sim3', [_jm(rms=0.26)] * 3),
-            'sim4': _metrics('sim4', [_jm(rms=0.7)] * 3),
-            'sim5': _metrics('sim5', [_jm(final=2e-3)] * 3),
-            'sim6': _metrics('sim6', [_jm(max_e=0.06), _jm(max_e=0.05), _jm(max_e=0.06)])}
-    sweep = {eps: _metrics('sim2', [_jm(), _jm(max_e=x), _jm()])
-             for eps, x in ((0.01, 0.3), (0.005, 0.1), (0.001, 0.05), (0.0005, 0.06))}
-    claims = check_claims(runs, sweep)
-    by = {}
-    for c in claims:
-        by.setdefault(c.scenario, []).append(c)
-    s1 = {c.claim[:20]: c.holds for c in by['sim1']}
-    # (a) finite, (a) eq. 30 bound, (d) within u_max, (d) chattering, (b), initial order
-    assert all(v is False for v in s1.values()), s1
-    assert len(s1) == 6
-    assert [c.holds for c in by['sim3']][-1] is False  # not markedly lower (0.52 > 0.5)
-    assert [c.holds for c in by['sim4']][-1] is False  # 40 % off
-    assert any(c.holds is False and 'set-point' in c.claim for c in by['sim5'])
-    assert [c.holds for c in by['sim6']][-1] is False  # joint 2 equal, not larger
-    assert [c.holds for c in by['sim2']] == [False, False]  # non-monotone, +20 %
-    assert all(c.verdict == 'does not hold' for c in claims if c.holds is False)
-
-
-def test_claim_a_needs_finite_signals() -> None:
-    [a] = [c for c in check_claims({'sim1': _metrics('sim1', all_finite=False)})
-           if c.claim.startswith('(a) all signals')]
-    assert a.holds is False and a.verdict == 'does not hold'
-    # the eq. (30) bound is a separate claim, checked against the stated bound
-    over = _metrics('sim1', [_jm(thm=196.5), _jm(), _jm()])
-    [b] = [c for c in check_claims({'sim1': over}) if c.claim.startswith('(a) eq. (30)')]
-    assert b.holds is False
-    at = _metrics('sim1', [_jm(thm=196.0), _jm(), _jm()])
-    [b] = [c for c in check_claims({'sim1': at}) if c.claim.startswith('(a) eq. (30)')]
-    assert b.holds is True
 
 
 def test_offline_run_honours_the_limits_and_exits_3_keeping_the_bag(tmp_path, capsys):
