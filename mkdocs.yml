@@ -18,6 +18,7 @@ nav:
   - Robots: robots.md
   - Performance: performance.md
   - Safety: safety.md
+  - Packages: packages.md
 validation:
   omitted_files: warn
   absolute_links: warn
