@@ -145,6 +145,7 @@ def test_an_optimum_on_a_bound_is_reported(tmp_path, capsys):
     assert re.search(r'kp = [\d.]+ +<- at the upper bound of \[10, 20\]', text), text
     summary = json.loads((out / 'tune.json').read_text())
     assert summary['on_bound']['kp'] == 'upper'
+    assert (out / 'convergence.png').stat().st_size > 1000  # drawn by fjr_report.tune_report
     assert summary['search'] == ['kp=10.0:20.0', 'u_max_v=20.0:24.0']
 
 
