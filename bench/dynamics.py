@@ -27,11 +27,14 @@ from numba import njit
 from bench.arms import plant_params
 from bench.common import best_of, log, ratio, rnd
 from bench import cpp_build
+from fjr_msgs_py.jit import resolve
 from fjr_plant.dynamics import (forward_dynamics, forward_dynamics_core, forward_dynamics_kernel,
                                 mass_matrix, pack_arm, rnea)
 from fjr_plant.kinematics import link_transforms
 from fjr_plant.model import _derivative_core, pack_plant, workspace
 from fjr_plant.params import ArmParams, PlantParams
+
+resolve(globals())  # the plant's lazy kernels: dispatchers (compiled callers, timed calls)
 
 CROSS_CHECK_STATES = 100
 CROSS_CHECK_TOL = 1e-9

@@ -27,8 +27,11 @@ from bench.arms import plant_params
 from bench.common import best_of, log, ratio, rnd
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
+from fjr_msgs_py.jit import resolve
 from fjr_plant.core import PlantCore
 from fjr_plant.model import PlantKernel, pack_plant, rk4_period_kernel
+
+resolve(globals())  # the plant's lazy kernels: real dispatchers for the loop below
 
 
 @njit(cache=True, error_model='numpy')

@@ -19,7 +19,6 @@ from pathlib import Path
 import time
 from typing import Any, Callable, TYPE_CHECKING
 
-from numba import njit
 import numpy as np
 
 from fjr_bringup.bag_read import Run
@@ -27,13 +26,13 @@ from fjr_bringup.scenario import Scenario
 from fjr_controller.baselines import (cascade_failure, cascade_step_kernel, GAIN_WIDTH,
                                       STATE_WIDTH)
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_controller.jit import resolve
 from fjr_controller.law import law_step_kernel, OUTPUT_FIELDS, voltage_failure
 from fjr_controller.trajectory import window_points
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
                                   command_topic, controller_state_topic)
 from fjr_msgs_py.convert import NS_PER_S, period_ns
+from fjr_msgs_py.jit import dispatcher, lazy_njit
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_plant.core import PlantCore
 from fjr_plant.disturbance import disturbance_at_step
@@ -43,14 +42,12 @@ from fjr_plant.sensor import measure_kernel
 if TYPE_CHECKING:
     from fjr_bringup.bag_write import BagWriter
 
-resolve(globals())  # the laws' kernels: real dispatchers for the compiled loop below
-
 #: Status codes of :func:`lockstep_loop_kernel`.
 OK, LAW_NON_FINITE, PLANT_NON_FINITE, PLANT_OUT_OF_BOUNDS = range(4)
 _V = OUTPUT_FIELDS.index('v')
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def lockstep_loop_kernel(P: np.ndarray, gz: float, x: np.ndarray, s: np.ndarray, eps: float,
                          nsub: int, phi: np.ndarray, theta_d: np.ndarray,
                          theta_d_dot: np.ndarray, kinds: np.ndarray, gains: np.ndarray,
@@ -233,12 +230,16 @@ class FailedRun(Exception):
 def run_lockstep(scenario: Scenario, n_steps: int,
                  progress: Callable[[int, int, float], None] | None = None,
                  chunk_steps: int = 5000,
-                 on_chunk: Callable[[SimArrays], None] | None = None) -> SimArrays:
+                 on_chunk: Callable[[SimArrays], None] | None = None,
+                 jit: bool = False) -> SimArrays:
     """Run steps 0 … ``n_steps`` of a scenario in lockstep, compiled.
 
     ``progress(k, n_steps, wall_s)`` is called after every ``chunk_steps`` steps, and so is
     ``on_chunk(arrays)`` with the samples so far (views; an exception it raises ends the run
     there and propagates, e.g. to prune a tuning trial). Chunking does not change the result.
+    The loop is :func:`lockstep_loop_kernel` compiled ahead of time (:mod:`fjr_bringup.aot`)
+    when its module is built for the current sources, else (or with ``jit=True``) by Numba's
+    JIT; both give the same arrays bit for bit (tested).
 
     Raises
     ------
@@ -248,9 +249,7 @@ def run_lockstep(scenario: Scenario, n_steps: int,
         raises (:class:`~fjr_plant.errors.PlantDivergedError` or
         :class:`~fjr_controller.errors.NonFiniteOutputError`).
     """
-    from fjr_bringup.kernel_notice import compile_notice
-
-    compile_notice()
+    loop = _loop(jit)
     t_start = time.perf_counter()
     eps = scenario.control_period
     names = list(scenario.joint_names)
@@ -284,9 +283,9 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     status, k, j = OK, 0, -1
     while k0 <= n_steps:
         k1 = min(n_steps + 1, k0 + chunk_steps)
-        status, k, j = lockstep_loop_kernel(packed, kern.gravity, x, s, eps, nsub, phi, thd,
-                                            thdd, kinds, gains, bounds, params.sensor.ideal,
-                                            params.sensor.packed(), prev, X, LO, k0, k1)
+        status, k, j = loop(packed, kern.gravity, x, s, eps, nsub, phi, thd, thdd, kinds, gains,
+                            bounds, params.sensor.ideal, params.sensor.packed(), prev, X, LO,
+                            k0, k1)
         if status != OK:
             break
         if progress is not None:
@@ -312,6 +311,21 @@ def run_lockstep(scenario: Scenario, n_steps: int,
         else:  # pragma: no cover - the kernel and PlantCore disagree: a bug
             raise AssertionError(f'compiled loop failed at step {k}, PlantCore did not')
     raise FailedRun(arrays(samples, k), error)
+
+
+def _loop(jit: bool) -> Callable[..., tuple[int, int, int]]:
+    """The loop to run: ahead-of-time compiled (:mod:`fjr_bringup.aot`), else Numba's JIT."""
+    if not jit:
+        from fjr_bringup import aot
+
+        loop = aot.lockstep_loop()
+        if loop is not None:
+            return loop
+    from fjr_bringup.kernel_notice import compile_notice
+
+    compile_notice()
+    jit: Callable[..., tuple[int, int, int]] = dispatcher(lockstep_loop_kernel)
+    return jit
 
 
 def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[str, Any],

@@ -5,9 +5,11 @@ Numba compiles a kernel on its first call and caches the machine code next to th
 first ``fjr simulate`` would otherwise spend some 20-30 s compiling, silently. This module
 makes that cost visible and movable: :func:`warm` calls each kernel once (the plant and sensor
 of a plant node, each law of a controller node, the compiled lockstep loop of
-``fjr simulate``/``sweep``/``tune``), printing one line per group; :func:`compile_notice` says on
-stderr, before the first lockstep run of a process, that a compilation is coming when the
-loop's cache is missing.
+``fjr simulate``/``sweep``/``tune``), printing one line per group, then builds the
+ahead-of-time compiled loop (:mod:`fjr_bringup.aot`: the same loop as an extension module that
+a process loads without importing Numba); :func:`compile_notice` says on stderr, before the
+first JIT lockstep run of a process, that a compilation is coming when the loop's cache is
+missing.
 """
 
 from __future__ import annotations
@@ -48,10 +50,23 @@ def warm(stream: TextIO = sys.stderr) -> float:
         step(f'{name} law (controller node)', lambda law=law: law.step(
             theta_d=0.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
             theta_m_dot=0.0, i_a=0.0, dt=sim1.control_period))
-    step('lockstep loop (fjr simulate, sweep, tune)', lambda: run_lockstep(sim1, 2))
+    step('lockstep loop, JIT (fjr simulate, sweep, tune)',
+         lambda: run_lockstep(sim1, 2, jit=True))
+    step('lockstep loop, ahead of time (without Numba at run time)', _build_aot)
     wall = time.perf_counter() - t0
     stream.write(f'fjr warm: every kernel ready in {wall:.1f} s\n')
     return wall
+
+
+def _build_aot() -> None:
+    """Build the ahead-of-time loop; a failure (no C compiler, ...) leaves the JIT in charge."""
+    from fjr_bringup import aot
+
+    try:
+        aot.build()
+    except Exception as exc:  # noqa: BLE001 - any build failure: the JIT path still works
+        sys.stderr.write(f' failed ({type(exc).__name__}: {exc}); fjr simulate will run on '
+                         "Numba's JIT")
 
 
 def main() -> int:

@@ -28,7 +28,8 @@ _STAMP = 'fjr-kernels.sha256'
 _checked = False
 
 
-def _digest(root: Path) -> str:
+def kernel_digest(root: Path = _ROOT) -> str:
+    """SHA-256 (hex) of the sources of :data:`KERNEL_SOURCES` under ``root``."""
     h = hashlib.sha256()
     for rel in KERNEL_SOURCES:
         path = root / rel
@@ -59,7 +60,7 @@ def purge_stale_kernels(root: Path = _ROOT) -> bool:
         return False
     _checked = root == _ROOT
     cache = root / 'fjr_msgs_py' / '__pycache__'
-    digest = _digest(root)
+    digest = kernel_digest(root)
     try:
         cache.mkdir(parents=True, exist_ok=True)
         with open(cache / (_STAMP + '.lock'), 'a') as lock:

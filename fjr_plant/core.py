@@ -6,8 +6,8 @@ from dataclasses import dataclass, fields
 from typing import Sequence
 
 import numpy as np
-from numba import njit
 
+from fjr_msgs_py.jit import lazy_njit
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.model import PlantKernel
@@ -39,7 +39,7 @@ class PlantSample:
     motor_torque: np.ndarray
 
 
-@njit(cache=True)
+@lazy_njit(cache=True)
 def _first_outside(x: np.ndarray, bounds: np.ndarray) -> int:  # pragma: no cover - numba
     """Index of the first entry of ``x`` that is non-finite or beyond ``bounds``, else -1."""
     for i in range(x.size):

@@ -28,9 +28,9 @@ import math
 import weakref
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
+from fjr_msgs_py.jit import lazy_njit
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.params import ArmParams
 
@@ -94,7 +94,7 @@ def pack_arm(arm: ArmParams) -> np.ndarray:
 # for a DH arm (B_i rotation Rx(alpha), diagonal inertia: exact zeros and ones) the kernels
 # give bit for bit what the DH-specialised recursion of fjr <= 0.x gave (test_dynamics).
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def _into_frame(P: np.ndarray, i: int, c: float, s: float, x: float, y: float,
                 z: float) -> tuple[float, float, float]:
     # R_i^T Rz(q_i)^T v: a vector given in frame i-1, expressed in frame i.
@@ -105,7 +105,7 @@ def _into_frame(P: np.ndarray, i: int, c: float, s: float, x: float, y: float,
             P[i, _R02] * t0 + P[i, _R12] * t1 + P[i, _R22] * z)
 
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def _out_of_frame(P: np.ndarray, i: int, c: float, s: float, x: float, y: float,
                   z: float) -> tuple[float, float, float]:
     # Rz(q_i) R_i v: a vector given in frame i, expressed in frame i-1.
@@ -115,7 +115,7 @@ def _out_of_frame(P: np.ndarray, i: int, c: float, s: float, x: float, y: float,
     return c * t0 - s * t1, s * t0 + c * t1, t2
 
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def _inertia_times(P: np.ndarray, i: int, x: float, y: float,
                    z: float) -> tuple[float, float, float]:
     # I_i v: the inertia tensor of link i about its CoM (frame i) times v.
@@ -124,7 +124,7 @@ def _inertia_times(P: np.ndarray, i: int, x: float, y: float,
             P[i, _IXZ] * x + P[i, _IYZ] * y + P[i, _IZZ] * z)
 
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def _point_accel(ax: float, ay: float, az: float, dwx: float, dwy: float, dwz: float, wx: float,
                  wy: float, wz: float, rx: float, ry: float,
                  rz: float) -> tuple[float, float, float]:
@@ -138,7 +138,7 @@ def _point_accel(ax: float, ay: float, az: float, dwx: float, dwy: float, dwz: f
             az + (dwx * ry - dwy * rx) + (wx * ey - wy * ex))
 
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.ndarray,
               qdd: np.ndarray, ws: np.ndarray, tau: np.ndarray) -> None:
     """Recursive Newton–Euler inverse dynamics, in place (no allocation).
@@ -200,7 +200,7 @@ def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.n
     _backward(P, sq, cq, ws, tau, 0)
 
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def _backward(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
               tau: np.ndarray, stop: int) -> None:
     # ws[i, 0:3] = m a_c (frame i), ws[i, 3:6] = I dw + w x I w (frame i).
@@ -241,7 +241,7 @@ def _backward(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
         tau[i] = P[i, _R20] * nx + P[i, _R21] * ny + P[i, _R22] * nz
 
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def mass_matrix_core(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
                      D: np.ndarray) -> None:
     """Joint-space inertia matrix by n acceleration-only Newton–Euler passes, in place.
@@ -295,7 +295,7 @@ def mass_matrix_core(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarr
             D[j, i] = D[i, j]
 
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def cholesky_solve_core(D: np.ndarray, b: np.ndarray) -> bool:
     """Solve ``D x = b`` for symmetric positive definite D, in place.
 
@@ -329,7 +329,7 @@ def cholesky_solve_core(D: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, error_model='numpy', inline='always')
+@lazy_njit(cache=True, error_model='numpy', inline='always')
 def forward_dynamics_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray,
                           qd: np.ndarray, tau: np.ndarray, ws: np.ndarray, D: np.ndarray,
                           zeros: np.ndarray, qdd: np.ndarray) -> bool:
@@ -365,7 +365,7 @@ def forward_dynamics_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarr
     return True
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def rnea_kernel(P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray,
                 qdd: np.ndarray) -> np.ndarray:
     """Allocating RNEA: joint torques [N m], shape (n,), for state (q, qd, qdd)."""
@@ -374,7 +374,7 @@ def rnea_kernel(P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray,
     return tau
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def mass_matrix_kernel(P: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Allocating inertia matrix D(q) [kg m^2], shape (n, n)."""
     D = np.empty((P.shape[0], P.shape[0]))
@@ -382,7 +382,7 @@ def mass_matrix_kernel(P: np.ndarray, q: np.ndarray) -> np.ndarray:
     return D
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def forward_dynamics_kernel(P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray,
                             tau: np.ndarray) -> np.ndarray:
     """Allocating forward dynamics: qdd [rad/s^2], shape (n,) (NaN if D is not PD)."""

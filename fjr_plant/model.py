@@ -26,9 +26,9 @@ import weakref
 from typing import Sequence
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
+from fjr_msgs_py.jit import lazy_njit
 from fjr_plant.dynamics import ARM_COLS, forward_dynamics_core, pack_arm
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.params import PlantParams
@@ -91,7 +91,7 @@ def initial_state(n: int) -> np.ndarray:
 # Numba kernels
 # --------------------------------------------------------------------------------------------
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def workspace(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                np.ndarray]:
     """Scratch arrays of one state-derivative evaluation (the kernels' "Data", as pinocchio's).
@@ -103,7 +103,7 @@ def workspace(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
             np.zeros(n))
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def _derivative_core(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi: float,
                      open_circuit: bool, work: tuple, xdot: np.ndarray) -> bool:
     n = P.shape[0]
@@ -128,14 +128,14 @@ def _derivative_core(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi
     return ok
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def derivative_kernel(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi: float,
                       open_circuit: bool, xdot: np.ndarray) -> bool:
     """State derivative into ``xdot`` (shape (5n,)); False if D(theta) was not PD."""
     return _derivative_core(P, gz, x, v, phi, open_circuit, workspace(P.shape[0]), xdot)
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def rk4_period_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v: np.ndarray, phi: float,
                       eps: float, nsub: int, open_circuit: bool, out: np.ndarray) -> bool:
     """Classical RK4 over one control period: nsub substeps of h = eps / nsub.
@@ -176,7 +176,7 @@ def rk4_period_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v: np.ndarray, p
     return True
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def rk4_piecewise_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v0: np.ndarray,
                          sw_t: np.ndarray, sw_j: np.ndarray, sw_v: np.ndarray, phi: float,
                          eps: float, max_substep: float, open_circuit: bool, out: np.ndarray,

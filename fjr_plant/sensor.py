@@ -21,9 +21,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from numba import njit
 import numpy as np
 
+from fjr_msgs_py.jit import lazy_njit
 from fjr_plant.errors import PlantParameterError
 from fjr_plant.node_params import PLANT_DEFAULTS
 
@@ -76,7 +76,7 @@ class SensorParams:
                          1.0 if self.velocity == 'difference' else 0.0, float(self.seed)])
 
 
-@njit(cache=True)
+@lazy_njit(cache=True)
 def _splitmix(z: np.uint64) -> np.uint64:  # pragma: no cover - numba
     z = z + np.uint64(0x9E3779B97F4A7C15)
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
@@ -84,13 +84,13 @@ def _splitmix(z: np.uint64) -> np.uint64:  # pragma: no cover - numba
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True)
+@lazy_njit(cache=True)
 def _uniform(seed: np.uint64, k: np.uint64, ch: np.uint64) -> float:  # pragma: no cover
     z = _splitmix(_splitmix(_splitmix(seed) ^ k) ^ ch)
     return (float(z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True, error_model='numpy')
+@lazy_njit(cache=True, error_model='numpy')
 def measure_kernel(x: np.ndarray, prev: np.ndarray, sp: np.ndarray, k: int, eps: float,
                    out: np.ndarray) -> None:  # pragma: no cover - numba
     """The measurement of state ``x`` (5n) at step k into ``out`` (5n).
