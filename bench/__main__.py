@@ -57,7 +57,10 @@ def evaluate_targets(doc: dict[str, Any]) -> dict[str, Any]:
         out[name] = t
 
     judge('startup_help', _get(doc, 'startup', 'slowest_help_s'), True)
-    judge('startup_simulate_overhead', _get(doc, 'startup', 'overhead_s'), True)
+    judge('startup_simulate_overhead', _get(doc, 'startup', 'overhead_s'), True,
+          {'loop': _get(doc, 'startup', 'loop'),
+           'overhead_on_the_jit_s': _get(doc, 'startup', 'overhead_jit_s')})
+    judge('startup_first_after_install', _get(doc, 'startup', 'first_after_warm_ratio'), True)
     judge('dynamics_vs_pinocchio',
           _get(doc, 'dynamics', 'headline_3_joints', 'ratio_fjr_njit_over_pin_cpp'), True,
           {'python_level_ratio_fjr_kernel_over_pin_aba':

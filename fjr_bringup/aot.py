@@ -1,20 +1,22 @@
 """The compiled lockstep loop ahead of time: a CPython extension module, loaded without Numba.
 
 Numba's JIT costs every process that runs the loop the import of Numba (0.35-0.5 s) and the
-loading of the cached machine code (≈ 1 s: hundreds of typing-registry refreshes), far more
-than the 20 s run itself. :func:`build` (run by ``python -m fjr_bringup.warm``, which
-``make venv`` runs) compiles the *same* Python function, :func:`fjr_bringup.fastsim.
-lockstep_loop_kernel` with every kernel it calls, with ``numba.pycc`` into an extension module;
-:func:`lockstep_loop` loads it with the import machinery alone (NumPy, no Numba). There is no
-second definition of anything: the module is machine code of the same source, and a test
-proves its arrays and bags bit-identical to the JIT loop's and the step-by-step loop's.
+loading of the cached machine code (≈ 1 s: hundreds of typing-registry refreshes), more than
+a 20 s run itself. :func:`fjr_bringup.aot_build.build` (``python -m fjr_bringup.warm`` runs
+it, and ``make venv`` runs that) compiles the *same* Python function,
+:func:`fjr_bringup.fastsim.lockstep_loop_kernel` with every kernel it calls, with
+``numba.pycc`` into an extension module; :func:`lockstep_loop` loads it with the import
+machinery alone (NumPy, no Numba). There is no second definition of anything: the module is
+machine code of the same source, and ``test/test_aot.py`` proves its arrays and bags
+bit-identical to the JIT loop's and the step-by-step loop's.
 
 Where and when: the module is named after :func:`key` — the SHA-256 of every kernel source
-(:data:`fjr_msgs_py.kernel_cache.KERNEL_SOURCES`) and of this file, the interpreter and the
-NumPy version — and kept in the first writable of :func:`cache_dirs` (this package's
-``__pycache__/aot``, else ``$XDG_CACHE_HOME/fjr/aot``). After a kernel source changed (a ``git
-pull`` into an editable install) no module has the new key: the loop then runs on Numba's JIT
-(as before), and the process says so once on stderr. ``FJR_AOT=0`` selects the JIT silently.
+(:data:`fjr_msgs_py.kernel_cache.KERNEL_SOURCES`), of this module and of the builder, the
+interpreter and the NumPy version — and kept in the first writable of :func:`cache_dirs`
+(this package's ``__pycache__/aot``, else ``$XDG_CACHE_HOME/fjr/aot``). After a kernel source
+changed (a ``git pull`` into an editable install) no module has the new key: the loop then
+runs on Numba's JIT (as before), and the process says so once on stderr. ``FJR_AOT=0``
+selects the JIT silently.
 """
 
 from __future__ import annotations
@@ -22,48 +24,43 @@ from __future__ import annotations
 import hashlib
 from importlib.machinery import EXTENSION_SUFFIXES, ExtensionFileLoader
 import importlib.util
-import json
 import os
 from pathlib import Path
 import platform
 import sys
-import tempfile
 from typing import Any, Callable, TextIO
 
 from fjr_msgs_py.kernel_cache import kernel_digest
 
-#: The exported signature of the loop: the types Numba's JIT infers for the arguments
-#: :func:`fjr_bringup.fastsim.run_lockstep` passes (C-contiguous float64 / int64 arrays).
-SIGNATURE = ('UniTuple(i8, 3)(f8[:, ::1], f8, f8[::1], f8[:, ::1], f8, i8, f8[::1], '
-             'f8[:, ::1], f8[:, ::1], i8[::1], f8[:, ::1], f8[::1], b1, f8[::1], f8[::1], '
-             'f8[:, ::1], f8[:, :, ::1], i8, i8)')
 #: Extension modules are named PREFIX + key.
 PREFIX = 'fjr_lockstep_'
 #: ``FJR_AOT=0`` in the environment: run the JIT loop even when the module is there.
 ENV = 'FJR_AOT'
 
-_ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]
 _state: dict[str, Any] = {'checked': False, 'loop': None}
 
 
-def key(root: Path = _ROOT) -> str:
+def key(root: Path = ROOT) -> str:
     """The key of the loop's module for the sources under ``root`` (16 hex digits).
 
     SHA-256 of the kernel sources (:func:`fjr_msgs_py.kernel_cache.kernel_digest`), of this
-    module's source (the signature), the interpreter's cache tag, the machine and NumPy's
-    version (the extension is built against NumPy's C API).
+    module's and :mod:`fjr_bringup.aot_build`'s sources (the signature), the interpreter's
+    cache tag, the machine and NumPy's version (the extension is built against NumPy's C API).
     """
     import numpy as np
 
     h = hashlib.sha256()
-    for part in (kernel_digest(root), (root / 'fjr_bringup' / 'aot.py').read_bytes().hex(),
-                 sys.implementation.cache_tag, platform.machine(), np.__version__):
-        h.update(str(part).encode() + b'\0')
+    here = root / 'fjr_bringup'
+    for part in (kernel_digest(root).encode(), (here / 'aot.py').read_bytes(),
+                 (here / 'aot_build.py').read_bytes(), sys.implementation.cache_tag.encode(),
+                 platform.machine().encode(), np.__version__.encode()):
+        h.update(part + b'\0')
     return h.hexdigest()[:16]
 
 
-def cache_dirs(root: Path = _ROOT) -> list[Path]:
-    """Where the module is looked for, in order; :func:`build` writes into the first writable."""
+def cache_dirs(root: Path = ROOT) -> list[Path]:
+    """Where the module is looked for, in order (the build writes into the first writable)."""
     user = Path(os.environ.get('XDG_CACHE_HOME') or Path.home() / '.cache') / 'fjr' / 'aot'
     return [root / 'fjr_bringup' / '__pycache__' / 'aot', user]
 
@@ -73,7 +70,7 @@ def module_file(name: str, directory: Path) -> Path:
     return directory / (name + EXTENSION_SUFFIXES[0])
 
 
-def find(root: Path = _ROOT) -> Path | None:
+def find(root: Path = ROOT) -> Path | None:
     """The module file for the current sources, or None."""
     name = PREFIX + key(root)
     for d in cache_dirs(root):
@@ -96,7 +93,7 @@ def _load(path: Path) -> Callable[..., tuple[int, int, int]]:
 
 
 def lockstep_loop(stream: TextIO = sys.stderr,
-                  root: Path = _ROOT) -> Callable[..., tuple[int, int, int]] | None:
+                  root: Path = ROOT) -> Callable[..., tuple[int, int, int]] | None:
     """The ahead-of-time compiled loop for the current sources, or None (use the JIT).
 
     Checked once per process; when the module is missing, stale (built from other sources)
@@ -124,68 +121,3 @@ def lockstep_loop(stream: TextIO = sys.stderr,
                      "on Numba's JIT (`python -m fjr_bringup.warm` builds it)\n")
         stream.flush()
     return _state['loop']
-
-
-def build(root: Path = _ROOT, directory: Path | None = None, force: bool = False) -> Path:
-    """Compile the loop into its extension module (``numba.pycc``); the module's path.
-
-    Parameters
-    ----------
-    root : Path
-        The tree whose sources are compiled (this installation's; the key is of its sources).
-    directory : Path, optional
-        Where to write it; default the first writable of :func:`cache_dirs`.
-    force : bool
-        Build even when a module for the current key and Numba version is there.
-
-    Other modules of the loop in that directory (stale keys) are deleted. The module is
-    written under a temporary name and renamed, so a concurrent reader never sees half a file.
-    A ``<module>.json`` beside it records the Numba, NumPy and Python versions it was built by.
-    """
-    import warnings
-
-    import numba
-
-    with warnings.catch_warnings():  # pycc is "pending deprecation" with no replacement yet
-        warnings.simplefilter('ignore', numba.NumbaPendingDeprecationWarning)
-        from numba.pycc import CC
-
-    from fjr_bringup import fastsim
-    from fjr_msgs_py.jit import dispatcher
-
-    name = PREFIX + key(root)
-    target = directory if directory is not None else _writable(cache_dirs(root))
-    path = module_file(name, target)
-    meta = {'numba': numba.__version__, 'numpy': __import__('numpy').__version__,
-            'python': sys.version.split()[0], 'key': name[len(PREFIX):]}
-    record = path.with_name(name + '.json')
-    if (not force and path.is_file() and record.is_file()
-            and json.loads(record.read_text()) == meta):
-        return path
-    # The real dispatcher first: it puts the dispatchers of every kernel the loop calls into
-    # fastsim's globals, where pycc's compilation of the function looks them up.
-    func = dispatcher(fastsim.lockstep_loop_kernel).py_func
-    with tempfile.TemporaryDirectory(prefix='fjr-aot-', dir=target) as tmp:
-        cc = CC(name)
-        cc.output_dir = tmp
-        cc.export('lockstep_loop_kernel', SIGNATURE)(func)
-        cc.compile()
-        built = module_file(name, Path(tmp))
-        for old in target.glob(PREFIX + '*'):
-            if old.is_file():
-                old.unlink()
-        os.replace(built, path)
-    record.write_text(json.dumps(meta))
-    return path
-
-
-def _writable(dirs: list[Path]) -> Path:
-    for d in dirs:
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            continue
-        if os.access(d, os.W_OK):
-            return d
-    raise OSError(f'no writable directory for the compiled loop among {dirs}')
-

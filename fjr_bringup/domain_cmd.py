@@ -13,7 +13,6 @@ import subprocess
 import sys
 import time
 
-from fjr_bringup.rosenv import lease_domain, ros_env
 from fjr_msgs_py.exit_codes import ExitCode
 
 #: Wall period [s] at which the holding loop looks at its stop flag.
@@ -31,6 +30,8 @@ def cmd_domain(args: argparse.Namespace) -> int:
         print "export ROS_DOMAIN_ID=<id> ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" and hold
         the lease until SIGINT or SIGTERM (e.g. fjr domain > dom.env & then . dom.env).
     """
+    from fjr_bringup.rosenv import lease_domain, ros_env  # not for every command's parser
+
     command = list(args.cmd)
     if command and command[0] == '--':
         command = command[1:]

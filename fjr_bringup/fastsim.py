@@ -261,8 +261,8 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     thd, thdd = window_points(scenario.trajectory_params(), 0, n_steps + 1, eps)
     kinds = np.zeros(n, dtype=np.int64)
     gains = np.zeros((n, GAIN_WIDTH))
-    for i, j in enumerate(names):
-        kinds[i], row = scenario.law_gains(j)
+    for i, joint in enumerate(names):
+        kinds[i], row = scenario.law_gains(joint)
         gains[i, :row.size] = row
     X = np.zeros((n_steps + 1, 5 * n))
     LO = np.zeros((n_steps + 1, n, len(OUTPUT_FIELDS)))
@@ -324,8 +324,8 @@ def _loop(jit: bool) -> Callable[..., tuple[int, int, int]]:
     from fjr_bringup.kernel_notice import compile_notice
 
     compile_notice()
-    jit: Callable[..., tuple[int, int, int]] = dispatcher(lockstep_loop_kernel)
-    return jit
+    compiled: Callable[..., tuple[int, int, int]] = dispatcher(lockstep_loop_kernel)
+    return compiled
 
 
 def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[str, Any],

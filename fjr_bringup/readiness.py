@@ -25,7 +25,6 @@ facts is at the edge: short runs miss the sporadic chatter a 20-s run shows ther
 from __future__ import annotations
 
 import argparse
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 import itertools
 import json
@@ -321,6 +320,8 @@ def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
     out.mkdir(parents=True, exist_ok=True)
 
     def run(batch: list[Case], first: int) -> list[Outcome]:
+        from concurrent.futures import ProcessPoolExecutor  # not for every command's parser
+
         jobs = [(scenario_id, robot, tuple(sets), c, duration, str(out / 'runs' / f'c{i:02d}'))
                 for i, c in enumerate(batch, first)]
         with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:

@@ -7,9 +7,9 @@ makes that cost visible and movable: :func:`warm` calls each kernel once (the pl
 of a plant node, each law of a controller node, the compiled lockstep loop of
 ``fjr simulate``/``sweep``/``tune``), printing one line per group, then builds the
 ahead-of-time compiled loop (:mod:`fjr_bringup.aot`: the same loop as an extension module that
-a process loads without importing Numba); :func:`compile_notice` says on stderr, before the
-first JIT lockstep run of a process, that a compilation is coming when the loop's cache is
-missing.
+a process loads without importing Numba) and byte-compiles the packages;
+:func:`compile_notice` says on stderr, before the first JIT lockstep run of a process, that a
+compilation is coming when the loop's cache is missing.
 """
 
 from __future__ import annotations
@@ -53,17 +53,28 @@ def warm(stream: TextIO = sys.stderr) -> float:
     step('lockstep loop, JIT (fjr simulate, sweep, tune)',
          lambda: run_lockstep(sim1, 2, jit=True))
     step('lockstep loop, ahead of time (without Numba at run time)', _build_aot)
+    step('byte-code of the packages', _compile_packages)
     wall = time.perf_counter() - t0
     stream.write(f'fjr warm: every kernel ready in {wall:.1f} s\n')
     return wall
 
 
+def _compile_packages() -> None:
+    """Byte-compile every fjr package (a first command then writes no ``.pyc`` files)."""
+    import compileall
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    for package in sorted(root.glob('fjr*/__init__.py')):
+        compileall.compile_dir(package.parent, quiet=1)
+
+
 def _build_aot() -> None:
     """Build the ahead-of-time loop; a failure (no C compiler, ...) leaves the JIT in charge."""
-    from fjr_bringup import aot
+    from fjr_bringup.aot_build import build
 
     try:
-        aot.build()
+        build()
     except Exception as exc:  # noqa: BLE001 - any build failure: the JIT path still works
         sys.stderr.write(f' failed ({type(exc).__name__}: {exc}); fjr simulate will run on '
                          "Numba's JIT")

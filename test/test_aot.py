@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pytest
 
-from fjr_bringup import aot
+from fjr_bringup import aot, aot_build
 from fjr_bringup.fastsim import FailedRun, run_lockstep
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate, simulate_to_bag
@@ -51,7 +51,7 @@ HEAVY = ('numba', 'llvmlite', 'scipy', 'matplotlib', 'rclpy', 'dask', 'optuna', 
 @pytest.fixture(scope='module')
 def built() -> Path:
     """The loop's module for the current sources (built here if ``fjr_bringup.warm`` was not)."""
-    return aot.build()
+    return aot_build.build()
 
 
 @pytest.fixture
@@ -127,7 +127,7 @@ def test_a_stale_module_is_not_used_and_the_jit_runs_instead(built, fresh_check,
                                                               capsys):
     sc = load_scenario('sim1')
     expected = run_lockstep(sc, 200, jit=True)
-    monkeypatch.setattr(aot, 'key', lambda root=aot._ROOT: '0' * 16)  # sources changed
+    monkeypatch.setattr(aot, 'key', lambda root=aot.ROOT: '0' * 16)  # sources changed
     assert aot.find() is None
     err = io.StringIO()
     assert aot.lockstep_loop(err) is None
@@ -140,7 +140,7 @@ def test_a_stale_module_is_not_used_and_the_jit_runs_instead(built, fresh_check,
 
 
 def test_a_missing_module_is_said_once_too(fresh_check, tmp_path, monkeypatch):
-    monkeypatch.setattr(aot, 'cache_dirs', lambda root=aot._ROOT: [tmp_path / 'a'])
+    monkeypatch.setattr(aot, 'cache_dirs', lambda root=aot.ROOT: [tmp_path / 'a'])
     err = io.StringIO()
     assert aot.lockstep_loop(err) is None and aot.lockstep_loop(err) is None
     assert err.getvalue().count('not built') == 1
@@ -153,20 +153,20 @@ def test_fjr_aot_0_selects_the_jit_silently(built, fresh_check, monkeypatch):
 
 
 def test_the_key_follows_every_kernel_source(tmp_path):
-    for rel in (*KERNEL_SOURCES, 'fjr_bringup/aot.py'):
+    for rel in (*KERNEL_SOURCES, 'fjr_bringup/aot.py', 'fjr_bringup/aot_build.py'):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(ROOT / rel, tmp_path / rel)
     same = aot.key(tmp_path)
     assert same == aot.key(ROOT)
     assert aot.find(tmp_path) is None  # nothing built in that tree
     seen = {same}
-    for rel in (*KERNEL_SOURCES, 'fjr_bringup/aot.py'):
+    for rel in (*KERNEL_SOURCES, 'fjr_bringup/aot.py', 'fjr_bringup/aot_build.py'):
         with open(tmp_path / rel, 'a') as f:
             f.write('\n# changed\n')
         seen.add(aot.key(tmp_path))
-    assert len(seen) == len(KERNEL_SOURCES) + 2  # every change gave a new key
+    assert len(seen) == len(KERNEL_SOURCES) + 3  # every change gave a new key
 
 
 def test_build_is_kept_until_the_sources_change(built):
     stamp = built.stat().st_mtime_ns
-    assert aot.build() == built and built.stat().st_mtime_ns == stamp  # no rebuild
+    assert aot_build.build() == built and built.stat().st_mtime_ns == stamp  # no rebuild
