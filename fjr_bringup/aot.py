@@ -38,6 +38,7 @@ PREFIX = 'fjr_lockstep_'
 ENV = 'FJR_AOT'
 
 ROOT = Path(__file__).resolve().parents[1]
+_PACKAGE = Path(__file__).resolve().parent.name  # this module's and the builder's package
 _state: dict[str, Any] = {'checked': False, 'loop': None}
 
 
@@ -51,7 +52,7 @@ def key(root: Path = ROOT) -> str:
     import numpy as np
 
     h = hashlib.sha256()
-    here = root / 'fjr_bringup'
+    here = root / _PACKAGE
     for part in (kernel_digest(root).encode(), (here / 'aot.py').read_bytes(),
                  (here / 'aot_build.py').read_bytes(), sys.implementation.cache_tag.encode(),
                  platform.machine().encode(), np.__version__.encode()):
@@ -62,7 +63,7 @@ def key(root: Path = ROOT) -> str:
 def cache_dirs(root: Path = ROOT) -> list[Path]:
     """Where the module is looked for, in order (the build writes into the first writable)."""
     user = Path(os.environ.get('XDG_CACHE_HOME') or Path.home() / '.cache') / 'fjr' / 'aot'
-    return [root / 'fjr_bringup' / '__pycache__' / 'aot', user]
+    return [root / _PACKAGE / '__pycache__' / 'aot', user]
 
 
 def module_file(name: str, directory: Path) -> Path:

@@ -162,6 +162,10 @@ def _unflatten(flat: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: libyaml's safe loader where PyYAML has it (5x faster, the same documents), else PyYAML's.
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
 def load_params_file(path: Path) -> NodeParams:
     """Read one params file into ``{node_name: {flat.param.name: value}}``.
 
@@ -172,7 +176,7 @@ def load_params_file(path: Path) -> NodeParams:
         file.
     """
     try:
-        raw = yaml.safe_load(Path(path).read_text())
+        raw = yaml.load(Path(path).read_text(), Loader=_SAFE_LOADER)
     except OSError as exc:
         raise ScenarioError(f'{path}: cannot read: {exc.strerror}') from exc
     except yaml.YAMLError as exc:
