@@ -56,10 +56,13 @@ def evaluate_targets(doc: dict[str, Any]) -> dict[str, Any]:
             t.update(extra)
         out[name] = t
 
-    judge('startup_help', _get(doc, 'startup', 'slowest_help_s'), True)
+    judge('startup_help', _get(doc, 'startup', 'slowest_help_s'), True,
+          {'slowest_help_cpu_s': _get(doc, 'startup', 'cpu_s', 'slowest_help')})
     judge('startup_simulate_overhead', _get(doc, 'startup', 'overhead_s'), True,
           {'loop': _get(doc, 'startup', 'loop'),
-           'overhead_on_the_jit_s': _get(doc, 'startup', 'overhead_jit_s')})
+           'overhead_on_the_jit_s': _get(doc, 'startup', 'overhead_jit_s'),
+           'overhead_cpu_s': _get(doc, 'startup', 'cpu_s', 'overhead'),
+           'overhead_on_the_jit_cpu_s': _get(doc, 'startup', 'cpu_s', 'overhead_jit')})
     judge('startup_first_after_install', _get(doc, 'startup', 'first_after_warm_ratio'), True)
     judge('dynamics_vs_pinocchio',
           _get(doc, 'dynamics', 'headline_3_joints', 'ratio_fjr_njit_over_pin_cpp'), True,

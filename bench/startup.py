@@ -108,7 +108,7 @@ def _fjr() -> str:
 def run(quick: bool = False) -> dict[str, Any]:
     """The start-up figures (see the module docstring)."""
     reps = 3 if quick else 7
-    helps: dict[str, list[float]] = {'python -c pass': [], 'fjr --help': []}
+    helps: dict[str, list[tuple[float, float]]] = {'python -c pass': [], 'fjr --help': []}
     helps.update({f'fjr {c} --help': [] for c in COMMANDS})
     whole: list[tuple[float, float]] = []  # (wall, CPU) [s]
     jit: list[tuple[float, float]] = []
@@ -122,10 +122,10 @@ def run(quick: bool = False) -> dict[str, Any]:
         _wall(_simulate(f'{tmp}/warm'))
         _wall(_simulate(f'{tmp}/warm-jit'), env=jit_env)
         for r in range(reps):
-            helps['python -c pass'].append(_wall([sys.executable, '-c', 'pass']))
-            helps['fjr --help'].append(_wall([_fjr(), '--help']))
+            helps['python -c pass'].append(_timed([sys.executable, '-c', 'pass']))
+            helps['fjr --help'].append(_timed([_fjr(), '--help']))
             for c in COMMANDS:
-                helps[f'fjr {c} --help'].append(_wall([_fjr(), c, '--help']))
+                helps[f'fjr {c} --help'].append(_timed([_fjr(), c, '--help']))
             numpy.append(_wall([sys.executable, '-c', 'import numpy']))
             whole.append(_timed(_simulate(f'{tmp}/cmd{r}')))
             done = subprocess.run([sys.executable, '-c', _IN_PROCESS, f'{tmp}/api{r}', '1'],
@@ -136,7 +136,8 @@ def run(quick: bool = False) -> dict[str, Any]:
         loops = json.loads(subprocess.run([sys.executable, '-c', _LOOPS], check=True,
                                           capture_output=True, text=True).stdout.splitlines()[-1])
         clone = None if quick else fresh_clone(Path(tmp))
-    med = {k: round(statistics.median(v), 3) for k, v in helps.items()}
+    med = {k: round(statistics.median([x[0] for x in v]), 3) for k, v in helps.items()}
+    med_cpu = {k: round(statistics.median([x[1] for x in v]), 3) for k, v in helps.items()}
     sub = {k: v for k, v in med.items() if k.startswith('fjr ')}
     w, call, j = (statistics.median([x[0] for x in xs]) for xs in (whole, calls, jit))
     wc, cc, jc = (statistics.median([x[1] for x in xs]) for xs in (whole, calls, jit))
@@ -147,7 +148,9 @@ def run(quick: bool = False) -> dict[str, Any]:
         'simulate_sim1_no_bag_whole_command_s': round(w, 3),
         'fjr_simulate_second_call_in_process_s': round(call, 3),
         'overhead_s': round(w - call, 3),
-        'cpu_s': {'whole_command': round(wc, 3), 'second_call': round(cc, 3),
+        'cpu_s': {'help_median': med_cpu,
+                  'slowest_help': max(v for k, v in med_cpu.items() if k.startswith('fjr ')),
+                  'whole_command': round(wc, 3), 'second_call': round(cc, 3),
                   'overhead': round(wc - cc, 3), 'whole_command_jit': round(jc, 3),
                   'overhead_jit': round(jc - cc, 3)},
         'loop': 'ahead of time' if module is not None else 'JIT (no AOT module)',

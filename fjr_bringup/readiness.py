@@ -31,12 +31,14 @@ import json
 import math
 from pathlib import Path
 import time
-from typing import Any, Sequence
-
-import numpy as np
+from typing import Any, Sequence, TYPE_CHECKING
 
 from fjr_bringup.errors import FjrError
-from fjr_bringup.scenario import load_scenario, Scenario
+
+if TYPE_CHECKING:  # NumPy and the scenarios when the study runs, not for every `fjr --help`
+    import numpy as np
+
+    from fjr_bringup.scenario import Scenario
 
 #: The θmd filter τ [s] and observer bandwidth ω_o [rad/s] suggested when a scenario has none
 #: (sim1_hardware's; docs/hardware_law.md: τ = 20 ms is unstable, 5 ms chatters at 1 ms).
@@ -129,6 +131,8 @@ def smallest_inertias(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.
     Each joint's angle is drawn uniformly between the smallest and largest value of its θd
     over the run (seeded), plus θ = 0 and the range's corners.
     """
+    import numpy as np
+
     from fjr_controller.trajectory import window_points
     from fjr_plant.dynamics import mass_matrix
 
@@ -209,6 +213,7 @@ def plan(scenario: Scenario, facts: Facts) -> tuple[list[Case], list[Case]]:
 
 def _run(job: tuple[str, str | None, tuple[str, ...], Case, float, str]) -> Outcome:
     """One case, offline, no bag (a worker process's job)."""
+    from fjr_bringup.scenario import load_scenario
     from fjr_bringup.simulate import LatencyModel, simulate
 
     scenario_id, robot, sets, case, duration, out = job
@@ -313,6 +318,8 @@ def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
     FjrError
         When the reference run itself fails.
     """
+    from fjr_bringup.scenario import load_scenario
+
     scenario = load_scenario(scenario_id, sets, robot)
     if duration is None:
         duration = study_duration(scenario)
@@ -357,6 +364,7 @@ def figure(v: Verdict, path: Path, criteria: Criteria) -> Path:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    import numpy as np
 
     names = [f'{o.case.role}: {o.case.name}' for o in v.outcomes]
     y = np.arange(len(names))

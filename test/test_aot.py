@@ -170,3 +170,12 @@ def test_the_key_follows_every_kernel_source(tmp_path):
 def test_build_is_kept_until_the_sources_change(built):
     stamp = built.stat().st_mtime_ns
     assert aot_build.build() == built and built.stat().st_mtime_ns == stamp  # no rebuild
+
+
+def test_the_command_line_itself_imports_no_numpy():
+    # `fjr --help` and every `--help`: the parser of every command, nothing it does not use
+    code = ('import sys, fjr_bringup.cli; '
+            f'print(sorted(m for m in ("numpy", *{HEAVY!r}) if m in sys.modules))')
+    out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True,
+                         text=True, check=True, timeout=120).stdout
+    assert out.strip() == '[]'
