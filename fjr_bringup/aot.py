@@ -93,12 +93,13 @@ def _load(path: Path) -> Callable[..., tuple[int, int, int]]:
     return loop
 
 
-def lockstep_loop(stream: TextIO = sys.stderr,
+def lockstep_loop(stream: TextIO | None = None,
                   root: Path = ROOT) -> Callable[..., tuple[int, int, int]] | None:
     """The ahead-of-time compiled loop for the current sources, or None (use the JIT).
 
     Checked once per process; when the module is missing, stale (built from other sources)
-    or fails to load, one line on ``stream`` says so and that the JIT runs instead.
+    or fails to load, one line on ``stream`` (default: ``sys.stderr`` at the call) says so and
+    that the JIT runs instead.
     """
     if _state['checked']:
         loop: Callable[..., tuple[int, int, int]] | None = _state['loop']
@@ -118,6 +119,7 @@ def lockstep_loop(stream: TextIO = sys.stderr,
     else:
         reason = 'not built'
     if reason:
+        stream = sys.stderr if stream is None else stream
         stream.write(f'fjr: the ahead-of-time compiled simulation loop is {reason}; running '
                      "on Numba's JIT (`python -m fjr_bringup.warm` builds it)\n")
         stream.flush()

@@ -134,9 +134,11 @@ def test_a_stale_module_is_not_used_and_the_jit_runs_instead(built, fresh_check,
     assert aot.lockstep_loop(err) is None
     assert err.getvalue().count('\n') == 1, err.getvalue()  # said once
     assert 'stale' in err.getvalue() and 'JIT' in err.getvalue()
-    got = run_lockstep(sc, 200)  # on the JIT, after the line above
+    monkeypatch.setattr(aot, '_state', {'checked': False, 'loop': None})
+    got = run_lockstep(sc, 200)  # on the JIT, saying so on stderr
     assert got.x.tobytes() == expected.x.tobytes()
     assert got.law.tobytes() == expected.law.tobytes()
+    assert capsys.readouterr().err.count('ahead-of-time compiled simulation loop is stale') == 1
 
 
 def test_a_missing_module_is_said_once_too(fresh_check, tmp_path, monkeypatch):
