@@ -17,7 +17,7 @@ Side by side in one run, alternating, each the median of ``reps``:
 ``python -m bench.startup [--quick]`` prints the JSON; ``python -m bench --only startup`` makes
 it a section of the benchmark document. The machine is shared: read ratios, not absolutes;
 ``cpu_s`` has the same comparisons in CPU time (user + system), which a loaded machine
-inflates far less than wall time.
+inflates far less than wall time, ``best_s`` the fastest of each (the least disturbed).
 """
 
 from __future__ import annotations
@@ -148,6 +148,9 @@ def run(quick: bool = False) -> dict[str, Any]:
         'simulate_sim1_no_bag_whole_command_s': round(w, 3),
         'fjr_simulate_second_call_in_process_s': round(call, 3),
         'overhead_s': round(w - call, 3),
+        'best_s': {'whole_command': round(min(x[0] for x in whole), 3),
+                   'second_call': round(min(x[0] for x in calls), 3),
+                   'overhead': round(min(x[0] for x in whole) - min(x[0] for x in calls), 3)},
         'cpu_s': {'help_median': med_cpu,
                   'slowest_help': max(v for k, v in med_cpu.items() if k.startswith('fjr ')),
                   'whole_command': round(wc, 3), 'second_call': round(cc, 3),
