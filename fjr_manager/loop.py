@@ -25,12 +25,18 @@ Faults (:attr:`ControlLoop.fault` names the cause, :attr:`ControlLoop.fault_kind
 - ``read_error``/``write_error``: an exception from ``read``/``write`` calls the hardware's
   ``on_error`` (0 V on every motor);
 - ``deadline``: a ``read``/``write`` that took longer than ``deadline_ns`` (checked when it
-  returns, then ``on_error``); one that has not returned after the deadline is caught by a
+  returns, then ``on_error``; from the first sample on: the first read may wait for the
+  hardware's start-up); one that has not returned after the deadline is caught by a
   watchdog thread (:class:`fjr_manager.watchdog.IoWatchdog`) that calls ``on_error`` from its
   own thread, while the call still blocks;
 - ``non_finite``/``bad_sample``, ``frozen`` (a joint's six measurements bit-identical for
-  ``frozen_periods`` consecutive samples after the first), ``past_sample`` (a stamp not newer
-  than the previous sample's): 0 V written to every motor;
+  ``frozen_periods`` consecutive samples after the first, each while its motor was driven:
+  a motor at 0 V standing still reads the same legitimately), ``past_sample`` (a stamp not
+  newer than the previous sample's): 0 V written to every motor; with
+  ``hold_faulty_joints`` a per-joint fault (:data:`PER_JOINT_FAULTS`: non-finite values or a
+  frozen encoder of some joints, not all) instead puts 0 V on those joints from that sample
+  on, latched, and the others go on (:attr:`ControlLoop.held`, nothing raised; docs/safety.md
+  says why that is safe for this arm);
 - ``controller_error``/``controller_non_finite``: a controller that raises or answers a
   non-finite voltage: 0 V on every motor (``on_controller_fault='stop'``), or
   (``'hold_joint'``) 0 V on its joint from this sample on, the others going on
@@ -83,6 +89,8 @@ class DeadlineError(HardwareError):
 
 #: How a controller's fault is handled.
 CONTROLLER_FAULT_POLICIES = ('stop', 'hold_joint')
+#: Hardware fault kinds that concern single joints (``hold_faulty_joints``: held per joint).
+PER_JOINT_FAULTS = ('non_finite', 'frozen')
 
 
 def step_dt(last_stamp: int | None, stamp: int, period_ns: int, eps: float) -> float:
@@ -141,8 +149,11 @@ class ControlLoop:
     deadline_ns : int
         A ``read``/``write`` longer than this [ns] is a fault (0: no deadline, no watchdog).
     frozen_periods : int
-        A joint whose measurements repeat bit for bit this many samples in a row is a fault
-        (0: off).
+        A joint whose measurements repeat bit for bit this many samples in a row, its motor
+        driven (last written voltage non-zero) in each, is a fault (0: off).
+    hold_faulty_joints : bool
+        A per-joint hardware fault (:data:`PER_JOINT_FAULTS`) of some joints, not all: 0 V
+        on those joints from this sample on, the others go on (module docstring).
     on_controller_fault : {'stop', 'hold_joint'}
         What a controller's exception or non-finite output does (module docstring).
     on_watchdog : callable
@@ -155,7 +166,7 @@ class ControlLoop:
                  command_timeout_ns: int = 0,
                  clock_ns: Callable[[], int] | None = None, jump_v: float = 2.0,
                  chatter_from_s: float = 1.0, deadline_ns: int = 0, frozen_periods: int = 0,
-                 on_controller_fault: str = 'stop',
+                 hold_faulty_joints: bool = False, on_controller_fault: str = 'stop',
                  on_watchdog: Callable[[str], None] | None = None) -> None:
         n = hardware.info.n
         if on_controller_fault not in CONTROLLER_FAULT_POLICIES:
@@ -182,7 +193,10 @@ class ControlLoop:
         self.deadline_ns = int(deadline_ns)
         self.frozen_periods = int(frozen_periods)
         self.on_controller_fault = on_controller_fault
-        self.held: dict[str, str] = {}  # joint -> its controller's fault (hold_joint)
+        self.held: dict[str, str] = {}  # joint -> its fault (hold_joint, hold_faulty_joints)
+        #: The held joints whose fault is the hardware's (the rest: their controllers').
+        self.held_hardware: list[str] = []
+        self.hold_faulty_joints = hold_faulty_joints
         self.estop = EmergencyStop()
         self.steps = 0  # samples read (the e-stop's step index)
         self._repeats = np.zeros(n, dtype=int)
@@ -221,7 +235,9 @@ class ControlLoop:
         ``t_start_ns`` (``perf_counter_ns``) after it returned; an exception is a
         ``<what>_error`` hardware fault (0 V on every motor), raised again.
         """
-        wd = self.watchdog
+        # The first read may wait for the hardware's start-up (a driver's first sample,
+        # bounded by the hardware's own timeout): the deadline holds from then on.
+        wd = self.watchdog if self.steps else None
         try:
             if wd is not None:
                 wd.arm(f'hardware {what} at {time_ns} ns')
@@ -233,7 +249,8 @@ class ControlLoop:
         finally:
             if wd is not None:
                 wd.disarm()
-        self._check_deadline(f'hardware {what} at {time_ns} ns', t_start_ns)
+        if self.steps:
+            self._check_deadline(f'hardware {what} at {time_ns} ns', t_start_ns)
         return result
 
     def read(self, time_ns: int, period_ns: int | None = None) -> JointSample:
@@ -245,6 +262,8 @@ class ControlLoop:
         problem, kind, joints = _sample_problem(sample, self.n)
         if not problem:
             problem, kind, joints = self._sequence_problem(sample)
+        if problem and kind in PER_JOINT_FAULTS and self.hold_faulty_joints:
+            problem = self._hold_joints(time_ns, problem, kind, sample)
         if problem:
             names = [self.hardware.info.joint_names[j] for j in joints]
             self._zero(time_ns, f'{problem} at {time_ns} ns (joints: {", ".join(names)})',
@@ -383,19 +402,49 @@ class ControlLoop:
                     f'previous {prev_stamp} ns', 'past_sample', list(range(self.n)))
         if not self.frozen_periods:
             return '', '', []
-        m = np.stack((sample.theta, sample.theta_dot, sample.theta_m, sample.theta_m_dot,
-                      sample.current, sample.joint_torque))
-        if self._prev is not None:
-            same = np.all(m == self._prev, axis=0)
-            self._repeats = np.where(same, self._repeats + 1, 0)
-        self._prev = m
+        # a copy (a driver may refill the arrays it returned): θ first, then the other five
+        prev = self._prev
+        self._prev = m = np.concatenate([getattr(sample, f) for f in _SAMPLE_FIELDS])
+        if prev is None:
+            return '', '', []
+        n = self.n
+        if not np.any(m[:n] == prev[:n]):  # the common case: every joint moved
+            if self._repeats.any():
+                self._repeats[:] = 0
+            return '', '', []
+        # a repeat counts while the motor is driven: at 0 V a joint at rest reads the same
+        same = np.all((m == prev).reshape(-1, n), axis=0) & (self.v != 0.0)
+        self._repeats = np.where(same, self._repeats + 1, 0)
         frozen = np.flatnonzero(self._repeats >= self.frozen_periods).tolist()
+        frozen = [j for j in frozen if self.hardware.info.joint_names[j] not in self.held]
         if frozen:
             names = ', '.join(self.hardware.info.joint_names[j] for j in frozen)
             return (f'frozen sample: the measurements of {names} repeated bit for bit '
-                    f'{self.frozen_periods} times (fault_detection.frozen_periods)', 'frozen',
-                    frozen)
+                    f'{self.frozen_periods} times while driven (fault_detection.frozen_periods)',
+                    'frozen', frozen)
         return '', '', []
+
+    def _hold_joints(self, time_ns: int, problem: str, kind: str, sample: JointSample) -> str:
+        """``hold_faulty_joints``: hold the joints of a per-joint fault at 0 V, if not all.
+
+        Returns the problem left for the whole loop: '' when the faulty joints are held (or
+        were already), ``problem`` when every joint would be (then 0 V on every motor).
+        """
+        names = self.hardware.info.joint_names
+        bad = (_non_finite_joints(sample) if kind == 'non_finite'
+               else np.flatnonzero(self._repeats >= self.frozen_periods).tolist())
+        new = [j for j in bad if names[j] not in self.held]
+        if not new:
+            return ''
+        if len(self.held) + len(new) >= self.n:
+            return problem
+        for j in new:
+            self.held[names[j]] = (f'{problem} at {time_ns} ns: {names[j]} held at 0 V '
+                                   '(on_fault = hold_joint), the other joints go on')
+            self.held_hardware.append(names[j])
+            self.v[j] = 0.0
+        self.fault_kind, self.fault_joints = kind, list(self.held_hardware)
+        return ''
 
     def _controller_fault(self, j: int, stamp: int, what: str, kind: str) -> bool:
         """Joint j's controller failed: True when its joint is held at 0 V and the loop goes on."""
@@ -439,6 +488,12 @@ class ControlLoop:
         finally:
             self.close()
             self.hardware.on_cleanup()
+
+
+def _non_finite_joints(sample: JointSample) -> list[int]:
+    """The joints with a non-finite value in any of their six measurements."""
+    m = np.stack([np.asarray(getattr(sample, f), dtype=float) for f in _SAMPLE_FIELDS])
+    return np.flatnonzero(~np.isfinite(m).all(axis=0)).tolist()
 
 
 def _sample_problem(sample: JointSample, n: int) -> tuple[str, str, list[int]]:

@@ -92,6 +92,7 @@ class ControllerManager(Node):
             jump_v=p['thresholds.chatter_jump_v'],
             deadline_ns=round(p['fault_detection.io_deadline_s'] * 1e9) if rt else 0,
             frozen_periods=p['fault_detection.frozen_periods'],
+            hold_faulty_joints=p['on_fault'] == 'hold_joint',
             on_controller_fault=p['on_controller_fault'], on_watchdog=self._on_watchdog)
         self.holding: tuple[int, str] | None = None  # on_fault = hold: (code, message)
         self._held_reported = 0
@@ -199,7 +200,7 @@ class ControllerManager(Node):
         if self.mode == 'lockstep':
             self.k += 1
             if self.n_steps and self.k > self.n_steps and self.loop.held:
-                self.finish(EXIT_CONTROLLER_FAULT, 'run complete; ' + '; '.join(
+                self.finish(self._held_code(), 'run complete; ' + '; '.join(
                     self.loop.held.values()), ERROR)
             elif self.n_steps and self.k > self.n_steps:
                 self.finish(0, f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
@@ -280,7 +281,7 @@ class ControllerManager(Node):
         summary = (f'run complete: {self.k * self.eps:.3f} s at real time, {s.served} of '
                    f'{s.periods} periods served, {s.missed} missed')
         if self.loop.held:
-            self.finish(EXIT_CONTROLLER_FAULT, summary + '; ' + '; '.join(
+            self.finish(self._held_code(), summary + '; ' + '; '.join(
                 self.loop.held.values()), ERROR)
         elif level == ERROR:
             errors = [c for c in crossed if 'error threshold' in c]
@@ -288,6 +289,10 @@ class ControllerManager(Node):
                         + '; '.join(errors + [c for c in crossed if c not in errors]), ERROR)
         else:
             self.finish(0, summary + ''.join('; ' + c for c in crossed), _LEVELS[level])
+
+    def _held_code(self) -> int:
+        """The exit code of a run with held joints: 7 if a hardware fault held one, else 10."""
+        return EXIT_FAULT if self.loop.held_hardware else EXIT_CONTROLLER_FAULT
 
     def finish(self, code: int, message: str, level: bytes | int = 0) -> None:
         """End the run: 0 V on every motor (deactivate), the final report, the exit code."""

@@ -50,14 +50,19 @@ MANAGER_SPECS: list[ParamSpec] = [
     ParamSpec('fault_detection.io_deadline_s', 'double', 'real time: a hardware read or '
               'write longer than this [s] is a fault (checked at its return; a watchdog '
               "thread calls the hardware's on_error while one blocks past it); 0 = off (the "
-              "hardware's own timeouts only, e.g. fjr/TopicBridge's realtime.sample_timeout_s)",
-              default=0.0, min=0.0, max=1e3),
+              "hardware's own timeouts only, e.g. fjr/TopicBridge's realtime.sample_timeout_s). "
+              'The default is far beyond scheduling delays (it catches a hung bus); a few '
+              'periods on a real-time kernel with realtime.priority', default=0.25, min=0.0,
+              max=1e3),
     ParamSpec('fault_detection.frozen_periods', 'int', "a joint whose six measurements repeat "
-              'bit for bit in this many consecutive samples is a fault (frozen encoder or '
-              'bus; 0 = off)', default=0, min=0, max=1_000_000),
+              'bit for bit in this many consecutive samples, its motor driven (non-zero '
+              'voltage) in each, is a fault (frozen encoder or bus; a joint at rest at 0 V '
+              'reads the same legitimately; 0 = off)', default=50, min=0, max=1_000_000),
     ParamSpec('on_fault', 'string', 'a hardware fault: stop (0 V on every motor, the run ends, '
-              'exit 7) or hold (0 V on every motor, the manager stops stepping and waits, '
-              'reporting the fault, until it is stopped)', default='stop'),
+              'exit 7), hold (0 V on every motor, the manager stops stepping and waits, '
+              'reporting the fault, until it is stopped) or hold_joint (a non-finite or frozen '
+              'measurement of some joints, not all: 0 V on those joints from then on, the '
+              'others go on to the end, exit 7; every other fault: as stop)', default='stop'),
     ParamSpec('on_controller_fault', 'string', 'a controller that raises or answers a '
               'non-finite voltage: stop (0 V on every motor, exit 10) or hold_joint (0 V on its '
               'joint from then on, the others go on; the run ends with exit 10)',
@@ -81,7 +86,8 @@ MANAGER_SPECS: list[ParamSpec] = [
 
 
 #: Choices of the string parameters (checked at start-up).
-CHOICES = {'on_fault': ('stop', 'hold'), 'on_controller_fault': ('stop', 'hold_joint')}
+CHOICES = {'on_fault': ('stop', 'hold', 'hold_joint'),
+           'on_controller_fault': ('stop', 'hold_joint')}
 
 
 def thresholds_of(p: dict) -> Thresholds:

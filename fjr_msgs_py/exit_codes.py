@@ -47,7 +47,8 @@ class ExitCode(IntEnum):
                          'non-finite, frozen or past sample (with `on_fault = hold`: when it '
                          'is stopped after one); 0 V was written to every motor first and the '
                          'fault (kind and joints) is named on `/diagnostics` (ERROR) and in '
-                         'the last line.')
+                         'the last line. With `on_fault = hold_joint` a non-finite or frozen '
+                         'joint got 0 V from that sample on while the others ran to the end.')
     THRESHOLDS = 8, ('A real-time controller-manager run whose loop statistics crossed an '
                      'error threshold (served fraction, sample->command latency p99, chatter); '
                      'the last line names each one.')

@@ -93,6 +93,60 @@ def test_a_frozen_joint_is_a_fault_after_frozen_periods_repeats():
     assert loop.fault is None
 
 
+@pytest.mark.parametrize('params,kind,held', [
+    ({'fault.nan_at': 4, 'fault.joint': 'joint2'}, 'non_finite', 1),
+    ({'fault.frozen_at': 1, 'fault.joint': 'joint3'}, 'frozen', 2),
+])
+def test_hold_faulty_joints_zeroes_only_the_faulty_joint_and_goes_on(params, kind, held):
+    """A per-joint fault with ``hold_faulty_joints``: 0 V on that joint's motor in the write
+    of the faulty sample and every write after it, latched; the others keep their voltage."""
+    hw = _faulty(**params)
+    ramp = [_Constant(lambda i: i.theta + 1.0) for _ in NAMES]  # every sample moves
+    loop = _loop(hw, ramp, frozen_periods=3, hold_faulty_joints=True)
+    for k in range(20):
+        loop.step(k * PNS)
+    assert loop.fault is None and loop.fault_kind == kind
+    assert list(loop.held) == [NAMES[held]] == loop.held_hardware
+    assert 'held at 0 V' in loop.held[NAMES[held]]
+    volts = np.array(_written(hw))
+    first = 4  # nan_at = 4; frozen from read 1: repeats at reads 2, 3, 4
+    assert np.all(volts[:first, held] != 0.0) and np.all(volts[first:, held] == 0.0)
+    others = [j for j in range(3) if j != held]
+    assert np.all(volts[:, others] != 0.0)
+
+
+def test_hold_faulty_joints_zeroes_every_motor_when_every_joint_is_faulty():
+    hw = _faulty(**{'fault.nan_at': 4})  # every joint
+    loop = _loop(hw, hold_faulty_joints=True)
+    assert _run_until_fault(loop, NonFiniteSampleError) == 4
+    assert loop.held == {} and loop.fault_joints == list(NAMES)
+    assert _written(hw)[-1] == [0.0] * 3
+
+
+def test_a_joint_at_rest_at_0_v_is_not_frozen():
+    """Repeats count only while the motor is driven: a Mock at 0 V echoes the same sample
+    every period (a real joint at rest reads the same too), which is no fault."""
+    hw = _faulty(**{'fault.frozen_at': 1})
+    loop = _loop(hw, [_Constant(0.0) for _ in NAMES], frozen_periods=3)
+    for k in range(20):
+        loop.step(k * PNS)
+    assert loop.fault is None and hw.reads == 20
+    hw = _faulty(**{'fault.frozen_at': 1})
+    loop = _loop(hw, [_Constant(0.0), _Constant(0.0), _Constant(V)], frozen_periods=3)
+    _run_until_fault(loop, BadSampleError)
+    assert loop.fault_joints == ['joint3']
+
+
+def test_the_deadline_holds_from_the_first_sample_on():
+    """The first read may wait for the hardware's start-up (a driver's first sample)."""
+    hw = _faulty(**{'fault.read_block_at': 0, 'fault.block_s': 0.05})
+    loop = _loop(hw, deadline_ns=10 * PNS)
+    for k in range(5):
+        loop.step(k * PNS)
+    assert loop.fault is None and loop.watchdog is not None and not loop.watchdog.fired_calls
+    loop.close()
+
+
 def test_a_call_that_returns_past_the_deadline_is_a_fault():
     hw = _faulty(**{'fault.write_block_at': 3, 'fault.block_s': 0.05})
     loop = _loop(hw, deadline_ns=10 * PNS)

@@ -99,6 +99,29 @@ def test_on_fault_hold_keeps_0_v_and_waits_until_stopped(tmp_path, ros_domain_id
     assert 'held 0 V until stopped' in out
 
 
+@pytest.mark.parametrize('sets,kind,j', [
+    (['hardware.params.fault.nan_at=50', 'hardware.params.fault.joint=joint2'], 'non_finite',
+     1),
+    (['hardware.params.fault.frozen_at=46', 'hardware.params.fault.joint=joint3',
+      'fault_detection.frozen_periods=4'], 'frozen', 2),
+])
+def test_on_fault_hold_joint_zeroes_the_faulty_joint_and_runs_on(tmp_path, ros_domain_id,
+                                                                 sets, kind, j):
+    """on_fault = hold_joint: a non-finite or frozen joint at 0 V from the faulty sample on
+    (the recorded commands: what the manager wrote), the others to the run's end, exit 7."""
+    bag = _faulty_run(tmp_path, ros_domain_id, ['on_fault=hold_joint', *sets], 7)
+    joint = f'joint{j + 1}'
+    errors = [(m, v) for level, m, v in _reports(bag) if level == 2]
+    assert errors and all(joint in m for m, _ in errors), errors
+    assert errors[-1][1]['held_joints'] == joint and errors[-1][1]['fault_kind'] == kind
+    assert 'run complete' in errors[-1][0]
+    run = read_run(bag)
+    assert run.t.size == round(DURATION / 1e-3) + 1
+    assert np.all(run.voltage[AT:, j] == 0.0) and np.any(run.voltage[:AT, j] != 0.0)
+    others = [i for i in range(3) if i != j]
+    assert np.all(np.any(run.voltage[AT:, others] != 0.0, axis=0))
+
+
 @pytest.mark.parametrize('policy', ['stop', 'hold_joint'])
 def test_a_failing_controller_stops_the_run_or_holds_its_joint(tmp_path, ros_domain_id,
                                                                policy):
