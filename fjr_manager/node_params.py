@@ -50,10 +50,9 @@ MANAGER_SPECS: list[ParamSpec] = [
     ParamSpec('fault_detection.io_deadline_s', 'double', 'real time: a hardware read or '
               'write longer than this [s] is a fault (checked at its return; a watchdog '
               "thread calls the hardware's on_error while one blocks past it); 0 = off (the "
-              "hardware's own timeouts only, e.g. fjr/TopicBridge's realtime.sample_timeout_s). "
-              'The default is far beyond scheduling delays (it catches a hung bus); a few '
-              'periods on a real-time kernel with realtime.priority', default=0.25, min=0.0,
-              max=1e3),
+              "hardware's own timeouts only, e.g. fjr/TopicBridge's realtime.sample_timeout_s, "
+              'which a shorter deadline would pre-empt); from the first sample on',
+              default=0.0, min=0.0, max=1e3),
     ParamSpec('fault_detection.frozen_periods', 'int', "a joint whose six measurements repeat "
               'bit for bit in this many consecutive samples, its motor driven (non-zero '
               'voltage) in each, is a fault (frozen encoder or bus; a joint at rest at 0 V '
