@@ -295,3 +295,18 @@ def summarize(values: list[float]) -> dict[str, float | None]:
     p99 = v[min(len(v) - 1, int(round(0.99 * (len(v) - 1))))]
     return {'p50': rnd(statistics.median(v)), 'p99': rnd(p99), 'max': rnd(v[-1]),
             'mean': rnd(statistics.fmean(v)), 'n': len(v)}
+
+
+def node_pid(out_dir: Path, node: str) -> int | None:
+    """PID of the graph process running ``node`` for the run in ``out_dir``."""
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / 'cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if f'__node:={node}'.encode() in argv and any(str(out_dir).encode() in a
+                                                       for a in argv):
+            return int(entry.name)
+    return None

@@ -94,6 +94,11 @@ TRAJECTORY_SPECS: list[ParamSpec] = [
     ParamSpec('window_s', 'double', 'length of one /reference window [s] (rounded to whole '
               'control periods); the next window is published when the run enters the '
               'current one', default=0.5, min=1e-6, max=1e4),
+    ParamSpec('realtime.window_s', 'double', 'real time: the length of one /reference window '
+              '[s] instead of window_s; short, so that a window is a small message (0.04 s: '
+              '3.3 kB for 3 joints): over shared memory a 40 kB reliable sample stalls every '
+              'reader for seconds or for good once a subscriber was SIGKILLed (docs/safety.md)',
+              default=0.04, min=1e-6, max=1e4),
     *GUARD_SPECS,
 ]
 

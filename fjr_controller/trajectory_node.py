@@ -4,7 +4,8 @@ Each window is a ``trajectory_msgs/JointTrajectory`` whose header stamp is the t
 start t_0 and whose points lie on the control grid (point k at ``time_from_start`` k ε,
 θd(k ε) of SPEC §3), so a controller samples the reference at any sample's stamp and the
 trajectory node is off the control loop's critical path. Window j holds the points
-j W … (j + 1) W (W = ``window_s`` / ε); windows 0 and 1 go out at the start, window j + 1
+j W … (j + 1) W (W = ``window_s`` / ε; real time: ``realtime.window_s`` / ε, small
+messages, see docs/safety.md); windows 0 and 1 go out at the start, window j + 1
 as soon as the run enters window j. Lockstep: t_0 = 0 and the run's progress comes from
 ``/clock``. Real time: t_0 is the stamp of the first ``/joint_states`` sample, then the
 ROS clock tells the progress.
@@ -74,7 +75,8 @@ class TrajectoryNode(Node):
         self.stop_code: int | None = None
         self.eps = p['control_period_s']
         self.period_ns = period_ns(self.eps)
-        self.W = window_steps(p['window_s'], self.eps)
+        self.W = window_steps(p['realtime.window_s' if self.mode == 'realtime' else 'window_s'],
+                              self.eps)
         self.pub = self.create_publisher(JointTrajectory, REFERENCE, qos_profile(REFERENCE_QOS))
         self._reader = JointStateReader(state_names(self.names), JOINT_STATES)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,

@@ -24,24 +24,10 @@ from fjr_bringup.graph import run_graph
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
 
+from bench.common import node_pid
 from conftest import stop_process, wait_for
 
 WAIT_S = 120.0
-
-
-def node_pid(out_dir: Path, node: str) -> int | None:
-    """PID of the graph process running ``node`` for the run in ``out_dir``."""
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            argv = (entry / 'cmdline').read_bytes().split(b'\0')
-        except OSError:
-            continue
-        if f'__node:={node}'.encode() in argv and any(str(out_dir).encode() in a
-                                                       for a in argv):
-            return int(entry.name)
-    return None
 
 
 def plant_time(out_dir: Path) -> float:
@@ -230,13 +216,16 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
         JointState, '/joint2/voltage_command',
         lambda m: seen.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 10)
     stale: list[str] = []  # the plant's stale-command joints, as it reports them
-    latest: dict[str, str] = {}  # the newest status of plant and joint2_controller, for a failure
+    # The newest status of every node, for a failure: a restarted controller without any
+    # reference while the trajectory node keeps sending windows, and the other controllers
+    # without reference too, is the transport stall docs/safety.md describes.
+    latest: dict[str, str] = {}
 
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
             if st.name == 'plant':
                 stale.extend(kv.value for kv in st.values if kv.key == 'stale_command_joints')
-            if st.name in ('plant', 'joint2_controller'):
+            if st.name in ('plant', 'trajectory', 'joint1_controller', 'joint2_controller'):
                 latest[st.name] = f'{st.message}: ' + ', '.join(
                     f'{kv.key}={kv.value}' for kv in st.values)
 

@@ -150,3 +150,23 @@ def test_from_ros_checks_amplitude_length_against_joints() -> None:
         bad = {k: v for k, v in ok.items() if k != missing}
         with pytest.raises(ControllerParameterError, match=f'^{missing}:'):
             trajectory_params_from_ros(bad)
+
+
+def test_a_real_time_reference_window_is_a_small_message() -> None:
+    """Real-time windows stay small: a 40 kB reliable sample over Fast DDS shared memory
+    stalls every reader once a subscriber was SIGKILLed (docs/safety.md, the restart flake),
+    a 3 kB one did not in the same reproduction."""
+    from fjr_controller.node_params import TRAJECTORY_DEFAULTS
+    from fjr_controller.trajectory import window_points, window_steps
+    from fjr_msgs_py.reference import encode_window, grid_window
+
+    sc = load_scenario('sim1')
+    eps = sc.control_period
+    w_rt = window_steps(TRAJECTORY_DEFAULTS['realtime.window_s'], eps)
+    w_lockstep = window_steps(TRAJECTORY_DEFAULTS['window_s'], eps)
+    sizes = {}
+    for w in (w_rt, w_lockstep):
+        pos, vel = window_points(sc.trajectory_params(), 0, w + 1, eps)
+        sizes[w] = len(encode_window(grid_window(0, sc.joint_names, 0, round(eps * 1e9),
+                                                 pos, vel)))
+    assert sizes[w_rt] <= 4096 and w_rt < w_lockstep, sizes
