@@ -200,6 +200,7 @@ class ControlLoop:
         self.estop = EmergencyStop()
         self.steps = 0  # samples read (the e-stop's step index)
         self._repeats = np.zeros(n, dtype=int)
+        self._repeating = False  # whether any joint's repeat count is above 0
         self._prev: np.ndarray | None = None
         self._prev_stamp: int | None = None
         self.watchdog = (IoWatchdog(self.deadline_ns, self._watchdog_fired)
@@ -408,13 +409,15 @@ class ControlLoop:
         if prev is None:
             return '', '', []
         n = self.n
-        if not np.any(m[:n] == prev[:n]):  # the common case: every joint moved
-            if self._repeats.any():
+        if not (m[:n] == prev[:n]).any():  # the common case: every joint moved
+            if self._repeating:
                 self._repeats[:] = 0
+                self._repeating = False
             return '', '', []
         # a repeat counts while the motor is driven: at 0 V a joint at rest reads the same
-        same = np.all((m == prev).reshape(-1, n), axis=0) & (self.v != 0.0)
+        same = (m == prev).reshape(-1, n).all(axis=0) & (self.v != 0.0)
         self._repeats = np.where(same, self._repeats + 1, 0)
+        self._repeating = bool(same.any())
         frozen = np.flatnonzero(self._repeats >= self.frozen_periods).tolist()
         frozen = [j for j in frozen if self.hardware.info.joint_names[j] not in self.held]
         if frozen:
