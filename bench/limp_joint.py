@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from fjr_bringup.scenario import load_scenario
-from fjr_bringup.simulate import loop_settings
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import loop_settings
 from fjr_controller.trajectory import window_points
 from fjr_hardware.interface import JointInputs
 from fjr_manager.controllers import LawController, SharedReference
