@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, BinaryIO, Iterable
+from typing import Any, BinaryIO, Iterable, TYPE_CHECKING
 
 from mcap.writer import LIBRARY_IDENTIFIER
 import numpy as np
@@ -28,9 +28,14 @@ import yaml
 
 from fjr_bringup.errors import BagError
 from fjr_bringup.mcap_write import ChunkedMcapWriter
-from fjr_msgs_py.contract import (contract_topics, QosSpec, ROBOT_DESCRIPTION, RUN_INFO,
+from fjr_msgs_py.contract import (command_topic, contract_topics, controller_state_topic,
+                                  JOINT_STATES, QosSpec, ROBOT_DESCRIPTION, RUN_INFO,
                                   STRING_TYPE, TF, TopicSpec)
 from fjr_msgs_py.convert import MessageClasses
+
+if TYPE_CHECKING:
+    from fjr_manager.record import LoopBlock
+    from fjr_msgs_py.cdr import ContractEncoder
 
 #: The message definitions (and the rosbags message classes) of ROS 2 Jazzy.
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -299,3 +304,53 @@ class BagExtras:
         if k % self.every:
             return []
         return [(TF, self._tf.encode(stamp_ns, [float(v) for v in theta]))]
+
+
+def loop_topics(joint_names: Iterable[str]) -> list[str]:
+    """The topics :func:`write_loop_block` writes: the loop's own data, and ``/tf``."""
+    names = list(joint_names)
+    return [JOINT_STATES, *(command_topic(j) for j in names),
+            *(controller_state_topic(j) for j in names), TF]
+
+
+def write_loop_block(bag: BagWriter, enc: ContractEncoder, block: LoopBlock,
+                     extras: BagExtras | None = None) -> None:
+    """Write a block of control steps as the loop's messages, encoded vectorised.
+
+    Per step, in this order (what every fjr loop writes, byte for byte): ``/joint_states``,
+    then each joint's ``/<joint>/voltage_command`` and ``/<joint>/controller_state`` (where
+    the block has them), then ``/tf`` when ``extras`` says it is a /tf sample.
+
+    Parameters
+    ----------
+    bag : BagWriter
+    enc : ContractEncoder
+        Of the run's joints and :data:`fjr_manager.record.STATE_FIELDS`.
+    block : LoopBlock
+    extras : BagExtras, optional
+        Writes ``/tf`` (sample index ``block.k0 + i``); None: no /tf.
+    """
+    names = enc.names
+    n = len(names)
+    stamps = block.stamps_ns
+    states = enc.states(stamps, block.x, block.joint_torque)
+    per_joint = []
+    for i, j in enumerate(names):
+        cmds = enc.commands(j, stamps, block.v[:, i])
+        rows = np.flatnonzero(block.stated[:, i])
+        cs = dict(zip(rows.tolist(), enc.controller_states(j, stamps[rows],
+                                                           block.state[rows, i, :])))
+        per_joint.append((command_topic(j), cmds, block.commanded[:, i].tolist(),
+                          controller_state_topic(j), cs))
+    for r in range(len(block)):
+        msgs = [(JOINT_STATES, states[r].tobytes())]
+        for cmd_topic, cmds, commanded, cs_topic, cs in per_joint:
+            if commanded[r]:
+                msgs.append((cmd_topic, cmds[r].tobytes()))
+            row = cs.get(r)
+            if row is not None:
+                msgs.append((cs_topic, row.tobytes()))
+        stamp = int(stamps[r])
+        if extras is not None:
+            msgs.extend(extras.tf(block.k0 + r, stamp, block.x[r, :n]))
+        bag.write_step(stamp, msgs)

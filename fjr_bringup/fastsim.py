@@ -30,9 +30,9 @@ from fjr_controller.errors import NonFiniteOutputError
 from fjr_controller.jit import resolve
 from fjr_controller.law import law_step_kernel, OUTPUT_FIELDS, voltage_failure
 from fjr_controller.trajectory import window_points
+from fjr_manager.record import LoopBlock, STATE_FIELDS
 from fjr_msgs_py.cdr import ContractEncoder
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
-                                  command_topic, controller_state_topic)
+from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, REFERENCE
 from fjr_msgs_py.convert import NS_PER_S, period_ns
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_plant.core import PlantCore
@@ -48,6 +48,8 @@ resolve(globals())  # the laws' kernels: real dispatchers for the compiled loop 
 #: Status codes of :func:`lockstep_loop_kernel`.
 OK, LAW_NON_FINITE, PLANT_NON_FINITE, PLANT_OUT_OF_BOUNDS = range(4)
 _V = OUTPUT_FIELDS.index('v')
+#: The law outputs of the controller state, in its fields' order.
+_STATE = [OUTPUT_FIELDS.index(f) for f in STATE_FIELDS]
 
 
 @njit(cache=True, error_model='numpy')
@@ -314,38 +316,43 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     raise FailedRun(arrays(samples, k), error)
 
 
+def loop_block(arrays: SimArrays, k0: int, k1: int, every: list[int]) -> LoopBlock:
+    """Steps k0 … k1 − 1 of the arrays as the loop records them (every joint commanded)."""
+    n = len(arrays.joint_names)
+    k = np.arange(k0, k1)
+    law = arrays.law[k0:k1]
+    stated = np.zeros((k.size, n), bool)
+    for i, e in enumerate(every):
+        if e:
+            stated[:, i] = k % e == 0
+    return LoopBlock(k0=k0, stamps_ns=arrays.stamps_ns[k0:k1], x=arrays.x[k0:k1],
+                     joint_torque=arrays.joint_torque[k0:k1], v=law[:, :, _V],
+                     commanded=np.ones((k.size, n), bool), state=law[:, :, _STATE],
+                     stated=stated)
+
+
 def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[str, Any],
               window_steps: int, every: list[int]) -> None:
     """Write the run's bag from its arrays, as the step-by-step loop writes it.
 
     The same messages in the same order: the run info, each reference window as the run
-    enters the one before it, then per step the sample, the commands and every n-th
-    controller state.
+    enters the one before it, then per step the loop's messages
+    (:func:`~fjr_bringup.bag_write.write_loop_block`, a window's steps at a time).
     """
+    from fjr_bringup.bag_write import BagExtras, write_loop_block
+
     names = arrays.joint_names
     W = window_steps
     pns = arrays.period_ns
-    enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
-    stamps = arrays.stamps_ns
-    K = stamps.size
+    enc = ContractEncoder(names, STATE_FIELDS)
+    K = arrays.x.shape[0]
     traj = scenario.trajectory_params()
-    states = enc.states(stamps, arrays.x, arrays.joint_torque)
-    cmds = [enc.commands(j, stamps, arrays.law[:, i, _V]) for i, j in enumerate(names)]
-    fields = [OUTPUT_FIELDS.index(f) for f, _ in CONTROLLER_STATE_FIELDS]
-    cs = []
-    for i, j in enumerate(names):
-        rows = np.arange(0, K, every[i]) if every[i] else np.zeros(0, np.int64)
-        enc_rows = enc.controller_states(j, stamps[rows], arrays.law[rows][:, i, fields])
-        cs.append(dict(zip(rows.tolist(), enc_rows)))
-    cmd_topics = [command_topic(j) for j in names]
-    cs_topics = [controller_state_topic(j) for j in names]
     bag.write_run_info(0, info)
-    from fjr_bringup.bag_write import BagExtras
-
     extras = BagExtras(scenario.plant_params(), pns)
     extras.write_description(bag)
     next_window = 0
-    for k in range(max(K, arrays.reached + 1)):
+    k, end = 0, max(K, arrays.reached + 1)
+    while k < end:
         while next_window <= k // W + 1:
             pos, vel = window_points(traj, next_window * W, W + 1, arrays.eps)
             bag.write_step(0, ((REFERENCE, encode_window(grid_window(
@@ -353,13 +360,6 @@ def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[
             next_window += 1
         if k >= K:
             break
-        msgs = [(JOINT_STATES, states[k].tobytes())]
-        for i in range(len(names)):
-            msgs.append((cmd_topics[i], cmds[i][k].tobytes()))
-            row = cs[i].get(k)
-            if row is not None:
-                msgs.append((cs_topics[i], row.tobytes()))
-        msgs.extend(extras.tf(k, int(stamps[k]), arrays.x[k, :len(names)]))
-        bag.write_step(int(stamps[k]), msgs)
-
-
+        k1 = min(K, (k // W + 1) * W)
+        write_loop_block(bag, enc, loop_block(arrays, k, k1, every), extras)
+        k = k1

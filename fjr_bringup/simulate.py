@@ -24,13 +24,13 @@ from fjr_bringup.scenario import node_params, Scenario, write_params_file
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
 from fjr_controller.trajectory import window_points, window_steps
 from fjr_msgs_py.cdr import ContractEncoder
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
-                                  command_topic, controller_state_topic)
+from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, REFERENCE
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
 from fjr_hardware.interface import HardwareInfo, JointSample
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_manager.loop import ControlLoop
+from fjr_manager.record import StepRecord
 from fjr_plant.hardware import SimPlant
 
 if TYPE_CHECKING:
@@ -252,8 +252,6 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
     enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
     track = ReferenceTrack(names)
     shared = SharedReference(track)
-    cmd_topics = [command_topic(j) for j in names]
-    cs_topics = [controller_state_topic(j) for j in names]
     if latency is None:
         hardware: SimPlant = SimPlant.from_params(plant_params, eps)
         controllers = [LawController(scenario.law(j), shared, i) for i, j in enumerate(names)]
@@ -274,34 +272,41 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
         return encode_window(win)
 
     t0 = time.perf_counter()
-    from fjr_bringup.bag_write import BagExtras, BagWriter
+    from fjr_bringup.bag_write import BagExtras, BagWriter, write_loop_block
 
     extras = BagExtras(plant_params, pns)
+    record = StepRecord(len(names))
     with BagWriter(bag_path, names) as bag:
+
+        def flush() -> None:
+            block = record.take()
+            if block is not None:
+                write_loop_block(bag, enc, block, extras)
+
         bag.write_run_info(0, run_info(scenario, 'offline', duration, latency))
         extras.write_description(bag)
-        for k in range(n_steps + 1):
-            stamp = k * pns
-            while next_window <= k // W + 1:  # as the trajectory node does on /clock
-                bag.write_step(0, ((REFERENCE, window(next_window)),))
-                next_window += 1
-            s = loop.read(stamp)
-            if k and progress is not None:
-                progress(k, n_steps, time.perf_counter() - t0)
-            msgs = [(JOINT_STATES, enc.state(stamp, s))]
-            if before_step is not None:
-                before_step(k, laws)
-            if not loop.update():
-                raise ScenarioError(f'no reference at step {k}')
-            answered = loop.write(stamp).answered
-            for j, c in enumerate(controllers):
-                if not answered[j]:
-                    continue
-                msgs.append((cmd_topics[j], enc.command(names[j], stamp, c.last.v)))
-                if every[j] and k % every[j] == 0:
-                    msgs.append((cs_topics[j], enc.controller_state(names[j], stamp, c.last)))
-            msgs.extend(extras.tf(k, stamp, s.theta.tolist()))
-            bag.write_step(stamp, msgs)
+        try:  # what was stepped goes into the bag, also when a step raises
+            for k in range(n_steps + 1):
+                stamp = k * pns
+                while next_window <= k // W + 1:  # as the trajectory node does on /clock
+                    flush()
+                    bag.write_step(0, ((REFERENCE, window(next_window)),))
+                    next_window += 1
+                s = loop.read(stamp)
+                if k and progress is not None:
+                    progress(k, n_steps, time.perf_counter() - t0)
+                if before_step is not None:
+                    before_step(k, laws)
+                if not loop.update():
+                    raise ScenarioError(f'no reference at step {k}')
+                answered = loop.write(stamp).answered
+                record.add(k, s, [c.last.v if a else 0.0 for c, a in zip(controllers, answered)],
+                           answered, [c.last if a and every[j] and k % every[j] == 0 else None
+                                      for j, (c, a) in enumerate(zip(controllers, answered))])
+                if record.full:
+                    flush()
+        finally:
+            flush()
     return time.perf_counter() - t0
 
 
