@@ -1,8 +1,11 @@
 """The controller manager and the other nodes of a graph in one process on one executor.
 
 ``fjr run --composed`` in lockstep: the recorder and the trajectory node join the
-controller manager's process (:mod:`fjr_manager.node`), whose loop then paces itself to what
-the recorder takes. Usage: ``python -m fjr_bringup.composed SPEC.json`` where the JSON lists
+controller manager's process (:mod:`fjr_manager.node`). The loop's own data (samples,
+commands, controller states, and ``/tf`` from them) goes from the manager straight into the
+recorder's bag (:meth:`~fjr_bringup.recorder.Recorder.record_at_source`, a block of steps at
+a time); the recorder takes every other topic from DDS into the same bag.
+Usage: ``python -m fjr_bringup.composed SPEC.json`` where the JSON lists
 ``[module, node_name, ros_args]`` as :func:`fjr_bringup.graph.plan_graph` plans them.
 """
 
@@ -62,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         recorder = nodes.get('recorder')
         manager = next(n for (m, _, _), n in zip(plan, nodes.values())
                        if m == 'fjr_manager.node')
+        if recorder is not None:  # the loop's own data straight into the bag
+            manager.record_to(recorder.record_at_source())
         stoppers = [n for n in nodes.values() if hasattr(n, 'stop_code')]
 
         def stopped() -> int | None:
@@ -71,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         code = manager.finished[0] if manager.finished is not None else (stopped() or 0)
         for node in (manager, *manager.controllers):
             executor.remove_node(node)
+        manager.flush_record()
         if recorder is not None:
             # The recorder stops by itself at the last stamp; what has arrived is drained.
             deadline = time.monotonic() + RECORDER_DRAIN_S
@@ -104,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
                     manager.stop_hardware()
             except Exception:  # noqa: BLE001 - the context went away: 0 V at least
                 manager.stop_hardware()
+        if manager is not None:
+            manager.flush_record()  # what was stepped is in the bag, also when interrupted
         if recorder is not None:
             recorder.close()  # idempotent: interrupted, what arrived is kept
         flush_until = time.monotonic() + FLUSH_S  # what is in flight reaches its subscribers

@@ -33,6 +33,8 @@ from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
 #: The controller manager's node name (and process name in ``fjr run --composed``).
 MANAGER = 'controller_manager'
 
+#: ``fjr run --composed`` in lockstep: the manager's /clock every this many samples.
+LOCKSTEP_CLOCK_EVERY_N = 10
 #: Wall seconds allowed for start-up (discovery, imports, numba cache load).
 STARTUP_ALLOWANCE_S = 60.0
 #: Wall seconds per simulated second allowed before the bringup gives up (lockstep).
@@ -194,6 +196,8 @@ def _plan_manager(params: dict, names: Sequence[str], mode: str, duration: float
     cm.update({'mode': mode, 'duration_s': float(duration), 'joint_names': list(names),
                'lockstep.min_subscribers': 2 if realtime else 1,
                'lockstep.min_command_subscribers': 1})
+    if not realtime:  # /clock for the trajectory node in the process (docs/manager.md)
+        cm['lockstep.clock_every_n'] = LOCKSTEP_CLOCK_EVERY_N
     if manager.get('hardware.plugin', '') in ('', DEFAULT_PLUGIN):
         cm.update({f'hardware.params.{k}': copy.deepcopy(v)
                    for k, v in node_params(params, 'plant').items() if k in SIM_PLANT_PARAMETERS})
@@ -418,7 +422,7 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     """
     from fjr_bringup.bag_read import read_run
     from fjr_bringup.metrics import run_metrics
-    from fjr_bringup.report import report_text
+    from fjr_bringup.report import rows_report
 
     scenario = load_scenario(scenario_id, sets, robot)
     if scenario.sweep() is not None:
@@ -434,13 +438,14 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     res = run_graph(scenario, out, duration, realtime=realtime, composed=composed,
                     domain_id=domain_id, network=network, echo_plant=not quiet,
                     manager_params=manager_params)
-    metrics = run_metrics(read_run(res.bag))
+    metrics = run_metrics(read_run(res.bag))  # the bag is read once, for both
+    rows = [{**metrics, 'bag': str(res.bag)}]  # what report_text([res.bag]) computes
     metrics.update(wall_s=res.wall_s, real_time_factor=duration / res.wall_s,
                    domain_id=res.domain_id)
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
     print(f'{duration:g} s simulated in {res.wall_s:.1f} s wall (real-time factor '
           f'{duration / res.wall_s:.2f}); exit codes {res.returncodes}; bag {res.bag}')
-    text, rows, _ = report_text([res.bag])
+    text, rows, _ = rows_report(rows)
     print(text)
     if report_dir is not None:
         from fjr_bringup.run_report import write_report

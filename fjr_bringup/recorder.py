@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -62,6 +62,9 @@ from fjr_msgs_py.contract import (
     TRAJECTORY_TYPE,
 )
 from fjr_msgs_py.ros import msg_class, qos_profile, stamp_ns_of_cdr
+
+if TYPE_CHECKING:
+    from fjr_manager.record import LoopBlock
 
 #: Message types whose CDR starts with a Time or a Header: the stamp is read from the bytes.
 STAMPED_TYPES = frozenset({JOINT_STATE_TYPE, CLOCK_TYPE, DIAGNOSTICS_TYPE, TRAJECTORY_TYPE})
@@ -331,6 +334,51 @@ class Recorder(Node):
             except OSError as exc:
                 self.write_failed(exc)
         return on_message
+
+    def record_at_source(self) -> Callable[[LoopBlock], None]:
+        """Take the loop's own topics from the loop itself (a manager in this process).
+
+        Drops the subscriptions of ``/joint_states``, the commands and the controller states
+        and returns the sink to hand to the loop (``ControllerManager.record_to``): it
+        writes each block of steps as :func:`~fjr_bringup.bag_write.write_loop_block` does
+        (the offline simulator's bytes, ``/tf`` with them). Every other topic is recorded
+        from DDS as before, into the same bag.
+        """
+        from fjr_bringup.bag_write import write_loop_block
+        from fjr_manager.record import STATE_FIELDS
+        from fjr_msgs_py.cdr import ContractEncoder
+
+        names = self.joint_names
+        topics = [JOINT_STATES, *(command_topic(j) for j in names),
+                  *(controller_state_topic(j) for j in names)]
+        for t in topics:
+            sub = self._sub_of.pop(t, None)
+            if sub is not None:
+                self._subs.remove(sub)
+                self.destroy_subscription(sub)
+        enc = ContractEncoder(names, STATE_FIELDS)
+
+        def write(block: LoopBlock) -> None:
+            if self._bag is None:
+                self.unwritten += len(block) if self.write_error is not None else 0
+                return
+            try:
+                write_loop_block(self._bag, enc, block, self._extras)
+            except OSError as exc:
+                self.write_failed(exc)
+                return
+            stamps = block.stamps_ns
+            self._latest = max(self._latest, int(stamps[-1]))
+            last = {JOINT_STATES: int(stamps[-1])}
+            for i, j in enumerate(names):
+                for topic, rows in ((command_topic(j), block.commanded[:, i]),
+                                    (controller_state_topic(j), block.stated[:, i])):
+                    last[topic] = int(stamps[rows].max()) if rows.any() else -1
+            for topic, stamp in last.items():
+                if topic in self._waiting and stamp >= self._waiting[topic]:
+                    del self._waiting[topic]
+                    self.finished = not self._waiting
+        return write
 
     def _record(self, topic: str, stamp: int, data: bytes) -> None:
         """Write one received message (or hold or count it: the guard and the filter)."""

@@ -40,6 +40,10 @@ MANAGER_SPECS: list[ParamSpec] = [
     ParamSpec('lockstep.reference_timeout_s', 'double', 'lockstep: wall time [s] a step may '
               'wait for a reference window before the run stops (exit 4)',
               default=10.0, min=1e-3, max=1e6),
+    ParamSpec('lockstep.clock_every_n', 'int', 'lockstep: publish /clock before every n-th '
+              'sample, and before any sample whose reference has not arrived (1 = every '
+              'sample; the trajectory node needs one per reference window)',
+              default=1, min=1, max=1_000_000),
     ParamSpec('realtime.command_timeout_s', 'double', 'real time: a motor whose controller '
               'has not answered for this long [s] gets 0 V', default=0.05, min=1e-6, max=1e3),
     ParamSpec('realtime.priority', 'int', 'real time: SCHED_FIFO priority of the loop thread '

@@ -10,10 +10,14 @@ import numpy as np
 import pytest
 
 from fjr_bringup.bag_read import read_run
+from fjr_bringup.bag_write import loop_topics
 from fjr_bringup.errors import FjrError
 from fjr_bringup.graph import manager_params_of, run_graph
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
+from fjr_msgs_py.contract import REFERENCE, ROBOT_DESCRIPTION
+
+from bag_messages import bag_messages
 
 DURATION = 0.2
 
@@ -29,9 +33,17 @@ def test_lockstep_manager_with_simplant_is_fjr_simulate_bit_for_bit(tmp_path, ro
                     domain_id=ros_domain_id, echo_plant=False)
     assert res.returncodes == {'controller_manager': 0}
     graph = read_run(res.bag)
-    offline = read_run(simulate(sc, tmp_path / 'offline', DURATION).bag)
+    offline_bag = simulate(sc, tmp_path / 'offline', DURATION).bag
+    offline = read_run(offline_bag)
     for field in ('theta', 'theta_m', 'current', 'voltage'):
         np.testing.assert_array_equal(getattr(graph, field), getattr(offline, field))
+    # Recorded at the source: every message of the loop's topics (and the reference, the
+    # arm's description) is the offline simulator's, byte for byte, at the same log time.
+    ours, theirs = bag_messages(res.bag), bag_messages(offline_bag)
+    same = [*loop_topics(sc.joint_names), REFERENCE, ROBOT_DESCRIPTION]
+    assert set(same) <= set(theirs) and all(len(theirs[t]) for t in same)
+    for topic in same:
+        assert ours[topic] == theirs[topic], topic
     level, message, values = _manager_reports(res.bag)[-1]
     assert level == 0 and message.startswith('run complete') and '0 V on every motor' in message
     assert values['hardware'] == 'fjr/SimPlant' and int(values['steps']) == 201

@@ -1,0 +1,345 @@
+"""What the controller manager does with its loop, without ROS: steps, faults, the end.
+
+:class:`ManagerCore` is the manager's behaviour (docs/manager.md) on top of the
+:class:`~fjr_manager.loop.ControlLoop`: the lockstep and real-time step, the reference
+timeout, faults and ``on_fault``, the emergency-stop bookkeeping, the end of a run and its
+verdict, the statistics reported, and the loop's own record at the source
+(:class:`~fjr_manager.record.StepRecord`, handed to a sink a block at a time). The node
+(:class:`fjr_manager.node.ControllerManager`) builds it and supplies what needs ROS, by
+overriding the hooks :meth:`publish_clock`, :meth:`publish_step`, :meth:`publish_report`,
+:meth:`log`, :meth:`await_acks` and :meth:`refresh_live`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable, Sequence
+
+from fjr_manager.loop import ControlLoop, StepResult
+from fjr_manager.record import LoopBlock, StepRecord
+from fjr_manager.stats import ERROR, Thresholds, verdict
+from fjr_msgs_py.exit_codes import ExitCode
+from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
+from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, PlantDivergedError
+
+#: Exit code of a hardware or controller fault, and of statistics beyond an error threshold.
+EXIT_FAULT = ExitCode.HARDWARE_FAULT
+EXIT_CONTROLLER_FAULT = ExitCode.CONTROLLER_FAULT
+EXIT_THRESHOLDS = ExitCode.THRESHOLDS
+#: Wall time [s] the final report may take to be acknowledged by every subscriber.
+FINAL_REPORT_ACK_S = 2.0
+
+
+class ManagerCore:
+    """The manager's loop behaviour; set up by :meth:`setup_core` (module docstring).
+
+    Attributes
+    ----------
+    k : int
+        Lockstep: the next step; real time: the last sample's grid index.
+    finished : (int, str) or None
+        The exit code and final message once the run ended.
+    holding : (int, str) or None
+        ``on_fault = hold``: the fault's code and message while 0 V is held.
+    """
+
+    loop: ControlLoop
+    controllers: Sequence[Any]
+    names: list[str]
+    p: dict[str, Any]
+
+    def setup_core(self, mode: str, eps: float, period_ns: int, n_steps: int, plugin: str,
+                   thresholds: Thresholds) -> None:
+        """The run's state (after :attr:`loop`, :attr:`controllers`, :attr:`p` are set)."""
+        self.mode, self.eps, self.period_ns = mode, eps, period_ns
+        self.n_steps, self.plugin, self.thresholds = n_steps, plugin, thresholds
+        self.k = 0
+        self.t0_ns: int | None = None
+        self.started = False
+        self.finished: tuple[int, str] | None = None
+        self.holding: tuple[int, str] | None = None
+        self.wall0 = time.monotonic()
+        self.mono0_ns, self.ros0_ns = time.monotonic_ns(), time.time_ns()
+        self.cpu0 = time.process_time()
+        self._waiting_since = 0.0
+        self._clock_sent = False
+        self._stopped = False
+        self._held_reported = 0
+        self._estop_stamps = [-1, -1]  # the last sample stamp before the trigger, the reset
+        self._answers = [0] * len(self.names)
+        self._last_report = self.wall0
+        self.record: StepRecord | None = None
+        self._sink: Callable[[LoopBlock], None] | None = None
+
+    # -- hooks (the node's) -----------------------------------------------------------------
+    def publish_clock(self, stamp_ns: int) -> None:
+        """Lockstep: ``/clock`` before sample ``stamp_ns`` is read."""
+
+    def publish_step(self, res: StepResult, zero: list[bool] | None) -> None:
+        """After a write: the step's messages (``zero``: the joints forced to 0 V)."""
+
+    def publish_report(self, level: int, message: str, values: dict[str, Any]) -> None:
+        """The status on ``/diagnostics``."""
+
+    def log(self, error: bool, message: str) -> None:
+        """A log line (ERROR or INFO)."""
+
+    def await_acks(self, timeout_s: float) -> None:
+        """At the end: wait until the subscribers acknowledged what was published."""
+
+    def refresh_live(self) -> None:
+        """Once a slice: which live tools listen (lockstep with a record sink)."""
+
+    # -- the loop's own record ----------------------------------------------------------------
+    def record_to(self, sink: Callable[[LoopBlock], None]) -> None:
+        """Lockstep: hand every step's data to ``sink`` a block at a time (the bag writer).
+
+        The blocks go before every report and at the end, so a report follows the steps
+        it covers.
+        """
+        if self.mode != 'lockstep':
+            raise ValueError('the record at the source is for lockstep runs')
+        self.record, self._sink = StepRecord(len(self.names)), sink
+        self.refresh_live()
+
+    def flush_record(self) -> None:
+        """Hand the steps recorded so far to the sink (also after a fault, at a signal)."""
+        if self.record is not None and self._sink is not None:
+            block = self.record.take()
+            if block is not None:
+                self._sink(block)
+
+    def _record_step(self, res: StepResult, zero: list[bool] | None) -> None:
+        assert self.record is not None
+        stamp = res.sample.stamp_ns
+        index = stamp // self.period_ns
+        commanded, states = [], []
+        for j, c in enumerate(self.controllers):
+            forced = zero is not None and zero[j]
+            commanded.append(forced or res.answered[j])
+            every = c.state_every
+            states.append(c.last_output if res.answered[j] and not forced and every
+                          and index % every == 0 else None)
+        self.record.add(index, res.sample, res.voltages, commanded, states)
+        if self.record.full:
+            self.flush_record()
+
+    # -- one step --------------------------------------------------------------------------
+    def now_ns(self) -> int:
+        """The manager's real-time clock [ns]: the ROS system clock at the start, then steady."""
+        return self.ros0_ns + time.monotonic_ns() - self.mono0_ns
+
+    def mark_started(self) -> None:
+        """Step 0 may go: the hardware is activated, the clocks start."""
+        self.loop.hardware.on_activate()
+        self.started, self.wall0 = True, time.monotonic()
+        self.mono0_ns, self.ros0_ns = time.monotonic_ns(), time.time_ns()
+        self.cpu0 = time.process_time()
+
+    def step(self, period: int = 0) -> bool:
+        """One step (lockstep: False while a reference window is awaited); publishes it.
+
+        Real time: ``period`` is the index of the period the runner woke up for; the
+        hardware reads the instant it began, ``ros0_ns + period · ε``, and writes now.
+        """
+        loop = self.loop
+        if self.holding is not None:
+            return False  # on_fault = hold: 0 V written, nothing stepped until stopped
+        if any(c.stop_code is not None for c in self.controllers):
+            self.finish(EXIT_FOREIGN_PUBLISHER, 'a hosted controller stopped (foreign '
+                        'publisher)', ERROR)
+            return False
+        try:
+            if self.mode == 'lockstep':
+                if loop.sample is None:
+                    stamp = self.k * self.period_ns
+                    self._clock_sent = self.k % self.p['lockstep.clock_every_n'] == 0
+                    if self._clock_sent:
+                        self.publish_clock(stamp)
+                    loop.read(stamp)
+                    self._waiting_since = time.monotonic()
+                if not loop.update():
+                    if not self._clock_sent:  # the trajectory node may need it
+                        self._clock_sent = True
+                        self.publish_clock(self.k * self.period_ns)
+                    return self._awaiting_reference()
+                assert loop.sample is not None
+                res = loop.write(loop.sample.stamp_ns)
+            else:
+                loop.read(self.ros0_ns + period * self.period_ns)
+                loop.update()
+                res = loop.write(self.now_ns())
+                if self.t0_ns is None:
+                    self.t0_ns = res.sample.stamp_ns
+                self.k = round((res.sample.stamp_ns - self.t0_ns) / self.period_ns)
+        except Exception as exc:  # noqa: BLE001 - every fault ends the run at 0 V
+            self._fault(exc)
+            return False
+        if len(loop.held) > self._held_reported:  # on_controller_fault = hold_joint
+            self._held_reported = len(loop.held)
+            said = '; '.join(loop.held.values())
+            self.log(True, said)
+            self.report(ERROR, said)
+        zero = loop.forced_zero() if loop.held or loop.estop.engaged else None
+        if self.record is not None:
+            self._record_step(res, zero)
+        self.publish_step(res, zero)
+        if self.mode == 'lockstep':
+            self.k += 1
+            if self.n_steps and self.k > self.n_steps and loop.held:
+                self.finish(EXIT_CONTROLLER_FAULT, 'run complete; ' + '; '.join(
+                    loop.held.values()), ERROR)
+            elif self.n_steps and self.k > self.n_steps:
+                self.finish(0, f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
+                            f'{time.monotonic() - self.wall0:.2f} s wall '
+                            f'({time.process_time() - self.cpu0:.2f} s CPU of the process)')
+        elif self.n_steps and self.k >= self.n_steps:
+            self.finish_realtime()
+        return True
+
+    def answer_index(self, j: int, stamp: int) -> int:
+        """The controller-state index of joint j's answer to ``stamp`` (counts real time)."""
+        index = stamp // self.period_ns if self.mode == 'lockstep' else self._answers[j]
+        self._answers[j] += 1
+        return index
+
+    def _awaiting_reference(self) -> bool:
+        if time.monotonic() - self._waiting_since > self.p['lockstep.reference_timeout_s']:
+            missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
+            self.finish(EXIT_NO_COMMAND, f'no reference for {", ".join(missing)} at step '
+                        f'{self.k} within lockstep.reference_timeout_s = '
+                        f'{self.p["lockstep.reference_timeout_s"]} s (is the trajectory node '
+                        'running?)', ERROR)
+        return False
+
+    # -- faults ------------------------------------------------------------------------------
+    def _fault(self, exc: Exception) -> None:
+        """A fault in the step: end the run, or (on_fault = hold) hold 0 V and wait."""
+        loop = self.loop
+        kind = loop.fault_kind
+        code = (EXIT_DIVERGED if isinstance(exc, PlantDivergedError) else
+                EXIT_CONTROLLER_FAULT if kind.startswith('controller') else EXIT_FAULT)
+        what = f'{loop.fault or exc}'
+        if code == EXIT_FAULT and self.p['on_fault'] == 'hold':
+            self.holding = (code, what)
+            what += '; 0 V on every motor, holding (on_fault = hold) until stopped'
+            self.log(True, what)
+            self.report(ERROR, what)
+            return
+        self.finish(code, what + '; run stopped', ERROR)
+
+    def on_watchdog(self, what: str) -> None:
+        """The I/O watchdog's thread: a hardware call blocks past the deadline (0 V sent)."""
+        self.log(True, what)
+        self.report(ERROR, what)
+
+    def emergency_stop(self) -> tuple[bool, str]:
+        """``~/emergency_stop``: 0 V on every motor now and in every period, latched."""
+        engaged = self.loop.estop.engaged
+        ok, message = self.loop.emergency_stop()
+        if not engaged:
+            self._estop_stamps[0] = self.loop.stats_last_stamp()
+            self.log(True, message)
+            self.report(ERROR, message)
+        return ok, message
+
+    def reset_emergency_stop(self) -> tuple[bool, str]:
+        """``~/reset``: release the emergency stop; the controllers answer again."""
+        ok, message = self.loop.reset_emergency_stop()
+        if ok:
+            self._estop_stamps[1] = self.loop.stats_last_stamp()
+            self.log(False, message)
+            self.report(0, message)
+        return ok, message
+
+    # -- the end -----------------------------------------------------------------------------
+    def finish_realtime(self) -> None:
+        """End a real-time run: its statistics against the error thresholds."""
+        level, crossed = verdict(self.loop.stats.values(), self.thresholds)
+        s = self.loop.stats
+        summary = (f'run complete: {self.k * self.eps:.3f} s at real time, {s.served} of '
+                   f'{s.periods} periods served, {s.missed} missed')
+        if self.loop.held:
+            self.finish(EXIT_CONTROLLER_FAULT, summary + '; ' + '; '.join(
+                self.loop.held.values()), ERROR)
+        elif level == ERROR:
+            errors = [c for c in crossed if 'error threshold' in c]
+            self.finish(EXIT_THRESHOLDS, summary + '; statistics beyond the error thresholds: '
+                        + '; '.join(errors + [c for c in crossed if c not in errors]), ERROR)
+        else:
+            self.finish(0, summary + ''.join('; ' + c for c in crossed), level)
+
+    def finish(self, code: int, message: str, level: int = 0) -> None:
+        """End the run: 0 V on every motor (deactivate), the final report, the exit code."""
+        if self.finished is not None:
+            return
+        self.finished = (code, message)
+        self.loop.close()
+        if not self.stop_hardware():
+            message += f'; {self.loop.fault}'
+        message += '; 0 V on every motor'
+        self.report(level, message)
+        self.await_acks(FINAL_REPORT_ACK_S)
+        self.log(code != 0, message)
+
+    def stop_hardware(self) -> bool:
+        """0 V on every motor: deactivate the hardware, once (False if that failed)."""
+        if self.started and self.loop.fault is None and not self._stopped:
+            self._stopped = True
+            try:
+                self.loop.deactivate()
+            except Exception:  # noqa: BLE001 - the fault is in loop.fault
+                return False
+        return True
+
+    def on_shutdown(self) -> None:
+        """Stopped from outside (a signal): 0 V on every motor and a final report."""
+        if self.holding is not None:
+            self.finish(self.holding[0], self.holding[1] + '; held 0 V until stopped', ERROR)
+        self.finish(0, 'stopped')
+
+    # -- reports -----------------------------------------------------------------------------
+    def report(self, level: int, message: str, stats: dict | None = None) -> None:
+        """The loop statistics on ``/diagnostics`` (docs/manager.md); None: the whole run's.
+
+        The steps recorded so far go to the record's sink first.
+        """
+        self.flush_record()
+        loop = self.loop
+        values: dict[str, Any] = {'hardware': self.plugin, 'fault': loop.fault or '-',
+                                  'fault_kind': loop.fault_kind or '-',
+                                  'fault_joints': ','.join(loop.fault_joints) or '-',
+                                  'held_joints': ','.join(loop.held) or '-',
+                                  **loop.estop.status(),
+                                  'emergency_stop_after_stamp_ns': self._estop_stamps[0],
+                                  'emergency_stop_reset_after_stamp_ns': self._estop_stamps[1],
+                                  'sim_time_s': self.k * self.eps,
+                                  'wall_time_s': time.monotonic() - self.wall0,
+                                  **(stats or loop.stats.values())}
+        self.publish_report(level, message, values)
+
+    def progress(self) -> None:
+        """After each slice of steps: the record to its sink; the statistics too.
+
+        The statistics (and their threshold level) every ``progress_period_s``.
+        """
+        if self.record is not None:
+            self.flush_record()
+            self.refresh_live()
+        now = time.monotonic()
+        if now - self._last_report < self.p['progress_period_s'] or self.finished:
+            return
+        self._last_report = now
+        stats = self.loop.stats.values(since_last=True)
+        level, crossed = verdict(stats, self.thresholds) if self.mode == 'realtime' else (0, [])
+        said = '; '.join(crossed) or 'running'
+        faults = [*self.loop.held.values()]
+        if self.holding is not None:
+            faults.insert(0, self.holding[1] + '; holding 0 V (on_fault = hold)')
+        if self.loop.estop.engaged:
+            faults.insert(0, f'emergency stop engaged since step {self.loop.estop.stop_step}: '
+                          '0 V on every motor')
+        if faults:
+            level, said = ERROR, '; '.join(faults + [said])
+        self.report(level, said, stats)
+        self.log(False, f't = {self.k * self.eps:.3f} s, {now - self.wall0:.1f} s wall')
