@@ -117,9 +117,12 @@ def evaluate_targets(doc: dict[str, Any]) -> dict[str, Any]:
     judge('manager_lockstep_ratio',
           _get(doc, 'manager', 'lockstep', 'ratio_manager_over_simulate'), True,
           {'bit_identical': _get(doc, 'manager', 'lockstep', 'manager',
-                                 'bit_identical_to_simulate')})
+                                 'bit_identical_to_simulate'),
+           'cpu_ratio': _get(doc, 'manager', 'lockstep', 'cpu_ratio_manager_over_simulate')})
     judge('six_processes_lockstep_ratio',
-          _get(doc, 'manager', 'lockstep', 'ratio_six_processes_over_simulate'), True)
+          _get(doc, 'manager', 'lockstep', 'ratio_six_processes_over_simulate'), True,
+          {'cpu_ratio': _get(doc, 'manager', 'lockstep',
+                             'cpu_ratio_six_processes_over_simulate')})
     return out
 
 

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import resource
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from typing import Any
-
-import numpy as np
 
 from bench.common import log, rnd
 from fjr_bringup.bag_read import read_run
@@ -40,11 +40,16 @@ NO_THRESHOLDS = {f'thresholds.{k}.error': 0.0
                  for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')}
 
 
-def _cli_wall(args: list[str], env: dict[str, str]) -> tuple[float, int, str]:
+def _cli_wall(args: list[str], env: dict[str, str]) -> tuple[float, float, int, str]:
+    """Run ``fjr ARGS``: (wall [s], CPU of it and its children [s], exit code, stderr tail)."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.monotonic()
     proc = subprocess.run([sys.executable, '-m', 'fjr_bringup.cli', *args], env=env,
                           capture_output=True, text=True, timeout=1800)
-    return time.monotonic() - t0, proc.returncode, proc.stderr[-2000:]
+    wall = time.monotonic() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime
+    return wall, cpu, proc.returncode, proc.stderr[-2000:]
 
 
 def manager_final(run: Any) -> dict[str, str]:
@@ -58,34 +63,50 @@ def _f(values: dict[str, str], key: str, digits: int = 4) -> float:
     return rnd(float(values.get(key, 'nan')), digits)
 
 
-def _lockstep(duration: float, root: Path, env: dict[str, str], domain: int) -> dict[str, Any]:
-    out: dict[str, Any] = {'duration_s': duration}
-    log(f'manager lockstep: fjr simulate sim1 --duration {duration:g}')
-    wall, code, err = _cli_wall(['simulate', 'sim1', '--duration', str(duration), '--out',
-                                 str(root / 'simulate'), '--quiet'], env)
-    out['simulate'] = {'whole_command_wall_s': rnd(wall), 'exit_code': code}
-    log(f'manager lockstep: fjr run sim1 --composed --duration {duration:g}')
-    wall, code, err2 = _cli_wall(['run', 'sim1', '--composed', '--duration', str(duration),
-                                  '--out', str(root / 'manager'), '--domain-id', str(domain),
-                                  '--quiet'], env)
-    out['manager'] = {'whole_command_wall_s': rnd(wall), 'exit_code': code}
-    log(f'manager lockstep: fjr run sim1 --duration {duration:g} (six processes)')
-    wall6, code6, _ = _cli_wall(['run', 'sim1', '--duration', str(duration), '--out',
-                                 str(root / 'six'), '--domain-id', str(domain), '--quiet'], env)
-    out['six_processes'] = {'whole_command_wall_s': rnd(wall6), 'exit_code': code6}
-    if code6 == 0:
-        out['ratio_six_processes_over_simulate'] = rnd(wall6 / out['simulate'][
-            'whole_command_wall_s'], 3)
-    if code == 0 and out['simulate']['exit_code'] == 0:
-        a, b = read_run(root / 'simulate' / 'bag'), read_run(root / 'manager' / 'bag')
-        out['manager']['bit_identical_to_simulate'] = bool(all(
-            np.array_equal(getattr(a, f), getattr(b, f))
-            for f in ('theta', 'theta_m', 'current', 'voltage')))
-        out['ratio_manager_over_simulate'] = rnd(
-            out['manager']['whole_command_wall_s'] / out['simulate']['whole_command_wall_s'], 3)
-    else:
-        out['stderr_tail'] = (err + err2)[-2000:]
+def _lockstep(duration: float, root: Path, env: dict[str, str], domain: int,
+              reps: int) -> dict[str, Any]:
+    """The three whole commands, ``reps`` rounds of one after the other (medians)."""
+    d = str(duration)
+    commands = {'simulate': ['simulate', 'sim1', '--duration', d, '--quiet'],
+                'manager': ['run', 'sim1', '--composed', '--duration', d, '--quiet',
+                            '--domain-id', str(domain)],
+                'six_processes': ['run', 'sim1', '--duration', d, '--quiet',
+                                  '--domain-id', str(domain)]}
+    runs: dict[str, list[tuple[float, float, int, str]]] = {k: [] for k in commands}
+    for r in range(reps):
+        for name, args in commands.items():
+            log(f'manager lockstep {r + 1}/{reps}: {name}, {duration:g} s')
+            runs[name].append(_cli_wall([*args, '--out', str(root / f'{name}{r}')], env))
+    out: dict[str, Any] = {'duration_s': duration, 'rounds': reps,
+                           'method': 'whole commands as subprocesses, one after the other, '
+                                     'alternating; medians; CPU = user + sys of the command '
+                                     'and its children'}
+    for name, rr in runs.items():
+        out[name] = {'whole_command_wall_s': rnd(statistics.median(x[0] for x in rr)),
+                     'whole_command_cpu_s': rnd(statistics.median(x[1] for x in rr)),
+                     'walls_s': [rnd(x[0]) for x in rr], 'exit_codes': [x[2] for x in rr]}
+        if any(x[2] for x in rr):
+            out[name]['stderr_tail'] = next(x[3] for x in rr if x[2])
+    base = out['simulate']
+    for name, key in (('manager', 'ratio_manager_over_simulate'),
+                      ('six_processes', 'ratio_six_processes_over_simulate')):
+        if not any(out[name]['exit_codes']) and not any(base['exit_codes']):
+            out[key] = rnd(out[name]['whole_command_wall_s'] / base['whole_command_wall_s'], 3)
+            out[key.replace('ratio_', 'cpu_ratio_')] = rnd(
+                out[name]['whole_command_cpu_s'] / base['whole_command_cpu_s'], 3)
+    if not any(out['manager']['exit_codes']) and not any(base['exit_codes']):
+        a, b = root / 'simulate0' / 'bag', root / 'manager0' / 'bag'
+        out['manager']['bit_identical_to_simulate'] = _same_loop_messages(a, b)
     return out
+
+
+def _same_loop_messages(a: Path, b: Path) -> bool:
+    """Whether the loop's topics of two bags hold the same messages, byte for byte."""
+    from fjr_bringup.bag_read import raw_messages
+    from fjr_bringup.bag_write import loop_topics
+
+    ma, mb = raw_messages(a), raw_messages(b)
+    return all(ma.get(t) == mb.get(t) and ma.get(t) for t in loop_topics(read_run(a).joint_names))
 
 
 def _realtime(label: str, duration: float, root: Path, domain: int,
@@ -125,7 +146,8 @@ def run(quick: bool, domain: int) -> dict[str, Any]:
     root = Path(tempfile.mkdtemp(prefix='fjr-bench-manager-'))
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     lock_s, rt_s = (2.0, 3.0) if quick else (10.0, 20.0)
-    out: dict[str, Any] = {'root': str(root), 'lockstep': _lockstep(lock_s, root, env, domain)}
+    out: dict[str, Any] = {'root': str(root),
+                           'lockstep': _lockstep(lock_s, root, env, domain, 1 if quick else 2)}
     base = simulate(load_scenario('sim1'), root / 'offline_rt', rt_s, bag=False).metrics['joints']
     rt = {'simplant': _realtime('simplant', rt_s, root, domain, base, {})}
     board = subprocess.Popen([sys.executable, str(ROOT / 'examples' / 'udp_motor_board.py'),

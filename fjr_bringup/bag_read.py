@@ -290,3 +290,18 @@ def _read(reader: Any, path: Path) -> Run:
                joint_torque=tau, theta_m=thm, theta_m_dot=thmd, motor_torque=km * cur,
                current=cur, t_ref=t_ref, theta_d=thr, theta_d_dot=thrd, t_cmd=t[keep],
                voltage=volt[keep], controller_state=cs, diagnostics=diags, counts=counts)
+
+
+def raw_messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    """Topic -> [(log time [ns], CDR bytes)] of every message of a bag, in the file's order.
+
+    For comparing bags byte for byte (e.g. the loop's topics of a manager run and of
+    ``fjr simulate``); ``path`` is the bag directory.
+    """
+    from mcap.reader import make_reader
+
+    out: dict[str, list[tuple[int, bytes]]] = {}
+    with next(Path(path).glob('*.mcap')).open('rb') as f:
+        for _, channel, m in make_reader(f).iter_messages(log_time_order=False):
+            out.setdefault(channel.topic, []).append((m.log_time, bytes(m.data)))
+    return out

@@ -16,8 +16,6 @@ import sys
 import time
 from typing import Any, Callable, TextIO, TYPE_CHECKING
 
-import numpy as np
-
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.scenario import node_params, Scenario, write_params_file
@@ -27,11 +25,9 @@ from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, REFERENCE
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
-from fjr_hardware.interface import HardwareInfo, JointSample
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_manager.loop import ControlLoop
 from fjr_manager.record import StepRecord
-from fjr_plant.hardware import SimPlant
 
 if TYPE_CHECKING:
     from fjr_bringup.bag_read import Run
@@ -157,71 +153,6 @@ def loop_settings(scenario: Scenario) -> tuple[int, list[int]]:
     return W, every
 
 
-class _Emulation:
-    """The latency model's random draws, in the order the loop has always made them.
-
-    Per joint: the drop, then (if it answered) the delay.
-    """
-
-    def __init__(self, latency: LatencyModel, n: int) -> None:
-        self.model = latency
-        self.rng = np.random.default_rng(latency.seed)
-        self.delays: list[tuple[int, float]] = []  # (joint, delay [s]) of this step
-        self.last_apply = [0.0] * n
-
-
-class _EmulatedController(LawController):
-    """A law that skips a sample with probability ``drop`` and answers with a delay.
-
-    The controller side of :class:`LatencyModel`.
-    """
-
-    def __init__(self, law: Any, reference: SharedReference, j: int, emu: _Emulation) -> None:
-        super().__init__(law, reference, j)
-        self.emu = emu
-
-    def update(self, inputs: Any, reference: tuple[float, float], dt: float) -> float | None:
-        m, rng = self.emu.model, self.emu.rng
-        if m.drop and rng.random() < m.drop:
-            return None  # this controller skips the sample
-        v = super().update(inputs, reference, dt)
-        self.emu.delays.append((self.j, m.latency_s + (m.jitter_s * rng.random()
-                                                       if m.jitter_s else 0.0)))
-        return v
-
-
-class _DelayedSimPlant(SimPlant):
-    """SimPlant in simulated time whose commands take effect at t_k + their delay."""
-
-    def __init__(self, params: Any, eps: float, emu: _Emulation) -> None:
-        super().__init__()
-        self._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
-                                 joint_names=tuple(params.joint_names), control_period_s=eps,
-                                 mode='lockstep'), params)
-        self.emu = emu
-        self.pending: list[tuple[float, int, float]] = []
-        self.v_now = np.zeros(len(params.joint_names))
-
-    def read(self, time_ns: int, period_ns: int) -> JointSample:
-        core = self.core
-        if time_ns == (core.k + 1) * self.period_ns:
-            k, eps = core.k, core.eps
-            self.pending.sort(key=lambda e: e[0])
-            end = (k + 1) * eps
-            switches = [(at - k * eps, j, volts) for at, j, volts in self.pending if at < end]
-            self.pending = [e for e in self.pending if e[0] >= end]
-            self.v_now = core.advance(self.v_now, switches)
-        return self._sample(time_ns)
-
-    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
-        k_eps = self.core.k * self.core.eps
-        for j, d in self.emu.delays:
-            at = max(k_eps + d, self.emu.last_apply[j])
-            self.emu.last_apply[j] = at
-            self.pending.append((at, j, float(voltages[j])))
-        self.emu.delays.clear()
-
-
 def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
                     progress: ProgressFn | None = None,
                     latency: LatencyModel | None = None,
@@ -252,13 +183,17 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
     enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
     track = ReferenceTrack(names)
     shared = SharedReference(track)
+    from fjr_plant.hardware import SimPlant  # the model's kernels: imported when run
+
     if latency is None:
         hardware: SimPlant = SimPlant.from_params(plant_params, eps)
         controllers = [LawController(scenario.law(j), shared, i) for i, j in enumerate(names)]
     else:
-        emu = _Emulation(latency, len(names))
-        hardware = _DelayedSimPlant(plant_params, eps, emu)
-        controllers = [_EmulatedController(scenario.law(j), shared, i, emu)
+        from fjr_bringup.latency_emulation import DelayedSimPlant, EmulatedController, Emulation
+
+        emu = Emulation(latency, len(names))
+        hardware = DelayedSimPlant(plant_params, eps, emu)
+        controllers = [EmulatedController(scenario.law(j), shared, i, emu)
                        for i, j in enumerate(names)]
     loop = ControlLoop(hardware, controllers, period_ns=pns, eps=eps,
                        hold_unanswered=latency is not None)

@@ -9,15 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from fjr_bringup.bag_read import read_run
+from fjr_bringup.bag_read import raw_messages, read_run
 from fjr_bringup.bag_write import loop_topics
 from fjr_bringup.errors import FjrError
 from fjr_bringup.graph import manager_params_of, run_graph
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import simulate
 from fjr_msgs_py.contract import REFERENCE, ROBOT_DESCRIPTION
-
-from bag_messages import bag_messages
 
 DURATION = 0.2
 
@@ -39,7 +37,7 @@ def test_lockstep_manager_with_simplant_is_fjr_simulate_bit_for_bit(tmp_path, ro
         np.testing.assert_array_equal(getattr(graph, field), getattr(offline, field))
     # Recorded at the source: every message of the loop's topics (and the reference, the
     # arm's description) is the offline simulator's, byte for byte, at the same log time.
-    ours, theirs = bag_messages(res.bag), bag_messages(offline_bag)
+    ours, theirs = raw_messages(res.bag), raw_messages(offline_bag)
     same = [*loop_topics(sc.joint_names), REFERENCE, ROBOT_DESCRIPTION]
     assert set(same) <= set(theirs) and all(len(theirs[t]) for t in same)
     for topic in same:

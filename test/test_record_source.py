@@ -7,6 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from fjr_bringup.bag_read import raw_messages
 from fjr_bringup.bag_write import loop_topics
 from fjr_bringup.fastsim import loop_block, run_lockstep
 from fjr_bringup.scenario import load_scenario
@@ -15,8 +16,6 @@ from fjr_controller.law import OUTPUT_FIELDS
 from fjr_hardware.interface import JointSample
 from fjr_manager.record import StepRecord
 from fjr_msgs_py.contract import command_topic, JOINT_STATES
-
-from bag_messages import bag_messages
 
 DURATION = 0.2
 
@@ -81,7 +80,7 @@ def test_the_recorder_writes_the_loops_blocks_as_the_offline_simulator(tmp_path,
         rec.close()
     finally:
         rec.destroy_node()
-    ours = bag_messages(tmp_path / 'bag')
-    theirs = bag_messages(simulate(sc, tmp_path / 'offline', DURATION).bag)
+    ours = raw_messages(tmp_path / 'bag')
+    theirs = raw_messages(simulate(sc, tmp_path / 'offline', DURATION).bag)
     for topic in loop_topics(sc.joint_names):
         assert ours[topic] == theirs[topic], topic

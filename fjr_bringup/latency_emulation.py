@@ -1,0 +1,88 @@
+"""The offline latency emulator's pieces (``fjr simulate --latency``): late commands, skips.
+
+:func:`fjr_bringup.simulate.simulate_to_bag` runs the control loop with these when given a
+:class:`~fjr_bringup.simulate.LatencyModel`: :class:`EmulatedController` (a law that skips a
+sample with probability ``drop`` and answers with a delay) and :class:`DelayedSimPlant`
+(fjr/SimPlant whose commands take effect at t_k + their delay).
+"""
+
+from __future__ import annotations
+
+from typing import Any, TYPE_CHECKING
+
+import numpy as np
+
+from fjr_hardware.interface import HardwareInfo, JointSample
+from fjr_manager.controllers import LawController, SharedReference
+from fjr_plant.hardware import SimPlant
+
+if TYPE_CHECKING:
+    from fjr_bringup.simulate import LatencyModel
+
+
+class Emulation:
+    """The latency model's random draws, in the order the loop has always made them.
+
+    Per joint: the drop, then (if it answered) the delay.
+    """
+
+    def __init__(self, latency: LatencyModel, n: int) -> None:
+        self.model = latency
+        self.rng = np.random.default_rng(latency.seed)
+        self.delays: list[tuple[int, float]] = []  # (joint, delay [s]) of this step
+        self.last_apply = [0.0] * n
+
+
+class EmulatedController(LawController):
+    """A law that skips a sample with probability ``drop`` and answers with a delay.
+
+    The controller side of :class:`LatencyModel`.
+    """
+
+    def __init__(self, law: Any, reference: SharedReference, j: int, emu: Emulation) -> None:
+        super().__init__(law, reference, j)
+        self.emu = emu
+
+    def update(self, inputs: Any, reference: tuple[float, float], dt: float) -> float | None:
+        """The law's voltage [V], or None (the sample skipped); its delay is drawn."""
+        m, rng = self.emu.model, self.emu.rng
+        if m.drop and rng.random() < m.drop:
+            return None  # this controller skips the sample
+        v = super().update(inputs, reference, dt)
+        self.emu.delays.append((self.j, m.latency_s + (m.jitter_s * rng.random()
+                                                       if m.jitter_s else 0.0)))
+        return v
+
+
+class DelayedSimPlant(SimPlant):
+    """SimPlant in simulated time whose commands take effect at t_k + their delay."""
+
+    def __init__(self, params: Any, eps: float, emu: Emulation) -> None:
+        super().__init__()
+        self._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
+                                 joint_names=tuple(params.joint_names), control_period_s=eps,
+                                 mode='lockstep'), params)
+        self.emu = emu
+        self.pending: list[tuple[float, int, float]] = []
+        self.v_now = np.zeros(len(params.joint_names))
+
+    def read(self, time_ns: int, period_ns: int) -> JointSample:
+        """The sample of ``time_ns``, the period integrated with the commands as they came."""
+        core = self.core
+        if time_ns == (core.k + 1) * self.period_ns:
+            k, eps = core.k, core.eps
+            self.pending.sort(key=lambda e: e[0])
+            end = (k + 1) * eps
+            switches = [(at - k * eps, j, volts) for at, j, volts in self.pending if at < end]
+            self.pending = [e for e in self.pending if e[0] >= end]
+            self.v_now = core.advance(self.v_now, switches)
+        return self._sample(time_ns)
+
+    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
+        """The step's commands, each pending until its delay has passed."""
+        k_eps = self.core.k * self.core.eps
+        for j, d in self.emu.delays:
+            at = max(k_eps + d, self.emu.last_apply[j])
+            self.emu.last_apply[j] = at
+            self.pending.append((at, j, float(voltages[j])))
+        self.emu.delays.clear()
