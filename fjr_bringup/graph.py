@@ -33,6 +33,8 @@ from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
 #: The controller manager's node name (and process name in ``fjr run --composed``).
 MANAGER = 'controller_manager'
 
+#: The module each process of the graph is started with (``python -m LAUNCH MODULE ARGS``).
+LAUNCH = 'fjr_msgs_py.launch'
 #: ``fjr run --composed`` in lockstep: the manager's /clock every this many samples.
 LOCKSTEP_CLOCK_EVERY_N = 10
 #: Wall seconds allowed for start-up (discovery, imports, numba cache load).
@@ -343,7 +345,8 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     lease = lease_domain(domain_id)
     env = ros_env(lease.domain_id, network)
     py = sys.executable
-    procs = [NodeProcess(n.name, [py, '-m', n.module, *n.ros_args],
+    # Each node module's main() through fjr_msgs_py.launch: no interpreter teardown at the end.
+    procs = [NodeProcess(n.name, [py, '-m', LAUNCH, n.module, *n.ros_args],
                          out_dir / 'logs' / f'{n.name}.log') for n in plan.nodes]
     self_exit = list(plan.expect_self_exit)
     if composed and not realtime:
@@ -353,7 +356,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
         # as `ros2 run fjr controller_manager` does.
         spec = out_dir / 'composed.json'
         spec.write_text(json.dumps([list(n) for n in plan.nodes]))
-        procs = [NodeProcess(MANAGER, [py, '-m', 'fjr_bringup.composed', str(spec)],
+        procs = [NodeProcess(MANAGER, [py, '-m', LAUNCH, 'fjr_bringup.composed', str(spec)],
                              out_dir / 'logs' / f'{MANAGER}.log')]
         self_exit = [MANAGER]
     by_name = {p.name: p for p in procs}

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import sys
 import threading
 import time
 from types import FrameType
-from typing import Callable
+from typing import Callable, NoReturn
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -217,6 +218,28 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
                 if own_handlers:
                     stop.ignore()
     return code
+
+
+def exit_process(code: int | None) -> NoReturn:
+    """End a node process with ``code`` now, without the interpreter's teardown.
+
+    What ``python -m <node module>`` (each process ``fjr run`` starts) ends with, once
+    ``main()`` returned: by then the node has closed what it owns (the bag, its publishers
+    acknowledged, rclpy shut down) and the teardown would only free memory -- Numba's, LLVM's
+    and every module's objects, about 0.3 s of CPU per process at the end of every run.
+    Python's and C's standard streams are flushed first. An exception from ``main()`` never
+    gets here: it ends the process the usual way.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # closed or gone: nothing left to flush
+            pass
+    try:
+        ctypes.CDLL(None).fflush(None)  # C stdio (rcutils' console output)
+    except (OSError, AttributeError):
+        pass
+    os._exit(code or 0)
 
 
 #: SCHED_FIFO priority of real-time control loops (ros2_control's controller manager: 50).
