@@ -59,8 +59,12 @@ def manager_final(run: Any) -> dict[str, str]:
     return final[-1]['values'] if final else {}
 
 
-def _f(values: dict[str, str], key: str, digits: int = 4) -> float:
-    return rnd(float(values.get(key, 'nan')), digits)
+def _f(values: dict[str, str], key: str, digits: int = 4) -> float | None:
+    """A number of the final report (None without one: lost, e.g. a recorder far behind)."""
+    try:
+        return rnd(float(values[key]), digits)
+    except (KeyError, ValueError):
+        return None
 
 
 def _lockstep(duration: float, root: Path, env: dict[str, str], domain: int,
@@ -124,7 +128,8 @@ def _realtime(label: str, duration: float, root: Path, domain: int,
     v = manager_final(run)
     joints = run_metrics(run)['joints']
     return {
-        'wall_s': rnd(res.wall_s), 'periods': int(v.get('periods', 0)),
+        'wall_s': rnd(res.wall_s), 'final_report_in_bag': bool(v),
+        'samples_in_bag': int(run.t.size), 'periods': int(v.get('periods', 0)),
         'served_fraction': _f(v, 'served_fraction', 5),
         'served_in_time_fraction': _f(v, 'served_in_time_fraction', 5),
         'missed_periods': int(v.get('missed_periods', 0)), 'overruns': int(v.get('overruns', 0)),
