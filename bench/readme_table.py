@@ -28,6 +28,13 @@ def _met(doc: dict[str, Any], name: str) -> str:
     return '-' if met is None else ('yes' if met else '**no**')
 
 
+def _judged(value: Any, limit: float, upper: bool) -> str:
+    """A target bench/targets.json does not hold, judged here."""
+    if value is None:
+        return '-'
+    return 'yes' if (value <= limit if upper else value >= limit) else '**no**'
+
+
 def _rt(doc: dict[str, Any], hw: str) -> tuple[str, str, str, str]:
     rt = _get(doc, 'manager', 'realtime', hw) or {}
     joints = (rt.get('per_joint') or {}).values()
@@ -70,11 +77,12 @@ def table(doc: dict[str, Any]) -> str:
                         f'{_met(doc, f"{prefix}_{t}")} |')
     tb = _get(doc, 'topic_bridge') or {}
     mgr = tb.get('manager_realtime') or {}
+    answered, ratio = mgr.get('answered_fraction'), tb.get('ratio_p99_manager_over_pingpong_mean')
     rows.append(f'| manager + fjr/TopicBridge + driver process, real time: answered | '
-                f'{_pct(mgr.get("answered_fraction"))} | ≥ 99 % | - |')
-    rows.append(f'| … p99 sample→command / ping-pong p99 | '
-                f'{_num(_get(mgr, "sample_to_command_ms", "p99_ms"), " ms", 3)} / '
-                f'{_num(tb.get("ratio_p99_manager_over_pingpong_mean"), "×")} | ≤ 1.5× | - |')
+                f'{_pct(answered)} | ≥ 99 % | {_judged(answered, 0.99, False)} |')
+    rows.append(f'| … p99 sample→command | '
+                f'{_num(_get(mgr, "sample_to_command_ms", "p99_ms"), " ms", 3)} = '
+                f'{_num(ratio, "×")} the ping-pong p99 | ≤ 1.5× | {_judged(ratio, 1.5, True)} |')
     return '\n'.join(rows)
 
 
