@@ -385,14 +385,6 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
                 break
             if name in ('plant', MANAGER) and realtime and 'recorder' in by_name:
                 stop_graph(procs)  # the recorder last: it drains what is in flight
-            elif name == 'plant':
-                # Lockstep: the plant took every command; the other publishers stop now,
-                # each once the recorder acknowledged what it sent, while the recorder
-                # closes its bag (stop_graph below waits for them).
-                for q in procs:
-                    if q.name not in ('plant', 'recorder') and q.proc is not None \
-                            and q.proc.poll() is None:
-                        q.proc.send_signal(signal.SIGINT)
     except (KeyboardInterrupt, _Terminated):
         failed.append('interrupted; the graph was stopped and the bag closed')
     finally:
