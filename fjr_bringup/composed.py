@@ -65,8 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         recorder = nodes.get('recorder')
         manager = next(n for (m, _, _), n in zip(plan, nodes.values())
                        if m == 'fjr_manager.node')
-        if recorder is not None and manager.mode == 'lockstep':  # the loop's data, straight
-            manager.record_to(recorder.record_at_source())        # into the bag
+        if recorder is not None and manager.mode == 'lockstep':
+            manager.record_to(recorder.record_at_source())  # the loop's data into the bag
         stoppers = [n for n in nodes.values() if hasattr(n, 'stop_code')]
 
         def stopped() -> int | None:
