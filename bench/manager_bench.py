@@ -152,7 +152,7 @@ def run(quick: bool, domain: int) -> dict[str, Any]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     lock_s, rt_s = (2.0, 3.0) if quick else (10.0, 20.0)
     out: dict[str, Any] = {'root': str(root),
-                           'lockstep': _lockstep(lock_s, root, env, domain, 1 if quick else 2)}
+                           'lockstep': _lockstep(lock_s, root, env, domain, 1 if quick else 3)}
     base = simulate(load_scenario('sim1'), root / 'offline_rt', rt_s, bag=False).metrics['joints']
     rt = {'simplant': _realtime('simplant', rt_s, root, domain, base, {})}
     board = subprocess.Popen([sys.executable, str(ROOT / 'examples' / 'udp_motor_board.py'),
