@@ -33,6 +33,10 @@ from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
 #: The controller manager's node name (and process name in ``fjr run --composed``).
 MANAGER = 'controller_manager'
 
+#: The module each process of the graph is started with (``python -m LAUNCH MODULE ARGS``).
+LAUNCH = 'fjr_msgs_py.launch'
+#: ``fjr run --composed`` in lockstep: the manager's /clock every this many samples.
+LOCKSTEP_CLOCK_EVERY_N = 10
 #: Wall seconds allowed for start-up (discovery, imports, numba cache load).
 STARTUP_ALLOWANCE_S = 60.0
 #: Wall seconds per simulated second allowed before the bringup gives up (lockstep).
@@ -194,6 +198,8 @@ def _plan_manager(params: dict, names: Sequence[str], mode: str, duration: float
     cm.update({'mode': mode, 'duration_s': float(duration), 'joint_names': list(names),
                'lockstep.min_subscribers': 2 if realtime else 1,
                'lockstep.min_command_subscribers': 1})
+    if not realtime:  # /clock for the trajectory node in the process (docs/manager.md)
+        cm['lockstep.clock_every_n'] = LOCKSTEP_CLOCK_EVERY_N
     if manager.get('hardware.plugin', '') in ('', DEFAULT_PLUGIN):
         cm.update({f'hardware.params.{k}': copy.deepcopy(v)
                    for k, v in node_params(params, 'plant').items() if k in SIM_PLANT_PARAMETERS})
@@ -339,7 +345,8 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     lease = lease_domain(domain_id)
     env = ros_env(lease.domain_id, network)
     py = sys.executable
-    procs = [NodeProcess(n.name, [py, '-m', n.module, *n.ros_args],
+    # Each node module's main() through fjr_msgs_py.launch: no interpreter teardown at the end.
+    procs = [NodeProcess(n.name, [py, '-m', LAUNCH, n.module, *n.ros_args],
                          out_dir / 'logs' / f'{n.name}.log') for n in plan.nodes]
     self_exit = list(plan.expect_self_exit)
     if composed and not realtime:
@@ -349,7 +356,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
         # as `ros2 run fjr controller_manager` does.
         spec = out_dir / 'composed.json'
         spec.write_text(json.dumps([list(n) for n in plan.nodes]))
-        procs = [NodeProcess(MANAGER, [py, '-m', 'fjr_bringup.composed', str(spec)],
+        procs = [NodeProcess(MANAGER, [py, '-m', LAUNCH, 'fjr_bringup.composed', str(spec)],
                              out_dir / 'logs' / f'{MANAGER}.log')]
         self_exit = [MANAGER]
     by_name = {p.name: p for p in procs}
@@ -418,7 +425,7 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     """
     from fjr_bag.bag_read import read_run
     from fjr_sim.metrics import run_metrics
-    from fjr_report.report import report_text
+    from fjr_report.report import rows_report
 
     scenario = load_scenario(scenario_id, sets, robot)
     if scenario.sweep() is not None:
@@ -434,13 +441,14 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     res = run_graph(scenario, out, duration, realtime=realtime, composed=composed,
                     domain_id=domain_id, network=network, echo_plant=not quiet,
                     manager_params=manager_params)
-    metrics = run_metrics(read_run(res.bag))
+    metrics = run_metrics(read_run(res.bag))  # the bag is read once, for both
+    rows = [{**metrics, 'bag': str(res.bag)}]  # what report_text([res.bag]) computes
     metrics.update(wall_s=res.wall_s, real_time_factor=duration / res.wall_s,
                    domain_id=res.domain_id)
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
     print(f'{duration:g} s simulated in {res.wall_s:.1f} s wall (real-time factor '
           f'{duration / res.wall_s:.2f}); exit codes {res.returncodes}; bag {res.bag}')
-    text, rows, _ = report_text([res.bag])
+    text, rows, _ = rows_report(rows)
     print(text)
     if report_dir is not None:
         from fjr_report.run_report import write_report

@@ -9,29 +9,25 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import json
-import math
 from pathlib import Path
 import shutil
 import sys
 import time
 from typing import Any, Callable, TextIO, TYPE_CHECKING
 
-import numpy as np
-
 from fjr_sim.errors import ScenarioError
+from fjr_sim.latency import LatencyModel  # noqa: F401 - part of this module's API
 from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import node_params, Scenario, write_params_file
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
 from fjr_controller.trajectory import window_points, window_steps
 from fjr_msgs_py.cdr import ContractEncoder
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
-                                  command_topic, controller_state_topic)
+from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, REFERENCE
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
-from fjr_hardware.interface import HardwareInfo, JointSample
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_manager.loop import ControlLoop
-from fjr_plant.hardware import SimPlant
+from fjr_msgs_py.loop_record import StepRecord
 
 if TYPE_CHECKING:
     from fjr_bag.bag_read import Run
@@ -71,46 +67,6 @@ def steps_for(duration: float, eps: float) -> int:
     if n < 1:
         raise ScenarioError(f'duration {duration} s is shorter than one control period {eps} s')
     return n
-
-
-@dataclass(frozen=True)
-class LatencyModel:
-    """How late commands take effect in an emulated real-time loop (``fjr simulate --latency``).
-
-    Every joint's command for sample k takes effect at t_k + d with d uniform in
-    [``latency_s``, ``latency_s`` + ``jitter_s``], drawn independently per joint and step
-    from a seeded generator, never before the joint's previous command; with probability
-    ``drop`` a joint's controller does not get sample k at all (it skips it: no step of its
-    law, the motor holds its voltage, and the next step's ε is the time since the last
-    sample it used) — as the real-time controller node does.
-
-    Attributes
-    ----------
-    latency_s, jitter_s : float
-        [s], >= 0 and finite.
-    drop : float
-        Probability in [0, 1).
-    seed : int
-    """
-
-    latency_s: float = 0.0
-    jitter_s: float = 0.0
-    drop: float = 0.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ('latency_s', 'jitter_s'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ScenarioError(f'{name.replace("_s", "")}: must be finite and >= 0 s, '
-                                    f'got {value}')
-        if not 0.0 <= self.drop < 1.0:
-            raise ScenarioError(f'drop: must be in [0, 1), got {self.drop}')
-
-    def as_dict(self) -> dict[str, float]:
-        """For run_info."""
-        return {'latency_s': self.latency_s, 'jitter_s': self.jitter_s, 'drop': self.drop,
-                'seed': self.seed}
 
 
 @dataclass(frozen=True)
@@ -157,71 +113,6 @@ def loop_settings(scenario: Scenario) -> tuple[int, list[int]]:
     return W, every
 
 
-class _Emulation:
-    """The latency model's random draws, in the order the loop has always made them.
-
-    Per joint: the drop, then (if it answered) the delay.
-    """
-
-    def __init__(self, latency: LatencyModel, n: int) -> None:
-        self.model = latency
-        self.rng = np.random.default_rng(latency.seed)
-        self.delays: list[tuple[int, float]] = []  # (joint, delay [s]) of this step
-        self.last_apply = [0.0] * n
-
-
-class _EmulatedController(LawController):
-    """A law that skips a sample with probability ``drop`` and answers with a delay.
-
-    The controller side of :class:`LatencyModel`.
-    """
-
-    def __init__(self, law: Any, reference: SharedReference, j: int, emu: _Emulation) -> None:
-        super().__init__(law, reference, j)
-        self.emu = emu
-
-    def update(self, inputs: Any, reference: tuple[float, float], dt: float) -> float | None:
-        m, rng = self.emu.model, self.emu.rng
-        if m.drop and rng.random() < m.drop:
-            return None  # this controller skips the sample
-        v = super().update(inputs, reference, dt)
-        self.emu.delays.append((self.j, m.latency_s + (m.jitter_s * rng.random()
-                                                       if m.jitter_s else 0.0)))
-        return v
-
-
-class _DelayedSimPlant(SimPlant):
-    """SimPlant in simulated time whose commands take effect at t_k + their delay."""
-
-    def __init__(self, params: Any, eps: float, emu: _Emulation) -> None:
-        super().__init__()
-        self._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
-                                 joint_names=tuple(params.joint_names), control_period_s=eps,
-                                 mode='lockstep'), params)
-        self.emu = emu
-        self.pending: list[tuple[float, int, float]] = []
-        self.v_now = np.zeros(len(params.joint_names))
-
-    def read(self, time_ns: int, period_ns: int) -> JointSample:
-        core = self.core
-        if time_ns == (core.k + 1) * self.period_ns:
-            k, eps = core.k, core.eps
-            self.pending.sort(key=lambda e: e[0])
-            end = (k + 1) * eps
-            switches = [(at - k * eps, j, volts) for at, j, volts in self.pending if at < end]
-            self.pending = [e for e in self.pending if e[0] >= end]
-            self.v_now = core.advance(self.v_now, switches)
-        return self._sample(time_ns)
-
-    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
-        k_eps = self.core.k * self.core.eps
-        for j, d in self.emu.delays:
-            at = max(k_eps + d, self.emu.last_apply[j])
-            self.emu.last_apply[j] = at
-            self.pending.append((at, j, float(voltages[j])))
-        self.emu.delays.clear()
-
-
 def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
                     progress: ProgressFn | None = None,
                     latency: LatencyModel | None = None,
@@ -252,15 +143,17 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
     enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
     track = ReferenceTrack(names)
     shared = SharedReference(track)
-    cmd_topics = [command_topic(j) for j in names]
-    cs_topics = [controller_state_topic(j) for j in names]
+    from fjr_plant.hardware import SimPlant  # the model's kernels: imported when run
+
     if latency is None:
         hardware: SimPlant = SimPlant.from_params(plant_params, eps)
         controllers = [LawController(scenario.law(j), shared, i) for i, j in enumerate(names)]
     else:
-        emu = _Emulation(latency, len(names))
-        hardware = _DelayedSimPlant(plant_params, eps, emu)
-        controllers = [_EmulatedController(scenario.law(j), shared, i, emu)
+        from fjr_sim.latency_emulation import DelayedSimPlant, EmulatedController, Emulation
+
+        emu = Emulation(latency, len(names))
+        hardware = DelayedSimPlant(plant_params, eps, emu)
+        controllers = [EmulatedController(scenario.law(j), shared, i, emu)
                        for i, j in enumerate(names)]
     loop = ControlLoop(hardware, controllers, period_ns=pns, eps=eps,
                        hold_unanswered=latency is not None)
@@ -274,34 +167,41 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
         return encode_window(win)
 
     t0 = time.perf_counter()
-    from fjr_bag.bag_write import BagExtras, BagWriter
+    from fjr_bag.bag_write import BagExtras, BagWriter, write_loop_block
 
     extras = BagExtras(plant_params, pns)
+    record = StepRecord(len(names))
     with BagWriter(bag_path, names) as bag:
+
+        def flush() -> None:
+            block = record.take()
+            if block is not None:
+                write_loop_block(bag, enc, block, extras)
+
         bag.write_run_info(0, run_info(scenario, 'offline', duration, latency))
         extras.write_description(bag)
-        for k in range(n_steps + 1):
-            stamp = k * pns
-            while next_window <= k // W + 1:  # as the trajectory node does on /clock
-                bag.write_step(0, ((REFERENCE, window(next_window)),))
-                next_window += 1
-            s = loop.read(stamp)
-            if k and progress is not None:
-                progress(k, n_steps, time.perf_counter() - t0)
-            msgs = [(JOINT_STATES, enc.state(stamp, s))]
-            if before_step is not None:
-                before_step(k, laws)
-            if not loop.update():
-                raise ScenarioError(f'no reference at step {k}')
-            answered = loop.write(stamp).answered
-            for j, c in enumerate(controllers):
-                if not answered[j]:
-                    continue
-                msgs.append((cmd_topics[j], enc.command(names[j], stamp, c.last.v)))
-                if every[j] and k % every[j] == 0:
-                    msgs.append((cs_topics[j], enc.controller_state(names[j], stamp, c.last)))
-            msgs.extend(extras.tf(k, stamp, s.theta.tolist()))
-            bag.write_step(stamp, msgs)
+        try:  # what was stepped goes into the bag, also when a step raises
+            for k in range(n_steps + 1):
+                stamp = k * pns
+                while next_window <= k // W + 1:  # as the trajectory node does on /clock
+                    flush()
+                    bag.write_step(0, ((REFERENCE, window(next_window)),))
+                    next_window += 1
+                s = loop.read(stamp)
+                if k and progress is not None:
+                    progress(k, n_steps, time.perf_counter() - t0)
+                if before_step is not None:
+                    before_step(k, laws)
+                if not loop.update():
+                    raise ScenarioError(f'no reference at step {k}')
+                answered = loop.write(stamp).answered
+                record.add(k, s, [c.last.v if a else 0.0 for c, a in zip(controllers, answered)],
+                           answered, [c.last if a and every[j] and k % every[j] == 0 else None
+                                      for j, (c, a) in enumerate(zip(controllers, answered))])
+                if record.full:
+                    flush()
+        finally:
+            flush()
     return time.perf_counter() - t0
 
 
