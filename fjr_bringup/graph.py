@@ -71,6 +71,10 @@ class NodeProcess:
     log: IO[bytes] | None = None
     returncode: int | None = None
     tee: threading.Thread | None = None
+    #: SCHED_FIFO priority the process starts with (0: normal scheduling).
+    priority: int = 0
+    #: Environment variables of this process only (over the graph's).
+    env: dict[str, str] = field(default_factory=dict)
 
 
 class NodeLaunch(NamedTuple):
@@ -202,6 +206,31 @@ def _plan_manager(params: dict, names: Sequence[str], mode: str, duration: float
         params.setdefault(node, {}).setdefault('expected_publishers.states', MANAGER)
 
 
+def _realtime_companions(procs: Sequence[NodeProcess], manager: dict[str, object]) -> None:
+    """Real time, composed: the companions' SCHED_FIFO, the manager's publication mode.
+
+    The trajectory node and the recorder below the manager's other threads; the manager
+    publishes asynchronously unless its hardware publishes the commands
+    (:mod:`fjr_manager.rt_setup`, docs/manager.md).
+    """
+    from fjr_hardware.loader import resolve
+    from fjr_manager.node_params import MANAGER_SPECS
+    from fjr_manager.rt_setup import companion_priority, publication_env
+
+    key = 'realtime.other_threads_priority'
+    other = manager.get(key, next(s.default for s in MANAGER_SPECS if s.name == key))
+    loop = manager.get('realtime.priority', 1)
+    for p in procs:
+        p.priority = companion_priority(p.name, int(str(other)) if loop else 0)
+        if p.name == MANAGER:
+            plugin = str(manager.get('hardware.plugin', '') or 'fjr/SimPlant')
+            try:
+                commands = getattr(resolve(plugin), 'publishes_commands', False)
+            except ValueError:
+                commands = False  # the manager says what is wrong with the plugin
+            p.env = publication_env(commands)
+
+
 def _die_with_parent() -> None:
     """In the child: get SIGINT when the bringup dies, however it dies (Linux prctl)."""
     try:
@@ -214,10 +243,20 @@ def _die_with_parent() -> None:
 
 def _start(np_: NodeProcess, env: dict[str, str], echo: bool) -> None:
     np_.log = open(np_.log_path, 'wb')  # noqa: SIM115 - closed in _close
-    np_.proc = subprocess.Popen(np_.argv, env=env, stdin=subprocess.DEVNULL,
+    preexec = _die_with_parent
+    if np_.priority > 0:
+        from fjr_manager.rt_setup import describe_policy, off_loop_cpus, process_realtime
+        cpus = off_loop_cpus()
+
+        def preexec() -> None:
+            _die_with_parent()
+            process_realtime(np_.priority, cpus)
+    np_.proc = subprocess.Popen(np_.argv, env={**env, **np_.env}, stdin=subprocess.DEVNULL,
                                 stdout=np_.log,
                                 stderr=subprocess.PIPE if echo else subprocess.STDOUT,
-                                preexec_fn=_die_with_parent)
+                                preexec_fn=preexec)
+    if np_.priority > 0:
+        print(f'{np_.name}: {describe_policy(np_.proc.pid)}', file=sys.stderr, flush=True)
     if echo:  # the node's log lines go to the log file and to our stderr
         np_.tee = threading.Thread(target=_tee, args=(np_.proc.stderr, np_.log), daemon=True)
         np_.tee.start()
@@ -342,6 +381,8 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     procs = [NodeProcess(n.name, [py, '-m', n.module, *n.ros_args],
                          out_dir / 'logs' / f'{n.name}.log') for n in plan.nodes]
     self_exit = list(plan.expect_self_exit)
+    if composed and realtime:
+        _realtime_companions(procs, dict(manager_params or {}))
     if composed and not realtime:
         # Lockstep: the recorder and the trajectory node join the controller manager's
         # process and executor, which paces the loop to what the recorder takes. Real time:

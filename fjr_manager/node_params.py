@@ -47,6 +47,11 @@ MANAGER_SPECS: list[ParamSpec] = [
               default=50, min=0, max=99),
     ParamSpec('realtime.pin_cpu', 'bool', 'real time: run the loop on a CPU of its own (the '
               'last one) where the OS allows', default=True),
+    ParamSpec('realtime.other_threads_priority', 'int', "real time: SCHED_FIFO priority of "
+              "the process's other threads (DDS, executor), on the CPUs but the loop's, so "
+              'that the load cannot preempt a thread holding a lock the loop waits for; '
+              'fjr run gives the trajectory node 10 and the recorder 20 less; 0 = normal '
+              'scheduling', default=40, min=0, max=98),
     ParamSpec('fault_detection.io_deadline_s', 'double', 'real time: a hardware read or '
               'write longer than this [s] is a fault (checked at its return; a watchdog '
               "thread calls the hardware's on_error while one blocks past it); 0 = off (the "

@@ -4,14 +4,20 @@ Lockstep: a steady timer steps the loop for up to :data:`SLICE_S` of wall time, 
 the executor run every other callback (the reference windows, an in-process recorder).
 Real time, as ros2_control's controller manager keeps its rate: the loop thread gets
 SCHED_FIFO and a CPU of its own where the OS allows (:func:`fjr_msgs_py.spin.realtime_priority`),
-the garbage collector runs only between periods (a young-generation pass at most every
-:data:`GC_PERIOD_S`, never inside a step), other callbacks run while the next period is more
-than :data:`TICK_GUARD_S` away, and the last stretch is waited out on the clock.
+the process's other threads SCHED_FIFO below it on the other CPUs
+(:func:`fjr_manager.rt_setup.other_threads_realtime`: no priority inversion through the
+locks they share with the loop), the garbage collector runs only between periods (a
+young-generation pass at most every :data:`GC_PERIOD_S`, never inside a step), other
+callbacks run while the next period is more than :data:`TICK_GUARD_S` away, then the loop
+sleeps to :data:`BUSY_TAIL_S` before the period and busy-waits the rest. With the
+environment variable ``FJR_RT_TRACE=FILE.npz`` it records where each period went
+(:mod:`fjr_manager.rt_trace`).
 """
 
 from __future__ import annotations
 
 import gc
+import os
 import sys
 import time
 from typing import Any, Callable
@@ -20,6 +26,8 @@ import rclpy
 import rclpy.clock
 from rclpy.executors import Executor
 
+from fjr_manager.rt_setup import other_threads_realtime, PUBLICATION_MODE_ENV
+from fjr_manager.rt_trace import PacingTrace, TRACE_ENV
 from fjr_msgs_py.spin import make_executor, realtime_priority
 
 #: The manager node (:class:`fjr_manager.node.ControllerManager`), not imported here: its
@@ -37,6 +45,10 @@ TICK_GUARD_S = 0.0003
 #: at least GC_BUDGET_S [s] + TICK_GUARD_S away.
 GC_PERIOD_S = 0.05
 GC_BUDGET_S = 0.0003
+#: Real time: the last stretch [s] before a period busy-waited; before it the loop sleeps
+#: (``time.sleep``: clock_nanosleep on the monotonic clock; a SCHED_FIFO thread has no timer
+#: slack). Measured here: a FIFO thread's sleep overshoots by p50 24 µs, p99 61 µs.
+BUSY_TAIL_S = 0.0001
 
 
 def spin_manager(manager: ControllerManager, until: Callable[[], bool] = lambda: False,
@@ -87,31 +99,91 @@ def _slice(manager: ControllerManager) -> None:
     manager.progress()
 
 
+def _realtime_setup(p: dict[str, Any]) -> None:
+    """The loop thread's (and the process's other threads') scheduling, said on stderr."""
+    if p['realtime.priority'] <= 0 and not p['realtime.pin_cpu']:
+        return
+    cpus = set(os.sched_getaffinity(0))
+    said = realtime_priority(pin_cpu=p['realtime.pin_cpu'], priority=p['realtime.priority'])
+    if p['realtime.priority'] > 0 and p['realtime.other_threads_priority'] > 0:
+        loop_cpu = max(cpus) if p['realtime.pin_cpu'] and len(cpus) > 1 else None
+        said += '; ' + other_threads_realtime(p['realtime.other_threads_priority'], cpus,
+                                              loop_cpu)
+    mode = os.environ.get(PUBLICATION_MODE_ENV, '')
+    print(f'controller_manager: {said}; {PUBLICATION_MODE_ENV}={mode or "(unset)"}',
+          file=sys.stderr, flush=True)
+
+
+def _trace(manager: ControllerManager) -> PacingTrace | None:
+    """The pacing trace of :data:`~fjr_manager.rt_trace.TRACE_ENV` (None: not asked for)."""
+    path = os.environ.get(TRACE_ENV, '')
+    if not path:
+        return None
+    trace = PacingTrace(path)
+    loop = manager.loop
+    for name in ('read', 'update', 'write'):
+        setattr(loop, name, trace.timed(name, getattr(loop, name)))
+    manager._publish = trace.timed('publish', manager._publish)
+    return trace
+
+
 def _realtime(manager: ControllerManager, executor: Executor,
               until: Callable[[], bool]) -> None:
-    """Real time: pace the loop on the steady clock (module docstring)."""
-    p = manager.p
-    if p['realtime.priority'] > 0 or p['realtime.pin_cpu']:
-        said = realtime_priority(pin_cpu=p['realtime.pin_cpu'], priority=p['realtime.priority'])
-        print(f'controller_manager: {said}', file=sys.stderr, flush=True)
+    """Real time: pace the loop on the steady clock (module docstring).
+
+    A hardware whose ``read`` waits for its own sample clock (``paces_loop``: fjr/TopicBridge)
+    is read as soon as its next sample is due, one period after the last sample's stamp
+    (less :data:`TICK_GUARD_S`), with no sleep of the manager's own: the loop follows the
+    driver's clock instead of beating against it.
+    """
+    _realtime_setup(manager.p)
+    trace = _trace(manager)
+    paced = bool(getattr(manager.hardware, 'paces_loop', False))
+    stats = manager.loop.stats
+    eps = manager.eps
     gc.disable()  # no collector pauses inside the loop: a young-generation pass between ticks
     last_gc = time.monotonic()
     wall0 = manager.mono0_ns / 1e9  # the manager's clock: its grid and this pacing agree
-    k = int((time.monotonic() - wall0) / manager.eps)
-    while rclpy.ok() and manager.finished is None and not until():
-        due = wall0 + k * manager.eps
-        now = time.monotonic()
-        remaining = due - now
-        if remaining > TICK_GUARD_S + GC_BUDGET_S and now - last_gc > GC_PERIOD_S:
-            gc.collect(0)
-            last_gc = now
-            continue
-        if remaining > TICK_GUARD_S:
-            executor.spin_once(timeout_sec=remaining - TICK_GUARD_S)
-            continue
-        while time.monotonic() < due:
-            pass
-        manager.step(k)
-        # the next period after the sample just taken (missed ones are skipped)
-        k = max(k + 1, int((time.monotonic() - wall0) / manager.eps))
-        manager.progress()
+    k = int((time.monotonic() - wall0) / eps)
+    try:
+        while rclpy.ok() and manager.finished is None and not until():
+            if paced:
+                due = (wall0 if stats.last_stamp is None else wall0 + (
+                    stats.last_stamp - manager.ros0_ns) / 1e9 + eps - TICK_GUARD_S)
+            else:
+                due = wall0 + k * eps
+            now = time.monotonic()
+            remaining = due - now
+            if remaining > TICK_GUARD_S + GC_BUDGET_S and now - last_gc > GC_PERIOD_S:
+                t0 = time.monotonic_ns()
+                gc.collect(0)
+                last_gc = now
+                if trace is not None:
+                    trace.gc += time.monotonic_ns() - t0
+                continue
+            if remaining > TICK_GUARD_S:
+                t0 = time.monotonic_ns()
+                executor.spin_once(timeout_sec=remaining - TICK_GUARD_S)
+                if trace is not None:
+                    trace.spun(t0, time.monotonic_ns(), round((remaining - TICK_GUARD_S) * 1e9))
+                continue
+            t0 = time.monotonic_ns()
+            if not paced:
+                if remaining > BUSY_TAIL_S:  # clock_nanosleep, then the wake-up jitter busy
+                    time.sleep(remaining - BUSY_TAIL_S)
+                while time.monotonic() < due:
+                    pass
+            before = trace.os_now() if trace is not None else None
+            start = time.monotonic_ns()
+            manager.step(k)
+            step_end = time.monotonic_ns()
+            k_done = k
+            # the next period after the sample just taken (missed ones are skipped)
+            k = max(k + 1, int((time.monotonic() - wall0) / eps))
+            manager.progress()
+            if trace is not None and before is not None:
+                trace.step(k_done, round(due * 1e9), start, step_end, time.monotonic_ns(),
+                           start - t0, before, all(manager.loop.answered))
+    finally:
+        if trace is not None:
+            trace.save()

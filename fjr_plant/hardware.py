@@ -25,6 +25,8 @@ Timing:
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
@@ -115,6 +117,12 @@ class SimPlant(HardwareInterface):
         self._written = False
         self._t0 = None
         self._events.clear()
+        if self.info.mode == 'realtime':
+            # the kernels of a period with a switch loaded now, not in the loop's second
+            # period (3-15 ms there): one such period on a shallow copy (advance rebinds,
+            # never mutates, the state; the disturbance is a function of k)
+            copy.copy(self.core).advance(self._v, [(0.0, 0, 0.0)])
+            copy.copy(self.core).advance(self._v)  # and of a period without one
 
     @property
     def robot_description(self) -> str:
