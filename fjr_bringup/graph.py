@@ -138,8 +138,11 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     # the first sample; a user who attaches a tool of their own may raise this with --set.
     plant.setdefault('lockstep.min_subscribers',
                      (0 if composed else n) + (2 if realtime else 1))
+    driver = composed and _driver_hardware(dict(manager_params or {}))
     if composed:
         _plan_manager(params, names, mode, duration, realtime, dict(manager_params or {}))
+    if driver:
+        _plan_driver(params, realtime, duration)
     params_file = write_params_file(params, out_dir / 'params.yaml')
 
     def ros_args(node: str) -> list[str]:
@@ -153,6 +156,10 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
         plan.nodes.insert(1, NodeLaunch('fjr_controller.trajectory_node', 'trajectory',
                                         ros_args('trajectory')))
         plan.expect_self_exit = (MANAGER,) if realtime else (MANAGER, 'recorder')
+        if driver:  # the robot's driver: fjr's plant node, in a process of its own
+            plan.nodes.append(NodeLaunch('fjr_plant.node', 'plant', ros_args('plant')))
+            if not realtime:
+                plan.expect_self_exit = (MANAGER, 'plant', 'recorder')
         return plan
     for j in names:
         node = controller_node_name(j)
@@ -204,6 +211,55 @@ def _plan_manager(params: dict, names: Sequence[str], mode: str, duration: float
     cm.update(copy.deepcopy(manager))
     for node in ('recorder', 'trajectory'):  # /joint_states and /clock come from the manager
         params.setdefault(node, {}).setdefault('expected_publishers.states', MANAGER)
+
+
+def _driver_hardware(manager: dict[str, object]) -> bool:
+    """Whether the manager's hardware is an external driver on the topic contract.
+
+    (``publishes_states``: ``fjr/TopicBridge``, or a class of the same kind); an unknown
+    plugin is not: the manager refuses it with its own message.
+    """
+    from fjr_hardware.loader import HardwareConfigError, resolve
+
+    plugin = str(manager.get('hardware.plugin', '') or '')
+    if not plugin:
+        return False
+    try:
+        return bool(getattr(resolve(plugin), 'publishes_states', False))
+    except HardwareConfigError:
+        return False
+
+
+#: ``fjr run --composed --hardware fjr/TopicBridge``: the bridge's node (the commands'
+#: publisher) and the driver's.
+BRIDGE_NODE, DRIVER_NODE = 'topic_bridge', 'plant'
+#: Real time: the driver runs this much [s] longer than the manager, so that the manager,
+#: whose run starts at the first sample it reads, ends before the driver falls silent.
+DRIVER_EXTRA_S = 2.0
+
+
+def _plan_driver(params: dict, realtime: bool, duration: float) -> None:
+    """The plant node as the external driver of ``fjr/TopicBridge`` (:func:`plan_graph`).
+
+    It publishes ``/joint_states`` (and ``/clock``), the bridge the commands, the hosted
+    controllers their states; the recorder and the trajectory node take the samples from
+    the driver, the driver and the recorder the commands from the bridge (the hosted
+    controllers' command publishers, which never publish then, stay allowed).
+    """
+    commands = f'{BRIDGE_NODE},{{joint}}_controller'
+    cm = params[MANAGER]
+    cm.setdefault('hardware.params.driver_node', DRIVER_NODE)
+    cm.setdefault('hardware.params.node_name', BRIDGE_NODE)
+    plant = params['plant']
+    plant['expected_publishers.commands'] = commands
+    # /joint_states: the recorder and the bridge (and the trajectory node until the first
+    # sample, in real time)
+    plant['lockstep.min_subscribers'] = 3 if realtime else 2
+    if realtime:
+        plant['duration_s'] = float(duration) + DRIVER_EXTRA_S
+    for node in ('recorder', 'trajectory'):
+        params[node]['expected_publishers.states'] = DRIVER_NODE
+    params['recorder']['expected_publishers.commands'] = commands
 
 
 def _realtime_companions(procs: Sequence[NodeProcess], manager: dict[str, object]) -> None:
@@ -388,11 +444,13 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
         # process and executor, which paces the loop to what the recorder takes. Real time:
         # they keep processes of their own, off the control loop's CPU, and the manager runs
         # as `ros2 run fjr controller_manager` does.
+        # An external driver (fjr/TopicBridge) keeps a process of its own.
         spec = out_dir / 'composed.json'
-        spec.write_text(json.dumps([list(n) for n in plan.nodes]))
+        spec.write_text(json.dumps([list(n) for n in plan.nodes if n.name != DRIVER_NODE]))
+        drivers = [p for p in procs if p.name == DRIVER_NODE]
         procs = [NodeProcess(MANAGER, [py, '-m', 'fjr_bringup.composed', str(spec)],
-                             out_dir / 'logs' / f'{MANAGER}.log')]
-        self_exit = [MANAGER]
+                             out_dir / 'logs' / f'{MANAGER}.log'), *drivers]
+        self_exit = [MANAGER, *(p.name for p in drivers)]
     by_name = {p.name: p for p in procs}
     t0 = time.monotonic()
     deadline = t0 + STARTUP_ALLOWANCE_S + WALL_PER_SIM_S * duration + (

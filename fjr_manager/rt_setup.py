@@ -56,9 +56,9 @@ def other_threads_realtime(priority: int, cpus: set[int], loop_cpu: int | None) 
 #: ``fjr run --realtime --composed``: the processes on the loop's critical path or its record
 #: get SCHED_FIFO this much below the manager's other threads, on the CPUs but the loop's:
 #: the trajectory node (its reference windows; at the start, t_0 and windows 0 and 1 answer
-#: the first sample) and the recorder (the bag must hold every served sample however loaded
-#: the machine is).
-COMPANION_BELOW = {'trajectory': 10, 'recorder': 20}
+#: the first sample), the recorder (the bag must hold every served sample however loaded
+#: the machine is) and, with ``--hardware fjr/TopicBridge``, the driver (fjr's plant node).
+COMPANION_BELOW = {'trajectory': 10, 'plant': 10, 'recorder': 20}
 
 
 def companion_priority(name: str, other_threads_priority: int) -> int:

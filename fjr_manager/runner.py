@@ -49,6 +49,9 @@ GC_BUDGET_S = 0.0003
 #: (``time.sleep``: clock_nanosleep on the monotonic clock; a SCHED_FIFO thread has no timer
 #: slack). Measured here: a FIFO thread's sleep overshoots by p50 24 µs, p99 61 µs.
 BUSY_TAIL_S = 0.0001
+#: Real time with a hardware that paces the loop: the executor's callbacks run until this
+#: long [s] before the next sample's nominal instant (its publication comes after it).
+PACED_GUARD_S = 0.0001
 
 
 def spin_manager(manager: ControllerManager, until: Callable[[], bool] = lambda: False,
@@ -133,8 +136,9 @@ def _realtime(manager: ControllerManager, executor: Executor,
 
     A hardware whose ``read`` waits for its own sample clock (``paces_loop``: fjr/TopicBridge)
     is read as soon as its next sample is due, one period after the last sample's stamp
-    (less :data:`TICK_GUARD_S`), with no sleep of the manager's own: the loop follows the
-    driver's clock instead of beating against it.
+    (less :data:`PACED_GUARD_S`), with no sleep of the manager's own: the loop follows the
+    driver's clock instead of beating against it; the executor's callbacks (reference
+    windows) run at least once per period.
     """
     _realtime_setup(manager.p)
     trace = _trace(manager)
@@ -145,11 +149,13 @@ def _realtime(manager: ControllerManager, executor: Executor,
     last_gc = time.monotonic()
     wall0 = manager.mono0_ns / 1e9  # the manager's clock: its grid and this pacing agree
     k = int((time.monotonic() - wall0) / eps)
+    spun = False
     try:
         while rclpy.ok() and manager.finished is None and not until():
-            if paced:
+            guard = PACED_GUARD_S if paced else TICK_GUARD_S
+            if paced:  # the next sample's nominal instant on the manager's clock
                 due = (wall0 if stats.last_stamp is None else wall0 + (
-                    stats.last_stamp - manager.ros0_ns) / 1e9 + eps - TICK_GUARD_S)
+                    stats.last_stamp - manager.ros0_ns) / 1e9 + eps)
             else:
                 due = wall0 + k * eps
             now = time.monotonic()
@@ -161,13 +167,16 @@ def _realtime(manager: ControllerManager, executor: Executor,
                 if trace is not None:
                     trace.gc += time.monotonic_ns() - t0
                 continue
-            if remaining > TICK_GUARD_S:
+            if remaining > guard:
                 t0 = time.monotonic_ns()
-                executor.spin_once(timeout_sec=remaining - TICK_GUARD_S)
+                executor.spin_once(timeout_sec=remaining - guard)
+                spun = True
                 if trace is not None:
-                    trace.spun(t0, time.monotonic_ns(), round((remaining - TICK_GUARD_S) * 1e9))
+                    trace.spun(t0, time.monotonic_ns(), round((remaining - guard) * 1e9))
                 continue
             t0 = time.monotonic_ns()
+            if paced and not spun:  # no time left this period: the callbacks, not waiting
+                executor.spin_once(timeout_sec=0)
             if not paced:
                 if remaining > BUSY_TAIL_S:  # clock_nanosleep, then the wake-up jitter busy
                     time.sleep(remaining - BUSY_TAIL_S)
@@ -176,6 +185,7 @@ def _realtime(manager: ControllerManager, executor: Executor,
             before = trace.os_now() if trace is not None else None
             start = time.monotonic_ns()
             manager.step(k)
+            spun = False
             step_end = time.monotonic_ns()
             k_done = k
             # the next period after the sample just taken (missed ones are skipped)

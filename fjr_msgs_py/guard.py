@@ -54,7 +54,9 @@ GUARD_SPECS: list[ParamSpec] = [
               default=DEFAULT_REFERENCE_PUBLISHER),
     ParamSpec('expected_publishers.commands', 'string', 'node that publishes '
               "/<joint>/voltage_command and /<joint>/controller_state; '{joint}' is replaced "
-              'by the joint name', default=DEFAULT_COMMAND_PUBLISHER),
+              'by the joint name; several names separated by commas (the controller '
+              'manager with fjr/TopicBridge: topic_bridge,{joint}_controller)',
+              default=DEFAULT_COMMAND_PUBLISHER),
 ]
 
 
@@ -98,14 +100,19 @@ def expected_from_params(p: Mapping[str, Any], joint_names: Sequence[str],
     ``command:<joint>``.
     """
     out: dict[str, list[str]] = {}
+
+    def names(key: str) -> list[str]:  # one name, or several separated by commas
+        return [n.strip() for n in str(p[key]).split(',') if n.strip()]
+
     for topic, role in topics.items():
         if role == 'states':
-            out[topic] = [str(p['expected_publishers.states'])]
+            out[topic] = names('expected_publishers.states')
         elif role == 'reference':
-            out[topic] = [str(p['expected_publishers.reference'])]
+            out[topic] = names('expected_publishers.reference')
         elif role.startswith('command:'):
             joint = role.split(':', 1)[1]
-            out[topic] = [str(p['expected_publishers.commands']).replace('{joint}', joint)]
+            out[topic] = [n.replace('{joint}', joint)
+                          for n in names('expected_publishers.commands')]
         else:
             raise ValueError(f'unknown publisher role {role!r} for {topic}')
     return out

@@ -13,6 +13,7 @@ from pathlib import Path
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from bench.topic_bridge_bench import manager_params
@@ -68,3 +69,41 @@ def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domai
     else:
         assert all(0 < n <= summary['published'] for n in summary['received'].values()), \
             summary
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('realtime', [False, True])
+def test_fjr_run_composed_with_the_topic_bridge_drives_the_plant_node(tmp_path, ros_domain_id,
+                                                                      realtime):
+    """``fjr run sim1 --composed --hardware fjr/TopicBridge``: the plant node is the driver.
+
+    Lockstep: bit for bit ``fjr simulate``. Real time: the run ends by itself, every command
+    answers a sample the driver published, and the manager's periods were answered.
+    """
+    from fjr_bringup.bag_read import read_run
+    from fjr_bringup.graph import run_graph
+    from fjr_bringup.scenario import load_scenario
+    from fjr_bringup.simulate import simulate
+
+    from bench.manager_bench import NO_THRESHOLDS
+
+    sc = load_scenario('sim1')
+    duration = 0.3
+    manager = {'hardware.plugin': 'fjr/TopicBridge', **NO_THRESHOLDS,
+               # no SCHED_FIFO busy loop on the CPUs the other jobs of a test run need
+               'realtime.priority': 0, 'realtime.pin_cpu': False}
+    res = run_graph(sc, tmp_path / 'run', duration, realtime=realtime, composed=True,
+                    domain_id=ros_domain_id, echo_plant=False, manager_params=manager)
+    assert res.returncodes['controller_manager'] == 0 and 'plant' in res.returncodes
+    run = read_run(res.bag)
+    reports = [d for d in run.diagnostics if d['name'] == 'controller_manager']
+    final = reports[-1]
+    assert final['message'].startswith('run complete'), final
+    assert final['values']['hardware'] == 'fjr/TopicBridge'
+    if not realtime:
+        offline = read_run(simulate(sc, tmp_path / 'offline', duration).bag)
+        for field in ('t', 'theta', 'theta_m', 'current', 'voltage', 't_cmd'):
+            np.testing.assert_array_equal(getattr(run, field), getattr(offline, field))
+        return
+    assert int(final['values']['served_periods']) > 0, final
+    assert run.t_cmd.size > 0 and np.isin(run.t_cmd, run.t).all()  # each answers a sample

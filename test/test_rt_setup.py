@@ -71,7 +71,8 @@ def test_companions_run_below_the_managers_other_threads():
     assert 0 < companion_priority('recorder', 40) < companion_priority('trajectory', 40) < 40
     assert companion_priority('recorder', 5) == 1  # never 0 (normal) while asked for
     assert companion_priority('trajectory', 0) == 0  # the manager's other threads normal
-    assert companion_priority('plant', 40) == 0
+    assert companion_priority('plant', 40) == 40 - COMPANION_BELOW['plant']  # a driver
+    assert companion_priority('controller_manager', 40) == 0
 
 
 def test_asynchronous_publication_unless_the_commands_are_publishes(monkeypatch):
