@@ -14,7 +14,7 @@ from typing import Any, Callable
 from bench.common import bench_domain, LoadMonitor, log, set_ros_env, system_info
 
 SECTIONS = ('dynamics', 'offline', 'studies', 'startup', 'graph_lockstep', 'graph_realtime',
-            'realtime', 'latency_budget', 'manager', 'topic_bridge')
+            'realtime', 'latency_budget', 'manager', 'topic_bridge', 'rt_load')
 
 #: Project targets (stated by the project lead) and how each is judged: bench/targets.json.
 TARGETS: dict[str, dict[str, Any]] = json.loads(
@@ -162,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     runners['manager'] = graph(manager_bench.run)
     from bench import topic_bridge_bench
     runners['topic_bridge'] = graph(topic_bridge_bench.run)
+    from bench import rt_load
+    runners['rt_load'] = graph(rt_load.run)
     for name in only:
         log(f'=== {name}')
         mon = LoadMonitor().start()

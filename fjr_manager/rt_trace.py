@@ -114,7 +114,9 @@ def summarise(trace: Any, period_ns: int) -> dict[str, Any]:
 
     Periods are missed after step i when the next step's period index jumps by more than
     one: step i ended after the next period began. Why, from row i: it woke late —
-    ``spin_overshoot`` (an executor callback ran past its timeout), ``gc`` — or took long:
+    ``spin_overshoot`` (an executor callback ran past its timeout), ``gc``, ``late_wake``
+    (none of these: the sleep's timer fired late, e.g. the virtual CPU descheduled by the
+    host) — or took long:
     ``compute`` (its CPU time, and the progress report's), ``preempted`` (run-queue delay,
     before or inside the step), ``blocked`` (off the CPU by its own wait inside the step: a
     lock, a full buffer), ``unaccounted`` (neither running, runnable nor switched out in
@@ -129,10 +131,14 @@ def summarise(trace: Any, period_ns: int) -> dict[str, Any]:
     step = t['step_end'] - t['start']
     residual = np.maximum(step - t['step_cpu'] - t['step_run_delay'], 0)
     voluntary = t['step_nvcsw'] > 0
+    overshoot = np.maximum(t['spin_overshoot'] - t['run_delay'], 0)
+    late = t['start'] - t['due']
     parts = {
         # a callback past its timeout; time preempted meanwhile counts as preempted
-        'spin_overshoot': np.maximum(t['spin_overshoot'] - t['run_delay'], 0)[i],
+        'spin_overshoot': overshoot[i],
         'gc': t['gc'][i],
+        # woke late for no reason above: the sleep's timer fired late (the host, interrupts)
+        'late_wake': np.maximum(late - overshoot - t['gc'] - t['run_delay'], 0)[i],
         'compute': (t['step_cpu'] + t['end'] - t['step_end'])[i],
         'preempted': (t['run_delay'] + t['step_run_delay'])[i],
         'blocked': np.where(voluntary, residual, 0)[i],
@@ -160,7 +166,7 @@ def summarise(trace: Any, period_ns: int) -> dict[str, Any]:
         'late_step_parts_ms': {n: pct(parts[n]) for n in names},
         'unserved_steps': int(unserved.size),
         'unserved_in_first_s': int((unserved < 1_000_000_000 // period_ns).sum()),
-        'wake_late_ms': pct(t['start'] - t['due']), 'step_ms': pct(step[1:-1]),
+        'wake_late_ms': pct(late), 'step_ms': pct(step[1:-1]),
         'publish_ms': pct(t['publish'][1:-1]),
         'step_blocked_steps': int(voluntary.sum()),
         'step_preempted_steps': int((t['step_run_delay'] > 0).sum()),

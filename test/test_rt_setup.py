@@ -41,12 +41,16 @@ def test_the_summary_attributes_each_missed_period_to_its_cause():
             _row(10),
             # 1.5 ms gone with no switch and no run-queue delay (the host): 1 missed
             _row(11, step_end=11 * PERIOD + 1_500_000),
-            _row(13, served=0)]
+            _row(13),
+            # woke 1.8 ms late, nothing explains it (a late timer): 1 missed
+            _row(14, start=14 * PERIOD + 1_800_000, step_end=14 * PERIOD + 2_000_000),
+            _row(16, served=0)]
     s = summarise(_trace(rows), PERIOD)
-    assert s['missed_periods'] == 3 + 2 + 1
-    assert s['missed_periods_by_cause'] == {'spin_overshoot': 0, 'gc': 0, 'compute': 0,
-                                            'preempted': 2, 'blocked': 3, 'unaccounted': 1}
-    assert s['late_steps'] == 3
+    assert s['missed_periods'] == 3 + 2 + 1 + 1
+    assert s['missed_periods_by_cause'] == {'spin_overshoot': 0, 'gc': 0, 'late_wake': 1,
+                                            'compute': 0, 'preempted': 2, 'blocked': 3,
+                                            'unaccounted': 1}
+    assert s['late_steps'] == 4
     assert s['unserved_steps'] == 1
 
 
