@@ -55,6 +55,18 @@ def bench_domain() -> Iterator[int]:
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {BENCH_DOMAINS.start}-{BENCH_DOMAINS.stop - 1}')
 
 
+def print_on_a_domain(run: Callable[[int], dict[str, Any]]) -> int:
+    """A stand-alone section's ``main``: ``run(domain)`` on a leased domain, JSON on stdout."""
+    import json
+
+    with bench_domain() as did:
+        doc = run(did)
+        doc['ros_domain_id'] = did
+    json.dump(doc, sys.stdout, indent=1)
+    sys.stdout.write('\n')
+    return 0
+
+
 def stop_processes(procs: list[subprocess.Popen], grace_s: float = 60.0) -> None:
     """SIGTERM every process of ``procs``, then wait for each (SIGKILL after ``grace_s``)."""
     for p in procs:

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.common import bench_domain, log, rnd
+from bench.common import log, print_on_a_domain, rnd
 from bench.manager_bench import manager_final, NO_THRESHOLDS
 
 #: Busy processes of the CPU hog (normal priority), one per CPU.
@@ -150,12 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--duration', type=float, default=20.0, help='each run [s]')
     ap.add_argument('--repeat', type=int, default=1, help='rounds of the four runs')
     a = ap.parse_args(argv)
-    with bench_domain() as did:
-        doc = run(False, did, a.duration, a.repeat)
-        doc['ros_domain_id'] = did
-    json.dump(doc, sys.stdout, indent=1)
-    sys.stdout.write('\n')
-    return 0
+    return print_on_a_domain(lambda did: run(False, did, a.duration, a.repeat))
 
 
 if __name__ == '__main__':

@@ -24,7 +24,7 @@ import sys
 import time
 from typing import Any
 
-from bench.common import bench_domain, log, stop_processes
+from bench.common import log, print_on_a_domain, stop_processes
 
 DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
 JOINTS = ('joint1', 'joint2', 'joint3')
@@ -203,12 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='python -m bench.topic_bridge_bench', description=__doc__)
     ap.add_argument('--quick', action='store_true', help='3 s instead of 20 s')
     args = ap.parse_args(argv)
-    with bench_domain() as did:
-        doc = run(args.quick, did)
-        doc['ros_domain_id'] = did
-    json.dump(doc, sys.stdout, indent=2)
-    sys.stdout.write('\n')
-    return 0
+    return print_on_a_domain(lambda did: run(args.quick, did))
 
 
 if __name__ == '__main__':
