@@ -7,6 +7,7 @@ import fcntl
 import os
 from pathlib import Path
 import platform
+import re
 import statistics
 import subprocess
 import sys
@@ -53,6 +54,19 @@ def bench_domain() -> Iterator[int]:
             handle.close()
         return
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {BENCH_DOMAINS.start}-{BENCH_DOMAINS.stop - 1}')
+
+
+_COMPLETE = re.compile(r'run complete: [\d.]+ s at real time, (\d+) of (\d+) periods served, '
+                       r'(\d+) missed')
+
+
+def manager_counts(log_text: str) -> dict[str, int] | None:
+    """Served, periods, missed of a real-time manager's final log line (None: no such line)."""
+    found = _COMPLETE.findall(log_text)
+    if not found:
+        return None
+    served, periods, missed = map(int, found[-1])
+    return {'served_periods': served, 'periods': periods, 'missed_periods': missed}
 
 
 def print_on_a_domain(run: Callable[[int], dict[str, Any]]) -> int:

@@ -26,7 +26,6 @@ import argparse
 import json
 import os
 from pathlib import Path
-import re
 import subprocess
 import sys
 import tempfile
@@ -34,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.common import log, print_on_a_domain, rnd
+from bench.common import log, manager_counts, print_on_a_domain, rnd
 from bench.manager_bench import manager_final, NO_THRESHOLDS
 
 #: Busy processes of the CPU hog (normal priority), one per CPU.
@@ -44,8 +43,6 @@ CONFIGS: dict[str, tuple[dict[str, Any], dict[str, str]]] = {
                   {'RMW_FASTRTPS_PUBLICATION_MODE': 'SYNCHRONOUS'}),
     'process': ({}, {}),
 }
-_COMPLETE = re.compile(r'run complete: [\d.]+ s at real time, (\d+) of (\d+) periods served, '
-                       r'(\d+) missed')
 #: Issue 20's targets for this run.
 SERVED_MIN, P99_MAX_MS = 0.999, 0.3
 #: What the progress lines and the side-by-side table show of each run.
@@ -87,8 +84,8 @@ def one_run(label: str, root: Path, duration: float, domain: int, hog: bool) -> 
     v = manager_final(run)
     # the manager's last log line has the counts even when the bag lacks its final report
     last = (root / name / 'logs' / 'controller_manager.log').read_text(errors='replace')
-    m = _COMPLETE.findall(last)
-    served, periods, missed = map(int, m[-1]) if m else (0, 0, 0)
+    c = manager_counts(last) or {'served_periods': 0, 'periods': 0, 'missed_periods': 0}
+    served, periods, missed = c['served_periods'], c['periods'], c['missed_periods']
     steps = periods - missed
     commands = [run.counts.get(f'/{j}/voltage_command', 0) for j in run.joint_names]
 

@@ -1,16 +1,21 @@
 """fjr/TopicBridge against ``examples/hardware_driver.py`` in its own process, real time.
 
-``python -m bench.topic_bridge_bench [--quick]`` prints one JSON document: the driver's
-sample→command latency (command arrival at the driver minus its sample's publication, on the
-driver's steady clock) and the fraction of samples answered, (1) when this process answers
-every sample through the bridge's ``read``/``write`` in a loop (a damping law), (2) with the
-controller manager (``fjr/TopicBridge``, Sim 1's controllers hosted, its default real-time
-settings, then without SCHED_FIFO and CPU pinning) and the trajectory node, each in a process
+``python -m bench.topic_bridge_bench [--quick] [--no-fifo]`` prints one JSON document: the
+driver's sample→command latency (command arrival at the driver minus its sample's
+publication, on the driver's steady clock) and the fraction of samples answered, (1) when
+this process answers every sample through the bridge's ``read``/``write`` in a loop (a
+damping law), (2) with the controller manager (``fjr/TopicBridge``, Sim 1's controllers
+hosted, its default real-time settings, then without SCHED_FIFO and CPU pinning) and the
+trajectory node, each in a process
 of its own; and, in the same run, the
 inter-process ping-pong round trip (``bench.pingpong``, EventsExecutor) just before and just
 after. The issue-20 target:
 p99 sample→command <= 1.5x the ping-pong p99. Also a lockstep run: steps per second through
-the bridge. Figures on a shared machine are noisy: compare the ratio, not the values.
+the bridge. The driver, the trajectory node and both ping-pong processes run at SCHED_FIFO
+:data:`COMPANION_PRIORITY` off the last CPU where the OS allows (as ``fjr run --realtime
+--composed`` starts its companions; ``--no-fifo``: normal priority), the manager with its
+defaults (loop FIFO 50 on the last CPU, its other threads 40). Figures on a shared machine
+are noisy: compare the ratio, not the values.
 """
 
 from __future__ import annotations
@@ -24,20 +29,38 @@ import sys
 import time
 from typing import Any
 
-from bench.common import log, print_on_a_domain, stop_processes
+from bench.common import log, manager_counts, print_on_a_domain, stop_processes
+from fjr_manager.rt_setup import off_loop_cpus, process_realtime
 
 DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
 JOINTS = ('joint1', 'joint2', 'joint3')
 PERIOD_S = 0.001
+#: Real time: the driver runs this much [s] longer than the manager (see manager_run).
+DRIVER_EXTRA_S = 10.0
 #: Damping gain of the bench's stand-in law [V s/rad]: v = -K_DAMP * θ̇m (keeps the toy still).
 K_DAMP = 0.01
+
+
+#: SCHED_FIFO priority of the driver, the trajectory node and both ping-pong processes (as
+#: `fjr run --realtime --composed` starts its companions, fjr_manager/rt_setup.py), off the
+#: manager loop's CPU; 0: normal scheduling (``--no-fifo``).
+COMPANION_PRIORITY = 30
+
+
+def _companion() -> None:
+    """In a child before exec: :data:`COMPANION_PRIORITY` (where the OS allows)."""
+    if COMPANION_PRIORITY > 0:
+        process_realtime(COMPANION_PRIORITY, _OFF_LOOP)
+
+
+_OFF_LOOP = off_loop_cpus()
 
 
 def pingpong(n: int) -> dict[str, Any]:
     """One ``bench.pingpong`` run between two processes (EventsExecutor), its JSON line."""
     out = subprocess.run([sys.executable, '-m', 'bench.pingpong', '--executor', 'events',
                           '--n', str(n)], capture_output=True, text=True, timeout=300,
-                         env=dict(os.environ))
+                         env=dict(os.environ), preexec_fn=_companion)
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith('{')]
     if not lines:
         raise RuntimeError(f'bench.pingpong failed: {out.stderr[-2000:]}')
@@ -56,7 +79,7 @@ def bridge_run(mode: str, duration: float) -> dict[str, Any]:
     proc = subprocess.Popen([sys.executable, str(DRIVER), '--mode', mode, '--duration',
                              str(duration), '--wait-for', 'topic_bridge'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ))
+                            env=dict(os.environ), preexec_fn=_companion)
     ctx = Context()
     rclpy.init(context=ctx)
     hw = TopicBridge()
@@ -134,8 +157,12 @@ def manager_params(out_dir: Path, mode: str, duration: float,
 def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
     """Real time: trajectory, controller manager (TopicBridge) and the example driver.
 
-    The manager runs ``duration``, the driver 1 s longer (so the manager never sees it fall
-    silent); answered = the fewest commands of a joint / the manager's periods.
+    The manager runs ``duration`` from the first sample it reads, the driver
+    :data:`DRIVER_EXTRA_S` longer from its own start (which comes first: the driver starts
+    once the bridge and the trajectory node subscribe, the manager's loop once its
+    controllers are loaded and the recorder matched, seconds later on a loaded machine), so
+    the manager never sees it fall silent; answered = the fewest commands of a joint / the
+    manager's periods (its final log line).
     """
     import tempfile
 
@@ -144,13 +171,16 @@ def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
                            **{'hardware.params.realtime.sample_timeout_s': 1.0, **manager})
     procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
                                str(pfile)], stdout=open(out / f'{name}.log', 'w'),
-                              stderr=subprocess.STDOUT, env=dict(os.environ))
+                              stderr=subprocess.STDOUT, env=dict(os.environ),
+                              preexec_fn=_companion if name == 'trajectory' else None)
              for name, module in (('trajectory', 'fjr_controller.trajectory_node'),
                                   ('manager', 'fjr_manager.node'))]
     try:
         drv = subprocess.run([sys.executable, str(DRIVER), '--mode', 'realtime', '--duration',
-                              str(duration + 1.0), '--wait-for', 'topic_bridge,trajectory'],
-                             capture_output=True, text=True, timeout=600, env=dict(os.environ))
+                              str(duration + DRIVER_EXTRA_S), '--wait-for',
+                              'topic_bridge,trajectory'],
+                             capture_output=True, text=True, timeout=600, env=dict(os.environ),
+                             preexec_fn=_companion)
         manager_code = procs[1].wait(120)
     finally:
         stop_processes(procs)
@@ -158,12 +188,16 @@ def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
     if drv.returncode != 0 or not lines:
         raise RuntimeError(f'driver exited {drv.returncode}: {drv.stderr[-2000:]}')
     summary = json.loads(lines[-1])
-    log_tail = (out / 'manager.log').read_text(errors='replace').strip().splitlines()[-1:]
+    text = (out / 'manager.log').read_text(errors='replace')
+    log_tail = text.strip().splitlines()[-1:]
+    counts = manager_counts(text)
+    periods = counts['periods'] if counts else round(duration / PERIOD_S)
     return {'duration_s': duration, 'manager_exit_code': manager_code,
             'manager_last_line': log_tail[0][-300:] if log_tail else '',
-            'received': summary['received'], 'unknown_stamps': summary['unknown_stamps'],
-            'answered_fraction': round(min(summary['received'].values())
-                                       / round(duration / PERIOD_S), 4),
+            'manager_periods': counts, 'received': summary['received'],
+            'unknown_stamps': summary['unknown_stamps'],
+            'answered_fraction': round(min(min(summary['received'].values()), periods)
+                                       / periods, 4),
             'sample_to_command_ms': summary['latency']}
 
 
@@ -196,13 +230,19 @@ def run(quick: bool, domain_id: int | None = None) -> dict[str, Any]:
                 round(b99 / p, 3) if b99 and p else None for p in pp99],
             'target': 'p99 sample->command <= 1.5x the inter-process ping-pong p99; '
                       '>= 99 % of samples answered',
+            'companion_priority': COMPANION_PRIORITY,
             'load_average_at_end': list(os.getloadavg())}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='python -m bench.topic_bridge_bench', description=__doc__)
     ap.add_argument('--quick', action='store_true', help='3 s instead of 20 s')
+    ap.add_argument('--no-fifo', action='store_true', help='driver, trajectory node and '
+                    'ping-pong at normal priority (default: SCHED_FIFO 30, off the last CPU)')
     args = ap.parse_args(argv)
+    global COMPANION_PRIORITY
+    if args.no_fifo:
+        COMPANION_PRIORITY = 0
     return print_on_a_domain(lambda did: run(args.quick, did))
 
 
