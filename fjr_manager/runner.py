@@ -49,6 +49,8 @@ GC_BUDGET_S = 0.0003
 #: (``time.sleep``: clock_nanosleep on the monotonic clock; a SCHED_FIFO thread has no timer
 #: slack). Measured here: a FIFO thread's sleep overshoots by p50 24 µs, p99 61 µs.
 BUSY_TAIL_S = 0.0001
+#: Real time: the other threads' scheduling is set again this long [s] after the loop began.
+RESCAN_S = 1.0
 #: Real time with a hardware that paces the loop: the executor's callbacks run until this
 #: long [s] before the next sample's nominal instant (its publication comes after it).
 PACED_GUARD_S = 0.0001
@@ -102,19 +104,30 @@ def _slice(manager: ControllerManager) -> None:
     manager.progress()
 
 
-def _realtime_setup(p: dict[str, Any]) -> None:
-    """The loop thread's (and the process's other threads') scheduling, said on stderr."""
+def _realtime_setup(p: dict[str, Any]) -> Callable[[], str] | None:
+    """The loop thread's (and the process's other threads') scheduling, said on stderr.
+
+    Returns what sets the other threads again (None: they are left alone): threads the loop
+    thread creates later (rclpy's EventsExecutor starts a timer thread per clock at its first
+    wait) inherit the loop's priority and CPU, so the runner calls it once more after
+    :data:`RESCAN_S`.
+    """
     if p['realtime.priority'] <= 0 and not p['realtime.pin_cpu']:
-        return
+        return None
     cpus = set(os.sched_getaffinity(0))
     said = realtime_priority(pin_cpu=p['realtime.pin_cpu'], priority=p['realtime.priority'])
+    others = None
     if p['realtime.priority'] > 0 and p['realtime.other_threads_priority'] > 0:
         loop_cpu = max(cpus) if p['realtime.pin_cpu'] and len(cpus) > 1 else None
-        said += '; ' + other_threads_realtime(p['realtime.other_threads_priority'], cpus,
-                                              loop_cpu)
+
+        def others() -> str:
+            return other_threads_realtime(p['realtime.other_threads_priority'], cpus,
+                                          loop_cpu)
+        said += '; ' + others()
     mode = os.environ.get(PUBLICATION_MODE_ENV, '')
     print(f'controller_manager: {said}; {PUBLICATION_MODE_ENV}={mode or "(unset)"}',
           file=sys.stderr, flush=True)
+    return others
 
 
 def _trace(manager: ControllerManager) -> PacingTrace | None:
@@ -140,7 +153,8 @@ def _realtime(manager: ControllerManager, executor: Executor,
     driver's clock instead of beating against it; the executor's callbacks (reference
     windows) run at least once per period.
     """
-    _realtime_setup(manager.p)
+    rescan = _realtime_setup(manager.p)
+    rescan_at = time.monotonic() + RESCAN_S
     trace = _trace(manager)
     paced = bool(getattr(manager.hardware, 'paces_loop', False))
     stats = manager.loop.stats
@@ -191,6 +205,9 @@ def _realtime(manager: ControllerManager, executor: Executor,
             # the next period after the sample just taken (missed ones are skipped)
             k = max(k + 1, int((time.monotonic() - wall0) / eps))
             manager.progress()
+            if rescan is not None and time.monotonic() > rescan_at:
+                print(f'controller_manager: again, {rescan()}', file=sys.stderr, flush=True)
+                rescan = None
             if trace is not None and before is not None:
                 trace.step(k_done, round(due * 1e9), start, step_end, time.monotonic_ns(),
                            start - t0, before, all(manager.loop.answered))
