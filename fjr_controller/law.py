@@ -16,7 +16,9 @@ Opt-in hardware settings (:class:`VoltageLawParams`, docs/hardware_law.md; each 
 all off is the paper's law operation for operation): a joint observer replaces th, dth by
 estimates from the measured joint and rotor angles (:func:`observer_step`); a low-pass filter
 replaces thmd and its difference by its output and exact derivative (:func:`md_filter_step`);
-a known latency makes v_{k-1} the mean voltage the motor received (:func:`received_voltage`).
+a known latency makes v_{k-1} the mean voltage the motor received (:func:`received_voltage`);
+gap-aware stepping runs the observer and the filter through samples the law missed
+(:func:`gap_substeps`).
 
 The arithmetic is one Numba kernel, :func:`law_step_kernel` (no fastmath: IEEE double, in the
 order written above); the controller node calls it through :class:`VoltageLaw`, and the
@@ -88,6 +90,14 @@ class VoltageLawParams:
         d [s], the known delay from a sample to its command taking effect, in [0, 2 dt);
         > 0: the law's v_{k−1} term is the mean voltage the motor actually received over
         the last interval (:func:`received_voltage`); 0 (default): v_{k−1}.
+    gap_aware : bool
+        True: an interval dt of n = round(dt / ``period``) >= 2 periods (samples the law
+        did not get) is stepped by the observer and the θmd filter as n sub-steps of dt / n
+        (:func:`gap_substeps`); False (default): one step over dt. Either way a regular
+        interval (n = 1) is the same single step.
+    period : float
+        The nominal sample period ε [s] (``control_period_s``), > 0; used only by
+        ``gap_aware``.
     """
 
     kp: float
@@ -103,11 +113,17 @@ class VoltageLawParams:
     md_filter_tau: float = CONTROLLER_DEFAULTS['hw.md_filter_s']
     md_filter_order: int = CONTROLLER_DEFAULTS['hw.md_filter_order']
     latency: float = CONTROLLER_DEFAULTS['hw.latency_s']
+    gap_aware: bool = CONTROLLER_DEFAULTS['hw.gap_aware']
+    period: float = CONTROLLER_DEFAULTS['control_period_s']
 
     def __post_init__(self) -> None:
+        if not isinstance(self.gap_aware, bool):
+            raise ControllerParameterError(
+                f'gap_aware: expected true or false, got {self.gap_aware!r}')
         for name in GAIN_FIELDS:
-            object.__setattr__(self, name, finite_number(name, getattr(self, name)))
-        for name in ('kp', 'beta', 'kb_hat', 'u_max'):
+            if name != 'gap_aware':
+                object.__setattr__(self, name, finite_number(name, getattr(self, name)))
+        for name in ('kp', 'beta', 'kb_hat', 'u_max', 'period'):
             if getattr(self, name) <= 0.0:
                 raise ControllerParameterError(
                     f'{name}: must be > 0, got {getattr(self, name)}')
@@ -128,7 +144,7 @@ class VoltageLawParams:
 
     def packed(self) -> np.ndarray:
         """The gains as a float64 row in :data:`GAIN_FIELDS` order (for the kernels)."""
-        return np.array([getattr(self, f) for f in GAIN_FIELDS], dtype=np.float64)
+        return np.array([float(getattr(self, f)) for f in GAIN_FIELDS], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -167,15 +183,17 @@ class LawOutput:
 
 #: Columns of a packed gain row (:meth:`VoltageLawParams.packed`).
 GAIN_FIELDS = ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat', 'observer_bandwidth',
-               'spring_rate', 'gear_ratio', 'md_filter_tau', 'md_filter_order', 'latency')
+               'spring_rate', 'gear_ratio', 'md_filter_tau', 'md_filter_order', 'latency',
+               'gap_aware', 'period')
 #: Entries of the law's state vector: v_{k-1} [V], S_{k-1} [rad s], θmd_{k-1} [rad], 1.0
 #: once θmd_{k-1} exists (after the first step), else 0.0; then the hardware settings'
 #: state: the tracker's θ̂ [rad] and θ̂̇ [rad/s], the θmd filter's output [rad] and its
-#: derivative [rad/s], v_{k-2} and v_{k-3} [V], the previous interval dt_{k-1} [s] and the
-#: observer's acceleration b̂ [rad/s²].
+#: derivative [rad/s], v_{k-2} and v_{k-3} [V], the previous interval dt_{k-1} [s], the
+#: observer's acceleration b̂ [rad/s²], and the measured rotor and joint angles θm_{k-1},
+#: θ_{k-1} of the previous sample [rad].
 STATE_FIELDS = ('v_prev', 'integral', 'theta_md_prev', 'has_prev', 'theta_hat',
                 'theta_hat_dot', 'md_filtered', 'md_filtered_dot', 'v_prev2', 'v_prev3',
-                'dt_prev', 'accel_bias')
+                'dt_prev', 'accel_bias', 'theta_m_prev', 'theta_prev')
 #: Entries of the output vector of :func:`law_step_kernel`, as the :class:`LawOutput` fields.
 OUTPUT_FIELDS = ('v', 'u_unclipped', 'saturated', 'vd_hat', 'theta_md', 'theta_md_dot',
                  'error', 'integral')
@@ -245,6 +263,24 @@ def md_filter_step(y: float, yd: float, u: float, tau: float, order: float,
             a * (-w * w * dt * z0 + (1.0 - w * dt) * z1))
 
 
+#: The most sub-steps :func:`gap_substeps` makes of one interval (a longer one is cut into
+#: this many longer sub-steps).
+MAX_SUBSTEPS = 1000
+
+
+@lazy_njit(cache=True, error_model='numpy', inline='always')
+def gap_substeps(dt: float, period: float) -> int:
+    """n: how many sample periods ``period`` [s] the interval ``dt`` [s] spans, in [1, 1000].
+
+    round(dt / period), at least 1 and at most :data:`MAX_SUBSTEPS`: 1 for a regular or a
+    jittered interval, n >= 2 when n − 1 samples were missed (real time: the loop was late,
+    or a sample was lost). The law's observer and θmd filter then take n sub-steps of dt / n
+    through the missed samples' instants (:func:`law_step_kernel`).
+    """
+    n = int(dt / period + 0.5)
+    return 1 if n < 1 else (MAX_SUBSTEPS if n > MAX_SUBSTEPS else n)
+
+
 @lazy_njit(cache=True, error_model='numpy', inline='always')
 def received_voltage(v1: float, v2: float, v3: float, d: float, dt: float,
                      dt_prev: float) -> float:
@@ -272,11 +308,18 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
     output and derivative; v_{k−1} is the voltage the motor received (:func:`received_voltage`).
     With all three off the arithmetic is the paper's, operation for operation.
 
+    Gap-aware (``gap_aware`` on and dt spanning n = :func:`gap_substeps` >= 2 periods, i.e.
+    n − 1 samples missed): the observer and the θmd filter take n sub-steps of dt / n, fed at
+    the n − 1 missed instants with the measured θ, θm and the θmd of the two samples
+    interpolated linearly (a first-order hold of the measurements), then with this sample's;
+    the integral, the paper's difference and v_{k−1} (the voltage the motor held over the
+    whole gap) use dt itself. n = 1: the single step above, bit for bit.
+
     Parameters
     ----------
-    g : ndarray, shape (13,)
+    g : ndarray, shape (15,)
         Gains in :data:`GAIN_FIELDS` order.
-    s : ndarray, shape (12,)
+    s : ndarray, shape (14,)
         State in :data:`STATE_FIELDS` order; updated only when the step is finite.
     theta_d, theta_d_dot, theta, theta_dot, theta_m, theta_m_dot, i_a, dt : float
         As :meth:`VoltageLaw.step`.
@@ -291,10 +334,18 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
     kp, kd, ki, beta, kb_hat, u_max, r_hat = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
     w_obs, spring_rate, gear, tau, order, delay = g[7], g[8], g[9], g[10], g[11], g[12]
     first = s[3] == 0.0
+    n = gap_substeps(dt, g[14]) if g[13] != 0.0 and not first else 1
+    h = dt / n if n > 1 else dt
     th, th_dot, bias = theta, theta_dot, 0.0
     if w_obs > 0.0 and not first:
-        th, th_dot, bias = observer_step(s[4], s[5], s[11], theta, theta_m, w_obs,
-                                         spring_rate, gear, dt)
+        th, th_dot, bias = s[4], s[5], s[11]
+        for i in range(1, n):  # the missed samples, as if the angles had moved linearly
+            f = i / n
+            th, th_dot, bias = observer_step(th, th_dot, bias, s[13] + f * (theta - s[13]),
+                                             s[12] + f * (theta_m - s[12]), w_obs,
+                                             spring_rate, gear, h)
+        th, th_dot, bias = observer_step(th, th_dot, bias, theta, theta_m, w_obs,
+                                         spring_rate, gear, h)
     e = theta_d - th
     e_dot = theta_d_dot - th_dot
     integral = s[1] + dt * e
@@ -302,7 +353,11 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
     md, md_dot = theta_md, 0.0
     if tau > 0.0:
         if not first:
-            md, md_dot = md_filter_step(s[6], s[7], theta_md, tau, order, dt)
+            md, md_dot = s[6], s[7]
+            for i in range(1, n):  # θmd at the missed samples: linear in between
+                md, md_dot = md_filter_step(md, md_dot, s[2] + i / n * (theta_md - s[2]), tau,
+                                            order, h)
+            md, md_dot = md_filter_step(md, md_dot, theta_md, tau, order, h)
     elif not first:
         md_dot = (theta_md - s[2]) / dt
     v_prev = s[0]
@@ -323,7 +378,8 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
             and math.isfinite(integral) and math.isfinite(md) and math.isfinite(th_dot)):
         return False
     s[9], s[8], s[0], s[1], s[2], s[3] = s[8], s[0], v, integral, theta_md, 1.0
-    s[4], s[5], s[6], s[7], s[10], s[11] = th, th_dot, md, md_dot, dt, bias
+    s[4], s[5], s[6], s[7], s[10], s[11], s[12] = th, th_dot, md, md_dot, dt, bias, theta_m
+    s[13] = theta
     return True
 
 

@@ -48,6 +48,11 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               'command taking effect, < 2 ε; > 0: v_{k-1} in the law is the mean voltage the '
               'motor received over the last interval; 0 = v_{k-1} (the paper)', default=0.0,
               min=0.0, max=1.0, read_only=False),
+    ParamSpec('hw.gap_aware', 'bool', 'hardware: an interval of n >= 2 control periods '
+              '(samples the law did not get) is stepped by the observer and the θmd filter '
+              'as n sub-steps, the measurements interpolated linearly at the missed '
+              'instants; false = one step over the whole interval', default=False,
+              read_only=False),
     ParamSpec('mode', 'string', 'lockstep (simulated time, one answer per plant step) or '
               'realtime (free running, ε measured from stamps)', default='lockstep'),
     ParamSpec('controller', 'string', 'the law: voltage (the paper\'s), cascade (position PID '

@@ -30,12 +30,15 @@ LAW_PARAMETER_FIELDS: dict[str, str] = {
     'hw.md_filter_s': 'md_filter_tau',
     'hw.md_filter_order': 'md_filter_order',
     'hw.latency_s': 'latency',
+    'hw.gap_aware': 'gap_aware',
+    'control_period_s': 'period',
 }
 #: Voltage-law parameters that may be absent (their declared defaults apply): the opt-in
-#: hardware settings.
+#: hardware settings and the period (used only by ``hw.gap_aware``).
 LAW_OPTIONAL = frozenset(('hw.observer_bandwidth_rad_per_s', 'hw.observer_spring_rate_per_s2',
                           'hw.observer_gear_ratio', 'hw.md_filter_s',
-                          'hw.md_filter_order', 'hw.latency_s'))
+                          'hw.md_filter_order', 'hw.latency_s', 'hw.gap_aware',
+                          'control_period_s'))
 
 
 def _get(p: Mapping[str, Any], name: str) -> Any:

@@ -17,8 +17,9 @@ from fjr_bringup.bag_read import read_run
 from fjr_bringup.scenario import load_scenario
 from fjr_bringup.simulate import LatencyModel, simulate, simulate_to_bag
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.law import (md_filter_step, observer_gains, observer_step, received_voltage,
-                                VoltageLaw, VoltageLawParams)
+from fjr_controller.law import (gap_substeps, MAX_SUBSTEPS, md_filter_step, observer_gains,
+                                observer_step, received_voltage, STATE_FIELDS, VoltageLaw,
+                                VoltageLawParams)
 from fjr_controller.params import law_params_from_ros
 
 GAINS = {'kp': 2.0, 'kd': 0.5, 'ki': 4.0, 'beta': 3.0, 'kb_hat': 0.5, 'u_max': 50.0,
@@ -154,11 +155,137 @@ def test_known_constant_latency_is_compensated_exactly(tmp_path: Path) -> None:
     assert_allclose(base[2:], want[2:], rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.parametrize('dt, want', [
+    (0.001, 1), (0.0013, 1), (0.0007, 1), (0.0002, 1),    # regular or jittered: one step
+    (0.002, 2), (0.0024, 2), (0.0118, 12),                # n − 1 samples missed
+    (1e3, MAX_SUBSTEPS),                                  # capped
+])
+def test_gap_substeps_counts_the_periods_an_interval_spans(dt: float, want: int) -> None:
+    assert gap_substeps(dt, 0.001) == want
+
+
+#: (θd, θ̇d, θ, θ̇, θm, θ̇m, Ia) of 60 samples 1 ms apart: smooth, with a spring deflection.
+def _smooth_rows(n: int = 60, dt: float = 0.001) -> np.ndarray:
+    t = np.arange(n) * dt
+    th = 0.3 * np.sin(5 * t)
+    thm = (th + 0.002 * np.cos(40 * t)) / 0.01
+    return np.column_stack([0.3 * np.sin(5 * t + 0.1), 1.5 * np.cos(5 * t + 0.1), th,
+                            1.5 * np.cos(5 * t), thm, np.gradient(thm, dt), 0.1 * np.cos(t)])
+
+
+def _run(params: VoltageLawParams, rows: np.ndarray, keep: np.ndarray,
+         dt: float = 0.001) -> tuple[np.ndarray, np.ndarray]:
+    """The law on the samples ``keep`` of ``rows`` (each dt the time since the last one kept):
+    its outputs and its state after each step."""
+    law, outs, states, last = VoltageLaw(params), [], [], None
+    for k in np.flatnonzero(keep):
+        r = rows[k]
+        o = law.step(theta_d=r[0], theta_d_dot=r[1], theta=r[2], theta_dot=r[3], theta_m=r[4],
+                     theta_m_dot=r[5], i_a=r[6], dt=dt if last is None else (k - last) * dt)
+        outs.append([o.v, o.u_unclipped, o.vd_hat, o.theta_md, o.theta_md_dot, o.error,
+                     o.integral])
+        states.append(law._state.copy())
+        last = k
+    return np.array(outs), np.array(states)
+
+
+HW_ON = {'observer_bandwidth': 40.0, 'spring_rate': 900.0, 'md_filter_tau': 0.01,
+         'latency': 0.0004, 'period': 0.001}
+
+
+@pytest.mark.parametrize('order', [1, 2])
+def test_gap_aware_with_regular_samples_is_the_hw_path_bit_for_bit(order: int) -> None:
+    """Every interval one period or jittered within ±40 %: n = 1, the same single step —
+    outputs and state bit for bit (and the paper's law is not touched either way)."""
+    rows = _smooth_rows()
+    dts = 0.001 * (1 + 0.4 * np.random.default_rng(3).uniform(-1, 1, len(rows)))
+    for params in ({**HW_ON, 'md_filter_order': order}, {'period': 0.001}):
+        laws = [VoltageLaw(VoltageLawParams(**GAINS, **params, gap_aware=gap))
+                for gap in (False, True)]
+        for r, dt in zip(rows, dts):
+            a, b = (law.step(theta_d=r[0], theta_d_dot=r[1], theta=r[2], theta_dot=r[3],
+                             theta_m=r[4], theta_m_dot=r[5], i_a=r[6], dt=dt) for law in laws)
+            assert a == b
+            assert_array_equal(laws[0]._state, laws[1]._state)
+
+
+def _keep_with_gaps(n: int) -> np.ndarray:
+    keep = np.ones(n, dtype=bool)
+    keep[[5, 6, 7, 12, 20, 21, 33, 40, 41, 42, 43, 44, 45, 46, 47, 48]] = False  # gaps 2–10 ε
+    return keep
+
+
+@pytest.mark.parametrize('order', [1, 2])
+def test_gap_aware_filter_on_a_ramp_with_gaps_gives_the_regular_samples_output(
+        order: int) -> None:
+    """θmd = kp e a ramp (the filter alone): with samples missed, the gap-aware filter gives
+    at every sample it got the output and slope of the regularly sampled filter (a first-
+    order hold is exact on a ramp); one long step over a gap does not."""
+    n = 60
+    t = np.arange(n) * 0.001
+    rows = np.zeros((n, 7))
+    rows[:, 0] = 0.2 + 3.0 * t        # θd: a ramp of 3 rad/s
+    params = {**GAINS, 'kd': 0.0, 'ki': 0.0, 'md_filter_tau': 0.01, 'md_filter_order': order,
+              'period': 0.001}
+    keep = _keep_with_gaps(n)
+    regular, _ = _run(VoltageLawParams(**params), rows, np.ones(n, dtype=bool))
+    gappy, _ = _run(VoltageLawParams(**params, gap_aware=True), rows, keep)
+    plain, _ = _run(VoltageLawParams(**params), rows, keep)
+    md = slice(3, 5)   # θmd (the filter's output) and θ̇md (its derivative)
+    assert_allclose(gappy[:, md], regular[keep][:, md], rtol=1e-12, atol=1e-12)
+    assert np.abs(plain[:, md] - regular[keep][:, md]).max() > 1e-3
+
+
+def test_gap_aware_observer_with_linear_angles_gives_the_regular_samples_estimates() -> None:
+    """θ and θm linear in t (a moving link, a constant spring deflection): the observer
+    through a gap, fed the interpolated angles, ends where the regularly sampled one is, in
+    θ̂, θ̂̇ and b̂; one long step over a gap does not."""
+    n = 60
+    t = np.arange(n) * 0.001
+    rows = np.zeros((n, 7))
+    rows[:, 2] = 0.1 + 0.8 * t                    # θ
+    rows[:, 4] = (rows[:, 2] + 0.003) / 0.01      # θm: deflection r θm − θ = 3 mrad
+    params = {**GAINS, 'observer_bandwidth': 50.0, 'spring_rate': 900.0, 'period': 0.001}
+    keep = _keep_with_gaps(n)
+    est = [STATE_FIELDS.index(f) for f in ('theta_hat', 'theta_hat_dot', 'accel_bias')]
+    _, regular = _run(VoltageLawParams(**params), rows, np.ones(n, dtype=bool))
+    _, gappy = _run(VoltageLawParams(**params, gap_aware=True), rows, keep)
+    _, plain = _run(VoltageLawParams(**params), rows, keep)
+    assert_allclose(gappy[:, est], regular[keep][:, est], rtol=1e-11, atol=1e-12)
+    assert np.abs(plain[:, est] - regular[keep][:, est]).max() > 1e-2
+
+
+def test_gap_aware_law_keeps_the_papers_terms_over_the_whole_gap() -> None:
+    """Across a gap the integral, the paper's θmd difference and v_{k−1} use the measured
+    interval: the paper's law (observer and filter off) is the same with gap_aware on."""
+    rows = _smooth_rows()
+    keep = _keep_with_gaps(len(rows))
+    a, _ = _run(VoltageLawParams(**GAINS, period=0.001), rows, keep)
+    b, _ = _run(VoltageLawParams(**GAINS, period=0.001, gap_aware=True), rows, keep)
+    assert_array_equal(a, b)
+
+
+def test_drops_do_not_make_sim1_hardware_chatter(tmp_path: Path) -> None:
+    """The latency emulator drops 10 % of the samples (gaps of 2 ε and more): without
+    gap-aware steps the observer's and filter's long steps kick the voltage by > 2 V after
+    gaps (chatter counted from t = 1 s); gap-aware, not once in 2 s (deterministic: seeded)."""
+    model = LatencyModel(latency_s=0.0002, drop=0.1, seed=4)
+    got = {}
+    for gap in (False, True):
+        sc = load_scenario('sim1_hardware', [f'hw.gap_aware={str(gap).lower()}'])
+        m = simulate(sc, tmp_path / str(gap), 2.0, latency=model, bag=False).metrics
+        got[gap] = max(j['chattering_steps_per_s'] for j in m['joints'].values())
+    assert got[False] > 0.0
+    assert got[True] == 0.0
+
+
 @pytest.mark.parametrize('name, value, match', [
     ('hw.md_filter_order', 3, 'md_filter_order: must be 1 or 2'),
     ('hw.md_filter_s', -1e-3, 'hw.md_filter_s: must be >= 0'),
     ('hw.observer_bandwidth_rad_per_s', float('nan'), 'must be finite'),
     ('hw.latency_s', -1.0, 'hw.latency_s: must be >= 0'),
+    ('hw.gap_aware', 1, 'hw.gap_aware: expected true or false'),
+    ('control_period_s', 0.0, 'control_period_s: must be > 0'),
 ])
 def test_bad_hardware_settings_are_refused_by_name(name, value, match) -> None:
     p = {'kp': 1.0, 'kd': 0.0, 'ki': 0.0, 'beta': 1.0, 'kb_hat_v_s_per_rad': 0.2,

@@ -6,7 +6,10 @@
 #   angles with the spring model θ̈ = K̂/M̂ (r̂ θm − θ) + b̂, bandwidth 5 rad/s. K̂/M̂ is the
 #   joint stiffness over the SMALLEST link inertia the joint moves in Sim 1's workspace
 #   (over-estimating K/M is safe, under-estimating is not: docs/hardware_law.md);
-# - a first-order low-pass of τ = 10 ms on θmd, whose exact derivative replaces the difference.
+# - a first-order low-pass of τ = 10 ms on θmd, whose exact derivative replaces the difference;
+# - gap-aware steps (hw.gap_aware): after samples the law did not get (real time: a late loop),
+#   the observer and the filter step through the missed instants, the measurements
+#   interpolated linearly; with every sample there (lockstep) nothing changes.
 # hw.latency_s stays 0 (lockstep); set it to the measured sample-to-command delay in real time.
 fjr_scenario:
   ros__parameters:
@@ -27,6 +30,7 @@ joint1_controller:
       observer_gear_ratio: 0.01
       md_filter_s: 0.01
       md_filter_order: 1
+      gap_aware: true
 joint2_controller:
   ros__parameters:
     hw:
@@ -36,6 +40,7 @@ joint2_controller:
       observer_gear_ratio: 0.01
       md_filter_s: 0.01
       md_filter_order: 1
+      gap_aware: true
 joint3_controller:
   ros__parameters:
     hw:
@@ -45,3 +50,4 @@ joint3_controller:
       observer_gear_ratio: 0.01
       md_filter_s: 0.01
       md_filter_order: 1
+      gap_aware: true
