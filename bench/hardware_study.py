@@ -5,6 +5,16 @@ the offline latency emulator) of the paper's law (ideal sensors), the hardware l
 (``sim1_hardware``: realistic sensors) and the composite baseline (realistic sensors), into
 ``DIR/latency.json``.
 
+``python -m bench.hardware_study gaps DIR [--workers N]``: the hardware law on the offline
+latency emulator with jittered latency and dropped samples (irregular sample intervals, the
+real-time loop's gaps), with and without ``hw.gap_aware`` and ``hw.tde_filter_s``, against
+its lockstep run, into ``DIR/gaps.json``.
+
+``python -m bench.hardware_study realtime DIR [--duration S]``: the same variants on the
+real-time node graphs (``fjr run sim1_hardware --realtime``, six processes, and
+``--composed``), one after the other, into ``DIR/realtime.json`` (wall-clock figures: they
+depend on the machine's load, stated with them).
+
 ``python -m bench.hardware_study report DIR``: the Markdown tables (stdout) and the figures
 ``docs/img/hardware_{sensors,latency,stability}.png`` from what ``make hardware-study`` wrote
 into DIR (``sensors-<law>/results.csv``, ``latency.json``, ``stability-<law>/results.csv``).
@@ -66,6 +76,159 @@ def latency(out: Path, workers: int) -> None:
         rows = list(pool.map(_latency_run, jobs))
     out.mkdir(parents=True, exist_ok=True)
     (out / 'latency.json').write_text(json.dumps(rows, indent=2))
+
+
+#: The hardware law's variants of the gap studies: name -> --set overrides of sim1_hardware.
+VARIANTS: dict[str, tuple[str, ...]] = {
+    'as shipped': (),
+    'no gap-aware steps': ('hw.gap_aware=false',),
+    'no TDE filter': ('hw.tde_filter_s=0',),
+    'neither (last session)': ('hw.gap_aware=false', 'hw.tde_filter_s=0'),
+}
+#: (latency, jitter [ms], drop probability, seed) of the gap study: uniform latency of
+#: p99 ≈ 1.0 and ≈ 1.8 ms, and 1–10 % of the samples dropped (gaps of 2 ε and longer).
+GAP_CASES = [(0.2, 0.0, 0.01, 0), (0.2, 0.8, 0.01, 0), (0.2, 0.8, 0.05, 0), (0.2, 1.6, 0.02, 0),
+             (0.2, 1.6, 0.05, 1), (0.5, 1.0, 0.1, 2)]
+GAP_S = 10.0
+
+
+def _worst(metrics: dict[str, Any]) -> dict[str, float]:
+    js = metrics['joints']
+    return {k: max(j[k] for j in js.values())
+            for k in ('max_abs_error_rad', 'chattering_steps_per_s', 'saturated_fraction')}
+
+
+def _gap_run(job: tuple[str, tuple[float, float, float, int] | None]) -> dict[str, Any]:
+    from fjr_bringup.scenario import load_scenario
+    from fjr_bringup.simulate import LatencyModel, simulate
+
+    name, case = job
+    model = None if case is None else LatencyModel(
+        latency_s=case[0] / 1e3, jitter_s=case[1] / 1e3, drop=case[2], seed=case[3])
+    with tempfile.TemporaryDirectory() as tmp:
+        m = simulate(load_scenario('sim1_hardware', VARIANTS[name]), Path(tmp), GAP_S,
+                     latency=model, bag=False).metrics
+    per = {j: {k: v[k] for k in ('max_abs_error_rad', 'chattering_steps_per_s')}
+           for j, v in m['joints'].items()}
+    return {'variant': name, 'case': case, **_worst(m), 'joints': per}
+
+
+def gaps(out: Path, workers: int) -> None:
+    """The gap study into ``out/gaps.json`` (each variant's lockstep run is its reference)."""
+    jobs = [(name, case) for name in VARIANTS for case in [None, *GAP_CASES]]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        rows = list(pool.map(_gap_run, jobs))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'gaps.json').write_text(json.dumps(rows, indent=2))
+
+
+def held_samples(v: np.ndarray) -> np.ndarray:
+    """Which samples' voltage is bit-identical to the previous one's: not answered (held).
+
+    Parameters
+    ----------
+    v : ndarray, shape (N,)
+        One motor's voltage in force at each sample [V].
+    """
+    return np.concatenate([[False], v[1:] == v[:-1]])
+
+
+def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
+    """Per joint: samples held, gaps (runs of held samples), and jumps > 2 V within
+    ``after_s`` after a gap's end (chatter window t >= 1 s)."""
+    from fjr_bringup.metrics import CHATTER_FROM_S, CHATTER_JUMP_V
+
+    t = run.t_cmd - run.t[0]
+    out = {}
+    for j, name in enumerate(run.joint_names):
+        v = run.voltage[:, j]
+        held = held_samples(v)
+        ends = t[1:][held[:-1] & ~held[1:]]          # first answered sample after a gap
+        jump = np.concatenate([[False], np.abs(np.diff(v)) > CHATTER_JUMP_V])
+        jt = t[jump & (t >= CHATTER_FROM_S)]
+        near = sum(1 for x in jt if np.any((x >= ends) & (x - ends <= after_s)))
+        out[name] = {'held_samples': int(held.sum()), 'gaps': int(ends.size),
+                     'jumps': int(jt.size), 'jumps_within_50ms_after_a_gap': int(near)}
+    return out
+
+
+def realtime(out: Path, duration: float) -> None:
+    """The real-time graphs, each variant, into ``out/realtime.json`` (module docstring)."""
+    import os
+
+    from bench.common import rnd
+    from bench.realtime_bench import _plant_final
+    from fjr_bringup.bag_read import read_run
+    from fjr_bringup.graph import run_graph
+    from fjr_bringup.metrics import run_metrics
+    from fjr_bringup.scenario import load_scenario
+    from fjr_bringup.simulate import simulate
+
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / 'realtime.json'
+    rows = json.loads(path.read_text()) if path.exists() else []
+    for name in ('as shipped', 'neither (last session)'):
+        with tempfile.TemporaryDirectory() as tmp:
+            ref = _worst(simulate(load_scenario('sim1_hardware', VARIANTS[name]), Path(tmp),
+                                  duration, bag=False).metrics)
+        for composed in (False, True):
+            graph = 'composed' if composed else 'six processes'
+            load = os.getloadavg()[0]
+            with tempfile.TemporaryDirectory() as tmp:
+                res = run_graph(load_scenario('sim1_hardware', VARIANTS[name]),
+                                Path(tmp) / 'run', duration, realtime=True, composed=composed,
+                                echo_plant=False)
+                run = read_run(res.bag)
+                final = _plant_final(run)
+                m = _worst(run_metrics(run))
+                rows.append({
+                    'variant': name, 'graph': graph, 'duration_s': duration,
+                    'load_average_1min_at_start': rnd(load, 2),
+                    'load_average_1min_at_end': rnd(os.getloadavg()[0], 2),
+                    **{k: rnd(v, 4) for k, v in m.items()},
+                    'max_abs_error_ratio_to_lockstep': rnd(
+                        m['max_abs_error_rad'] / ref['max_abs_error_rad'], 4),
+                    'latency_p99_ms': rnd(float(final.get('latency_p99_ms', 'nan')), 3),
+                    'latency_max_ms': rnd(float(final.get('latency_max_ms', 'nan')), 3),
+                    'served_fraction': rnd(float(final.get('served_fraction', 'nan')), 4),
+                    'joints': _gap_figures(run)})
+            path.write_text(json.dumps(rows, indent=2))
+
+
+def _gap_table(base: Path) -> str:
+    rows = json.loads((base / 'gaps.json').read_text())
+    ref = {r['variant']: r['max_abs_error_rad'] for r in rows if r['case'] is None}
+    lines = ['| latency + jitter [ms], drop, seed | ' + ' | '.join(
+        f'{v}: chatter [1/s] / max \\|e\\| ÷ lockstep' for v in VARIANTS) + ' |',
+        '|---|' + '---|' * len(VARIANTS)]
+    for case in [None, *GAP_CASES]:
+        cells = []
+        for v in VARIANTS:
+            r = next(x for x in rows if x['variant'] == v
+                     and (x['case'] == list(case) if case else x['case'] is None))
+            cells.append(f'{r["chattering_steps_per_s"]:.2f} / '
+                         f'{r["max_abs_error_rad"] / ref[v]:.3f}')
+        label = ('lockstep (no emulator)' if case is None
+                 else f'{case[0]:g} + {case[1]:g}, {100 * case[2]:g} %, {case[3]}')
+        lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def _realtime_table(base: Path) -> str:
+    rows = json.loads((base / 'realtime.json').read_text())
+    lines = ['| variant | graph | load (start / end) | chatter [1/s] | max \\|e\\| ÷ lockstep | '
+             'p99 / max latency [ms] | gaps | jumps after a gap / jumps (all joints) |',
+             '|---|---|---|---|---|---|---|---|']
+    for r in rows:
+        js = r['joints'].values()
+        lines.append(
+            f'| {r["variant"]} | {r["graph"]} | {r["load_average_1min_at_start"]:g} / '
+            f'{r["load_average_1min_at_end"]:g} | {r["chattering_steps_per_s"]:.1f} | '
+            f'{r["max_abs_error_ratio_to_lockstep"]:.3f} | {r["latency_p99_ms"]:g} / '
+            f'{r["latency_max_ms"]:g} | {sum(j["gaps"] for j in js)} | '
+            f'{sum(j["jumps_within_50ms_after_a_gap"] for j in js)} / '
+            f'{sum(j["jumps"] for j in js)} |')
+    return '\n'.join(lines)
 
 
 def _grid(path: Path, keys: list[str]) -> list[tuple[tuple[Any, ...], float, float, float]]:
@@ -194,20 +357,31 @@ def report(base: Path) -> str:
     lat_text, lat = _latency_table(base)
     stab, maps = _stability(base)
     _figures(grids, lat, maps)
-    return (f'### Sensors (Sim 1, 20 s)\n\n{sensors}\n\n### Latency (Sim 1, 20 s, ε = 1 ms)\n\n'
+    text = (f'### Sensors (Sim 1, 20 s)\n\n{sensors}\n\n### Latency (Sim 1, 20 s, ε = 1 ms)\n\n'
             f'{lat_text}\n\n### Stability map (J × ε × L, Sim 1, 20 s)\n\n{stab}\n')
+    if (base / 'gaps.json').exists():
+        text += (f'\n### Irregular sample intervals (offline emulator, {GAP_S:g} s)\n\n'
+                 f'{_gap_table(base)}\n')
+    if (base / 'realtime.json').exists():
+        text += f'\n### Real-time graphs\n\n{_realtime_table(base)}\n'
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point (module docstring)."""
     p = argparse.ArgumentParser(prog='python -m bench.hardware_study', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('what', choices=('latency', 'report'))
+    p.add_argument('what', choices=('latency', 'gaps', 'realtime', 'report'))
     p.add_argument('dir', type=Path)
     p.add_argument('--workers', type=int, default=2)
+    p.add_argument('--duration', type=float, default=10.0, help='realtime: seconds per run')
     a = p.parse_args(argv)
     if a.what == 'latency':
         latency(a.dir, a.workers)
+    elif a.what == 'gaps':
+        gaps(a.dir, a.workers)
+    elif a.what == 'realtime':
+        realtime(a.dir, a.duration)
     else:
         print(report(a.dir))
     return 0

@@ -18,7 +18,7 @@ estimates from the measured joint and rotor angles (:func:`observer_step`); a lo
 replaces thmd and its difference by its output and exact derivative (:func:`md_filter_step`);
 a known latency makes v_{k-1} the mean voltage the motor received (:func:`received_voltage`);
 gap-aware stepping runs the observer and the filter through samples the law missed
-(:func:`gap_substeps`).
+(:func:`gap_substeps`); a low-pass filters the time-delay estimate v_{k-1} - kb_hat dthm_k.
 
 The arithmetic is one Numba kernel, :func:`law_step_kernel` (no fastmath: IEEE double, in the
 order written above); the controller node calls it through :class:`VoltageLaw`, and the
@@ -98,6 +98,11 @@ class VoltageLawParams:
     period : float
         The nominal sample period ε [s] (``control_period_s``), > 0; used only by
         ``gap_aware``.
+    tde_filter_tau : float
+        τd [s] of a first-order low-pass on the law's time-delay estimate v_{k−1} − k̂b θ̇m_k
+        (exact for the interval dt: α = e^(−dt/τd)); the law is then U = that filtered
+        estimate + k̂b (θ̇md + β (θmd − θm)). 0 (default): unfiltered, the paper's
+        U = v_{k−1} + k̂b (θ̇md − θ̇m + β (θmd − θm)).
     """
 
     kp: float
@@ -115,6 +120,7 @@ class VoltageLawParams:
     latency: float = CONTROLLER_DEFAULTS['hw.latency_s']
     gap_aware: bool = CONTROLLER_DEFAULTS['hw.gap_aware']
     period: float = CONTROLLER_DEFAULTS['control_period_s']
+    tde_filter_tau: float = CONTROLLER_DEFAULTS['hw.tde_filter_s']
 
     def __post_init__(self) -> None:
         if not isinstance(self.gap_aware, bool):
@@ -128,7 +134,7 @@ class VoltageLawParams:
                 raise ControllerParameterError(
                     f'{name}: must be > 0, got {getattr(self, name)}')
         for name in ('kd', 'ki', 'r_hat', 'observer_bandwidth', 'spring_rate', 'gear_ratio',
-                     'md_filter_tau', 'latency'):
+                     'md_filter_tau', 'latency', 'tde_filter_tau'):
             if getattr(self, name) < 0.0:
                 raise ControllerParameterError(
                     f'{name}: must be >= 0, got {getattr(self, name)}')
@@ -140,7 +146,8 @@ class VoltageLawParams:
     @property
     def paper(self) -> bool:
         """True when every hardware setting is off: the step is the paper's law exactly."""
-        return not (self.observer_bandwidth or self.md_filter_tau or self.latency)
+        return not (self.observer_bandwidth or self.md_filter_tau or self.latency
+                    or self.tde_filter_tau)
 
     def packed(self) -> np.ndarray:
         """The gains as a float64 row in :data:`GAIN_FIELDS` order (for the kernels)."""
@@ -184,16 +191,16 @@ class LawOutput:
 #: Columns of a packed gain row (:meth:`VoltageLawParams.packed`).
 GAIN_FIELDS = ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat', 'observer_bandwidth',
                'spring_rate', 'gear_ratio', 'md_filter_tau', 'md_filter_order', 'latency',
-               'gap_aware', 'period')
+               'gap_aware', 'period', 'tde_filter_tau')
 #: Entries of the law's state vector: v_{k-1} [V], S_{k-1} [rad s], θmd_{k-1} [rad], 1.0
 #: once θmd_{k-1} exists (after the first step), else 0.0; then the hardware settings'
 #: state: the tracker's θ̂ [rad] and θ̂̇ [rad/s], the θmd filter's output [rad] and its
 #: derivative [rad/s], v_{k-2} and v_{k-3} [V], the previous interval dt_{k-1} [s], the
-#: observer's acceleration b̂ [rad/s²], and the measured rotor and joint angles θm_{k-1},
-#: θ_{k-1} of the previous sample [rad].
+#: observer's acceleration b̂ [rad/s²], the measured rotor and joint angles θm_{k-1},
+#: θ_{k-1} of the previous sample [rad] and the filtered time-delay estimate [V].
 STATE_FIELDS = ('v_prev', 'integral', 'theta_md_prev', 'has_prev', 'theta_hat',
                 'theta_hat_dot', 'md_filtered', 'md_filtered_dot', 'v_prev2', 'v_prev3',
-                'dt_prev', 'accel_bias', 'theta_m_prev', 'theta_prev')
+                'dt_prev', 'accel_bias', 'theta_m_prev', 'theta_prev', 'tde_filtered')
 #: Entries of the output vector of :func:`law_step_kernel`, as the :class:`LawOutput` fields.
 OUTPUT_FIELDS = ('v', 'u_unclipped', 'saturated', 'vd_hat', 'theta_md', 'theta_md_dot',
                  'error', 'integral')
@@ -303,10 +310,11 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
                     i_a: float, dt: float, out: np.ndarray) -> bool:  # pragma: no cover
     """One step of SPEC §2 (see the module docstring), in place.
 
-    With the hardware settings of ``g`` (each 0: off) the step differs in three places
+    With the hardware settings of ``g`` (each 0: off) the step differs in four places
     only: θ, θ̇ are the joint observer's estimates; θmd and θ̇md are the low-pass filter's
-    output and derivative; v_{k−1} is the voltage the motor received (:func:`received_voltage`).
-    With all three off the arithmetic is the paper's, operation for operation.
+    output and derivative; v_{k−1} is the voltage the motor received (:func:`received_voltage`);
+    the time-delay estimate v_{k−1} − k̂b θ̇m_k is low-pass filtered (``tde_filter_tau``).
+    With all four off the arithmetic is the paper's, operation for operation.
 
     Gap-aware (``gap_aware`` on and dt spanning n = :func:`gap_substeps` >= 2 periods, i.e.
     n − 1 samples missed): the observer and the θmd filter take n sub-steps of dt / n, fed at
@@ -317,9 +325,9 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
 
     Parameters
     ----------
-    g : ndarray, shape (15,)
+    g : ndarray, shape (16,)
         Gains in :data:`GAIN_FIELDS` order.
-    s : ndarray, shape (14,)
+    s : ndarray, shape (15,)
         State in :data:`STATE_FIELDS` order; updated only when the step is finite.
     theta_d, theta_d_dot, theta, theta_dot, theta_m, theta_m_dot, i_a, dt : float
         As :meth:`VoltageLaw.step`.
@@ -363,7 +371,14 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
     v_prev = s[0]
     if delay > 0.0:
         v_prev = received_voltage(s[0], s[8], s[9], delay, dt, s[10])
-    u = v_prev + kb_hat * (md_dot - theta_m_dot + beta * (md - theta_m))
+    tde = 0.0
+    if g[15] > 0.0:  # the time-delay estimate, low-pass filtered (exact for a held input)
+        tde = v_prev - kb_hat * theta_m_dot
+        if not first:
+            tde = tde + math.exp(-dt / g[15]) * (s[14] - tde)
+        u = tde + kb_hat * (md_dot + beta * (md - theta_m))
+    else:
+        u = v_prev + kb_hat * (md_dot - theta_m_dot + beta * (md - theta_m))
     v, saturated = clip_voltage(u, u_max)
     vd_hat = v_prev - r_hat * i_a - kb_hat * theta_m_dot
     out[0] = v
@@ -379,7 +394,7 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
         return False
     s[9], s[8], s[0], s[1], s[2], s[3] = s[8], s[0], v, integral, theta_md, 1.0
     s[4], s[5], s[6], s[7], s[10], s[11], s[12] = th, th_dot, md, md_dot, dt, bias, theta_m
-    s[13] = theta
+    s[13], s[14] = theta, tde
     return True
 
 

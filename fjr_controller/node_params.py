@@ -53,6 +53,10 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               'as n sub-steps, the measurements interpolated linearly at the missed '
               'instants; false = one step over the whole interval', default=False,
               read_only=False),
+    ParamSpec('hw.tde_filter_s', 'double', 'hardware: time constant [s] of a low-pass filter on '
+              'the time-delay estimate v_{k-1} − k̂b θ̇m of the law (a disturbance observer\'s '
+              'Q-filter): the law is U = that estimate + k̂b (θ̇md + β (θmd − θm)); 0 = the '
+              'paper\'s unfiltered estimate', default=0.0, min=0.0, max=10.0, read_only=False),
     ParamSpec('mode', 'string', 'lockstep (simulated time, one answer per plant step) or '
               'realtime (free running, ε measured from stamps)', default='lockstep'),
     ParamSpec('controller', 'string', 'the law: voltage (the paper\'s), cascade (position PID '

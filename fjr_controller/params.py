@@ -31,6 +31,7 @@ LAW_PARAMETER_FIELDS: dict[str, str] = {
     'hw.md_filter_order': 'md_filter_order',
     'hw.latency_s': 'latency',
     'hw.gap_aware': 'gap_aware',
+    'hw.tde_filter_s': 'tde_filter_tau',
     'control_period_s': 'period',
 }
 #: Voltage-law parameters that may be absent (their declared defaults apply): the opt-in
@@ -38,7 +39,7 @@ LAW_PARAMETER_FIELDS: dict[str, str] = {
 LAW_OPTIONAL = frozenset(('hw.observer_bandwidth_rad_per_s', 'hw.observer_spring_rate_per_s2',
                           'hw.observer_gear_ratio', 'hw.md_filter_s',
                           'hw.md_filter_order', 'hw.latency_s', 'hw.gap_aware',
-                          'control_period_s'))
+                          'hw.tde_filter_s', 'control_period_s'))
 
 
 def _get(p: Mapping[str, Any], name: str) -> Any:

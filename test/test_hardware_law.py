@@ -265,6 +265,38 @@ def test_gap_aware_law_keeps_the_papers_terms_over_the_whole_gap() -> None:
     assert_array_equal(a, b)
 
 
+def test_tde_filter_is_a_low_pass_on_the_time_delay_estimate() -> None:
+    """hw.tde_filter_s = τd: with α = e^(−dt/τd) the unclipped law is
+    U_k = v_{k−1} + k̂b (q_k − α q_{k−1} − (1 − α) θ̇m_k), q = θ̇md + β (θmd − θm): the
+    estimate v_{k−1} − k̂b θ̇m filtered (regular and irregular dt alike)."""
+    rows = _smooth_rows()
+    dts = 0.001 * (1 + np.random.default_rng(5).integers(0, 3, len(rows)))
+    tau, g = 0.002, {**GAINS, 'u_max': 1e6}
+    law = VoltageLaw(VoltageLawParams(**g, tde_filter_tau=tau))
+    v_prev, q_prev = 0.0, None
+    for r, dt in zip(rows, dts):
+        o = law.step(theta_d=r[0], theta_d_dot=r[1], theta=r[2], theta_dot=r[3], theta_m=r[4],
+                     theta_m_dot=r[5], i_a=r[6], dt=dt)
+        q = o.theta_md_dot + g['beta'] * (o.theta_md - r[4])
+        if q_prev is None:  # the first step: the estimate as it is
+            want = v_prev + g['kb_hat'] * (q - r[5])
+        else:
+            a = math.exp(-dt / tau)
+            want = v_prev + g['kb_hat'] * (q - a * q_prev - (1 - a) * r[5])
+        assert_allclose(o.u_unclipped, want, rtol=1e-11, atol=1e-11)
+        assert not o.saturated
+        v_prev, q_prev = o.v, q
+
+
+def test_tde_filter_vanishing_is_the_papers_law() -> None:
+    """τd → 0: the estimate unfiltered, the paper's voltages (to rounding: the sum is
+    regrouped)."""
+    rows = _smooth_rows()
+    a = _steps(VoltageLaw(VoltageLawParams(**GAINS, tde_filter_tau=1e-12)), rows, 0.001)
+    b = _steps(VoltageLaw(VoltageLawParams(**GAINS)), rows, 0.001)
+    assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
 def test_drops_do_not_make_sim1_hardware_chatter(tmp_path: Path) -> None:
     """The latency emulator drops 10 % of the samples (gaps of 2 ε and more): without
     gap-aware steps the observer's and filter's long steps kick the voltage by > 2 V after
@@ -285,6 +317,7 @@ def test_drops_do_not_make_sim1_hardware_chatter(tmp_path: Path) -> None:
     ('hw.observer_bandwidth_rad_per_s', float('nan'), 'must be finite'),
     ('hw.latency_s', -1.0, 'hw.latency_s: must be >= 0'),
     ('hw.gap_aware', 1, 'hw.gap_aware: expected true or false'),
+    ('hw.tde_filter_s', -0.1, 'hw.tde_filter_s: must be >= 0'),
     ('control_period_s', 0.0, 'control_period_s: must be > 0'),
 ])
 def test_bad_hardware_settings_are_refused_by_name(name, value, match) -> None:
