@@ -69,13 +69,18 @@ def _latency_run(job: tuple[str, float, float]) -> dict[str, Any]:
             'saturated_fraction': max(j['saturated_fraction'] for j in js)}
 
 
-def latency(out: Path, workers: int) -> None:
-    """Run the latency study into ``out/latency.json``."""
-    jobs = [(law, lat, jit) for law in LAWS for lat, jit in LATENCIES]
+def latency(out: Path, workers: int, laws: list[str] | None = None) -> None:
+    """Run the latency study into ``out/latency.json``: every law, or ``laws`` (their rows
+    replace those already in the file, the others' are kept)."""
+    laws = list(LAWS) if laws is None else laws
+    jobs = [(law, lat, jit) for law in laws for lat, jit in LATENCIES]
     with ProcessPoolExecutor(max_workers=workers) as pool:
         rows = list(pool.map(_latency_run, jobs))
     out.mkdir(parents=True, exist_ok=True)
-    (out / 'latency.json').write_text(json.dumps(rows, indent=2))
+    path = out / 'latency.json'
+    old = json.loads(path.read_text()) if path.exists() else []
+    kept = [r for r in old if r['law'] not in laws]
+    path.write_text(json.dumps(kept + rows, indent=2))
 
 
 #: The hardware law's variants of the gap studies: name -> --set overrides of sim1_hardware.
@@ -87,8 +92,7 @@ VARIANTS: dict[str, tuple[str, ...]] = {
 }
 #: (latency, jitter [ms], drop probability, seed) of the gap study: uniform latency of
 #: p99 ≈ 1.0 and ≈ 1.8 ms, and 1–10 % of the samples dropped (gaps of 2 ε and longer).
-GAP_CASES = [(0.2, 0.0, 0.01, 0), (0.2, 0.8, 0.01, 0), (0.2, 0.8, 0.05, 0), (0.2, 1.6, 0.02, 0),
-             (0.2, 1.6, 0.05, 1), (0.5, 1.0, 0.1, 2)]
+GAP_CASES = [(0.2, 0.0, 0.01, 0), (0.2, 0.8, 0.05, 0), (0.2, 1.6, 0.02, 1), (0.5, 1.0, 0.1, 2)]
 GAP_S = 10.0
 
 
@@ -375,9 +379,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('dir', type=Path)
     p.add_argument('--workers', type=int, default=2)
     p.add_argument('--duration', type=float, default=10.0, help='realtime: seconds per run')
+    p.add_argument('--laws', nargs='+', choices=list(LAWS), help='latency: only these laws')
     a = p.parse_args(argv)
     if a.what == 'latency':
-        latency(a.dir, a.workers)
+        latency(a.dir, a.workers, a.laws)
     elif a.what == 'gaps':
         gaps(a.dir, a.workers)
     elif a.what == 'realtime':

@@ -43,6 +43,9 @@ from fjr_bringup.scenario import load_scenario, Scenario
 #: (sim1_hardware's; docs/hardware_law.md: τ = 20 ms is unstable, 5 ms chatters at 1 ms).
 SUGGESTED_TAU_S = 0.01
 SUGGESTED_OBSERVER_RAD_PER_S = 5.0
+#: The time-delay estimate's filter τd [s] suggested with them (sim1_hardware's: the stability
+#: map of docs/hardware_law.md), and gap-aware steps on.
+SUGGESTED_TDE_S = 0.001
 #: Configurations sampled for the smallest link inertia of each joint.
 INERTIA_SAMPLES = 400
 
@@ -162,11 +165,13 @@ def hardware_settings(scenario: Scenario) -> tuple[str, ...]:
         out += [f'{node}:hw.observer_bandwidth_rad_per_s={SUGGESTED_OBSERVER_RAD_PER_S}',
                 f'{node}:hw.observer_spring_rate_per_s2={float(m.k[i]) / d_min[i]:.6g}',
                 f'{node}:hw.observer_gear_ratio={float(m.r[i])}',
-                f'{node}:hw.md_filter_s={SUGGESTED_TAU_S}', f'{node}:hw.md_filter_order=1']
+                f'{node}:hw.md_filter_s={SUGGESTED_TAU_S}', f'{node}:hw.md_filter_order=1',
+                f'{node}:hw.tde_filter_s={SUGGESTED_TDE_S}', f'{node}:hw.gap_aware=true']
     return tuple(out)
 
 
-PAPER = ('hw.observer_bandwidth_rad_per_s=0', 'hw.md_filter_s=0', 'hw.latency_s=0')
+PAPER = ('hw.observer_bandwidth_rad_per_s=0', 'hw.md_filter_s=0', 'hw.latency_s=0',
+         'hw.tde_filter_s=0', 'hw.gap_aware=false')
 
 
 def _tau(scenario: Scenario, settings: Sequence[str]) -> float:
@@ -242,7 +247,9 @@ def describe_settings(scenario: Scenario, case: Case) -> str:
         parts.append(f'{j}: hw.observer_bandwidth_rad_per_s={p.observer_bandwidth:g}, '
                      f'hw.observer_spring_rate_per_s2={p.spring_rate:g}, '
                      f'hw.observer_gear_ratio={p.gear_ratio:g}, hw.md_filter_s={p.md_filter_tau:g}'
-                     f', hw.md_filter_order={p.md_filter_order}, hw.latency_s={p.latency:g}')
+                     f', hw.md_filter_order={p.md_filter_order}, hw.latency_s={p.latency:g}'
+                     f', hw.tde_filter_s={p.tde_filter_tau:g}, '
+                     f'hw.gap_aware={str(p.gap_aware).lower()}')
     return '; '.join(parts)
 
 

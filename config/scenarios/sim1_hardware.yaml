@@ -7,6 +7,8 @@
 #   joint stiffness over the SMALLEST link inertia the joint moves in Sim 1's workspace
 #   (over-estimating K/M is safe, under-estimating is not: docs/hardware_law.md);
 # - a first-order low-pass of τ = 10 ms on θmd, whose exact derivative replaces the difference;
+# - a low-pass of τd = 1 ms on the law's time-delay estimate v_{k-1} − k̂b θ̇m (hw.tde_filter_s):
+#   robustness to a slower motor (rotor inertia, inductance: the stability map);
 # - gap-aware steps (hw.gap_aware): after samples the law did not get (real time: a late loop),
 #   the observer and the filter step through the missed instants, the measurements
 #   interpolated linearly; with every sample there (lockstep) nothing changes.
@@ -31,6 +33,7 @@ joint1_controller:
       md_filter_s: 0.01
       md_filter_order: 1
       gap_aware: true
+      tde_filter_s: 0.001
 joint2_controller:
   ros__parameters:
     hw:
@@ -41,6 +44,7 @@ joint2_controller:
       md_filter_s: 0.01
       md_filter_order: 1
       gap_aware: true
+      tde_filter_s: 0.001
 joint3_controller:
   ros__parameters:
     hw:
@@ -51,3 +55,4 @@ joint3_controller:
       md_filter_s: 0.01
       md_filter_order: 1
       gap_aware: true
+      tde_filter_s: 0.001
