@@ -156,13 +156,20 @@ def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
     return out
 
 
-def realtime(out: Path, duration: float) -> None:
+#: The controller manager's run-failing thresholds off (0): the run is measured, not judged.
+NO_THRESHOLDS: dict[str, object] = {f'thresholds.{k}.error': 0.0 for k in (
+    'served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')}
+
+
+def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six processes',
+                                                                     'composed')) -> None:
     """The real-time graphs, each variant, into ``out/realtime.json`` (module docstring)."""
     import os
 
     from bench.common import rnd
     from bench.realtime_bench import _plant_final
     from fjr_bringup.bag_read import read_run
+    from fjr_bringup.errors import FjrError
     from fjr_bringup.graph import run_graph
     from fjr_bringup.metrics import run_metrics
     from fjr_bringup.scenario import load_scenario
@@ -175,13 +182,21 @@ def realtime(out: Path, duration: float) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             ref = _worst(simulate(load_scenario('sim1_hardware', VARIANTS[name]), Path(tmp),
                                   duration, bag=False).metrics)
-        for composed in (False, True):
-            graph = 'composed' if composed else 'six processes'
+        for graph in graphs:
+            composed = graph == 'composed'
             load = os.getloadavg()[0]
             with tempfile.TemporaryDirectory() as tmp:
-                res = run_graph(load_scenario('sim1_hardware', VARIANTS[name]),
-                                Path(tmp) / 'run', duration, realtime=True, composed=composed,
-                                echo_plant=False)
+                try:
+                    res = run_graph(load_scenario('sim1_hardware', VARIANTS[name]),
+                                    Path(tmp) / 'run', duration, realtime=True,
+                                    composed=composed, echo_plant=False,
+                                    manager_params=NO_THRESHOLDS if composed else None)
+                except FjrError as exc:  # e.g. a node that gave up on a stalled machine
+                    rows.append({'variant': name, 'graph': graph, 'duration_s': duration,
+                                 'load_average_1min_at_start': rnd(load, 2),
+                                 'error': str(exc).splitlines()[0][:300]})
+                    path.write_text(json.dumps(rows, indent=2))
+                    continue
                 run = read_run(res.bag)
                 final = _plant_final(run)
                 m = _worst(run_metrics(run))
@@ -224,6 +239,11 @@ def _realtime_table(base: Path) -> str:
              'p99 / max latency [ms] | gaps | jumps after a gap / jumps (all joints) |',
              '|---|---|---|---|---|---|---|---|']
     for r in rows:
+        if 'error' in r:
+            lines.append(f'| {r["variant"]} | {r["graph"]} | '
+                         f'{r["load_average_1min_at_start"]:g} | failed: {r["error"]} '
+                         '| | | | |')
+            continue
         js = r['joints'].values()
         lines.append(
             f'| {r["variant"]} | {r["graph"]} | {r["load_average_1min_at_start"]:g} / '
@@ -380,13 +400,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--workers', type=int, default=2)
     p.add_argument('--duration', type=float, default=10.0, help='realtime: seconds per run')
     p.add_argument('--laws', nargs='+', choices=list(LAWS), help='latency: only these laws')
+    p.add_argument('--graphs', nargs='+', choices=('six processes', 'composed'),
+                   default=('six processes', 'composed'), help='realtime: which graphs')
     a = p.parse_args(argv)
     if a.what == 'latency':
         latency(a.dir, a.workers, a.laws)
     elif a.what == 'gaps':
         gaps(a.dir, a.workers)
     elif a.what == 'realtime':
-        realtime(a.dir, a.duration)
+        realtime(a.dir, a.duration, tuple(a.graphs))
     else:
         print(report(a.dir))
     return 0

@@ -19,8 +19,10 @@ Timing:
   on that grid; a read at the same t_k again returns the same sample);
 - real time: the first ``read`` fixes t_0 = its ``time_ns``; each later read integrates from
   the last read's period to the newest grid instant t_0 + k ε <= ``time_ns`` and returns the
-  sample stamped there. Each ``write`` takes effect at its ``time_ns`` (part-way through a
-  period, as a real motor driver applies a command the moment it arrives).
+  sample stamped there (the sensors sample every period on the way, so a velocity by
+  differences is one period's, however late the read). Each ``write`` takes effect at its
+  ``time_ns`` (part-way through a period, as a real motor driver applies a command the
+  moment it arrives).
 """
 
 from __future__ import annotations
@@ -158,6 +160,9 @@ class SimPlant(HardwareInterface):
                 t, j, v = self._events.pop(0)
                 switches.append((t - p * eps, j, v))
             self._v = self.core.advance(self._v, switches)
+            # the sensors sample every period, read or not (a drive differentiates its
+            # encoder at its own rate): a late read sees one period's difference, as offline
+            self.core.measured()
         return self._sample(self._t0 + self.core.k * self.period_ns)
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:

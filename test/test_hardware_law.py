@@ -311,6 +311,31 @@ def test_drops_do_not_make_sim1_hardware_chatter(tmp_path: Path) -> None:
     assert got[True] == 0.0
 
 
+def test_sim_plant_late_read_differentiates_over_one_period() -> None:
+    """Real time, a read three periods after the last one (a late loop): the sample equals
+    the offline plant's at that step — velocities by differences over one period, not three
+    periods' motion divided by ε."""
+    from fjr_plant.core import PlantCore
+    from fjr_plant.hardware import SimPlant
+
+    params = load_scenario('sim1_hardware').plant_params()
+    hw = SimPlant.from_params(params, 0.001, mode='realtime')
+    core = PlantCore(params, 0.001)
+    v = np.array([5.0, -3.0, 4.0])
+    t0 = 10**9
+    hw.read(t0, 10**6)
+    hw.write(t0, 10**6, v)
+    core.measured()
+    for _ in range(3):
+        core.advance(v)
+        core.measured()
+    got = hw.read(t0 + 3 * 10**6, 10**6)
+    want = core.sample()
+    assert got.stamp_ns == t0 + 3 * 10**6
+    assert_array_equal(got.theta_m_dot, want.theta_m_dot)
+    assert_array_equal(got.theta, want.theta)
+
+
 @pytest.mark.parametrize('name, value, match', [
     ('hw.md_filter_order', 3, 'md_filter_order: must be 1 or 2'),
     ('hw.md_filter_s', -1e-3, 'hw.md_filter_s: must be >= 0'),
