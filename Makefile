@@ -98,7 +98,8 @@ baselines: venv
 
 # The hardware-law study (docs/hardware_law.md): the paper's law, the hardware law (sim1_hardware)
 # and the composite baseline against encoder resolution, noise and velocity source (20 runs of
-# 20 s each), against latency (bench/hardware_study.py, 27 runs), and the stability map for the
+# 20 s each), against latency (bench/hardware_study.py, 27 runs), irregular sample intervals
+# (the latency emulator with drops: 20 runs of 10 s), and the stability map for the
 # hardware law (with ideal and with realistic sensors); tables in $(HW)/summary.md, figures
 # docs/img/hardware_*.png. Resumable (each sweep resumes, the latency runs are kept).
 HW := runs/hardware-study
@@ -118,6 +119,7 @@ hardware-study: venv
 	$(BIN)/fjr sweep sim1 --set sensor.encoder_counts_per_rev=16384 --set sensor.noise_rad=1e-4 \
 	  --set sensor.velocity=difference $(STAB_GRID) --no-bag --quiet \
 	  --out $(HW)/stability-paper-realistic-sensors
+	test -f $(HW)/gaps.json || $(BIN)/python -m bench.hardware_study gaps $(HW)
 	$(BIN)/python -m bench.hardware_study report $(HW) > $(HW)/summary.md
 	cat $(HW)/summary.md
 

@@ -138,22 +138,32 @@ def held_samples(v: np.ndarray) -> np.ndarray:
 
 
 def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
-    """Per joint: samples held, gaps (runs of held samples), and jumps > 2 V within
-    ``after_s`` after a gap's end (chatter window t >= 1 s)."""
+    """Per joint: samples held, gaps (runs of held samples, or sample stamps more than 1.5
+    periods apart: samples the loop never took), and jumps > 2 V within ``after_s`` after
+    a gap's end (chatter window t >= 1 s)."""
     from fjr_bringup.metrics import CHATTER_FROM_S, CHATTER_JUMP_V
 
     t = run.t_cmd - run.t[0]
+    eps = float(np.median(np.diff(run.t)))
+    skipped = t[1:][np.diff(t) > 1.5 * eps]          # the loop was late: samples not taken
     out = {}
     for j, name in enumerate(run.joint_names):
         v = run.voltage[:, j]
         held = held_samples(v)
-        ends = t[1:][held[:-1] & ~held[1:]]          # first answered sample after a gap
+        ends = np.union1d(t[1:][held[:-1] & ~held[1:]], skipped)  # first sample after a gap
         jump = np.concatenate([[False], np.abs(np.diff(v)) > CHATTER_JUMP_V])
         jt = t[jump & (t >= CHATTER_FROM_S)]
         near = sum(1 for x in jt if np.any((x >= ends) & (x - ends <= after_s)))
         out[name] = {'held_samples': int(held.sum()), 'gaps': int(ends.size),
                      'jumps': int(jt.size), 'jumps_within_50ms_after_a_gap': int(near)}
     return out
+
+
+def _rnd(x: float, digits: int = 4) -> float | None:
+    """``bench.common.rnd``, None for a non-finite value (a figure the run did not give)."""
+    from bench.common import rnd
+
+    return rnd(x, digits) if math.isfinite(x) else None
 
 
 #: The controller manager's run-failing thresholds off (0): the run is measured, not judged.
@@ -166,7 +176,6 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
     """The real-time graphs, each variant, into ``out/realtime.json`` (module docstring)."""
     import os
 
-    from bench.common import rnd
     from bench.realtime_bench import _plant_final
     from fjr_bringup.bag_read import read_run
     from fjr_bringup.errors import FjrError
@@ -193,7 +202,7 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
                                     manager_params=NO_THRESHOLDS if composed else None)
                 except FjrError as exc:  # e.g. a node that gave up on a stalled machine
                     rows.append({'variant': name, 'graph': graph, 'duration_s': duration,
-                                 'load_average_1min_at_start': rnd(load, 2),
+                                 'load_average_1min_at_start': _rnd(load, 2),
                                  'error': str(exc).splitlines()[0][:300]})
                     path.write_text(json.dumps(rows, indent=2))
                     continue
@@ -202,14 +211,14 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
                 m = _worst(run_metrics(run))
                 rows.append({
                     'variant': name, 'graph': graph, 'duration_s': duration,
-                    'load_average_1min_at_start': rnd(load, 2),
-                    'load_average_1min_at_end': rnd(os.getloadavg()[0], 2),
-                    **{k: rnd(v, 4) for k, v in m.items()},
-                    'max_abs_error_ratio_to_lockstep': rnd(
+                    'load_average_1min_at_start': _rnd(load, 2),
+                    'load_average_1min_at_end': _rnd(os.getloadavg()[0], 2),
+                    **{k: _rnd(v, 4) for k, v in m.items()},
+                    'max_abs_error_ratio_to_lockstep': _rnd(
                         m['max_abs_error_rad'] / ref['max_abs_error_rad'], 4),
-                    'latency_p99_ms': rnd(float(final.get('latency_p99_ms', 'nan')), 3),
-                    'latency_max_ms': rnd(float(final.get('latency_max_ms', 'nan')), 3),
-                    'served_fraction': rnd(float(final.get('served_fraction', 'nan')), 4),
+                    'latency_p99_ms': _rnd(float(final.get('latency_p99_ms', 'nan')), 3),
+                    'latency_max_ms': _rnd(float(final.get('latency_max_ms', 'nan')), 3),
+                    'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
                     'joints': _gap_figures(run)})
             path.write_text(json.dumps(rows, indent=2))
 
@@ -245,11 +254,14 @@ def _realtime_table(base: Path) -> str:
                          '| | | | |')
             continue
         js = r['joints'].values()
+
+        def f(key: str, fmt: str, row: dict[str, Any] = r) -> str:
+            return '—' if row.get(key) is None else format(row[key], fmt)
         lines.append(
-            f'| {r["variant"]} | {r["graph"]} | {r["load_average_1min_at_start"]:g} / '
-            f'{r["load_average_1min_at_end"]:g} | {r["chattering_steps_per_s"]:.1f} | '
-            f'{r["max_abs_error_ratio_to_lockstep"]:.3f} | {r["latency_p99_ms"]:g} / '
-            f'{r["latency_max_ms"]:g} | {sum(j["gaps"] for j in js)} | '
+            f'| {r["variant"]} | {r["graph"]} | {f("load_average_1min_at_start", "g")} / '
+            f'{f("load_average_1min_at_end", "g")} | {f("chattering_steps_per_s", ".1f")} | '
+            f'{f("max_abs_error_ratio_to_lockstep", ".3f")} | {f("latency_p99_ms", "g")} / '
+            f'{f("latency_max_ms", "g")} | {sum(j["gaps"] for j in js)} | '
             f'{sum(j["jumps_within_50ms_after_a_gap"] for j in js)} / '
             f'{sum(j["jumps"] for j in js)} |')
     return '\n'.join(lines)
@@ -268,11 +280,12 @@ STAB_KEYS = ['motor.rotor_inertia_kgm2', 'control_period_s', 'motor.inductance_h
 
 
 def _sensor_table(base: Path) -> tuple[str, dict[str, list[Any]]]:
-    grids = {law: _grid(base / f'sensors-{law}' / 'results.csv', SENSOR_KEYS) for law in LAWS}
+    grids = {law: _grid(base / f'sensors-{law}' / 'results.csv', SENSOR_KEYS) for law in LAWS
+             if (base / f'sensors-{law}' / 'results.csv').exists()}
     lines = ['| counts/rev | σ [rad] | velocity | ' + ' | '.join(
-        f'{LABELS[law]}: max \\|e\\| [rad] / chatter [1/s] / sat. [%]' for law in LAWS) + ' |',
-        '|---|---|---|' + '---|' * len(LAWS)]
-    for i, (key, *_rest) in enumerate(grids['paper']):
+        f'{LABELS[law]}: max \\|e\\| [rad] / chatter [1/s] / sat. [%]' for law in grids) + ' |',
+        '|---|---|---|' + '---|' * len(grids)]
+    for i, (key, *_rest) in enumerate(next(iter(grids.values()))):
         cells = [f'{g[i][1]:.4f} / {g[i][2]:.1f} / {100 * g[i][3]:.1f}' for g in grids.values()]
         lines.append(f'| {int(key[0])} | {key[1]:g} | {key[2]} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines), grids
@@ -336,10 +349,14 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
     for i, law in enumerate(LAWS):
         rows = [next(r for r in lat if r['law'] == law and r['latency_ms'] == a
                      and r['jitter_ms'] == b) for a, b in LATENCIES]
+        if any(r.get('source') for r in rows):
+            law_label = f'{LABELS[law]} (previous session)'
+        else:
+            law_label = LABELS[law]
         axes[0].bar(x + (i - 1) * 0.27, [r['max_abs_error_rad'] for r in rows], 0.27,
-                    label=LABELS[law])
+                    label=law_label)
         axes[1].bar(x + (i - 1) * 0.27, [max(r['chattering_steps_per_s'], 1e-2) for r in rows],
-                    0.27, label=LABELS[law])
+                    0.27, label=law_label)
     for a in axes:
         a.set_xticks(x, names, rotation=45)
         a.set_xlabel('latency + jitter [ms] (ε = 1 ms)')
