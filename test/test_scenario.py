@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 import copy
 import math
 import re
@@ -92,7 +93,8 @@ def test_sim2_sweep_and_sweep_runs() -> None:
         for j in JOINTS:
             assert node_params(sc.params, f'{j}_controller')['control_period_s'] == \
                 sc.control_period
-            assert sc.law_params(j) == s.law_params(j)
+            # the gains are the scenario's; the law's period (hw.gap_aware) is the run's ε
+            assert sc.law_params(j) == replace(s.law_params(j), period=sc.control_period)
         assert 'fjr_sweep' not in sc.node_params_for_graph()
     # the original scenario is untouched
     assert s.control_period == 0.001
