@@ -12,7 +12,7 @@
 # - gap-aware steps (hw.gap_aware): after samples the law did not get (real time: a late loop),
 #   the observer and the filter step through the missed instants, the measurements
 #   interpolated linearly; with every sample there (lockstep) nothing changes.
-# hw.latency_s stays 0 (lockstep); set it to the measured sample-to-command delay in real time.
+# hw.latency_s stays 0: measured harmful, the θmd filter handles latency (docs/hardware_law.md).
 fjr_scenario:
   ros__parameters:
     base: sim1
