@@ -5,6 +5,16 @@ the offline latency emulator) of the paper's law (ideal sensors), the hardware l
 (``sim1_hardware``: realistic sensors) and the composite baseline (realistic sensors), into
 ``DIR/latency.json``.
 
+``python -m bench.hardware_study gaps DIR [--workers N]``: the hardware law on the offline
+latency emulator with jittered latency and dropped samples (irregular sample intervals, the
+real-time loop's gaps), with and without ``hw.gap_aware`` and ``hw.tde_filter_s``, against
+its lockstep run, into ``DIR/gaps.json``.
+
+``python -m bench.hardware_study realtime DIR [--duration S]``: the same variants on the
+real-time node graphs (``fjr run sim1_hardware --realtime``, six processes, and
+``--composed``), one after the other, into ``DIR/realtime.json`` (wall-clock figures: they
+depend on the machine's load, stated with them).
+
 ``python -m bench.hardware_study report DIR``: the Markdown tables (stdout) and the figures
 ``docs/img/hardware_{sensors,latency,stability}.png`` from what ``make hardware-study`` wrote
 into DIR (``sensors-<law>/results.csv``, ``latency.json``, ``stability-<law>/results.csv``).
@@ -59,13 +69,202 @@ def _latency_run(job: tuple[str, float, float]) -> dict[str, Any]:
             'saturated_fraction': max(j['saturated_fraction'] for j in js)}
 
 
-def latency(out: Path, workers: int) -> None:
-    """Run the latency study into ``out/latency.json``."""
-    jobs = [(law, lat, jit) for law in LAWS for lat, jit in LATENCIES]
+def latency(out: Path, workers: int, laws: list[str] | None = None) -> None:
+    """Run the latency study into ``out/latency.json``: every law, or ``laws`` (their rows
+    replace those already in the file, the others' are kept)."""
+    laws = list(LAWS) if laws is None else laws
+    jobs = [(law, lat, jit) for law in laws for lat, jit in LATENCIES]
     with ProcessPoolExecutor(max_workers=workers) as pool:
         rows = list(pool.map(_latency_run, jobs))
     out.mkdir(parents=True, exist_ok=True)
-    (out / 'latency.json').write_text(json.dumps(rows, indent=2))
+    path = out / 'latency.json'
+    old = json.loads(path.read_text()) if path.exists() else []
+    kept = [r for r in old if r['law'] not in laws]
+    path.write_text(json.dumps(kept + rows, indent=2))
+
+
+#: The hardware law's variants of the gap studies: name -> --set overrides of sim1_hardware.
+VARIANTS: dict[str, tuple[str, ...]] = {
+    'as shipped': (),
+    'no gap-aware steps': ('hw.gap_aware=false',),
+    'no TDE filter': ('hw.tde_filter_s=0',),
+    'neither (last session)': ('hw.gap_aware=false', 'hw.tde_filter_s=0'),
+}
+#: (latency, jitter [ms], drop probability, seed) of the gap study: uniform latency of
+#: p99 ≈ 1.0 and ≈ 1.8 ms, and 1–10 % of the samples dropped (gaps of 2 ε and longer).
+GAP_CASES = [(0.2, 0.0, 0.01, 0), (0.2, 0.8, 0.05, 0), (0.2, 1.6, 0.02, 1), (0.5, 1.0, 0.1, 2)]
+GAP_S = 10.0
+
+
+def _worst(metrics: dict[str, Any]) -> dict[str, float]:
+    js = metrics['joints']
+    return {k: max(j[k] for j in js.values())
+            for k in ('max_abs_error_rad', 'chattering_steps_per_s', 'saturated_fraction')}
+
+
+def _gap_run(job: tuple[str, tuple[float, float, float, int] | None]) -> dict[str, Any]:
+    from fjr_bringup.scenario import load_scenario
+    from fjr_bringup.simulate import LatencyModel, simulate
+
+    name, case = job
+    model = None if case is None else LatencyModel(
+        latency_s=case[0] / 1e3, jitter_s=case[1] / 1e3, drop=case[2], seed=case[3])
+    with tempfile.TemporaryDirectory() as tmp:
+        m = simulate(load_scenario('sim1_hardware', VARIANTS[name]), Path(tmp), GAP_S,
+                     latency=model, bag=False).metrics
+    per = {j: {k: v[k] for k in ('max_abs_error_rad', 'chattering_steps_per_s')}
+           for j, v in m['joints'].items()}
+    return {'variant': name, 'case': case, **_worst(m), 'joints': per}
+
+
+def gaps(out: Path, workers: int) -> None:
+    """The gap study into ``out/gaps.json`` (each variant's lockstep run is its reference)."""
+    jobs = [(name, case) for name in VARIANTS for case in [None, *GAP_CASES]]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        rows = list(pool.map(_gap_run, jobs))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'gaps.json').write_text(json.dumps(rows, indent=2))
+
+
+def held_samples(v: np.ndarray) -> np.ndarray:
+    """Which samples' voltage is bit-identical to the previous one's: not answered (held).
+
+    Parameters
+    ----------
+    v : ndarray, shape (N,)
+        One motor's voltage in force at each sample [V].
+    """
+    return np.concatenate([[False], v[1:] == v[:-1]])
+
+
+def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
+    """Per joint: samples held, gaps (runs of held samples, or sample stamps more than 1.5
+    periods apart: samples the loop never took), and jumps > 2 V within ``after_s`` after
+    a gap's end (chatter window t >= 1 s)."""
+    from fjr_bringup.metrics import CHATTER_FROM_S, CHATTER_JUMP_V
+
+    t = run.t_cmd - run.t[0]
+    eps = float(np.median(np.diff(run.t)))
+    skipped = t[1:][np.diff(t) > 1.5 * eps]          # the loop was late: samples not taken
+    out = {}
+    for j, name in enumerate(run.joint_names):
+        v = run.voltage[:, j]
+        held = held_samples(v)
+        ends = np.union1d(t[1:][held[:-1] & ~held[1:]], skipped)  # first sample after a gap
+        jump = np.concatenate([[False], np.abs(np.diff(v)) > CHATTER_JUMP_V])
+        jt = t[jump & (t >= CHATTER_FROM_S)]
+        near = sum(1 for x in jt if np.any((x >= ends) & (x - ends <= after_s)))
+        out[name] = {'held_samples': int(held.sum()), 'gaps': int(ends.size),
+                     'jumps': int(jt.size), 'jumps_within_50ms_after_a_gap': int(near)}
+    return out
+
+
+def _rnd(x: float, digits: int = 4) -> float | None:
+    """``bench.common.rnd``, None for a non-finite value (a figure the run did not give)."""
+    from bench.common import rnd
+
+    return rnd(x, digits) if math.isfinite(x) else None
+
+
+#: The controller manager's run-failing thresholds off (0): the run is measured, not judged.
+NO_THRESHOLDS: dict[str, object] = {f'thresholds.{k}.error': 0.0 for k in (
+    'served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')}
+
+
+def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six processes',
+                                                                     'composed')) -> None:
+    """The real-time graphs, each variant, into ``out/realtime.json`` (module docstring)."""
+    import os
+
+    from bench.realtime_bench import _plant_final
+    from fjr_bringup.bag_read import read_run
+    from fjr_bringup.errors import FjrError
+    from fjr_bringup.graph import run_graph
+    from fjr_bringup.metrics import run_metrics
+    from fjr_bringup.scenario import load_scenario
+    from fjr_bringup.simulate import simulate
+
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / 'realtime.json'
+    rows = json.loads(path.read_text()) if path.exists() else []
+    for name in ('as shipped', 'neither (last session)'):
+        with tempfile.TemporaryDirectory() as tmp:
+            ref = _worst(simulate(load_scenario('sim1_hardware', VARIANTS[name]), Path(tmp),
+                                  duration, bag=False).metrics)
+        for graph in graphs:
+            composed = graph == 'composed'
+            load = os.getloadavg()[0]
+            with tempfile.TemporaryDirectory() as tmp:
+                try:
+                    res = run_graph(load_scenario('sim1_hardware', VARIANTS[name]),
+                                    Path(tmp) / 'run', duration, realtime=True,
+                                    composed=composed, echo_plant=False,
+                                    manager_params=NO_THRESHOLDS if composed else None)
+                except FjrError as exc:  # e.g. a node that gave up on a stalled machine
+                    rows.append({'variant': name, 'graph': graph, 'duration_s': duration,
+                                 'load_average_1min_at_start': _rnd(load, 2),
+                                 'error': str(exc).splitlines()[0][:300]})
+                    path.write_text(json.dumps(rows, indent=2))
+                    continue
+                run = read_run(res.bag)
+                final = _plant_final(run)
+                m = _worst(run_metrics(run))
+                rows.append({
+                    'variant': name, 'graph': graph, 'duration_s': duration,
+                    'load_average_1min_at_start': _rnd(load, 2),
+                    'load_average_1min_at_end': _rnd(os.getloadavg()[0], 2),
+                    **{k: _rnd(v, 4) for k, v in m.items()},
+                    'max_abs_error_ratio_to_lockstep': _rnd(
+                        m['max_abs_error_rad'] / ref['max_abs_error_rad'], 4),
+                    'latency_p99_ms': _rnd(float(final.get('latency_p99_ms', 'nan')), 3),
+                    'latency_max_ms': _rnd(float(final.get('latency_max_ms', 'nan')), 3),
+                    'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
+                    'joints': _gap_figures(run)})
+            path.write_text(json.dumps(rows, indent=2))
+
+
+def _gap_table(base: Path) -> str:
+    rows = json.loads((base / 'gaps.json').read_text())
+    ref = {r['variant']: r['max_abs_error_rad'] for r in rows if r['case'] is None}
+    lines = ['| latency + jitter [ms], drop, seed | ' + ' | '.join(
+        f'{v}: chatter [1/s] / max \\|e\\| ÷ lockstep' for v in VARIANTS) + ' |',
+        '|---|' + '---|' * len(VARIANTS)]
+    for case in [None, *GAP_CASES]:
+        cells = []
+        for v in VARIANTS:
+            r = next(x for x in rows if x['variant'] == v
+                     and (x['case'] == list(case) if case else x['case'] is None))
+            cells.append(f'{r["chattering_steps_per_s"]:.2f} / '
+                         f'{r["max_abs_error_rad"] / ref[v]:.3f}')
+        label = ('lockstep (no emulator)' if case is None
+                 else f'{case[0]:g} + {case[1]:g}, {100 * case[2]:g} %, {case[3]}')
+        lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def _realtime_table(base: Path) -> str:
+    rows = json.loads((base / 'realtime.json').read_text())
+    lines = ['| variant | graph | load (start / end) | chatter [1/s] | max \\|e\\| ÷ lockstep | '
+             'p99 / max latency [ms] | gaps | jumps after a gap / jumps (all joints) |',
+             '|---|---|---|---|---|---|---|---|']
+    for r in rows:
+        if 'error' in r:
+            lines.append(f'| {r["variant"]} | {r["graph"]} | '
+                         f'{r["load_average_1min_at_start"]:g} | failed: {r["error"]} '
+                         '| | | | |')
+            continue
+        js = r['joints'].values()
+
+        def f(key: str, fmt: str, row: dict[str, Any] = r) -> str:
+            return '—' if row.get(key) is None else format(row[key], fmt)
+        lines.append(
+            f'| {r["variant"]} | {r["graph"]} | {f("load_average_1min_at_start", "g")} / '
+            f'{f("load_average_1min_at_end", "g")} | {f("chattering_steps_per_s", ".1f")} | '
+            f'{f("max_abs_error_ratio_to_lockstep", ".3f")} | {f("latency_p99_ms", "g")} / '
+            f'{f("latency_max_ms", "g")} | {sum(j["gaps"] for j in js)} | '
+            f'{sum(j["jumps_within_50ms_after_a_gap"] for j in js)} / '
+            f'{sum(j["jumps"] for j in js)} |')
+    return '\n'.join(lines)
 
 
 def _grid(path: Path, keys: list[str]) -> list[tuple[tuple[Any, ...], float, float, float]]:
@@ -81,11 +280,12 @@ STAB_KEYS = ['motor.rotor_inertia_kgm2', 'control_period_s', 'motor.inductance_h
 
 
 def _sensor_table(base: Path) -> tuple[str, dict[str, list[Any]]]:
-    grids = {law: _grid(base / f'sensors-{law}' / 'results.csv', SENSOR_KEYS) for law in LAWS}
+    grids = {law: _grid(base / f'sensors-{law}' / 'results.csv', SENSOR_KEYS) for law in LAWS
+             if (base / f'sensors-{law}' / 'results.csv').exists()}
     lines = ['| counts/rev | σ [rad] | velocity | ' + ' | '.join(
-        f'{LABELS[law]}: max \\|e\\| [rad] / chatter [1/s] / sat. [%]' for law in LAWS) + ' |',
-        '|---|---|---|' + '---|' * len(LAWS)]
-    for i, (key, *_rest) in enumerate(grids['paper']):
+        f'{LABELS[law]}: max \\|e\\| [rad] / chatter [1/s] / sat. [%]' for law in grids) + ' |',
+        '|---|---|---|' + '---|' * len(grids)]
+    for i, (key, *_rest) in enumerate(next(iter(grids.values()))):
         cells = [f'{g[i][1]:.4f} / {g[i][2]:.1f} / {100 * g[i][3]:.1f}' for g in grids.values()]
         lines.append(f'| {int(key[0])} | {key[1]:g} | {key[2]} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines), grids
@@ -149,10 +349,14 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
     for i, law in enumerate(LAWS):
         rows = [next(r for r in lat if r['law'] == law and r['latency_ms'] == a
                      and r['jitter_ms'] == b) for a, b in LATENCIES]
+        if any(r.get('source') for r in rows):
+            law_label = f'{LABELS[law]} (previous session)'
+        else:
+            law_label = LABELS[law]
         axes[0].bar(x + (i - 1) * 0.27, [r['max_abs_error_rad'] for r in rows], 0.27,
-                    label=LABELS[law])
+                    label=law_label)
         axes[1].bar(x + (i - 1) * 0.27, [max(r['chattering_steps_per_s'], 1e-2) for r in rows],
-                    0.27, label=LABELS[law])
+                    0.27, label=law_label)
     for a in axes:
         a.set_xticks(x, names, rotation=45)
         a.set_xlabel('latency + jitter [ms] (ε = 1 ms)')
@@ -194,20 +398,34 @@ def report(base: Path) -> str:
     lat_text, lat = _latency_table(base)
     stab, maps = _stability(base)
     _figures(grids, lat, maps)
-    return (f'### Sensors (Sim 1, 20 s)\n\n{sensors}\n\n### Latency (Sim 1, 20 s, ε = 1 ms)\n\n'
+    text = (f'### Sensors (Sim 1, 20 s)\n\n{sensors}\n\n### Latency (Sim 1, 20 s, ε = 1 ms)\n\n'
             f'{lat_text}\n\n### Stability map (J × ε × L, Sim 1, 20 s)\n\n{stab}\n')
+    if (base / 'gaps.json').exists():
+        text += (f'\n### Irregular sample intervals (offline emulator, {GAP_S:g} s)\n\n'
+                 f'{_gap_table(base)}\n')
+    if (base / 'realtime.json').exists():
+        text += f'\n### Real-time graphs\n\n{_realtime_table(base)}\n'
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point (module docstring)."""
     p = argparse.ArgumentParser(prog='python -m bench.hardware_study', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('what', choices=('latency', 'report'))
+    p.add_argument('what', choices=('latency', 'gaps', 'realtime', 'report'))
     p.add_argument('dir', type=Path)
     p.add_argument('--workers', type=int, default=2)
+    p.add_argument('--duration', type=float, default=10.0, help='realtime: seconds per run')
+    p.add_argument('--laws', nargs='+', choices=list(LAWS), help='latency: only these laws')
+    p.add_argument('--graphs', nargs='+', choices=('six processes', 'composed'),
+                   default=('six processes', 'composed'), help='realtime: which graphs')
     a = p.parse_args(argv)
     if a.what == 'latency':
-        latency(a.dir, a.workers)
+        latency(a.dir, a.workers, a.laws)
+    elif a.what == 'gaps':
+        gaps(a.dir, a.workers)
+    elif a.what == 'realtime':
+        realtime(a.dir, a.duration, tuple(a.graphs))
     else:
         print(report(a.dir))
     return 0
