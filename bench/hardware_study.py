@@ -103,8 +103,8 @@ def _worst(metrics: dict[str, Any]) -> dict[str, float]:
 
 
 def _gap_run(job: tuple[str, tuple[float, float, float, int] | None]) -> dict[str, Any]:
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import LatencyModel, simulate
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import LatencyModel, simulate
 
     name, case = job
     model = None if case is None else LatencyModel(
@@ -141,7 +141,7 @@ def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
     """Per joint: samples held, gaps (runs of held samples, or sample stamps more than 1.5
     periods apart: samples the loop never took), and jumps > 2 V within ``after_s`` after
     a gap's end (chatter window t >= 1 s)."""
-    from fjr_bringup.metrics import CHATTER_FROM_S, CHATTER_JUMP_V
+    from fjr_sim.metrics import CHATTER_FROM_S, CHATTER_JUMP_V
 
     t = run.t_cmd - run.t[0]
     eps = float(np.median(np.diff(run.t)))
@@ -177,12 +177,12 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
     import os
 
     from bench.realtime_bench import _plant_final
-    from fjr_bringup.bag_read import read_run
+    from fjr_bag.bag_read import read_run
     from fjr_bringup.errors import FjrError
     from fjr_bringup.graph import run_graph
-    from fjr_bringup.metrics import run_metrics
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import simulate
+    from fjr_sim.metrics import run_metrics
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import simulate
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / 'realtime.json'

@@ -52,9 +52,9 @@ SHOWN = ('served_fraction', 'missed_periods', 'unserved_steps', 'latency_p99_ms'
 
 def one_run(label: str, root: Path, duration: float, domain: int, hog: bool) -> dict[str, Any]:
     """One ``fjr run sim1 --composed --realtime`` of configuration ``label``."""
-    from fjr_bringup.bag_read import read_run
+    from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
-    from fjr_bringup.scenario import load_scenario
+    from fjr_sim.scenario import load_scenario
     from fjr_manager.rt_trace import summarise, TRACE_ENV
 
     params, env = CONFIGS[label]

@@ -80,10 +80,10 @@ def test_fjr_run_composed_with_the_topic_bridge_drives_the_plant_node(tmp_path, 
     Lockstep: bit for bit ``fjr simulate``. Real time: the run ends by itself, every command
     answers a sample the driver published, and the manager's periods were answered.
     """
-    from fjr_bringup.bag_read import read_run
+    from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
-    from fjr_bringup.scenario import load_scenario
-    from fjr_bringup.simulate import simulate
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import simulate
 
     from bench.manager_bench import NO_THRESHOLDS
 

@@ -122,7 +122,7 @@ def test_the_other_threads_get_sched_fifo_off_the_loops_cpu():
 
 
 def test_a_realtime_simplant_warms_its_kernels_without_moving_the_model():
-    from fjr_bringup.scenario import load_scenario
+    from fjr_sim.scenario import load_scenario
     from fjr_hardware.loader import load_hardware
     from fjr_plant.hardware import SIM_PLANT_PARAMETERS
 
