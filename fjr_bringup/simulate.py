@@ -32,6 +32,7 @@ from fjr_hardware.interface import HardwareInfo, JointSample
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_manager.loop import ControlLoop
 from fjr_plant.hardware import SimPlant
+from fjr_plant.realtime import integrate_events
 
 if TYPE_CHECKING:
     from fjr_bringup.bag_read import Run
@@ -205,12 +206,8 @@ class _DelayedSimPlant(SimPlant):
     def read(self, time_ns: int, period_ns: int) -> JointSample:
         core = self.core
         if time_ns == (core.k + 1) * self.period_ns:
-            k, eps = core.k, core.eps
             self.pending.sort(key=lambda e: e[0])
-            end = (k + 1) * eps
-            switches = [(at - k * eps, j, volts) for at, j, volts in self.pending if at < end]
-            self.pending = [e for e in self.pending if e[0] >= end]
-            self.v_now = core.advance(self.v_now, switches)
+            self.v_now = integrate_events(core, self.v_now, self.pending, core.k + 1)
         return self._sample(time_ns)
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:

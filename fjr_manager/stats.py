@@ -14,10 +14,10 @@ import math
 
 import numpy as np
 
+from fjr_msgs_py.contract import ERROR, OK, WARN
+
 #: Latencies kept for the percentiles: the last this many periods (131 s at 1 kHz).
 LATENCY_WINDOW = 1 << 17
-#: Diagnostic levels (diagnostic_msgs/DiagnosticStatus: OK, WARN, ERROR).
-OK, WARN, ERROR = 0, 1, 2
 
 
 class _Running:

@@ -30,6 +30,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+#: Levels of a ``/diagnostics`` status (diagnostic_msgs/DiagnosticStatus OK, WARN, ERROR; the
+#: message carries the level as one byte).
+OK, WARN, ERROR = 0, 1, 2
+
 JOINT_STATES = '/joint_states'
 REFERENCE = '/reference'
 CLOCK = '/clock'

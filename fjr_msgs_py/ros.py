@@ -24,21 +24,24 @@ from fjr_msgs_py.contract import QosSpec
 from fjr_msgs_py.convert import NS_PER_S, MessageClasses
 
 
-def diagnostic_array(stamp: Any, name: str, level: bytes, message: str, hardware_id: str,
-                     values: dict[str, Any]) -> Any:
+def diagnostic_array(stamp: Any, name: str, level: bytes | int, message: str,
+                     hardware_id: str, values: dict[str, Any]) -> Any:
     """A ``/diagnostics`` message with one status; floats as ``%.9g``, the rest as ``str``.
 
     Parameters
     ----------
     stamp : builtin_interfaces.msg.Time
     name, message, hardware_id : str
-    level : bytes
-        ``DiagnosticStatus.OK`` / ``WARN`` / ``ERROR``.
+    level : bytes or int
+        ``DiagnosticStatus.OK`` / ``WARN`` / ``ERROR``, or the ROS-free
+        :data:`~fjr_msgs_py.contract.OK` / ``WARN`` / ``ERROR``.
     values : dict
         Key -> value of the status.
     """
     arr = DiagnosticArray()
     arr.header.stamp = stamp
+    if isinstance(level, int):
+        level = bytes((level,))
     st = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
     st.values = [KeyValue(key=k, value=f'{v:.9g}' if isinstance(v, float) else str(v))
                  for k, v in values.items()]

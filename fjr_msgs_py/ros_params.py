@@ -11,7 +11,9 @@ from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from fjr_msgs_py.contract import MODES
 from fjr_msgs_py.exit_codes import ExitCode
+from fjr_msgs_py.guard import check_policy
 from fjr_msgs_py.params import ParamSpec
 
 _RCL_TYPES = {
@@ -30,6 +32,21 @@ EXIT_BAD_PARAMETER = ExitCode.USAGE
 
 class ParameterStartupError(RuntimeError):
     """A node cannot start because a parameter is missing, unknown or invalid."""
+
+
+def startup_mode(p: dict[str, Any]) -> str:
+    """The ``mode`` parameter (``lockstep`` or ``realtime``), else ParameterStartupError."""
+    if p['mode'] not in MODES:
+        raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
+    return str(p['mode'])
+
+
+def startup_policy(p: dict[str, Any]) -> str:
+    """The ``foreign_publishers`` parameter (a policy), else ParameterStartupError."""
+    try:
+        return check_policy(p['foreign_publishers'])
+    except ValueError as exc:
+        raise ParameterStartupError(str(exc)) from exc
 
 
 def report_startup_error(executable: str, exc: Exception) -> int:

@@ -34,9 +34,7 @@ from fjr_plant.errors import PlantError
 from fjr_plant.node_params import PLANT_SPECS
 from fjr_plant.from_ros import plant_params_from_ros
 from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, PlantParams
-
-#: A real-time read this fraction of a period before a grid instant still takes it.
-TICK_TOLERANCE = 1e-6
+from fjr_plant.realtime import integrate_events, TICK_TOLERANCE
 #: The plant parameters a SimPlant takes (the model's, not the plant node's loop settings).
 SIM_PLANT_PARAMETERS: tuple[str, ...] = tuple(
     s.name for s in PLANT_SPECS
@@ -148,16 +146,8 @@ class SimPlant(HardwareInterface):
         if self._t0 is None:
             self._t0 = time_ns
             return self._sample(time_ns)
-        eps = self.core.eps
         k_due = int((time_ns - self._t0) / self.period_ns + TICK_TOLERANCE)
-        while self.core.k < k_due:
-            p = self.core.k
-            end = (p + 1) * eps
-            switches = []
-            while self._events and self._events[0][0] < end:
-                t, j, v = self._events.pop(0)
-                switches.append((t - p * eps, j, v))
-            self._v = self.core.advance(self._v, switches)
+        self._v = integrate_events(self.core, self._v, self._events, k_due)
         return self._sample(self._t0 + self.core.k * self.period_ns)
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:

@@ -1,0 +1,297 @@
+"""The plant node's ROS-free run and loops (fjr_plant.run, .lockstep, .realtime), without ROS.
+
+A :class:`FakePlant` implements the node's I/O primitives with lists; the loops then run
+exactly as in the node, and what they integrate is compared with a PlantCore stepped by hand.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+import pytest
+
+from fjr_bringup.scenario import load_scenario
+from fjr_msgs_py.cdr import encode_joint_state, JointStateReader
+from fjr_msgs_py.contract import command_topic, ERROR, OK, WARN
+from fjr_msgs_py.convert import period_ns
+from fjr_msgs_py.estop import EmergencyStop
+from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, ForeignPublisher
+from fjr_plant.core import PlantCore
+from fjr_plant.errors import EXIT_NO_COMMAND, EXIT_NOT_READY
+from fjr_plant.hardware import SimPlant
+from fjr_plant.lockstep import LockstepLoop
+from fjr_plant.node_params import PLANT_DEFAULTS
+from fjr_plant.realtime import integrate_events, RealtimeLoop
+from fjr_plant.run import PlantRun
+
+SC = load_scenario('sim1')
+PARAMS = SC.plant_params()
+EPS = SC.control_period
+PNS = period_ns(EPS)
+NAMES = list(PARAMS.joint_names)
+
+
+class FakeTimer:
+    def __init__(self, callback: Callable[[], None]) -> None:
+        self.callback = callback
+
+    def time_until_next_call(self) -> int | None:
+        return 0
+
+
+class FakeGuard:
+    foreign: list[ForeignPublisher] = []
+
+
+class FakePlant(PlantRun):
+    """A PlantRun whose I/O goes to lists."""
+
+    def __init__(self, mode: str = 'lockstep', n_steps: int = 0, **p: Any) -> None:
+        self.core = PlantCore(PARAMS, EPS)
+        self.names = NAMES
+        self.mode = mode
+        self.eps, self.period_ns, self.n_steps = EPS, PNS, n_steps
+        self.p = {**PLANT_DEFAULTS, 'lockstep.min_subscribers': 1, **p}
+        self._readers = {j: JointStateReader([j], command_topic(j), exact=True) for j in NAMES}
+        self.rejected = 0
+        self.finished = None
+        self.started = False
+        self.wall0 = self._last_progress = 0.0
+        self.estop = EmergencyStop()
+        self.guard = FakeGuard()  # type: ignore[assignment]
+        self.foreign_policy = 'stop'
+        self.loop = LockstepLoop(self) if mode == 'lockstep' else RealtimeLoop(self)
+        self.samples: list[tuple[int, np.ndarray]] = []
+        self.clock: list[int] = []
+        self.status: list[tuple[int, str, dict[str, Any]]] = []
+        self.logs: list[tuple[int, str]] = []
+        self.timers: list[FakeTimer] = []
+        self.subscribers, self.silent = 1, []
+
+    def publish_sample(self, stamp: int) -> None:
+        self.samples.append((stamp, self.core.x.copy()))
+
+    def publish_clock(self, stamp: int) -> None:
+        self.clock.append(stamp)
+
+    def publish_status(self, stamp: int, level: int, message: str,
+                       values: dict[str, Any]) -> None:
+        self.status.append((level, message, values))
+
+    def flush(self, timeout_s: float) -> None:
+        pass
+
+    def log(self, level: int, message: str) -> None:
+        self.logs.append((level, message))
+
+    def warn(self, message: str) -> None:
+        self.logs.append((WARN, message))
+
+    def reject(self, why: str) -> None:
+        self.rejected += 1
+
+    def ros_now_ns(self) -> int:
+        return 10**18
+
+    def start_timer(self, period_s: float, callback: Callable[[], None]) -> FakeTimer:
+        self.timers.append(FakeTimer(callback))
+        return self.timers[-1]
+
+    def matches(self) -> tuple[int, list[str]]:
+        return self.subscribers, self.silent
+
+
+def command(stamp: int, joint: str, v: float) -> bytes:
+    return encode_joint_state(stamp, [joint], effort=[v])
+
+
+def answer(plant: FakePlant, stamp: int, volts: np.ndarray) -> None:
+    for i, j in enumerate(NAMES):
+        plant._on_command(i, command(stamp, j, float(volts[i])))
+
+
+def started(plant: FakePlant) -> FakePlant:
+    plant._on_watchdog()  # the graph is "ready" (FakePlant.matches)
+    assert plant.started
+    return plant
+
+
+def test_lockstep_integrates_each_complete_set_of_commands_as_the_core_does():
+    plant = started(FakePlant())
+    ref = PlantCore(PARAMS, EPS)
+    rng = np.random.default_rng(3)
+    assert plant.samples[0][0] == 0 and plant.clock == [0]
+    for k in range(5):
+        volts = rng.uniform(-3, 3, len(NAMES))
+        for i, j in enumerate(NAMES[:-1]):  # all but the last: no step yet
+            plant._on_command(i, command(k * PNS, j, float(volts[i])))
+        assert plant.core.k == k
+        plant._on_command(len(NAMES) - 1, command(k * PNS, NAMES[-1], float(volts[-1])))
+        ref.advance(volts)
+        assert plant.core.k == k + 1
+        np.testing.assert_array_equal(plant.core.x, ref.x)
+    assert [s for s, _ in plant.samples] == [k * PNS for k in range(6)] == plant.clock
+    assert plant.rejected == 0
+
+
+def test_lockstep_rejects_a_future_stamp_and_ignores_a_late_one():
+    plant = started(FakePlant())
+    answer(plant, 0, np.zeros(len(NAMES)))
+    plant._on_command(0, command(0, NAMES[0], 1.0))  # late answer to sample 0: not counted
+    assert plant.rejected == 0 and plant.loop.commands == {}
+    plant._on_command(0, command(5 * PNS, NAMES[0], 1.0))
+    plant._on_command(0, b'\x00\x01garbage')
+    plant._on_command(0, command(PNS, NAMES[0], 1e6))  # beyond limits.command_v
+    assert plant.rejected == 3 and plant.loop.commands == {} and plant.core.k == 1
+
+
+def test_lockstep_watchdog_retransmits_then_times_out():
+    plant = FakePlant(**{'lockstep.retransmit_period_s': 0.1, 'lockstep.startup_timeout_s': 1.0})
+    plant.started = True
+    plant.loop.start(0.0)
+    plant._on_command(0, command(0, NAMES[0], 0.5))
+    assert plant.loop.commands == {0: 0.5}
+    plant.loop.watchdog(0.05)
+    assert len(plant.samples) == 1
+    plant.loop.watchdog(0.2)
+    assert len(plant.samples) == 2 and plant.loop.retransmits == 1
+    assert plant.samples[1][0] == 0 and plant.clock == [0, 0]
+    plant.loop.watchdog(1.5)
+    assert plant.finished is not None and plant.finished.code == EXIT_NO_COMMAND
+    assert f'no command from {", ".join(NAMES[1:])} for step 0' in str(plant.finished)
+    assert plant.status[-1][0] == ERROR and plant.logs[-1][0] == ERROR
+
+
+def test_lockstep_run_ends_after_n_steps_and_emergency_stop_zeroes_the_period():
+    plant = started(FakePlant(n_steps=3))
+    ref = PlantCore(PARAMS, EPS)
+    volts = np.full(len(NAMES), 2.0)
+    answer(plant, 0, volts)
+    ref.advance(volts)
+    ok, message = plant.emergency_stop()
+    assert ok and 'from step 1' in message and plant.status[-1][0] == ERROR
+    answer(plant, PNS, volts)
+    ref.advance(np.zeros(len(NAMES)))
+    np.testing.assert_array_equal(plant.core.x, ref.x)
+    ok, message = plant.reset()
+    assert ok and 'reset at step 2' in message and plant.status[-1][0] == OK
+    assert plant.reset()[0] is False  # not engaged any more
+    answer(plant, 2 * PNS, volts)
+    assert plant.finished is None and plant.core.k == 3
+    answer(plant, 3 * PNS, volts)
+    assert plant.finished is not None and plant.finished.code == 0 and plant.core.k == 3
+    assert plant.status[-1][2]['emergency_stops'] == 1
+
+
+def test_graph_not_ready_ends_the_run_after_the_startup_timeout():
+    plant = FakePlant(**{'lockstep.startup_timeout_s': 0.0})
+    plant.subscribers, plant.silent = 0, [NAMES[1]]
+    plant.wall0 = -1.0
+    plant._on_watchdog()
+    assert not plant.started and plant.finished is not None
+    assert plant.finished.code == EXIT_NOT_READY and NAMES[1] in str(plant.finished)
+    assert '0 of 1 subscribers' in str(plant.finished)
+
+
+def test_foreign_commander_stops_a_realtime_run_with_its_motor_at_zero():
+    plant = FakePlant('realtime')
+    plant.loop.v[:] = 1.0
+    found = [ForeignPublisher(command_topic(NAMES[0]), '/intruder', 'not expected')]
+    plant.on_foreign(found)
+    assert plant.loop.v[0] == 0.0 and plant.loop.v[1] == 1.0
+    assert plant.finished is not None and plant.finished.code == EXIT_FOREIGN_PUBLISHER
+    plant = FakePlant('realtime')
+    plant.foreign_policy = 'warn'
+    plant.on_foreign(found)
+    assert plant.finished is None and plant.status[-1][0] == ERROR
+
+
+def test_realtime_accepts_only_new_answers_to_published_samples():
+    plant = started(FakePlant('realtime'))
+    plant.timers[0].callback()  # the first tick: sample 0, anchored on the timer
+    loop = plant.loop
+    assert isinstance(loop, RealtimeLoop) and loop.published_k == 0
+    t0 = loop.t0_ns
+    assert plant.samples == [(t0, plant.samples[0][1])]
+    plant._on_command(0, command(t0, NAMES[0], 1.0))
+    plant._on_command(0, command(t0, NAMES[0], 1.0))  # answered already
+    plant._on_command(1, command(t0 + PNS, NAMES[1], 1.0))  # not published
+    plant._on_command(1, command(t0 + 1, NAMES[1], 1.0))  # off the grid
+    assert plant.rejected == 3 and loop.last_cmd_k[:2] == [0, -1] and len(loop.events) == 1
+
+
+def test_realtime_tick_integrates_the_periods_due_with_the_commands_as_switches():
+    plant = started(FakePlant('realtime', **{'realtime.command_timeout_s': 1.0}))
+    plant.timers[0].callback()
+    loop = plant.loop
+    assert isinstance(loop, RealtimeLoop)
+    loop.events = [(0.4 * EPS, 0, 2.0), (1.5 * EPS, 1, -1.0)]
+    loop.wall0 -= 3 * EPS  # three periods are due
+    plant.timers[0].callback()
+    ref = PlantCore(PARAMS, EPS)
+    v = ref.advance(np.zeros(len(NAMES)), [(0.4 * EPS, 0, 2.0)])
+    v = ref.advance(v, [(0.5 * EPS, 1, -1.0)])
+    ref.advance(v)
+    assert plant.core.k == 3 and loop.missed == 2 and loop.published_k == 3
+    np.testing.assert_array_equal(plant.core.x, ref.x)
+
+
+def test_realtime_zeroes_a_motor_whose_command_is_stale():
+    plant = started(FakePlant('realtime', **{'realtime.command_timeout_s': 0.0}))
+    plant.timers[0].callback()
+    loop = plant.loop
+    assert isinstance(loop, RealtimeLoop)
+    loop.v[:] = 1.0
+    loop.wall0 -= 2 * EPS
+    plant.timers[0].callback()
+    assert plant.core.k == 2 and not loop.v.any()
+    assert loop.stale == NAMES and loop.stale_steps == [1] * len(NAMES)
+    level, message, values = plant.status[-1]
+    assert level == WARN and message.startswith('0 V (stale command)')
+    assert values['stale_command_joints'] == ','.join(NAMES)
+    assert loop.health()[0] == WARN and plant.logs[-1][0] == WARN
+
+
+def test_integrate_events_is_the_simplants_realtime_read():
+    hw = SimPlant.from_params(PARAMS, EPS, mode='realtime')
+    t0 = 10**12
+    hw.read(t0, PNS)
+    hw.write(t0 + PNS // 3, PNS, np.full(len(NAMES), 1.5))
+    got = hw.read(t0 + 4 * PNS, PNS)
+    ref = PlantCore(PARAMS, EPS)
+    events = [(PNS // 3 / 1e9, j, 1.5) for j in range(len(NAMES))]
+    integrate_events(ref, np.zeros(len(NAMES)), events, 4)
+    assert got.stamp_ns == t0 + 4 * PNS and not events
+    np.testing.assert_array_equal(hw.core.x, ref.x)
+
+
+def test_integrate_events_hook_runs_before_each_period():
+    core = PlantCore(PARAMS, EPS)
+    seen: list[int] = []
+
+    def zero_first(p: int, v: np.ndarray) -> None:
+        seen.append(p)
+        v[0] = 0.0
+
+    v = integrate_events(core, np.ones(len(NAMES)), [], 3, zero_first)
+    ref = PlantCore(PARAMS, EPS)
+    for _ in range(3):
+        ref.advance(np.r_[0.0, np.ones(len(NAMES) - 1)])
+    assert seen == [0, 1, 2] and v[0] == 0.0
+    np.testing.assert_array_equal(core.x, ref.x)
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_shutdown_and_progress_reports(mode):
+    plant = FakePlant(mode, **{'progress_period_s': 0.0})
+    plant.on_shutdown()
+    assert plant.status == []  # not started: nothing to report
+    started(plant)
+    plant.rejected = 2
+    plant.progress()
+    level, message, values = plant.status[-1]
+    assert level == WARN and message.endswith('2 malformed message(s) ignored')
+    assert 'real_time_factor' in values and plant.logs[-1][0] == OK
+    plant.on_shutdown()
+    assert plant.status[-1][1] == 'interrupted at step 0'
