@@ -28,16 +28,17 @@ from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import window_points, window_steps
 from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, FIRST_SAMPLE_QOS,
-                                  JOINT_STATES, MODES, REALTIME_READER_QOS, REFERENCE,
+                                  JOINT_STATES, REALTIME_READER_QOS, REFERENCE,
                                   REFERENCE_QOS, state_names)
 from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
-                              PublisherGuard, report_foreign, watch)
+from fjr_msgs_py.guard import (expected_from_params, ForeignPublisher, PublisherGuard,
+                              report_foreign, watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, stamp_ns_of_cdr
-from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+from fjr_msgs_py.ros_params import (declare_specs, ParameterStartupError, startup_mode,
+                                    startup_policy)
 from fjr_msgs_py.spin import run_node
 
 #: Wall period [s] of the /diagnostics report (windows sent, rejected messages).
@@ -58,18 +59,14 @@ class TrajectoryNode(Node):
         super().__init__('trajectory',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
         p = declare_specs(self, TRAJECTORY_SPECS)
-        if p['mode'] not in MODES:
-            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
+        mode = startup_mode(p)
         try:
             self.traj = trajectory_params_from_ros(p)
         except ControllerParameterError as exc:
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.names = list(p['joint_names'])
-        self.mode = p['mode']
-        try:
-            self.foreign_policy = check_policy(p['foreign_publishers'])
-        except ValueError as exc:
-            raise ParameterStartupError(str(exc)) from exc
+        self.mode = mode
+        self.foreign_policy = startup_policy(p)
         #: Exit code once the node stopped by itself (a foreign publisher), else None.
         self.stop_code: int | None = None
         self.eps = p['control_period_s']

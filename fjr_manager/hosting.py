@@ -10,11 +10,36 @@ from rclpy.parameter import Parameter
 
 from fjr_controller.node import VoltageController
 from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
-from fjr_msgs_py.contract import controller_node_name
+from fjr_msgs_py.contract import controller_node_name, REFERENCE
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
 
 #: Parameters rclpy declares on every node itself.
 _RCLPY = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+class HostedController(VoltageController):
+    """A ``VoltageController`` hosted by the controller manager: no samples of its own.
+
+    It keeps its parameters, live gains, ``/reference`` subscription, controller state and
+    diagnostics; the manager's loop calls :meth:`reference` and :meth:`update`, then
+    :meth:`publish_output` once the step is written.
+    """
+
+    def _take_samples(self, p: dict[str, Any]) -> dict[str, str]:
+        """No stepper, no ``/joint_states``: the manager's loop steps it."""
+        self.stepper = None
+        return {REFERENCE: 'reference'}
+
+    def publish_output(self, stamp: int, index: int) -> None:
+        """The command of the last :meth:`update` and (every n-th) the controller state."""
+        out = self.last_output
+        assert out is not None, 'update() first'
+        self.pub_cmd.publish(self._enc.command(self.joint, stamp, out.v))
+        self.publish_state(stamp, out, index)
+
+    def publish_command(self, stamp: int, v: float) -> None:
+        """A command of ``v`` [V] for the sample ``stamp`` (the manager forced it)."""
+        self.pub_cmd.publish(self._enc.command(self.joint, stamp, v))
 
 
 def declare_manager_parameters(node: Node) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -46,8 +71,8 @@ def controller_args(cli_args: Sequence[str] | None, name: str) -> list[str]:
 
 
 def host_controllers(names: Sequence[str] | None, joints: Sequence[str], mode: str, eps: float,
-                     cli_args: Sequence[str] | None) -> list[VoltageController]:
-    """One hosted ``VoltageController`` per joint, with the manager's mode and period.
+                     cli_args: Sequence[str] | None) -> list[HostedController]:
+    """One :class:`HostedController` per joint, with the manager's mode and period.
 
     ``names``: their node names (default ``<joint>_controller``).
     """
@@ -55,6 +80,6 @@ def host_controllers(names: Sequence[str] | None, joints: Sequence[str], mode: s
     if len(names) != len(joints):
         raise ParameterStartupError(f"parameter 'controllers': one per joint {list(joints)}")
     common = [Parameter('mode', value=mode), Parameter('control_period_s', value=eps)]
-    return [VoltageController(hosted=True, cli_args=controller_args(cli_args, name),
+    return [HostedController(cli_args=controller_args(cli_args, name),
                               parameter_overrides=[Parameter('joint', value=j), *common])
             for name, j in zip(names, joints)]

@@ -1,0 +1,265 @@
+"""The voltage-controller node's run, ROS-free: samples and windows in, commands out.
+
+:class:`ControllerRun` is the ROS-free half of :class:`fjr_controller.node.VoltageController`:
+it parses the samples and reference windows (CDR bytes), steps the joint's law on one sample
+(:meth:`ControllerRun.update`, what the controller manager calls too), counts, checks live
+gains and builds the ``/diagnostics`` values. Which sample is answered when is a stepper's
+(:mod:`fjr_controller.stepping`). The node sets the attributes and implements the few I/O
+primitives (publish, log, parameter values, match counts, timers) with rclpy; a test
+implements them with lists.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping, Protocol
+
+from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
+from fjr_controller.law import LawOutput
+from fjr_hardware.interface import JointInputs
+from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
+from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, REFERENCE, WARN
+from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.reference import decode_window, ReferenceTrack
+
+#: Inputs beyond this magnitude are rejected as absurd (SI units).
+MAX_ABS_INPUT = 1e9
+
+
+class Stepper(Protocol):
+    """When the node answers which sample (:mod:`fjr_controller.stepping`)."""
+
+    def sample(self, inputs: JointInputs) -> None:
+        """A well-formed sample arrived."""
+
+    def reference_arrived(self) -> None:
+        """A reference window arrived."""
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for ``/diagnostics``."""
+
+
+class ControllerRun:
+    """The voltage-controller node without ROS (module docstring); the node sets the attributes.
+
+    Attributes
+    ----------
+    joint, mode, controller : str
+        The joint, ``lockstep``/``realtime`` and the law's name (``voltage``, ...).
+    eps, period_ns : float, int
+        The control period [s] and [ns].
+    law : object
+        The joint's law (``step(**inputs)``, replaceable ``params``: live gains).
+    state_every : int
+        ``/<joint>/controller_state`` every this many steps (0: never).
+    stepper : Stepper or None
+        None when hosted by the controller manager (no samples of its own).
+    track : ReferenceTrack
+        The reference windows received.
+    last_output : LawOutput or None
+        The law's output of the last :meth:`update`.
+    rejected, steps, saturated_steps : int
+        Inputs ignored; steps taken; steps whose voltage was clipped.
+    contract_problem : str
+        Why no sample can be answered (a contract violation of the driver), '' if none.
+    gains_changed_at : int
+        Stamp [ns] of the first sample answered with the newest live gains (-1: none).
+    stop_code : int or None
+        Exit code once the node stopped by itself (a foreign publisher), else None.
+    """
+
+    joint: str
+    mode: str
+    controller: str
+    eps: float
+    period_ns: int
+    law: Any
+    state_every: int
+    stepper: Stepper | None
+    track: ReferenceTrack
+    last_output: LawOutput | None
+    rejected: int
+    steps: int
+    saturated_steps: int
+    contract_problem: str
+    gains_changed_at: int
+    stop_code: int | None
+    _gains_pending: bool
+    _law_fields: Mapping[str, str]
+    _law_params: Callable[[Mapping[str, Any]], Any]
+    _enc: ContractEncoder
+    _reader: JointStateReader
+
+    # -- the I/O primitives (the node implements them) -------------------------------------
+    def send_command(self, data: bytes) -> None:
+        """Publish a ``/<joint>/voltage_command`` (CDR bytes)."""
+        raise NotImplementedError
+
+    def send_state(self, data: bytes) -> None:
+        """Publish a ``/<joint>/controller_state`` (CDR bytes)."""
+        raise NotImplementedError
+
+    def publish_status(self, level: int, message: str, values: dict[str, Any]) -> None:
+        """Publish one status on ``/diagnostics``."""
+        raise NotImplementedError
+
+    def log(self, level: int, message: str) -> None:
+        """Log ``message`` (OK: info, else error)."""
+        raise NotImplementedError
+
+    def reject(self, why: str) -> None:
+        """Count and (throttled) log an ignored input."""
+        raise NotImplementedError
+
+    def parameter_values(self, names: Mapping[str, str]) -> dict[str, Any]:
+        """The current values of these parameters."""
+        raise NotImplementedError
+
+    def output_subscribers(self) -> tuple[int, int]:
+        """Subscribers of the command topic and of the controller-state topic."""
+        raise NotImplementedError
+
+    def start_timer(self, period_s: float, callback: Callable[[], None]) -> Any:
+        """Call ``callback`` every ``period_s`` [s] of the steady clock; the timer."""
+        raise NotImplementedError
+
+    def stop_timer(self, timer: Any) -> None:
+        """Destroy a timer of :meth:`start_timer`."""
+        raise NotImplementedError
+
+    # -- parameters ------------------------------------------------------------------------
+    def _candidate(self, changes: Mapping[str, Any]) -> dict[str, Any]:
+        values = self.parameter_values(self._law_fields)
+        for name, value in changes.items():
+            if name in values:
+                values[name] = value
+        return values
+
+    def gains_problem(self, changes: Mapping[str, Any]) -> str | None:
+        """Why these parameter changes make no valid law (None if they do)."""
+        try:
+            self._law_params(self._candidate(changes))
+        except ControllerParameterError as exc:
+            return str(exc)
+        return None
+
+    def apply_gains(self, names: list[str]) -> None:
+        """Parameters ``names`` were set: new gains if any of them is the law's."""
+        if any(name in self._law_fields for name in names):
+            self.law.params = self._law_params(self._candidate({}))
+            self._gains_pending = True
+            self.log(OK, f'{self.joint}: gains now {self.law.params}')
+
+    # -- inputs ----------------------------------------------------------------------------
+    def _on_reference(self, data: bytes) -> None:
+        try:
+            self.track.add(decode_window(data))
+        except ContractError as exc:
+            self.reject(f'{REFERENCE}: {exc}')
+            return
+        if self.stepper is not None:
+            self.stepper.reference_arrived()
+
+    def _on_sample(self, data: bytes) -> None:
+        if self.stop_code is not None:
+            return
+        try:
+            stamp, pos, vel, eff = self._reader.read(data)
+            inputs = JointInputs(stamp, float(pos[0]), float(vel[0]), float(pos[1]),
+                                 float(vel[1]), float(eff[1]))
+            values = (inputs.theta, inputs.theta_dot, inputs.theta_m, inputs.theta_m_dot,
+                      inputs.current)
+            if not all(abs(x) <= MAX_ABS_INPUT for x in values):  # False for NaN too
+                raise ContractError(f'{JOINT_STATES}: position, velocity and effort of '
+                                    f'{self.joint} and its motor required, each within '
+                                    f'{MAX_ABS_INPUT:g}')
+        except ContractError as exc:
+            # Before any answer a malformed sample is the driver's layout: the run cannot start.
+            (self.contract_error if self.steps == 0 else self.reject)(str(exc))
+            return
+        assert self.stepper is not None
+        self.stepper.sample(inputs)
+
+    # -- one step ----------------------------------------------------------------------------
+    def reference(self, stamp_ns: int) -> tuple[float, float] | None:
+        """(θd [rad], θ̇d [rad/s]) at ``stamp_ns`` from the windows received, else None."""
+        ref = self.track.sample(stamp_ns)
+        if ref is None:
+            return None
+        return float(ref[0][0]), float(ref[1][0])
+
+    def update(self, inputs: JointInputs, reference: tuple[float, float], dt: float) -> float:
+        """The pure core of a step: the law on one sample, the voltage [V].
+
+        What the controller manager calls (and :meth:`compute` for the node's own steppers):
+        no message goes out; :attr:`last_output` keeps the law's output.
+
+        Raises
+        ------
+        NonFiniteOutputError
+            When the result would be non-finite (the law keeps its state).
+        """
+        out = self.law.step(theta_d=reference[0], theta_d_dot=reference[1],
+                            theta=inputs.theta, theta_dot=inputs.theta_dot,
+                            theta_m=inputs.theta_m, theta_m_dot=inputs.theta_m_dot,
+                            i_a=inputs.current, dt=dt)
+        self.last_output = out
+        self.steps += 1
+        self.contract_problem = ''
+        self.saturated_steps += int(out.saturated)
+        if self._gains_pending:  # say at once (and so in the bag) from which sample on
+            self._gains_pending = False
+            self.gains_changed_at = inputs.stamp
+            self._report()
+        return out.v
+
+    def compute(self, inputs: JointInputs, dt: float) -> tuple[bytes, LawOutput] | None:
+        """Run the law on one sample: the command bytes and the law's output.
+
+        None when no reference covers the sample or the result would be non-finite (the
+        law then keeps its state).
+        """
+        ref = self.reference(inputs.stamp)
+        if ref is None:
+            return None
+        try:
+            self.update(inputs, ref, dt)
+        except NonFiniteOutputError as exc:
+            self.reject(f'{self.joint}: sample {inputs.stamp} ns: {exc}')
+            return None
+        out = self.last_output
+        assert out is not None
+        return self._enc.command(self.joint, inputs.stamp, out.v), out
+
+    def publish_state(self, stamp: int, out: LawOutput, index: int) -> None:
+        """``/<joint>/controller_state`` for the ``index``-th step, every n-th only."""
+        data = self.state_bytes(stamp, out, index)
+        if data is not None:
+            self.send_state(data)
+
+    def state_bytes(self, stamp: int, out: LawOutput, index: int) -> bytes | None:
+        """The controller state of the ``index``-th step, when it is an n-th one."""
+        if self.state_every and index % self.state_every == 0:
+            return self._enc.controller_state(self.joint, stamp, out)
+        return None
+
+    def contract_error(self, message: str, count: bool = True) -> None:
+        """A sample publisher breaks the contract so that the run cannot start: say why.
+
+        Counted as a rejected input (unless ``count`` is False); logged as an ERROR once and
+        reported as the ERROR of every ``/diagnostics`` status (at once, then each report)
+        until a sample is answered.
+        """
+        self.rejected += count
+        if not self.contract_problem:
+            self.contract_problem = message
+            self.log(ERROR, message)
+            self._report()
+
+    def _report(self) -> None:
+        values = {'steps': self.steps, 'rejected_messages': self.rejected,
+                  'saturated_steps': self.saturated_steps,
+                  'gains_changed_at_stamp_ns': self.gains_changed_at,
+                  **(self.stepper.stats() if self.stepper is not None else {})}
+        level = WARN if self.rejected else OK
+        self.publish_status(ERROR if self.contract_problem else level,
+                            self.contract_problem or 'running', values)
