@@ -164,8 +164,11 @@ class VoltageController(ControllerRun, Node):
                                                level, message, self.joint, values))
 
     def log(self, level: int, message: str) -> None:
-        """Info (OK) or error in the log."""
-        (self.get_logger().info if level == OK else self.get_logger().error)(message)
+        """Info (OK) or error in the log (one call site per severity, as rclpy requires)."""
+        if level == OK:
+            self.get_logger().info(message)
+        else:
+            self.get_logger().error(message)
 
     def reject(self, why: str) -> None:
         """Count and (throttled) log an ignored input."""

@@ -35,6 +35,7 @@ from fjr_plant.node_params import PLANT_SPECS
 from fjr_plant.from_ros import plant_params_from_ros
 from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, PlantParams
 from fjr_plant.realtime import integrate_events, TICK_TOLERANCE
+
 #: The plant parameters a SimPlant takes (the model's, not the plant node's loop settings).
 SIM_PLANT_PARAMETERS: tuple[str, ...] = tuple(
     s.name for s in PLANT_SPECS

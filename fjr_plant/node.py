@@ -147,8 +147,11 @@ class PlantNode(PlantRun, Node):
             pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
 
     def log(self, level: int, message: str) -> None:
-        """Info (OK) or error in the log."""
-        (self.get_logger().info if level == OK else self.get_logger().error)(message)
+        """Info (OK) or error in the log (one call site per severity, as rclpy requires)."""
+        if level == OK:
+            self.get_logger().info(message)
+        else:
+            self.get_logger().error(message)
 
     def warn(self, message: str) -> None:
         """A warning in the log, at most once a second."""
