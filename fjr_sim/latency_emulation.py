@@ -15,6 +15,7 @@ import numpy as np
 from fjr_hardware.interface import HardwareInfo, JointSample
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_plant.hardware import SimPlant
+from fjr_plant.realtime import integrate_events
 
 if TYPE_CHECKING:
     from fjr_sim.latency import LatencyModel
@@ -70,12 +71,8 @@ class DelayedSimPlant(SimPlant):
         """The sample of ``time_ns``, the period integrated with the commands as they came."""
         core = self.core
         if time_ns == (core.k + 1) * self.period_ns:
-            k, eps = core.k, core.eps
             self.pending.sort(key=lambda e: e[0])
-            end = (k + 1) * eps
-            switches = [(at - k * eps, j, volts) for at, j, volts in self.pending if at < end]
-            self.pending = [e for e in self.pending if e[0] >= end]
-            self.v_now = core.advance(self.v_now, switches)
+            self.v_now = integrate_events(core, self.v_now, self.pending, core.k + 1)
         return self._sample(time_ns)
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
