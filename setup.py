@@ -20,8 +20,21 @@ EXECUTABLES = {
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=['fjr', 'fjr_msgs_py', 'fjr_robot', 'fjr_plant', 'fjr_controller', 'fjr_hardware',
-              'fjr_manager', 'fjr_bag', 'fjr_sim', 'fjr_study', 'fjr_report', 'fjr_bringup'],
+    packages=[
+        'fjr',
+        'fjr_jit',
+        'fjr_msgs_py',
+        'fjr_robot',
+        'fjr_plant',
+        'fjr_controller',
+        'fjr_hardware',
+        'fjr_manager',
+        'fjr_bag',
+        'fjr_sim',
+        'fjr_study',
+        'fjr_report',
+        'fjr_bringup',
+    ],
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

@@ -27,7 +27,7 @@ from bench.arms import plant_params
 from bench.common import best_of, log, ratio, rnd
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate
-from fjr_msgs_py.jit import resolve
+from fjr_jit.jit import resolve
 from fjr_plant.core import PlantCore
 from fjr_plant.model import PlantKernel, pack_plant, rk4_period_kernel
 

@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
-from fjr_msgs_py.jit import lazy_njit
+from fjr_jit.jit import lazy_njit
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.model import PlantKernel

@@ -30,7 +30,7 @@ import weakref
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_msgs_py.jit import lazy_njit
+from fjr_jit.jit import lazy_njit
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_robot.params import ArmParams
 

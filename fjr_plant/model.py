@@ -28,7 +28,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_msgs_py.jit import lazy_njit
+from fjr_jit.jit import lazy_njit
 from fjr_plant.dynamics import ARM_COLS, forward_dynamics_core, pack_arm
 from fjr_plant.errors import PlantDivergedError, PlantParameterError
 from fjr_robot.params import PlantParams

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from fjr_msgs_py.jit import lazy_njit
+from fjr_jit.jit import lazy_njit
 from fjr_robot.errors import PlantParameterError
 from fjr_robot.node_params import PLANT_DEFAULTS
 

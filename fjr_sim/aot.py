@@ -11,7 +11,7 @@ machine code of the same source, and ``test/test_aot.py`` proves its arrays and 
 bit-identical to the JIT loop's and the step-by-step loop's.
 
 Where and when: the module is named after :func:`key` — the SHA-256 of every kernel source
-(:data:`fjr_msgs_py.kernel_cache.KERNEL_SOURCES`), of this module and of the builder, the
+(:data:`fjr_jit.kernel_cache.KERNEL_SOURCES`), of this module and of the builder, the
 interpreter and the NumPy version — and kept in the first writable of :func:`cache_dirs`
 (this package's ``__pycache__/aot``, else ``$XDG_CACHE_HOME/fjr/aot``). After a kernel source
 changed (a ``git pull`` into an editable install) no module has the new key: the loop then
@@ -30,7 +30,7 @@ import platform
 import sys
 from typing import Any, Callable, TextIO
 
-from fjr_msgs_py.kernel_cache import kernel_digest
+from fjr_jit.kernel_cache import kernel_digest
 
 #: Extension modules are named PREFIX + key.
 PREFIX = 'fjr_lockstep_'
@@ -45,7 +45,7 @@ _state: dict[str, Any] = {'checked': False, 'loop': None}
 def key(root: Path = ROOT) -> str:
     """The key of the loop's module for the sources under ``root`` (16 hex digits).
 
-    SHA-256 of the kernel sources (:func:`fjr_msgs_py.kernel_cache.kernel_digest`), of this
+    SHA-256 of the kernel sources (:func:`fjr_jit.kernel_cache.kernel_digest`), of this
     module's and :mod:`fjr_sim.aot_build`'s sources (the signature), the interpreter's
     cache tag, the machine and NumPy's version (the extension is built against NumPy's C API).
     """

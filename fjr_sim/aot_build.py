@@ -47,7 +47,7 @@ def build(root: Path = ROOT, directory: Path | None = None, force: bool = False)
         from numba.pycc import CC
 
     from fjr_sim import fastsim
-    from fjr_msgs_py.jit import dispatcher
+    from fjr_jit.jit import dispatcher
 
     name = PREFIX + key(root)
     target = directory if directory is not None else _writable(cache_dirs(root))

@@ -32,7 +32,7 @@ from fjr_msgs_py.loop_record import LoopBlock, STATE_FIELDS
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, REFERENCE
 from fjr_msgs_py.convert import NS_PER_S, period_ns
-from fjr_msgs_py.jit import dispatcher, lazy_njit
+from fjr_jit.jit import dispatcher, lazy_njit
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_plant.core import PlantCore
 from fjr_plant.disturbance import disturbance_at_step

@@ -23,7 +23,7 @@ from fjr_sim.fastsim import FailedRun, run_lockstep
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate, simulate_to_bag
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_msgs_py.kernel_cache import KERNEL_SOURCES
+from fjr_jit.kernel_cache import KERNEL_SOURCES
 from fjr_plant.errors import PlantDivergedError
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -35,31 +35,80 @@ PLANT_PACKAGES = ('fjr_plant', 'fjr_robot')
 LAYERS: dict[str, frozenset[str]] = {
     # the topic contract, CDR, parameter specs, exit codes, spinning: the ground floor
     'fjr_msgs_py': frozenset(),
+    # Numba tooling: lazily compiled kernels, the upkeep of their caches (a ground floor too)
+    'fjr_jit': frozenset(),
     # the robot: parameter declaration and typed parameters, URDF, kinematics, sensors
-    'fjr_robot': frozenset({'fjr_msgs_py'}),
+    'fjr_robot': frozenset({'fjr_jit', 'fjr_msgs_py'}),
     # the hardware interface of the controller manager
-    'fjr_hardware': frozenset({'fjr_msgs_py'}),
+    'fjr_hardware': frozenset({'fjr_jit', 'fjr_msgs_py'}),
     # the control laws, trajectories and their nodes: never the plant (PLANT_FREE)
-    'fjr_controller': frozenset({'fjr_msgs_py', 'fjr_hardware'}),
+    'fjr_controller': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_hardware'}),
     # the simulated plant: model, integrator, its node and its hardware plugin
-    'fjr_plant': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware'}),
+    'fjr_plant': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_robot', 'fjr_hardware'}),
     # the controller manager (it knows the plant's divergence error and exit codes)
-    'fjr_manager': frozenset({'fjr_msgs_py', 'fjr_hardware', 'fjr_controller', 'fjr_plant'}),
+    'fjr_manager': frozenset(
+        {'fjr_jit', 'fjr_msgs_py', 'fjr_hardware', 'fjr_controller', 'fjr_plant'}
+    ),
     # recording and the bag format
-    'fjr_bag': frozenset({'fjr_msgs_py', 'fjr_robot'}),
+    'fjr_bag': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_robot'}),
     # scenarios, the offline simulator, metrics and claims
-    'fjr_sim': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware', 'fjr_controller',
-                          'fjr_plant', 'fjr_manager', 'fjr_bag'}),
+    'fjr_sim': frozenset(
+        {
+            'fjr_jit',
+            'fjr_msgs_py',
+            'fjr_robot',
+            'fjr_hardware',
+            'fjr_controller',
+            'fjr_plant',
+            'fjr_manager',
+            'fjr_bag',
+        }
+    ),
     # sweeps, tuning, readiness: studies of offline runs
-    'fjr_study': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware', 'fjr_controller',
-                            'fjr_plant', 'fjr_manager', 'fjr_bag', 'fjr_sim'}),
+    'fjr_study': frozenset(
+        {
+            'fjr_jit',
+            'fjr_msgs_py',
+            'fjr_robot',
+            'fjr_hardware',
+            'fjr_controller',
+            'fjr_plant',
+            'fjr_manager',
+            'fjr_bag',
+            'fjr_sim',
+        }
+    ),
     # reports, figures, comparisons and exports of recorded runs and studies
-    'fjr_report': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware', 'fjr_controller',
-                             'fjr_plant', 'fjr_manager', 'fjr_bag', 'fjr_sim', 'fjr_study'}),
+    'fjr_report': frozenset(
+        {
+            'fjr_jit',
+            'fjr_msgs_py',
+            'fjr_robot',
+            'fjr_hardware',
+            'fjr_controller',
+            'fjr_plant',
+            'fjr_manager',
+            'fjr_bag',
+            'fjr_sim',
+            'fjr_study',
+        }
+    ),
     # the `fjr` command and process management: the top floor
-    'fjr_bringup': frozenset({'fjr_msgs_py', 'fjr_robot', 'fjr_hardware', 'fjr_controller',
-                              'fjr_plant', 'fjr_manager', 'fjr_bag', 'fjr_sim', 'fjr_study',
-                              'fjr_report'}),
+    'fjr_bringup': frozenset(
+        {
+            'fjr_jit',
+            'fjr_msgs_py',
+            'fjr_robot',
+            'fjr_hardware',
+            'fjr_controller',
+            'fjr_plant',
+            'fjr_manager',
+            'fjr_bag',
+            'fjr_sim',
+            'fjr_study',
+            'fjr_report',
+        }
+    ),
 }
 
 #: No package holds more lines than this (``cat PKG/*.py | wc -l``): a room a reader can see.
@@ -113,14 +162,19 @@ def import_edges(root: Path) -> list[Edge]:
                 base = node.module or ''
                 if node.level:
                     anchor = package.split('.')
-                    anchor = anchor[:len(anchor) - (node.level - 1)]
+                    anchor = anchor[: len(anchor) - (node.level - 1)]
                     base = '.'.join(anchor + ([base] if base else []))
                 # `from a.b import c` imports the module a.b.c when there is one.
-                targets = [f'{base}.{alias.name}' if f'{base}.{alias.name}' in modules
-                           else base for alias in node.names]
+                targets = [
+                    f'{base}.{alias.name}' if f'{base}.{alias.name}' in modules else base
+                    for alias in node.names
+                ]
             for target in targets:
-                edges.extend(Edge(source, t, rel, node.lineno)
-                             for t in _with_packages(target, modules) if t != source)
+                edges.extend(
+                    Edge(source, t, rel, node.lineno)
+                    for t in _with_packages(target, modules)
+                    if t != source
+                )
     return edges
 
 
@@ -184,8 +238,9 @@ def package_lines(root: Path) -> dict[str, int]:
     """Lines of each top-level ``fjr_*`` package under ``root`` (as ``cat PKG/*.py | wc -l``)."""
     lines: dict[str, int] = {}
     for init in sorted(root.glob('fjr_*/__init__.py')):
-        lines[init.parent.name] = sum(path.read_bytes().count(b'\n')
-                                      for path in init.parent.rglob('*.py'))
+        lines[init.parent.name] = sum(
+            path.read_bytes().count(b'\n') for path in init.parent.rglob('*.py')
+        )
     return lines
 
 
@@ -196,7 +251,8 @@ def test_the_graph_covers_every_package():
     sources = {e.source.partition('.')[0] for e in EDGES}
     assert {'fjr_plant', 'fjr_controller', 'fjr_msgs_py', 'fjr_bringup'} <= sources
     assert {p.parent.name for p in ROOT.glob('fjr_*/__init__.py')} == {
-        m.partition('.')[0] for m in package_modules(ROOT)}
+        m.partition('.')[0] for m in package_modules(ROOT)
+    }
 
 
 def test_package_code_has_no_import_circle():
@@ -224,7 +280,8 @@ def test_each_package_imports_only_the_floors_below_it():
 def test_no_package_exceeds_the_line_budget(package):
     lines = package_lines(ROOT)[package]
     assert lines <= MAX_PACKAGE_LINES, (
-        f'{package} holds {lines} lines (> {MAX_PACKAGE_LINES}): split it by concern')
+        f'{package} holds {lines} lines (> {MAX_PACKAGE_LINES}): split it by concern'
+    )
 
 
 @pytest.mark.parametrize('package', PLANT_FREE)
@@ -238,12 +295,15 @@ def test_controller_side_never_reaches_the_plant_statically(package, plant):
 
 def test_controller_side_never_imports_the_plant():
     # at run time too: an import made by name (importlib) escapes the graph above
-    code = ('import sys, fjr_controller.node, fjr_controller.trajectory_node, '
-            'fjr_controller.law, fjr_controller.trajectory, fjr_hardware.interface; '
-            f'bad = [m for m in sys.modules if m.startswith({PLANT_PACKAGES!r})]; '
-            'print(bad); sys.exit(1 if bad else 0)')
-    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                          timeout=120, cwd=ROOT)
+    code = (
+        'import sys, fjr_controller.node, fjr_controller.trajectory_node, '
+        'fjr_controller.law, fjr_controller.trajectory, fjr_hardware.interface; '
+        f'bad = [m for m in sys.modules if m.startswith({PLANT_PACKAGES!r})]; '
+        'print(bad); sys.exit(1 if bad else 0)'
+    )
+    proc = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, timeout=120, cwd=ROOT
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
@@ -255,47 +315,61 @@ def _plant(tmp_path: Path, files: dict[str, str]) -> list[Edge]:
 
 
 def test_a_planted_circle_is_found_and_named(tmp_path):
-    edges = _plant(tmp_path, {
-        'fjr_a/__init__.py': '',
-        'fjr_a/low.py': 'def f():\n    from . import high\n',  # function level, relative
-        'fjr_a/high.py': 'from fjr_a.mid import x\n',
-        'fjr_a/mid.py': 'from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n'
-                        '    import fjr_a.low\n',
-        'fjr_b/__init__.py': 'import fjr_a.low\n',
-    })
+    edges = _plant(
+        tmp_path,
+        {
+            'fjr_a/__init__.py': '',
+            'fjr_a/low.py': 'def f():\n    from . import high\n',  # function level, relative
+            'fjr_a/high.py': 'from fjr_a.mid import x\n',
+            'fjr_a/mid.py': 'from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n'
+            '    import fjr_a.low\n',
+            'fjr_b/__init__.py': 'import fjr_a.low\n',
+        },
+    )
     cycle = find_cycle(edges)
     assert {(e.source, e.target) for e in cycle} == {
-        ('fjr_a.low', 'fjr_a.high'), ('fjr_a.high', 'fjr_a.mid'), ('fjr_a.mid', 'fjr_a.low')}
+        ('fjr_a.low', 'fjr_a.high'),
+        ('fjr_a.high', 'fjr_a.mid'),
+        ('fjr_a.mid', 'fjr_a.low'),
+    }
     assert all(a.target == b.source for a, b in zip(cycle, cycle[1:] + cycle[:1]))
     assert 'fjr_a/low.py:2' in describe(cycle)
     assert find_cycle([e for e in edges if e.source != 'fjr_a.mid']) == []
 
 
 def test_a_planted_plant_import_is_found(tmp_path):
-    edges = _plant(tmp_path, {
-        'fjr_plant/__init__.py': '',
-        'fjr_plant/core.py': '',
-        'fjr_msgs_py/__init__.py': '',
-        'fjr_msgs_py/util.py': 'def f():\n    from fjr_plant import core\n',
-        'fjr_controller/__init__.py': '',
-        'fjr_controller/law.py': 'from fjr_msgs_py.util import f\n',
-    })
+    edges = _plant(
+        tmp_path,
+        {
+            'fjr_plant/__init__.py': '',
+            'fjr_plant/core.py': '',
+            'fjr_msgs_py/__init__.py': '',
+            'fjr_msgs_py/util.py': 'def f():\n    from fjr_plant import core\n',
+            'fjr_controller/__init__.py': '',
+            'fjr_controller/law.py': 'from fjr_msgs_py.util import f\n',
+        },
+    )
     chain = chain_between(edges, 'fjr_controller.law', 'fjr_plant')
     assert [e.target for e in chain][-1].startswith('fjr_plant')
     assert chain[0].source == 'fjr_controller.law'
 
 
 def test_a_planted_wrong_way_import_and_a_big_package_are_found(tmp_path):
-    edges = _plant(tmp_path, {
-        'fjr_low/__init__.py': '',
-        'fjr_low/util.py': 'def f():\n    from fjr_top.cli import main\n',  # runs back up
-        'fjr_top/__init__.py': '',
-        'fjr_top/cli.py': 'from fjr_low.util import f\n' + 'x = 1\n' * 20,
-    })
+    edges = _plant(
+        tmp_path,
+        {
+            'fjr_low/__init__.py': '',
+            'fjr_low/util.py': 'def f():\n    from fjr_top.cli import main\n',  # runs back up
+            'fjr_top/__init__.py': '',
+            'fjr_top/cli.py': 'from fjr_low.util import f\n' + 'x = 1\n' * 20,
+        },
+    )
     layers = {'fjr_low': frozenset(), 'fjr_top': frozenset({'fjr_low'})}
     bad = layer_violations(edges, layers)
-    assert [(e.source, e.target) for e in bad] == [('fjr_low.util', 'fjr_top'),
-                                                   ('fjr_low.util', 'fjr_top.cli')]
+    assert [(e.source, e.target) for e in bad] == [
+        ('fjr_low.util', 'fjr_top'),
+        ('fjr_low.util', 'fjr_top.cli'),
+    ]
     assert 'fjr_low/util.py:2' in describe(bad)
     assert layer_violations([e for e in edges if e.source != 'fjr_low.util'], layers) == []
     assert package_lines(tmp_path) == {'fjr_low': 2, 'fjr_top': 21}

@@ -1,10 +1,10 @@
-"""The numba kernel cache follows the sources of every kernel module (fjr_msgs_py/kernel_cache)."""
+"""The numba kernel cache follows the sources of every kernel module (fjr_jit/kernel_cache)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from fjr_msgs_py.kernel_cache import KERNEL_SOURCES, purge_stale_kernels
+from fjr_jit.kernel_cache import KERNEL_SOURCES, purge_stale_kernels
 
 
 def _tree(root: Path) -> list[Path]:

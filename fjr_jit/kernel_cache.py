@@ -59,7 +59,7 @@ def purge_stale_kernels(root: Path = _ROOT) -> bool:
     if _checked and root == _ROOT:
         return False
     _checked = root == _ROOT
-    cache = root / 'fjr_msgs_py' / '__pycache__'
+    cache = root / 'fjr_jit' / '__pycache__'
     digest = kernel_digest(root)
     try:
         cache.mkdir(parents=True, exist_ok=True)

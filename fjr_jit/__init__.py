@@ -1,0 +1,1 @@
+"""Numba tooling of fjr: lazily compiled kernels and the upkeep of their caches."""
