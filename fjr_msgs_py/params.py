@@ -1,9 +1,17 @@
-"""ROS-free parameter specifications, declared by the nodes with full descriptors."""
+"""ROS-free parameter specifications, declared by the nodes with full descriptors.
+
+A node declares its parameters once, as a list of :class:`ParamSpec`; the ROS descriptors,
+``--help``, the docs tables (:func:`spec_table`) and a typed, frozen struct
+(:class:`ParamStruct`, one generated class per list: :mod:`fjr_msgs_py.params_gen`) come
+from it.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, KW_ONLY
-from typing import Any, Mapping
+from dataclasses import dataclass, fields, KW_ONLY
+from typing import Any, ClassVar, Mapping, Self
+
+import numpy as np
 
 #: Parameter types understood by :class:`ParamSpec`.
 TYPES = ('bool', 'int', 'double', 'string', 'double_array', 'string_array')
@@ -89,3 +97,183 @@ def node_help(executable: str, summary: str, specs: list[ParamSpec] | None,
               'ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_DOMAIN_ID yourself when you start it by '
               'hand.']
     return '\n'.join(lines)
+
+
+# -- typed, frozen parameter structs (what generate_parameter_library gives C++ nodes) ------
+
+
+class ParamError(ValueError):
+    """A parameter value its declaration does not allow; the message starts with its name."""
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
+
+
+def _in_range(spec: ParamSpec, value: float) -> None:
+    if spec.min is not None and value < spec.min:
+        raise ParamError(f'{spec.name}: {value!r} is below the minimum {spec.min}')
+    if spec.max is not None and value > spec.max:
+        raise ParamError(f'{spec.name}: {value!r} is above the maximum {spec.max}')
+
+
+def _sequence(spec: ParamSpec, value: Any) -> tuple[Any, ...]:
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple, np.ndarray)):
+        raise ParamError(f'{spec.name}: expected a list ({spec.type}), got {value!r}')
+    return tuple(value.tolist() if isinstance(value, np.ndarray) else value)
+
+
+def check_value(spec: ParamSpec, value: Any) -> Any:
+    """The value of ``spec`` that ``value`` gives, checked against its type and range.
+
+    Parameters
+    ----------
+    spec : ParamSpec
+    value : object
+        As a params file or rclpy gives it; None means not set (the default, None for an
+        optional parameter without one).
+
+    Returns
+    -------
+    object
+        bool, int, float or str; a tuple of float or of str for the array types.
+
+    Raises
+    ------
+    ParamError
+        ``'<name>: <reason>'``: required but not set, the wrong type, out of range.
+    """
+    if value is None:
+        if spec.default is None and not spec.optional:
+            raise ParamError(f'{spec.name}: missing parameter (required: {spec.description})')
+        return None if spec.default is None else check_value(spec, spec.default)
+    kind = spec.type
+    if kind == 'bool':
+        if not isinstance(value, (bool, np.bool_)):
+            raise ParamError(f'{spec.name}: expected true or false, got {value!r}')
+        return bool(value)
+    if kind == 'string':
+        if not isinstance(value, str):
+            raise ParamError(f'{spec.name}: expected a string, got {value!r}')
+        return value
+    if kind == 'string_array':
+        items = _sequence(spec, value)
+        if not all(isinstance(v, str) for v in items):
+            raise ParamError(f'{spec.name}: expected a list of strings, got {value!r}')
+        return items
+    if kind == 'int':
+        if not _is_number(value) or not float(value).is_integer():
+            raise ParamError(f'{spec.name}: expected an integer, got {value!r}')
+        if isinstance(value, (float, np.floating)):
+            raise ParamError(f'{spec.name}: expected an integer, got {value!r}')
+        _in_range(spec, int(value))
+        return int(value)
+    if kind == 'double':
+        if not _is_number(value):
+            raise ParamError(f'{spec.name}: expected a number, got {value!r}')
+        _in_range(spec, float(value))
+        return float(value)
+    items = _sequence(spec, value)  # double_array
+    if not all(_is_number(v) for v in items):
+        raise ParamError(f'{spec.name}: expected a list of numbers, got {value!r}')
+    out = tuple(float(v) for v in items)
+    for v in out:
+        _in_range(spec, v)
+    return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class ParamGroup:
+    """The parameters under one dotted prefix (``lockstep.*``), as attributes.
+
+    Generated subclasses (:mod:`fjr_msgs_py.params_gen`) have one field per parameter (the
+    last part of its name) and one per nested group (listed in ``_GROUPS``).
+    """
+
+    _GROUPS: ClassVar[dict[str, type[ParamGroup]]] = {}
+
+    @classmethod
+    def _build(cls, flat: Mapping[str, Any], prefix: str) -> Any:
+        kwargs: dict[str, Any] = {}
+        for f in fields(cls):
+            group = cls._GROUPS.get(f.name)
+            kwargs[f.name] = (group._build(flat, f'{prefix}{f.name}.') if group is not None
+                              else flat[prefix + f.name])
+        return cls(**kwargs)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ParamStruct(ParamGroup):
+    """A node's parameters: typed, frozen, nested by the dotted names, built from its specs.
+
+    A generated subclass per spec list (``python -m fjr_msgs_py.params_gen``) names the
+    fields and their types; build one with :meth:`from_values`, never field by field (that
+    skips the validation). ``p.lockstep.command_timeout_s`` is ``lockstep.command_timeout_s``;
+    an array parameter is a tuple.
+    """
+
+    SPECS: ClassVar[tuple[ParamSpec, ...]] = ()
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any], *, strict: bool = True) -> Self:
+        """The struct of ``values`` (ROS name -> value), the declared defaults for the rest.
+
+        Parameters
+        ----------
+        values : mapping
+            As :func:`fjr_msgs_py.ros_params.declare_specs` or a params file's node block
+            gives them; a value None counts as not set.
+        strict : bool
+            A name that is not declared is an error (False: ignored).
+
+        Raises
+        ------
+        ParamError
+            Naming the first parameter that is missing, of the wrong type, out of range, or
+            (strict) unknown.
+        """
+        if strict:
+            unknown = sorted(set(values) - {s.name for s in cls.SPECS})
+            if unknown:
+                raise ParamError(f'{unknown[0]}: unknown parameter (declared: '
+                                 f'{", ".join(s.name for s in cls.SPECS)})')
+        flat = {s.name: check_value(s, values.get(s.name)) for s in cls.SPECS}
+        built: Self = cls._build(flat, '')
+        return built
+
+    def get(self, name: str) -> Any:
+        """The value of parameter ``name`` (a dotted ROS name; for generic code)."""
+        node: Any = self
+        for part in name.split('.'):
+            node = getattr(node, part)
+        return node
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{ROS name: value}`` of every declared parameter (arrays as lists, unset: None)."""
+        out: dict[str, Any] = {}
+        for s in self.SPECS:
+            value = self.get(s.name)
+            out[s.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def replace(self, **changes: Any) -> Self:
+        """A new struct with ``changes`` (ROS names, ``**{'a.b': v}``), validated as a whole.
+
+        What a node's on-set callback calls for a live change: the struct it holds is only
+        replaced if every new value is valid.
+
+        Raises
+        ------
+        ParamError
+            Naming the parameter: unknown, of the wrong type or out of range.
+        """
+        return self.from_values({**self.to_dict(), **changes})
+
+    @classmethod
+    def spec(cls, name: str) -> ParamSpec:
+        """The declaration of parameter ``name``."""
+        for s in cls.SPECS:
+            if s.name == name:
+                return s
+        raise KeyError(name)
