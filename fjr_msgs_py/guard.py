@@ -26,7 +26,8 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_msgs_py.params import ParamSpec
+from fjr_msgs_py.guard_gen import GuardParams
+from fjr_msgs_py.guard_params import GUARD_SPECS  # noqa: F401 - re-exported
 
 #: Values of the ``foreign_publishers`` parameter.
 FOREIGN_POLICIES: tuple[str, ...] = ('stop', 'warn')
@@ -36,28 +37,6 @@ EXIT_FOREIGN_PUBLISHER = ExitCode.FOREIGN_PUBLISHER
 FINAL_REPORT_ACK_S = 5.0
 #: The name rmw gives an endpoint whose node is not discovered yet.
 UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
-#: Default node names of the graph's publishers.
-DEFAULT_STATES_PUBLISHER = 'plant'
-DEFAULT_REFERENCE_PUBLISHER = 'trajectory'
-DEFAULT_COMMAND_PUBLISHER = '{joint}_controller'
-
-#: The parameters every node that consumes contract topics declares.
-GUARD_SPECS: list[ParamSpec] = [
-    ParamSpec('foreign_publishers', 'string', 'what a publisher of a node other than the '
-              'expected one on a consumed topic does: stop (report and end the run) or warn '
-              '(report and go on)', default='stop'),
-    ParamSpec('foreign_publishers_check_period_s', 'double', 'period of the check of the ROS '
-              'graph for foreign publishers [s, steady clock]', default=0.5, min=0.01, max=60.0),
-    ParamSpec('expected_publishers.states', 'string', 'node that publishes /joint_states and '
-              '/clock (the plant, or a hardware driver)', default=DEFAULT_STATES_PUBLISHER),
-    ParamSpec('expected_publishers.reference', 'string', 'node that publishes /reference',
-              default=DEFAULT_REFERENCE_PUBLISHER),
-    ParamSpec('expected_publishers.commands', 'string', 'node that publishes '
-              "/<joint>/voltage_command and /<joint>/controller_state; '{joint}' is replaced "
-              'by the joint name', default=DEFAULT_COMMAND_PUBLISHER),
-]
-
-
 @dataclass(frozen=True)
 class ForeignPublisher:
     """A publisher on a consumed topic that the graph does not expect."""
@@ -82,15 +61,21 @@ def _matches(allowed: str, namespace: str, name: str) -> bool:
     return name == allowed
 
 
+#: The guard parameters' names, by attribute.
+_N = GuardParams.names()
+#: Key of the foreign publishers found in a node's ERROR diagnostics (the parameter's name).
+FOREIGN_KEY = str(_N.foreign_publishers)
+
+
 def check_policy(value: str) -> str:
     """The ``foreign_publishers`` value, or ValueError naming the choices."""
     if value not in FOREIGN_POLICIES:
-        raise ValueError(f"foreign_publishers: must be one of {', '.join(FOREIGN_POLICIES)}, "
-                         f'got {value!r}')
+        raise ValueError(f"{_N.foreign_publishers}: must be one of "
+                         f"{', '.join(FOREIGN_POLICIES)}, got {value!r}")
     return value
 
 
-def expected_from_params(p: Mapping[str, Any], joint_names: Sequence[str],
+def expected_from_params(p: GuardParams, joint_names: Sequence[str],
                          topics: Mapping[str, str]) -> dict[str, list[str]]:
     """Topic -> allowed publisher names, from the ``expected_publishers.*`` parameters.
 
@@ -100,12 +85,12 @@ def expected_from_params(p: Mapping[str, Any], joint_names: Sequence[str],
     out: dict[str, list[str]] = {}
     for topic, role in topics.items():
         if role == 'states':
-            out[topic] = [str(p['expected_publishers.states'])]
+            out[topic] = [p.expected_publishers.states]
         elif role == 'reference':
-            out[topic] = [str(p['expected_publishers.reference'])]
+            out[topic] = [p.expected_publishers.reference]
         elif role.startswith('command:'):
             joint = role.split(':', 1)[1]
-            out[topic] = [str(p['expected_publishers.commands']).replace('{joint}', joint)]
+            out[topic] = [p.expected_publishers.commands.replace('{joint}', joint)]
         else:
             raise ValueError(f'unknown publisher role {role!r} for {topic}')
     return out
@@ -217,7 +202,7 @@ def report_foreign(node: Any, found: list[ForeignPublisher], policy: str, hardwa
                else 'going on (foreign_publishers = warn)'))
     node.pub_diag.publish(diagnostic_array(
         node.get_clock().now().to_msg(), node.get_name(), DiagnosticStatus.ERROR, what,
-        hardware_id, {'foreign_publishers': PublisherGuard.describe(node.guard.foreign)}))
+        hardware_id, {FOREIGN_KEY: PublisherGuard.describe(node.guard.foreign)}))
     if not stop:
         return None
     if wait:

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from fjr_msgs_py.guard import GUARD_SPECS
+from fjr_msgs_py.guard_params import GUARD_SPECS
 from fjr_msgs_py.params import ParamGroup, ParamSpec, ParamStruct
 
 

@@ -9,7 +9,7 @@ from it.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, KW_ONLY
-from typing import Any, ClassVar, Mapping, Self
+from typing import Any, Callable, ClassVar, Mapping, Self
 
 import numpy as np
 
@@ -38,6 +38,8 @@ class ParamSpec:
         True where a live change is unsafe.
     optional : bool
         With no default: the parameter may stay unset (its value is then None).
+    choices : tuple of str or None
+        The values a ``string`` parameter may take (checked by :func:`check_value`).
     """
 
     name: str
@@ -49,10 +51,15 @@ class ParamSpec:
     max: float | None = None
     read_only: bool = True
     optional: bool = False
+    choices: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.type not in TYPES:
             raise ValueError(f'{self.name}: unknown parameter type {self.type!r}')
+        if self.choices is not None and (self.type != 'string' or (
+                self.default is not None and self.default not in self.choices)):
+            raise ValueError(f'{self.name}: choices need a string parameter whose default is '
+                             'one of them')
 
 
 def spec_table(specs: list[ParamSpec]) -> str:
@@ -113,9 +120,9 @@ def _is_number(value: Any) -> bool:
 
 def _in_range(spec: ParamSpec, value: float) -> None:
     if spec.min is not None and value < spec.min:
-        raise ParamError(f'{spec.name}: {value!r} is below the minimum {spec.min}')
+        raise ParamError(f'{spec.name}: must be >= {spec.min}, got {value!r}')
     if spec.max is not None and value > spec.max:
-        raise ParamError(f'{spec.name}: {value!r} is above the maximum {spec.max}')
+        raise ParamError(f'{spec.name}: must be <= {spec.max}, got {value!r}')
 
 
 def _sequence(spec: ParamSpec, value: Any) -> tuple[Any, ...]:
@@ -156,6 +163,9 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
     if kind == 'string':
         if not isinstance(value, str):
             raise ParamError(f'{spec.name}: expected a string, got {value!r}')
+        if spec.choices is not None and value not in spec.choices:
+            raise ParamError(f'{spec.name}: must be one of {", ".join(spec.choices)}, '
+                             f'got {value!r}')
         return value
     if kind == 'string_array':
         items = _sequence(spec, value)
@@ -201,6 +211,10 @@ class ParamGroup:
             kwargs[f.name] = (group._build(flat, f'{prefix}{f.name}.') if group is not None
                               else flat[prefix + f.name])
         return cls(**kwargs)
+
+
+#: :meth:`ParamStruct.names` of each struct class (built once).
+_NAMES: dict[type, Any] = {}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -269,6 +283,33 @@ class ParamStruct(ParamGroup):
             Naming the parameter: unknown, of the wrong type or out of range.
         """
         return self.from_values({**self.to_dict(), **changes})
+
+    @classmethod
+    def names(cls) -> Self:
+        """The struct whose every parameter holds its own ROS name (a ``str``, whatever the type).
+
+        For code that needs a parameter's name as text (an error message, a params-file key):
+        ``PlantNodeParams.names().motor.resistance_ohm == 'motor.resistance_ohm'``, checked by
+        mypy as an attribute path instead of a string literal. See also :meth:`name`.
+        """
+        cached = _NAMES.get(cls)
+        if cached is None:
+            cached = _NAMES[cls] = cls._build({s.name: s.name for s in cls.SPECS}, '')
+        return cached
+
+    @classmethod
+    def name(cls, path: Callable[[Self], object]) -> str:
+        """The ROS name of the parameter ``path`` reads: ``name(lambda p: p.lockstep.x)``."""
+        return str(path(cls.names()))
+
+    @classmethod
+    def group_names(cls, group: ParamGroup) -> tuple[str, ...]:
+        """The ROS names of every parameter in ``group`` (a group of :meth:`names`)."""
+        out: list[str] = []
+        for f in fields(group):
+            value = getattr(group, f.name)
+            out += cls.group_names(value) if isinstance(value, ParamGroup) else [str(value)]
+        return tuple(out)
 
     @classmethod
     def spec(cls, name: str) -> ParamSpec:

@@ -36,7 +36,7 @@ class Target:
 
 #: Every generated struct, base classes first (the guard's, which others contain).
 TARGETS: tuple[Target, ...] = (
-    Target('GuardParams', 'fjr_msgs_py.guard:GUARD_SPECS', 'fjr_msgs_py/guard_gen.py'),
+    Target('GuardParams', 'fjr_msgs_py.guard_params:GUARD_SPECS', 'fjr_msgs_py/guard_gen.py'),
     Target('PlantNodeParams', 'fjr_plant.node_params:PLANT_SPECS',
            'fjr_plant/node_params_gen.py'),
     Target('ControllerNodeParams', 'fjr_controller.node_params:CONTROLLER_SPECS',

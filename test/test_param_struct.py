@@ -33,7 +33,7 @@ def _value(spec: ParamSpec) -> st.SearchStrategy[Any]:
         'double': floats | st.integers(int(math.ceil(lo)), int(math.floor(min(hi, 1e6)))),
         'double_array': st.lists(floats, max_size=4),
         'string_array': st.lists(st.text(max_size=5), max_size=4)}
-    value = strategies[spec.type]
+    value = strategies[spec.type] if spec.choices is None else st.sampled_from(spec.choices)
     if spec.default is not None or spec.optional:
         return st.none() | value
     return value
@@ -106,7 +106,7 @@ def test_attribute_access_and_replace() -> None:
     q = p.replace(**{'lockstep.command_timeout_s': 4.5})
     assert q.lockstep.command_timeout_s == 4.5 and p.lockstep.command_timeout_s == 3.0
     assert q.replace(**{'lockstep.command_timeout_s': 3.0}) == p
-    with pytest.raises(ParamError, match=r'^lockstep.command_timeout_s: .*below the minimum'):
+    with pytest.raises(ParamError, match=r'^lockstep.command_timeout_s: must be >= 0.001'):
         p.replace(**{'lockstep.command_timeout_s': 0.0})
     with pytest.raises(ParamError, match=r'^lockstep.nonsense: unknown parameter'):
         p.replace(**{'lockstep.nonsense': 1.0})
@@ -114,17 +114,19 @@ def test_attribute_access_and_replace() -> None:
 
 
 @pytest.mark.parametrize('spec, value, reason', [
-    (ParamSpec('a.b', 'double', 'x', min=0.0, max=1.0), 2.0, 'above the maximum'),
-    (ParamSpec('a.b', 'double', 'x', min=0.0, max=1.0), -1, 'below the minimum'),
+    (ParamSpec('a.b', 'double', 'x', min=0.0, max=1.0), 2.0, 'must be <='),
+    (ParamSpec('a.b', 'double', 'x', min=0.0, max=1.0), -1, 'must be >='),
     (ParamSpec('a.b', 'double', 'x'), True, 'expected a number'),
     (ParamSpec('a.b', 'double', 'x'), '1.0', 'expected a number'),
     (ParamSpec('a.b', 'int', 'x'), 1.0, 'expected an integer'),
-    (ParamSpec('a.b', 'int', 'x', default=1, max=3), 4, 'above the maximum'),
+    (ParamSpec('a.b', 'int', 'x', default=1, max=3), 4, 'must be <='),
     (ParamSpec('a.b', 'bool', 'x'), 1, 'expected true or false'),
     (ParamSpec('a.b', 'string', 'x'), 3, 'expected a string'),
+    (ParamSpec('a.b', 'string', 'x', default='u', choices=('u', 'v')), 'w',
+     "must be one of u, v, got 'w'"),
     (ParamSpec('a.b', 'double_array', 'x'), 'abc', 'expected a list'),
     (ParamSpec('a.b', 'double_array', 'x'), [1.0, 'a'], 'expected a list of numbers'),
-    (ParamSpec('a.b', 'double_array', 'x', min=0.0), [1.0, -1.0], 'below the minimum'),
+    (ParamSpec('a.b', 'double_array', 'x', min=0.0), [1.0, -1.0], 'must be >='),
     (ParamSpec('a.b', 'string_array', 'x'), ['a', 1], 'expected a list of strings'),
     (ParamSpec('a.b', 'string', 'the thing'), None, r'missing parameter \(required: the thing'),
 ])
