@@ -7,30 +7,49 @@ classes), so neither of them imports the other back.
 
 from __future__ import annotations
 
-from dataclasses import fields
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from fjr_msgs_py.params import with_defaults
+from fjr_msgs_py.params import ParamError
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.node_params import PLANT_SPECS
+from fjr_plant.node_params_gen import PlantNodeParams
 from fjr_plant.params import (_vec, ArmParams, DisturbanceParams, DivergenceBounds,
-                              GEOMETRY_PARAMETER_NAMES, MotorParams, PlantParams,
-                              ROBOT_PARAMETER_NAMES)
+                              GEOMETRY_PARAMETER_NAMES, motor_fields, MotorParams, PlantParams)
+
+_N = PlantNodeParams.names()
 
 
-def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
-    """Build :class:`~fjr_plant.params.PlantParams` from flat ROS parameter values.
+def plant_node_params(p: Mapping[str, Any] | PlantNodeParams) -> PlantNodeParams:
+    """The plant node's typed parameters of ``p``.
+
+    ``p``: the struct itself, or flat ROS values (names the plant does not declare are left
+    alone, as a ``/**`` block holds them).
+
+    Raises
+    ------
+    PlantParameterError
+        Naming the first missing parameter, or one of the wrong type or out of range.
+    """
+    if isinstance(p, PlantNodeParams):
+        return p
+    try:
+        return PlantNodeParams.from_values(p, strict=False)
+    except ParamError as exc:
+        raise PlantParameterError(str(exc)) from exc
+
+
+def plant_params_from_ros(p: Mapping[str, Any] | PlantNodeParams) -> PlantParams:
+    """Build :class:`~fjr_plant.params.PlantParams` from the plant node's parameters.
 
     Parameters
     ----------
-    p : mapping
-        Parameter name -> value, with every name of
-        :data:`~fjr_plant.params.ROBOT_PARAMETER_NAMES` (a value None counts as not set); with
-        a non-empty ``robot_description`` (URDF text) the arm and the joint names come from it
-        and the :data:`~fjr_plant.params.GEOMETRY_PARAMETER_NAMES` must not be set. Parameters
-        with a default (:data:`~fjr_plant.node_params.PLANT_DEFAULTS`) are optional.
+    p : PlantNodeParams or mapping
+        The node's struct, or flat ROS name -> value (a value None counts as not set; what
+        is not set takes its declared default). With a non-empty ``robot_description`` (URDF
+        text) the arm and the joint names come from it and the
+        :data:`~fjr_plant.params.GEOMETRY_PARAMETER_NAMES` must not be set; without one they
+        and ``joint_names`` are required.
 
     Raises
     ------
@@ -41,59 +60,62 @@ def plant_params_from_ros(p: Mapping[str, Any]) -> PlantParams:
     from fjr_plant.sensor import SensorParams
     from fjr_plant.urdf import arm_from_urdf, parse_urdf
 
-    p = with_defaults(PLANT_SPECS, p)
-    description = str(p.get('robot_description') or '')
-    given = {k for k, val in p.items() if val is not None}
+    p = plant_node_params(p)
+    description = p.robot_description
+    given = {k for k in GEOMETRY_PARAMETER_NAMES if p.get(k) is not None}
     if description:
-        clash = [k for k in GEOMETRY_PARAMETER_NAMES if k in given]
-        if clash:
-            raise PlantParameterError(
-                f'robot_description (a URDF) gives the arm: do not also set {", ".join(clash)}')
-        names, arm = arm_from_urdf(parse_urdf(description), float(p['gravity_mps2']))
-        if 'joint_names' in given and tuple(p['joint_names']) != names:
-            raise PlantParameterError(f'joint_names {list(p["joint_names"])} differ from the '
+        if given:
+            raise PlantParameterError(f'{_N.robot_description} (a URDF) gives the arm: do not '
+                                      f'also set {", ".join(sorted(given, key=_order))}')
+        names, arm = arm_from_urdf(parse_urdf(description), p.gravity_mps2)
+        if p.joint_names is not None and p.joint_names != names:
+            raise PlantParameterError(f'{_N.joint_names} {list(p.joint_names)} differ from the '
                                       f"robot description's revolute joints {list(names)}")
-        needed = [k for k in ROBOT_PARAMETER_NAMES
-                  if k not in GEOMETRY_PARAMETER_NAMES and k != 'joint_names']
     else:
-        needed = list(ROBOT_PARAMETER_NAMES)
-    missing = [k for k in needed if k not in given]
-    if missing:
-        raise PlantParameterError(f'missing robot parameter(s): {", ".join(missing)}')
-    if not description:
-        names = tuple(p['joint_names'])
+        missing = [k for k in (str(_N.joint_names), *GEOMETRY_PARAMETER_NAMES)
+                   if p.get(k) is None]
+        if missing:
+            raise PlantParameterError(f'missing robot parameter(s): {", ".join(missing)}')
+        assert p.joint_names is not None
+        names = p.joint_names
     n = len(names)
 
-    def v(name: str) -> np.ndarray:
-        return _vec(name, p[name], n)
+    def v(path: Callable[[PlantNodeParams], Any]) -> np.ndarray:
+        """The array of parameter ``path`` (named by it in an error)."""
+        return _vec(str(path(_N)), path(p), n)
 
     try:
         if not description:
             arm = ArmParams(
-                d=v('dh.d_m'), a=v('dh.a_m'), alpha=v('dh.alpha_rad'), mass=v('link.mass_kg'),
-                com=np.stack([v('link.com_x_m'), v('link.com_y_m'), v('link.com_z_m')], axis=1),
-                inertia=np.stack([v('link.ixx_kgm2'), v('link.iyy_kgm2'), v('link.izz_kgm2')],
-                                 axis=1),
-                gravity=float(p['gravity_mps2']),
+                d=v(lambda q: q.dh.d_m), a=v(lambda q: q.dh.a_m),
+                alpha=v(lambda q: q.dh.alpha_rad), mass=v(lambda q: q.link.mass_kg),
+                com=np.stack([v(lambda q: q.link.com_x_m), v(lambda q: q.link.com_y_m),
+                              v(lambda q: q.link.com_z_m)], axis=1),
+                inertia=np.stack([v(lambda q: q.link.ixx_kgm2), v(lambda q: q.link.iyy_kgm2),
+                                  v(lambda q: q.link.izz_kgm2)], axis=1),
+                gravity=p.gravity_mps2,
             )
-        motor = MotorParams(
-            R=v('motor.resistance_ohm'), L=v('motor.inductance_h'),
-            kb=v('motor.back_emf_v_s_per_rad'), km=v('motor.torque_constant_nm_per_a'),
-            J=v('motor.rotor_inertia_kgm2'), B=v('motor.rotor_damping_nm_s_per_rad'),
-            r=v('motor.gear_ratio'), k=v('joint.stiffness_nm_per_rad'),
-        )
-        disturbance = DisturbanceParams(amplitude=float(p['disturbance.amplitude_v']),
-                                        period=float(p['disturbance.period_s']),
-                                        on_time=float(p['disturbance.on_time_s']))
-        sensor = SensorParams(counts_per_rev=p['sensor.encoder_counts_per_rev'],
-                              noise_rad=float(p['sensor.noise_rad']),
-                              velocity=str(p['sensor.velocity']), seed=p['sensor.seed'])
-        bounds = DivergenceBounds(**{f.name: float(p[f'limits.{f.name}'])
-                                     for f in fields(DivergenceBounds)})
+        values, pnames = motor_fields(p.motor, p.joint), motor_fields(_N.motor, _N.joint)
+        motor = MotorParams(**{f: _vec(str(pnames[f]), values[f], n) for f in values})
+        d = p.disturbance
+        disturbance = DisturbanceParams(amplitude=d.amplitude_v, period=d.period_s,
+                                        on_time=d.on_time_s)
+        s = p.sensor
+        sensor = SensorParams(counts_per_rev=s.encoder_counts_per_rev, noise_rad=s.noise_rad,
+                              velocity=s.velocity, seed=s.seed)
+        lim = p.limits
+        bounds = DivergenceBounds(
+            theta_rad=lim.theta_rad, theta_dot_rad_per_s=lim.theta_dot_rad_per_s,
+            theta_m_rad=lim.theta_m_rad, theta_m_dot_rad_per_s=lim.theta_m_dot_rad_per_s,
+            current_a=lim.current_a)
         return PlantParams(joint_names=names, arm=arm, motor=motor, disturbance=disturbance,
-                           max_substep=float(p['integrator.max_substep_s']), sensor=sensor,
+                           max_substep=p.integrator.max_substep_s, sensor=sensor,
                            description=description, bounds=bounds)
     except (TypeError, ValueError) as exc:
         if isinstance(exc, PlantParameterError):
             raise
         raise PlantParameterError(str(exc)) from exc
+
+
+def _order(name: str) -> int:
+    return GEOMETRY_PARAMETER_NAMES.index(name)

@@ -31,18 +31,18 @@ from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterfa
                                     JointSample, param_value)
 from fjr_plant.core import PlantCore
 from fjr_plant.errors import PlantError
-from fjr_plant.node_params import PLANT_SPECS
+from fjr_plant.node_params_gen import PlantNodeParams
 from fjr_plant.from_ros import plant_params_from_ros
 from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, PlantParams
 
 #: A real-time read this fraction of a period before a grid instant still takes it.
 TICK_TOLERANCE = 1e-6
 #: The plant parameters a SimPlant takes (the model's, not the plant node's loop settings).
-SIM_PLANT_PARAMETERS: tuple[str, ...] = tuple(
-    s.name for s in PLANT_SPECS
-    if s.name.split('.')[0] in ('robot_description', 'joint_names', 'gravity_mps2', 'dh',
-                                'link', 'motor', 'joint', 'integrator', 'disturbance',
-                                'sensor', 'limits'))
+_N = PlantNodeParams.names()
+SIM_PLANT_PARAMETERS: tuple[str, ...] = (
+    str(_N.robot_description), str(_N.joint_names), str(_N.gravity_mps2),
+    *(name for group in (_N.dh, _N.link, _N.motor, _N.joint, _N.integrator, _N.disturbance,
+                         _N.sensor, _N.limits) for name in PlantNodeParams.group_names(group)))
 
 
 def sim_plant_params(info: HardwareInfo) -> PlantParams:
@@ -58,14 +58,15 @@ def sim_plant_params(info: HardwareInfo) -> PlantParams:
         raise ValueError(f'fjr/SimPlant: unknown parameter(s) {", ".join(unknown)} '
                          f'(known: {", ".join(SIM_PLANT_PARAMETERS)})')
     p = {k: param_value(v) for k, v in info.parameters.items()}
-    if 'robot_description' not in p and info.robot_description and not any(
+    urdf, joints = str(_N.robot_description), str(_N.joint_names)
+    if urdf not in p and info.robot_description and not any(
             k in p for k in GEOMETRY_PARAMETER_NAMES):
-        p['robot_description'] = info.robot_description
-    if p.get('robot_description') and not any(k.startswith('motor.') for k in p):
+        p[urdf] = info.robot_description
+    if p.get(urdf) and not any(k in p for k in PlantNodeParams.group_names(_N.motor)):
         from fjr_plant.urdf import motor_params_from_urdf, parse_urdf
-        p.update(motor_params_from_urdf(parse_urdf(p['robot_description'])))
-    if 'joint_names' not in p and not p.get('robot_description'):
-        p['joint_names'] = list(info.joint_names)
+        p.update(motor_params_from_urdf(parse_urdf(p[urdf])))
+    if joints not in p and not p.get(urdf):
+        p[joints] = list(info.joint_names)
     try:
         params = plant_params_from_ros(p)
     except PlantError as exc:

@@ -40,7 +40,8 @@ from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.estop import EmergencyStop
 from fjr_plant.urdf import to_urdf
 from fjr_msgs_py.guard import (check_policy, EXIT_FOREIGN_PUBLISHER, expected_from_params,
-                              ForeignPublisher, PublisherGuard, watch)
+                              FINAL_REPORT_ACK_S, FOREIGN_KEY, ForeignPublisher,
+                              PublisherGuard, watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
@@ -49,7 +50,8 @@ from fjr_plant.core import PlantCore
 from fjr_plant.errors import (EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY, PlantDivergedError,
                               PlantError)
 from fjr_plant.node_params import PLANT_SPECS
-from fjr_plant.from_ros import plant_params_from_ros
+from fjr_plant.from_ros import plant_node_params, plant_params_from_ros
+from fjr_plant.node_params_gen import PlantNodeParams
 
 #: Wall period [s] of the watchdog (start-up wait, lockstep retransmission and timeout).
 WATCHDOG_PERIOD_S = 0.01
@@ -57,8 +59,6 @@ WATCHDOG_PERIOD_S = 0.01
 PENDING_SAMPLES = 1000
 #: Real time: a tick this fraction of a period early still takes its sample (float rounding).
 TICK_TOLERANCE = 1e-6
-#: Wall time [s] the final diagnostics may take to be acknowledged before the node exits.
-FINAL_REPORT_ACK_S = 2.0
 
 
 class RunFinished(Exception):
@@ -85,23 +85,26 @@ class PlantNode(Node):
         # declare_specs sees what the params file sets as declared parameters
         super().__init__('plant',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
-        p = declare_specs(self, PLANT_SPECS)
-        if p['mode'] not in MODES:
+        try:
+            p = plant_node_params(declare_specs(self, PLANT_SPECS))
+        except PlantError as exc:
+            raise ParameterStartupError(str(exc)) from exc
+        if p.mode not in MODES:
             raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
         try:
             self.params = plant_params_from_ros(p)
-            self.core = PlantCore(self.params, p['control_period_s'])
+            self.core = PlantCore(self.params, p.control_period_s)
         except PlantError as exc:
             raise ParameterStartupError(str(exc)) from exc
-        self.mode: str = p['mode']
+        self.mode: str = p.mode
         try:
-            self.foreign_policy = check_policy(p['foreign_publishers'])
+            self.foreign_policy = check_policy(p.foreign_publishers)
         except ValueError as exc:
             raise ParameterStartupError(str(exc)) from exc
         self.names = list(self.params.joint_names)
-        self.eps: float = p['control_period_s']
+        self.eps: float = p.control_period_s
         self.period_ns = period_ns(self.eps)
-        self.n_steps = round(p['duration_s'] / self.eps) if p['duration_s'] > 0 else 0
+        self.n_steps = round(p.duration_s / self.eps) if p.duration_s > 0 else 0
         self.p = p
 
         self.pub_state = self.create_publisher(JointState, JOINT_STATES,
@@ -140,10 +143,10 @@ class PlantNode(Node):
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=steady)
         self.guard = PublisherGuard(self, expected_from_params(
             p, self.names, {command_topic(j): f'command:{j}' for j in self.names}))
-        self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
+        self._guard_timer = watch(self, self.guard, p.foreign_publishers_check_period_s,
                                   self.on_foreign)
-        if self.mode == 'realtime' and p['realtime.priority'] > 0:
-            self.get_logger().info(realtime_priority(priority=p['realtime.priority']))
+        if self.mode == 'realtime' and p.realtime.priority > 0:
+            self.get_logger().info(realtime_priority(priority=p.realtime.priority))
         self.get_logger().info(
             f'{self.mode} plant, {len(self.names)} joints, ε = {self.eps} s, '
             f'{self.core.kernel.substeps(self.eps)} RK4 substeps, '
@@ -212,7 +215,7 @@ class PlantNode(Node):
     def progress(self) -> None:
         """Progress and timing on ``/diagnostics`` and the log, every progress period."""
         now = time.monotonic()
-        if now - self._last_progress < self.p['progress_period_s']:
+        if now - self._last_progress < self.p.progress_period_s:
             return
         self._last_progress = now
         extra = self.loop.stats(final=False)
@@ -239,7 +242,7 @@ class PlantNode(Node):
         next step.
         """
         what = f'foreign publisher(s): {PublisherGuard.describe(found)}'
-        extra = {'foreign_publishers': PublisherGuard.describe(self.guard.foreign)}
+        extra = {FOREIGN_KEY: PublisherGuard.describe(self.guard.foreign)}
         if self.foreign_policy == 'warn' or self.finished is not None:
             self.diagnostics(DiagnosticStatus.ERROR, what + ' (foreign_publishers = warn: '
                              'the run goes on)', extra)
@@ -262,14 +265,14 @@ class PlantNode(Node):
 
         Stops the run with exit code 5 once ``lockstep.startup_timeout_s`` has passed.
         """
-        n = self.p['lockstep.min_subscribers']
+        n = self.p.lockstep.min_subscribers
         short = self.pub_state.get_subscription_count() < n
         silent = [j for j in self.names if self.count_publishers(command_topic(j)) < 1]
         if not short and not silent:
             return True
-        if now - self.wall0 > self.p['lockstep.startup_timeout_s']:
+        if now - self.wall0 > self.p.lockstep.startup_timeout_s:
             self.finish(EXIT_NOT_READY, 'graph not ready after '
-                        f'{self.p["lockstep.startup_timeout_s"]} s: no command publisher for '
+                        f'{self.p.lockstep.startup_timeout_s} s: no command publisher for '
                         f'{silent or "-"}; '
                         f'{self.pub_state.get_subscription_count()} of {n} subscribers on '
                         f'{JOINT_STATES}', DiagnosticStatus.ERROR)
@@ -297,9 +300,9 @@ class PlantNode(Node):
             v = float(effort[0])
             if not np.isfinite(v):
                 raise ContractError(f'{command_topic(name)}: no effort value')
-            if abs(v) > self.p['limits.command_v']:
+            if abs(v) > self.p.limits.command_v:
                 raise ContractError(f'{command_topic(name)}: |v| = {abs(v):.3g} V beyond '
-                                    f"limits.command_v = {self.p['limits.command_v']:g} V")
+                                    f"limits.command_v = {self.p.limits.command_v:g} V")
         except ContractError as exc:
             self.reject(str(exc))
             return
@@ -392,15 +395,17 @@ class LockstepLoop:
         node = self.node
         # Step 0's answers include the controllers' start-up (discovery, first matching), so
         # they get the start-up allowance; every later step the command timeout.
-        limit = 'lockstep.startup_timeout_s' if node.core.k == 0 else \
-            'lockstep.command_timeout_s'
-        if now - self.step_published_at > node.p[limit]:
+        names = PlantNodeParams.names().lockstep
+        name, limit = ((names.startup_timeout_s, node.p.lockstep.startup_timeout_s)
+                       if node.core.k == 0 else
+                       (names.command_timeout_s, node.p.lockstep.command_timeout_s))
+        if now - self.step_published_at > limit:
             missing = [j for i, j in enumerate(node.names) if i not in self.commands]
             node.finish(EXIT_NO_COMMAND, f'no command from {", ".join(missing)} for step '
-                        f'{node.core.k} within {limit} = {node.p[limit]} s; stopping',
+                        f'{node.core.k} within {name} = {limit} s; stopping',
                         DiagnosticStatus.ERROR)
             return
-        if now - self.published_at > node.p['lockstep.retransmit_period_s']:
+        if now - self.published_at > node.p.lockstep.retransmit_period_s:
             # Start-up race or a sample lost under load: send the same sample again; the
             # controllers answer a repeated stamp with the same command.
             self.retransmits += 1
@@ -563,7 +568,7 @@ class RealtimeLoop:
         if k_due <= core.k:
             return
         self.tick_lateness.append(now - k_due * node.eps)
-        timeout = node.p['realtime.command_timeout_s']
+        timeout = node.p.realtime.command_timeout_s
         first = core.k
         try:
             while core.k < k_due:

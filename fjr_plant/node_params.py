@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from fjr_msgs_py.contract import MODES  # noqa: F401 - re-exported
-from fjr_msgs_py.guard import GUARD_SPECS
-from fjr_msgs_py.params import ParamSpec, with_defaults
+from fjr_msgs_py.guard_params import GUARD_SPECS
+from fjr_msgs_py.params import ParamSpec
 
 _ARR = 'double_array'
+_URDF = ' (unset with a robot_description)'
 PLANT_SPECS: list[ParamSpec] = [
     ParamSpec('robot_description', 'string', 'the arm as URDF text (links, revolute joints, '
               'inertials; fjr_plant/urdf.py); empty: the dh.* and link.* parameters give it',
@@ -17,15 +16,19 @@ PLANT_SPECS: list[ParamSpec] = [
               "robot_description: its revolute joints)", optional=True),
     ParamSpec('gravity_mps2', 'double', 'gravity magnitude along -z0 [m/s^2]',
               default=9.81, min=0.0, max=100.0),
-    *(ParamSpec(name, _ARR, f'{text} (unset with a robot_description)', optional=True)
-      for name, text in (
-          ('dh.d_m', 'DH link offsets d [m]'), ('dh.a_m', 'DH link lengths a [m]'),
-          ('dh.alpha_rad', 'DH link twists α [rad]'), ('link.mass_kg', 'link masses [kg]'),
-          ('link.com_x_m', 'CoM x in frame i [m]'), ('link.com_y_m', 'CoM y in frame i [m]'),
-          ('link.com_z_m', 'CoM z in frame i [m]'),
-          ('link.ixx_kgm2', 'principal inertia Ixx about the CoM [kg m^2]'),
-          ('link.iyy_kgm2', 'principal inertia Iyy about the CoM [kg m^2]'),
-          ('link.izz_kgm2', 'principal inertia Izz about the CoM [kg m^2]'))),
+    ParamSpec('dh.d_m', _ARR, f'DH link offsets d [m]{_URDF}', optional=True),
+    ParamSpec('dh.a_m', _ARR, f'DH link lengths a [m]{_URDF}', optional=True),
+    ParamSpec('dh.alpha_rad', _ARR, f'DH link twists α [rad]{_URDF}', optional=True),
+    ParamSpec('link.mass_kg', _ARR, f'link masses [kg]{_URDF}', optional=True),
+    ParamSpec('link.com_x_m', _ARR, f'CoM x in frame i [m]{_URDF}', optional=True),
+    ParamSpec('link.com_y_m', _ARR, f'CoM y in frame i [m]{_URDF}', optional=True),
+    ParamSpec('link.com_z_m', _ARR, f'CoM z in frame i [m]{_URDF}', optional=True),
+    ParamSpec('link.ixx_kgm2', _ARR, f'principal inertia Ixx about the CoM [kg m^2]{_URDF}',
+              optional=True),
+    ParamSpec('link.iyy_kgm2', _ARR, f'principal inertia Iyy about the CoM [kg m^2]{_URDF}',
+              optional=True),
+    ParamSpec('link.izz_kgm2', _ARR, f'principal inertia Izz about the CoM [kg m^2]{_URDF}',
+              optional=True),
     ParamSpec('motor.resistance_ohm', _ARR, 'armature resistance R [ohm]'),
     ParamSpec('motor.inductance_h', _ARR, 'armature inductance L [H]'),
     ParamSpec('motor.back_emf_v_s_per_rad', _ARR, 'back-emf constant kb [V s/rad]'),
@@ -90,7 +93,3 @@ PLANT_SPECS: list[ParamSpec] = [
               'diagnostics', default=2.0, min=0.01, max=1e4),
     *GUARD_SPECS,
 ]
-
-#: Default of every plant parameter that has one (the specs above are the one place where a
-#: default is written).
-PLANT_DEFAULTS: dict[str, Any] = with_defaults(PLANT_SPECS, {})

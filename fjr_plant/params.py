@@ -15,10 +15,15 @@ from typing import Any, TYPE_CHECKING
 import numpy as np
 
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.node_params import PLANT_DEFAULTS
+from fjr_plant.node_params_gen import (PlantNodeParams, PlantNodeParamsDisturbance,
+                                       PlantNodeParamsIntegrator, PlantNodeParamsJoint,
+                                       PlantNodeParamsLimits, PlantNodeParamsMotor)
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_plant.sensor import SensorParams
+
+#: Every plant parameter's ROS name, by attribute (for the error messages).
+_N = PlantNodeParams.names()
 
 
 def _vec(name: str, value: Any, n: int | None = None, *, positive: bool = False,
@@ -72,7 +77,7 @@ class ArmParams:
     mass: np.ndarray
     com: np.ndarray
     inertia: np.ndarray
-    gravity: float = PLANT_DEFAULTS['gravity_mps2']
+    gravity: float = PlantNodeParams.gravity_mps2
     d: np.ndarray | None = None
     a: np.ndarray | None = None
     alpha: np.ndarray | None = None
@@ -115,16 +120,16 @@ class ArmParams:
     def __post_init__(self) -> None:
         n = int(np.size(self.mass))
         if n < 1:
-            raise PlantParameterError('link.mass_kg: at least one joint is needed')
+            raise PlantParameterError(f'{_N.link.mass_kg}: at least one joint is needed')
         dh = (self.d, self.a, self.alpha)
         if all(x is not None for x in dh) == (self.frames is not None) or (
                 any(x is None for x in dh) and any(x is not None for x in dh)):
             raise PlantParameterError('arm: give either all of d, a, alpha (DH) or frames')
-        object.__setattr__(self, 'mass', _vec('link.mass_kg', self.mass, n, positive=True))
+        object.__setattr__(self, 'mass', _vec(str(_N.link.mass_kg), self.mass, n, positive=True))
         if self.frames is None:
-            object.__setattr__(self, 'd', _vec('dh.d_m', self.d, n))
-            object.__setattr__(self, 'a', _vec('dh.a_m', self.a, n))
-            object.__setattr__(self, 'alpha', _vec('dh.alpha_rad', self.alpha, n))
+            object.__setattr__(self, 'd', _vec(str(_N.dh.d_m), self.d, n))
+            object.__setattr__(self, 'a', _vec(str(_N.dh.a_m), self.a, n))
+            object.__setattr__(self, 'alpha', _vec(str(_N.dh.alpha_rad), self.alpha, n))
             c, s = np.cos(self.alpha), np.sin(self.alpha)
             frames = np.zeros((n, 4, 4))
             frames[:, 0, 0] = 1.0
@@ -162,7 +167,8 @@ class ArmParams:
         inertia.setflags(write=False)
         object.__setattr__(self, 'inertia', inertia)
         if not (math.isfinite(self.gravity) and self.gravity >= 0):
-            raise PlantParameterError(f'gravity_mps2: must be finite and >= 0, got {self.gravity}')
+            raise PlantParameterError(
+                f'{_N.gravity_mps2}: must be finite and >= 0, got {self.gravity}')
 
 
 def _transforms(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -208,17 +214,22 @@ class MotorParams:
 
     def __post_init__(self) -> None:
         n = int(np.size(self.R))
-        names = {
-            'R': ('motor.resistance_ohm', True), 'L': ('motor.inductance_h', True),
-            'kb': ('motor.back_emf_v_s_per_rad', True),
-            'km': ('motor.torque_constant_nm_per_a', True),
-            'J': ('motor.rotor_inertia_kgm2', True),
-            'B': ('motor.rotor_damping_nm_s_per_rad', False),
-            'r': ('motor.gear_ratio', True), 'k': ('joint.stiffness_nm_per_rad', True),
-        }
-        for attr, (pname, strictly) in names.items():
-            object.__setattr__(self, attr, _vec(pname, getattr(self, attr), n,
+        for attr, pname in motor_fields(_N.motor, _N.joint).items():
+            strictly = attr != 'B'  # the damping may be 0
+            object.__setattr__(self, attr, _vec(str(pname), getattr(self, attr), n,
                                                 positive=strictly, nonnegative=not strictly))
+
+
+def motor_fields(motor: PlantNodeParamsMotor, joint: PlantNodeParamsJoint) -> dict[str, Any]:
+    """``{MotorParams field: value}`` of the ``motor.*`` and ``joint.*`` parameters.
+
+    The one map between the two: from the node's struct it gives MotorParams' arguments; from
+    :meth:`PlantNodeParams.names` each field's parameter name.
+    """
+    return {'R': motor.resistance_ohm, 'L': motor.inductance_h,
+            'kb': motor.back_emf_v_s_per_rad, 'km': motor.torque_constant_nm_per_a,
+            'J': motor.rotor_inertia_kgm2, 'B': motor.rotor_damping_nm_s_per_rad,
+            'r': motor.gear_ratio, 'k': joint.stiffness_nm_per_rad}
 
 
 @dataclass(frozen=True)
@@ -234,18 +245,18 @@ class DisturbanceParams:
     on_time : float  [s], in [0, period]
     """
 
-    amplitude: float = PLANT_DEFAULTS['disturbance.amplitude_v']
-    period: float = PLANT_DEFAULTS['disturbance.period_s']
-    on_time: float = PLANT_DEFAULTS['disturbance.on_time_s']
+    amplitude: float = PlantNodeParamsDisturbance.amplitude_v
+    period: float = PlantNodeParamsDisturbance.period_s
+    on_time: float = PlantNodeParamsDisturbance.on_time_s
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.amplitude):
-            raise PlantParameterError('disturbance.amplitude_v: must be finite')
+            raise PlantParameterError(f'{_N.disturbance.amplitude_v}: must be finite')
         if not (math.isfinite(self.period) and self.period > 0):
-            raise PlantParameterError(f'disturbance.period_s: must be > 0, got {self.period}')
+            raise PlantParameterError(f'{_N.disturbance.period_s}: must be > 0, got {self.period}')
         if not (0.0 <= self.on_time <= self.period):
             raise PlantParameterError(
-                f'disturbance.on_time_s: must lie in [0, period], got {self.on_time}')
+                f'{_N.disturbance.on_time_s}: must lie in [0, period], got {self.on_time}')
 
 
 @dataclass(frozen=True)
@@ -259,17 +270,17 @@ class DivergenceBounds:
         the state vector.
     """
 
-    theta_rad: float = PLANT_DEFAULTS['limits.theta_rad']
-    theta_dot_rad_per_s: float = PLANT_DEFAULTS['limits.theta_dot_rad_per_s']
-    theta_m_rad: float = PLANT_DEFAULTS['limits.theta_m_rad']
-    theta_m_dot_rad_per_s: float = PLANT_DEFAULTS['limits.theta_m_dot_rad_per_s']
-    current_a: float = PLANT_DEFAULTS['limits.current_a']
+    theta_rad: float = PlantNodeParamsLimits.theta_rad
+    theta_dot_rad_per_s: float = PlantNodeParamsLimits.theta_dot_rad_per_s
+    theta_m_rad: float = PlantNodeParamsLimits.theta_m_rad
+    theta_m_dot_rad_per_s: float = PlantNodeParamsLimits.theta_m_dot_rad_per_s
+    current_a: float = PlantNodeParamsLimits.current_a
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if not v >= 0:  # as the limits.* specs' range: [0, ...]
-                raise PlantParameterError(f'limits.{f.name}: must be >= 0, got {v}')
+                raise PlantParameterError(f'{getattr(_N.limits, f.name)}: must be >= 0, got {v}')
 
 
 @dataclass(frozen=True)
@@ -296,7 +307,7 @@ class PlantParams:
     arm: ArmParams
     motor: MotorParams
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
-    max_substep: float = PLANT_DEFAULTS['integrator.max_substep_s']
+    max_substep: float = PlantNodeParamsIntegrator.max_substep_s
     sensor: 'SensorParams' = field(default_factory=lambda: _sensor_default())
     description: str = ''
     bounds: DivergenceBounds = field(default_factory=DivergenceBounds)
@@ -311,33 +322,24 @@ class PlantParams:
         object.__setattr__(self, 'joint_names', names)
         if len(names) != self.arm.n or self.motor.n != self.arm.n:
             raise PlantParameterError(
-                f'joint_names ({len(names)}), DH ({self.arm.n}) and motor ({self.motor.n}) '
+                f'{_N.joint_names} ({len(names)}), DH ({self.arm.n}) and motor ({self.motor.n}) '
                 'parameters must describe the same number of joints')
         if len(set(names)) != len(names) or not all(names):
-            raise PlantParameterError(f'joint_names: must be unique and non-empty, got {names}')
+            raise PlantParameterError(
+                f'{_N.joint_names}: must be unique and non-empty, got {names}')
         clash = sorted(set(names) & {f'{j}_motor' for j in names})
         if clash:
-            raise PlantParameterError(f'joint_names: {clash} would collide with the motor entries '
-                                      '<joint>_motor of /joint_states')
+            raise PlantParameterError(f'{_N.joint_names}: {clash} would collide with the motor '
+                                      'entries <joint>_motor of /joint_states')
         if not (math.isfinite(self.max_substep) and self.max_substep > 0):
             raise PlantParameterError(
-                f'integrator.max_substep_s: must be > 0, got {self.max_substep}')
+                f'{_N.integrator.max_substep_s}: must be > 0, got {self.max_substep}')
 
 
 #: Flat ROS parameter names of the arm's geometry and inertials in DH form (config/robot.yaml);
 #: a plant given ``robot_description`` (a URDF) takes these from the URDF instead.
-GEOMETRY_PARAMETER_NAMES: tuple[str, ...] = (
-    'dh.d_m', 'dh.a_m', 'dh.alpha_rad', 'link.mass_kg', 'link.com_x_m', 'link.com_y_m',
-    'link.com_z_m', 'link.ixx_kgm2', 'link.iyy_kgm2', 'link.izz_kgm2',
-)
-
-#: Flat ROS parameter names of the physical model (as in config/robot.yaml).
-ROBOT_PARAMETER_NAMES: tuple[str, ...] = (
-    'joint_names', 'gravity_mps2', *GEOMETRY_PARAMETER_NAMES, 'motor.resistance_ohm',
-    'motor.inductance_h', 'motor.back_emf_v_s_per_rad', 'motor.torque_constant_nm_per_a',
-    'motor.rotor_inertia_kgm2', 'motor.rotor_damping_nm_s_per_rad', 'motor.gear_ratio',
-    'joint.stiffness_nm_per_rad', 'integrator.max_substep_s',
-)
+GEOMETRY_PARAMETER_NAMES: tuple[str, ...] = (PlantNodeParams.group_names(_N.dh)
+                                             + PlantNodeParams.group_names(_N.link))
 
 
 def _sensor_default() -> 'SensorParams':

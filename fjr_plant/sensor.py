@@ -25,7 +25,7 @@ from numba import njit
 import numpy as np
 
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.node_params import PLANT_DEFAULTS
+from fjr_plant.node_params_gen import PlantNodeParams, PlantNodeParamsSensor
 
 VELOCITY_MODES = ('measured', 'difference')
 
@@ -46,23 +46,24 @@ class SensorParams:
         Seed of the noise, >= 0.
     """
 
-    counts_per_rev: int = PLANT_DEFAULTS['sensor.encoder_counts_per_rev']
-    noise_rad: float = PLANT_DEFAULTS['sensor.noise_rad']
-    velocity: str = PLANT_DEFAULTS['sensor.velocity']
-    seed: int = PLANT_DEFAULTS['sensor.seed']
+    counts_per_rev: int = PlantNodeParamsSensor.encoder_counts_per_rev
+    noise_rad: float = PlantNodeParamsSensor.noise_rad
+    velocity: str = PlantNodeParamsSensor.velocity
+    seed: int = PlantNodeParamsSensor.seed
 
     def __post_init__(self) -> None:
+        n = PlantNodeParams.names().sensor
         if isinstance(self.counts_per_rev, bool) or not isinstance(self.counts_per_rev, int) \
                 or self.counts_per_rev < 0:
-            raise PlantParameterError('sensor.encoder_counts_per_rev: must be an integer >= 0, '
+            raise PlantParameterError(f'{n.encoder_counts_per_rev}: must be an integer >= 0, '
                                       f'got {self.counts_per_rev!r}')
         if not (math.isfinite(self.noise_rad) and self.noise_rad >= 0):
-            raise PlantParameterError(f'sensor.noise_rad: must be >= 0, got {self.noise_rad}')
+            raise PlantParameterError(f'{n.noise_rad}: must be >= 0, got {self.noise_rad}')
         if self.velocity not in VELOCITY_MODES:
-            raise PlantParameterError(f'sensor.velocity: must be one of '
+            raise PlantParameterError(f'{n.velocity}: must be one of '
                                       f'{", ".join(VELOCITY_MODES)}, got {self.velocity!r}')
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise PlantParameterError(f'sensor.seed: must be an integer >= 0, got {self.seed!r}')
+            raise PlantParameterError(f'{n.seed}: must be an integer >= 0, got {self.seed!r}')
 
     @property
     def ideal(self) -> bool:

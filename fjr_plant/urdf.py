@@ -38,22 +38,17 @@ from numpy.typing import ArrayLike
 
 from fjr_plant.errors import UrdfError
 from fjr_plant.kinematics import link_transforms, rz
-from fjr_plant.params import ArmParams, PLANT_DEFAULTS, PlantParams
+from fjr_plant.node_params_gen import PlantNodeParams
+from fjr_plant.params import ArmParams, motor_fields, PlantParams
 
 #: Joint limits written into the URDF (the model itself has none) [rad].
 JOINT_LIMIT_RAD = math.pi
 
 #: ``<ros2_control>`` joint ``<param>`` name -> (flat plant parameter, MotorParams field).
+#: The ``<param>`` name is the plant parameter's last part (``motor.gear_ratio``: ``gear_ratio``).
 MOTOR_PARAMS: dict[str, tuple[str, str]] = {
-    'resistance_ohm': ('motor.resistance_ohm', 'R'),
-    'inductance_h': ('motor.inductance_h', 'L'),
-    'back_emf_v_s_per_rad': ('motor.back_emf_v_s_per_rad', 'kb'),
-    'torque_constant_nm_per_a': ('motor.torque_constant_nm_per_a', 'km'),
-    'rotor_inertia_kgm2': ('motor.rotor_inertia_kgm2', 'J'),
-    'rotor_damping_nm_s_per_rad': ('motor.rotor_damping_nm_s_per_rad', 'B'),
-    'gear_ratio': ('motor.gear_ratio', 'r'),
-    'stiffness_nm_per_rad': ('joint.stiffness_nm_per_rad', 'k'),
-}
+    str(flat).rpartition('.')[2]: (str(flat), field) for field, flat in motor_fields(
+        PlantNodeParams.names().motor, PlantNodeParams.names().joint).items()}
 
 _MOVABLE = ('revolute', 'continuous')
 _EZ = np.array([0.0, 0.0, 1.0])
@@ -339,7 +334,7 @@ def _combined(robot: UrdfRobot, body: dict[str, np.ndarray]) -> tuple[float, np.
     return float(mass), com, tensor
 
 
-def arm_from_urdf(robot: UrdfRobot, gravity: float = PLANT_DEFAULTS['gravity_mps2']
+def arm_from_urdf(robot: UrdfRobot, gravity: float = PlantNodeParams.gravity_mps2
                   ) -> tuple[tuple[str, ...],
                                                                       ArmParams]:
     """The fjr arm of a URDF chain (see the module docstring for the frames).
@@ -445,13 +440,15 @@ def sim_plant_hardware_params(params: PlantParams) -> dict[str, str]:
     disturbance, sensor model, divergence bounds), so that the URDF alone gives the SimPlant.
     """
     d, sp, b = params.disturbance, params.sensor, params.bounds
-    values: dict[str, Any] = {
-        'gravity_mps2': params.arm.gravity, 'integrator.max_substep_s': params.max_substep,
-        'disturbance.amplitude_v': d.amplitude, 'disturbance.period_s': d.period,
-        'disturbance.on_time_s': d.on_time,
-        'sensor.encoder_counts_per_rev': sp.counts_per_rev, 'sensor.noise_rad': sp.noise_rad,
-        'sensor.velocity': sp.velocity, 'sensor.seed': sp.seed}
-    values.update({f'limits.{f.name}': getattr(b, f.name) for f in fields(b)})
+    n = PlantNodeParams.names()
+    values: dict[str, Any] = {str(k): v for k, v in (
+        (n.gravity_mps2, params.arm.gravity), (n.integrator.max_substep_s, params.max_substep),
+        (n.disturbance.amplitude_v, d.amplitude), (n.disturbance.period_s, d.period),
+        (n.disturbance.on_time_s, d.on_time),
+        (n.sensor.encoder_counts_per_rev, sp.counts_per_rev),
+        (n.sensor.noise_rad, sp.noise_rad), (n.sensor.velocity, sp.velocity),
+        (n.sensor.seed, sp.seed))}
+    values.update({getattr(n.limits, f.name): getattr(b, f.name) for f in fields(b)})
     return {k: v if isinstance(v, str) else repr(v) for k, v in values.items()}
 
 
