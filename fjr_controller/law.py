@@ -33,7 +33,7 @@ import numpy as np
 
 from fjr_controller.jit import dispatcher, lazy_njit
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
-from fjr_controller.node_params import CONTROLLER_DEFAULTS
+from fjr_controller.node_params_gen import ControllerNodeParams, ControllerNodeParamsHw
 
 
 def finite_number(name: str, value: Any) -> float:
@@ -96,13 +96,13 @@ class VoltageLawParams:
     beta: float
     kb_hat: float
     u_max: float
-    r_hat: float = CONTROLLER_DEFAULTS['r_hat_ohm']
-    observer_bandwidth: float = CONTROLLER_DEFAULTS['hw.observer_bandwidth_rad_per_s']
-    spring_rate: float = CONTROLLER_DEFAULTS['hw.observer_spring_rate_per_s2']
-    gear_ratio: float = CONTROLLER_DEFAULTS['hw.observer_gear_ratio']
-    md_filter_tau: float = CONTROLLER_DEFAULTS['hw.md_filter_s']
-    md_filter_order: int = CONTROLLER_DEFAULTS['hw.md_filter_order']
-    latency: float = CONTROLLER_DEFAULTS['hw.latency_s']
+    r_hat: float = ControllerNodeParams.r_hat_ohm
+    observer_bandwidth: float = ControllerNodeParamsHw.observer_bandwidth_rad_per_s
+    spring_rate: float = ControllerNodeParamsHw.observer_spring_rate_per_s2
+    gear_ratio: float = ControllerNodeParamsHw.observer_gear_ratio
+    md_filter_tau: float = ControllerNodeParamsHw.md_filter_s
+    md_filter_order: int = ControllerNodeParamsHw.md_filter_order
+    latency: float = ControllerNodeParamsHw.latency_s
 
     def __post_init__(self) -> None:
         for name in GAIN_FIELDS:

@@ -34,8 +34,10 @@ from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 from fjr_controller.law import LawOutput
 from fjr_controller.node_params import CONTROLLER_SPECS
 from fjr_controller.params import (CASCADE_PARAMETER_FIELDS, cascade_params_from_ros,
-                                   controller_from_ros, LAW_PARAMETER_FIELDS,
-                                   law_params_from_ros, make_law)
+                                   controller_from_ros, controller_node_params,
+                                   LAW_PARAMETER_FIELDS, law_params_from_ros, make_law)
+from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_msgs_py.params import ParamError
 from fjr_hardware.interface import JointInputs
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
@@ -67,18 +69,23 @@ class VoltageController(Node):
         # declare_specs sees what the params file sets as declared parameters
         super().__init__('voltage_controller',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
-        p = declare_specs(self, CONTROLLER_SPECS)
-        self.joint: str = p['joint']
-        if p['mode'] not in MODES:
-            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
-        self.mode: str = p['mode']
         try:
-            self.foreign_policy = check_policy(p['foreign_publishers'])
+            p = controller_node_params(declare_specs(self, CONTROLLER_SPECS))
+        except ControllerParameterError as exc:
+            raise ParameterStartupError(f'parameter {exc}') from exc
+        #: The declared parameters (rebuilt, validated, on a live change).
+        self.p = p
+        self.joint: str = p.joint
+        if p.mode not in MODES:
+            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
+        self.mode: str = p.mode
+        try:
+            self.foreign_policy = check_policy(p.foreign_publishers)
         except ValueError as exc:
             raise ParameterStartupError(str(exc)) from exc
         #: Exit code once the node stopped by itself (a foreign publisher), else None.
         self.stop_code: int | None = None
-        self.eps: float = p['control_period_s']
+        self.eps: float = p.control_period_s
         self.period_ns = period_ns(self.eps)
         try:
             self.controller = controller_from_ros(p)
@@ -96,7 +103,7 @@ class VoltageController(Node):
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.state_every: int = p['controller_state_every_n']
+        self.state_every: int = p.controller_state_every_n
         #: Hosted by the controller manager (module docstring).
         self.hosted = hosted
         #: The law's output of the last :meth:`update` (LawOutput), None before the first.
@@ -121,8 +128,8 @@ class VoltageController(Node):
         self.gains_changed_at = -1
         self.stepper: LockstepStepper | RealtimeStepper | None = (
             None if hosted
-            else LockstepStepper(self, p['min_command_subscribers']) if self.mode == 'lockstep'
-            else RealtimeStepper(self, p['realtime.max_sample_age_periods']))
+            else LockstepStepper(self, p.min_command_subscribers) if self.mode == 'lockstep'
+            else RealtimeStepper(self, p.realtime.max_sample_age_periods))
         # Steady clock: reports also while simulated time stands still.
         self.steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report,
@@ -136,32 +143,32 @@ class VoltageController(Node):
         consumed = {REFERENCE: 'reference'} if hosted else {JOINT_STATES: 'states',
                                                              REFERENCE: 'reference'}
         self.guard = PublisherGuard(self, expected_from_params(p, [self.joint], consumed))
-        self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
+        self._guard_timer = watch(self, self.guard, p.foreign_publishers_check_period_s,
                                   self.on_foreign)
         self.get_logger().info(
             f'{self.joint}: {self.mode} {self.controller} law, ε = {self.eps} s, '
             f'{"hosted by the controller manager, " if hosted else ""}{self.law.params}')
-        if self.mode == 'realtime' and p['realtime.priority'] > 0 and not hosted:
-            self.get_logger().info(realtime_priority(priority=p['realtime.priority']))
+        if self.mode == 'realtime' and p.realtime.priority > 0 and not hosted:
+            self.get_logger().info(realtime_priority(priority=p.realtime.priority))
 
     # -- parameters ------------------------------------------------------------------------
-    def _candidate(self, params: list[Any]) -> dict[str, Any]:
-        values = {n: self.get_parameter(n).value for n in self._law_fields}
-        for prm in params:
-            if prm.name in values:
-                values[prm.name] = prm.value
-        return values
+    def _candidate(self, params: list[Any]) -> ControllerNodeParams:
+        """The parameters with ``params`` set (validated: ParamError)."""
+        declared = {s.name for s in ControllerNodeParams.SPECS}
+        return self.p.replace(**{prm.name: prm.value for prm in params
+                                 if prm.name in declared})
 
     def _validate_parameters(self, params: list[Any]) -> SetParametersResult:
         try:
             self._law_params(self._candidate(params))
-        except ControllerParameterError as exc:
+        except (ControllerParameterError, ParamError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Any]) -> None:
+        self.p = self._candidate(params)
         if any(prm.name in self._law_fields for prm in params):
-            self.law.params = self._law_params(self._candidate([]))
+            self.law.params = self._law_params(self.p)
             self._gains_pending = True
             self.get_logger().info(f'{self.joint}: gains now {self.law.params}')
 

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from fjr_msgs_py.contract import MODES  # noqa: F401 - re-exported
-from fjr_msgs_py.guard import GUARD_SPECS
-from fjr_msgs_py.params import ParamSpec, with_defaults
+from fjr_msgs_py.guard_params import GUARD_SPECS
+from fjr_msgs_py.params import ParamSpec
 
 CONTROLLER_SPECS: list[ParamSpec] = [
     ParamSpec('joint', 'string', 'name of the one joint this controller drives'),
@@ -96,8 +94,3 @@ TRAJECTORY_SPECS: list[ParamSpec] = [
               'current one', default=0.5, min=1e-6, max=1e4),
     *GUARD_SPECS,
 ]
-
-
-#: Defaults of the controller's and the trajectory node's parameters (written once: above).
-CONTROLLER_DEFAULTS: dict[str, Any] = with_defaults(CONTROLLER_SPECS, {})
-TRAJECTORY_DEFAULTS: dict[str, Any] = with_defaults(TRAJECTORY_SPECS, {})

@@ -1,9 +1,12 @@
-"""ROS parameter names of the controller side and their conversion to core parameters.
+"""The controller side's typed node parameters and their conversion to core parameters.
 
-ROS-free: the controller node declares these names (with descriptors) and the offline
-simulator reads the same names from the same params files, so both build identical
-:class:`~fjr_controller.law.VoltageLawParams` and
-:class:`~fjr_controller.trajectory.TrajectoryParams`.
+ROS-free: the controller node declares :data:`~fjr_controller.node_params.CONTROLLER_SPECS`
+(with descriptors) and the offline simulator reads the same names from the same params files;
+both go through :class:`~fjr_controller.node_params_gen.ControllerNodeParams` (and
+:class:`~fjr_controller.node_params_gen.TrajectoryNodeParams`) to identical
+:class:`~fjr_controller.law.VoltageLawParams`, :class:`~fjr_controller.baselines.CascadeParams`
+and :class:`~fjr_controller.trajectory.TrajectoryParams`. :func:`law_fields` and
+:func:`cascade_fields` are the one map from a node parameter to a core field.
 """
 
 from __future__ import annotations
@@ -13,41 +16,59 @@ from typing import Any, Mapping
 from fjr_controller.baselines import CascadeParams, CONTROLLERS
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
+from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams
 from fjr_controller.trajectory import TrajectoryParams
+from fjr_msgs_py.params import check_value, ParamError, ParamStruct
+
+_N = ControllerNodeParams.names()
+_T = TrajectoryNodeParams.names()
+
+
+def law_fields(p: ControllerNodeParams) -> dict[str, Any]:
+    """``{VoltageLawParams field: value}`` of a controller's parameters.
+
+    Of :meth:`~ControllerNodeParams.names`: each field's parameter name.
+    """
+    hw = p.hw
+    return {'kp': p.kp, 'kd': p.kd, 'ki': p.ki, 'beta': p.beta, 'kb_hat': p.kb_hat_v_s_per_rad,
+            'u_max': p.u_max_v, 'r_hat': p.r_hat_ohm,
+            'observer_bandwidth': hw.observer_bandwidth_rad_per_s,
+            'spring_rate': hw.observer_spring_rate_per_s2, 'gear_ratio': hw.observer_gear_ratio,
+            'md_filter_tau': hw.md_filter_s, 'md_filter_order': hw.md_filter_order,
+            'latency': hw.latency_s}
+
+
+def cascade_fields(p: ControllerNodeParams) -> dict[str, Any]:
+    """``{CascadeParams field: value}`` (k̂b and u_max are shared with the voltage law)."""
+    c = p.cascade
+    return {'kp': c.kp_a_per_rad, 'kd': c.kd_a_s_per_rad, 'ki': c.ki_a_per_rad_s,
+            'kf': c.kf_a_s_per_rad, 'r_hat': c.gear_ratio, 'kpi': c.kpi_v_per_a,
+            'kii': c.kii_v_per_a_s, 'kb_hat': p.kb_hat_v_s_per_rad, 'i_max': c.i_max_a,
+            'u_max': p.u_max_v}
+
 
 #: Voltage-law parameter name -> VoltageLawParams field.
-LAW_PARAMETER_FIELDS: dict[str, str] = {
-    'kp': 'kp',
-    'kd': 'kd',
-    'ki': 'ki',
-    'beta': 'beta',
-    'kb_hat_v_s_per_rad': 'kb_hat',
-    'u_max_v': 'u_max',
-    'r_hat_ohm': 'r_hat',
-    'hw.observer_bandwidth_rad_per_s': 'observer_bandwidth',
-    'hw.observer_spring_rate_per_s2': 'spring_rate',
-    'hw.observer_gear_ratio': 'gear_ratio',
-    'hw.md_filter_s': 'md_filter_tau',
-    'hw.md_filter_order': 'md_filter_order',
-    'hw.latency_s': 'latency',
-}
-#: Voltage-law parameters that may be absent (their declared defaults apply): the opt-in
-#: hardware settings.
-LAW_OPTIONAL = frozenset(('hw.observer_bandwidth_rad_per_s', 'hw.observer_spring_rate_per_s2',
-                          'hw.observer_gear_ratio', 'hw.md_filter_s',
-                          'hw.md_filter_order', 'hw.latency_s'))
+LAW_PARAMETER_FIELDS: dict[str, str] = {str(n): f for f, n in law_fields(_N).items()}
+#: Cascade / composite parameter name -> CascadeParams field.
+CASCADE_PARAMETER_FIELDS: dict[str, str] = {str(n): f for f, n in cascade_fields(_N).items()}
 
 
-def _get(p: Mapping[str, Any], name: str) -> Any:
-    if name not in p:
-        raise ControllerParameterError(f'{name}: missing parameter')
-    return p[name]
+def _values(cls: type[ParamStruct], fields: Mapping[str, str],
+            p: Mapping[str, Any]) -> dict[str, Any]:
+    """``{field: checked value}`` of the parameters ``fields`` names, from flat ROS values.
 
-
-def _build(cls: Any, fields: dict[str, str], p: Mapping[str, Any]) -> Any:
-    """``cls(**fields from p)``; an error names the ROS parameter, not the field."""
+    The other parameters need not be there.
+    """
     try:
-        return cls(**{f: _get(p, name) for name, f in fields.items()})
+        return {f: check_value(cls.spec(name), p.get(name)) for name, f in fields.items()}
+    except ParamError as exc:
+        raise ControllerParameterError(str(exc)) from exc
+
+
+def _build(cls: Any, fields: dict[str, str], values: Mapping[str, Any]) -> Any:
+    """``cls(**values)``; an error names the ROS parameter, not the field."""
+    try:
+        return cls(**values)
     except ControllerParameterError as exc:
         field, sep, reason = str(exc).partition(':')
         ros_name = {f: n for n, f in fields.items()}.get(field)
@@ -56,67 +77,86 @@ def _build(cls: Any, fields: dict[str, str], p: Mapping[str, Any]) -> Any:
         raise ControllerParameterError(f'{ros_name}:{reason}') from exc
 
 
-def law_params_from_ros(p: Mapping[str, Any]) -> VoltageLawParams:
-    """Build :class:`VoltageLawParams` from ROS parameter values (names as in the scenarios).
+def controller_node_params(p: Mapping[str, Any] | ControllerNodeParams) -> ControllerNodeParams:
+    """The controller node's typed parameters.
+
+    ``p``: the struct itself, or flat ROS values (names the node does not declare are left
+    alone, as a ``/**`` block holds them).
+
+    Raises
+    ------
+    ControllerParameterError
+        Naming the first missing parameter, or one of the wrong type or out of range.
+    """
+    if isinstance(p, ControllerNodeParams):
+        return p
+    try:
+        return ControllerNodeParams.from_values(p, strict=False)
+    except ParamError as exc:
+        raise ControllerParameterError(str(exc)) from exc
+
+
+def law_params_from_ros(p: Mapping[str, Any] | ControllerNodeParams) -> VoltageLawParams:
+    """Build :class:`VoltageLawParams` from a controller's parameters.
+
+    ``p``: the struct, or flat ROS values of which only the law's are needed (absent
+    hardware settings are off: their declared defaults).
 
     Raises
     ------
     ControllerParameterError
         Whose message starts with the ROS parameter name (e.g. ``u_max_v: must be > 0``).
     """
-    from fjr_controller.node_params import CONTROLLER_DEFAULTS
-
-    full = {**{n: CONTROLLER_DEFAULTS[n] for n in LAW_OPTIONAL}, **p}
-    return _build(VoltageLawParams, LAW_PARAMETER_FIELDS, full)
+    values = (law_fields(p) if isinstance(p, ControllerNodeParams)
+              else _values(ControllerNodeParams, LAW_PARAMETER_FIELDS, p))
+    built: VoltageLawParams = _build(VoltageLawParams, LAW_PARAMETER_FIELDS, values)
+    return built
 
 
 def control_period_from_ros(p: Mapping[str, Any]) -> float:
     """The control period ε [s] (``control_period_s``), validated > 0 and finite."""
-    eps = _get(p, 'control_period_s')
+    name = str(_N.control_period_s)
+    if name not in p:
+        raise ControllerParameterError(f'{name}: missing parameter')
+    eps = p[name]
     if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not 0.0 < eps < 1e3:
-        raise ControllerParameterError(f'control_period_s: must be in (0, 1000) s, got {eps!r}')
+        raise ControllerParameterError(f'{name}: must be in (0, 1000) s, got {eps!r}')
     return float(eps)
 
 
-def trajectory_params_from_ros(p: Mapping[str, Any]) -> TrajectoryParams:
-    """Build :class:`TrajectoryParams` from ``shape``, ``amplitude_rad``, ``omega_rad_per_s``."""
-    amp = _get(p, 'amplitude_rad')
-    names = list(_get(p, 'joint_names'))
-    if not isinstance(amp, (list, tuple)):
-        raise ControllerParameterError(f'amplitude_rad: expected a list, got {amp!r}')
-    if len(amp) != len(names):
+def trajectory_params_from_ros(p: Mapping[str, Any] | TrajectoryNodeParams) -> TrajectoryParams:
+    """Build :class:`TrajectoryParams` from the trajectory node's parameters.
+
+    Raises
+    ------
+    ControllerParameterError
+        Whose message starts with the ROS parameter name.
+    """
+    if not isinstance(p, TrajectoryNodeParams):
+        try:
+            p = TrajectoryNodeParams.from_values(p, strict=False)
+        except ParamError as exc:
+            raise ControllerParameterError(str(exc)) from exc
+    if len(p.amplitude_rad) != len(p.joint_names):
         raise ControllerParameterError(
-            f'amplitude_rad: {len(amp)} values for {len(names)} joints {names}')
-    return TrajectoryParams(shape=str(_get(p, 'shape')), amplitude=tuple(amp),
-                            omega=_get(p, 'omega_rad_per_s'))
+            f'{_T.amplitude_rad}: {len(p.amplitude_rad)} values for {len(p.joint_names)} '
+            f'joints {list(p.joint_names)}')
+    return TrajectoryParams(shape=p.shape, amplitude=p.amplitude_rad, omega=p.omega_rad_per_s)
 
 
-#: Cascade / composite parameter name -> CascadeParams field (k̂b and u_max are shared with
-#: the voltage law's ``kb_hat_v_s_per_rad`` and ``u_max_v``).
-CASCADE_PARAMETER_FIELDS: dict[str, str] = {
-    'cascade.kp_a_per_rad': 'kp',
-    'cascade.kd_a_s_per_rad': 'kd',
-    'cascade.ki_a_per_rad_s': 'ki',
-    'cascade.kf_a_s_per_rad': 'kf',
-    'cascade.gear_ratio': 'r_hat',
-    'cascade.kpi_v_per_a': 'kpi',
-    'cascade.kii_v_per_a_s': 'kii',
-    'cascade.i_max_a': 'i_max',
-    'kb_hat_v_s_per_rad': 'kb_hat',
-    'u_max_v': 'u_max',
-}
-
-
-def controller_from_ros(p: Mapping[str, Any]) -> str:
-    """The ``controller`` parameter, checked against :data:`CONTROLLERS`."""
-    name = p.get('controller', 'voltage')
+def controller_from_ros(p: Mapping[str, Any] | ControllerNodeParams) -> str:
+    """The ``controller`` parameter (its declared default if unset), one of CONTROLLERS."""
+    spec = ControllerNodeParams.spec(str(_N.controller))
+    name = p.controller if isinstance(p, ControllerNodeParams) else p.get(spec.name)
+    if name is None:
+        name = spec.default
     if name not in CONTROLLERS:
         raise ControllerParameterError(
-            f"controller: must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+            f"{spec.name}: must be one of {', '.join(CONTROLLERS)}, got {name!r}")
     return str(name)
 
 
-def cascade_params_from_ros(p: Mapping[str, Any]) -> CascadeParams:
+def cascade_params_from_ros(p: Mapping[str, Any] | ControllerNodeParams) -> CascadeParams:
     """Build :class:`CascadeParams` from the ``cascade.*`` ROS parameters.
 
     Raises
@@ -124,10 +164,13 @@ def cascade_params_from_ros(p: Mapping[str, Any]) -> CascadeParams:
     ControllerParameterError
         Whose message starts with the ROS parameter name.
     """
-    return _build(CascadeParams, CASCADE_PARAMETER_FIELDS, p)
+    values = (cascade_fields(p) if isinstance(p, ControllerNodeParams)
+              else _values(ControllerNodeParams, CASCADE_PARAMETER_FIELDS, p))
+    built: CascadeParams = _build(CascadeParams, CASCADE_PARAMETER_FIELDS, values)
+    return built
 
 
-def make_law(p: Mapping[str, Any]) -> Any:
+def make_law(p: Mapping[str, Any] | ControllerNodeParams) -> Any:
     """The law a controller's parameters select: VoltageLaw or CascadeLaw."""
     from fjr_controller.baselines import CascadeLaw
     from fjr_controller.law import VoltageLaw

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.node_params import TRAJECTORY_DEFAULTS
+from fjr_controller.node_params_gen import TrajectoryNodeParams
 
 #: Trajectory shapes understood by :func:`evaluate`.
 SHAPES: tuple[str, ...] = ('cosine', 'setpoint', 'sine')
@@ -31,25 +31,26 @@ class TrajectoryParams:
 
     shape: str
     amplitude: tuple[float, ...]
-    omega: float = TRAJECTORY_DEFAULTS['omega_rad_per_s']
+    omega: float = TrajectoryNodeParams.omega_rad_per_s
 
     def __post_init__(self) -> None:
+        n = TrajectoryNodeParams.names()
         if self.shape not in SHAPES:
             raise ControllerParameterError(
-                f'shape: must be one of {", ".join(SHAPES)}, got {self.shape!r}')
+                f'{n.shape}: must be one of {", ".join(SHAPES)}, got {self.shape!r}')
         try:
             amp = tuple(float(a) for a in self.amplitude)
         except (TypeError, ValueError) as exc:
             raise ControllerParameterError(
-                f'amplitude_rad: need one number per joint, got {self.amplitude!r}') from exc
+                f'{n.amplitude_rad}: need one number per joint, got {self.amplitude!r}') from exc
         if not amp or not all(math.isfinite(a) for a in amp):
             raise ControllerParameterError(
-                f'amplitude_rad: need one finite value per joint, got {self.amplitude!r}')
+                f'{n.amplitude_rad}: need one finite value per joint, got {self.amplitude!r}')
         object.__setattr__(self, 'amplitude', amp)
         if isinstance(self.omega, bool) or not isinstance(self.omega, (int, float)) or not (
                 math.isfinite(self.omega) and self.omega > 0.0):
             raise ControllerParameterError(
-                f'omega_rad_per_s: must be finite and > 0, got {self.omega}')
+                f'{n.omega_rad_per_s}: must be finite and > 0, got {self.omega}')
 
     @property
     def n(self) -> int:

@@ -24,6 +24,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.node_params import TRAJECTORY_SPECS
+from fjr_controller.node_params_gen import TrajectoryNodeParams
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import window_points, window_steps
 from fjr_msgs_py.cdr import JointStateReader
@@ -34,7 +35,7 @@ from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
                               PublisherGuard, report_foreign, watch)
-from fjr_msgs_py.params import node_help
+from fjr_msgs_py.params import node_help, ParamError
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, stamp_ns_of_cdr
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
@@ -57,24 +58,27 @@ class TrajectoryNode(Node):
         # declare_specs sees what the params file sets as declared parameters
         super().__init__('trajectory',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
-        p = declare_specs(self, TRAJECTORY_SPECS)
-        if p['mode'] not in MODES:
+        try:
+            p = TrajectoryNodeParams.from_values(declare_specs(self, TRAJECTORY_SPECS))
+        except ParamError as exc:
+            raise ParameterStartupError(f'parameter {exc}') from exc
+        if p.mode not in MODES:
             raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
         try:
             self.traj = trajectory_params_from_ros(p)
         except ControllerParameterError as exc:
             raise ParameterStartupError(f'parameter {exc}') from exc
-        self.names = list(p['joint_names'])
-        self.mode = p['mode']
+        self.names = list(p.joint_names)
+        self.mode = p.mode
         try:
-            self.foreign_policy = check_policy(p['foreign_publishers'])
+            self.foreign_policy = check_policy(p.foreign_publishers)
         except ValueError as exc:
             raise ParameterStartupError(str(exc)) from exc
         #: Exit code once the node stopped by itself (a foreign publisher), else None.
         self.stop_code: int | None = None
-        self.eps = p['control_period_s']
+        self.eps = p.control_period_s
         self.period_ns = period_ns(self.eps)
-        self.W = window_steps(p['window_s'], self.eps)
+        self.W = window_steps(p.window_s, self.eps)
         self.pub = self.create_publisher(JointTrajectory, REFERENCE, qos_profile(REFERENCE_QOS))
         self._reader = JointStateReader(state_names(self.names), JOINT_STATES)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
@@ -96,7 +100,7 @@ class TrajectoryNode(Node):
                                                  qos_profile(FIRST_SAMPLE_QOS), raw=True)
         self.guard = PublisherGuard(self, expected_from_params(
             p, self.names, {CLOCK if self.mode == 'lockstep' else JOINT_STATES: 'states'}))
-        self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
+        self._guard_timer = watch(self, self.guard, p.foreign_publishers_check_period_s,
                                   self.on_foreign)
         self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}, '
                                f'windows of {self.W} periods')

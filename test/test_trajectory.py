@@ -146,7 +146,7 @@ def test_from_ros_checks_amplitude_length_against_joints() -> None:
     assert (tp.shape, tp.amplitude, tp.omega) == ('sine', (1.0, 2.0), 1.0)
     with pytest.raises(ControllerParameterError, match='^amplitude_rad:'):
         trajectory_params_from_ros({**ok, 'amplitude_rad': [1.0, 2.0, 3.0]})
-    for missing in ok:
+    for missing in ('joint_names', 'amplitude_rad'):  # shape and ω have declared defaults
         bad = {k: v for k, v in ok.items() if k != missing}
         with pytest.raises(ControllerParameterError, match=f'^{missing}:'):
             trajectory_params_from_ros(bad)
