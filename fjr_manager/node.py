@@ -31,17 +31,18 @@ from std_srvs.srv import Trigger
 from fjr_hardware.loader import HardwareConfigError, load_hardware
 from fjr_manager.hosting import declare_manager_parameters, host_controllers
 from fjr_manager.loop import ControlLoop
-from fjr_manager.node_params import CHOICES, MANAGER_SPECS, thresholds_of
-from fjr_manager.stats import ERROR, verdict
+from fjr_manager.node_params import MANAGER_SPECS
+from fjr_manager.node_params_gen import ManagerNodeParams
+from fjr_manager.stats import ERROR, Thresholds, verdict
 from fjr_msgs_py.cdr import ContractEncoder, encode_clock
 from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, CONTROLLER_STATE_FIELDS,
                                   DIAGNOSTICS, DIAGNOSTICS_QOS,
                                   JOINT_STATES, LATCHED_QOS, MODES, ROBOT_DESCRIPTION,
                                   STREAM_QOS)
 from fjr_msgs_py.convert import make_time, period_ns
-from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
+from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_msgs_py.params import node_help
+from fjr_msgs_py.params import node_help, ParamError
 from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
 from fjr_msgs_py.ros_params import ParameterStartupError
 from fjr_msgs_py.spin import run_node
@@ -51,8 +52,6 @@ from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY, Pla
 EXIT_FAULT = ExitCode.HARDWARE_FAULT
 EXIT_CONTROLLER_FAULT = ExitCode.CONTROLLER_FAULT
 EXIT_THRESHOLDS = ExitCode.THRESHOLDS
-#: Wall time [s] the final report may take to be acknowledged by every subscriber.
-FINAL_REPORT_ACK_S = 2.0
 _LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 
@@ -62,43 +61,45 @@ class ControllerManager(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('controller_manager',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
-        p, hw_params = declare_manager_parameters(self)
-        if p['mode'] not in MODES:
-            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
-        for name, choices in CHOICES.items():
-            if p[name] not in choices:
-                raise ParameterStartupError(f"parameter '{name}': must be one of {choices}, "
-                                            f'got {p[name]!r}')
-        self.p, self.mode, self.eps = p, p['mode'], p['control_period_s']
-        self.period_ns = period_ns(self.eps)
-        joints = tuple(p['joint_names'] or hw_params.get('joint_names') or ())
+        values, hw_params = declare_manager_parameters(self)
         try:
-            self.hardware = load_hardware(p['hardware.plugin'], joint_names=joints,
+            p = ManagerNodeParams.from_values(values)
+        except ParamError as exc:
+            raise ParameterStartupError(f'parameter {exc}') from exc
+        if p.mode not in MODES:
+            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
+        self.p, self.mode, self.eps = p, p.mode, p.control_period_s
+        self.period_ns = period_ns(self.eps)
+        # a hardware class takes the joints by the same name (hardware.params.joint_names)
+        joints = tuple(p.joint_names
+                       or hw_params.get(str(ManagerNodeParams.names().joint_names)) or ())
+        try:
+            self.hardware = load_hardware(p.hardware.plugin, joint_names=joints,
                                           parameters=hw_params, control_period_s=self.eps,
                                           mode=self.mode,
-                                          robot_description=p['robot_description'])
+                                          robot_description=p.robot_description)
         except HardwareConfigError as exc:
             raise ParameterStartupError(str(exc)) from exc
         self.plugin = self.hardware.info.plugin
         self.names = list(self.hardware.info.joint_names)
-        self.controllers = host_controllers(p['controllers'], self.names, self.mode, self.eps,
+        self.controllers = host_controllers(p.controllers, self.names, self.mode, self.eps,
                                             kwargs.get('cli_args'))
-        self.n_steps = round(p['duration_s'] / self.eps) if p['duration_s'] > 0 else 0
+        self.n_steps = round(p.duration_s / self.eps) if p.duration_s > 0 else 0
         rt = self.mode == 'realtime'
         self.loop = ControlLoop(
             self.hardware, self.controllers, period_ns=self.period_ns, eps=self.eps,
             hold_unanswered=rt, clock_ns=self.now_ns if rt else None,
-            command_timeout_ns=round(p['realtime.command_timeout_s'] * 1e9) if rt else 0,
-            jump_v=p['thresholds.chatter_jump_v'],
-            deadline_ns=round(p['fault_detection.io_deadline_s'] * 1e9) if rt else 0,
-            frozen_periods=p['fault_detection.frozen_periods'],
-            on_controller_fault=p['on_controller_fault'], on_watchdog=self._on_watchdog)
+            command_timeout_ns=round(p.realtime.command_timeout_s * 1e9) if rt else 0,
+            jump_v=p.thresholds.chatter_jump_v,
+            deadline_ns=round(p.fault_detection.io_deadline_s * 1e9) if rt else 0,
+            frozen_periods=p.fault_detection.frozen_periods,
+            on_controller_fault=p.on_controller_fault, on_watchdog=self._on_watchdog)
         self.holding: tuple[int, str] | None = None  # on_fault = hold: (code, message)
         self._held_reported = 0
         self._estop_stamps = [-1, -1]  # the last sample stamp before the trigger, the reset
         self.create_service(Trigger, '~/emergency_stop', self._on_emergency_stop)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self.thresholds = thresholds_of(p)
+        self.thresholds = Thresholds.of(p.thresholds)
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
         q = qos_profile(STREAM_QOS)
         # A hardware on the topic contract (fjr/TopicBridge): its driver publishes
@@ -112,7 +113,7 @@ class ControllerManager(Node):
         self.publish_commands = not getattr(self.hardware, 'publishes_commands', False)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
-        description = p['robot_description'] or getattr(self.hardware, 'robot_description', '')
+        description = p.robot_description or getattr(self.hardware, 'robot_description', '')
         if description:
             self.create_publisher(String, ROBOT_DESCRIPTION, qos_profile(LATCHED_QOS)).publish(
                 String(data=description))
@@ -133,7 +134,7 @@ class ControllerManager(Node):
     # -- start, one step, the end ------------------------------------------------------------
     def ready(self) -> bool:
         """Whether step 0 may go: every subscriber there (exit 5 after the startup timeout)."""
-        n, m = self.p['lockstep.min_subscribers'], self.p['lockstep.min_command_subscribers']
+        n, m = self.p.lockstep.min_subscribers, self.p.lockstep.min_command_subscribers
         short = [JOINT_STATES] if self.pub_state is not None and \
             self.pub_state.get_subscription_count() < n else []
         short += [c.pub_cmd.topic_name for c in self.controllers
@@ -145,9 +146,9 @@ class ControllerManager(Node):
             self.started, self.wall0 = True, time.monotonic()
             self.mono0_ns, self.ros0_ns = time.monotonic_ns(), time.time_ns()
             return True
-        if time.monotonic() - self.wall0 > self.p['lockstep.startup_timeout_s']:
+        if time.monotonic() - self.wall0 > self.p.lockstep.startup_timeout_s:
             self.finish(EXIT_NOT_READY, f'not ready after lockstep.startup_timeout_s = '
-                        f'{self.p["lockstep.startup_timeout_s"]} s: too few subscribers on '
+                        f'{self.p.lockstep.startup_timeout_s} s: too few subscribers on '
                         f'{", ".join(short)}', ERROR)
         return False
 
@@ -215,7 +216,7 @@ class ControllerManager(Node):
         code = (EXIT_DIVERGED if isinstance(exc, PlantDivergedError) else
                 EXIT_CONTROLLER_FAULT if kind.startswith('controller') else EXIT_FAULT)
         what = f'{loop.fault or exc}'
-        if code == EXIT_FAULT and self.p['on_fault'] == 'hold':
+        if code == EXIT_FAULT and self.p.on_fault == 'hold':
             self.holding = (code, what)
             what += '; 0 V on every motor, holding (on_fault = hold) until stopped'
             self.get_logger().error(what)
@@ -248,11 +249,11 @@ class ControllerManager(Node):
         return response
 
     def _awaiting_reference(self) -> bool:
-        if time.monotonic() - self._waiting_since > self.p['lockstep.reference_timeout_s']:
+        if time.monotonic() - self._waiting_since > self.p.lockstep.reference_timeout_s:
             missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
             self.finish(EXIT_NO_COMMAND, f'no reference for {", ".join(missing)} at step '
                         f'{self.k} within lockstep.reference_timeout_s = '
-                        f'{self.p["lockstep.reference_timeout_s"]} s (is the trajectory node '
+                        f'{self.p.lockstep.reference_timeout_s} s (is the trajectory node '
                         'running?)', ERROR)
         return False
 
@@ -341,7 +342,7 @@ class ControllerManager(Node):
     def progress(self) -> None:
         """Every ``progress_period_s``: the statistics (and their threshold level)."""
         now = time.monotonic()
-        if now - self._last_report < self.p['progress_period_s'] or self.finished:
+        if now - self._last_report < self.p.progress_period_s or self.finished:
             return
         self._last_report = now
         stats = self.loop.stats.values(since_last=True)

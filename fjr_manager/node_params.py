@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from fjr_manager.stats import Thresholds
 from fjr_msgs_py.params import ParamSpec
 
 #: Prefix of the parameters handed to the hardware class (``hardware.params.<name>``).
 HARDWARE_PARAMS_PREFIX = 'hardware.params'
-_T = Thresholds()
 _LEVEL_TEXT = {'warn': 'WARN', 'error': 'ERROR (and a non-zero exit)'}
 
 MANAGER_SPECS: list[ParamSpec] = [
@@ -57,36 +55,23 @@ MANAGER_SPECS: list[ParamSpec] = [
               'bus; 0 = off)', default=0, min=0, max=1_000_000),
     ParamSpec('on_fault', 'string', 'a hardware fault: stop (0 V on every motor, the run ends, '
               'exit 7) or hold (0 V on every motor, the manager stops stepping and waits, '
-              'reporting the fault, until it is stopped)', default='stop'),
+              'reporting the fault, until it is stopped)', default='stop',
+              choices=('stop', 'hold')),
     ParamSpec('on_controller_fault', 'string', 'a controller that raises or answers a '
               'non-finite voltage: stop (0 V on every motor, exit 10) or hold_joint (0 V on its '
               'joint from then on, the others go on; the run ends with exit 10)',
-              default='stop'),
+              default='stop', choices=('stop', 'hold_joint')),
     ParamSpec('progress_period_s', 'double', 'wall period [s] of the statistics on '
               '/diagnostics and the progress log line', default=2.0, min=0.01, max=1e4),
     *(ParamSpec(f'thresholds.{key}.{level}', 'double',
                 f'real time: {_LEVEL_TEXT[level]} {what} (0 = off)', default=default, min=0.0,
                 max=top)
       for key, what, top, warn, error in (
-          ('served_fraction', 'below this fraction of periods served', 1.0,
-           _T.served_fraction_warn, _T.served_fraction_error),
-          ('latency_p99_ms', 'above this p99 sample→command latency [ms]', 1e6,
-           _T.latency_p99_ms_warn, _T.latency_p99_ms_error),
+          ('served_fraction', 'below this fraction of periods served', 1.0, 0.999, 0.95),
+          ('latency_p99_ms', 'above this p99 sample→command latency [ms]', 1e6, 0.5, 1.0),
           ('chatter_jumps_per_s', 'above this many voltage jumps per second on the worst '
-           'joint', 1e6, _T.chatter_warn, _T.chatter_error))
+           'joint', 1e6, 5.0, 50.0))
       for level, default in (('warn', warn), ('error', error))),
     ParamSpec('thresholds.chatter_jump_v', 'double', 'a voltage change above this [V] between '
               'consecutive periods is a jump', default=2.0, min=0.0, max=1e6),
 ]
-
-
-#: Choices of the string parameters (checked at start-up).
-CHOICES = {'on_fault': ('stop', 'hold'), 'on_controller_fault': ('stop', 'hold_joint')}
-
-
-def thresholds_of(p: dict) -> Thresholds:
-    """The :class:`Thresholds` of the declared parameter values."""
-    return Thresholds(p['thresholds.served_fraction.warn'], p['thresholds.served_fraction.error'],
-                      p['thresholds.latency_p99_ms.warn'], p['thresholds.latency_p99_ms.error'],
-                      p['thresholds.chatter_jumps_per_s.warn'],
-                      p['thresholds.chatter_jumps_per_s.error'])

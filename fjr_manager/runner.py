@@ -91,8 +91,8 @@ def _realtime(manager: ControllerManager, executor: Executor,
               until: Callable[[], bool]) -> None:
     """Real time: pace the loop on the steady clock (module docstring)."""
     p = manager.p
-    if p['realtime.priority'] > 0 or p['realtime.pin_cpu']:
-        said = realtime_priority(pin_cpu=p['realtime.pin_cpu'], priority=p['realtime.priority'])
+    if p.realtime.priority > 0 or p.realtime.pin_cpu:
+        said = realtime_priority(pin_cpu=p.realtime.pin_cpu, priority=p.realtime.priority)
         print(f'controller_manager: {said}', file=sys.stderr, flush=True)
     gc.disable()  # no collector pauses inside the loop: a young-generation pass between ticks
     last_gc = time.monotonic()

@@ -14,6 +14,11 @@ import math
 
 import numpy as np
 
+from fjr_manager.node_params_gen import (ManagerNodeParamsThresholds,
+                                         ManagerNodeParamsThresholdsChatterJumpsPerS,
+                                         ManagerNodeParamsThresholdsLatencyP99Ms,
+                                         ManagerNodeParamsThresholdsServedFraction)
+
 #: Latencies kept for the percentiles: the last this many periods (131 s at 1 kHz).
 LATENCY_WINDOW = 1 << 17
 #: Diagnostic levels (diagnostic_msgs/DiagnosticStatus: OK, WARN, ERROR).
@@ -159,6 +164,12 @@ class LoopStats:
         return out
 
 
+# the declared defaults (fjr_manager/node_params.py)
+_SERVED = ManagerNodeParamsThresholdsServedFraction
+_LATENCY = ManagerNodeParamsThresholdsLatencyP99Ms
+_CHATTER = ManagerNodeParamsThresholdsChatterJumpsPerS
+
+
 @dataclass(frozen=True)
 class Thresholds:
     """Warn / error thresholds on a real-time run's statistics (0 disables a threshold).
@@ -173,12 +184,19 @@ class Thresholds:
         Maximum voltage jumps per second of the worst joint.
     """
 
-    served_fraction_warn: float = 0.999
-    served_fraction_error: float = 0.95
-    latency_p99_ms_warn: float = 0.5
-    latency_p99_ms_error: float = 1.0
-    chatter_warn: float = 5.0
-    chatter_error: float = 50.0
+    served_fraction_warn: float = _SERVED.warn
+    served_fraction_error: float = _SERVED.error
+    latency_p99_ms_warn: float = _LATENCY.warn
+    latency_p99_ms_error: float = _LATENCY.error
+    chatter_warn: float = _CHATTER.warn
+    chatter_error: float = _CHATTER.error
+
+    @classmethod
+    def of(cls, t: ManagerNodeParamsThresholds) -> 'Thresholds':
+        """The thresholds of the manager's ``thresholds.*`` parameters."""
+        return cls(t.served_fraction.warn, t.served_fraction.error, t.latency_p99_ms.warn,
+                   t.latency_p99_ms.error, t.chatter_jumps_per_s.warn,
+                   t.chatter_jumps_per_s.error)
 
 
 def verdict(values: dict[str, float | int | str], t: Thresholds) -> tuple[int, list[str]]:
