@@ -37,13 +37,14 @@ from fjr_bringup.bag_write import BagWriter
 from fjr_bringup.record_filter import StreamFilter
 from fjr_bringup.record_health import LAG_WARN_S, RecordHealth
 from fjr_bringup.recorder_params import EXECUTORS, RECORDER_SPECS
+from fjr_bringup.recorder_params_gen import RecorderNodeParams
 from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
-from fjr_msgs_py.guard import (check_policy, expected_from_params, ForeignPublisher,
-                              GUARD_SPECS, PublisherGuard, watch)
+from fjr_msgs_py.guard import (check_policy, expected_from_params, FOREIGN_KEY,
+                              ForeignPublisher, PublisherGuard, watch)
 from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.params import node_help, wants_help
+from fjr_msgs_py.params import node_help, ParamError, wants_help
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError, report_startup_error
 from fjr_msgs_py.spin import StopFlag
 from fjr_msgs_py.contract import (
@@ -168,17 +169,17 @@ class Recorder(Node):
         super().__init__('recorder', automatically_declare_parameters_from_overrides=True,
                          **kwargs)
         try:
-            p = declare_specs(self, RECORDER_SPECS, strict=False)
-        except ParameterStartupError as exc:
+            p = RecorderNodeParams.from_values(
+                declare_specs(self, RECORDER_SPECS, strict=False))
+        except (ParameterStartupError, ParamError) as exc:
             raise RecorderError(str(exc)) from exc
-        names, bag_path, run_info_file = p['joint_names'], p['bag_path'], p['run_info_file']
-        self.stop_after_stamp_ns: int = p['stop_after_stamp_ns']
-        self.state_stop_ns: int = p['controller_state_stop_stamp_ns']
-        self.min_publishers: int = p['min_publishers']
-        self.executor_kind: str = p['executor']
-        guard_params = {spec.name: p[spec.name] for spec in GUARD_SPECS}
+        names, bag_path, run_info_file = p.joint_names, p.bag_path, p.run_info_file
+        self.stop_after_stamp_ns: int = p.stop_after_stamp_ns
+        self.state_stop_ns: int = p.controller_state_stop_stamp_ns
+        self.min_publishers: int = p.min_publishers
+        self.executor_kind: str = p.executor
         try:  # recorded in the run's description only: the recorder never stops the run
-            self.foreign_policy = check_policy(guard_params['foreign_publishers'])
+            self.foreign_policy = check_policy(p.foreign_publishers)
         except ValueError as exc:
             raise RecorderError(str(exc)) from exc
         if not names:
@@ -221,7 +222,7 @@ class Recorder(Node):
         for j in self.joint_names:
             roles[command_topic(j)] = f'command:{j}'
             roles[controller_state_topic(j)] = f'command:{j}'
-        self.guard = PublisherGuard(self, expected_from_params(guard_params, self.joint_names,
+        self.guard = PublisherGuard(self, expected_from_params(p, self.joint_names,
                                                                roles))
         # /tf from the recorded samples (every tf_every-th, counted from the first), when the
         # run description says which arm this is.
@@ -263,7 +264,7 @@ class Recorder(Node):
             self._bag.close()
             raise
         self._guard_timer = watch(self, self.guard,
-                                  guard_params['foreign_publishers_check_period_s'],
+                                  p.foreign_publishers_check_period_s,
                                   self._on_foreign)
         self._ready_timer = (self.create_timer(0.2, self._check_ready, clock=rclpy.clock.Clock(
                                  clock_type=rclpy.clock.ClockType.STEADY_TIME))
@@ -419,7 +420,7 @@ class Recorder(Node):
         values.update({f'conflicting_messages.{t}': n for t, n in sorted(rep.conflicts.items())})
         values.update({f'conflict_stamps_ns.{t}': ' '.join(map(str, st))
                        for t, st in sorted(rep.conflict_stamps.items())})
-        values['foreign_publishers'] = PublisherGuard.describe(foreign)
+        values[FOREIGN_KEY] = PublisherGuard.describe(foreign)
         return values, (f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) '
                         f'not recorded, {sum(rep.conflicts.values())} conflicting')
 
