@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fjr_msgs_py.contract import RUN_INFO
-from fjr_msgs_py.guard import GUARD_SPECS
+from fjr_msgs_py.guard_params import GUARD_SPECS
 from fjr_msgs_py.params import ParamSpec
 
 #: rclpy executors the recorder can spin with.
