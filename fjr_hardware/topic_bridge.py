@@ -58,6 +58,8 @@ from sensor_msgs.msg import JointState
 
 from fjr_hardware.interface import HardwareError, HardwareInfo, HardwareInterface, JointSample
 from fjr_hardware.params import hardware_params
+from fjr_hardware.topic_bridge_gen import TopicBridgeParams
+from fjr_hardware.topic_bridge_params import EXECUTORS, TOPIC_BRIDGE_SPECS  # noqa: F401
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS, DIAGNOSTICS,
                                   DIAGNOSTICS_QOS, JOINT_STATES, reader_qos, state_names,
@@ -65,7 +67,7 @@ from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS, DIAGNO
 from fjr_msgs_py.convert import lockstep_stamp_problem, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import UNKNOWN_NODE_NAME
-from fjr_msgs_py.params import ParamSpec
+from fjr_msgs_py.params import ParamError
 from fjr_msgs_py.ros import qos_profile
 
 #: The plugin name the manager finds this class by.
@@ -75,30 +77,6 @@ WAIT_SLICE_S = 0.1
 #: At most this many ready events are taken per drain of the executor.
 MAX_DRAIN = 64
 
-TOPIC_BRIDGE_SPECS = [
-    ParamSpec('node_name', 'string', "the bridge's rclpy node: the publisher of every "
-              '/<joint>/voltage_command (a driver that checks its commander expects it)',
-              default='topic_bridge'),
-    ParamSpec('driver_node', 'string', 'node that publishes /joint_states (and /clock in '
-              'lockstep): named in errors; an ERROR status of that name on /diagnostics is '
-              'a hardware fault', default='plant'),
-    ParamSpec('timeout_s', 'double', "lockstep: wall time [s] read(t_k) waits for the "
-              "driver's sample stamped t_k", default=10.0, min=0.001, max=1e6),
-    ParamSpec('startup_timeout_s', 'double', "wall time [s] the first read waits for the "
-              "driver's first sample (its start-up and discovery), both modes",
-              default=120.0, min=0.001, max=1e6),
-    ParamSpec('realtime.sample_timeout_s', 'double', 'real time: no new sample for this long '
-              '[s, steady clock] means the driver is silent or dead (HardwareError)',
-              default=0.1, min=1e-6, max=1e6),
-    ParamSpec('zero_wait_s', 'double', 'on deactivate or error: wall time [s] to wait for a '
-              'sample the 0 V commands can answer (a driver accepts only answers to its '
-              'samples)', default=0.05, min=0.0, max=1e3),
-    ParamSpec('executor', 'string', "executor of the bridge's node, spun inside read and "
-              "write: events (rclpy's EventsExecutor) or single (SingleThreadedExecutor)",
-              default='events'),
-]
-
-EXECUTORS = ('events', 'single')
 
 
 def _make_executor(kind: str, context: Context) -> Any:
@@ -133,7 +111,7 @@ class TopicBridge(HardwareInterface):
         self._context: Context | None = None
         self._node: Node | None = None
         self._executor: Any = None
-        self.p: dict[str, Any] = {}
+        self.p = TopicBridgeParams.from_values({})  # the defaults until on_init
 
     # -- lifecycle ---------------------------------------------------------------------------
     def attach(self, context: Context) -> None:
@@ -145,10 +123,11 @@ class TopicBridge(HardwareInterface):
     def on_init(self, info: HardwareInfo) -> None:
         """Check the parameters (``ValueError`` naming a bad one)."""
         super().on_init(info)
-        self.p = hardware_params(TOPIC_BRIDGE_SPECS, info.parameters, PLUGIN)
-        if self.p['executor'] not in EXECUTORS:
-            raise ValueError(f"{PLUGIN}: hardware parameter 'executor': expected one of "
-                             f"{EXECUTORS}, got {self.p['executor']!r}")
+        try:
+            self.p = TopicBridgeParams.from_values(
+                hardware_params(TOPIC_BRIDGE_SPECS, info.parameters, PLUGIN))
+        except ParamError as exc:
+            raise ValueError(f'{PLUGIN}: hardware parameter {exc}') from exc
         if not info.joint_names:
             raise ValueError(f'{PLUGIN}: no joints')
         self.period_ns = period_ns(info.control_period_s)
@@ -175,7 +154,7 @@ class TopicBridge(HardwareInterface):
             raise HardwareError(f'{PLUGIN}: rclpy is not initialised: call rclpy.init() '
                                 'first, or hand the bridge a context (TopicBridge.attach)')
         info = self.info
-        node = Node(self.p['node_name'], context=context, start_parameter_services=False)
+        node = Node(self.p.node_name, context=context, start_parameter_services=False)
         self._node = node
         self._sub = node.create_subscription(JointState, JOINT_STATES, self._on_sample,
                                              qos_profile(reader_qos(info.mode)), raw=True)
@@ -184,7 +163,7 @@ class TopicBridge(HardwareInterface):
                       for j in info.joint_names]
         node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
                                  qos_profile(DIAGNOSTICS_QOS))
-        self._executor = _make_executor(self.p['executor'], context)
+        self._executor = _make_executor(self.p.executor, context)
         self._executor.add_node(node)
 
     def on_activate(self) -> None:
@@ -229,7 +208,7 @@ class TopicBridge(HardwareInterface):
                                 self._lockstep_deadline(), f'sample stamped {time_ns} ns')
             if sample.stamp != time_ns:
                 raise HardwareError(
-                    f"{PLUGIN}: lockstep: driver '{self.p['driver_node']}' published sample "
+                    f"{PLUGIN}: lockstep: driver '{self.p.driver_node}' published sample "
                     f'{sample.stamp} ns while the manager waits for {time_ns} ns: it ran '
                     'ahead without the commands (is it running in real time?)')
         else:
@@ -296,21 +275,21 @@ class TopicBridge(HardwareInterface):
 
     def _first_deadline(self) -> float | None:
         if self._latest is None and self._returned is None:
-            return self._activated_at + self.p['startup_timeout_s']
+            return self._activated_at + self.p.startup_timeout_s
         return None
 
     def _lockstep_deadline(self) -> tuple[float, str]:
         first = self._first_deadline()
         if first is not None:
-            return first, f"startup_timeout_s = {self.p['startup_timeout_s']} s"
-        return time.monotonic() + self.p['timeout_s'], f"timeout_s = {self.p['timeout_s']} s"
+            return first, f"startup_timeout_s = {self.p.startup_timeout_s} s"
+        return time.monotonic() + self.p.timeout_s, f"timeout_s = {self.p.timeout_s} s"
 
     def _realtime_deadline(self) -> tuple[float, str]:
         first = self._first_deadline()
         if first is not None:
-            return first, f"startup_timeout_s = {self.p['startup_timeout_s']} s"
+            return first, f"startup_timeout_s = {self.p.startup_timeout_s} s"
         assert self._latest is not None
-        limit = self.p['realtime.sample_timeout_s']
+        limit = self.p.realtime.sample_timeout_s
         return self._latest.arrival + limit, f'realtime.sample_timeout_s = {limit} s'
 
     def _raise_faults(self) -> None:
@@ -346,7 +325,7 @@ class TopicBridge(HardwareInterface):
     def _check_publishers(self) -> None:
         """At the first sample: no node but the driver may publish ``/joint_states``."""
         assert self._node is not None
-        driver = self.p['driver_node']
+        driver = self.p.driver_node
         others = sorted({i.node_name for i in self._node.get_publishers_info_by_topic(
             JOINT_STATES) if i.node_name not in (driver, UNKNOWN_NODE_NAME)})
         if others:
@@ -358,7 +337,7 @@ class TopicBridge(HardwareInterface):
 
     def _why_silent(self) -> str:
         """Why no sample came, from what the graph shows."""
-        node, driver = self._node, self.p['driver_node']
+        node, driver = self._node, self.p.driver_node
         assert node is not None
         pubs = node.get_publishers_info_by_topic(JOINT_STATES)
         domain = os.environ.get('ROS_DOMAIN_ID', '0 (unset)')
@@ -389,7 +368,7 @@ class TopicBridge(HardwareInterface):
         try:
             stamp, pos, vel, eff = self._reader.read(data)
         except ContractError as exc:
-            self._fault = (f"{PLUGIN}: malformed sample from driver '{self.p['driver_node']}' "
+            self._fault = (f"{PLUGIN}: malformed sample from driver '{self.p.driver_node}' "
                            f'on {JOINT_STATES}: {exc}')
             return
         if self._latest is not None and stamp <= self._latest.stamp:
@@ -404,7 +383,7 @@ class TopicBridge(HardwareInterface):
 
     def _lockstep_stamp_fault(self, stamp: int) -> str:
         """Why a new lockstep sample stamp breaks the contract ('' if it does not)."""
-        driver = self.p['driver_node']
+        driver = self.p.driver_node
         if self._first_stamp is None:
             self._first_stamp = stamp
             if stamp != 0:
@@ -420,7 +399,7 @@ class TopicBridge(HardwareInterface):
         return ''
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        driver = self.p['driver_node']
+        driver = self.p.driver_node
         for st in msg.status:
             if st.name == driver and st.level == DiagnosticStatus.ERROR and \
                     not self._driver_error:
@@ -443,7 +422,7 @@ class TopicBridge(HardwareInterface):
             return s is not None and (self._answered is None or s.stamp > self._answered)
 
         if not unanswered(self._latest) and self.info.mode == 'realtime':
-            deadline = time.monotonic() + self.p['zero_wait_s']
+            deadline = time.monotonic() + self.p.zero_wait_s
             while not unanswered(self._latest) and time.monotonic() < deadline:
                 self._executor.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))
         if not unanswered(self._latest):

@@ -45,6 +45,8 @@ TARGETS: tuple[Target, ...] = (
            'fjr_controller/node_params_gen.py'),
     Target('ManagerNodeParams', 'fjr_manager.node_params:MANAGER_SPECS',
            'fjr_manager/node_params_gen.py'),
+    Target('TopicBridgeParams', 'fjr_hardware.topic_bridge_params:TOPIC_BRIDGE_SPECS',
+           'fjr_hardware/topic_bridge_gen.py'),
     Target('RecorderNodeParams', 'fjr_bringup.recorder_params:RECORDER_SPECS',
            'fjr_bringup/recorder_params_gen.py'),
 )

@@ -200,7 +200,7 @@ def test_hardware_params_convert_and_name_the_bad_one():
 
 def test_bridge_checks_its_configuration_before_any_ros():
     hw = TopicBridge()
-    with pytest.raises(ValueError, match="'executor'"):
+    with pytest.raises(ValueError, match='executor: must be one of events, single'):
         hw.on_init(_info('lockstep', executor='fast'))
     hw.on_init(_info('lockstep'))
     with pytest.raises(HardwareError, match='not configured'):
