@@ -20,15 +20,20 @@ import subprocess
 import sys
 import threading
 import time
-from typing import IO, NamedTuple, Sequence
+from typing import Any, IO, NamedTuple, Sequence
 
 from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
 from fjr_bringup.scenario import load_scenario, node_params, Scenario, write_params_file
-from fjr_bringup.simulate import controller_setting, run_info, steps_for
+from fjr_bringup.simulate import run_info, steps_for
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.convert import period_ns
+from fjr_bringup.recorder_params_gen import RecorderNodeParams
+from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
+from fjr_msgs_py.guard_gen import GuardParams
+from fjr_plant.node_params_gen import PlantNodeParams
 
 #: The controller manager's node name (and process name in ``fjr run --composed``).
 MANAGER = 'controller_manager'
@@ -50,6 +55,19 @@ STOPS_THE_RUN = {EXIT_FOREIGN_PUBLISHER: ' (foreign publisher)',
 STOP_GRACE_RECORDER_S = 60.0
 #: linux/prctl.h
 PR_SET_PDEATHSIG = 1
+
+
+#: The nodes' parameter names, by attribute (the params file this module writes).
+_P = PlantNodeParams.names()
+_C = ControllerNodeParams.names()
+_R = RecorderNodeParams.names()
+_M = ManagerNodeParams.names()
+_G = GuardParams.names()
+
+
+def _names(*pairs: Any) -> dict[str, Any]:
+    """``{str(name): value}`` of ``name, value, name, value, ...`` (names from ``names()``)."""
+    return {str(k): v for k, v in zip(pairs[::2], pairs[1::2])}
 
 
 class _Terminated(Exception):
@@ -114,25 +132,24 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     # The recorder follows the graph's foreign-publisher settings (as the plant has them).
     plant_p = node_params(scenario.params, 'plant')
     guard = {s.name: plant_p[s.name] for s in GUARD_SPECS if s.name in plant_p}
-    params['recorder'] = {**guard, **params.get('recorder', {}),
-                          'bag_path': str(out_dir / 'bag'), 'joint_names': list(names),
-                          'run_info_file': str(info_file),
-                          'stop_after_stamp_ns': 0 if realtime else n_steps * period_ns(eps)}
-    every = [int(controller_setting(scenario, j, 'controller_state_every_n')) for j in names]
+    params['recorder'] = {**guard, **params.get('recorder', {}), **_names(
+        _R.bag_path, str(out_dir / 'bag'), _R.joint_names, list(names), _R.run_info_file,
+        str(info_file), _R.stop_after_stamp_ns, 0 if realtime else n_steps * period_ns(eps))}
+    every = [scenario.controller_node(j).controller_state_every_n for j in names]
     if not realtime and all(every):
         # the last decimated controller state of each joint, the earliest of them
-        params['recorder']['controller_state_stop_stamp_ns'] = min(
+        params['recorder'][str(_R.controller_state_stop_stamp_ns)] = min(
             n_steps // e * e for e in every) * period_ns(eps)
     for j in names:
-        params.setdefault(controller_node_name(j), {}).update(
-            joint=j, mode=mode, min_command_subscribers=2)
+        params.setdefault(controller_node_name(j), {}).update(_names(
+            _C.joint, j, _C.mode, mode, _C.min_command_subscribers, 2))
     params.setdefault('trajectory', {}).update(mode=mode)
     plant = params.setdefault('plant', {})
-    plant.update({'mode': mode, 'duration_s': float(duration)})
+    plant.update(_names(_P.mode, mode, _P.duration_s, float(duration)))
     # /joint_states has the recorder and the n controllers as subscribers (composed: the
     # controllers get the samples in memory) and in real time the trajectory node, until
     # the first sample; a user who attaches a tool of their own may raise this with --set.
-    plant.setdefault('lockstep.min_subscribers',
+    plant.setdefault(str(_P.lockstep.min_subscribers),
                      (0 if composed else n) + (2 if realtime else 1))
     if composed:
         _plan_manager(params, names, mode, duration, realtime, dict(manager_params or {}))
@@ -172,7 +189,7 @@ def manager_params_of(hardware: str | None, sets: Sequence[str]) -> dict[str, ob
     from fjr_bringup.scenario import parse_set
     from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
 
-    out: dict[str, object] = {} if hardware is None else {'hardware.plugin': hardware}
+    out: dict[str, object] = {} if hardware is None else {str(_M.hardware.plugin): hardware}
     known = {s.name for s in MANAGER_SPECS}
     for item in sets:
         node, name, value = parse_set(item)
@@ -191,15 +208,15 @@ def _plan_manager(params: dict, names: Sequence[str], mode: str, duration: float
     from fjr_plant.hardware import SIM_PLANT_PARAMETERS
 
     cm = params.setdefault(MANAGER, {})
-    cm.update({'mode': mode, 'duration_s': float(duration), 'joint_names': list(names),
-               'lockstep.min_subscribers': 2 if realtime else 1,
-               'lockstep.min_command_subscribers': 1})
-    if manager.get('hardware.plugin', '') in ('', DEFAULT_PLUGIN):
+    cm.update(_names(_M.mode, mode, _M.duration_s, float(duration), _M.joint_names, list(names),
+                     _M.lockstep.min_subscribers, 2 if realtime else 1,
+                     _M.lockstep.min_command_subscribers, 1))
+    if manager.get(str(_M.hardware.plugin), '') in ('', DEFAULT_PLUGIN):
         cm.update({f'hardware.params.{k}': copy.deepcopy(v)
                    for k, v in node_params(params, 'plant').items() if k in SIM_PLANT_PARAMETERS})
     cm.update(copy.deepcopy(manager))
     for node in ('recorder', 'trajectory'):  # /joint_states and /clock come from the manager
-        params.setdefault(node, {}).setdefault('expected_publishers.states', MANAGER)
+        params.setdefault(node, {}).setdefault(str(_G.expected_publishers.states), MANAGER)
 
 
 def _die_with_parent() -> None:

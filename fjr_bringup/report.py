@@ -11,6 +11,8 @@ from fjr_bringup.claims import Claim, check_claims, NOT_JUDGED
 from fjr_bringup.errors import BagError
 from fjr_bringup.metrics import run_metrics
 from fjr_bringup.md import md_cell
+from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_plant.node_params_gen import PlantNodeParams
 
 METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ('max_abs_error_rad', 'max|e| [rad]', '.4f'),
@@ -63,6 +65,10 @@ def find_bags(paths: Iterable[Path]) -> list[Path]:
             bags.extend(found)
     return bags
 
+#: The declared defaults a label leaves unnamed: the law and ε (1 ms).
+_DEFAULT_LAW = ControllerNodeParams.controller
+_DEFAULT_EPS = PlantNodeParams.control_period_s
+
 
 def label(metrics: dict[str, Any]) -> str:
     """Row label of a run: scenario, [controller], ε when not 1 ms, then what differs.
@@ -73,10 +79,10 @@ def label(metrics: dict[str, Any]) -> str:
     """
     eps = metrics.get('control_period_s')
     name = str(metrics.get('scenario'))
-    ctrl = metrics.get('controller', 'voltage')
-    if ctrl not in (None, 'voltage'):
+    ctrl = metrics.get('controller', _DEFAULT_LAW)
+    if ctrl not in (None, _DEFAULT_LAW):
         name = f'{name} [{ctrl}]'
-    if eps not in (None, 0.001):
+    if eps not in (None, _DEFAULT_EPS):
         name = f'{name} ε={eps:g}s'
     sets = [o for o in metrics.get('overrides', ())
             if o.partition('=')[0].rpartition(':')[2] not in ('controller', 'control_period_s')]
@@ -165,7 +171,7 @@ def group_for_claims(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[f
     runs: dict[str, Any] = {}
     sweep: dict[float, Any] = {}
     for m in rows:
-        if m.get('controller', 'voltage') != 'voltage':
+        if m.get('controller', _DEFAULT_LAW) != 'voltage':
             continue
         sid = str(m['scenario'])
         if sid == 'sim2':

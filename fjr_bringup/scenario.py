@@ -32,15 +32,17 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
 from fjr_controller.baselines import KIND
-from fjr_controller.params import (cascade_params_from_ros, controller_from_ros, make_law)
-from fjr_controller.params import (control_period_from_ros, law_params_from_ros,
+from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams
+from fjr_controller.params import (cascade_params_from_ros, controller_from_ros,
+                                   controller_node_params, law_params_from_ros, make_law,
                                    trajectory_params_from_ros)
 from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
-from fjr_msgs_py.params import ParamSpec
+from fjr_msgs_py.params import ParamError, ParamSpec
 from fjr_plant.errors import PlantParameterError
-from fjr_plant.from_ros import plant_params_from_ros
+from fjr_plant.from_ros import plant_node_params, plant_params_from_ros
 from fjr_plant.node_params import PLANT_SPECS
+from fjr_plant.node_params_gen import PlantNodeParams
 from fjr_plant.params import GEOMETRY_PARAMETER_NAMES, PlantParams
 
 WILDCARD = '/**'
@@ -50,6 +52,14 @@ SCENARIO_NODE = 'fjr_scenario'
 SCENARIO_PARAMETERS = frozenset({'base'})
 
 NodeParams = dict[str, dict[str, Any]]
+
+#: Names the layers and ``--set`` handle before the typed structs are built.
+JOINT_NAMES = PlantNodeParams.name(lambda p: p.joint_names)
+ROBOT_DESCRIPTION = PlantNodeParams.name(lambda p: p.robot_description)
+CONTROLLER_JOINT = ControllerNodeParams.name(lambda p: p.joint)
+_EPS = ControllerNodeParams.name(lambda p: p.control_period_s)
+#: The ``cascade.*`` gains a baseline's tuning rule gives.
+CASCADE_GAINS = ControllerNodeParams.group_names(ControllerNodeParams.names().cascade)
 
 #: Parameters every rclpy node has.
 COMMON_PARAMETERS = frozenset({'use_sim_time'})
@@ -91,7 +101,7 @@ def check_keys(layers: list[tuple[Path, NodeParams]]) -> None:
         ``missing parameter '<node>.<key>' (searched: files)``.
     """
     merged = merge(layer for _, layer in layers)
-    joints = merged.get('plant', {}).get('joint_names') or []
+    joints = merged.get('plant', {}).get(JOINT_NAMES) or []
     for path, layer in layers:
         for node, params in layer.items():
             known = known_parameters(node, joints)
@@ -116,7 +126,7 @@ def check_keys(layers: list[tuple[Path, NodeParams]]) -> None:
         eff = node_params(merged, node)
         for spec in specs:
             if spec.default is None and not spec.optional and spec.name not in eff and not (
-                    spec.name == 'joint' and node.endswith('_controller')):
+                    spec.name == CONTROLLER_JOINT and node.endswith('_controller')):
                 raise ScenarioError(f"missing parameter '{node}.{spec.name}' "
                                     f'(searched: {searched}){hint}')
 
@@ -198,7 +208,7 @@ def merge(layers: Iterable[NodeParams]) -> NodeParams:
     """
     out: NodeParams = {}
     for layer in layers:
-        if layer.get('plant', {}).get('robot_description'):
+        if layer.get('plant', {}).get(ROBOT_DESCRIPTION):
             for name in GEOMETRY_PARAMETER_NAMES:
                 out.get('plant', {}).pop(name, None)
         for node, params in layer.items():
@@ -224,8 +234,8 @@ def robot_layer(path: Path) -> NodeParams:
 
     try:
         robot = read_urdf(path)
-        plant: dict[str, Any] = {'robot_description': robot.text,
-                                 'joint_names': [j.name for j in robot.chain]}
+        plant: dict[str, Any] = {ROBOT_DESCRIPTION: robot.text,
+                                 JOINT_NAMES: [j.name for j in robot.chain]}
         plant.update(motor_params_from_urdf(robot))
     except PlantParameterError as exc:
         raise ScenarioError(str(exc)) from exc
@@ -284,10 +294,10 @@ def apply_sets(params: NodeParams, sets: Iterable[str]) -> NodeParams:
         else:
             targets = [n for n, p in out.items() if name in p]
             if not targets:  # set nowhere yet: every node of the graph that declares it
-                joints = out.get('plant', {}).get('joint_names', [])
+                joints = out.get('plant', {}).get(JOINT_NAMES, [])
                 targets = [n for n in out if n not in (WILDCARD, SWEEP_NODE)
                            and name in (known_parameters(n, joints) or ())]
-        joints = out.get('plant', {}).get('joint_names', [])
+        joints = out.get('plant', {}).get(JOINT_NAMES, [])
         if not targets or not all(_accepts(out, n, name, joints) for n in targets):
             raise ScenarioError(f'--set {item!r}: unknown parameter {name!r}')
         arrays = _array_parameters()
@@ -352,33 +362,67 @@ class Scenario:
     files: tuple[Path, ...]
     params: NodeParams = field(repr=False)
     overrides: tuple[str, ...] = ()
+    #: The typed structs, each built once from ``params`` (which a Scenario never changes).
+    _typed: dict[Any, Any] = field(default_factory=dict, init=False, repr=False,
+                                   compare=False)
+
+    def _once(self, key: Any, build: Any) -> Any:
+        if key not in self._typed:
+            self._typed[key] = self._wrap(build)
+        return self._typed[key]
+
+    # -- the typed parameters of each node (built once, handed down) ---------------------
+    def plant_node(self) -> PlantNodeParams:
+        """The plant node's parameters (its declared defaults for what is unset)."""
+        node: PlantNodeParams = self._once(
+            'plant', lambda: plant_node_params(node_params(self.params, 'plant')))
+        return node
+
+    def controller_node(self, joint: str) -> ControllerNodeParams:
+        """``<joint>_controller``'s parameters (a baseline's missing gains by its rule)."""
+        node: ControllerNodeParams = self._once(('controller', joint), lambda: (
+            controller_node_params({CONTROLLER_JOINT: joint, **self.controller_params(joint)})))
+        return node
+
+    def trajectory_node(self) -> TrajectoryNodeParams:
+        """The trajectory node's parameters."""
+        node: TrajectoryNodeParams = self._once('trajectory', lambda: (
+            TrajectoryNodeParams.from_values(node_params(self.params, 'trajectory'),
+                                             strict=False)))
+        return node
 
     # -- views used by the simulator and the bringup -----------------------------------
     @property
     def joint_names(self) -> tuple[str, ...]:
         """Joint names of the robot (plant ``joint_names``)."""
-        return tuple(node_params(self.params, 'plant')['joint_names'])
+        names = self.plant_node().joint_names
+        if names is None:
+            raise ScenarioError(f'{self.name}: missing parameter plant.{JOINT_NAMES}')
+        return names
 
     @property
     def control_period(self) -> float:
         """ε [s]: the plant's control period (every controller must use the same)."""
-        return self._wrap(lambda: control_period_from_ros(node_params(self.params, 'plant')))
+        return self.plant_node().control_period_s
 
     @property
     def duration(self) -> float:
         """Simulated duration [s] (plant ``duration_s``)."""
-        d = node_params(self.params, 'plant').get('duration_s')
-        if isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0:
-            raise ScenarioError(f'{self.name}: plant.duration_s must be > 0, got {d!r}')
-        return float(d)
+        d = self.plant_node().duration_s
+        if not d > 0:
+            raise ScenarioError(f'{self.name}: plant.'
+                                f'{PlantNodeParams.names().duration_s} must be > 0, got {d!r}')
+        return d
 
     def plant_params(self) -> PlantParams:
         """The plant's physical parameters."""
-        return self._wrap(lambda: plant_params_of(self.params))
+        params: PlantParams = self._once('model', lambda: plant_params_from_ros(
+            self.plant_node()))
+        return params
 
     def law_params(self, joint: str) -> VoltageLawParams:
         """Voltage-law parameters of one joint's controller node."""
-        return self._wrap(lambda: law_params_from_ros(self.controller_params(joint)))
+        return self._wrap(lambda: law_params_from_ros(self.controller_node(joint)))
 
     def controller_params(self, joint: str) -> dict[str, Any]:
         """Raw parameters of ``<joint>_controller``; checks ``joint`` and ε agree."""
@@ -386,13 +430,14 @@ class Scenario:
         if node not in self.params:
             raise ScenarioError(f'{self.name}: no parameters for node {node!r}')
         p = node_params(self.params, node)
-        if p.get('joint', joint) != joint:
-            raise ScenarioError(f'{self.name}: {node}.joint is {p.get("joint")!r}, not {joint!r}')
-        eps = self._wrap(lambda: control_period_from_ros(p))
-        if eps != self.control_period:
-            raise ScenarioError(f'{self.name}: {node}.control_period_s = {eps} differs from '
-                                f'the plant\'s {self.control_period}')
-        return self._with_baseline_gains(joint, p)
+        if p.get(CONTROLLER_JOINT, joint) != joint:
+            raise ScenarioError(f'{self.name}: {node}.{CONTROLLER_JOINT} is '
+                                f'{p.get(CONTROLLER_JOINT)!r}, not {joint!r}')
+        c = self._wrap(lambda: controller_node_params({CONTROLLER_JOINT: joint, **p}))
+        if c.control_period_s != self.control_period:
+            raise ScenarioError(f'{self.name}: {node}.{_EPS} = {c.control_period_s} differs '
+                                f'from the plant\'s {self.control_period}')
+        return self._with_baseline_gains(joint, p, c)
 
     def controller_name(self, joint: str) -> str:
         """The law ``<joint>_controller`` runs (``controller``: voltage, cascade, composite)."""
@@ -401,32 +446,33 @@ class Scenario:
 
     def law(self, joint: str) -> Any:
         """The law of one joint, ready to step (VoltageLaw or CascadeLaw)."""
-        return self._wrap(lambda: make_law(self.controller_params(joint)))
+        return self._wrap(lambda: make_law(self.controller_node(joint)))
 
     def law_gains(self, joint: str) -> tuple[int, Any]:
         """``(kernel kind, packed gain row)`` of one joint's law (the compiled loop's input)."""
-        p = self.controller_params(joint)
-        name = self._wrap(lambda: controller_from_ros(p))
-        built = self._wrap(lambda: law_params_from_ros(p) if name == 'voltage'
-                           else cascade_params_from_ros(p))
+        c = self.controller_node(joint)
+        name = self._wrap(lambda: controller_from_ros(c))
+        built = self._wrap(lambda: law_params_from_ros(c) if name == 'voltage'
+                           else cascade_params_from_ros(c))
         return KIND[name], built.packed()
 
-    def _with_baseline_gains(self, joint: str, p: dict[str, Any]) -> dict[str, Any]:
+    def _with_baseline_gains(self, joint: str, p: dict[str, Any],
+                             c: ControllerNodeParams) -> dict[str, Any]:
         """A baseline controller's params, gains missing filled in by its tuning rule."""
-        name = self._wrap(lambda: controller_from_ros(p))
+        name = self._wrap(lambda: controller_from_ros(c))
         if name == 'voltage':
             return p
         rule = baseline_gains(self.plant_params(), list(self.joint_names).index(joint),
-                              self.control_period, p, composite=name == 'composite')
+                              self.control_period, c, composite=name == 'composite')
         return {**rule, **p}
 
     def trajectory_params(self) -> TrajectoryParams:
         """Reference trajectory of the trajectory node."""
-        p = node_params(self.params, 'trajectory')
-        tp = self._wrap(lambda: trajectory_params_from_ros(p))
-        if tuple(p['joint_names']) != self.joint_names:
-            raise ScenarioError(f'{self.name}: trajectory.joint_names {p["joint_names"]} differ '
-                                f'from the plant\'s {list(self.joint_names)}')
+        t = self.trajectory_node()
+        tp = self._wrap(lambda: trajectory_params_from_ros(t))
+        if t.joint_names != self.joint_names:
+            raise ScenarioError(f'{self.name}: trajectory.{JOINT_NAMES} {list(t.joint_names)} '
+                                f'differ from the plant\'s {list(self.joint_names)}')
         return tp
 
     def sweep(self) -> tuple[str, list[Any]] | None:
@@ -448,17 +494,18 @@ class Scenario:
         A baseline controller's node gets its tuning rule's gains where none are given.
         """
         out = {n: dict(p) for n, p in self.params.items() if n != SWEEP_NODE}
+        cascade = set(CASCADE_GAINS)
         for j in self.joint_names:
             node = controller_node_name(j)
             if node in out and self.controller_name(j) != 'voltage':
                 filled = self.controller_params(j)
-                out[node].update({k: v for k, v in filled.items() if k.startswith('cascade.')})
+                out[node].update({k: v for k, v in filled.items() if k in cascade})
         return out
 
     def _wrap(self, fn: Any) -> Any:
         try:
             return fn()
-        except (PlantParameterError, ControllerParameterError) as exc:
+        except (PlantParameterError, ControllerParameterError, ParamError) as exc:
             raise ScenarioError(f'{self.name}: {exc}') from exc
         except KeyError as exc:
             raise ScenarioError(f'{self.name}: missing parameter {exc}') from exc
@@ -548,7 +595,7 @@ def load_scenario(scenario: str, sets: Iterable[str] = (),
     return Scenario(name, tuple(p for p, _ in layers), params).with_sets(sets)
 
 
-def baseline_gains(plant: PlantParams, i: int, eps: float, p: dict[str, Any],
+def baseline_gains(plant: PlantParams, i: int, eps: float, p: ControllerNodeParams,
                    composite: bool) -> dict[str, float]:
     """The ``cascade.*`` gains of joint ``i`` by the baselines' tuning rule.
 
@@ -563,14 +610,12 @@ def baseline_gains(plant: PlantParams, i: int, eps: float, p: dict[str, Any],
     m = plant.motor
     D = mass_matrix(plant.arm, np.zeros(plant.n))
     r = float(m.r[i])
-    r_ohm = float(p.get('r_hat_ohm') or m.R[i])
+    r_ohm = float(p.r_hat_ohm or m.R[i])
     rule = tuning_rule(TuningInputs(
         inertia=float(D[i, i]) + float(m.J[i]) / r ** 2, stiffness=float(m.k[i]), r_hat=r,
         km_hat=float(m.km[i]), r_ohm_hat=r_ohm, l_hat=float(m.L[i]),
-        kb_hat=float(p.get('kb_hat_v_s_per_rad', m.kb[i])),
-        u_max=float(p.get('u_max_v', 24.0)), eps=eps), composite=composite)
-    return {name: getattr(rule, f) for name, f in CASCADE_PARAMETER_FIELDS.items()
-            if name.startswith('cascade.')}
+        kb_hat=p.kb_hat_v_s_per_rad, u_max=p.u_max_v, eps=eps), composite=composite)
+    return {name: getattr(rule, CASCADE_PARAMETER_FIELDS[name]) for name in CASCADE_GAINS}
 
 
 def robot_params(robot: str | None = None) -> PlantParams:

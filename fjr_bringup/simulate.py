@@ -20,8 +20,7 @@ import numpy as np
 
 from fjr_bringup.errors import ScenarioError
 from fjr_bringup.metrics import run_metrics
-from fjr_bringup.scenario import node_params, Scenario, write_params_file
-from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
+from fjr_bringup.scenario import Scenario, write_params_file
 from fjr_controller.trajectory import window_points, window_steps
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
@@ -125,34 +124,10 @@ class SimResult:
     run: Run | None = None
 
 
-def controller_setting(scenario: Scenario, joint: str, name: str) -> Any:
-    """A controller parameter of the scenario, or its declared default."""
-    value = scenario.controller_params(joint).get(name)
-    if value is None:
-        value = next(s.default for s in CONTROLLER_SPECS if s.name == name)
-    return value
-
-
-def _checked(value: Any, where: str, specs: list[Any]) -> Any:
-    """A node parameter the simulator reads itself, checked as the node's descriptor does."""
-    spec = next(s for s in specs if s.name == where.split('.', 1)[1])
-    ok_type = (isinstance(value, int) and not isinstance(value, bool) if spec.type == 'int'
-               else isinstance(value, (int, float)) and not isinstance(value, bool))
-    if not ok_type or not (spec.min <= value <= spec.max):
-        raise ScenarioError(f'{where}: expected {spec.type} in [{spec.min}, {spec.max}], '
-                            f'got {value!r}')
-    return value
-
-
 def loop_settings(scenario: Scenario) -> tuple[int, list[int]]:
     """The trajectory's window W [periods] and each controller's controller-state every-n."""
-    eps = scenario.control_period
-    tparams = node_params(scenario.params, 'trajectory')
-    W = window_steps(_checked(tparams.get('window_s', next(
-        s.default for s in TRAJECTORY_SPECS if s.name == 'window_s')), 'trajectory.window_s',
-        TRAJECTORY_SPECS), eps)
-    every = [_checked(controller_setting(scenario, j, 'controller_state_every_n'),
-                      f'{j}_controller.controller_state_every_n', CONTROLLER_SPECS)
+    W = window_steps(scenario.trajectory_node().window_s, scenario.control_period)
+    every = [scenario.controller_node(j).controller_state_every_n
              for j in scenario.joint_names]
     return W, every
 

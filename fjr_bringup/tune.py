@@ -52,6 +52,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 import warnings
 
 from fjr_bringup.errors import FjrError
+from fjr_controller.node_params_gen import ControllerNodeParams
 
 #: Score of a trial whose run failed (diverged, non-finite law output, chattering for DE).
 FAILED_SCORE = 1e3
@@ -65,14 +66,15 @@ ON_BOUND_FRACTION = 0.01
 _METRIC = {'rms_error': 'rms_error_rad', 'max_error': 'max_abs_error_rad'}
 
 #: Default search bounds per controller: (ParamSpec name, low, high).
+_C = ControllerNodeParams.names()
+_CASCADE = [(str(_C.cascade.kp_a_per_rad), 0.0, 200.0),
+            (str(_C.cascade.kd_a_s_per_rad), 0.0, 20.0),
+            (str(_C.cascade.ki_a_per_rad_s), 0.0, 500.0)]
 SEARCH: dict[str, list[tuple[str, float, float]]] = {
-    'voltage': [('kp', 50.0, 3000.0), ('kd', 0.0, 60.0), ('ki', 0.0, 2000.0),
-                ('beta', 0.1, 20.0)],
-    'cascade': [('cascade.kp_a_per_rad', 0.0, 200.0), ('cascade.kd_a_s_per_rad', 0.0, 20.0),
-                ('cascade.ki_a_per_rad_s', 0.0, 500.0)],
-    'composite': [('cascade.kp_a_per_rad', 0.0, 200.0), ('cascade.kd_a_s_per_rad', 0.0, 20.0),
-                  ('cascade.ki_a_per_rad_s', 0.0, 500.0),
-                  ('cascade.kf_a_s_per_rad', 0.0, 50.0)],
+    'voltage': [(str(_C.kp), 50.0, 3000.0), (str(_C.kd), 0.0, 60.0), (str(_C.ki), 0.0, 2000.0),
+                (str(_C.beta), 0.1, 20.0)],
+    'cascade': list(_CASCADE),
+    'composite': [*_CASCADE, (str(_C.cascade.kf_a_s_per_rad), 0.0, 50.0)],
 }
 
 

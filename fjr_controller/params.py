@@ -113,17 +113,6 @@ def law_params_from_ros(p: Mapping[str, Any] | ControllerNodeParams) -> VoltageL
     return built
 
 
-def control_period_from_ros(p: Mapping[str, Any]) -> float:
-    """The control period ε [s] (``control_period_s``), validated > 0 and finite."""
-    name = str(_N.control_period_s)
-    if name not in p:
-        raise ControllerParameterError(f'{name}: missing parameter')
-    eps = p[name]
-    if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not 0.0 < eps < 1e3:
-        raise ControllerParameterError(f'{name}: must be in (0, 1000) s, got {eps!r}')
-    return float(eps)
-
-
 def trajectory_params_from_ros(p: Mapping[str, Any] | TrajectoryNodeParams) -> TrajectoryParams:
     """Build :class:`TrajectoryParams` from the trajectory node's parameters.
 
