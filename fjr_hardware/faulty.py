@@ -24,6 +24,7 @@ separate safe path the manager's watchdog uses).
 
 from __future__ import annotations
 
+from dataclasses import fields
 import threading
 from typing import Any
 
@@ -31,16 +32,13 @@ import numpy as np
 
 from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
                                     JointSample, param_value)
+from fjr_hardware.plugin_params import FAULTY_SPECS
+from fjr_hardware.plugin_params_gen import FaultyParams
+from fjr_msgs_py.params import ParamError
 
-#: The injecting parameters and their defaults (the rest go to the wrapped plugin).
-FAULTY_PARAMETERS = {'faulty.plugin': 'fjr/Mock', 'fault.joint': '', 'fault.block_s': 1.0,
-                     'fault.glitch_rad': 1e308,
-                     **{f'fault.{k}': -1 for k in ('read_error_at', 'write_error_at',
-                                                   'read_block_at', 'write_block_at',
-                                                   'nan_at', 'frozen_at', 'past_at',
-                                                   'glitch_at')}}
-_AT = tuple(k for k in FAULTY_PARAMETERS if k.endswith('_at'))
-
+#: The injecting parameters (the rest go to the wrapped plugin).
+FAULTY_PARAMETERS: tuple[str, ...] = tuple(s.name for s in FAULTY_SPECS)
+_N = FaultyParams.names()
 
 class Faulty(HardwareInterface):
     """A hardware plugin with injected faults (module docstring)."""
@@ -50,27 +48,30 @@ class Faulty(HardwareInterface):
         from fjr_hardware.loader import resolve
 
         super().on_init(info)
-        own = {k for k in info.parameters if k.startswith(('faulty.', 'fault.'))}
+        groups = tuple(f'{g}.' for g in FaultyParams._GROUPS)  # faulty.*, fault.*
+        own = {k for k in info.parameters if k.startswith(groups)}
         unknown = sorted(own - set(FAULTY_PARAMETERS))
         if unknown:
             raise ValueError(f'fjr/Faulty: unknown parameter(s) {", ".join(unknown)} '
                              f'(known: {", ".join(FAULTY_PARAMETERS)})')
-        p = {k: param_value(info.parameters.get(k, d)) for k, d in FAULTY_PARAMETERS.items()}
-        for k in (*_AT, 'fault.block_s', 'fault.glitch_rad'):
-            if isinstance(p[k], bool) or not isinstance(p[k], (int, float)):
-                raise ValueError(f'fjr/Faulty: {k} must be a number, got {p[k]!r}')
-        self.at = {k[len('fault.'):]: int(p[k]) for k in _AT}
-        self.block_s = float(p['fault.block_s'])
-        self.glitch = float(p['fault.glitch_rad'])
-        joint = str(p['fault.joint'] or '')
+        try:
+            p = FaultyParams.from_values({k: param_value(info.parameters[k]) for k in own})
+        except ParamError as exc:
+            raise ValueError(f'fjr/Faulty: {exc}') from exc
+        #: The fault counters by name (``read_error_at`` ...): the int fields of fault.*.
+        self.at = {f.name: getattr(p.fault, f.name) for f in fields(p.fault)
+                   if f.name.endswith('_at')}
+        self.block_s = p.fault.block_s
+        self.glitch = p.fault.glitch_rad
+        joint = p.fault.joint
         if joint and joint not in info.joint_names:
-            raise ValueError(f'fjr/Faulty: fault.joint {joint!r} is not one of '
+            raise ValueError(f'fjr/Faulty: {_N.fault.joint} {joint!r} is not one of '
                              f'{list(info.joint_names)}')
         self.mask = (np.array([j == joint for j in info.joint_names]) if joint
                      else np.ones(info.n, dtype=bool))
-        plugin = str(p['faulty.plugin'])
+        plugin = p.faulty.plugin
         if plugin in ('fjr/Faulty', __name__ + ':Faulty'):
-            raise ValueError('fjr/Faulty: faulty.plugin cannot be fjr/Faulty')
+            raise ValueError(f'fjr/Faulty: {_N.faulty.plugin} cannot be fjr/Faulty')
         self.inner = resolve(plugin)()
         self.inner.on_init(HardwareInfo(
             info.name, plugin, info.joint_names,

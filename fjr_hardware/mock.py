@@ -20,16 +20,18 @@ angles, or the k-th write raise; -1 (default) never.
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import fields
 
 import numpy as np
 
 from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
                                     JointSample, param_value)
+from fjr_hardware.plugin_params import MOCK_SPECS
+from fjr_hardware.plugin_params_gen import MockParams
+from fjr_msgs_py.params import ParamError
 
-#: Parameters and their defaults.
-MOCK_PARAMETERS = {'amps_per_volt': 1.0, 'rad_per_s_per_volt': 1.0, 'max_log': 1_000_000,
-                   'fault.read_error_at': -1, 'fault.nan_at': -1, 'fault.write_error_at': -1}
-
+#: The parameters Mock takes.
+MOCK_PARAMETERS: tuple[str, ...] = tuple(s.name for s in MOCK_SPECS)
 
 class Mock(HardwareInterface):
     """Echoes written voltages into the next sample (module docstring)."""
@@ -41,14 +43,18 @@ class Mock(HardwareInterface):
         if unknown:
             raise ValueError(f'fjr/Mock: unknown parameter(s) {", ".join(unknown)} '
                              f'(known: {", ".join(MOCK_PARAMETERS)})')
-        p = {k: param_value(info.parameters.get(k, d)) for k, d in MOCK_PARAMETERS.items()}
-        for k, v in p.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-                raise ValueError(f'fjr/Mock: {k} must be a finite number, got {v!r}')
-        self.a, self.b = float(p['amps_per_volt']), float(p['rad_per_s_per_volt'])
-        self.faults = {k: int(p[f'fault.{k}']) for k in ('read_error_at', 'nan_at',
-                                                         'write_error_at')}
-        self.writes: deque[tuple[int, np.ndarray]] = deque(maxlen=max(1, int(p['max_log'])))
+        try:
+            p = MockParams.from_values({k: param_value(v) for k, v in info.parameters.items()})
+        except ParamError as exc:
+            raise ValueError(f'fjr/Mock: {exc}') from exc
+        n = MockParams.names()
+        for name, v in ((n.amps_per_volt, p.amps_per_volt),
+                        (n.rad_per_s_per_volt, p.rad_per_s_per_volt)):
+            if not np.isfinite(v):
+                raise ValueError(f'fjr/Mock: {name} must be a finite number, got {v!r}')
+        self.a, self.b = p.amps_per_volt, p.rad_per_s_per_volt
+        self.faults = {f.name: getattr(p.fault, f.name) for f in fields(p.fault)}
+        self.writes: deque[tuple[int, np.ndarray]] = deque(maxlen=max(1, p.max_log))
         self.reads = 0
         self.n_writes = 0
         self._v = np.zeros(info.n)

@@ -9,6 +9,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from fjr_controller.node import VoltageController
+from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
@@ -54,7 +55,8 @@ def host_controllers(names: Sequence[str] | None, joints: Sequence[str], mode: s
     names = list(names or [controller_node_name(j) for j in joints])
     if len(names) != len(joints):
         raise ParameterStartupError(f"parameter 'controllers': one per joint {list(joints)}")
-    common = [Parameter('mode', value=mode), Parameter('control_period_s', value=eps)]
+    c = ControllerNodeParams.names()
+    common = [Parameter(str(c.mode), value=mode), Parameter(str(c.control_period_s), value=eps)]
     return [VoltageController(hosted=True, cli_args=controller_args(cli_args, name),
-                              parameter_overrides=[Parameter('joint', value=j), *common])
+                              parameter_overrides=[Parameter(str(c.joint), value=j), *common])
             for name, j in zip(names, joints)]

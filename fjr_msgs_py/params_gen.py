@@ -47,6 +47,10 @@ TARGETS: tuple[Target, ...] = (
            'fjr_manager/node_params_gen.py'),
     Target('TopicBridgeParams', 'fjr_hardware.topic_bridge_params:TOPIC_BRIDGE_SPECS',
            'fjr_hardware/topic_bridge_gen.py'),
+    Target('MockParams', 'fjr_hardware.plugin_params:MOCK_SPECS',
+           'fjr_hardware/plugin_params_gen.py'),
+    Target('FaultyParams', 'fjr_hardware.plugin_params:FAULTY_SPECS',
+           'fjr_hardware/plugin_params_gen.py'),
     Target('RecorderNodeParams', 'fjr_bringup.recorder_params:RECORDER_SPECS',
            'fjr_bringup/recorder_params_gen.py'),
 )
