@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test test-unit test-graph stress lint typecheck docs demo bench soak stability-map baselines hardware-study clean
+.PHONY: venv test test-unit test-graph stress lint params typecheck docs demo bench soak stability-map baselines hardware-study clean
 
 venv: $(STAMP)
 
@@ -40,6 +40,10 @@ soak: venv
 
 lint: venv
 	$(BIN)/ruff check .
+
+# The typed parameter structs (*_gen.py) from the ParamSpec lists (test_param_struct checks).
+params: venv
+	$(BIN)/python -m fjr_msgs_py.params_gen
 
 # mypy on the ROS-free packages (the files and exclusions are in mypy.ini).
 typecheck: venv
