@@ -375,20 +375,21 @@ class Scenario:
     def plant_node(self) -> PlantNodeParams:
         """The plant node's parameters (its declared defaults for what is unset)."""
         node: PlantNodeParams = self._once(
-            'plant', lambda: plant_node_params(node_params(self.params, 'plant')))
+            'plant', lambda: plant_node_params(node_params(self.params, 'plant'), ranges=False))
         return node
 
     def controller_node(self, joint: str) -> ControllerNodeParams:
         """``<joint>_controller``'s parameters (a baseline's missing gains by its rule)."""
         node: ControllerNodeParams = self._once(('controller', joint), lambda: (
-            controller_node_params({CONTROLLER_JOINT: joint, **self.controller_params(joint)})))
+            controller_node_params({CONTROLLER_JOINT: joint, **self.controller_params(joint)},
+                                   ranges=False)))
         return node
 
     def trajectory_node(self) -> TrajectoryNodeParams:
         """The trajectory node's parameters."""
         node: TrajectoryNodeParams = self._once('trajectory', lambda: (
             TrajectoryNodeParams.from_values(node_params(self.params, 'trajectory'),
-                                             strict=False)))
+                                             strict=False, ranges=False)))
         return node
 
     # -- views used by the simulator and the bringup -----------------------------------
@@ -403,7 +404,10 @@ class Scenario:
     @property
     def control_period(self) -> float:
         """ε [s]: the plant's control period (every controller must use the same)."""
-        return self.plant_node().control_period_s
+        eps = self.plant_node().control_period_s
+        if not 0.0 < eps < 1e3:
+            raise ScenarioError(f'{self.name}: {_EPS}: must be in (0, 1000) s, got {eps!r}')
+        return eps
 
     @property
     def duration(self) -> float:
@@ -433,7 +437,8 @@ class Scenario:
         if p.get(CONTROLLER_JOINT, joint) != joint:
             raise ScenarioError(f'{self.name}: {node}.{CONTROLLER_JOINT} is '
                                 f'{p.get(CONTROLLER_JOINT)!r}, not {joint!r}')
-        c = self._wrap(lambda: controller_node_params({CONTROLLER_JOINT: joint, **p}))
+        c = self._wrap(lambda: controller_node_params({CONTROLLER_JOINT: joint, **p},
+                                                      ranges=False))
         if c.control_period_s != self.control_period:
             raise ScenarioError(f'{self.name}: {node}.{_EPS} = {c.control_period_s} differs '
                                 f'from the plant\'s {self.control_period}')

@@ -57,10 +57,11 @@ def _values(cls: type[ParamStruct], fields: Mapping[str, str],
             p: Mapping[str, Any]) -> dict[str, Any]:
     """``{field: checked value}`` of the parameters ``fields`` names, from flat ROS values.
 
-    The other parameters need not be there.
+    The other parameters need not be there; the ranges are left to the laws' own checks.
     """
     try:
-        return {f: check_value(cls.spec(name), p.get(name)) for name, f in fields.items()}
+        return {f: check_value(cls.spec(name), p.get(name), ranges=False)
+                for name, f in fields.items()}
     except ParamError as exc:
         raise ControllerParameterError(str(exc)) from exc
 
@@ -77,11 +78,13 @@ def _build(cls: Any, fields: dict[str, str], values: Mapping[str, Any]) -> Any:
         raise ControllerParameterError(f'{ros_name}:{reason}') from exc
 
 
-def controller_node_params(p: Mapping[str, Any] | ControllerNodeParams) -> ControllerNodeParams:
+def controller_node_params(p: Mapping[str, Any] | ControllerNodeParams, *,
+                           ranges: bool = True) -> ControllerNodeParams:
     """The controller node's typed parameters.
 
     ``p``: the struct itself, or flat ROS values (names the node does not declare are left
-    alone, as a ``/**`` block holds them).
+    alone, as a ``/**`` block holds them). ``ranges``: check the declared ranges too (the
+    node; False for the offline simulator, where the laws' own checks apply).
 
     Raises
     ------
@@ -91,7 +94,7 @@ def controller_node_params(p: Mapping[str, Any] | ControllerNodeParams) -> Contr
     if isinstance(p, ControllerNodeParams):
         return p
     try:
-        return ControllerNodeParams.from_values(p, strict=False)
+        return ControllerNodeParams.from_values(p, strict=False, ranges=ranges)
     except ParamError as exc:
         raise ControllerParameterError(str(exc)) from exc
 
@@ -123,7 +126,7 @@ def trajectory_params_from_ros(p: Mapping[str, Any] | TrajectoryNodeParams) -> T
     """
     if not isinstance(p, TrajectoryNodeParams):
         try:
-            p = TrajectoryNodeParams.from_values(p, strict=False)
+            p = TrajectoryNodeParams.from_values(p, strict=False, ranges=False)
         except ParamError as exc:
             raise ControllerParameterError(str(exc)) from exc
     if len(p.amplitude_rad) != len(p.joint_names):

@@ -53,6 +53,11 @@ class ParamSpec:
     optional: bool = False
     choices: tuple[str, ...] | None = None
 
+    @property
+    def default_value(self) -> Any:
+        """The default as :func:`check_value` gives values (a tuple for an array)."""
+        return check_value(self, self.default)
+
     def __post_init__(self) -> None:
         if self.type not in TYPES:
             raise ValueError(f'{self.name}: unknown parameter type {self.type!r}')
@@ -131,7 +136,7 @@ def _sequence(spec: ParamSpec, value: Any) -> tuple[Any, ...]:
     return tuple(value.tolist() if isinstance(value, np.ndarray) else value)
 
 
-def check_value(spec: ParamSpec, value: Any) -> Any:
+def check_value(spec: ParamSpec, value: Any, *, ranges: bool = True) -> Any:
     """The value of ``spec`` that ``value`` gives, checked against its type and range.
 
     Parameters
@@ -140,6 +145,9 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
     value : object
         As a params file or rclpy gives it; None means not set (the default, None for an
         optional parameter without one).
+    ranges : bool
+        Check ``min`` / ``max`` (False: type, choices and presence only -- what the offline
+        simulator checks, leaving the range to the cores, as before the structs).
 
     Returns
     -------
@@ -154,7 +162,7 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
     if value is None:
         if spec.default is None and not spec.optional:
             raise ParamError(f'{spec.name}: missing parameter (required: {spec.description})')
-        return None if spec.default is None else check_value(spec, spec.default)
+        return None if spec.default is None else spec.default_value
     kind = spec.type
     if kind == 'bool':
         if not isinstance(value, (bool, np.bool_)):
@@ -177,18 +185,20 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
             raise ParamError(f'{spec.name}: expected an integer, got {value!r}')
         if isinstance(value, (float, np.floating)):
             raise ParamError(f'{spec.name}: expected an integer, got {value!r}')
-        _in_range(spec, int(value))
+        if ranges:
+            _in_range(spec, int(value))
         return int(value)
     if kind == 'double':
         if not _is_number(value):
             raise ParamError(f'{spec.name}: expected a number, got {value!r}')
-        _in_range(spec, float(value))
+        if ranges:
+            _in_range(spec, float(value))
         return float(value)
     items = _sequence(spec, value)  # double_array
     if not all(_is_number(v) for v in items):
         raise ParamError(f'{spec.name}: expected a list of numbers, got {value!r}')
     out = tuple(float(v) for v in items)
-    for v in out:
+    for v in out if ranges else ():
         _in_range(spec, v)
     return out
 
@@ -230,7 +240,8 @@ class ParamStruct(ParamGroup):
     SPECS: ClassVar[tuple[ParamSpec, ...]] = ()
 
     @classmethod
-    def from_values(cls, values: Mapping[str, Any], *, strict: bool = True) -> Self:
+    def from_values(cls, values: Mapping[str, Any], *, strict: bool = True,
+                    ranges: bool = True) -> Self:
         """The struct of ``values`` (ROS name -> value), the declared defaults for the rest.
 
         Parameters
@@ -240,6 +251,8 @@ class ParamStruct(ParamGroup):
             gives them; a value None counts as not set.
         strict : bool
             A name that is not declared is an error (False: ignored).
+        ranges : bool
+            Check the declared ranges (False: see :func:`check_value`).
 
         Raises
         ------
@@ -252,7 +265,7 @@ class ParamStruct(ParamGroup):
             if unknown:
                 raise ParamError(f'{unknown[0]}: unknown parameter (declared: '
                                  f'{", ".join(s.name for s in cls.SPECS)})')
-        flat = {s.name: check_value(s, values.get(s.name)) for s in cls.SPECS}
+        flat = {s.name: check_value(s, values.get(s.name), ranges=ranges) for s in cls.SPECS}
         built: Self = cls._build(flat, '')
         return built
 

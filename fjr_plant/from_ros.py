@@ -20,11 +20,13 @@ from fjr_plant.params import (_vec, ArmParams, DisturbanceParams, DivergenceBoun
 _N = PlantNodeParams.names()
 
 
-def plant_node_params(p: Mapping[str, Any] | PlantNodeParams) -> PlantNodeParams:
+def plant_node_params(p: Mapping[str, Any] | PlantNodeParams, *,
+                      ranges: bool = True) -> PlantNodeParams:
     """The plant node's typed parameters of ``p``.
 
     ``p``: the struct itself, or flat ROS values (names the plant does not declare are left
-    alone, as a ``/**`` block holds them).
+    alone, as a ``/**`` block holds them). ``ranges``: check the declared ranges too (the
+    node; False for the offline simulator, where the model's own checks apply).
 
     Raises
     ------
@@ -34,7 +36,7 @@ def plant_node_params(p: Mapping[str, Any] | PlantNodeParams) -> PlantNodeParams
     if isinstance(p, PlantNodeParams):
         return p
     try:
-        return PlantNodeParams.from_values(p, strict=False)
+        return PlantNodeParams.from_values(p, strict=False, ranges=ranges)
     except ParamError as exc:
         raise PlantParameterError(str(exc)) from exc
 
@@ -46,7 +48,8 @@ def plant_params_from_ros(p: Mapping[str, Any] | PlantNodeParams) -> PlantParams
     ----------
     p : PlantNodeParams or mapping
         The node's struct, or flat ROS name -> value (a value None counts as not set; what
-        is not set takes its declared default). With a non-empty ``robot_description`` (URDF
+        is not set takes its declared default; types are checked, ranges left to the model's
+        classes). With a non-empty ``robot_description`` (URDF
         text) the arm and the joint names come from it and the
         :data:`~fjr_plant.params.GEOMETRY_PARAMETER_NAMES` must not be set; without one they
         and ``joint_names`` are required.
@@ -60,7 +63,7 @@ def plant_params_from_ros(p: Mapping[str, Any] | PlantNodeParams) -> PlantParams
     from fjr_plant.sensor import SensorParams
     from fjr_plant.urdf import arm_from_urdf, parse_urdf
 
-    p = plant_node_params(p)
+    p = plant_node_params(p, ranges=False)
     description = p.robot_description
     given = {k for k in GEOMETRY_PARAMETER_NAMES if p.get(k) is not None}
     if description:

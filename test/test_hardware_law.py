@@ -155,7 +155,7 @@ def test_known_constant_latency_is_compensated_exactly(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize('name, value, match', [
-    ('hw.md_filter_order', 3, 'hw.md_filter_order: must be <= 2'),
+    ('hw.md_filter_order', 3, 'md_filter_order: must be 1 or 2'),
     ('hw.md_filter_s', -1e-3, 'hw.md_filter_s: must be >= 0'),
     ('hw.observer_bandwidth_rad_per_s', float('nan'), 'must be finite'),
     ('hw.latency_s', -1.0, 'hw.latency_s: must be >= 0'),

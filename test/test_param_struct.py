@@ -140,3 +140,14 @@ def test_check_value_normalises() -> None:
     assert check_value(ParamSpec('a', 'double', 'x'), np.int64(2)) == 2.0
     assert check_value(ParamSpec('a', 'double', 'x', default=0.5), None) == 0.5
     assert check_value(ParamSpec('a', 'string', 'x', optional=True), None) is None
+
+
+def test_ranges_can_be_left_to_the_cores() -> None:
+    """The offline simulator checks types and presence; the ranges stay the cores' (as the
+    failing-run tests of test_fastsim need out-of-range gains)."""
+    spec = ParamSpec('kp', 'double', 'x', min=0.0, max=1e7)
+    assert check_value(spec, 1e9, ranges=False) == 1e9
+    with pytest.raises(ParamError, match='^kp: must be <= 10000000.0'):
+        check_value(spec, 1e9)
+    with pytest.raises(ParamError, match='^kp: expected a number'):
+        check_value(spec, 'a', ranges=False)

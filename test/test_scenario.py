@@ -175,14 +175,14 @@ def test_a_single_value_sets_every_joint_of_an_array_parameter() -> None:
 
 def test_set_value_validated_by_views() -> None:
     s = load_scenario('sim1', ['joint1_controller:kp=-5'])
-    with pytest.raises(ScenarioError, match='sim1: kp: must be >= 0'):
+    with pytest.raises(ScenarioError, match='sim1: kp: must be > 0'):
         s.law_params('joint1')
     # errors name the ROS parameter, as written in the params file
     s = load_scenario('sim1', ['joint3_controller:kb_hat_v_s_per_rad=0'])
     with pytest.raises(ScenarioError, match='sim1: kb_hat_v_s_per_rad: must be > 0'):
         s.law_params('joint3')
     s = load_scenario('sim1', ['u_max_v=-1'])
-    with pytest.raises(ScenarioError, match='u_max_v: must be >= 0'):  # the declared range
+    with pytest.raises(ScenarioError, match='u_max_v: must be > 0'):
         s.law_params('joint1')
     s = load_scenario('sim1', ['kd=abc'])
     with pytest.raises(ScenarioError, match='kd: expected a number'):

@@ -75,9 +75,8 @@ def test_another_study_in_the_same_directory_is_refused(tmp_path):
 
 
 def test_a_failing_run_is_an_error_row(tmp_path):
-    # a divergence bound the arm leaves at once (values in the declared ranges)
-    study = make_study('sim1', duration=DURATION, vary=['limits.theta_rad=1e3,1e-6'],
-                       bag=False)
+    study = make_study('sim1', duration=DURATION, sets=['kp=1e9'],
+                       vary=['u_max_v=50,1e12'], bag=False)
     rows = run_study(study, tmp_path / 'study', workers=2)
     assert [r['status'] for r in rows] == ['ok', 'error']
     assert rows[1]['error'].startswith('PlantDivergedError: plant state diverged')
