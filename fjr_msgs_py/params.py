@@ -181,9 +181,7 @@ def check_value(spec: ParamSpec, value: Any, *, ranges: bool = True) -> Any:
             raise ParamError(f'{spec.name}: expected a list of strings, got {value!r}')
         return items
     if kind == 'int':
-        if not _is_number(value) or not float(value).is_integer():
-            raise ParamError(f'{spec.name}: expected an integer, got {value!r}')
-        if isinstance(value, (float, np.floating)):
+        if not _is_number(value) or isinstance(value, (float, np.floating)):
             raise ParamError(f'{spec.name}: expected an integer, got {value!r}')
         if ranges:
             _in_range(spec, int(value))
