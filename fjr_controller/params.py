@@ -91,12 +91,7 @@ def controller_node_params(p: Mapping[str, Any] | ControllerNodeParams, *,
     ControllerParameterError
         Naming the first missing parameter, or one of the wrong type or out of range.
     """
-    if isinstance(p, ControllerNodeParams):
-        return p
-    try:
-        return ControllerNodeParams.from_values(p, strict=False, ranges=ranges)
-    except ParamError as exc:
-        raise ControllerParameterError(str(exc)) from exc
+    return ControllerNodeParams.of(p, ranges=ranges, error=ControllerParameterError)
 
 
 def law_params_from_ros(p: Mapping[str, Any] | ControllerNodeParams) -> VoltageLawParams:
@@ -124,11 +119,7 @@ def trajectory_params_from_ros(p: Mapping[str, Any] | TrajectoryNodeParams) -> T
     ControllerParameterError
         Whose message starts with the ROS parameter name.
     """
-    if not isinstance(p, TrajectoryNodeParams):
-        try:
-            p = TrajectoryNodeParams.from_values(p, strict=False, ranges=False)
-        except ParamError as exc:
-            raise ControllerParameterError(str(exc)) from exc
+    p = TrajectoryNodeParams.of(p, ranges=False, error=ControllerParameterError)
     if len(p.amplitude_rad) != len(p.joint_names):
         raise ControllerParameterError(
             f'{_T.amplitude_rad}: {len(p.amplitude_rad)} values for {len(p.joint_names)} '

@@ -267,6 +267,22 @@ class ParamStruct(ParamGroup):
         built: Self = cls._build(flat, '')
         return built
 
+    @classmethod
+    def of(cls, p: Mapping[str, Any] | Self, *, ranges: bool = True,
+           error: type[Exception] = ParamError) -> Self:
+        """``p`` if it is one, else :meth:`from_values` of it (names not declared ignored).
+
+        ``error``: the exception a :class:`ParamError` is raised as (its message kept).
+        """
+        if isinstance(p, cls):
+            return p
+        try:
+            return cls.from_values(p, strict=False, ranges=ranges)  # type: ignore[arg-type]
+        except ParamError as exc:
+            if error is ParamError:
+                raise
+            raise error(str(exc)) from exc
+
     def get(self, name: str) -> Any:
         """The value of parameter ``name`` (a dotted ROS name; for generic code)."""
         node: Any = self

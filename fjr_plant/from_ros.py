@@ -11,7 +11,6 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from fjr_msgs_py.params import ParamError
 from fjr_plant.errors import PlantParameterError
 from fjr_plant.node_params_gen import PlantNodeParams
 from fjr_plant.params import (_vec, ArmParams, DisturbanceParams, DivergenceBounds,
@@ -33,12 +32,7 @@ def plant_node_params(p: Mapping[str, Any] | PlantNodeParams, *,
     PlantParameterError
         Naming the first missing parameter, or one of the wrong type or out of range.
     """
-    if isinstance(p, PlantNodeParams):
-        return p
-    try:
-        return PlantNodeParams.from_values(p, strict=False, ranges=ranges)
-    except ParamError as exc:
-        raise PlantParameterError(str(exc)) from exc
+    return PlantNodeParams.of(p, ranges=ranges, error=PlantParameterError)
 
 
 def plant_params_from_ros(p: Mapping[str, Any] | PlantNodeParams) -> PlantParams:
