@@ -19,9 +19,9 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
-from fjr_msgs_py.ros_params import (EXIT_BAD_PARAMETER, ParameterStartupError,
+from fjr_ros.ros_params import (EXIT_BAD_PARAMETER, ParameterStartupError,
                                    report_startup_error)
-from fjr_msgs_py.spin import FLUSH_S, flush_publishers, make_executor
+from fjr_ros.spin import FLUSH_S, flush_publishers, make_executor
 
 #: Wall bound [s] on one executor wait (shutdown requests are seen within it).
 SPIN_PERIOD_S = 0.1

@@ -20,21 +20,26 @@ import subprocess
 import sys
 import threading
 import time
-from typing import IO, NamedTuple, Sequence
+from typing import Any, IO, NamedTuple, Sequence
 
 from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
 from fjr_sim.scenario import load_scenario, node_params, Scenario, write_params_file
-from fjr_sim.simulate import controller_setting, run_info, steps_for
+from fjr_sim.simulate import run_info, steps_for
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.convert import period_ns
+from fjr_bag.recorder_params_gen import RecorderNodeParams
+from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
+from fjr_msgs_py.guard_gen import GuardParams
+from fjr_robot.node_params_gen import PlantNodeParams
 
 #: The controller manager's node name (and process name in ``fjr run --composed``).
 MANAGER = 'controller_manager'
 
 #: The module each process of the graph is started with (``python -m LAUNCH MODULE ARGS``).
-LAUNCH = 'fjr_msgs_py.launch'
+LAUNCH = 'fjr_ros.launch'
 #: ``fjr run --composed`` in lockstep: the manager's /clock every this many samples.
 LOCKSTEP_CLOCK_EVERY_N = 10
 #: Wall seconds allowed for start-up (discovery, imports, numba cache load).
@@ -54,6 +59,19 @@ STOPS_THE_RUN = {EXIT_FOREIGN_PUBLISHER: ' (foreign publisher)',
 STOP_GRACE_RECORDER_S = 60.0
 #: linux/prctl.h
 PR_SET_PDEATHSIG = 1
+
+
+#: The nodes' parameter names, by attribute (the params file this module writes).
+_P = PlantNodeParams.names()
+_C = ControllerNodeParams.names()
+_R = RecorderNodeParams.names()
+_M = ManagerNodeParams.names()
+_G = GuardParams.names()
+
+
+def _names(*pairs: Any) -> dict[str, Any]:
+    """``{str(name): value}`` of ``name, value, name, value, ...`` (names from ``names()``)."""
+    return {str(k): v for k, v in zip(pairs[::2], pairs[1::2])}
 
 
 class _Terminated(Exception):
@@ -122,25 +140,24 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     # The recorder follows the graph's foreign-publisher settings (as the plant has them).
     plant_p = node_params(scenario.params, 'plant')
     guard = {s.name: plant_p[s.name] for s in GUARD_SPECS if s.name in plant_p}
-    params['recorder'] = {**guard, **params.get('recorder', {}),
-                          'bag_path': str(out_dir / 'bag'), 'joint_names': list(names),
-                          'run_info_file': str(info_file),
-                          'stop_after_stamp_ns': 0 if realtime else n_steps * period_ns(eps)}
-    every = [int(controller_setting(scenario, j, 'controller_state_every_n')) for j in names]
+    params['recorder'] = {**guard, **params.get('recorder', {}), **_names(
+        _R.bag_path, str(out_dir / 'bag'), _R.joint_names, list(names), _R.run_info_file,
+        str(info_file), _R.stop_after_stamp_ns, 0 if realtime else n_steps * period_ns(eps))}
+    every = [scenario.controller_node(j).controller_state_every_n for j in names]
     if not realtime and all(every):
         # the last decimated controller state of each joint, the earliest of them
-        params['recorder']['controller_state_stop_stamp_ns'] = min(
+        params['recorder'][str(_R.controller_state_stop_stamp_ns)] = min(
             n_steps // e * e for e in every) * period_ns(eps)
     for j in names:
-        params.setdefault(controller_node_name(j), {}).update(
-            joint=j, mode=mode, min_command_subscribers=2)
+        params.setdefault(controller_node_name(j), {}).update(_names(
+            _C.joint, j, _C.mode, mode, _C.min_command_subscribers, 2))
     params.setdefault('trajectory', {}).update(mode=mode)
     plant = params.setdefault('plant', {})
-    plant.update({'mode': mode, 'duration_s': float(duration)})
+    plant.update(_names(_P.mode, mode, _P.duration_s, float(duration)))
     # /joint_states has the recorder and the n controllers as subscribers (composed: the
     # controllers get the samples in memory) and in real time the trajectory node, until
     # the first sample; a user who attaches a tool of their own may raise this with --set.
-    plant.setdefault('lockstep.min_subscribers',
+    plant.setdefault(str(_P.lockstep.min_subscribers),
                      (0 if composed else n) + (2 if realtime else 1))
     driver = composed and _driver_hardware(dict(manager_params or {}))
     if composed:
@@ -187,7 +204,7 @@ def manager_params_of(hardware: str | None, sets: Sequence[str]) -> dict[str, ob
     from fjr_sim.scenario import parse_set
     from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
 
-    out: dict[str, object] = {} if hardware is None else {'hardware.plugin': hardware}
+    out: dict[str, object] = {} if hardware is None else {str(_M.hardware.plugin): hardware}
     known = {s.name for s in MANAGER_SPECS}
     for item in sets:
         node, name, value = parse_set(item)
@@ -206,17 +223,17 @@ def _plan_manager(params: dict, names: Sequence[str], mode: str, duration: float
     from fjr_plant.hardware import SIM_PLANT_PARAMETERS
 
     cm = params.setdefault(MANAGER, {})
-    cm.update({'mode': mode, 'duration_s': float(duration), 'joint_names': list(names),
-               'lockstep.min_subscribers': 2 if realtime else 1,
-               'lockstep.min_command_subscribers': 1})
+    cm.update(_names(_M.mode, mode, _M.duration_s, float(duration), _M.joint_names, list(names),
+                     _M.lockstep.min_subscribers, 2 if realtime else 1,
+                     _M.lockstep.min_command_subscribers, 1))
     if not realtime:  # /clock for the trajectory node in the process (docs/manager.md)
-        cm['lockstep.clock_every_n'] = LOCKSTEP_CLOCK_EVERY_N
-    if manager.get('hardware.plugin', '') in ('', DEFAULT_PLUGIN):
+        cm[str(_M.lockstep.clock_every_n)] = LOCKSTEP_CLOCK_EVERY_N
+    if manager.get(str(_M.hardware.plugin), '') in ('', DEFAULT_PLUGIN):
         cm.update({f'hardware.params.{k}': copy.deepcopy(v)
                    for k, v in node_params(params, 'plant').items() if k in SIM_PLANT_PARAMETERS})
     cm.update(copy.deepcopy(manager))
     for node in ('recorder', 'trajectory'):  # /joint_states and /clock come from the manager
-        params.setdefault(node, {}).setdefault('expected_publishers.states', MANAGER)
+        params.setdefault(node, {}).setdefault(str(_G.expected_publishers.states), MANAGER)
 
 
 def _driver_hardware(manager: dict[str, object]) -> bool:
@@ -227,7 +244,7 @@ def _driver_hardware(manager: dict[str, object]) -> bool:
     """
     from fjr_hardware.loader import HardwareConfigError, resolve
 
-    plugin = str(manager.get('hardware.plugin', '') or '')
+    plugin = str(manager.get(str(_M.hardware.plugin), '') or '')
     if not plugin:
         return False
     try:
@@ -257,15 +274,15 @@ def _plan_driver(params: dict, realtime: bool, duration: float) -> None:
     cm.setdefault('hardware.params.driver_node', DRIVER_NODE)
     cm.setdefault('hardware.params.node_name', BRIDGE_NODE)
     plant = params['plant']
-    plant['expected_publishers.commands'] = commands
+    plant[str(_G.expected_publishers.commands)] = commands
     # /joint_states: the recorder and the bridge (and the trajectory node until the first
     # sample, in real time)
-    plant['lockstep.min_subscribers'] = 3 if realtime else 2
+    plant[str(_P.lockstep.min_subscribers)] = 3 if realtime else 2
     if realtime:
-        plant['duration_s'] = float(duration) + DRIVER_EXTRA_S
+        plant[str(_P.duration_s)] = float(duration) + DRIVER_EXTRA_S
     for node in ('recorder', 'trajectory'):
-        params[node]['expected_publishers.states'] = DRIVER_NODE
-    params['recorder']['expected_publishers.commands'] = commands
+        params[node][str(_G.expected_publishers.states)] = DRIVER_NODE
+    params['recorder'][str(_G.expected_publishers.commands)] = commands
 
 
 def _realtime_companions(procs: Sequence[NodeProcess], manager: dict[str, object]) -> None:
@@ -276,16 +293,15 @@ def _realtime_companions(procs: Sequence[NodeProcess], manager: dict[str, object
     (:mod:`fjr_manager.rt_setup`, docs/manager.md).
     """
     from fjr_hardware.loader import resolve
-    from fjr_manager.node_params import MANAGER_SPECS
     from fjr_manager.rt_setup import companion_priority, publication_env
 
-    key = 'realtime.other_threads_priority'
-    other = manager.get(key, next(s.default for s in MANAGER_SPECS if s.name == key))
-    loop = manager.get('realtime.priority', 1)
+    key = str(_M.realtime.other_threads_priority)
+    other = manager.get(key, ManagerNodeParams.spec(key).default)
+    loop = manager.get(str(_M.realtime.priority), 1)
     for p in procs:
         p.priority = companion_priority(p.name, int(str(other)) if loop else 0)
         if p.name == MANAGER:
-            plugin = str(manager.get('hardware.plugin', '') or 'fjr/SimPlant')
+            plugin = str(manager.get(str(_M.hardware.plugin), '') or 'fjr/SimPlant')
             try:
                 commands = getattr(resolve(plugin), 'publishes_commands', False)
             except ValueError:
@@ -391,7 +407,7 @@ def stop_graph(procs: Sequence[NodeProcess]) -> None:
 
     Plant, controllers and trajectory node (or the composed process) get SIGINT at once --
     none answers or publishes anything new from then on -- and each exits once its
-    subscribers acknowledged what it published (:func:`fjr_msgs_py.spin.flush_publishers`);
+    subscribers acknowledged what it published (:func:`fjr_ros.spin.flush_publishers`);
     then the recorder, which drains what is still queued: the bag holds everything the graph
     published up to the stop. (Stopping the recorder first lost what was still in flight
     to it: on a loaded machine, hundreds of samples or commands. Stopping the plant alone
@@ -440,7 +456,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     lease = lease_domain(domain_id)
     env = ros_env(lease.domain_id, network)
     py = sys.executable
-    # Each node module's main() through fjr_msgs_py.launch: no interpreter teardown at the end.
+    # Each node module's main() through fjr_ros.launch: no interpreter teardown at the end.
     procs = [NodeProcess(n.name, [py, '-m', LAUNCH, n.module, *n.ros_args],
                          out_dir / 'logs' / f'{n.name}.log') for n in plan.nodes]
     self_exit = list(plan.expect_self_exit)

@@ -25,6 +25,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.node_params import TRAJECTORY_SPECS
+from fjr_controller.node_params_gen import TrajectoryNodeParams
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import window_points, window_steps
 from fjr_msgs_py.cdr import JointStateReader
@@ -34,13 +35,13 @@ from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, FIRST_SAM
 from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import (expected_from_params, ForeignPublisher, PublisherGuard,
-                              report_foreign, watch)
-from fjr_msgs_py.params import node_help
+                              watch)
+from fjr_msgs_py.params import node_help, ParamError
 from fjr_msgs_py.reference import encode_window, grid_window
-from fjr_msgs_py.ros import diagnostic_array, qos_profile, stamp_ns_of_cdr
-from fjr_msgs_py.ros_params import (declare_specs, ParameterStartupError, startup_mode,
+from fjr_ros.ros import diagnostic_array, qos_profile, report_foreign, stamp_ns_of_cdr
+from fjr_ros.ros_params import (declare_specs, ParameterStartupError, startup_mode,
                                     startup_policy)
-from fjr_msgs_py.spin import run_node
+from fjr_ros.spin import run_node
 
 #: Wall period [s] of the /diagnostics report (windows sent, rejected messages).
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -59,20 +60,23 @@ class TrajectoryNode(Node):
         # declare_specs sees what the params file sets as declared parameters
         super().__init__('trajectory',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
-        p = declare_specs(self, TRAJECTORY_SPECS)
-        mode = startup_mode(p)
+        try:
+            p = TrajectoryNodeParams.from_values(declare_specs(self, TRAJECTORY_SPECS))
+        except ParamError as exc:
+            raise ParameterStartupError(f'parameter {exc}') from exc
+        mode = startup_mode(p.mode)
         try:
             self.traj = trajectory_params_from_ros(p)
         except ControllerParameterError as exc:
             raise ParameterStartupError(f'parameter {exc}') from exc
-        self.names = list(p['joint_names'])
+        self.names = list(p.joint_names)
         self.mode = mode
-        self.foreign_policy = startup_policy(p)
+        self.foreign_policy = startup_policy(p.foreign_publishers)
         #: Exit code once the node stopped by itself (a foreign publisher), else None.
         self.stop_code: int | None = None
-        self.eps = p['control_period_s']
+        self.eps = p.control_period_s
         self.period_ns = period_ns(self.eps)
-        self.W = window_steps(p['realtime.window_s' if self.mode == 'realtime' else 'window_s'],
+        self.W = window_steps(p.realtime.window_s if self.mode == 'realtime' else p.window_s,
                               self.eps)
         self.pub = self.create_publisher(JointTrajectory, REFERENCE, qos_profile(REFERENCE_QOS))
         self._reader = JointStateReader(state_names(self.names), JOINT_STATES)
@@ -95,7 +99,7 @@ class TrajectoryNode(Node):
                                                  qos_profile(FIRST_SAMPLE_QOS), raw=True)
         self.guard = PublisherGuard(self, expected_from_params(
             p, self.names, {CLOCK if self.mode == 'lockstep' else JOINT_STATES: 'states'}))
-        self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
+        self._guard_timer = watch(self, self.guard, p.foreign_publishers_check_period_s,
                                   self.on_foreign)
         self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}, '
                                f'windows of {self.W} periods')

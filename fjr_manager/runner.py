@@ -3,7 +3,7 @@
 Lockstep: a steady timer steps the loop for up to :data:`SLICE_S` of wall time, then lets
 the executor run every other callback (the reference windows, an in-process recorder).
 Real time, as ros2_control's controller manager keeps its rate: the loop thread gets
-SCHED_FIFO and a CPU of its own where the OS allows (:func:`fjr_msgs_py.spin.realtime_priority`),
+SCHED_FIFO and a CPU of its own where the OS allows (:func:`fjr_ros.spin.realtime_priority`),
 the process's other threads SCHED_FIFO below it on the other CPUs
 (:func:`fjr_manager.rt_setup.other_threads_realtime`: no priority inversion through the
 locks they share with the loop), the garbage collector runs only between periods (a
@@ -26,9 +26,10 @@ import rclpy
 import rclpy.clock
 from rclpy.executors import Executor
 
+from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_manager.rt_setup import other_threads_realtime, PUBLICATION_MODE_ENV
 from fjr_manager.rt_trace import PacingTrace, TRACE_ENV
-from fjr_msgs_py.spin import make_executor, realtime_priority
+from fjr_ros.spin import make_executor, realtime_priority
 
 #: The manager node (:class:`fjr_manager.node.ControllerManager`), not imported here: its
 #: ``main`` imports this module.
@@ -61,7 +62,7 @@ def spin_manager(manager: ControllerManager, until: Callable[[], bool] = lambda:
     """Run the manager (and its hosted controllers) until it finished or ``until()``.
 
     ``executor``: one that already holds other nodes of the process (``fjr run --composed``);
-    default a new one (:func:`fjr_msgs_py.spin.make_executor`).
+    default a new one (:func:`fjr_ros.spin.make_executor`).
     """
     own = executor is None
     executor = executor or make_executor()
@@ -104,7 +105,7 @@ def _slice(manager: ControllerManager) -> None:
     manager.progress()
 
 
-def _realtime_setup(p: dict[str, Any]) -> Callable[[], str] | None:
+def _realtime_setup(p: ManagerNodeParams) -> Callable[[], str] | None:
     """The loop thread's (and the process's other threads') scheduling, said on stderr.
 
     Returns what sets the other threads again (None: they are left alone): threads the loop
@@ -112,16 +113,16 @@ def _realtime_setup(p: dict[str, Any]) -> Callable[[], str] | None:
     wait) inherit the loop's priority and CPU, so the runner calls it once more after
     :data:`RESCAN_S`.
     """
-    if p['realtime.priority'] <= 0 and not p['realtime.pin_cpu']:
+    if p.realtime.priority <= 0 and not p.realtime.pin_cpu:
         return None
     cpus = set(os.sched_getaffinity(0))
-    said = realtime_priority(pin_cpu=p['realtime.pin_cpu'], priority=p['realtime.priority'])
+    said = realtime_priority(pin_cpu=p.realtime.pin_cpu, priority=p.realtime.priority)
     others = None
-    if p['realtime.priority'] > 0 and p['realtime.other_threads_priority'] > 0:
-        loop_cpu = max(cpus) if p['realtime.pin_cpu'] and len(cpus) > 1 else None
+    if p.realtime.priority > 0 and p.realtime.other_threads_priority > 0:
+        loop_cpu = max(cpus) if p.realtime.pin_cpu and len(cpus) > 1 else None
 
         def others() -> str:
-            return other_threads_realtime(p['realtime.other_threads_priority'], cpus,
+            return other_threads_realtime(p.realtime.other_threads_priority, cpus,
                                           loop_cpu)
         said += '; ' + others()
     mode = os.environ.get(PUBLICATION_MODE_ENV, '')

@@ -18,6 +18,7 @@ import numpy as np
 from fjr_msgs_py.contract import ERROR, OK
 from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, PlantDivergedError
 from fjr_plant.run import percentiles_ms, PlantRun
+from fjr_robot.node_params_gen import PlantNodeParams
 
 
 class LockstepLoop:
@@ -108,15 +109,17 @@ class LockstepLoop:
         node = self.node
         # Step 0's answers include the controllers' start-up (discovery, first matching), so
         # they get the start-up allowance; every later step the command timeout.
-        limit = 'lockstep.startup_timeout_s' if node.core.k == 0 else \
-            'lockstep.command_timeout_s'
-        if now - self.step_published_at > node.p[limit]:
+        names = PlantNodeParams.names().lockstep
+        name, limit = ((names.startup_timeout_s, node.p.lockstep.startup_timeout_s)
+                       if node.core.k == 0 else
+                       (names.command_timeout_s, node.p.lockstep.command_timeout_s))
+        if now - self.step_published_at > limit:
             missing = [j for i, j in enumerate(node.names) if i not in self.commands]
             node.finish(EXIT_NO_COMMAND, f'no command from {", ".join(missing)} for step '
-                        f'{node.core.k} within {limit} = {node.p[limit]} s; stopping',
+                        f'{node.core.k} within {name} = {limit} s; stopping',
                         ERROR)
             return
-        if now - self.published_at > node.p['lockstep.retransmit_period_s']:
+        if now - self.published_at > node.p.lockstep.retransmit_period_s:
             # Start-up race or a sample lost under load: send the same sample again; the
             # controllers answer a repeated stamp with the same command.
             self.retransmits += 1

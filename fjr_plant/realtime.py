@@ -214,7 +214,7 @@ class RealtimeLoop:
         if k_due <= core.k:
             return
         self.tick_lateness.append(now - k_due * node.eps)
-        timeout = node.p['realtime.command_timeout_s']
+        timeout = node.p.realtime.command_timeout_s
         first = core.k
         try:
             self.v = integrate_events(core, self.v, self.events, k_due,

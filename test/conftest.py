@@ -105,7 +105,7 @@ class StreamGraph:
         starting a new recorder calls this first, so that the recorder does not get the
         windows an earlier test published.
         """
-        from fjr_msgs_py.ros import msg_class, qos_profile
+        from fjr_ros.ros import msg_class, qos_profile
 
         for name, spec in self.specs.items():
             if spec.qos.transient_local:
@@ -129,7 +129,7 @@ def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
 
     from fjr_bringup.rosenv import ros_env
     from fjr_msgs_py.contract import contract_topics, DIAGNOSTICS, ROBOT_DESCRIPTION, RUN_INFO
-    from fjr_msgs_py.ros import msg_class, qos_profile
+    from fjr_ros.ros import msg_class, qos_profile
 
     specs = [s for s in contract_topics(['joint1', 'joint2', 'joint3'])
              if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, ROBOT_DESCRIPTION)]

@@ -45,7 +45,7 @@ def test_the_old_names_are_the_enum_members():
 
 def test_ros_params_alias(monkeypatch):
     pytest.importorskip('rclpy')
-    from fjr_msgs_py.ros_params import EXIT_BAD_PARAMETER, report_startup_error
+    from fjr_ros.ros_params import EXIT_BAD_PARAMETER, report_startup_error
     assert EXIT_BAD_PARAMETER is ExitCode.USAGE
     assert report_startup_error('x', ValueError('bad')) == 2
 

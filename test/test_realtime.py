@@ -115,7 +115,7 @@ def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain
     from trajectory_msgs.msg import JointTrajectory
 
     from fjr_msgs_py.contract import REFERENCE_QOS, STREAM_QOS
-    from fjr_msgs_py.ros import qos_profile
+    from fjr_ros.ros import qos_profile
 
     params = load_scenario('sim1').node_params_for_graph()
     params[controller_node_name('joint2')].update(

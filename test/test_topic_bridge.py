@@ -70,7 +70,7 @@ class FakeDriver:
         from sensor_msgs.msg import JointState
 
         from fjr_msgs_py.contract import STREAM_QOS
-        from fjr_msgs_py.ros import qos_profile
+        from fjr_ros.ros import qos_profile
 
         self.mode, self.stamp, self.answers, self.nan = mode, first_stamp, answers, nan
         self.complete = 0  # samples every joint answered
@@ -200,7 +200,7 @@ def test_hardware_params_convert_and_name_the_bad_one():
 
 def test_bridge_checks_its_configuration_before_any_ros():
     hw = TopicBridge()
-    with pytest.raises(ValueError, match="'executor'"):
+    with pytest.raises(ValueError, match='executor: must be one of events, single'):
         hw.on_init(_info('lockstep', executor='fast'))
     hw.on_init(_info('lockstep'))
     with pytest.raises(HardwareError, match='not configured'):
@@ -343,7 +343,7 @@ def test_driver_error_on_diagnostics_is_a_hardware_fault(bridges, driver_factory
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
     from fjr_msgs_py.contract import DIAGNOSTICS_QOS
-    from fjr_msgs_py.ros import qos_profile
+    from fjr_ros.ros import qos_profile
     drv = driver_factory('lockstep')
     hw = bridges('lockstep')
     hw.read(0, PERIOD_NS)

@@ -146,7 +146,7 @@ def test_from_ros_checks_amplitude_length_against_joints() -> None:
     assert (tp.shape, tp.amplitude, tp.omega) == ('sine', (1.0, 2.0), 1.0)
     with pytest.raises(ControllerParameterError, match='^amplitude_rad:'):
         trajectory_params_from_ros({**ok, 'amplitude_rad': [1.0, 2.0, 3.0]})
-    for missing in ok:
+    for missing in ('joint_names', 'amplitude_rad'):  # shape and ω have declared defaults
         bad = {k: v for k, v in ok.items() if k != missing}
         with pytest.raises(ControllerParameterError, match=f'^{missing}:'):
             trajectory_params_from_ros(bad)
@@ -156,14 +156,14 @@ def test_a_real_time_reference_window_is_a_small_message() -> None:
     """Real-time windows stay small: a 40 kB reliable sample over Fast DDS shared memory
     stalls every reader once a subscriber was SIGKILLed (docs/safety.md, the restart flake),
     a 3 kB one did not in the same reproduction."""
-    from fjr_controller.node_params import TRAJECTORY_DEFAULTS
+    from fjr_controller.node_params_gen import TrajectoryNodeParams, TrajectoryNodeParamsRealtime
     from fjr_controller.trajectory import window_points, window_steps
     from fjr_msgs_py.reference import encode_window, grid_window
 
     sc = load_scenario('sim1')
     eps = sc.control_period
-    w_rt = window_steps(TRAJECTORY_DEFAULTS['realtime.window_s'], eps)
-    w_lockstep = window_steps(TRAJECTORY_DEFAULTS['window_s'], eps)
+    w_rt = window_steps(TrajectoryNodeParamsRealtime.window_s, eps)
+    w_lockstep = window_steps(TrajectoryNodeParams.window_s, eps)
     sizes = {}
     for w in (w_rt, w_lockstep):
         pos, vel = window_points(sc.trajectory_params(), 0, w + 1, eps)

@@ -1,9 +1,9 @@
-"""``python -m fjr_msgs_py.launch MODULE [ARGS ...]``: a node module's ``main()``, then exit.
+"""``python -m fjr_ros.launch MODULE [ARGS ...]``: a node module's ``main()``, then exit.
 
 What ``fjr run`` starts each of its processes with: ``MODULE`` (e.g. ``fjr_plant.node``)
 runs as ``python -m MODULE ARGS`` would run it -- its ``main()`` with ``sys.argv`` set to
 ``[MODULE, *ARGS]`` -- and the process then ends with ``main()``'s exit code through
-:func:`fjr_msgs_py.spin.exit_process`, without the interpreter's teardown (about 0.3 s of
+:func:`fjr_ros.spin.exit_process`, without the interpreter's teardown (about 0.3 s of
 CPU per process at the end of every run; the node has closed what it owns by then).
 """
 
@@ -25,5 +25,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    from fjr_msgs_py.spin import exit_process
+    from fjr_ros.spin import exit_process
     exit_process(main())
