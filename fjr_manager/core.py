@@ -20,15 +20,13 @@ from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.loop_record import LoopBlock, StepRecord
 from fjr_manager.stats import ERROR, Thresholds, verdict
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
+from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S
 from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, PlantDivergedError
 
 #: Exit code of a hardware or controller fault, and of statistics beyond an error threshold.
 EXIT_FAULT = ExitCode.HARDWARE_FAULT
 EXIT_CONTROLLER_FAULT = ExitCode.CONTROLLER_FAULT
 EXIT_THRESHOLDS = ExitCode.THRESHOLDS
-#: Wall time [s] the final report may take to be acknowledged by every subscriber.
-FINAL_REPORT_ACK_S = 2.0
 
 
 class ManagerCore:

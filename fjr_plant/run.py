@@ -20,14 +20,11 @@ from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.contract import command_topic, ERROR, JOINT_STATES, OK, WARN
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.estop import EmergencyStop
-from fjr_msgs_py.guard import (EXIT_FOREIGN_PUBLISHER, FOREIGN_KEY, ForeignPublisher,
-                              PublisherGuard)
+from fjr_msgs_py.guard import (EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S, FOREIGN_KEY,
+                              ForeignPublisher, PublisherGuard)
 from fjr_plant.core import PlantCore
 from fjr_plant.errors import EXIT_NOT_READY
 from fjr_robot.node_params_gen import PlantNodeParams
-
-#: Wall time [s] the final diagnostics may take to be acknowledged before the node exits.
-FINAL_REPORT_ACK_S = 2.0
 
 
 class RunFinished(Exception):
