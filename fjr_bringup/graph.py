@@ -269,10 +269,14 @@ def _plan_driver(params: dict, realtime: bool, duration: float) -> None:
     the driver, the driver and the recorder the commands from the bridge (the hosted
     controllers' command publishers, which never publish then, stay allowed).
     """
+    from fjr_hardware.topic_bridge_gen import TopicBridgeParams
+    from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX
+
     commands = f'{BRIDGE_NODE},{{joint}}_controller'
     cm = params[MANAGER]
-    cm.setdefault('hardware.params.driver_node', DRIVER_NODE)
-    cm.setdefault('hardware.params.node_name', BRIDGE_NODE)
+    bridge = TopicBridgeParams.names()
+    cm.setdefault(f'{HARDWARE_PARAMS_PREFIX}.{bridge.driver_node}', DRIVER_NODE)
+    cm.setdefault(f'{HARDWARE_PARAMS_PREFIX}.{bridge.node_name}', BRIDGE_NODE)
     plant = params['plant']
     plant[str(_G.expected_publishers.commands)] = commands
     # /joint_states: the recorder and the bridge (and the trajectory node until the first
