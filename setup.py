@@ -24,6 +24,7 @@ setup(
         'fjr',
         'fjr_jit',
         'fjr_msgs_py',
+        'fjr_ros',
         'fjr_robot',
         'fjr_plant',
         'fjr_controller',

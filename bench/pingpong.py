@@ -33,7 +33,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from fjr_msgs_py.contract import STREAM_QOS
-from fjr_msgs_py.ros import qos_profile
+from fjr_ros.ros import qos_profile
 
 
 #: prctl(2) option: signal sent to this process when its parent dies (Linux).

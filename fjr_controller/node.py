@@ -18,7 +18,7 @@ The controller manager hosts it without samples of its own
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable, Mapping
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy.clock
@@ -30,8 +30,9 @@ from trajectory_msgs.msg import JointTrajectory
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.node_params import CONTROLLER_SPECS
 from fjr_controller.params import (CASCADE_PARAMETER_FIELDS, cascade_params_from_ros,
-                                   controller_from_ros, LAW_PARAMETER_FIELDS,
-                                   law_params_from_ros, make_law)
+                                   controller_from_ros, controller_node_params,
+                                   LAW_PARAMETER_FIELDS, law_params_from_ros, make_law)
+from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_controller.run import ControllerRun
 from fjr_controller.stepping import LockstepStepper, RealtimeStepper
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
@@ -41,13 +42,13 @@ from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
                                   REFERENCE_QOS, STREAM_QOS)
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.guard import (expected_from_params, ForeignPublisher, PublisherGuard,
-                              report_foreign, watch)
+                              watch)
 from fjr_msgs_py.params import node_help
 from fjr_msgs_py.reference import ReferenceTrack
-from fjr_msgs_py.ros import diagnostic_array, qos_profile
-from fjr_msgs_py.ros_params import (declare_specs, ParameterStartupError, startup_mode,
+from fjr_ros.ros import diagnostic_array, qos_profile, report_foreign
+from fjr_ros.ros_params import (declare_specs, ParameterStartupError, startup_mode,
                                     startup_policy)
-from fjr_msgs_py.spin import realtime_priority, run_node
+from fjr_ros.spin import realtime_priority, run_node
 
 #: Wall period [s] of the controller's /diagnostics report.
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -60,12 +61,17 @@ class VoltageController(ControllerRun, Node):
         # declare_specs sees what the params file sets as declared parameters
         super().__init__('voltage_controller',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
-        p = declare_specs(self, CONTROLLER_SPECS)
-        self.joint = p['joint']
-        self.mode = startup_mode(p)
-        self.foreign_policy = startup_policy(p)
+        try:
+            p = controller_node_params(declare_specs(self, CONTROLLER_SPECS))
+        except ControllerParameterError as exc:
+            raise ParameterStartupError(f'parameter {exc}') from exc
+        #: The declared parameters (rebuilt, validated, on a live change).
+        self.p = p
+        self.joint = p.joint
+        self.mode = startup_mode(p.mode)
+        self.foreign_policy = startup_policy(p.foreign_publishers)
         self.stop_code = None
-        self.eps = p['control_period_s']
+        self.eps = p.control_period_s
         self.period_ns = period_ns(self.eps)
         try:
             self.controller = controller_from_ros(p)
@@ -83,7 +89,7 @@ class VoltageController(ControllerRun, Node):
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.state_every = p['controller_state_every_n']
+        self.state_every = p.controller_state_every_n
         self.last_output = None
 
         self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint),
@@ -111,20 +117,20 @@ class VoltageController(ControllerRun, Node):
                                  qos_profile(REFERENCE_QOS), raw=True)
         consumed = self._take_samples(p)
         self.guard = PublisherGuard(self, expected_from_params(p, [self.joint], consumed))
-        self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
+        self._guard_timer = watch(self, self.guard, p.foreign_publishers_check_period_s,
                                   self.on_foreign)
         self.get_logger().info(
             f'{self.joint}: {self.mode} {self.controller} law, ε = {self.eps} s, '
             f'{"hosted by the controller manager, " if self.stepper is None else ""}'
             f'{self.law.params}')
-        if self.mode == 'realtime' and p['realtime.priority'] > 0 and self.stepper is not None:
-            self.get_logger().info(realtime_priority(priority=p['realtime.priority']))
+        if self.mode == 'realtime' and p.realtime.priority > 0 and self.stepper is not None:
+            self.get_logger().info(realtime_priority(priority=p.realtime.priority))
 
-    def _take_samples(self, p: dict[str, Any]) -> dict[str, str]:
+    def _take_samples(self, p: ControllerNodeParams) -> dict[str, str]:
         """The stepper and the ``/joint_states`` subscription; the consumed topics' roles."""
-        self.stepper = (LockstepStepper(self, p['min_command_subscribers'])
+        self.stepper = (LockstepStepper(self, p.min_command_subscribers)
                         if self.mode == 'lockstep'
-                        else RealtimeStepper(self, p['realtime.max_sample_age_periods']))
+                        else RealtimeStepper(self, p.realtime.max_sample_age_periods))
         self.create_subscription(JointState, JOINT_STATES, self._on_sample,
                                  qos_profile(reader_qos(self.mode)), raw=True)
         return {JOINT_STATES: 'states', REFERENCE: 'reference'}
@@ -136,7 +142,7 @@ class VoltageController(ControllerRun, Node):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: list[Any]) -> None:
-        self.apply_gains([prm.name for prm in params])
+        self.apply_gains({prm.name: prm.value for prm in params})
 
     def on_foreign(self, found: list[ForeignPublisher]) -> None:
         """A foreign publisher of states or reference: report; with ``stop``, stop answering.
@@ -174,10 +180,6 @@ class VoltageController(ControllerRun, Node):
         """Count and (throttled) log an ignored input."""
         self.rejected += 1
         self.get_logger().warning(f'ignored input: {why}', throttle_duration_sec=1.0)
-
-    def parameter_values(self, names: Mapping[str, str]) -> dict[str, Any]:
-        """The current values of these parameters."""
-        return {n: self.get_parameter(n).value for n in names}
 
     def output_subscribers(self) -> tuple[int, int]:
         """Subscribers of the command and of the controller state."""

@@ -15,11 +15,13 @@ from typing import Any, Callable, Mapping, Protocol
 
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 from fjr_controller.law import LawOutput
+from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_hardware.interface import JointInputs
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, REFERENCE, WARN
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.reference import decode_window, ReferenceTrack
+from fjr_msgs_py.params import ParamError
 
 #: Inputs beyond this magnitude are rejected as absurd (SI units).
 MAX_ABS_INPUT = 1e9
@@ -84,8 +86,9 @@ class ControllerRun:
     gains_changed_at: int
     stop_code: int | None
     _gains_pending: bool
+    p: ControllerNodeParams
     _law_fields: Mapping[str, str]
-    _law_params: Callable[[Mapping[str, Any]], Any]
+    _law_params: Callable[[ControllerNodeParams], Any]
     _enc: ContractEncoder
     _reader: JointStateReader
 
@@ -110,10 +113,6 @@ class ControllerRun:
         """Count and (throttled) log an ignored input."""
         raise NotImplementedError
 
-    def parameter_values(self, names: Mapping[str, str]) -> dict[str, Any]:
-        """The current values of these parameters."""
-        raise NotImplementedError
-
     def output_subscribers(self) -> tuple[int, int]:
         """Subscribers of the command topic and of the controller-state topic."""
         raise NotImplementedError
@@ -127,25 +126,24 @@ class ControllerRun:
         raise NotImplementedError
 
     # -- parameters ------------------------------------------------------------------------
-    def _candidate(self, changes: Mapping[str, Any]) -> dict[str, Any]:
-        values = self.parameter_values(self._law_fields)
-        for name, value in changes.items():
-            if name in values:
-                values[name] = value
-        return values
+    def _candidate(self, changes: Mapping[str, Any]) -> ControllerNodeParams:
+        """The parameters with ``changes`` set (undeclared names left alone; ParamError)."""
+        declared = {s.name for s in ControllerNodeParams.SPECS}
+        return self.p.replace(**{n: v for n, v in changes.items() if n in declared})
 
     def gains_problem(self, changes: Mapping[str, Any]) -> str | None:
         """Why these parameter changes make no valid law (None if they do)."""
         try:
             self._law_params(self._candidate(changes))
-        except ControllerParameterError as exc:
+        except (ControllerParameterError, ParamError) as exc:
             return str(exc)
         return None
 
-    def apply_gains(self, names: list[str]) -> None:
-        """Parameters ``names`` were set: new gains if any of them is the law's."""
-        if any(name in self._law_fields for name in names):
-            self.law.params = self._law_params(self._candidate({}))
+    def apply_gains(self, changes: Mapping[str, Any]) -> None:
+        """Parameters ``changes`` were set: the struct rebuilt; new gains if any is the law's."""
+        self.p = self._candidate(changes)
+        if any(name in self._law_fields for name in changes):
+            self.law.params = self._law_params(self.p)
             self._gains_pending = True
             self.log(OK, f'{self.joint}: gains now {self.law.params}')
 

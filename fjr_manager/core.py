@@ -16,18 +16,17 @@ import time
 from typing import Any, Callable, Sequence
 
 from fjr_manager.loop import ControlLoop, StepResult
+from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.loop_record import LoopBlock, StepRecord
 from fjr_manager.stats import ERROR, Thresholds, verdict
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
+from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S
 from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, PlantDivergedError
 
 #: Exit code of a hardware or controller fault, and of statistics beyond an error threshold.
 EXIT_FAULT = ExitCode.HARDWARE_FAULT
 EXIT_CONTROLLER_FAULT = ExitCode.CONTROLLER_FAULT
 EXIT_THRESHOLDS = ExitCode.THRESHOLDS
-#: Wall time [s] the final report may take to be acknowledged by every subscriber.
-FINAL_REPORT_ACK_S = 2.0
 
 
 class ManagerCore:
@@ -46,7 +45,7 @@ class ManagerCore:
     loop: ControlLoop
     controllers: Sequence[Any]
     names: list[str]
-    p: dict[str, Any]
+    p: ManagerNodeParams
 
     def setup_core(self, mode: str, eps: float, period_ns: int, n_steps: int, plugin: str,
                    thresholds: Thresholds) -> None:
@@ -153,7 +152,7 @@ class ManagerCore:
             if self.mode == 'lockstep':
                 if loop.sample is None:
                     stamp = self.k * self.period_ns
-                    self._clock_sent = self.k % self.p['lockstep.clock_every_n'] == 0
+                    self._clock_sent = self.k % self.p.lockstep.clock_every_n == 0
                     if self._clock_sent:
                         self.publish_clock(stamp)
                     loop.read(stamp)
@@ -204,11 +203,11 @@ class ManagerCore:
         return index
 
     def _awaiting_reference(self) -> bool:
-        if time.monotonic() - self._waiting_since > self.p['lockstep.reference_timeout_s']:
+        if time.monotonic() - self._waiting_since > self.p.lockstep.reference_timeout_s:
             missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
             self.finish(EXIT_NO_COMMAND, f'no reference for {", ".join(missing)} at step '
                         f'{self.k} within lockstep.reference_timeout_s = '
-                        f'{self.p["lockstep.reference_timeout_s"]} s (is the trajectory node '
+                        f'{self.p.lockstep.reference_timeout_s} s (is the trajectory node '
                         'running?)', ERROR)
         return False
 
@@ -220,7 +219,7 @@ class ManagerCore:
         code = (EXIT_DIVERGED if isinstance(exc, PlantDivergedError) else
                 EXIT_CONTROLLER_FAULT if kind.startswith('controller') else EXIT_FAULT)
         what = f'{loop.fault or exc}'
-        if code == EXIT_FAULT and self.p['on_fault'] == 'hold':
+        if code == EXIT_FAULT and self.p.on_fault == 'hold':
             self.holding = (code, what)
             what += '; 0 V on every motor, holding (on_fault = hold) until stopped'
             self.log(True, what)
@@ -331,7 +330,7 @@ class ManagerCore:
             self.flush_record()
             self.refresh_live()
         now = time.monotonic()
-        if now - self._last_report < self.p['progress_period_s'] or self.finished:
+        if now - self._last_report < self.p.progress_period_s or self.finished:
             return
         self._last_report = now
         stats = self.loop.stats.values(since_last=True)

@@ -32,18 +32,19 @@ from fjr_hardware.loader import HardwareConfigError, load_hardware
 from fjr_manager.core import ManagerCore
 from fjr_manager.hosting import declare_manager_parameters, host_controllers
 from fjr_manager.loop import ControlLoop, StepResult
-from fjr_manager.node_params import CHOICES, MANAGER_SPECS, thresholds_of
-from fjr_manager.stats import ERROR
+from fjr_manager.node_params import MANAGER_SPECS
+from fjr_manager.node_params_gen import ManagerNodeParams
+from fjr_manager.stats import ERROR, Thresholds
 from fjr_msgs_py.cdr import ContractEncoder, encode_clock
 from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, CONTROLLER_STATE_FIELDS,
                                   DIAGNOSTICS, DIAGNOSTICS_QOS,
                                   JOINT_STATES, LATCHED_QOS, MODES, ROBOT_DESCRIPTION,
                                   STREAM_QOS)
 from fjr_msgs_py.convert import make_time, period_ns
-from fjr_msgs_py.params import node_help
-from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
-from fjr_msgs_py.ros_params import ParameterStartupError
-from fjr_msgs_py.spin import run_node
+from fjr_msgs_py.params import node_help, ParamError
+from fjr_ros.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
+from fjr_ros.ros_params import ParameterStartupError
+from fjr_ros.spin import run_node
 from fjr_plant.errors import EXIT_NOT_READY
 
 _LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
@@ -59,37 +60,39 @@ class ControllerManager(ManagerCore, Node):
     def __init__(self, **kwargs: Any) -> None:
         Node.__init__(self, 'controller_manager',
                       automatically_declare_parameters_from_overrides=True, **kwargs)
-        p, hw_params = declare_manager_parameters(self)
-        if p['mode'] not in MODES:
-            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
-        for name, choices in CHOICES.items():
-            if p[name] not in choices:
-                raise ParameterStartupError(f"parameter '{name}': must be one of {choices}, "
-                                            f'got {p[name]!r}')
-        self.p, mode, eps = p, p['mode'], p['control_period_s']
-        joints = tuple(p['joint_names'] or hw_params.get('joint_names') or ())
+        values, hw_params = declare_manager_parameters(self)
         try:
-            self.hardware = load_hardware(p['hardware.plugin'], joint_names=joints,
+            p = ManagerNodeParams.from_values(values)
+        except ParamError as exc:
+            raise ParameterStartupError(f'parameter {exc}') from exc
+        if p.mode not in MODES:
+            raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
+        self.p, mode, eps = p, p.mode, p.control_period_s
+        # a hardware class takes the joints by the same name (hardware.params.joint_names)
+        joints = tuple(p.joint_names
+                       or hw_params.get(str(ManagerNodeParams.names().joint_names)) or ())
+        try:
+            self.hardware = load_hardware(p.hardware.plugin, joint_names=joints,
                                           parameters=hw_params, control_period_s=eps,
-                                          mode=mode, robot_description=p['robot_description'])
+                                          mode=mode, robot_description=p.robot_description)
         except HardwareConfigError as exc:
             raise ParameterStartupError(str(exc)) from exc
         self.names = list(self.hardware.info.joint_names)
-        self.controllers = host_controllers(p['controllers'], self.names, mode, eps,
+        self.controllers = host_controllers(p.controllers, self.names, mode, eps,
                                             kwargs.get('cli_args'))
         rt = mode == 'realtime'
         self.loop = ControlLoop(
             self.hardware, self.controllers, period_ns=period_ns(eps), eps=eps,
             hold_unanswered=rt, clock_ns=self.now_ns if rt else None,
-            command_timeout_ns=round(p['realtime.command_timeout_s'] * 1e9) if rt else 0,
-            jump_v=p['thresholds.chatter_jump_v'],
-            deadline_ns=round(p['fault_detection.io_deadline_s'] * 1e9) if rt else 0,
-            frozen_periods=p['fault_detection.frozen_periods'],
-            hold_faulty_joints=p['on_fault'] == 'hold_joint',
-            on_controller_fault=p['on_controller_fault'], on_watchdog=self.on_watchdog)
+            command_timeout_ns=round(p.realtime.command_timeout_s * 1e9) if rt else 0,
+            jump_v=p.thresholds.chatter_jump_v,
+            deadline_ns=round(p.fault_detection.io_deadline_s * 1e9) if rt else 0,
+            frozen_periods=p.fault_detection.frozen_periods,
+            hold_faulty_joints=p.on_fault == 'hold_joint',
+            on_controller_fault=p.on_controller_fault, on_watchdog=self.on_watchdog)
         self.setup_core(mode, eps, period_ns(eps),
-                        round(p['duration_s'] / eps) if p['duration_s'] > 0 else 0,
-                        self.hardware.info.plugin, thresholds_of(p))
+                        round(p.duration_s / eps) if p.duration_s > 0 else 0,
+                        self.hardware.info.plugin, Thresholds.of(p.thresholds))
         self.create_service(Trigger, '~/emergency_stop', self._on_emergency_stop)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
@@ -108,7 +111,7 @@ class ControllerManager(ManagerCore, Node):
         self._live: tuple[bool, list[bool], list[bool]] | None = None
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
                                               qos_profile(DIAGNOSTICS_QOS))
-        description = p['robot_description'] or getattr(self.hardware, 'robot_description', '')
+        description = p.robot_description or getattr(self.hardware, 'robot_description', '')
         if description:
             self.create_publisher(String, ROBOT_DESCRIPTION, qos_profile(LATCHED_QOS)).publish(
                 String(data=description))
@@ -123,8 +126,8 @@ class ControllerManager(ManagerCore, Node):
         subscribers each loop topic needs.
         """
         own = 1 if self.record is not None else 0
-        n = self.p['lockstep.min_subscribers'] - own
-        m = self.p['lockstep.min_command_subscribers'] - own
+        n = self.p.lockstep.min_subscribers - own
+        m = self.p.lockstep.min_command_subscribers - own
         short = [JOINT_STATES] if self.pub_state is not None and \
             self.pub_state.get_subscription_count() < n else []
         short += [c.pub_cmd.topic_name for c in self.controllers
@@ -134,9 +137,9 @@ class ControllerManager(ManagerCore, Node):
         if not short:
             self.mark_started()
             return True
-        if time.monotonic() - self.wall0 > self.p['lockstep.startup_timeout_s']:
+        if time.monotonic() - self.wall0 > self.p.lockstep.startup_timeout_s:
             self.finish(EXIT_NOT_READY, f'not ready after lockstep.startup_timeout_s = '
-                        f'{self.p["lockstep.startup_timeout_s"]} s: too few subscribers on '
+                        f'{self.p.lockstep.startup_timeout_s} s: too few subscribers on '
                         f'{", ".join(short)}', ERROR)
         return False
 

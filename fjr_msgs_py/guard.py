@@ -26,7 +26,8 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_msgs_py.params import ParamSpec
+from fjr_msgs_py.guard_gen import GuardParams
+from fjr_msgs_py.guard_params import GUARD_SPECS  # noqa: F401 - re-exported
 
 #: Values of the ``foreign_publishers`` parameter.
 FOREIGN_POLICIES: tuple[str, ...] = ('stop', 'warn')
@@ -36,30 +37,6 @@ EXIT_FOREIGN_PUBLISHER = ExitCode.FOREIGN_PUBLISHER
 FINAL_REPORT_ACK_S = 5.0
 #: The name rmw gives an endpoint whose node is not discovered yet.
 UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
-#: Default node names of the graph's publishers.
-DEFAULT_STATES_PUBLISHER = 'plant'
-DEFAULT_REFERENCE_PUBLISHER = 'trajectory'
-DEFAULT_COMMAND_PUBLISHER = '{joint}_controller'
-
-#: The parameters every node that consumes contract topics declares.
-GUARD_SPECS: list[ParamSpec] = [
-    ParamSpec('foreign_publishers', 'string', 'what a publisher of a node other than the '
-              'expected one on a consumed topic does: stop (report and end the run) or warn '
-              '(report and go on)', default='stop'),
-    ParamSpec('foreign_publishers_check_period_s', 'double', 'period of the check of the ROS '
-              'graph for foreign publishers [s, steady clock]', default=0.5, min=0.01, max=60.0),
-    ParamSpec('expected_publishers.states', 'string', 'node that publishes /joint_states and '
-              '/clock (the plant, or a hardware driver)', default=DEFAULT_STATES_PUBLISHER),
-    ParamSpec('expected_publishers.reference', 'string', 'node that publishes /reference',
-              default=DEFAULT_REFERENCE_PUBLISHER),
-    ParamSpec('expected_publishers.commands', 'string', 'node that publishes '
-              "/<joint>/voltage_command and /<joint>/controller_state; '{joint}' is replaced "
-              'by the joint name; several names separated by commas (the controller '
-              'manager with fjr/TopicBridge: topic_bridge,{joint}_controller)',
-              default=DEFAULT_COMMAND_PUBLISHER),
-]
-
-
 @dataclass(frozen=True)
 class ForeignPublisher:
     """A publisher on a consumed topic that the graph does not expect."""
@@ -84,15 +61,21 @@ def _matches(allowed: str, namespace: str, name: str) -> bool:
     return name == allowed
 
 
+#: The guard parameters' names, by attribute.
+_N = GuardParams.names()
+#: Key of the foreign publishers found in a node's ERROR diagnostics (the parameter's name).
+FOREIGN_KEY = str(_N.foreign_publishers)
+
+
 def check_policy(value: str) -> str:
     """The ``foreign_publishers`` value, or ValueError naming the choices."""
     if value not in FOREIGN_POLICIES:
-        raise ValueError(f"foreign_publishers: must be one of {', '.join(FOREIGN_POLICIES)}, "
-                         f'got {value!r}')
+        raise ValueError(f"{_N.foreign_publishers}: must be one of "
+                         f"{', '.join(FOREIGN_POLICIES)}, got {value!r}")
     return value
 
 
-def expected_from_params(p: Mapping[str, Any], joint_names: Sequence[str],
+def expected_from_params(p: GuardParams, joint_names: Sequence[str],
                          topics: Mapping[str, str]) -> dict[str, list[str]]:
     """Topic -> allowed publisher names, from the ``expected_publishers.*`` parameters.
 
@@ -101,18 +84,19 @@ def expected_from_params(p: Mapping[str, Any], joint_names: Sequence[str],
     """
     out: dict[str, list[str]] = {}
 
-    def names(key: str) -> list[str]:  # one name, or several separated by commas
-        return [n.strip() for n in str(p[key]).split(',') if n.strip()]
+    def names(value: str) -> list[str]:  # one name, or several separated by commas
+        return [n.strip() for n in str(value).split(',') if n.strip()]
+
+    e = p.expected_publishers
 
     for topic, role in topics.items():
         if role == 'states':
-            out[topic] = names('expected_publishers.states')
+            out[topic] = names(e.states)
         elif role == 'reference':
-            out[topic] = names('expected_publishers.reference')
+            out[topic] = names(e.reference)
         elif role.startswith('command:'):
             joint = role.split(':', 1)[1]
-            out[topic] = [n.replace('{joint}', joint)
-                          for n in names('expected_publishers.commands')]
+            out[topic] = [n.replace('{joint}', joint) for n in names(e.commands)]
         else:
             raise ValueError(f'unknown publisher role {role!r} for {topic}')
     return out
@@ -203,30 +187,3 @@ def watch(node: Any, guard: PublisherGuard, period_s: float,
     timer = node.create_timer(period_s, tick, clock=steady)
     tick()
     return timer
-
-
-def report_foreign(node: Any, found: list[ForeignPublisher], policy: str, hardware_id: str,
-                   *, prefix: str = '', wait: bool = True) -> int | None:
-    """A consuming node's reaction: an ERROR on ``node.pub_diag`` naming ``found``.
-
-    With ``policy`` ``stop`` the report is waited for when ``wait`` (acknowledged by the
-    recorder, up to :data:`FINAL_REPORT_ACK_S`) and :data:`EXIT_FOREIGN_PUBLISHER` returned,
-    the node's exit code; with ``warn``, None.
-    """
-    import rclpy.duration
-    from diagnostic_msgs.msg import DiagnosticStatus
-
-    from fjr_msgs_py.ros import diagnostic_array
-
-    stop = policy == 'stop'
-    what = (f'{prefix}foreign publisher(s): {PublisherGuard.describe(found)}; '
-            + ('stopped (foreign_publishers = stop)' if stop
-               else 'going on (foreign_publishers = warn)'))
-    node.pub_diag.publish(diagnostic_array(
-        node.get_clock().now().to_msg(), node.get_name(), DiagnosticStatus.ERROR, what,
-        hardware_id, {'foreign_publishers': PublisherGuard.describe(node.guard.foreign)}))
-    if not stop:
-        return None
-    if wait:
-        node.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=FINAL_REPORT_ACK_S))
-    return EXIT_FOREIGN_PUBLISHER

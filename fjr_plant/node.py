@@ -36,15 +36,15 @@ from fjr_msgs_py.estop import EmergencyStop
 from fjr_robot.urdf import to_urdf
 from fjr_msgs_py.guard import expected_from_params, PublisherGuard, watch
 from fjr_msgs_py.params import node_help
-from fjr_msgs_py.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
-from fjr_msgs_py.ros_params import (declare_specs, ParameterStartupError, startup_mode,
+from fjr_ros.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
+from fjr_ros.ros_params import (declare_specs, ParameterStartupError, startup_mode,
                                     startup_policy)
-from fjr_msgs_py.spin import realtime_priority, run_node
+from fjr_ros.spin import realtime_priority, run_node
 from fjr_plant.core import PlantCore
 from fjr_plant.errors import PlantError
 from fjr_plant.lockstep import LockstepLoop
 from fjr_robot.node_params import PLANT_SPECS
-from fjr_robot.from_ros import plant_params_from_ros
+from fjr_robot.from_ros import plant_node_params, plant_params_from_ros
 from fjr_plant.realtime import RealtimeLoop
 from fjr_plant.run import PlantRun, RunFinished, Timer
 
@@ -59,18 +59,21 @@ class PlantNode(PlantRun, Node):
         # declare_specs sees what the params file sets as declared parameters
         super().__init__('plant',
                          automatically_declare_parameters_from_overrides=True, **kwargs)
-        p = declare_specs(self, PLANT_SPECS)
-        self.mode = startup_mode(p)
         try:
-            self.params = plant_params_from_ros(p)
-            self.core = PlantCore(self.params, p['control_period_s'])
+            p = plant_node_params(declare_specs(self, PLANT_SPECS))
         except PlantError as exc:
             raise ParameterStartupError(str(exc)) from exc
-        self.foreign_policy = startup_policy(p)
+        self.mode = startup_mode(p.mode)
+        try:
+            self.params = plant_params_from_ros(p)
+            self.core = PlantCore(self.params, p.control_period_s)
+        except PlantError as exc:
+            raise ParameterStartupError(str(exc)) from exc
+        self.foreign_policy = startup_policy(p.foreign_publishers)
         self.names = list(self.params.joint_names)
-        self.eps = p['control_period_s']
+        self.eps: float = p.control_period_s
         self.period_ns = period_ns(self.eps)
-        self.n_steps = round(p['duration_s'] / self.eps) if p['duration_s'] > 0 else 0
+        self.n_steps = round(p.duration_s / self.eps) if p.duration_s > 0 else 0
         self.p = p
 
         self.pub_state = self.create_publisher(JointState, JOINT_STATES,
@@ -108,10 +111,10 @@ class PlantNode(PlantRun, Node):
                                            clock=self._steady)
         self.guard = PublisherGuard(self, expected_from_params(
             p, self.names, {command_topic(j): f'command:{j}' for j in self.names}))
-        self._guard_timer = watch(self, self.guard, p['foreign_publishers_check_period_s'],
+        self._guard_timer = watch(self, self.guard, p.foreign_publishers_check_period_s,
                                   self.on_foreign)
-        if self.mode == 'realtime' and p['realtime.priority'] > 0:
-            self.get_logger().info(realtime_priority(priority=p['realtime.priority']))
+        if self.mode == 'realtime' and p.realtime.priority > 0:
+            self.get_logger().info(realtime_priority(priority=p.realtime.priority))
         self.get_logger().info(
             f'{self.mode} plant, {len(self.names)} joints, ε = {self.eps} s, '
             f'{self.core.kernel.substeps(self.eps)} RK4 substeps, '

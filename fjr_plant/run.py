@@ -20,12 +20,11 @@ from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.contract import command_topic, ERROR, JOINT_STATES, OK, WARN
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.estop import EmergencyStop
-from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, ForeignPublisher, PublisherGuard
+from fjr_msgs_py.guard import (EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S, FOREIGN_KEY,
+                              ForeignPublisher, PublisherGuard)
 from fjr_plant.core import PlantCore
 from fjr_plant.errors import EXIT_NOT_READY
-
-#: Wall time [s] the final diagnostics may take to be acknowledged before the node exits.
-FINAL_REPORT_ACK_S = 2.0
+from fjr_robot.node_params_gen import PlantNodeParams
 
 
 class RunFinished(Exception):
@@ -125,7 +124,7 @@ class PlantRun:
     eps: float
     period_ns: int
     n_steps: int
-    p: dict[str, Any]
+    p: PlantNodeParams
     loop: PlantLoop
     estop: EmergencyStop
     guard: PublisherGuard
@@ -233,7 +232,7 @@ class PlantRun:
     def progress(self) -> None:
         """Progress and timing on ``/diagnostics`` and the log, every progress period."""
         now = time.monotonic()
-        if now - self._last_progress < self.p['progress_period_s']:
+        if now - self._last_progress < self.p.progress_period_s:
             return
         self._last_progress = now
         extra = self.loop.stats(final=False)
@@ -259,7 +258,7 @@ class PlantRun:
         next step.
         """
         what = f'foreign publisher(s): {PublisherGuard.describe(found)}'
-        extra = {'foreign_publishers': PublisherGuard.describe(self.guard.foreign)}
+        extra = {FOREIGN_KEY: PublisherGuard.describe(self.guard.foreign)}
         if self.foreign_policy == 'warn' or self.finished is not None:
             self.diagnostics(ERROR, what + ' (foreign_publishers = warn: '
                              'the run goes on)', extra)
@@ -277,14 +276,14 @@ class PlantRun:
 
         Stops the run with exit code 5 once ``lockstep.startup_timeout_s`` has passed.
         """
-        n = self.p['lockstep.min_subscribers']
+        n = self.p.lockstep.min_subscribers
         subscribers, silent = self.matches()
         short = subscribers < n
         if not short and not silent:
             return True
-        if now - self.wall0 > self.p['lockstep.startup_timeout_s']:
+        if now - self.wall0 > self.p.lockstep.startup_timeout_s:
             self.finish(EXIT_NOT_READY, 'graph not ready after '
-                        f'{self.p["lockstep.startup_timeout_s"]} s: no command publisher for '
+                        f'{self.p.lockstep.startup_timeout_s} s: no command publisher for '
                         f'{silent or "-"}; '
                         f'{subscribers} of {n} subscribers on '
                         f'{JOINT_STATES}', ERROR)
@@ -312,9 +311,9 @@ class PlantRun:
             v = float(effort[0])
             if not np.isfinite(v):
                 raise ContractError(f'{command_topic(name)}: no effort value')
-            if abs(v) > self.p['limits.command_v']:
+            if abs(v) > self.p.limits.command_v:
                 raise ContractError(f'{command_topic(name)}: |v| = {abs(v):.3g} V beyond '
-                                    f"limits.command_v = {self.p['limits.command_v']:g} V")
+                                    f"limits.command_v = {self.p.limits.command_v:g} V")
         except ContractError as exc:
             self.reject(str(exc))
             return

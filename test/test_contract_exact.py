@@ -72,7 +72,7 @@ def test_lockstep_without_clock_is_an_error_naming_it(rclpy_context):
 
     from fjr_controller.trajectory_node import TrajectoryNode
     from fjr_msgs_py.contract import DIAGNOSTICS_QOS, STREAM_QOS
-    from fjr_msgs_py.ros import qos_profile
+    from fjr_ros.ros import qos_profile
 
     p = load_scenario('sim1').node_params_for_graph()['trajectory']
     p.update(mode='lockstep', foreign_publishers='warn')

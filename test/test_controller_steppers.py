@@ -14,7 +14,6 @@ import pytest
 
 from fjr_sim.scenario import load_scenario
 from fjr_controller.law import VoltageLaw
-from fjr_controller.node_params import CONTROLLER_DEFAULTS
 from fjr_controller.params import LAW_PARAMETER_FIELDS, law_params_from_ros
 from fjr_controller.run import ControllerRun
 from fjr_controller.stepping import LockstepStepper, RealtimeStepper
@@ -41,7 +40,7 @@ class FakeController(ControllerRun):
                  max_age_periods: float = 2.0, state_every: int = 1) -> None:
         self.joint, self.mode, self.controller = JOINT, mode, 'voltage'
         self.eps, self.period_ns = EPS, PNS
-        self.params = {**CONTROLLER_DEFAULTS, **SC.controller_params(JOINT)}
+        self.p = SC.controller_node(JOINT)
         self._law_fields, self._law_params = LAW_PARAMETER_FIELDS, law_params_from_ros
         self.law = VoltageLaw(SC.law_params(JOINT))
         self.state_every = state_every
@@ -77,9 +76,6 @@ class FakeController(ControllerRun):
 
     def reject(self, why: str) -> None:
         self.rejected += 1
-
-    def parameter_values(self, names: Any) -> dict[str, Any]:
-        return {n: self.params[n] for n in names}
 
     def output_subscribers(self) -> tuple[int, int]:
         return self.subscribers
@@ -206,10 +202,9 @@ def test_live_gains_are_checked_applied_and_reported_at_the_next_sample():
     c = FakeController()
     assert c.gains_problem({'kb_hat_v_s_per_rad': -1.0}) is not None
     assert c.gains_problem({'kb_hat_v_s_per_rad': 0.5, 'unrelated': 1}) is None
-    c.apply_gains(['unrelated'])
+    c.apply_gains({'unrelated': 1})
     assert c.logs == []
-    c.params = {**c.params, 'kb_hat_v_s_per_rad': 0.5}
-    c.apply_gains(['kb_hat_v_s_per_rad'])
+    c.apply_gains({'kb_hat_v_s_per_rad': 0.5})
     assert c.law.params.kb_hat == 0.5 and c.logs[-1][0] == OK
     c._on_reference(window(0)[0])
     c._on_sample(sample(0, np.random.default_rng(6))[0])

@@ -275,7 +275,9 @@ def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ro
     np.testing.assert_array_equal(graph.theta, offline.theta)
     np.testing.assert_array_equal(graph.voltage, offline.voltage)
     [(level, message, values)] = _statuses(res.bag, 'recorder')
-    assert level == 2 and int(values[f'suspect_messages.{JOINT_STATES}']) > 0
+    # The manager records the loop's topics at the source (docs/manager.md): the recorder does
+    # not subscribe to them, so no flooded message reaches it; it still names both floods.
+    assert level == 2
     assert '/flood_states' in values['foreign_publishers']
     assert '/flood_commands' in values['foreign_publishers']
 

@@ -449,10 +449,11 @@ def make_trajectory(context: Context, params_file: str, mode: str) -> Any:
 
 
 def expected_window(node: Any, j: int, t0: int) -> bytes:
-    """Window j as SPEC §3 gives it: θd(k ε), θ̇d(k ε) at the points jW … (j + 1)W."""
+    """Window j as SPEC §3 gives it: θd(k ε), θ̇d(k ε) at the points jW … (j + 1)W (W: node.W)."""
     from fjr_controller.trajectory import window_points
-    pos, vel = window_points(node.traj, j * W, W + 1, node.eps)
-    return encode_window(grid_window(t0, JOINTS, j * W, STEP_NS, pos, vel))
+    w = node.W  # the node's window in its mode (real time: realtime.window_s)
+    pos, vel = window_points(node.traj, j * w, w + 1, node.eps)
+    return encode_window(grid_window(t0, JOINTS, j * w, STEP_NS, pos, vel))
 
 
 @st.composite

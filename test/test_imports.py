@@ -33,29 +33,33 @@ PLANT_PACKAGES = ('fjr_plant', 'fjr_robot')
 #: the ground floor first. A package imports only what stands below it; none of this table's
 #: sets may hold a package listed after it (checked), so the packages form no circle.
 LAYERS: dict[str, frozenset[str]] = {
-    # the topic contract, CDR, parameter specs, exit codes, spinning: the ground floor
+    # the topic contract, CDR, parameter specs, exit codes: the ground floor
     'fjr_msgs_py': frozenset(),
     # Numba tooling: lazily compiled kernels, the upkeep of their caches (a ground floor too)
     'fjr_jit': frozenset(),
+    # floor 0.5, the rclpy helpers: QoS and diagnostics, declaring ParamSpecs, spinning,
+    # the node launcher
+    'fjr_ros': frozenset({'fjr_msgs_py'}),
     # the robot: parameter declaration and typed parameters, URDF, kinematics, sensors
     'fjr_robot': frozenset({'fjr_jit', 'fjr_msgs_py'}),
     # the hardware interface of the controller manager
-    'fjr_hardware': frozenset({'fjr_jit', 'fjr_msgs_py'}),
+    'fjr_hardware': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros'}),
     # the control laws, trajectories and their nodes: never the plant (PLANT_FREE)
-    'fjr_controller': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_hardware'}),
+    'fjr_controller': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_hardware'}),
     # the simulated plant: model, integrator, its node and its hardware plugin
-    'fjr_plant': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_robot', 'fjr_hardware'}),
+    'fjr_plant': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_hardware'}),
     # the controller manager (it knows the plant's divergence error and exit codes)
     'fjr_manager': frozenset(
-        {'fjr_jit', 'fjr_msgs_py', 'fjr_hardware', 'fjr_controller', 'fjr_plant'}
+        {'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_hardware', 'fjr_controller', 'fjr_plant'}
     ),
     # recording and the bag format
-    'fjr_bag': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_robot'}),
+    'fjr_bag': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot'}),
     # scenarios, the offline simulator, metrics and claims
     'fjr_sim': frozenset(
         {
             'fjr_jit',
             'fjr_msgs_py',
+            'fjr_ros',
             'fjr_robot',
             'fjr_hardware',
             'fjr_controller',
@@ -69,6 +73,7 @@ LAYERS: dict[str, frozenset[str]] = {
         {
             'fjr_jit',
             'fjr_msgs_py',
+            'fjr_ros',
             'fjr_robot',
             'fjr_hardware',
             'fjr_controller',
@@ -83,6 +88,7 @@ LAYERS: dict[str, frozenset[str]] = {
         {
             'fjr_jit',
             'fjr_msgs_py',
+            'fjr_ros',
             'fjr_robot',
             'fjr_hardware',
             'fjr_controller',
@@ -98,6 +104,7 @@ LAYERS: dict[str, frozenset[str]] = {
         {
             'fjr_jit',
             'fjr_msgs_py',
+            'fjr_ros',
             'fjr_robot',
             'fjr_hardware',
             'fjr_controller',

@@ -163,7 +163,7 @@ def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
     from std_srvs.srv import Trigger
 
     from fjr_msgs_py.contract import STREAM_QOS
-    from fjr_msgs_py.ros import qos_profile
+    from fjr_ros.ros import qos_profile
 
     out = tmp_path / 'run'
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id))

@@ -21,7 +21,7 @@ from fjr_plant.core import PlantCore
 from fjr_plant.errors import EXIT_NO_COMMAND, EXIT_NOT_READY
 from fjr_plant.hardware import SimPlant
 from fjr_plant.lockstep import LockstepLoop
-from fjr_robot.node_params import PLANT_DEFAULTS
+from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_plant.realtime import integrate_events, RealtimeLoop
 from fjr_plant.run import PlantRun
 
@@ -52,7 +52,8 @@ class FakePlant(PlantRun):
         self.names = NAMES
         self.mode = mode
         self.eps, self.period_ns, self.n_steps = EPS, PNS, n_steps
-        self.p = {**PLANT_DEFAULTS, 'lockstep.min_subscribers': 1, **p}
+        self.p = PlantNodeParams.from_values(
+            {**SC.plant_node().to_dict(), 'lockstep.min_subscribers': 1, **p}, ranges=False)
         self._readers = {j: JointStateReader([j], command_topic(j), exact=True) for j in NAMES}
         self.rejected = 0
         self.finished = None

@@ -40,7 +40,7 @@ from fjr_msgs_py.contract import (
 )
 from message_reference import controller_state_names, make_clock, make_joint_state
 from fjr_msgs_py.reference import encode_window, grid_window
-from fjr_msgs_py.ros import RCLPY_CLASSES, msg_class
+from fjr_ros.ros import RCLPY_CLASSES, msg_class
 
 with warnings.catch_warnings():  # the module warns that it is deprecated, but it is the API
     warnings.simplefilter('ignore', DeprecationWarning)
@@ -400,7 +400,7 @@ def test_stamp_ns_of_cdr_reads_both_byte_orders() -> None:
     from rclpy.serialization import serialize_message
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from fjr_msgs_py.ros import stamp_ns_of_cdr
+    from fjr_ros.ros import stamp_ns_of_cdr
 
     stamp = 12_345_678_901
     msg = make_joint_state(RCLPY_CLASSES, stamp, JOINTS, [1.0] * 3)

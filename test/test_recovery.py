@@ -55,7 +55,7 @@ from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, DIAGNOSTICS, JOINT_ST
                                   controller_state_topic, state_names)
 from message_reference import controller_state_names, make_joint_state
 from fjr_msgs_py.reference import encode_window, grid_window
-from fjr_msgs_py.ros import RCLPY_CLASSES, stamp_ns_of_cdr
+from fjr_ros.ros import RCLPY_CLASSES, stamp_ns_of_cdr
 
 JOINTS = ['joint1', 'joint2', 'joint3']
 STEP_NS = 1_000_000

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from fjr_msgs_py.params import ParamSpec
-from fjr_msgs_py.ros_params import declare_specs, ParameterStartupError
+from fjr_ros.ros_params import declare_specs, ParameterStartupError
 
 SPECS = [
     ParamSpec('gain', 'double', 'a gain [1/s]', default=1.5, min=0.0, max=10.0),

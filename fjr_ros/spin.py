@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from fjr_msgs_py.params import wants_help
-from fjr_msgs_py.ros_params import ParameterStartupError, report_startup_error
+from fjr_ros.ros_params import ParameterStartupError, report_startup_error
 
 #: Environment variable selecting the executor: ``events`` (default) is rclpy's C++
 #: ``rclpy.experimental.EventsExecutor``; ``single`` is the SingleThreadedExecutor.
@@ -143,7 +143,7 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
     ``--help`` prints ``help_text()``; otherwise ``rclpy.init``, build the node, spin until
     SIGINT/SIGTERM, an external shutdown or until ``exit_code(node)`` returns a code, call
     ``node.on_shutdown()`` if the node has that method, then ``destroy_node`` and
-    ``rclpy.try_shutdown``. A :class:`~fjr_msgs_py.ros_params.ParameterStartupError` prints
+    ``rclpy.try_shutdown``. A :class:`~fjr_ros.ros_params.ParameterStartupError` prints
     ``<executable>: error: ...`` and returns 2.
 
     Signals: rclpy's own handlers are not installed (they would shut the context down inside

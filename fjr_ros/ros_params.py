@@ -34,17 +34,17 @@ class ParameterStartupError(RuntimeError):
     """A node cannot start because a parameter is missing, unknown or invalid."""
 
 
-def startup_mode(p: dict[str, Any]) -> str:
-    """The ``mode`` parameter (``lockstep`` or ``realtime``), else ParameterStartupError."""
-    if p['mode'] not in MODES:
+def startup_mode(mode: str) -> str:
+    """The ``mode`` value (``lockstep`` or ``realtime``), else ParameterStartupError."""
+    if mode not in MODES:
         raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
-    return str(p['mode'])
+    return str(mode)
 
 
-def startup_policy(p: dict[str, Any]) -> str:
-    """The ``foreign_publishers`` parameter (a policy), else ParameterStartupError."""
+def startup_policy(policy: str) -> str:
+    """The ``foreign_publishers`` parameter's value (a policy), else ParameterStartupError."""
     try:
-        return check_policy(p['foreign_publishers'])
+        return check_policy(policy)
     except ValueError as exc:
         raise ParameterStartupError(str(exc)) from exc
 

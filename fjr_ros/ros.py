@@ -22,6 +22,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from fjr_msgs_py.contract import QosSpec
 from fjr_msgs_py.convert import NS_PER_S, MessageClasses
+from fjr_msgs_py.guard import (EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S, FOREIGN_KEY,
+                              ForeignPublisher, PublisherGuard)
 
 
 def diagnostic_array(stamp: Any, name: str, level: bytes | int, message: str,
@@ -155,3 +157,28 @@ def stamp_ns_of_cdr(data: bytes | bytearray | memoryview) -> int | None:
         return None
     sec, nanosec = (_STAMP_LE if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
     return sec * NS_PER_S + nanosec
+
+
+def report_foreign(node: Any, found: list[ForeignPublisher], policy: str, hardware_id: str,
+                   *, prefix: str = '', wait: bool = True) -> int | None:
+    """A consuming node's reaction: an ERROR on ``node.pub_diag`` naming ``found``.
+
+    With ``policy`` ``stop`` the report is waited for when ``wait`` (acknowledged by the
+    recorder, up to :data:`FINAL_REPORT_ACK_S`) and :data:`EXIT_FOREIGN_PUBLISHER` returned,
+    the node's exit code; with ``warn``, None.
+    """
+    import rclpy.duration
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    stop = policy == 'stop'
+    what = (f'{prefix}foreign publisher(s): {PublisherGuard.describe(found)}; '
+            + ('stopped (foreign_publishers = stop)' if stop
+               else 'going on (foreign_publishers = warn)'))
+    node.pub_diag.publish(diagnostic_array(
+        node.get_clock().now().to_msg(), node.get_name(), DiagnosticStatus.ERROR, what,
+        hardware_id, {FOREIGN_KEY: PublisherGuard.describe(node.guard.foreign)}))
+    if not stop:
+        return None
+    if wait:
+        node.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=FINAL_REPORT_ACK_S))
+    return EXIT_FOREIGN_PUBLISHER
