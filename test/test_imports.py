@@ -49,74 +49,19 @@ LAYERS: dict[str, frozenset[str]] = {
     # the simulated plant: model, integrator, its node and its hardware plugin
     'fjr_plant': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_hardware'}),
     # the controller manager (it knows the plant's divergence error and exit codes)
-    'fjr_manager': frozenset(
-        {'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_hardware', 'fjr_controller', 'fjr_plant'}
-    ),
+    'fjr_manager': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_hardware',
+                              'fjr_controller', 'fjr_plant'}),
     # recording and the bag format
     'fjr_bag': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot'}),
-    # scenarios, the offline simulator, metrics and claims
-    'fjr_sim': frozenset(
-        {
-            'fjr_jit',
-            'fjr_msgs_py',
-            'fjr_ros',
-            'fjr_robot',
-            'fjr_hardware',
-            'fjr_controller',
-            'fjr_plant',
-            'fjr_manager',
-            'fjr_bag',
-        }
-    ),
-    # sweeps, tuning, readiness: studies of offline runs
-    'fjr_study': frozenset(
-        {
-            'fjr_jit',
-            'fjr_msgs_py',
-            'fjr_ros',
-            'fjr_robot',
-            'fjr_hardware',
-            'fjr_controller',
-            'fjr_plant',
-            'fjr_manager',
-            'fjr_bag',
-            'fjr_sim',
-        }
-    ),
-    # reports, figures, comparisons and exports of recorded runs and studies
-    'fjr_report': frozenset(
-        {
-            'fjr_jit',
-            'fjr_msgs_py',
-            'fjr_ros',
-            'fjr_robot',
-            'fjr_hardware',
-            'fjr_controller',
-            'fjr_plant',
-            'fjr_manager',
-            'fjr_bag',
-            'fjr_sim',
-            'fjr_study',
-        }
-    ),
-    # the `fjr` command and process management: the top floor
-    'fjr_bringup': frozenset(
-        {
-            'fjr_jit',
-            'fjr_msgs_py',
-            'fjr_ros',
-            'fjr_robot',
-            'fjr_hardware',
-            'fjr_controller',
-            'fjr_plant',
-            'fjr_manager',
-            'fjr_bag',
-            'fjr_sim',
-            'fjr_study',
-            'fjr_report',
-        }
-    ),
 }
+#: The upper floors may import every package below them: each is given the whole table so far.
+for _package in (
+    'fjr_sim',  # scenarios, the offline simulator, metrics and claims
+    'fjr_study',  # sweeps, tuning, readiness: studies of offline runs
+    'fjr_report',  # reports, figures, comparisons and exports of recorded runs and studies
+    'fjr_bringup',  # the `fjr` command and process management: the top floor
+):
+    LAYERS[_package] = frozenset(LAYERS)
 
 #: No package holds more lines than this (``cat PKG/*.py | wc -l``): a room a reader can see.
 MAX_PACKAGE_LINES = 2500
