@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test test-unit test-graph stress lint params typecheck docs demo bench soak stability-map baselines hardware-study clean
+.PHONY: venv test test-unit test-graph stress lint format params typecheck docs demo bench soak stability-map baselines hardware-study clean
 
 venv: $(STAMP)
 
@@ -38,8 +38,15 @@ stress:
 soak: venv
 	$(BIN)/fjr domain -- $(BIN)/python -m bench.soak $(SOAK_ARGS)
 
+# ruff (ruff.toml): the lint rules with import sorting, and the formatter's check.
 lint: venv
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+# Sorts the imports and formats the code in place (what `make lint` checks).
+format: venv
+	$(BIN)/ruff check --select I --fix .
+	$(BIN)/ruff format .
 
 # The typed parameter structs (*_gen.py) from the ParamSpec lists (test_param_struct checks).
 params: venv

@@ -32,7 +32,7 @@ import copy
 import numpy as np
 
 from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
-                                    JointSample, param_value)
+                                    JointSample, Mode, param_value)
 from fjr_plant.core import PlantCore
 from fjr_plant.errors import PlantError
 from fjr_robot.node_params_gen import PlantNodeParams
@@ -86,12 +86,12 @@ class SimPlant(HardwareInterface):
     core: PlantCore
 
     @classmethod
-    def from_params(cls, params: PlantParams, eps: float, mode: str = 'lockstep') -> SimPlant:
+    def from_params(cls, params: PlantParams, eps: float, mode: Mode = 'lockstep') -> SimPlant:
         """A SimPlant of an existing :class:`PlantParams` (the offline simulator), active."""
         hw = cls()
         hw._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
                                joint_names=tuple(params.joint_names),
-                               control_period_s=eps, mode=mode), params)  # type: ignore[arg-type]
+                               control_period_s=eps, mode=mode), params)
         hw.on_activate()
         return hw
 
