@@ -12,7 +12,7 @@ EXECUTABLES = {
     'plant': 'fjr_plant.node:main',
     'voltage_controller': 'fjr_controller.node:main',
     'trajectory': 'fjr_controller.trajectory_node:main',
-    'recorder': 'fjr_bag.recorder:main',
+    'recorder': 'fjr_record.recorder:main',
     'bringup': 'fjr_bringup.cli:run_main',
     'controller_manager': 'fjr_manager.node:main',
 }
@@ -31,6 +31,8 @@ setup(
         'fjr_hardware',
         'fjr_manager',
         'fjr_bag',
+        'fjr_record',
+        'fjr_rt',
         'fjr_sim',
         'fjr_study',
         'fjr_report',

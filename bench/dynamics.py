@@ -28,7 +28,7 @@ from bench.arms import plant_params
 from bench.common import best_of, log, ratio, rnd
 from bench import cpp_build
 from fjr_jit.jit import resolve
-from fjr_plant.dynamics import (forward_dynamics, forward_dynamics_core, forward_dynamics_kernel,
+from fjr_robot.dynamics import (forward_dynamics, forward_dynamics_core, forward_dynamics_kernel,
                                 mass_matrix, pack_arm, rnea)
 from fjr_robot.kinematics import link_transforms
 from fjr_plant.model import _derivative_core, pack_plant, workspace

@@ -178,7 +178,7 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
 
     from bench.realtime_bench import _plant_final
     from fjr_bag.bag_read import read_run
-    from fjr_bringup.errors import FjrError
+    from fjr_msgs_py.errors import FjrError
     from fjr_bringup.graph import run_graph
     from fjr_sim.metrics import run_metrics
     from fjr_sim.scenario import load_scenario

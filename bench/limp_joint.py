@@ -27,7 +27,7 @@ from fjr_manager.controllers import LawController, SharedReference
 from fjr_manager.loop import ControlLoop
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.reference import grid_window, ReferenceTrack
-from fjr_plant.errors import PlantDivergedError
+from fjr_robot.errors import PlantDivergedError
 from fjr_plant.hardware import SimPlant
 
 

@@ -10,12 +10,12 @@ after the other and repeated in that order, so that each pair is measured side b
   (``realtime.other_threads_priority=0``, ``RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS``);
 * ``process``: the default — the other threads SCHED_FIFO below the loop on the other CPU,
   the trajectory node and the recorder below them, asynchronous publishing
-  (fjr_manager/rt_setup.py);
+  (fjr_rt/process.py);
 
 each without and with a CPU hog (:data:`HOGS` busy processes at normal priority, one per
 CPU, for the whole run). Per run: the manager's final statistics (served fraction, missed
 periods, p50/p99/max sample→command latency), the bag's completeness, and the pacing trace
-(``FJR_RT_TRACE``, fjr_manager/rt_trace.py): missed periods by cause. Both kernel warm-up
+(``FJR_RT_TRACE``, fjr_rt/trace.py): missed periods by cause. Both kernel warm-up
 and the sleep before the busy-wait tail are in both configurations. The machine may be
 shared: compare the pairs, not the values (``load_average`` per run).
 """
@@ -55,7 +55,7 @@ def one_run(label: str, root: Path, duration: float, domain: int, hog: bool) -> 
     from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
     from fjr_sim.scenario import load_scenario
-    from fjr_manager.rt_trace import summarise, TRACE_ENV
+    from fjr_rt.trace import summarise, TRACE_ENV
 
     params, env = CONFIGS[label]
     name = f'{label}_{"hog" if hog else "idle"}_{len(list(root.glob("*")))}'

@@ -30,7 +30,7 @@ import time
 from typing import Any
 
 from bench.common import log, manager_counts, print_on_a_domain, stop_processes
-from fjr_manager.rt_setup import off_loop_cpus, process_realtime
+from fjr_rt.process import off_loop_cpus, process_realtime
 
 DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
 JOINTS = ('joint1', 'joint2', 'joint3')
@@ -42,7 +42,7 @@ K_DAMP = 0.01
 
 
 #: SCHED_FIFO priority of the driver, the trajectory node and both ping-pong processes (as
-#: `fjr run --realtime --composed` starts its companions, fjr_manager/rt_setup.py), off the
+#: `fjr run --realtime --composed` starts its companions, fjr_rt/process.py), off the
 #: manager loop's CPU; 0: normal scheduling (``--no-fifo``).
 COMPANION_PRIORITY = 30
 

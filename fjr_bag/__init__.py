@@ -1,1 +1,1 @@
-"""fjr_bag: recording (the recorder node) and the bag format (write, read, recover, /tf)."""
+"""fjr_bag: the bag format (write, read, recover, repair, /tf); the recorder is fjr_record."""

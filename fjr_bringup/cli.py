@@ -14,11 +14,11 @@ from fjr_report.cli_report import (add_compare_parser, add_export_parser, add_fo
                                    add_runs_arguments, prepare_out)
 from fjr_bringup.cli_bag import add_bag_parser
 from fjr_bringup.domain_cmd import add_domain_parser
-from fjr_bringup.errors import EXIT_USAGE, FjrError
+from fjr_msgs_py.errors import FjrError
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_study.readiness import add_ready_parser
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
+from fjr_robot.errors import PlantDivergedError
 from fjr_controller.controllers import CONTROLLERS
 from fjr_sim.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 
@@ -463,13 +463,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except FjrError as exc:
         print(f'fjr: error: {exc}', file=sys.stderr)
-        return EXIT_USAGE
+        return ExitCode.USAGE
     except (PlantDivergedError, NonFiniteOutputError) as exc:
         # an offline run that diverged: what ran is kept (bag or record.npz), as the graph's
         # plant keeps its bag and exits 3
         print(f'fjr: error: the run failed: {exc} (the recording up to it is kept)',
               file=sys.stderr)
-        return EXIT_DIVERGED
+        return ExitCode.DIVERGED
     except KeyboardInterrupt:
         print('fjr: interrupted', file=sys.stderr)
         return ExitCode.INTERRUPTED

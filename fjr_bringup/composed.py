@@ -3,7 +3,7 @@
 ``fjr run --composed`` in lockstep: the recorder and the trajectory node join the
 controller manager's process (:mod:`fjr_manager.node`). The loop's own data (samples,
 commands, controller states, and ``/tf`` from them) goes from the manager straight into the
-recorder's bag (:meth:`~fjr_bag.recorder.Recorder.record_at_source`, a block of steps at
+recorder's bag (:meth:`~fjr_record.recorder.Recorder.record_at_source`, a block of steps at
 a time); the recorder takes every other topic from DDS into the same bag.
 Usage: ``python -m fjr_bringup.composed SPEC.json`` where the JSON lists
 ``[module, node_name, ros_args]`` as :func:`fjr_bringup.graph.plan_graph` plans them.
@@ -32,7 +32,7 @@ DRAIN_IDLE_S = 0.2
 
 #: Module of the plan -> the node class it runs.
 NODE_CLASSES = {
-    'fjr_bag.recorder': ('fjr_bag.recorder', 'Recorder'),
+    'fjr_record.recorder': ('fjr_record.recorder', 'Recorder'),
     'fjr_controller.trajectory_node': ('fjr_controller.trajectory_node', 'TrajectoryNode'),
     'fjr_manager.node': ('fjr_manager.node', 'ControllerManager'),
 }

@@ -22,13 +22,14 @@ import threading
 import time
 from typing import Any, IO, NamedTuple, Sequence
 
-from fjr_bringup.errors import EXIT_RECORD_FAILED, FjrError
+from fjr_bag.errors import EXIT_RECORD_FAILED
+from fjr_msgs_py.errors import FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
 from fjr_sim.scenario import load_scenario, node_params, Scenario, write_params_file
 from fjr_sim.simulate import run_info, steps_for
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.convert import period_ns
-from fjr_bag.recorder_params_gen import RecorderNodeParams
+from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
@@ -170,7 +171,7 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
         return ['--ros-args', '--params-file', str(params_file), '-r', f'__node:={node}']
 
     plan = GraphPlan()
-    plan.nodes.append(NodeLaunch('fjr_bag.recorder', 'recorder', ros_args('recorder')))
+    plan.nodes.append(NodeLaunch('fjr_record.recorder', 'recorder', ros_args('recorder')))
     if composed:  # no __node remap: it would rename the hosted controllers too
         plan.nodes.append(NodeLaunch('fjr_manager.node', MANAGER,
                                      ['--ros-args', '--params-file', str(params_file)]))
@@ -294,10 +295,10 @@ def _realtime_companions(procs: Sequence[NodeProcess], manager: dict[str, object
 
     The trajectory node and the recorder below the manager's other threads; the manager
     publishes asynchronously unless its hardware publishes the commands
-    (:mod:`fjr_manager.rt_setup`, docs/manager.md).
+    (:mod:`fjr_rt.process`, docs/manager.md).
     """
     from fjr_hardware.loader import resolve
-    from fjr_manager.rt_setup import companion_priority, publication_env
+    from fjr_rt.process import companion_priority, publication_env
 
     key = str(_M.realtime.other_threads_priority)
     other = manager.get(key, ManagerNodeParams.spec(key).default)
@@ -327,7 +328,7 @@ def _start(np_: NodeProcess, env: dict[str, str], echo: bool) -> None:
     np_.log = open(np_.log_path, 'wb')  # noqa: SIM115 - closed in _close
     preexec = _die_with_parent
     if np_.priority > 0:
-        from fjr_manager.rt_setup import describe_policy, off_loop_cpus, process_realtime
+        from fjr_rt.process import describe_policy, off_loop_cpus, process_realtime
         cpus = off_loop_cpus()
 
         def preexec() -> None:

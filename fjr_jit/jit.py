@@ -1,7 +1,7 @@
 """Numba kernels compiled on first use: :func:`lazy_njit` defers importing Numba.
 
 Importing the laws (``fjr_controller.law``, ``fjr_controller.baselines``) and the plant
-(``fjr_plant.dynamics``, ``model``, ``sensor``, ``core``) then costs no Numba import
+(``fjr_robot.dynamics``, ``model``, ``sensor``, ``core``) then costs no Numba import
 (0.35-0.5 s): a scenario can be loaded, a report made, ``--help`` printed or the lockstep loop
 run from its ahead-of-time compiled module (:mod:`fjr_sim.aot`) without it.
 The first call of a kernel, or :func:`dispatcher`, makes the real ``numba.njit`` dispatcher

@@ -19,7 +19,7 @@ from pathlib import Path
 
 #: Every module of the tree that defines Numba kernels (paths from the tree's root).
 KERNEL_SOURCES: tuple[str, ...] = (
-    'fjr_plant/dynamics.py', 'fjr_plant/model.py', 'fjr_robot/sensor.py', 'fjr_plant/core.py',
+    'fjr_robot/dynamics.py', 'fjr_plant/model.py', 'fjr_robot/sensor.py', 'fjr_plant/core.py',
     'fjr_controller/law.py', 'fjr_controller/baselines.py', 'fjr_sim/fastsim.py',
 )
 

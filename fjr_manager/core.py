@@ -21,7 +21,7 @@ from fjr_msgs_py.loop_record import LoopBlock, StepRecord
 from fjr_manager.stats import ERROR, Thresholds, verdict
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S
-from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, PlantDivergedError
+from fjr_robot.errors import PlantDivergedError
 
 #: Exit code of a hardware or controller fault, and of statistics beyond an error threshold.
 EXIT_FAULT = ExitCode.HARDWARE_FAULT
@@ -205,7 +205,7 @@ class ManagerCore:
     def _awaiting_reference(self) -> bool:
         if time.monotonic() - self._waiting_since > self.p.lockstep.reference_timeout_s:
             missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
-            self.finish(EXIT_NO_COMMAND, f'no reference for {", ".join(missing)} at step '
+            self.finish(ExitCode.NO_COMMAND, f'no reference for {", ".join(missing)} at step '
                         f'{self.k} within lockstep.reference_timeout_s = '
                         f'{self.p.lockstep.reference_timeout_s} s (is the trajectory node '
                         'running?)', ERROR)
@@ -216,7 +216,7 @@ class ManagerCore:
         """A fault in the step: end the run, or (on_fault = hold) hold 0 V and wait."""
         loop = self.loop
         kind = loop.fault_kind
-        code = (EXIT_DIVERGED if isinstance(exc, PlantDivergedError) else
+        code = (ExitCode.DIVERGED if isinstance(exc, PlantDivergedError) else
                 EXIT_CONTROLLER_FAULT if kind.startswith('controller') else EXIT_FAULT)
         what = f'{loop.fault or exc}'
         if code == EXIT_FAULT and self.p.on_fault == 'hold':

@@ -45,7 +45,7 @@ from fjr_msgs_py.params import node_help, ParamError
 from fjr_ros.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
 from fjr_ros.ros_params import ParameterStartupError
 from fjr_ros.spin import run_node
-from fjr_plant.errors import EXIT_NOT_READY
+from fjr_msgs_py.exit_codes import ExitCode
 
 _LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
@@ -138,7 +138,7 @@ class ControllerManager(ManagerCore, Node):
             self.mark_started()
             return True
         if time.monotonic() - self.wall0 > self.p.lockstep.startup_timeout_s:
-            self.finish(EXIT_NOT_READY, f'not ready after lockstep.startup_timeout_s = '
+            self.finish(ExitCode.NOT_READY, f'not ready after lockstep.startup_timeout_s = '
                         f'{self.p.lockstep.startup_timeout_s} s: too few subscribers on '
                         f'{", ".join(short)}', ERROR)
         return False

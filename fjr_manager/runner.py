@@ -5,13 +5,13 @@ the executor run every other callback (the reference windows, an in-process reco
 Real time, as ros2_control's controller manager keeps its rate: the loop thread gets
 SCHED_FIFO and a CPU of its own where the OS allows (:func:`fjr_ros.spin.realtime_priority`),
 the process's other threads SCHED_FIFO below it on the other CPUs
-(:func:`fjr_manager.rt_setup.other_threads_realtime`: no priority inversion through the
+(:func:`fjr_rt.process.other_threads_realtime`: no priority inversion through the
 locks they share with the loop), the garbage collector runs only between periods (a
 young-generation pass at most every :data:`GC_PERIOD_S`, never inside a step), other
 callbacks run while the next period is more than :data:`TICK_GUARD_S` away, then the loop
 sleeps to :data:`BUSY_TAIL_S` before the period and busy-waits the rest. With the
 environment variable ``FJR_RT_TRACE=FILE.npz`` it records where each period went
-(:mod:`fjr_manager.rt_trace`).
+(:mod:`fjr_rt.trace`).
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ import rclpy.clock
 from rclpy.executors import Executor
 
 from fjr_manager.node_params_gen import ManagerNodeParams
-from fjr_manager.rt_setup import other_threads_realtime, PUBLICATION_MODE_ENV
-from fjr_manager.rt_trace import PacingTrace, TRACE_ENV
+from fjr_rt.process import other_threads_realtime, PUBLICATION_MODE_ENV
+from fjr_rt.trace import PacingTrace, TRACE_ENV
 from fjr_ros.spin import make_executor, realtime_priority
 
 #: The manager node (:class:`fjr_manager.node.ControllerManager`), not imported here: its
@@ -132,7 +132,7 @@ def _realtime_setup(p: ManagerNodeParams) -> Callable[[], str] | None:
 
 
 def _trace(manager: ControllerManager) -> PacingTrace | None:
-    """The pacing trace of :data:`~fjr_manager.rt_trace.TRACE_ENV` (None: not asked for)."""
+    """The pacing trace of :data:`~fjr_rt.trace.TRACE_ENV` (None: not asked for)."""
     path = os.environ.get(TRACE_ENV, '')
     if not path:
         return None

@@ -51,8 +51,8 @@ TARGETS: tuple[Target, ...] = (
            'fjr_hardware/plugin_params_gen.py'),
     Target('FaultyParams', 'fjr_hardware.plugin_params:FAULTY_SPECS',
            'fjr_hardware/plugin_params_gen.py'),
-    Target('RecorderNodeParams', 'fjr_bag.recorder_params:RECORDER_SPECS',
-           'fjr_bag/recorder_params_gen.py'),
+    Target('RecorderNodeParams', 'fjr_record.recorder_params:RECORDER_SPECS',
+           'fjr_record/recorder_params_gen.py'),
 )
 
 _TYPES = {'bool': 'bool', 'int': 'int', 'double': 'float', 'string': 'str',

@@ -9,7 +9,7 @@ import numpy as np
 
 from fjr_jit.jit import lazy_njit
 from fjr_plant.disturbance import disturbance_at_step
-from fjr_plant.errors import PlantDivergedError, PlantParameterError
+from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.model import PlantKernel
 from fjr_robot.params import DivergenceBounds, PlantParams
 from fjr_robot.sensor import measure_kernel

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_plant.dynamics import mass_matrix
-from fjr_plant.errors import PlantParameterError
+from fjr_robot.dynamics import mass_matrix
+from fjr_robot.errors import PlantParameterError
 from fjr_robot.kinematics import com_positions
 from fjr_robot.params import PlantParams
 

@@ -34,7 +34,7 @@ import numpy as np
 from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
                                     JointSample, Mode, param_value)
 from fjr_plant.core import PlantCore
-from fjr_plant.errors import PlantError
+from fjr_robot.errors import PlantError
 from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.params import GEOMETRY_PARAMETER_NAMES, PlantParams

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from fjr_msgs_py.contract import ERROR, OK
-from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, PlantDivergedError
+from fjr_msgs_py.exit_codes import ExitCode
+from fjr_robot.errors import PlantDivergedError
 from fjr_plant.run import percentiles_ms, PlantRun
 from fjr_robot.node_params_gen import PlantNodeParams
 
@@ -98,7 +99,7 @@ class LockstepLoop:
         try:
             core.advance(v)
         except PlantDivergedError as exc:
-            node.finish(EXIT_DIVERGED, str(exc), ERROR)
+            node.finish(ExitCode.DIVERGED, str(exc), ERROR)
             return
         self._publish(time.monotonic())
         self.latencies.append(time.monotonic() - t_start)
@@ -115,7 +116,7 @@ class LockstepLoop:
                        (names.command_timeout_s, node.p.lockstep.command_timeout_s))
         if now - self.step_published_at > limit:
             missing = [j for i, j in enumerate(node.names) if i not in self.commands]
-            node.finish(EXIT_NO_COMMAND, f'no command from {", ".join(missing)} for step '
+            node.finish(ExitCode.NO_COMMAND, f'no command from {", ".join(missing)} for step '
                         f'{node.core.k} within {name} = {limit} s; stopping',
                         ERROR)
             return

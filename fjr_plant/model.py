@@ -14,7 +14,7 @@ runs inside a single Numba call (:class:`PlantKernel`); the kernels use no fastm
 (x, v, phi, eps) always gives the same bits.
 
 Numba's on-disk cache (``cache=True``) keys each kernel on its own source file only: the
-kernels here compile the Newton-Euler cores of :mod:`fjr_plant.dynamics` into themselves, so
+kernels here compile the Newton-Euler cores of :mod:`fjr_robot.dynamics` into themselves, so
 after editing ``dynamics.py`` delete ``fjr_plant/__pycache__/model.*.nbi`` (or touch this file)
 to avoid running a stale cached build.
 """
@@ -29,11 +29,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fjr_jit.jit import lazy_njit
-from fjr_plant.dynamics import ARM_COLS, forward_dynamics_core, pack_arm
-from fjr_plant.errors import PlantDivergedError, PlantParameterError
+from fjr_robot.dynamics import ARM_COLS, forward_dynamics_core, pack_arm
+from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_robot.params import PlantParams
 
-# Packed plant array: the ARM_COLS arm columns of fjr_plant.dynamics.pack_arm, then these.
+# Packed plant array: the ARM_COLS arm columns of fjr_robot.dynamics.pack_arm, then these.
 _R, _L, _KB, _KM, _J, _B, _GR, _K = range(ARM_COLS, ARM_COLS + 8)
 PLANT_COLS = ARM_COLS + 8
 
@@ -232,7 +232,7 @@ def pack_plant(params: PlantParams) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n, PLANT_COLS), C-contiguous float64
-        Columns 0..ARM_COLS-1 as :func:`fjr_plant.dynamics.pack_arm`, then
+        Columns 0..ARM_COLS-1 as :func:`fjr_robot.dynamics.pack_arm`, then
         R [ohm], L [H], kb [V s/rad], km [N m/A], J [kg m^2], B [N m s/rad], r [-], k [N m/rad].
     """
     m = params.motor

@@ -41,7 +41,7 @@ from fjr_ros.ros_params import (declare_specs, ParameterStartupError, startup_mo
                                     startup_policy)
 from fjr_ros.spin import realtime_priority, run_node
 from fjr_plant.core import PlantCore
-from fjr_plant.errors import PlantError
+from fjr_robot.errors import PlantError
 from fjr_plant.lockstep import LockstepLoop
 from fjr_robot.node_params import PLANT_SPECS
 from fjr_robot.from_ros import plant_node_params, plant_params_from_ros

@@ -18,7 +18,8 @@ import numpy as np
 from fjr_msgs_py.contract import ERROR, OK, WARN
 from fjr_msgs_py.convert import NS_PER_S
 from fjr_plant.core import PlantCore
-from fjr_plant.errors import EXIT_DIVERGED, PlantDivergedError
+from fjr_msgs_py.exit_codes import ExitCode
+from fjr_robot.errors import PlantDivergedError
 from fjr_plant.run import percentiles_ms, PlantRun, Timer
 
 #: Samples whose answers are still being counted.
@@ -220,7 +221,7 @@ class RealtimeLoop:
             self.v = integrate_events(core, self.v, self.events, k_due,
                                       lambda p, v: self._timeouts(p, timeout, v))
         except PlantDivergedError as exc:
-            node.finish(EXIT_DIVERGED, str(exc), ERROR)
+            node.finish(ExitCode.DIVERGED, str(exc), ERROR)
             return
         self.missed += k_due - first - 1
         if node.n_steps and core.k >= node.n_steps:

@@ -23,7 +23,7 @@ from fjr_msgs_py.estop import EmergencyStop
 from fjr_msgs_py.guard import (EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S, FOREIGN_KEY,
                               ForeignPublisher, PublisherGuard)
 from fjr_plant.core import PlantCore
-from fjr_plant.errors import EXIT_NOT_READY
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_robot.node_params_gen import PlantNodeParams
 
 
@@ -282,7 +282,7 @@ class PlantRun:
         if not short and not silent:
             return True
         if now - self.wall0 > self.p.lockstep.startup_timeout_s:
-            self.finish(EXIT_NOT_READY, 'graph not ready after '
+            self.finish(ExitCode.NOT_READY, 'graph not ready after '
                         f'{self.p.lockstep.startup_timeout_s} s: no command publisher for '
                         f'{silent or "-"}; '
                         f'{subscribers} of {n} subscribers on '

@@ -1,6 +1,6 @@
 """How far the recorder is behind, and what it did not write: its health counters (ROS-free).
 
-The recorder takes messages from DDS queues of :data:`~fjr_bag.recorder.RECORD_DEPTH`;
+The recorder takes messages from DDS queues of :data:`~fjr_record.recorder.RECORD_DEPTH`;
 on a loaded machine it may fall behind. What it can measure without guessing:
 
 - **lag** -- in real time, the receipt time (system clock) minus the header stamp of each

@@ -1,7 +1,7 @@
 """The recorder node: writes every contract topic, as serialised CDR, into a rosbag2 (MCAP) bag.
 
 Run it with ``ros2 run fjr recorder --ros-args -p bag_path:=runs/x -p joint_names:=[...]`` or
-``python -m fjr_bag.recorder --ros-args ...``. Messages are taken with ``raw=True`` (no
+``python -m fjr_record.recorder --ros-args ...``. Messages are taken with ``raw=True`` (no
 deserialisation) and written with their header stamp as the bag's log time, so the bag is
 keyed by simulated time like the offline simulator's bags.
 
@@ -34,10 +34,10 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from fjr_bag.bag_write import BagWriter
-from fjr_bag.record_filter import StreamFilter
-from fjr_bag.record_health import LAG_WARN_S, RecordHealth
-from fjr_bag.recorder_params import EXECUTORS, RECORDER_SPECS
-from fjr_bag.recorder_params_gen import RecorderNodeParams
+from fjr_record.record_filter import StreamFilter
+from fjr_record.record_health import LAG_WARN_S, RecordHealth
+from fjr_record.recorder_params import EXECUTORS, RECORDER_SPECS
+from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_bag.errors import EXIT_RECORD_FAILED
 from fjr_msgs_py.errors import FjrError
 from fjr_msgs_py.guard import (check_policy, expected_from_params, FOREIGN_KEY,

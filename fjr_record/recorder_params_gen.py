@@ -8,9 +8,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from fjr_bag.recorder_params import RECORDER_SPECS
 from fjr_msgs_py.guard_gen import GuardParams
 from fjr_msgs_py.params import ParamSpec
+from fjr_record.recorder_params import RECORDER_SPECS
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fjr_jit.jit import lazy_njit
-from fjr_plant.errors import PlantDivergedError, PlantParameterError
+from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_robot.params import ArmParams
 
 #: Columns of the packed arm array, one row per joint i (frame i = frame i-1 · Rz(q_i) · B_i,

@@ -1,6 +1,7 @@
-"""Errors raised by the robot's parameters and description (part of the public API).
+"""Errors raised by the robot's parameters, description and dynamics, and by the plant model.
 
-:mod:`fjr_plant.errors` re-exports them with the plant's own :class:`PlantDivergedError`.
+One family (:class:`PlantError`) for :mod:`fjr_robot` and :mod:`fjr_plant` (part of the
+public API); the exit codes are :class:`fjr_msgs_py.exit_codes.ExitCode`'s members.
 """
 
 
@@ -14,3 +15,7 @@ class PlantParameterError(PlantError, ValueError):
 
 class UrdfError(PlantParameterError):
     """A robot description (URDF) cannot be read or is not a chain fjr can model."""
+
+
+class PlantDivergedError(PlantError, ArithmeticError):
+    """The integrated state became non-finite or left its stated bounds."""

@@ -4,7 +4,7 @@ Standard DH is ``B_i = Tz(d_i) Tx(a_i) Rx(alpha_i)`` with the base at the world 
 (z0 vertical); frame i sits at the distal end of link i.  These functions are plain NumPy,
 written literally from the transform product (for DH from the DH product itself), and serve
 both the energy bookkeeping and as an independent reference for the Newton–Euler kernels of
-:mod:`fjr_plant.dynamics`.
+:mod:`fjr_robot.dynamics`.
 """
 
 from __future__ import annotations

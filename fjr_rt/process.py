@@ -1,6 +1,6 @@
 """The real-time set-up of the controller manager's process and its companions (Linux).
 
-Measured with :mod:`fjr_manager.rt_trace` (docs/performance.md, "Real time under load"):
+Measured with :mod:`fjr_rt.trace` (docs/performance.md, "Real time under load"):
 with only the loop thread at SCHED_FIFO, the periods a loaded machine made it miss were
 not late wake-ups but steps that took 2–35 ms, almost all inside a publish, the thread off
 the CPU by its own wait (a voluntary context switch), never preempted: the loop blocked on

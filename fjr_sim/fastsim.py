@@ -248,7 +248,7 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     FailedRun
         When the law or the plant failed at some step: ``.arrays`` holds what was run (as
         far as the step-by-step loop would have recorded it), ``.error`` the error that loop
-        raises (:class:`~fjr_plant.errors.PlantDivergedError` or
+        raises (:class:`~fjr_robot.errors.PlantDivergedError` or
         :class:`~fjr_controller.errors.NonFiniteOutputError`).
     """
     loop = _loop(jit)

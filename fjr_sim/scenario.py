@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 from fjr_sim.errors import ScenarioError
-from fjr_bag.recorder_params import RECORDER_SPECS
+from fjr_record.recorder_params import RECORDER_SPECS
 from fjr_sim.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
@@ -39,7 +39,7 @@ from fjr_controller.params import (cascade_params_from_ros, controller_from_ros,
 from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.params import node_params, NodeParams, ParamError, ParamSpec, WILDCARD
-from fjr_plant.errors import PlantParameterError
+from fjr_robot.errors import PlantParameterError
 from fjr_robot.from_ros import plant_node_params, plant_params_from_ros, plant_params_of
 from fjr_robot.node_params import PLANT_SPECS
 from fjr_robot.node_params_gen import PlantNodeParams
@@ -595,7 +595,7 @@ def baseline_gains(plant: PlantParams, i: int, eps: float, p: ControllerNodePara
     """
     from fjr_controller.baselines import TuningInputs, tuning_rule
     from fjr_controller.params import CASCADE_PARAMETER_FIELDS
-    from fjr_plant.dynamics import mass_matrix
+    from fjr_robot.dynamics import mass_matrix
 
     m = plant.motor
     D = mass_matrix(plant.arm, np.zeros(plant.n))

@@ -137,7 +137,7 @@ def smallest_inertias(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.
     import numpy as np
 
     from fjr_controller.trajectory import window_points
-    from fjr_plant.dynamics import mass_matrix
+    from fjr_robot.dynamics import mass_matrix
 
     plant = scenario.plant_params()
     eps = scenario.control_period

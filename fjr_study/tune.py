@@ -365,7 +365,7 @@ def _latency_run(sc: Any, duration: float, latency: dict[str, float]) -> dict[st
             res = simulate(sc, Path(tmp), duration, latency=LatencyModel(**latency), bag=False)
         except Exception as exc:
             from fjr_controller.errors import NonFiniteOutputError
-            from fjr_plant.errors import PlantDivergedError
+            from fjr_robot.errors import PlantDivergedError
             if isinstance(exc, (PlantDivergedError, NonFiniteOutputError)):
                 raise FailedRun(None, exc) from exc  # type: ignore[arg-type]
             raise

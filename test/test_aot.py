@@ -24,7 +24,7 @@ from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate, simulate_to_bag
 from fjr_controller.errors import NonFiniteOutputError
 from fjr_jit.kernel_cache import KERNEL_SOURCES
-from fjr_plant.errors import PlantDivergedError
+from fjr_robot.errors import PlantDivergedError
 
 ROOT = Path(__file__).resolve().parents[1]
 

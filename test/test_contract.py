@@ -164,7 +164,7 @@ def test_plant_params_reject_joint_named_like_a_motor(joints: list) -> None:
     JointStateReader rejects (duplicate names): the plant refuses such joint names."""
     import dataclasses
     from fjr_sim.scenario import load_scenario
-    from fjr_plant.errors import PlantParameterError
+    from fjr_robot.errors import PlantParameterError
     good = load_scenario('sim1').plant_params()
     assert len(good.joint_names) == len(joints)
     assert len(set(c.state_names(good.joint_names))) == 2 * len(joints)

@@ -1,4 +1,4 @@
-"""Tests of fjr_robot.kinematics and fjr_plant.dynamics (rigid-body part of SPEC §1)."""
+"""Tests of fjr_robot.kinematics and fjr_robot.dynamics (rigid-body part of SPEC §1)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import yaml
 from numpy.testing import assert_allclose
 
 from fjr_plant import dynamics as dyn
-from fjr_plant.errors import PlantParameterError
+from fjr_robot.errors import PlantParameterError
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.kinematics import com_positions, link_transforms
 from fjr_robot.params import ArmParams, PlantParams

@@ -33,14 +33,19 @@ def test_a_generated_table_row_per_code_with_pipes_escaped(monkeypatch):
 
 
 def test_the_old_names_are_the_enum_members():
-    from fjr_bringup.errors import EXIT_USAGE
+    from fjr_bag.errors import EXIT_RECORD_FAILED
+    from fjr_manager.core import EXIT_CONTROLLER_FAULT, EXIT_FAULT, EXIT_THRESHOLDS
     from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
-    from fjr_plant.errors import EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY
-    assert EXIT_USAGE is ExitCode.USAGE
     assert EXIT_FOREIGN_PUBLISHER is ExitCode.FOREIGN_PUBLISHER
-    assert (EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY) == (
-        ExitCode.DIVERGED, ExitCode.NO_COMMAND, ExitCode.NOT_READY)
-    assert all(type(c) is ExitCode for c in (EXIT_DIVERGED, EXIT_NO_COMMAND, EXIT_NOT_READY))
+    assert EXIT_RECORD_FAILED is ExitCode.RECORD_FAILED
+    assert (EXIT_FAULT, EXIT_CONTROLLER_FAULT, EXIT_THRESHOLDS) == (
+        ExitCode.HARDWARE_FAULT, ExitCode.CONTROLLER_FAULT, ExitCode.THRESHOLDS)
+
+
+def test_the_compatibility_modules_are_gone():
+    # the errors live in their packages (fjr_robot, fjr_sim, fjr_bag, fjr_msgs_py) only
+    assert not (ROOT / 'fjr_plant' / 'errors.py').exists()
+    assert not (ROOT / 'fjr_bringup' / 'errors.py').exists()
 
 
 def test_ros_params_alias(monkeypatch):

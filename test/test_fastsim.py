@@ -19,7 +19,7 @@ from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate, simulate_to_bag
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_plant.errors import PlantDivergedError
+from fjr_robot.errors import PlantDivergedError
 
 CASES = {
     # window boundary at 0.5 s crossed; the default controller-state decimation

@@ -11,7 +11,7 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 
 from conftest import stop_process, wait_for
-from fjr_bag.record_filter import HOLD_PERIODS, StreamFilter
+from fjr_record.record_filter import HOLD_PERIODS, StreamFilter
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, JOINT_STATES, command_topic
 from fjr_msgs_py.guard import PublisherGuard, UNKNOWN_NODE_NAME

@@ -219,7 +219,7 @@ def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
 @pytest.mark.parametrize('module, param', [('fjr_plant.node', 'lockstep.command_timeout_s'),
                                            ('fjr_controller.node', 'kb_hat_v_s_per_rad'),
                                            ('fjr_controller.trajectory_node', 'omega_rad_per_s'),
-                                           ('fjr_bag.recorder', 'bag_path')])
+                                           ('fjr_record.recorder', 'bag_path')])
 def test_every_node_has_help(module, param):
     proc = subprocess.run([sys.executable, '-m', module, '--help'], capture_output=True,
                           text=True, timeout=120)
@@ -232,7 +232,7 @@ def test_every_node_has_help(module, param):
     ('fjr_plant.node', 'plant', 'motor.inductance_h', "'motor.inductance_h' is required"),
     ('fjr_controller.trajectory_node', 'trajectory', 'joint_names',
      "'joint_names' is required"),
-    ('fjr_bag.recorder', 'recorder', 'bag_path', "'bag_path' is required")])
+    ('fjr_record.recorder', 'recorder', 'bag_path', "'bag_path' is required")])
 def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, drop, match):
     from fjr_sim.scenario import load_scenario, write_params_file
     params = load_scenario('sim1').node_params_for_graph()
@@ -252,7 +252,7 @@ def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, 
 def test_docs_parameter_tables_are_generated_from_the_specs():
     from pathlib import Path
 
-    from fjr_bag.recorder_params import RECORDER_SPECS
+    from fjr_record.recorder_params import RECORDER_SPECS
     from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
     from fjr_msgs_py.params import spec_table
     from fjr_robot.node_params import PLANT_SPECS

@@ -1,7 +1,9 @@
 """The import graph of the package code: no circles, and the floors are kept.
 
 Each package imports only the packages below it (:data:`LAYERS`), holds at most
-:data:`MAX_PACKAGE_LINES` lines, and the controller side never reaches the plant.
+:data:`MAX_PACKAGE_LINES` lines (physical lines of its modules, the generated ``*_gen.py``
+parameter structs not counted: ``python -m fjr_msgs_py.params_gen`` writes them), and the
+controller side never reaches the plant.
 
 The graph is read from the source with :mod:`ast` (no module is imported), so it holds every
 import a module can make: module level, under ``TYPE_CHECKING`` and inside functions. A node
@@ -37,10 +39,13 @@ LAYERS: dict[str, frozenset[str]] = {
     'fjr_msgs_py': frozenset(),
     # Numba tooling: lazily compiled kernels, the upkeep of their caches (a ground floor too)
     'fjr_jit': frozenset(),
+    # a process's real-time set-up (scheduling, CPU affinity) and its per-period trace
+    'fjr_rt': frozenset(),
     # floor 0.5, the rclpy helpers: QoS and diagnostics, declaring ParamSpecs, spinning,
     # the node launcher
     'fjr_ros': frozenset({'fjr_msgs_py'}),
-    # the robot: parameter declaration and typed parameters, URDF, kinematics, sensors
+    # the robot: parameter declaration and typed parameters, URDF, kinematics, rigid-body
+    # dynamics, sensors
     'fjr_robot': frozenset({'fjr_jit', 'fjr_msgs_py'}),
     # the hardware interface of the controller manager
     'fjr_hardware': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros'}),
@@ -48,11 +53,13 @@ LAYERS: dict[str, frozenset[str]] = {
     'fjr_controller': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_hardware'}),
     # the simulated plant: model, integrator, its node and its hardware plugin
     'fjr_plant': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_hardware'}),
-    # the controller manager (it knows the plant's divergence error and exit codes)
-    'fjr_manager': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_hardware',
-                              'fjr_controller', 'fjr_plant'}),
-    # recording and the bag format
+    # the controller manager (it knows the plant's divergence error, fjr_robot's)
+    'fjr_manager': frozenset({'fjr_jit', 'fjr_rt', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot',
+                              'fjr_hardware', 'fjr_controller', 'fjr_plant'}),
+    # the bag format: write, read, recover, /tf
     'fjr_bag': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot'}),
+    # recording: the recorder node and its helpers
+    'fjr_record': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_bag'}),
 }
 #: The upper floors may import every package below them: each is given the whole table so far.
 for _package in (
@@ -63,7 +70,8 @@ for _package in (
 ):
     LAYERS[_package] = frozenset(LAYERS)
 
-#: No package holds more lines than this (``cat PKG/*.py | wc -l``): a room a reader can see.
+#: No package holds more lines than this (its ``*.py`` but ``*_gen.py``, as ``wc -l``; counted
+#: on the formatted code, ``make format``): a room a reader can see.
 MAX_PACKAGE_LINES = 2500
 
 
@@ -187,11 +195,13 @@ def layer_violations(edges: Iterable[Edge], layers: dict[str, frozenset[str]]) -
 
 
 def package_lines(root: Path) -> dict[str, int]:
-    """Lines of each top-level ``fjr_*`` package under ``root`` (as ``cat PKG/*.py | wc -l``)."""
+    """Lines of each top-level ``fjr_*`` package under ``root`` (``*_gen.py`` not counted)."""
     lines: dict[str, int] = {}
     for init in sorted(root.glob('fjr_*/__init__.py')):
         lines[init.parent.name] = sum(
-            path.read_bytes().count(b'\n') for path in init.parent.rglob('*.py')
+            path.read_bytes().count(b'\n')
+            for path in init.parent.rglob('*.py')
+            if not path.name.endswith('_gen.py')
         )
     return lines
 
@@ -314,6 +324,7 @@ def test_a_planted_wrong_way_import_and_a_big_package_are_found(tmp_path):
             'fjr_low/util.py': 'def f():\n    from fjr_top.cli import main\n',  # runs back up
             'fjr_top/__init__.py': '',
             'fjr_top/cli.py': 'from fjr_low.util import f\n' + 'x = 1\n' * 20,
+            'fjr_top/cli_gen.py': 'x = 1\n' * 99,  # generated: not counted
         },
     )
     layers = {'fjr_low': frozenset(), 'fjr_top': frozenset({'fjr_low'})}

@@ -11,7 +11,7 @@ import pytest
 
 from fjr_bag.bag_read import raw_messages, read_run
 from fjr_bag.bag_write import loop_topics
-from fjr_bringup.errors import FjrError
+from fjr_msgs_py.errors import FjrError
 from fjr_bringup.graph import manager_params_of, run_graph
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate

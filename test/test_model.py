@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 
 from fjr_plant import dynamics as dyn
 from fjr_plant.energy import mechanical_energy
-from fjr_plant.errors import PlantDivergedError, PlantParameterError
+from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.model import (
     PlantKernel,
     initial_state,

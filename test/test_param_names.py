@@ -35,7 +35,7 @@ ALLOWED: dict[str, tuple[frozenset[str], str]] = {
         ('fjr_report/labels.py', 'control_period_s'),
         ('fjr_sim/metrics.py', 'u_max_v control_period_s duration_s mode controller'),
         ('fjr_sim/record.py', 'duration_s joint_names'),
-        ('fjr_bag/recorder.py', 'control_period_s mode'),
+        ('fjr_record/recorder.py', 'control_period_s mode'),
         ('fjr_report/report.py', 'control_period_s controller'),
         ('fjr_report/run_report.py', 'mode'),
         ('fjr_sim/simulate.py', 'joint_names control_period_s duration_s u_max_v '

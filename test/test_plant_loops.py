@@ -18,7 +18,7 @@ from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.estop import EmergencyStop
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, ForeignPublisher
 from fjr_plant.core import PlantCore
-from fjr_plant.errors import EXIT_NO_COMMAND, EXIT_NOT_READY
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_plant.hardware import SimPlant
 from fjr_plant.lockstep import LockstepLoop
 from fjr_robot.node_params_gen import PlantNodeParams
@@ -159,7 +159,7 @@ def test_lockstep_watchdog_retransmits_then_times_out():
     assert len(plant.samples) == 2 and plant.loop.retransmits == 1
     assert plant.samples[1][0] == 0 and plant.clock == [0, 0]
     plant.loop.watchdog(1.5)
-    assert plant.finished is not None and plant.finished.code == EXIT_NO_COMMAND
+    assert plant.finished is not None and plant.finished.code == ExitCode.NO_COMMAND
     assert f'no command from {", ".join(NAMES[1:])} for step 0' in str(plant.finished)
     assert plant.status[-1][0] == ERROR and plant.logs[-1][0] == ERROR
 
@@ -191,7 +191,7 @@ def test_graph_not_ready_ends_the_run_after_the_startup_timeout():
     plant.wall0 = -1.0
     plant._on_watchdog()
     assert not plant.started and plant.finished is not None
-    assert plant.finished.code == EXIT_NOT_READY and NAMES[1] in str(plant.finished)
+    assert plant.finished.code == ExitCode.NOT_READY and NAMES[1] in str(plant.finished)
     assert '0 of 1 subscribers' in str(plant.finished)
 
 

@@ -1,10 +1,10 @@
-"""The recorder's health counters (fjr_bag.record_health): lag, losses, bounded memory."""
+"""The recorder's health counters (fjr_record.record_health): lag, losses, bounded memory."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from fjr_bag.record_health import LAG_WARN_S, RECENT_LAGS, RecordHealth
+from fjr_record.record_health import LAG_WARN_S, RECENT_LAGS, RecordHealth
 
 
 def test_lag_and_losses_are_reported_and_memory_stays_bounded():

@@ -53,7 +53,7 @@ def test_the_recorder_writes_the_loops_blocks_as_the_offline_simulator(tmp_path,
     """record_at_source: no subscription on the loop's topics; the blocks handed to it are
     the offline simulator's messages byte for byte (/tf with them), and the recorder stops
     at its stop stamp once the last block is in."""
-    from fjr_bag.recorder import Recorder
+    from fjr_record.recorder import Recorder
     from rclpy.parameter import Parameter
 
     sc = load_scenario('sim1')

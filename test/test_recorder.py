@@ -1,4 +1,4 @@
-"""Multi-process tests of the recorder node (``fjr_bag.recorder``) with real rclpy.
+"""Multi-process tests of the recorder node (``fjr_record.recorder``) with real rclpy.
 
 The recorder runs as a subprocess; this process publishes every stream topic of the contract
 at about 1 kHz and then reads the bag with rosbags (:mod:`fjr_bag.bag_read`) and with the
@@ -84,7 +84,7 @@ def no_subscribers(graph: StreamGraph) -> bool:
 
 @pytest.fixture
 def start_recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Callable[..., RecorderProcess]]:
-    """Factory starting ``python -m fjr_bag.recorder``; kills leftovers at teardown.
+    """Factory starting ``python -m fjr_record.recorder``; kills leftovers at teardown.
 
     The recorder always gets ``min_publishers:=1`` so that :func:`wait_until_subscribed`
     can see, in its log, that it has discovered this process's publishers. The latched
@@ -98,7 +98,7 @@ def start_recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Callable[...,
         wait_for(lambda: no_subscribers(graph), START_TIMEOUT, 'an empty graph')
         graph.renew_latched()
         log = tmp_path / f'recorder{len(started)}.log'
-        args = [sys.executable, '-m', 'fjr_bag.recorder', '--ros-args',
+        args = [sys.executable, '-m', 'fjr_record.recorder', '--ros-args',
                 '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
                 '-p', 'min_publishers:=1', *STREAM_PUBLISHER_EXPECTED]
         for p in params:

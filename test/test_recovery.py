@@ -466,14 +466,14 @@ def bag_dir(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Path]:
 
 @pytest.fixture
 def recorder(graph: StreamGraph, tmp_path: Path, bag_dir: Path) -> Iterator[RecorderProcess]:
-    """``python -m fjr_bag.recorder`` with a run_info file, matched with ``graph``."""
+    """``python -m fjr_record.recorder`` with a run_info file, matched with ``graph``."""
     wait_for(lambda: all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS),
              START_TIMEOUT, 'an empty graph (no recorder of a previous test)')
     graph.renew_latched()  # no reference window of an earlier test for this recorder
     info_file = tmp_path / 'run_info.json'
     info_file.write_text(json.dumps(RUN_INFO_DOC))
     bag, log = bag_dir, tmp_path / 'recorder.log'
-    args = [sys.executable, '-m', 'fjr_bag.recorder', '--ros-args',
+    args = [sys.executable, '-m', 'fjr_record.recorder', '--ros-args',
             '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
             '-p', f'run_info_file:={info_file}', '-p', 'min_publishers:=1',
             *STREAM_PUBLISHER_EXPECTED]

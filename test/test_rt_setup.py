@@ -10,9 +10,9 @@ import sys
 import numpy as np
 import pytest
 
-from fjr_manager.rt_setup import (companion_priority, COMPANION_BELOW, publication_env,
+from fjr_rt.process import (companion_priority, COMPANION_BELOW, publication_env,
                                   PUBLICATION_MODE_ENV)
-from fjr_manager.rt_trace import COLUMNS, PacingTrace, summarise
+from fjr_rt.trace import COLUMNS, PacingTrace, summarise
 
 PERIOD = 1_000_000
 
@@ -89,7 +89,7 @@ def test_asynchronous_publication_unless_the_commands_are_publishes(monkeypatch)
 
 _CHILD = r'''
 import json, os, threading
-from fjr_manager.rt_setup import other_threads_realtime
+from fjr_rt.process import other_threads_realtime
 ready, stop = threading.Event(), threading.Event()
 tid = []
 def worker():

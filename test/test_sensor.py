@@ -8,7 +8,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
-from fjr_plant.errors import PlantParameterError
+from fjr_robot.errors import PlantParameterError
 from fjr_robot.sensor import measure_kernel, SensorParams
 
 N = 3

@@ -12,7 +12,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from fjr_sim.scenario import load_scenario
-from fjr_plant.dynamics import gravity_torque, mass_matrix
+from fjr_robot.dynamics import gravity_torque, mass_matrix
 from fjr_robot.kinematics import dh_transform
 from fjr_robot.urdf import link_frames, to_urdf
 
@@ -152,7 +152,7 @@ def _pin_q(m, q):
 
 def _check_against_pinocchio(text: str, seed: int, configs: int = 30) -> None:
     """fjr's dynamics of the URDF equal pinocchio's, from the same text, to 1e-12."""
-    from fjr_plant.dynamics import rnea
+    from fjr_robot.dynamics import rnea
     from fjr_robot.urdf import arm_from_urdf, parse_urdf
 
     names, arm = arm_from_urdf(parse_urdf(text), 9.81)
@@ -237,7 +237,7 @@ def test_random_urdf_chains_equal_pinocchio(seed):
 
 def test_fjr_urdf_round_trip_gives_the_dh_dynamics(model):
     """fjr's own URDF read back: the same arm (frames instead of DH), to rounding."""
-    from fjr_plant.dynamics import rnea
+    from fjr_robot.dynamics import rnea
     from fjr_robot.urdf import arm_from_urdf, parse_urdf
 
     params, _ = model
@@ -285,7 +285,7 @@ _BASE = ('<robot name="r"><link name="a"><inertial><mass value="1"/><inertia ixx
     (_BASE + '</robot>', 'one root link'),
 ])
 def test_urdfs_fjr_cannot_model_are_refused(body, message):
-    from fjr_plant.errors import UrdfError
+    from fjr_robot.errors import UrdfError
     from fjr_robot.urdf import arm_from_urdf, parse_urdf
 
     with pytest.raises(UrdfError, match=message):
@@ -306,7 +306,7 @@ def test_ros2_control_values_missing_or_inconsistent_are_refused(tmp_path):
 
 
 def test_robot_description_and_dh_parameters_are_exclusive():
-    from fjr_plant.errors import PlantParameterError
+    from fjr_robot.errors import PlantParameterError
     from fjr_robot.from_ros import plant_params_from_ros
 
     p = dict(load_scenario('arm6').params['plant'], **{'gravity_mps2': 9.81,

@@ -1,0 +1,1 @@
+"""Real-time set-up and tracing of a process (Linux scheduling, CPU affinity; ROS-free)."""
