@@ -216,7 +216,7 @@ class DecodedJointState:
 
 
 class StateSample(Protocol):
-    """What :meth:`ContractEncoder.state` reads (``fjr_plant.core.PlantSample`` is one)."""
+    """What :meth:`ContractEncoder.state` reads (``fjr_hardware.interface.JointSample`` is one)."""
 
     @property
     def theta(self) -> np.ndarray:
@@ -265,7 +265,7 @@ class ContractEncoder:
                                           len(self._fields), 0, 0) for j in names}
 
     def state(self, stamp_ns: int, sample: StateSample) -> bytes:
-        """``/joint_states`` of a ``PlantSample``: the joints, then their motors."""
+        """``/joint_states`` of a ``JointSample``: the joints, then their motors."""
         s = sample
         return self._state.encode(
             stamp_ns, s.theta.tolist() + s.theta_m.tolist(),

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from typing import Sequence
 
 import numpy as np
 
+from fjr_hardware.interface import JointSample
 from fjr_jit.jit import lazy_njit
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_robot.errors import PlantDivergedError, PlantParameterError
@@ -15,28 +16,6 @@ from fjr_robot.params import DivergenceBounds, PlantParams
 from fjr_robot.sensor import measure_kernel
 
 _BOUND_FIELDS = fields(DivergenceBounds)
-
-
-@dataclass(frozen=True)
-class PlantSample:
-    """Measurements at one sampling instant; every array has shape (n,).
-
-    Attributes
-    ----------
-    theta, theta_dot : joint angle [rad], velocity [rad/s]
-    theta_m, theta_m_dot : rotor angle [rad], velocity [rad/s]
-    current : armature current Ia [A]
-    joint_torque : transmitted torque K (r θm − θ) [N m]
-    motor_torque : km Ia [N m]
-    """
-
-    theta: np.ndarray
-    theta_dot: np.ndarray
-    theta_m: np.ndarray
-    theta_m_dot: np.ndarray
-    current: np.ndarray
-    joint_torque: np.ndarray
-    motor_torque: np.ndarray
 
 
 @lazy_njit(cache=True)
@@ -79,7 +58,7 @@ class PlantCore:
         self._bounds = np.repeat([getattr(params.bounds, f.name) for f in _BOUND_FIELDS], n)
         self._no_bounds = np.full(n, np.inf)
         m = params.motor
-        self._r, self._k, self._km = m.r, m.k, m.km
+        self._r, self._k = m.r, m.k
         self._sensor = params.sensor
         self._sensor_packed = params.sensor.packed()
         self._prev_meas = np.zeros(2 * n)
@@ -120,14 +99,18 @@ class PlantCore:
             self._meas_k = self.k
         return self._meas
 
-    def sample(self) -> PlantSample:
-        """Measurements of the current state (copies)."""
+    def sample(self, stamp_ns: int = 0) -> JointSample:
+        """Measurements of the current state (copies), as the hardware interface reads them.
+
+        ``stamp_ns`` is the instant [ns] the sample carries (the plant node stamps its
+        messages itself and leaves it 0); the joint torque is K (r θm − θ) [N m].
+        """
         n = self.n
         x = self.measured()
         th, thd, thm, thmd, ia = (x[i * n:(i + 1) * n].copy() for i in range(5))
-        return PlantSample(theta=th, theta_dot=thd, theta_m=thm, theta_m_dot=thmd, current=ia,
-                           joint_torque=self._k * (self._r * thm - th),
-                           motor_torque=self._km * ia)
+        return JointSample(stamp_ns=stamp_ns, theta=th, theta_dot=thd, theta_m=thm,
+                           theta_m_dot=thmd, current=ia,
+                           joint_torque=self._k * (self._r * thm - th))
 
     def disturbance(self) -> float:
         """φ_k [V] held over the current period."""

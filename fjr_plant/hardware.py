@@ -140,9 +140,7 @@ class SimPlant(HardwareInterface):
     on_error = on_deactivate
 
     def _sample(self, stamp: int) -> JointSample:
-        s = self.core.sample()
-        return JointSample(stamp, s.theta, s.theta_dot, s.theta_m, s.theta_m_dot, s.current,
-                           s.joint_torque)
+        return self.core.sample(stamp)
 
     def read(self, time_ns: int, period_ns: int) -> JointSample:
         """The sample of ``time_ns`` (module docstring); raises ``PlantDivergedError``."""

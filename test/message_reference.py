@@ -116,7 +116,7 @@ def plant_messages(classes: MessageClasses, stamp_ns: int, names: Sequence[str],
     ----------
     sample : object
         With arrays (n,) ``theta``, ``theta_dot``, ``joint_torque``, ``theta_m``,
-        ``theta_m_dot``, ``current`` (a ``fjr_plant.core.PlantSample``).
+        ``theta_m_dot``, ``current`` (a ``fjr_hardware.interface.JointSample``).
     """
     from fjr_msgs_py.contract import JOINT_STATES, state_names
     cat = np.concatenate

@@ -39,7 +39,7 @@ SAMPLE_FIELDS = ('theta', 'theta_dot', 'joint_torque', 'theta_m', 'theta_m_dot',
 
 
 class _Sample:
-    """A ``PlantSample``-like object: arrays (n,) per field."""
+    """A ``JointSample``-like object: arrays (n,) per field."""
 
     def __init__(self, arrays: list[np.ndarray]) -> None:
         for f, a in zip(SAMPLE_FIELDS, arrays):
