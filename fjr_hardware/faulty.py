@@ -76,7 +76,8 @@ class Faulty(HardwareInterface):
         self.inner.on_init(HardwareInfo(
             info.name, plugin, info.joint_names,
             {k: v for k, v in info.parameters.items() if k not in own},
-            info.control_period_s, info.mode, info.robot_description))
+            control_period_s=info.control_period_s, mode=info.mode,
+            robot_description=info.robot_description))
         self.publishes_states = self.inner.publishes_states
         self.reads = self.n_writes = 0
         self.blocked = threading.Event()  # set while an injected block lasts

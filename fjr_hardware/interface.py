@@ -73,7 +73,8 @@ class HardwareInfo:
         float, str or a list of them). A class should accept both forms of a value:
         :func:`param_value` reads both.
     control_period_s : float
-        The loop's nominal period ε [s].
+        The loop's nominal period ε [s]: required, keyword-only (the manager's
+        ``control_period_s`` parameter; its default is that declaration's).
     mode : {'lockstep', 'realtime'}
         How the manager paces the loop.
     robot_description : str
@@ -84,7 +85,7 @@ class HardwareInfo:
     plugin: str
     joint_names: tuple[str, ...]
     parameters: Mapping[str, Any] = field(default_factory=dict)
-    control_period_s: float = 0.001
+    control_period_s: float = field(kw_only=True)
     mode: Mode = 'lockstep'
     robot_description: str = ''
 

@@ -36,7 +36,8 @@ class _Constant:
 
 def _faulty(**params):
     hw = Faulty()
-    hw.on_init(HardwareInfo('hw', 'fjr/Faulty', NAMES, parameters=params))
+    hw.on_init(HardwareInfo('hw', 'fjr/Faulty', NAMES, parameters=params,
+                            control_period_s=0.001))
     hw.on_configure()
     hw.on_activate()
     return hw

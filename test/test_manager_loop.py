@@ -57,7 +57,8 @@ class _Constant:
 
 def _mock(**params):
     hw = Mock()
-    hw.on_init(HardwareInfo('mock', 'fjr/Mock', NAMES, parameters=params))
+    hw.on_init(HardwareInfo('mock', 'fjr/Mock', NAMES, parameters=params,
+                            control_period_s=0.001))
     hw.on_configure()
     hw.on_activate()
     return hw
