@@ -15,7 +15,9 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, Sequence
 
+from fjr_hardware.interface import HardwareInterface
 from fjr_manager.loop import ControlLoop, StepResult
+from fjr_msgs_py.convert import period_ns
 from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.loop_record import LoopBlock, StepRecord
 from fjr_manager.stats import ERROR, Thresholds, verdict
@@ -47,11 +49,23 @@ class ManagerCore:
     names: list[str]
     p: ManagerNodeParams
 
-    def setup_core(self, mode: str, eps: float, period_ns: int, n_steps: int, plugin: str,
-                   thresholds: Thresholds) -> None:
-        """The run's state (after :attr:`loop`, :attr:`controllers`, :attr:`p` are set)."""
-        self.mode, self.eps, self.period_ns = mode, eps, period_ns
-        self.n_steps, self.plugin, self.thresholds = n_steps, plugin, thresholds
+    def setup_core(self, hardware: HardwareInterface) -> None:
+        """The loop around ``hardware`` and the state (from :attr:`p`, :attr:`controllers`)."""
+        p = self.p
+        self.mode, self.eps = p.mode, p.control_period_s
+        self.period_ns = period_ns(self.eps)
+        rt = self.mode == 'realtime'
+        self.loop = ControlLoop(
+            hardware, self.controllers, period_ns=self.period_ns, eps=self.eps,
+            hold_unanswered=rt, clock_ns=self.now_ns if rt else None,
+            command_timeout_ns=round(p.realtime.command_timeout_s * 1e9) if rt else 0,
+            jump_v=p.thresholds.chatter_jump_v,
+            deadline_ns=round(p.fault_detection.io_deadline_s * 1e9) if rt else 0,
+            frozen_periods=p.fault_detection.frozen_periods,
+            hold_faulty_joints=p.on_fault == 'hold_joint',
+            on_controller_fault=p.on_controller_fault, on_watchdog=self.on_watchdog)
+        self.n_steps = round(p.duration_s / self.eps) if p.duration_s > 0 else 0
+        self.plugin, self.thresholds = hardware.info.plugin, Thresholds.of(p.thresholds)
         self.k = 0
         self.t0_ns: int | None = None
         self.started = False
@@ -127,6 +141,17 @@ class ManagerCore:
     def now_ns(self) -> int:
         """The manager's real-time clock [ns]: the ROS system clock at the start, then steady."""
         return self.ros0_ns + time.monotonic_ns() - self.mono0_ns
+
+    def start_when_ready(self, short: Sequence[str]) -> bool:
+        """Step 0 goes when no topic is ``short`` of subscribers; exit 5 after the timeout."""
+        if not short:
+            self.mark_started()
+            return True
+        timeout = self.p.lockstep.startup_timeout_s
+        if time.monotonic() - self.wall0 > timeout:
+            self.finish(ExitCode.NOT_READY, f'not ready after lockstep.startup_timeout_s = '
+                        f'{timeout} s: too few subscribers on {", ".join(short)}', ERROR)
+        return False
 
     def mark_started(self) -> None:
         """Step 0 may go: the hardware is activated, the clocks start."""

@@ -4,14 +4,22 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import ListParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from fjr_controller.node import VoltageController
 from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
-from fjr_msgs_py.contract import controller_node_name, REFERENCE
+from fjr_hardware.interface import HardwareInterface
+from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, controller_node_name, DIAGNOSTICS,
+                                  DIAGNOSTICS_QOS, JOINT_STATES, LATCHED_QOS, REFERENCE,
+                                  ROBOT_DESCRIPTION, STREAM_QOS)
+from fjr_ros.ros import qos_profile
 from fjr_ros.ros_params import declare_specs, ParameterStartupError
 
 #: Parameters rclpy declares on every node itself.
@@ -85,3 +93,25 @@ def host_controllers(names: Sequence[str] | None, joints: Sequence[str], mode: s
     return [HostedController(cli_args=controller_args(cli_args, name),
                              parameter_overrides=[Parameter(str(c.joint), value=j), *common])
             for name, j in zip(names, joints)]
+
+
+def create_loop_publishers(node: Node, hardware: HardwareInterface,
+                           robot_description: str) -> tuple[Any, Any, Any]:
+    """The manager's ``/joint_states``, ``/clock`` and ``/diagnostics`` publishers.
+
+    A hardware on the topic contract (fjr/TopicBridge): its driver publishes
+    ``/joint_states`` and ``/clock`` (``publishes_states``), the bridge the commands
+    (``publishes_commands``). The manager then does not even create those publishers (None):
+    a second publisher in the graph is foreign to the trajectory node and the recorder.
+    The robot description (``robot_description`` or the hardware's) is published latched.
+    """
+    own = not hardware.publishes_states
+    stream, clock = qos_profile(STREAM_QOS), qos_profile(CLOCK_QOS)
+    pub_state = node.create_publisher(JointState, JOINT_STATES, stream) if own else None
+    pub_clock = node.create_publisher(Clock, CLOCK, clock) if own else None
+    pub_diag = node.create_publisher(DiagnosticArray, DIAGNOSTICS, qos_profile(DIAGNOSTICS_QOS))
+    description = robot_description or getattr(hardware, 'robot_description', '')
+    if description:
+        node.create_publisher(String, ROBOT_DESCRIPTION, qos_profile(LATCHED_QOS)).publish(
+            String(data=description))
+    return pub_state, pub_clock, pub_diag

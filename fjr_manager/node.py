@@ -20,32 +20,25 @@ import sys
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from fjr_hardware.loader import HardwareConfigError, load_hardware
 from fjr_manager.core import ManagerCore
-from fjr_manager.hosting import declare_manager_parameters, host_controllers
-from fjr_manager.loop import ControlLoop, StepResult
+from fjr_manager.hosting import (create_loop_publishers, declare_manager_parameters,
+                                 host_controllers)
+from fjr_manager.loop import StepResult
 from fjr_manager.node_params import MANAGER_SPECS
 from fjr_manager.node_params_gen import ManagerNodeParams
-from fjr_manager.stats import ERROR, Thresholds
 from fjr_msgs_py.cdr import ContractEncoder, encode_clock
-from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, CONTROLLER_STATE_FIELDS,
-                                  DIAGNOSTICS, DIAGNOSTICS_QOS,
-                                  JOINT_STATES, LATCHED_QOS, MODES, ROBOT_DESCRIPTION,
-                                  STREAM_QOS)
-from fjr_msgs_py.convert import make_time, period_ns
+from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, JOINT_STATES, MODES
+from fjr_msgs_py.convert import make_time
 from fjr_msgs_py.params import node_help, ParamError
-from fjr_ros.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
+from fjr_ros.ros import diagnostic_array, RCLPY_CLASSES
 from fjr_ros.ros_params import ParameterStartupError
 from fjr_ros.spin import run_node
-from fjr_msgs_py.exit_codes import ExitCode
 
 _LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
@@ -80,41 +73,16 @@ class ControllerManager(ManagerCore, Node):
         self.names = list(self.hardware.info.joint_names)
         self.controllers = host_controllers(p.controllers, self.names, mode, eps,
                                             kwargs.get('cli_args'))
-        rt = mode == 'realtime'
-        self.loop = ControlLoop(
-            self.hardware, self.controllers, period_ns=period_ns(eps), eps=eps,
-            hold_unanswered=rt, clock_ns=self.now_ns if rt else None,
-            command_timeout_ns=round(p.realtime.command_timeout_s * 1e9) if rt else 0,
-            jump_v=p.thresholds.chatter_jump_v,
-            deadline_ns=round(p.fault_detection.io_deadline_s * 1e9) if rt else 0,
-            frozen_periods=p.fault_detection.frozen_periods,
-            hold_faulty_joints=p.on_fault == 'hold_joint',
-            on_controller_fault=p.on_controller_fault, on_watchdog=self.on_watchdog)
-        self.setup_core(mode, eps, period_ns(eps),
-                        round(p.duration_s / eps) if p.duration_s > 0 else 0,
-                        self.hardware.info.plugin, Thresholds.of(p.thresholds))
+        self.setup_core(self.hardware)
         self.create_service(Trigger, '~/emergency_stop', self._on_emergency_stop)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
-        q = qos_profile(STREAM_QOS)
-        # A hardware on the topic contract (fjr/TopicBridge): its driver publishes
-        # /joint_states and /clock (publishes_states), the bridge the commands
-        # (publishes_commands). The manager then does not even create those publishers: a
-        # second publisher in the graph is foreign to the trajectory node and the recorder.
-        self.pub_state = (None if self.hardware.publishes_states
-                          else self.create_publisher(JointState, JOINT_STATES, q))
-        self.pub_clock = (None if self.hardware.publishes_states
-                          else self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS)))
+        self.pub_state, self.pub_clock, self.pub_diag = create_loop_publishers(
+            self, self.hardware, p.robot_description)
         self.publish_commands = not getattr(self.hardware, 'publishes_commands', False)
         #: With a record sink: (states, commands, controller states) published through DDS
         #: only while subscribed (per joint); None: always (docs/manager.md).
         self._live: tuple[bool, list[bool], list[bool]] | None = None
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
-                                              qos_profile(DIAGNOSTICS_QOS))
-        description = p.robot_description or getattr(self.hardware, 'robot_description', '')
-        if description:
-            self.create_publisher(String, ROBOT_DESCRIPTION, qos_profile(LATCHED_QOS)).publish(
-                String(data=description))
         self.get_logger().info(
             f'{self.mode} controller manager: hardware {self.plugin}, joints {self.names}, '
             f'ε = {self.eps} s, ' + (f'{self.n_steps} steps' if self.n_steps else 'no end'))
@@ -134,14 +102,7 @@ class ControllerManager(ManagerCore, Node):
                   if c.pub_cmd.get_subscription_count() < m]
         short += [c.pub_state.topic_name for c in self.controllers
                   if c.state_every and c.pub_state.get_subscription_count() < m]
-        if not short:
-            self.mark_started()
-            return True
-        if time.monotonic() - self.wall0 > self.p.lockstep.startup_timeout_s:
-            self.finish(ExitCode.NOT_READY, f'not ready after lockstep.startup_timeout_s = '
-                        f'{self.p.lockstep.startup_timeout_s} s: too few subscribers on '
-                        f'{", ".join(short)}', ERROR)
-        return False
+        return self.start_when_ready(short)
 
     # -- the core's hooks --------------------------------------------------------------------
     def publish_clock(self, stamp_ns: int) -> None:
