@@ -55,7 +55,8 @@ IMG = Path(__file__).resolve().parents[1] / 'docs' / 'img'
 
 def _latency_run(job: tuple[str, float, float]) -> dict[str, Any]:
     from fjr_sim.scenario import load_scenario
-    from fjr_sim.simulate import LatencyModel, simulate
+    from fjr_sim.latency import LatencyModel
+    from fjr_sim.simulate import simulate
 
     law, lat, jit = job
     sid, sets = LAWS[law]
@@ -104,7 +105,8 @@ def _worst(metrics: dict[str, Any]) -> dict[str, float]:
 
 def _gap_run(job: tuple[str, tuple[float, float, float, int] | None]) -> dict[str, Any]:
     from fjr_sim.scenario import load_scenario
-    from fjr_sim.simulate import LatencyModel, simulate
+    from fjr_sim.latency import LatencyModel
+    from fjr_sim.simulate import simulate
 
     name, case = job
     model = None if case is None else LatencyModel(

@@ -32,7 +32,8 @@ from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
 from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import load_scenario
-from fjr_sim.simulate import LatencyModel, simulate
+from fjr_sim.latency import LatencyModel
+from fjr_sim.simulate import simulate
 
 LATENCIES_MS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.5)
 EPSILONS_S = (0.0005, 0.001, 0.002)

@@ -16,7 +16,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from fjr_sim.scenario import Scenario
-from fjr_sim.simulate import LatencyModel
+from fjr_sim.latency import LatencyModel
 
 __all__ = ['LatencyModel', 'Run', 'Scenario', 'TuneResult', 'load_scenario', 'read_run',
            'simulate', 'sweep', 'tune']

@@ -117,7 +117,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Offline simulation of a scenario (all sweep values for Sim 2)."""
     from fjr_report.report import rows_report
     from fjr_sim.scenario import load_scenario
-    from fjr_sim.simulate import LatencyModel, progress_printer, simulate, sweep_runs
+    from fjr_sim.latency import LatencyModel
+    from fjr_sim.simulate import progress_printer, simulate, sweep_runs
 
     scenario = load_scenario(args.scenario, args.sets, args.robot)
     out = _out_dir(args, scenario.name)

@@ -32,7 +32,8 @@ from fjr_msgs_py.convert import period_ns
 from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_manager.node_params_gen import ManagerNodeParams
-from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, GUARD_SPECS
+from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
+from fjr_msgs_py.guard_params import GUARD_SPECS
 from fjr_msgs_py.guard_gen import GuardParams
 from fjr_robot.node_params_gen import PlantNodeParams
 

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from fjr_controller.jit import dispatcher, lazy_njit
+from fjr_jit.jit import dispatcher, lazy_njit
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 from fjr_controller.node_params_gen import ControllerNodeParams, ControllerNodeParamsHw
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from fjr_msgs_py.contract import MODES  # noqa: F401 - re-exported
 from fjr_msgs_py.guard_params import GUARD_SPECS
 from fjr_msgs_py.params import ParamSpec
 

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from fjr_controller.baselines import CascadeParams, CONTROLLERS
+from fjr_controller.baselines import CascadeParams
+from fjr_controller.controllers import CONTROLLERS
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams

@@ -59,7 +59,7 @@ from sensor_msgs.msg import JointState
 from fjr_hardware.interface import HardwareError, HardwareInfo, HardwareInterface, JointSample
 from fjr_hardware.params import hardware_params
 from fjr_hardware.topic_bridge_gen import TopicBridgeParams
-from fjr_hardware.topic_bridge_params import EXECUTORS, TOPIC_BRIDGE_SPECS  # noqa: F401
+from fjr_hardware.topic_bridge_params import TOPIC_BRIDGE_SPECS
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS, DIAGNOSTICS,
                                   DIAGNOSTICS_QOS, JOINT_STATES, reader_qos, state_names,

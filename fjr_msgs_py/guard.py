@@ -27,7 +27,6 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard_gen import GuardParams
-from fjr_msgs_py.guard_params import GUARD_SPECS  # noqa: F401 - re-exported
 
 #: Values of the ``foreign_publishers`` parameter.
 FOREIGN_POLICIES: tuple[str, ...] = ('stop', 'warn')

@@ -20,7 +20,8 @@ from fjr_report.figures import fig_overlay, save_figure
 from fjr_report.labels import run_labels, slug
 from fjr_sim.metrics import run_metrics
 from fjr_report.report import find_bags, METRIC_COLUMNS
-from fjr_report.report_page import figure_markdown, markdown_page, md_cell
+from fjr_report.md import md_cell
+from fjr_report.report_page import figure_markdown, markdown_page
 
 
 #: Row label and format of every per-joint metric, in table order.

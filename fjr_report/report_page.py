@@ -21,7 +21,6 @@ from markdown_it.renderer import RendererHTML
 from markdown_it.token import Token
 from markdown_it.utils import OptionsDict
 
-from fjr_report.md import md_cell  # noqa: F401 - re-exported (figure captions, tables)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

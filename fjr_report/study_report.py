@@ -19,7 +19,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from fjr_report.report_page import md_cell
+from fjr_report.md import md_cell
 from fjr_study.sweep import read_results, RESULTS_FILE, STUDY_FILE
 
 #: Metrics drawn by default: (key in SPEC §5 metrics, label, log colour scale).

@@ -1,7 +1,7 @@
 """The offline latency emulator's pieces (``fjr simulate --latency``): late commands, skips.
 
 :func:`fjr_sim.simulate.simulate_to_bag` runs the control loop with these when given a
-:class:`~fjr_sim.simulate.LatencyModel`: :class:`EmulatedController` (a law that skips a
+:class:`~fjr_sim.latency.LatencyModel`: :class:`EmulatedController` (a law that skips a
 sample with probability ``drop`` and answers with a delay) and :class:`DelayedSimPlant`
 (fjr/SimPlant whose commands take effect at t_k + their delay).
 """

@@ -31,7 +31,7 @@ from fjr_sim.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
-from fjr_controller.baselines import KIND
+from fjr_controller.controllers import KIND
 from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams
 from fjr_controller.params import (cascade_params_from_ros, controller_from_ros,
                                    controller_node_params, law_params_from_ros, make_law,
@@ -593,7 +593,7 @@ def baseline_gains(plant: PlantParams, i: int, eps: float, p: ControllerNodePara
     (M̂ = D_ii(0) + J / r²), the plant's stiffness, gear, k_m, R and L, and the controller's
     own ``kb_hat_v_s_per_rad``, ``r_hat_ohm`` (when set) and ``u_max_v``.
     """
-    from fjr_controller.baselines import TuningInputs, tuning_rule
+    from fjr_sim.tuning_rule import TuningInputs, tuning_rule
     from fjr_controller.params import CASCADE_PARAMETER_FIELDS
     from fjr_robot.dynamics import mass_matrix
 

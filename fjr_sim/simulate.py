@@ -16,7 +16,7 @@ import time
 from typing import Any, Callable, TextIO, TYPE_CHECKING
 
 from fjr_sim.errors import ScenarioError
-from fjr_sim.latency import LatencyModel  # noqa: F401 - part of this module's API
+from fjr_sim.latency import LatencyModel
 from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import Scenario, write_params_file
 from fjr_controller.trajectory import window_points, window_steps

@@ -219,7 +219,8 @@ def plan(scenario: Scenario, facts: Facts) -> tuple[list[Case], list[Case]]:
 def _run(job: tuple[str, str | None, tuple[str, ...], Case, float, str]) -> Outcome:
     """One case, offline, no bag (a worker process's job)."""
     from fjr_sim.scenario import load_scenario
-    from fjr_sim.simulate import LatencyModel, simulate
+    from fjr_sim.latency import LatencyModel
+    from fjr_sim.simulate import simulate
 
     scenario_id, robot, sets, case, duration, out = job
     f = case.facts

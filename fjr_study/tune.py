@@ -185,7 +185,7 @@ class Problem:
     objective: str
     penalty_weight: float
     robot: str | None = None
-    #: The latency emulator (:class:`~fjr_sim.simulate.LatencyModel` fields) or None.
+    #: The latency emulator (:class:`~fjr_sim.latency.LatencyModel` fields) or None.
     latency: dict[str, float] | None = None
     report_every_s: float = 1.0
     pruner: str = 'median'
@@ -358,7 +358,8 @@ def evaluate(problem: Problem, params: dict[str, float],
 def _latency_run(sc: Any, duration: float, latency: dict[str, float]) -> dict[str, Any]:
     """Metrics of a run with the latency emulator (step-by-step loop, a temporary bag)."""
     from fjr_sim.fastsim import FailedRun
-    from fjr_sim.simulate import LatencyModel, simulate
+    from fjr_sim.latency import LatencyModel
+    from fjr_sim.simulate import simulate
 
     with tempfile.TemporaryDirectory(prefix='fjr-tune-') as tmp:
         try:

@@ -8,7 +8,8 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
-from fjr_controller.baselines import (CascadeLaw, CascadeParams, tuning_rule, TuningInputs)
+from fjr_controller.baselines import CascadeLaw, CascadeParams
+from fjr_sim.tuning_rule import tuning_rule, TuningInputs
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 
 

@@ -116,7 +116,7 @@ def test_no_bag_keeps_the_record_and_the_same_metrics(tmp_path):
 
 
 def test_no_bag_with_the_latency_emulator(tmp_path):
-    from fjr_sim.simulate import LatencyModel
+    from fjr_sim.latency import LatencyModel
 
     res = simulate(load_scenario('sim1'), tmp_path / 'run', 0.1, bag=False,
                    latency=LatencyModel(latency_s=3e-4, jitter_s=1e-4, seed=2))

@@ -15,7 +15,8 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from fjr_bag.bag_read import read_run
 from fjr_sim.scenario import load_scenario
-from fjr_sim.simulate import LatencyModel, simulate, simulate_to_bag
+from fjr_sim.latency import LatencyModel
+from fjr_sim.simulate import simulate, simulate_to_bag
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import (gap_substeps, MAX_SUBSTEPS, md_filter_step, observer_gains,
                                 observer_step, received_voltage, STATE_FIELDS, VoltageLaw,

@@ -25,7 +25,8 @@ from fjr_bag.errors import BagError
 from fjr_sim.errors import ScenarioError
 from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import load_params_file, load_scenario
-from fjr_sim.simulate import LatencyModel, SimResult, simulate
+from fjr_sim.latency import LatencyModel
+from fjr_sim.simulate import SimResult, simulate
 from fjr_controller.law import VoltageLaw
 from fjr_controller.trajectory import evaluate
 from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE, RUN_INFO,

@@ -21,7 +21,8 @@ import pytest
 
 from fjr_hardware.interface import HardwareError, HardwareInfo
 from fjr_hardware.params import hardware_params
-from fjr_hardware.topic_bridge import PLUGIN, TOPIC_BRIDGE_SPECS, TopicBridge
+from fjr_hardware.topic_bridge import PLUGIN, TopicBridge
+from fjr_hardware.topic_bridge_params import TOPIC_BRIDGE_SPECS
 from fjr_msgs_py.cdr import decode_joint_state, encode_joint_state
 from fjr_msgs_py.contract import command_topic, state_names
 
