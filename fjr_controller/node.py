@@ -29,9 +29,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.node_params import CONTROLLER_SPECS
-from fjr_controller.params import (CASCADE_PARAMETER_FIELDS, cascade_params_from_ros,
-                                   controller_from_ros, controller_node_params,
-                                   LAW_PARAMETER_FIELDS, law_params_from_ros, make_law)
+from fjr_controller.params import controller_node_params
 from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_controller.run import ControllerRun
 from fjr_controller.stepping import LockstepStepper, RealtimeStepper
@@ -40,11 +38,9 @@ from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
                                   controller_state_topic, DIAGNOSTICS, DIAGNOSTICS_QOS,
                                   JOINT_STATES, motor_name, OK, reader_qos, REFERENCE,
                                   REFERENCE_QOS, STREAM_QOS)
-from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.guard import (expected_from_params, ForeignPublisher, PublisherGuard,
                               watch)
 from fjr_msgs_py.params import node_help
-from fjr_msgs_py.reference import ReferenceTrack
 from fjr_ros.ros import diagnostic_array, qos_profile, report_foreign
 from fjr_ros.ros_params import (declare_specs, ParameterStartupError, startup_mode,
                                     startup_policy)
@@ -65,33 +61,15 @@ class VoltageController(ControllerRun, Node):
             p = controller_node_params(declare_specs(self, CONTROLLER_SPECS))
         except ControllerParameterError as exc:
             raise ParameterStartupError(f'parameter {exc}') from exc
-        #: The declared parameters (rebuilt, validated, on a live change).
-        self.p = p
-        self.joint = p.joint
         self.mode = startup_mode(p.mode)
         self.foreign_policy = startup_policy(p.foreign_publishers)
         self.stop_code = None
-        self.eps = p.control_period_s
-        self.period_ns = period_ns(self.eps)
         try:
-            self.controller = controller_from_ros(p)
-            if self.controller == 'voltage':
-                self._law_fields, self._law_params = LAW_PARAMETER_FIELDS, law_params_from_ros
-            else:
-                self._law_fields = CASCADE_PARAMETER_FIELDS
-                self._law_params = cascade_params_from_ros
-            self.law = make_law(p)
-            # Load (or compile) the law's kernel now, not while the first samples arrive
-            # (real time: a first call inside a callback would miss the run's start).
-            make_law(p).step(theta_d=0.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
-                             theta_m_dot=0.0, i_a=0.0, dt=self.eps)
+            self.setup_run(p)
         except ControllerParameterError as exc:
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.state_every = p.controller_state_every_n
-        self.last_output = None
-
         self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint),
                                              qos_profile(STREAM_QOS))
         self.pub_state = self.create_publisher(JointState, controller_state_topic(self.joint),
@@ -100,14 +78,6 @@ class VoltageController(ControllerRun, Node):
                                               qos_profile(DIAGNOSTICS_QOS))
         self._enc = ContractEncoder([self.joint], [f for f, _ in CONTROLLER_STATE_FIELDS])
         self._reader = JointStateReader([self.joint, motor_name(self.joint)], JOINT_STATES)
-        self.track = ReferenceTrack([self.joint])
-        self.rejected = 0
-        self.contract_problem = ''
-        self.steps = 0
-        self.saturated_steps = 0
-        self._gains_pending = False
-        self.gains_changed_at = -1
-        self.stepper = None
         # Steady clock: reports also while simulated time stands still.
         self.steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report,

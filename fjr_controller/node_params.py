@@ -1,4 +1,7 @@
-"""Parameter specifications of the controller-side nodes (ROS-free data)."""
+"""Parameter specifications of the voltage-controller node (ROS-free data).
+
+The trajectory node's are :mod:`fjr_controller.trajectory_params`.
+"""
 
 from __future__ import annotations
 
@@ -84,26 +87,5 @@ CONTROLLER_SPECS: list[ParamSpec] = [
     ParamSpec('realtime.priority', 'int', 'real time: SCHED_FIFO priority of the node\'s thread '
               '(where the OS allows; logged either way); 0 = normal scheduling',
               default=0, min=0, max=99),
-    *GUARD_SPECS,
-]
-
-TRAJECTORY_SPECS: list[ParamSpec] = [
-    ParamSpec('joint_names', 'string_array', 'joints of the reference, in order'),
-    ParamSpec('shape', 'string', 'cosine | setpoint | sine', default='cosine'),
-    ParamSpec('amplitude_rad', 'double_array', 'amplitude A per joint [rad]'),
-    ParamSpec('omega_rad_per_s', 'double', 'angular frequency ω [rad/s]',
-              default=0.6283185307179586, min=0.0, max=1e4),
-    ParamSpec('control_period_s', 'double', 'control period ε [s]; θd is evaluated at t_k = k ε',
-              default=0.001, min=1e-6, max=1.0),
-    ParamSpec('mode', 'string', 'lockstep (progress from /clock) or realtime (t0 = stamp of '
-              'the first /joint_states sample, then the wall clock)', default='lockstep'),
-    ParamSpec('window_s', 'double', 'length of one /reference window [s] (rounded to whole '
-              'control periods); the next window is published when the run enters the '
-              'current one', default=0.5, min=1e-6, max=1e4),
-    ParamSpec('realtime.window_s', 'double', 'real time: the length of one /reference window '
-              '[s] instead of window_s; short, so that a window is a small message (0.04 s: '
-              '3.3 kB for 3 joints): over shared memory a 40 kB reliable sample stalls every '
-              'reader for seconds or for good once a subscriber was SIGKILLed (docs/safety.md)',
-              default=0.04, min=1e-6, max=1e4),
     *GUARD_SPECS,
 ]

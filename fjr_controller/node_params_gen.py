@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from fjr_controller.node_params import CONTROLLER_SPECS
-from fjr_controller.node_params import TRAJECTORY_SPECS
+from fjr_controller.trajectory_params import TRAJECTORY_SPECS
 from fjr_msgs_py.guard_gen import GuardParams
 from fjr_msgs_py.params import ParamGroup, ParamSpec
 

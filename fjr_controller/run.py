@@ -16,9 +16,13 @@ from typing import Any, Callable, Mapping, Protocol
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 from fjr_controller.law import LawOutput
 from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_controller.params import (CASCADE_PARAMETER_FIELDS, cascade_params_from_ros,
+                                   controller_from_ros, LAW_PARAMETER_FIELDS,
+                                   law_params_from_ros, make_law)
 from fjr_hardware.interface import JointInputs
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, REFERENCE, WARN
+from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.reference import decode_window, ReferenceTrack
 from fjr_msgs_py.params import ParamError
@@ -91,6 +95,38 @@ class ControllerRun:
     _law_params: Callable[[ControllerNodeParams], Any]
     _enc: ContractEncoder
     _reader: JointStateReader
+
+    def setup_run(self, p: ControllerNodeParams) -> None:
+        """The law of ``p`` (its kernel loaded now) and the run's counters (zero).
+
+        Raises
+        ------
+        ControllerParameterError
+            ``p`` holds no valid law.
+        """
+        #: The declared parameters (rebuilt, validated, on a live change).
+        self.p, self.joint = p, p.joint
+        self.eps = p.control_period_s
+        self.period_ns = period_ns(self.eps)
+        self.controller = controller_from_ros(p)
+        if self.controller == 'voltage':
+            self._law_fields, self._law_params = LAW_PARAMETER_FIELDS, law_params_from_ros
+        else:
+            self._law_fields = CASCADE_PARAMETER_FIELDS
+            self._law_params = cascade_params_from_ros
+        self.law = make_law(p)
+        # Load (or compile) the law's kernel now, not while the first samples arrive
+        # (real time: a first call inside a callback would miss the run's start).
+        make_law(p).step(theta_d=0.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
+                         theta_m_dot=0.0, i_a=0.0, dt=self.eps)
+        self.state_every = p.controller_state_every_n
+        self.last_output = None
+        self.track = ReferenceTrack([self.joint])
+        self.rejected = self.steps = self.saturated_steps = 0
+        self.contract_problem = ''
+        self._gains_pending = False
+        self.gains_changed_at = -1
+        self.stepper = None
 
     # -- the I/O primitives (the node implements them) -------------------------------------
     def send_command(self, data: bytes) -> None:

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError
+from fjr_msgs_py.contract import CLOCK, JOINT_STATES
 from fjr_controller.node_params_gen import TrajectoryNodeParams
 
 #: Trajectory shapes understood by :func:`evaluate`.
@@ -122,3 +123,10 @@ def window_points(params: TrajectoryParams, k0: int, count: int,
 def window_steps(window_s: float, eps: float) -> int:
     """Periods per reference window W (>= 1): ``window_s`` [s] in whole control periods ε."""
     return max(1, round(window_s / eps))
+
+
+def clock_stall_message(window: int) -> str:
+    """Why a lockstep run with windows of ``window`` periods stalls without ``/clock``."""
+    return (f'lockstep: {JOINT_STATES} has a publisher but {CLOCK} has none: the reference '
+            f'advances only on {CLOCK}, so the run stalls at step {2 * window + 1}; the '
+            "driver must publish rosgraph_msgs/Clock with every sample's stamp")

@@ -24,10 +24,10 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.node_params import TRAJECTORY_SPECS
+from fjr_controller.trajectory_params import TRAJECTORY_HELP, TRAJECTORY_SPECS
 from fjr_controller.node_params_gen import TrajectoryNodeParams
 from fjr_controller.params import trajectory_params_from_ros
-from fjr_controller.trajectory import window_points, window_steps
+from fjr_controller.trajectory import clock_stall_message, window_points, window_steps
 from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, FIRST_SAMPLE_QOS,
                                   JOINT_STATES, REALTIME_READER_QOS, REFERENCE,
@@ -190,28 +190,16 @@ class TrajectoryNode(Node):
         self._clock_missing = self._clock_missing + 1 if missing else 0
         if self._clock_missing < 2:
             return ''
-        message = (f'lockstep: {JOINT_STATES} has a publisher but {CLOCK} has none: the '
-                   f'reference advances only on {CLOCK}, so the run stalls at step '
-                   f'{2 * self.W + 1}; the driver must publish rosgraph_msgs/Clock with '
-                   "every sample's stamp")
+        message = clock_stall_message(self.W)
         if self._clock_missing == 2:
             self.get_logger().error(message)
         return message
 
 
-#: What ``--help`` says beyond the parameters: the node's name and what it waits on.
-HELP_NOTES = ('Node name: trajectory (the default; the controllers and the recorder expect '
-              'it: their expected_publishers.reference). Lockstep: t_0 = 0, progress from '
-              '/clock, which the driver must publish with every sample (without a /clock '
-              'publisher the node reports an ERROR on /diagnostics). Real time: t_0 = the '
-              'stamp of the first /joint_states sample, read RELIABLE, so a driver that waits '
-              'for this subscription before its sample 0 fixes t_0 exactly.')
-
-
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``trajectory``."""
     return run_node('trajectory', TrajectoryNode, lambda: node_help(
-        'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS, HELP_NOTES), args,
+        'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS, TRAJECTORY_HELP), args,
         exit_code=lambda node: node.stop_code)
 
 

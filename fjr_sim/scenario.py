@@ -30,7 +30,8 @@ from fjr_record.recorder_params import RECORDER_SPECS
 from fjr_sim.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
-from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
+from fjr_controller.node_params import CONTROLLER_SPECS
+from fjr_controller.trajectory_params import TRAJECTORY_SPECS
 from fjr_controller.controllers import KIND
 from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams
 from fjr_controller.params import (cascade_params_from_ros, controller_from_ros,

@@ -253,7 +253,8 @@ def test_docs_parameter_tables_are_generated_from_the_specs():
     from pathlib import Path
 
     from fjr_record.recorder_params import RECORDER_SPECS
-    from fjr_controller.node_params import CONTROLLER_SPECS, TRAJECTORY_SPECS
+    from fjr_controller.node_params import CONTROLLER_SPECS
+    from fjr_controller.trajectory_params import TRAJECTORY_SPECS
     from fjr_msgs_py.params import spec_table
     from fjr_robot.node_params import PLANT_SPECS
     from fjr_manager.node_params import MANAGER_SPECS
