@@ -18,8 +18,8 @@ import sys
 import time
 from typing import Callable, TextIO
 
-from fjr_sim import kernel_notice
-from fjr_sim.kernel_notice import compile_notice
+from fjr_jit import kernel_notice
+from fjr_jit.kernel_notice import compile_notice
 
 __all__ = ['compile_notice', 'warm']
 

@@ -323,7 +323,7 @@ def _loop(jit: bool) -> Callable[..., tuple[int, int, int]]:
         loop = aot.lockstep_loop()
         if loop is not None:
             return loop
-    from fjr_sim.kernel_notice import compile_notice
+    from fjr_jit.kernel_notice import compile_notice
 
     compile_notice()
     compiled: Callable[..., tuple[int, int, int]] = dispatcher(lockstep_loop_kernel)

@@ -168,7 +168,7 @@ def test_nothing_heavy_is_imported_for_help_or_a_scenario():
 def test_a_run_that_must_compile_says_so_once(monkeypatch):
     import io
 
-    from fjr_sim import kernel_notice
+    from fjr_jit import kernel_notice
 
     monkeypatch.setattr(kernel_notice, '_noticed', False)
     monkeypatch.setattr(kernel_notice, '_cached', lambda *a: False)
