@@ -1,5 +1,1 @@
-"""fjr_controller."""
-
-from fjr_jit.kernel_cache import purge_stale_kernels
-
-purge_stale_kernels()
+"""fjr_controller: the control laws, baselines, trajectories and their nodes."""

@@ -5,8 +5,10 @@ Importing the laws (``fjr_controller.law``, ``fjr_controller.baselines``) and th
 (0.35-0.5 s): a scenario can be loaded, a report made, ``--help`` printed or the lockstep loop
 run from its ahead-of-time compiled module (:mod:`fjr_sim.aot`) without it.
 The first call of a kernel, or :func:`dispatcher`, makes the real ``numba.njit`` dispatcher
-(same options, same on-disk cache) and puts it in place of the lazy kernel in the defining
-module, as do the kernels it calls, so compiled callers see real dispatchers.
+(same options, same on-disk cache, purged first if a kernel source changed:
+:func:`fjr_jit.kernel_cache.purge_stale_kernels`, so importing a package deletes nothing)
+and puts it in place of the lazy kernel in the defining module, as do the kernels it calls,
+so compiled callers see real dispatchers.
 """
 
 from __future__ import annotations
@@ -31,6 +33,9 @@ class LazyKernel:
         if self._dispatcher is None:
             from numba import njit
 
+            from fjr_jit.kernel_cache import purge_stale_kernels
+
+            purge_stale_kernels()  # once per process, before any kernel's cache is read
             names = self.func.__globals__
             for name in self.func.__code__.co_names:  # callees, before the caller compiles
                 callee = names.get(name)

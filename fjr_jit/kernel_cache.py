@@ -6,8 +6,9 @@ lockstep loop calls the law, sensor and plant kernels) keeps running its old mac
 after one of those files changed, silently, e.g. after a ``git pull`` into an editable
 install. :func:`purge_stale_kernels` prevents that: it hashes the sources of every module
 that defines kernels and, when the hash differs from the one recorded with the cache, deletes
-the cached kernels of those modules (they are compiled again on first use). Each package that
-has kernels calls it on import, before any kernel runs.
+the cached kernels of those modules (they are compiled again on first use). The first kernel
+a process makes (:meth:`fjr_jit.jit.LazyKernel.dispatcher`) calls it, before any cache is
+read; importing a package has no such side effect.
 """
 
 from __future__ import annotations

@@ -1,5 +1,1 @@
-"""fjr_plant."""
-
-from fjr_jit.kernel_cache import purge_stale_kernels
-
-purge_stale_kernels()
+"""fjr_plant: the simulated plant -- model, integrator, PlantCore, fjr/SimPlant, its node."""

@@ -1,5 +1,1 @@
-"""fjr_robot: the robot -- parameter declaration, typed parameters, URDF, kinematics, sensors."""
-
-from fjr_jit.kernel_cache import purge_stale_kernels
-
-purge_stale_kernels()
+"""fjr_robot: the robot -- parameters, URDF, kinematics, rigid-body dynamics, sensors."""

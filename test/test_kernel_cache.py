@@ -32,6 +32,6 @@ def test_a_changed_kernel_source_purges_every_kernel_cache(tmp_path):
     assert not purge_stale_kernels(tmp_path)  # sources unchanged: caches kept
     assert all(f.exists() for f in cached)
     # one callee changes: the callers' caches (inlined copies) go too
-    (tmp_path / 'fjr_plant' / 'dynamics.py').write_text('# changed\n')
+    (tmp_path / 'fjr_robot' / 'dynamics.py').write_text('# changed\n')
     assert purge_stale_kernels(tmp_path)
     assert not any(f.exists() for f in cached)
