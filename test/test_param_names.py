@@ -45,8 +45,8 @@ ALLOWED: dict[str, tuple[frozenset[str], str]] = {
     'fjr_report/study_report.py': (frozenset({'duration_s'}), _STUDY),
     'fjr_study/tune.py': (frozenset({'duration_s'}), _STUDY),
     'fjr_report/tune_report.py': (frozenset({'controller'}), _STUDY),
-    'fjr_manager/node.py': (frozenset({'robot_description'}),
-                            "a hardware class's attribute (getattr), not a parameter"),
+    'fjr_manager/hosting.py': (frozenset({'robot_description'}),
+                               "a hardware class's attribute (getattr), not a parameter"),
     'fjr_robot/params.py': (frozenset({'joint_names'}),
                             "PlantParams' own field of that name (object.__setattr__)"),
 }
