@@ -55,7 +55,8 @@ IMG = Path(__file__).resolve().parents[1] / 'docs' / 'img'
 
 def _latency_run(job: tuple[str, float, float]) -> dict[str, Any]:
     from fjr_sim.scenario import load_scenario
-    from fjr_sim.simulate import LatencyModel, simulate
+    from fjr_sim.latency import LatencyModel
+    from fjr_sim.simulate import simulate
 
     law, lat, jit = job
     sid, sets = LAWS[law]
@@ -104,7 +105,8 @@ def _worst(metrics: dict[str, Any]) -> dict[str, float]:
 
 def _gap_run(job: tuple[str, tuple[float, float, float, int] | None]) -> dict[str, Any]:
     from fjr_sim.scenario import load_scenario
-    from fjr_sim.simulate import LatencyModel, simulate
+    from fjr_sim.latency import LatencyModel
+    from fjr_sim.simulate import simulate
 
     name, case = job
     model = None if case is None else LatencyModel(
@@ -178,7 +180,7 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
 
     from bench.realtime_bench import _plant_final
     from fjr_bag.bag_read import read_run
-    from fjr_bringup.errors import FjrError
+    from fjr_msgs_py.errors import FjrError
     from fjr_bringup.graph import run_graph
     from fjr_sim.metrics import run_metrics
     from fjr_sim.scenario import load_scenario

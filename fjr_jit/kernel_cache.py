@@ -6,8 +6,9 @@ lockstep loop calls the law, sensor and plant kernels) keeps running its old mac
 after one of those files changed, silently, e.g. after a ``git pull`` into an editable
 install. :func:`purge_stale_kernels` prevents that: it hashes the sources of every module
 that defines kernels and, when the hash differs from the one recorded with the cache, deletes
-the cached kernels of those modules (they are compiled again on first use). Each package that
-has kernels calls it on import, before any kernel runs.
+the cached kernels of those modules (they are compiled again on first use). The first kernel
+a process makes (:meth:`fjr_jit.jit.LazyKernel.dispatcher`) calls it, before any cache is
+read; importing a package has no such side effect.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 
 #: Every module of the tree that defines Numba kernels (paths from the tree's root).
 KERNEL_SOURCES: tuple[str, ...] = (
-    'fjr_plant/dynamics.py', 'fjr_plant/model.py', 'fjr_robot/sensor.py', 'fjr_plant/core.py',
+    'fjr_robot/dynamics.py', 'fjr_plant/model.py', 'fjr_robot/sensor.py', 'fjr_plant/core.py',
     'fjr_controller/law.py', 'fjr_controller/baselines.py', 'fjr_sim/fastsim.py',
 )
 

@@ -41,7 +41,7 @@ TARGETS: tuple[Target, ...] = (
            'fjr_robot/node_params_gen.py'),
     Target('ControllerNodeParams', 'fjr_controller.node_params:CONTROLLER_SPECS',
            'fjr_controller/node_params_gen.py'),
-    Target('TrajectoryNodeParams', 'fjr_controller.node_params:TRAJECTORY_SPECS',
+    Target('TrajectoryNodeParams', 'fjr_controller.trajectory_params:TRAJECTORY_SPECS',
            'fjr_controller/node_params_gen.py'),
     Target('ManagerNodeParams', 'fjr_manager.node_params:MANAGER_SPECS',
            'fjr_manager/node_params_gen.py'),
@@ -51,8 +51,8 @@ TARGETS: tuple[Target, ...] = (
            'fjr_hardware/plugin_params_gen.py'),
     Target('FaultyParams', 'fjr_hardware.plugin_params:FAULTY_SPECS',
            'fjr_hardware/plugin_params_gen.py'),
-    Target('RecorderNodeParams', 'fjr_bag.recorder_params:RECORDER_SPECS',
-           'fjr_bag/recorder_params_gen.py'),
+    Target('RecorderNodeParams', 'fjr_record.recorder_params:RECORDER_SPECS',
+           'fjr_record/recorder_params_gen.py'),
 )
 
 _TYPES = {'bool': 'bool', 'int': 'int', 'double': 'float', 'string': 'str',

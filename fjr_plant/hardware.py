@@ -32,9 +32,9 @@ import copy
 import numpy as np
 
 from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
-                                    JointSample, param_value)
+                                    JointSample, Mode, param_value)
 from fjr_plant.core import PlantCore
-from fjr_plant.errors import PlantError
+from fjr_robot.errors import PlantError
 from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.params import GEOMETRY_PARAMETER_NAMES, PlantParams
@@ -86,12 +86,12 @@ class SimPlant(HardwareInterface):
     core: PlantCore
 
     @classmethod
-    def from_params(cls, params: PlantParams, eps: float, mode: str = 'lockstep') -> SimPlant:
+    def from_params(cls, params: PlantParams, eps: float, mode: Mode = 'lockstep') -> SimPlant:
         """A SimPlant of an existing :class:`PlantParams` (the offline simulator), active."""
         hw = cls()
         hw._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
                                joint_names=tuple(params.joint_names),
-                               control_period_s=eps, mode=mode), params)  # type: ignore[arg-type]
+                               control_period_s=eps, mode=mode), params)
         hw.on_activate()
         return hw
 
@@ -140,9 +140,7 @@ class SimPlant(HardwareInterface):
     on_error = on_deactivate
 
     def _sample(self, stamp: int) -> JointSample:
-        s = self.core.sample()
-        return JointSample(stamp, s.theta, s.theta_dot, s.theta_m, s.theta_m_dot, s.current,
-                           s.joint_torque)
+        return self.core.sample(stamp)
 
     def read(self, time_ns: int, period_ns: int) -> JointSample:
         """The sample of ``time_ns`` (module docstring); raises ``PlantDivergedError``."""

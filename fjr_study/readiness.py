@@ -137,7 +137,7 @@ def smallest_inertias(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.
     import numpy as np
 
     from fjr_controller.trajectory import window_points
-    from fjr_plant.dynamics import mass_matrix
+    from fjr_robot.dynamics import mass_matrix
 
     plant = scenario.plant_params()
     eps = scenario.control_period
@@ -219,7 +219,8 @@ def plan(scenario: Scenario, facts: Facts) -> tuple[list[Case], list[Case]]:
 def _run(job: tuple[str, str | None, tuple[str, ...], Case, float, str]) -> Outcome:
     """One case, offline, no bag (a worker process's job)."""
     from fjr_sim.scenario import load_scenario
-    from fjr_sim.simulate import LatencyModel, simulate
+    from fjr_sim.latency import LatencyModel
+    from fjr_sim.simulate import simulate
 
     scenario_id, robot, sets, case, duration, out = job
     f = case.facts

@@ -19,7 +19,7 @@ from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate, simulate_to_bag
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_plant.errors import PlantDivergedError
+from fjr_robot.errors import PlantDivergedError
 
 CASES = {
     # window boundary at 0.5 s crossed; the default controller-state decimation
@@ -116,7 +116,7 @@ def test_no_bag_keeps_the_record_and_the_same_metrics(tmp_path):
 
 
 def test_no_bag_with_the_latency_emulator(tmp_path):
-    from fjr_sim.simulate import LatencyModel
+    from fjr_sim.latency import LatencyModel
 
     res = simulate(load_scenario('sim1'), tmp_path / 'run', 0.1, bag=False,
                    latency=LatencyModel(latency_s=3e-4, jitter_s=1e-4, seed=2))

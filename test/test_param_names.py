@@ -35,7 +35,7 @@ ALLOWED: dict[str, tuple[frozenset[str], str]] = {
         ('fjr_report/labels.py', 'control_period_s'),
         ('fjr_sim/metrics.py', 'u_max_v control_period_s duration_s mode controller'),
         ('fjr_sim/record.py', 'duration_s joint_names'),
-        ('fjr_bag/recorder.py', 'control_period_s mode'),
+        ('fjr_record/recorder.py', 'control_period_s mode'),
         ('fjr_report/report.py', 'control_period_s controller'),
         ('fjr_report/run_report.py', 'mode'),
         ('fjr_sim/simulate.py', 'joint_names control_period_s duration_s u_max_v '
@@ -45,8 +45,8 @@ ALLOWED: dict[str, tuple[frozenset[str], str]] = {
     'fjr_report/study_report.py': (frozenset({'duration_s'}), _STUDY),
     'fjr_study/tune.py': (frozenset({'duration_s'}), _STUDY),
     'fjr_report/tune_report.py': (frozenset({'controller'}), _STUDY),
-    'fjr_manager/node.py': (frozenset({'robot_description'}),
-                            "a hardware class's attribute (getattr), not a parameter"),
+    'fjr_manager/hosting.py': (frozenset({'robot_description'}),
+                               "a hardware class's attribute (getattr), not a parameter"),
     'fjr_robot/params.py': (frozenset({'joint_names'}),
                             "PlantParams' own field of that name (object.__setattr__)"),
 }
