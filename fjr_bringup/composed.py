@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 import sys
 import time
+from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -36,6 +37,19 @@ NODE_CLASSES = {
     'fjr_controller.trajectory_node': ('fjr_controller.trajectory_node', 'TrajectoryNode'),
     'fjr_manager.node': ('fjr_manager.node', 'ControllerManager'),
 }
+
+
+def _compiled_loop() -> Any:
+    """The offline simulator's loop compiled ahead of time, or None (not built, ``FJR_AOT=0``).
+
+    The manager runs blocks of lockstep steps in it (:mod:`fjr_manager.compiled`); never
+    Numba's JIT here, whose loading would cost more than it saves.
+    """
+    import io
+
+    from fjr_sim import aot
+
+    return aot.lockstep_loop(stream=io.StringIO())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
                        if m == 'fjr_manager.node')
         if recorder is not None and manager.mode == 'lockstep':
             manager.record_to(recorder.record_at_source())  # the loop's data into the bag
+            manager.use_compiled_loop(_compiled_loop())
         stoppers = [n for n in nodes.values() if hasattr(n, 'stop_code')]
 
         def stopped() -> int | None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, Sequence
 
+from fjr_manager.compiled import CompiledBlocks, CompiledLoop
 from fjr_manager.loop import ControlLoop, StepResult
 from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.loop_record import LoopBlock, StepRecord
@@ -69,6 +70,8 @@ class ManagerCore:
         self._last_report = self.wall0
         self.record: StepRecord | None = None
         self._sink: Callable[[LoopBlock], None] | None = None
+        self._compiled: CompiledBlocks | None = None
+        self.compiled_steps = 0
 
     # -- hooks (the node's) -----------------------------------------------------------------
     def publish_clock(self, stamp_ns: int) -> None:
@@ -89,6 +92,10 @@ class ManagerCore:
     def refresh_live(self) -> None:
         """Once a slice: which live tools listen (lockstep with a record sink)."""
 
+    def listened_to(self) -> bool:
+        """Whether a live tool subscribes to a loop topic (then every step publishes)."""
+        return True
+
     # -- the loop's own record ----------------------------------------------------------------
     def record_to(self, sink: Callable[[LoopBlock], None]) -> None:
         """Lockstep: hand every step's data to ``sink`` a block at a time (the bag writer).
@@ -100,6 +107,53 @@ class ManagerCore:
             raise ValueError('the record at the source is for lockstep runs')
         self.record, self._sink = StepRecord(len(self.names)), sink
         self.refresh_live()
+
+    def use_compiled_loop(self, loop: CompiledLoop | None) -> bool:
+        """Lockstep: run blocks of steps in the compiled ``loop`` where the run allows it.
+
+        (:mod:`fjr_manager.compiled`: fjr/SimPlant and built-in laws, recorded at the
+        source); whether it will. None: every step one by one.
+        """
+        if (loop is not None and self.n_steps > 0 and self.record is not None
+                and CompiledBlocks.eligible(self.loop.hardware, self.controllers, self.mode)):
+            self._compiled = CompiledBlocks(loop, self.loop.hardware, self.controllers,
+                                            self.n_steps)
+        return self._compiled is not None
+
+    def step_block(self) -> bool:
+        """Lockstep: a block of steps in the compiled loop; False when none was run.
+
+        Only while a step could do nothing but the plain step (:mod:`fjr_manager.compiled`);
+        the block ends where the reference received ends.
+        """
+        cb, loop = self._compiled, self.loop
+        if (cb is None or cb.failed or not self.started or self.finished is not None
+                or self.holding is not None or self._sink is None or loop.sample is not None
+                or loop.estop.engaged or loop.held or loop.fault is not None
+                or loop._repeating or loop.hold_unanswered or self.k == 0):
+            return False
+        pns, k0 = self.period_ns, self.k
+        if (loop.last_used != [(k0 - 1) * pns] * len(self.names) or self.listened_to()
+                or any(c.stop_code is not None or c._gains_pending for c in self.controllers)):
+            return False
+        k1 = cb.references(k0, self.n_steps + 1, pns)
+        if k1 == k0:
+            return False
+        t0 = time.perf_counter_ns()
+        if not cb.run(loop, k0, k1):
+            return False
+        every = self.p.lockstep.clock_every_n
+        for k in range(-(-k0 // every) * every, k1, every):  # what the steps would publish
+            self.publish_clock(k * pns)
+        self.flush_record()
+        assert self._sink is not None
+        self._sink(cb.block(k0, k1, pns))
+        cb.account(loop, k0, k1, pns, time.perf_counter_ns() - t0)
+        self._answers = [a + k1 - k0 for a in self._answers]
+        self.compiled_steps += k1 - k0
+        self.k = k1 - 1
+        self._stepped()
+        return True
 
     def flush_record(self) -> None:
         """Hand the steps recorded so far to the sink (also after a fault, at a signal)."""
@@ -184,17 +238,22 @@ class ManagerCore:
             self._record_step(res, zero)
         self.publish_step(res, zero)
         if self.mode == 'lockstep':
-            self.k += 1
-            if self.n_steps and self.k > self.n_steps and loop.held:
-                self.finish(self._held_code(), 'run complete; ' + '; '.join(
-                    loop.held.values()), ERROR)
-            elif self.n_steps and self.k > self.n_steps:
-                self.finish(0, f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
-                            f'{time.monotonic() - self.wall0:.2f} s wall '
-                            f'({time.process_time() - self.cpu0:.2f} s CPU of the process)')
+            self._stepped()
         elif self.n_steps and self.k >= self.n_steps:
             self.finish_realtime()
         return True
+
+    def _stepped(self) -> None:
+        """Lockstep: step ``k`` done; the next, or the end of the run after the last."""
+        loop = self.loop
+        self.k += 1
+        if self.n_steps and self.k > self.n_steps and loop.held:
+            self.finish(self._held_code(), 'run complete; ' + '; '.join(
+                loop.held.values()), ERROR)
+        elif self.n_steps and self.k > self.n_steps:
+            self.finish(0, f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
+                        f'{time.monotonic() - self.wall0:.2f} s wall '
+                        f'({time.process_time() - self.cpu0:.2f} s CPU of the process)')
 
     def answer_index(self, j: int, stamp: int) -> int:
         """The controller-state index of joint j's answer to ``stamp`` (counts real time)."""
@@ -318,6 +377,7 @@ class ManagerCore:
                                   'emergency_stop_reset_after_stamp_ns': self._estop_stamps[1],
                                   'sim_time_s': self.k * self.eps,
                                   'wall_time_s': time.monotonic() - self.wall0,
+                                  'compiled_steps': self.compiled_steps,
                                   **(stats or loop.stats.values())}
         self.publish_report(level, message, values)
 

@@ -155,6 +155,11 @@ class ControllerManager(ManagerCore, Node):
                       [c.pub_cmd.get_subscription_count() > 0 for c in self.controllers],
                       [c.pub_state.get_subscription_count() > 0 for c in self.controllers])
 
+    def listened_to(self) -> bool:
+        """Whether a live tool subscribes to a loop topic (as of :meth:`refresh_live`)."""
+        live = self._live
+        return live is None or live[0] or any(live[1]) or any(live[2])
+
     def publish_step(self, res: StepResult, zero: list[bool] | None) -> None:
         """The sample, each joint's command and (every n-th) controller state."""
         stamp = res.sample.stamp_ns

@@ -100,7 +100,9 @@ def _slice(manager: ControllerManager) -> None:
     if manager.finished is not None or (not manager.started and not manager.ready()):
         return
     deadline = time.monotonic() + SLICE_S
-    while manager.finished is None and time.monotonic() < deadline and manager.step():
+    # a block of steps in the compiled loop where the run allows it, else one step
+    while (manager.finished is None and time.monotonic() < deadline
+           and (manager.step_block() or manager.step())):
         pass
     manager.progress()
 

@@ -25,7 +25,16 @@ def _manager_reports(bag):
             if d['name'] == 'controller_manager']
 
 
-def test_lockstep_manager_with_simplant_is_fjr_simulate_bit_for_bit(tmp_path, ros_domain_id):
+@pytest.mark.parametrize('compiled', [True, False], ids=['compiled_blocks', 'step_by_step'])
+def test_lockstep_manager_with_simplant_is_fjr_simulate_bit_for_bit(tmp_path, ros_domain_id,
+                                                                   compiled, monkeypatch):
+    """Both paths of the manager's lockstep steps give simulate's bag (fjr_manager.compiled)."""
+    from fjr_sim import aot
+
+    if compiled and aot.find() is None:
+        pytest.skip('the ahead-of-time loop is not built (python -m fjr_bringup.warm)')
+    if not compiled:
+        monkeypatch.setenv(aot.ENV, '0')  # the manager's process gets no compiled loop
     sc = load_scenario('sim1')
     res = run_graph(sc, tmp_path / 'run', duration=DURATION, composed=True,
                     domain_id=ros_domain_id, echo_plant=False)
@@ -45,6 +54,35 @@ def test_lockstep_manager_with_simplant_is_fjr_simulate_bit_for_bit(tmp_path, ro
     level, message, values = _manager_reports(res.bag)[-1]
     assert level == 0 and message.startswith('run complete') and '0 V on every motor' in message
     assert values['hardware'] == 'fjr/SimPlant' and int(values['steps']) == 201
+    # the compiled path ran every step after the first of each reference window's stretch
+    compiled_steps = int(values['compiled_steps'])
+    assert compiled_steps > 150 if compiled else compiled_steps == 0
+
+
+def test_a_divergence_inside_a_compiled_block_ends_the_run_as_step_by_step(
+        tmp_path, ros_domain_id, monkeypatch):
+    """Joint 1 crosses a 0.05 rad bound at step 549, inside a block: the block is undone and
+    its steps are run one by one, which stop at the very step with the very error."""
+    from fjr_sim import aot
+
+    if aot.find() is None:
+        pytest.skip('the ahead-of-time loop is not built (python -m fjr_bringup.warm)')
+    sc = load_scenario('sim1', ['plant:limits.theta_rad=0.05'])
+    bags, finals = {}, {}
+    for path in ('compiled', 'step_by_step'):
+        if path == 'step_by_step':
+            monkeypatch.setenv(aot.ENV, '0')
+        with pytest.raises(FjrError, match='controller_manager exited with code 3'):
+            run_graph(sc, tmp_path / path, duration=1.0, composed=True,
+                      domain_id=ros_domain_id, echo_plant=False)
+        bags[path] = raw_messages(tmp_path / path / 'bag')
+        level, message, values = _manager_reports(tmp_path / path / 'bag')[-1]
+        finals[path] = (level, message, values['steps'])
+    assert 'theta_rad of joint1' in finals['compiled'][1]
+    assert finals['compiled'] == finals['step_by_step']
+    for topic in loop_topics(sc.joint_names):
+        assert bags['compiled'][topic] == bags['step_by_step'][topic], topic
+    assert len(bags['compiled']['/joint_states']) == 549
 
 
 def test_mock_hardware_round_trips_the_commands(tmp_path, ros_domain_id):
