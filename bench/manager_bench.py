@@ -170,3 +170,35 @@ def run(quick: bool, domain: int) -> dict[str, Any]:
         board.wait(timeout=30)
     out['realtime'] = {'duration_s': rt_s, **rt}
     return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m bench.manager_bench [--duration S] [--rounds N]``: the lockstep part alone.
+
+    The three whole commands of the ``manager`` section's ``lockstep`` entry, as JSON on
+    stdout (the section itself: ``python -m bench --only manager``).
+    """
+    import argparse
+    import json
+
+    from fjr_bringup.rosenv import lease_domain
+
+    ap = argparse.ArgumentParser(prog='python -m bench.manager_bench', description=main.__doc__)
+    ap.add_argument('--duration', type=float, default=10.0, help='simulated seconds per run')
+    ap.add_argument('--rounds', type=int, default=3, help='rounds of the three commands')
+    args = ap.parse_args(argv)
+    lease = lease_domain()
+    try:
+        root = Path(tempfile.mkdtemp(prefix='fjr-bench-lockstep-'))
+        env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id))
+        t0 = os.getloadavg()[0]
+        res = _lockstep(args.duration, root, env, lease.domain_id, args.rounds)
+        res['machine_load_1min'] = [rnd(t0, 2), rnd(os.getloadavg()[0], 2)]
+        print(json.dumps(res, indent=1))
+    finally:
+        lease.release()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -531,6 +531,13 @@ def default_graph_out(name: str) -> Path:
     return Path('runs') / f'{name}-graph-{time.strftime("%Y%m%d-%H%M%S")}'
 
 
+def _import_report_modules() -> None:
+    """Import the bag reader, the metrics and the report (``run_and_report``'s thread)."""
+    import fjr_bag.bag_read  # noqa: F401 - imported for later use
+    import fjr_report.report  # noqa: F401
+    import fjr_sim.metrics  # noqa: F401
+
+
 def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | None = None,
                    duration: float | None = None, out: Path | None = None,
                    realtime: bool = False, composed: bool = False,
@@ -542,10 +549,6 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     ``out``: the run directory (default :func:`default_graph_out`); ``report_dir``: also write
     the HTML/PNG report there. Returns the exit code.
     """
-    from fjr_bag.bag_read import read_run
-    from fjr_sim.metrics import run_metrics
-    from fjr_report.report import rows_report
-
     scenario = load_scenario(scenario_id, sets, robot)
     if scenario.sweep() is not None:
         raise FjrError(f'{scenario.name} declares a sweep; run each value with --set, e.g. '
@@ -557,9 +560,16 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
           f'{"controller manager" if composed else "separate processes"} -> {out}', flush=True)
     if manager_params and not composed:
         raise FjrError('--hardware and --manager-set need --composed (the controller manager)')
+    # What reads the bag back and reports is imported while the graph runs (this process
+    # only waits meanwhile), not before the graph starts.
+    threading.Thread(target=_import_report_modules, daemon=True).start()
     res = run_graph(scenario, out, duration, realtime=realtime, composed=composed,
                     domain_id=domain_id, network=network, echo_plant=not quiet,
                     manager_params=manager_params)
+    from fjr_bag.bag_read import read_run
+    from fjr_sim.metrics import run_metrics
+    from fjr_report.report import rows_report
+
     metrics = run_metrics(read_run(res.bag))  # the bag is read once, for both
     rows = [{**metrics, 'bag': str(res.bag)}]  # what report_text([res.bag]) computes
     metrics.update(wall_s=res.wall_s, real_time_factor=duration / res.wall_s,

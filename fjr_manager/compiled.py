@@ -105,9 +105,9 @@ class CompiledBlocks:
         ``loop`` (the manager's :class:`~fjr_manager.loop.ControlLoop`) decides whether a
         repeated sample needs its frozen-sample check (:meth:`repeats`).
 
-        Before: the hardware at step k0 − 1 with the last command pending, or at k0 (after a
-        block). After: the model at k1 (the last command integrated over its period), each
-        law's state and output those of step k1 − 1.
+        Before: the hardware at step k0 − 1 with the last command pending, or at k0 (step
+        0, or after a block). After: the model at k1 (the last command integrated over its
+        period), each law's state and output those of step k1 − 1.
         """
         core, hw = self.hw.core, self.hw
         if core.k == k0 - 1:  # what read(k0) does first: the pending command's period
@@ -171,17 +171,17 @@ class CompiledBlocks:
         """
         n = self.n
         each = max(1, wall_ns // (k1 - k0))
-        t = time.perf_counter_ns() - wall_ns
         v = self.LO[:, :, _V]
-        for k in range(k0, k1):
-            loop.stats.record(k * period_ns, t, t + each, each, v[k], True)
-            t += each
+        loop.stats.record_block(np.arange(k0, k1, dtype=np.int64) * period_ns,
+                                time.perf_counter_ns() - wall_ns, each, v[k0:k1])
         last = (k1 - 1) * period_ns
         loop.v = v[k1 - 1].copy()
         loop.last_used = [last] * n
         loop.answered = [True] * n
         loop.steps += k1 - k0
         loop._prev_stamp = last
+        if loop._first_stamp is None:
+            loop._first_stamp = k0 * period_ns
         if loop.frozen_periods:
             x = self.X[k1 - 1]
             loop._prev = np.concatenate((x, self.k_spring * (self.r * x[2 * n:3 * n] - x[:n])))

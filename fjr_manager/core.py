@@ -72,6 +72,7 @@ class ManagerCore:
         self._sink: Callable[[LoopBlock], None] | None = None
         self._compiled: CompiledBlocks | None = None
         self.compiled_steps = 0
+        self._awaited = -1  # the step whose reference a compiled block awaits
 
     # -- hooks (the node's) -----------------------------------------------------------------
     def publish_clock(self, stamp_ns: int) -> None:
@@ -120,25 +121,29 @@ class ManagerCore:
                                             self.n_steps)
         return self._compiled is not None
 
-    def step_block(self) -> bool:
-        """Lockstep: a block of steps in the compiled loop; False when none was run.
+    def step_block(self) -> bool | None:
+        """Lockstep: a block of steps in the compiled loop; False when none can be run.
 
         Only while a step could do nothing but the plain step (:mod:`fjr_manager.compiled`);
-        the block ends where the reference received ends.
+        the block ends where the reference received ends. None: the next step's reference
+        has not arrived (as :meth:`step` awaits it, without reading the sample yet).
         """
         cb, loop = self._compiled, self.loop
         if (cb is None or cb.failed or not self.started or self.finished is not None
                 or self.holding is not None or self._sink is None or loop.sample is not None
                 or loop.estop.engaged or loop.held or loop.fault is not None
-                or loop._repeating or loop.hold_unanswered or self.k == 0):
+                or loop._repeating or loop.hold_unanswered):
             return False
         pns, k0 = self.period_ns, self.k
-        if (loop.last_used != [(k0 - 1) * pns] * len(self.names) or self.listened_to()
+        last = (k0 - 1) * pns if k0 else None
+        if (loop.last_used != [last] * len(self.names) or loop.steps != k0
+                or self.listened_to()
                 or any(c.stop_code is not None or c._gains_pending for c in self.controllers)):
             return False
         k1 = cb.references(k0, self.n_steps + 1, pns)
         if k1 == k0:
-            return False
+            return self._block_awaits(k0)
+        self._awaited = -1
         t0 = time.perf_counter_ns()
         if not cb.run(loop, k0, k1):
             return False
@@ -154,6 +159,16 @@ class ManagerCore:
         self.k = k1 - 1
         self._stepped()
         return True
+
+    def _block_awaits(self, k0: int) -> None:
+        """No reference for step k0 yet: ``/clock`` of k0 once, and the reference timeout."""
+        if self._awaited != k0:
+            self._awaited, self._waiting_since = k0, time.monotonic()
+            self.publish_clock(k0 * self.period_ns)
+        stamp = k0 * self.period_ns
+        self._awaiting_reference([j for j, c in zip(self.names, self.controllers)
+                                  if c.reference(stamp) is None])
+        return None
 
     def flush_record(self) -> None:
         """Hand the steps recorded so far to the sink (also after a fault, at a signal)."""
@@ -261,9 +276,11 @@ class ManagerCore:
         self._answers[j] += 1
         return index
 
-    def _awaiting_reference(self) -> bool:
+    def _awaiting_reference(self, missing: list[str] | None = None) -> bool:
+        """Lockstep: the step awaits ``missing`` joints' reference; its timeout (exit 4)."""
         if time.monotonic() - self._waiting_since > self.p.lockstep.reference_timeout_s:
-            missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
+            if missing is None:
+                missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
             self.finish(EXIT_NO_COMMAND, f'no reference for {", ".join(missing)} at step '
                         f'{self.k} within lockstep.reference_timeout_s = '
                         f'{self.p.lockstep.reference_timeout_s} s (is the trajectory node '

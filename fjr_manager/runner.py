@@ -101,9 +101,10 @@ def _slice(manager: ControllerManager) -> None:
         return
     deadline = time.monotonic() + SLICE_S
     # a block of steps in the compiled loop where the run allows it, else one step
-    while (manager.finished is None and time.monotonic() < deadline
-           and (manager.step_block() or manager.step())):
-        pass
+    while manager.finished is None and time.monotonic() < deadline:
+        ran = manager.step_block()
+        if ran is None or not (ran or manager.step()):
+            break  # a reference awaited
     manager.progress()
 
 

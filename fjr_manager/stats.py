@@ -119,6 +119,46 @@ class LoopStats:
             self.jumps += self._dv > self.jump_v
         self._v_prev[:] = v
 
+    def record_block(self, stamps_ns: np.ndarray, t_read_ns: int, each_ns: int,
+                     v: np.ndarray) -> None:
+        """Consecutive served steps at once, as :meth:`record` of each would count them.
+
+        Step i read at ``t_read_ns + i * each_ns``, its execution and latency ``each_ns``;
+        ``v`` (shape (B, n)) their voltages.
+        """
+        b = int(stamps_ns.shape[0])
+        if not b:
+            return
+        period = self.period_ns
+        if self.last_stamp is not None:
+            gap = round((int(stamps_ns[0]) - self.last_stamp) / period)
+            if gap > 1:
+                self.missed += gap - 1
+        else:
+            self.first_stamp = int(stamps_ns[0])
+        self.last_stamp = int(stamps_ns[-1])
+        if self._last_read is not None:
+            self.periodicity.add(t_read_ns - self._last_read)
+        for _ in range(b - 1):
+            self.periodicity.add(each_ns)
+        self._last_read = t_read_ns + (b - 1) * each_ns
+        for _ in range(b):
+            self.execution.add(each_ns)
+        if each_ns > period:
+            self.overruns += b
+        before = self.steps
+        self.steps += b
+        self.served += b
+        if each_ns <= period:
+            self.served_in_time += b
+        self.latency[(self._lat_i + np.arange(b)) % LATENCY_WINDOW] = each_ns
+        self._lat_i += b
+        counted = ((before + np.arange(1, b + 1) > 1)
+                   & (stamps_ns - self.first_stamp >= self.chatter_from_ns))
+        dv = np.abs(np.diff(np.vstack((self._v_prev[None, :], v)), axis=0))
+        self.jumps += ((dv > self.jump_v) & counted[:, None]).sum(axis=0)
+        self._v_prev[:] = v[-1]
+
     @property
     def periods(self) -> int:
         """Periods the run spanned: the steps taken plus the missed ones."""

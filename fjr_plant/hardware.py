@@ -103,7 +103,9 @@ class SimPlant(HardwareInterface):
         super().on_init(info)
         self.params = params
         try:
-            self.core = PlantCore(self.params, info.control_period_s)
+            # lockstep integrates whole periods: the piecewise kernel is for real time only
+            self.core = PlantCore(self.params, info.control_period_s,
+                                  warm_up=info.mode == 'realtime')
         except PlantError as exc:
             raise ValueError(f'fjr/SimPlant: {exc}') from exc
         self.period_ns = round(info.control_period_s * 1e9)

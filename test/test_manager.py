@@ -54,9 +54,8 @@ def test_lockstep_manager_with_simplant_is_fjr_simulate_bit_for_bit(tmp_path, ro
     level, message, values = _manager_reports(res.bag)[-1]
     assert level == 0 and message.startswith('run complete') and '0 V on every motor' in message
     assert values['hardware'] == 'fjr/SimPlant' and int(values['steps']) == 201
-    # the compiled path ran every step after the first of each reference window's stretch
-    compiled_steps = int(values['compiled_steps'])
-    assert compiled_steps > 150 if compiled else compiled_steps == 0
+    # the compiled path ran every step (no live tool listens, nothing failed)
+    assert int(values['compiled_steps']) == (201 if compiled else 0)
 
 
 def test_a_divergence_inside_a_compiled_block_ends_the_run_as_step_by_step(
