@@ -15,7 +15,6 @@ import json
 from pathlib import Path
 import sys
 import time
-from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -39,24 +38,12 @@ NODE_CLASSES = {
 }
 
 
-def _compiled_loop() -> Any:
-    """The offline simulator's loop compiled ahead of time, or None (not built, ``FJR_AOT=0``).
-
-    The manager runs blocks of lockstep steps in it (:mod:`fjr_manager.compiled`); never
-    Numba's JIT here, whose loading would cost more than it saves.
-    """
-    import io
-
-    from fjr_sim import aot
-
-    return aot.lockstep_loop(stream=io.StringIO())
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the planned nodes until the manager finishes and the recorder has closed its bag."""
     import importlib
 
     from fjr_manager.runner import spin_manager
+    from fjr_sim.manager_blocks import compiled_blocks
 
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
@@ -81,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
                        if m == 'fjr_manager.node')
         if recorder is not None and manager.mode == 'lockstep':
             manager.record_to(recorder.record_at_source())  # the loop's data into the bag
-            manager.use_compiled_loop(_compiled_loop())
+            manager.use_compiled_blocks(compiled_blocks(manager))  # fjr/SimPlant, own laws
         stoppers = [n for n in nodes.values() if hasattr(n, 'stop_code')]
 
         def stopped() -> int | None:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, Sequence
 
-from fjr_manager.compiled import CompiledBlocks, CompiledLoop
 from fjr_manager.loop import ControlLoop, StepResult
 from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.loop_record import LoopBlock, StepRecord
@@ -70,7 +69,7 @@ class ManagerCore:
         self._last_report = self.wall0
         self.record: StepRecord | None = None
         self._sink: Callable[[LoopBlock], None] | None = None
-        self._compiled: CompiledBlocks | None = None
+        self._compiled: Any = None  # fjr_sim.manager_blocks.CompiledBlocks (a floor above)
         self.compiled_steps = 0
         self._awaited = -1  # the step whose reference a compiled block awaits
 
@@ -109,22 +108,18 @@ class ManagerCore:
         self.record, self._sink = StepRecord(len(self.names)), sink
         self.refresh_live()
 
-    def use_compiled_loop(self, loop: CompiledLoop | None) -> bool:
-        """Lockstep: run blocks of steps in the compiled ``loop`` where the run allows it.
+    def use_compiled_blocks(self, blocks: Any) -> None:
+        """Lockstep: run blocks of steps in the compiled loop where the run allows it.
 
-        (:mod:`fjr_manager.compiled`: fjr/SimPlant and built-in laws, recorded at the
-        source); whether it will. None: every step one by one.
+        ``blocks``: a :class:`fjr_sim.manager_blocks.CompiledBlocks` for this manager
+        (``fjr run --composed`` makes it), or None: every step one by one.
         """
-        if (loop is not None and self.n_steps > 0 and self.record is not None
-                and CompiledBlocks.eligible(self.loop.hardware, self.controllers, self.mode)):
-            self._compiled = CompiledBlocks(loop, self.loop.hardware, self.controllers,
-                                            self.n_steps)
-        return self._compiled is not None
+        self._compiled = blocks
 
     def step_block(self) -> bool | None:
         """Lockstep: a block of steps in the compiled loop; False when none can be run.
 
-        Only while a step could do nothing but the plain step (:mod:`fjr_manager.compiled`);
+        Only while a step could do nothing but the plain step (:mod:`fjr_sim.manager_blocks`);
         the block ends where the reference received ends. None: the next step's reference
         has not arrived (as :meth:`step` awaits it, without reading the sample yet).
         """

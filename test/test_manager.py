@@ -28,7 +28,7 @@ def _manager_reports(bag):
 @pytest.mark.parametrize('compiled', [True, False], ids=['compiled_blocks', 'step_by_step'])
 def test_lockstep_manager_with_simplant_is_fjr_simulate_bit_for_bit(tmp_path, ros_domain_id,
                                                                    compiled, monkeypatch):
-    """Both paths of the manager's lockstep steps give simulate's bag (fjr_manager.compiled)."""
+    """Both paths of the manager's lockstep steps give simulate's bag (fjr_sim.manager_blocks)."""
     from fjr_sim import aot
 
     if compiled and aot.find() is None:

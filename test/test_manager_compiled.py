@@ -1,4 +1,4 @@
-"""The compiled-block path of the lockstep controller manager (fjr_manager/compiled.py).
+"""The compiled-block path of the lockstep controller manager (fjr_sim/manager_blocks.py).
 
 Its graph-level identity with ``fjr simulate`` (both paths, a divergence inside a block) is in
 test_manager.py; here: the statistics of a block equal those of its steps one by one.

@@ -1,23 +1,24 @@
-"""Lockstep blocks of the controller manager in the compiled loop (fjr/SimPlant, built-in laws).
+"""The manager's lockstep steps in blocks of the compiled loop (fjr/SimPlant, built-in laws).
 
 In lockstep with fjr/SimPlant and every hosted controller one of fjr's own laws (the
-voltage law, the cascade or composite baseline), a step of the manager is exactly a step of
-the offline simulator's loop: the sample of the model (sensor model included), each joint's
-law on it, one RK4 period. :class:`CompiledBlocks` runs a block of such steps in that loop,
-:func:`fjr_sim.fastsim.lockstep_loop_kernel` compiled ahead of time (the same machine code
-``fjr simulate`` runs; the manager gets it from its caller, ``fjr run --composed``, since
-this package stands below :mod:`fjr_sim`), instead of one Python ``read``/``update``/``write``
-per step. It hands the block's record to the bag writer, publishes ``/clock`` as the steps
-would, counts the statistics and leaves the hardware, the laws and the loop in the state
-the step-by-step path leaves them in, so the next step may take either path.
+voltage law, the cascade or composite baseline), a step of the controller manager is exactly
+a step of the offline simulator's loop: the sample of the model (sensor model included),
+each joint's law on it, one RK4 period. :class:`CompiledBlocks` runs a block of such steps
+in :func:`fjr_sim.fastsim.lockstep_loop_kernel` compiled ahead of time (the machine code
+``fjr simulate`` runs) instead of one Python ``read``/``update``/``write`` per step.
+``fjr run --composed`` hands the manager one (:func:`compiled_blocks`; the manager's package
+stands below this one), and :meth:`fjr_manager.core.ManagerCore.step_block` drives it: it
+hands each block's record to the bag writer, publishes ``/clock`` as the steps would, and
+leaves the hardware, the laws, the statistics and the loop as the step-by-step path leaves
+them, so the next step may take either path.
 
 A block is run only while nothing but the plain step could happen: no emergency stop, no
 held joint, no fault, no live subscriber to the loop's topics, no gain change pending, no
 repeated sample, every joint's reference there; it stops where the reference received
-ends. A block whose loop reports a failure (a non-finite output, the plant beyond its
-bounds) is undone and its steps are run again one by one, which raise the error the
-step-by-step path raises. ``test_manager.py`` proves the bags of both paths bit-identical
-to ``fjr simulate``'s.
+ends (the manager then awaits it without reading the sample). A block whose loop reports a
+failure (a non-finite output, the plant beyond its bounds) is undone and its steps are run
+again one by one, which raise the error the step-by-step path raises. ``test_manager.py``
+proves the bags of both paths bit-identical to ``fjr simulate``'s.
 """
 
 from __future__ import annotations
@@ -197,3 +198,24 @@ class CompiledBlocks:
         th = self.X[k0:k1, :n]
         first = loop._prev is not None and (th[0] == loop._prev[:n]).any()
         return bool(first or (th[1:] == th[:-1]).any())
+
+
+def compiled_blocks(manager: Any) -> CompiledBlocks | None:
+    """Blocks for a lockstep manager (:class:`fjr_manager.node.ControllerManager`), or None.
+
+    None unless the run allows them (:meth:`CompiledBlocks.eligible`, a run length, the
+    loop's record at the source) and the ahead-of-time loop is built for the current sources
+    (never Numba's JIT here, whose loading would cost more than it saves; ``FJR_AOT=0``: none).
+    """
+    import io
+
+    from fjr_sim import aot
+
+    if (manager.n_steps <= 0 or manager.record is None
+            or not CompiledBlocks.eligible(manager.loop.hardware, manager.controllers,
+                                           manager.mode)):
+        return None
+    loop = aot.lockstep_loop(stream=io.StringIO())
+    if loop is None:
+        return None
+    return CompiledBlocks(loop, manager.loop.hardware, manager.controllers, manager.n_steps)
