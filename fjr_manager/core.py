@@ -137,7 +137,8 @@ class ManagerCore:
             return False
         k1 = cb.references(k0, self.n_steps + 1, pns)
         if k1 == k0:
-            return self._block_awaits(k0)
+            self._block_awaits(k0)
+            return None
         self._awaited = -1
         t0 = time.perf_counter_ns()
         if not cb.run(loop, k0, k1):
@@ -163,7 +164,6 @@ class ManagerCore:
         stamp = k0 * self.period_ns
         self._awaiting_reference([j for j, c in zip(self.names, self.controllers)
                                   if c.reference(stamp) is None])
-        return None
 
     def flush_record(self) -> None:
         """Hand the steps recorded so far to the sink (also after a fault, at a signal)."""
