@@ -43,6 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     import importlib
 
     from fjr_manager.runner import spin_manager
+    from fjr_sim.manager_blocks import compiled_blocks
 
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
@@ -67,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
                        if m == 'fjr_manager.node')
         if recorder is not None and manager.mode == 'lockstep':
             manager.record_to(recorder.record_at_source())  # the loop's data into the bag
+            manager.use_compiled_blocks(compiled_blocks(manager))  # fjr/SimPlant, own laws
         stoppers = [n for n in nodes.values() if hasattr(n, 'stop_code')]
 
         def stopped() -> int | None:

@@ -83,6 +83,9 @@ class ManagerCore:
         self._last_report = self.wall0
         self.record: StepRecord | None = None
         self._sink: Callable[[LoopBlock], None] | None = None
+        self._compiled: Any = None  # fjr_sim.manager_blocks.CompiledBlocks (a floor above)
+        self.compiled_steps = 0
+        self._awaited = -1  # the step whose reference a compiled block awaits
 
     # -- hooks (the node's) -----------------------------------------------------------------
     def publish_clock(self, stamp_ns: int) -> None:
@@ -103,6 +106,10 @@ class ManagerCore:
     def refresh_live(self) -> None:
         """Once a slice: which live tools listen (lockstep with a record sink)."""
 
+    def listened_to(self) -> bool:
+        """Whether a live tool subscribes to a loop topic (then every step publishes)."""
+        return True
+
     # -- the loop's own record ----------------------------------------------------------------
     def record_to(self, sink: Callable[[LoopBlock], None]) -> None:
         """Lockstep: hand every step's data to ``sink`` a block at a time (the bag writer).
@@ -114,6 +121,63 @@ class ManagerCore:
             raise ValueError('the record at the source is for lockstep runs')
         self.record, self._sink = StepRecord(len(self.names)), sink
         self.refresh_live()
+
+    def use_compiled_blocks(self, blocks: Any) -> None:
+        """Lockstep: run blocks of steps in the compiled loop where the run allows it.
+
+        ``blocks``: a :class:`fjr_sim.manager_blocks.CompiledBlocks` for this manager
+        (``fjr run --composed`` makes it), or None: every step one by one.
+        """
+        self._compiled = blocks
+
+    def step_block(self) -> bool | None:
+        """Lockstep: a block of steps in the compiled loop; False when none can be run.
+
+        Only while a step could do nothing but the plain step (:mod:`fjr_sim.manager_blocks`);
+        the block ends where the reference received ends. None: the next step's reference
+        has not arrived (as :meth:`step` awaits it, without reading the sample yet).
+        """
+        cb, loop = self._compiled, self.loop
+        if (cb is None or cb.failed or not self.started or self.finished is not None
+                or self.holding is not None or self._sink is None or loop.sample is not None
+                or loop.estop.engaged or loop.held or loop.fault is not None
+                or loop._repeating or loop.hold_unanswered):
+            return False
+        pns, k0 = self.period_ns, self.k
+        last = (k0 - 1) * pns if k0 else None
+        if (loop.last_used != [last] * len(self.names) or loop.steps != k0
+                or self.listened_to()
+                or any(c.stop_code is not None or c._gains_pending for c in self.controllers)):
+            return False
+        k1 = cb.references(k0, self.n_steps + 1, pns)
+        if k1 == k0:
+            self._block_awaits(k0)
+            return None
+        self._awaited = -1
+        t0 = time.perf_counter_ns()
+        if not cb.run(loop, k0, k1):
+            return False
+        every = self.p.lockstep.clock_every_n
+        for k in range(-(-k0 // every) * every, k1, every):  # what the steps would publish
+            self.publish_clock(k * pns)
+        self.flush_record()
+        assert self._sink is not None
+        self._sink(cb.block(k0, k1, pns))
+        cb.account(loop, k0, k1, pns, time.perf_counter_ns() - t0)
+        self._answers = [a + k1 - k0 for a in self._answers]
+        self.compiled_steps += k1 - k0
+        self.k = k1 - 1
+        self._stepped()
+        return True
+
+    def _block_awaits(self, k0: int) -> None:
+        """No reference for step k0 yet: ``/clock`` of k0 once, and the reference timeout."""
+        if self._awaited != k0:
+            self._awaited, self._waiting_since = k0, time.monotonic()
+            self.publish_clock(k0 * self.period_ns)
+        stamp = k0 * self.period_ns
+        self._awaiting_reference([j for j, c in zip(self.names, self.controllers)
+                                  if c.reference(stamp) is None])
 
     def flush_record(self) -> None:
         """Hand the steps recorded so far to the sink (also after a fault, at a signal)."""
@@ -209,17 +273,22 @@ class ManagerCore:
             self._record_step(res, zero)
         self.publish_step(res, zero)
         if self.mode == 'lockstep':
-            self.k += 1
-            if self.n_steps and self.k > self.n_steps and loop.held:
-                self.finish(self._held_code(), 'run complete; ' + '; '.join(
-                    loop.held.values()), ERROR)
-            elif self.n_steps and self.k > self.n_steps:
-                self.finish(0, f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
-                            f'{time.monotonic() - self.wall0:.2f} s wall '
-                            f'({time.process_time() - self.cpu0:.2f} s CPU of the process)')
+            self._stepped()
         elif self.n_steps and self.k >= self.n_steps:
             self.finish_realtime()
         return True
+
+    def _stepped(self) -> None:
+        """Lockstep: step ``k`` done; the next, or the end of the run after the last."""
+        loop = self.loop
+        self.k += 1
+        if self.n_steps and self.k > self.n_steps and loop.held:
+            self.finish(self._held_code(), 'run complete; ' + '; '.join(
+                loop.held.values()), ERROR)
+        elif self.n_steps and self.k > self.n_steps:
+            self.finish(0, f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
+                        f'{time.monotonic() - self.wall0:.2f} s wall '
+                        f'({time.process_time() - self.cpu0:.2f} s CPU of the process)')
 
     def answer_index(self, j: int, stamp: int) -> int:
         """The controller-state index of joint j's answer to ``stamp`` (counts real time)."""
@@ -227,9 +296,11 @@ class ManagerCore:
         self._answers[j] += 1
         return index
 
-    def _awaiting_reference(self) -> bool:
+    def _awaiting_reference(self, missing: list[str] | None = None) -> bool:
+        """Lockstep: the step awaits ``missing`` joints' reference; its timeout (exit 4)."""
         if time.monotonic() - self._waiting_since > self.p.lockstep.reference_timeout_s:
-            missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
+            if missing is None:
+                missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
             self.finish(ExitCode.NO_COMMAND, f'no reference for {", ".join(missing)} at step '
                         f'{self.k} within lockstep.reference_timeout_s = '
                         f'{self.p.lockstep.reference_timeout_s} s (is the trajectory node '
@@ -343,6 +414,7 @@ class ManagerCore:
                                   'emergency_stop_reset_after_stamp_ns': self._estop_stamps[1],
                                   'sim_time_s': self.k * self.eps,
                                   'wall_time_s': time.monotonic() - self.wall0,
+                                  'compiled_steps': self.compiled_steps,
                                   **(stats or loop.stats.values())}
         self.publish_report(level, message, values)
 

@@ -100,8 +100,11 @@ def _slice(manager: ControllerManager) -> None:
     if manager.finished is not None or (not manager.started and not manager.ready()):
         return
     deadline = time.monotonic() + SLICE_S
-    while manager.finished is None and time.monotonic() < deadline and manager.step():
-        pass
+    # a block of steps in the compiled loop where the run allows it, else one step
+    while manager.finished is None and time.monotonic() < deadline:
+        ran = manager.step_block()
+        if ran is None or not (ran or manager.step()):
+            break  # a reference awaited
     manager.progress()
 
 
