@@ -45,6 +45,7 @@ Parameters (``<hardware><param name=...>`` strings): :data:`TOPIC_BRIDGE_SPECS`.
 from __future__ import annotations
 
 import os
+import threading
 import time
 from typing import Any
 
@@ -111,6 +112,13 @@ class TopicBridge(HardwareInterface):
         self._context: Context | None = None
         self._node: Node | None = None
         self._executor: Any = None
+        # Held by the thread that spins the private executor (read/write, or on_error and
+        # on_deactivate on the loop's thread); on_error from another thread -- the manager's
+        # I/O watchdog while read blocks -- must not spin it: it latches 0 V instead.
+        self._spin_lock = threading.Lock()
+        # Around a publication of the commands: the watchdog's 0 V and the loop's answer.
+        self._pub_lock = threading.Lock()
+        self._zero_latched = False
         self.p = TopicBridgeParams.from_values({})  # the defaults until on_init
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -144,6 +152,7 @@ class TopicBridge(HardwareInterface):
         self._first_stamp: int | None = None
         self._activated_at = time.monotonic()
         self._sent: list[bytes] = []  # the last commands' bytes (re-sent in lockstep)
+        self._zero_latched = False  # on_error/on_deactivate: 0 V until on_activate
         self.counters = {'samples_received': 0, 'samples_returned': 0, 'samples_skipped': 0,
                          'samples_ignored': 0, 'commands_sent': 0, 'commands_resent': 0}
 
@@ -174,13 +183,24 @@ class TopicBridge(HardwareInterface):
         """
         self._require_node()
         self._activated_at = time.monotonic()
+        self._zero_latched = False
 
     def on_deactivate(self) -> None:
-        """0 V on every motor: 0 V commands answering the newest unanswered sample."""
+        """0 V on every motor: 0 V commands answering the newest unanswered sample.
+
+        From then on until :meth:`on_activate`, 0 V is latched: ``write`` sends 0 V whatever
+        it is given, and in real time every new sample is answered with 0 V as it arrives.
+        """
         self._zero()
 
     def on_error(self) -> None:
-        """After a fault: 0 V commands, as :meth:`on_deactivate`."""
+        """After a fault: 0 V commands, latched, as :meth:`on_deactivate`.
+
+        Callable from any thread, also while ``read`` or ``write`` blocks in another (the
+        manager's I/O watchdog): then it does not spin the executor that thread spins; it
+        answers the newest unanswered sample with 0 V if there is one, and the latch answers
+        the next samples with 0 V the moment the blocked thread's executor takes them.
+        """
         self._zero()
 
     def on_cleanup(self) -> None:
@@ -238,7 +258,7 @@ class TopicBridge(HardwareInterface):
             raise HardwareError(f'{PLUGIN}: write: non-finite voltage {v.tolist()}')
         if self._returned is None:
             raise HardwareError(f'{PLUGIN}: write before any read: a command answers a sample')
-        self._publish(self._returned, v)
+        self._publish(self._returned, np.zeros(self.info.n) if self._zero_latched else v)
 
     @property
     def node(self) -> Node | None:
@@ -259,13 +279,22 @@ class TopicBridge(HardwareInterface):
         if self._node is None:
             raise HardwareError(f'{PLUGIN}: not configured (on_configure creates the node)')
 
-    def _publish(self, stamp: int, v: np.ndarray) -> None:
-        self._sent = [self._enc.command(joint, stamp, x)
-                      for joint, x in zip(self.info.joint_names, v.tolist())]
-        for pub, data in zip(self._pubs, self._sent):
-            pub.publish(data)
-        self._answered = stamp
-        self.counters['commands_sent'] += len(self._pubs)
+    def _publish(self, stamp: int, v: np.ndarray, only_unanswered: bool = False) -> bool:
+        """Publish the commands ``v`` answering ``stamp``; True if sent.
+
+        ``only_unanswered``: only if ``stamp`` is newer than the last answered one (the
+        0 V of :meth:`_zero`, which may race the loop's own answer).
+        """
+        with self._pub_lock:
+            if only_unanswered and self._answered is not None and stamp <= self._answered:
+                return False
+            self._sent = [self._enc.command(joint, stamp, x)
+                          for joint, x in zip(self.info.joint_names, v.tolist())]
+            for pub, data in zip(self._pubs, self._sent):
+                pub.publish(data)
+            self._answered = stamp
+            self.counters['commands_sent'] += len(self._pubs)
+        return True
 
     def _resend(self) -> None:
         """Lockstep: the driver re-sent the sample we answered; answer it again, the same."""
@@ -300,6 +329,10 @@ class TopicBridge(HardwareInterface):
 
     def _wait(self, ready: Any, deadline: tuple[float, str], what: str) -> _Sample:
         """Spin the private executor until ``ready(latest)``, a fault, or the deadline."""
+        with self._spin_lock:
+            return self._wait_locked(ready, deadline, what)
+
+    def _wait_locked(self, ready: Any, deadline: tuple[float, str], what: str) -> _Sample:
         until, limit = deadline
         # No drain first: an idle spin_once(0) costs ~0.1 ms, and the real-time reader keeps
         # only the newest sample (KEEP_LAST 1), which the next event's take returns.
@@ -380,6 +413,8 @@ class TopicBridge(HardwareInterface):
             self._fault = self._lockstep_stamp_fault(stamp)
         self.counters['samples_received'] += 1
         self._latest = _Sample(stamp, pos, vel, eff, time.monotonic())
+        if self._zero_latched and self.info.mode == 'realtime':
+            self._publish(stamp, np.zeros(self.info.n), only_unanswered=True)
 
     def _lockstep_stamp_fault(self, stamp: int) -> str:
         """Why a new lockstep sample stamp breaks the contract ('' if it does not)."""
@@ -407,26 +442,42 @@ class TopicBridge(HardwareInterface):
                                       f'{DIAGNOSTICS}: {st.message}')
 
     def _zero(self) -> bool:
-        """0 V commands answering the newest sample not answered yet; True if sent.
+        """0 V commands answering the newest sample not answered yet, latched; True if sent.
 
         A driver accepts only commands that answer a sample it published and are newer than
         the last one, so the 0 V must answer a sample: the newest unanswered one, waited for
         up to ``zero_wait_s`` in real time. In lockstep, only the current sample can be
-        answered. When none can, the driver's own command timeout applies 0 V.
+        answered. When none can, the driver's own command timeout applies 0 V; in real time
+        the latch answers the next samples with 0 V as they arrive. Called while another
+        thread spins the executor (a blocked ``read``), it answers only what has arrived.
         """
+        self._zero_latched = True
         if self._node is None or self._executor is None or not self._node.context.ok():
             return False
-        self._drain()
+        if not self._spin_lock.acquire(blocking=False):
+            return self._zero_newest()  # the spinning thread's callbacks answer what comes
+        try:
+            before = self._answered  # in real time the latch answers new samples itself
 
-        def unanswered(s: _Sample | None) -> bool:
-            return s is not None and (self._answered is None or s.stamp > self._answered)
+            def pending() -> bool:
+                return self._answered == before and self._unanswered() is None
+            self._drain()
+            if pending() and self.info.mode == 'realtime':
+                deadline = time.monotonic() + self.p.zero_wait_s
+                while pending() and time.monotonic() < deadline:
+                    self._executor.spin_once(
+                        timeout_sec=max(0.0, deadline - time.monotonic()))
+            return self._zero_newest() or self._answered != before
+        finally:
+            self._spin_lock.release()
 
-        if not unanswered(self._latest) and self.info.mode == 'realtime':
-            deadline = time.monotonic() + self.p.zero_wait_s
-            while not unanswered(self._latest) and time.monotonic() < deadline:
-                self._executor.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))
-        if not unanswered(self._latest):
-            return False
-        assert self._latest is not None
-        self._publish(self._latest.stamp, np.zeros(self.info.n))
-        return True
+    def _unanswered(self) -> _Sample | None:
+        """The newest sample if no command answered it yet."""
+        s = self._latest
+        return s if s is not None and (self._answered is None or s.stamp > self._answered) \
+            else None
+
+    def _zero_newest(self) -> bool:
+        s = self._unanswered()
+        return s is not None and self._publish(s.stamp, np.zeros(self.info.n),
+                                               only_unanswered=True)

@@ -243,20 +243,27 @@ def test_a_blocked_write_in_real_time_is_caught_by_the_deadline(tmp_path, ros_do
     assert any('has not returned within the deadline' in m for _, m, _ in reports)
 
 
+def _bridge_manager(tmp_path: Path, sample_timeout_s: float,
+                    **manager: object) -> list[subprocess.Popen]:
+    """Trajectory node and controller manager (fjr/TopicBridge, real time, 600 s) started."""
+    from bench.topic_bridge_bench import manager_params
+
+    pfile = manager_params(tmp_path, 'realtime', 600.0, **{
+        'hardware.params.realtime.sample_timeout_s': sample_timeout_s,
+        'realtime.priority': 0, 'realtime.pin_cpu': False, **manager})
+    return [subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
+                              str(pfile)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True)
+            for module in ('fjr_controller.trajectory_node', 'fjr_manager.node')]
+
+
 @pytest.mark.graph
 def test_a_topic_bridge_driver_that_ends_is_a_hardware_fault(tmp_path, ros_domain_id):
     """Real time: the example driver stops after 0.3 s; the manager names a silent driver."""
-    from bench.topic_bridge_bench import manager_params
     from conftest import stop_process
 
     driver_path = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
-    pfile = manager_params(tmp_path, 'realtime', 600.0, **{
-        'hardware.params.realtime.sample_timeout_s': 0.5,
-        'realtime.priority': 0, 'realtime.pin_cpu': False})
-    procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
-                               str(pfile)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              text=True)
-             for module in ('fjr_controller.trajectory_node', 'fjr_manager.node')]
+    procs = _bridge_manager(tmp_path, 0.5)
     try:
         driver = subprocess.run([sys.executable, str(driver_path), '--mode', 'realtime',
                                  '--duration', '0.3', '--wait-for', 'topic_bridge,trajectory'],
@@ -269,3 +276,38 @@ def test_a_topic_bridge_driver_that_ends_is_a_hardware_fault(tmp_path, ros_domai
     assert driver.returncode == 0, driver.stdout + driver.stderr
     assert code == 7, log
     assert 'hardware read failed' in log and '0 V on every motor' in log, log
+
+
+@pytest.mark.graph
+def test_a_silent_topic_bridge_driver_is_caught_by_the_watchdog_with_0_v(tmp_path,
+                                                                         ros_domain_id):
+    """Real time: the driver pauses (a blocked read), io_deadline 1 s: the watchdog's on_error
+    works (the ERROR on /diagnostics, no "on_error failed"), every command answering a sample
+    published after it is 0 V, and the late read ends the run (exit 7, deadline)."""
+    from conftest import stop_process, wait_for
+    from test_topic_bridge import FakeDriver, JOINTS
+
+    procs = _bridge_manager(tmp_path, WAIT_S, **{'fault_detection.io_deadline_s': 1.0})
+    drv = FakeDriver('realtime')
+
+    def watchdog_errors() -> list[tuple[int, str]]:
+        return [(t, m) for t, name, level, m in list(drv.statuses)
+                if name == 'controller_manager' and level == 2
+                and 'has not returned within the deadline' in m]
+    try:
+        wait_for(lambda: drv.complete >= 20, WAIT_S, 'the manager answering samples')
+        drv.paused.set()  # the driver falls silent: the manager's read blocks
+        wait_for(watchdog_errors, WAIT_S, "the watchdog's ERROR on /diagnostics")
+        drv.paused.clear()
+        code = procs[1].wait(WAIT_S)
+        t_error, message = watchdog_errors()[0]
+        with drv.lock:
+            after = {st: c for st, c in drv.commands.items() if st > t_error}
+    finally:
+        drv.close()
+        for p in procs:
+            stop_process(p)
+        log = procs[1].stdout.read()
+    assert 'on_error called from the watchdog' in message and 'failed' not in message, message
+    assert after and all(c == {j: 0.0 for j in JOINTS} for c in after.values()), after
+    assert code == 7 and 'beyond the deadline' in log, log

@@ -57,8 +57,8 @@ class FakeDriver:
 
     Lockstep: sample k (stamp ``first_stamp + k * period``) once every joint answered k - 1.
     Real time: a sample every period stamped with the system clock (off the grid), until
-    ``answers`` samples were answered by every joint (then it falls silent). Commands are
-    recorded by stamp.
+    ``answers`` samples were answered by every joint (then it falls silent), or while
+    ``paused`` is set (a driver blocked on its bus). Commands are recorded by stamp.
     """
 
     def __init__(self, mode: str, first_stamp: int = 0, answers: int = 10**9,
@@ -90,12 +90,21 @@ class FakeDriver:
             self.node.create_subscription(JointState, command_topic(j),
                                           lambda data, j=j: self._on_command(j, data),
                                           record, raw=True)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from fjr_msgs_py.contract import DIAGNOSTICS_QOS
+        self.statuses: list[tuple[int, str, int, str]] = []  # (arrival [ns], name, level, text)
+        self.node.create_subscription(
+            DiagnosticArray, '/diagnostics', lambda m: self.statuses.extend(
+                (time.time_ns(), st.name, int.from_bytes(st.level, 'little'), st.message)
+                for st in m.status), qos_profile(DIAGNOSTICS_QOS))
         self.rng = np.random.default_rng(1)
         self.sent_at = 0.0
         self.resent = 0
         self.lose = len(JOINTS) if lose_first else 0  # commands to drop, as if lost
         self.started = False
         self.stop = False
+        self.paused = threading.Event()
         self.node.create_timer(PERIOD_NS / 1e9 if mode == 'realtime' else 0.01, self._tick)
         self.executor = EventsExecutor(context=self.ctx)
         self.executor.add_node(self.node)
@@ -124,7 +133,8 @@ class FakeDriver:
                 self._publish()
             return
         if self.mode == 'realtime' and self.complete < self.answers:
-            self._publish()
+            if not self.paused.is_set():
+                self._publish()
         elif self.mode == 'lockstep' and time.monotonic() - self.sent_at > RESEND_S:
             with self.lock:
                 stamp, values = self.published[-1]
@@ -355,6 +365,63 @@ def test_driver_error_on_diagnostics_is_a_hardware_fault(bridges, driver_factory
     with pytest.raises(HardwareError, match="driver 'plant' reports ERROR.*over temperature"):
         while True:  # the fault is raised by the first read after it arrived
             hw.read(PERIOD_NS, PERIOD_NS)
+
+
+def test_on_error_from_the_watchdog_while_read_blocks_latches_0_V(bridges, driver_factory):
+    """The manager's I/O watchdog calls on_error from its thread while read waits for a
+    silent driver: no exception (the executor the loop spins is not spun again), and every
+    sample published after on_error returned is answered with 0 V, also what the loop writes.
+    """
+    from fjr_manager.watchdog import IoWatchdog
+
+    drv = driver_factory('realtime')
+    hw = bridges('realtime', **{'realtime.sample_timeout_s': str(WAIT_S)})
+    fired: list[int] = []
+    errors: list[BaseException] = []
+
+    def on_fired(call: str) -> None:
+        try:
+            hw.on_error()
+        except BaseException as exc:  # noqa: BLE001 - what the watchdog path must not do
+            errors.append(exc)
+        fired.append(time.time_ns())  # a sample stamped later was published after the latch
+
+    wd = IoWatchdog(200_000_000, on_fired)  # 0.2 s: the driver pauses until it fires
+    stop = threading.Event()
+    loop_errors: list[BaseException] = []
+
+    def loop() -> None:  # the manager's loop: read (watched), write
+        try:
+            while not stop.is_set():
+                wd.arm('read')
+                hw.read(time.time_ns(), PERIOD_NS)
+                wd.disarm()
+                hw.write(time.time_ns(), PERIOD_NS, np.ones(3))
+        except BaseException as exc:  # noqa: BLE001 - reported by the assertion below
+            loop_errors.append(exc)
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: drv.complete >= 20, WAIT_S, 'answered samples')
+        drv.paused.set()  # silent: the loop's read blocks
+        wait_for(lambda: fired, WAIT_S, 'the watchdog')
+        drv.paused.clear()
+
+        def zeros_after() -> list[int]:
+            with drv.lock:
+                return [st for st, c in drv.commands.items() if st > fired[0] and len(c) == 3]
+        wait_for(lambda: len(zeros_after()) >= 5, WAIT_S, 'answers after on_error')
+    finally:
+        stop.set()
+        wd.stop()
+        thread.join(WAIT_S)
+    assert errors == [] and loop_errors == []
+    with drv.lock:
+        after = {st: c for st, c in drv.commands.items() if st > fired[0]}
+        before = [c for st, c in drv.commands.items() if st < fired[0]]
+    assert all(c == {j: 0.0 for j in JOINTS} for c in after.values()), after
+    assert {j: 1.0 for j in JOINTS} in before
 
 
 # -- against examples/hardware_driver.py in its own process ----------------------------------
