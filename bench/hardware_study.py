@@ -11,9 +11,10 @@ real-time loop's gaps), with and without ``hw.gap_aware`` and ``hw.tde_filter_s`
 its lockstep run, into ``DIR/gaps.json``.
 
 ``python -m bench.hardware_study realtime DIR [--duration S]``: the same variants on the
-real-time node graphs (``fjr run sim1_hardware --realtime``, six processes, and
-``--composed``), one after the other, into ``DIR/realtime.json`` (wall-clock figures: they
-depend on the machine's load, stated with them).
+real-time node graphs (``fjr run sim1_hardware --realtime``, six processes, ``--composed``,
+and ``--composed --hardware fjr/TopicBridge``: fjr's plant node as the driver in a process
+of its own; ``--graphs`` picks), one after the other, into ``DIR/realtime.json`` (wall-clock
+figures: they depend on the machine's load, stated with them).
 
 ``python -m bench.hardware_study report DIR``: the Markdown tables (stdout) and the figures
 ``docs/img/hardware_{sensors,latency,stability}.png`` from what ``make hardware-study`` wrote
@@ -172,7 +173,8 @@ NO_THRESHOLDS: dict[str, object] = {f'thresholds.{k}.error': 0.0 for k in (
 
 
 def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six processes',
-                                                                     'composed')) -> None:
+                                                                     'composed'),
+             variants: tuple[str, ...] = ('as shipped', 'neither (last session)')) -> None:
     """The real-time graphs, each variant, into ``out/realtime.json`` (module docstring)."""
     import os
 
@@ -187,23 +189,28 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
     out.mkdir(parents=True, exist_ok=True)
     path = out / 'realtime.json'
     rows = json.loads(path.read_text()) if path.exists() else []
-    for name in ('as shipped', 'neither (last session)'):
+    for name in variants:
         with tempfile.TemporaryDirectory() as tmp:
             ref = _worst(simulate(load_scenario('sim1_hardware', VARIANTS[name]), Path(tmp),
                                   duration, bag=False).metrics)
         for graph in graphs:
-            composed = graph == 'composed'
+            composed = graph in ('composed', 'driver process')
+            manager = dict(NO_THRESHOLDS) if composed else None
+            if graph == 'driver process':  # fjr's plant node as the TopicBridge's driver
+                assert manager is not None
+                manager['hardware.plugin'] = 'fjr/TopicBridge'
             load = os.getloadavg()[0]
             with tempfile.TemporaryDirectory() as tmp:
                 try:
                     res = run_graph(load_scenario('sim1_hardware', VARIANTS[name]),
                                     Path(tmp) / 'run', duration, realtime=True,
                                     composed=composed, echo_plant=False,
-                                    manager_params=NO_THRESHOLDS if composed else None)
+                                    manager_params=manager)
                 except FjrError as exc:  # e.g. a node that gave up on a stalled machine
                     rows.append({'variant': name, 'graph': graph, 'duration_s': duration,
                                  'load_average_1min_at_start': _rnd(load, 2),
-                                 'error': str(exc).splitlines()[0][:300]})
+                                 'error': str(exc).splitlines()[0][:300],
+                                 'manager_error': _last_manager_error(Path(tmp) / 'run')})
                     path.write_text(json.dumps(rows, indent=2))
                     continue
                 run = read_run(res.bag)
@@ -221,6 +228,19 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
                     'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
                     'joints': _gap_figures(run)})
             path.write_text(json.dumps(rows, indent=2))
+
+
+def _last_manager_error(run_dir: Path) -> str:
+    """The controller manager's last ERROR on /diagnostics in the run's bag ('' if none)."""
+    from fjr_bag.bag_read import read_run
+
+    try:
+        diags = read_run(run_dir / 'bag').diagnostics
+    except Exception:  # noqa: BLE001 - a bag a failed run left unreadable: nothing to say
+        return ''
+    errors = [d['message'] for d in diags if d['name'] == 'controller_manager'
+              and d['level'] == 2]
+    return errors[-1][:400] if errors else ''
 
 
 def _gap_table(base: Path) -> str:
@@ -417,15 +437,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--workers', type=int, default=2)
     p.add_argument('--duration', type=float, default=10.0, help='realtime: seconds per run')
     p.add_argument('--laws', nargs='+', choices=list(LAWS), help='latency: only these laws')
-    p.add_argument('--graphs', nargs='+', choices=('six processes', 'composed'),
+    p.add_argument('--graphs', nargs='+',
+                   choices=('six processes', 'composed', 'driver process'),
                    default=('six processes', 'composed'), help='realtime: which graphs')
+    p.add_argument('--variants', nargs='+', choices=('as shipped', 'neither (last session)'),
+                   default=('as shipped', 'neither (last session)'),
+                   help='realtime: which settings')
     a = p.parse_args(argv)
     if a.what == 'latency':
         latency(a.dir, a.workers, a.laws)
     elif a.what == 'gaps':
         gaps(a.dir, a.workers)
     elif a.what == 'realtime':
-        realtime(a.dir, a.duration, tuple(a.graphs))
+        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants))
     else:
         print(report(a.dir))
     return 0

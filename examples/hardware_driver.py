@@ -16,7 +16,10 @@ publish sample k (stamped k * period_ns, and ``/clock``), wait until every joint
 stamp k, advance one period with those voltages, repeat; re-send a sample left unanswered.
 Real time: a steady timer every period; sample k is stamped t0 + k * period_ns on the system
 clock; a command takes effect when it arrives; 0 V after a command timeout. One executor:
-rclpy's EventsExecutor (the default SingleThreadedExecutor loses commands at 1 kHz).
+rclpy's EventsExecutor (the default SingleThreadedExecutor loses commands at 1 kHz). The
+commands are taken raw and decoded with ``struct`` (:func:`decode_command`): rclpy's
+deserialisation into a message costs several times more, and in real time the third command
+of an answer waits for the first two's callbacks.
 It reports on ``/diagnostics`` (status name = its node name) at the start, at the end and on a
 fault, and at the end prints one JSON line: samples published, commands received per joint,
 how many answered which stamp, t_0 and the reference's t_0, sample->command latency.
@@ -49,6 +52,7 @@ LINK_INERTIA = 0.05  # kg m^2 seen by each joint (toy)
 COMMAND_TIMEOUT_S = 20.0  # lockstep: give up (exit 4) when a sample stays unanswered
 RETRANSMIT_S = 0.25  # lockstep: re-send an unanswered sample after this
 REALTIME_COMMAND_TIMEOUT_NS = 50_000_000  # real time: 0 V on a motor without a fresh command
+NOT_STARTED_NS = (2**31 - 1) * NS + NS - 1  # /reference t_0 before the trajectory started
 
 
 def qos(reliable: bool, depth: int, latched: bool = False) -> QoSProfile:
@@ -68,6 +72,41 @@ def percentiles_ms(seconds: list[float]) -> dict[str, float]:
     return {'p50_ms': round(1e3 * s[len(s) // 2], 4),
             'p99_ms': round(1e3 * s[int(0.99 * (len(s) - 1))], 4),
             'max_ms': round(1e3 * s[-1], 4)}
+
+
+def decode_command(data: bytes) -> tuple[int, list[str], list[float]]:
+    """(stamp [ns], name, effort) of a ``sensor_msgs/JointState`` in little-endian CDR.
+
+    The layout (XCDR1, offsets aligned from byte 4): int32 sec, uint32 nanosec, string
+    frame_id, sequence<string> name, then position, velocity, effort as sequence<double>;
+    a string is uint32 length (with the NUL) and bytes, a sequence uint32 count and items.
+    Raises ValueError (not little-endian CDR) or struct.error (too short).
+    """
+    if len(data) < 4 or data[1] != 1:
+        raise ValueError('not little-endian CDR')
+    sec, nanosec = struct.unpack_from('<iI', data, 4)
+    off = 12
+
+    def count(align: int = 4) -> int:
+        nonlocal off
+        off += -(off - 4) % 4
+        (n,) = struct.unpack_from('<I', data, off)
+        off += 4
+        off += -(off - 4) % align if n else 0
+        return n
+
+    n = count()  # frame_id: its bytes skipped
+    off += n
+    names = []
+    for _ in range(count()):
+        n = count()
+        names.append(bytes(data[off:off + n - 1]).decode())
+        off += n
+    for _ in range(2):  # position, velocity: skipped
+        n = count(8)
+        off += 8 * n
+    n = count(8)
+    return sec * NS + nanosec, names, list(struct.unpack_from(f'<{n}d', data, off))
 
 
 class ToyArm:
@@ -117,9 +156,12 @@ class Driver(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', qos(True, 10))
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos(True, 100))
         for j in joints:
+            # Raw bytes, decoded by decode_command: rclpy's deserialisation into a Python
+            # message costs the answer's third command more than the bytes it reads.
             self.create_subscription(JointState, f'/{j}/voltage_command',
                                      lambda m, j=j: self.on_command(j, m),
-                                     qos(mode == 'lockstep', 10 if mode == 'lockstep' else 1))
+                                     qos(mode == 'lockstep', 10 if mode == 'lockstep' else 1),
+                                     raw=True)
         # Optional check of the start-up handshake: the reference's t_0 is our sample 0. Raw
         # bytes: deserialising a window of 500 points in Python takes milliseconds.
         self.ref_sub = self.create_subscription(JointTrajectory, '/reference',
@@ -173,33 +215,39 @@ class Driver(Node):
         self.published_at.setdefault(stamp, self.sent_at)
 
     def on_reference(self, data: bytes) -> None:
-        """Keep the t_0 of the first reference window (its header stamp), then unsubscribe.
+        """Keep the t_0 of the first started reference window (its header stamp).
 
         The stamp is the first field after the 4-byte CDR encapsulation (little endian).
+        Real time: the windows published before the first sample are stamped
+        NOT_STARTED_NS (they hold the first point); they are skipped.
         """
         if self.reference_t0 is None and len(data) >= 12 and data[1] == 1:
             sec, nanosec = struct.unpack_from('<iI', data, 4)
-            self.reference_t0 = sec * NS + nanosec
+            if sec * NS + nanosec != NOT_STARTED_NS:
+                self.reference_t0 = sec * NS + nanosec
 
-    def on_command(self, joint: str, msg: JointState) -> None:
+    def on_command(self, joint: str, data: bytes) -> None:
         """Check name, stamp and value; lockstep: advance once every joint answered k."""
-        stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
-        if list(msg.name) != [joint] or len(msg.effort) != 1 or not math.isfinite(
-                msg.effort[0]) or stamp <= self.last_cmd_ns[joint] or self.done \
+        now = time.monotonic()
+        try:
+            stamp, names, effort = decode_command(data)
+        except (ValueError, struct.error, UnicodeDecodeError):
+            return  # not a little-endian JointState
+        if names != [joint] or len(effort) != 1 or not math.isfinite(effort[0]) \
+                or stamp <= self.last_cmd_ns[joint] or self.done \
                 or stamp not in self.published_at:
             return  # only answers to our own samples, newer than the joint's last one
-        now = time.monotonic()
         self.last_cmd_ns[joint] = stamp
         self.received[joint] += 1
         i = self.joints.index(joint)
         self.answers.setdefault(stamp, set()).add(joint)
         if self.mode == 'realtime':
-            self.v[i] = float(msg.effort[0])  # applied the moment it arrives
+            self.v[i] = effort[0]  # applied the moment it arrives
             self.latency.append(now - self.published_at[stamp])
             return
         if stamp != self.k * self.period_ns:
             return
-        self.v[i] = float(msg.effort[0])
+        self.v[i] = effort[0]
         if len(self.answers[stamp]) == len(self.joints):
             self.round_trip.append(now - self.published_at[stamp])
             if self.k >= self.n_steps:

@@ -21,7 +21,7 @@ from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, motor_n
                                   RUN_INFO, command_topic, controller_state_topic)
 from fjr_msgs_py.convert import NS_PER_S, stamp_to_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.reference import decode_window, ReferenceTrack
+from fjr_msgs_py.reference import decode_window, ReferenceTrack, T0_NOT_STARTED_NS
 
 
 @dataclass
@@ -259,6 +259,9 @@ def _read(reader: Any, path: Path) -> Run:
     tau, cur = arr[:, 2, :n], arr[:, 2, n:]
     km = np.asarray(info.get('km_nm_per_a', [np.nan] * n), dtype=float)
     # The reference the controllers used: the windows sampled at each sample's stamp.
+    # (real time: the windows held at the first point before the first sample give way to
+    # the trajectory's t_0, whatever order they were recorded in)
+    windows = [w for w in windows if w.t0_ns != T0_NOT_STARTED_NS] or windows
     track = ReferenceTrack(names, keep=max(1, len(windows)))
     for win in windows:
         track.add(win)

@@ -36,7 +36,7 @@ from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFEREN
                                   command_topic, controller_state_topic, state_names)
 from fjr_msgs_py.convert import MAX_FUTURE_NS
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.reference import decode_window
+from fjr_msgs_py.reference import decode_window, T0_NOT_STARTED_NS
 
 #: Conflicting stamps listed per topic (the count goes on).
 MAX_LISTED_CONFLICTS = 20
@@ -165,7 +165,10 @@ class StreamFilter:
         their start; they are not held back (a window arrives once, ahead of its time).
         """
         win = decode_window(data)
-        if self.ref_t0 is not None and win.t0_ns != self.ref_t0:
+        # the real-time windows held at the first point (before the first sample) give way
+        # to the trajectory's t_0 once: not a second trajectory
+        if self.ref_t0 is not None and win.t0_ns != self.ref_t0 and \
+                self.ref_t0 != T0_NOT_STARTED_NS:
             self._suspect(topic)
             return []
         key = int(win.t0_ns + int(win.tfs_ns[0]))

@@ -8,7 +8,9 @@ j W … (j + 1) W (W = ``window_s`` / ε; real time: ``realtime.window_s`` / ε,
 messages, see docs/safety.md); windows 0 and 1 go out at the start, window j + 1
 as soon as the run enters window j. Lockstep: t_0 = 0 and the run's progress comes from
 ``/clock``. Real time: t_0 is the stamp of the first ``/joint_states`` sample, then the
-ROS clock tells the progress.
+ROS clock tells the progress; before it, windows 0 and 1 stamped
+:data:`~fjr_msgs_py.reference.T0_NOT_STARTED_NS` hold the first point, so the controllers
+answer the first sample with θd(0), θ̇d(0).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import (expected_from_params, ForeignPublisher, PublisherGuard,
                               watch)
 from fjr_msgs_py.params import node_help, ParamError
-from fjr_msgs_py.reference import encode_window, grid_window
+from fjr_msgs_py.reference import encode_window, grid_window, T0_NOT_STARTED_NS
 from fjr_ros.ros import diagnostic_array, qos_profile, report_foreign, stamp_ns_of_cdr
 from fjr_ros.ros_params import (declare_specs, ParameterStartupError, startup_mode,
                                     startup_policy)
@@ -95,6 +97,10 @@ class TrajectoryNode(Node):
             self._sub = self.create_subscription(Clock, CLOCK, self._on_clock,
                                                  qos_profile(REALTIME_READER_QOS), raw=True)
         else:
+            # Before the first sample: windows 0 and 1 held at the first point (t_0 not
+            # started), published before the subscription a driver waits for, so that the
+            # controllers answer the first sample too.
+            self._begin(T0_NOT_STARTED_NS)
             self._sub = self.create_subscription(JointState, JOINT_STATES, self._on_first,
                                                  qos_profile(FIRST_SAMPLE_QOS), raw=True)
         self.guard = PublisherGuard(self, expected_from_params(
@@ -113,6 +119,7 @@ class TrajectoryNode(Node):
 
     def _begin(self, t0: int) -> None:
         self.t0 = t0
+        self.next_window = 0
         self._publish_window()
         self._publish_window()
 
@@ -156,7 +163,7 @@ class TrajectoryNode(Node):
             self._bad(f'{JOINT_STATES} sample: stamp {stamp} ns not in (0, now + '
                       f'{MAX_FUTURE_NS} ns]')
             return
-        if self.t0 is not None:
+        if self.t0 != T0_NOT_STARTED_NS:
             return
         self.destroy_subscription(self._sub)
         self._sub = None
@@ -175,7 +182,7 @@ class TrajectoryNode(Node):
             self.get_clock().now().to_msg(), self.get_name(),
             DiagnosticStatus.ERROR if message != 'running' else level, message, 'fjr',
             {'windows_sent': self.next_window, 'rejected_messages': self.rejected,
-             't0_ns': -1 if self.t0 is None else self.t0}))
+             't0_ns': -1 if self.t0 in (None, T0_NOT_STARTED_NS) else self.t0}))
 
     def _clock_problem(self) -> str:
         """Lockstep: why the run will stall for want of ``/clock`` ('' if it will not).

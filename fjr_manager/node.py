@@ -122,6 +122,9 @@ class ControllerManager(ManagerCore, Node):
     def ready(self) -> bool:
         """Whether step 0 may go: every subscriber there (exit 5 after the startup timeout).
 
+        Real time: and every hosted controller holds a reference window (the trajectory
+        node's first point), for up to ``realtime.reference_wait_s``.
+
         With a record sink (:meth:`record_to`) the in-process recorder is one of the
         subscribers each loop topic needs.
         """
@@ -134,6 +137,10 @@ class ControllerManager(ManagerCore, Node):
                   if c.pub_cmd.get_subscription_count() < m]
         short += [c.pub_state.topic_name for c in self.controllers
                   if c.state_every and c.pub_state.get_subscription_count() < m]
+        if not short and self.mode == 'realtime' and any(
+                c.track.t0_ns is None for c in self.controllers) and \
+                time.monotonic() - self.wall0 < self.p.realtime.reference_wait_s:
+            return False  # the first sample is answered once every reference is there
         if not short:
             self.mark_started()
             return True

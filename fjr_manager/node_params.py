@@ -44,6 +44,11 @@ MANAGER_SPECS: list[ParamSpec] = [
               default=1, min=1, max=1_000_000),
     ParamSpec('realtime.command_timeout_s', 'double', 'real time: a motor whose controller '
               'has not answered for this long [s] gets 0 V', default=0.05, min=1e-6, max=1e3),
+    ParamSpec('realtime.reference_wait_s', 'double', 'real time: before the first period, '
+              "wait up to this long [s] for every controller's first reference window (the "
+              'trajectory node publishes its first point before the first sample), so that the '
+              'first sample is answered; then start anyway; 0 = do not wait',
+              default=10.0, min=0.0, max=1e3),
     ParamSpec('realtime.priority', 'int', 'real time: SCHED_FIFO priority of the loop thread '
               '(where the OS allows; logged either way); 0 = normal scheduling',
               default=50, min=0, max=99),

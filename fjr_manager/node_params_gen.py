@@ -35,6 +35,7 @@ class ManagerNodeParamsRealtime(ParamGroup):
     """The ``realtime.*`` parameters."""
 
     command_timeout_s: float = 0.05
+    reference_wait_s: float = 10.0
     priority: int = 50
     pin_cpu: bool = True
     other_threads_priority: int = 40

@@ -24,6 +24,12 @@ import numpy as np
 from fjr_msgs_py.errors import ContractError
 
 NS_PER_S = 1_000_000_000
+#: The t_0 of real-time windows published before the trajectory has started (before the
+#: first sample): the latest instant a ``builtin_interfaces/Time`` holds. Every sample is
+#: before it, so a track holding them gives the trajectory's first point (θd(0), θ̇d(0)) at
+#: any stamp: a controller answers the first sample with it. The windows stamped with the
+#: first sample's stamp replace them (another t_0 starts a new trajectory).
+T0_NOT_STARTED_NS = (2**31 - 1) * NS_PER_S + NS_PER_S - 1
 _ENCAPSULATION = b'\x00\x01\x00\x00'
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
@@ -166,14 +172,24 @@ class ReferenceTrack:
 
 def _hermite(tau: int, ta: int, tb: int, pa: np.ndarray, va: np.ndarray, pb: np.ndarray,
              vb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cubic Hermite of two points at ``tau`` [ns]: θd and θ̇d, shape of ``pa``.
+
+    Element by element in Python floats: the operations and their order are those of the
+    array expressions ``h00 * pa + h10 * h * va + h01 * pb + h11 * h * vb`` (and the slope's),
+    so the result is the same bit for bit (``test_hermite_is_the_array_formula_bit_for_bit``),
+    without numpy's cost per operation on these few-element arrays (a real-time sample, off
+    the grid, takes this path for every controller: 8.6 against 2–3 µs measured here).
+    """
     h = (tb - ta) / NS_PER_S
     s = (tau - ta) / (tb - ta)
     s2, s3 = s * s, s * s * s
     h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
     d00, d10, d01, d11 = 6 * s2 - 6 * s, 3 * s2 - 4 * s + 1, -6 * s2 + 6 * s, 3 * s2 - 2 * s
-    p = h00 * pa + h10 * h * va + h01 * pb + h11 * h * vb
-    v = (d00 * pa + d10 * h * va + d01 * pb + d11 * h * vb) / h
-    return p, v
+    p, v = [], []
+    for a, va_, b, vb_ in zip(pa.tolist(), va.tolist(), pb.tolist(), vb.tolist()):
+        p.append(h00 * a + h10 * h * va_ + h01 * b + h11 * h * vb_)
+        v.append((d00 * a + d10 * h * va_ + d01 * b + d11 * h * vb_) / h)
+    return np.array(p), np.array(v)
 
 
 # -- CDR -----------------------------------------------------------------------------------

@@ -13,6 +13,8 @@ from pathlib import Path
 import subprocess
 import sys
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import pytest
 
 from fjr_sim.scenario import load_scenario, write_params_file
@@ -69,3 +71,39 @@ def test_example_driver_drives_the_controllers(tmp_path, mode):
         assert all(0 < n <= summary['published'] for n in summary['received'].values()), \
             summary
     assert all(p.returncode == 0 for p in nodes), [p.returncode for p in nodes]
+
+
+def _example_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location('hardware_driver_example', DRIVER)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_text = st.text(st.characters(blacklist_categories=['Cs'], blacklist_characters='\x00'),
+                max_size=9)
+_floats = st.lists(st.floats(allow_nan=False), max_size=4)
+
+
+@settings(max_examples=150, deadline=None)
+@given(frame=_text, names=st.lists(_text, max_size=4), pos=_floats, vel=_floats, eff=_floats,
+       sec=st.integers(0, 2**31 - 1), nanosec=st.integers(0, 10**9 - 1))
+def test_the_example_reads_raw_commands_as_rclpy_serialises_them(frame, names, pos, vel, eff,
+                                                                  sec, nanosec):
+    """The example driver's raw command decoder against rclpy's own serialisation."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=names, position=pos, velocity=vel, effort=eff)
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    decode = _EXAMPLE.decode_command
+    assert decode(serialize_message(msg)) == (sec * 10**9 + nanosec, names, eff)
+    with pytest.raises(ValueError):
+        decode(b'\x01\x00\x00\x00' + bytes(8))  # big-endian CDR
+
+
+_EXAMPLE = _example_module()

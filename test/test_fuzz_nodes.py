@@ -34,7 +34,8 @@ from fjr_msgs_py.cdr import decode_joint_state, encode_clock, encode_joint_state
 from fjr_msgs_py.contract import motor_name, state_names, TRAJECTORY_TYPE
 from fjr_msgs_py.convert import MAX_FUTURE_NS, NS_PER_S
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.reference import decode_window, encode_window, grid_window, ReferenceTrack
+from fjr_msgs_py.reference import (decode_window, encode_window, grid_window, ReferenceTrack,
+                                   T0_NOT_STARTED_NS)
 
 JOINTS = ['joint1', 'joint2', 'joint3']
 JOINT = 'joint2'  # the fuzzed controller's joint
@@ -572,17 +573,19 @@ def test_trajectory_realtime_starts_at_the_first_sample(context, params_file, da
     with intercept() as sent:
         node = make_trajectory(context, params_file, 'realtime')
         try:
-            assert sent_by(sent, node.pub) == []  # nothing before the first sample
+            # before the first sample: windows 0 and 1 holding the first point
+            held = [expected_window(node, j, T0_NOT_STARTED_NS) for j in (0, 1)]
+            assert sent_by(sent, node.pub) == held
             garbage = data.draw(st.lists(bad_first_sample(), max_size=6))
             for g in garbage:
                 node._on_first(g)
-            assert node.rejected == len(garbage) and node.t0 is None
-            assert sent_by(sent, node.pub) == []
+            assert node.rejected == len(garbage) and node.t0 == T0_NOT_STARTED_NS
+            assert sent_by(sent, node.pub) == held
             first = sample_bytes(t0, *(np.zeros(len(NAMES)),) * 3)
             node._on_first(first)
             assert node.t0 == t0
             windows = sent_by(sent, node.pub)
-            assert windows == [expected_window(node, j, t0) for j in (0, 1)]
+            assert windows == held + [expected_window(node, j, t0) for j in (0, 1)]
             node._on_first(sample_bytes(t0 + STEP_NS, *(np.zeros(len(NAMES)),) * 3))
             assert node.t0 == t0 and sent_by(sent, node.pub) == windows  # t0 is kept
             assert node.rejected == len(garbage)
@@ -669,13 +672,15 @@ def test_trajectory_clock_bound_is_max_windows_ahead(context, params_file):
 ], ids=['not_a_joint_state', 'far_future', 'no_motors', 'joint_missing', 'zero_stamp'])
 def test_trajectory_realtime_rejects_bad_first_sample(context, params_file, first):
     """Regression: the first sample must be a /joint_states JointState with every joint and
-    its motor, stamped in (0, now + MAX_FUTURE_NS]; else it is counted and t0 stays unset."""
+    its motor, stamped in (0, now + MAX_FUTURE_NS]; else it is counted and t0 stays not
+    started (only the windows holding the first point went out)."""
     with intercept() as sent:
         node = make_trajectory(context, params_file, 'realtime')
         try:
             node._on_first(first)
-            assert node.t0 is None and node.rejected == 1
-            assert sent_by(sent, node.pub) == []
+            assert node.t0 == T0_NOT_STARTED_NS and node.rejected == 1
+            assert sent_by(sent, node.pub) == [expected_window(node, j, T0_NOT_STARTED_NS)
+                                               for j in (0, 1)]
         finally:
             node.destroy_node()
 

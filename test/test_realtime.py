@@ -218,3 +218,20 @@ def test_a_realtime_run_beyond_an_error_threshold_ends_non_zero(tmp_path, ros_do
                   manager_params={**NO_THRESHOLDS, 'thresholds.latency_p99_ms.error': 1e-6})
     assert 'controller_manager exited with code 8' in str(err.value)
     assert 'statistics beyond the error thresholds: latency.p99_ms' in str(err.value)
+
+
+def test_realtime_manager_answers_its_first_sample(tmp_path, ros_domain_id):
+    """Real time: the trajectory's first point is there before the first sample (windows
+    stamped T0_NOT_STARTED_NS), so every controller answers the manager's first sample; the
+    bag's reference is the started trajectory's (t_0 = the first sample)."""
+    from fjr_msgs_py.reference import T0_NOT_STARTED_NS
+
+    res = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=0.3, realtime=True,
+                    composed=True, domain_id=ros_domain_id, echo_plant=False,
+                    manager_params=NO_THRESHOLDS)
+    assert all(code == 0 for code in res.returncodes.values()), res.returncodes
+    run = read_run(res.bag)
+    assert run.controller_state['t'][0] == run.t[0]  # the 1st answered sample is the 1st
+    assert run.t_ref[0] == run.t[0] and np.all(np.isfinite(run.theta_d))
+    t0s = {d['values'].get('t0_ns') for d in run.diagnostics if d['name'] == 'trajectory'}
+    assert str(T0_NOT_STARTED_NS) not in t0s, t0s  # reported as -1 before the start

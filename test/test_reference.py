@@ -246,6 +246,27 @@ def _hermite_model(pa: np.ndarray, va: np.ndarray, pb: np.ndarray, vb: np.ndarra
     return pa + va * s + c2 * s**2 + c3 * s**3, va + 2 * c2 * s + 3 * c3 * s**2
 
 
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 7), ta=st.integers(0, 10**12),
+       dt=st.integers(1, 10**8), frac=st.floats(0, 1))
+def test_hermite_is_the_array_formula_bit_for_bit(seed: int, n: int, ta: int, dt: int,
+                                                  frac: float) -> None:
+    """The element-wise interpolation equals the array expressions it replaced, bit for bit."""
+    from fjr_msgs_py.reference import _hermite
+
+    pa, va, pb, vb = np.random.default_rng(seed).normal(size=(4, n)) * [[1], [10], [1], [10]]
+    tb, tau = ta + dt, ta + round(frac * dt)
+    h = (tb - ta) / NS_PER_S
+    s = (tau - ta) / (tb - ta)
+    s2, s3 = s * s, s * s * s
+    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
+    d00, d10, d01, d11 = 6 * s2 - 6 * s, 3 * s2 - 4 * s + 1, -6 * s2 + 6 * s, 3 * s2 - 2 * s
+    p = h00 * pa + h10 * h * va + h01 * pb + h11 * h * vb
+    v = (d00 * pa + d10 * h * va + d01 * pb + d11 * h * vb) / h
+    got = _hermite(tau, ta, tb, pa, va, pb, vb)
+    assert _bits(got[0]) == _bits(p) and _bits(got[1]) == _bits(v)
+
+
 TRACK_JOINTS = ['a', 'b', 'c']
 WANTED = ['c', 'a']  # a subset, in another order
 
