@@ -207,7 +207,15 @@ class ManagerCore:
         return self.ros0_ns + time.monotonic_ns() - self.mono0_ns
 
     def start_when_ready(self, short: Sequence[str]) -> bool:
-        """Step 0 goes when no topic is ``short`` of subscribers; exit 5 after the timeout."""
+        """Step 0 goes when no topic is ``short`` of subscribers; exit 5 after the timeout.
+
+        Real time: it also waits (at most ``realtime.reference_wait_s``) until every hosted
+        controller holds a reference window, so the first sample is answered.
+        """
+        if not short and self.mode == 'realtime' and any(
+                c.track.t0_ns is None for c in self.controllers) and \
+                time.monotonic() - self.wall0 < self.p.realtime.reference_wait_s:
+            return False
         if not short:
             self.mark_started()
             return True

@@ -90,6 +90,9 @@ class ControllerManager(ManagerCore, Node):
     def ready(self) -> bool:
         """Whether step 0 may go: every subscriber there (exit 5 after the startup timeout).
 
+        Real time: and every hosted controller holds a reference window (the trajectory
+        node's first point), for up to ``realtime.reference_wait_s``.
+
         With a record sink (:meth:`record_to`) the in-process recorder is one of the
         subscribers each loop topic needs.
         """
