@@ -16,7 +16,8 @@ Opt-in hardware settings (:class:`VoltageLawParams`, docs/hardware_law.md; each 
 all off is the paper's law operation for operation): a joint observer replaces th, dth by
 estimates from the measured joint and rotor angles (:func:`observer_step`); a low-pass filter
 replaces thmd and its difference by its output and exact derivative (:func:`md_filter_step`);
-a known latency makes v_{k-1} the mean voltage the motor received (:func:`received_voltage`);
+a known latency makes v_{k-1} the mean voltage the motor received (:func:`received_voltage`),
+and a measured one (``received_voltage``) the voltage the loop reports for each step;
 gap-aware stepping runs the observer and the filter through samples the law missed
 (:func:`gap_substeps`); a low-pass filters the time-delay estimate v_{k-1} - kb_hat dthm_k.
 
@@ -103,6 +104,14 @@ class VoltageLawParams:
         (exact for the interval dt: α = e^(−dt/τd)); the law is then U = that filtered
         estimate + k̂b (θ̇md + β (θmd − θm)). 0 (default): unfiltered, the paper's
         U = v_{k−1} + k̂b (θ̇md − θ̇m + β (θmd − θm)).
+    received_voltage : str
+        ``'held'`` or ``'mean'``: when the loop reports what the motor received
+        (``v_received`` of :meth:`KernelLaw.step`, from the hardware's
+        :class:`~fjr_hardware.interface.AppliedVoltage` by
+        :class:`~fjr_controller.received.ReceivedVoltage`: the voltage in force at the
+        sample, or the mean over the interval), the law's v_{k−1} term is that report; a
+        step without one uses ``latency`` (0: v_{k−1}). ``'off'`` (default): no report is
+        used.
     """
 
     kp: float
@@ -121,13 +130,18 @@ class VoltageLawParams:
     gap_aware: bool = ControllerNodeParamsHw.gap_aware
     period: float = ControllerNodeParams.control_period_s
     tde_filter_tau: float = ControllerNodeParamsHw.tde_filter_s
+    received_voltage: str = ControllerNodeParamsHw.received_voltage
 
     def __post_init__(self) -> None:
         if not isinstance(self.gap_aware, bool):
             raise ControllerParameterError(
                 f'gap_aware: expected true or false, got {self.gap_aware!r}')
+        if self.received_voltage not in RECEIVED_MODES:
+            raise ControllerParameterError(
+                f"received_voltage: must be one of {', '.join(RECEIVED_MODES)}, got "
+                f'{self.received_voltage!r}')
         for name in GAIN_FIELDS:
-            if name != 'gap_aware':
+            if name not in ('gap_aware', 'received_voltage'):
                 object.__setattr__(self, name, finite_number(name, getattr(self, name)))
         for name in ('kp', 'beta', 'kb_hat', 'u_max', 'period'):
             if getattr(self, name) <= 0.0:
@@ -151,7 +165,9 @@ class VoltageLawParams:
 
     def packed(self) -> np.ndarray:
         """The gains as a float64 row in :data:`GAIN_FIELDS` order (for the kernels)."""
-        return np.array([float(getattr(self, f)) for f in GAIN_FIELDS], dtype=np.float64)
+        return np.array([float(RECEIVED_MODES.index(self.received_voltage))
+                         if f == 'received_voltage' else float(getattr(self, f))
+                         for f in GAIN_FIELDS], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -188,19 +204,26 @@ class LawOutput:
     integral: float
 
 
+#: ``received_voltage`` settings, packed as their index (0: off).
+RECEIVED_MODES = ('off', 'held', 'mean')
 #: Columns of a packed gain row (:meth:`VoltageLawParams.packed`).
 GAIN_FIELDS = ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat', 'observer_bandwidth',
                'spring_rate', 'gear_ratio', 'md_filter_tau', 'md_filter_order', 'latency',
-               'gap_aware', 'period', 'tde_filter_tau')
+               'gap_aware', 'period', 'tde_filter_tau', 'received_voltage')
 #: Entries of the law's state vector: v_{k-1} [V], S_{k-1} [rad s], θmd_{k-1} [rad], 1.0
 #: once θmd_{k-1} exists (after the first step), else 0.0; then the hardware settings'
 #: state: the tracker's θ̂ [rad] and θ̂̇ [rad/s], the θmd filter's output [rad] and its
 #: derivative [rad/s], v_{k-2} and v_{k-3} [V], the previous interval dt_{k-1} [s], the
 #: observer's acceleration b̂ [rad/s²], the measured rotor and joint angles θm_{k-1},
-#: θ_{k-1} of the previous sample [rad] and the filtered time-delay estimate [V].
+#: θ_{k-1} of the previous sample [rad] and the filtered time-delay estimate [V]; then the
+#: loop's report for this step (:meth:`KernelLaw.step`'s ``v_received``): the mean voltage
+#: [V] the motor received over the interval, and 1.0 when there is one, else 0.0.
 STATE_FIELDS = ('v_prev', 'integral', 'theta_md_prev', 'has_prev', 'theta_hat',
                 'theta_hat_dot', 'md_filtered', 'md_filtered_dot', 'v_prev2', 'v_prev3',
-                'dt_prev', 'accel_bias', 'theta_m_prev', 'theta_prev', 'tde_filtered')
+                'dt_prev', 'accel_bias', 'theta_m_prev', 'theta_prev', 'tde_filtered',
+                'v_received', 'has_received')
+#: Index of ``v_received`` in the state (``has_received`` follows).
+RECEIVED = STATE_FIELDS.index('v_received')
 #: Entries of the output vector of :func:`law_step_kernel`, as the :class:`LawOutput` fields.
 OUTPUT_FIELDS = ('v', 'u_unclipped', 'saturated', 'vd_hat', 'theta_md', 'theta_md_dot',
                  'error', 'integral')
@@ -312,7 +335,8 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
 
     With the hardware settings of ``g`` (each 0: off) the step differs in four places
     only: θ, θ̇ are the joint observer's estimates; θmd and θ̇md are the low-pass filter's
-    output and derivative; v_{k−1} is the voltage the motor received (:func:`received_voltage`);
+    output and derivative; v_{k−1} is the voltage the motor received (``received_voltage``
+    and a report in ``s``: the reported voltage; else :func:`received_voltage`);
     the time-delay estimate v_{k−1} − k̂b θ̇m_k is low-pass filtered (``tde_filter_tau``).
     With all four off the arithmetic is the paper's, operation for operation.
 
@@ -325,9 +349,9 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
 
     Parameters
     ----------
-    g : ndarray, shape (16,)
+    g : ndarray, shape (17,)
         Gains in :data:`GAIN_FIELDS` order.
-    s : ndarray, shape (15,)
+    s : ndarray, shape (17,)
         State in :data:`STATE_FIELDS` order; updated only when the step is finite.
     theta_d, theta_d_dot, theta, theta_dot, theta_m, theta_m_dot, i_a, dt : float
         As :meth:`VoltageLaw.step`.
@@ -369,7 +393,9 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
     elif not first:
         md_dot = (theta_md - s[2]) / dt
     v_prev = s[0]
-    if delay > 0.0:
+    if g[16] != 0.0 and s[16] != 0.0:  # what the motor received, as the loop reports it
+        v_prev = s[15]
+    elif delay > 0.0:
         v_prev = received_voltage(s[0], s[8], s[9], delay, dt, s[10])
     tde = 0.0
     if g[15] > 0.0:  # the time-delay estimate, low-pass filtered (exact for a held input)
@@ -441,7 +467,8 @@ class KernelLaw:
         self._state[:] = 0.0
 
     def step(self, *, theta_d: float, theta_d_dot: float, theta: float, theta_dot: float,
-             theta_m: float, theta_m_dot: float, i_a: float, dt: float) -> LawOutput:
+             theta_m: float, theta_m_dot: float, i_a: float, dt: float,
+             v_received: float | None = None) -> LawOutput:
         """Compute v_k from the measurements at t_k (keyword arguments only).
 
         Parameters
@@ -457,6 +484,11 @@ class KernelLaw:
         dt : float
             Time since the previous sample [s]: the nominal period ε in lockstep, the
             measured interval in free-running mode. Must be > 0.
+        v_received : float or None
+            What the motor received [V] (the voltage in force at the sample, or the mean
+            over the interval), when the loop knows it
+            (:class:`fjr_controller.received.ReceivedVoltage`); used by a law with
+            ``received_voltage`` on only.
 
         Returns
         -------
@@ -471,6 +503,10 @@ class KernelLaw:
         if not dt > 0.0:
             raise ControllerParameterError(f'dt: must be > 0, got {dt}')
         o = self._out
+        if v_received is None:
+            self._state[RECEIVED + 1] = 0.0
+        else:
+            self._state[RECEIVED], self._state[RECEIVED + 1] = v_received, 1.0
         if not self.kernel(self._gains, self._state, theta_d, theta_d_dot, theta, theta_dot,
                            theta_m, theta_m_dot, i_a, dt, o):
             raise NonFiniteOutputError(self.failure(o))

@@ -34,6 +34,7 @@ from fjr_controller.params import (CASCADE_PARAMETER_FIELDS, cascade_params_from
                                    LAW_PARAMETER_FIELDS, law_params_from_ros, make_law)
 from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_controller.run import ControllerRun
+from fjr_controller.received import ReceivedVoltage
 from fjr_controller.stepping import LockstepStepper, RealtimeStepper
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
@@ -105,6 +106,7 @@ class VoltageController(ControllerRun, Node):
         self.contract_problem = ''
         self.steps = 0
         self.saturated_steps = 0
+        self.received = ReceivedVoltage()
         self._gains_pending = False
         self.gains_changed_at = -1
         self.stepper = None

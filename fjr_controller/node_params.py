@@ -55,6 +55,14 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               'the time-delay estimate v_{k-1} − k̂b θ̇m of the law (a disturbance observer\'s '
               'Q-filter): the law is U = that estimate + k̂b (θ̇md + β (θmd − θm)); 0 = the '
               'paper\'s unfiltered estimate', default=0.0, min=0.0, max=10.0, read_only=False),
+    ParamSpec('hw.received_voltage', 'string', 'hardware: v_{k-1} in the law from the '
+              'hardware\'s record of what the motor received (docs/hardware_law.md): held = '
+              'the voltage in force at the sample (v_{k-1} itself unless that command is '
+              'late past the sample: no correction piles up on commands the motor never got); '
+              'mean = the mean over the last interval (exact for any delay, but it puts the '
+              'delay inside the law\'s sum); off = v_{k-1} (the paper). Without a record: '
+              'hw.latency_s', default='off', choices=('off', 'held', 'mean'),
+              read_only=False),
     ParamSpec('mode', 'string', 'lockstep (simulated time, one answer per plant step) or '
               'realtime (free running, ε measured from stamps)', default='lockstep'),
     ParamSpec('controller', 'string', 'the law: voltage (the paper\'s), cascade (position PID '

@@ -36,7 +36,8 @@ def law_fields(p: ControllerNodeParams) -> dict[str, Any]:
             'spring_rate': hw.observer_spring_rate_per_s2, 'gear_ratio': hw.observer_gear_ratio,
             'md_filter_tau': hw.md_filter_s, 'md_filter_order': hw.md_filter_order,
             'latency': hw.latency_s, 'gap_aware': hw.gap_aware,
-            'tde_filter_tau': hw.tde_filter_s, 'period': p.control_period_s}
+            'tde_filter_tau': hw.tde_filter_s, 'received_voltage': hw.received_voltage,
+            'period': p.control_period_s}
 
 
 def cascade_fields(p: ControllerNodeParams) -> dict[str, Any]:

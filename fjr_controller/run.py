@@ -16,6 +16,7 @@ from typing import Any, Callable, Mapping, Protocol
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 from fjr_controller.law import LawOutput
 from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_controller.received import ReceivedVoltage, step_law
 from fjr_hardware.interface import JointInputs
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, REFERENCE, WARN
@@ -67,6 +68,8 @@ class ControllerRun:
         Stamp [ns] of the first sample answered with the newest live gains (-1: none).
     stop_code : int or None
         Exit code once the node stopped by itself (a foreign publisher), else None.
+    received : ReceivedVoltage
+        The mean voltage the motor received per step, when the hardware reports it.
     """
 
     joint: str
@@ -85,6 +88,7 @@ class ControllerRun:
     contract_problem: str
     gains_changed_at: int
     stop_code: int | None
+    received: ReceivedVoltage
     _gains_pending: bool
     p: ControllerNodeParams
     _law_fields: Mapping[str, str]
@@ -196,10 +200,7 @@ class ControllerRun:
         NonFiniteOutputError
             When the result would be non-finite (the law keeps its state).
         """
-        out = self.law.step(theta_d=reference[0], theta_d_dot=reference[1],
-                            theta=inputs.theta, theta_dot=inputs.theta_dot,
-                            theta_m=inputs.theta_m, theta_m_dot=inputs.theta_m_dot,
-                            i_a=inputs.current, dt=dt)
+        out = step_law(self.law, self.received, inputs, reference, dt)
         self.last_output = out
         self.steps += 1
         self.contract_problem = ''

@@ -95,6 +95,30 @@ class HardwareInfo:
 
 
 @dataclass(frozen=True)
+class AppliedVoltage:
+    """What a hardware knows of the voltage its motors actually received, at a sample.
+
+    Optional (:attr:`JointSample.applied`): a hardware that knows when each command took
+    effect fills it; a law with ``hw.received_voltage`` then uses the voltage each
+    motor received (:class:`fjr_controller.received.ReceivedVoltage`)
+    instead of assuming its last command acted over the whole interval. Arrays of shape (n,).
+
+    Attributes
+    ----------
+    volt_seconds : ndarray
+        ∫ v dt [V s] of the voltage each motor received, from the hardware's start.
+    volts : ndarray
+        The voltage [V] in force at the sample's instant.
+    since_ns : ndarray of int64
+        When it took effect [ns], on the sample stamps' clock.
+    """
+
+    volt_seconds: np.ndarray
+    volts: np.ndarray
+    since_ns: np.ndarray
+
+
+@dataclass(frozen=True)
 class JointSample:
     """The measurements of one instant, every array of shape (n,) in joint order.
 
@@ -110,6 +134,8 @@ class JointSample:
         Armature current Ia [A].
     joint_torque : ndarray
         Transmitted joint torque [N m]; zeros where the hardware has no torque sensor.
+    applied : AppliedVoltage or None
+        The voltage the motors actually received (optional; None: not known).
     """
 
     stamp_ns: int
@@ -119,6 +145,7 @@ class JointSample:
     theta_m_dot: np.ndarray
     current: np.ndarray
     joint_torque: np.ndarray
+    applied: AppliedVoltage | None = None
 
     def is_finite(self) -> bool:
         """True when every measurement is finite."""
@@ -137,6 +164,9 @@ class JointInputs:
         The sample's instant t_k [ns].
     theta, theta_dot, theta_m, theta_m_dot, current : float
         θ [rad], θ̇ [rad/s], θm [rad], θ̇m [rad/s], Ia [A].
+    applied : (float, float, int) or None
+        This joint's :class:`AppliedVoltage`: (∫ v dt [V s], volts in force [V], since [ns]);
+        None when the hardware does not know it.
     """
 
     stamp: int
@@ -145,13 +175,17 @@ class JointInputs:
     theta_m: float
     theta_m_dot: float
     current: float
+    applied: tuple[float, float, int] | None = None
 
     @classmethod
     def of(cls, sample: JointSample, i: int) -> JointInputs:
         """Joint ``i`` of ``sample`` (Python floats, as the controller nodes read messages)."""
+        a = sample.applied
         return cls(sample.stamp_ns, float(sample.theta[i]), float(sample.theta_dot[i]),
                    float(sample.theta_m[i]), float(sample.theta_m_dot[i]),
-                   float(sample.current[i]))
+                   float(sample.current[i]),
+                   None if a is None else (float(a.volt_seconds[i]), float(a.volts[i]),
+                                           int(a.since_ns[i])))
 
 
 def param_value(value: Any) -> Any:

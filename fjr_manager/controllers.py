@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from fjr_controller.received import ReceivedVoltage, step_law
 from fjr_hardware.interface import JointInputs
 from fjr_msgs_py.reference import ReferenceTrack
 
@@ -47,6 +48,7 @@ class LawController:
         self._reference = reference
         self.j = j
         self.last: Any = None
+        self.received = ReceivedVoltage()
 
     def reference(self, stamp_ns: int) -> tuple[float, float] | None:
         """The shared track's reference of this joint."""
@@ -54,9 +56,10 @@ class LawController:
 
     def update(self, inputs: JointInputs, reference: tuple[float, float],
                dt: float) -> float | None:
-        """One law step; the voltage [V] (raises ``NonFiniteOutputError`` as the law does)."""
-        self.last = self.law.step(theta_d=reference[0], theta_d_dot=reference[1],
-                                  theta=inputs.theta, theta_dot=inputs.theta_dot,
-                                  theta_m=inputs.theta_m, theta_m_dot=inputs.theta_m_dot,
-                                  i_a=inputs.current, dt=dt)
+        """One law step; the voltage [V] (raises ``NonFiniteOutputError`` as the law does).
+
+        With the hardware's record of what the motor received (``inputs.applied``), the law
+        also gets the mean voltage over the interval (``v_received``).
+        """
+        self.last = step_law(self.law, self.received, inputs, reference, dt)
         return self.last.v

@@ -38,7 +38,7 @@ from fjr_plant.errors import PlantError
 from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.params import GEOMETRY_PARAMETER_NAMES, PlantParams
-from fjr_plant.realtime import integrate_events, TICK_TOLERANCE
+from fjr_plant.realtime import AppliedRecord, integrate_events, TICK_TOLERANCE
 
 #: The plant parameters a SimPlant takes (the model's, not the plant node's loop settings).
 _N = PlantNodeParams.names()
@@ -112,6 +112,8 @@ class SimPlant(HardwareInterface):
         self._t0: int | None = None
         self._events: list[tuple[float, int, float]] = []  # (s since t0, joint, volts)
         self._stamp = 0
+        # real time: what the motors received (JointSample.applied; lockstep: v_{k-1} exactly)
+        self._applied = AppliedRecord(info.n) if info.mode == 'realtime' else None
 
     def on_activate(self) -> None:
         """Start from the model's initial state (t = 0, 0 V)."""
@@ -119,6 +121,8 @@ class SimPlant(HardwareInterface):
         self._written = False
         self._t0 = None
         self._events.clear()
+        if self._applied is not None:
+            self._applied = AppliedRecord(self.info.n)
         if self.info.mode == 'realtime':
             # the kernels of a period with a switch loaded now, not in the loop's second
             # period (3-15 ms there): one such period on a shallow copy (advance rebinds,
@@ -136,13 +140,16 @@ class SimPlant(HardwareInterface):
         """0 V on every motor from now on (pending writes dropped)."""
         self._events.clear()
         self._v = np.zeros(self.info.n)
+        if self._applied is not None:
+            self._applied.set(self._v, self.core.k * self.core.eps)
 
     on_error = on_deactivate
 
     def _sample(self, stamp: int) -> JointSample:
         s = self.core.sample()
+        applied = None if self._applied is None else self._applied.snapshot(self._t0 or 0)
         return JointSample(stamp, s.theta, s.theta_dot, s.theta_m, s.theta_m_dot, s.current,
-                           s.joint_torque)
+                           s.joint_torque, applied)
 
     def read(self, time_ns: int, period_ns: int) -> JointSample:
         """The sample of ``time_ns`` (module docstring); raises ``PlantDivergedError``."""
@@ -162,7 +169,8 @@ class SimPlant(HardwareInterface):
         # the sensors sample every period, read or not (a drive differentiates its encoder at
         # its own rate): a late read sees one period's difference, as offline
         self._v = integrate_events(self.core, self._v, self._events, k_due,
-                                   after_period=lambda _p: self.core.measured())
+                                   after_period=lambda _p: self.core.measured(),
+                                   applied=self._applied)
         return self._sample(self._t0 + self.core.k * self.period_ns)
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
@@ -173,6 +181,8 @@ class SimPlant(HardwareInterface):
                                 'finite values')
         if self.info.mode == 'lockstep' or self._t0 is None:
             self._v = v.copy()
+            if self._applied is not None:
+                self._applied.set(v, 0.0)
             return
         at = max(0.0, (time_ns - self._t0) / 1e9, self._events[-1][0] if self._events else 0.0)
         self._events.extend((at, j, float(v[j])) for j in range(self.info.n))

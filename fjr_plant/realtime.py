@@ -15,6 +15,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from fjr_hardware.interface import AppliedVoltage
 from fjr_msgs_py.contract import ERROR, OK, WARN
 from fjr_msgs_py.convert import NS_PER_S
 from fjr_plant.core import PlantCore
@@ -27,10 +28,50 @@ PENDING_SAMPLES = 1000
 TICK_TOLERANCE = 1e-6
 
 
+class AppliedRecord:
+    """The voltage each motor received, kept as the plant applies commands (ROS-free).
+
+    What :class:`fjr_hardware.interface.AppliedVoltage` reports: ∫ v dt [V s] from t_0,
+    the voltage in force and since when [s after t_0]. :func:`integrate_events` updates it
+    period by period from the same switches the plant integrates with.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.volt_seconds = np.zeros(n)
+        self.volts = np.zeros(n)
+        self.since_s = np.zeros(n)
+
+    def set(self, v: np.ndarray, t: float) -> None:
+        """Every motor gets ``v`` [V] from ``t`` [s] on (nothing integrated)."""
+        self.volts[:] = v
+        self.since_s[:] = t
+
+    def period(self, t0: float, eps: float, switches: list[tuple[float, int, float]]) -> None:
+        """Integrate one period of length ``eps`` [s] from ``t0`` [s].
+
+        ``switches``: (offset [s], joint, volts) in time order, offsets clipped to [0, ε]
+        as the plant clips them.
+        """
+        at = np.zeros(len(self.volts))  # where each joint's current piece started
+        for off, j, volts in switches:
+            off = min(max(off, 0.0), eps)
+            self.volt_seconds[j] += self.volts[j] * (off - at[j])
+            at[j] = off
+            self.volts[j] = volts
+            self.since_s[j] = t0 + off
+        self.volt_seconds += self.volts * (eps - at)
+
+    def snapshot(self, t0_ns: int) -> AppliedVoltage:
+        """The record as the sample's :class:`AppliedVoltage` (stamps' clock from ``t0_ns``)."""
+        return AppliedVoltage(self.volt_seconds.copy(), self.volts.copy(),
+                              t0_ns + np.round(self.since_s * NS_PER_S).astype(np.int64))
+
+
 def integrate_events(core: PlantCore, v: np.ndarray, events: list[tuple[float, int, float]],
                      k_due: int,
                      before_period: Callable[[int, np.ndarray], None] | None = None,
-                     after_period: Callable[[int], object] | None = None) -> np.ndarray:
+                     after_period: Callable[[int], object] | None = None,
+                     applied: AppliedRecord | None = None) -> np.ndarray:
     """Integrate ``core`` period by period up to step ``k_due``; the voltages [V] in force then.
 
     Parameters
@@ -48,6 +89,8 @@ def integrate_events(core: PlantCore, v: np.ndarray, events: list[tuple[float, i
     after_period : callable, optional
         ``after_period(p)`` once period p is integrated (e.g. the sensors sampling every
         period, read or not).
+    applied : AppliedRecord, optional
+        Updated with each period's switches (the voltage the motors received).
 
     Raises
     ------
@@ -65,6 +108,8 @@ def integrate_events(core: PlantCore, v: np.ndarray, events: list[tuple[float, i
             t, j, volts = events.pop(0)
             switches.append((t - p * eps, j, volts))
         v = core.advance(v, switches)
+        if applied is not None:
+            applied.period(p * eps, eps, switches)
         if after_period is not None:
             after_period(p)
     return v

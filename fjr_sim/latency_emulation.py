@@ -3,7 +3,8 @@
 :func:`fjr_sim.simulate.simulate_to_bag` runs the control loop with these when given a
 :class:`~fjr_sim.simulate.LatencyModel`: :class:`EmulatedController` (a law that skips a
 sample with probability ``drop`` and answers with a delay) and :class:`DelayedSimPlant`
-(fjr/SimPlant whose commands take effect at t_k + their delay).
+(fjr/SimPlant whose commands take effect at t_k + their delay, and whose samples say what
+the motors received: ``JointSample.applied``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 from fjr_hardware.interface import HardwareInfo, JointSample
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_plant.hardware import SimPlant
-from fjr_plant.realtime import integrate_events
+from fjr_plant.realtime import AppliedRecord, integrate_events
 
 if TYPE_CHECKING:
     from fjr_sim.latency import LatencyModel
@@ -64,6 +65,7 @@ class DelayedSimPlant(SimPlant):
                                  joint_names=tuple(params.joint_names), control_period_s=eps,
                                  mode='lockstep'), params)
         self.emu = emu
+        self._applied = AppliedRecord(len(params.joint_names))  # JointSample.applied
         self.pending: list[tuple[float, int, float]] = []
         self.v_now = np.zeros(len(params.joint_names))
 
@@ -72,12 +74,17 @@ class DelayedSimPlant(SimPlant):
         core = self.core
         if time_ns == (core.k + 1) * self.period_ns:
             self.pending.sort(key=lambda e: e[0])
-            self.v_now = integrate_events(core, self.v_now, self.pending, core.k + 1)
+            self.v_now = integrate_events(core, self.v_now, self.pending, core.k + 1,
+                                          applied=self._applied)
         return self._sample(time_ns)
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
         """The step's commands, each pending until its delay has passed."""
         k_eps = self.core.k * self.core.eps
+        m = self.emu.model
+        if m.stall and self.emu.rng.random() < m.stall:  # the step stalled before its write
+            extra = self.emu.rng.uniform(m.stall_min_s, m.stall_max_s)
+            self.emu.delays[:] = [(j, d + extra) for j, d in self.emu.delays]
         for j, d in self.emu.delays:
             at = max(k_eps + d, self.emu.last_apply[j])
             self.emu.last_apply[j] = at

@@ -264,6 +264,11 @@ def _judge(outcomes: list[Outcome], ref: float, c: Criteria) -> None:
                     and o.saturated <= c.max_saturation and o.error_ratio <= c.max_error_ratio)
 
 
+#: Why the check requires a harsher fact to pass too (the verdict states it).
+MARGIN_REASON = ('facts are estimates, and a short run passing with nothing to spare has '
+                 'chattered over 20 s: 4 096 counts with 1 ms, 0.7 then 10.1 jumps/s')
+
+
 @dataclass
 class Verdict:
     """The answer: ``ready``, the settings that pass, every outcome, the fix (if any)."""
@@ -299,9 +304,26 @@ class Verdict:
         fix = ('; it would with ' + ' or '.join(self.fixes)) if self.fixes else (
             '; no single fact changed makes it pass (closest: ' + self.nearest
             + '; change it and run again)')
-        why = ('the hardware settings pass only exactly at the facts, at the edge (no harsher '
-               'fact passes)' if self.edge else 'no setting tracks without chattering')
+        why = self.no_margin() if self.edge else 'no setting tracks without chattering'
         return f'NOT READY: {why} on {self.facts.describe()}{fix}.'
+
+    def no_margin(self) -> str:
+        """Why a pass exactly at the facts is a no: the safety margin, stated with its figures.
+
+        The check asks for one harsher fact to pass too (:data:`MARGIN_REASON`): a robot's
+        facts are estimates, and a pass with nothing to spare has been followed by chatter
+        over a full run. A full run at exactly these facts may still pass narrowly.
+        """
+        hw = next((o for o in self.outcomes if o.case.role == 'candidate'
+                   and o.passed), None)
+        edge = [o for o in self.outcomes if o.case.role == 'edge' and not o.error]
+        near = min(edge, key=lambda o: o.chatter_per_s) if edge else None
+        at = f' ({hw.chatter_per_s:.1f} jumps/s)' if hw is not None else ''
+        closest = (f'; closest harsher fact: {near.case.name}, {near.chatter_per_s:.1f} '
+                   'jumps/s' if near is not None else '')
+        return (f'safety margin: the hardware settings pass at the facts{at} but no harsher '
+                f'fact passes{closest}; a full run at exactly these facts may pass narrowly, '
+                f'and the check says no without margin ({MARGIN_REASON})')
 
 
 def study_duration(scenario: Scenario) -> float:

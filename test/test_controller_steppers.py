@@ -15,6 +15,7 @@ import pytest
 from fjr_sim.scenario import load_scenario
 from fjr_controller.law import VoltageLaw
 from fjr_controller.params import LAW_PARAMETER_FIELDS, law_params_from_ros
+from fjr_controller.received import ReceivedVoltage
 from fjr_controller.run import ControllerRun
 from fjr_controller.stepping import LockstepStepper, RealtimeStepper
 from fjr_msgs_py.cdr import ContractEncoder, decode_joint_state, encode_joint_state
@@ -49,6 +50,7 @@ class FakeController(ControllerRun):
         self._reader = JointStateReader([JOINT, motor_name(JOINT)], JOINT_STATES)
         self.track = ReferenceTrack([JOINT])
         self.rejected = self.steps = self.saturated_steps = 0
+        self.received = ReceivedVoltage()
         self.contract_problem = ''
         self._gains_pending = False
         self.gains_changed_at = -1

@@ -9,7 +9,8 @@ from numpy.testing import assert_allclose
 import pytest
 
 from fjr_bringup.cli import main
-from fjr_study.readiness import Facts, hardware_settings, plan, smallest_inertias
+from fjr_study.readiness import (Case, Facts, hardware_settings, MARGIN_REASON, Outcome, plan,
+                                 smallest_inertias, Verdict)
 from fjr_sim.scenario import load_scenario
 
 
@@ -39,6 +40,28 @@ def test_plan_improves_each_fact_alone() -> None:
     assert got['latency'].latency_s == 0.0
     assert got['control period'].period_s == 5e-4
     assert all(c.facts == f for c in study[1:3])
+
+
+def test_a_pass_without_margin_is_a_no_that_states_its_margin() -> None:
+    """Case F of docs/hardware_law.md (2 048 counts): the hardware settings pass at the facts,
+    no harsher fact does. The verdict is no, and says so as a safety margin: the figure at
+    the facts, the closest harsher fact, and why (a full run there may pass narrowly)."""
+    f = Facts(counts=2048, noise_rad=1e-4, velocity='difference')
+    out = [Outcome(Case('reference', 'ideal', Facts()), 0.18, 0.0, 0.0, passed=True),
+           Outcome(Case('candidate', "paper's law", f), 0.84, 592.5, 0.9),
+           Outcome(Case('candidate', 'hardware settings', f), 0.18, 0.5, 0.0, passed=True),
+           Outcome(Case('edge', 'noise × 2', f), 0.18, 1.1, 0.0),
+           Outcome(Case('edge', 'latency + ε/2', f), 0.18, 4.5, 0.0)]
+    v = Verdict(ready=False, facts=f, settings='', outcomes=out, fixes=['encoder counts: 8192'],
+                edge=True)
+    text = v.summary()
+    assert text.startswith('NOT READY: safety margin: the hardware settings pass at the facts '
+                           '(0.5 jumps/s) but no harsher fact passes; closest harsher fact: '
+                           'noise × 2, 1.1 jumps/s; a full run at exactly these facts may pass '
+                           'narrowly')
+    assert MARGIN_REASON in text and text.endswith('it would with encoder counts: 8192.')
+    plain = Verdict(ready=False, facts=f, settings='', outcomes=out[:2], fixes=['x'])
+    assert 'safety margin' not in plain.summary()
 
 
 def test_ready_yes_for_sim1_hardwares_sensors(tmp_path: Path, capsys) -> None:
