@@ -10,6 +10,11 @@ latency emulator with jittered latency and dropped samples (irregular sample int
 real-time loop's gaps), with and without ``hw.gap_aware`` and ``hw.tde_filter_s``, against
 its lockstep run, into ``DIR/gaps.json``.
 
+``python -m bench.hardware_study stalls DIR [--workers N]``: the hardware law on the offline
+latency emulator with stalls (a step's commands all 1–12 ms late: a real-time loop
+descheduled between read and write, ``LatencyModel.stall``), with ``hw.received_voltage``
+held (as shipped), off and mean, into ``DIR/stalls.json``.
+
 ``python -m bench.hardware_study realtime DIR [--duration S]``: the same variants on the
 real-time node graphs (``fjr run sim1_hardware --realtime``, six processes, and
 ``--composed``), one after the other, into ``DIR/realtime.json`` (wall-clock figures: they
@@ -124,6 +129,41 @@ def gaps(out: Path, workers: int) -> None:
         rows = list(pool.map(_gap_run, jobs))
     out.mkdir(parents=True, exist_ok=True)
     (out / 'gaps.json').write_text(json.dumps(rows, indent=2))
+
+
+#: The received-voltage variants of the stall study: name -> --set overrides of sim1_hardware.
+STALL_VARIANTS: dict[str, tuple[str, ...]] = {
+    'held (as shipped)': (),
+    'off (last session)': ('hw.received_voltage=off',),
+    'mean': ('hw.received_voltage=mean',),
+}
+#: (latency, jitter [ms], stall probability per step, seed): latency uniform in 0.2–0.5 ms
+#: and 1 % or 5 % of the steps stalled by 1–12 ms (the ad-hoc emulation of the six-process
+#: graph's late commands, docs/hardware_law.md); and a latency beyond one period, no stall.
+STALL_CASES = [(0.2, 0.3, 0.01, 0), (0.2, 0.3, 0.05, 1), (0.5, 1.0, 0.0, 0)]
+STALL_S = 10.0
+
+
+def _stall_run(job: tuple[str, tuple[float, float, float, int]]) -> dict[str, Any]:
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import LatencyModel, simulate
+
+    name, case = job
+    model = LatencyModel(latency_s=case[0] / 1e3, jitter_s=case[1] / 1e3, stall=case[2],
+                         seed=case[3])
+    with tempfile.TemporaryDirectory() as tmp:
+        m = simulate(load_scenario('sim1_hardware', STALL_VARIANTS[name]), Path(tmp), STALL_S,
+                     latency=model, bag=False).metrics
+    return {'variant': name, 'case': case, **_worst(m)}
+
+
+def stalls(out: Path, workers: int) -> None:
+    """The stall study into ``out/stalls.json``."""
+    jobs = [(name, case) for name in STALL_VARIANTS for case in STALL_CASES]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        rows = list(pool.map(_stall_run, jobs))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'stalls.json').write_text(json.dumps(rows, indent=2))
 
 
 def held_samples(v: np.ndarray) -> np.ndarray:
@@ -412,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point (module docstring)."""
     p = argparse.ArgumentParser(prog='python -m bench.hardware_study', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('what', choices=('latency', 'gaps', 'realtime', 'report'))
+    p.add_argument('what', choices=('latency', 'gaps', 'stalls', 'realtime', 'report'))
     p.add_argument('dir', type=Path)
     p.add_argument('--workers', type=int, default=2)
     p.add_argument('--duration', type=float, default=10.0, help='realtime: seconds per run')
@@ -424,6 +464,8 @@ def main(argv: list[str] | None = None) -> int:
         latency(a.dir, a.workers, a.laws)
     elif a.what == 'gaps':
         gaps(a.dir, a.workers)
+    elif a.what == 'stalls':
+        stalls(a.dir, a.workers)
     elif a.what == 'realtime':
         realtime(a.dir, a.duration, tuple(a.graphs))
     else:

@@ -4,13 +4,19 @@ A hardware that knows when each command took effect reports, with every sample, 
 voltage its motors received (:class:`fjr_hardware.interface.AppliedVoltage`: ∫ v dt, the
 voltage in force and since when). :class:`ReceivedVoltage` turns such reports into what a
 law with ``hw.received_voltage`` uses in place of its own v_{k−1} (docs/hardware_law.md,
-"The voltage the motor received"): ``held``, the voltage in force at the sample t_k;
-``mean``, the mean over the law's interval (t_{k−1}, t_k].
+"The voltage the motor received"): ``held``, the voltage in force at the sample t_k once
+the loop stalled (no command took effect for 2.5 intervals); ``mean``, the mean over the
+law's interval (t_{k−1}, t_k].
 """
 
 from __future__ import annotations
 
 from typing import Any
+
+
+#: ``held``: no command took effect for more than this many of the law's intervals = a stall.
+#: Above 2: a latency jittered up to two periods applies a command at least every 2 ε.
+STALL_INTERVALS = 2.5
 
 
 class ReceivedVoltage:
@@ -32,11 +38,14 @@ class ReceivedVoltage:
         """What the motor received [V] since the previous call's stamp.
 
         ``applied`` = (∫ v dt [V s], volts in force [V], since [ns]). ``mode`` ``'held'``:
-        the volts in force. ``'mean'``: the mean over the interval — exactly the volts in
-        force when they took effect at or before the previous stamp (one command over the
-        whole interval: no rounding), else the difference of the integrals over the
-        interval's length. None on the first call, when the hardware reports nothing, for a
-        stamp not newer, or for ``mode`` ``'off'``.
+        the volts in force when no command has taken effect for more than
+        :data:`STALL_INTERVALS` of the law's intervals (the loop stalled: its commands are
+        late, and the law's own v_{k−1} never reached the motor), else None (v_{k−1}, as a
+        regular latency up to two intervals needs). ``'mean'``: the mean over the interval,
+        exactly the volts in force when they took effect at or before the previous stamp
+        (one command over the whole interval: no rounding), else the difference of the
+        integrals over the interval's length. None on the first call, when the hardware
+        reports nothing, for a stamp not newer, or for ``mode`` ``'off'``.
         """
         if applied is None:
             self._last = None
@@ -44,7 +53,10 @@ class ReceivedVoltage:
         last, self._last = self._last, (stamp_ns, applied[0])
         if last is None or stamp_ns <= last[0] or mode == 'off':
             return None
-        if mode == 'held' or applied[2] <= last[0]:
+        if mode == 'held':
+            stalled = applied[2] < stamp_ns - STALL_INTERVALS * (stamp_ns - last[0])
+            return applied[1] if stalled else None
+        if applied[2] <= last[0]:
             return applied[1]
         return (applied[0] - last[1]) / ((stamp_ns - last[0]) * 1e-9)
 

@@ -169,12 +169,13 @@ def hardware_settings(scenario: Scenario) -> tuple[str, ...]:
                 f'{node}:hw.observer_spring_rate_per_s2={float(m.k[i]) / d_min[i]:.6g}',
                 f'{node}:hw.observer_gear_ratio={float(m.r[i])}',
                 f'{node}:hw.md_filter_s={SUGGESTED_TAU_S}', f'{node}:hw.md_filter_order=1',
-                f'{node}:hw.tde_filter_s={SUGGESTED_TDE_S}', f'{node}:hw.gap_aware=true']
+                f'{node}:hw.tde_filter_s={SUGGESTED_TDE_S}', f'{node}:hw.gap_aware=true',
+                f'{node}:hw.received_voltage=held']
     return tuple(out)
 
 
 PAPER = ('hw.observer_bandwidth_rad_per_s=0', 'hw.md_filter_s=0', 'hw.latency_s=0',
-         'hw.tde_filter_s=0', 'hw.gap_aware=false')
+         'hw.tde_filter_s=0', 'hw.gap_aware=false', 'hw.received_voltage=off')
 
 
 def _tau(scenario: Scenario, settings: Sequence[str]) -> float:
@@ -253,7 +254,8 @@ def describe_settings(scenario: Scenario, case: Case) -> str:
                      f'hw.observer_gear_ratio={p.gear_ratio:g}, hw.md_filter_s={p.md_filter_tau:g}'
                      f', hw.md_filter_order={p.md_filter_order}, hw.latency_s={p.latency:g}'
                      f', hw.tde_filter_s={p.tde_filter_tau:g}, '
-                     f'hw.gap_aware={str(p.gap_aware).lower()}')
+                     f'hw.gap_aware={str(p.gap_aware).lower()}, '
+                     f'hw.received_voltage={p.received_voltage}')
     return '; '.join(parts)
 
 

@@ -60,17 +60,21 @@ def test_mean_is_the_piecewise_mean_of_what_was_applied(switches, v0) -> None:
 
 
 def test_report_modes_and_limits() -> None:
-    """A command in force since before the previous stamp is returned exactly (no rounding);
-    held is the voltage in force; no report on the first step, without a record, or off."""
+    """mean: a command in force since before the previous stamp is returned exactly (no
+    rounding). held: the voltage in force only once no command took effect for more than
+    2.5 of the law's intervals (a stall), else no report (v_{k−1}). No report on the first
+    step, without a record, for a stamp not newer, or off."""
     r = ReceivedVoltage()
+    ms = 1_000_000
     assert r.report(0, (0.0, 0.1, 0)) is None
-    assert r.report(1_000_000, (0.1 * 1e-3, 0.1, 0)) == 0.1  # (0.1 ms V s) / 1 ms ≠ 0.1 in floats
-    assert r.report(2_000_000, (3e-4, 7.0, 1_500_000), 'held') == 7.0
-    assert_allclose(r.report(3_000_000, (3e-4 + 7e-3, 7.0, 1_500_000)), 7.0)
-    assert r.report(4_000_000, (1.0, 7.0, 0), 'off') is None
-    assert r.report(4_000_000, (1.0, 7.0, 0)) is None  # a stamp not newer
-    assert r.report(5_000_000, None) is None
-    assert r.report(6_000_000, (2.0, 1.0, 0)) is None  # after a gap in the record
+    assert r.report(ms, (0.1 * 1e-3, 0.1, 0)) == 0.1  # (0.1 V × 1 ms) / 1 ms ≠ 0.1 in floats
+    rec = (3e-4, 7.0, ms + ms // 2)  # 7 V in force since 1.5 ms
+    assert [r.report(k * ms, rec, 'held') for k in (2, 3, 4, 5)] == [None, None, None, 7.0]
+    assert r.report(6 * ms, rec) == 7.0
+    assert r.report(7 * ms, rec, 'off') is None
+    assert r.report(7 * ms, rec) is None  # a stamp not newer
+    assert r.report(8 * ms, None) is None
+    assert r.report(9 * ms, rec) is None  # after a gap in the record
 
 
 def test_the_law_uses_the_report_only_when_asked() -> None:
@@ -148,7 +152,8 @@ def test_zero_latency_is_todays_hardware_law_bit_for_bit(tmp_path: Path, mode: s
 
 def test_held_uses_the_voltage_in_force_when_a_command_is_late(tmp_path: Path) -> None:
     """A stall (every command 1–12 ms late, 5 % of the steps): 'held' makes the law's v_{k−1}
-    term the voltage in force at each sample — which is not the law's own v_{k−1}."""
+    term the voltage in force once no command took effect for 2.5 periods — an older
+    command of the joint, not the law's own v_{k−1}."""
     model = LatencyModel(latency_s=0.0002, stall=0.05, seed=3)
     sc = load_scenario('sim1', ['controller_state_every_n=1', 'hw.received_voltage=held'])
     simulate_to_bag(sc, tmp_path / 'bag', 0.1, latency=model)
@@ -193,3 +198,12 @@ def test_realtime_sim_plant_reports_what_the_motors_received() -> None:
     assert_allclose(got.volt_seconds, v * 1.6e-3, rtol=1e-12)
     assert_array_equal(got.volts, v)
     assert_array_equal(got.since_ns, t0 + 400_000)
+
+
+@pytest.mark.parametrize('kw, match', [({'stall': 1.0}, 'stall: must be in'),
+                                       ({'stall': 0.1, 'stall_min_s': 0.02}, 'min <= max')])
+def test_bad_stalls_are_refused(kw, match) -> None:
+    from fjr_sim.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=match):
+        LatencyModel(**kw)

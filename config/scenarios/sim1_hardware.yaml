@@ -12,6 +12,10 @@
 # - gap-aware steps (hw.gap_aware): after samples the law did not get (real time: a late loop),
 #   the observer and the filter step through the missed instants, the measurements
 #   interpolated linearly; with every sample there (lockstep) nothing changes.
+# - the voltage the motor received (hw.received_voltage: held): once the loop stalled (no command
+#   took effect for 2.5 periods: the hardware's record says so), v_{k-1} in the law is the voltage
+#   in force, not the command the motor never got; otherwise, and whenever the hardware keeps no
+#   record (lockstep, a driver process), v_{k-1} as before, bit for bit.
 # hw.latency_s stays 0: measured harmful, the θmd filter handles latency (docs/hardware_law.md).
 fjr_scenario:
   ros__parameters:
@@ -34,6 +38,7 @@ joint1_controller:
       md_filter_order: 1
       gap_aware: true
       tde_filter_s: 0.001
+      received_voltage: held
 joint2_controller:
   ros__parameters:
     hw:
@@ -45,6 +50,7 @@ joint2_controller:
       md_filter_order: 1
       gap_aware: true
       tde_filter_s: 0.001
+      received_voltage: held
 joint3_controller:
   ros__parameters:
     hw:
@@ -56,3 +62,4 @@ joint3_controller:
       md_filter_order: 1
       gap_aware: true
       tde_filter_s: 0.001
+      received_voltage: held
