@@ -13,7 +13,7 @@ its lockstep run, into ``DIR/gaps.json``.
 ``python -m bench.hardware_study stalls DIR [--workers N]``: the hardware law on the offline
 latency emulator with stalls (a step's commands all 1–12 ms late: a real-time loop
 descheduled between read and write, ``LatencyModel.stall``), with ``hw.received_voltage``
-held (as shipped), off and mean, into ``DIR/stalls.json``.
+held (as shipped), paper (the law's own v_{k−1}) and mean, into ``DIR/stalls.json``.
 
 ``python -m bench.hardware_study realtime DIR [--duration S]``: the same variants on the
 real-time node graphs (``fjr run sim1_hardware --realtime``, six processes, and
@@ -134,7 +134,7 @@ def gaps(out: Path, workers: int) -> None:
 #: The received-voltage variants of the stall study: name -> --set overrides of sim1_hardware.
 STALL_VARIANTS: dict[str, tuple[str, ...]] = {
     'held (as shipped)': (),
-    'off (last session)': ('hw.received_voltage=off',),
+    'paper (last session)': ('hw.received_voltage=paper',),
     'mean': ('hw.received_voltage=mean',),
 }
 #: (latency, jitter [ms], stall probability per step, seed): latency uniform in 0.2–0.5 ms
@@ -212,8 +212,10 @@ NO_THRESHOLDS: dict[str, object] = {f'thresholds.{k}.error': 0.0 for k in (
 
 
 def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six processes',
-                                                                     'composed')) -> None:
-    """The real-time graphs, each variant, into ``out/realtime.json`` (module docstring)."""
+                                                                     'composed'),
+             variants: tuple[str, ...] = ('as shipped', 'neither (last session)')) -> None:
+    """The real-time graphs, each variant (of VARIANTS or STALL_VARIANTS), into
+    ``out/realtime.json`` (module docstring)."""
     import os
 
     from bench.realtime_bench import _plant_final
@@ -227,16 +229,17 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
     out.mkdir(parents=True, exist_ok=True)
     path = out / 'realtime.json'
     rows = json.loads(path.read_text()) if path.exists() else []
-    for name in ('as shipped', 'neither (last session)'):
+    table = {**VARIANTS, **STALL_VARIANTS}
+    for name in variants:
         with tempfile.TemporaryDirectory() as tmp:
-            ref = _worst(simulate(load_scenario('sim1_hardware', VARIANTS[name]), Path(tmp),
+            ref = _worst(simulate(load_scenario('sim1_hardware', table[name]), Path(tmp),
                                   duration, bag=False).metrics)
         for graph in graphs:
             composed = graph == 'composed'
             load = os.getloadavg()[0]
             with tempfile.TemporaryDirectory() as tmp:
                 try:
-                    res = run_graph(load_scenario('sim1_hardware', VARIANTS[name]),
+                    res = run_graph(load_scenario('sim1_hardware', table[name]),
                                     Path(tmp) / 'run', duration, realtime=True,
                                     composed=composed, echo_plant=False,
                                     manager_params=NO_THRESHOLDS if composed else None)
@@ -459,6 +462,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--laws', nargs='+', choices=list(LAWS), help='latency: only these laws')
     p.add_argument('--graphs', nargs='+', choices=('six processes', 'composed'),
                    default=('six processes', 'composed'), help='realtime: which graphs')
+    p.add_argument('--variants', nargs='+', choices=[*VARIANTS, *STALL_VARIANTS],
+                   default=('as shipped', 'neither (last session)'),
+                   help='realtime: which variants of sim1_hardware')
     a = p.parse_args(argv)
     if a.what == 'latency':
         latency(a.dir, a.workers, a.laws)
@@ -467,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
     elif a.what == 'stalls':
         stalls(a.dir, a.workers)
     elif a.what == 'realtime':
-        realtime(a.dir, a.duration, tuple(a.graphs))
+        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants))
     else:
         print(report(a.dir))
     return 0

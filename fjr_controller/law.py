@@ -110,7 +110,7 @@ class VoltageLawParams:
         :class:`~fjr_hardware.interface.AppliedVoltage` by
         :class:`~fjr_controller.received.ReceivedVoltage`: the voltage in force at the
         sample, or the mean over the interval), the law's v_{k−1} term is that report; a
-        step without one uses ``latency`` (0: v_{k−1}). ``'off'`` (default): no report is
+        step without one uses ``latency`` (0: v_{k−1}). ``'paper'`` (default): no report is
         used.
     """
 
@@ -204,8 +204,8 @@ class LawOutput:
     integral: float
 
 
-#: ``received_voltage`` settings, packed as their index (0: off).
-RECEIVED_MODES = ('off', 'held', 'mean')
+#: ``received_voltage`` settings, packed as their index (0: paper, the law's own v_{k-1}).
+RECEIVED_MODES = ('paper', 'held', 'mean')
 #: Columns of a packed gain row (:meth:`VoltageLawParams.packed`).
 GAIN_FIELDS = ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat', 'observer_bandwidth',
                'spring_rate', 'gear_ratio', 'md_filter_tau', 'md_filter_order', 'latency',

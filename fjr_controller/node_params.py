@@ -60,8 +60,8 @@ CONTROLLER_SPECS: list[ParamSpec] = [
               'the voltage in force at the sample (v_{k-1} itself unless that command is '
               'late past the sample: no correction piles up on commands the motor never got); '
               'mean = the mean over the last interval (exact for any delay, but it puts the '
-              'delay inside the law\'s sum); off = v_{k-1} (the paper). Without a record: '
-              'hw.latency_s', default='off', choices=('off', 'held', 'mean'),
+              'delay inside the law\'s sum); paper = v_{k-1} itself. Without a record: '
+              'hw.latency_s', default='paper', choices=('paper', 'held', 'mean'),
               read_only=False),
     ParamSpec('mode', 'string', 'lockstep (simulated time, one answer per plant step) or '
               'realtime (free running, ε measured from stamps)', default='lockstep'),

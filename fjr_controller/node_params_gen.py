@@ -26,7 +26,7 @@ class ControllerNodeParamsHw(ParamGroup):
     latency_s: float = 0.0
     gap_aware: bool = False
     tde_filter_s: float = 0.0
-    received_voltage: str = 'off'
+    received_voltage: str = 'paper'
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -45,13 +45,13 @@ class ReceivedVoltage:
         exactly the volts in force when they took effect at or before the previous stamp
         (one command over the whole interval: no rounding), else the difference of the
         integrals over the interval's length. None on the first call, when the hardware
-        reports nothing, for a stamp not newer, or for ``mode`` ``'off'``.
+        reports nothing, for a stamp not newer, or for ``mode`` ``'paper'``.
         """
         if applied is None:
             self._last = None
             return None
         last, self._last = self._last, (stamp_ns, applied[0])
-        if last is None or stamp_ns <= last[0] or mode == 'off':
+        if last is None or stamp_ns <= last[0] or mode == 'paper':
             return None
         if mode == 'held':
             stalled = applied[2] < stamp_ns - STALL_INTERVALS * (stamp_ns - last[0])
@@ -68,7 +68,7 @@ def step_law(law: Any, received: ReceivedVoltage, inputs: Any, reference: tuple[
     ``v_received`` is passed only when the law asks for it (``hw.received_voltage``) and the
     hardware reported what the motor received; any other law is stepped as before.
     """
-    mode = getattr(law.params, 'received_voltage', 'off')
+    mode = getattr(law.params, 'received_voltage', 'paper')
     v_rec = received.report(inputs.stamp, inputs.applied, mode)
     extra = {} if v_rec is None else {'v_received': v_rec}
     return law.step(theta_d=reference[0], theta_d_dot=reference[1], theta=inputs.theta,

@@ -175,7 +175,7 @@ def hardware_settings(scenario: Scenario) -> tuple[str, ...]:
 
 
 PAPER = ('hw.observer_bandwidth_rad_per_s=0', 'hw.md_filter_s=0', 'hw.latency_s=0',
-         'hw.tde_filter_s=0', 'hw.gap_aware=false', 'hw.received_voltage=off')
+         'hw.tde_filter_s=0', 'hw.gap_aware=false', 'hw.received_voltage=paper')
 
 
 def _tau(scenario: Scenario, settings: Sequence[str]) -> float:

@@ -372,11 +372,11 @@ def test_sim1_hardware_compiled_loop_equals_the_step_loop(tmp_path: Path) -> Non
         assert_array_equal(fast.controller_state[f], slow.controller_state[f])
 
 
-@pytest.mark.parametrize('sets', [(), ('hw.received_voltage=held',)])
+@pytest.mark.parametrize('sets', [(), ('hw.received_voltage=paper',)])
 def test_sim1_hardware_lockstep_graph_equals_simulate(tmp_path: Path, ros_domain_id,
                                                       sets: tuple[str, ...]) -> None:
     """The node graph (the controller nodes' parameters) runs the hardware settings bit for
-    bit as ``fjr simulate sim1_hardware`` (with hw.received_voltage too: in lockstep every
+    bit as ``fjr simulate sim1_hardware`` (hw.received_voltage held or paper: in lockstep every
     command acts from its sample on, and the graph's messages carry no record)."""
     from fjr_bringup.graph import run_graph
 

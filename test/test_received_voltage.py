@@ -2,7 +2,7 @@
 
 The hardware's record (fjr_plant/realtime.py ``AppliedRecord``, ``JointSample.applied``), its
 reduction per step (fjr_controller/received.py) and the law using it: analytic cases, a known
-constant latency compensated exactly, zero latency and off = today's law bit for bit.
+constant latency compensated exactly, zero latency and 'paper' = today's law bit for bit.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def test_report_modes_and_limits() -> None:
     """mean: a command in force since before the previous stamp is returned exactly (no
     rounding). held: the voltage in force only once no command took effect for more than
     2.5 of the law's intervals (a stall), else no report (v_{k−1}). No report on the first
-    step, without a record, for a stamp not newer, or off."""
+    step, without a record, for a stamp not newer, or 'paper'."""
     r = ReceivedVoltage()
     ms = 1_000_000
     assert r.report(0, (0.0, 0.1, 0)) is None
@@ -71,18 +71,18 @@ def test_report_modes_and_limits() -> None:
     rec = (3e-4, 7.0, ms + ms // 2)  # 7 V in force since 1.5 ms
     assert [r.report(k * ms, rec, 'held') for k in (2, 3, 4, 5)] == [None, None, None, 7.0]
     assert r.report(6 * ms, rec) == 7.0
-    assert r.report(7 * ms, rec, 'off') is None
+    assert r.report(7 * ms, rec, 'paper') is None
     assert r.report(7 * ms, rec) is None  # a stamp not newer
     assert r.report(8 * ms, None) is None
     assert r.report(9 * ms, rec) is None  # after a gap in the record
 
 
 def test_the_law_uses_the_report_only_when_asked() -> None:
-    """off: the report is ignored (the paper's v_{k−1}); held: it replaces v_{k−1}, so a
+    """paper: the report is ignored (the paper's v_{k−1}); held: it replaces v_{k−1}, so a
     report 3 V above v_{k−1} raises U by exactly 3 V (same state otherwise)."""
     inputs = dict(theta_d=0.1, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
                   theta_m_dot=0.0, i_a=0.0, dt=EPS)
-    off = VoltageLaw(VoltageLawParams(**GAINS, received_voltage='off'))
+    off = VoltageLaw(VoltageLawParams(**GAINS, received_voltage='paper'))
     on = VoltageLaw(VoltageLawParams(**GAINS, received_voltage='held'))
     plain = VoltageLaw(VoltageLawParams(**GAINS))
     v0 = [law.step(**inputs).v for law in (off, on, plain)]
@@ -135,8 +135,10 @@ def test_zero_latency_is_todays_hardware_law_bit_for_bit(tmp_path: Path, mode: s
     (the command in force at each sample is v_{k−1} itself)."""
     out = {}
     for name, sets, model in (
-            ('off', [], LatencyModel()), (mode, [f'hw.received_voltage={mode}'], LatencyModel()),
-            ('off-lat', [], LatencyModel(latency_s=0.0004, jitter_s=0.0004)),
+            ('off', ['hw.received_voltage=paper'], LatencyModel()),
+            (mode, [f'hw.received_voltage={mode}'], LatencyModel()),
+            ('off-lat', ['hw.received_voltage=paper'],
+             LatencyModel(latency_s=0.0004, jitter_s=0.0004)),
             ('held-lat', ['hw.received_voltage=held'],
              LatencyModel(latency_s=0.0004, jitter_s=0.0004))):
         if name == 'held-lat' and mode != 'held':
