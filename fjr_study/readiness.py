@@ -19,7 +19,8 @@ A run passes when its worst joint chatters at most ``max_chatter`` jumps/s, satu
 reference's. The answer is yes (exit 0) when a candidate passes on the facts and the hardware
 candidate also passes at least one harsher fact (a candidate that passes only exactly at the
 facts is at the edge: short runs miss the sporadic chatter a 20-s run shows there); else no
-(exit 1).
+(exit 1). A no at the edge is a safety margin, and its verdict says so: the figure at the
+facts, the closest harsher fact and the reason (:meth:`Verdict.no_margin`).
 """
 
 from __future__ import annotations
