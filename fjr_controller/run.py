@@ -19,6 +19,7 @@ from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_controller.params import (CASCADE_PARAMETER_FIELDS, cascade_params_from_ros,
                                    controller_from_ros, LAW_PARAMETER_FIELDS,
                                    law_params_from_ros, make_law)
+from fjr_controller.received import ReceivedVoltage, step_law
 from fjr_hardware.interface import JointInputs
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, REFERENCE, WARN
@@ -71,6 +72,8 @@ class ControllerRun:
         Stamp [ns] of the first sample answered with the newest live gains (-1: none).
     stop_code : int or None
         Exit code once the node stopped by itself (a foreign publisher), else None.
+    received : ReceivedVoltage
+        The mean voltage the motor received per step, when the hardware reports it.
     """
 
     joint: str
@@ -89,6 +92,7 @@ class ControllerRun:
     contract_problem: str
     gains_changed_at: int
     stop_code: int | None
+    received: ReceivedVoltage
     _gains_pending: bool
     p: ControllerNodeParams
     _law_fields: Mapping[str, str]
@@ -127,6 +131,7 @@ class ControllerRun:
         self._gains_pending = False
         self.gains_changed_at = -1
         self.stepper = None
+        self.received = ReceivedVoltage()
 
     # -- the I/O primitives (the node implements them) -------------------------------------
     def send_command(self, data: bytes) -> None:
@@ -232,10 +237,7 @@ class ControllerRun:
         NonFiniteOutputError
             When the result would be non-finite (the law keeps its state).
         """
-        out = self.law.step(theta_d=reference[0], theta_d_dot=reference[1],
-                            theta=inputs.theta, theta_dot=inputs.theta_dot,
-                            theta_m=inputs.theta_m, theta_m_dot=inputs.theta_m_dot,
-                            i_a=inputs.current, dt=dt)
+        out = step_law(self.law, self.received, inputs, reference, dt)
         self.last_output = out
         self.steps += 1
         self.contract_problem = ''

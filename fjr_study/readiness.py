@@ -19,7 +19,8 @@ A run passes when its worst joint chatters at most ``max_chatter`` jumps/s, satu
 reference's. The answer is yes (exit 0) when a candidate passes on the facts and the hardware
 candidate also passes at least one harsher fact (a candidate that passes only exactly at the
 facts is at the edge: short runs miss the sporadic chatter a 20-s run shows there); else no
-(exit 1).
+(exit 1). A no at the edge is a safety margin, and its verdict says so: the figure at the
+facts, the closest harsher fact and the reason (:meth:`Verdict.no_margin`).
 """
 
 from __future__ import annotations
@@ -169,12 +170,13 @@ def hardware_settings(scenario: Scenario) -> tuple[str, ...]:
                 f'{node}:hw.observer_spring_rate_per_s2={float(m.k[i]) / d_min[i]:.6g}',
                 f'{node}:hw.observer_gear_ratio={float(m.r[i])}',
                 f'{node}:hw.md_filter_s={SUGGESTED_TAU_S}', f'{node}:hw.md_filter_order=1',
-                f'{node}:hw.tde_filter_s={SUGGESTED_TDE_S}', f'{node}:hw.gap_aware=true']
+                f'{node}:hw.tde_filter_s={SUGGESTED_TDE_S}', f'{node}:hw.gap_aware=true',
+                f'{node}:hw.received_voltage=held']
     return tuple(out)
 
 
 PAPER = ('hw.observer_bandwidth_rad_per_s=0', 'hw.md_filter_s=0', 'hw.latency_s=0',
-         'hw.tde_filter_s=0', 'hw.gap_aware=false')
+         'hw.tde_filter_s=0', 'hw.gap_aware=false', 'hw.received_voltage=paper')
 
 
 def _tau(scenario: Scenario, settings: Sequence[str]) -> float:
@@ -254,7 +256,8 @@ def describe_settings(scenario: Scenario, case: Case) -> str:
                      f'hw.observer_gear_ratio={p.gear_ratio:g}, hw.md_filter_s={p.md_filter_tau:g}'
                      f', hw.md_filter_order={p.md_filter_order}, hw.latency_s={p.latency:g}'
                      f', hw.tde_filter_s={p.tde_filter_tau:g}, '
-                     f'hw.gap_aware={str(p.gap_aware).lower()}')
+                     f'hw.gap_aware={str(p.gap_aware).lower()}, '
+                     f'hw.received_voltage={p.received_voltage}')
     return '; '.join(parts)
 
 
@@ -263,6 +266,11 @@ def _judge(outcomes: list[Outcome], ref: float, c: Criteria) -> None:
         o.error_ratio = o.max_error_rad / ref if ref > 0 else math.nan
         o.passed = (not o.error and o.chatter_per_s <= c.max_chatter
                     and o.saturated <= c.max_saturation and o.error_ratio <= c.max_error_ratio)
+
+
+#: Why the check requires a harsher fact to pass too (the verdict states it).
+MARGIN_REASON = ('facts are estimates, and a short run passing with nothing to spare has '
+                 'chattered over 20 s: 4 096 counts with 1 ms, 0.7 then 10.1 jumps/s')
 
 
 @dataclass
@@ -300,9 +308,26 @@ class Verdict:
         fix = ('; it would with ' + ' or '.join(self.fixes)) if self.fixes else (
             '; no single fact changed makes it pass (closest: ' + self.nearest
             + '; change it and run again)')
-        why = ('the hardware settings pass only exactly at the facts, at the edge (no harsher '
-               'fact passes)' if self.edge else 'no setting tracks without chattering')
+        why = self.no_margin() if self.edge else 'no setting tracks without chattering'
         return f'NOT READY: {why} on {self.facts.describe()}{fix}.'
+
+    def no_margin(self) -> str:
+        """Why a pass exactly at the facts is a no: the safety margin, stated with its figures.
+
+        The check asks for one harsher fact to pass too (:data:`MARGIN_REASON`): a robot's
+        facts are estimates, and a pass with nothing to spare has been followed by chatter
+        over a full run. A full run at exactly these facts may still pass narrowly.
+        """
+        hw = next((o for o in self.outcomes if o.case.role == 'candidate'
+                   and o.passed), None)
+        edge = [o for o in self.outcomes if o.case.role == 'edge' and not o.error]
+        near = min(edge, key=lambda o: o.chatter_per_s) if edge else None
+        at = f' ({hw.chatter_per_s:.1f} jumps/s)' if hw is not None else ''
+        closest = (f'; closest harsher fact: {near.case.name}, {near.chatter_per_s:.1f} '
+                   'jumps/s' if near is not None else '')
+        return (f'safety margin: the hardware settings pass at the facts{at} but no harsher '
+                f'fact passes{closest}; a full run at exactly these facts may pass narrowly, '
+                f'and the check says no without margin ({MARGIN_REASON})')
 
 
 def study_duration(scenario: Scenario) -> float:
