@@ -12,9 +12,10 @@ is a **foreign publisher**: the node reports it (ERROR on
 :data:`EXIT_FOREIGN_PUBLISHER`; with ``warn`` it goes on.
 
 For a message at hand, :meth:`PublisherGuard.clean` answers whether only expected
-publishers are matched on its topic (``Subscription.get_publisher_count``, one cheap call):
-a message can only come from a matched publisher, so while the count is as expected the
-message is the graph's own. The recorder uses it to keep foreign data out of the bag.
+publishers are matched on its topic (``Subscription.get_publisher_count``, one cheap call,
+and the graph's names of the topic's publishers whenever that count changes): a message can
+only come from a matched publisher, so while only expected ones are matched the message is
+the graph's own. The recorder uses it to keep foreign data out of the bag.
 
 What this does not protect against (docs/safety.md's threat model): a process that names its
 node like the expected one *and* replaces it, or one that only subscribes.
@@ -118,6 +119,10 @@ class PublisherGuard:
         self._seen: set[tuple[str, str, bytes]] = set()
         self._previous: set[tuple[str, str, bytes]] = set()
         self.foreign: list[ForeignPublisher] = []
+        #: Topic -> the matched publisher count last found to be only expected publishers.
+        self._vetted: dict[str, int] = {}
+        #: Topics whose last :meth:`clean` saw a publisher whose node is not discovered yet.
+        self.undecided: set[str] = set()
 
     def scan(self) -> list[ForeignPublisher]:
         """Every foreign publisher on the graph now."""
@@ -155,11 +160,33 @@ class PublisherGuard:
         return new
 
     def clean(self, topic: str, subscription: Any) -> bool:
-        """Whether no more publishers than expected are matched on ``topic`` right now."""
+        """Whether only expected publishers are matched on ``topic`` right now.
+
+        No more publishers matched than expected (one cheap call per message), and, each time
+        that count changes, none of the graph's publishers of ``topic`` named otherwise: a
+        foreign publisher matched before the expected one (a flood started before the run)
+        has the expected count on its own. While an endpoint's node is not discovered yet
+        the answer is False and ``topic`` is in :attr:`undecided` (looked up again at the
+        next message).
+        """
         allowed = self.expected.get(topic)
         if allowed is None:
             return True
-        return subscription.get_publisher_count() <= len(allowed)
+        n = subscription.get_publisher_count()
+        if n > len(allowed):
+            return False
+        if self._vetted.get(topic) == n:
+            return True
+        infos = self.node.get_publishers_info_by_topic(topic)
+        if any(i.node_name == UNKNOWN_NODE_NAME for i in infos):
+            self.undecided.add(topic)
+            return False
+        self.undecided.discard(topic)
+        if any(not any(_matches(a, i.node_namespace, i.node_name) for a in allowed)
+               for i in infos):
+            return False
+        self._vetted[topic] = n
+        return True
 
     @staticmethod
     def describe(found: Iterable[ForeignPublisher]) -> str:

@@ -3,7 +3,8 @@
 ``python test/foreign_publisher.py TOPIC RATE_HZ KIND [NODE_NAME [listen]]``: KIND ``spoof`` sends
 well-formed ``/joint_states`` samples (the sim1 joints, stamps on the 1 ms grid but ahead of
 the run); ``garbage`` sends JointState messages with wrong lengths, unknown names and NaN.
-It prints ``publishing`` once its publisher exists and runs until SIGINT/SIGTERM. With
+It prints ``publishing`` once its publisher exists and runs until SIGINT/SIGTERM, then
+prints ``sent N in S s`` (the messages it published and the time it took). With
 ``listen`` it also subscribes ``/joint_states``, so that a plant told to wait for one more
 subscriber (``lockstep.min_subscribers``) starts only once the graph has discovered it.
 """
@@ -34,7 +35,7 @@ def main(argv: list[str]) -> int:
     print('publishing', flush=True)
     k = 0
     period = 1.0 / rate
-    nxt = time.monotonic()
+    nxt = t0 = time.monotonic()
     while not stop:
         msg = JointState()
         if kind == 'spoof':
@@ -51,6 +52,7 @@ def main(argv: list[str]) -> int:
         k += 1
         nxt += period
         time.sleep(max(0.0, nxt - time.monotonic()))
+    print(f'sent {k} in {time.monotonic() - t0:.3f} s', flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

@@ -77,6 +77,22 @@ def test_guard_fully_qualified_names_and_clean():
     assert ok.clean('/not/guarded', _FakeSub(9))
 
 
+def test_guard_a_lone_foreign_publisher_is_not_clean():
+    """A flood matched before the expected publisher exists has the expected count alone."""
+    graph = {'/joint_states': [_Info('flood')]}
+    guard = PublisherGuard(_FakeNode(graph), {'/joint_states': ['plant']})
+    assert not guard.clean('/joint_states', _FakeSub(1))
+    graph['/joint_states'] = [_Info(UNKNOWN_NODE_NAME, '')]  # not discovered: undecided
+    assert not guard.clean('/joint_states', _FakeSub(1))
+    assert guard.undecided == {'/joint_states'}
+    graph['/joint_states'] = [_Info('plant')]
+    assert guard.clean('/joint_states', _FakeSub(1)) and not guard.undecided
+    graph['/joint_states'] = [_Info('flood')]  # the same count is not looked up again
+    assert guard.clean('/joint_states', _FakeSub(1))
+    assert not guard.clean('/joint_states', _FakeSub(0))  # a new count: looked up again
+    assert not guard.clean('/joint_states', _FakeSub(2))
+
+
 # -- the recorder's filter ------------------------------------------------------------------
 
 ENC = ContractEncoder(JOINTS, [f for f, _ in CONTROLLER_STATE_FIELDS])
@@ -188,6 +204,18 @@ def _intruder(env: dict[str, str], topic: str, rate: float, kind: str,
     return proc
 
 
+def _sent(proc: subprocess.Popen[str]) -> int:
+    """Stop an intruder; how many messages it published (its line ``sent N in S s``)."""
+    import re
+
+    stop_process(proc)
+    assert proc.stdout is not None
+    text = proc.stdout.read()
+    found = re.findall(r'^sent (\d+) in ', text, re.M)
+    assert found, text
+    return int(found[-1])
+
+
 def _statuses(bag: Path, name: str) -> list[tuple[int, str, dict[str, str]]]:
     from fjr_bag.bag_read import read_run
     return [(d['level'], d['message'], d['values']) for d in read_run(bag).diagnostics
@@ -260,16 +288,20 @@ def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ro
     env = ros_env(ros_domain_id)
     # The floods also subscribe /joint_states and the controller manager waits for the
     # recorder and both of them: the run starts only once the graph has discovered the floods.
+    # No wall-time bound of the product decides the outcome on a loaded machine: the waits
+    # for the subscribers and for a reference window are long (run_graph's own bound stays).
     floods = [_intruder(env, JOINT_STATES, 3000, 'garbage', 'flood_states', listen=True),
               _intruder(env, CMD, 2000, 'garbage', 'flood_commands', listen=True)]
     try:
         sc = load_scenario('sim1', ['foreign_publishers=warn'])
         res = run_graph(sc, tmp_path / 'run', duration=1.0, composed=True,
                         domain_id=ros_domain_id, echo_plant=False,
-                        manager_params={'lockstep.min_subscribers': 3})
+                        manager_params={'lockstep.min_subscribers': 3,
+                                        'lockstep.startup_timeout_s': 600.0,
+                                        'lockstep.reference_timeout_s': 600.0})
     finally:
-        for f in floods:
-            stop_process(f)
+        sent = [_sent(f) for f in floods]
+    assert all(n > 0 for n in sent), sent  # the floods ran during the run
     graph = read_run(res.bag)
     offline = read_run(simulate(load_scenario('sim1'), tmp_path / 'offline', 1.0).bag)
     np.testing.assert_array_equal(graph.theta, offline.theta)
