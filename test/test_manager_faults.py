@@ -27,6 +27,8 @@ DURATION = 0.2
 AT = 50
 #: Wall bound [s] on start-up and on each awaited event (a loaded machine).
 WAIT_S = 120.0
+#: What the manager's clock may drift from this process's system clock in a test run [ns].
+CLOCK_MARGIN_NS = 50_000_000
 
 
 def _reports(bag):
@@ -177,9 +179,15 @@ def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
     node = rclpy.create_node('estop_operator', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    seen = [0]
-    node.create_subscription(JointState, '/joint_states', lambda m: seen.__setitem__(
-        0, seen[0] + 1), qos_profile(STREAM_QOS))
+    # The samples' stamps [ns]: the manager's clock is the system clock from its start on
+    # (steady since), so a sample stamped after a service response arrived here was read
+    # after the call took effect -- however far this process's queue lags behind.
+    stamps: list[int] = []
+    node.create_subscription(JointState, '/joint_states', lambda m: stamps.append(
+        m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), qos_profile(STREAM_QOS))
+
+    def after(t_ns):
+        return sum(1 for s in stamps if s > t_ns + CLOCK_MARGIN_NS)
     clients = {n: node.create_client(Trigger, f'/controller_manager/{n}')
                for n in ('emergency_stop', 'reset')}
 
@@ -195,14 +203,14 @@ def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
         return future.result()
 
     try:
-        wait(lambda: seen[0] > 300, 'samples')
+        wait(lambda: len(stamps) > 300, 'samples')
         res = call('emergency_stop')
         assert res.success and 'emergency stop' in res.message
-        n = seen[0]
-        wait(lambda: seen[0] > n + 300, 'samples while stopped')
+        t = time.time_ns()
+        wait(lambda: after(t) >= 300, 'samples while stopped')
         assert call('reset').success
-        n = seen[0]
-        wait(lambda: seen[0] > n + 300, 'samples after the reset')
+        t = time.time_ns()
+        wait(lambda: after(t) >= 300, 'samples after the reset')
         proc.send_signal(signal.SIGINT)
         text = proc.communicate(timeout=WAIT_S)[0]
     finally:
