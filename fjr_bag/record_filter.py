@@ -113,7 +113,11 @@ class StreamFilter:
             self.ref_t0 = win.t0_ns
             self.known.setdefault(topic, {})[int(win.t0_ns + int(win.tfs_ns[0]))] = bytes(data)
             return out + [(stamp, data)]
-        self._note(topic, stamp, data)
+        if (self.t0_ns is not None or self._kind.get(topic) != 'state'
+                or self._well_formed(topic, 'state', data)):
+            # (a malformed sample written as the graph's own -- a foreign one matched before
+            # its node was discovered -- does not set the grid's origin)
+            self._note(topic, stamp, data)
         out.append((stamp, data))
         return out
 

@@ -396,10 +396,8 @@ class Recorder(Node):
                 self._write(topic, st, d)
         else:
             # Dirty for the rest of the recording: once the expected publisher has gone (the
-            # plant exited first), a lone foreign one would count as "clean". A publisher
-            # whose node is not discovered yet only filters this message.
-            if topic not in self.guard.undecided:
-                self._dirty.add(topic)
+            # plant exited first), a lone foreign one would count as "clean".
+            self._dirty.add(topic)
             for st, d in self.filter.dirty(topic, stamp, data, self._now_ns()):
                 self._write(topic, st, d)
             accepted = stamp in self.filter.held.get(topic, {})

@@ -121,8 +121,6 @@ class PublisherGuard:
         self.foreign: list[ForeignPublisher] = []
         #: Topic -> the matched publisher count last found to be only expected publishers.
         self._vetted: dict[str, int] = {}
-        #: Topics whose last :meth:`clean` saw a publisher whose node is not discovered yet.
-        self.undecided: set[str] = set()
 
     def scan(self) -> list[ForeignPublisher]:
         """Every foreign publisher on the graph now."""
@@ -165,9 +163,9 @@ class PublisherGuard:
         No more publishers matched than expected (one cheap call per message), and, each time
         that count changes, none of the graph's publishers of ``topic`` named otherwise: a
         foreign publisher matched before the expected one (a flood started before the run)
-        has the expected count on its own. While an endpoint's node is not discovered yet
-        the answer is False and ``topic`` is in :attr:`undecided` (looked up again at the
-        next message).
+        has the expected count on its own. An endpoint whose node is not discovered yet
+        does not decide: True, as by the count, and looked up again at the next message (a
+        message of the graph's own is never held back or lost for a discovery race).
         """
         allowed = self.expected.get(topic)
         if allowed is None:
@@ -179,9 +177,7 @@ class PublisherGuard:
             return True
         infos = self.node.get_publishers_info_by_topic(topic)
         if any(i.node_name == UNKNOWN_NODE_NAME for i in infos):
-            self.undecided.add(topic)
-            return False
-        self.undecided.discard(topic)
+            return True
         if any(not any(_matches(a, i.node_namespace, i.node_name) for a in allowed)
                for i in infos):
             return False

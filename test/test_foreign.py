@@ -82,11 +82,12 @@ def test_guard_a_lone_foreign_publisher_is_not_clean():
     graph = {'/joint_states': [_Info('flood')]}
     guard = PublisherGuard(_FakeNode(graph), {'/joint_states': ['plant']})
     assert not guard.clean('/joint_states', _FakeSub(1))
-    graph['/joint_states'] = [_Info(UNKNOWN_NODE_NAME, '')]  # not discovered: undecided
+    graph['/joint_states'] = [_Info(UNKNOWN_NODE_NAME, '')]  # not discovered: by the count
+    assert guard.clean('/joint_states', _FakeSub(1))
+    graph['/joint_states'] = [_Info('flood')]  # ... and looked up again
     assert not guard.clean('/joint_states', _FakeSub(1))
-    assert guard.undecided == {'/joint_states'}
     graph['/joint_states'] = [_Info('plant')]
-    assert guard.clean('/joint_states', _FakeSub(1)) and not guard.undecided
+    assert guard.clean('/joint_states', _FakeSub(1))
     graph['/joint_states'] = [_Info('flood')]  # the same count is not looked up again
     assert guard.clean('/joint_states', _FakeSub(1))
     assert not guard.clean('/joint_states', _FakeSub(0))  # a new count: looked up again
@@ -108,6 +109,19 @@ class _Sample:
 
 def _state(k: int, value: float = 0.0) -> bytes:
     return ENC.state(k * PERIOD_NS, _Sample(value + 1e-3 * k))
+
+
+def test_filter_a_malformed_clean_sample_does_not_set_the_grid():
+    """Garbage written as the graph's own before the topic turned dirty (its publisher's node
+    not yet discovered) leaves the grid to the first well-formed sample."""
+    filt = StreamFilter(JOINTS, PERIOD_NS, 'realtime')
+    t0 = 1_234_567  # the run's grid, off the garbage's stamp 0
+    assert filt.clean(JOINT_STATES, 0, b'\x00\x01\x00\x00garbage') == [
+        (0, b'\x00\x01\x00\x00garbage')]
+    filt.clean(JOINT_STATES, t0, ENC.state(t0, _Sample(0.0)))
+    later = t0 + 3 * PERIOD_NS
+    filt.dirty(JOINT_STATES, later, ENC.state(later, _Sample(0.1)), now_ns=10**18)
+    assert filt.t0_ns == t0 and not filt.report.suspect
 
 
 def _run(filt: StreamFilter, events: list[tuple[str, int, bytes]]) -> dict[tuple[str, int],
