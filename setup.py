@@ -51,6 +51,6 @@ setup(
     description='Robust voltage control of an electrically driven flexible-joint robot arm.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [f'{name} = {target}' for name, target in EXECUTABLES.items()],
+        'console_scripts': [f'{name} = {target}' for name, target in EXECUTABLES.items()]
     },
 )

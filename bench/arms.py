@@ -11,18 +11,30 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from fjr_sim.scenario import load_scenario, node_params
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.params import PlantParams
+from fjr_sim.scenario import load_scenario, node_params
 
 _PI2 = math.pi / 2
 #: (d, a, alpha, mass) per joint.
 _TABLES: dict[int, list[tuple[float, float, float, float]]] = {
-    6: [(0.089, 0.0, _PI2, 3.7), (0.0, -0.425, 0.0, 8.4), (0.0, -0.392, 0.0, 2.3),
-        (0.109, 0.0, _PI2, 1.2), (0.095, 0.0, -_PI2, 1.2), (0.082, 0.0, 0.0, 0.2)],
-    7: [(0.34, 0.0, -_PI2, 4.0), (0.0, 0.0, _PI2, 4.0), (0.40, 0.0, _PI2, 3.0),
-        (0.0, 0.0, -_PI2, 2.7), (0.40, 0.0, -_PI2, 1.7), (0.0, 0.0, _PI2, 1.8),
-        (0.126, 0.0, 0.0, 0.3)],
+    6: [
+        (0.089, 0.0, _PI2, 3.7),
+        (0.0, -0.425, 0.0, 8.4),
+        (0.0, -0.392, 0.0, 2.3),
+        (0.109, 0.0, _PI2, 1.2),
+        (0.095, 0.0, -_PI2, 1.2),
+        (0.082, 0.0, 0.0, 0.2),
+    ],
+    7: [
+        (0.34, 0.0, -_PI2, 4.0),
+        (0.0, 0.0, _PI2, 4.0),
+        (0.40, 0.0, _PI2, 3.0),
+        (0.0, 0.0, -_PI2, 2.7),
+        (0.40, 0.0, -_PI2, 1.7),
+        (0.0, 0.0, _PI2, 1.8),
+        (0.126, 0.0, 0.0, 0.3),
+    ],
 }
 
 
@@ -49,9 +61,15 @@ def plant_params(n: int) -> PlantParams:
     p['link.ixx_kgm2'] = [0.010 * r[3] for r in rows]
     p['link.iyy_kgm2'] = [0.012 * r[3] for r in rows]
     p['link.izz_kgm2'] = [0.008 * r[3] for r in rows]
-    for key in ('motor.resistance_ohm', 'motor.inductance_h', 'motor.back_emf_v_s_per_rad',
-                'motor.torque_constant_nm_per_a', 'motor.rotor_inertia_kgm2',
-                'motor.rotor_damping_nm_s_per_rad', 'motor.gear_ratio',
-                'joint.stiffness_nm_per_rad'):
+    for key in (
+        'motor.resistance_ohm',
+        'motor.inductance_h',
+        'motor.back_emf_v_s_per_rad',
+        'motor.torque_constant_nm_per_a',
+        'motor.rotor_inertia_kgm2',
+        'motor.rotor_damping_nm_s_per_rad',
+        'motor.gear_ratio',
+        'joint.stiffness_nm_per_rad',
+    ):
         p[key] = [base[key][0]] * n
     return plant_params_from_ros(p)

@@ -56,8 +56,10 @@ def bench_domain() -> Iterator[int]:
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {BENCH_DOMAINS.start}-{BENCH_DOMAINS.stop - 1}')
 
 
-_COMPLETE = re.compile(r'run complete: [\d.]+ s at real time, (\d+) of (\d+) periods served, '
-                       r'(\d+) missed')
+_COMPLETE = re.compile(
+    r'run complete: [\d.]+ s at real time, (\d+) of (\d+) periods served, '
+    r'(\d+) missed'
+)
 
 
 def manager_counts(log_text: str) -> dict[str, int] | None:
@@ -117,12 +119,14 @@ def rnd(x: float | None, digits: int = 4) -> float | None:
     if x == 0 or not isinstance(x, float):
         return x
     from math import floor, log10
+
     return round(x, max(0, digits - 1 - int(floor(log10(abs(x))))))
 
 
 # --------------------------------------------------------------------------------------------
 # System state (the machine is shared: say how loaded it was)
 # --------------------------------------------------------------------------------------------
+
 
 def _cpu_times() -> tuple[float, float, float]:
     """(busy, idle, steal) jiffies of all CPUs from /proc/stat."""
@@ -156,15 +160,19 @@ class LoadMonitor:
         own = _self_cpu() - self._rusage0
         ncpu = os.cpu_count() or 1
         busy_cores = (b1 - b0) / tot * ncpu if tot else None
-        return {'machine_busy_cores': rnd(busy_cores, 3),
-                'this_benchmark_cores': rnd(own / wall, 3) if wall > 0 else None,
-                'other_processes_cores': rnd(max(0.0, busy_cores - own / wall), 3)
-                if busy_cores is not None and wall > 0 else None,
-                'steal_fraction': rnd((s1 - s0) / tot, 3) if tot else None}
+        return {
+            'machine_busy_cores': rnd(busy_cores, 3),
+            'this_benchmark_cores': rnd(own / wall, 3) if wall > 0 else None,
+            'other_processes_cores': rnd(max(0.0, busy_cores - own / wall), 3)
+            if busy_cores is not None and wall > 0
+            else None,
+            'steal_fraction': rnd((s1 - s0) / tot, 3) if tot else None,
+        }
 
 
 def _self_cpu() -> float:
     import resource
+
     s = resource.getrusage(resource.RUSAGE_SELF)
     c = resource.getrusage(resource.RUSAGE_CHILDREN)
     return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
@@ -172,8 +180,11 @@ def _self_cpu() -> float:
 
 def system_info() -> dict[str, Any]:
     """Host, interpreter and library versions, and the load average."""
-    info: dict[str, Any] = {'python': platform.python_version(), 'cpus': os.cpu_count(),
-                            'platform': platform.platform()}
+    info: dict[str, Any] = {
+        'python': platform.python_version(),
+        'cpus': os.cpu_count(),
+        'platform': platform.platform(),
+    }
     try:
         with open('/proc/cpuinfo') as f:
             for line in f:
@@ -197,6 +208,7 @@ def system_info() -> dict[str, Any]:
 # Per-process CPU of the child processes of a run (sampled from /proc while it runs)
 # --------------------------------------------------------------------------------------------
 
+
 def _children_map() -> dict[int, list[int]]:
     kids: dict[int, list[int]] = {}
     for d in os.listdir('/proc'):
@@ -207,7 +219,7 @@ def _children_map() -> dict[int, list[int]]:
                 stat = f.read()
         except OSError:
             continue
-        ppid = int(stat[stat.rfind(')') + 2:].split()[1])
+        ppid = int(stat[stat.rfind(')') + 2 :].split()[1])
         kids.setdefault(ppid, []).append(int(d))
     return kids
 
@@ -229,7 +241,7 @@ def _proc_cpu_s(pid: int) -> float | None:
             stat = f.read()
     except OSError:
         return None
-    fields = stat[stat.rfind(')') + 2:].split()
+    fields = stat[stat.rfind(')') + 2 :].split()
     return (float(fields[11]) + float(fields[12])) / CLK_TCK  # utime + stime
 
 
@@ -293,15 +305,18 @@ class ChildCpuSampler:
         out: dict[str, Any] = {}
         for label, s in sorted(self.samples.items()):
             total = s[-1][1]
-            row: dict[str, Any] = {'cpu_s_total': rnd(total, 3),
-                                   'lifetime_s_observed': rnd(s[-1][0] - s[0][0], 3)}
+            row: dict[str, Any] = {
+                'cpu_s_total': rnd(total, 3),
+                'lifetime_s_observed': rnd(s[-1][0] - s[0][0], 3),
+            }
             if steady_s and steady_s > 0:
                 t_end = s[-1][0] - 0.1 * steady_s
                 t_beg = s[-1][0] - 0.9 * steady_s
                 win = [p for p in s if t_beg <= p[0] <= t_end]
                 if len(win) >= 2 and win[-1][0] > win[0][0]:
                     row['cpu_percent_while_stepping'] = rnd(
-                        100.0 * (win[-1][1] - win[0][1]) / (win[-1][0] - win[0][0]), 3)
+                        100.0 * (win[-1][1] - win[0][1]) / (win[-1][0] - win[0][0]), 3
+                    )
             out[label] = row
         return out
 
@@ -309,6 +324,7 @@ class ChildCpuSampler:
 def children_rusage_s() -> float:
     """CPU seconds (user + system) of all reaped child processes so far."""
     import resource
+
     c = resource.getrusage(resource.RUSAGE_CHILDREN)
     return c.ru_utime + c.ru_stime
 
@@ -319,8 +335,13 @@ def summarize(values: list[float]) -> dict[str, float | None]:
         return {'p50': None, 'p99': None, 'max': None, 'mean': None, 'n': 0}
     v = sorted(values)
     p99 = v[min(len(v) - 1, int(round(0.99 * (len(v) - 1))))]
-    return {'p50': rnd(statistics.median(v)), 'p99': rnd(p99), 'max': rnd(v[-1]),
-            'mean': rnd(statistics.fmean(v)), 'n': len(v)}
+    return {
+        'p50': rnd(statistics.median(v)),
+        'p99': rnd(p99),
+        'max': rnd(v[-1]),
+        'mean': rnd(statistics.fmean(v)),
+        'n': len(v),
+    }
 
 
 def node_pid(out_dir: Path, node: str) -> int | None:
@@ -332,7 +353,6 @@ def node_pid(out_dir: Path, node: str) -> int | None:
             argv = (entry / 'cmdline').read_bytes().split(b'\0')
         except OSError:
             continue
-        if f'__node:={node}'.encode() in argv and any(str(out_dir).encode() in a
-                                                       for a in argv):
+        if f'__node:={node}'.encode() in argv and any(str(out_dir).encode() in a for a in argv):
             return int(entry.name)
     return None

@@ -21,8 +21,12 @@ HERE = Path(__file__).resolve().parent
 SRC = HERE / 'cpp' / 'pin_aba_bench.cpp'
 BUILD = HERE / '_build'
 # Pinocchio's exported CMake compile definitions (lib/cmake/pinocchio/*.cmake).
-DEFINES = ['-DBOOST_MPL_LIMIT_LIST_SIZE=30', '-DBOOST_MPL_LIMIT_VECTOR_SIZE=30',
-           '-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS', '-DBOOST_FUSION_INVOKE_MAX_ARITY=12']
+DEFINES = [
+    '-DBOOST_MPL_LIMIT_LIST_SIZE=30',
+    '-DBOOST_MPL_LIMIT_VECTOR_SIZE=30',
+    '-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS',
+    '-DBOOST_FUSION_INVOKE_MAX_ARITY=12',
+]
 FLAGS = ['-O3', '-DNDEBUG', '-std=c++17', '-march=native']
 
 
@@ -48,14 +52,29 @@ def build(allow_compile: bool = True) -> tuple[Path | None, str]:
     prefix = cmeel_prefix()
     if gxx is None:
         return None, 'g++ not found'
-    if not (prefix / 'include' / 'pinocchio').is_dir() or not (
-            prefix / 'include' / 'eigen3' / 'Eigen').is_dir():
-        return None, f'pinocchio/Eigen headers not found under {prefix} (pip install -r ' \
-                     'bench/requirements.txt)'
+    if (
+        not (prefix / 'include' / 'pinocchio').is_dir()
+        or not (prefix / 'include' / 'eigen3' / 'Eigen').is_dir()
+    ):
+        return (
+            None,
+            f'pinocchio/Eigen headers not found under {prefix} (pip install -r '
+            'bench/requirements.txt)',
+        )
     BUILD.mkdir(exist_ok=True)
-    cmd = [gxx, *FLAGS, *DEFINES, f'-I{prefix / "include"}', f'-I{prefix / "include" / "eigen3"}',
-           str(SRC), '-o', str(out) + '.tmp', f'-L{prefix / "lib"}',
-           f'-Wl,-rpath,{prefix / "lib"}', '-lpinocchio_default']
+    cmd = [
+        gxx,
+        *FLAGS,
+        *DEFINES,
+        f'-I{prefix / "include"}',
+        f'-I{prefix / "include" / "eigen3"}',
+        str(SRC),
+        '-o',
+        str(out) + '.tmp',
+        f'-L{prefix / "lib"}',
+        f'-Wl,-rpath,{prefix / "lib"}',
+        '-lpinocchio_default',
+    ]
     t0 = time.monotonic()
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:

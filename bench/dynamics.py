@@ -21,17 +21,23 @@ import math
 import subprocess
 from typing import Any
 
-import numpy as np
 from numba import njit
+import numpy as np
 
+from bench import cpp_build
 from bench.arms import plant_params
 from bench.common import best_of, log, ratio, rnd
-from bench import cpp_build
 from fjr_jit.jit import resolve
-from fjr_robot.dynamics import (forward_dynamics, forward_dynamics_core, forward_dynamics_kernel,
-                                mass_matrix, pack_arm, rnea)
-from fjr_robot.kinematics import link_transforms
 from fjr_plant.model import _derivative_core, pack_plant, workspace
+from fjr_robot.dynamics import (
+    forward_dynamics,
+    forward_dynamics_core,
+    forward_dynamics_kernel,
+    mass_matrix,
+    pack_arm,
+    rnea,
+)
+from fjr_robot.kinematics import link_transforms
 from fjr_robot.params import ArmParams, PlantParams
 
 resolve(globals())  # the plant's lazy kernels: dispatchers (compiled callers, timed calls)
@@ -65,8 +71,11 @@ def _noop(x):  # noqa: ANN001 - numba
 def random_states(n: int, count: int, seed: int) -> tuple[np.ndarray, ...]:
     """q in [-pi, pi], qd in [-3, 3] rad/s, tau in [-50, 50] N m; shapes (count, n)."""
     rng = np.random.default_rng(seed)
-    return (rng.uniform(-np.pi, np.pi, (count, n)), rng.uniform(-3.0, 3.0, (count, n)),
-            rng.uniform(-50.0, 50.0, (count, n)))
+    return (
+        rng.uniform(-np.pi, np.pi, (count, n)),
+        rng.uniform(-3.0, 3.0, (count, n)),
+        rng.uniform(-50.0, 50.0, (count, n)),
+    )
 
 
 def cross_check(arm: ArmParams, count: int = CROSS_CHECK_STATES) -> dict[str, Any]:
@@ -74,16 +83,20 @@ def cross_check(arm: ArmParams, count: int = CROSS_CHECK_STATES) -> dict[str, An
     import pinocchio as pin
 
     from bench.pin_model import pinocchio_model
+
     model = pinocchio_model(arm)
     data = model.createData()
     Q, QD, T = random_states(arm.n, count, seed=7)
     # Negative control: the check must fail for a model with mis-placed link inertias.
     bad = pinocchio_model(arm, naive_inertia=True)
     bad_data = bad.createData()
-    neg = max(float(np.max(np.abs(forward_dynamics(arm, q, qd, tau)
-                                  - pin.aba(bad, bad_data, q, qd, tau)))
-                    / np.max(np.abs(pin.aba(bad, bad_data, q, qd, tau))))
-              for q, qd, tau in zip(Q[:10], QD[:10], T[:10]))
+    neg = max(
+        float(
+            np.max(np.abs(forward_dynamics(arm, q, qd, tau) - pin.aba(bad, bad_data, q, qd, tau)))
+            / np.max(np.abs(pin.aba(bad, bad_data, q, qd, tau)))
+        )
+        for q, qd, tau in zip(Q[:10], QD[:10], T[:10])
+    )
     rel_qdd = abs_qdd = rel_m = abs_m = rel_tau = fk = 0.0
     for q, qd, tau in zip(Q, QD, T):
         a = forward_dynamics(arm, q, qd, tau)
@@ -103,19 +116,26 @@ def cross_check(arm: ArmParams, count: int = CROSS_CHECK_STATES) -> dict[str, An
         tf = link_transforms(arm, q)
         for i in range(arm.n):
             oMf = data.oMf[model.getFrameId(f'link{i + 1}')]
-            fk = max(fk, float(np.max(np.abs(tf[i][:3, :3] - oMf.rotation))),
-                     float(np.max(np.abs(tf[i][:3, 3] - oMf.translation))))
-    return {'states': count,
-            'max_rel_err_qdd': rnd(rel_qdd, 3), 'max_abs_err_qdd_rad_s2': rnd(abs_qdd, 3),
-            'max_rel_err_mass_matrix': rnd(rel_m, 3), 'max_abs_err_mass_matrix': rnd(abs_m, 3),
-            'max_rel_err_rnea_tau': rnd(rel_tau, 3),
-            'max_abs_err_link_poses_fk': rnd(fk, 3),
-            'relative_error_definition': 'max over states of max_i|x_fjr-x_pin| / max_i|x_pin|',
-            'tolerance': CROSS_CHECK_TOL,
-            'negative_control_rel_err_qdd': rnd(neg, 3),
-            'negative_control': 'same check against a pinocchio model whose link inertias are '
-                                'NOT moved from DH frame i into the joint frame (must be large)',
-            'passed': bool(max(rel_qdd, rel_m, rel_tau) <= CROSS_CHECK_TOL and fk <= 1e-12)}
+            fk = max(
+                fk,
+                float(np.max(np.abs(tf[i][:3, :3] - oMf.rotation))),
+                float(np.max(np.abs(tf[i][:3, 3] - oMf.translation))),
+            )
+    return {
+        'states': count,
+        'max_rel_err_qdd': rnd(rel_qdd, 3),
+        'max_abs_err_qdd_rad_s2': rnd(abs_qdd, 3),
+        'max_rel_err_mass_matrix': rnd(rel_m, 3),
+        'max_abs_err_mass_matrix': rnd(abs_m, 3),
+        'max_rel_err_rnea_tau': rnd(rel_tau, 3),
+        'max_abs_err_link_poses_fk': rnd(fk, 3),
+        'relative_error_definition': 'max over states of max_i|x_fjr-x_pin| / max_i|x_pin|',
+        'tolerance': CROSS_CHECK_TOL,
+        'negative_control_rel_err_qdd': rnd(neg, 3),
+        'negative_control': 'same check against a pinocchio model whose link inertias are '
+        'NOT moved from DH frame i into the joint frame (must be large)',
+        'passed': bool(max(rel_qdd, rel_m, rel_tau) <= CROSS_CHECK_TOL and fk <= 1e-12),
+    }
 
 
 def _cpp_time(binary: Any, arm: ArmParams, count: int) -> dict[str, float] | None:
@@ -125,19 +145,22 @@ def _cpp_time(binary: Any, arm: ArmParams, count: int) -> dict[str, float] | Non
     for i in range(arm.n):
         vals = [arm.d[i], arm.a[i], arm.alpha[i], arm.mass[i], *arm.com[i], *arm.inertia[i]]
         rows.append(' '.join(repr(float(v)) for v in vals))
-    res = subprocess.run([str(binary)], input='\n'.join(rows) + '\n', capture_output=True,
-                         text=True, timeout=120)
+    res = subprocess.run(
+        [str(binary)], input='\n'.join(rows) + '\n', capture_output=True, text=True, timeout=120
+    )
     if res.returncode != 0:
         return None
     return json.loads(res.stdout)
 
 
-def time_arm(params: PlantParams, binary: Any, n_time: int, n_py: int,
-             rounds: int) -> dict[str, Any]:
+def time_arm(
+    params: PlantParams, binary: Any, n_time: int, n_py: int, rounds: int
+) -> dict[str, Any]:
     """All timings for one arm; fjr-njit and C++ pinocchio interleaved over ``rounds``."""
     import pinocchio as pin
 
     from bench.pin_model import pinocchio_model
+
     arm = params.arm
     P = pack_arm(arm)
     gz = float(arm.gravity)
@@ -146,9 +169,16 @@ def time_arm(params: PlantParams, binary: Any, n_time: int, n_py: int,
     fd_loop(P, gz, Q[:4], QD[:4], T[:4], out[:4])
     pp = pack_plant(params)
     rng = np.random.default_rng(3)
-    X = np.concatenate([Q, QD, rng.uniform(-100, 100, (n_time, arm.n)),
-                        rng.uniform(-300, 300, (n_time, arm.n)),
-                        rng.uniform(-10, 10, (n_time, arm.n))], axis=1)
+    X = np.concatenate(
+        [
+            Q,
+            QD,
+            rng.uniform(-100, 100, (n_time, arm.n)),
+            rng.uniform(-300, 300, (n_time, arm.n)),
+            rng.uniform(-10, 10, (n_time, arm.n)),
+        ],
+        axis=1,
+    )
     V = rng.uniform(-50, 50, (n_time, arm.n))
     xo = np.empty_like(X)
     rhs_loop(pp, gz, X[:4], V[:4], xo[:4])
@@ -161,8 +191,7 @@ def time_arm(params: PlantParams, binary: Any, n_time: int, n_py: int,
         if c is not None:
             if cpp_check is None and 'ddq' in c:
                 ref = forward_dynamics(arm, c['q'], c['v'], c['tau'])
-                cpp_check = float(np.max(np.abs(ref - np.array(c['ddq'])))
-                                  / np.max(np.abs(ref)))
+                cpp_check = float(np.max(np.abs(ref - np.array(c['ddq']))) / np.max(np.abs(ref)))
             cpp_aba = min(cpp_aba, c['aba_ns'] * 1e-9)
             cpp_rnea = min(cpp_rnea, c['rnea_ns'] * 1e-9)
     model = pinocchio_model(arm)
@@ -173,6 +202,7 @@ def time_arm(params: PlantParams, binary: Any, n_time: int, n_py: int,
         def body() -> None:
             for i in range(n_py):
                 fn(q[i], qd[i], tau[i])
+
         body()
         return best_of(body, 3) / n_py
 
@@ -195,8 +225,7 @@ def time_arm(params: PlantParams, binary: Any, n_time: int, n_py: int,
     }
     res['ratio_fjr_njit_over_pin_cpp'] = ratio(res['fjr_njit_us'], res['pin_cpp_aba_us'])
     res['ratio_fjr_kernel_py_over_pin_py'] = ratio(res['fjr_kernel_py_us'], res['pin_py_aba_us'])
-    res['ratio_fjr_wrapper_py_over_pin_py'] = ratio(res['fjr_wrapper_py_us'],
-                                                    res['pin_py_aba_us'])
+    res['ratio_fjr_wrapper_py_over_pin_py'] = ratio(res['fjr_wrapper_py_us'], res['pin_py_aba_us'])
     return res
 
 
@@ -224,10 +253,13 @@ def run(quick: bool) -> dict[str, Any]:
         'cross_check_vs_pinocchio': checks,
         'timings': timings,
         'headline_3_joints': {
-            'fjr_njit_us': t3['fjr_njit_us'], 'pin_cpp_aba_us': t3['pin_cpp_aba_us'],
+            'fjr_njit_us': t3['fjr_njit_us'],
+            'pin_cpp_aba_us': t3['pin_cpp_aba_us'],
             'ratio_fjr_njit_over_pin_cpp': t3['ratio_fjr_njit_over_pin_cpp'],
-            'fjr_kernel_py_us': t3['fjr_kernel_py_us'], 'pin_py_aba_us': t3['pin_py_aba_us'],
+            'fjr_kernel_py_us': t3['fjr_kernel_py_us'],
+            'pin_py_aba_us': t3['pin_py_aba_us'],
             'ratio_fjr_kernel_py_over_pin_py': t3['ratio_fjr_kernel_py_over_pin_py'],
             'fjr_wrapper_py_us': t3['fjr_wrapper_py_us'],
-            'ratio_fjr_wrapper_py_over_pin_py': t3['ratio_fjr_wrapper_py_over_pin_py']},
+            'ratio_fjr_wrapper_py_over_pin_py': t3['ratio_fjr_wrapper_py_over_pin_py'],
+        },
     }

@@ -37,16 +37,22 @@ from fjr_msgs_py.errors import FjrError
 from fjr_sim.scenario import load_scenario
 
 INTRUDER = Path(__file__).resolve().parents[1] / 'test' / 'foreign_publisher.py'
-FLOODS = (('/joint_states', 3000, 'flood_states'),
-          ('/joint2/voltage_command', 2000, 'flood_commands'))
+FLOODS = (
+    ('/joint_states', 3000, 'flood_states'),
+    ('/joint2/voltage_command', 2000, 'flood_commands'),
+)
 #: Issue 23's floor for the controller manager under a flood.
-LOCKSTEP_FLOOR = 0.5   # of the step rate without the flood
+LOCKSTEP_FLOOR = 0.5  # of the step rate without the flood
 REALTIME_FLOOR = 0.99  # periods served
 
 
 def _flood(env: dict[str, str], topic: str, rate: int, name: str) -> subprocess.Popen[str]:
-    proc = subprocess.Popen([sys.executable, str(INTRUDER), topic, str(rate), 'garbage', name,
-                             'listen'], env=env, stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(INTRUDER), topic, str(rate), 'garbage', name, 'listen'],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert proc.stdout is not None and proc.stdout.readline().strip() == 'publishing'
     return proc
 
@@ -61,8 +67,14 @@ def _stop_flood(proc: subprocess.Popen[str]) -> float:
         return float('nan')
 
 
-def run_once(root: Path, domain: int, flood: bool, duration: float, composed: bool = True,
-             realtime: bool = False) -> dict[str, Any]:
+def run_once(
+    root: Path,
+    domain: int,
+    flood: bool,
+    duration: float,
+    composed: bool = True,
+    realtime: bool = False,
+) -> dict[str, Any]:
     """One run: ``value`` (lockstep: steps per wall second; real time: served fraction from
     the loop's final log line), the floods' achieved rates [1/s] and the graph's error."""
     env = ros_env(domain)
@@ -72,12 +84,20 @@ def run_once(root: Path, domain: int, flood: bool, duration: float, composed: bo
         sets = ['foreign_publishers=warn']
         if not realtime and not composed:
             sets.append(f'plant:lockstep.min_subscribers={1 + len(floods)}')
-        manager = ({'lockstep.min_subscribers': 1 + len(floods)}
-                   if composed and not realtime else None)
+        manager = (
+            {'lockstep.min_subscribers': 1 + len(floods)} if composed and not realtime else None
+        )
         try:
-            run_graph(load_scenario('sim1', sets), root, duration=duration,
-                      composed=composed, realtime=realtime, domain_id=domain,
-                      echo_plant=False, manager_params=manager)
+            run_graph(
+                load_scenario('sim1', sets),
+                root,
+                duration=duration,
+                composed=composed,
+                realtime=realtime,
+                domain_id=domain,
+                echo_plant=False,
+                manager_params=manager,
+            )
         except FjrError as exc:  # real time: exit 8 when served < 95 %; reported
             error = str(exc).splitlines()[0]
     finally:
@@ -86,16 +106,22 @@ def run_once(root: Path, domain: int, flood: bool, duration: float, composed: bo
     if realtime:  # the loop's own final line (the bag may lack what the recorder lost)
         log = root / 'logs' / f'{"controller_manager" if composed else "plant"}.log'
         counts = manager_counts(log.read_text(errors='replace')) or {
-            'served_periods': 0, 'periods': 1}
+            'served_periods': 0,
+            'periods': 1,
+        }
         return {**out, 'value': counts['served_periods'] / counts['periods'], **counts}
-    final = [d for d in read_run(root / 'bag').diagnostics
-             if d['name'] in ('plant', 'controller_manager')][-1]['values']
+    final = [
+        d
+        for d in read_run(root / 'bag').diagnostics
+        if d['name'] in ('plant', 'controller_manager')
+    ][-1]['values']
     wall = float(final['wall_time_s'])
     return {**out, 'value': round(duration / 0.001) / wall, 'wall_s': wall}
 
 
-def measure(tmp: Path, domain: int, pairs: int, duration: float, composed: bool,
-            realtime: bool) -> dict[str, Any]:
+def measure(
+    tmp: Path, domain: int, pairs: int, duration: float, composed: bool, realtime: bool
+) -> dict[str, Any]:
     """A warm-up run, then ``pairs`` pairs (alternating order) of one graph and mode."""
     graph = 'composed' if composed else 'processes'
     mode = 'realtime' if realtime else 'lockstep'
@@ -104,11 +130,15 @@ def measure(tmp: Path, domain: int, pairs: int, duration: float, composed: bool,
     got: list[dict[bool, dict[str, Any]]] = []
     for i in range(pairs):
         pair: dict[bool, dict[str, Any]] = {}
-        for flood in ((False, True) if i % 2 == 0 else (True, False)):
-            pair[flood] = r = run_once(tmp / f'{tag}-{i}-{int(flood)}', domain, flood,
-                                       duration, composed, realtime)
-            print(json.dumps({'graph': graph, 'mode': mode, 'pair': i, **r}), file=sys.stderr,
-                  flush=True)
+        for flood in (False, True) if i % 2 == 0 else (True, False):
+            pair[flood] = r = run_once(
+                tmp / f'{tag}-{i}-{int(flood)}', domain, flood, duration, composed, realtime
+            )
+            print(
+                json.dumps({'graph': graph, 'mode': mode, 'pair': i, **r}),
+                file=sys.stderr,
+                flush=True,
+            )
         got.append(pair)
     ratios = [p[True]['value'] / p[False]['value'] for p in got]
     out: dict[str, Any] = {
@@ -130,8 +160,9 @@ def measure(tmp: Path, domain: int, pairs: int, duration: float, composed: bool,
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
-    ap = argparse.ArgumentParser(prog='python -m bench.flood_rate',
-                                 description=__doc__.split('\n\n')[1])
+    ap = argparse.ArgumentParser(
+        prog='python -m bench.flood_rate', description=__doc__.split('\n\n')[1]
+    )
     ap.add_argument('--pairs', type=int, default=2, help='no-flood / flood pairs (default 2)')
     ap.add_argument('--duration', type=float, default=1.0, help='simulated s per run')
     ap.add_argument('--hog', action='store_true', help='one busy process during the runs')
@@ -139,22 +170,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--mode', choices=('lockstep', 'realtime', 'both'), default='lockstep')
     ap.add_argument('--realtime', action='store_true', help='the same as --mode realtime')
     args = ap.parse_args(argv)
-    graphs = ((True, False) if args.graph == 'both' else (args.graph == 'composed',))
+    graphs = (True, False) if args.graph == 'both' else (args.graph == 'composed',)
     mode = 'realtime' if args.realtime else args.mode
     modes = (False, True) if mode == 'both' else (mode == 'realtime',)
     lease = lease_domain()
     hog = subprocess.Popen([sys.executable, '-c', 'while True: pass']) if args.hog else None
-    doc: dict[str, Any] = {'hog': args.hog, 'duration_s': args.duration, 'pairs': args.pairs,
-                           'load_average_before': os.getloadavg()[0],
-                           'started': time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}
+    doc: dict[str, Any] = {
+        'hog': args.hog,
+        'duration_s': args.duration,
+        'pairs': args.pairs,
+        'load_average_before': os.getloadavg()[0],
+        'started': time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime()),
+    }
     try:
         with tempfile.TemporaryDirectory(prefix='fjr-flood-') as tmp:
             for composed in graphs:
                 for realtime in modes:
-                    key = (f'{"composed" if composed else "processes"}_'
-                           f'{"realtime" if realtime else "lockstep"}')
-                    doc[key] = measure(Path(tmp), lease.domain_id, args.pairs, args.duration,
-                                       composed, realtime)
+                    key = (
+                        f'{"composed" if composed else "processes"}_'
+                        f'{"realtime" if realtime else "lockstep"}'
+                    )
+                    doc[key] = measure(
+                        Path(tmp), lease.domain_id, args.pairs, args.duration, composed, realtime
+                    )
     finally:
         if hog is not None:
             hog.kill()

@@ -29,7 +29,7 @@ import numpy as np
 from bench.common import ChildCpuSampler, children_rusage_s, log, ratio, rnd, summarize
 from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
-from fjr_sim.scenario import load_scenario, Scenario
+from fjr_sim.scenario import Scenario, load_scenario
 
 PROGRESS_PERIOD_S = 0.5
 
@@ -56,15 +56,20 @@ def _windows(diags: list[dict[str, Any]], prefix: str) -> dict[str, Any] | None:
     p50 = [_f(r[f'{prefix}_p50_ms']) for r in rows]
     p99 = [_f(r[f'{prefix}_p99_ms']) for r in rows]
     mx = [_f(r[f'{prefix}_max_ms']) for r in rows]
-    return {'p50_ms': rnd(statistics.median(p50)),
-            'p99_ms_median_of_windows': rnd(statistics.median(p99)),
-            'p99_ms_worst_window': rnd(max(p99)), 'max_ms': rnd(max(mx)),
-            'windows': len(rows)}
+    return {
+        'p50_ms': rnd(statistics.median(p50)),
+        'p99_ms_median_of_windows': rnd(statistics.median(p99)),
+        'p99_ms_worst_window': rnd(max(p99)),
+        'max_ms': rnd(max(mx)),
+        'windows': len(rows),
+    }
 
 
 _COMPLETE = re.compile(r'run complete: ([0-9.]+) s simulated in ([0-9.]+) s wall')
-_COMPLETE_RT = re.compile(r'run complete: ([0-9.]+) s at real time, \d+ of \d+ periods served, '
-                          r'(\d+) samples missed')
+_COMPLETE_RT = re.compile(
+    r'run complete: ([0-9.]+) s at real time, \d+ of \d+ periods served, '
+    r'(\d+) samples missed'
+)
 
 
 def _stepping(out_dir: Path, diags: list[dict[str, Any]], composed: bool) -> dict[str, Any]:
@@ -72,8 +77,11 @@ def _stepping(out_dir: Path, diags: list[dict[str, Any]], composed: bool) -> dic
     for d in reversed(diags):
         if d['message'].startswith('run complete'):
             v = d['values']
-            return {'sim_s': _f(v.get('sim_time_s')), 'wall_s': _f(v.get('wall_time_s')),
-                    'source': 'final /diagnostics'}
+            return {
+                'sim_s': _f(v.get('sim_time_s')),
+                'wall_s': _f(v.get('wall_time_s')),
+                'source': 'final /diagnostics',
+            }
     log_file = out_dir / 'logs' / ('controller_manager.log' if composed else 'plant.log')
     try:
         text = log_file.read_text(errors='replace')
@@ -85,37 +93,61 @@ def _stepping(out_dir: Path, diags: list[dict[str, Any]], composed: bool) -> dic
     last = [d for d in diags if 'wall_time_s' in d['values']]
     if last:
         v = last[-1]['values']
-        return {'sim_s': _f(v.get('sim_time_s')), 'wall_s': _f(v.get('wall_time_s')),
-                'source': 'last progress /diagnostics (partial)'}
+        return {
+            'sim_s': _f(v.get('sim_time_s')),
+            'wall_s': _f(v.get('wall_time_s')),
+            'source': 'last progress /diagnostics (partial)',
+        }
     return {'sim_s': None, 'wall_s': None, 'source': 'none'}
 
 
-def graph_run(scenario: Scenario, duration: float, domain: int, realtime: bool,
-              composed: bool, root: Path, label: str) -> dict[str, Any]:
+def graph_run(
+    scenario: Scenario,
+    duration: float,
+    domain: int,
+    realtime: bool,
+    composed: bool,
+    root: Path,
+    label: str,
+) -> dict[str, Any]:
     """One run_graph call with CPU sampling; returns its figures (or an error)."""
     out_dir = root / label
-    log(f'{label}: run_graph({scenario.name}, {duration:g} s, realtime={realtime}, '
-        f'composed={composed}) on ROS_DOMAIN_ID {domain}')
+    log(
+        f'{label}: run_graph({scenario.name}, {duration:g} s, realtime={realtime}, '
+        f'composed={composed}) on ROS_DOMAIN_ID {domain}'
+    )
     ru0 = children_rusage_s()
     t0 = time.monotonic()
     try:
         with ChildCpuSampler(0.1) as sampler:
-            res = run_graph(scenario, out_dir, duration, realtime=realtime, composed=composed,
-                            domain_id=domain, echo_plant=False)
+            res = run_graph(
+                scenario,
+                out_dir,
+                duration,
+                realtime=realtime,
+                composed=composed,
+                domain_id=domain,
+                echo_plant=False,
+            )
     except Exception as exc:  # noqa: BLE001 - reported in the JSON
-        return {'error': f'{type(exc).__name__}: {str(exc)[:1500]}',
-                'wall_s': rnd(time.monotonic() - t0)}
+        return {
+            'error': f'{type(exc).__name__}: {str(exc)[:1500]}',
+            'wall_s': rnd(time.monotonic() - t0),
+        }
     cpu_children = children_rusage_s() - ru0
     run = read_run(res.bag)
     diags = [d for d in run.diagnostics if d['name'] in ('plant', 'controller_manager')]
     step = _stepping(out_dir, diags, composed)
     out: dict[str, Any] = {
-        'duration_s': duration, 'wall_s': rnd(res.wall_s),
+        'duration_s': duration,
+        'wall_s': rnd(res.wall_s),
         'rtf_total': rnd(duration / res.wall_s),
-        'stepping_sim_s': rnd(step['sim_s']), 'stepping_wall_s': rnd(step['wall_s']),
+        'stepping_sim_s': rnd(step['sim_s']),
+        'stepping_wall_s': rnd(step['wall_s']),
         'stepping_source': step['source'],
         'rtf_stepping': rnd(step['sim_s'] / step['wall_s'])
-        if step['sim_s'] and step['wall_s'] else None,
+        if step['sim_s'] and step['wall_s']
+        else None,
         'startup_and_shutdown_s': rnd(res.wall_s - step['wall_s']) if step['wall_s'] else None,
         'latency_ms': _windows(diags, 'latency'),
         'round_trip_ms': _windows(diags, 'round_trip'),
@@ -126,14 +158,16 @@ def graph_run(scenario: Scenario, duration: float, domain: int, realtime: bool,
     }
     if step['sim_s'] and step['wall_s']:
         out['wall_us_per_step_stepping'] = rnd(
-            step['wall_s'] / (step['sim_s'] / scenario.control_period) * 1e6)
+            step['wall_s'] / (step['sim_s'] / scenario.control_period) * 1e6
+        )
     if realtime:
         out.update(_realtime_figures(run, diags, out_dir, scenario.control_period))
     return out
 
 
-def _realtime_figures(run: Any, diags: list[dict[str, Any]], out_dir: Path,
-                      eps: float) -> dict[str, Any]:
+def _realtime_figures(
+    run: Any, diags: list[dict[str, Any]], out_dir: Path, eps: float
+) -> dict[str, Any]:
     t = np.asarray(run.t, dtype=float)
     out: dict[str, Any] = {}
     if t.size > 2:
@@ -166,8 +200,9 @@ def _realtime_figures(run: Any, diags: list[dict[str, Any]], out_dir: Path,
             steps = int(_f(rows[-1]['step']) or 0)
     out['missed_steps'] = missed
     out['steps_executed'] = steps
-    out['missed_fraction'] = rnd(missed / (missed + steps), 3) if missed is not None and steps \
-        else None
+    out['missed_fraction'] = (
+        rnd(missed / (missed + steps), 3) if missed is not None and steps else None
+    )
     return out
 
 
@@ -180,12 +215,15 @@ def run_lockstep(quick: bool, domain: int) -> dict[str, Any]:
         comp = graph_run(scenario, duration, domain, False, True, Path(tmp), 'lockstep_composed')
     return {
         'what': 'sim1 lockstep node graph (run_graph): separate processes vs composed (one '
-                'process, one SingleThreadedExecutor)',
-        'separate': sep, 'composed': comp,
-        'ratio_rtf_stepping_composed_over_separate': ratio(comp.get('rtf_stepping'),
-                                                           sep.get('rtf_stepping')),
-        'ratio_rtf_total_composed_over_separate': ratio(comp.get('rtf_total'),
-                                                        sep.get('rtf_total')),
+        'process, one SingleThreadedExecutor)',
+        'separate': sep,
+        'composed': comp,
+        'ratio_rtf_stepping_composed_over_separate': ratio(
+            comp.get('rtf_stepping'), sep.get('rtf_stepping')
+        ),
+        'ratio_rtf_total_composed_over_separate': ratio(
+            comp.get('rtf_total'), sep.get('rtf_total')
+        ),
     }
 
 
@@ -195,7 +233,9 @@ def run_realtime(quick: bool, domain: int) -> dict[str, Any]:
     scenario = bench_scenario()
     with tempfile.TemporaryDirectory(prefix='fjr-bench-graph-') as tmp:
         rt = graph_run(scenario, duration, domain, True, False, Path(tmp), 'realtime_separate')
-    return {'what': 'sim1 real-time node graph (run_graph realtime=True, separate processes): '
-                    'plant on a 1 kHz wall timer',
-            'separate': rt,
-            'executor': os.environ.get('FJR_EXECUTOR', 'events (project default)')}
+    return {
+        'what': 'sim1 real-time node graph (run_graph realtime=True, separate processes): '
+        'plant on a 1 kHz wall timer',
+        'separate': rt,
+        'executor': os.environ.get('FJR_EXECUTOR', 'events (project default)'),
+    }

@@ -44,8 +44,11 @@ from fjr_report.study_report import joints_of, worst
 from fjr_study.sweep import read_results
 
 #: law -> (scenario, --set overrides): the three laws of the study.
-REALISTIC = ('sensor.encoder_counts_per_rev=16384', 'sensor.noise_rad=1e-4',
-             'sensor.velocity=difference')
+REALISTIC = (
+    'sensor.encoder_counts_per_rev=16384',
+    'sensor.noise_rad=1e-4',
+    'sensor.velocity=difference',
+)
 LAWS: dict[str, tuple[str, tuple[str, ...]]] = {
     'paper': ('sim1', ()),
     'hardware': ('sim1_hardware', ()),
@@ -53,15 +56,24 @@ LAWS: dict[str, tuple[str, tuple[str, ...]]] = {
 }
 LABELS = {'paper': "paper's law", 'hardware': 'hardware law', 'composite': 'composite'}
 #: (latency, jitter) [ms] of the latency study.
-LATENCIES = [(0.0, 0.0), (0.2, 0.0), (0.4, 0.0), (0.6, 0.0), (0.8, 0.0), (1.0, 0.0),
-             (0.2, 0.6), (0.5, 0.5), (0.0, 1.0)]
+LATENCIES = [
+    (0.0, 0.0),
+    (0.2, 0.0),
+    (0.4, 0.0),
+    (0.6, 0.0),
+    (0.8, 0.0),
+    (1.0, 0.0),
+    (0.2, 0.6),
+    (0.5, 0.5),
+    (0.0, 1.0),
+]
 CHATTER_FREE = 1.0
 IMG = Path(__file__).resolve().parents[1] / 'docs' / 'img'
 
 
 def _latency_run(job: tuple[str, float, float]) -> dict[str, Any]:
-    from fjr_sim.scenario import load_scenario
     from fjr_sim.latency import LatencyModel
+    from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import simulate
 
     law, lat, jit = job
@@ -70,10 +82,14 @@ def _latency_run(job: tuple[str, float, float]) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         m = simulate(load_scenario(sid, sets), Path(tmp), latency=model, bag=False).metrics
     js = m['joints'].values()
-    return {'law': law, 'latency_ms': lat, 'jitter_ms': jit,
-            'max_abs_error_rad': max(j['max_abs_error_rad'] for j in js),
-            'chattering_steps_per_s': max(j['chattering_steps_per_s'] for j in js),
-            'saturated_fraction': max(j['saturated_fraction'] for j in js)}
+    return {
+        'law': law,
+        'latency_ms': lat,
+        'jitter_ms': jit,
+        'max_abs_error_rad': max(j['max_abs_error_rad'] for j in js),
+        'chattering_steps_per_s': max(j['chattering_steps_per_s'] for j in js),
+        'saturated_fraction': max(j['saturated_fraction'] for j in js),
+    }
 
 
 def latency(out: Path, workers: int, laws: list[str] | None = None) -> None:
@@ -105,23 +121,37 @@ GAP_S = 10.0
 
 def _worst(metrics: dict[str, Any]) -> dict[str, float]:
     js = metrics['joints']
-    return {k: max(j[k] for j in js.values())
-            for k in ('max_abs_error_rad', 'chattering_steps_per_s', 'saturated_fraction')}
+    return {
+        k: max(j[k] for j in js.values())
+        for k in ('max_abs_error_rad', 'chattering_steps_per_s', 'saturated_fraction')
+    }
 
 
 def _gap_run(job: tuple[str, tuple[float, float, float, int] | None]) -> dict[str, Any]:
-    from fjr_sim.scenario import load_scenario
     from fjr_sim.latency import LatencyModel
+    from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import simulate
 
     name, case = job
-    model = None if case is None else LatencyModel(
-        latency_s=case[0] / 1e3, jitter_s=case[1] / 1e3, drop=case[2], seed=case[3])
+    model = (
+        None
+        if case is None
+        else LatencyModel(
+            latency_s=case[0] / 1e3, jitter_s=case[1] / 1e3, drop=case[2], seed=case[3]
+        )
+    )
     with tempfile.TemporaryDirectory() as tmp:
-        m = simulate(load_scenario('sim1_hardware', VARIANTS[name]), Path(tmp), GAP_S,
-                     latency=model, bag=False).metrics
-    per = {j: {k: v[k] for k in ('max_abs_error_rad', 'chattering_steps_per_s')}
-           for j, v in m['joints'].items()}
+        m = simulate(
+            load_scenario('sim1_hardware', VARIANTS[name]),
+            Path(tmp),
+            GAP_S,
+            latency=model,
+            bag=False,
+        ).metrics
+    per = {
+        j: {k: v[k] for k in ('max_abs_error_rad', 'chattering_steps_per_s')}
+        for j, v in m['joints'].items()
+    }
     return {'variant': name, 'case': case, **_worst(m), 'joints': per}
 
 
@@ -152,11 +182,17 @@ def _stall_run(job: tuple[str, tuple[float, float, float, int]]) -> dict[str, An
     from fjr_sim.simulate import LatencyModel, simulate
 
     name, case = job
-    model = LatencyModel(latency_s=case[0] / 1e3, jitter_s=case[1] / 1e3, stall=case[2],
-                         seed=case[3])
+    model = LatencyModel(
+        latency_s=case[0] / 1e3, jitter_s=case[1] / 1e3, stall=case[2], seed=case[3]
+    )
     with tempfile.TemporaryDirectory() as tmp:
-        m = simulate(load_scenario('sim1_hardware', STALL_VARIANTS[name]), Path(tmp), STALL_S,
-                     latency=model, bag=False).metrics
+        m = simulate(
+            load_scenario('sim1_hardware', STALL_VARIANTS[name]),
+            Path(tmp),
+            STALL_S,
+            latency=model,
+            bag=False,
+        ).metrics
     return {'variant': name, 'case': case, **_worst(m)}
 
 
@@ -188,7 +224,7 @@ def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
 
     t = run.t_cmd - run.t[0]
     eps = float(np.median(np.diff(run.t)))
-    skipped = t[1:][np.diff(t) > 1.5 * eps]          # the loop was late: samples not taken
+    skipped = t[1:][np.diff(t) > 1.5 * eps]  # the loop was late: samples not taken
     out = {}
     for j, name in enumerate(run.joint_names):
         v = run.voltage[:, j]
@@ -197,8 +233,12 @@ def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
         jump = np.concatenate([[False], np.abs(np.diff(v)) > CHATTER_JUMP_V])
         jt = t[jump & (t >= CHATTER_FROM_S)]
         near = sum(1 for x in jt if np.any((x >= ends) & (x - ends <= after_s)))
-        out[name] = {'held_samples': int(held.sum()), 'gaps': int(ends.size),
-                     'jumps': int(jt.size), 'jumps_within_50ms_after_a_gap': int(near)}
+        out[name] = {
+            'held_samples': int(held.sum()),
+            'gaps': int(ends.size),
+            'jumps': int(jt.size),
+            'jumps_within_50ms_after_a_gap': int(near),
+        }
     return out
 
 
@@ -210,21 +250,26 @@ def _rnd(x: float, digits: int = 4) -> float | None:
 
 
 #: The controller manager's run-failing thresholds off (0): the run is measured, not judged.
-NO_THRESHOLDS: dict[str, object] = {f'thresholds.{k}.error': 0.0 for k in (
-    'served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')}
+NO_THRESHOLDS: dict[str, object] = {
+    f'thresholds.{k}.error': 0.0
+    for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')
+}
 
 
-def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six processes',
-                                                                     'composed'),
-             variants: tuple[str, ...] = ('as shipped', 'neither (last session)')) -> None:
+def realtime(
+    out: Path,
+    duration: float,
+    graphs: tuple[str, ...] = ('six processes', 'composed'),
+    variants: tuple[str, ...] = ('as shipped', 'neither (last session)'),
+) -> None:
     """The real-time graphs, each variant (of VARIANTS or STALL_VARIANTS), into
     ``out/realtime.json`` (module docstring)."""
     import os
 
     from bench.realtime_bench import _plant_final
     from fjr_bag.bag_read import read_run
-    from fjr_msgs_py.errors import FjrError
     from fjr_bringup.graph import run_graph
+    from fjr_msgs_py.errors import FjrError
     from fjr_sim.metrics import run_metrics
     from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import simulate
@@ -235,8 +280,11 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
     table = {**VARIANTS, **STALL_VARIANTS}
     for name in variants:
         with tempfile.TemporaryDirectory() as tmp:
-            ref = _worst(simulate(load_scenario('sim1_hardware', table[name]), Path(tmp),
-                                  duration, bag=False).metrics)
+            ref = _worst(
+                simulate(
+                    load_scenario('sim1_hardware', table[name]), Path(tmp), duration, bag=False
+                ).metrics
+            )
         for graph in graphs:
             composed = graph in ('composed', 'driver process')
             manager = dict(NO_THRESHOLDS) if composed else None
@@ -246,31 +294,48 @@ def realtime(out: Path, duration: float, graphs: tuple[str, ...] = ('six process
             load = os.getloadavg()[0]
             with tempfile.TemporaryDirectory() as tmp:
                 try:
-                    res = run_graph(load_scenario('sim1_hardware', table[name]),
-                                    Path(tmp) / 'run', duration, realtime=True,
-                                    composed=composed, echo_plant=False,
-                                    manager_params=manager)
+                    res = run_graph(
+                        load_scenario('sim1_hardware', table[name]),
+                        Path(tmp) / 'run',
+                        duration,
+                        realtime=True,
+                        composed=composed,
+                        echo_plant=False,
+                        manager_params=manager,
+                    )
                 except FjrError as exc:  # e.g. a node that gave up on a stalled machine
-                    rows.append({'variant': name, 'graph': graph, 'duration_s': duration,
-                                 'load_average_1min_at_start': _rnd(load, 2),
-                                 'error': str(exc).splitlines()[0][:300],
-                                 'manager_error': _last_manager_error(Path(tmp) / 'run')})
+                    rows.append(
+                        {
+                            'variant': name,
+                            'graph': graph,
+                            'duration_s': duration,
+                            'load_average_1min_at_start': _rnd(load, 2),
+                            'error': str(exc).splitlines()[0][:300],
+                            'manager_error': _last_manager_error(Path(tmp) / 'run'),
+                        }
+                    )
                     path.write_text(json.dumps(rows, indent=2))
                     continue
                 run = read_run(res.bag)
                 final = _plant_final(run)
                 m = _worst(run_metrics(run))
-                rows.append({
-                    'variant': name, 'graph': graph, 'duration_s': duration,
-                    'load_average_1min_at_start': _rnd(load, 2),
-                    'load_average_1min_at_end': _rnd(os.getloadavg()[0], 2),
-                    **{k: _rnd(v, 4) for k, v in m.items()},
-                    'max_abs_error_ratio_to_lockstep': _rnd(
-                        m['max_abs_error_rad'] / ref['max_abs_error_rad'], 4),
-                    'latency_p99_ms': _rnd(float(final.get('latency_p99_ms', 'nan')), 3),
-                    'latency_max_ms': _rnd(float(final.get('latency_max_ms', 'nan')), 3),
-                    'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
-                    'joints': _gap_figures(run)})
+                rows.append(
+                    {
+                        'variant': name,
+                        'graph': graph,
+                        'duration_s': duration,
+                        'load_average_1min_at_start': _rnd(load, 2),
+                        'load_average_1min_at_end': _rnd(os.getloadavg()[0], 2),
+                        **{k: _rnd(v, 4) for k, v in m.items()},
+                        'max_abs_error_ratio_to_lockstep': _rnd(
+                            m['max_abs_error_rad'] / ref['max_abs_error_rad'], 4
+                        ),
+                        'latency_p99_ms': _rnd(float(final.get('latency_p99_ms', 'nan')), 3),
+                        'latency_max_ms': _rnd(float(final.get('latency_max_ms', 'nan')), 3),
+                        'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
+                        'joints': _gap_figures(run),
+                    }
+                )
             path.write_text(json.dumps(rows, indent=2))
 
 
@@ -282,61 +347,82 @@ def _last_manager_error(run_dir: Path) -> str:
         diags = read_run(run_dir / 'bag').diagnostics
     except Exception:  # noqa: BLE001 - a bag a failed run left unreadable: nothing to say
         return ''
-    errors = [d['message'] for d in diags if d['name'] == 'controller_manager'
-              and d['level'] == 2]
+    errors = [d['message'] for d in diags if d['name'] == 'controller_manager' and d['level'] == 2]
     return errors[-1][:400] if errors else ''
 
 
 def _gap_table(base: Path) -> str:
     rows = json.loads((base / 'gaps.json').read_text())
     ref = {r['variant']: r['max_abs_error_rad'] for r in rows if r['case'] is None}
-    lines = ['| latency + jitter [ms], drop, seed | ' + ' | '.join(
-        f'{v}: chatter [1/s] / max \\|e\\| ÷ lockstep' for v in VARIANTS) + ' |',
-        '|---|' + '---|' * len(VARIANTS)]
+    lines = [
+        '| latency + jitter [ms], drop, seed | '
+        + ' | '.join(f'{v}: chatter [1/s] / max \\|e\\| ÷ lockstep' for v in VARIANTS)
+        + ' |',
+        '|---|' + '---|' * len(VARIANTS),
+    ]
     for case in [None, *GAP_CASES]:
         cells = []
         for v in VARIANTS:
-            r = next(x for x in rows if x['variant'] == v
-                     and (x['case'] == list(case) if case else x['case'] is None))
-            cells.append(f'{r["chattering_steps_per_s"]:.2f} / '
-                         f'{r["max_abs_error_rad"] / ref[v]:.3f}')
-        label = ('lockstep (no emulator)' if case is None
-                 else f'{case[0]:g} + {case[1]:g}, {100 * case[2]:g} %, {case[3]}')
+            r = next(
+                x
+                for x in rows
+                if x['variant'] == v and (x['case'] == list(case) if case else x['case'] is None)
+            )
+            cells.append(
+                f'{r["chattering_steps_per_s"]:.2f} / {r["max_abs_error_rad"] / ref[v]:.3f}'
+            )
+        label = (
+            'lockstep (no emulator)'
+            if case is None
+            else f'{case[0]:g} + {case[1]:g}, {100 * case[2]:g} %, {case[3]}'
+        )
         lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 
 def _realtime_table(base: Path) -> str:
     rows = json.loads((base / 'realtime.json').read_text())
-    lines = ['| variant | graph | load (start / end) | chatter [1/s] | max \\|e\\| ÷ lockstep | '
-             'p99 / max latency [ms] | gaps | jumps after a gap / jumps (all joints) |',
-             '|---|---|---|---|---|---|---|---|']
+    lines = [
+        '| variant | graph | load (start / end) | chatter [1/s] | max \\|e\\| ÷ lockstep | '
+        'p99 / max latency [ms] | gaps | jumps after a gap / jumps (all joints) |',
+        '|---|---|---|---|---|---|---|---|',
+    ]
     for r in rows:
         if 'error' in r:
-            lines.append(f'| {r["variant"]} | {r["graph"]} | '
-                         f'{r["load_average_1min_at_start"]:g} | failed: {r["error"]} '
-                         '| | | | |')
+            lines.append(
+                f'| {r["variant"]} | {r["graph"]} | '
+                f'{r["load_average_1min_at_start"]:g} | failed: {r["error"]} '
+                '| | | | |'
+            )
             continue
         js = r['joints'].values()
 
         def f(key: str, fmt: str, row: dict[str, Any] = r) -> str:
             return '—' if row.get(key) is None else format(row[key], fmt)
+
         lines.append(
             f'| {r["variant"]} | {r["graph"]} | {f("load_average_1min_at_start", "g")} / '
             f'{f("load_average_1min_at_end", "g")} | {f("chattering_steps_per_s", ".1f")} | '
             f'{f("max_abs_error_ratio_to_lockstep", ".3f")} | {f("latency_p99_ms", "g")} / '
             f'{f("latency_max_ms", "g")} | {sum(j["gaps"] for j in js)} | '
             f'{sum(j["jumps_within_50ms_after_a_gap"] for j in js)} / '
-            f'{sum(j["jumps"] for j in js)} |')
+            f'{sum(j["jumps"] for j in js)} |'
+        )
     return '\n'.join(lines)
 
 
 def _grid(path: Path, keys: list[str]) -> list[tuple[tuple[Any, ...], float, float, float]]:
     rows = read_results(path)
     js = joints_of(rows)
-    return [(tuple(r[k] for k in keys), worst(r, 'max_abs_error_rad', js),
-             worst(r, 'chattering_steps_per_s', js), worst(r, 'saturated_fraction', js))
-            for r in rows]
+    return [
+        (
+            tuple(r[k] for k in keys),
+            worst(r, 'max_abs_error_rad', js),
+            worst(r, 'chattering_steps_per_s', js),
+            worst(r, 'saturated_fraction', js),
+        )
+        for r in rows
+    ]
 
 
 SENSOR_KEYS = ['sensor.encoder_counts_per_rev', 'sensor.noise_rad', 'sensor.velocity']
@@ -344,11 +430,19 @@ STAB_KEYS = ['motor.rotor_inertia_kgm2', 'control_period_s', 'motor.inductance_h
 
 
 def _sensor_table(base: Path) -> tuple[str, dict[str, list[Any]]]:
-    grids = {law: _grid(base / f'sensors-{law}' / 'results.csv', SENSOR_KEYS) for law in LAWS
-             if (base / f'sensors-{law}' / 'results.csv').exists()}
-    lines = ['| counts/rev | σ [rad] | velocity | ' + ' | '.join(
-        f'{LABELS[law]}: max \\|e\\| [rad] / chatter [1/s] / sat. [%]' for law in grids) + ' |',
-        '|---|---|---|' + '---|' * len(grids)]
+    grids = {
+        law: _grid(base / f'sensors-{law}' / 'results.csv', SENSOR_KEYS)
+        for law in LAWS
+        if (base / f'sensors-{law}' / 'results.csv').exists()
+    }
+    lines = [
+        '| counts/rev | σ [rad] | velocity | '
+        + ' | '.join(
+            f'{LABELS[law]}: max \\|e\\| [rad] / chatter [1/s] / sat. [%]' for law in grids
+        )
+        + ' |',
+        '|---|---|---|' + '---|' * len(grids),
+    ]
     for i, (key, *_rest) in enumerate(next(iter(grids.values()))):
         cells = [f'{g[i][1]:.4f} / {g[i][2]:.1f} / {100 * g[i][3]:.1f}' for g in grids.values()]
         lines.append(f'| {int(key[0])} | {key[1]:g} | {key[2]} | ' + ' | '.join(cells) + ' |')
@@ -357,14 +451,20 @@ def _sensor_table(base: Path) -> tuple[str, dict[str, list[Any]]]:
 
 def _latency_table(base: Path) -> tuple[str, list[dict[str, Any]]]:
     rows = json.loads((base / 'latency.json').read_text())
-    lines = ['| latency + jitter [ms] | ' + ' | '.join(
-        f'{LABELS[law]}: max \\|e\\| [rad] / chatter [1/s]' for law in LAWS) + ' |',
-        '|---|' + '---|' * len(LAWS)]
+    lines = [
+        '| latency + jitter [ms] | '
+        + ' | '.join(f'{LABELS[law]}: max \\|e\\| [rad] / chatter [1/s]' for law in LAWS)
+        + ' |',
+        '|---|' + '---|' * len(LAWS),
+    ]
     for lat, jit in LATENCIES:
         cells = []
         for law in LAWS:
-            r = next(x for x in rows if x['law'] == law and x['latency_ms'] == lat
-                     and x['jitter_ms'] == jit)
+            r = next(
+                x
+                for x in rows
+                if x['law'] == law and x['latency_ms'] == lat and x['jitter_ms'] == jit
+            )
             cells.append(f'{r["max_abs_error_rad"]:.4f} / {r["chattering_steps_per_s"]:.1f}')
         lines.append(f'| {lat:g} + {jit:g} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines), rows
@@ -383,6 +483,7 @@ def _stability(base: Path) -> tuple[str, dict[str, Any]]:
 
 def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, Any]) -> None:
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
@@ -392,8 +493,9 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
             for sigma, ls in ((0.0, '-'), (1e-4, '--')):
                 pts = sorted((k[0], e, c) for k, e, c, _ in g if k[2] == vel and k[1] == sigma)
                 x = [p[0] for p in pts]
-                axes[0, col].plot(x, [p[1] for p in pts], ls, marker='o',
-                                  label=f'{LABELS[law]}, σ = {sigma:g}')
+                axes[0, col].plot(
+                    x, [p[1] for p in pts], ls, marker='o', label=f'{LABELS[law]}, σ = {sigma:g}'
+                )
                 axes[1, col].plot(x, [max(p[2], 1e-2) for p in pts], ls, marker='o')
         axes[0, col].set_title(f'velocities {vel}')
         axes[0, col].set_ylabel('max |e| [rad] (worst joint)')
@@ -411,16 +513,25 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
     names = [f'{a:g}+{b:g}' for a, b in LATENCIES]
     x = np.arange(len(names))
     for i, law in enumerate(LAWS):
-        rows = [next(r for r in lat if r['law'] == law and r['latency_ms'] == a
-                     and r['jitter_ms'] == b) for a, b in LATENCIES]
+        rows = [
+            next(
+                r for r in lat if r['law'] == law and r['latency_ms'] == a and r['jitter_ms'] == b
+            )
+            for a, b in LATENCIES
+        ]
         if any(r.get('source') for r in rows):
             law_label = f'{LABELS[law]} (previous session)'
         else:
             law_label = LABELS[law]
-        axes[0].bar(x + (i - 1) * 0.27, [r['max_abs_error_rad'] for r in rows], 0.27,
-                    label=law_label)
-        axes[1].bar(x + (i - 1) * 0.27, [max(r['chattering_steps_per_s'], 1e-2) for r in rows],
-                    0.27, label=law_label)
+        axes[0].bar(
+            x + (i - 1) * 0.27, [r['max_abs_error_rad'] for r in rows], 0.27, label=law_label
+        )
+        axes[1].bar(
+            x + (i - 1) * 0.27,
+            [max(r['chattering_steps_per_s'], 1e-2) for r in rows],
+            0.27,
+            label=law_label,
+        )
     for a in axes:
         a.set_xticks(x, names, rotation=45)
         a.set_xlabel('latency + jitter [ms] (ε = 1 ms)')
@@ -432,8 +543,9 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
     fig.savefig(IMG / 'hardware_latency.png', dpi=100)
     plt.close(fig)
 
-    fig, axes = plt.subplots(len(maps), 3, figsize=(13, 3.4 * len(maps)), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        len(maps), 3, figsize=(13, 3.4 * len(maps)), squeeze=False, constrained_layout=True
+    )
     Js = sorted({k[0] for k, *_ in next(iter(maps.values()))})
     eps = sorted({k[1] for k, *_ in next(iter(maps.values()))})
     Ls = sorted({k[2] for k, *_ in next(iter(maps.values()))})
@@ -442,8 +554,14 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
         for c, L in enumerate(Ls):
             z = np.array([[look.get((J, e, L), math.nan) for J in Js] for e in eps])
             ax = axes[r, c]
-            im = ax.imshow(np.log10(np.maximum(z, 0.1)), origin='lower', cmap='RdYlGn_r',
-                           vmin=-1, vmax=3.3, aspect='auto')
+            im = ax.imshow(
+                np.log10(np.maximum(z, 0.1)),
+                origin='lower',
+                cmap='RdYlGn_r',
+                vmin=-1,
+                vmax=3.3,
+                aspect='auto',
+            )
             for (i, j), v in np.ndenumerate(z):
                 ax.text(j, i, f'{v:.0f}', ha='center', va='center', fontsize=7)
             ax.set_xticks(range(len(Js)), [f'{J:g}' for J in Js], fontsize=7)
@@ -462,11 +580,15 @@ def report(base: Path) -> str:
     lat_text, lat = _latency_table(base)
     stab, maps = _stability(base)
     _figures(grids, lat, maps)
-    text = (f'### Sensors (Sim 1, 20 s)\n\n{sensors}\n\n### Latency (Sim 1, 20 s, ε = 1 ms)\n\n'
-            f'{lat_text}\n\n### Stability map (J × ε × L, Sim 1, 20 s)\n\n{stab}\n')
+    text = (
+        f'### Sensors (Sim 1, 20 s)\n\n{sensors}\n\n### Latency (Sim 1, 20 s, ε = 1 ms)\n\n'
+        f'{lat_text}\n\n### Stability map (J × ε × L, Sim 1, 20 s)\n\n{stab}\n'
+    )
     if (base / 'gaps.json').exists():
-        text += (f'\n### Irregular sample intervals (offline emulator, {GAP_S:g} s)\n\n'
-                 f'{_gap_table(base)}\n')
+        text += (
+            f'\n### Irregular sample intervals (offline emulator, {GAP_S:g} s)\n\n'
+            f'{_gap_table(base)}\n'
+        )
     if (base / 'realtime.json').exists():
         text += f'\n### Real-time graphs\n\n{_realtime_table(base)}\n'
     return text
@@ -474,19 +596,30 @@ def report(base: Path) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point (module docstring)."""
-    p = argparse.ArgumentParser(prog='python -m bench.hardware_study', description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog='python -m bench.hardware_study',
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument('what', choices=('latency', 'gaps', 'stalls', 'realtime', 'report'))
     p.add_argument('dir', type=Path)
     p.add_argument('--workers', type=int, default=2)
     p.add_argument('--duration', type=float, default=10.0, help='realtime: seconds per run')
     p.add_argument('--laws', nargs='+', choices=list(LAWS), help='latency: only these laws')
-    p.add_argument('--graphs', nargs='+',
-                   choices=('six processes', 'composed', 'driver process'),
-                   default=('six processes', 'composed'), help='realtime: which graphs')
-    p.add_argument('--variants', nargs='+', choices=[*VARIANTS, *STALL_VARIANTS],
-                   default=('as shipped', 'neither (last session)'),
-                   help='realtime: which variants of sim1_hardware')
+    p.add_argument(
+        '--graphs',
+        nargs='+',
+        choices=('six processes', 'composed', 'driver process'),
+        default=('six processes', 'composed'),
+        help='realtime: which graphs',
+    )
+    p.add_argument(
+        '--variants',
+        nargs='+',
+        choices=[*VARIANTS, *STALL_VARIANTS],
+        default=('as shipped', 'neither (last session)'),
+        help='realtime: which variants of sim1_hardware',
+    )
     a = p.parse_args(argv)
     if a.what == 'latency':
         latency(a.dir, a.workers, a.laws)

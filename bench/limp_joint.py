@@ -19,16 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from fjr_sim.scenario import load_scenario
-from fjr_sim.simulate import loop_settings
 from fjr_controller.trajectory import window_points
 from fjr_hardware.interface import JointInputs
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_manager.loop import ControlLoop
 from fjr_msgs_py.convert import period_ns
-from fjr_msgs_py.reference import grid_window, ReferenceTrack
-from fjr_robot.errors import PlantDivergedError
+from fjr_msgs_py.reference import ReferenceTrack, grid_window
 from fjr_plant.hardware import SimPlant
+from fjr_robot.errors import PlantDivergedError
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import loop_settings
 
 
 class _Cut:
@@ -40,8 +40,9 @@ class _Cut:
     def reference(self, stamp_ns: int) -> tuple[float, float] | None:
         return self.inner.reference(stamp_ns)
 
-    def update(self, inputs: JointInputs, reference: tuple[float, float],
-               dt: float) -> float | None:
+    def update(
+        self, inputs: JointInputs, reference: tuple[float, float], dt: float
+    ) -> float | None:
         if self.cut and inputs.stamp >= self.from_ns:
             return 0.0
         return self.inner.update(inputs, reference, dt)
@@ -54,10 +55,11 @@ def run_case(name: str, cut: list[bool], loss_s: float, duration_s: float) -> di
     pns = period_ns(eps)
     track = ReferenceTrack(names)
     shared = SharedReference(track)
-    ctrls = [_Cut(LawController(sc.law(j), shared, i), cut[i], round(loss_s * 1e9))
-             for i, j in enumerate(names)]
-    loop = ControlLoop(SimPlant.from_params(sc.plant_params(), eps), ctrls, period_ns=pns,
-                       eps=eps)
+    ctrls = [
+        _Cut(LawController(sc.law(j), shared, i), cut[i], round(loss_s * 1e9))
+        for i, j in enumerate(names)
+    ]
+    loop = ControlLoop(SimPlant.from_params(sc.plant_params(), eps), ctrls, period_ns=pns, eps=eps)
     traj, (w, _) = sc.trajectory_params(), loop_settings(sc)
     next_window, err, speed = 0, np.zeros(len(names)), np.zeros(len(names))
     for k in range(round(duration_s / eps)):
@@ -75,14 +77,17 @@ def run_case(name: str, cut: list[bool], loss_s: float, duration_s: float) -> di
             speed = np.maximum(speed, np.abs(s.theta_dot))
         loop.update()
         loop.write(k * pns)
-    return {'max_abs_error_rad': np.round(err, 4).tolist(),
-            'max_abs_speed_rad_per_s': np.round(speed, 3).tolist()}
+    return {
+        'max_abs_error_rad': np.round(err, 4).tolist(),
+        'max_abs_speed_rad_per_s': np.round(speed, 3).tolist(),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
-    ap = argparse.ArgumentParser(prog='python -m bench.limp_joint',
-                                 description=__doc__.split('\n\n')[1])
+    ap = argparse.ArgumentParser(
+        prog='python -m bench.limp_joint', description=__doc__.split('\n\n')[1]
+    )
     ap.add_argument('scenarios', nargs='*', default=['sim1'])
     ap.add_argument('--loss', type=float, default=2.0, help='when the state is lost [s]')
     ap.add_argument('--duration', type=float, default=6.0, help='simulated s per run')
@@ -91,15 +96,24 @@ def main(argv: list[str] | None = None) -> int:
         names = list(load_scenario(name).joint_names)
         n = len(names)
         for lost in range(n):
-            for case, cut in (('healthy', [False] * n),
-                              ('lost_joint_at_0_v', [j == lost for j in range(n)]),
-                              ('every_motor_at_0_v', [True] * n)):
+            for case, cut in (
+                ('healthy', [False] * n),
+                ('lost_joint_at_0_v', [j == lost for j in range(n)]),
+                ('every_motor_at_0_v', [True] * n),
+            ):
                 if case == 'healthy' and lost:
                     continue
-                print(json.dumps({'scenario': name, 'lost_joint': names[lost],
-                                  'case': case,
-                                  **run_case(name, cut, args.loss, args.duration)}),
-                      flush=True)
+                print(
+                    json.dumps(
+                        {
+                            'scenario': name,
+                            'lost_joint': names[lost],
+                            'case': case,
+                            **run_case(name, cut, args.loss, args.duration),
+                        }
+                    ),
+                    flush=True,
+                )
     return 0
 
 

@@ -36,16 +36,23 @@ from fjr_sim.simulate import simulate
 ROOT = Path(__file__).resolve().parents[1]
 UDP_PLUGIN = 'examples.udp_motor_board:UdpMotorBoard'
 #: The bench reports the figures; thresholds must not end a run early.
-NO_THRESHOLDS = {f'thresholds.{k}.error': 0.0
-                 for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')}
+NO_THRESHOLDS = {
+    f'thresholds.{k}.error': 0.0
+    for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')
+}
 
 
 def _cli_wall(args: list[str], env: dict[str, str]) -> tuple[float, float, int, str]:
     """Run ``fjr ARGS``: (wall [s], CPU of it and its children [s], exit code, stderr tail)."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, '-m', 'fjr_bringup.cli', *args], env=env,
-                          capture_output=True, text=True, timeout=1800)
+    proc = subprocess.run(
+        [sys.executable, '-m', 'fjr_bringup.cli', *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
     wall = time.monotonic() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime
@@ -54,8 +61,11 @@ def _cli_wall(args: list[str], env: dict[str, str]) -> tuple[float, float, int, 
 
 def manager_final(run: Any) -> dict[str, str]:
     """The values of the manager's final report in a bag ({} if none)."""
-    final = [d for d in run.diagnostics if d['name'] == 'controller_manager'
-             and d['message'].startswith('run complete')]
+    final = [
+        d
+        for d in run.diagnostics
+        if d['name'] == 'controller_manager' and d['message'].startswith('run complete')
+    ]
     return final[-1]['values'] if final else {}
 
 
@@ -67,37 +77,56 @@ def _f(values: dict[str, str], key: str, digits: int = 4) -> float | None:
         return None
 
 
-def _lockstep(duration: float, root: Path, env: dict[str, str], domain: int,
-              reps: int) -> dict[str, Any]:
+def _lockstep(
+    duration: float, root: Path, env: dict[str, str], domain: int, reps: int
+) -> dict[str, Any]:
     """The three whole commands, ``reps`` rounds of one after the other (medians)."""
     d = str(duration)
-    commands = {'simulate': ['simulate', 'sim1', '--duration', d, '--quiet'],
-                'manager': ['run', 'sim1', '--composed', '--duration', d, '--quiet',
-                            '--domain-id', str(domain)],
-                'six_processes': ['run', 'sim1', '--duration', d, '--quiet',
-                                  '--domain-id', str(domain)]}
+    commands = {
+        'simulate': ['simulate', 'sim1', '--duration', d, '--quiet'],
+        'manager': [
+            'run',
+            'sim1',
+            '--composed',
+            '--duration',
+            d,
+            '--quiet',
+            '--domain-id',
+            str(domain),
+        ],
+        'six_processes': ['run', 'sim1', '--duration', d, '--quiet', '--domain-id', str(domain)],
+    }
     runs: dict[str, list[tuple[float, float, int, str]]] = {k: [] for k in commands}
     for r in range(reps):
         for name, args in commands.items():
             log(f'manager lockstep {r + 1}/{reps}: {name}, {duration:g} s')
             runs[name].append(_cli_wall([*args, '--out', str(root / f'{name}{r}')], env))
-    out: dict[str, Any] = {'duration_s': duration, 'rounds': reps,
-                           'method': 'whole commands as subprocesses, one after the other, '
-                                     'alternating; medians; CPU = user + sys of the command '
-                                     'and its children'}
+    out: dict[str, Any] = {
+        'duration_s': duration,
+        'rounds': reps,
+        'method': 'whole commands as subprocesses, one after the other, '
+        'alternating; medians; CPU = user + sys of the command '
+        'and its children',
+    }
     for name, rr in runs.items():
-        out[name] = {'whole_command_wall_s': rnd(statistics.median(x[0] for x in rr)),
-                     'whole_command_cpu_s': rnd(statistics.median(x[1] for x in rr)),
-                     'walls_s': [rnd(x[0]) for x in rr], 'exit_codes': [x[2] for x in rr]}
+        out[name] = {
+            'whole_command_wall_s': rnd(statistics.median(x[0] for x in rr)),
+            'whole_command_cpu_s': rnd(statistics.median(x[1] for x in rr)),
+            'walls_s': [rnd(x[0]) for x in rr],
+            'exit_codes': [x[2] for x in rr],
+        }
         if any(x[2] for x in rr):
             out[name]['stderr_tail'] = next(x[3] for x in rr if x[2])
     base = out['simulate']
-    for name, key in (('manager', 'ratio_manager_over_simulate'),
-                      ('six_processes', 'ratio_six_processes_over_simulate')):
+    for name, key in (
+        ('manager', 'ratio_manager_over_simulate'),
+        ('six_processes', 'ratio_six_processes_over_simulate'),
+    ):
         if not any(out[name]['exit_codes']) and not any(base['exit_codes']):
             out[key] = rnd(out[name]['whole_command_wall_s'] / base['whole_command_wall_s'], 3)
             out[key.replace('ratio_', 'cpu_ratio_')] = rnd(
-                out[name]['whole_command_cpu_s'] / base['whole_command_cpu_s'], 3)
+                out[name]['whole_command_cpu_s'] / base['whole_command_cpu_s'], 3
+            )
     if not any(out['manager']['exit_codes']) and not any(base['exit_codes']):
         a, b = root / 'simulate0' / 'bag', root / 'manager0' / 'bag'
         out['manager']['bit_identical_to_simulate'] = _same_loop_messages(a, b)
@@ -113,37 +142,62 @@ def _same_loop_messages(a: Path, b: Path) -> bool:
     return all(ma.get(t) == mb.get(t) and ma.get(t) for t in loop_topics(read_run(a).joint_names))
 
 
-def _realtime(label: str, duration: float, root: Path, domain: int,
-              base: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
+def _realtime(
+    label: str,
+    duration: float,
+    root: Path,
+    domain: int,
+    base: dict[str, Any],
+    params: dict[str, Any],
+) -> dict[str, Any]:
     log(f'manager real time {label}: {duration:g} s')
     t0 = time.monotonic()
     try:
-        res = run_graph(load_scenario('sim1'), root / f'rt_{label}', duration, realtime=True,
-                        composed=True, domain_id=domain, echo_plant=False,
-                        manager_params={**NO_THRESHOLDS, **params})
+        res = run_graph(
+            load_scenario('sim1'),
+            root / f'rt_{label}',
+            duration,
+            realtime=True,
+            composed=True,
+            domain_id=domain,
+            echo_plant=False,
+            manager_params={**NO_THRESHOLDS, **params},
+        )
     except Exception as exc:  # noqa: BLE001 - reported in the JSON
-        return {'error': f'{type(exc).__name__}: {str(exc)[:1500]}',
-                'wall_s': rnd(time.monotonic() - t0)}
+        return {
+            'error': f'{type(exc).__name__}: {str(exc)[:1500]}',
+            'wall_s': rnd(time.monotonic() - t0),
+        }
     run = read_run(res.bag)
     v = manager_final(run)
     joints = run_metrics(run)['joints']
     return {
-        'wall_s': rnd(res.wall_s), 'final_report_in_bag': bool(v),
-        'samples_in_bag': int(run.t.size), 'periods': int(v.get('periods', 0)),
+        'wall_s': rnd(res.wall_s),
+        'final_report_in_bag': bool(v),
+        'samples_in_bag': int(run.t.size),
+        'periods': int(v.get('periods', 0)),
         'served_fraction': _f(v, 'served_fraction', 5),
         'served_in_time_fraction': _f(v, 'served_in_time_fraction', 5),
-        'missed_periods': int(v.get('missed_periods', 0)), 'overruns': int(v.get('overruns', 0)),
-        'latency_p50_ms': _f(v, 'latency.p50_ms'), 'latency_p99_ms': _f(v, 'latency.p99_ms'),
+        'missed_periods': int(v.get('missed_periods', 0)),
+        'overruns': int(v.get('overruns', 0)),
+        'latency_p50_ms': _f(v, 'latency.p50_ms'),
+        'latency_p99_ms': _f(v, 'latency.p99_ms'),
         'latency_max_ms': _f(v, 'latency.max_ms'),
         'periodicity_mean_ms': _f(v, 'periodicity.mean_ms'),
         'periodicity_std_ms': _f(v, 'periodicity.std_ms'),
         'execution_time_mean_ms': _f(v, 'execution_time.mean_ms'),
         'execution_time_max_ms': _f(v, 'execution_time.max_ms'),
-        'per_joint': {j: {'max_abs_error_rad': rnd(m['max_abs_error_rad'], 5),
-                          'max_abs_error_ratio_to_lockstep': rnd(
-                              m['max_abs_error_rad'] / base[j]['max_abs_error_rad'], 4),
-                          'chattering_steps_per_s': rnd(m['chattering_steps_per_s'], 3)}
-                      for j, m in joints.items()}}
+        'per_joint': {
+            j: {
+                'max_abs_error_rad': rnd(m['max_abs_error_rad'], 5),
+                'max_abs_error_ratio_to_lockstep': rnd(
+                    m['max_abs_error_rad'] / base[j]['max_abs_error_rad'], 4
+                ),
+                'chattering_steps_per_s': rnd(m['chattering_steps_per_s'], 3),
+            }
+            for j, m in joints.items()
+        },
+    }
 
 
 def run(quick: bool, domain: int) -> dict[str, Any]:
@@ -151,20 +205,42 @@ def run(quick: bool, domain: int) -> dict[str, Any]:
     root = Path(tempfile.mkdtemp(prefix='fjr-bench-manager-'))
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     lock_s, rt_s = (2.0, 3.0) if quick else (10.0, 20.0)
-    out: dict[str, Any] = {'root': str(root),
-                           'lockstep': _lockstep(lock_s, root, env, domain, 1 if quick else 3)}
+    out: dict[str, Any] = {
+        'root': str(root),
+        'lockstep': _lockstep(lock_s, root, env, domain, 1 if quick else 3),
+    }
     base = simulate(load_scenario('sim1'), root / 'offline_rt', rt_s, bag=False).metrics['joints']
     rt = {'simplant': _realtime('simplant', rt_s, root, domain, base, {})}
-    board = subprocess.Popen([sys.executable, str(ROOT / 'examples' / 'udp_motor_board.py'),
-                              '--port', '0', '--mode', 'realtime', '--priority', '40'],
-                             stdout=subprocess.PIPE,
-                             text=True, env=env)
+    board = subprocess.Popen(
+        [
+            sys.executable,
+            str(ROOT / 'examples' / 'udp_motor_board.py'),
+            '--port',
+            '0',
+            '--mode',
+            'realtime',
+            '--priority',
+            '40',
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         line = board.stdout.readline()
         port = int(line.rsplit(':', 1)[1]) if line.startswith('listening') else 0
-        rt['udp_board'] = (_realtime('udp_board', rt_s, root, domain, base,
-                                     {'hardware.plugin': UDP_PLUGIN, 'hardware.params.port': port})
-                           if port else {'error': f'board did not start: {line!r}'})
+        rt['udp_board'] = (
+            _realtime(
+                'udp_board',
+                rt_s,
+                root,
+                domain,
+                base,
+                {'hardware.plugin': UDP_PLUGIN, 'hardware.params.port': port},
+            )
+            if port
+            else {'error': f'board did not start: {line!r}'}
+        )
     finally:
         board.terminate()
         board.wait(timeout=30)

@@ -20,16 +20,16 @@ import tempfile
 import time
 from typing import Any
 
-import numpy as np
 from numba import njit
+import numpy as np
 
 from bench.arms import plant_params
 from bench.common import best_of, log, ratio, rnd
-from fjr_sim.scenario import load_scenario
-from fjr_sim.simulate import simulate
 from fjr_jit.jit import resolve
 from fjr_plant.core import PlantCore
 from fjr_plant.model import PlantKernel, pack_plant, rk4_period_kernel
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate
 
 resolve(globals())  # the plant's lazy kernels: real dispatchers for the loop below
 
@@ -48,10 +48,10 @@ def _state(n: int) -> tuple[np.ndarray, np.ndarray]:
     """A state near sim1's operating point (springs loaded, motors turning) and voltages."""
     x = np.zeros(5 * n)
     x[:n] = 0.3
-    x[n:2 * n] = 0.2
-    x[2 * n:3 * n] = 30.0
-    x[3 * n:4 * n] = 20.0
-    x[4 * n:] = 2.0
+    x[n : 2 * n] = 0.2
+    x[2 * n : 3 * n] = 30.0
+    x[3 * n : 4 * n] = 20.0
+    x[4 * n :] = 2.0
     return x, np.full(n, 6.0)
 
 
@@ -75,10 +75,13 @@ def kernel_loop_s(params: Any, steps: int, eps: float, repeat: int = 3) -> dict[
             c.advance(v)
             c.x = x  # keep the operating point
 
-    return {'njit_floor_s': best_of(lambda: _rk4_loop(P, float(params.arm.gravity), x, v, eps,
-                                                      nsub, steps, out), repeat),
-            'plant_kernel_s': best_of(bare, repeat),
-            'plant_core_s': best_of(core, repeat)}
+    return {
+        'njit_floor_s': best_of(
+            lambda: _rk4_loop(P, float(params.arm.gravity), x, v, eps, nsub, steps, out), repeat
+        ),
+        'plant_kernel_s': best_of(bare, repeat),
+        'plant_core_s': best_of(core, repeat),
+    }
 
 
 def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
@@ -87,9 +90,16 @@ def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
     from fjr_controller.law import VoltageLaw
     from fjr_controller.trajectory import evaluate
     from fjr_msgs_py.cdr import ContractEncoder, encode_clock
-    from fjr_msgs_py.contract import (CLOCK, CONTROLLER_STATE_FIELDS, JOINT_STATES,
-                                      MOTOR_CURRENTS, MOTOR_STATES, REFERENCE, command_topic,
-                                      controller_state_topic)
+    from fjr_msgs_py.contract import (
+        CLOCK,
+        CONTROLLER_STATE_FIELDS,
+        JOINT_STATES,
+        MOTOR_CURRENTS,
+        MOTOR_STATES,
+        REFERENCE,
+        command_topic,
+        controller_state_topic,
+    )
 
     eps = scenario.control_period
     names = scenario.joint_names
@@ -101,8 +111,16 @@ def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
     traj = scenario.trajectory_params()
     s = core.sample()
     thd, thdd = evaluate(traj, 0.1)
-    out = laws[0].step(theta_d=0.1, theta_d_dot=0.1, theta=0.0, theta_dot=0.0, theta_m=0.0,
-                       theta_m_dot=0.0, i_a=0.0, dt=eps)
+    out = laws[0].step(
+        theta_d=0.1,
+        theta_d_dot=0.1,
+        theta=0.0,
+        theta_dot=0.0,
+        theta_m=0.0,
+        theta_m_dot=0.0,
+        i_a=0.0,
+        dt=eps,
+    )
 
     def f_advance() -> None:
         for _ in range(steps):
@@ -120,10 +138,16 @@ def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
     def f_laws() -> None:
         for _ in range(steps):
             for j, law in enumerate(laws):
-                law.step(theta_d=float(thd[j]), theta_d_dot=float(thdd[j]),
-                         theta=float(s.theta[j]), theta_dot=float(s.theta_dot[j]),
-                         theta_m=float(s.theta_m[j]), theta_m_dot=float(s.theta_m_dot[j]),
-                         i_a=float(s.current[j]), dt=eps)
+                law.step(
+                    theta_d=float(thd[j]),
+                    theta_d_dot=float(thdd[j]),
+                    theta=float(s.theta[j]),
+                    theta_dot=float(s.theta_dot[j]),
+                    theta_m=float(s.theta_m[j]),
+                    theta_m_dot=float(s.theta_m_dot[j]),
+                    i_a=float(s.current[j]),
+                    dt=eps,
+                )
 
     enc = ContractEncoder(names, [f for f, _ in CONTROLLER_STATE_FIELDS])
 
@@ -145,18 +169,22 @@ def per_step_breakdown(scenario: Any, steps: int) -> dict[str, float]:
 
     with tempfile.TemporaryDirectory() as tmp:
         with BagWriter(Path(tmp) / 'bag', names) as bag:
+
             def f_write() -> None:
                 for k in range(steps):
                     for t, data in raw:
                         bag.write_raw(t, k, data)
+
             write_s = best_of(f_write, 2)
     us = 1e6 / steps
-    res = {'plant_core_advance': best_of(f_advance, 2) * us,
-           'plant_sample': best_of(f_sample, 2) * us,
-           'trajectory_evaluate': best_of(f_traj, 2) * us,
-           'voltage_laws_x3': best_of(f_laws, 2) * us,
-           'encode_11_messages_cdr': best_of(f_encode, 2) * us,
-           'bag_write_11_messages': write_s * us}
+    res = {
+        'plant_core_advance': best_of(f_advance, 2) * us,
+        'plant_sample': best_of(f_sample, 2) * us,
+        'trajectory_evaluate': best_of(f_traj, 2) * us,
+        'voltage_laws_x3': best_of(f_laws, 2) * us,
+        'encode_11_messages_cdr': best_of(f_encode, 2) * us,
+        'bag_write_11_messages': write_s * us,
+    }
     res['sum'] = sum(res.values())
     return {k: rnd(v) for k, v in res.items()}
 
@@ -175,18 +203,22 @@ def run(quick: bool) -> dict[str, Any]:
             total = time.perf_counter() - t0
             steps = round(L / eps)
             k = kernel_loop_s(scenario.plant_params(), steps, eps, repeat=1 if L >= 10 else 2)
-            runs.append({
-                'sim_s': L, 'steps': steps,
-                'loop_wall_s': rnd(res.wall_s), 'total_wall_s': rnd(total),
-                'loop_wall_per_sim_s': rnd(res.wall_s / L),
-                'total_wall_per_sim_s': rnd(total / L),
-                'plant_kernel_s': rnd(k['plant_kernel_s']),
-                'plant_core_s': rnd(k['plant_core_s']),
-                'njit_floor_s': rnd(k['njit_floor_s']),
-                'plant_kernel_share_of_loop': ratio(k['plant_kernel_s'], res.wall_s),
-                'non_kernel_s': rnd(res.wall_s - k['plant_kernel_s']),
-                'metrics_readback_s': rnd(total - res.wall_s),
-            })
+            runs.append(
+                {
+                    'sim_s': L,
+                    'steps': steps,
+                    'loop_wall_s': rnd(res.wall_s),
+                    'total_wall_s': rnd(total),
+                    'loop_wall_per_sim_s': rnd(res.wall_s / L),
+                    'total_wall_per_sim_s': rnd(total / L),
+                    'plant_kernel_s': rnd(k['plant_kernel_s']),
+                    'plant_core_s': rnd(k['plant_core_s']),
+                    'njit_floor_s': rnd(k['njit_floor_s']),
+                    'plant_kernel_share_of_loop': ratio(k['plant_kernel_s'], res.wall_s),
+                    'non_kernel_s': rnd(res.wall_s - k['plant_kernel_s']),
+                    'metrics_readback_s': rnd(total - res.wall_s),
+                }
+            )
     log('offline: per-step breakdown')
     breakdown = per_step_breakdown(scenario, 1000 if quick else 3000)
     scaling = {}
@@ -207,11 +239,11 @@ def run(quick: bool) -> dict[str, Any]:
     last = runs[-1]
     return {
         'what': 'offline simulator sim1 (fjr_sim.simulate.simulate): wall seconds per '
-                'simulated second; plant kernel alone (bare PlantKernel.step loop) vs total',
+        'simulated second; plant kernel alone (bare PlantKernel.step loop) vs total',
         'runs': runs,
         'per_step_breakdown_us': breakdown,
         'per_step_breakdown_note': 'each ingredient timed alone in a loop; the simulator loop '
-                                   'per step is loop_wall_s / steps',
+        'per step is loop_wall_s / steps',
         'loop_us_per_step': rnd(last['loop_wall_s'] / last['steps'] * 1e6),
         'joint_scaling_plant_kernel': scaling,
         'projected_20_s_loop_wall_s': rnd(last['loop_wall_per_sim_s'] * 20.0),

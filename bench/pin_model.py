@@ -39,10 +39,14 @@ def pinocchio_model(arm: ArmParams, naive_inertia: bool = False) -> pin.Model:
     for i in range(arm.n):
         jid = model.addJoint(parent, pin.JointModelRZ(), placement, f'joint{i + 1}')
         m_i = dh_placement(float(arm.d[i]), float(arm.a[i]), float(arm.alpha[i]))
-        inertia_i = pin.Inertia(float(arm.mass[i]), np.array(arm.com[i], dtype=float),
-                                np.diag(np.array(arm.inertia[i], dtype=float)))
-        model.appendBodyToJoint(jid, inertia_i if naive_inertia else m_i.act(inertia_i),
-                                pin.SE3.Identity())
+        inertia_i = pin.Inertia(
+            float(arm.mass[i]),
+            np.array(arm.com[i], dtype=float),
+            np.diag(np.array(arm.inertia[i], dtype=float)),
+        )
+        model.appendBodyToJoint(
+            jid, inertia_i if naive_inertia else m_i.act(inertia_i), pin.SE3.Identity()
+        )
         model.addFrame(pin.Frame(f'link{i + 1}', jid, 0, m_i, pin.FrameType.BODY))
         parent = jid
         placement = m_i

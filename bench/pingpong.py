@@ -35,7 +35,6 @@ from sensor_msgs.msg import JointState
 from fjr_msgs_py.contract import STREAM_QOS
 from fjr_ros.ros import qos_profile
 
-
 #: prctl(2) option: signal sent to this process when its parent dies (Linux).
 PR_SET_PDEATHSIG = 1
 #: Wait [s] for the echo process to exit after SIGTERM before SIGKILL.
@@ -67,6 +66,7 @@ def _die_with_parent(parent: int) -> None:
     """In the echo child, before exec: SIGTERM when the client dies, however it dies."""
     try:
         import ctypes
+
         libc = ctypes.CDLL('libc.so.6', use_errno=True)
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except OSError:
@@ -78,9 +78,12 @@ def _die_with_parent(parent: int) -> None:
 def start_echo(executor: str) -> subprocess.Popen[bytes]:
     """The echo process, tied to this one's life."""
     parent = os.getpid()
-    return subprocess.Popen([sys.executable, '-m', 'bench.pingpong', 'echo', '--executor',
-                             executor], env=dict(os.environ), stdin=subprocess.DEVNULL,
-                            preexec_fn=lambda: _die_with_parent(parent))
+    return subprocess.Popen(
+        [sys.executable, '-m', 'bench.pingpong', 'echo', '--executor', executor],
+        env=dict(os.environ),
+        stdin=subprocess.DEVNULL,
+        preexec_fn=lambda: _die_with_parent(parent),
+    )
 
 
 def stop_echo(child: subprocess.Popen[bytes]) -> None:
@@ -98,8 +101,10 @@ def stop_echo(child: subprocess.Popen[bytes]) -> None:
 def make_executor(kind: str):  # noqa: ANN201
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
+
         return EventsExecutor()
     from rclpy.executors import SingleThreadedExecutor
+
     return SingleThreadedExecutor()
 
 
@@ -126,8 +131,12 @@ class Client(Node):
         self.sent_at = 0.0
         self.done = False
         self.started = False
-        self.msg = JointState(name=['joint1', 'joint2', 'joint3'], position=[0.1, 0.2, 0.3],
-                              velocity=[0.1, 0.2, 0.3], effort=[0.1, 0.2, 0.3])
+        self.msg = JointState(
+            name=['joint1', 'joint2', 'joint3'],
+            position=[0.1, 0.2, 0.3],
+            velocity=[0.1, 0.2, 0.3],
+            effort=[0.1, 0.2, 0.3],
+        )
         self.timer = self.create_timer(0.05, self._start)
 
     def _start(self) -> None:
@@ -179,8 +188,11 @@ def main() -> int:
     ap.add_argument('role', nargs='?', default='client', choices=('client', 'echo'))
     ap.add_argument('--executor', default='single', choices=('single', 'events'))
     ap.add_argument('--inproc', action='store_true')
-    ap.add_argument('--echo-executor', choices=('single', 'events'),
-                    help='executor of the echo process (default: --executor)')
+    ap.add_argument(
+        '--echo-executor',
+        choices=('single', 'events'),
+        help='executor of the echo process (default: --executor)',
+    )
     ap.add_argument('--n', type=int, default=2000)
     ap.add_argument('--timeout', type=float, default=120.0)
     args = ap.parse_args()
@@ -214,8 +226,7 @@ def run_client(args: argparse.Namespace, stop: StopFlag) -> int:
         nodes.append(client)
         ex.add_node(client)
         deadline = time.monotonic() + args.timeout
-        while (not client.done and not stop.signum and time.monotonic() < deadline
-               and rclpy.ok()):
+        while not client.done and not stop.signum and time.monotonic() < deadline and rclpy.ok():
             ex.spin_once(timeout_sec=0.1)
             if t0 is None and client.k >= 50:
                 t0 = time.monotonic()
@@ -231,14 +242,22 @@ def run_client(args: argparse.Namespace, stop: StopFlag) -> int:
         ex.shutdown()
     wall = time.monotonic() - (t0 or time.monotonic())
     r = sorted(x * 1e3 for x in client.rtt)
-    out = {'executor': args.executor, 'inproc': args.inproc, 'n': len(r),
-           'echo_executor': None if args.inproc else (args.echo_executor or args.executor),
-           'completed': client.done, 'round_trips_done': client.k}
+    out = {
+        'executor': args.executor,
+        'inproc': args.inproc,
+        'n': len(r),
+        'echo_executor': None if args.inproc else (args.echo_executor or args.executor),
+        'completed': client.done,
+        'round_trips_done': client.k,
+    }
     if stop.signum:
         out['interrupted'] = signal.Signals(stop.signum).name
     if r:
-        out.update(p50_ms=round(r[len(r) // 2], 4), p99_ms=round(r[int(0.99 * (len(r) - 1))], 4),
-                   max_ms=round(r[-1], 3))
+        out.update(
+            p50_ms=round(r[len(r) // 2], 4),
+            p99_ms=round(r[int(0.99 * (len(r) - 1))], 4),
+            max_ms=round(r[-1], 3),
+        )
         if wall > 0:
             out['round_trips_per_s'] = round((client.k - k0) / wall, 1)
     print(json.dumps(out), flush=True)

@@ -31,8 +31,9 @@ NODES = ('plant', 'trajectory', 'joint1_controller', 'joint2_controller')
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
-    ap = argparse.ArgumentParser(prog='python -m bench.restart_loop',
-                                 description=__doc__.split('\n\n')[1])
+    ap = argparse.ArgumentParser(
+        prog='python -m bench.restart_loop', description=__doc__.split('\n\n')[1]
+    )
     ap.add_argument('--cycles', type=int, default=30)
     ap.add_argument('--hogs', type=int, default=2, help='busy processes meanwhile')
     ap.add_argument('--wait', type=float, default=40.0, help='wall s a restart may take')
@@ -41,8 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     lease = lease_domain()
     env = ros_env(lease.domain_id)
     os.environ.update(env)
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
@@ -51,15 +52,15 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(context=ctx)
     node = rclpy.create_node('restart_loop', context=ctx)
     seen: list[int] = []
-    node.create_subscription(JointState, '/joint2/voltage_command',
-                             lambda m: seen.append(1), 10)
+    node.create_subscription(JointState, '/joint2/voltage_command', lambda m: seen.append(1), 10)
     latest: dict[str, str] = {}
 
     def on_diag(msg: Any) -> None:
         for st in msg.status:
             if st.name in NODES:
                 latest[st.name] = f'{st.message}: ' + ', '.join(
-                    f'{kv.key}={kv.value}' for kv in st.values)
+                    f'{kv.key}={kv.value}' for kv in st.values
+                )
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 100)
     ex = SingleThreadedExecutor(context=ctx)
@@ -71,15 +72,30 @@ def main(argv: list[str] | None = None) -> int:
             ex.spin_once(timeout_sec=0.05)
         return bool(cond())
 
-    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-            for _ in range(args.hogs)]
+    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(args.hogs)]
     tmp = tempfile.TemporaryDirectory(prefix='fjr-restart-')
     out = Path(tmp.name) / 'run'
     sets = [a for s in ['plant:progress_period_s=0.2', *args.set] for a in ('--set', s)]
-    proc = subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1',
-                             '--duration', '100000', '--out', str(out), '--domain-id',
-                             str(lease.domain_id), '--realtime', *sets], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'fjr_bringup.cli',
+            'run',
+            'sim1',
+            '--duration',
+            '100000',
+            '--out',
+            str(out),
+            '--domain-id',
+            str(lease.domain_id),
+            '--realtime',
+            *sets,
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     restarted: subprocess.Popen[bytes] | None = None
     results = []
     try:
@@ -90,20 +106,27 @@ def main(argv: list[str] | None = None) -> int:
             pid = node_pid(out, 'joint2_controller')
             if pid is None:
                 break
-            cmd = [a.decode() for a in Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
-                   if a]
-            cenv = dict(e.decode().split('=', 1) for e in
-                        Path(f'/proc/{pid}/environ').read_bytes().split(b'\0') if b'=' in e)
+            cmd = [a.decode() for a in Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0') if a]
+            cenv = dict(
+                e.decode().split('=', 1)
+                for e in Path(f'/proc/{pid}/environ').read_bytes().split(b'\0')
+                if b'=' in e
+            )
             os.kill(pid, signal.SIGKILL)
             if restarted is not None:
                 restarted.wait()
             before, t0 = len(seen), time.monotonic()
-            restarted = subprocess.Popen(cmd, env=cenv, stdout=subprocess.DEVNULL,
-                                         stderr=subprocess.DEVNULL)
+            restarted = subprocess.Popen(
+                cmd, env=cenv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+            )
             ok = spin_until(lambda b=before: len(seen) > b + 100, args.wait)
             results.append(ok)
-            print(json.dumps({'cycle': c, 'resumed': ok,
-                              'resume_s': round(time.monotonic() - t0, 1)}), flush=True)
+            print(
+                json.dumps(
+                    {'cycle': c, 'resumed': ok, 'resume_s': round(time.monotonic() - t0, 1)}
+                ),
+                flush=True,
+            )
             if not ok:
                 print(json.dumps({'last_statuses': latest}), flush=True)
                 break
@@ -125,8 +148,16 @@ def main(argv: list[str] | None = None) -> int:
         ctx.try_shutdown()
         lease.release()
         tmp.cleanup()
-    print(json.dumps({'restarts': len(results), 'never_resumed': results.count(False),
-                      'hogs': args.hogs, 'set': args.set}))
+    print(
+        json.dumps(
+            {
+                'restarts': len(results),
+                'never_resumed': results.count(False),
+                'hogs': args.hogs,
+                'set': args.set,
+            }
+        )
+    )
     return 0
 
 

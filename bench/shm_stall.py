@@ -28,9 +28,12 @@ def _node(role: str, size: int, log: Path) -> None:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import UInt8MultiArray
 
-    big = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    big = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=4,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     rclpy.init()
     node = rclpy.create_node(role)
     if role == 'pub':
@@ -41,10 +44,12 @@ def _node(role: str, size: int, log: Path) -> None:
         node.create_timer(0.001, lambda: ps.publish(ms))
     else:
         count = [0]
-        node.create_subscription(UInt8MultiArray, '/big',
-                                 lambda _m: count.__setitem__(0, count[0] + 1), big)
-        node.create_subscription(UInt8MultiArray, '/small', lambda _m: None,
-                                 rclpy.qos.qos_profile_sensor_data)
+        node.create_subscription(
+            UInt8MultiArray, '/big', lambda _m: count.__setitem__(0, count[0] + 1), big
+        )
+        node.create_subscription(
+            UInt8MultiArray, '/small', lambda _m: None, rclpy.qos.qos_profile_sensor_data
+        )
         node.create_timer(0.2, lambda: log.write_text(str(count[0])))
     try:
         rclpy.spin(node)
@@ -54,8 +59,9 @@ def _node(role: str, size: int, log: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
-    ap = argparse.ArgumentParser(prog='python -m bench.shm_stall',
-                                 description=__doc__.split('\n\n')[1])
+    ap = argparse.ArgumentParser(
+        prog='python -m bench.shm_stall', description=__doc__.split('\n\n')[1]
+    )
     ap.add_argument('--cycles', type=int, default=40)
     ap.add_argument('--size', type=int, default=36000, help='bytes of a large message')
     ap.add_argument('--hogs', type=int, default=1, help='busy processes meanwhile')
@@ -70,9 +76,21 @@ def main(argv: list[str] | None = None) -> int:
 
     def start(role: str) -> subprocess.Popen[bytes]:
         logs[role].write_text('0')
-        return subprocess.Popen([sys.executable, '-m', 'bench.shm_stall', '--role', role,
-                                 '--size', str(args.size), '--log', str(logs[role])],
-                                env=dict(os.environ), stdout=subprocess.DEVNULL)
+        return subprocess.Popen(
+            [
+                sys.executable,
+                '-m',
+                'bench.shm_stall',
+                '--role',
+                role,
+                '--size',
+                str(args.size),
+                '--log',
+                str(logs[role]),
+            ],
+            env=dict(os.environ),
+            stdout=subprocess.DEVNULL,
+        )
 
     def count(role: str) -> int:
         try:
@@ -80,8 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError):
             return 0
 
-    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-            for _ in range(args.hogs)]
+    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(args.hogs)]
     procs = {r: start(r) for r in ('pub', 'A', 'B')}
     fails = 0
     try:
@@ -95,9 +112,17 @@ def main(argv: list[str] | None = None) -> int:
                 time.sleep(0.2)
             ok_a, ok_b = count('A') > a0 + 5, count('B') > 5
             fails += not (ok_a and ok_b)
-            print(json.dumps({'cycle': c, 'healthy_subscriber_ok': ok_a,
-                              'restarted_subscriber_ok': ok_b,
-                              'wait_s': round(time.monotonic() - t0, 1)}), flush=True)
+            print(
+                json.dumps(
+                    {
+                        'cycle': c,
+                        'healthy_subscriber_ok': ok_a,
+                        'restarted_subscriber_ok': ok_b,
+                        'wait_s': round(time.monotonic() - t0, 1),
+                    }
+                ),
+                flush=True,
+            )
             time.sleep(0.5 + (c % 5) * 0.2)
     finally:
         for p in procs.values():
@@ -111,8 +136,9 @@ def main(argv: list[str] | None = None) -> int:
                 p.kill()
                 p.wait()
         tmp.cleanup()
-    print(json.dumps({'cycles': args.cycles, 'failed': fails, 'size': args.size,
-                      'hogs': args.hogs}))
+    print(
+        json.dumps({'cycles': args.cycles, 'failed': fails, 'size': args.size, 'hogs': args.hogs})
+    )
     return 0
 
 

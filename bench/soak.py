@@ -52,8 +52,11 @@ def _manager_pid(parent: int) -> int | None:
         if d.name.isdigit():
             try:
                 cmd = (d / 'cmdline').read_bytes()
-                if b'fjr_manager.node' in cmd and f'{parent}'.encode() in (
-                        d / 'stat').read_bytes().split(b')')[-1].split()[1]:
+                if (
+                    b'fjr_manager.node' in cmd
+                    and f'{parent}'.encode()
+                    in (d / 'stat').read_bytes().split(b')')[-1].split()[1]
+                ):
                     return int(d.name)
             except (OSError, IndexError):
                 continue
@@ -64,9 +67,20 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
     """Run the soak into ``out`` and return the report (module docstring)."""
     progress = min(window, 100.0)
     sets = [f'{k}={v}' for k, v in {**NO_THRESHOLDS, 'progress_period_s': progress}.items()]
-    argv = [sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1', '--composed', '--realtime',
-            # one progress period more, so that the last window ends with a progress report
-            '--duration', str(duration + progress), '--out', str(out)]
+    argv = [
+        sys.executable,
+        '-m',
+        'fjr_bringup.cli',
+        'run',
+        'sim1',
+        '--composed',
+        '--realtime',
+        # one progress period more, so that the last window ends with a progress report
+        '--duration',
+        str(duration + progress),
+        '--out',
+        str(out),
+    ]
     for s in sets:
         argv += ['--manager-set', s]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -81,8 +95,13 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
         lines = _PROGRESS.findall(log_path.read_text(errors='replace'))
         for wall in lines[seen:]:
             try:
-                samples.append({'wall_s': float(wall), 'rss_mb': _rss_mb(pid),
-                                'bag_bytes': _dir_bytes(out / 'bag')})
+                samples.append(
+                    {
+                        'wall_s': float(wall),
+                        'rss_mb': _rss_mb(pid),
+                        'bag_bytes': _dir_bytes(out / 'bag'),
+                    }
+                )
             except OSError:
                 pass
         seen = len(lines)
@@ -93,6 +112,7 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
     windows = []
     n_windows = int(duration // window + 1e-9)
     prev = {'served_periods': 0.0, 'periods': 0.0}
+
     def window_of(wall_s: float) -> int:
         """The window of a report made at ``wall_s`` (≈ i · progress_period_s)."""
         return int(round(wall_s / progress) * progress / window - 1e-9)
@@ -106,43 +126,62 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
         last = inside[-1]
         served = float(last['served_periods']) - prev['served_periods']
         periods = float(last['periods']) - prev['periods']
-        prev = {'served_periods': float(last['served_periods']),
-                'periods': float(last['periods'])}
-        windows.append({
-            'window': w, 'wall_s': [lo, hi], 'periods': int(periods),
-            'served_fraction': served / periods if periods else 0.0,
-            'latency_p99_ms': max(float(r['latency.p99_ms']) for r in inside),
-            'rss_mb': at[-1]['rss_mb'] if at else None,
-            'bag_mb': at[-1]['bag_bytes'] / 2**20 if at else None})
+        prev = {'served_periods': float(last['served_periods']), 'periods': float(last['periods'])}
+        windows.append(
+            {
+                'window': w,
+                'wall_s': [lo, hi],
+                'periods': int(periods),
+                'served_fraction': served / periods if periods else 0.0,
+                'latency_p99_ms': max(float(r['latency.p99_ms']) for r in inside),
+                'rss_mb': at[-1]['rss_mb'] if at else None,
+                'bag_mb': at[-1]['bag_bytes'] / 2**20 if at else None,
+            }
+        )
     steps, served = int(final['steps']), int(final['served_periods'])
     commands = [run.counts.get(f'/{j}/voltage_command', 0) for j in run.joint_names]
     rss = [w['rss_mb'] for w in windows if w['rss_mb'] is not None]
     judged = {
-        'p99_last_over_first': (windows[-1]['latency_p99_ms'] / windows[0]['latency_p99_ms']
-                                if len(windows) > 1 else None),
+        'p99_last_over_first': (
+            windows[-1]['latency_p99_ms'] / windows[0]['latency_p99_ms']
+            if len(windows) > 1
+            else None
+        ),
         'rss_growth_mb': rss[-1] - rss[0] if len(rss) > 1 else None,
         'served_min': min(w['served_fraction'] for w in windows) if windows else None,
-        'bag_samples': int(run.t.size), 'steps': steps, 'served_periods': served,
-        'bag_commands_per_joint': commands}
+        'bag_samples': int(run.t.size),
+        'steps': steps,
+        'served_periods': served,
+        'bag_commands_per_joint': commands,
+    }
     judged['met'] = {
         'p99_ratio': judged['p99_last_over_first'] is not None
         and judged['p99_last_over_first'] <= P99_RATIO_MAX,
         'rss_growth': judged['rss_growth_mb'] is not None
         and judged['rss_growth_mb'] <= RSS_GROWTH_MB_MAX,
         'served': judged['served_min'] is not None and judged['served_min'] >= SERVED_MIN,
-        'bag_holds_every_served_sample': run.t.size >= steps and min(commands) >= served}
-    return {'duration_s': duration, 'window_s': window, 'exit_code': proc.returncode,
-            'last_line': text.strip().splitlines()[-1] if text.strip() else '',
-            'load_average': os.getloadavg(), 'cpus': os.cpu_count(), 'windows': windows,
-            'judged': judged,
-            'limits': {'p99_last_over_first': P99_RATIO_MAX,
-                       'rss_growth_mb': RSS_GROWTH_MB_MAX, 'served_min': SERVED_MIN}}
+        'bag_holds_every_served_sample': run.t.size >= steps and min(commands) >= served,
+    }
+    return {
+        'duration_s': duration,
+        'window_s': window,
+        'exit_code': proc.returncode,
+        'last_line': text.strip().splitlines()[-1] if text.strip() else '',
+        'load_average': os.getloadavg(),
+        'cpus': os.cpu_count(),
+        'windows': windows,
+        'judged': judged,
+        'limits': {
+            'p99_last_over_first': P99_RATIO_MAX,
+            'rss_growth_mb': RSS_GROWTH_MB_MAX,
+            'served_min': SERVED_MIN,
+        },
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: the JSON report on stdout."""
-    ap = argparse.ArgumentParser(prog='python -m bench.soak', description=__doc__.split(
-        '\n\n')[0])
+    ap = argparse.ArgumentParser(prog='python -m bench.soak', description=__doc__.split('\n\n')[0])
     ap.add_argument('--duration', type=float, default=3600.0, help='run length [s]')
     ap.add_argument('--window', type=float, default=300.0, help='window length [s]')
     ap.add_argument('--out', type=Path, default=None, help='run directory (default: a temp)')

@@ -24,18 +24,18 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 import resource
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 from typing import Any
 
 COMMANDS = ('simulate', 'run', 'sweep', 'tune', 'report', 'compare', 'export', 'urdf', 'demo')
 
-_IN_PROCESS = '''
+_IN_PROCESS = """
 import json, sys, time
 from pathlib import Path
 import fjr
@@ -47,8 +47,8 @@ for i in range(int(sys.argv[2]) + 1):
     fjr.simulate(sc, out=out / f"r{i}", bag=False)
     times.append([time.perf_counter() - t, time.process_time() - c])
 print(json.dumps(times + [sorted(m for m in ("numba", "scipy") if m in sys.modules)]))
-'''
-_LOOPS = '''
+"""
+_LOOPS = """
 import json, time
 from fjr_sim.fastsim import run_lockstep
 from fjr_sim.scenario import load_scenario
@@ -59,17 +59,19 @@ for jit in (False, True) * 3:
     run_lockstep(sc, 20000, jit=jit)
     best[jit].append(time.perf_counter() - t)
 print(json.dumps([min(best[False]), min(best[True])]))
-'''
+"""
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _timed(argv: list[str], env: dict[str, str] | None = None,
-           cwd: Path | None = None) -> tuple[float, float]:
+def _timed(
+    argv: list[str], env: dict[str, str] | None = None, cwd: Path | None = None
+) -> tuple[float, float]:
     """Wall time and CPU time (user + system, of the process and its children) [s]."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   env=env, cwd=cwd)
+    subprocess.run(
+        argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=cwd
+    )
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -91,14 +93,20 @@ def fresh_clone(tmp: Path) -> dict[str, Any]:
     warm = _wall([sys.executable, '-m', 'fjr_bringup.warm'], env=env, cwd=clone)
     first, first_cpu = _timed(_simulate(str(tmp / 'first')), env=env, cwd=clone)
     second, second_cpu = _timed(_simulate(str(tmp / 'second')), env=env, cwd=clone)
-    return {'commit': subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=clone, check=True,
-                                     capture_output=True, text=True).stdout.strip(),
-            'warm_s': round(warm, 3), 'first_s': round(first, 3), 'second_s': round(second, 3),
-            'first_cpu_s': round(first_cpu, 3), 'second_cpu_s': round(second_cpu, 3),
-            'first_after_warm_ratio': round(first / second, 3),
-            'first_after_warm_cpu_ratio': round(first_cpu / second_cpu, 3),
-            'command': 'git clone; python -m fjr_bringup.warm; fjr simulate sim1 --no-bag '
-                       '(twice), PYTHONPATH=clone'}
+    return {
+        'commit': subprocess.run(
+            ['git', 'rev-parse', 'HEAD'], cwd=clone, check=True, capture_output=True, text=True
+        ).stdout.strip(),
+        'warm_s': round(warm, 3),
+        'first_s': round(first, 3),
+        'second_s': round(second, 3),
+        'first_cpu_s': round(first_cpu, 3),
+        'second_cpu_s': round(second_cpu, 3),
+        'first_after_warm_ratio': round(first / second, 3),
+        'first_after_warm_cpu_ratio': round(first_cpu / second_cpu, 3),
+        'command': 'git clone; python -m fjr_bringup.warm; fjr simulate sim1 --no-bag '
+        '(twice), PYTHONPATH=clone',
+    }
 
 
 def _fjr() -> str:
@@ -128,13 +136,20 @@ def run(quick: bool = False) -> dict[str, Any]:
                 helps[f'fjr {c} --help'].append(_timed([_fjr(), c, '--help']))
             numpy.append(_wall([sys.executable, '-c', 'import numpy']))
             whole.append(_timed(_simulate(f'{tmp}/cmd{r}')))
-            done = subprocess.run([sys.executable, '-c', _IN_PROCESS, f'{tmp}/api{r}', '1'],
-                                  check=True, capture_output=True, text=True)
+            done = subprocess.run(
+                [sys.executable, '-c', _IN_PROCESS, f'{tmp}/api{r}', '1'],
+                check=True,
+                capture_output=True,
+                text=True,
+            )
             *times, loaded = json.loads(done.stdout.strip().splitlines()[-1])
             calls.append(tuple(times[1]))  # the second
             jit.append(_timed(_simulate(f'{tmp}/jit{r}'), env=jit_env))
-        loops = json.loads(subprocess.run([sys.executable, '-c', _LOOPS], check=True,
-                                          capture_output=True, text=True).stdout.splitlines()[-1])
+        loops = json.loads(
+            subprocess.run(
+                [sys.executable, '-c', _LOOPS], check=True, capture_output=True, text=True
+            ).stdout.splitlines()[-1]
+        )
         clone = None if quick else fresh_clone(Path(tmp))
     med = {k: round(statistics.median([x[0] for x in v]), 3) for k, v in helps.items()}
     med_cpu = {k: round(statistics.median([x[1] for x in v]), 3) for k, v in helps.items()}
@@ -148,14 +163,20 @@ def run(quick: bool = False) -> dict[str, Any]:
         'simulate_sim1_no_bag_whole_command_s': round(w, 3),
         'fjr_simulate_second_call_in_process_s': round(call, 3),
         'overhead_s': round(w - call, 3),
-        'best_s': {'whole_command': round(min(x[0] for x in whole), 3),
-                   'second_call': round(min(x[0] for x in calls), 3),
-                   'overhead': round(min(x[0] for x in whole) - min(x[0] for x in calls), 3)},
-        'cpu_s': {'help_median': med_cpu,
-                  'slowest_help': max(v for k, v in med_cpu.items() if k.startswith('fjr ')),
-                  'whole_command': round(wc, 3), 'second_call': round(cc, 3),
-                  'overhead': round(wc - cc, 3), 'whole_command_jit': round(jc, 3),
-                  'overhead_jit': round(jc - cc, 3)},
+        'best_s': {
+            'whole_command': round(min(x[0] for x in whole), 3),
+            'second_call': round(min(x[0] for x in calls), 3),
+            'overhead': round(min(x[0] for x in whole) - min(x[0] for x in calls), 3),
+        },
+        'cpu_s': {
+            'help_median': med_cpu,
+            'slowest_help': max(v for k, v in med_cpu.items() if k.startswith('fjr ')),
+            'whole_command': round(wc, 3),
+            'second_call': round(cc, 3),
+            'overhead': round(wc - cc, 3),
+            'whole_command_jit': round(jc, 3),
+            'overhead_jit': round(jc - cc, 3),
+        },
         'loop': 'ahead of time' if module is not None else 'JIT (no AOT module)',
         'aot_module': str(module) if module is not None else None,
         'modules_loaded_in_process': loaded,
@@ -167,13 +188,17 @@ def run(quick: bool = False) -> dict[str, Any]:
         'loop_aot_over_jit': round(loops[0] / loops[1], 3),
         'fresh_clone': clone,
         'first_after_warm_ratio': None if clone is None else clone['first_after_warm_ratio'],
-        'samples': {'whole_command_s': [round(x[0], 3) for x in whole],
-                    'second_call_s': [round(x[0], 3) for x in calls],
-                    'whole_command_jit_s': [round(x[0], 3) for x in jit]},
-        'commands': {'whole': 'fjr simulate sim1 --no-bag --quiet --out DIR',
-                     'jit': 'FJR_AOT=0 fjr simulate sim1 --no-bag --quiet --out DIR',
-                     'call': "fjr.simulate(fjr.load_scenario('sim1'), out=DIR, bag=False), "
-                             'the second call in one process'},
+        'samples': {
+            'whole_command_s': [round(x[0], 3) for x in whole],
+            'second_call_s': [round(x[0], 3) for x in calls],
+            'whole_command_jit_s': [round(x[0], 3) for x in jit],
+        },
+        'commands': {
+            'whole': 'fjr simulate sim1 --no-bag --quiet --out DIR',
+            'jit': 'FJR_AOT=0 fjr simulate sim1 --no-bag --quiet --out DIR',
+            'call': "fjr.simulate(fjr.load_scenario('sim1'), out=DIR, bag=False), "
+            'the second call in one process',
+        },
     }
 
 

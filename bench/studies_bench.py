@@ -29,14 +29,19 @@ from bench.common import log, ratio, rnd
 
 FJR = str(Path(sys.executable).with_name('fjr'))
 DASK = str(Path(sys.executable).with_name('dask'))
-GRID = ['--vary', 'kp=300,500,700,900', '--vary', 'motor.rotor_inertia_kgm2=1e-5,5e-5,1e-4,2e-4',
-        '--vary', 'beta=0.5,1,2,4']
+GRID = [
+    '--vary',
+    'kp=300,500,700,900',
+    '--vary',
+    'motor.rotor_inertia_kgm2=1e-5,5e-5,1e-4,2e-4',
+    '--vary',
+    'beta=0.5,1,2,4',
+]
 
 
 def _timed(cmd: list[str], env: dict[str, str] | None = None) -> float:
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   env=env)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     return time.perf_counter() - t0
 
 
@@ -50,16 +55,45 @@ def _simulate(tmp: Path, quick: bool) -> dict[str, Any]:
         walls = []
         for i in range(3):
             d = tmp / f'sim-{label}-{i}'
-            walls.append(_timed([FJR, 'simulate', 'sim1', '--duration', duration, '--quiet',
-                                 '--out', str(d), *extra]))
+            walls.append(
+                _timed(
+                    [
+                        FJR,
+                        'simulate',
+                        'sim1',
+                        '--duration',
+                        duration,
+                        '--quiet',
+                        '--out',
+                        str(d),
+                        *extra,
+                    ]
+                )
+            )
             shutil.rmtree(d)
         out[f'whole_command_{label}_warm_s'] = rnd(statistics.median(walls), 3)
         env = {**os.environ, 'NUMBA_CACHE_DIR': str(tmp / f'numba-cold-{label}')}
-        out[f'whole_command_{label}_cold_s'] = rnd(_timed(
-            [FJR, 'simulate', 'sim1', '--duration', duration, '--quiet', '--out',
-             str(tmp / f'cold-{label}'), *extra], env), 2)
-        log(f'simulate {label}: warm {out[f"whole_command_{label}_warm_s"]} s, cold '
-            f'{out[f"whole_command_{label}_cold_s"]} s')
+        out[f'whole_command_{label}_cold_s'] = rnd(
+            _timed(
+                [
+                    FJR,
+                    'simulate',
+                    'sim1',
+                    '--duration',
+                    duration,
+                    '--quiet',
+                    '--out',
+                    str(tmp / f'cold-{label}'),
+                    *extra,
+                ],
+                env,
+            ),
+            2,
+        )
+        log(
+            f'simulate {label}: warm {out[f"whole_command_{label}_warm_s"]} s, cold '
+            f'{out[f"whole_command_{label}_cold_s"]} s'
+        )
     sc = load_scenario('sim1')
     dur = float(duration)
     simulate(sc, tmp / 'warm', 0.01)
@@ -69,16 +103,18 @@ def _simulate(tmp: Path, quick: bool) -> dict[str, Any]:
     t0 = time.perf_counter()
     simulate_to_bag(sc, tmp / 'slow' / 'bag', dur)
     slow = time.perf_counter() - t0
-    out['in_process'] = {'compiled_simulate_s': rnd(fast, 3),
-                         'step_by_step_loop_s': rnd(slow, 3),
-                         'ratio_step_by_step_over_compiled': rnd(ratio(slow, fast), 2)}
+    out['in_process'] = {
+        'compiled_simulate_s': rnd(fast, 3),
+        'step_by_step_loop_s': rnd(slow, 3),
+        'ratio_step_by_step_over_compiled': rnd(ratio(slow, fast), 2),
+    }
     return out
 
 
 def _rows(path: Path) -> list[list[str]]:
     rows = list(csv.reader(path.open()))
     wall = rows[0].index('wall_s')
-    return [r[:wall] + r[wall + 1:] for r in rows]
+    return [r[:wall] + r[wall + 1 :] for r in rows]
 
 
 def _sweep(tmp: Path, quick: bool) -> dict[str, Any]:
@@ -87,13 +123,30 @@ def _sweep(tmp: Path, quick: bool) -> dict[str, Any]:
     local = tmp / 'sweep-local'
     wall_local = _timed([*base, '--out', str(local)])
     log(f'sweep 64 runs local: {wall_local:.1f} s')
-    out: dict[str, Any] = {'runs': 64, 'sim_s_per_run': float(duration),
-                           'workers_local': os.cpu_count(),
-                           'local_whole_command_s': rnd(wall_local, 2)}
+    out: dict[str, Any] = {
+        'runs': 64,
+        'sim_s_per_run': float(duration),
+        'workers_local': os.cpu_count(),
+        'local_whole_command_s': rnd(wall_local, 2),
+    }
     sched_file = tmp / 'scheduler.json'
-    procs = [subprocess.Popen([DASK, 'scheduler', '--host', '127.0.0.1', '--port', '0',
-                               '--no-dashboard', '--scheduler-file', str(sched_file)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    procs = [
+        subprocess.Popen(
+            [
+                DASK,
+                'scheduler',
+                '--host',
+                '127.0.0.1',
+                '--port',
+                '0',
+                '--no-dashboard',
+                '--scheduler-file',
+                str(sched_file),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
         deadline = time.monotonic() + 120
         address = None
@@ -104,11 +157,26 @@ def _sweep(tmp: Path, quick: bool) -> dict[str, Any]:
                 time.sleep(0.1)
         if address is None:
             raise RuntimeError('the Dask scheduler did not write its address in 120 s')
-        procs.append(subprocess.Popen(
-            [DASK, 'worker', address, '--nworkers', '2', '--nthreads', '1', '--no-dashboard',
-             '--local-directory', str(tmp / 'dask-worker')],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        procs.append(
+            subprocess.Popen(
+                [
+                    DASK,
+                    'worker',
+                    address,
+                    '--nworkers',
+                    '2',
+                    '--nthreads',
+                    '1',
+                    '--no-dashboard',
+                    '--local-directory',
+                    str(tmp / 'dask-worker'),
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
         from dask.distributed import Client
+
         with Client(address, timeout=60) as client:
             client.wait_for_workers(2, timeout=180)
         remote = tmp / 'sweep-dask'
@@ -116,8 +184,9 @@ def _sweep(tmp: Path, quick: bool) -> dict[str, Any]:
         log(f'sweep 64 runs on Dask: {wall_dask:.1f} s')
         out['dask_whole_command_s'] = rnd(wall_dask, 2)
         out['dask_workers'] = 2
-        out['dask_results_identical_to_local'] = (_rows(local / 'results.csv')
-                                                  == _rows(remote / 'results.csv'))
+        out['dask_results_identical_to_local'] = _rows(local / 'results.csv') == _rows(
+            remote / 'results.csv'
+        )
     finally:
         for p in reversed(procs):
             p.terminate()

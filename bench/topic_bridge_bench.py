@@ -58,9 +58,14 @@ _OFF_LOOP = off_loop_cpus()
 
 def pingpong(n: int) -> dict[str, Any]:
     """One ``bench.pingpong`` run between two processes (EventsExecutor), its JSON line."""
-    out = subprocess.run([sys.executable, '-m', 'bench.pingpong', '--executor', 'events',
-                          '--n', str(n)], capture_output=True, text=True, timeout=300,
-                         env=dict(os.environ), preexec_fn=_companion)
+    out = subprocess.run(
+        [sys.executable, '-m', 'bench.pingpong', '--executor', 'events', '--n', str(n)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(os.environ),
+        preexec_fn=_companion,
+    )
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith('{')]
     if not lines:
         raise RuntimeError(f'bench.pingpong failed: {out.stderr[-2000:]}')
@@ -76,17 +81,37 @@ def bridge_run(mode: str, duration: float) -> dict[str, Any]:
     from fjr_hardware.interface import HardwareError, HardwareInfo
     from fjr_hardware.topic_bridge import PLUGIN, TopicBridge
 
-    proc = subprocess.Popen([sys.executable, str(DRIVER), '--mode', mode, '--duration',
-                             str(duration), '--wait-for', 'topic_bridge'],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ), preexec_fn=_companion)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            str(DRIVER),
+            '--mode',
+            mode,
+            '--duration',
+            str(duration),
+            '--wait-for',
+            'topic_bridge',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ),
+        preexec_fn=_companion,
+    )
     ctx = Context()
     rclpy.init(context=ctx)
     hw = TopicBridge()
     hw.attach(ctx)
-    hw.on_init(HardwareInfo(name='bench', plugin=PLUGIN, joint_names=JOINTS,
-                            parameters={'realtime.sample_timeout_s': '1.0'},
-                            control_period_s=PERIOD_S, mode=mode))
+    hw.on_init(
+        HardwareInfo(
+            name='bench',
+            plugin=PLUGIN,
+            joint_names=JOINTS,
+            parameters={'realtime.sample_timeout_s': '1.0'},
+            control_period_s=PERIOD_S,
+            mode=mode,
+        )
+    )
     steps = 0
     ended = ''
     try:
@@ -96,8 +121,10 @@ def bridge_run(mode: str, duration: float) -> dict[str, Any]:
         k = 0
         while True:
             try:
-                s = hw.read(k * round(PERIOD_S * 1e9) if mode == 'lockstep' else time.time_ns(),
-                            round(PERIOD_S * 1e9))
+                s = hw.read(
+                    k * round(PERIOD_S * 1e9) if mode == 'lockstep' else time.time_ns(),
+                    round(PERIOD_S * 1e9),
+                )
             except HardwareError as exc:  # the driver finished and fell silent
                 ended = str(exc)
                 break
@@ -119,13 +146,20 @@ def bridge_run(mode: str, duration: float) -> dict[str, Any]:
     if proc.returncode != 0 or not lines:
         raise RuntimeError(f'driver exited {proc.returncode}: {err[-2000:]}')
     summary = json.loads(lines[-1])
-    res: dict[str, Any] = {'mode': mode, 'duration_s': duration, 'steps_answered': steps,
-                           'published': summary['published'], 'received': summary['received'],
-                           'unknown_stamps': summary['unknown_stamps'],
-                           'bridge': hw.stats(), 'ended_by': ended[:200]}
+    res: dict[str, Any] = {
+        'mode': mode,
+        'duration_s': duration,
+        'steps_answered': steps,
+        'published': summary['published'],
+        'received': summary['received'],
+        'unknown_stamps': summary['unknown_stamps'],
+        'bridge': hw.stats(),
+        'ended_by': ended[:200],
+    }
     if mode == 'realtime':
-        res['answered_fraction'] = round(min(summary['received'].values())
-                                         / max(1, summary['published']), 4)
+        res['answered_fraction'] = round(
+            min(summary['received'].values()) / max(1, summary['published']), 4
+        )
         res['sample_to_command_ms'] = summary['latency']
     else:
         res['steps_per_s'] = round(steps / wall, 1) if wall > 0 else None
@@ -133,8 +167,7 @@ def bridge_run(mode: str, duration: float) -> dict[str, Any]:
     return res
 
 
-def manager_params(out_dir: Path, mode: str, duration: float,
-                   **manager: Any) -> Path:
+def manager_params(out_dir: Path, mode: str, duration: float, **manager: Any) -> Path:
     """A params file for trajectory + controller manager with ``fjr/TopicBridge`` (Sim 1).
 
     No recorder: the commands' only reader is the driver (``min_command_subscribers`` 0);
@@ -146,11 +179,18 @@ def manager_params(out_dir: Path, mode: str, duration: float,
     params.pop('plant')
     params['trajectory'].update(mode=mode)
     params['controller_manager'] = {
-        'mode': mode, 'duration_s': duration, 'joint_names': list(JOINTS),
-        'hardware.plugin': 'fjr/TopicBridge', 'lockstep.min_command_subscribers': 0,
-        **{f'thresholds.{k}.{lv}': 0.0 for k in ('served_fraction', 'latency_p99_ms',
-                                                 'chatter_jumps_per_s')
-           for lv in ('warn', 'error')}, **manager}
+        'mode': mode,
+        'duration_s': duration,
+        'joint_names': list(JOINTS),
+        'hardware.plugin': 'fjr/TopicBridge',
+        'lockstep.min_command_subscribers': 0,
+        **{
+            f'thresholds.{k}.{lv}': 0.0
+            for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')
+            for lv in ('warn', 'error')
+        },
+        **manager,
+    }
     return write_params_file(params, out_dir / 'params.yaml')
 
 
@@ -167,20 +207,40 @@ def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
     import tempfile
 
     out = Path(tempfile.mkdtemp(prefix='fjr-bridge-bench-'))
-    pfile = manager_params(out, 'realtime', duration,
-                           **{'hardware.params.realtime.sample_timeout_s': 1.0, **manager})
-    procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
-                               str(pfile)], stdout=open(out / f'{name}.log', 'w'),
-                              stderr=subprocess.STDOUT, env=dict(os.environ),
-                              preexec_fn=_companion if name == 'trajectory' else None)
-             for name, module in (('trajectory', 'fjr_controller.trajectory_node'),
-                                  ('manager', 'fjr_manager.node'))]
+    pfile = manager_params(
+        out, 'realtime', duration, **{'hardware.params.realtime.sample_timeout_s': 1.0, **manager}
+    )
+    procs = [
+        subprocess.Popen(
+            [sys.executable, '-m', module, '--ros-args', '--params-file', str(pfile)],
+            stdout=open(out / f'{name}.log', 'w'),
+            stderr=subprocess.STDOUT,
+            env=dict(os.environ),
+            preexec_fn=_companion if name == 'trajectory' else None,
+        )
+        for name, module in (
+            ('trajectory', 'fjr_controller.trajectory_node'),
+            ('manager', 'fjr_manager.node'),
+        )
+    ]
     try:
-        drv = subprocess.run([sys.executable, str(DRIVER), '--mode', 'realtime', '--duration',
-                              str(duration + DRIVER_EXTRA_S), '--wait-for',
-                              'topic_bridge,trajectory'],
-                             capture_output=True, text=True, timeout=600, env=dict(os.environ),
-                             preexec_fn=_companion)
+        drv = subprocess.run(
+            [
+                sys.executable,
+                str(DRIVER),
+                '--mode',
+                'realtime',
+                '--duration',
+                str(duration + DRIVER_EXTRA_S),
+                '--wait-for',
+                'topic_bridge,trajectory',
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            env=dict(os.environ),
+            preexec_fn=_companion,
+        )
         manager_code = procs[1].wait(120)
     finally:
         stop_processes(procs)
@@ -192,13 +252,16 @@ def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
     log_tail = text.strip().splitlines()[-1:]
     counts = manager_counts(text)
     periods = counts['periods'] if counts else round(duration / PERIOD_S)
-    return {'duration_s': duration, 'manager_exit_code': manager_code,
-            'manager_last_line': log_tail[0][-300:] if log_tail else '',
-            'manager_periods': counts, 'received': summary['received'],
-            'unknown_stamps': summary['unknown_stamps'],
-            'answered_fraction': round(min(min(summary['received'].values()), periods)
-                                       / periods, 4),
-            'sample_to_command_ms': summary['latency']}
+    return {
+        'duration_s': duration,
+        'manager_exit_code': manager_code,
+        'manager_last_line': log_tail[0][-300:] if log_tail else '',
+        'manager_periods': counts,
+        'received': summary['received'],
+        'unknown_stamps': summary['unknown_stamps'],
+        'answered_fraction': round(min(min(summary['received'].values()), periods) / periods, 4),
+        'sample_to_command_ms': summary['latency'],
+    }
 
 
 def run(quick: bool, domain_id: int | None = None) -> dict[str, Any]:
@@ -220,25 +283,38 @@ def run(quick: bool, domain_id: int | None = None) -> dict[str, Any]:
     pp99 = [p.get('p99_ms') for p in (before, after) if p.get('p99_ms') is not None]
     b99 = rt.get('sample_to_command_ms', {}).get('p99_ms')
     m99 = mgr.get('sample_to_command_ms', {}).get('p99_ms')
-    return {'pingpong_before': before, 'pingpong_after': after, 'realtime': rt,
-            'manager_realtime': mgr, 'manager_realtime_no_fifo': mgr_plain, 'lockstep': lock,
-            'ratio_p99_manager_over_pingpong_mean': (round(m99 / (sum(pp99) / len(pp99)), 3)
-                                                     if m99 and pp99 else None),
-            'ratio_p99_bridge_over_pingpong_mean': (round(b99 / (sum(pp99) / len(pp99)), 3)
-                                                    if b99 and pp99 else None),
-            'ratio_p99_bridge_over_pingpong_before_after': [
-                round(b99 / p, 3) if b99 and p else None for p in pp99],
-            'target': 'p99 sample->command <= 1.5x the inter-process ping-pong p99; '
-                      '>= 99 % of samples answered',
-            'companion_priority': COMPANION_PRIORITY,
-            'load_average_at_end': list(os.getloadavg())}
+    return {
+        'pingpong_before': before,
+        'pingpong_after': after,
+        'realtime': rt,
+        'manager_realtime': mgr,
+        'manager_realtime_no_fifo': mgr_plain,
+        'lockstep': lock,
+        'ratio_p99_manager_over_pingpong_mean': (
+            round(m99 / (sum(pp99) / len(pp99)), 3) if m99 and pp99 else None
+        ),
+        'ratio_p99_bridge_over_pingpong_mean': (
+            round(b99 / (sum(pp99) / len(pp99)), 3) if b99 and pp99 else None
+        ),
+        'ratio_p99_bridge_over_pingpong_before_after': [
+            round(b99 / p, 3) if b99 and p else None for p in pp99
+        ],
+        'target': 'p99 sample->command <= 1.5x the inter-process ping-pong p99; '
+        '>= 99 % of samples answered',
+        'companion_priority': COMPANION_PRIORITY,
+        'load_average_at_end': list(os.getloadavg()),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='python -m bench.topic_bridge_bench', description=__doc__)
     ap.add_argument('--quick', action='store_true', help='3 s instead of 20 s')
-    ap.add_argument('--no-fifo', action='store_true', help='driver, trajectory node and '
-                    'ping-pong at normal priority (default: SCHED_FIFO 30, off the last CPU)')
+    ap.add_argument(
+        '--no-fifo',
+        action='store_true',
+        help='driver, trajectory node and '
+        'ping-pong at normal priority (default: SCHED_FIFO 30, off the last CPU)',
+    )
     args = ap.parse_args(argv)
     global COMPANION_PRIORITY
     if args.no_fifo:

@@ -43,13 +43,17 @@ def _driver_main(args: argparse.Namespace) -> int:
         rt = self.round_trip
         out['median_round_trip_ms'] = round(1e3 * statistics.median(rt), 3) if rt else None
         out['around_boundaries_ms'] = {  # steps jW - 1 … jW + 3
-            str(k): [round(1e3 * x, 3) for x in rt[k - 1:k + 4]] for k in range(w, len(rt), w)}
+            str(k): [round(1e3 * x, 3) for x in rt[k - 1 : k + 4]] for k in range(w, len(rt), w)
+        }
         return out
+
     hd.Driver.summary = summary
     if args.typed_reference:
+
         def on_reference(self, msg):  # noqa: ANN001, ANN202 - a typed window, deserialised
             if self.reference_t0 is None:
                 self.reference_t0 = msg.header.stamp.sec * hd.NS + msg.header.stamp.nanosec
+
         hd.Driver.on_reference = on_reference
         real = hd.Driver.create_subscription
 
@@ -57,6 +61,7 @@ def _driver_main(args: argparse.Namespace) -> int:
             if topic == '/reference':
                 kw.pop('raw', None)
             return real(self, msg_type, topic, callback, qos, **kw)
+
         hd.Driver.create_subscription = create_subscription
     sys.argv = [str(DRIVER), '--mode', 'lockstep', '--duration', str(args.duration)]
     return hd.main()
@@ -71,29 +76,51 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.role == 'driver':
         return _driver_main(args)
-    from fjr_sim.scenario import load_scenario, write_params_file
     from fjr_msgs_py.contract import controller_node_name
+    from fjr_sim.scenario import load_scenario, write_params_file
 
     params = load_scenario('sim1').node_params_for_graph()
     for j in JOINTS:
-        params[controller_node_name(j)].update(joint=j, mode='lockstep',
-                                               min_command_subscribers=1)
+        params[controller_node_name(j)].update(joint=j, mode='lockstep', min_command_subscribers=1)
     params['trajectory'].update(mode='lockstep', window_s=args.window_s)
     tmp = Path(tempfile.mkdtemp(prefix='fjr-window-cost-'))
     pfile = write_params_file(params, tmp / 'params.yaml')
     nodes = [(controller_node_name(j), 'fjr_controller.node') for j in JOINTS] + [
-        ('trajectory', 'fjr_controller.trajectory_node')]
-    procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
-                               str(pfile), '-r', f'__node:={name}'],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-             for name, module in nodes]
+        ('trajectory', 'fjr_controller.trajectory_node')
+    ]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                '-m',
+                module,
+                '--ros-args',
+                '--params-file',
+                str(pfile),
+                '-r',
+                f'__node:={name}',
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        for name, module in nodes
+    ]
     try:
-        cmd = [sys.executable, '-m', 'bench.window_cost', 'driver', '--duration',
-               str(args.duration), '--window-s', str(args.window_s)]
+        cmd = [
+            sys.executable,
+            '-m',
+            'bench.window_cost',
+            'driver',
+            '--duration',
+            str(args.duration),
+            '--window-s',
+            str(args.window_s),
+        ]
         if args.typed_reference:
             cmd.append('--typed-reference')
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=600,
-                             env=dict(os.environ))
+        out = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=600, env=dict(os.environ)
+        )
     finally:
         stop_processes(procs)
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith('{')]
@@ -101,10 +128,18 @@ def main(argv: list[str] | None = None) -> int:
         print(out.stderr[-3000:], file=sys.stderr)
         return 1
     s = json.loads(lines[-1])
-    print(json.dumps({'window_s': args.window_s, 'typed_reference': args.typed_reference,
-                      'steps': s['published'], 'median_round_trip_ms': s['median_round_trip_ms'],
-                      'around_boundaries_ms': s['around_boundaries_ms'],
-                      'load_average': list(os.getloadavg())}))
+    print(
+        json.dumps(
+            {
+                'window_s': args.window_s,
+                'typed_reference': args.typed_reference,
+                'steps': s['published'],
+                'median_round_trip_ms': s['median_round_trip_ms'],
+                'around_boundaries_ms': s['around_boundaries_ms'],
+                'load_average': list(os.getloadavg()),
+            }
+        )
+    )
     return 0
 
 

@@ -57,11 +57,12 @@ NOT_STARTED_NS = (2**31 - 1) * NS + NS - 1  # /reference t_0 before the trajecto
 
 def qos(reliable: bool, depth: int, latched: bool = False) -> QoSProfile:
     """KEEP_LAST ``depth``; RELIABLE or BEST_EFFORT; VOLATILE or TRANSIENT_LOCAL."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
-                                  else DurabilityPolicy.VOLATILE),
-                      reliability=(ReliabilityPolicy.RELIABLE if reliable
-                                   else ReliabilityPolicy.BEST_EFFORT))
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE),
+        reliability=(ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT),
+    )
 
 
 def percentiles_ms(seconds: list[float]) -> dict[str, float]:
@@ -69,9 +70,11 @@ def percentiles_ms(seconds: list[float]) -> dict[str, float]:
     if not seconds:
         return {}
     s = sorted(seconds)
-    return {'p50_ms': round(1e3 * s[len(s) // 2], 4),
-            'p99_ms': round(1e3 * s[int(0.99 * (len(s) - 1))], 4),
-            'max_ms': round(1e3 * s[-1], 4)}
+    return {
+        'p50_ms': round(1e3 * s[len(s) // 2], 4),
+        'p99_ms': round(1e3 * s[int(0.99 * (len(s) - 1))], 4),
+        'max_ms': round(1e3 * s[-1], 4),
+    }
 
 
 def decode_command(data: bytes) -> tuple[int, list[str], list[float]]:
@@ -100,7 +103,7 @@ def decode_command(data: bytes) -> tuple[int, list[str], list[float]]:
     names = []
     for _ in range(count()):
         n = count()
-        names.append(bytes(data[off:off + n - 1]).decode())
+        names.append(bytes(data[off : off + n - 1]).decode())
         off += n
     for _ in range(2):  # position, velocity: skipped
         n = count(8)
@@ -132,8 +135,15 @@ class ToyArm:
 class Driver(Node):
     """Publishes /joint_states, subscribes /<joint>/voltage_command (docs/contract.md)."""
 
-    def __init__(self, mode: str, joints: list[str], period: float, duration: float,
-                 wait_for: list[str], name: str = 'plant') -> None:
+    def __init__(
+        self,
+        mode: str,
+        joints: list[str],
+        period: float,
+        duration: float,
+        wait_for: list[str],
+        name: str = 'plant',
+    ) -> None:
         super().__init__(name)  # the name the controllers' graph expects of the driver
         self.mode, self.joints, self.period = mode, joints, period
         self.wait_for = wait_for
@@ -158,15 +168,18 @@ class Driver(Node):
         for j in joints:
             # Raw bytes, decoded by decode_command: rclpy's deserialisation into a Python
             # message costs the answer's third command more than the bytes it reads.
-            self.create_subscription(JointState, f'/{j}/voltage_command',
-                                     lambda m, j=j: self.on_command(j, m),
-                                     qos(mode == 'lockstep', 10 if mode == 'lockstep' else 1),
-                                     raw=True)
+            self.create_subscription(
+                JointState,
+                f'/{j}/voltage_command',
+                lambda m, j=j: self.on_command(j, m),
+                qos(mode == 'lockstep', 10 if mode == 'lockstep' else 1),
+                raw=True,
+            )
         # Optional check of the start-up handshake: the reference's t_0 is our sample 0. Raw
         # bytes: deserialising a window of 500 points in Python takes milliseconds.
-        self.ref_sub = self.create_subscription(JointTrajectory, '/reference',
-                                                self.on_reference, qos(True, 4, latched=True),
-                                                raw=True)
+        self.ref_sub = self.create_subscription(
+            JointTrajectory, '/reference', self.on_reference, qos(True, 4, latched=True), raw=True
+        )
         self.started = False
         self.failed = ''
         self.sent_at = 0.0
@@ -178,9 +191,15 @@ class Driver(Node):
         """One status on /diagnostics: name = this node, hardware_id = the toy."""
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [DiagnosticStatus(
-            level=level, name=self.get_name(), message=message, hardware_id='toy_arm',
-            values=[KeyValue(key=k, value=str(v)) for k, v in (values or {}).items()])]
+        arr.status = [
+            DiagnosticStatus(
+                level=level,
+                name=self.get_name(),
+                message=message,
+                hardware_id='toy_arm',
+                values=[KeyValue(key=k, value=str(v)) for k, v in (values or {}).items()],
+            )
+        ]
         self.diag_pub.publish(arr)
 
     def ready(self) -> bool:
@@ -190,10 +209,11 @@ class Driver(Node):
         matched to at least that many readers, and every joint has a commander.
         """
         readers = {i.node_name for i in self.get_subscriptions_info_by_topic('/joint_states')}
-        return (all(n in readers for n in self.wait_for)
-                and self.pub.get_subscription_count() >= len(self.wait_for)
-                and all(self.count_publishers(f'/{j}/voltage_command') > 0
-                        for j in self.joints))
+        return (
+            all(n in readers for n in self.wait_for)
+            and self.pub.get_subscription_count() >= len(self.wait_for)
+            and all(self.count_publishers(f'/{j}/voltage_command') > 0 for j in self.joints)
+        )
 
     def sample(self, stamp: int) -> None:
         """Publish the current state as the sample stamped ``stamp`` [ns]."""
@@ -233,9 +253,14 @@ class Driver(Node):
             stamp, names, effort = decode_command(data)
         except (ValueError, struct.error, UnicodeDecodeError):
             return  # not a little-endian JointState
-        if names != [joint] or len(effort) != 1 or not math.isfinite(effort[0]) \
-                or stamp <= self.last_cmd_ns[joint] or self.done \
-                or stamp not in self.published_at:
+        if (
+            names != [joint]
+            or len(effort) != 1
+            or not math.isfinite(effort[0])
+            or stamp <= self.last_cmd_ns[joint]
+            or self.done
+            or stamp not in self.published_at
+        ):
             return  # only answers to our own samples, newer than the joint's last one
         self.last_cmd_ns[joint] = stamp
         self.received[joint] += 1
@@ -273,10 +298,15 @@ class Driver(Node):
             return
         if self.mode == 'lockstep':
             if time.monotonic() - self.step_at > COMMAND_TIMEOUT_S:
-                missing = [j for j in self.joints
-                           if j not in self.answers.get(self.k * self.period_ns, set())]
-                self.failed = (f'no command from {", ".join(missing)} for sample {self.k} '
-                               f'within {COMMAND_TIMEOUT_S} s')
+                missing = [
+                    j
+                    for j in self.joints
+                    if j not in self.answers.get(self.k * self.period_ns, set())
+                ]
+                self.failed = (
+                    f'no command from {", ".join(missing)} for sample {self.k} '
+                    f'within {COMMAND_TIMEOUT_S} s'
+                )
                 self.v = [0.0] * len(self.joints)  # lockstep's 0 V: the run ends here
                 self.done = True
             elif time.monotonic() - self.sent_at > RETRANSMIT_S:
@@ -287,8 +317,10 @@ class Driver(Node):
         k_due = round((time.monotonic() - self.wall0) / self.period)
         while self.k < k_due:
             for i, j in enumerate(self.joints):
-                if self.t0 + self.k * self.period_ns - max(self.last_cmd_ns[j], self.t0) \
-                        > REALTIME_COMMAND_TIMEOUT_NS:
+                if (
+                    self.t0 + self.k * self.period_ns - max(self.last_cmd_ns[j], self.t0)
+                    > REALTIME_COMMAND_TIMEOUT_NS
+                ):
                     self.v[i] = 0.0  # no fresh command: 0 V
             self.arm.step(self.v, self.period)
             self.k += 1
@@ -299,17 +331,24 @@ class Driver(Node):
 
     def summary(self) -> dict:
         """The JSON summary of the run."""
-        return {'mode': self.mode, 'published': self.published, 'received': self.received,
-                'stamps_answered_by_all': sum(
-                    len(v) == len(self.joints) for v in self.answers.values()),
-                'unknown_stamps': sum(1 for s in self.answers
-                                      if (s - self.t0) % self.period_ns or s < self.t0),
-                't0_ns': self.t0, 'reference_t0_ns': self.reference_t0,
-                'latency': percentiles_ms(self.latency),
-                'round_trip': percentiles_ms(self.round_trip),
-                'slowest_steps_ms': sorted(
-                    ((round(1e3 * x, 3), k) for k, x in enumerate(self.round_trip)),
-                    reverse=True)[:5]}
+        return {
+            'mode': self.mode,
+            'published': self.published,
+            'received': self.received,
+            'stamps_answered_by_all': sum(
+                len(v) == len(self.joints) for v in self.answers.values()
+            ),
+            'unknown_stamps': sum(
+                1 for s in self.answers if (s - self.t0) % self.period_ns or s < self.t0
+            ),
+            't0_ns': self.t0,
+            'reference_t0_ns': self.reference_t0,
+            'latency': percentiles_ms(self.latency),
+            'round_trip': percentiles_ms(self.round_trip),
+            'slowest_steps_ms': sorted(
+                ((round(1e3 * x, 3), k) for k, x in enumerate(self.round_trip)), reverse=True
+            )[:5],
+        }
 
 
 def main() -> int:
@@ -321,15 +360,18 @@ def main() -> int:
     ap.add_argument('--duration', type=float, default=1.0, help='run length [s]')
     ap.add_argument('--startup-timeout', type=float, default=120.0, help='[s]')
     ap.add_argument('--name', default='plant', help='node name (default: plant)')
-    ap.add_argument('--wait-for', default='',
-                    help='comma-separated nodes that must subscribe /joint_states before '
-                    'sample 0 (default: <joint>_controller per joint, and trajectory in real '
-                    'time)')
+    ap.add_argument(
+        '--wait-for',
+        default='',
+        help='comma-separated nodes that must subscribe /joint_states before '
+        'sample 0 (default: <joint>_controller per joint, and trajectory in real '
+        'time)',
+    )
     args = ap.parse_args()
     joints = args.joints.split(',')
     wait_for = [n for n in args.wait_for.split(',') if n] or (
-        [f'{j}_controller' for j in joints] + (['trajectory'] if args.mode == 'realtime'
-                                               else []))
+        [f'{j}_controller' for j in joints] + (['trajectory'] if args.mode == 'realtime' else [])
+    )
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rclpy.init()
     node = Driver(args.mode, joints, args.period, args.duration, wait_for, args.name)
@@ -340,8 +382,10 @@ def main() -> int:
     try:
         while not node.done and rclpy.ok():
             if not node.started and time.monotonic() - start > args.startup_timeout:
-                node.failed = (f'graph not ready after {args.startup_timeout} s: waiting for '
-                               f'/joint_states readers {wait_for} and a commander per joint')
+                node.failed = (
+                    f'graph not ready after {args.startup_timeout} s: waiting for '
+                    f'/joint_states readers {wait_for} and a commander per joint'
+                )
                 code = 5
                 break
             if time.monotonic() - start > 2 * args.startup_timeout + args.duration:
@@ -359,8 +403,9 @@ def main() -> int:
                 print(f'driver: {node.failed}', file=sys.stderr)
                 node.report(DiagnosticStatus.ERROR, node.failed)
             else:
-                node.report(DiagnosticStatus.OK, 'run complete',
-                            {'published_samples': node.published})
+                node.report(
+                    DiagnosticStatus.OK, 'run complete', {'published_samples': node.published}
+                )
             node.diag_pub.wait_for_all_acked(Duration(seconds=1.0))
         print(json.dumps(node.summary()), flush=True)
         executor.shutdown()

@@ -49,8 +49,13 @@ import sys
 
 import numpy as np
 
-from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
-                                    JointSample, param_value)
+from fjr_hardware.interface import (
+    HardwareError,
+    HardwareInfo,
+    HardwareInterface,
+    JointSample,
+    param_value,
+)
 
 MAGIC = b'FJRB'
 HEADER = struct.Struct('<4sBIq')
@@ -76,7 +81,7 @@ class ToyBoard:
         """Advance by the periods since the last read (at least one), then sample."""
         if self.last is not None and time_ns > self.last:
             h = self.eps / self.SUBSTEPS
-            inertia = self.J + self.GEAR ** 2 * self.LINK
+            inertia = self.J + self.GEAR**2 * self.LINK
             for _ in range(max(1, round((time_ns - self.last) / period_ns)) * self.SUBSTEPS):
                 di = (self.v - self.R * self.i - self.KB * self.w) / self.L
                 dw = (self.KM * self.i - self.B * self.w) / inertia
@@ -84,8 +89,15 @@ class ToyBoard:
         if self.last is None or time_ns > self.last:
             self.last = time_ns
         th = self.GEAR * self.q
-        return JointSample(time_ns, th, self.GEAR * self.w, self.q.copy(), self.w.copy(),
-                           self.i.copy(), np.zeros(len(self.names)))
+        return JointSample(
+            time_ns,
+            th,
+            self.GEAR * self.w,
+            self.q.copy(),
+            self.w.copy(),
+            self.i.copy(),
+            np.zeros(len(self.names)),
+        )
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
         """Hold ``voltages`` over the next period."""
@@ -93,8 +105,8 @@ class ToyBoard:
 
 
 def _full_board(scenario: str, mode: str) -> HardwareInterface:
-    from fjr_sim.scenario import load_scenario
     from fjr_plant.hardware import SimPlant
+    from fjr_sim.scenario import load_scenario
 
     sc = load_scenario(scenario)
     warm = SimPlant.from_params(sc.plant_params(), sc.control_period)  # load every kernel now
@@ -119,8 +131,9 @@ def serve(sock: socket.socket, model: object, names: tuple[str, ...], period_ns:
                 reply = head + struct.pack('<I', n) + ','.join(names).encode()
             elif kind == READ:
                 s = model.read(time_ns, period_ns)
-                body = np.concatenate([s.theta, s.theta_dot, s.theta_m, s.theta_m_dot,
-                                       s.current, s.joint_torque])
+                body = np.concatenate(
+                    [s.theta, s.theta_dot, s.theta_m, s.theta_m_dot, s.current, s.joint_torque]
+                )
                 reply = head + struct.pack(f'<q{6 * n}d', s.stamp_ns, *body.tolist())
             elif kind == WRITE:
                 (m,) = struct.unpack_from('<I', data, HEADER.size)
@@ -144,15 +157,20 @@ def board_main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description='A UDP motor board emulator for fjr.')
     ap.add_argument('--port', type=int, default=0, help='UDP port on 127.0.0.1 (0: any)')
     ap.add_argument('--model', choices=('full', 'toy'), default='full')
-    ap.add_argument('--scenario', default='sim1', help='full model: the scenario\'s plant')
+    ap.add_argument('--scenario', default='sim1', help="full model: the scenario's plant")
     ap.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     ap.add_argument('--period', type=float, default=0.001, help='control period [s]')
     ap.add_argument('--joints', default='joint1,joint2,joint3', help='toy model: joints')
-    ap.add_argument('--priority', type=int, default=0,
-                    help='SCHED_FIFO priority of the board process where the OS allows (0: none)')
+    ap.add_argument(
+        '--priority',
+        type=int,
+        default=0,
+        help='SCHED_FIFO priority of the board process where the OS allows (0: none)',
+    )
     args = ap.parse_args(argv)
     if args.priority:
         import os
+
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.priority))
         except (OSError, AttributeError) as exc:
@@ -187,8 +205,10 @@ class UdpMotorBoard(HardwareInterface):
             raise ValueError(f'UdpMotorBoard: unknown parameter(s) {sorted(unknown)}')
         if 'port' not in info.parameters:
             raise ValueError('UdpMotorBoard: parameter port is required')
-        self.address = (str(info.parameters.get('host', '127.0.0.1')),
-                        int(param_value(info.parameters['port'])))
+        self.address = (
+            str(info.parameters.get('host', '127.0.0.1')),
+            int(param_value(info.parameters['port'])),
+        )
         self.deadline_s = float(param_value(info.parameters.get('deadline_s', 1.0)))
         self.seq = 0
         self.sock: socket.socket | None = None
@@ -201,8 +221,10 @@ class UdpMotorBoard(HardwareInterface):
         (n,) = struct.unpack_from('<I', body)
         names = tuple(body[4:].decode().split(',')) if n else ()
         if names != tuple(self.info.joint_names):
-            raise ValueError(f'UdpMotorBoard: the board at {self.address} drives {list(names)}, '
-                             f'the manager {list(self.info.joint_names)}')
+            raise ValueError(
+                f'UdpMotorBoard: the board at {self.address} drives {list(names)}, '
+                f'the manager {list(self.info.joint_names)}'
+            )
 
     def on_cleanup(self) -> None:
         """Close the socket."""
@@ -219,17 +241,21 @@ class UdpMotorBoard(HardwareInterface):
             try:
                 data = self.sock.recv(MAX_DATAGRAM)
             except socket.timeout as exc:
-                raise HardwareError(f'UdpMotorBoard: no reply from {self.address} within '
-                                    f'deadline_s = {self.deadline_s} s') from exc
+                raise HardwareError(
+                    f'UdpMotorBoard: no reply from {self.address} within '
+                    f'deadline_s = {self.deadline_s} s'
+                ) from exc
             except OSError as exc:  # e.g. nothing listens on the port (ICMP unreachable)
                 raise HardwareError(f'UdpMotorBoard: {self.address}: {exc}') from exc
             magic, rkind, seq, _ = HEADER.unpack_from(data)
             if magic != MAGIC or seq != self.seq:
                 continue  # a late reply to an earlier request
             if rkind == ERROR:
-                raise HardwareError(f'UdpMotorBoard: the board says: '
-                                    f'{data[HEADER.size:].decode(errors="replace")}')
-            return data[HEADER.size:]
+                raise HardwareError(
+                    f'UdpMotorBoard: the board says: '
+                    f'{data[HEADER.size :].decode(errors="replace")}'
+                )
+            return data[HEADER.size :]
 
     def read(self, time_ns: int, period_ns: int) -> JointSample:
         """One READ: the board's sample of ``time_ns``."""
@@ -242,8 +268,9 @@ class UdpMotorBoard(HardwareInterface):
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
         """One WRITE of the n voltages [V]."""
         n = self.info.n
-        self._request(WRITE, time_ns, struct.pack(f'<I{n}d', n, *np.asarray(voltages,
-                                                                              dtype=float)))
+        self._request(
+            WRITE, time_ns, struct.pack(f'<I{n}d', n, *np.asarray(voltages, dtype=float))
+        )
 
 
 if __name__ == '__main__':

@@ -12,13 +12,23 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ['LatencyModel', 'Run', 'Scenario', 'TuneResult', 'load_scenario', 'read_run',
-           'simulate', 'sweep', 'tune']
+__all__ = [
+    'LatencyModel',
+    'Run',
+    'Scenario',
+    'TuneResult',
+    'load_scenario',
+    'read_run',
+    'simulate',
+    'sweep',
+    'tune',
+]
 
 
 def __getattr__(name: str) -> Any:
     if name in __all__:
         from fjr import api
+
         return getattr(api, name)
     raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 

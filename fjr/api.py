@@ -15,19 +15,39 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from fjr_sim.scenario import Scenario
 from fjr_sim.latency import LatencyModel
+from fjr_sim.scenario import Scenario
 
-__all__ = ['LatencyModel', 'Run', 'Scenario', 'TuneResult', 'load_scenario', 'read_run',
-           'simulate', 'sweep', 'tune']
+__all__ = [
+    'LatencyModel',
+    'Run',
+    'Scenario',
+    'TuneResult',
+    'load_scenario',
+    'read_run',
+    'simulate',
+    'sweep',
+    'tune',
+]
 
 #: ``Run.plot`` kinds: the report's figures (paper Figs. 3, 4, 5, 10 and more).
-PLOT_KINDS = ('tracking_error', 'voltage', 'joint_torque', 'current', 'vd_hat', 'tracking',
-              'timing')
+PLOT_KINDS = (
+    'tracking_error',
+    'voltage',
+    'joint_torque',
+    'current',
+    'vd_hat',
+    'tracking',
+    'timing',
+)
 
 
-def load_scenario(name_or_path: str | Path, *, set: Iterable[str] | None = None,  # noqa: A002
-                  robot: str | Path | None = None) -> Scenario:
+def load_scenario(
+    name_or_path: str | Path,
+    *,
+    set: Iterable[str] | None = None,  # noqa: A002
+    robot: str | Path | None = None,
+) -> Scenario:
     """A scenario by id (``'sim1'`` … ``'sim6'``, ``'arm6'``) or params-file path.
 
     Parameters
@@ -90,12 +110,15 @@ class Run:
         self.voltage = _on_samples(raw.t, raw.t_cmd, raw.voltage)
 
     def __repr__(self) -> str:
-        return (f'<fjr.Run {self.info.get("scenario")}: {len(self.joint_names)} joints, '
-                f'{self.time.size} samples, {self.time[-1] if self.time.size else 0:g} s>')
+        return (
+            f'<fjr.Run {self.info.get("scenario")}: {len(self.joint_names)} joints, '
+            f'{self.time.size} samples, {self.time[-1] if self.time.size else 0:g} s>'
+        )
 
     def metrics(self) -> dict[str, Any]:
         """The metrics of SPEC §5 (``metrics.json``): per joint under ``'joints'``."""
         from fjr_sim.metrics import run_metrics
+
         return run_metrics(self.raw)
 
     def claims(self) -> list[Any]:
@@ -109,6 +132,7 @@ class Run:
             :func:`fjr_sim.claims.check_claims`.
         """
         from fjr_sim.claims import check_claims
+
         m = self.metrics()
         return check_claims({str(m['scenario']): m})
 
@@ -121,13 +145,18 @@ class Run:
         import pandas as pd
 
         n, k = len(self.joint_names), self.time.size
-        return pd.DataFrame({
-            'time_s': np.repeat(self.time, n),
-            'joint': np.tile(np.array(self.joint_names, dtype=object), k),
-            'theta_rad': self.theta.ravel(), 'theta_d_rad': self.theta_d.ravel(),
-            'error_rad': (self.theta_d - self.theta).ravel(),
-            'theta_m_rad': self.theta_m.ravel(), 'current_a': self.current.ravel(),
-            'voltage_v': self.voltage.ravel()})
+        return pd.DataFrame(
+            {
+                'time_s': np.repeat(self.time, n),
+                'joint': np.tile(np.array(self.joint_names, dtype=object), k),
+                'theta_rad': self.theta.ravel(),
+                'theta_d_rad': self.theta_d.ravel(),
+                'error_rad': (self.theta_d - self.theta).ravel(),
+                'theta_m_rad': self.theta_m.ravel(),
+                'current_a': self.current.ravel(),
+                'voltage_v': self.voltage.ravel(),
+            }
+        )
 
     def plot(self, kind: str = 'tracking_error', label: str | None = None) -> Any:
         """One of the report's figures of this run.
@@ -157,27 +186,41 @@ def _on_samples(t: np.ndarray, t_other: np.ndarray, values: np.ndarray) -> np.nd
     if t_other.shape == t.shape and np.array_equal(t_other, t):
         return values
     out = np.full((t.size, values.shape[1] if values.ndim == 2 else 0), np.nan)
-    _, i, j = np.intersect1d(np.round(t * 1e9).astype(np.int64),
-                             np.round(t_other * 1e9).astype(np.int64), return_indices=True)
+    _, i, j = np.intersect1d(
+        np.round(t * 1e9).astype(np.int64),
+        np.round(t_other * 1e9).astype(np.int64),
+        return_indices=True,
+    )
     out[i] = values[j]
     return out
 
 
-def _latency_model(latency: LatencyModel | float | None, jitter: float, drop: float,
-                   seed: int) -> LatencyModel | None:
+def _latency_model(
+    latency: LatencyModel | float | None, jitter: float, drop: float, seed: int
+) -> LatencyModel | None:
     if isinstance(latency, LatencyModel):
         return latency
     if latency is None and not jitter and not drop:
         return None
-    return LatencyModel(latency_s=float(latency or 0.0), jitter_s=float(jitter),
-                        drop=float(drop), seed=int(seed))
+    return LatencyModel(
+        latency_s=float(latency or 0.0), jitter_s=float(jitter), drop=float(drop), seed=int(seed)
+    )
 
 
-def simulate(scenario: Scenario | str, *, duration: float | None = None,
-             out: str | Path | None = None, controller: str | None = None,
-             latency: LatencyModel | float | None = None, jitter: float = 0.0,
-             drop: float = 0.0, seed: int = 0, set: Iterable[str] | None = None,  # noqa: A002
-             bag: bool = True, progress: bool = False) -> Run:
+def simulate(
+    scenario: Scenario | str,
+    *,
+    duration: float | None = None,
+    out: str | Path | None = None,
+    controller: str | None = None,
+    latency: LatencyModel | float | None = None,
+    jitter: float = 0.0,
+    drop: float = 0.0,
+    seed: int = 0,
+    set: Iterable[str] | None = None,  # noqa: A002
+    bag: bool = True,
+    progress: bool = False,
+) -> Run:
     """Simulate a scenario offline (``fjr simulate``) and return its :class:`Run`.
 
     Parameters
@@ -266,14 +309,25 @@ def read_run(path: str | Path) -> Run:
         If ``path`` holds no run.
     """
     from fjr_sim.record import read_any
+
     return Run(read_any(Path(path)))
 
 
-def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = (),
-          samples: int = 0, seed: int = 0, duration: float | None = None,
-          set: Iterable[str] | None = None, robot: str | None = None,  # noqa: A002
-          out: str | Path | None = None, workers: int | None = None,
-          scheduler: str | None = None, bag: bool = False) -> Any:
+def sweep(
+    scenario: str,
+    *,
+    vary: Sequence[str] = (),
+    sample: Sequence[str] = (),
+    samples: int = 0,
+    seed: int = 0,
+    duration: float | None = None,
+    set: Iterable[str] | None = None,
+    robot: str | None = None,  # noqa: A002
+    out: str | Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    bag: bool = False,
+) -> Any:
     """A study of offline runs (``fjr sweep``) as a :class:`pandas.DataFrame`.
 
     Parameters
@@ -302,16 +356,24 @@ def sweep(scenario: str, *, vary: Sequence[str] = (), sample: Sequence[str] = ()
 
     from fjr_study.sweep import make_study, run_study
 
-    study = make_study(scenario, robot=robot, sets=list(set or ()), duration=duration,
-                       vary=list(vary), sample=list(sample), samples=samples, seed=seed,
-                       bag=bag)
+    study = make_study(
+        scenario,
+        robot=robot,
+        sets=list(set or ()),
+        duration=duration,
+        vary=list(vary),
+        sample=list(sample),
+        samples=samples,
+        seed=seed,
+        bag=bag,
+    )
     if out is not None:
         rows = run_study(study, Path(out), workers=workers, scheduler=scheduler)
     else:
         with tempfile.TemporaryDirectory(prefix='fjr-sweep-') as tmp:
-            rows = run_study(study, Path(tmp) / 'study', workers=workers,
-                             scheduler=scheduler)
+            rows = run_study(study, Path(tmp) / 'study', workers=workers, scheduler=scheduler)
     from fjr_study.sweep import columns
+
     return pd.DataFrame(rows, columns=columns(study, rows))
 
 
@@ -376,11 +438,17 @@ def tune(scenario: str, *, out: str | Path | None = None, **options: Any) -> Tun
         finally:
             write_convergence_figure(d)
         hist = pd.read_csv(d / 'history.csv')
-        return TuneResult(s['best'], s['best_score'], s['start_score'], s['on_bound'], hist,
-                          s, d if keep else None)
+        return TuneResult(
+            s['best'],
+            s['best_score'],
+            s['start_score'],
+            s['on_bound'],
+            hist,
+            s,
+            d if keep else None,
+        )
 
     if out is not None:
         return result(Path(out), True)
     with tempfile.TemporaryDirectory(prefix='fjr-tune-') as tmp:
         return result(Path(tmp) / 'tune', False)
-

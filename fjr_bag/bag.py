@@ -7,11 +7,29 @@ file); fjr's own modules import from those. This module re-exports their public 
 scripts and notebooks that import ``fjr_bag.bag``.
 """
 
-from fjr_bag.bag_read import BagMalformedWarning, BagRecoveredWarning, read_run, Run
-from fjr_bag.bag_recover import McapMessage, recover_mcap, RecoveredMcap
-from fjr_bag.bag_write import (bag_metadata, BagExtras, BagWriter, qos_profile,
-                                   ROSBAGS_CLASSES, TYPESTORE)
+from fjr_bag.bag_read import BagMalformedWarning, BagRecoveredWarning, Run, read_run
+from fjr_bag.bag_recover import McapMessage, RecoveredMcap, recover_mcap
+from fjr_bag.bag_write import (
+    ROSBAGS_CLASSES,
+    TYPESTORE,
+    BagExtras,
+    BagWriter,
+    bag_metadata,
+    qos_profile,
+)
 
-__all__ = ['BagExtras', 'BagMalformedWarning', 'BagRecoveredWarning', 'BagWriter',
-           'McapMessage', 'ROSBAGS_CLASSES', 'RecoveredMcap', 'Run', 'TYPESTORE',
-           'bag_metadata', 'qos_profile', 'read_run', 'recover_mcap']
+__all__ = [
+    'BagExtras',
+    'BagMalformedWarning',
+    'BagRecoveredWarning',
+    'BagWriter',
+    'McapMessage',
+    'ROSBAGS_CLASSES',
+    'RecoveredMcap',
+    'Run',
+    'TYPESTORE',
+    'bag_metadata',
+    'qos_profile',
+    'read_run',
+    'recover_mcap',
+]

@@ -17,11 +17,18 @@ import numpy as np
 
 from fjr_bag.errors import BagError
 from fjr_msgs_py.cdr import decode_joint_state, decode_joint_states
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, motor_name, REFERENCE,
-                                  RUN_INFO, command_topic, controller_state_topic)
+from fjr_msgs_py.contract import (
+    CONTROLLER_STATE_FIELDS,
+    JOINT_STATES,
+    REFERENCE,
+    RUN_INFO,
+    command_topic,
+    controller_state_topic,
+    motor_name,
+)
 from fjr_msgs_py.convert import NS_PER_S, stamp_to_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.reference import decode_window, ReferenceTrack, T0_NOT_STARTED_NS
+from fjr_msgs_py.reference import T0_NOT_STARTED_NS, ReferenceTrack, decode_window
 
 
 @dataclass
@@ -61,7 +68,6 @@ class Run:
     recovery: dict[str, Any] = field(default_factory=dict)
 
 
-
 def read_run(path: Path) -> Run:
     """Read a bag written by the simulator or the recorder into a :class:`Run`.
 
@@ -92,12 +98,14 @@ def read_run(path: Path) -> Run:
         from rosbags.highlevel import AnyReader  # here: importing Run costs no rosbags
 
         from fjr_bag.bag_write import TYPESTORE
+
         reader = AnyReader([path], default_typestore=TYPESTORE)
         reader.open()
     except Exception as exc:  # noqa: BLE001 - rosbags raises several types
         if mcaps:
-            return _read_recovered(path, mcaps, f'metadata.yaml present but rosbags cannot '
-                                   f'open the bag ({exc})')
+            return _read_recovered(
+                path, mcaps, f'metadata.yaml present but rosbags cannot open the bag ({exc})'
+            )
         raise BagError(f'{path}: not a readable rosbag2 bag: {exc}') from exc
     try:
         run = _read(reader, path)
@@ -107,15 +115,20 @@ def read_run(path: Path) -> Run:
     return run
 
 
-def _usable(topic: str, decoded: tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray],
-            wanted: list[str], cmd_topics: dict[str, str], fields: int) -> bool:
+def _usable(
+    topic: str,
+    decoded: tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray],
+    wanted: list[str],
+    cmd_topics: dict[str, str],
+    fields: int,
+) -> bool:
     """Whether a decoded JointState has the contract's layout for its topic."""
     stamp, mnames, mpos, mvel, meff = decoded
     if stamp < 0 or len(set(mnames)) != len(mnames):
         return False
     if topic == JOINT_STATES:
         n = len(mnames)
-        return (all(j in mnames for j in wanted) and len(mpos) == len(mvel) == len(meff) == n)
+        return all(j in mnames for j in wanted) and len(mpos) == len(mvel) == len(meff) == n
     if topic in cmd_topics:
         return list(mnames) == [cmd_topics[topic]] and len(meff) == 1
     return len(mpos) == fields == len(mnames)
@@ -129,21 +142,27 @@ class BagRecoveredWarning(UserWarning):
     """:func:`read_run` read an unfinalised bag; messages after the truncation are lost."""
 
 
-
 def _read_recovered(path: Path, mcaps: list[Path], reason: str) -> Run:
-    from fjr_bag.bag_recover import recover_mcap, RecoveredReader
+    from fjr_bag.bag_recover import RecoveredReader, recover_mcap
 
     recs = [recover_mcap(m) for m in mcaps]
     n = sum(len(r.messages) for r in recs)
     summary = '; '.join(
         f'{r.path.name}: {len(r.messages)} messages from {r.chunks} complete chunk(s)'
-        + (f' + {r.partial_chunk_messages} from a truncated chunk'
-           if r.partial_chunk_messages else '')
+        + (
+            f' + {r.partial_chunk_messages} from a truncated chunk'
+            if r.partial_chunk_messages
+            else ''
+        )
         + (f', {r.orphans} without channel' if r.orphans else '')
-        + f', {r.valid_bytes} of {r.size} bytes usable ({r.note})' for r in recs)
+        + f', {r.valid_bytes} of {r.size} bytes usable ({r.note})'
+        for r in recs
+    )
     if n == 0:
-        raise BagError(f'{path}: {reason}, and recovery found no complete message ({summary})'
-                       '; a SIGKILL before the first chunk is written loses everything')
+        raise BagError(
+            f'{path}: {reason}, and recovery found no complete message ({summary})'
+            '; a SIGKILL before the first chunk is written loses everything'
+        )
     try:
         run = _read(RecoveredReader(recs), path)
     except BagError as exc:
@@ -153,18 +172,34 @@ def _read_recovered(path: Path, mcaps: list[Path], reason: str) -> Run:
     run.recovered = True
     run.messages_read = n
     run.recovery = {
-        'reason': reason, 'messages': n, 'complete': all(r.complete for r in recs),
-        'files': [{'file': str(r.path), 'size': r.size, 'valid_bytes': r.valid_bytes,
-                   'complete': r.complete, 'chunks': r.chunks,
-                   'partial_chunk_messages': r.partial_chunk_messages,
-                   'orphans': r.orphans, 'note': r.note} for r in recs]}
-    warnings.warn(f'{path}: recovered an unfinalised bag ({reason}): {summary}',
-                  BagRecoveredWarning, stacklevel=3)
+        'reason': reason,
+        'messages': n,
+        'complete': all(r.complete for r in recs),
+        'files': [
+            {
+                'file': str(r.path),
+                'size': r.size,
+                'valid_bytes': r.valid_bytes,
+                'complete': r.complete,
+                'chunks': r.chunks,
+                'partial_chunk_messages': r.partial_chunk_messages,
+                'orphans': r.orphans,
+                'note': r.note,
+            }
+            for r in recs
+        ],
+    }
+    warnings.warn(
+        f'{path}: recovered an unfinalised bag ({reason}): {summary}',
+        BagRecoveredWarning,
+        stacklevel=3,
+    )
     return run
 
 
-def _joint_states(reader: Any, msgtype: str, datas: list[bytes]) -> Iterator[
-        tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray] | None]:
+def _joint_states(
+    reader: Any, msgtype: str, datas: list[bytes]
+) -> Iterator[tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray] | None]:
     """(stamp_ns, names, position, velocity, effort) of each JointState message in ``datas``.
 
     fjr's own messages (one layout per topic) are parsed in one vectorised pass; anything else
@@ -188,15 +223,16 @@ def _joint_states(reader: Any, msgtype: str, datas: list[bytes]) -> Iterator[
             except Exception:  # noqa: BLE001 - rosbags raises several types: not a message
                 yield None
                 continue
-            yield (stamp_to_ns(msg.header.stamp), list(msg.name),
-                   *(np.asarray(a, dtype=float) for a in (msg.position, msg.velocity,
-                                                           msg.effort)))
+            yield (
+                stamp_to_ns(msg.header.stamp),
+                list(msg.name),
+                *(np.asarray(a, dtype=float) for a in (msg.position, msg.velocity, msg.effort)),
+            )
 
 
 def _read(reader: Any, path: Path) -> Run:
     info: dict[str, Any] = {}
-    for conn, _, raw in reader.messages([c for c in reader.connections
-                                         if c.topic == RUN_INFO]):
+    for conn, _, raw in reader.messages([c for c in reader.connections if c.topic == RUN_INFO]):
         info = json.loads(reader.deserialize(raw, conn.msgtype).data)
     if not info:
         raise BagError(f'{path}: no {RUN_INFO} message; not an fjr run')
@@ -220,10 +256,16 @@ def _read(reader: Any, path: Path) -> Run:
         elif topic == '/diagnostics':
             msg = reader.deserialize(raw, conn.msgtype)
             for st in msg.status:
-                diags.append({'t': stamp_to_ns(msg.header.stamp) / NS_PER_S, 'name': st.name,
-                              'level': int(st.level), 'message': st.message,
-                              'hardware_id': st.hardware_id,
-                              'values': {kv.key: kv.value for kv in st.values}})
+                diags.append(
+                    {
+                        't': stamp_to_ns(msg.header.stamp) / NS_PER_S,
+                        'name': st.name,
+                        'level': int(st.level),
+                        'message': st.message,
+                        'hardware_id': st.hardware_id,
+                        'values': {kv.key: kv.value for kv in st.values},
+                    }
+                )
         elif topic == JOINT_STATES or topic in cmd_topics or topic in cs_topics:
             raws.setdefault(topic, []).append(raw)  # decoded below, a topic at a time
     wanted = [*names, *(motor_name(j) for j in names)]
@@ -243,14 +285,24 @@ def _read(reader: Any, path: Path) -> Run:
             else:
                 cstate[cs_topics[topic]].setdefault(stamp, mpos)
     if malformed:
-        warnings.warn(BagMalformedWarning(
-            f'{path}: skipped messages that are not the contract\'s: '
-            + ', '.join(f'{t} {k}' for t, k in sorted(malformed.items()))), stacklevel=3)
+        warnings.warn(
+            BagMalformedWarning(
+                f"{path}: skipped messages that are not the contract's: "
+                + ', '.join(f'{t} {k}' for t, k in sorted(malformed.items()))
+            ),
+            stacklevel=3,
+        )
     if not samples:
-        raise BagError(f'{path}: no usable {JOINT_STATES} messages'
-                       + (f' ({malformed[JOINT_STATES]} skipped: an fjr bag has the joints, '
-                          'then <joint>_motor entries; bags recorded before that contract are '
-                          'not readable)' if malformed.get(JOINT_STATES) else ''))
+        raise BagError(
+            f'{path}: no usable {JOINT_STATES} messages'
+            + (
+                f' ({malformed[JOINT_STATES]} skipped: an fjr bag has the joints, '
+                'then <joint>_motor entries; bags recorded before that contract are '
+                'not readable)'
+                if malformed.get(JOINT_STATES)
+                else ''
+            )
+        )
     stamps = sorted(samples)
     arr = np.array([samples[s] for s in stamps])  # (N, 3, 2n)
     t = np.array(stamps) / NS_PER_S
@@ -289,10 +341,27 @@ def _read(reader: Any, path: Path) -> Run:
         for i, (f, _) in enumerate(CONTROLLER_STATE_FIELDS):
             cs[f] = carr[:, :, i]
         cs['t'] = np.array(cs_common, dtype=float) / NS_PER_S
-    return Run(path=path, info=info, joint_names=names, t=t, theta=th, theta_dot=thd,
-               joint_torque=tau, theta_m=thm, theta_m_dot=thmd, motor_torque=km * cur,
-               current=cur, t_ref=t_ref, theta_d=thr, theta_d_dot=thrd, t_cmd=t[keep],
-               voltage=volt[keep], controller_state=cs, diagnostics=diags, counts=counts)
+    return Run(
+        path=path,
+        info=info,
+        joint_names=names,
+        t=t,
+        theta=th,
+        theta_dot=thd,
+        joint_torque=tau,
+        theta_m=thm,
+        theta_m_dot=thmd,
+        motor_torque=km * cur,
+        current=cur,
+        t_ref=t_ref,
+        theta_d=thr,
+        theta_d_dot=thrd,
+        t_cmd=t[keep],
+        voltage=volt[keep],
+        controller_state=cs,
+        diagnostics=diags,
+        counts=counts,
+    )
 
 
 def raw_messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:

@@ -19,17 +19,19 @@ from typing import Any, Iterable, Iterator, NamedTuple
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel as McapChannel, Chunk as McapChunk, Schema as McapSchema
+from mcap.records import Channel as McapChannel
+from mcap.records import Chunk as McapChunk
+from mcap.records import Schema as McapSchema
 from mcap.stream_reader import get_chunk_data_stream
-from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from fjr_bag.bag_write import TYPESTORE
 from fjr_bag.errors import BagError
 from fjr_bag.mcap_write import MCAP_MAGIC
 
-_RECORD_HEAD = struct.Struct('<BQ')      # opcode, record length (MCAP record framing)
-_MESSAGE_HEAD = struct.Struct('<HIQQ')   # channel id, sequence, log time, publish time
-_CHUNK_HEAD = struct.Struct('<QQQII')    # start, end, uncompressed size, crc, len(compression)
+_RECORD_HEAD = struct.Struct('<BQ')  # opcode, record length (MCAP record framing)
+_MESSAGE_HEAD = struct.Struct('<HIQQ')  # channel id, sequence, log time, publish time
+_CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, len(compression)
 
 
 class McapMessage(NamedTuple):
@@ -113,7 +115,7 @@ class _Scan:
             if len(body) < _MESSAGE_HEAD.size:
                 raise McapError(f'message record of {len(body)} bytes')
             cid, _, log_time, _ = _MESSAGE_HEAD.unpack_from(body)
-            self.pending.append((cid, log_time, bytes(body[_MESSAGE_HEAD.size:])))
+            self.pending.append((cid, log_time, bytes(body[_MESSAGE_HEAD.size :])))
             return 1
         if op == Opcode.SCHEMA:
             schema = McapSchema.read(_stream(body))
@@ -161,12 +163,15 @@ def _partial_chunk(scan: _Scan, body: memoryview) -> tuple[int, int, str]:
     data_start = _CHUNK_HEAD.size + comp_len + 8
     if len(body) < data_start:
         return 0, 0, 'truncated inside a chunk header'
-    compression = bytes(body[_CHUNK_HEAD.size:_CHUNK_HEAD.size + comp_len]).decode()
+    compression = bytes(body[_CHUNK_HEAD.size : _CHUNK_HEAD.size + comp_len]).decode()
     if compression:
         return 0, 0, f'truncated inside a {compression}-compressed chunk (not salvaged)'
     n, used = scan.records(body[data_start:])
-    return (n, data_start + used if used else 0,
-            f'truncated inside a chunk; {n} complete message(s) salvaged from it')
+    return (
+        n,
+        data_start + used if used else 0,
+        f'truncated inside a chunk; {n} complete message(s) salvaged from it',
+    )
 
 
 def recover_mcap(path: Path) -> RecoveredMcap:
@@ -198,7 +203,7 @@ def recover_mcap(path: Path) -> RecoveredMcap:
     except OSError as exc:
         raise BagError(f'{path}: cannot read: {exc}') from exc
     out = RecoveredMcap(path=path, size=len(data))
-    if data[:len(MCAP_MAGIC)] != MCAP_MAGIC[:len(data)]:
+    if data[: len(MCAP_MAGIC)] != MCAP_MAGIC[: len(data)]:
         raise BagError(f'{path}: not an MCAP file (bad magic)')
     if len(data) < len(MCAP_MAGIC):
         out.note = f'only {len(data)} bytes: nothing was ever flushed to the file'
@@ -220,11 +225,12 @@ def recover_mcap(path: Path) -> RecoveredMcap:
                 scan.record(op, body)
             out.valid_bytes = end
         else:
-            head = data[out.valid_bytes:out.valid_bytes + _RECORD_HEAD.size]
+            head = data[out.valid_bytes : out.valid_bytes + _RECORD_HEAD.size]
             if len(head) == _RECORD_HEAD.size and head[0] == Opcode.CHUNK:
                 body_start = out.valid_bytes + _RECORD_HEAD.size
                 out.partial_chunk_messages, used, out.note = _partial_chunk(
-                    scan, memoryview(data)[body_start:])
+                    scan, memoryview(data)[body_start:]
+                )
                 if used:
                     out.valid_bytes = body_start + used
             elif len(head):
@@ -273,8 +279,7 @@ class RecoveredReader:
                     by_key[key] = RecoveredConnection(len(by_key) + 1, ch.topic, msgtype)
                     self.connections.append(by_key[key])
                 local[cid] = by_key[key]
-            self._messages.extend((m.log_time, local[m.channel_id], m.data)
-                                  for m in rec.messages)
+            self._messages.extend((m.log_time, local[m.channel_id], m.data) for m in rec.messages)
         self._messages.sort(key=lambda m: m[0])  # stable: file order within a stamp
 
     def _register(self, schema: McapSchema) -> None:
@@ -283,14 +288,18 @@ class RecoveredReader:
             return
         try:
             text = schema.data.decode()
-            types = (get_types_from_msg(text, schema.name) if schema.encoding == 'ros2msg'
-                     else get_types_from_idl(text))
+            types = (
+                get_types_from_msg(text, schema.name)
+                if schema.encoding == 'ros2msg'
+                else get_types_from_idl(text)
+            )
             self._store.register(types)
         except Exception:  # noqa: BLE001 - a bad stored definition: use the Jazzy store
             pass
 
-    def messages(self, connections: Iterable[RecoveredConnection] | None = None
-                 ) -> Iterator[tuple[RecoveredConnection, int, bytes]]:
+    def messages(
+        self, connections: Iterable[RecoveredConnection] | None = None
+    ) -> Iterator[tuple[RecoveredConnection, int, bytes]]:
         """``(connection, log time [ns], CDR)`` of each message of ``connections`` (all).
 
         In log-time order; messages of one log time in file order.

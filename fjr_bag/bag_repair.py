@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 import json
 from pathlib import Path
 
-from fjr_bag.bag_recover import recover_mcap, RecoveredMcap
-from fjr_bag.bag_write import BagWriter, TYPESTORE
+from fjr_bag.bag_recover import RecoveredMcap, recover_mcap
+from fjr_bag.bag_write import TYPESTORE, BagWriter
 from fjr_bag.errors import BagError
-from fjr_msgs_py.contract import command_topic, RUN_INFO, STRING_TYPE
+from fjr_msgs_py.contract import RUN_INFO, STRING_TYPE, command_topic
 
-_COMMAND_SUFFIX = command_topic('x')[len('/x'):]  # '/voltage_command'
+_COMMAND_SUFFIX = command_topic('x')[len('/x') :]  # '/voltage_command'
 
 
 @dataclass
@@ -57,12 +57,20 @@ class RecoveryReport:
 
     def summary(self) -> str:
         """One paragraph for the command line."""
-        lost = (f'; not written: {", ".join(f"{t} {n}" for t, n in sorted(self.dropped.items()))}'
-                if self.dropped else '')
-        return (f'{self.out}: {self.messages} messages from {self.chunks} complete chunk(s)'
-                + (f' + {self.partial_chunk_messages} from a truncated one'
-                   if self.partial_chunk_messages else '')
-                + f' of {self.source} ({"; ".join(self.notes)}){lost}')
+        lost = (
+            f'; not written: {", ".join(f"{t} {n}" for t, n in sorted(self.dropped.items()))}'
+            if self.dropped
+            else ''
+        )
+        return (
+            f'{self.out}: {self.messages} messages from {self.chunks} complete chunk(s)'
+            + (
+                f' + {self.partial_chunk_messages} from a truncated one'
+                if self.partial_chunk_messages
+                else ''
+            )
+            + f' of {self.source} ({"; ".join(self.notes)}){lost}'
+        )
 
 
 def _joint_names(recs: list[RecoveredMcap]) -> list[str]:
@@ -76,8 +84,12 @@ def _joint_names(recs: list[RecoveredMcap]) -> list[str]:
                     return [str(j) for j in json.loads(text)['joint_names']]
                 except Exception:  # noqa: BLE001 - not a run description: use the channels
                     break
-    names = [ch.topic[1:-len(_COMMAND_SUFFIX)] for rec in recs for ch in rec.channels.values()
-             if ch.topic.endswith(_COMMAND_SUFFIX) and ch.topic.count('/') == 2]
+    names = [
+        ch.topic[1 : -len(_COMMAND_SUFFIX)]
+        for rec in recs
+        for ch in rec.channels.values()
+        if ch.topic.endswith(_COMMAND_SUFFIX) and ch.topic.count('/') == 2
+    ]
     return list(dict.fromkeys(names))
 
 
@@ -109,18 +121,24 @@ def recover_bag(source: Path, out: Path | None = None) -> RecoveryReport:
         told, or ``out`` exists.
     """
     source = Path(source)
-    mcaps = ([source] if source.is_file() else
-             sorted(source.glob('*.mcap')) if source.is_dir() else [])
+    mcaps = (
+        [source] if source.is_file() else sorted(source.glob('*.mcap')) if source.is_dir() else []
+    )
     if not mcaps:
         raise BagError(f'{source}: no *.mcap file to recover')
     recs = [recover_mcap(m) for m in mcaps]
     if not any(r.messages for r in recs):
-        raise BagError(f'{source}: no complete message to recover ('
-                       + '; '.join(f'{r.path.name}: {r.note}' for r in recs) + ')')
+        raise BagError(
+            f'{source}: no complete message to recover ('
+            + '; '.join(f'{r.path.name}: {r.note}' for r in recs)
+            + ')'
+        )
     names = _joint_names(recs)
     if not names:
-        raise BagError(f'{source}: neither {RUN_INFO} nor a /<joint>{_COMMAND_SUFFIX} '
-                       'channel: not an fjr bag, the joints are unknown')
+        raise BagError(
+            f'{source}: neither {RUN_INFO} nor a /<joint>{_COMMAND_SUFFIX} '
+            'channel: not an fjr bag, the joints are unknown'
+        )
     out = default_out(source if source.is_dir() else source.parent) if out is None else out
     report = RecoveryReport(source=source, out=Path(out))
     with BagWriter(Path(out), names) as bag:
@@ -131,7 +149,8 @@ def recover_bag(source: Path, out: Path | None = None) -> RecoveryReport:
             report.notes.append(f'{rec.path.name}: {rec.note}')
             if rec.orphans:
                 report.dropped['(no channel record)'] = (
-                    report.dropped.get('(no channel record)', 0) + rec.orphans)
+                    report.dropped.get('(no channel record)', 0) + rec.orphans
+                )
             for m in rec.messages:
                 topic = rec.channels[m.channel_id].topic
                 if topic not in known:

@@ -19,23 +19,32 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, BinaryIO, Iterable, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, BinaryIO, Iterable
 
 from mcap.writer import LIBRARY_IDENTIFIER
 import numpy as np
-from rosbags.typesys import get_typestore, Stores
+from rosbags.typesys import Stores, get_typestore
 import yaml
 
 from fjr_bag.errors import BagError
 from fjr_bag.mcap_write import ChunkedMcapWriter
-from fjr_msgs_py.contract import (command_topic, contract_topics, controller_state_topic,
-                                  JOINT_STATES, QosSpec, ROBOT_DESCRIPTION, RUN_INFO,
-                                  STRING_TYPE, TF, TopicSpec)
+from fjr_msgs_py.contract import (
+    JOINT_STATES,
+    ROBOT_DESCRIPTION,
+    RUN_INFO,
+    STRING_TYPE,
+    TF,
+    QosSpec,
+    TopicSpec,
+    command_topic,
+    contract_topics,
+    controller_state_topic,
+)
 from fjr_msgs_py.convert import MessageClasses
 
 if TYPE_CHECKING:
-    from fjr_msgs_py.loop_record import LoopBlock
     from fjr_msgs_py.cdr import ContractEncoder
+    from fjr_msgs_py.loop_record import LoopBlock
 
 #: The message definitions (and the rosbags message classes) of ROS 2 Jazzy.
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -54,7 +63,7 @@ BAG_VERSION = 9
 ROS_DISTRO = 'jazzy'
 #: The MCAP writer closes a chunk once it holds more than this many bytes of records; a
 #: process killed before :meth:`BagWriter.close` loses at most the chunk being filled.
-MCAP_CHUNK_BYTES = 2 ** 20
+MCAP_CHUNK_BYTES = 2**20
 #: The MCAP header's ``library`` field.
 LIBRARY = f'fjr ({LIBRARY_IDENTIFIER})'
 #: QoS durations "infinite" as rosbag2 stores them: ``{sec: 2**31 - 1, nsec: 2**32 - 1}``.
@@ -76,12 +85,16 @@ def qos_profile(spec: QosSpec) -> dict[str, Any]:
         ``avoid_ros_namespace_conventions``; policy values in rosbag2's lower-case names.
     """
     return {
-        'history': 'keep_last', 'depth': spec.depth,
+        'history': 'keep_last',
+        'depth': spec.depth,
         'reliability': 'reliable' if spec.reliable else 'best_effort',
         'durability': 'transient_local' if spec.transient_local else 'volatile',
-        'deadline': dict(_INFINITE), 'lifespan': dict(_INFINITE),
-        'liveliness': 'automatic', 'liveliness_lease_duration': dict(_INFINITE),
-        'avoid_ros_namespace_conventions': False}
+        'deadline': dict(_INFINITE),
+        'lifespan': dict(_INFINITE),
+        'liveliness': 'automatic',
+        'liveliness_lease_duration': dict(_INFINITE),
+        'avoid_ros_namespace_conventions': False,
+    }
 
 
 def _yaml(data: Any) -> str:
@@ -89,8 +102,9 @@ def _yaml(data: Any) -> str:
     return yaml.safe_dump(data, default_flow_style=False, sort_keys=True)
 
 
-def bag_metadata(file_name: str, topics: list[TopicSpec], counts: dict[str, int],
-                 start_ns: int, end_ns: int) -> dict[str, Any]:
+def bag_metadata(
+    file_name: str, topics: list[TopicSpec], counts: dict[str, int], start_ns: int, end_ns: int
+) -> dict[str, Any]:
     """The content of a bag's ``metadata.yaml`` (rosbag2 version 9, MCAP storage).
 
     Parameters
@@ -118,26 +132,38 @@ def bag_metadata(file_name: str, topics: list[TopicSpec], counts: dict[str, int]
     duration = max(0, end_ns - start_ns) if total else 0
 
     def span() -> dict[str, Any]:  # new dicts each time: YAML without anchors and aliases
-        return {'starting_time': {'nanoseconds_since_epoch': start},
-                'duration': {'nanoseconds': duration}}
+        return {
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'duration': {'nanoseconds': duration},
+        }
 
-    return {'rosbag2_bagfile_information': {
-        'version': BAG_VERSION,
-        'storage_identifier': 'mcap',
-        'relative_file_paths': [file_name],
-        **span(),
-        'message_count': total,
-        'topics_with_message_count': [
-            {'topic_metadata': {'name': t.name, 'type': t.msgtype,
-                                'serialization_format': 'cdr',
-                                'offered_qos_profiles': [qos_profile(t.qos)],
-                                'type_description_hash': TYPESTORE.hash_rihs01(t.msgtype)},
-             'message_count': counts[t.name]} for t in topics],
-        'compression_format': '',
-        'compression_mode': '',
-        'files': [{'path': file_name, **span(), 'message_count': total}],
-        'custom_data': None,
-        'ros_distro': ROS_DISTRO}}
+    return {
+        'rosbag2_bagfile_information': {
+            'version': BAG_VERSION,
+            'storage_identifier': 'mcap',
+            'relative_file_paths': [file_name],
+            **span(),
+            'message_count': total,
+            'topics_with_message_count': [
+                {
+                    'topic_metadata': {
+                        'name': t.name,
+                        'type': t.msgtype,
+                        'serialization_format': 'cdr',
+                        'offered_qos_profiles': [qos_profile(t.qos)],
+                        'type_description_hash': TYPESTORE.hash_rihs01(t.msgtype),
+                    },
+                    'message_count': counts[t.name],
+                }
+                for t in topics
+            ],
+            'compression_format': '',
+            'compression_mode': '',
+            'files': [{'path': file_name, **span(), 'message_count': total}],
+            'custom_data': None,
+            'ros_distro': ROS_DISTRO,
+        }
+    }
 
 
 def write_metadata(bag_dir: Path, metadata: dict[str, Any]) -> None:
@@ -175,8 +201,9 @@ class BagWriter:
     :meth:`close` finalises the bag (MCAP summary, then ``metadata.yaml``).
     """
 
-    def __init__(self, path: Path, joint_names: Iterable[str],
-                 chunk_size: int = MCAP_CHUNK_BYTES) -> None:
+    def __init__(
+        self, path: Path, joint_names: Iterable[str], chunk_size: int = MCAP_CHUNK_BYTES
+    ) -> None:
         self.path = Path(path)
         self._specs = contract_topics(list(joint_names))
         try:
@@ -193,10 +220,14 @@ class BagWriter:
             if spec.msgtype not in schemas:
                 msgdef, _ = TYPESTORE.generate_msgdef(spec.msgtype, ros_version=2)
                 schemas[spec.msgtype] = self._mcap.register_schema(
-                    spec.msgtype, 'ros2msg', msgdef.encode())
+                    spec.msgtype, 'ros2msg', msgdef.encode()
+                )
             self._ids[spec.name] = self._mcap.register_channel(
-                spec.name, 'cdr', schemas[spec.msgtype],
-                {'offered_qos_profiles': _yaml([qos_profile(spec.qos)]).strip()})
+                spec.name,
+                'cdr',
+                schemas[spec.msgtype],
+                {'offered_qos_profiles': _yaml([qos_profile(spec.qos)]).strip()},
+            )
         self.counts: dict[str, int] = {name: 0 for name in self._ids}
 
     @property
@@ -212,8 +243,7 @@ class BagWriter:
         """Write an already CDR-serialised message (as rclpy delivers it with ``raw=True``)."""
         self.write_step(stamp_ns, ((topic, data),))
 
-    def write_step(self, stamp_ns: int,
-                   items: Iterable[tuple[str, bytes | memoryview]]) -> None:
+    def write_step(self, stamp_ns: int, items: Iterable[tuple[str, bytes | memoryview]]) -> None:
         """Write CDR messages that share one stamp [ns] (one control step), in order.
 
         Parameters
@@ -239,10 +269,13 @@ class BagWriter:
             return
         self._mcap.close_chunk()  # the last chunk, before the metadata record
         start_ns, end_ns = self._mcap.message_span()
-        metadata = bag_metadata(f'{self.path.name}.mcap', self._specs, self.counts, start_ns,
-                                end_ns)
-        self._mcap.add_metadata('rosbag2', {'serialized_metadata': _yaml(
-            metadata['rosbag2_bagfile_information']).strip()})
+        metadata = bag_metadata(
+            f'{self.path.name}.mcap', self._specs, self.counts, start_ns, end_ns
+        )
+        self._mcap.add_metadata(
+            'rosbag2',
+            {'serialized_metadata': _yaml(metadata['rosbag2_bagfile_information']).strip()},
+        )
         self._mcap.finish()
         self._file.close()
         self._file = None
@@ -293,8 +326,9 @@ class BagExtras:
         """``/robot_description`` (the URDF) once, at ``stamp_ns`` [ns]."""
         from fjr_robot.urdf import to_urdf
 
-        bag.write(ROBOT_DESCRIPTION, stamp_ns, TYPESTORE.types[STRING_TYPE](
-            data=to_urdf(self.params)))
+        bag.write(
+            ROBOT_DESCRIPTION, stamp_ns, TYPESTORE.types[STRING_TYPE](data=to_urdf(self.params))
+        )
 
     def tf(self, k: int, stamp_ns: int, theta: Any) -> list[tuple[str, bytes]]:
         """``[(/tf, CDR)]`` for sample k when it is a /tf sample, else ``[]``.
@@ -309,12 +343,17 @@ class BagExtras:
 def loop_topics(joint_names: Iterable[str]) -> list[str]:
     """The topics :func:`write_loop_block` writes: the loop's own data, and ``/tf``."""
     names = list(joint_names)
-    return [JOINT_STATES, *(command_topic(j) for j in names),
-            *(controller_state_topic(j) for j in names), TF]
+    return [
+        JOINT_STATES,
+        *(command_topic(j) for j in names),
+        *(controller_state_topic(j) for j in names),
+        TF,
+    ]
 
 
-def write_loop_block(bag: BagWriter, enc: ContractEncoder, block: LoopBlock,
-                     extras: BagExtras | None = None) -> None:
+def write_loop_block(
+    bag: BagWriter, enc: ContractEncoder, block: LoopBlock, extras: BagExtras | None = None
+) -> None:
     """Write a block of control steps as the loop's messages, encoded vectorised.
 
     Per step, in this order (what every fjr loop writes, byte for byte): ``/joint_states``,
@@ -338,10 +377,12 @@ def write_loop_block(bag: BagWriter, enc: ContractEncoder, block: LoopBlock,
     for i, j in enumerate(names):
         cmds = enc.commands(j, stamps, block.v[:, i])
         rows = np.flatnonzero(block.stated[:, i])
-        cs = dict(zip(rows.tolist(), enc.controller_states(j, stamps[rows],
-                                                           block.state[rows, i, :])))
-        per_joint.append((command_topic(j), cmds, block.commanded[:, i].tolist(),
-                          controller_state_topic(j), cs))
+        cs = dict(
+            zip(rows.tolist(), enc.controller_states(j, stamps[rows], block.state[rows, i, :]))
+        )
+        per_joint.append(
+            (command_topic(j), cmds, block.commanded[:, i].tolist(), controller_state_topic(j), cs)
+        )
     for r in range(len(block)):
         msgs = [(JOINT_STATES, states[r].tobytes())]
         for cmd_topic, cmds, commanded, cs_topic, cs in per_joint:

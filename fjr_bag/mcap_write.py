@@ -25,8 +25,20 @@ import zlib
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, McapRecord,
-                          Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    McapRecord,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 
 #: The magic at both ends of an MCAP file.
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -96,11 +108,17 @@ class ChunkedMcapWriter:
         self._buf += self._bytes(schema)
         return schema.id
 
-    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
-                         metadata: dict[str, str]) -> int:
+    def register_channel(
+        self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str]
+    ) -> int:
         """Add a channel (a topic) with its user data; returns its id (1, 2, ...)."""
-        channel = Channel(id=len(self._channels) + 1, topic=topic, schema_id=schema_id,
-                          message_encoding=message_encoding, metadata=metadata)
+        channel = Channel(
+            id=len(self._channels) + 1,
+            topic=topic,
+            schema_id=schema_id,
+            message_encoding=message_encoding,
+            metadata=metadata,
+        )
         self._channels.append(channel)
         self._buf += self._bytes(channel)
         return channel.id
@@ -112,8 +130,9 @@ class ChunkedMcapWriter:
         """
         buf = self._buf
         self._index[channel_id] += (log_time, len(buf))
-        buf += _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, 0,
-                             log_time, log_time)
+        buf += _MESSAGE.pack(
+            Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, 0, log_time, log_time
+        )
         buf += data
         if len(buf) > self._chunk_size:
             self.close_chunk()
@@ -129,22 +148,36 @@ class ChunkedMcapWriter:
         data = bytes(self._buf)
         start = min(min(rec[0::2]) for rec in self._index.values())
         end = max(max(rec[0::2]) for rec in self._index.values())
-        chunk = Chunk(compression='', data=data, message_start_time=start,
-                      message_end_time=end, uncompressed_crc=zlib.crc32(data),
-                      uncompressed_size=len(data))
+        chunk = Chunk(
+            compression='',
+            data=data,
+            message_start_time=start,
+            message_end_time=end,
+            uncompressed_crc=zlib.crc32(data),
+            uncompressed_size=len(data),
+        )
         chunk_start = self._emit(self._bytes(chunk))
         index_start = self._pos
         offsets: dict[int, int] = {}
         for cid, rec in self._index.items():  # MessageIndex records, packed whole
             n = len(rec)
-            offsets[cid] = self._emit(struct.pack(f'<BQHI{n}Q', Opcode.MESSAGE_INDEX,
-                                                  6 + 8 * n, cid, 8 * n, *rec))
+            offsets[cid] = self._emit(
+                struct.pack(f'<BQHI{n}Q', Opcode.MESSAGE_INDEX, 6 + 8 * n, cid, 8 * n, *rec)
+            )
             self._counts[cid] += n // 2
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
-            chunk_length=index_start - chunk_start, message_index_offsets=offsets,
-            message_index_length=self._pos - index_start, compression='',
-            compressed_size=len(data), uncompressed_size=len(data)))
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=start,
+                message_end_time=end,
+                chunk_start_offset=chunk_start,
+                chunk_length=index_start - chunk_start,
+                message_index_offsets=offsets,
+                message_index_length=self._pos - index_start,
+                compression='',
+                compressed_size=len(data),
+                uncompressed_size=len(data),
+            )
+        )
         self._times += (start, end)
         self._buf = bytearray()
         self._index = defaultdict(list)
@@ -160,8 +193,7 @@ class ChunkedMcapWriter:
         """A Metadata record (``name``, string map) in the data section, indexed."""
         record = self._bytes(Metadata(name=name, metadata=data))
         offset = self._emit(record)
-        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(record),
-                                                    name=name))
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(record), name=name))
 
     def finish(self) -> None:
         """Close the chunk, then DataEnd, the summary, the summary offsets, the footer, magic.
@@ -173,26 +205,49 @@ class ChunkedMcapWriter:
         summary_start = self._pos
         start, end = self.message_span()
         stats = Statistics(
-            message_count=sum(self._counts.values()), schema_count=len(self._schemas),
-            channel_count=len(self._channels), attachment_count=0,
-            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
-            message_start_time=start, message_end_time=end,
-            channel_message_counts=dict(self._counts))
-        groups = [(Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
-                  (Opcode.STATISTICS, [stats]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
-                  (Opcode.ATTACHMENT_INDEX, []), (Opcode.METADATA_INDEX, self._metadata_indexes)]
+            message_count=sum(self._counts.values()),
+            schema_count=len(self._schemas),
+            channel_count=len(self._channels),
+            attachment_count=0,
+            metadata_count=len(self._metadata_indexes),
+            chunk_count=len(self._chunk_indexes),
+            message_start_time=start,
+            message_end_time=end,
+            channel_message_counts=dict(self._counts),
+        )
+        groups = [
+            (Opcode.SCHEMA, self._schemas),
+            (Opcode.CHANNEL, self._channels),
+            (Opcode.STATISTICS, [stats]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, []),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        ]
         summary = b''
         group_offsets = []
         for opcode, records in groups:
             data = self._bytes(*records)
-            group_offsets.append(SummaryOffset(group_opcode=opcode,
-                                               group_start=summary_start + len(summary),
-                                               group_length=len(data)))
+            group_offsets.append(
+                SummaryOffset(
+                    group_opcode=opcode,
+                    group_start=summary_start + len(summary),
+                    group_length=len(data),
+                )
+            )
             summary += data
         offsets_start = summary_start + len(summary)
         summary += self._bytes(*group_offsets)
-        crc = zlib.crc32(_FOOTER_HEAD.pack(Opcode.FOOTER, 20, summary_start, offsets_start),
-                         zlib.crc32(summary))
-        self._emit(summary + self._bytes(Footer(summary_start=summary_start,
-                                                summary_offset_start=offsets_start,
-                                                summary_crc=crc)) + MCAP_MAGIC)
+        crc = zlib.crc32(
+            _FOOTER_HEAD.pack(Opcode.FOOTER, 20, summary_start, offsets_start), zlib.crc32(summary)
+        )
+        self._emit(
+            summary
+            + self._bytes(
+                Footer(
+                    summary_start=summary_start,
+                    summary_offset_start=offsets_start,
+                    summary_crc=crc,
+                )
+            )
+            + MCAP_MAGIC
+        )

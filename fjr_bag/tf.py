@@ -42,10 +42,14 @@ class TfEncoder:
         transforms = []
         for parent, child, T in joint_transforms(self.params, q):
             x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
-            transforms.append(self._ts(
-                header=self._hdr(stamp=stamp, frame_id=parent), child_frame_id=child,
-                transform=self._tf(translation=self._v3(x=float(T[0, 3]), y=float(T[1, 3]),
-                                                        z=float(T[2, 3])),
-                                   rotation=self._quat(x=float(x), y=float(y), z=float(z),
-                                                       w=float(w)))))
+            transforms.append(
+                self._ts(
+                    header=self._hdr(stamp=stamp, frame_id=parent),
+                    child_frame_id=child,
+                    transform=self._tf(
+                        translation=self._v3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
+                        rotation=self._quat(x=float(x), y=float(y), z=float(z), w=float(w)),
+                    ),
+                )
+            )
         return bytes(self._store.serialize_cdr(self._msg(transforms=transforms), TF_TYPE))

@@ -24,13 +24,23 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
 
 def add_bag_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``bag recover DIR [--out OUT]`` to ``sub`` (what ``add_subparsers`` returned)."""
-    p = sub.add_parser('bag', help='bag tools: recover an unfinalised bag',
-                       description='Tools for fjr bags (rosbag2 directories, MCAP storage).')
+    p = sub.add_parser(
+        'bag',
+        help='bag tools: recover an unfinalised bag',
+        description='Tools for fjr bags (rosbag2 directories, MCAP storage).',
+    )
     tools = p.add_subparsers(dest='bag_command', required=True, metavar='TOOL')
-    r = tools.add_parser('recover', help='rewrite an unfinalised bag as a closed one',
-                         description=cmd_bag_recover.__doc__)
+    r = tools.add_parser(
+        'recover',
+        help='rewrite an unfinalised bag as a closed one',
+        description=cmd_bag_recover.__doc__,
+    )
     r.add_argument('dir', metavar='DIR', help='the damaged bag directory (or its .mcap file)')
-    r.add_argument('--out', default=None, metavar='OUT',
-                   help='the closed bag directory to create (default DIR-recovered)')
+    r.add_argument(
+        '--out',
+        default=None,
+        metavar='OUT',
+        help='the closed bag directory to create (default DIR-recovered)',
+    )
     r.set_defaults(func=cmd_bag_recover)
     return p

@@ -19,8 +19,7 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
-from fjr_ros.ros_params import (EXIT_BAD_PARAMETER, ParameterStartupError,
-                                   report_startup_error)
+from fjr_ros.ros_params import EXIT_BAD_PARAMETER, ParameterStartupError, report_startup_error
 from fjr_ros.spin import FLUSH_S, flush_publishers, make_executor
 
 #: Wall bound [s] on one executor wait (shutdown requests are seen within it).
@@ -42,8 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the planned nodes until the manager finishes and the recorder has closed its bag."""
     import importlib
 
+    from fjr_bringup.manager_blocks import compiled_blocks
     from fjr_manager.runner import spin_manager
-    from fjr_sim.manager_blocks import compiled_blocks
 
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
@@ -64,8 +63,7 @@ def main(argv: list[str] | None = None) -> int:
             if module != 'fjr_manager.node':  # the manager adds itself and its controllers
                 executor.add_node(node)
         recorder = nodes.get('recorder')
-        manager = next(n for (m, _, _), n in zip(plan, nodes.values())
-                       if m == 'fjr_manager.node')
+        manager = next(n for (m, _, _), n in zip(plan, nodes.values()) if m == 'fjr_manager.node')
         if recorder is not None and manager.mode == 'lockstep':
             manager.record_to(recorder.record_at_source())  # the loop's data into the bag
             manager.use_compiled_blocks(compiled_blocks(manager))  # fjr/SimPlant, own laws
@@ -82,15 +80,23 @@ def main(argv: list[str] | None = None) -> int:
         if recorder is not None:
             # The recorder stops by itself at the last stamp; what has arrived is drained.
             deadline = time.monotonic() + RECORDER_DRAIN_S
-            while (code == 0 and recorder.stop_after_stamp_ns and not recorder.finished
-                   and rclpy.ok() and time.monotonic() < deadline):
+            while (
+                code == 0
+                and recorder.stop_after_stamp_ns
+                and not recorder.finished
+                and rclpy.ok()
+                and time.monotonic() < deadline
+            ):
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
             # Then until nothing new arrived for DRAIN_IDLE_S: after a fault the manager's
             # final report is the last message, and other callbacks on this executor (the
             # trajectory's timers) must not count as "nothing pending".
             idle_since = time.monotonic()
-            while (rclpy.ok() and time.monotonic() - idle_since < DRAIN_IDLE_S
-                   and time.monotonic() < deadline):
+            while (
+                rclpy.ok()
+                and time.monotonic() - idle_since < DRAIN_IDLE_S
+                and time.monotonic() < deadline
+            ):
                 before = recorder.received
                 executor.spin_once(timeout_sec=DRAIN_IDLE_S / 4)
                 if recorder.received != before:

@@ -46,8 +46,10 @@ def cmd_domain(args: argparse.Namespace) -> int:
         stop: list[int] = []
         for s in (signal.SIGINT, signal.SIGTERM):  # before the line: a reader may signal
             signal.signal(s, lambda signum, frame: stop.append(signum))
-        print(f'export ROS_DOMAIN_ID={lease.domain_id} '
-              'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST', flush=True)
+        print(
+            f'export ROS_DOMAIN_ID={lease.domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST',
+            flush=True,
+        )
         while not stop:
             time.sleep(HOLD_POLL_S)  # holding a lock: nothing to wait on but a signal
         return 0
@@ -57,9 +59,16 @@ def cmd_domain(args: argparse.Namespace) -> int:
 
 def add_domain_parser(sub: argparse._SubParsersAction) -> None:
     """The ``domain`` sub-command."""
-    p = sub.add_parser('domain', help='a leased ROS_DOMAIN_ID for a hand-started graph',
-                       description=cmd_domain.__doc__,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('cmd', nargs=argparse.REMAINDER, metavar='-- CMD',
-                   help='command to run on the leased domain (default: print it and hold)')
+    p = sub.add_parser(
+        'domain',
+        help='a leased ROS_DOMAIN_ID for a hand-started graph',
+        description=cmd_domain.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        'cmd',
+        nargs=argparse.REMAINDER,
+        metavar='-- CMD',
+        help='command to run on the leased domain (default: print it and hold)',
+    )
     p.set_defaults(func=cmd_domain)

@@ -13,29 +13,28 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 import json
-
 from pathlib import Path
 import signal
 import subprocess
 import sys
 import threading
 import time
-from typing import Any, IO, NamedTuple, Sequence
+from typing import IO, Any, NamedTuple, Sequence
 
 from fjr_bag.errors import EXIT_RECORD_FAILED
-from fjr_msgs_py.errors import FjrError
 from fjr_bringup.rosenv import lease_domain, ros_env
-from fjr_sim.scenario import load_scenario, node_params, Scenario, write_params_file
-from fjr_sim.simulate import run_info, steps_for
-from fjr_msgs_py.contract import controller_node_name
-from fjr_msgs_py.convert import period_ns
-from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_manager.node_params_gen import ManagerNodeParams
+from fjr_msgs_py.contract import controller_node_name
+from fjr_msgs_py.convert import period_ns
+from fjr_msgs_py.errors import FjrError
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
-from fjr_msgs_py.guard_params import GUARD_SPECS
 from fjr_msgs_py.guard_gen import GuardParams
+from fjr_msgs_py.guard_params import GUARD_SPECS
+from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_robot.node_params_gen import PlantNodeParams
+from fjr_sim.scenario import Scenario, load_scenario, node_params, write_params_file
+from fjr_sim.simulate import run_info, steps_for
 
 #: The controller manager's node name (and process name in ``fjr run --composed``).
 MANAGER = 'controller_manager'
@@ -54,8 +53,10 @@ OTHERS_POLL_S = 0.2
 STOP_GRACE_S = 15.0
 #: Exit codes of any node that end the run at once (what the failure says about them): a
 #: foreign publisher, a recorder that cannot write its bag (nothing would be recorded).
-STOPS_THE_RUN = {EXIT_FOREIGN_PUBLISHER: ' (foreign publisher)',
-                 EXIT_RECORD_FAILED: ' (the recorder cannot write the bag)'}
+STOPS_THE_RUN = {
+    EXIT_FOREIGN_PUBLISHER: ' (foreign publisher)',
+    EXIT_RECORD_FAILED: ' (the recorder cannot write the bag)',
+}
 #: Wall seconds to wait for the recorder, stopped last: it may work through a backlog
 #: (recorder.BACKLOG_MAX_S) before it closes the bag.
 STOP_GRACE_RECORDER_S = 60.0
@@ -117,9 +118,14 @@ class GraphPlan:
     expect_self_exit: tuple[str, ...] = ('plant', 'recorder')
 
 
-def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: bool,
-               composed: bool = False,
-               manager_params: dict[str, object] | None = None) -> GraphPlan:
+def plan_graph(
+    scenario: Scenario,
+    out_dir: Path,
+    duration: float,
+    realtime: bool,
+    composed: bool = False,
+    manager_params: dict[str, object] | None = None,
+) -> GraphPlan:
     """Node modules and ``--ros-args`` for the scenario (params file written to ``out_dir``).
 
     ``composed``: the controller manager instead of the plant and the controller processes;
@@ -142,25 +148,39 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     # The recorder follows the graph's foreign-publisher settings (as the plant has them).
     plant_p = node_params(scenario.params, 'plant')
     guard = {s.name: plant_p[s.name] for s in GUARD_SPECS if s.name in plant_p}
-    params['recorder'] = {**guard, **params.get('recorder', {}), **_names(
-        _R.bag_path, str(out_dir / 'bag'), _R.joint_names, list(names), _R.run_info_file,
-        str(info_file), _R.stop_after_stamp_ns, 0 if realtime else n_steps * period_ns(eps))}
+    params['recorder'] = {
+        **guard,
+        **params.get('recorder', {}),
+        **_names(
+            _R.bag_path,
+            str(out_dir / 'bag'),
+            _R.joint_names,
+            list(names),
+            _R.run_info_file,
+            str(info_file),
+            _R.stop_after_stamp_ns,
+            0 if realtime else n_steps * period_ns(eps),
+        ),
+    }
     every = [scenario.controller_node(j).controller_state_every_n for j in names]
     if not realtime and all(every):
         # the last decimated controller state of each joint, the earliest of them
         params['recorder'][str(_R.controller_state_stop_stamp_ns)] = min(
-            n_steps // e * e for e in every) * period_ns(eps)
+            n_steps // e * e for e in every
+        ) * period_ns(eps)
     for j in names:
-        params.setdefault(controller_node_name(j), {}).update(_names(
-            _C.joint, j, _C.mode, mode, _C.min_command_subscribers, 2))
+        params.setdefault(controller_node_name(j), {}).update(
+            _names(_C.joint, j, _C.mode, mode, _C.min_command_subscribers, 2)
+        )
     params.setdefault('trajectory', {}).update(mode=mode)
     plant = params.setdefault('plant', {})
     plant.update(_names(_P.mode, mode, _P.duration_s, float(duration)))
     # /joint_states has the recorder and the n controllers as subscribers (composed: the
     # controllers get the samples in memory) and in real time the trajectory node, until
     # the first sample; a user who attaches a tool of their own may raise this with --set.
-    plant.setdefault(str(_P.lockstep.min_subscribers),
-                     (0 if composed else n) + (2 if realtime else 1))
+    plant.setdefault(
+        str(_P.lockstep.min_subscribers), (0 if composed else n) + (2 if realtime else 1)
+    )
     driver = composed and _driver_hardware(dict(manager_params or {}))
     if composed:
         _plan_manager(params, names, mode, duration, realtime, dict(manager_params or {}))
@@ -174,10 +194,14 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     plan = GraphPlan()
     plan.nodes.append(NodeLaunch('fjr_record.recorder', 'recorder', ros_args('recorder')))
     if composed:  # no __node remap: it would rename the hosted controllers too
-        plan.nodes.append(NodeLaunch('fjr_manager.node', MANAGER,
-                                     ['--ros-args', '--params-file', str(params_file)]))
-        plan.nodes.insert(1, NodeLaunch('fjr_controller.trajectory_node', 'trajectory',
-                                        ros_args('trajectory')))
+        plan.nodes.append(
+            NodeLaunch(
+                'fjr_manager.node', MANAGER, ['--ros-args', '--params-file', str(params_file)]
+            )
+        )
+        plan.nodes.insert(
+            1, NodeLaunch('fjr_controller.trajectory_node', 'trajectory', ros_args('trajectory'))
+        )
         plan.expect_self_exit = (MANAGER,) if realtime else (MANAGER, 'recorder')
         if driver:  # the robot's driver: fjr's plant node, in a process of its own
             plan.nodes.append(NodeLaunch('fjr_plant.node', 'plant', ros_args('plant')))
@@ -187,8 +211,9 @@ def plan_graph(scenario: Scenario, out_dir: Path, duration: float, realtime: boo
     for j in names:
         node = controller_node_name(j)
         plan.nodes.append(NodeLaunch('fjr_controller.node', node, ros_args(node)))
-    plan.nodes.append(NodeLaunch('fjr_controller.trajectory_node', 'trajectory',
-                                 ros_args('trajectory')))
+    plan.nodes.append(
+        NodeLaunch('fjr_controller.trajectory_node', 'trajectory', ros_args('trajectory'))
+    )
     plan.nodes.append(NodeLaunch('fjr_plant.node', 'plant', ros_args('plant')))
     if realtime:
         plan.expect_self_exit = ('plant',)
@@ -203,36 +228,61 @@ def manager_params_of(hardware: str | None, sets: Sequence[str]) -> dict[str, ob
     FjrError
         A parameter the manager does not declare (``hardware.params.*`` are passed through).
     """
-    from fjr_sim.scenario import parse_set
     from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
+    from fjr_sim.scenario import parse_set
 
     out: dict[str, object] = {} if hardware is None else {str(_M.hardware.plugin): hardware}
     known = {s.name for s in MANAGER_SPECS}
     for item in sets:
         node, name, value = parse_set(item)
         if node not in (None, MANAGER) or not (
-                name in known or name.startswith(HARDWARE_PARAMS_PREFIX + '.')):
-            raise FjrError(f'--manager-set {item!r}: the controller manager has no parameter '
-                           f'{name!r} (see docs/manager.md)')
+            name in known or name.startswith(HARDWARE_PARAMS_PREFIX + '.')
+        ):
+            raise FjrError(
+                f'--manager-set {item!r}: the controller manager has no parameter '
+                f'{name!r} (see docs/manager.md)'
+            )
         out[name] = value
     return out
 
 
-def _plan_manager(params: dict, names: Sequence[str], mode: str, duration: float,
-                  realtime: bool, manager: dict[str, object]) -> None:
+def _plan_manager(
+    params: dict,
+    names: Sequence[str],
+    mode: str,
+    duration: float,
+    realtime: bool,
+    manager: dict[str, object],
+) -> None:
     """The controller manager's section of the params file (see :func:`plan_graph`)."""
     from fjr_hardware.loader import DEFAULT_PLUGIN
     from fjr_plant.hardware import SIM_PLANT_PARAMETERS
 
     cm = params.setdefault(MANAGER, {})
-    cm.update(_names(_M.mode, mode, _M.duration_s, float(duration), _M.joint_names, list(names),
-                     _M.lockstep.min_subscribers, 2 if realtime else 1,
-                     _M.lockstep.min_command_subscribers, 1))
+    cm.update(
+        _names(
+            _M.mode,
+            mode,
+            _M.duration_s,
+            float(duration),
+            _M.joint_names,
+            list(names),
+            _M.lockstep.min_subscribers,
+            2 if realtime else 1,
+            _M.lockstep.min_command_subscribers,
+            1,
+        )
+    )
     if not realtime:  # /clock for the trajectory node in the process (docs/manager.md)
         cm[str(_M.lockstep.clock_every_n)] = LOCKSTEP_CLOCK_EVERY_N
     if manager.get(str(_M.hardware.plugin), '') in ('', DEFAULT_PLUGIN):
-        cm.update({f'hardware.params.{k}': copy.deepcopy(v)
-                   for k, v in node_params(params, 'plant').items() if k in SIM_PLANT_PARAMETERS})
+        cm.update(
+            {
+                f'hardware.params.{k}': copy.deepcopy(v)
+                for k, v in node_params(params, 'plant').items()
+                if k in SIM_PLANT_PARAMETERS
+            }
+        )
     cm.update(copy.deepcopy(manager))
     for node in ('recorder', 'trajectory'):  # /joint_states and /clock come from the manager
         params.setdefault(node, {}).setdefault(str(_G.expected_publishers.states), MANAGER)
@@ -319,6 +369,7 @@ def _die_with_parent() -> None:
     """In the child: get SIGINT when the bringup dies, however it dies (Linux prctl)."""
     try:
         import ctypes
+
         libc = ctypes.CDLL('libc.so.6', use_errno=True)
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGINT)
     except OSError:
@@ -330,15 +381,21 @@ def _start(np_: NodeProcess, env: dict[str, str], echo: bool) -> None:
     preexec = _die_with_parent
     if np_.priority > 0:
         from fjr_rt.process import describe_policy, off_loop_cpus, process_realtime
+
         cpus = off_loop_cpus()
 
         def preexec() -> None:
             _die_with_parent()
             process_realtime(np_.priority, cpus)
-    np_.proc = subprocess.Popen(np_.argv, env={**env, **np_.env}, stdin=subprocess.DEVNULL,
-                                stdout=np_.log,
-                                stderr=subprocess.PIPE if echo else subprocess.STDOUT,
-                                preexec_fn=preexec)
+
+    np_.proc = subprocess.Popen(
+        np_.argv,
+        env={**env, **np_.env},
+        stdin=subprocess.DEVNULL,
+        stdout=np_.log,
+        stderr=subprocess.PIPE if echo else subprocess.STDOUT,
+        preexec_fn=preexec,
+    )
     if np_.priority > 0:
         print(f'{np_.name}: {describe_policy(np_.proc.pid)}', file=sys.stderr, flush=True)
     if echo:  # the node's log lines go to the log file and to our stderr
@@ -364,8 +421,9 @@ def _close(np_: NodeProcess) -> None:
         np_.log = None
 
 
-def _wait(np_: NodeProcess, deadline: float,
-          others: Sequence[NodeProcess] = ()) -> tuple[str, int | None]:
+def _wait(
+    np_: NodeProcess, deadline: float, others: Sequence[NodeProcess] = ()
+) -> tuple[str, int | None]:
     """Wait for ``np_`` to exit: ``(its name, its code)``, or the code None at the deadline.
 
     One of ``others`` exiting with a code of :data:`STOPS_THE_RUN` (a foreign publisher,
@@ -376,8 +434,9 @@ def _wait(np_: NodeProcess, deadline: float,
     assert np_.proc is not None
     while True:
         try:
-            np_.returncode = np_.proc.wait(timeout=min(
-                OTHERS_POLL_S, max(0.0, deadline - time.monotonic())))
+            np_.returncode = np_.proc.wait(
+                timeout=min(OTHERS_POLL_S, max(0.0, deadline - time.monotonic()))
+            )
             return np_.name, np_.returncode
         except subprocess.TimeoutExpired:
             pass
@@ -422,8 +481,10 @@ def stop_graph(procs: Sequence[NodeProcess]) -> None:
     recorders = [p for p in procs if p.name == 'recorder']
     # With no recorder process of its own (composed lockstep), the recorder lives in the
     # composed process: that one closes the bag, and gets the recorder's grace to do it.
-    _stop_all([p for p in procs if p.name != 'recorder'],
-              STOP_GRACE_S if recorders else STOP_GRACE_RECORDER_S)
+    _stop_all(
+        [p for p in procs if p.name != 'recorder'],
+        STOP_GRACE_S if recorders else STOP_GRACE_RECORDER_S,
+    )
     _stop_all(recorders, STOP_GRACE_RECORDER_S)
 
 
@@ -445,10 +506,17 @@ class GraphResult:
     domain_id: int
 
 
-def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
-              realtime: bool = False, composed: bool = False, domain_id: int | None = None,
-              network: bool = False, echo_plant: bool = True,
-              manager_params: dict[str, object] | None = None) -> GraphResult:
+def run_graph(
+    scenario: Scenario,
+    out_dir: Path,
+    duration: float | None = None,
+    realtime: bool = False,
+    composed: bool = False,
+    domain_id: int | None = None,
+    network: bool = False,
+    echo_plant: bool = True,
+    manager_params: dict[str, object] | None = None,
+) -> GraphResult:
     """Run the node graph of ``scenario`` into ``out_dir``; raise FjrError on any fault.
 
     ``composed``: the controller manager with ``manager_params`` (:func:`plan_graph`).
@@ -463,8 +531,12 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
     env = ros_env(lease.domain_id, network)
     py = sys.executable
     # Each node module's main() through fjr_ros.launch: no interpreter teardown at the end.
-    procs = [NodeProcess(n.name, [py, '-m', LAUNCH, n.module, *n.ros_args],
-                         out_dir / 'logs' / f'{n.name}.log') for n in plan.nodes]
+    procs = [
+        NodeProcess(
+            n.name, [py, '-m', LAUNCH, n.module, *n.ros_args], out_dir / 'logs' / f'{n.name}.log'
+        )
+        for n in plan.nodes
+    ]
     self_exit = list(plan.expect_self_exit)
     if composed and realtime:
         _realtime_companions(procs, dict(manager_params or {}))
@@ -477,20 +549,32 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
         spec = out_dir / 'composed.json'
         spec.write_text(json.dumps([list(n) for n in plan.nodes if n.name != DRIVER_NODE]))
         drivers = [p for p in procs if p.name == DRIVER_NODE]
-        procs = [NodeProcess(MANAGER, [py, '-m', LAUNCH, 'fjr_bringup.composed', str(spec)],
-                             out_dir / 'logs' / f'{MANAGER}.log'), *drivers]
+        procs = [
+            NodeProcess(
+                MANAGER,
+                [py, '-m', LAUNCH, 'fjr_bringup.composed', str(spec)],
+                out_dir / 'logs' / f'{MANAGER}.log',
+            ),
+            *drivers,
+        ]
         self_exit = [MANAGER, *(p.name for p in drivers)]
     by_name = {p.name: p for p in procs}
     t0 = time.monotonic()
-    deadline = t0 + STARTUP_ALLOWANCE_S + WALL_PER_SIM_S * duration + (
-        duration if realtime else 0.0)
+    deadline = (
+        t0 + STARTUP_ALLOWANCE_S + WALL_PER_SIM_S * duration + (duration if realtime else 0.0)
+    )
     failed: list[str] = []
     main_thread = threading.current_thread() is threading.main_thread()
     # SIGINT and SIGTERM stop the graph cleanly, also where this process inherited SIGINT
     # ignored (a background job of a non-interactive shell starts with SIGINT ignored).
-    previous = ((signal.signal(signal.SIGTERM, _on_sigterm),
-                 signal.signal(signal.SIGINT, signal.default_int_handler))
-                if main_thread else None)
+    previous = (
+        (
+            signal.signal(signal.SIGTERM, _on_sigterm),
+            signal.signal(signal.SIGINT, signal.default_int_handler),
+        )
+        if main_thread
+        else None
+    )
     try:
         for p in procs:
             _start(p, env, echo=echo_plant and p.name in ('plant', MANAGER))
@@ -501,8 +585,7 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
                 failed.append(f'{name} did not finish in time')
                 break
             if code != 0:
-                failed.append(f'{who} exited with code {code}'
-                              + STOPS_THE_RUN.get(code, ''))
+                failed.append(f'{who} exited with code {code}' + STOPS_THE_RUN.get(code, ''))
                 break
             if name in ('plant', MANAGER) and realtime and 'recorder' in by_name:
                 stop_graph(procs)  # the recorder last: it drains what is in flight
@@ -522,8 +605,11 @@ def run_graph(scenario: Scenario, out_dir: Path, duration: float | None = None,
         if p.returncode not in (0, None) and not any(p.name in f for f in failed):
             failed.append(f'{p.name} exited with code {p.returncode}')
     if failed:
-        details = '\n'.join(f'--- {p.name} (last lines of {p.log_path}):\n{_tail(p.log_path)}'
-                            for p in procs if p.returncode != 0)
+        details = '\n'.join(
+            f'--- {p.name} (last lines of {p.log_path}):\n{_tail(p.log_path)}'
+            for p in procs
+            if p.returncode != 0
+        )
         raise FjrError('node graph failed: ' + '; '.join(failed) + '\n' + details)
     return GraphResult(out_dir, out_dir / 'bag', wall, codes, lease.domain_id)
 
@@ -540,12 +626,21 @@ def _import_report_modules() -> None:
     import fjr_sim.metrics  # noqa: F401
 
 
-def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | None = None,
-                   duration: float | None = None, out: Path | None = None,
-                   realtime: bool = False, composed: bool = False,
-                   domain_id: int | None = None, network: bool = False, quiet: bool = False,
-                   report_dir: Path | None = None,
-                   manager_params: dict[str, object] | None = None) -> int:
+def run_and_report(
+    scenario_id: str,
+    *,
+    sets: Sequence[str] = (),
+    robot: str | None = None,
+    duration: float | None = None,
+    out: Path | None = None,
+    realtime: bool = False,
+    composed: bool = False,
+    domain_id: int | None = None,
+    network: bool = False,
+    quiet: bool = False,
+    report_dir: Path | None = None,
+    manager_params: dict[str, object] | None = None,
+) -> int:
     """``fjr run`` / ``fjr demo``: run the graph, print the metrics tables, optionally report.
 
     ``out``: the run directory (default :func:`default_graph_out`); ``report_dir``: also write
@@ -553,37 +648,52 @@ def run_and_report(scenario_id: str, *, sets: Sequence[str] = (), robot: str | N
     """
     scenario = load_scenario(scenario_id, sets, robot)
     if scenario.sweep() is not None:
-        raise FjrError(f'{scenario.name} declares a sweep; run each value with --set, e.g. '
-                       f'--set control_period_s=0.005')
+        raise FjrError(
+            f'{scenario.name} declares a sweep; run each value with --set, e.g. '
+            f'--set control_period_s=0.005'
+        )
     out = Path(out) if out else default_graph_out(scenario.name)
     duration = scenario.duration if duration is None else duration
     mode = 'real time' if realtime else 'lockstep (simulated time)'
-    print(f'fjr run {scenario.name}: {duration:g} s, {mode}, '
-          f'{"controller manager" if composed else "separate processes"} -> {out}', flush=True)
+    print(
+        f'fjr run {scenario.name}: {duration:g} s, {mode}, '
+        f'{"controller manager" if composed else "separate processes"} -> {out}',
+        flush=True,
+    )
     if manager_params and not composed:
         raise FjrError('--hardware and --manager-set need --composed (the controller manager)')
     # What reads the bag back and reports is imported while the graph runs (this process
     # only waits meanwhile), not before the graph starts.
     threading.Thread(target=_import_report_modules, daemon=True).start()
-    res = run_graph(scenario, out, duration, realtime=realtime, composed=composed,
-                    domain_id=domain_id, network=network, echo_plant=not quiet,
-                    manager_params=manager_params)
+    res = run_graph(
+        scenario,
+        out,
+        duration,
+        realtime=realtime,
+        composed=composed,
+        domain_id=domain_id,
+        network=network,
+        echo_plant=not quiet,
+        manager_params=manager_params,
+    )
     from fjr_bag.bag_read import read_run
-    from fjr_sim.metrics import run_metrics
     from fjr_report.report import rows_report
+    from fjr_sim.metrics import run_metrics
 
     metrics = run_metrics(read_run(res.bag))  # the bag is read once, for both
     rows = [{**metrics, 'bag': str(res.bag)}]  # what report_text([res.bag]) computes
-    metrics.update(wall_s=res.wall_s, real_time_factor=duration / res.wall_s,
-                   domain_id=res.domain_id)
+    metrics.update(
+        wall_s=res.wall_s, real_time_factor=duration / res.wall_s, domain_id=res.domain_id
+    )
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
-    print(f'{duration:g} s simulated in {res.wall_s:.1f} s wall (real-time factor '
-          f'{duration / res.wall_s:.2f}); exit codes {res.returncodes}; bag {res.bag}')
+    print(
+        f'{duration:g} s simulated in {res.wall_s:.1f} s wall (real-time factor '
+        f'{duration / res.wall_s:.2f}); exit codes {res.returncodes}; bag {res.bag}'
+    )
     text, rows, _ = rows_report(rows)
     print(text)
     if report_dir is not None:
         from fjr_report.run_report import write_report
+
         print(f'report: {write_report(Path(report_dir), [res.bag], text, rows)}')
     return 0
-
-

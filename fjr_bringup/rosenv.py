@@ -73,8 +73,9 @@ def localhost_env(env: MutableMapping[str, str]) -> MutableMapping[str, str]:
     return env
 
 
-def ros_env(domain_id: int, network: bool = False,
-            base: dict[str, str] | None = None) -> dict[str, str]:
+def ros_env(
+    domain_id: int, network: bool = False, base: dict[str, str] | None = None
+) -> dict[str, str]:
     """Environment for a child process: the domain, and discovery on localhost only.
 
     Parameters

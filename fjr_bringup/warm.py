@@ -26,9 +26,9 @@ __all__ = ['compile_notice', 'warm']
 
 def warm(stream: TextIO = sys.stderr) -> float:
     """Call every kernel once (compiling what the cache lacks); the wall time [s]."""
+    from fjr_plant.core import PlantCore
     from fjr_sim.fastsim import run_lockstep
     from fjr_sim.scenario import load_scenario
-    from fjr_plant.core import PlantCore
 
     kernel_notice.mark_noticed()
     t0 = time.perf_counter()
@@ -43,15 +43,26 @@ def warm(stream: TextIO = sys.stderr) -> float:
         stream.flush()
 
     noisy = sim1.with_sets(['sensor.encoder_counts_per_rev=4096'])
-    step('plant and sensor (plant node)', lambda: PlantCore(noisy.plant_params(),
-                                                            noisy.control_period))
+    step(
+        'plant and sensor (plant node)',
+        lambda: PlantCore(noisy.plant_params(), noisy.control_period),
+    )
     for name in ('voltage', 'cascade'):
         law = sim1.with_sets([f'controller={name}']).law('joint1')
-        step(f'{name} law (controller node)', lambda law=law: law.step(
-            theta_d=0.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
-            theta_m_dot=0.0, i_a=0.0, dt=sim1.control_period))
-    step('lockstep loop, JIT (fjr simulate, sweep, tune)',
-         lambda: run_lockstep(sim1, 2, jit=True))
+        step(
+            f'{name} law (controller node)',
+            lambda law=law: law.step(
+                theta_d=0.0,
+                theta_d_dot=0.0,
+                theta=0.0,
+                theta_dot=0.0,
+                theta_m=0.0,
+                theta_m_dot=0.0,
+                i_a=0.0,
+                dt=sim1.control_period,
+            ),
+        )
+    step('lockstep loop, JIT (fjr simulate, sweep, tune)', lambda: run_lockstep(sim1, 2, jit=True))
     step('lockstep loop, ahead of time (without Numba at run time)', _build_aot)
     step('byte-code of the packages', _compile_packages)
     wall = time.perf_counter() - t0
@@ -76,8 +87,9 @@ def _build_aot() -> None:
     try:
         build()
     except Exception as exc:  # noqa: BLE001 - any build failure: the JIT path still works
-        sys.stderr.write(f' failed ({type(exc).__name__}: {exc}); fjr simulate will run on '
-                         "Numba's JIT")
+        sys.stderr.write(
+            f" failed ({type(exc).__name__}: {exc}); fjr simulate will run on Numba's JIT"
+        )
 
 
 def main() -> int:
@@ -88,4 +100,5 @@ def main() -> int:
 
 if __name__ == '__main__':  # the importable module, not __main__: one notice flag
     from fjr_bringup import warm as _module
+
     sys.exit(_module.main())

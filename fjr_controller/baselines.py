@@ -40,10 +40,9 @@ import math
 
 import numpy as np
 
-from fjr_jit.jit import lazy_njit
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.law import (clip_voltage, finite_number, GAIN_FIELDS, KernelLaw,
-                                STATE_FIELDS)
+from fjr_controller.law import GAIN_FIELDS, STATE_FIELDS, KernelLaw, clip_voltage, finite_number
+from fjr_jit.jit import lazy_njit
 
 #: Columns of a packed cascade gain row.
 CASCADE_FIELDS = ('kp', 'kd', 'ki', 'kf', 'r_hat', 'kpi', 'kii', 'kb_hat', 'i_max', 'u_max')
@@ -99,8 +98,7 @@ class CascadeParams:
                 raise ControllerParameterError(f'{name}: must be >= 0, got {value}')
         for name in ('r_hat', 'kpi', 'i_max', 'u_max'):
             if getattr(self, name) <= 0.0:
-                raise ControllerParameterError(
-                    f'{name}: must be > 0, got {getattr(self, name)}')
+                raise ControllerParameterError(f'{name}: must be > 0, got {getattr(self, name)}')
 
     def packed(self) -> np.ndarray:
         """The gains as a float64 row in :data:`CASCADE_FIELDS` order."""
@@ -108,9 +106,19 @@ class CascadeParams:
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def cascade_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: float,
-                        theta: float, theta_dot: float, theta_m: float, theta_m_dot: float,
-                        i_a: float, dt: float, out: np.ndarray) -> bool:  # pragma: no cover
+def cascade_step_kernel(
+    g: np.ndarray,
+    s: np.ndarray,
+    theta_d: float,
+    theta_d_dot: float,
+    theta: float,
+    theta_dot: float,
+    theta_m: float,
+    theta_m_dot: float,
+    i_a: float,
+    dt: float,
+    out: np.ndarray,
+) -> bool:  # pragma: no cover
     """One cascade / composite step (module docstring), in place.
 
     ``g``: :data:`CASCADE_FIELDS`; ``s``: [S (position integral), Si (current integral), v,
@@ -149,9 +157,15 @@ def cascade_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_do
     out[5] = ei
     out[6] = e
     out[7] = S
-    if not (math.isfinite(u) and math.isfinite(i_ref) and math.isfinite(S)
-            and math.isfinite(Si) and math.isfinite(e) and math.isfinite(e_dot)
-            and math.isfinite(i_u)):
+    if not (
+        math.isfinite(u)
+        and math.isfinite(i_ref)
+        and math.isfinite(S)
+        and math.isfinite(Si)
+        and math.isfinite(e)
+        and math.isfinite(e_dot)
+        and math.isfinite(i_u)
+    ):
         return False  # also for an infinite input that the clipping would hide
     s[0] = S
     s[1] = Si

@@ -34,9 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from fjr_jit.jit import dispatcher, lazy_njit
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 from fjr_controller.node_params_gen import ControllerNodeParams, ControllerNodeParamsHw
+from fjr_jit.jit import dispatcher, lazy_njit
 
 
 def finite_number(name: str, value: Any) -> float:
@@ -108,7 +108,7 @@ class VoltageLawParams:
         ``'held'`` or ``'mean'``: when the loop reports what the motor received
         (``v_received`` of :meth:`KernelLaw.step`, from the hardware's
         :class:`~fjr_hardware.interface.AppliedVoltage` by
-        :class:`~fjr_controller.received.ReceivedVoltage`: the voltage in force at the
+        :class:`~fjr_hardware.received.ReceivedVoltage`: the voltage in force at the
         sample, or the mean over the interval), the law's v_{k−1} term is that report; a
         step without one uses ``latency`` (0: v_{k−1}). ``'paper'`` (default): no report is
         used.
@@ -135,39 +135,56 @@ class VoltageLawParams:
     def __post_init__(self) -> None:
         if not isinstance(self.gap_aware, bool):
             raise ControllerParameterError(
-                f'gap_aware: expected true or false, got {self.gap_aware!r}')
+                f'gap_aware: expected true or false, got {self.gap_aware!r}'
+            )
         if self.received_voltage not in RECEIVED_MODES:
             raise ControllerParameterError(
-                f"received_voltage: must be one of {', '.join(RECEIVED_MODES)}, got "
-                f'{self.received_voltage!r}')
+                f'received_voltage: must be one of {", ".join(RECEIVED_MODES)}, got '
+                f'{self.received_voltage!r}'
+            )
         for name in GAIN_FIELDS:
             if name not in ('gap_aware', 'received_voltage'):
                 object.__setattr__(self, name, finite_number(name, getattr(self, name)))
         for name in ('kp', 'beta', 'kb_hat', 'u_max', 'period'):
             if getattr(self, name) <= 0.0:
-                raise ControllerParameterError(
-                    f'{name}: must be > 0, got {getattr(self, name)}')
-        for name in ('kd', 'ki', 'r_hat', 'observer_bandwidth', 'spring_rate', 'gear_ratio',
-                     'md_filter_tau', 'latency', 'tde_filter_tau'):
+                raise ControllerParameterError(f'{name}: must be > 0, got {getattr(self, name)}')
+        for name in (
+            'kd',
+            'ki',
+            'r_hat',
+            'observer_bandwidth',
+            'spring_rate',
+            'gear_ratio',
+            'md_filter_tau',
+            'latency',
+            'tde_filter_tau',
+        ):
             if getattr(self, name) < 0.0:
-                raise ControllerParameterError(
-                    f'{name}: must be >= 0, got {getattr(self, name)}')
+                raise ControllerParameterError(f'{name}: must be >= 0, got {getattr(self, name)}')
         if self.md_filter_order not in (1.0, 2.0):
             raise ControllerParameterError(
-                f'md_filter_order: must be 1 or 2, got {self.md_filter_order}')
+                f'md_filter_order: must be 1 or 2, got {self.md_filter_order}'
+            )
         object.__setattr__(self, 'md_filter_order', int(self.md_filter_order))
 
     @property
     def paper(self) -> bool:
         """True when every hardware setting is off: the step is the paper's law exactly."""
-        return not (self.observer_bandwidth or self.md_filter_tau or self.latency
-                    or self.tde_filter_tau)
+        return not (
+            self.observer_bandwidth or self.md_filter_tau or self.latency or self.tde_filter_tau
+        )
 
     def packed(self) -> np.ndarray:
         """The gains as a float64 row in :data:`GAIN_FIELDS` order (for the kernels)."""
-        return np.array([float(RECEIVED_MODES.index(self.received_voltage))
-                         if f == 'received_voltage' else float(getattr(self, f))
-                         for f in GAIN_FIELDS], dtype=np.float64)
+        return np.array(
+            [
+                float(RECEIVED_MODES.index(self.received_voltage))
+                if f == 'received_voltage'
+                else float(getattr(self, f))
+                for f in GAIN_FIELDS
+            ],
+            dtype=np.float64,
+        )
 
 
 @dataclass(frozen=True)
@@ -207,9 +224,25 @@ class LawOutput:
 #: ``received_voltage`` settings, packed as their index (0: paper, the law's own v_{k-1}).
 RECEIVED_MODES = ('paper', 'held', 'mean')
 #: Columns of a packed gain row (:meth:`VoltageLawParams.packed`).
-GAIN_FIELDS = ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat', 'observer_bandwidth',
-               'spring_rate', 'gear_ratio', 'md_filter_tau', 'md_filter_order', 'latency',
-               'gap_aware', 'period', 'tde_filter_tau', 'received_voltage')
+GAIN_FIELDS = (
+    'kp',
+    'kd',
+    'ki',
+    'beta',
+    'kb_hat',
+    'u_max',
+    'r_hat',
+    'observer_bandwidth',
+    'spring_rate',
+    'gear_ratio',
+    'md_filter_tau',
+    'md_filter_order',
+    'latency',
+    'gap_aware',
+    'period',
+    'tde_filter_tau',
+    'received_voltage',
+)
 #: Entries of the law's state vector: v_{k-1} [V], S_{k-1} [rad s], θmd_{k-1} [rad], 1.0
 #: once θmd_{k-1} exists (after the first step), else 0.0; then the hardware settings'
 #: state: the tracker's θ̂ [rad] and θ̂̇ [rad/s], the θmd filter's output [rad] and its
@@ -218,15 +251,38 @@ GAIN_FIELDS = ('kp', 'kd', 'ki', 'beta', 'kb_hat', 'u_max', 'r_hat', 'observer_b
 #: θ_{k-1} of the previous sample [rad] and the filtered time-delay estimate [V]; then the
 #: loop's report for this step (:meth:`KernelLaw.step`'s ``v_received``): the mean voltage
 #: [V] the motor received over the interval, and 1.0 when there is one, else 0.0.
-STATE_FIELDS = ('v_prev', 'integral', 'theta_md_prev', 'has_prev', 'theta_hat',
-                'theta_hat_dot', 'md_filtered', 'md_filtered_dot', 'v_prev2', 'v_prev3',
-                'dt_prev', 'accel_bias', 'theta_m_prev', 'theta_prev', 'tde_filtered',
-                'v_received', 'has_received')
+STATE_FIELDS = (
+    'v_prev',
+    'integral',
+    'theta_md_prev',
+    'has_prev',
+    'theta_hat',
+    'theta_hat_dot',
+    'md_filtered',
+    'md_filtered_dot',
+    'v_prev2',
+    'v_prev3',
+    'dt_prev',
+    'accel_bias',
+    'theta_m_prev',
+    'theta_prev',
+    'tde_filtered',
+    'v_received',
+    'has_received',
+)
 #: Index of ``v_received`` in the state (``has_received`` follows).
 RECEIVED = STATE_FIELDS.index('v_received')
 #: Entries of the output vector of :func:`law_step_kernel`, as the :class:`LawOutput` fields.
-OUTPUT_FIELDS = ('v', 'u_unclipped', 'saturated', 'vd_hat', 'theta_md', 'theta_md_dot',
-                 'error', 'integral')
+OUTPUT_FIELDS = (
+    'v',
+    'u_unclipped',
+    'saturated',
+    'vd_hat',
+    'theta_md',
+    'theta_md_dot',
+    'error',
+    'integral',
+)
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
@@ -256,9 +312,17 @@ def observer_gains(w: float, dt: float) -> tuple[float, float, float]:
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def observer_step(th: float, th_dot: float, bias: float, theta: float, theta_m: float,
-                  w: float, spring_rate: float, gear: float,
-                  dt: float) -> tuple[float, float, float]:
+def observer_step(
+    th: float,
+    th_dot: float,
+    bias: float,
+    theta: float,
+    theta_m: float,
+    w: float,
+    spring_rate: float,
+    gear: float,
+    dt: float,
+) -> tuple[float, float, float]:
     """One predict-correct step of the joint observer: the new θ̂, θ̂̇, b̂.
 
     The model: θ̈ = a + b with a = (K̂/M̂)(r̂ θm − θ̂) the spring's acceleration of the link
@@ -274,8 +338,9 @@ def observer_step(th: float, th_dot: float, bias: float, theta: float, theta_m: 
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def md_filter_step(y: float, yd: float, u: float, tau: float, order: float,
-                   dt: float) -> tuple[float, float]:
+def md_filter_step(
+    y: float, yd: float, u: float, tau: float, order: float, dt: float
+) -> tuple[float, float]:
     """One exact (zero-order-hold) step of the θmd low-pass: the new output and derivative.
 
     ``u`` is held over the interval ``dt`` [s]. Order 1: ẏ = (u − y)/τ, so
@@ -289,8 +354,7 @@ def md_filter_step(y: float, yd: float, u: float, tau: float, order: float,
     w = 1.0 / tau
     a = math.exp(-w * dt)
     z0, z1 = y - u, yd
-    return (u + a * ((1.0 + w * dt) * z0 + dt * z1),
-            a * (-w * w * dt * z0 + (1.0 - w * dt) * z1))
+    return (u + a * ((1.0 + w * dt) * z0 + dt * z1), a * (-w * w * dt * z0 + (1.0 - w * dt) * z1))
 
 
 #: The most sub-steps :func:`gap_substeps` makes of one interval (a longer one is cut into
@@ -312,25 +376,36 @@ def gap_substeps(dt: float, period: float) -> int:
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def received_voltage(v1: float, v2: float, v3: float, d: float, dt: float,
-                     dt_prev: float) -> float:
+def received_voltage(
+    v1: float, v2: float, v3: float, d: float, dt: float, dt_prev: float
+) -> float:
     """The mean voltage [V] the motor received over the last interval (t_{k−1}, t_k].
 
     Command v_j (computed at t_j) takes effect at t_j + d: in the interval, of length
     ``dt``, the motor had v3 = v_{k−3} until t_{k−2} + d, then v2 = v_{k−2} until
     t_{k−1} + d, then v1 = v_{k−1}. Exact for 0 <= d < dt + dt_prev (and v_{k−4} = v3).
     """
-    t1 = d                # v1 takes effect, measured from t_{k−1}
-    t2 = d - dt_prev      # v2 took effect
+    t1 = d  # v1 takes effect, measured from t_{k−1}
+    t2 = d - dt_prev  # v2 took effect
     len1 = min(max(dt - t1, 0.0), dt)
     len3 = min(max(t2, 0.0), dt)
     return (len1 * v1 + (dt - len1 - len3) * v2 + len3 * v3) / dt
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: float,
-                    theta: float, theta_dot: float, theta_m: float, theta_m_dot: float,
-                    i_a: float, dt: float, out: np.ndarray) -> bool:  # pragma: no cover
+def law_step_kernel(
+    g: np.ndarray,
+    s: np.ndarray,
+    theta_d: float,
+    theta_d_dot: float,
+    theta: float,
+    theta_dot: float,
+    theta_m: float,
+    theta_m_dot: float,
+    i_a: float,
+    dt: float,
+    out: np.ndarray,
+) -> bool:  # pragma: no cover
     """One step of SPEC §2 (see the module docstring), in place.
 
     With the hardware settings of ``g`` (each 0: off) the step differs in four places
@@ -373,11 +448,20 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
         th, th_dot, bias = s[4], s[5], s[11]
         for i in range(1, n):  # the missed samples, as if the angles had moved linearly
             f = i / n
-            th, th_dot, bias = observer_step(th, th_dot, bias, s[13] + f * (theta - s[13]),
-                                             s[12] + f * (theta_m - s[12]), w_obs,
-                                             spring_rate, gear, h)
-        th, th_dot, bias = observer_step(th, th_dot, bias, theta, theta_m, w_obs,
-                                         spring_rate, gear, h)
+            th, th_dot, bias = observer_step(
+                th,
+                th_dot,
+                bias,
+                s[13] + f * (theta - s[13]),
+                s[12] + f * (theta_m - s[12]),
+                w_obs,
+                spring_rate,
+                gear,
+                h,
+            )
+        th, th_dot, bias = observer_step(
+            th, th_dot, bias, theta, theta_m, w_obs, spring_rate, gear, h
+        )
     e = theta_d - th
     e_dot = theta_d_dot - th_dot
     integral = s[1] + dt * e
@@ -387,8 +471,9 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
         if not first:
             md, md_dot = s[6], s[7]
             for i in range(1, n):  # θmd at the missed samples: linear in between
-                md, md_dot = md_filter_step(md, md_dot, s[2] + i / n * (theta_md - s[2]), tau,
-                                            order, h)
+                md, md_dot = md_filter_step(
+                    md, md_dot, s[2] + i / n * (theta_md - s[2]), tau, order, h
+                )
             md, md_dot = md_filter_step(md, md_dot, theta_md, tau, order, h)
     elif not first:
         md_dot = (theta_md - s[2]) / dt
@@ -415,8 +500,14 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
     out[5] = md_dot
     out[6] = e
     out[7] = integral
-    if not (math.isfinite(u) and math.isfinite(vd_hat) and math.isfinite(md_dot)
-            and math.isfinite(integral) and math.isfinite(md) and math.isfinite(th_dot)):
+    if not (
+        math.isfinite(u)
+        and math.isfinite(vd_hat)
+        and math.isfinite(md_dot)
+        and math.isfinite(integral)
+        and math.isfinite(md)
+        and math.isfinite(th_dot)
+    ):
         return False
     s[9], s[8], s[0], s[1], s[2], s[3] = s[8], s[0], v, integral, theta_md, 1.0
     s[4], s[5], s[6], s[7], s[10], s[11], s[12] = th, th_dot, md, md_dot, dt, bias, theta_m
@@ -426,8 +517,7 @@ def law_step_kernel(g: np.ndarray, s: np.ndarray, theta_d: float, theta_d_dot: f
 
 def voltage_failure(out: np.ndarray) -> str:
     """The message of a non-finite voltage-law step, from its output vector."""
-    return (f'non-finite step (U = {out[1]}, v̂d = {out[3]}, θ̇md = {out[5]}); '
-            'state unchanged')
+    return f'non-finite step (U = {out[1]}, v̂d = {out[3]}, θ̇md = {out[5]}); state unchanged'
 
 
 class KernelLaw:
@@ -466,9 +556,19 @@ class KernelLaw:
         """Return to the state before step 0."""
         self._state[:] = 0.0
 
-    def step(self, *, theta_d: float, theta_d_dot: float, theta: float, theta_dot: float,
-             theta_m: float, theta_m_dot: float, i_a: float, dt: float,
-             v_received: float | None = None) -> LawOutput:
+    def step(
+        self,
+        *,
+        theta_d: float,
+        theta_d_dot: float,
+        theta: float,
+        theta_dot: float,
+        theta_m: float,
+        theta_m_dot: float,
+        i_a: float,
+        dt: float,
+        v_received: float | None = None,
+    ) -> LawOutput:
         """Compute v_k from the measurements at t_k (keyword arguments only).
 
         Parameters
@@ -487,7 +587,7 @@ class KernelLaw:
         v_received : float or None
             What the motor received [V] (the voltage in force at the sample, or the mean
             over the interval), when the loop knows it
-            (:class:`fjr_controller.received.ReceivedVoltage`); used by a law with
+            (:class:`fjr_hardware.received.ReceivedVoltage`); used by a law with
             ``received_voltage`` on only.
 
         Returns
@@ -507,13 +607,31 @@ class KernelLaw:
             self._state[RECEIVED + 1] = 0.0
         else:
             self._state[RECEIVED], self._state[RECEIVED + 1] = v_received, 1.0
-        if not self.kernel(self._gains, self._state, theta_d, theta_d_dot, theta, theta_dot,
-                           theta_m, theta_m_dot, i_a, dt, o):
+        if not self.kernel(
+            self._gains,
+            self._state,
+            theta_d,
+            theta_d_dot,
+            theta,
+            theta_dot,
+            theta_m,
+            theta_m_dot,
+            i_a,
+            dt,
+            o,
+        ):
             raise NonFiniteOutputError(self.failure(o))
         v, u, sat, vd_hat, theta_md, theta_md_dot, e, integral = o.tolist()
-        return LawOutput(v=v, u_unclipped=u, saturated=bool(sat), vd_hat=vd_hat,
-                         theta_md=theta_md, theta_md_dot=theta_md_dot, error=e,
-                         integral=integral)
+        return LawOutput(
+            v=v,
+            u_unclipped=u,
+            saturated=bool(sat),
+            vd_hat=vd_hat,
+            theta_md=theta_md,
+            theta_md_dot=theta_md_dot,
+            error=e,
+            integral=integral,
+        )
 
 
 class VoltageLaw(KernelLaw):

@@ -21,29 +21,37 @@ import sys
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
-import rclpy.clock
 from rcl_interfaces.msg import SetParametersResult
+import rclpy.clock
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.node_params import CONTROLLER_SPECS
-from fjr_controller.params import controller_node_params
 from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_controller.params import controller_node_params
 from fjr_controller.run import ControllerRun
 from fjr_controller.stepping import LockstepStepper, RealtimeStepper
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
-from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS,
-                                  controller_state_topic, DIAGNOSTICS, DIAGNOSTICS_QOS,
-                                  JOINT_STATES, motor_name, OK, reader_qos, REFERENCE,
-                                  REFERENCE_QOS, STREAM_QOS)
-from fjr_msgs_py.guard import (expected_from_params, ForeignPublisher, PublisherGuard,
-                              watch)
+from fjr_msgs_py.contract import (
+    CONTROLLER_STATE_FIELDS,
+    DIAGNOSTICS,
+    DIAGNOSTICS_QOS,
+    JOINT_STATES,
+    OK,
+    REFERENCE,
+    REFERENCE_QOS,
+    STREAM_QOS,
+    command_topic,
+    controller_state_topic,
+    motor_name,
+    reader_qos,
+)
+from fjr_msgs_py.guard import ForeignPublisher, PublisherGuard, expected_from_params, watch
 from fjr_msgs_py.params import node_help
 from fjr_ros.ros import diagnostic_array, qos_profile, report_foreign
-from fjr_ros.ros_params import (declare_specs, ParameterStartupError, startup_mode,
-                                    startup_policy)
+from fjr_ros.ros_params import ParameterStartupError, declare_specs, startup_mode, startup_policy
 from fjr_ros.spin import realtime_priority, run_node
 
 #: Wall period [s] of the controller's /diagnostics report.
@@ -55,8 +63,9 @@ class VoltageController(ControllerRun, Node):
 
     def __init__(self, **kwargs: Any) -> None:
         # declare_specs sees what the params file sets as declared parameters
-        super().__init__('voltage_controller',
-                         automatically_declare_parameters_from_overrides=True, **kwargs)
+        super().__init__(
+            'voltage_controller', automatically_declare_parameters_from_overrides=True, **kwargs
+        )
         try:
             p = controller_node_params(declare_specs(self, CONTROLLER_SPECS))
         except ControllerParameterError as exc:
@@ -70,39 +79,47 @@ class VoltageController(ControllerRun, Node):
             raise ParameterStartupError(f'parameter {exc}') from exc
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint),
-                                             qos_profile(STREAM_QOS))
-        self.pub_state = self.create_publisher(JointState, controller_state_topic(self.joint),
-                                               qos_profile(STREAM_QOS))
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
-                                              qos_profile(DIAGNOSTICS_QOS))
+        self.pub_cmd = self.create_publisher(
+            JointState, command_topic(self.joint), qos_profile(STREAM_QOS)
+        )
+        self.pub_state = self.create_publisher(
+            JointState, controller_state_topic(self.joint), qos_profile(STREAM_QOS)
+        )
+        self.pub_diag = self.create_publisher(
+            DiagnosticArray, DIAGNOSTICS, qos_profile(DIAGNOSTICS_QOS)
+        )
         self._enc = ContractEncoder([self.joint], [f for f, _ in CONTROLLER_STATE_FIELDS])
         self._reader = JointStateReader([self.joint, motor_name(self.joint)], JOINT_STATES)
         # Steady clock: reports also while simulated time stands still.
         self.steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
-        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report,
-                                             clock=self.steady)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=self.steady)
         # Raw CDR in and out (fjr_msgs_py.cdr): the same bytes the offline simulator writes.
-        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference,
-                                 qos_profile(REFERENCE_QOS), raw=True)
+        self.create_subscription(
+            JointTrajectory, REFERENCE, self._on_reference, qos_profile(REFERENCE_QOS), raw=True
+        )
         consumed = self._take_samples(p)
         self.guard = PublisherGuard(self, expected_from_params(p, [self.joint], consumed))
-        self._guard_timer = watch(self, self.guard, p.foreign_publishers_check_period_s,
-                                  self.on_foreign)
+        self._guard_timer = watch(
+            self, self.guard, p.foreign_publishers_check_period_s, self.on_foreign
+        )
         self.get_logger().info(
             f'{self.joint}: {self.mode} {self.controller} law, ε = {self.eps} s, '
             f'{"hosted by the controller manager, " if self.stepper is None else ""}'
-            f'{self.law.params}')
+            f'{self.law.params}'
+        )
         if self.mode == 'realtime' and p.realtime.priority > 0 and self.stepper is not None:
             self.get_logger().info(realtime_priority(priority=p.realtime.priority))
 
     def _take_samples(self, p: ControllerNodeParams) -> dict[str, str]:
         """The stepper and the ``/joint_states`` subscription; the consumed topics' roles."""
-        self.stepper = (LockstepStepper(self, p.min_command_subscribers)
-                        if self.mode == 'lockstep'
-                        else RealtimeStepper(self, p.realtime.max_sample_age_periods))
-        self.create_subscription(JointState, JOINT_STATES, self._on_sample,
-                                 qos_profile(reader_qos(self.mode)), raw=True)
+        self.stepper = (
+            LockstepStepper(self, p.min_command_subscribers)
+            if self.mode == 'lockstep'
+            else RealtimeStepper(self, p.realtime.max_sample_age_periods)
+        )
+        self.create_subscription(
+            JointState, JOINT_STATES, self._on_sample, qos_profile(reader_qos(self.mode)), raw=True
+        )
         return {JOINT_STATES: 'states', REFERENCE: 'reference'}
 
     def _validate_parameters(self, params: list[Any]) -> SetParametersResult:
@@ -120,8 +137,14 @@ class VoltageController(ControllerRun, Node):
         The node then exits with :data:`~fjr_msgs_py.guard.EXIT_FOREIGN_PUBLISHER`; in real
         time the plant's command timeout puts the motor at 0 V.
         """
-        code = report_foreign(self, found, self.foreign_policy, self.joint,
-                              prefix=f'{self.joint}: ', wait=self.stop_code is None)
+        code = report_foreign(
+            self,
+            found,
+            self.foreign_policy,
+            self.joint,
+            prefix=f'{self.joint}: ',
+            wait=self.stop_code is None,
+        )
         if self.stop_code is None:
             self.stop_code = code
 
@@ -136,8 +159,16 @@ class VoltageController(ControllerRun, Node):
 
     def publish_status(self, level: int, message: str, values: dict[str, Any]) -> None:
         """One status on ``/diagnostics``, stamped with the ROS clock."""
-        self.pub_diag.publish(diagnostic_array(self.get_clock().now().to_msg(), self.get_name(),
-                                               level, message, self.joint, values))
+        self.pub_diag.publish(
+            diagnostic_array(
+                self.get_clock().now().to_msg(),
+                self.get_name(),
+                level,
+                message,
+                self.joint,
+                values,
+            )
+        )
 
     def log(self, level: int, message: str) -> None:
         """Info (OK) or error in the log (one call site per severity, as rclpy requires)."""
@@ -166,11 +197,19 @@ class VoltageController(ControllerRun, Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``voltage_controller``; the node name is ``<joint>_controller``."""
-    return run_node('voltage_controller', VoltageController, lambda: node_help(
-        'voltage_controller', __doc__.strip().splitlines()[0]
-        + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller (default node '
-        'name voltage_controller; drivers and the recorder expect <joint>_controller).',
-        CONTROLLER_SPECS), args, exit_code=lambda node: node.stop_code)
+    return run_node(
+        'voltage_controller',
+        VoltageController,
+        lambda: node_help(
+            'voltage_controller',
+            __doc__.strip().splitlines()[0]
+            + ' Run one per joint: -p joint:=joint2 -r __node:=joint2_controller (default node '
+            'name voltage_controller; drivers and the recorder expect <joint>_controller).',
+            CONTROLLER_SPECS,
+        ),
+        args,
+        exit_code=lambda node: node.stop_code,
+    )
 
 
 if __name__ == '__main__':

@@ -9,9 +9,9 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from fjr_controller.node_params import CONTROLLER_SPECS
-from fjr_controller.trajectory_params import TRAJECTORY_SPECS
 from fjr_msgs_py.guard_gen import GuardParams
 from fjr_msgs_py.params import ParamGroup, ParamSpec
+from fjr_msgs_py.trajectory_params import TRAJECTORY_SPECS
 
 
 @dataclass(frozen=True, kw_only=True)

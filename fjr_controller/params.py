@@ -19,7 +19,7 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams
 from fjr_controller.trajectory import TrajectoryParams
-from fjr_msgs_py.params import check_value, ParamError, ParamStruct
+from fjr_msgs_py.params import ParamError, ParamStruct, check_value
 
 _N = ControllerNodeParams.names()
 _T = TrajectoryNodeParams.names()
@@ -31,23 +31,42 @@ def law_fields(p: ControllerNodeParams) -> dict[str, Any]:
     Of :meth:`~ControllerNodeParams.names`: each field's parameter name.
     """
     hw = p.hw
-    return {'kp': p.kp, 'kd': p.kd, 'ki': p.ki, 'beta': p.beta, 'kb_hat': p.kb_hat_v_s_per_rad,
-            'u_max': p.u_max_v, 'r_hat': p.r_hat_ohm,
-            'observer_bandwidth': hw.observer_bandwidth_rad_per_s,
-            'spring_rate': hw.observer_spring_rate_per_s2, 'gear_ratio': hw.observer_gear_ratio,
-            'md_filter_tau': hw.md_filter_s, 'md_filter_order': hw.md_filter_order,
-            'latency': hw.latency_s, 'gap_aware': hw.gap_aware,
-            'tde_filter_tau': hw.tde_filter_s, 'received_voltage': hw.received_voltage,
-            'period': p.control_period_s}
+    return {
+        'kp': p.kp,
+        'kd': p.kd,
+        'ki': p.ki,
+        'beta': p.beta,
+        'kb_hat': p.kb_hat_v_s_per_rad,
+        'u_max': p.u_max_v,
+        'r_hat': p.r_hat_ohm,
+        'observer_bandwidth': hw.observer_bandwidth_rad_per_s,
+        'spring_rate': hw.observer_spring_rate_per_s2,
+        'gear_ratio': hw.observer_gear_ratio,
+        'md_filter_tau': hw.md_filter_s,
+        'md_filter_order': hw.md_filter_order,
+        'latency': hw.latency_s,
+        'gap_aware': hw.gap_aware,
+        'tde_filter_tau': hw.tde_filter_s,
+        'received_voltage': hw.received_voltage,
+        'period': p.control_period_s,
+    }
 
 
 def cascade_fields(p: ControllerNodeParams) -> dict[str, Any]:
     """``{CascadeParams field: value}`` (k̂b and u_max are shared with the voltage law)."""
     c = p.cascade
-    return {'kp': c.kp_a_per_rad, 'kd': c.kd_a_s_per_rad, 'ki': c.ki_a_per_rad_s,
-            'kf': c.kf_a_s_per_rad, 'r_hat': c.gear_ratio, 'kpi': c.kpi_v_per_a,
-            'kii': c.kii_v_per_a_s, 'kb_hat': p.kb_hat_v_s_per_rad, 'i_max': c.i_max_a,
-            'u_max': p.u_max_v}
+    return {
+        'kp': c.kp_a_per_rad,
+        'kd': c.kd_a_s_per_rad,
+        'ki': c.ki_a_per_rad_s,
+        'kf': c.kf_a_s_per_rad,
+        'r_hat': c.gear_ratio,
+        'kpi': c.kpi_v_per_a,
+        'kii': c.kii_v_per_a_s,
+        'kb_hat': p.kb_hat_v_s_per_rad,
+        'i_max': c.i_max_a,
+        'u_max': p.u_max_v,
+    }
 
 
 #: Voltage-law parameter name -> VoltageLawParams field.
@@ -56,15 +75,17 @@ LAW_PARAMETER_FIELDS: dict[str, str] = {str(n): f for f, n in law_fields(_N).ite
 CASCADE_PARAMETER_FIELDS: dict[str, str] = {str(n): f for f, n in cascade_fields(_N).items()}
 
 
-def _values(cls: type[ParamStruct], fields: Mapping[str, str],
-            p: Mapping[str, Any]) -> dict[str, Any]:
+def _values(
+    cls: type[ParamStruct], fields: Mapping[str, str], p: Mapping[str, Any]
+) -> dict[str, Any]:
     """``{field: checked value}`` of the parameters ``fields`` names, from flat ROS values.
 
     The other parameters need not be there; the ranges are left to the laws' own checks.
     """
     try:
-        return {f: check_value(cls.spec(name), p.get(name), ranges=False)
-                for name, f in fields.items()}
+        return {
+            f: check_value(cls.spec(name), p.get(name), ranges=False) for name, f in fields.items()
+        }
     except ParamError as exc:
         raise ControllerParameterError(str(exc)) from exc
 
@@ -81,8 +102,9 @@ def _build(cls: Any, fields: dict[str, str], values: Mapping[str, Any]) -> Any:
         raise ControllerParameterError(f'{ros_name}:{reason}') from exc
 
 
-def controller_node_params(p: Mapping[str, Any] | ControllerNodeParams, *,
-                           ranges: bool = True) -> ControllerNodeParams:
+def controller_node_params(
+    p: Mapping[str, Any] | ControllerNodeParams, *, ranges: bool = True
+) -> ControllerNodeParams:
     """The controller node's typed parameters.
 
     ``p``: the struct itself, or flat ROS values (names the node does not declare are left
@@ -108,8 +130,11 @@ def law_params_from_ros(p: Mapping[str, Any] | ControllerNodeParams) -> VoltageL
     ControllerParameterError
         Whose message starts with the ROS parameter name (e.g. ``u_max_v: must be > 0``).
     """
-    values = (law_fields(p) if isinstance(p, ControllerNodeParams)
-              else _values(ControllerNodeParams, LAW_PARAMETER_FIELDS, p))
+    values = (
+        law_fields(p)
+        if isinstance(p, ControllerNodeParams)
+        else _values(ControllerNodeParams, LAW_PARAMETER_FIELDS, p)
+    )
     built: VoltageLawParams = _build(VoltageLawParams, LAW_PARAMETER_FIELDS, values)
     return built
 
@@ -126,7 +151,8 @@ def trajectory_params_from_ros(p: Mapping[str, Any] | TrajectoryNodeParams) -> T
     if len(p.amplitude_rad) != len(p.joint_names):
         raise ControllerParameterError(
             f'{_T.amplitude_rad}: {len(p.amplitude_rad)} values for {len(p.joint_names)} '
-            f'joints {list(p.joint_names)}')
+            f'joints {list(p.joint_names)}'
+        )
     return TrajectoryParams(shape=p.shape, amplitude=p.amplitude_rad, omega=p.omega_rad_per_s)
 
 
@@ -138,7 +164,8 @@ def controller_from_ros(p: Mapping[str, Any] | ControllerNodeParams) -> str:
         name = spec.default
     if name not in CONTROLLERS:
         raise ControllerParameterError(
-            f"{spec.name}: must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+            f'{spec.name}: must be one of {", ".join(CONTROLLERS)}, got {name!r}'
+        )
     return str(name)
 
 
@@ -150,8 +177,11 @@ def cascade_params_from_ros(p: Mapping[str, Any] | ControllerNodeParams) -> Casc
     ControllerParameterError
         Whose message starts with the ROS parameter name.
     """
-    values = (cascade_fields(p) if isinstance(p, ControllerNodeParams)
-              else _values(ControllerNodeParams, CASCADE_PARAMETER_FIELDS, p))
+    values = (
+        cascade_fields(p)
+        if isinstance(p, ControllerNodeParams)
+        else _values(ControllerNodeParams, CASCADE_PARAMETER_FIELDS, p)
+    )
     built: CascadeParams = _build(CascadeParams, CASCADE_PARAMETER_FIELDS, values)
     return built
 

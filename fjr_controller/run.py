@@ -16,17 +16,22 @@ from typing import Any, Callable, Mapping, Protocol
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 from fjr_controller.law import LawOutput
 from fjr_controller.node_params_gen import ControllerNodeParams
-from fjr_controller.params import (CASCADE_PARAMETER_FIELDS, cascade_params_from_ros,
-                                   controller_from_ros, LAW_PARAMETER_FIELDS,
-                                   law_params_from_ros, make_law)
-from fjr_controller.received import ReceivedVoltage, step_law
+from fjr_controller.params import (
+    CASCADE_PARAMETER_FIELDS,
+    LAW_PARAMETER_FIELDS,
+    cascade_params_from_ros,
+    controller_from_ros,
+    law_params_from_ros,
+    make_law,
+)
 from fjr_hardware.interface import JointInputs
+from fjr_hardware.received import ReceivedVoltage, step_law
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
 from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, REFERENCE, WARN
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.reference import decode_window, ReferenceTrack
 from fjr_msgs_py.params import ParamError
+from fjr_msgs_py.reference import ReferenceTrack, decode_window
 
 #: Inputs beyond this magnitude are rejected as absurd (SI units).
 MAX_ABS_INPUT = 1e9
@@ -121,8 +126,16 @@ class ControllerRun:
         self.law = make_law(p)
         # Load (or compile) the law's kernel now, not while the first samples arrive
         # (real time: a first call inside a callback would miss the run's start).
-        make_law(p).step(theta_d=0.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
-                         theta_m_dot=0.0, i_a=0.0, dt=self.eps)
+        make_law(p).step(
+            theta_d=0.0,
+            theta_d_dot=0.0,
+            theta=0.0,
+            theta_dot=0.0,
+            theta_m=0.0,
+            theta_m_dot=0.0,
+            i_a=0.0,
+            dt=self.eps,
+        )
         self.state_every = p.controller_state_every_n
         self.last_output = None
         self.track = ReferenceTrack([self.joint])
@@ -203,14 +216,22 @@ class ControllerRun:
             return
         try:
             stamp, pos, vel, eff = self._reader.read(data)
-            inputs = JointInputs(stamp, float(pos[0]), float(vel[0]), float(pos[1]),
-                                 float(vel[1]), float(eff[1]))
-            values = (inputs.theta, inputs.theta_dot, inputs.theta_m, inputs.theta_m_dot,
-                      inputs.current)
+            inputs = JointInputs(
+                stamp, float(pos[0]), float(vel[0]), float(pos[1]), float(vel[1]), float(eff[1])
+            )
+            values = (
+                inputs.theta,
+                inputs.theta_dot,
+                inputs.theta_m,
+                inputs.theta_m_dot,
+                inputs.current,
+            )
             if not all(abs(x) <= MAX_ABS_INPUT for x in values):  # False for NaN too
-                raise ContractError(f'{JOINT_STATES}: position, velocity and effort of '
-                                    f'{self.joint} and its motor required, each within '
-                                    f'{MAX_ABS_INPUT:g}')
+                raise ContractError(
+                    f'{JOINT_STATES}: position, velocity and effort of '
+                    f'{self.joint} and its motor required, each within '
+                    f'{MAX_ABS_INPUT:g}'
+                )
         except ContractError as exc:
             # Before any answer a malformed sample is the driver's layout: the run cannot start.
             (self.contract_error if self.steps == 0 else self.reject)(str(exc))
@@ -292,10 +313,14 @@ class ControllerRun:
             self._report()
 
     def _report(self) -> None:
-        values = {'steps': self.steps, 'rejected_messages': self.rejected,
-                  'saturated_steps': self.saturated_steps,
-                  'gains_changed_at_stamp_ns': self.gains_changed_at,
-                  **(self.stepper.stats() if self.stepper is not None else {})}
+        values = {
+            'steps': self.steps,
+            'rejected_messages': self.rejected,
+            'saturated_steps': self.saturated_steps,
+            'gains_changed_at_stamp_ns': self.gains_changed_at,
+            **(self.stepper.stats() if self.stepper is not None else {}),
+        }
         level = WARN if self.rejected else OK
-        self.publish_status(ERROR if self.contract_problem else level,
-                            self.contract_problem or 'running', values)
+        self.publish_status(
+            ERROR if self.contract_problem else level, self.contract_problem or 'running', values
+        )

@@ -18,7 +18,7 @@ import numpy as np
 
 from fjr_controller.run import ControllerRun
 from fjr_hardware.interface import JointInputs
-from fjr_msgs_py.convert import lockstep_stamp_problem, MAX_FUTURE_NS, NS_PER_S
+from fjr_msgs_py.convert import MAX_FUTURE_NS, NS_PER_S, lockstep_stamp_problem
 
 #: Wall period [s] of the check that holds a first output until subscribers match.
 HOLD_POLL_S = 0.002
@@ -26,16 +26,20 @@ HOLD_POLL_S = 0.002
 
 def first_stamp_error(problem: str) -> str:
     """The error for a lockstep run whose first sample has an unacceptable stamp."""
-    return (f'lockstep: first sample rejected: {problem}; lockstep samples are stamped with '
-            'simulated time, sample k at k * period_ns from 0 (is the driver running in real '
-            'time, or stamping with the system clock?)')
+    return (
+        f'lockstep: first sample rejected: {problem}; lockstep samples are stamped with '
+        'simulated time, sample k at k * period_ns from 0 (is the driver running in real '
+        'time, or stamping with the system clock?)'
+    )
 
 
 def stale_stamp_error(stamp: int, now: int) -> str:
     """The error for real-time samples far older than any transport delay."""
-    return (f'real time: sample stamped {stamp} ns is {(now - stamp) / NS_PER_S:.6g} s old on '
-            'arrival: stamp samples with the system clock (ROS time, use_sim_time false) on a '
-            'host sharing this clock; a steady-clock or simulated-time stamp looks this old')
+    return (
+        f'real time: sample stamped {stamp} ns is {(now - stamp) / NS_PER_S:.6g} s old on '
+        'arrival: stamp samples with the system clock (ROS time, use_sim_time false) on a '
+        'host sharing this clock; a steady-clock or simulated-time stamp looks this old'
+    )
 
 
 class LockstepStepper:
@@ -186,11 +190,16 @@ class RealtimeStepper:
             'skipped_samples': self.skipped_late + self.skipped_no_reference + self.unseen,
             'skipped_late': self.skipped_late,
             'skipped_no_reference': self.skipped_no_reference,
-            'unseen_samples': self.unseen}
+            'unseen_samples': self.unseen,
+        }
         if self.latencies:
             a = np.asarray(self.latencies) * 1e3
-            out.update({'latency_p50_ms': float(np.percentile(a, 50)),
-                        'latency_p99_ms': float(np.percentile(a, 99)),
-                        'latency_max_ms': float(a.max())})
+            out.update(
+                {
+                    'latency_p50_ms': float(np.percentile(a, 50)),
+                    'latency_p99_ms': float(np.percentile(a, 99)),
+                    'latency_max_ms': float(a.max()),
+                }
+            )
             self.latencies.clear()
         return out

@@ -8,8 +8,8 @@ import math
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_msgs_py.contract import CLOCK, JOINT_STATES
 from fjr_controller.node_params_gen import TrajectoryNodeParams
+from fjr_msgs_py.contract import CLOCK, JOINT_STATES
 
 #: Trajectory shapes understood by :func:`evaluate`.
 SHAPES: tuple[str, ...] = ('cosine', 'setpoint', 'sine')
@@ -38,20 +38,27 @@ class TrajectoryParams:
         n = TrajectoryNodeParams.names()
         if self.shape not in SHAPES:
             raise ControllerParameterError(
-                f'{n.shape}: must be one of {", ".join(SHAPES)}, got {self.shape!r}')
+                f'{n.shape}: must be one of {", ".join(SHAPES)}, got {self.shape!r}'
+            )
         try:
             amp = tuple(float(a) for a in self.amplitude)
         except (TypeError, ValueError) as exc:
             raise ControllerParameterError(
-                f'{n.amplitude_rad}: need one number per joint, got {self.amplitude!r}') from exc
+                f'{n.amplitude_rad}: need one number per joint, got {self.amplitude!r}'
+            ) from exc
         if not amp or not all(math.isfinite(a) for a in amp):
             raise ControllerParameterError(
-                f'{n.amplitude_rad}: need one finite value per joint, got {self.amplitude!r}')
+                f'{n.amplitude_rad}: need one finite value per joint, got {self.amplitude!r}'
+            )
         object.__setattr__(self, 'amplitude', amp)
-        if isinstance(self.omega, bool) or not isinstance(self.omega, (int, float)) or not (
-                math.isfinite(self.omega) and self.omega > 0.0):
+        if (
+            isinstance(self.omega, bool)
+            or not isinstance(self.omega, (int, float))
+            or not (math.isfinite(self.omega) and self.omega > 0.0)
+        ):
             raise ControllerParameterError(
-                f'{n.omega_rad_per_s}: must be finite and > 0, got {self.omega}')
+                f'{n.omega_rad_per_s}: must be finite and > 0, got {self.omega}'
+            )
 
     @property
     def n(self) -> int:
@@ -84,8 +91,9 @@ def evaluate(params: TrajectoryParams, t: float) -> tuple[np.ndarray, np.ndarray
     return amp.copy(), np.zeros_like(amp)
 
 
-def window_points(params: TrajectoryParams, k0: int, count: int,
-                  eps: float) -> tuple[np.ndarray, np.ndarray]:
+def window_points(
+    params: TrajectoryParams, k0: int, count: int, eps: float
+) -> tuple[np.ndarray, np.ndarray]:
     """θd and θ̇d at the grid points k0 … k0 + count − 1 (t_k = k ε, as the simulator has it).
 
     Parameters
@@ -127,6 +135,8 @@ def window_steps(window_s: float, eps: float) -> int:
 
 def clock_stall_message(window: int) -> str:
     """Why a lockstep run with windows of ``window`` periods stalls without ``/clock``."""
-    return (f'lockstep: {JOINT_STATES} has a publisher but {CLOCK} has none: the reference '
-            f'advances only on {CLOCK}, so the run stalls at step {2 * window + 1}; the '
-            "driver must publish rosgraph_msgs/Clock with every sample's stamp")
+    return (
+        f'lockstep: {JOINT_STATES} has a publisher but {CLOCK} has none: the reference '
+        f'advances only on {CLOCK}, so the run stalls at step {2 * window + 1}; the '
+        "driver must publish rosgraph_msgs/Clock with every sample's stamp"
+    )

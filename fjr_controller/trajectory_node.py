@@ -26,23 +26,29 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.trajectory_params import TRAJECTORY_HELP, TRAJECTORY_SPECS
 from fjr_controller.node_params_gen import TrajectoryNodeParams
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import clock_stall_message, window_points, window_steps
 from fjr_msgs_py.cdr import JointStateReader
-from fjr_msgs_py.contract import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, FIRST_SAMPLE_QOS,
-                                  JOINT_STATES, REALTIME_READER_QOS, REFERENCE,
-                                  REFERENCE_QOS, state_names)
+from fjr_msgs_py.contract import (
+    CLOCK,
+    DIAGNOSTICS,
+    DIAGNOSTICS_QOS,
+    FIRST_SAMPLE_QOS,
+    JOINT_STATES,
+    REALTIME_READER_QOS,
+    REFERENCE,
+    REFERENCE_QOS,
+    state_names,
+)
 from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.guard import (expected_from_params, ForeignPublisher, PublisherGuard,
-                              watch)
-from fjr_msgs_py.params import node_help, ParamError
-from fjr_msgs_py.reference import encode_window, grid_window, T0_NOT_STARTED_NS
+from fjr_msgs_py.guard import ForeignPublisher, PublisherGuard, expected_from_params, watch
+from fjr_msgs_py.params import ParamError, node_help
+from fjr_msgs_py.reference import T0_NOT_STARTED_NS, encode_window, grid_window
+from fjr_msgs_py.trajectory_params import TRAJECTORY_HELP, TRAJECTORY_SPECS
 from fjr_ros.ros import diagnostic_array, qos_profile, report_foreign, stamp_ns_of_cdr
-from fjr_ros.ros_params import (declare_specs, ParameterStartupError, startup_mode,
-                                    startup_policy)
+from fjr_ros.ros_params import ParameterStartupError, declare_specs, startup_mode, startup_policy
 from fjr_ros.spin import run_node
 
 #: Wall period [s] of the /diagnostics report (windows sent, rejected messages).
@@ -60,8 +66,9 @@ class TrajectoryNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         # declare_specs sees what the params file sets as declared parameters
-        super().__init__('trajectory',
-                         automatically_declare_parameters_from_overrides=True, **kwargs)
+        super().__init__(
+            'trajectory', automatically_declare_parameters_from_overrides=True, **kwargs
+        )
         try:
             p = TrajectoryNodeParams.from_values(declare_specs(self, TRAJECTORY_SPECS))
         except ParamError as exc:
@@ -78,12 +85,14 @@ class TrajectoryNode(Node):
         self.stop_code: int | None = None
         self.eps = p.control_period_s
         self.period_ns = period_ns(self.eps)
-        self.W = window_steps(p.realtime.window_s if self.mode == 'realtime' else p.window_s,
-                              self.eps)
+        self.W = window_steps(
+            p.realtime.window_s if self.mode == 'realtime' else p.window_s, self.eps
+        )
         self.pub = self.create_publisher(JointTrajectory, REFERENCE, qos_profile(REFERENCE_QOS))
         self._reader = JointStateReader(state_names(self.names), JOINT_STATES)
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
-                                              qos_profile(DIAGNOSTICS_QOS))
+        self.pub_diag = self.create_publisher(
+            DiagnosticArray, DIAGNOSTICS, qos_profile(DIAGNOSTICS_QOS)
+        )
         self.t0: int | None = None
         self.next_window = 0
         self.rejected = 0
@@ -94,26 +103,34 @@ class TrajectoryNode(Node):
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=steady)
         if self.mode == 'lockstep':
             self._begin(0)
-            self._sub = self.create_subscription(Clock, CLOCK, self._on_clock,
-                                                 qos_profile(REALTIME_READER_QOS), raw=True)
+            self._sub = self.create_subscription(
+                Clock, CLOCK, self._on_clock, qos_profile(REALTIME_READER_QOS), raw=True
+            )
         else:
             # Before the first sample: windows 0 and 1 held at the first point (t_0 not
             # started), published before the subscription a driver waits for, so that the
             # controllers answer the first sample too.
             self._begin(T0_NOT_STARTED_NS)
-            self._sub = self.create_subscription(JointState, JOINT_STATES, self._on_first,
-                                                 qos_profile(FIRST_SAMPLE_QOS), raw=True)
-        self.guard = PublisherGuard(self, expected_from_params(
-            p, self.names, {CLOCK if self.mode == 'lockstep' else JOINT_STATES: 'states'}))
-        self._guard_timer = watch(self, self.guard, p.foreign_publishers_check_period_s,
-                                  self.on_foreign)
-        self.get_logger().info(f'{self.traj.shape} reference for {self.names}, {self.mode}, '
-                               f'windows of {self.W} periods')
+            self._sub = self.create_subscription(
+                JointState, JOINT_STATES, self._on_first, qos_profile(FIRST_SAMPLE_QOS), raw=True
+            )
+        self.guard = PublisherGuard(
+            self,
+            expected_from_params(
+                p, self.names, {CLOCK if self.mode == 'lockstep' else JOINT_STATES: 'states'}
+            ),
+        )
+        self._guard_timer = watch(
+            self, self.guard, p.foreign_publishers_check_period_s, self.on_foreign
+        )
+        self.get_logger().info(
+            f'{self.traj.shape} reference for {self.names}, {self.mode}, '
+            f'windows of {self.W} periods'
+        )
 
     def on_foreign(self, found: list[ForeignPublisher]) -> None:
         """A foreign publisher of the clock or the samples: report; with ``stop``, exit."""
-        code = report_foreign(self, found, self.foreign_policy, 'fjr',
-                              wait=self.stop_code is None)
+        code = report_foreign(self, found, self.foreign_policy, 'fjr', wait=self.stop_code is None)
         if self.stop_code is None:
             self.stop_code = code
 
@@ -127,8 +144,9 @@ class TrajectoryNode(Node):
         j = self.next_window
         pos, vel = window_points(self.traj, j * self.W, self.W + 1, self.eps)
         assert self.t0 is not None
-        self.pub.publish(encode_window(grid_window(self.t0, self.names, j * self.W,
-                                                   self.period_ns, pos, vel)))
+        self.pub.publish(
+            encode_window(grid_window(self.t0, self.names, j * self.W, self.period_ns, pos, vel))
+        )
         self.next_window += 1
 
     def _progress(self, k: int) -> None:
@@ -160,8 +178,9 @@ class TrajectoryNode(Node):
             return
         now = self.get_clock().now().nanoseconds
         if stamp <= 0 or stamp > now + MAX_FUTURE_NS:
-            self._bad(f'{JOINT_STATES} sample: stamp {stamp} ns not in (0, now + '
-                      f'{MAX_FUTURE_NS} ns]')
+            self._bad(
+                f'{JOINT_STATES} sample: stamp {stamp} ns not in (0, now + {MAX_FUTURE_NS} ns]'
+            )
             return
         if self.t0 != T0_NOT_STARTED_NS:
             return
@@ -178,11 +197,20 @@ class TrajectoryNode(Node):
     def _report(self) -> None:
         level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
         message = self._clock_problem() or 'running'
-        self.pub_diag.publish(diagnostic_array(
-            self.get_clock().now().to_msg(), self.get_name(),
-            DiagnosticStatus.ERROR if message != 'running' else level, message, 'fjr',
-            {'windows_sent': self.next_window, 'rejected_messages': self.rejected,
-             't0_ns': -1 if self.t0 in (None, T0_NOT_STARTED_NS) else self.t0}))
+        self.pub_diag.publish(
+            diagnostic_array(
+                self.get_clock().now().to_msg(),
+                self.get_name(),
+                DiagnosticStatus.ERROR if message != 'running' else level,
+                message,
+                'fjr',
+                {
+                    'windows_sent': self.next_window,
+                    'rejected_messages': self.rejected,
+                    't0_ns': -1 if self.t0 in (None, T0_NOT_STARTED_NS) else self.t0,
+                },
+            )
+        )
 
     def _clock_problem(self) -> str:
         """Lockstep: why the run will stall for want of ``/clock`` ('' if it will not).
@@ -205,9 +233,15 @@ class TrajectoryNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``trajectory``."""
-    return run_node('trajectory', TrajectoryNode, lambda: node_help(
-        'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS, TRAJECTORY_HELP), args,
-        exit_code=lambda node: node.stop_code)
+    return run_node(
+        'trajectory',
+        TrajectoryNode,
+        lambda: node_help(
+            'trajectory', __doc__.strip().splitlines()[0], TRAJECTORY_SPECS, TRAJECTORY_HELP
+        ),
+        args,
+        exit_code=lambda node: node.stop_code,
+    )
 
 
 if __name__ == '__main__':

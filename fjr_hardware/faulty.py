@@ -24,14 +24,19 @@ separate safe path the manager's watchdog uses).
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 import threading
 from typing import Any
 
 import numpy as np
 
-from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
-                                    JointSample, param_value)
+from fjr_hardware.interface import (
+    HardwareError,
+    HardwareInfo,
+    HardwareInterface,
+    JointSample,
+    param_value,
+)
 from fjr_hardware.plugin_params import FAULTY_SPECS
 from fjr_hardware.plugin_params_gen import FaultyParams
 from fjr_msgs_py.params import ParamError
@@ -39,6 +44,7 @@ from fjr_msgs_py.params import ParamError
 #: The injecting parameters (the rest go to the wrapped plugin).
 FAULTY_PARAMETERS: tuple[str, ...] = tuple(s.name for s in FAULTY_SPECS)
 _N = FaultyParams.names()
+
 
 class Faulty(HardwareInterface):
     """A hardware plugin with injected faults (module docstring)."""
@@ -52,32 +58,45 @@ class Faulty(HardwareInterface):
         own = {k for k in info.parameters if k.startswith(groups)}
         unknown = sorted(own - set(FAULTY_PARAMETERS))
         if unknown:
-            raise ValueError(f'fjr/Faulty: unknown parameter(s) {", ".join(unknown)} '
-                             f'(known: {", ".join(FAULTY_PARAMETERS)})')
+            raise ValueError(
+                f'fjr/Faulty: unknown parameter(s) {", ".join(unknown)} '
+                f'(known: {", ".join(FAULTY_PARAMETERS)})'
+            )
         try:
             p = FaultyParams.from_values({k: param_value(info.parameters[k]) for k in own})
         except ParamError as exc:
             raise ValueError(f'fjr/Faulty: {exc}') from exc
         #: The fault counters by name (``read_error_at`` ...): the int fields of fault.*.
-        self.at = {f.name: getattr(p.fault, f.name) for f in fields(p.fault)
-                   if f.name.endswith('_at')}
+        self.at = {
+            f.name: getattr(p.fault, f.name) for f in fields(p.fault) if f.name.endswith('_at')
+        }
         self.block_s = p.fault.block_s
         self.glitch = p.fault.glitch_rad
         joint = p.fault.joint
         if joint and joint not in info.joint_names:
-            raise ValueError(f'fjr/Faulty: {_N.fault.joint} {joint!r} is not one of '
-                             f'{list(info.joint_names)}')
-        self.mask = (np.array([j == joint for j in info.joint_names]) if joint
-                     else np.ones(info.n, dtype=bool))
+            raise ValueError(
+                f'fjr/Faulty: {_N.fault.joint} {joint!r} is not one of {list(info.joint_names)}'
+            )
+        self.mask = (
+            np.array([j == joint for j in info.joint_names])
+            if joint
+            else np.ones(info.n, dtype=bool)
+        )
         plugin = p.faulty.plugin
         if plugin in ('fjr/Faulty', __name__ + ':Faulty'):
             raise ValueError(f'fjr/Faulty: {_N.faulty.plugin} cannot be fjr/Faulty')
         self.inner = resolve(plugin)()
-        self.inner.on_init(HardwareInfo(
-            info.name, plugin, info.joint_names,
-            {k: v for k, v in info.parameters.items() if k not in own},
-            control_period_s=info.control_period_s, mode=info.mode,
-            robot_description=info.robot_description))
+        self.inner.on_init(
+            HardwareInfo(
+                info.name,
+                plugin,
+                info.joint_names,
+                {k: v for k, v in info.parameters.items() if k not in own},
+                control_period_s=info.control_period_s,
+                mode=info.mode,
+                robot_description=info.robot_description,
+            )
+        )
         self.publishes_states = self.inner.publishes_states
         self.reads = self.n_writes = 0
         self.blocked = threading.Event()  # set while an injected block lasts
@@ -132,15 +151,26 @@ class Faulty(HardwareInterface):
         if k == self.at['read_block_at']:
             self._block(f'read {k}')
         s = self.inner.read(time_ns, period_ns)
-        fields = [np.array(a, dtype=float) for a in (s.theta, s.theta_dot, s.theta_m,
-                                                     s.theta_m_dot, s.current, s.joint_torque)]
+        fields = [
+            np.array(a, dtype=float)
+            for a in (s.theta, s.theta_dot, s.theta_m, s.theta_m_dot, s.current, s.joint_torque)
+        ]
         stamp = s.stamp_ns
         if k == self.at['frozen_at']:
             self._frozen = s
         if self._frozen is not None:
             old = self._frozen
-            for a, b in zip(fields, (old.theta, old.theta_dot, old.theta_m, old.theta_m_dot,
-                                     old.current, old.joint_torque)):
+            for a, b in zip(
+                fields,
+                (
+                    old.theta,
+                    old.theta_dot,
+                    old.theta_m,
+                    old.theta_m_dot,
+                    old.current,
+                    old.joint_torque,
+                ),
+            ):
                 a[self.mask] = np.asarray(b)[self.mask]
         if k == self.at['nan_at']:
             fields[0][self.mask] = np.nan
@@ -151,7 +181,17 @@ class Faulty(HardwareInterface):
         if k == self.at['past_at'] and self._last_stamp is not None:
             stamp = self._last_stamp
         self._last_stamp = s.stamp_ns
-        return JointSample(stamp, *fields)
+        th, thd, thm, thmd, ia, tau = fields
+        return replace(
+            s,
+            stamp_ns=stamp,
+            theta=th,
+            theta_dot=thd,
+            theta_m=thm,
+            theta_m_dot=thmd,
+            current=ia,
+            joint_torque=tau,
+        )
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
         """The wrapped plugin's write, with the faults of this call."""

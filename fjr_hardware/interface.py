@@ -101,7 +101,7 @@ class AppliedVoltage:
 
     Optional (:attr:`JointSample.applied`): a hardware that knows when each command took
     effect fills it; a law with ``hw.received_voltage`` then uses the voltage each
-    motor received (:class:`fjr_controller.received.ReceivedVoltage`)
+    motor received (:class:`fjr_hardware.received.ReceivedVoltage`)
     instead of assuming its last command acted over the whole interval. Arrays of shape (n,).
 
     Attributes
@@ -150,9 +150,19 @@ class JointSample:
 
     def is_finite(self) -> bool:
         """True when every measurement is finite."""
-        return bool(all(np.all(np.isfinite(a)) for a in (
-            self.theta, self.theta_dot, self.theta_m, self.theta_m_dot, self.current,
-            self.joint_torque)))
+        return bool(
+            all(
+                np.all(np.isfinite(a))
+                for a in (
+                    self.theta,
+                    self.theta_dot,
+                    self.theta_m,
+                    self.theta_m_dot,
+                    self.current,
+                    self.joint_torque,
+                )
+            )
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -182,11 +192,17 @@ class JointInputs:
     def of(cls, sample: JointSample, i: int) -> JointInputs:
         """Joint ``i`` of ``sample`` (Python floats, as the controller nodes read messages)."""
         a = sample.applied
-        return cls(sample.stamp_ns, float(sample.theta[i]), float(sample.theta_dot[i]),
-                   float(sample.theta_m[i]), float(sample.theta_m_dot[i]),
-                   float(sample.current[i]),
-                   None if a is None else (float(a.volt_seconds[i]), float(a.volts[i]),
-                                           int(a.since_ns[i])))
+        return cls(
+            sample.stamp_ns,
+            float(sample.theta[i]),
+            float(sample.theta_dot[i]),
+            float(sample.theta_m[i]),
+            float(sample.theta_m_dot[i]),
+            float(sample.current[i]),
+            None
+            if a is None
+            else (float(a.volt_seconds[i]), float(a.volts[i]), int(a.since_ns[i])),
+        )
 
 
 def param_value(value: Any) -> Any:

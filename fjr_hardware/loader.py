@@ -74,10 +74,13 @@ def describe(robot_description: str) -> HardwareDescription:
         return HardwareDescription()
     hw = rc.find('hardware')
     plugin = (hw.findtext('plugin') or '').strip() if hw is not None else ''
-    params = {p.get('name', ''): (p.text or '').strip()
-              for p in (hw.findall('param') if hw is not None else [])}
-    return HardwareDescription(rc.get('name', ''), plugin, params,
-                               tuple(j.get('name', '') for j in rc.findall('joint')))
+    params = {
+        p.get('name', ''): (p.text or '').strip()
+        for p in (hw.findall('param') if hw is not None else [])
+    }
+    return HardwareDescription(
+        rc.get('name', ''), plugin, params, tuple(j.get('name', '') for j in rc.findall('joint'))
+    )
 
 
 def resolve(plugin: str) -> type[HardwareInterface]:
@@ -93,21 +96,25 @@ def resolve(plugin: str) -> type[HardwareInterface]:
     if ':' not in target:
         raise HardwareConfigError(
             f'unknown hardware plugin {plugin!r}: expected one of {", ".join(sorted(REGISTRY))} '
-            'or package.module:Class')
+            'or package.module:Class'
+        )
     module_name, _, cls_name = target.partition(':')
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
-        raise HardwareConfigError(f'hardware plugin {plugin!r}: cannot import module '
-                                  f'{module_name!r}: {exc}') from exc
+        raise HardwareConfigError(
+            f'hardware plugin {plugin!r}: cannot import module {module_name!r}: {exc}'
+        ) from exc
     cls = getattr(module, cls_name, None)
     if cls is None:
-        raise HardwareConfigError(f'hardware plugin {plugin!r}: module {module_name!r} has no '
-                                  f'{cls_name!r}')
+        raise HardwareConfigError(
+            f'hardware plugin {plugin!r}: module {module_name!r} has no {cls_name!r}'
+        )
     if not (isinstance(cls, type) and issubclass(cls, HardwareInterface)):
         raise HardwareConfigError(
             f'hardware plugin {plugin!r}: {cls_name} is not a subclass of '
-            'fjr_hardware.interface.HardwareInterface (it must implement read and write)')
+            'fjr_hardware.interface.HardwareInterface (it must implement read and write)'
+        )
     return cls
 
 
@@ -116,9 +123,16 @@ def choose(plugin: str, description: HardwareDescription) -> str:
     return plugin or description.plugin or DEFAULT_PLUGIN
 
 
-def load_hardware(plugin: str, *, joint_names: tuple[str, ...] = (),
-                  parameters: Mapping[str, Any] | None = None, control_period_s: float,
-                  mode: Mode, robot_description: str = '', name: str = '') -> HardwareInterface:
+def load_hardware(
+    plugin: str,
+    *,
+    joint_names: tuple[str, ...] = (),
+    parameters: Mapping[str, Any] | None = None,
+    control_period_s: float,
+    mode: Mode,
+    robot_description: str = '',
+    name: str = '',
+) -> HardwareInterface:
     """Resolve, build and ``on_init`` the hardware, then ``on_configure`` it.
 
     ``plugin`` '' takes the robot description's; ``joint_names`` () its ``<ros2_control>``
@@ -135,17 +149,27 @@ def load_hardware(plugin: str, *, joint_names: tuple[str, ...] = (),
     cls = resolve(chosen)
     joints = tuple(joint_names) or desc.joint_names
     if not joints:
-        raise HardwareConfigError(f'hardware {chosen!r}: no joints (set the manager\'s '
-                                  'joint_names or give a robot description with a '
-                                  '<ros2_control> block)')
+        raise HardwareConfigError(
+            f"hardware {chosen!r}: no joints (set the manager's "
+            'joint_names or give a robot description with a '
+            '<ros2_control> block)'
+        )
     if desc.joint_names and joint_names and tuple(joint_names) != desc.joint_names:
-        raise HardwareConfigError(f'hardware {chosen!r}: joint_names {list(joint_names)} differ '
-                                  f"from the robot description's {list(desc.joint_names)}")
+        raise HardwareConfigError(
+            f'hardware {chosen!r}: joint_names {list(joint_names)} differ '
+            f"from the robot description's {list(desc.joint_names)}"
+        )
     params: dict[str, Any] = dict(desc.parameters) if chosen == choose('', desc) else {}
     params.update(parameters or {})
-    info = HardwareInfo(name=name or desc.name or 'hardware', plugin=chosen, joint_names=joints,
-                        parameters=params, control_period_s=control_period_s, mode=mode,
-                        robot_description=robot_description)
+    info = HardwareInfo(
+        name=name or desc.name or 'hardware',
+        plugin=chosen,
+        joint_names=joints,
+        parameters=params,
+        control_period_s=control_period_s,
+        mode=mode,
+        robot_description=robot_description,
+    )
     try:
         hw = cls()
         hw.on_init(info)

@@ -24,14 +24,20 @@ from dataclasses import fields
 
 import numpy as np
 
-from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
-                                    JointSample, param_value)
+from fjr_hardware.interface import (
+    HardwareError,
+    HardwareInfo,
+    HardwareInterface,
+    JointSample,
+    param_value,
+)
 from fjr_hardware.plugin_params import MOCK_SPECS
 from fjr_hardware.plugin_params_gen import MockParams
 from fjr_msgs_py.params import ParamError
 
 #: The parameters Mock takes.
 MOCK_PARAMETERS: tuple[str, ...] = tuple(s.name for s in MOCK_SPECS)
+
 
 class Mock(HardwareInterface):
     """Echoes written voltages into the next sample (module docstring)."""
@@ -41,15 +47,19 @@ class Mock(HardwareInterface):
         super().on_init(info)
         unknown = sorted(set(info.parameters) - set(MOCK_PARAMETERS))
         if unknown:
-            raise ValueError(f'fjr/Mock: unknown parameter(s) {", ".join(unknown)} '
-                             f'(known: {", ".join(MOCK_PARAMETERS)})')
+            raise ValueError(
+                f'fjr/Mock: unknown parameter(s) {", ".join(unknown)} '
+                f'(known: {", ".join(MOCK_PARAMETERS)})'
+            )
         try:
             p = MockParams.from_values({k: param_value(v) for k, v in info.parameters.items()})
         except ParamError as exc:
             raise ValueError(f'fjr/Mock: {exc}') from exc
         n = MockParams.names()
-        for name, v in ((n.amps_per_volt, p.amps_per_volt),
-                        (n.rad_per_s_per_volt, p.rad_per_s_per_volt)):
+        for name, v in (
+            (n.amps_per_volt, p.amps_per_volt),
+            (n.rad_per_s_per_volt, p.rad_per_s_per_volt),
+        ):
             if not np.isfinite(v):
                 raise ValueError(f'fjr/Mock: {name} must be a finite number, got {v!r}')
         self.a, self.b = p.amps_per_volt, p.rad_per_s_per_volt
@@ -71,8 +81,15 @@ class Mock(HardwareInterface):
         angle = self._angle.copy()
         if k == self.faults['nan_at']:
             angle[:] = np.nan
-        return JointSample(int(time_ns), angle, rate.copy(), angle.copy(), rate.copy(),
-                           self.a * self._v, np.zeros(self.info.n))
+        return JointSample(
+            int(time_ns),
+            angle,
+            rate.copy(),
+            angle.copy(),
+            rate.copy(),
+            self.a * self._v,
+            np.zeros(self.info.n),
+        )
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
         """Keep ``voltages`` (echoed by the next read) and log them."""

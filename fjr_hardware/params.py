@@ -20,25 +20,28 @@ def _convert(spec: ParamSpec, text: str) -> Any:
     if spec.type == 'bool':
         low = text.strip().lower()
         if low not in ('true', 'false'):
-            raise ValueError(f'hardware parameter {spec.name!r}: expected true or false, '
-                             f'got {text!r}')
+            raise ValueError(
+                f'hardware parameter {spec.name!r}: expected true or false, got {text!r}'
+            )
         return low == 'true'
     try:
         value: float = int(text) if spec.type == 'int' else float(text)
     except ValueError as exc:
-        raise ValueError(f'hardware parameter {spec.name!r}: expected {spec.type}, '
-                         f'got {text!r}') from exc
+        raise ValueError(
+            f'hardware parameter {spec.name!r}: expected {spec.type}, got {text!r}'
+        ) from exc
     if not math.isfinite(value):
         raise ValueError(f'hardware parameter {spec.name!r}: {text!r} is not finite')
-    if (spec.min is not None and value < spec.min) or (spec.max is not None
-                                                        and value > spec.max):
-        raise ValueError(f'hardware parameter {spec.name!r}: {value} outside '
-                         f'[{spec.min}, {spec.max}]')
+    if (spec.min is not None and value < spec.min) or (spec.max is not None and value > spec.max):
+        raise ValueError(
+            f'hardware parameter {spec.name!r}: {value} outside [{spec.min}, {spec.max}]'
+        )
     return value
 
 
-def hardware_params(specs: list[ParamSpec], given: Mapping[str, str],
-                    owner: str) -> dict[str, Any]:
+def hardware_params(
+    specs: list[ParamSpec], given: Mapping[str, str], owner: str
+) -> dict[str, Any]:
     """The typed parameters: defaults overlaid by ``given`` (strings).
 
     Parameters
@@ -59,8 +62,9 @@ def hardware_params(specs: list[ParamSpec], given: Mapping[str, str],
     known = {s.name: s for s in specs}
     unknown = sorted(set(given) - set(known))
     if unknown:
-        raise ValueError(f'{owner}: unknown hardware parameter(s) {unknown}; it takes '
-                         f'{sorted(known)}')
+        raise ValueError(
+            f'{owner}: unknown hardware parameter(s) {unknown}; it takes {sorted(known)}'
+        )
     out: dict[str, Any] = {}
     for s in specs:
         if s.name in given:

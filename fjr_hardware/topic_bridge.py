@@ -62,9 +62,16 @@ from fjr_hardware.params import hardware_params
 from fjr_hardware.topic_bridge_gen import TopicBridgeParams
 from fjr_hardware.topic_bridge_params import TOPIC_BRIDGE_SPECS
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
-from fjr_msgs_py.contract import (command_topic, CONTROLLER_STATE_FIELDS, DIAGNOSTICS,
-                                  DIAGNOSTICS_QOS, JOINT_STATES, reader_qos, state_names,
-                                  STREAM_QOS)
+from fjr_msgs_py.contract import (
+    CONTROLLER_STATE_FIELDS,
+    DIAGNOSTICS,
+    DIAGNOSTICS_QOS,
+    JOINT_STATES,
+    STREAM_QOS,
+    command_topic,
+    reader_qos,
+    state_names,
+)
 from fjr_msgs_py.convert import lockstep_stamp_problem, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import UNKNOWN_NODE_NAME
@@ -79,12 +86,13 @@ WAIT_SLICE_S = 0.1
 MAX_DRAIN = 64
 
 
-
 def _make_executor(kind: str, context: Context) -> Any:
     if kind == 'single':
         from rclpy.executors import SingleThreadedExecutor
+
         return SingleThreadedExecutor(context=context)
     from rclpy.experimental import EventsExecutor
+
     return EventsExecutor(context=context)
 
 
@@ -93,8 +101,9 @@ class _Sample:
 
     __slots__ = ('stamp', 'pos', 'vel', 'eff', 'arrival')
 
-    def __init__(self, stamp: int, pos: np.ndarray, vel: np.ndarray, eff: np.ndarray,
-                 arrival: float) -> None:
+    def __init__(
+        self, stamp: int, pos: np.ndarray, vel: np.ndarray, eff: np.ndarray, arrival: float
+    ) -> None:
         self.stamp, self.pos, self.vel, self.eff, self.arrival = stamp, pos, vel, eff, arrival
 
 
@@ -133,7 +142,8 @@ class TopicBridge(HardwareInterface):
         super().on_init(info)
         try:
             self.p = TopicBridgeParams.from_values(
-                hardware_params(TOPIC_BRIDGE_SPECS, info.parameters, PLUGIN))
+                hardware_params(TOPIC_BRIDGE_SPECS, info.parameters, PLUGIN)
+            )
         except ParamError as exc:
             raise ValueError(f'{PLUGIN}: hardware parameter {exc}') from exc
         if not info.joint_names:
@@ -153,25 +163,36 @@ class TopicBridge(HardwareInterface):
         self._activated_at = time.monotonic()
         self._sent: list[bytes] = []  # the last commands' bytes (re-sent in lockstep)
         self._zero_latched = False  # on_error/on_deactivate: 0 V until on_activate
-        self.counters = {'samples_received': 0, 'samples_returned': 0, 'samples_skipped': 0,
-                         'samples_ignored': 0, 'commands_sent': 0, 'commands_resent': 0}
+        self.counters = {
+            'samples_received': 0,
+            'samples_returned': 0,
+            'samples_skipped': 0,
+            'samples_ignored': 0,
+            'commands_sent': 0,
+            'commands_resent': 0,
+        }
 
     def on_configure(self) -> None:
         """Create the node: the sample reader, the command writers, the diagnostics reader."""
         context = self._context or rclpy.get_default_context()
         if not context.ok():
-            raise HardwareError(f'{PLUGIN}: rclpy is not initialised: call rclpy.init() '
-                                'first, or hand the bridge a context (TopicBridge.attach)')
+            raise HardwareError(
+                f'{PLUGIN}: rclpy is not initialised: call rclpy.init() '
+                'first, or hand the bridge a context (TopicBridge.attach)'
+            )
         info = self.info
         node = Node(self.p.node_name, context=context, start_parameter_services=False)
         self._node = node
-        self._sub = node.create_subscription(JointState, JOINT_STATES, self._on_sample,
-                                             qos_profile(reader_qos(info.mode)), raw=True)
-        self._pubs = [node.create_publisher(JointState, command_topic(j),
-                                            qos_profile(STREAM_QOS))
-                      for j in info.joint_names]
-        node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
-                                 qos_profile(DIAGNOSTICS_QOS))
+        self._sub = node.create_subscription(
+            JointState, JOINT_STATES, self._on_sample, qos_profile(reader_qos(info.mode)), raw=True
+        )
+        self._pubs = [
+            node.create_publisher(JointState, command_topic(j), qos_profile(STREAM_QOS))
+            for j in info.joint_names
+        ]
+        node.create_subscription(
+            DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, qos_profile(DIAGNOSTICS_QOS)
+        )
         self._executor = _make_executor(self.p.executor, context)
         self._executor.add_node(node)
 
@@ -224,36 +245,51 @@ class TopicBridge(HardwareInterface):
         """
         self._require_node()
         if self.info.mode == 'lockstep':
-            sample = self._wait(lambda s: s is not None and s.stamp >= time_ns,
-                                self._lockstep_deadline(), f'sample stamped {time_ns} ns')
+            sample = self._wait(
+                lambda s: s is not None and s.stamp >= time_ns,
+                self._lockstep_deadline(),
+                f'sample stamped {time_ns} ns',
+            )
             if sample.stamp != time_ns:
                 raise HardwareError(
                     f"{PLUGIN}: lockstep: driver '{self.p.driver_node}' published sample "
                     f'{sample.stamp} ns while the manager waits for {time_ns} ns: it ran '
-                    'ahead without the commands (is it running in real time?)')
+                    'ahead without the commands (is it running in real time?)'
+                )
         else:
             last = self._returned
-            sample = self._wait(lambda s: s is not None and (last is None or s.stamp > last),
-                                self._realtime_deadline(), 'new sample')
+            sample = self._wait(
+                lambda s: s is not None and (last is None or s.stamp > last),
+                self._realtime_deadline(),
+                'new sample',
+            )
             if last is not None and sample.stamp > last + self.period_ns:
-                self.counters['samples_skipped'] += round((sample.stamp - last)
-                                                          / self.period_ns) - 1
+                self.counters['samples_skipped'] += (
+                    round((sample.stamp - last) / self.period_ns) - 1
+                )
         if self._returned is None:
             self._check_publishers()
         self._returned = sample.stamp
         self.counters['samples_returned'] += 1
         n = self.info.n
-        return JointSample(stamp_ns=sample.stamp, theta=sample.pos[:n], theta_dot=sample.vel[:n],
-                           theta_m=sample.pos[n:], theta_m_dot=sample.vel[n:],
-                           current=sample.eff[n:], joint_torque=sample.eff[:n])
+        return JointSample(
+            stamp_ns=sample.stamp,
+            theta=sample.pos[:n],
+            theta_dot=sample.vel[:n],
+            theta_m=sample.pos[n:],
+            theta_m_dot=sample.vel[n:],
+            current=sample.eff[n:],
+            joint_torque=sample.eff[:n],
+        )
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
         """Publish one command per joint, stamped with the sample ``read`` returned last."""
         self._require_node()
         v = np.asarray(voltages, dtype=float)
         if v.shape != (self.info.n,):
-            raise HardwareError(f'{PLUGIN}: write: need {self.info.n} voltages, got shape '
-                                f'{v.shape}')
+            raise HardwareError(
+                f'{PLUGIN}: write: need {self.info.n} voltages, got shape {v.shape}'
+            )
         if not np.all(np.isfinite(v)):
             raise HardwareError(f'{PLUGIN}: write: non-finite voltage {v.tolist()}')
         if self._returned is None:
@@ -288,8 +324,10 @@ class TopicBridge(HardwareInterface):
         with self._pub_lock:
             if only_unanswered and self._answered is not None and stamp <= self._answered:
                 return False
-            self._sent = [self._enc.command(joint, stamp, x)
-                          for joint, x in zip(self.info.joint_names, v.tolist())]
+            self._sent = [
+                self._enc.command(joint, stamp, x)
+                for joint, x in zip(self.info.joint_names, v.tolist())
+            ]
             for pub, data in zip(self._pubs, self._sent):
                 pub.publish(data)
             self._answered = stamp
@@ -310,13 +348,13 @@ class TopicBridge(HardwareInterface):
     def _lockstep_deadline(self) -> tuple[float, str]:
         first = self._first_deadline()
         if first is not None:
-            return first, f"startup_timeout_s = {self.p.startup_timeout_s} s"
-        return time.monotonic() + self.p.timeout_s, f"timeout_s = {self.p.timeout_s} s"
+            return first, f'startup_timeout_s = {self.p.startup_timeout_s} s'
+        return time.monotonic() + self.p.timeout_s, f'timeout_s = {self.p.timeout_s} s'
 
     def _realtime_deadline(self) -> tuple[float, str]:
         first = self._first_deadline()
         if first is not None:
-            return first, f"startup_timeout_s = {self.p.startup_timeout_s} s"
+            return first, f'startup_timeout_s = {self.p.startup_timeout_s} s'
         assert self._latest is not None
         limit = self.p.realtime.sample_timeout_s
         return self._latest.arrival + limit, f'realtime.sample_timeout_s = {limit} s'
@@ -343,8 +381,7 @@ class TopicBridge(HardwareInterface):
                 return self._latest
             remaining = until - time.monotonic()
             if remaining <= 0:
-                raise HardwareError(f'{PLUGIN}: no {what} within {limit}: '
-                                    + self._why_silent())
+                raise HardwareError(f'{PLUGIN}: no {what} within {limit}: ' + self._why_silent())
             self._executor.spin_once(timeout_sec=min(remaining, WAIT_SLICE_S))
 
     def _drain(self) -> None:
@@ -359,14 +396,20 @@ class TopicBridge(HardwareInterface):
         """At the first sample: no node but the driver may publish ``/joint_states``."""
         assert self._node is not None
         driver = self.p.driver_node
-        others = sorted({i.node_name for i in self._node.get_publishers_info_by_topic(
-            JOINT_STATES) if i.node_name not in (driver, UNKNOWN_NODE_NAME)})
+        others = sorted(
+            {
+                i.node_name
+                for i in self._node.get_publishers_info_by_topic(JOINT_STATES)
+                if i.node_name not in (driver, UNKNOWN_NODE_NAME)
+            }
+        )
         if others:
             raise HardwareError(
                 f'{PLUGIN}: {JOINT_STATES} has publisher(s) {others} besides the driver '
                 f"'{driver}': their samples would mix with the driver's (with a TopicBridge "
                 f'the controller manager must not publish {JOINT_STATES}; a driver of another '
-                "name: set the hardware parameter 'driver_node')")
+                "name: set the hardware parameter 'driver_node')"
+            )
 
     def _why_silent(self) -> str:
         """Why no sample came, from what the graph shows."""
@@ -375,34 +418,49 @@ class TopicBridge(HardwareInterface):
         pubs = node.get_publishers_info_by_topic(JOINT_STATES)
         domain = os.environ.get('ROS_DOMAIN_ID', '0 (unset)')
         if not pubs:
-            return (f"no node publishes {JOINT_STATES}: the driver '{driver}' is not running, "
-                    f'not started yet, or on another ROS_DOMAIN_ID (this process: {domain})')
-        names = ', '.join(sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name}'
-                                  for i in pubs}))
+            return (
+                f"no node publishes {JOINT_STATES}: the driver '{driver}' is not running, "
+                f'not started yet, or on another ROS_DOMAIN_ID (this process: {domain})'
+            )
+        names = ', '.join(sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in pubs}))
         lockstep = self.info.mode == 'lockstep'
-        best_effort = [i.node_name for i in pubs
-                       if i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT]
+        best_effort = [
+            i.node_name for i in pubs if i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+        ]
         if lockstep and best_effort:
-            return (f'{JOINT_STATES} publisher(s) of {best_effort} offer BEST_EFFORT: the '
-                    'contract requires RELIABLE (this lockstep reader asks RELIABLE, so they '
-                    'never match)')
+            return (
+                f'{JOINT_STATES} publisher(s) of {best_effort} offer BEST_EFFORT: the '
+                'contract requires RELIABLE (this lockstep reader asks RELIABLE, so they '
+                'never match)'
+            )
         if self._sub.get_publisher_count() == 0:
-            return (f'{names} publish(es) {JOINT_STATES} but none is matched to this reader '
-                    '(incompatible QoS, or discovery not complete)')
-        seen = ('no sample received' if self._latest is None
-                else f'last sample received: stamp {self._latest.stamp} ns, '
-                f'{self.counters["samples_received"]} in all')
-        hint = (' In lockstep the driver publishes sample k + 1 only after every joint '
-                "answered sample k, and sample 0 only once its start-up wait is over: check "
-                'its log.' if lockstep else ' The driver stopped or stalls.')
+            return (
+                f'{names} publish(es) {JOINT_STATES} but none is matched to this reader '
+                '(incompatible QoS, or discovery not complete)'
+            )
+        seen = (
+            'no sample received'
+            if self._latest is None
+            else f'last sample received: stamp {self._latest.stamp} ns, '
+            f'{self.counters["samples_received"]} in all'
+        )
+        hint = (
+            ' In lockstep the driver publishes sample k + 1 only after every joint '
+            'answered sample k, and sample 0 only once its start-up wait is over: check '
+            'its log.'
+            if lockstep
+            else ' The driver stopped or stalls.'
+        )
         return f'{names} publish(es) {JOINT_STATES}; {seen}.{hint}'
 
     def _on_sample(self, data: bytes) -> None:
         try:
             stamp, pos, vel, eff = self._reader.read(data)
         except ContractError as exc:
-            self._fault = (f"{PLUGIN}: malformed sample from driver '{self.p.driver_node}' "
-                           f'on {JOINT_STATES}: {exc}')
+            self._fault = (
+                f"{PLUGIN}: malformed sample from driver '{self.p.driver_node}' "
+                f'on {JOINT_STATES}: {exc}'
+            )
             return
         if self._latest is not None and stamp <= self._latest.stamp:
             self.counters['samples_ignored'] += 1  # a re-sent or reordered sample
@@ -422,24 +480,29 @@ class TopicBridge(HardwareInterface):
         if self._first_stamp is None:
             self._first_stamp = stamp
             if stamp != 0:
-                return (f"{PLUGIN}: lockstep: driver '{driver}''s first sample is stamped "
-                        f'{stamp} ns; lockstep stamps are simulated time and start at 0 '
-                        '(sample k at k * period_ns): is the driver in real-time mode, or '
-                        'stamping with the system clock?')
-        problem = lockstep_stamp_problem(stamp, self._latest.stamp if self._latest else None,
-                                         self.period_ns)
+                return (
+                    f"{PLUGIN}: lockstep: driver '{driver}''s first sample is stamped "
+                    f'{stamp} ns; lockstep stamps are simulated time and start at 0 '
+                    '(sample k at k * period_ns): is the driver in real-time mode, or '
+                    'stamping with the system clock?'
+                )
+        problem = lockstep_stamp_problem(
+            stamp, self._latest.stamp if self._latest else None, self.period_ns
+        )
         if problem:
-            return (f"{PLUGIN}: lockstep: driver '{driver}': {problem} (the manager's control "
-                    f'period is {self.period_ns} ns: do the periods agree?)')
+            return (
+                f"{PLUGIN}: lockstep: driver '{driver}': {problem} (the manager's control "
+                f'period is {self.period_ns} ns: do the periods agree?)'
+            )
         return ''
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         driver = self.p.driver_node
         for st in msg.status:
-            if st.name == driver and st.level == DiagnosticStatus.ERROR and \
-                    not self._driver_error:
-                self._driver_error = (f"{PLUGIN}: driver '{driver}' reports ERROR on "
-                                      f'{DIAGNOSTICS}: {st.message}')
+            if st.name == driver and st.level == DiagnosticStatus.ERROR and not self._driver_error:
+                self._driver_error = (
+                    f"{PLUGIN}: driver '{driver}' reports ERROR on {DIAGNOSTICS}: {st.message}"
+                )
 
     def _zero(self) -> bool:
         """0 V commands answering the newest sample not answered yet, latched; True if sent.
@@ -461,12 +524,12 @@ class TopicBridge(HardwareInterface):
 
             def pending() -> bool:
                 return self._answered == before and self._unanswered() is None
+
             self._drain()
             if pending() and self.info.mode == 'realtime':
                 deadline = time.monotonic() + self.p.zero_wait_s
                 while pending() and time.monotonic() < deadline:
-                    self._executor.spin_once(
-                        timeout_sec=max(0.0, deadline - time.monotonic()))
+                    self._executor.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))
             return self._zero_newest() or self._answered != before
         finally:
             self._spin_lock.release()
@@ -474,10 +537,12 @@ class TopicBridge(HardwareInterface):
     def _unanswered(self) -> _Sample | None:
         """The newest sample if no command answered it yet."""
         s = self._latest
-        return s if s is not None and (self._answered is None or s.stamp > self._answered) \
-            else None
+        return (
+            s if s is not None and (self._answered is None or s.stamp > self._answered) else None
+        )
 
     def _zero_newest(self) -> bool:
         s = self._unanswered()
-        return s is not None and self._publish(s.stamp, np.zeros(self.info.n),
-                                               only_unanswered=True)
+        return s is not None and self._publish(
+            s.stamp, np.zeros(self.info.n), only_unanswered=True
+        )

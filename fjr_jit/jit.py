@@ -54,8 +54,10 @@ class LazyKernel:
 
 def lazy_njit(**options: Any) -> Callable[[Callable[..., Any]], LazyKernel]:
     """``numba.njit(**options)``, compiled and even imported only on first use."""
+
     def wrap(func: Callable[..., Any]) -> LazyKernel:
         return LazyKernel(func, options)
+
     return wrap
 
 

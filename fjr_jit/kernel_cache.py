@@ -20,8 +20,13 @@ from pathlib import Path
 
 #: Every module of the tree that defines Numba kernels (paths from the tree's root).
 KERNEL_SOURCES: tuple[str, ...] = (
-    'fjr_robot/dynamics.py', 'fjr_plant/model.py', 'fjr_robot/sensor.py', 'fjr_plant/core.py',
-    'fjr_controller/law.py', 'fjr_controller/baselines.py', 'fjr_sim/fastsim.py',
+    'fjr_robot/dynamics.py',
+    'fjr_plant/model.py',
+    'fjr_robot/sensor.py',
+    'fjr_plant/core.py',
+    'fjr_controller/law.py',
+    'fjr_controller/baselines.py',
+    'fjr_sim/fastsim.py',
 )
 
 _ROOT = Path(__file__).resolve().parents[1]

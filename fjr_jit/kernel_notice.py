@@ -26,9 +26,11 @@ def compile_notice(stream: TextIO = sys.stderr) -> None:
         return
     _noticed = True
     if not _cached(str(Path(__file__).with_name('fastsim.py')), 'lockstep_loop_kernel'):
-        stream.write('fjr: compiling the simulation kernels (once after an install or a '
-                     'change of their sources; 20-30 s; `python -m fjr_bringup.warm` does it '
-                     'ahead)...\n')
+        stream.write(
+            'fjr: compiling the simulation kernels (once after an install or a '
+            'change of their sources; 20-30 s; `python -m fjr_bringup.warm` does it '
+            'ahead)...\n'
+        )
         stream.flush()
 
 

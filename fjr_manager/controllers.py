@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from fjr_controller.received import ReceivedVoltage, step_law
 from fjr_hardware.interface import JointInputs
+from fjr_hardware.received import ReceivedVoltage, step_law
 from fjr_msgs_py.reference import ReferenceTrack
 
 
@@ -54,8 +54,9 @@ class LawController:
         """The shared track's reference of this joint."""
         return self._reference.at(stamp_ns, self.j)
 
-    def update(self, inputs: JointInputs, reference: tuple[float, float],
-               dt: float) -> float | None:
+    def update(
+        self, inputs: JointInputs, reference: tuple[float, float], dt: float
+    ) -> float | None:
         """One law step; the voltage [V] (raises ``NonFiniteOutputError`` as the law does).
 
         With the hardware's record of what the motor received (``inputs.applied``), the law

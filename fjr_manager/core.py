@@ -17,12 +17,12 @@ from typing import Any, Callable, Sequence
 
 from fjr_hardware.interface import HardwareInterface
 from fjr_manager.loop import ControlLoop, StepResult
-from fjr_msgs_py.convert import period_ns
 from fjr_manager.node_params_gen import ManagerNodeParams
-from fjr_msgs_py.loop_record import LoopBlock, StepRecord
 from fjr_manager.stats import ERROR, Thresholds, verdict
+from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S
+from fjr_msgs_py.loop_record import LoopBlock, StepRecord
 from fjr_robot.errors import PlantDivergedError
 
 #: Exit code of a hardware or controller fault, and of statistics beyond an error threshold.
@@ -56,14 +56,20 @@ class ManagerCore:
         self.period_ns = period_ns(self.eps)
         rt = self.mode == 'realtime'
         self.loop = ControlLoop(
-            hardware, self.controllers, period_ns=self.period_ns, eps=self.eps,
-            hold_unanswered=rt, clock_ns=self.now_ns if rt else None,
+            hardware,
+            self.controllers,
+            period_ns=self.period_ns,
+            eps=self.eps,
+            hold_unanswered=rt,
+            clock_ns=self.now_ns if rt else None,
             command_timeout_ns=round(p.realtime.command_timeout_s * 1e9) if rt else 0,
             jump_v=p.thresholds.chatter_jump_v,
             deadline_ns=round(p.fault_detection.io_deadline_s * 1e9) if rt else 0,
             frozen_periods=p.fault_detection.frozen_periods,
             hold_faulty_joints=p.on_fault == 'hold_joint',
-            on_controller_fault=p.on_controller_fault, on_watchdog=self.on_watchdog)
+            on_controller_fault=p.on_controller_fault,
+            on_watchdog=self.on_watchdog,
+        )
         self.n_steps = round(p.duration_s / self.eps) if p.duration_s > 0 else 0
         self.plugin, self.thresholds = hardware.info.plugin, Thresholds.of(p.thresholds)
         self.k = 0
@@ -83,7 +89,7 @@ class ManagerCore:
         self._last_report = self.wall0
         self.record: StepRecord | None = None
         self._sink: Callable[[LoopBlock], None] | None = None
-        self._compiled: Any = None  # fjr_sim.manager_blocks.CompiledBlocks (a floor above)
+        self._compiled: Any = None  # fjr_bringup.manager_blocks.CompiledBlocks (a floor above)
         self.compiled_steps = 0
         self._awaited = -1  # the step whose reference a compiled block awaits
 
@@ -125,7 +131,7 @@ class ManagerCore:
     def use_compiled_blocks(self, blocks: Any) -> None:
         """Lockstep: run blocks of steps in the compiled loop where the run allows it.
 
-        ``blocks``: a :class:`fjr_sim.manager_blocks.CompiledBlocks` for this manager
+        ``blocks``: a :class:`fjr_bringup.manager_blocks.CompiledBlocks` for this manager
         (``fjr run --composed`` makes it), or None: every step one by one.
         """
         self._compiled = blocks
@@ -133,21 +139,34 @@ class ManagerCore:
     def step_block(self) -> bool | None:
         """Lockstep: a block of steps in the compiled loop; False when none can be run.
 
-        Only while a step could do nothing but the plain step (:mod:`fjr_sim.manager_blocks`);
+        Only while a step could do nothing but the plain step (:mod:`fjr_bringup.manager_blocks`);
         the block ends where the reference received ends. None: the next step's reference
         has not arrived (as :meth:`step` awaits it, without reading the sample yet).
         """
         cb, loop = self._compiled, self.loop
-        if (cb is None or cb.failed or not self.started or self.finished is not None
-                or self.holding is not None or self._sink is None or loop.sample is not None
-                or loop.estop.engaged or loop.held or loop.fault is not None
-                or loop._repeating or loop.hold_unanswered):
+        if (
+            cb is None
+            or cb.failed
+            or not self.started
+            or self.finished is not None
+            or self.holding is not None
+            or self._sink is None
+            or loop.sample is not None
+            or loop.estop.engaged
+            or loop.held
+            or loop.fault is not None
+            or loop._repeating
+            or loop.hold_unanswered
+        ):
             return False
         pns, k0 = self.period_ns, self.k
         last = (k0 - 1) * pns if k0 else None
-        if (loop.last_used != [last] * len(self.names) or loop.steps != k0
-                or self.listened_to()
-                or any(c.stop_code is not None or c._gains_pending for c in self.controllers)):
+        if (
+            loop.last_used != [last] * len(self.names)
+            or loop.steps != k0
+            or self.listened_to()
+            or any(c.stop_code is not None or c._gains_pending for c in self.controllers)
+        ):
             return False
         k1 = cb.references(k0, self.n_steps + 1, pns)
         if k1 == k0:
@@ -176,8 +195,9 @@ class ManagerCore:
             self._awaited, self._waiting_since = k0, time.monotonic()
             self.publish_clock(k0 * self.period_ns)
         stamp = k0 * self.period_ns
-        self._awaiting_reference([j for j, c in zip(self.names, self.controllers)
-                                  if c.reference(stamp) is None])
+        self._awaiting_reference(
+            [j for j, c in zip(self.names, self.controllers) if c.reference(stamp) is None]
+        )
 
     def flush_record(self) -> None:
         """Hand the steps recorded so far to the sink (also after a fault, at a signal)."""
@@ -195,8 +215,11 @@ class ManagerCore:
             forced = zero is not None and zero[j]
             commanded.append(forced or res.answered[j])
             every = c.state_every
-            states.append(c.last_output if res.answered[j] and not forced and every
-                          and index % every == 0 else None)
+            states.append(
+                c.last_output
+                if res.answered[j] and not forced and every and index % every == 0
+                else None
+            )
         self.record.add(index, res.sample, res.voltages, commanded, states)
         if self.record.full:
             self.flush_record()
@@ -212,17 +235,24 @@ class ManagerCore:
         Real time: it also waits (at most ``realtime.reference_wait_s``) until every hosted
         controller holds a reference window, so the first sample is answered.
         """
-        if not short and self.mode == 'realtime' and any(
-                c.track.t0_ns is None for c in self.controllers) and \
-                time.monotonic() - self.wall0 < self.p.realtime.reference_wait_s:
+        if (
+            not short
+            and self.mode == 'realtime'
+            and any(c.track.t0_ns is None for c in self.controllers)
+            and time.monotonic() - self.wall0 < self.p.realtime.reference_wait_s
+        ):
             return False
         if not short:
             self.mark_started()
             return True
         timeout = self.p.lockstep.startup_timeout_s
         if time.monotonic() - self.wall0 > timeout:
-            self.finish(ExitCode.NOT_READY, f'not ready after lockstep.startup_timeout_s = '
-                        f'{timeout} s: too few subscribers on {", ".join(short)}', ERROR)
+            self.finish(
+                ExitCode.NOT_READY,
+                f'not ready after lockstep.startup_timeout_s = '
+                f'{timeout} s: too few subscribers on {", ".join(short)}',
+                ERROR,
+            )
         return False
 
     def mark_started(self) -> None:
@@ -242,8 +272,9 @@ class ManagerCore:
         if self.holding is not None:
             return False  # on_fault = hold: 0 V written, nothing stepped until stopped
         if any(c.stop_code is not None for c in self.controllers):
-            self.finish(EXIT_FOREIGN_PUBLISHER, 'a hosted controller stopped (foreign '
-                        'publisher)', ERROR)
+            self.finish(
+                EXIT_FOREIGN_PUBLISHER, 'a hosted controller stopped (foreign publisher)', ERROR
+            )
             return False
         try:
             if self.mode == 'lockstep':
@@ -291,12 +322,14 @@ class ManagerCore:
         loop = self.loop
         self.k += 1
         if self.n_steps and self.k > self.n_steps and loop.held:
-            self.finish(self._held_code(), 'run complete; ' + '; '.join(
-                loop.held.values()), ERROR)
+            self.finish(self._held_code(), 'run complete; ' + '; '.join(loop.held.values()), ERROR)
         elif self.n_steps and self.k > self.n_steps:
-            self.finish(0, f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
-                        f'{time.monotonic() - self.wall0:.2f} s wall '
-                        f'({time.process_time() - self.cpu0:.2f} s CPU of the process)')
+            self.finish(
+                0,
+                f'run complete: {self.n_steps * self.eps:.6f} s simulated in '
+                f'{time.monotonic() - self.wall0:.2f} s wall '
+                f'({time.process_time() - self.cpu0:.2f} s CPU of the process)',
+            )
 
     def answer_index(self, j: int, stamp: int) -> int:
         """The controller-state index of joint j's answer to ``stamp`` (counts real time)."""
@@ -309,10 +342,14 @@ class ManagerCore:
         if time.monotonic() - self._waiting_since > self.p.lockstep.reference_timeout_s:
             if missing is None:
                 missing = [j for j, a in zip(self.names, self.loop.answered) if not a]
-            self.finish(ExitCode.NO_COMMAND, f'no reference for {", ".join(missing)} at step '
-                        f'{self.k} within lockstep.reference_timeout_s = '
-                        f'{self.p.lockstep.reference_timeout_s} s (is the trajectory node '
-                        'running?)', ERROR)
+            self.finish(
+                ExitCode.NO_COMMAND,
+                f'no reference for {", ".join(missing)} at step '
+                f'{self.k} within lockstep.reference_timeout_s = '
+                f'{self.p.lockstep.reference_timeout_s} s (is the trajectory node '
+                'running?)',
+                ERROR,
+            )
         return False
 
     # -- faults ------------------------------------------------------------------------------
@@ -320,8 +357,13 @@ class ManagerCore:
         """A fault in the step: end the run, or (on_fault = hold) hold 0 V and wait."""
         loop = self.loop
         kind = loop.fault_kind
-        code = (ExitCode.DIVERGED if isinstance(exc, PlantDivergedError) else
-                EXIT_CONTROLLER_FAULT if kind.startswith('controller') else EXIT_FAULT)
+        code = (
+            ExitCode.DIVERGED
+            if isinstance(exc, PlantDivergedError)
+            else EXIT_CONTROLLER_FAULT
+            if kind.startswith('controller')
+            else EXIT_FAULT
+        )
         what = f'{loop.fault or exc}'
         if code == EXIT_FAULT and self.p.on_fault == 'hold':
             self.holding = (code, what)
@@ -360,15 +402,23 @@ class ManagerCore:
         """End a real-time run: its statistics against the error thresholds."""
         level, crossed = verdict(self.loop.stats.values(), self.thresholds)
         s = self.loop.stats
-        summary = (f'run complete: {self.k * self.eps:.3f} s at real time, {s.served} of '
-                   f'{s.periods} periods served, {s.missed} missed')
+        summary = (
+            f'run complete: {self.k * self.eps:.3f} s at real time, {s.served} of '
+            f'{s.periods} periods served, {s.missed} missed'
+        )
         if self.loop.held:
-            self.finish(self._held_code(), summary + '; ' + '; '.join(
-                self.loop.held.values()), ERROR)
+            self.finish(
+                self._held_code(), summary + '; ' + '; '.join(self.loop.held.values()), ERROR
+            )
         elif level == ERROR:
             errors = [c for c in crossed if 'error threshold' in c]
-            self.finish(EXIT_THRESHOLDS, summary + '; statistics beyond the error thresholds: '
-                        + '; '.join(errors + [c for c in crossed if c not in errors]), ERROR)
+            self.finish(
+                EXIT_THRESHOLDS,
+                summary
+                + '; statistics beyond the error thresholds: '
+                + '; '.join(errors + [c for c in crossed if c not in errors]),
+                ERROR,
+            )
         else:
             self.finish(0, summary + ''.join('; ' + c for c in crossed), level)
 
@@ -413,17 +463,20 @@ class ManagerCore:
         """
         self.flush_record()
         loop = self.loop
-        values: dict[str, Any] = {'hardware': self.plugin, 'fault': loop.fault or '-',
-                                  'fault_kind': loop.fault_kind or '-',
-                                  'fault_joints': ','.join(loop.fault_joints) or '-',
-                                  'held_joints': ','.join(loop.held) or '-',
-                                  **loop.estop.status(),
-                                  'emergency_stop_after_stamp_ns': self._estop_stamps[0],
-                                  'emergency_stop_reset_after_stamp_ns': self._estop_stamps[1],
-                                  'sim_time_s': self.k * self.eps,
-                                  'wall_time_s': time.monotonic() - self.wall0,
-                                  'compiled_steps': self.compiled_steps,
-                                  **(stats or loop.stats.values())}
+        values: dict[str, Any] = {
+            'hardware': self.plugin,
+            'fault': loop.fault or '-',
+            'fault_kind': loop.fault_kind or '-',
+            'fault_joints': ','.join(loop.fault_joints) or '-',
+            'held_joints': ','.join(loop.held) or '-',
+            **loop.estop.status(),
+            'emergency_stop_after_stamp_ns': self._estop_stamps[0],
+            'emergency_stop_reset_after_stamp_ns': self._estop_stamps[1],
+            'sim_time_s': self.k * self.eps,
+            'wall_time_s': time.monotonic() - self.wall0,
+            'compiled_steps': self.compiled_steps,
+            **(stats or loop.stats.values()),
+        }
         self.publish_report(level, message, values)
 
     def progress(self) -> None:
@@ -445,8 +498,11 @@ class ManagerCore:
         if self.holding is not None:
             faults.insert(0, self.holding[1] + '; holding 0 V (on_fault = hold)')
         if self.loop.estop.engaged:
-            faults.insert(0, f'emergency stop engaged since step {self.loop.estop.stop_step}: '
-                          '0 V on every motor')
+            faults.insert(
+                0,
+                f'emergency stop engaged since step {self.loop.estop.stop_step}: '
+                '0 V on every motor',
+            )
         if faults:
             level, said = ERROR, '; '.join(faults + [said])
         self.report(level, said, stats)

@@ -14,13 +14,22 @@ from std_msgs.msg import String
 
 from fjr_controller.node import VoltageController
 from fjr_controller.node_params_gen import ControllerNodeParams
-from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
 from fjr_hardware.interface import HardwareInterface
-from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, controller_node_name, DIAGNOSTICS,
-                                  DIAGNOSTICS_QOS, JOINT_STATES, LATCHED_QOS, REFERENCE,
-                                  ROBOT_DESCRIPTION, STREAM_QOS)
+from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
+from fjr_msgs_py.contract import (
+    CLOCK,
+    CLOCK_QOS,
+    DIAGNOSTICS,
+    DIAGNOSTICS_QOS,
+    JOINT_STATES,
+    LATCHED_QOS,
+    REFERENCE,
+    ROBOT_DESCRIPTION,
+    STREAM_QOS,
+    controller_node_name,
+)
 from fjr_ros.ros import qos_profile
-from fjr_ros.ros_params import declare_specs, ParameterStartupError
+from fjr_ros.ros_params import ParameterStartupError, declare_specs
 
 #: Parameters rclpy declares on every node itself.
 _RCLPY = frozenset({'use_sim_time', 'start_type_description_service'})
@@ -62,25 +71,41 @@ def declare_manager_parameters(node: Node) -> tuple[dict[str, Any], dict[str, An
     given = set(node.list_parameters([], ListParameters.Request.DEPTH_RECURSIVE).names)
     p = declare_specs(node, MANAGER_SPECS, strict=False)
     prefix = HARDWARE_PARAMS_PREFIX + '.'
-    unknown = sorted(n for n in given - {s.name for s in MANAGER_SPECS} - _RCLPY
-                     if not n.startswith(prefix))
+    unknown = sorted(
+        n for n in given - {s.name for s in MANAGER_SPECS} - _RCLPY if not n.startswith(prefix)
+    )
     if unknown:
-        raise ParameterStartupError(f'unknown parameter(s) for node {node.get_name()!r}: '
-                                    f'{", ".join(unknown)}')
-    return p, {n[len(prefix):]: node.get_parameter(n).value for n in given
-               if n.startswith(prefix)}
+        raise ParameterStartupError(
+            f'unknown parameter(s) for node {node.get_name()!r}: {", ".join(unknown)}'
+        )
+    return p, {
+        n[len(prefix) :]: node.get_parameter(n).value for n in given if n.startswith(prefix)
+    }
 
 
 def controller_args(cli_args: Sequence[str] | None, name: str) -> list[str]:
     """The manager's own ``--ros-args`` (params files, ``-p``) for a hosted controller."""
     args = list(cli_args or [])
-    out = [a for i, a in enumerate(args) if not (a.startswith('__node:=') or (
-        a in ('-r', '--remap') and i + 1 < len(args) and args[i + 1].startswith('__node:=')))]
+    out = [
+        a
+        for i, a in enumerate(args)
+        if not (
+            a.startswith('__node:=')
+            or (
+                a in ('-r', '--remap') and i + 1 < len(args) and args[i + 1].startswith('__node:=')
+            )
+        )
+    ]
     return (out or ['--ros-args']) + ['-r', f'__node:={name}']
 
 
-def host_controllers(names: Sequence[str] | None, joints: Sequence[str], mode: str, eps: float,
-                     cli_args: Sequence[str] | None) -> list[HostedController]:
+def host_controllers(
+    names: Sequence[str] | None,
+    joints: Sequence[str],
+    mode: str,
+    eps: float,
+    cli_args: Sequence[str] | None,
+) -> list[HostedController]:
     """One :class:`HostedController` per joint, with the manager's mode and period.
 
     ``names``: their node names (default ``<joint>_controller``).
@@ -90,13 +115,18 @@ def host_controllers(names: Sequence[str] | None, joints: Sequence[str], mode: s
         raise ParameterStartupError(f"parameter 'controllers': one per joint {list(joints)}")
     c = ControllerNodeParams.names()
     common = [Parameter(str(c.mode), value=mode), Parameter(str(c.control_period_s), value=eps)]
-    return [HostedController(cli_args=controller_args(cli_args, name),
-                             parameter_overrides=[Parameter(str(c.joint), value=j), *common])
-            for name, j in zip(names, joints)]
+    return [
+        HostedController(
+            cli_args=controller_args(cli_args, name),
+            parameter_overrides=[Parameter(str(c.joint), value=j), *common],
+        )
+        for name, j in zip(names, joints)
+    ]
 
 
-def create_loop_publishers(node: Node, hardware: HardwareInterface,
-                           robot_description: str) -> tuple[Any, Any, Any]:
+def create_loop_publishers(
+    node: Node, hardware: HardwareInterface, robot_description: str
+) -> tuple[Any, Any, Any]:
     """The manager's ``/joint_states``, ``/clock`` and ``/diagnostics`` publishers.
 
     A hardware on the topic contract (fjr/TopicBridge): its driver publishes
@@ -113,5 +143,6 @@ def create_loop_publishers(node: Node, hardware: HardwareInterface,
     description = robot_description or getattr(hardware, 'robot_description', '')
     if description:
         node.create_publisher(String, ROBOT_DESCRIPTION, qos_profile(LATCHED_QOS)).publish(
-            String(data=description))
+            String(data=description)
+        )
     return pub_state, pub_clock, pub_diag

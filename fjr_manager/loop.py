@@ -70,8 +70,9 @@ class Controller(Protocol):
     def reference(self, stamp_ns: int) -> tuple[float, float] | None:
         """(θd [rad], θ̇d [rad/s]) at ``stamp_ns``, or None when no window covers it yet."""
 
-    def update(self, inputs: JointInputs, reference: tuple[float, float],
-               dt: float) -> float | None:
+    def update(
+        self, inputs: JointInputs, reference: tuple[float, float], dt: float
+    ) -> float | None:
         """The voltage [V] for this sample (None: the sample is skipped, real time only)."""
 
 
@@ -161,20 +162,35 @@ class ControlLoop:
         within the deadline, after ``on_error``.
     """
 
-    def __init__(self, hardware: HardwareInterface, controllers: Sequence[Controller], *,
-                 period_ns: int, eps: float | None = None, hold_unanswered: bool = False,
-                 command_timeout_ns: int = 0,
-                 clock_ns: Callable[[], int] | None = None, jump_v: float = 2.0,
-                 chatter_from_s: float = 1.0, deadline_ns: int = 0, frozen_periods: int = 0,
-                 hold_faulty_joints: bool = False, on_controller_fault: str = 'stop',
-                 on_watchdog: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        hardware: HardwareInterface,
+        controllers: Sequence[Controller],
+        *,
+        period_ns: int,
+        eps: float | None = None,
+        hold_unanswered: bool = False,
+        command_timeout_ns: int = 0,
+        clock_ns: Callable[[], int] | None = None,
+        jump_v: float = 2.0,
+        chatter_from_s: float = 1.0,
+        deadline_ns: int = 0,
+        frozen_periods: int = 0,
+        hold_faulty_joints: bool = False,
+        on_controller_fault: str = 'stop',
+        on_watchdog: Callable[[str], None] | None = None,
+    ) -> None:
         n = hardware.info.n
         if on_controller_fault not in CONTROLLER_FAULT_POLICIES:
-            raise ValueError(f'on_controller_fault must be one of {CONTROLLER_FAULT_POLICIES}, '
-                             f'got {on_controller_fault!r}')
+            raise ValueError(
+                f'on_controller_fault must be one of {CONTROLLER_FAULT_POLICIES}, '
+                f'got {on_controller_fault!r}'
+            )
         if len(controllers) != n:
-            raise ValueError(f'need one controller per joint {list(hardware.info.joint_names)}, '
-                             f'got {len(controllers)}')
+            raise ValueError(
+                f'need one controller per joint {list(hardware.info.joint_names)}, '
+                f'got {len(controllers)}'
+            )
         self.hardware = hardware
         self.controllers = list(controllers)
         self.n = n
@@ -203,11 +219,16 @@ class ControlLoop:
         self._repeating = False  # whether any joint's repeat count is above 0
         self._prev: np.ndarray | None = None
         self._prev_stamp: int | None = None
-        self.watchdog = (IoWatchdog(self.deadline_ns, self._watchdog_fired)
-                         if self.deadline_ns > 0 else None)
+        self.watchdog = (
+            IoWatchdog(self.deadline_ns, self._watchdog_fired) if self.deadline_ns > 0 else None
+        )
         self._on_watchdog = on_watchdog
-        self.stats = LoopStats(list(hardware.info.joint_names), self.period_ns, jump_v=jump_v,
-                               chatter_from_s=chatter_from_s)
+        self.stats = LoopStats(
+            list(hardware.info.joint_names),
+            self.period_ns,
+            jump_v=jump_v,
+            chatter_from_s=chatter_from_s,
+        )
         self._first_stamp: int | None = None
         self._t_read = 0
 
@@ -222,14 +243,17 @@ class ControlLoop:
         """
         self.read(time_ns, period_ns)
         if not self.update():
-            missing = [self.hardware.info.joint_names[j] for j in range(self.n)
-                       if not self.answered[j]]
-            raise LookupError(f'no reference for {", ".join(missing)} at '
-                              f'{self.sample.stamp_ns} ns')
+            missing = [
+                self.hardware.info.joint_names[j] for j in range(self.n) if not self.answered[j]
+            ]
+            raise LookupError(
+                f'no reference for {", ".join(missing)} at {self.sample.stamp_ns} ns'
+            )
         return self.write(time_ns, period_ns)
 
-    def _hardware_call(self, what: str, time_ns: int, t_start_ns: int,
-                       call: Callable[..., Any], *args: Any) -> Any:
+    def _hardware_call(
+        self, what: str, time_ns: int, t_start_ns: int, call: Callable[..., Any], *args: Any
+    ) -> Any:
         """``call(*args)``: the hardware's ``read`` or ``write`` (``what``) of ``time_ns``.
 
         Watched by the watchdog while it runs and checked against the I/O deadline from
@@ -244,8 +268,10 @@ class ControlLoop:
                 wd.arm(f'hardware {what} at {time_ns} ns')
             result = call(*args)
         except Exception as exc:
-            self._hardware_fault(f'hardware {what} failed at {time_ns} ns: '
-                                 f'{type(exc).__name__}: {exc}', f'{what}_error')
+            self._hardware_fault(
+                f'hardware {what} failed at {time_ns} ns: {type(exc).__name__}: {exc}',
+                f'{what}_error',
+            )
             raise
         finally:
             if wd is not None:
@@ -258,8 +284,9 @@ class ControlLoop:
         """Phase 1: the hardware's sample of ``time_ns`` (checked: shape (n,), finite)."""
         period = self.period_ns if period_ns is None else period_ns
         self._t_read = time.perf_counter_ns()
-        sample = self._hardware_call('read', time_ns, self._t_read, self.hardware.read,
-                                     time_ns, period)
+        sample = self._hardware_call(
+            'read', time_ns, self._t_read, self.hardware.read, time_ns, period
+        )
         problem, kind, joints = _sample_problem(sample, self.n)
         if not problem:
             problem, kind, joints = self._sequence_problem(sample)
@@ -267,10 +294,12 @@ class ControlLoop:
             problem = self._hold_joints(time_ns, problem, kind, sample)
         if problem:
             names = [self.hardware.info.joint_names[j] for j in joints]
-            self._zero(time_ns, f'{problem} at {time_ns} ns (joints: {", ".join(names)})',
-                       kind, names)
-            raise (NonFiniteSampleError if kind in ('non_finite', 'bad_sample')
-                   else BadSampleError)(self.fault)
+            self._zero(
+                time_ns, f'{problem} at {time_ns} ns (joints: {", ".join(names)})', kind, names
+            )
+            raise (
+                NonFiniteSampleError if kind in ('non_finite', 'bad_sample') else BadSampleError
+            )(self.fault)
         self.steps += 1
         self.sample = sample
         self.answered = [False] * self.n
@@ -291,27 +320,39 @@ class ControlLoop:
             return True  # written as 0 V, the controllers not stepped
         names = self.hardware.info.joint_names
         for j, c in enumerate(self.controllers):
-            if self.answered[j] or (self.last_used[j] is not None
-                                    and stamp <= self.last_used[j]) or names[j] in self.held:
+            if (
+                self.answered[j]
+                or (self.last_used[j] is not None and stamp <= self.last_used[j])
+                or names[j] in self.held
+            ):
                 continue  # answered, a sample not newer than the last one used, or held
             ref = c.reference(stamp)
             if ref is None:
                 continue
             try:
-                v = c.update(JointInputs.of(sample, j), ref,
-                             step_dt(self.last_used[j], stamp, self.period_ns, self.eps))
+                v = c.update(
+                    JointInputs.of(sample, j),
+                    ref,
+                    step_dt(self.last_used[j], stamp, self.period_ns, self.eps),
+                )
             except Exception as exc:
-                if self._controller_fault(j, stamp, f'controller of {names[j]} failed at '
-                                          f'{stamp} ns: {type(exc).__name__}: {exc}',
-                                          'controller_error'):
+                if self._controller_fault(
+                    j,
+                    stamp,
+                    f'controller of {names[j]} failed at {stamp} ns: {type(exc).__name__}: {exc}',
+                    'controller_error',
+                ):
                     continue
                 raise
             if v is None:
                 continue
             if not math.isfinite(v):
-                if self._controller_fault(j, stamp, f'non-finite voltage {v} from the '
-                                          f'controller of {names[j]} at {stamp} ns',
-                                          'controller_non_finite'):
+                if self._controller_fault(
+                    j,
+                    stamp,
+                    f'non-finite voltage {v} from the controller of {names[j]} at {stamp} ns',
+                    'controller_non_finite',
+                ):
                     continue
                 raise ArithmeticError(self.fault)
             self.v[j] = v
@@ -319,7 +360,8 @@ class ControlLoop:
             self.answered[j] = True
         if self.held:  # a held joint never answers: the others go on
             return self.hold_unanswered or all(
-                a or name in self.held for a, name in zip(self.answered, names))
+                a or name in self.held for a, name in zip(self.answered, names)
+            )
         return self.hold_unanswered or all(self.answered)
 
     def forced_zero(self) -> list[bool]:
@@ -341,13 +383,18 @@ class ControlLoop:
                     self.stats.zeroed[j] += 1
         if self.estop.engaged:
             self.v[:] = 0.0
-        self._hardware_call('write', time_ns, time.perf_counter_ns(), self.hardware.write,
-                            time_ns, period, self.v)
+        self._hardware_call(
+            'write', time_ns, time.perf_counter_ns(), self.hardware.write, time_ns, period, self.v
+        )
         t_end = time.perf_counter_ns()
-        latency = (self.clock_ns() - sample.stamp_ns if self.clock_ns is not None
-                   else t_end - self._t_read)
-        self.stats.record(sample.stamp_ns, self._t_read, t_end, latency, self.v,
-                          all(self.answered))
+        latency = (
+            self.clock_ns() - sample.stamp_ns
+            if self.clock_ns is not None
+            else t_end - self._t_read
+        )
+        self.stats.record(
+            sample.stamp_ns, self._t_read, t_end, latency, self.v, all(self.answered)
+        )
         self.sample = None
         return StepResult(sample, self.v.copy(), list(self.answered))
 
@@ -357,11 +404,14 @@ class ControlLoop:
         if not self.estop.engaged:
             self.v[:] = 0.0
             try:
-                self.hardware.write(self.clock_ns() if self.clock_ns else 0, self.period_ns,
-                                    np.zeros(self.n))
+                self.hardware.write(
+                    self.clock_ns() if self.clock_ns else 0, self.period_ns, np.zeros(self.n)
+                )
             except Exception as exc:  # noqa: BLE001 - on_error is the other path to 0 V
-                self._hardware_fault(f'emergency stop: the 0 V write failed: '
-                                     f'{type(exc).__name__}: {exc}', 'write_error')
+                self._hardware_fault(
+                    f'emergency stop: the 0 V write failed: {type(exc).__name__}: {exc}',
+                    'write_error',
+                )
         return self.estop.trigger(self.steps, reason)
 
     def stats_last_stamp(self) -> int:
@@ -380,14 +430,19 @@ class ControlLoop:
     def _check_deadline(self, call: str, t0: int) -> None:
         took = time.perf_counter_ns() - t0
         if self.deadline_ns and took > self.deadline_ns:
-            self._hardware_fault(f'{call} took {took / 1e6:.3f} ms, beyond the deadline '
-                                 f'{self.deadline_ns / 1e6:.3f} ms', 'deadline')
+            self._hardware_fault(
+                f'{call} took {took / 1e6:.3f} ms, beyond the deadline '
+                f'{self.deadline_ns / 1e6:.3f} ms',
+                'deadline',
+            )
             raise DeadlineError(self.fault)
 
     def _watchdog_fired(self, call: str) -> None:
         """The watchdog's thread: a call is still blocked past the deadline: ``on_error``."""
-        what = (f'{call} has not returned within the deadline {self.deadline_ns / 1e6:.3f} '
-                'ms; on_error called from the watchdog: 0 V on every motor')
+        what = (
+            f'{call} has not returned within the deadline {self.deadline_ns / 1e6:.3f} '
+            'ms; on_error called from the watchdog: 0 V on every motor'
+        )
         try:
             self.hardware.on_error()
         except Exception as exc:  # noqa: BLE001 - said in the report
@@ -399,8 +454,12 @@ class ControlLoop:
         """A stamp not newer than the last, or a joint frozen for ``frozen_periods``."""
         prev_stamp, self._prev_stamp = self._prev_stamp, sample.stamp_ns
         if prev_stamp is not None and sample.stamp_ns <= prev_stamp:
-            return (f'sample from the past: stamp {sample.stamp_ns} ns not newer than the '
-                    f'previous {prev_stamp} ns', 'past_sample', list(range(self.n)))
+            return (
+                f'sample from the past: stamp {sample.stamp_ns} ns not newer than the '
+                f'previous {prev_stamp} ns',
+                'past_sample',
+                list(range(self.n)),
+            )
         if not self.frozen_periods:
             return '', '', []
         # a copy (a driver may refill the arrays it returned): θ first, then the other five
@@ -422,9 +481,12 @@ class ControlLoop:
         frozen = [j for j in frozen if self.hardware.info.joint_names[j] not in self.held]
         if frozen:
             names = ', '.join(self.hardware.info.joint_names[j] for j in frozen)
-            return (f'frozen sample: the measurements of {names} repeated bit for bit '
-                    f'{self.frozen_periods} times while driven (fault_detection.frozen_periods)',
-                    'frozen', frozen)
+            return (
+                f'frozen sample: the measurements of {names} repeated bit for bit '
+                f'{self.frozen_periods} times while driven (fault_detection.frozen_periods)',
+                'frozen',
+                frozen,
+            )
         return '', '', []
 
     def _hold_joints(self, time_ns: int, problem: str, kind: str, sample: JointSample) -> str:
@@ -434,16 +496,21 @@ class ControlLoop:
         were already), ``problem`` when every joint would be (then 0 V on every motor).
         """
         names = self.hardware.info.joint_names
-        bad = (_non_finite_joints(sample) if kind == 'non_finite'
-               else np.flatnonzero(self._repeats >= self.frozen_periods).tolist())
+        bad = (
+            _non_finite_joints(sample)
+            if kind == 'non_finite'
+            else np.flatnonzero(self._repeats >= self.frozen_periods).tolist()
+        )
         new = [j for j in bad if names[j] not in self.held]
         if not new:
             return ''
         if len(self.held) + len(new) >= self.n:
             return problem
         for j in new:
-            self.held[names[j]] = (f'{problem} at {time_ns} ns: {names[j]} held at 0 V '
-                                   '(on_fault = hold_joint), the other joints go on')
+            self.held[names[j]] = (
+                f'{problem} at {time_ns} ns: {names[j]} held at 0 V '
+                '(on_fault = hold_joint), the other joints go on'
+            )
             self.held_hardware.append(names[j])
             self.v[j] = 0.0
         self.fault_kind, self.fault_joints = kind, list(self.held_hardware)
@@ -485,8 +552,9 @@ class ControlLoop:
         try:
             self.hardware.on_deactivate()
         except Exception as exc:
-            self._hardware_fault(f'hardware deactivate failed: {type(exc).__name__}: {exc}',
-                                 'write_error')
+            self._hardware_fault(
+                f'hardware deactivate failed: {type(exc).__name__}: {exc}', 'write_error'
+            )
             raise
         finally:
             self.close()
@@ -503,10 +571,19 @@ def _sample_problem(sample: JointSample, n: int) -> tuple[str, str, list[int]]:
     """Why ``sample`` is not a good one of n joints: (text, kind, joints); ('', '', [])."""
     every = list(range(n))
     if not isinstance(sample, JointSample):
-        return (f'bad sample: read returned {type(sample).__name__}, not a JointSample',
-                'bad_sample', every)
-    arrays = (sample.theta, sample.theta_dot, sample.theta_m, sample.theta_m_dot,
-              sample.current, sample.joint_torque)
+        return (
+            f'bad sample: read returned {type(sample).__name__}, not a JointSample',
+            'bad_sample',
+            every,
+        )
+    arrays = (
+        sample.theta,
+        sample.theta_dot,
+        sample.theta_m,
+        sample.theta_m_dot,
+        sample.current,
+        sample.joint_torque,
+    )
     try:
         if np.isfinite(np.concatenate(arrays)).all() and all(a.shape == (n,) for a in arrays):
             return '', '', []  # the common case in one check
@@ -515,10 +592,16 @@ def _sample_problem(sample: JointSample, n: int) -> tuple[str, str, list[int]]:
     for name in _SAMPLE_FIELDS:
         a = getattr(sample, name)
         if np.shape(a) != (n,):
-            return (f'non-finite or bad sample: {name} has shape {np.shape(a)}, expected '
-                    f'({n},)', 'bad_sample', every)
+            return (
+                f'non-finite or bad sample: {name} has shape {np.shape(a)}, expected ({n},)',
+                'bad_sample',
+                every,
+            )
         bad = np.flatnonzero(~np.isfinite(np.asarray(a, dtype=float))).tolist()
         if bad:
-            return (f'non-finite or bad sample: {name} = {np.asarray(a).tolist()}',
-                    'non_finite', bad)
+            return (
+                f'non-finite or bad sample: {name} = {np.asarray(a).tolist()}',
+                'non_finite',
+                bad,
+            )
     return '', '', []

@@ -27,16 +27,19 @@ from std_srvs.srv import Trigger
 
 from fjr_hardware.loader import HardwareConfigError, load_hardware
 from fjr_manager.core import ManagerCore
-from fjr_manager.hosting import (create_loop_publishers, declare_manager_parameters,
-                                 host_controllers)
+from fjr_manager.hosting import (
+    create_loop_publishers,
+    declare_manager_parameters,
+    host_controllers,
+)
 from fjr_manager.loop import StepResult
 from fjr_manager.node_params import MANAGER_SPECS
 from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.cdr import ContractEncoder, encode_clock
 from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, JOINT_STATES, MODES
 from fjr_msgs_py.convert import make_time
-from fjr_msgs_py.params import node_help, ParamError
-from fjr_ros.ros import diagnostic_array, RCLPY_CLASSES
+from fjr_msgs_py.params import ParamError, node_help
+from fjr_ros.ros import RCLPY_CLASSES, diagnostic_array
 from fjr_ros.ros_params import ParameterStartupError
 from fjr_ros.spin import run_node
 
@@ -51,8 +54,12 @@ class ControllerManager(ManagerCore, Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        Node.__init__(self, 'controller_manager',
-                      automatically_declare_parameters_from_overrides=True, **kwargs)
+        Node.__init__(
+            self,
+            'controller_manager',
+            automatically_declare_parameters_from_overrides=True,
+            **kwargs,
+        )
         values, hw_params = declare_manager_parameters(self)
         try:
             p = ManagerNodeParams.from_values(values)
@@ -62,30 +69,39 @@ class ControllerManager(ManagerCore, Node):
             raise ParameterStartupError(f"parameter 'mode': must be one of {MODES}")
         self.p, mode, eps = p, p.mode, p.control_period_s
         # a hardware class takes the joints by the same name (hardware.params.joint_names)
-        joints = tuple(p.joint_names
-                       or hw_params.get(str(ManagerNodeParams.names().joint_names)) or ())
+        joints = tuple(
+            p.joint_names or hw_params.get(str(ManagerNodeParams.names().joint_names)) or ()
+        )
         try:
-            self.hardware = load_hardware(p.hardware.plugin, joint_names=joints,
-                                          parameters=hw_params, control_period_s=eps,
-                                          mode=mode, robot_description=p.robot_description)
+            self.hardware = load_hardware(
+                p.hardware.plugin,
+                joint_names=joints,
+                parameters=hw_params,
+                control_period_s=eps,
+                mode=mode,
+                robot_description=p.robot_description,
+            )
         except HardwareConfigError as exc:
             raise ParameterStartupError(str(exc)) from exc
         self.names = list(self.hardware.info.joint_names)
-        self.controllers = host_controllers(p.controllers, self.names, mode, eps,
-                                            kwargs.get('cli_args'))
+        self.controllers = host_controllers(
+            p.controllers, self.names, mode, eps, kwargs.get('cli_args')
+        )
         self.setup_core(self.hardware)
         self.create_service(Trigger, '~/emergency_stop', self._on_emergency_stop)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
         self.pub_state, self.pub_clock, self.pub_diag = create_loop_publishers(
-            self, self.hardware, p.robot_description)
+            self, self.hardware, p.robot_description
+        )
         self.publish_commands = not getattr(self.hardware, 'publishes_commands', False)
         #: With a record sink: (states, commands, controller states) published through DDS
         #: only while subscribed (per joint); None: always (docs/manager.md).
         self._live: tuple[bool, list[bool], list[bool]] | None = None
         self.get_logger().info(
             f'{self.mode} controller manager: hardware {self.plugin}, joints {self.names}, '
-            f'ε = {self.eps} s, ' + (f'{self.n_steps} steps' if self.n_steps else 'no end'))
+            f'ε = {self.eps} s, ' + (f'{self.n_steps} steps' if self.n_steps else 'no end')
+        )
 
     def ready(self) -> bool:
         """Whether step 0 may go: every subscriber there (exit 5 after the startup timeout).
@@ -99,12 +115,21 @@ class ControllerManager(ManagerCore, Node):
         own = 1 if self.record is not None else 0
         n = self.p.lockstep.min_subscribers - own
         m = self.p.lockstep.min_command_subscribers - own
-        short = [JOINT_STATES] if self.pub_state is not None and \
-            self.pub_state.get_subscription_count() < n else []
-        short += [c.pub_cmd.topic_name for c in self.controllers
-                  if c.pub_cmd.get_subscription_count() < m]
-        short += [c.pub_state.topic_name for c in self.controllers
-                  if c.state_every and c.pub_state.get_subscription_count() < m]
+        short = (
+            [JOINT_STATES]
+            if self.pub_state is not None and self.pub_state.get_subscription_count() < n
+            else []
+        )
+        short += [
+            c.pub_cmd.topic_name
+            for c in self.controllers
+            if c.pub_cmd.get_subscription_count() < m
+        ]
+        short += [
+            c.pub_state.topic_name
+            for c in self.controllers
+            if c.state_every and c.pub_state.get_subscription_count() < m
+        ]
         return self.start_when_ready(short)
 
     # -- the core's hooks --------------------------------------------------------------------
@@ -115,9 +140,11 @@ class ControllerManager(ManagerCore, Node):
 
     def refresh_live(self) -> None:
         """Which of the loop's topics have a subscriber of their own (a live tool)."""
-        self._live = (self.pub_state is not None and self.pub_state.get_subscription_count() > 0,
-                      [c.pub_cmd.get_subscription_count() > 0 for c in self.controllers],
-                      [c.pub_state.get_subscription_count() > 0 for c in self.controllers])
+        self._live = (
+            self.pub_state is not None and self.pub_state.get_subscription_count() > 0,
+            [c.pub_cmd.get_subscription_count() > 0 for c in self.controllers],
+            [c.pub_state.get_subscription_count() > 0 for c in self.controllers],
+        )
 
     def listened_to(self) -> bool:
         """Whether a live tool subscribes to a loop topic (as of :meth:`refresh_live`)."""
@@ -144,11 +171,21 @@ class ControllerManager(ManagerCore, Node):
 
     def publish_report(self, level: int, message: str, values: dict[str, Any]) -> None:
         """The manager's status on ``/diagnostics``."""
-        stamp = (self.k * self.period_ns if self.mode == 'lockstep'
-                 else self.get_clock().now().nanoseconds)
-        self.pub_diag.publish(diagnostic_array(make_time(RCLPY_CLASSES, stamp),
-                                               'controller_manager', _LEVELS[level], message,
-                                               self.plugin, values))
+        stamp = (
+            self.k * self.period_ns
+            if self.mode == 'lockstep'
+            else self.get_clock().now().nanoseconds
+        )
+        self.pub_diag.publish(
+            diagnostic_array(
+                make_time(RCLPY_CLASSES, stamp),
+                'controller_manager',
+                _LEVELS[level],
+                message,
+                self.plugin,
+                values,
+            )
+        )
 
     def log(self, error: bool, message: str) -> None:
         """An ERROR or INFO line of the manager's logger."""
@@ -160,8 +197,12 @@ class ControllerManager(ManagerCore, Node):
     def await_acks(self, timeout_s: float) -> None:
         """Until every subscriber acknowledged what the loop's publishers sent."""
         deadline = time.monotonic() + timeout_s
-        for pub in (self.pub_state, self.pub_clock, self.pub_diag,
-                    *(c.pub_cmd for c in self.controllers)):
+        for pub in (
+            self.pub_state,
+            self.pub_clock,
+            self.pub_diag,
+            *(c.pub_cmd for c in self.controllers),
+        ):
             if pub is not None:
                 pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
 
@@ -183,12 +224,22 @@ class ControllerManager(ManagerCore, Node):
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``controller_manager``."""
     from fjr_manager.runner import spin_manager
-    return run_node('controller_manager', ControllerManager, lambda: node_help(
-        'controller_manager', __doc__.strip().splitlines()[0] + ' ' + ' '.join(
-            __doc__.strip().split('\n\n')[1].split()), MANAGER_SPECS, extra=(
-            'Hardware parameters: hardware.params.<name>:=VALUE (see docs/manager.md).')),
-        args, exit_code=lambda node: node.finished[0] if node.finished else None,
-        spin_with=spin_manager)
+
+    return run_node(
+        'controller_manager',
+        ControllerManager,
+        lambda: node_help(
+            'controller_manager',
+            __doc__.strip().splitlines()[0]
+            + ' '
+            + ' '.join(__doc__.strip().split('\n\n')[1].split()),
+            MANAGER_SPECS,
+            extra=('Hardware parameters: hardware.params.<name>:=VALUE (see docs/manager.md).'),
+        ),
+        args,
+        exit_code=lambda node: node.finished[0] if node.finished else None,
+        spin_with=spin_manager,
+    )
 
 
 if __name__ == '__main__':

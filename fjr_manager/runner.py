@@ -27,9 +27,9 @@ import rclpy.clock
 from rclpy.executors import Executor
 
 from fjr_manager.node_params_gen import ManagerNodeParams
-from fjr_rt.process import other_threads_realtime, PUBLICATION_MODE_ENV
-from fjr_rt.trace import PacingTrace, TRACE_ENV
 from fjr_ros.spin import make_executor, realtime_priority
+from fjr_rt.process import PUBLICATION_MODE_ENV, other_threads_realtime
+from fjr_rt.trace import TRACE_ENV, PacingTrace
 
 #: The manager node (:class:`fjr_manager.node.ControllerManager`), not imported here: its
 #: ``main`` imports this module.
@@ -57,8 +57,11 @@ RESCAN_S = 1.0
 PACED_GUARD_S = 0.0001
 
 
-def spin_manager(manager: ControllerManager, until: Callable[[], bool] = lambda: False,
-                 executor: Executor | None = None) -> None:
+def spin_manager(
+    manager: ControllerManager,
+    until: Callable[[], bool] = lambda: False,
+    executor: Executor | None = None,
+) -> None:
     """Run the manager (and its hosted controllers) until it finished or ``until()``.
 
     ``executor``: one that already holds other nodes of the process (``fjr run --composed``);
@@ -71,8 +74,9 @@ def spin_manager(manager: ControllerManager, until: Callable[[], bool] = lambda:
         executor.add_node(node)
     realtime = manager.mode == 'realtime'
     steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
-    timer = None if realtime else manager.create_timer(POLL_S, lambda: _slice(manager),
-                                                       clock=steady)
+    timer = (
+        None if realtime else manager.create_timer(POLL_S, lambda: _slice(manager), clock=steady)
+    )
     gc.freeze()  # what start-up built is never collected: shorter collector pauses
     try:
         while rclpy.ok() and manager.finished is None and not until():
@@ -125,12 +129,15 @@ def _realtime_setup(p: ManagerNodeParams) -> Callable[[], str] | None:
         loop_cpu = max(cpus) if p.realtime.pin_cpu and len(cpus) > 1 else None
 
         def others() -> str:
-            return other_threads_realtime(p.realtime.other_threads_priority, cpus,
-                                          loop_cpu)
+            return other_threads_realtime(p.realtime.other_threads_priority, cpus, loop_cpu)
+
         said += '; ' + others()
     mode = os.environ.get(PUBLICATION_MODE_ENV, '')
-    print(f'controller_manager: {said}; {PUBLICATION_MODE_ENV}={mode or "(unset)"}',
-          file=sys.stderr, flush=True)
+    print(
+        f'controller_manager: {said}; {PUBLICATION_MODE_ENV}={mode or "(unset)"}',
+        file=sys.stderr,
+        flush=True,
+    )
     return others
 
 
@@ -147,8 +154,7 @@ def _trace(manager: ControllerManager) -> PacingTrace | None:
     return trace
 
 
-def _realtime(manager: ControllerManager, executor: Executor,
-              until: Callable[[], bool]) -> None:
+def _realtime(manager: ControllerManager, executor: Executor, until: Callable[[], bool]) -> None:
     """Real time: pace the loop on the steady clock (module docstring).
 
     A hardware whose ``read`` waits for its own sample clock (``paces_loop``: fjr/TopicBridge)
@@ -172,8 +178,11 @@ def _realtime(manager: ControllerManager, executor: Executor,
         while rclpy.ok() and manager.finished is None and not until():
             guard = PACED_GUARD_S if paced else TICK_GUARD_S
             if paced:  # the next sample's nominal instant on the manager's clock
-                due = (wall0 if stats.last_stamp is None else wall0 + (
-                    stats.last_stamp - manager.ros0_ns) / 1e9 + eps)
+                due = (
+                    wall0
+                    if stats.last_stamp is None
+                    else wall0 + (stats.last_stamp - manager.ros0_ns) / 1e9 + eps
+                )
             else:
                 due = wall0 + k * eps
             now = time.monotonic()
@@ -213,8 +222,16 @@ def _realtime(manager: ControllerManager, executor: Executor,
                 print(f'controller_manager: again, {rescan()}', file=sys.stderr, flush=True)
                 rescan = None
             if trace is not None and before is not None:
-                trace.step(k_done, round(due * 1e9), start, step_end, time.monotonic_ns(),
-                           start - t0, before, all(manager.loop.answered))
+                trace.step(
+                    k_done,
+                    round(due * 1e9),
+                    start,
+                    step_end,
+                    time.monotonic_ns(),
+                    start - t0,
+                    before,
+                    all(manager.loop.answered),
+                )
     finally:
         if trace is not None:
             trace.save()

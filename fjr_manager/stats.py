@@ -14,11 +14,13 @@ import math
 
 import numpy as np
 
+from fjr_manager.node_params_gen import (
+    ManagerNodeParamsThresholds,
+    ManagerNodeParamsThresholdsChatterJumpsPerS,
+    ManagerNodeParamsThresholdsLatencyP99Ms,
+    ManagerNodeParamsThresholdsServedFraction,
+)
 from fjr_msgs_py.contract import ERROR, OK, WARN
-from fjr_manager.node_params_gen import (ManagerNodeParamsThresholds,
-                                         ManagerNodeParamsThresholdsChatterJumpsPerS,
-                                         ManagerNodeParamsThresholdsLatencyP99Ms,
-                                         ManagerNodeParamsThresholdsServedFraction)
 
 #: Latencies kept for the percentiles: the last this many periods (131 s at 1 kHz).
 LATENCY_WINDOW = 1 << 17
@@ -63,8 +65,13 @@ class LoopStats:
         is not chatter; the metrics' chattering index starts at 1 s too).
     """
 
-    def __init__(self, joint_names: list[str], period_ns: int, jump_v: float = 2.0,
-                 chatter_from_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        joint_names: list[str],
+        period_ns: int,
+        jump_v: float = 2.0,
+        chatter_from_s: float = 1.0,
+    ) -> None:
         n = len(joint_names)
         self.names = joint_names
         self.period_ns = period_ns
@@ -88,8 +95,15 @@ class LoopStats:
         self._v_prev = np.zeros(n)
         self._dv = np.zeros(n)
 
-    def record(self, stamp_ns: int, t_read_ns: int, t_end_ns: int, latency_ns: int,
-               v: np.ndarray, served: bool) -> None:
+    def record(
+        self,
+        stamp_ns: int,
+        t_read_ns: int,
+        t_end_ns: int,
+        latency_ns: int,
+        v: np.ndarray,
+        served: bool,
+    ) -> None:
         """One step: its sample stamp, wall read start and write end, latency, voltages."""
         period = self.period_ns
         if self.last_stamp is not None:
@@ -119,8 +133,9 @@ class LoopStats:
             self.jumps += self._dv > self.jump_v
         self._v_prev[:] = v
 
-    def record_block(self, stamps_ns: np.ndarray, t_read_ns: int, each_ns: int,
-                     v: np.ndarray) -> None:
+    def record_block(
+        self, stamps_ns: np.ndarray, t_read_ns: int, each_ns: int, v: np.ndarray
+    ) -> None:
         """Consecutive served steps at once, as :meth:`record` of each would count them.
 
         Step i read at ``t_read_ns + i * each_ns``, its execution and latency ``each_ns``;
@@ -153,8 +168,9 @@ class LoopStats:
             self.served_in_time += b
         self.latency[(self._lat_i + np.arange(b)) % LATENCY_WINDOW] = each_ns
         self._lat_i += b
-        counted = ((before + np.arange(1, b + 1) > 1)
-                   & (stamps_ns - self.first_stamp >= self.chatter_from_ns))
+        counted = (before + np.arange(1, b + 1) > 1) & (
+            stamps_ns - self.first_stamp >= self.chatter_from_ns
+        )
         dv = np.abs(np.diff(np.vstack((self._v_prev[None, :], v)), axis=0))
         self.jumps += ((dv > self.jump_v) & counted[:, None]).sum(axis=0)
         self._v_prev[:] = v[-1]
@@ -173,17 +189,25 @@ class LoopStats:
         ms = 1e-6
         p, e = self.periodicity, self.execution
         periods = self.periods
-        span_s = (self.last_stamp - self.first_stamp - self.chatter_from_ns) / 1e9 \
-            if self.steps else 0.0
+        span_s = (
+            (self.last_stamp - self.first_stamp - self.chatter_from_ns) / 1e9
+            if self.steps
+            else 0.0
+        )
         out: dict[str, float | int | str] = {
-            'periods': periods, 'steps': self.steps, 'missed_periods': self.missed,
-            'overruns': self.overruns, 'served_periods': self.served,
+            'periods': periods,
+            'steps': self.steps,
+            'missed_periods': self.missed,
+            'overruns': self.overruns,
+            'served_periods': self.served,
             'served_fraction': self.served / periods if periods else 0.0,
             'served_in_time_fraction': self.served_in_time / periods if periods else 0.0,
-            'periodicity.mean_ms': p.mean * ms, 'periodicity.std_ms': p.std * ms,
+            'periodicity.mean_ms': p.mean * ms,
+            'periodicity.std_ms': p.std * ms,
             'periodicity.min_ms': (p.min if p.n else 0.0) * ms,
             'periodicity.max_ms': (p.max if p.n else 0.0) * ms,
-            'execution_time.mean_ms': e.mean * ms, 'execution_time.std_ms': e.std * ms,
+            'execution_time.mean_ms': e.mean * ms,
+            'execution_time.std_ms': e.std * ms,
             'execution_time.max_ms': (e.max if e.n else 0.0) * ms,
         }
         k = min(self._lat_i - (self._reported_i if since_last else 0), LATENCY_WINDOW)
@@ -192,9 +216,13 @@ class LoopStats:
         if k:
             idx = np.arange(self._lat_i - k, self._lat_i) % LATENCY_WINDOW
             lat = self.latency[idx] * ms
-            out.update({'latency.p50_ms': float(np.percentile(lat, 50)),
-                        'latency.p99_ms': float(np.percentile(lat, 99)),
-                        'latency.max_ms': float(lat.max())})
+            out.update(
+                {
+                    'latency.p50_ms': float(np.percentile(lat, 50)),
+                    'latency.p99_ms': float(np.percentile(lat, 99)),
+                    'latency.max_ms': float(lat.max()),
+                }
+            )
         worst = int(np.argmax(self.jumps)) if self.jumps.size else 0
         out['chatter.jumps_per_s'] = float(self.jumps[worst] / span_s) if span_s > 0 else 0.0
         out['chatter.worst_joint'] = self.names[worst] if self.names else '-'
@@ -233,29 +261,51 @@ class Thresholds:
     @classmethod
     def of(cls, t: ManagerNodeParamsThresholds) -> 'Thresholds':
         """The thresholds of the manager's ``thresholds.*`` parameters."""
-        return cls(t.served_fraction.warn, t.served_fraction.error, t.latency_p99_ms.warn,
-                   t.latency_p99_ms.error, t.chatter_jumps_per_s.warn,
-                   t.chatter_jumps_per_s.error)
+        return cls(
+            t.served_fraction.warn,
+            t.served_fraction.error,
+            t.latency_p99_ms.warn,
+            t.latency_p99_ms.error,
+            t.chatter_jumps_per_s.warn,
+            t.chatter_jumps_per_s.error,
+        )
 
 
 def verdict(values: dict[str, float | int | str], t: Thresholds) -> tuple[int, list[str]]:
     """The level (OK, WARN, ERROR) of a run's statistics and what crossed which threshold."""
     level, said = OK, []
     checks = (
-        ('served_fraction', values.get('served_fraction'), t.served_fraction_warn,
-         t.served_fraction_error, -1),
-        ('latency.p99_ms', values.get('latency.p99_ms'), t.latency_p99_ms_warn,
-         t.latency_p99_ms_error, 1),
-        ('chatter.jumps_per_s', values.get('chatter.jumps_per_s'), t.chatter_warn,
-         t.chatter_error, 1))
+        (
+            'served_fraction',
+            values.get('served_fraction'),
+            t.served_fraction_warn,
+            t.served_fraction_error,
+            -1,
+        ),
+        (
+            'latency.p99_ms',
+            values.get('latency.p99_ms'),
+            t.latency_p99_ms_warn,
+            t.latency_p99_ms_error,
+            1,
+        ),
+        (
+            'chatter.jumps_per_s',
+            values.get('chatter.jumps_per_s'),
+            t.chatter_warn,
+            t.chatter_error,
+            1,
+        ),
+    )
     for key, value, warn, error, sign in checks:
         if value is None:
             continue
         value = float(value)
         for lvl, limit, name in ((ERROR, error, 'error'), (WARN, warn, 'warn')):
             if limit and sign * value > sign * limit:
-                said.append(f'{key} = {value:.4g} {"<" if sign < 0 else ">"} {name} '
-                            f'threshold {limit:g}')
+                said.append(
+                    f'{key} = {value:.4g} {"<" if sign < 0 else ">"} {name} threshold {limit:g}'
+                )
                 level = max(level, lvl)
                 break
     return level, said

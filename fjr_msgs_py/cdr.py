@@ -45,8 +45,9 @@ class JointStateLayout:
         Lengths of the three float64 arrays (each 0 or len(names) in the contract).
     """
 
-    def __init__(self, names: Sequence[str], n_position: int, n_velocity: int,
-                 n_effort: int) -> None:
+    def __init__(
+        self, names: Sequence[str], n_position: int, n_velocity: int, n_effort: int
+    ) -> None:
         out = bytearray(ENCAPSULATION)
         out += b'\x00' * 8  # stamp
         _string(out, '')  # frame_id
@@ -65,11 +66,18 @@ class JointStateLayout:
             out += b'\x00' * (8 * count)
         self.template = bytes(out)
         self.names = tuple(names)
-        self._packers = [(off, count, struct.Struct(f'<{count}d'))
-                         for off, count in zip(self.offsets, self.lengths)]
+        self._packers = [
+            (off, count, struct.Struct(f'<{count}d'))
+            for off, count in zip(self.offsets, self.lengths)
+        ]
 
-    def encode(self, stamp_ns: int, position: Sequence[float] = (),
-               velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
+    def encode(
+        self,
+        stamp_ns: int,
+        position: Sequence[float] = (),
+        velocity: Sequence[float] = (),
+        effort: Sequence[float] = (),
+    ) -> bytes:
         """Serialised JointState [CDR bytes]; arrays must have the layout's lengths."""
         buf = bytearray(self.template)
         sec, nsec = divmod(stamp_ns, NS_PER_S)
@@ -81,10 +89,13 @@ class JointStateLayout:
                 packer.pack_into(buf, off, *arr)
         return bytes(buf)
 
-
-    def encode_many(self, stamps_ns: np.ndarray, position: np.ndarray | None = None,
-                    velocity: np.ndarray | None = None,
-                    effort: np.ndarray | None = None) -> np.ndarray:
+    def encode_many(
+        self,
+        stamps_ns: np.ndarray,
+        position: np.ndarray | None = None,
+        velocity: np.ndarray | None = None,
+        effort: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Many messages at once: row i is ``encode(stamps_ns[i], position[i], …)``, bit for bit.
 
         Parameters
@@ -110,20 +121,28 @@ class JointStateLayout:
                 continue
             a = np.ascontiguousarray(arr, dtype='<f8')
             if a.shape != (stamps.size, count):
-                raise ContractError(f'encode_many: expected shape ({stamps.size}, {count}), '
-                                    f'got {a.shape}')
-            out[:, off:off + 8 * count] = a.view(np.uint8).reshape(stamps.size, 8 * count)
+                raise ContractError(
+                    f'encode_many: expected shape ({stamps.size}, {count}), got {a.shape}'
+                )
+            out[:, off : off + 8 * count] = a.view(np.uint8).reshape(stamps.size, 8 * count)
         return out
 
+
 @lru_cache(maxsize=256)
-def joint_state_layout(names: tuple[str, ...], n_position: int, n_velocity: int,
-                       n_effort: int) -> JointStateLayout:
+def joint_state_layout(
+    names: tuple[str, ...], n_position: int, n_velocity: int, n_effort: int
+) -> JointStateLayout:
     """Cached :class:`JointStateLayout`."""
     return JointStateLayout(names, n_position, n_velocity, n_effort)
 
 
-def encode_joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[float] = (),
-                       velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
+def encode_joint_state(
+    stamp_ns: int,
+    names: Sequence[str],
+    position: Sequence[float] = (),
+    velocity: Sequence[float] = (),
+    effort: Sequence[float] = (),
+) -> bytes:
     """Serialise a JointState (empty frame_id) to CDR bytes."""
     layout = joint_state_layout(tuple(names), len(position), len(velocity), len(effort))
     return layout.encode(stamp_ns, position, velocity, effort)
@@ -163,7 +182,7 @@ def _parse_joint_state(mv: memoryview) -> tuple[int, int, list[str], list[tuple[
             (slen,) = _U32.unpack_from(mv, off)
             if slen < 1 or off + 4 + slen > len(mv):
                 raise ContractError('JointState: truncated name')
-            names.append(bytes(mv[off + 4:off + 3 + slen]).decode())
+            names.append(bytes(mv[off + 4 : off + 3 + slen]).decode())
             off += 4 + slen
         layout = []
         for _ in range(3):
@@ -183,8 +202,9 @@ def _parse_joint_state(mv: memoryview) -> tuple[int, int, list[str], list[tuple[
     return sec, nsec, names, layout
 
 
-def decode_joint_state(data: bytes | memoryview) -> tuple[int, list[str], np.ndarray,
-                                                           np.ndarray, np.ndarray]:
+def decode_joint_state(
+    data: bytes | memoryview,
+) -> tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray]:
     """Parse CDR bytes of a JointState.
 
     Returns
@@ -200,8 +220,9 @@ def decode_joint_state(data: bytes | memoryview) -> tuple[int, list[str], np.nda
     """
     mv = memoryview(data)
     sec, nsec, names, layout = _parse_joint_state(mv)
-    pos, vel, eff = (np.frombuffer(mv, dtype='<f8', count=n, offset=off).copy()
-                     for off, n in layout)
+    pos, vel, eff = (
+        np.frombuffer(mv, dtype='<f8', count=n, offset=off).copy() for off, n in layout
+    )
     return sec * NS_PER_S + nsec, names, pos, vel, eff
 
 
@@ -211,8 +232,9 @@ class DecodedJointState:
     __slots__ = ('stamp_ns', 'name', 'position', 'velocity', 'effort')
 
     def __init__(self, data: bytes | memoryview) -> None:
-        (self.stamp_ns, self.name, self.position, self.velocity,
-         self.effort) = decode_joint_state(data)
+        (self.stamp_ns, self.name, self.position, self.velocity, self.effort) = decode_joint_state(
+            data
+        )
 
 
 class StateSample(Protocol):
@@ -255,22 +277,28 @@ class ContractEncoder:
 
     def __init__(self, joint_names: Sequence[str], state_fields: Sequence[str]) -> None:
         from fjr_msgs_py.contract import state_names
+
         names = tuple(joint_names)
         self.names = names
-        self._state = joint_state_layout(tuple(state_names(names)), 2 * len(names),
-                                         2 * len(names), 2 * len(names))
+        self._state = joint_state_layout(
+            tuple(state_names(names)), 2 * len(names), 2 * len(names), 2 * len(names)
+        )
         self._fields = tuple(state_fields)
         self._cmd = {j: joint_state_layout((j,), 0, 0, 1) for j in names}
-        self._cs = {j: joint_state_layout(tuple(f'{j}/{f}' for f in self._fields),
-                                          len(self._fields), 0, 0) for j in names}
+        self._cs = {
+            j: joint_state_layout(tuple(f'{j}/{f}' for f in self._fields), len(self._fields), 0, 0)
+            for j in names
+        }
 
     def state(self, stamp_ns: int, sample: StateSample) -> bytes:
         """``/joint_states`` of a ``JointSample``: the joints, then their motors."""
         s = sample
         return self._state.encode(
-            stamp_ns, s.theta.tolist() + s.theta_m.tolist(),
+            stamp_ns,
+            s.theta.tolist() + s.theta_m.tolist(),
             s.theta_dot.tolist() + s.theta_m_dot.tolist(),
-            s.joint_torque.tolist() + s.current.tolist())
+            s.joint_torque.tolist() + s.current.tolist(),
+        )
 
     def command(self, joint: str, stamp_ns: int, v: float) -> bytes:
         """``/<joint>/voltage_command``: v [V] in effort."""
@@ -287,16 +315,19 @@ class ContractEncoder:
         """
         n = len(self.names)
         return self._state.encode_many(
-            stamps_ns, np.hstack([x[:, :n], x[:, 2 * n:3 * n]]),
-            np.hstack([x[:, n:2 * n], x[:, 3 * n:4 * n]]),
-            np.hstack([joint_torque, x[:, 4 * n:5 * n]]))
+            stamps_ns,
+            np.hstack([x[:, :n], x[:, 2 * n : 3 * n]]),
+            np.hstack([x[:, n : 2 * n], x[:, 3 * n : 4 * n]]),
+            np.hstack([joint_torque, x[:, 4 * n : 5 * n]]),
+        )
 
     def commands(self, joint: str, stamps_ns: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Many ``/<joint>/voltage_command`` rows from voltages ``v`` (shape (N,))."""
         return self._cmd[joint].encode_many(stamps_ns, effort=np.reshape(v, (-1, 1)))
 
-    def controller_states(self, joint: str, stamps_ns: np.ndarray,
-                          values: np.ndarray) -> np.ndarray:
+    def controller_states(
+        self, joint: str, stamps_ns: np.ndarray, values: np.ndarray
+    ) -> np.ndarray:
         """Many ``/<joint>/controller_state`` rows; ``values`` (N, F) in the fields' order."""
         return self._cs[joint].encode_many(stamps_ns, position=values)
 
@@ -321,8 +352,9 @@ class JointStateReader:
     known offsets. Every value read is checked finite either way.
     """
 
-    def __init__(self, wanted: Sequence[str], topic: str = 'JointState',
-                 exact: bool = False) -> None:
+    def __init__(
+        self, wanted: Sequence[str], topic: str = 'JointState', exact: bool = False
+    ) -> None:
         self.wanted = tuple(wanted)
         self.topic = topic
         self.exact = exact
@@ -370,8 +402,7 @@ class JointStateReader:
             idx = [names.index(j) for j in self.wanted]
         except ValueError as exc:
             missing = [j for j in self.wanted if j not in names]
-            raise ContractError(f'{self.topic}: joint(s) {missing} missing from '
-                                f'{names}') from exc
+            raise ContractError(f'{self.topic}: joint(s) {missing} missing from {names}') from exc
         slices = []
         out = []
         for off, count in layout:
@@ -397,8 +428,9 @@ class JointStateReader:
         return sec * NS_PER_S + nsec, out[0], out[1], out[2]
 
 
-def decode_joint_states(datas: Sequence[bytes | memoryview]) -> tuple[
-        np.ndarray, list[str], np.ndarray, np.ndarray, np.ndarray] | None:
+def decode_joint_states(
+    datas: Sequence[bytes | memoryview],
+) -> tuple[np.ndarray, list[str], np.ndarray, np.ndarray, np.ndarray] | None:
     """Parse many JointState CDR messages of one layout (same names and array sizes) at once.
 
     Parameters
@@ -424,13 +456,14 @@ def decode_joint_states(datas: Sequence[bytes | memoryview]) -> tuple[
     fixed = np.ones(size, dtype=bool)  # bytes every message of this layout shares
     fixed[4:12] = False
     for off, n in layout:
-        fixed[off:off + 8 * n] = False
+        fixed[off : off + 8 * n] = False
     if not np.array_equal(buf[:, fixed], np.broadcast_to(buf[0, fixed], buf[:, fixed].shape)):
         return None
     sec = buf[:, 4:8].copy().view('<i4').ravel().astype(np.int64)
     nsec = buf[:, 8:12].copy().view('<u4').ravel().astype(np.int64)
     if np.any(sec < 0):
         raise ContractError('JointState: negative stamp')
-    arrays = [buf[:, off:off + 8 * n].copy().view('<f8').reshape(len(datas), n)
-              for off, n in layout]
+    arrays = [
+        buf[:, off : off + 8 * n].copy().view('<f8').reshape(len(datas), n) for off, n in layout
+    ]
     return sec * NS_PER_S + nsec, names, arrays[0], arrays[1], arrays[2]

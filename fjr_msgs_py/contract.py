@@ -160,23 +160,42 @@ def contract_topics(joint_names: tuple[str, ...] | list[str]) -> list[TopicSpec]
     ``/clock`` is not among them: it carries nothing the sample stamps do not.
     """
     topics = [
-        TopicSpec(JOINT_STATES, JOINT_STATE_TYPE, STREAM_QOS,
-                  'θ [rad], θ̇ [rad/s], joint torque [N m]; <joint>_motor: θm [rad], '
-                  'θ̇m [rad/s], Ia [A]'),
-        TopicSpec(REFERENCE, TRAJECTORY_TYPE, REFERENCE_QOS,
-                  'windows of θd [rad], θ̇d [rad/s] on the control grid'),
+        TopicSpec(
+            JOINT_STATES,
+            JOINT_STATE_TYPE,
+            STREAM_QOS,
+            'θ [rad], θ̇ [rad/s], joint torque [N m]; <joint>_motor: θm [rad], θ̇m [rad/s], Ia [A]',
+        ),
+        TopicSpec(
+            REFERENCE,
+            TRAJECTORY_TYPE,
+            REFERENCE_QOS,
+            'windows of θd [rad], θ̇d [rad/s] on the control grid',
+        ),
     ]
     for j in joint_names:
-        topics.append(TopicSpec(command_topic(j), JOINT_STATE_TYPE, STREAM_QOS,
-                                f'voltage command of {j} [V] in effort'))
-        topics.append(TopicSpec(controller_state_topic(j), JOINT_STATE_TYPE, STREAM_QOS,
-                                f'voltage-law internals of {j}'))
-    topics.append(TopicSpec(DIAGNOSTICS, DIAGNOSTICS_TYPE, DIAGNOSTICS_QOS,
-                            'timing and fault reports'))
+        topics.append(
+            TopicSpec(
+                command_topic(j),
+                JOINT_STATE_TYPE,
+                STREAM_QOS,
+                f'voltage command of {j} [V] in effort',
+            )
+        )
+        topics.append(
+            TopicSpec(
+                controller_state_topic(j),
+                JOINT_STATE_TYPE,
+                STREAM_QOS,
+                f'voltage-law internals of {j}',
+            )
+        )
+    topics.append(
+        TopicSpec(DIAGNOSTICS, DIAGNOSTICS_TYPE, DIAGNOSTICS_QOS, 'timing and fault reports')
+    )
     topics.append(TopicSpec(RUN_INFO, STRING_TYPE, LATCHED_QOS, 'run description (JSON)'))
     topics.append(TopicSpec(ROBOT_DESCRIPTION, STRING_TYPE, LATCHED_QOS, 'the arm as URDF'))
-    topics.append(TopicSpec(TF, TF_TYPE, STREAM_QOS, 'link frames from θ (bags only)',
-                            live=False))
+    topics.append(TopicSpec(TF, TF_TYPE, STREAM_QOS, 'link frames from θ (bags only)', live=False))
     return topics
 
 
@@ -205,8 +224,10 @@ QOS_ROLES: tuple[tuple[str, str, QosSpec], ...] = (
 
 def describe_qos(q: QosSpec) -> str:
     """``RELIABLE, KEEP_LAST 1000, VOLATILE`` and the like."""
-    return (f'{"RELIABLE" if q.reliable else "BEST_EFFORT"}, KEEP_LAST {q.depth}, '
-            f'{"TRANSIENT_LOCAL" if q.transient_local else "VOLATILE"}')
+    return (
+        f'{"RELIABLE" if q.reliable else "BEST_EFFORT"}, KEEP_LAST {q.depth}, '
+        f'{"TRANSIENT_LOCAL" if q.transient_local else "VOLATILE"}'
+    )
 
 
 def qos_table() -> str:

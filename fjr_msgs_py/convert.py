@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-
 from fjr_msgs_py.errors import ContractError
 
 NS_PER_S = 1_000_000_000
@@ -82,4 +81,3 @@ def make_time(classes: MessageClasses, ns: int) -> Any:
     if ns < 0:
         raise ContractError(f'negative stamp {ns} ns')
     return classes.Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
-

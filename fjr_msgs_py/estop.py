@@ -61,8 +61,9 @@ class EmergencyStop:
         if not self.engaged:
             return False, 'not engaged: nothing to reset'
         self.engaged, self.reset_step = False, step
-        return True, (f'emergency stop reset at step {step}: commands answering later '
-                      'samples take effect')
+        return True, (
+            f'emergency stop reset at step {step}: commands answering later samples take effect'
+        )
 
     def admits(self, sample_index: int) -> bool:
         """Whether a command answering sample ``sample_index`` may be applied.
@@ -77,7 +78,10 @@ class EmergencyStop:
 
     def status(self) -> dict[str, int | str]:
         """Key values for ``/diagnostics``."""
-        return {'emergency_stop': 'engaged' if self.engaged else 'released',
-                'emergency_stop_step': self.stop_step, 'emergency_stop_reset_step':
-                self.reset_step, 'emergency_stop_ignored_commands': self.ignored_commands,
-                'emergency_stops': self.stops}
+        return {
+            'emergency_stop': 'engaged' if self.engaged else 'released',
+            'emergency_stop_step': self.stop_step,
+            'emergency_stop_reset_step': self.reset_step,
+            'emergency_stop_ignored_commands': self.ignored_commands,
+            'emergency_stops': self.stops,
+        }

@@ -37,6 +37,8 @@ EXIT_FOREIGN_PUBLISHER = ExitCode.FOREIGN_PUBLISHER
 FINAL_REPORT_ACK_S = 5.0
 #: The name rmw gives an endpoint whose node is not discovered yet.
 UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
+
+
 @dataclass(frozen=True)
 class ForeignPublisher:
     """A publisher on a consumed topic that the graph does not expect."""
@@ -70,13 +72,15 @@ FOREIGN_KEY = str(_N.foreign_publishers)
 def check_policy(value: str) -> str:
     """The ``foreign_publishers`` value, or ValueError naming the choices."""
     if value not in FOREIGN_POLICIES:
-        raise ValueError(f"{_N.foreign_publishers}: must be one of "
-                         f"{', '.join(FOREIGN_POLICIES)}, got {value!r}")
+        raise ValueError(
+            f'{_N.foreign_publishers}: must be one of {", ".join(FOREIGN_POLICIES)}, got {value!r}'
+        )
     return value
 
 
-def expected_from_params(p: GuardParams, joint_names: Sequence[str],
-                         topics: Mapping[str, str]) -> dict[str, list[str]]:
+def expected_from_params(
+    p: GuardParams, joint_names: Sequence[str], topics: Mapping[str, str]
+) -> dict[str, list[str]]:
     """Topic -> allowed publisher names, from the ``expected_publishers.*`` parameters.
 
     ``topics`` maps each consumed topic to its role: ``states``, ``reference`` or
@@ -133,8 +137,9 @@ class PublisherGuard:
                 # endpoints stay in the graph until its DDS lease ends, next to those of its
                 # restarted successor (and a name cannot prove identity anyway).
                 if not any(_matches(a, ns, name) for a in allowed):
-                    found.append(ForeignPublisher(topic, _fq(ns, name),
-                                                  f'expected {" or ".join(allowed)}'))
+                    found.append(
+                        ForeignPublisher(topic, _fq(ns, name), f'expected {" or ".join(allowed)}')
+                    )
         return found
 
     def check(self) -> list[ForeignPublisher]:
@@ -177,8 +182,9 @@ class PublisherGuard:
         infos = self.node.get_publishers_info_by_topic(topic)
         if any(i.node_name == UNKNOWN_NODE_NAME for i in infos):
             return True
-        if any(not any(_matches(a, i.node_namespace, i.node_name) for a in allowed)
-               for i in infos):
+        if any(
+            not any(_matches(a, i.node_namespace, i.node_name) for a in allowed) for i in infos
+        ):
             return False
         self._vetted[topic] = n
         return True
@@ -189,8 +195,7 @@ class PublisherGuard:
         return '; '.join(str(f) for f in found)
 
 
-def watch(node: Any, guard: PublisherGuard, period_s: float,
-          on_new: Any) -> Any:
+def watch(node: Any, guard: PublisherGuard, period_s: float, on_new: Any) -> Any:
     """Check the graph every ``period_s`` [s, steady clock]; ``on_new(found)`` on new ones.
 
     The first check runs at once, so a foreign publisher present before the node is found

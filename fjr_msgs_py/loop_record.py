@@ -97,8 +97,14 @@ class StepRecord:
         """True once ``block_steps`` rows are held."""
         return self._rows >= self._cap
 
-    def add(self, k: int, sample: Any, v: Sequence[float] | np.ndarray,
-            commanded: Sequence[bool], states: Sequence[Any | None]) -> None:
+    def add(
+        self,
+        k: int,
+        sample: Any,
+        v: Sequence[float] | np.ndarray,
+        commanded: Sequence[bool],
+        states: Sequence[Any | None],
+    ) -> None:
         """One step: its sample (a ``JointSample``), commands and controller states.
 
         Parameters
@@ -120,8 +126,16 @@ class StepRecord:
         if i == 0:
             self._k0 = k
         self._stamps[i] = sample.stamp_ns
-        self._m[i] = np.concatenate((sample.theta, sample.theta_dot, sample.theta_m,
-                                     sample.theta_m_dot, sample.current, sample.joint_torque))
+        self._m[i] = np.concatenate(
+            (
+                sample.theta,
+                sample.theta_dot,
+                sample.theta_m,
+                sample.theta_m_dot,
+                sample.current,
+                sample.joint_torque,
+            )
+        )
         self._v[i] = v
         self._cmd[i] = commanded
         for j, out in enumerate(states):
@@ -133,9 +147,10 @@ class StepRecord:
     def _grow(self) -> None:
         old = (self._stamps, self._m, self._v, self._cmd, self._state, self._stated)
         self._alloc(2 * old[0].shape[0])
-        for new, a in zip((self._stamps, self._m, self._v, self._cmd, self._state,
-                           self._stated), old):
-            new[:a.shape[0]] = a
+        for new, a in zip(
+            (self._stamps, self._m, self._v, self._cmd, self._state, self._stated), old
+        ):
+            new[: a.shape[0]] = a
 
     def take(self) -> LoopBlock | None:
         """The rows held (copies), and the record emptied; None when it holds none."""
@@ -143,10 +158,16 @@ class StepRecord:
         if not r:
             return None
         m = self._m[:r]
-        block = LoopBlock(k0=self._k0, stamps_ns=self._stamps[:r].copy(),
-                          x=m[:, :5 * n].copy(), joint_torque=m[:, 5 * n:].copy(),
-                          v=self._v[:r].copy(), commanded=self._cmd[:r].copy(),
-                          state=self._state[:r].copy(), stated=self._stated[:r].copy())
+        block = LoopBlock(
+            k0=self._k0,
+            stamps_ns=self._stamps[:r].copy(),
+            x=m[:, : 5 * n].copy(),
+            joint_torque=m[:, 5 * n :].copy(),
+            v=self._v[:r].copy(),
+            commanded=self._cmd[:r].copy(),
+            state=self._state[:r].copy(),
+            stated=self._stated[:r].copy(),
+        )
         self._stated[:r] = False
         self._rows = 0
         return block

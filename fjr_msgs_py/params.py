@@ -8,7 +8,7 @@ from it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, KW_ONLY
+from dataclasses import KW_ONLY, dataclass, fields
 from typing import Any, Callable, ClassVar, Mapping, Self
 
 import numpy as np
@@ -61,23 +61,29 @@ class ParamSpec:
     def __post_init__(self) -> None:
         if self.type not in TYPES:
             raise ValueError(f'{self.name}: unknown parameter type {self.type!r}')
-        if self.choices is not None and (self.type != 'string' or (
-                self.default is not None and self.default not in self.choices)):
-            raise ValueError(f'{self.name}: choices need a string parameter whose default is '
-                             'one of them')
+        if self.choices is not None and (
+            self.type != 'string'
+            or (self.default is not None and self.default not in self.choices)
+        ):
+            raise ValueError(
+                f'{self.name}: choices need a string parameter whose default is one of them'
+            )
 
 
 def spec_table(specs: list[ParamSpec]) -> str:
     """A Markdown table of parameters (for docs/nodes.md)."""
-    lines = ['| parameter | type | default | range | live | description |',
-             '|---|---|---|---|---|---|']
+    lines = [
+        '| parameter | type | default | range | live | description |',
+        '|---|---|---|---|---|---|',
+    ]
     for s in specs:
         rng = '' if s.min is None and s.max is None else f'[{s.min}, {s.max}]'
-        dflt = (('unset' if s.optional else 'required') if s.default is None
-                else f'`{s.default}`')
+        dflt = ('unset' if s.optional else 'required') if s.default is None else f'`{s.default}`'
         desc = s.description.replace('|', '\\|')
-        lines.append(f'| `{s.name}` | {s.type} | {dflt} | {rng} | '
-                     f'{"no" if s.read_only else "yes"} | {desc} |')
+        lines.append(
+            f'| `{s.name}` | {s.type} | {dflt} | {rng} | '
+            f'{"no" if s.read_only else "yes"} | {desc} |'
+        )
     return '\n'.join(lines)
 
 
@@ -100,26 +106,36 @@ def node_params(params: NodeParams, node: str) -> dict[str, Any]:
 
 def wants_help(argv: list[str]) -> bool:
     """Whether a node's command line asks for help (``-h``/``--help`` before ``--ros-args``)."""
-    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    own = argv[1 : argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
     return '-h' in own or '--help' in own
 
 
-def node_help(executable: str, summary: str, specs: list[ParamSpec] | None,
-              extra: str = '') -> str:
+def node_help(
+    executable: str, summary: str, specs: list[ParamSpec] | None, extra: str = ''
+) -> str:
     """The ``--help`` text of a node executable: usage, what it does, its parameters."""
-    lines = [f'usage: {executable} --ros-args [--params-file FILE] [-p NAME:=VALUE ...] '
-             '[-r __node:=NAME]', '', summary, '']
+    lines = [
+        f'usage: {executable} --ros-args [--params-file FILE] [-p NAME:=VALUE ...] '
+        '[-r __node:=NAME]',
+        '',
+        summary,
+        '',
+    ]
     if specs:
         lines += ['parameters:']
         for s in specs:
-            default = (('unset' if s.optional else 'required') if s.default is None
-                       else repr(s.default))
+            default = (
+                ('unset' if s.optional else 'required') if s.default is None else repr(s.default)
+            )
             lines.append(f'  {s.name} ({s.type}, {default}): {s.description}')
     if extra:
         lines += ['', extra]
-    lines += ['', 'Every fjr process keeps DDS on loopback when started by fjr; set '
-              'ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_DOMAIN_ID yourself when you start it by '
-              'hand.']
+    lines += [
+        '',
+        'Every fjr process keeps DDS on loopback when started by fjr; set '
+        'ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_DOMAIN_ID yourself when you start it by '
+        'hand.',
+    ]
     return '\n'.join(lines)
 
 
@@ -132,7 +148,8 @@ class ParamError(ValueError):
 
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_))
+        value, (bool, np.bool_)
+    )
 
 
 def _in_range(spec: ParamSpec, value: float) -> None:
@@ -184,8 +201,9 @@ def check_value(spec: ParamSpec, value: Any, *, ranges: bool = True) -> Any:
         if not isinstance(value, str):
             raise ParamError(f'{spec.name}: expected a string, got {value!r}')
         if spec.choices is not None and value not in spec.choices:
-            raise ParamError(f'{spec.name}: must be one of {", ".join(spec.choices)}, '
-                             f'got {value!r}')
+            raise ParamError(
+                f'{spec.name}: must be one of {", ".join(spec.choices)}, got {value!r}'
+            )
         return value
     if kind == 'string_array':
         items = _sequence(spec, value)
@@ -228,8 +246,11 @@ class ParamGroup:
         kwargs: dict[str, Any] = {}
         for f in fields(cls):
             group = cls._GROUPS.get(f.name)
-            kwargs[f.name] = (group._build(flat, f'{prefix}{f.name}.') if group is not None
-                              else flat[prefix + f.name])
+            kwargs[f.name] = (
+                group._build(flat, f'{prefix}{f.name}.')
+                if group is not None
+                else flat[prefix + f.name]
+            )
         return cls(**kwargs)
 
 
@@ -250,8 +271,9 @@ class ParamStruct(ParamGroup):
     SPECS: ClassVar[tuple[ParamSpec, ...]] = ()
 
     @classmethod
-    def from_values(cls, values: Mapping[str, Any], *, strict: bool = True,
-                    ranges: bool = True) -> Self:
+    def from_values(
+        cls, values: Mapping[str, Any], *, strict: bool = True, ranges: bool = True
+    ) -> Self:
         """The struct of ``values`` (ROS name -> value), the declared defaults for the rest.
 
         Parameters
@@ -273,15 +295,22 @@ class ParamStruct(ParamGroup):
         if strict:
             unknown = sorted(set(values) - {s.name for s in cls.SPECS})
             if unknown:
-                raise ParamError(f'{unknown[0]}: unknown parameter (declared: '
-                                 f'{", ".join(s.name for s in cls.SPECS)})')
+                raise ParamError(
+                    f'{unknown[0]}: unknown parameter (declared: '
+                    f'{", ".join(s.name for s in cls.SPECS)})'
+                )
         flat = {s.name: check_value(s, values.get(s.name), ranges=ranges) for s in cls.SPECS}
         built: Self = cls._build(flat, '')
         return built
 
     @classmethod
-    def of(cls, p: Mapping[str, Any] | Self, *, ranges: bool = True,
-           error: type[Exception] = ParamError) -> Self:
+    def of(
+        cls,
+        p: Mapping[str, Any] | Self,
+        *,
+        ranges: bool = True,
+        error: type[Exception] = ParamError,
+    ) -> Self:
         """``p`` if it is one, else :meth:`from_values` of it (names not declared ignored).
 
         ``error``: the exception a :class:`ParamError` is raised as (its message kept).

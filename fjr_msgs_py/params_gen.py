@@ -41,7 +41,7 @@ TARGETS: tuple[Target, ...] = (
            'fjr_robot/node_params_gen.py'),
     Target('ControllerNodeParams', 'fjr_controller.node_params:CONTROLLER_SPECS',
            'fjr_controller/node_params_gen.py'),
-    Target('TrajectoryNodeParams', 'fjr_controller.trajectory_params:TRAJECTORY_SPECS',
+    Target('TrajectoryNodeParams', 'fjr_msgs_py.trajectory_params:TRAJECTORY_SPECS',
            'fjr_controller/node_params_gen.py'),
     Target('ManagerNodeParams', 'fjr_manager.node_params:MANAGER_SPECS',
            'fjr_manager/node_params_gen.py'),

@@ -67,9 +67,11 @@ class ReferenceWindow:
         if n < 1:
             raise ContractError('reference window: no joints')
         if m < 1 or self.positions.shape != (m, n) or self.velocities.shape != (m, n):
-            raise ContractError(f'reference window: {m} points, positions '
-                                f'{self.positions.shape}, velocities {self.velocities.shape} '
-                                f'for {n} joints')
+            raise ContractError(
+                f'reference window: {m} points, positions '
+                f'{self.positions.shape}, velocities {self.velocities.shape} '
+                f'for {n} joints'
+            )
         if m > 1 and not np.all(np.diff(self.tfs_ns) > 0):
             raise ContractError('reference window: time_from_start not strictly increasing')
         if self.tfs_ns[0] < 0:
@@ -88,14 +90,24 @@ class ReferenceWindow:
         return self.t0_ns + int(self.tfs_ns[-1])
 
 
-def grid_window(t0_ns: int, joint_names: Sequence[str], k0: int, period: int,
-                positions: np.ndarray, velocities: np.ndarray) -> ReferenceWindow:
+def grid_window(
+    t0_ns: int,
+    joint_names: Sequence[str],
+    k0: int,
+    period: int,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+) -> ReferenceWindow:
     """The window of points k0, k0+1, ... on a grid of ``period`` [ns] from ``t0_ns``."""
     m = positions.shape[0]
-    tfs = (np.arange(k0, k0 + m, dtype=np.int64) * np.int64(period))
-    return ReferenceWindow(int(t0_ns), tuple(joint_names), tfs,
-                           np.ascontiguousarray(positions, dtype=np.float64),
-                           np.ascontiguousarray(velocities, dtype=np.float64))
+    tfs = np.arange(k0, k0 + m, dtype=np.int64) * np.int64(period)
+    return ReferenceWindow(
+        int(t0_ns),
+        tuple(joint_names),
+        tfs,
+        np.ascontiguousarray(positions, dtype=np.float64),
+        np.ascontiguousarray(velocities, dtype=np.float64),
+    )
 
 
 class ReferenceTrack:
@@ -127,16 +139,22 @@ class ReferenceTrack:
             idx = [win.joint_names.index(j) for j in self.joint_names]
         except ValueError as exc:
             missing = [j for j in self.joint_names if j not in win.joint_names]
-            raise ContractError(f'reference window: joint(s) {missing} missing from '
-                                f'{list(win.joint_names)}') from exc
+            raise ContractError(
+                f'reference window: joint(s) {missing} missing from {list(win.joint_names)}'
+            ) from exc
         if win.t0_ns != self.t0_ns:
             self.t0_ns = win.t0_ns
             self._windows.clear()
-        entry = (int(win.tfs_ns[0]), int(win.tfs_ns[-1]), win.tfs_ns,
-                 win.positions[:, idx], win.velocities[:, idx])
+        entry = (
+            int(win.tfs_ns[0]),
+            int(win.tfs_ns[-1]),
+            win.tfs_ns,
+            win.positions[:, idx],
+            win.velocities[:, idx],
+        )
         self._windows = [w for w in self._windows if w[0] != entry[0]] + [entry]
         self._windows.sort(key=lambda w: w[0])
-        del self._windows[:-self.keep]
+        del self._windows[: -self.keep]
 
     @property
     def end_ns(self) -> int | None:
@@ -165,13 +183,15 @@ class ReferenceTrack:
             i = int(np.searchsorted(tfs, tau))
             if tfs[i] == tau:
                 return pos[i].copy(), vel[i].copy()
-            return _hermite(tau, int(tfs[i - 1]), int(tfs[i]), pos[i - 1], vel[i - 1],
-                            pos[i], vel[i])
+            return _hermite(
+                tau, int(tfs[i - 1]), int(tfs[i]), pos[i - 1], vel[i - 1], pos[i], vel[i]
+            )
         return None
 
 
-def _hermite(tau: int, ta: int, tb: int, pa: np.ndarray, va: np.ndarray, pb: np.ndarray,
-             vb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _hermite(
+    tau: int, ta: int, tb: int, pa: np.ndarray, va: np.ndarray, pb: np.ndarray, vb: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The cubic Hermite of two points at ``tau`` [ns]: θd and θ̇d, shape of ``pa``.
 
     Element by element in Python floats: the operations and their order are those of the
@@ -193,6 +213,7 @@ def _hermite(tau: int, ta: int, tb: int, pa: np.ndarray, va: np.ndarray, pb: np.
 
 
 # -- CDR -----------------------------------------------------------------------------------
+
 
 def _pad(out: bytearray, n: int) -> None:
     rel = len(out) - 4
@@ -257,10 +278,10 @@ def encode_window(win: ReferenceWindow) -> bytes:
         stride, o_pos, o_vel, o_tfs = _point_layout(phase, n)
         block = np.zeros((cnt, stride), dtype=np.uint8)
         block[:, 0:4] = count
-        block[:, o_pos:o_pos + 8 * n] = pos_b[i:i + cnt]
-        block[:, o_vel - 8:o_vel - 4] = count
-        block[:, o_vel:o_vel + 8 * n] = vel_b[i:i + cnt]
-        block[:, o_tfs:o_tfs + 8] = tfs_b[i:i + cnt]
+        block[:, o_pos : o_pos + 8 * n] = pos_b[i : i + cnt]
+        block[:, o_vel - 8 : o_vel - 4] = count
+        block[:, o_vel : o_vel + 8 * n] = vel_b[i : i + cnt]
+        block[:, o_tfs : o_tfs + 8] = tfs_b[i : i + cnt]
         parts.append(block.tobytes())
         i += cnt
     return b''.join(parts)
@@ -286,7 +307,7 @@ def _walk_names(mv: memoryview) -> tuple[int, list[str], int]:
         (slen,) = _U32.unpack_from(mv, off)
         if slen < 1 or off + 4 + slen > len(mv):
             raise ContractError('JointTrajectory: truncated joint name')
-        names.append(bytes(mv[off + 4:off + 3 + slen]).decode())
+        names.append(bytes(mv[off + 4 : off + 3 + slen]).decode())
         off += 4 + slen
     off = 4 + (off - 4 + 3) // 4 * 4
     return sec * NS_PER_S + nsec, names, off
@@ -323,8 +344,9 @@ def decode_window(data: bytes | memoryview) -> ReferenceWindow:
         raise ContractError(f'JointTrajectory: malformed CDR ({exc})') from exc
 
 
-def _decode_fast(mv: memoryview, off: int, m: int,
-                 n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _decode_fast(
+    mv: memoryview, off: int, m: int, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(tfs_ns, positions, velocities) of fjr's uniform layout, or None if it is not that."""
     segs = _segments(off, m, n)
     last_off, last_cnt, last_phase = segs[-1]
@@ -334,23 +356,30 @@ def _decode_fast(mv: memoryview, off: int, m: int,
     out_tfs, out_pos, out_vel = [], [], []
     for start, cnt, phase in segs:
         stride, o_pos, o_vel, o_tfs = _point_layout(phase, n)
-        block = np.frombuffer(mv, dtype=np.uint8, count=cnt * stride,
-                              offset=start).reshape(cnt, stride)
-        counts = np.concatenate([block[:, 0:4], block[:, o_vel - 8:o_vel - 4],
-                                 block[:, o_tfs - 8:o_tfs]], axis=1)
+        block = np.frombuffer(mv, dtype=np.uint8, count=cnt * stride, offset=start).reshape(
+            cnt, stride
+        )
+        counts = np.concatenate(
+            [block[:, 0:4], block[:, o_vel - 8 : o_vel - 4], block[:, o_tfs - 8 : o_tfs]], axis=1
+        )
         if not np.array_equal(counts, np.broadcast_to(expect, counts.shape)):
             return None
-        out_pos.append(block[:, o_pos:o_pos + 8 * n].copy().view('<f8').reshape(cnt, n))
-        out_vel.append(block[:, o_vel:o_vel + 8 * n].copy().view('<f8').reshape(cnt, n))
-        tfs = block[:, o_tfs:o_tfs + 8].copy().view('<u4').reshape(cnt, 2)
-        out_tfs.append(tfs[:, 0].view('<i4').astype(np.int64) * NS_PER_S
-                       + tfs[:, 1].astype(np.int64))
-    return (np.concatenate(out_tfs), np.concatenate(out_pos).astype(np.float64),
-            np.concatenate(out_vel).astype(np.float64))
+        out_pos.append(block[:, o_pos : o_pos + 8 * n].copy().view('<f8').reshape(cnt, n))
+        out_vel.append(block[:, o_vel : o_vel + 8 * n].copy().view('<f8').reshape(cnt, n))
+        tfs = block[:, o_tfs : o_tfs + 8].copy().view('<u4').reshape(cnt, 2)
+        out_tfs.append(
+            tfs[:, 0].view('<i4').astype(np.int64) * NS_PER_S + tfs[:, 1].astype(np.int64)
+        )
+    return (
+        np.concatenate(out_tfs),
+        np.concatenate(out_pos).astype(np.float64),
+        np.concatenate(out_vel).astype(np.float64),
+    )
 
 
-def _decode_generic(mv: memoryview, t0: int, names: list[str], off: int,
-                    m: int) -> ReferenceWindow:
+def _decode_generic(
+    mv: memoryview, t0: int, names: list[str], off: int, m: int
+) -> ReferenceWindow:
     n = len(names)
     pos = np.empty((m, n))
     vel = np.empty((m, n))
@@ -368,8 +397,10 @@ def _decode_generic(mv: memoryview, t0: int, names: list[str], off: int,
             arrays.append(np.frombuffer(mv, dtype='<f8', count=cnt, offset=off))
             off += 8 * cnt
         if arrays[0].size != n or arrays[1].size != n:
-            raise ContractError(f'JointTrajectory: point {i} has {arrays[0].size} positions '
-                                f'and {arrays[1].size} velocities for {n} joints')
+            raise ContractError(
+                f'JointTrajectory: point {i} has {arrays[0].size} positions '
+                f'and {arrays[1].size} velocities for {n} joints'
+            )
         pos[i], vel[i] = arrays[0], arrays[1]
         off = 4 + (off - 4 + 3) // 4 * 4
         sec, nsec = _STAMP.unpack_from(mv, off)

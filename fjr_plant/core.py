@@ -10,8 +10,8 @@ import numpy as np
 from fjr_hardware.interface import JointSample
 from fjr_jit.jit import lazy_njit
 from fjr_plant.disturbance import disturbance_at_step
-from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.model import PlantKernel
+from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_robot.params import DivergenceBounds, PlantParams
 from fjr_robot.sensor import measure_kernel
 
@@ -42,8 +42,14 @@ class PlantCore:
         pay for it); the offline compiled loop, which does not use it, passes False.
     """
 
-    def __init__(self, params: PlantParams, eps: float, x0: np.ndarray | None = None, *,
-                 warm_up: bool = True) -> None:
+    def __init__(
+        self,
+        params: PlantParams,
+        eps: float,
+        x0: np.ndarray | None = None,
+        *,
+        warm_up: bool = True,
+    ) -> None:
         if not (np.isfinite(eps) and eps > 0):
             raise PlantParameterError(f'control_period_s: must be > 0, got {eps}')
         self.params = params
@@ -65,11 +71,13 @@ class PlantCore:
         self._meas = np.zeros(5 * n)
         self._meas_k = -1
         if warm_up and not self._sensor.ideal:  # the sensor kernel too, on scratch arrays
-            measure_kernel(self.x.copy(), np.zeros(2 * n), self._sensor_packed, 0, self.eps,
-                           np.zeros(5 * n))
+            measure_kernel(
+                self.x.copy(), np.zeros(2 * n), self._sensor_packed, 0, self.eps, np.zeros(5 * n)
+            )
         if warm_up:  # load (or compile) the piecewise kernel now, not in a real-time period
-            self.kernel.step_piecewise(self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),),
-                                       0.0, self.eps)
+            self.kernel.step_piecewise(
+                self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),), 0.0, self.eps
+            )
 
     @property
     def n(self) -> int:
@@ -94,8 +102,9 @@ class PlantCore:
         if self._sensor.ideal:
             return self.x
         if self._meas_k != self.k:
-            measure_kernel(self.x, self._prev_meas, self._sensor_packed, self.k, self.eps,
-                           self._meas)
+            measure_kernel(
+                self.x, self._prev_meas, self._sensor_packed, self.k, self.eps, self._meas
+            )
             self._meas_k = self.k
         return self._meas
 
@@ -107,17 +116,24 @@ class PlantCore:
         """
         n = self.n
         x = self.measured()
-        th, thd, thm, thmd, ia = (x[i * n:(i + 1) * n].copy() for i in range(5))
-        return JointSample(stamp_ns=stamp_ns, theta=th, theta_dot=thd, theta_m=thm,
-                           theta_m_dot=thmd, current=ia,
-                           joint_torque=self._k * (self._r * thm - th))
+        th, thd, thm, thmd, ia = (x[i * n : (i + 1) * n].copy() for i in range(5))
+        return JointSample(
+            stamp_ns=stamp_ns,
+            theta=th,
+            theta_dot=thd,
+            theta_m=thm,
+            theta_m_dot=thmd,
+            current=ia,
+            joint_torque=self._k * (self._r * thm - th),
+        )
 
     def disturbance(self) -> float:
         """φ_k [V] held over the current period."""
         return disturbance_at_step(self.params.disturbance, self.k, self.eps)
 
-    def advance(self, v: np.ndarray,
-                switches: Sequence[tuple[float, int, float]] = ()) -> np.ndarray:
+    def advance(
+        self, v: np.ndarray, switches: Sequence[tuple[float, int, float]] = ()
+    ) -> np.ndarray:
         """Integrate from t_k to t_{k+1} with voltages ``v`` (shape (n,), [V]) held.
 
         Parameters
@@ -163,7 +179,10 @@ class PlantCore:
             names = self.params.joint_names
             what = '; '.join(
                 f'{keys[i // self.n]} of {names[i % self.n]} = {x_next[i]:.6g} '
-                f'(bound {self._bounds[i]:g})' for i in bad[:6])
+                f'(bound {self._bounds[i]:g})'
+                for i in bad[:6]
+            )
             raise PlantDivergedError(
                 f'plant state diverged at t = {self.t + self.eps:.6f} s: {what}; '
-                'state kept at the last good step')
+                'state kept at the last good step'
+            )

@@ -36,10 +36,10 @@ def mechanical_energy(params: PlantParams, x: ArrayLike) -> float:
     xv = np.asarray(x, dtype=float).reshape(-1)
     if xv.shape != (5 * n,):
         raise PlantParameterError(f'x: expected shape ({5 * n},), got {np.shape(x)}')
-    th, thd, thm, thmd = xv[:n], xv[n:2 * n], xv[2 * n:3 * n], xv[3 * n:4 * n]
+    th, thd, thm, thmd = xv[:n], xv[n : 2 * n], xv[2 * n : 3 * n], xv[3 * n : 4 * n]
     arm, mot = params.arm, params.motor
     link_kin = 0.5 * float(thd @ mass_matrix(arm, th) @ thd)
-    rotor_kin = 0.5 * float(np.sum(mot.J * thmd ** 2))
+    rotor_kin = 0.5 * float(np.sum(mot.J * thmd**2))
     spring = 0.5 * float(np.sum(mot.k * (mot.r * thm - th) ** 2))
     gravity = float(arm.gravity * np.sum(arm.mass * com_positions(arm, th)[:, 2]))
     return link_kin + rotor_kin + spring + gravity

@@ -32,21 +32,42 @@ import dataclasses
 
 import numpy as np
 
-from fjr_hardware.interface import (HardwareError, HardwareInfo, HardwareInterface,
-                                    JointSample, Mode, param_value)
+from fjr_hardware.interface import (
+    HardwareError,
+    HardwareInfo,
+    HardwareInterface,
+    JointSample,
+    Mode,
+    param_value,
+)
 from fjr_plant.core import PlantCore
+from fjr_plant.realtime import TICK_TOLERANCE, AppliedRecord, integrate_events
 from fjr_robot.errors import PlantError
-from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_robot.from_ros import plant_params_from_ros
+from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_robot.params import GEOMETRY_PARAMETER_NAMES, PlantParams
-from fjr_plant.realtime import AppliedRecord, integrate_events, TICK_TOLERANCE
 
 #: The plant parameters a SimPlant takes (the model's, not the plant node's loop settings).
 _N = PlantNodeParams.names()
 SIM_PLANT_PARAMETERS: tuple[str, ...] = (
-    str(_N.robot_description), str(_N.joint_names), str(_N.gravity_mps2),
-    *(name for group in (_N.dh, _N.link, _N.motor, _N.joint, _N.integrator, _N.disturbance,
-                         _N.sensor, _N.limits) for name in PlantNodeParams.group_names(group)))
+    str(_N.robot_description),
+    str(_N.joint_names),
+    str(_N.gravity_mps2),
+    *(
+        name
+        for group in (
+            _N.dh,
+            _N.link,
+            _N.motor,
+            _N.joint,
+            _N.integrator,
+            _N.disturbance,
+            _N.sensor,
+            _N.limits,
+        )
+        for name in PlantNodeParams.group_names(group)
+    ),
+)
 
 
 def sim_plant_params(info: HardwareInfo) -> PlantParams:
@@ -59,15 +80,21 @@ def sim_plant_params(info: HardwareInfo) -> PlantParams:
     """
     unknown = sorted(set(info.parameters) - set(SIM_PLANT_PARAMETERS))
     if unknown:
-        raise ValueError(f'fjr/SimPlant: unknown parameter(s) {", ".join(unknown)} '
-                         f'(known: {", ".join(SIM_PLANT_PARAMETERS)})')
+        raise ValueError(
+            f'fjr/SimPlant: unknown parameter(s) {", ".join(unknown)} '
+            f'(known: {", ".join(SIM_PLANT_PARAMETERS)})'
+        )
     p = {k: param_value(v) for k, v in info.parameters.items()}
     urdf, joints = str(_N.robot_description), str(_N.joint_names)
-    if urdf not in p and info.robot_description and not any(
-            k in p for k in GEOMETRY_PARAMETER_NAMES):
+    if (
+        urdf not in p
+        and info.robot_description
+        and not any(k in p for k in GEOMETRY_PARAMETER_NAMES)
+    ):
         p[urdf] = info.robot_description
     if p.get(urdf) and not any(k in p for k in PlantNodeParams.group_names(_N.motor)):
         from fjr_robot.urdf import motor_params_from_urdf, parse_urdf
+
         p.update(motor_params_from_urdf(parse_urdf(p[urdf])))
     if joints not in p and not p.get(urdf):
         p[joints] = list(info.joint_names)
@@ -76,8 +103,10 @@ def sim_plant_params(info: HardwareInfo) -> PlantParams:
     except PlantError as exc:
         raise ValueError(f'fjr/SimPlant: {exc}') from exc
     if tuple(params.joint_names) != tuple(info.joint_names):
-        raise ValueError(f'fjr/SimPlant: the model has joints {list(params.joint_names)}, the '
-                         f'manager drives {list(info.joint_names)}')
+        raise ValueError(
+            f'fjr/SimPlant: the model has joints {list(params.joint_names)}, the '
+            f'manager drives {list(info.joint_names)}'
+        )
     return params
 
 
@@ -90,9 +119,16 @@ class SimPlant(HardwareInterface):
     def from_params(cls, params: PlantParams, eps: float, mode: Mode = 'lockstep') -> SimPlant:
         """A SimPlant of an existing :class:`PlantParams` (the offline simulator), active."""
         hw = cls()
-        hw._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
-                               joint_names=tuple(params.joint_names),
-                               control_period_s=eps, mode=mode), params)
+        hw._start(
+            HardwareInfo(
+                name='sim',
+                plugin='fjr/SimPlant',
+                joint_names=tuple(params.joint_names),
+                control_period_s=eps,
+                mode=mode,
+            ),
+            params,
+        )
         hw.on_activate()
         return hw
 
@@ -105,8 +141,9 @@ class SimPlant(HardwareInterface):
         self.params = params
         try:
             # lockstep integrates whole periods: the piecewise kernel is for real time only
-            self.core = PlantCore(self.params, info.control_period_s,
-                                  warm_up=info.mode == 'realtime')
+            self.core = PlantCore(
+                self.params, info.control_period_s, warm_up=info.mode == 'realtime'
+            )
         except PlantError as exc:
             raise ValueError(f'fjr/SimPlant: {exc}') from exc
         self.period_ns = round(info.control_period_s * 1e9)
@@ -137,6 +174,7 @@ class SimPlant(HardwareInterface):
     def robot_description(self) -> str:
         """The model as URDF (what the manager publishes on ``/robot_description``)."""
         from fjr_robot.urdf import to_urdf
+
         return to_urdf(self.params)
 
     def on_deactivate(self) -> None:
@@ -157,9 +195,11 @@ class SimPlant(HardwareInterface):
         if self.info.mode == 'lockstep':
             k, rem = divmod(time_ns, self.period_ns)
             if rem or k not in (self.core.k, self.core.k + 1):
-                raise HardwareError(f'fjr/SimPlant: lockstep read at {time_ns} ns is not the '
-                                    f'current or next step of the {self.period_ns} ns grid '
-                                    f'(step {self.core.k})')
+                raise HardwareError(
+                    f'fjr/SimPlant: lockstep read at {time_ns} ns is not the '
+                    f'current or next step of the {self.period_ns} ns grid '
+                    f'(step {self.core.k})'
+                )
             if k == self.core.k + 1:
                 self.core.advance(self._v)
             return self._sample(time_ns)
@@ -169,17 +209,23 @@ class SimPlant(HardwareInterface):
         k_due = int((time_ns - self._t0) / self.period_ns + TICK_TOLERANCE)
         # the sensors sample every period, read or not (a drive differentiates its encoder at
         # its own rate): a late read sees one period's difference, as offline
-        self._v = integrate_events(self.core, self._v, self._events, k_due,
-                                   after_period=lambda _p: self.core.measured(),
-                                   applied=self._applied)
+        self._v = integrate_events(
+            self.core,
+            self._v,
+            self._events,
+            k_due,
+            after_period=lambda _p: self.core.measured(),
+            applied=self._applied,
+        )
         return self._sample(self._t0 + self.core.k * self.period_ns)
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
         """Hold ``voltages`` from ``time_ns`` on (lockstep: over the next period)."""
         v = np.asarray(voltages, dtype=float)
         if v.shape != (self.info.n,) or not np.all(np.isfinite(v)):
-            raise HardwareError(f'fjr/SimPlant: voltages {v.tolist()} are not {self.info.n} '
-                                'finite values')
+            raise HardwareError(
+                f'fjr/SimPlant: voltages {v.tolist()} are not {self.info.n} finite values'
+            )
         if self.info.mode == 'lockstep' or self._t0 is None:
             self._v = v.copy()
             if self._applied is not None:

@@ -17,8 +17,8 @@ import numpy as np
 
 from fjr_msgs_py.contract import ERROR, OK
 from fjr_msgs_py.exit_codes import ExitCode
+from fjr_plant.run import PlantRun, percentiles_ms
 from fjr_robot.errors import PlantDivergedError
-from fjr_plant.run import percentiles_ms, PlantRun
 from fjr_robot.node_params_gen import PlantNodeParams
 
 
@@ -77,8 +77,10 @@ class LockstepLoop:
         if stamp < current:
             return  # a late answer to an earlier (re-sent) sample: harmless, not counted
         if stamp != current:
-            node.reject(f'command from {node.names[joint]}: stamp {stamp} ns is not the '
-                        f'current step {current} ns')
+            node.reject(
+                f'command from {node.names[joint]}: stamp {stamp} ns is not the '
+                f'current step {current} ns'
+            )
             return
         self.commands[joint] = v
         if len(self.commands) == len(node.names):
@@ -87,8 +89,11 @@ class LockstepLoop:
     def _advance(self) -> None:
         node, core = self.node, self.node.core
         if node.n_steps and core.k >= node.n_steps:
-            node.finish(0, f'run complete: {core.t:.6f} s simulated in '
-                        f'{time.monotonic() - node.wall0:.2f} s wall')
+            node.finish(
+                0,
+                f'run complete: {core.t:.6f} s simulated in '
+                f'{time.monotonic() - node.wall0:.2f} s wall',
+            )
             return
         t_start = time.monotonic()
         self.round_trips.append(t_start - self.published_at)
@@ -111,14 +116,19 @@ class LockstepLoop:
         # Step 0's answers include the controllers' start-up (discovery, first matching), so
         # they get the start-up allowance; every later step the command timeout.
         names = PlantNodeParams.names().lockstep
-        name, limit = ((names.startup_timeout_s, node.p.lockstep.startup_timeout_s)
-                       if node.core.k == 0 else
-                       (names.command_timeout_s, node.p.lockstep.command_timeout_s))
+        name, limit = (
+            (names.startup_timeout_s, node.p.lockstep.startup_timeout_s)
+            if node.core.k == 0
+            else (names.command_timeout_s, node.p.lockstep.command_timeout_s)
+        )
         if now - self.step_published_at > limit:
             missing = [j for i, j in enumerate(node.names) if i not in self.commands]
-            node.finish(ExitCode.NO_COMMAND, f'no command from {", ".join(missing)} for step '
-                        f'{node.core.k} within {name} = {limit} s; stopping',
-                        ERROR)
+            node.finish(
+                ExitCode.NO_COMMAND,
+                f'no command from {", ".join(missing)} for step '
+                f'{node.core.k} within {name} = {limit} s; stopping',
+                ERROR,
+            )
             return
         if now - self.published_at > node.p.lockstep.retransmit_period_s:
             # Start-up race or a sample lost under load: send the same sample again; the

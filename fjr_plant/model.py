@@ -22,8 +22,8 @@ to avoid running a stale cached build.
 from __future__ import annotations
 
 import math
-import weakref
 from typing import Sequence
+import weakref
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -91,21 +91,30 @@ def initial_state(n: int) -> np.ndarray:
 # Numba kernels
 # --------------------------------------------------------------------------------------------
 
+
 @lazy_njit(cache=True, error_model='numpy')
-def workspace(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                               np.ndarray]:
+def workspace(
+    n: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Scratch arrays of one state-derivative evaluation (the kernels' "Data", as pinocchio's).
 
     ``(sin q, cos q, spring torque, Newton–Euler scratch (n, 6), inertia matrix (n, n),
     zeros (n,))``; the packed plant ``P`` is the constant "Model".
     """
-    return (np.empty(n), np.empty(n), np.empty(n), np.empty((n, 6)), np.empty((n, n)),
-            np.zeros(n))
+    return (np.empty(n), np.empty(n), np.empty(n), np.empty((n, 6)), np.empty((n, n)), np.zeros(n))
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def _derivative_core(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi: float,
-                     open_circuit: bool, work: tuple, xdot: np.ndarray) -> bool:
+def _derivative_core(
+    P: np.ndarray,
+    gz: float,
+    x: np.ndarray,
+    v: np.ndarray,
+    phi: float,
+    open_circuit: bool,
+    work: tuple,
+    xdot: np.ndarray,
+) -> bool:
     n = P.shape[0]
     sq, cq, tau, ws, D, zeros = work
     for i in range(n):
@@ -113,7 +122,7 @@ def _derivative_core(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi
         cq[i] = math.cos(x[i])
         # transmitted (spring) torque K (r theta_m - theta)
         tau[i] = P[i, _K] * (P[i, _GR] * x[2 * n + i] - x[i])
-    ok = forward_dynamics_core(P, gz, sq, cq, x[n:2 * n], tau, ws, D, zeros, xdot[n:2 * n])
+    ok = forward_dynamics_core(P, gz, sq, cq, x[n : 2 * n], tau, ws, D, zeros, xdot[n : 2 * n])
     for i in range(n):
         xdot[i] = x[n + i]
         wm = x[3 * n + i]
@@ -129,15 +138,31 @@ def _derivative_core(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def derivative_kernel(P: np.ndarray, gz: float, x: np.ndarray, v: np.ndarray, phi: float,
-                      open_circuit: bool, xdot: np.ndarray) -> bool:
+def derivative_kernel(
+    P: np.ndarray,
+    gz: float,
+    x: np.ndarray,
+    v: np.ndarray,
+    phi: float,
+    open_circuit: bool,
+    xdot: np.ndarray,
+) -> bool:
     """State derivative into ``xdot`` (shape (5n,)); False if D(theta) was not PD."""
     return _derivative_core(P, gz, x, v, phi, open_circuit, workspace(P.shape[0]), xdot)
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def rk4_period_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v: np.ndarray, phi: float,
-                      eps: float, nsub: int, open_circuit: bool, out: np.ndarray) -> bool:
+def rk4_period_kernel(
+    P: np.ndarray,
+    gz: float,
+    x0: np.ndarray,
+    v: np.ndarray,
+    phi: float,
+    eps: float,
+    nsub: int,
+    open_circuit: bool,
+    out: np.ndarray,
+) -> bool:
     """Classical RK4 over one control period: nsub substeps of h = eps / nsub.
 
     ``out`` (shape (5n,)) receives the state at the end of the period; x0 is not modified.
@@ -177,10 +202,21 @@ def rk4_period_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v: np.ndarray, p
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def rk4_piecewise_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v0: np.ndarray,
-                         sw_t: np.ndarray, sw_j: np.ndarray, sw_v: np.ndarray, phi: float,
-                         eps: float, max_substep: float, open_circuit: bool, out: np.ndarray,
-                         v_out: np.ndarray) -> bool:
+def rk4_piecewise_kernel(
+    P: np.ndarray,
+    gz: float,
+    x0: np.ndarray,
+    v0: np.ndarray,
+    sw_t: np.ndarray,
+    sw_j: np.ndarray,
+    sw_v: np.ndarray,
+    phi: float,
+    eps: float,
+    max_substep: float,
+    open_circuit: bool,
+    out: np.ndarray,
+    v_out: np.ndarray,
+) -> bool:
     """One control period in pieces: voltages switch part-way through it.
 
     From ``x0`` with voltages ``v0``; at offset ``sw_t[i]`` [s] (sorted, clipped to
@@ -202,9 +238,17 @@ def rk4_piecewise_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v0: np.ndarra
             h = off - t
             for j in range(m):
                 piece[j] = out[j]
-            if not rk4_period_kernel(P, gz, piece, v_out, phi, h,
-                                     max(1, math.ceil(h / max_substep - 1e-9)),
-                                     open_circuit, out):
+            if not rk4_period_kernel(
+                P,
+                gz,
+                piece,
+                v_out,
+                phi,
+                h,
+                max(1, math.ceil(h / max_substep - 1e-9)),
+                open_circuit,
+                out,
+            ):
                 return False
             t = off
         v_out[sw_j[i]] = sw_v[i]
@@ -212,14 +256,24 @@ def rk4_piecewise_kernel(P: np.ndarray, gz: float, x0: np.ndarray, v0: np.ndarra
         h = eps - t
         for j in range(m):
             piece[j] = out[j]
-        return rk4_period_kernel(P, gz, piece, v_out, phi, h,
-                                 max(1, math.ceil(h / max_substep - 1e-9)), open_circuit, out)
+        return rk4_period_kernel(
+            P,
+            gz,
+            piece,
+            v_out,
+            phi,
+            h,
+            max(1, math.ceil(h / max_substep - 1e-9)),
+            open_circuit,
+            out,
+        )
     return True
 
 
 # --------------------------------------------------------------------------------------------
 # Python API
 # --------------------------------------------------------------------------------------------
+
 
 def pack_plant(params: PlantParams) -> np.ndarray:
     """Pack the arm and motor parameters into one array for the kernels.
@@ -238,15 +292,29 @@ def pack_plant(params: PlantParams) -> np.ndarray:
     m = params.motor
     p = np.empty((params.n, PLANT_COLS))
     p[:, :ARM_COLS] = pack_arm(params.arm)
-    for col, val in ((_R, m.R), (_L, m.L), (_KB, m.kb), (_KM, m.km), (_J, m.J), (_B, m.B),
-                     (_GR, m.r), (_K, m.k)):
+    for col, val in (
+        (_R, m.R),
+        (_L, m.L),
+        (_KB, m.kb),
+        (_KM, m.km),
+        (_J, m.J),
+        (_B, m.B),
+        (_GR, m.r),
+        (_K, m.k),
+    ):
         p[:, col] = val
     return p
 
 
 def _f64(a: ArrayLike, size: int, name: str) -> np.ndarray:
-    if (type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 1
-            and a.shape[0] == size and a.flags.c_contiguous and a.flags.writeable):
+    if (
+        type(a) is np.ndarray
+        and a.dtype == np.float64
+        and a.ndim == 1
+        and a.shape[0] == size
+        and a.flags.c_contiguous
+        and a.flags.writeable
+    ):
         return a
     out = np.array(a, dtype=np.float64).reshape(-1)
     if out.shape != (size,):
@@ -298,20 +366,36 @@ class PlantKernel:
             self._nsub[eps] = ns
         return ns
 
-    def derivative(self, x: ArrayLike, v: ArrayLike, phi: float,
-                   open_circuit: bool = False) -> np.ndarray:
+    def derivative(
+        self, x: ArrayLike, v: ArrayLike, phi: float, open_circuit: bool = False
+    ) -> np.ndarray:
         """State derivative, see :func:`state_derivative`."""
         n5 = 5 * self.n
         xdot = np.empty(n5)
-        ok = derivative_kernel(self._packed, self._gz, _f64(x, n5, 'x'),
-                               _f64(v, self.n, 'v'), float(phi), bool(open_circuit), xdot)
+        ok = derivative_kernel(
+            self._packed,
+            self._gz,
+            _f64(x, n5, 'x'),
+            _f64(v, self.n, 'v'),
+            float(phi),
+            bool(open_circuit),
+            xdot,
+        )
         if not ok:
-            raise PlantDivergedError('state derivative: inertia matrix not positive definite '
-                                     '(non-finite state?)')
+            raise PlantDivergedError(
+                'state derivative: inertia matrix not positive definite (non-finite state?)'
+            )
         return xdot
 
-    def step(self, x: ArrayLike, v: ArrayLike, phi: float, eps: float,
-             open_circuit: bool = False, out: np.ndarray | None = None) -> np.ndarray:
+    def step(
+        self,
+        x: ArrayLike,
+        v: ArrayLike,
+        phi: float,
+        eps: float,
+        open_circuit: bool = False,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Integrate one control period with classical RK4 (see :func:`step_period`).
 
         Parameters
@@ -343,20 +427,37 @@ class PlantKernel:
         n5 = 5 * self.n
         if out is None:
             out = np.empty(n5)
-        elif not (type(out) is np.ndarray and out.dtype == np.float64 and out.shape == (n5,)
-                  and out.flags.c_contiguous and out.flags.writeable):
+        elif not (
+            type(out) is np.ndarray
+            and out.dtype == np.float64
+            and out.shape == (n5,)
+            and out.flags.c_contiguous
+            and out.flags.writeable
+        ):
             raise PlantParameterError(f'out: expected a writeable float64 array of shape ({n5},)')
-        ok = rk4_period_kernel(self._packed, self._gz, _f64(x, n5, 'x'),
-                               _f64(v, self.n, 'v'), float(phi), float(eps),
-                               self.substeps(eps), bool(open_circuit), out)
+        ok = rk4_period_kernel(
+            self._packed,
+            self._gz,
+            _f64(x, n5, 'x'),
+            _f64(v, self.n, 'v'),
+            float(phi),
+            float(eps),
+            self.substeps(eps),
+            bool(open_circuit),
+            out,
+        )
         if not ok:
             raise PlantDivergedError('plant state became non-finite during an RK4 period')
         return out
 
-
-    def step_piecewise(self, x: np.ndarray, v: np.ndarray,
-                       switches: Sequence[tuple[float, int, float]], phi: float,
-                       eps: float) -> tuple[np.ndarray, np.ndarray]:
+    def step_piecewise(
+        self,
+        x: np.ndarray,
+        v: np.ndarray,
+        switches: Sequence[tuple[float, int, float]],
+        phi: float,
+        eps: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One period with voltages switching part-way (see :func:`rk4_piecewise_kernel`).
 
         Parameters
@@ -378,14 +479,25 @@ class PlantKernel:
         sw_t = np.array([s[0] for s in switches], dtype=np.float64)
         sw_j = np.array([s[1] for s in switches], dtype=np.int64)
         sw_v = np.array([s[2] for s in switches], dtype=np.float64)
-        if sw_j.size and (sw_j.min() < 0 or sw_j.max() >= self.n
-                          or not np.all(np.isfinite(sw_v))):
+        if sw_j.size and (sw_j.min() < 0 or sw_j.max() >= self.n or not np.all(np.isfinite(sw_v))):
             raise PlantParameterError(f'switches: bad joint index or voltage in {switches}')
         out = np.empty(n5)
         v_out = np.empty(self.n)
-        ok = rk4_piecewise_kernel(self._packed, self._gz, _f64(x, n5, 'x'),
-                                  _f64(v, self.n, 'v'), sw_t, sw_j, sw_v, float(phi),
-                                  float(eps), float(self.params.max_substep), False, out, v_out)
+        ok = rk4_piecewise_kernel(
+            self._packed,
+            self._gz,
+            _f64(x, n5, 'x'),
+            _f64(v, self.n, 'v'),
+            sw_t,
+            sw_j,
+            sw_v,
+            float(phi),
+            float(eps),
+            float(self.params.max_substep),
+            False,
+            out,
+            v_out,
+        )
         if not ok:
             raise PlantDivergedError('plant state became non-finite during an RK4 period')
         return out, v_out
@@ -406,8 +518,9 @@ def plant_kernel(params: PlantParams) -> PlantKernel:
     return kern
 
 
-def state_derivative(params: PlantParams, x: ArrayLike, v: ArrayLike, phi: float,
-                     open_circuit: bool = False) -> np.ndarray:
+def state_derivative(
+    params: PlantParams, x: ArrayLike, v: ArrayLike, phi: float, open_circuit: bool = False
+) -> np.ndarray:
     """Right-hand side of the 5n-state model.
 
     Parameters
@@ -432,8 +545,14 @@ def state_derivative(params: PlantParams, x: ArrayLike, v: ArrayLike, phi: float
     return plant_kernel(params).derivative(x, v, phi, open_circuit)
 
 
-def step_period(params: PlantParams, x: ArrayLike, v: ArrayLike, phi: float, eps: float,
-                open_circuit: bool = False) -> np.ndarray:
+def step_period(
+    params: PlantParams,
+    x: ArrayLike,
+    v: ArrayLike,
+    phi: float,
+    eps: float,
+    open_circuit: bool = False,
+) -> np.ndarray:
     """Advance the plant by one control period (classical RK4, zero-order-hold inputs).
 
     ``substeps(eps, params.max_substep)`` equal substeps ``h = eps / n_sub``; v and phi are
@@ -477,4 +596,4 @@ def transmitted_torque(params: PlantParams, x: ArrayLike) -> np.ndarray:
     n = params.n
     xv = _f64(x, 5 * n, 'x')
     m = params.motor
-    return m.k * (m.r * xv[2 * n:3 * n] - xv[:n])
+    return m.k * (m.r * xv[2 * n : 3 * n] - xv[:n])

@@ -27,26 +27,36 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from fjr_msgs_py.cdr import ContractEncoder, encode_clock, JointStateReader
-from fjr_msgs_py.contract import (CLOCK, CLOCK_QOS, command_topic, CONTROLLER_STATE_FIELDS,
-                                  DIAGNOSTICS, DIAGNOSTICS_QOS, JOINT_STATES, LATCHED_QOS, OK,
-                                  reader_qos, ROBOT_DESCRIPTION, STREAM_QOS)
+from fjr_msgs_py.cdr import ContractEncoder, JointStateReader, encode_clock
+from fjr_msgs_py.contract import (
+    CLOCK,
+    CLOCK_QOS,
+    CONTROLLER_STATE_FIELDS,
+    DIAGNOSTICS,
+    DIAGNOSTICS_QOS,
+    JOINT_STATES,
+    LATCHED_QOS,
+    OK,
+    ROBOT_DESCRIPTION,
+    STREAM_QOS,
+    command_topic,
+    reader_qos,
+)
 from fjr_msgs_py.convert import make_time, period_ns
 from fjr_msgs_py.estop import EmergencyStop
-from fjr_robot.urdf import to_urdf
-from fjr_msgs_py.guard import expected_from_params, PublisherGuard, watch
+from fjr_msgs_py.guard import PublisherGuard, expected_from_params, watch
 from fjr_msgs_py.params import node_help
-from fjr_ros.ros import diagnostic_array, qos_profile, RCLPY_CLASSES
-from fjr_ros.ros_params import (declare_specs, ParameterStartupError, startup_mode,
-                                    startup_policy)
-from fjr_ros.spin import realtime_priority, run_node
 from fjr_plant.core import PlantCore
-from fjr_robot.errors import PlantError
 from fjr_plant.lockstep import LockstepLoop
-from fjr_robot.node_params import PLANT_SPECS
-from fjr_robot.from_ros import plant_node_params, plant_params_from_ros
 from fjr_plant.realtime import RealtimeLoop
 from fjr_plant.run import PlantRun, RunFinished, Timer
+from fjr_robot.errors import PlantError
+from fjr_robot.from_ros import plant_node_params, plant_params_from_ros
+from fjr_robot.node_params import PLANT_SPECS
+from fjr_robot.urdf import to_urdf
+from fjr_ros.ros import RCLPY_CLASSES, diagnostic_array, qos_profile
+from fjr_ros.ros_params import ParameterStartupError, declare_specs, startup_mode, startup_policy
+from fjr_ros.spin import realtime_priority, run_node
 
 #: Wall period [s] of the watchdog (start-up wait, lockstep retransmission and timeout).
 WATCHDOG_PERIOD_S = 0.01
@@ -57,8 +67,7 @@ class PlantNode(PlantRun, Node):
 
     def __init__(self, **kwargs: Any) -> None:
         # declare_specs sees what the params file sets as declared parameters
-        super().__init__('plant',
-                         automatically_declare_parameters_from_overrides=True, **kwargs)
+        super().__init__('plant', automatically_declare_parameters_from_overrides=True, **kwargs)
         try:
             p = plant_node_params(declare_specs(self, PLANT_SPECS))
         except PlantError as exc:
@@ -76,56 +85,74 @@ class PlantNode(PlantRun, Node):
         self.n_steps = round(p.duration_s / self.eps) if p.duration_s > 0 else 0
         self.p = p
 
-        self.pub_state = self.create_publisher(JointState, JOINT_STATES,
-                                               qos_profile(STREAM_QOS))
+        self.pub_state = self.create_publisher(JointState, JOINT_STATES, qos_profile(STREAM_QOS))
         self.pub_clock = self.create_publisher(Clock, CLOCK, qos_profile(CLOCK_QOS))
-        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS,
-                                              qos_profile(DIAGNOSTICS_QOS))
+        self.pub_diag = self.create_publisher(
+            DiagnosticArray, DIAGNOSTICS, qos_profile(DIAGNOSTICS_QOS)
+        )
         # The arm's URDF, latched, as robot_state_publisher offers it.
-        self.pub_description = self.create_publisher(String, ROBOT_DESCRIPTION,
-                                                     qos_profile(LATCHED_QOS))
+        self.pub_description = self.create_publisher(
+            String, ROBOT_DESCRIPTION, qos_profile(LATCHED_QOS)
+        )
         self.pub_description.publish(String(data=to_urdf(self.params)))
         # Messages travel as CDR bytes (raw): built and parsed by fjr_msgs_py.cdr, the very
         # encoder the offline simulator writes its bags with.
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
-        self._readers = {j: JointStateReader([j], command_topic(j), exact=True)
-                         for j in self.names}
+        self._readers = {
+            j: JointStateReader([j], command_topic(j), exact=True) for j in self.names
+        }
         cmd_qos = qos_profile(reader_qos(self.mode))
-        self._cmd_subs = [self.create_subscription(JointState, command_topic(j),
-                                                   lambda data, i=i: self._on_command(i, data),
-                                                   cmd_qos, raw=True)
-                          for i, j in enumerate(self.names)]
+        self._cmd_subs = [
+            self.create_subscription(
+                JointState,
+                command_topic(j),
+                lambda data, i=i: self._on_command(i, data),
+                cmd_qos,
+                raw=True,
+            )
+            for i, j in enumerate(self.names)
+        ]
         self.rejected = 0
         self.finished: RunFinished | None = None
         self.started = False
         self.wall0 = time.monotonic()
         self._last_progress = self.wall0
         self.loop: LockstepLoop | RealtimeLoop = (
-            LockstepLoop(self) if self.mode == 'lockstep' else RealtimeLoop(self))
+            LockstepLoop(self) if self.mode == 'lockstep' else RealtimeLoop(self)
+        )
         # Emergency stop (fjr_msgs_py.estop): 0 V on every motor, latched until ~/reset.
         self.estop = EmergencyStop()
         self.create_service(Trigger, '~/emergency_stop', self._on_trigger(self.emergency_stop))
         self.create_service(Trigger, '~/reset', self._on_trigger(self.reset))
         self._steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
-        self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog,
-                                           clock=self._steady)
-        self.guard = PublisherGuard(self, expected_from_params(
-            p, self.names, {command_topic(j): f'command:{j}' for j in self.names}))
-        self._guard_timer = watch(self, self.guard, p.foreign_publishers_check_period_s,
-                                  self.on_foreign)
+        self._watchdog = self.create_timer(
+            WATCHDOG_PERIOD_S, self._on_watchdog, clock=self._steady
+        )
+        self.guard = PublisherGuard(
+            self,
+            expected_from_params(
+                p, self.names, {command_topic(j): f'command:{j}' for j in self.names}
+            ),
+        )
+        self._guard_timer = watch(
+            self, self.guard, p.foreign_publishers_check_period_s, self.on_foreign
+        )
         if self.mode == 'realtime' and p.realtime.priority > 0:
             self.get_logger().info(realtime_priority(priority=p.realtime.priority))
         self.get_logger().info(
             f'{self.mode} plant, {len(self.names)} joints, ε = {self.eps} s, '
             f'{self.core.kernel.substeps(self.eps)} RK4 substeps, '
-            + (f'{self.n_steps} steps' if self.n_steps else 'no end'))
+            + (f'{self.n_steps} steps' if self.n_steps else 'no end')
+        )
 
     @staticmethod
     def _on_trigger(call: Callable[[], tuple[bool, str]]) -> Callable[[Any, Any], Any]:
         """A ``std_srvs/srv/Trigger`` callback answering with ``call()``."""
+
         def serve(request: Any, response: Any) -> Any:
             response.success, response.message = call()
             return response
+
         return serve
 
     # -- the I/O primitives of fjr_plant.run.PlantRun ---------------------------------------
@@ -137,11 +164,13 @@ class PlantNode(PlantRun, Node):
         """``/clock`` at ``stamp`` [ns]."""
         self.pub_clock.publish(encode_clock(stamp))
 
-    def publish_status(self, stamp: int, level: int, message: str,
-                       values: dict[str, Any]) -> None:
+    def publish_status(self, stamp: int, level: int, message: str, values: dict[str, Any]) -> None:
         """One plant status on ``/diagnostics``."""
-        self.pub_diag.publish(diagnostic_array(make_time(RCLPY_CLASSES, stamp), 'plant', level,
-                                               message, 'fjr_sim', values))
+        self.pub_diag.publish(
+            diagnostic_array(
+                make_time(RCLPY_CLASSES, stamp), 'plant', level, message, 'fjr_sim', values
+            )
+        )
 
     def flush(self, timeout_s: float) -> None:
         """Wait until the samples, /clock and /diagnostics are acknowledged (bounded)."""
@@ -175,19 +204,28 @@ class PlantNode(PlantRun, Node):
 
     def matches(self) -> tuple[int, list[str]]:
         """Subscribers of /joint_states; the joints whose command topic has no publisher."""
-        return (self.pub_state.get_subscription_count(),
-                [j for j in self.names if self.count_publishers(command_topic(j)) < 1])
+        return (
+            self.pub_state.get_subscription_count(),
+            [j for j in self.names if self.count_publishers(command_topic(j)) < 1],
+        )
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``plant``; exits 0 at the end of ``duration_s``, non-zero on faults."""
     return run_node(
-        'plant', PlantNode,
-        lambda: node_help('plant', __doc__.strip().splitlines()[0] + ' Node name: plant (the '
-                          "other nodes' expected_publishers.states). Exit codes: 0 done, "
-                          '2 bad parameter, 3 divergence, 4 command timeout, 5 graph not '
-                          'ready.', PLANT_SPECS),
-        args, exit_code=lambda node: node.finished.code if node.finished is not None else None)
+        'plant',
+        PlantNode,
+        lambda: node_help(
+            'plant',
+            __doc__.strip().splitlines()[0] + ' Node name: plant (the '
+            "other nodes' expected_publishers.states). Exit codes: 0 done, "
+            '2 bad parameter, 3 divergence, 4 command timeout, 5 graph not '
+            'ready.',
+            PLANT_SPECS,
+        ),
+        args,
+        exit_code=lambda node: node.finished.code if node.finished is not None else None,
+    )
 
 
 if __name__ == '__main__':

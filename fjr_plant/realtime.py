@@ -18,10 +18,10 @@ import numpy as np
 from fjr_hardware.interface import AppliedVoltage
 from fjr_msgs_py.contract import ERROR, OK, WARN
 from fjr_msgs_py.convert import NS_PER_S
-from fjr_plant.core import PlantCore
 from fjr_msgs_py.exit_codes import ExitCode
+from fjr_plant.core import PlantCore
+from fjr_plant.run import PlantRun, Timer, percentiles_ms
 from fjr_robot.errors import PlantDivergedError
-from fjr_plant.run import percentiles_ms, PlantRun, Timer
 
 #: Samples whose answers are still being counted.
 PENDING_SAMPLES = 1000
@@ -64,15 +64,22 @@ class AppliedRecord:
 
     def snapshot(self, t0_ns: int) -> AppliedVoltage:
         """The record as the sample's :class:`AppliedVoltage` (stamps' clock from ``t0_ns``)."""
-        return AppliedVoltage(self.volt_seconds.copy(), self.volts.copy(),
-                              t0_ns + np.round(self.since_s * NS_PER_S).astype(np.int64))
+        return AppliedVoltage(
+            self.volt_seconds.copy(),
+            self.volts.copy(),
+            t0_ns + np.round(self.since_s * NS_PER_S).astype(np.int64),
+        )
 
 
-def integrate_events(core: PlantCore, v: np.ndarray, events: list[tuple[float, int, float]],
-                     k_due: int,
-                     before_period: Callable[[int, np.ndarray], None] | None = None,
-                     after_period: Callable[[int], object] | None = None,
-                     applied: AppliedRecord | None = None) -> np.ndarray:
+def integrate_events(
+    core: PlantCore,
+    v: np.ndarray,
+    events: list[tuple[float, int, float]],
+    k_due: int,
+    before_period: Callable[[int, np.ndarray], None] | None = None,
+    after_period: Callable[[int], object] | None = None,
+    applied: AppliedRecord | None = None,
+) -> np.ndarray:
     """Integrate ``core`` period by period up to step ``k_due``; the voltages [V] in force then.
 
     Parameters
@@ -219,8 +226,10 @@ class RealtimeLoop:
         arrival = time.monotonic() - self.wall0
         k, rem = divmod(stamp - self.t0_ns, node.period_ns)
         if rem or k < 0 or k > self.published_k:
-            node.reject(f'command from {node.names[joint]}: stamp {stamp} ns answers no '
-                        'sample this plant published')
+            node.reject(
+                f'command from {node.names[joint]}: stamp {stamp} ns answers no '
+                'sample this plant published'
+            )
             return
         if k <= self.last_cmd_k[joint]:
             node.reject(f'command from {node.names[joint]}: sample {k} already answered')
@@ -263,17 +272,21 @@ class RealtimeLoop:
         timeout = node.p.realtime.command_timeout_s
         first = core.k
         try:
-            self.v = integrate_events(core, self.v, self.events, k_due,
-                                      lambda p, v: self._timeouts(p, timeout, v))
+            self.v = integrate_events(
+                core, self.v, self.events, k_due, lambda p, v: self._timeouts(p, timeout, v)
+            )
         except PlantDivergedError as exc:
             node.finish(ExitCode.DIVERGED, str(exc), ERROR)
             return
         self.missed += k_due - first - 1
         if node.n_steps and core.k >= node.n_steps:
             self._publish(core.k)
-            node.finish(0, f'run complete: {core.t:.3f} s at real time, '
-                        f'{self.served} of {core.k} periods served, {self.missed} samples '
-                        'missed')
+            node.finish(
+                0,
+                f'run complete: {core.t:.3f} s at real time, '
+                f'{self.served} of {core.k} periods served, {self.missed} samples '
+                'missed',
+            )
             return
         self._publish(core.k)
         node.progress()
@@ -291,11 +304,15 @@ class RealtimeLoop:
         if stale != self.stale:
             self.stale = stale
             if stale:
-                node.warn(f'no command within realtime.command_timeout_s = {timeout} s from '
-                          f'{", ".join(stale)}: applying 0 V to its motor')
-            node.diagnostics(WARN if stale else OK,
-                             f'0 V (stale command): {", ".join(stale)}' if stale
-                             else 'every motor commanded', self.counters())
+                node.warn(
+                    f'no command within realtime.command_timeout_s = {timeout} s from '
+                    f'{", ".join(stale)}: applying 0 V to its motor'
+                )
+            node.diagnostics(
+                WARN if stale else OK,
+                f'0 V (stale command): {", ".join(stale)}' if stale else 'every motor commanded',
+                self.counters(),
+            )
 
     def health(self) -> tuple[int, str]:
         """Level and message of a progress report."""
@@ -308,12 +325,15 @@ class RealtimeLoop:
         node = self.node
         periods = node.core.k
         out: dict[str, Any] = {
-            'periods': periods, 'served_periods': self.served,
+            'periods': periods,
+            'served_periods': self.served,
             'served_fraction': self.served / periods if periods else 0.0,
             'served_in_time_periods': self.served_in_time,
             'served_in_time_fraction': self.served_in_time / periods if periods else 0.0,
-            'missed_steps': self.missed, 'published_samples': self.published,
-            'stale_command_joints': ','.join(self.stale) or '-'}
+            'missed_steps': self.missed,
+            'published_samples': self.published,
+            'stale_command_joints': ','.join(self.stale) or '-',
+        }
         for j, name in enumerate(node.names):
             out[f'skipped_samples.{name}'] = max(0, self.published - self.answered[j])
             out[f'late_commands.{name}'] = self.late[j]
@@ -328,7 +348,7 @@ class RealtimeLoop:
         self.tick_lateness = []
         everyone: list[float] = []
         for j, name in enumerate(self.node.names):
-            samples = self.latency[j] if final else self.latency[j][self.reported[j]:]
+            samples = self.latency[j] if final else self.latency[j][self.reported[j] :]
             self.reported[j] = len(self.latency[j])
             out.update(percentiles_ms(samples, 'latency', f'.{name}'))
             everyone.extend(samples)

@@ -17,13 +17,18 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from fjr_msgs_py.cdr import JointStateReader
-from fjr_msgs_py.contract import command_topic, ERROR, JOINT_STATES, OK, WARN
+from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, WARN, command_topic
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.estop import EmergencyStop
-from fjr_msgs_py.guard import (EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S, FOREIGN_KEY,
-                              ForeignPublisher, PublisherGuard)
-from fjr_plant.core import PlantCore
 from fjr_msgs_py.exit_codes import ExitCode
+from fjr_msgs_py.guard import (
+    EXIT_FOREIGN_PUBLISHER,
+    FINAL_REPORT_ACK_S,
+    FOREIGN_KEY,
+    ForeignPublisher,
+    PublisherGuard,
+)
+from fjr_plant.core import PlantCore
 from fjr_robot.node_params_gen import PlantNodeParams
 
 
@@ -81,9 +86,11 @@ def percentiles_ms(samples: list[float], prefix: str, suffix: str = '') -> dict[
     if not samples:
         return {}
     a = np.asarray(samples) * 1e3
-    return {f'{prefix}_p50_ms{suffix}': float(np.percentile(a, 50)),
-            f'{prefix}_p99_ms{suffix}': float(np.percentile(a, 99)),
-            f'{prefix}_max_ms{suffix}': float(a.max())}
+    return {
+        f'{prefix}_p50_ms{suffix}': float(np.percentile(a, 50)),
+        f'{prefix}_p99_ms{suffix}': float(np.percentile(a, 99)),
+        f'{prefix}_max_ms{suffix}': float(a.max()),
+    }
 
 
 class PlantRun:
@@ -145,8 +152,7 @@ class PlantRun:
         """Publish ``/clock`` at ``stamp`` [ns] (lockstep)."""
         raise NotImplementedError
 
-    def publish_status(self, stamp: int, level: int, message: str,
-                       values: dict[str, Any]) -> None:
+    def publish_status(self, stamp: int, level: int, message: str, values: dict[str, Any]) -> None:
         """Publish one plant status on ``/diagnostics``, stamped ``stamp`` [ns]."""
         raise NotImplementedError
 
@@ -213,20 +219,23 @@ class PlantRun:
     def on_shutdown(self) -> None:
         """Stopped by a signal: the final report, naming the last step, as at a run's end."""
         if self.finished is None and self.started:
-            self.diagnostics(OK, f'interrupted at step {self.core.k}',
-                             self.loop.stats(final=True))
+            self.diagnostics(OK, f'interrupted at step {self.core.k}', self.loop.stats(final=True))
 
-    def diagnostics(self, level: int, message: str,
-                    extra: dict[str, Any] | None = None) -> None:
+    def diagnostics(self, level: int, message: str, extra: dict[str, Any] | None = None) -> None:
         """Publish one plant status on ``/diagnostics``."""
-        values: dict[str, Any] = {'step': self.core.k, 'sim_time_s': self.core.t,
-                                  'wall_time_s': time.monotonic() - self.wall0,
-                                  'rejected_messages': self.rejected}
+        values: dict[str, Any] = {
+            'step': self.core.k,
+            'sim_time_s': self.core.t,
+            'wall_time_s': time.monotonic() - self.wall0,
+            'rejected_messages': self.rejected,
+        }
         if extra:
             values.update(extra)
         if self.estop.stops:
-            values.update(self.estop.status(),
-                          emergency_stop_stamp_ns=self.loop.stamp_of(self.estop.stop_step))
+            values.update(
+                self.estop.status(),
+                emergency_stop_stamp_ns=self.loop.stamp_of(self.estop.stop_step),
+            )
         self.publish_status(self.loop.diagnostics_stamp(), level, message, values)
 
     def progress(self) -> None:
@@ -241,8 +250,10 @@ class PlantRun:
         extra['real_time_factor'] = rtf
         level, message = self.loop.health()
         if self.estop.engaged:
-            level, message = ERROR, (
-                f'emergency stop: 0 V on every motor since step {self.estop.stop_step}')
+            level, message = (
+                ERROR,
+                (f'emergency stop: 0 V on every motor since step {self.estop.stop_step}'),
+            )
         if self.rejected:
             level = max(level, WARN)
             message += f'; {self.rejected} malformed message(s) ignored'
@@ -260,16 +271,17 @@ class PlantRun:
         what = f'foreign publisher(s): {PublisherGuard.describe(found)}'
         extra = {FOREIGN_KEY: PublisherGuard.describe(self.guard.foreign)}
         if self.foreign_policy == 'warn' or self.finished is not None:
-            self.diagnostics(ERROR, what + ' (foreign_publishers = warn: '
-                             'the run goes on)', extra)
+            self.diagnostics(ERROR, what + ' (foreign_publishers = warn: the run goes on)', extra)
             return
-        joints = [i for i, j in enumerate(self.names)
-                  if any(f.topic == command_topic(j) for f in found)]
+        joints = [
+            i for i, j in enumerate(self.names) if any(f.topic == command_topic(j) for f in found)
+        ]
         if self.mode == 'realtime' and joints:
             self.loop.zero(joints)
             what += '; 0 V applied to ' + ', '.join(self.names[i] for i in joints)
-        self.finish(EXIT_FOREIGN_PUBLISHER, what + '; run stopped (foreign_publishers = stop)',
-                    ERROR)
+        self.finish(
+            EXIT_FOREIGN_PUBLISHER, what + '; run stopped (foreign_publishers = stop)', ERROR
+        )
 
     def graph_ready(self, now: float) -> bool:
         """Whether the sample topic has its subscribers and every joint a commander.
@@ -282,11 +294,15 @@ class PlantRun:
         if not short and not silent:
             return True
         if now - self.wall0 > self.p.lockstep.startup_timeout_s:
-            self.finish(ExitCode.NOT_READY, 'graph not ready after '
-                        f'{self.p.lockstep.startup_timeout_s} s: no command publisher for '
-                        f'{silent or "-"}; '
-                        f'{subscribers} of {n} subscribers on '
-                        f'{JOINT_STATES}', ERROR)
+            self.finish(
+                ExitCode.NOT_READY,
+                'graph not ready after '
+                f'{self.p.lockstep.startup_timeout_s} s: no command publisher for '
+                f'{silent or "-"}; '
+                f'{subscribers} of {n} subscribers on '
+                f'{JOINT_STATES}',
+                ERROR,
+            )
         return False
 
     def _on_watchdog(self) -> None:
@@ -312,8 +328,10 @@ class PlantRun:
             if not np.isfinite(v):
                 raise ContractError(f'{command_topic(name)}: no effort value')
             if abs(v) > self.p.limits.command_v:
-                raise ContractError(f'{command_topic(name)}: |v| = {abs(v):.3g} V beyond '
-                                    f"limits.command_v = {self.p.limits.command_v:g} V")
+                raise ContractError(
+                    f'{command_topic(name)}: |v| = {abs(v):.3g} V beyond '
+                    f'limits.command_v = {self.p.limits.command_v:g} V'
+                )
         except ContractError as exc:
             self.reject(str(exc))
             return

@@ -32,11 +32,17 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 from fjr_msgs_py.cdr import JointStateReader
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE,
-                                  command_topic, controller_state_topic, state_names)
+from fjr_msgs_py.contract import (
+    CONTROLLER_STATE_FIELDS,
+    JOINT_STATES,
+    REFERENCE,
+    command_topic,
+    controller_state_topic,
+    state_names,
+)
 from fjr_msgs_py.convert import MAX_FUTURE_NS
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.reference import decode_window, T0_NOT_STARTED_NS
+from fjr_msgs_py.reference import T0_NOT_STARTED_NS, decode_window
 
 #: Conflicting stamps listed per topic (the count goes on).
 MAX_LISTED_CONFLICTS = 20
@@ -73,21 +79,24 @@ class StreamFilter:
         The run's last stamp [ns], if known (0: not known).
     """
 
-    def __init__(self, joint_names: Sequence[str], period_ns: int | None, mode: str,
-                 stop_ns: int = 0) -> None:
+    def __init__(
+        self, joint_names: Sequence[str], period_ns: int | None, mode: str, stop_ns: int = 0
+    ) -> None:
         self.joints = tuple(joint_names)
         self.period_ns = period_ns
         self.mode = mode
         self.stop_ns = stop_ns
-        self._readers = {JOINT_STATES: JointStateReader(state_names(self.joints), JOINT_STATES,
-                                                        exact=True)}
+        self._readers = {
+            JOINT_STATES: JointStateReader(state_names(self.joints), JOINT_STATES, exact=True)
+        }
         self._kind = {JOINT_STATES: 'state', REFERENCE: 'reference'}
         for j in self.joints:
-            self._readers[command_topic(j)] = JointStateReader([j], command_topic(j),
-                                                               exact=True)
+            self._readers[command_topic(j)] = JointStateReader([j], command_topic(j), exact=True)
             self._readers[controller_state_topic(j)] = JointStateReader(
-                [f'{j}/{f}' for f, _ in CONTROLLER_STATE_FIELDS], controller_state_topic(j),
-                exact=True)
+                [f'{j}/{f}' for f, _ in CONTROLLER_STATE_FIELDS],
+                controller_state_topic(j),
+                exact=True,
+            )
             self._kind[command_topic(j)] = 'command'
             self._kind[controller_state_topic(j)] = 'command'
         self.t0_ns: int | None = None
@@ -113,16 +122,18 @@ class StreamFilter:
             self.ref_t0 = win.t0_ns
             self.known.setdefault(topic, {})[int(win.t0_ns + int(win.tfs_ns[0]))] = bytes(data)
             return out + [(stamp, data)]
-        if (self.t0_ns is not None or self._kind.get(topic) != 'state'
-                or self._well_formed(topic, 'state', data)):
+        if (
+            self.t0_ns is not None
+            or self._kind.get(topic) != 'state'
+            or self._well_formed(topic, 'state', data)
+        ):
             # (a malformed sample written as the graph's own -- a foreign one matched before
             # its node was discovered -- does not set the grid's origin)
             self._note(topic, stamp, data)
         out.append((stamp, data))
         return out
 
-    def dirty(self, topic: str, stamp: int, data: bytes,
-              now_ns: int) -> list[tuple[int, bytes]]:
+    def dirty(self, topic: str, stamp: int, data: bytes, now_ns: int) -> list[tuple[int, bytes]]:
         """A message of a dirty topic: what to write now (held messages whose time came)."""
         kind = self._kind.get(topic)
         if kind is None:
@@ -158,8 +169,7 @@ class StreamFilter:
         answered by all.
         """
         if kind == 'state':
-            return min((self.newest.get(command_topic(j), -1) for j in self.joints),
-                       default=-1)
+            return min((self.newest.get(command_topic(j), -1) for j in self.joints), default=-1)
         return self.newest_state
 
     def _window(self, topic: str, stamp: int, data: bytes) -> list[tuple[int, bytes]]:
@@ -171,8 +181,11 @@ class StreamFilter:
         win = decode_window(data)
         # the real-time windows held at the first point (before the first sample) give way
         # to the trajectory's t_0 once: not a second trajectory
-        if self.ref_t0 is not None and win.t0_ns != self.ref_t0 and \
-                self.ref_t0 != T0_NOT_STARTED_NS:
+        if (
+            self.ref_t0 is not None
+            and win.t0_ns != self.ref_t0
+            and self.ref_t0 != T0_NOT_STARTED_NS
+        ):
             self._suspect(topic)
             return []
         key = int(win.t0_ns + int(win.tfs_ns[0]))
@@ -251,8 +264,7 @@ class StreamFilter:
             return True
         if self.stop_ns and stamp > self.stop_ns:
             return False
-        if self.period_ns and self.t0_ns is not None and (
-                (stamp - self.t0_ns) % self.period_ns):
+        if self.period_ns and self.t0_ns is not None and ((stamp - self.t0_ns) % self.period_ns):
             return False
         if kind == 'state':
             if self.mode == 'lockstep' and self.newest_command >= 0:

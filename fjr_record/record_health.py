@@ -69,13 +69,15 @@ class RecordHealth:
         received, written : int
             Messages taken from DDS, and messages in the bag.
         """
-        out: dict[str, float | int] = {'received_messages': received,
-                                       'written_messages': written,
-                                       'lost_messages': sum(self.lost.values())}
+        out: dict[str, float | int] = {
+            'received_messages': received,
+            'written_messages': written,
+            'lost_messages': sum(self.lost.values()),
+        }
         out.update({f'lost_messages.{t}': n for t, n in sorted(self.lost.items())})
         if self.realtime:
             out['lag_max_ms'] = self.lag_max_ns / 1e6
             if self.samples:
-                recent = self._recent[:min(self.samples, RECENT_LAGS)] / 1e6
+                recent = self._recent[: min(self.samples, RECENT_LAGS)] / 1e6
                 out['lag_p99_ms.recent'] = float(np.percentile(recent, 99))
         return out

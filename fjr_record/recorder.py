@@ -17,16 +17,16 @@ file without summary and without ``metadata.yaml``; the messages of the chunk be
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import errno
 import json
+from pathlib import Path
 import shutil
 import signal
 import sys
 import time
-from collections.abc import Callable
-from pathlib import Path
 from types import FrameType
-from typing import Any, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -34,36 +34,41 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from fjr_bag.bag_write import BagWriter
-from fjr_record.record_filter import StreamFilter
-from fjr_record.record_health import LAG_WARN_S, RecordHealth
-from fjr_record.recorder_params import EXECUTORS, RECORDER_SPECS
-from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_bag.errors import EXIT_RECORD_FAILED
-from fjr_msgs_py.errors import FjrError
-from fjr_msgs_py.guard import (check_policy, expected_from_params, FOREIGN_KEY,
-                              ForeignPublisher, PublisherGuard, watch)
 from fjr_msgs_py.cdr import JointStateReader
-from fjr_msgs_py.convert import period_ns
-from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.params import node_help, ParamError, wants_help
-from fjr_ros.ros_params import declare_specs, ParameterStartupError, report_startup_error
-from fjr_ros.spin import StopFlag
 from fjr_msgs_py.contract import (
     CLOCK,
     CLOCK_TYPE,
-    command_topic,
-    controller_state_topic,
     DIAGNOSTICS,
     DIAGNOSTICS_TYPE,
     JOINT_STATE_TYPE,
     JOINT_STATES,
-    QosSpec,
     REFERENCE,
-    contract_topics,
     TF,
     TRAJECTORY_TYPE,
+    QosSpec,
+    command_topic,
+    contract_topics,
+    controller_state_topic,
 )
+from fjr_msgs_py.convert import period_ns
+from fjr_msgs_py.errors import ContractError, FjrError
+from fjr_msgs_py.guard import (
+    FOREIGN_KEY,
+    ForeignPublisher,
+    PublisherGuard,
+    check_policy,
+    expected_from_params,
+    watch,
+)
+from fjr_msgs_py.params import ParamError, node_help, wants_help
+from fjr_record.record_filter import StreamFilter
+from fjr_record.record_health import LAG_WARN_S, RecordHealth
+from fjr_record.recorder_params import EXECUTORS, RECORDER_SPECS
+from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_ros.ros import msg_class, qos_profile, stamp_ns_of_cdr
+from fjr_ros.ros_params import ParameterStartupError, declare_specs, report_startup_error
+from fjr_ros.spin import StopFlag
 
 if TYPE_CHECKING:
     from fjr_msgs_py.loop_record import LoopBlock
@@ -84,12 +89,14 @@ RECORD_DEPTH = 10_000
 
 def _events_executor() -> Executor:
     from rclpy.experimental import EventsExecutor  # Jazzy >= 7.1.4
+
     return EventsExecutor()
 
 
 #: Executor factory of each name of ``EXECUTORS`` (the ``executor`` parameter), in order.
 _EXECUTOR_FACTORIES: dict[str, Callable[[], Executor]] = dict(
-    zip(EXECUTORS, (_events_executor, SingleThreadedExecutor), strict=True))
+    zip(EXECUTORS, (_events_executor, SingleThreadedExecutor), strict=True)
+)
 
 
 def make_executor(kind: str) -> Executor:
@@ -115,21 +122,31 @@ class RecorderError(FjrError):
     """The recorder cannot start: a parameter is missing or invalid."""
 
 
-
-def diagnostics_message(stamp_ns: int, name: str, level: int, message: str,
-                        values: dict[str, Any]) -> Any:
+def diagnostics_message(
+    stamp_ns: int, name: str, level: int, message: str, values: dict[str, Any]
+) -> Any:
     """A rosbags ``diagnostic_msgs/DiagnosticArray`` of one status, for writing into a bag."""
     from fjr_bag.bag_write import TYPESTORE
+
     T = TYPESTORE.types
     kv = T['diagnostic_msgs/msg/KeyValue']
     sec, nsec = divmod(stamp_ns, 1_000_000_000)
     status = T['diagnostic_msgs/msg/DiagnosticStatus'](
-        level=level, name=name, hardware_id='fjr', message=message,
-        values=[kv(key=k, value=f'{v:g}' if isinstance(v, float) else str(v))
-                for k, v in values.items()])
+        level=level,
+        name=name,
+        hardware_id='fjr',
+        message=message,
+        values=[
+            kv(key=k, value=f'{v:g}' if isinstance(v, float) else str(v))
+            for k, v in values.items()
+        ],
+    )
     return T['diagnostic_msgs/msg/DiagnosticArray'](
-        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
-            sec=sec, nanosec=nsec), frame_id=''), status=[status])
+        header=T['std_msgs/msg/Header'](
+            stamp=T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec), frame_id=''
+        ),
+        status=[status],
+    )
 
 
 def _extras(info: dict[str, Any] | None) -> Any:
@@ -138,6 +155,7 @@ def _extras(info: dict[str, Any] | None) -> Any:
         return None
     from fjr_bag.bag_write import BagExtras
     from fjr_robot.from_ros import plant_params_of
+
     try:
         params = plant_params_of(info['params'])
     except Exception:  # noqa: BLE001 - a run description without the arm: no /tf
@@ -170,11 +188,11 @@ class Recorder(Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('recorder', automatically_declare_parameters_from_overrides=True,
-                         **kwargs)
+        super().__init__(
+            'recorder', automatically_declare_parameters_from_overrides=True, **kwargs
+        )
         try:
-            p = RecorderNodeParams.from_values(
-                declare_specs(self, RECORDER_SPECS, strict=False))
+            p = RecorderNodeParams.from_values(declare_specs(self, RECORDER_SPECS, strict=False))
         except (ParameterStartupError, ParamError) as exc:
             raise RecorderError(str(exc)) from exc
         names, bag_path, run_info_file = p.joint_names, p.bag_path, p.run_info_file
@@ -191,8 +209,9 @@ class Recorder(Node):
         if not bag_path:
             raise RecorderError('parameter bag_path is required (the bag directory to create)')
         if self.executor_kind not in EXECUTORS:
-            raise RecorderError(f'executor must be one of {list(EXECUTORS)}, '
-                                f'not {self.executor_kind!r}')
+            raise RecorderError(
+                f'executor must be one of {list(EXECUTORS)}, not {self.executor_kind!r}'
+            )
         self.joint_names: list[str] = list(names)
         info = self._load_run_info(run_info_file) if run_info_file else None
 
@@ -216,8 +235,9 @@ class Recorder(Node):
         if self.stop_after_stamp_ns:
             self._waiting = {t: self.stop_after_stamp_ns for t in self.stream_topics}
             if self.state_stop_ns:
-                self._waiting.update({controller_state_topic(j): self.state_stop_ns
-                                      for j in self.joint_names})
+                self._waiting.update(
+                    {controller_state_topic(j): self.state_stop_ns for j in self.joint_names}
+                )
         self._warned_stamp: set[str] = set()
         # Expected publishers of the recorded data: a message that arrives while more
         # publishers than expected are matched on its topic is not recorded as data (it may
@@ -226,13 +246,13 @@ class Recorder(Node):
         for j in self.joint_names:
             roles[command_topic(j)] = f'command:{j}'
             roles[controller_state_topic(j)] = f'command:{j}'
-        self.guard = PublisherGuard(self, expected_from_params(p, self.joint_names,
-                                                               roles))
+        self.guard = PublisherGuard(self, expected_from_params(p, self.joint_names, roles))
         # /tf from the recorded samples (every tf_every-th, counted from the first), when the
         # run description says which arm this is.
         self._extras = _extras(info)
-        self._sample_period = (period_ns(float(info['control_period_s']))
-                               if self._extras is not None and info else 1)
+        self._sample_period = (
+            period_ns(float(info['control_period_s'])) if self._extras is not None and info else 1
+        )
         self._theta = JointStateReader(self.joint_names, JOINT_STATES)
         self._tf_t0: int | None = None
         self._last_tf = -1
@@ -240,14 +260,22 @@ class Recorder(Node):
         # /diagnostics (stamped by their wall clocks), the unstamped /robot_description -- are
         # logged at the newest sample stamp recorded so far (0 before the first), so a tool that
         # plays the bag sees one time line; their own header stamps stay in the data.
-        self._grid_topics = {JOINT_STATES, CLOCK, REFERENCE, TF, *(
-            t for j in self.joint_names
-            for t in (command_topic(j), controller_state_topic(j)))}
+        self._grid_topics = {
+            JOINT_STATES,
+            CLOCK,
+            REFERENCE,
+            TF,
+            *(t for j in self.joint_names for t in (command_topic(j), controller_state_topic(j))),
+        }
         self._latest = 0
         self.filter = StreamFilter(
-            self.joint_names, period_ns(float(info['control_period_s']))
-            if info and info.get('control_period_s') else None,
-            str(info.get('mode', 'lockstep')) if info else 'lockstep', self.stop_after_stamp_ns)
+            self.joint_names,
+            period_ns(float(info['control_period_s']))
+            if info and info.get('control_period_s')
+            else None,
+            str(info.get('mode', 'lockstep')) if info else 'lockstep',
+            self.stop_after_stamp_ns,
+        )
         self._health: dict[str, Any] = {}
         self.health = RecordHealth(bool(info) and info.get('mode') == 'realtime')
         self._sub_of: dict[str, Any] = {}
@@ -258,32 +286,48 @@ class Recorder(Node):
                 self._bag.write_run_info(0, info)
             live = [s for s in self._specs if s.live]
             self._subs = [
-                self.create_subscription(msg_class(s.msgtype), s.name,
-                                         self._callback(s.name, s.msgtype),
-                                         qos_profile(self._record_qos(s.qos)), raw=True,
-                                         event_callbacks=self._lost_events(s.name))
-                for s in live]
+                self.create_subscription(
+                    msg_class(s.msgtype),
+                    s.name,
+                    self._callback(s.name, s.msgtype),
+                    qos_profile(self._record_qos(s.qos)),
+                    raw=True,
+                    event_callbacks=self._lost_events(s.name),
+                )
+                for s in live
+            ]
             self._sub_of = {s.name: sub for s, sub in zip(live, self._subs)}
         except BaseException:
             self._bag.close()
             raise
-        self._guard_timer = watch(self, self.guard,
-                                  p.foreign_publishers_check_period_s,
-                                  self._on_foreign)
-        self._ready_timer = (self.create_timer(0.2, self._check_ready, clock=rclpy.clock.Clock(
-                                 clock_type=rclpy.clock.ClockType.STEADY_TIME))
-                             if self.min_publishers > 0 else None)
+        self._guard_timer = watch(
+            self, self.guard, p.foreign_publishers_check_period_s, self._on_foreign
+        )
+        self._ready_timer = (
+            self.create_timer(
+                0.2,
+                self._check_ready,
+                clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME),
+            )
+            if self.min_publishers > 0
+            else None
+        )
         self.get_logger().info(
             f'recording {len(self._specs)} topics to {self.bag_path}'
-            + (f' until stamp {self.stop_after_stamp_ns} ns' if self.stop_after_stamp_ns
-               else ' until SIGINT/SIGTERM'))
+            + (
+                f' until stamp {self.stop_after_stamp_ns} ns'
+                if self.stop_after_stamp_ns
+                else ' until SIGINT/SIGTERM'
+            )
+        )
 
     @staticmethod
     def _record_qos(spec: QosSpec) -> QosSpec:
         if spec.transient_local:
             return spec
-        return QosSpec(reliable=spec.reliable, depth=max(spec.depth, RECORD_DEPTH),
-                       transient_local=False)
+        return QosSpec(
+            reliable=spec.reliable, depth=max(spec.depth, RECORD_DEPTH), transient_local=False
+        )
 
     def _load_run_info(self, path: str) -> dict[str, Any]:
         try:
@@ -300,9 +344,12 @@ class Recorder(Node):
 
         def lost(status: Any) -> None:
             self.health.message_lost(topic, int(status.total_count_change))
-            self.get_logger().error(f'{topic}: DDS lost {status.total_count_change} '
-                                    'message(s) before the recorder took them',
-                                    throttle_duration_sec=1.0)
+            self.get_logger().error(
+                f'{topic}: DDS lost {status.total_count_change} '
+                'message(s) before the recorder took them',
+                throttle_duration_sec=1.0,
+            )
+
         return SubscriptionEventCallbacks(message_lost=lost)
 
     def _now_ns(self) -> int:
@@ -318,7 +365,8 @@ class Recorder(Node):
                 if stamped and topic not in self._warned_stamp:
                     self._warned_stamp.add(topic)
                     self.get_logger().warning(
-                        f'{topic}: unreadable or negative header stamp; using the node clock')
+                        f'{topic}: unreadable or negative header stamp; using the node clock'
+                    )
                 stamp = self._now_ns()
             if topic == JOINT_STATES:
                 self.health.sample(stamp, time.time_ns())
@@ -327,7 +375,8 @@ class Recorder(Node):
                         f'behind the run by {(time.time_ns() - stamp) / 1e9:.1f} s '
                         f'({self.received} messages received, {sum(self._counts.values())} '
                         'written); nothing is dropped while the queues hold',
-                        throttle_duration_sec=5.0)
+                        throttle_duration_sec=5.0,
+                    )
             if self._bag is None:
                 self.unwritten += self.write_error is not None
                 return
@@ -335,6 +384,7 @@ class Recorder(Node):
                 self._record(topic, stamp, data)
             except OSError as exc:
                 self.write_failed(exc)
+
         return on_message
 
     def record_at_source(self) -> Callable[[LoopBlock], None]:
@@ -347,12 +397,15 @@ class Recorder(Node):
         from DDS as before, into the same bag.
         """
         from fjr_bag.bag_write import write_loop_block
-        from fjr_msgs_py.loop_record import STATE_FIELDS
         from fjr_msgs_py.cdr import ContractEncoder
+        from fjr_msgs_py.loop_record import STATE_FIELDS
 
         names = self.joint_names
-        topics = [JOINT_STATES, *(command_topic(j) for j in names),
-                  *(controller_state_topic(j) for j in names)]
+        topics = [
+            JOINT_STATES,
+            *(command_topic(j) for j in names),
+            *(controller_state_topic(j) for j in names),
+        ]
         for t in topics:
             sub = self._sub_of.pop(t, None)
             if sub is not None:
@@ -373,13 +426,16 @@ class Recorder(Node):
             self._latest = max(self._latest, int(stamps[-1]))
             last = {JOINT_STATES: int(stamps[-1])}
             for i, j in enumerate(names):
-                for topic, rows in ((command_topic(j), block.commanded[:, i]),
-                                    (controller_state_topic(j), block.stated[:, i])):
+                for topic, rows in (
+                    (command_topic(j), block.commanded[:, i]),
+                    (controller_state_topic(j), block.stated[:, i]),
+                ):
                     last[topic] = int(stamps[rows].max()) if rows.any() else -1
             for topic, stamp in last.items():
                 if topic in self._waiting and stamp >= self._waiting[topic]:
                     del self._waiting[topic]
                     self.finished = not self._waiting
+
         return write
 
     def _record(self, topic: str, stamp: int, data: bytes) -> None:
@@ -425,7 +481,8 @@ class Recorder(Node):
             f'cannot write the bag {bag.path}: {exc.strerror or exc} '
             f'({errno.errorcode.get(exc.errno or 0, exc.errno)}){free}; recording stopped '
             f'after {sum(bag.counts.values())} messages. The bag holds every message up to '
-            f'its last complete chunk: fjr bag recover {bag.path}')
+            f'its last complete chunk: fjr bag recover {bag.path}'
+        )
 
     def _write(self, topic: str, stamp: int, data: bytes) -> None:
         """Write one data message; a recorded sample may bring its /tf message along."""
@@ -452,26 +509,33 @@ class Recorder(Node):
         self.get_logger().error(
             'while foreign publishers are matched on a topic, only messages that fit the run '
             'are recorded as data (the rest is counted as suspect): '
-            f'{PublisherGuard.describe(found)}')
+            f'{PublisherGuard.describe(found)}'
+        )
 
     def _guard_report(self) -> tuple[dict[str, Any], str] | None:
         """Foreign publishers seen, suspect and conflicting messages (None: nothing to say)."""
         rep = self.filter.report
         try:  # also those on the graph now, not yet confirmed by a second check
-            foreign = list({str(f): f for f in [*self.guard.foreign,
-                                                *self.guard.scan()]}.values())
+            foreign = list({str(f): f for f in [*self.guard.foreign, *self.guard.scan()]}.values())
         except Exception:  # noqa: BLE001 - the context may be shutting down
             foreign = list(self.guard.foreign)
         if not foreign and not rep.suspect and not rep.conflicts:
             return None
-        values: dict[str, Any] = {f'suspect_messages.{t}': n
-                                  for t, n in sorted(rep.suspect.items())}
+        values: dict[str, Any] = {
+            f'suspect_messages.{t}': n for t, n in sorted(rep.suspect.items())
+        }
         values.update({f'conflicting_messages.{t}': n for t, n in sorted(rep.conflicts.items())})
-        values.update({f'conflict_stamps_ns.{t}': ' '.join(map(str, st))
-                       for t, st in sorted(rep.conflict_stamps.items())})
+        values.update(
+            {
+                f'conflict_stamps_ns.{t}': ' '.join(map(str, st))
+                for t, st in sorted(rep.conflict_stamps.items())
+            }
+        )
         values[FOREIGN_KEY] = PublisherGuard.describe(foreign)
-        return values, (f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) '
-                        f'not recorded, {sum(rep.conflicts.values())} conflicting')
+        return values, (
+            f'foreign publishers: {sum(rep.suspect.values())} suspect message(s) '
+            f'not recorded, {sum(rep.conflicts.values())} conflicting'
+        )
 
     def _write_report(self, bag: BagWriter) -> None:
         """The recorder's one status in the bag, at the close (it publishes none of its own).
@@ -491,25 +555,35 @@ class Recorder(Node):
         level = 2 if guard else 1 if lost or lag > LAG_WARN_S * 1e3 else 0
         messages = [guard[1]] if guard else []
         if health:
-            messages.append(f'recorded {self._health["written_messages"]} messages of '
-                            f'{self._health["received_messages"]} received'
-                            + (f'; DDS lost {lost}' if lost else '')
-                            + (f'; at most {lag / 1e3:.3f} s behind the run'
-                               if self.health.realtime else ''))
+            messages.append(
+                f'recorded {self._health["written_messages"]} messages of '
+                f'{self._health["received_messages"]} received'
+                + (f'; DDS lost {lost}' if lost else '')
+                + (f'; at most {lag / 1e3:.3f} s behind the run' if self.health.realtime else '')
+            )
         values = {**(guard[0] if guard else {}), **(self._health if health else {})}
-        bag.write(DIAGNOSTICS, self._latest, diagnostics_message(
-            self._now_ns(), 'recorder', level, '; '.join(messages), values))
+        bag.write(
+            DIAGNOSTICS,
+            self._latest,
+            diagnostics_message(self._now_ns(), 'recorder', level, '; '.join(messages), values),
+        )
 
     def _check_ready(self) -> None:
         counts = {t: self.count_publishers(t) for t in self.stream_topics}
         if all(c >= self.min_publishers for c in counts.values()):
             self.get_logger().info(
-                f'ready: every stream topic has >= {self.min_publishers} publisher(s)')
+                f'ready: every stream topic has >= {self.min_publishers} publisher(s)'
+            )
             if self._ready_timer is not None:
                 self._ready_timer.cancel()
 
-    def drain(self, executor: Executor, max_s: float = DRAIN_MAX_S, idle_spins: int = 3,
-              wait_for_producers: bool = True) -> int:
+    def drain(
+        self,
+        executor: Executor,
+        max_s: float = DRAIN_MAX_S,
+        idle_spins: int = 3,
+        wait_for_producers: bool = True,
+    ) -> int:
         """Process what has arrived and what the graph's publishers still deliver.
 
         With ``wait_for_producers``, the drain lasts until no expected publisher (the
@@ -600,9 +674,13 @@ class Recorder(Node):
         self._bag = None
         total = sum(bag.counts.values())
         per_topic = ', '.join(f'{t}={n}' for t, n in bag.counts.items())
-        self.get_logger().info(f'closed {bag.path}: {total} messages ({per_topic}); '
-                               + ', '.join(f'{k} {v:g}' if isinstance(v, float) else
-                                           f'{k} {v}' for k, v in self._health.items()))
+        self.get_logger().info(
+            f'closed {bag.path}: {total} messages ({per_topic}); '
+            + ', '.join(
+                f'{k} {v:g}' if isinstance(v, float) else f'{k} {v}'
+                for k, v in self._health.items()
+            )
+        )
         return self.counts
 
 
@@ -641,8 +719,14 @@ def main(args: list[str] | None = None) -> int:
     # install Python handlers that only ask the spin loop to stop.
     argv = sys.argv if args is None else args
     if wants_help(argv):
-        print(node_help('recorder', __doc__.strip().splitlines()[0], RECORDER_SPECS,
-                        'SIGINT/SIGTERM close the bag.'))
+        print(
+            node_help(
+                'recorder',
+                __doc__.strip().splitlines()[0],
+                RECORDER_SPECS,
+                'SIGINT/SIGTERM close the bag.',
+            )
+        )
         return 0
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopFlag()
@@ -662,10 +746,14 @@ def main(args: list[str] | None = None) -> int:
         # At the stop stamp everything has arrived; after a signal, what is in flight too.
         drained = node.drain(executor, wait_for_producers=not node.finished)
         (node.get_logger().warning if node.drain_timed_out else node.get_logger().info)(
-            f'stopping ({reason}); drained {drained} message(s)' + (
+            f'stopping ({reason}); drained {drained} message(s)'
+            + (
                 '; the drain ran out of time: messages may still be queued (still '
                 f'publishing: {", ".join(node.producers_left()) or "-"})'
-                if node.drain_timed_out else ''))
+                if node.drain_timed_out
+                else ''
+            )
+        )
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _WriteFailed:
@@ -689,4 +777,3 @@ def main(args: list[str] | None = None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
-

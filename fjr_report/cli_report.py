@@ -7,8 +7,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 
-def prepare_out(out: Path | None, force: bool, inputs: Sequence[Path] = (),
-                resumable: bool = False) -> None:
+def prepare_out(
+    out: Path | None, force: bool, inputs: Sequence[Path] = (), resumable: bool = False
+) -> None:
     """The one rule for output directories: a non-empty one is refused unless ``--force``.
 
     ``--force`` empties it first (never one that holds an input of the command); a
@@ -33,8 +34,10 @@ def prepare_out(out: Path | None, force: bool, inputs: Sequence[Path] = (),
     if not force:
         if resumable:
             return
-        raise FjrError(f'{out} exists and is not empty; give --force to replace its contents, '
-                       'or choose a new --out')
+        raise FjrError(
+            f'{out} exists and is not empty; give --force to replace its contents, '
+            'or choose a new --out'
+        )
     held = [i for i in inputs if Path(i).resolve().is_relative_to(out.resolve())]
     if held:
         raise FjrError(f'--force would delete {held[0]}, an input of this command, with {out}')
@@ -43,9 +46,11 @@ def prepare_out(out: Path | None, force: bool, inputs: Sequence[Path] = (),
 
 def add_force(p: argparse.ArgumentParser, what: str = 'the output directory') -> None:
     """``--force``: replace a non-empty output directory (the rule of :func:`prepare_out`)."""
-    p.add_argument('--force', action='store_true',
-                   help=f'replace the contents of {what} if it exists and is not empty '
-                   '(default: refuse)')
+    p.add_argument(
+        '--force',
+        action='store_true',
+        help=f'replace the contents of {what} if it exists and is not empty (default: refuse)',
+    )
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -82,12 +87,22 @@ def add_compare_parser(sub: Any) -> argparse.ArgumentParser:
 
     ``sub`` is what ``ArgumentParser.add_subparsers`` returned.
     """
-    p = sub.add_parser('compare', help='several runs side by side (e.g. the Sim 2 ε sweep)',
-                       description=cmd_compare.__doc__)
-    add_runs_arguments(p, 'bag directories or directories containing bags; one run per bag',
-                       'write compare.md, compare.html and the overlay PNGs there')
-    p.add_argument('--joint', default=None, metavar='JOINT',
-                   help='compare this joint only, e.g. joint2 (default: every joint)')
+    p = sub.add_parser(
+        'compare',
+        help='several runs side by side (e.g. the Sim 2 ε sweep)',
+        description=cmd_compare.__doc__,
+    )
+    add_runs_arguments(
+        p,
+        'bag directories or directories containing bags; one run per bag',
+        'write compare.md, compare.html and the overlay PNGs there',
+    )
+    p.add_argument(
+        '--joint',
+        default=None,
+        metavar='JOINT',
+        help='compare this joint only, e.g. joint2 (default: every joint)',
+    )
     add_force(p, 'REPORT_DIR')
     p.set_defaults(func=cmd_compare)
     return p
@@ -95,12 +110,20 @@ def add_compare_parser(sub: Any) -> argparse.ArgumentParser:
 
 def add_export_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``export DIR --csv OUT`` to ``sub`` (what ``add_subparsers`` returned); return it."""
-    p = sub.add_parser('export', help='export a bag as CSV files (one per topic family)',
-                       description=cmd_export.__doc__)
-    p.add_argument('dir', type=Path, metavar='DIR',
-                   help='a bag directory or a run directory containing bags')
-    p.add_argument('--csv', required=True, metavar='OUT',
-                   help='output directory for joint_states.csv, motor_states.csv, ...')
+    p = sub.add_parser(
+        'export',
+        help='export a bag as CSV files (one per topic family)',
+        description=cmd_export.__doc__,
+    )
+    p.add_argument(
+        'dir', type=Path, metavar='DIR', help='a bag directory or a run directory containing bags'
+    )
+    p.add_argument(
+        '--csv',
+        required=True,
+        metavar='OUT',
+        help='output directory for joint_states.csv, motor_states.csv, ...',
+    )
     add_force(p, 'OUT')
     p.set_defaults(func=cmd_export)
     return p

@@ -7,22 +7,21 @@ labelled by run label (:func:`fjr_report.labels.run_labels`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
+import math
 from pathlib import Path
 from typing import Any
 
 from fjr_bag.bag_read import Run
-from fjr_sim.claims import NOT_JUDGED
-from fjr_sim.record import read_any
 from fjr_bag.errors import BagError
 from fjr_report.figures import fig_overlay, save_figure
 from fjr_report.labels import run_labels, slug
-from fjr_sim.metrics import run_metrics
-from fjr_report.report import find_bags, METRIC_COLUMNS
 from fjr_report.md import md_cell
+from fjr_report.report import METRIC_COLUMNS, find_bags
 from fjr_report.report_page import figure_markdown, markdown_page
-
+from fjr_sim.claims import NOT_JUDGED
+from fjr_sim.metrics import run_metrics
+from fjr_sim.record import read_any
 
 #: Row label and format of every per-joint metric, in table order.
 COMPARE_ROWS: tuple[tuple[str, str, str], ...] = (
@@ -46,8 +45,9 @@ def _fmt(val: Any, fmt: str) -> str:
     return f'{val:{fmt}}'
 
 
-def comparison_table(metrics: Sequence[dict[str, Any]], labels: Sequence[str],
-                     joint: str | None) -> str:
+def comparison_table(
+    metrics: Sequence[dict[str, Any]], labels: Sequence[str], joint: str | None
+) -> str:
     """Markdown table: one column per run, rows = metrics of ``joint`` (or of every joint).
 
     Parameters
@@ -62,8 +62,11 @@ def comparison_table(metrics: Sequence[dict[str, Any]], labels: Sequence[str],
     joints = [joint] if joint is not None else list(metrics[0]['joints'])
     head = '| joint | metric | ' + ' | '.join(md_cell(lab) for lab in labels) + ' |'
     lines = [head, '|' + '---|' * (len(labels) + 2)]
-    run_rows = (('control_period_s', 'ε [s]', 'g'), ('duration_s', 'duration [s]', 'g'),
-                ('mode', 'mode', ''))
+    run_rows = (
+        ('control_period_s', 'ε [s]', 'g'),
+        ('duration_s', 'duration [s]', 'g'),
+        ('mode', 'mode', ''),
+    )
     for key, name, fmt in run_rows:
         cells = [_fmt(m.get(key), fmt) for m in metrics]
         lines.append(f'| all | {name} | ' + ' | '.join(cells) + ' |')
@@ -79,13 +82,15 @@ def _load(dirs: Sequence[Path], joint: str | None) -> tuple[list[Run], list[dict
     if joint is not None:
         for r in runs:
             if joint not in r.joint_names:
-                raise BagError(f'{r.path}: no joint {joint!r} (joints: '
-                               f'{", ".join(r.joint_names)})')
+                raise BagError(
+                    f'{r.path}: no joint {joint!r} (joints: {", ".join(r.joint_names)})'
+                )
     return runs, [run_metrics(r) for r in runs]
 
 
-def compare_report(dirs: Sequence[Path], joint: str | None = None,
-                   out_dir: Path | None = None) -> tuple[str, list[Path]]:
+def compare_report(
+    dirs: Sequence[Path], joint: str | None = None, out_dir: Path | None = None
+) -> tuple[str, list[Path]]:
     """Compare the runs under ``dirs``; also write the comparison report when asked.
 
     Parameters
@@ -120,26 +125,37 @@ def compare_report(dirs: Sequence[Path], joint: str | None = None,
     joints = [joint] if joint is not None else None
     tag = slug(joint) if joint is not None else 'all'
     figs = [
-        (f'compare_tracking_error_{tag}.png', 'error',
-         f'{which}: tracking error e = θd − θ per run', 'Tracking error per run',
-         f'Tracking error e = θd − θ [rad] of {which}, one line per run (cf. paper Fig. 6).'),
-        (f'compare_voltage_{tag}.png', 'voltage', f'{which}: motor voltage per run',
-         'Motor voltage per run',
-         f'Motor voltage v [V] of {which}, one line per run; dashed: ±u_max. A run whose '
-         'voltage chatters (chattering index above claim (d)\'s 1 jump > 2 V per s) is drawn '
-         'underneath as its moving mean, the voltage its motor\'s inductance averages, with '
-         'the band it switches within shaded; its legend entry names the index and the '
-         'window. The runs that do not chatter are drawn as recorded, on top.'),
+        (
+            f'compare_tracking_error_{tag}.png',
+            'error',
+            f'{which}: tracking error e = θd − θ per run',
+            'Tracking error per run',
+            f'Tracking error e = θd − θ [rad] of {which}, one line per run (cf. paper Fig. 6).',
+        ),
+        (
+            f'compare_voltage_{tag}.png',
+            'voltage',
+            f'{which}: motor voltage per run',
+            'Motor voltage per run',
+            f'Motor voltage v [V] of {which}, one line per run; dashed: ±u_max. A run whose '
+            "voltage chatters (chattering index above claim (d)'s 1 jump > 2 V per s) is drawn "
+            "underneath as its moving mean, the voltage its motor's inductance averages, with "
+            'the band it switches within shaded; its legend entry names the index and the '
+            'window. The runs that do not chatter are drawn as recorded, on top.',
+        ),
     ]
     written: list[Path] = []
     entries = []
     for name, quantity, title, alt, caption in figs:
-        written.append(save_figure(fig_overlay(runs, labels, joints, quantity, title),
-                                   out_dir / name))
+        written.append(
+            save_figure(fig_overlay(runs, labels, joints, quantity, title), out_dir / name)
+        )
         entries.append((name, (alt, caption)))
     runs_md = '\n'.join(f'- {lab}: `{r.path}`' for lab, r in zip(labels, runs))
-    md = (f'# Comparison of {len(runs)} runs ({which})\n\n{runs_md}\n\n## Metrics\n\n'
-          f'{table}\n\n## Figures\n\n{figure_markdown(entries)}')
+    md = (
+        f'# Comparison of {len(runs)} runs ({which})\n\n{runs_md}\n\n## Metrics\n\n'
+        f'{table}\n\n## Figures\n\n{figure_markdown(entries)}'
+    )
     (out_dir / 'compare.md').write_text(md, encoding='utf-8')
     (out_dir / 'compare.html').write_text(markdown_page('fjr compare', md), encoding='utf-8')
     return table, [out_dir / 'compare.md', out_dir / 'compare.html', *written]

@@ -27,16 +27,16 @@ numbers.
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Sequence
+import csv
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from fjr_bag.bag_read import Run
-from fjr_sim.record import read_any
 from fjr_report.report import find_bags
+from fjr_sim.record import read_any
 
 
 def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> Path:
@@ -65,31 +65,68 @@ def _export_one(bag: Path, out_dir: Path) -> list[Path]:
     run = read_any(bag)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [
-        _table(out_dir / 'joint_states.csv', run.t, _per_joint(
-            run, [('position', run.theta), ('velocity', run.theta_dot),
-                  ('effort', run.joint_torque)])),
-        _table(out_dir / 'motor_states.csv', run.t, _per_joint(
-            run, [('position', run.theta_m), ('velocity', run.theta_m_dot),
-                  ('current', run.current)]))]
+        _table(
+            out_dir / 'joint_states.csv',
+            run.t,
+            _per_joint(
+                run,
+                [
+                    ('position', run.theta),
+                    ('velocity', run.theta_dot),
+                    ('effort', run.joint_torque),
+                ],
+            ),
+        ),
+        _table(
+            out_dir / 'motor_states.csv',
+            run.t,
+            _per_joint(
+                run,
+                [
+                    ('position', run.theta_m),
+                    ('velocity', run.theta_m_dot),
+                    ('current', run.current),
+                ],
+            ),
+        ),
+    ]
     if run.t_ref.size:
-        written.append(_table(out_dir / 'reference.csv', run.t_ref, _per_joint(
-            run, [('position', run.theta_d), ('velocity', run.theta_d_dot)])))
+        written.append(
+            _table(
+                out_dir / 'reference.csv',
+                run.t_ref,
+                _per_joint(run, [('position', run.theta_d), ('velocity', run.theta_d_dot)]),
+            )
+        )
     if run.t_cmd.size:
-        written.append(_table(out_dir / 'voltage_commands.csv', run.t_cmd,
-                              _per_joint(run, [('voltage', run.voltage)])))
+        written.append(
+            _table(
+                out_dir / 'voltage_commands.csv',
+                run.t_cmd,
+                _per_joint(run, [('voltage', run.voltage)]),
+            )
+        )
     cs = run.controller_state
     if cs:
         fields = [f for f in cs if f != 't']
-        written.append(_table(out_dir / 'controller_state.csv', cs['t'],
-                              _per_joint(run, [(f, cs[f]) for f in fields])))
+        written.append(
+            _table(
+                out_dir / 'controller_state.csv',
+                cs['t'],
+                _per_joint(run, [(f, cs[f]) for f in fields]),
+            )
+        )
     if run.diagnostics:
         fixed = ['name', 'level', 'message', 'hardware_id']
         keys: list[str] = []
         for d in run.diagnostics:
             keys += [k for k in d['values'] if k not in keys and k not in fixed]
-        rows = [[repr(float(d['t']))] + [d.get(k, '') for k in fixed]
-                + [d['values'].get(k, '') for k in keys]
-                for d in sorted(run.diagnostics, key=lambda d: d['t'])]
+        rows = [
+            [repr(float(d['t']))]
+            + [d.get(k, '') for k in fixed]
+            + [d['values'].get(k, '') for k in keys]
+            for d in sorted(run.diagnostics, key=lambda d: d['t'])
+        ]
         written.append(_write_csv(out_dir / 'diagnostics.csv', ['time_s', *fixed, *keys], rows))
     return written
 
@@ -123,7 +160,10 @@ def export_csv(bag_dir: Path, out_dir: Path) -> list[Path]:
     written: list[Path] = []
     for bag in bags:
         rel = bag.relative_to(bag_dir)
-        parts = (rel.parts[:-1] if rel.name in ('bag', 'record.npz') and len(rel.parts) > 1
-                 else rel.parts)
+        parts = (
+            rel.parts[:-1]
+            if rel.name in ('bag', 'record.npz') and len(rel.parts) > 1
+            else rel.parts
+        )
         written += _export_one(bag, out_dir.joinpath(*parts))
     return written

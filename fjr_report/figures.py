@@ -32,19 +32,19 @@ them). Metrics are never computed from decimated data.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
+import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+import numpy as np
 
 from fjr_bag.bag_read import Run
+from fjr_report.report_page import FigureSpec, to_float
 from fjr_sim.claims import NO_CHATTER_PER_S
 from fjr_sim.metrics import chattering_index, tracking_error
-from fjr_report.report_page import FigureSpec, to_float
 
 #: Resolution of every PNG [dots per inch].
 DPI = 110
@@ -68,8 +68,9 @@ CHATTER_WINDOW_STEPS = 20
 # --------------------------------------------------------------------------- decimation
 
 
-def envelope(t: np.ndarray, y: np.ndarray,
-             max_points: int = MAX_PLOT_POINTS) -> tuple[np.ndarray, np.ndarray]:
+def envelope(
+    t: np.ndarray, y: np.ndarray, max_points: int = MAX_PLOT_POINTS
+) -> tuple[np.ndarray, np.ndarray]:
     """Min/max-envelope decimation of one series, for plotting only.
 
     Parameters
@@ -99,8 +100,9 @@ def envelope(t: np.ndarray, y: np.ndarray,
     offs = np.arange(0, n + pad, size)
     i_min = offs + np.argmin(lo.reshape(-1, size), axis=1)
     i_max = offs + np.argmax(hi.reshape(-1, size), axis=1)
-    idx = np.unique(np.concatenate([[0, n - 1], np.minimum(i_min, n - 1),
-                                    np.minimum(i_max, n - 1)]))
+    idx = np.unique(
+        np.concatenate([[0, n - 1], np.minimum(i_min, n - 1), np.minimum(i_max, n - 1)])
+    )
     return t[idx], y[idx]
 
 
@@ -110,37 +112,52 @@ def _plot(ax: Any, t: np.ndarray, y: np.ndarray, **kw: Any) -> None:
     ax.plot(tt, yy, **kw)
 
 
-
 # --------------------------------------------------------------------------- figure helpers
 
 
-def _new_figure(n_rows: int, height_per_row: float = SUBPLOT_HEIGHT_IN,
-                sharex: bool = True) -> tuple[Figure, list[Any]]:
+def _new_figure(
+    n_rows: int, height_per_row: float = SUBPLOT_HEIGHT_IN, sharex: bool = True
+) -> tuple[Figure, list[Any]]:
     """A figure with ``n_rows`` stacked subplots (constrained layout, Agg canvas)."""
     n_rows = max(1, n_rows)
-    fig = Figure(figsize=(FIG_WIDTH_IN, FIG_EXTRA_HEIGHT_IN + height_per_row * n_rows),
-                 dpi=DPI, layout='constrained')
+    fig = Figure(
+        figsize=(FIG_WIDTH_IN, FIG_EXTRA_HEIGHT_IN + height_per_row * n_rows),
+        dpi=DPI,
+        layout='constrained',
+    )
     FigureCanvasAgg(fig)
     axes = fig.subplots(n_rows, 1, sharex=sharex, squeeze=False)[:, 0]
     return fig, list(axes)
 
 
-def _finish(fig: Figure, axes: Sequence[Any], title: str, xlabel: str = 't [s]',
-            legend_on: Sequence[Any] | None = None) -> None:
+def _finish(
+    fig: Figure,
+    axes: Sequence[Any],
+    title: str,
+    xlabel: str = 't [s]',
+    legend_on: Sequence[Any] | None = None,
+) -> None:
     """Grid, legends right of the axes (of ``legend_on``, default all), x label, title."""
     for ax in axes:
         ax.grid(True, alpha=0.3)
         handles, _ = ax.get_legend_handles_labels()
         if handles and (legend_on is None or ax in legend_on):
-            ax.legend(loc='center left', bbox_to_anchor=(1.01, 0.5), fontsize='small',
-                      frameon=False)
+            ax.legend(
+                loc='center left', bbox_to_anchor=(1.01, 0.5), fontsize='small', frameon=False
+            )
     axes[-1].set_xlabel(xlabel)
     fig.suptitle(title)
 
 
-def _joint_series_figure(run: Run, run_label: str, t: np.ndarray, y: np.ndarray,
-                         ylabel: str, title: str,
-                         decorate: Callable[[Any, int, str], None] | None = None) -> Figure:
+def _joint_series_figure(
+    run: Run,
+    run_label: str,
+    t: np.ndarray,
+    y: np.ndarray,
+    ylabel: str,
+    title: str,
+    decorate: Callable[[Any, int, str], None] | None = None,
+) -> Figure:
     """One subplot per joint of ``y`` (N, n) over ``t`` (N,), legend = joint name."""
     names = run.joint_names
     fig, axes = _new_figure(len(names))
@@ -160,8 +177,9 @@ def _joint_series_figure(run: Run, run_label: str, t: np.ndarray, y: np.ndarray,
 def fig_tracking_error(run: Run, run_label: str) -> Figure:
     """Joint tracking errors e = θd − θ [rad], one subplot per joint (paper Fig. 3)."""
     t, e = tracking_error(run)
-    return _joint_series_figure(run, run_label, t, e, r'$e$ [rad]',
-                                r'joint tracking error $e = \theta_d - \theta$')
+    return _joint_series_figure(
+        run, run_label, t, e, r'$e$ [rad]', r'joint tracking error $e = \theta_d - \theta$'
+    )
 
 
 def _u_max_lines(ax: Any, u: float) -> None:
@@ -179,20 +197,26 @@ def fig_voltage(run: Run, run_label: str) -> Figure:
         if name in u_max:
             _u_max_lines(ax, float(u_max[name]))
 
-    return _joint_series_figure(run, run_label, run.t_cmd, run.voltage, r'$v$ [V]',
-                                'motor voltage', bounds)
+    return _joint_series_figure(
+        run, run_label, run.t_cmd, run.voltage, r'$v$ [V]', 'motor voltage', bounds
+    )
 
 
 def fig_joint_torque(run: Run, run_label: str) -> Figure:
     """Transmitted joint torques K (r θm − θ) [N m] (paper Fig. 5)."""
-    return _joint_series_figure(run, run_label, run.t, run.joint_torque, r'$\tau$ [N m]',
-                                r'joint torque $K\,(r\,\theta_m - \theta)$')
+    return _joint_series_figure(
+        run,
+        run_label,
+        run.t,
+        run.joint_torque,
+        r'$\tau$ [N m]',
+        r'joint torque $K\,(r\,\theta_m - \theta)$',
+    )
 
 
 def fig_current(run: Run, run_label: str) -> Figure:
     """Armature currents Ia [A]."""
-    return _joint_series_figure(run, run_label, run.t, run.current, r'$I_a$ [A]',
-                                'motor current')
+    return _joint_series_figure(run, run_label, run.t, run.current, r'$I_a$ [A]', 'motor current')
 
 
 def fig_vd_hat(run: Run, run_label: str) -> Figure | None:
@@ -200,8 +224,14 @@ def fig_vd_hat(run: Run, run_label: str) -> Figure | None:
     cs = run.controller_state
     if 'vd_hat' not in cs or 't' not in cs or not cs['t'].size:
         return None
-    return _joint_series_figure(run, run_label, cs['t'], cs['vd_hat'], r'$\hat{v}_d$ [V]',
-                                r'lumped-uncertainty estimate $\hat{v}_d$')
+    return _joint_series_figure(
+        run,
+        run_label,
+        cs['t'],
+        cs['vd_hat'],
+        r'$\hat{v}_d$ [V]',
+        r'lumped-uncertainty estimate $\hat{v}_d$',
+    )
 
 
 def fig_tracking(run: Run, run_label: str) -> Figure:
@@ -210,14 +240,19 @@ def fig_tracking(run: Run, run_label: str) -> Figure:
     fig, axes = _new_figure(len(names))
     for j, (ax, name) in enumerate(zip(axes, names)):
         if run.theta_d.size:
-            _plot(ax, run.t_ref, run.theta_d[:, j], color='k', ls='--', lw=1.0,
-                  label=rf'{name} $\theta_d$')
-        _plot(ax, run.t, run.theta[:, j], color=f'C{j % 10}', lw=1.0,
-              label=rf'{name} $\theta$')
+            _plot(
+                ax,
+                run.t_ref,
+                run.theta_d[:, j],
+                color='k',
+                ls='--',
+                lw=1.0,
+                label=rf'{name} $\theta_d$',
+            )
+        _plot(ax, run.t, run.theta[:, j], color=f'C{j % 10}', lw=1.0, label=rf'{name} $\theta$')
         ax.set_ylabel(r'$\theta$ [rad]')
     _finish(fig, axes, f'{run_label}: desired and actual joint angles')
     return fig
-
 
 
 def _latency_scale_ms(key: str) -> float:
@@ -239,12 +274,18 @@ def _is_latency_key(key: str) -> bool:
 
 def _is_rtf_key(key: str) -> bool:
     k = key.lower()
-    return 'real_time_factor' in k or 'realtime_factor' in k or k == 'rtf' \
-        or k.startswith('rtf_') or k.endswith('_rtf')
+    return (
+        'real_time_factor' in k
+        or 'realtime_factor' in k
+        or k == 'rtf'
+        or k.startswith('rtf_')
+        or k.endswith('_rtf')
+    )
 
 
-def timing_series(run: Run) -> tuple[dict[str, list[tuple[float, float]]],
-                                     dict[str, list[tuple[float, float]]]]:
+def timing_series(
+    run: Run,
+) -> tuple[dict[str, list[tuple[float, float]]], dict[str, list[tuple[float, float]]]]:
     """Numeric timing values of ``/diagnostics``.
 
     Returns
@@ -293,8 +334,9 @@ def fig_timing(run: Run, run_label: str) -> Figure | None:
         all_vals = np.concatenate([np.array([v for _, v in s]) for s in latency.values()])
         lo, hi = float(np.min(all_vals)), float(np.max(all_vals))
         log = lo > 0 and hi / lo > LOG_SPAN  # outliers would squash the bulk to one bin
-        bins = (np.geomspace(lo, hi, 61) if log
-                else np.linspace(lo, hi if hi > lo else lo + 1e-3, 61))
+        bins = (
+            np.geomspace(lo, hi, 61) if log else np.linspace(lo, hi if hi > lo else lo + 1e-3, 61)
+        )
         if log:
             ax_t.set_yscale('log')
             ax_h.set_xscale('log')
@@ -311,16 +353,18 @@ def fig_timing(run: Run, run_label: str) -> Figure | None:
         ax_r = axes[row]
         for i, (key, series) in enumerate(sorted(rtf.items())):
             arr = np.array(series)
-            ax_r.plot(arr[:, 0], arr[:, 1], marker='.', ms=4, ls='none', color=f'C{i % 10}',
-                      label=key)
+            ax_r.plot(
+                arr[:, 0], arr[:, 1], marker='.', ms=4, ls='none', color=f'C{i % 10}', label=key
+            )
         ax_r.axhline(1.0, color='0.35', ls='--', lw=0.9, label='real time')
         ax_r.set_xlabel('t [s]')
         ax_r.set_ylabel('real-time factor [–]')
     for ax in axes:
         ax.grid(True, alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc='center left', bbox_to_anchor=(1.01, 0.5), fontsize='small',
-                      frameon=False)
+            ax.legend(
+                loc='center left', bbox_to_anchor=(1.01, 0.5), fontsize='small', frameon=False
+            )
     fig.suptitle(f'{run_label}: step timing ({run.info.get("mode", "?")} mode, /diagnostics)')
     return fig
 
@@ -330,23 +374,49 @@ def run_figures(run: Run, run_label: str) -> list[FigureSpec]:
     eps = run.info.get('control_period_s')
     eps_txt = f', ε = {eps:g} s' if isinstance(eps, (int, float)) else ''
     specs: list[tuple[str, str, str, Callable[[Run, str], Figure | None]]] = [
-        ('tracking_error', 'Joint tracking error',
-         f'{run_label}: joint tracking errors e = θd − θ [rad]{eps_txt} (paper Fig. 3).',
-         fig_tracking_error),
-        ('voltage', 'Motor voltages',
-         f'{run_label}: motor voltages v [V]; dashed: ±u_max (paper Fig. 4).', fig_voltage),
-        ('joint_torque', 'Joint torques',
-         f'{run_label}: transmitted joint torques K (r θm − θ) [N m] (paper Fig. 5).',
-         fig_joint_torque),
+        (
+            'tracking_error',
+            'Joint tracking error',
+            f'{run_label}: joint tracking errors e = θd − θ [rad]{eps_txt} (paper Fig. 3).',
+            fig_tracking_error,
+        ),
+        (
+            'voltage',
+            'Motor voltages',
+            f'{run_label}: motor voltages v [V]; dashed: ±u_max (paper Fig. 4).',
+            fig_voltage,
+        ),
+        (
+            'joint_torque',
+            'Joint torques',
+            f'{run_label}: transmitted joint torques K (r θm − θ) [N m] (paper Fig. 5).',
+            fig_joint_torque,
+        ),
         ('current', 'Motor currents', f'{run_label}: armature currents Ia [A].', fig_current),
-        ('vd_hat', 'Lumped-uncertainty estimate',
-         (f'{run_label}: lumped-uncertainty estimate v̂d = v(t−ε) − R̂ Ia − k̂b θ̇m [V] '
-          '(paper Fig. 10).'), fig_vd_hat),
-        ('tracking', 'Desired and actual joint angles',
-         f'{run_label}: desired θd (dashed) and actual θ joint angles [rad].', fig_tracking),
-        ('timing', 'Step timing',
-         (f'{run_label}: control-step latencies from /diagnostics over time and as a '
-          'histogram, and the real-time factor (node graph).'), fig_timing),
+        (
+            'vd_hat',
+            'Lumped-uncertainty estimate',
+            (
+                f'{run_label}: lumped-uncertainty estimate v̂d = v(t−ε) − R̂ Ia − k̂b θ̇m [V] '
+                '(paper Fig. 10).'
+            ),
+            fig_vd_hat,
+        ),
+        (
+            'tracking',
+            'Desired and actual joint angles',
+            f'{run_label}: desired θd (dashed) and actual θ joint angles [rad].',
+            fig_tracking,
+        ),
+        (
+            'timing',
+            'Step timing',
+            (
+                f'{run_label}: control-step latencies from /diagnostics over time and as a '
+                'histogram, and the real-time factor (node graph).'
+            ),
+            fig_timing,
+        ),
     ]
     out = []
     for key, title, caption, make in specs:
@@ -359,8 +429,9 @@ def run_figures(run: Run, run_label: str) -> list[FigureSpec]:
 # --------------------------------------------------------------------------- overlays
 
 
-def moving_window(t: np.ndarray, y: np.ndarray,
-                  window_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def moving_window(
+    t: np.ndarray, y: np.ndarray, window_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centred moving mean, minimum and maximum of a uniformly sampled series.
 
     Parameters
@@ -386,9 +457,11 @@ def moving_window(t: np.ndarray, y: np.ndarray,
     i = np.arange(y.size)
     start, stop = np.maximum(i - half, 0), np.minimum(i + half, y.size)
     csum = np.concatenate([[0.0], np.cumsum(y)])
-    return ((csum[stop] - csum[start]) / (stop - start),  # scipy centres 2h on i - h … i + h - 1
-            minimum_filter1d(y, 2 * half, mode='nearest'),
-            maximum_filter1d(y, 2 * half, mode='nearest'))
+    return (
+        (csum[stop] - csum[start]) / (stop - start),  # scipy centres 2h on i - h … i + h - 1
+        minimum_filter1d(y, 2 * half, mode='nearest'),
+        maximum_filter1d(y, 2 * half, mode='nearest'),
+    )
 
 
 def _plot_voltage(ax: Any, run: Run, j: int, style: dict[str, Any]) -> None:
@@ -414,13 +487,30 @@ def _plot_voltage(ax: Any, run: Run, j: int, style: dict[str, Any]) -> None:
     tt, lo_e = envelope(run.t_cmd, lo)
     _, hi_e = envelope(run.t_cmd, hi)
     ax.fill_between(tt, lo_e, hi_e, color=style['color'], alpha=0.12, lw=0, zorder=1)
-    _plot(ax, run.t_cmd, mean, zorder=2, **dict(style, alpha=0.85, ls='-', label=(
-        f"{style['label']}: chatters {index:.0f}/s,\n{1e3 * window:g} ms mean, "
-        'band min…max')))
+    _plot(
+        ax,
+        run.t_cmd,
+        mean,
+        zorder=2,
+        **dict(
+            style,
+            alpha=0.85,
+            ls='-',
+            label=(
+                f'{style["label"]}: chatters {index:.0f}/s,\n{1e3 * window:g} ms mean, '
+                'band min…max'
+            ),
+        ),
+    )
 
 
-def fig_overlay(runs: Sequence[Run], labels: Sequence[str], joints: Sequence[str] | None,
-                quantity: str = 'error', title: str | None = None) -> Figure:
+def fig_overlay(
+    runs: Sequence[Run],
+    labels: Sequence[str],
+    joints: Sequence[str] | None,
+    quantity: str = 'error',
+    title: str | None = None,
+) -> Figure:
     """One subplot per joint, one line per run (paper Fig. 6 for the ε sweep).
 
     Parameters
@@ -439,12 +529,15 @@ def fig_overlay(runs: Sequence[Run], labels: Sequence[str], joints: Sequence[str
     if quantity not in ('error', 'voltage'):
         raise ValueError(f'unknown quantity {quantity!r}')
     joints = list(joints) if joints is not None else list(runs[0].joint_names)
-    fig, axes = _new_figure(len(joints), height_per_row=max(SUBPLOT_HEIGHT_IN,
-                                                            3.2 / len(joints)))
+    fig, axes = _new_figure(len(joints), height_per_row=max(SUBPLOT_HEIGHT_IN, 3.2 / len(joints)))
     for i, (run, lab) in enumerate(zip(runs, labels)):
         t, y = tracking_error(run) if quantity == 'error' else (run.t_cmd, run.voltage)
-        style = {'color': f'C{i % 10}', 'ls': LINE_STYLES[i % len(LINE_STYLES)],
-                 'lw': 1.1, 'label': lab}
+        style = {
+            'color': f'C{i % 10}',
+            'ls': LINE_STYLES[i % len(LINE_STYLES)],
+            'lw': 1.1,
+            'label': lab,
+        }
         for ax, name in zip(axes, joints):
             if name in run.joint_names and y.size:
                 if quantity == 'voltage':
@@ -458,8 +551,12 @@ def fig_overlay(runs: Sequence[Run], labels: Sequence[str], joints: Sequence[str
         if quantity == 'voltage' and len(bounds) == 1 and None not in bounds:
             _u_max_lines(ax, float(bounds.pop()))
     what = 'joint tracking error' if quantity == 'error' else 'motor voltage'
-    _finish(fig, axes, title or f'{what} per run',  # the error's lines are the same below
-            legend_on=axes[:1] if quantity == 'error' else None)
+    _finish(
+        fig,
+        axes,
+        title or f'{what} per run',  # the error's lines are the same below
+        legend_on=axes[:1] if quantity == 'error' else None,
+    )
     return fig
 
 
@@ -470,4 +567,3 @@ def save_figure(fig: Figure, path: Path) -> Path:
     fig.savefig(path, dpi=DPI, format='png')
     fig.clear()
     return path
-

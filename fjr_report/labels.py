@@ -8,8 +8,8 @@ label into a file-name stem.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
+import re
 from typing import Any
 
 from fjr_bag.bag import Run
@@ -69,8 +69,9 @@ def param_differences(infos: Sequence[dict[str, Any]], limit: int = 3) -> list[s
                     per.setdefault(key, {})[node] = val
         flat.append(per)
     keys = sorted({k for per in flat for k in per})
-    differing = [k for k in keys
-                 if len({repr(sorted(per.get(k, {}).items())) for per in flat}) > 1]
+    differing = [
+        k for k in keys if len({repr(sorted(per.get(k, {}).items())) for per in flat}) > 1
+    ]
     out = []
     for per in flat:
         parts = []
@@ -89,8 +90,7 @@ def param_differences(infos: Sequence[dict[str, Any]], limit: int = 3) -> list[s
     return out
 
 
-def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = None
-               ) -> list[str]:
+def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = None) -> list[str]:
     """Unique, human-readable labels of several runs.
 
     The base label is :func:`fjr_report.report.label` (scenario, plus ε when not 1 ms, or
@@ -114,11 +114,17 @@ def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = N
     """
     if metrics is None:
         from fjr_sim.metrics import controller_of
-        metrics = [{'scenario': r.info.get('scenario'),
-                    'control_period_s': r.info.get('control_period_s'),
-                    'controller': controller_of(r.info),
-                    'overrides': r.info.get('overrides', []),
-                    'latency': r.info.get('latency')} for r in runs]
+
+        metrics = [
+            {
+                'scenario': r.info.get('scenario'),
+                'control_period_s': r.info.get('control_period_s'),
+                'controller': controller_of(r.info),
+                'overrides': r.info.get('overrides', []),
+                'latency': r.info.get('latency'),
+            }
+            for r in runs
+        ]
     labels = sweep_labels(list(metrics))  # an ε sweep names ε in every label, also 1 ms
     groups: dict[str, list[int]] = {}
     for i, lab in enumerate(labels):
@@ -131,8 +137,9 @@ def run_labels(runs: Sequence[Run], metrics: Sequence[dict[str, Any]] | None = N
             if d:
                 labels[i] = f'{lab} {d}'
     dup = [labels.count(lab) > 1 for lab in labels]
-    labels = [f'{lab} ({run_dir_name(r.path)})' if d else lab
-              for lab, r, d in zip(labels, runs, dup)]
+    labels = [
+        f'{lab} ({run_dir_name(r.path)})' if d else lab for lab, r, d in zip(labels, runs, dup)
+    ]
     dup = [labels.count(lab) > 1 for lab in labels]
     seen: dict[str, int] = {}
     for i, lab in enumerate(labels):

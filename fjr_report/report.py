@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
+import sys
 from typing import Any, Iterable
 
-from fjr_sim.claims import Claim, check_claims, NOT_JUDGED
 from fjr_bag.errors import BagError
-from fjr_sim.metrics import run_metrics
-from fjr_report.md import md_cell
 from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_report.md import md_cell
 from fjr_robot.node_params_gen import PlantNodeParams
+from fjr_sim.claims import NOT_JUDGED, Claim, check_claims
+from fjr_sim.metrics import run_metrics
 
 METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ('max_abs_error_rad', 'max|e| [rad]', '.4f'),
@@ -23,8 +23,6 @@ METRIC_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ('saturated_fraction', 'sat. [%]', 'pct'),
     ('chattering_steps_per_s', 'chatter [1/s]', '.2f'),
 )
-
-
 
 
 def stderr_progress(line: str) -> None:
@@ -45,7 +43,7 @@ def find_bags(paths: Iterable[Path]) -> list[Path]:
     A run of ``fjr simulate --no-bag`` is its ``record.npz``
     (:func:`~fjr_sim.record.read_any` reads either).
     """
-    from fjr_sim.record import is_record, RECORD_FILE
+    from fjr_sim.record import RECORD_FILE, is_record
 
     bags: list[Path] = []
     for p in map(Path, paths):
@@ -56,14 +54,18 @@ def find_bags(paths: Iterable[Path]) -> list[Path]:
         elif is_record(p):
             bags.append(p if p.is_file() else p / RECORD_FILE)
         else:
-            found = sorted({m.parent for pattern in ('metadata.yaml', '*.mcap')
-                            for m in p.rglob(pattern)}
-                           | {r for r in p.rglob(RECORD_FILE) if is_record(r.parent)})
+            found = sorted(
+                {m.parent for pattern in ('metadata.yaml', '*.mcap') for m in p.rglob(pattern)}
+                | {r for r in p.rglob(RECORD_FILE) if is_record(r.parent)}
+            )
             if not found:
-                raise BagError(f'{p}: no rosbag2 bag (metadata.yaml or *.mcap) and no '
-                               '--no-bag record.npz found')
+                raise BagError(
+                    f'{p}: no rosbag2 bag (metadata.yaml or *.mcap) and no '
+                    '--no-bag record.npz found'
+                )
             bags.extend(found)
     return bags
+
 
 #: The declared defaults a label leaves unnamed: the law and ε (1 ms).
 _DEFAULT_LAW = ControllerNodeParams.controller
@@ -84,8 +86,11 @@ def label(metrics: dict[str, Any]) -> str:
         name = f'{name} [{ctrl}]'
     if eps not in (None, _DEFAULT_EPS):
         name = f'{name} ε={eps:g}s'
-    sets = [o for o in metrics.get('overrides', ())
-            if o.partition('=')[0].rpartition(':')[2] not in ('controller', 'control_period_s')]
+    sets = [
+        o
+        for o in metrics.get('overrides', ())
+        if o.partition('=')[0].rpartition(':')[2] not in ('controller', 'control_period_s')
+    ]
     lat = metrics.get('latency')
     if lat:
         text = f'latency {1e3 * lat["latency_s"]:g}'
@@ -107,8 +112,10 @@ def row_labels(rows: list[dict[str, Any]]) -> list[str]:
     :func:`fjr_report.labels.run_labels` names their figures.
     """
     labels = sweep_labels(rows)
-    return [f'{lab} ({run_dir_name(m["bag"])})' if labels.count(lab) > 1 and 'bag' in m
-            else lab for lab, m in zip(labels, rows)]
+    return [
+        f'{lab} ({run_dir_name(m["bag"])})' if labels.count(lab) > 1 and 'bag' in m else lab
+        for lab, m in zip(labels, rows)
+    ]
 
 
 def sweep_labels(rows: list[dict[str, Any]]) -> list[str]:
@@ -136,8 +143,14 @@ def metrics_table(rows: list[dict[str, Any]]) -> str:
             cells = []
             for key, _, fmt in METRIC_COLUMNS:
                 val = jm[key]
-                cells.append(NOT_JUDGED if val != val else  # NaN: the run is too short for it
-                             f'{100 * val:.2f}' if fmt == 'pct' else f'{val:{fmt}}')
+                cells.append(
+                    NOT_JUDGED
+                    if val != val
+                    # NaN: the run is too short for it
+                    else f'{100 * val:.2f}'
+                    if fmt == 'pct'
+                    else f'{val:{fmt}}'
+                )
             lines.append(f'| {md_cell(run)} | {joint} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
@@ -146,8 +159,9 @@ def claims_table(claims: list[Claim]) -> str:
     """A Markdown table of checked claims."""
     lines = ['| scenario | claim | verdict | measured |', '|---|---|---|---|']
     for c in claims:
-        lines.append(f'| {c.scenario} | {md_cell(c.claim)} | **{c.verdict}** | '
-                     f'{md_cell(c.measured)} |')
+        lines.append(
+            f'| {c.scenario} | {md_cell(c.claim)} | **{c.verdict}** | {md_cell(c.measured)} |'
+        )
     return '\n'.join(lines)
 
 

@@ -10,17 +10,16 @@ right-aligned.
 
 from __future__ import annotations
 
-import html
-import math
 from collections.abc import Iterable, MutableMapping, Sequence
 from dataclasses import dataclass
-from typing import Any, TYPE_CHECKING
+import html
+import math
+from typing import TYPE_CHECKING, Any
 
 from markdown_it import MarkdownIt
 from markdown_it.renderer import RendererHTML
 from markdown_it.token import Token
 from markdown_it.utils import OptionsDict
-
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -60,8 +59,13 @@ def to_float(text: Any) -> float | None:
 class _ReportRenderer(RendererHTML):
     """markdown-it-py's HTML renderer; a table cell holding a number gets ``class="num"``."""
 
-    def td_open(self, tokens: Sequence[Token], idx: int, options: OptionsDict,
-                env: MutableMapping[str, Any]) -> str:
+    def td_open(
+        self,
+        tokens: Sequence[Token],
+        idx: int,
+        options: OptionsDict,
+        env: MutableMapping[str, Any],
+    ) -> str:
         """``<td>``, with ``class="num"`` when the cell's text is a number (``%`` ignored)."""
         cell = tokens[idx + 1].content if idx + 1 < len(tokens) else ''
         if to_float(cell.replace('%', '')) is not None:
@@ -108,9 +112,11 @@ code { background: #f3f3f3; padding: 0 0.2em; }
 
 def html_page(title: str, body: str) -> str:
     """A self-contained HTML document (inline CSS) around ``body``."""
-    return ('<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-            f'<title>{html.escape(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n'
-            f'{body}</body>\n</html>\n')
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f'<title>{html.escape(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n'
+        f'{body}</body>\n</html>\n'
+    )
 
 
 def markdown_page(title: str, md: str) -> str:
@@ -118,8 +124,9 @@ def markdown_page(title: str, md: str) -> str:
     return html_page(title, markdown_to_html(md))
 
 
-def figure_markdown(files: Iterable[tuple[str, FigureSpec | tuple[str, str]]],
-                    start: int = 1) -> str:
+def figure_markdown(
+    files: Iterable[tuple[str, FigureSpec | tuple[str, str]]], start: int = 1
+) -> str:
     """Markdown embedding figures: ``![title](file)`` then ``*Figure k. caption*``.
 
     Parameters

@@ -13,13 +13,13 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from fjr_report.animation import write_arm_gif
 from fjr_bag.bag import Run
-from fjr_sim.record import read_any
+from fjr_report.animation import write_arm_gif
 from fjr_report.figures import fig_overlay, run_figures, save_figure
 from fjr_report.labels import run_labels, slug
 from fjr_report.report import find_bags
 from fjr_report.report_page import figure_markdown, markdown_page
+from fjr_sim.record import read_any
 
 
 def _runs_for(dirs: Sequence[Path], rows: Sequence[dict[str, Any]]) -> list[Run]:
@@ -30,8 +30,15 @@ def _runs_for(dirs: Sequence[Path], rows: Sequence[dict[str, Any]]) -> list[Run]
     return [read_any(b) for b in bags]
 
 
-def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict], *,
-                 gif: bool = True, progress: Callable[[str], None] | None = None) -> Path:
+def write_report(
+    out_dir: Path,
+    dirs: list[Path],
+    text: str,
+    rows: list[dict],
+    *,
+    gif: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> Path:
     """Write ``report.md``, one PNG per figure and ``index.html`` into ``out_dir``.
 
     Parameters
@@ -66,14 +73,18 @@ def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict], *
     k = 1
     if len(runs) > 1:
         say(f'overlay of {len(runs)} runs…')
-        fig = fig_overlay(runs, labels, None, 'error',
-                          'joint tracking error e = θd − θ, all runs')
+        fig = fig_overlay(runs, labels, None, 'error', 'joint tracking error e = θd − θ, all runs')
         name = 'overlay_tracking_error.png'
         save_figure(fig, out_dir / name)
-        caption = ('Joint tracking errors e = θd − θ [rad] of all runs overlaid, one line per '
-                   'run (cf. paper Fig. 6).')
-        md += ['### All runs', '',
-               figure_markdown([(name, ('Tracking error, all runs', caption))], k)]
+        caption = (
+            'Joint tracking errors e = θd − θ [rad] of all runs overlaid, one line per '
+            'run (cf. paper Fig. 6).'
+        )
+        md += [
+            '### All runs',
+            '',
+            figure_markdown([(name, ('Tracking error, all runs', caption))], k),
+        ]
         k += 1
     for run, lab in zip(runs, labels):
         stem = slug(lab)
@@ -88,15 +99,24 @@ def write_report(out_dir: Path, dirs: list[Path], text: str, rows: list[dict], *
             say(f'{lab}: GIF…')
         path = write_arm_gif(run, out_dir / f'{stem}_arm.gif', lab) if gif else None
         if path is not None:
-            files.append((path.name, ('The arm', 'The arm following its reference: θ solid, '
-                                     'θd ghosted (link frames of the URDF, as /tf has them).')))
-        where = (f'Bag: `{run.path}` ({run.info.get("mode", "?")} mode, '
-                 f'{len(run.joint_names)} joints, {run.t.size} samples).')
+            files.append(
+                (
+                    path.name,
+                    (
+                        'The arm',
+                        'The arm following its reference: θ solid, '
+                        'θd ghosted (link frames of the URDF, as /tf has them).',
+                    ),
+                )
+            )
+        where = (
+            f'Bag: `{run.path}` ({run.info.get("mode", "?")} mode, '
+            f'{len(run.joint_names)} joints, {run.t.size} samples).'
+        )
         md += [f'### {lab}', '', where, '', figure_markdown(files, k)]
         k += len(files)
     report_md = '\n'.join(md).rstrip('\n') + '\n'
     (out_dir / 'report.md').write_text(report_md, encoding='utf-8')
     index = out_dir / 'index.html'
-    index.write_text(markdown_page('fjr report', '# fjr report\n\n' + report_md),
-                     encoding='utf-8')
+    index.write_text(markdown_page('fjr report', '# fjr report\n\n' + report_md), encoding='utf-8')
     return index

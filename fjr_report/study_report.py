@@ -20,7 +20,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from fjr_report.md import md_cell
-from fjr_study.sweep import read_results, RESULTS_FILE, STUDY_FILE
+from fjr_study.sweep import RESULTS_FILE, STUDY_FILE, read_results
 
 #: Metrics drawn by default: (key in SPEC §5 metrics, label, log colour scale).
 STUDY_METRICS: tuple[tuple[str, str, bool], ...] = (
@@ -72,42 +72,71 @@ def study_text(path: Path, max_rows: int = 40) -> str:
     for n, values in study['vary']:
         lines.append(f'- grid: `{n}` = {", ".join(map(str, values))}')
     for name, kind, a, b in study['sample']:
-        lines.append(f'- sampled: `{name}` ~ {kind}({a:g}, {b:g}), {study["samples"]} draws, '
-                     f'seed {study["seed"]}')
+        lines.append(
+            f'- sampled: `{name}` ~ {kind}({a:g}, {b:g}), {study["samples"]} draws, '
+            f'seed {study["seed"]}'
+        )
     if study.get('sets'):
         lines.append('- fixed: ' + ', '.join(f'`{s}`' for s in study['sets']))
     dur = study.get('duration_s')
     lines.append(f'- duration: {dur:g} s' if dur else "- duration: the scenario's")
     lines.append('')
     cols = [m for m, _, _ in STUDY_METRICS]
-    head = '| run | ' + ' | '.join(map(md_cell, varied)) + ' | ' + ' | '.join(
-        md_cell(f'worst {lab}') for _, lab, _ in STUDY_METRICS) + ' | status |'
+    head = (
+        '| run | '
+        + ' | '.join(map(md_cell, varied))
+        + ' | '
+        + ' | '.join(md_cell(f'worst {lab}') for _, lab, _ in STUDY_METRICS)
+        + ' | status |'
+    )
     sep = '|' + '---|' * (len(varied) + len(cols) + 2)
 
     def line(r: dict[str, Any]) -> str:
-        return (f'| {r["run_id"]} | ' + ' | '.join(_fmt(r.get(v)) for v in varied) + ' | '
-                + ' | '.join(_fmt(worst(r, m, joints)) for m in cols) + ' | '
-                + md_cell(r['status'] if r['status'] == 'ok' else f'error: {r["error"]}')
-                + ' |')
+        return (
+            f'| {r["run_id"]} | '
+            + ' | '.join(_fmt(r.get(v)) for v in varied)
+            + ' | '
+            + ' | '.join(_fmt(worst(r, m, joints)) for m in cols)
+            + ' | '
+            + md_cell(r['status'] if r['status'] == 'ok' else f'error: {r["error"]}')
+            + ' |'
+        )
 
     if len(rows) <= max_rows:
         lines += [head, sep, *(line(r) for r in rows)]
     else:
         ranked = sorted(ok, key=lambda r: worst(r, 'max_abs_error_rad', joints))
         k = max_rows // 4
-        lines += ['### Best runs (smallest worst-joint max |e|)', '', head, sep,
-                  *(line(r) for r in ranked[:k]), '',
-                  '### Worst runs', '', head, sep, *(line(r) for r in ranked[-k:])]
+        lines += [
+            '### Best runs (smallest worst-joint max |e|)',
+            '',
+            head,
+            sep,
+            *(line(r) for r in ranked[:k]),
+            '',
+            '### Worst runs',
+            '',
+            head,
+            sep,
+            *(line(r) for r in ranked[-k:]),
+        ]
         if failed:
             lines += ['', '### Failed runs', '', head, sep, *(line(r) for r in failed[:k])]
-        lines += ['', '### Distribution over the runs', '', '| metric | min | median | max |',
-                  '|---|---|---|---|']
+        lines += [
+            '',
+            '### Distribution over the runs',
+            '',
+            '| metric | min | median | max |',
+            '|---|---|---|---|',
+        ]
         for m, lab, _ in STUDY_METRICS:
             v = np.array([worst(r, m, joints) for r in ok])
             v = v[np.isfinite(v)]
             if v.size:
-                lines.append(f'| {md_cell(f"worst {lab}")} | {v.min():.4g} | '
-                             f'{np.median(v):.4g} | {v.max():.4g} |')
+                lines.append(
+                    f'| {md_cell(f"worst {lab}")} | {v.min():.4g} | '
+                    f'{np.median(v):.4g} | {v.max():.4g} |'
+                )
     return '\n'.join(lines) + '\n'
 
 
@@ -126,8 +155,15 @@ def _sortable(values: list[Any]) -> list[Any]:
         return values
 
 
-def _cells(rows: Sequence[dict[str, Any]], x: str, y: str, xs: list[Any], ys: list[Any],
-           metric: str, joints: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+def _cells(
+    rows: Sequence[dict[str, Any]],
+    x: str,
+    y: str,
+    xs: list[Any],
+    ys: list[Any],
+    metric: str,
+    joints: Sequence[str],
+) -> tuple[np.ndarray, np.ndarray]:
     """Worst value per (y, x) cell, and where every run of a cell failed."""
     grid = np.full((len(ys), len(xs)), np.nan)
     bad = np.zeros_like(grid, dtype=bool)
@@ -143,8 +179,17 @@ def _cells(rows: Sequence[dict[str, Any]], x: str, y: str, xs: list[Any], ys: li
     return grid, bad & ~good
 
 
-def fig_heatmap(rows: Sequence[dict[str, Any]], x: str, y: str, metric: str, label: str,
-                log: bool, joints: Sequence[str], title: str, facet: str | None = None) -> Any:
+def fig_heatmap(
+    rows: Sequence[dict[str, Any]],
+    x: str,
+    y: str,
+    metric: str,
+    label: str,
+    log: bool,
+    joints: Sequence[str],
+    title: str,
+    facet: str | None = None,
+) -> Any:
     """Heatmap of the worst-joint ``metric`` over grid parameters x and y.
 
     With ``facet``, one panel per value of that parameter, on one colour scale.
@@ -154,14 +199,19 @@ def fig_heatmap(rows: Sequence[dict[str, Any]], x: str, y: str, metric: str, lab
 
     xs, ys = _sortable(_values(rows, x)), _sortable(_values(rows, y))
     panels = _sortable(_values(rows, facet)) if facet else [None]
-    cells = [_cells([r for r in rows if facet is None or r.get(facet) == f], x, y, xs, ys,
-                    metric, joints) for f in panels]
+    cells = [
+        _cells(
+            [r for r in rows if facet is None or r.get(facet) == f], x, y, xs, ys, metric, joints
+        )
+        for f in panels
+    ]
     finite = np.concatenate([g[np.isfinite(g)] for g, _ in cells])
     if log and finite.size and finite.min() > 0:
         norm: Any = LogNorm(vmin=finite.min(), vmax=max(finite.max(), finite.min() * 1.001))
     else:
-        norm = Normalize(vmin=finite.min() if finite.size else 0.0,
-                         vmax=finite.max() if finite.size else 1.0)
+        norm = Normalize(
+            vmin=finite.min() if finite.size else 0.0, vmax=finite.max() if finite.size else 1.0
+        )
     width = 1.2 + (0.75 * len(xs) + 0.6) * len(panels)
     fig = Figure(figsize=(max(4.5, width), 1.6 + 0.5 * len(ys)), layout='constrained')
     axes = fig.subplots(1, len(panels), squeeze=False, sharey=True)[0]
@@ -169,20 +219,30 @@ def fig_heatmap(rows: Sequence[dict[str, Any]], x: str, y: str, metric: str, lab
     for ax, f, (grid, failed) in zip(axes, panels, cells):
         im = ax.imshow(grid, origin='lower', aspect='auto', cmap='viridis', norm=norm)
         if failed.any():
-            ax.imshow(np.where(failed, 1.0, np.nan), origin='lower', aspect='auto',
-                      cmap='Reds', vmin=0, vmax=1.2)
+            ax.imshow(
+                np.where(failed, 1.0, np.nan),
+                origin='lower',
+                aspect='auto',
+                cmap='Reds',
+                vmin=0,
+                vmax=1.2,
+            )
         for i in range(len(ys)):
             for j in range(len(xs)):
                 if failed[i, j]:
-                    ax.text(j, i, 'failed', ha='center', va='center', fontsize=6,
-                            color='white')
+                    ax.text(j, i, 'failed', ha='center', va='center', fontsize=6, color='white')
                 elif math.isfinite(grid[i, j]):
                     v = grid[i, j]
-                    ax.text(j, i, f'{v:.0f}' if v >= 10 else f'{v:.2g}', ha='center',
-                            va='center', fontsize=6,
-                            bbox=dict(boxstyle='round,pad=0.1', fc='white', alpha=0.6, lw=0))
-        ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, ha='right',
-                      fontsize=7)
+                    ax.text(
+                        j,
+                        i,
+                        f'{v:.0f}' if v >= 10 else f'{v:.2g}',
+                        ha='center',
+                        va='center',
+                        fontsize=6,
+                        bbox=dict(boxstyle='round,pad=0.1', fc='white', alpha=0.6, lw=0),
+                    )
+        ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, ha='right', fontsize=7)
         ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys], fontsize=7)
         ax.set_xlabel(x, fontsize=8)
         if f is not None:
@@ -193,8 +253,14 @@ def fig_heatmap(rows: Sequence[dict[str, Any]], x: str, y: str, metric: str, lab
     return fig
 
 
-def fig_lines(rows: Sequence[dict[str, Any]], x: str, metric: str, label: str, log: bool,
-              joints: Sequence[str]) -> Any:
+def fig_lines(
+    rows: Sequence[dict[str, Any]],
+    x: str,
+    metric: str,
+    label: str,
+    log: bool,
+    joints: Sequence[str],
+) -> Any:
     """The metric over one grid parameter, per joint (median and range over samples)."""
     from matplotlib.figure import Figure
 
@@ -206,14 +272,20 @@ def fig_lines(rows: Sequence[dict[str, Any]], x: str, metric: str, label: str, l
     for jn in joints:
         med, lo, hi = [], [], []
         for v in xs:
-            vals = np.array([float(r[f'{jn}.{metric}']) for r in rows
-                             if r.get(x) == v and r.get('status') == 'ok'
-                             and isinstance(r.get(f'{jn}.{metric}'), float)])
+            vals = np.array(
+                [
+                    float(r[f'{jn}.{metric}'])
+                    for r in rows
+                    if r.get(x) == v
+                    and r.get('status') == 'ok'
+                    and isinstance(r.get(f'{jn}.{metric}'), float)
+                ]
+            )
             vals = vals[np.isfinite(vals)]
             med.append(np.median(vals) if vals.size else np.nan)
             lo.append(vals.min() if vals.size else np.nan)
             hi.append(vals.max() if vals.size else np.nan)
-        line, = ax.plot(pos, med, marker='o', label=jn)
+        (line,) = ax.plot(pos, med, marker='o', label=jn)
         if any(a != b for a, b in zip(lo, hi) if math.isfinite(a)):
             ax.fill_between(pos, lo, hi, color=line.get_color(), alpha=0.2)
     if numeric and min(xs) > 0 and max(xs) / min(xs) > 20:
@@ -229,33 +301,49 @@ def fig_lines(rows: Sequence[dict[str, Any]], x: str, metric: str, label: str, l
     return fig
 
 
-def fig_histogram(rows: Sequence[dict[str, Any]], metric: str, label: str,
-                  joints: Sequence[str]) -> Any:
+def fig_histogram(
+    rows: Sequence[dict[str, Any]], metric: str, label: str, joints: Sequence[str]
+) -> Any:
     """Histogram of the metric over the Monte-Carlo runs, per joint."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(7.0, 3.4), layout='constrained')
     ax = fig.add_subplot()
     for jn in joints:
-        vals = np.array([float(r[f'{jn}.{metric}']) for r in rows if r.get('status') == 'ok'
-                         and isinstance(r.get(f'{jn}.{metric}'), float)])
+        vals = np.array(
+            [
+                float(r[f'{jn}.{metric}'])
+                for r in rows
+                if r.get('status') == 'ok' and isinstance(r.get(f'{jn}.{metric}'), float)
+            ]
+        )
         vals = vals[np.isfinite(vals)]
         if vals.size:
-            ax.hist(vals, bins=min(30, max(5, vals.size // 4)), histtype='step', lw=1.5,
-                    label=f'{jn} (median {np.median(vals):.3g})')
+            ax.hist(
+                vals,
+                bins=min(30, max(5, vals.size // 4)),
+                histtype='step',
+                lw=1.5,
+                label=f'{jn} (median {np.median(vals):.3g})',
+            )
     ax.set_xlabel(label)
     ax.set_ylabel('runs')
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
     else:
-        ax.text(0.5, 0.5, 'no finite values (e.g. a run too short for this metric)',
-                transform=ax.transAxes, ha='center', va='center')
+        ax.text(
+            0.5,
+            0.5,
+            'no finite values (e.g. a run too short for this metric)',
+            transform=ax.transAxes,
+            ha='center',
+            va='center',
+        )
     ax.grid(True, alpha=0.3)
     return fig
 
 
-def write_study_report(path: Path, out_dir: Path,
-                       metrics: Sequence[str] | None = None) -> Path:
+def write_study_report(path: Path, out_dir: Path, metrics: Sequence[str] | None = None) -> Path:
     """``report.md``, the figures and ``index.html`` of a study into ``out_dir``."""
     from fjr_report.figures import save_figure
     from fjr_report.report_page import figure_markdown, markdown_page
@@ -275,30 +363,58 @@ def write_study_report(path: Path, out_dir: Path,
             others = grid[3:] + (['the samples'] if study['sample'] else [])
             note = f'; each cell the worst over {", ".join(others)}' if others else ''
             note += f'; one panel per {facet}' if facet else ''
-            fig = fig_heatmap(rows, x, y, metric, label, log, joints,
-                              f'{study["scenario"]}: worst-joint {label}', facet)
+            fig = fig_heatmap(
+                rows,
+                x,
+                y,
+                metric,
+                label,
+                log,
+                joints,
+                f'{study["scenario"]}: worst-joint {label}',
+                facet,
+            )
             name = f'heatmap_{metric}.png'
-            figs.append((name, (f'{label} over {y} × {x}',
-                                f'Worst joint {label} over {y} × {x}{note}; red: the run '
-                                'failed (diverged).')))
+            figs.append(
+                (
+                    name,
+                    (
+                        f'{label} over {y} × {x}',
+                        f'Worst joint {label} over {y} × {x}{note}; red: the run '
+                        'failed (diverged).',
+                    ),
+                )
+            )
         elif len(grid) == 1:
             fig = fig_lines(rows, grid[0], metric, label, log, joints)
             name = f'lines_{metric}.png'
             band = ' (line: median, band: range over the samples)' if study['sample'] else ''
-            figs.append((name, (f'{label} over {grid[0]}', f'{label} per joint over '
-                                f'{grid[0]}{band}.')))
+            figs.append(
+                (name, (f'{label} over {grid[0]}', f'{label} per joint over {grid[0]}{band}.'))
+            )
         else:
             fig = fig_histogram(rows, metric, label, joints)
             name = f'histogram_{metric}.png'
-            figs.append((name, (f'{label}, distribution', f'{label} per joint over the '
-                                f'{len(rows)} Monte-Carlo runs.')))
+            figs.append(
+                (
+                    name,
+                    (
+                        f'{label}, distribution',
+                        f'{label} per joint over the {len(rows)} Monte-Carlo runs.',
+                    ),
+                )
+            )
         save_figure(fig, out_dir / name)
         if len(grid) >= 1 and study['sample']:
             hist = fig_histogram(rows, metric, label, joints)
             hname = f'histogram_{metric}.png'
             save_figure(hist, out_dir / hname)
-            figs.append((hname, (f'{label}, distribution', f'{label} per joint over all '
-                                 f'{len(rows)} runs.')))
+            figs.append(
+                (
+                    hname,
+                    (f'{label}, distribution', f'{label} per joint over all {len(rows)} runs.'),
+                )
+            )
     md.append(figure_markdown(figs))
     text = '\n'.join(md) + '\n'
     (out_dir / 'report.md').write_text(text)

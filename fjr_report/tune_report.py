@@ -33,15 +33,19 @@ def write_convergence_figure(out_dir: Path) -> Path | None:
     if not rows:
         return None
     summary = json.loads(summary_file.read_text())
-    return _convergence_figure([float(r['score']) for r in rows],
-                               [r['state'] == 'complete' for r in rows], summary,
-                               out_dir / 'convergence.png')
+    return _convergence_figure(
+        [float(r['score']) for r in rows],
+        [r['state'] == 'complete' for r in rows],
+        summary,
+        out_dir / 'convergence.png',
+    )
 
 
-def _convergence_figure(trial_scores: list[float], trial_complete: list[bool],
-                        summary: dict, path: Path) -> Path:
-    import numpy as np
+def _convergence_figure(
+    trial_scores: list[float], trial_complete: list[bool], summary: dict, path: Path
+) -> Path:
     from matplotlib.figure import Figure
+    import numpy as np
 
     from fjr_report.figures import save_figure
 
@@ -53,17 +57,28 @@ def _convergence_figure(trial_scores: list[float], trial_complete: list[bool],
     best = np.minimum.accumulate(np.where(complete, scores, np.inf))
     ax.semilogy(idx[complete], scores[complete], '.', ms=4, alpha=0.5, label='trial')
     if (~complete).any():
-        ax.semilogy(idx[~complete], scores[~complete], 'x', ms=4, alpha=0.5,
-                    label='pruned / failed (score when stopped)')
+        ax.semilogy(
+            idx[~complete],
+            scores[~complete],
+            'x',
+            ms=4,
+            alpha=0.5,
+            label='pruned / failed (score when stopped)',
+        )
     ax.semilogy(idx, best, lw=1.5, label='best so far')
     if summary['start_score'] is not None:
-        ax.axhline(summary['start_score'], color='k', ls='--', lw=1,
-                   label="the scenario's own gains")
+        ax.axhline(
+            summary['start_score'], color='k', ls='--', lw=1, label="the scenario's own gains"
+        )
     ax.set_xlabel('trial')
-    ax.set_ylabel(f'worst-joint {summary["objective"]}'
-                  + (' + penalty' if summary['penalty_weight'] else ''))
-    ax.set_title(f'fjr tune {summary["scenario"]} --controller {summary["controller"]} '
-                 f'--sampler {summary["sampler"]}', fontsize=9)
+    ax.set_ylabel(
+        f'worst-joint {summary["objective"]}' + (' + penalty' if summary['penalty_weight'] else '')
+    )
+    ax.set_title(
+        f'fjr tune {summary["scenario"]} --controller {summary["controller"]} '
+        f'--sampler {summary["sampler"]}',
+        fontsize=9,
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     return save_figure(fig, path)

@@ -42,8 +42,33 @@ from fjr_robot.params import ArmParams
 #: these leading columns, so a wider array whose first ARM_COLS columns follow this layout (the
 #: plant pack of fjr_plant.model) also works.
 ARM_COLS = 25
-(_R00, _R01, _R02, _R10, _R11, _R12, _R20, _R21, _R22, _PX, _PY, _PZ, _M, _CX, _CY, _CZ,
- _IXX, _IYY, _IZZ, _IXY, _IXZ, _IYZ, _UX, _UY, _UZ) = range(ARM_COLS)
+(
+    _R00,
+    _R01,
+    _R02,
+    _R10,
+    _R11,
+    _R12,
+    _R20,
+    _R21,
+    _R22,
+    _PX,
+    _PY,
+    _PZ,
+    _M,
+    _CX,
+    _CY,
+    _CZ,
+    _IXX,
+    _IYY,
+    _IZZ,
+    _IXY,
+    _IXZ,
+    _IYZ,
+    _UX,
+    _UY,
+    _UZ,
+) = range(ARM_COLS)
 
 # id(arm) -> (weak reference to arm, packed array); entries vanish with their arm.
 _PACK_CACHE: dict[int, tuple[weakref.ref, np.ndarray]] = {}
@@ -70,18 +95,18 @@ def pack_arm(arm: ArmParams) -> np.ndarray:
     p = np.empty((arm.n, ARM_COLS))
     rot = arm.frames[:, :3, :3]
     t = arm.frames[:, :3, 3]
-    p[:, _R00:_R22 + 1] = rot.reshape(arm.n, 9)
+    p[:, _R00 : _R22 + 1] = rot.reshape(arm.n, 9)
     # p* = R^T t term by term (no BLAS, no fused multiply-add): a DH arm gets exactly
     # (a, d sin(alpha), d cos(alpha)).
     for k in range(3):
         p[:, _PX + k] = rot[:, 0, k] * t[:, 0] + rot[:, 1, k] * t[:, 1] + rot[:, 2, k] * t[:, 2]
     p[:, _M] = arm.mass
-    p[:, _CX:_CZ + 1] = arm.com
+    p[:, _CX : _CZ + 1] = arm.com
     tensor = arm.inertia_tensor
     entries = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
     for col, (r, c) in zip(range(_IXX, _IYZ + 1), entries):
         p[:, col] = tensor[:, r, c]
-    p[:, _UX:_UZ + 1] = arm.up
+    p[:, _UX : _UZ + 1] = arm.up
     cache = _PACK_CACHE  # bound now, for a callback at interpreter exit
     _PACK_CACHE[key] = (weakref.ref(arm, lambda _r: cache.pop(key, None)), p)
     return p
@@ -94,20 +119,25 @@ def pack_arm(arm: ArmParams) -> np.ndarray:
 # for a DH arm (B_i rotation Rx(alpha), diagonal inertia: exact zeros and ones) the kernels
 # give bit for bit what the DH-specialised recursion of fjr <= 0.x gave (test_dynamics).
 
+
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def _into_frame(P: np.ndarray, i: int, c: float, s: float, x: float, y: float,
-                z: float) -> tuple[float, float, float]:
+def _into_frame(
+    P: np.ndarray, i: int, c: float, s: float, x: float, y: float, z: float
+) -> tuple[float, float, float]:
     # R_i^T Rz(q_i)^T v: a vector given in frame i-1, expressed in frame i.
     t0 = c * x + s * y
     t1 = c * y - s * x
-    return (P[i, _R00] * t0 + P[i, _R10] * t1 + P[i, _R20] * z,
-            P[i, _R01] * t0 + P[i, _R11] * t1 + P[i, _R21] * z,
-            P[i, _R02] * t0 + P[i, _R12] * t1 + P[i, _R22] * z)
+    return (
+        P[i, _R00] * t0 + P[i, _R10] * t1 + P[i, _R20] * z,
+        P[i, _R01] * t0 + P[i, _R11] * t1 + P[i, _R21] * z,
+        P[i, _R02] * t0 + P[i, _R12] * t1 + P[i, _R22] * z,
+    )
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def _out_of_frame(P: np.ndarray, i: int, c: float, s: float, x: float, y: float,
-                  z: float) -> tuple[float, float, float]:
+def _out_of_frame(
+    P: np.ndarray, i: int, c: float, s: float, x: float, y: float, z: float
+) -> tuple[float, float, float]:
     # Rz(q_i) R_i v: a vector given in frame i, expressed in frame i-1.
     t0 = P[i, _R00] * x + P[i, _R01] * y + P[i, _R02] * z
     t1 = P[i, _R10] * x + P[i, _R11] * y + P[i, _R12] * z
@@ -116,31 +146,55 @@ def _out_of_frame(P: np.ndarray, i: int, c: float, s: float, x: float, y: float,
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def _inertia_times(P: np.ndarray, i: int, x: float, y: float,
-                   z: float) -> tuple[float, float, float]:
+def _inertia_times(
+    P: np.ndarray, i: int, x: float, y: float, z: float
+) -> tuple[float, float, float]:
     # I_i v: the inertia tensor of link i about its CoM (frame i) times v.
-    return (P[i, _IXX] * x + P[i, _IXY] * y + P[i, _IXZ] * z,
-            P[i, _IXY] * x + P[i, _IYY] * y + P[i, _IYZ] * z,
-            P[i, _IXZ] * x + P[i, _IYZ] * y + P[i, _IZZ] * z)
+    return (
+        P[i, _IXX] * x + P[i, _IXY] * y + P[i, _IXZ] * z,
+        P[i, _IXY] * x + P[i, _IYY] * y + P[i, _IYZ] * z,
+        P[i, _IXZ] * x + P[i, _IYZ] * y + P[i, _IZZ] * z,
+    )
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def _point_accel(ax: float, ay: float, az: float, dwx: float, dwy: float, dwz: float, wx: float,
-                 wy: float, wz: float, rx: float, ry: float,
-                 rz: float) -> tuple[float, float, float]:
+def _point_accel(
+    ax: float,
+    ay: float,
+    az: float,
+    dwx: float,
+    dwy: float,
+    dwz: float,
+    wx: float,
+    wy: float,
+    wz: float,
+    rx: float,
+    ry: float,
+    rz: float,
+) -> tuple[float, float, float]:
     # a + dw x r + w x (w x r): the acceleration of the point r of a body whose origin
     # accelerates by a, turning at w with dw (all in one frame), summed in this order.
     ex = wy * rz - wz * ry
     ey = wz * rx - wx * rz
     ez = wx * ry - wy * rx
-    return (ax + (dwy * rz - dwz * ry) + (wy * ez - wz * ey),
-            ay + (dwz * rx - dwx * rz) + (wz * ex - wx * ez),
-            az + (dwx * ry - dwy * rx) + (wx * ey - wy * ex))
+    return (
+        ax + (dwy * rz - dwz * ry) + (wy * ez - wz * ey),
+        ay + (dwz * rx - dwx * rz) + (wz * ex - wx * ez),
+        az + (dwx * ry - dwy * rx) + (wx * ey - wy * ex),
+    )
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.ndarray,
-              qdd: np.ndarray, ws: np.ndarray, tau: np.ndarray) -> None:
+def rnea_core(
+    P: np.ndarray,
+    gz: float,
+    sq: np.ndarray,
+    cq: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    ws: np.ndarray,
+    tau: np.ndarray,
+) -> None:
     """Recursive Newton–Euler inverse dynamics, in place (no allocation).
 
     Parameters
@@ -183,10 +237,12 @@ def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.n
         bx, by, bz = _into_frame(P, i, c, s, ax, ay, az)
         # origin acceleration a_i = R^T a_{i-1} + dw x p* + w x (w x p*), p* = origin i-1 ->
         # origin i in frame i; then the CoM's, a_i + dw x r_c + w x (w x r_c)
-        ax, ay, az = _point_accel(bx, by, bz, dwx, dwy, dwz, wx, wy, wz, P[i, _PX], P[i, _PY],
-                                  P[i, _PZ])
-        cx, cy, cz = _point_accel(ax, ay, az, dwx, dwy, dwz, wx, wy, wz, P[i, _CX], P[i, _CY],
-                                  P[i, _CZ])
+        ax, ay, az = _point_accel(
+            bx, by, bz, dwx, dwy, dwz, wx, wy, wz, P[i, _PX], P[i, _PY], P[i, _PZ]
+        )
+        cx, cy, cz = _point_accel(
+            ax, ay, az, dwx, dwy, dwz, wx, wy, wz, P[i, _CX], P[i, _CY], P[i, _CZ]
+        )
         m = P[i, _M]
         ws[i, 0] = m * cx
         ws[i, 1] = m * cy
@@ -201,8 +257,9 @@ def rnea_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray, qd: np.n
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def _backward(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
-              tau: np.ndarray, stop: int) -> None:
+def _backward(
+    P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray, tau: np.ndarray, stop: int
+) -> None:
     # ws[i, 0:3] = m a_c (frame i), ws[i, 3:6] = I dw + w x I w (frame i).
     # Computes tau[i] for i = n-1 down to stop (tau[:stop] is left untouched).
     n = P.shape[0]
@@ -242,8 +299,9 @@ def _backward(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def mass_matrix_core(P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray,
-                     D: np.ndarray) -> None:
+def mass_matrix_core(
+    P: np.ndarray, sq: np.ndarray, cq: np.ndarray, ws: np.ndarray, D: np.ndarray
+) -> None:
     """Joint-space inertia matrix by n acceleration-only Newton–Euler passes, in place.
 
     Column j is the torque for ``qdd = e_j`` at ``qd = 0`` without gravity.  Only its rows
@@ -330,9 +388,18 @@ def cholesky_solve_core(D: np.ndarray, b: np.ndarray) -> bool:
 
 
 @lazy_njit(cache=True, error_model='numpy', inline='always')
-def forward_dynamics_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarray,
-                          qd: np.ndarray, tau: np.ndarray, ws: np.ndarray, D: np.ndarray,
-                          zeros: np.ndarray, qdd: np.ndarray) -> bool:
+def forward_dynamics_core(
+    P: np.ndarray,
+    gz: float,
+    sq: np.ndarray,
+    cq: np.ndarray,
+    qd: np.ndarray,
+    tau: np.ndarray,
+    ws: np.ndarray,
+    D: np.ndarray,
+    zeros: np.ndarray,
+    qdd: np.ndarray,
+) -> bool:
     """Joint accelerations ``qdd = D^-1 (tau - C qd - g)``, in place (no allocation).
 
     Parameters
@@ -366,8 +433,9 @@ def forward_dynamics_core(P: np.ndarray, gz: float, sq: np.ndarray, cq: np.ndarr
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def rnea_kernel(P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray,
-                qdd: np.ndarray) -> np.ndarray:
+def rnea_kernel(
+    P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+) -> np.ndarray:
     """Allocating RNEA: joint torques [N m], shape (n,), for state (q, qd, qdd)."""
     tau = np.empty(P.shape[0])
     rnea_core(P, gz, np.sin(q), np.cos(q), qd, qdd, np.empty((P.shape[0], 6)), tau)
@@ -383,19 +451,22 @@ def mass_matrix_kernel(P: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def forward_dynamics_kernel(P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray,
-                            tau: np.ndarray) -> np.ndarray:
+def forward_dynamics_kernel(
+    P: np.ndarray, gz: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray
+) -> np.ndarray:
     """Allocating forward dynamics: qdd [rad/s^2], shape (n,) (NaN if D is not PD)."""
     n = P.shape[0]
     qdd = np.empty(n)
-    forward_dynamics_core(P, gz, np.sin(q), np.cos(q), qd, tau, np.empty((n, 6)),
-                          np.empty((n, n)), np.zeros(n), qdd)
+    forward_dynamics_core(
+        P, gz, np.sin(q), np.cos(q), qd, tau, np.empty((n, 6)), np.empty((n, n)), np.zeros(n), qdd
+    )
     return qdd
 
 
 # --------------------------------------------------------------------------------------------
 # Typed wrappers
 # --------------------------------------------------------------------------------------------
+
 
 def _vec(arm: ArmParams, name: str, x: ArrayLike) -> np.ndarray:
     v = np.array(x, dtype=np.float64).reshape(-1)
@@ -404,8 +475,9 @@ def _vec(arm: ArmParams, name: str, x: ArrayLike) -> np.ndarray:
     return v
 
 
-def rnea(arm: ArmParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
-         with_gravity: bool = True) -> np.ndarray:
+def rnea(
+    arm: ArmParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, with_gravity: bool = True
+) -> np.ndarray:
     """Inverse dynamics ``tau = D(q) qdd + C(q, qd) qd [+ g(q)]``.
 
     Parameters
@@ -423,8 +495,9 @@ def rnea(arm: ArmParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
         Joint torques [N m].
     """
     gz = float(arm.gravity) if with_gravity else 0.0
-    return rnea_kernel(pack_arm(arm), gz, _vec(arm, 'q', q), _vec(arm, 'qd', qd),
-                       _vec(arm, 'qdd', qdd))
+    return rnea_kernel(
+        pack_arm(arm), gz, _vec(arm, 'q', q), _vec(arm, 'qd', qd), _vec(arm, 'qdd', qdd)
+    )
 
 
 def mass_matrix(arm: ArmParams, q: ArrayLike) -> np.ndarray:
@@ -482,8 +555,7 @@ def gravity_torque(arm: ArmParams, q: ArrayLike) -> np.ndarray:
     return rnea(arm, q, z, z, with_gravity=True)
 
 
-def forward_dynamics(arm: ArmParams, q: ArrayLike, qd: ArrayLike,
-                     tau: ArrayLike) -> np.ndarray:
+def forward_dynamics(arm: ArmParams, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> np.ndarray:
     """Joint accelerations from ``D(q) qdd = tau - C(q, qd) qd - g(q)``.
 
     Parameters
@@ -503,9 +575,15 @@ def forward_dynamics(arm: ArmParams, q: ArrayLike, qd: ArrayLike,
     PlantDivergedError
         If D(q) is not positive definite (only possible for non-finite input).
     """
-    qdd = forward_dynamics_kernel(pack_arm(arm), float(arm.gravity), _vec(arm, 'q', q),
-                                  _vec(arm, 'qd', qd), _vec(arm, 'tau', tau))
+    qdd = forward_dynamics_kernel(
+        pack_arm(arm),
+        float(arm.gravity),
+        _vec(arm, 'q', q),
+        _vec(arm, 'qd', qd),
+        _vec(arm, 'tau', tau),
+    )
     if not np.all(np.isfinite(qdd)):
-        raise PlantDivergedError('forward dynamics: inertia matrix not positive definite '
-                                 'or non-finite state')
+        raise PlantDivergedError(
+            'forward dynamics: inertia matrix not positive definite or non-finite state'
+        )
     return qdd

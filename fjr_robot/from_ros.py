@@ -11,17 +11,26 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from fjr_msgs_py.params import node_params, NodeParams
+from fjr_msgs_py.params import NodeParams, node_params
 from fjr_robot.errors import PlantParameterError
 from fjr_robot.node_params_gen import PlantNodeParams
-from fjr_robot.params import (_vec, ArmParams, DisturbanceParams, DivergenceBounds,
-                              GEOMETRY_PARAMETER_NAMES, motor_fields, MotorParams, PlantParams)
+from fjr_robot.params import (
+    GEOMETRY_PARAMETER_NAMES,
+    ArmParams,
+    DisturbanceParams,
+    DivergenceBounds,
+    MotorParams,
+    PlantParams,
+    _vec,
+    motor_fields,
+)
 
 _N = PlantNodeParams.names()
 
 
-def plant_node_params(p: Mapping[str, Any] | PlantNodeParams, *,
-                      ranges: bool = True) -> PlantNodeParams:
+def plant_node_params(
+    p: Mapping[str, Any] | PlantNodeParams, *, ranges: bool = True
+) -> PlantNodeParams:
     """The plant node's typed parameters of ``p``.
 
     ``p``: the struct itself, or flat ROS values (names the plant does not declare are left
@@ -63,15 +72,18 @@ def plant_params_from_ros(p: Mapping[str, Any] | PlantNodeParams) -> PlantParams
     given = {k for k in GEOMETRY_PARAMETER_NAMES if p.get(k) is not None}
     if description:
         if given:
-            raise PlantParameterError(f'{_N.robot_description} (a URDF) gives the arm: do not '
-                                      f'also set {", ".join(sorted(given, key=_order))}')
+            raise PlantParameterError(
+                f'{_N.robot_description} (a URDF) gives the arm: do not '
+                f'also set {", ".join(sorted(given, key=_order))}'
+            )
         names, arm = arm_from_urdf(parse_urdf(description), p.gravity_mps2)
         if p.joint_names is not None and p.joint_names != names:
-            raise PlantParameterError(f'{_N.joint_names} {list(p.joint_names)} differ from the '
-                                      f"robot description's revolute joints {list(names)}")
+            raise PlantParameterError(
+                f'{_N.joint_names} {list(p.joint_names)} differ from the '
+                f"robot description's revolute joints {list(names)}"
+            )
     else:
-        missing = [k for k in (str(_N.joint_names), *GEOMETRY_PARAMETER_NAMES)
-                   if p.get(k) is None]
+        missing = [k for k in (str(_N.joint_names), *GEOMETRY_PARAMETER_NAMES) if p.get(k) is None]
         if missing:
             raise PlantParameterError(f'missing robot parameter(s): {", ".join(missing)}')
         assert p.joint_names is not None
@@ -85,30 +97,59 @@ def plant_params_from_ros(p: Mapping[str, Any] | PlantNodeParams) -> PlantParams
     try:
         if not description:
             arm = ArmParams(
-                d=v(lambda q: q.dh.d_m), a=v(lambda q: q.dh.a_m),
-                alpha=v(lambda q: q.dh.alpha_rad), mass=v(lambda q: q.link.mass_kg),
-                com=np.stack([v(lambda q: q.link.com_x_m), v(lambda q: q.link.com_y_m),
-                              v(lambda q: q.link.com_z_m)], axis=1),
-                inertia=np.stack([v(lambda q: q.link.ixx_kgm2), v(lambda q: q.link.iyy_kgm2),
-                                  v(lambda q: q.link.izz_kgm2)], axis=1),
+                d=v(lambda q: q.dh.d_m),
+                a=v(lambda q: q.dh.a_m),
+                alpha=v(lambda q: q.dh.alpha_rad),
+                mass=v(lambda q: q.link.mass_kg),
+                com=np.stack(
+                    [
+                        v(lambda q: q.link.com_x_m),
+                        v(lambda q: q.link.com_y_m),
+                        v(lambda q: q.link.com_z_m),
+                    ],
+                    axis=1,
+                ),
+                inertia=np.stack(
+                    [
+                        v(lambda q: q.link.ixx_kgm2),
+                        v(lambda q: q.link.iyy_kgm2),
+                        v(lambda q: q.link.izz_kgm2),
+                    ],
+                    axis=1,
+                ),
                 gravity=p.gravity_mps2,
             )
         values, pnames = motor_fields(p.motor, p.joint), motor_fields(_N.motor, _N.joint)
         motor = MotorParams(**{f: _vec(str(pnames[f]), values[f], n) for f in values})
         d = p.disturbance
-        disturbance = DisturbanceParams(amplitude=d.amplitude_v, period=d.period_s,
-                                        on_time=d.on_time_s)
+        disturbance = DisturbanceParams(
+            amplitude=d.amplitude_v, period=d.period_s, on_time=d.on_time_s
+        )
         s = p.sensor
-        sensor = SensorParams(counts_per_rev=s.encoder_counts_per_rev, noise_rad=s.noise_rad,
-                              velocity=s.velocity, seed=s.seed)
+        sensor = SensorParams(
+            counts_per_rev=s.encoder_counts_per_rev,
+            noise_rad=s.noise_rad,
+            velocity=s.velocity,
+            seed=s.seed,
+        )
         lim = p.limits
         bounds = DivergenceBounds(
-            theta_rad=lim.theta_rad, theta_dot_rad_per_s=lim.theta_dot_rad_per_s,
-            theta_m_rad=lim.theta_m_rad, theta_m_dot_rad_per_s=lim.theta_m_dot_rad_per_s,
-            current_a=lim.current_a)
-        return PlantParams(joint_names=names, arm=arm, motor=motor, disturbance=disturbance,
-                           max_substep=p.integrator.max_substep_s, sensor=sensor,
-                           description=description, bounds=bounds)
+            theta_rad=lim.theta_rad,
+            theta_dot_rad_per_s=lim.theta_dot_rad_per_s,
+            theta_m_rad=lim.theta_m_rad,
+            theta_m_dot_rad_per_s=lim.theta_m_dot_rad_per_s,
+            current_a=lim.current_a,
+        )
+        return PlantParams(
+            joint_names=names,
+            arm=arm,
+            motor=motor,
+            disturbance=disturbance,
+            max_substep=p.integrator.max_substep_s,
+            sensor=sensor,
+            description=description,
+            bounds=bounds,
+        )
     except (TypeError, ValueError) as exc:
         if isinstance(exc, PlantParameterError):
             raise

@@ -28,8 +28,9 @@ def _joint_vector(arm: ArmParams, q: ArrayLike) -> np.ndarray:
 def rz(q: float) -> np.ndarray:
     """``Rz(q)``, a rotation by ``q`` [rad] about z, as a 4 × 4 homogeneous transform."""
     c, s = math.cos(q), math.sin(q)
-    return np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
-                     [0.0, 0.0, 0.0, 1.0]])
+    return np.array(
+        [[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    )
 
 
 def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
@@ -51,14 +52,16 @@ def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     """
     ct, st = np.cos(theta), np.sin(theta)
     ca, sa = np.cos(alpha), np.sin(alpha)
-    rz = np.array([[ct, -st, 0.0, 0.0], [st, ct, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0],
-                   [0.0, 0.0, 0.0, 1.0]])
+    rz = np.array(
+        [[ct, -st, 0.0, 0.0], [st, ct, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    )
     tz = np.eye(4)
     tz[2, 3] = d
     tx = np.eye(4)
     tx[0, 3] = a
-    rx = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, ca, -sa, 0.0], [0.0, sa, ca, 0.0],
-                   [0.0, 0.0, 0.0, 1.0]])
+    rx = np.array(
+        [[1.0, 0.0, 0.0, 0.0], [0.0, ca, -sa, 0.0], [0.0, sa, ca, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    )
     return rz @ tz @ tx @ rx
 
 

@@ -10,14 +10,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 import math
-from typing import Any, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fjr_robot.errors import PlantParameterError
-from fjr_robot.node_params_gen import (PlantNodeParams, PlantNodeParamsDisturbance,
-                                       PlantNodeParamsIntegrator, PlantNodeParamsJoint,
-                                       PlantNodeParamsLimits, PlantNodeParamsMotor)
+from fjr_robot.node_params_gen import (
+    PlantNodeParams,
+    PlantNodeParamsDisturbance,
+    PlantNodeParamsIntegrator,
+    PlantNodeParamsJoint,
+    PlantNodeParamsLimits,
+    PlantNodeParamsMotor,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_robot.sensor import SensorParams
@@ -26,8 +31,14 @@ if TYPE_CHECKING:  # pragma: no cover
 _N = PlantNodeParams.names()
 
 
-def _vec(name: str, value: Any, n: int | None = None, *, positive: bool = False,
-         nonnegative: bool = False) -> np.ndarray:
+def _vec(
+    name: str,
+    value: Any,
+    n: int | None = None,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
@@ -123,7 +134,8 @@ class ArmParams:
             raise PlantParameterError(f'{_N.link.mass_kg}: at least one joint is needed')
         dh = (self.d, self.a, self.alpha)
         if all(x is not None for x in dh) == (self.frames is not None) or (
-                any(x is None for x in dh) and any(x is not None for x in dh)):
+            any(x is None for x in dh) and any(x is not None for x in dh)
+        ):
             raise PlantParameterError('arm: give either all of d, a, alpha (DH) or frames')
         object.__setattr__(self, 'mass', _vec(str(_N.link.mass_kg), self.mass, n, positive=True))
         if self.frames is None:
@@ -152,23 +164,30 @@ class ArmParams:
         inertia = np.array(self.inertia, dtype=float)
         if inertia.shape not in ((n, 3), (n, 3, 3)) or not np.all(np.isfinite(inertia)):
             raise PlantParameterError(
-                f'link.inertia: expected finite shape ({n}, 3) or ({n}, 3, 3), got {inertia!r}')
+                f'link.inertia: expected finite shape ({n}, 3) or ({n}, 3, 3), got {inertia!r}'
+            )
         if inertia.ndim == 3 and not np.array_equal(inertia, inertia.transpose(0, 2, 1)):
             raise PlantParameterError('link.inertia: the inertia tensors must be symmetric')
         # A rigid body's principal moments are >= 0 and obey the triangle inequality.
         moments = inertia if inertia.ndim == 2 else np.linalg.eigvalsh(inertia)
         for i, (ixx, iyy, izz) in enumerate(moments):
             tol = 1e-12 * max(1.0, ixx + iyy + izz)
-            if min(ixx, iyy, izz) < -tol or ixx + iyy < izz - tol or iyy + izz < ixx - tol \
-                    or ixx + izz < iyy - tol:
+            if (
+                min(ixx, iyy, izz) < -tol
+                or ixx + iyy < izz - tol
+                or iyy + izz < ixx - tol
+                or ixx + izz < iyy - tol
+            ):
                 raise PlantParameterError(
                     f'link.inertia of link {i + 1}: principal moments ({ixx}, {iyy}, {izz}) '
-                    'are not those of a rigid body (>= 0, triangle inequality)')
+                    'are not those of a rigid body (>= 0, triangle inequality)'
+                )
         inertia.setflags(write=False)
         object.__setattr__(self, 'inertia', inertia)
         if not (math.isfinite(self.gravity) and self.gravity >= 0):
             raise PlantParameterError(
-                f'{_N.gravity_mps2}: must be finite and >= 0, got {self.gravity}')
+                f'{_N.gravity_mps2}: must be finite and >= 0, got {self.gravity}'
+            )
 
 
 def _transforms(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -177,11 +196,16 @@ def _transforms(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     if T.shape != shape or not np.all(np.isfinite(T)):
         raise PlantParameterError(f'{name}: expected finite shape {shape}, got {T.shape}')
     R = T[..., :3, :3]
-    ok = np.allclose(R @ np.swapaxes(R, -1, -2), np.eye(3), atol=1e-9) and np.allclose(
-        np.linalg.det(R), 1.0, atol=1e-9) and np.allclose(T[..., 3, :], [0, 0, 0, 1])
+    ok = (
+        np.allclose(R @ np.swapaxes(R, -1, -2), np.eye(3), atol=1e-9)
+        and np.allclose(np.linalg.det(R), 1.0, atol=1e-9)
+        and np.allclose(T[..., 3, :], [0, 0, 0, 1])
+    )
     if not ok:
-        raise PlantParameterError(f'{name}: not a rigid transform (rotation must be orthonormal, '
-                                  'det +1; last row 0 0 0 1)')
+        raise PlantParameterError(
+            f'{name}: not a rigid transform (rotation must be orthonormal, '
+            'det +1; last row 0 0 0 1)'
+        )
     return T
 
 
@@ -216,8 +240,13 @@ class MotorParams:
         n = int(np.size(self.R))
         for attr, pname in motor_fields(_N.motor, _N.joint).items():
             strictly = attr != 'B'  # the damping may be 0
-            object.__setattr__(self, attr, _vec(str(pname), getattr(self, attr), n,
-                                                positive=strictly, nonnegative=not strictly))
+            object.__setattr__(
+                self,
+                attr,
+                _vec(
+                    str(pname), getattr(self, attr), n, positive=strictly, nonnegative=not strictly
+                ),
+            )
 
 
 def motor_fields(motor: PlantNodeParamsMotor, joint: PlantNodeParamsJoint) -> dict[str, Any]:
@@ -226,10 +255,16 @@ def motor_fields(motor: PlantNodeParamsMotor, joint: PlantNodeParamsJoint) -> di
     The one map between the two: from the node's struct it gives MotorParams' arguments; from
     :meth:`PlantNodeParams.names` each field's parameter name.
     """
-    return {'R': motor.resistance_ohm, 'L': motor.inductance_h,
-            'kb': motor.back_emf_v_s_per_rad, 'km': motor.torque_constant_nm_per_a,
-            'J': motor.rotor_inertia_kgm2, 'B': motor.rotor_damping_nm_s_per_rad,
-            'r': motor.gear_ratio, 'k': joint.stiffness_nm_per_rad}
+    return {
+        'R': motor.resistance_ohm,
+        'L': motor.inductance_h,
+        'kb': motor.back_emf_v_s_per_rad,
+        'km': motor.torque_constant_nm_per_a,
+        'J': motor.rotor_inertia_kgm2,
+        'B': motor.rotor_damping_nm_s_per_rad,
+        'r': motor.gear_ratio,
+        'k': joint.stiffness_nm_per_rad,
+    }
 
 
 @dataclass(frozen=True)
@@ -256,7 +291,8 @@ class DisturbanceParams:
             raise PlantParameterError(f'{_N.disturbance.period_s}: must be > 0, got {self.period}')
         if not (0.0 <= self.on_time <= self.period):
             raise PlantParameterError(
-                f'{_N.disturbance.on_time_s}: must lie in [0, period], got {self.on_time}')
+                f'{_N.disturbance.on_time_s}: must lie in [0, period], got {self.on_time}'
+            )
 
 
 @dataclass(frozen=True)
@@ -323,25 +359,32 @@ class PlantParams:
         if len(names) != self.arm.n or self.motor.n != self.arm.n:
             raise PlantParameterError(
                 f'{_N.joint_names} ({len(names)}), DH ({self.arm.n}) and motor ({self.motor.n}) '
-                'parameters must describe the same number of joints')
+                'parameters must describe the same number of joints'
+            )
         if len(set(names)) != len(names) or not all(names):
             raise PlantParameterError(
-                f'{_N.joint_names}: must be unique and non-empty, got {names}')
+                f'{_N.joint_names}: must be unique and non-empty, got {names}'
+            )
         clash = sorted(set(names) & {f'{j}_motor' for j in names})
         if clash:
-            raise PlantParameterError(f'{_N.joint_names}: {clash} would collide with the motor '
-                                      'entries <joint>_motor of /joint_states')
+            raise PlantParameterError(
+                f'{_N.joint_names}: {clash} would collide with the motor '
+                'entries <joint>_motor of /joint_states'
+            )
         if not (math.isfinite(self.max_substep) and self.max_substep > 0):
             raise PlantParameterError(
-                f'{_N.integrator.max_substep_s}: must be > 0, got {self.max_substep}')
+                f'{_N.integrator.max_substep_s}: must be > 0, got {self.max_substep}'
+            )
 
 
 #: Flat ROS parameter names of the arm's geometry and inertials in DH form (config/robot.yaml);
 #: a plant given ``robot_description`` (a URDF) takes these from the URDF instead.
-GEOMETRY_PARAMETER_NAMES: tuple[str, ...] = (PlantNodeParams.group_names(_N.dh)
-                                             + PlantNodeParams.group_names(_N.link))
+GEOMETRY_PARAMETER_NAMES: tuple[str, ...] = PlantNodeParams.group_names(
+    _N.dh
+) + PlantNodeParams.group_names(_N.link)
 
 
 def _sensor_default() -> 'SensorParams':
     from fjr_robot.sensor import SensorParams
+
     return SensorParams()

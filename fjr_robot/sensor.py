@@ -53,28 +53,38 @@ class SensorParams:
 
     def __post_init__(self) -> None:
         n = PlantNodeParams.names().sensor
-        if isinstance(self.counts_per_rev, bool) or not isinstance(self.counts_per_rev, int) \
-                or self.counts_per_rev < 0:
-            raise PlantParameterError(f'{n.encoder_counts_per_rev}: must be an integer >= 0, '
-                                      f'got {self.counts_per_rev!r}')
+        if (
+            isinstance(self.counts_per_rev, bool)
+            or not isinstance(self.counts_per_rev, int)
+            or self.counts_per_rev < 0
+        ):
+            raise PlantParameterError(
+                f'{n.encoder_counts_per_rev}: must be an integer >= 0, got {self.counts_per_rev!r}'
+            )
         if not (math.isfinite(self.noise_rad) and self.noise_rad >= 0):
             raise PlantParameterError(f'{n.noise_rad}: must be >= 0, got {self.noise_rad}')
         if self.velocity not in VELOCITY_MODES:
-            raise PlantParameterError(f'{n.velocity}: must be one of '
-                                      f'{", ".join(VELOCITY_MODES)}, got {self.velocity!r}')
+            raise PlantParameterError(
+                f'{n.velocity}: must be one of {", ".join(VELOCITY_MODES)}, got {self.velocity!r}'
+            )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise PlantParameterError(f'{n.seed}: must be an integer >= 0, got {self.seed!r}')
 
     @property
     def ideal(self) -> bool:
         """True when the sensors report the true state."""
-        return (self.counts_per_rev == 0 and self.noise_rad == 0.0
-                and self.velocity == 'measured')
+        return self.counts_per_rev == 0 and self.noise_rad == 0.0 and self.velocity == 'measured'
 
     def packed(self) -> np.ndarray:
         """[counts per rev, σ, 1.0 for differences else 0.0, seed] for the kernel."""
-        return np.array([float(self.counts_per_rev), self.noise_rad,
-                         1.0 if self.velocity == 'difference' else 0.0, float(self.seed)])
+        return np.array(
+            [
+                float(self.counts_per_rev),
+                self.noise_rad,
+                1.0 if self.velocity == 'difference' else 0.0,
+                float(self.seed),
+            ]
+        )
 
 
 @lazy_njit(cache=True)
@@ -92,8 +102,9 @@ def _uniform(seed: np.uint64, k: np.uint64, ch: np.uint64) -> float:  # pragma: 
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def measure_kernel(x: np.ndarray, prev: np.ndarray, sp: np.ndarray, k: int, eps: float,
-                   out: np.ndarray) -> None:  # pragma: no cover - numba
+def measure_kernel(
+    x: np.ndarray, prev: np.ndarray, sp: np.ndarray, k: int, eps: float, out: np.ndarray
+) -> None:  # pragma: no cover - numba
     """The measurement of state ``x`` (5n) at step k into ``out`` (5n).
 
     ``prev`` (2n: measured θ then θm of step k − 1) is updated to this step's measured

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike
 from fjr_robot.errors import UrdfError
 from fjr_robot.kinematics import link_transforms, rz
 from fjr_robot.node_params_gen import PlantNodeParams
-from fjr_robot.params import ArmParams, motor_fields, PlantParams
+from fjr_robot.params import ArmParams, PlantParams, motor_fields
 
 #: Joint limits written into the URDF (the model itself has none) [rad].
 JOINT_LIMIT_RAD = math.pi
@@ -47,8 +47,11 @@ JOINT_LIMIT_RAD = math.pi
 #: ``<ros2_control>`` joint ``<param>`` name -> (flat plant parameter, MotorParams field).
 #: The ``<param>`` name is the plant parameter's last part (``motor.gear_ratio``: ``gear_ratio``).
 MOTOR_PARAMS: dict[str, tuple[str, str]] = {
-    str(flat).rpartition('.')[2]: (str(flat), field) for field, flat in motor_fields(
-        PlantNodeParams.names().motor, PlantNodeParams.names().joint).items()}
+    str(flat).rpartition('.')[2]: (str(flat), field)
+    for field, flat in motor_fields(
+        PlantNodeParams.names().motor, PlantNodeParams.names().joint
+    ).items()
+}
 
 _MOVABLE = ('revolute', 'continuous')
 _EZ = np.array([0.0, 0.0, 1.0])
@@ -57,6 +60,7 @@ _EZ = np.array([0.0, 0.0, 1.0])
 # --------------------------------------------------------------------------------------------
 # small transform helpers
 # --------------------------------------------------------------------------------------------
+
 
 def _fmt(v: float) -> str:
     return repr(float(v) + 0.0)  # + 0.0: no "-0.0" in the file
@@ -71,15 +75,22 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def matrix_rpy(R: np.ndarray) -> tuple[float, float, float]:
     """The URDF ``rpy`` of a rotation matrix (inverse of :func:`rpy_matrix`)."""
-    return (math.atan2(R[2, 1], R[2, 2]), math.atan2(-R[2, 0], math.hypot(R[2, 1], R[2, 2])),
-            math.atan2(R[1, 0], R[0, 0]))
+    return (
+        math.atan2(R[2, 1], R[2, 2]),
+        math.atan2(-R[2, 0], math.hypot(R[2, 1], R[2, 2])),
+        math.atan2(R[1, 0], R[0, 0]),
+    )
 
 
 def _transform(R: np.ndarray, p: ArrayLike) -> np.ndarray:
@@ -117,6 +128,7 @@ def axis_rotation(axis: np.ndarray, q: float) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # URDF → fjr
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class UrdfInertial:
@@ -199,10 +211,17 @@ def _inertial(link: ET.Element, where: str) -> UrdfInertial | None:
         return None
     mass = _floats(el.find('mass'), 'value', '0', 1, f'{where} <mass>')[0]
     i = el.find('inertia')
-    v = {k: (_floats(i, k, '0', 1, f'{where} <inertia>')[0])
-         for k in ('ixx', 'ixy', 'ixz', 'iyy', 'iyz', 'izz')}
-    tensor = np.array([[v['ixx'], v['ixy'], v['ixz']], [v['ixy'], v['iyy'], v['iyz']],
-                       [v['ixz'], v['iyz'], v['izz']]])
+    v = {
+        k: (_floats(i, k, '0', 1, f'{where} <inertia>')[0])
+        for k in ('ixx', 'ixy', 'ixz', 'iyy', 'iyz', 'izz')
+    }
+    tensor = np.array(
+        [
+            [v['ixx'], v['ixy'], v['ixz']],
+            [v['ixy'], v['iyy'], v['iyz']],
+            [v['ixz'], v['iyz'], v['izz']],
+        ]
+    )
     if mass < 0:
         raise UrdfError(f'{where}: negative mass {mass}')
     return UrdfInertial(float(mass), _origin(el, where), tensor)
@@ -217,14 +236,17 @@ def _hardware(root: ET.Element) -> dict[str, dict[str, float]]:
                 try:
                     vals[p.get('name', '')] = float((p.text or '').strip())
                 except ValueError as exc:
-                    raise UrdfError(f"ros2_control joint {j.get('name')!r}: param "
-                                    f"{p.get('name')!r} = {p.text!r} is not a number") from exc
+                    raise UrdfError(
+                        f'ros2_control joint {j.get("name")!r}: param '
+                        f'{p.get("name")!r} = {p.text!r} is not a number'
+                    ) from exc
         for tr in rc.findall('transmission'):
             for j in tr.findall('joint'):
                 red = j.find('mechanical_reduction')
                 if red is not None:
                     out.setdefault(j.get('name', ''), {})['mechanical_reduction'] = float(
-                        (red.text or '').strip())
+                        (red.text or '').strip()
+                    )
     return out
 
 
@@ -261,16 +283,19 @@ def parse_urdf(text: str) -> UrdfRobot:
             if link_name not in inertials:
                 raise UrdfError(f'{where}: unknown link {link_name!r}')
         if jtype not in (*_MOVABLE, 'fixed'):
-            raise UrdfError(f'{where}: type {jtype!r} is not supported: fjr models serial '
-                            'chains of revolute joints (revolute, continuous, fixed)')
+            raise UrdfError(
+                f'{where}: type {jtype!r} is not supported: fjr models serial '
+                'chains of revolute joints (revolute, continuous, fixed)'
+            )
         if el.find('mimic') is not None:
             raise UrdfError(f'{where}: mimic joints are not supported')
         axis = _floats(el.find('axis'), 'xyz', '1 0 0', 3, where)
         norm = float(np.linalg.norm(axis))
         if jtype in _MOVABLE and not norm > 0:
             raise UrdfError(f'{where}: axis must be non-zero')
-        joints.append(UrdfJoint(name, jtype, p, c, _origin(el, where),
-                                axis / norm if norm > 0 else axis))
+        joints.append(
+            UrdfJoint(name, jtype, p, c, _origin(el, where), axis / norm if norm > 0 else axis)
+        )
     children = {j.child for j in joints}
     if len(children) != len(joints):
         raise UrdfError('a link is the child of more than one joint: not a tree')
@@ -278,8 +303,16 @@ def parse_urdf(text: str) -> UrdfRobot:
     if len(roots) != 1:
         raise UrdfError(f'expected one root link, found {roots}')
     chain, bodies = _chain(tuple(joints), roots[0])
-    return UrdfRobot(root.get('name', ''), roots[0], inertials, tuple(joints), _hardware(root),
-                     text, chain, bodies)
+    return UrdfRobot(
+        root.get('name', ''),
+        roots[0],
+        inertials,
+        tuple(joints),
+        _hardware(root),
+        text,
+        chain,
+        bodies,
+    )
 
 
 def _rigid_body(joints: tuple[UrdfJoint, ...], link: str) -> dict[str, np.ndarray]:
@@ -295,8 +328,9 @@ def _rigid_body(joints: tuple[UrdfJoint, ...], link: str) -> dict[str, np.ndarra
     return poses
 
 
-def _chain(joints: tuple[UrdfJoint, ...], root: str) -> tuple[tuple[UrdfJoint, ...],
-                                                              tuple[dict[str, np.ndarray], ...]]:
+def _chain(
+    joints: tuple[UrdfJoint, ...], root: str
+) -> tuple[tuple[UrdfJoint, ...], tuple[dict[str, np.ndarray], ...]]:
     """The movable joints base to tip, and the rigid bodies (body 0 is the base's)."""
     bodies = [_rigid_body(joints, root)]
     chain: list[UrdfJoint] = []
@@ -305,8 +339,9 @@ def _chain(joints: tuple[UrdfJoint, ...], root: str) -> tuple[tuple[UrdfJoint, .
         if not nxt:
             break
         if len(nxt) > 1:
-            raise UrdfError(f'joints {[j.name for j in nxt]} branch from one body: fjr models '
-                            'a serial chain')
+            raise UrdfError(
+                f'joints {[j.name for j in nxt]} branch from one body: fjr models a serial chain'
+            )
         chain.append(nxt[0])
         bodies.append(_rigid_body(joints, nxt[0].child))
     movable = [j.name for j in joints if j.type in _MOVABLE]
@@ -318,11 +353,15 @@ def _chain(joints: tuple[UrdfJoint, ...], root: str) -> tuple[tuple[UrdfJoint, .
     return tuple(chain), tuple(bodies)
 
 
-def _combined(robot: UrdfRobot, body: dict[str, np.ndarray]) -> tuple[float, np.ndarray,
-                                                                        np.ndarray]:
+def _combined(
+    robot: UrdfRobot, body: dict[str, np.ndarray]
+) -> tuple[float, np.ndarray, np.ndarray]:
     """Mass, CoM (3,) and inertia tensor about it (3, 3) of a rigid body, in its frame."""
-    parts = [(body[name] @ inr.origin, inr) for name, inr in robot.inertials.items()
-             if name in body and inr is not None and inr.mass > 0]
+    parts = [
+        (body[name] @ inr.origin, inr)
+        for name, inr in robot.inertials.items()
+        if name in body and inr is not None and inr.mass > 0
+    ]
     mass = sum(inr.mass for _, inr in parts)
     if not mass > 0:
         return 0.0, np.zeros(3), np.zeros((3, 3))
@@ -334,9 +373,9 @@ def _combined(robot: UrdfRobot, body: dict[str, np.ndarray]) -> tuple[float, np.
     return float(mass), com, tensor
 
 
-def arm_from_urdf(robot: UrdfRobot, gravity: float = PlantNodeParams.gravity_mps2
-                  ) -> tuple[tuple[str, ...],
-                                                                      ArmParams]:
+def arm_from_urdf(
+    robot: UrdfRobot, gravity: float = PlantNodeParams.gravity_mps2
+) -> tuple[tuple[str, ...], ArmParams]:
     """The fjr arm of a URDF chain (see the module docstring for the frames).
 
     Parameters
@@ -369,15 +408,16 @@ def arm_from_urdf(robot: UrdfRobot, gravity: float = PlantNodeParams.gravity_mps
         frames[k] = Q[k].T @ G[k + 1] if k + 1 < n else Q[k].T
         m, c, inertia = _combined(robot, bodies[k + 1])
         if not m > 0:
-            raise UrdfError(f'the body moved by joint {j.name!r} (link {j.child!r} and the '
-                            'links fixed to it) has no mass: fjr needs every moving body massive')
+            raise UrdfError(
+                f'the body moved by joint {j.name!r} (link {j.child!r} and the '
+                'links fixed to it) has no mass: fjr needs every moving body massive'
+            )
         L = _inverse(frames[k]) @ Q[k].T  # pose of the body's link frame in fjr frame k
         R = L[:3, :3]
         mass[k], com[k] = m, (L @ np.append(c, 1.0))[:3]
         full = R @ inertia @ R.T
         tensor[k] = (full + full.T) / 2
-    arm = ArmParams(mass=mass, com=com, inertia=tensor, gravity=gravity, frames=frames,
-                    base=G[0])
+    arm = ArmParams(mass=mass, com=com, inertia=tensor, gravity=gravity, frames=frames, base=G[0])
     return tuple(j.name for j in chain), arm
 
 
@@ -401,13 +441,17 @@ def motor_params_from_urdf(robot: UrdfRobot) -> dict[str, list[float]]:
                 raise UrdfError(f'joint {j.name!r}: mechanical_reduction must be > 0, got {red}')
             r = 1.0 / red
             if 'gear_ratio' in hw and not math.isclose(hw['gear_ratio'], r, rel_tol=1e-12):
-                raise UrdfError(f"joint {j.name!r}: gear_ratio {hw['gear_ratio']} and "
-                                f'mechanical_reduction {red} disagree (r = 1 / reduction)')
+                raise UrdfError(
+                    f'joint {j.name!r}: gear_ratio {hw["gear_ratio"]} and '
+                    f'mechanical_reduction {red} disagree (r = 1 / reduction)'
+                )
             hw.setdefault('gear_ratio', r)
         missing = [name for name in MOTOR_PARAMS if name not in hw]
         if missing:
-            raise UrdfError(f'joint {j.name!r}: the <ros2_control> block lacks '
-                            f'{", ".join(missing)} (a <param> each)')
+            raise UrdfError(
+                f'joint {j.name!r}: the <ros2_control> block lacks '
+                f'{", ".join(missing)} (a <param> each)'
+            )
         for name, (flat, _) in MOTOR_PARAMS.items():
             out[flat].append(hw[name])
     return out
@@ -429,6 +473,7 @@ def read_urdf(path: Path) -> UrdfRobot:
 # fjr → URDF, and the URDF's frames
 # --------------------------------------------------------------------------------------------
 
+
 def _origin_el(parent: ET.Element, T: np.ndarray) -> None:
     ET.SubElement(parent, 'origin', xyz=_xyz(T[:3, 3]), rpy=_xyz(matrix_rpy(T[:3, :3])))
 
@@ -441,13 +486,20 @@ def sim_plant_hardware_params(params: PlantParams) -> dict[str, str]:
     """
     d, sp, b = params.disturbance, params.sensor, params.bounds
     n = PlantNodeParams.names()
-    values: dict[str, Any] = {str(k): v for k, v in (
-        (n.gravity_mps2, params.arm.gravity), (n.integrator.max_substep_s, params.max_substep),
-        (n.disturbance.amplitude_v, d.amplitude), (n.disturbance.period_s, d.period),
-        (n.disturbance.on_time_s, d.on_time),
-        (n.sensor.encoder_counts_per_rev, sp.counts_per_rev),
-        (n.sensor.noise_rad, sp.noise_rad), (n.sensor.velocity, sp.velocity),
-        (n.sensor.seed, sp.seed))}
+    values: dict[str, Any] = {
+        str(k): v
+        for k, v in (
+            (n.gravity_mps2, params.arm.gravity),
+            (n.integrator.max_substep_s, params.max_substep),
+            (n.disturbance.amplitude_v, d.amplitude),
+            (n.disturbance.period_s, d.period),
+            (n.disturbance.on_time_s, d.on_time),
+            (n.sensor.encoder_counts_per_rev, sp.counts_per_rev),
+            (n.sensor.noise_rad, sp.noise_rad),
+            (n.sensor.velocity, sp.velocity),
+            (n.sensor.seed, sp.seed),
+        )
+    }
     values.update({getattr(n.limits, f.name): getattr(b, f.name) for f in fields(b)})
     return {k: v if isinstance(v, str) else repr(v) for k, v in values.items()}
 
@@ -472,17 +524,30 @@ def to_urdf(params: PlantParams, name: str = 'fjr_arm') -> str:
         ET.SubElement(j, 'child', link=link)
         _origin_el(j, origin)
         ET.SubElement(j, 'axis', xyz='0 0 1')
-        ET.SubElement(j, 'limit', lower=_fmt(-JOINT_LIMIT_RAD), upper=_fmt(JOINT_LIMIT_RAD),
-                      effort=_fmt(1e3), velocity=_fmt(1e2))
+        ET.SubElement(
+            j,
+            'limit',
+            lower=_fmt(-JOINT_LIMIT_RAD),
+            upper=_fmt(JOINT_LIMIT_RAD),
+            effort=_fmt(1e3),
+            velocity=_fmt(1e2),
+        )
         F = arm.frames[i]
         el = ET.SubElement(robot, 'link', name=link)
         inertial = ET.SubElement(el, 'inertial')
         _origin_el(inertial, _transform(F[:3, :3], (F @ np.append(arm.com[i], 1.0))[:3]))
         ET.SubElement(inertial, 'mass', value=_fmt(arm.mass[i]))
         It = tensor[i]
-        ET.SubElement(inertial, 'inertia', ixx=_fmt(It[0, 0]), ixy=_fmt(It[0, 1]),
-                      ixz=_fmt(It[0, 2]), iyy=_fmt(It[1, 1]), iyz=_fmt(It[1, 2]),
-                      izz=_fmt(It[2, 2]))
+        ET.SubElement(
+            inertial,
+            'inertia',
+            ixx=_fmt(It[0, 0]),
+            ixy=_fmt(It[0, 1]),
+            ixz=_fmt(It[0, 2]),
+            iyy=_fmt(It[1, 1]),
+            iyz=_fmt(It[1, 2]),
+            izz=_fmt(It[2, 2]),
+        )
         parent, origin = link, F
     tool = ET.SubElement(robot, 'joint', name='tool0_joint', type='fixed')
     ET.SubElement(tool, 'parent', link=parent)
@@ -525,8 +590,9 @@ class TfEdge:
 def _edges(description: str, joint_names: tuple[str, ...]) -> tuple[TfEdge, ...]:
     robot = parse_urdf(description)
     index = {name: i for i, name in enumerate(joint_names)}
-    return tuple(TfEdge(j.parent, j.child, j.origin, j.axis, index.get(j.name))
-                 for j in robot.joints)
+    return tuple(
+        TfEdge(j.parent, j.child, j.origin, j.axis, index.get(j.name)) for j in robot.joints
+    )
 
 
 def tf_edges(params: PlantParams) -> tuple[TfEdge, ...]:
@@ -542,12 +608,16 @@ def tf_edges(params: PlantParams) -> tuple[TfEdge, ...]:
     return tuple(out)
 
 
-def joint_transforms(params: PlantParams, q: Sequence[float]) -> list[tuple[str, str,
-                                                                             np.ndarray]]:
+def joint_transforms(params: PlantParams, q: Sequence[float]) -> list[tuple[str, str, np.ndarray]]:
     """``(parent, child, 4 × 4 transform)`` of every URDF joint at angles ``q`` [rad]."""
-    return [(e.parent, e.child,
-             e.origin if e.joint is None else e.origin @ axis_rotation(e.axis, float(q[e.joint])))
-            for e in tf_edges(params)]
+    return [
+        (
+            e.parent,
+            e.child,
+            e.origin if e.joint is None else e.origin @ axis_rotation(e.axis, float(q[e.joint])),
+        )
+        for e in tf_edges(params)
+    ]
 
 
 def link_frames(params: PlantParams, q: np.ndarray) -> list[np.ndarray]:

@@ -26,4 +26,5 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == '__main__':
     from fjr_ros.spin import exit_process
+
     exit_process(main())

@@ -7,27 +7,38 @@ Importing this module imports rclpy and the standard message packages; the rest 
 from __future__ import annotations
 
 import array
+from collections.abc import Sequence
 import importlib
 import struct
-from collections.abc import Sequence
 from typing import Any
 
 import builtin_interfaces.msg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 import rosgraph_msgs.msg
 import sensor_msgs.msg
 import std_msgs.msg
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from fjr_msgs_py.contract import QosSpec
 from fjr_msgs_py.convert import NS_PER_S, MessageClasses
-from fjr_msgs_py.guard import (EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S, FOREIGN_KEY,
-                              ForeignPublisher, PublisherGuard)
+from fjr_msgs_py.guard import (
+    EXIT_FOREIGN_PUBLISHER,
+    FINAL_REPORT_ACK_S,
+    FOREIGN_KEY,
+    ForeignPublisher,
+    PublisherGuard,
+)
 
 
-def diagnostic_array(stamp: Any, name: str, level: bytes | int, message: str,
-                     hardware_id: str, values: dict[str, Any]) -> Any:
+def diagnostic_array(
+    stamp: Any,
+    name: str,
+    level: bytes | int,
+    message: str,
+    hardware_id: str,
+    values: dict[str, Any],
+) -> Any:
     """A ``/diagnostics`` message with one status; floats as ``%.9g``, the rest as ``str``.
 
     Parameters
@@ -45,8 +56,10 @@ def diagnostic_array(stamp: Any, name: str, level: bytes | int, message: str,
     if isinstance(level, int):
         level = bytes((level,))
     st = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
-    st.values = [KeyValue(key=k, value=f'{v:.9g}' if isinstance(v, float) else str(v))
-                 for k, v in values.items()]
+    st.values = [
+        KeyValue(key=k, value=f'{v:.9g}' if isinstance(v, float) else str(v))
+        for k, v in values.items()
+    ]
     arr.status = [st]
     return arr
 
@@ -67,10 +80,12 @@ def qos_profile(spec: QosSpec) -> QoSProfile:
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=spec.depth,
-        reliability=(ReliabilityPolicy.RELIABLE if spec.reliable
-                     else ReliabilityPolicy.BEST_EFFORT),
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local
-                    else DurabilityPolicy.VOLATILE),
+        reliability=(
+            ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT
+        ),
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE
+        ),
     )
 
 
@@ -159,24 +174,38 @@ def stamp_ns_of_cdr(data: bytes | bytearray | memoryview) -> int | None:
     return sec * NS_PER_S + nanosec
 
 
-def report_foreign(node: Any, found: list[ForeignPublisher], policy: str, hardware_id: str,
-                   *, prefix: str = '', wait: bool = True) -> int | None:
+def report_foreign(
+    node: Any,
+    found: list[ForeignPublisher],
+    policy: str,
+    hardware_id: str,
+    *,
+    prefix: str = '',
+    wait: bool = True,
+) -> int | None:
     """A consuming node's reaction: an ERROR on ``node.pub_diag`` naming ``found``.
 
     With ``policy`` ``stop`` the report is waited for when ``wait`` (acknowledged by the
     recorder, up to :data:`FINAL_REPORT_ACK_S`) and :data:`EXIT_FOREIGN_PUBLISHER` returned,
     the node's exit code; with ``warn``, None.
     """
-    import rclpy.duration
     from diagnostic_msgs.msg import DiagnosticStatus
+    import rclpy.duration
 
     stop = policy == 'stop'
-    what = (f'{prefix}foreign publisher(s): {PublisherGuard.describe(found)}; '
-            + ('stopped (foreign_publishers = stop)' if stop
-               else 'going on (foreign_publishers = warn)'))
-    node.pub_diag.publish(diagnostic_array(
-        node.get_clock().now().to_msg(), node.get_name(), DiagnosticStatus.ERROR, what,
-        hardware_id, {FOREIGN_KEY: PublisherGuard.describe(node.guard.foreign)}))
+    what = f'{prefix}foreign publisher(s): {PublisherGuard.describe(found)}; ' + (
+        'stopped (foreign_publishers = stop)' if stop else 'going on (foreign_publishers = warn)'
+    )
+    node.pub_diag.publish(
+        diagnostic_array(
+            node.get_clock().now().to_msg(),
+            node.get_name(),
+            DiagnosticStatus.ERROR,
+            what,
+            hardware_id,
+            {FOREIGN_KEY: PublisherGuard.describe(node.guard.foreign)},
+        )
+    )
     if not stop:
         return None
     if wait:

@@ -17,9 +17,12 @@ from fjr_msgs_py.guard import check_policy
 from fjr_msgs_py.params import ParamSpec
 
 _RCL_TYPES = {
-    'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
-    'double': Parameter.Type.DOUBLE, 'string': Parameter.Type.STRING,
-    'double_array': Parameter.Type.DOUBLE_ARRAY, 'string_array': Parameter.Type.STRING_ARRAY,
+    'bool': Parameter.Type.BOOL,
+    'int': Parameter.Type.INTEGER,
+    'double': Parameter.Type.DOUBLE,
+    'string': Parameter.Type.STRING,
+    'double_array': Parameter.Type.DOUBLE_ARRAY,
+    'string_array': Parameter.Type.STRING_ARRAY,
 }
 
 #: Parameters rclpy declares on every node itself (allowed in a params file).
@@ -57,18 +60,26 @@ def report_startup_error(executable: str, exc: Exception) -> int:
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     """The ParameterDescriptor of a spec (description, type, range, read_only)."""
-    d = ParameterDescriptor(name=spec.name, type=int(_RCL_TYPES[spec.type].value),
-                            description=spec.description, read_only=spec.read_only,
-                            dynamic_typing=False)
+    d = ParameterDescriptor(
+        name=spec.name,
+        type=int(_RCL_TYPES[spec.type].value),
+        description=spec.description,
+        read_only=spec.read_only,
+        dynamic_typing=False,
+    )
     if spec.min is not None or spec.max is not None:
         lo = -1e300 if spec.min is None else spec.min
         hi = 1e300 if spec.max is None else spec.max
         if spec.type == 'double':
-            d.floating_point_range = [FloatingPointRange(from_value=float(lo),
-                                                         to_value=float(hi), step=0.0)]
+            d.floating_point_range = [
+                FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
+            ]
         elif spec.type == 'int':
-            d.integer_range = [IntegerRange(from_value=int(max(lo, -2**62)),
-                                            to_value=int(min(hi, 2**62)), step=0)]
+            d.integer_range = [
+                IntegerRange(
+                    from_value=int(max(lo, -(2**62))), to_value=int(min(hi, 2**62)), step=0
+                )
+            ]
     return d
 
 
@@ -77,8 +88,7 @@ def _coerce(spec: ParamSpec, value: Any) -> Any:
     if spec.type == 'double' and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if spec.type == 'double_array' and isinstance(value, (list, tuple)):
-        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-                for v in value]
+        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
     return value
 
 
@@ -139,12 +149,17 @@ def declare_specs(node: Node, specs: list[ParamSpec], *, strict: bool = True) ->
                 node.undeclare_parameter(spec.name)
             elif spec.default is None and not spec.optional:
                 raise ParameterStartupError(
-                    f'parameter {spec.name!r} is required ({spec.description})')
+                    f'parameter {spec.name!r} is required ({spec.description})'
+                )
             else:
                 value = spec.default
             # an optional parameter without default is declared unset (value None)
-            p = node.declare_parameter(spec.name, _RCL_TYPES[spec.type] if value is None
-                                       else value, descriptor(spec), ignore_override=True)
+            p = node.declare_parameter(
+                spec.name,
+                _RCL_TYPES[spec.type] if value is None else value,
+                descriptor(spec),
+                ignore_override=True,
+            )
         except ParameterStartupError:
             raise
         except Exception as exc:  # noqa: BLE001 - rclpy raises several exception types
@@ -154,5 +169,6 @@ def declare_specs(node: Node, specs: list[ParamSpec], *, strict: bool = True) ->
     unknown = sorted(given - known)
     if unknown and strict:
         raise ParameterStartupError(
-            f'unknown parameter(s) for node {node.get_name()!r}: {", ".join(unknown)}')
+            f'unknown parameter(s) for node {node.get_name()!r}: {", ".join(unknown)}'
+        )
     return values

@@ -61,6 +61,7 @@ def make_executor() -> Executor:
     if kind != 'events':
         raise ValueError(f'{EXECUTOR_ENV}={kind!r}: expected events or single')
     from rclpy.experimental import EventsExecutor
+
     return EventsExecutor()
 
 
@@ -134,10 +135,14 @@ class StopRequest:
             signal.signal(s, signal.SIG_IGN)
 
 
-def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable[[], str],
-             args: list[str] | None = None,
-             exit_code: Callable[[Node], int | None] = lambda node: None,
-             spin_with: Callable[[Node, Callable[[], bool]], None] | None = None) -> int:
+def run_node(
+    executable: str,
+    make_node: Callable[[], Node],
+    help_text: Callable[[], str],
+    args: list[str] | None = None,
+    exit_code: Callable[[Node], int | None] = lambda node: None,
+    spin_with: Callable[[Node, Callable[[], bool]], None] | None = None,
+) -> int:
     """The ``main()`` of an fjr node executable, in the shape of ros2/examples.
 
     ``--help`` prints ``help_text()``; otherwise ``rclpy.init``, build the node, spin until
@@ -190,8 +195,7 @@ def run_node(executable: str, make_node: Callable[[], Node], help_text: Callable
         return 0
     stop = StopRequest()
     own_handlers = stop.install()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO if own_handlers
-               else None)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO if own_handlers else None)
     node = None
     code = 0
     try:

@@ -27,9 +27,31 @@ import numpy as np
 #: Environment variable: the ``.npz`` file the real-time runner writes its trace to.
 TRACE_ENV = 'FJR_RT_TRACE'
 #: Columns of the trace [ns, or counts], one row per step.
-COLUMNS = ('k', 'due', 'start', 'step_end', 'end', 'spin', 'spin_overshoot', 'n_spin', 'gc',
-           'busy', 'cpu', 'run_delay', 'nivcsw', 'nvcsw', 'step_cpu', 'step_run_delay',
-           'step_nivcsw', 'step_nvcsw', 'read', 'update', 'write', 'publish', 'served')
+COLUMNS = (
+    'k',
+    'due',
+    'start',
+    'step_end',
+    'end',
+    'spin',
+    'spin_overshoot',
+    'n_spin',
+    'gc',
+    'busy',
+    'cpu',
+    'run_delay',
+    'nivcsw',
+    'nvcsw',
+    'step_cpu',
+    'step_run_delay',
+    'step_nivcsw',
+    'step_nvcsw',
+    'read',
+    'update',
+    'write',
+    'publish',
+    'served',
+)
 #: Rows kept (a ring: the last this many steps).
 ROWS = 1 << 19
 
@@ -60,6 +82,7 @@ class PacingTrace:
                 return call(*args, **kwargs)
             finally:
                 phase[name] += time.monotonic_ns() - t0
+
         return wrapper
 
     def os_now(self) -> tuple[int, int, int, int]:
@@ -76,8 +99,17 @@ class PacingTrace:
         self.n_spin += 1
         self.spin_overshoot = max(self.spin_overshoot, t1 - t0 - timeout_ns)
 
-    def step(self, k: int, due: int, start: int, step_end: int, end: int, busy: int,
-             before_step: tuple[int, int, int, int], served: bool) -> None:
+    def step(
+        self,
+        k: int,
+        due: int,
+        start: int,
+        step_end: int,
+        end: int,
+        busy: int,
+        before_step: tuple[int, int, int, int],
+        served: bool,
+    ) -> None:
         """A step of period ``k``: due, started, stepped, reported [ns]; ``busy`` waited.
 
         ``before_step``: :meth:`os_now` when the step began; ``served``: every controller
@@ -86,11 +118,28 @@ class PacingTrace:
         now = self.os_now()
         r = self.rows[self.i % ROWS]
         m = self._mark
-        r[:] = (k, due, start, step_end, end, self.spin, self.spin_overshoot, self.n_spin,
-                self.gc, busy, before_step[0] - m[0], before_step[1] - m[1],
-                before_step[2] - m[2], before_step[3] - m[3], now[0] - before_step[0],
-                now[1] - before_step[1], now[2] - before_step[2], now[3] - before_step[3],
-                *self.phase.values(), served)
+        r[:] = (
+            k,
+            due,
+            start,
+            step_end,
+            end,
+            self.spin,
+            self.spin_overshoot,
+            self.n_spin,
+            self.gc,
+            busy,
+            before_step[0] - m[0],
+            before_step[1] - m[1],
+            before_step[2] - m[2],
+            before_step[3] - m[3],
+            now[0] - before_step[0],
+            now[1] - before_step[1],
+            now[2] - before_step[2],
+            now[3] - before_step[3],
+            *self.phase.values(),
+            served,
+        )
         for name in self.phase:
             self.phase[name] = 0
         self.i += 1
@@ -153,21 +202,25 @@ def summarise(trace: Any, period_ns: int) -> dict[str, Any]:
     def pct(x: np.ndarray) -> dict[str, float]:
         if x.size == 0:
             return {}
-        return {'p50_ms': round(float(np.percentile(x, 50)) * ms, 4),
-                'p99_ms': round(float(np.percentile(x, 99)) * ms, 4),
-                'max_ms': round(float(x.max()) * ms, 4)}
+        return {
+            'p50_ms': round(float(np.percentile(x, 50)) * ms, 4),
+            'p99_ms': round(float(np.percentile(x, 99)) * ms, 4),
+            'max_ms': round(float(x.max()) * ms, 4),
+        }
 
     unserved = t['k'][t['served'] == 0] - t['k'][0]
     return {
-        'steps': int(t['k'].size), 'missed_periods': int(missed.sum()),
+        'steps': int(t['k'].size),
+        'missed_periods': int(missed.sum()),
         'late_steps': int(i.size),
-        'missed_periods_by_cause': {n: int(missed[cause == j].sum())
-                                    for j, n in enumerate(names)},
+        'missed_periods_by_cause': {n: int(missed[cause == j].sum()) for j, n in enumerate(names)},
         'late_step_parts_ms': {n: pct(parts[n]) for n in names},
         'unserved_steps': int(unserved.size),
         'unserved_in_first_s': int((unserved < 1_000_000_000 // period_ns).sum()),
-        'wake_late_ms': pct(late), 'step_ms': pct(step[1:-1]),
+        'wake_late_ms': pct(late),
+        'step_ms': pct(step[1:-1]),
         'publish_ms': pct(t['publish'][1:-1]),
         'step_blocked_steps': int(voluntary.sum()),
         'step_preempted_steps': int((t['step_run_delay'] > 0).sum()),
-        'period_ns': period_ns}
+        'period_ns': period_ns,
+    }

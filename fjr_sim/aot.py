@@ -53,9 +53,14 @@ def key(root: Path = ROOT) -> str:
 
     h = hashlib.sha256()
     here = root / _PACKAGE
-    for part in (kernel_digest(root).encode(), (here / 'aot.py').read_bytes(),
-                 (here / 'aot_build.py').read_bytes(), sys.implementation.cache_tag.encode(),
-                 platform.machine().encode(), np.__version__.encode()):
+    for part in (
+        kernel_digest(root).encode(),
+        (here / 'aot.py').read_bytes(),
+        (here / 'aot_build.py').read_bytes(),
+        sys.implementation.cache_tag.encode(),
+        platform.machine().encode(),
+        np.__version__.encode(),
+    ):
         h.update(part + b'\0')
     return h.hexdigest()[:16]
 
@@ -93,8 +98,9 @@ def _load(path: Path) -> Callable[..., tuple[int, int, int]]:
     return loop
 
 
-def lockstep_loop(stream: TextIO | None = None,
-                  root: Path = ROOT) -> Callable[..., tuple[int, int, int]] | None:
+def lockstep_loop(
+    stream: TextIO | None = None, root: Path = ROOT
+) -> Callable[..., tuple[int, int, int]] | None:
     """The ahead-of-time compiled loop for the current sources, or None (use the JIT).
 
     Checked once per process; when the module is missing, stale (built from other sources)
@@ -120,7 +126,9 @@ def lockstep_loop(stream: TextIO | None = None,
         reason = 'not built'
     if reason:
         stream = sys.stderr if stream is None else stream
-        stream.write(f'fjr: the ahead-of-time compiled simulation loop is {reason}; running '
-                     "on Numba's JIT (`python -m fjr_bringup.warm` builds it)\n")
+        stream.write(
+            f'fjr: the ahead-of-time compiled simulation loop is {reason}; running '
+            "on Numba's JIT (`python -m fjr_bringup.warm` builds it)\n"
+        )
         stream.flush()
     return _state['loop']

@@ -12,13 +12,15 @@ from pathlib import Path
 import sys
 import tempfile
 
-from fjr_sim.aot import cache_dirs, key, module_file, PREFIX, ROOT
+from fjr_sim.aot import PREFIX, ROOT, cache_dirs, key, module_file
 
 #: The exported signature of the loop: the types Numba's JIT infers for the arguments
 #: :func:`fjr_sim.fastsim.run_lockstep` passes (C-contiguous float64 / int64 arrays).
-SIGNATURE = ('UniTuple(i8, 3)(f8[:, ::1], f8, f8[::1], f8[:, ::1], f8, i8, f8[::1], '
-             'f8[:, ::1], f8[:, ::1], i8[::1], f8[:, ::1], f8[::1], b1, f8[::1], f8[::1], '
-             'f8[:, ::1], f8[:, :, ::1], i8, i8)')
+SIGNATURE = (
+    'UniTuple(i8, 3)(f8[:, ::1], f8, f8[::1], f8[:, ::1], f8, i8, f8[::1], '
+    'f8[:, ::1], f8[:, ::1], i8[::1], f8[:, ::1], f8[::1], b1, f8[::1], f8[::1], '
+    'f8[:, ::1], f8[:, :, ::1], i8, i8)'
+)
 
 
 def build(root: Path = ROOT, directory: Path | None = None, force: bool = False) -> Path:
@@ -46,17 +48,25 @@ def build(root: Path = ROOT, directory: Path | None = None, force: bool = False)
         warnings.simplefilter('ignore', numba.NumbaPendingDeprecationWarning)
         from numba.pycc import CC
 
-    from fjr_sim import fastsim
     from fjr_jit.jit import dispatcher
+    from fjr_sim import fastsim
 
     name = PREFIX + key(root)
     target = directory if directory is not None else _writable(cache_dirs(root))
     path = module_file(name, target)
-    meta = {'numba': numba.__version__, 'numpy': np.__version__,
-            'python': sys.version.split()[0], 'key': name[len(PREFIX):]}
+    meta = {
+        'numba': numba.__version__,
+        'numpy': np.__version__,
+        'python': sys.version.split()[0],
+        'key': name[len(PREFIX) :],
+    }
     record = path.with_name(name + '.json')
-    if (not force and path.is_file() and record.is_file()
-            and json.loads(record.read_text()) == meta):
+    if (
+        not force
+        and path.is_file()
+        and record.is_file()
+        and json.loads(record.read_text()) == meta
+    ):
         return path
     # The real dispatcher first: it puts the dispatchers of every kernel the loop calls into
     # fastsim's globals, where pycc's compilation of the function looks them up.
@@ -84,4 +94,3 @@ def _writable(dirs: list[Path]) -> Path:
         if os.access(d, os.W_OK):
             return d
     raise OSError(f'no writable directory for the compiled loop among {dirs}')
-

@@ -17,27 +17,26 @@ from dataclasses import dataclass
 import json
 from pathlib import Path
 import time
-from typing import Any, Callable, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from fjr_bag.bag_read import Run
-from fjr_sim.scenario import Scenario
-from fjr_controller.baselines import (cascade_failure, cascade_step_kernel, GAIN_WIDTH,
-                                      STATE_WIDTH)
+from fjr_controller.baselines import GAIN_WIDTH, STATE_WIDTH, cascade_failure, cascade_step_kernel
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_controller.law import law_step_kernel, OUTPUT_FIELDS, voltage_failure
+from fjr_controller.law import OUTPUT_FIELDS, law_step_kernel, voltage_failure
 from fjr_controller.trajectory import window_points
-from fjr_msgs_py.loop_record import LoopBlock, STATE_FIELDS
+from fjr_jit.jit import dispatcher, lazy_njit
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, REFERENCE
 from fjr_msgs_py.convert import NS_PER_S, period_ns
-from fjr_jit.jit import dispatcher, lazy_njit
+from fjr_msgs_py.loop_record import STATE_FIELDS, LoopBlock
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_plant.core import PlantCore
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.model import rk4_period_kernel
 from fjr_robot.sensor import measure_kernel
+from fjr_sim.scenario import Scenario
 
 if TYPE_CHECKING:
     from fjr_bag.bag_write import BagWriter
@@ -50,12 +49,27 @@ _STATE = [OUTPUT_FIELDS.index(f) for f in STATE_FIELDS]
 
 
 @lazy_njit(cache=True, error_model='numpy')
-def lockstep_loop_kernel(P: np.ndarray, gz: float, x: np.ndarray, s: np.ndarray, eps: float,
-                         nsub: int, phi: np.ndarray, theta_d: np.ndarray,
-                         theta_d_dot: np.ndarray, kinds: np.ndarray, gains: np.ndarray,
-                         bounds: np.ndarray, ideal: bool, sp: np.ndarray, prev: np.ndarray,
-                         X: np.ndarray, LO: np.ndarray, k0: int,
-                         k1: int) -> tuple[int, int, int]:  # pragma: no cover - numba
+def lockstep_loop_kernel(
+    P: np.ndarray,
+    gz: float,
+    x: np.ndarray,
+    s: np.ndarray,
+    eps: float,
+    nsub: int,
+    phi: np.ndarray,
+    theta_d: np.ndarray,
+    theta_d_dot: np.ndarray,
+    kinds: np.ndarray,
+    gains: np.ndarray,
+    bounds: np.ndarray,
+    ideal: bool,
+    sp: np.ndarray,
+    prev: np.ndarray,
+    X: np.ndarray,
+    LO: np.ndarray,
+    k0: int,
+    k1: int,
+) -> tuple[int, int, int]:  # pragma: no cover - numba
     """Steps k0 … k1 − 1 of a lockstep run of N = ``phi.shape[0]`` periods (k1 <= N + 1).
 
     Step k: the sample x_k, each joint's law on it (dt = ε), and, unless k = N, one RK4
@@ -108,13 +122,33 @@ def lockstep_loop_kernel(P: np.ndarray, gz: float, x: np.ndarray, s: np.ndarray,
         X[k, :] = m
         for j in range(n):
             if kinds[j] == 0:
-                ok = law_step_kernel(gains[j], s[j], theta_d[k, j], theta_d_dot[k, j], m[j],
-                                     m[n + j], m[2 * n + j], m[3 * n + j], m[4 * n + j], eps,
-                                     LO[k, j])
+                ok = law_step_kernel(
+                    gains[j],
+                    s[j],
+                    theta_d[k, j],
+                    theta_d_dot[k, j],
+                    m[j],
+                    m[n + j],
+                    m[2 * n + j],
+                    m[3 * n + j],
+                    m[4 * n + j],
+                    eps,
+                    LO[k, j],
+                )
             else:
-                ok = cascade_step_kernel(gains[j], s[j], theta_d[k, j], theta_d_dot[k, j],
-                                         m[j], m[n + j], m[2 * n + j], m[3 * n + j],
-                                         m[4 * n + j], eps, LO[k, j])
+                ok = cascade_step_kernel(
+                    gains[j],
+                    s[j],
+                    theta_d[k, j],
+                    theta_d_dot[k, j],
+                    m[j],
+                    m[n + j],
+                    m[2 * n + j],
+                    m[3 * n + j],
+                    m[4 * n + j],
+                    eps,
+                    LO[k, j],
+                )
             if not ok:
                 return LAW_NON_FINITE, k, j
             v[j] = LO[k, j, 0]
@@ -181,13 +215,25 @@ class SimArrays:
             for f, _ in CONTROLLER_STATE_FIELDS:
                 cs[f] = self.law[rows, :, OUTPUT_FIELDS.index(f)].copy()
             cs['t'] = self.stamps_ns[rows] / NS_PER_S
-        return Run(path=path, info=info, joint_names=list(self.joint_names), t=t,
-                   theta=x[:, :n].copy(), theta_dot=x[:, n:2 * n].copy(),
-                   joint_torque=self.joint_torque, theta_m=x[:, 2 * n:3 * n].copy(),
-                   theta_m_dot=x[:, 3 * n:4 * n].copy(), motor_torque=self.km * x[:, 4 * n:],
-                   current=x[:, 4 * n:].copy(), t_ref=t.copy(), theta_d=self.theta_d,
-                   theta_d_dot=self.theta_d_dot, t_cmd=t[:a].copy(),
-                   voltage=self.law[:a, :, _V].copy(), controller_state=cs)
+        return Run(
+            path=path,
+            info=info,
+            joint_names=list(self.joint_names),
+            t=t,
+            theta=x[:, :n].copy(),
+            theta_dot=x[:, n : 2 * n].copy(),
+            joint_torque=self.joint_torque,
+            theta_m=x[:, 2 * n : 3 * n].copy(),
+            theta_m_dot=x[:, 3 * n : 4 * n].copy(),
+            motor_torque=self.km * x[:, 4 * n :],
+            current=x[:, 4 * n :].copy(),
+            t_ref=t.copy(),
+            theta_d=self.theta_d,
+            theta_d_dot=self.theta_d_dot,
+            t_cmd=t[:a].copy(),
+            voltage=self.law[:a, :, _V].copy(),
+            controller_state=cs,
+        )
 
 
 def save_record(run: Run, path: Path) -> None:
@@ -199,14 +245,26 @@ def save_record(run: Run, path: Path) -> None:
     ``controller_state_<field>`` and
     ``controller_state_t_s`` (every n-th step). Units as in the bag: rad, rad/s, A, N m, V, s.
     """
-    cs = {f'controller_state_{k if k != "t" else "t_s"}': v
-          for k, v in run.controller_state.items()}
+    cs = {
+        f'controller_state_{k if k != "t" else "t_s"}': v for k, v in run.controller_state.items()
+    }
     np.savez(
-        path, run_info=np.array(json.dumps(run.info)),
-        joint_names=np.array(run.joint_names), t_s=run.t, theta=run.theta,
-        theta_dot=run.theta_dot, theta_m=run.theta_m, theta_m_dot=run.theta_m_dot,
-        current=run.current, joint_torque=run.joint_torque, theta_d=run.theta_d,
-        theta_d_dot=run.theta_d_dot, t_cmd_s=run.t_cmd, voltage=run.voltage, **cs)
+        path,
+        run_info=np.array(json.dumps(run.info)),
+        joint_names=np.array(run.joint_names),
+        t_s=run.t,
+        theta=run.theta,
+        theta_dot=run.theta_dot,
+        theta_m=run.theta_m,
+        theta_m_dot=run.theta_m_dot,
+        current=run.current,
+        joint_torque=run.joint_torque,
+        theta_d=run.theta_d,
+        theta_d_dot=run.theta_d_dot,
+        t_cmd_s=run.t_cmd,
+        voltage=run.voltage,
+        **cs,
+    )
 
 
 def _state_rows(steps: int, every: list[int]) -> np.ndarray:
@@ -229,11 +287,14 @@ class FailedRun(Exception):
         self.error = error
 
 
-def run_lockstep(scenario: Scenario, n_steps: int,
-                 progress: Callable[[int, int, float], None] | None = None,
-                 chunk_steps: int = 5000,
-                 on_chunk: Callable[[SimArrays], None] | None = None,
-                 jit: bool = False) -> SimArrays:
+def run_lockstep(
+    scenario: Scenario,
+    n_steps: int,
+    progress: Callable[[int, int, float], None] | None = None,
+    chunk_steps: int = 5000,
+    on_chunk: Callable[[SimArrays], None] | None = None,
+    jit: bool = False,
+) -> SimArrays:
     """Run steps 0 … ``n_steps`` of a scenario in lockstep, compiled.
 
     ``progress(k, n_steps, wall_s)`` is called after every ``chunk_steps`` steps, and so is
@@ -265,7 +326,7 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     gains = np.zeros((n, GAIN_WIDTH))
     for i, joint in enumerate(names):
         kinds[i], row = scenario.law_gains(joint)
-        gains[i, :row.size] = row
+        gains[i, : row.size] = row
     X = np.zeros((n_steps + 1, 5 * n))
     LO = np.zeros((n_steps + 1, n, len(OUTPUT_FIELDS)))
     x = plant.x.copy()
@@ -276,18 +337,44 @@ def run_lockstep(scenario: Scenario, n_steps: int,
 
     def arrays(upto: int, reached: int) -> SimArrays:
         x = X[:upto]
-        return SimArrays(joint_names=names, eps=eps, period_ns=period_ns(eps), x=x,
-                         joint_torque=m.k * (m.r * x[:, 2 * n:3 * n] - x[:, :n]),
-                         km=np.asarray(m.km, dtype=float), theta_d=thd[:upto],
-                         theta_d_dot=thdd[:upto], law=LO[:upto], reached=reached)
+        return SimArrays(
+            joint_names=names,
+            eps=eps,
+            period_ns=period_ns(eps),
+            x=x,
+            joint_torque=m.k * (m.r * x[:, 2 * n : 3 * n] - x[:, :n]),
+            km=np.asarray(m.km, dtype=float),
+            theta_d=thd[:upto],
+            theta_d_dot=thdd[:upto],
+            law=LO[:upto],
+            reached=reached,
+        )
 
     k0 = 0
     status, k, j = OK, 0, -1
     while k0 <= n_steps:
         k1 = min(n_steps + 1, k0 + chunk_steps)
-        status, k, j = loop(packed, kern.gravity, x, s, eps, nsub, phi, thd, thdd, kinds, gains,
-                            bounds, params.sensor.ideal, params.sensor.packed(), prev, X, LO,
-                            k0, k1)
+        status, k, j = loop(
+            packed,
+            kern.gravity,
+            x,
+            s,
+            eps,
+            nsub,
+            phi,
+            thd,
+            thdd,
+            kinds,
+            gains,
+            bounds,
+            params.sensor.ideal,
+            params.sensor.packed(),
+            prev,
+            X,
+            LO,
+            k0,
+            k1,
+        )
         if status != OK:
             break
         if progress is not None:
@@ -301,7 +388,8 @@ def run_lockstep(scenario: Scenario, n_steps: int,
     if status == LAW_NON_FINITE:
         o = LO[k, j]
         error: Exception = NonFiniteOutputError(
-            voltage_failure(o) if kinds[j] == 0 else cascade_failure(o))
+            voltage_failure(o) if kinds[j] == 0 else cascade_failure(o)
+        )
     else:
         # Replay the failing period through PlantCore: the very error the loop raises.
         replay = PlantCore(params, eps, x0=x, warm_up=False)  # x: the true state at k
@@ -328,6 +416,8 @@ def _loop(jit: bool) -> Callable[..., tuple[int, int, int]]:
     compile_notice()
     compiled: Callable[..., tuple[int, int, int]] = dispatcher(lockstep_loop_kernel)
     return compiled
+
+
 def loop_block(arrays: SimArrays, k0: int, k1: int, every: list[int]) -> LoopBlock:
     """Steps k0 … k1 − 1 of the arrays as the loop records them (every joint commanded)."""
     n = len(arrays.joint_names)
@@ -337,14 +427,26 @@ def loop_block(arrays: SimArrays, k0: int, k1: int, every: list[int]) -> LoopBlo
     for i, e in enumerate(every):
         if e:
             stated[:, i] = k % e == 0
-    return LoopBlock(k0=k0, stamps_ns=arrays.stamps_ns[k0:k1], x=arrays.x[k0:k1],
-                     joint_torque=arrays.joint_torque[k0:k1], v=law[:, :, _V],
-                     commanded=np.ones((k.size, n), bool), state=law[:, :, _STATE],
-                     stated=stated)
+    return LoopBlock(
+        k0=k0,
+        stamps_ns=arrays.stamps_ns[k0:k1],
+        x=arrays.x[k0:k1],
+        joint_torque=arrays.joint_torque[k0:k1],
+        v=law[:, :, _V],
+        commanded=np.ones((k.size, n), bool),
+        state=law[:, :, _STATE],
+        stated=stated,
+    )
 
 
-def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[str, Any],
-              window_steps: int, every: list[int]) -> None:
+def write_bag(
+    arrays: SimArrays,
+    bag: BagWriter,
+    scenario: Scenario,
+    info: dict[str, Any],
+    window_steps: int,
+    every: list[int],
+) -> None:
     """Write the run's bag from its arrays, as the step-by-step loop writes it.
 
     The same messages in the same order: the run info, each reference window as the run
@@ -367,8 +469,15 @@ def write_bag(arrays: SimArrays, bag: BagWriter, scenario: Scenario, info: dict[
     while k < end:
         while next_window <= k // W + 1:
             pos, vel = window_points(traj, next_window * W, W + 1, arrays.eps)
-            bag.write_step(0, ((REFERENCE, encode_window(grid_window(
-                0, names, next_window * W, pns, pos, vel))),))
+            bag.write_step(
+                0,
+                (
+                    (
+                        REFERENCE,
+                        encode_window(grid_window(0, names, next_window * W, pns, pos, vel)),
+                    ),
+                ),
+            )
             next_window += 1
         if k >= K:
             break

@@ -45,20 +45,27 @@ class LatencyModel:
         for name in ('latency_s', 'jitter_s'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
-                raise ScenarioError(f'{name.replace("_s", "")}: must be finite and >= 0 s, '
-                                    f'got {value}')
+                raise ScenarioError(
+                    f'{name.replace("_s", "")}: must be finite and >= 0 s, got {value}'
+                )
         for name in ('drop', 'stall'):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ScenarioError(f'{name}: must be in [0, 1), got {getattr(self, name)}')
         if not 0.0 <= self.stall_min_s <= self.stall_max_s < math.inf:
-            raise ScenarioError(f'stall: need 0 <= min <= max < inf s, got '
-                                f'{self.stall_min_s}, {self.stall_max_s}')
+            raise ScenarioError(
+                f'stall: need 0 <= min <= max < inf s, got {self.stall_min_s}, {self.stall_max_s}'
+            )
 
     def as_dict(self) -> dict[str, float]:
         """For run_info."""
-        out = {'latency_s': self.latency_s, 'jitter_s': self.jitter_s, 'drop': self.drop,
-               'seed': self.seed}
+        out = {
+            'latency_s': self.latency_s,
+            'jitter_s': self.jitter_s,
+            'drop': self.drop,
+            'seed': self.seed,
+        }
         if self.stall:
-            out.update(stall=self.stall, stall_min_s=self.stall_min_s,
-                       stall_max_s=self.stall_max_s)
+            out.update(
+                stall=self.stall, stall_min_s=self.stall_min_s, stall_max_s=self.stall_max_s
+            )
         return out

@@ -9,7 +9,7 @@ the motors received: ``JointSample.applied``).
 
 from __future__ import annotations
 
-from typing import Any, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,8 +51,9 @@ class EmulatedController(LawController):
         if m.drop and rng.random() < m.drop:
             return None  # this controller skips the sample
         v = super().update(inputs, reference, dt)
-        self.emu.delays.append((self.j, m.latency_s + (m.jitter_s * rng.random()
-                                                       if m.jitter_s else 0.0)))
+        self.emu.delays.append(
+            (self.j, m.latency_s + (m.jitter_s * rng.random() if m.jitter_s else 0.0))
+        )
         return v
 
 
@@ -61,9 +62,16 @@ class DelayedSimPlant(SimPlant):
 
     def __init__(self, params: Any, eps: float, emu: Emulation) -> None:
         super().__init__()
-        self._start(HardwareInfo(name='sim', plugin='fjr/SimPlant',
-                                 joint_names=tuple(params.joint_names), control_period_s=eps,
-                                 mode='lockstep'), params)
+        self._start(
+            HardwareInfo(
+                name='sim',
+                plugin='fjr/SimPlant',
+                joint_names=tuple(params.joint_names),
+                control_period_s=eps,
+                mode='lockstep',
+            ),
+            params,
+        )
         self.emu = emu
         self._applied = AppliedRecord(len(params.joint_names))  # JointSample.applied
         self.pending: list[tuple[float, int, float]] = []
@@ -74,8 +82,9 @@ class DelayedSimPlant(SimPlant):
         core = self.core
         if time_ns == (core.k + 1) * self.period_ns:
             self.pending.sort(key=lambda e: e[0])
-            self.v_now = integrate_events(core, self.v_now, self.pending, core.k + 1,
-                                          applied=self._applied)
+            self.v_now = integrate_events(
+                core, self.v_now, self.pending, core.k + 1, applied=self._applied
+            )
         return self._sample(time_ns)
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:

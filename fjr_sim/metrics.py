@@ -31,9 +31,11 @@ def tracking_error(run: Run) -> tuple[np.ndarray, np.ndarray]:
         wall-clock times).
     e : ndarray, shape (N, n) [rad]
     """
-    common, i_state, i_ref = np.intersect1d(np.round(run.t * 1e9).astype(np.int64),
-                                            np.round(run.t_ref * 1e9).astype(np.int64),
-                                            return_indices=True)
+    common, i_state, i_ref = np.intersect1d(
+        np.round(run.t * 1e9).astype(np.int64),
+        np.round(run.t_ref * 1e9).astype(np.int64),
+        return_indices=True,
+    )
     if common.size == 0:
         raise BagError(f'{run.path}: no reference stamp matches a joint-state stamp')
     t0 = int(np.round(run.t[0] * 1e9)) if run.t.size else 0
@@ -63,12 +65,14 @@ def joint_metrics(run: Run) -> dict[str, dict[str, float]]:
         tv = run.t_cmd - (run.t[0] if run.t.size else 0.0)
         out[name] = {
             'max_abs_error_rad': float(np.max(np.abs(ej))),
-            'max_abs_error_after_5s_rad': (float(np.max(np.abs(ej[late]))) if late.any()
-                                           else float('nan')),
-            'rms_error_rad': float(np.sqrt(np.mean(ej ** 2))),
+            'max_abs_error_after_5s_rad': (
+                float(np.max(np.abs(ej[late]))) if late.any() else float('nan')
+            ),
+            'rms_error_rad': float(np.sqrt(np.mean(ej**2))),
             'final_abs_error_rad': float(abs(ej[-1])),
-            'initial_max_abs_error_rad': (float(np.max(np.abs(ej[early]))) if early.any()
-                                          else float('nan')),
+            'initial_max_abs_error_rad': (
+                float(np.max(np.abs(ej[early]))) if early.any() else float('nan')
+            ),
             'max_abs_voltage_v': float(np.max(np.abs(v))) if v.size else float('nan'),
             'saturated_fraction': float(np.mean(sat)) if v.size else float('nan'),
             'chattering_steps_per_s': chattering_index(tv, v),
@@ -111,8 +115,16 @@ def chatter_span(t_end: float) -> float:
 
 def all_finite(run: Run) -> bool:
     """True when every recorded state, reference and command value is finite."""
-    arrays = [run.theta, run.theta_dot, run.theta_m, run.theta_m_dot, run.current,
-              run.joint_torque, run.voltage, run.theta_d]
+    arrays = [
+        run.theta,
+        run.theta_dot,
+        run.theta_m,
+        run.theta_m_dot,
+        run.current,
+        run.joint_torque,
+        run.voltage,
+        run.theta_d,
+    ]
     return all(bool(np.all(np.isfinite(a))) for a in arrays if a.size)
 
 
@@ -140,8 +152,9 @@ def motor_velocity_bound(info: dict[str, Any]) -> dict[str, float]:
     """The paper's bound (30) on |θ̇m|: (u_max + φmax) / kb [rad/s], per joint."""
     phi = abs(float(info.get('disturbance_amplitude_v', 0.0)))
     kb = info.get('kb_v_s_per_rad', {})
-    return {j: (float(u) + phi) / float(kb[j]) for j, u in info.get('u_max_v', {}).items()
-            if j in kb}
+    return {
+        j: (float(u) + phi) / float(kb[j]) for j, u in info.get('u_max_v', {}).items() if j in kb
+    }
 
 
 def controller_of(info: dict[str, Any]) -> str:

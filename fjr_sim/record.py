@@ -16,12 +16,21 @@ from typing import Any
 
 import numpy as np
 
-from fjr_bag.bag_read import read_run, Run
+from fjr_bag.bag_read import Run, read_run
 from fjr_bag.errors import BagError
 
 RECORD_FILE = 'record.npz'
-_ARRAYS = ('theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current', 'joint_torque',
-           'theta_d', 'theta_d_dot', 'voltage')
+_ARRAYS = (
+    'theta',
+    'theta_dot',
+    'theta_m',
+    'theta_m_dot',
+    'current',
+    'joint_torque',
+    'theta_d',
+    'theta_d_dot',
+    'voltage',
+)
 
 
 def _info_from_run_dir(run_dir: Path) -> dict[str, Any]:
@@ -56,28 +65,47 @@ def load_record(path: Path) -> Run:
     missing = [k for k in ('joint_names', 't_s', 't_cmd_s', *_ARRAYS) if k not in data]
     if missing:
         raise BagError(f'{file}: not an fjr record (no {", ".join(missing)})')
-    info = (json.loads(str(data['run_info'])) if 'run_info' in data
-            else _info_from_run_dir(file.parent))
+    info = (
+        json.loads(str(data['run_info']))
+        if 'run_info' in data
+        else _info_from_run_dir(file.parent)
+    )
     n = len(data['joint_names'])
     km = np.asarray(info.get('km_nm_per_a', [np.nan] * n), dtype=float)
-    cs = {k.removeprefix('controller_state_'): v for k, v in data.items()
-          if k.startswith('controller_state_')}
+    cs = {
+        k.removeprefix('controller_state_'): v
+        for k, v in data.items()
+        if k.startswith('controller_state_')
+    }
     if 't_s' in cs:
         cs['t'] = cs.pop('t_s')
-    return Run(path=file, info=info, joint_names=[str(j) for j in data['joint_names']],
-               t=data['t_s'], theta=data['theta'], theta_dot=data['theta_dot'],
-               joint_torque=data['joint_torque'], theta_m=data['theta_m'],
-               theta_m_dot=data['theta_m_dot'], motor_torque=km * data['current'],
-               current=data['current'], t_ref=data['t_s'].copy(), theta_d=data['theta_d'],
-               theta_d_dot=data['theta_d_dot'], t_cmd=data['t_cmd_s'],
-               voltage=data['voltage'], controller_state=cs)
+    return Run(
+        path=file,
+        info=info,
+        joint_names=[str(j) for j in data['joint_names']],
+        t=data['t_s'],
+        theta=data['theta'],
+        theta_dot=data['theta_dot'],
+        joint_torque=data['joint_torque'],
+        theta_m=data['theta_m'],
+        theta_m_dot=data['theta_m_dot'],
+        motor_torque=km * data['current'],
+        current=data['current'],
+        t_ref=data['t_s'].copy(),
+        theta_d=data['theta_d'],
+        theta_d_dot=data['theta_d_dot'],
+        t_cmd=data['t_cmd_s'],
+        voltage=data['voltage'],
+        controller_state=cs,
+    )
 
 
 def is_record(path: Path) -> bool:
     """A ``record.npz`` file or a directory holding one (and no bag)."""
     path = Path(path)
     return (path.is_file() and path.name.endswith('.npz')) or (
-        path.is_dir() and (path / RECORD_FILE).is_file() and not (path / 'bag').is_dir())
+        path.is_dir() and (path / RECORD_FILE).is_file() and not (path / 'bag').is_dir()
+    )
 
 
 def read_any(path: Path) -> Run:

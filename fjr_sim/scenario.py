@@ -16,8 +16,8 @@ node block that has it (or only in ``node``).
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass, field
+import math
 import os
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -25,26 +25,31 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import yaml
 
-from fjr_sim.errors import ScenarioError
-from fjr_record.recorder_params import RECORDER_SPECS
-from fjr_sim.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
+from fjr_controller.controllers import KIND
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params import CONTROLLER_SPECS
-from fjr_controller.trajectory_params import TRAJECTORY_SPECS
-from fjr_controller.controllers import KIND
 from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams
-from fjr_controller.params import (cascade_params_from_ros, controller_from_ros,
-                                   controller_node_params, law_params_from_ros, make_law,
-                                   trajectory_params_from_ros)
+from fjr_controller.params import (
+    cascade_params_from_ros,
+    controller_from_ros,
+    controller_node_params,
+    law_params_from_ros,
+    make_law,
+    trajectory_params_from_ros,
+)
 from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
-from fjr_msgs_py.params import node_params, NodeParams, ParamError, ParamSpec, WILDCARD
+from fjr_msgs_py.params import WILDCARD, NodeParams, ParamError, ParamSpec, node_params
+from fjr_msgs_py.trajectory_params import TRAJECTORY_SPECS
+from fjr_record.recorder_params import RECORDER_SPECS
 from fjr_robot.errors import PlantParameterError
 from fjr_robot.from_ros import plant_node_params, plant_params_from_ros, plant_params_of
 from fjr_robot.node_params import PLANT_SPECS
 from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_robot.params import GEOMETRY_PARAMETER_NAMES, PlantParams
+from fjr_sim.errors import ScenarioError
+from fjr_sim.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 
 SWEEP_NODE = 'fjr_sweep'
 #: Not a node either: ``fjr_scenario.base`` names the scenario a params file layers on.
@@ -82,8 +87,12 @@ def known_parameters(node: str, joint_names: Iterable[str]) -> frozenset[str] | 
     elif node == SWEEP_NODE:
         return SWEEP_PARAMETERS
     elif node == WILDCARD:
-        names = (_names(PLANT_SPECS) | _names(CONTROLLER_SPECS) | _names(TRAJECTORY_SPECS)
-                 | _names(RECORDER_SPECS))
+        names = (
+            _names(PLANT_SPECS)
+            | _names(CONTROLLER_SPECS)
+            | _names(TRAJECTORY_SPECS)
+            | _names(RECORDER_SPECS)
+        )
     else:
         return None
     return names | COMMON_PARAMETERS
@@ -104,29 +113,41 @@ def check_keys(layers: list[tuple[Path, NodeParams]]) -> None:
         for node, params in layer.items():
             known = known_parameters(node, joints)
             if known is None and node.endswith('_controller'):
-                raise ScenarioError(f"{path}: node '{node}' controls no joint of the robot "
-                                    f"(its joints: {', '.join(joints)}); is the scenario "
-                                    'written for another robot (--robot)?')
+                raise ScenarioError(
+                    f"{path}: node '{node}' controls no joint of the robot "
+                    f'(its joints: {", ".join(joints)}); is the scenario '
+                    'written for another robot (--robot)?'
+                )
             if known is None:
-                raise ScenarioError(f"{path}: unknown node '{node}' (the graph has plant, "
-                                    'trajectory, recorder, <joint>_controller, /**)')
+                raise ScenarioError(
+                    f"{path}: unknown node '{node}' (the graph has plant, "
+                    'trajectory, recorder, <joint>_controller, /**)'
+                )
             for key in params:
                 if key not in known:
                     raise ScenarioError(f"{path}: unknown parameter '{node}.{key}'")
     searched = ', '.join(str(p) for p, _ in layers)
     hint = ''
     if len(layers) == 2:  # the robot and one file: perhaps overrides without their base
-        hint = (f'; a file of overrides names the scenario it layers on: '
-                f'{SCENARIO_NODE}: {{ros__parameters: {{base: sim1}}}}')
+        hint = (
+            f'; a file of overrides names the scenario it layers on: '
+            f'{SCENARIO_NODE}: {{ros__parameters: {{base: sim1}}}}'
+        )
     required = [('plant', PLANT_SPECS), ('trajectory', TRAJECTORY_SPECS)] + [
-        (controller_node_name(j), CONTROLLER_SPECS) for j in joints]
+        (controller_node_name(j), CONTROLLER_SPECS) for j in joints
+    ]
     for node, specs in required:
         eff = node_params(merged, node)
         for spec in specs:
-            if spec.default is None and not spec.optional and spec.name not in eff and not (
-                    spec.name == CONTROLLER_JOINT and node.endswith('_controller')):
-                raise ScenarioError(f"missing parameter '{node}.{spec.name}' "
-                                    f'(searched: {searched}){hint}')
+            if (
+                spec.default is None
+                and not spec.optional
+                and spec.name not in eff
+                and not (spec.name == CONTROLLER_JOINT and node.endswith('_controller'))
+            ):
+                raise ScenarioError(
+                    f"missing parameter '{node}.{spec.name}' (searched: {searched}){hint}"
+                )
 
 
 def config_dir() -> Path:
@@ -143,6 +164,7 @@ def config_dir() -> Path:
         return here
     try:
         from ament_index_python.packages import get_package_share_directory
+
         return Path(get_package_share_directory('fjr')) / 'config'
     except Exception as exc:  # noqa: BLE001 - any failure means: not found
         raise ScenarioError('cannot find fjr config/ (set FJR_CONFIG_DIR)') from exc
@@ -236,8 +258,10 @@ def robot_layer(path: Path) -> NodeParams:
 
     try:
         robot = read_urdf(path)
-        plant: dict[str, Any] = {ROBOT_DESCRIPTION: robot.text,
-                                 JOINT_NAMES: [j.name for j in robot.chain]}
+        plant: dict[str, Any] = {
+            ROBOT_DESCRIPTION: robot.text,
+            JOINT_NAMES: [j.name for j in robot.chain],
+        }
         plant.update(motor_params_from_urdf(robot))
     except PlantParameterError as exc:
         raise ScenarioError(str(exc)) from exc
@@ -247,7 +271,7 @@ def robot_layer(path: Path) -> NodeParams:
 def parse_set(item: str) -> tuple[str | None, str, Any]:
     """Parse ``[node:]name=value`` (value parsed as YAML: numbers, lists, strings)."""
     if '=' not in item:
-        raise ScenarioError(f"--set {item!r}: expected [node:]name=value")
+        raise ScenarioError(f'--set {item!r}: expected [node:]name=value')
     lhs, rhs = item.split('=', 1)
     node, _, name = lhs.rpartition(':')
     if not name:
@@ -290,29 +314,39 @@ def apply_sets(params: NodeParams, sets: Iterable[str]) -> NodeParams:
         node, name, value = parse_set(item)
         if node is not None:
             if node not in out:
-                raise ScenarioError(f'--set {item!r}: no node {node!r} in the scenario '
-                                    f'(nodes: {", ".join(sorted(out))})')
+                raise ScenarioError(
+                    f'--set {item!r}: no node {node!r} in the scenario '
+                    f'(nodes: {", ".join(sorted(out))})'
+                )
             targets = [node]
         else:
             targets = [n for n, p in out.items() if name in p]
             if not targets:  # set nowhere yet: every node of the graph that declares it
                 joints = out.get('plant', {}).get(JOINT_NAMES, [])
-                targets = [n for n in out if n not in (WILDCARD, SWEEP_NODE)
-                           and name in (known_parameters(n, joints) or ())]
+                targets = [
+                    n
+                    for n in out
+                    if n not in (WILDCARD, SWEEP_NODE)
+                    and name in (known_parameters(n, joints) or ())
+                ]
         joints = out.get('plant', {}).get(JOINT_NAMES, [])
         if not targets or not all(_accepts(out, n, name, joints) for n in targets):
             raise ScenarioError(f'--set {item!r}: unknown parameter {name!r}')
         arrays = _array_parameters()
         for n in targets:
-            out[n][name] = _broadcast(value, node_params(out, n).get(name), name in arrays,
-                                      list(joints))
+            out[n][name] = _broadcast(
+                value, node_params(out, n).get(name), name in arrays, list(joints)
+            )
     return out
 
 
 def _array_parameters() -> frozenset[str]:
     """Names of the declared per-joint array parameters (double arrays)."""
-    return frozenset(s.name for s in (*PLANT_SPECS, *CONTROLLER_SPECS, *TRAJECTORY_SPECS)
-                     if s.type == 'double_array')
+    return frozenset(
+        s.name
+        for s in (*PLANT_SPECS, *CONTROLLER_SPECS, *TRAJECTORY_SPECS)
+        if s.type == 'double_array'
+    )
 
 
 def _accepts(params: NodeParams, node: str, name: str, joints: Iterable[str]) -> bool:
@@ -349,8 +383,7 @@ class Scenario:
     params: NodeParams = field(repr=False)
     overrides: tuple[str, ...] = ()
     #: The typed structs, each built once from ``params`` (which a Scenario never changes).
-    _typed: dict[Any, Any] = field(default_factory=dict, init=False, repr=False,
-                                   compare=False)
+    _typed: dict[Any, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def _once(self, key: Any, build: Any) -> Any:
         if key not in self._typed:
@@ -361,21 +394,28 @@ class Scenario:
     def plant_node(self) -> PlantNodeParams:
         """The plant node's parameters (its declared defaults for what is unset)."""
         node: PlantNodeParams = self._once(
-            'plant', lambda: plant_node_params(node_params(self.params, 'plant'), ranges=False))
+            'plant', lambda: plant_node_params(node_params(self.params, 'plant'), ranges=False)
+        )
         return node
 
     def controller_node(self, joint: str) -> ControllerNodeParams:
         """``<joint>_controller``'s parameters (a baseline's missing gains by its rule)."""
-        node: ControllerNodeParams = self._once(('controller', joint), lambda: (
-            controller_node_params({CONTROLLER_JOINT: joint, **self.controller_params(joint)},
-                                   ranges=False)))
+        node: ControllerNodeParams = self._once(
+            ('controller', joint),
+            lambda: controller_node_params(
+                {CONTROLLER_JOINT: joint, **self.controller_params(joint)}, ranges=False
+            ),
+        )
         return node
 
     def trajectory_node(self) -> TrajectoryNodeParams:
         """The trajectory node's parameters."""
-        node: TrajectoryNodeParams = self._once('trajectory', lambda: (
-            TrajectoryNodeParams.from_values(node_params(self.params, 'trajectory'),
-                                             strict=False, ranges=False)))
+        node: TrajectoryNodeParams = self._once(
+            'trajectory',
+            lambda: TrajectoryNodeParams.from_values(
+                node_params(self.params, 'trajectory'), strict=False, ranges=False
+            ),
+        )
         return node
 
     # -- views used by the simulator and the bringup -----------------------------------
@@ -400,14 +440,14 @@ class Scenario:
         """Simulated duration [s] (plant ``duration_s``)."""
         d = self.plant_node().duration_s
         if not d > 0:
-            raise ScenarioError(f'{self.name}: plant.'
-                                f'{PlantNodeParams.names().duration_s} must be > 0, got {d!r}')
+            raise ScenarioError(
+                f'{self.name}: plant.{PlantNodeParams.names().duration_s} must be > 0, got {d!r}'
+            )
         return d
 
     def plant_params(self) -> PlantParams:
         """The plant's physical parameters."""
-        params: PlantParams = self._once('model', lambda: plant_params_from_ros(
-            self.plant_node()))
+        params: PlantParams = self._once('model', lambda: plant_params_from_ros(self.plant_node()))
         return params
 
     def law_params(self, joint: str) -> VoltageLawParams:
@@ -421,19 +461,25 @@ class Scenario:
             raise ScenarioError(f'{self.name}: no parameters for node {node!r}')
         p = node_params(self.params, node)
         if p.get(CONTROLLER_JOINT, joint) != joint:
-            raise ScenarioError(f'{self.name}: {node}.{CONTROLLER_JOINT} is '
-                                f'{p.get(CONTROLLER_JOINT)!r}, not {joint!r}')
-        c = self._wrap(lambda: controller_node_params({CONTROLLER_JOINT: joint, **p},
-                                                      ranges=False))
+            raise ScenarioError(
+                f'{self.name}: {node}.{CONTROLLER_JOINT} is '
+                f'{p.get(CONTROLLER_JOINT)!r}, not {joint!r}'
+            )
+        c = self._wrap(
+            lambda: controller_node_params({CONTROLLER_JOINT: joint, **p}, ranges=False)
+        )
         if c.control_period_s != self.control_period:
-            raise ScenarioError(f'{self.name}: {node}.{_EPS} = {c.control_period_s} differs '
-                                f'from the plant\'s {self.control_period}')
+            raise ScenarioError(
+                f'{self.name}: {node}.{_EPS} = {c.control_period_s} differs '
+                f"from the plant's {self.control_period}"
+            )
         return self._with_baseline_gains(joint, p, c)
 
     def controller_name(self, joint: str) -> str:
         """The law ``<joint>_controller`` runs (``controller``: voltage, cascade, composite)."""
-        return self._wrap(lambda: controller_from_ros(
-            node_params(self.params, controller_node_name(joint))))
+        return self._wrap(
+            lambda: controller_from_ros(node_params(self.params, controller_node_name(joint)))
+        )
 
     def law(self, joint: str) -> Any:
         """The law of one joint, ready to step (VoltageLaw or CascadeLaw)."""
@@ -443,18 +489,25 @@ class Scenario:
         """``(kernel kind, packed gain row)`` of one joint's law (the compiled loop's input)."""
         c = self.controller_node(joint)
         name = self._wrap(lambda: controller_from_ros(c))
-        built = self._wrap(lambda: law_params_from_ros(c) if name == 'voltage'
-                           else cascade_params_from_ros(c))
+        built = self._wrap(
+            lambda: law_params_from_ros(c) if name == 'voltage' else cascade_params_from_ros(c)
+        )
         return KIND[name], built.packed()
 
-    def _with_baseline_gains(self, joint: str, p: dict[str, Any],
-                             c: ControllerNodeParams) -> dict[str, Any]:
+    def _with_baseline_gains(
+        self, joint: str, p: dict[str, Any], c: ControllerNodeParams
+    ) -> dict[str, Any]:
         """A baseline controller's params, gains missing filled in by its tuning rule."""
         name = self._wrap(lambda: controller_from_ros(c))
         if name == 'voltage':
             return p
-        rule = baseline_gains(self.plant_params(), list(self.joint_names).index(joint),
-                              self.control_period, c, composite=name == 'composite')
+        rule = baseline_gains(
+            self.plant_params(),
+            list(self.joint_names).index(joint),
+            self.control_period,
+            c,
+            composite=name == 'composite',
+        )
         return {**rule, **p}
 
     def trajectory_params(self) -> TrajectoryParams:
@@ -462,8 +515,10 @@ class Scenario:
         t = self.trajectory_node()
         tp = self._wrap(lambda: trajectory_params_from_ros(t))
         if t.joint_names != self.joint_names:
-            raise ScenarioError(f'{self.name}: trajectory.{JOINT_NAMES} {list(t.joint_names)} '
-                                f'differ from the plant\'s {list(self.joint_names)}')
+            raise ScenarioError(
+                f'{self.name}: trajectory.{JOINT_NAMES} {list(t.joint_names)} '
+                f"differ from the plant's {list(self.joint_names)}"
+            )
         return tp
 
     def sweep(self) -> tuple[str, list[Any]] | None:
@@ -476,8 +531,9 @@ class Scenario:
     def with_sets(self, sets: Iterable[str]) -> 'Scenario':
         """A copy with ``--set`` overrides applied."""
         sets = list(sets)
-        return Scenario(self.name, self.files, apply_sets(self.params, sets),
-                        self.overrides + tuple(sets))
+        return Scenario(
+            self.name, self.files, apply_sets(self.params, sets), self.overrides + tuple(sets)
+        )
 
     def node_params_for_graph(self) -> NodeParams:
         """The params to hand to the node processes (without the sweep block).
@@ -502,8 +558,9 @@ class Scenario:
             raise ScenarioError(f'{self.name}: missing parameter {exc}') from exc
 
 
-def _scenario_path(ref: str, cdir: Path, where: str,
-                   relative_to: Path | None = None) -> tuple[str | None, Path]:
+def _scenario_path(
+    ref: str, cdir: Path, where: str, relative_to: Path | None = None
+) -> tuple[str | None, Path]:
     """``(id, path)`` of a scenario id, or ``(None, path)`` of an existing params file."""
     if ref in SCENARIO_NAMES or ref in EXAMPLE_SCENARIOS:
         return ref, cdir / 'scenarios' / f'{ref}.yaml'
@@ -513,7 +570,8 @@ def _scenario_path(ref: str, cdir: Path, where: str,
     if not path.is_file():
         known = ', '.join((*SCENARIO_NAMES, *EXAMPLE_SCENARIOS))
         raise ScenarioError(
-            f'{where}{ref!r} is neither a scenario ({known}) nor an existing params file')
+            f'{where}{ref!r} is neither a scenario ({known}) nor an existing params file'
+        )
     return None, path
 
 
@@ -524,17 +582,21 @@ def _base_of(path: Path, layer: NodeParams) -> str | None:
         return None
     for key in block:
         if key not in SCENARIO_PARAMETERS:
-            raise ScenarioError(f"{path}: unknown parameter '{SCENARIO_NODE}.{key}' "
-                                f"({SCENARIO_NODE} holds only 'base')")
+            raise ScenarioError(
+                f"{path}: unknown parameter '{SCENARIO_NODE}.{key}' "
+                f"({SCENARIO_NODE} holds only 'base')"
+            )
     base = block.get('base')
     if not isinstance(base, str) or not base:
-        raise ScenarioError(f'{path}: {SCENARIO_NODE}.base must name a scenario id or a '
-                            f'params file, got {base!r}')
+        raise ScenarioError(
+            f'{path}: {SCENARIO_NODE}.base must name a scenario id or a params file, got {base!r}'
+        )
     return base
 
 
-def resolve_layers(scenario: str,
-                   robot: str | None = None) -> tuple[str, list[tuple[Path, NodeParams]]]:
+def resolve_layers(
+    scenario: str, robot: str | None = None
+) -> tuple[str, list[tuple[Path, NodeParams]]]:
     """Scenario id or path -> ``(name, layers)``: the robot, each base, then the file itself.
 
     A params file names the scenario it layers on in ``fjr_scenario: {ros__parameters:
@@ -555,8 +617,10 @@ def resolve_layers(scenario: str,
     chain: list[tuple[Path, NodeParams]] = []
     while True:
         if any(path.resolve() == p.resolve() for p, _ in chain):
-            raise ScenarioError(f"{chain[-1][0]}: {SCENARIO_NODE}.base leads back to {path} "
-                                f"(bases: {' <- '.join(str(p) for p, _ in chain)})")
+            raise ScenarioError(
+                f'{chain[-1][0]}: {SCENARIO_NODE}.base leads back to {path} '
+                f'(bases: {" <- ".join(str(p) for p, _ in chain)})'
+            )
         layer = load_params_file(path)
         chain.append((path, layer))
         base = _base_of(path, layer)
@@ -572,8 +636,7 @@ def resolve_layers(scenario: str,
     return name, [(robot_file, robot_layer(robot_file)), *reversed(chain)]
 
 
-def load_scenario(scenario: str, sets: Iterable[str] = (),
-                  robot: str | None = None) -> Scenario:
+def load_scenario(scenario: str, sets: Iterable[str] = (), robot: str | None = None) -> Scenario:
     """Load a scenario by id or params-file path and apply ``--set`` overrides.
 
     The layers (see :func:`resolve_layers`) are checked -- every node and parameter of every
@@ -586,26 +649,37 @@ def load_scenario(scenario: str, sets: Iterable[str] = (),
     return Scenario(name, tuple(p for p, _ in layers), params).with_sets(sets)
 
 
-def baseline_gains(plant: PlantParams, i: int, eps: float, p: ControllerNodeParams,
-                   composite: bool) -> dict[str, float]:
+def baseline_gains(
+    plant: PlantParams, i: int, eps: float, p: ControllerNodeParams, composite: bool
+) -> dict[str, float]:
     """The ``cascade.*`` gains of joint ``i`` by the baselines' tuning rule.
 
     Nominal values: the arm's mass matrix at θ = 0 plus the rotor reflected through the gear
     (M̂ = D_ii(0) + J / r²), the plant's stiffness, gear, k_m, R and L, and the controller's
     own ``kb_hat_v_s_per_rad``, ``r_hat_ohm`` (when set) and ``u_max_v``.
     """
-    from fjr_sim.tuning_rule import TuningInputs, tuning_rule
     from fjr_controller.params import CASCADE_PARAMETER_FIELDS
     from fjr_robot.dynamics import mass_matrix
+    from fjr_sim.tuning_rule import TuningInputs, tuning_rule
 
     m = plant.motor
     D = mass_matrix(plant.arm, np.zeros(plant.n))
     r = float(m.r[i])
     r_ohm = float(p.r_hat_ohm or m.R[i])
-    rule = tuning_rule(TuningInputs(
-        inertia=float(D[i, i]) + float(m.J[i]) / r ** 2, stiffness=float(m.k[i]), r_hat=r,
-        km_hat=float(m.km[i]), r_ohm_hat=r_ohm, l_hat=float(m.L[i]),
-        kb_hat=p.kb_hat_v_s_per_rad, u_max=p.u_max_v, eps=eps), composite=composite)
+    rule = tuning_rule(
+        TuningInputs(
+            inertia=float(D[i, i]) + float(m.J[i]) / r**2,
+            stiffness=float(m.k[i]),
+            r_hat=r,
+            km_hat=float(m.km[i]),
+            r_ohm_hat=r_ohm,
+            l_hat=float(m.L[i]),
+            kb_hat=p.kb_hat_v_s_per_rad,
+            u_max=p.u_max_v,
+            eps=eps,
+        ),
+        composite=composite,
+    )
     return {name: getattr(rule, CASCADE_PARAMETER_FIELDS[name]) for name in CASCADE_GAINS}
 
 

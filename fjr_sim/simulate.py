@@ -13,20 +13,20 @@ from pathlib import Path
 import shutil
 import sys
 import time
-from typing import Any, Callable, TextIO, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Callable, TextIO
 
+from fjr_controller.trajectory import window_points, window_steps
+from fjr_manager.controllers import LawController, SharedReference
+from fjr_manager.loop import ControlLoop
+from fjr_msgs_py.cdr import ContractEncoder
+from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, REFERENCE
+from fjr_msgs_py.convert import period_ns
+from fjr_msgs_py.loop_record import StepRecord
+from fjr_msgs_py.reference import ReferenceTrack, encode_window, grid_window
 from fjr_sim.errors import ScenarioError
 from fjr_sim.latency import LatencyModel
 from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import Scenario, write_params_file
-from fjr_controller.trajectory import window_points, window_steps
-from fjr_msgs_py.cdr import ContractEncoder
-from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, REFERENCE
-from fjr_msgs_py.convert import period_ns
-from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
-from fjr_manager.controllers import LawController, SharedReference
-from fjr_manager.loop import ControlLoop
-from fjr_msgs_py.loop_record import StepRecord
 
 if TYPE_CHECKING:
     from fjr_bag.bag_read import Run
@@ -34,8 +34,9 @@ if TYPE_CHECKING:
 ProgressFn = Callable[[int, int, float], None]
 
 
-def run_info(scenario: Scenario, mode: str, duration: float,
-             latency: 'LatencyModel | None' = None) -> dict[str, Any]:
+def run_info(
+    scenario: Scenario, mode: str, duration: float, latency: 'LatencyModel | None' = None
+) -> dict[str, Any]:
     """The run description recorded on ``/fjr/run_info`` (what reports need besides data)."""
     names = scenario.joint_names
     plant = scenario.plant_params()
@@ -83,15 +84,18 @@ class SimResult:
 def loop_settings(scenario: Scenario) -> tuple[int, list[int]]:
     """The trajectory's window W [periods] and each controller's controller-state every-n."""
     W = window_steps(scenario.trajectory_node().window_s, scenario.control_period)
-    every = [scenario.controller_node(j).controller_state_every_n
-             for j in scenario.joint_names]
+    every = [scenario.controller_node(j).controller_state_every_n for j in scenario.joint_names]
     return W, every
 
 
-def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None = None,
-                    progress: ProgressFn | None = None,
-                    latency: LatencyModel | None = None,
-                    before_step: Callable[[int, list[Any]], None] | None = None) -> float:
+def simulate_to_bag(
+    scenario: Scenario,
+    bag_path: Path,
+    duration: float | None = None,
+    progress: ProgressFn | None = None,
+    latency: LatencyModel | None = None,
+    before_step: Callable[[int, list[Any]], None] | None = None,
+) -> float:
     """Run one scenario offline, step by step, and record it; returns the loop's wall time [s].
 
     This is the general loop (any latency model, a per-step hook); :func:`simulate` runs a
@@ -128,10 +132,12 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
 
         emu = Emulation(latency, len(names))
         hardware = DelayedSimPlant(plant_params, eps, emu)
-        controllers = [EmulatedController(scenario.law(j), shared, i, emu)
-                       for i, j in enumerate(names)]
-    loop = ControlLoop(hardware, controllers, period_ns=pns, eps=eps,
-                       hold_unanswered=latency is not None)
+        controllers = [
+            EmulatedController(scenario.law(j), shared, i, emu) for i, j in enumerate(names)
+        ]
+    loop = ControlLoop(
+        hardware, controllers, period_ns=pns, eps=eps, hold_unanswered=latency is not None
+    )
     laws = [c.law for c in controllers]
     next_window = 0
 
@@ -170,9 +176,16 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
                 if not loop.update():
                     raise ScenarioError(f'no reference at step {k}')
                 answered = loop.write(stamp).answered
-                record.add(k, s, [c.last.v if a else 0.0 for c, a in zip(controllers, answered)],
-                           answered, [c.last if a and every[j] and k % every[j] == 0 else None
-                                      for j, (c, a) in enumerate(zip(controllers, answered))])
+                record.add(
+                    k,
+                    s,
+                    [c.last.v if a else 0.0 for c, a in zip(controllers, answered)],
+                    answered,
+                    [
+                        c.last if a and every[j] and k % every[j] == 0 else None
+                        for j, (c, a) in enumerate(zip(controllers, answered))
+                    ],
+                )
                 if record.full:
                     flush()
         finally:
@@ -180,8 +193,7 @@ def simulate_to_bag(scenario: Scenario, bag_path: Path, duration: float | None =
     return time.perf_counter() - t0
 
 
-def progress_printer(label: str, stream: TextIO = sys.stderr,
-                     every_s: float = 1.0) -> ProgressFn:
+def progress_printer(label: str, stream: TextIO = sys.stderr, every_s: float = 1.0) -> ProgressFn:
     """A progress callback printing one updating line at most every ``every_s`` wall seconds."""
     state = {'next': every_s}
 
@@ -190,15 +202,24 @@ def progress_printer(label: str, stream: TextIO = sys.stderr,
             state['next'] = wall + every_s
             tty = stream.isatty()
             end = '\n' if (k == n or not tty) else ''
-            stream.write(f'{chr(13) if tty else ""}{label}: step {k}/{n} '
-                         f'({100.0 * k / n:5.1f} %), {wall:6.1f} s wall{end}')
+            stream.write(
+                f'{chr(13) if tty else ""}{label}: step {k}/{n} '
+                f'({100.0 * k / n:5.1f} %), {wall:6.1f} s wall{end}'
+            )
             stream.flush()
+
     return show
 
 
-def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
-             progress: ProgressFn | None = None, latency: LatencyModel | None = None, *,
-             bag: bool = True) -> SimResult:
+def simulate(
+    scenario: Scenario,
+    out_dir: Path,
+    duration: float | None = None,
+    progress: ProgressFn | None = None,
+    latency: LatencyModel | None = None,
+    *,
+    bag: bool = True,
+) -> SimResult:
     """Simulate one scenario into ``out_dir``.
 
     Writes ``params.yaml``, ``metrics.json`` and either the bag (``bag/``) or, with
@@ -223,6 +244,7 @@ def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
     if latency is not None:
         simulate_to_bag(scenario, bag_path, duration, progress, latency)
         from fjr_bag.bag_read import read_run
+
         run = read_run(bag_path)
         if not bag:
             save_record(run, out_dir / 'record.npz')
@@ -232,13 +254,13 @@ def simulate(scenario: Scenario, out_dir: Path, duration: float | None = None,
         info = run_info(scenario, 'offline', duration)
         error: Exception | None = None
         try:
-            arrays = run_lockstep(scenario, steps_for(duration, scenario.control_period),
-                                  progress)
+            arrays = run_lockstep(scenario, steps_for(duration, scenario.control_period), progress)
         except FailedRun as failed:
             arrays, error = failed.arrays, failed.error
         run = arrays.to_run(info, bag_path, every)
         if bag:
             from fjr_bag.bag_write import BagWriter
+
             with BagWriter(bag_path, scenario.joint_names) as writer:
                 write_bag(arrays, writer, scenario, info, W, every)
         else:

@@ -71,7 +71,15 @@ def tuning_rule(t: TuningInputs, composite: bool) -> CascadeParams:
     wp = min(wi, w_joint) / SEPARATION
     g = t.r_hat / t.km_hat
     kf = 2.0 * FAST_DAMPING * math.sqrt(t.stiffness * t.inertia) * g if composite else 0.0
-    return CascadeParams(kp=3.0 * t.inertia * wp ** 2 * g, kd=3.0 * t.inertia * wp * g,
-                         ki=t.inertia * wp ** 3 * g, kf=kf, r_hat=t.r_hat,
-                         kpi=t.l_hat * wi, kii=t.r_ohm_hat * wi, kb_hat=t.kb_hat,
-                         i_max=t.u_max / t.r_ohm_hat, u_max=t.u_max)
+    return CascadeParams(
+        kp=3.0 * t.inertia * wp**2 * g,
+        kd=3.0 * t.inertia * wp * g,
+        ki=t.inertia * wp**3 * g,
+        kf=kf,
+        r_hat=t.r_hat,
+        kpi=t.l_hat * wi,
+        kii=t.r_ohm_hat * wi,
+        kb_hat=t.kb_hat,
+        i_max=t.u_max / t.r_ohm_hat,
+        u_max=t.u_max,
+    )

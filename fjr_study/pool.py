@@ -54,16 +54,18 @@ def worker_pool(workers: int) -> Iterator[cf.ProcessPoolExecutor]:
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context('fork' if 'fork' in methods else 'spawn')
     before = set(multiprocessing.active_children())
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                  initializer=_ignore_sigint)
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
     try:
         pool.submit(_nothing).result()
         procs = [p for p in multiprocessing.active_children() if p not in before]
         yield pool
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
-        _stop(procs if 'procs' in locals() else
-              [p for p in multiprocessing.active_children() if p not in before])
+        _stop(
+            procs
+            if 'procs' in locals()
+            else [p for p in multiprocessing.active_children() if p not in before]
+        )
         raise
     else:
         pool.shutdown(wait=True)

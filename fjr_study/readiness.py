@@ -32,7 +32,7 @@ import json
 import math
 from pathlib import Path
 import time
-from typing import Any, Sequence, TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Sequence
 
 from fjr_msgs_py.errors import FjrError
 
@@ -79,8 +79,11 @@ class Facts:
 
     def sets(self) -> list[str]:
         """The ``--set`` overrides of the sensors and the period."""
-        out = [f'sensor.encoder_counts_per_rev={self.counts}',
-               f'sensor.noise_rad={self.noise_rad}', f'sensor.velocity={self.velocity}']
+        out = [
+            f'sensor.encoder_counts_per_rev={self.counts}',
+            f'sensor.noise_rad={self.noise_rad}',
+            f'sensor.velocity={self.velocity}',
+        ]
         if self.period_s is not None:
             out.append(f'control_period_s={self.period_s}')
         return out
@@ -88,9 +91,11 @@ class Facts:
     def describe(self) -> str:
         """One line of the facts."""
         period = '' if self.period_s is None else f', ε {self.period_s * 1e3:g} ms'
-        return (f'{self.counts or "exact"} counts/rev, σ {self.noise_rad:g} rad, velocity '
-                f'{self.velocity}, latency {self.latency_s * 1e3:g} ms + jitter '
-                f'{self.jitter_s * 1e3:g} ms{period}')
+        return (
+            f'{self.counts or "exact"} counts/rev, σ {self.noise_rad:g} rad, velocity '
+            f'{self.velocity}, latency {self.latency_s * 1e3:g} ms + jitter '
+            f'{self.jitter_s * 1e3:g} ms{period}'
+        )
 
 
 @dataclass(frozen=True)
@@ -166,17 +171,27 @@ def hardware_settings(scenario: Scenario) -> tuple[str, ...]:
     out = []
     for i, j in enumerate(names):
         node = f'{j}_controller'
-        out += [f'{node}:hw.observer_bandwidth_rad_per_s={SUGGESTED_OBSERVER_RAD_PER_S}',
-                f'{node}:hw.observer_spring_rate_per_s2={float(m.k[i]) / d_min[i]:.6g}',
-                f'{node}:hw.observer_gear_ratio={float(m.r[i])}',
-                f'{node}:hw.md_filter_s={SUGGESTED_TAU_S}', f'{node}:hw.md_filter_order=1',
-                f'{node}:hw.tde_filter_s={SUGGESTED_TDE_S}', f'{node}:hw.gap_aware=true',
-                f'{node}:hw.received_voltage=held']
+        out += [
+            f'{node}:hw.observer_bandwidth_rad_per_s={SUGGESTED_OBSERVER_RAD_PER_S}',
+            f'{node}:hw.observer_spring_rate_per_s2={float(m.k[i]) / d_min[i]:.6g}',
+            f'{node}:hw.observer_gear_ratio={float(m.r[i])}',
+            f'{node}:hw.md_filter_s={SUGGESTED_TAU_S}',
+            f'{node}:hw.md_filter_order=1',
+            f'{node}:hw.tde_filter_s={SUGGESTED_TDE_S}',
+            f'{node}:hw.gap_aware=true',
+            f'{node}:hw.received_voltage=held',
+        ]
     return tuple(out)
 
 
-PAPER = ('hw.observer_bandwidth_rad_per_s=0', 'hw.md_filter_s=0', 'hw.latency_s=0',
-         'hw.tde_filter_s=0', 'hw.gap_aware=false', 'hw.received_voltage=paper')
+PAPER = (
+    'hw.observer_bandwidth_rad_per_s=0',
+    'hw.md_filter_s=0',
+    'hw.latency_s=0',
+    'hw.tde_filter_s=0',
+    'hw.gap_aware=false',
+    'hw.received_voltage=paper',
+)
 
 
 def _tau(scenario: Scenario, settings: Sequence[str]) -> float:
@@ -189,10 +204,16 @@ def plan(scenario: Scenario, facts: Facts) -> tuple[list[Case], list[Case]]:
     hw = hardware_settings(scenario)
     eps = facts.period_s or scenario.control_period
     tau = _tau(scenario, hw)
-    study = [Case('reference', 'ideal sensors, no latency, paper\'s law',
-                  Facts(period_s=facts.period_s), PAPER),
-             Case('candidate', 'paper\'s law', facts, PAPER),
-             Case('candidate', 'hardware settings', facts, hw)]
+    study = [
+        Case(
+            'reference',
+            "ideal sensors, no latency, paper's law",
+            Facts(period_s=facts.period_s),
+            PAPER,
+        ),
+        Case('candidate', "paper's law", facts, PAPER),
+        Case('candidate', 'hardware settings', facts, hw),
+    ]
     coarser = max(1, facts.counts // 4) if facts.counts else 1 << 20
     study += [
         Case('edge', f'encoder {coarser} counts', replace(facts, counts=coarser), hw),
@@ -203,32 +224,47 @@ def plan(scenario: Scenario, facts: Facts) -> tuple[list[Case], list[Case]]:
     ]
     fixes = []
     if facts.counts and facts.counts < 1 << 20:
-        fixes.append(('encoder counts', f'{min(4 * facts.counts, 1 << 20)} counts/rev',
-                      replace(facts, counts=min(4 * facts.counts, 1 << 20))))
+        fixes.append(
+            (
+                'encoder counts',
+                f'{min(4 * facts.counts, 1 << 20)} counts/rev',
+                replace(facts, counts=min(4 * facts.counts, 1 << 20)),
+            )
+        )
     if facts.noise_rad:
-        fixes.append(('angle noise', f'σ {facts.noise_rad / 4:g} rad',
-                      replace(facts, noise_rad=facts.noise_rad / 4)))
+        fixes.append(
+            (
+                'angle noise',
+                f'σ {facts.noise_rad / 4:g} rad',
+                replace(facts, noise_rad=facts.noise_rad / 4),
+            )
+        )
     if facts.velocity == 'difference':
-        fixes.append(('velocity source', 'velocities measured',
-                      replace(facts, velocity='measured')))
+        fixes.append(
+            ('velocity source', 'velocities measured', replace(facts, velocity='measured'))
+        )
     if facts.latency_s or facts.jitter_s:
-        fixes.append(('latency', 'no latency, no jitter',
-                      replace(facts, latency_s=0.0, jitter_s=0.0)))
+        fixes.append(
+            ('latency', 'no latency, no jitter', replace(facts, latency_s=0.0, jitter_s=0.0))
+        )
     fixes.append(('control period', f'ε {eps / 2 * 1e3:g} ms', replace(facts, period_s=eps / 2)))
     return study, [Case('fix', f'{what}: {how}', f, hw) for what, how, f in fixes]
 
 
 def _run(job: tuple[str, str | None, tuple[str, ...], Case, float, str]) -> Outcome:
     """One case, offline, no bag (a worker process's job)."""
-    from fjr_sim.scenario import load_scenario
     from fjr_sim.latency import LatencyModel
+    from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import simulate
 
     scenario_id, robot, sets, case, duration, out = job
     f = case.facts
     sc = load_scenario(scenario_id, [*sets, *f.sets(), *case.settings], robot)
-    lat = (LatencyModel(latency_s=f.latency_s, jitter_s=f.jitter_s)
-           if f.latency_s or f.jitter_s else None)
+    lat = (
+        LatencyModel(latency_s=f.latency_s, jitter_s=f.jitter_s)
+        if f.latency_s or f.jitter_s
+        else None
+    )
     res = Outcome(case)
     try:
         m = simulate(sc, Path(out), duration, latency=lat, bag=False).metrics
@@ -249,28 +285,36 @@ def describe_settings(scenario: Scenario, case: Case) -> str:
     for j in sc.joint_names:
         p = sc.law_params(j)
         if p.paper:
-            parts.append(f'{j}: the paper\'s law')
+            parts.append(f"{j}: the paper's law")
             continue
-        parts.append(f'{j}: hw.observer_bandwidth_rad_per_s={p.observer_bandwidth:g}, '
-                     f'hw.observer_spring_rate_per_s2={p.spring_rate:g}, '
-                     f'hw.observer_gear_ratio={p.gear_ratio:g}, hw.md_filter_s={p.md_filter_tau:g}'
-                     f', hw.md_filter_order={p.md_filter_order}, hw.latency_s={p.latency:g}'
-                     f', hw.tde_filter_s={p.tde_filter_tau:g}, '
-                     f'hw.gap_aware={str(p.gap_aware).lower()}, '
-                     f'hw.received_voltage={p.received_voltage}')
+        parts.append(
+            f'{j}: hw.observer_bandwidth_rad_per_s={p.observer_bandwidth:g}, '
+            f'hw.observer_spring_rate_per_s2={p.spring_rate:g}, '
+            f'hw.observer_gear_ratio={p.gear_ratio:g}, hw.md_filter_s={p.md_filter_tau:g}'
+            f', hw.md_filter_order={p.md_filter_order}, hw.latency_s={p.latency:g}'
+            f', hw.tde_filter_s={p.tde_filter_tau:g}, '
+            f'hw.gap_aware={str(p.gap_aware).lower()}, '
+            f'hw.received_voltage={p.received_voltage}'
+        )
     return '; '.join(parts)
 
 
 def _judge(outcomes: list[Outcome], ref: float, c: Criteria) -> None:
     for o in outcomes:
         o.error_ratio = o.max_error_rad / ref if ref > 0 else math.nan
-        o.passed = (not o.error and o.chatter_per_s <= c.max_chatter
-                    and o.saturated <= c.max_saturation and o.error_ratio <= c.max_error_ratio)
+        o.passed = (
+            not o.error
+            and o.chatter_per_s <= c.max_chatter
+            and o.saturated <= c.max_saturation
+            and o.error_ratio <= c.max_error_ratio
+        )
 
 
 #: Why the check requires a harsher fact to pass too (the verdict states it).
-MARGIN_REASON = ('facts are estimates, and a short run passing with nothing to spare has '
-                 'chattered over 20 s: 4 096 counts with 1 ms, 0.7 then 10.1 jumps/s')
+MARGIN_REASON = (
+    'facts are estimates, and a short run passing with nothing to spare has '
+    'chattered over 20 s: 4 096 counts with 1 ms, 0.7 then 10.1 jumps/s'
+)
 
 
 @dataclass
@@ -287,14 +331,21 @@ class Verdict:
 
     def table(self) -> str:
         """Every case as a Markdown table."""
-        lines = ['| role | case | max \\|e\\| [rad] | × reference | chatter [1/s] | '
-                 'saturated [%] | pass |', '|---|---|---|---|---|---|---|']
+        lines = [
+            '| role | case | max \\|e\\| [rad] | × reference | chatter [1/s] | '
+            'saturated [%] | pass |',
+            '|---|---|---|---|---|---|---|',
+        ]
         for o in self.outcomes:
-            fig = (f'{o.max_error_rad:.4f} | {o.error_ratio:.2f} | {o.chatter_per_s:.1f} | '
-                   f'{100 * o.saturated:.1f}' if not o.error else f'failed: {o.error[:60]} | '
-                   '| |')
-            lines.append(f'| {o.case.role} | {o.case.name} | {fig} | '
-                         f'{"yes" if o.passed else "no"} |')
+            fig = (
+                f'{o.max_error_rad:.4f} | {o.error_ratio:.2f} | {o.chatter_per_s:.1f} | '
+                f'{100 * o.saturated:.1f}'
+                if not o.error
+                else f'failed: {o.error[:60]} | | |'
+            )
+            lines.append(
+                f'| {o.case.role} | {o.case.name} | {fig} | {"yes" if o.passed else "no"} |'
+            )
         return '\n'.join(lines)
 
     def summary(self) -> str:
@@ -302,12 +353,20 @@ class Verdict:
         if self.ready:
             edge = [o for o in self.outcomes if o.case.role in ('edge', 'tuning')]
             held = sum(o.passed for o in edge)
-            return (f'READY: the law tracks without chattering on {self.facts.describe()} '
-                    f'with the {self.settings}; margin: {held} of {len(edge)} harsher facts '
-                    'and filter settings still pass (table).')
-        fix = ('; it would with ' + ' or '.join(self.fixes)) if self.fixes else (
-            '; no single fact changed makes it pass (closest: ' + self.nearest
-            + '; change it and run again)')
+            return (
+                f'READY: the law tracks without chattering on {self.facts.describe()} '
+                f'with the {self.settings}; margin: {held} of {len(edge)} harsher facts '
+                'and filter settings still pass (table).'
+            )
+        fix = (
+            ('; it would with ' + ' or '.join(self.fixes))
+            if self.fixes
+            else (
+                '; no single fact changed makes it pass (closest: '
+                + self.nearest
+                + '; change it and run again)'
+            )
+        )
         why = self.no_margin() if self.edge else 'no setting tracks without chattering'
         return f'NOT READY: {why} on {self.facts.describe()}{fix}.'
 
@@ -318,16 +377,20 @@ class Verdict:
         facts are estimates, and a pass with nothing to spare has been followed by chatter
         over a full run. A full run at exactly these facts may still pass narrowly.
         """
-        hw = next((o for o in self.outcomes if o.case.role == 'candidate'
-                   and o.passed), None)
+        hw = next((o for o in self.outcomes if o.case.role == 'candidate' and o.passed), None)
         edge = [o for o in self.outcomes if o.case.role == 'edge' and not o.error]
         near = min(edge, key=lambda o: o.chatter_per_s) if edge else None
         at = f' ({hw.chatter_per_s:.1f} jumps/s)' if hw is not None else ''
-        closest = (f'; closest harsher fact: {near.case.name}, {near.chatter_per_s:.1f} '
-                   'jumps/s' if near is not None else '')
-        return (f'safety margin: the hardware settings pass at the facts{at} but no harsher '
-                f'fact passes{closest}; a full run at exactly these facts may pass narrowly, '
-                f'and the check says no without margin ({MARGIN_REASON})')
+        closest = (
+            f'; closest harsher fact: {near.case.name}, {near.chatter_per_s:.1f} jumps/s'
+            if near is not None
+            else ''
+        )
+        return (
+            f'safety margin: the hardware settings pass at the facts{at} but no harsher '
+            f'fact passes{closest}; a full run at exactly these facts may pass narrowly, '
+            f'and the check says no without margin ({MARGIN_REASON})'
+        )
 
 
 def study_duration(scenario: Scenario) -> float:
@@ -341,9 +404,17 @@ def study_duration(scenario: Scenario) -> float:
     return min(scenario.duration, max(4.0, reversal + 1.5))
 
 
-def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
-          sets: Sequence[str] = (), duration: float | None = None, workers: int = 2,
-          criteria: Criteria = Criteria(), out: Path) -> Verdict:
+def study(
+    scenario_id: str,
+    facts: Facts,
+    *,
+    robot: str | None = None,
+    sets: Sequence[str] = (),
+    duration: float | None = None,
+    workers: int = 2,
+    criteria: Criteria = Criteria(),
+    out: Path,
+) -> Verdict:
     """Run the study (module docstring) into ``out``; the verdict.
 
     Raises
@@ -362,8 +433,10 @@ def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
     def run(batch: list[Case], first: int) -> list[Outcome]:
         from concurrent.futures import ProcessPoolExecutor  # not for every command's parser
 
-        jobs = [(scenario_id, robot, tuple(sets), c, duration, str(out / 'runs' / f'c{i:02d}'))
-                for i, c in enumerate(batch, first)]
+        jobs = [
+            (scenario_id, robot, tuple(sets), c, duration, str(out / 'runs' / f'c{i:02d}'))
+            for i, c in enumerate(batch, first)
+        ]
         with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
             return list(pool.map(_run, jobs))
 
@@ -373,12 +446,18 @@ def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
         raise FjrError(f'the reference run failed: {ref.error}')
     _judge(outcomes, ref.max_error_rad, criteria)
     margin = any(o.passed for o in outcomes if o.case.role == 'edge')
-    passing = [o for o in outcomes if o.case.role == 'candidate' and o.passed
-               and (margin or o.case.name == 'paper\'s law')]
+    passing = [
+        o
+        for o in outcomes
+        if o.case.role == 'candidate' and o.passed and (margin or o.case.name == "paper's law")
+    ]
     best = min(passing, key=lambda o: o.max_error_rad) if passing else None
-    v = Verdict(ready=best is not None, facts=facts,
-                settings=(f'{best.case.name} ({describe_settings(scenario, best.case)})'
-                          if best else ''), outcomes=outcomes)
+    v = Verdict(
+        ready=best is not None,
+        facts=facts,
+        settings=(f'{best.case.name} ({describe_settings(scenario, best.case)})' if best else ''),
+        outcomes=outcomes,
+    )
     v.edge = best is None and any(o.passed for o in outcomes if o.case.role == 'candidate')
     if best is None:
         extra = run(fixes, len(cases))
@@ -395,6 +474,7 @@ def study(scenario_id: str, facts: Facts, *, robot: str | None = None,
 def figure(v: Verdict, path: Path, criteria: Criteria) -> Path:
     """Chatter and max |e| / reference of every case, with the pass limits (PNG)."""
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     import numpy as np
@@ -409,8 +489,7 @@ def figure(v: Verdict, path: Path, criteria: Criteria) -> Path:
     a.axvline(criteria.max_chatter, color='k', ls='--')
     a.set_xlabel('chatter [jumps > 2 V per s] (log; limit dashed)')
     cap = 3.0 * criteria.max_error_ratio
-    b.barh(y, [min(o.error_ratio, cap) if not o.error else cap for o in v.outcomes],
-           color=colors)
+    b.barh(y, [min(o.error_ratio, cap) if not o.error else cap for o in v.outcomes], color=colors)
     b.axvline(criteria.max_error_ratio, color='k', ls='--')
     b.set_xlim(0.0, cap)
     b.set_xlabel(f'max |e| / reference (limit dashed; clipped at {cap:g})')
@@ -431,31 +510,73 @@ def cmd_ready(args: argparse.Namespace) -> int:
     the margin, and — when the answer is no — each fact improved alone. Prints the table and
     the verdict, writes ready.md, ready.json and ready.png to --out. Exit 0: ready; 1: not.
     """
-    bad = [f'--{n} must be >= 0' for n, x in (('counts', args.counts), ('noise', args.noise),
-                                                ('latency', args.latency),
-                                                ('jitter', args.jitter)) if not x >= 0]
+    bad = [
+        f'--{n} must be >= 0'
+        for n, x in (
+            ('counts', args.counts),
+            ('noise', args.noise),
+            ('latency', args.latency),
+            ('jitter', args.jitter),
+        )
+        if not x >= 0
+    ]
     if args.period is not None and not args.period > 0:
         bad.append('--period must be > 0')
     if bad:
         raise FjrError('; '.join(bad))
-    facts = Facts(counts=args.counts, noise_rad=args.noise, velocity=args.velocity,
-                  latency_s=args.latency / 1e3, jitter_s=args.jitter / 1e3,
-                  period_s=None if args.period is None else args.period / 1e3)
-    crit = Criteria(max_chatter=args.max_chatter, max_error_ratio=args.max_error_ratio,
-                    max_saturation=args.max_saturation)
+    facts = Facts(
+        counts=args.counts,
+        noise_rad=args.noise,
+        velocity=args.velocity,
+        latency_s=args.latency / 1e3,
+        jitter_s=args.jitter / 1e3,
+        period_s=None if args.period is None else args.period / 1e3,
+    )
+    crit = Criteria(
+        max_chatter=args.max_chatter,
+        max_error_ratio=args.max_error_ratio,
+        max_saturation=args.max_saturation,
+    )
     out = Path(args.out or f'runs/ready-{time.strftime("%Y%m%d-%H%M%S")}')
-    v = study(args.scenario, facts, robot=args.robot, sets=args.set, duration=args.duration,
-              workers=args.workers, criteria=crit, out=out)
+    v = study(
+        args.scenario,
+        facts,
+        robot=args.robot,
+        sets=args.set,
+        duration=args.duration,
+        workers=args.workers,
+        criteria=crit,
+        out=out,
+    )
     text = f'{v.table()}\n\n{v.summary()}\n'
     (out / 'ready.md').write_text(text)
-    (out / 'ready.json').write_text(json.dumps(
-        {'ready': v.ready, 'summary': v.summary(), 'facts': asdict(facts),
-         'criteria': asdict(crit), 'fixes': v.fixes,
-         'cases': [{'role': o.case.role, 'name': o.case.name, 'settings': o.case.settings,
-                    'facts': asdict(o.case.facts), 'max_abs_error_rad': o.max_error_rad,
-                    'error_ratio': o.error_ratio, 'chattering_steps_per_s': o.chatter_per_s,
-                    'saturated_fraction': o.saturated, 'error': o.error, 'passed': o.passed}
-                   for o in v.outcomes]}, indent=2))
+    (out / 'ready.json').write_text(
+        json.dumps(
+            {
+                'ready': v.ready,
+                'summary': v.summary(),
+                'facts': asdict(facts),
+                'criteria': asdict(crit),
+                'fixes': v.fixes,
+                'cases': [
+                    {
+                        'role': o.case.role,
+                        'name': o.case.name,
+                        'settings': o.case.settings,
+                        'facts': asdict(o.case.facts),
+                        'max_abs_error_rad': o.max_error_rad,
+                        'error_ratio': o.error_ratio,
+                        'chattering_steps_per_s': o.chatter_per_s,
+                        'saturated_fraction': o.saturated,
+                        'error': o.error,
+                        'passed': o.passed,
+                    }
+                    for o in v.outcomes
+                ],
+            },
+            indent=2,
+        )
+    )
     figure(v, out / 'ready.png', crit)
     print(text + f'written: {out / "ready.md"}, ready.json, ready.png')
     return 0 if v.ready else 1
@@ -463,34 +584,86 @@ def cmd_ready(args: argparse.Namespace) -> int:
 
 def add_ready_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``ready`` to ``sub`` (what ``add_subparsers`` returned); return it."""
-    p = sub.add_parser('ready', help='will the law track without chatter on these sensors and '
-                       'this timing? (a short study; exit 0 = yes)', description=cmd_ready.__doc__)
-    p.add_argument('--scenario', default='sim1_hardware',
-                   help='scenario id or params file to study (default sim1_hardware)')
+    p = sub.add_parser(
+        'ready',
+        help='will the law track without chatter on these sensors and '
+        'this timing? (a short study; exit 0 = yes)',
+        description=cmd_ready.__doc__,
+    )
+    p.add_argument(
+        '--scenario',
+        default='sim1_hardware',
+        help='scenario id or params file to study (default sim1_hardware)',
+    )
     p.add_argument('--robot', default=None, metavar='FILE', help='robot params file or URDF')
-    p.add_argument('--set', action='append', default=[], metavar='[NODE:]NAME=VALUE',
-                   help='override a scenario parameter (repeatable)')
-    p.add_argument('--counts', type=int, required=True, metavar='N',
-                   help='encoder counts per revolution on θ and θm (0: exact)')
+    p.add_argument(
+        '--set',
+        action='append',
+        default=[],
+        metavar='[NODE:]NAME=VALUE',
+        help='override a scenario parameter (repeatable)',
+    )
+    p.add_argument(
+        '--counts',
+        type=int,
+        required=True,
+        metavar='N',
+        help='encoder counts per revolution on θ and θm (0: exact)',
+    )
     p.add_argument('--noise', type=float, default=0.0, metavar='RAD', help='angle noise σ [rad]')
-    p.add_argument('--velocity', choices=('measured', 'difference'), default='difference',
-                   help='velocities measured, or by backward differences (default)')
-    p.add_argument('--latency', type=float, default=0.0, metavar='MS',
-                   help='sample-to-command latency [ms]')
-    p.add_argument('--jitter', type=float, default=0.0, metavar='MS',
-                   help='latency jitter, uniform in [0, MS) [ms]')
-    p.add_argument('--period', type=float, default=None, metavar='MS',
-                   help='control period ε [ms] (default: the scenario\'s)')
-    p.add_argument('--duration', type=float, default=None, metavar='S',
-                   help='simulated seconds per run (default: 1.5 s past the reference\'s '
-                   'first velocity reversal, at least 4; Sim 1: 6.5)')
+    p.add_argument(
+        '--velocity',
+        choices=('measured', 'difference'),
+        default='difference',
+        help='velocities measured, or by backward differences (default)',
+    )
+    p.add_argument(
+        '--latency', type=float, default=0.0, metavar='MS', help='sample-to-command latency [ms]'
+    )
+    p.add_argument(
+        '--jitter',
+        type=float,
+        default=0.0,
+        metavar='MS',
+        help='latency jitter, uniform in [0, MS) [ms]',
+    )
+    p.add_argument(
+        '--period',
+        type=float,
+        default=None,
+        metavar='MS',
+        help="control period ε [ms] (default: the scenario's)",
+    )
+    p.add_argument(
+        '--duration',
+        type=float,
+        default=None,
+        metavar='S',
+        help="simulated seconds per run (default: 1.5 s past the reference's "
+        'first velocity reversal, at least 4; Sim 1: 6.5)',
+    )
     p.add_argument('--workers', type=int, default=2, metavar='N', help='parallel runs')
-    p.add_argument('--max-chatter', type=float, default=1.0, metavar='PER_S',
-                   help='pass: at most this many jumps > 2 V per s (default 1)')
-    p.add_argument('--max-error-ratio', type=float, default=1.25, metavar='X',
-                   help='pass: max |e| at most X × the reference\'s (default 1.25)')
-    p.add_argument('--max-saturation', type=float, default=0.05, metavar='F',
-                   help='pass: at most this fraction of steps saturated (default 0.05)')
+    p.add_argument(
+        '--max-chatter',
+        type=float,
+        default=1.0,
+        metavar='PER_S',
+        help='pass: at most this many jumps > 2 V per s (default 1)',
+    )
+    p.add_argument(
+        '--max-error-ratio',
+        type=float,
+        default=1.25,
+        metavar='X',
+        help="pass: max |e| at most X × the reference's (default 1.25)",
+    )
+    p.add_argument(
+        '--max-saturation',
+        type=float,
+        default=0.05,
+        metavar='F',
+        help='pass: at most this fraction of steps saturated (default 0.05)',
+    )
     p.add_argument('--out', default=None, metavar='DIR', help='default runs/ready-<time>')
     p.set_defaults(func=cmd_ready)
     return p

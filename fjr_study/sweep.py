@@ -32,7 +32,6 @@ from typing import Any, Callable, Iterable, Iterator, Sequence, TextIO
 import numpy as np
 
 from fjr_msgs_py.errors import FjrError
-
 from fjr_sim.errors import ScenarioError
 
 #: File of a study's definition (what resume compares).
@@ -97,11 +96,17 @@ class Study:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-able form (``sweep.json``)."""
-        return {'scenario': self.scenario, 'sets': list(self.sets), 'duration_s': self.duration,
-                'vary': [[n, list(v)] for n, v in self.vary],
-                'sample': [[s.name, s.kind, s.a, s.b] for s in self.sample],
-                'samples': self.samples, 'seed': self.seed, 'bag': self.bag,
-                **({'robot': self.robot} if self.robot else {})}
+        return {
+            'scenario': self.scenario,
+            'sets': list(self.sets),
+            'duration_s': self.duration,
+            'vary': [[n, list(v)] for n, v in self.vary],
+            'sample': [[s.name, s.kind, s.a, s.b] for s in self.sample],
+            'samples': self.samples,
+            'seed': self.seed,
+            'bag': self.bag,
+            **({'robot': self.robot} if self.robot else {}),
+        }
 
     @property
     def varied(self) -> list[str]:
@@ -110,25 +115,46 @@ class Study:
 
     def runs(self) -> list[RunSpec]:
         """Every run: the grid (last ``--vary`` fastest) times the samples."""
-        grid = [dict(zip([n for n, _ in self.vary], combo))
-                for combo in itertools.product(*(v for _, v in self.vary))]
+        grid = [
+            dict(zip([n for n, _ in self.vary], combo))
+            for combo in itertools.product(*(v for _, v in self.vary))
+        ]
         if self.sample:
             rng = np.random.default_rng(self.seed)
             draws = [s.draw(rng, self.samples) for s in self.sample]
             base = dict(self.base)
-            points = [{s.name: _scaled(base.get(s.name), float(d[i])) if s.kind == 'scale'
-                       else float(d[i]) for s, d in zip(self.sample, draws)}
-                      for i in range(self.samples)]
+            points = [
+                {
+                    s.name: _scaled(base.get(s.name), float(d[i]))
+                    if s.kind == 'scale'
+                    else float(d[i])
+                    for s, d in zip(self.sample, draws)
+                }
+                for i in range(self.samples)
+            ]
             grid = [{**g, **p, 'sample': i} for g in grid for i, p in enumerate(points)]
         out = []
         for i, values in enumerate(grid):
             sets = {k: v for k, v in values.items() if k != 'sample'}
-            digest = hashlib.sha1(json.dumps(
-                [self.scenario, list(self.sets), self.duration, sorted(values.items()),
-                 *([self.robot] if self.robot else [])],
-                default=str).encode()).hexdigest()[:8]
-            out.append(RunSpec(i, f'r{i:04d}-{digest}', {**sets, **(
-                {'sample': values['sample']} if 'sample' in values else {})}))
+            digest = hashlib.sha1(
+                json.dumps(
+                    [
+                        self.scenario,
+                        list(self.sets),
+                        self.duration,
+                        sorted(values.items()),
+                        *([self.robot] if self.robot else []),
+                    ],
+                    default=str,
+                ).encode()
+            ).hexdigest()[:8]
+            out.append(
+                RunSpec(
+                    i,
+                    f'r{i:04d}-{digest}',
+                    {**sets, **({'sample': values['sample']} if 'sample' in values else {})},
+                )
+            )
         return out
 
 
@@ -168,8 +194,10 @@ def parse_sample(item: str) -> Sampled:
     name, sep, rhs = item.partition('=')
     parts = rhs.split(':')
     if not sep or not name or len(parts) != 3 or parts[0] not in DISTRIBUTIONS:
-        raise ScenarioError(f'--sample {item!r}: expected NAME=uniform:LO:HI, '
-                            'NAME=normal:MU:SIGMA or NAME=scale:LO:HI')
+        raise ScenarioError(
+            f'--sample {item!r}: expected NAME=uniform:LO:HI, '
+            'NAME=normal:MU:SIGMA or NAME=scale:LO:HI'
+        )
     try:
         a, b = float(parts[1]), float(parts[2])
     except ValueError:
@@ -183,10 +211,18 @@ def parse_sample(item: str) -> Sampled:
     return Sampled(name, parts[0], a, b)
 
 
-def make_study(scenario: str, *, robot: str | None = None, sets: Sequence[str] = (),
-               duration: float | None = None,
-               vary: Sequence[str] = (), sample: Sequence[str] = (), samples: int = 0,
-               seed: int = 0, bag: bool = True) -> Study:
+def make_study(
+    scenario: str,
+    *,
+    robot: str | None = None,
+    sets: Sequence[str] = (),
+    duration: float | None = None,
+    vary: Sequence[str] = (),
+    sample: Sequence[str] = (),
+    samples: int = 0,
+    seed: int = 0,
+    bag: bool = True,
+) -> Study:
     """Parse and check a study's arguments (every run's overrides are tried first).
 
     A scenario that declares its own sweep (Sim 2: ε) adds it as a ``--vary`` unless that
@@ -220,16 +256,32 @@ def make_study(scenario: str, *, robot: str | None = None, sets: Sequence[str] =
     for s in sampled:
         if s.kind == 'scale':
             from fjr_sim.scenario import node_params
-            owners = [n for n in base.params if s.name.split(':')[-1] in node_params(
-                base.params, n)] if ':' not in s.name else [s.name.split(':')[0]]
+
+            owners = (
+                [n for n in base.params if s.name.split(':')[-1] in node_params(base.params, n)]
+                if ':' not in s.name
+                else [s.name.split(':')[0]]
+            )
             if not owners:
-                raise ScenarioError(f'--sample {s.name}=scale:...: the scenario does not set '
-                                    f'{s.name!r}, so there is nothing to scale')
-            base_values.append((s.name, node_params(base.params, owners[0])[
-                s.name.split(':')[-1]]))
-    study = Study(scenario=scenario, sets=tuple(sets), duration=duration, vary=tuple(grid),
-                  sample=sampled, samples=samples, seed=seed, bag=bag,
-                  base=tuple(base_values), robot=robot)
+                raise ScenarioError(
+                    f'--sample {s.name}=scale:...: the scenario does not set '
+                    f'{s.name!r}, so there is nothing to scale'
+                )
+            base_values.append(
+                (s.name, node_params(base.params, owners[0])[s.name.split(':')[-1]])
+            )
+    study = Study(
+        scenario=scenario,
+        sets=tuple(sets),
+        duration=duration,
+        vary=tuple(grid),
+        sample=sampled,
+        samples=samples,
+        seed=seed,
+        bag=bag,
+        base=tuple(base_values),
+        robot=robot,
+    )
     for name, values in grid:  # every value must be a valid override (fail before running)
         for v in values:
             base.with_sets([f'{name}={_text(v)}'])
@@ -240,6 +292,7 @@ def make_study(scenario: str, *, robot: str | None = None, sets: Sequence[str] =
 
 
 # -- one run (in a worker) --------------------------------------------------------------------
+
 
 def run_one(study: Study, spec: RunSpec, out_dir: str) -> dict[str, Any]:
     """Run one study run into ``out_dir/runs/<id>``; its row (never raises for a run error).
@@ -279,8 +332,10 @@ def run_one(study: Study, spec: RunSpec, out_dir: str) -> dict[str, Any]:
 
 # -- executors --------------------------------------------------------------------------------
 
-def _local(study: Study, specs: list[RunSpec], out_dir: str,
-           workers: int) -> Iterator[dict[str, Any]]:
+
+def _local(
+    study: Study, specs: list[RunSpec], out_dir: str, workers: int
+) -> Iterator[dict[str, Any]]:
     """Rows as runs finish, from a local process pool (:func:`fjr_study.pool.worker_pool`)."""
     if workers == 1:
         for spec in specs:
@@ -294,11 +349,12 @@ def _local(study: Study, specs: list[RunSpec], out_dir: str,
             yield fut.result()
 
 
-def _dask(study: Study, specs: list[RunSpec], out_dir: str,
-          address: str) -> Iterator[dict[str, Any]]:
+def _dask(
+    study: Study, specs: list[RunSpec], out_dir: str, address: str
+) -> Iterator[dict[str, Any]]:
     """Rows as runs finish, from a Dask distributed cluster (``dask.distributed.Client``)."""
     try:
-        from dask.distributed import as_completed, Client
+        from dask.distributed import Client, as_completed
     except ImportError as exc:  # pragma: no cover - a pinned dependency
         raise FjrError(f'--scheduler needs dask.distributed: {exc}') from exc
     try:
@@ -306,8 +362,13 @@ def _dask(study: Study, specs: list[RunSpec], out_dir: str,
     except (OSError, TimeoutError) as exc:
         raise FjrError(f'--scheduler {address}: cannot connect ({exc})') from exc
     try:
-        futures = client.map(run_one, [study] * len(specs), specs,
-                             [str(Path(out_dir).resolve())] * len(specs), pure=False)
+        futures = client.map(
+            run_one,
+            [study] * len(specs),
+            specs,
+            [str(Path(out_dir).resolve())] * len(specs),
+            pure=False,
+        )
         try:
             for fut in as_completed(futures):
                 yield fut.result()
@@ -323,9 +384,14 @@ def _dask(study: Study, specs: list[RunSpec], out_dir: str,
 ProgressFn = Callable[[int, int, int, float], None]
 
 
-def run_study(study: Study, out_dir: Path, *, workers: int | None = None,
-              scheduler: str | None = None,
-              progress: ProgressFn | None = None) -> list[dict[str, Any]]:
+def run_study(
+    study: Study,
+    out_dir: Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: ProgressFn | None = None,
+) -> list[dict[str, Any]]:
     """Run (or resume) a study into ``out_dir``; every row, in run order.
 
     Parameters
@@ -351,8 +417,10 @@ def run_study(study: Study, out_dir: Path, *, workers: int | None = None,
     study_file = out_dir / STUDY_FILE
     if study_file.exists():
         if json.loads(study_file.read_text()) != json.loads(json.dumps(definition)):
-            raise FjrError(f'{out_dir} holds another study ({STUDY_FILE} differs); choose a '
-                           'new --out, or repeat the arguments it was started with')
+            raise FjrError(
+                f'{out_dir} holds another study ({STUDY_FILE} differs); choose a '
+                'new --out, or repeat the arguments it was started with'
+            )
     elif any(out_dir.iterdir()):
         raise FjrError(f'{out_dir} exists, is not empty and holds no study; choose a new --out')
     else:
@@ -371,9 +439,16 @@ def run_study(study: Study, out_dir: Path, *, workers: int | None = None,
     try:
         if todo:
             _warm_up(study)
-            source = (_dask(study, todo, str(out_dir), scheduler) if scheduler else
-                      _local(study, todo, str(out_dir),
-                             max(1, min(workers or os.cpu_count() or 1, len(todo)))))
+            source = (
+                _dask(study, todo, str(out_dir), scheduler)
+                if scheduler
+                else _local(
+                    study,
+                    todo,
+                    str(out_dir),
+                    max(1, min(workers or os.cpu_count() or 1, len(todo))),
+                )
+            )
             try:
                 for row in source:
                     rows[row['run']] = row
@@ -391,6 +466,7 @@ def _warm_up(study: Study) -> None:
     """Load the compiled loop once here, so forked workers inherit it."""
     from fjr_sim.fastsim import run_lockstep
     from fjr_sim.scenario import load_scenario
+
     try:
         run_lockstep(load_scenario(study.scenario, study.sets, study.robot), 1)
     except Exception:  # noqa: BLE001 - a run's own error shows in its row
@@ -399,8 +475,14 @@ def _warm_up(study: Study) -> None:
 
 def columns(study: Study, rows: Iterable[dict[str, Any]]) -> list[str]:
     """CSV columns: run, run id, the varied values, status, error, then the rest sorted."""
-    head = ['run', 'run_id', *study.varied, *(['sample'] if study.sample else []),
-            'status', 'error']
+    head = [
+        'run',
+        'run_id',
+        *study.varied,
+        *(['sample'] if study.sample else []),
+        'status',
+        'error',
+    ]
     rest = sorted({k for r in rows for k in r} - set(head) - {'wall_s'})
     return head + rest + ['wall_s']
 
@@ -451,10 +533,13 @@ def progress_line(stream: TextIO = sys.stderr, every_s: float = 0.5) -> Progress
         if wall < state['next'] and done < total:
             return
         state['next'] = wall + every_s
-        eta = (f'{(total - done) * wall / ran:5.0f} s' if ran and done < total else '    -')
+        eta = f'{(total - done) * wall / ran:5.0f} s' if ran and done < total else '    -'
         tty = stream.isatty()
-        stream.write(f'{chr(13) if tty else ""}sweep: {done}/{total} runs done, {failed} '
-                     f'failed, {wall:6.1f} s wall, ETA {eta}'
-                     f'{"" if tty and done < total else chr(10)}')
+        stream.write(
+            f'{chr(13) if tty else ""}sweep: {done}/{total} runs done, {failed} '
+            f'failed, {wall:6.1f} s wall, ETA {eta}'
+            f'{"" if tty and done < total else chr(10)}'
+        )
         stream.flush()
+
     return show

@@ -52,8 +52,8 @@ import time
 from typing import Any, Callable, Iterable, Iterator, Sequence
 import warnings
 
-from fjr_msgs_py.errors import FjrError
 from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_msgs_py.errors import FjrError
 
 #: Score of a trial whose run failed (diverged, non-finite law output, chattering for DE).
 FAILED_SCORE = 1e3
@@ -68,12 +68,18 @@ _METRIC = {'rms_error': 'rms_error_rad', 'max_error': 'max_abs_error_rad'}
 
 #: Default search bounds per controller: (ParamSpec name, low, high).
 _C = ControllerNodeParams.names()
-_CASCADE = [(str(_C.cascade.kp_a_per_rad), 0.0, 200.0),
-            (str(_C.cascade.kd_a_s_per_rad), 0.0, 20.0),
-            (str(_C.cascade.ki_a_per_rad_s), 0.0, 500.0)]
+_CASCADE = [
+    (str(_C.cascade.kp_a_per_rad), 0.0, 200.0),
+    (str(_C.cascade.kd_a_s_per_rad), 0.0, 20.0),
+    (str(_C.cascade.ki_a_per_rad_s), 0.0, 500.0),
+]
 SEARCH: dict[str, list[tuple[str, float, float]]] = {
-    'voltage': [(str(_C.kp), 50.0, 3000.0), (str(_C.kd), 0.0, 60.0), (str(_C.ki), 0.0, 2000.0),
-                (str(_C.beta), 0.1, 20.0)],
+    'voltage': [
+        (str(_C.kp), 50.0, 3000.0),
+        (str(_C.kd), 0.0, 60.0),
+        (str(_C.ki), 0.0, 2000.0),
+        (str(_C.beta), 0.1, 20.0),
+    ],
     'cascade': list(_CASCADE),
     'composite': [*_CASCADE, (str(_C.cascade.kf_a_s_per_rad), 0.0, 50.0)],
 }
@@ -128,8 +134,7 @@ def parse_search(item: str) -> Bound:
 
     name, sep, rhs = item.partition('=')
     parts = rhs.split(':')
-    if not sep or not name or len(parts) not in (2, 3) or (len(parts) == 3
-                                                         and parts[2] != 'log'):
+    if not sep or not name or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] != 'log'):
         raise FjrError(f'--search {item!r}: expected NAME=LO:HI or NAME=LO:HI:log')
     spec = next((s for s in CONTROLLER_SPECS if s.name == name), None)
     if spec is None:
@@ -145,8 +150,9 @@ def parse_search(item: str) -> Bound:
     smin = -math.inf if spec.min is None else spec.min
     smax = math.inf if spec.max is None else spec.max
     if lo < smin or hi > smax:
-        raise FjrError(f'--search {item!r}: outside the range of {name}, '
-                       f'[{spec.min:g}, {spec.max:g}]')
+        raise FjrError(
+            f'--search {item!r}: outside the range of {name}, [{spec.min:g}, {spec.max:g}]'
+        )
     if len(parts) == 3 and not lo > 0:
         raise FjrError(f'--search {item!r}: a log range needs LO > 0')
     return Bound(name, lo, hi, len(parts) == 3)
@@ -165,7 +171,7 @@ def search_space(controller: str, search: Sequence[str] = ()) -> tuple[Bound, ..
     elif controller in SEARCH:
         bounds = tuple(Bound(n, lo, hi) for n, lo, hi in SEARCH[controller])
     else:
-        raise FjrError(f"--controller: must be one of {', '.join(SEARCH)}")
+        raise FjrError(f'--controller: must be one of {", ".join(SEARCH)}')
     names = [b.name for b in bounds]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -198,8 +204,11 @@ class Problem:
 
     def sets_for(self, params: dict[str, float]) -> list[str]:
         """The ``--set`` items of a trial (every joint's controller)."""
-        return [*self.sets, f'controller={self.controller}',
-                *(f'{n}={float(params[n])!r}' for n in self.names)]
+        return [
+            *self.sets,
+            f'controller={self.controller}',
+            *(f'{n}={float(params[n])!r}' for n in self.names),
+        ]
 
 
 def objective_of(metrics: dict[str, Any], objective: str, penalty_weight: float) -> float:
@@ -219,9 +228,12 @@ def _worst(metrics: dict[str, Any]) -> dict[str, float]:
     def worst(key: str) -> float:
         vals = [j[key] for j in joints if math.isfinite(j[key])]
         return max(vals) if vals else math.nan
-    return {'rms_error_rad': worst('rms_error_rad'),
-            'max_abs_error_rad': worst('max_abs_error_rad'),
-            'chattering_steps_per_s': worst('chattering_steps_per_s')}
+
+    return {
+        'rms_error_rad': worst('rms_error_rad'),
+        'max_abs_error_rad': worst('max_abs_error_rad'),
+        'chattering_steps_per_s': worst('chattering_steps_per_s'),
+    }
 
 
 class _Stop(Exception):
@@ -252,8 +264,9 @@ def prune_threshold(name: str, finals: Sequence[float]) -> float | None:
     return finals[mid] if len(finals) % 2 else 0.5 * (finals[mid - 1] + finals[mid])
 
 
-def score_bound(arrays: Any, n_steps: int, objective: str,
-                penalty_weight: float) -> tuple[float, dict[str, float]]:
+def score_bound(
+    arrays: Any, n_steps: int, objective: str, penalty_weight: float
+) -> tuple[float, dict[str, float]]:
     """A lower bound of a run's final score from its first samples (what a trial reports).
 
     The RMS error of the whole run is at least sqrt(Σ e² so far / (N + 1)), its max |e| at
@@ -268,29 +281,32 @@ def score_bound(arrays: Any, n_steps: int, objective: str,
     """
     import numpy as np
 
-    from fjr_sim.metrics import CHATTER_FROM_S, CHATTER_JUMP_V, chatter_span
     from fjr_controller.law import OUTPUT_FIELDS
+    from fjr_sim.metrics import CHATTER_FROM_S, CHATTER_JUMP_V, chatter_span
 
     n = len(arrays.joint_names)
     e = arrays.theta_d - arrays.x[:, :n]
-    rms = np.sqrt(np.sum(e ** 2, axis=0) / (n_steps + 1))
+    rms = np.sqrt(np.sum(e**2, axis=0) / (n_steps + 1))
     mx = np.max(np.abs(e), axis=0)
     t = arrays.stamps_ns / 1e9
     v = arrays.law[:, :, OUTPUT_FIELDS.index('v')]
-    jumps = (np.abs(np.diff(v, axis=0)) > CHATTER_JUMP_V) & (
-        t[1:, None] >= CHATTER_FROM_S - 1e-12)
+    jumps = (np.abs(np.diff(v, axis=0)) > CHATTER_JUMP_V) & (t[1:, None] >= CHATTER_FROM_S - 1e-12)
     span = chatter_span(n_steps * arrays.period_ns / 1e9)  # the final run's window
     judged = math.isfinite(span)
     chatter = jumps.sum(axis=0) / span if judged else np.full(n, np.nan)
     err = float(np.max(rms if objective == 'rms_error' else mx))
     worst_chatter = float(np.max(chatter)) if judged else math.nan
     bound = err + (penalty_weight * worst_chatter if penalty_weight and judged else 0.0)
-    return bound, {'rms_error_rad': float(np.max(rms)), 'max_abs_error_rad': float(np.max(mx)),
-                   'chattering_steps_per_s': worst_chatter}
+    return bound, {
+        'rms_error_rad': float(np.max(rms)),
+        'max_abs_error_rad': float(np.max(mx)),
+        'chattering_steps_per_s': worst_chatter,
+    }
 
 
-def evaluate(problem: Problem, params: dict[str, float],
-             threshold: float | None = None) -> dict[str, Any]:
+def evaluate(
+    problem: Problem, params: dict[str, float], threshold: float | None = None
+) -> dict[str, Any]:
     """Run one trial; never raises for a run's failure.
 
     Parameters
@@ -315,8 +331,13 @@ def evaluate(problem: Problem, params: dict[str, float],
     from fjr_sim.simulate import loop_settings, run_info, steps_for
 
     t0 = time.perf_counter()
-    out: dict[str, Any] = {'status': 'ok', 'value': FAILED_SCORE, 'intermediate': {},
-                           'metrics': {}, 'error': ''}
+    out: dict[str, Any] = {
+        'status': 'ok',
+        'value': FAILED_SCORE,
+        'intermediate': {},
+        'metrics': {},
+        'error': '',
+    }
     try:
         sc = load_scenario(problem.scenario, problem.sets_for(params), problem.robot)
         duration = sc.duration if problem.duration is None else problem.duration
@@ -331,8 +352,9 @@ def evaluate(problem: Problem, params: dict[str, float],
             def on_chunk(arrays: Any) -> None:
                 if arrays.x.shape[0] > n_steps:
                     return  # the whole run: its score is the final one
-                value, bounds = score_bound(arrays, n_steps, problem.objective,
-                                            problem.penalty_weight)
+                value, bounds = score_bound(
+                    arrays, n_steps, problem.objective, problem.penalty_weight
+                )
                 out['intermediate'][len(out['intermediate']) + 1] = value
                 out['value'], out['metrics'] = value, bounds
                 chatter = bounds['chattering_steps_per_s']
@@ -367,6 +389,7 @@ def _latency_run(sc: Any, duration: float, latency: dict[str, float]) -> dict[st
         except Exception as exc:
             from fjr_controller.errors import NonFiniteOutputError
             from fjr_robot.errors import PlantDivergedError
+
             if isinstance(exc, (PlantDivergedError, NonFiniteOutputError)):
                 raise FailedRun(None, exc) from exc  # type: ignore[arg-type]
             raise
@@ -374,6 +397,7 @@ def _latency_run(sc: Any, duration: float, latency: dict[str, float]) -> dict[st
 
 
 # -- where trials run --------------------------------------------------------------------------
+
 
 class _Engine:
     """Runs trials: serially, on a local pool (:func:`~fjr_study.pool.worker_pool`) or Dask."""
@@ -387,12 +411,14 @@ class _Engine:
     def __enter__(self) -> '_Engine':
         if self.scheduler:
             from dask.distributed import Client
+
             try:
                 self.client = Client(self.scheduler, timeout=30)
             except (OSError, TimeoutError) as exc:
                 raise FjrError(f'--scheduler {self.scheduler}: cannot connect ({exc})') from exc
         elif self.workers > 1:
             from fjr_study.pool import worker_pool
+
             self._ctx = worker_pool(self.workers)
             self.pool = self._ctx.__enter__()
         return self
@@ -403,13 +429,17 @@ class _Engine:
         if self._ctx is not None:
             self._ctx.__exit__(*exc)
 
-    def run(self, problem: Problem, tasks: list[tuple[int, dict[str, float]]],
-            threshold: float | None) -> Iterator[tuple[int, dict[str, Any]]]:
+    def run(
+        self, problem: Problem, tasks: list[tuple[int, dict[str, float]]], threshold: float | None
+    ) -> Iterator[tuple[int, dict[str, Any]]]:
         """``(key, outcome)`` of each ``(key, params)`` task, as they finish."""
         if self.client is not None:
             from dask.distributed import as_completed
-            futs = {self.client.submit(evaluate, problem, p, threshold, pure=False): k
-                    for k, p in tasks}
+
+            futs = {
+                self.client.submit(evaluate, problem, p, threshold, pure=False): k
+                for k, p in tasks
+            }
             try:
                 for fut in as_completed(list(futs)):
                     yield futs[fut], fut.result()
@@ -427,6 +457,7 @@ class _Engine:
 
 # -- the tuning --------------------------------------------------------------------------------
 
+
 @dataclass
 class _State:
     """What the tuning has: its study, the finished trials, progress reporting."""
@@ -442,11 +473,20 @@ class _State:
 
     def distributions(self) -> dict[str, Any]:
         import optuna
-        return {b.name: optuna.distributions.FloatDistribution(b.low, b.high, log=b.log)
-                for b in self.problem.bounds}
 
-    def record(self, batch: int, slot: int, params: dict[str, float], out: dict[str, Any],
-               system_attrs: dict[str, Any] | None = None) -> Any:
+        return {
+            b.name: optuna.distributions.FloatDistribution(b.low, b.high, log=b.log)
+            for b in self.problem.bounds
+        }
+
+    def record(
+        self,
+        batch: int,
+        slot: int,
+        params: dict[str, float],
+        out: dict[str, Any],
+        system_attrs: dict[str, Any] | None = None,
+    ) -> Any:
         """Add one finished trial to the study (and to :attr:`finished`)."""
         import optuna
         from optuna.trial import TrialState
@@ -454,17 +494,30 @@ class _State:
         status = out['status']
         stopped = status in ('pruned', 'chatter')
         score = FAILED_SCORE if stopped and self.sampler == 'de' else out['value']
-        state = (TrialState.FAIL if status == 'error' else
-                 TrialState.PRUNED if status in ('pruned', 'chatter') and self.sampler != 'de'
-                 else TrialState.COMPLETE)
+        state = (
+            TrialState.FAIL
+            if status == 'error'
+            else TrialState.PRUNED
+            if status in ('pruned', 'chatter') and self.sampler != 'de'
+            else TrialState.COMPLETE
+        )
         trial = optuna.trial.create_trial(
-            state=state, value=score if state == TrialState.COMPLETE else None,
-            params=dict(params), distributions=self.distributions(),
+            state=state,
+            value=score if state == TrialState.COMPLETE else None,
+            params=dict(params),
+            distributions=self.distributions(),
             intermediate_values={int(k): float(v) for k, v in out['intermediate'].items()},
             system_attrs=system_attrs or {},
-            user_attrs={'batch': batch, 'slot': slot, 'status': status,
-                        'error': out['error'], 'wall_s': out['wall_s'],
-                        'score': score, **out['metrics']})
+            user_attrs={
+                'batch': batch,
+                'slot': slot,
+                'status': status,
+                'error': out['error'],
+                'wall_s': out['wall_s'],
+                'score': score,
+                **out['metrics'],
+            },
+        )
         self.study.add_trial(trial)
         self.finished.append(trial)
         self.ran += 1
@@ -474,15 +527,20 @@ class _State:
                 f'tune: {len(self.finished)}/{self.total} trials finished; batch {batch} slot '
                 f'{slot}: {status} {out["value"]:.6g}; best '
                 f'{"-" if best is None else format(best.value, ".6g")} '
-                f'({time.perf_counter() - self.t0:.0f} s)')
+                f'({time.perf_counter() - self.t0:.0f} s)'
+            )
         return trial
 
 
 def _best(trials: Iterable[Any]) -> Any:
     from optuna.trial import TrialState
+
     done = [t for t in trials if t.state == TrialState.COMPLETE]
-    return min(done, key=lambda t: (t.value, t.user_attrs['batch'],
-                                    t.user_attrs['slot'])) if done else None
+    return (
+        min(done, key=lambda t: (t.value, t.user_attrs['batch'], t.user_attrs['slot']))
+        if done
+        else None
+    )
 
 
 def _order(trials: Iterable[Any]) -> list[Any]:
@@ -492,7 +550,7 @@ def _order(trials: Iterable[Any]) -> list[Any]:
 
 def _seed(seed: int, batch: int) -> int:
     """The sampler's seed of one batch (a function of the tuning's seed and the batch)."""
-    return (seed * 1_000_003 + batch * 7_919) % 2 ** 32
+    return (seed * 1_000_003 + batch * 7_919) % 2**32
 
 
 def make_sampler(name: str, seed: int) -> Any:
@@ -508,20 +566,26 @@ def make_sampler(name: str, seed: int) -> Any:
         return s.RandomSampler(seed=seed)
     if name == 'qmc':
         warnings.filterwarnings('ignore', category=optuna.exceptions.ExperimentalWarning)
-        return s.QMCSampler(seed=seed, scramble=True, warn_asynchronous_seeding=False,
-                            warn_independent_sampling=False)
-    raise FjrError(f"--sampler: must be one of {', '.join(SAMPLERS)}")
+        return s.QMCSampler(
+            seed=seed,
+            scramble=True,
+            warn_asynchronous_seeding=False,
+            warn_independent_sampling=False,
+        )
+    raise FjrError(f'--sampler: must be one of {", ".join(SAMPLERS)}')
 
 
-def _propose(state: _State, batch: int, size: int, start: dict[str, float],
-             seed: int) -> list[tuple[dict[str, float], dict[str, Any]]]:
+def _propose(
+    state: _State, batch: int, size: int, start: dict[str, float], seed: int
+) -> list[tuple[dict[str, float], dict[str, Any]]]:
     """The ``size`` parameter sets of one batch and the sampler's attributes of each."""
     import optuna
 
     history = _order(t for t in state.finished if t.user_attrs['batch'] < batch)
     sampler_seed = seed if state.sampler == 'qmc' else _seed(seed, batch)
-    mem = optuna.create_study(direction='minimize',
-                              sampler=make_sampler(state.sampler, sampler_seed))
+    mem = optuna.create_study(
+        direction='minimize', sampler=make_sampler(state.sampler, sampler_seed)
+    )
     mem.add_trials(history)
     if batch == 0:
         mem.enqueue_trial(start)
@@ -534,8 +598,9 @@ def _propose(state: _State, batch: int, size: int, start: dict[str, float],
     return [(p, dict(frozen[n].system_attrs)) for p, n in out]
 
 
-def _run_optuna(state: _State, engine: _Engine, batch_size: int, start: dict[str, float],
-                seed: int) -> None:
+def _run_optuna(
+    state: _State, engine: _Engine, batch_size: int, start: dict[str, float], seed: int
+) -> None:
     problem = state.problem
     done = {(t.user_attrs['batch'], t.user_attrs['slot']) for t in state.finished}
     for batch in range(math.ceil(state.total / batch_size)):
@@ -543,16 +608,22 @@ def _run_optuna(state: _State, engine: _Engine, batch_size: int, start: dict[str
         if all((batch, s) in done for s in range(size)):
             continue
         proposals = _propose(state, batch, size, start, seed)
-        threshold = prune_threshold(problem.pruner, [
-            t.value for t in state.finished
-            if t.user_attrs['batch'] < batch and t.state.name == 'COMPLETE'])
+        threshold = prune_threshold(
+            problem.pruner,
+            [
+                t.value
+                for t in state.finished
+                if t.user_attrs['batch'] < batch and t.state.name == 'COMPLETE'
+            ],
+        )
         tasks = [(slot, p) for slot, (p, _) in enumerate(proposals) if (batch, slot) not in done]
         for slot, out in engine.run(problem, tasks, threshold):
             state.record(batch, slot, proposals[slot][0], out, proposals[slot][1])
 
 
-def _run_de(state: _State, engine: _Engine, popsize: int, start: dict[str, float],
-            seed: int) -> None:
+def _run_de(
+    state: _State, engine: _Engine, popsize: int, start: dict[str, float], seed: int
+) -> None:
     """SciPy's differential evolution, each generation a batch; finished trials replayed."""
     import numpy as np
     from scipy.optimize import differential_evolution
@@ -579,17 +650,26 @@ def _run_de(state: _State, engine: _Engine, popsize: int, start: dict[str, float
                 tasks.append((slot, p))
         for slot, out in engine.run(problem, tasks, None):
             trial = state.record(batch, slot, params[slot], out)
-            values[slot] = cache[tuple(params[slot][n] for n in names)] = \
-                trial.user_attrs['score']
+            values[slot] = cache[tuple(params[slot][n] for n in names)] = trial.user_attrs['score']
         return [values[i] for i in range(len(params))]
 
     lo = [b.to_unit(b.low) for b in bounds]
     hi = [b.to_unit(b.high) for b in bounds]
     x0 = np.clip([b.to_unit(start[b.name]) for b in bounds], lo, hi)
     state.total = pop * (maxiter + 1)
-    differential_evolution(_unused, list(zip(lo, hi)), maxiter=maxiter, popsize=popsize,
-                           seed=seed, polish=False, updating='deferred', workers=mapper,
-                           x0=x0, tol=0.0, atol=0.0)
+    differential_evolution(
+        _unused,
+        list(zip(lo, hi)),
+        maxiter=maxiter,
+        popsize=popsize,
+        seed=seed,
+        polish=False,
+        updating='deferred',
+        workers=mapper,
+        x0=x0,
+        tol=0.0,
+        atol=0.0,
+    )
 
 
 def _unused(x: Any) -> float:  # pragma: no cover - the mapper evaluates the population
@@ -605,16 +685,33 @@ def storage_url(storage: str | None, out_dir: Path) -> str:
     return f'sqlite:///{Path(storage).resolve()}'
 
 
-def tune(scenario: str, out_dir: Path, *, robot: str | None = None, sets: Sequence[str] = (),
-         controller: str = 'voltage', search: Sequence[str] = (),
-         duration: float | None = None, objective: str = 'rms_error',
-         penalty: str | None = None, penalty_weight: float = 1e-3, trials: int | None = None,
-         sampler: str = 'tpe', pruner: str = 'median', batch: int = 4,
-         report_every_s: float = 1.0, max_chatter: float | None = None,
-         latency: dict[str, float] | None = None, maxiter: int | None = None,
-         popsize: int = 10, seed: int = 0, storage: str | None = None,
-         workers: int | None = None, scheduler: str | None = None,
-         progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def tune(
+    scenario: str,
+    out_dir: Path,
+    *,
+    robot: str | None = None,
+    sets: Sequence[str] = (),
+    controller: str = 'voltage',
+    search: Sequence[str] = (),
+    duration: float | None = None,
+    objective: str = 'rms_error',
+    penalty: str | None = None,
+    penalty_weight: float = 1e-3,
+    trials: int | None = None,
+    sampler: str = 'tpe',
+    pruner: str = 'median',
+    batch: int = 4,
+    report_every_s: float = 1.0,
+    max_chatter: float | None = None,
+    latency: dict[str, float] | None = None,
+    maxiter: int | None = None,
+    popsize: int = 10,
+    seed: int = 0,
+    storage: str | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
     """Tune a controller's shared gains on a scenario (or resume a tuning).
 
     Parameters
@@ -657,29 +754,51 @@ def tune(scenario: str, out_dir: Path, *, robot: str | None = None, sets: Sequen
     from fjr_sim.scenario import load_scenario
 
     if objective not in OBJECTIVES:
-        raise FjrError(f"--objective: must be one of {', '.join(OBJECTIVES)}")
+        raise FjrError(f'--objective: must be one of {", ".join(OBJECTIVES)}')
     if penalty not in (None, 'chatter'):
         raise FjrError('--penalty: only chatter is known')
     if sampler not in SAMPLERS:
-        raise FjrError(f"--sampler: must be one of {', '.join(SAMPLERS)}")
+        raise FjrError(f'--sampler: must be one of {", ".join(SAMPLERS)}')
     if pruner not in PRUNERS:
-        raise FjrError(f"--pruner: must be one of {', '.join(PRUNERS)}")
+        raise FjrError(f'--pruner: must be one of {", ".join(PRUNERS)}')
     bounds = search_space(controller, search)
     if trials is None:
         trials = popsize * len(bounds) * (maxiter + 1) if maxiter else 200
     out_dir = Path(out_dir)
     url = storage_url(storage, out_dir)
     base = load_scenario(scenario, [*sets, f'controller={controller}'], robot)
-    problem = Problem(scenario, tuple(sets), duration, controller, bounds, objective,
-                      penalty_weight if penalty == 'chatter' else 0.0, robot, latency,
-                      report_every_s, 'none' if sampler == 'de' else pruner, max_chatter)
-    definition = {'scenario': scenario, 'robot': robot, 'sets': list(sets),
-                  'controller': controller, 'duration_s': duration, 'objective': objective,
-                  'penalty_weight': problem.penalty_weight,
-                  'search': [b.text() for b in bounds], 'sampler': sampler,
-                  'pruner': problem.pruner, 'batch': batch, 'popsize': popsize, 'seed': seed,
-                  'report_every_s': report_every_s, 'max_chatter': max_chatter,
-                  'latency': latency}
+    problem = Problem(
+        scenario,
+        tuple(sets),
+        duration,
+        controller,
+        bounds,
+        objective,
+        penalty_weight if penalty == 'chatter' else 0.0,
+        robot,
+        latency,
+        report_every_s,
+        'none' if sampler == 'de' else pruner,
+        max_chatter,
+    )
+    definition = {
+        'scenario': scenario,
+        'robot': robot,
+        'sets': list(sets),
+        'controller': controller,
+        'duration_s': duration,
+        'objective': objective,
+        'penalty_weight': problem.penalty_weight,
+        'search': [b.text() for b in bounds],
+        'sampler': sampler,
+        'pruner': problem.pruner,
+        'batch': batch,
+        'popsize': popsize,
+        'seed': seed,
+        'report_every_s': report_every_s,
+        'max_chatter': max_chatter,
+        'latency': latency,
+    }
     joint0 = base.controller_params(base.joint_names[0])
     start = {b.name: b.clip(joint0.get(b.name, b.low) or 0.0) for b in bounds}
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -691,18 +810,20 @@ def tune(scenario: str, out_dir: Path, *, robot: str | None = None, sets: Sequen
         _warm_up(base)  # loaded here, the forked workers inherit the compiled loop
     with _Engine(max(1, workers or os.cpu_count() or 1), scheduler) as engine:
         # the storage is opened after the workers are forked: they hold no connection of it
-        study = optuna.create_study(storage=url, study_name=STUDY_NAME, direction='minimize',
-                                    load_if_exists=True)
+        study = optuna.create_study(
+            storage=url, study_name=STUDY_NAME, direction='minimize', load_if_exists=True
+        )
         known = study.user_attrs.get('definition')
         if known is None:
             study.set_user_attr('definition', definition)
         elif json.loads(json.dumps(known)) != json.loads(json.dumps(definition)):
-            raise FjrError(f'{url} holds another tuning (its definition differs: '
-                           f'{_difference(known, definition)}); choose a new --out/--storage, '
-                           'or repeat the arguments it was started with')
+            raise FjrError(
+                f'{url} holds another tuning (its definition differs: '
+                f'{_difference(known, definition)}); choose a new --out/--storage, '
+                'or repeat the arguments it was started with'
+            )
         state = _State(study, problem, sampler, trials, progress)
-        state.finished = [t for t in study.get_trials(deepcopy=False)
-                          if 'batch' in t.user_attrs]
+        state.finished = [t for t in study.get_trials(deepcopy=False) if 'batch' in t.user_attrs]
         kept = len(state.finished)
         if kept and progress is not None:
             progress(f'tune: resuming {url}: {kept} finished trial(s) kept')
@@ -714,8 +835,9 @@ def tune(scenario: str, out_dir: Path, *, robot: str | None = None, sets: Sequen
                 _run_optuna(state, engine, batch, start, seed)
             interrupted = False
         finally:
-            summary = _write_outputs(state, base, out_dir, definition, url, start, kept,
-                                     interrupted)
+            summary = _write_outputs(
+                state, base, out_dir, definition, url, start, kept, interrupted
+            )
     return summary
 
 
@@ -727,40 +849,64 @@ def _difference(a: dict[str, Any], b: dict[str, Any]) -> str:
 def _warm_up(base: Any) -> None:
     """Load the compiled loop in this process (the workers fork from it)."""
     from fjr_sim.fastsim import run_lockstep
+
     try:
         run_lockstep(base, 1)
     except Exception:  # noqa: BLE001 - a trial's own error shows in its record
         pass
 
 
-def _write_outputs(state: _State, base: Any, out_dir: Path, definition: dict[str, Any],
-                   url: str, start: dict[str, float], kept: int,
-                   interrupted: bool) -> dict[str, Any]:
+def _write_outputs(
+    state: _State,
+    base: Any,
+    out_dir: Path,
+    definition: dict[str, Any],
+    url: str,
+    start: dict[str, float],
+    kept: int,
+    interrupted: bool,
+) -> dict[str, Any]:
     """``tuned.yaml``, ``history.csv``, ``tune.json``; the summary (drawn by fjr_report)."""
     from fjr_sim.scenario import write_params_file
 
     trials = _order(state.finished)
     best = _best(trials)
-    first = next((t for t in trials if t.user_attrs['batch'] == 0
-                  and t.user_attrs['slot'] == 0), None)
+    first = next(
+        (t for t in trials if t.user_attrs['batch'] == 0 and t.user_attrs['slot'] == 0), None
+    )
     bounds = state.problem.bounds
     summary: dict[str, Any] = {
-        **definition, 'storage': url, 'study_name': STUDY_NAME,
+        **definition,
+        'storage': url,
+        'study_name': STUDY_NAME,
         'bounds': {b.name: [b.low, b.high] + (['log'] if b.log else []) for b in bounds},
-        'start': start, 'start_score': None if first is None else first.user_attrs['score'],
-        'trials': len(trials), 'budget': state.total, 'ran_now': state.ran, 'kept': kept,
+        'start': start,
+        'start_score': None if first is None else first.user_attrs['score'],
+        'trials': len(trials),
+        'budget': state.total,
+        'ran_now': state.ran,
+        'kept': kept,
         'evaluations': len(trials),
-        'states': {s: sum(t.user_attrs['status'] == s for t in trials)
-                   for s in ('ok', 'diverged', 'pruned', 'chatter', 'error')},
-        'interrupted': interrupted, 'wall_s': time.perf_counter() - state.t0,
-        'best': None, 'best_score': None, 'on_bound': {}}
+        'states': {
+            s: sum(t.user_attrs['status'] == s for t in trials)
+            for s in ('ok', 'diverged', 'pruned', 'chatter', 'error')
+        },
+        'interrupted': interrupted,
+        'wall_s': time.perf_counter() - state.t0,
+        'best': None,
+        'best_score': None,
+        'on_bound': {},
+    }
     if best is not None:
         gains = {n: float(best.params[n]) for n in state.problem.names}
-        summary.update(best=gains, best_score=float(best.value),
-                       best_trial={'batch': best.user_attrs['batch'],
-                                   'slot': best.user_attrs['slot']},
-                       on_bound={b.name: side for b in bounds
-                                 if (side := b.on_bound(gains[b.name])) is not None})
+        summary.update(
+            best=gains,
+            best_score=float(best.value),
+            best_trial={'batch': best.user_attrs['batch'], 'slot': best.user_attrs['slot']},
+            on_bound={
+                b.name: side for b in bounds if (side := b.on_bound(gains[b.name])) is not None
+            },
+        )
         tuned = base.with_sets([f'{n}={v!r}' for n, v in gains.items()])
         write_params_file(tuned.node_params_for_graph(), out_dir / 'tuned.yaml')
     write_history(out_dir / 'history.csv', trials, state.problem.names)
@@ -768,9 +914,21 @@ def _write_outputs(state: _State, base: Any, out_dir: Path, definition: dict[str
     return summary
 
 
-HISTORY_COLUMNS = ('trial', 'batch', 'slot', 'state', 'status', 'score', 'best_so_far',
-                   'rms_error_rad', 'max_abs_error_rad', 'chattering_steps_per_s',
-                   'last_step', 'wall_s', 'error')
+HISTORY_COLUMNS = (
+    'trial',
+    'batch',
+    'slot',
+    'state',
+    'status',
+    'score',
+    'best_so_far',
+    'rms_error_rad',
+    'max_abs_error_rad',
+    'chattering_steps_per_s',
+    'last_step',
+    'wall_s',
+    'error',
+)
 
 
 def write_history(path: Path, trials: Sequence[Any], names: Sequence[str]) -> None:
@@ -784,11 +942,22 @@ def write_history(path: Path, trials: Sequence[Any], names: Sequence[str]) -> No
             if t.state.name == 'COMPLETE':
                 best = min(best, t.value)
             steps = t.intermediate_values
-            w.writerow([i, a['batch'], a['slot'], t.state.name.lower(), a['status'],
-                        repr(a['score']), *(repr(t.params[n]) for n in names),
-                        repr(best) if math.isfinite(best) else '',
-                        *(repr(a.get(k, math.nan)) for k in HISTORY_COLUMNS[7:10]),
-                        max(steps) if steps else '', repr(a['wall_s']), a['error']])
+            w.writerow(
+                [
+                    i,
+                    a['batch'],
+                    a['slot'],
+                    t.state.name.lower(),
+                    a['status'],
+                    repr(a['score']),
+                    *(repr(t.params[n]) for n in names),
+                    repr(best) if math.isfinite(best) else '',
+                    *(repr(a.get(k, math.nan)) for k in HISTORY_COLUMNS[7:10]),
+                    max(steps) if steps else '',
+                    repr(a['wall_s']),
+                    a['error'],
+                ]
+            )
 
 
 def print_progress(line: str) -> None:
@@ -796,5 +965,16 @@ def print_progress(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-__all__ = ['Bound', 'FAILED_SCORE', 'Problem', 'SEARCH', 'evaluate', 'objective_of',
-           'parse_search', 'search_space', 'storage_url', 'tune', 'write_history']
+__all__ = [
+    'Bound',
+    'FAILED_SCORE',
+    'Problem',
+    'SEARCH',
+    'evaluate',
+    'objective_of',
+    'parse_search',
+    'search_space',
+    'storage_url',
+    'tune',
+    'write_history',
+]

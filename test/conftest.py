@@ -15,8 +15,8 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 import os
-import signal
 from pathlib import Path
+import signal
 import subprocess
 import time
 from typing import Any
@@ -47,25 +47,30 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Mark every test ``graph`` or ``unit`` (see the module docstring)."""
     for item in items:
         module = item.module.__name__ if getattr(item, 'module', None) else ''
-        if (item.get_closest_marker('graph') is None
-                and (GRAPH_FIXTURES & set(getattr(item, 'fixturenames', ()))
-                     or module.rpartition('.')[2] in GRAPH_MODULES)):
+        if item.get_closest_marker('graph') is None and (
+            GRAPH_FIXTURES & set(getattr(item, 'fixturenames', ()))
+            or module.rpartition('.')[2] in GRAPH_MODULES
+        ):
             item.add_marker(pytest.mark.graph)
         if item.get_closest_marker('graph') is None:
             item.add_marker(pytest.mark.unit)
 
 
 @pytest.fixture(autouse=True)
-def _unit_tests_start_no_rclpy(request: pytest.FixtureRequest,
-                               monkeypatch: pytest.MonkeyPatch) -> None:
+def _unit_tests_start_no_rclpy(
+    request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """In a ``unit`` test, initialising an rclpy context fails (the test is ``graph``)."""
     if request.node.get_closest_marker('unit') is None:
         return
     from rclpy.context import Context
 
     def refuse(*args: Any, **kwargs: Any) -> None:
-        pytest.fail(f'{request.node.nodeid} initialises rclpy: mark it graph '
-                    '(@pytest.mark.graph) or list it in test/conftest.py', pytrace=False)
+        pytest.fail(
+            f'{request.node.nodeid} initialises rclpy: mark it graph '
+            '(@pytest.mark.graph) or list it in test/conftest.py',
+            pytrace=False,
+        )
 
     monkeypatch.setattr(Context, 'init', refuse)
 
@@ -79,8 +84,11 @@ def ros_domain_id() -> int:
 #: The stream graph's publisher node publishes every contract topic: a recorder started
 #: against it expects that node there (``-p`` arguments).
 STREAM_PUBLISHER = 'test_stream_publisher'
-STREAM_PUBLISHER_EXPECTED = [arg for role in ('states', 'reference', 'commands')
-                             for arg in ('-p', f'expected_publishers.{role}:={STREAM_PUBLISHER}')]
+STREAM_PUBLISHER_EXPECTED = [
+    arg
+    for role in ('states', 'reference', 'commands')
+    for arg in ('-p', f'expected_publishers.{role}:={STREAM_PUBLISHER}')
+]
 
 
 @dataclass
@@ -111,7 +119,8 @@ class StreamGraph:
             if spec.qos.transient_local:
                 self.node.destroy_publisher(self.pubs[name])
                 self.pubs[name] = self.node.create_publisher(
-                    msg_class(spec.msgtype), name, qos_profile(spec.qos))
+                    msg_class(spec.msgtype), name, qos_profile(spec.qos)
+                )
 
 
 @pytest.fixture(scope='module')
@@ -128,11 +137,14 @@ def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
     from rclpy.context import Context
 
     from fjr_bringup.rosenv import ros_env
-    from fjr_msgs_py.contract import contract_topics, DIAGNOSTICS, ROBOT_DESCRIPTION, RUN_INFO
+    from fjr_msgs_py.contract import DIAGNOSTICS, ROBOT_DESCRIPTION, RUN_INFO, contract_topics
     from fjr_ros.ros import msg_class, qos_profile
 
-    specs = [s for s in contract_topics(['joint1', 'joint2', 'joint3'])
-             if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, ROBOT_DESCRIPTION)]
+    specs = [
+        s
+        for s in contract_topics(['joint1', 'joint2', 'joint3'])
+        if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, ROBOT_DESCRIPTION)
+    ]
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain_id)
     node = rclpy.create_node(STREAM_PUBLISHER, context=context)
@@ -143,8 +155,13 @@ def stream_graph(ros_domain_id: int) -> Iterator[StreamGraph]:
             if not spec.qos.transient_local:
                 qos.depth = 10_000  # a deep writer history lets DDS repair a lost sample
             pubs[spec.name] = node.create_publisher(msg_class(spec.msgtype), spec.name, qos)
-        yield StreamGraph(env=ros_env(ros_domain_id), context=context, node=node, pubs=pubs,
-                          specs={s.name: s for s in specs})
+        yield StreamGraph(
+            env=ros_env(ros_domain_id),
+            context=context,
+            node=node,
+            pubs=pubs,
+            specs={s.name: s for s in specs},
+        )
     finally:
         node.destroy_node()
         context.try_shutdown()
@@ -160,9 +177,17 @@ def _wait_gone(domain_id: int, name: str, topics: list[str], timeout: float = 60
     rclpy.init(context=context, domain_id=domain_id)
     probe = rclpy.create_node('test_graph_probe', context=context)
     try:
-        wait_for(lambda: not any(i.node_name == name for t in topics
-                                 for i in probe.get_publishers_info_by_topic(t)),
-                 timeout, f'the publishers of {name} to leave the graph')
+        wait_for(
+            lambda: (
+                not any(
+                    i.node_name == name
+                    for t in topics
+                    for i in probe.get_publishers_info_by_topic(t)
+                )
+            ),
+            timeout,
+            f'the publishers of {name} to leave the graph',
+        )
     finally:
         probe.destroy_node()
         context.try_shutdown()
@@ -198,8 +223,9 @@ def stop_process(proc: subprocess.Popen, timeout: float = 30.0) -> None:
             proc.wait()
 
 
-def wait_for(condition: Callable[[], Any], timeout: float, what: str,
-             rec: RecorderProcess | None = None) -> Any:
+def wait_for(
+    condition: Callable[[], Any], timeout: float, what: str, rec: RecorderProcess | None = None
+) -> Any:
     """Poll ``condition`` until it returns something truthy, and return that.
 
     Fails after ``timeout`` [s] naming ``what``, or as soon as ``rec`` exits.
@@ -207,8 +233,10 @@ def wait_for(condition: Callable[[], Any], timeout: float, what: str,
     deadline = time.monotonic() + timeout
     while not (value := condition()):
         if time.monotonic() > deadline:
-            pytest.fail(f'timed out after {timeout} s waiting for {what}'
-                        + (f':\n{rec.output()}' if rec is not None else ''))
+            pytest.fail(
+                f'timed out after {timeout} s waiting for {what}'
+                + (f':\n{rec.output()}' if rec is not None else '')
+            )
         if rec is None:
             time.sleep(0.02)  # poll interval
             continue
@@ -223,9 +251,8 @@ def wait_for(condition: Callable[[], Any], timeout: float, what: str,
 @pytest.fixture(scope='module')
 def rclpy_context() -> Iterator[Any]:
     """An initialised rclpy context of this module's own (a ``graph`` test uses it)."""
-    from rclpy.context import Context
-
     import rclpy
+    from rclpy.context import Context
 
     ctx = Context()
     rclpy.init(context=ctx)

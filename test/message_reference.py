@@ -12,13 +12,18 @@ from typing import Any, Sequence
 import numpy as np
 
 from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS
-from fjr_msgs_py.convert import make_time, MessageClasses
+from fjr_msgs_py.convert import MessageClasses, make_time
 from fjr_msgs_py.errors import ContractError
 
 
-def make_joint_state(classes: MessageClasses, stamp_ns: int, names: Sequence[str],
-                     position: Sequence[float] = (), velocity: Sequence[float] = (),
-                     effort: Sequence[float] = ()) -> Any:
+def make_joint_state(
+    classes: MessageClasses,
+    stamp_ns: int,
+    names: Sequence[str],
+    position: Sequence[float] = (),
+    velocity: Sequence[float] = (),
+    effort: Sequence[float] = (),
+) -> Any:
     """Build a ``sensor_msgs/JointState``.
 
     Parameters
@@ -32,8 +37,11 @@ def make_joint_state(classes: MessageClasses, stamp_ns: int, names: Sequence[str
     """
     return classes.JointState(
         header=classes.Header(stamp=make_time(classes, stamp_ns), frame_id=''),
-        name=list(names), position=classes.array(position),
-        velocity=classes.array(velocity), effort=classes.array(effort))
+        name=list(names),
+        position=classes.array(position),
+        velocity=classes.array(velocity),
+        effort=classes.array(effort),
+    )
 
 
 def make_clock(classes: MessageClasses, stamp_ns: int) -> Any:
@@ -50,8 +58,9 @@ def _field(msg: Any, field: str, n: int, topic: str) -> np.ndarray:
     return values
 
 
-def read_joint_state(msg: Any, names: Sequence[str], fields: Sequence[str],
-                     topic: str = 'JointState') -> tuple[np.ndarray, ...]:
+def read_joint_state(
+    msg: Any, names: Sequence[str], fields: Sequence[str], topic: str = 'JointState'
+) -> tuple[np.ndarray, ...]:
     """Extract named fields of a JointState in the order of ``names``.
 
     Parameters
@@ -108,8 +117,9 @@ def controller_state_values(out: Any) -> list[float]:
     return vals
 
 
-def plant_messages(classes: MessageClasses, stamp_ns: int, names: Sequence[str],
-                   sample: Any) -> list[tuple[str, Any]]:
+def plant_messages(
+    classes: MessageClasses, stamp_ns: int, names: Sequence[str], sample: Any
+) -> list[tuple[str, Any]]:
     """``(topic, message)`` pairs the plant publishes for one sample: one ``/joint_states``.
 
     Parameters
@@ -119,11 +129,21 @@ def plant_messages(classes: MessageClasses, stamp_ns: int, names: Sequence[str],
         ``theta_m_dot``, ``current`` (a ``fjr_hardware.interface.JointSample``).
     """
     from fjr_msgs_py.contract import JOINT_STATES, state_names
+
     cat = np.concatenate
-    return [(JOINT_STATES, make_joint_state(
-        classes, stamp_ns, state_names(list(names)), cat([sample.theta, sample.theta_m]),
-        cat([sample.theta_dot, sample.theta_m_dot]),
-        cat([sample.joint_torque, sample.current])))]
+    return [
+        (
+            JOINT_STATES,
+            make_joint_state(
+                classes,
+                stamp_ns,
+                state_names(list(names)),
+                cat([sample.theta, sample.theta_m]),
+                cat([sample.theta_dot, sample.theta_m_dot]),
+                cat([sample.joint_torque, sample.current]),
+            ),
+        )
+    ]
 
 
 def command_message(classes: MessageClasses, stamp_ns: int, joint: str, v: float) -> Any:
@@ -131,8 +151,8 @@ def command_message(classes: MessageClasses, stamp_ns: int, joint: str, v: float
     return make_joint_state(classes, stamp_ns, [joint], effort=[v])
 
 
-def controller_state_message(classes: MessageClasses, stamp_ns: int, joint: str,
-                             out: Any) -> Any:
+def controller_state_message(classes: MessageClasses, stamp_ns: int, joint: str, out: Any) -> Any:
     """``/<joint>/controller_state`` from a ``LawOutput``-like object."""
-    return make_joint_state(classes, stamp_ns, controller_state_names(joint),
-                            position=controller_state_values(out))
+    return make_joint_state(
+        classes, stamp_ns, controller_state_names(joint), position=controller_state_values(out)
+    )

@@ -18,13 +18,13 @@ import sys
 import numpy as np
 import pytest
 
+from fjr_controller.errors import NonFiniteOutputError
+from fjr_jit.kernel_cache import KERNEL_SOURCES
+from fjr_robot.errors import PlantDivergedError
 from fjr_sim import aot, aot_build
 from fjr_sim.fastsim import FailedRun, run_lockstep
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate, simulate_to_bag
-from fjr_controller.errors import NonFiniteOutputError
-from fjr_jit.kernel_cache import KERNEL_SOURCES
-from fjr_robot.errors import PlantDivergedError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,19 +33,39 @@ CASES = {
     'eps-0.5ms': ('sim1', ['control_period_s=0.0005'], 400),
     'setpoint': ('sim5', [], 200),
     'cascade': ('sim1', ['controller=cascade'], 300),
-    'composite-mixed': ('sim1', ['controller=composite', 'joint1_controller:controller=voltage'],
-                        300),
+    'composite-mixed': (
+        'sim1',
+        ['controller=composite', 'joint1_controller:controller=voltage'],
+        300,
+    ),
     'hardware-law': ('sim1_hardware', [], 300),
-    'sensors': ('sim1', ['sensor.encoder_counts_per_rev=4096', 'sensor.velocity=difference',
-                         'sensor.noise_rad=1e-4', 'sensor.seed=3'], 300),
+    'sensors': (
+        'sim1',
+        [
+            'sensor.encoder_counts_per_rev=4096',
+            'sensor.velocity=difference',
+            'sensor.noise_rad=1e-4',
+            'sensor.seed=3',
+        ],
+        300,
+    ),
     'plant-bounds': ('sim1', ['u_max_v=1e12', 'kp=1e9'], 500),
     'plant-non-finite': ('sim1', ['u_max_v=1e300', 'kp=1e150'], 500),
     'law-non-finite': ('sim1', ['kp=1e308', 'kd=1e308'], 500),
 }
 ARRAYS = ('x', 'joint_torque', 'theta_d', 'theta_d_dot', 'law')
 #: What the ``--no-bag`` simulate path must not import.
-HEAVY = ('numba', 'llvmlite', 'scipy', 'matplotlib', 'rclpy', 'dask', 'optuna', 'pandas',
-         'rosbags')
+HEAVY = (
+    'numba',
+    'llvmlite',
+    'scipy',
+    'matplotlib',
+    'rclpy',
+    'dask',
+    'optuna',
+    'pandas',
+    'rosbags',
+)
 
 
 @pytest.fixture(scope='module')
@@ -76,10 +96,23 @@ def test_the_aot_loop_gives_the_jit_loops_arrays_bit_for_bit(built, fresh_check,
     assert aot.lockstep_loop() is not None  # the AOT module is what run_lockstep runs
     fast, fast_err = _run(sc, steps, jit=False)
     jit, jit_err = _run(sc, steps, jit=True)
-    assert (fast.reached, type(fast_err), str(fast_err)) == (jit.reached, type(jit_err),
-                                                            str(jit_err))
-    assert (fast_err is None) == (case in ('sim1', 'eps-0.5ms', 'setpoint', 'cascade',
-                                           'composite-mixed', 'hardware-law', 'sensors'))
+    assert (fast.reached, type(fast_err), str(fast_err)) == (
+        jit.reached,
+        type(jit_err),
+        str(jit_err),
+    )
+    assert (fast_err is None) == (
+        case
+        in (
+            'sim1',
+            'eps-0.5ms',
+            'setpoint',
+            'cascade',
+            'composite-mixed',
+            'hardware-law',
+            'sensors',
+        )
+    )
     for name in ARRAYS:
         a, b = getattr(fast, name), getattr(jit, name)
         assert a.shape == b.shape and a.tobytes() == b.tobytes(), name  # bits: NaN, -0.0
@@ -111,20 +144,28 @@ def test_the_aot_loop_writes_the_step_loops_bag(built, fresh_check, tmp_path, ca
 
 
 def test_simulate_no_bag_runs_without_numba(built, tmp_path):
-    code = ('import sys; from fjr_bringup.cli import main; '
-            f'rc = main(["simulate", "sim1", "--duration", "0.3", "--no-bag", "--quiet", '
-            f'"--out", sys.argv[1]]); '
-            f'print(rc, sorted(m for m in {HEAVY!r} if m in sys.modules))')
-    proc = subprocess.run([sys.executable, '-c', code, str(tmp_path / 'run')], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
+    code = (
+        'import sys; from fjr_bringup.cli import main; '
+        f'rc = main(["simulate", "sim1", "--duration", "0.3", "--no-bag", "--quiet", '
+        f'"--out", sys.argv[1]]); '
+        f'print(rc, sorted(m for m in {HEAVY!r} if m in sys.modules))'
+    )
+    proc = subprocess.run(
+        [sys.executable, '-c', code, str(tmp_path / 'run')],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == '0 []', proc.stdout + proc.stderr
     assert 'ahead-of-time' not in proc.stderr  # the module was there: nothing to say
     assert np.load(tmp_path / 'run' / 'record.npz')['theta'].shape == (301, 3)
 
 
-def test_a_stale_module_is_not_used_and_the_jit_runs_instead(built, fresh_check, monkeypatch,
-                                                              capsys):
+def test_a_stale_module_is_not_used_and_the_jit_runs_instead(
+    built, fresh_check, monkeypatch, capsys
+):
     sc = load_scenario('sim1')
     expected = run_lockstep(sc, 200, jit=True)
     monkeypatch.setattr(aot, 'key', lambda root=aot.ROOT: '0' * 16)  # sources changed
@@ -176,8 +217,16 @@ def test_build_is_kept_until_the_sources_change(built):
 
 def test_the_command_line_itself_imports_no_numpy():
     # `fjr --help` and every `--help`: the parser of every command, nothing it does not use
-    code = ('import sys, fjr_bringup.cli; '
-            f'print(sorted(m for m in ("numpy", *{HEAVY!r}) if m in sys.modules))')
-    out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True,
-                         text=True, check=True, timeout=120).stdout
+    code = (
+        'import sys, fjr_bringup.cli; '
+        f'print(sorted(m for m in ("numpy", *{HEAVY!r}) if m in sys.modules))'
+    )
+    out = subprocess.run(
+        [sys.executable, '-c', code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+    ).stdout
     assert out.strip() == '[]'

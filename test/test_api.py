@@ -18,8 +18,20 @@ from fjr_bringup.cli import main
 DURATION = 0.5
 ROOT = Path(__file__).resolve().parents[1]
 ARRAYS = ('time', 'theta', 'theta_d', 'theta_m', 'current', 'voltage')
-RAW = ('t', 'theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current', 'joint_torque',
-       't_ref', 'theta_d', 'theta_d_dot', 't_cmd', 'voltage')
+RAW = (
+    't',
+    'theta',
+    'theta_dot',
+    'theta_m',
+    'theta_m_dot',
+    'current',
+    'joint_torque',
+    't_ref',
+    'theta_d',
+    'theta_d_dot',
+    't_cmd',
+    'voltage',
+)
 
 
 def _assert_same(a, b) -> None:
@@ -37,8 +49,21 @@ def cli_runs(tmp_path_factory):
     """``fjr simulate sim1`` with a bag and with --no-bag (DURATION s)."""
     base = tmp_path_factory.mktemp('api')
     for name, extra in (('bag', []), ('nobag', ['--no-bag'])):
-        assert main(['simulate', 'sim1', '--duration', str(DURATION), '--quiet', '--out',
-                     str(base / name), *extra]) == 0
+        assert (
+            main(
+                [
+                    'simulate',
+                    'sim1',
+                    '--duration',
+                    str(DURATION),
+                    '--quiet',
+                    '--out',
+                    str(base / name),
+                    *extra,
+                ]
+            )
+            == 0
+        )
     return base
 
 
@@ -46,8 +71,9 @@ def test_simulate_equals_the_command_bit_for_bit(cli_runs):
     run = fjr.simulate(fjr.load_scenario('sim1'), duration=DURATION)
     assert run.path is None and run.time.shape == (501,) and run.theta.shape == (501, 3)
     _assert_same(run, fjr.read_run(cli_runs / 'bag' / 'bag'))
-    assert json.dumps(run.metrics()['joints'], sort_keys=True) == json.dumps(json.loads(
-        (cli_runs / 'bag' / 'metrics.json').read_text())['joints'], sort_keys=True)
+    assert json.dumps(run.metrics()['joints'], sort_keys=True) == json.dumps(
+        json.loads((cli_runs / 'bag' / 'metrics.json').read_text())['joints'], sort_keys=True
+    )
 
 
 def test_read_run_reads_bags_run_directories_and_records_alike(cli_runs):
@@ -83,8 +109,16 @@ def test_simulate_with_out_controller_latency_and_sets(tmp_path):
 def test_run_table_claims_and_plots():
     run = fjr.simulate('sim1', duration=DURATION)
     df = run.to_pandas()
-    assert list(df.columns) == ['time_s', 'joint', 'theta_rad', 'theta_d_rad', 'error_rad',
-                                'theta_m_rad', 'current_a', 'voltage_v']
+    assert list(df.columns) == [
+        'time_s',
+        'joint',
+        'theta_rad',
+        'theta_d_rad',
+        'error_rad',
+        'theta_m_rad',
+        'current_a',
+        'voltage_v',
+    ]
     assert len(df) == 501 * 3
     j2 = df[df.joint == 'joint2']
     np.testing.assert_array_equal(j2.error_rad.to_numpy(), run.theta_d[:, 1] - run.theta[:, 1])
@@ -106,10 +140,13 @@ def test_sweep_and_tune_return_tables():
 
 
 def test_import_fjr_is_lazy():
-    code = ('import sys, fjr; print(sorted(m for m in ("numpy", "numba", "fjr_bringup", '
-            '"optuna") if m in sys.modules))')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         check=True).stdout
+    code = (
+        'import sys, fjr; print(sorted(m for m in ("numpy", "numba", "fjr_bringup", '
+        '"optuna") if m in sys.modules))'
+    )
+    out = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, check=True
+    ).stdout
     assert out.strip() == '[]'
 
 
@@ -118,15 +155,17 @@ def test_the_example_notebook_runs_and_shows_what_it_says():
     import nbformat
 
     nb = nbformat.read(ROOT / 'docs' / 'examples' / 'api.ipynb', as_version=4)
-    nbclient.NotebookClient(nb, timeout=600, kernel_name='python3',
-                            resources={'metadata': {'path': str(ROOT)}}).execute()
+    nbclient.NotebookClient(
+        nb, timeout=600, kernel_name='python3', resources={'metadata': {'path': str(ROOT)}}
+    ).execute()
     code = [c for c in nb.cells if c.cell_type == 'code']
     for c in code:
         assert not [o for o in c.outputs if o.output_type == 'error'], c.source
 
     def text(cell) -> str:
-        return ''.join(o.get('text', '') + o.get('data', {}).get('text/plain', '')
-                       for o in cell.outputs)
+        return ''.join(
+            o.get('text', '') + o.get('data', {}).get('text/plain', '') for o in cell.outputs
+        )
 
     assert text(code[0]).startswith('<fjr.Run sim1: 3 joints, 2001 samples, 2 s>'), text(code[0])
     e1 = fjr.simulate('sim1', duration=2.0).metrics()['joints']['joint1']['max_abs_error_rad']
@@ -151,17 +190,25 @@ def test_report_compare_and_export_read_a_no_bag_run(cli_runs, tmp_path, capsys)
     assert '(nobag)' in capsys.readouterr().out  # told apart by their directories
     for name, run in (('n', nobag), ('b', bag)):
         assert main(['export', str(run), '--csv', str(tmp_path / name)]) == 0
-    for f in ('joint_states.csv', 'motor_states.csv', 'reference.csv', 'voltage_commands.csv',
-              'controller_state.csv'):
+    for f in (
+        'joint_states.csv',
+        'motor_states.csv',
+        'reference.csv',
+        'voltage_commands.csv',
+        'controller_state.csv',
+    ):
         assert (tmp_path / 'n' / f).read_text() == (tmp_path / 'b' / f).read_text(), f
 
 
 def test_nothing_heavy_is_imported_for_help_or_a_scenario():
-    code = ('import sys, fjr_bringup.cli, fjr_sim.scenario; '
-            'print(sorted(m for m in ("numba", "optuna", "matplotlib", "rosbags", "pandas") '
-            'if m in sys.modules))')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         check=True).stdout
+    code = (
+        'import sys, fjr_bringup.cli, fjr_sim.scenario; '
+        'print(sorted(m for m in ("numba", "optuna", "matplotlib", "rosbags", "pandas") '
+        'if m in sys.modules))'
+    )
+    out = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, check=True
+    ).stdout
     assert out.strip() == '[]'
 
 
@@ -185,16 +232,39 @@ def test_a_run_that_must_compile_says_so_once(monkeypatch):
 
 def test_labels_say_what_differs_from_the_scenario(tmp_path, capsys):
     out = tmp_path / 'r'
-    assert main(['simulate', 'sim1', '--duration', '0.2', '--set', 'kp=600', '--latency', '0.4',
-                 '--jitter', '0.2', '--quiet', '--no-bag', '--out', str(out)]) == 0
+    assert (
+        main(
+            [
+                'simulate',
+                'sim1',
+                '--duration',
+                '0.2',
+                '--set',
+                'kp=600',
+                '--latency',
+                '0.4',
+                '--jitter',
+                '0.2',
+                '--quiet',
+                '--no-bag',
+                '--out',
+                str(out),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(['report', str(out)]) == 0
     assert '| sim1 kp=600 latency 0.4+0.2 ms | joint1 |' in capsys.readouterr().out
     plain = fjr.simulate('sim1', duration=0.2)
     assert 'overrides' not in plain.info and 'overrides' not in plain.metrics()
-    casc = fjr.read_run(fjr.simulate('sim1', duration=0.2, controller='cascade',
-                                     out=tmp_path / 'c', bag=False).path)
+    casc = fjr.read_run(
+        fjr.simulate(
+            'sim1', duration=0.2, controller='cascade', out=tmp_path / 'c', bag=False
+        ).path
+    )
     from fjr_report.labels import run_labels
+
     assert run_labels([casc.raw]) == ['sim1 [cascade]']
 
 

@@ -9,13 +9,23 @@ from numpy.testing import assert_allclose
 import pytest
 
 from fjr_controller.baselines import CascadeLaw, CascadeParams
-from fjr_sim.tuning_rule import tuning_rule, TuningInputs
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
+from fjr_sim.tuning_rule import TuningInputs, tuning_rule
 
 
 def params(**kw: float) -> CascadeParams:
-    base = dict(kp=2.0, kd=0.5, ki=1.0, kf=0.0, r_hat=0.01, kpi=0.1, kii=50.0, kb_hat=0.25,
-                i_max=10.0, u_max=20.0)
+    base = dict(
+        kp=2.0,
+        kd=0.5,
+        ki=1.0,
+        kf=0.0,
+        r_hat=0.01,
+        kpi=0.1,
+        kii=50.0,
+        kb_hat=0.25,
+        i_max=10.0,
+        u_max=20.0,
+    )
     base.update(kw)
     return CascadeParams(**base)
 
@@ -23,22 +33,41 @@ def params(**kw: float) -> CascadeParams:
 def test_hand_worked_first_step():
     law = CascadeLaw(params(kf=0.4))
     # e = 0.1, ė = 0.2, deflection rate r θ̇m − θ̇ = 0.01·30 − 0.1 = 0.2
-    o = law.step(theta_d=0.3, theta_d_dot=0.3, theta=0.2, theta_dot=0.1, theta_m=25.0,
-                 theta_m_dot=30.0, i_a=1.0, dt=0.001)
+    o = law.step(
+        theta_d=0.3,
+        theta_d_dot=0.3,
+        theta=0.2,
+        theta_dot=0.1,
+        theta_m=25.0,
+        theta_m_dot=30.0,
+        i_a=1.0,
+        dt=0.001,
+    )
     S = 0.001 * 0.1
     i_ref = 2.0 * 0.1 + 0.5 * 0.2 + 1.0 * S - 0.4 * 0.2
     ei = i_ref - 1.0
     u = 0.1 * ei + 50.0 * 0.001 * ei + 0.25 * 30.0
-    assert_allclose([o.error, o.integral, o.theta_md, o.theta_md_dot, o.u_unclipped, o.v],
-                    [0.1, S, i_ref, ei, u, u], rtol=1e-14)
+    assert_allclose(
+        [o.error, o.integral, o.theta_md, o.theta_md_dot, o.u_unclipped, o.v],
+        [0.1, S, i_ref, ei, u, u],
+        rtol=1e-14,
+    )
     assert not o.saturated and o.vd_hat == 0.0
 
 
 def test_at_rest_on_the_reference_only_the_back_emf_feed_forward_acts():
     law = CascadeLaw(params())
     for _ in range(5):
-        o = law.step(theta_d=0.5, theta_d_dot=0.0, theta=0.5, theta_dot=0.0, theta_m=50.0,
-                     theta_m_dot=4.0, i_a=0.0, dt=0.001)
+        o = law.step(
+            theta_d=0.5,
+            theta_d_dot=0.0,
+            theta=0.5,
+            theta_dot=0.0,
+            theta_m=50.0,
+            theta_m_dot=4.0,
+            i_a=0.0,
+            dt=0.001,
+        )
     assert_allclose(o.v, 0.25 * 4.0, rtol=1e-15)
     assert o.integral == 0.0 and o.theta_md == 0.0
 
@@ -47,8 +76,16 @@ def test_saturation_clips_and_holds_the_integrators():
     law = CascadeLaw(params(u_max=1.0, i_max=0.5))
     held = []
     for k in range(200):
-        o = law.step(theta_d=1.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
-                     theta_m_dot=0.0, i_a=0.0, dt=0.001)
+        o = law.step(
+            theta_d=1.0,
+            theta_d_dot=0.0,
+            theta=0.0,
+            theta_dot=0.0,
+            theta_m=0.0,
+            theta_m_dot=0.0,
+            i_a=0.0,
+            dt=0.001,
+        )
         assert abs(o.v) <= 1.0 and o.theta_md == 0.5  # i* at its limit
         if k in (100, 199):
             held.append(float(law._state[1]))
@@ -57,16 +94,28 @@ def test_saturation_clips_and_holds_the_integrators():
     assert o.integral == 0.0
     assert held[0] == held[1] and 50.0 * held[1] <= 1.0
     big = CascadeLaw(params(u_max=1.0, kpi=10.0))
-    assert big.step(theta_d=1.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
-                    theta_m_dot=0.0, i_a=0.0, dt=0.001).saturated
+    assert big.step(
+        theta_d=1.0,
+        theta_d_dot=0.0,
+        theta=0.0,
+        theta_dot=0.0,
+        theta_m=0.0,
+        theta_m_dot=0.0,
+        i_a=0.0,
+        dt=0.001,
+    ).saturated
 
 
 def test_composite_with_kf_zero_is_the_cascade():
     a, b = CascadeLaw(params(kf=0.0)), CascadeLaw(params(kf=0.0))
     rng = np.random.default_rng(0)
     for _ in range(50):
-        args = dict(zip(('theta_d', 'theta_d_dot', 'theta', 'theta_dot', 'theta_m',
-                         'theta_m_dot', 'i_a'), rng.normal(size=7).tolist()))
+        args = dict(
+            zip(
+                ('theta_d', 'theta_d_dot', 'theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'i_a'),
+                rng.normal(size=7).tolist(),
+            )
+        )
         assert a.step(**args, dt=0.001) == b.step(**args, dt=0.001)
 
 
@@ -77,14 +126,31 @@ def test_bad_gains_and_non_finite_steps_are_refused():
         params(kf=-1.0)
     law = CascadeLaw(params())
     with pytest.raises(NonFiniteOutputError):
-        law.step(theta_d=math.inf, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
-                 theta_m_dot=0.0, i_a=0.0, dt=0.001)
+        law.step(
+            theta_d=math.inf,
+            theta_d_dot=0.0,
+            theta=0.0,
+            theta_dot=0.0,
+            theta_m=0.0,
+            theta_m_dot=0.0,
+            i_a=0.0,
+            dt=0.001,
+        )
     assert (law._state == 0.0).all()
 
 
 def test_tuning_rule_places_the_rigid_position_loop_poles():
-    t = TuningInputs(inertia=1.3, stiffness=500.0, r_hat=0.01, km_hat=0.26, r_ohm_hat=1.26,
-                     l_hat=2.5e-4, kb_hat=0.247, u_max=50.0, eps=0.001)
+    t = TuningInputs(
+        inertia=1.3,
+        stiffness=500.0,
+        r_hat=0.01,
+        km_hat=0.26,
+        r_ohm_hat=1.26,
+        l_hat=2.5e-4,
+        kb_hat=0.247,
+        u_max=50.0,
+        eps=0.001,
+    )
     c = tuning_rule(t, composite=False)
     wi = 2 * math.pi / (20 * 0.001)
     assert_allclose([c.kpi, c.kii], [2.5e-4 * wi, 1.26 * wi], rtol=1e-14)
@@ -100,8 +166,9 @@ def test_tuning_rule_places_the_rigid_position_loop_poles():
 def test_scenario_fills_the_rule_unless_a_gain_is_given():
     from fjr_sim.scenario import load_scenario
 
-    sc = load_scenario('sim1', ['controller=composite',
-                                'joint2_controller:cascade.kp_a_per_rad=7'])
+    sc = load_scenario(
+        'sim1', ['controller=composite', 'joint2_controller:cascade.kp_a_per_rad=7']
+    )
     assert sc.law('joint2').params.kp == 7.0 and sc.law('joint1').params.kp != 7.0
     assert sc.law('joint1').params.kf > 0
     graph = sc.node_params_for_graph()['joint1_controller']
@@ -115,8 +182,14 @@ def test_graph_runs_a_baseline_bit_identically_to_simulate(tmp_path, ros_domain_
     from fjr_sim.simulate import simulate
 
     sc = load_scenario('sim1', ['controller=composite'])
-    res = run_graph(sc, tmp_path / 'graph', duration=0.3, composed=True,
-                    domain_id=ros_domain_id, echo_plant=False)
+    res = run_graph(
+        sc,
+        tmp_path / 'graph',
+        duration=0.3,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+    )
     graph = read_run(res.bag)
     offline = read_run(simulate(sc, tmp_path / 'offline', 0.3).bag)
     np.testing.assert_array_equal(graph.theta, offline.theta)
@@ -124,25 +197,40 @@ def test_graph_runs_a_baseline_bit_identically_to_simulate(tmp_path, ros_domain_
     assert graph.info['controller'] == {j: 'composite' for j in sc.joint_names}
 
 
-def test_tuning_improves_the_objective_and_its_params_file_runs_in_the_graph(tmp_path,
-                                                                            ros_domain_id):
+def test_tuning_improves_the_objective_and_its_params_file_runs_in_the_graph(
+    tmp_path, ros_domain_id
+):
     import json
 
     from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
+    from fjr_report.tune_report import write_convergence_figure
     from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import simulate
-    from fjr_report.tune_report import write_convergence_figure
     from fjr_study.tune import tune
 
-    summary = tune('sim1', tmp_path / 'tune', controller='composite', duration=0.5,
-                   maxiter=2, popsize=3, seed=1, workers=1)
+    summary = tune(
+        'sim1',
+        tmp_path / 'tune',
+        controller='composite',
+        duration=0.5,
+        maxiter=2,
+        popsize=3,
+        seed=1,
+        workers=1,
+    )
     assert summary['best_score'] < summary['start_score']
     assert json.loads((tmp_path / 'tune' / 'tune.json').read_text())['best'] == summary['best']
     assert write_convergence_figure(tmp_path / 'tune').stat().st_size > 1000
     sc = load_scenario(str(tmp_path / 'tune' / 'tuned.yaml'))
     assert sc.law('joint2').params.kp == summary['best']['cascade.kp_a_per_rad']
-    res = run_graph(sc, tmp_path / 'graph', duration=0.2, composed=True,
-                    domain_id=ros_domain_id, echo_plant=False)
+    res = run_graph(
+        sc,
+        tmp_path / 'graph',
+        duration=0.2,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+    )
     offline = read_run(simulate(sc, tmp_path / 'offline', 0.2).bag)
     np.testing.assert_array_equal(read_run(res.bag).voltage, offline.voltage)

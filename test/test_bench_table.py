@@ -7,15 +7,26 @@ from bench.readme_table import table
 
 
 def test_the_table_shows_each_figure_with_its_verdict():
-    doc = {'manager': {'lockstep': {
-        'duration_s': 10.0, 'simulate': {'whole_command_wall_s': 2.0},
-        'manager': {'whole_command_wall_s': 3.0, 'bit_identical_to_simulate': True},
-        'six_processes': {'whole_command_wall_s': 10.0},
-        'ratio_manager_over_simulate': 1.5, 'cpu_ratio_manager_over_simulate': 1.4,
-        'ratio_six_processes_over_simulate': 5.0}},
-        'topic_bridge': {'manager_realtime': {'answered_fraction': 0.995,
-                                              'sample_to_command_ms': {'p99_ms': 0.6}},
-                         'ratio_p99_manager_over_pingpong_mean': 1.6}}
+    doc = {
+        'manager': {
+            'lockstep': {
+                'duration_s': 10.0,
+                'simulate': {'whole_command_wall_s': 2.0},
+                'manager': {'whole_command_wall_s': 3.0, 'bit_identical_to_simulate': True},
+                'six_processes': {'whole_command_wall_s': 10.0},
+                'ratio_manager_over_simulate': 1.5,
+                'cpu_ratio_manager_over_simulate': 1.4,
+                'ratio_six_processes_over_simulate': 5.0,
+            }
+        },
+        'topic_bridge': {
+            'manager_realtime': {
+                'answered_fraction': 0.995,
+                'sample_to_command_ms': {'p99_ms': 0.6},
+            },
+            'ratio_p99_manager_over_pingpong_mean': 1.6,
+        },
+    }
     doc['targets'] = evaluate_targets(doc)
     rows = table(doc).splitlines()
     manager = next(r for r in rows if 'manager / `fjr simulate`' in r)

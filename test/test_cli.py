@@ -7,15 +7,15 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 from numpy.testing import assert_array_equal
+import pytest
+from sim_cases import JOINTS
 
 from fjr_bag.bag_read import read_run
 from fjr_bringup.cli import build_parser, main
-from sim_cases import JOINTS
-
 
 # -- the CLI -----------------------------------------------------------------------------------
+
 
 def test_cli_simulate_and_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / 'cli'
@@ -34,7 +34,7 @@ def test_cli_simulate_and_report(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert '**holds**' in rep or '**does not hold**' in rep
     # the stored metrics and the report agree on joint 2's max error
     m = json.loads((out / 'metrics.json').read_text())['joints']['joint2']
-    assert f"{m['max_abs_error_rad']:.4f}" in rep.split('| sim1 | joint2 |')[1].split('\n')[0]
+    assert f'{m["max_abs_error_rad"]:.4f}' in rep.split('| sim1 | joint2 |')[1].split('\n')[0]
     json_out = tmp_path / 'm.json'
     assert main(['report', str(out), '--json', str(json_out)]) == 0
     rows = json.loads(json_out.read_text())
@@ -97,11 +97,26 @@ def test_cli_bad_set(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert 'kp600' in capsys.readouterr().err
 
 
-def test_cli_bad_trajectory_value_is_a_clean_error(tmp_path: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_bad_trajectory_value_is_a_clean_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / 'x'
-    assert main(['simulate', 'sim1', '--set', 'omega_rad_per_s=fast', '--duration', '0.01',
-                 '--out', str(out), '--quiet']) == 2
+    assert (
+        main(
+            [
+                'simulate',
+                'sim1',
+                '--set',
+                'omega_rad_per_s=fast',
+                '--duration',
+                '0.01',
+                '--out',
+                str(out),
+                '--quiet',
+            ]
+        )
+        == 2
+    )
     assert 'omega_rad_per_s' in capsys.readouterr().err
 
 

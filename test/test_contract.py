@@ -10,32 +10,40 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-import pytest
+from contract_cases import (
+    CLS,
+    FIELDS,
+    TRAJ,
+    _bits,
+    _cdr,
+    _cdr_ns,
+    _finite,
+    _joints,
+    _name,
+    joint_state_case,
+)
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from message_reference import command_message, make_joint_state, read_command, read_joint_state
+import numpy as np
 from numpy.testing import assert_array_equal
+import pytest
 
 from fjr_bag.bag_write import TYPESTORE
 from fjr_msgs_py import contract as c
 from fjr_msgs_py import convert
-from fjr_msgs_py.cdr import (
-    ContractEncoder,
-)
+from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.convert import stamp_to_ns
 from fjr_msgs_py.errors import ContractError
-from message_reference import (command_message, make_joint_state,
-                               read_command, read_joint_state)
-from contract_cases import (CLS, FIELDS, TRAJ, _bits, _cdr, _cdr_ns, _finite, _joints, _name,
-                            joint_state_case)
 
 
 @settings(max_examples=150, deadline=None)
 @given(case=joint_state_case(), through_cdr=st.booleans())
 def test_joint_state_round_trip_exact(case: tuple, through_cdr: bool) -> None:
     names, values, order, wanted, stamp = case
-    msg = make_joint_state(CLS, stamp, [names[i] for i in order],
-                           *([values[f][i] for i in order] for f in FIELDS))
+    msg = make_joint_state(
+        CLS, stamp, [names[i] for i in order], *([values[f][i] for i in order] for f in FIELDS)
+    )
     if through_cdr:
         msg = _cdr(msg)
     assert stamp_to_ns(msg.header.stamp) == stamp
@@ -63,9 +71,11 @@ def test_empty_fields_allowed_when_not_read(names: list, data: st.DataObject) ->
 
 # -- malformed messages ------------------------------------------------------------------------
 
+
 def _msg(names: list, pos: list, vel: list | None = None, eff: list | None = None) -> object:
-    return make_joint_state(CLS, 0, names, pos, pos if vel is None else vel,
-                            pos if eff is None else eff)
+    return make_joint_state(
+        CLS, 0, names, pos, pos if vel is None else vel, pos if eff is None else eff
+    )
 
 
 @pytest.mark.parametrize('field', FIELDS)
@@ -74,8 +84,9 @@ def test_wrong_array_length_rejected(field: str, length: int) -> None:
     good = [1.0, 2.0, 3.0]
     arrays = {f: good for f in FIELDS}
     arrays[field] = [0.5] * length
-    msg = make_joint_state(CLS, 0, ['a', 'b', 'c'], arrays['position'], arrays['velocity'],
-                           arrays['effort'])
+    msg = make_joint_state(
+        CLS, 0, ['a', 'b', 'c'], arrays['position'], arrays['velocity'], arrays['effort']
+    )
     with pytest.raises(ContractError, match=f'T: {field} has {length} values, expected 3'):
         read_joint_state(msg, ['a'], FIELDS, 'T')
 
@@ -93,14 +104,20 @@ def test_duplicate_name_rejected() -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(bad=st.sampled_from([math.nan, math.inf, -math.inf]), where=st.integers(0, 2),
-       field=st.sampled_from(FIELDS))
+@given(
+    bad=st.sampled_from([math.nan, math.inf, -math.inf]),
+    where=st.integers(0, 2),
+    field=st.sampled_from(FIELDS),
+)
 def test_non_finite_rejected(bad: float, where: int, field: str) -> None:
     arrays = {f: [1.0, 2.0, 3.0] for f in FIELDS}
     arrays[field] = list(arrays[field])
     arrays[field][where] = bad
-    msg = _cdr(make_joint_state(CLS, 5, ['a', 'b', 'c'], arrays['position'],
-                                arrays['velocity'], arrays['effort']))
+    msg = _cdr(
+        make_joint_state(
+            CLS, 5, ['a', 'b', 'c'], arrays['position'], arrays['velocity'], arrays['effort']
+        )
+    )
     with pytest.raises(ContractError, match=f'{field} contains a non-finite value'):
         read_joint_state(msg, ['a', 'b', 'c'], FIELDS, 'T')
     # the other fields are still readable
@@ -115,6 +132,7 @@ def test_contract_error_is_value_error() -> None:
 
 
 # -- commands ----------------------------------------------------------------------------------
+
 
 @settings(max_examples=50, deadline=None)
 @given(v=_finite, joint=_name, stamp=_cdr_ns)
@@ -156,15 +174,22 @@ def test_state_names_joints_then_motors(joints: list) -> None:
     assert len(set(names)) == 2 * n
 
 
-@pytest.mark.parametrize('joints', [['joint1', 'joint1_motor', 'joint3'],
-                                    ['joint1_motor', 'joint2', 'joint1'],
-                                    ['j', 'j_motor', 'j_motor_motor']])
+@pytest.mark.parametrize(
+    'joints',
+    [
+        ['joint1', 'joint1_motor', 'joint3'],
+        ['joint1_motor', 'joint2', 'joint1'],
+        ['j', 'j_motor', 'j_motor_motor'],
+    ],
+)
 def test_plant_params_reject_joint_named_like_a_motor(joints: list) -> None:
     """Joints ['j', 'j_motor'] would put 'j_motor' twice in /joint_states, which every
     JointStateReader rejects (duplicate names): the plant refuses such joint names."""
     import dataclasses
-    from fjr_sim.scenario import load_scenario
+
     from fjr_robot.errors import PlantParameterError
+    from fjr_sim.scenario import load_scenario
+
     good = load_scenario('sim1').plant_params()
     assert len(good.joint_names) == len(joints)
     assert len(set(c.state_names(good.joint_names))) == 2 * len(joints)
@@ -178,13 +203,20 @@ def test_plant_params_reject_joint_named_like_a_motor(joints: list) -> None:
 
 # -- the topic list ----------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize('joints', [('joint1', 'joint2', 'joint3'), ('a',), ()])
 def test_contract_topics_each_once_with_standard_types(joints: tuple) -> None:
     topics = c.contract_topics(joints)
     names = [t.name for t in topics]
     assert len(names) == len(set(names))
-    expected = {'/joint_states', '/reference', '/diagnostics', '/fjr/run_info',
-                '/robot_description', '/tf'}
+    expected = {
+        '/joint_states',
+        '/reference',
+        '/diagnostics',
+        '/fjr/run_info',
+        '/robot_description',
+        '/tf',
+    }
     for j in joints:
         expected |= {f'/{j}/voltage_command', f'/{j}/controller_state'}
     assert set(names) == expected  # no /clock (the stamps carry it), no motor topics
@@ -203,8 +235,13 @@ def test_contract_topics_each_once_with_standard_types(joints: tuple) -> None:
     assert by_name['/robot_description'].msgtype == 'std_msgs/msg/String'
     assert by_name['/robot_description'].qos.transient_local
     assert by_name['/tf'].msgtype == 'tf2_msgs/msg/TFMessage' and not by_name['/tf'].live
-    for name in expected - {'/reference', '/diagnostics', '/fjr/run_info', '/robot_description',
-                            '/tf'}:
+    for name in expected - {
+        '/reference',
+        '/diagnostics',
+        '/fjr/run_info',
+        '/robot_description',
+        '/tf',
+    }:
         assert by_name[name].msgtype == 'sensor_msgs/msg/JointState', name
         assert by_name[name].qos == c.STREAM_QOS and c.STREAM_QOS.reliable
         assert not by_name[name].qos.transient_local

@@ -14,13 +14,12 @@ import re
 import subprocess
 import sys
 
+from conftest import wait_for
 import pytest
 
-from fjr_sim.scenario import load_scenario
-from fjr_msgs_py.cdr import encode_joint_state, JointStateReader
+from fjr_msgs_py.cdr import JointStateReader, encode_joint_state
 from fjr_msgs_py.contract import qos_table, state_names
-
-from conftest import wait_for
+from fjr_sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 JOINTS = ['joint1', 'joint2', 'joint3']
@@ -29,17 +28,36 @@ WAIT_S = 60.0
 
 def _overrides(p: dict) -> list:
     from rclpy.parameter import Parameter
-    return [Parameter(k, value=float(v) if isinstance(v, int) and k not in (
-        'min_command_subscribers', 'controller_state_every_n') else v) for k, v in p.items()]
+
+    return [
+        Parameter(
+            k,
+            value=float(v)
+            if isinstance(v, int)
+            and k not in ('min_command_subscribers', 'controller_state_every_n')
+            else v,
+        )
+        for k, v in p.items()
+    ]
 
 
 # -- help and docs (no ROS) ------------------------------------------------------------------
-@pytest.mark.parametrize('module, name', [('fjr_controller.trajectory_node', 'trajectory'),
-                                          ('fjr_plant.node', 'plant'),
-                                          ('fjr_controller.node', '<joint>_controller')])
+@pytest.mark.parametrize(
+    'module, name',
+    [
+        ('fjr_controller.trajectory_node', 'trajectory'),
+        ('fjr_plant.node', 'plant'),
+        ('fjr_controller.node', '<joint>_controller'),
+    ],
+)
 def test_every_node_states_its_default_name_in_help(module, name):
-    out = subprocess.run([sys.executable, '-m', module, '--help'], capture_output=True,
-                         text=True, timeout=60, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, '-m', module, '--help'],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    ).stdout
     assert re.search(rf'[Nn]ode name[: ].*{re.escape(name)}|expect {re.escape(name)}', out), out
 
 
@@ -54,8 +72,11 @@ def test_state_layout_is_matched_by_name_not_position():
     names = state_names(JOINTS)
     order = [4, 0, 5, 2, 1, 3]
     values = [[float(10 * f + i) for i in range(6)] for f in range(3)]
-    data = encode_joint_state(7, [names[i] for i in order] + ['gripper'],
-                              *([v[i] for i in order] + [99.0] for v in values))
+    data = encode_joint_state(
+        7,
+        [names[i] for i in order] + ['gripper'],
+        *([v[i] for i in order] + [99.0] for v in values),
+    )
     stamp, pos, vel, eff = JointStateReader(['joint2', 'joint2_motor']).read(data)
     assert stamp == 7
     assert pos.tolist() == [1.0, 4.0] and vel.tolist() == [11.0, 14.0]
@@ -65,8 +86,8 @@ def test_state_layout_is_matched_by_name_not_position():
 # -- nodes (graph) ---------------------------------------------------------------------------
 def test_lockstep_without_clock_is_an_error_naming_it(rclpy_context):
     """Samples but no /clock publisher: the trajectory node reports an ERROR naming /clock."""
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    import rclpy
     from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
 
@@ -81,16 +102,24 @@ def test_lockstep_without_clock_is_an_error_naming_it(rclpy_context):
     driver.create_publisher(JointState, '/joint_states', qos_profile(STREAM_QOS))
     errors: list[str] = []
     driver.create_subscription(
-        DiagnosticArray, '/diagnostics',
-        lambda m: errors.extend(s.message for s in m.status
-                                if s.name == 'trajectory' and s.level == DiagnosticStatus.ERROR),
-        qos_profile(DIAGNOSTICS_QOS))
+        DiagnosticArray,
+        '/diagnostics',
+        lambda m: errors.extend(
+            s.message
+            for s in m.status
+            if s.name == 'trajectory' and s.level == DiagnosticStatus.ERROR
+        ),
+        qos_profile(DIAGNOSTICS_QOS),
+    )
     ex = EventsExecutor(context=rclpy_context)
     ex.add_node(node)
     ex.add_node(driver)
     try:
-        wait_for(lambda: ex.spin_once(timeout_sec=0.1) or errors, WAIT_S,
-                 'the trajectory node to report the missing /clock')
+        wait_for(
+            lambda: ex.spin_once(timeout_sec=0.1) or errors,
+            WAIT_S,
+            'the trajectory node to report the missing /clock',
+        )
     finally:
         ex.shutdown()
         node.destroy_node()
@@ -102,6 +131,7 @@ def test_lockstep_stamps_not_from_0_are_one_error_not_a_warn_per_resend(rclpy_co
     from diagnostic_msgs.msg import DiagnosticStatus
 
     from fjr_controller.node import VoltageController
+
     p = load_scenario('sim1').controller_params('joint2')
     p.update(joint='joint2', mode='lockstep', foreign_publishers='warn')
     node = VoltageController(context=rclpy_context, parameter_overrides=_overrides(p))
@@ -131,6 +161,7 @@ def _held(domain: int) -> bool:
     import fcntl
 
     from fjr_bringup.rosenv import LOCK_DIR
+
     with open(LOCK_DIR / f'{domain}.lock', 'w') as handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -141,12 +172,19 @@ def _held(domain: int) -> bool:
 
 
 def test_fjr_domain_runs_a_command_on_a_leased_domain(ros_domain_id):
-    probe = ('import os, sys; sys.path.insert(0, os.getcwd()); from test_contract_exact import '
-             "_held; d = int(os.environ['ROS_DOMAIN_ID']); "
-             "print(d, os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], _held(d))")
-    out = subprocess.run([sys.executable, '-m', 'fjr_bringup.cli', 'domain', '--', sys.executable,
-                          '-c', probe], capture_output=True, text=True, timeout=120,
-                         cwd=ROOT / 'test', check=True).stdout.split()
+    probe = (
+        'import os, sys; sys.path.insert(0, os.getcwd()); from test_contract_exact import '
+        "_held; d = int(os.environ['ROS_DOMAIN_ID']); "
+        "print(d, os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], _held(d))"
+    )
+    out = subprocess.run(
+        [sys.executable, '-m', 'fjr_bringup.cli', 'domain', '--', sys.executable, '-c', probe],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT / 'test',
+        check=True,
+    ).stdout.split()
     domain, discovery, held = int(out[0]), out[1], out[2]
     assert 1 <= domain <= 101 and domain != ros_domain_id  # this session holds its own
     assert discovery == 'LOCALHOST' and held == 'True'  # leased while the command runs
@@ -155,12 +193,15 @@ def test_fjr_domain_runs_a_command_on_a_leased_domain(ros_domain_id):
 
 def test_fjr_domain_prints_and_holds_until_signalled():
     import signal
-    proc = subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'domain'],
-                            stdout=subprocess.PIPE, text=True)
+
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'fjr_bringup.cli', 'domain'], stdout=subprocess.PIPE, text=True
+    )
     try:
         line = proc.stdout.readline()
-        m = re.fullmatch(r'export ROS_DOMAIN_ID=(\d+) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST\n',
-                         line)
+        m = re.fullmatch(
+            r'export ROS_DOMAIN_ID=(\d+) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST\n', line
+        )
         assert m, line
         assert _held(int(m.group(1)))
         proc.send_signal(signal.SIGINT)
@@ -181,12 +222,16 @@ def test_realtime_controller_answers_off_grid_stamps_echoing_them(rclpy_context)
     from fjr_controller.node import VoltageController
     from fjr_controller.trajectory import window_points
     from fjr_msgs_py.cdr import decode_joint_state
-    from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
+    from fjr_msgs_py.reference import ReferenceTrack, encode_window, grid_window
 
     scenario = load_scenario('sim1')
     p = scenario.controller_params('joint2')
-    p.update(joint='joint2', mode='realtime', foreign_publishers='warn',
-             **{'realtime.max_sample_age_periods': 0.0})
+    p.update(
+        joint='joint2',
+        mode='realtime',
+        foreign_publishers='warn',
+        **{'realtime.max_sample_age_periods': 0.0},
+    )
     node = VoltageController(context=rclpy_context, parameter_overrides=_overrides(p))
     sent: list[bytes] = []
     node.pub_cmd.publish = sent.append
@@ -207,9 +252,16 @@ def test_realtime_controller_answers_off_grid_stamps_echoing_them(rclpy_context)
             node._on_sample(encode_joint_state(st, state_names(JOINTS), *vals))
             ref = track.sample(st)
             dt = 0.001 if last is None else (st - last) / 1e9
-            out = law.step(theta_d=float(ref[0][0]), theta_d_dot=float(ref[1][0]),
-                           theta=vals[0, 1], theta_dot=vals[1, 1], theta_m=vals[0, 4],
-                           theta_m_dot=vals[1, 4], i_a=vals[2, 4], dt=dt)
+            out = law.step(
+                theta_d=float(ref[0][0]),
+                theta_d_dot=float(ref[1][0]),
+                theta=vals[0, 1],
+                theta_dot=vals[1, 1],
+                theta_m=vals[0, 4],
+                theta_m_dot=vals[1, 4],
+                i_a=vals[2, 4],
+                dt=dt,
+            )
             expected.append((st, out.v))
             last = st
         got = [(decode_joint_state(b)[0], float(decode_joint_state(b)[4][0])) for b in sent]
@@ -218,17 +270,20 @@ def test_realtime_controller_answers_off_grid_stamps_echoing_them(rclpy_context)
         node.destroy_node()
 
 
-@pytest.mark.parametrize('mode, stamp, names, match', [
-    ('lockstep', 0, ['joint1', 'joint2', 'joint3'], r"joint\(s\) \['joint2_motor'\] missing"),
-    ('realtime', 5 * 3600 * 10**9, state_names(JOINTS), 'stamp samples with the system clock'),
-])
-def test_a_sample_the_run_cannot_start_with_is_one_error(rclpy_context, mode, stamp, names,
-                                                         match):
+@pytest.mark.parametrize(
+    'mode, stamp, names, match',
+    [
+        ('lockstep', 0, ['joint1', 'joint2', 'joint3'], r"joint\(s\) \['joint2_motor'\] missing"),
+        ('realtime', 5 * 3600 * 10**9, state_names(JOINTS), 'stamp samples with the system clock'),
+    ],
+)
+def test_a_sample_the_run_cannot_start_with_is_one_error(rclpy_context, mode, stamp, names, match):
     """A layout without motor entries, or real-time stamps from a steady clock (hours since
     boot): an ERROR naming the cause, once, while nothing was answered."""
     from diagnostic_msgs.msg import DiagnosticStatus
 
     from fjr_controller.node import VoltageController
+
     p = load_scenario('sim1').controller_params('joint2')
     p.update(joint='joint2', mode=mode, foreign_publishers='warn')
     node = VoltageController(context=rclpy_context, parameter_overrides=_overrides(p))

@@ -12,19 +12,30 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
-from fjr_sim.scenario import load_scenario
 from fjr_controller.law import VoltageLaw
 from fjr_controller.params import LAW_PARAMETER_FIELDS, law_params_from_ros
-from fjr_controller.received import ReceivedVoltage
 from fjr_controller.run import ControllerRun
 from fjr_controller.stepping import LockstepStepper, RealtimeStepper
-from fjr_msgs_py.cdr import ContractEncoder, decode_joint_state, encode_joint_state
-from fjr_msgs_py.cdr import JointStateReader
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, ERROR, JOINT_STATES, motor_name, OK,
-                                  state_names, WARN)
-from fjr_msgs_py.convert import period_ns
-from fjr_msgs_py.reference import encode_window, grid_window, ReferenceTrack
 from fjr_controller.trajectory import window_points
+from fjr_hardware.received import ReceivedVoltage
+from fjr_msgs_py.cdr import (
+    ContractEncoder,
+    JointStateReader,
+    decode_joint_state,
+    encode_joint_state,
+)
+from fjr_msgs_py.contract import (
+    CONTROLLER_STATE_FIELDS,
+    ERROR,
+    JOINT_STATES,
+    OK,
+    WARN,
+    motor_name,
+    state_names,
+)
+from fjr_msgs_py.convert import period_ns
+from fjr_msgs_py.reference import ReferenceTrack, encode_window, grid_window
+from fjr_sim.scenario import load_scenario
 
 SC = load_scenario('sim1')
 JOINT = 'joint2'
@@ -37,8 +48,13 @@ TRAJ = SC.trajectory_params()
 class FakeController(ControllerRun):
     """A ControllerRun whose I/O goes to lists (the node's attributes set as the node does)."""
 
-    def __init__(self, mode: str = 'lockstep', min_subscribers: int = 0,
-                 max_age_periods: float = 2.0, state_every: int = 1) -> None:
+    def __init__(
+        self,
+        mode: str = 'lockstep',
+        min_subscribers: int = 0,
+        max_age_periods: float = 2.0,
+        state_every: int = 1,
+    ) -> None:
         self.joint, self.mode, self.controller = JOINT, mode, 'voltage'
         self.eps, self.period_ns = EPS, PNS
         self.p = SC.controller_node(JOINT)
@@ -55,8 +71,11 @@ class FakeController(ControllerRun):
         self._gains_pending = False
         self.gains_changed_at = -1
         self.stop_code = None
-        self.stepper = (LockstepStepper(self, min_subscribers) if mode == 'lockstep'
-                        else RealtimeStepper(self, max_age_periods))
+        self.stepper = (
+            LockstepStepper(self, min_subscribers)
+            if mode == 'lockstep'
+            else RealtimeStepper(self, max_age_periods)
+        )
         self.commands: list[bytes] = []
         self.states: list[bytes] = []
         self.status: list[tuple[int, str, dict[str, Any]]] = []
@@ -100,12 +119,20 @@ def sample(stamp: int, rng: np.random.Generator) -> tuple[bytes, np.ndarray]:
     return encode_joint_state(stamp, state_names(JOINTS), *vals), vals
 
 
-def expected_v(law: VoltageLaw, vals: np.ndarray, pos: np.ndarray, vel: np.ndarray, k: int,
-               dt: float) -> float:
+def expected_v(
+    law: VoltageLaw, vals: np.ndarray, pos: np.ndarray, vel: np.ndarray, k: int, dt: float
+) -> float:
     j, m = JOINTS.index(JOINT), len(JOINTS) + JOINTS.index(JOINT)
-    return law.step(theta_d=pos[k, j], theta_d_dot=vel[k, j], theta=vals[0, j],
-                    theta_dot=vals[1, j], theta_m=vals[0, m], theta_m_dot=vals[1, m],
-                    i_a=vals[2, m], dt=dt).v
+    return law.step(
+        theta_d=pos[k, j],
+        theta_d_dot=vel[k, j],
+        theta=vals[0, j],
+        theta_dot=vals[1, j],
+        theta_m=vals[0, m],
+        theta_m_dot=vals[1, m],
+        i_a=vals[2, m],
+        dt=dt,
+    ).v
 
 
 def volts(data: bytes) -> tuple[int, float]:

@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-
-import pytest
+from contract_cases import CLS, _cdr, _cdr_ns
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from message_reference import make_clock
+import pytest
 
 from fjr_msgs_py import contract as c
-from fjr_msgs_py.convert import make_time, NS_PER_S, period_ns, stamp_to_ns
+from fjr_msgs_py.convert import NS_PER_S, make_time, period_ns, stamp_to_ns
 from fjr_msgs_py.errors import ContractError
-from message_reference import (make_clock)
-from contract_cases import (CLS, _cdr, _cdr_ns)
-
 
 # -- stamps and periods ------------------------------------------------------------------------
+
 
 @settings(max_examples=200, deadline=None)
 @given(ns=st.integers(0, 2**63))
@@ -40,9 +39,17 @@ def test_negative_stamp_rejected(ns: int) -> None:
         make_time(CLS, ns)
 
 
-@pytest.mark.parametrize('eps,ns', [(0.01, 10_000_000), (0.005, 5_000_000),
-                                    (0.001, 1_000_000), (0.0005, 500_000), (1.0, NS_PER_S),
-                                    (1e-9, 1)])
+@pytest.mark.parametrize(
+    'eps,ns',
+    [
+        (0.01, 10_000_000),
+        (0.005, 5_000_000),
+        (0.001, 1_000_000),
+        (0.0005, 500_000),
+        (1.0, NS_PER_S),
+        (1e-9, 1),
+    ],
+)
 def test_period_ns_exact(eps: float, ns: int) -> None:
     p = period_ns(eps)
     assert type(p) is int and p == ns

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 from numpy.testing import assert_array_equal
 
-from fjr_sim.scenario import load_scenario
 from fjr_plant.core import PlantCore
+from fjr_sim.scenario import load_scenario
 
 
 def test_plant_advance_switch_limits() -> None:
@@ -20,8 +19,9 @@ def test_plant_advance_switch_limits() -> None:
         warm.advance(np.array([5.0, -3.0, 2.0]))
     v_old, v_new = np.array([5.0, -3.0, 2.0]), np.array([-4.0, 6.0, 1.5])
 
-    def step(v: np.ndarray, switches: list[tuple[float, int, float]] = ()) -> tuple[
-            bytes, np.ndarray]:
+    def step(
+        v: np.ndarray, switches: list[tuple[float, int, float]] = ()
+    ) -> tuple[bytes, np.ndarray]:
         core = PlantCore(params, eps, x0=warm.x)
         v_end = core.advance(v, switches)
         assert core.k == 1

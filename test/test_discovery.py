@@ -15,7 +15,7 @@ N_PROCESSES = 8
 #: Wall bound [s] for each process to exit once its stdin is closed.
 EXIT_TIMEOUT_S = 180
 
-CHILD = r'''
+CHILD = r"""
 import sys, time
 import rclpy
 want = {f"peer{i}" for i in range(int(sys.argv[2]))}
@@ -35,15 +35,21 @@ sys.stdin.read()
 node.destroy_node()
 rclpy.try_shutdown()
 sys.exit(1 if missing else 0)
-'''
+"""
 
 
 def test_every_local_process_discovers_every_other(ros_domain_id):
     env = ros_env(ros_domain_id)
-    procs = [subprocess.Popen([sys.executable, '-c', CHILD, f'peer{i}', str(N_PROCESSES)],
-                              env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                              text=True)
-             for i in range(N_PROCESSES)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, '-c', CHILD, f'peer{i}', str(N_PROCESSES)],
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(N_PROCESSES)
+    ]
     try:
         lines = [p.stdout.readline().strip() for p in procs]
     finally:

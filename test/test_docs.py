@@ -24,8 +24,11 @@ def _anchors(page: Path) -> set[str]:
 
 def test_every_relative_link_of_the_readme_resolves():
     text = (ROOT / 'README.md').read_text()
-    links = [(m.group(1), m.group(2)) for m in LINK.finditer(text)
-             if not m.group(1).startswith(('http://', 'https://', 'mailto:'))]
+    links = [
+        (m.group(1), m.group(2))
+        for m in LINK.finditer(text)
+        if not m.group(1).startswith(('http://', 'https://', 'mailto:'))
+    ]
     assert links, 'the README links to its docs pages'
     for target, anchor in links:
         path = ROOT / target

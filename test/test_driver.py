@@ -13,14 +13,13 @@ from pathlib import Path
 import subprocess
 import sys
 
+from conftest import stop_process
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import pytest
 
-from fjr_sim.scenario import load_scenario, write_params_file
 from fjr_msgs_py.contract import controller_node_name
-
-from conftest import stop_process
+from fjr_sim.scenario import load_scenario, write_params_file
 
 DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
 JOINTS = ['joint1', 'joint2', 'joint3']
@@ -44,16 +43,35 @@ def test_example_driver_drives_the_controllers(tmp_path, mode):
     env = dict(os.environ)
     nodes = []
     try:
-        for name, module in [(controller_node_name(j), 'fjr_controller.node') for j in JOINTS] \
-                + [('trajectory', 'fjr_controller.trajectory_node')]:
-            nodes.append(subprocess.Popen(
-                [sys.executable, '-m', module, '--ros-args', '--params-file', str(pfile), '-r',
-                 f'__node:={name}'], env=env, stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT, text=True))
+        for name, module in [(controller_node_name(j), 'fjr_controller.node') for j in JOINTS] + [
+            ('trajectory', 'fjr_controller.trajectory_node')
+        ]:
+            nodes.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        '-m',
+                        module,
+                        '--ros-args',
+                        '--params-file',
+                        str(pfile),
+                        '-r',
+                        f'__node:={name}',
+                    ],
+                    env=env,
+                    stdout=subprocess.PIPE,
+                    stderr=subprocess.STDOUT,
+                    text=True,
+                )
+            )
         duration = 0.5
-        driver = subprocess.run([sys.executable, str(DRIVER), '--mode', mode, '--duration',
-                                 str(duration)], env=env, capture_output=True, text=True,
-                                timeout=WAIT_S)
+        driver = subprocess.run(
+            [sys.executable, str(DRIVER), '--mode', mode, '--duration', str(duration)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=WAIT_S,
+        )
     finally:
         logs = [_stop(p) for p in nodes]
     assert driver.returncode == 0, driver.stdout + driver.stderr + '\n'.join(logs)
@@ -68,8 +86,7 @@ def test_example_driver_drives_the_controllers(tmp_path, mode):
         assert summary['received'] == {j: steps + 1 for j in JOINTS}, summary
     else:
         # Real time: never more answers than samples, and the controllers answered.
-        assert all(0 < n <= summary['published'] for n in summary['received'].values()), \
-            summary
+        assert all(0 < n <= summary['published'] for n in summary['received'].values()), summary
     assert all(p.returncode == 0 for p in nodes), [p.returncode for p in nodes]
 
 
@@ -83,16 +100,25 @@ def _example_module():
     return module
 
 
-_text = st.text(st.characters(blacklist_categories=['Cs'], blacklist_characters='\x00'),
-                max_size=9)
+_text = st.text(
+    st.characters(blacklist_categories=['Cs'], blacklist_characters='\x00'), max_size=9
+)
 _floats = st.lists(st.floats(allow_nan=False), max_size=4)
 
 
 @settings(max_examples=150, deadline=None)
-@given(frame=_text, names=st.lists(_text, max_size=4), pos=_floats, vel=_floats, eff=_floats,
-       sec=st.integers(0, 2**31 - 1), nanosec=st.integers(0, 10**9 - 1))
-def test_the_example_reads_raw_commands_as_rclpy_serialises_them(frame, names, pos, vel, eff,
-                                                                  sec, nanosec):
+@given(
+    frame=_text,
+    names=st.lists(_text, max_size=4),
+    pos=_floats,
+    vel=_floats,
+    eff=_floats,
+    sec=st.integers(0, 2**31 - 1),
+    nanosec=st.integers(0, 10**9 - 1),
+)
+def test_the_example_reads_raw_commands_as_rclpy_serialises_them(
+    frame, names, pos, vel, eff, sec, nanosec
+):
     """The example driver's raw command decoder against rclpy's own serialisation."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState

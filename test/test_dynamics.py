@@ -6,9 +6,9 @@ import math
 from pathlib import Path
 
 import numpy as np
+from numpy.testing import assert_allclose
 import pytest
 import yaml
-from numpy.testing import assert_allclose
 
 from fjr_plant import dynamics as dyn
 from fjr_robot.errors import PlantParameterError
@@ -42,12 +42,23 @@ def random_arm(rng: np.random.Generator, n: int) -> ArmParams:
     """A generic arm with no convenient zeros (non-zero d, a, alpha, CoM offsets)."""
     mass = rng.uniform(0.5, 5.0, n)
     box = rng.uniform(0.05, 0.5, (n, 3))  # solid box: principal moments are physical
-    inertia = np.stack([mass / 12 * (box[:, 1] ** 2 + box[:, 2] ** 2),
-                        mass / 12 * (box[:, 0] ** 2 + box[:, 2] ** 2),
-                        mass / 12 * (box[:, 0] ** 2 + box[:, 1] ** 2)], axis=1)
-    return ArmParams(d=rng.uniform(-0.3, 0.3, n), a=rng.uniform(-0.5, 0.5, n),
-                     alpha=rng.uniform(-math.pi, math.pi, n), mass=mass,
-                     com=rng.uniform(-0.3, 0.3, (n, 3)), inertia=inertia, gravity=G)
+    inertia = np.stack(
+        [
+            mass / 12 * (box[:, 1] ** 2 + box[:, 2] ** 2),
+            mass / 12 * (box[:, 0] ** 2 + box[:, 2] ** 2),
+            mass / 12 * (box[:, 0] ** 2 + box[:, 1] ** 2),
+        ],
+        axis=1,
+    )
+    return ArmParams(
+        d=rng.uniform(-0.3, 0.3, n),
+        a=rng.uniform(-0.5, 0.5, n),
+        alpha=rng.uniform(-math.pi, math.pi, n),
+        mass=mass,
+        com=rng.uniform(-0.3, 0.3, (n, 3)),
+        inertia=inertia,
+        gravity=G,
+    )
 
 
 SPEC_ARM = spec_params().arm
@@ -57,6 +68,7 @@ ARMS = {'spec3': SPEC_ARM, 'random5': random_arm(np.random.default_rng(7), 5)}
 # --------------------------------------------------------------------------------------------
 # Independent Lagrangian reference, built only from the DH kinematics by finite differences
 # --------------------------------------------------------------------------------------------
+
 
 def _d5(f, x: np.ndarray, k: int, h: float = 1e-3) -> np.ndarray:
     """Five-point central difference of f along coordinate k (error O(h^4))."""
@@ -69,8 +81,9 @@ def lagrange_mass_matrix(arm: ArmParams, q: np.ndarray) -> np.ndarray:
     """D = sum_i m_i Jv_i^T Jv_i + Jw_i^T R_i I_i R_i^T Jw_i, Jacobians by finite differences."""
     n = arm.n
     jv = np.stack([_d5(lambda x: com_positions(arm, x), q, k) for k in range(n)], axis=-1)
-    rdot = np.stack([_d5(lambda x: link_transforms(arm, x)[:, :3, :3], q, k)
-                     for k in range(n)], axis=-1)  # (n_link, 3, 3, n_joint)
+    rdot = np.stack(
+        [_d5(lambda x: link_transforms(arm, x)[:, :3, :3], q, k) for k in range(n)], axis=-1
+    )  # (n_link, 3, 3, n_joint)
     rot = link_transforms(arm, q)[:, :3, :3]
     d = np.zeros((n, n))
     for i in range(n):
@@ -87,6 +100,7 @@ def lagrange_mass_matrix(arm: ArmParams, q: np.ndarray) -> np.ndarray:
 def lagrange_gravity(arm: ArmParams, q: np.ndarray) -> np.ndarray:
     def potential(x: np.ndarray) -> np.ndarray:
         return np.array(arm.gravity * np.sum(arm.mass * com_positions(arm, x)[:, 2]))
+
     return np.array([_d5(potential, q, k) for k in range(arm.n)])
 
 
@@ -103,6 +117,7 @@ def lagrange_coriolis(arm: ArmParams, q: np.ndarray, qd: np.ndarray) -> np.ndarr
 # Kinematics
 # --------------------------------------------------------------------------------------------
 
+
 def test_kinematics_home_pose_by_hand() -> None:
     # q = 0: frame 1 at height d1 = 0.4 with x1 = x0, y1 = z0, z1 = -y0 (alpha1 = pi/2);
     # frames 2 and 3 lie a2 = 0.5 and a2 + a3 = 1.0 along x0 at the same height.
@@ -110,8 +125,11 @@ def test_kinematics_home_pose_by_hand() -> None:
     assert_allclose(t[:, :3, 3], [[0, 0, 0.4], [0.5, 0, 0.4], [1.0, 0, 0.4]], atol=1e-15)
     assert_allclose(t[0, :3, :3], [[1, 0, 0], [0, 0, -1], [0, 1, 0]], atol=1e-15)
     # CoM of link 1 at (0, -0.2, 0) in frame 1 = 0.2 below frame 1; links 2, 3 mid-link.
-    assert_allclose(com_positions(SPEC_ARM, np.zeros(3)),
-                    [[0, 0, 0.2], [0.25, 0, 0.4], [0.75, 0, 0.4]], atol=1e-15)
+    assert_allclose(
+        com_positions(SPEC_ARM, np.zeros(3)),
+        [[0, 0, 0.2], [0.25, 0, 0.4], [0.75, 0, 0.4]],
+        atol=1e-15,
+    )
 
 
 def test_kinematics_elbow_pose_by_hand() -> None:
@@ -122,13 +140,13 @@ def test_kinematics_elbow_pose_by_hand() -> None:
     r3 = 0.5 * math.cos(q2) + 0.25 * math.cos(q2 + q3)
     z3 = 0.4 + 0.5 * math.sin(q2) + 0.25 * math.sin(q2 + q3)
     assert_allclose(c[2], [*(r3 * horiz), z3], atol=1e-14)
-    assert_allclose(c[1], [*(0.25 * math.cos(q2) * horiz), 0.4 + 0.25 * math.sin(q2)],
-                    atol=1e-14)
+    assert_allclose(c[1], [*(0.25 * math.cos(q2) * horiz), 0.4 + 0.25 * math.sin(q2)], atol=1e-14)
 
 
 # --------------------------------------------------------------------------------------------
 # Mass matrix
 # --------------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize('name', list(ARMS))
 def test_mass_matrix_symmetric_positive_definite(name: str) -> None:
@@ -155,6 +173,7 @@ def test_rnea_is_linear_in_qdd_with_mass_matrix(name: str) -> None:
 # --------------------------------------------------------------------------------------------
 # Passivity: D_dot - 2C skew-symmetric, with C taken from the RNEA velocity terms
 # --------------------------------------------------------------------------------------------
+
 
 def _rnea_coriolis_matrix(arm: ArmParams, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """C(q, qd) with C_kj = sum_i Gamma_ijk qd_i, from the RNEA alone (no gravity, qdd = 0).
@@ -185,13 +204,20 @@ def test_d_dot_minus_2c_is_skew_symmetric(name: str) -> None:
         qd = rng.uniform(-3, 3, arm.n)
         # D_dot along the motion, by a 5-point difference of D(q + t qd) (RNEA-based D)
         h = 1e-3
-        d_dot = (-dyn.mass_matrix(arm, q + 2 * h * qd) + 8 * dyn.mass_matrix(arm, q + h * qd)
-                 - 8 * dyn.mass_matrix(arm, q - h * qd)
-                 + dyn.mass_matrix(arm, q - 2 * h * qd)) / (12 * h)
+        d_dot = (
+            -dyn.mass_matrix(arm, q + 2 * h * qd)
+            + 8 * dyn.mass_matrix(arm, q + h * qd)
+            - 8 * dyn.mass_matrix(arm, q - h * qd)
+            + dyn.mass_matrix(arm, q - 2 * h * qd)
+        ) / (12 * h)
         c = _rnea_coriolis_matrix(arm, q, qd)
         # C qd reproduces the RNEA velocity torques (no linear-in-qd terms)
-        assert_allclose(c @ qd, dyn.rnea(arm, q, qd, np.zeros(arm.n), with_gravity=False),
-                        rtol=1e-10, atol=1e-10)
+        assert_allclose(
+            c @ qd,
+            dyn.rnea(arm, q, qd, np.zeros(arm.n), with_gravity=False),
+            rtol=1e-10,
+            atol=1e-10,
+        )
         n_mat = d_dot - 2 * c
         scale = np.abs(d_dot).max() + np.abs(c).max()
         assert_allclose(n_mat + n_mat.T, 0.0, atol=1e-8 * scale)
@@ -202,6 +228,7 @@ def test_d_dot_minus_2c_is_skew_symmetric(name: str) -> None:
 # --------------------------------------------------------------------------------------------
 # Gravity by hand (SPEC arm)
 # --------------------------------------------------------------------------------------------
+
 
 def _hand_gravity(q: np.ndarray) -> np.ndarray:
     # Joint 1 is vertical, so gravity does no work on it: g1 = 0.  Links 2 and 3 move in the
@@ -216,12 +243,18 @@ def _hand_gravity(q: np.ndarray) -> np.ndarray:
     return np.array([0.0, G * (2.75 * c2 + 0.75 * c23), G * 0.75 * c23])
 
 
-@pytest.mark.parametrize('q, expected', [
-    ((0.0, 0.0, 0.0), (0.0, 34.335, 7.3575)),
-    ((1.1, math.pi / 2, 0.0), (0.0, 0.0, 0.0)),          # arm pointing straight up
-    ((0.7, math.pi / 4, -math.pi / 2), (0.0, G * 3.5 * math.sqrt(0.5), G * 0.75 * math.sqrt(0.5))),
-    ((-2.0, math.pi, 0.0), (0.0, -34.335, -7.3575)),     # folded back: mirror of q = 0
-])
+@pytest.mark.parametrize(
+    'q, expected',
+    [
+        ((0.0, 0.0, 0.0), (0.0, 34.335, 7.3575)),
+        ((1.1, math.pi / 2, 0.0), (0.0, 0.0, 0.0)),  # arm pointing straight up
+        (
+            (0.7, math.pi / 4, -math.pi / 2),
+            (0.0, G * 3.5 * math.sqrt(0.5), G * 0.75 * math.sqrt(0.5)),
+        ),
+        ((-2.0, math.pi, 0.0), (0.0, -34.335, -7.3575)),  # folded back: mirror of q = 0
+    ],
+)
 def test_gravity_torque_by_hand(q: tuple, expected: tuple) -> None:
     assert_allclose(dyn.gravity_torque(SPEC_ARM, q), expected, atol=1e-12)
 
@@ -234,14 +267,22 @@ def test_gravity_torque_hand_formula_random_poses() -> None:
 
 
 def test_zero_gravity_arm_has_no_gravity_torque() -> None:
-    arm = ArmParams(d=SPEC_ARM.d, a=SPEC_ARM.a, alpha=SPEC_ARM.alpha, mass=SPEC_ARM.mass,
-                    com=SPEC_ARM.com, inertia=SPEC_ARM.inertia, gravity=0.0)
+    arm = ArmParams(
+        d=SPEC_ARM.d,
+        a=SPEC_ARM.a,
+        alpha=SPEC_ARM.alpha,
+        mass=SPEC_ARM.mass,
+        com=SPEC_ARM.com,
+        inertia=SPEC_ARM.inertia,
+        gravity=0.0,
+    )
     assert_allclose(dyn.gravity_torque(arm, [0.3, 0.2, -0.4]), 0.0, atol=1e-15)
 
 
 # --------------------------------------------------------------------------------------------
 # Independent Lagrangian cross-check (kinematics + finite differences vs Newton-Euler)
 # --------------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize('name', list(ARMS))
 def test_newton_euler_matches_lagrangian_reference(name: str) -> None:
@@ -257,14 +298,20 @@ def test_newton_euler_matches_lagrangian_reference(name: str) -> None:
         d = dyn.mass_matrix(arm, q)
         # observed agreement: D ~1e-13, g ~1e-12, bias ~1e-10 (relative); margins ~100x
         assert_allclose(d, d_ref, rtol=1e-10, atol=1e-11 * np.abs(d_ref).max())
-        assert_allclose(dyn.gravity_torque(arm, q), g_ref, rtol=1e-10,
-                        atol=1e-11 * np.abs(g_ref).max())
+        assert_allclose(
+            dyn.gravity_torque(arm, q), g_ref, rtol=1e-10, atol=1e-11 * np.abs(g_ref).max()
+        )
         bias_ref = c_ref + g_ref
-        assert_allclose(dyn.bias_forces(arm, q, qd), bias_ref, rtol=1e-7,
-                        atol=1e-8 * np.abs(bias_ref).max())
+        assert_allclose(
+            dyn.bias_forces(arm, q, qd), bias_ref, rtol=1e-7, atol=1e-8 * np.abs(bias_ref).max()
+        )
         qdd_ref = np.linalg.solve(d_ref, tau - bias_ref)
-        assert_allclose(dyn.forward_dynamics(arm, q, qd, tau), qdd_ref, rtol=1e-7,
-                        atol=1e-8 * np.abs(qdd_ref).max())
+        assert_allclose(
+            dyn.forward_dynamics(arm, q, qd, tau),
+            qdd_ref,
+            rtol=1e-7,
+            atol=1e-8 * np.abs(qdd_ref).max(),
+        )
 
 
 @pytest.mark.parametrize('name', list(ARMS))

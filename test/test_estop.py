@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from fjr_msgs_py.estop import EmergencyStop
 
@@ -22,13 +23,21 @@ def test_trigger_latches_until_reset_and_refuses_commands_meanwhile():
     assert e.ignored_commands == 3
     ok, msg = e.reset(60)
     assert not ok and 'not engaged' in msg
-    assert e.status() == {'emergency_stop': 'released', 'emergency_stop_step': 12,
-                          'emergency_stop_reset_step': 50,
-                          'emergency_stop_ignored_commands': 3, 'emergency_stops': 1}
+    assert e.status() == {
+        'emergency_stop': 'released',
+        'emergency_stop_step': 12,
+        'emergency_stop_reset_step': 50,
+        'emergency_stop_ignored_commands': 3,
+        'emergency_stops': 1,
+    }
 
 
-@given(st.lists(st.tuples(st.sampled_from(['trigger', 'reset', 'command']),
-                          st.integers(0, 1000)), max_size=40))
+@given(
+    st.lists(
+        st.tuples(st.sampled_from(['trigger', 'reset', 'command']), st.integers(0, 1000)),
+        max_size=40,
+    )
+)
 def test_no_command_is_admitted_while_engaged(ops):
     e = EmergencyStop()
     for op, k in ops:

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from fjr_msgs_py.exit_codes import exit_code_table, ExitCode
+from fjr_msgs_py.exit_codes import ExitCode, exit_code_table
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,10 +36,14 @@ def test_the_old_names_are_the_enum_members():
     from fjr_bag.errors import EXIT_RECORD_FAILED
     from fjr_manager.core import EXIT_CONTROLLER_FAULT, EXIT_FAULT, EXIT_THRESHOLDS
     from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
+
     assert EXIT_FOREIGN_PUBLISHER is ExitCode.FOREIGN_PUBLISHER
     assert EXIT_RECORD_FAILED is ExitCode.RECORD_FAILED
     assert (EXIT_FAULT, EXIT_CONTROLLER_FAULT, EXIT_THRESHOLDS) == (
-        ExitCode.HARDWARE_FAULT, ExitCode.CONTROLLER_FAULT, ExitCode.THRESHOLDS)
+        ExitCode.HARDWARE_FAULT,
+        ExitCode.CONTROLLER_FAULT,
+        ExitCode.THRESHOLDS,
+    )
 
 
 def test_the_compatibility_modules_are_gone():
@@ -51,6 +55,7 @@ def test_the_compatibility_modules_are_gone():
 def test_ros_params_alias(monkeypatch):
     pytest.importorskip('rclpy')
     from fjr_ros.ros_params import EXIT_BAD_PARAMETER, report_startup_error
+
     assert EXIT_BAD_PARAMETER is ExitCode.USAGE
     assert report_startup_error('x', ValueError('bad')) == 2
 
@@ -62,20 +67,29 @@ def _literal_exit_codes(root: Path) -> list[str]:
         tree = ast.parse(path.read_text())
         where = path.relative_to(root)
         for node in ast.walk(tree):
-            if (isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
-                    and isinstance(node.value.value, int)
-                    and any(isinstance(t, ast.Name) and t.id.startswith('EXIT_')
-                            for t in node.targets)):
+            if (
+                isinstance(node, ast.Assign)
+                and isinstance(node.value, ast.Constant)
+                and isinstance(node.value.value, int)
+                and any(isinstance(t, ast.Name) and t.id.startswith('EXIT_') for t in node.targets)
+            ):
                 found.append(f'{where}:{node.lineno}: {ast.unparse(node)}')
             if isinstance(node, ast.FunctionDef) and node.name.endswith('main'):
                 for sub in ast.walk(node):
                     value = sub.value if isinstance(sub, ast.Return) else None
-                    if (isinstance(value, ast.Constant) and isinstance(value.value, int)
-                            and value.value != 0):
+                    if (
+                        isinstance(value, ast.Constant)
+                        and isinstance(value.value, int)
+                        and value.value != 0
+                    ):
                         found.append(f'{where}:{sub.lineno}: {ast.unparse(sub)}')
-            if (isinstance(node, ast.Call) and ast.unparse(node.func) in ('sys.exit', 'exit')
-                    and node.args and isinstance(node.args[0], ast.Constant)
-                    and node.args[0].value not in (0, None)):
+            if (
+                isinstance(node, ast.Call)
+                and ast.unparse(node.func) in ('sys.exit', 'exit')
+                and node.args
+                and isinstance(node.args[0], ast.Constant)
+                and node.args[0].value not in (0, None)
+            ):
                 found.append(f'{where}:{node.lineno}: {ast.unparse(node)}')
     return found
 
@@ -87,14 +101,27 @@ def test_no_exit_code_is_written_outside_the_enum():
 def test_a_literal_exit_code_is_found(tmp_path):
     (tmp_path / 'fjr_x').mkdir()
     (tmp_path / 'fjr_x' / 'a.py').write_text(
-        'import sys\nEXIT_BAD = 7\n\ndef main():\n    return 9\n\nsys.exit(8)\n')
+        'import sys\nEXIT_BAD = 7\n\ndef main():\n    return 9\n\nsys.exit(8)\n'
+    )
     assert [f.split(': ')[1] for f in _literal_exit_codes(tmp_path)] == [
-        'EXIT_BAD = 7', 'return 9', 'sys.exit(8)']
+        'EXIT_BAD = 7',
+        'return 9',
+        'sys.exit(8)',
+    ]
 
 
 def test_sys_exit_of_a_member_exits_with_its_value():
-    proc = subprocess.run([sys.executable, '-c', 'import sys; from fjr_msgs_py.exit_codes '
-                           'import ExitCode; sys.exit(ExitCode.NOT_READY)'], cwd=ROOT,
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            '-c',
+            'import sys; from fjr_msgs_py.exit_codes '
+            'import ExitCode; sys.exit(ExitCode.NOT_READY)',
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 5, proc.stderr
     assert f'{ExitCode.FOREIGN_PUBLISHER}' == '6'  # messages print the number

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from fjr_bag.bag_read import read_run
+from fjr_controller.errors import NonFiniteOutputError
+from fjr_robot.errors import PlantDivergedError
 from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate, simulate_to_bag
-from fjr_controller.errors import NonFiniteOutputError
-from fjr_robot.errors import PlantDivergedError
 
 CASES = {
     # window boundary at 0.5 s crossed; the default controller-state decimation
@@ -29,11 +29,22 @@ CASES = {
     'eps-0.5ms': ('sim1', ['control_period_s=0.0005', 'window_s=0.1'], 0.3),
     'setpoint': ('sim5', [], 0.2),
     'cascade': ('sim1', ['controller=cascade'], 0.3),
-    'composite-mixed': ('sim1', ['controller=composite', 'joint1_controller:controller=voltage'],
-                        0.3),
+    'composite-mixed': (
+        'sim1',
+        ['controller=composite', 'joint1_controller:controller=voltage'],
+        0.3,
+    ),
     'hardware-law': ('sim1_hardware', ['controller_state_every_n=1'], 0.3),
-    'sensors': ('sim1', ['sensor.encoder_counts_per_rev=4096', 'sensor.velocity=difference',
-                         'sensor.noise_rad=1e-4', 'sensor.seed=3'], 0.3),
+    'sensors': (
+        'sim1',
+        [
+            'sensor.encoder_counts_per_rev=4096',
+            'sensor.velocity=difference',
+            'sensor.noise_rad=1e-4',
+            'sensor.seed=3',
+        ],
+        0.3,
+    ),
 }
 FAILING = {
     'plant-bounds': (['u_max_v=1e12', 'kp=1e9'], PlantDivergedError, 'diverged at t = 0.002'),
@@ -76,9 +87,21 @@ def test_run_from_arrays_equals_the_bag_read_back(tmp_path):
     back = read_run(tmp_path / 'bag')
     run = arrays.to_run(run_info(sc, 'offline', 0.3), tmp_path / 'bag', loop_settings(sc)[1])
     assert run.info == back.info and run.joint_names == back.joint_names
-    for name in ('t', 'theta', 'theta_dot', 'joint_torque', 'theta_m', 'theta_m_dot',
-                 'motor_torque', 'current', 't_ref', 'theta_d', 'theta_d_dot', 't_cmd',
-                 'voltage'):
+    for name in (
+        't',
+        'theta',
+        'theta_dot',
+        'joint_torque',
+        'theta_m',
+        'theta_m_dot',
+        'motor_torque',
+        'current',
+        't_ref',
+        'theta_d',
+        'theta_d_dot',
+        't_cmd',
+        'voltage',
+    ):
         np.testing.assert_array_equal(getattr(run, name), getattr(back, name), err_msg=name)
     assert sorted(run.controller_state) == sorted(back.controller_state)
     for name, values in back.controller_state.items():
@@ -101,12 +124,14 @@ def test_no_bag_keeps_the_record_and_the_same_metrics(tmp_path):
     sc = load_scenario('sim1')
     with_bag = simulate(sc, tmp_path / 'bag', 0.2)
     seen = []
-    without = simulate(sc, tmp_path / 'nobag', 0.2, bag=False,
-                       progress=lambda k, n, wall: seen.append((k, n)))
+    without = simulate(
+        sc, tmp_path / 'nobag', 0.2, bag=False, progress=lambda k, n, wall: seen.append((k, n))
+    )
     assert without.bag is None and not (tmp_path / 'nobag' / 'bag').exists()
     assert seen and seen[-1] == (200, 200)
-    assert (_json({k: v for k, v in without.metrics.items() if k != 'wall_s'})
-            == _json({k: v for k, v in with_bag.metrics.items() if k != 'wall_s'}))
+    assert _json({k: v for k, v in without.metrics.items() if k != 'wall_s'}) == _json(
+        {k: v for k, v in with_bag.metrics.items() if k != 'wall_s'}
+    )
     rec = np.load(tmp_path / 'nobag' / 'record.npz')
     run = read_run(with_bag.bag)
     np.testing.assert_array_equal(rec['theta'], run.theta)
@@ -118,7 +143,12 @@ def test_no_bag_keeps_the_record_and_the_same_metrics(tmp_path):
 def test_no_bag_with_the_latency_emulator(tmp_path):
     from fjr_sim.latency import LatencyModel
 
-    res = simulate(load_scenario('sim1'), tmp_path / 'run', 0.1, bag=False,
-                   latency=LatencyModel(latency_s=3e-4, jitter_s=1e-4, seed=2))
+    res = simulate(
+        load_scenario('sim1'),
+        tmp_path / 'run',
+        0.1,
+        bag=False,
+        latency=LatencyModel(latency_s=3e-4, jitter_s=1e-4, seed=2),
+    )
     assert res.bag is None and not (tmp_path / 'run' / 'bag').exists()
     assert np.load(tmp_path / 'run' / 'record.npz')['theta'].shape == (101, 3)

@@ -15,17 +15,16 @@ import threading
 import time
 from typing import Any
 
+from conftest import stop_process, wait_for
 import numpy as np
 import pytest
 
+from bench.common import node_pid
 from fjr_bag.bag_read import read_run
-from fjr_msgs_py.errors import FjrError
 from fjr_bringup.graph import run_graph
+from fjr_msgs_py.errors import FjrError
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate
-
-from bench.common import node_pid
-from conftest import stop_process, wait_for
 
 WAIT_S = 120.0
 
@@ -35,27 +34,38 @@ def plant_time(out_dir: Path) -> float:
     log = out_dir / 'logs' / 'plant.log'
     if not log.exists():
         return -1.0
-    times = [float(line.split('t = ')[1].split('/')[0].split(' ')[0])
-             for line in log.read_text().splitlines() if ' t = ' in line]
+    times = [
+        float(line.split('t = ')[1].split('/')[0].split(' ')[0])
+        for line in log.read_text().splitlines()
+        if ' t = ' in line
+    ]
     return times[-1] if times else -1.0
 
 
 class GraphThread:
     """``run_graph`` in a thread; ``result`` or ``error`` once it has returned."""
 
-    def __init__(self, scenario: Any, out_dir: Path, duration: float, domain_id: int,
-                 realtime: bool = False) -> None:
+    def __init__(
+        self, scenario: Any, out_dir: Path, duration: float, domain_id: int, realtime: bool = False
+    ) -> None:
         self.out_dir = out_dir
         self.result: Any = None
         self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, args=(scenario, duration, domain_id,
-                                                               realtime))
+        self.thread = threading.Thread(
+            target=self._run, args=(scenario, duration, domain_id, realtime)
+        )
         self.thread.start()
 
     def _run(self, scenario: Any, duration: float, domain_id: int, realtime: bool) -> None:
         try:
-            self.result = run_graph(scenario, self.out_dir, duration=duration,
-                                    realtime=realtime, domain_id=domain_id, echo_plant=False)
+            self.result = run_graph(
+                scenario,
+                self.out_dir,
+                duration=duration,
+                realtime=realtime,
+                domain_id=domain_id,
+                echo_plant=False,
+            )
         except BaseException as exc:  # noqa: BLE001 - inspected by the test
             self.error = exc
 
@@ -66,14 +76,18 @@ class GraphThread:
 
 def plant_statuses(bag: Path) -> list[tuple[int, str, dict[str, str]]]:
     """(level, message, values) of every recorded plant diagnostic."""
-    return [(d['level'], d['message'], d['values']) for d in read_run(bag).diagnostics
-            if d['name'] == 'plant']
+    return [
+        (d['level'], d['message'], d['values'])
+        for d in read_run(bag).diagnostics
+        if d['name'] == 'plant'
+    ]
 
 
 def test_lockstep_dead_controller_stops_the_run_naming_its_joint(tmp_path, ros_domain_id):
     out = tmp_path / 'run'
-    scenario = load_scenario('sim1', ['plant:lockstep.command_timeout_s=2.0',
-                                      'plant:progress_period_s=0.2'])
+    scenario = load_scenario(
+        'sim1', ['plant:lockstep.command_timeout_s=2.0', 'plant:progress_period_s=0.2']
+    )
     g = GraphThread(scenario, out, 60.0, ros_domain_id)
     try:
         wait_for(lambda: plant_time(out) > 0.0, WAIT_S, 'the plant to make progress')
@@ -113,13 +127,29 @@ def _fjr_run(out: Path, duration: float, domain_id: int, *extra: str) -> subproc
     fjr must still stop the graph on SIGINT: it installs its own handler.
     """
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
-    return subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1',
-                             '--duration', str(duration), '--out', str(out),
-                             '--domain-id', str(domain_id), '--set',
-                             'plant:progress_period_s=0.2', *extra],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    return subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'fjr_bringup.cli',
+            'run',
+            'sim1',
+            '--duration',
+            str(duration),
+            '--out',
+            str(out),
+            '--domain-id',
+            str(domain_id),
+            '--set',
+            'plant:progress_period_s=0.2',
+            *extra,
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
@@ -153,8 +183,10 @@ def test_signal_to_fjr_run_closes_a_complete_bag(tmp_path, ros_domain_id, sig):
 @pytest.fixture
 def cpu_hog():
     """Two busy processes, one per core of the CI machine, for the duration of a test."""
-    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-            for _ in range(os.cpu_count() or 2)]
+    hogs = [
+        subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+        for _ in range(os.cpu_count() or 2)
+    ]
     try:
         yield hogs
     finally:
@@ -168,8 +200,13 @@ def test_lockstep_is_identical_under_cpu_load(tmp_path, ros_domain_id, cpu_hog):
     simulate(load_scenario('sim1'), tmp_path / 'offline', duration=duration)
     offline = read_run(tmp_path / 'offline' / 'bag')
     assert all(h.poll() is None for h in cpu_hog)
-    res = run_graph(load_scenario('sim1'), tmp_path / 'graph', duration=duration,
-                    domain_id=ros_domain_id, echo_plant=False)
+    res = run_graph(
+        load_scenario('sim1'),
+        tmp_path / 'graph',
+        duration=duration,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+    )
     assert all(h.poll() is None for h in cpu_hog), 'the load stopped during the run'
     run = read_run(res.bag)
     np.testing.assert_array_equal(run.theta, offline.theta)
@@ -178,8 +215,14 @@ def test_lockstep_is_identical_under_cpu_load(tmp_path, ros_domain_id, cpu_hog):
 
 def test_realtime_reports_missed_steps_under_cpu_load(tmp_path, ros_domain_id, cpu_hog):
     duration = 2.0
-    res = run_graph(load_scenario('sim1'), tmp_path / 'rt', duration=duration, realtime=True,
-                    domain_id=ros_domain_id, echo_plant=False)
+    res = run_graph(
+        load_scenario('sim1'),
+        tmp_path / 'rt',
+        duration=duration,
+        realtime=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+    )
     final = plant_statuses(res.bag)[-1][2]
     steps, missed = int(final['step']), int(final['missed_steps'])
     wall = float(final['wall_time_s'])
@@ -203,10 +246,10 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
     commands), then ``fjr run`` is stopped with SIGINT: no phase depends on how fast the
     machine starts a process.
     """
+    from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-    from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
 
     out = tmp_path / 'run'
@@ -215,8 +258,11 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
     node = rclpy.create_node('restart_watcher', context=context)
     seen: list[int] = []  # stamps [ns] of joint2's commands
     node.create_subscription(
-        JointState, '/joint2/voltage_command',
-        lambda m: seen.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 10)
+        JointState,
+        '/joint2/voltage_command',
+        lambda m: seen.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
+        10,
+    )
     stale: list[str] = []  # the plant's stale-command joints, as it reports them
     # The newest status of every node, for a failure: a restarted controller without any
     # reference while the trajectory node keeps sending windows, and the other controllers
@@ -229,7 +275,8 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
                 stale.extend(kv.value for kv in st.values if kv.key == 'stale_command_joints')
             if st.name in ('plant', 'trajectory', 'joint1_controller', 'joint2_controller'):
                 latest[st.name] = f'{st.message}: ' + ', '.join(
-                    f'{kv.key}={kv.value}' for kv in st.values)
+                    f'{kv.key}={kv.value}' for kv in st.values
+                )
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 100)
     executor = SingleThreadedExecutor(context=context)
@@ -245,8 +292,10 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
                 log = out / 'logs' / 'joint2_controller.restarted.log'
                 tail = log.read_text(errors='replace')[-3000:] if log.exists() else ''
                 state = 'not started' if restarted is None else f'exit code {restarted.poll()}'
-                pytest.fail(f'{what} (fjr run exit code {proc.poll()}, restarted controller '
-                            f'{state}); last statuses: {latest}; restarted log:\n{tail}')
+                pytest.fail(
+                    f'{what} (fjr run exit code {proc.poll()}, restarted controller '
+                    f'{state}); last statuses: {latest}; restarted log:\n{tail}'
+                )
             executor.spin_once(timeout_sec=0.1)
 
     proc = _fjr_run(out, 600.0, ros_domain_id, '--realtime')
@@ -255,20 +304,29 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
         spin_until(lambda: len(seen) >= 200, WAIT_S, 'joint2_controller never commanded')
         pid = wait_for(lambda: node_pid(out, 'joint2_controller'), WAIT_S, 'joint2_controller')
         argv = [a.decode() for a in Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0') if a]
-        env = dict(e.decode().split('=', 1) for e in
-                   Path(f'/proc/{pid}/environ').read_bytes().split(b'\0') if b'=' in e)
+        env = dict(
+            e.decode().split('=', 1)
+            for e in Path(f'/proc/{pid}/environ').read_bytes().split(b'\0')
+            if b'=' in e
+        )
         os.kill(pid, signal.SIGKILL)
         stale.clear()
         # The event itself: the plant's diagnostic (not its throttled log) naming joint2.
-        spin_until(lambda: any('joint2' in v for v in stale), WAIT_S,
-                   'the plant never reported joint2 at 0 V')
+        spin_until(
+            lambda: any('joint2' in v for v in stale),
+            WAIT_S,
+            'the plant never reported joint2 at 0 V',
+        )
         before = len(seen)
         log = open(out / 'logs' / 'joint2_controller.restarted.log', 'w')  # noqa: SIM115
         restarted = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)
         spin_until(lambda: len(seen) > before, WAIT_S, 'the restarted controller never commanded')
         first_new = seen[before]
-        spin_until(lambda: seen[-1] > first_new + 6e9, WAIT_S,
-                   'the restarted controller did not command for 6 s')
+        spin_until(
+            lambda: seen[-1] > first_new + 6e9,
+            WAIT_S,
+            'the restarted controller did not command for 6 s',
+        )
         proc.send_signal(signal.SIGINT)
         text, _ = proc.communicate(timeout=WAIT_S)
     finally:
@@ -286,14 +344,16 @@ def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
     assert 'plant exited' not in text, text
     run = read_run(out / 'bag')
     statuses = plant_statuses(out / 'bag')
-    assert any(level == 1 and 'joint2' in m for level, m, _ in statuses), \
+    assert any(level == 1 and 'joint2' in m for level, m, _ in statuses), (
         'the plant did not report joint2 at 0 V'
+    )
     t2 = np.array(seen) / 1e9  # every joint2 command, as seen live
     gap = np.diff(t2)
     assert gap.max() > 0.05, 'no gap in joint2 commands: the kill did not take effect'
     resumed_at = first_new / 1e9
-    err = np.abs(run.theta - np.array([np.interp(run.t, run.t_ref, run.theta_d[:, j])
-                                       for j in range(3)]).T)
+    err = np.abs(
+        run.theta - np.array([np.interp(run.t, run.t_ref, run.theta_d[:, j]) for j in range(3)]).T
+    )
     window = run.t > resumed_at + 3.0
     assert window.sum() > 500, (resumed_at - run.t[0], run.t[-1] - run.t[0])
     healthy = max(err[window, 0].max(), err[window, 2].max())
@@ -323,8 +383,8 @@ def test_realtime_emergency_stop_puts_every_motor_at_0_v_until_reset(tmp_path, r
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
-    from fjr_robot.from_ros import plant_params_of
     from fjr_plant.core import PlantCore
+    from fjr_robot.from_ros import plant_params_of
 
     out = tmp_path / 'run'
     context = Context()
@@ -377,8 +437,12 @@ def test_realtime_emergency_stop_puts_every_motor_at_0_v_until_reset(tmp_path, r
     assert int(final['emergency_stop_ignored_commands']) > 0  # they kept commanding
     period = 1_000_000
     # sample indices (run.t holds float seconds: about 0.2 us off at today's wall clock)
-    k = np.round((run.t - int(final['emergency_stop_stamp_ns']) / 1e9) * 1e9 / period
-                 ).astype(np.int64) + s
+    k = (
+        np.round((run.t - int(final['emergency_stop_stamp_ns']) / 1e9) * 1e9 / period).astype(
+            np.int64
+        )
+        + s
+    )
     core = PlantCore(plant_params_of(run.info['params']), 0.001)
     pairs = [i for i in range(k.size - 1) if k[i + 1] == k[i] + 1]
     during = [i for i in pairs if s <= k[i] < r]
@@ -398,16 +462,28 @@ def test_composed_run_on_a_full_disk_stops_with_the_recorders_code(tmp_path, ros
 
     disk = tmp_path / 'disk'
     disk.mkdir()
-    mounted = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=2m', 'tmpfs', str(disk)],
-                             capture_output=True, text=True)
+    mounted = subprocess.run(
+        ['mount', '-t', 'tmpfs', '-o', 'size=2m', 'tmpfs', str(disk)],
+        capture_output=True,
+        text=True,
+    )
     if mounted.returncode:
         pytest.skip(f'cannot mount a 2 MiB tmpfs: {mounted.stderr.strip()}')
     try:
-        with pytest.raises(FjrError, match=f'controller_manager exited with code '
-                           f'{EXIT_RECORD_FAILED} '
-                           r'\(the recorder cannot write the bag\)') as info:
-            run_graph(load_scenario('sim1'), disk / 'run', duration=10.0, composed=True,
-                      domain_id=ros_domain_id, echo_plant=False)
+        with pytest.raises(
+            FjrError,
+            match=f'controller_manager exited with code '
+            f'{EXIT_RECORD_FAILED} '
+            r'\(the recorder cannot write the bag\)',
+        ) as info:
+            run_graph(
+                load_scenario('sim1'),
+                disk / 'run',
+                duration=10.0,
+                composed=True,
+                domain_id=ros_domain_id,
+                echo_plant=False,
+            )
         assert 'No space left on device' in str(info.value)
         report = recover_bag(disk / 'run' / 'bag', tmp_path / 'closed')
         assert report.messages > 0 and report.chunks >= 1

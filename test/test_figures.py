@@ -5,21 +5,22 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+from html.parser import HTMLParser
 import json
+from pathlib import Path
 import re
 import shutil
-from html.parser import HTMLParser
-from pathlib import Path
 
 import matplotlib.image as mpimg
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
+import pytest
 
 from fjr_bag.bag_read import BagRecoveredWarning, Run, read_run
+from fjr_bag.errors import BagError
+from fjr_controller.trajectory import evaluate
 from fjr_report.cli_report import add_compare_parser, add_export_parser
 from fjr_report.compare import compare, compare_report
-from fjr_bag.errors import BagError
 from fjr_report.export import export_csv
 from fjr_report.figures import envelope, fig_timing
 from fjr_report.labels import run_labels
@@ -28,7 +29,6 @@ from fjr_report.report_page import markdown_page, markdown_to_html
 from fjr_report.run_report import write_report
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate
-from fjr_controller.trajectory import evaluate
 
 DURATION = 0.3
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
@@ -143,8 +143,7 @@ def test_report_figures_html_and_numbers(runs: dict[str, Path], tmp_path: Path) 
     for line in table_rows:
         cells = [c.strip() for c in line.strip().strip('|').split('|')]
         joint, values = cells[1], cells[2:]
-        expected = [fmt_metric(saved['joints'][joint][key], fmt)
-                    for key, _, fmt in METRIC_COLUMNS]
+        expected = [fmt_metric(saved['joints'][joint][key], fmt) for key, _, fmt in METRIC_COLUMNS]
         assert values == expected, joint
 
     # The HTML metrics table shows the same cells, numbers right-aligned (class "num").
@@ -152,15 +151,18 @@ def test_report_figures_html_and_numbers(runs: dict[str, Path], tmp_path: Path) 
     assert cell_texts([head])[0] == ['run', 'joint', *(name for _, name, _ in METRIC_COLUMNS)]
     assert [row[1][0] for row in body] == list(saved['joints'])
     for row in body:
-        expected = [fmt_metric(saved['joints'][row[1][0]][key], fmt)
-                    for key, _, fmt in METRIC_COLUMNS]
+        expected = [
+            fmt_metric(saved['joints'][row[1][0]][key], fmt) for key, _, fmt in METRIC_COLUMNS
+        ]
         assert [text for text, _ in row[2:]] == expected
-        assert [cls for _, cls in row[2:]] == ['num' if v != 'not judged' else None
-                                               for v in expected]
+        assert [cls for _, cls in row[2:]] == [
+            'num' if v != 'not judged' else None for v in expected
+        ]
 
 
-def test_report_progress_and_no_gif(runs: dict[str, Path], tmp_path: Path,
-                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_report_progress_and_no_gif(
+    runs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """``fjr report --out`` says on stderr what it makes, per run and artefact; ``--no-gif``
     writes no GIF and its page names no file that is missing; ``--quiet`` is silent."""
     from fjr_bringup.cli import build_parser
@@ -221,9 +223,21 @@ def test_report_escapes_run_names(runs: dict[str, Path], tmp_path: Path) -> None
 def test_timing_figure_for_graph_runs(runs: dict[str, Path]) -> None:
     run = read_run(runs['default'] / 'bag')
     assert fig_timing(run, 'sim1') is None  # offline
-    diags = [{'t': 0.1 * k, 'name': 'joint1_controller: timing', 'level': 0, 'message': '',
-              'values': {'latency_p50_ms': f'{0.2 + 0.01 * k}', 'latency_p99_ms': '0.9',
-                         'real_time_factor': '0.98', 'status': 'ok'}} for k in range(10)]
+    diags = [
+        {
+            't': 0.1 * k,
+            'name': 'joint1_controller: timing',
+            'level': 0,
+            'message': '',
+            'values': {
+                'latency_p50_ms': f'{0.2 + 0.01 * k}',
+                'latency_p99_ms': '0.9',
+                'real_time_factor': '0.98',
+                'status': 'ok',
+            },
+        }
+        for k in range(10)
+    ]
     graph = dataclasses.replace(run, info={**run.info, 'mode': 'lockstep'}, diagnostics=diags)
     fig = fig_timing(graph, 'sim1')
     assert fig is not None and len(fig.axes) == 3
@@ -244,19 +258,24 @@ def test_envelope_keeps_extremes() -> None:
 
 
 def test_markdown_page_renders_what_the_reports_use() -> None:
-    md = ('# T & <x>\n\n'
-          '| h1 | max \\|e\\| [rad] | sat. [%] |\n|---|---|---|\n'
-          '| **b** `c` | 1.5 | 12.5% |\n'
-          '| sim1 <script>alert(1)</script> | nan | 1e-3 |\n\n'
-          '![Tracking [rad]](sim1_tracking.png)\n\n*Figure 1. caption θd − θ*\n\n'
-          '- bag: `runs/a_b/bag`\n- [compare](compare.html)\n')
+    md = (
+        '# T & <x>\n\n'
+        '| h1 | max \\|e\\| [rad] | sat. [%] |\n|---|---|---|\n'
+        '| **b** `c` | 1.5 | 12.5% |\n'
+        '| sim1 <script>alert(1)</script> | nan | 1e-3 |\n\n'
+        '![Tracking [rad]](sim1_tracking.png)\n\n*Figure 1. caption θd − θ*\n\n'
+        '- bag: `runs/a_b/bag`\n- [compare](compare.html)\n'
+    )
     page = markdown_page('t <1>', md)
     doc = HtmlDoc(page)
     assert '<title>t &lt;1&gt;</title>' in page and '<h1>T &amp; &lt;x&gt;</h1>' in page
-    assert doc.tables == [[[('h1', None), ('max |e| [rad]', None), ('sat. [%]', None)],
-                           [('b c', None), ('1.5', 'num'), ('12.5%', 'num')],
-                           [('sim1 <script>alert(1)</script>', None), ('nan', None),
-                            ('1e-3', 'num')]]]
+    assert doc.tables == [
+        [
+            [('h1', None), ('max |e| [rad]', None), ('sat. [%]', None)],
+            [('b c', None), ('1.5', 'num'), ('12.5%', 'num')],
+            [('sim1 <script>alert(1)</script>', None), ('nan', None), ('1e-3', 'num')],
+        ]
+    ]
     assert '<td><strong>b</strong> <code>c</code></td>' in page and '<script>' not in page
     assert doc.images == [{'src': 'sim1_tracking.png', 'alt': 'Tracking [rad]'}]
     assert '<p><em>Figure 1. caption θd − θ</em></p>' in page
@@ -276,11 +295,14 @@ def test_compare_two_runs(runs: dict[str, Path], tmp_path: Path) -> None:
     assert header == ['joint', 'metric', 'sim1', 'sim1 kp=600']  # what differs from sim1
     saved = [json.loads((d / 'metrics.json').read_text()) for d in dirs]
     row = next(r for r in body if r[:2] == ['joint2', 'RMS e [rad]'])
-    assert row[2:] == [f"{m['joints']['joint2']['rms_error_rad']:.4f}" for m in saved]
+    assert row[2:] == [f'{m["joints"]["joint2"]["rms_error_rad"]:.4f}' for m in saved]
     assert ['joint2', 'max|e| [rad]'] in [r[:2] for r in body]
-    assert {p.name for p in written} == {'compare.md', 'compare.html',
-                                         'compare_tracking_error_joint2.png',
-                                         'compare_voltage_joint2.png'}
+    assert {p.name for p in written} == {
+        'compare.md',
+        'compare.html',
+        'compare_tracking_error_joint2.png',
+        'compare_voltage_joint2.png',
+    }
     pngs = {p.name for p in out.glob('*.png')}
     for name in pngs:
         assert_valid_png(out / name)
@@ -316,7 +338,8 @@ def test_moving_window_of_a_ramp() -> None:
 
 
 def test_voltage_overlay_keeps_a_smooth_run_visible_over_a_chattering_one(
-        runs: dict[str, Path], tmp_path: Path) -> None:
+    runs: dict[str, Path], tmp_path: Path
+) -> None:
     """A run chattering at ±50 V every step would cover a smooth one: it is drawn underneath
     as its moving mean and min…max band, named in the legend; the smooth run stays on top,
     as recorded, and its colour is visible in the PNG."""
@@ -385,22 +408,38 @@ def test_export_csv(runs: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / 'csv'
     paths = export_csv(bag, out)
     names = ['joint1', 'joint2', 'joint3']
-    assert [p.name for p in paths] == ['joint_states.csv', 'motor_states.csv', 'reference.csv',
-                                       'voltage_commands.csv', 'controller_state.csv']
+    assert [p.name for p in paths] == [
+        'joint_states.csv',
+        'motor_states.csv',
+        'reference.csv',
+        'voltage_commands.csv',
+        'controller_state.csv',
+    ]
     expect_cols = {
         'joint_states.csv': ['position', 'velocity', 'effort'],
         'motor_states.csv': ['position', 'velocity', 'current'],
         'reference.csv': ['position', 'velocity'],
         'voltage_commands.csv': ['voltage'],
-        'controller_state.csv': ['u_unclipped', 'vd_hat', 'theta_md', 'theta_md_dot',
-                                 'error', 'integral', 'saturated'],
+        'controller_state.csv': [
+            'u_unclipped',
+            'vd_hat',
+            'theta_md',
+            'theta_md_dot',
+            'error',
+            'integral',
+            'saturated',
+        ],
     }
     # Rows: one per sample (the windows sampled at each sample's stamp, the voltage in force
     # at each sample up to the last command), one per controller-state stamp.
     n = run.counts['/joint_states']
-    rows = {'joint_states.csv': n, 'motor_states.csv': n, 'reference.csv': n,
-            'voltage_commands.csv': n,
-            'controller_state.csv': run.counts['/joint1/controller_state']}
+    rows = {
+        'joint_states.csv': n,
+        'motor_states.csv': n,
+        'reference.csv': n,
+        'voltage_commands.csv': n,
+        'controller_state.csv': run.counts['/joint1/controller_state'],
+    }
     assert n == round(DURATION / 0.001) + 1 and rows['controller_state.csv'] == (n - 1) // 10 + 1
     data = {}
     for p in paths:
@@ -417,16 +456,20 @@ def test_export_csv(runs: dict[str, Path], tmp_path: Path) -> None:
     tp = load_scenario('sim1').trajectory_params()
     theta_d = np.array([evaluate(tp, k * 0.001)[0] for k in range(n)])
     for j, name in enumerate(names):
-        for table, field, arr in ((js, 'position', run.theta), (js, 'velocity', run.theta_dot),
-                                  (js, 'effort', run.joint_torque),
-                                  (ms, 'position', run.theta_m),
-                                  (ms, 'velocity', run.theta_m_dot),
-                                  (ms, 'current', run.current),
-                                  (ref, 'position', run.theta_d),
-                                  (ref, 'velocity', run.theta_d_dot),
-                                  (volt, 'voltage', run.voltage)):
-            np.testing.assert_array_equal(table[f'{field}_{name}'], arr[:, j],
-                                          err_msg=f'{field}_{name}')
+        for table, field, arr in (
+            (js, 'position', run.theta),
+            (js, 'velocity', run.theta_dot),
+            (js, 'effort', run.joint_torque),
+            (ms, 'position', run.theta_m),
+            (ms, 'velocity', run.theta_m_dot),
+            (ms, 'current', run.current),
+            (ref, 'position', run.theta_d),
+            (ref, 'velocity', run.theta_d_dot),
+            (volt, 'voltage', run.voltage),
+        ):
+            np.testing.assert_array_equal(
+                table[f'{field}_{name}'], arr[:, j], err_msg=f'{field}_{name}'
+            )
         for f in expect_cols['controller_state.csv']:
             np.testing.assert_array_equal(cs[f'{f}_{name}'], run.controller_state[f][:, j])
         np.testing.assert_array_equal(ref[f'position_{name}'], theta_d[:, j])  # independent
@@ -445,8 +488,9 @@ def test_export_csv(runs: dict[str, Path], tmp_path: Path) -> None:
     # A directory of runs: one sub-directory per run.
     both = export_csv(runs['default'].parent, tmp_path / 'all')
     assert sorted({p.parent.name for p in both}) == ['run', 'run_kp600']
-    assert (tmp_path / 'all' / 'run' / 'joint_states.csv').read_bytes() == \
-        (out / 'joint_states.csv').read_bytes()
+    assert (tmp_path / 'all' / 'run' / 'joint_states.csv').read_bytes() == (
+        out / 'joint_states.csv'
+    ).read_bytes()
 
 
 def test_export_csv_of_a_truncated_bag(runs: dict[str, Path], tmp_path: Path) -> None:
@@ -457,23 +501,25 @@ def test_export_csv_of_a_truncated_bag(runs: dict[str, Path], tmp_path: Path) ->
     cut = tmp_path / 'cut'
     cut.mkdir()
     data = (bag / 'bag.mcap').read_bytes()
-    (cut / 'cut.mcap').write_bytes(data[:len(data) * 2 // 3])
+    (cut / 'cut.mcap').write_bytes(data[: len(data) * 2 // 3])
     with pytest.warns(BagRecoveredWarning):
         paths = export_csv(cut, tmp_path / 'csv')
     with pytest.warns(BagRecoveredWarning):
         run = read_run(cut)
-    assert run.recovered and paths[:2] == [tmp_path / 'csv' / 'joint_states.csv',
-                                           tmp_path / 'csv' / 'motor_states.csv']
+    assert run.recovered and paths[:2] == [
+        tmp_path / 'csv' / 'joint_states.csv',
+        tmp_path / 'csv' / 'motor_states.csv',
+    ]
     for name in ('joint_states.csv', 'motor_states.csv'):
         header, values = read_csv(tmp_path / 'csv' / name)
         full_header, full = read_csv(tmp_path / 'full' / name)
         assert header == full_header and 0 < len(values) == run.t.size < len(full), name
-        np.testing.assert_array_equal(values, full[:len(values)], err_msg=name)
+        np.testing.assert_array_equal(values, full[: len(values)], err_msg=name)
 
 
 def test_export_csv_diagnostics(tmp_path: Path) -> None:
     """A bag with /diagnostics gets diagnostics.csv: one row per status, a column per key."""
-    from fjr_bag.bag_write import BagWriter, TYPESTORE
+    from fjr_bag.bag_write import TYPESTORE, BagWriter
     from fjr_msgs_py.cdr import encode_joint_state
     from fjr_msgs_py.contract import state_names
 
@@ -483,32 +529,58 @@ def test_export_csv_diagnostics(tmp_path: Path) -> None:
     with BagWriter(bag, joints) as w:
         w.write_run_info(0, {'joint_names': joints, 'km_nm_per_a': [0.5]})
         for k in range(3):
-            w.write_raw('/joint_states', k * 1_000_000, encode_joint_state(
-                k * 1_000_000, state_names(joints), [k, 2.0 * k], [0.0, 0.0], [0.0, 1.0]))
+            w.write_raw(
+                '/joint_states',
+                k * 1_000_000,
+                encode_joint_state(
+                    k * 1_000_000, state_names(joints), [k, 2.0 * k], [0.0, 0.0], [0.0, 1.0]
+                ),
+            )
         for k, (level, key) in enumerate(((0, 'latency_p50_ms'), (1, 'real_time_factor'))):
             status = t['diagnostic_msgs/msg/DiagnosticStatus'](
-                level=level, name=f'node{k}: timing', message=f'm{k}', hardware_id='fjr',
-                values=[t['diagnostic_msgs/msg/KeyValue'](key=key, value=f'{k}.5')])
+                level=level,
+                name=f'node{k}: timing',
+                message=f'm{k}',
+                hardware_id='fjr',
+                values=[t['diagnostic_msgs/msg/KeyValue'](key=key, value=f'{k}.5')],
+            )
             stamp = t['builtin_interfaces/msg/Time'](sec=k, nanosec=0)
-            w.write('/diagnostics', k * 1_000_000_000, t['diagnostic_msgs/msg/DiagnosticArray'](
-                header=t['std_msgs/msg/Header'](stamp=stamp, frame_id=''), status=[status]))
+            w.write(
+                '/diagnostics',
+                k * 1_000_000_000,
+                t['diagnostic_msgs/msg/DiagnosticArray'](
+                    header=t['std_msgs/msg/Header'](stamp=stamp, frame_id=''), status=[status]
+                ),
+            )
     paths = export_csv(bag, tmp_path / 'csv')
-    assert [p.name for p in paths] == ['joint_states.csv', 'motor_states.csv',
-                                       'diagnostics.csv']
+    assert [p.name for p in paths] == ['joint_states.csv', 'motor_states.csv', 'diagnostics.csv']
     with (tmp_path / 'csv' / 'diagnostics.csv').open(newline='') as fh:
         rows = list(csv.reader(fh))
-    assert rows == [['time_s', 'name', 'level', 'message', 'hardware_id', 'latency_p50_ms',
-                     'real_time_factor'],
-                    ['0.0', 'node0: timing', '0', 'm0', 'fjr', '0.5', ''],
-                    ['1.0', 'node1: timing', '1', 'm1', 'fjr', '', '1.5']]
+    assert rows == [
+        [
+            'time_s',
+            'name',
+            'level',
+            'message',
+            'hardware_id',
+            'latency_p50_ms',
+            'real_time_factor',
+        ],
+        ['0.0', 'node0: timing', '0', 'm0', 'fjr', '0.5', ''],
+        ['1.0', 'node1: timing', '1', 'm1', 'fjr', '', '1.5'],
+    ]
     header, values = read_csv(tmp_path / 'csv' / 'motor_states.csv')
     assert header == ['time_s', 'position_joint1', 'velocity_joint1', 'current_joint1']
-    assert values.tolist() == [[0.0, 0.0, 0.0, 1.0], [0.001, 2.0, 0.0, 1.0],
-                               [0.002, 4.0, 0.0, 1.0]]
+    assert values.tolist() == [
+        [0.0, 0.0, 0.0, 1.0],
+        [0.001, 2.0, 0.0, 1.0],
+        [0.002, 4.0, 0.0, 1.0],
+    ]
 
 
-def test_cli_sub_commands(runs: dict[str, Path], tmp_path: Path,
-                          capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_sub_commands(
+    runs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     parser = argparse.ArgumentParser(prog='fjr')
     sub = parser.add_subparsers(dest='command', required=True)
     add_compare_parser(sub)
@@ -516,8 +588,9 @@ def test_cli_sub_commands(runs: dict[str, Path], tmp_path: Path,
     args = parser.parse_args(['export', str(runs['default']), '--csv', str(tmp_path / 'c')])
     assert args.func(args) == 0
     assert 'joint_states.csv' in capsys.readouterr().out
-    args = parser.parse_args(['compare', str(runs['default']), str(runs['kp600']),
-                              '--joint', 'joint2'])
+    args = parser.parse_args(
+        ['compare', str(runs['default']), str(runs['kp600']), '--joint', 'joint2']
+    )
     assert args.func(args) == 0
     assert 'sim1 kp=600' in capsys.readouterr().out
 
@@ -536,13 +609,19 @@ def test_figures_stay_readable_at_seven_joints(runs: dict[str, Path], tmp_path: 
     def widen(a: np.ndarray) -> np.ndarray:
         return a[:, cols] if a.ndim == 2 else a
 
-    info = dict(run3.info, joint_names=names,
-                u_max_v={n: 50.0 for n in names})
+    info = dict(run3.info, joint_names=names, u_max_v={n: 50.0 for n in names})
     cs = {k: widen(v) for k, v in run3.controller_state.items()}
     run7 = dataclasses.replace(
-        run3, info=info, joint_names=names,
-        **{f.name: widen(getattr(run3, f.name)) for f in dataclasses.fields(run3)
-           if isinstance(getattr(run3, f.name), np.ndarray)}, controller_state=cs)
+        run3,
+        info=info,
+        joint_names=names,
+        **{
+            f.name: widen(getattr(run3, f.name))
+            for f in dataclasses.fields(run3)
+            if isinstance(getattr(run3, f.name), np.ndarray)
+        },
+        controller_state=cs,
+    )
     figs3 = {f.key: f.figure for f in run_figures(run3, 'sim1')}
     figs7 = {f.key: f.figure for f in run_figures(run7, 'arm7')}
     assert set(figs7) == set(figs3)
@@ -553,7 +632,10 @@ def test_figures_stay_readable_at_seven_joints(runs: dict[str, Path], tmp_path: 
         row3 = (f3.get_figheight() - FIG_EXTRA_HEIGHT_IN) / 3
         row7 = (f7.get_figheight() - FIG_EXTRA_HEIGHT_IN) / 7
         assert row7 >= 0.9 * row3 and row7 >= 1.0, key  # rows keep a readable height [in]
-        labels = {t.get_text() for ax in f7.axes for t in
-                  (ax.get_legend().get_texts() if ax.get_legend() else [])}
+        labels = {
+            t.get_text()
+            for ax in f7.axes
+            for t in (ax.get_legend().get_texts() if ax.get_legend() else [])
+        }
         assert all(any(lab.startswith(n) for lab in labels) for n in names), (key, labels)
         assert_valid_png(save_figure(f7, tmp_path / f'{key}.png'))

@@ -7,14 +7,15 @@ from pathlib import Path
 import subprocess
 import sys
 
-from hypothesis import given, settings, strategies as st
+from conftest import stop_process, wait_for
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 
-from conftest import stop_process, wait_for
-from fjr_record.record_filter import HOLD_PERIODS, StreamFilter
 from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, JOINT_STATES, command_topic
-from fjr_msgs_py.guard import PublisherGuard, UNKNOWN_NODE_NAME
+from fjr_msgs_py.guard import UNKNOWN_NODE_NAME, PublisherGuard
+from fjr_record.record_filter import HOLD_PERIODS, StreamFilter
 
 JOINTS = ['joint1', 'joint2', 'joint3']
 PERIOD_NS = 1_000_000
@@ -22,6 +23,7 @@ INTRUDER = Path(__file__).with_name('foreign_publisher.py')
 
 
 # -- the guard ------------------------------------------------------------------------------
+
 
 @dataclass
 class _Info:
@@ -48,8 +50,10 @@ class _FakeSub:
 
 def test_guard_names_foreign_publishers_seen_twice():
     graph = {'/joint_states': [_Info('plant')], '/joint2/voltage_command': [_Info('x')]}
-    guard = PublisherGuard(_FakeNode(graph), {'/joint_states': ['plant'],
-                                              '/joint2/voltage_command': ['joint2_controller']})
+    guard = PublisherGuard(
+        _FakeNode(graph),
+        {'/joint_states': ['plant'], '/joint2/voltage_command': ['joint2_controller']},
+    )
     assert guard.check() == []  # first sight: could be an endpoint that is just leaving
     [found] = guard.check()
     assert (found.topic, found.node) == ('/joint2/voltage_command', '/x')
@@ -117,15 +121,15 @@ def test_filter_a_malformed_clean_sample_does_not_set_the_grid():
     filt = StreamFilter(JOINTS, PERIOD_NS, 'realtime')
     t0 = 1_234_567  # the run's grid, off the garbage's stamp 0
     assert filt.clean(JOINT_STATES, 0, b'\x00\x01\x00\x00garbage') == [
-        (0, b'\x00\x01\x00\x00garbage')]
+        (0, b'\x00\x01\x00\x00garbage')
+    ]
     filt.clean(JOINT_STATES, t0, ENC.state(t0, _Sample(0.0)))
     later = t0 + 3 * PERIOD_NS
     filt.dirty(JOINT_STATES, later, ENC.state(later, _Sample(0.1)), now_ns=10**18)
     assert filt.t0_ns == t0 and not filt.report.suspect
 
 
-def _run(filt: StreamFilter, events: list[tuple[str, int, bytes]]) -> dict[tuple[str, int],
-                                                                          bytes]:
+def _run(filt: StreamFilter, events: list[tuple[str, int, bytes]]) -> dict[tuple[str, int], bytes]:
     """Feed dirty-topic messages; what would be written, by (topic, stamp)."""
     out: dict[tuple[str, int], bytes] = {}
     for topic, stamp, data in events:
@@ -139,8 +143,7 @@ def _run(filt: StreamFilter, events: list[tuple[str, int, bytes]]) -> dict[tuple
 
 def _answers(k: int, joints: list[str] = JOINTS) -> list[tuple[str, int, bytes]]:
     """The commands of ``joints`` answering sample k."""
-    return [(command_topic(j), k * PERIOD_NS, ENC.command(j, k * PERIOD_NS, 1.0))
-            for j in joints]
+    return [(command_topic(j), k * PERIOD_NS, ENC.command(j, k * PERIOD_NS, 1.0)) for j in joints]
 
 
 def test_filter_needs_every_joint_to_answer_a_sample():
@@ -151,8 +154,7 @@ def test_filter_needs_every_joint_to_answer_a_sample():
     for k in range(60):
         events += [(JOINT_STATES, k * PERIOD_NS, _state(k)), *_answers(k)]
     for k in range(60, 100):  # the run stopped at 59; the spoofer goes on, joint2 answers
-        events += [(JOINT_STATES, k * PERIOD_NS, _state(k, value=0.5)),
-                   *_answers(k, ['joint2'])]
+        events += [(JOINT_STATES, k * PERIOD_NS, _state(k, value=0.5)), *_answers(k, ['joint2'])]
     states = {s for t, s in _run(filt, events) if t == JOINT_STATES}
     assert states == {k * PERIOD_NS for k in range(60)}
     assert filt.report.suspect[JOINT_STATES] == 40
@@ -188,15 +190,24 @@ def test_filter_never_writes_a_spoof_whatever_the_order(data):
     """Real samples and commands, spoofs with real stamps, in any order within the hold."""
     n = 40
     real = [(JOINT_STATES, k * PERIOD_NS, _state(k)) for k in range(n)]
-    real += [(command_topic(j), k * PERIOD_NS, ENC.command(j, k * PERIOD_NS, float(k)))
-             for k in range(n) for j in JOINTS]
+    real += [
+        (command_topic(j), k * PERIOD_NS, ENC.command(j, k * PERIOD_NS, float(k)))
+        for k in range(n)
+        for j in JOINTS
+    ]
     spoofed = data.draw(st.sets(st.integers(1, n - 1), max_size=8))
     spoofs = [(JOINT_STATES, k * PERIOD_NS, _state(k, value=0.5)) for k in spoofed]
     # each message may arrive up to HOLD_PERIODS / 2 periods late relative to its stamp
-    jitter = data.draw(st.lists(st.floats(0, HOLD_PERIODS / 2), min_size=len(real + spoofs),
-                                max_size=len(real + spoofs)))
-    order = sorted(range(len(real + spoofs)),
-                   key=lambda i: ((real + spoofs)[i][1] / PERIOD_NS + jitter[i], i))
+    jitter = data.draw(
+        st.lists(
+            st.floats(0, HOLD_PERIODS / 2),
+            min_size=len(real + spoofs),
+            max_size=len(real + spoofs),
+        )
+    )
+    order = sorted(
+        range(len(real + spoofs)), key=lambda i: ((real + spoofs)[i][1] / PERIOD_NS + jitter[i], i)
+    )
     events = [(real + spoofs)[i] for i in order]
     out = _run(StreamFilter(JOINTS, PERIOD_NS, 'lockstep'), events)
     assert not any(d == s[2] for s in spoofs for d in out.values())
@@ -206,12 +217,30 @@ def test_filter_never_writes_a_spoof_whatever_the_order(data):
 
 # -- real graphs with an intruder -----------------------------------------------------------
 
-def _intruder(env: dict[str, str], topic: str, rate: float, kind: str,
-              name: str = 'intruder', listen: bool = False) -> subprocess.Popen[str]:
-    proc = subprocess.Popen([sys.executable, str(INTRUDER), topic, str(rate), kind, name,
-                             *(['listen'] if listen else [])],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+
+def _intruder(
+    env: dict[str, str],
+    topic: str,
+    rate: float,
+    kind: str,
+    name: str = 'intruder',
+    listen: bool = False,
+) -> subprocess.Popen[str]:
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            str(INTRUDER),
+            topic,
+            str(rate),
+            kind,
+            name,
+            *(['listen'] if listen else []),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     assert proc.stdout is not None
     line = proc.stdout.readline()  # blocks until its publisher exists (or it died)
     assert line.strip() == 'publishing', line
@@ -232,21 +261,28 @@ def _sent(proc: subprocess.Popen[str]) -> int:
 
 def _statuses(bag: Path, name: str) -> list[tuple[int, str, dict[str, str]]]:
     from fjr_bag.bag_read import read_run
-    return [(d['level'], d['message'], d['values']) for d in read_run(bag).diagnostics
-            if d['name'] == name]
+
+    return [
+        (d['level'], d['message'], d['values'])
+        for d in read_run(bag).diagnostics
+        if d['name'] == name
+    ]
 
 
-def test_lockstep_stops_on_a_spoofing_publisher_and_keeps_it_out_of_the_bag(tmp_path,
-                                                                           ros_domain_id):
+def test_lockstep_stops_on_a_spoofing_publisher_and_keeps_it_out_of_the_bag(
+    tmp_path, ros_domain_id
+):
+    from test_faults import WAIT_S, GraphThread, plant_time
+
     from fjr_bag.bag_read import read_run
-    from fjr_msgs_py.errors import FjrError
     from fjr_bringup.rosenv import ros_env
+    from fjr_msgs_py.errors import FjrError
     from fjr_sim.scenario import load_scenario
-    from test_faults import GraphThread, plant_time, WAIT_S
 
     out = tmp_path / 'run'
-    g = GraphThread(load_scenario('sim1', ['plant:progress_period_s=0.2']), out, 60.0,
-                    ros_domain_id)
+    g = GraphThread(
+        load_scenario('sim1', ['plant:progress_period_s=0.2']), out, 60.0, ros_domain_id
+    )
     intruder = None
     try:
         wait_for(lambda: plant_time(out) > 0.0, WAIT_S, 'the plant to make progress')
@@ -261,22 +297,30 @@ def test_lockstep_stops_on_a_spoofing_publisher_and_keeps_it_out_of_the_bag(tmp_
     assert run.t.size > 0 and not np.any(np.all(run.theta == 0.5, axis=1))
     # named on /diagnostics (and so in the bag) at ERROR by the nodes that stopped: each waits
     # until its report is acknowledged before it exits
-    errors = [(name, m) for name in ('joint1_controller', 'joint2_controller',
-                                     'joint3_controller')
-              for level, m, _ in _statuses(out / 'bag', name) if level == 2]
+    errors = [
+        (name, m)
+        for name in ('joint1_controller', 'joint2_controller', 'joint3_controller')
+        for level, m, _ in _statuses(out / 'bag', name)
+        if level == 2
+    ]
     assert any('/joint_states <- /intruder' in m for _, m in errors), errors
 
 
-def test_realtime_plant_zeroes_the_motor_and_stops_on_a_foreign_commander(tmp_path,
-                                                                        ros_domain_id):
-    from fjr_msgs_py.errors import FjrError
+def test_realtime_plant_zeroes_the_motor_and_stops_on_a_foreign_commander(tmp_path, ros_domain_id):
+    from test_faults import WAIT_S, GraphThread, plant_time
+
     from fjr_bringup.rosenv import ros_env
+    from fjr_msgs_py.errors import FjrError
     from fjr_sim.scenario import load_scenario
-    from test_faults import GraphThread, plant_time, WAIT_S
 
     out = tmp_path / 'run'
-    g = GraphThread(load_scenario('sim1', ['plant:progress_period_s=0.2']), out, 60.0,
-                    ros_domain_id, realtime=True)
+    g = GraphThread(
+        load_scenario('sim1', ['plant:progress_period_s=0.2']),
+        out,
+        60.0,
+        ros_domain_id,
+        realtime=True,
+    )
     intruder = None
     try:
         wait_for(lambda: plant_time(out) > 0.0, WAIT_S, 'the plant to make progress')
@@ -288,8 +332,10 @@ def test_realtime_plant_zeroes_the_motor_and_stops_on_a_foreign_commander(tmp_pa
     assert isinstance(g.error, FjrError), g.error
     assert 'plant exited with code 6 (foreign publisher)' in str(g.error), g.error
     errors = [m for level, m, _ in _statuses(out / 'bag', 'plant') if level == 2]
-    assert any('/joint2/voltage_command <- /intruder' in m and '0 V applied to joint2' in m
-               for m in errors), errors
+    assert any(
+        '/joint2/voltage_command <- /intruder' in m and '0 V applied to joint2' in m
+        for m in errors
+    ), errors
 
 
 def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ros_domain_id):
@@ -304,15 +350,25 @@ def test_warn_a_garbage_flood_leaves_the_lockstep_run_bit_identical(tmp_path, ro
     # recorder and both of them: the run starts only once the graph has discovered the floods.
     # No wall-time bound of the product decides the outcome on a loaded machine: the waits
     # for the subscribers and for a reference window are long (run_graph's own bound stays).
-    floods = [_intruder(env, JOINT_STATES, 3000, 'garbage', 'flood_states', listen=True),
-              _intruder(env, CMD, 2000, 'garbage', 'flood_commands', listen=True)]
+    floods = [
+        _intruder(env, JOINT_STATES, 3000, 'garbage', 'flood_states', listen=True),
+        _intruder(env, CMD, 2000, 'garbage', 'flood_commands', listen=True),
+    ]
     try:
         sc = load_scenario('sim1', ['foreign_publishers=warn'])
-        res = run_graph(sc, tmp_path / 'run', duration=1.0, composed=True,
-                        domain_id=ros_domain_id, echo_plant=False,
-                        manager_params={'lockstep.min_subscribers': 3,
-                                        'lockstep.startup_timeout_s': 600.0,
-                                        'lockstep.reference_timeout_s': 600.0})
+        res = run_graph(
+            sc,
+            tmp_path / 'run',
+            duration=1.0,
+            composed=True,
+            domain_id=ros_domain_id,
+            echo_plant=False,
+            manager_params={
+                'lockstep.min_subscribers': 3,
+                'lockstep.startup_timeout_s': 600.0,
+                'lockstep.reference_timeout_s': 600.0,
+            },
+        )
     finally:
         sent = [_sent(f) for f in floods]
     assert all(n > 0 for n in sent), sent  # the floods ran during the run
@@ -333,21 +389,28 @@ def test_readers_skip_and_count_malformed_messages_in_a_bag(tmp_path):
 
     from fjr_bag.bag_read import BagMalformedWarning, read_run
     from fjr_bag.bag_write import BagWriter
+    from fjr_msgs_py.cdr import encode_joint_state
     from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import run_info
-    from fjr_msgs_py.cdr import encode_joint_state
 
     with BagWriter(tmp_path / 'bag', JOINTS) as bag:
         bag.write_run_info(0, run_info(load_scenario('sim1'), 'lockstep', 0.003))
         for k in range(4):
             stamp = k * PERIOD_NS
-            bag.write_step(stamp, [(JOINT_STATES, _state(k)),
-                                   (CMD, ENC.command('joint2', stamp, 1.0))])
-        bag.write_step(5 * PERIOD_NS, [
-            (JOINT_STATES, b'\x00\x01\x00\x00\xff'),                      # not a JointState
-            (JOINT_STATES, encode_joint_state(6 * PERIOD_NS, ['joint1'], [0.1])),  # lacks joints
-            (CMD, encode_joint_state(5 * PERIOD_NS, ['joint3'], (), (), [9.0])),   # wrong joint
-        ])
+            bag.write_step(
+                stamp, [(JOINT_STATES, _state(k)), (CMD, ENC.command('joint2', stamp, 1.0))]
+            )
+        bag.write_step(
+            5 * PERIOD_NS,
+            [
+                (JOINT_STATES, b'\x00\x01\x00\x00\xff'),  # not a JointState
+                (
+                    JOINT_STATES,
+                    encode_joint_state(6 * PERIOD_NS, ['joint1'], [0.1]),
+                ),  # lacks joints
+                (CMD, encode_joint_state(5 * PERIOD_NS, ['joint3'], (), (), [9.0])),  # wrong joint
+            ],
+        )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         run = read_run(tmp_path / 'bag')

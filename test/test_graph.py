@@ -27,16 +27,23 @@ def offline(tmp_path_factory):
 @pytest.fixture(scope='module')
 def lockstep(tmp_path_factory, ros_domain_id):
     out = tmp_path_factory.mktemp('graph') / 'run'
-    res = run_graph(load_scenario('sim1'), out, duration=DURATION, domain_id=ros_domain_id,
-                    echo_plant=False)
+    res = run_graph(
+        load_scenario('sim1'), out, duration=DURATION, domain_id=ros_domain_id, echo_plant=False
+    )
     return res, read_run(res.bag)
 
 
 def test_lockstep_graph_exits_cleanly(lockstep):
     res, run = lockstep
     assert all(code == 0 for code in res.returncodes.values()), res.returncodes
-    assert set(res.returncodes) == {'recorder', 'joint1_controller', 'joint2_controller',
-                                    'joint3_controller', 'trajectory', 'plant'}
+    assert set(res.returncodes) == {
+        'recorder',
+        'joint1_controller',
+        'joint2_controller',
+        'joint3_controller',
+        'trajectory',
+        'plant',
+    }
     n = round(DURATION / 0.001) + 1
     assert run.t.size == n
     np.testing.assert_array_equal(np.round(run.t * 1e9), np.arange(n) * 1_000_000)
@@ -46,8 +53,8 @@ def test_lockstep_graph_exits_cleanly(lockstep):
 def test_the_recorded_bag_has_one_time_line(lockstep):
     """Every message is logged on the run's sample time line (the nodes' wall-clock stamped
     /diagnostics and the unstamped /robot_description too): the bag spans the run only."""
-    import yaml
     from mcap.reader import make_reader
+    import yaml
 
     res, _ = lockstep
     meta = yaml.safe_load((res.bag / 'metadata.yaml').read_text())
@@ -66,20 +73,28 @@ def test_lockstep_graph_equals_offline_simulator(lockstep, offline):
     # In fact the same code path gives the same bits.
     np.testing.assert_array_equal(run.theta, offline.theta)
     np.testing.assert_array_equal(run.voltage, offline.voltage)
-    np.testing.assert_array_equal(run.controller_state['vd_hat'],
-                                  offline.controller_state['vd_hat'])
+    np.testing.assert_array_equal(
+        run.controller_state['vd_hat'], offline.controller_state['vd_hat']
+    )
 
 
 def test_composed_graph_is_bit_identical(lockstep, tmp_path, ros_domain_id):
     _, separate = lockstep
-    res = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=DURATION, composed=True,
-                    domain_id=ros_domain_id, echo_plant=False)
+    res = run_graph(
+        load_scenario('sim1'),
+        tmp_path / 'run',
+        duration=DURATION,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+    )
     run = read_run(res.bag)
     np.testing.assert_array_equal(run.theta, separate.theta)
     np.testing.assert_array_equal(run.current, separate.current)
     np.testing.assert_array_equal(run.voltage, separate.voltage)
-    np.testing.assert_array_equal(run.controller_state['vd_hat'],
-                                  separate.controller_state['vd_hat'])
+    np.testing.assert_array_equal(
+        run.controller_state['vd_hat'], separate.controller_state['vd_hat']
+    )
 
 
 @pytest.mark.parametrize('composed', [False, True], ids=['six_processes', 'manager'])
@@ -100,8 +115,8 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, compos
     import os
     import signal
 
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     from sensor_msgs.msg import JointState
@@ -112,13 +127,32 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, compos
     # The tuner subscribes to /joint_states, and the plant waits for one subscriber more
     # than the graph has, so step 0 waits until the tuner is discovered (no race).
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id))
-    wait = (['--composed', '--manager-set', 'lockstep.min_subscribers=2'] if composed
-            else ['--set', 'plant:lockstep.min_subscribers=5'])
-    proc = subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1',
-                             '--duration', '600', '--out', str(out), '--domain-id',
-                             str(ros_domain_id), '--quiet', *wait],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    wait = (
+        ['--composed', '--manager-set', 'lockstep.min_subscribers=2']
+        if composed
+        else ['--set', 'plant:lockstep.min_subscribers=5']
+    )
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'fjr_bringup.cli',
+            'run',
+            'sim1',
+            '--duration',
+            '600',
+            '--out',
+            str(out),
+            '--domain-id',
+            str(ros_domain_id),
+            '--quiet',
+            *wait,
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     rclpy.init()
     node = rclpy.create_node('gain_tuner')
     seen = {'stamp': -1, 'k1': -1}
@@ -138,9 +172,13 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, compos
 
     try:
         node.create_subscription(
-            JointState, '/joint_states',
-            lambda m: seen.__setitem__('stamp', m.header.stamp.sec * 10**9
-                                       + m.header.stamp.nanosec), 100)
+            JointState,
+            '/joint_states',
+            lambda m: seen.__setitem__(
+                'stamp', m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+            ),
+            100,
+        )
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 100)
         spin_until(lambda: seen['stamp'] >= 100_000_000, 'graph did not reach t = 0.1 s')
         client = AsyncParameterClient(node, 'joint2_controller')
@@ -154,8 +192,10 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, compos
         rejected = bad.result().results[0]
         assert not rejected.successful and 'kp' in rejected.reason
         spin_until(lambda: seen['k1'] >= 0, 'the controller never reported the change')
-        spin_until(lambda: seen['stamp'] // 1_000_000 > seen['k1'] + 100,
-                   'the graph did not go on after the change')
+        spin_until(
+            lambda: seen['stamp'] // 1_000_000 > seen['k1'] + 100,
+            'the graph did not go on after the change',
+        )
         proc.send_signal(signal.SIGINT)
         text, _ = proc.communicate(timeout=120)
     finally:
@@ -186,65 +226,117 @@ def test_live_gain_change_through_set_parameters(tmp_path, ros_domain_id, compos
     changed = np.flatnonzero(run.voltage[:n, 1] != ref.voltage[:n, 1])
     assert changed.size and changed[0] >= k1, 'the gain change had no (or an early) effect'
     np.testing.assert_array_equal(run.voltage[:n], rep.voltage[:n])
-    np.testing.assert_array_equal(run.theta, rep.theta[:run.theta.shape[0]])
+    np.testing.assert_array_equal(run.theta, rep.theta[: run.theta.shape[0]])
 
 
 @pytest.mark.graph  # a controller node process (on the session's domain)
-@pytest.mark.parametrize('name, value', [('kp', -5.0), ('u_max_v', 0.0), ('beta', 0.0),
-                                         ('kb_hat_v_s_per_rad', -0.1), ('kd', 'fast')])
+@pytest.mark.parametrize(
+    'name, value',
+    [('kp', -5.0), ('u_max_v', 0.0), ('beta', 0.0), ('kb_hat_v_s_per_rad', -0.1), ('kd', 'fast')],
+)
 def test_bad_gain_at_startup_exits_nonzero_naming_it(tmp_path, name, value):
     from fjr_sim.scenario import load_scenario, write_params_file
+
     params = load_scenario('sim1', [f'joint1_controller:{name}={value}']).node_params_for_graph()
     pfile = write_params_file(params, tmp_path / 'bad.yaml')
     proc = subprocess.run(
-        [sys.executable, '-m', 'fjr_controller.node', '--ros-args', '--params-file',
-         str(pfile), '-r', '__node:=joint1_controller'], capture_output=True, text=True,
-        timeout=120)
+        [
+            sys.executable,
+            '-m',
+            'fjr_controller.node',
+            '--ros-args',
+            '--params-file',
+            str(pfile),
+            '-r',
+            '__node:=joint1_controller',
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2, proc.stderr
     assert name in proc.stderr
 
 
 def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
-    res = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=1.0, realtime=True,
-                    domain_id=ros_domain_id, echo_plant=False)
+    res = run_graph(
+        load_scenario('sim1'),
+        tmp_path / 'run',
+        duration=1.0,
+        realtime=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+    )
     run = read_run(res.bag)
     assert run.t.size > 100
-    stats = [d['values'] for d in run.diagnostics
-             if d['name'] == 'plant' and 'latency_p99_ms' in d['values']]
+    stats = [
+        d['values']
+        for d in run.diagnostics
+        if d['name'] == 'plant' and 'latency_p99_ms' in d['values']
+    ]
     assert stats, 'no timing statistics recorded on /diagnostics'
     assert all(float(s['missed_steps']) >= 0 for s in stats)
     assert np.all(np.isfinite(run.theta))
 
 
-@pytest.mark.parametrize('module, param', [('fjr_plant.node', 'lockstep.command_timeout_s'),
-                                           ('fjr_controller.node', 'kb_hat_v_s_per_rad'),
-                                           ('fjr_controller.trajectory_node', 'omega_rad_per_s'),
-                                           ('fjr_record.recorder', 'bag_path')])
+@pytest.mark.parametrize(
+    'module, param',
+    [
+        ('fjr_plant.node', 'lockstep.command_timeout_s'),
+        ('fjr_controller.node', 'kb_hat_v_s_per_rad'),
+        ('fjr_controller.trajectory_node', 'omega_rad_per_s'),
+        ('fjr_record.recorder', 'bag_path'),
+    ],
+)
 def test_every_node_has_help(module, param):
-    proc = subprocess.run([sys.executable, '-m', module, '--help'], capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, '-m', module, '--help'], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith('usage:') and param in proc.stdout
 
 
 @pytest.mark.graph  # node processes (on the session's domain)
-@pytest.mark.parametrize('module, node, drop, match', [
-    ('fjr_plant.node', 'plant', 'motor.inductance_h', "'motor.inductance_h' is required"),
-    ('fjr_controller.trajectory_node', 'trajectory', 'joint_names',
-     "'joint_names' is required"),
-    ('fjr_record.recorder', 'recorder', 'bag_path', "'bag_path' is required")])
+@pytest.mark.parametrize(
+    'module, node, drop, match',
+    [
+        ('fjr_plant.node', 'plant', 'motor.inductance_h', "'motor.inductance_h' is required"),
+        (
+            'fjr_controller.trajectory_node',
+            'trajectory',
+            'joint_names',
+            "'joint_names' is required",
+        ),
+        ('fjr_record.recorder', 'recorder', 'bag_path', "'bag_path' is required"),
+    ],
+)
 def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, drop, match):
     from fjr_sim.scenario import load_scenario, write_params_file
+
     params = load_scenario('sim1').node_params_for_graph()
-    params['recorder'] = {'joint_names': ['joint1', 'joint2', 'joint3'],
-                          'bag_path': str(tmp_path / 'bag')}
+    params['recorder'] = {
+        'joint_names': ['joint1', 'joint2', 'joint3'],
+        'bag_path': str(tmp_path / 'bag'),
+    }
     del params[node][drop]
     if drop in params.get('/**', {}):
         del params['/**'][drop]
     pfile = write_params_file(params, tmp_path / 'missing.yaml')
-    proc = subprocess.run([sys.executable, '-m', module, '--ros-args', '--params-file',
-                           str(pfile), '-r', f'__node:={node}'], capture_output=True, text=True,
-                          timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            module,
+            '--ros-args',
+            '--params-file',
+            str(pfile),
+            '-r',
+            f'__node:={node}',
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert match in proc.stderr, proc.stderr
 
@@ -252,12 +344,13 @@ def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, 
 def test_docs_parameter_tables_are_generated_from_the_specs():
     from pathlib import Path
 
-    from fjr_record.recorder_params import RECORDER_SPECS
     from fjr_controller.node_params import CONTROLLER_SPECS
-    from fjr_controller.trajectory_params import TRAJECTORY_SPECS
-    from fjr_msgs_py.params import spec_table
-    from fjr_robot.node_params import PLANT_SPECS
     from fjr_manager.node_params import MANAGER_SPECS
+    from fjr_msgs_py.params import spec_table
+    from fjr_msgs_py.trajectory_params import TRAJECTORY_SPECS
+    from fjr_record.recorder_params import RECORDER_SPECS
+    from fjr_robot.node_params import PLANT_SPECS
+
     docs = Path(__file__).resolve().parents[1] / 'docs'
     readme = (docs / 'nodes.md').read_text()
     for specs in (PLANT_SPECS, CONTROLLER_SPECS, TRAJECTORY_SPECS, RECORDER_SPECS):

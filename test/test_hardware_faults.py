@@ -36,8 +36,7 @@ class _Constant:
 
 def _faulty(**params):
     hw = Faulty()
-    hw.on_init(HardwareInfo('hw', 'fjr/Faulty', NAMES, parameters=params,
-                            control_period_s=0.001))
+    hw.on_init(HardwareInfo('hw', 'fjr/Faulty', NAMES, parameters=params, control_period_s=0.001))
     hw.on_configure()
     hw.on_activate()
     return hw
@@ -58,13 +57,20 @@ def _written(hw):
     return [w[1].tolist() for w in hw.writes]
 
 
-@pytest.mark.parametrize('params,error,kind,joints', [
-    ({'fault.read_error_at': 4}, HardwareError, 'read_error', list(NAMES)),
-    ({'fault.write_error_at': 4}, HardwareError, 'write_error', list(NAMES)),
-    ({'fault.nan_at': 4, 'fault.joint': 'joint2'}, NonFiniteSampleError, 'non_finite',
-     ['joint2']),
-    ({'fault.past_at': 4}, BadSampleError, 'past_sample', list(NAMES)),
-])
+@pytest.mark.parametrize(
+    'params,error,kind,joints',
+    [
+        ({'fault.read_error_at': 4}, HardwareError, 'read_error', list(NAMES)),
+        ({'fault.write_error_at': 4}, HardwareError, 'write_error', list(NAMES)),
+        (
+            {'fault.nan_at': 4, 'fault.joint': 'joint2'},
+            NonFiniteSampleError,
+            'non_finite',
+            ['joint2'],
+        ),
+        ({'fault.past_at': 4}, BadSampleError, 'past_sample', list(NAMES)),
+    ],
+)
 def test_each_hardware_fault_puts_0_v_on_every_motor_at_once(params, error, kind, joints):
     hw = _faulty(**params)
     loop = _loop(hw)
@@ -94,10 +100,13 @@ def test_a_frozen_joint_is_a_fault_after_frozen_periods_repeats():
     assert loop.fault is None
 
 
-@pytest.mark.parametrize('params,kind,held', [
-    ({'fault.nan_at': 4, 'fault.joint': 'joint2'}, 'non_finite', 1),
-    ({'fault.frozen_at': 1, 'fault.joint': 'joint3'}, 'frozen', 2),
-])
+@pytest.mark.parametrize(
+    'params,kind,held',
+    [
+        ({'fault.nan_at': 4, 'fault.joint': 'joint2'}, 'non_finite', 1),
+        ({'fault.frozen_at': 1, 'fault.joint': 'joint3'}, 'frozen', 2),
+    ],
+)
 def test_hold_faulty_joints_zeroes_only_the_faulty_joint_and_goes_on(params, kind, held):
     """A per-joint fault with ``hold_faulty_joints``: 0 V on that joint's motor in the write
     of the faulty sample and every write after it, latched; the others keep their voltage."""
@@ -166,8 +175,9 @@ def test_a_call_that_does_not_return_is_zeroed_by_the_watchdog_while_it_blocks()
     hw = _faulty(**{'fault.read_block_at': 3, 'fault.block_s': -1})
     fired = threading.Event()
     reports = []
-    loop = _loop(hw, deadline_ns=20 * PNS,
-                 on_watchdog=lambda what: (reports.append(what), fired.set()))
+    loop = _loop(
+        hw, deadline_ns=20 * PNS, on_watchdog=lambda what: (reports.append(what), fired.set())
+    )
     errors = []
 
     def run():
@@ -190,17 +200,29 @@ def test_a_call_that_does_not_return_is_zeroed_by_the_watchdog_while_it_blocks()
 
 
 def test_faulty_wraps_any_plugin_and_refuses_bad_options():
-    hw = load_hardware('fjr/Faulty', joint_names=NAMES, control_period_s=1e-3, mode='lockstep',
-                       parameters={'faulty.plugin': 'fjr/Mock', 'amps_per_volt': 2.0})
+    hw = load_hardware(
+        'fjr/Faulty',
+        joint_names=NAMES,
+        control_period_s=1e-3,
+        mode='lockstep',
+        parameters={'faulty.plugin': 'fjr/Mock', 'amps_per_volt': 2.0},
+    )
     hw.write(0, PNS, np.ones(3))
     np.testing.assert_array_equal(hw.read(PNS, PNS).current, 2 * np.ones(3))
-    for bad, said in (({'fault.nope': 1}, 'unknown parameter'),
-                      ({'fault.joint': 'joint9'}, 'joint9'),
-                      ({'volts': 1}, 'unknown parameter'),
-                      ({'faulty.plugin': 'fjr/Nope'}, 'fjr/Nope')):
+    for bad, said in (
+        ({'fault.nope': 1}, 'unknown parameter'),
+        ({'fault.joint': 'joint9'}, 'joint9'),
+        ({'volts': 1}, 'unknown parameter'),
+        ({'faulty.plugin': 'fjr/Nope'}, 'fjr/Nope'),
+    ):
         with pytest.raises((HardwareConfigError, ValueError), match=said):
-            load_hardware('fjr/Faulty', joint_names=NAMES, control_period_s=1e-3,
-                          mode='lockstep', parameters=bad)
+            load_hardware(
+                'fjr/Faulty',
+                joint_names=NAMES,
+                control_period_s=1e-3,
+                mode='lockstep',
+                parameters=bad,
+            )
 
 
 @pytest.mark.parametrize('v', ['raise', float('nan')])
@@ -213,8 +235,12 @@ def test_a_failing_controller_holds_its_joint_at_0_v_while_the_others_go_on(v):
         return V
 
     hw = _faulty()
-    loop = _loop(hw, [_Constant(), _Constant(bad), _Constant()],
-                 on_controller_fault='hold_joint', hold_unanswered=True)
+    loop = _loop(
+        hw,
+        [_Constant(), _Constant(bad), _Constant()],
+        on_controller_fault='hold_joint',
+        hold_unanswered=True,
+    )
     for k in range(8):
         res = loop.step(k * PNS)
     assert loop.fault is None and list(loop.held) == ['joint2']

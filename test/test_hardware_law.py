@@ -10,29 +10,47 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose, assert_array_equal
+import pytest
 
 from fjr_bag.bag_read import read_run
-from fjr_sim.scenario import load_scenario
-from fjr_sim.latency import LatencyModel
-from fjr_sim.simulate import simulate, simulate_to_bag
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.law import (gap_substeps, MAX_SUBSTEPS, md_filter_step, observer_gains,
-                                observer_step, received_voltage, STATE_FIELDS, VoltageLaw,
-                                VoltageLawParams)
+from fjr_controller.law import (
+    MAX_SUBSTEPS,
+    STATE_FIELDS,
+    VoltageLaw,
+    VoltageLawParams,
+    gap_substeps,
+    md_filter_step,
+    observer_gains,
+    observer_step,
+    received_voltage,
+)
 from fjr_controller.params import law_params_from_ros
+from fjr_sim.latency import LatencyModel
+from fjr_sim.scenario import load_scenario
+from fjr_sim.simulate import simulate, simulate_to_bag
 
-GAINS = {'kp': 2.0, 'kd': 0.5, 'ki': 4.0, 'beta': 3.0, 'kb_hat': 0.5, 'u_max': 50.0,
-         'r_hat': 1.5}
-HW = {'observer_bandwidth': 300.0, 'md_filter_tau': 0.002, 'md_filter_order': 1,
-      'latency': 0.0004}
+GAINS = {'kp': 2.0, 'kd': 0.5, 'ki': 4.0, 'beta': 3.0, 'kb_hat': 0.5, 'u_max': 50.0, 'r_hat': 1.5}
+HW = {'observer_bandwidth': 300.0, 'md_filter_tau': 0.002, 'md_filter_order': 1, 'latency': 0.0004}
 
 
 def _steps(law: VoltageLaw, rows: np.ndarray, dt: float) -> np.ndarray:
-    return np.array([law.step(theta_d=r[0], theta_d_dot=r[1], theta=r[2], theta_dot=r[3],
-                              theta_m=r[4], theta_m_dot=r[5], i_a=r[6], dt=dt).v
-                     for r in rows])
+    return np.array(
+        [
+            law.step(
+                theta_d=r[0],
+                theta_d_dot=r[1],
+                theta=r[2],
+                theta_dot=r[3],
+                theta_m=r[4],
+                theta_m_dot=r[5],
+                i_a=r[6],
+                dt=dt,
+            ).v
+            for r in rows
+        ]
+    )
 
 
 def test_settings_off_are_the_papers_law_bit_for_bit() -> None:
@@ -66,10 +84,26 @@ def test_observer_poles_are_placed_and_its_limit_passes_the_angle_through() -> N
     law = VoltageLaw(VoltageLawParams(**GAINS, observer_bandwidth=1e9))
     ref = VoltageLaw(VoltageLawParams(**GAINS))
     for x in np.cumsum(np.random.default_rng(2).normal(size=20)) * 1e-3:
-        o = law.step(theta_d=0.0, theta_d_dot=0.0, theta=x, theta_dot=0.0, theta_m=0.0,
-                     theta_m_dot=0.0, i_a=0.0, dt=0.001)
-        r = ref.step(theta_d=0.0, theta_d_dot=0.0, theta=x, theta_dot=0.0, theta_m=0.0,
-                     theta_m_dot=0.0, i_a=0.0, dt=0.001)
+        o = law.step(
+            theta_d=0.0,
+            theta_d_dot=0.0,
+            theta=x,
+            theta_dot=0.0,
+            theta_m=0.0,
+            theta_m_dot=0.0,
+            i_a=0.0,
+            dt=0.001,
+        )
+        r = ref.step(
+            theta_d=0.0,
+            theta_d_dot=0.0,
+            theta=x,
+            theta_dot=0.0,
+            theta_m=0.0,
+            theta_m_dot=0.0,
+            i_a=0.0,
+            dt=0.001,
+        )
         assert_allclose(o.error, r.error, rtol=1e-12, atol=1e-15)
 
 
@@ -78,8 +112,16 @@ def test_observer_tracks_constant_acceleration_without_lag() -> None:
     a, dt = 3.0, 0.001
     law = VoltageLaw(VoltageLawParams(**GAINS, observer_bandwidth=100.0))
     for k in range(800):
-        o = law.step(theta_d=0.0, theta_d_dot=0.0, theta=0.5 * a * (k * dt) ** 2,
-                     theta_dot=0.0, theta_m=0.0, theta_m_dot=0.0, i_a=0.0, dt=dt)
+        o = law.step(
+            theta_d=0.0,
+            theta_d_dot=0.0,
+            theta=0.5 * a * (k * dt) ** 2,
+            theta_dot=0.0,
+            theta_m=0.0,
+            theta_m_dot=0.0,
+            i_a=0.0,
+            dt=dt,
+        )
     t = 799 * dt
     assert_allclose(-o.error, 0.5 * a * t * t, rtol=1e-9)
     assert_allclose(law._state[[5, 11]], [a * t, a], rtol=1e-7)
@@ -108,34 +150,55 @@ def test_md_filter_step_response_is_analytic(order: int) -> None:
         if order == 1:
             want = (1 - math.exp(-t / tau), math.exp(-t / tau) / tau)
         else:
-            want = (1 - (1 + t / tau) * math.exp(-t / tau), t * math.exp(-t / tau) / tau ** 2)
+            want = (1 - (1 + t / tau) * math.exp(-t / tau), t * math.exp(-t / tau) / tau**2)
         assert_allclose((y, yd), want, rtol=1e-10, atol=1e-12)
 
 
 def test_md_filter_feeds_the_law() -> None:
     """θmd jumps to kp e at step 1: the law's θmd is the filter's output, θ̇md its derivative."""
-    law = VoltageLaw(VoltageLawParams(**{**GAINS, 'kd': 0.0, 'ki': 0.0}, md_filter_tau=0.05,
-                                      md_filter_order=2))
-    law.step(theta_d=0.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
-             theta_m_dot=0.0, i_a=0.0, dt=0.01)
-    o = law.step(theta_d=1.0, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
-                 theta_m_dot=0.0, i_a=0.0, dt=0.01)
+    law = VoltageLaw(
+        VoltageLawParams(**{**GAINS, 'kd': 0.0, 'ki': 0.0}, md_filter_tau=0.05, md_filter_order=2)
+    )
+    law.step(
+        theta_d=0.0,
+        theta_d_dot=0.0,
+        theta=0.0,
+        theta_dot=0.0,
+        theta_m=0.0,
+        theta_m_dot=0.0,
+        i_a=0.0,
+        dt=0.01,
+    )
+    o = law.step(
+        theta_d=1.0,
+        theta_d_dot=0.0,
+        theta=0.0,
+        theta_dot=0.0,
+        theta_m=0.0,
+        theta_m_dot=0.0,
+        i_a=0.0,
+        dt=0.01,
+    )
     want = md_filter_step(0.0, 0.0, 2.0, 0.05, 2.0, 0.01)
     assert_allclose((o.theta_md, o.theta_md_dot), want)
     assert_allclose(o.theta_md, 2.0 * (1 - 1.2 * math.exp(-0.2)))
 
 
-@pytest.mark.parametrize('d, dt_prev, want', [
-    (0.0, 1.0, (1.0, 0.0, 0.0)),      # no delay: v_{k−1}
-    (0.4, 1.0, (0.6, 0.4, 0.0)),      # v_{k−2} for d, v_{k−1} for ε − d
-    (1.0, 1.0, (0.0, 1.0, 0.0)),      # one full period: v_{k−2}
-    (1.5, 1.0, (0.0, 0.5, 0.5)),      # v_{k−3} until t_{k−2} + d
-    (1.5, 2.0, (0.0, 1.0, 0.0)),      # a long previous interval: v_{k−2} all along
-])
+@pytest.mark.parametrize(
+    'd, dt_prev, want',
+    [
+        (0.0, 1.0, (1.0, 0.0, 0.0)),  # no delay: v_{k−1}
+        (0.4, 1.0, (0.6, 0.4, 0.0)),  # v_{k−2} for d, v_{k−1} for ε − d
+        (1.0, 1.0, (0.0, 1.0, 0.0)),  # one full period: v_{k−2}
+        (1.5, 1.0, (0.0, 0.5, 0.5)),  # v_{k−3} until t_{k−2} + d
+        (1.5, 2.0, (0.0, 1.0, 0.0)),  # a long previous interval: v_{k−2} all along
+    ],
+)
 def test_received_voltage_is_the_mean_of_what_the_motor_had(d, dt_prev, want) -> None:
     v1, v2, v3 = 7.0, -3.0, 11.0
-    assert_allclose(received_voltage(v1, v2, v3, d, 1.0, dt_prev),
-                    want[0] * v1 + want[1] * v2 + want[2] * v3)
+    assert_allclose(
+        received_voltage(v1, v2, v3, d, 1.0, dt_prev), want[0] * v1 + want[1] * v2 + want[2] * v3
+    )
 
 
 def test_known_constant_latency_is_compensated_exactly(tmp_path: Path) -> None:
@@ -150,17 +213,25 @@ def test_known_constant_latency_is_compensated_exactly(tmp_path: Path) -> None:
     kb, r = sc.law_params('joint1').kb_hat, sc.law_params('joint1').r_hat
     base = cs['vd_hat'] + r * run.current + kb * run.theta_m_dot
     eps = 0.001
-    applied = np.vstack([np.zeros((1, 3)), v[:-1]])   # v_{k−1} (0 before the first)
-    before = np.vstack([np.zeros((2, 3)), v[:-2]])    # v_{k−2}
+    applied = np.vstack([np.zeros((1, 3)), v[:-1]])  # v_{k−1} (0 before the first)
+    before = np.vstack([np.zeros((2, 3)), v[:-2]])  # v_{k−2}
     want = ((eps - d) * applied + d * before) / eps
     assert_allclose(base[2:], want[2:], rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize('dt, want', [
-    (0.001, 1), (0.0013, 1), (0.0007, 1), (0.0002, 1),    # regular or jittered: one step
-    (0.002, 2), (0.0024, 2), (0.0118, 12),                # n − 1 samples missed
-    (1e3, MAX_SUBSTEPS),                                  # capped
-])
+@pytest.mark.parametrize(
+    'dt, want',
+    [
+        (0.001, 1),
+        (0.0013, 1),
+        (0.0007, 1),
+        (0.0002, 1),  # regular or jittered: one step
+        (0.002, 2),
+        (0.0024, 2),
+        (0.0118, 12),  # n − 1 samples missed
+        (1e3, MAX_SUBSTEPS),  # capped
+    ],
+)
 def test_gap_substeps_counts_the_periods_an_interval_spans(dt: float, want: int) -> None:
     assert gap_substeps(dt, 0.001) == want
 
@@ -170,28 +241,52 @@ def _smooth_rows(n: int = 60, dt: float = 0.001) -> np.ndarray:
     t = np.arange(n) * dt
     th = 0.3 * np.sin(5 * t)
     thm = (th + 0.002 * np.cos(40 * t)) / 0.01
-    return np.column_stack([0.3 * np.sin(5 * t + 0.1), 1.5 * np.cos(5 * t + 0.1), th,
-                            1.5 * np.cos(5 * t), thm, np.gradient(thm, dt), 0.1 * np.cos(t)])
+    return np.column_stack(
+        [
+            0.3 * np.sin(5 * t + 0.1),
+            1.5 * np.cos(5 * t + 0.1),
+            th,
+            1.5 * np.cos(5 * t),
+            thm,
+            np.gradient(thm, dt),
+            0.1 * np.cos(t),
+        ]
+    )
 
 
-def _run(params: VoltageLawParams, rows: np.ndarray, keep: np.ndarray,
-         dt: float = 0.001) -> tuple[np.ndarray, np.ndarray]:
+def _run(
+    params: VoltageLawParams, rows: np.ndarray, keep: np.ndarray, dt: float = 0.001
+) -> tuple[np.ndarray, np.ndarray]:
     """The law on the samples ``keep`` of ``rows`` (each dt the time since the last one kept):
     its outputs and its state after each step."""
     law, outs, states, last = VoltageLaw(params), [], [], None
     for k in np.flatnonzero(keep):
         r = rows[k]
-        o = law.step(theta_d=r[0], theta_d_dot=r[1], theta=r[2], theta_dot=r[3], theta_m=r[4],
-                     theta_m_dot=r[5], i_a=r[6], dt=dt if last is None else (k - last) * dt)
-        outs.append([o.v, o.u_unclipped, o.vd_hat, o.theta_md, o.theta_md_dot, o.error,
-                     o.integral])
+        o = law.step(
+            theta_d=r[0],
+            theta_d_dot=r[1],
+            theta=r[2],
+            theta_dot=r[3],
+            theta_m=r[4],
+            theta_m_dot=r[5],
+            i_a=r[6],
+            dt=dt if last is None else (k - last) * dt,
+        )
+        outs.append(
+            [o.v, o.u_unclipped, o.vd_hat, o.theta_md, o.theta_md_dot, o.error, o.integral]
+        )
         states.append(law._state.copy())
         last = k
     return np.array(outs), np.array(states)
 
 
-HW_ON = {'observer_bandwidth': 40.0, 'spring_rate': 900.0, 'md_filter_tau': 0.01,
-         'latency': 0.0004, 'period': 0.001}
+HW_ON = {
+    'observer_bandwidth': 40.0,
+    'spring_rate': 900.0,
+    'md_filter_tau': 0.01,
+    'latency': 0.0004,
+    'period': 0.001,
+}
 
 
 @pytest.mark.parametrize('order', [1, 2])
@@ -201,11 +296,23 @@ def test_gap_aware_with_regular_samples_is_the_hw_path_bit_for_bit(order: int) -
     rows = _smooth_rows()
     dts = 0.001 * (1 + 0.4 * np.random.default_rng(3).uniform(-1, 1, len(rows)))
     for params in ({**HW_ON, 'md_filter_order': order}, {'period': 0.001}):
-        laws = [VoltageLaw(VoltageLawParams(**GAINS, **params, gap_aware=gap))
-                for gap in (False, True)]
+        laws = [
+            VoltageLaw(VoltageLawParams(**GAINS, **params, gap_aware=gap)) for gap in (False, True)
+        ]
         for r, dt in zip(rows, dts):
-            a, b = (law.step(theta_d=r[0], theta_d_dot=r[1], theta=r[2], theta_dot=r[3],
-                             theta_m=r[4], theta_m_dot=r[5], i_a=r[6], dt=dt) for law in laws)
+            a, b = (
+                law.step(
+                    theta_d=r[0],
+                    theta_d_dot=r[1],
+                    theta=r[2],
+                    theta_dot=r[3],
+                    theta_m=r[4],
+                    theta_m_dot=r[5],
+                    i_a=r[6],
+                    dt=dt,
+                )
+                for law in laws
+            )
             assert a == b
             assert_array_equal(laws[0]._state, laws[1]._state)
 
@@ -217,22 +324,27 @@ def _keep_with_gaps(n: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize('order', [1, 2])
-def test_gap_aware_filter_on_a_ramp_with_gaps_gives_the_regular_samples_output(
-        order: int) -> None:
+def test_gap_aware_filter_on_a_ramp_with_gaps_gives_the_regular_samples_output(order: int) -> None:
     """θmd = kp e a ramp (the filter alone): with samples missed, the gap-aware filter gives
     at every sample it got the output and slope of the regularly sampled filter (a first-
     order hold is exact on a ramp); one long step over a gap does not."""
     n = 60
     t = np.arange(n) * 0.001
     rows = np.zeros((n, 7))
-    rows[:, 0] = 0.2 + 3.0 * t        # θd: a ramp of 3 rad/s
-    params = {**GAINS, 'kd': 0.0, 'ki': 0.0, 'md_filter_tau': 0.01, 'md_filter_order': order,
-              'period': 0.001}
+    rows[:, 0] = 0.2 + 3.0 * t  # θd: a ramp of 3 rad/s
+    params = {
+        **GAINS,
+        'kd': 0.0,
+        'ki': 0.0,
+        'md_filter_tau': 0.01,
+        'md_filter_order': order,
+        'period': 0.001,
+    }
     keep = _keep_with_gaps(n)
     regular, _ = _run(VoltageLawParams(**params), rows, np.ones(n, dtype=bool))
     gappy, _ = _run(VoltageLawParams(**params, gap_aware=True), rows, keep)
     plain, _ = _run(VoltageLawParams(**params), rows, keep)
-    md = slice(3, 5)   # θmd (the filter's output) and θ̇md (its derivative)
+    md = slice(3, 5)  # θmd (the filter's output) and θ̇md (its derivative)
     assert_allclose(gappy[:, md], regular[keep][:, md], rtol=1e-12, atol=1e-12)
     assert np.abs(plain[:, md] - regular[keep][:, md]).max() > 1e-3
 
@@ -244,8 +356,8 @@ def test_gap_aware_observer_with_linear_angles_gives_the_regular_samples_estimat
     n = 60
     t = np.arange(n) * 0.001
     rows = np.zeros((n, 7))
-    rows[:, 2] = 0.1 + 0.8 * t                    # θ
-    rows[:, 4] = (rows[:, 2] + 0.003) / 0.01      # θm: deflection r θm − θ = 3 mrad
+    rows[:, 2] = 0.1 + 0.8 * t  # θ
+    rows[:, 4] = (rows[:, 2] + 0.003) / 0.01  # θm: deflection r θm − θ = 3 mrad
     params = {**GAINS, 'observer_bandwidth': 50.0, 'spring_rate': 900.0, 'period': 0.001}
     keep = _keep_with_gaps(n)
     est = [STATE_FIELDS.index(f) for f in ('theta_hat', 'theta_hat_dot', 'accel_bias')]
@@ -276,8 +388,16 @@ def test_tde_filter_is_a_low_pass_on_the_time_delay_estimate() -> None:
     law = VoltageLaw(VoltageLawParams(**g, tde_filter_tau=tau))
     v_prev, q_prev = 0.0, None
     for r, dt in zip(rows, dts):
-        o = law.step(theta_d=r[0], theta_d_dot=r[1], theta=r[2], theta_dot=r[3], theta_m=r[4],
-                     theta_m_dot=r[5], i_a=r[6], dt=dt)
+        o = law.step(
+            theta_d=r[0],
+            theta_d_dot=r[1],
+            theta=r[2],
+            theta_dot=r[3],
+            theta_m=r[4],
+            theta_m_dot=r[5],
+            i_a=r[6],
+            dt=dt,
+        )
         q = o.theta_md_dot + g['beta'] * (o.theta_md - r[4])
         if q_prev is None:  # the first step: the estimate as it is
             want = v_prev + g['kb_hat'] * (q - r[5])
@@ -337,25 +457,45 @@ def test_sim_plant_late_read_differentiates_over_one_period() -> None:
     assert_array_equal(got.theta, want.theta)
 
 
-@pytest.mark.parametrize('name, value, match', [
-    ('hw.md_filter_order', 3, 'md_filter_order: must be 1 or 2'),
-    ('hw.md_filter_s', -1e-3, 'hw.md_filter_s: must be >= 0'),
-    ('hw.observer_bandwidth_rad_per_s', float('nan'), 'must be finite'),
-    ('hw.latency_s', -1.0, 'hw.latency_s: must be >= 0'),
-    ('hw.gap_aware', 1, 'hw.gap_aware: expected true or false'),
-    ('hw.tde_filter_s', -0.1, 'hw.tde_filter_s: must be >= 0'),
-    ('control_period_s', 0.0, 'control_period_s: must be > 0'),
-])
+@pytest.mark.parametrize(
+    'name, value, match',
+    [
+        ('hw.md_filter_order', 3, 'md_filter_order: must be 1 or 2'),
+        ('hw.md_filter_s', -1e-3, 'hw.md_filter_s: must be >= 0'),
+        ('hw.observer_bandwidth_rad_per_s', float('nan'), 'must be finite'),
+        ('hw.latency_s', -1.0, 'hw.latency_s: must be >= 0'),
+        ('hw.gap_aware', 1, 'hw.gap_aware: expected true or false'),
+        ('hw.tde_filter_s', -0.1, 'hw.tde_filter_s: must be >= 0'),
+        ('control_period_s', 0.0, 'control_period_s: must be > 0'),
+    ],
+)
 def test_bad_hardware_settings_are_refused_by_name(name, value, match) -> None:
-    p = {'kp': 1.0, 'kd': 0.0, 'ki': 0.0, 'beta': 1.0, 'kb_hat_v_s_per_rad': 0.2,
-         'u_max_v': 10.0, 'r_hat_ohm': 0.0, name: value}
+    p = {
+        'kp': 1.0,
+        'kd': 0.0,
+        'ki': 0.0,
+        'beta': 1.0,
+        'kb_hat_v_s_per_rad': 0.2,
+        'u_max_v': 10.0,
+        'r_hat_ohm': 0.0,
+        name: value,
+    }
     with pytest.raises(ControllerParameterError, match=match):
         law_params_from_ros(p)
 
 
 def test_absent_hardware_settings_default_to_off() -> None:
-    p = law_params_from_ros({'kp': 1.0, 'kd': 0.0, 'ki': 0.0, 'beta': 1.0,
-                             'kb_hat_v_s_per_rad': 0.2, 'u_max_v': 10.0, 'r_hat_ohm': 0.0})
+    p = law_params_from_ros(
+        {
+            'kp': 1.0,
+            'kd': 0.0,
+            'ki': 0.0,
+            'beta': 1.0,
+            'kb_hat_v_s_per_rad': 0.2,
+            'u_max_v': 10.0,
+            'r_hat_ohm': 0.0,
+        }
+    )
     assert p.paper and p.md_filter_order == 1
 
 
@@ -374,8 +514,9 @@ def test_sim1_hardware_compiled_loop_equals_the_step_loop(tmp_path: Path) -> Non
 
 
 @pytest.mark.parametrize('sets', [(), ('hw.received_voltage=paper',)])
-def test_sim1_hardware_lockstep_graph_equals_simulate(tmp_path: Path, ros_domain_id,
-                                                      sets: tuple[str, ...]) -> None:
+def test_sim1_hardware_lockstep_graph_equals_simulate(
+    tmp_path: Path, ros_domain_id, sets: tuple[str, ...]
+) -> None:
     """The node graph (the controller nodes' parameters) runs the hardware settings bit for
     bit as ``fjr simulate sim1_hardware`` (hw.received_voltage held or paper: in lockstep every
     command acts from its sample on, and the graph's messages carry no record)."""
@@ -383,8 +524,9 @@ def test_sim1_hardware_lockstep_graph_equals_simulate(tmp_path: Path, ros_domain
 
     sc = load_scenario('sim1_hardware', list(sets))
     off = simulate(sc, tmp_path / 'offline', 0.2)
-    res = run_graph(sc, tmp_path / 'graph', duration=0.2, domain_id=ros_domain_id,
-                    echo_plant=False)
+    res = run_graph(
+        sc, tmp_path / 'graph', duration=0.2, domain_id=ros_domain_id, echo_plant=False
+    )
     assert all(code == 0 for code in res.returncodes.values()), res.returncodes
     g, o = read_run(res.bag), read_run(off.bag)
     assert_array_equal(g.theta, o.theta)

@@ -9,6 +9,7 @@ import sys
 
 ROOT = Path(__file__).resolve().parents[1]
 
+
 def test_importing_the_kernel_packages_purges_nothing():
     code = (
         'import fjr_jit.kernel_cache as kc\n'
@@ -21,6 +22,7 @@ def test_importing_the_kernel_packages_purges_nothing():
         'dispatcher(fjr_robot.dynamics.forward_dynamics_kernel)\n'
         'assert calls, "no purge before the first kernel"\n'
     )
-    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, timeout=300, cwd=ROOT
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -54,8 +54,18 @@ LAYERS: dict[str, frozenset[str]] = {
     # the simulated plant: model, integrator, its node and its hardware plugin
     'fjr_plant': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_hardware'}),
     # the controller manager (it knows the plant's divergence error, fjr_robot's)
-    'fjr_manager': frozenset({'fjr_jit', 'fjr_rt', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot',
-                              'fjr_hardware', 'fjr_controller', 'fjr_plant'}),
+    'fjr_manager': frozenset(
+        {
+            'fjr_jit',
+            'fjr_rt',
+            'fjr_msgs_py',
+            'fjr_ros',
+            'fjr_robot',
+            'fjr_hardware',
+            'fjr_controller',
+            'fjr_plant',
+        }
+    ),
     # the bag format: write, read, recover, /tf
     'fjr_bag': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot'}),
     # recording: the recorder node and its helpers

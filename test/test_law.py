@@ -5,30 +5,46 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
+import pytest
 
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import LawOutput, VoltageLaw, VoltageLawParams
 
-GOOD = {'kp': 2.0, 'kd': 0.5, 'ki': 4.0, 'beta': 3.0, 'kb_hat': 0.5, 'u_max': 50.0,
-        'r_hat': 1.5}
+GOOD = {'kp': 2.0, 'kd': 0.5, 'ki': 4.0, 'beta': 3.0, 'kb_hat': 0.5, 'u_max': 50.0, 'r_hat': 1.5}
 
 
 def params(**changes: object) -> VoltageLawParams:
     return VoltageLawParams(**{**GOOD, **changes})
 
 
-def step(law: VoltageLaw, thd: float = 0.0, thdd: float = 0.0, th: float = 0.0,
-         thdot: float = 0.0, thm: float = 0.0, thmdot: float = 0.0, ia: float = 0.0,
-         dt: float = 0.1) -> LawOutput:
-    return law.step(theta_d=thd, theta_d_dot=thdd, theta=th, theta_dot=thdot, theta_m=thm,
-                    theta_m_dot=thmdot, i_a=ia, dt=dt)
+def step(
+    law: VoltageLaw,
+    thd: float = 0.0,
+    thdd: float = 0.0,
+    th: float = 0.0,
+    thdot: float = 0.0,
+    thm: float = 0.0,
+    thmdot: float = 0.0,
+    ia: float = 0.0,
+    dt: float = 0.1,
+) -> LawOutput:
+    return law.step(
+        theta_d=thd,
+        theta_d_dot=thdd,
+        theta=th,
+        theta_dot=thdot,
+        theta_m=thm,
+        theta_m_dot=thmdot,
+        i_a=ia,
+        dt=dt,
+    )
 
 
 # -- a worked example over three steps, computed by hand -----------------------------------
+
 
 def test_worked_example_three_steps() -> None:
     """kp=2, kd=0.5, ki=4, beta=3, kb_hat=0.5, u_max=50, r_hat=1.5, eps=0.1.
@@ -54,17 +70,22 @@ def test_worked_example_three_steps() -> None:
     o0 = step(law, 1.0, 0.5, 0.2, 0.1, 10.0, 20.0, 2.0)
     o1 = step(law, 1.2, 0.6, 0.5, 0.4, 12.0, 10.0, 1.0)
     o2 = step(law, 1.3, 0.4, 0.9, 0.6, 11.0, -4.0, -2.0)
-    got = [[o.error, o.integral, o.theta_md, o.theta_md_dot, o.u_unclipped, o.v, o.vd_hat]
-           for o in (o0, o1, o2)]
-    want = [[0.8, 0.08, 2.12, 0.0, -21.82, -21.82, -13.0],
-            [0.7, 0.15, 2.1, -0.2, -41.77, -41.77, -28.32],
-            [0.4, 0.19, 1.46, -6.4, -57.28, -50.0, -36.77]]
+    got = [
+        [o.error, o.integral, o.theta_md, o.theta_md_dot, o.u_unclipped, o.v, o.vd_hat]
+        for o in (o0, o1, o2)
+    ]
+    want = [
+        [0.8, 0.08, 2.12, 0.0, -21.82, -21.82, -13.0],
+        [0.7, 0.15, 2.1, -0.2, -41.77, -41.77, -28.32],
+        [0.4, 0.19, 1.46, -6.4, -57.28, -50.0, -36.77],
+    ]
     assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     assert [o.saturated for o in (o0, o1, o2)] == [False, False, True]
     assert o2.v == -50.0  # exactly the limit
 
 
 # -- saturation and the clipped previous voltage ----------------------------------------------
+
 
 @pytest.mark.parametrize('sign', [1.0, -1.0])
 def test_saturation_clips_and_flags(sign: float) -> None:
@@ -103,8 +124,7 @@ def test_next_step_uses_clipped_previous_voltage() -> None:
 
 def test_vd_hat_uses_clipped_previous_voltage() -> None:
     # vd_1 = v_0 - r_hat Ia_1 - kb_hat dthm_1 = 5 - 2*0.5 - 1*3 = 1
-    law = VoltageLaw(params(kp=1.0, kd=0.0, ki=0.0, beta=1.0, kb_hat=1.0, u_max=5.0,
-                            r_hat=2.0))
+    law = VoltageLaw(params(kp=1.0, kd=0.0, ki=0.0, beta=1.0, kb_hat=1.0, u_max=5.0, r_hat=2.0))
     step(law, thd=10.0, dt=1.0)
     o1 = step(law, thd=10.0, thmdot=3.0, ia=0.5, dt=1.0)
     assert_allclose(o1.vd_hat, 1.0, rtol=0, atol=1e-15)
@@ -112,19 +132,23 @@ def test_vd_hat_uses_clipped_previous_voltage() -> None:
 
 # -- first-step conventions --------------------------------------------------------------------
 
+
 def test_first_step_conventions() -> None:
     """S_0 = eps e_0, dthmd_0 = 0 (even with thmd_0 != 0), v_{-1} = 0."""
     law = VoltageLaw(params())
     assert (law.v_prev, law.integral, law.theta_md_prev) == (0.0, 0.0, None)
     eps = 0.004
-    o = step(law, thd=0.3, thdd=0.2, th=0.1, thdot=-0.1, thm=0.7, thmdot=1.5, ia=0.25,
-             dt=eps)
+    o = step(law, thd=0.3, thdd=0.2, th=0.1, thdot=-0.1, thm=0.7, thmdot=1.5, ia=0.25, dt=eps)
     e, de = 0.2, 0.3
     s0 = eps * e
     thmd = GOOD['kd'] * de + GOOD['kp'] * e + GOOD['ki'] * s0
     u0 = 0.0 + GOOD['kb_hat'] * (0.0 - 1.5 + GOOD['beta'] * (thmd - 0.7))
-    assert_allclose([o.integral, o.theta_md, o.theta_md_dot, o.u_unclipped],
-                    [s0, thmd, 0.0, u0], rtol=1e-14, atol=1e-15)
+    assert_allclose(
+        [o.integral, o.theta_md, o.theta_md_dot, o.u_unclipped],
+        [s0, thmd, 0.0, u0],
+        rtol=1e-14,
+        atol=1e-15,
+    )
     assert o.theta_md_dot == 0.0
     # v_{-1} = 0 in the estimate too: vd0 = -r_hat Ia - kb_hat dthm
     assert_allclose(o.vd_hat, -1.5 * 0.25 - 0.5 * 1.5, rtol=1e-15)
@@ -159,6 +183,7 @@ def test_pure_integral_accumulates_rectangle_rule() -> None:
 
 # -- real-time epsilon -------------------------------------------------------------------------
 
+
 def test_dt_is_used_in_integral_and_difference() -> None:
     """Free-running mode: the measured interval (0.1, then 0.25) replaces eps.
 
@@ -169,8 +194,7 @@ def test_dt_is_used_in_integral_and_difference() -> None:
     law = VoltageLaw(params(kd=0.0))
     step(law, thd=1.0, dt=0.1)
     o1 = step(law, thd=0.5, dt=0.25)
-    assert_allclose([o1.integral, o1.theta_md, o1.theta_md_dot], [0.225, 1.9, -2.0],
-                    rtol=1e-13)
+    assert_allclose([o1.integral, o1.theta_md, o1.theta_md_dot], [0.225, 1.9, -2.0], rtol=1e-13)
     nominal = VoltageLaw(params(kd=0.0))
     step(nominal, thd=1.0, dt=0.1)
     o1n = step(nominal, thd=0.5, dt=0.1)
@@ -188,6 +212,7 @@ def test_nonpositive_dt_rejected(dt: float) -> None:
 
 # -- live tuning -------------------------------------------------------------------------------
 
+
 def test_live_param_replacement_keeps_state() -> None:
     """Swap gains between k=0 and k=1: S, thmd_{k-1}, v_{k-1} carry over.
 
@@ -202,8 +227,11 @@ def test_live_param_replacement_keeps_state() -> None:
     assert_allclose(o0.v, 3.6, rtol=1e-14)
     law.params = params(kp=10.0, kd=0.0, ki=1.0, beta=2.0, kb_hat=1.0)
     o1 = step(law, thd=1.0)
-    assert_allclose([o1.integral, o1.theta_md, o1.theta_md_dot, o1.u_unclipped],
-                    [0.2, 10.2, 78.0, 102.0], rtol=1e-12)
+    assert_allclose(
+        [o1.integral, o1.theta_md, o1.theta_md_dot, o1.u_unclipped],
+        [0.2, 10.2, 78.0, 102.0],
+        rtol=1e-12,
+    )
     assert o1.v == 50.0 and o1.saturated
     # a lowered limit takes effect on the next step, v_{k-1} stays the old clipped value
     law.params = dataclasses.replace(law.params, u_max=10.0)
@@ -213,13 +241,32 @@ def test_live_param_replacement_keeps_state() -> None:
 
 # -- parameter validation ----------------------------------------------------------------------
 
-@pytest.mark.parametrize('name,value', [
-    ('kp', 0.0), ('kp', -1.0), ('beta', 0.0), ('beta', -0.5), ('kb_hat', 0.0),
-    ('kb_hat', -0.26), ('u_max', 0.0), ('u_max', -50.0),
-    ('kd', -1e-9), ('ki', -200.0), ('r_hat', -1.26),
-    ('kp', math.nan), ('kd', math.inf), ('u_max', -math.inf), ('r_hat', math.nan),
-    ('kp', True), ('u_max', False), ('ki', '200'), ('beta', None), ('kb_hat', [0.26]),
-])
+
+@pytest.mark.parametrize(
+    'name,value',
+    [
+        ('kp', 0.0),
+        ('kp', -1.0),
+        ('beta', 0.0),
+        ('beta', -0.5),
+        ('kb_hat', 0.0),
+        ('kb_hat', -0.26),
+        ('u_max', 0.0),
+        ('u_max', -50.0),
+        ('kd', -1e-9),
+        ('ki', -200.0),
+        ('r_hat', -1.26),
+        ('kp', math.nan),
+        ('kd', math.inf),
+        ('u_max', -math.inf),
+        ('r_hat', math.nan),
+        ('kp', True),
+        ('u_max', False),
+        ('ki', '200'),
+        ('beta', None),
+        ('kb_hat', [0.26]),
+    ],
+)
 def test_invalid_params_rejected_naming_parameter(name: str, value: object) -> None:
     with pytest.raises(ControllerParameterError) as exc:
         params(**{name: value})
@@ -237,8 +284,9 @@ def test_valid_params_accept_ints_and_zero_optional_gains() -> None:
 _POSITIVE = ('kp', 'beta', 'kb_hat', 'u_max')
 _NONNEGATIVE = ('kd', 'ki', 'r_hat')
 _bad_number = st.one_of(st.just(math.nan), st.just(math.inf), st.just(-math.inf))
-_non_number = st.one_of(st.booleans(), st.text(max_size=5), st.none(),
-                        st.lists(st.floats(allow_nan=False), max_size=2))
+_non_number = st.one_of(
+    st.booleans(), st.text(max_size=5), st.none(), st.lists(st.floats(allow_nan=False), max_size=2)
+)
 
 
 @settings(max_examples=200, deadline=None)
@@ -246,11 +294,19 @@ _non_number = st.one_of(st.booleans(), st.text(max_size=5), st.none(),
 def test_random_bad_values_rejected(data: st.DataObject) -> None:
     name = data.draw(st.sampled_from(_POSITIVE + _NONNEGATIVE), label='name')
     if name in _POSITIVE:
-        bad = st.one_of(st.floats(max_value=0.0, allow_nan=False), st.integers(max_value=0),
-                        _bad_number, _non_number)
+        bad = st.one_of(
+            st.floats(max_value=0.0, allow_nan=False),
+            st.integers(max_value=0),
+            _bad_number,
+            _non_number,
+        )
     else:
-        bad = st.one_of(st.floats(max_value=-1e-300, allow_nan=False),
-                        st.integers(max_value=-1), _bad_number, _non_number)
+        bad = st.one_of(
+            st.floats(max_value=-1e-300, allow_nan=False),
+            st.integers(max_value=-1),
+            _bad_number,
+            _non_number,
+        )
     value = data.draw(bad, label='value')
     with pytest.raises(ControllerParameterError) as exc:
         params(**{name: value})
@@ -258,11 +314,28 @@ def test_random_bad_values_rejected(data: st.DataObject) -> None:
 
 
 @settings(max_examples=100, deadline=None)
-@given(kp=st.floats(1e-6, 1e6), kd=st.floats(0, 1e4), ki=st.floats(0, 1e5),
-       beta=st.floats(1e-6, 1e3), kb=st.floats(1e-3, 10), umax=st.floats(1e-3, 1e3),
-       e=st.floats(-10, 10), thm=st.floats(-1e3, 1e3), thmdot=st.floats(-1e3, 1e3))
-def test_output_always_within_limit(kp: float, kd: float, ki: float, beta: float, kb: float,
-                                    umax: float, e: float, thm: float, thmdot: float) -> None:
+@given(
+    kp=st.floats(1e-6, 1e6),
+    kd=st.floats(0, 1e4),
+    ki=st.floats(0, 1e5),
+    beta=st.floats(1e-6, 1e3),
+    kb=st.floats(1e-3, 10),
+    umax=st.floats(1e-3, 1e3),
+    e=st.floats(-10, 10),
+    thm=st.floats(-1e3, 1e3),
+    thmdot=st.floats(-1e3, 1e3),
+)
+def test_output_always_within_limit(
+    kp: float,
+    kd: float,
+    ki: float,
+    beta: float,
+    kb: float,
+    umax: float,
+    e: float,
+    thm: float,
+    thmdot: float,
+) -> None:
     law = VoltageLaw(VoltageLawParams(kp, kd, ki, beta, kb, umax))
     for k in range(3):
         out = step(law, thd=e * (k + 1), thm=thm, thmdot=thmdot, dt=0.001)

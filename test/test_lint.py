@@ -12,12 +12,18 @@ RUFF = Path(sys.executable).with_name('ruff')
 
 
 def test_ruff_clean():
-    proc = subprocess.run([str(RUFF), 'check', str(ROOT)], capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.run(
+        [str(RUFF), 'check', str(ROOT)], capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
 def test_ruff_formatted():
-    proc = subprocess.run([str(RUFF), 'format', '--check', str(ROOT)], capture_output=True,
-                          text=True, timeout=300, cwd=ROOT)
+    proc = subprocess.run(
+        [str(RUFF), 'format', '--check', str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr

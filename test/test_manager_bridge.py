@@ -13,12 +13,11 @@ from pathlib import Path
 import subprocess
 import sys
 
+from conftest import stop_process
 import numpy as np
 import pytest
 
 from bench.topic_bridge_bench import manager_params
-
-from conftest import stop_process
 
 DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
 JOINTS = ['joint1', 'joint2', 'joint3']
@@ -26,8 +25,9 @@ WAIT_S = 150.0
 
 
 def _start(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        [sys.executable, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
 
 
 @pytest.mark.graph
@@ -38,20 +38,41 @@ def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domai
     # (the driver's clock starts when it sees the bridge, before the manager has loaded its
     # controllers and stepped: a loaded machine may take seconds there)
     manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 20.0)
-    pfile = manager_params(tmp_path, mode, manager_s, **{
-        # a loaded machine may starve the driver for a while; and no SCHED_FIFO busy loop on
-        # a CPU the driver and the other jobs need
-        'hardware.params.realtime.sample_timeout_s': 5.0,
-        'realtime.priority': 0, 'realtime.pin_cpu': False})
-    procs = {'trajectory': _start(['-m', 'fjr_controller.trajectory_node', '--ros-args',
-                                   '--params-file', str(pfile)]),
-             'manager': _start(['-m', 'fjr_manager.node', '--ros-args', '--params-file',
-                                str(pfile)])}
+    pfile = manager_params(
+        tmp_path,
+        mode,
+        manager_s,
+        **{
+            # a loaded machine may starve the driver for a while; and no SCHED_FIFO busy loop on
+            # a CPU the driver and the other jobs need
+            'hardware.params.realtime.sample_timeout_s': 5.0,
+            'realtime.priority': 0,
+            'realtime.pin_cpu': False,
+        },
+    )
+    procs = {
+        'trajectory': _start(
+            ['-m', 'fjr_controller.trajectory_node', '--ros-args', '--params-file', str(pfile)]
+        ),
+        'manager': _start(['-m', 'fjr_manager.node', '--ros-args', '--params-file', str(pfile)]),
+    }
     try:
         wait_for = 'topic_bridge' + (',trajectory' if mode == 'realtime' else '')
-        driver = subprocess.run([sys.executable, str(DRIVER), '--mode', mode, '--duration',
-                                 str(driver_s), '--wait-for', wait_for],
-                                capture_output=True, text=True, timeout=WAIT_S)
+        driver = subprocess.run(
+            [
+                sys.executable,
+                str(DRIVER),
+                '--mode',
+                mode,
+                '--duration',
+                str(driver_s),
+                '--wait-for',
+                wait_for,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=WAIT_S,
+        )
         manager_code = procs['manager'].wait(WAIT_S)
     finally:
         for p in procs.values():
@@ -67,33 +88,44 @@ def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domai
         assert summary['stamps_answered_by_all'] == steps, summary
         assert summary['received'] == {j: steps for j in JOINTS}, summary
     else:
-        assert all(0 < n <= summary['published'] for n in summary['received'].values()), \
-            summary
+        assert all(0 < n <= summary['published'] for n in summary['received'].values()), summary
 
 
 @pytest.mark.graph
 @pytest.mark.parametrize('realtime', [False, True])
-def test_fjr_run_composed_with_the_topic_bridge_drives_the_plant_node(tmp_path, ros_domain_id,
-                                                                      realtime):
+def test_fjr_run_composed_with_the_topic_bridge_drives_the_plant_node(
+    tmp_path, ros_domain_id, realtime
+):
     """``fjr run sim1 --composed --hardware fjr/TopicBridge``: the plant node is the driver.
 
     Lockstep: bit for bit ``fjr simulate``. Real time: the run ends by itself, every command
     answers a sample the driver published, and the manager's periods were answered.
     """
+    from bench.manager_bench import NO_THRESHOLDS
     from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
     from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import simulate
 
-    from bench.manager_bench import NO_THRESHOLDS
-
     sc = load_scenario('sim1')
     duration = 0.3
-    manager = {'hardware.plugin': 'fjr/TopicBridge', **NO_THRESHOLDS,
-               # no SCHED_FIFO busy loop on the CPUs the other jobs of a test run need
-               'realtime.priority': 0, 'realtime.pin_cpu': False}
-    res = run_graph(sc, tmp_path / 'run', duration, realtime=realtime, composed=True,
-                    domain_id=ros_domain_id, echo_plant=False, manager_params=manager)
+    manager = {
+        'hardware.plugin': 'fjr/TopicBridge',
+        **NO_THRESHOLDS,
+        # no SCHED_FIFO busy loop on the CPUs the other jobs of a test run need
+        'realtime.priority': 0,
+        'realtime.pin_cpu': False,
+    }
+    res = run_graph(
+        sc,
+        tmp_path / 'run',
+        duration,
+        realtime=realtime,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+        manager_params=manager,
+    )
     assert res.returncodes['controller_manager'] == 0 and 'plant' in res.returncodes
     run = read_run(res.bag)
     reports = [d for d in run.diagnostics if d['name'] == 'controller_manager']

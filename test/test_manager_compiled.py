@@ -1,4 +1,4 @@
-"""The compiled-block path of the lockstep controller manager (fjr_sim/manager_blocks.py).
+"""The compiled-block path of the lockstep controller manager (fjr_bringup/manager_blocks.py).
 
 Its graph-level identity with ``fjr simulate`` (both paths, a divergence inside a block) is in
 test_manager.py; here: the statistics of a block equal those of its steps one by one.
@@ -6,7 +6,8 @@ test_manager.py; here: the statistics of a block equal those of its steps one by
 
 from __future__ import annotations
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 
 from fjr_manager.stats import LoopStats
@@ -19,8 +20,12 @@ def _stats() -> LoopStats:
 
 
 @settings(max_examples=40, deadline=None)
-@given(blocks=st.lists(st.integers(1, 12), min_size=1, max_size=4),
-       gap=st.integers(0, 3), each=st.integers(1, 2 * PERIOD), seed=st.integers(0, 2**16))
+@given(
+    blocks=st.lists(st.integers(1, 12), min_size=1, max_size=4),
+    gap=st.integers(0, 3),
+    each=st.integers(1, 2 * PERIOD),
+    seed=st.integers(0, 2**16),
+)
 def test_a_block_counts_as_its_steps_one_by_one(blocks, gap, each, seed):
     rng = np.random.default_rng(seed)
     one, block = _stats(), _stats()

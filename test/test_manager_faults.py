@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from fjr_bag.bag_read import read_run
-from fjr_msgs_py.errors import FjrError
 from fjr_bringup.graph import manager_params_of, run_graph
+from fjr_msgs_py.errors import FjrError
 from fjr_sim.scenario import load_scenario
 
 DURATION = 0.2
@@ -32,32 +32,70 @@ CLOCK_MARGIN_NS = 50_000_000
 
 
 def _reports(bag):
-    return [(d['level'], d['message'], d['values']) for d in read_run(bag).diagnostics
-            if d['name'] == 'controller_manager']
+    return [
+        (d['level'], d['message'], d['values'])
+        for d in read_run(bag).diagnostics
+        if d['name'] == 'controller_manager'
+    ]
 
 
 def _faulty_run(tmp_path, ros_domain_id, sets, code):
     params = manager_params_of('fjr/Faulty', ['hardware.params.faulty.plugin=fjr/Mock', *sets])
     with pytest.raises(FjrError, match=f'controller_manager exited with code {code}'):
-        run_graph(load_scenario('sim1'), tmp_path / 'run', duration=DURATION, composed=True,
-                  domain_id=ros_domain_id, echo_plant=False, manager_params=params)
+        run_graph(
+            load_scenario('sim1'),
+            tmp_path / 'run',
+            duration=DURATION,
+            composed=True,
+            domain_id=ros_domain_id,
+            echo_plant=False,
+            manager_params=params,
+        )
     return tmp_path / 'run' / 'bag'
 
 
-@pytest.mark.parametrize('sets,kind,joints,said', [
-    (['hardware.params.fault.read_error_at=50'], 'read_error', 'joint1,joint2,joint3',
-     'injected read error'),
-    (['hardware.params.fault.write_error_at=50'], 'write_error', 'joint1,joint2,joint3',
-     'injected write error'),
-    (['hardware.params.fault.nan_at=50', 'hardware.params.fault.joint=joint2'], 'non_finite',
-     'joint2', 'non-finite'),
-    (['hardware.params.fault.past_at=50'], 'past_sample', 'joint1,joint2,joint3',
-     'sample from the past'),
-    (['hardware.params.fault.frozen_at=46', 'hardware.params.fault.joint=joint3',
-      'fault_detection.frozen_periods=4'], 'frozen', 'joint3', 'frozen sample'),
-])
-def test_a_hardware_fault_ends_the_run_with_exit_7_naming_it(tmp_path, ros_domain_id, sets,
-                                                             kind, joints, said):
+@pytest.mark.parametrize(
+    'sets,kind,joints,said',
+    [
+        (
+            ['hardware.params.fault.read_error_at=50'],
+            'read_error',
+            'joint1,joint2,joint3',
+            'injected read error',
+        ),
+        (
+            ['hardware.params.fault.write_error_at=50'],
+            'write_error',
+            'joint1,joint2,joint3',
+            'injected write error',
+        ),
+        (
+            ['hardware.params.fault.nan_at=50', 'hardware.params.fault.joint=joint2'],
+            'non_finite',
+            'joint2',
+            'non-finite',
+        ),
+        (
+            ['hardware.params.fault.past_at=50'],
+            'past_sample',
+            'joint1,joint2,joint3',
+            'sample from the past',
+        ),
+        (
+            [
+                'hardware.params.fault.frozen_at=46',
+                'hardware.params.fault.joint=joint3',
+                'fault_detection.frozen_periods=4',
+            ],
+            'frozen',
+            'joint3',
+            'frozen sample',
+        ),
+    ],
+)
+def test_a_hardware_fault_ends_the_run_with_exit_7_naming_it(
+    tmp_path, ros_domain_id, sets, kind, joints, said
+):
     bag = _faulty_run(tmp_path, ros_domain_id, sets, 7)
     level, message, values = _reports(bag)[-1]
     assert level == 2 and said in message and '0 V on every motor' in message, message
@@ -77,12 +115,31 @@ def test_on_fault_hold_keeps_0_v_and_waits_until_stopped(tmp_path, ros_domain_id
     cm = 'controller_manager:'
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id))
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'fjr_manager.node', '--ros-args', '--params-file', str(pfile),
-         '-p', f'{cm}hardware.plugin:=fjr/Faulty', '-p', f'{cm}on_fault:=hold',
-         '-p', f'{cm}hardware.params.faulty.plugin:=fjr/Mock',
-         '-p', f'{cm}hardware.params.fault.read_error_at:=0',
-         '-p', f'{cm}joint_names:=[joint1, joint2, joint3]', '-p', f'{cm}duration_s:=0.01'],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        [
+            sys.executable,
+            '-m',
+            'fjr_manager.node',
+            '--ros-args',
+            '--params-file',
+            str(pfile),
+            '-p',
+            f'{cm}hardware.plugin:=fjr/Faulty',
+            '-p',
+            f'{cm}on_fault:=hold',
+            '-p',
+            f'{cm}hardware.params.faulty.plugin:=fjr/Mock',
+            '-p',
+            f'{cm}hardware.params.fault.read_error_at:=0',
+            '-p',
+            f'{cm}joint_names:=[joint1, joint2, joint3]',
+            '-p',
+            f'{cm}duration_s:=0.01',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
     lines = []
     try:
         deadline = time.monotonic() + WAIT_S
@@ -101,14 +158,28 @@ def test_on_fault_hold_keeps_0_v_and_waits_until_stopped(tmp_path, ros_domain_id
     assert 'held 0 V until stopped' in out
 
 
-@pytest.mark.parametrize('sets,kind,j', [
-    (['hardware.params.fault.nan_at=50', 'hardware.params.fault.joint=joint2'], 'non_finite',
-     1),
-    (['hardware.params.fault.frozen_at=46', 'hardware.params.fault.joint=joint3',
-      'fault_detection.frozen_periods=4'], 'frozen', 2),
-])
-def test_on_fault_hold_joint_zeroes_the_faulty_joint_and_runs_on(tmp_path, ros_domain_id,
-                                                                 sets, kind, j):
+@pytest.mark.parametrize(
+    'sets,kind,j',
+    [
+        (
+            ['hardware.params.fault.nan_at=50', 'hardware.params.fault.joint=joint2'],
+            'non_finite',
+            1,
+        ),
+        (
+            [
+                'hardware.params.fault.frozen_at=46',
+                'hardware.params.fault.joint=joint3',
+                'fault_detection.frozen_periods=4',
+            ],
+            'frozen',
+            2,
+        ),
+    ],
+)
+def test_on_fault_hold_joint_zeroes_the_faulty_joint_and_runs_on(
+    tmp_path, ros_domain_id, sets, kind, j
+):
     """on_fault = hold_joint: a non-finite or frozen joint at 0 V from the faulty sample on
     (the recorded commands: what the manager wrote), the others to the run's end, exit 7."""
     bag = _faulty_run(tmp_path, ros_domain_id, ['on_fault=hold_joint', *sets], 7)
@@ -125,15 +196,27 @@ def test_on_fault_hold_joint_zeroes_the_faulty_joint_and_runs_on(tmp_path, ros_d
 
 
 @pytest.mark.parametrize('policy', ['stop', 'hold_joint'])
-def test_a_failing_controller_stops_the_run_or_holds_its_joint(tmp_path, ros_domain_id,
-                                                               policy):
+def test_a_failing_controller_stops_the_run_or_holds_its_joint(tmp_path, ros_domain_id, policy):
     """joint2's sample 50 is an encoder glitch (1e308 rad): its law overflows."""
-    params = manager_params_of('fjr/Faulty', [
-        'hardware.params.faulty.plugin=fjr/Mock', f'on_controller_fault={policy}',
-        f'hardware.params.fault.glitch_at={AT}', 'hardware.params.fault.joint=joint2'])
+    params = manager_params_of(
+        'fjr/Faulty',
+        [
+            'hardware.params.faulty.plugin=fjr/Mock',
+            f'on_controller_fault={policy}',
+            f'hardware.params.fault.glitch_at={AT}',
+            'hardware.params.fault.joint=joint2',
+        ],
+    )
     with pytest.raises(FjrError, match='controller_manager exited with code 10'):
-        run_graph(load_scenario('sim1'), tmp_path / 'run', duration=DURATION, composed=True,
-                  domain_id=ros_domain_id, echo_plant=False, manager_params=params)
+        run_graph(
+            load_scenario('sim1'),
+            tmp_path / 'run',
+            duration=DURATION,
+            composed=True,
+            domain_id=ros_domain_id,
+            echo_plant=False,
+            manager_params=params,
+        )
     bag = tmp_path / 'run' / 'bag'
     errors = [(m, v) for level, m, v in _reports(bag) if level == 2]
     assert errors and all('joint2' in m for m, _ in errors), errors
@@ -150,8 +233,7 @@ def test_a_failing_controller_stops_the_run_or_holds_its_joint(tmp_path, ros_dom
     assert np.all(np.any(run.voltage[AT:, [0, 2]] != 0.0, axis=0))
 
 
-def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
-                                                                       ros_domain_id):
+def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path, ros_domain_id):
     """Real time, fjr/Mock: ~/emergency_stop mid-run, ~/reset later, then SIGINT.
 
     From the record: every sample after the last one read before the trigger, up to the
@@ -169,11 +251,29 @@ def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
 
     out = tmp_path / 'run'
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain_id))
-    proc = subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', 'run', 'sim1',
-                             '--composed', '--realtime', '--hardware', 'fjr/Mock',
-                             '--duration', '600', '--out', str(out),
-                             '--domain-id', str(ros_domain_id)],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'fjr_bringup.cli',
+            'run',
+            'sim1',
+            '--composed',
+            '--realtime',
+            '--hardware',
+            'fjr/Mock',
+            '--duration',
+            '600',
+            '--out',
+            str(out),
+            '--domain-id',
+            str(ros_domain_id),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     ctx = Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('estop_operator', context=ctx)
@@ -183,13 +283,20 @@ def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
     # (steady since), so a sample stamped after a service response arrived here was read
     # after the call took effect -- however far this process's queue lags behind.
     stamps: list[int] = []
-    node.create_subscription(JointState, '/joint_states', lambda m: stamps.append(
-        m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), qos_profile(STREAM_QOS))
+    node.create_subscription(
+        JointState,
+        '/joint_states',
+        lambda m: stamps.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec),
+        qos_profile(STREAM_QOS),
+    )
 
     def after(t_ns):
         return sum(1 for s in stamps if s > t_ns + CLOCK_MARGIN_NS)
-    clients = {n: node.create_client(Trigger, f'/controller_manager/{n}')
-               for n in ('emergency_stop', 'reset')}
+
+    clients = {
+        n: node.create_client(Trigger, f'/controller_manager/{n}')
+        for n in ('emergency_stop', 'reset')
+    }
 
     def wait(cond, what):
         deadline = time.monotonic() + WAIT_S
@@ -237,13 +344,26 @@ def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
 
 def test_a_blocked_write_in_real_time_is_caught_by_the_deadline(tmp_path, ros_domain_id):
     """Write 300 blocks 2 s, io_deadline 0.1 s: the watchdog's ERROR, then exit 7 (deadline)."""
-    params = manager_params_of('fjr/Faulty', [
-        'hardware.params.faulty.plugin=fjr/Mock', 'hardware.params.fault.write_block_at=300',
-        'hardware.params.fault.block_s=2.0', 'fault_detection.io_deadline_s=0.1'])
+    params = manager_params_of(
+        'fjr/Faulty',
+        [
+            'hardware.params.faulty.plugin=fjr/Mock',
+            'hardware.params.fault.write_block_at=300',
+            'hardware.params.fault.block_s=2.0',
+            'fault_detection.io_deadline_s=0.1',
+        ],
+    )
     with pytest.raises(FjrError, match='controller_manager exited with code 7'):
-        run_graph(load_scenario('sim1'), tmp_path / 'run', duration=30.0, composed=True,
-                  realtime=True, domain_id=ros_domain_id, echo_plant=False,
-                  manager_params=params)
+        run_graph(
+            load_scenario('sim1'),
+            tmp_path / 'run',
+            duration=30.0,
+            composed=True,
+            realtime=True,
+            domain_id=ros_domain_id,
+            echo_plant=False,
+            manager_params=params,
+        )
     reports = _reports(tmp_path / 'run' / 'bag')
     level, message, values = reports[-1]
     assert level == 2 and values['fault_kind'] == 'deadline', message
@@ -251,18 +371,32 @@ def test_a_blocked_write_in_real_time_is_caught_by_the_deadline(tmp_path, ros_do
     assert any('has not returned within the deadline' in m for _, m, _ in reports)
 
 
-def _bridge_manager(tmp_path: Path, sample_timeout_s: float,
-                    **manager: object) -> list[subprocess.Popen]:
+def _bridge_manager(
+    tmp_path: Path, sample_timeout_s: float, **manager: object
+) -> list[subprocess.Popen]:
     """Trajectory node and controller manager (fjr/TopicBridge, real time, 600 s) started."""
     from bench.topic_bridge_bench import manager_params
 
-    pfile = manager_params(tmp_path, 'realtime', 600.0, **{
-        'hardware.params.realtime.sample_timeout_s': sample_timeout_s,
-        'realtime.priority': 0, 'realtime.pin_cpu': False, **manager})
-    return [subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
-                              str(pfile)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True)
-            for module in ('fjr_controller.trajectory_node', 'fjr_manager.node')]
+    pfile = manager_params(
+        tmp_path,
+        'realtime',
+        600.0,
+        **{
+            'hardware.params.realtime.sample_timeout_s': sample_timeout_s,
+            'realtime.priority': 0,
+            'realtime.pin_cpu': False,
+            **manager,
+        },
+    )
+    return [
+        subprocess.Popen(
+            [sys.executable, '-m', module, '--ros-args', '--params-file', str(pfile)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for module in ('fjr_controller.trajectory_node', 'fjr_manager.node')
+    ]
 
 
 @pytest.mark.graph
@@ -273,9 +407,21 @@ def test_a_topic_bridge_driver_that_ends_is_a_hardware_fault(tmp_path, ros_domai
     driver_path = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
     procs = _bridge_manager(tmp_path, 0.5)
     try:
-        driver = subprocess.run([sys.executable, str(driver_path), '--mode', 'realtime',
-                                 '--duration', '0.3', '--wait-for', 'topic_bridge,trajectory'],
-                                capture_output=True, text=True, timeout=WAIT_S)
+        driver = subprocess.run(
+            [
+                sys.executable,
+                str(driver_path),
+                '--mode',
+                'realtime',
+                '--duration',
+                '0.3',
+                '--wait-for',
+                'topic_bridge,trajectory',
+            ],
+            capture_output=True,
+            text=True,
+            timeout=WAIT_S,
+        )
         code = procs[1].wait(WAIT_S)
     finally:
         for p in procs:
@@ -287,21 +433,25 @@ def test_a_topic_bridge_driver_that_ends_is_a_hardware_fault(tmp_path, ros_domai
 
 
 @pytest.mark.graph
-def test_a_silent_topic_bridge_driver_is_caught_by_the_watchdog_with_0_v(tmp_path,
-                                                                         ros_domain_id):
+def test_a_silent_topic_bridge_driver_is_caught_by_the_watchdog_with_0_v(tmp_path, ros_domain_id):
     """Real time: the driver pauses (a blocked read), io_deadline 1 s: the watchdog's on_error
     works (the ERROR on /diagnostics, no "on_error failed"), every command answering a sample
     published after it is 0 V, and the late read ends the run (exit 7, deadline)."""
     from conftest import stop_process, wait_for
-    from test_topic_bridge import FakeDriver, JOINTS
+    from test_topic_bridge import JOINTS, FakeDriver
 
     procs = _bridge_manager(tmp_path, WAIT_S, **{'fault_detection.io_deadline_s': 1.0})
     drv = FakeDriver('realtime')
 
     def watchdog_errors() -> list[tuple[int, str]]:
-        return [(t, m) for t, name, level, m in list(drv.statuses)
-                if name == 'controller_manager' and level == 2
-                and 'has not returned within the deadline' in m]
+        return [
+            (t, m)
+            for t, name, level, m in list(drv.statuses)
+            if name == 'controller_manager'
+            and level == 2
+            and 'has not returned within the deadline' in m
+        ]
+
     try:
         wait_for(lambda: drv.complete >= 20, WAIT_S, 'the manager answering samples')
         drv.paused.set()  # the driver falls silent: the manager's read blocks

@@ -5,19 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fjr_sim.fastsim import run_lockstep
-from fjr_sim.scenario import load_scenario
 from fjr_controller.trajectory import window_points
 from fjr_hardware.interface import HardwareError, HardwareInfo, HardwareInterface, JointSample
-from fjr_hardware.loader import (describe, HardwareConfigError, load_hardware, REGISTRY,
-                                 resolve)
+from fjr_hardware.loader import REGISTRY, HardwareConfigError, describe, load_hardware, resolve
 from fjr_hardware.mock import Mock
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_manager.loop import ControlLoop, NonFiniteSampleError
-from fjr_manager.stats import ERROR, LoopStats, OK, Thresholds, verdict, WARN
-from fjr_msgs_py.reference import grid_window, ReferenceTrack
+from fjr_manager.stats import ERROR, OK, WARN, LoopStats, Thresholds, verdict
+from fjr_msgs_py.reference import ReferenceTrack, grid_window
 from fjr_plant.hardware import SimPlant
 from fjr_robot.urdf import to_urdf
+from fjr_sim.fastsim import run_lockstep
+from fjr_sim.scenario import load_scenario
 
 NAMES = ('joint1', 'joint2', 'joint3')
 PNS = 1_000_000
@@ -26,8 +25,7 @@ STEPS = 300
 
 def _reference(scenario, steps):
     track = ReferenceTrack(list(scenario.joint_names))
-    pos, vel = window_points(scenario.trajectory_params(), 0, steps + 1,
-                             scenario.control_period)
+    pos, vel = window_points(scenario.trajectory_params(), 0, steps + 1, scenario.control_period)
     track.add(grid_window(0, list(scenario.joint_names), 0, PNS, pos, vel))
     return SharedReference(track)
 
@@ -57,8 +55,7 @@ class _Constant:
 
 def _mock(**params):
     hw = Mock()
-    hw.on_init(HardwareInfo('mock', 'fjr/Mock', NAMES, parameters=params,
-                            control_period_s=0.001))
+    hw.on_init(HardwareInfo('mock', 'fjr/Mock', NAMES, parameters=params, control_period_s=0.001))
     hw.on_configure()
     hw.on_activate()
     return hw
@@ -80,8 +77,9 @@ def test_the_loop_with_simplant_is_the_compiled_lockstep_loop():
 def test_simplant_from_its_urdf_alone_is_the_same_model():
     sc = load_scenario('sim1')
     params = sc.plant_params()
-    hw = load_hardware('', robot_description=to_urdf(params), control_period_s=0.001,
-                       mode='lockstep')
+    hw = load_hardware(
+        '', robot_description=to_urdf(params), control_period_s=0.001, mode='lockstep'
+    )
     assert type(hw) is SimPlant
     assert hw.info.joint_names == NAMES
     assert hw.params.disturbance == params.disturbance
@@ -147,8 +145,9 @@ def _zeros_written(hw):
     return np.array_equal(hw.writes[-1][1], np.zeros(3))
 
 
-@pytest.mark.parametrize('fault,error', [('read_error_at', HardwareError),
-                                         ('nan_at', NonFiniteSampleError)])
+@pytest.mark.parametrize(
+    'fault,error', [('read_error_at', HardwareError), ('nan_at', NonFiniteSampleError)]
+)
 def test_a_read_error_or_a_non_finite_sample_puts_0_v_on_every_motor(fault, error):
     hw = _mock(**{f'fault.{fault}': 3})
     loop = ControlLoop(hw, [_Constant(7.0) for _ in NAMES], period_ns=PNS)
@@ -158,8 +157,9 @@ def test_a_read_error_or_a_non_finite_sample_puts_0_v_on_every_motor(fault, erro
     with pytest.raises(error):
         loop.step(3 * PNS)
     assert _zeros_written(hw)
-    assert loop.fault and ('read' in loop.fault if fault == 'read_error_at'
-                           else 'non-finite' in loop.fault)
+    assert loop.fault and (
+        'read' in loop.fault if fault == 'read_error_at' else 'non-finite' in loop.fault
+    )
 
 
 def test_a_write_error_and_a_failing_controller_put_0_v_on_every_motor():
@@ -183,8 +183,9 @@ def test_a_write_error_and_a_failing_controller_put_0_v_on_every_motor():
 
 def test_a_non_finite_voltage_puts_0_v_on_every_motor():
     hw = _mock()
-    loop = ControlLoop(hw, [_Constant(1.0), _Constant(float('nan')), _Constant(1.0)],
-                       period_ns=PNS)
+    loop = ControlLoop(
+        hw, [_Constant(1.0), _Constant(float('nan')), _Constant(1.0)], period_ns=PNS
+    )
     with pytest.raises(ArithmeticError):
         loop.step(0)
     assert _zeros_written(hw) and 'non-finite voltage' in loop.fault
@@ -204,8 +205,13 @@ def test_real_time_holds_then_zeroes_an_unanswered_motor():
             return None if stamp_ns >= 2 * PNS else (0.0, 0.0)
 
     hw = _mock()
-    loop = ControlLoop(hw, [_Constant(1.0), NoReference(2.0), _Constant(3.0)], period_ns=PNS,
-                       hold_unanswered=True, command_timeout_ns=3 * PNS)
+    loop = ControlLoop(
+        hw,
+        [_Constant(1.0), NoReference(2.0), _Constant(3.0)],
+        period_ns=PNS,
+        hold_unanswered=True,
+        command_timeout_ns=3 * PNS,
+    )
     volts = [loop.step(k * PNS).voltages[1] for k in range(8)]
     assert volts == [2.0, 2.0, 2.0, 2.0, 2.0, 0.0, 0.0, 0.0]
     v = loop.stats.values()
@@ -274,11 +280,20 @@ def test_bad_plugin_strings_are_refused_clearly():
     with pytest.raises(HardwareConfigError, match='not a subclass'):
         resolve('test_manager_loop:NotHardware')
     with pytest.raises(HardwareConfigError, match='Incomplete'):
-        load_hardware('test_manager_loop:Incomplete', joint_names=NAMES, control_period_s=1e-3,
-                      mode='lockstep')
+        load_hardware(
+            'test_manager_loop:Incomplete',
+            joint_names=NAMES,
+            control_period_s=1e-3,
+            mode='lockstep',
+        )
     with pytest.raises(HardwareConfigError, match='unknown parameter'):
-        load_hardware('fjr/Mock', joint_names=NAMES, parameters={'volts': 1},
-                      control_period_s=1e-3, mode='lockstep')
+        load_hardware(
+            'fjr/Mock',
+            joint_names=NAMES,
+            parameters={'volts': 1},
+            control_period_s=1e-3,
+            mode='lockstep',
+        )
     with pytest.raises(HardwareConfigError, match='no joints'):
         load_hardware('fjr/Mock', control_period_s=1e-3, mode='lockstep')
 
@@ -288,12 +303,21 @@ def test_a_joint_mismatch_is_refused():
     params = sc.node_params_for_graph()['plant']
     model = {k: v for k, v in params.items() if k != 'duration_s'}
     with pytest.raises(HardwareConfigError, match='joints'):
-        load_hardware('fjr/SimPlant', joint_names=('a', 'b', 'c'), parameters=model,
-                      control_period_s=1e-3, mode='lockstep')
+        load_hardware(
+            'fjr/SimPlant',
+            joint_names=('a', 'b', 'c'),
+            parameters=model,
+            control_period_s=1e-3,
+            mode='lockstep',
+        )
     with pytest.raises(HardwareConfigError, match='differ'):
-        load_hardware('fjr/Mock', joint_names=('a', 'b', 'c'),
-                      robot_description=to_urdf(sc.plant_params()), control_period_s=1e-3,
-                      mode='lockstep')
+        load_hardware(
+            'fjr/Mock',
+            joint_names=('a', 'b', 'c'),
+            robot_description=to_urdf(sc.plant_params()),
+            control_period_s=1e-3,
+            mode='lockstep',
+        )
 
 
 def test_the_registry_and_the_robot_description_choose_the_class():
@@ -305,7 +329,6 @@ def test_the_registry_and_the_robot_description_choose_the_class():
     assert d.plugin == 'fjr/SimPlant' and d.joint_names == NAMES
     assert d.parameters['disturbance.amplitude_v'] == '1.0'
     # a parameter overrides the description's plugin (its SimPlant params are not passed)
-    hw = load_hardware('fjr/Mock', robot_description=urdf, control_period_s=1e-3,
-                       mode='lockstep')
+    hw = load_hardware('fjr/Mock', robot_description=urdf, control_period_s=1e-3, mode='lockstep')
     assert type(hw) is Mock and hw.info.joint_names == NAMES
     assert isinstance(hw.read(0, PNS), JointSample)

@@ -6,15 +6,15 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
+import pytest
 
 from fjr_bag.bag_read import Run
 from fjr_bag.errors import BagError
 from fjr_sim.metrics import joint_metrics, motor_velocity_bound, run_metrics
 
-
 # -- metrics on a hand-made run ----------------------------------------------------------------
+
 
 def _synthetic_run() -> Run:
     t = np.arange(13) * 0.5  # 0, 0.5, ..., 6.0 s
@@ -25,15 +25,24 @@ def _synthetic_run() -> Run:
     v_a = np.array([0, 10, -10, 9, 9, 6, 6.5, 3, 1, 1, -10, -10, 0], dtype=float)
     v_b = np.full(13, -5.0)
     z = np.zeros((13, 2))
-    return Run(path=Path('synthetic'), info={'u_max_v': {'a': 10.0, 'b': 5.0}},
-               joint_names=['a', 'b'], t=t, theta=theta, theta_dot=z,
-               joint_torque=np.column_stack([np.linspace(-3, 2, 13), np.full(13, 0.5)]),
-               theta_m=z, theta_m_dot=np.column_stack([np.full(13, 7.0), -np.arange(13.0)]),
-               motor_torque=z,
-               current=np.column_stack([[np.nan, 0.5, -2.5] + [0.0] * 10,
-                                       np.linspace(0, 1.2, 13)]),
-               t_ref=t, theta_d=theta_d, theta_d_dot=z, t_cmd=t,
-               voltage=np.column_stack([v_a, v_b]))
+    return Run(
+        path=Path('synthetic'),
+        info={'u_max_v': {'a': 10.0, 'b': 5.0}},
+        joint_names=['a', 'b'],
+        t=t,
+        theta=theta,
+        theta_dot=z,
+        joint_torque=np.column_stack([np.linspace(-3, 2, 13), np.full(13, 0.5)]),
+        theta_m=z,
+        theta_m_dot=np.column_stack([np.full(13, 7.0), -np.arange(13.0)]),
+        motor_torque=z,
+        current=np.column_stack([[np.nan, 0.5, -2.5] + [0.0] * 10, np.linspace(0, 1.2, 13)]),
+        t_ref=t,
+        theta_d=theta_d,
+        theta_d_dot=z,
+        t_cmd=t,
+        voltage=np.column_stack([v_a, v_b]),
+    )
 
 
 def test_joint_metrics_by_hand() -> None:
@@ -48,21 +57,43 @@ def test_joint_metrics_by_hand() -> None:
     """
     m = joint_metrics(_synthetic_run())
     a, b = m['a'], m['b']
-    assert_allclose([a['max_abs_error_rad'], a['max_abs_error_after_5s_rad'],
-                     a['final_abs_error_rad'], a['initial_max_abs_error_rad'],
-                     a['rms_error_rad']],
-                    [0.5, 0.04, 0.02, 0.5, math.sqrt(0.4159 / 13)], rtol=1e-12)
-    assert_allclose([a['max_abs_voltage_v'], a['saturated_fraction'],
-                     a['chattering_steps_per_s']], [10.0, 4 / 13, 1.2], rtol=1e-12)
-    assert_allclose([b['max_abs_error_rad'], b['max_abs_error_after_5s_rad'],
-                     b['final_abs_error_rad'], b['initial_max_abs_error_rad'],
-                     b['rms_error_rad']],
-                    [0.6, 0.3, 0.3, 0.2, math.sqrt(0.51 / 13)], rtol=1e-12)
-    assert_allclose([b['max_abs_voltage_v'], b['saturated_fraction'],
-                     b['chattering_steps_per_s']], [5.0, 1.0, 0.0], rtol=0, atol=0)
+    assert_allclose(
+        [
+            a['max_abs_error_rad'],
+            a['max_abs_error_after_5s_rad'],
+            a['final_abs_error_rad'],
+            a['initial_max_abs_error_rad'],
+            a['rms_error_rad'],
+        ],
+        [0.5, 0.04, 0.02, 0.5, math.sqrt(0.4159 / 13)],
+        rtol=1e-12,
+    )
+    assert_allclose(
+        [a['max_abs_voltage_v'], a['saturated_fraction'], a['chattering_steps_per_s']],
+        [10.0, 4 / 13, 1.2],
+        rtol=1e-12,
+    )
+    assert_allclose(
+        [
+            b['max_abs_error_rad'],
+            b['max_abs_error_after_5s_rad'],
+            b['final_abs_error_rad'],
+            b['initial_max_abs_error_rad'],
+            b['rms_error_rad'],
+        ],
+        [0.6, 0.3, 0.3, 0.2, math.sqrt(0.51 / 13)],
+        rtol=1e-12,
+    )
+    assert_allclose(
+        [b['max_abs_voltage_v'], b['saturated_fraction'], b['chattering_steps_per_s']],
+        [5.0, 1.0, 0.0],
+        rtol=0,
+        atol=0,
+    )
     assert_allclose([a['max_abs_joint_torque_nm'], b['max_abs_joint_torque_nm']], [3.0, 0.5])
-    assert_allclose([a['max_abs_motor_velocity_rad_per_s'],
-                     b['max_abs_motor_velocity_rad_per_s']], [7.0, 12.0])
+    assert_allclose(
+        [a['max_abs_motor_velocity_rad_per_s'], b['max_abs_motor_velocity_rad_per_s']], [7.0, 12.0]
+    )
     assert_allclose([a['max_abs_current_a'], b['max_abs_current_a']], [2.5, 1.2])  # NaN-safe
 
 
@@ -79,14 +110,15 @@ def test_metrics_use_only_matching_reference_stamps() -> None:
     r.t_ref, r.theta_d = r.t[::2], r.theta_d[::2]  # reference only at t = 0, 1, ..., 6
     m = joint_metrics(r)
     assert_allclose(m['a']['max_abs_error_rad'], 0.5)
-    assert_allclose(m['a']['rms_error_rad'],
-                    math.sqrt(np.mean(np.array([0.5, 0.2, 0.0, 0.1, 0.02, 0.03, 0.02]) ** 2)))
+    assert_allclose(
+        m['a']['rms_error_rad'],
+        math.sqrt(np.mean(np.array([0.5, 0.2, 0.0, 0.1, 0.02, 0.03, 0.02]) ** 2)),
+    )
     r.t_ref = r.t_ref + 0.25
     with pytest.raises(BagError, match='no reference stamp'):
         joint_metrics(r)
 
 
 def test_motor_velocity_bound() -> None:
-    info = {'u_max_v': {'a': 50.0}, 'kb_v_s_per_rad': {'a': 0.26},
-            'disturbance_amplitude_v': -1.0}
+    info = {'u_max_v': {'a': 50.0}, 'kb_v_s_per_rad': {'a': 0.26}, 'disturbance_amplitude_v': -1.0}
     assert_allclose(motor_velocity_bound(info)['a'], 51.0 / 0.26, rtol=1e-15)

@@ -7,14 +7,13 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pytest
-import yaml
 from numpy.testing import assert_allclose
+import pytest
 from scipy.integrate import solve_ivp
+import yaml
 
 from fjr_plant import dynamics as dyn
 from fjr_plant.energy import mechanical_energy
-from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_plant.model import (
     PlantKernel,
     initial_state,
@@ -24,6 +23,7 @@ from fjr_plant.model import (
     substeps,
     transmitted_torque,
 )
+from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.params import PlantParams
 
@@ -71,15 +71,27 @@ def random_state(rng: np.random.Generator, params: PlantParams = P) -> np.ndarra
 
 
 def blocks(x: np.ndarray, n: int = N) -> list[np.ndarray]:
-    return [x[i * n:(i + 1) * n] for i in range(5)]
+    return [x[i * n : (i + 1) * n] for i in range(5)]
 
 
 # --------------------------------------------------------------------------------------------
 # Substeps and trivial API
 # --------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize('eps, expected', [(1e-3, 10), (1e-2, 100), (5e-4, 5), (1.5e-4, 2),
-                                           (1e-4, 1), (1e-6, 1), (0.005, 50), (0.001001, 11)])
+
+@pytest.mark.parametrize(
+    'eps, expected',
+    [
+        (1e-3, 10),
+        (1e-2, 100),
+        (5e-4, 5),
+        (1.5e-4, 2),
+        (1e-4, 1),
+        (1e-6, 1),
+        (0.005, 50),
+        (0.001001, 11),
+    ],
+)
 def test_substeps(eps: float, expected: int) -> None:
     assert substeps(eps, 1e-4) == expected
     assert eps / expected <= 1e-4 * (1 + 1e-9)
@@ -108,6 +120,7 @@ def test_energy_at_rest_is_gravity_potential_by_hand() -> None:
 # State derivative
 # --------------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize('open_circuit', [False, True])
 def test_state_derivative_matches_equations(open_circuit: bool) -> None:
     rng = np.random.default_rng(10)
@@ -118,14 +131,14 @@ def test_state_derivative_matches_equations(open_circuit: bool) -> None:
         th, thd, thm, thmd, ia = blocks(x)
         spring = m.k * (m.r * thm - th)
         # (1): D thdd + C thd + g = K (r thm - th)
-        thdd = np.linalg.solve(dyn.mass_matrix(P.arm, th),
-                               spring - dyn.bias_forces(P.arm, th, thd))
+        thdd = np.linalg.solve(
+            dyn.mass_matrix(P.arm, th), spring - dyn.bias_forces(P.arm, th, thd)
+        )
         motor_torque = 0.0 if open_circuit else m.km * ia
-        thmdd = (motor_torque - m.B * thmd - m.r * spring) / m.J          # (2), (4)
+        thmdd = (motor_torque - m.B * thmd - m.r * spring) / m.J  # (2), (4)
         iad = np.zeros(N) if open_circuit else (v - m.R * ia - m.kb * thmd - phi) / m.L  # (6)
         xd = state_derivative(P, x, v, phi, open_circuit=open_circuit)
-        assert_allclose(xd, np.concatenate([thd, thdd, thmd, thmdd, iad]), rtol=1e-10,
-                        atol=1e-9)
+        assert_allclose(xd, np.concatenate([thd, thdd, thmd, thmdd, iad]), rtol=1e-10, atol=1e-9)
 
 
 def test_energy_rate_equals_motor_power() -> None:
@@ -143,7 +156,7 @@ def test_energy_rate_equals_motor_power() -> None:
         rate = 0.0
         for b in range(4):  # the Ia block does not enter E
             fb = np.zeros_like(f)
-            fb[b * N:(b + 1) * N] = f[b * N:(b + 1) * N]
+            fb[b * N : (b + 1) * N] = f[b * N : (b + 1) * N]
             s = (1e-3 if b == 0 else 1.0) / np.abs(fb).max()
             e = [mechanical_energy(P, x + k * s * fb) for k in (-2, -1, 1, 2)]
             rate += (e[0] - 8 * e[1] + 8 * e[2] - e[3]) / (12 * s)
@@ -170,8 +183,8 @@ def test_static_equilibrium_under_gravity() -> None:
         assert_allclose(state_derivative(P, x, v, phi), 0.0, atol=1e-8)
         # open circuit: the links still balance, the rotors feel the bare spring torque
         xd = state_derivative(P, x, v, phi, open_circuit=True)
-        assert_allclose(xd[N:2 * N], 0.0, atol=1e-9)
-        assert_allclose(xd[3 * N:4 * N], -m.r * g / m.J, rtol=1e-9, atol=1e-6)
+        assert_allclose(xd[N : 2 * N], 0.0, atol=1e-9)
+        assert_allclose(xd[3 * N : 4 * N], -m.r * g / m.J, rtol=1e-9, atol=1e-6)
         # and it stays there when integrated (0.1 s)
         k = plant_kernel(P)
         y = x
@@ -184,8 +197,10 @@ def test_static_equilibrium_under_gravity() -> None:
 # Integrator
 # --------------------------------------------------------------------------------------------
 
-def _rk4_python(params: PlantParams, x: np.ndarray, v: np.ndarray, phi: float,
-                eps: float) -> np.ndarray:
+
+def _rk4_python(
+    params: PlantParams, x: np.ndarray, v: np.ndarray, phi: float, eps: float
+) -> np.ndarray:
     ns = substeps(eps, params.max_substep)
     h = eps / ns
     for _ in range(ns):
@@ -202,14 +217,22 @@ def test_step_period_is_classical_rk4_with_held_inputs(eps: float) -> None:
     rng = np.random.default_rng(13)
     x = random_state(rng)
     v = rng.uniform(-10, 10, N)
-    assert_allclose(step_period(P, x, v, 0.7, eps), _rk4_python(P, x, v, 0.7, eps),
-                    rtol=1e-12, atol=1e-12)
+    assert_allclose(
+        step_period(P, x, v, 0.7, eps), _rk4_python(P, x, v, 0.7, eps), rtol=1e-12, atol=1e-12
+    )
 
 
-def _ivp_reference(params: PlantParams, x0: np.ndarray, v: np.ndarray, phi: float,
-                   eps: float) -> np.ndarray:
-    sol = solve_ivp(lambda _t, x: state_derivative(params, x, v, phi), (0.0, eps), x0,
-                    method='DOP853', rtol=1e-13, atol=1e-13)
+def _ivp_reference(
+    params: PlantParams, x0: np.ndarray, v: np.ndarray, phi: float, eps: float
+) -> np.ndarray:
+    sol = solve_ivp(
+        lambda _t, x: state_derivative(params, x, v, phi),
+        (0.0, eps),
+        x0,
+        method='DOP853',
+        rtol=1e-13,
+        atol=1e-13,
+    )
     assert sol.success
     return sol.y[:, -1]
 
@@ -228,13 +251,17 @@ def test_step_period_matches_solve_ivp() -> None:
     x = step_period(P, x0, v, phi, eps)
     err = np.abs(x - ref)
     assert err[:N].max() < 1e-10
-    assert err[N:2 * N].max() < 1e-6
+    assert err[N : 2 * N].max() < 1e-6
     assert np.max(err / scale) < 1e-2
     # fourth order: halving h divides the error by ~16
-    e1 = np.max(np.abs(step_period(dataclasses.replace(P, max_substep=2.5e-5), x0, v, phi, eps)
-                       - ref) / scale)
-    e2 = np.max(np.abs(step_period(dataclasses.replace(P, max_substep=1.25e-5), x0, v, phi,
-                                   eps) - ref) / scale)
+    e1 = np.max(
+        np.abs(step_period(dataclasses.replace(P, max_substep=2.5e-5), x0, v, phi, eps) - ref)
+        / scale
+    )
+    e2 = np.max(
+        np.abs(step_period(dataclasses.replace(P, max_substep=1.25e-5), x0, v, phi, eps) - ref)
+        / scale
+    )
     assert 12.0 < e1 / e2 < 20.0
 
 
@@ -253,13 +280,13 @@ def test_electrical_subsystem_closed_form() -> None:
         x = initial_state(N)
         ns = substeps(eps, max_sub)
         z = -m.R * (eps / ns) / m.L
-        rho = 1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24
+        rho = 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
         for k in range(1, n_periods + 1):
             x = step_period(p, x, v, phi, eps)
-            ia = x[4 * N:]
+            ia = x[4 * N :]
             assert_allclose(ia, ia_inf * (1 - rho ** (k * ns)), rtol=1e-9)
             assert_allclose(ia, ia_inf * (1 - np.exp(-k * eps / tau_e)), rtol=rtol_exp)
-        assert np.abs(x[3 * N:4 * N]).max() < 1e-6  # the rotors barely moved
+        assert np.abs(x[3 * N : 4 * N]).max() < 1e-6  # the rotors barely moved
 
 
 def test_energy_conserved_without_damping_open_circuit() -> None:
@@ -295,6 +322,7 @@ def test_energy_conserved_without_damping_open_circuit() -> None:
 # Kernel behaviour
 # --------------------------------------------------------------------------------------------
 
+
 def test_step_is_bitwise_reproducible_and_consistent() -> None:
     rng = np.random.default_rng(16)
     x = random_state(rng)
@@ -321,11 +349,15 @@ def test_initial_state_falls_under_gravity() -> None:
     # shoulder falls (thdd2 < 0); through the coupling of D the elbow angle opens (thdd3 > 0).
     x = initial_state(N)
     xd = state_derivative(P, x, np.zeros(N), 0.0)
-    thdd = xd[N:2 * N]
+    thdd = xd[N : 2 * N]
     assert thdd[0] == pytest.approx(0.0, abs=1e-12)
     assert thdd[1] < 0 < thdd[2]
-    assert_allclose(thdd, np.linalg.solve(dyn.mass_matrix(P.arm, np.zeros(3)),
-                                          -dyn.gravity_torque(P.arm, np.zeros(3))))
+    assert_allclose(
+        thdd,
+        np.linalg.solve(
+            dyn.mass_matrix(P.arm, np.zeros(3)), -dyn.gravity_torque(P.arm, np.zeros(3))
+        ),
+    )
 
 
 def test_non_finite_state_raises() -> None:

@@ -16,23 +16,28 @@ MAX_NODE_LINES = 250
 
 def node_files(root: Path) -> list[Path]:
     """The node files of the ``fjr_*`` packages under ``root``."""
-    return sorted(p for p in root.glob('fjr_*/**/*node*.py')
-                  if (root / p.relative_to(root).parts[0] / '__init__.py').exists())
+    return sorted(
+        p
+        for p in root.glob('fjr_*/**/*node*.py')
+        if (root / p.relative_to(root).parts[0] / '__init__.py').exists()
+    )
 
 
 def too_long(root: Path, limit: int = MAX_NODE_LINES) -> dict[str, int]:
     """Node file (relative path) -> its line count, for those over ``limit``."""
-    counts = {str(p.relative_to(root)): len(p.read_text().splitlines())
-              for p in node_files(root)}
+    counts = {str(p.relative_to(root)): len(p.read_text().splitlines()) for p in node_files(root)}
     return {p: n for p, n in counts.items() if n > limit}
 
 
 def test_every_node_file_is_at_most_250_lines():
     assert {'fjr_plant/node.py', 'fjr_controller/node.py'} <= {
-        str(p.relative_to(ROOT)) for p in node_files(ROOT)}
+        str(p.relative_to(ROOT)) for p in node_files(ROOT)
+    }
     over = too_long(ROOT)
     assert not over, 'node files over %d lines (move what is not adaptation into a core): %s' % (
-        MAX_NODE_LINES, ', '.join(f'{p} ({n})' for p, n in sorted(over.items())))
+        MAX_NODE_LINES,
+        ', '.join(f'{p} ({n})' for p, n in sorted(over.items())),
+    )
 
 
 def test_a_long_node_file_is_named(tmp_path):

@@ -20,19 +20,40 @@ def test_colcon_build_installs_executables_and_ament_index(tmp_path):
         colcon = shutil.which('colcon')
     assert colcon, 'colcon is a test dependency (requirements.txt)'
     src = tmp_path / 'src' / 'fjr'
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-        '.venv', '.git', 'build', 'install', 'log', 'runs', '*.egg-info', '__pycache__',
-        '.pytest_cache', '.hypothesis', '.ruff_cache'))
+    shutil.copytree(
+        ROOT,
+        src,
+        ignore=shutil.ignore_patterns(
+            '.venv',
+            '.git',
+            'build',
+            'install',
+            'log',
+            'runs',
+            '*.egg-info',
+            '__pycache__',
+            '.pytest_cache',
+            '.hypothesis',
+            '.ruff_cache',
+        ),
+    )
     env = {**os.environ, 'PATH': f'{Path(sys.executable).parent}:{os.environ["PATH"]}'}
-    proc = subprocess.run([str(colcon), 'build', '--base-paths', 'src'], cwd=tmp_path,
-                          env=env, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [str(colcon), 'build', '--base-paths', 'src'],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     install = tmp_path / 'install'
     for exe in EXECUTABLES:
         path = install / 'fjr' / 'lib' / 'fjr' / exe
         assert path.is_file() and os.access(path, os.X_OK), f'missing executable {path}'
-    assert (install / 'fjr' / 'share' / 'ament_index' / 'resource_index' / 'packages'
-            / 'fjr').is_file()
+    assert (
+        install / 'fjr' / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'fjr'
+    ).is_file()
     assert (install / 'fjr' / 'share' / 'fjr' / 'package.xml').is_file()
     for name in ('robot.yaml', 'scenarios/sim1.yaml', 'scenarios/sim6.yaml'):
         assert (install / 'fjr' / 'share' / 'fjr' / 'config' / name).is_file()
@@ -42,7 +63,11 @@ def test_colcon_build_installs_executables_and_ament_index(tmp_path):
 def test_every_executable_has_help_or_starts(exe):
     """Every console script resolves to an importable entry point."""
     from importlib.metadata import entry_points
-    eps = {e.name: e for e in entry_points(group='console_scripts') if e.name == exe
-           and e.value.split(':')[0].split('.')[0].startswith('fjr')}
+
+    eps = {
+        e.name: e
+        for e in entry_points(group='console_scripts')
+        if e.name == exe and e.value.split(':')[0].split('.')[0].startswith('fjr')
+    }
     assert exe in eps
     assert callable(eps[exe].load())

@@ -13,7 +13,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from fjr_msgs_py.params_gen import _load, TARGETS
+from fjr_msgs_py.params_gen import TARGETS, _load
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Spec lists that have no generated struct (yet) but whose names count as declared.
@@ -21,45 +21,58 @@ EXTRA_SPECS: tuple[str, ...] = ()
 
 #: Modules that still name parameters by string, and why (each entry is a known debt: the
 #: test fails when a name turns up anywhere else, and when an entry is no longer needed).
-_RUN_INFO = ('keys of the run description (/fjr/run_info, docs/contract.md) and of '
-             'metrics.json: a recorded format that reuses the names, not a parameter read')
+_RUN_INFO = (
+    'keys of the run description (/fjr/run_info, docs/contract.md) and of '
+    'metrics.json: a recorded format that reuses the names, not a parameter read'
+)
 _STUDY = "keys of a study's definition (study.json): a file format, not a parameter read"
 ALLOWED: dict[str, tuple[frozenset[str], str]] = {
-    **{path: (frozenset(names.split()), _RUN_INFO) for path, names in (
-        ('fjr_bag/bag_read.py', 'joint_names'),
-        ('fjr_bag/bag_repair.py', 'joint_names'),
-        ('fjr_sim/claims.py', 'u_max_v'),
-        ('fjr_bringup/cli.py', 'duration_s controller'),
-        ('fjr_report/compare.py', 'control_period_s duration_s'),
-        ('fjr_report/figures.py', 'u_max_v control_period_s mode'),
-        ('fjr_report/labels.py', 'control_period_s'),
-        ('fjr_sim/metrics.py', 'u_max_v control_period_s duration_s mode controller'),
-        ('fjr_sim/record.py', 'duration_s joint_names'),
-        ('fjr_record/recorder.py', 'control_period_s mode'),
-        ('fjr_report/report.py', 'control_period_s controller'),
-        ('fjr_report/run_report.py', 'mode'),
-        ('fjr_sim/simulate.py', 'joint_names control_period_s duration_s u_max_v '
-         'kb_hat_v_s_per_rad'),
-    )},
+    **{
+        path: (frozenset(names.split()), _RUN_INFO)
+        for path, names in (
+            ('fjr_bag/bag_read.py', 'joint_names'),
+            ('fjr_bag/bag_repair.py', 'joint_names'),
+            ('fjr_sim/claims.py', 'u_max_v'),
+            ('fjr_bringup/cli.py', 'duration_s controller'),
+            ('fjr_report/compare.py', 'control_period_s duration_s'),
+            ('fjr_report/figures.py', 'u_max_v control_period_s mode'),
+            ('fjr_report/labels.py', 'control_period_s'),
+            ('fjr_sim/metrics.py', 'u_max_v control_period_s duration_s mode controller'),
+            ('fjr_sim/record.py', 'duration_s joint_names'),
+            ('fjr_record/recorder.py', 'control_period_s mode'),
+            ('fjr_report/report.py', 'control_period_s controller'),
+            ('fjr_report/run_report.py', 'mode'),
+            (
+                'fjr_sim/simulate.py',
+                'joint_names control_period_s duration_s u_max_v kb_hat_v_s_per_rad',
+            ),
+        )
+    },
     'fjr_study/sweep.py': (frozenset({'duration_s'}), _STUDY),
     'fjr_report/study_report.py': (frozenset({'duration_s'}), _STUDY),
     'fjr_study/tune.py': (frozenset({'duration_s'}), _STUDY),
     'fjr_report/tune_report.py': (frozenset({'controller'}), _STUDY),
-    'fjr_manager/hosting.py': (frozenset({'robot_description'}),
-                               "a hardware class's attribute (getattr), not a parameter"),
-    'fjr_robot/params.py': (frozenset({'joint_names'}),
-                            "PlantParams' own field of that name (object.__setattr__)"),
+    'fjr_manager/hosting.py': (
+        frozenset({'robot_description'}),
+        "a hardware class's attribute (getattr), not a parameter",
+    ),
+    'fjr_robot/params.py': (
+        frozenset({'joint_names'}),
+        "PlantParams' own field of that name (object.__setattr__)",
+    ),
 }
 
 
 def declared_names() -> set[str]:
-    return {s.name for ref in (*(t.specs for t in TARGETS), *EXTRA_SPECS)
-            for s in _load(ref)}
+    return {s.name for ref in (*(t.specs for t in TARGETS), *EXTRA_SPECS) for s in _load(ref)}
 
 
 def _sources(root: Path) -> list[Path]:
-    files = [p for pkg in sorted(root.glob('fjr*/__init__.py')) for p in
-             sorted(pkg.parent.rglob('*.py'))]
+    files = [
+        p
+        for pkg in sorted(root.glob('fjr*/__init__.py'))
+        for p in sorted(pkg.parent.rglob('*.py'))
+    ]
     return [p for p in files if not p.name.endswith('_gen.py')]
 
 
@@ -67,8 +80,12 @@ def _declarations(tree: ast.AST) -> set[int]:
     """``id`` of each string constant that is the name argument of a ``ParamSpec`` call."""
     out = set()
     for node in ast.walk(tree):
-        if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == 'ParamSpec' \
-                and node.args and isinstance(node.args[0], ast.Constant):
+        if (
+            isinstance(node, ast.Call)
+            and getattr(node.func, 'id', None) == 'ParamSpec'
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+        ):
             out.add(id(node.args[0]))
     return out
 
@@ -79,9 +96,13 @@ def _keys(tree: ast.AST) -> set[int]:
     for node in ast.walk(tree):
         if isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant):
             out.add(id(node.slice))
-        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) \
-                and node.func.attr in ('get', 'pop', 'setdefault') and node.args \
-                and isinstance(node.args[0], ast.Constant):
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr in ('get', 'pop', 'setdefault')
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+        ):
             out.add(id(node.args[0]))
     return out
 
@@ -99,25 +120,36 @@ def string_uses(names: set[str], root: Path = ROOT) -> dict[str, list[str]]:
         tree = ast.parse(path.read_text(), str(path))
         allowed, keys = _declarations(tree), _keys(tree)
         for node in ast.walk(tree):
-            if isinstance(node, ast.Constant) and isinstance(node.value, str) \
-                    and node.value in names and id(node) not in allowed \
-                    and (not generic(node.value) or id(node) in keys):
+            if (
+                isinstance(node, ast.Constant)
+                and isinstance(node.value, str)
+                and node.value in names
+                and id(node) not in allowed
+                and (not generic(node.value) or id(node) in keys)
+            ):
                 hits.setdefault(str(path.relative_to(root)), []).append(
-                    f'{node.lineno}: {node.value}')
+                    f'{node.lineno}: {node.value}'
+                )
     return hits
 
 
 def test_every_parameter_name_is_written_once() -> None:
     hits = string_uses(declared_names())
-    unexpected = [f'{path}:{h}' for path, hs in sorted(hits.items())
-                  for h in sorted(hs, key=lambda h: int(h.split(':')[0]))
-                  if h.split(': ')[1] not in ALLOWED.get(path, (frozenset(), ''))[0]]
-    assert not unexpected, ('parameter names as string literals outside their ParamSpec '
-                            'declaration (read them from the typed struct; a name as text: '
-                            'Struct.names()):\n' + '\n'.join(unexpected))
+    unexpected = [
+        f'{path}:{h}'
+        for path, hs in sorted(hits.items())
+        for h in sorted(hs, key=lambda h: int(h.split(':')[0]))
+        if h.split(': ')[1] not in ALLOWED.get(path, (frozenset(), ''))[0]
+    ]
+    assert not unexpected, (
+        'parameter names as string literals outside their ParamSpec '
+        'declaration (read them from the typed struct; a name as text: '
+        'Struct.names()):\n' + '\n'.join(unexpected)
+    )
     used = {(path, h.split(': ')[1]) for path, hs in hits.items() for h in hs}
-    stale = sorted((path, n) for path, (names, _) in ALLOWED.items() for n in names
-                   if (path, n) not in used)
+    stale = sorted(
+        (path, n) for path, (names, _) in ALLOWED.items() for n in names if (path, n) not in used
+    )
     assert not stale, f'ALLOWED entries no longer needed: {stale}'
 
 
@@ -125,9 +157,11 @@ def test_the_check_finds_a_string_read(tmp_path: Path) -> None:
     pkg = tmp_path / 'fjr_x'
     pkg.mkdir()
     (pkg / '__init__.py').write_text('')
-    (pkg / 'a.py').write_text("S = [ParamSpec('a.b_s', 'double', 'x'),\n"
-                              "     ParamSpec('mode', 's', 'y')]\n"
-                              "v = p['a.b_s'] + q.get('mode')\n"
-                              "w = f'{x}' + 'mode'  # a one-word literal, not a key\n")
+    (pkg / 'a.py').write_text(
+        "S = [ParamSpec('a.b_s', 'double', 'x'),\n"
+        "     ParamSpec('mode', 's', 'y')]\n"
+        "v = p['a.b_s'] + q.get('mode')\n"
+        "w = f'{x}' + 'mode'  # a one-word literal, not a key\n"
+    )
     (pkg / 'a_gen.py').write_text("N = 'a.b_s'\n")
     assert string_uses({'a.b_s', 'mode'}, tmp_path) == {'fjr_x/a.py': ['3: a.b_s', '3: mode']}

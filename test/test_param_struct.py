@@ -6,18 +6,22 @@ import dataclasses
 import math
 from typing import Any
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
-from fjr_msgs_py.params import check_value, ParamError, ParamSpec, ParamStruct
-from fjr_msgs_py.params_gen import _load, outputs, ROOT, TARGETS
+from fjr_msgs_py.params import ParamError, ParamSpec, ParamStruct, check_value
+from fjr_msgs_py.params_gen import ROOT, TARGETS, _load, outputs
 
 
 def _structs() -> list[type[ParamStruct]]:
     import importlib
-    return [getattr(importlib.import_module(t.path.removesuffix('.py').replace('/', '.')),
-                    t.name) for t in TARGETS]
+
+    return [
+        getattr(importlib.import_module(t.path.removesuffix('.py').replace('/', '.')), t.name)
+        for t in TARGETS
+    ]
 
 
 STRUCTS = _structs()
@@ -28,11 +32,13 @@ def _value(spec: ParamSpec) -> st.SearchStrategy[Any]:
     hi = 1e12 if spec.max is None else spec.max
     floats = st.floats(lo, hi, allow_nan=False)
     strategies: dict[str, st.SearchStrategy[Any]] = {
-        'bool': st.booleans(), 'string': st.text(max_size=8),
+        'bool': st.booleans(),
+        'string': st.text(max_size=8),
         'int': st.integers(int(math.ceil(lo)), int(math.floor(hi))),
         'double': floats | st.integers(int(math.ceil(lo)), int(math.floor(min(hi, 1e6)))),
         'double_array': st.lists(floats, max_size=4),
-        'string_array': st.lists(st.text(max_size=5), max_size=4)}
+        'string_array': st.lists(st.text(max_size=5), max_size=4),
+    }
     value = strategies[spec.type] if spec.choices is None else st.sampled_from(spec.choices)
     if spec.default is not None or spec.optional:
         return st.none() | value
@@ -59,21 +65,40 @@ def test_struct_has_every_spec(cls: type[ParamStruct]) -> None:
     t = next(t for t in TARGETS if t.name == cls.__name__)
     assert [s.name for s in cls.SPECS] == [s.name for s in _load(t.specs)]
     defaults = {s.name: s.default for s in cls.SPECS}
-    required = {n: [0.0] if cls.spec(n).type == 'double_array' else None
-                for n, d in defaults.items() if d is None and not cls.spec(n).optional}
-    p = cls.from_values({n: v if v is not None else _example(cls.spec(n))
-                         for n, v in required.items()})
+    required = {
+        n: [0.0] if cls.spec(n).type == 'double_array' else None
+        for n, d in defaults.items()
+        if d is None and not cls.spec(n).optional
+    }
+    p = cls.from_values(
+        {n: v if v is not None else _example(cls.spec(n)) for n, v in required.items()}
+    )
     for s in cls.SPECS:
         if s.default is not None:
             got = p.get(s.name)
             assert (list(got) if isinstance(got, tuple) else got) == s.default, s.name
-            assert type(got) is {'bool': bool, 'int': int, 'double': float, 'string': str,
-                                 'double_array': tuple, 'string_array': tuple}[s.type]
+            assert (
+                type(got)
+                is {
+                    'bool': bool,
+                    'int': int,
+                    'double': float,
+                    'string': str,
+                    'double_array': tuple,
+                    'string_array': tuple,
+                }[s.type]
+            )
 
 
 def _example(spec: ParamSpec) -> Any:
-    return {'bool': True, 'int': 0, 'double': 0.0, 'string': 'x', 'double_array': [0.0],
-            'string_array': ['a']}[spec.type]
+    return {
+        'bool': True,
+        'int': 0,
+        'double': 0.0,
+        'string': 'x',
+        'double_array': [0.0],
+        'string_array': ['a'],
+    }[spec.type]
 
 
 @pytest.mark.parametrize('cls', STRUCTS, ids=lambda c: c.__name__)
@@ -93,13 +118,14 @@ def test_round_trip(cls: type[ParamStruct], data: st.DataObject) -> None:
 
 
 def test_attribute_access_and_replace() -> None:
-    from fjr_robot.node_params_gen import PlantNodeParams
     from fjr_msgs_py.guard_gen import GuardParams
-    req = {s.name: [1.0, 2.0] for s in PlantNodeParams.SPECS
-           if s.default is None and not s.optional}
+    from fjr_robot.node_params_gen import PlantNodeParams
+
+    req = {
+        s.name: [1.0, 2.0] for s in PlantNodeParams.SPECS if s.default is None and not s.optional
+    }
     p = PlantNodeParams.from_values({**req, 'lockstep.command_timeout_s': 3})
-    assert p.lockstep.command_timeout_s == 3.0 and isinstance(p.lockstep.command_timeout_s,
-                                                                float)
+    assert p.lockstep.command_timeout_s == 3.0 and isinstance(p.lockstep.command_timeout_s, float)
     assert p.motor.resistance_ohm == (1.0, 2.0)
     assert p.joint_names is None and p.dh.d_m is None
     assert isinstance(p, GuardParams) and p.expected_publishers.states == 'plant'
@@ -113,23 +139,33 @@ def test_attribute_access_and_replace() -> None:
     assert p.get('motor.gear_ratio') == (1.0, 2.0)
 
 
-@pytest.mark.parametrize('spec, value, reason', [
-    (ParamSpec('a.b', 'double', 'x', min=0.0, max=1.0), 2.0, 'must be <='),
-    (ParamSpec('a.b', 'double', 'x', min=0.0, max=1.0), -1, 'must be >='),
-    (ParamSpec('a.b', 'double', 'x'), True, 'expected a number'),
-    (ParamSpec('a.b', 'double', 'x'), '1.0', 'expected a number'),
-    (ParamSpec('a.b', 'int', 'x'), 1.0, 'expected an integer'),
-    (ParamSpec('a.b', 'int', 'x', default=1, max=3), 4, 'must be <='),
-    (ParamSpec('a.b', 'bool', 'x'), 1, 'expected true or false'),
-    (ParamSpec('a.b', 'string', 'x'), 3, 'expected a string'),
-    (ParamSpec('a.b', 'string', 'x', default='u', choices=('u', 'v')), 'w',
-     "must be one of u, v, got 'w'"),
-    (ParamSpec('a.b', 'double_array', 'x'), 'abc', 'expected a list'),
-    (ParamSpec('a.b', 'double_array', 'x'), [1.0, 'a'], 'expected a list of numbers'),
-    (ParamSpec('a.b', 'double_array', 'x', min=0.0), [1.0, -1.0], 'must be >='),
-    (ParamSpec('a.b', 'string_array', 'x'), ['a', 1], 'expected a list of strings'),
-    (ParamSpec('a.b', 'string', 'the thing'), None, r'missing parameter \(required: the thing'),
-])
+@pytest.mark.parametrize(
+    'spec, value, reason',
+    [
+        (ParamSpec('a.b', 'double', 'x', min=0.0, max=1.0), 2.0, 'must be <='),
+        (ParamSpec('a.b', 'double', 'x', min=0.0, max=1.0), -1, 'must be >='),
+        (ParamSpec('a.b', 'double', 'x'), True, 'expected a number'),
+        (ParamSpec('a.b', 'double', 'x'), '1.0', 'expected a number'),
+        (ParamSpec('a.b', 'int', 'x'), 1.0, 'expected an integer'),
+        (ParamSpec('a.b', 'int', 'x', default=1, max=3), 4, 'must be <='),
+        (ParamSpec('a.b', 'bool', 'x'), 1, 'expected true or false'),
+        (ParamSpec('a.b', 'string', 'x'), 3, 'expected a string'),
+        (
+            ParamSpec('a.b', 'string', 'x', default='u', choices=('u', 'v')),
+            'w',
+            "must be one of u, v, got 'w'",
+        ),
+        (ParamSpec('a.b', 'double_array', 'x'), 'abc', 'expected a list'),
+        (ParamSpec('a.b', 'double_array', 'x'), [1.0, 'a'], 'expected a list of numbers'),
+        (ParamSpec('a.b', 'double_array', 'x', min=0.0), [1.0, -1.0], 'must be >='),
+        (ParamSpec('a.b', 'string_array', 'x'), ['a', 1], 'expected a list of strings'),
+        (
+            ParamSpec('a.b', 'string', 'the thing'),
+            None,
+            r'missing parameter \(required: the thing',
+        ),
+    ],
+)
 def test_bad_values_name_the_parameter(spec: ParamSpec, value: Any, reason: str) -> None:
     with pytest.raises(ParamError, match=rf'^a\.b: .*{reason}'):
         check_value(spec, value)

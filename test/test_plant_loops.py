@@ -11,19 +11,19 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
-from fjr_sim.scenario import load_scenario
-from fjr_msgs_py.cdr import encode_joint_state, JointStateReader
-from fjr_msgs_py.contract import command_topic, ERROR, OK, WARN
+from fjr_msgs_py.cdr import JointStateReader, encode_joint_state
+from fjr_msgs_py.contract import ERROR, OK, WARN, command_topic
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.estop import EmergencyStop
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, ForeignPublisher
 from fjr_plant.core import PlantCore
-from fjr_msgs_py.exit_codes import ExitCode
 from fjr_plant.hardware import SimPlant
 from fjr_plant.lockstep import LockstepLoop
-from fjr_robot.node_params_gen import PlantNodeParams
-from fjr_plant.realtime import integrate_events, RealtimeLoop
+from fjr_plant.realtime import RealtimeLoop, integrate_events
 from fjr_plant.run import PlantRun
+from fjr_robot.node_params_gen import PlantNodeParams
+from fjr_sim.scenario import load_scenario
 
 SC = load_scenario('sim1')
 PARAMS = SC.plant_params()
@@ -53,7 +53,8 @@ class FakePlant(PlantRun):
         self.mode = mode
         self.eps, self.period_ns, self.n_steps = EPS, PNS, n_steps
         self.p = PlantNodeParams.from_values(
-            {**SC.plant_node().to_dict(), 'lockstep.min_subscribers': 1, **p}, ranges=False)
+            {**SC.plant_node().to_dict(), 'lockstep.min_subscribers': 1, **p}, ranges=False
+        )
         self._readers = {j: JointStateReader([j], command_topic(j), exact=True) for j in NAMES}
         self.rejected = 0
         self.finished = None
@@ -76,8 +77,7 @@ class FakePlant(PlantRun):
     def publish_clock(self, stamp: int) -> None:
         self.clock.append(stamp)
 
-    def publish_status(self, stamp: int, level: int, message: str,
-                       values: dict[str, Any]) -> None:
+    def publish_status(self, stamp: int, level: int, message: str, values: dict[str, Any]) -> None:
         self.status.append((level, message, values))
 
     def flush(self, timeout_s: float) -> None:

@@ -13,20 +13,19 @@ import subprocess
 import sys
 import time
 
+from conftest import stop_process
 import numpy as np
 import pytest
 
 from fjr_bag.bag_read import read_run
-from fjr_msgs_py.errors import FjrError
 from fjr_bringup.graph import run_graph
-from fjr_sim.scenario import load_scenario, write_params_file
 from fjr_controller.law import VoltageLaw
 from fjr_controller.trajectory import window_points
 from fjr_msgs_py.cdr import encode_joint_state
 from fjr_msgs_py.contract import controller_node_name, state_names
+from fjr_msgs_py.errors import FjrError
 from fjr_msgs_py.reference import encode_window, grid_window
-
-from conftest import stop_process
+from fjr_sim.scenario import load_scenario, write_params_file
 
 JOINTS = ['joint1', 'joint2', 'joint3']
 PERIOD_NS = 1_000_000
@@ -37,12 +36,21 @@ def _controller(ctx, mode: str, **extra):
     from rclpy.parameter import Parameter
 
     from fjr_controller.node import VoltageController
+
     p = load_scenario('sim1').controller_params('joint2')
     p = {k: v for k, v in p.items() if k not in ('joint',)}
     # Publishers of other tests' nodes are foreign to it: reported, and it goes on.
     p.update(joint='joint2', mode=mode, foreign_publishers='warn', **extra)
-    overrides = [Parameter(k, value=float(v) if isinstance(v, int) and k not in (
-        'min_command_subscribers', 'controller_state_every_n') else v) for k, v in p.items()]
+    overrides = [
+        Parameter(
+            k,
+            value=float(v)
+            if isinstance(v, int)
+            and k not in ('min_command_subscribers', 'controller_state_every_n')
+            else v,
+        )
+        for k, v in p.items()
+    ]
     node = VoltageController(context=ctx, parameter_overrides=overrides)
     sent: list[bytes] = []
     node.pub_cmd.publish = sent.append  # capture what the node would publish
@@ -52,15 +60,14 @@ def _controller(ctx, mode: str, **extra):
 
 def _sample(stamp: int, rng: np.random.Generator) -> tuple[bytes, np.ndarray]:
     pos, vel, eff = (rng.normal(size=6) for _ in range(3))
-    return encode_joint_state(stamp, state_names(JOINTS), pos, vel, eff), np.stack([pos, vel,
-                                                                                     eff])
+    return encode_joint_state(stamp, state_names(JOINTS), pos, vel, eff), np.stack([pos, vel, eff])
 
 
 def test_realtime_controller_computes_from_one_sample_only(rclpy_context):
     """Each command equals the law stepped on exactly that sample and the reference at it."""
     from fjr_msgs_py.cdr import decode_joint_state
-    node, sent = _controller(rclpy_context, 'realtime',
-                             **{'realtime.max_sample_age_periods': 0.0})
+
+    node, sent = _controller(rclpy_context, 'realtime', **{'realtime.max_sample_age_periods': 0.0})
     try:
         traj = load_scenario('sim1').trajectory_params()
         t0 = time.time_ns() - 50 * PERIOD_NS
@@ -75,9 +82,16 @@ def test_realtime_controller_computes_from_one_sample_only(rclpy_context):
             data, vals = _sample(t0 + k * PERIOD_NS, rng)
             node._on_sample(data)
             dt = 0.001 if last is None or k - last == 1 else (k - last) * PERIOD_NS / 1e9
-            out = law.step(theta_d=pos[k, 1], theta_d_dot=vel[k, 1], theta=vals[0, 1],
-                           theta_dot=vals[1, 1], theta_m=vals[0, 4], theta_m_dot=vals[1, 4],
-                           i_a=vals[2, 4], dt=dt)
+            out = law.step(
+                theta_d=pos[k, 1],
+                theta_d_dot=vel[k, 1],
+                theta=vals[0, 1],
+                theta_dot=vals[1, 1],
+                theta_m=vals[0, 4],
+                theta_m_dot=vals[1, 4],
+                i_a=vals[2, 4],
+                dt=dt,
+            )
             expected.append((t0 + k * PERIOD_NS, out.v))
             last = k
         got = [(decode_joint_state(b)[0], float(decode_joint_state(b)[4][0])) for b in sent]
@@ -119,9 +133,12 @@ def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain
 
     params = load_scenario('sim1').node_params_for_graph()
     params[controller_node_name('joint2')].update(
-        joint='joint2', mode='realtime', min_command_subscribers=0,
+        joint='joint2',
+        mode='realtime',
+        min_command_subscribers=0,
         # other tests' publishers may still be on the session's domain: reported, tolerated
-        foreign_publishers='warn')
+        foreign_publishers='warn',
+    )
     pfile = write_params_file(params, tmp_path / 'params.yaml')
     ctx = Context()
     rclpy.init(context=ctx)
@@ -130,17 +147,32 @@ def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain
     ex.add_node(node)
     answers: list[int] = []
     node.create_subscription(
-        JointState, '/joint2/voltage_command',
-        lambda m: answers.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 1000)
+        JointState,
+        '/joint2/voltage_command',
+        lambda m: answers.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
+        1000,
+    )
     pub = node.create_publisher(JointState, '/joint_states', qos_profile(STREAM_QOS))
     ref = node.create_publisher(JointTrajectory, '/reference', qos_profile(REFERENCE_QOS))
     traj = load_scenario('sim1').trajectory_params()
     t0 = time.time_ns()
     pos, vel = window_points(traj, 0, 30_001, 0.001)
     ref.publish(encode_window(grid_window(t0, JOINTS, 0, PERIOD_NS, pos, vel)))
-    proc = subprocess.Popen([sys.executable, '-m', 'fjr_controller.node', '--ros-args',
-                             '--params-file', str(pfile), '-r', '__node:=joint2_controller'],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'fjr_controller.node',
+            '--ros-args',
+            '--params-file',
+            str(pfile),
+            '-r',
+            '__node:=joint2_controller',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     rng = np.random.default_rng(3)
 
     def publish_now() -> int:
@@ -176,19 +208,31 @@ def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain
 
 
 #: Thresholds off: a loaded machine must not fail a functional test.
-NO_THRESHOLDS = {f'thresholds.{k}.error': 0.0
-                 for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')}
+NO_THRESHOLDS = {
+    f'thresholds.{k}.error': 0.0
+    for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')
+}
 
 
 def test_composed_realtime_run_exits_by_itself(tmp_path, ros_domain_id):
     """The controller manager in real time: it ends by itself, its statistics in the bag."""
-    res = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=1.0, realtime=True,
-                    composed=True, domain_id=ros_domain_id, echo_plant=False,
-                    manager_params=NO_THRESHOLDS)
+    res = run_graph(
+        load_scenario('sim1'),
+        tmp_path / 'run',
+        duration=1.0,
+        realtime=True,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+        manager_params=NO_THRESHOLDS,
+    )
     assert all(code == 0 for code in res.returncodes.values()), res.returncodes
     run = read_run(res.bag)
-    final = [d for d in run.diagnostics if d['name'] == 'controller_manager'
-             and d['message'].startswith('run complete')]
+    final = [
+        d
+        for d in run.diagnostics
+        if d['name'] == 'controller_manager' and d['message'].startswith('run complete')
+    ]
     assert final, 'no final controller_manager report in the bag'
     v = final[-1]['values']
     # samples 0 … 1000 at least, missed ones included (a loaded machine may wake up for the
@@ -196,8 +240,14 @@ def test_composed_realtime_run_exits_by_itself(tmp_path, ros_domain_id):
     assert int(v['periods']) >= 1001
     assert int(v['steps']) + int(v['missed_periods']) == int(v['periods'])
     assert int(v['served_periods']) <= int(v['steps'])
-    for key in ('periodicity.mean_ms', 'execution_time.max_ms', 'latency.p99_ms',
-                'served_fraction', 'overruns', 'chatter.jumps_per_s'):
+    for key in (
+        'periodicity.mean_ms',
+        'execution_time.max_ms',
+        'latency.p99_ms',
+        'served_fraction',
+        'overruns',
+        'chatter.jumps_per_s',
+    ):
         assert key in v, key
     assert v['fault'] == '-'
     assert all(np.isfinite(run.theta).ravel())
@@ -213,9 +263,16 @@ def test_composed_realtime_run_exits_by_itself(tmp_path, ros_domain_id):
 def test_a_realtime_run_beyond_an_error_threshold_ends_non_zero(tmp_path, ros_domain_id):
     """A p99 latency error threshold of 1 ns is crossed on any machine: exit 8, said so."""
     with pytest.raises(FjrError) as err:
-        run_graph(load_scenario('sim1'), tmp_path / 'run', duration=0.3, realtime=True,
-                  composed=True, domain_id=ros_domain_id, echo_plant=False,
-                  manager_params={**NO_THRESHOLDS, 'thresholds.latency_p99_ms.error': 1e-6})
+        run_graph(
+            load_scenario('sim1'),
+            tmp_path / 'run',
+            duration=0.3,
+            realtime=True,
+            composed=True,
+            domain_id=ros_domain_id,
+            echo_plant=False,
+            manager_params={**NO_THRESHOLDS, 'thresholds.latency_p99_ms.error': 1e-6},
+        )
     assert 'controller_manager exited with code 8' in str(err.value)
     assert 'statistics beyond the error thresholds: latency.p99_ms' in str(err.value)
 
@@ -226,9 +283,16 @@ def test_realtime_manager_answers_its_first_sample(tmp_path, ros_domain_id):
     bag's reference is the started trajectory's (t_0 = the first sample)."""
     from fjr_msgs_py.reference import T0_NOT_STARTED_NS
 
-    res = run_graph(load_scenario('sim1'), tmp_path / 'run', duration=0.3, realtime=True,
-                    composed=True, domain_id=ros_domain_id, echo_plant=False,
-                    manager_params=NO_THRESHOLDS)
+    res = run_graph(
+        load_scenario('sim1'),
+        tmp_path / 'run',
+        duration=0.3,
+        realtime=True,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+        manager_params=NO_THRESHOLDS,
+    )
     assert all(code == 0 for code in res.returncodes.values()), res.returncodes
     run = read_run(res.bag)
     assert run.controller_state['t'][0] == run.t[0]  # the 1st answered sample is the 1st

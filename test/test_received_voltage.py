@@ -1,7 +1,7 @@
 """The law's v_{k−1} from what the motor received (``hw.received_voltage``, docs/hardware_law.md).
 
 The hardware's record (fjr_plant/realtime.py ``AppliedRecord``, ``JointSample.applied``), its
-reduction per step (fjr_controller/received.py) and the law using it: analytic cases, a known
+reduction per step (fjr_hardware/received.py) and the law using it: analytic cases, a known
 constant latency compensated exactly, zero latency and 'paper' = today's law bit for bit.
 """
 
@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
@@ -18,7 +19,7 @@ from fjr_bag.bag_read import read_run
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLaw, VoltageLawParams
 from fjr_controller.params import law_params_from_ros
-from fjr_controller.received import ReceivedVoltage
+from fjr_hardware.received import ReceivedVoltage
 from fjr_plant.realtime import AppliedRecord
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import LatencyModel, simulate, simulate_to_bag
@@ -39,8 +40,10 @@ def test_applied_record_integrates_the_switches_of_a_period() -> None:
 
 
 @settings(max_examples=50, deadline=None)
-@given(st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(-30.0, 30.0)), max_size=6),
-       st.floats(-30.0, 30.0))
+@given(
+    st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(-30.0, 30.0)), max_size=6),
+    st.floats(-30.0, 30.0),
+)
 def test_mean_is_the_piecewise_mean_of_what_was_applied(switches, v0) -> None:
     """Any commands at any instants of one period: the reported mean is ∫ v dt / ε."""
     switches = sorted(switches)
@@ -80,23 +83,42 @@ def test_report_modes_and_limits() -> None:
 def test_the_law_uses_the_report_only_when_asked() -> None:
     """paper: the report is ignored (the paper's v_{k−1}); held: it replaces v_{k−1}, so a
     report 3 V above v_{k−1} raises U by exactly 3 V (same state otherwise)."""
-    inputs = dict(theta_d=0.1, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0,
-                  theta_m_dot=0.0, i_a=0.0, dt=EPS)
+    inputs = dict(
+        theta_d=0.1,
+        theta_d_dot=0.0,
+        theta=0.0,
+        theta_dot=0.0,
+        theta_m=0.0,
+        theta_m_dot=0.0,
+        i_a=0.0,
+        dt=EPS,
+    )
     off = VoltageLaw(VoltageLawParams(**GAINS, received_voltage='paper'))
     on = VoltageLaw(VoltageLawParams(**GAINS, received_voltage='held'))
     plain = VoltageLaw(VoltageLawParams(**GAINS))
     v0 = [law.step(**inputs).v for law in (off, on, plain)]
     assert v0[0] == v0[1] == v0[2]
-    v1 = [off.step(**inputs, v_received=v0[0] + 3.0).v,
-          on.step(**inputs, v_received=v0[0] + 3.0).v, plain.step(**inputs).v]
+    v1 = [
+        off.step(**inputs, v_received=v0[0] + 3.0).v,
+        on.step(**inputs, v_received=v0[0] + 3.0).v,
+        plain.step(**inputs).v,
+    ]
     assert v1[0] == v1[2]
     assert_allclose(v1[1] - v1[2], 3.0, rtol=1e-12)
 
 
 @pytest.mark.parametrize('value', ['on', 1, True])
 def test_bad_received_voltage_is_refused_by_name(value) -> None:
-    p = {'kp': 1.0, 'kd': 0.0, 'ki': 0.0, 'beta': 1.0, 'kb_hat_v_s_per_rad': 0.2,
-         'u_max_v': 10.0, 'r_hat_ohm': 0.0, 'hw.received_voltage': value}
+    p = {
+        'kp': 1.0,
+        'kd': 0.0,
+        'ki': 0.0,
+        'beta': 1.0,
+        'kb_hat_v_s_per_rad': 0.2,
+        'u_max_v': 10.0,
+        'r_hat_ohm': 0.0,
+        'hw.received_voltage': value,
+    }
     with pytest.raises(ControllerParameterError, match='hw.received_voltage'):
         law_params_from_ros(p)
 
@@ -108,8 +130,9 @@ def _base(sc, run) -> np.ndarray:
 
 
 @pytest.mark.parametrize('d', [0.0004, 0.0016])
-def test_known_constant_latency_is_compensated_exactly_from_the_record(tmp_path: Path,
-                                                                        d: float) -> None:
+def test_known_constant_latency_is_compensated_exactly_from_the_record(
+    tmp_path: Path, d: float
+) -> None:
     """Latency emulator at d (less, and more than one period), hw.received_voltage=mean and
     no hw.latency_s: the law's v_{k−1} term is the mean the motor received over each
     interval, ((ε − d') v_{k−1−m} + d' v_{k−2−m}) / ε with d = m ε + d'."""
@@ -120,12 +143,12 @@ def test_known_constant_latency_is_compensated_exactly_from_the_record(tmp_path:
     m, frac = int(d / EPS), d - int(d / EPS) * EPS
     pad = np.vstack([np.zeros((m + 2, 3)), v])
     n = len(v)
-    newer = pad[1:n + 1]  # v_{k−1−m}
-    older = pad[:n]       # v_{k−2−m}
+    newer = pad[1 : n + 1]  # v_{k−1−m}
+    older = pad[:n]  # v_{k−2−m}
     want = ((EPS - frac) * newer + frac * older) / EPS
-    assert_allclose(_base(sc, run)[m + 2:], want[m + 2:], rtol=1e-9, atol=1e-9)
+    assert_allclose(_base(sc, run)[m + 2 :], want[m + 2 :], rtol=1e-9, atol=1e-9)
     own = np.vstack([np.zeros((1, 3)), v[:-1]])  # the law's own v_{k−1}
-    assert np.abs(want[m + 2:] - own[m + 2:]).max() > 0.1
+    assert np.abs(want[m + 2 :] - own[m + 2 :]).max() > 0.1
 
 
 @pytest.mark.parametrize('mode', ['held', 'mean'])
@@ -135,12 +158,19 @@ def test_zero_latency_is_todays_hardware_law_bit_for_bit(tmp_path: Path, mode: s
     (the command in force at each sample is v_{k−1} itself)."""
     out = {}
     for name, sets, model in (
-            ('off', ['hw.received_voltage=paper'], LatencyModel()),
-            (mode, [f'hw.received_voltage={mode}'], LatencyModel()),
-            ('off-lat', ['hw.received_voltage=paper'],
-             LatencyModel(latency_s=0.0004, jitter_s=0.0004)),
-            ('held-lat', ['hw.received_voltage=held'],
-             LatencyModel(latency_s=0.0004, jitter_s=0.0004))):
+        ('off', ['hw.received_voltage=paper'], LatencyModel()),
+        (mode, [f'hw.received_voltage={mode}'], LatencyModel()),
+        (
+            'off-lat',
+            ['hw.received_voltage=paper'],
+            LatencyModel(latency_s=0.0004, jitter_s=0.0004),
+        ),
+        (
+            'held-lat',
+            ['hw.received_voltage=held'],
+            LatencyModel(latency_s=0.0004, jitter_s=0.0004),
+        ),
+    ):
         if name == 'held-lat' and mode != 'held':
             continue
         sc = load_scenario('sim1_hardware', sets)
@@ -167,14 +197,13 @@ def test_held_uses_the_voltage_in_force_when_a_command_is_late(tmp_path: Path) -
     # where it differs, the base is an older command of the joint (the one still in force)
     k = int(np.flatnonzero(differs)[0])
     j = int(np.argmax(np.abs(base[k] - own[k])))
-    assert np.min(np.abs(v[:k - 1, j] - base[k, j])) < 1e-9
+    assert np.min(np.abs(v[: k - 1, j] - base[k, j])) < 1e-9
 
 
 def test_compiled_loop_equals_the_step_loop_with_the_setting(tmp_path: Path) -> None:
     """Lockstep (no record: SimPlant applies each command at its sample): the compiled loop
     and the step-by-step loop run hw.received_voltage identically."""
-    sc = load_scenario('sim1_hardware', ['controller_state_every_n=1',
-                                         'hw.received_voltage=held'])
+    sc = load_scenario('sim1_hardware', ['controller_state_every_n=1', 'hw.received_voltage=held'])
     res = simulate(sc, tmp_path / 'fast', 0.2)
     simulate_to_bag(sc, tmp_path / 'slow', 0.2)
     fast, slow = read_run(res.bag), read_run(tmp_path / 'slow')
@@ -202,8 +231,10 @@ def test_realtime_sim_plant_reports_what_the_motors_received() -> None:
     assert_array_equal(got.since_ns, t0 + 400_000)
 
 
-@pytest.mark.parametrize('kw, match', [({'stall': 1.0}, 'stall: must be in'),
-                                       ({'stall': 0.1, 'stall_min_s': 0.02}, 'min <= max')])
+@pytest.mark.parametrize(
+    'kw, match',
+    [({'stall': 1.0}, 'stall: must be in'), ({'stall': 0.1, 'stall_min_s': 0.02}, 'min <= max')],
+)
 def test_bad_stalls_are_refused(kw, match) -> None:
     from fjr_sim.errors import ScenarioError
 

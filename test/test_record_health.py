@@ -20,7 +20,7 @@ def test_lag_and_losses_are_reported_and_memory_stays_bounded():
     v = h.values(received=100, written=98)
     assert v['lost_messages'] == v['lost_messages./joint_states'] == 3
     assert v['lag_max_ms'] == (int(LAG_WARN_S * 1e9) + 1) / 1e6
-    newest = np.append(lags[-(RECENT_LAGS - 1):], int(LAG_WARN_S * 1e9) + 1) / 1e6
+    newest = np.append(lags[-(RECENT_LAGS - 1) :], int(LAG_WARN_S * 1e9) + 1) / 1e6
     assert v['lag_p99_ms.recent'] == float(np.percentile(newest, 99))
     assert (v['received_messages'], v['written_messages']) == (100, 98)
 

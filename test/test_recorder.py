@@ -8,23 +8,24 @@ deadline; DDS traffic stays on loopback in a test-only domain.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Iterator
 import json
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-import warnings
-from collections.abc import Callable, Iterable, Iterator
-from pathlib import Path
 from typing import Any
+import warnings
 
+from conftest import STREAM_PUBLISHER_EXPECTED, RecorderProcess, StreamGraph, wait_for
+from mcap.reader import make_reader
+from message_reference import controller_state_names, make_clock, make_joint_state
 import numpy as np
 import pytest
-from mcap.reader import make_reader
 from rclpy.duration import Duration
 from rosbags.highlevel import AnyReader
 
-from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
 from fjr_bag.bag_read import read_run
 from fjr_bag.bag_write import ROSBAGS_CLASSES, TYPESTORE
 from fjr_msgs_py.contract import (
@@ -38,7 +39,6 @@ from fjr_msgs_py.contract import (
     controller_state_topic,
     state_names,
 )
-from message_reference import controller_state_names, make_clock, make_joint_state
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_ros.ros import RCLPY_CLASSES, msg_class
 
@@ -62,8 +62,11 @@ KM = [0.5, 0.25, 2.0]
 START_TIMEOUT = 20.0
 EXIT_TIMEOUT = 20.0
 ACK_TIMEOUT = 20.0
-STREAM_SPECS = [s for s in contract_topics(JOINTS)
-                if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, '/robot_description')]
+STREAM_SPECS = [
+    s
+    for s in contract_topics(JOINTS)
+    if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, '/robot_description')
+]
 STREAM_TOPICS = [s.name for s in STREAM_SPECS]
 CMD_TOPICS = [command_topic(j) for j in JOINTS]
 CS_TOPICS = [controller_state_topic(j) for j in JOINTS]
@@ -98,9 +101,19 @@ def start_recorder(graph: StreamGraph, tmp_path: Path) -> Iterator[Callable[...,
         wait_for(lambda: no_subscribers(graph), START_TIMEOUT, 'an empty graph')
         graph.renew_latched()
         log = tmp_path / f'recorder{len(started)}.log'
-        args = [sys.executable, '-m', 'fjr_record.recorder', '--ros-args',
-                '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
-                '-p', 'min_publishers:=1', *STREAM_PUBLISHER_EXPECTED]
+        args = [
+            sys.executable,
+            '-m',
+            'fjr_record.recorder',
+            '--ros-args',
+            '-p',
+            f'bag_path:={bag}',
+            '-p',
+            f'joint_names:=[{",".join(JOINTS)}]',
+            '-p',
+            'min_publishers:=1',
+            *STREAM_PUBLISHER_EXPECTED,
+        ]
         for p in params:
             args += ['-p', p]
         with log.open('wb') as out:
@@ -123,11 +136,21 @@ def wait_until_subscribed(graph: StreamGraph, rec: RecorderProcess) -> None:
     Both sides: this process sees the recorder's subscriptions (and its publishers have
     matched them), and the recorder has logged that it sees a publisher on every topic.
     """
-    wait_for(lambda: all(graph.node.count_subscribers(t) >= 1
-                         and graph.pubs[t].get_subscription_count() >= 1
-                         for t in STREAM_TOPICS), START_TIMEOUT, 'the subscriptions', rec)
-    wait_for(lambda: 'ready: every stream topic' in rec.output(), START_TIMEOUT,
-             "the recorder's readiness log", rec)
+    wait_for(
+        lambda: all(
+            graph.node.count_subscribers(t) >= 1 and graph.pubs[t].get_subscription_count() >= 1
+            for t in STREAM_TOPICS
+        ),
+        START_TIMEOUT,
+        'the subscriptions',
+        rec,
+    )
+    wait_for(
+        lambda: 'ready: every stream topic' in rec.output(),
+        START_TIMEOUT,
+        "the recorder's readiness log",
+        rec,
+    )
 
 
 def wait_all_acked(graph: StreamGraph) -> None:
@@ -138,11 +161,15 @@ def wait_all_acked(graph: StreamGraph) -> None:
 
 # -- what this process publishes; values encode the step (exact binary fractions) -----------
 
+
 def state_values(k: int) -> tuple[list[float], list[float], list[float]]:
     """``/joint_states`` of step k: position, velocity, effort of the 2n entries
     (the joints, then their motors: θ, θ̇, torque; θm, θ̇m, Ia)."""
-    return ([k + 0.5 + e for e in range(2 * N)], [-k - e / 8 for e in range(2 * N)],
-            [-k - 0.25 - e for e in range(2 * N)])
+    return (
+        [k + 0.5 + e for e in range(2 * N)],
+        [-k - e / 8 for e in range(2 * N)],
+        [-k - 0.25 - e for e in range(2 * N)],
+    )
 
 
 def command_value(k: int, i: int) -> float:
@@ -184,15 +211,28 @@ def step_messages(k: int, topics: Iterable[str] | None = None) -> list[tuple[str
     """
     ns = k * STEP_NS
     out: list[tuple[str, Any]] = [(REFERENCE, reference_window(j)) for j in windows_at(k)]
-    out.append((JOINT_STATES, make_joint_state(RCLPY_CLASSES, ns, state_names(JOINTS),
-                                               *state_values(k))))
+    out.append(
+        (JOINT_STATES, make_joint_state(RCLPY_CLASSES, ns, state_names(JOINTS), *state_values(k)))
+    )
     for i, joint in enumerate(JOINTS):
-        out.append((CMD_TOPICS[i], make_joint_state(RCLPY_CLASSES, ns, [joint],
-                                                    effort=[command_value(k, i)])))
+        out.append(
+            (
+                CMD_TOPICS[i],
+                make_joint_state(RCLPY_CLASSES, ns, [joint], effort=[command_value(k, i)]),
+            )
+        )
         if k % CS_EVERY == 0:
-            out.append((CS_TOPICS[i], make_joint_state(
-                RCLPY_CLASSES, ns, controller_state_names(joint),
-                position=controller_state_values(k, i))))
+            out.append(
+                (
+                    CS_TOPICS[i],
+                    make_joint_state(
+                        RCLPY_CLASSES,
+                        ns,
+                        controller_state_names(joint),
+                        position=controller_state_values(k, i),
+                    ),
+                )
+            )
     return [(t, m) for t, m in out if topics is None or t in topics]
 
 
@@ -205,8 +245,13 @@ def expected_stamps(steps: int) -> dict[str, list[int]]:
     return out
 
 
-def publish_steps(graph: StreamGraph, steps: int, on_step: Callable[[int], bool] | None = None,
-                  rate_hz: float = 1000.0, first: int = 0) -> int:
+def publish_steps(
+    graph: StreamGraph,
+    steps: int,
+    on_step: Callable[[int], bool] | None = None,
+    rate_hz: float = 1000.0,
+    first: int = 0,
+) -> int:
     """Publish steps ``first`` ... ``steps - 1`` of every stream topic paced at ``rate_hz``.
 
     ``on_step(k)`` is called after step k; returning False stops publishing. Returns the
@@ -244,9 +289,14 @@ def check_run(bag: Path, steps: int, info: dict[str, Any]) -> None:
     ks = np.arange(steps)
     assert np.array_equal(run.t, ks * STEP_NS / 1e9)
     pos, vel, eff = (np.array([state_values(k)[f] for k in ks]) for f in range(3))
-    for name, want in (('theta', pos[:, :N]), ('theta_m', pos[:, N:]),
-                       ('theta_dot', vel[:, :N]), ('theta_m_dot', vel[:, N:]),
-                       ('joint_torque', eff[:, :N]), ('current', eff[:, N:])):
+    for name, want in (
+        ('theta', pos[:, :N]),
+        ('theta_m', pos[:, N:]),
+        ('theta_dot', vel[:, :N]),
+        ('theta_m_dot', vel[:, N:]),
+        ('joint_torque', eff[:, :N]),
+        ('current', eff[:, N:]),
+    ):
         assert np.array_equal(getattr(run, name), want), name
     assert np.array_equal(run.motor_torque, np.array(KM) * eff[:, N:])
     # Every sample answered by every joint: the voltage in force is that step's command.
@@ -260,13 +310,18 @@ def check_run(bag: Path, steps: int, info: dict[str, Any]) -> None:
     cs_ks = ks[ks % CS_EVERY == 0]
     assert np.array_equal(cs['t'], cs_ks * STEP_NS / 1e9)
     for f, (field, _) in enumerate(CONTROLLER_STATE_FIELDS):
-        assert cs[field].tolist() == [[controller_state_values(k, i)[f] for i in range(N)]
-                                      for k in cs_ks], field
+        assert cs[field].tolist() == [
+            [controller_state_values(k, i)[f] for i in range(N)] for k in cs_ks
+        ], field
 
 
 @pytest.mark.parametrize('executor', ['events', 'single'])
-def test_records_every_message_and_stops_at_stamp(graph: StreamGraph, start_recorder: Callable[
-        ..., RecorderProcess], tmp_path: Path, executor: str) -> None:
+def test_records_every_message_and_stops_at_stamp(
+    graph: StreamGraph,
+    start_recorder: Callable[..., RecorderProcess],
+    tmp_path: Path,
+    executor: str,
+) -> None:
     """2000 steps at 1 kHz: every message exactly once, right stamps, bag closes itself.
 
     The recorder stops on the samples and commands alone: the last controller state is
@@ -274,12 +329,15 @@ def test_records_every_message_and_stops_at_stamp(graph: StreamGraph, start_reco
     """
     steps = 2000
     bag = tmp_path / f'bag_{executor}'
-    info = {'joint_names': JOINTS, 'scenario': 'recorder-test', 'steps': steps,
-            'km_nm_per_a': KM}
+    info = {'joint_names': JOINTS, 'scenario': 'recorder-test', 'steps': steps, 'km_nm_per_a': KM}
     info_file = tmp_path / 'run_info.json'
     info_file.write_text(json.dumps(info))
-    rec = start_recorder(bag, f'stop_after_stamp_ns:={(steps - 1) * STEP_NS}',
-                         f'run_info_file:={info_file}', f'executor:={executor}')
+    rec = start_recorder(
+        bag,
+        f'stop_after_stamp_ns:={(steps - 1) * STEP_NS}',
+        f'run_info_file:={info_file}',
+        f'executor:={executor}',
+    )
     wait_until_subscribed(graph, rec)
     assert publish_steps(graph, steps - 1) == steps - 1
     # The recorder does not wait for the decimated and sporadic topics: once its readers
@@ -338,8 +396,9 @@ def test_records_every_message_and_stops_at_stamp(graph: StreamGraph, start_reco
     assert counts == {**{t: len(v) for t, v in expected.items()}, RUN_INFO: 1}
 
 
-def test_stop_stamp_waits_for_every_command(graph: StreamGraph, start_recorder: Callable[
-        ..., RecorderProcess], tmp_path: Path) -> None:
+def test_stop_stamp_waits_for_every_command(
+    graph: StreamGraph, start_recorder: Callable[..., RecorderProcess], tmp_path: Path
+) -> None:
     """The stop stamp needs the sample and every joint's command: one command short, the
     recorder keeps recording; the missing command ends it."""
     steps = 300
@@ -363,8 +422,12 @@ def test_stop_stamp_waits_for_every_command(graph: StreamGraph, start_recorder: 
 
 
 @pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGINT], ids=['SIGTERM', 'SIGINT'])
-def test_signal_mid_stream_closes_a_complete_prefix(graph: StreamGraph, start_recorder: Callable[
-        ..., RecorderProcess], tmp_path: Path, signum: signal.Signals) -> None:
+def test_signal_mid_stream_closes_a_complete_prefix(
+    graph: StreamGraph,
+    start_recorder: Callable[..., RecorderProcess],
+    tmp_path: Path,
+    signum: signal.Signals,
+) -> None:
     """A signal while messages flow: exit 0, a valid bag holding a contiguous prefix."""
     bag = tmp_path / f'bag_{signum.name}'
     rec = start_recorder(bag)
@@ -384,7 +447,7 @@ def test_signal_mid_stream_closes_a_complete_prefix(graph: StreamGraph, start_re
     expected = expected_stamps(published)
     for topic in STREAM_TOPICS:
         got = [s for _, s in stamps.get(topic, [])]
-        assert got == expected[topic][:len(got)], f'{topic}: not a prefix'
+        assert got == expected[topic][: len(got)], f'{topic}: not a prefix'
         assert 0 < len(got), f'{topic}: nothing recorded'
     for topic in PER_STEP_TOPICS:
         assert len(stamps[topic]) <= published
@@ -405,8 +468,11 @@ def test_stamp_ns_of_cdr_reads_both_byte_orders() -> None:
     stamp = 12_345_678_901
     msg = make_joint_state(RCLPY_CLASSES, stamp, JOINTS, [1.0] * 3)
     little = serialize_message(msg)
-    big = TYPESTORE.serialize_cdr(make_joint_state(ROSBAGS_CLASSES, stamp, JOINTS, [1.0] * 3),
-                                  'sensor_msgs/msg/JointState', little_endian=False)
+    big = TYPESTORE.serialize_cdr(
+        make_joint_state(ROSBAGS_CLASSES, stamp, JOINTS, [1.0] * 3),
+        'sensor_msgs/msg/JointState',
+        little_endian=False,
+    )
     assert little[:2] == b'\x00\x01' and big[:2] == b'\x00\x00'
     assert stamp_ns_of_cdr(little) == stamp == stamp_ns_of_cdr(memoryview(big))
     assert stamp_ns_of_cdr(serialize_message(make_clock(RCLPY_CLASSES, 7))) == 7

@@ -17,58 +17,70 @@ SIGKILL a real recorder subprocess. Every wait is a condition with a deadline.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 import json
+from pathlib import Path
 import shutil
 import signal
 import struct
 import subprocess
 import sys
 import time
-import warnings
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
+import warnings
 
-import numpy as np
-import pytest
-from hypothesis import given, HealthCheck, settings, strategies as st
+from conftest import STREAM_PUBLISHER_EXPECTED, RecorderProcess, StreamGraph, wait_for
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from rosbags.highlevel import AnyReader
 from mcap.records import Chunk, Message, MessageIndex
-from mcap.stream_reader import breakup_chunk, StreamReader
+from mcap.stream_reader import StreamReader, breakup_chunk
+from message_reference import controller_state_names, make_joint_state
+import numpy as np
+import pytest
 from rclpy.duration import Duration
 from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
 
-from fjr_bringup import cli
-from fjr_bag.bag_read import BagRecoveredWarning, read_run, Run
+from fjr_bag.bag_read import BagRecoveredWarning, Run, read_run
 from fjr_bag.bag_recover import recover_mcap
-from fjr_bag.bag_write import BagWriter, TYPESTORE
+from fjr_bag.bag_write import TYPESTORE, BagWriter
 from fjr_bag.errors import BagError
+from fjr_bringup import cli
+from fjr_msgs_py.contract import (
+    CONTROLLER_STATE_FIELDS,
+    DIAGNOSTICS,
+    JOINT_STATES,
+    REFERENCE,
+    RUN_INFO,
+    command_topic,
+    contract_topics,
+    controller_state_topic,
+    state_names,
+)
+from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_report.report import find_bags
-from conftest import RecorderProcess, STREAM_PUBLISHER_EXPECTED, StreamGraph, wait_for
+from fjr_ros.ros import RCLPY_CLASSES, stamp_ns_of_cdr
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, DIAGNOSTICS, JOINT_STATES,
-                                  REFERENCE, RUN_INFO, command_topic, contract_topics,
-                                  controller_state_topic, state_names)
-from message_reference import controller_state_names, make_joint_state
-from fjr_msgs_py.reference import encode_window, grid_window
-from fjr_ros.ros import RCLPY_CLASSES, stamp_ns_of_cdr
 
 JOINTS = ['joint1', 'joint2', 'joint3']
 STEP_NS = 1_000_000
 #: The bag writer closes its in-memory chunk once it holds more than this [bytes].
-CHUNK_BYTES = 2 ** 20
+CHUNK_BYTES = 2**20
 #: Bytes an MCAP Message record adds to the CDR: opcode 1 + length 8 + channel 2 + sequence 4
 #: + log time 8 + publish time 8.
 RECORD_OVERHEAD = 31
 #: Wall-clock bounds [s].
 START_TIMEOUT = 20.0
 FLUSH_TIMEOUT = 20.0
-STREAM_SPECS = [s for s in contract_topics(JOINTS)
-                if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, '/robot_description')]
+STREAM_SPECS = [
+    s
+    for s in contract_topics(JOINTS)
+    if s.live and s.name not in (DIAGNOSTICS, RUN_INFO, '/robot_description')
+]
 STREAM_TOPICS = [s.name for s in STREAM_SPECS]
 CMD_TOPICS = [command_topic(j) for j in JOINTS]
 CS_TOPICS = [controller_state_topic(j) for j in JOINTS]
@@ -94,6 +106,7 @@ def read_recovered(path: Path) -> Run:
 
 
 # -- the oracle: where each message record of an intact MCAP file ends -------------------------
+
 
 @dataclass(frozen=True)
 class Extent:
@@ -155,8 +168,21 @@ def recovered_triples(path: Path) -> list[tuple[str, int, bytes]]:
     return [(rec.channels[m.channel_id].topic, m.log_time, m.data) for m in rec.messages]
 
 
-RUN_ARRAYS = ('t', 'theta', 'theta_dot', 'joint_torque', 'theta_m', 'theta_m_dot',
-              'motor_torque', 'current', 't_ref', 'theta_d', 'theta_d_dot', 't_cmd', 'voltage')
+RUN_ARRAYS = (
+    't',
+    'theta',
+    'theta_dot',
+    'joint_torque',
+    'theta_m',
+    'theta_m_dot',
+    'motor_torque',
+    'current',
+    't_ref',
+    'theta_d',
+    'theta_d_dot',
+    't_cmd',
+    'voltage',
+)
 
 
 def assert_prefix_of(run: Run, ref: Run) -> None:
@@ -170,7 +196,7 @@ def assert_prefix_of(run: Run, ref: Run) -> None:
         if name in ('t_cmd', 'voltage'):
             continue
         got, full = getattr(run, name), getattr(ref, name)
-        assert len(got) <= len(full) and np.array_equal(got, full[:len(got)]), name
+        assert len(got) <= len(full) and np.array_equal(got, full[: len(got)]), name
     assert run.info == ref.info
     n_cmd = [run.counts.get(t, 0) for t in CMD_TOPICS]  # commands: a prefix per joint
     rows = min(len(run.t), max(n_cmd))
@@ -191,8 +217,9 @@ def assert_prefix_of(run: Run, ref: Run) -> None:
         assert np.array_equal(run.controller_state[key], full[:n_cs]), key
 
 
-def check_cut(mcap_file: Path, extents: list[Extent], ref: Run, offset: int,
-              bag_dir: Path) -> None:
+def check_cut(
+    mcap_file: Path, extents: list[Extent], ref: Run, offset: int, bag_dir: Path
+) -> None:
     """Cut at ``offset``: exactly the messages whose records end by then come back."""
     bag = cut_copy(mcap_file, offset, bag_dir)
     expected = [(e.topic, e.log_time, e.data) for e in extents if e.end <= offset]
@@ -249,16 +276,20 @@ def assert_recovered_copy_is_closed(damaged: Path, out: Path) -> Run:
     return copy
 
 
-def test_bag_recover_rewrites_a_truncated_bag_as_a_closed_one(long_bag: SimBag,
-                                                              tmp_path: Path) -> None:
+def test_bag_recover_rewrites_a_truncated_bag_as_a_closed_one(
+    long_bag: SimBag, tmp_path: Path
+) -> None:
     """Cut inside the second chunk, at a chunk's end, and in the summary (metadata lost)."""
     with long_bag.mcap.open('rb') as f:
         summary = make_reader(f).get_summary()
     assert summary is not None
     ci = summary.chunk_indexes
     size = long_bag.mcap.stat().st_size
-    for off in (ci[1].chunk_start_offset + ci[1].chunk_length // 2,
-                ci[1].chunk_start_offset + ci[1].chunk_length, size - 100):
+    for off in (
+        ci[1].chunk_start_offset + ci[1].chunk_length // 2,
+        ci[1].chunk_start_offset + ci[1].chunk_length,
+        size - 100,
+    ):
         bag = cut_copy(long_bag.mcap, off, tmp_path / f'cut{off}')
         copy = assert_recovered_copy_is_closed(bag, tmp_path / f'closed{off}')
         assert 0 < copy.t.size <= long_bag.ref.t.size
@@ -266,8 +297,9 @@ def test_bag_recover_rewrites_a_truncated_bag_as_a_closed_one(long_bag: SimBag,
     assert copy.t.size == long_bag.ref.t.size  # cut in the summary: nothing lost
 
 
-def test_bag_recover_refuses_what_it_cannot_recover(short_bag: SimBag, tmp_path: Path,
-                                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_bag_recover_refuses_what_it_cannot_recover(
+    short_bag: SimBag, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = cut_copy(short_bag.mcap, 8, tmp_path / 'empty')  # the magic only
     assert cli.main(['bag', 'recover', str(bag)]) == 2
     assert 'no complete message' in capsys.readouterr().err
@@ -314,11 +346,19 @@ def test_intact_bag_reads_normally(short_bag: SimBag) -> None:
     windows = 2  # windows 0 and 1 (0 ... 1 s) cover the run
     tf = len(range(0, steps, 20))  # /tf every 20 ms of samples
     assert short_bag.ref.counts == {
-        JOINT_STATES: steps, **dict.fromkeys(CMD_TOPICS, steps),
-        **dict.fromkeys(CS_TOPICS, states // len(JOINTS)), REFERENCE: windows, RUN_INFO: 1,
-        '/robot_description': 1, '/tf': tf}
-    assert short_bag.ref.messages_read == len(short_bag.extents) == (
-        2 + per_step * steps + states + windows + tf)
+        JOINT_STATES: steps,
+        **dict.fromkeys(CMD_TOPICS, steps),
+        **dict.fromkeys(CS_TOPICS, states // len(JOINTS)),
+        REFERENCE: windows,
+        RUN_INFO: 1,
+        '/robot_description': 1,
+        '/tf': tf,
+    }
+    assert (
+        short_bag.ref.messages_read
+        == len(short_bag.extents)
+        == (2 + per_step * steps + states + windows + tf)
+    )
     with warnings.catch_warnings():
         warnings.simplefilter('error', BagRecoveredWarning)
         assert not read_run(short_bag.bag).recovered
@@ -342,9 +382,24 @@ def test_truncated_single_chunk_at_chosen_offsets(short_bag: SimBag, tmp_path: P
     """Inside the header, the schemas, at message boundaries (±1 byte), in the summary."""
     ext = short_bag.extents
     size = short_bag.mcap.stat().st_size
-    offsets = {0, 5, 8, 20, 60, ext[0].end - 1, ext[0].end, ext[1].end, ext[12].end - 1,
-               ext[12].end, ext[12].end + 1, ext[len(ext) // 2].end, ext[-1].end - 1,
-               ext[-1].end, ext[-1].end + 10, size - 1}
+    offsets = {
+        0,
+        5,
+        8,
+        20,
+        60,
+        ext[0].end - 1,
+        ext[0].end,
+        ext[1].end,
+        ext[12].end - 1,
+        ext[12].end,
+        ext[12].end + 1,
+        ext[len(ext) // 2].end,
+        ext[-1].end - 1,
+        ext[-1].end,
+        ext[-1].end + 10,
+        size - 1,
+    }
     for off in sorted(offsets):
         check_cut(short_bag.mcap, ext, short_bag.ref, off, tmp_path / f'cut{off}')
 
@@ -362,18 +417,20 @@ def test_truncated_multi_chunk_at_chunk_boundaries(long_bag: SimBag, tmp_path: P
         check_cut(long_bag.mcap, long_bag.extents, long_bag.ref, off, tmp_path / f'cut{off}')
 
 
-@settings(max_examples=60, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(fraction=st.floats(0.0, 1.0))
-def test_truncated_anywhere_gives_the_complete_prefix(short_bag: SimBag, tmp_path: Path,
-                                                      fraction: float) -> None:
+def test_truncated_anywhere_gives_the_complete_prefix(
+    short_bag: SimBag, tmp_path: Path, fraction: float
+) -> None:
     size = short_bag.mcap.stat().st_size
-    check_cut(short_bag.mcap, short_bag.extents, short_bag.ref, round(fraction * size),
-              tmp_path / 'cut')
+    check_cut(
+        short_bag.mcap, short_bag.extents, short_bag.ref, round(fraction * size), tmp_path / 'cut'
+    )
 
 
-def test_metadata_present_but_mcap_truncated_falls_back(long_bag: SimBag,
-                                                        tmp_path: Path) -> None:
+def test_metadata_present_but_mcap_truncated_falls_back(long_bag: SimBag, tmp_path: Path) -> None:
     off = long_bag.extents[len(long_bag.extents) // 2].end
     bag = cut_copy(long_bag.mcap, off, tmp_path / 'bag')
     shutil.copy(long_bag.bag / 'metadata.yaml', bag / 'metadata.yaml')
@@ -383,8 +440,7 @@ def test_metadata_present_but_mcap_truncated_falls_back(long_bag: SimBag,
     assert_prefix_of(run, long_bag.ref)
 
 
-def test_mcap_file_path_and_find_bags(short_bag: SimBag, long_bag: SimBag,
-                                      tmp_path: Path) -> None:
+def test_mcap_file_path_and_find_bags(short_bag: SimBag, long_bag: SimBag, tmp_path: Path) -> None:
     root = tmp_path / 'runs'
     shutil.copytree(short_bag.bag, root / 'closed')
     killed = cut_copy(long_bag.mcap, long_bag.extents[-1].end, root / 'killed')
@@ -413,8 +469,9 @@ def test_writer_keeps_everything_in_memory_until_a_chunk_is_full(tmp_path: Path)
     """The loss bound's premise, checked on the writer itself: the file stays empty until more
     than 1 MiB of records has been written, then holds whole chunks only."""
     bag = tmp_path / 'bag'
-    cdr = serialize_message(make_joint_state(RCLPY_CLASSES, 0, state_names(JOINTS), [1.0] * 6,
-                                             [2.0] * 6, [3.0] * 6))
+    cdr = serialize_message(
+        make_joint_state(RCLPY_CLASSES, 0, state_names(JOINTS), [1.0] * 6, [2.0] * 6, [3.0] * 6)
+    )
     record = RECORD_OVERHEAD + len(cdr)
     mcap_file = bag / 'bag.mcap'
     with BagWriter(bag, JOINTS) as writer:
@@ -433,6 +490,7 @@ def test_writer_keeps_everything_in_memory_until_a_chunk_is_full(tmp_path: Path)
 
 
 # -- SIGKILL of a real recorder ---------------------------------------------------------------
+
 
 @pytest.fixture(scope='module')
 def graph(stream_graph: StreamGraph) -> StreamGraph:
@@ -453,11 +511,16 @@ def bag_dir(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Path]:
         return
     disk = tmp_path / 'disk'
     disk.mkdir()
-    mounted = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={SMALL_DISK}', 'tmpfs',
-                              str(disk)], capture_output=True, text=True)
+    mounted = subprocess.run(
+        ['mount', '-t', 'tmpfs', '-o', f'size={SMALL_DISK}', 'tmpfs', str(disk)],
+        capture_output=True,
+        text=True,
+    )
     if mounted.returncode:
-        pytest.skip(f'cannot mount a {SMALL_DISK} tmpfs (needs root or CAP_SYS_ADMIN): '
-                    f'{mounted.stderr.strip()}')
+        pytest.skip(
+            f'cannot mount a {SMALL_DISK} tmpfs (needs root or CAP_SYS_ADMIN): '
+            f'{mounted.stderr.strip()}'
+        )
     try:
         yield disk / 'bag'
     finally:
@@ -467,25 +530,50 @@ def bag_dir(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Path]:
 @pytest.fixture
 def recorder(graph: StreamGraph, tmp_path: Path, bag_dir: Path) -> Iterator[RecorderProcess]:
     """``python -m fjr_record.recorder`` with a run_info file, matched with ``graph``."""
-    wait_for(lambda: all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS),
-             START_TIMEOUT, 'an empty graph (no recorder of a previous test)')
+    wait_for(
+        lambda: all(graph.node.count_subscribers(t) == 0 for t in STREAM_TOPICS),
+        START_TIMEOUT,
+        'an empty graph (no recorder of a previous test)',
+    )
     graph.renew_latched()  # no reference window of an earlier test for this recorder
     info_file = tmp_path / 'run_info.json'
     info_file.write_text(json.dumps(RUN_INFO_DOC))
     bag, log = bag_dir, tmp_path / 'recorder.log'
-    args = [sys.executable, '-m', 'fjr_record.recorder', '--ros-args',
-            '-p', f'bag_path:={bag}', '-p', f'joint_names:=[{",".join(JOINTS)}]',
-            '-p', f'run_info_file:={info_file}', '-p', 'min_publishers:=1',
-            *STREAM_PUBLISHER_EXPECTED]
+    args = [
+        sys.executable,
+        '-m',
+        'fjr_record.recorder',
+        '--ros-args',
+        '-p',
+        f'bag_path:={bag}',
+        '-p',
+        f'joint_names:=[{",".join(JOINTS)}]',
+        '-p',
+        f'run_info_file:={info_file}',
+        '-p',
+        'min_publishers:=1',
+        *STREAM_PUBLISHER_EXPECTED,
+    ]
     with log.open('wb') as out:
         proc = subprocess.Popen(args, env=graph.env, stdout=out, stderr=subprocess.STDOUT)
     rec = RecorderProcess(proc, log, bag)
     try:
-        wait_for(lambda: all(graph.node.count_subscribers(t) >= 1
-                             and graph.pubs[t].get_subscription_count() >= 1
-                             for t in STREAM_TOPICS), START_TIMEOUT, 'the subscriptions', rec)
-        wait_for(lambda: 'ready: every stream topic' in rec.output(), START_TIMEOUT,
-                 "the recorder's readiness log", rec)
+        wait_for(
+            lambda: all(
+                graph.node.count_subscribers(t) >= 1
+                and graph.pubs[t].get_subscription_count() >= 1
+                for t in STREAM_TOPICS
+            ),
+            START_TIMEOUT,
+            'the subscriptions',
+            rec,
+        )
+        wait_for(
+            lambda: 'ready: every stream topic' in rec.output(),
+            START_TIMEOUT,
+            "the recorder's readiness log",
+            rec,
+        )
         yield rec
     finally:
         if proc.poll() is None:
@@ -504,9 +592,16 @@ def reference_point(k: int) -> tuple[list[float], list[float]]:
 def reference_window(j: int) -> bytes:
     """Window j (points j W ... (j + 1) W, t_0 = 0), encoded as the trajectory node does."""
     ks = range(j * WINDOW, (j + 1) * WINDOW + 1)
-    return encode_window(grid_window(0, JOINTS, j * WINDOW, STEP_NS,
-                                     np.array([reference_point(k)[0] for k in ks]),
-                                     np.array([reference_point(k)[1] for k in ks])))
+    return encode_window(
+        grid_window(
+            0,
+            JOINTS,
+            j * WINDOW,
+            STEP_NS,
+            np.array([reference_point(k)[0] for k in ks]),
+            np.array([reference_point(k)[1] for k in ks]),
+        )
+    )
 
 
 def step_messages(k: int) -> list[tuple[str, Any, int]]:
@@ -525,12 +620,23 @@ def step_messages(k: int) -> list[tuple[str, Any, int]]:
         if topic == REFERENCE or (topic in CS_TOPICS and k % CS_EVERY):
             continue
         joint = topic.split('/')[1]
-        names = ([joint] if topic in CMD_TOPICS else
-                 controller_state_names(joint) if topic in CS_TOPICS
-                 else state_names(JOINTS))
+        names = (
+            [joint]
+            if topic in CMD_TOPICS
+            else controller_state_names(joint)
+            if topic in CS_TOPICS
+            else state_names(JOINTS)
+        )
         n = len(names)
-        out.append((topic, make_joint_state(RCLPY_CLASSES, ns, names, [k + 0.5] * n,
-                                            [float(i)] * n, [-k - 0.25] * n), ns))
+        out.append(
+            (
+                topic,
+                make_joint_state(
+                    RCLPY_CLASSES, ns, names, [k + 0.5] * n, [float(i)] * n, [-k - 0.25] * n
+                ),
+                ns,
+            )
+        )
     return out
 
 
@@ -546,8 +652,12 @@ class Published:
         return len(self.sizes[JOINT_STATES])
 
 
-def publish(graph: StreamGraph, steps: int, on_step: Callable[[int], bool] | None = None,
-            rate_hz: float = 1000.0) -> Published:
+def publish(
+    graph: StreamGraph,
+    steps: int,
+    on_step: Callable[[int], bool] | None = None,
+    rate_hz: float = 1000.0,
+) -> Published:
     """Publish up to ``steps`` steps at ``rate_hz``; ``on_step(k)`` False stops after step k.
 
     The pacing sleep sets the rate; it synchronises nothing.
@@ -595,10 +705,10 @@ def on_disk(rec: RecorderProcess, published: Published) -> OnDisk:
     for topic, got in stamps.items():
         sizes = published.sizes[topic]
         assert len(got) <= len(sizes)
-        assert got == published.stamps[topic][:len(got)], f'{topic}: not a prefix'
-        assert sizes_on_disk[topic] == sizes[:len(got)], f'{topic}: CDR sizes differ'
+        assert got == published.stamps[topic][: len(got)], f'{topic}: not a prefix'
+        assert sizes_on_disk[topic] == sizes[: len(got)], f'{topic}: CDR sizes differ'
         lost[topic] = len(sizes) - len(got)
-        lost_bytes += sum(sizes[len(got):])
+        lost_bytes += sum(sizes[len(got) :])
     return OnDisk(stamps, lost, sum(lost.values()), lost_bytes)
 
 
@@ -633,8 +743,9 @@ def check_killed_bag(rec: RecorderProcess, published: Published) -> tuple[Run, O
     run = read_recovered(rec.bag)
     files = run.recovery['files']
     assert len(files) == 1 and not files[0]['complete']
-    assert run.messages_read == (stream_reader_messages(rec.mcap) + files[0]
-                                 ['partial_chunk_messages'])
+    assert run.messages_read == (
+        stream_reader_messages(rec.mcap) + files[0]['partial_chunk_messages']
+    )
     assert run.messages_read == 1 + sum(len(s) for s in disk.stamps.values())  # + run_info
     assert run.info == RUN_INFO_DOC
     n = len(disk.stamps[JOINT_STATES])
@@ -648,8 +759,9 @@ def check_killed_bag(rec: RecorderProcess, published: Published) -> tuple[Run, O
     n_cmd = [len(disk.stamps[t]) for t in CMD_TOPICS]
     rows = min(n, max(n_cmd))
     assert np.array_equal(run.t_cmd, run.t[:rows])
-    assert run.voltage.tolist() == [[-min(k, c - 1) - 0.25 if c else 0.0 for c in n_cmd]
-                                    for k in range(rows)]
+    assert run.voltage.tolist() == [
+        [-min(k, c - 1) - 0.25 if c else 0.0 for c in n_cmd] for k in range(rows)
+    ]
     # The reference: the windows on disk (a prefix, 0 ... w - 1) cover the points up to w W.
     w = len(disk.stamps[REFERENCE])
     covered = min(n, w * WINDOW + 1) if w else 0
@@ -667,8 +779,9 @@ def check_killed_bag(rec: RecorderProcess, published: Published) -> tuple[Run, O
     return run, disk
 
 
-def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph,
-                                                   recorder: RecorderProcess) -> None:
+def test_sigkill_loses_at_most_the_unwritten_chunk(
+    graph: StreamGraph, recorder: RecorderProcess
+) -> None:
     """3000 steps (about 2.5 MiB of records), every message delivered, then SIGKILL.
 
     Bound: the messages lost are those of the chunk the writer was filling, at most
@@ -681,8 +794,12 @@ def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph,
         assert pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT)), topic
     # The recorder needs a moment to write what DDS delivered; once it has, at most one
     # chunk's worth is missing from the file (if the writer kept more, this times out).
-    wait_for(lambda: on_disk(recorder, published).lost_bytes <= CHUNK_BYTES, FLUSH_TIMEOUT,
-             f'the bag file to hold all but <= {CHUNK_BYTES} bytes of records', recorder)
+    wait_for(
+        lambda: on_disk(recorder, published).lost_bytes <= CHUNK_BYTES,
+        FLUSH_TIMEOUT,
+        f'the bag file to hold all but <= {CHUNK_BYTES} bytes of records',
+        recorder,
+    )
     before = on_disk(recorder, published)
     recorder.proc.send_signal(signal.SIGKILL)
     assert recorder.proc.wait(timeout=10) == -signal.SIGKILL
@@ -701,8 +818,9 @@ def test_sigkill_loses_at_most_the_unwritten_chunk(graph: StreamGraph,
     assert len(run.t) == published.steps() - lost_samples
 
 
-def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
-                                                         recorder: RecorderProcess) -> None:
+def test_sigkill_mid_stream_recovers_a_contiguous_prefix(
+    graph: StreamGraph, recorder: RecorderProcess
+) -> None:
     """SIGKILL while messages flow at 1 kHz: a contiguous prefix of whole chunks survives."""
     kill_at = 2500  # about 2.1 MiB of records published by then: >= 2 chunks written
 
@@ -722,8 +840,9 @@ def test_sigkill_mid_stream_recovers_a_contiguous_prefix(graph: StreamGraph,
     assert closed.t.size == run.t.size
 
 
-def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,
-                                                         recorder: RecorderProcess) -> None:
+def test_sigkill_before_the_first_chunk_loses_everything(
+    graph: StreamGraph, recorder: RecorderProcess
+) -> None:
     """Fewer than 1 MiB of records: the writer has written nothing, not even the MCAP header."""
     published = publish(graph, 100)
     for topic, pub in graph.pubs.items():
@@ -738,9 +857,9 @@ def test_sigkill_before_the_first_chunk_loses_everything(graph: StreamGraph,
 
 
 @pytest.mark.parametrize('bag_dir', ['small-disk'], indirect=True)
-def test_full_disk_stops_the_recorder_with_a_recoverable_bag(graph: StreamGraph,
-                                                             recorder: RecorderProcess,
-                                                             tmp_path: Path) -> None:
+def test_full_disk_stops_the_recorder_with_a_recoverable_bag(
+    graph: StreamGraph, recorder: RecorderProcess, tmp_path: Path
+) -> None:
     """The disk fills while the recorder writes its second chunk: it says so, naming the bag
     and the error, exits 9, and leaves a bag that reads up to its last complete chunk."""
     from fjr_bag.errors import EXIT_RECORD_FAILED

@@ -6,47 +6,63 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-import pytest
+from contract_cases import TRAJ, _bits, _cdr_ns, _finite, _name, _ser
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
+import pytest
 
 from fjr_bag.bag_write import TYPESTORE
 from fjr_msgs_py.convert import NS_PER_S, stamp_to_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.reference import (
+    ReferenceTrack,
+    ReferenceWindow,
     decode_window,
     encode_window,
     grid_window,
-    ReferenceTrack,
-    ReferenceWindow,
 )
-from contract_cases import (TRAJ, _bits, _cdr_ns, _finite, _name, _ser)
-
 
 # -- reference windows -------------------------------------------------------------------------
+
 
 def _traj_msg(t0_ns: int, names: list, points: list, frame_id: str = '') -> object:
     """A rosbags JointTrajectory; points ``(positions, velocities, accelerations, effort,
     time_from_start_ns)``."""
     t = TYPESTORE.types
-    pts = [t['trajectory_msgs/msg/JointTrajectoryPoint'](
-        positions=np.asarray(p, dtype=float), velocities=np.asarray(v, dtype=float),
-        accelerations=np.asarray(a, dtype=float), effort=np.asarray(e, dtype=float),
-        time_from_start=t['builtin_interfaces/msg/Duration'](sec=s // NS_PER_S,
-                                                           nanosec=s % NS_PER_S))
-        for p, v, a, e, s in points]
-    header = t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](
-        sec=t0_ns // NS_PER_S, nanosec=t0_ns % NS_PER_S), frame_id=frame_id)
+    pts = [
+        t['trajectory_msgs/msg/JointTrajectoryPoint'](
+            positions=np.asarray(p, dtype=float),
+            velocities=np.asarray(v, dtype=float),
+            accelerations=np.asarray(a, dtype=float),
+            effort=np.asarray(e, dtype=float),
+            time_from_start=t['builtin_interfaces/msg/Duration'](
+                sec=s // NS_PER_S, nanosec=s % NS_PER_S
+            ),
+        )
+        for p, v, a, e, s in points
+    ]
+    header = t['std_msgs/msg/Header'](
+        stamp=t['builtin_interfaces/msg/Time'](sec=t0_ns // NS_PER_S, nanosec=t0_ns % NS_PER_S),
+        frame_id=frame_id,
+    )
     return t[TRAJ](header=header, joint_names=list(names), points=pts)
 
 
 def _window_cdr(win: ReferenceWindow) -> bytes:
     """rosbags' serialisation of a window (empty accelerations and effort)."""
-    return _ser(_traj_msg(win.t0_ns, list(win.joint_names), [
-        (win.positions[i], win.velocities[i], [], [], int(win.tfs_ns[i]))
-        for i in range(win.tfs_ns.shape[0])]), TRAJ)
+    return _ser(
+        _traj_msg(
+            win.t0_ns,
+            list(win.joint_names),
+            [
+                (win.positions[i], win.velocities[i], [], [], int(win.tfs_ns[i]))
+                for i in range(win.tfs_ns.shape[0])
+            ],
+        ),
+        TRAJ,
+    )
 
 
 def _same_window(a: ReferenceWindow, b: ReferenceWindow) -> None:
@@ -63,11 +79,14 @@ def windows(draw: st.DrawFn, min_joints: int = 1, max_joints: int = 5) -> Refere
     names = draw(st.lists(_name, min_size=min_joints, max_size=max_joints, unique=True))
     m, n = draw(st.integers(1, 6)), len(names)
     grid = st.lists(_finite, min_size=m * n, max_size=m * n).map(
-        lambda v: np.array(v, dtype=float).reshape(m, n))
-    period = draw(st.one_of(st.sampled_from([1, 1_000_000, 10_000_000, NS_PER_S]),
-                            st.integers(1, 10**8)))
-    return grid_window(draw(_cdr_ns), names, draw(st.integers(0, 10**4)), period, draw(grid),
-                       draw(grid))
+        lambda v: np.array(v, dtype=float).reshape(m, n)
+    )
+    period = draw(
+        st.one_of(st.sampled_from([1, 1_000_000, 10_000_000, NS_PER_S]), st.integers(1, 10**8))
+    )
+    return grid_window(
+        draw(_cdr_ns), names, draw(st.integers(0, 10**4)), period, draw(grid), draw(grid)
+    )
 
 
 @settings(max_examples=120, deadline=None)
@@ -78,7 +97,8 @@ def test_encode_window_matches_rosbags_and_round_trips(win: ReferenceWindow) -> 
     _same_window(decode_window(raw), win)
     msg = TYPESTORE.deserialize_cdr(raw, TRAJ)
     assert stamp_to_ns(msg.header.stamp) == win.t0_ns and list(msg.joint_names) == list(
-        win.joint_names)
+        win.joint_names
+    )
     assert [stamp_to_ns(p.time_from_start) for p in msg.points] == win.tfs_ns.tolist()
     assert all(p.accelerations.size == 0 and p.effort.size == 0 for p in msg.points)
 
@@ -92,8 +112,9 @@ def test_window_without_joints_rejected(m: int) -> None:
     with pytest.raises(ContractError, match='reference window: no joints'):
         grid_window(0, [], 0, 1_000_000, empty, empty)
     for extra in ([], [0.5]):  # rosbags' bytes of a JointTrajectory naming no joint
-        raw = _ser(_traj_msg(7, [], [([], [], extra, extra, i * 1_000_000)
-                                     for i in range(m)]), TRAJ)
+        raw = _ser(
+            _traj_msg(7, [], [([], [], extra, extra, i * 1_000_000) for i in range(m)]), TRAJ
+        )
         with pytest.raises(ContractError, match='JointTrajectory: no joints'):
             decode_window(raw)
 
@@ -109,8 +130,12 @@ def any_trajectory(draw: st.DrawFn) -> tuple:
     vals = st.lists(_finite, min_size=n, max_size=n)
     extra = st.lists(_finite, max_size=n + 1)
     points = [(draw(vals), draw(vals), draw(extra), draw(extra), s) for s in tfs]
-    return draw(_cdr_ns), names, points, draw(st.text(max_size=5).filter(
-        lambda s: '\x00' not in s))
+    return (
+        draw(_cdr_ns),
+        names,
+        points,
+        draw(st.text(max_size=5).filter(lambda s: '\x00' not in s)),
+    )
 
 
 @settings(max_examples=100, deadline=None)
@@ -132,26 +157,43 @@ def _rows(*tfs: int) -> list:
     return [(*_ROW[:4], s) for s in tfs]
 
 
-@pytest.mark.parametrize('data,match', [
-    (_ser(_traj_msg(0, ['a', 'b'], []), TRAJ), '0 points'),
-    (_ser(_traj_msg(0, ['a', 'b'], [([0.1], [0.3, 0.4], [], [], 0)]), TRAJ),
-     '1 positions and 2 velocities'),
-    (_ser(_traj_msg(0, ['a', 'b'], [*_rows(0), ([0.1, 0.2], [0.3, 0.4, 0.5], [], [], 1)]),
-          TRAJ), '2 positions and 3 velocities'),
-    (_ser(_traj_msg(0, ['a', 'b'], [([0.1, math.nan], [0.3, 0.4], [], [], 0)]), TRAJ),
-     'non-finite'),
-    (_ser(_traj_msg(0, ['a', 'b'], [*_rows(0), ([0.1, 0.2], [math.inf, 0.4], [], [], 5)]),
-          TRAJ), 'non-finite'),
-    (_ser(_traj_msg(0, ['a', 'b'], _rows(0, 5, 5)), TRAJ), 'not strictly increasing'),
-    (_ser(_traj_msg(0, ['a', 'b'], _rows(0, 5, 3)), TRAJ), 'not strictly increasing'),
-    (_ser(_traj_msg(0, ['a', 'b'], _rows(-1, 5)), TRAJ), 'negative time_from_start'),
-    (_ser(_traj_msg(-1, ['a', 'b'], _rows(0, 5)), TRAJ), 'negative header stamp'),
-    (_ser(_traj_msg(0, ['a', 'a'], _rows(0, 5)), TRAJ), 'duplicate joint names'),
-    (b'\x00\x00' + _ser(_traj_msg(0, ['a', 'b'], _rows(0)), TRAJ)[2:], 'not little-endian'),
-    (b'', 'JointTrajectory: not little-endian'),
-    (b'\x00\x01\x00\x00\x00\x00', 'JointTrajectory: malformed'),
-    (_ser(_traj_msg(0, [], [([], [], [], [], 0)]), TRAJ), 'JointTrajectory: no joints'),
-])
+@pytest.mark.parametrize(
+    'data,match',
+    [
+        (_ser(_traj_msg(0, ['a', 'b'], []), TRAJ), '0 points'),
+        (
+            _ser(_traj_msg(0, ['a', 'b'], [([0.1], [0.3, 0.4], [], [], 0)]), TRAJ),
+            '1 positions and 2 velocities',
+        ),
+        (
+            _ser(
+                _traj_msg(0, ['a', 'b'], [*_rows(0), ([0.1, 0.2], [0.3, 0.4, 0.5], [], [], 1)]),
+                TRAJ,
+            ),
+            '2 positions and 3 velocities',
+        ),
+        (
+            _ser(_traj_msg(0, ['a', 'b'], [([0.1, math.nan], [0.3, 0.4], [], [], 0)]), TRAJ),
+            'non-finite',
+        ),
+        (
+            _ser(
+                _traj_msg(0, ['a', 'b'], [*_rows(0), ([0.1, 0.2], [math.inf, 0.4], [], [], 5)]),
+                TRAJ,
+            ),
+            'non-finite',
+        ),
+        (_ser(_traj_msg(0, ['a', 'b'], _rows(0, 5, 5)), TRAJ), 'not strictly increasing'),
+        (_ser(_traj_msg(0, ['a', 'b'], _rows(0, 5, 3)), TRAJ), 'not strictly increasing'),
+        (_ser(_traj_msg(0, ['a', 'b'], _rows(-1, 5)), TRAJ), 'negative time_from_start'),
+        (_ser(_traj_msg(-1, ['a', 'b'], _rows(0, 5)), TRAJ), 'negative header stamp'),
+        (_ser(_traj_msg(0, ['a', 'a'], _rows(0, 5)), TRAJ), 'duplicate joint names'),
+        (b'\x00\x00' + _ser(_traj_msg(0, ['a', 'b'], _rows(0)), TRAJ)[2:], 'not little-endian'),
+        (b'', 'JointTrajectory: not little-endian'),
+        (b'\x00\x01\x00\x00\x00\x00', 'JointTrajectory: malformed'),
+        (_ser(_traj_msg(0, [], [([], [], [], [], 0)]), TRAJ), 'JointTrajectory: no joints'),
+    ],
+)
 def test_decode_window_rejects(data: bytes, match: str) -> None:
     with pytest.raises(ContractError, match=match):
         decode_window(data)
@@ -163,17 +205,21 @@ def test_decode_window_rejects_point_count_beyond_the_message(claim: str) -> Non
     point) is rejected before anything of that size is allocated."""
     names = [f'j{i:04d}' for i in range(1000)]
     n = len(names)
-    raw = bytearray(encode_window(grid_window(0, names, 0, 1_000_000, np.zeros((2, n)),
-                                              np.zeros((2, n)))))
+    raw = bytearray(
+        encode_window(grid_window(0, names, 0, 1_000_000, np.zeros((2, n)), np.zeros((2, n))))
+    )
     off = len(_ser(_traj_msg(0, names, []), TRAJ)) - 4  # the point count ends the header
-    assert raw[off:off + 4] == (2).to_bytes(4, 'little')
+    assert raw[off : off + 4] == (2).to_bytes(4, 'little')
     left = len(raw) - off - 4
-    m = {'one_more': left // 24 + 1, 'fits_max': 10**6, 'over_max': 10**6 + 1,
-         'u32_max': 2**32 - 1}[claim]
+    m = {
+        'one_more': left // 24 + 1,
+        'fits_max': 10**6,
+        'over_max': 10**6 + 1,
+        'u32_max': 2**32 - 1,
+    }[claim]
     assert m * 24 > left
-    raw[off:off + 4] = m.to_bytes(4, 'little')
-    with pytest.raises(ContractError,
-                       match=f'JointTrajectory: {m} points in {len(raw)} bytes'):
+    raw[off : off + 4] = m.to_bytes(4, 'little')
+    with pytest.raises(ContractError, match=f'JointTrajectory: {m} points in {len(raw)} bytes'):
         decode_window(bytes(raw))
 
 
@@ -187,10 +233,14 @@ def test_decode_window_rejects_every_truncation(win: ReferenceWindow) -> None:
 
 
 @settings(max_examples=150, deadline=None)
-@given(data=st.one_of(
-    st.binary(max_size=300),
-    st.tuples(windows(max_joints=3), st.data()).map(
-        lambda wd: _flip(encode_window(wd[0]), wd[1]))))
+@given(
+    data=st.one_of(
+        st.binary(max_size=300),
+        st.tuples(windows(max_joints=3), st.data()).map(
+            lambda wd: _flip(encode_window(wd[0]), wd[1])
+        ),
+    )
+)
 def test_decode_window_raises_only_contract_error(data: bytes) -> None:
     try:
         win = decode_window(data)
@@ -207,10 +257,14 @@ def _flip(raw: bytes, data: st.DataObject) -> bytes:
 
 
 @settings(max_examples=60, deadline=None)
-@given(t0=_cdr_ns, k0=st.integers(0, 10**6), period=st.integers(1, 10**7),
-       m=st.integers(1, 8), n=st.integers(1, 3))
-def test_grid_window_points_on_the_grid(t0: int, k0: int, period: int, m: int,
-                                        n: int) -> None:
+@given(
+    t0=_cdr_ns,
+    k0=st.integers(0, 10**6),
+    period=st.integers(1, 10**7),
+    m=st.integers(1, 8),
+    n=st.integers(1, 3),
+)
+def test_grid_window_points_on_the_grid(t0: int, k0: int, period: int, m: int, n: int) -> None:
     pos = np.arange(m * n, dtype=np.float32).reshape(m, n)
     win = grid_window(t0, [f'j{i}' for i in range(n)], k0, period, pos, -pos)
     assert win.tfs_ns.dtype == np.int64
@@ -220,16 +274,19 @@ def test_grid_window_points_on_the_grid(t0: int, k0: int, period: int, m: int,
     assert_array_equal(win.velocities, -pos)
 
 
-@pytest.mark.parametrize('kwargs,match', [
-    ({'pos': np.zeros((0, 2)), 'vel': np.zeros((0, 2))}, '0 points'),
-    ({'pos': np.zeros((3, 1))}, 'positions'),
-    ({'vel': np.zeros((2, 2))}, 'velocities'),
-    ({'pos': np.array([[0.0, math.nan]] * 3)}, 'non-finite'),
-    ({'vel': np.array([[math.inf, 0.0]] * 3)}, 'non-finite'),
-    ({'k0': -1}, 'negative time_from_start'),
-    ({'period': 0}, 'not strictly increasing'),
-    ({'period': -5}, 'not strictly increasing'),
-])
+@pytest.mark.parametrize(
+    'kwargs,match',
+    [
+        ({'pos': np.zeros((0, 2)), 'vel': np.zeros((0, 2))}, '0 points'),
+        ({'pos': np.zeros((3, 1))}, 'positions'),
+        ({'vel': np.zeros((2, 2))}, 'velocities'),
+        ({'pos': np.array([[0.0, math.nan]] * 3)}, 'non-finite'),
+        ({'vel': np.array([[math.inf, 0.0]] * 3)}, 'non-finite'),
+        ({'k0': -1}, 'negative time_from_start'),
+        ({'period': 0}, 'not strictly increasing'),
+        ({'period': -5}, 'not strictly increasing'),
+    ],
+)
 def test_grid_window_rejects(kwargs: dict, match: str) -> None:
     args = {'pos': np.zeros((3, 2)), 'vel': np.zeros((3, 2)), 'k0': 0, 'period': 10, **kwargs}
     with pytest.raises(ContractError, match=match):
@@ -238,8 +295,10 @@ def test_grid_window_rejects(kwargs: dict, match: str) -> None:
 
 # -- ReferenceTrack ----------------------------------------------------------------------------
 
-def _hermite_model(pa: np.ndarray, va: np.ndarray, pb: np.ndarray, vb: np.ndarray,
-                   h: float, s: float) -> tuple[np.ndarray, np.ndarray]:
+
+def _hermite_model(
+    pa: np.ndarray, va: np.ndarray, pb: np.ndarray, vb: np.ndarray, h: float, s: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The cubic with p(0) = pa, p'(0) = va, p(h) = pb, p'(h) = vb, and its slope, at s [s]."""
     c2 = (3 * (pb - pa) / h - 2 * va - vb) / h
     c3 = (2 * (pa - pb) / h + va + vb) / h**2
@@ -247,10 +306,16 @@ def _hermite_model(pa: np.ndarray, va: np.ndarray, pb: np.ndarray, vb: np.ndarra
 
 
 @settings(max_examples=200, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 7), ta=st.integers(0, 10**12),
-       dt=st.integers(1, 10**8), frac=st.floats(0, 1))
-def test_hermite_is_the_array_formula_bit_for_bit(seed: int, n: int, ta: int, dt: int,
-                                                  frac: float) -> None:
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 7),
+    ta=st.integers(0, 10**12),
+    dt=st.integers(1, 10**8),
+    frac=st.floats(0, 1),
+)
+def test_hermite_is_the_array_formula_bit_for_bit(
+    seed: int, n: int, ta: int, dt: int, frac: float
+) -> None:
     """The element-wise interpolation equals the array expressions it replaced, bit for bit."""
     from fjr_msgs_py.reference import _hermite
 
@@ -277,13 +342,32 @@ def track_run(draw: st.DrawFn) -> tuple:
     t0s = draw(st.lists(st.integers(0, 10**12), min_size=1, max_size=2, unique=True))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     tables = [rng.normal(size=(2, 20, 3)) for _ in t0s]  # θd, θ̇d at grid points 0 … 19
-    adds = draw(st.lists(st.tuples(st.integers(0, len(t0s) - 1), st.integers(0, 12),
-                                   st.integers(1, 7), st.permutations(range(3))),
-                         min_size=1, max_size=8))
-    queries = st.lists(st.tuples(st.integers(-3, 21), st.sampled_from(
-        [0, 0, 1, period // 2, period - 1, 'any'])), min_size=1, max_size=8)
-    return draw(st.integers(1, 4)), period, t0s, tables, adds, [draw(queries) for _ in adds], \
-        draw(st.data())
+    adds = draw(
+        st.lists(
+            st.tuples(
+                st.integers(0, len(t0s) - 1),
+                st.integers(0, 12),
+                st.integers(1, 7),
+                st.permutations(range(3)),
+            ),
+            min_size=1,
+            max_size=8,
+        )
+    )
+    queries = st.lists(
+        st.tuples(st.integers(-3, 21), st.sampled_from([0, 0, 1, period // 2, period - 1, 'any'])),
+        min_size=1,
+        max_size=8,
+    )
+    return (
+        draw(st.integers(1, 4)),
+        period,
+        t0s,
+        tables,
+        adds,
+        [draw(queries) for _ in adds],
+        draw(st.data()),
+    )
 
 
 @settings(max_examples=150, deadline=None)
@@ -300,8 +384,16 @@ def test_track_samples_windows_as_specified(run: tuple) -> None:
     for (t, k0, m, perm), qs in zip(adds, queries):
         table = tables[t]
         names = [TRACK_JOINTS[i] for i in perm]
-        track.add(grid_window(t0s[t], names, k0, period, table[0, k0:k0 + m][:, perm],
-                              table[1, k0:k0 + m][:, perm]))
+        track.add(
+            grid_window(
+                t0s[t],
+                names,
+                k0,
+                period,
+                table[0, k0 : k0 + m][:, perm],
+                table[1, k0 : k0 + m][:, perm],
+            )
+        )
         if t != cur:
             cur, held = t, {}
         held[k0] = k0 + m - 1
@@ -339,11 +431,17 @@ def test_track_samples_windows_as_specified(run: tuple) -> None:
 
 
 @settings(max_examples=100, deadline=None)
-@given(coef=st.lists(st.floats(-10, 10), min_size=4, max_size=4),
-       period=st.integers(10**5, 10**8), k0=st.integers(0, 5), m=st.integers(2, 6),
-       t0=_cdr_ns, frac=st.floats(0, 1))
-def test_track_reproduces_a_cubic(coef: list, period: int, k0: int, m: int, t0: int,
-                                  frac: float) -> None:
+@given(
+    coef=st.lists(st.floats(-10, 10), min_size=4, max_size=4),
+    period=st.integers(10**5, 10**8),
+    k0=st.integers(0, 5),
+    m=st.integers(2, 6),
+    t0=_cdr_ns,
+    frac=st.floats(0, 1),
+)
+def test_track_reproduces_a_cubic(
+    coef: list, period: int, k0: int, m: int, t0: int, frac: float
+) -> None:
     """Hermite interpolation of a cubic's values and slopes is that cubic."""
     poly = np.polynomial.Polynomial(coef)
     t = (k0 + np.arange(m)) * period / NS_PER_S
@@ -373,8 +471,9 @@ def test_track_limiting_cases() -> None:
     assert track.end_ns == t0 + 2 * p
     for k in range(3):
         got = track.sample(t0 + k * p)
-        assert got is not None and got[0].tolist() == [pos[k, 1]] and got[1].tolist() == [
-            vel[k, 1]]
+        assert (
+            got is not None and got[0].tolist() == [pos[k, 1]] and got[1].tolist() == [vel[k, 1]]
+        )
     for stamp in (t0 - 1, 0, -(10**12)):  # before t0: the first point
         got = track.sample(stamp)
         assert got is not None and got[0].tolist() == [10.0] and got[1].tolist() == [20e3]

@@ -10,8 +10,12 @@ import sys
 import numpy as np
 import pytest
 
-from fjr_rt.process import (companion_priority, COMPANION_BELOW, publication_env,
-                                  PUBLICATION_MODE_ENV)
+from fjr_rt.process import (
+    COMPANION_BELOW,
+    PUBLICATION_MODE_ENV,
+    companion_priority,
+    publication_env,
+)
 from fjr_rt.trace import COLUMNS, PacingTrace, summarise
 
 PERIOD = 1_000_000
@@ -23,33 +27,49 @@ def _trace(rows: list[dict[str, int]]) -> dict[str, np.ndarray]:
 
 def _row(k: int, **kw: int) -> dict[str, int]:
     due = k * PERIOD
-    base = {'k': k, 'due': due, 'start': due, 'step_end': due + 200_000,
-            'step_cpu': 200_000, 'served': 1}
+    base = {
+        'k': k,
+        'due': due,
+        'start': due,
+        'step_end': due + 200_000,
+        'step_cpu': 200_000,
+        'served': 1,
+    }
     base.update(kw)
     base.setdefault('end', base['step_end'] + 10_000)
     return base
 
 
 def test_the_summary_attributes_each_missed_period_to_its_cause():
-    rows = [_row(0), _row(1),
-            # a publish that waited 3 ms off the CPU (a voluntary switch): 3 periods missed
-            _row(2, step_end=2 * PERIOD + 3_200_000, step_nvcsw=1),
-            _row(6),
-            # preempted for 2.5 ms before the step: 2 periods missed
-            _row(7, start=7 * PERIOD + 2_500_000, step_end=7 * PERIOD + 2_700_000,
-                 run_delay=2_500_000),
-            _row(10),
-            # 1.5 ms gone with no switch and no run-queue delay (the host): 1 missed
-            _row(11, step_end=11 * PERIOD + 1_500_000),
-            _row(13),
-            # woke 1.8 ms late, nothing explains it (a late timer): 1 missed
-            _row(14, start=14 * PERIOD + 1_800_000, step_end=14 * PERIOD + 2_000_000),
-            _row(16, served=0)]
+    rows = [
+        _row(0),
+        _row(1),
+        # a publish that waited 3 ms off the CPU (a voluntary switch): 3 periods missed
+        _row(2, step_end=2 * PERIOD + 3_200_000, step_nvcsw=1),
+        _row(6),
+        # preempted for 2.5 ms before the step: 2 periods missed
+        _row(
+            7, start=7 * PERIOD + 2_500_000, step_end=7 * PERIOD + 2_700_000, run_delay=2_500_000
+        ),
+        _row(10),
+        # 1.5 ms gone with no switch and no run-queue delay (the host): 1 missed
+        _row(11, step_end=11 * PERIOD + 1_500_000),
+        _row(13),
+        # woke 1.8 ms late, nothing explains it (a late timer): 1 missed
+        _row(14, start=14 * PERIOD + 1_800_000, step_end=14 * PERIOD + 2_000_000),
+        _row(16, served=0),
+    ]
     s = summarise(_trace(rows), PERIOD)
     assert s['missed_periods'] == 3 + 2 + 1 + 1
-    assert s['missed_periods_by_cause'] == {'spin_overshoot': 0, 'gc': 0, 'late_wake': 1,
-                                            'compute': 0, 'preempted': 2, 'blocked': 3,
-                                            'unaccounted': 1}
+    assert s['missed_periods_by_cause'] == {
+        'spin_overshoot': 0,
+        'gc': 0,
+        'late_wake': 1,
+        'compute': 0,
+        'preempted': 2,
+        'blocked': 3,
+        'unaccounted': 1,
+    }
     assert s['late_steps'] == 4
     assert s['unserved_steps'] == 1
 
@@ -87,7 +107,7 @@ def test_asynchronous_publication_unless_the_commands_are_publishes(monkeypatch)
     assert publication_env(False) == {}  # the user's choice stands
 
 
-_CHILD = r'''
+_CHILD = r"""
 import json, os, threading
 from fjr_rt.process import other_threads_realtime
 ready, stop = threading.Event(), threading.Event()
@@ -103,13 +123,18 @@ out = {'said': said, 'policy': os.sched_getscheduler(tid[0]),
        'me': os.sched_getscheduler(0)}
 stop.set(); t.join()
 print(json.dumps(out))
-'''
+"""
 
 
 def test_the_other_threads_get_sched_fifo_off_the_loops_cpu():
     # in a child: the test process's own threads keep their scheduling
-    out = subprocess.run([sys.executable, '-c', _CHILD], capture_output=True, text=True,
-                         timeout=60, env=dict(os.environ))
+    out = subprocess.run(
+        [sys.executable, '-c', _CHILD],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=dict(os.environ),
+    )
     assert out.returncode == 0, out.stderr
     r = json.loads(out.stdout)
     assert r['me'] == os.SCHED_OTHER  # the calling (loop) thread is left alone
@@ -122,20 +147,28 @@ def test_the_other_threads_get_sched_fifo_off_the_loops_cpu():
 
 
 def test_a_realtime_simplant_warms_its_kernels_without_moving_the_model():
-    from fjr_sim.scenario import load_scenario
     from fjr_hardware.loader import load_hardware
     from fjr_plant.hardware import SIM_PLANT_PARAMETERS
+    from fjr_sim.scenario import load_scenario
 
     plant = load_scenario('sim1').node_params_for_graph()['plant']
     params = {k: v for k, v in plant.items() if k in SIM_PLANT_PARAMETERS}
-    made = {mode: load_hardware('fjr/SimPlant', joint_names=('joint1', 'joint2', 'joint3'),
-                                parameters=params, control_period_s=0.001, mode=mode)
-            for mode in ('lockstep', 'realtime')}
+    made = {
+        mode: load_hardware(
+            'fjr/SimPlant',
+            joint_names=('joint1', 'joint2', 'joint3'),
+            parameters=params,
+            control_period_s=0.001,
+            mode=mode,
+        )
+        for mode in ('lockstep', 'realtime')
+    }
     for hw in made.values():
         hw.on_configure()
         hw.on_activate()
     rt, lock = made['realtime'].core, made['lockstep'].core
     assert rt.k == lock.k == 0
     np.testing.assert_array_equal(rt.x, lock.x)
-    np.testing.assert_array_equal(made['realtime'].read(5, PERIOD).theta,
-                                  made['lockstep'].read(0, PERIOD).theta)
+    np.testing.assert_array_equal(
+        made['realtime'].read(5, PERIOD).theta, made['lockstep'].read(0, PERIOD).theta
+    )

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 import copy
+from dataclasses import replace
 import math
-import re
 from pathlib import Path
+import re
 
+from numpy.testing import assert_allclose
 import pytest
 import yaml
-from numpy.testing import assert_allclose
 
+from fjr_plant.disturbance import disturbance, disturbance_at_step
+from fjr_robot.params import DisturbanceParams
 from fjr_sim.errors import ScenarioError
 from fjr_sim.scenario import (
     SCENARIO_NAMES,
@@ -26,8 +28,6 @@ from fjr_sim.scenario import (
     write_params_file,
 )
 from fjr_sim.simulate import sweep_runs
-from fjr_plant.disturbance import disturbance, disturbance_at_step
-from fjr_robot.params import DisturbanceParams
 
 KB = 0.26
 JOINTS = ('joint1', 'joint2', 'joint3')
@@ -69,8 +69,9 @@ def test_scenario_views_match_spec_table(sid: str) -> None:
     assert (d.amplitude, d.period, d.on_time) == (phi, 10.0, 5.0)
     for i, j in enumerate(JOINTS):
         lp = s.law_params(j)
-        assert_allclose([lp.kp, lp.kd, lp.ki, lp.beta, lp.u_max],
-                        [kp, kd, ki, beta, u_max], rtol=0)
+        assert_allclose(
+            [lp.kp, lp.kd, lp.ki, lp.beta, lp.u_max], [kp, kd, ki, beta, u_max], rtol=0
+        )
         assert_allclose(lp.kb_hat / plant.motor.kb[i], kb_ratio, rtol=1e-12)
         assert_allclose(lp.r_hat, plant.motor.R[i], rtol=0)  # R_hat = R (SPEC §2)
     tp = s.trajectory_params()
@@ -85,14 +86,19 @@ def test_sim2_sweep_and_sweep_runs() -> None:
     s = load_scenario('sim2')
     assert s.sweep() == ('control_period_s', [0.01, 0.005, 0.001, 0.0005])
     runs = sweep_runs(s)
-    assert [sub for sub, _ in runs] == ['control_period_s_0.01', 'control_period_s_0.005',
-                                        'control_period_s_0.001', 'control_period_s_0.0005']
+    assert [sub for sub, _ in runs] == [
+        'control_period_s_0.01',
+        'control_period_s_0.005',
+        'control_period_s_0.001',
+        'control_period_s_0.0005',
+    ]
     assert [sc.control_period for _, sc in runs] == [0.01, 0.005, 0.001, 0.0005]
     for _, sc in runs:
         # every controller sees the same eps (controller_params checks it against the plant)
         for j in JOINTS:
-            assert node_params(sc.params, f'{j}_controller')['control_period_s'] == \
-                sc.control_period
+            assert (
+                node_params(sc.params, f'{j}_controller')['control_period_s'] == sc.control_period
+            )
             # the gains are the scenario's; the law's period (hw.gap_aware) is the run's ε
             assert sc.law_params(j) == replace(s.law_params(j), period=sc.control_period)
         assert 'fjr_sweep' not in sc.node_params_for_graph()
@@ -108,6 +114,7 @@ def test_sweep_runs_without_sweep_is_one_run() -> None:
 
 # -- --set semantics ---------------------------------------------------------------------------
 
+
 def test_set_applies_to_every_node_with_the_parameter() -> None:
     s = load_scenario('sim1', ['kp=600'])
     assert [s.law_params(j).kp for j in JOINTS] == [600.0, 600.0, 600.0]
@@ -121,8 +128,16 @@ def test_set_with_node_applies_only_there() -> None:
 
 
 def test_sets_apply_in_order_and_compose() -> None:
-    s = load_scenario('sim1', ['kp=600', 'joint3_controller:kp=700', 'control_period_s=0.002',
-                               'omega_rad_per_s=1.0', 'disturbance.amplitude_v=0.5'])
+    s = load_scenario(
+        'sim1',
+        [
+            'kp=600',
+            'joint3_controller:kp=700',
+            'control_period_s=0.002',
+            'omega_rad_per_s=1.0',
+            'disturbance.amplitude_v=0.5',
+        ],
+    )
     assert [s.law_params(j).kp for j in JOINTS] == [600.0, 600.0, 700.0]
     assert s.control_period == 0.002
     assert s.trajectory_params().omega == 1.0
@@ -133,17 +148,20 @@ def test_sets_apply_in_order_and_compose() -> None:
     assert base.law_params('joint1').kp == 500.0 and changed.law_params('joint1').kp == 1.0
 
 
-@pytest.mark.parametrize('item,match', [
-    ('nonsense=1', "unknown parameter 'nonsense'"),
-    ('joint2_controller:nonsense=1', "unknown parameter 'nonsense'"),
-    ('joint9_controller:kp=1', "no node 'joint9_controller'"),
-    ('plant:kp=1', "unknown parameter 'kp'"),
-    ('kp600', 'expected \\[node:\\]name=value'),
-    ('', 'expected \\[node:\\]name=value'),
-    ('=5', 'empty parameter name'),
-    ('joint2_controller:=5', 'empty parameter name'),
-    ('kp=[1, 2', 'cannot parse value'),
-])
+@pytest.mark.parametrize(
+    'item,match',
+    [
+        ('nonsense=1', "unknown parameter 'nonsense'"),
+        ('joint2_controller:nonsense=1', "unknown parameter 'nonsense'"),
+        ('joint9_controller:kp=1', "no node 'joint9_controller'"),
+        ('plant:kp=1', "unknown parameter 'kp'"),
+        ('kp600', 'expected \\[node:\\]name=value'),
+        ('', 'expected \\[node:\\]name=value'),
+        ('=5', 'empty parameter name'),
+        ('joint2_controller:=5', 'empty parameter name'),
+        ('kp=[1, 2', 'cannot parse value'),
+    ],
+)
 def test_bad_set_items_raise(item: str, match: str) -> None:
     with pytest.raises(ScenarioError, match=match):
         load_scenario('sim1', [item])
@@ -197,8 +215,15 @@ def test_set_value_validated_by_views() -> None:
         Scenario(base.name, base.files, params).law_params('joint2')
 
 
-@pytest.mark.parametrize('item', ['omega_rad_per_s=fast', 'amplitude_rad=abc',
-                                  'amplitude_rad=[[1], [2], [3]]', 'amplitude_rad=[5]'])
+@pytest.mark.parametrize(
+    'item',
+    [
+        'omega_rad_per_s=fast',
+        'amplitude_rad=abc',
+        'amplitude_rad=[[1], [2], [3]]',
+        'amplitude_rad=[5]',
+    ],
+)
 def test_bad_trajectory_set_raises_scenario_error(item: str) -> None:
     s = load_scenario('sim1', [item])
     with pytest.raises(ScenarioError, match='amplitude_rad|omega_rad_per_s'):
@@ -213,6 +238,7 @@ def test_apply_sets_does_not_mutate_input() -> None:
 
 
 # -- params files ------------------------------------------------------------------------------
+
 
 def _write(tmp_path: Path, text: str, name: str = 'bad.yaml') -> Path:
     p = tmp_path / name
@@ -263,11 +289,16 @@ def test_unknown_scenario_name() -> None:
 
 
 def test_params_file_layout_flattened(tmp_path: Path) -> None:
-    p = _write(tmp_path, '/**:\n  ros__parameters:\n    control_period_s: 0.002\n'
-               '/plant:\n  ros__parameters:\n    disturbance:\n      amplitude_v: 0.5\n',
-               'ok.yaml')
-    assert load_params_file(p) == {'/**': {'control_period_s': 0.002},
-                                   'plant': {'disturbance.amplitude_v': 0.5}}
+    p = _write(
+        tmp_path,
+        '/**:\n  ros__parameters:\n    control_period_s: 0.002\n'
+        '/plant:\n  ros__parameters:\n    disturbance:\n      amplitude_v: 0.5\n',
+        'ok.yaml',
+    )
+    assert load_params_file(p) == {
+        '/**': {'control_period_s': 0.002},
+        'plant': {'disturbance.amplitude_v': 0.5},
+    }
 
 
 def test_custom_scenario_file_overrides_robot(tmp_path: Path) -> None:
@@ -296,20 +327,40 @@ def test_write_params_file_round_trip(tmp_path: Path) -> None:
 
 # -- disturbance schedule (SPEC §1) ------------------------------------------------------------
 
+
 def test_disturbance_pulse_train() -> None:
     d = DisturbanceParams(1.0, 10.0, 5.0)
-    assert [disturbance(d, t) for t in (0.0, 4.999, 5.0, 9.999, 10.0, 14.9, 15.1)] == \
-        [1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0]
+    assert [disturbance(d, t) for t in (0.0, 4.999, 5.0, 9.999, 10.0, 14.9, 15.1)] == [
+        1.0,
+        1.0,
+        0.0,
+        0.0,
+        1.0,
+        1.0,
+        0.0,
+    ]
 
 
-@pytest.mark.parametrize('eps,k,phi', [
-    (0.001, 0, 1.0), (0.001, 4999, 1.0), (0.001, 5000, 0.0), (0.001, 9999, 0.0),
-    (0.001, 10000, 1.0), (0.001, 14999, 1.0), (0.001, 15000, 0.0), (0.001, 19999, 0.0),
-    (0.01, 499, 1.0), (0.01, 500, 0.0), (0.01, 999, 0.0), (0.01, 1000, 1.0),
-    (0.01, 1499, 1.0), (0.01, 1500, 0.0),
-])
-def test_disturbance_at_step_switches_at_the_right_step(eps: float, k: int,
-                                                        phi: float) -> None:
+@pytest.mark.parametrize(
+    'eps,k,phi',
+    [
+        (0.001, 0, 1.0),
+        (0.001, 4999, 1.0),
+        (0.001, 5000, 0.0),
+        (0.001, 9999, 0.0),
+        (0.001, 10000, 1.0),
+        (0.001, 14999, 1.0),
+        (0.001, 15000, 0.0),
+        (0.001, 19999, 0.0),
+        (0.01, 499, 1.0),
+        (0.01, 500, 0.0),
+        (0.01, 999, 0.0),
+        (0.01, 1000, 1.0),
+        (0.01, 1499, 1.0),
+        (0.01, 1500, 0.0),
+    ],
+)
+def test_disturbance_at_step_switches_at_the_right_step(eps: float, k: int, phi: float) -> None:
     d = load_scenario('sim1').plant_params().disturbance
     assert disturbance_at_step(d, k, eps) == phi
 
@@ -345,12 +396,21 @@ def test_disturbance_sampled_at_period_midpoint() -> None:
     assert disturbance_at_step(d, 50000, 0.0003) == 0.0
 
 
-@pytest.mark.parametrize('node, key, match', [
-    ('plant', 'motor.resistence_ohm', "typo.yaml: unknown parameter 'plant.motor.resistence_ohm'"),
-    ('joint2_controller', 'kq', "typo.yaml: unknown parameter 'joint2_controller.kq'"),
-    ('joint9_controller', 'kp', "typo.yaml: node 'joint9_controller' controls no joint")])
-def test_params_file_unknown_key_names_file_and_key(tmp_path: Path, node: str, key: str,
-                                                    match: str) -> None:
+@pytest.mark.parametrize(
+    'node, key, match',
+    [
+        (
+            'plant',
+            'motor.resistence_ohm',
+            "typo.yaml: unknown parameter 'plant.motor.resistence_ohm'",
+        ),
+        ('joint2_controller', 'kq', "typo.yaml: unknown parameter 'joint2_controller.kq'"),
+        ('joint9_controller', 'kp', "typo.yaml: node 'joint9_controller' controls no joint"),
+    ],
+)
+def test_params_file_unknown_key_names_file_and_key(
+    tmp_path: Path, node: str, key: str, match: str
+) -> None:
     doc = yaml.safe_load((config_dir() / 'scenarios' / 'sim1.yaml').read_text())
     doc.setdefault(node, {'ros__parameters': {}})['ros__parameters'][key] = 1.0
     p = _write(tmp_path, yaml.safe_dump(doc), 'typo.yaml')
@@ -362,8 +422,11 @@ def test_params_file_missing_key_names_node_key_and_files(tmp_path: Path) -> Non
     doc = yaml.safe_load((config_dir() / 'scenarios' / 'sim1.yaml').read_text())
     del doc['joint2_controller']['ros__parameters']['kp']
     p = _write(tmp_path, yaml.safe_dump(doc), 'nokp.yaml')
-    with pytest.raises(ScenarioError, match=r"missing parameter 'joint2_controller\.kp' "
-                                            r"\(searched: .*robot\.yaml.*nokp\.yaml\)"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"missing parameter 'joint2_controller\.kp' "
+        r'\(searched: .*robot\.yaml.*nokp\.yaml\)',
+    ):
         load_scenario(str(p))
 
 
@@ -371,16 +434,26 @@ def test_set_parameters_of_the_new_contract() -> None:
     """Decimation of the controller states and the reference window length are node
     parameters like any other: settable per node, refused where the node lacks them."""
     sets = [f'{j}_controller:controller_state_every_n={i + 1}' for i, j in enumerate(JOINTS)]
-    s = load_scenario('sim1', [*sets, 'trajectory:window_s=0.25',
-                               'joint2_controller:realtime.max_sample_age_periods=2.5'])
+    s = load_scenario(
+        'sim1',
+        [
+            *sets,
+            'trajectory:window_s=0.25',
+            'joint2_controller:realtime.max_sample_age_periods=2.5',
+        ],
+    )
     assert [s.controller_params(j)['controller_state_every_n'] for j in JOINTS] == [1, 2, 3]
     assert s.controller_params('joint2')['realtime.max_sample_age_periods'] == 2.5
     assert node_params(s.params, 'trajectory')['window_s'] == 0.25
     graph = s.node_params_for_graph()
     assert graph['trajectory']['window_s'] == 0.25
     assert graph['joint3_controller']['controller_state_every_n'] == 3
-    for item in ('plant:window_s=1', 'joint1_controller:window_s=1',
-                 'trajectory:controller_state_every_n=1', 'plant:controller_state_every_n=1',
-                 'trajectory:min_subscribers=1'):  # the trajectory node no longer waits
+    for item in (
+        'plant:window_s=1',
+        'joint1_controller:window_s=1',
+        'trajectory:controller_state_every_n=1',
+        'plant:controller_state_every_n=1',
+        'trajectory:min_subscribers=1',
+    ):  # the trajectory node no longer waits
         with pytest.raises(ScenarioError, match='unknown parameter'):
             load_scenario('sim1', [item])

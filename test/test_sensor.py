@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose
 import pytest
 
 from fjr_robot.errors import PlantParameterError
-from fjr_robot.sensor import measure_kernel, SensorParams
+from fjr_robot.sensor import SensorParams, measure_kernel
 
 N = 3
 
@@ -44,10 +44,10 @@ def test_quantisation_and_differences():
         counts = m[:, block] / q
         assert_allclose(counts, np.round(counts), atol=1e-9)
         assert np.all(np.abs(m[:, block] - np.array(xs)[:, block]) <= q / 2 + 1e-15)
-    assert_allclose(m[0, N:2 * N], 0.0)  # no difference at step 0
-    assert_allclose(m[1:, N:2 * N], np.diff(m[:, :N], axis=0) / 1e-3, rtol=1e-12)
-    assert_allclose(m[1:, 3 * N:4 * N], np.diff(m[:, 2 * N:3 * N], axis=0) / 1e-3, rtol=1e-12)
-    assert_allclose(m[:, 4 * N:], np.array(xs)[:, 4 * N:], rtol=0)  # Ia as it is
+    assert_allclose(m[0, N : 2 * N], 0.0)  # no difference at step 0
+    assert_allclose(m[1:, N : 2 * N], np.diff(m[:, :N], axis=0) / 1e-3, rtol=1e-12)
+    assert_allclose(m[1:, 3 * N : 4 * N], np.diff(m[:, 2 * N : 3 * N], axis=0) / 1e-3, rtol=1e-12)
+    assert_allclose(m[:, 4 * N :], np.array(xs)[:, 4 * N :], rtol=0)  # Ia as it is
 
 
 def test_noise_is_seeded_gaussian_of_the_stated_sigma():
@@ -62,10 +62,15 @@ def test_noise_is_seeded_gaussian_of_the_stated_sigma():
     assert abs(np.corrcoef(noise[:, 0], noise[:, 1])[0, 1]) < 0.02  # channels independent
 
 
-@pytest.mark.parametrize('kw,match', [
-    (dict(counts_per_rev=-1), 'encoder_counts_per_rev'), (dict(noise_rad=-1.0), 'noise_rad'),
-    (dict(velocity='guess'), 'velocity'), (dict(seed=-2), 'seed'),
-])
+@pytest.mark.parametrize(
+    'kw,match',
+    [
+        (dict(counts_per_rev=-1), 'encoder_counts_per_rev'),
+        (dict(noise_rad=-1.0), 'noise_rad'),
+        (dict(velocity='guess'), 'velocity'),
+        (dict(seed=-2), 'seed'),
+    ],
+)
 def test_bad_sensor_parameters(kw, match):
     with pytest.raises(PlantParameterError, match=match):
         SensorParams(**kw)
@@ -77,10 +82,22 @@ def test_graph_with_sensors_equals_simulate(tmp_path, ros_domain_id):
     from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import simulate
 
-    sc = load_scenario('sim1', ['sensor.encoder_counts_per_rev=4096',
-                                'sensor.velocity=difference', 'sensor.noise_rad=1e-4'])
-    res = run_graph(sc, tmp_path / 'graph', duration=0.3, composed=True,
-                    domain_id=ros_domain_id, echo_plant=False)
+    sc = load_scenario(
+        'sim1',
+        [
+            'sensor.encoder_counts_per_rev=4096',
+            'sensor.velocity=difference',
+            'sensor.noise_rad=1e-4',
+        ],
+    )
+    res = run_graph(
+        sc,
+        tmp_path / 'graph',
+        duration=0.3,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+    )
     graph, offline = read_run(res.bag), read_run(simulate(sc, tmp_path / 'off', 0.3).bag)
     np.testing.assert_array_equal(graph.theta, offline.theta)
     np.testing.assert_array_equal(graph.theta_m_dot, offline.theta_m_dot)

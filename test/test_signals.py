@@ -77,8 +77,15 @@ class Output:
 
 def start(argv: list[str]) -> tuple[subprocess.Popen[str], Output]:
     """Start ``argv`` in the repository root, in a process group of its own."""
-    proc = subprocess.Popen(argv, cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        argv,
+        cwd=ROOT,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     return proc, Output(proc)
 
 
@@ -139,20 +146,35 @@ def wait_exit(proc: subprocess.Popen[str], out: Output, what: str) -> int:
 
 @pytest.fixture
 def params_file(tmp_path: Path) -> Path:
-    return write_params_file(load_scenario('sim1').node_params_for_graph(),
-                             tmp_path / 'params.yaml')
+    return write_params_file(
+        load_scenario('sim1').node_params_for_graph(), tmp_path / 'params.yaml'
+    )
 
 
-@pytest.mark.parametrize('signals', [
-    ('SIGINT', 'SIGINT'),
-    ('SIGINT', 'SIGTERM'),
-    ('SIGINT', 'group:SIGINT'),  # GNU timeout: to the child, then to its group
-    ('SIGTERM', 'SIGTERM', 'SIGINT'),
-    ('burst',),  # SIGINT and SIGTERM every BURST_PERIOD_S until the exit: hits the clean-up
-], ids=lambda s: '+'.join(s))
+@pytest.mark.parametrize(
+    'signals',
+    [
+        ('SIGINT', 'SIGINT'),
+        ('SIGINT', 'SIGTERM'),
+        ('SIGINT', 'group:SIGINT'),  # GNU timeout: to the child, then to its group
+        ('SIGTERM', 'SIGTERM', 'SIGINT'),
+        ('burst',),  # SIGINT and SIGTERM every BURST_PERIOD_S until the exit: hits the clean-up
+    ],
+    ids=lambda s: '+'.join(s),
+)
 def test_trajectory_node_exits_cleanly_on_repeated_signals(params_file, signals):
-    proc, out = start([sys.executable, '-m', 'fjr_controller.trajectory_node', '--ros-args',
-                       '--params-file', str(params_file), '-r', '__node:=trajectory'])
+    proc, out = start(
+        [
+            sys.executable,
+            '-m',
+            'fjr_controller.trajectory_node',
+            '--ros-args',
+            '--params-file',
+            str(params_file),
+            '-r',
+            '__node:=trajectory',
+        ]
+    )
     try:
         started = out.wait_line(r'\[trajectory\]', START_TIMEOUT_S)
         assert started, f'trajectory node did not start:\n{out.text()}'
@@ -193,8 +215,19 @@ def _wait_gone(pid: int, timeout: float) -> bool:
 @pytest.fixture
 def pingpong() -> Iterator[tuple[subprocess.Popen[str], Output, int]]:
     """A two-process ping-pong bench that would run for a minute, and its echo child's pid."""
-    proc, out = start([sys.executable, '-m', 'bench.pingpong', '--executor', 'events',
-                       '--n', '1000000000', '--timeout', '60'])
+    proc, out = start(
+        [
+            sys.executable,
+            '-m',
+            'bench.pingpong',
+            '--executor',
+            'events',
+            '--n',
+            '1000000000',
+            '--timeout',
+            '60',
+        ]
+    )
     child = None
     try:
         m = out.wait_line(r'echo process (\d+)', START_TIMEOUT_S)
@@ -207,13 +240,17 @@ def pingpong() -> Iterator[tuple[subprocess.Popen[str], Output, int]]:
             os.kill(child, signal.SIGKILL)
 
 
-@pytest.mark.parametrize('signals, expected', [
-    (('group:SIGINT', 'group:SIGINT'), 128 + signal.SIGINT),
-    (('SIGINT', 'SIGTERM'), 128 + signal.SIGINT),
-    (('SIGTERM',), 128 + signal.SIGTERM),
-    (('SIGKILL',), -signal.SIGKILL),  # the child gets PR_SET_PDEATHSIG
-    (('burst',), 128 + signal.SIGINT),
-], ids=lambda v: '+'.join(v) if isinstance(v, tuple) else str(v))
+@pytest.mark.parametrize(
+    'signals, expected',
+    [
+        (('group:SIGINT', 'group:SIGINT'), 128 + signal.SIGINT),
+        (('SIGINT', 'SIGTERM'), 128 + signal.SIGINT),
+        (('SIGTERM',), 128 + signal.SIGTERM),
+        (('SIGKILL',), -signal.SIGKILL),  # the child gets PR_SET_PDEATHSIG
+        (('burst',), 128 + signal.SIGINT),
+    ],
+    ids=lambda v: '+'.join(v) if isinstance(v, tuple) else str(v),
+)
 def test_pingpong_leaves_no_child_process(pingpong, signals, expected):
     proc, out, child = pingpong
     if signals == ('burst',):

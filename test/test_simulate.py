@@ -4,38 +4,44 @@ with rosbags, the independent mcap reader and read_run), determinism and the lat
 
 from __future__ import annotations
 
+from collections import Counter
 import json
 import math
-import warnings
-from collections import Counter
 from pathlib import Path
 from typing import Any
+import warnings
 
-import numpy as np
-import pytest
-import yaml
 from mcap.reader import make_reader
+import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
+import pytest
 from rosbags.highlevel import AnyReader
+from sim_cases import JOINTS
+import yaml
 
 from fjr_bag.bag_read import Run, read_run
 from fjr_bag.bag_write import TYPESTORE
-from fjr_bringup.cli import main
 from fjr_bag.errors import BagError
-from fjr_sim.errors import ScenarioError
-from fjr_sim.metrics import run_metrics
-from fjr_sim.scenario import load_params_file, load_scenario
-from fjr_sim.latency import LatencyModel
-from fjr_sim.simulate import SimResult, simulate
+from fjr_bringup.cli import main
 from fjr_controller.law import VoltageLaw
 from fjr_controller.trajectory import evaluate
-from fjr_msgs_py.contract import (CONTROLLER_STATE_FIELDS, JOINT_STATES, REFERENCE, RUN_INFO,
-                                  command_topic, contract_topics, controller_state_topic,
-                                  state_names)
+from fjr_msgs_py.contract import (
+    CONTROLLER_STATE_FIELDS,
+    JOINT_STATES,
+    REFERENCE,
+    RUN_INFO,
+    command_topic,
+    contract_topics,
+    controller_state_topic,
+    state_names,
+)
 from fjr_msgs_py.convert import stamp_to_ns
 from fjr_msgs_py.reference import decode_window
-from sim_cases import JOINTS
-
+from fjr_sim.errors import ScenarioError
+from fjr_sim.latency import LatencyModel
+from fjr_sim.metrics import run_metrics
+from fjr_sim.scenario import load_params_file, load_scenario
+from fjr_sim.simulate import SimResult, simulate
 
 DURATION = 0.2
 N_STEPS = 200  # 0.2 s at eps = 1 ms
@@ -50,8 +56,21 @@ WINDOW = 500
 #: Windows 0 and 1 at the start, then one each time the run enters a window.
 N_WINDOWS = N_STEPS // WINDOW + 2
 #: Fields of a Run that hold recorded data.
-RUN_ARRAYS = ('t', 'theta', 'theta_dot', 'joint_torque', 'theta_m', 'theta_m_dot',
-              'motor_torque', 'current', 't_ref', 'theta_d', 'theta_d_dot', 't_cmd', 'voltage')
+RUN_ARRAYS = (
+    't',
+    'theta',
+    'theta_dot',
+    'joint_torque',
+    'theta_m',
+    'theta_m_dot',
+    'motor_torque',
+    'current',
+    't_ref',
+    'theta_d',
+    'theta_d_dot',
+    't_cmd',
+    'voltage',
+)
 
 
 @pytest.fixture(scope='module')
@@ -71,8 +90,10 @@ def metadata(sim: SimResult) -> dict[str, Any]:
 
 
 def _meta_counts(metadata: dict[str, Any]) -> dict[str, int]:
-    return {t['topic_metadata']['name']: t['message_count']
-            for t in metadata['topics_with_message_count']}
+    return {
+        t['topic_metadata']['name']: t['message_count']
+        for t in metadata['topics_with_message_count']
+    }
 
 
 def _nan_equal(a: Any, b: Any) -> bool:
@@ -84,6 +105,7 @@ def _nan_equal(a: Any, b: Any) -> bool:
 
 
 # -- the output directory ----------------------------------------------------------------------
+
 
 def test_outputs_written(sim: SimResult) -> None:
     assert sim.bag == sim.out_dir / 'bag'
@@ -111,12 +133,18 @@ def test_metrics_json_equals_recomputed(sim: SimResult, run: Run) -> None:
 
 # -- the bag, through rosbags and through the independent mcap reader ------------------------
 
+
 def test_metadata_counts(metadata: dict[str, Any]) -> None:
     counts = _meta_counts(metadata)
-    assert counts == {**dict.fromkeys(PER_STEP, N_STEPS + 1),
-                      **dict.fromkeys(CS_TOPICS, N_STEPS // CS_EVERY + 1),
-                      REFERENCE: N_WINDOWS, '/diagnostics': 0, RUN_INFO: 1,
-                      '/robot_description': 1, '/tf': N_STEPS // 20 + 1}
+    assert counts == {
+        **dict.fromkeys(PER_STEP, N_STEPS + 1),
+        **dict.fromkeys(CS_TOPICS, N_STEPS // CS_EVERY + 1),
+        REFERENCE: N_WINDOWS,
+        '/diagnostics': 0,
+        RUN_INFO: 1,
+        '/robot_description': 1,
+        '/tf': N_STEPS // 20 + 1,
+    }
     assert set(counts) == {t.name for t in contract_topics(JOINTS)}  # no /clock
     assert metadata['message_count'] == sum(counts.values())
     assert metadata['storage_identifier'] == 'mcap'
@@ -145,8 +173,7 @@ def test_bag_opens_with_rosbags_anyreader(sim: SimResult, metadata: dict[str, An
             if conn.topic == REFERENCE:  # rosbags' decoder agrees with fjr's
                 win = decode_window(raw)
                 assert list(msg.joint_names) == JOINTS == list(win.joint_names)
-                assert [stamp_to_ns(p.time_from_start) for p in msg.points] == \
-                    win.tfs_ns.tolist()
+                assert [stamp_to_ns(p.time_from_start) for p in msg.points] == win.tfs_ns.tolist()
                 assert_array_equal([p.positions for p in msg.points], win.positions)
                 assert_array_equal([p.velocities for p in msg.points], win.velocities)
     assert {t: counts.get(t, 0) for t in types} == _meta_counts(metadata)
@@ -157,12 +184,13 @@ def test_bag_opens_with_rosbags_anyreader(sim: SimResult, metadata: dict[str, An
     assert stamps[REFERENCE] == [0] * N_WINDOWS  # header stamp t_0 = 0
 
 
-def test_bag_opens_with_mcap_reader(sim: SimResult, metadata: dict[str, Any],
-                                    run: Run) -> None:
+def test_bag_opens_with_mcap_reader(sim: SimResult, metadata: dict[str, Any], run: Run) -> None:
     [rel] = metadata['relative_file_paths']
     path = sim.bag / rel
-    meta_types = {t['topic_metadata']['name']: t['topic_metadata']['type']
-                  for t in metadata['topics_with_message_count']}
+    meta_types = {
+        t['topic_metadata']['name']: t['topic_metadata']['type']
+        for t in metadata['topics_with_message_count']
+    }
     with open(path, 'rb') as fh:
         summary = make_reader(fh).get_summary()
     assert summary is not None
@@ -176,16 +204,25 @@ def test_bag_opens_with_mcap_reader(sim: SimResult, metadata: dict[str, Any],
         text = schema.data.decode()
         assert text == TYPESTORE.generate_msgdef(schema.name, ros_version=2)[0]
         if schema.name == 'sensor_msgs/msg/JointState':
-            for line in ('std_msgs/Header header', 'string[] name', 'float64[] position',
-                         'float64[] velocity', 'float64[] effort', 'MSG: std_msgs/Header',
-                         'MSG: builtin_interfaces/Time', 'uint32 nanosec'):
+            for line in (
+                'std_msgs/Header header',
+                'string[] name',
+                'float64[] position',
+                'float64[] velocity',
+                'float64[] effort',
+                'MSG: std_msgs/Header',
+                'MSG: builtin_interfaces/Time',
+                'uint32 nanosec',
+            ):
                 assert line in text, line
         if schema.name == 'diagnostic_msgs/msg/DiagnosticArray':
             assert 'MSG: diagnostic_msgs/DiagnosticStatus' in text
             assert 'MSG: diagnostic_msgs/KeyValue' in text
         assert ch.metadata.get('offered_qos_profiles'), topic
-    stat_counts = {ch.topic: summary.statistics.channel_message_counts.get(cid, 0)
-                   for cid, ch in summary.channels.items()}
+    stat_counts = {
+        ch.topic: summary.statistics.channel_message_counts.get(cid, 0)
+        for cid, ch in summary.channels.items()
+    }
     assert stat_counts == _meta_counts(metadata)
 
     with warnings.catch_warnings():  # mcap_ros2.reader imports the deprecated mcap_ros1.reader
@@ -199,10 +236,13 @@ def test_bag_opens_with_mcap_reader(sim: SimResult, metadata: dict[str, Any],
         assert m.schema.name == meta_types[m.channel.topic]
         if m.channel.topic == JOINT_STATES:
             assert list(m.ros_msg.name) == state_names(JOINTS)
-            assert m.ros_msg.header.stamp.sec * 10**9 + m.ros_msg.header.stamp.nanosec == \
-                m.log_time_ns
-            states.append([list(m.ros_msg.position), list(m.ros_msg.velocity),
-                           list(m.ros_msg.effort)])
+            assert (
+                m.ros_msg.header.stamp.sec * 10**9 + m.ros_msg.header.stamp.nanosec
+                == m.log_time_ns
+            )
+            states.append(
+                [list(m.ros_msg.position), list(m.ros_msg.velocity), list(m.ros_msg.effort)]
+            )
         elif m.channel.topic == REFERENCE:
             msg = m.ros_msg
             assert list(msg.joint_names) == JOINTS
@@ -212,7 +252,8 @@ def test_bag_opens_with_mcap_reader(sim: SimResult, metadata: dict[str, Any],
             for i in (0, 1, WINDOW):
                 p, k = msg.points[i], j * WINDOW + i
                 assert (p.time_from_start.sec, p.time_from_start.nanosec) == divmod(
-                    k * 1_000_000, 10**9)
+                    k * 1_000_000, 10**9
+                )
                 th, thd = evaluate(tp, k * 0.001)
                 assert list(p.positions) == th.tolist()
                 assert list(p.velocities) == thd.tolist()
@@ -222,9 +263,14 @@ def test_bag_opens_with_mcap_reader(sim: SimResult, metadata: dict[str, Any],
     assert {t: counts.get(t, 0) for t in meta_types} == _meta_counts(metadata)
     # The independent decoder agrees: joints first, then their motors.
     st = np.array(states)  # (N, 3 fields, 2n)
-    for got, want in ((st[:, 0, :3], run.theta), (st[:, 0, 3:], run.theta_m),
-                      (st[:, 1, :3], run.theta_dot), (st[:, 1, 3:], run.theta_m_dot),
-                      (st[:, 2, :3], run.joint_torque), (st[:, 2, 3:], run.current)):
+    for got, want in (
+        (st[:, 0, :3], run.theta),
+        (st[:, 0, 3:], run.theta_m),
+        (st[:, 1, :3], run.theta_dot),
+        (st[:, 1, 3:], run.theta_m_dot),
+        (st[:, 2, :3], run.joint_torque),
+        (st[:, 2, 3:], run.current),
+    ):
         assert_array_equal(got, want)
 
 
@@ -253,14 +299,24 @@ def test_stored_qos_profiles(metadata: dict[str, Any]) -> None:
 
 # -- read_run ----------------------------------------------------------------------------------
 
+
 def test_read_run_samples_and_stamps(run: Run) -> None:
     n = N_STEPS + 1
     assert run.joint_names == JOINTS
     stamps = np.round(run.t * 1e9).astype(np.int64)
     assert_array_equal(stamps, np.arange(n, dtype=np.int64) * 1_000_000)
-    for arr in (run.theta, run.theta_dot, run.theta_m, run.theta_m_dot, run.current,
-                run.joint_torque, run.motor_torque, run.theta_d, run.theta_d_dot,
-                run.voltage):
+    for arr in (
+        run.theta,
+        run.theta_dot,
+        run.theta_m,
+        run.theta_m_dot,
+        run.current,
+        run.joint_torque,
+        run.motor_torque,
+        run.theta_d,
+        run.theta_d_dot,
+        run.voltage,
+    ):
         assert arr.shape == (n, 3)
     assert_array_equal(run.t_ref, run.t)
     assert_array_equal(run.t_cmd, run.t)
@@ -268,7 +324,8 @@ def test_read_run_samples_and_stamps(run: Run) -> None:
     for f, _ in CONTROLLER_STATE_FIELDS:
         assert run.controller_state[f].shape == (N_STEPS // CS_EVERY + 1, 3), f
     assert run.counts[JOINT_STATES] == N_STEPS + 1 and run.messages_read == sum(
-        run.counts.values())
+        run.counts.values()
+    )
     assert run.info['scenario'] == 'sim1' and run.info['mode'] == 'offline'
     assert run.info['control_period_s'] == 0.001 and run.info['duration_s'] == DURATION
     # SPEC §1: initial state all zero
@@ -293,8 +350,12 @@ def test_recorded_data_is_consistent(run: Run) -> None:
     km = plant.motor.km
     assert run.info['km_nm_per_a'] == km.tolist()
     assert_array_equal(run.motor_torque, km * run.current)  # km Ia, km from run_info
-    assert_allclose(run.joint_torque, plant.motor.k * (plant.motor.r * run.theta_m - run.theta),
-                    rtol=1e-12, atol=1e-12)
+    assert_allclose(
+        run.joint_torque,
+        plant.motor.k * (plant.motor.r * run.theta_m - run.theta),
+        rtol=1e-12,
+        atol=1e-12,
+    )
     # joint 2 carries gravity: the sim1 start saturates it (the metric sees it)
     assert np.any(np.abs(run.voltage[:, 1]) == 50.0)
     assert np.any(cs['saturated'][:, 1] == 1.0)
@@ -305,10 +366,19 @@ def test_replaying_the_law_on_recorded_measurements_reproduces_the_voltages(run:
     s = load_scenario('sim1')
     for j, name in enumerate(JOINTS):
         law = VoltageLaw(s.law_params(name))
-        v = [law.step(theta_d=run.theta_d[k, j], theta_d_dot=run.theta_d_dot[k, j],
-                      theta=run.theta[k, j], theta_dot=run.theta_dot[k, j],
-                      theta_m=run.theta_m[k, j], theta_m_dot=run.theta_m_dot[k, j],
-                      i_a=run.current[k, j], dt=0.001).v for k in range(N_STEPS + 1)]
+        v = [
+            law.step(
+                theta_d=run.theta_d[k, j],
+                theta_d_dot=run.theta_d_dot[k, j],
+                theta=run.theta[k, j],
+                theta_dot=run.theta_dot[k, j],
+                theta_m=run.theta_m[k, j],
+                theta_m_dot=run.theta_m_dot[k, j],
+                i_a=run.current[k, j],
+                dt=0.001,
+            ).v
+            for k in range(N_STEPS + 1)
+        ]
         assert_array_equal(np.array(v), run.voltage[:, j])
 
 
@@ -325,8 +395,7 @@ def test_controller_state_decimation_changes_nothing_else(tmp_path: Path, run: R
     n = 51  # t_0 ... t_50
     for every in (1, 7, 0):
         sets = [f'{j}_controller:controller_state_every_n={every}' for j in JOINTS]
-        r = read_run(simulate(load_scenario('sim1', sets), tmp_path / f'every{every}',
-                              0.05).bag)
+        r = read_run(simulate(load_scenario('sim1', sets), tmp_path / f'every{every}', 0.05).bag)
         ks = list(range(0, n, every)) if every else []
         assert {t: r.counts.get(t, 0) for t in CS_TOPICS} == dict.fromkeys(CS_TOPICS, len(ks))
         for name in RUN_ARRAYS:
@@ -337,17 +406,20 @@ def test_controller_state_decimation_changes_nothing_else(tmp_path: Path, run: R
         assert_array_equal(r.controller_state['t'], run.t[ks])
         if every == 1:  # the default run's states are every CS_EVERY-th of these
             for f, _ in CONTROLLER_STATE_FIELDS:
-                assert_array_equal(r.controller_state[f][::CS_EVERY],
-                                   run.controller_state[f][:len(ks[::CS_EVERY])], err_msg=f)
+                assert_array_equal(
+                    r.controller_state[f][::CS_EVERY],
+                    run.controller_state[f][: len(ks[::CS_EVERY])],
+                    err_msg=f,
+                )
 
 
-def test_reference_window_length_changes_nothing_but_the_windows(tmp_path: Path,
-                                                                 run: Run) -> None:
+def test_reference_window_length_changes_nothing_but_the_windows(tmp_path: Path, run: Run) -> None:
     """Shorter windows: more /reference messages, each of W + 1 grid points; the same θd at
     every sample, so the same run."""
     n, w = 51, 20
-    r = read_run(simulate(load_scenario('sim1', ['trajectory:window_s=0.02']), tmp_path / 'w',
-                          0.05).bag)
+    r = read_run(
+        simulate(load_scenario('sim1', ['trajectory:window_s=0.02']), tmp_path / 'w', 0.05).bag
+    )
     assert r.counts[REFERENCE] == (n - 1) // w + 2
     for name in RUN_ARRAYS:
         assert_array_equal(getattr(r, name), getattr(run, name)[:n], err_msg=name)
@@ -361,18 +433,24 @@ def test_reference_window_length_changes_nothing_but_the_windows(tmp_path: Path,
 
 # -- the latency emulator ----------------------------------------------------------------------
 
+
 def _latency_run(tmp_path: Path, name: str, latency: LatencyModel | None) -> Run:
-    return read_run(simulate(load_scenario('sim1'), tmp_path / name, DURATION,
-                             latency=latency).bag)
+    return read_run(
+        simulate(load_scenario('sim1'), tmp_path / name, DURATION, latency=latency).bag
+    )
 
 
 def _same_data(a: Run, b: Run) -> bool:
     """Bit for bit the same recorded data (run_info aside)."""
-    return (all(getattr(a, f).tobytes() == getattr(b, f).tobytes() for f in RUN_ARRAYS)
-            and a.controller_state.keys() == b.controller_state.keys()
-            and all(a.controller_state[k].tobytes() == b.controller_state[k].tobytes()
-                    for k in a.controller_state)
-            and a.counts == b.counts)
+    return (
+        all(getattr(a, f).tobytes() == getattr(b, f).tobytes() for f in RUN_ARRAYS)
+        and a.controller_state.keys() == b.controller_state.keys()
+        and all(
+            a.controller_state[k].tobytes() == b.controller_state[k].tobytes()
+            for k in a.controller_state
+        )
+        and a.counts == b.counts
+    )
 
 
 def _command_stamps(run: Run) -> dict[str, list[int]]:
@@ -399,14 +477,19 @@ def _replay_law(run: Run) -> None:
         answered = set(cmd[name])
         assert answered <= set(stamps)
         prev, held = None, 0.0
-        for k, stamp in enumerate(stamps[:len(run.t_cmd)]):
+        for k, stamp in enumerate(stamps[: len(run.t_cmd)]):
             if stamp in answered:
-                dt = 0.001 if prev is None or stamp - prev == 1_000_000 else (
-                    stamp - prev) / 1e9
-                held = law.step(theta_d=run.theta_d[k, j], theta_d_dot=run.theta_d_dot[k, j],
-                                theta=run.theta[k, j], theta_dot=run.theta_dot[k, j],
-                                theta_m=run.theta_m[k, j], theta_m_dot=run.theta_m_dot[k, j],
-                                i_a=run.current[k, j], dt=dt).v
+                dt = 0.001 if prev is None or stamp - prev == 1_000_000 else (stamp - prev) / 1e9
+                held = law.step(
+                    theta_d=run.theta_d[k, j],
+                    theta_d_dot=run.theta_d_dot[k, j],
+                    theta=run.theta[k, j],
+                    theta_dot=run.theta_dot[k, j],
+                    theta_m=run.theta_m[k, j],
+                    theta_m_dot=run.theta_m_dot[k, j],
+                    i_a=run.current[k, j],
+                    dt=dt,
+                ).v
                 prev = stamp
             assert run.voltage[k, j] == held, (name, k)
 
@@ -448,8 +531,9 @@ def test_latency_seed_reproduces_the_run(tmp_path: Path) -> None:
     b = _latency_run(tmp_path, 'b', model)
     assert _same_data(a, b) and a.info == b.info
     assert a.info['latency'] == model.as_dict()
-    c = _latency_run(tmp_path, 'c', LatencyModel(latency_s=0.4e-3, jitter_s=0.2e-3, drop=0.1,
-                                                 seed=4))
+    c = _latency_run(
+        tmp_path, 'c', LatencyModel(latency_s=0.4e-3, jitter_s=0.2e-3, drop=0.1, seed=4)
+    )
     assert not np.array_equal(a.theta, c.theta)
     # Jitter alone (no drop) depends on the seed too.
     d = _latency_run(tmp_path, 'd', LatencyModel(latency_s=0.4e-3, jitter_s=0.2e-3, seed=3))
@@ -468,18 +552,29 @@ def test_dropped_samples_are_skipped_not_answered(tmp_path: Path, run: Run) -> N
         assert len(cmd[JOINTS[j]]) == r.counts[topic]
         assert cmd[JOINTS[j]] == sorted(set(cmd[JOINTS[j]]))  # each sample at most once
         # controller states only for answered samples k with k mod n = 0
-        assert r.counts[CS_TOPICS[j]] == sum(1 for s in cmd[JOINTS[j]]
-                                             if s % (CS_EVERY * 1_000_000) == 0)
+        assert r.counts[CS_TOPICS[j]] == sum(
+            1 for s in cmd[JOINTS[j]] if s % (CS_EVERY * 1_000_000) == 0
+        )
     assert len({tuple(c) for c in cmd.values()}) == 3  # each joint skips its own samples
     last = max(max(c) for c in cmd.values())
     assert_array_equal(r.t_cmd, r.t[r.t <= last / 1e9])
     _replay_law(r)
 
 
-@pytest.mark.parametrize('kwargs', [
-    {'latency_s': -1e-3}, {'latency_s': math.nan}, {'latency_s': math.inf},
-    {'jitter_s': -1e-6}, {'jitter_s': math.inf}, {'drop': 1.0}, {'drop': -0.1},
-    {'drop': 1.5}, {'drop': math.nan}])
+@pytest.mark.parametrize(
+    'kwargs',
+    [
+        {'latency_s': -1e-3},
+        {'latency_s': math.nan},
+        {'latency_s': math.inf},
+        {'jitter_s': -1e-6},
+        {'jitter_s': math.inf},
+        {'drop': 1.0},
+        {'drop': -0.1},
+        {'drop': 1.5},
+        {'drop': math.nan},
+    ],
+)
 def test_bad_latency_model_raises_scenario_error(kwargs: dict[str, float]) -> None:
     name = next(iter(kwargs)).removesuffix('_s')
     with pytest.raises(ScenarioError, match=name):
@@ -488,8 +583,27 @@ def test_bad_latency_model_raises_scenario_error(kwargs: dict[str, float]) -> No
 
 def test_cli_simulate_with_latency(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / 'lat'
-    assert main(['simulate', 'sim1', '--duration', '0.2', '--latency', '0.4', '--jitter', '0.2',
-                 '--drop', '0.1', '--seed', '3', '--out', str(out)]) == 0
+    assert (
+        main(
+            [
+                'simulate',
+                'sim1',
+                '--duration',
+                '0.2',
+                '--latency',
+                '0.4',
+                '--jitter',
+                '0.2',
+                '--drop',
+                '0.1',
+                '--seed',
+                '3',
+                '--out',
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert 'sim1: 0.2 s simulated' in capsys.readouterr().out
     r = read_run(out / 'bag')
     model = LatencyModel(latency_s=0.4 / 1e3, jitter_s=0.2 / 1e3, drop=0.1, seed=3)
@@ -497,11 +611,17 @@ def test_cli_simulate_with_latency(tmp_path: Path, capsys: pytest.CaptureFixture
     assert _same_data(r, _latency_run(tmp_path, 'api', model))  # the CLI is the API
 
 
-@pytest.mark.parametrize('args, what', [(['--latency', '-1'], '--latency'),
-                                        (['--drop', '1.5'], '--drop'),
-                                        (['--jitter', 'x'], '--jitter')])
-def test_cli_bad_latency_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                          args: list[str], what: str) -> None:
+@pytest.mark.parametrize(
+    'args, what',
+    [
+        (['--latency', '-1'], '--latency'),
+        (['--drop', '1.5'], '--drop'),
+        (['--jitter', 'x'], '--jitter'),
+    ],
+)
+def test_cli_bad_latency_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], what: str
+) -> None:
     out = tmp_path / 'x'
     with pytest.raises(SystemExit) as exc:
         main(['simulate', 'sim1', *args, '--out', str(out), '--quiet'])
@@ -524,8 +644,22 @@ def test_offline_run_honours_the_limits_and_exits_3_keeping_the_bag(tmp_path, ca
     from fjr_bringup.cli import main
 
     out = tmp_path / 'diverged'
-    assert main(['simulate', 'sim1', '--set', 'limits.theta_rad=0.01', '--duration', '1',
-                 '--out', str(out), '--quiet']) == 3
+    assert (
+        main(
+            [
+                'simulate',
+                'sim1',
+                '--set',
+                'limits.theta_rad=0.01',
+                '--duration',
+                '1',
+                '--out',
+                str(out),
+                '--quiet',
+            ]
+        )
+        == 3
+    )
     err = capsys.readouterr().err
     assert 'theta_rad of joint' in err and '(bound 0.01)' in err and 'Traceback' not in err
     run = read_run(out / 'bag')

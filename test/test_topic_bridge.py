@@ -16,6 +16,7 @@ import threading
 import time
 from typing import Any
 
+from conftest import stop_process, wait_for
 import numpy as np
 import pytest
 
@@ -25,8 +26,6 @@ from fjr_hardware.topic_bridge import PLUGIN, TopicBridge
 from fjr_hardware.topic_bridge_params import TOPIC_BRIDGE_SPECS
 from fjr_msgs_py.cdr import decode_joint_state, encode_joint_state
 from fjr_msgs_py.contract import command_topic, state_names
-
-from conftest import stop_process, wait_for
 
 JOINTS = ('joint1', 'joint2', 'joint3')
 PERIOD_NS = 1_000_000
@@ -40,8 +39,14 @@ RESEND_S = 0.25
 def _info(mode: str, **params: str) -> HardwareInfo:
     base = {'startup_timeout_s': str(WAIT_S), 'realtime.sample_timeout_s': '2.0'}
     base.update(params)
-    return HardwareInfo(name='arm', plugin=PLUGIN, joint_names=JOINTS, parameters=base,
-                        control_period_s=PERIOD_NS / 1e9, mode=mode)
+    return HardwareInfo(
+        name='arm',
+        plugin=PLUGIN,
+        joint_names=JOINTS,
+        parameters=base,
+        control_period_s=PERIOD_NS / 1e9,
+        mode=mode,
+    )
 
 
 def _bridge(ctx: Any, mode: str, **params: str) -> TopicBridge:
@@ -62,8 +67,15 @@ class FakeDriver:
     ``paused`` is set (a driver blocked on its bus). Commands are recorded by stamp.
     """
 
-    def __init__(self, mode: str, first_stamp: int = 0, answers: int = 10**9,
-                 reliable: bool = True, nan: bool = False, lose_first: bool = False) -> None:
+    def __init__(
+        self,
+        mode: str,
+        first_stamp: int = 0,
+        answers: int = 10**9,
+        reliable: bool = True,
+        nan: bool = False,
+        lose_first: bool = False,
+    ) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.experimental import EventsExecutor
@@ -88,17 +100,27 @@ class FakeDriver:
         # A recording fake: a reliable, deep reader in both modes, so that it loses nothing.
         record = qos_profile(STREAM_QOS)
         for j in JOINTS:
-            self.node.create_subscription(JointState, command_topic(j),
-                                          lambda data, j=j: self._on_command(j, data),
-                                          record, raw=True)
+            self.node.create_subscription(
+                JointState,
+                command_topic(j),
+                lambda data, j=j: self._on_command(j, data),
+                record,
+                raw=True,
+            )
         from diagnostic_msgs.msg import DiagnosticArray
 
         from fjr_msgs_py.contract import DIAGNOSTICS_QOS
+
         self.statuses: list[tuple[int, str, int, str]] = []  # (arrival [ns], name, level, text)
         self.node.create_subscription(
-            DiagnosticArray, '/diagnostics', lambda m: self.statuses.extend(
+            DiagnosticArray,
+            '/diagnostics',
+            lambda m: self.statuses.extend(
                 (time.time_ns(), st.name, int.from_bytes(st.level, 'little'), st.message)
-                for st in m.status), qos_profile(DIAGNOSTICS_QOS))
+                for st in m.status
+            ),
+            qos_profile(DIAGNOSTICS_QOS),
+        )
         self.rng = np.random.default_rng(1)
         self.sent_at = 0.0
         self.resent = 0
@@ -129,7 +151,8 @@ class FakeDriver:
     def _tick(self) -> None:
         if not self.started:
             if self.pub.get_subscription_count() >= 1 and all(
-                    self.node.count_publishers(command_topic(j)) for j in JOINTS):
+                self.node.count_publishers(command_topic(j)) for j in JOINTS
+            ):
                 self.started = True
                 self._publish()
             return
@@ -173,6 +196,7 @@ def driver_factory():
     def make(*args: Any, **kwargs: Any) -> FakeDriver:
         made.append(FakeDriver(*args, **kwargs))
         return made[-1]
+
     yield make
     for d in made:
         d.close()
@@ -185,15 +209,20 @@ def bridges(rclpy_context):
     def make(mode: str, **params: str) -> TopicBridge:
         made.append(_bridge(rclpy_context, mode, **params))
         return made[-1]
+
     yield make
     for hw in made:
         hw.on_cleanup()
 
 
 def _sample_values(s: Any) -> np.ndarray:
-    return np.stack([np.concatenate([s.theta, s.theta_m]),
-                     np.concatenate([s.theta_dot, s.theta_m_dot]),
-                     np.concatenate([s.joint_torque, s.current])])
+    return np.stack(
+        [
+            np.concatenate([s.theta, s.theta_m]),
+            np.concatenate([s.theta_dot, s.theta_m_dot]),
+            np.concatenate([s.joint_torque, s.current]),
+        ]
+    )
 
 
 # -- parameters (no ROS) ---------------------------------------------------------------------
@@ -201,10 +230,12 @@ def test_hardware_params_convert_and_name_the_bad_one():
     p = hardware_params(TOPIC_BRIDGE_SPECS, {'timeout_s': '2.5', 'node_name': 'b'}, PLUGIN)
     assert p['timeout_s'] == 2.5 and p['node_name'] == 'b'
     assert p['realtime.sample_timeout_s'] == 0.1  # the default
-    for given, match in [({'timeout': '1'}, 'unknown hardware parameter'),
-                         ({'timeout_s': 'soon'}, "'timeout_s': expected double"),
-                         ({'timeout_s': '0'}, r"'timeout_s': 0.0 outside"),
-                         ({'timeout_s': 'nan'}, 'not finite')]:
+    for given, match in [
+        ({'timeout': '1'}, 'unknown hardware parameter'),
+        ({'timeout_s': 'soon'}, "'timeout_s': expected double"),
+        ({'timeout_s': '0'}, r"'timeout_s': 0.0 outside"),
+        ({'timeout_s': 'nan'}, 'not finite'),
+    ]:
         with pytest.raises(ValueError, match=match):
             hardware_params(TOPIC_BRIDGE_SPECS, given, PLUGIN)
 
@@ -261,8 +292,11 @@ def test_lockstep_stamps_not_starting_at_0_are_an_error(bridges, driver_factory)
 
 def test_no_driver_is_an_error_naming_the_cause(bridges):
     hw = bridges('lockstep', startup_timeout_s='0.2')
-    wait_for(lambda: not hw.node.count_publishers('/joint_states'), WAIT_S,
-             "earlier tests' drivers to leave the graph")
+    wait_for(
+        lambda: not hw.node.count_publishers('/joint_states'),
+        WAIT_S,
+        "earlier tests' drivers to leave the graph",
+    )
     with pytest.raises(HardwareError, match='no node publishes /joint_states'):
         hw.read(0, PERIOD_NS)
 
@@ -278,16 +312,25 @@ def test_a_best_effort_driver_is_named_in_lockstep(bridges, driver_factory):
 def test_a_second_publisher_of_samples_is_named(bridges, driver_factory, rclpy_context):
     import rclpy
     from sensor_msgs.msg import JointState
+
     other = rclpy.create_node('controller_manager', context=rclpy_context)
     try:
         other.create_publisher(JointState, '/joint_states', 10)
         hw = bridges('lockstep')
-        wait_for(lambda: any(i.node_name == 'controller_manager' for i in
-                             hw.node.get_publishers_info_by_topic('/joint_states')),
-                 WAIT_S, 'the second publisher in the graph')
+        wait_for(
+            lambda: any(
+                i.node_name == 'controller_manager'
+                for i in hw.node.get_publishers_info_by_topic('/joint_states')
+            ),
+            WAIT_S,
+            'the second publisher in the graph',
+        )
         driver_factory('lockstep')
-        with pytest.raises(HardwareError, match=r"publisher\(s\) \['controller_manager'\] "
-                           "besides the driver 'plant'"):
+        with pytest.raises(
+            HardwareError,
+            match=r"publisher\(s\) \['controller_manager'\] "
+            "besides the driver 'plant'",
+        ):
             hw.read(0, PERIOD_NS)
     finally:
         other.destroy_node()
@@ -301,7 +344,8 @@ def test_a_non_finite_sample_is_a_hardware_error(bridges, driver_factory):
 
 
 def test_realtime_bridge_answers_the_newest_sample_then_names_a_silent_driver(
-        bridges, driver_factory):
+    bridges, driver_factory
+):
     """Off-grid stamps are taken as they are; each command echoes its sample's stamp."""
     drv = driver_factory('realtime', answers=30)
     hw = bridges('realtime', **{'realtime.sample_timeout_s': '1.0'})
@@ -345,8 +389,12 @@ def test_realtime_deactivate_sends_0_V_answering_a_newer_sample(bridges, driver_
 
     def zeros() -> list[int]:
         with drv.lock:
-            return [st for st, c in drv.commands.items()
-                    if st > s.stamp_ns and c == {j: 0.0 for j in JOINTS}]
+            return [
+                st
+                for st, c in drv.commands.items()
+                if st > s.stamp_ns and c == {j: 0.0 for j in JOINTS}
+            ]
+
     assert wait_for(zeros, WAIT_S, 'the 0 V commands')
 
 
@@ -355,13 +403,23 @@ def test_driver_error_on_diagnostics_is_a_hardware_fault(bridges, driver_factory
 
     from fjr_msgs_py.contract import DIAGNOSTICS_QOS
     from fjr_ros.ros import qos_profile
+
     drv = driver_factory('lockstep')
     hw = bridges('lockstep')
     hw.read(0, PERIOD_NS)
     pub = drv.node.create_publisher(DiagnosticArray, '/diagnostics', qos_profile(DIAGNOSTICS_QOS))
     wait_for(lambda: pub.get_subscription_count() >= 1, WAIT_S, 'the bridge on /diagnostics')
-    pub.publish(DiagnosticArray(status=[DiagnosticStatus(
-        level=DiagnosticStatus.ERROR, name='plant', message='amplifier 2 over temperature')]))
+    pub.publish(
+        DiagnosticArray(
+            status=[
+                DiagnosticStatus(
+                    level=DiagnosticStatus.ERROR,
+                    name='plant',
+                    message='amplifier 2 over temperature',
+                )
+            ]
+        )
+    )
     hw.write(0, PERIOD_NS, np.zeros(3))
     with pytest.raises(HardwareError, match="driver 'plant' reports ERROR.*over temperature"):
         while True:  # the fault is raised by the first read after it arrived
@@ -412,6 +470,7 @@ def test_on_error_from_the_watchdog_while_read_blocks_latches_0_V(bridges, drive
         def zeros_after() -> list[int]:
             with drv.lock:
                 return [st for st, c in drv.commands.items() if st > fired[0] and len(c) == 3]
+
         wait_for(lambda: len(zeros_after()) >= 5, WAIT_S, 'answers after on_error')
     finally:
         stop.set()
@@ -427,9 +486,21 @@ def test_on_error_from_the_watchdog_while_read_blocks_latches_0_V(bridges, drive
 
 # -- against examples/hardware_driver.py in its own process ----------------------------------
 def _start_example(mode: str, duration: float) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, str(DRIVER), '--mode', mode, '--duration',
-                             str(duration), '--wait-for', 'topic_bridge'],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            str(DRIVER),
+            '--mode',
+            mode,
+            '--duration',
+            str(duration),
+            '--wait-for',
+            'topic_bridge',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _summary(proc: subprocess.Popen) -> dict:
@@ -470,5 +541,6 @@ def test_bridge_drives_the_example_driver(bridges, mode):
 
 def test_contract_page_lists_the_bridge_parameters():
     from fjr_msgs_py.params import spec_table
+
     page = (Path(__file__).resolve().parents[1] / 'docs' / 'contract.md').read_text()
     assert spec_table(TOPIC_BRIDGE_SPECS) in page

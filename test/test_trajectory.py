@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
 from numpy.testing import assert_allclose
+import pytest
 
-from fjr_sim.scenario import load_scenario
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import SHAPES, TrajectoryParams, evaluate
+from fjr_sim.scenario import load_scenario
 
 W = math.pi / 5.0  # SPEC Sim 1-4
 
@@ -69,10 +69,13 @@ def test_setpoint_arrays_are_fresh() -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(shape=st.sampled_from(('cosine', 'sine')),
-       t=st.floats(0.0, 100.0), amp=st.floats(-5.0, 5.0), w=st.floats(0.01, 10.0))
-def test_velocity_matches_central_difference(shape: str, t: float, amp: float,
-                                             w: float) -> None:
+@given(
+    shape=st.sampled_from(('cosine', 'sine')),
+    t=st.floats(0.0, 100.0),
+    amp=st.floats(-5.0, 5.0),
+    w=st.floats(0.01, 10.0),
+)
+def test_velocity_matches_central_difference(shape: str, t: float, amp: float, w: float) -> None:
     tp = TrajectoryParams(shape, (amp, 0.5 * amp), w)
     h = 1e-4 / w  # truncation ~ A w (w h)^2 / 6 ~ 2e-9 A w; rounding ~ 1e-12 A w
     fd = (evaluate(tp, t + h)[0] - evaluate(tp, t - h)[0]) / (2 * h)
@@ -90,18 +93,16 @@ def test_fast_cosine_has_twice_the_velocity() -> None:
     ts = np.linspace(0.0, 20.0, 4001)
     v_slow = np.array([evaluate(slow, t)[1] for t in ts])
     v_fast = np.array([evaluate(fast, t)[1] for t in ts])
-    assert_allclose(np.max(np.abs(v_fast), axis=0), 2 * np.max(np.abs(v_slow), axis=0),
-                    rtol=1e-6)
+    assert_allclose(np.max(np.abs(v_fast), axis=0), 2 * np.max(np.abs(v_slow), axis=0), rtol=1e-6)
     assert_allclose(np.max(np.abs(v_slow), axis=0), W, rtol=1e-6)
     # pointwise: thd_fast(t) = 2 thd_slow(2 t); theta_fast(t) = theta_slow(2 t)
     for t in (0.3, 1.1, 4.0, 7.77):
-        assert_allclose(evaluate(fast, t)[1], 2 * evaluate(slow, 2 * t)[1], rtol=1e-12,
-                        atol=1e-14)
-        assert_allclose(evaluate(fast, t)[0], evaluate(slow, 2 * t)[0], rtol=1e-12,
-                        atol=1e-14)
+        assert_allclose(evaluate(fast, t)[1], 2 * evaluate(slow, 2 * t)[1], rtol=1e-12, atol=1e-14)
+        assert_allclose(evaluate(fast, t)[0], evaluate(slow, 2 * t)[0], rtol=1e-12, atol=1e-14)
 
 
 # -- validation ------------------------------------------------------------------------------
+
 
 def test_shapes_tuple() -> None:
     assert set(SHAPES) >= {'cosine', 'setpoint', 'sine'}
@@ -125,10 +126,12 @@ def test_bad_omega_rejected(omega: float) -> None:
         TrajectoryParams('cosine', (1.0,), omega)
 
 
-@pytest.mark.parametrize('amp,omega', [(((1.0, 2.0), (3.0, 4.0)), W), ('abc', W),
-                                       ((1.0,), 'fast')])
-def test_non_numeric_amplitude_or_omega_rejected_naming_parameter(amp: object,
-                                                                  omega: object) -> None:
+@pytest.mark.parametrize(
+    'amp,omega', [(((1.0, 2.0), (3.0, 4.0)), W), ('abc', W), ((1.0,), 'fast')]
+)
+def test_non_numeric_amplitude_or_omega_rejected_naming_parameter(
+    amp: object, omega: object
+) -> None:
     with pytest.raises(ControllerParameterError, match='^(amplitude_rad|omega_rad_per_s):'):
         TrajectoryParams('cosine', amp, omega)  # type: ignore[arg-type]
 
@@ -140,8 +143,12 @@ def test_amplitude_stored_as_float_tuple() -> None:
 
 
 def test_from_ros_checks_amplitude_length_against_joints() -> None:
-    ok = {'joint_names': ['a', 'b'], 'shape': 'sine', 'amplitude_rad': [1.0, 2.0],
-          'omega_rad_per_s': 1.0}
+    ok = {
+        'joint_names': ['a', 'b'],
+        'shape': 'sine',
+        'amplitude_rad': [1.0, 2.0],
+        'omega_rad_per_s': 1.0,
+    }
     tp = trajectory_params_from_ros(ok)
     assert (tp.shape, tp.amplitude, tp.omega) == ('sine', (1.0, 2.0), 1.0)
     with pytest.raises(ControllerParameterError, match='^amplitude_rad:'):
@@ -167,6 +174,7 @@ def test_a_real_time_reference_window_is_a_small_message() -> None:
     sizes = {}
     for w in (w_rt, w_lockstep):
         pos, vel = window_points(sc.trajectory_params(), 0, w + 1, eps)
-        sizes[w] = len(encode_window(grid_window(0, sc.joint_names, 0, round(eps * 1e9),
-                                                 pos, vel)))
+        sizes[w] = len(
+            encode_window(grid_window(0, sc.joint_names, 0, round(eps * 1e9), pos, vel))
+        )
     assert sizes[w_rt] <= 4096 and w_rt < w_lockstep, sizes

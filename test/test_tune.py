@@ -16,12 +16,11 @@ import time
 import optuna
 import psutil
 import pytest
+from test_sweep import dask_cluster  # noqa: F401, F811 - the fixture: a scheduler, a worker
 
 from fjr_bringup.cli import main
-from test_sweep import dask_cluster  # noqa: F401, F811 - the fixture: a scheduler, a worker
 from fjr_msgs_py.errors import FjrError
-from fjr_study.tune import (Bound, parse_search, prune_threshold, search_space, storage_url,
-                              tune)
+from fjr_study.tune import Bound, parse_search, prune_threshold, search_space, storage_url, tune
 
 FAST = dict(duration=0.5, report_every_s=0.1)
 #: Generous bounds [s] for a command to react (the machine may be loaded).
@@ -33,16 +32,24 @@ def _history(out: Path) -> list[list[str]]:
     """history.csv without the wall-time column (what must repeat exactly)."""
     rows = list(csv.reader((out / 'history.csv').open()))
     wall = rows[0].index('wall_s')
-    return [r[:wall] + r[wall + 1:] for r in rows]
+    return [r[:wall] + r[wall + 1 :] for r in rows]
 
 
-@pytest.mark.parametrize('item,match', [
-    ('kp', 'expected NAME=LO:HI'), ('kp=1', 'expected NAME=LO:HI'),
-    ('kp=1:2:lin', 'expected NAME=LO:HI'), ('nonsense=1:2', 'no controller parameter'),
-    ('mode=1:2', 'is a string'), ('kp=a:2', 'numbers'), ('kp=2:1', 'LO < HI'),
-    ('kp=-1:2', 'outside the range of kp'), ('kp=0:10:log', 'LO > 0'),
-    ('kp=1:inf', 'finite'),
-])
+@pytest.mark.parametrize(
+    'item,match',
+    [
+        ('kp', 'expected NAME=LO:HI'),
+        ('kp=1', 'expected NAME=LO:HI'),
+        ('kp=1:2:lin', 'expected NAME=LO:HI'),
+        ('nonsense=1:2', 'no controller parameter'),
+        ('mode=1:2', 'is a string'),
+        ('kp=a:2', 'numbers'),
+        ('kp=2:1', 'LO < HI'),
+        ('kp=-1:2', 'outside the range of kp'),
+        ('kp=0:10:log', 'LO > 0'),
+        ('kp=1:inf', 'finite'),
+    ],
+)
 def test_bad_search_items(item, match):
     with pytest.raises(FjrError, match=match):
         parse_search(item)
@@ -63,8 +70,7 @@ def test_search_bounds_are_any_controller_parameter():
     with pytest.raises(FjrError, match='given twice'):
         search_space('voltage', ['kp=1:2', 'kp=3:4'])
     b = Bound('kp', 50.0, 3000.0)
-    assert (b.on_bound(2993.0), b.on_bound(60.0), b.on_bound(1500.0)) == ('upper', 'lower',
-                                                                          None)
+    assert (b.on_bound(2993.0), b.on_bound(60.0), b.on_bound(1500.0)) == ('upper', 'lower', None)
     assert Bound('ki', 1.0, 1000.0, True).on_bound(1.05) == 'lower'  # 1 % of the log range
     assert storage_url('x.db', Path('d')) == f'sqlite:///{Path("x.db").resolve()}'
     assert storage_url('postgresql://h/db', Path('d')) == 'postgresql://h/db'
@@ -77,15 +83,21 @@ def test_trials_are_stored_queryable_pruned_and_independent_of_workers(tmp_path)
     assert _history(tmp_path / 'one') == _history(tmp_path / 'two')
     assert one['best'] == two['best'] and one['best_score'] == two['best_score']
     assert one['best_score'] < one['start_score']
-    study = optuna.load_study(study_name='fjr-tune',
-                              storage=f'sqlite:///{tmp_path / "one" / "study.db"}')
+    study = optuna.load_study(
+        study_name='fjr-tune', storage=f'sqlite:///{tmp_path / "one" / "study.db"}'
+    )
     trials = study.get_trials()
     assert len(trials) == 12
     first = min(trials, key=lambda t: (t.user_attrs['batch'], t.user_attrs['slot']))
     assert first.params == {'kp': 500.0, 'kd': 12.0, 'ki': 200.0, 'beta': 1.0}  # sim1's gains
     assert first.value == one['start_score']
-    assert {'rms_error_rad', 'max_abs_error_rad', 'chattering_steps_per_s', 'wall_s',
-            'status'} <= set(first.user_attrs)
+    assert {
+        'rms_error_rad',
+        'max_abs_error_rad',
+        'chattering_steps_per_s',
+        'wall_s',
+        'status',
+    } <= set(first.user_attrs)
     assert sorted(first.intermediate_values) == [1, 2, 3, 4, 5]  # every 0.1 s (100 steps)
     assert study.best_trial.params == one['best']
     # the median pruner stops trials worse than the median so far, and says so
@@ -117,8 +129,27 @@ def test_another_tuning_in_the_same_directory_is_refused(tmp_path):
     with pytest.raises(FjrError, match='holds another tuning.*seed'):
         tune('sim1', tmp_path / 't', trials=2, workers=1, seed=5, **FAST)
     # --force starts afresh: the old storage goes with the directory
-    assert main(['tune', 'sim1', '--duration', '0.5', '--trials', '2', '--workers', '1',
-                 '--seed', '5', '--quiet', '--force', '--out', str(tmp_path / 't')]) == 0
+    assert (
+        main(
+            [
+                'tune',
+                'sim1',
+                '--duration',
+                '0.5',
+                '--trials',
+                '2',
+                '--workers',
+                '1',
+                '--seed',
+                '5',
+                '--quiet',
+                '--force',
+                '--out',
+                str(tmp_path / 't'),
+            ]
+        )
+        == 0
+    )
     assert json.loads((tmp_path / 't' / 'tune.json').read_text())['kept'] == 0
     (tmp_path / 'other').mkdir()
     (tmp_path / 'other' / 'x').write_text('x')
@@ -138,9 +169,28 @@ def test_every_sampler_tunes_and_de_replays_from_the_storage(tmp_path, sampler):
 
 def test_an_optimum_on_a_bound_is_reported(tmp_path, capsys):
     out = tmp_path / 't'
-    assert main(['tune', 'sim1', '--duration', '0.5', '--search', 'kp=10:20',
-                 '--search', 'u_max_v=20:24', '--trials', '4', '--workers', '1', '--quiet',
-                 '--out', str(out)]) == 0
+    assert (
+        main(
+            [
+                'tune',
+                'sim1',
+                '--duration',
+                '0.5',
+                '--search',
+                'kp=10:20',
+                '--search',
+                'u_max_v=20:24',
+                '--trials',
+                '4',
+                '--workers',
+                '1',
+                '--quiet',
+                '--out',
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert re.search(r'kp = [\d.]+ +<- at the upper bound of \[10, 20\]', text), text
     summary = json.loads((out / 'tune.json').read_text())
@@ -150,24 +200,41 @@ def test_an_optimum_on_a_bound_is_reported(tmp_path, capsys):
 
 
 def test_latency_and_sets_reach_every_trial(tmp_path):
-    s = tune('sim1', tmp_path / 't', trials=2, workers=1, duration=0.1,
-             sets=['sensor.encoder_counts_per_rev=4096'],
-             latency={'latency_s': 5e-4, 'jitter_s': 2e-4, 'drop': 0.0, 'seed': 0})
+    s = tune(
+        'sim1',
+        tmp_path / 't',
+        trials=2,
+        workers=1,
+        duration=0.1,
+        sets=['sensor.encoder_counts_per_rev=4096'],
+        latency={'latency_s': 5e-4, 'jitter_s': 2e-4, 'drop': 0.0, 'seed': 0},
+    )
     assert s['latency']['latency_s'] == 5e-4 and s['states']['ok'] == 2
-    plain = tune('sim1', tmp_path / 'plain', trials=1, workers=1, duration=0.1,
-                 sets=['sensor.encoder_counts_per_rev=4096'])
+    plain = tune(
+        'sim1',
+        tmp_path / 'plain',
+        trials=1,
+        workers=1,
+        duration=0.1,
+        sets=['sensor.encoder_counts_per_rev=4096'],
+    )
     assert plain['start_score'] != s['start_score']  # the latency changed the run
 
 
 # -- Ctrl-C and kill -------------------------------------------------------------------------
 
+
 class _Command:
     """``fjr ARGS`` as a subprocess in a session of its own; its stderr lines collected."""
 
     def __init__(self, args: list[str]) -> None:
-        self.proc = subprocess.Popen([sys.executable, '-m', 'fjr_bringup.cli', *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, start_new_session=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, '-m', 'fjr_bringup.cli', *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
         self.lines: list[str] = []
         self.changed = threading.Condition()
         threading.Thread(target=self._read, daemon=True).start()
@@ -217,9 +284,24 @@ def _interrupt(args: list[str], pattern: str, count: int) -> int:
 
 def test_one_sigint_ends_tune_with_its_workers_and_keeps_the_trials(tmp_path):
     out = tmp_path / 't'
-    done = _interrupt(['tune', 'sim1', '--duration', '2', '--report-every', '0.5',
-                       '--trials', '400', '--workers', '2', '--out', str(out)],
-                      r'tune: (\d+)/400 trials finished', 3)
+    done = _interrupt(
+        [
+            'tune',
+            'sim1',
+            '--duration',
+            '2',
+            '--report-every',
+            '0.5',
+            '--trials',
+            '400',
+            '--workers',
+            '2',
+            '--out',
+            str(out),
+        ],
+        r'tune: (\d+)/400 trials finished',
+        3,
+    )
     study = optuna.load_study(study_name='fjr-tune', storage=f'sqlite:///{out / "study.db"}')
     assert done <= len(study.get_trials()) < 400
     summary = json.loads((out / 'tune.json').read_text())
@@ -228,26 +310,54 @@ def test_one_sigint_ends_tune_with_its_workers_and_keeps_the_trials(tmp_path):
 
 def test_one_sigint_ends_sweep_with_its_workers_and_keeps_the_runs(tmp_path):
     out = tmp_path / 's'
-    done = _interrupt(['sweep', 'sim1', '--duration', '2', '--no-bag', '--workers', '2',
-                       '--vary', 'kp=' + ','.join(str(400 + i) for i in range(200)),
-                       '--out', str(out)], r'sweep: (\d+)/200 runs done', 2)
+    done = _interrupt(
+        [
+            'sweep',
+            'sim1',
+            '--duration',
+            '2',
+            '--no-bag',
+            '--workers',
+            '2',
+            '--vary',
+            'kp=' + ','.join(str(400 + i) for i in range(200)),
+            '--out',
+            str(out),
+        ],
+        r'sweep: (\d+)/200 runs done',
+        2,
+    )
     rows = list(csv.DictReader((out / 'results.csv').open()))
     assert done <= len(rows) < 200
     # a run that finished as the signal came is kept too (its row.json; a resume reads it)
     assert {r['run_id'] for r in rows} <= {p.parent.name for p in out.glob('runs/*/row.json')}
 
 
-def test_a_killed_tuning_resumes_without_rerunning_a_trial_and_ends_as_if_uninterrupted(
-        tmp_path):
-    args = ['sim1', '--duration', '0.5', '--report-every', '0.1', '--trials', '24',
-            '--batch', '4', '--seed', '2', '--workers', '2']
+def test_a_killed_tuning_resumes_without_rerunning_a_trial_and_ends_as_if_uninterrupted(tmp_path):
+    args = [
+        'sim1',
+        '--duration',
+        '0.5',
+        '--report-every',
+        '0.1',
+        '--trials',
+        '24',
+        '--batch',
+        '4',
+        '--seed',
+        '2',
+        '--workers',
+        '2',
+    ]
     cmd = _Command(['tune', *args, '--out', str(tmp_path / 'killed')])
     cmd.wait_for(r'tune: (\d+)/24 trials finished', 6)
     os.killpg(cmd.proc.pid, signal.SIGKILL)
     cmd.proc.wait(EXIT_WITHIN_S)
     storage = f'sqlite:///{tmp_path / "killed" / "study.db"}'
-    before = {(t.user_attrs['batch'], t.user_attrs['slot']): t.user_attrs['wall_s']
-              for t in optuna.load_study(study_name='fjr-tune', storage=storage).get_trials()}
+    before = {
+        (t.user_attrs['batch'], t.user_attrs['slot']): t.user_attrs['wall_s']
+        for t in optuna.load_study(study_name='fjr-tune', storage=storage).get_trials()
+    }
     assert 6 <= len(before) < 24
     assert main(['tune', *args, '--quiet', '--out', str(tmp_path / 'killed')]) == 0
     after = optuna.load_study(study_name='fjr-tune', storage=storage).get_trials()

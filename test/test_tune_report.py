@@ -8,8 +8,14 @@ from pathlib import Path
 
 from fjr_report.tune_report import write_convergence_figure
 
-SUMMARY = {'start_score': 0.02, 'objective': 'rms_error', 'penalty_weight': 0.0,
-           'scenario': 'sim1', 'controller': 'voltage', 'sampler': 'tpe'}
+SUMMARY = {
+    'start_score': 0.02,
+    'objective': 'rms_error',
+    'penalty_weight': 0.0,
+    'scenario': 'sim1',
+    'controller': 'voltage',
+    'sampler': 'tpe',
+}
 
 
 def _tuning(out: Path, rows: list[tuple[str, float]]) -> Path:
@@ -24,8 +30,9 @@ def _tuning(out: Path, rows: list[tuple[str, float]]) -> Path:
 
 
 def test_the_figure_is_drawn_from_the_history(tmp_path):
-    out = _tuning(tmp_path / 't', [('complete', 0.03), ('pruned', 1.0), ('complete', 0.01),
-                                   ('fail', 1000.0)])
+    out = _tuning(
+        tmp_path / 't', [('complete', 0.03), ('pruned', 1.0), ('complete', 0.01), ('fail', 1000.0)]
+    )
     path = write_convergence_figure(out)
     assert path == out / 'convergence.png'
     assert path.read_bytes().startswith(b'\x89PNG') and path.stat().st_size > 1000

@@ -11,11 +11,10 @@ import pinocchio as pin  # the independent URDF consumer (a pinned test dependen
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fjr_sim.scenario import load_scenario
 from fjr_robot.dynamics import gravity_torque, mass_matrix
 from fjr_robot.kinematics import dh_transform
 from fjr_robot.urdf import link_frames, to_urdf
-
+from fjr_sim.scenario import load_scenario
 
 
 @pytest.fixture(scope='module')
@@ -50,8 +49,9 @@ def test_kinematics_mass_matrix_and_gravity_equal_fjrs(model):
         pin.framesForwardKinematics(m, data, q)
         assert_allclose(data.oMf[tool].homogeneous, _dh_chain(params, q), atol=1e-12)
         assert_allclose(pin.crba(m, data, q), mass_matrix(params.arm, q), atol=1e-12)
-        assert_allclose(pin.computeGeneralizedGravity(m, data, q),
-                        gravity_torque(params.arm, q), atol=1e-12)
+        assert_allclose(
+            pin.computeGeneralizedGravity(m, data, q), gravity_torque(params.arm, q), atol=1e-12
+        )
         for i, T in enumerate(link_frames(params, q)[:-1]):
             assert_allclose(data.oMi[i + 1].homogeneous, T, atol=1e-12)
 
@@ -77,9 +77,9 @@ def _topics(bag) -> dict[str, list]:
     out: dict[str, list] = {}
     with f.open('rb') as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for _, ch, msg, dec in reader.iter_decoded_messages(topics=['/tf',
-                                                                    '/robot_description',
-                                                                    '/joint_states']):
+        for _, ch, msg, dec in reader.iter_decoded_messages(
+            topics=['/tf', '/robot_description', '/joint_states']
+        ):
             out.setdefault(ch.topic, []).append((msg.log_time, dec))
     return out
 
@@ -93,18 +93,18 @@ def _check_bag(bag, params) -> None:
     tfs = topics['/tf']
     assert len(tfs) == len(range(0, len(states), 20))  # every 20 ms of 1 ms samples
     for stamp, tf in tfs:
-        q = np.array(states[stamp].position[:params.n])
+        q = np.array(states[stamp].position[: params.n])
         frames = {t.child_frame_id: t for t in tf.transforms}
         assert list(frames) == ['link1', 'link2', 'link3', 'tool0']
         # chain the transforms: the tool's world position equals the DH chain's
         T = np.eye(4)
         for name in frames:
             tr = frames[name].transform
-            R = pin.Quaternion(tr.rotation.w, tr.rotation.x, tr.rotation.y,
-                               tr.rotation.z).toRotationMatrix()
+            R = pin.Quaternion(
+                tr.rotation.w, tr.rotation.x, tr.rotation.y, tr.rotation.z
+            ).toRotationMatrix()
             step = np.eye(4)
-            step[:3, :3], step[:3, 3] = R, [tr.translation.x, tr.translation.y,
-                                            tr.translation.z]
+            step[:3, :3], step[:3, 3] = R, [tr.translation.x, tr.translation.y, tr.translation.z]
             T = T @ step
         assert_allclose(T, _dh_chain(params, q), atol=1e-12)
 
@@ -116,8 +116,14 @@ def test_offline_and_graph_bags_carry_the_urdf_and_tf(tmp_path, ros_domain_id):
     sc = load_scenario('sim1')
     params = sc.plant_params()
     _check_bag(simulate(sc, tmp_path / 'offline', 0.2).bag, params)
-    res = run_graph(sc, tmp_path / 'graph', duration=0.2, composed=True,
-                    domain_id=ros_domain_id, echo_plant=False)
+    res = run_graph(
+        sc,
+        tmp_path / 'graph',
+        duration=0.2,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+    )
     _check_bag(res.bag, params)
 
 
@@ -144,7 +150,7 @@ def _pin_q(m, q):
     for i in range(1, m.njoints):
         j = m.joints[i]
         if j.nq == 2:
-            out[j.idx_q:j.idx_q + 2] = [np.cos(q[i - 1]), np.sin(q[i - 1])]
+            out[j.idx_q : j.idx_q + 2] = [np.cos(q[i - 1]), np.sin(q[i - 1])]
         else:
             out[j.idx_q] = q[i - 1]
     return out
@@ -168,10 +174,18 @@ def _check_against_pinocchio(text: str, seed: int, configs: int = 30) -> None:
         scale = max(1.0, float(np.max(np.abs(M))))
         assert_allclose(mass_matrix(arm, q), M, rtol=0, atol=1e-12 * scale)
         tau = pin.rnea(m, data, qp, qd, qdd)
-        assert_allclose(rnea(arm, q, qd, qdd), tau, rtol=1e-12,
-                        atol=1e-12 * max(1.0, float(np.max(np.abs(tau)))))
-        assert_allclose(gravity_torque(arm, q), pin.computeGeneralizedGravity(m, data, qp),
-                        rtol=1e-12, atol=1e-12 * scale)
+        assert_allclose(
+            rnea(arm, q, qd, qdd),
+            tau,
+            rtol=1e-12,
+            atol=1e-12 * max(1.0, float(np.max(np.abs(tau)))),
+        )
+        assert_allclose(
+            gravity_torque(arm, q),
+            pin.computeGeneralizedGravity(m, data, qp),
+            rtol=1e-12,
+            atol=1e-12 * scale,
+        )
 
 
 def test_arm6_dynamics_equal_pinocchios():
@@ -198,9 +212,20 @@ def _random_urdf(rng: np.random.Generator, n: int) -> str:
         parts.append(
             f'<link name="{name}"><inertial><origin xyz="{_nums(xyz)}" '
             f'rpy="{_nums(rpy)}"/><mass value="{float(rng.uniform(0.5, 3))!r}"/>'
-            '<inertia ' + ' '.join(f'{k}="{float(I[r, c])!r}"' for k, (r, c) in (
-                ('ixx', (0, 0)), ('ixy', (0, 1)), ('ixz', (0, 2)), ('iyy', (1, 1)),
-                ('iyz', (1, 2)), ('izz', (2, 2)))) + '/></inertial></link>')
+            '<inertia '
+            + ' '.join(
+                f'{k}="{float(I[r, c])!r}"'
+                for k, (r, c) in (
+                    ('ixx', (0, 0)),
+                    ('ixy', (0, 1)),
+                    ('ixz', (0, 2)),
+                    ('iyy', (1, 1)),
+                    ('iyz', (1, 2)),
+                    ('izz', (2, 2)),
+                )
+            )
+            + '/></inertial></link>'
+        )
 
     link('base')
     for k in range(n):
@@ -212,8 +237,16 @@ def _random_urdf(rng: np.random.Generator, n: int) -> str:
         axis = rng.normal(size=3)
         if rng.random() < 0.3:
             axis = np.eye(3)[rng.integers(3)] * rng.choice([-1.0, 1.0])
-        parts.append(_joint(rng, f'j{k}', rng.choice(['revolute', 'continuous']), links[-1],
-                            f'l{k}', axis / np.linalg.norm(axis)))
+        parts.append(
+            _joint(
+                rng,
+                f'j{k}',
+                rng.choice(['revolute', 'continuous']),
+                links[-1],
+                f'l{k}',
+                axis / np.linalg.norm(axis),
+            )
+        )
         links.append(f'l{k}')
     link('tip', massless=True)
     parts.append(_joint(rng, 'tipj', 'fixed', links[-1], 'tip', None))
@@ -224,9 +257,11 @@ def _joint(rng, name, jtype, parent, child, axis) -> str:
     xyz, rpy = rng.uniform(-0.5, 0.5, 3), rng.uniform(-np.pi, np.pi, 3)
     ax = '' if axis is None else f'<axis xyz="{_nums(axis)}"/>'
     lim = '<limit lower="-3" upper="3" effort="1" velocity="1"/>' if jtype == 'revolute' else ''
-    return (f'<joint name="{name}" type="{jtype}"><parent link="{parent}"/>'
-            f'<child link="{child}"/><origin xyz="{_nums(xyz)}" '
-            f'rpy="{_nums(rpy)}"/>{ax}{lim}</joint>')
+    return (
+        f'<joint name="{name}" type="{jtype}"><parent link="{parent}"/>'
+        f'<child link="{child}"/><origin xyz="{_nums(xyz)}" '
+        f'rpy="{_nums(rpy)}"/>{ax}{lim}</joint>'
+    )
 
 
 @pytest.mark.parametrize('seed', range(6))
@@ -261,29 +296,48 @@ def test_arm6_scenario_reads_motors_from_ros2_control():
     assert params.arm.mass[-1] == pytest.approx(0.1879 + 0.5)
 
 
-_BASE = ('<robot name="r"><link name="a"><inertial><mass value="1"/><inertia ixx="1" ixy="0" '
-         'ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>'
-         '<link name="b"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" '
-         'iyz="0" izz="1"/></inertial></link>')
+_BASE = (
+    '<robot name="r"><link name="a"><inertial><mass value="1"/><inertia ixx="1" ixy="0" '
+    'ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>'
+    '<link name="b"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" '
+    'iyz="0" izz="1"/></inertial></link>'
+)
 
 
-@pytest.mark.parametrize('body, message', [
-    ('<joint', 'not valid XML'),
-    (_BASE + '<joint name="p" type="prismatic"><parent link="a"/><child link="b"/></joint>'
-     '</robot>', "type 'prismatic' is not supported"),
-    (_BASE + '<link name="c"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" '
-     'iyy="1" iyz="0" izz="1"/></inertial></link>'
-     '<joint name="j1" type="revolute"><parent link="a"/><child link="b"/></joint>'
-     '<joint name="j2" type="revolute"><parent link="a"/><child link="c"/></joint></robot>',
-     'branch from one body'),
-    ('<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="continuous">'
-     '<parent link="a"/><child link="b"/></joint></robot>', 'has no mass'),
-    (_BASE + '<joint name="j" type="revolute"><parent link="a"/><child link="x"/></joint>'
-     '</robot>', "unknown link 'x'"),
-    (_BASE + '<joint name="f" type="fixed"><parent link="a"/><child link="b"/></joint>'
-     '</robot>', 'no revolute joint'),
-    (_BASE + '</robot>', 'one root link'),
-])
+@pytest.mark.parametrize(
+    'body, message',
+    [
+        ('<joint', 'not valid XML'),
+        (
+            _BASE + '<joint name="p" type="prismatic"><parent link="a"/><child link="b"/></joint>'
+            '</robot>',
+            "type 'prismatic' is not supported",
+        ),
+        (
+            _BASE + '<link name="c"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" '
+            'iyy="1" iyz="0" izz="1"/></inertial></link>'
+            '<joint name="j1" type="revolute"><parent link="a"/><child link="b"/></joint>'
+            '<joint name="j2" type="revolute"><parent link="a"/><child link="c"/></joint></robot>',
+            'branch from one body',
+        ),
+        (
+            '<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="continuous">'
+            '<parent link="a"/><child link="b"/></joint></robot>',
+            'has no mass',
+        ),
+        (
+            _BASE + '<joint name="j" type="revolute"><parent link="a"/><child link="x"/></joint>'
+            '</robot>',
+            "unknown link 'x'",
+        ),
+        (
+            _BASE + '<joint name="f" type="fixed"><parent link="a"/><child link="b"/></joint>'
+            '</robot>',
+            'no revolute joint',
+        ),
+        (_BASE + '</robot>', 'one root link'),
+    ],
+)
 def test_urdfs_fjr_cannot_model_are_refused(body, message):
     from fjr_robot.errors import UrdfError
     from fjr_robot.urdf import arm_from_urdf, parse_urdf
@@ -300,8 +354,13 @@ def test_ros2_control_values_missing_or_inconsistent_are_refused(tmp_path):
     missing.write_text(text.replace('<param name="inductance_h">0.00025</param>', '', 1))
     assert main(['simulate', 'arm6', '--robot', str(missing), '--out', str(tmp_path / 'a')]) == 2
     bad = tmp_path / 'bad.urdf'
-    bad.write_text(text.replace('<mechanical_reduction>100.0</mechanical_reduction>',
-                                '<mechanical_reduction>0.0</mechanical_reduction>', 1))
+    bad.write_text(
+        text.replace(
+            '<mechanical_reduction>100.0</mechanical_reduction>',
+            '<mechanical_reduction>0.0</mechanical_reduction>',
+            1,
+        )
+    )
     assert main(['simulate', 'arm6', '--robot', str(bad), '--out', str(tmp_path / 'b')]) == 2
 
 
@@ -309,8 +368,10 @@ def test_robot_description_and_dh_parameters_are_exclusive():
     from fjr_robot.errors import PlantParameterError
     from fjr_robot.from_ros import plant_params_from_ros
 
-    p = dict(load_scenario('arm6').params['plant'], **{'gravity_mps2': 9.81,
-                                                     'integrator.max_substep_s': 1e-4})
+    p = dict(
+        load_scenario('arm6').params['plant'],
+        **{'gravity_mps2': 9.81, 'integrator.max_substep_s': 1e-4},
+    )
     p['dh.d_m'] = [0.0] * 6
     with pytest.raises(PlantParameterError, match='do not also set dh.d_m'):
         plant_params_from_ros(p)
@@ -339,8 +400,14 @@ def test_arm6_offline_and_graph_are_bit_identical(tmp_path, ros_domain_id):
 
     sc = load_scenario('arm6')
     offline = simulate(sc, tmp_path / 'offline', 0.2).bag
-    res = run_graph(sc, tmp_path / 'graph', duration=0.2, composed=True,
-                    domain_id=ros_domain_id, echo_plant=False)
+    res = run_graph(
+        sc,
+        tmp_path / 'graph',
+        duration=0.2,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+    )
     assert all(code == 0 for code in res.returncodes.values()), res.returncodes
     a, b = read_run(offline), read_run(res.bag)
     assert a.theta.shape == (201, 6)
@@ -359,8 +426,9 @@ def test_arm6_offline_and_graph_are_bit_identical(tmp_path, ros_domain_id):
     for t in tf.transforms:  # URDF order: every parent comes before its child
         tr = t.transform
         step = np.eye(4)
-        step[:3, :3] = pin.Quaternion(tr.rotation.w, tr.rotation.x, tr.rotation.y,
-                                      tr.rotation.z).toRotationMatrix()
+        step[:3, :3] = pin.Quaternion(
+            tr.rotation.w, tr.rotation.x, tr.rotation.y, tr.rotation.z
+        ).toRotationMatrix()
         step[:3, 3] = [tr.translation.x, tr.translation.y, tr.translation.z]
         poses[t.child_frame_id] = poses[t.header.frame_id] @ step
     assert set(poses) >= {'tool0', 'gripper_link', 'wrist_3_link'}

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from typing import Any
 
-
 #: ``held``: no command took effect for more than this many of the law's intervals = a stall.
 #: Above 2: a latency jittered up to two periods applies a command at least every 2 ε.
 STALL_INTERVALS = 2.5
@@ -33,8 +32,9 @@ class ReceivedVoltage:
         """Forget the previous step (the next :meth:`report` is None)."""
         self._last = None
 
-    def report(self, stamp_ns: int, applied: tuple[float, float, int] | None,
-               mode: str = 'mean') -> float | None:
+    def report(
+        self, stamp_ns: int, applied: tuple[float, float, int] | None, mode: str = 'mean'
+    ) -> float | None:
         """What the motor received [V] since the previous call's stamp.
 
         ``applied`` = (∫ v dt [V s], volts in force [V], since [ns]). ``mode`` ``'held'``:
@@ -61,8 +61,9 @@ class ReceivedVoltage:
         return (applied[0] - last[1]) / ((stamp_ns - last[0]) * 1e-9)
 
 
-def step_law(law: Any, received: ReceivedVoltage, inputs: Any, reference: tuple[float, float],
-             dt: float) -> Any:
+def step_law(
+    law: Any, received: ReceivedVoltage, inputs: Any, reference: tuple[float, float], dt: float
+) -> Any:
     """``law.step`` on one joint's sample (``JointInputs``): the one call every loop makes.
 
     ``v_received`` is passed only when the law asks for it (``hw.received_voltage``) and the
@@ -71,6 +72,14 @@ def step_law(law: Any, received: ReceivedVoltage, inputs: Any, reference: tuple[
     mode = getattr(law.params, 'received_voltage', 'paper')
     v_rec = received.report(inputs.stamp, inputs.applied, mode)
     extra = {} if v_rec is None else {'v_received': v_rec}
-    return law.step(theta_d=reference[0], theta_d_dot=reference[1], theta=inputs.theta,
-                    theta_dot=inputs.theta_dot, theta_m=inputs.theta_m,
-                    theta_m_dot=inputs.theta_m_dot, i_a=inputs.current, dt=dt, **extra)
+    return law.step(
+        theta_d=reference[0],
+        theta_d_dot=reference[1],
+        theta=inputs.theta,
+        theta_dot=inputs.theta_dot,
+        theta_m=inputs.theta_m,
+        theta_m_dot=inputs.theta_m_dot,
+        i_a=inputs.current,
+        dt=dt,
+        **extra,
+    )

@@ -28,9 +28,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from fjr_controller.baselines import CascadeLaw, GAIN_WIDTH, STATE_WIDTH
-from fjr_controller.law import LawOutput, OUTPUT_FIELDS, VoltageLaw
-from fjr_msgs_py.loop_record import LoopBlock, STATE_FIELDS
+from fjr_controller.baselines import GAIN_WIDTH, STATE_WIDTH, CascadeLaw
+from fjr_controller.law import OUTPUT_FIELDS, LawOutput, VoltageLaw
+from fjr_msgs_py.loop_record import STATE_FIELDS, LoopBlock
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.hardware import SimPlant
 
@@ -60,15 +60,17 @@ class CompiledBlocks:
         The run's last step N (the loop's arrays hold N + 1 samples).
     """
 
-    def __init__(self, loop: CompiledLoop, hardware: SimPlant, controllers: Sequence[Any],
-                 n_steps: int) -> None:
+    def __init__(
+        self, loop: CompiledLoop, hardware: SimPlant, controllers: Sequence[Any], n_steps: int
+    ) -> None:
         self.loop, self.hw, self.controllers = loop, hardware, list(controllers)
         core = hardware.core
         n, eps = core.n, core.eps
         self.n, self.eps, self.N = n, eps, int(n_steps)
         self.kinds = np.array([KINDS[type(c.law)] for c in self.controllers], dtype=np.int64)
-        self.phi = np.array([disturbance_at_step(core.params.disturbance, k, eps)
-                             for k in range(self.N)])
+        self.phi = np.array(
+            [disturbance_at_step(core.params.disturbance, k, eps) for k in range(self.N)]
+        )
         self.thd = np.zeros((self.N + 1, n))
         self.thdd = np.zeros((self.N + 1, n))
         self.X = np.zeros((self.N + 1, 5 * n))
@@ -85,9 +87,12 @@ class CompiledBlocks:
     @staticmethod
     def eligible(hardware: Any, controllers: Sequence[Any], mode: str) -> bool:
         """Whether a run may use compiled blocks: lockstep, fjr/SimPlant, built-in laws."""
-        return (mode == 'lockstep' and type(hardware) is SimPlant
-                and hardware.info.mode == 'lockstep'
-                and all(type(getattr(c, 'law', None)) in KINDS for c in controllers))
+        return (
+            mode == 'lockstep'
+            and type(hardware) is SimPlant
+            and hardware.info.mode == 'lockstep'
+            and all(type(getattr(c, 'law', None)) in KINDS for c in controllers)
+        )
 
     def references(self, k0: int, k_max: int, period_ns: int) -> int:
         """Fill the reference of steps k0 … from the windows received; the first step without."""
@@ -125,12 +130,29 @@ class CompiledBlocks:
         gains = np.zeros((self.n, GAIN_WIDTH))
         for j, c in enumerate(self.controllers):
             st, g = c.law._state, c.law._gains
-            s[j, :st.size], gains[j, :g.size] = st, g
-        status, _, _ = self.loop(self.packed, self.gz, x, s, self.eps, self.nsub, self.phi,
-                                 self.thd, self.thdd, self.kinds, gains, self.bounds,
-                                 self.ideal, self.sp, prev, self.X, self.LO, k0, k1)
-        if (status != OK or not np.isfinite(self.X[k0:k1]).all()
-                or self.repeats(loop, k0, k1)):
+            s[j, : st.size], gains[j, : g.size] = st, g
+        status, _, _ = self.loop(
+            self.packed,
+            self.gz,
+            x,
+            s,
+            self.eps,
+            self.nsub,
+            self.phi,
+            self.thd,
+            self.thdd,
+            self.kinds,
+            gains,
+            self.bounds,
+            self.ideal,
+            self.sp,
+            prev,
+            self.X,
+            self.LO,
+            k0,
+            k1,
+        )
+        if status != OK or not np.isfinite(self.X[k0:k1]).all() or self.repeats(loop, k0, k1):
             self.failed = True
             return False
         # after the last step's period (none after the run's last sample, N)
@@ -140,11 +162,12 @@ class CompiledBlocks:
         hw._v = self.LO[k1 - 1, :, _V].copy()
         for j, c in enumerate(self.controllers):
             law = c.law
-            law._state[:] = s[j, :law._state.size]
+            law._state[:] = s[j, : law._state.size]
             law._out[:] = self.LO[k1 - 1, j]
             o = self.LO[k1 - 1, j].tolist()
-            c.last_output = LawOutput(**{**dict(zip(OUTPUT_FIELDS, o)),
-                                         'saturated': bool(o[_SAT])})
+            c.last_output = LawOutput(
+                **{**dict(zip(OUTPUT_FIELDS, o)), 'saturated': bool(o[_SAT])}
+            )
             c.steps += k1 - k0
             c.contract_problem = ''
             c.saturated_steps += int(np.count_nonzero(self.LO[k0:k1, j, _SAT]))
@@ -159,11 +182,16 @@ class CompiledBlocks:
         for j, c in enumerate(self.controllers):
             if c.state_every:
                 stated[:, j] = k % c.state_every == 0
-        return LoopBlock(k0=k0, stamps_ns=k.astype(np.int64) * period_ns, x=x,
-                         joint_torque=self.k_spring * (self.r * x[:, 2 * n:3 * n] - x[:, :n]),
-                         v=self.LO[k0:k1, :, _V].copy(),
-                         commanded=np.ones((k.size, n), bool),
-                         state=self.LO[k0:k1][:, :, _STATE].copy(), stated=stated)
+        return LoopBlock(
+            k0=k0,
+            stamps_ns=k.astype(np.int64) * period_ns,
+            x=x,
+            joint_torque=self.k_spring * (self.r * x[:, 2 * n : 3 * n] - x[:, :n]),
+            v=self.LO[k0:k1, :, _V].copy(),
+            commanded=np.ones((k.size, n), bool),
+            state=self.LO[k0:k1][:, :, _STATE].copy(),
+            stated=stated,
+        )
 
     def account(self, loop: Any, k0: int, k1: int, period_ns: int, wall_ns: int) -> None:
         """The control loop's bookkeeping of steps k0 … k1 − 1, as each step leaves it.
@@ -173,8 +201,12 @@ class CompiledBlocks:
         n = self.n
         each = max(1, wall_ns // (k1 - k0))
         v = self.LO[:, :, _V]
-        loop.stats.record_block(np.arange(k0, k1, dtype=np.int64) * period_ns,
-                                time.perf_counter_ns() - wall_ns, each, v[k0:k1])
+        loop.stats.record_block(
+            np.arange(k0, k1, dtype=np.int64) * period_ns,
+            time.perf_counter_ns() - wall_ns,
+            each,
+            v[k0:k1],
+        )
         last = (k1 - 1) * period_ns
         loop.v = v[k1 - 1].copy()
         loop.last_used = [last] * n
@@ -185,7 +217,7 @@ class CompiledBlocks:
             loop._first_stamp = k0 * period_ns
         if loop.frozen_periods:
             x = self.X[k1 - 1]
-            loop._prev = np.concatenate((x, self.k_spring * (self.r * x[2 * n:3 * n] - x[:n])))
+            loop._prev = np.concatenate((x, self.k_spring * (self.r * x[2 * n : 3 * n] - x[:n])))
 
     def repeats(self, loop: Any, k0: int, k1: int) -> bool:
         """Whether a joint angle repeats between consecutive samples of the block.
@@ -211,9 +243,11 @@ def compiled_blocks(manager: Any) -> CompiledBlocks | None:
 
     from fjr_sim import aot
 
-    if (manager.n_steps <= 0 or manager.record is None
-            or not CompiledBlocks.eligible(manager.loop.hardware, manager.controllers,
-                                           manager.mode)):
+    if (
+        manager.n_steps <= 0
+        or manager.record is None
+        or not CompiledBlocks.eligible(manager.loop.hardware, manager.controllers, manager.mode)
+    ):
         return None
     loop = aot.lockstep_loop(stream=io.StringIO())
     if loop is None:
