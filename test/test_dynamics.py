@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 import pytest
 import yaml
 
-from fjr_plant import dynamics as dyn
+from fjr_robot import dynamics as dyn
 from fjr_robot.errors import PlantParameterError
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.kinematics import com_positions, link_transforms

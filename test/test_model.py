@@ -12,7 +12,6 @@ import pytest
 from scipy.integrate import solve_ivp
 import yaml
 
-from fjr_plant import dynamics as dyn
 from fjr_plant.energy import mechanical_energy
 from fjr_plant.model import (
     PlantKernel,
@@ -23,6 +22,7 @@ from fjr_plant.model import (
     substeps,
     transmitted_torque,
 )
+from fjr_robot import dynamics as dyn
 from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.params import PlantParams
