@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import math
 import os
 from pathlib import Path
 import platform
@@ -118,6 +119,8 @@ def rnd(x: float | None, digits: int = 4) -> float | None:
         return None
     if x == 0 or not isinstance(x, float):
         return x
+    if not math.isfinite(x):
+        return None  # a figure the run did not report (JSON has no NaN)
     from math import floor, log10
 
     return round(x, max(0, digits - 1 - int(floor(log10(abs(x))))))

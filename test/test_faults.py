@@ -234,7 +234,11 @@ def test_realtime_reports_missed_steps_under_cpu_load(tmp_path, ros_domain_id, c
     assert wall >= (steps - 1) * 0.001, (steps, wall)
     # ... and every period without a published sample is reported as missed: recorded
     # samples (after the initial one) plus reported misses account for every step.
-    assert abs((run.t.size - 1) + missed - steps) <= 2, (run.t.size, missed, steps)
+    published = int(final['published_samples'])
+    rec = [d['values'] for d in run.diagnostics if d['name'] == 'recorder']
+    why = (run.t.size, published, missed, steps, rec[-1] if rec else 'no recorder report')
+    assert abs(published + missed - steps) <= 2, why  # the plant's own account
+    assert abs((run.t.size - 1) + missed - steps) <= 2, why  # and the bag holds every sample
 
 
 def test_realtime_controller_restart_resumes_tracking(tmp_path, ros_domain_id):
