@@ -220,7 +220,7 @@ def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
     """Per joint: samples held, gaps (runs of held samples, or sample stamps more than 1.5
     periods apart: samples the loop never took), and jumps > 2 V within ``after_s`` after
     a gap's end (chatter window t >= 1 s)."""
-    from fjr_sim.metrics import CHATTER_FROM_S, CHATTER_JUMP_V
+    from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
 
     t = run.t_cmd - run.t[0]
     eps = float(np.median(np.diff(run.t)))

@@ -58,6 +58,7 @@ import numpy as np
 from fjr_hardware.interface import HardwareError, HardwareInterface, JointInputs, JointSample
 from fjr_manager.stats import LoopStats
 from fjr_manager.watchdog import IoWatchdog
+from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
 from fjr_msgs_py.estop import EmergencyStop
 
 NS_PER_S = 1_000_000_000
@@ -172,8 +173,8 @@ class ControlLoop:
         hold_unanswered: bool = False,
         command_timeout_ns: int = 0,
         clock_ns: Callable[[], int] | None = None,
-        jump_v: float = 2.0,
-        chatter_from_s: float = 1.0,
+        jump_v: float = CHATTER_JUMP_V,
+        chatter_from_s: float = CHATTER_FROM_S,
         deadline_ns: int = 0,
         frozen_periods: int = 0,
         hold_faulty_joints: bool = False,

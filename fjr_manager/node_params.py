@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from fjr_msgs_py.chatter import CHATTER_JUMP_V
 from fjr_msgs_py.params import ParamSpec
 
 #: Prefix of the parameters handed to the hardware class (``hardware.params.<name>``).
@@ -230,7 +231,7 @@ MANAGER_SPECS: list[ParamSpec] = [
         'thresholds.chatter_jump_v',
         'double',
         'a voltage change above this [V] between consecutive periods is a jump',
-        default=2.0,
+        default=CHATTER_JUMP_V,
         min=0.0,
         max=1e6,
     ),

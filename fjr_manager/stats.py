@@ -20,6 +20,7 @@ from fjr_manager.node_params_gen import (
     ManagerNodeParamsThresholdsLatencyP99Ms,
     ManagerNodeParamsThresholdsServedFraction,
 )
+from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
 from fjr_msgs_py.contract import ERROR, OK, WARN
 
 #: Latencies kept for the percentiles: the last this many periods (131 s at 1 kHz).
@@ -69,8 +70,8 @@ class LoopStats:
         self,
         joint_names: list[str],
         period_ns: int,
-        jump_v: float = 2.0,
-        chatter_from_s: float = 1.0,
+        jump_v: float = CHATTER_JUMP_V,
+        chatter_from_s: float = CHATTER_FROM_S,
     ) -> None:
         n = len(joint_names)
         self.names = joint_names

@@ -8,11 +8,8 @@ import numpy as np
 
 from fjr_bag.bag_read import Run
 from fjr_bag.errors import BagError
+from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
 
-#: Voltage jump [V] between consecutive steps counted by the chattering index.
-CHATTER_JUMP_V = 2.0
-#: Start of the chattering window [s].
-CHATTER_FROM_S = 1.0
 #: Start of the "after the transient" window [s].
 SETTLED_FROM_S = 5.0
 #: A windowed metric needs a window this long [s]; a shorter run leaves it not judged (NaN).

@@ -282,7 +282,8 @@ def score_bound(
     import numpy as np
 
     from fjr_controller.law import OUTPUT_FIELDS
-    from fjr_sim.metrics import CHATTER_FROM_S, CHATTER_JUMP_V, chatter_span
+    from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
+    from fjr_sim.metrics import chatter_span
 
     n = len(arrays.joint_names)
     e = arrays.theta_d - arrays.x[:, :n]
