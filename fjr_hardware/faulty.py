@@ -46,6 +46,10 @@ FAULTY_PARAMETERS: tuple[str, ...] = tuple(s.name for s in FAULTY_SPECS)
 _N = FaultyParams.names()
 
 
+#: The measured fields of a JointSample the faults act on (copied, masked per joint).
+_MEASURED = ('theta', 'theta_dot', 'theta_m', 'theta_m_dot', 'current', 'joint_torque')
+
+
 class Faulty(HardwareInterface):
     """A hardware plugin with injected faults (module docstring)."""
 
@@ -151,46 +155,31 @@ class Faulty(HardwareInterface):
         if k == self.at['read_block_at']:
             self._block(f'read {k}')
         s = self.inner.read(time_ns, period_ns)
-        fields = [
-            np.array(a, dtype=float)
-            for a in (s.theta, s.theta_dot, s.theta_m, s.theta_m_dot, s.current, s.joint_torque)
-        ]
+        arrays = {f: np.array(getattr(s, f), dtype=float) for f in _MEASURED}
         stamp = s.stamp_ns
         if k == self.at['frozen_at']:
             self._frozen = s
         if self._frozen is not None:
-            old = self._frozen
-            for a, b in zip(
-                fields,
-                (
-                    old.theta,
-                    old.theta_dot,
-                    old.theta_m,
-                    old.theta_m_dot,
-                    old.current,
-                    old.joint_torque,
-                ),
-            ):
-                a[self.mask] = np.asarray(b)[self.mask]
+            for f, a in arrays.items():
+                a[self.mask] = np.asarray(getattr(self._frozen, f))[self.mask]
         if k == self.at['nan_at']:
-            fields[0][self.mask] = np.nan
-            fields[2][self.mask] = np.nan
+            arrays['theta'][self.mask] = np.nan
+            arrays['theta_m'][self.mask] = np.nan
         if k == self.at['glitch_at']:
-            fields[0][self.mask] = self.glitch
-            fields[2][self.mask] = self.glitch
+            arrays['theta'][self.mask] = self.glitch
+            arrays['theta_m'][self.mask] = self.glitch
         if k == self.at['past_at'] and self._last_stamp is not None:
             stamp = self._last_stamp
         self._last_stamp = s.stamp_ns
-        th, thd, thm, thmd, ia, tau = fields
         return replace(
             s,
             stamp_ns=stamp,
-            theta=th,
-            theta_dot=thd,
-            theta_m=thm,
-            theta_m_dot=thmd,
-            current=ia,
-            joint_torque=tau,
+            theta=arrays['theta'],
+            theta_dot=arrays['theta_dot'],
+            theta_m=arrays['theta_m'],
+            theta_m_dot=arrays['theta_m_dot'],
+            current=arrays['current'],
+            joint_torque=arrays['joint_torque'],
         )
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
