@@ -1,16 +1,18 @@
 """``make soak``: the real-time controller manager with fjr/SimPlant at 1 kHz, recorded, long.
 
 ``python -m bench.soak [--duration S] [--window S] [--out DIR]`` (defaults 3600 s, 300 s)
-runs ``fjr run sim1 --composed --realtime`` (error thresholds off: the soak reports, it does
-not stop) and prints one JSON document: per window of ``--window`` seconds of the run (wall
-time since step 0) the served fraction (from the manager's cumulative counters at the last
-report of the window), the p99 sample→command latency (the largest p99 of the window's
-reports, each over its ``progress_period_s`` ≤ 100 s of steps: an upper bound of the
-window's p99), the manager process's resident memory and the bag's size (both sampled by
-this script when the manager logs its report, within ``POLL_S``), and the targets of issue
-23 judged: p99 of the last window ≤ 1.2× the first, RSS growth ≤ 20 MB, served ≥ 99.9 % in
-every window, the bag holding every served sample (commands per joint ≥ served periods,
-samples = steps). The machine may be shared: ``load_average`` says how loaded it was.
+runs ``fjr run sim1 --composed --realtime --no-report`` (error thresholds off: the soak
+reports, it does not stop) and prints one JSON document. Per window of ``--window`` seconds
+of the run (wall time since step 0): the served fraction (from the cumulative counters in
+the manager's last progress line of the window), the p99 sample→command latency (the largest
+p99 of the window's progress lines, each over its ``progress_period_s`` ≤ 100 s of steps: an
+upper bound of the window's p99), the manager process's resident memory and the bag's size
+(both sampled by this script when the manager logs its progress, within ``POLL_S``), and the
+CPU time the hypervisor stole from each vCPU (``/proc/stat``). Then the targets of issue 23
+judged: p99 of the last window ≤ 1.2× the first, RSS growth ≤ 20 MB, served ≥ 99.9 % in
+every window, the bag holding every served sample (its ``metadata.yaml`` counts: samples and
+commands per joint ≥ served periods). The machine may be shared: ``load_average`` says how
+loaded it was.
 """
 
 from __future__ import annotations
@@ -26,14 +28,18 @@ import tempfile
 import time
 from typing import Any
 
+import yaml
+
 from bench.manager_bench import NO_THRESHOLDS
-from fjr_bag.bag_read import read_run
 
 #: Poll period [s] of the manager's log, its memory and the bag's size.
 POLL_S = 0.5
 #: Limits of issue 23.
 P99_RATIO_MAX, RSS_GROWTH_MB_MAX, SERVED_MIN = 1.2, 20.0, 0.999
-_PROGRESS = re.compile(r't = [\d.]+ s, ([\d.]+) s wall')
+_PROGRESS = re.compile(
+    r't = [\d.]+ s, ([\d.]+) s wall; served (\d+) of (\d+) periods, (\d+) missed; '
+    r'latency p99 ([\d.]+) ms'
+)
 
 
 def _rss_mb(pid: int) -> float:
@@ -41,6 +47,16 @@ def _rss_mb(pid: int) -> float:
         if line.startswith('VmRSS:'):
             return int(line.split()[1]) / 1024
     return float('nan')
+
+
+def _steal_s() -> list[float]:
+    """Time [s] each CPU was stolen by the hypervisor since boot (``/proc/stat``, column 8)."""
+    hz = os.sysconf('SC_CLK_TCK')
+    return [
+        int(line.split()[8]) / hz
+        for line in Path('/proc/stat').read_text().splitlines()
+        if line.startswith('cpu') and line[3].isdigit()
+    ]
 
 
 def _dir_bytes(path: Path) -> int:
@@ -63,6 +79,29 @@ def _manager_pid(parent: int) -> int | None:
     return None
 
 
+def _progress(text: str) -> list[dict[str, float]]:
+    """The manager's real-time progress lines: wall time and cumulative counters."""
+    return [
+        {
+            'wall_s': float(m[0]),
+            'served_periods': float(m[1]),
+            'periods': float(m[2]),
+            'missed_periods': float(m[3]),
+            'latency_p99_ms': float(m[4]),
+        }
+        for m in _PROGRESS.findall(text)
+    ]
+
+
+def _bag_counts(bag: Path) -> dict[str, int]:
+    """Messages per topic from the bag's ``metadata.yaml`` (written when it is finalised)."""
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    return {
+        t['topic_metadata']['name']: int(t['message_count'])
+        for t in meta['topics_with_message_count']
+    }
+
+
 def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
     """Run the soak into ``out`` and return the report (module docstring)."""
     progress = min(window, 100.0)
@@ -75,6 +114,7 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
         'sim1',
         '--composed',
         '--realtime',
+        '--no-report',  # the figures come from the manager's reports, not a read-back
         # one progress period more, so that the last window ends with a progress report
         '--duration',
         str(duration + progress),
@@ -83,6 +123,7 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
     ]
     for s in sets:
         argv += ['--manager-set', s]
+    steal0 = _steal_s()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     log_path = out / 'logs' / 'controller_manager.log'
     samples: list[dict[str, float]] = []  # at each progress line: wall, rss, bag bytes
@@ -92,23 +133,23 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
         pid = pid or _manager_pid(proc.pid)
         if pid is None or not log_path.exists():
             continue
-        lines = _PROGRESS.findall(log_path.read_text(errors='replace'))
-        for wall in lines[seen:]:
+        lines = _progress(log_path.read_text(errors='replace'))
+        for line in lines[seen:]:
             try:
                 samples.append(
                     {
-                        'wall_s': float(wall),
+                        'wall_s': line['wall_s'],
                         'rss_mb': _rss_mb(pid),
                         'bag_bytes': _dir_bytes(out / 'bag'),
+                        'steal_s': _steal_s(),
                     }
                 )
             except OSError:
                 pass
         seen = len(lines)
     text = proc.communicate()[0]
-    run = read_run(out / 'bag')
-    reports = [d['values'] for d in run.diagnostics if d['name'] == 'controller_manager']
-    final = reports[-1]
+    reports = _progress(log_path.read_text(errors='replace'))
+    final = re.search(r'(\d+) of (\d+) periods served', text)
     windows = []
     n_windows = int(duration // window + 1e-9)
     prev = {'served_periods': 0.0, 'periods': 0.0}
@@ -119,27 +160,34 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
 
     for w in range(n_windows):
         lo, hi = w * window, (w + 1) * window
-        inside = [r for r in reports[:-1] if window_of(float(r['wall_time_s'])) == w]
+        inside = [r for r in reports if window_of(r['wall_s']) == w]
         at = [s for s in samples if window_of(s['wall_s']) == w]
         if not inside:
             continue
         last = inside[-1]
-        served = float(last['served_periods']) - prev['served_periods']
-        periods = float(last['periods']) - prev['periods']
-        prev = {'served_periods': float(last['served_periods']), 'periods': float(last['periods'])}
+        served = last['served_periods'] - prev['served_periods']
+        periods = last['periods'] - prev['periods']
+        prev = {'served_periods': last['served_periods'], 'periods': last['periods']}
+        steal = at[-1]['steal_s'] if at else steal0
         windows.append(
             {
                 'window': w,
                 'wall_s': [lo, hi],
                 'periods': int(periods),
                 'served_fraction': served / periods if periods else 0.0,
-                'latency_p99_ms': max(float(r['latency.p99_ms']) for r in inside),
+                'missed_periods': int(periods - served),
+                'latency_p99_ms': max(r['latency_p99_ms'] for r in inside),
                 'rss_mb': at[-1]['rss_mb'] if at else None,
                 'bag_mb': at[-1]['bag_bytes'] / 2**20 if at else None,
+                # CPU time the hypervisor took from each vCPU in the window (a VM's host)
+                'steal_ms_per_cpu': [round(1e3 * (b - a), 1) for a, b in zip(steal0, steal)],
             }
         )
-    steps, served = int(final['steps']), int(final['served_periods'])
-    commands = [run.counts.get(f'/{j}/voltage_command', 0) for j in run.joint_names]
+        steal0 = steal
+    served, steps = (int(final[1]), int(final[2])) if final else (0, 0)
+    counts = _bag_counts(out / 'bag')
+    commands = [n for t, n in sorted(counts.items()) if t.endswith('/voltage_command')]
+    samples_in_bag = counts.get('/joint_states', 0)
     rss = [w['rss_mb'] for w in windows if w['rss_mb'] is not None]
     judged = {
         'p99_last_over_first': (
@@ -149,9 +197,9 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
         ),
         'rss_growth_mb': rss[-1] - rss[0] if len(rss) > 1 else None,
         'served_min': min(w['served_fraction'] for w in windows) if windows else None,
-        'bag_samples': int(run.t.size),
-        'steps': steps,
+        'bag_samples': samples_in_bag,
         'served_periods': served,
+        'periods': steps,
         'bag_commands_per_joint': commands,
     }
     judged['met'] = {
@@ -160,7 +208,10 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
         'rss_growth': judged['rss_growth_mb'] is not None
         and judged['rss_growth_mb'] <= RSS_GROWTH_MB_MAX,
         'served': judged['served_min'] is not None and judged['served_min'] >= SERVED_MIN,
-        'bag_holds_every_served_sample': run.t.size >= steps and min(commands) >= served,
+        # one sample per served period; a command per joint for every one
+        'bag_holds_every_served_sample': bool(commands)
+        and samples_in_bag >= served
+        and min(commands) >= served,
     }
     return {
         'duration_s': duration,

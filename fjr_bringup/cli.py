@@ -415,6 +415,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Run a scenario as a ROS 2 node graph."""
     from fjr_bringup.graph import manager_params_of, run_and_report
 
+    if args.no_report and args.report_dir is not None:
+        raise FjrError('--no-report and --report-dir exclude each other')
     if args.out is not None:
         prepare_out(Path(args.out), args.force, [Path(args.scenario)])
     return run_and_report(
@@ -430,6 +432,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         quiet=args.quiet,
         report_dir=args.report_dir,
         manager_params=manager_params_of(args.hardware, args.manager_sets),
+        read_back=not args.no_report,
     )
 
 
@@ -528,6 +531,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         '--report-dir', default=None, metavar='DIR', help='also write the HTML/PNG report there'
+    )
+    p.add_argument(
+        '--no-report',
+        action='store_true',
+        help='write the bag only, without reading it back for the metrics tables (a long '
+        'real-time run; report it later with fjr report BAG)',
     )
     p.add_argument('--quiet', action='store_true', help='no progress line')
     add_force(p)

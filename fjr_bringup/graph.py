@@ -640,11 +640,13 @@ def run_and_report(
     quiet: bool = False,
     report_dir: Path | None = None,
     manager_params: dict[str, object] | None = None,
+    read_back: bool = True,
 ) -> int:
     """``fjr run`` / ``fjr demo``: run the graph, print the metrics tables, optionally report.
 
     ``out``: the run directory (default :func:`default_graph_out`); ``report_dir``: also write
-    the HTML/PNG report there. Returns the exit code.
+    the HTML/PNG report there; ``read_back=False``: the bag only, no metrics (a long run's
+    bag is read later by ``fjr report``). Returns the exit code.
     """
     scenario = load_scenario(scenario_id, sets, robot)
     if scenario.sweep() is not None:
@@ -676,6 +678,12 @@ def run_and_report(
         echo_plant=not quiet,
         manager_params=manager_params,
     )
+    if not read_back:
+        print(
+            f'{duration:g} s simulated in {res.wall_s:.1f} s wall; exit codes '
+            f'{res.returncodes}; bag {res.bag} (not read back: fjr report {res.bag})'
+        )
+        return 0
     from fjr_bag.bag_read import read_run
     from fjr_report.report import rows_report
     from fjr_sim.metrics import run_metrics

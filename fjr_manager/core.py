@@ -506,4 +506,11 @@ class ManagerCore:
         if faults:
             level, said = ERROR, '; '.join(faults + [said])
         self.report(level, said, stats)
-        self.log(False, f't = {self.k * self.eps:.3f} s, {now - self.wall0:.1f} s wall')
+        line = f't = {self.k * self.eps:.3f} s, {now - self.wall0:.1f} s wall'
+        if self.mode == 'realtime':  # the vital statistics, for a person and for bench.soak
+            line += (
+                f'; served {stats["served_periods"]} of {stats["periods"]} periods, '
+                f'{stats["missed_periods"]} missed; latency p99 '
+                f'{float(stats["latency.p99_ms"]):.3f} ms since the last report'
+            )
+        self.log(False, line)

@@ -150,7 +150,7 @@ def _trace(manager: ControllerManager) -> PacingTrace | None:
     loop = manager.loop
     for name in ('read', 'update', 'write'):
         setattr(loop, name, trace.timed(name, getattr(loop, name)))
-    manager._publish = trace.timed('publish', manager._publish)
+    manager.publish_step = trace.timed('publish', manager.publish_step)  # type: ignore[method-assign]
     return trace
 
 
