@@ -285,6 +285,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     out = _out_dir(args, f'tune-{Path(args.scenario).stem}-{args.controller or "voltage"}')
     prepare_out(out, args.force, [Path(args.scenario)], resumable=True)
     sets = [s for s in args.sets if not s.startswith('controller=')]
+    interrupted = False
     try:
         summary = tune(
             args.scenario,
@@ -312,8 +313,17 @@ def cmd_tune(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             progress=None if args.quiet else print_progress,
         )
-    finally:  # what the tuning wrote (also when interrupted), drawn
-        write_convergence_figure(out)
+    except KeyboardInterrupt:  # Ctrl-C ends at once: drawing takes seconds on a busy machine
+        interrupted = True
+        print(
+            f'tune: interrupted; the finished trials are kept in {out} (the same command '
+            'resumes them and draws the convergence figure at its end)',
+            file=sys.stderr,
+        )
+        raise
+    finally:  # what the tuning wrote (also after an error), drawn
+        if not interrupted:
+            write_convergence_figure(out)
     print(tune_text(summary, out))
     return 0
 

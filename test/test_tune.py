@@ -306,6 +306,8 @@ def test_one_sigint_ends_tune_with_its_workers_and_keeps_the_trials(tmp_path):
     assert done <= len(study.get_trials()) < 400
     summary = json.loads((out / 'tune.json').read_text())
     assert summary['interrupted'] and summary['trials'] == len(study.get_trials())
+    # no figure after a Ctrl-C (the exit is prompt); the hint says how to get it
+    assert not (out / 'convergence.png').exists()
 
 
 def test_one_sigint_ends_sweep_with_its_workers_and_keeps_the_runs(tmp_path):
