@@ -8,15 +8,24 @@ layout is not the contract's are skipped and counted (:class:`BagMalformedWarnin
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial, reduce
 import json
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 import warnings
 
 import numpy as np
 
+from fjr_bag.bag_decode import (
+    JointStateTopic,
+    Pick,
+    pick_command,
+    pick_positions,
+    pick_state,
+    usable,
+)
+from fjr_bag.bag_index import Batch, reader_batches
 from fjr_bag.errors import BagError
-from fjr_msgs_py.cdr import decode_joint_state, decode_joint_states
 from fjr_msgs_py.contract import (
     CONTROLLER_STATE_FIELDS,
     JOINT_STATES,
@@ -27,8 +36,7 @@ from fjr_msgs_py.contract import (
     motor_name,
 )
 from fjr_msgs_py.convert import NS_PER_S, stamp_to_ns
-from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.reference import T0_NOT_STARTED_NS, ReferenceTrack, decode_window
+from fjr_msgs_py.reference import T0_NOT_STARTED_NS, ReferenceTrack, decode_windows
 
 
 @dataclass
@@ -94,6 +102,9 @@ def read_run(path: Path) -> Run:
         if mcaps:
             return _read_recovered(path, mcaps, 'no metadata.yaml: the bag was not closed')
         raise BagError(f'{path}: not a rosbag2 bag: neither metadata.yaml nor a *.mcap file')
+    run = _read_indexed(path)
+    if run is not None:
+        return run
     try:
         from rosbags.highlevel import AnyReader  # here: importing Run costs no rosbags
 
@@ -108,30 +119,11 @@ def read_run(path: Path) -> Run:
             )
         raise BagError(f'{path}: not a readable rosbag2 bag: {exc}') from exc
     try:
-        run = _read(reader, path)
+        run = _read(reader, _reader_source(reader), path)
     finally:
         reader.close()
     run.messages_read = sum(run.counts.values())
     return run
-
-
-def _usable(
-    topic: str,
-    decoded: tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray],
-    wanted: list[str],
-    cmd_topics: dict[str, str],
-    fields: int,
-) -> bool:
-    """Whether a decoded JointState has the contract's layout for its topic."""
-    stamp, mnames, mpos, mvel, meff = decoded
-    if stamp < 0 or len(set(mnames)) != len(mnames):
-        return False
-    if topic == JOINT_STATES:
-        n = len(mnames)
-        return all(j in mnames for j in wanted) and len(mpos) == len(mvel) == len(meff) == n
-    if topic in cmd_topics:
-        return list(mnames) == [cmd_topics[topic]] and len(meff) == 1
-    return len(mpos) == fields == len(mnames)
 
 
 class BagMalformedWarning(UserWarning):
@@ -164,7 +156,8 @@ def _read_recovered(path: Path, mcaps: list[Path], reason: str) -> Run:
             '; a SIGKILL before the first chunk is written loses everything'
         )
     try:
-        run = _read(RecoveredReader(recs), path)
+        rec_reader = RecoveredReader(recs)
+        run = _read(rec_reader, _reader_source(rec_reader), path)
     except BagError as exc:
         raise BagError(f'{exc} ({reason}; recovered {n} messages: {summary})') from exc
     except Exception as exc:  # noqa: BLE001 - a message that does not deserialise
@@ -197,93 +190,167 @@ def _read_recovered(path: Path, mcaps: list[Path], reason: str) -> Run:
     return run
 
 
-def _joint_states(
-    reader: Any, msgtype: str, datas: list[bytes]
-) -> Iterator[tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray] | None]:
-    """(stamp_ns, names, position, velocity, effort) of each JointState message in ``datas``.
+class _SummaryReader:
+    """What :func:`_read` needs of a reader, for a finalised MCAP file read by its indexes.
 
-    fjr's own messages (one layout per topic) are parsed in one vectorised pass; anything else
-    (other layouts, big-endian CDR) message by message; None for bytes that are no JointState.
+    ``deserialize`` uses the Jazzy definitions (:data:`~fjr_bag.bag_write.TYPESTORE`, those
+    fjr writes), and the definitions stored in the file for a type Jazzy lacks.
     """
-    try:
-        batch = decode_joint_states(datas)
-    except ContractError:
-        batch = None
-    if batch is not None:
-        stamps, names, pos, vel, eff = batch
-        for i, stamp in enumerate(stamps.tolist()):
-            yield stamp, names, pos[i], vel[i], eff[i]
-        return
-    for raw in datas:
-        try:
-            yield decode_joint_state(raw)
-        except ContractError:
-            try:
-                msg = reader.deserialize(raw, msgtype)
-            except Exception:  # noqa: BLE001 - rosbags raises several types: not a message
-                yield None
-                continue
-            yield (
-                stamp_to_ns(msg.header.stamp),
-                list(msg.name),
-                *(np.asarray(a, dtype=float) for a in (msg.position, msg.velocity, msg.effort)),
+
+    def __init__(self, summary: Any) -> None:
+        from fjr_bag.bag_recover import RecoveredConnection
+
+        self._schemas = summary.schemas
+        self.connections = []
+        for cid, ch in summary.channels.items():
+            schema = summary.schemas.get(ch.schema_id)
+            self.connections.append(
+                RecoveredConnection(cid, ch.topic, schema.name if schema is not None else '')
             )
+        self._file_types: Any = None
+
+    def deserialize(self, raw: bytes, msgtype: str) -> Any:
+        from fjr_bag.bag_write import TYPESTORE
+
+        if msgtype in TYPESTORE.fielddefs:
+            return TYPESTORE.deserialize_cdr(raw, msgtype)
+        if self._file_types is None:
+            from pathlib import Path as _Path
+
+            from fjr_bag.bag_recover import RecoveredMcap, RecoveredReader
+
+            rec = RecoveredMcap(path=_Path(), size=0, schemas=dict(self._schemas))
+            self._file_types = RecoveredReader([rec])
+        return self._file_types.deserialize(raw, msgtype)
 
 
-def _read(reader: Any, path: Path) -> Run:
+def _read_indexed(path: Path) -> Run | None:
+    """:func:`read_run` of a finalised one-file MCAP bag by its indexes; None if it is not one.
+
+    None sends the bag to rosbags' reader (and its fallbacks), which reads it message by
+    message.
+    """
+    import yaml
+
+    from fjr_bag.bag_index import NotIndexed, indexed_batches, indexed_topics
+
+    try:
+        text = (path / 'metadata.yaml').read_text()
+        loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml's: 20x faster
+        meta = yaml.load(text, Loader=loader)['rosbag2_bagfile_information']  # noqa: S506
+        files = list(meta['relative_file_paths'])
+    except Exception:  # noqa: BLE001 - anything unexpected: rosbags decides
+        return None
+    if len(files) != 1 or meta.get('storage_identifier') != 'mcap':
+        return None
+    mcap = path / files[0]
+    if mcap.suffix != '.mcap' or not mcap.is_file():
+        return None
+    try:
+        summary, topics = indexed_topics(mcap)
+        cids = {t: c for c, t in topics.items()}
+
+        def source(wanted: set[str] | None) -> Iterator[Batch]:
+            only = None if wanted is None else {cids[t] for t in wanted if t in cids}
+            return indexed_batches(mcap, summary, topics, only)
+
+        run = _read(_SummaryReader(summary), source, path)
+    except NotIndexed:
+        return None
+    run.messages_read = sum(run.counts.values())
+    return run
+
+
+def _reader_source(reader: Any) -> Callable[[set[str] | None], Iterator[Batch]]:
+    """Batches of a rosbags-like reader's messages (all, or those of some topics)."""
+
+    def source(wanted: set[str] | None) -> Iterator[Batch]:
+        if wanted is None:
+            return reader_batches(reader)
+        conns = [c for c in reader.connections if c.topic in wanted]
+        return reader_batches(reader, conns) if conns else iter(())
+
+    return source
+
+
+def _messages(batch: Batch) -> list[tuple[int, int, str, bytes]]:
+    """(log time, position, topic, CDR) of every message of ``batch`` (copied out of it)."""
+    return [
+        (int(batch.log_time[i]), int(batch.position[i]), batch.topic, batch.payload(i))
+        for i in range(len(batch.starts))
+    ]
+
+
+def _in_order(items: list[tuple[int, int, str, bytes]]) -> list[tuple[str, bytes]]:
+    """(topic, CDR) of ``items`` in reading order (by their keys)."""
+    items.sort(key=lambda m: (m[0], m[1]))
+    return [(topic, raw) for _, _, topic, raw in items]
+
+
+def _read(reader: Any, source: Callable[[set[str] | None], Iterator[Batch]], path: Path) -> Run:
+    """The :class:`Run` of a bag whose messages ``source`` gives (all, or those of some topics).
+
+    ``reader`` has ``connections`` (topic, msgtype) and ``deserialize(raw, msgtype)``.
+    """
+    msgtypes = {c.topic: c.msgtype for c in reader.connections}
     info: dict[str, Any] = {}
-    for conn, _, raw in reader.messages([c for c in reader.connections if c.topic == RUN_INFO]):
-        info = json.loads(reader.deserialize(raw, conn.msgtype).data)
+    for _, raw in _in_order([m for b in source({RUN_INFO}) for m in _messages(b)]):
+        info = json.loads(reader.deserialize(raw, msgtypes[RUN_INFO]).data)
     if not info:
         raise BagError(f'{path}: no {RUN_INFO} message; not an fjr run')
     names = list(info['joint_names'])
     n = len(names)
-    samples: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-    cmds: dict[str, dict[int, float]] = {j: {} for j in names}
-    cstate: dict[str, dict[int, Any]] = {j: {} for j in names}
     cmd_topics = {command_topic(j): j for j in names}
     cs_topics = {controller_state_topic(j): j for j in names}
-    diags: list[dict[str, Any]] = []
-    counts: dict[str, int] = {}
-    raws: dict[str, list[bytes]] = {}
-    windows = []
-    msgtypes = {c.topic: c.msgtype for c in reader.connections}
-    for conn, _, raw in reader.messages():
-        topic = conn.topic
-        counts[topic] = counts.get(topic, 0) + 1
-        if topic == REFERENCE:
-            windows.append(decode_window(raw))
-        elif topic == '/diagnostics':
-            msg = reader.deserialize(raw, conn.msgtype)
-            for st in msg.status:
-                diags.append(
-                    {
-                        't': stamp_to_ns(msg.header.stamp) / NS_PER_S,
-                        'name': st.name,
-                        'level': int(st.level),
-                        'message': st.message,
-                        'hardware_id': st.hardware_id,
-                        'values': {kv.key: kv.value for kv in st.values},
-                    }
-                )
-        elif topic == JOINT_STATES or topic in cmd_topics or topic in cs_topics:
-            raws.setdefault(topic, []).append(raw)  # decoded below, a topic at a time
     wanted = [*names, *(motor_name(j) for j in names)]
     fields = len(CONTROLLER_STATE_FIELDS)
-    malformed: dict[str, int] = {}
-    for topic, datas in raws.items():
-        for decoded in _joint_states(reader, msgtypes[topic], datas):
-            if decoded is None or not _usable(topic, decoded, wanted, cmd_topics, fields):
-                malformed[topic] = malformed.get(topic, 0) + 1
-                continue
-            stamp, mnames, mpos, mvel, meff = decoded
-            if topic == JOINT_STATES:
-                idx = [mnames.index(j) for j in wanted]
-                samples.setdefault(stamp, (mpos[idx], mvel[idx], meff[idx]))
-            elif topic in cmd_topics:
-                cmds[cmd_topics[topic]].setdefault(stamp, float(meff[0]))
-            else:
-                cstate[cs_topics[topic]].setdefault(stamp, mpos)
+    kinds: dict[str, tuple[Pick, tuple[int, ...]]] = {
+        JOINT_STATES: (pick_state(wanted), (3, 2 * n))
+    }
+    kinds.update({t: (pick_command, ()) for t in cmd_topics})
+    kinds.update({t: (pick_positions, (fields,)) for t in cs_topics})
+    decoders: dict[str, JointStateTopic] = {}
+    counts: dict[str, int] = {}
+    first: dict[str, tuple[int, int]] = {}
+    small: list[tuple[int, int, str, bytes]] = []  # the topics decoded message by message
+    for batch in source(None):
+        topic, k = batch.topic, len(batch.starts)
+        if not k:
+            continue
+        i = int(np.lexsort((batch.position, batch.log_time))[0])
+        key = (int(batch.log_time[i]), int(batch.position[i]))
+        counts[topic] = counts.get(topic, 0) + k
+        first[topic] = min(first.get(topic, key), key)
+        if topic in kinds:
+            if topic not in decoders:
+                pick, shape = kinds[topic]
+                check = partial(usable, topic, wanted=wanted, cmd_topics=cmd_topics, fields=fields)
+                decoders[topic] = JointStateTopic(
+                    topic, check, pick, shape, msgtypes.get(topic, ''), reader
+                )
+            decoders[topic].add(batch)
+        elif topic in (REFERENCE, '/diagnostics'):
+            small += _messages(batch)
+    counts = {t: counts[t] for t in sorted(counts, key=lambda t: first[t])}
+    ordered = _in_order(small)
+    windows = decode_windows([raw for topic, raw in ordered if topic == REFERENCE])
+    diags: list[dict[str, Any]] = []
+    for topic, raw in ordered:
+        if topic == REFERENCE:
+            continue
+        msg = reader.deserialize(raw, msgtypes[topic])
+        for st in msg.status:
+            diags.append(
+                {
+                    't': stamp_to_ns(msg.header.stamp) / NS_PER_S,
+                    'name': st.name,
+                    'level': int(st.level),
+                    'message': st.message,
+                    'hardware_id': st.hardware_id,
+                    'values': {kv.key: kv.value for kv in st.values},
+                }
+            )
+    malformed = {t: d.malformed for t, d in decoders.items() if d.malformed}
     if malformed:
         warnings.warn(
             BagMalformedWarning(
@@ -292,7 +359,14 @@ def _read(reader: Any, path: Path) -> Run:
             ),
             stacklevel=3,
         )
-    if not samples:
+
+    def per_stamp(topic: str) -> tuple[np.ndarray, np.ndarray]:
+        if topic in decoders:
+            return decoders[topic].first_per_stamp()
+        return np.zeros(0, dtype=np.int64), np.zeros((0, *kinds[topic][1]))
+
+    st_arr, arr = per_stamp(JOINT_STATES)  # (N,), (N, 3, 2n)
+    if not len(st_arr):
         raise BagError(
             f'{path}: no usable {JOINT_STATES} messages'
             + (
@@ -303,9 +377,7 @@ def _read(reader: Any, path: Path) -> Run:
                 else ''
             )
         )
-    stamps = sorted(samples)
-    arr = np.array([samples[s] for s in stamps])  # (N, 3, 2n)
-    t = np.array(stamps) / NS_PER_S
+    t = st_arr / NS_PER_S
     th, thm = arr[:, 0, :n], arr[:, 0, n:]
     thd, thmd = arr[:, 1, :n], arr[:, 1, n:]
     tau, cur = arr[:, 2, :n], arr[:, 2, n:]
@@ -315,32 +387,28 @@ def _read(reader: Any, path: Path) -> Run:
     # the trajectory's t_0, whatever order they were recorded in)
     windows = [w for w in windows if w.t0_ns != T0_NOT_STARTED_NS] or windows
     track = ReferenceTrack(names, keep=max(1, len(windows)))
-    for win in windows:
-        track.add(win)
-    refs = [(s, track.sample(s)) for s in stamps]
-    refs = [(s, r) for s, r in refs if r is not None]
-    t_ref = np.array([s for s, _ in refs], dtype=float) / NS_PER_S
-    thr = np.array([r[0] for _, r in refs]).reshape(len(refs), n)
-    thrd = np.array([r[1] for _, r in refs]).reshape(len(refs), n)
+    track.add_many(windows)
+    covered, thr, thrd = track.sample_many(st_arr)
+    t_ref = st_arr[covered].astype(float) / NS_PER_S
     # Voltages in force at each sample: each joint's newest command stamped at or before it
     # (zero-order hold; 0 V before a joint's first command).
-    volt = np.zeros((len(stamps), n))
-    st_arr = np.array(stamps, dtype=np.int64)
+    volt = np.zeros((len(st_arr), n))
+    last_cmd = -1
     for i, j in enumerate(names):
-        if cmds[j]:
-            cs_st = np.array(sorted(cmds[j]), dtype=np.int64)
-            vals = np.array([cmds[j][s] for s in cs_st])
+        cs_st, vals = per_stamp(command_topic(j))
+        if len(cs_st):
             pos = np.searchsorted(cs_st, st_arr, side='right') - 1
             volt[:, i] = np.where(pos >= 0, vals[np.maximum(pos, 0)], 0.0)
-    last_cmd = max((max(c) for c in cmds.values() if c), default=-1)
+            last_cmd = max(last_cmd, int(cs_st[-1]))
     keep = st_arr <= last_cmd
     cs: dict[str, np.ndarray] = {}
-    cs_common = sorted(set.intersection(*(set(c) for c in cstate.values()))) if names else []
-    if cs_common:
-        carr = np.array([[cstate[j][s] for j in names] for s in cs_common])  # (N, n, F)
+    states = [per_stamp(controller_state_topic(j)) for j in names]
+    common = reduce(np.intersect1d, [s for s, _ in states]) if names else np.zeros(0, np.int64)
+    if len(common):
+        carr = np.stack([v[np.searchsorted(s, common)] for s, v in states], axis=1)  # (N, n, F)
         for i, (f, _) in enumerate(CONTROLLER_STATE_FIELDS):
             cs[f] = carr[:, :, i]
-        cs['t'] = np.array(cs_common, dtype=float) / NS_PER_S
+        cs['t'] = common.astype(float) / NS_PER_S
     return Run(
         path=path,
         info=info,

@@ -156,6 +156,99 @@ class ReferenceTrack:
         self._windows.sort(key=lambda w: w[0])
         del self._windows[: -self.keep]
 
+    def add_many(self, windows: Sequence[ReferenceWindow]) -> None:
+        """:meth:`add` each window in turn, in one pass (the same windows held afterwards).
+
+        A window with another t_0 than the one before it discards all before it; of windows
+        with the same first point the latest is held; then the ``keep`` latest by first point.
+        """
+        held: dict[int, tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = {
+            w[0]: w for w in self._windows
+        }
+        for win in windows:
+            try:
+                idx = [win.joint_names.index(j) for j in self.joint_names]
+            except ValueError:
+                self.add(win)  # raises, naming the joints missing
+                raise
+            if win.t0_ns != self.t0_ns:
+                self.t0_ns = win.t0_ns
+                held.clear()
+            first = int(win.tfs_ns[0])
+            held.pop(first, None)
+            held[first] = (
+                first,
+                int(win.tfs_ns[-1]),
+                win.tfs_ns,
+                win.positions[:, idx],
+                win.velocities[:, idx],
+            )
+        self._windows = sorted(held.values(), key=lambda w: w[0])
+        del self._windows[: -self.keep]
+
+    def sample_many(self, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sample` at many stamps at once, bit for bit.
+
+        Parameters
+        ----------
+        stamps_ns : ndarray of int64, shape (N,)
+
+        Returns
+        -------
+        covered : ndarray of bool, shape (N,)
+            Where :meth:`sample` gives values (not None).
+        theta_d, theta_d_dot : ndarray, shape (covered.sum(), len(joint_names))
+            Its values at the covered stamps, in order.
+        """
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        n = len(self.joint_names)
+        covered = np.zeros(len(stamps), dtype=bool)
+        if self.t0_ns is None or not self._windows or not len(stamps):
+            return covered, np.zeros((0, n)), np.zeros((0, n))
+        tau = stamps - np.int64(self.t0_ns)
+        firsts = np.array([w[0] for w in self._windows], dtype=np.int64)
+        lasts = np.array([w[1] for w in self._windows], dtype=np.int64)
+        # The first window held (by first point) whose last point is at or after tau.
+        win = np.searchsorted(np.maximum.accumulate(lasts), tau, side='left')
+        inside = win < len(firsts)
+        w_in = np.minimum(win, len(firsts) - 1)
+        before = inside & (tau < firsts[w_in])
+        start = before & (firsts[w_in] == 0) & (tau < 0)  # before the start: the first point
+        within = inside & ~before
+        covered = start | within
+        # Points of every window, concatenated: the index of tau's point in its window.
+        sizes = np.array([len(w[2]) for w in self._windows], dtype=np.int64)
+        base = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        tfs = np.concatenate([w[2] for w in self._windows]).astype(np.int64)
+        pos = np.concatenate([w[3] for w in self._windows]).reshape(-1, n)
+        vel = np.concatenate([w[4] for w in self._windows]).reshape(-1, n)
+        q = np.flatnonzero(within)
+        qw, qtau = w_in[q], tau[q]
+        owner = np.repeat(np.arange(len(sizes)), sizes)
+        # searchsorted(tfs of window w, tau, 'left'), for every query at once: (window, time)
+        # sorted together, a query before a point of equal time.
+        keys_w = np.concatenate([owner, qw])
+        keys_t = np.concatenate([tfs, qtau])
+        is_query = np.concatenate([np.zeros(len(tfs), bool), np.ones(len(q), bool)])
+        order = np.lexsort((~is_query, keys_t, keys_w))
+        points_before = np.cumsum(~is_query[order])  # points at or before each position
+        at = np.empty(len(order), dtype=np.int64)
+        at[order] = points_before
+        i = at[len(tfs) :]  # global index of the first point >= tau
+        exact = tfs[np.minimum(i, len(tfs) - 1)] == qtau
+        out_p = np.empty((len(stamps), n))
+        out_v = np.empty((len(stamps), n))
+        g = i[exact]
+        out_p[q[exact]], out_v[q[exact]] = pos[g], vel[g]
+        mid = ~exact
+        b = i[mid]
+        a = b - 1
+        p, v = _hermite_many(qtau[mid], tfs[a], tfs[b], pos[a], vel[a], pos[b], vel[b])
+        out_p[q[mid]], out_v[q[mid]] = p, v
+        s = np.flatnonzero(start)
+        out_p[s], out_v[s] = pos[base[w_in[s]]], vel[base[w_in[s]]]
+        return covered, out_p[covered], out_v[covered]
+
     @property
     def end_ns(self) -> int | None:
         """Absolute time of the last point held [ns], None before the first window."""
@@ -210,6 +303,29 @@ def _hermite(
         p.append(h00 * a + h10 * h * va_ + h01 * b + h11 * h * vb_)
         v.append((d00 * a + d10 * h * va_ + d01 * b + d11 * h * vb_) / h)
     return np.array(p), np.array(v)
+
+
+def _hermite_many(
+    tau: np.ndarray,
+    ta: np.ndarray,
+    tb: np.ndarray,
+    pa: np.ndarray,
+    va: np.ndarray,
+    pb: np.ndarray,
+    vb: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_hermite` at many instants: ``tau``, ``ta``, ``tb`` (k,) [ns], points (k, n).
+
+    The same operations in the same order, as array expressions: the same bits.
+    """
+    h = (tb - ta) / NS_PER_S
+    s = (tau - ta) / (tb - ta)
+    s2, s3 = s * s, s * s * s
+    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
+    d00, d10, d01, d11 = 6 * s2 - 6 * s, 3 * s2 - 4 * s + 1, -6 * s2 + 6 * s, 3 * s2 - 2 * s
+    p = h00[:, None] * pa + (h10 * h)[:, None] * va + h01[:, None] * pb + (h11 * h)[:, None] * vb
+    v = d00[:, None] * pa + (d10 * h)[:, None] * va + d01[:, None] * pb + (d11 * h)[:, None] * vb
+    return p, v / h[:, None]
 
 
 # -- CDR -----------------------------------------------------------------------------------
@@ -342,6 +458,92 @@ def decode_window(data: bytes | memoryview) -> ReferenceWindow:
         if isinstance(exc, ContractError):
             raise
         raise ContractError(f'JointTrajectory: malformed CDR ({exc})') from exc
+
+
+def decode_windows(datas: Sequence[bytes], batch: int = 1024) -> list[ReferenceWindow]:
+    """:func:`decode_window` of each message, the same windows; fast for fjr's own layout.
+
+    Messages of the first one's length whose bytes outside the stamp, the positions, the
+    velocities and the times equal the first one's have its layout: they are read at its
+    offsets, ``batch`` at a time, and validated together. Should any of them be invalid, or
+    the first not be fjr's layout, every message is decoded alone (raising the error the first
+    bad one raises).
+    """
+    if not datas:
+        return []
+    ref = decode_window(datas[0])
+    layout = _fast_layout(memoryview(datas[0]), len(ref.joint_names), len(ref.tfs_ns))
+    if layout is None:
+        return [decode_window(d) for d in datas]
+    fixed, segs = layout
+    size, n, names = len(datas[0]), len(ref.joint_names), ref.joint_names
+    ref_fixed = np.frombuffer(datas[0], dtype=np.uint8)[fixed]
+    out: list[ReferenceWindow | None] = [None] * len(datas)
+    for lo in range(0, len(datas), batch):
+        chunk = [i for i in range(lo, min(lo + batch, len(datas))) if len(datas[i]) == size]
+        if not chunk:
+            continue
+        rows = np.frombuffer(b''.join(datas[i] for i in chunk), dtype=np.uint8).reshape(-1, size)
+        same = np.all(rows[:, fixed] == ref_fixed, axis=1)
+        rows, chunk = rows[same], [i for i, ok in zip(chunk, same.tolist()) if ok]
+        head = rows[:, 4:12].copy().view('<u4')
+        t0 = head[:, 0].view('<i4').astype(np.int64) * NS_PER_S + head[:, 1].astype(np.int64)
+        tfs, pos, vel = [], [], []
+        for start, cnt, phase in segs:
+            stride, o_pos, o_vel, o_tfs = _point_layout(phase, n)
+            block = rows[:, start : start + cnt * stride].reshape(len(rows), cnt, stride)
+            pos.append(block[:, :, o_pos : o_pos + 8 * n].copy().view('<f8'))
+            vel.append(block[:, :, o_vel : o_vel + 8 * n].copy().view('<f8'))
+            t = block[:, :, o_tfs : o_tfs + 8].copy().view('<u4')
+            tfs.append(t[:, :, 0].view('<i4').astype(np.int64) * NS_PER_S + t[:, :, 1])
+        tfs_a, pos_a, vel_a = (np.concatenate(a, axis=1) for a in (tfs, pos, vel))
+        valid = (
+            np.all(head[:, 0].view('<i4') >= 0)
+            and np.all(tfs_a[:, 0] >= 0)
+            and np.all(np.diff(tfs_a, axis=1) > 0)
+            and np.all(np.isfinite(pos_a))
+            and np.all(np.isfinite(vel_a))
+        )
+        if not valid:
+            return [decode_window(d) for d in datas]
+        for j, i in enumerate(chunk):
+            out[i] = _trusted_window(int(t0[j]), names, tfs_a[j], pos_a[j], vel_a[j])
+    return [w if w is not None else decode_window(d) for w, d in zip(out, datas)]
+
+
+def _trusted_window(
+    t0_ns: int, names: tuple[str, ...], tfs: np.ndarray, pos: np.ndarray, vel: np.ndarray
+) -> ReferenceWindow:
+    """A window whose arrays were validated in bulk (its checks are not run again)."""
+    win = object.__new__(ReferenceWindow)
+    for name, value in zip(
+        ('t0_ns', 'joint_names', 'tfs_ns', 'positions', 'velocities'),
+        (t0_ns, names, tfs, pos, vel),
+    ):
+        object.__setattr__(win, name, value)
+    return win
+
+
+def _fast_layout(
+    mv: memoryview, n: int, m: int
+) -> tuple[np.ndarray, list[tuple[int, int, int]]] | None:
+    """(mask of the bytes every window of this layout shares, segments) or None.
+
+    None unless the message is fjr's uniform layout (what :func:`_decode_fast` reads).
+    """
+    _, _, off = _walk_names(mv)
+    off += 4  # the point count
+    if _decode_fast(mv, off, m, n) is None:
+        return None
+    fixed = np.ones(len(mv), dtype=bool)
+    fixed[4:12] = False  # the stamp
+    segs = _segments(off, m, n)
+    for start, cnt, phase in segs:
+        stride, o_pos, o_vel, o_tfs = _point_layout(phase, n)
+        for a, length in ((o_pos, 8 * n), (o_vel, 8 * n), (o_tfs, 8)):
+            cols = start + a + stride * np.arange(cnt)[:, None] + np.arange(length)
+            fixed[cols.ravel()] = False
+    return fixed, segs
 
 
 def _decode_fast(

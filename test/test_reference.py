@@ -5,6 +5,8 @@ trajectory_msgs/JointTrajectory windows on the control grid, byte-identical to r
 from __future__ import annotations
 
 import math
+import re
+import struct
 
 from contract_cases import TRAJ, _bits, _cdr_ns, _finite, _name, _ser
 from hypothesis import given, settings
@@ -502,3 +504,88 @@ def test_track_limiting_cases() -> None:
     assert track.t0_ns == t1 and track.end_ns == t1
     assert track.sample(t0 + 5 * p)[0].tolist() == [7.0]  # before t1: its first point
     assert track.sample(t1 + 1) is None
+
+
+@settings(max_examples=150, deadline=None)
+@given(run=track_run())
+def test_track_add_many_and_sample_many_are_add_and_sample_bit_for_bit(run: tuple) -> None:
+    """``add_many`` holds what ``add`` one by one holds; ``sample_many`` is ``sample`` at each
+    stamp (the bag reader's vectorised path, fjr_bag/bag_read.py)."""
+    keep, period, t0s, tables, adds, queries, data = run
+    windows = [
+        grid_window(
+            t0s[t],
+            [TRACK_JOINTS[i] for i in perm],
+            k0,
+            period,
+            tables[t][0, k0 : k0 + m][:, perm],
+            tables[t][1, k0 : k0 + m][:, perm],
+        )
+        for t, k0, m, perm in adds
+    ]
+    one, many = ReferenceTrack(WANTED, keep=keep), ReferenceTrack(WANTED, keep=keep)
+    for win in windows:
+        one.add(win)
+    many.add_many(windows)
+    assert many.t0_ns == one.t0_ns
+    assert [w[:2] for w in many._windows] == [w[:2] for w in one._windows]
+    for a, b in zip(many._windows, one._windows):
+        assert all(_bits(x) == _bits(y) for x, y in zip(a[2:], b[2:]))
+    offsets = [
+        k * period + (data.draw(st.integers(0, period - 1)) if r == 'any' else r)
+        for qs in queries
+        for k, r in qs
+    ]
+    stamps = np.array([one.t0_ns + o for o in offsets] + [0, 2 * one.t0_ns + 1], dtype=np.int64)
+    covered, pos, vel = many.sample_many(stamps)
+    expect = [one.sample(int(s)) for s in stamps]
+    assert covered.tolist() == [e is not None for e in expect]
+    got = [e for e in expect if e is not None]
+    assert pos.shape == vel.shape == (len(got), len(WANTED))
+    assert _bits(pos) == _bits(np.array([e[0] for e in got]).reshape(-1, len(WANTED)))
+    assert _bits(vel) == _bits(np.array([e[1] for e in got]).reshape(-1, len(WANTED)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(1, 4),
+    sizes=st.lists(st.integers(1, 6), min_size=1, max_size=12),
+    t0=st.integers(0, 10**15),
+    period=st.integers(1, 10**8),
+    seed=st.integers(0, 2**32 - 1),
+    spoil=st.lists(st.integers(0, 11), max_size=3),
+)
+def test_decode_windows_is_decode_window_of_each(
+    n: int, sizes: list[int], t0: int, period: int, seed: int, spoil: list[int]
+) -> None:
+    """The vectorised decode gives the windows one decode at a time gives, and raises what it
+    raises (a non-finite value, another layout in between)."""
+    from fjr_msgs_py.reference import decode_windows
+
+    rng = np.random.default_rng(seed)
+    names = [f'j{i}' for i in range(n)]
+    datas = [
+        encode_window(
+            grid_window(t0 + i, names, i, period, rng.normal(size=(m, n)), rng.normal(size=(m, n)))
+        )
+        for i, m in enumerate(sizes)
+    ]
+    for i in spoil:
+        if i < len(datas):  # a NaN in the last velocity of window i
+            datas[i] = datas[i][:-24] + struct.pack('<d', float('nan')) + datas[i][-16:]
+    try:
+        expect = [decode_window(d) for d in datas]
+    except ContractError as exc:
+        with pytest.raises(ContractError, match=re.escape(str(exc))):
+            decode_windows(datas, batch=3)
+        return
+    got = decode_windows(datas, batch=3)
+    assert len(got) == len(expect)
+    for a, b in zip(got, expect):
+        assert (a.t0_ns, a.joint_names) == (b.t0_ns, b.joint_names)
+        for x, y in (
+            (a.tfs_ns, b.tfs_ns),
+            (a.positions, b.positions),
+            (a.velocities, b.velocities),
+        ):
+            assert x.dtype == y.dtype and _bits(x) == _bits(y)
