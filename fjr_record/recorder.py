@@ -62,6 +62,7 @@ from fjr_msgs_py.guard import (
     watch,
 )
 from fjr_msgs_py.params import ParamError, node_help, wants_help
+from fjr_msgs_py.reference import T0_NOT_STARTED_NS
 from fjr_record.record_filter import StreamFilter
 from fjr_record.record_health import LAG_WARN_S, RecordHealth
 from fjr_record.recorder_params import EXECUTORS, RECORDER_SPECS
@@ -257,9 +258,12 @@ class Recorder(Node):
         self._tf_t0: int | None = None
         self._last_tf = -1
         # The bag's time line is the run's (sample stamps). Messages off that grid -- the nodes'
-        # /diagnostics (stamped by their wall clocks), the unstamped /robot_description -- are
-        # logged at the newest sample stamp recorded so far (0 before the first), so a tool that
-        # plays the bag sees one time line; their own header stamps stay in the data.
+        # /diagnostics (stamped by their wall clocks), the unstamped /robot_description, the
+        # run description -- are logged, in lockstep, at the newest sample stamp recorded so
+        # far (0 before the first), so a tool that plays the bag sees one time line; in real
+        # time (sample stamps are the system clock's) when they are recorded, as are the
+        # trajectory's placeholder windows (t_0 = T0_NOT_STARTED_NS, years after the run).
+        # Their own header stamps stay in the data.
         self._grid_topics = {
             JOINT_STATES,
             CLOCK,
@@ -283,7 +287,7 @@ class Recorder(Node):
         self._dirty: set[str] = set()
         try:
             if info is not None:
-                self._bag.write_run_info(0, info)
+                self._bag.write_run_info(self._now_ns() if self.health.realtime else 0, info)
             live = [s for s in self._specs if s.live]
             self._subs = [
                 self.create_subscription(
@@ -442,7 +446,7 @@ class Recorder(Node):
         """Write one received message (or hold or count it: the guard and the filter)."""
         assert self._bag is not None
         if topic not in self._grid_topics:
-            stamp = self._latest
+            stamp = self._now_ns() if self.health.realtime else self._latest
         sub = self._sub_of.get(topic)
         accepted = True
         if sub is None or topic not in self.guard.expected:
@@ -487,7 +491,8 @@ class Recorder(Node):
     def _write(self, topic: str, stamp: int, data: bytes) -> None:
         """Write one data message; a recorded sample may bring its /tf message along."""
         assert self._bag is not None
-        self._bag.write_raw(topic, stamp, data)
+        placeholder = topic == REFERENCE and stamp == T0_NOT_STARTED_NS and self.health.realtime
+        self._bag.write_raw(topic, self._now_ns() if placeholder else stamp, data)
         if topic in self._grid_topics and stamp > self._latest:
             self._latest = stamp
         if topic != JOINT_STATES or self._extras is None:

@@ -205,8 +205,52 @@ def reference_read(path: Path) -> Run:
 
     from fjr_bag import bag_read
 
+    read_run = getattr(bag_read.read_run, '__wrapped__', bag_read.read_run)
     with (
         mock.patch.object(bag_read, '_read_indexed', lambda path: None),
         mock.patch.object(bag_read, '_read', lambda reader, source, path: _read(reader, path)),
     ):
-        return bag_read.read_run(path)
+        return read_run(path)
+
+
+def same(a: Any, b: Any, where: str = 'run') -> None:
+    """``a`` and ``b`` equal: arrays in dtype, shape and bytes; dicts in keys' order too."""
+    if isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray), where
+        assert (a.dtype, a.shape) == (b.dtype, b.shape), where
+        assert np.ascontiguousarray(a).tobytes() == np.ascontiguousarray(b).tobytes(), where
+    elif isinstance(a, dict):
+        assert list(a) == list(b), where
+        for k in a:
+            same(a[k], b[k], f'{where}.{k}')
+    elif isinstance(a, list):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            same(x, y, f'{where}[{i}]')
+    else:
+        assert a == b, where
+
+
+def check_every_read_run() -> None:
+    """Make ``fjr_bag.bag_read.read_run`` compare each run it reads with :func:`reference_read`.
+
+    For a test session (``FJR_READ_RUN_CHECK=1``, test/conftest.py): every bag any test reads
+    in-process is then read both ways, and a difference fails the test that read it.
+    """
+    import functools
+
+    from fjr_bag import bag_read
+
+    fast = bag_read.read_run
+
+    @functools.wraps(fast)
+    def checked(path: Path) -> Run:
+        run = fast(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            old = reference_read(path)
+        for f in Run.__dataclass_fields__:
+            same(getattr(run, f), getattr(old, f), f'{path}: {f}')
+        return run
+
+    bag_read.read_run = checked

@@ -32,6 +32,11 @@ GRAPH_FIXTURES = frozenset({'ros_domain_id', 'stream_graph', 'rclpy_context'})
 #: the inherited ROS_DOMAIN_ID, or rclpy contexts of their own).
 GRAPH_MODULES = frozenset({'test_driver', 'test_fuzz_nodes', 'test_signals'})
 
+if os.environ.get('FJR_READ_RUN_CHECK'):  # every bag read also by the old reader, compared
+    from bag_read_reference import check_every_read_run
+
+    check_every_read_run()
+
 _LEASE = lease_domain()
 os.environ['ROS_DOMAIN_ID'] = str(_LEASE.domain_id)
 localhost_env(os.environ)

@@ -19,7 +19,7 @@ from typing import Any, Callable
 from unittest import mock
 import warnings
 
-from bag_read_reference import reference_read
+from bag_read_reference import reference_read, same
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 import numpy as np
@@ -55,24 +55,6 @@ def test_read_run_rejects_non_bags(tmp_path: Path) -> None:
 
 
 # -- equality with the reference ---------------------------------------------------------------
-
-
-def same(a: Any, b: Any, where: str = 'run') -> None:
-    """``a`` and ``b`` equal: arrays in dtype, shape and bytes; dicts in keys' order too."""
-    if isinstance(a, np.ndarray):
-        assert isinstance(b, np.ndarray), where
-        assert (a.dtype, a.shape) == (b.dtype, b.shape), where
-        assert np.ascontiguousarray(a).tobytes() == np.ascontiguousarray(b).tobytes(), where
-    elif isinstance(a, dict):
-        assert list(a) == list(b), where
-        for k in a:
-            same(a[k], b[k], f'{where}.{k}')
-    elif isinstance(a, list):
-        assert len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b)):
-            same(x, y, f'{where}[{i}]')
-    else:
-        assert a == b, where
 
 
 def outcome(read: Callable[[], Run]) -> tuple[Any, ...]:

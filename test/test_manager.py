@@ -225,3 +225,34 @@ def test_hardware_options_need_the_manager(tmp_path):
         run_and_report(
             'sim1', out=tmp_path / 'run', manager_params={'hardware.plugin': 'fjr/Mock'}
         )
+
+
+def test_fjr_run_no_report_writes_the_bag_only(tmp_path, ros_domain_id, capsys):
+    """``fjr run --no-report``: the bag, closed, and no metrics; the line says how to report."""
+    from fjr_bringup.cli import main
+
+    out = tmp_path / 'run'
+    code = main(
+        ['run', 'sim1', '--composed', '--duration', '0.2', '--no-report', '--quiet']
+        + ['--out', str(out), '--domain-id', str(ros_domain_id)]
+    )
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    assert (out / 'bag' / 'metadata.yaml').is_file()
+    assert not (out / 'metrics.json').exists()
+    assert f'(not read back: fjr report {out / "bag"})' in printed
+    assert '## Metrics' not in printed
+    assert read_run(out / 'bag').t[-1] == pytest.approx(0.2)
+
+
+def test_fjr_run_no_report_refuses_a_report_dir(tmp_path, capsys):
+    from fjr_bringup.cli import main
+    from fjr_msgs_py.exit_codes import ExitCode
+
+    out = tmp_path / 'run'
+    code = main(
+        ['run', 'sim1', '--no-report', '--report-dir', str(tmp_path / 'r'), '--out', str(out)]
+    )
+    assert code == ExitCode.USAGE
+    assert '--no-report and --report-dir exclude each other' in capsys.readouterr().err
+    assert not out.exists() and not (tmp_path / 'r').exists()  # refused before anything ran

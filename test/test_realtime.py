@@ -280,9 +280,16 @@ def test_a_realtime_run_beyond_an_error_threshold_ends_non_zero(tmp_path, ros_do
 def test_realtime_manager_answers_its_first_sample(tmp_path, ros_domain_id):
     """Real time: the trajectory's first point is there before the first sample (windows
     stamped T0_NOT_STARTED_NS), so every controller answers the manager's first sample; the
-    bag's reference is the started trajectory's (t_0 = the first sample)."""
+    bag's reference is the started trajectory's (t_0 = the first sample). Every message of
+    the bag is logged at a time of the run (the placeholder windows, the run description,
+    the robot description and the diagnostics when they were recorded), so the bag's span in
+    metadata.yaml lies within the run's wall time."""
+    import yaml
+
+    from fjr_bag.bag_read import raw_messages
     from fjr_msgs_py.reference import T0_NOT_STARTED_NS
 
+    before = time.time_ns()
     res = run_graph(
         load_scenario('sim1'),
         tmp_path / 'run',
@@ -299,3 +306,56 @@ def test_realtime_manager_answers_its_first_sample(tmp_path, ros_domain_id):
     assert run.t_ref[0] == run.t[0] and np.all(np.isfinite(run.theta_d))
     t0s = {d['values'].get('t0_ns') for d in run.diagnostics if d['name'] == 'trajectory'}
     assert str(T0_NOT_STARTED_NS) not in t0s, t0s  # reported as -1 before the start
+    after = time.time_ns()
+    logged = {t: [lt for lt, _ in m] for t, m in raw_messages(res.bag).items()}
+    for topic in ('/fjr/run_info', '/robot_description', '/reference', '/diagnostics'):
+        assert before <= min(logged[topic]) and max(logged[topic]) <= after, topic
+    meta = yaml.safe_load((res.bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    start = meta['starting_time']['nanoseconds_since_epoch']
+    assert before <= start <= start + meta['duration']['nanoseconds'] <= after, meta
+
+
+def test_pacing_trace_and_progress_lines_of_a_realtime_run(tmp_path, ros_domain_id, monkeypatch):
+    """``FJR_RT_TRACE=file.npz``: the real-time manager writes every column of the trace, one
+    row per step, and ``summarise`` reads it; its progress lines are what bench.soak parses
+    (``_PROGRESS``), so a change of either breaks this test."""
+    from bench.soak import _progress
+    from fjr_rt.trace import COLUMNS, TRACE_ENV, summarise
+
+    trace = tmp_path / 'trace.npz'
+    monkeypatch.setenv(TRACE_ENV, str(trace))
+    res = run_graph(
+        load_scenario('sim1'),
+        tmp_path / 'run',
+        duration=0.5,
+        realtime=True,
+        composed=True,
+        domain_id=ros_domain_id,
+        echo_plant=False,
+        manager_params={**NO_THRESHOLDS, 'progress_period_s': 0.1},
+    )
+    assert all(code == 0 for code in res.returncodes.values()), res.returncodes
+    data = np.load(trace)
+    assert sorted(data.files) == sorted(COLUMNS)
+    rows = {len(data[c]) for c in COLUMNS}
+    assert len(rows) == 1, rows
+    [n] = rows
+    final = [
+        d['values']
+        for d in read_run(res.bag).diagnostics
+        if d['name'] == 'controller_manager' and d['message'].startswith('run complete')
+    ]
+    assert n == int(final[-1]['steps']) >= 1  # one row per step
+    k = data['k']
+    assert np.all(np.diff(k) >= 1)  # a row a period, in order
+    assert set(np.unique(data['served']).tolist()) <= {0, 1}
+    summary = summarise(data, PERIOD_NS)
+    assert summary['steps'] == n and summary['period_ns'] == PERIOD_NS
+    assert summary['missed_periods'] == int(k[-1] - k[0]) - (n - 1)
+    # The progress lines, as bench.soak reads them from the manager's output.
+    log = (tmp_path / 'run' / 'logs' / 'controller_manager.log').read_text()
+    lines = _progress(log)
+    assert lines, log[-2000:]
+    for line in lines:
+        assert line['served_periods'] + line['missed_periods'] <= line['periods']
+        assert line['latency_p99_ms'] >= 0.0 and line['wall_s'] >= 0.0
