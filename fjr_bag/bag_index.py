@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 import struct
-from typing import Any, Iterator
+from typing import Any, Iterator, NamedTuple
 import zlib
 
 from mcap.opcode import Opcode
@@ -45,6 +45,14 @@ _INDEX_HEAD = struct.Struct('<BQHI')
 #: Chunk record body: start, end, uncompressed size (uint64 each), CRC (uint32), then the
 #: compression string (uint32 length + bytes) and the records' length (uint64).
 _CHUNK_FIXED = 9 + 8 + 8 + 8 + 4
+
+
+class Connection(NamedTuple):
+    """The parts of a rosbags Connection that :func:`fjr_bag.bag_read.read_run` uses."""
+
+    id: int
+    topic: str
+    msgtype: str
 
 
 @dataclass

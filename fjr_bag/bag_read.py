@@ -193,35 +193,40 @@ def _read_recovered(path: Path, mcaps: list[Path], reason: str) -> Run:
 class _SummaryReader:
     """What :func:`_read` needs of a reader, for a finalised MCAP file read by its indexes.
 
-    ``deserialize`` uses the Jazzy definitions (:data:`~fjr_bag.bag_write.TYPESTORE`, those
-    fjr writes), and the definitions stored in the file for a type Jazzy lacks.
+    ``deserialize`` decodes the run description and the diagnostics with the ``mcap_ros2``
+    decoder of the definition stored in the file (as rosbags' reader uses the stored
+    definitions; this one needs no typestore import), anything else with rosbags' Jazzy
+    typestore (:data:`~fjr_bag.bag_write.TYPESTORE`, imported then).
     """
 
-    def __init__(self, summary: Any) -> None:
-        from fjr_bag.bag_recover import RecoveredConnection
+    #: Types decoded by mcap_ros2 (those read for every bag).
+    DECODED = ('std_msgs/msg/String', 'diagnostic_msgs/msg/DiagnosticArray')
 
-        self._schemas = summary.schemas
+    def __init__(self, summary: Any) -> None:
+        from fjr_bag.bag_index import Connection
+
+        self._schemas = {}
         self.connections = []
         for cid, ch in summary.channels.items():
             schema = summary.schemas.get(ch.schema_id)
-            self.connections.append(
-                RecoveredConnection(cid, ch.topic, schema.name if schema is not None else '')
-            )
-        self._file_types: Any = None
+            msgtype = schema.name if schema is not None else ''
+            self.connections.append(Connection(cid, ch.topic, msgtype))
+            if schema is not None and schema.encoding == 'ros2msg':
+                self._schemas.setdefault(msgtype, schema)
+        self._decoders: dict[str, Any] = {}
 
     def deserialize(self, raw: bytes, msgtype: str) -> Any:
+        if msgtype in self.DECODED and msgtype in self._schemas:
+            if msgtype not in self._decoders:
+                from mcap_ros2.decoder import DecoderFactory
+
+                self._decoders[msgtype] = DecoderFactory().decoder_for(
+                    'cdr', self._schemas[msgtype]
+                )
+            return self._decoders[msgtype](raw)
         from fjr_bag.bag_write import TYPESTORE
 
-        if msgtype in TYPESTORE.fielddefs:
-            return TYPESTORE.deserialize_cdr(raw, msgtype)
-        if self._file_types is None:
-            from pathlib import Path as _Path
-
-            from fjr_bag.bag_recover import RecoveredMcap, RecoveredReader
-
-            rec = RecoveredMcap(path=_Path(), size=0, schemas=dict(self._schemas))
-            self._file_types = RecoveredReader([rec])
-        return self._file_types.deserialize(raw, msgtype)
+        return TYPESTORE.deserialize_cdr(raw, msgtype)
 
 
 def _read_indexed(path: Path) -> Run | None:

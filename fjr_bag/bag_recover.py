@@ -25,6 +25,7 @@ from mcap.records import Schema as McapSchema
 from mcap.stream_reader import get_chunk_data_stream
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
+from fjr_bag.bag_index import Connection
 from fjr_bag.bag_write import TYPESTORE
 from fjr_bag.errors import BagError
 from fjr_bag.mcap_write import MCAP_MAGIC
@@ -240,12 +241,8 @@ def recover_mcap(path: Path) -> RecoveredMcap:
     return scan.finish()
 
 
-class RecoveredConnection(NamedTuple):
-    """The parts of a rosbags Connection that :func:`fjr_bag.bag_read.read_run` uses."""
-
-    id: int
-    topic: str
-    msgtype: str
+#: The parts of a rosbags Connection that :func:`fjr_bag.bag_read.read_run` uses.
+RecoveredConnection = Connection
 
 
 class RecoveredReader:

@@ -567,10 +567,11 @@ class Recorder(Node):
                 + (f'; at most {lag / 1e3:.3f} s behind the run' if self.health.realtime else '')
             )
         values = {**(guard[0] if guard else {}), **(self._health if health else {})}
+        now = self._now_ns()
         bag.write(
             DIAGNOSTICS,
-            self._latest,
-            diagnostics_message(self._now_ns(), 'recorder', level, '; '.join(messages), values),
+            now if self.health.realtime else self._latest,  # off the grid, as in _record
+            diagnostics_message(now, 'recorder', level, '; '.join(messages), values),
         )
 
     def _check_ready(self) -> None:
