@@ -8,12 +8,13 @@ comparison over a ``(k, size)`` array), and reads their stamps and values at fix
 other message (another layout, garbage, big-endian CDR) is decoded alone by
 :func:`decode_one`, as before. Either way each message is usable or counted malformed by the
 same rule (:func:`usable`), and :meth:`JointStateTopic.first_per_stamp` keeps, per stamp, the
-first usable message in rosbags' reading order.
+first usable message in rosbags' reading order. :func:`decode_windows` does the same for the
+``/reference`` windows (:func:`fjr_msgs_py.reference.decode_window`'s fast layout).
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -22,6 +23,14 @@ from fjr_msgs_py.cdr import _parse_joint_state, decode_joint_state
 from fjr_msgs_py.contract import JOINT_STATES
 from fjr_msgs_py.convert import NS_PER_S, stamp_to_ns
 from fjr_msgs_py.errors import ContractError
+from fjr_msgs_py.reference import (
+    ReferenceWindow,
+    _decode_fast,
+    _point_layout,
+    _segments,
+    _walk_names,
+    decode_window,
+)
 
 Decoded = tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray]
 
@@ -261,3 +270,92 @@ class JointStateTopic:
             return st, np.concatenate(parts)[sel]
         uniq, first = np.unique(st, return_index=True)  # first occurrences
         return uniq.astype(np.int64), np.concatenate(parts)[sel[first]]
+
+
+# -- reference windows ----------------------------------------------------------------------
+
+
+def decode_windows(datas: Sequence[bytes], batch: int = 1024) -> list[ReferenceWindow]:
+    """:func:`decode_window` of each message, the same windows; fast for fjr's own layout.
+
+    Messages of the first one's length whose bytes outside the stamp, the positions, the
+    velocities and the times equal the first one's have its layout: they are read at its
+    offsets, ``batch`` at a time, and validated together. Should any of them be invalid, or
+    the first not be fjr's layout, every message is decoded alone (raising the error the first
+    bad one raises).
+    """
+    if not datas:
+        return []
+    ref = decode_window(datas[0])
+    layout = _fast_layout(memoryview(datas[0]), len(ref.joint_names), len(ref.tfs_ns))
+    if layout is None:
+        return [decode_window(d) for d in datas]
+    fixed, segs = layout
+    size, n, names = len(datas[0]), len(ref.joint_names), ref.joint_names
+    ref_fixed = np.frombuffer(datas[0], dtype=np.uint8)[fixed]
+    out: list[ReferenceWindow | None] = [None] * len(datas)
+    for lo in range(0, len(datas), batch):
+        chunk = [i for i in range(lo, min(lo + batch, len(datas))) if len(datas[i]) == size]
+        if not chunk:
+            continue
+        rows = np.frombuffer(b''.join(datas[i] for i in chunk), dtype=np.uint8).reshape(-1, size)
+        same = np.all(rows[:, fixed] == ref_fixed, axis=1)
+        rows, chunk = rows[same], [i for i, ok in zip(chunk, same.tolist()) if ok]
+        head = rows[:, 4:12].copy().view('<u4')
+        t0 = head[:, 0].view('<i4').astype(np.int64) * NS_PER_S + head[:, 1].astype(np.int64)
+        tfs, pos, vel = [], [], []
+        for start, cnt, phase in segs:
+            stride, o_pos, o_vel, o_tfs = _point_layout(phase, n)
+            block = rows[:, start : start + cnt * stride].reshape(len(rows), cnt, stride)
+            pos.append(block[:, :, o_pos : o_pos + 8 * n].copy().view('<f8'))
+            vel.append(block[:, :, o_vel : o_vel + 8 * n].copy().view('<f8'))
+            t = block[:, :, o_tfs : o_tfs + 8].copy().view('<u4')
+            tfs.append(t[:, :, 0].view('<i4').astype(np.int64) * NS_PER_S + t[:, :, 1])
+        tfs_a, pos_a, vel_a = (np.concatenate(a, axis=1) for a in (tfs, pos, vel))
+        valid = (
+            np.all(head[:, 0].view('<i4') >= 0)
+            and np.all(tfs_a[:, 0] >= 0)
+            and np.all(np.diff(tfs_a, axis=1) > 0)
+            and np.all(np.isfinite(pos_a))
+            and np.all(np.isfinite(vel_a))
+        )
+        if not valid:
+            return [decode_window(d) for d in datas]
+        for j, i in enumerate(chunk):
+            out[i] = _trusted_window(int(t0[j]), names, tfs_a[j], pos_a[j], vel_a[j])
+    return [w if w is not None else decode_window(d) for w, d in zip(out, datas)]
+
+
+def _trusted_window(
+    t0_ns: int, names: tuple[str, ...], tfs: np.ndarray, pos: np.ndarray, vel: np.ndarray
+) -> ReferenceWindow:
+    """A window whose arrays were validated in bulk (its checks are not run again)."""
+    win = object.__new__(ReferenceWindow)
+    for name, value in zip(
+        ('t0_ns', 'joint_names', 'tfs_ns', 'positions', 'velocities'),
+        (t0_ns, names, tfs, pos, vel),
+    ):
+        object.__setattr__(win, name, value)
+    return win
+
+
+def _fast_layout(
+    mv: memoryview, n: int, m: int
+) -> tuple[np.ndarray, list[tuple[int, int, int]]] | None:
+    """(mask of the bytes every window of this layout shares, segments) or None.
+
+    None unless the message is fjr's uniform layout (what :func:`_decode_fast` reads).
+    """
+    _, _, off = _walk_names(mv)
+    off += 4  # the point count
+    if _decode_fast(mv, off, m, n) is None:
+        return None
+    fixed = np.ones(len(mv), dtype=bool)
+    fixed[4:12] = False  # the stamp
+    segs = _segments(off, m, n)
+    for start, cnt, phase in segs:
+        stride, o_pos, o_vel, o_tfs = _point_layout(phase, n)
+        for a, length in ((o_pos, 8 * n), (o_vel, 8 * n), (o_tfs, 8)):
+            cols = start + a + stride * np.arange(cnt)[:, None] + np.arange(length)
+            fixed[cols.ravel()] = False
+    return fixed, segs

@@ -19,6 +19,7 @@ import numpy as np
 from fjr_bag.bag_decode import (
     JointStateTopic,
     Pick,
+    decode_windows,
     pick_command,
     pick_positions,
     pick_state,
@@ -36,7 +37,7 @@ from fjr_msgs_py.contract import (
     motor_name,
 )
 from fjr_msgs_py.convert import NS_PER_S, stamp_to_ns
-from fjr_msgs_py.reference import T0_NOT_STARTED_NS, ReferenceTrack, decode_windows
+from fjr_msgs_py.reference import T0_NOT_STARTED_NS, ReferenceTrack
 
 
 @dataclass

@@ -560,7 +560,7 @@ def test_decode_windows_is_decode_window_of_each(
 ) -> None:
     """The vectorised decode gives the windows one decode at a time gives, and raises what it
     raises (a non-finite value, another layout in between)."""
-    from fjr_msgs_py.reference import decode_windows
+    from fjr_bag.bag_decode import decode_windows
 
     rng = np.random.default_rng(seed)
     names = [f'j{i}' for i in range(n)]
