@@ -1,8 +1,13 @@
 """Reading fjr bags into arrays: :func:`read_run` and the :class:`Run` it returns.
 
-A finalised bag is read with rosbags' :class:`~rosbags.highlevel.AnyReader`; one that was
-never finalised (its recorder was killed) with :mod:`fjr_bag.bag_recover`. Messages whose
-layout is not the contract's are skipped and counted (:class:`BagMalformedWarning`).
+A finalised one-file MCAP bag is read by its chunk and message indexes
+(:mod:`fjr_bag.bag_index`), any other finalised bag with rosbags'
+:class:`~rosbags.highlevel.AnyReader`, one that was never finalised (its recorder was killed)
+with :mod:`fjr_bag.bag_recover`; either way the messages of fjr's JointState topics are
+decoded a topic at a time, vectorised (:mod:`fjr_bag.bag_decode`), into the same arrays as
+message by message (``test/test_bag_read.py``). Messages whose layout is not the contract's
+are skipped and counted (:class:`BagMalformedWarning`). docs/performance.md, "Reading a bag
+back".
 """
 
 from __future__ import annotations
