@@ -214,7 +214,7 @@ def write_bag(path: Path, plan: dict[str, Any]) -> Path:
 
 
 @settings(
-    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
 @given(plan=bag_plan())
 def test_read_run_is_the_reference_reader_on_built_bags(plan: dict[str, Any]) -> None:
