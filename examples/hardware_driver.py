@@ -20,6 +20,11 @@ rclpy's EventsExecutor (the default SingleThreadedExecutor loses commands at 1 k
 commands are taken raw and decoded with ``struct`` (:func:`decode_command`): rclpy's
 deserialisation into a message costs several times more, and in real time the third command
 of an answer waits for the first two's callbacks.
+With every sample it also says what each motor received (the optional ``<joint>_applied``
+entries of docs/contract.md § 2: position ∫ v dt [V s] since sample 0, velocity the voltage in
+force [V], effort how long it has been in force [s]): the toy integrates whole periods with
+the voltage in force at each period's start, so a command takes effect at the first period
+boundary after it arrived. A law with ``hw.received_voltage: held`` uses it.
 It reports on ``/diagnostics`` (status name = its node name) at the start, at the end and on a
 fault, and at the end prints one JSON line: samples published, commands received per joint,
 how many answered which stamp, t_0 and the reference's t_0, sample->command latency.
@@ -151,6 +156,10 @@ class Driver(Node):
         self.n_steps = round(duration / period)
         self.arm = ToyArm(len(joints))
         self.v = [0.0] * len(joints)
+        # what each motor received: integral [V s], voltage in force [V], since [ns]
+        self.volt_seconds = [0.0] * len(joints)
+        self.volts = [0.0] * len(joints)
+        self.since_ns = [0] * len(joints)
         self.k = 0
         self.t0 = 0
         self.reference_t0: int | None = None
@@ -220,11 +229,16 @@ class Driver(Node):
         n = len(self.joints)
         msg = JointState()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, NS)
-        msg.name = self.joints + [f'{j}_motor' for j in self.joints]
+        # the joints, their motors, then what the motors received (<joint>_applied)
+        msg.name = self.joints + [f'{j}_{e}' for e in ('motor', 'applied') for j in self.joints]
         theta = [GEAR * tm for tm in self.arm.tm]
-        msg.position = theta + list(self.arm.tm)
-        msg.velocity = [GEAR * w for w in self.arm.wm] + list(self.arm.wm)
-        msg.effort = [0.0] * n + list(self.arm.ia)  # joint torque unknown here; currents
+        msg.position = theta + list(self.arm.tm) + self.volt_seconds
+        msg.velocity = [GEAR * w for w in self.arm.wm] + list(self.arm.wm) + self.volts
+        msg.effort = (
+            [0.0] * n  # joint torque: unknown here
+            + list(self.arm.ia)
+            + [(stamp - s) / NS for s in self.since_ns]  # how long each voltage is in force
+        )
         if self.mode == 'lockstep':
             clock = Clock()
             clock.clock = msg.header.stamp
@@ -233,6 +247,16 @@ class Driver(Node):
         self.published += 1
         self.sent_at = time.monotonic()
         self.published_at.setdefault(stamp, self.sent_at)
+
+    def advance(self) -> None:
+        """One period of the toy with the voltages in force now; the applied record follows."""
+        start = self.t0 + self.k * self.period_ns
+        for i, v in enumerate(self.v):
+            if v != self.volts[i]:
+                self.volts[i], self.since_ns[i] = v, start
+            self.volt_seconds[i] += v * self.period
+        self.arm.step(self.v, self.period)
+        self.k += 1
 
     def on_reference(self, data: bytes) -> None:
         """Keep the t_0 of the first started reference window (its header stamp).
@@ -278,8 +302,7 @@ class Driver(Node):
             if self.k >= self.n_steps:
                 self.done = True
                 return
-            self.arm.step(self.v, self.period)
-            self.k += 1
+            self.advance()
             self.step_at = now
             self.sample(self.k * self.period_ns)
 
@@ -292,6 +315,7 @@ class Driver(Node):
                 self.started = True
                 self.wall0 = time.monotonic()
                 self.t0 = time.time_ns() if self.mode == 'realtime' else 0
+                self.since_ns = [self.t0] * len(self.joints)  # 0 V from sample 0 on
                 self.step_at = self.wall0
                 self.report(DiagnosticStatus.OK, f'{self.mode} driver started')
                 self.sample(self.t0)
@@ -322,8 +346,7 @@ class Driver(Node):
                     > REALTIME_COMMAND_TIMEOUT_NS
                 ):
                     self.v[i] = 0.0  # no fresh command: 0 V
-            self.arm.step(self.v, self.period)
-            self.k += 1
+            self.advance()
         if self.k >= self.n_steps and all(self.received.values()):
             self.done = True  # the duration is over and every joint has answered
             return

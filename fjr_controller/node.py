@@ -33,7 +33,7 @@ from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_controller.params import controller_node_params
 from fjr_controller.run import ControllerRun
 from fjr_controller.stepping import LockstepStepper, RealtimeStepper
-from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
+from fjr_msgs_py.cdr import ContractEncoder
 from fjr_msgs_py.contract import (
     CONTROLLER_STATE_FIELDS,
     DIAGNOSTICS,
@@ -45,7 +45,6 @@ from fjr_msgs_py.contract import (
     STREAM_QOS,
     command_topic,
     controller_state_topic,
-    motor_name,
     reader_qos,
 )
 from fjr_msgs_py.guard import ForeignPublisher, PublisherGuard, expected_from_params, watch
@@ -89,7 +88,7 @@ class VoltageController(ControllerRun, Node):
             DiagnosticArray, DIAGNOSTICS, qos_profile(DIAGNOSTICS_QOS)
         )
         self._enc = ContractEncoder([self.joint], [f for f, _ in CONTROLLER_STATE_FIELDS])
-        self._reader = JointStateReader([self.joint, motor_name(self.joint)], JOINT_STATES)
+        self._reader = self.sample_reader(self.joint)
         # Steady clock: reports also while simulated time stands still.
         self.steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=self.steady)

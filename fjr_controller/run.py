@@ -27,7 +27,16 @@ from fjr_controller.params import (
 from fjr_hardware.interface import JointInputs
 from fjr_hardware.received import ReceivedVoltage, step_law
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
-from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, REFERENCE, WARN
+from fjr_msgs_py.contract import (
+    ERROR,
+    JOINT_STATES,
+    OK,
+    REFERENCE,
+    WARN,
+    applied_from_entries,
+    applied_name,
+    motor_name,
+)
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.params import ParamError
@@ -146,6 +155,17 @@ class ControllerRun:
         self.stepper = None
         self.received = ReceivedVoltage()
 
+    @staticmethod
+    def sample_reader(joint: str) -> JointStateReader:
+        """The reader of ``/joint_states`` for ``joint``.
+
+        Its two entries and, when the driver sends it, its ``<joint>_applied`` record
+        (docs/contract.md § 2).
+        """
+        return JointStateReader(
+            [joint, motor_name(joint)], JOINT_STATES, optional=[applied_name(joint)]
+        )
+
     # -- the I/O primitives (the node implements them) -------------------------------------
     def send_command(self, data: bytes) -> None:
         """Publish a ``/<joint>/voltage_command`` (CDR bytes)."""
@@ -216,8 +236,18 @@ class ControllerRun:
             return
         try:
             stamp, pos, vel, eff = self._reader.read(data)
+            applied = None
+            if self._reader.has_optional:  # the driver's <joint>_applied entry
+                (vs,), (volts,), (since,) = applied_from_entries(stamp, pos[2:], vel[2:], eff[2:])
+                applied = (vs, volts, since)
             inputs = JointInputs(
-                stamp, float(pos[0]), float(vel[0]), float(pos[1]), float(vel[1]), float(eff[1])
+                stamp,
+                float(pos[0]),
+                float(vel[0]),
+                float(pos[1]),
+                float(vel[1]),
+                float(eff[1]),
+                applied,
             )
             values = (
                 inputs.theta,

@@ -46,6 +46,8 @@ from typing import Any, Literal, Mapping
 
 import numpy as np
 
+from fjr_msgs_py.contract import applied_from_entries
+
 #: The loop's two modes: simulated time (each step when every party is done) or wall clock.
 Mode = Literal['lockstep', 'realtime']
 
@@ -117,6 +119,24 @@ class AppliedVoltage:
     volt_seconds: np.ndarray
     volts: np.ndarray
     since_ns: np.ndarray
+
+    @classmethod
+    def from_entries(
+        cls, stamp_ns: int, position: np.ndarray, velocity: np.ndarray, effort: np.ndarray
+    ) -> AppliedVoltage:
+        """The record of ``/joint_states``' ``<joint>_applied`` entries (docs/contract.md § 2).
+
+        Raises
+        ------
+        ContractError
+            A negative age (:func:`fjr_msgs_py.contract.applied_from_entries`).
+        """
+        vs, volts, since = applied_from_entries(stamp_ns, position, velocity, effort)
+        return cls(np.array(vs), np.array(volts), np.array(since, dtype=np.int64))
+
+    def joint(self, i: int) -> tuple[float, float, int]:
+        """Joint ``i``'s (∫ v dt [V s], volts [V], since [ns]): ``JointInputs.applied``."""
+        return float(self.volt_seconds[i]), float(self.volts[i]), int(self.since_ns[i])
 
 
 @dataclass(frozen=True)
@@ -199,9 +219,7 @@ class JointInputs:
             float(sample.theta_m[i]),
             float(sample.theta_m_dot[i]),
             float(sample.current[i]),
-            None
-            if a is None
-            else (float(a.volt_seconds[i]), float(a.volts[i]), int(a.since_ns[i])),
+            None if a is None else a.joint(i),
         )
 
 

@@ -57,7 +57,13 @@ from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from fjr_hardware.interface import HardwareError, HardwareInfo, HardwareInterface, JointSample
+from fjr_hardware.interface import (
+    AppliedVoltage,
+    HardwareError,
+    HardwareInfo,
+    HardwareInterface,
+    JointSample,
+)
 from fjr_hardware.params import hardware_params
 from fjr_hardware.topic_bridge_gen import TopicBridgeParams
 from fjr_hardware.topic_bridge_params import TOPIC_BRIDGE_SPECS
@@ -68,6 +74,7 @@ from fjr_msgs_py.contract import (
     DIAGNOSTICS_QOS,
     JOINT_STATES,
     STREAM_QOS,
+    applied_names,
     command_topic,
     reader_qos,
     state_names,
@@ -97,14 +104,24 @@ def _make_executor(kind: str, context: Context) -> Any:
 
 
 class _Sample:
-    """A received sample: stamp [ns], the 2n-arrays, and its arrival [s, steady clock]."""
+    """A received sample: stamp [ns], arrays, arrival [s, steady clock], applied record.
 
-    __slots__ = ('stamp', 'pos', 'vel', 'eff', 'arrival')
+    The applied-voltage record is None when the driver sends none.
+    """
+
+    __slots__ = ('stamp', 'pos', 'vel', 'eff', 'arrival', 'applied')
 
     def __init__(
-        self, stamp: int, pos: np.ndarray, vel: np.ndarray, eff: np.ndarray, arrival: float
+        self,
+        stamp: int,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        eff: np.ndarray,
+        arrival: float,
+        applied: AppliedVoltage | None = None,
     ) -> None:
         self.stamp, self.pos, self.vel, self.eff, self.arrival = stamp, pos, vel, eff, arrival
+        self.applied = applied
 
 
 class TopicBridge(HardwareInterface):
@@ -149,7 +166,10 @@ class TopicBridge(HardwareInterface):
         if not info.joint_names:
             raise ValueError(f'{PLUGIN}: no joints')
         self.period_ns = period_ns(info.control_period_s)
-        self._reader = JointStateReader(state_names(list(info.joint_names)), JOINT_STATES)
+        joints = list(info.joint_names)
+        self._reader = JointStateReader(
+            state_names(joints), JOINT_STATES, optional=applied_names(joints)
+        )
         self._enc = ContractEncoder(info.joint_names, [f for f, _ in CONTROLLER_STATE_FIELDS])
         self._reset()
 
@@ -276,10 +296,11 @@ class TopicBridge(HardwareInterface):
             stamp_ns=sample.stamp,
             theta=sample.pos[:n],
             theta_dot=sample.vel[:n],
-            theta_m=sample.pos[n:],
-            theta_m_dot=sample.vel[n:],
-            current=sample.eff[n:],
+            theta_m=sample.pos[n : 2 * n],
+            theta_m_dot=sample.vel[n : 2 * n],
+            current=sample.eff[n : 2 * n],
             joint_torque=sample.eff[:n],
+            applied=sample.applied,
         )
 
     def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
@@ -456,6 +477,10 @@ class TopicBridge(HardwareInterface):
     def _on_sample(self, data: bytes) -> None:
         try:
             stamp, pos, vel, eff = self._reader.read(data)
+            applied = None
+            if self._reader.has_optional:  # the driver's <joint>_applied entries
+                m = 2 * self.info.n
+                applied = AppliedVoltage.from_entries(stamp, pos[m:], vel[m:], eff[m:])
         except ContractError as exc:
             self._fault = (
                 f"{PLUGIN}: malformed sample from driver '{self.p.driver_node}' "
@@ -470,7 +495,7 @@ class TopicBridge(HardwareInterface):
         if self.info.mode == 'lockstep' and not self._fault:
             self._fault = self._lockstep_stamp_fault(stamp)
         self.counters['samples_received'] += 1
-        self._latest = _Sample(stamp, pos, vel, eff, time.monotonic())
+        self._latest = _Sample(stamp, pos, vel, eff, time.monotonic(), applied)
         if self._zero_latched and self.info.mode == 'realtime':
             self._publish(stamp, np.zeros(self.info.n), only_unanswered=True)
 

@@ -265,6 +265,22 @@ class StateSample(Protocol):
         """Armature currents [A], shape (n,)."""
 
 
+class AppliedRecordLike(Protocol):
+    """What :meth:`ContractEncoder.state` reads of ``fjr_hardware.interface.AppliedVoltage``."""
+
+    @property
+    def volt_seconds(self) -> np.ndarray:
+        """∫ v dt [V s] since the driver's sample 0, shape (n,)."""
+
+    @property
+    def volts(self) -> np.ndarray:
+        """The voltage [V] in force at the sample's instant, shape (n,)."""
+
+    @property
+    def since_ns(self) -> np.ndarray:
+        """When it took effect [ns], shape (n,)."""
+
+
 class ContractEncoder:
     """CDR bytes of every message of one control step, shared by the nodes and the simulator.
 
@@ -283,6 +299,7 @@ class ContractEncoder:
         self._state = joint_state_layout(
             tuple(state_names(names)), 2 * len(names), 2 * len(names), 2 * len(names)
         )
+        self._state_applied: JointStateLayout | None = None  # built at its first use
         self._fields = tuple(state_fields)
         self._cmd = {j: joint_state_layout((j,), 0, 0, 1) for j in names}
         self._cs = {
@@ -290,15 +307,34 @@ class ContractEncoder:
             for j in names
         }
 
-    def state(self, stamp_ns: int, sample: StateSample) -> bytes:
-        """``/joint_states`` of a ``JointSample``: the joints, then their motors."""
+    def state(
+        self, stamp_ns: int, sample: StateSample, applied: AppliedRecordLike | None = None
+    ) -> bytes:
+        """``/joint_states`` of a ``JointSample``: the joints, then their motors.
+
+        Then, with ``applied`` (default: the sample's own ``applied`` attribute, if it has
+        one and it is not None), the ``<joint>_applied`` entries
+        (:func:`fjr_msgs_py.contract.applied_entries`); without, the bytes are the same as
+        before the entries existed.
+        """
+        from fjr_msgs_py.contract import applied_entries, applied_names
+
         s = sample
-        return self._state.encode(
-            stamp_ns,
-            s.theta.tolist() + s.theta_m.tolist(),
-            s.theta_dot.tolist() + s.theta_m_dot.tolist(),
-            s.joint_torque.tolist() + s.current.tolist(),
+        pos = s.theta.tolist() + s.theta_m.tolist()
+        vel = s.theta_dot.tolist() + s.theta_m_dot.tolist()
+        eff = s.joint_torque.tolist() + s.current.tolist()
+        if applied is None:
+            applied = getattr(sample, 'applied', None)
+        if applied is None:
+            return self._state.encode(stamp_ns, pos, vel, eff)
+        if self._state_applied is None:
+            n = len(self.names)
+            names = (*self._state.names, *applied_names(self.names))
+            self._state_applied = joint_state_layout(names, 3 * n, 3 * n, 3 * n)
+        a_pos, a_vel, a_eff = applied_entries(
+            stamp_ns, applied.volt_seconds, applied.volts, applied.since_ns
         )
+        return self._state_applied.encode(stamp_ns, pos + a_pos, vel + a_vel, eff + a_eff)
 
     def command(self, joint: str, stamp_ns: int, v: float) -> bytes:
         """``/<joint>/voltage_command``: v [V] in effort."""
@@ -342,7 +378,12 @@ class JointStateReader:
     topic : str
         Used in error messages.
     exact : bool
-        The message must name exactly ``wanted``, in that order (a command names its joint).
+        The message must name exactly ``wanted``, in that order (a command names its joint),
+        or ``wanted`` then ``optional``.
+    optional : sequence of str
+        Entries read too when the message has every one of them (all or none: some but not
+        all is a ``ContractError``), appended to the arrays after ``wanted``;
+        :attr:`has_optional` says whether the last message read had them.
 
     Notes
     -----
@@ -353,11 +394,18 @@ class JointStateReader:
     """
 
     def __init__(
-        self, wanted: Sequence[str], topic: str = 'JointState', exact: bool = False
+        self,
+        wanted: Sequence[str],
+        topic: str = 'JointState',
+        exact: bool = False,
+        optional: Sequence[str] = (),
     ) -> None:
         self.wanted = tuple(wanted)
+        self.optional = tuple(optional)
         self.topic = topic
         self.exact = exact
+        #: Whether the last message read had the ``optional`` entries.
+        self.has_optional = False
         self._size = -1
         self._fixed: list[tuple[int, int, bytes]] = []
         self._slices: list[tuple[int, struct.Struct | None, list[int]]] = []
@@ -366,7 +414,8 @@ class JointStateReader:
     def read(self, data: bytes | memoryview) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
         """``(stamp_ns, position, velocity, effort)`` of the wanted entries (each (k,)).
 
-        An array the message leaves empty reads as NaN.
+        Then the ``optional`` ones when the message has them (:attr:`has_optional`). An array
+        the message leaves empty reads as NaN.
 
         Raises
         ------
@@ -396,12 +445,20 @@ class JointStateReader:
         sec, nsec, names, layout = _parse_joint_state(mv)
         if len(set(names)) != len(names):
             raise ContractError(f'{self.topic}: duplicate joint names {names}')
-        if self.exact and tuple(names) != self.wanted:
-            raise ContractError(f'{self.topic}: expected name {list(self.wanted)}, got {names}')
+        present = [j for j in self.optional if j in names]
+        if present and len(present) != len(self.optional):
+            missing = [j for j in self.optional if j not in names]
+            raise ContractError(
+                f'{self.topic}: {missing} missing from {names} (optional entries '
+                f'{list(self.optional)}: all or none)'
+            )
+        wanted = self.wanted + (self.optional if present else ())
+        if self.exact and tuple(names) != wanted:
+            raise ContractError(f'{self.topic}: expected name {list(wanted)}, got {names}')
         try:
-            idx = [names.index(j) for j in self.wanted]
+            idx = [names.index(j) for j in wanted]
         except ValueError as exc:
-            missing = [j for j in self.wanted if j not in names]
+            missing = [j for j in wanted if j not in names]
             raise ContractError(f'{self.topic}: joint(s) {missing} missing from {names}') from exc
         slices = []
         out = []
@@ -425,6 +482,7 @@ class JointStateReader:
         fixed.append((pos, len(mv), bytes(mv[pos:])))
         self._size, self._fixed, self._slices = len(mv), fixed, slices
         self._nan = np.full(len(idx), np.nan)
+        self.has_optional = bool(present)
         return sec * NS_PER_S + nsec, out[0], out[1], out[2]
 
 

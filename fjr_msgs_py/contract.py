@@ -6,6 +6,9 @@ ROS-free: names, message types, QoS and field meanings. Standard message types o
   joint names, then ``<joint>_motor`` for each; joint entries: position θ [rad], velocity θ̇
   [rad/s], effort = joint torque K (r θm − θ) [N m]; motor entries: position θm [rad],
   velocity θ̇m [rad/s] (rotor side of the gear), effort = armature current Ia [A].
+  Optional, after them: ``<joint>_applied`` for each joint, what the motor received
+  (:func:`applied_entries`: position ∫ v dt [V s], velocity the voltage in force [V],
+  effort its age [s]); readers that do not know it ignore it.
 - ``/reference`` (trajectory_msgs/msg/JointTrajectory): windows of θd [rad], θ̇d [rad/s] on
   the control grid; header stamp = the trajectory's start t_0, point k at
   ``time_from_start`` = k · period_ns.
@@ -29,6 +32,10 @@ the first sample in real time. A command answering sample k carries the stamp t_
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
+
+from fjr_msgs_py.convert import NS_PER_S
+from fjr_msgs_py.errors import ContractError
 
 #: Levels of a ``/diagnostics`` status (diagnostic_msgs/DiagnosticStatus OK, WARN, ERROR; the
 #: message carries the level as one byte).
@@ -54,6 +61,9 @@ STRING_TYPE = 'std_msgs/msg/String'
 #: Suffix of the motor entries of ``/joint_states`` (``joint2`` -> ``joint2_motor``).
 MOTOR_SUFFIX = '_motor'
 
+#: Suffix of the optional applied-voltage entries of ``/joint_states`` (``joint2_applied``).
+APPLIED_SUFFIX = '_applied'
+
 #: Fields of ``/<joint>/controller_state`` in order, with units.
 CONTROLLER_STATE_FIELDS: tuple[tuple[str, str], ...] = (
     ('u_unclipped', 'V'),
@@ -77,6 +87,64 @@ def motor_name(joint: str) -> str:
 def state_names(joints: tuple[str, ...] | list[str]) -> list[str]:
     """``name`` of a ``/joint_states`` sample: the joints, then their motors."""
     return [*joints, *(motor_name(j) for j in joints)]
+
+
+def applied_name(joint: str) -> str:
+    """Name of a joint's applied-voltage entry of ``/joint_states``, ``<joint>_applied``."""
+    return f'{joint}{APPLIED_SUFFIX}'
+
+
+def applied_names(joints: tuple[str, ...] | list[str]) -> list[str]:
+    """The optional applied-voltage entries of a ``/joint_states`` sample, in joint order."""
+    return [applied_name(j) for j in joints]
+
+
+def applied_entries(
+    stamp_ns: int, volt_seconds: Sequence[float], volts: Sequence[float], since_ns: Sequence[int]
+) -> tuple[list[float], list[float], list[float]]:
+    """The ``<joint>_applied`` entries' (position, velocity, effort) of one sample.
+
+    Parameters
+    ----------
+    stamp_ns : int
+        The sample's stamp [ns].
+    volt_seconds : sequence of float, shape (n,)
+        ∫ v dt [V s] of the voltage each motor received since the driver's sample 0.
+    volts : sequence of float, shape (n,)
+        The voltage [V] in force at the sample's instant.
+    since_ns : sequence of int, shape (n,)
+        When it took effect [ns, the stamps' clock], at or before ``stamp_ns``.
+
+    Returns
+    -------
+    position, velocity, effort : list of float
+        ∫ v dt [V s]; volts [V]; age ``(stamp_ns − since_ns) / 1e9`` [s] (exact to the
+        nanosecond for ages below 2^51 ns, 26 days: :func:`applied_from_entries`).
+    """
+    age = [(stamp_ns - int(s)) / NS_PER_S for s in since_ns]
+    return [float(x) for x in volt_seconds], [float(x) for x in volts], age
+
+
+def applied_from_entries(
+    stamp_ns: int, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float]
+) -> tuple[list[float], list[float], list[int]]:
+    """(∫ v dt [V s], volts [V], since [ns]) from the ``<joint>_applied`` entries.
+
+    The inverse of :func:`applied_entries`: since = ``stamp_ns − round(effort · 1e9)``.
+
+    Raises
+    ------
+    ContractError
+        An age (effort) that is negative: a voltage cannot take effect after the sample
+        that reports it.
+    """
+    if any(not a >= 0.0 for a in effort):
+        raise ContractError(
+            f'{JOINT_STATES}: <joint>{APPLIED_SUFFIX} effort (the age of the voltage in '
+            f'force, s) must be >= 0, got {list(effort)}'
+        )
+    since = [stamp_ns - round(a * NS_PER_S) for a in effort]
+    return [float(x) for x in position], [float(x) for x in velocity], since
 
 
 def command_topic(joint: str) -> str:

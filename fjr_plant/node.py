@@ -27,6 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from fjr_hardware.interface import AppliedVoltage
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader, encode_clock
 from fjr_msgs_py.contract import (
     CLOCK,
@@ -156,9 +157,9 @@ class PlantNode(PlantRun, Node):
         return serve
 
     # -- the I/O primitives of fjr_plant.run.PlantRun ---------------------------------------
-    def publish_sample(self, stamp: int) -> None:
-        """Publish the current state as the sample stamped ``stamp`` [ns]."""
-        self.pub_state.publish(self._enc.state(stamp, self.core.sample()))
+    def publish_sample(self, stamp: int, applied: AppliedVoltage | None = None) -> None:
+        """Publish the current state as the sample stamped ``stamp`` [ns] (and ``applied``)."""
+        self.pub_state.publish(self._enc.state(stamp, self.core.sample(), applied))
 
     def publish_clock(self, stamp: int) -> None:
         """``/clock`` at ``stamp`` [ns]."""

@@ -93,7 +93,8 @@ def integrate_events(
     k_due : int
         The step to integrate to.
     before_period : callable, optional
-        ``before_period(p, v)`` at the start of each period p; may change ``v`` in place.
+        ``before_period(p, v)`` at the start of each period p; may change ``v`` in place
+        (``applied`` then records such a change as a switch at the period's start).
     after_period : callable, optional
         ``after_period(p)`` once period p is integrated (e.g. the sensors sampling every
         period, read or not).
@@ -108,14 +109,17 @@ def integrate_events(
     eps = core.eps
     while core.k < k_due:
         p = core.k
+        switches = []
         if before_period is not None:
             before_period(p, v)
+            if applied is not None:  # e.g. 0 V by a command timeout, from the period's start
+                switches += [(0.0, j, float(v[j])) for j in np.flatnonzero(v != applied.volts)]
         end = (p + 1) * eps
-        switches = []
+        n_set = len(switches)
         while events and events[0][0] < end:
             t, j, volts = events.pop(0)
             switches.append((t - p * eps, j, volts))
-        v = core.advance(v, switches)
+        v = core.advance(v, switches[n_set:])
         if applied is not None:
             applied.period(p * eps, eps, switches)
         if after_period is not None:
@@ -142,6 +146,8 @@ class RealtimeLoop:
         self.wall0 = 0.0
         self.published_k = -1
         self.v = np.zeros(n)
+        #: What each motor received (published with each sample: ``<joint>_applied``).
+        self.applied = AppliedRecord(n)
         self.events: list[tuple[float, int, float]] = []  # (time since wall0 [s], joint, v)
         self.last_cmd_k = [-1] * n
         self.pending: dict[int, tuple[int, int]] = {}  # sample -> (answers, answers in time)
@@ -187,7 +193,9 @@ class RealtimeLoop:
         self._publish(0)
 
     def _publish(self, k: int) -> None:
-        self.node.publish_sample(self.t0_ns + k * self.node.period_ns)
+        self.node.publish_sample(
+            self.t0_ns + k * self.node.period_ns, self.applied.snapshot(self.t0_ns)
+        )
         self.published_k = k
         self.published += 1
 
@@ -273,7 +281,12 @@ class RealtimeLoop:
         first = core.k
         try:
             self.v = integrate_events(
-                core, self.v, self.events, k_due, lambda p, v: self._timeouts(p, timeout, v)
+                core,
+                self.v,
+                self.events,
+                k_due,
+                lambda p, v: self._timeouts(p, timeout, v),
+                applied=self.applied,
             )
         except PlantDivergedError as exc:
             node.finish(ExitCode.DIVERGED, str(exc), ERROR)

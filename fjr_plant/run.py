@@ -16,6 +16,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
+from fjr_hardware.interface import AppliedVoltage
 from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, WARN, command_topic
 from fjr_msgs_py.errors import ContractError
@@ -144,8 +145,12 @@ class PlantRun:
     _readers: dict[str, JointStateReader]
 
     # -- the I/O primitives (the node implements them) -------------------------------------
-    def publish_sample(self, stamp: int) -> None:
-        """Publish the current state as the sample stamped ``stamp`` [ns]."""
+    def publish_sample(self, stamp: int, applied: AppliedVoltage | None = None) -> None:
+        """Publish the current state as the sample stamped ``stamp`` [ns].
+
+        With ``applied`` (real time) the sample carries what the motors received
+        (``<joint>_applied``, docs/contract.md § 2).
+        """
         raise NotImplementedError
 
     def publish_clock(self, stamp: int) -> None:

@@ -36,6 +36,7 @@ from fjr_msgs_py.contract import (
     CONTROLLER_STATE_FIELDS,
     JOINT_STATES,
     REFERENCE,
+    applied_names,
     command_topic,
     controller_state_topic,
     state_names,
@@ -87,7 +88,12 @@ class StreamFilter:
         self.mode = mode
         self.stop_ns = stop_ns
         self._readers = {
-            JOINT_STATES: JointStateReader(state_names(self.joints), JOINT_STATES, exact=True)
+            JOINT_STATES: JointStateReader(
+                state_names(self.joints),
+                JOINT_STATES,
+                exact=True,
+                optional=applied_names(self.joints),
+            )
         }
         self._kind = {JOINT_STATES: 'state', REFERENCE: 'reference'}
         for j in self.joints:

@@ -365,11 +365,12 @@ class PlantParams:
             raise PlantParameterError(
                 f'{_N.joint_names}: must be unique and non-empty, got {names}'
             )
-        clash = sorted(set(names) & {f'{j}_motor' for j in names})
+        clash = sorted(set(names) & {f'{j}{x}' for j in names for x in ('_motor', '_applied')})
         if clash:
             raise PlantParameterError(
                 f'{_N.joint_names}: {clash} would collide with the motor '
-                'entries <joint>_motor of /joint_states'
+                'entries <joint>_motor (or the applied-voltage entries <joint>_applied) of '
+                '/joint_states'
             )
         if not (math.isfinite(self.max_substep) and self.max_substep > 0):
             raise PlantParameterError(

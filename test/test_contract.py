@@ -180,6 +180,7 @@ def test_state_names_joints_then_motors(joints: list) -> None:
         ['joint1', 'joint1_motor', 'joint3'],
         ['joint1_motor', 'joint2', 'joint1'],
         ['j', 'j_motor', 'j_motor_motor'],
+        ['joint1', 'joint2', 'joint1_applied'],  # the applied-voltage entries too
     ],
 )
 def test_plant_params_reject_joint_named_like_a_motor(joints: list) -> None:

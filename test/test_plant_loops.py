@@ -11,6 +11,7 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
+from fjr_hardware.interface import AppliedVoltage
 from fjr_msgs_py.cdr import JointStateReader, encode_joint_state
 from fjr_msgs_py.contract import ERROR, OK, WARN, command_topic
 from fjr_msgs_py.convert import period_ns
@@ -65,14 +66,16 @@ class FakePlant(PlantRun):
         self.foreign_policy = 'stop'
         self.loop = LockstepLoop(self) if mode == 'lockstep' else RealtimeLoop(self)
         self.samples: list[tuple[int, np.ndarray]] = []
+        self.applied: list[AppliedVoltage | None] = []
         self.clock: list[int] = []
         self.status: list[tuple[int, str, dict[str, Any]]] = []
         self.logs: list[tuple[int, str]] = []
         self.timers: list[FakeTimer] = []
         self.subscribers, self.silent = 1, []
 
-    def publish_sample(self, stamp: int) -> None:
+    def publish_sample(self, stamp: int, applied: AppliedVoltage | None = None) -> None:
         self.samples.append((stamp, self.core.x.copy()))
+        self.applied.append(applied)
 
     def publish_clock(self, stamp: int) -> None:
         self.clock.append(stamp)
@@ -236,6 +239,49 @@ def test_realtime_tick_integrates_the_periods_due_with_the_commands_as_switches(
     ref.advance(v)
     assert plant.core.k == 3 and loop.missed == 2 and loop.published_k == 3
     np.testing.assert_array_equal(plant.core.x, ref.x)
+
+
+def test_realtime_samples_carry_what_the_motors_received():
+    """The record published with each real-time sample (``<joint>_applied``): joint 0 at
+    2 V from 0.4 ε, joint 1 at −1 V from 1.5 ε, joint 2 at 0 V from sample 0; three periods
+    later ∫ v dt is each voltage times the time since it took effect. Lockstep samples
+    carry none (each command acts from its sample on: the lockstep bags stay as they were)."""
+    assert started(FakePlant()).applied == [None]
+    plant = started(FakePlant('realtime', **{'realtime.command_timeout_s': 1.0}))
+    plant.timers[0].callback()
+    loop = plant.loop
+    assert isinstance(loop, RealtimeLoop)
+    t0 = loop.t0_ns
+    first = plant.applied[0]
+    assert first is not None and not first.volt_seconds.any() and not first.volts.any()
+    np.testing.assert_array_equal(first.since_ns, [t0] * len(NAMES))
+    loop.events = [(0.4 * EPS, 0, 2.0), (1.5 * EPS, 1, -1.0)]
+    loop.wall0 -= 3 * EPS
+    plant.timers[0].callback()
+    got = plant.applied[-1]
+    assert got is not None and plant.samples[-1][0] == t0 + 3 * PNS
+    want = np.zeros(len(NAMES))
+    want[:2] = [2.0 * 2.6 * EPS, -1.0 * 1.5 * EPS]
+    np.testing.assert_allclose(got.volt_seconds, want, rtol=1e-12)
+    np.testing.assert_array_equal(got.volts[:2], [2.0, -1.0])
+    since = [t0 + 4 * PNS // 10, t0 + 3 * PNS // 2] + [t0] * (len(NAMES) - 2)
+    np.testing.assert_array_equal(got.since_ns, since)
+
+
+def test_realtime_record_says_a_stale_motor_is_at_0_v_from_its_period_on():
+    plant = started(FakePlant('realtime', **{'realtime.command_timeout_s': 0.0}))
+    plant.timers[0].callback()
+    loop = plant.loop
+    assert isinstance(loop, RealtimeLoop)
+    loop.events = [(0.5 * EPS, j, 3.0) for j in range(len(NAMES))]
+    loop.wall0 -= EPS
+    plant.timers[0].callback()  # period 0: the commands at 0.5 ε (no timeout before p = 1)
+    loop.wall0 -= EPS
+    plant.timers[0].callback()  # period 1: 0 V by the timeout, from its start
+    got = plant.applied[-1]
+    assert got is not None and not got.volts.any()
+    np.testing.assert_allclose(got.volt_seconds, [3.0 * 0.5 * EPS] * len(NAMES), rtol=1e-12)
+    np.testing.assert_array_equal(got.since_ns, [loop.t0_ns + PNS] * len(NAMES))
 
 
 def test_realtime_zeroes_a_motor_whose_command_is_stale():

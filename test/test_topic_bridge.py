@@ -516,14 +516,24 @@ def test_bridge_drives_the_example_driver(bridges, mode):
         hw = bridges(mode)
         writes = 0
         if mode == 'lockstep':
+            # the driver's record of what its motors received (<joint>_applied), passed on
+            # in JointSample.applied: the voltage written for the previous sample, and its sum
+            v, volt_seconds = np.zeros(len(JOINTS)), np.zeros(len(JOINTS))
             for k in range(301):
                 s = hw.read(k * PERIOD_NS, PERIOD_NS)
-                hw.write(k * PERIOD_NS, PERIOD_NS, -0.01 * s.theta_m_dot)
+                assert s.applied is not None
+                np.testing.assert_array_equal(s.applied.volts, v)
+                np.testing.assert_allclose(s.applied.volt_seconds, volt_seconds, rtol=1e-12)
+                assert np.all(s.applied.since_ns <= s.stamp_ns)
+                v = -0.01 * s.theta_m_dot
+                volt_seconds = volt_seconds + v * (PERIOD_NS / 1e9)
+                hw.write(k * PERIOD_NS, PERIOD_NS, v)
                 writes += 1
         else:
             with pytest.raises(HardwareError, match='no new sample within realtime.sample_t'):
                 while True:  # until the driver is done and exits: it falls silent
                     s = hw.read(time.time_ns(), PERIOD_NS)
+                    assert s.applied is not None and np.all(s.applied.since_ns <= s.stamp_ns)
                     hw.write(time.time_ns(), PERIOD_NS, -0.01 * s.theta_m_dot)
                     writes += 1
         summary = _summary(proc)
