@@ -308,9 +308,6 @@ def _driver_hardware(manager: dict[str, object]) -> bool:
 #: ``fjr run --composed --hardware fjr/TopicBridge``: the bridge's node (the commands'
 #: publisher) and the driver's.
 BRIDGE_NODE, DRIVER_NODE = 'topic_bridge', 'plant'
-#: Real time: the driver runs this much [s] longer than the manager, so that the manager,
-#: whose run starts at the first sample it reads, ends before the driver falls silent.
-DRIVER_EXTRA_S = 2.0
 
 
 def _plan_driver(params: dict, realtime: bool, duration: float) -> None:
@@ -335,7 +332,11 @@ def _plan_driver(params: dict, realtime: bool, duration: float) -> None:
     # sample, in real time)
     plant[str(_P.lockstep.min_subscribers)] = 3 if realtime else 2
     if realtime:
-        plant[str(_P.duration_s)] = float(duration) + DRIVER_EXTRA_S
+        # No end of its own: the manager's run starts at the first sample it reads, after
+        # its controllers are configured (seconds after the driver's sample 0 on a loaded
+        # machine), so a driver with a duration fell silent before the manager was done
+        # (exit 7). The graph stops it once the manager has finished (run_graph).
+        plant[str(_P.duration_s)] = 0.0
     for node in ('recorder', 'trajectory'):
         params[node][str(_G.expected_publishers.states)] = DRIVER_NODE
     params['recorder'][str(_G.expected_publishers.commands)] = commands
@@ -557,7 +558,8 @@ def run_graph(
             ),
             *drivers,
         ]
-        self_exit = [MANAGER, *(p.name for p in drivers)]
+        # Real time: the driver runs until the manager finished, then it is stopped.
+        self_exit = [MANAGER, *(p.name for p in drivers if not realtime)]
     by_name = {p.name: p for p in procs}
     t0 = time.monotonic()
     deadline = (

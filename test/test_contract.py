@@ -197,7 +197,8 @@ def test_plant_params_reject_joint_named_like_a_motor(joints: list) -> None:
     other = ('a', 'a_motor_', 'motor')  # no joint is another's motor: accepted
     assert dataclasses.replace(good, joint_names=other).joint_names == other
     # state_names stays a pure helper: the collision is the parameters' to reject
-    assert len(set(c.state_names(joints))) < 2 * len(joints)
+    names = c.state_names(joints) + c.applied_names(joints)
+    assert len(set(names)) < len(names)
     with pytest.raises(PlantParameterError, match='joint_names'):
         dataclasses.replace(good, joint_names=tuple(joints))
 

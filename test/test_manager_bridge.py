@@ -91,6 +91,35 @@ def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domai
         assert all(0 < n <= summary['published'] for n in summary['received'].values()), summary
 
 
+@pytest.mark.parametrize('realtime', [False, True])
+def test_the_plant_as_driver_runs_until_the_manager_is_done(tmp_path, realtime):
+    """Real time: the plant node as the TopicBridge's driver has no end of its own (the
+    manager's run starts at the first sample it reads, seconds after the driver's sample 0
+    on a loaded machine: a driver with a duration fell silent first, exit 7); the graph
+    waits for the manager only, then stops it. Lockstep: both run the duration."""
+    import yaml
+
+    from fjr_bringup.graph import plan_graph
+    from fjr_sim.scenario import load_scenario
+
+    plan = plan_graph(
+        load_scenario('sim1'),
+        tmp_path,
+        0.3,
+        realtime,
+        composed=True,
+        manager_params={'hardware.plugin': 'fjr/TopicBridge'},
+    )
+    params = yaml.safe_load((tmp_path / 'params.yaml').read_text())
+    plant = params['plant']['ros__parameters']['duration_s']
+    manager = params['controller_manager']['ros__parameters']['duration_s']
+    assert 'plant' in [n.name for n in plan.nodes] and manager == 0.3
+    if realtime:
+        assert plant == 0.0 and plan.expect_self_exit == ('controller_manager',)
+    else:
+        assert plant == 0.3 and 'plant' in plan.expect_self_exit
+
+
 @pytest.mark.graph
 @pytest.mark.parametrize('realtime', [False, True])
 def test_fjr_run_composed_with_the_topic_bridge_drives_the_plant_node(
@@ -126,7 +155,7 @@ def test_fjr_run_composed_with_the_topic_bridge_drives_the_plant_node(
         echo_plant=False,
         manager_params=manager,
     )
-    assert res.returncodes['controller_manager'] == 0 and 'plant' in res.returncodes
+    assert res.returncodes['controller_manager'] == 0 and res.returncodes['plant'] == 0
     run = read_run(res.bag)
     reports = [d for d in run.diagnostics if d['name'] == 'controller_manager']
     final = reports[-1]
