@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 from concurrent.futures import ProcessPoolExecutor
+import itertools
 import json
 import math
 from pathlib import Path
@@ -261,11 +262,15 @@ def realtime(
     duration: float,
     graphs: tuple[str, ...] = ('six processes', 'composed'),
     variants: tuple[str, ...] = ('as shipped', 'neither (last session)'),
+    repeats: int = 1,
 ) -> None:
     """The real-time graphs, each variant (of VARIANTS or STALL_VARIANTS), into
-    ``out/realtime.json`` (module docstring)."""
+    ``out/realtime.json`` (module docstring); ``repeats`` rounds of every (variant, graph),
+    the variants alternating within a round (side by side: the same machine state), each
+    row with the machine's load and the hypervisor's steal over its run."""
     import os
 
+    from bench.common import LoadMonitor
     from bench.realtime_bench import _plant_final
     from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
@@ -278,65 +283,71 @@ def realtime(
     path = out / 'realtime.json'
     rows = json.loads(path.read_text()) if path.exists() else []
     table = {**VARIANTS, **STALL_VARIANTS}
+    refs = {}
     for name in variants:
         with tempfile.TemporaryDirectory() as tmp:
-            ref = _worst(
+            refs[name] = _worst(
                 simulate(
                     load_scenario('sim1_hardware', table[name]), Path(tmp), duration, bag=False
                 ).metrics
             )
-        for graph in graphs:
-            composed = graph in ('composed', 'driver process')
-            manager = dict(NO_THRESHOLDS) if composed else None
-            if graph == 'driver process':  # fjr's plant node as the TopicBridge's driver
-                assert manager is not None
-                manager['hardware.plugin'] = 'fjr/TopicBridge'
-            load = os.getloadavg()[0]
-            with tempfile.TemporaryDirectory() as tmp:
-                try:
-                    res = run_graph(
-                        load_scenario('sim1_hardware', table[name]),
-                        Path(tmp) / 'run',
-                        duration,
-                        realtime=True,
-                        composed=composed,
-                        echo_plant=False,
-                        manager_params=manager,
-                    )
-                except FjrError as exc:  # e.g. a node that gave up on a stalled machine
-                    rows.append(
-                        {
-                            'variant': name,
-                            'graph': graph,
-                            'duration_s': duration,
-                            'load_average_1min_at_start': _rnd(load, 2),
-                            'error': str(exc).splitlines()[0][:300],
-                            'manager_error': _last_manager_error(Path(tmp) / 'run'),
-                        }
-                    )
-                    path.write_text(json.dumps(rows, indent=2))
-                    continue
-                run = read_run(res.bag)
-                final = _plant_final(run)
-                m = _worst(run_metrics(run))
+    for _, graph, name in itertools.product(range(repeats), graphs, variants):
+        ref = refs[name]
+        composed = graph in ('composed', 'driver process')
+        manager = dict(NO_THRESHOLDS) if composed else None
+        if graph == 'driver process':  # fjr's plant node as the TopicBridge's driver
+            assert manager is not None
+            manager['hardware.plugin'] = 'fjr/TopicBridge'
+        load = os.getloadavg()[0]
+        monitor = LoadMonitor().start()
+        with tempfile.TemporaryDirectory() as tmp:
+            try:
+                res = run_graph(
+                    load_scenario('sim1_hardware', table[name]),
+                    Path(tmp) / 'run',
+                    duration,
+                    realtime=True,
+                    composed=composed,
+                    echo_plant=False,
+                    manager_params=manager,
+                )
+                usage = monitor.stop()  # over the run, not its read-back
+            except FjrError as exc:  # e.g. a node that gave up on a stalled machine
                 rows.append(
                     {
                         'variant': name,
                         'graph': graph,
                         'duration_s': duration,
                         'load_average_1min_at_start': _rnd(load, 2),
-                        'load_average_1min_at_end': _rnd(os.getloadavg()[0], 2),
-                        **{k: _rnd(v, 4) for k, v in m.items()},
-                        'max_abs_error_ratio_to_lockstep': _rnd(
-                            m['max_abs_error_rad'] / ref['max_abs_error_rad'], 4
-                        ),
-                        'latency_p99_ms': _rnd(float(final.get('latency_p99_ms', 'nan')), 3),
-                        'latency_max_ms': _rnd(float(final.get('latency_max_ms', 'nan')), 3),
-                        'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
-                        'joints': _gap_figures(run),
+                        **monitor.stop(),
+                        'error': str(exc).splitlines()[0][:300],
+                        'manager_error': _last_manager_error(Path(tmp) / 'run'),
                     }
                 )
-            path.write_text(json.dumps(rows, indent=2))
+                path.write_text(json.dumps(rows, indent=2))
+                continue
+            run = read_run(res.bag)
+            final = _plant_final(run)
+            m = _worst(run_metrics(run))
+            rows.append(
+                {
+                    'variant': name,
+                    'graph': graph,
+                    'duration_s': duration,
+                    'load_average_1min_at_start': _rnd(load, 2),
+                    'load_average_1min_at_end': _rnd(os.getloadavg()[0], 2),
+                    **usage,
+                    **{k: _rnd(v, 4) for k, v in m.items()},
+                    'max_abs_error_ratio_to_lockstep': _rnd(
+                        m['max_abs_error_rad'] / ref['max_abs_error_rad'], 4
+                    ),
+                    'latency_p99_ms': _rnd(float(final.get('latency_p99_ms', 'nan')), 3),
+                    'latency_max_ms': _rnd(float(final.get('latency_max_ms', 'nan')), 3),
+                    'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
+                    'joints': _gap_figures(run),
+                }
+            )
+        path.write_text(json.dumps(rows, indent=2))
 
 
 def _last_manager_error(run_dir: Path) -> str:
@@ -605,6 +616,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('dir', type=Path)
     p.add_argument('--workers', type=int, default=2)
     p.add_argument('--duration', type=float, default=10.0, help='realtime: seconds per run')
+    p.add_argument('--repeats', type=int, default=1, help='realtime: rounds of every run')
     p.add_argument('--laws', nargs='+', choices=list(LAWS), help='latency: only these laws')
     p.add_argument(
         '--graphs',
@@ -628,7 +640,7 @@ def main(argv: list[str] | None = None) -> int:
     elif a.what == 'stalls':
         stalls(a.dir, a.workers)
     elif a.what == 'realtime':
-        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants))
+        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants), a.repeats)
     else:
         print(report(a.dir))
     return 0
