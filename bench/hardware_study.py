@@ -243,6 +243,29 @@ def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
     return out
 
 
+def _stalled_samples(bag: Path, eps: float) -> dict[str, int] | None:
+    """Per joint: recorded samples whose applied-voltage record (``<joint>_applied``) says no
+    command took effect for more than 2.5 periods, where ``held`` acts
+    (:data:`fjr_hardware.received.STALL_INTERVALS`, judged on one period between samples);
+    None when the samples carry no record."""
+    from rosbags.highlevel import AnyReader
+
+    from fjr_hardware.received import STALL_INTERVALS
+    from fjr_msgs_py.cdr import decode_joint_state
+    from fjr_msgs_py.contract import APPLIED_SUFFIX, JOINT_STATES
+
+    out: dict[str, int] = {}
+    with AnyReader([bag]) as reader:
+        cons = [c for c in reader.connections if c.topic == JOINT_STATES]
+        for _, _, data in reader.messages(connections=cons):
+            _, names, _, _, eff = decode_joint_state(data)
+            for name, age in zip(names, eff):
+                if name.endswith(APPLIED_SUFFIX):
+                    joint = name[: -len(APPLIED_SUFFIX)]
+                    out[joint] = out.get(joint, 0) + int(age > STALL_INTERVALS * eps)
+    return out or None
+
+
 def _rnd(x: float, digits: int = 4) -> float | None:
     """``bench.common.rnd``, None for a non-finite value (a figure the run did not give)."""
     from bench.common import rnd
@@ -345,6 +368,9 @@ def realtime(
                     'latency_max_ms': _rnd(float(final.get('latency_max_ms', 'nan')), 3),
                     'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
                     'joints': _gap_figures(run),
+                    'stalled_samples': _stalled_samples(
+                        res.bag, load_scenario('sim1_hardware').control_period
+                    ),
                 }
             )
         path.write_text(json.dumps(rows, indent=2))
