@@ -417,33 +417,40 @@ def _gap_table(base: Path) -> str:
     return '\n'.join(lines)
 
 
+def _pct(x: float | None) -> str:
+    return '—' if x is None else f'{100 * x:.1f}'
+
+
 def _realtime_table(base: Path) -> str:
     rows = json.loads((base / 'realtime.json').read_text())
     lines = [
-        '| variant | graph | load (start / end) | chatter [1/s] | max \\|e\\| ÷ lockstep | '
-        'p99 / max latency [ms] | gaps | jumps after a gap / jumps (all joints) |',
-        '|---|---|---|---|---|---|---|---|',
+        '| variant | graph | load (start / end) | steal [%] | served [%] | chatter [1/s] | '
+        'max \\|e\\| ÷ lockstep | p99 / max latency [ms] | gaps | jumps after a gap / jumps '
+        '(all joints) | stalled samples (all joints) |',
+        '|---|---|---|---|---|---|---|---|---|---|---|',
     ]
     for r in rows:
         if 'error' in r:
             lines.append(
                 f'| {r["variant"]} | {r["graph"]} | '
-                f'{r["load_average_1min_at_start"]:g} | failed: {r["error"]} '
-                '| | | | |'
+                f'{r["load_average_1min_at_start"]:g} | {_pct(r.get("steal_fraction"))} | '
+                f'failed: {r["error"]} | | | | | | |'
             )
             continue
         js = r['joints'].values()
+        stalled = sum(r['stalled_samples'].values()) if r.get('stalled_samples') else '—'
 
         def f(key: str, fmt: str, row: dict[str, Any] = r) -> str:
             return '—' if row.get(key) is None else format(row[key], fmt)
 
         lines.append(
             f'| {r["variant"]} | {r["graph"]} | {f("load_average_1min_at_start", "g")} / '
-            f'{f("load_average_1min_at_end", "g")} | {f("chattering_steps_per_s", ".1f")} | '
+            f'{f("load_average_1min_at_end", "g")} | {_pct(r.get("steal_fraction"))} | '
+            f'{_pct(r.get("served_fraction"))} | {f("chattering_steps_per_s", ".1f")} | '
             f'{f("max_abs_error_ratio_to_lockstep", ".3f")} | {f("latency_p99_ms", "g")} / '
             f'{f("latency_max_ms", "g")} | {sum(j["gaps"] for j in js)} | '
             f'{sum(j["jumps_within_50ms_after_a_gap"] for j in js)} / '
-            f'{sum(j["jumps"] for j in js)} |'
+            f'{sum(j["jumps"] for j in js)} | {stalled} |'
         )
     return '\n'.join(lines)
 
