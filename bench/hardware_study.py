@@ -243,6 +243,30 @@ def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
     return out
 
 
+def _commanded(run: Any) -> Any:
+    """``run`` restricted to the samples its commands span (first to last answered stamp).
+
+    The driver-process graph's plant runs from before the manager's first read until it is
+    stopped after the manager's end, at 0 V there (command timeout): those samples are not
+    the law's (the arm sags under gravity) and would count in max |e|.
+    """
+    import dataclasses
+
+    if run.t_cmd.size == 0:
+        return run
+    keep = (run.t >= run.t_cmd[0]) & (run.t <= run.t_cmd[-1])
+    n = run.t.size
+    return dataclasses.replace(
+        run,
+        **{
+            f.name: getattr(run, f.name)[keep]
+            for f in dataclasses.fields(run)
+            if isinstance(getattr(run, f.name), np.ndarray)
+            and getattr(run, f.name).shape[:1] == (n,)
+        },
+    )
+
+
 def _stalled_samples(bag: Path, eps: float) -> dict[str, int] | None:
     """Per joint: recorded samples whose applied-voltage record (``<joint>_applied``) says no
     command took effect for more than 2.5 periods, where ``held`` acts
@@ -350,6 +374,8 @@ def realtime(
                 path.write_text(json.dumps(rows, indent=2))
                 continue
             run = read_run(res.bag)
+            if graph == 'driver process':
+                run = _commanded(run)
             final = _plant_final(run)
             m = _worst(run_metrics(run))
             rows.append(
