@@ -267,11 +267,14 @@ def _commanded(run: Any) -> Any:
     )
 
 
-def _stalled_samples(bag: Path, eps: float) -> dict[str, int] | None:
+def _stalled_samples(
+    bag: Path, eps: float, span_ns: tuple[int, int] | None = None
+) -> dict[str, int] | None:
     """Per joint: recorded samples whose applied-voltage record (``<joint>_applied``) says no
     command took effect for more than 2.5 periods, where ``held`` acts
-    (:data:`fjr_hardware.received.STALL_INTERVALS`, judged on one period between samples);
-    None when the samples carry no record."""
+    (:data:`fjr_hardware.received.STALL_INTERVALS`, judged on one period between samples),
+    stamped within ``span_ns`` (first, last) if given; None when the samples carry no
+    record."""
     from rosbags.highlevel import AnyReader
 
     from fjr_hardware.received import STALL_INTERVALS
@@ -282,7 +285,9 @@ def _stalled_samples(bag: Path, eps: float) -> dict[str, int] | None:
     with AnyReader([bag]) as reader:
         cons = [c for c in reader.connections if c.topic == JOINT_STATES]
         for _, _, data in reader.messages(connections=cons):
-            _, names, _, _, eff = decode_joint_state(data)
+            stamp, names, _, _, eff = decode_joint_state(data)
+            if span_ns is not None and not span_ns[0] <= stamp <= span_ns[1]:
+                continue
             for name, age in zip(names, eff):
                 if name.endswith(APPLIED_SUFFIX):
                     joint = name[: -len(APPLIED_SUFFIX)]
@@ -368,6 +373,7 @@ def realtime(
                         'load_average_1min_at_start': _rnd(load, 2),
                         **monitor.stop(),
                         'error': str(exc).splitlines()[0][:300],
+                        'error_log_tail': str(exc)[-2000:],  # the failed node's last log lines
                         'manager_error': _last_manager_error(Path(tmp) / 'run'),
                     }
                 )
@@ -395,7 +401,12 @@ def realtime(
                     'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
                     'joints': _gap_figures(run),
                     'stalled_samples': _stalled_samples(
-                        res.bag, load_scenario('sim1_hardware').control_period
+                        res.bag,
+                        load_scenario('sim1_hardware').control_period,
+                        # the commands' span, half a period wider (float seconds: ~0.2 µs)
+                        (round(run.t_cmd[0] * 1e9) - 500_000, round(run.t_cmd[-1] * 1e9) + 500_000)
+                        if run.t_cmd.size
+                        else None,
                     ),
                 }
             )
