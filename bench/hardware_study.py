@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 from concurrent.futures import ProcessPoolExecutor
+import itertools
 import json
 import math
 from pathlib import Path
@@ -242,6 +243,58 @@ def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
     return out
 
 
+def _commanded(run: Any) -> Any:
+    """``run`` restricted to the samples its commands span (first to last answered stamp).
+
+    The driver-process graph's plant runs from before the manager's first read until it is
+    stopped after the manager's end, at 0 V there (command timeout): those samples are not
+    the law's (the arm sags under gravity) and would count in max |e|.
+    """
+    import dataclasses
+
+    if run.t_cmd.size == 0:
+        return run
+    keep = (run.t >= run.t_cmd[0]) & (run.t <= run.t_cmd[-1])
+    n = run.t.size
+    return dataclasses.replace(
+        run,
+        **{
+            f.name: getattr(run, f.name)[keep]
+            for f in dataclasses.fields(run)
+            if isinstance(getattr(run, f.name), np.ndarray)
+            and getattr(run, f.name).shape[:1] == (n,)
+        },
+    )
+
+
+def _stalled_samples(
+    bag: Path, eps: float, span_ns: tuple[int, int] | None = None
+) -> dict[str, int] | None:
+    """Per joint: recorded samples whose applied-voltage record (``<joint>_applied``) says no
+    command took effect for more than 2.5 periods, where ``held`` acts
+    (:data:`fjr_hardware.received.STALL_INTERVALS`, judged on one period between samples),
+    stamped within ``span_ns`` (first, last) if given; None when the samples carry no
+    record."""
+    from rosbags.highlevel import AnyReader
+
+    from fjr_hardware.received import STALL_INTERVALS
+    from fjr_msgs_py.cdr import decode_joint_state
+    from fjr_msgs_py.contract import APPLIED_SUFFIX, JOINT_STATES
+
+    out: dict[str, int] = {}
+    with AnyReader([bag]) as reader:
+        cons = [c for c in reader.connections if c.topic == JOINT_STATES]
+        for _, _, data in reader.messages(connections=cons):
+            stamp, names, _, _, eff = decode_joint_state(data)
+            if span_ns is not None and not span_ns[0] <= stamp <= span_ns[1]:
+                continue
+            for name, age in zip(names, eff):
+                if name.endswith(APPLIED_SUFFIX):
+                    joint = name[: -len(APPLIED_SUFFIX)]
+                    out[joint] = out.get(joint, 0) + int(age > STALL_INTERVALS * eps)
+    return out or None
+
+
 def _rnd(x: float, digits: int = 4) -> float | None:
     """``bench.common.rnd``, None for a non-finite value (a figure the run did not give)."""
     from bench.common import rnd
@@ -261,11 +314,15 @@ def realtime(
     duration: float,
     graphs: tuple[str, ...] = ('six processes', 'composed'),
     variants: tuple[str, ...] = ('as shipped', 'neither (last session)'),
+    repeats: int = 1,
 ) -> None:
     """The real-time graphs, each variant (of VARIANTS or STALL_VARIANTS), into
-    ``out/realtime.json`` (module docstring)."""
+    ``out/realtime.json`` (module docstring); ``repeats`` rounds of every (variant, graph),
+    the variants alternating within a round (side by side: the same machine state), each
+    row with the machine's load and the hypervisor's steal over its run."""
     import os
 
+    from bench.common import LoadMonitor
     from bench.realtime_bench import _plant_final
     from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
@@ -278,65 +335,82 @@ def realtime(
     path = out / 'realtime.json'
     rows = json.loads(path.read_text()) if path.exists() else []
     table = {**VARIANTS, **STALL_VARIANTS}
+    refs = {}
     for name in variants:
         with tempfile.TemporaryDirectory() as tmp:
-            ref = _worst(
+            refs[name] = _worst(
                 simulate(
                     load_scenario('sim1_hardware', table[name]), Path(tmp), duration, bag=False
                 ).metrics
             )
-        for graph in graphs:
-            composed = graph in ('composed', 'driver process')
-            manager = dict(NO_THRESHOLDS) if composed else None
-            if graph == 'driver process':  # fjr's plant node as the TopicBridge's driver
-                assert manager is not None
-                manager['hardware.plugin'] = 'fjr/TopicBridge'
-            load = os.getloadavg()[0]
-            with tempfile.TemporaryDirectory() as tmp:
-                try:
-                    res = run_graph(
-                        load_scenario('sim1_hardware', table[name]),
-                        Path(tmp) / 'run',
-                        duration,
-                        realtime=True,
-                        composed=composed,
-                        echo_plant=False,
-                        manager_params=manager,
-                    )
-                except FjrError as exc:  # e.g. a node that gave up on a stalled machine
-                    rows.append(
-                        {
-                            'variant': name,
-                            'graph': graph,
-                            'duration_s': duration,
-                            'load_average_1min_at_start': _rnd(load, 2),
-                            'error': str(exc).splitlines()[0][:300],
-                            'manager_error': _last_manager_error(Path(tmp) / 'run'),
-                        }
-                    )
-                    path.write_text(json.dumps(rows, indent=2))
-                    continue
-                run = read_run(res.bag)
-                final = _plant_final(run)
-                m = _worst(run_metrics(run))
+    for _, graph, name in itertools.product(range(repeats), graphs, variants):
+        ref = refs[name]
+        composed = graph in ('composed', 'driver process')
+        manager = dict(NO_THRESHOLDS) if composed else None
+        if graph == 'driver process':  # fjr's plant node as the TopicBridge's driver
+            assert manager is not None
+            manager['hardware.plugin'] = 'fjr/TopicBridge'
+        load = os.getloadavg()[0]
+        monitor = LoadMonitor().start()
+        with tempfile.TemporaryDirectory() as tmp:
+            try:
+                res = run_graph(
+                    load_scenario('sim1_hardware', table[name]),
+                    Path(tmp) / 'run',
+                    duration,
+                    realtime=True,
+                    composed=composed,
+                    echo_plant=False,
+                    manager_params=manager,
+                )
+                usage = monitor.stop()  # over the run, not its read-back
+            except FjrError as exc:  # e.g. a node that gave up on a stalled machine
                 rows.append(
                     {
                         'variant': name,
                         'graph': graph,
                         'duration_s': duration,
                         'load_average_1min_at_start': _rnd(load, 2),
-                        'load_average_1min_at_end': _rnd(os.getloadavg()[0], 2),
-                        **{k: _rnd(v, 4) for k, v in m.items()},
-                        'max_abs_error_ratio_to_lockstep': _rnd(
-                            m['max_abs_error_rad'] / ref['max_abs_error_rad'], 4
-                        ),
-                        'latency_p99_ms': _rnd(float(final.get('latency_p99_ms', 'nan')), 3),
-                        'latency_max_ms': _rnd(float(final.get('latency_max_ms', 'nan')), 3),
-                        'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
-                        'joints': _gap_figures(run),
+                        **monitor.stop(),
+                        'error': str(exc).splitlines()[0][:300],
+                        'error_log_tail': str(exc)[-2000:],  # the failed node's last log lines
+                        'manager_error': _last_manager_error(Path(tmp) / 'run'),
                     }
                 )
-            path.write_text(json.dumps(rows, indent=2))
+                path.write_text(json.dumps(rows, indent=2))
+                continue
+            run = read_run(res.bag)
+            if graph == 'driver process':
+                run = _commanded(run)
+            final = _plant_final(run)
+            m = _worst(run_metrics(run))
+            rows.append(
+                {
+                    'variant': name,
+                    'graph': graph,
+                    'duration_s': duration,
+                    'load_average_1min_at_start': _rnd(load, 2),
+                    'load_average_1min_at_end': _rnd(os.getloadavg()[0], 2),
+                    **usage,
+                    **{k: _rnd(v, 4) for k, v in m.items()},
+                    'max_abs_error_ratio_to_lockstep': _rnd(
+                        m['max_abs_error_rad'] / ref['max_abs_error_rad'], 4
+                    ),
+                    'latency_p99_ms': _rnd(float(final.get('latency_p99_ms', 'nan')), 3),
+                    'latency_max_ms': _rnd(float(final.get('latency_max_ms', 'nan')), 3),
+                    'served_fraction': _rnd(float(final.get('served_fraction', 'nan')), 4),
+                    'joints': _gap_figures(run),
+                    'stalled_samples': _stalled_samples(
+                        res.bag,
+                        load_scenario('sim1_hardware').control_period,
+                        # the commands' span, half a period wider (float seconds: ~0.2 µs)
+                        (round(run.t_cmd[0] * 1e9) - 500_000, round(run.t_cmd[-1] * 1e9) + 500_000)
+                        if run.t_cmd.size
+                        else None,
+                    ),
+                }
+            )
+        path.write_text(json.dumps(rows, indent=2))
 
 
 def _last_manager_error(run_dir: Path) -> str:
@@ -380,33 +454,40 @@ def _gap_table(base: Path) -> str:
     return '\n'.join(lines)
 
 
+def _pct(x: float | None) -> str:
+    return '—' if x is None else f'{100 * x:.1f}'
+
+
 def _realtime_table(base: Path) -> str:
     rows = json.loads((base / 'realtime.json').read_text())
     lines = [
-        '| variant | graph | load (start / end) | chatter [1/s] | max \\|e\\| ÷ lockstep | '
-        'p99 / max latency [ms] | gaps | jumps after a gap / jumps (all joints) |',
-        '|---|---|---|---|---|---|---|---|',
+        '| variant | graph | load (start / end) | steal [%] | served [%] | chatter [1/s] | '
+        'max \\|e\\| ÷ lockstep | p99 / max latency [ms] | gaps | jumps after a gap / jumps '
+        '(all joints) | stalled samples (all joints) |',
+        '|---|---|---|---|---|---|---|---|---|---|---|',
     ]
     for r in rows:
         if 'error' in r:
             lines.append(
                 f'| {r["variant"]} | {r["graph"]} | '
-                f'{r["load_average_1min_at_start"]:g} | failed: {r["error"]} '
-                '| | | | |'
+                f'{r["load_average_1min_at_start"]:g} | {_pct(r.get("steal_fraction"))} | '
+                f'failed: {r["error"]} | | | | | | |'
             )
             continue
         js = r['joints'].values()
+        stalled = sum(r['stalled_samples'].values()) if r.get('stalled_samples') else '—'
 
         def f(key: str, fmt: str, row: dict[str, Any] = r) -> str:
             return '—' if row.get(key) is None else format(row[key], fmt)
 
         lines.append(
             f'| {r["variant"]} | {r["graph"]} | {f("load_average_1min_at_start", "g")} / '
-            f'{f("load_average_1min_at_end", "g")} | {f("chattering_steps_per_s", ".1f")} | '
+            f'{f("load_average_1min_at_end", "g")} | {_pct(r.get("steal_fraction"))} | '
+            f'{_pct(r.get("served_fraction"))} | {f("chattering_steps_per_s", ".1f")} | '
             f'{f("max_abs_error_ratio_to_lockstep", ".3f")} | {f("latency_p99_ms", "g")} / '
             f'{f("latency_max_ms", "g")} | {sum(j["gaps"] for j in js)} | '
             f'{sum(j["jumps_within_50ms_after_a_gap"] for j in js)} / '
-            f'{sum(j["jumps"] for j in js)} |'
+            f'{sum(j["jumps"] for j in js)} | {stalled} |'
         )
     return '\n'.join(lines)
 
@@ -605,6 +686,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('dir', type=Path)
     p.add_argument('--workers', type=int, default=2)
     p.add_argument('--duration', type=float, default=10.0, help='realtime: seconds per run')
+    p.add_argument('--repeats', type=int, default=1, help='realtime: rounds of every run')
     p.add_argument('--laws', nargs='+', choices=list(LAWS), help='latency: only these laws')
     p.add_argument(
         '--graphs',
@@ -628,7 +710,7 @@ def main(argv: list[str] | None = None) -> int:
     elif a.what == 'stalls':
         stalls(a.dir, a.workers)
     elif a.what == 'realtime':
-        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants))
+        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants), a.repeats)
     else:
         print(report(a.dir))
     return 0

@@ -180,6 +180,7 @@ def test_state_names_joints_then_motors(joints: list) -> None:
         ['joint1', 'joint1_motor', 'joint3'],
         ['joint1_motor', 'joint2', 'joint1'],
         ['j', 'j_motor', 'j_motor_motor'],
+        ['joint1', 'joint2', 'joint1_applied'],  # the applied-voltage entries too
     ],
 )
 def test_plant_params_reject_joint_named_like_a_motor(joints: list) -> None:
@@ -196,7 +197,8 @@ def test_plant_params_reject_joint_named_like_a_motor(joints: list) -> None:
     other = ('a', 'a_motor_', 'motor')  # no joint is another's motor: accepted
     assert dataclasses.replace(good, joint_names=other).joint_names == other
     # state_names stays a pure helper: the collision is the parameters' to reject
-    assert len(set(c.state_names(joints))) < 2 * len(joints)
+    names = c.state_names(joints) + c.applied_names(joints)
+    assert len(set(names)) < len(names)
     with pytest.raises(PlantParameterError, match='joint_names'):
         dataclasses.replace(good, joint_names=tuple(joints))
 
