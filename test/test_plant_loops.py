@@ -6,6 +6,7 @@ exactly as in the node, and what they integrate is compared with a PlantCore ste
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any, Callable
 
 import numpy as np
@@ -18,6 +19,7 @@ from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.estop import EmergencyStop
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, ForeignPublisher
+from fjr_plant import realtime as realtime_module
 from fjr_plant.core import PlantCore
 from fjr_plant.hardware import SimPlant
 from fjr_plant.lockstep import LockstepLoop
@@ -113,6 +115,18 @@ def command(stamp: int, joint: str, v: float) -> bytes:
 def answer(plant: FakePlant, stamp: int, volts: np.ndarray) -> None:
     for i, j in enumerate(NAMES):
         plant._on_command(i, command(stamp, j, float(volts[i])))
+
+
+@pytest.fixture(autouse=True)
+def steady_clock(monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    """The real-time loop's steady clock [s], standing still unless a test moves it.
+
+    The tests make periods due by moving the loop's ``wall0``; a clock that ran on would add
+    periods whenever the machine is slow between two ticks (it did, in ``make stress``).
+    """
+    now = [1000.0]
+    monkeypatch.setattr(realtime_module, 'time', SimpleNamespace(monotonic=lambda: now[0]))
+    return now
 
 
 def started(plant: FakePlant) -> FakePlant:
