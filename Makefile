@@ -83,7 +83,8 @@ stability-map: venv
 # Sim 1 (differential evolution, chatter penalised), Sims 1, 4 and 6 with the paper's gains
 # and the baselines' tuning rule, the tuned gains on Sim 1, and a Monte-Carlo of +-20 % on the
 # motor and link parameters, a grid over the sensors (encoder counts, velocities measured or
-# by differences, angle noise); then one table (runs/baselines/summary.md).
+# by differences, angle noise); then one table (runs/baselines/summary.md) and the two figures
+# of docs/results.md (joint 2 of the five Sim 1 runs; the voltage law's tuning convergence).
 BASE := runs/baselines
 MC := --sample motor.resistance_ohm=scale:0.8:1.2 --sample motor.inductance_h=scale:0.8:1.2 \
       --sample motor.back_emf_v_s_per_rad=scale:0.8:1.2 \
@@ -105,6 +106,11 @@ baselines: venv
 	    --out $(BASE)/sensors-$$c; \
 	done
 	$(BIN)/python -m bench.baselines $(BASE) > $(BASE)/summary.md
+	$(BIN)/fjr compare $(BASE)/sim1-voltage $(BASE)/sim1-cascade $(BASE)/sim1-composite \
+	  $(BASE)/tuned-voltage $(BASE)/tuned-composite --joint joint2 --out $(BASE)/compare \
+	  --force > /dev/null
+	cp $(BASE)/compare/compare_tracking_error_joint2.png docs/img/baselines_tracking_joint2.png
+	cp $(BASE)/tune-voltage/convergence.png docs/img/tune_voltage_convergence.png
 	cat $(BASE)/summary.md
 
 # The hardware-law study (docs/hardware_law.md): the paper's law, the hardware law (sim1_hardware)

@@ -15,15 +15,14 @@ import json
 from pathlib import Path
 import sys
 import time
+from typing import Any, Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor
 
-from fjr_ros.ros_params import EXIT_BAD_PARAMETER, ParameterStartupError, report_startup_error
-from fjr_ros.spin import FLUSH_S, flush_publishers, make_executor
+from fjr_msgs_py.exit_codes import ExitCode
+from fjr_ros.spin import NodeProcess, make_executor, run_process, spin
 
-#: Wall bound [s] on one executor wait (shutdown requests are seen within it).
-SPIN_PERIOD_S = 0.1
 #: Wall time [s] the recorder gets, after the manager finished, to receive the last stamp.
 RECORDER_DRAIN_S = 10.0
 #: Wall time [s] without a new message after which what has arrived counts as recorded.
@@ -37,98 +36,113 @@ NODE_CLASSES = {
 }
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the planned nodes until the manager finishes and the recorder has closed its bag."""
-    import importlib
+class ComposedProcess(NodeProcess):
+    """The planned nodes on one executor, run by :func:`fjr_ros.spin.run_process`."""
 
-    from fjr_bringup.manager_blocks import compiled_blocks
-    from fjr_manager.runner import spin_manager
+    executable = 'composed'
 
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) != 1:
-        print('usage: python -m fjr_bringup.composed SPEC.json', file=sys.stderr)
-        return EXIT_BAD_PARAMETER
-    plan = json.loads(Path(argv[0]).read_text())
-    rclpy.init()
-    executor = make_executor()
-    nodes = {}
-    manager = recorder = None
-    code = 0
-    try:
-        for module, name, ros_args in plan:
+    def __init__(self, plan: list[list[Any]]) -> None:
+        super().__init__()
+        self.plan = plan
+        self.manager: Any = None
+        self.recorder: Any = None
+        self.stoppers: list[Any] = []
+
+    def build(self) -> None:  # noqa: D102
+        import importlib
+
+        from fjr_bringup.manager_blocks import compiled_blocks
+
+        for module, _name, ros_args in self.plan:
             mod_name, cls_name = NODE_CLASSES[module]
             cls = getattr(importlib.import_module(mod_name), cls_name)
             node = cls(cli_args=ros_args, use_global_arguments=False)
-            nodes[name] = node
-            if module != 'fjr_manager.node':  # the manager adds itself and its controllers
+            self.nodes.append(node)
+            if module == 'fjr_manager.node':
+                self.manager = node
+            elif module == 'fjr_record.recorder':
+                self.recorder = node
+        if self.recorder is not None and self.manager.mode == 'lockstep':
+            self.manager.record_to(self.recorder.record_at_source())  # the loop's data, bagged
+            self.manager.use_compiled_blocks(compiled_blocks(self.manager))  # fjr/SimPlant
+        self.stoppers = [n for n in self.nodes if hasattr(n, 'stop_code')]
+
+    def make_executor(self) -> Executor:  # noqa: D102
+        return make_executor()
+
+    def spin(self, executor: Executor | None, until: Callable[[], bool]) -> None:
+        """The manager's loop; the other nodes on the same executor."""
+        from fjr_manager.runner import spin_manager
+
+        assert executor is not None
+        for node in self.nodes:
+            if node is not self.manager:  # the manager adds itself and its controllers
                 executor.add_node(node)
-        recorder = nodes.get('recorder')
-        manager = next(n for (m, _, _), n in zip(plan, nodes.values()) if m == 'fjr_manager.node')
-        if recorder is not None and manager.mode == 'lockstep':
-            manager.record_to(recorder.record_at_source())  # the loop's data into the bag
-            manager.use_compiled_blocks(compiled_blocks(manager))  # fjr/SimPlant, own laws
-        stoppers = [n for n in nodes.values() if hasattr(n, 'stop_code')]
+        spin_manager(self.manager, until=until, executor=executor)
 
-        def stopped() -> int | None:
-            return next((n.stop_code for n in stoppers if n.stop_code is not None), None)
+    def _stopped(self) -> int | None:
+        return next((n.stop_code for n in self.stoppers if n.stop_code is not None), None)
 
-        spin_manager(manager, until=lambda: stopped() is not None, executor=executor)
-        code = manager.finished[0] if manager.finished is not None else (stopped() or 0)
+    def exit_code(self) -> int | None:  # noqa: D102
+        if self.manager is not None and self.manager.finished is not None:
+            return self.manager.finished[0]
+        return self._stopped()
+
+    def drain(self, executor: Executor | None, reason: str) -> None:
+        """The recorder, once the manager finished: until its last stamp, then idle."""
+        manager, recorder = self.manager, self.recorder
+        assert executor is not None
         for node in (manager, *manager.controllers):
             executor.remove_node(node)
         manager.flush_record()
-        if recorder is not None:
-            # The recorder stops by itself at the last stamp; what has arrived is drained.
-            deadline = time.monotonic() + RECORDER_DRAIN_S
-            while (
-                code == 0
-                and recorder.stop_after_stamp_ns
-                and not recorder.finished
-                and rclpy.ok()
-                and time.monotonic() < deadline
-            ):
-                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-            # Then until nothing new arrived for DRAIN_IDLE_S: after a fault the manager's
-            # final report is the last message, and other callbacks on this executor (the
-            # trajectory's timers) must not count as "nothing pending".
-            idle_since = time.monotonic()
-            while (
-                rclpy.ok()
-                and time.monotonic() - idle_since < DRAIN_IDLE_S
-                and time.monotonic() < deadline
-            ):
-                before = recorder.received
-                executor.spin_once(timeout_sec=DRAIN_IDLE_S / 4)
-                if recorder.received != before:
-                    idle_since = time.monotonic()
-            recorder.drain(executor, wait_for_producers=False)  # they are in this process
-            recorder.close()
-    except ParameterStartupError as exc:
-        code = report_startup_error('composed', exc)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if manager is not None and manager.finished is None:
+        if recorder is None or reason != 'finished':
+            return  # interrupted: what arrived is kept (close)
+        # The recorder stops by itself at the last stamp; what has arrived is drained.
+        deadline = time.monotonic() + RECORDER_DRAIN_S
+        if not self.exit_code() and recorder.stop_after_stamp_ns:
+            spin([], lambda: recorder.finished or time.monotonic() >= deadline, executor)
+        # Then until nothing new arrived for DRAIN_IDLE_S: after a fault the manager's
+        # final report is the last message, and other callbacks on this executor (the
+        # trajectory's timers) must not count as "nothing pending".
+        idle_since = time.monotonic()
+        while (
+            rclpy.ok()
+            and time.monotonic() - idle_since < DRAIN_IDLE_S
+            and time.monotonic() < deadline
+        ):
+            before = recorder.received
+            executor.spin_once(timeout_sec=DRAIN_IDLE_S / 4)
+            if recorder.received != before:
+                idle_since = time.monotonic()
+        recorder.drain(executor, wait_for_producers=False)  # they are in this process
+        recorder.close()
+
+    def on_shutdown(self) -> None:
+        """Interrupted: 0 V on every motor and the manager's final report."""
+        if self.manager is not None and self.manager.finished is None:
             try:
-                # interrupted: 0 V on every motor, a final report -- unless the signal
-                # handler invalidates the context meanwhile (a race with rclpy.ok())
-                if rclpy.ok():
-                    manager.on_shutdown()
-                else:
-                    manager.stop_hardware()
+                self.manager.on_shutdown()
             except Exception:  # noqa: BLE001 - the context went away: 0 V at least
-                manager.stop_hardware()
-        if manager is not None:
-            manager.flush_record()  # what was stepped is in the bag, also when interrupted
-        if recorder is not None:
-            recorder.close()  # idempotent: interrupted, what arrived is kept
-        flush_until = time.monotonic() + FLUSH_S  # what is in flight reaches its subscribers
-        for node in nodes.values():
-            if rclpy.ok():
-                flush_publishers(node, max(0.0, flush_until - time.monotonic()))
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+                self.manager.stop_hardware()
+
+    def close(self) -> int | None:
+        """0 V, what was stepped into the bag and the bag closed, also when interrupted."""
+        if self.manager is not None:
+            if self.manager.finished is None:
+                self.manager.stop_hardware()  # idempotent; the context may be gone
+            self.manager.flush_record()
+        if self.recorder is not None:
+            self.recorder.close()  # idempotent: interrupted, what arrived is kept
+        return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the planned nodes until the manager finishes and the recorder has closed its bag."""
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1:
+        print('usage: python -m fjr_bringup.composed SPEC.json', file=sys.stderr)
+        return ExitCode.BAD_PARAMETER
+    return run_process(ComposedProcess(json.loads(Path(argv[0]).read_text())), [])
 
 
 if __name__ == '__main__':

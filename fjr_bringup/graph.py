@@ -21,14 +21,13 @@ import threading
 import time
 from typing import IO, Any, NamedTuple, Sequence
 
-from fjr_bag.errors import EXIT_RECORD_FAILED
 from fjr_bringup.rosenv import lease_domain, ros_env
 from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.contract import controller_node_name
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import FjrError
-from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard_gen import GuardParams
 from fjr_msgs_py.guard_params import GUARD_SPECS
 from fjr_record.recorder_params_gen import RecorderNodeParams
@@ -54,8 +53,8 @@ STOP_GRACE_S = 15.0
 #: Exit codes of any node that end the run at once (what the failure says about them): a
 #: foreign publisher, a recorder that cannot write its bag (nothing would be recorded).
 STOPS_THE_RUN = {
-    EXIT_FOREIGN_PUBLISHER: ' (foreign publisher)',
-    EXIT_RECORD_FAILED: ' (the recorder cannot write the bag)',
+    ExitCode.FOREIGN_PUBLISHER: ' (foreign publisher)',
+    ExitCode.RECORD_FAILED: ' (the recorder cannot write the bag)',
 }
 #: Wall seconds to wait for the recorder, stopped last: it may work through a backlog
 #: (recorder.BACKLOG_MAX_S) before it closes the bag.

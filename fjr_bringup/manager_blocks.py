@@ -118,18 +118,18 @@ class CompiledBlocks:
         core, hw = self.hw.core, self.hw
         if core.k == k0 - 1:  # what read(k0) does first: the pending command's period
             try:
-                core.advance(hw._v)
+                core.advance(hw.pending_voltage)
             except Exception:  # noqa: BLE001 - read(k0) step by step raises it again
                 self.failed = True
                 return False
         if core.k != k0:
             return False
         x = np.array(core.x, dtype=float)
-        prev = np.array(core._prev_meas, dtype=float)
+        prev = core.previous_measurement
         s = np.zeros((self.n, STATE_WIDTH))
         gains = np.zeros((self.n, GAIN_WIDTH))
         for j, c in enumerate(self.controllers):
-            st, g = c.law._state, c.law._gains
+            st, g = c.law.state, c.law.packed_gains
             s[j, : st.size], gains[j, : g.size] = st, g
         status, _, _ = self.loop(
             self.packed,
@@ -156,14 +156,9 @@ class CompiledBlocks:
             self.failed = True
             return False
         # after the last step's period (none after the run's last sample, N)
-        core.x, core.k = x, min(k1, self.N)
-        core._prev_meas[:] = prev
-        core._meas_k = -1
-        hw._v = self.LO[k1 - 1, :, _V].copy()
+        hw.resume(x, min(k1, self.N), prev, self.LO[k1 - 1, :, _V])
         for j, c in enumerate(self.controllers):
-            law = c.law
-            law._state[:] = s[j, : law._state.size]
-            law._out[:] = self.LO[k1 - 1, j]
+            c.law.resume(s[j], self.LO[k1 - 1, j])
             o = self.LO[k1 - 1, j].tolist()
             c.last_output = LawOutput(
                 **{**dict(zip(OUTPUT_FIELDS, o)), 'saturated': bool(o[_SAT])}
@@ -207,17 +202,14 @@ class CompiledBlocks:
             each,
             v[k0:k1],
         )
-        last = (k1 - 1) * period_ns
-        loop.v = v[k1 - 1].copy()
-        loop.last_used = [last] * n
-        loop.answered = [True] * n
-        loop.steps += k1 - k0
-        loop._prev_stamp = last
-        if loop._first_stamp is None:
-            loop._first_stamp = k0 * period_ns
-        if loop.frozen_periods:
-            x = self.X[k1 - 1]
-            loop._prev = np.concatenate((x, self.k_spring * (self.r * x[2 * n : 3 * n] - x[:n])))
+        x = self.X[k1 - 1]
+        loop.ran_outside(
+            k0 * period_ns,
+            (k1 - 1) * period_ns,
+            k1 - k0,
+            v[k1 - 1],
+            np.concatenate((x, self.k_spring * (self.r * x[2 * n : 3 * n] - x[:n]))),
+        )
 
     def repeats(self, loop: Any, k0: int, k1: int) -> bool:
         """Whether a joint angle repeats between consecutive samples of the block.
@@ -228,7 +220,8 @@ class CompiledBlocks:
             return False
         n = self.n
         th = self.X[k0:k1, :n]
-        first = loop._prev is not None and (th[0] == loop._prev[:n]).any()
+        prev = loop.previous_angles
+        first = prev is not None and (th[0] == prev).any()
         return bool(first or (th[1:] == th[:-1]).any())
 
 

@@ -556,6 +556,26 @@ class KernelLaw:
         """Return to the state before step 0."""
         self._state[:] = 0.0
 
+    @property
+    def state(self) -> np.ndarray:
+        """The state vector (the kernel's, :data:`STATE_FIELDS` in order; a copy)."""
+        return self._state.copy()
+
+    @property
+    def packed_gains(self) -> np.ndarray:
+        """The gains as the kernel takes them (``params.packed()``; a copy)."""
+        return self._gains.copy()
+
+    def resume(self, state: np.ndarray, output: np.ndarray) -> None:
+        """Go on from ``state`` with ``output`` (:data:`OUTPUT_FIELDS`) as the last step's.
+
+        What the compiled loop leaves after it ran this law's steps
+        (:class:`fjr_bringup.manager_blocks.CompiledBlocks`); ``state`` may be longer than
+        the state vector (the loop's rows are :data:`~fjr_controller.baselines.STATE_WIDTH`).
+        """
+        self._state[:] = state[: self._state.size]
+        self._out[:] = output
+
     def step(
         self,
         *,

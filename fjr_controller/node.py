@@ -134,7 +134,7 @@ class VoltageController(ControllerRun, Node):
     def on_foreign(self, found: list[ForeignPublisher]) -> None:
         """A foreign publisher of states or reference: report; with ``stop``, stop answering.
 
-        The node then exits with :data:`~fjr_msgs_py.guard.EXIT_FOREIGN_PUBLISHER`; in real
+        The node then exits with ``ExitCode.FOREIGN_PUBLISHER``; in real
         time the plant's command timeout puts the motor at 0 V.
         """
         code = report_foreign(

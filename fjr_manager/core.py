@@ -21,14 +21,9 @@ from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_manager.stats import ERROR, Thresholds, verdict
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, FINAL_REPORT_ACK_S
+from fjr_msgs_py.guard import FINAL_REPORT_ACK_S
 from fjr_msgs_py.loop_record import LoopBlock, StepRecord
 from fjr_robot.errors import PlantDivergedError
-
-#: Exit code of a hardware or controller fault, and of statistics beyond an error threshold.
-EXIT_FAULT = ExitCode.HARDWARE_FAULT
-EXIT_CONTROLLER_FAULT = ExitCode.CONTROLLER_FAULT
-EXIT_THRESHOLDS = ExitCode.THRESHOLDS
 
 
 class ManagerCore:
@@ -233,7 +228,10 @@ class ManagerCore:
         """Step 0 goes when no topic is ``short`` of subscribers; exit 5 after the timeout.
 
         Real time: it also waits (at most ``realtime.reference_wait_s``) until every hosted
-        controller holds a reference window, so the first sample is answered.
+        controller holds a reference window, so the first sample is answered. The runner
+        asks again after each executor callback (``spin_once`` returns when one ran), so the
+        window's arrival is the trigger; the clock is read only while a window is missing,
+        to bound the wait.
         """
         if (
             not short
@@ -273,7 +271,9 @@ class ManagerCore:
             return False  # on_fault = hold: 0 V written, nothing stepped until stopped
         if any(c.stop_code is not None for c in self.controllers):
             self.finish(
-                EXIT_FOREIGN_PUBLISHER, 'a hosted controller stopped (foreign publisher)', ERROR
+                ExitCode.FOREIGN_PUBLISHER,
+                'a hosted controller stopped (foreign publisher)',
+                ERROR,
             )
             return False
         try:
@@ -360,12 +360,12 @@ class ManagerCore:
         code = (
             ExitCode.DIVERGED
             if isinstance(exc, PlantDivergedError)
-            else EXIT_CONTROLLER_FAULT
+            else ExitCode.CONTROLLER_FAULT
             if kind.startswith('controller')
-            else EXIT_FAULT
+            else ExitCode.HARDWARE_FAULT
         )
         what = f'{loop.fault or exc}'
-        if code == EXIT_FAULT and self.p.on_fault == 'hold':
+        if code == ExitCode.HARDWARE_FAULT and self.p.on_fault == 'hold':
             self.holding = (code, what)
             what += '; 0 V on every motor, holding (on_fault = hold) until stopped'
             self.log(True, what)
@@ -413,7 +413,7 @@ class ManagerCore:
         elif level == ERROR:
             errors = [c for c in crossed if 'error threshold' in c]
             self.finish(
-                EXIT_THRESHOLDS,
+                ExitCode.THRESHOLDS,
                 summary
                 + '; statistics beyond the error thresholds: '
                 + '; '.join(errors + [c for c in crossed if c not in errors]),
@@ -424,7 +424,7 @@ class ManagerCore:
 
     def _held_code(self) -> int:
         """The exit code of a run with held joints: 7 if a hardware fault held one, else 10."""
-        return EXIT_FAULT if self.loop.held_hardware else EXIT_CONTROLLER_FAULT
+        return ExitCode.HARDWARE_FAULT if self.loop.held_hardware else ExitCode.CONTROLLER_FAULT
 
     def finish(self, code: int, message: str, level: int = 0) -> None:
         """End the run: 0 V on every motor (deactivate), the final report, the exit code."""

@@ -56,6 +56,7 @@ from typing import Any, Callable, Protocol, Sequence
 import numpy as np
 
 from fjr_hardware.interface import HardwareError, HardwareInterface, JointInputs, JointSample
+from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_manager.stats import LoopStats
 from fjr_manager.watchdog import IoWatchdog
 from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
@@ -89,8 +90,10 @@ class DeadlineError(HardwareError):
     """A hardware call took longer than the loop's deadline."""
 
 
-#: How a controller's fault is handled.
-CONTROLLER_FAULT_POLICIES = ('stop', 'hold_joint')
+#: How a controller's fault may be handled, and how by default: the choices and the default of
+#: the manager's ``on_controller_fault`` parameter (its declaration).
+_ON_CONTROLLER_FAULT = ManagerNodeParams.spec(ManagerNodeParams.names().on_controller_fault)
+CONTROLLER_FAULT_POLICIES: tuple[str, ...] = tuple(_ON_CONTROLLER_FAULT.choices or ())
 #: Hardware fault kinds that concern single joints (``hold_faulty_joints``: held per joint).
 PER_JOINT_FAULTS = ('non_finite', 'frozen')
 
@@ -157,7 +160,8 @@ class ControlLoop:
         A per-joint hardware fault (:data:`PER_JOINT_FAULTS`) of some joints, not all: 0 V
         on those joints from this sample on, the others go on (module docstring).
     on_controller_fault : {'stop', 'hold_joint'}
-        What a controller's exception or non-finite output does (module docstring).
+        What a controller's exception or non-finite output does (module docstring); default
+        that of the manager's ``on_controller_fault`` parameter.
     on_watchdog : callable
         Called (from the watchdog thread, with the fault text) when a call has not returned
         within the deadline, after ``on_error``.
@@ -178,7 +182,7 @@ class ControlLoop:
         deadline_ns: int = 0,
         frozen_periods: int = 0,
         hold_faulty_joints: bool = False,
-        on_controller_fault: str = 'stop',
+        on_controller_fault: str = _ON_CONTROLLER_FAULT.default,
         on_watchdog: Callable[[str], None] | None = None,
     ) -> None:
         n = hardware.info.n
@@ -414,6 +418,32 @@ class ControlLoop:
                     'write_error',
                 )
         return self.estop.trigger(self.steps, reason)
+
+    @property
+    def previous_angles(self) -> np.ndarray | None:
+        """θ [rad] of the last sample the frozen-sample check kept (None: none; a copy)."""
+        return None if self._prev is None else self._prev[: self.n].copy()
+
+    def ran_outside(
+        self, first_ns: int, last_ns: int, steps: int, v: np.ndarray, sample: np.ndarray
+    ) -> None:
+        """The loop's bookkeeping of ``steps`` steps run outside it, as each step leaves it.
+
+        A block of the compiled loop (:class:`fjr_bringup.manager_blocks.CompiledBlocks`):
+        the steps from stamp ``first_ns`` to ``last_ns`` [ns], every joint answered, ``v``
+        [V] the last voltages, ``sample`` the last sample's fields (:data:`_SAMPLE_FIELDS`,
+        concatenated; kept for the frozen-sample check). The statistics are the caller's
+        (:meth:`~fjr_manager.stats.LoopStats.record_block`).
+        """
+        self.v = np.array(v, dtype=float)
+        self.last_used = [last_ns] * self.n
+        self.answered = [True] * self.n
+        self.steps += steps
+        self._prev_stamp = last_ns
+        if self._first_stamp is None:
+            self._first_stamp = first_ns
+        if self.frozen_periods:
+            self._prev = sample
 
     def stats_last_stamp(self) -> int:
         """The stamp [ns] of the last sample read (-1 before the first)."""

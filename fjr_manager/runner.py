@@ -27,7 +27,7 @@ import rclpy.clock
 from rclpy.executors import Executor
 
 from fjr_manager.node_params_gen import ManagerNodeParams
-from fjr_ros.spin import make_executor, realtime_priority
+from fjr_ros.spin import realtime_priority, spin
 from fjr_rt.process import PUBLICATION_MODE_ENV, other_threads_realtime
 from fjr_rt.trace import TRACE_ENV, PacingTrace
 
@@ -35,8 +35,6 @@ from fjr_rt.trace import TRACE_ENV, PacingTrace
 #: ``main`` imports this module.
 ControllerManager = Any
 
-#: Wall bound [s] on one executor wait (stop requests are seen within it).
-SPIN_PERIOD_S = 0.1
 #: Lockstep: period [s] of the stepping timer and the wall time [s] of one slice of steps.
 POLL_S = 0.001
 SLICE_S = 0.02
@@ -65,38 +63,33 @@ def spin_manager(
     """Run the manager (and its hosted controllers) until it finished or ``until()``.
 
     ``executor``: one that already holds other nodes of the process (``fjr run --composed``);
-    default a new one (:func:`fjr_ros.spin.make_executor`).
+    default a new one. The loop is :func:`fjr_ros.spin.spin`'s, in lockstep its
+    ``spin_once`` (the stepping timer's slices run in it), in real time the pacing.
     """
-    own = executor is None
-    executor = executor or make_executor()
-    nodes = [manager, *manager.controllers]
-    for node in nodes:
-        executor.add_node(node)
     realtime = manager.mode == 'realtime'
     steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
     timer = (
         None if realtime else manager.create_timer(POLL_S, lambda: _slice(manager), clock=steady)
     )
+
+    def done() -> bool:
+        return manager.finished is not None or until()
+
+    def realtime_tick(executor: Executor) -> None:
+        if manager.started:
+            _realtime(manager, executor, done)
+        elif not manager.ready():
+            executor.spin_once(timeout_sec=POLL_S * 10)
+
     gc.freeze()  # what start-up built is never collected: shorter collector pauses
     try:
-        while rclpy.ok() and manager.finished is None and not until():
-            if realtime and manager.started:
-                _realtime(manager, executor, until)
-            elif realtime:
-                if not manager.ready():
-                    executor.spin_once(timeout_sec=POLL_S * 10)
-            else:
-                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        spin([manager, *manager.controllers], done, executor, realtime_tick if realtime else None)
     finally:
         gc.enable()
         if getattr(manager, 'holding', None) is not None:  # on_fault = hold, now stopped
             manager.on_shutdown()
         if timer is not None:
             manager.destroy_timer(timer)
-        if own:
-            for node in nodes:
-                executor.remove_node(node)
-            executor.shutdown()
 
 
 def _slice(manager: ControllerManager) -> None:

@@ -1,9 +1,8 @@
 """Every exit code of fjr's processes (``fjr`` and the nodes), in one table.
 
-:class:`ExitCode` is that table; the modules that return a code use its members (the
-names ``EXIT_FOREIGN_PUBLISHER``, ``EXIT_RECORD_FAILED`` … of the guard, the recorder and the
-manager are aliases of them). docs/safety.md's exit-code table is :func:`exit_code_table` (a
-test compares them).
+:class:`ExitCode` is that table; the modules that return a code name its members
+(``ExitCode.RECORD_FAILED``, no aliases: a test looks for them). docs/safety.md's exit-code
+table is :func:`exit_code_table` (a test compares them).
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ e.g. for a hardware driver of another name) and checks the ROS graph
 is a **foreign publisher**: the node reports it (ERROR on
 ``/diagnostics`` naming the node and the topic, and in its log) and, with
 ``foreign_publishers = stop`` (the default), ends the run with exit code
-:data:`EXIT_FOREIGN_PUBLISHER`; with ``warn`` it goes on.
+``ExitCode.FOREIGN_PUBLISHER``; with ``warn`` it goes on.
 
 For a message at hand, :meth:`PublisherGuard.clean` answers whether only expected
 publishers are matched on its topic (``Subscription.get_publisher_count``, one cheap call,
@@ -26,13 +26,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
-from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard_gen import GuardParams
 
 #: Values of the ``foreign_publishers`` parameter.
 FOREIGN_POLICIES: tuple[str, ...] = ('stop', 'warn')
-#: Exit code of a node that stopped the run because of a foreign publisher.
-EXIT_FOREIGN_PUBLISHER = ExitCode.FOREIGN_PUBLISHER
 #: How long [s] a stopping node waits for its ERROR report to be acknowledged (recorded).
 FINAL_REPORT_ACK_S = 5.0
 #: The name rmw gives an endpoint whose node is not discovered yet.

@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
-from fjr_hardware.interface import JointSample
+from fjr_hardware.interface import AppliedVoltage, JointSample
 from fjr_jit.jit import lazy_njit
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.model import PlantKernel
@@ -94,6 +94,21 @@ class PlantCore:
         """Current time t_k = k ε [s]."""
         return self.k * self.eps
 
+    @property
+    def previous_measurement(self) -> np.ndarray:
+        """The sensor model's memory of the previous sample, shape (2n,) (a copy)."""
+        return self._prev_meas.copy()
+
+    def resume(self, x: np.ndarray, k: int, previous_measurement: np.ndarray) -> None:
+        """Go on from state ``x`` at step ``k`` with the sensors' ``previous_measurement``.
+
+        What the compiled loop leaves after it ran steps of this model
+        (:class:`fjr_bringup.manager_blocks.CompiledBlocks`).
+        """
+        self.x, self.k = x, k
+        self._prev_meas[:] = previous_measurement
+        self._meas_k = -1
+
     def measured(self) -> np.ndarray:
         """What the sensors report of the current state, shape (5n,).
 
@@ -108,11 +123,12 @@ class PlantCore:
             self._meas_k = self.k
         return self._meas
 
-    def sample(self, stamp_ns: int = 0) -> JointSample:
+    def sample(self, stamp_ns: int = 0, applied: AppliedVoltage | None = None) -> JointSample:
         """Measurements of the current state (copies), as the hardware interface reads them.
 
         ``stamp_ns`` is the instant [ns] the sample carries (the plant node stamps its
-        messages itself and leaves it 0); the joint torque is K (r θm − θ) [N m].
+        messages itself and leaves it 0); the joint torque is K (r θm − θ) [N m];
+        ``applied``: what the motors received (:attr:`JointSample.applied`).
         """
         n = self.n
         x = self.measured()
@@ -125,6 +141,7 @@ class PlantCore:
             theta_m_dot=thmd,
             current=ia,
             joint_torque=self._k * (self._r * thm - th),
+            applied=applied,
         )
 
     def disturbance(self) -> float:

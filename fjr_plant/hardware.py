@@ -28,7 +28,6 @@ Timing:
 from __future__ import annotations
 
 import copy
-import dataclasses
 
 import numpy as np
 
@@ -188,7 +187,23 @@ class SimPlant(HardwareInterface):
 
     def _sample(self, stamp: int) -> JointSample:
         applied = None if self._applied is None else self._applied.snapshot(self._t0 or 0)
-        return dataclasses.replace(self.core.sample(stamp), applied=applied)
+        return self.core.sample(stamp, applied)
+
+    @property
+    def pending_voltage(self) -> np.ndarray:
+        """The voltages [V] of the last write, held over the current period (a copy)."""
+        return self._v.copy()
+
+    def resume(
+        self, x: np.ndarray, k: int, previous_measurement: np.ndarray, v: np.ndarray
+    ) -> None:
+        """Lockstep: go on from state ``x`` at step ``k``, ``v`` [V] the last write.
+
+        What the compiled loop leaves after it ran steps of this model
+        (:class:`fjr_bringup.manager_blocks.CompiledBlocks`); see :meth:`PlantCore.resume`.
+        """
+        self.core.resume(x, k, previous_measurement)
+        self._v = np.array(v, dtype=float)
 
     def read(self, time_ns: int, period_ns: int) -> JointSample:
         """The sample of ``time_ns`` (module docstring); raises ``PlantDivergedError``."""

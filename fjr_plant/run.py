@@ -21,13 +21,7 @@ from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, WARN, command_topic
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.estop import EmergencyStop
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_msgs_py.guard import (
-    EXIT_FOREIGN_PUBLISHER,
-    FINAL_REPORT_ACK_S,
-    FOREIGN_KEY,
-    ForeignPublisher,
-    PublisherGuard,
-)
+from fjr_msgs_py.guard import FINAL_REPORT_ACK_S, FOREIGN_KEY, ForeignPublisher, PublisherGuard
 from fjr_plant.core import PlantCore
 from fjr_robot.node_params_gen import PlantNodeParams
 
@@ -265,7 +259,7 @@ class PlantRun:
         """A foreign publisher on a command topic: report; with ``stop``, end the run.
 
         Real time: the affected motors get 0 V at once, then the run ends (exit code
-        :data:`~fjr_msgs_py.guard.EXIT_FOREIGN_PUBLISHER`); lockstep: the run ends before the
+        ``ExitCode.FOREIGN_PUBLISHER``); lockstep: the run ends before the
         next step.
         """
         what = f'foreign publisher(s): {PublisherGuard.describe(found)}'
@@ -280,7 +274,7 @@ class PlantRun:
             self.loop.zero(joints)
             what += '; 0 V applied to ' + ', '.join(self.names[i] for i in joints)
         self.finish(
-            EXIT_FOREIGN_PUBLISHER, what + '; run stopped (foreign_publishers = stop)', ERROR
+            ExitCode.FOREIGN_PUBLISHER, what + '; run stopped (foreign_publishers = stop)', ERROR
         )
 
     def graph_ready(self, now: float) -> bool:

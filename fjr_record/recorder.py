@@ -22,19 +22,15 @@ import errno
 import json
 from pathlib import Path
 import shutil
-import signal
 import sys
 import time
-from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 import rclpy
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from fjr_bag.bag_write import BagWriter
-from fjr_bag.errors import EXIT_RECORD_FAILED
 from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.contract import (
     CLOCK,
@@ -53,6 +49,7 @@ from fjr_msgs_py.contract import (
 )
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import ContractError, FjrError
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard import (
     FOREIGN_KEY,
     ForeignPublisher,
@@ -61,14 +58,14 @@ from fjr_msgs_py.guard import (
     expected_from_params,
     watch,
 )
-from fjr_msgs_py.params import ParamError, node_help, wants_help
+from fjr_msgs_py.params import ParamError, node_help
 from fjr_record.record_filter import StreamFilter
 from fjr_record.record_health import LAG_WARN_S, RecordHealth
 from fjr_record.recorder_params import EXECUTORS, RECORDER_SPECS
 from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_ros.ros import msg_class, qos_profile, stamp_ns_of_cdr
-from fjr_ros.ros_params import ParameterStartupError, declare_specs, report_startup_error
-from fjr_ros.spin import StopFlag
+from fjr_ros.ros_params import ParameterStartupError, declare_specs
+from fjr_ros.spin import NodeProcess, run_process, spin
 
 if TYPE_CHECKING:
     from fjr_msgs_py.loop_record import LoopBlock
@@ -82,6 +79,10 @@ DRAIN_MAX_S = 10.0
 BACKLOG_MAX_S = 40.0
 #: Wall period [s] of the drain's spins while the graph's publishers are still there.
 DRAIN_POLL_S = 0.05
+#: The mode of a run whose description does not state one (no ``run_info_file``, or a
+#: driver's own JSON without ``mode``: the file is free-form, docs/contract.md): lockstep,
+#: the stream filter's stricter rule (a state at most a period ahead of the newest command).
+UNSTATED_MODE = 'lockstep'
 #: Subscription depth of every non-latched topic: 10 s of backlog at 1 kHz (memory grows only
 #: when the backlog does, about 0.3 kB per queued message).
 RECORD_DEPTH = 10_000
@@ -268,16 +269,17 @@ class Recorder(Node):
             *(t for j in self.joint_names for t in (command_topic(j), controller_state_topic(j))),
         }
         self._latest = 0
+        mode = str((info or {}).get('mode', UNSTATED_MODE))
         self.filter = StreamFilter(
             self.joint_names,
             period_ns(float(info['control_period_s']))
             if info and info.get('control_period_s')
             else None,
-            str(info.get('mode', 'lockstep')) if info else 'lockstep',
+            mode,
             self.stop_after_stamp_ns,
         )
         self._health: dict[str, Any] = {}
-        self.health = RecordHealth(bool(info) and info.get('mode') == 'realtime')
+        self.health = RecordHealth(mode == 'realtime')
         self._sub_of: dict[str, Any] = {}
         #: Topics on which a foreign publisher was matched: filtered to the end.
         self._dirty: set[str] = set()
@@ -645,7 +647,7 @@ class Recorder(Node):
         A composed process (``fjr_bringup.composed``) ends its loop on it, as on a node that
         stopped for a foreign publisher.
         """
-        return EXIT_RECORD_FAILED if self.write_error is not None else None
+        return ExitCode.RECORD_FAILED if self.write_error is not None else None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -684,20 +686,60 @@ class Recorder(Node):
         return self.counts
 
 
-class _WriteFailed(Exception):
-    """The bag could not be written: stop at once (nothing more can be recorded)."""
+class RecorderProcess(NodeProcess):
+    """The recorder's process: spin until the stop stamp, a signal or a write error; drain."""
 
+    executable = 'recorder'
+    startup_errors = (FjrError, ParameterStartupError)
 
-class _StopFlag:
-    """Set by SIGINT/SIGTERM; the spin loop polls it (handlers must not close the bag)."""
+    def help_text(self) -> str:  # noqa: D102
+        return node_help(
+            'recorder',
+            __doc__.strip().splitlines()[0],
+            RECORDER_SPECS,
+            'SIGINT/SIGTERM close the bag.',
+        )
 
-    def __init__(self) -> None:
-        self.event = StopFlag()  # no lock: a handler may run inside another
-        self.signal_name = ''
+    def build(self) -> None:  # noqa: D102
+        self.nodes = [Recorder()]
 
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self.signal_name = signal.Signals(signum).name
-        self.event.set()
+    def make_executor(self) -> Executor:  # noqa: D102
+        return make_executor(self.nodes[0].executor_kind)
+
+    def spin(self, executor: Executor | None, until: Callable[[], bool]) -> None:  # noqa: D102
+        node = self.nodes[0]
+        spin(node, lambda: until() or node.finished, executor)
+
+    def exit_code(self) -> int | None:  # noqa: D102
+        return self.nodes[0].stop_code if self.nodes else None
+
+    def drain(self, executor: Executor | None, reason: str) -> None:
+        """At the stop stamp everything has arrived; after a signal, what is in flight too."""
+        node = self.nodes[0]
+        if node.write_error is not None:
+            return
+        if reason == 'finished':
+            reason = 'stop stamp reached' if node.finished else 'shutdown'
+        drained = node.drain(executor, wait_for_producers=not node.finished)
+        (node.get_logger().warning if node.drain_timed_out else node.get_logger().info)(
+            f'stopping ({reason}); drained {drained} message(s)'
+            + (
+                '; the drain ran out of time: messages may still be queued (still '
+                f'publishing: {", ".join(node.producers_left()) or "-"})'
+                if node.drain_timed_out
+                else ''
+            )
+        )
+
+    def on_shutdown(self) -> None:
+        """Nothing: the recorder publishes nothing."""
+
+    def close(self) -> int | None:
+        """Finalise the bag (also after a failure); 9 if it could not be written."""
+        if not self.nodes:
+            return None
+        self.nodes[0].close()
+        return self.nodes[0].stop_code
 
 
 def main(args: list[str] | None = None) -> int:
@@ -712,67 +754,10 @@ def main(args: list[str] | None = None) -> int:
     -------
     int
         0 after a clean close, 2 if the recorder could not start (bad parameter),
-        :data:`~fjr_bag.errors.EXIT_RECORD_FAILED` (9) if it could not write the bag
+        :attr:`~fjr_msgs_py.errors.ExitCode.RECORD_FAILED` (9) if it could not write the bag
         (a full disk: the bag is left unfinalised, recoverable up to its last chunk).
     """
-    # rclpy's own handlers would shut the context down at once, leaving nothing to drain:
-    # install Python handlers that only ask the spin loop to stop.
-    argv = sys.argv if args is None else args
-    if wants_help(argv):
-        print(
-            node_help(
-                'recorder',
-                __doc__.strip().splitlines()[0],
-                RECORDER_SPECS,
-                'SIGINT/SIGTERM close the bag.',
-            )
-        )
-        return 0
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = _StopFlag()
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    node: Recorder | None = None
-    executor: Executor | None = None
-    code = 0
-    try:
-        node = Recorder()
-        executor = make_executor(node.executor_kind)
-        executor.add_node(node)
-        while not (stop.event.is_set() or node.finished or node.write_error) and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        if node.write_error is not None:
-            raise _WriteFailed()
-        reason = stop.signal_name or ('stop stamp reached' if node.finished else 'shutdown')
-        # At the stop stamp everything has arrived; after a signal, what is in flight too.
-        drained = node.drain(executor, wait_for_producers=not node.finished)
-        (node.get_logger().warning if node.drain_timed_out else node.get_logger().info)(
-            f'stopping ({reason}); drained {drained} message(s)'
-            + (
-                '; the drain ran out of time: messages may still be queued (still '
-                f'publishing: {", ".join(node.producers_left()) or "-"})'
-                if node.drain_timed_out
-                else ''
-            )
-        )
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _WriteFailed:
-        pass
-    except FjrError as exc:
-        code = report_startup_error('recorder', exc)
-    finally:
-        if node is not None:
-            if executor is not None:
-                executor.remove_node(node)
-                executor.shutdown()
-            node.close()
-            if node.write_error is not None:
-                code = EXIT_RECORD_FAILED
-            node.destroy_node()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-        rclpy.try_shutdown()
-    return code
+    return run_process(RecorderProcess(), args)
 
 
 if __name__ == '__main__':

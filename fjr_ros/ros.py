@@ -22,13 +22,8 @@ import std_msgs.msg
 
 from fjr_msgs_py.contract import QosSpec
 from fjr_msgs_py.convert import NS_PER_S, MessageClasses
-from fjr_msgs_py.guard import (
-    EXIT_FOREIGN_PUBLISHER,
-    FINAL_REPORT_ACK_S,
-    FOREIGN_KEY,
-    ForeignPublisher,
-    PublisherGuard,
-)
+from fjr_msgs_py.exit_codes import ExitCode
+from fjr_msgs_py.guard import FINAL_REPORT_ACK_S, FOREIGN_KEY, ForeignPublisher, PublisherGuard
 
 
 def diagnostic_array(
@@ -186,7 +181,7 @@ def report_foreign(
     """A consuming node's reaction: an ERROR on ``node.pub_diag`` naming ``found``.
 
     With ``policy`` ``stop`` the report is waited for when ``wait`` (acknowledged by the
-    recorder, up to :data:`FINAL_REPORT_ACK_S`) and :data:`EXIT_FOREIGN_PUBLISHER` returned,
+    recorder, up to :data:`FINAL_REPORT_ACK_S`) and ``ExitCode.FOREIGN_PUBLISHER`` returned,
     the node's exit code; with ``warn``, None.
     """
     from diagnostic_msgs.msg import DiagnosticStatus
@@ -210,4 +205,4 @@ def report_foreign(
         return None
     if wait:
         node.pub_diag.wait_for_all_acked(rclpy.duration.Duration(seconds=FINAL_REPORT_ACK_S))
-    return EXIT_FOREIGN_PUBLISHER
+    return ExitCode.FOREIGN_PUBLISHER

@@ -29,10 +29,6 @@ _RCL_TYPES = {
 _RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
 
 
-#: Exit code of a node (and of ``fjr``) that cannot start: a bad parameter or argument.
-EXIT_BAD_PARAMETER = ExitCode.USAGE
-
-
 class ParameterStartupError(RuntimeError):
     """A node cannot start because a parameter is missing, unknown or invalid."""
 
@@ -53,9 +49,9 @@ def startup_policy(policy: str) -> str:
 
 
 def report_startup_error(executable: str, exc: Exception) -> int:
-    """Print ``<executable>: error: <exc>`` on stderr; return :data:`EXIT_BAD_PARAMETER`."""
+    """Print ``<executable>: error: <exc>`` on stderr; return ``ExitCode.USAGE``."""
     print(f'{executable}: error: {exc}', file=sys.stderr)
-    return EXIT_BAD_PARAMETER
+    return ExitCode.USAGE
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:

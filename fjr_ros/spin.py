@@ -9,7 +9,7 @@ import sys
 import threading
 import time
 from types import FrameType
-from typing import Callable, NoReturn
+from typing import Callable, NoReturn, Sequence
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -65,16 +65,37 @@ def make_executor() -> Executor:
     return EventsExecutor()
 
 
-def spin(node: Node, until: Callable[[], bool] = lambda: False) -> None:
-    """Spin one node until shutdown or ``until()``; exceptions in callbacks propagate."""
-    executor = make_executor()
-    executor.add_node(node)
+def spin(
+    nodes: Node | Sequence[Node],
+    until: Callable[[], bool] = lambda: False,
+    executor: Executor | None = None,
+    tick: Callable[[Executor], None] | None = None,
+) -> None:
+    """Spin ``nodes`` until shutdown or ``until()``; exceptions in callbacks propagate.
+
+    The one spin loop of fjr's processes. ``executor``: one that may hold other nodes; the
+    nodes stay on it at the end (the caller drains with it, then removes them). Default: a
+    new one of :func:`make_executor`, shut down at the end. ``tick(executor)``: one pass of
+    the loop (default ``spin_once`` up to :data:`SPIN_PERIOD_S`; the controller manager
+    paces its real-time loop in it).
+    """
+    nodes = [nodes] if isinstance(nodes, Node) else list(nodes)
+    own = executor is None
+    executor = executor or make_executor()
+    for node in nodes:
+        executor.add_node(node)
+    context = nodes[0].context if nodes else None
     try:
-        while rclpy.ok(context=node.context) and not until():
-            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        while rclpy.ok(context=context) and not until():
+            if tick is None:
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            else:
+                tick(executor)
     finally:
-        executor.remove_node(node)
-        executor.shutdown()
+        if own:
+            for node in nodes:
+                executor.remove_node(node)
+            executor.shutdown()
 
 
 class StopFlag:
@@ -135,6 +156,156 @@ class StopRequest:
             signal.signal(s, signal.SIG_IGN)
 
 
+class NodeProcess:
+    """The hooks of one node process, for :func:`run_process` (override what you need).
+
+    :func:`run_process` calls, in this order: :meth:`build` (after ``rclpy.init``),
+    :meth:`make_executor`, :meth:`spin` until a stop signal, an external shutdown or
+    :meth:`exit_code` is not None, :meth:`drain` (the executor still holds what the
+    process added; skipped after a failure or a lost context), then -- also after a failure
+    -- :meth:`on_shutdown` (while the context is valid), :meth:`close` (always), the
+    publishers' flush (:func:`flush_publishers`), ``destroy_node`` of every node,
+    ``rclpy.try_shutdown``.
+    """
+
+    #: Name in messages (``plant``, ``recorder`` ...).
+    executable = 'node'
+    #: Errors that mean "could not start": ``<executable>: error: ...``, exit 2.
+    startup_errors: tuple[type[BaseException], ...] = (ParameterStartupError,)
+
+    def __init__(self) -> None:
+        self.nodes: list[Node] = []
+
+    def help_text(self) -> str:
+        """The ``--help`` text."""
+        return self.executable
+
+    def build(self) -> None:
+        """Create the process's nodes into :attr:`nodes`."""
+        raise NotImplementedError
+
+    def make_executor(self) -> Executor | None:
+        """The executor :meth:`spin` and :meth:`drain` get (None: :meth:`spin` makes its own)."""
+        return None
+
+    def spin(self, executor: Executor | None, until: Callable[[], bool]) -> None:
+        """Spin until ``until()`` (default :func:`spin` of all :attr:`nodes`)."""
+        spin(self.nodes, until, executor)
+
+    def exit_code(self) -> int | None:
+        """The process's own exit code once it has finished, else None (keep spinning)."""
+        return None
+
+    def drain(self, executor: Executor | None, reason: str) -> None:
+        """After spinning stopped (``reason``: the signal's name, or ``finished``)."""
+
+    def on_shutdown(self) -> None:
+        """Each node's ``on_shutdown()``, where it has one (a final report, 0 V)."""
+        for node in self.nodes:
+            hook = getattr(node, 'on_shutdown', None)
+            if callable(hook):
+                hook()
+
+    def close(self) -> int | None:
+        """What must be closed even when the context is gone; an exit code overrides."""
+        return None
+
+
+def run_process(process: NodeProcess, args: list[str] | None = None) -> int:
+    """The ``main()`` of an fjr process, in the shape of ros2/examples (:class:`NodeProcess`).
+
+    ``--help`` prints ``process.help_text()``; otherwise the hooks in their order. A startup
+    error (:attr:`NodeProcess.startup_errors`) prints ``<executable>: error: ...`` and
+    returns 2; an exception of a hook propagates after the clean-up has run.
+
+    Signals: rclpy's own handlers are not installed (they would shut the context down inside
+    the signal, so the node's last log lines and publications would fail). Instead SIGINT and
+    SIGTERM only set a flag the spin loop polls every :data:`SPIN_PERIOD_S`; further signals
+    are ignored, so the clean-up always runs to completion and the process returns 0 (or its
+    own exit code) without a traceback. After the clean-up SIGINT and SIGTERM are ignored
+    (``SIG_IGN``), so a late signal cannot kill the interpreter's exit either; a caller that
+    carries on after ``run_process`` must install its own handlers again. Called off the main
+    thread, rclpy's default handlers are used instead.
+
+    Returns
+    -------
+    int
+        The process exit code.
+    """
+    if wants_help(sys.argv if args is None else args):
+        print(process.help_text())
+        return 0
+    stop = StopRequest()
+    own_handlers = stop.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO if own_handlers else None)
+    executor = None
+    code = 0
+    try:
+        process.build()
+        executor = process.make_executor()
+        process.spin(executor, lambda: stop.event.is_set() or process.exit_code() is not None)
+        code = process.exit_code() or 0
+        if rclpy.ok():
+            process.drain(executor, stop.signal_name or 'finished')
+    except process.startup_errors as exc:
+        code = report_startup_error(process.executable, exc)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        try:
+            if process.nodes and rclpy.ok():
+                process.on_shutdown()
+        finally:
+            try:
+                code = process.close() or code
+                flush_until = time.monotonic() + FLUSH_S
+                for node in process.nodes:
+                    if rclpy.ok():
+                        flush_publishers(node, max(0.0, flush_until - time.monotonic()))
+            finally:
+                try:
+                    if executor is not None:
+                        for node in process.nodes:
+                            executor.remove_node(node)
+                        executor.shutdown()
+                    for node in process.nodes:
+                        node.destroy_node()
+                    rclpy.try_shutdown()
+                finally:
+                    if own_handlers:
+                        stop.ignore()
+    return code
+
+
+class _OneNode(NodeProcess):
+    """A process of one node (:func:`run_node`)."""
+
+    def __init__(
+        self,
+        executable: str,
+        make_node: Callable[[], Node],
+        help_text: Callable[[], str],
+        exit_code: Callable[[Node], int | None],
+        spin_with: Callable[[Node, Callable[[], bool]], None] | None,
+    ) -> None:
+        super().__init__()
+        self.executable = executable
+        self._make_node, self._help, self._exit_code = make_node, help_text, exit_code
+        self._spin_with = spin_with
+
+    def help_text(self) -> str:  # noqa: D102
+        return self._help()
+
+    def build(self) -> None:  # noqa: D102
+        self.nodes = [self._make_node()]
+
+    def spin(self, executor: Executor | None, until: Callable[[], bool]) -> None:  # noqa: D102
+        (self._spin_with or spin)(self.nodes[0], until)
+
+    def exit_code(self) -> int | None:  # noqa: D102
+        return self._exit_code(self.nodes[0]) if self.nodes else None
+
+
 def run_node(
     executable: str,
     make_node: Callable[[], Node],
@@ -143,22 +314,7 @@ def run_node(
     exit_code: Callable[[Node], int | None] = lambda node: None,
     spin_with: Callable[[Node, Callable[[], bool]], None] | None = None,
 ) -> int:
-    """The ``main()`` of an fjr node executable, in the shape of ros2/examples.
-
-    ``--help`` prints ``help_text()``; otherwise ``rclpy.init``, build the node, spin until
-    SIGINT/SIGTERM, an external shutdown or until ``exit_code(node)`` returns a code, call
-    ``node.on_shutdown()`` if the node has that method, then ``destroy_node`` and
-    ``rclpy.try_shutdown``. A :class:`~fjr_ros.ros_params.ParameterStartupError` prints
-    ``<executable>: error: ...`` and returns 2.
-
-    Signals: rclpy's own handlers are not installed (they would shut the context down inside
-    the signal, so the node's last log lines and publications would fail). Instead SIGINT and
-    SIGTERM only set a flag the spin loop polls every :data:`SPIN_PERIOD_S`; further signals
-    are ignored, so the clean-up always runs to completion and the process returns 0 (or the
-    node's own exit code) without a traceback. After the clean-up SIGINT and SIGTERM are
-    ignored (``SIG_IGN``), so a late signal cannot kill the interpreter's exit either; a caller
-    that carries on after ``run_node`` must install its own handlers again. Called off the
-    main thread, rclpy's default handlers are used instead.
+    """The ``main()`` of a one-node executable: :func:`run_process` of that node.
 
     Shutdown hook: ``node.on_shutdown()`` (no arguments, return value ignored), when defined,
     is called once after spinning stopped and before ``destroy_node``, while the context is
@@ -166,8 +322,7 @@ def run_node(
     :func:`flush_publishers` waits (up to :data:`FLUSH_S`) until the subscribers
     acknowledged everything the node published, so a lagging recorder loses nothing at the
     exit. Both are skipped if the node could not be built or the context was shut down from
-    outside; an exception the hook raises propagates after ``destroy_node`` and
-    ``rclpy.try_shutdown`` have run.
+    outside.
 
     Parameters
     ----------
@@ -190,38 +345,7 @@ def run_node(
     int
         The process exit code.
     """
-    if wants_help(sys.argv if args is None else args):
-        print(help_text())
-        return 0
-    stop = StopRequest()
-    own_handlers = stop.install()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO if own_handlers else None)
-    node = None
-    code = 0
-    try:
-        node = make_node()
-        (spin_with or spin)(node, lambda: stop.event.is_set() or exit_code(node) is not None)
-        code = exit_code(node) or 0
-    except ParameterStartupError as exc:
-        code = report_startup_error(executable, exc)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        try:
-            hook = getattr(node, 'on_shutdown', None)
-            if callable(hook) and rclpy.ok(context=node.context):
-                hook()
-            if node is not None and rclpy.ok(context=node.context):
-                flush_publishers(node)
-        finally:
-            try:
-                if node is not None:
-                    node.destroy_node()
-                rclpy.try_shutdown()
-            finally:
-                if own_handlers:
-                    stop.ignore()
-    return code
+    return run_process(_OneNode(executable, make_node, help_text, exit_code, spin_with), args)
 
 
 def exit_process(code: int | None) -> NoReturn:

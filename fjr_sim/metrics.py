@@ -8,6 +8,7 @@ import numpy as np
 
 from fjr_bag.bag_read import Run
 from fjr_bag.errors import BagError
+from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
 
 #: Start of the "after the transient" window [s].
@@ -159,7 +160,7 @@ def controller_of(info: dict[str, Any]) -> str:
     per = info.get('controller') or {}
     names = sorted(set(per.values()))
     if not names:
-        return 'voltage'
+        return ControllerNodeParams.controller  # the run did not say: the default law
     if len(names) == 1:
         return names[0]
     return ', '.join(f'{j}={c}' for j, c in per.items())

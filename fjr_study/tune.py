@@ -692,7 +692,7 @@ def tune(
     *,
     robot: str | None = None,
     sets: Sequence[str] = (),
-    controller: str = 'voltage',
+    controller: str = ControllerNodeParams.controller,
     search: Sequence[str] = (),
     duration: float | None = None,
     objective: str = 'rms_error',

@@ -1,4 +1,4 @@
-"""One exit-code table: :class:`~fjr_msgs_py.exit_codes.ExitCode`, its aliases and its docs."""
+"""One exit-code table: :class:`~fjr_msgs_py.exit_codes.ExitCode`, its use sites and its docs."""
 
 from __future__ import annotations
 
@@ -32,18 +32,27 @@ def test_a_generated_table_row_per_code_with_pipes_escaped(monkeypatch):
     assert '| 0 | `OK` | a \\| b |' in exit_code_table()
 
 
-def test_the_old_names_are_the_enum_members():
-    from fjr_bag.errors import EXIT_RECORD_FAILED
-    from fjr_manager.core import EXIT_CONTROLLER_FAULT, EXIT_FAULT, EXIT_THRESHOLDS
-    from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER
+def _exit_code_aliases(root: Path) -> list[str]:
+    """``NAME = ExitCode.MEMBER`` at module level in the package code (an alias of a member)."""
+    found = []
+    for path in sorted(root.glob('fjr_*/**/*.py')):
+        for node in ast.parse(path.read_text()).body:
+            if (
+                isinstance(node, ast.Assign)
+                and isinstance(node.value, ast.Attribute)
+                and isinstance(node.value.value, ast.Name)
+                and node.value.value.id == 'ExitCode'
+            ):
+                found.append(f'{path.relative_to(root)}:{node.lineno}: {ast.unparse(node)}')
+    return found
 
-    assert EXIT_FOREIGN_PUBLISHER is ExitCode.FOREIGN_PUBLISHER
-    assert EXIT_RECORD_FAILED is ExitCode.RECORD_FAILED
-    assert (EXIT_FAULT, EXIT_CONTROLLER_FAULT, EXIT_THRESHOLDS) == (
-        ExitCode.HARDWARE_FAULT,
-        ExitCode.CONTROLLER_FAULT,
-        ExitCode.THRESHOLDS,
-    )
+
+def test_no_module_aliases_an_exit_code(tmp_path):
+    # each use site names the member itself (ExitCode.RECORD_FAILED), no EXIT_* alias
+    assert _exit_code_aliases(ROOT) == []
+    (tmp_path / 'fjr_x').mkdir()
+    (tmp_path / 'fjr_x' / 'errors.py').write_text('EXIT_BAD = ExitCode.USAGE\n')
+    assert _exit_code_aliases(tmp_path) == ['fjr_x/errors.py:1: EXIT_BAD = ExitCode.USAGE']
 
 
 def test_the_compatibility_modules_are_gone():
@@ -52,12 +61,11 @@ def test_the_compatibility_modules_are_gone():
     assert not (ROOT / 'fjr_bringup' / 'errors.py').exists()
 
 
-def test_ros_params_alias(monkeypatch):
+def test_a_startup_error_is_the_usage_code():
     pytest.importorskip('rclpy')
-    from fjr_ros.ros_params import EXIT_BAD_PARAMETER, report_startup_error
+    from fjr_ros.ros_params import report_startup_error
 
-    assert EXIT_BAD_PARAMETER is ExitCode.USAGE
-    assert report_startup_error('x', ValueError('bad')) == 2
+    assert report_startup_error('x', ValueError('bad')) is ExitCode.USAGE == 2
 
 
 def _literal_exit_codes(root: Path) -> list[str]:

@@ -23,6 +23,7 @@ from bench.common import node_pid
 from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
 from fjr_msgs_py.errors import FjrError
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate
 
@@ -462,7 +463,6 @@ def test_composed_run_on_a_full_disk_stops_with_the_recorders_code(tmp_path, ros
     """Lockstep, composed (the recorder in the control loop's process): the disk fills, the
     run ends at once with exit code 9 naming the bag, and the bag recovers to a prefix."""
     from fjr_bag.bag_repair import recover_bag
-    from fjr_bag.errors import EXIT_RECORD_FAILED
 
     disk = tmp_path / 'disk'
     disk.mkdir()
@@ -477,7 +477,7 @@ def test_composed_run_on_a_full_disk_stops_with_the_recorders_code(tmp_path, ros
         with pytest.raises(
             FjrError,
             match=f'controller_manager exited with code '
-            f'{EXIT_RECORD_FAILED} '
+            f'{ExitCode.RECORD_FAILED} '
             r'\(the recorder cannot write the bag\)',
         ) as info:
             run_graph(

@@ -2,24 +2,45 @@
 
 Issue 22's "one loop": a node declares parameters, converts messages, calls a ROS-free core
 and publishes; what is not adaptation lives in the cores (e.g. fjr_plant/run.py,
-fjr_controller/stepping.py), where the unit tests reach it without ROS.
+fjr_controller/stepping.py), where the unit tests reach it without ROS. A node file is a
+``fjr_*/**/*node*.py`` file or any module that defines a subclass of rclpy's ``Node``.
 """
 
 from __future__ import annotations
 
+import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The most lines a node file (``fjr_*/**/*node*.py``) may have.
+#: The most lines a node file may have.
 MAX_NODE_LINES = 250
+#: Node files known to be over the budget, and why (a known debt: the test fails when
+#: another file is over, and when an entry is within the budget again).
+OVER_BUDGET: dict[str, str] = {
+    'fjr_record/recorder.py': (
+        'the recorder node: its bag writing (filter, /tf, health report, close) is still '
+        'in the node, not in a ROS-free core'
+    )
+}
+
+
+def _defines_a_node(path: Path) -> bool:
+    """Whether the module defines a class with a base named ``Node`` (rclpy's)."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ClassDef) and any(
+            getattr(b, 'id', getattr(b, 'attr', None)) == 'Node' for b in node.bases
+        ):
+            return True
+    return False
 
 
 def node_files(root: Path) -> list[Path]:
     """The node files of the ``fjr_*`` packages under ``root``."""
     return sorted(
         p
-        for p in root.glob('fjr_*/**/*node*.py')
+        for p in root.glob('fjr_*/**/*.py')
         if (root / p.relative_to(root).parts[0] / '__init__.py').exists()
+        and ('node' in p.name or _defines_a_node(p))
     )
 
 
@@ -30,14 +51,17 @@ def too_long(root: Path, limit: int = MAX_NODE_LINES) -> dict[str, int]:
 
 
 def test_every_node_file_is_at_most_250_lines():
-    assert {'fjr_plant/node.py', 'fjr_controller/node.py'} <= {
+    assert {'fjr_plant/node.py', 'fjr_controller/node.py', 'fjr_record/recorder.py'} <= {
         str(p.relative_to(ROOT)) for p in node_files(ROOT)
     }
     over = too_long(ROOT)
-    assert not over, 'node files over %d lines (move what is not adaptation into a core): %s' % (
-        MAX_NODE_LINES,
-        ', '.join(f'{p} ({n})' for p, n in sorted(over.items())),
+    unexpected = {p: n for p, n in over.items() if p not in OVER_BUDGET}
+    assert not unexpected, (
+        'node files over %d lines (move what is not adaptation into a core): %s'
+        % (MAX_NODE_LINES, ', '.join(f'{p} ({n})' for p, n in sorted(unexpected.items())))
     )
+    stale = sorted(set(OVER_BUDGET) - set(over))
+    assert not stale, f'OVER_BUDGET entries within the budget now: {stale}'
 
 
 def test_a_long_node_file_is_named(tmp_path):
@@ -46,4 +70,5 @@ def test_a_long_node_file_is_named(tmp_path):
     (tmp_path / 'fjr_x' / 'node.py').write_text('x = 1\n' * 251)
     (tmp_path / 'fjr_x' / 'small_node.py').write_text('x = 1\n' * 250)
     (tmp_path / 'fjr_x' / 'core.py').write_text('x = 1\n' * 999)
-    assert too_long(tmp_path) == {'fjr_x/node.py': 251}
+    (tmp_path / 'fjr_x' / 'rec.py').write_text('class R(Node):\n    pass\n' + 'x = 1\n' * 249)
+    assert too_long(tmp_path) == {'fjr_x/node.py': 251, 'fjr_x/rec.py': 251}

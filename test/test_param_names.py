@@ -153,15 +153,101 @@ def test_every_parameter_name_is_written_once() -> None:
     assert not stale, f'ALLOWED entries no longer needed: {stale}'
 
 
-def test_the_check_finds_a_string_read(tmp_path: Path) -> None:
-    pkg = tmp_path / 'fjr_x'
+def _package(root: Path, source: str) -> None:
+    """A package ``fjr_x`` under ``root`` with ``a.py`` = ``source``."""
+    pkg = root / 'fjr_x'
     pkg.mkdir()
     (pkg / '__init__.py').write_text('')
-    (pkg / 'a.py').write_text(
+    (pkg / 'a.py').write_text(source)
+
+
+def test_the_check_finds_a_string_read(tmp_path: Path) -> None:
+    _package(
+        tmp_path,
         "S = [ParamSpec('a.b_s', 'double', 'x'),\n"
         "     ParamSpec('mode', 's', 'y')]\n"
         "v = p['a.b_s'] + q.get('mode')\n"
-        "w = f'{x}' + 'mode'  # a one-word literal, not a key\n"
+        "w = f'{x}' + 'mode'  # a one-word literal, not a key\n",
     )
+    pkg = tmp_path / 'fjr_x'
     (pkg / 'a_gen.py').write_text("N = 'a.b_s'\n")
     assert string_uses({'a.b_s', 'mode'}, tmp_path) == {'fjr_x/a.py': ['3: a.b_s', '3: mode']}
+
+
+#: Signature defaults that equal a declared default of the same (last) name but are not that
+#: parameter, and why (the test fails when one is no longer found).
+SAME_VALUE_NOT_THE_PARAMETER: dict[str, str] = {
+    'fjr/api.py:simulate(seed=0)': 'the latency emulator seed, not sensor.seed',
+    'fjr/api.py:sweep(seed=0)': "the sweep's sampling seed, not sensor.seed",
+    'fjr_study/sweep.py:make_study(seed=0)': "the sweep's sampling seed, not sensor.seed",
+    'fjr_study/tune.py:tune(seed=0)': "the optimiser's seed, not sensor.seed",
+    'fjr_hardware/loader.py:load_hardware(robot_description=)': 'empty: none given',
+    'fjr_plant/hardware.py:from_params(mode=lockstep)': 'the offline simulator steps by design',
+    'fjr_ros/spin.py:realtime_priority(priority=0)': '0: RT_PRIORITY, not the parameter',
+}
+
+
+def declared_defaults() -> dict[str, set[str]]:
+    """Last name component of each declared parameter -> the repr of its defaults."""
+    out: dict[str, set[str]] = {}
+    for ref in (*(t.specs for t in TARGETS), *EXTRA_SPECS):
+        for s in _load(ref):
+            if s.default is not None:
+                out.setdefault(s.name.rsplit('.', 1)[-1], set()).add(repr(s.default))
+    return out
+
+
+def repeated_defaults(defaults: dict[str, set[str]], root: Path = ROOT) -> list[str]:
+    """``path:function(arg=value)`` of every literal default equal to a declared default.
+
+    A signature ``def f(controller='voltage')`` or a read ``x.get('mode', 'lockstep')`` that
+    repeats what a ParamSpec declares: the two drift apart when the declaration changes.
+    """
+    found = []
+    for path in _sources(root):
+        rel = path.relative_to(root)
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            pairs: list[tuple[str, ast.expr | None]] = []
+            where = ''
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                a, where = node.args, node.name
+                pos = a.posonlyargs + a.args
+                pairs = [(x.arg, d) for x, d in zip(pos[len(pos) - len(a.defaults) :], a.defaults)]
+                pairs += [(x.arg, d) for x, d in zip(a.kwonlyargs, a.kw_defaults)]
+            elif (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr in ('get', 'pop', 'setdefault')
+                and len(node.args) == 2
+                and isinstance(node.args[0], ast.Constant)
+            ):
+                where = node.func.attr
+                pairs = [(str(node.args[0].value).rsplit('.', 1)[-1], node.args[1])]
+            for name, d in pairs:
+                if isinstance(d, ast.Constant) and repr(d.value) in defaults.get(name, ()):
+                    found.append(f'{rel}:{where}({name}={d.value})')
+    return found
+
+
+def test_no_literal_default_repeats_a_declared_one() -> None:
+    found = repeated_defaults(declared_defaults())
+    unexpected = sorted(set(found) - set(SAME_VALUE_NOT_THE_PARAMETER))
+    assert not unexpected, (
+        'literal defaults equal to a ParamSpec default (take it from the typed struct, '
+        'e.g. ControllerNodeParams.controller, or from the spec):\n' + '\n'.join(unexpected)
+    )
+    stale = sorted(set(SAME_VALUE_NOT_THE_PARAMETER) - set(found))
+    assert not stale, f'SAME_VALUE_NOT_THE_PARAMETER entries no longer needed: {stale}'
+
+
+def test_the_default_check_finds_a_signature_and_a_read(tmp_path: Path) -> None:
+    _package(
+        tmp_path,
+        "def f(x, controller='voltage', *, mode='realtime'):\n"
+        "    return info.get('mode', 'lockstep'), info.get('mode')\n",
+    )
+    defaults = {'controller': {"'voltage'"}, 'mode': {"'lockstep'"}}
+    assert repeated_defaults(defaults, tmp_path) == [
+        'fjr_x/a.py:f(controller=voltage)',
+        'fjr_x/a.py:get(mode=lockstep)',
+    ]

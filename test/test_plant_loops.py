@@ -16,7 +16,7 @@ from fjr_msgs_py.contract import ERROR, OK, WARN, command_topic
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.estop import EmergencyStop
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_msgs_py.guard import EXIT_FOREIGN_PUBLISHER, ForeignPublisher
+from fjr_msgs_py.guard import ForeignPublisher
 from fjr_plant.core import PlantCore
 from fjr_plant.hardware import SimPlant
 from fjr_plant.lockstep import LockstepLoop
@@ -201,7 +201,7 @@ def test_foreign_commander_stops_a_realtime_run_with_its_motor_at_zero():
     found = [ForeignPublisher(command_topic(NAMES[0]), '/intruder', 'not expected')]
     plant.on_foreign(found)
     assert plant.loop.v[0] == 0.0 and plant.loop.v[1] == 1.0
-    assert plant.finished is not None and plant.finished.code == EXIT_FOREIGN_PUBLISHER
+    assert plant.finished is not None and plant.finished.code == ExitCode.FOREIGN_PUBLISHER
     plant = FakePlant('realtime')
     plant.foreign_policy = 'warn'
     plant.on_foreign(found)

@@ -60,6 +60,7 @@ from fjr_msgs_py.contract import (
     controller_state_topic,
     state_names,
 )
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.reference import encode_window, grid_window
 from fjr_report.report import find_bags
 from fjr_ros.ros import RCLPY_CLASSES, stamp_ns_of_cdr
@@ -862,10 +863,9 @@ def test_full_disk_stops_the_recorder_with_a_recoverable_bag(
 ) -> None:
     """The disk fills while the recorder writes its second chunk: it says so, naming the bag
     and the error, exits 9, and leaves a bag that reads up to its last complete chunk."""
-    from fjr_bag.errors import EXIT_RECORD_FAILED
 
     published = publish(graph, 6000, lambda k: recorder.proc.poll() is None)
-    assert recorder.proc.wait(timeout=FLUSH_TIMEOUT) == EXIT_RECORD_FAILED, recorder.output()
+    assert recorder.proc.wait(timeout=FLUSH_TIMEOUT) == ExitCode.RECORD_FAILED, recorder.output()
     assert published.steps() < 6000, 'the recorder never stopped: the disk did not fill'
     text = recorder.output()
     assert f'cannot write the bag {recorder.bag}' in text, text
