@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test test-unit test-graph stress lint format params typecheck docs demo bench soak stability-map baselines hardware-study clean
+.PHONY: venv test test-unit test-graph stress lint format params typecheck docs demo bench soak stability-map baselines samplers hardware-study clean
 
 venv: $(STAMP)
 
@@ -112,6 +112,12 @@ baselines: venv
 	cp $(BASE)/compare/compare_tracking_error_joint2.png docs/img/baselines_tracking_joint2.png
 	cp $(BASE)/tune-voltage/convergence.png docs/img/tune_voltage_convergence.png
 	cat $(BASE)/summary.md
+
+# The sampler comparison of docs/results.md (12 tunings of 120 trials; resumable), its table
+# and docs/img/tune_samplers.png.
+SAMPLERS := runs/samplers
+samplers: venv
+	$(BIN)/python -m bench.samplers $(SAMPLERS) docs/img/tune_samplers.png
 
 # The hardware-law study (docs/hardware_law.md): the paper's law, the hardware law (sim1_hardware)
 # and the composite baseline against encoder resolution, noise and velocity source (20 runs of
