@@ -34,6 +34,7 @@ from sensor_msgs.msg import JointState
 
 from fjr_msgs_py.contract import STREAM_QOS
 from fjr_ros.ros import qos_profile
+from fjr_ros.spin import make_executor
 
 #: prctl(2) option: signal sent to this process when its parent dies (Linux).
 PR_SET_PDEATHSIG = 1
@@ -96,16 +97,6 @@ def stop_echo(child: subprocess.Popen[bytes]) -> None:
     except subprocess.TimeoutExpired:
         child.kill()
         child.wait()
-
-
-def make_executor(kind: str):  # noqa: ANN201
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor()
-    from rclpy.executors import SingleThreadedExecutor
-
-    return SingleThreadedExecutor()
 
 
 class Echo(Node):

@@ -77,6 +77,7 @@ from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import UNKNOWN_NODE_NAME
 from fjr_msgs_py.params import ParamError
 from fjr_ros.ros import qos_profile
+from fjr_ros.spin import make_executor
 
 #: The plugin name the manager finds this class by.
 PLUGIN = 'fjr/TopicBridge'
@@ -84,16 +85,6 @@ PLUGIN = 'fjr/TopicBridge'
 WAIT_SLICE_S = 0.1
 #: At most this many ready events are taken per drain of the executor.
 MAX_DRAIN = 64
-
-
-def _make_executor(kind: str, context: Context) -> Any:
-    if kind == 'single':
-        from rclpy.executors import SingleThreadedExecutor
-
-        return SingleThreadedExecutor(context=context)
-    from rclpy.experimental import EventsExecutor
-
-    return EventsExecutor(context=context)
 
 
 class _Sample:
@@ -193,7 +184,7 @@ class TopicBridge(HardwareInterface):
         node.create_subscription(
             DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, qos_profile(DIAGNOSTICS_QOS)
         )
-        self._executor = _make_executor(self.p.executor, context)
+        self._executor = make_executor(self.p.executor, context)
         self._executor.add_node(node)
 
     def on_activate(self) -> None:

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
+from fjr_msgs_py.contract import EXECUTORS
 from fjr_msgs_py.params import ParamSpec
-
-#: Executors the bridge's node can spin with.
-EXECUTORS = ('events', 'single')
 
 TOPIC_BRIDGE_SPECS: list[ParamSpec] = [
     ParamSpec(

@@ -67,6 +67,9 @@ CONTROLLER_STATE_FIELDS: tuple[tuple[str, str], ...] = (
 
 #: The two modes every node runs in.
 MODES: tuple[str, ...] = ('lockstep', 'realtime')
+#: The rclpy executors a node can spin with (``executor`` parameters; made by
+#: :func:`fjr_ros.spin.make_executor`).
+EXECUTORS: tuple[str, ...] = ('events', 'single')
 
 
 def motor_name(joint: str) -> str:

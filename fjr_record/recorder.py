@@ -27,7 +27,7 @@ import time
 from typing import TYPE_CHECKING, Any
 
 import rclpy
-from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.executors import Executor
 from rclpy.node import Node
 
 from fjr_bag.bag_write import BagWriter
@@ -37,6 +37,7 @@ from fjr_msgs_py.contract import (
     CLOCK_TYPE,
     DIAGNOSTICS,
     DIAGNOSTICS_TYPE,
+    EXECUTORS,
     JOINT_STATE_TYPE,
     JOINT_STATES,
     REFERENCE,
@@ -61,11 +62,11 @@ from fjr_msgs_py.guard import (
 from fjr_msgs_py.params import ParamError, node_help
 from fjr_record.record_filter import StreamFilter
 from fjr_record.record_health import LAG_WARN_S, RecordHealth
-from fjr_record.recorder_params import EXECUTORS, RECORDER_SPECS
+from fjr_record.recorder_params import RECORDER_SPECS
 from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_ros.ros import msg_class, qos_profile, stamp_ns_of_cdr
 from fjr_ros.ros_params import ParameterStartupError, declare_specs
-from fjr_ros.spin import NodeProcess, run_process, spin
+from fjr_ros.spin import NodeProcess, make_executor, run_process, spin
 
 if TYPE_CHECKING:
     from fjr_msgs_py.loop_record import LoopBlock
@@ -86,37 +87,6 @@ UNSTATED_MODE = 'lockstep'
 #: Subscription depth of every non-latched topic: 10 s of backlog at 1 kHz (memory grows only
 #: when the backlog does, about 0.3 kB per queued message).
 RECORD_DEPTH = 10_000
-
-
-def _events_executor() -> Executor:
-    from rclpy.experimental import EventsExecutor  # Jazzy >= 7.1.4
-
-    return EventsExecutor()
-
-
-#: Executor factory of each name of ``EXECUTORS`` (the ``executor`` parameter), in order.
-_EXECUTOR_FACTORIES: dict[str, Callable[[], Executor]] = dict(
-    zip(EXECUTORS, (_events_executor, SingleThreadedExecutor), strict=True)
-)
-
-
-def make_executor(kind: str) -> Executor:
-    """An executor of the given kind; falls back to SingleThreadedExecutor if unavailable.
-
-    Parameters
-    ----------
-    kind : {'events', 'single'}
-
-    Returns
-    -------
-    rclpy.executors.Executor
-        ``rclpy.experimental.EventsExecutor`` (C++ event queue; much less per-message
-        overhead) or :class:`rclpy.executors.SingleThreadedExecutor`.
-    """
-    try:
-        return _EXECUTOR_FACTORIES[kind]()
-    except ImportError:
-        return SingleThreadedExecutor()
 
 
 class RecorderError(FjrError):

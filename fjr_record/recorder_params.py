@@ -6,9 +6,6 @@ from fjr_msgs_py.contract import RUN_INFO
 from fjr_msgs_py.guard_params import GUARD_SPECS
 from fjr_msgs_py.params import ParamSpec
 
-#: rclpy executors the recorder can spin with.
-EXECUTORS = ('events', 'single')
-
 RECORDER_SPECS: list[ParamSpec] = [
     ParamSpec('joint_names', 'string_array', 'joint names whose /<joint>/... topics are recorded'),
     ParamSpec('bag_path', 'string', 'bag directory to create (must not exist)'),

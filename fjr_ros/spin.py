@@ -12,10 +12,12 @@ from types import FrameType
 from typing import Callable, NoReturn, Sequence
 
 import rclpy
+from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from fjr_msgs_py.contract import EXECUTORS
 from fjr_msgs_py.params import wants_help
 from fjr_ros.ros_params import ParameterStartupError, report_startup_error
 
@@ -53,16 +55,29 @@ def flush_publishers(node: Node, timeout_s: float = FLUSH_S) -> bool:
     return acked
 
 
-def make_executor() -> Executor:
-    """The executor of this process (see :data:`EXECUTOR_ENV`)."""
-    kind = os.environ.get(EXECUTOR_ENV, 'events')
-    if kind == 'single':
-        return SingleThreadedExecutor()
-    if kind != 'events':
-        raise ValueError(f'{EXECUTOR_ENV}={kind!r}: expected events or single')
-    from rclpy.experimental import EventsExecutor
+def make_executor(kind: str | None = None, context: Context | None = None) -> Executor:
+    """The one executor factory of fjr's processes.
 
-    return EventsExecutor()
+    Parameters
+    ----------
+    kind : {'events', 'single'} or None
+        ``events``: rclpy's C++ ``rclpy.experimental.EventsExecutor`` (much less overhead per
+        message; a SingleThreadedExecutor where rclpy has none); ``single``: the
+        SingleThreadedExecutor. None: :data:`EXECUTOR_ENV` (default ``events``).
+    context : rclpy.context.Context, optional
+        The context (default rclpy's default one).
+    """
+    kind = os.environ.get(EXECUTOR_ENV, 'events') if kind is None else kind
+    if kind not in EXECUTORS:
+        raise ValueError(f'executor {kind!r}: expected one of {list(EXECUTORS)}')
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor  # Jazzy >= 7.1.4
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
 
 
 def spin(
