@@ -464,6 +464,22 @@ def moving_window(
     )
 
 
+def band_envelope(
+    t: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The :func:`envelope` of a band's lower and upper edge, on one abscissa (plotting only).
+
+    Each edge keeps its own extreme samples, so the two decimations may pick different
+    instants (and a different number of them); the upper edge is then interpolated onto the
+    lower edge's instants.
+    """
+    tt, lo_e = envelope(t, lo)
+    th, hi_e = envelope(t, hi)
+    if th.shape != tt.shape or bool((th != tt).any()):
+        hi_e = np.interp(tt, th, hi_e)
+    return tt, lo_e, hi_e
+
+
 def _plot_voltage(ax: Any, run: Run, j: int, style: dict[str, Any]) -> None:
     """One run's voltage in an overlay: raw, or, when it chatters, its moving mean and band.
 
@@ -484,8 +500,7 @@ def _plot_voltage(ax: Any, run: Run, j: int, style: dict[str, Any]) -> None:
     dt = float(np.median(np.diff(t)))
     window = max(CHATTER_WINDOW_S, CHATTER_WINDOW_STEPS * dt)
     mean, lo, hi = moving_window(t, v, window)
-    tt, lo_e = envelope(run.t_cmd, lo)
-    _, hi_e = envelope(run.t_cmd, hi)
+    tt, lo_e, hi_e = band_envelope(run.t_cmd, lo, hi)
     ax.fill_between(tt, lo_e, hi_e, color=style['color'], alpha=0.12, lw=0, zorder=1)
     _plot(
         ax,

@@ -22,7 +22,7 @@ from fjr_controller.trajectory import evaluate
 from fjr_report.cli_report import add_compare_parser, add_export_parser
 from fjr_report.compare import compare, compare_report
 from fjr_report.export import export_csv
-from fjr_report.figures import envelope, fig_timing
+from fjr_report.figures import band_envelope, envelope, fig_timing
 from fjr_report.labels import run_labels
 from fjr_report.report import METRIC_COLUMNS, report_text
 from fjr_report.report_page import markdown_page, markdown_to_html
@@ -255,6 +255,21 @@ def test_envelope_keeps_extremes() -> None:
     assert tt[0] == t[0] and tt[-1] == t[-1] and np.all(np.diff(tt) > 0)
     short_t, _ = envelope(t[:100], y[:100])
     assert short_t.size == 100
+
+
+def test_a_band_whose_edges_decimate_differently_shares_one_abscissa() -> None:
+    # a chattering voltage's moving min and max (fjr compare's band): the two envelopes
+    # pick different instants -- drawn together they once failed on unequal sizes
+    t = np.arange(70_001) * 1e-3
+    rng = np.random.default_rng(0)
+    lo = -10.0 + rng.standard_normal(t.size)
+    hi = 10.0 + np.where(np.arange(t.size) % 7 == 0, 3.0, 0.0) * rng.random(t.size)
+    assert envelope(t, lo)[0].size != envelope(t, hi)[0].size
+    tt, lo_e, hi_e = band_envelope(t, lo, hi)
+    assert tt.size == lo_e.size == hi_e.size and np.all(np.diff(tt) > 0)
+    assert np.all(lo_e <= hi_e) and lo_e.min() == lo.min()
+    same = band_envelope(t, lo, lo + 1.0)  # edges of one shape: as drawn before, unchanged
+    assert np.array_equal(same[2], envelope(t, lo + 1.0)[1])
 
 
 def test_markdown_page_renders_what_the_reports_use() -> None:
