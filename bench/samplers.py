@@ -85,15 +85,20 @@ def main(argv: list[str]) -> int:
 
         from fjr_report.figures import save_figure
 
-        fig = Figure(figsize=(7, 4))
+        fig = Figure(figsize=(7.2, 3.7), layout='constrained')
         ax = fig.add_subplot()
         for s, y in curves.items():
             ax.plot(np.arange(1, y.size + 1), y, label=s)
+        ax.set_title(
+            f'fjr tune sim1 --duration {DURATION_S:g} --penalty chatter --trials {TRIALS} '
+            f'(seeds {", ".join(map(str, SEEDS))})',
+            fontsize='medium',
+        )
         ax.set_xlabel('trial')
-        ax.set_ylabel('best score so far (median of seeds 0, 1, 2)')
+        ax.set_ylabel(f'best score so far (median of {len(SEEDS)} seeds)')
         ax.set_yscale('log')
         ax.grid(True, alpha=0.3)
-        ax.legend()
+        ax.legend(fontsize='small')
         save_figure(fig, Path(argv[2]))
     return 0
 
