@@ -50,7 +50,7 @@ format: venv
 
 # The typed parameter structs (*_gen.py) from the ParamSpec lists (test_param_struct checks).
 params: venv
-	$(BIN)/python -m fjr_msgs_py.params_gen
+	$(BIN)/python -m fjr_params.gen
 
 # mypy on the ROS-free packages (the files and exclusions are in mypy.ini).
 typecheck: venv

@@ -23,6 +23,7 @@ setup(
     packages=[
         'fjr',
         'fjr_jit',
+        'fjr_params',
         'fjr_msgs_py',
         'fjr_ros',
         'fjr_robot',

@@ -48,7 +48,7 @@ from fjr_msgs_py.contract import (
     reader_qos,
 )
 from fjr_msgs_py.guard import ForeignPublisher, PublisherGuard, expected_from_params, watch
-from fjr_msgs_py.params import node_help
+from fjr_params.spec import node_help
 from fjr_ros.ros import diagnostic_array, qos_profile, report_foreign
 from fjr_ros.ros_params import ParameterStartupError, declare_specs, startup_mode, startup_policy
 from fjr_ros.spin import realtime_priority, run_node

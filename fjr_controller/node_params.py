@@ -6,7 +6,7 @@ The trajectory node's are :mod:`fjr_msgs_py.trajectory_params`.
 from __future__ import annotations
 
 from fjr_msgs_py.guard_params import GUARD_SPECS
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 CONTROLLER_SPECS: list[ParamSpec] = [
     ParamSpec('joint', 'string', 'name of the one joint this controller drives'),

@@ -19,7 +19,7 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
 from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams
 from fjr_controller.trajectory import TrajectoryParams
-from fjr_msgs_py.params import ParamError, ParamStruct, check_value
+from fjr_params.spec import ParamError, ParamStruct, check_value
 
 _N = ControllerNodeParams.names()
 _T = TrajectoryNodeParams.names()

@@ -39,8 +39,8 @@ from fjr_msgs_py.contract import (
 )
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import ContractError
-from fjr_msgs_py.params import ParamError
 from fjr_msgs_py.reference import ReferenceTrack, decode_window
+from fjr_params.spec import ParamError
 
 #: Inputs beyond this magnitude are rejected as absurd (SI units).
 MAX_ABS_INPUT = 1e9

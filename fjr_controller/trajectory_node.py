@@ -44,9 +44,9 @@ from fjr_msgs_py.contract import (
 from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import ForeignPublisher, PublisherGuard, expected_from_params, watch
-from fjr_msgs_py.params import ParamError, node_help
 from fjr_msgs_py.reference import T0_NOT_STARTED_NS, encode_window, grid_window
 from fjr_msgs_py.trajectory_params import TRAJECTORY_HELP, TRAJECTORY_SPECS
+from fjr_params.spec import ParamError, node_help
 from fjr_ros.ros import diagnostic_array, qos_profile, report_foreign, stamp_ns_of_cdr
 from fjr_ros.ros_params import ParameterStartupError, declare_specs, startup_mode, startup_policy
 from fjr_ros.spin import run_node

@@ -39,7 +39,7 @@ from fjr_hardware.interface import (
 )
 from fjr_hardware.plugin_params import FAULTY_SPECS
 from fjr_hardware.plugin_params_gen import FaultyParams
-from fjr_msgs_py.params import ParamError
+from fjr_params.spec import ParamError
 
 #: The injecting parameters (the rest go to the wrapped plugin).
 FAULTY_PARAMETERS: tuple[str, ...] = tuple(s.name for s in FAULTY_SPECS)

@@ -33,7 +33,7 @@ from fjr_hardware.interface import (
 )
 from fjr_hardware.plugin_params import MOCK_SPECS
 from fjr_hardware.plugin_params_gen import MockParams
-from fjr_msgs_py.params import ParamError
+from fjr_params.spec import ParamError
 
 #: The parameters Mock takes.
 MOCK_PARAMETERS: tuple[str, ...] = tuple(s.name for s in MOCK_SPECS)

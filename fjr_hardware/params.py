@@ -1,7 +1,7 @@
 """Hardware parameters: ``<hardware><param>`` strings checked against :class:`ParamSpec` s.
 
 ROS-free. ros2_control hands a hardware class its parameters as strings; a class declares
-what it takes as a list of :class:`~fjr_msgs_py.params.ParamSpec` (type, default, range,
+what it takes as a list of :class:`~fjr_params.spec.ParamSpec` (type, default, range,
 description) and :func:`hardware_params` turns the strings into typed values, naming the
 parameter in every error. ``spec_table(specs)`` gives the docs table.
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 
 def _convert(spec: ParamSpec, text: str) -> Any:

@@ -6,7 +6,7 @@ counters both take are declared once, here, and listed in both.
 
 from __future__ import annotations
 
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 _AT = 'the k-th (from 0; -1: never) '
 _READ_ERROR_AT = ParamSpec(

@@ -82,7 +82,7 @@ from fjr_msgs_py.contract import (
 from fjr_msgs_py.convert import lockstep_stamp_problem, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import UNKNOWN_NODE_NAME
-from fjr_msgs_py.params import ParamError
+from fjr_params.spec import ParamError
 from fjr_ros.ros import qos_profile
 from fjr_ros.spin import make_executor
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fjr_msgs_py.contract import EXECUTORS
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 TOPIC_BRIDGE_SPECS: list[ParamSpec] = [
     ParamSpec(

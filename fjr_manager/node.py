@@ -38,7 +38,7 @@ from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.cdr import ContractEncoder, encode_clock
 from fjr_msgs_py.contract import CONTROLLER_STATE_FIELDS, JOINT_STATES, MODES
 from fjr_msgs_py.convert import make_time
-from fjr_msgs_py.params import ParamError, node_help
+from fjr_params.spec import ParamError, node_help
 from fjr_ros.ros import RCLPY_CLASSES, diagnostic_array
 from fjr_ros.ros_params import ParameterStartupError
 from fjr_ros.spin import run_node

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fjr_msgs_py.chatter import CHATTER_JUMP_V
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 #: Prefix of the parameters handed to the hardware class (``hardware.params.<name>``).
 HARDWARE_PARAMS_PREFIX = 'hardware.params'

@@ -5,7 +5,7 @@ What they do: :mod:`fjr_msgs_py.guard`.
 
 from __future__ import annotations
 
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 #: Default node names of the graph's publishers.
 DEFAULT_STATES_PUBLISHER = 'plant'

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fjr_msgs_py.guard_params import GUARD_SPECS
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 TRAJECTORY_SPECS: list[ParamSpec] = [
     ParamSpec('joint_names', 'string_array', 'joints of the reference, in order'),

@@ -46,7 +46,7 @@ from fjr_msgs_py.contract import (
 from fjr_msgs_py.convert import make_time, period_ns
 from fjr_msgs_py.estop import EmergencyStop
 from fjr_msgs_py.guard import PublisherGuard, expected_from_params, watch
-from fjr_msgs_py.params import node_help
+from fjr_params.spec import node_help
 from fjr_plant.core import PlantCore
 from fjr_plant.lockstep import LockstepLoop
 from fjr_plant.realtime import RealtimeLoop

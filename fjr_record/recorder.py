@@ -59,8 +59,8 @@ from fjr_msgs_py.guard import (
     expected_from_params,
     watch,
 )
-from fjr_msgs_py.params import ParamError, node_help
 from fjr_msgs_py.reference import T0_NOT_STARTED_NS
+from fjr_params.spec import ParamError, node_help
 from fjr_record.record_filter import StreamFilter
 from fjr_record.record_health import LAG_WARN_S, RecordHealth
 from fjr_record.recorder_params import RECORDER_SPECS

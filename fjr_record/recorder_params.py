@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fjr_msgs_py.contract import RUN_INFO
 from fjr_msgs_py.guard_params import GUARD_SPECS
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 RECORDER_SPECS: list[ParamSpec] = [
     ParamSpec('joint_names', 'string_array', 'joint names whose /<joint>/... topics are recorded'),

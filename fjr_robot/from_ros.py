@@ -11,7 +11,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from fjr_msgs_py.params import NodeParams, node_params
+from fjr_params.spec import NodeParams, node_params
 from fjr_robot.errors import PlantParameterError
 from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_robot.params import (

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fjr_msgs_py.guard_params import GUARD_SPECS
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 _ARR = 'double_array'
 _URDF = ' (unset with a robot_description)'

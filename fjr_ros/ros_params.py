@@ -1,4 +1,4 @@
-"""Declaring :class:`~fjr_msgs_py.params.ParamSpec` lists on an rclpy node."""
+"""Declaring :class:`~fjr_params.spec.ParamSpec` lists on an rclpy node."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from fjr_msgs_py.contract import MODES
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard import check_policy
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 _RCL_TYPES = {
     'bool': Parameter.Type.BOOL,

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from fjr_msgs_py.contract import EXECUTORS
-from fjr_msgs_py.params import wants_help
+from fjr_params.spec import wants_help
 from fjr_ros.ros_params import ParameterStartupError, report_startup_error
 
 #: Environment variable selecting the executor: ``events`` (default) is rclpy's C++

@@ -40,8 +40,8 @@ from fjr_controller.params import (
 )
 from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
-from fjr_msgs_py.params import WILDCARD, NodeParams, ParamError, ParamSpec, node_params
 from fjr_msgs_py.trajectory_params import TRAJECTORY_SPECS
+from fjr_params.spec import WILDCARD, NodeParams, ParamError, ParamSpec, node_params
 from fjr_record.recorder_params import RECORDER_SPECS
 from fjr_robot.errors import PlantParameterError
 from fjr_robot.from_ros import plant_node_params, plant_params_from_ros, plant_params_of

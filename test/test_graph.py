@@ -346,8 +346,8 @@ def test_docs_parameter_tables_are_generated_from_the_specs():
 
     from fjr_controller.node_params import CONTROLLER_SPECS
     from fjr_manager.node_params import MANAGER_SPECS
-    from fjr_msgs_py.params import spec_table
     from fjr_msgs_py.trajectory_params import TRAJECTORY_SPECS
+    from fjr_params.spec import spec_table
     from fjr_record.recorder_params import RECORDER_SPECS
     from fjr_robot.node_params import PLANT_SPECS
 

@@ -2,7 +2,7 @@
 
 Each package imports only the packages below it (:data:`LAYERS`), holds at most
 :data:`MAX_PACKAGE_LINES` lines (physical lines of its modules, the generated ``*_gen.py``
-parameter structs not counted: ``python -m fjr_msgs_py.params_gen`` writes them), and the
+parameter structs not counted: ``python -m fjr_params.gen`` writes them), and the
 controller side never reaches the plant.
 
 The graph is read from the source with :mod:`ast` (no module is imported), so it holds every
@@ -35,29 +35,36 @@ PLANT_PACKAGES = ('fjr_plant', 'fjr_robot')
 #: the ground floor first. A package imports only what stands below it; none of this table's
 #: sets may hold a package listed after it (checked), so the packages form no circle.
 LAYERS: dict[str, frozenset[str]] = {
-    # the topic contract, CDR, parameter specs, exit codes: the ground floor
-    'fjr_msgs_py': frozenset(),
+    # one declaration per parameter (ParamSpec) and the generator of the typed structs
+    'fjr_params': frozenset(),
+    # the topic contract, CDR, exit codes: the ground floor of the messages
+    'fjr_msgs_py': frozenset({'fjr_params'}),
     # Numba tooling: lazily compiled kernels, the upkeep of their caches (a ground floor too)
     'fjr_jit': frozenset(),
     # a process's real-time set-up (scheduling, CPU affinity) and its per-period trace
     'fjr_rt': frozenset(),
     # floor 0.5, the rclpy helpers: QoS and diagnostics, declaring ParamSpecs, spinning,
     # the node launcher
-    'fjr_ros': frozenset({'fjr_msgs_py'}),
+    'fjr_ros': frozenset({'fjr_params', 'fjr_msgs_py'}),
     # the robot: parameter declaration and typed parameters, URDF, kinematics, rigid-body
     # dynamics, sensors
-    'fjr_robot': frozenset({'fjr_jit', 'fjr_msgs_py'}),
+    'fjr_robot': frozenset({'fjr_jit', 'fjr_params', 'fjr_msgs_py'}),
     # the hardware interface of the controller manager
-    'fjr_hardware': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros'}),
+    'fjr_hardware': frozenset({'fjr_jit', 'fjr_params', 'fjr_msgs_py', 'fjr_ros'}),
     # the control laws, trajectories and their nodes: never the plant (PLANT_FREE)
-    'fjr_controller': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_hardware'}),
+    'fjr_controller': frozenset(
+        {'fjr_jit', 'fjr_params', 'fjr_msgs_py', 'fjr_ros', 'fjr_hardware'}
+    ),
     # the simulated plant: model, integrator, its node and its hardware plugin
-    'fjr_plant': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_hardware'}),
+    'fjr_plant': frozenset(
+        {'fjr_jit', 'fjr_params', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_hardware'}
+    ),
     # the controller manager (it knows the plant's divergence error, fjr_robot's)
     'fjr_manager': frozenset(
         {
             'fjr_jit',
             'fjr_rt',
+            'fjr_params',
             'fjr_msgs_py',
             'fjr_ros',
             'fjr_robot',
@@ -67,9 +74,11 @@ LAYERS: dict[str, frozenset[str]] = {
         }
     ),
     # the bag format: write, read, recover, /tf
-    'fjr_bag': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot'}),
+    'fjr_bag': frozenset({'fjr_jit', 'fjr_params', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot'}),
     # recording: the recorder node and its helpers
-    'fjr_record': frozenset({'fjr_jit', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_bag'}),
+    'fjr_record': frozenset(
+        {'fjr_jit', 'fjr_params', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_bag'}
+    ),
 }
 #: The upper floors may import every package below them: each is given the whole table so far.
 for _package in (

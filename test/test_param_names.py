@@ -1,6 +1,6 @@
 """Every parameter name is written once: in its ParamSpec declaration.
 
-For every declared :class:`~fjr_msgs_py.params.ParamSpec` name, the package source (not the
+For every declared :class:`~fjr_params.spec.ParamSpec` name, the package source (not the
 tests, the docs, the benches or the generated ``*_gen.py`` structs) is searched with
 :mod:`ast` for a string literal equal to it; the only allowed one is the first argument of
 the ``ParamSpec(...)`` call that declares it. Code reads a parameter as an attribute of the
@@ -13,7 +13,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from fjr_msgs_py.params_gen import TARGETS, _load
+from fjr_params.gen import TARGETS, _load
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Spec lists that have no generated struct (yet) but whose names count as declared.

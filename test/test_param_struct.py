@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
-from fjr_msgs_py.params import ParamError, ParamSpec, ParamStruct, check_value
-from fjr_msgs_py.params_gen import ROOT, TARGETS, _load, outputs
+from fjr_params.gen import ROOT, TARGETS, _load, outputs
+from fjr_params.spec import ParamError, ParamSpec, ParamStruct, check_value
 
 
 def _structs() -> list[type[ParamStruct]]:
@@ -57,7 +57,7 @@ def _values(draw: Any, cls: type[ParamStruct]) -> dict[str, Any]:
 
 def test_generated_files_are_current() -> None:
     stale = [p for p, text in outputs().items() if (ROOT / p).read_text() != text]
-    assert not stale, f'run python -m fjr_msgs_py.params_gen: {stale} are stale'
+    assert not stale, f'run python -m fjr_params.gen: {stale} are stale'
 
 
 @pytest.mark.parametrize('cls', STRUCTS, ids=lambda c: c.__name__)

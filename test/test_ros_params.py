@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
 
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 from fjr_ros.ros_params import ParameterStartupError, declare_specs
 
 SPECS = [

@@ -550,7 +550,7 @@ def test_bridge_drives_the_example_driver(bridges, mode):
 
 
 def test_contract_page_lists_the_bridge_parameters():
-    from fjr_msgs_py.params import spec_table
+    from fjr_params.spec import spec_table
 
     page = (Path(__file__).resolve().parents[1] / 'docs' / 'contract.md').read_text()
     assert spec_table(TOPIC_BRIDGE_SPECS) in page

@@ -20,7 +20,7 @@ from pathlib import Path
 import sys
 from typing import Any
 
-from fjr_msgs_py.params import ParamSpec
+from fjr_params.spec import ParamSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,26 +37,50 @@ class Target:
 #: Every generated struct, base classes first (the guard's, which others contain).
 TARGETS: tuple[Target, ...] = (
     Target('GuardParams', 'fjr_msgs_py.guard_params:GUARD_SPECS', 'fjr_msgs_py/guard_gen.py'),
-    Target('PlantNodeParams', 'fjr_robot.node_params:PLANT_SPECS',
-           'fjr_robot/node_params_gen.py'),
-    Target('ControllerNodeParams', 'fjr_controller.node_params:CONTROLLER_SPECS',
-           'fjr_controller/node_params_gen.py'),
-    Target('TrajectoryNodeParams', 'fjr_msgs_py.trajectory_params:TRAJECTORY_SPECS',
-           'fjr_controller/node_params_gen.py'),
-    Target('ManagerNodeParams', 'fjr_manager.node_params:MANAGER_SPECS',
-           'fjr_manager/node_params_gen.py'),
-    Target('TopicBridgeParams', 'fjr_hardware.topic_bridge_params:TOPIC_BRIDGE_SPECS',
-           'fjr_hardware/topic_bridge_gen.py'),
-    Target('MockParams', 'fjr_hardware.plugin_params:MOCK_SPECS',
-           'fjr_hardware/plugin_params_gen.py'),
-    Target('FaultyParams', 'fjr_hardware.plugin_params:FAULTY_SPECS',
-           'fjr_hardware/plugin_params_gen.py'),
-    Target('RecorderNodeParams', 'fjr_record.recorder_params:RECORDER_SPECS',
-           'fjr_record/recorder_params_gen.py'),
+    Target('PlantNodeParams', 'fjr_robot.node_params:PLANT_SPECS', 'fjr_robot/node_params_gen.py'),
+    Target(
+        'ControllerNodeParams',
+        'fjr_controller.node_params:CONTROLLER_SPECS',
+        'fjr_controller/node_params_gen.py',
+    ),
+    Target(
+        'TrajectoryNodeParams',
+        'fjr_msgs_py.trajectory_params:TRAJECTORY_SPECS',
+        'fjr_controller/node_params_gen.py',
+    ),
+    Target(
+        'ManagerNodeParams',
+        'fjr_manager.node_params:MANAGER_SPECS',
+        'fjr_manager/node_params_gen.py',
+    ),
+    Target(
+        'TopicBridgeParams',
+        'fjr_hardware.topic_bridge_params:TOPIC_BRIDGE_SPECS',
+        'fjr_hardware/topic_bridge_gen.py',
+    ),
+    Target(
+        'MockParams', 'fjr_hardware.plugin_params:MOCK_SPECS', 'fjr_hardware/plugin_params_gen.py'
+    ),
+    Target(
+        'FaultyParams',
+        'fjr_hardware.plugin_params:FAULTY_SPECS',
+        'fjr_hardware/plugin_params_gen.py',
+    ),
+    Target(
+        'RecorderNodeParams',
+        'fjr_record.recorder_params:RECORDER_SPECS',
+        'fjr_record/recorder_params_gen.py',
+    ),
 )
 
-_TYPES = {'bool': 'bool', 'int': 'int', 'double': 'float', 'string': 'str',
-          'double_array': 'tuple[float, ...]', 'string_array': 'tuple[str, ...]'}
+_TYPES = {
+    'bool': 'bool',
+    'int': 'int',
+    'double': 'float',
+    'string': 'str',
+    'double_array': 'tuple[float, ...]',
+    'string_array': 'tuple[str, ...]',
+}
 
 
 def _load(ref: str) -> list[ParamSpec]:
@@ -99,16 +123,34 @@ def _tree(specs: list[ParamSpec]) -> dict[str, Any]:
     return tree
 
 
-def _class(name: str, base: str, doc: str, tree: dict[str, Any], path: list[str],
-           out: list[str], specs_ref: str | None = None) -> None:
+def _class(
+    name: str,
+    base: str,
+    doc: str,
+    tree: dict[str, Any],
+    path: list[str],
+    out: list[str],
+    specs_ref: str | None = None,
+) -> None:
     """Append the classes of ``tree`` (groups first) to ``out``."""
     groups = {k: v for k, v in tree.items() if isinstance(v, dict)}
     for key, sub in groups.items():
-        _class(name + _camel([key]), 'ParamGroup',
-               f'The ``{".".join([*path, key])}.*`` parameters.', sub,
-               [*path, key], out)
-    lines = ['', '', '@dataclass(frozen=True, kw_only=True)', f'class {name}({base}):',
-             f'    """{doc}"""', '']
+        _class(
+            name + _camel([key]),
+            'ParamGroup',
+            f'The ``{".".join([*path, key])}.*`` parameters.',
+            sub,
+            [*path, key],
+            out,
+        )
+    lines = [
+        '',
+        '',
+        '@dataclass(frozen=True, kw_only=True)',
+        f'class {name}({base}):',
+        f'    """{doc}"""',
+        '',
+    ]
     if specs_ref is not None:
         lines.append(f'    SPECS: ClassVar[tuple[ParamSpec, ...]] = tuple({specs_ref})')
     if groups:
@@ -142,8 +184,11 @@ def render(path: str, targets: list[Target]) -> str:
             if other is t or other.specs == t.specs:
                 continue
             inner = _load(other.specs)
-            if inner and all(any(s is o for s in specs) for o in inner) and len(inner) < len(
-                    specs):
+            if (
+                inner
+                and all(any(s is o for s in specs) for o in inner)
+                and len(inner) < len(specs)
+            ):
                 base = other.name
                 own = [s for s in specs if not any(s is o for o in inner)]
                 if other.path != path:
@@ -151,16 +196,31 @@ def render(path: str, targets: list[Target]) -> str:
                 break
         module, _, attr = t.specs.partition(':')
         imports.add(f'from {module} import {attr}')
-        _class(t.name, base, f'The parameters of ``{attr}`` (typed, frozen).', _tree(own), [],
-               body, specs_ref=attr)
+        _class(
+            t.name,
+            base,
+            f'The parameters of ``{attr}`` (typed, frozen).',
+            _tree(own),
+            [],
+            body,
+            specs_ref=attr,
+        )
     text = '\n'.join(body)
     used = [n for n in ('ParamGroup', 'ParamSpec', 'ParamStruct') if f'{n}' in text]
-    imports.add(f'from fjr_msgs_py.params import {", ".join(used)}')
-    head = [f'"""Typed parameter structs ({", ".join(t.name for t in targets)}).', '',
-            'GENERATED by ``python -m fjr_msgs_py.params_gen`` from the ParamSpec lists: do '
-            'not edit.', '"""', '', 'from __future__ import annotations', '',
-            'from dataclasses import dataclass', 'from typing import ClassVar', '',
-            *sorted(imports, key=str.lower)]
+    imports.add(f'from fjr_params.spec import {", ".join(used)}')
+    head = [
+        f'"""Typed parameter structs ({", ".join(t.name for t in targets)}).',
+        '',
+        'GENERATED by ``python -m fjr_params.gen`` from the ParamSpec lists: do not edit.',
+        '"""',
+        '',
+        'from __future__ import annotations',
+        '',
+        'from dataclasses import dataclass',
+        'from typing import ClassVar',
+        '',
+        *sorted(imports, key=str.lower),
+    ]
     return '\n'.join(head + body) + '\n'
 
 
@@ -178,11 +238,15 @@ def outputs() -> dict[str, str]:
 
 def main(argv: list[str] | None = None) -> int:
     """Write (or ``--check``) the generated struct files."""
-    ap = argparse.ArgumentParser(prog='python -m fjr_msgs_py.params_gen',
-                                 description='Generate the typed parameter structs of the '
-                                 "nodes' ParamSpec lists.")
-    ap.add_argument('--check', action='store_true',
-                    help='write nothing; exit 1 if a generated file is not current')
+    ap = argparse.ArgumentParser(
+        prog='python -m fjr_params.gen',
+        description="Generate the typed parameter structs of the nodes' ParamSpec lists.",
+    )
+    ap.add_argument(
+        '--check',
+        action='store_true',
+        help='write nothing; exit 1 if a generated file is not current',
+    )
     args = ap.parse_args(argv)
     stale = []
     for path, text in outputs().items():

@@ -2,7 +2,7 @@
 
 A node declares its parameters once, as a list of :class:`ParamSpec`; the ROS descriptors,
 ``--help``, the docs tables (:func:`spec_table`) and a typed, frozen struct
-(:class:`ParamStruct`, one generated class per list: :mod:`fjr_msgs_py.params_gen`) come
+(:class:`ParamStruct`, one generated class per list: :mod:`fjr_params.gen`) come
 from it.
 """
 
@@ -235,7 +235,7 @@ def check_value(spec: ParamSpec, value: Any, *, ranges: bool = True) -> Any:
 class ParamGroup:
     """The parameters under one dotted prefix (``lockstep.*``), as attributes.
 
-    Generated subclasses (:mod:`fjr_msgs_py.params_gen`) have one field per parameter (the
+    Generated subclasses (:mod:`fjr_params.gen`) have one field per parameter (the
     last part of its name) and one per nested group (listed in ``_GROUPS``).
     """
 
@@ -262,7 +262,7 @@ _NAMES: dict[type, Any] = {}
 class ParamStruct(ParamGroup):
     """A node's parameters: typed, frozen, nested by the dotted names, built from its specs.
 
-    A generated subclass per spec list (``python -m fjr_msgs_py.params_gen``) names the
+    A generated subclass per spec list (``python -m fjr_params.gen``) names the
     fields and their types; build one with :meth:`from_values`, never field by field (that
     skips the validation). ``p.lockstep.command_timeout_s`` is ``lockstep.command_timeout_s``;
     an array parameter is a tuple.
