@@ -14,6 +14,7 @@ first usable message in rosbags' reading order. :func:`decode_windows` does the 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -331,11 +332,9 @@ def _trusted_window(
 ) -> ReferenceWindow:
     """A window whose arrays were validated in bulk (its checks are not run again)."""
     win = object.__new__(ReferenceWindow)
-    for name, value in zip(
-        ('t0_ns', 'joint_names', 'tfs_ns', 'positions', 'velocities'),
-        (t0_ns, names, tfs, pos, vel),
-    ):
-        object.__setattr__(win, name, value)
+    values = (t0_ns, names, tfs, pos, vel)  # in the order of the dataclass's fields
+    for field, value in zip(dataclasses.fields(ReferenceWindow), values, strict=True):
+        object.__setattr__(win, field.name, value)
     return win
 
 

@@ -14,7 +14,7 @@ from fjr_bringup.cli_bag import add_bag_parser
 from fjr_bringup.domain_cmd import add_domain_parser
 from fjr_controller.controllers import CONTROLLERS
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams
 from fjr_msgs_py.errors import FjrError
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_report.cli_report import (

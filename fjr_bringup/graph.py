@@ -22,9 +22,9 @@ import time
 from typing import IO, Any, NamedTuple, Sequence
 
 from fjr_bringup.rosenv import lease_domain, ros_env
-from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_msgs_py.contract import controller_node_name
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import FjrError
 from fjr_msgs_py.exit_codes import ExitCode

@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
-from fjr_controller.node_params_gen import ControllerNodeParams, ControllerNodeParamsHw
 from fjr_jit.jit import dispatcher, lazy_njit
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams, ControllerNodeParamsHw
 
 
 def finite_number(name: str, value: Any) -> float:

@@ -28,8 +28,6 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.node_params import CONTROLLER_SPECS
-from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_controller.params import controller_node_params
 from fjr_controller.run import ControllerRun
 from fjr_controller.stepping import LockstepStepper, RealtimeStepper
@@ -47,6 +45,8 @@ from fjr_msgs_py.contract import (
     controller_state_topic,
     reader_qos,
 )
+from fjr_msgs_py.controller_params import CONTROLLER_SPECS
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams
 from fjr_msgs_py.guard import ForeignPublisher, PublisherGuard, expected_from_params, watch
 from fjr_params.spec import node_help
 from fjr_ros.ros import diagnostic_array, qos_profile, report_foreign

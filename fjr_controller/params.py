@@ -1,9 +1,9 @@
 """The controller side's typed node parameters and their conversion to core parameters.
 
-ROS-free: the controller node declares :data:`~fjr_controller.node_params.CONTROLLER_SPECS`
+ROS-free: the controller node declares :data:`~fjr_msgs_py.controller_params.CONTROLLER_SPECS`
 (with descriptors) and the offline simulator reads the same names from the same params files;
-both go through :class:`~fjr_controller.node_params_gen.ControllerNodeParams` (and
-:class:`~fjr_controller.node_params_gen.TrajectoryNodeParams`) to identical
+both go through :class:`~fjr_msgs_py.controller_params_gen.ControllerNodeParams` (and
+:class:`~fjr_msgs_py.controller_params_gen.TrajectoryNodeParams`) to identical
 :class:`~fjr_controller.law.VoltageLawParams`, :class:`~fjr_controller.baselines.CascadeParams`
 and :class:`~fjr_controller.trajectory.TrajectoryParams`. :func:`law_fields` and
 :func:`cascade_fields` are the one map from a node parameter to a core field.
@@ -17,8 +17,8 @@ from fjr_controller.baselines import CascadeParams
 from fjr_controller.controllers import CONTROLLERS
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
-from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams
 from fjr_controller.trajectory import TrajectoryParams
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams, TrajectoryNodeParams
 from fjr_params.spec import ParamError, ParamStruct, check_value
 
 _N = ControllerNodeParams.names()

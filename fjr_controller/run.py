@@ -15,7 +15,6 @@ from typing import Any, Callable, Mapping, Protocol
 
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
 from fjr_controller.law import LawOutput
-from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_controller.params import (
     CASCADE_PARAMETER_FIELDS,
     LAW_PARAMETER_FIELDS,
@@ -37,6 +36,7 @@ from fjr_msgs_py.contract import (
     applied_name,
     motor_name,
 )
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.reference import ReferenceTrack, decode_window

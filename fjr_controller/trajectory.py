@@ -8,8 +8,8 @@ import math
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.node_params_gen import TrajectoryNodeParams
 from fjr_msgs_py.contract import CLOCK, JOINT_STATES
+from fjr_msgs_py.controller_params_gen import TrajectoryNodeParams
 
 #: Trajectory shapes understood by :func:`evaluate`.
 SHAPES: tuple[str, ...] = ('cosine', 'setpoint', 'sine')

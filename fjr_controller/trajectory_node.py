@@ -26,7 +26,6 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from fjr_controller.errors import ControllerParameterError
-from fjr_controller.node_params_gen import TrajectoryNodeParams
 from fjr_controller.params import trajectory_params_from_ros
 from fjr_controller.trajectory import clock_stall_message, window_points, window_steps
 from fjr_msgs_py.cdr import JointStateReader
@@ -41,6 +40,7 @@ from fjr_msgs_py.contract import (
     REFERENCE_QOS,
     state_names,
 )
+from fjr_msgs_py.controller_params_gen import TrajectoryNodeParams
 from fjr_msgs_py.convert import MAX_FUTURE_NS, period_ns
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.guard import ForeignPublisher, PublisherGuard, expected_from_params, watch

@@ -13,7 +13,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from fjr_controller.node import VoltageController
-from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_hardware.interface import HardwareInterface
 from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX, MANAGER_SPECS
 from fjr_msgs_py.contract import (
@@ -28,6 +27,7 @@ from fjr_msgs_py.contract import (
     STREAM_QOS,
     controller_node_name,
 )
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams
 from fjr_ros.ros import qos_profile
 from fjr_ros.ros_params import ParameterStartupError, declare_specs
 

@@ -40,13 +40,13 @@ TARGETS: tuple[Target, ...] = (
     Target('PlantNodeParams', 'fjr_robot.node_params:PLANT_SPECS', 'fjr_robot/node_params_gen.py'),
     Target(
         'ControllerNodeParams',
-        'fjr_controller.node_params:CONTROLLER_SPECS',
-        'fjr_controller/node_params_gen.py',
+        'fjr_msgs_py.controller_params:CONTROLLER_SPECS',
+        'fjr_msgs_py/controller_params_gen.py',
     ),
     Target(
         'TrajectoryNodeParams',
         'fjr_msgs_py.trajectory_params:TRAJECTORY_SPECS',
-        'fjr_controller/node_params_gen.py',
+        'fjr_msgs_py/controller_params_gen.py',
     ),
     Target(
         'ManagerNodeParams',

@@ -8,7 +8,7 @@ import sys
 from typing import Any, Iterable
 
 from fjr_bag.errors import BagError
-from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams
 from fjr_report.md import md_cell
 from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_sim.claims import NOT_JUDGED, Claim, check_claims

@@ -8,8 +8,8 @@ import numpy as np
 
 from fjr_bag.bag_read import Run
 from fjr_bag.errors import BagError
-from fjr_controller.node_params_gen import ControllerNodeParams
 from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams
 
 #: Start of the "after the transient" window [s].
 SETTLED_FROM_S = 5.0

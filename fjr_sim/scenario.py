@@ -28,8 +28,6 @@ import yaml
 from fjr_controller.controllers import KIND
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLawParams
-from fjr_controller.node_params import CONTROLLER_SPECS
-from fjr_controller.node_params_gen import ControllerNodeParams, TrajectoryNodeParams
 from fjr_controller.params import (
     cascade_params_from_ros,
     controller_from_ros,
@@ -40,6 +38,8 @@ from fjr_controller.params import (
 )
 from fjr_controller.trajectory import TrajectoryParams
 from fjr_msgs_py.contract import controller_node_name
+from fjr_msgs_py.controller_params import CONTROLLER_SPECS
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams, TrajectoryNodeParams
 from fjr_msgs_py.trajectory_params import TRAJECTORY_SPECS
 from fjr_params.spec import WILDCARD, NodeParams, ParamError, ParamSpec, node_params
 from fjr_record.recorder_params import RECORDER_SPECS

@@ -52,7 +52,7 @@ import time
 from typing import Any, Callable, Iterable, Iterator, Sequence
 import warnings
 
-from fjr_controller.node_params_gen import ControllerNodeParams
+from fjr_msgs_py.controller_params_gen import ControllerNodeParams
 from fjr_msgs_py.errors import FjrError
 
 #: Score of a trial whose run failed (diverged, non-finite law output, chattering for DE).
@@ -130,7 +130,7 @@ def parse_search(item: str) -> Bound:
         On bad syntax, an unknown or non-numeric parameter, bounds outside the spec's range,
         ``LO >= HI`` or a log range that does not start above 0.
     """
-    from fjr_controller.node_params import CONTROLLER_SPECS
+    from fjr_msgs_py.controller_params import CONTROLLER_SPECS
 
     name, sep, rhs = item.partition('=')
     parts = rhs.split(':')

@@ -344,8 +344,8 @@ def test_missing_parameter_at_startup_exits_2_naming_it(tmp_path, module, node, 
 def test_docs_parameter_tables_are_generated_from_the_specs():
     from pathlib import Path
 
-    from fjr_controller.node_params import CONTROLLER_SPECS
     from fjr_manager.node_params import MANAGER_SPECS
+    from fjr_msgs_py.controller_params import CONTROLLER_SPECS
     from fjr_msgs_py.trajectory_params import TRAJECTORY_SPECS
     from fjr_params.spec import spec_table
     from fjr_record.recorder_params import RECORDER_SPECS

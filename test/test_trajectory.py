@@ -163,8 +163,11 @@ def test_a_real_time_reference_window_is_a_small_message() -> None:
     """Real-time windows stay small: a 40 kB reliable sample over Fast DDS shared memory
     stalls every reader once a subscriber was SIGKILLed (docs/safety.md, the restart flake),
     a 3 kB one did not in the same reproduction."""
-    from fjr_controller.node_params_gen import TrajectoryNodeParams, TrajectoryNodeParamsRealtime
     from fjr_controller.trajectory import window_points, window_steps
+    from fjr_msgs_py.controller_params_gen import (
+        TrajectoryNodeParams,
+        TrajectoryNodeParamsRealtime,
+    )
     from fjr_msgs_py.reference import encode_window, grid_window
 
     sc = load_scenario('sim1')

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from fjr_controller.node_params import CONTROLLER_SPECS
+from fjr_msgs_py.controller_params import CONTROLLER_SPECS
 from fjr_msgs_py.guard_gen import GuardParams
 from fjr_msgs_py.trajectory_params import TRAJECTORY_SPECS
 from fjr_params.spec import ParamGroup, ParamSpec
