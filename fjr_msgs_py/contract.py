@@ -32,10 +32,13 @@ the first sample in real time. A command answering sample k carries the stamp t_
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from fjr_msgs_py.convert import NS_PER_S
 from fjr_msgs_py.errors import ContractError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: Levels of a ``/diagnostics`` status (diagnostic_msgs/DiagnosticStatus OK, WARN, ERROR; the
 #: message carries the level as one byte).
@@ -103,7 +106,10 @@ def applied_names(joints: tuple[str, ...] | list[str]) -> list[str]:
 
 
 def applied_entries(
-    stamp_ns: int, volt_seconds: Sequence[float], volts: Sequence[float], since_ns: Sequence[int]
+    stamp_ns: int,
+    volt_seconds: Sequence[float] | np.ndarray,
+    volts: Sequence[float] | np.ndarray,
+    since_ns: Sequence[int] | np.ndarray,
 ) -> tuple[list[float], list[float], list[float]]:
     """The ``<joint>_applied`` entries' (position, velocity, effort) of one sample.
 
@@ -129,7 +135,10 @@ def applied_entries(
 
 
 def applied_from_entries(
-    stamp_ns: int, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float]
+    stamp_ns: int,
+    position: Sequence[float] | np.ndarray,
+    velocity: Sequence[float] | np.ndarray,
+    effort: Sequence[float] | np.ndarray,
 ) -> tuple[list[float], list[float], list[int]]:
     """(∫ v dt [V s], volts [V], since [ns]) from the ``<joint>_applied`` entries.
 

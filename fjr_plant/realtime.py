@@ -109,11 +109,13 @@ def integrate_events(
     eps = core.eps
     while core.k < k_due:
         p = core.k
-        switches = []
+        switches: list[tuple[float, int, float]] = []
         if before_period is not None:
             before_period(p, v)
             if applied is not None:  # e.g. 0 V by a command timeout, from the period's start
-                switches += [(0.0, j, float(v[j])) for j in np.flatnonzero(v != applied.volts)]
+                switches += [
+                    (0.0, int(j), float(v[j])) for j in np.flatnonzero(v != applied.volts)
+                ]
         end = (p + 1) * eps
         n_set = len(switches)
         while events and events[0][0] < end:
