@@ -14,7 +14,6 @@ from fjr_bringup.cli_bag import add_bag_parser
 from fjr_bringup.domain_cmd import add_domain_parser
 from fjr_controller.controllers import CONTROLLERS
 from fjr_controller.errors import NonFiniteOutputError
-from fjr_msgs_py.controller_params_gen import ControllerNodeParams
 from fjr_msgs_py.errors import FjrError
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_report.cli_report import (
@@ -29,8 +28,16 @@ from fjr_sim.scenario_names import EXAMPLE_SCENARIOS, SCENARIO_NAMES
 from fjr_study.readiness import add_ready_parser
 
 DEFAULT_OUT = Path('runs')
-#: The law of a run that names none (the controller node's ``controller`` default).
-DEFAULT_LAW = ControllerNodeParams.controller
+
+
+def default_law() -> str:
+    """The law of a run that names none (the controller node's ``controller`` default).
+
+    Read when a command needs it: the parameter structs import NumPy, the parser does not.
+    """
+    from fjr_msgs_py.controller_params_gen import ControllerNodeParams
+
+    return ControllerNodeParams.controller
 
 
 def _robot_arg(p: argparse.ArgumentParser, default: str) -> None:
@@ -285,7 +292,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from fjr_study.tune import print_progress, tune
 
     interruptible()
-    out = _out_dir(args, f'tune-{Path(args.scenario).stem}-{args.controller or DEFAULT_LAW}')
+    out = _out_dir(args, f'tune-{Path(args.scenario).stem}-{args.controller or default_law()}')
     prepare_out(out, args.force, [Path(args.scenario)], resumable=True)
     sets = [s for s in args.sets if not s.startswith('controller=')]
     interrupted = False
@@ -295,7 +302,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
             out,
             robot=args.robot,
             sets=sets,
-            controller=args.controller or DEFAULT_LAW,
+            controller=args.controller or default_law(),
             search=args.search,
             duration=args.duration,
             objective=args.objective,
