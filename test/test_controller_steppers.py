@@ -7,11 +7,13 @@ compared with the law stepped by hand on the same sample and reference.
 from __future__ import annotations
 
 import time
+from types import SimpleNamespace
 from typing import Any, Callable
 
 import numpy as np
 import pytest
 
+from fjr_controller import stepping
 from fjr_controller.law import VoltageLaw
 from fjr_controller.params import LAW_PARAMETER_FIELDS, law_params_from_ros
 from fjr_controller.run import ControllerRun
@@ -214,13 +216,18 @@ def test_realtime_acts_on_new_samples_with_dt_from_stamps():
     assert c.rejected == 2 and stats['unseen_samples'] == 5 and 'latency_p50_ms' in stats
 
 
-def test_realtime_skips_a_late_sample_and_one_without_reference():
+def test_realtime_skips_a_late_sample_and_one_without_reference(monkeypatch):
+    # the stepper's clock stands still: a slow machine must not age the first sample
+    now = time.time_ns()
+    monkeypatch.setattr(
+        stepping, 'time', SimpleNamespace(time_ns=lambda: now, monotonic=time.monotonic)
+    )
     c = FakeController('realtime')  # 2 periods of age at most
     rng = np.random.default_rng(5)
-    c._on_sample(sample(time.time_ns(), rng)[0])  # no reference
-    t0 = time.time_ns() - 10**9
+    c._on_sample(sample(now, rng)[0])  # no reference
+    t0 = now - 2 * 10**9  # beyond any transport delay (MAX_FUTURE_NS)
     c._on_reference(window(t0, 2000)[0])
-    c._on_sample(sample(t0, rng)[0])  # 1 s old: skipped; and the first sample: said why
+    c._on_sample(sample(t0, rng)[0])  # 2 s old: skipped; and the first sample: said why
     assert c.commands == [] and c.rejected == 0
     assert 'old on arrival' in c.contract_problem and c.status[-1][0] == ERROR
     stats = c.stepper.stats()
