@@ -142,6 +142,17 @@ def _cpu_times() -> tuple[float, float, float]:
     return busy, idle, steal
 
 
+def steal_s_per_cpu() -> list[float]:
+    """Time [s] the hypervisor stole from each CPU since boot (``/proc/stat``'s steal column,
+    as :func:`_cpu_times` reads it for all CPUs together)."""
+    with open('/proc/stat') as f:
+        return [
+            float(line.split()[8]) / CLK_TCK
+            for line in f
+            if line.startswith('cpu') and line[3].isdigit()
+        ]
+
+
 class LoadMonitor:
     """Machine-wide CPU busy fraction between :meth:`start` and :meth:`stop` (all processes)."""
 

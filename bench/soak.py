@@ -30,6 +30,7 @@ from typing import Any
 
 import yaml
 
+from bench.common import steal_s_per_cpu
 from bench.manager_bench import NO_THRESHOLDS
 
 #: Poll period [s] of the manager's log, its memory and the bag's size.
@@ -47,16 +48,6 @@ def _rss_mb(pid: int) -> float:
         if line.startswith('VmRSS:'):
             return int(line.split()[1]) / 1024
     return float('nan')
-
-
-def _steal_s() -> list[float]:
-    """Time [s] each CPU was stolen by the hypervisor since boot (``/proc/stat``, column 8)."""
-    hz = os.sysconf('SC_CLK_TCK')
-    return [
-        int(line.split()[8]) / hz
-        for line in Path('/proc/stat').read_text().splitlines()
-        if line.startswith('cpu') and line[3].isdigit()
-    ]
 
 
 def _dir_bytes(path: Path) -> int:
@@ -123,7 +114,7 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
     ]
     for s in sets:
         argv += ['--manager-set', s]
-    steal0 = _steal_s()
+    steal0 = steal_s_per_cpu()
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     log_path = out / 'logs' / 'controller_manager.log'
     samples: list[dict[str, float]] = []  # at each progress line: wall, rss, bag bytes
@@ -141,7 +132,7 @@ def soak(duration: float, window: float, out: Path) -> dict[str, Any]:
                         'wall_s': line['wall_s'],
                         'rss_mb': _rss_mb(pid),
                         'bag_bytes': _dir_bytes(out / 'bag'),
-                        'steal_s': _steal_s(),
+                        'steal_s': steal_s_per_cpu(),
                     }
                 )
             except OSError:
