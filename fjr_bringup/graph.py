@@ -666,8 +666,9 @@ def run_and_report(
     if manager_params and not composed:
         raise FjrError('--hardware and --manager-set need --composed (the controller manager)')
     # What reads the bag back and reports is imported while the graph runs (this process
-    # only waits meanwhile), not before the graph starts.
-    threading.Thread(target=_import_report_modules, daemon=True).start()
+    # only waits meanwhile), not before the graph starts; not at all without a read-back.
+    if read_back:
+        threading.Thread(target=_import_report_modules, daemon=True).start()
     res = run_graph(
         scenario,
         out,
