@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from fjr_controller.errors import ControllerParameterError, NonFiniteOutputError
-from fjr_jit.jit import dispatcher, lazy_njit
+from fjr_jit.jit import LazyKernel, dispatcher, lazy_njit
 from fjr_msgs_py.controller_params_gen import ControllerNodeParams, ControllerNodeParamsHw
 
 
@@ -537,10 +537,19 @@ class KernelLaw:
     failure: Any = None
 
     def __init__(self, params: Any) -> None:
-        self.kernel = dispatcher(type(self).kernel)  # the compiled one, called directly
+        # The compiled kernel is loaded on the first step (or by :meth:`load`): a run that
+        # never steps the law in Python (the manager's compiled blocks) imports no Numba.
+        self.kernel = type(self).kernel
         self._state = np.zeros(len(STATE_FIELDS))
         self._out = np.zeros(len(OUTPUT_FIELDS))
         self.params = params
+
+    def load(self) -> None:
+        """Load (or compile) the law's kernel now, not in its first step.
+
+        Where the first step is on a deadline (real time); idempotent.
+        """
+        self.kernel = dispatcher(self.kernel)  # the compiled one, called directly
 
     @property
     def params(self) -> Any:
@@ -627,6 +636,8 @@ class KernelLaw:
             self._state[RECEIVED + 1] = 0.0
         else:
             self._state[RECEIVED], self._state[RECEIVED + 1] = v_received, 1.0
+        if isinstance(self.kernel, LazyKernel):
+            self.load()
         if not self.kernel(
             self._gains,
             self._state,

@@ -133,18 +133,12 @@ class ControllerRun:
             self._law_fields = CASCADE_PARAMETER_FIELDS
             self._law_params = cascade_params_from_ros
         self.law = make_law(p)
-        # Load (or compile) the law's kernel now, not while the first samples arrive
-        # (real time: a first call inside a callback would miss the run's start).
-        make_law(p).step(
-            theta_d=0.0,
-            theta_d_dot=0.0,
-            theta=0.0,
-            theta_dot=0.0,
-            theta_m=0.0,
-            theta_m_dot=0.0,
-            i_a=0.0,
-            dt=self.eps,
-        )
+        if p.mode == 'realtime':
+            # Real time: the law's kernel loaded (or compiled) now, not while the first
+            # samples arrive (a first call inside a callback would miss the run's start).
+            # Lockstep loads it on the first step, which waits for it; a manager that runs
+            # its steps in the compiled loop never does (no Numba in its process).
+            self.law.load()
         self.state_every = p.controller_state_every_n
         self.last_output = None
         self.track = ReferenceTrack([self.joint])

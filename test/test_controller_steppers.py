@@ -6,6 +6,7 @@ compared with the law stepped by hand on the same sample and reference.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from types import SimpleNamespace
 from typing import Any, Callable
@@ -254,3 +255,15 @@ def test_report_level(rejected, level):
     c._report()
     assert c.status[-1][:2] == (level, 'running')
     assert c.status[-1][2]['samples_waiting_for_reference'] == 0
+
+
+@pytest.mark.parametrize('mode, loaded', [('realtime', True), ('lockstep', False)])
+def test_real_time_loads_the_law_kernel_at_set_up_lockstep_at_the_first_step(mode, loaded):
+    # Real time: a first step that had to load (or compile) the kernel would miss the run's
+    # start. Lockstep: the first step waits for it (and the manager's compiled blocks never
+    # step the law in Python, so its process needs no Numba).
+    from fjr_jit.jit import LazyKernel
+
+    run = ControllerRun()
+    run.setup_run(dataclasses.replace(SC.controller_node(JOINT), mode=mode))
+    assert isinstance(run.law.kernel, LazyKernel) is not loaded

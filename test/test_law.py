@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
+import subprocess
+import sys
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -12,6 +15,8 @@ import pytest
 
 from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import LawOutput, VoltageLaw, VoltageLawParams
+
+ROOT = Path(__file__).resolve().parents[1]
 
 GOOD = {'kp': 2.0, 'kd': 0.5, 'ki': 4.0, 'beta': 3.0, 'kb_hat': 0.5, 'u_max': 50.0, 'r_hat': 1.5}
 
@@ -345,3 +350,36 @@ def test_output_always_within_limit(
             assert out.v == out.u_unclipped
         else:
             assert out.v == math.copysign(umax, out.u_unclipped)
+
+
+# -- the compiled kernel is loaded on first use ----------------------------------------------
+
+
+def test_a_law_loads_its_kernel_on_the_first_step_not_when_made() -> None:
+    # A lockstep manager running its steps in the compiled loop makes the laws but never
+    # steps them in Python: its process must not import Numba for them.
+    code = (
+        'import sys; from fjr_controller.law import VoltageLaw; '
+        'from fjr_controller.baselines import CascadeLaw; '
+        'from fjr_jit.jit import LazyKernel; '
+        'from fjr_sim.scenario import load_scenario; '
+        'sc = load_scenario("sim1"); law = VoltageLaw(sc.law_params("joint1")); '
+        'made = "numba" in sys.modules; '
+        'law.step(theta_d=0.1, theta_d_dot=0.0, theta=0.0, theta_dot=0.0, theta_m=0.0, '
+        'theta_m_dot=0.0, i_a=0.0, dt=0.001); '
+        'print(made, "numba" in sys.modules, isinstance(law.kernel, LazyKernel))'
+    )
+    proc = subprocess.run(
+        [sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ['False', 'True', 'False'], proc.stdout + proc.stderr
+
+
+def test_load_makes_the_same_steps() -> None:
+    lazy, loaded = VoltageLaw(params()), VoltageLaw(params())
+    loaded.load()
+    loaded.load()  # idempotent
+    for k in range(5):
+        a, b = step(lazy, thd=0.1 * k, th=0.01 * k), step(loaded, thd=0.1 * k, th=0.01 * k)
+        assert a == b
