@@ -4,7 +4,8 @@
 controller manager's process (:mod:`fjr_manager.node`). The loop's own data (samples,
 commands, controller states, and ``/tf`` from them) goes from the manager straight into the
 recorder's bag (:meth:`~fjr_record.recorder.Recorder.record_at_source`, a block of steps at
-a time); the recorder takes every other topic from DDS into the same bag.
+a time, into its :class:`~fjr_record.recording.Recording`); the recorder takes every other
+topic from DDS into the same bag.
 Usage: ``python -m fjr_bringup.composed SPEC.json`` where the JSON lists
 ``[module, node_name, ros_args]`` as :func:`fjr_bringup.graph.plan_graph` plans them.
 """
@@ -90,13 +91,14 @@ class ComposedProcess(NodeProcess):
 
     def drain(self, executor: Executor | None, reason: str) -> None:
         """The recorder, once the manager finished: until its last stamp, then idle."""
-        manager, recorder = self.manager, self.recorder
+        manager = self.manager
         assert executor is not None
         for node in (manager, *manager.controllers):
             executor.remove_node(node)
         manager.flush_record()
-        if recorder is None or reason != 'finished':
+        if self.recorder is None or reason != 'finished':
             return  # interrupted: what arrived is kept (close)
+        recorder = self.recorder.recording  # the bag's side of the recorder node
         # The recorder stops by itself at the last stamp; what has arrived is drained.
         deadline = time.monotonic() + RECORDER_DRAIN_S
         if not self.exit_code() and recorder.stop_after_stamp_ns:
@@ -114,7 +116,7 @@ class ComposedProcess(NodeProcess):
             executor.spin_once(timeout_sec=DRAIN_IDLE_S / 4)
             if recorder.received != before:
                 idle_since = time.monotonic()
-        recorder.drain(executor, wait_for_producers=False)  # they are in this process
+        recorder.drain(executor)  # not waiting for the producers: they are in this process
         recorder.close()
 
     def on_shutdown(self) -> None:
@@ -132,7 +134,7 @@ class ComposedProcess(NodeProcess):
                 self.manager.stop_hardware()  # idempotent; the context may be gone
             self.manager.flush_record()
         if self.recorder is not None:
-            self.recorder.close()  # idempotent: interrupted, what arrived is kept
+            self.recorder.recording.close()  # idempotent: interrupted, what arrived is kept
         return None
 
 

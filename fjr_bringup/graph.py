@@ -57,7 +57,7 @@ STOPS_THE_RUN = {
     ExitCode.RECORD_FAILED: ' (the recorder cannot write the bag)',
 }
 #: Wall seconds to wait for the recorder, stopped last: it may work through a backlog
-#: (recorder.BACKLOG_MAX_S) before it closes the bag.
+#: (fjr_record.recording.BACKLOG_MAX_S) before it closes the bag.
 STOP_GRACE_RECORDER_S = 60.0
 #: linux/prctl.h
 PR_SET_PDEATHSIG = 1

@@ -16,12 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MAX_NODE_LINES = 250
 #: Node files known to be over the budget, and why (a known debt: the test fails when
 #: another file is over, and when an entry is within the budget again).
-OVER_BUDGET: dict[str, str] = {
-    'fjr_record/recorder.py': (
-        'the recorder node: its bag writing (filter, /tf, health report, close) is still '
-        'in the node, not in a ROS-free core'
-    )
-}
+OVER_BUDGET: dict[str, str] = {}
 
 
 def _defines_a_node(path: Path) -> bool:

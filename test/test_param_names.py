@@ -39,7 +39,7 @@ ALLOWED: dict[str, tuple[frozenset[str], str]] = {
             ('fjr_report/labels.py', 'control_period_s'),
             ('fjr_sim/metrics.py', 'u_max_v control_period_s duration_s mode controller'),
             ('fjr_sim/record.py', 'duration_s joint_names'),
-            ('fjr_record/recorder.py', 'control_period_s mode'),
+            ('fjr_record/recording.py', 'control_period_s mode'),
             ('fjr_report/report.py', 'control_period_s controller'),
             ('fjr_report/run_report.py', 'mode'),
             (

@@ -88,10 +88,10 @@ def test_the_recorder_writes_the_loops_blocks_as_the_offline_simulator(tmp_path,
         arrays = run_lockstep(sc, n_steps)
         _, every = loop_settings(sc)
         sink(loop_block(arrays, 0, 120, every))
-        assert not rec.finished
+        assert not rec.recording.finished
         sink(loop_block(arrays, 120, n_steps + 1, every))
-        assert rec.finished
-        rec.close()
+        assert rec.recording.finished
+        rec.recording.close()
     finally:
         rec.destroy_node()
     ours = raw_messages(tmp_path / 'bag')
