@@ -14,7 +14,6 @@ first usable message in rosbags' reading order. :func:`decode_windows` does the 
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -323,19 +322,8 @@ def decode_windows(datas: Sequence[bytes], batch: int = 1024) -> list[ReferenceW
         if not valid:
             return [decode_window(d) for d in datas]
         for j, i in enumerate(chunk):
-            out[i] = _trusted_window(int(t0[j]), names, tfs_a[j], pos_a[j], vel_a[j])
+            out[i] = ReferenceWindow.trusted(int(t0[j]), names, tfs_a[j], pos_a[j], vel_a[j])
     return [w if w is not None else decode_window(d) for w, d in zip(out, datas)]
-
-
-def _trusted_window(
-    t0_ns: int, names: tuple[str, ...], tfs: np.ndarray, pos: np.ndarray, vel: np.ndarray
-) -> ReferenceWindow:
-    """A window whose arrays were validated in bulk (its checks are not run again)."""
-    win = object.__new__(ReferenceWindow)
-    values = (t0_ns, names, tfs, pos, vel)  # in the order of the dataclass's fields
-    for field, value in zip(dataclasses.fields(ReferenceWindow), values, strict=True):
-        object.__setattr__(win, field.name, value)
-    return win
 
 
 def _fast_layout(

@@ -79,6 +79,32 @@ class ReferenceWindow:
         if not (np.all(np.isfinite(self.positions)) and np.all(np.isfinite(self.velocities))):
             raise ContractError('reference window: non-finite value')
 
+    @classmethod
+    def trusted(
+        cls,
+        t0_ns: int,
+        joint_names: tuple[str, ...],
+        tfs_ns: np.ndarray,
+        positions: np.ndarray,
+        velocities: np.ndarray,
+    ) -> ReferenceWindow:
+        """A window built without the constructor's checks: the caller has made them.
+
+        For windows validated in bulk (:func:`fjr_bag.bag_decode.decode_windows` checks the
+        arrays of thousands at once). The caller guarantees what the constructor checks: at
+        least one joint; ``tfs_ns`` of shape (m,), m >= 1, non-negative and strictly
+        increasing [ns]; ``positions`` [rad] and ``velocities`` [rad/s] of shape (m, n),
+        finite. Nothing here detects a window that breaks them: anything not so checked goes
+        through ``ReferenceWindow(...)``.
+        """
+        win = object.__new__(cls)
+        object.__setattr__(win, 't0_ns', t0_ns)
+        object.__setattr__(win, 'joint_names', joint_names)
+        object.__setattr__(win, 'tfs_ns', tfs_ns)
+        object.__setattr__(win, 'positions', positions)
+        object.__setattr__(win, 'velocities', velocities)
+        return win
+
     @property
     def start_ns(self) -> int:
         """Absolute time of the first point [ns]."""

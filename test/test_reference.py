@@ -589,3 +589,27 @@ def test_decode_windows_is_decode_window_of_each(
             (a.velocities, b.velocities),
         ):
             assert x.dtype == y.dtype and _bits(x) == _bits(y)
+
+
+def test_a_trusted_window_is_the_checked_one_without_the_checks() -> None:
+    """ReferenceWindow.trusted sets every field the constructor sets, to the same objects, and
+    the window stays frozen; it checks nothing (the caller has)."""
+    import dataclasses
+
+    args = (
+        7,
+        ('j0', 'j1'),
+        np.array([0, 5], dtype=np.int64),
+        np.arange(4.0).reshape(2, 2),
+        np.ones((2, 2)),
+    )
+    checked, trusted = ReferenceWindow(*args), ReferenceWindow.trusted(*args)
+    for field in dataclasses.fields(ReferenceWindow):
+        assert getattr(trusted, field.name) is getattr(checked, field.name), field.name
+    assert (trusted.start_ns, trusted.end_ns) == (7, 12)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        trusted.t0_ns = 8  # type: ignore[misc]
+    bad = (7, ('j0', 'j1'), np.array([5, 0]), np.ones((2, 2)), np.ones((2, 2)))
+    with pytest.raises(ContractError, match='strictly increasing'):
+        ReferenceWindow(*bad)
+    assert ReferenceWindow.trusted(*bad).tfs_ns.tolist() == [5, 0]
