@@ -70,14 +70,14 @@ class RecorderError(FjrError):
 class RecordLog(Protocol):
     """Where a recording says what it did: an rclpy node's logger, or :mod:`logging`'s."""
 
-    def info(self, message: str) -> Any:  # noqa: D102
-        ...
+    def info(self, message: str) -> Any:
+        """What it did (a drain, the bag closed with its counts)."""
 
-    def warning(self, message: str) -> Any:  # noqa: D102
-        ...
+    def warning(self, message: str) -> Any:
+        """What may have cost data (behind the run, a drain out of time)."""
 
-    def error(self, message: str) -> Any:  # noqa: D102
-        ...
+    def error(self, message: str) -> Any:
+        """What did cost data (the bag cannot be written)."""
 
 
 class Spinner(Protocol):
