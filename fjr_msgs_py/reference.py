@@ -15,7 +15,7 @@ well-formed layout through a slower generic walk.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import struct
 from typing import Sequence
 
@@ -98,11 +98,9 @@ class ReferenceWindow:
         through ``ReferenceWindow(...)``.
         """
         win = object.__new__(cls)
-        object.__setattr__(win, 't0_ns', t0_ns)
-        object.__setattr__(win, 'joint_names', joint_names)
-        object.__setattr__(win, 'tfs_ns', tfs_ns)
-        object.__setattr__(win, 'positions', positions)
-        object.__setattr__(win, 'velocities', velocities)
+        values = (t0_ns, joint_names, tfs_ns, positions, velocities)
+        for name, value in zip(_WINDOW_FIELDS, values, strict=True):
+            object.__setattr__(win, name, value)
         return win
 
     @property
@@ -114,6 +112,11 @@ class ReferenceWindow:
     def end_ns(self) -> int:
         """Absolute time of the last point [ns]."""
         return self.t0_ns + int(self.tfs_ns[-1])
+
+
+#: The fields of :class:`ReferenceWindow`, in their order (what :meth:`~ReferenceWindow.trusted`
+#: sets).
+_WINDOW_FIELDS = tuple(f.name for f in fields(ReferenceWindow))
 
 
 def grid_window(
