@@ -15,7 +15,7 @@ well-formed layout through a slower generic walk.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import struct
 from typing import Sequence
 
@@ -79,6 +79,30 @@ class ReferenceWindow:
         if not (np.all(np.isfinite(self.positions)) and np.all(np.isfinite(self.velocities))):
             raise ContractError('reference window: non-finite value')
 
+    @classmethod
+    def trusted(
+        cls,
+        t0_ns: int,
+        joint_names: tuple[str, ...],
+        tfs_ns: np.ndarray,
+        positions: np.ndarray,
+        velocities: np.ndarray,
+    ) -> ReferenceWindow:
+        """A window built without the constructor's checks: the caller has made them.
+
+        For windows validated in bulk (:func:`fjr_bag.bag_decode.decode_windows` checks the
+        arrays of thousands at once). The caller guarantees what the constructor checks: at
+        least one joint; ``tfs_ns`` of shape (m,), m >= 1, non-negative and strictly
+        increasing [ns]; ``positions`` [rad] and ``velocities`` [rad/s] of shape (m, n),
+        finite. Nothing here detects a window that breaks them: anything not so checked goes
+        through ``ReferenceWindow(...)``.
+        """
+        win = object.__new__(cls)
+        values = (t0_ns, joint_names, tfs_ns, positions, velocities)
+        for name, value in zip(_WINDOW_FIELDS, values, strict=True):
+            object.__setattr__(win, name, value)
+        return win
+
     @property
     def start_ns(self) -> int:
         """Absolute time of the first point [ns]."""
@@ -88,6 +112,11 @@ class ReferenceWindow:
     def end_ns(self) -> int:
         """Absolute time of the last point [ns]."""
         return self.t0_ns + int(self.tfs_ns[-1])
+
+
+#: The fields of :class:`ReferenceWindow`, in their order (what :meth:`~ReferenceWindow.trusted`
+#: sets).
+_WINDOW_FIELDS = tuple(f.name for f in fields(ReferenceWindow))
 
 
 def grid_window(
