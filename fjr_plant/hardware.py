@@ -22,12 +22,20 @@ Timing:
   sample stamped there (the sensors sample every period on the way, so a velocity by
   differences is one period's, however late the read). Each ``write`` takes effect at its
   ``time_ns`` (part-way through a period, as a real motor driver applies a command the
-  moment it arrives).
+  moment it arrives; :func:`fjr_plant.piecewise.integrate_events`); a ``write`` given
+  ``joints`` changes only those motors' voltages (one joint's command arriving on its own,
+  as the plant node takes them from the topic contract), and :attr:`SimPlant.before_period`,
+  if set, may change the voltages at the start of each period (the plant node's command
+  timeout: 0 V on a motor whose command is stale).
+
+The plant node (:mod:`fjr_plant.node`) drives a SimPlant through this ``read`` / ``write``
+in both modes, as the controller manager does: the physics of a period is defined here once.
 """
 
 from __future__ import annotations
 
 import copy
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -40,7 +48,7 @@ from fjr_hardware.interface import (
     param_value,
 )
 from fjr_plant.core import PlantCore
-from fjr_plant.realtime import TICK_TOLERANCE, AppliedRecord, integrate_events
+from fjr_plant.piecewise import TICK_TOLERANCE, AppliedRecord, integrate_events
 from fjr_robot.errors import PlantError
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.node_params_gen import PlantNodeParams
@@ -113,6 +121,11 @@ class SimPlant(HardwareInterface):
     """The simulated arm (module docstring): ``PlantCore`` behind ``read`` / ``write``."""
 
     core: PlantCore
+    #: Real time: called as ``before_period(p, v)`` at the start of each period p a read
+    #: integrates, ``v`` [V] the voltages in force then, which it may change in place (the
+    #: record of what the motors received takes such a change as a switch at the period's
+    #: start); None: nothing.
+    before_period: Callable[[int, np.ndarray], None] | None = None
 
     @classmethod
     def from_params(cls, params: PlantParams, eps: float, mode: Mode = 'lockstep') -> SimPlant:
@@ -229,22 +242,38 @@ class SimPlant(HardwareInterface):
             self._v,
             self._events,
             k_due,
+            self.before_period,
             after_period=lambda _p: self.core.measured(),
             applied=self._applied,
         )
         return self._sample(self._t0 + self.core.k * self.period_ns)
 
-    def write(self, time_ns: int, period_ns: int, voltages: np.ndarray) -> None:
-        """Hold ``voltages`` from ``time_ns`` on (lockstep: over the next period)."""
+    def write(
+        self,
+        time_ns: int,
+        period_ns: int,
+        voltages: np.ndarray,
+        joints: Sequence[int] | None = None,
+    ) -> None:
+        """Hold ``voltages`` from ``time_ns`` on (lockstep: over the next period).
+
+        ``joints``: only these joints' entries take effect, the other motors keep theirs
+        (None: every joint).
+        """
         v = np.asarray(voltages, dtype=float)
         if v.shape != (self.info.n,) or not np.all(np.isfinite(v)):
             raise HardwareError(
                 f'fjr/SimPlant: voltages {v.tolist()} are not {self.info.n} finite values'
             )
+        which = range(self.info.n) if joints is None else list(joints)
         if self.info.mode == 'lockstep' or self._t0 is None:
-            self._v = v.copy()
+            if joints is None:
+                self._v = v.copy()
+            else:
+                self._v = self._v.copy()
+                self._v[which] = v[which]
             if self._applied is not None:
-                self._applied.set(v, 0.0)
+                self._applied.set(self._v, 0.0)
             return
         at = max(0.0, (time_ns - self._t0) / 1e9, self._events[-1][0] if self._events else 0.0)
-        self._events.extend((at, j, float(v[j])) for j in range(self.info.n))
+        self._events.extend((at, j, float(v[j])) for j in which)

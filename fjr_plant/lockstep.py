@@ -1,11 +1,12 @@
 """The plant's lockstep loop (ROS-free): one period per complete set of commands.
 
 Simulated time: the plant publishes the sample at t_k = k ε (and ``/clock``), waits until it
-holds every joint's command stamped t_k, integrates one period and publishes t_{k+1}. A
-sample whose answers do not all come within ``lockstep.retransmit_period_s`` is sent again;
-no complete answer within ``lockstep.command_timeout_s`` (step 0:
-``lockstep.startup_timeout_s``) ends the run (exit 4). The node that runs it is a
-:class:`~fjr_plant.run.PlantRun`.
+holds every joint's command stamped t_k, then steps its hardware (``fjr/SimPlant``) as the
+controller manager's loop does -- ``hw.write(t_k, ε, v)``, ``hw.read(t_{k+1}, ε)``: the
+period integrated there -- and publishes t_{k+1}. A sample whose answers do not all come
+within ``lockstep.retransmit_period_s`` is sent again; no complete answer within
+``lockstep.command_timeout_s`` (step 0: ``lockstep.startup_timeout_s``) ends the run
+(exit 4). The node that runs it is a :class:`~fjr_plant.run.PlantRun`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from fjr_hardware.interface import JointSample
 from fjr_msgs_py.contract import ERROR, OK
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_plant.run import PlantRun, percentiles_ms
@@ -27,6 +29,9 @@ class LockstepLoop:
 
     def __init__(self, node: PlantRun) -> None:
         self.node = node
+        #: The hardware's step: its state is that of t_k = k ε.
+        self.k = 0
+        self.sample: JointSample | None = None  # the current sample (re-sent as it is)
         self.commands: dict[int, float] = {}
         self.published_at = 0.0  # last (re)transmission of the current sample [s, monotonic]
         self.step_published_at = 0.0  # its first transmission: the timeout counts from here
@@ -36,7 +41,7 @@ class LockstepLoop:
 
     def stamp(self) -> int:
         """Stamp of the current sample, k · period_ns."""
-        return self.node.core.k * self.node.period_ns
+        return self.k * self.node.period_ns
 
     def diagnostics_stamp(self) -> int:
         """Simulated time of the current sample [ns]."""
@@ -44,7 +49,7 @@ class LockstepLoop:
 
     def current_step(self) -> int:
         """Index of the current sample."""
-        return self.node.core.k
+        return self.k
 
     def stamp_of(self, k: int) -> int:
         """Stamp [ns] of sample ``k``."""
@@ -52,20 +57,21 @@ class LockstepLoop:
 
     def stop_all(self) -> int:
         """Emergency stop: the current sample's period is integrated at 0 V; its index."""
-        return self.node.core.k
+        return self.k
 
     def zero(self, joints: list[int]) -> None:
         """Nothing: a lockstep run that must zero motors ends before the next step."""
 
     def start(self, now: float) -> None:
-        """Publish sample 0."""
+        """Read and publish sample 0."""
+        self.sample = self.node.hw.read(0, self.node.period_ns)
         self._publish(now)
 
     def _publish(self, now: float, first: bool = True) -> None:
         node = self.node
-        stamp = self.stamp()
-        node.publish_clock(stamp)
-        node.publish_sample(stamp)
+        assert self.sample is not None, 'start() first'
+        node.publish_clock(self.sample.stamp_ns)
+        node.publish_sample(self.sample)
         if first:
             self.step_published_at = now
         self.published_at = now
@@ -87,11 +93,11 @@ class LockstepLoop:
             self._advance()
 
     def _advance(self) -> None:
-        node, core = self.node, self.node.core
-        if node.n_steps and core.k >= node.n_steps:
+        node = self.node
+        if node.n_steps and self.k >= node.n_steps:
             node.finish(
                 0,
-                f'run complete: {core.t:.6f} s simulated in '
+                f'run complete: {self.k * node.eps:.6f} s simulated in '
                 f'{time.monotonic() - node.wall0:.2f} s wall',
             )
             return
@@ -102,10 +108,12 @@ class LockstepLoop:
             v[:] = 0.0
         self.commands.clear()
         try:
-            core.advance(v)
+            node.hw.write(self.stamp(), node.period_ns, v)
+            self.sample = node.hw.read(self.stamp_of(self.k + 1), node.period_ns)
         except PlantDivergedError as exc:
             node.finish(ExitCode.DIVERGED, str(exc), ERROR)
             return
+        self.k += 1
         self._publish(time.monotonic())
         self.latencies.append(time.monotonic() - t_start)
         node.progress()
@@ -118,7 +126,7 @@ class LockstepLoop:
         names = PlantNodeParams.names().lockstep
         name, limit = (
             (names.startup_timeout_s, node.p.lockstep.startup_timeout_s)
-            if node.core.k == 0
+            if self.k == 0
             else (names.command_timeout_s, node.p.lockstep.command_timeout_s)
         )
         if now - self.step_published_at > limit:
@@ -126,7 +134,7 @@ class LockstepLoop:
             node.finish(
                 ExitCode.NO_COMMAND,
                 f'no command from {", ".join(missing)} for step '
-                f'{node.core.k} within {name} = {limit} s; stopping',
+                f'{self.k} within {name} = {limit} s; stopping',
                 ERROR,
             )
             return

@@ -6,7 +6,8 @@ entries; ``/clock`` too in lockstep) and ``/diagnostics``; subscribes one
 topics. This node is an adapter: what it does with the messages is ROS-free
 (:class:`fjr_plant.run.PlantRun`), and so is its loop -- :mod:`fjr_plant.lockstep` (default:
 sample t_k, every joint's command stamped t_k, one period) or :mod:`fjr_plant.realtime` (a
-steady timer at the control rate; a command takes effect on arrival, part-way through).
+steady timer at the control rate; a command takes effect on arrival, part-way through) --,
+which drives the model as the hardware interface ``fjr/SimPlant`` (read / write).
 
 Services ``~/emergency_stop`` and ``~/reset`` (``std_srvs/srv/Trigger``): 0 V on every
 motor from the next period on, latched until reset (:mod:`fjr_msgs_py.estop`).
@@ -27,7 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from fjr_hardware.interface import AppliedVoltage
+from fjr_hardware.interface import JointSample
 from fjr_msgs_py.cdr import ContractEncoder, JointStateReader, encode_clock
 from fjr_msgs_py.contract import (
     CLOCK,
@@ -47,14 +48,13 @@ from fjr_msgs_py.convert import make_time, period_ns
 from fjr_msgs_py.estop import EmergencyStop
 from fjr_msgs_py.guard import PublisherGuard, expected_from_params, watch
 from fjr_params.spec import node_help
-from fjr_plant.core import PlantCore
+from fjr_plant.hardware import SimPlant
 from fjr_plant.lockstep import LockstepLoop
 from fjr_plant.realtime import RealtimeLoop
 from fjr_plant.run import PlantRun, RunFinished, Timer
 from fjr_robot.errors import PlantError
 from fjr_robot.from_ros import plant_node_params, plant_params_from_ros
 from fjr_robot.node_params import PLANT_SPECS
-from fjr_robot.urdf import to_urdf
 from fjr_ros.ros import RCLPY_CLASSES, diagnostic_array, qos_profile
 from fjr_ros.ros_params import ParameterStartupError, declare_specs, startup_mode, startup_policy
 from fjr_ros.spin import realtime_priority, run_node
@@ -76,8 +76,8 @@ class PlantNode(PlantRun, Node):
         self.mode = startup_mode(p.mode)
         try:
             self.params = plant_params_from_ros(p)
-            self.core = PlantCore(self.params, p.control_period_s)
-        except PlantError as exc:
+            self.hw = SimPlant.from_params(self.params, p.control_period_s, self.mode)
+        except (PlantError, ValueError) as exc:
             raise ParameterStartupError(str(exc)) from exc
         self.foreign_policy = startup_policy(p.foreign_publishers)
         self.names = list(self.params.joint_names)
@@ -95,7 +95,7 @@ class PlantNode(PlantRun, Node):
         self.pub_description = self.create_publisher(
             String, ROBOT_DESCRIPTION, qos_profile(LATCHED_QOS)
         )
-        self.pub_description.publish(String(data=to_urdf(self.params)))
+        self.pub_description.publish(String(data=self.hw.robot_description))
         # Messages travel as CDR bytes (raw): built and parsed by fjr_msgs_py.cdr, the very
         # encoder the offline simulator writes its bags with.
         self._enc = ContractEncoder(self.names, [f for f, _ in CONTROLLER_STATE_FIELDS])
@@ -142,7 +142,7 @@ class PlantNode(PlantRun, Node):
             self.get_logger().info(realtime_priority(priority=p.realtime.priority))
         self.get_logger().info(
             f'{self.mode} plant, {len(self.names)} joints, ε = {self.eps} s, '
-            f'{self.core.kernel.substeps(self.eps)} RK4 substeps, '
+            f'{self.hw.core.kernel.substeps(self.eps)} RK4 substeps, '
             + (f'{self.n_steps} steps' if self.n_steps else 'no end')
         )
 
@@ -157,9 +157,9 @@ class PlantNode(PlantRun, Node):
         return serve
 
     # -- the I/O primitives of fjr_plant.run.PlantRun ---------------------------------------
-    def publish_sample(self, stamp: int, applied: AppliedVoltage | None = None) -> None:
-        """Publish the current state as the sample stamped ``stamp`` [ns] (and ``applied``)."""
-        self.pub_state.publish(self._enc.state(stamp, self.core.sample(), applied))
+    def publish_sample(self, sample: JointSample) -> None:
+        """Publish ``sample`` on ``/joint_states`` (and what the motors received, if known)."""
+        self.pub_state.publish(self._enc.state(sample.stamp_ns, sample, sample.applied))
 
     def publish_clock(self, stamp: int) -> None:
         """``/clock`` at ``stamp`` [ns]."""

@@ -2,131 +2,32 @@
 
 Each sample is stamped with its nominal instant t_0 + k ε; a command takes effect when it
 arrives, part-way through the period (as on real hardware), and 0 V replaces a command older
-than ``realtime.command_timeout_s``. :func:`integrate_events` is the one definition of
-integrating up to a grid instant with commands that switch part-way through a period (the
-``fjr/SimPlant`` hardware's real-time read integrates with it too). The node that runs the
-loop is a :class:`~fjr_plant.run.PlantRun`.
+than ``realtime.command_timeout_s``. The loop drives its hardware (``fjr/SimPlant``) through
+``read`` / ``write`` as the controller manager's real-time loop does: each command is a
+``write`` of its joint at its arrival instant, each tick a ``read`` of the newest period due
+(:func:`fjr_plant.piecewise.integrate_events` integrates the switches there), and the command
+timeout the hardware's :attr:`~fjr_plant.hardware.SimPlant.before_period`. Instants are on
+the manager's real-time clock: the ROS clock at t_0, then the steady clock. The node that
+runs the loop is a :class:`~fjr_plant.run.PlantRun`.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from fjr_hardware.interface import AppliedVoltage
+from fjr_hardware.interface import JointSample
 from fjr_msgs_py.contract import ERROR, OK, WARN
 from fjr_msgs_py.convert import NS_PER_S
 from fjr_msgs_py.exit_codes import ExitCode
-from fjr_plant.core import PlantCore
+from fjr_plant.piecewise import TICK_TOLERANCE
 from fjr_plant.run import PlantRun, Timer, percentiles_ms
 from fjr_robot.errors import PlantDivergedError
 
 #: Samples whose answers are still being counted.
 PENDING_SAMPLES = 1000
-#: A tick this fraction of a period early still takes its sample (float rounding).
-TICK_TOLERANCE = 1e-6
-
-
-class AppliedRecord:
-    """The voltage each motor received, kept as the plant applies commands (ROS-free).
-
-    What :class:`fjr_hardware.interface.AppliedVoltage` reports: ∫ v dt [V s] from t_0,
-    the voltage in force and since when [s after t_0]. :func:`integrate_events` updates it
-    period by period from the same switches the plant integrates with.
-    """
-
-    def __init__(self, n: int) -> None:
-        self.volt_seconds = np.zeros(n)
-        self.volts = np.zeros(n)
-        self.since_s = np.zeros(n)
-
-    def set(self, v: np.ndarray, t: float) -> None:
-        """Every motor gets ``v`` [V] from ``t`` [s] on (nothing integrated)."""
-        self.volts[:] = v
-        self.since_s[:] = t
-
-    def period(self, t0: float, eps: float, switches: list[tuple[float, int, float]]) -> None:
-        """Integrate one period of length ``eps`` [s] from ``t0`` [s].
-
-        ``switches``: (offset [s], joint, volts) in time order, offsets clipped to [0, ε]
-        as the plant clips them.
-        """
-        at = np.zeros(len(self.volts))  # where each joint's current piece started
-        for off, j, volts in switches:
-            off = min(max(off, 0.0), eps)
-            self.volt_seconds[j] += self.volts[j] * (off - at[j])
-            at[j] = off
-            self.volts[j] = volts
-            self.since_s[j] = t0 + off
-        self.volt_seconds += self.volts * (eps - at)
-
-    def snapshot(self, t0_ns: int) -> AppliedVoltage:
-        """The record as the sample's :class:`AppliedVoltage` (stamps' clock from ``t0_ns``)."""
-        return AppliedVoltage(
-            self.volt_seconds.copy(),
-            self.volts.copy(),
-            t0_ns + np.round(self.since_s * NS_PER_S).astype(np.int64),
-        )
-
-
-def integrate_events(
-    core: PlantCore,
-    v: np.ndarray,
-    events: list[tuple[float, int, float]],
-    k_due: int,
-    before_period: Callable[[int, np.ndarray], None] | None = None,
-    after_period: Callable[[int], object] | None = None,
-    applied: AppliedRecord | None = None,
-) -> np.ndarray:
-    """Integrate ``core`` period by period up to step ``k_due``; the voltages [V] in force then.
-
-    Parameters
-    ----------
-    core : PlantCore
-    v : ndarray, shape (n,)
-        The voltages [V] in force at the current step.
-    events : list of (time [s] since t_0, joint index, volts [V])
-        Commands in time order; those before the end of an integrated period are taken from
-        the list and switch within their period (:meth:`PlantCore.advance`).
-    k_due : int
-        The step to integrate to.
-    before_period : callable, optional
-        ``before_period(p, v)`` at the start of each period p; may change ``v`` in place
-        (``applied`` then records such a change as a switch at the period's start).
-    after_period : callable, optional
-        ``after_period(p)`` once period p is integrated (e.g. the sensors sampling every
-        period, read or not).
-    applied : AppliedRecord, optional
-        Updated with each period's switches (the voltage the motors received).
-
-    Raises
-    ------
-    PlantDivergedError
-        As :meth:`PlantCore.advance`; the steps integrated so far stay integrated.
-    """
-    eps = core.eps
-    while core.k < k_due:
-        p = core.k
-        switches: list[tuple[float, int, float]] = []
-        if before_period is not None:
-            before_period(p, v)
-            if applied is not None:  # e.g. 0 V by a command timeout, from the period's start
-                switches += [
-                    (0.0, int(j), float(v[j])) for j in np.flatnonzero(v != applied.volts)
-                ]
-        end = (p + 1) * eps
-        n_set = len(switches)
-        while events and events[0][0] < end:
-            t, j, volts = events.pop(0)
-            switches.append((t - p * eps, j, volts))
-        v = core.advance(v, switches[n_set:])
-        if applied is not None:
-            applied.period(p * eps, eps, switches)
-        if after_period is not None:
-            after_period(p)
-    return v
 
 
 class RealtimeLoop:
@@ -147,10 +48,10 @@ class RealtimeLoop:
         self.t0_ns = 0
         self.wall0 = 0.0
         self.published_k = -1
-        self.v = np.zeros(n)
-        #: What each motor received (published with each sample: ``<joint>_applied``).
-        self.applied = AppliedRecord(n)
-        self.events: list[tuple[float, int, float]] = []  # (time since wall0 [s], joint, v)
+        #: The hardware's step: its state is that of t_0 + k ε.
+        self.k = 0
+        self._command = np.zeros(n)  # the voltages of a one-joint write
+        node.hw.before_period = self._timeouts  # the command timeout, period by period
         self.last_cmd_k = [-1] * n
         self.pending: dict[int, tuple[int, int]] = {}  # sample -> (answers, answers in time)
         self.served = 0
@@ -192,14 +93,17 @@ class RealtimeLoop:
             scheduled = now
         self.wall0 = scheduled
         self.t0_ns = ros_now - round((now - scheduled) * NS_PER_S)
-        self._publish(0)
+        self._publish(self.node.hw.read(self.t0_ns, self.node.period_ns))
 
-    def _publish(self, k: int) -> None:
-        self.node.publish_sample(
-            self.t0_ns + k * self.node.period_ns, self.applied.snapshot(self.t0_ns)
-        )
-        self.published_k = k
+    def _publish(self, sample: JointSample) -> None:
+        """Publish ``sample`` (it carries what the motors received: ``<joint>_applied``)."""
+        self.node.publish_sample(sample)
+        self.published_k = self.k
         self.published += 1
+
+    def _clock_ns(self, since_wall0_s: float) -> int:
+        """The instant ``since_wall0_s`` [s] after the start on the hardware's clock [ns]."""
+        return self.t0_ns + round(since_wall0_s * NS_PER_S)
 
     def current_step(self) -> int:
         """Index of the newest published sample."""
@@ -214,18 +118,20 @@ class RealtimeLoop:
 
         Returns the first step whose period is at 0 V throughout: the next one.
         """
+        node = self.node
+        zeros = np.zeros(len(node.names))
         if self.published_k < 0:
-            self.v[:] = 0.0
+            node.hw.write(0, node.period_ns, zeros)
             return 0
         arrival = time.monotonic() - self.wall0
-        self.events += [(arrival, j, 0.0) for j in range(len(self.node.names))]
-        return int(arrival / self.node.eps) + 1
+        node.hw.write(self._clock_ns(arrival), node.period_ns, zeros)
+        return int(arrival / node.eps) + 1
 
     def zero(self, joints: list[int]) -> None:
-        """0 V on these motors from now on (pending commands for them dropped)."""
-        self.events = [e for e in self.events if e[1] not in joints]
-        for i in joints:
-            self.v[i] = 0.0
+        """0 V on these motors from now on."""
+        node = self.node
+        now = self._clock_ns(time.monotonic() - self.wall0) if self.published_k >= 0 else 0
+        node.hw.write(now, node.period_ns, np.zeros(len(node.names)), joints)
 
     def watchdog(self, now: float) -> None:
         """Nothing to watch: the timer drives the loop."""
@@ -246,7 +152,8 @@ class RealtimeLoop:
             return
         self.last_cmd_k[joint] = k
         if node.estop.admits(k):
-            self.events.append((arrival, joint, v))
+            self._command[joint] = v
+            node.hw.write(self._clock_ns(arrival), node.period_ns, self._command, (joint,))
         latency = arrival - k * node.eps
         self.latency[joint].append(latency)
         self.answered[joint] += 1
@@ -265,8 +172,8 @@ class RealtimeLoop:
             self.pending.pop(min(self.pending))
 
     def tick(self) -> None:
-        """The timer's tick: integrate up to the period due, publish its sample."""
-        node, core = self.node, self.node.core
+        """The timer's tick: read the hardware at the period due, publish its sample."""
+        node = self.node
         if node.finished is not None:
             return
         if self.published_k < 0:
@@ -276,39 +183,36 @@ class RealtimeLoop:
         k_due = int(now / node.eps + TICK_TOLERANCE)
         if node.n_steps:
             k_due = min(k_due, node.n_steps)
-        if k_due <= core.k:
+        if k_due <= self.k:
             return
         self.tick_lateness.append(now - k_due * node.eps)
-        timeout = node.p.realtime.command_timeout_s
-        first = core.k
+        first = self.k
         try:
-            self.v = integrate_events(
-                core,
-                self.v,
-                self.events,
-                k_due,
-                lambda p, v: self._timeouts(p, timeout, v),
-                applied=self.applied,
-            )
+            sample = node.hw.read(self.stamp_of(k_due), node.period_ns)
         except PlantDivergedError as exc:
             node.finish(ExitCode.DIVERGED, str(exc), ERROR)
             return
+        self.k = k_due
         self.missed += k_due - first - 1
-        if node.n_steps and core.k >= node.n_steps:
-            self._publish(core.k)
+        self._publish(sample)
+        if node.n_steps and self.k >= node.n_steps:
             node.finish(
                 0,
-                f'run complete: {core.t:.3f} s at real time, '
-                f'{self.served} of {core.k} periods served, {self.missed} samples '
+                f'run complete: {self.k * node.eps:.3f} s at real time, '
+                f'{self.served} of {self.k} periods served, {self.missed} samples '
                 'missed',
             )
             return
-        self._publish(core.k)
         node.progress()
 
-    def _timeouts(self, p: int, timeout: float, v: np.ndarray) -> None:
-        """0 V in ``v`` for a motor whose last command answers a sample older than ``timeout``."""
+    def _timeouts(self, p: int, v: np.ndarray) -> None:
+        """The hardware's ``before_period``: 0 V in ``v`` for a stale motor.
+
+        Stale: its last command answers a sample older than ``realtime.command_timeout_s``.
+        """
         node = self.node
+        self.k = p  # the hardware integrates period p: its state is that of t_p
+        timeout = node.p.realtime.command_timeout_s
         stale = []
         for j, name in enumerate(node.names):
             k = max(self.last_cmd_k[j], 0)  # before a first command: from the start
@@ -338,7 +242,7 @@ class RealtimeLoop:
     def counters(self) -> dict[str, Any]:
         """Cumulative counters of the run, per joint where they are per joint."""
         node = self.node
-        periods = node.core.k
+        periods = self.k
         out: dict[str, Any] = {
             'periods': periods,
             'served_periods': self.served,

@@ -5,8 +5,11 @@ command messages (CDR bytes), waits for the graph, runs the loop --
 :class:`~fjr_plant.lockstep.LockstepLoop` in simulated time or
 :class:`~fjr_plant.realtime.RealtimeLoop` on the wall clock --, reports progress and the end,
 and holds the emergency stop and the foreign-publisher policy. The node sets its state
-(parameters, model, loop) and implements the few I/O primitives (publish, log, count
-matches, timers) with rclpy; a test implements them with lists.
+(parameters, hardware, loop) and implements the few I/O primitives (publish, log, count
+matches, timers) with rclpy; a test implements them with lists. The model is the node's
+hardware, ``fjr/SimPlant`` (:class:`fjr_plant.hardware.SimPlant`), driven by the loops
+through its ``read`` / ``write`` as the controller manager drives it: the plant node is a
+hardware interface behind the topic contract.
 """
 
 from __future__ import annotations
@@ -16,14 +19,14 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from fjr_hardware.interface import AppliedVoltage
+from fjr_hardware.interface import JointSample
 from fjr_msgs_py.cdr import JointStateReader
 from fjr_msgs_py.contract import ERROR, JOINT_STATES, OK, WARN, command_topic
 from fjr_msgs_py.errors import ContractError
 from fjr_msgs_py.estop import EmergencyStop
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard import FINAL_REPORT_ACK_S, FOREIGN_KEY, ForeignPublisher, PublisherGuard
-from fjr_plant.core import PlantCore
+from fjr_plant.hardware import SimPlant
 from fjr_robot.node_params_gen import PlantNodeParams
 
 
@@ -44,6 +47,9 @@ class Timer(Protocol):
 
 class PlantLoop(Protocol):
     """What the run asks of its loop (lockstep or real time)."""
+
+    #: The hardware's step: its state is that of t_k = t_0 + k ε.
+    k: int
 
     def start(self, now: float) -> None:
         """The graph is ready: start (``now``: steady clock [s])."""
@@ -93,8 +99,8 @@ class PlantRun:
 
     Attributes
     ----------
-    core : PlantCore
-        The model, integrated one period at a time.
+    hw : SimPlant
+        The model, active, in the run's mode; the loop reads and writes it.
     names : list of str
         The joints, in command-index order.
     mode : {'lockstep', 'realtime'}
@@ -120,7 +126,7 @@ class PlantRun:
         Steady-clock time [s] of the start (node creation, then the clock's start).
     """
 
-    core: PlantCore
+    hw: SimPlant
     names: list[str]
     mode: str
     eps: float
@@ -139,10 +145,10 @@ class PlantRun:
     _readers: dict[str, JointStateReader]
 
     # -- the I/O primitives (the node implements them) -------------------------------------
-    def publish_sample(self, stamp: int, applied: AppliedVoltage | None = None) -> None:
-        """Publish the current state as the sample stamped ``stamp`` [ns].
+    def publish_sample(self, sample: JointSample) -> None:
+        """Publish ``sample`` (the hardware's ``read``), stamped ``sample.stamp_ns`` [ns].
 
-        With ``applied`` (real time) the sample carries what the motors received
+        With ``sample.applied`` (real time) the message carries what the motors received
         (``<joint>_applied``, docs/contract.md § 2).
         """
         raise NotImplementedError
@@ -193,6 +199,7 @@ class PlantRun:
         in flight when the process ends. Waited for up to FINAL_REPORT_ACK_S in all.
         """
         self.diagnostics(level, message, self.loop.stats(final=True))
+        self.hw.on_deactivate()  # 0 V on every motor: nothing is integrated any more
         self.flush(FINAL_REPORT_ACK_S)
         self.log(OK if code == 0 else ERROR, message)
         self.finished = RunFinished(code, message)
@@ -218,13 +225,13 @@ class PlantRun:
     def on_shutdown(self) -> None:
         """Stopped by a signal: the final report, naming the last step, as at a run's end."""
         if self.finished is None and self.started:
-            self.diagnostics(OK, f'interrupted at step {self.core.k}', self.loop.stats(final=True))
+            self.diagnostics(OK, f'interrupted at step {self.loop.k}', self.loop.stats(final=True))
 
     def diagnostics(self, level: int, message: str, extra: dict[str, Any] | None = None) -> None:
         """Publish one plant status on ``/diagnostics``."""
         values: dict[str, Any] = {
-            'step': self.core.k,
-            'sim_time_s': self.core.t,
+            'step': self.loop.k,
+            'sim_time_s': self.loop.k * self.eps,
             'wall_time_s': time.monotonic() - self.wall0,
             'rejected_messages': self.rejected,
         }
@@ -245,7 +252,8 @@ class PlantRun:
         self._last_progress = now
         extra = self.loop.stats(final=False)
         wall = now - self.wall0
-        rtf = self.core.t / wall if wall > 0 else 0.0
+        t = self.loop.k * self.eps
+        rtf = t / wall if wall > 0 else 0.0
         extra['real_time_factor'] = rtf
         level, message = self.loop.health()
         if self.estop.engaged:
@@ -258,7 +266,7 @@ class PlantRun:
             message += f'; {self.rejected} malformed message(s) ignored'
         self.diagnostics(level, message, extra)
         total = f'/{self.n_steps * self.eps:g}' if self.n_steps else ''
-        self.log(OK, f't = {self.core.t:.3f}{total} s simulated, real-time factor {rtf:.2f}')
+        self.log(OK, f't = {t:.3f}{total} s simulated, real-time factor {rtf:.2f}')
 
     def on_foreign(self, found: list[ForeignPublisher]) -> None:
         """A foreign publisher on a command topic: report; with ``stop``, end the run.

@@ -16,7 +16,7 @@ import numpy as np
 from fjr_hardware.interface import HardwareInfo, JointSample
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_plant.hardware import SimPlant
-from fjr_plant.realtime import AppliedRecord, integrate_events
+from fjr_plant.piecewise import AppliedRecord, integrate_events
 
 if TYPE_CHECKING:
     from fjr_sim.latency import LatencyModel

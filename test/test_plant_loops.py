@@ -1,7 +1,8 @@
 """The plant node's ROS-free run and loops (fjr_plant.run, .lockstep, .realtime), without ROS.
 
 A :class:`FakePlant` implements the node's I/O primitives with lists; the loops then run
-exactly as in the node, and what they integrate is compared with a PlantCore stepped by hand.
+exactly as in the node, driving their ``fjr/SimPlant`` through read / write, and what they
+integrate is compared with a PlantCore stepped by hand.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
-from fjr_hardware.interface import AppliedVoltage
+from fjr_hardware.interface import AppliedVoltage, JointSample
 from fjr_msgs_py.cdr import JointStateReader, encode_joint_state
 from fjr_msgs_py.contract import ERROR, OK, WARN, command_topic
 from fjr_msgs_py.convert import period_ns
@@ -23,7 +24,8 @@ from fjr_plant import realtime as realtime_module
 from fjr_plant.core import PlantCore
 from fjr_plant.hardware import SimPlant
 from fjr_plant.lockstep import LockstepLoop
-from fjr_plant.realtime import RealtimeLoop, integrate_events
+from fjr_plant.piecewise import integrate_events
+from fjr_plant.realtime import RealtimeLoop
 from fjr_plant.run import PlantRun
 from fjr_robot.node_params_gen import PlantNodeParams
 from fjr_sim.scenario import load_scenario
@@ -51,7 +53,9 @@ class FakePlant(PlantRun):
     """A PlantRun whose I/O goes to lists."""
 
     def __init__(self, mode: str = 'lockstep', n_steps: int = 0, **p: Any) -> None:
-        self.core = PlantCore(PARAMS, EPS)
+        self.hw = SimPlant.from_params(
+            PARAMS, EPS, 'realtime' if mode == 'realtime' else 'lockstep'
+        )
         self.names = NAMES
         self.mode = mode
         self.eps, self.period_ns, self.n_steps = EPS, PNS, n_steps
@@ -75,9 +79,9 @@ class FakePlant(PlantRun):
         self.timers: list[FakeTimer] = []
         self.subscribers, self.silent = 1, []
 
-    def publish_sample(self, stamp: int, applied: AppliedVoltage | None = None) -> None:
-        self.samples.append((stamp, self.core.x.copy()))
-        self.applied.append(applied)
+    def publish_sample(self, sample: JointSample) -> None:
+        self.samples.append((sample.stamp_ns, self.hw.core.x.copy()))
+        self.applied.append(sample.applied)
 
     def publish_clock(self, stamp: int) -> None:
         self.clock.append(stamp)
@@ -144,11 +148,11 @@ def test_lockstep_integrates_each_complete_set_of_commands_as_the_core_does():
         volts = rng.uniform(-3, 3, len(NAMES))
         for i, j in enumerate(NAMES[:-1]):  # all but the last: no step yet
             plant._on_command(i, command(k * PNS, j, float(volts[i])))
-        assert plant.core.k == k
+        assert plant.hw.core.k == k
         plant._on_command(len(NAMES) - 1, command(k * PNS, NAMES[-1], float(volts[-1])))
         ref.advance(volts)
-        assert plant.core.k == k + 1
-        np.testing.assert_array_equal(plant.core.x, ref.x)
+        assert plant.hw.core.k == k + 1
+        np.testing.assert_array_equal(plant.hw.core.x, ref.x)
     assert [s for s, _ in plant.samples] == [k * PNS for k in range(6)] == plant.clock
     assert plant.rejected == 0
 
@@ -161,7 +165,7 @@ def test_lockstep_rejects_a_future_stamp_and_ignores_a_late_one():
     plant._on_command(0, command(5 * PNS, NAMES[0], 1.0))
     plant._on_command(0, b'\x00\x01garbage')
     plant._on_command(0, command(PNS, NAMES[0], 1e6))  # beyond limits.command_v
-    assert plant.rejected == 3 and plant.loop.commands == {} and plant.core.k == 1
+    assert plant.rejected == 3 and plant.loop.commands == {} and plant.hw.core.k == 1
 
 
 def test_lockstep_watchdog_retransmits_then_times_out():
@@ -191,14 +195,14 @@ def test_lockstep_run_ends_after_n_steps_and_emergency_stop_zeroes_the_period():
     assert ok and 'from step 1' in message and plant.status[-1][0] == ERROR
     answer(plant, PNS, volts)
     ref.advance(np.zeros(len(NAMES)))
-    np.testing.assert_array_equal(plant.core.x, ref.x)
+    np.testing.assert_array_equal(plant.hw.core.x, ref.x)
     ok, message = plant.reset()
     assert ok and 'reset at step 2' in message and plant.status[-1][0] == OK
     assert plant.reset()[0] is False  # not engaged any more
     answer(plant, 2 * PNS, volts)
-    assert plant.finished is None and plant.core.k == 3
+    assert plant.finished is None and plant.hw.core.k == 3
     answer(plant, 3 * PNS, volts)
-    assert plant.finished is not None and plant.finished.code == 0 and plant.core.k == 3
+    assert plant.finished is not None and plant.finished.code == 0 and plant.hw.core.k == 3
     assert plant.status[-1][2]['emergency_stops'] == 1
 
 
@@ -212,12 +216,32 @@ def test_graph_not_ready_ends_the_run_after_the_startup_timeout():
     assert '0 of 1 subscribers' in str(plant.finished)
 
 
+def spy_writes(plant: FakePlant) -> list[tuple[int, list[float], Any]]:
+    """The writes the loop makes to its hardware, as (time_ns, voltages, joints)."""
+    writes: list[tuple[int, list[float], Any]] = []
+    write = plant.hw.write
+
+    def spy(time_ns: int, period_ns: int, voltages: np.ndarray, joints: Any = None) -> None:
+        writes.append((time_ns, list(voltages), joints))
+        write(time_ns, period_ns, voltages, joints)
+
+    plant.hw.write = spy  # type: ignore[method-assign]
+    return writes
+
+
+def at(plant: FakePlant, clock: list[float], s: float) -> None:
+    """Move the steady clock to ``s`` [s] after the loop's anchor (sample 0's instant)."""
+    clock[0] = plant.loop.wall0 + s  # type: ignore[attr-defined]
+
+
 def test_foreign_commander_stops_a_realtime_run_with_its_motor_at_zero():
     plant = FakePlant('realtime')
-    plant.loop.v[:] = 1.0
+    plant.hw.write(0, PNS, np.ones(len(NAMES)))
+    writes = spy_writes(plant)
     found = [ForeignPublisher(command_topic(NAMES[0]), '/intruder', 'not expected')]
     plant.on_foreign(found)
-    assert plant.loop.v[0] == 0.0 and plant.loop.v[1] == 1.0
+    assert writes[0][1:] == ([0.0] * len(NAMES), [0])  # that motor first, then the run ends
+    assert not plant.hw.pending_voltage.any()  # the end: the hardware deactivated, 0 V
     assert plant.finished is not None and plant.finished.code == ExitCode.FOREIGN_PUBLISHER
     plant = FakePlant('realtime')
     plant.foreign_policy = 'warn'
@@ -232,46 +256,54 @@ def test_realtime_accepts_only_new_answers_to_published_samples():
     assert isinstance(loop, RealtimeLoop) and loop.published_k == 0
     t0 = loop.t0_ns
     assert plant.samples == [(t0, plant.samples[0][1])]
+    writes = spy_writes(plant)
     plant._on_command(0, command(t0, NAMES[0], 1.0))
     plant._on_command(0, command(t0, NAMES[0], 1.0))  # answered already
     plant._on_command(1, command(t0 + PNS, NAMES[1], 1.0))  # not published
     plant._on_command(1, command(t0 + 1, NAMES[1], 1.0))  # off the grid
-    assert plant.rejected == 3 and loop.last_cmd_k[:2] == [0, -1] and len(loop.events) == 1
+    assert plant.rejected == 3 and loop.last_cmd_k[:2] == [0, -1]
+    assert [(w[0], w[1][0], w[2]) for w in writes] == [(t0, 1.0, (0,))]
 
 
-def test_realtime_tick_integrates_the_periods_due_with_the_commands_as_switches():
+def switched_run(clock: list[float]) -> FakePlant:
+    """A real-time run: joint 0 commanded 2 V at 0.4 ε, joint 1 −1 V at 1.5 ε (answers to
+    sample 0), then a tick at 3 ε."""
     plant = started(FakePlant('realtime', **{'realtime.command_timeout_s': 1.0}))
     plant.timers[0].callback()
+    t0 = plant.loop.t0_ns  # type: ignore[attr-defined]
+    at(plant, clock, 0.4 * EPS)
+    plant._on_command(0, command(t0, NAMES[0], 2.0))
+    at(plant, clock, 1.5 * EPS)
+    plant._on_command(1, command(t0, NAMES[1], -1.0))
+    at(plant, clock, 3 * EPS)  # three periods are due
+    plant.timers[0].callback()
+    return plant
+
+
+def test_realtime_tick_integrates_the_periods_due_with_the_commands_as_switches(steady_clock):
+    plant = switched_run(steady_clock)
     loop = plant.loop
     assert isinstance(loop, RealtimeLoop)
-    loop.events = [(0.4 * EPS, 0, 2.0), (1.5 * EPS, 1, -1.0)]
-    loop.wall0 -= 3 * EPS  # three periods are due
-    plant.timers[0].callback()
     ref = PlantCore(PARAMS, EPS)
-    v = ref.advance(np.zeros(len(NAMES)), [(0.4 * EPS, 0, 2.0)])
-    v = ref.advance(v, [(0.5 * EPS, 1, -1.0)])
+    v = ref.advance(np.zeros(len(NAMES)), [(4 * PNS // 10 / 1e9, 0, 2.0)])
+    v = ref.advance(v, [(3 * PNS // 2 / 1e9 - EPS, 1, -1.0)])
     ref.advance(v)
-    assert plant.core.k == 3 and loop.missed == 2 and loop.published_k == 3
-    np.testing.assert_array_equal(plant.core.x, ref.x)
+    assert plant.hw.core.k == 3 and loop.missed == 2 and loop.published_k == 3
+    np.testing.assert_array_equal(plant.hw.core.x, ref.x)
+    assert loop.late == [0, 1] + [0] * (len(NAMES) - 2)
 
 
-def test_realtime_samples_carry_what_the_motors_received():
+def test_realtime_samples_carry_what_the_motors_received(steady_clock):
     """The record published with each real-time sample (``<joint>_applied``): joint 0 at
     2 V from 0.4 ε, joint 1 at −1 V from 1.5 ε, joint 2 at 0 V from sample 0; three periods
     later ∫ v dt is each voltage times the time since it took effect. Lockstep samples
     carry none (each command acts from its sample on: the lockstep bags stay as they were)."""
     assert started(FakePlant()).applied == [None]
-    plant = started(FakePlant('realtime', **{'realtime.command_timeout_s': 1.0}))
-    plant.timers[0].callback()
-    loop = plant.loop
-    assert isinstance(loop, RealtimeLoop)
-    t0 = loop.t0_ns
+    plant = switched_run(steady_clock)
+    t0 = plant.loop.t0_ns  # type: ignore[attr-defined]
     first = plant.applied[0]
     assert first is not None and not first.volt_seconds.any() and not first.volts.any()
     np.testing.assert_array_equal(first.since_ns, [t0] * len(NAMES))
-    loop.events = [(0.4 * EPS, 0, 2.0), (1.5 * EPS, 1, -1.0)]
-    loop.wall0 -= 3 * EPS
-    plant.timers[0].callback()
     got = plant.applied[-1]
     assert got is not None and plant.samples[-1][0] == t0 + 3 * PNS
     want = np.zeros(len(NAMES))
@@ -282,15 +314,16 @@ def test_realtime_samples_carry_what_the_motors_received():
     np.testing.assert_array_equal(got.since_ns, since)
 
 
-def test_realtime_record_says_a_stale_motor_is_at_0_v_from_its_period_on():
+def test_realtime_record_says_a_stale_motor_is_at_0_v_from_its_period_on(steady_clock):
     plant = started(FakePlant('realtime', **{'realtime.command_timeout_s': 0.0}))
     plant.timers[0].callback()
     loop = plant.loop
     assert isinstance(loop, RealtimeLoop)
-    loop.events = [(0.5 * EPS, j, 3.0) for j in range(len(NAMES))]
-    loop.wall0 -= EPS
+    at(plant, steady_clock, 0.5 * EPS)
+    answer(plant, loop.t0_ns, np.full(len(NAMES), 3.0))
+    at(plant, steady_clock, EPS)
     plant.timers[0].callback()  # period 0: the commands at 0.5 ε (no timeout before p = 1)
-    loop.wall0 -= EPS
+    at(plant, steady_clock, 2 * EPS)
     plant.timers[0].callback()  # period 1: 0 V by the timeout, from its start
     got = plant.applied[-1]
     assert got is not None and not got.volts.any()
@@ -298,20 +331,49 @@ def test_realtime_record_says_a_stale_motor_is_at_0_v_from_its_period_on():
     np.testing.assert_array_equal(got.since_ns, [loop.t0_ns + PNS] * len(NAMES))
 
 
-def test_realtime_zeroes_a_motor_whose_command_is_stale():
+def test_realtime_zeroes_a_motor_whose_command_is_stale(steady_clock):
     plant = started(FakePlant('realtime', **{'realtime.command_timeout_s': 0.0}))
     plant.timers[0].callback()
     loop = plant.loop
     assert isinstance(loop, RealtimeLoop)
-    loop.v[:] = 1.0
-    loop.wall0 -= 2 * EPS
+    answer(plant, loop.t0_ns, np.ones(len(NAMES)))  # at sample 0's instant: 1 V in period 0
+    at(plant, steady_clock, 2 * EPS)
     plant.timers[0].callback()
-    assert plant.core.k == 2 and not loop.v.any()
+    ref = PlantCore(PARAMS, EPS)
+    ref.advance(np.ones(len(NAMES)), [(0.0, j, 1.0) for j in range(len(NAMES))])
+    ref.advance(np.zeros(len(NAMES)))
+    assert plant.hw.core.k == 2 and not plant.hw.pending_voltage.any()
+    np.testing.assert_array_equal(plant.hw.core.x, ref.x)
     assert loop.stale == NAMES and loop.stale_steps == [1] * len(NAMES)
     level, message, values = plant.status[-1]
     assert level == WARN and message.startswith('0 V (stale command)')
-    assert values['stale_command_joints'] == ','.join(NAMES)
+    assert values['stale_command_joints'] == ','.join(NAMES) and values['step'] == 1
     assert loop.health()[0] == WARN and plant.logs[-1][0] == WARN
+
+
+def test_realtime_emergency_stop_is_a_0_v_write_of_every_motor_at_its_instant(steady_clock):
+    plant = started(FakePlant('realtime', **{'realtime.command_timeout_s': 1.0}))
+    plant.timers[0].callback()
+    loop = plant.loop
+    assert isinstance(loop, RealtimeLoop)
+    answer(plant, loop.t0_ns, np.full(len(NAMES), 2.0))
+    at(plant, steady_clock, 0.25 * EPS)
+    ok, message = plant.emergency_stop()
+    assert ok and 'from step 1' in message
+    at(plant, steady_clock, 1.5 * EPS)
+    plant.timers[0].callback()
+    answer(plant, loop.stamp_of(1), np.full(len(NAMES), 2.0))  # not admitted: stopped
+    at(plant, steady_clock, 2 * EPS)
+    plant.timers[0].callback()
+    ref = PlantCore(PARAMS, EPS)
+    n = len(NAMES)
+    v = ref.advance(
+        np.zeros(n),
+        [(0.0, j, 2.0) for j in range(n)] + [(PNS // 4 / 1e9, j, 0.0) for j in range(n)],
+    )
+    ref.advance(v)
+    np.testing.assert_array_equal(plant.hw.core.x, ref.x)
+    assert plant.hw.core.k == 2 and not plant.hw.pending_voltage.any()
 
 
 def test_integrate_events_is_the_simplants_realtime_read():
@@ -325,6 +387,34 @@ def test_integrate_events_is_the_simplants_realtime_read():
     integrate_events(ref, np.zeros(len(NAMES)), events, 4)
     assert got.stamp_ns == t0 + 4 * PNS and not events
     np.testing.assert_array_equal(hw.core.x, ref.x)
+
+
+def test_simplant_one_joint_write_switches_that_motor_only():
+    """``write(..., joints)`` (the plant node's command of one joint): only that motor
+    switches, at the write's instant; the others keep their voltage and their record."""
+    n = len(NAMES)
+    hw = SimPlant.from_params(PARAMS, EPS, mode='realtime')
+    hw.write(0, PNS, np.full(n, 9.0), joints=(0,))  # before t_0: held from the start
+    np.testing.assert_array_equal(hw.pending_voltage, [9.0] + [0.0] * (n - 1))
+    t0 = 10**12
+    hw.read(t0, PNS)
+    hw.write(t0 + PNS // 4, PNS, np.ones(n))
+    hw.write(t0 + PNS // 2, PNS, np.full(n, 3.0), joints=(1,))
+    seen: list[int] = []
+    hw.before_period = lambda p, v: seen.append(p)
+    got = hw.read(t0 + 2 * PNS, PNS)
+    ref = PlantCore(PARAMS, EPS)
+    events = [(PNS // 4 / 1e9, j, 1.0) for j in range(n)] + [(PNS // 2 / 1e9, 1, 3.0)]
+    integrate_events(ref, np.r_[9.0, np.zeros(n - 1)], events, 2)
+    np.testing.assert_array_equal(hw.core.x, ref.x)
+    assert seen == [0, 1] and got.applied is not None
+    np.testing.assert_array_equal(got.applied.volts, [1.0, 3.0] + [1.0] * (n - 2))
+    since = [t0 + PNS // 4, t0 + PNS // 2] + [t0 + PNS // 4] * (n - 2)
+    np.testing.assert_array_equal(got.applied.since_ns, since)
+    lock = SimPlant.from_params(PARAMS, EPS)
+    lock.write(0, PNS, np.full(n, 2.0))
+    lock.write(0, PNS, np.full(n, 5.0), joints=[n - 1])
+    np.testing.assert_array_equal(lock.pending_voltage, [2.0] * (n - 1) + [5.0])
 
 
 def test_integrate_events_hook_runs_before_each_period():

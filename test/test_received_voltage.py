@@ -1,6 +1,6 @@
 """The law's v_{k−1} from what the motor received (``hw.received_voltage``, docs/hardware_law.md).
 
-The hardware's record (fjr_plant/realtime.py ``AppliedRecord``, ``JointSample.applied``), its
+The hardware's record (fjr_plant/piecewise.py ``AppliedRecord``, ``JointSample.applied``), its
 reduction per step (fjr_hardware/received.py) and the law using it: analytic cases, a known
 constant latency compensated exactly, zero latency and 'paper' = today's law bit for bit.
 """
@@ -20,7 +20,7 @@ from fjr_controller.errors import ControllerParameterError
 from fjr_controller.law import VoltageLaw, VoltageLawParams
 from fjr_controller.params import law_params_from_ros
 from fjr_hardware.received import ReceivedVoltage
-from fjr_plant.realtime import AppliedRecord
+from fjr_plant.piecewise import AppliedRecord
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import LatencyModel, simulate, simulate_to_bag
 
