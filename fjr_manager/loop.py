@@ -12,7 +12,11 @@ act between them (the manager waits for a reference window there in lockstep, th
 simulator calls its per-step hook). The offline simulator (``fjr_sim.simulate``), the
 latency emulator and the controller manager node (``fjr_manager.node``) all run this class;
 the compiled loop of ``fjr_sim.fastsim`` is an optimisation of the same step, proven
-identical by test.
+identical by test. The six-process graph splits the step along the topic contract: the
+controller nodes do the update, and the plant node (``fjr_plant.lockstep`` /
+``fjr_plant.realtime``) is its hardware half -- it drives the same ``fjr/SimPlant`` through
+``read`` / ``write`` (lockstep: ``write(t_k)`` of the complete command set, then
+``read(t_{k+1})``), so a period's physics is defined once, in ``fjr_plant.hardware``.
 
 Lockstep (``hold_unanswered=False``): every controller answers every sample, with
 dt = the nominal period. Real time (``hold_unanswered=True``): a controller that has no
