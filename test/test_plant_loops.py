@@ -52,9 +52,11 @@ class FakeGuard:
 class FakePlant(PlantRun):
     """A PlantRun whose I/O goes to lists."""
 
-    def __init__(self, mode: str = 'lockstep', n_steps: int = 0, **p: Any) -> None:
+    def __init__(
+        self, mode: str = 'lockstep', n_steps: int = 0, params: Any = PARAMS, **p: Any
+    ) -> None:
         self.hw = SimPlant.from_params(
-            PARAMS, EPS, 'realtime' if mode == 'realtime' else 'lockstep'
+            params, EPS, 'realtime' if mode == 'realtime' else 'lockstep'
         )
         self.names = NAMES
         self.mode = mode
@@ -72,6 +74,7 @@ class FakePlant(PlantRun):
         self.foreign_policy = 'stop'
         self.loop = LockstepLoop(self) if mode == 'lockstep' else RealtimeLoop(self)
         self.samples: list[tuple[int, np.ndarray]] = []
+        self.sent: list[JointSample] = []
         self.applied: list[AppliedVoltage | None] = []
         self.clock: list[int] = []
         self.status: list[tuple[int, str, dict[str, Any]]] = []
@@ -81,6 +84,7 @@ class FakePlant(PlantRun):
 
     def publish_sample(self, sample: JointSample) -> None:
         self.samples.append((sample.stamp_ns, self.hw.core.x.copy()))
+        self.sent.append(sample)
         self.applied.append(sample.applied)
 
     def publish_clock(self, stamp: int) -> None:
@@ -387,6 +391,31 @@ def test_integrate_events_is_the_simplants_realtime_read():
     integrate_events(ref, np.zeros(len(NAMES)), events, 4)
     assert got.stamp_ns == t0 + 4 * PNS and not events
     np.testing.assert_array_equal(hw.core.x, ref.x)
+
+
+def test_realtime_late_tick_publishes_velocities_over_one_period(steady_clock):
+    """A tick three periods late with a sensor model that differentiates (sim1_hardware):
+    the published sample is the offline plant's at that step -- the sensors sample every
+    period on the way (SimPlant's read), not three periods' motion over one ε."""
+    params = load_scenario('sim1_hardware').plant_params()
+    assert not params.sensor.ideal and list(params.joint_names) == NAMES
+    plant = started(FakePlant('realtime', params=params, **{'realtime.command_timeout_s': 1.0}))
+    plant.timers[0].callback()
+    v = np.array([5.0, -3.0, 4.0])
+    answer(plant, plant.loop.t0_ns, v)  # type: ignore[attr-defined]
+    at(plant, steady_clock, 3 * EPS)
+    plant.timers[0].callback()
+    ref = PlantCore(params, EPS)
+    ref.measured()
+    ref.advance(np.zeros(3), [(0.0, j, v[j]) for j in range(3)])
+    for _ in range(3):
+        ref.measured()
+        if ref.k < 3:
+            ref.advance(v)
+    got, want = plant.sent[-1], ref.sample()
+    assert got.stamp_ns == plant.loop.t0_ns + 3 * PNS  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(got.theta_m_dot, want.theta_m_dot)
+    np.testing.assert_array_equal(got.theta, want.theta)
 
 
 def test_simplant_one_joint_write_switches_that_motor_only():
