@@ -35,6 +35,7 @@ in both modes, as the controller manager does: the physics of a period is define
 from __future__ import annotations
 
 import copy
+import math
 from typing import Callable, Sequence
 
 import numpy as np
@@ -257,15 +258,17 @@ class SimPlant(HardwareInterface):
     ) -> None:
         """Hold ``voltages`` from ``time_ns`` on (lockstep: over the next period).
 
-        ``joints``: only these joints' entries take effect, the other motors keep theirs
-        (None: every joint).
+        ``joints``: only these joints' entries take effect (and must be finite), the other
+        motors keep theirs (None: every joint).
         """
         v = np.asarray(voltages, dtype=float)
-        if v.shape != (self.info.n,) or not np.all(np.isfinite(v)):
+        which = range(self.info.n) if joints is None else list(joints)
+        if v.shape != (self.info.n,) or not (
+            np.all(np.isfinite(v)) if joints is None else all(math.isfinite(v[j]) for j in which)
+        ):
             raise HardwareError(
                 f'fjr/SimPlant: voltages {v.tolist()} are not {self.info.n} finite values'
             )
-        which = range(self.info.n) if joints is None else list(joints)
         if self.info.mode == 'lockstep' or self._t0 is None:
             if joints is None:
                 self._v = v.copy()
