@@ -923,12 +923,12 @@ def test_plant_ignores_malformed_commands(context, params_file, data, steps, see
                         node._on_command(bad_i, bad)
                         assert node.rejected == before + counted, (bad_i, bad)
                         rejected += counted
-                        assert node.core.k == k
+                        assert node.hw.core.k == k
                     msg = command(stamp, JOINTS[i], float(volts[i]))
                     clean_node._on_command(i, msg)
                     node._on_command(i, msg)
             assert clean_node.rejected == 0 and node.rejected == rejected
-            assert node.core.k == clean_node.core.k == steps
+            assert node.hw.core.k == clean_node.hw.core.k == steps
             clean = sent_by(sent, clean_node.pub_state, clean_node.pub_clock)
             got = sent_by(sent, node.pub_state, node.pub_clock)
             assert len(clean) == 2 * (steps + 1)  # /clock and /joint_states per sample
@@ -1010,6 +1010,9 @@ def test_plant_realtime_accepts_only_new_answers_to_published_samples(
         try:
             loop = node.loop
             loop.t0_ns, loop.published_k, loop.wall0 = t0, published_k, time.monotonic()
+            writes: list[tuple[Any, ...]] = []  # the commands written to the hardware
+            write = node.hw.write
+            node.hw.write = lambda *a: (writes.append(a), write(*a))[1]
             last = [-1] * len(JOINTS)
             rejected = 0
             for i, k, off in cmds:
@@ -1020,6 +1023,6 @@ def test_plant_realtime_accepts_only_new_answers_to_published_samples(
                     rejected += 1
                 assert node.rejected == rejected, (i, k, off)
             assert loop.last_cmd_k == last
-            assert len(loop.events) == len(cmds) - rejected
+            assert len(writes) == len(cmds) - rejected
         finally:
             node.destroy_node()
