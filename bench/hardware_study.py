@@ -19,7 +19,10 @@ held (as shipped), paper (the law's own v_{k−1}) and mean, into ``DIR/stalls.j
 real-time node graphs (``fjr run sim1_hardware --realtime``, six processes, ``--composed``,
 and ``--composed --hardware fjr/TopicBridge``: fjr's plant node as the driver in a process
 of its own; ``--graphs`` picks), one after the other, into ``DIR/realtime.json`` (wall-clock
-figures: they depend on the machine's load, stated with them).
+figures: they depend on the machine's load, stated with them). ``--driver-priorities P …``:
+the driver-process graph once per SCHED_FIFO priority of its driver, alternating with the
+others (docs/manager.md, "Real-time priorities"); each row has the steal per CPU and the
+sample stamps' gaps.
 
 ``python -m bench.hardware_study report DIR``: the Markdown tables (stdout) and the figures
 ``docs/img/hardware_{sensors,latency,stability}.png`` from what ``make hardware-study`` wrote
@@ -30,7 +33,9 @@ Every number printed is one of those measured values.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+import contextlib
 import itertools
 import json
 import math
@@ -267,6 +272,15 @@ def _commanded(run: Any) -> Any:
     )
 
 
+def _sample_gaps(t: np.ndarray, over_s: float = 0.005) -> list[list[float]]:
+    """The sample stamps' gaps longer than ``over_s``: [start since the first sample [s],
+    length [ms]] each (the driver stalled; RT throttling stops a CPU's real-time threads for
+    up to 50 ms once a second, so its gaps recur about 1 s apart)."""
+    d = np.diff(t)
+    at = np.flatnonzero(d > over_s)
+    return [[round(float(t[i] - t[0]), 4), round(1e3 * float(d[i]), 2)] for i in at]
+
+
 def _stalled_samples(
     bag: Path, eps: float, span_ns: tuple[int, int] | None = None
 ) -> dict[str, int] | None:
@@ -315,14 +329,18 @@ def realtime(
     graphs: tuple[str, ...] = ('six processes', 'composed'),
     variants: tuple[str, ...] = ('as shipped', 'neither (last session)'),
     repeats: int = 1,
+    driver_priorities: tuple[int | None, ...] = (None,),
 ) -> None:
     """The real-time graphs, each variant (of VARIANTS or STALL_VARIANTS), into
     ``out/realtime.json`` (module docstring); ``repeats`` rounds of every (variant, graph),
     the variants alternating within a round (side by side: the same machine state), each
-    row with the machine's load and the hypervisor's steal over its run."""
+    row with the machine's load and the hypervisor's steal over its run (all CPUs and per
+    CPU). ``driver_priorities``: the driver-process graph once per SCHED_FIFO priority of
+    its driver (None: as shipped, :data:`fjr_rt.process.COMPANION_OFFSET`), alternating
+    within the round too."""
     import os
 
-    from bench.common import LoadMonitor
+    from bench.common import LoadMonitor, steal_s_per_cpu
     from bench.realtime_bench import _plant_final
     from fjr_bag.bag_read import read_run
     from fjr_bringup.graph import run_graph
@@ -343,7 +361,13 @@ def realtime(
                     load_scenario('sim1_hardware', table[name]), Path(tmp), duration, bag=False
                 ).metrics
             )
-    for _, graph, name in itertools.product(range(repeats), graphs, variants):
+    runs = [
+        (graph, name, prio)
+        for graph in graphs
+        for name in variants
+        for prio in (driver_priorities if graph == 'driver process' else (None,))
+    ]
+    for _, (graph, name, prio) in itertools.product(range(repeats), runs):
         ref = refs[name]
         composed = graph in ('composed', 'driver process')
         manager = dict(NO_THRESHOLDS) if composed else None
@@ -352,7 +376,8 @@ def realtime(
             manager['hardware.plugin'] = 'fjr/TopicBridge'
         load = os.getloadavg()[0]
         monitor = LoadMonitor().start()
-        with tempfile.TemporaryDirectory() as tmp:
+        steal0 = steal_s_per_cpu()
+        with tempfile.TemporaryDirectory() as tmp, _driver_priority(prio):
             try:
                 res = run_graph(
                     load_scenario('sim1_hardware', table[name]),
@@ -363,7 +388,7 @@ def realtime(
                     echo_plant=False,
                     manager_params=manager,
                 )
-                usage = monitor.stop()  # over the run, not its read-back
+                usage = _run_usage(monitor, steal0, graph)  # over the run, not its read-back
             except FjrError as exc:  # e.g. a node that gave up on a stalled machine
                 rows.append(
                     {
@@ -371,7 +396,7 @@ def realtime(
                         'graph': graph,
                         'duration_s': duration,
                         'load_average_1min_at_start': _rnd(load, 2),
-                        **monitor.stop(),
+                        **_run_usage(monitor, steal0, graph),
                         'error': str(exc).splitlines()[0][:300],
                         'error_log_tail': str(exc)[-2000:],  # the failed node's last log lines
                         'manager_error': _last_manager_error(Path(tmp) / 'run'),
@@ -390,6 +415,9 @@ def realtime(
                     'graph': graph,
                     'duration_s': duration,
                     'load_average_1min_at_start': _rnd(load, 2),
+                    'longest_sample_interval_ms': _rnd(1e3 * float(np.diff(run.t).max()), 2),
+                    'sample_gaps': _sample_gaps(run.t),
+                    'longest_command_interval_ms': _rnd(1e3 * float(np.diff(run.t_cmd).max()), 2),
                     'load_average_1min_at_end': _rnd(os.getloadavg()[0], 2),
                     **usage,
                     **{k: _rnd(v, 4) for k, v in m.items()},
@@ -411,6 +439,48 @@ def realtime(
                 }
             )
         path.write_text(json.dumps(rows, indent=2))
+
+
+@contextlib.contextmanager
+def _driver_priority(priority: int | None) -> Iterator[None]:
+    """The driver process's SCHED_FIFO ``priority`` for the runs inside (None: as shipped)."""
+    from unittest import mock
+
+    from fjr_rt import process
+
+    if priority is None:
+        yield
+        return
+    with mock.patch.dict(process.COMPANION_OFFSET, plant=priority - _other_threads_priority()):
+        yield
+
+
+def _run_usage(monitor: Any, steal0: list[float], graph: str) -> dict[str, Any]:
+    """The machine's use over a run (``monitor``, the steal per CPU since ``steal0`` [ms])
+    and the driver's SCHED_FIFO priority."""
+    from bench.common import steal_s_per_cpu
+
+    return {
+        **monitor.stop(),
+        'steal_ms_per_cpu': [round(1e3 * (b - a), 1) for a, b in zip(steal0, steal_s_per_cpu())],
+        'driver_priority': _driver_priority_of(graph),
+    }
+
+
+def _driver_priority_of(graph: str) -> int | None:
+    """The SCHED_FIFO priority the driver-process graph's driver gets now (None: no driver)."""
+    from fjr_rt.process import companion_priority
+
+    if graph != 'driver process':
+        return None
+    return companion_priority('plant', _other_threads_priority())
+
+
+def _other_threads_priority() -> int:
+    """The manager's ``realtime.other_threads_priority`` as shipped."""
+    from fjr_manager.node_params_gen import ManagerNodeParams
+
+    return int(str(ManagerNodeParams.spec('realtime.other_threads_priority').default))
 
 
 def _last_manager_error(run_dir: Path) -> str:
@@ -480,8 +550,11 @@ def _realtime_table(base: Path) -> str:
         def f(key: str, fmt: str, row: dict[str, Any] = r) -> str:
             return '—' if row.get(key) is None else format(row[key], fmt)
 
+        graph = r['graph'] + (
+            f' (driver FIFO {r["driver_priority"]})' if r.get('driver_priority') else ''
+        )
         lines.append(
-            f'| {r["variant"]} | {r["graph"]} | {f("load_average_1min_at_start", "g")} / '
+            f'| {r["variant"]} | {graph} | {f("load_average_1min_at_start", "g")} / '
             f'{f("load_average_1min_at_end", "g")} | {_pct(r.get("steal_fraction"))} | '
             f'{_pct(r.get("served_fraction"))} | {f("chattering_steps_per_s", ".1f")} | '
             f'{f("max_abs_error_ratio_to_lockstep", ".3f")} | {f("latency_p99_ms", "g")} / '
@@ -702,6 +775,13 @@ def main(argv: list[str] | None = None) -> int:
         default=('as shipped', 'neither (last session)'),
         help='realtime: which variants of sim1_hardware',
     )
+    p.add_argument(
+        '--driver-priorities',
+        nargs='+',
+        type=int,
+        help='realtime: the driver-process graph once per SCHED_FIFO priority of its driver, '
+        'alternating (default: as shipped)',
+    )
     a = p.parse_args(argv)
     if a.what == 'latency':
         latency(a.dir, a.workers, a.laws)
@@ -710,7 +790,8 @@ def main(argv: list[str] | None = None) -> int:
     elif a.what == 'stalls':
         stalls(a.dir, a.workers)
     elif a.what == 'realtime':
-        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants), a.repeats)
+        prios = tuple(a.driver_priorities or (None,))
+        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants), a.repeats, prios)
     else:
         print(report(a.dir))
     return 0

@@ -148,8 +148,9 @@ MANAGER_SPECS: list[ParamSpec] = [
         'real time: SCHED_FIFO priority of '
         "the process's other threads (DDS, executor), on the CPUs but the loop's, so "
         'that the load cannot preempt a thread holding a lock the loop waits for; '
-        'fjr run gives the trajectory node 10 and the recorder 20 less; 0 = normal '
-        'scheduling',
+        'fjr run gives the trajectory node 10 and the recorder 20 less, a '
+        "fjr/TopicBridge driver 5 more (its sample and command are the loop's read and "
+        'write); 0 = normal scheduling',
         default=40,
         min=0,
         max=98,

@@ -15,7 +15,11 @@ process, sent its reference windows late. So, each step where the OS allows it:
   loop's: the load cannot preempt a lock holder any more, and the loop still preempts them;
   threads created later inherit the policy of the thread that creates them;
 - :func:`companion_priority` / :func:`process_realtime`: ``fjr run --realtime --composed``
-  starts the trajectory node and the recorder at SCHED_FIFO below that, off the loop's CPU.
+  starts the trajectory node and the recorder at SCHED_FIFO below that, off the loop's CPU,
+  and an external driver (``--hardware fjr/TopicBridge``) above it, below the loop thread:
+  the loop's ``read`` waits for the driver's sample and its ``write`` is the driver's command,
+  so a driver the manager's other threads could preempt (they share its CPU) would delay the
+  very sample the loop waits for (:data:`COMPANION_OFFSET`).
 """
 
 from __future__ import annotations
@@ -54,19 +58,30 @@ def other_threads_realtime(priority: int, cpus: set[int], loop_cpu: int | None) 
 
 
 #: ``fjr run --realtime --composed``: the processes on the loop's critical path or its record
-#: get SCHED_FIFO this much below the manager's other threads, on the CPUs but the loop's:
-#: the trajectory node (its reference windows; at the start, t_0 and windows 0 and 1 answer
-#: the first sample), the recorder (the bag must hold every served sample however loaded
-#: the machine is) and, with ``--hardware fjr/TopicBridge``, the driver (fjr's plant node).
-COMPANION_BELOW = {'trajectory': 10, 'plant': 10, 'recorder': 20}
+#: get SCHED_FIFO this much above (> 0) or below (< 0) the manager's other threads, on the
+#: CPUs but the loop's: the trajectory node (its reference windows; at the start, t_0 and
+#: windows 0 and 1 answer the first sample), the recorder (the bag must hold every served
+#: sample however loaded the machine is) and, with ``--hardware fjr/TopicBridge``, the driver
+#: (fjr's plant node). The driver *above* the manager's other threads (45 with the defaults:
+#: loop 50, other threads 40): its sample publish and its command receipt are the loop's
+#: ``read`` and ``write``, on the loop's critical path every period, while those threads are
+#: not; at 30 they could preempt it on the CPU they share. Below the loop thread, and not at
+#: its 50: side by side (docs/manager.md, "Real-time priorities") 45 did no worse than 30 on a
+#: loaded machine (not measurably better either: the driver's ~50-ms stalls there are the
+#: kernel's real-time throttling of that CPU, at any priority), while at 50 the stalls were
+#: longer (median longest 260 ms against 51–52) and 4 of 10 runs failed.
+COMPANION_OFFSET = {'trajectory': -10, 'plant': 5, 'recorder': -20}
 
 
 def companion_priority(name: str, other_threads_priority: int) -> int:
-    """SCHED_FIFO priority of companion process ``name`` (0: normal scheduling)."""
-    below = COMPANION_BELOW.get(name)
-    if below is None or other_threads_priority <= 0:
+    """SCHED_FIFO priority of companion process ``name`` (0: normal scheduling).
+
+    :data:`COMPANION_OFFSET` from ``other_threads_priority``, within SCHED_FIFO's 1–99.
+    """
+    offset = COMPANION_OFFSET.get(name)
+    if offset is None or other_threads_priority <= 0:
         return 0
-    return max(1, other_threads_priority - below)
+    return min(99, max(1, other_threads_priority + offset))
 
 
 def process_realtime(priority: int, cpus: set[int] | None) -> None:

@@ -11,14 +11,21 @@ of offline runs answers (docs/hardware_law.md):
 3. the margin: the hardware candidate on harsher facts (``edge``: a 4× coarser encoder,
    twice the noise, half a period more latency) and with its filter τ halved and doubled
    (``tuning``);
-4. only when no candidate passes: each fact improved on its own (4× the counts, a quarter of
-   the noise, velocities measured, no latency, half the period), to say which one to change.
+4. only when that gives no ready answer: the hardware candidate with a shorter TDE filter τd
+   (``hw.tde_filter_s``; :data:`TDE_LADDER_PERIODS`: ε/2, ε/4 and 0, those below its own τd),
+   each with its own harsher facts when it passes at the facts: τd's lag adds to the latency
+   in the time-delay estimate's loop, so a robot with measured velocities and a latency near
+   one period can need a τd the scenario's stability-map choice does not give;
+5. only when still no candidate passes: each fact improved on its own (4× the counts, a
+   quarter of the noise, velocities measured, no latency, half the period), to say which one
+   to change.
 
 A run passes when its worst joint chatters at most ``max_chatter`` jumps/s, saturates at most
 ``max_saturation`` of the steps and its max |e| is at most ``max_error_ratio`` × the
-reference's. The answer is yes (exit 0) when a candidate passes on the facts and the hardware
-candidate also passes at least one harsher fact (a candidate that passes only exactly at the
-facts is at the edge: short runs miss the sporadic chatter a 20-s run shows there); else no
+reference's. The answer is yes (exit 0) when a candidate passes on the facts and, for the
+hardware settings (any τd), passes at least one of its own harsher facts too (a candidate that
+passes only exactly at the facts is at the edge: short runs miss the sporadic chatter a 20-s
+run shows there); else no
 (exit 1). A no at the edge is a safety margin, and its verdict says so: the figure at the
 facts, the closest harsher fact and the reason (:meth:`Verdict.no_margin`).
 """
@@ -48,6 +55,13 @@ SUGGESTED_OBSERVER_RAD_PER_S = 5.0
 #: The time-delay estimate's filter τd [s] suggested with them (sim1_hardware's: the stability
 #: map of docs/hardware_law.md), and gap-aware steps on.
 SUGGESTED_TDE_S = 0.001
+#: The TDE filter's τd tried after the hardware settings' own gave no ready answer, in control
+#: periods, largest first (only those below the settings' τd): the filter's pole
+#: α = e^(−ε/τd) is e^(−2) at ε/2, e^(−4) < 2 % at ε/4 (the filter nearly off) and 0 at 0 (off:
+#: the paper's estimate), so the ladder spans the filter from half on to off in the units the
+#: law's difference quotients and the latency are counted in. Its lag adds to the latency
+#: in the time-delay estimate's loop (docs/hardware_law.md, case D).
+TDE_LADDER_PERIODS = (0.5, 0.25, 0.0)
 #: Configurations sampled for the smallest link inertia of each joint.
 INERTIA_SAMPLES = 400
 
@@ -102,14 +116,16 @@ class Facts:
 class Case:
     """One run of the study.
 
-    A role (``reference``, ``candidate``, ``edge``, ``tuning``, ``fix``), a name, the facts
-    and the law's settings (``--set`` overrides).
+    A role (``reference``, ``candidate``, ``edge``, ``tuning``, ``fix``), a name, the facts,
+    the law's settings (``--set`` overrides) and, for an edge or tuning case, the name of the
+    candidate whose margin it tests.
     """
 
     role: str
     name: str
     facts: Facts
     settings: tuple[str, ...] = ()
+    of: str = ''
 
 
 @dataclass
@@ -199,6 +215,56 @@ def _tau(scenario: Scenario, settings: Sequence[str]) -> float:
     return max(sc.law_params(j).md_filter_tau for j in sc.joint_names) or SUGGESTED_TAU_S
 
 
+#: The hardware candidate's name (its edge and tuning cases say ``of`` it).
+HARDWARE = 'hardware settings'
+
+
+def edges(candidate: Case, eps: float) -> list[Case]:
+    """The harsher facts of ``candidate``: its margin.
+
+    A 4× coarser encoder (2^20 counts for exact angles), twice the noise (at least 5e-5 rad),
+    half a period more latency; named after what the candidate's name adds to the hardware
+    candidate's (``τd = 0 ms: …``).
+    """
+    f, hw, name = candidate.facts, candidate.settings, candidate.name
+    extra = name.removeprefix(HARDWARE).lstrip(', ')
+    prefix = f'{extra}: ' if extra else ''
+    coarser = max(1, f.counts // 4) if f.counts else 1 << 20
+    return [
+        Case('edge', f'{prefix}encoder {coarser} counts', replace(f, counts=coarser), hw, name),
+        Case(
+            'edge',
+            f'{prefix}noise × 2',
+            replace(f, noise_rad=max(2 * f.noise_rad, 5e-5)),
+            hw,
+            name,
+        ),
+        Case(
+            'edge', f'{prefix}latency + ε/2', replace(f, latency_s=f.latency_s + eps / 2), hw, name
+        ),
+    ]
+
+
+def tde_ladder(scenario: Scenario, hardware: Case, eps: float) -> list[Case]:
+    """The ``hardware`` candidate with each shorter τd: :data:`TDE_LADDER_PERIODS` × ``eps``.
+
+    ``eps`` is the control period [s]; only the τd below the candidate's own, largest first.
+    """
+    hw = hardware.settings
+    sc = scenario.with_sets(hw)
+    own = max(sc.law_params(j).tde_filter_tau for j in sc.joint_names)
+    taus = sorted({round(k * eps, 12) for k in TDE_LADDER_PERIODS if k * eps < own}, reverse=True)
+    return [
+        Case(
+            'candidate',
+            f'{hardware.name}, τd = {t * 1e3:g} ms',
+            hardware.facts,
+            (*hw, f'hw.tde_filter_s={t}'),
+        )
+        for t in taus
+    ]
+
+
 def plan(scenario: Scenario, facts: Facts) -> tuple[list[Case], list[Case]]:
     """``(study, fixes)``: the reference, candidates and edge cases; the one-fact fixes."""
     hw = hardware_settings(scenario)
@@ -212,15 +278,14 @@ def plan(scenario: Scenario, facts: Facts) -> tuple[list[Case], list[Case]]:
             PAPER,
         ),
         Case('candidate', "paper's law", facts, PAPER),
-        Case('candidate', 'hardware settings', facts, hw),
+        Case('candidate', HARDWARE, facts, hw),
     ]
-    coarser = max(1, facts.counts // 4) if facts.counts else 1 << 20
     study += [
-        Case('edge', f'encoder {coarser} counts', replace(facts, counts=coarser), hw),
-        Case('edge', 'noise × 2', replace(facts, noise_rad=max(2 * facts.noise_rad, 5e-5)), hw),
-        Case('edge', 'latency + ε/2', replace(facts, latency_s=facts.latency_s + eps / 2), hw),
-        Case('tuning', f'τ = {tau / 2 * 1e3:g} ms', facts, (*hw, f'hw.md_filter_s={tau / 2}')),
-        Case('tuning', f'τ = {tau * 2 * 1e3:g} ms', facts, (*hw, f'hw.md_filter_s={tau * 2}')),
+        *edges(study[-1], eps),
+        *(
+            Case('tuning', f'τ = {t * 1e3:g} ms', facts, (*hw, f'hw.md_filter_s={t}'), HARDWARE)
+            for t in (tau / 2, tau * 2)
+        ),
     ]
     fixes = []
     if facts.counts and facts.counts < 1 << 20:
@@ -251,8 +316,12 @@ def plan(scenario: Scenario, facts: Facts) -> tuple[list[Case], list[Case]]:
     return study, [Case('fix', f'{what}: {how}', f, hw) for what, how, f in fixes]
 
 
-def _run(job: tuple[str, str | None, tuple[str, ...], Case, float, str]) -> Outcome:
-    """One case, offline, no bag (a worker process's job)."""
+def run_case(job: tuple[str, str | None, tuple[str, ...], Case, float, str]) -> Outcome:
+    """One case, offline, no bag (a worker process's job).
+
+    ``job``: scenario id or file, robot file or None, the ``--set`` overrides, the case, the
+    simulated seconds, the run's directory.
+    """
     from fjr_sim.latency import LatencyModel
     from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import simulate
@@ -299,7 +368,8 @@ def describe_settings(scenario: Scenario, case: Case) -> str:
     return '; '.join(parts)
 
 
-def _judge(outcomes: list[Outcome], ref: float, c: Criteria) -> None:
+def judge(outcomes: list[Outcome], ref: float, c: Criteria) -> None:
+    """Each outcome's error ratio to the reference's max |e| ``ref`` [rad]; whether it passes."""
     for o in outcomes:
         o.error_ratio = o.max_error_rad / ref if ref > 0 else math.nan
         o.passed = (
@@ -328,6 +398,8 @@ class Verdict:
     fixes: list[str] = field(default_factory=list)
     nearest: str = ''
     edge: bool = False
+    #: The chosen candidate's name ('' when not ready).
+    chosen: str = ''
 
     def table(self) -> str:
         """Every case as a Markdown table."""
@@ -351,7 +423,7 @@ class Verdict:
     def summary(self) -> str:
         """The answer in words."""
         if self.ready:
-            edge = [o for o in self.outcomes if o.case.role in ('edge', 'tuning')]
+            edge = self._margin_cases(self.chosen) or self._margin_cases(HARDWARE)
             held = sum(o.passed for o in edge)
             return (
                 f'READY: the law tracks without chattering on {self.facts.describe()} '
@@ -370,6 +442,14 @@ class Verdict:
         why = self.no_margin() if self.edge else 'no setting tracks without chattering'
         return f'NOT READY: {why} on {self.facts.describe()}{fix}.'
 
+    def _margin_cases(self, candidate: str) -> list[Outcome]:
+        """The edge and tuning outcomes of ``candidate``."""
+        return [
+            o
+            for o in self.outcomes
+            if o.case.role in ('edge', 'tuning') and o.case.of == candidate
+        ]
+
     def no_margin(self) -> str:
         """Why a pass exactly at the facts is a no: the safety margin, stated with its figures.
 
@@ -378,7 +458,8 @@ class Verdict:
         over a full run. A full run at exactly these facts may still pass narrowly.
         """
         hw = next((o for o in self.outcomes if o.case.role == 'candidate' and o.passed), None)
-        edge = [o for o in self.outcomes if o.case.role == 'edge' and not o.error]
+        name = hw.case.name if hw is not None else HARDWARE
+        edge = [o for o in self._margin_cases(name) if o.case.role == 'edge' and not o.error]
         near = min(edge, key=lambda o: o.chatter_per_s) if edge else None
         at = f' ({hw.chatter_per_s:.1f} jumps/s)' if hw is not None else ''
         closest = (
@@ -387,9 +468,9 @@ class Verdict:
             else ''
         )
         return (
-            f'safety margin: the hardware settings pass at the facts{at} but no harsher '
-            f'fact passes{closest}; a full run at exactly these facts may pass narrowly, '
-            f'and the check says no without margin ({MARGIN_REASON})'
+            f'safety margin: the {name} pass at the facts{at} but no harsher fact passes'
+            f'{closest}; a full run at exactly these facts may pass narrowly, and the check '
+            f'says no without margin ({MARGIN_REASON})'
         )
 
 
@@ -438,30 +519,28 @@ def study(
             for i, c in enumerate(batch, first)
         ]
         with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
-            return list(pool.map(_run, jobs))
+            return list(pool.map(run_case, jobs))
 
     outcomes = run(cases, 0)
     ref = outcomes[0]
     if ref.error:
         raise FjrError(f'the reference run failed: {ref.error}')
-    _judge(outcomes, ref.max_error_rad, criteria)
-    margin = any(o.passed for o in outcomes if o.case.role == 'edge')
-    passing = [
-        o
-        for o in outcomes
-        if o.case.role == 'candidate' and o.passed and (margin or o.case.name == "paper's law")
-    ]
-    best = min(passing, key=lambda o: o.max_error_rad) if passing else None
-    v = Verdict(
-        ready=best is not None,
-        facts=facts,
-        settings=(f'{best.case.name} ({describe_settings(scenario, best.case)})' if best else ''),
-        outcomes=outcomes,
-    )
-    v.edge = best is None and any(o.passed for o in outcomes if o.case.role == 'candidate')
-    if best is None:
-        extra = run(fixes, len(cases))
-        _judge(extra, ref.max_error_rad, criteria)
+
+    def more(batch: list[Case]) -> list[Outcome]:
+        got = run(batch, len(outcomes)) if batch else []
+        judge(got, ref.max_error_rad, criteria)
+        return got
+
+    judge(outcomes, ref.max_error_rad, criteria)
+    v = verdict_of(scenario, facts, outcomes)
+    if not v.ready:  # a shorter τd, each passing one with its own margin
+        eps = facts.period_s or scenario.control_period
+        ladder = more(tde_ladder(scenario, next(c for c in cases if c.name == HARDWARE), eps))
+        outcomes += ladder
+        outcomes += more([e for o in ladder if o.passed for e in edges(o.case, eps)])
+        v = verdict_of(scenario, facts, outcomes)
+    if not v.ready:
+        extra = more(fixes)
         v.outcomes += extra
         v.fixes = [o.case.name for o in extra if o.passed]
         done = [o for o in extra if not o.error]
@@ -469,6 +548,27 @@ def study(
             near = min(done, key=lambda o: (o.chatter_per_s, o.error_ratio))
             v.nearest = f'{near.case.name}, {near.chatter_per_s:.1f} jumps/s'
     return v
+
+
+def verdict_of(scenario: Scenario, facts: Facts, outcomes: list[Outcome]) -> Verdict:
+    """The best candidate that passes with its margin (the paper's law needs none), if any."""
+
+    def margin(o: Outcome) -> bool:
+        return o.case.name == "paper's law" or any(
+            e.passed for e in outcomes if e.case.role == 'edge' and e.case.of == o.case.name
+        )
+
+    cands = [o for o in outcomes if o.case.role == 'candidate' and o.passed]
+    passing = [o for o in cands if margin(o)]
+    best = min(passing, key=lambda o: o.max_error_rad) if passing else None
+    return Verdict(
+        ready=best is not None,
+        facts=facts,
+        settings=(f'{best.case.name} ({describe_settings(scenario, best.case)})' if best else ''),
+        outcomes=outcomes,
+        edge=best is None and bool(cands),
+        chosen=best.case.name if best else '',
+    )
 
 
 def figure(v: Verdict, path: Path, criteria: Criteria) -> Path:
@@ -507,8 +607,10 @@ def cmd_ready(args: argparse.Namespace) -> int:
 
     Runs a short offline study around the facts (fjr_study/readiness.py): a reference with
     ideal sensors, the paper's law and the hardware settings on the facts, harsher facts for
-    the margin, and — when the answer is no — each fact improved alone. Prints the table and
-    the verdict, writes ready.md, ready.json and ready.png to --out. Exit 0: ready; 1: not.
+    the margin, and — when the answer is no — the hardware settings with a shorter TDE filter
+    τd (ε/2, ε/4, 0; each with its own margin), then, if still no, each fact improved alone.
+    Prints the table and the verdict, writes ready.md, ready.json and ready.png to --out.
+    Exit 0: ready; 1: not.
     """
     bad = [
         f'--{n} must be >= 0'
@@ -554,6 +656,7 @@ def cmd_ready(args: argparse.Namespace) -> int:
         json.dumps(
             {
                 'ready': v.ready,
+                'chosen': v.chosen,
                 'summary': v.summary(),
                 'facts': asdict(facts),
                 'criteria': asdict(crit),
@@ -563,6 +666,7 @@ def cmd_ready(args: argparse.Namespace) -> int:
                         'role': o.case.role,
                         'name': o.case.name,
                         'settings': o.case.settings,
+                        'margin_of': o.case.of,
                         'facts': asdict(o.case.facts),
                         'max_abs_error_rad': o.max_error_rad,
                         'error_ratio': o.error_ratio,

@@ -10,8 +10,9 @@ import sys
 import numpy as np
 import pytest
 
+from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_rt.process import (
-    COMPANION_BELOW,
+    COMPANION_OFFSET,
     PUBLICATION_MODE_ENV,
     companion_priority,
     publication_env,
@@ -89,13 +90,29 @@ def test_a_trace_saves_what_it_recorded(tmp_path):
     assert (saved['publish'] > 0).all() and (saved['served'] == 1).all()
 
 
+def test_the_driver_outranks_the_managers_other_threads_and_stays_below_the_loop():
+    """An external driver's sample and command are the loop's read and write (critical
+    path): above the manager's other threads, below its loop thread (the defaults); the other
+    companions stay below those threads."""
+    from fjr_bringup.graph import DRIVER_NODE  # the name the driver graph starts it under
+
+    loop = int(str(ManagerNodeParams.spec('realtime.priority').default))
+    other = int(str(ManagerNodeParams.spec('realtime.other_threads_priority').default))
+    assert other < companion_priority(DRIVER_NODE, other) < loop
+    for name in ('trajectory', 'recorder'):
+        assert 0 < companion_priority(name, other) < other < companion_priority(DRIVER_NODE, other)
+    assert companion_priority(DRIVER_NODE, 98) == 99  # clamped to SCHED_FIFO's range
+    # the manager's other threads at normal scheduling: the driver too
+    assert companion_priority(DRIVER_NODE, 0) == 0
+
+
 def test_companions_run_below_the_managers_other_threads():
-    assert companion_priority('trajectory', 40) == 40 - COMPANION_BELOW['trajectory']
-    assert companion_priority('recorder', 40) == 40 - COMPANION_BELOW['recorder']
+    assert companion_priority('trajectory', 40) == 40 + COMPANION_OFFSET['trajectory']
+    assert companion_priority('recorder', 40) == 40 + COMPANION_OFFSET['recorder']
     assert 0 < companion_priority('recorder', 40) < companion_priority('trajectory', 40) < 40
     assert companion_priority('recorder', 5) == 1  # never 0 (normal) while asked for
     assert companion_priority('trajectory', 0) == 0  # the manager's other threads normal
-    assert companion_priority('plant', 40) == 40 - COMPANION_BELOW['plant']  # a driver
+    assert companion_priority('plant', 40) == 40 + COMPANION_OFFSET['plant']  # a driver, above
     assert companion_priority('controller_manager', 40) == 0
 
 
