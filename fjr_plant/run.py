@@ -266,7 +266,12 @@ class PlantRun:
             message += f'; {self.rejected} malformed message(s) ignored'
         self.diagnostics(level, message, extra)
         total = f'/{self.n_steps * self.eps:g}' if self.n_steps else ''
-        self.log(OK, f't = {t:.3f}{total} s simulated, real-time factor {rtf:.2f}')
+        served = (
+            f'; served {extra["served_periods"]} of {extra["periods"]} periods'
+            if 'served_periods' in extra  # real time
+            else ''
+        )
+        self.log(OK, f't = {t:.3f}{total} s simulated, real-time factor {rtf:.2f}{served}')
 
     def on_foreign(self, found: list[ForeignPublisher]) -> None:
         """A foreign publisher on a command topic: report; with ``stop``, end the run.

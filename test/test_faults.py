@@ -43,6 +43,16 @@ def plant_time(out_dir: Path) -> float:
     return times[-1] if times else -1.0
 
 
+def plant_served(out_dir: Path) -> int:
+    """Periods the real-time plant's last progress line reports served (-1 before any)."""
+    log = out_dir / 'logs' / 'plant.log'
+    lines = log.read_text().splitlines() if log.exists() else []
+    served = [
+        int(line.split('; served ')[1].split(' ')[0]) for line in lines if '; served ' in line
+    ]
+    return served[-1] if served else -1
+
+
 class GraphThread:
     """``run_graph`` in a thread; ``result`` or ``error`` once it has returned."""
 
@@ -413,7 +423,9 @@ def test_realtime_emergency_stop_puts_every_motor_at_0_v_until_reset(tmp_path, r
     scenario = load_scenario('sim1', ['plant:progress_period_s=0.2'])
     g = GraphThread(scenario, out, 600.0, ros_domain_id, realtime=True)
     try:
-        wait_for(lambda: plant_time(out) > 0.5, WAIT_S, 'the plant to make progress')
+        # Driven before the stop: periods every controller answered (on a loaded machine
+        # the first ones may come late and leave the motors at 0 V for a while).
+        wait_for(lambda: plant_served(out) > 100, WAIT_S, 'the controllers to drive the motors')
         stopped = call(stop)
         assert stopped.success and 'emergency stop: 0 V on every motor' in stopped.message
         again = call(stop)  # latched: a second call changes nothing
