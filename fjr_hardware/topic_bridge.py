@@ -393,6 +393,17 @@ class TopicBridge(HardwareInterface):
                 return self._latest
             remaining = until - time.monotonic()
             if remaining <= 0:
+                # The deadline is on the driver's samples, not on when this loop came to
+                # take them: what has arrived meanwhile (e.g. while the manager started its
+                # loop after its controllers) is taken before the driver is called silent.
+                for _ in range(MAX_DRAIN):  # every ready event, not only sample events
+                    if ready(self._latest) or self._fault or self._driver_error:
+                        break
+                    self._executor.spin_once(timeout_sec=0)
+                self._raise_faults()
+                if ready(self._latest):
+                    assert self._latest is not None
+                    return self._latest
                 raise HardwareError(f'{PLUGIN}: no {what} within {limit}: ' + self._why_silent())
             self._executor.spin_once(timeout_sec=min(remaining, WAIT_SLICE_S))
 

@@ -111,6 +111,10 @@ class ManagerCore:
         """Whether a live tool subscribes to a loop topic (then every step publishes)."""
         return True
 
+    def reference_hint(self) -> str:
+        """Why no reference has come, as far as the graph says (the node asks it)."""
+        return 'is the trajectory node running?'
+
     # -- the loop's own record ----------------------------------------------------------------
     def record_to(self, sink: Callable[[LoopBlock], None]) -> None:
         """Lockstep: hand every step's data to ``sink`` a block at a time (the bag writer).
@@ -346,8 +350,7 @@ class ManagerCore:
                 ExitCode.NO_COMMAND,
                 f'no reference for {", ".join(missing)} at step '
                 f'{self.k} within lockstep.reference_timeout_s = '
-                f'{self.p.lockstep.reference_timeout_s} s (is the trajectory node '
-                'running?)',
+                f'{self.p.lockstep.reference_timeout_s} s ({self.reference_hint()})',
                 ERROR,
             )
         return False

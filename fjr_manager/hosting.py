@@ -146,3 +146,19 @@ def create_loop_publishers(
             String(data=description)
         )
     return pub_state, pub_clock, pub_diag
+
+
+def reference_hint(node: Node, mode: str) -> str:
+    """Why no reference window covers a step, as far as the graph says.
+
+    No publisher of ``/reference``, or (lockstep) of ``/clock``, which the trajectory node
+    steps its windows on.
+    """
+    if not node.count_publishers(REFERENCE):
+        return f'no node publishes {REFERENCE}: is the trajectory node running?'
+    if mode == 'lockstep' and not node.count_publishers(CLOCK):
+        return (
+            f'no node publishes {CLOCK}, which the trajectory node waits for in lockstep: '
+            'a driver behind fjr/TopicBridge must publish it (docs/contract.md § 6)'
+        )
+    return 'the trajectory node publishes, but no window has come for this step'

@@ -9,7 +9,7 @@ Lockstep: simulated time, one step whenever every controller has its reference (
 the same as ``fjr simulate`` with fjr/SimPlant). Real time: the manager keeps the period
 itself (fjr_manager/runner.py). Faults and the end put 0 V on every motor. Exit codes: 0
 done, 2 bad parameter, 3 divergence, 4 no reference, 5 not ready, 6 foreign publisher, 7
-hardware fault, 8 statistics beyond error thresholds, 9 controller fault. Services
+hardware fault, 8 statistics beyond error thresholds, 10 controller fault. Services
 ``~/emergency_stop`` and ``~/reset`` (std_srvs/Trigger): 0 V on every motor at once and in
 every period, latched until reset.
 """
@@ -31,6 +31,7 @@ from fjr_manager.hosting import (
     create_loop_publishers,
     declare_manager_parameters,
     host_controllers,
+    reference_hint,
 )
 from fjr_manager.loop import StepResult
 from fjr_manager.node_params import MANAGER_SPECS
@@ -145,6 +146,9 @@ class ControllerManager(ManagerCore, Node):
             [c.pub_cmd.get_subscription_count() > 0 for c in self.controllers],
             [c.pub_state.get_subscription_count() > 0 for c in self.controllers],
         )
+
+    def reference_hint(self) -> str:  # noqa: D102
+        return reference_hint(self, self.mode)
 
     def listened_to(self) -> bool:
         """Whether a live tool subscribes to a loop topic (as of :meth:`refresh_live`)."""

@@ -111,14 +111,24 @@ def wants_help(argv: list[str]) -> bool:
 
 
 def node_help(
-    executable: str, summary: str, specs: list[ParamSpec] | None, extra: str = ''
+    executable: str,
+    summary: str,
+    specs: list[ParamSpec] | None,
+    extra: str = '',
+    *,
+    node_name: str | None = None,
 ) -> str:
-    """The ``--help`` text of a node executable: usage, what it does, its parameters."""
+    """The ``--help`` text of a node executable: usage, what it does, its parameters.
+
+    ``node_name``: the node's default name (default: the executable's name).
+    """
     lines = [
         f'usage: {executable} --ros-args [--params-file FILE] [-p NAME:=VALUE ...] '
         '[-r __node:=NAME]',
         '',
         summary,
+        '',
+        f'Default node name: {node_name or executable} (-r __node:=NAME renames it).',
         '',
     ]
     if specs:

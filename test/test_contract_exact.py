@@ -48,6 +48,9 @@ def _overrides(p: dict) -> list:
         ('fjr_controller.trajectory_node', 'trajectory'),
         ('fjr_plant.node', 'plant'),
         ('fjr_controller.node', '<joint>_controller'),
+        ('fjr_controller.node', 'Default node name: voltage_controller'),
+        ('fjr_manager.node', 'Default node name: controller_manager'),
+        ('fjr_record.recorder', 'Default node name: recorder'),
     ],
 )
 def test_every_node_states_its_default_name_in_help(module, name):
@@ -58,7 +61,10 @@ def test_every_node_states_its_default_name_in_help(module, name):
         timeout=60,
         check=True,
     ).stdout
-    assert re.search(rf'[Nn]ode name[: ].*{re.escape(name)}|expect {re.escape(name)}', out), out
+    assert name in out or re.search(
+        rf'[Nn]ode name[: ].*{re.escape(name)}|expect {re.escape(name)}', out
+    ), out
+    assert out.count('Default node name: ') == 1, out  # every executable, once
 
 
 def test_contract_page_qos_table_is_the_contracts_constants():

@@ -366,6 +366,23 @@ def test_realtime_bridge_answers_the_newest_sample_then_names_a_silent_driver(
             assert drv.commands.get(st, {}) in ({}, {j: float(i + 1) for j in JOINTS})
 
 
+def test_realtime_read_after_a_pause_of_the_loop_takes_what_arrived(bridges, driver_factory):
+    """The sample timeout is on the driver's samples, not on the loop's own delay: a loop that
+    comes back after more than ``realtime.sample_timeout_s`` (a manager starting its loop after
+    its controllers) gets the samples that arrived meanwhile, not a "no new sample" fault."""
+    drv = driver_factory('realtime')
+    hw = bridges('realtime', **{'realtime.sample_timeout_s': '0.1'})
+    first = hw.read(time.time_ns(), PERIOD_NS)
+    hw.write(time.time_ns(), PERIOD_NS, np.zeros(3))
+    with drv.lock:
+        published = len(drv.published)
+    time.sleep(0.3)  # the loop is busy elsewhere (the stimulus, not a synchronisation)
+    # the driver published on meanwhile (waited for: a loaded machine may have held it)
+    wait_for(lambda: len(drv.published) > published + 20, WAIT_S, 'the driver to publish on')
+    again = hw.read(time.time_ns(), PERIOD_NS)
+    assert again.stamp_ns > first.stamp_ns
+
+
 def test_deactivate_and_error_answer_the_newest_sample_with_0_V(bridges, driver_factory):
     drv = driver_factory('lockstep')
     hw = bridges('lockstep')
