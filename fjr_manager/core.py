@@ -78,6 +78,7 @@ class ManagerCore:
         self._waiting_since = 0.0
         self._clock_sent = False
         self._stopped = False
+        self.release_errors: list[str] = []  # what releasing the hardware raised (the end)
         self._held_reported = 0
         self._estop_stamps = [-1, -1]  # the last sample stamp before the trigger, the reset
         self._answers = [0] * len(self.names)
@@ -437,19 +438,31 @@ class ManagerCore:
         self.loop.close()
         if not self.stop_hardware():
             message += f'; {self.loop.fault}'
+        message += ''.join(f'; {e}' for e in self.release_errors)
         message += '; 0 V on every motor'
         self.report(level, message)
         self.await_acks(FINAL_REPORT_ACK_S)
         self.log(code != 0, message)
 
     def stop_hardware(self) -> bool:
-        """0 V on every motor: deactivate the hardware, once (False if that failed)."""
-        if self.started and self.loop.fault is None and not self._stopped:
-            self._stopped = True
+        """0 V on every motor and the hardware released, once (False if deactivating failed).
+
+        Started without a fault: ``on_deactivate`` (0 V), then ``on_cleanup``. After a fault,
+        whose 0 V is written already (``on_error`` or a 0 V write), the same two calls release
+        the hardware (its port, socket or driver node); what they raise then is added to the
+        final message, not a new fault. Never activated (the run ended before step 0):
+        ``on_cleanup`` only.
+        """
+        if self._stopped:
+            return True
+        self._stopped = True
+        if self.started and self.loop.fault is None:
             try:
                 self.loop.deactivate()
             except Exception:  # noqa: BLE001 - the fault is in loop.fault
                 return False
+            return True
+        self.release_errors = self.loop.release(deactivate=self.started)
         return True
 
     def on_shutdown(self) -> None:

@@ -595,6 +595,24 @@ class ControlLoop:
             self.close()
             self.hardware.on_cleanup()
 
+    def release(self, deactivate: bool) -> list[str]:
+        """After a fault, or before the hardware was activated: release it.
+
+        ``on_deactivate`` (0 V once more; if ``deactivate``), then ``on_cleanup``, each
+        whatever the other raised; the fault is already named, so their failures are
+        returned (texts), not raised.
+        """
+        self.v[:] = 0.0
+        self.close()
+        calls = [('deactivate', self.hardware.on_deactivate)] if deactivate else []
+        errors = []
+        for name, call in [*calls, ('cleanup', self.hardware.on_cleanup)]:
+            try:
+                call()
+            except Exception as exc:  # noqa: BLE001 - returned, the run is ending
+                errors.append(f'hardware {name} failed too: {type(exc).__name__}: {exc}')
+        return errors
+
 
 def _non_finite_joints(sample: JointSample) -> list[int]:
     """The joints with a non-finite value in any of their six measurements."""

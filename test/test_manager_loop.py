@@ -332,3 +332,48 @@ def test_the_registry_and_the_robot_description_choose_the_class():
     hw = load_hardware('fjr/Mock', robot_description=urdf, control_period_s=1e-3, mode='lockstep')
     assert type(hw) is Mock and hw.info.joint_names == NAMES
     assert isinstance(hw.read(0, PNS), JointSample)
+
+
+class _Lifecycle(Mock):
+    """A mock that records its lifecycle calls; ``fail`` names the ones that raise."""
+
+    def __init__(self, fail=()):
+        super().__init__()
+        self.log, self.fail = [], set(fail)
+
+    def _call(self, name):
+        self.log.append(name)
+        if name in self.fail:
+            raise OSError(f'{name}: port gone')
+
+    def on_deactivate(self):
+        super().on_deactivate()
+        self._call('deactivate')
+
+    def on_cleanup(self):
+        self._call('cleanup')
+
+
+@pytest.mark.parametrize(
+    'deactivate, fail, log, errors',
+    [
+        (True, (), ['deactivate', 'cleanup'], []),
+        (False, (), ['cleanup'], []),
+        (True, ('deactivate',), ['deactivate', 'cleanup'], ['deactivate']),
+        (True, ('deactivate', 'cleanup'), ['deactivate', 'cleanup'], ['deactivate', 'cleanup']),
+    ],
+)
+def test_release_after_a_fault_deactivates_and_cleans_up_whatever_raises(
+    deactivate, fail, log, errors
+):
+    hw = _Lifecycle(fail)
+    hw.on_init(_mock().info)
+    hw.on_configure()
+    hw.on_activate()
+    loop = ControlLoop(hw, [_Constant() for _ in hw.info.joint_names], period_ns=1_000_000)
+    loop.step(0)
+    said = loop.release(deactivate=deactivate)
+    assert hw.log == log
+    assert [s.split(' failed')[0] for s in said] == [f'hardware {e}' for e in errors]
+    assert all('port gone' in s for s in said)
+    assert not loop.v.any()  # 0 V held
