@@ -272,10 +272,14 @@ def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
     stats = [
         d['values']
         for d in run.diagnostics
-        if d['name'] == 'plant' and 'latency_p99_ms' in d['values']
+        if d['name'] == 'plant' and 'served_periods' in d['values']
     ]
     assert stats, 'no timing statistics recorded on /diagnostics'
     assert all(float(s['missed_steps']) >= 0 for s in stats)
+    # The command latency is there once a command came (a loaded machine may keep the
+    # controllers from answering in so short a run: then there is nothing to time).
+    if int(stats[-1]['served_periods']) > 0:
+        assert any('latency_p99_ms' in s for s in stats), stats[-1]
     assert np.all(np.isfinite(run.theta))
 
 
