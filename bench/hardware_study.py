@@ -117,7 +117,7 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     'as shipped': (),
     'no gap-aware steps': ('hw.gap_aware=false',),
     'no TDE filter': ('hw.tde_filter_s=0',),
-    'neither (last session)': ('hw.gap_aware=false', 'hw.tde_filter_s=0'),
+    'no gap-aware steps, no TDE filter': ('hw.gap_aware=false', 'hw.tde_filter_s=0'),
 }
 #: (latency, jitter [ms], drop probability, seed) of the gap study: uniform latency of
 #: p99 ≈ 1.0 and ≈ 1.8 ms, and 1–10 % of the samples dropped (gaps of 2 ε and longer).
@@ -173,7 +173,7 @@ def gaps(out: Path, workers: int) -> None:
 #: The received-voltage variants of the stall study: name -> --set overrides of sim1_hardware.
 STALL_VARIANTS: dict[str, tuple[str, ...]] = {
     'held (as shipped)': (),
-    'paper (last session)': ('hw.received_voltage=paper',),
+    'paper: v_{k-1}': ('hw.received_voltage=paper',),
     'mean': ('hw.received_voltage=mean',),
 }
 #: (latency, jitter [ms], stall probability per step, seed): latency uniform in 0.2–0.5 ms
@@ -327,7 +327,7 @@ def realtime(
     out: Path,
     duration: float,
     graphs: tuple[str, ...] = ('six processes', 'composed'),
-    variants: tuple[str, ...] = ('as shipped', 'neither (last session)'),
+    variants: tuple[str, ...] = ('as shipped', 'no gap-aware steps, no TDE filter'),
     repeats: int = 1,
     driver_priorities: tuple[int | None, ...] = (None,),
 ) -> None:
@@ -635,12 +635,24 @@ def _stability(base: Path) -> tuple[str, dict[str, Any]]:
     return '\n'.join(lines), maps
 
 
-def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, Any]) -> None:
+def _pyplot() -> Any:
     import matplotlib
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, Any]) -> None:
+    """The three figures of ``docs/img``: sensors, latency, stability map."""
+    _sensor_figure(grids)
+    _latency_figure(lat)
+    _stability_figure(maps)
+
+
+def _sensor_figure(grids: dict[str, Any]) -> None:
+    plt = _pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     for col, vel in enumerate(('measured', 'difference')):
         for law, g in grids.items():
@@ -663,6 +675,9 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
     fig.savefig(IMG / 'hardware_sensors.png', dpi=100)
     plt.close(fig)
 
+
+def _latency_figure(lat: list[dict[str, Any]]) -> None:
+    plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     names = [f'{a:g}+{b:g}' for a, b in LATENCIES]
     x = np.arange(len(names))
@@ -673,18 +688,14 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
             )
             for a, b in LATENCIES
         ]
-        if any(r.get('source') for r in rows):
-            law_label = f'{LABELS[law]} (previous session)'
-        else:
-            law_label = LABELS[law]
         axes[0].bar(
-            x + (i - 1) * 0.27, [r['max_abs_error_rad'] for r in rows], 0.27, label=law_label
+            x + (i - 1) * 0.27, [r['max_abs_error_rad'] for r in rows], 0.27, label=LABELS[law]
         )
         axes[1].bar(
             x + (i - 1) * 0.27,
             [max(r['chattering_steps_per_s'], 1e-2) for r in rows],
             0.27,
-            label=law_label,
+            label=LABELS[law],
         )
     for a in axes:
         a.set_xticks(x, names, rotation=45)
@@ -697,6 +708,9 @@ def _figures(grids: dict[str, Any], lat: list[dict[str, Any]], maps: dict[str, A
     fig.savefig(IMG / 'hardware_latency.png', dpi=100)
     plt.close(fig)
 
+
+def _stability_figure(maps: dict[str, Any]) -> None:
+    plt = _pyplot()
     fig, axes = plt.subplots(
         len(maps), 3, figsize=(13, 3.4 * len(maps)), squeeze=False, constrained_layout=True
     )
@@ -772,7 +786,7 @@ def main(argv: list[str] | None = None) -> int:
         '--variants',
         nargs='+',
         choices=[*VARIANTS, *STALL_VARIANTS],
-        default=('as shipped', 'neither (last session)'),
+        default=('as shipped', 'no gap-aware steps, no TDE filter'),
         help='realtime: which variants of sim1_hardware',
     )
     p.add_argument(
