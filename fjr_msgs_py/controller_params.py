@@ -156,8 +156,9 @@ CONTROLLER_SPECS: list[ParamSpec] = [
         'string',
         'hardware: v_{k-1} in the law from the '
         "hardware's record of what the motor received (docs/hardware_law.md): held = "
-        'the voltage in force at the sample (v_{k-1} itself unless that command is '
-        'late past the sample: no correction piles up on commands the motor never got); '
+        'v_{k-1} itself, unless no command took effect for more than 2.5 of the '
+        "law's intervals (a stall): then the voltage in force at the sample (no "
+        'correction piles up on commands the motor never got); '
         'mean = the mean over the last interval (exact for any delay, but it puts the '
         "delay inside the law's sum); paper = v_{k-1} itself. Without a record: "
         'hw.latency_s',

@@ -383,7 +383,8 @@ def judge(outcomes: list[Outcome], ref: float, c: Criteria) -> None:
 #: Why the check requires a harsher fact to pass too (the verdict states it).
 MARGIN_REASON = (
     'facts are estimates, and a short run passing with nothing to spare has '
-    'chattered over 20 s: 4 096 counts with 1 ms, 0.7 then 10.1 jumps/s'
+    'chattered over 20 s: 4 096 counts with 1 ms, without the TDE filter, 0.7 then '
+    '10.1 jumps/s'
 )
 
 
