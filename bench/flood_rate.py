@@ -34,6 +34,7 @@ from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
 from fjr_bringup.rosenv import lease_domain, ros_env
 from fjr_msgs_py.errors import FjrError
+from fjr_rt.thresholds import THRESHOLDS_OFF as NO_THRESHOLDS
 from fjr_sim.scenario import load_scenario
 
 INTRUDER = Path(__file__).resolve().parents[1] / 'test' / 'foreign_publisher.py'
@@ -85,7 +86,11 @@ def run_once(
         if not realtime and not composed:
             sets.append(f'plant:lockstep.min_subscribers={1 + len(floods)}')
         manager = (
-            {'lockstep.min_subscribers': 1 + len(floods)} if composed and not realtime else None
+            {'lockstep.min_subscribers': 1 + len(floods)}
+            if composed and not realtime
+            else dict(NO_THRESHOLDS)
+            if realtime
+            else None
         )
         try:
             run_graph(

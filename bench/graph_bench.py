@@ -29,6 +29,7 @@ import numpy as np
 from bench.common import ChildCpuSampler, children_rusage_s, log, ratio, rnd, summarize
 from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
+from fjr_rt.thresholds import THRESHOLDS_OFF as NO_THRESHOLDS
 from fjr_sim.scenario import Scenario, load_scenario
 
 PROGRESS_PERIOD_S = 0.5
@@ -128,6 +129,7 @@ def graph_run(
                 composed=composed,
                 domain_id=domain,
                 echo_plant=False,
+                manager_params=NO_THRESHOLDS if realtime else None,
             )
     except Exception as exc:  # noqa: BLE001 - reported in the JSON
         return {

@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from fjr_report.study_report import joints_of, worst
+from fjr_rt.thresholds import THRESHOLDS_OFF as NO_THRESHOLDS
 from fjr_study.sweep import read_results
 
 #: law -> (scenario, --set overrides): the three laws of the study.
@@ -316,13 +317,6 @@ def _rnd(x: float, digits: int = 4) -> float | None:
     return rnd(x, digits) if math.isfinite(x) else None
 
 
-#: The controller manager's run-failing thresholds off (0): the run is measured, not judged.
-NO_THRESHOLDS: dict[str, object] = {
-    f'thresholds.{k}.error': 0.0
-    for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')
-}
-
-
 def realtime(
     out: Path,
     duration: float,
@@ -370,7 +364,7 @@ def realtime(
     for _, (graph, name, prio) in itertools.product(range(repeats), runs):
         ref = refs[name]
         composed = graph in ('composed', 'driver process')
-        manager = dict(NO_THRESHOLDS) if composed else None
+        manager = dict(NO_THRESHOLDS)  # the loop owner, manager or plant, measures only
         if graph == 'driver process':  # fjr's plant node as the TopicBridge's driver
             assert manager is not None
             manager['hardware.plugin'] = 'fjr/TopicBridge'

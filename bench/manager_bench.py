@@ -29,17 +29,13 @@ from typing import Any
 from bench.common import log, rnd
 from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
+from fjr_rt.thresholds import THRESHOLDS_OFF as NO_THRESHOLDS
 from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 UDP_PLUGIN = 'examples.udp_motor_board:UdpMotorBoard'
-#: The bench reports the figures; thresholds must not end a run early.
-NO_THRESHOLDS = {
-    f'thresholds.{k}.error': 0.0
-    for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')
-}
 
 
 def _cli_wall(args: list[str], env: dict[str, str]) -> tuple[float, float, int, str]:

@@ -30,6 +30,7 @@ import numpy as np
 from bench.common import log, rnd
 from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
+from fjr_rt.thresholds import THRESHOLDS_OFF as NO_THRESHOLDS
 from fjr_sim.latency import LatencyModel
 from fjr_sim.metrics import run_metrics
 from fjr_sim.scenario import load_scenario
@@ -144,6 +145,7 @@ def run_realtime(quick: bool, domain: int) -> dict[str, Any]:
                 composed=composed,
                 domain_id=domain,
                 echo_plant=False,
+                manager_params=NO_THRESHOLDS,  # measured here, judged against the targets
             )
         except Exception as exc:  # noqa: BLE001 - reported in the JSON
             rt[label] = {

@@ -535,7 +535,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar='NAME=VALUE',
         help='with --composed: a controller manager parameter '
-        '(hardware.params.<name>, thresholds.* ...); repeatable',
+        '(hardware.params.<name>, thresholds.* ...); without it: thresholds.* only, '
+        'which the plant node judges its real-time run with; repeatable',
     )
     p.add_argument(
         '--domain-id',

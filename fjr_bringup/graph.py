@@ -32,6 +32,7 @@ from fjr_msgs_py.guard_gen import GuardParams
 from fjr_msgs_py.guard_params import GUARD_SPECS
 from fjr_record.recorder_params_gen import RecorderNodeParams
 from fjr_robot.node_params_gen import PlantNodeParams
+from fjr_rt.thresholds import THRESHOLDS_PREFIX
 from fjr_sim.scenario import Scenario, load_scenario, node_params, write_params_file
 from fjr_sim.simulate import run_info, steps_for
 
@@ -130,7 +131,8 @@ def plan_graph(
     ``composed``: the controller manager instead of the plant and the controller processes;
     ``manager_params`` are its parameters (``hardware.plugin``, ``hardware.params.*``,
     ``thresholds.*`` ...). With fjr/SimPlant (the default) the plant's model parameters
-    become its ``hardware.params.*``.
+    become its ``hardware.params.*``. Without ``composed`` only ``thresholds.*`` may be
+    given: the plant node owns the loop then, and judges its statistics with them.
     """
     names = scenario.joint_names
     eps = scenario.control_period
@@ -180,6 +182,16 @@ def plan_graph(
     plant.setdefault(
         str(_P.lockstep.min_subscribers), (0 if composed else n) + (2 if realtime else 1)
     )
+    if not composed and manager_params:
+        # Six processes: the plant node owns the real-time loop, so the thresholds on its
+        # statistics are the plant's (the same declarations: fjr_rt.thresholds).
+        other = sorted(k for k in manager_params if not k.startswith(THRESHOLDS_PREFIX))
+        if other:
+            raise FjrError(
+                f'{", ".join(other)}: controller-manager parameters need --composed '
+                f'(without it only {THRESHOLDS_PREFIX}* apply, to the plant node)'
+            )
+        plant.update(manager_params)
     driver = composed and _driver_hardware(dict(manager_params or {}))
     if composed:
         _plan_manager(params, names, mode, duration, realtime, dict(manager_params or {}))
@@ -663,8 +675,11 @@ def run_and_report(
         f'{"controller manager" if composed else "separate processes"} -> {out}',
         flush=True,
     )
-    if manager_params and not composed:
-        raise FjrError('--hardware and --manager-set need --composed (the controller manager)')
+    if not composed and any(not k.startswith(THRESHOLDS_PREFIX) for k in manager_params or {}):
+        raise FjrError(
+            '--hardware and --manager-set need --composed (the controller manager; without '
+            f'it only --manager-set {THRESHOLDS_PREFIX}* apply, to the plant node)'
+        )
     # What reads the bag back and reports is imported while the graph runs (this process
     # only waits meanwhile), not before the graph starts; not at all without a read-back.
     if read_back:

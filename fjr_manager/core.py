@@ -18,12 +18,13 @@ from typing import Any, Callable, Sequence
 from fjr_hardware.interface import HardwareInterface
 from fjr_manager.loop import ControlLoop, StepResult
 from fjr_manager.node_params_gen import ManagerNodeParams
-from fjr_manager.stats import ERROR, Thresholds, verdict
+from fjr_msgs_py.contract import ERROR
 from fjr_msgs_py.convert import period_ns
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard import FINAL_REPORT_ACK_S
 from fjr_msgs_py.loop_record import LoopBlock, StepRecord
 from fjr_robot.errors import PlantDivergedError
+from fjr_rt.thresholds import Thresholds, verdict
 
 
 class ManagerCore:

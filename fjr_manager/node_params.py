@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from fjr_msgs_py.chatter import CHATTER_JUMP_V
 from fjr_params.spec import ParamSpec
+from fjr_rt.thresholds import THRESHOLD_SPECS
 
 #: Prefix of the parameters handed to the hardware class (``hardware.params.<name>``).
 HARDWARE_PARAMS_PREFIX = 'hardware.params'
-_LEVEL_TEXT = {'warn': 'WARN', 'error': 'ERROR (and a non-zero exit)'}
 
 MANAGER_SPECS: list[ParamSpec] = [
     ParamSpec(
@@ -206,34 +205,5 @@ MANAGER_SPECS: list[ParamSpec] = [
         min=0.01,
         max=1e4,
     ),
-    *(
-        ParamSpec(
-            f'thresholds.{key}.{level}',
-            'double',
-            f'real time: {_LEVEL_TEXT[level]} {what} (0 = off)',
-            default=default,
-            min=0.0,
-            max=top,
-        )
-        for key, what, top, warn, error in (
-            ('served_fraction', 'below this fraction of periods served', 1.0, 0.999, 0.95),
-            ('latency_p99_ms', 'above this p99 sample→command latency [ms]', 1e6, 0.5, 1.0),
-            (
-                'chatter_jumps_per_s',
-                'above this many voltage jumps per second on the worst joint',
-                1e6,
-                5.0,
-                50.0,
-            ),
-        )
-        for level, default in (('warn', warn), ('error', error))
-    ),
-    ParamSpec(
-        'thresholds.chatter_jump_v',
-        'double',
-        'a voltage change above this [V] between consecutive periods is a jump',
-        default=CHATTER_JUMP_V,
-        min=0.0,
-        max=1e6,
-    ),
+    *THRESHOLD_SPECS,
 ]

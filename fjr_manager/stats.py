@@ -4,24 +4,16 @@
 work inside the loop): the periodicity (time between successive reads), the execution time
 (read start to write end), overruns, missed periods, served periods and the sample→command
 latency. :meth:`LoopStats.values` gives the ``/diagnostics`` keys documented in
-docs/manager.md; :func:`verdict` compares them with :class:`Thresholds`.
+docs/manager.md; :func:`fjr_rt.thresholds.verdict` compares them with the thresholds.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 
 import numpy as np
 
-from fjr_manager.node_params_gen import (
-    ManagerNodeParamsThresholds,
-    ManagerNodeParamsThresholdsChatterJumpsPerS,
-    ManagerNodeParamsThresholdsLatencyP99Ms,
-    ManagerNodeParamsThresholdsServedFraction,
-)
 from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
-from fjr_msgs_py.contract import ERROR, OK, WARN
 
 #: Latencies kept for the percentiles: the last this many periods (131 s at 1 kHz).
 LATENCY_WINDOW = 1 << 17
@@ -230,83 +222,3 @@ class LoopStats:
         for j, name in enumerate(self.names):
             out[f'zeroed_periods.{name}'] = self.zeroed[j]
         return out
-
-
-# the declared defaults (fjr_manager/node_params.py)
-_SERVED = ManagerNodeParamsThresholdsServedFraction
-_LATENCY = ManagerNodeParamsThresholdsLatencyP99Ms
-_CHATTER = ManagerNodeParamsThresholdsChatterJumpsPerS
-
-
-@dataclass(frozen=True)
-class Thresholds:
-    """Warn / error thresholds on a real-time run's statistics (0 disables a threshold).
-
-    Attributes
-    ----------
-    served_fraction_warn, served_fraction_error : float
-        Minimum fraction of periods served (every controller answered).
-    latency_p99_ms_warn, latency_p99_ms_error : float
-        Maximum p99 sample→command latency [ms].
-    chatter_warn, chatter_error : float
-        Maximum voltage jumps per second of the worst joint.
-    """
-
-    served_fraction_warn: float = _SERVED.warn
-    served_fraction_error: float = _SERVED.error
-    latency_p99_ms_warn: float = _LATENCY.warn
-    latency_p99_ms_error: float = _LATENCY.error
-    chatter_warn: float = _CHATTER.warn
-    chatter_error: float = _CHATTER.error
-
-    @classmethod
-    def of(cls, t: ManagerNodeParamsThresholds) -> 'Thresholds':
-        """The thresholds of the manager's ``thresholds.*`` parameters."""
-        return cls(
-            t.served_fraction.warn,
-            t.served_fraction.error,
-            t.latency_p99_ms.warn,
-            t.latency_p99_ms.error,
-            t.chatter_jumps_per_s.warn,
-            t.chatter_jumps_per_s.error,
-        )
-
-
-def verdict(values: dict[str, float | int | str], t: Thresholds) -> tuple[int, list[str]]:
-    """The level (OK, WARN, ERROR) of a run's statistics and what crossed which threshold."""
-    level, said = OK, []
-    checks = (
-        (
-            'served_fraction',
-            values.get('served_fraction'),
-            t.served_fraction_warn,
-            t.served_fraction_error,
-            -1,
-        ),
-        (
-            'latency.p99_ms',
-            values.get('latency.p99_ms'),
-            t.latency_p99_ms_warn,
-            t.latency_p99_ms_error,
-            1,
-        ),
-        (
-            'chatter.jumps_per_s',
-            values.get('chatter.jumps_per_s'),
-            t.chatter_warn,
-            t.chatter_error,
-            1,
-        ),
-    )
-    for key, value, warn, error, sign in checks:
-        if value is None:
-            continue
-        value = float(value)
-        for lvl, limit, name in ((ERROR, error, 'error'), (WARN, warn, 'warn')):
-            if limit and sign * value > sign * limit:
-                said.append(
-                    f'{key} = {value:.4g} {"<" if sign < 0 else ">"} {name} threshold {limit:g}'
-                )
-                level = max(level, lvl)
-                break
-    return level, said

@@ -87,9 +87,10 @@ class ExitCode(IntEnum):
     THRESHOLDS = (
         8,
         (
-            'A real-time controller-manager run whose loop statistics crossed an '
-            'error threshold (served fraction, sample->command latency p99, chatter); '
-            'the last line names each one.'
+            'A real-time run whose loop statistics crossed an error threshold '
+            '(served fraction, sample->command latency p99, chatter), judged by the '
+            "loop's owner: the controller manager, or the plant node of the six-process "
+            'graph (the same `thresholds.*` parameters); the last line names each one.'
         ),
     )
     RECORD_FAILED = (

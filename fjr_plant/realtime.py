@@ -19,12 +19,14 @@ from typing import Any
 import numpy as np
 
 from fjr_hardware.interface import JointSample
+from fjr_msgs_py.chatter import CHATTER_FROM_S
 from fjr_msgs_py.contract import ERROR, OK, WARN
 from fjr_msgs_py.convert import NS_PER_S
 from fjr_msgs_py.exit_codes import ExitCode
 from fjr_plant.piecewise import TICK_TOLERANCE
 from fjr_plant.run import PlantRun, Timer, percentiles_ms
 from fjr_robot.errors import PlantDivergedError
+from fjr_rt.thresholds import Thresholds, verdict
 
 #: Samples whose answers are still being counted.
 PENDING_SAMPLES = 1000
@@ -63,6 +65,10 @@ class RealtimeLoop:
         self.stale_steps = [0] * n
         self.stale: list[str] = []
         self.latency: list[list[float]] = [[] for _ in range(n)]
+        #: Chatter, as the manager counts it: changes above thresholds.chatter_jump_v [V]
+        #: between a joint's consecutive applied commands, from CHATTER_FROM_S on.
+        self.jumps = [0] * n
+        self._applied_v = [0.0] * n
         self.reported = [0] * n  # latencies already summarised in a progress report
         self.tick_lateness: list[float] = []
         self._timer: Timer | None = None
@@ -152,6 +158,12 @@ class RealtimeLoop:
             return
         self.last_cmd_k[joint] = k
         if node.estop.admits(k):
+            if (
+                abs(v - self._applied_v[joint]) > node.p.thresholds.chatter_jump_v
+                and arrival >= CHATTER_FROM_S
+            ):
+                self.jumps[joint] += 1
+            self._applied_v[joint] = v
             self._command[joint] = v
             node.hw.write(self._clock_ns(arrival), node.period_ns, self._command, (joint,))
         latency = arrival - k * node.eps
@@ -196,14 +208,39 @@ class RealtimeLoop:
         self.missed += k_due - first - 1
         self._publish(sample)
         if node.n_steps and self.k >= node.n_steps:
-            node.finish(
-                0,
-                f'run complete: {self.k * node.eps:.3f} s at real time, '
-                f'{self.served} of {self.k} periods served, {self.missed} samples '
-                'missed',
-            )
+            self._complete()
             return
         node.progress()
+
+    def judged(self) -> dict[str, float]:
+        """The statistics the thresholds judge (:func:`fjr_rt.thresholds.verdict`'s keys)."""
+        node = self.node
+        span_s = self.k * node.eps - CHATTER_FROM_S
+        out = {
+            'served_fraction': self.served / self.k if self.k else 0.0,
+            'chatter.jumps_per_s': max(self.jumps) / span_s if span_s > 0 else 0.0,
+        }
+        everyone = [x for lat in self.latency for x in lat]
+        if everyone:
+            out['latency.p99_ms'] = float(np.percentile(everyone, 99)) * 1e3
+        return out
+
+    def _complete(self) -> None:
+        """The run's end: its verdict on the thresholds (ERROR: exit 8), then finish."""
+        node = self.node
+        summary = (
+            f'run complete: {self.k * node.eps:.3f} s at real time, '
+            f'{self.served} of {self.k} periods served, {self.missed} samples missed'
+        )
+        level, crossed = verdict(self.judged(), Thresholds.of(node.p.thresholds))
+        if level == ERROR:
+            node.finish(
+                ExitCode.THRESHOLDS,
+                summary + '; statistics beyond the error thresholds: ' + '; '.join(crossed),
+                ERROR,
+            )
+        else:
+            node.finish(0, summary + ''.join('; ' + c for c in crossed), level)
 
     def _timeouts(self, p: int, v: np.ndarray) -> None:
         """The hardware's ``before_period``: 0 V in ``v`` for a stale motor.
@@ -257,6 +294,7 @@ class RealtimeLoop:
             out[f'skipped_samples.{name}'] = max(0, self.published - self.answered[j])
             out[f'late_commands.{name}'] = self.late[j]
             out[f'stale_command_steps.{name}'] = self.stale_steps[j]
+            out[f'chatter_jumps.{name}'] = self.jumps[j]
         return out
 
     def stats(self, final: bool) -> dict[str, Any]:

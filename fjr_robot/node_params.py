@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fjr_msgs_py.guard_params import GUARD_SPECS
 from fjr_params.spec import ParamSpec
+from fjr_rt.thresholds import THRESHOLD_SPECS
 
 _ARR = 'double_array'
 _URDF = ' (unset with a robot_description)'
@@ -247,4 +248,5 @@ PLANT_SPECS: list[ParamSpec] = [
         max=1e4,
     ),
     *GUARD_SPECS,
+    *THRESHOLD_SPECS,  # real time: the run's verdict at its end (shared with the manager)
 ]

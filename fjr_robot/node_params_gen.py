@@ -112,6 +112,46 @@ class PlantNodeParamsLimits(ParamGroup):
 
 
 @dataclass(frozen=True, kw_only=True)
+class PlantNodeParamsThresholdsServedFraction(ParamGroup):
+    """The ``thresholds.served_fraction.*`` parameters."""
+
+    warn: float = 0.999
+    error: float = 0.95
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantNodeParamsThresholdsLatencyP99Ms(ParamGroup):
+    """The ``thresholds.latency_p99_ms.*`` parameters."""
+
+    warn: float = 0.5
+    error: float = 1.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantNodeParamsThresholdsChatterJumpsPerS(ParamGroup):
+    """The ``thresholds.chatter_jumps_per_s.*`` parameters."""
+
+    warn: float = 5.0
+    error: float = 50.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantNodeParamsThresholds(ParamGroup):
+    """The ``thresholds.*`` parameters."""
+
+    _GROUPS: ClassVar[dict[str, type[ParamGroup]]] = {
+        'served_fraction': PlantNodeParamsThresholdsServedFraction,
+        'latency_p99_ms': PlantNodeParamsThresholdsLatencyP99Ms,
+        'chatter_jumps_per_s': PlantNodeParamsThresholdsChatterJumpsPerS,
+    }
+
+    served_fraction: PlantNodeParamsThresholdsServedFraction
+    latency_p99_ms: PlantNodeParamsThresholdsLatencyP99Ms
+    chatter_jumps_per_s: PlantNodeParamsThresholdsChatterJumpsPerS
+    chatter_jump_v: float = 2.0
+
+
+@dataclass(frozen=True, kw_only=True)
 class PlantNodeParams(GuardParams):
     """The parameters of ``PLANT_SPECS`` (typed, frozen)."""
 
@@ -128,6 +168,7 @@ class PlantNodeParams(GuardParams):
         'lockstep': PlantNodeParamsLockstep,
         'realtime': PlantNodeParamsRealtime,
         'limits': PlantNodeParamsLimits,
+        'thresholds': PlantNodeParamsThresholds,
     }
 
     robot_description: str = ''
@@ -147,3 +188,4 @@ class PlantNodeParams(GuardParams):
     realtime: PlantNodeParamsRealtime
     limits: PlantNodeParamsLimits
     progress_period_s: float = 2.0
+    thresholds: PlantNodeParamsThresholds

@@ -225,6 +225,8 @@ def test_lockstep_is_identical_under_cpu_load(tmp_path, ros_domain_id, cpu_hog):
 
 
 def test_realtime_reports_missed_steps_under_cpu_load(tmp_path, ros_domain_id, cpu_hog):
+    from fjr_rt.thresholds import THRESHOLDS_OFF
+
     duration = 2.0
     res = run_graph(
         load_scenario('sim1'),
@@ -233,6 +235,7 @@ def test_realtime_reports_missed_steps_under_cpu_load(tmp_path, ros_domain_id, c
         realtime=True,
         domain_id=ros_domain_id,
         echo_plant=False,
+        manager_params=THRESHOLDS_OFF,  # the plant's: measured under the hog, not judged
     )
     final = plant_statuses(res.bag)[-1][2]
     steps, missed = int(final['step']), int(final['missed_steps'])

@@ -259,6 +259,8 @@ def test_bad_gain_at_startup_exits_nonzero_naming_it(tmp_path, name, value):
 
 
 def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
+    from fjr_rt.thresholds import THRESHOLDS_OFF
+
     res = run_graph(
         load_scenario('sim1'),
         tmp_path / 'run',
@@ -266,6 +268,7 @@ def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
         realtime=True,
         domain_id=ros_domain_id,
         echo_plant=False,
+        manager_params=THRESHOLDS_OFF,  # the plant's: a loaded machine must not fail it
     )
     run = read_run(res.bag)
     assert run.t.size > 100

@@ -41,14 +41,15 @@ LAYERS: dict[str, frozenset[str]] = {
     'fjr_msgs_py': frozenset({'fjr_params'}),
     # Numba tooling: lazily compiled kernels, the upkeep of their caches (a ground floor too)
     'fjr_jit': frozenset(),
-    # a process's real-time set-up (scheduling, CPU affinity) and its per-period trace
-    'fjr_rt': frozenset(),
+    # a process's real-time set-up (scheduling, CPU affinity), its per-period trace, and
+    # the thresholds a real-time run is judged on (declared with ParamSpecs)
+    'fjr_rt': frozenset({'fjr_params', 'fjr_msgs_py'}),
     # floor 0.5, the rclpy helpers: QoS and diagnostics, declaring ParamSpecs, spinning,
     # the node launcher
     'fjr_ros': frozenset({'fjr_params', 'fjr_msgs_py'}),
     # the robot: parameter declaration and typed parameters, URDF, kinematics, rigid-body
     # dynamics, sensors
-    'fjr_robot': frozenset({'fjr_jit', 'fjr_params', 'fjr_msgs_py'}),
+    'fjr_robot': frozenset({'fjr_jit', 'fjr_rt', 'fjr_params', 'fjr_msgs_py'}),
     # the hardware interface of the controller manager
     'fjr_hardware': frozenset({'fjr_jit', 'fjr_params', 'fjr_msgs_py', 'fjr_ros'}),
     # the control laws, trajectories and their nodes: never the plant (PLANT_FREE)
@@ -57,7 +58,7 @@ LAYERS: dict[str, frozenset[str]] = {
     ),
     # the simulated plant: model, integrator, its node and its hardware plugin
     'fjr_plant': frozenset(
-        {'fjr_jit', 'fjr_params', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_hardware'}
+        {'fjr_jit', 'fjr_rt', 'fjr_params', 'fjr_msgs_py', 'fjr_ros', 'fjr_robot', 'fjr_hardware'}
     ),
     # the controller manager (it knows the plant's divergence error, fjr_robot's)
     'fjr_manager': frozenset(

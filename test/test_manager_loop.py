@@ -11,10 +11,12 @@ from fjr_hardware.loader import REGISTRY, HardwareConfigError, describe, load_ha
 from fjr_hardware.mock import Mock
 from fjr_manager.controllers import LawController, SharedReference
 from fjr_manager.loop import ControlLoop, NonFiniteSampleError
-from fjr_manager.stats import ERROR, OK, WARN, LoopStats, Thresholds, verdict
+from fjr_manager.stats import LoopStats
+from fjr_msgs_py.contract import ERROR, OK, WARN
 from fjr_msgs_py.reference import ReferenceTrack, grid_window
 from fjr_plant.hardware import SimPlant
 from fjr_robot.urdf import to_urdf
+from fjr_rt.thresholds import Thresholds, verdict
 from fjr_sim.fastsim import run_lockstep
 from fjr_sim.scenario import load_scenario
 

@@ -3,7 +3,8 @@
 Issue 22's "one loop": a node declares parameters, converts messages, calls a ROS-free core
 and publishes; what is not adaptation lives in the cores (e.g. fjr_plant/run.py,
 fjr_controller/stepping.py), where the unit tests reach it without ROS. A node file is a
-``fjr_*/**/*node*.py`` file or any module that defines a subclass of rclpy's ``Node``.
+``fjr_*/**/*node*.py`` file (not a node's parameter declarations, ``*_params.py``, or their
+generated struct) or any module that defines a subclass of rclpy's ``Node``.
 """
 
 from __future__ import annotations
@@ -29,13 +30,18 @@ def _defines_a_node(path: Path) -> bool:
     return False
 
 
+def _is_spec_data(path: Path) -> bool:
+    """A node's parameter declarations or their generated struct (data, not an adapter)."""
+    return path.stem.endswith(('_params', '_params_gen'))
+
+
 def node_files(root: Path) -> list[Path]:
     """The node files of the ``fjr_*`` packages under ``root``."""
     return sorted(
         p
         for p in root.glob('fjr_*/**/*.py')
         if (root / p.relative_to(root).parts[0] / '__init__.py').exists()
-        and ('node' in p.name or _defines_a_node(p))
+        and (('node' in p.name and not _is_spec_data(p)) or _defines_a_node(p))
     )
 
 
@@ -65,5 +71,6 @@ def test_a_long_node_file_is_named(tmp_path):
     (tmp_path / 'fjr_x' / 'node.py').write_text('x = 1\n' * 251)
     (tmp_path / 'fjr_x' / 'small_node.py').write_text('x = 1\n' * 250)
     (tmp_path / 'fjr_x' / 'core.py').write_text('x = 1\n' * 999)
+    (tmp_path / 'fjr_x' / 'node_params.py').write_text('x = 1\n' * 999)  # declarations
     (tmp_path / 'fjr_x' / 'rec.py').write_text('class R(Node):\n    pass\n' + 'x = 1\n' * 249)
     assert too_long(tmp_path) == {'fjr_x/node.py': 251, 'fjr_x/rec.py': 251}

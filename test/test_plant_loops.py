@@ -475,3 +475,36 @@ def test_shutdown_and_progress_reports(mode):
     assert 'real_time_factor' in values and plant.logs[-1][0] == OK
     plant.on_shutdown()
     assert plant.status[-1][1] == 'interrupted at step 0'
+
+
+def _judged_run(clock: list[float], volts: Callable[[int], float], **p: Any) -> FakePlant:
+    """A real-time run of 1.1 s, every sample answered 0.3 ε after it (joint 0: volts(k))."""
+    n = 1100
+    plant = started(FakePlant('realtime', n_steps=n, **p))
+    plant.timers[0].callback()  # sample 0
+    t0 = plant.loop.t0_ns  # type: ignore[attr-defined]
+    for k in range(n):
+        at(plant, clock, (k + 0.3) * EPS)
+        answer(plant, t0 + k * PNS, np.array([volts(k)] + [1.0] * (len(NAMES) - 1)))
+        at(plant, clock, (k + 1) * EPS)
+        plant.timers[0].callback()
+    assert plant.finished is not None
+    return plant
+
+
+def test_a_realtime_run_is_judged_on_the_thresholds_at_its_end(steady_clock):
+    calm = _judged_run(steady_clock, lambda k: 1.0)
+    assert calm.finished.code == 0 and 'threshold' not in str(calm.finished)
+    loop = calm.loop
+    assert isinstance(loop, RealtimeLoop)
+    assert loop.judged()['served_fraction'] == 1.0 and loop.jumps == [0] * len(NAMES)
+    # joint 0 switching ±5 V every period: 100 jumps in the 0.1 s after CHATTER_FROM_S
+    chatter = _judged_run(steady_clock, lambda k: 5.0 * (-1) ** k)
+    assert chatter.finished.code == ExitCode.THRESHOLDS
+    assert 'chatter.jumps_per_s = 1000 > error threshold 50' in str(chatter.finished)
+    assert chatter.loop.jumps[0] == 100  # type: ignore[attr-defined]
+    off = _judged_run(
+        steady_clock, lambda k: 5.0 * (-1) ** k, **{'thresholds.chatter_jumps_per_s.error': 0.0}
+    )
+    assert off.finished.code == 0  # off: only the warning is said
+    assert 'chatter.jumps_per_s = 1000 > warn threshold 5' in str(off.finished)

@@ -25,6 +25,7 @@ from fjr_msgs_py.cdr import encode_joint_state
 from fjr_msgs_py.contract import controller_node_name, state_names
 from fjr_msgs_py.errors import FjrError
 from fjr_msgs_py.reference import encode_window, grid_window
+from fjr_rt.thresholds import THRESHOLDS_OFF as NO_THRESHOLDS
 from fjr_sim.scenario import load_scenario, write_params_file
 
 JOINTS = ['joint1', 'joint2', 'joint3']
@@ -207,13 +208,6 @@ def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain
         ctx.try_shutdown()
 
 
-#: Thresholds off: a loaded machine must not fail a functional test.
-NO_THRESHOLDS = {
-    f'thresholds.{k}.error': 0.0
-    for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')
-}
-
-
 def test_composed_realtime_run_exits_by_itself(tmp_path, ros_domain_id):
     """The controller manager in real time: it ends by itself, its statistics in the bag."""
     res = run_graph(
@@ -260,21 +254,41 @@ def test_composed_realtime_run_exits_by_itself(tmp_path, ros_domain_id):
     assert int(rec[-1]['received_messages']) >= run.counts['/joint_states']
 
 
-def test_a_realtime_run_beyond_an_error_threshold_ends_non_zero(tmp_path, ros_domain_id):
-    """A p99 latency error threshold of 1 ns is crossed on any machine: exit 8, said so."""
+def test_without_composed_only_thresholds_are_manager_parameters(tmp_path):
+    from fjr_bringup.graph import plan_graph
+
+    with pytest.raises(FjrError, match='hardware.plugin: controller-manager parameters'):
+        plan_graph(
+            load_scenario('sim1'),
+            tmp_path,
+            0.1,
+            realtime=True,
+            manager_params={'hardware.plugin': 'fjr/Mock', 'thresholds.chatter_jump_v': 3.0},
+        )
+
+
+@pytest.mark.parametrize('composed, owner', [(True, 'controller_manager'), (False, 'plant')])
+def test_a_realtime_run_beyond_an_error_threshold_ends_non_zero(
+    tmp_path, ros_domain_id, composed, owner
+):
+    """The loop's owner (the manager, or the six processes' plant node, with the same
+    thresholds) judges it: with a p99 latency error threshold of 1 ns, either a command came
+    (its latency is above it) or none did (0 % served, below the served-fraction error
+    threshold): exit 8 on any machine, said so."""
     with pytest.raises(FjrError) as err:
         run_graph(
             load_scenario('sim1'),
             tmp_path / 'run',
-            duration=0.3,
+            duration=0.3 if composed else 0.5,
             realtime=True,
-            composed=True,
+            composed=composed,
             domain_id=ros_domain_id,
             echo_plant=False,
-            manager_params={**NO_THRESHOLDS, 'thresholds.latency_p99_ms.error': 1e-6},
+            manager_params={'thresholds.latency_p99_ms.error': 1e-6},
         )
-    assert 'controller_manager exited with code 8' in str(err.value)
-    assert 'statistics beyond the error thresholds: latency.p99_ms' in str(err.value)
+    assert f'{owner} exited with code 8' in str(err.value), str(err.value)
+    log = (tmp_path / 'run' / 'logs' / f'{owner}.log').read_text()
+    assert 'statistics beyond the error thresholds: ' in log, log[-2000:]
 
 
 def test_realtime_manager_answers_its_first_sample(tmp_path, ros_domain_id):

@@ -13,15 +13,12 @@ import pytest
 
 from fjr_bag.bag_read import read_run
 from fjr_bringup.graph import run_graph
+from fjr_rt.thresholds import THRESHOLDS_OFF as NO_THRESHOLDS
 from fjr_sim.scenario import load_scenario
 from fjr_sim.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = 'examples.udp_motor_board:UdpMotorBoard'
-NO_THRESHOLDS = {
-    f'thresholds.{k}.error': 0.0
-    for k in ('served_fraction', 'latency_p99_ms', 'chatter_jumps_per_s')
-}
 
 
 @pytest.fixture
