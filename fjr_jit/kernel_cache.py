@@ -24,6 +24,7 @@ KERNEL_SOURCES: tuple[str, ...] = (
     'fjr_plant/model.py',
     'fjr_robot/sensor.py',
     'fjr_plant/core.py',
+    'fjr_plant/read_kernel.py',
     'fjr_controller/law.py',
     'fjr_controller/baselines.py',
     'fjr_sim/fastsim.py',

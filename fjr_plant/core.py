@@ -11,6 +11,7 @@ from fjr_hardware.interface import AppliedVoltage, JointSample
 from fjr_jit.jit import lazy_njit
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.model import PlantKernel
+from fjr_plant.read_kernel import events_kernel
 from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_robot.params import DivergenceBounds, PlantParams
 from fjr_robot.sensor import measure_kernel
@@ -70,6 +71,12 @@ class PlantCore:
         self._prev_meas = np.zeros(2 * n)
         self._meas = np.zeros(5 * n)
         self._meas_k = -1
+        # what events_kernel takes besides the state (advance_events)
+        self._packed = self.kernel.packed
+        d = params.disturbance
+        self._dist = np.array([d.amplitude, d.period, d.on_time], dtype=float)
+        self._sensor_kernel = np.zeros(0) if self._sensor.ideal else self._sensor_packed
+        self._no_applied = np.zeros((0, n))
         if warm_up and not self._sensor.ideal:  # the sensor kernel too, on scratch arrays
             measure_kernel(
                 self.x.copy(), np.zeros(2 * n), self._sensor_packed, 0, self.eps, np.zeros(5 * n)
@@ -77,6 +84,16 @@ class PlantCore:
         if warm_up:  # load (or compile) the piecewise kernel now, not in a real-time period
             self.kernel.step_piecewise(
                 self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),), 0.0, self.eps
+            )
+            # and the compiled read's (advance_events), on scratch arrays of the same types
+            self._events_call(
+                self.x.copy(),
+                np.zeros(n),
+                np.zeros((1, 3)),
+                1,
+                self._prev_meas.copy(),
+                self._meas.copy(),
+                np.zeros((3, n)),
             )
 
     @property
@@ -188,6 +205,87 @@ class PlantCore:
         self.x = x_next
         self.k += 1
         return v
+
+    def advance_events(
+        self, v: np.ndarray, events: np.ndarray, k_due: int, applied: np.ndarray | None = None
+    ) -> tuple[np.ndarray, int]:
+        """Integrate up to step ``k_due`` with switching commands, in one compiled call.
+
+        Period by period what :meth:`advance` does with each period's switches, the sensors
+        sampling after each (:meth:`measured`), bit for bit
+        (:func:`fjr_plant.read_kernel.events_kernel`).
+
+        Parameters
+        ----------
+        v : ndarray, shape (n,)
+            Voltages [V] in force at t_k (not modified).
+        events : ndarray, shape (m, 3)
+            Rows (time [s] since t_0, joint index, volts [V]) in time order; each period
+            switches with the rows before its end, at offset time − t_p (clipped to [0, ε]).
+        k_due : int
+            The step to integrate to.
+        applied : ndarray, shape (3, n), optional
+            :attr:`fjr_plant.piecewise.AppliedRecord.table`, updated period by period.
+
+        Returns
+        -------
+        v : ndarray, shape (n,)
+            The voltages in force at the step reached (a new array).
+        used : int
+            The event rows the integrated periods took.
+
+        The step reached is short of ``k_due`` (state, sensors and record at the last good
+        step) when the next period is one :meth:`advance` would refuse (a non-finite voltage,
+        a bad switch) or that diverges: :meth:`advance` raises the error then.
+        """
+        v = np.array(v, dtype=float)
+        if self.k >= k_due or v.shape != (self.n,):
+            return v, 0
+        x = self.x.copy()
+        done, used = self._events_call(
+            x,
+            v,
+            events,
+            k_due,
+            self._prev_meas,
+            self._meas,
+            self._no_applied if applied is None else applied,
+        )
+        if done:
+            self.x = x
+            self.k += done
+            if not self._sensor.ideal:
+                self._meas_k = self.k
+        return v, used
+
+    def _events_call(
+        self,
+        x: np.ndarray,
+        v: np.ndarray,
+        events: np.ndarray,
+        k_due: int,
+        prev_meas: np.ndarray,
+        meas: np.ndarray,
+        applied: np.ndarray,
+    ) -> tuple[int, int]:
+        return events_kernel(  # type: ignore[no-any-return]
+            self._packed,
+            self.kernel.gravity,
+            x,
+            v,
+            events,
+            self.k,
+            k_due,
+            self.eps,
+            float(self.params.max_substep),
+            self.kernel.substeps(self.eps),
+            self._bounds,
+            self._dist,
+            self._sensor_kernel,
+            prev_meas,
+            meas,
+            applied,
+        )
 
     def _check(self, x_next: np.ndarray) -> None:
         if _first_outside(x_next, self._bounds) >= 0:

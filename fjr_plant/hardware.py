@@ -49,7 +49,12 @@ from fjr_hardware.interface import (
     param_value,
 )
 from fjr_plant.core import PlantCore
-from fjr_plant.piecewise import TICK_TOLERANCE, AppliedRecord, integrate_events
+from fjr_plant.piecewise import (
+    TICK_TOLERANCE,
+    AppliedRecord,
+    integrate_events,
+    integrate_events_compiled,
+)
 from fjr_robot.errors import PlantError
 from fjr_robot.from_ros import plant_params_from_ros
 from fjr_robot.node_params_gen import PlantNodeParams
@@ -238,6 +243,11 @@ class SimPlant(HardwareInterface):
         k_due = int((time_ns - self._t0) / self.period_ns + TICK_TOLERANCE)
         # the sensors sample every period, read or not (a drive differentiates its encoder at
         # its own rate): a late read sees one period's difference, as offline
+        if self.before_period is None:  # the same, in one compiled call
+            self._v = integrate_events_compiled(
+                self.core, self._v, self._events, k_due, self._applied
+            )
+            return self._sample(self._t0 + self.core.k * self.period_ns)
         self._v = integrate_events(
             self.core,
             self._v,

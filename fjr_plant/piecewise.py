@@ -32,9 +32,9 @@ class AppliedRecord:
     """
 
     def __init__(self, n: int) -> None:
-        self.volt_seconds = np.zeros(n)
-        self.volts = np.zeros(n)
-        self.since_s = np.zeros(n)
+        #: shape (3, n): the rows below, as :meth:`PlantCore.advance_events` takes them
+        self.table = np.zeros((3, n))
+        self.volt_seconds, self.volts, self.since_s = self.table
 
     def set(self, v: np.ndarray, t: float) -> None:
         """Every motor gets ``v`` [V] from ``t`` [s] on (nothing integrated)."""
@@ -120,4 +120,31 @@ def integrate_events(
             applied.period(p * eps, eps, switches)
         if after_period is not None:
             after_period(p)
+    return v
+
+
+def integrate_events_compiled(
+    core: PlantCore,
+    v: np.ndarray,
+    events: list[tuple[float, int, float]],
+    k_due: int,
+    applied: AppliedRecord | None = None,
+) -> np.ndarray:
+    """:func:`integrate_events` with the sensors sampling after each period, compiled.
+
+    The same as ``integrate_events(core, v, events, k_due, after_period=lambda _p:
+    core.measured(), applied=applied)`` -- state, voltages, events taken, record and
+    measurements bit for bit (test/test_read_kernel.py) -- with the periods integrated in one
+    call (:meth:`PlantCore.advance_events`). A period that call refuses (it would raise in
+    :meth:`PlantCore.advance`) is left to :func:`integrate_events`, which raises the error.
+    """
+    if core.k >= k_due:
+        return v
+    table = np.array(events, dtype=np.float64).reshape(-1, 3)
+    v, used = core.advance_events(v, table, k_due, None if applied is None else applied.table)
+    del events[:used]
+    if core.k < k_due:
+        return integrate_events(
+            core, v, events, k_due, after_period=lambda _p: core.measured(), applied=applied
+        )
     return v
