@@ -268,7 +268,7 @@ class PlantCore:
         meas: np.ndarray,
         applied: np.ndarray,
     ) -> tuple[int, int]:
-        return events_kernel(  # type: ignore[no-any-return]
+        return events_kernel(
             self._packed,
             self.kernel.gravity,
             x,

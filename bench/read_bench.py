@@ -1,0 +1,118 @@
+"""``python -m bench.read_bench [--reads N] [--rounds R] [--against TREE]``: SimPlant's read.
+
+The cost of ``fjr/SimPlant``'s real-time ``read`` (ROS-free, the manager's common case): a
+read every period, each period with three commands switching part-way through it (three
+one-joint writes at random instants, as the controllers' commands arrive), the read timed
+alone (``time.perf_counter_ns``, the garbage collector off). Reports p50 / mean / p99 [µs]
+of the reads, and the steal of the CPUs over the run (``/proc/stat``).
+
+``--against TREE``: the same measurement of another checkout of the project (e.g. the commit
+before a change, ``git archive COMMIT | tar -x -C TREE``), interleaved with this one's in
+separate processes (this tree, the other, this, …), ``--rounds`` of each; JSON on stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _steal_s() -> float:
+    with open('/proc/stat') as f:
+        return sum(
+            float(line.split()[8]) / os.sysconf('SC_CLK_TCK')
+            for line in f
+            if line.startswith('cpu') and line[3].isdigit()
+        )
+
+
+def measure(reads: int, scenario: str = 'sim1', seed: int = 1) -> dict[str, Any]:
+    """Time ``reads`` reads of a real-time SimPlant of ``scenario`` (module docstring)."""
+    import numpy as np
+
+    from fjr_msgs_py.convert import period_ns
+    from fjr_plant.hardware import SimPlant
+    from fjr_sim.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    pns = period_ns(sc.control_period)
+    hw = SimPlant.from_params(sc.plant_params(), sc.control_period, 'realtime')
+    n = hw.info.n
+    rng = np.random.default_rng(seed)
+    offsets = np.sort(rng.integers(1, pns, size=(reads, 3)), axis=1)
+    volts = rng.normal(0.0, 3.0, size=(reads, 3))
+    t0 = 10**12
+    hw.read(t0, pns)
+    took = np.empty(reads, dtype=np.int64)
+    steal0 = _steal_s()
+    gc.disable()
+    for i in range(reads):
+        base = t0 + i * pns
+        for s in range(3):
+            v = np.zeros(n)
+            v[s % n] = volts[i, s]
+            hw.write(int(base + offsets[i, s]), pns, v, joints=(s % n,))
+        a = time.perf_counter_ns()
+        hw.read(base + pns, pns)
+        took[i] = time.perf_counter_ns() - a
+    gc.enable()
+    us = took / 1e3
+    return {
+        'reads': reads,
+        'read_p50_us': round(float(np.percentile(us, 50)), 2),
+        'read_mean_us': round(float(us.mean()), 2),
+        'read_p99_us': round(float(np.percentile(us, 99)), 2),
+        'steal_s': round(_steal_s() - steal0, 2),
+        'state_sum': float(hw.core.x.sum()),  # the same physics in both trees
+    }
+
+
+def _child(tree: Path, reads: int) -> dict[str, Any]:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), '--child', '--reads', str(reads)],
+        env=env,
+        cwd=tree,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return dict(json.loads(out.stdout))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (module docstring)."""
+    ap = argparse.ArgumentParser(
+        prog='python -m bench.read_bench', description=__doc__.split('\n\n')[0]
+    )
+    ap.add_argument('--reads', type=int, default=5000, help='reads per measurement')
+    ap.add_argument('--rounds', type=int, default=3, help='measurements per tree')
+    ap.add_argument('--against', type=Path, help='another checkout, measured interleaved')
+    ap.add_argument('--child', action='store_true', help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(measure(args.reads)))
+        return 0
+    trees = {'this': ROOT} | ({'against': args.against.resolve()} if args.against else {})
+    doc: dict[str, Any] = {name: [] for name in trees}
+    doc['started'] = time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())
+    for r in range(args.rounds):
+        for name, tree in trees.items():
+            print(f'[read_bench] round {r + 1}/{args.rounds}: {name} ({tree})', file=sys.stderr)
+            doc[name].append(_child(tree, args.reads))
+    doc['load_average'] = os.getloadavg()
+    print(json.dumps(doc, indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
