@@ -1,4 +1,6 @@
-"""``python -m bench.read_bench [--reads N] [--rounds R] [--against TREE]``: SimPlant's read.
+"""``python -m bench.read_bench [--reads N] [--rounds R] [--against TREE] [--manager S]``.
+
+SimPlant's read, and with ``--manager`` the manager's real-time run, old against new.
 
 The cost of ``fjr/SimPlant``'s real-time ``read`` (ROS-free, the manager's common case): a
 read every period, each period with three commands switching part-way through it (three
@@ -9,6 +11,10 @@ of the reads, and the steal of the CPUs over the run (``/proc/stat``).
 ``--against TREE``: the same measurement of another checkout of the project (e.g. the commit
 before a change, ``git archive COMMIT | tar -x -C TREE``), interleaved with this one's in
 separate processes (this tree, the other, this, …), ``--rounds`` of each; JSON on stdout.
+``--manager S``: each round also runs ``fjr run sim1 --realtime --composed --duration S``
+(the manager with fjr/SimPlant, thresholds off as in ``bench.manager_bench``) of each tree,
+and reports its final statistics (sample→command latency p50 / p99 / max, served fraction,
+execution time) and the steal over the run.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import os
 from pathlib import Path
 import subprocess
 import sys
+import tempfile
 import time
 from typing import Any
 
@@ -89,6 +96,31 @@ def _child(tree: Path, reads: int) -> dict[str, Any]:
     return dict(json.loads(out.stdout))
 
 
+def _manager(tree: Path, duration: float, out: Path) -> dict[str, Any]:
+    from bench.manager_bench import NO_THRESHOLDS, manager_final
+    from fjr_bag.bag_read import read_run
+
+    sets = [a for k, v in NO_THRESHOLDS.items() for a in ('--manager-set', f'{k}={v}')]
+    cmd = ['run', 'sim1', '--realtime', '--composed', '--duration', str(duration)]
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    steal0 = _steal_s()
+    subprocess.run(
+        [sys.executable, '-m', 'fjr_bringup.cli', *cmd, '--no-report', '--quiet', '--force']
+        + ['--out', str(out), *sets],
+        env=env,
+        cwd=tree,
+        capture_output=True,
+        check=True,
+        timeout=600,
+    )
+    final = manager_final(read_run(out / 'bag'))
+    keys = ('served_fraction', 'latency.p50_ms', 'latency.p99_ms', 'latency.max_ms')
+    return {
+        **{k: float(final[k]) for k in (*keys, 'execution_time.mean_ms')},
+        'steal_s': round(_steal_s() - steal0, 2),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line (module docstring)."""
     ap = argparse.ArgumentParser(
@@ -97,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--reads', type=int, default=5000, help='reads per measurement')
     ap.add_argument('--rounds', type=int, default=3, help='measurements per tree')
     ap.add_argument('--against', type=Path, help='another checkout, measured interleaved')
+    ap.add_argument('--manager', type=float, help='also the manager, S simulated seconds')
     ap.add_argument('--child', action='store_true', help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -104,11 +137,15 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     trees = {'this': ROOT} | ({'against': args.against.resolve()} if args.against else {})
     doc: dict[str, Any] = {name: [] for name in trees}
+    doc |= {f'{name}_manager': [] for name in trees if args.manager}
     doc['started'] = time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())
+    out = Path(tempfile.mkdtemp(prefix='fjr-read-bench-'))
     for r in range(args.rounds):
         for name, tree in trees.items():
             print(f'[read_bench] round {r + 1}/{args.rounds}: {name} ({tree})', file=sys.stderr)
             doc[name].append(_child(tree, args.reads))
+            if args.manager:
+                doc[f'{name}_manager'].append(_manager(tree, args.manager, out / name))
     doc['load_average'] = os.getloadavg()
     print(json.dumps(doc, indent=1))
     return 0

@@ -147,9 +147,7 @@ class PlantCore:
         messages itself and leaves it 0); the joint torque is K (r θm − θ) [N m];
         ``applied``: what the motors received (:attr:`JointSample.applied`).
         """
-        n = self.n
-        x = self.measured()
-        th, thd, thm, thmd, ia = (x[i * n : (i + 1) * n].copy() for i in range(5))
+        th, thd, thm, thmd, ia = self.measured().reshape(5, self.n).copy()  # one copy
         return JointSample(
             stamp_ns=stamp_ns,
             theta=th,

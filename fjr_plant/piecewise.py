@@ -58,10 +58,9 @@ class AppliedRecord:
 
     def snapshot(self, t0_ns: int) -> AppliedVoltage:
         """The record as the sample's :class:`AppliedVoltage` (stamps' clock from ``t0_ns``)."""
+        volt_seconds, volts = self.table[:2].copy()  # one copy; np.rint: np.round, faster
         return AppliedVoltage(
-            self.volt_seconds.copy(),
-            self.volts.copy(),
-            t0_ns + np.round(self.since_s * NS_PER_S).astype(np.int64),
+            volt_seconds, volts, t0_ns + np.rint(self.since_s * NS_PER_S).astype(np.int64)
         )
 
 
