@@ -1,4 +1,4 @@
-"""``python -m bench.read_bench [--reads N] [--rounds R] [--against TREE] [--manager S]``.
+"""``python -m bench.read_bench [--reads N] [--rounds R] [--paired | --against TREE ...]``.
 
 SimPlant's read, and with ``--manager`` the manager's real-time run, old against new.
 
@@ -7,6 +7,9 @@ read every period, each period with three commands switching part-way through it
 one-joint writes at random instants, as the controllers' commands arrive), the read timed
 alone (``time.perf_counter_ns``, the garbage collector off). Reports p50 / mean / p99 [µs]
 of the reads, and the steal of the CPUs over the run (``/proc/stat``).
+
+``--paired``: in one process, the compiled read against the Python reference path
+(``SimPlant.compiled_read = False``), read by read (see :func:`measure`).
 
 ``--against TREE``: the same measurement of another checkout of the project (e.g. the commit
 before a change, ``git archive COMMIT | tar -x -C TREE``), interleaved with this one's in
@@ -42,8 +45,25 @@ def _steal_s() -> float:
         )
 
 
-def measure(reads: int, scenario: str = 'sim1', seed: int = 1) -> dict[str, Any]:
-    """Time ``reads`` reads of a real-time SimPlant of ``scenario`` (module docstring)."""
+def _stats(took_ns: Any) -> dict[str, float]:
+    import numpy as np
+
+    us = took_ns / 1e3
+    return {
+        'read_p50_us': round(float(np.percentile(us, 50)), 2),
+        'read_mean_us': round(float(us.mean()), 2),
+        'read_p99_us': round(float(np.percentile(us, 99)), 2),
+    }
+
+
+def measure(reads: int, scenario: str = 'sim1', seed: int = 1, paired: bool = False) -> Any:
+    """Time ``reads`` reads of a real-time SimPlant of ``scenario`` (module docstring).
+
+    ``paired``: two SimPlants in this process given the same writes, one reading through
+    the compiled path, the other through the Python reference (``compiled_read = False``),
+    their reads alternating (which goes first too), so both see the same moments of the
+    machine; also the median of the per-read ratios.
+    """
     import numpy as np
 
     from fjr_msgs_py.convert import period_ns
@@ -52,14 +72,20 @@ def measure(reads: int, scenario: str = 'sim1', seed: int = 1) -> dict[str, Any]
 
     sc = load_scenario(scenario)
     pns = period_ns(sc.control_period)
-    hw = SimPlant.from_params(sc.plant_params(), sc.control_period, 'realtime')
-    n = hw.info.n
+    plants = [
+        SimPlant.from_params(sc.plant_params(), sc.control_period, 'realtime')
+        for _ in range(2 if paired else 1)
+    ]
+    if paired:
+        plants[1].compiled_read = False
+    n = plants[0].info.n
     rng = np.random.default_rng(seed)
     offsets = np.sort(rng.integers(1, pns, size=(reads, 3)), axis=1)
     volts = rng.normal(0.0, 3.0, size=(reads, 3))
     t0 = 10**12
-    hw.read(t0, pns)
-    took = np.empty(reads, dtype=np.int64)
+    for hw in plants:
+        hw.read(t0, pns)
+    took = np.empty((len(plants), reads), dtype=np.int64)
     steal0 = _steal_s()
     gc.disable()
     for i in range(reads):
@@ -67,19 +93,28 @@ def measure(reads: int, scenario: str = 'sim1', seed: int = 1) -> dict[str, Any]
         for s in range(3):
             v = np.zeros(n)
             v[s % n] = volts[i, s]
-            hw.write(int(base + offsets[i, s]), pns, v, joints=(s % n,))
-        a = time.perf_counter_ns()
-        hw.read(base + pns, pns)
-        took[i] = time.perf_counter_ns() - a
+            for hw in plants:
+                hw.write(int(base + offsets[i, s]), pns, v, joints=(s % n,))
+        for p in range(len(plants)) if i % 2 == 0 else reversed(range(len(plants))):
+            a = time.perf_counter_ns()
+            plants[p].read(base + pns, pns)
+            took[p, i] = time.perf_counter_ns() - a
     gc.enable()
-    us = took / 1e3
+    steal = round(_steal_s() - steal0, 2)
+    if paired:
+        assert np.array_equal(plants[0].core.x, plants[1].core.x)
+        return {
+            'reads': reads,
+            'compiled': _stats(took[0]),
+            'python': _stats(took[1]),
+            'median_ratio_python_to_compiled': round(float(np.median(took[1] / took[0])), 3),
+            'steal_s': steal,
+        }
     return {
         'reads': reads,
-        'read_p50_us': round(float(np.percentile(us, 50)), 2),
-        'read_mean_us': round(float(us.mean()), 2),
-        'read_p99_us': round(float(np.percentile(us, 99)), 2),
-        'steal_s': round(_steal_s() - steal0, 2),
-        'state_sum': float(hw.core.x.sum()),  # the same physics in both trees
+        **_stats(took[0]),
+        'steal_s': steal,
+        'state_sum': float(plants[0].core.x.sum()),  # the same physics in both trees
     }
 
 
@@ -130,10 +165,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--rounds', type=int, default=3, help='measurements per tree')
     ap.add_argument('--against', type=Path, help='another checkout, measured interleaved')
     ap.add_argument('--manager', type=float, help='also the manager, S simulated seconds')
+    ap.add_argument(
+        '--paired', action='store_true', help='in one process, compiled against Python path'
+    )
     ap.add_argument('--child', action='store_true', help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         print(json.dumps(measure(args.reads)))
+        return 0
+    if args.paired:
+        doc = {'started': time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}
+        doc['rounds'] = [measure(args.reads, paired=True) for _ in range(args.rounds)]
+        doc['load_average'] = os.getloadavg()
+        print(json.dumps(doc, indent=1))
         return 0
     trees = {'this': ROOT} | ({'against': args.against.resolve()} if args.against else {})
     doc: dict[str, Any] = {name: [] for name in trees}

@@ -132,6 +132,10 @@ class SimPlant(HardwareInterface):
     #: record of what the motors received takes such a change as a switch at the period's
     #: start); None: nothing.
     before_period: Callable[[int, np.ndarray], None] | None = None
+    #: Real time without ``before_period``: integrate a read's periods in one compiled call
+    #: (:func:`fjr_plant.piecewise.integrate_events_compiled`); False: the Python reference
+    #: path (:func:`~fjr_plant.piecewise.integrate_events`), the same bits, slower.
+    compiled_read: bool = True
 
     @classmethod
     def from_params(cls, params: PlantParams, eps: float, mode: Mode = 'lockstep') -> SimPlant:
@@ -243,7 +247,7 @@ class SimPlant(HardwareInterface):
         k_due = int((time_ns - self._t0) / self.period_ns + TICK_TOLERANCE)
         # the sensors sample every period, read or not (a drive differentiates its encoder at
         # its own rate): a late read sees one period's difference, as offline
-        if self.before_period is None:  # the same, in one compiled call
+        if self.before_period is None and self.compiled_read:  # the same, in one call
             self._v = integrate_events_compiled(
                 self.core, self._v, self._events, k_due, self._applied
             )

@@ -186,7 +186,7 @@ def test_simplant_read_is_compiled_and_loaded_before_the_loop(sensor):
     assert not isinstance(kernel, LazyKernel)
     compiled = len(kernel.signatures)
     ref = SimPlant.from_params(params, EPS, 'realtime')
-    ref.before_period = lambda _p, _v: None  # keeps the Python path
+    ref.compiled_read = False  # the Python path
     t0 = 10**12
     rng = np.random.default_rng(3)
     for plant in (hw, ref):
