@@ -71,12 +71,17 @@ class PlantCore:
         self._prev_meas = np.zeros(2 * n)
         self._meas = np.zeros(5 * n)
         self._meas_k = -1
-        # what events_kernel takes besides the state (advance_events)
-        self._packed = self.kernel.packed
         d = params.disturbance
-        self._dist = np.array([d.amplitude, d.period, d.on_time], dtype=float)
-        self._sensor_kernel = np.zeros(0) if self._sensor.ideal else self._sensor_packed
-        self._no_applied = np.zeros((0, n))
+        self._model = (  # what advance_events' kernel takes of the model (events_kernel)
+            self.kernel.packed,
+            self.kernel.gravity,
+            self.eps,
+            float(params.max_substep),
+            self.kernel.substeps(self.eps),
+            self._bounds,
+            np.array([d.amplitude, d.period, d.on_time]),
+            np.zeros(0) if self._sensor.ideal else self._sensor_packed,
+        )
         if warm_up and not self._sensor.ideal:  # the sensor kernel too, on scratch arrays
             measure_kernel(
                 self.x.copy(), np.zeros(2 * n), self._sensor_packed, 0, self.eps, np.zeros(5 * n)
@@ -86,15 +91,8 @@ class PlantCore:
                 self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),), 0.0, self.eps
             )
             # and the compiled read's (advance_events), on scratch arrays of the same types
-            self._events_call(
-                self.x.copy(),
-                np.zeros(n),
-                np.zeros((1, 3)),
-                1,
-                self._prev_meas.copy(),
-                self._meas.copy(),
-                np.zeros((3, n)),
-            )
+            memory = (self._prev_meas.copy(), self._meas.copy(), np.zeros((3, n)))
+            events_kernel(self.x.copy(), np.zeros(n), np.zeros((1, 3)), 0, 1, memory, self._model)
 
     @property
     def n(self) -> int:
@@ -209,81 +207,24 @@ class PlantCore:
     ) -> tuple[np.ndarray, int]:
         """Integrate up to step ``k_due`` with switching commands, in one compiled call.
 
-        Period by period what :meth:`advance` does with each period's switches, the sensors
-        sampling after each (:meth:`measured`), bit for bit
-        (:func:`fjr_plant.read_kernel.events_kernel`).
-
-        Parameters
-        ----------
-        v : ndarray, shape (n,)
-            Voltages [V] in force at t_k (not modified).
-        events : ndarray, shape (m, 3)
-            Rows (time [s] since t_0, joint index, volts [V]) in time order; each period
-            switches with the rows before its end, at offset time − t_p (clipped to [0, ε]).
-        k_due : int
-            The step to integrate to.
-        applied : ndarray, shape (3, n), optional
-            :attr:`fjr_plant.piecewise.AppliedRecord.table`, updated period by period.
-
-        Returns
-        -------
-        v : ndarray, shape (n,)
-            The voltages in force at the step reached (a new array).
-        used : int
-            The event rows the integrated periods took.
-
-        The step reached is short of ``k_due`` (state, sensors and record at the last good
-        step) when the next period is one :meth:`advance` would refuse (a non-finite voltage,
-        a bad switch) or that diverges: :meth:`advance` raises the error then.
+        Period by period :meth:`advance` with the switches of the ``events`` rows (time [s]
+        since t_0, joint, volts [V]; shape (m, 3), in time order) before the period's end,
+        then :meth:`measured`, bit for bit (:func:`fjr_plant.read_kernel.events_kernel`);
+        ``applied``: :attr:`fjr_plant.piecewise.AppliedRecord.table`, updated too. Returns
+        the voltages [V] in force at the step reached (a new array) and the rows taken. That
+        step is short of ``k_due`` (state, sensors and record at the last good step) before a
+        period :meth:`advance` refuses (bad voltage or switch, divergence): it raises there.
         """
         v = np.array(v, dtype=float)
         if self.k >= k_due or v.shape != (self.n,):
             return v, 0
-        x = self.x.copy()
-        done, used = self._events_call(
-            x,
-            v,
-            events,
-            k_due,
-            self._prev_meas,
-            self._meas,
-            self._no_applied if applied is None else applied,
-        )
+        x, table = self.x.copy(), np.zeros((0, self.n)) if applied is None else applied
+        memory = (self._prev_meas, self._meas, table)
+        done, used = events_kernel(x, v, events, self.k, k_due, memory, self._model)
         if done:
-            self.x = x
-            self.k += done
-            if not self._sensor.ideal:
-                self._meas_k = self.k
+            self.x, self.k = x, self.k + done
+            self._meas_k = self.k if not self._sensor.ideal else self._meas_k
         return v, used
-
-    def _events_call(
-        self,
-        x: np.ndarray,
-        v: np.ndarray,
-        events: np.ndarray,
-        k_due: int,
-        prev_meas: np.ndarray,
-        meas: np.ndarray,
-        applied: np.ndarray,
-    ) -> tuple[int, int]:
-        return events_kernel(
-            self._packed,
-            self.kernel.gravity,
-            x,
-            v,
-            events,
-            self.k,
-            k_due,
-            self.eps,
-            float(self.params.max_substep),
-            self.kernel.substeps(self.eps),
-            self._bounds,
-            self._dist,
-            self._sensor_kernel,
-            prev_meas,
-            meas,
-            applied,
-        )
 
     def _check(self, x_next: np.ndarray) -> None:
         if _first_outside(x_next, self._bounds) >= 0:
