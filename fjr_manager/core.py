@@ -24,7 +24,7 @@ from fjr_msgs_py.exit_codes import ExitCode
 from fjr_msgs_py.guard import FINAL_REPORT_ACK_S
 from fjr_msgs_py.loop_record import LoopBlock, StepRecord
 from fjr_robot.errors import PlantDivergedError
-from fjr_rt.thresholds import Thresholds, verdict
+from fjr_rt.thresholds import Thresholds, ending, verdict
 
 
 class ManagerCore:
@@ -405,7 +405,6 @@ class ManagerCore:
     # -- the end -----------------------------------------------------------------------------
     def finish_realtime(self) -> None:
         """End a real-time run: its statistics against the error thresholds."""
-        level, crossed = verdict(self.loop.stats.values(), self.thresholds)
         s = self.loop.stats
         summary = (
             f'run complete: {self.k * self.eps:.3f} s at real time, {s.served} of '
@@ -415,17 +414,8 @@ class ManagerCore:
             self.finish(
                 self._held_code(), summary + '; ' + '; '.join(self.loop.held.values()), ERROR
             )
-        elif level == ERROR:
-            errors = [c for c in crossed if 'error threshold' in c]
-            self.finish(
-                ExitCode.THRESHOLDS,
-                summary
-                + '; statistics beyond the error thresholds: '
-                + '; '.join(errors + [c for c in crossed if c not in errors]),
-                ERROR,
-            )
         else:
-            self.finish(0, summary + ''.join('; ' + c for c in crossed), level)
+            self.finish(*ending(summary, s.values(), self.thresholds))
 
     def _held_code(self) -> int:
         """The exit code of a run with held joints: 7 if a hardware fault held one, else 10."""

@@ -11,6 +11,7 @@ from fjr_hardware.interface import AppliedVoltage, JointSample
 from fjr_jit.jit import lazy_njit
 from fjr_plant.disturbance import disturbance_at_step
 from fjr_plant.model import PlantKernel
+from fjr_plant.read_kernel import events_kernel
 from fjr_robot.errors import PlantDivergedError, PlantParameterError
 from fjr_robot.params import DivergenceBounds, PlantParams
 from fjr_robot.sensor import measure_kernel
@@ -70,6 +71,17 @@ class PlantCore:
         self._prev_meas = np.zeros(2 * n)
         self._meas = np.zeros(5 * n)
         self._meas_k = -1
+        d = params.disturbance
+        self._model = (  # what advance_events' kernel takes of the model (events_kernel)
+            self.kernel.packed,
+            self.kernel.gravity,
+            self.eps,
+            float(params.max_substep),
+            self.kernel.substeps(self.eps),
+            self._bounds,
+            np.array([d.amplitude, d.period, d.on_time]),
+            np.zeros(0) if self._sensor.ideal else self._sensor_packed,
+        )
         if warm_up and not self._sensor.ideal:  # the sensor kernel too, on scratch arrays
             measure_kernel(
                 self.x.copy(), np.zeros(2 * n), self._sensor_packed, 0, self.eps, np.zeros(5 * n)
@@ -78,6 +90,9 @@ class PlantCore:
             self.kernel.step_piecewise(
                 self.x, np.zeros(n), ((0.5 * self.eps, 0, 0.0),), 0.0, self.eps
             )
+            # and the compiled read's (advance_events), on scratch arrays of the same types
+            memory = (self._prev_meas.copy(), self._meas.copy(), np.zeros((3, n)))
+            events_kernel(self.x.copy(), np.zeros(n), np.zeros((1, 3)), 0, 1, memory, self._model)
 
     @property
     def n(self) -> int:
@@ -130,9 +145,7 @@ class PlantCore:
         messages itself and leaves it 0); the joint torque is K (r θm − θ) [N m];
         ``applied``: what the motors received (:attr:`JointSample.applied`).
         """
-        n = self.n
-        x = self.measured()
-        th, thd, thm, thmd, ia = (x[i * n : (i + 1) * n].copy() for i in range(5))
+        th, thd, thm, thmd, ia = self.measured().reshape(5, self.n).copy()  # one copy
         return JointSample(
             stamp_ns=stamp_ns,
             theta=th,
@@ -188,6 +201,30 @@ class PlantCore:
         self.x = x_next
         self.k += 1
         return v
+
+    def advance_events(
+        self, v: np.ndarray, events: np.ndarray, k_due: int, applied: np.ndarray | None = None
+    ) -> tuple[np.ndarray, int]:
+        """Integrate up to step ``k_due`` with switching commands, in one compiled call.
+
+        Period by period :meth:`advance` with the switches of the ``events`` rows (time [s]
+        since t_0, joint, volts [V]; shape (m, 3), in time order) before the period's end,
+        then :meth:`measured`, bit for bit (:func:`fjr_plant.read_kernel.events_kernel`);
+        ``applied``: :attr:`fjr_plant.piecewise.AppliedRecord.table`, updated too. Returns
+        the voltages [V] in force at the step reached (a new array) and the rows taken. That
+        step is short of ``k_due`` (state, sensors and record at the last good step) before a
+        period :meth:`advance` refuses (bad voltage or switch, divergence): it raises there.
+        """
+        v = np.array(v, dtype=float)
+        if self.k >= k_due or v.shape != (self.n,):
+            return v, 0
+        x, table = self.x.copy(), np.zeros((0, self.n)) if applied is None else applied
+        memory = (self._prev_meas, self._meas, table)
+        done, used = events_kernel(x, v, events, self.k, k_due, memory, self._model)
+        if done:
+            self.x, self.k = x, self.k + done
+            self._meas_k = self.k if not self._sensor.ideal else self._meas_k
+        return v, used
 
     def _check(self, x_next: np.ndarray) -> None:
         if _first_outside(x_next, self._bounds) >= 0:

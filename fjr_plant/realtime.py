@@ -26,7 +26,7 @@ from fjr_msgs_py.exit_codes import ExitCode
 from fjr_plant.piecewise import TICK_TOLERANCE
 from fjr_plant.run import PlantRun, Timer, percentiles_ms
 from fjr_robot.errors import PlantDivergedError
-from fjr_rt.thresholds import Thresholds, verdict
+from fjr_rt.thresholds import Thresholds, ending
 
 #: Samples whose answers are still being counted.
 PENDING_SAMPLES = 1000
@@ -65,9 +65,7 @@ class RealtimeLoop:
         self.stale_steps = [0] * n
         self.stale: list[str] = []
         self.latency: list[list[float]] = [[] for _ in range(n)]
-        #: Chatter, as the manager counts it: changes above thresholds.chatter_jump_v [V]
-        #: between a joint's consecutive applied commands, from CHATTER_FROM_S on.
-        self.jumps = [0] * n
+        self.jumps = [0] * n  # chatter: |Δv| > thresholds.chatter_jump_v between commands
         self._applied_v = [0.0] * n
         self.reported = [0] * n  # latencies already summarised in a progress report
         self.tick_lateness: list[float] = []
@@ -232,15 +230,7 @@ class RealtimeLoop:
             f'run complete: {self.k * node.eps:.3f} s at real time, '
             f'{self.served} of {self.k} periods served, {self.missed} samples missed'
         )
-        level, crossed = verdict(self.judged(), Thresholds.of(node.p.thresholds))
-        if level == ERROR:
-            node.finish(
-                ExitCode.THRESHOLDS,
-                summary + '; statistics beyond the error thresholds: ' + '; '.join(crossed),
-                ERROR,
-            )
-        else:
-            node.finish(0, summary + ''.join('; ' + c for c in crossed), level)
+        node.finish(*ending(summary, self.judged(), Thresholds.of(node.p.thresholds)))
 
     def _timeouts(self, p: int, v: np.ndarray) -> None:
         """The hardware's ``before_period``: 0 V in ``v`` for a stale motor.

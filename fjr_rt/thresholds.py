@@ -16,6 +16,7 @@ from typing import Any, Mapping
 
 from fjr_msgs_py.chatter import CHATTER_JUMP_V
 from fjr_msgs_py.contract import ERROR, OK, WARN
+from fjr_msgs_py.exit_codes import ExitCode
 from fjr_params.spec import ParamSpec
 
 _LEVEL_TEXT = {'warn': 'WARN', 'error': 'ERROR (and a non-zero exit)'}
@@ -140,3 +141,23 @@ def verdict(values: Mapping[str, float | int | str], t: Thresholds) -> tuple[int
                 level = max(level, lvl)
                 break
     return level, said
+
+
+def ending(
+    summary: str, values: Mapping[str, float | int | str], t: Thresholds
+) -> tuple[int, str, int]:
+    """How a real-time run that reached its end ends: (exit code, last line, level).
+
+    Beyond an error threshold: exit 8 (``ExitCode.THRESHOLDS``), the line naming every
+    threshold crossed, the error ones first; else 0, with any warning said.
+    """
+    level, crossed = verdict(values, t)
+    if level == ERROR:
+        errors = [c for c in crossed if 'error threshold' in c]
+        line = summary + '; statistics beyond the error thresholds: '
+        return (
+            ExitCode.THRESHOLDS,
+            line + '; '.join(errors + [c for c in crossed if c not in errors]),
+            ERROR,
+        )
+    return 0, summary + ''.join('; ' + c for c in crossed), level
