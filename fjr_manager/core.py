@@ -79,7 +79,6 @@ class ManagerCore:
         self._waiting_since = 0.0
         self._clock_sent = False
         self._stopped = False
-        self.release_errors: list[str] = []  # what releasing the hardware raised (the end)
         self._held_reported = 0
         self._estop_stamps = [-1, -1]  # the last sample stamp before the trigger, the reset
         self._answers = [0] * len(self.names)
@@ -427,34 +426,32 @@ class ManagerCore:
             return
         self.finished = (code, message)
         self.loop.close()
-        if not self.stop_hardware():
-            message += f'; {self.loop.fault}'
-        message += ''.join(f'; {e}' for e in self.release_errors)
+        message += ''.join(f'; {problem}' for problem in self.stop_hardware())
         message += '; 0 V on every motor'
         self.report(level, message)
         self.await_acks(FINAL_REPORT_ACK_S)
         self.log(code != 0, message)
 
-    def stop_hardware(self) -> bool:
-        """0 V on every motor and the hardware released, once (False if deactivating failed).
+    def stop_hardware(self) -> list[str]:
+        """0 V on every motor and the hardware released, once; what went wrong (texts).
 
-        Started without a fault: ``on_deactivate`` (0 V), then ``on_cleanup``. After a fault,
-        whose 0 V is written already (``on_error`` or a 0 V write), the same two calls release
-        the hardware (its port, socket or driver node); what they raise then is added to the
+        Started without a fault: ``on_deactivate`` (0 V), then ``on_cleanup``; a failing
+        deactivate is a fault (:attr:`ControlLoop.fault`, returned). After a fault, whose 0 V
+        is written already (``on_error`` or a 0 V write), the same two calls release the
+        hardware (its port, socket or driver node); what they raise then is returned for the
         final message, not a new fault. Never activated (the run ended before step 0):
         ``on_cleanup`` only.
         """
         if self._stopped:
-            return True
+            return []
         self._stopped = True
         if self.started and self.loop.fault is None:
             try:
                 self.loop.deactivate()
             except Exception:  # noqa: BLE001 - the fault is in loop.fault
-                return False
-            return True
-        self.release_errors = self.loop.release(deactivate=self.started)
-        return True
+                return [str(self.loop.fault)]
+            return []
+        return self.loop.release(deactivate=self.started)
 
     def on_shutdown(self) -> None:
         """Stopped from outside (a signal): 0 V on every motor and a final report."""
