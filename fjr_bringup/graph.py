@@ -134,6 +134,7 @@ def plan_graph(
     become its ``hardware.params.*``. Without ``composed`` only ``thresholds.*`` may be
     given: the plant node owns the loop then, and judges its statistics with them.
     """
+    check_manager_params(composed, manager_params)
     names = scenario.joint_names
     eps = scenario.control_period
     n_steps = steps_for(duration, eps)
@@ -185,12 +186,6 @@ def plan_graph(
     if not composed and manager_params:
         # Six processes: the plant node owns the real-time loop, so the thresholds on its
         # statistics are the plant's (the same declarations: fjr_rt.thresholds).
-        other = sorted(k for k in manager_params if not k.startswith(THRESHOLDS_PREFIX))
-        if other:
-            raise FjrError(
-                f'{", ".join(other)}: controller-manager parameters need --composed '
-                f'(without it only {THRESHOLDS_PREFIX}* apply, to the plant node)'
-            )
         plant.update(manager_params)
     driver = composed and _driver_hardware(dict(manager_params or {}))
     if composed:
@@ -229,6 +224,24 @@ def plan_graph(
     if realtime:
         plan.expect_self_exit = ('plant',)
     return plan
+
+
+def check_manager_params(composed: bool, manager_params: dict[str, object] | None) -> None:
+    """Without ``composed`` only ``thresholds.*`` may be given (to the plant node).
+
+    Raises
+    ------
+    FjrError
+        Naming the controller-manager parameters given to a graph without the manager.
+    """
+    if composed:
+        return
+    other = sorted(k for k in manager_params or {} if not k.startswith(THRESHOLDS_PREFIX))
+    if other:
+        raise FjrError(
+            f'{", ".join(other)}: controller-manager parameters (--hardware, --manager-set) '
+            f'need --composed (without it only {THRESHOLDS_PREFIX}* apply, to the plant node)'
+        )
 
 
 def manager_params_of(hardware: str | None, sets: Sequence[str]) -> dict[str, object]:
@@ -675,11 +688,7 @@ def run_and_report(
         f'{"controller manager" if composed else "separate processes"} -> {out}',
         flush=True,
     )
-    if not composed and any(not k.startswith(THRESHOLDS_PREFIX) for k in manager_params or {}):
-        raise FjrError(
-            '--hardware and --manager-set need --composed (the controller manager; without '
-            f'it only --manager-set {THRESHOLDS_PREFIX}* apply, to the plant node)'
-        )
+    check_manager_params(composed, manager_params)  # before the run directory is made
     # What reads the bag back and reports is imported while the graph runs (this process
     # only waits meanwhile), not before the graph starts; not at all without a read-back.
     if read_back:
