@@ -212,15 +212,14 @@ class RealtimeLoop:
 
     def judged(self) -> dict[str, float]:
         """The statistics the thresholds judge (:func:`fjr_rt.thresholds.verdict`'s keys)."""
-        node = self.node
-        span_s = self.k * node.eps - CHATTER_FROM_S
+        span_s = self.k * self.node.eps - CHATTER_FROM_S
         out = {
-            'served_fraction': self.served / self.k if self.k else 0.0,
+            'served_fraction': self.counters()['served_fraction'],
             'chatter.jumps_per_s': max(self.jumps) / span_s if span_s > 0 else 0.0,
         }
-        everyone = [x for lat in self.latency for x in lat]
-        if everyone:
-            out['latency.p99_ms'] = float(np.percentile(everyone, 99)) * 1e3
+        latency = percentiles_ms([x for lat in self.latency for x in lat], 'latency')
+        if latency:  # as the final report's latency_p99_ms (stats)
+            out['latency.p99_ms'] = latency['latency_p99_ms']
         return out
 
     def _complete(self) -> None:
