@@ -21,7 +21,9 @@ and ``--composed --hardware fjr/TopicBridge``: fjr's plant node as the driver in
 of its own; ``--graphs`` picks), one after the other, into ``DIR/realtime.json`` (wall-clock
 figures: they depend on the machine's load, stated with them). ``--driver-priorities P …``:
 the driver-process graph once per SCHED_FIFO priority of its driver, alternating with the
-others (docs/manager.md, "Real-time priorities"); each row has the steal per CPU and the
+others; ``--recorder-scheduling fifo nice``: the composed and driver graphs once with the
+recorder at SCHED_FIFO, once at normal scheduling (docs/manager.md, "Real-time
+priorities"); each row has the steal per CPU and the
 sample stamps' gaps.
 
 ``python -m bench.hardware_study report DIR``: the Markdown tables (stdout) and the figures
@@ -324,6 +326,7 @@ def realtime(
     variants: tuple[str, ...] = ('as shipped', 'no gap-aware steps, no TDE filter'),
     repeats: int = 1,
     driver_priorities: tuple[int | None, ...] = (None,),
+    recorder_scheduling: tuple[str | None, ...] = (None,),
 ) -> None:
     """The real-time graphs, each variant (of VARIANTS or STALL_VARIANTS), into
     ``out/realtime.json`` (module docstring); ``repeats`` rounds of every (variant, graph),
@@ -331,7 +334,9 @@ def realtime(
     row with the machine's load and the hypervisor's steal over its run (all CPUs and per
     CPU). ``driver_priorities``: the driver-process graph once per SCHED_FIFO priority of
     its driver (None: as shipped, :data:`fjr_rt.process.COMPANION_OFFSET`), alternating
-    within the round too."""
+    within the round too; ``recorder_scheduling`` likewise, for the composed and driver
+    graphs: ``fifo`` (SCHED_FIFO, :data:`~fjr_rt.process.COMPANION_OFFSET`) or ``nice``
+    (normal scheduling at :data:`~fjr_rt.process.RECORDER_NICE`, every CPU); None as shipped."""
     import os
 
     from bench.common import LoadMonitor, steal_s_per_cpu
@@ -356,12 +361,13 @@ def realtime(
                 ).metrics
             )
     runs = [
-        (graph, name, prio)
+        (graph, name, prio, rec)
         for graph in graphs
         for name in variants
         for prio in (driver_priorities if graph == 'driver process' else (None,))
+        for rec in (recorder_scheduling if graph != 'six processes' else (None,))
     ]
-    for _, (graph, name, prio) in itertools.product(range(repeats), runs):
+    for _, (graph, name, prio, rec) in itertools.product(range(repeats), runs):
         ref = refs[name]
         composed = graph in ('composed', 'driver process')
         manager = dict(NO_THRESHOLDS)  # the loop owner, manager or plant, measures only
@@ -371,7 +377,11 @@ def realtime(
         load = os.getloadavg()[0]
         monitor = LoadMonitor().start()
         steal0 = steal_s_per_cpu()
-        with tempfile.TemporaryDirectory() as tmp, _driver_priority(prio):
+        with (
+            tempfile.TemporaryDirectory() as tmp,
+            _driver_priority(prio),
+            _recorder_scheduling(rec),
+        ):
             try:
                 res = run_graph(
                     load_scenario('sim1_hardware', table[name]),
@@ -449,6 +459,31 @@ def _driver_priority(priority: int | None) -> Iterator[None]:
         yield
 
 
+@contextlib.contextmanager
+def _recorder_scheduling(how: str | None) -> Iterator[None]:
+    """The recorder at SCHED_FIFO (``fifo``) or a nice value (``nice``) inside (None: as
+    shipped)."""
+    from unittest import mock
+
+    from fjr_rt import process
+
+    if how is None:
+        yield
+        return
+    nice = {'recorder': process.RECORDER_NICE} if how == 'nice' else {}
+    with mock.patch.dict(process.COMPANION_NICE, nice, clear=True):
+        yield
+
+
+def _recorder_scheduling_of(graph: str) -> str | None:
+    """How the composed and driver graphs' recorder is scheduled now (None: six processes)."""
+    from fjr_rt.process import COMPANION_NICE
+
+    if graph == 'six processes':
+        return None
+    return f'nice {COMPANION_NICE["recorder"]}' if 'recorder' in COMPANION_NICE else 'fifo'
+
+
 def _run_usage(monitor: Any, steal0: list[float], graph: str) -> dict[str, Any]:
     """The machine's use over a run (``monitor``, the steal per CPU since ``steal0`` [ms])
     and the driver's SCHED_FIFO priority."""
@@ -458,6 +493,7 @@ def _run_usage(monitor: Any, steal0: list[float], graph: str) -> dict[str, Any]:
         **monitor.stop(),
         'steal_ms_per_cpu': [round(1e3 * (b - a), 1) for a, b in zip(steal0, steal_s_per_cpu())],
         'driver_priority': _driver_priority_of(graph),
+        'recorder_scheduling': _recorder_scheduling_of(graph),
     }
 
 
@@ -790,6 +826,14 @@ def main(argv: list[str] | None = None) -> int:
         help='realtime: the driver-process graph once per SCHED_FIFO priority of its driver, '
         'alternating (default: as shipped)',
     )
+    p.add_argument(
+        '--recorder-scheduling',
+        nargs='+',
+        choices=('fifo', 'nice'),
+        help='realtime: the composed and driver graphs once per scheduling of the recorder, '
+        "alternating: SCHED_FIFO below the manager's other threads (fifo) or normal "
+        'scheduling at nice -10 on every CPU (nice); default: as shipped',
+    )
     a = p.parse_args(argv)
     if a.what == 'latency':
         latency(a.dir, a.workers, a.laws)
@@ -799,7 +843,8 @@ def main(argv: list[str] | None = None) -> int:
         stalls(a.dir, a.workers)
     elif a.what == 'realtime':
         prios = tuple(a.driver_priorities or (None,))
-        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants), a.repeats, prios)
+        recs = tuple(a.recorder_scheduling or (None,))
+        realtime(a.dir, a.duration, tuple(a.graphs), tuple(a.variants), a.repeats, prios, recs)
     else:
         print(report(a.dir))
     return 0

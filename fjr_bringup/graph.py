@@ -98,6 +98,8 @@ class NodeProcess:
     tee: threading.Thread | None = None
     #: SCHED_FIFO priority the process starts with (0: normal scheduling).
     priority: int = 0
+    #: Nice value the process starts with at normal scheduling (0: unchanged).
+    nice: int = 0
     #: Environment variables of this process only (over the graph's).
     env: dict[str, str] = field(default_factory=dict)
 
@@ -369,18 +371,20 @@ def _plan_driver(params: dict, realtime: bool, duration: float) -> None:
 def _realtime_companions(procs: Sequence[NodeProcess], manager: dict[str, object]) -> None:
     """Real time, composed: the companions' SCHED_FIFO, the manager's publication mode.
 
-    The trajectory node and the recorder below the manager's other threads; the manager
+    The trajectory node below the manager's other threads, the recorder at normal scheduling
+    with a lower nice value, an external driver above them; the manager
     publishes asynchronously unless its hardware publishes the commands
     (:mod:`fjr_rt.process`, docs/manager.md).
     """
     from fjr_hardware.loader import resolve
-    from fjr_rt.process import companion_priority, publication_env
+    from fjr_rt.process import companion_nice, companion_priority, publication_env
 
     key = str(_M.realtime.other_threads_priority)
     other = manager.get(key, ManagerNodeParams.spec(key).default)
     loop = manager.get(str(_M.realtime.priority), 1)
     for p in procs:
         p.priority = companion_priority(p.name, int(str(other)) if loop else 0)
+        p.nice = companion_nice(p.name, int(str(other)) if loop else 0)
         if p.name == MANAGER:
             plugin = str(manager.get(str(_M.hardware.plugin), '') or 'fjr/SimPlant')
             try:
@@ -413,6 +417,13 @@ def _start(np_: NodeProcess, env: dict[str, str], echo: bool) -> None:
             _die_with_parent()
             process_realtime(np_.priority, cpus)
 
+    elif np_.nice:
+        from fjr_rt.process import describe_nice, process_nice
+
+        def preexec() -> None:
+            _die_with_parent()
+            process_nice(np_.nice)
+
     np_.proc = subprocess.Popen(
         np_.argv,
         env={**env, **np_.env},
@@ -423,6 +434,8 @@ def _start(np_: NodeProcess, env: dict[str, str], echo: bool) -> None:
     )
     if np_.priority > 0:
         print(f'{np_.name}: {describe_policy(np_.proc.pid)}', file=sys.stderr, flush=True)
+    elif np_.nice:
+        print(f'{np_.name}: {describe_nice(np_.proc.pid)}', file=sys.stderr, flush=True)
     if echo:  # the node's log lines go to the log file and to our stderr
         np_.tee = threading.Thread(target=_tee, args=(np_.proc.stderr, np_.log), daemon=True)
         np_.tee.start()

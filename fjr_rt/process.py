@@ -15,7 +15,8 @@ process, sent its reference windows late. So, each step where the OS allows it:
   loop's: the load cannot preempt a lock holder any more, and the loop still preempts them;
   threads created later inherit the policy of the thread that creates them;
 - :func:`companion_priority` / :func:`process_realtime`: ``fjr run --realtime --composed``
-  starts the trajectory node and the recorder at SCHED_FIFO below that, off the loop's CPU,
+  starts the trajectory node and the recorder at SCHED_FIFO below that, off the loop's CPU
+  (or, :data:`COMPANION_NICE`, at normal scheduling with a nice value: :func:`companion_nice`),
   and an external driver (``--hardware fjr/TopicBridge``) above it, below the loop thread:
   the loop's ``read`` waits for the driver's sample and its ``write`` is the driver's command,
   so a driver the manager's other threads could preempt (they share its CPU) would delay the
@@ -72,6 +73,16 @@ def other_threads_realtime(priority: int, cpus: set[int], loop_cpu: int | None) 
 #: longer (median longest 260 ms against 51–52) and 4 of 10 runs failed.
 COMPANION_OFFSET = {'trajectory': -10, 'plant': 5, 'recorder': -20}
 
+#: ``fjr run --realtime --composed``: companions started at normal scheduling (SCHED_OTHER)
+#: with this nice value, on every CPU, instead of SCHED_FIFO (a name in both: this one); empty
+#: as shipped. Measured for the recorder (docs/manager.md, "Real-time priorities"; ``python -m
+#: bench.hardware_study realtime DIR --recorder-scheduling fifo nice``): off SCHED_FIFO its bag
+#: writing no longer takes CPU 0's real-time budget, and the driver's ~50-ms stalls of the
+#: kernel's throttling vanish, but the driver graph diverged more often, not less.
+COMPANION_NICE: dict[str, int] = {}
+#: The nice value ``--recorder-scheduling nice`` of the benchmark gives the recorder.
+RECORDER_NICE = -10
+
 
 def companion_priority(name: str, other_threads_priority: int) -> int:
     """SCHED_FIFO priority of companion process ``name`` (0: normal scheduling).
@@ -79,9 +90,29 @@ def companion_priority(name: str, other_threads_priority: int) -> int:
     :data:`COMPANION_OFFSET` from ``other_threads_priority``, within SCHED_FIFO's 1–99.
     """
     offset = COMPANION_OFFSET.get(name)
-    if offset is None or other_threads_priority <= 0:
+    if offset is None or other_threads_priority <= 0 or name in COMPANION_NICE:
         return 0
     return min(99, max(1, other_threads_priority + offset))
+
+
+def companion_nice(name: str, other_threads_priority: int) -> int:
+    """Nice value of companion process ``name`` at normal scheduling (0: unchanged).
+
+    :data:`COMPANION_NICE` when the manager's other threads are real-time
+    (``other_threads_priority`` > 0), as :func:`companion_priority`.
+    """
+    return COMPANION_NICE.get(name, 0) if other_threads_priority > 0 else 0
+
+
+def process_nice(nice: int) -> None:
+    """Nice value ``nice`` for the calling process; quietly where refused.
+
+    For a child between fork and exec: every thread the program creates inherits it.
+    """
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except (OSError, AttributeError):
+        pass  # the parent reads it back and says so
 
 
 def process_realtime(priority: int, cpus: set[int] | None) -> None:
@@ -114,6 +145,16 @@ def describe_policy(pid: int) -> str:
     except OSError as exc:
         return f'unknown ({exc.strerror})'
     return f'SCHED_FIFO {prio} on CPU {cpus}'
+
+
+def describe_nice(pid: int) -> str:
+    """``normal scheduling, nice -10, every CPU``: what a :func:`process_nice` child got."""
+    try:
+        nice = os.getpriority(os.PRIO_PROCESS, pid)
+        cpus = ','.join(map(str, sorted(os.sched_getaffinity(pid))))
+    except OSError as exc:
+        return f'unknown ({exc.strerror})'
+    return f'normal scheduling, nice {nice}, CPU {cpus}'
 
 
 #: Fast DDS's publication mode variable (rmw_fastrtps): SYNCHRONOUS sends in ``publish``.

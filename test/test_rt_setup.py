@@ -12,9 +12,12 @@ import pytest
 
 from fjr_manager.node_params_gen import ManagerNodeParams
 from fjr_rt.process import (
+    COMPANION_NICE,
     COMPANION_OFFSET,
     PUBLICATION_MODE_ENV,
+    companion_nice,
     companion_priority,
+    process_nice,
     publication_env,
 )
 from fjr_rt.trace import COLUMNS, PacingTrace, summarise
@@ -114,6 +117,36 @@ def test_companions_run_below_the_managers_other_threads():
     assert companion_priority('trajectory', 0) == 0  # the manager's other threads normal
     assert companion_priority('plant', 40) == 40 + COMPANION_OFFSET['plant']  # a driver, above
     assert companion_priority('controller_manager', 40) == 0
+
+
+def test_a_companion_at_a_nice_value_is_off_sched_fifo(monkeypatch):
+    assert companion_nice('recorder', 40) == 0  # as shipped: SCHED_FIFO
+    monkeypatch.setitem(COMPANION_NICE, 'recorder', -10)
+    assert companion_priority('recorder', 40) == 0
+    assert companion_nice('recorder', 40) == -10
+    assert companion_nice('recorder', 0) == 0  # the manager's other threads normal: unchanged
+    assert companion_nice('trajectory', 40) == 0
+    assert companion_priority('trajectory', 40) == 40 + COMPANION_OFFSET['trajectory']
+
+
+def test_a_nice_child_and_the_threads_it_creates_run_at_that_nice_value():
+    child = (
+        'import os, threading\n'
+        'out = []\n'
+        't = threading.Thread(target=lambda: out.append(os.getpriority(os.PRIO_PROCESS, 0)))\n'
+        't.start(); t.join()\n'
+        'print(os.getpriority(os.PRIO_PROCESS, 0), out[0])\n'
+    )
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    out = subprocess.run(
+        [sys.executable, '-c', child],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        preexec_fn=lambda: process_nice(mine + 3),  # raising nice needs no privilege
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == [str(mine + 3)] * 2
 
 
 def test_asynchronous_publication_unless_the_commands_are_publishes(monkeypatch):
