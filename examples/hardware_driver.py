@@ -8,6 +8,8 @@ write the voltages to its amplifiers.
 
     python examples/hardware_driver.py --mode lockstep --period 0.001 --duration 1.0
     python examples/hardware_driver.py --mode realtime --wait-for topic_bridge,trajectory
+    python examples/hardware_driver.py --mode realtime --wait-for topic_bridge,trajectory \
+        --joint-commands-topic /joint_commands
 
 Start-up (both modes): wait until every node of ``--wait-for`` (default: the controllers
 ``<joint>_controller``, and ``trajectory`` in real time) subscribes ``/joint_states`` and is
@@ -25,6 +27,13 @@ entries of docs/contract.md § 2: position ∫ v dt [V s] since sample 0, veloci
 force [V], effort how long it has been in force [s]): the toy integrates whole periods with
 the voltage in force at each period's start, so a command takes effect at the first period
 boundary after it arrived. A law with ``hw.received_voltage: held`` uses it.
+Commands: one ``/<joint>/voltage_command`` per joint (the default), or with
+``--joint-commands-topic TOPIC`` one ``sensor_msgs/JointState`` per answer on TOPIC, the
+convention of topic_based_ros2_control (fjr/TopicBridge's hardware parameter
+``joint_commands_topic``): entries matched by name, in any order; a joint missing from it is
+not answered by it. Only the commanders of ``--commanders`` may publish the command topics
+(default with TOPIC: ``topic_bridge``; without: not checked): another publisher is a foreign
+commander, checked at start-up and every 0.1 s, and ends the run at 0 V with exit 6.
 It reports on ``/diagnostics`` (status name = its node name) at the start, at the end and on a
 fault, and at the end prints one JSON line: samples published, commands received per joint,
 how many answered which stamp, t_0 and the reference's t_0, sample->command latency.
@@ -57,6 +66,9 @@ LINK_INERTIA = 0.05  # kg m^2 seen by each joint (toy)
 COMMAND_TIMEOUT_S = 20.0  # lockstep: give up (exit 4) when a sample stays unanswered
 RETRANSMIT_S = 0.25  # lockstep: re-send an unanswered sample after this
 REALTIME_COMMAND_TIMEOUT_NS = 50_000_000  # real time: 0 V on a motor without a fresh command
+COMMANDER_CHECK_S = 0.1  # how often the command topics' publishers are checked
+UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'  # rmw's name of a node not discovered yet
+EXIT_FOREIGN_COMMANDER = 6
 NOT_STARTED_NS = (2**31 - 1) * NS + NS - 1  # /reference t_0 before the trajectory started
 
 
@@ -148,10 +160,19 @@ class Driver(Node):
         duration: float,
         wait_for: list[str],
         name: str = 'plant',
+        commands_topic: str = '',
+        commanders: tuple[str, ...] = (),
     ) -> None:
         super().__init__(name)  # the name the controllers' graph expects of the driver
         self.mode, self.joints, self.period = mode, joints, period
         self.wait_for = wait_for
+        self.commands_topic, self.commanders = commands_topic, commanders
+        # the topics that carry the commands: one per joint, or the combined one
+        self.command_topics = (
+            [commands_topic] if commands_topic else [f'/{j}/voltage_command' for j in joints]
+        )
+        self.index = {j: i for i, j in enumerate(joints)}
+        self.exit_code = 0
         self.period_ns = round(period * NS)
         self.n_steps = round(duration / period)
         self.arm = ToyArm(len(joints))
@@ -174,16 +195,23 @@ class Driver(Node):
         self.pub = self.create_publisher(JointState, '/joint_states', qos(True, 1000))
         self.clock_pub = self.create_publisher(Clock, '/clock', qos(True, 10))
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos(True, 100))
-        for j in joints:
+        command_qos = qos(mode == 'lockstep', 10 if mode == 'lockstep' else 1)
+        if commands_topic:  # one message per answer, every joint in it
+            self.create_subscription(
+                JointState, commands_topic, self.on_joint_commands, command_qos, raw=True
+            )
+        for j in [] if commands_topic else joints:
             # Raw bytes, decoded by decode_command: rclpy's deserialisation into a Python
             # message costs the answer's third command more than the bytes it reads.
             self.create_subscription(
                 JointState,
                 f'/{j}/voltage_command',
                 lambda m, j=j: self.on_command(j, m),
-                qos(mode == 'lockstep', 10 if mode == 'lockstep' else 1),
+                command_qos,
                 raw=True,
             )
+        if commanders:
+            self.create_timer(COMMANDER_CHECK_S, self.check_commanders)
         # Optional check of the start-up handshake: the reference's t_0 is our sample 0. Raw
         # bytes: deserialising a window of 500 points in Python takes milliseconds.
         self.ref_sub = self.create_subscription(
@@ -221,8 +249,34 @@ class Driver(Node):
         return (
             all(n in readers for n in self.wait_for)
             and self.pub.get_subscription_count() >= len(self.wait_for)
-            and all(self.count_publishers(f'/{j}/voltage_command') > 0 for j in self.joints)
+            and all(self.count_publishers(t) > 0 for t in self.command_topics)
+            and not self.check_commanders()
         )
+
+    def check_commanders(self) -> str:
+        """A foreign commander on a command topic ends the run (0 V, exit 6); '' if none.
+
+        Only the nodes of ``--commanders`` may publish the commands (checked when given).
+        """
+        if not self.commanders or self.failed:
+            return self.failed
+        for topic in self.command_topics:
+            foreign = sorted(
+                {
+                    i.node_name
+                    for i in self.get_publishers_info_by_topic(topic)
+                    if i.node_name not in (*self.commanders, UNKNOWN_NODE_NAME)
+                }
+            )
+            if foreign:
+                self.failed = (
+                    f'foreign commander(s) {foreign} on {topic} (expected only '
+                    f'{list(self.commanders)}): 0 V on every motor'
+                )
+                self.exit_code = EXIT_FOREIGN_COMMANDER
+                self.v = [0.0] * len(self.joints)
+                self.done = True
+        return self.failed
 
     def sample(self, stamp: int) -> None:
         """Publish the current state as the sample stamped ``stamp`` [ns]."""
@@ -271,16 +325,36 @@ class Driver(Node):
                 self.reference_t0 = sec * NS + nanosec
 
     def on_command(self, joint: str, data: bytes) -> None:
-        """Check name, stamp and value; lockstep: advance once every joint answered k."""
+        """One joint's command (``/<joint>/voltage_command``): its name must be the joint."""
         now = time.monotonic()
         try:
             stamp, names, effort = decode_command(data)
         except (ValueError, struct.error, UnicodeDecodeError):
             return  # not a little-endian JointState
+        if names == [joint] and len(effort) == 1:
+            self.take(joint, stamp, effort[0], now)
+
+    def on_joint_commands(self, data: bytes) -> None:
+        """The combined command: every entry whose name is one of our joints, matched by name.
+
+        A message whose ``name`` and ``effort`` differ in length or repeat a name is
+        rejected whole; a joint it leaves out is not answered by it.
+        """
+        now = time.monotonic()
+        try:
+            stamp, names, effort = decode_command(data)
+        except (ValueError, struct.error, UnicodeDecodeError):
+            return  # not a little-endian JointState
+        if len(names) != len(effort) or len(set(names)) != len(names):
+            return
+        for joint, v in zip(names, effort):
+            if joint in self.index:
+                self.take(joint, stamp, v, now)
+
+    def take(self, joint: str, stamp: int, v: float, now: float) -> None:
+        """Check stamp and value; lockstep: advance once every joint answered k."""
         if (
-            names != [joint]
-            or len(effort) != 1
-            or not math.isfinite(effort[0])
+            not math.isfinite(v)
             or stamp <= self.last_cmd_ns[joint]
             or self.done
             or stamp not in self.published_at
@@ -288,15 +362,15 @@ class Driver(Node):
             return  # only answers to our own samples, newer than the joint's last one
         self.last_cmd_ns[joint] = stamp
         self.received[joint] += 1
-        i = self.joints.index(joint)
+        i = self.index[joint]
         self.answers.setdefault(stamp, set()).add(joint)
         if self.mode == 'realtime':
-            self.v[i] = effort[0]  # applied the moment it arrives
+            self.v[i] = v  # applied the moment it arrives
             self.latency.append(now - self.published_at[stamp])
             return
         if stamp != self.k * self.period_ns:
             return
-        self.v[i] = effort[0]
+        self.v[i] = v
         if len(self.answers[stamp]) == len(self.joints):
             self.round_trip.append(now - self.published_at[stamp])
             if self.k >= self.n_steps:
@@ -356,6 +430,7 @@ class Driver(Node):
         """The JSON summary of the run."""
         return {
             'mode': self.mode,
+            'commands': self.commands_topic or 'per joint',
             'published': self.published,
             'received': self.received,
             'stamps_answered_by_all': sum(
@@ -384,6 +459,20 @@ def main() -> int:
     ap.add_argument('--startup-timeout', type=float, default=120.0, help='[s]')
     ap.add_argument('--name', default='plant', help='node name (default: plant)')
     ap.add_argument(
+        '--joint-commands-topic',
+        default='',
+        help="take every joint's command from one sensor_msgs/JointState per answer on this "
+        "topic (e.g. /joint_commands; fjr/TopicBridge's joint_commands_topic) instead of "
+        'the per-joint /<joint>/voltage_command topics',
+    )
+    ap.add_argument(
+        '--commanders',
+        default=None,
+        help='comma-separated nodes that may publish the command topics; another publisher '
+        'is a foreign commander: 0 V, exit 6 (default: topic_bridge with '
+        '--joint-commands-topic, else not checked)',
+    )
+    ap.add_argument(
         '--wait-for',
         default='',
         help='comma-separated nodes that must subscribe /joint_states before '
@@ -395,9 +484,17 @@ def main() -> int:
     wait_for = [n for n in args.wait_for.split(',') if n] or (
         [f'{j}_controller' for j in joints] + (['trajectory'] if args.mode == 'realtime' else [])
     )
+    topic = args.joint_commands_topic
+    if topic and not topic.startswith('/'):
+        ap.error(f'--joint-commands-topic {topic!r}: an absolute topic name, e.g. /joint_commands')
+    if args.commanders is None:  # the bridge publishes the combined command
+        args.commanders = 'topic_bridge' if topic else ''
+    commanders = tuple(n for n in args.commanders.split(',') if n)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rclpy.init()
-    node = Driver(args.mode, joints, args.period, args.duration, wait_for, args.name)
+    node = Driver(
+        args.mode, joints, args.period, args.duration, wait_for, args.name, topic, commanders
+    )
     executor = EventsExecutor()
     executor.add_node(node)
     start = time.monotonic()
@@ -407,7 +504,8 @@ def main() -> int:
             if not node.started and time.monotonic() - start > args.startup_timeout:
                 node.failed = (
                     f'graph not ready after {args.startup_timeout} s: waiting for '
-                    f'/joint_states readers {wait_for} and a commander per joint'
+                    f'/joint_states readers {wait_for} and a commander on each of '
+                    f'{node.command_topics}'
                 )
                 code = 5
                 break
@@ -417,7 +515,7 @@ def main() -> int:
                 break
             executor.spin_once(timeout_sec=0.1)
         if node.failed:
-            code = code or 4
+            code = code or node.exit_code or 4
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

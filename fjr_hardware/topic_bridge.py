@@ -5,7 +5,12 @@ is a separate process -- a robot's ROS driver, or fjr's own ``plant`` node -- th
 ``/joint_states`` (one message per sample) and subscribes ``/<joint>/voltage_command``
 (docs/contract.md). The bridge subscribes the samples, hands them to the manager from
 :meth:`TopicBridge.read` and publishes the manager's voltages from :meth:`TopicBridge.write`,
-each command stamped with the stamp of the sample it answers.
+each command stamped with the stamp of the sample it answers. With the parameter
+``joint_commands_topic`` set (e.g. ``/joint_commands``), an answer is ONE
+``sensor_msgs/JointState`` on that topic instead -- ``name`` every joint in the hardware's
+order, ``effort`` the voltages, stamped with the sample -- the convention of
+topic_based_ros2_control's ``joint_commands_topic``; the manager then publishes the per-joint
+commands itself (:attr:`publishes_commands` is False), after the write, for the recorder.
 
 **Lockstep** (``HardwareInfo.mode == 'lockstep'``): ``read(t_k)`` waits until the driver's
 sample stamped exactly t_k = k · period_ns has arrived (up to ``timeout_s`` wall time;
@@ -36,7 +41,8 @@ malformed or non-finite sample, an ERROR the driver reported on ``/diagnostics``
 - not publish (nor create publishers of) ``/joint_states``, ``/clock`` or the command
   topics itself (:attr:`publishes_states`, :attr:`publishes_commands`): the driver and the
   bridge already put them on the graph, and the nodes of the graph treat a second publisher
-  as foreign;
+  as foreign (with ``joint_commands_topic``, :attr:`publishes_commands` is False: the
+  manager publishes the per-joint commands, the bridge only the combined one);
 - in real time, not sleep between ticks (:attr:`paces_loop`): ``read`` waits for the driver.
 
 Parameters (``<hardware><param name=...>`` strings): :data:`TOPIC_BRIDGE_SPECS`.
@@ -55,6 +61,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
+from rclpy.validate_full_topic_name import validate_full_topic_name
 from sensor_msgs.msg import JointState
 
 from fjr_hardware.interface import (
@@ -67,12 +74,14 @@ from fjr_hardware.interface import (
 from fjr_hardware.params import hardware_params
 from fjr_hardware.topic_bridge_gen import TopicBridgeParams
 from fjr_hardware.topic_bridge_params import TOPIC_BRIDGE_SPECS
-from fjr_msgs_py.cdr import ContractEncoder, JointStateReader
+from fjr_msgs_py.cdr import ContractEncoder, JointStateReader, joint_state_layout
 from fjr_msgs_py.contract import (
+    CLOCK,
     CONTROLLER_STATE_FIELDS,
     DIAGNOSTICS,
     DIAGNOSTICS_QOS,
     JOINT_STATES,
+    REFERENCE,
     STREAM_QOS,
     applied_names,
     command_topic,
@@ -92,6 +101,21 @@ PLUGIN = 'fjr/TopicBridge'
 WAIT_SLICE_S = 0.1
 #: At most this many ready events are taken per drain of the executor.
 MAX_DRAIN = 64
+
+
+def combined_topic_problem(topic: str, joint_names: list[str]) -> str:
+    """Why ``topic`` cannot be the combined command topic ('' if it can).
+
+    It must be a valid absolute ROS topic name and none of the contract's own topics.
+    """
+    try:
+        validate_full_topic_name(topic)
+    except Exception as exc:  # noqa: BLE001 - rclpy's InvalidTopicNameException
+        return f'not a valid absolute topic name ({str(exc).splitlines()[0].rstrip(":")})'
+    taken = {JOINT_STATES, CLOCK, DIAGNOSTICS, REFERENCE, *map(command_topic, joint_names)}
+    if topic in taken:
+        return "a topic of the contract's own (docs/contract.md § 2)"
+    return ''
 
 
 class _Sample:
@@ -122,7 +146,9 @@ class TopicBridge(HardwareInterface):
     paces_loop = True
     #: The driver publishes ``/joint_states`` and ``/clock``: the manager must not.
     publishes_states = True
-    #: ``write`` publishes the commands (from this class's node): the manager must not.
+    #: ``write`` publishes the per-joint commands (from this class's node): the manager must
+    #: not. False on an instance with ``joint_commands_topic`` (set by :meth:`on_init`): the
+    #: bridge publishes the combined message only, the manager the per-joint commands.
     publishes_commands = True
 
     def __init__(self) -> None:
@@ -158,6 +184,17 @@ class TopicBridge(HardwareInterface):
             raise ValueError(f'{PLUGIN}: no joints')
         self.period_ns = period_ns(info.control_period_s)
         joints = list(info.joint_names)
+        topic = self.p.joint_commands_topic
+        if topic:
+            problem = combined_topic_problem(topic, joints)
+            if problem:
+                raise ValueError(
+                    f"{PLUGIN}: hardware parameter 'joint_commands_topic' = {topic!r}: "
+                    f"{problem} ('' for the per-joint /<joint>/voltage_command topics)"
+                )
+        self.publishes_commands = not topic
+        # the combined command: name = every joint, effort = the voltages
+        self._combined = joint_state_layout(tuple(joints), 0, 0, len(joints)) if topic else None
         self._reader = JointStateReader(
             state_names(joints), JOINT_STATES, optional=applied_names(joints)
         )
@@ -197,9 +234,13 @@ class TopicBridge(HardwareInterface):
         self._sub = node.create_subscription(
             JointState, JOINT_STATES, self._on_sample, qos_profile(reader_qos(info.mode)), raw=True
         )
+        topics = (
+            [self.p.joint_commands_topic]
+            if self._combined is not None
+            else [command_topic(j) for j in info.joint_names]
+        )
         self._pubs = [
-            node.create_publisher(JointState, command_topic(j), qos_profile(STREAM_QOS))
-            for j in info.joint_names
+            node.create_publisher(JointState, t, qos_profile(STREAM_QOS)) for t in topics
         ]
         node.create_subscription(
             DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, qos_profile(DIAGNOSTICS_QOS)
@@ -336,10 +377,13 @@ class TopicBridge(HardwareInterface):
         with self._pub_lock:
             if only_unanswered and self._answered is not None and stamp <= self._answered:
                 return False
-            self._sent = [
-                self._enc.command(joint, stamp, x)
-                for joint, x in zip(self.info.joint_names, v.tolist())
-            ]
+            if self._combined is not None:
+                self._sent = [self._combined.encode(stamp, (), (), v.tolist())]
+            else:
+                self._sent = [
+                    self._enc.command(joint, stamp, x)
+                    for joint, x in zip(self.info.joint_names, v.tolist())
+                ]
             for pub, data in zip(self._pubs, self._sent):
                 pub.publish(data)
             self._answered = stamp

@@ -36,3 +36,4 @@ class TopicBridgeParams(ParamStruct):
     realtime: TopicBridgeParamsRealtime
     zero_wait_s: float = 0.05
     executor: str = 'events'
+    joint_commands_topic: str = ''

@@ -10,7 +10,8 @@ TOPIC_BRIDGE_SPECS: list[ParamSpec] = [
         'node_name',
         'string',
         "the bridge's rclpy node: the publisher of every "
-        '/<joint>/voltage_command (a driver that checks its commander expects it)',
+        '/<joint>/voltage_command, or of joint_commands_topic (a driver that checks its '
+        'commander expects it)',
         default='topic_bridge',
     ),
     ParamSpec(
@@ -64,5 +65,15 @@ TOPIC_BRIDGE_SPECS: list[ParamSpec] = [
         "write: events (rclpy's EventsExecutor) or single (SingleThreadedExecutor)",
         default='events',
         choices=EXECUTORS,
+    ),
+    ParamSpec(
+        'joint_commands_topic',
+        'string',
+        "'': one /<joint>/voltage_command per joint per answer (the contract's default); a "
+        'topic name (absolute, e.g. /joint_commands): one sensor_msgs/JointState per answer '
+        'on it, name = every joint, effort = the voltages [V], stamped with the sample it '
+        "answers (topic_based_ros2_control's convention); the manager's hosted controllers "
+        'then publish the per-joint commands for the recorder and tools',
+        default='',
     ),
 ]

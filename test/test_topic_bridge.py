@@ -32,6 +32,9 @@ PERIOD_NS = 1_000_000
 DRIVER = Path(__file__).resolve().parents[1] / 'examples' / 'hardware_driver.py'
 #: Wall bound [s] on start-up waits (discovery on a loaded machine).
 WAIT_S = 60.0
+#: The bridge's hardware parameter and the example's option for one command message per
+#: answer (topic_based_ros2_control's joint_commands_topic); '' = one per joint.
+COMBINED = '/joint_commands'
 #: Lockstep: the fake driver re-sends a sample unanswered this long [s], as drivers do.
 RESEND_S = 0.25
 
@@ -75,6 +78,7 @@ class FakeDriver:
         reliable: bool = True,
         nan: bool = False,
         lose_first: bool = False,
+        commands_topic: str = '',
     ) -> None:
         import rclpy
         from rclpy.context import Context
@@ -99,13 +103,12 @@ class FakeDriver:
         self.lock = threading.Lock()
         # A recording fake: a reliable, deep reader in both modes, so that it loses nothing.
         record = qos_profile(STREAM_QOS)
-        for j in JOINTS:
+        #: the command topics: one per joint, or ``commands_topic`` (every joint in one message)
+        self.topics = [commands_topic] if commands_topic else [command_topic(j) for j in JOINTS]
+        self.combined: list[tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray]] = []
+        for j, topic in zip([None] if commands_topic else JOINTS, self.topics):
             self.node.create_subscription(
-                JointState,
-                command_topic(j),
-                lambda data, j=j: self._on_command(j, data),
-                record,
-                raw=True,
+                JointState, topic, lambda data, j=j: self._on_command(j, data), record, raw=True
             )
         from diagnostic_msgs.msg import DiagnosticArray
 
@@ -151,7 +154,7 @@ class FakeDriver:
     def _tick(self) -> None:
         if not self.started:
             if self.pub.get_subscription_count() >= 1 and all(
-                self.node.count_publishers(command_topic(j)) for j in JOINTS
+                self.node.count_publishers(t) for t in self.topics
             ):
                 self.started = True
                 self._publish()
@@ -166,15 +169,20 @@ class FakeDriver:
             self.sent_at = time.monotonic()
             self.pub.publish(encode_joint_state(stamp, state_names(JOINTS), *values))
 
-    def _on_command(self, joint: str, data: bytes) -> None:
-        stamp, names, _, _, effort = decode_joint_state(data)
-        assert names == [joint]
+    def _on_command(self, joint: str | None, data: bytes) -> None:
+        """One joint's command, or (``joint`` None) the combined one: every joint by name."""
+        msg = decode_joint_state(data)
+        stamp, names, _, _, effort = msg
+        if joint is None:
+            self.combined.append(msg)
+        else:
+            assert names == [joint]
         if self.lose:
-            self.lose -= 1
+            self.lose -= 1 if joint else len(JOINTS)
             return
         with self.lock:
             got = self.commands.setdefault(stamp, {})
-            got[joint] = float(effort[0])
+            got.update(zip(names, effort.tolist()))
             complete = len(got) == len(JOINTS)
             self.complete += complete
         if self.mode == 'lockstep' and complete and stamp == self.stamp:
@@ -269,6 +277,44 @@ def test_lockstep_bridge_steps_with_the_driver(bridges, driver_factory):
     for stamp, v in sent.items():
         assert [drv.commands[stamp][j] for j in JOINTS] == v.tolist()
     assert hw.stats()['commands_sent'] == 3 * 40
+
+
+def test_combined_commands_are_one_message_per_answer_every_joint_by_name(bridges, driver_factory):
+    """``joint_commands_topic``: one JointState per answer -- name = the joints in order,
+    effort = the voltages, position and velocity empty, stamped with the sample exactly --
+    and no per-joint command from the bridge; a lost answer is sent again, the same."""
+    drv = driver_factory('lockstep', lose_first=True, commands_topic=COMBINED)
+    hw = bridges('lockstep', joint_commands_topic=COMBINED)
+    assert not hw.publishes_commands
+    assert [hw.node.count_publishers(command_topic(j)) for j in JOINTS] == [0, 0, 0]
+    sent = {}
+    for k in range(20):
+        s = hw.read(k * PERIOD_NS, PERIOD_NS)
+        v = np.array([0.1 * k, -0.2 * k, 1.0 / (k + 1)])
+        hw.write(k * PERIOD_NS, PERIOD_NS, v)
+        sent[s.stamp_ns] = v
+    wait_for(lambda: len(drv.commands.get(19 * PERIOD_NS, {})) == 3, WAIT_S, 'the last answer')
+    assert drv.resent >= 1 and hw.stats()['commands_resent'] >= 1
+    for stamp, names, pos, vel, eff in drv.combined:
+        assert names == list(JOINTS) and pos.size == 0 and vel.size == 0
+        assert eff.tolist() == sent[stamp].tolist()
+    assert sorted({m[0] for m in drv.combined}) == sorted(sent)
+    assert hw.stats()['commands_sent'] == 20
+
+
+@pytest.mark.parametrize(
+    'topic, why',
+    [
+        ('joint_commands', 'must be absolute'),
+        ('/joint commands', 'not a valid absolute topic name'),
+        ('/joint_commands/', 'not a valid absolute topic name'),
+        ('/joint_states', "a topic of the contract's own"),
+        ('/joint2/voltage_command', "a topic of the contract's own"),
+    ],
+)
+def test_a_bad_combined_command_topic_is_refused_at_init(topic, why):
+    with pytest.raises(ValueError, match=f"'joint_commands_topic' = '{topic}': .*{why}"):
+        TopicBridge().on_init(_info('lockstep', joint_commands_topic=topic))
 
 
 def test_lockstep_answer_lost_is_sent_again_when_the_driver_resends(bridges, driver_factory):
@@ -502,7 +548,7 @@ def test_on_error_from_the_watchdog_while_read_blocks_latches_0_V(bridges, drive
 
 
 # -- against examples/hardware_driver.py in its own process ----------------------------------
-def _start_example(mode: str, duration: float) -> subprocess.Popen:
+def _start_example(mode: str, duration: float, *extra: str) -> subprocess.Popen:
     return subprocess.Popen(
         [
             sys.executable,
@@ -513,6 +559,7 @@ def _start_example(mode: str, duration: float) -> subprocess.Popen:
             str(duration),
             '--wait-for',
             'topic_bridge',
+            *extra,
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -526,11 +573,13 @@ def _summary(proc: subprocess.Popen) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
+@pytest.mark.parametrize('commands', ['', COMBINED], ids=['per_joint', 'combined'])
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
-def test_bridge_drives_the_example_driver(bridges, mode):
-    proc = _start_example(mode, 0.3)
+def test_bridge_drives_the_example_driver(bridges, mode, commands):
+    proc = _start_example(mode, 0.3, *(['--joint-commands-topic', commands] if commands else []))
     try:
-        hw = bridges(mode)
+        hw = bridges(mode, joint_commands_topic=commands)
+        assert hw.publishes_commands == (not commands)  # combined: the manager publishes them
         writes = 0
         if mode == 'lockstep':
             # the driver's record of what its motors received (<joint>_applied), passed on
@@ -557,6 +606,9 @@ def test_bridge_drives_the_example_driver(bridges, mode):
     finally:
         stop_process(proc)
     assert summary['unknown_stamps'] == 0, summary  # every command answers a sample stamp
+    assert summary['commands'] == (commands or 'per joint'), summary
+    # one message per answer when combined, one per joint otherwise
+    assert hw.stats()['commands_sent'] == writes * (1 if commands else len(JOINTS))
     if mode == 'lockstep':
         assert summary['stamps_answered_by_all'] == 301, summary
         assert summary['received'] == {j: 301 for j in JOINTS}, summary
