@@ -208,6 +208,23 @@ def evaluate_targets(doc: dict[str, Any]) -> dict[str, Any]:
             'cpu_ratio': _get(doc, 'manager', 'lockstep', 'cpu_ratio_manager_over_simulate'),
         },
     )
+    tb = _get(doc, 'topic_bridge') or {}
+    judge(
+        'topic_bridge_latency_ratio',
+        tb.get('ratio_p99_manager_best_over_pingpong_mean'),
+        True,
+        {
+            'best_mode': tb.get('best_mode'),
+            'ratio_per_joint': tb.get('ratio_p99_manager_over_pingpong_mean'),
+            'ratio_combined': tb.get('ratio_p99_manager_combined_over_pingpong_mean'),
+        },
+    )
+    judge(
+        'topic_bridge_answered',
+        tb.get('answered_fraction_best_mode'),
+        False,
+        {'per_joint': _get(tb, 'manager_realtime', 'answered_fraction')},
+    )
     judge(
         'six_processes_lockstep_ratio',
         _get(doc, 'manager', 'lockstep', 'ratio_six_processes_over_simulate'),

@@ -112,6 +112,16 @@ def table(doc: dict[str, Any]) -> str:
         f'{_num(_get(mgr, "sample_to_command_ms", "p99_ms"), " ms", 3)} = '
         f'{_num(ratio, "×")} the ping-pong p99 | ≤ 1.5× | {_judged(ratio, 1.5, True)} |'
     )
+    comb = tb.get('manager_realtime_combined')
+    if comb:  # the bridge's joint_commands_topic: one command message per answer
+        c_ratio = tb.get('ratio_p99_manager_combined_over_pingpong_mean')
+        rows.append(
+            f'| … one combined command per answer (`joint_commands_topic`): answered '
+            f'{_pct(comb.get("answered_fraction"))}, p99 '
+            f'{_num(_get(comb, "sample_to_command_ms", "p99_ms"), " ms", 3)} = '
+            f'{_num(c_ratio, "×")} the ping-pong p99 | ≤ 1.5× | '
+            f'{_judged(c_ratio, 1.5, True)} |'
+        )
     return '\n'.join(rows)
 
 

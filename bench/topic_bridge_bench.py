@@ -1,21 +1,24 @@
 """fjr/TopicBridge against ``examples/hardware_driver.py`` in its own process, real time.
 
-``python -m bench.topic_bridge_bench [--quick] [--no-fifo]`` prints one JSON document: the
-driver's sample→command latency (command arrival at the driver minus its sample's
-publication, on the driver's steady clock) and the fraction of samples answered, (1) when
-this process answers every sample through the bridge's ``read``/``write`` in a loop (a
-damping law), (2) with the controller manager (``fjr/TopicBridge``, Sim 1's controllers
-hosted, its default real-time settings, then without SCHED_FIFO and CPU pinning) and the
-trajectory node, each in a process
-of its own; and, in the same run, the
-inter-process ping-pong round trip (``bench.pingpong``, EventsExecutor) just before and just
-after. The issue-20 target:
-p99 sample→command <= 1.5x the ping-pong p99. Also a lockstep run: steps per second through
-the bridge. The driver, the trajectory node and both ping-pong processes run at SCHED_FIFO
-:data:`COMPANION_PRIORITY` off the last CPU where the OS allows (as ``fjr run --realtime
---composed`` starts its companions; ``--no-fifo``: normal priority), the manager with its
-defaults (loop FIFO 50 on the last CPU, its other threads 40). Figures on a shared machine
-are noisy: compare the ratio, not the values.
+``python -m bench.topic_bridge_bench [--quick] [--no-fifo] [--rounds N]`` prints one JSON
+document: the driver's sample→command latency (command arrival at the driver minus its
+sample's publication, on the driver's steady clock) and the fraction of samples answered,
+(1) when this process answers every sample through the bridge's ``read``/``write`` in a loop
+(a damping law), (2) with the controller manager (``fjr/TopicBridge``, Sim 1's controllers
+hosted, its default real-time settings; once also without SCHED_FIFO and CPU pinning) and the
+trajectory node, each in a process of its own; each in both command modes, interleaved in
+rounds (round r: per joint then combined, the next round the other order): one
+``/<joint>/voltage_command`` per joint (the default) and one combined ``sensor_msgs/JointState``
+per answer (the bridge's ``joint_commands_topic`` = :data:`COMBINED`, the example's
+``--joint-commands-topic``); and, in the same run, the inter-process ping-pong round trip
+(``bench.pingpong``, EventsExecutor) just before and just after. The issue-20 target: p99
+sample→command <= 1.5x the ping-pong p99 -- a ratio per mode (its rounds' mean p99 over the
+ping-pongs' mean p99); ``bench/targets.json`` judges the better mode and shows both. Also a
+lockstep run: steps per second through the bridge. The driver, the trajectory node and both
+ping-pong processes run at SCHED_FIFO :data:`COMPANION_PRIORITY` off the last CPU where the
+OS allows (as ``fjr run --realtime --composed`` starts its companions; ``--no-fifo``: normal
+priority), the manager with its defaults (loop FIFO 50 on the last CPU, its other threads
+40). Figures on a shared machine are noisy: compare the ratio, not the values.
 """
 
 from __future__ import annotations
@@ -39,6 +42,10 @@ PERIOD_S = 0.001
 DRIVER_EXTRA_S = 10.0
 #: Damping gain of the bench's stand-in law [V s/rad]: v = -K_DAMP * θ̇m (keeps the toy still).
 K_DAMP = 0.01
+#: The combined command topic of the second mode ('' = the per-joint topics).
+COMBINED = '/joint_commands'
+#: The two command modes, by their label in the JSON document.
+MODES = {'per_joint': '', 'combined': COMBINED}
 
 
 #: SCHED_FIFO priority of the driver, the trajectory node and both ping-pong processes (as
@@ -72,8 +79,16 @@ def pingpong(n: int) -> dict[str, Any]:
     return json.loads(lines[-1])
 
 
-def bridge_run(mode: str, duration: float) -> dict[str, Any]:
-    """The example driver in its own process, answered through a TopicBridge here."""
+def _commands_option(commands: str) -> list[str]:
+    """The example driver's option for the command mode ``commands`` ('' = per joint)."""
+    return ['--joint-commands-topic', commands] if commands else []
+
+
+def bridge_run(mode: str, duration: float, commands: str = '') -> dict[str, Any]:
+    """The example driver in its own process, answered through a TopicBridge here.
+
+    ``commands``: the bridge's ``joint_commands_topic`` ('' = one command per joint).
+    """
     import numpy as np
     import rclpy
     from rclpy.context import Context
@@ -91,6 +106,7 @@ def bridge_run(mode: str, duration: float) -> dict[str, Any]:
             str(duration),
             '--wait-for',
             'topic_bridge',
+            *_commands_option(commands),
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -107,7 +123,7 @@ def bridge_run(mode: str, duration: float) -> dict[str, Any]:
             name='bench',
             plugin=PLUGIN,
             joint_names=JOINTS,
-            parameters={'realtime.sample_timeout_s': '1.0'},
+            parameters={'realtime.sample_timeout_s': '1.0', 'joint_commands_topic': commands},
             control_period_s=PERIOD_S,
             mode=mode,
         )
@@ -148,6 +164,7 @@ def bridge_run(mode: str, duration: float) -> dict[str, Any]:
     summary = json.loads(lines[-1])
     res: dict[str, Any] = {
         'mode': mode,
+        'commands': commands or 'per joint',
         'duration_s': duration,
         'steps_answered': steps,
         'published': summary['published'],
@@ -194,8 +211,11 @@ def manager_params(out_dir: Path, mode: str, duration: float, **manager: Any) ->
     return write_params_file(params, out_dir / 'params.yaml')
 
 
-def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
+def manager_run(duration: float, commands: str = '', **manager: Any) -> dict[str, Any]:
     """Real time: trajectory, controller manager (TopicBridge) and the example driver.
+
+    ``commands``: the bridge's ``joint_commands_topic`` and the driver's option ('' = per
+    joint; combined: the hosted controllers publish the per-joint commands after the write).
 
     The manager runs ``duration`` from the first sample it reads, the driver
     :data:`DRIVER_EXTRA_S` longer from its own start (which comes first: the driver starts
@@ -208,7 +228,14 @@ def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
 
     out = Path(tempfile.mkdtemp(prefix='fjr-bridge-bench-'))
     pfile = manager_params(
-        out, 'realtime', duration, **{'hardware.params.realtime.sample_timeout_s': 1.0, **manager}
+        out,
+        'realtime',
+        duration,
+        **{
+            'hardware.params.realtime.sample_timeout_s': 1.0,
+            'hardware.params.joint_commands_topic': commands,
+            **manager,
+        },
     )
     procs = [
         subprocess.Popen(
@@ -234,6 +261,7 @@ def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
                 str(duration + DRIVER_EXTRA_S),
                 '--wait-for',
                 'topic_bridge,trajectory',
+                *_commands_option(commands),
             ],
             capture_output=True,
             text=True,
@@ -253,6 +281,7 @@ def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
     counts = manager_counts(text)
     periods = counts['periods'] if counts else round(duration / PERIOD_S)
     return {
+        'commands': commands or 'per joint',
         'duration_s': duration,
         'manager_exit_code': manager_code,
         'manager_last_line': log_tail[0][-300:] if log_tail else '',
@@ -264,43 +293,85 @@ def manager_run(duration: float, **manager: Any) -> dict[str, Any]:
     }
 
 
-def run(quick: bool, domain_id: int | None = None) -> dict[str, Any]:
-    """Ping-pong, real-time bridge run, ping-pong again; a lockstep run; ratios."""
+def _p99(res: dict[str, Any]) -> float | None:
+    return (res.get('sample_to_command_ms') or {}).get('p99_ms')
+
+
+def _mean(values: list[Any]) -> float | None:
+    vals = [v for v in values if v is not None]
+    return sum(vals) / len(vals) if vals else None
+
+
+def _ratio(p99s: list[Any], pp99: float | None) -> float | None:
+    m = _mean(p99s)
+    return round(m / pp99, 3) if m and pp99 else None
+
+
+def run(quick: bool, domain_id: int | None = None, rounds: int = 2) -> dict[str, Any]:
+    """Ping-pong; per mode, bridge and manager runs interleaved in rounds; ping-pong; ratios.
+
+    Round r runs the modes per joint then combined (r even) or the other way round (r odd),
+    so that neither mode always runs on the fresher machine.
+    """
     duration = 3.0 if quick else 20.0
     n = 1000 if quick else 3000
+    rounds = 1 if quick else max(1, rounds)
     log('topic_bridge: ping-pong (before)')
     before = pingpong(n)
-    log(f'topic_bridge: real time, {duration} s')
-    rt = bridge_run('realtime', duration)
-    log(f'topic_bridge: controller manager + TopicBridge, real time, {duration} s')
-    mgr = manager_run(duration)
-    log('topic_bridge: the same without SCHED_FIFO and CPU pinning')
+    bridge: dict[str, list[dict[str, Any]]] = {m: [] for m in MODES}
+    mgr: dict[str, list[dict[str, Any]]] = {m: [] for m in MODES}
+    for r in range(rounds):
+        order = list(MODES) if r % 2 == 0 else list(MODES)[::-1]
+        for label in order:
+            log(
+                f'topic_bridge: round {r + 1}/{rounds}, {label}: bridge here, real time, '
+                f'{duration} s'
+            )
+            bridge[label].append(bridge_run('realtime', duration, MODES[label]))
+        for label in order:
+            log(
+                f'topic_bridge: round {r + 1}/{rounds}, {label}: controller manager + '
+                f'TopicBridge, real time, {duration} s'
+            )
+            mgr[label].append(manager_run(duration, MODES[label]))
+    log('topic_bridge: per joint without SCHED_FIFO and CPU pinning')
     mgr_plain = manager_run(duration, **{'realtime.priority': 0, 'realtime.pin_cpu': False})
     log('topic_bridge: ping-pong (after)')
     after = pingpong(n)
     log('topic_bridge: lockstep')
-    lock = bridge_run('lockstep', 2.0 if quick else 5.0)
-    pp99 = [p.get('p99_ms') for p in (before, after) if p.get('p99_ms') is not None]
-    b99 = rt.get('sample_to_command_ms', {}).get('p99_ms')
-    m99 = mgr.get('sample_to_command_ms', {}).get('p99_ms')
+    lock = {m: bridge_run('lockstep', 2.0 if quick else 5.0, c) for m, c in MODES.items()}
+    pp99 = _mean([p.get('p99_ms') for p in (before, after)])
+    ratios = {m: _ratio([_p99(x) for x in mgr[m]], pp99) for m in MODES}
+    known = {m: v for m, v in ratios.items() if v is not None}
+    best = min(known, key=known.__getitem__) if known else None
     return {
         'pingpong_before': before,
         'pingpong_after': after,
-        'realtime': rt,
-        'manager_realtime': mgr,
+        'rounds': rounds,
+        'realtime': bridge['per_joint'][0],
+        'realtime_combined': bridge['combined'][0],
+        'realtime_rounds': bridge,
+        'manager_realtime': mgr['per_joint'][0],
+        'manager_realtime_combined': mgr['combined'][0],
+        'manager_realtime_rounds': mgr,
         'manager_realtime_no_fifo': mgr_plain,
-        'lockstep': lock,
-        'ratio_p99_manager_over_pingpong_mean': (
-            round(m99 / (sum(pp99) / len(pp99)), 3) if m99 and pp99 else None
+        'lockstep': lock['per_joint'],
+        'lockstep_combined': lock['combined'],
+        'ratio_p99_manager_over_pingpong_mean': ratios['per_joint'],
+        'ratio_p99_manager_combined_over_pingpong_mean': ratios['combined'],
+        'ratio_p99_manager_best_over_pingpong_mean': known.get(best) if best else None,
+        'best_mode': best,
+        'answered_fraction_best_mode': (
+            min(x['answered_fraction'] for x in mgr[best]) if best else None
         ),
-        'ratio_p99_bridge_over_pingpong_mean': (
-            round(b99 / (sum(pp99) / len(pp99)), 3) if b99 and pp99 else None
+        'ratio_p99_bridge_over_pingpong_mean': _ratio(
+            [_p99(x) for x in bridge['per_joint']], pp99
         ),
-        'ratio_p99_bridge_over_pingpong_before_after': [
-            round(b99 / p, 3) if b99 and p else None for p in pp99
-        ],
+        'ratio_p99_bridge_combined_over_pingpong_mean': _ratio(
+            [_p99(x) for x in bridge['combined']], pp99
+        ),
         'target': 'p99 sample->command <= 1.5x the inter-process ping-pong p99; '
-        '>= 99 % of samples answered',
+        '>= 99 % of samples answered (judged on the better command mode)',
         'companion_priority': COMPANION_PRIORITY,
         'load_average_at_end': list(os.getloadavg()),
     }
@@ -315,11 +386,17 @@ def main(argv: list[str] | None = None) -> int:
         help='driver, trajectory node and '
         'ping-pong at normal priority (default: SCHED_FIFO 30, off the last CPU)',
     )
+    ap.add_argument(
+        '--rounds',
+        type=int,
+        default=2,
+        help='interleaved rounds of the two command modes (default 2; --quick: 1)',
+    )
     args = ap.parse_args(argv)
     global COMPANION_PRIORITY
     if args.no_fifo:
         COMPANION_PRIORITY = 0
-    return print_on_a_domain(lambda did: run(args.quick, did))
+    return print_on_a_domain(lambda did: run(args.quick, did, args.rounds))
 
 
 if __name__ == '__main__':

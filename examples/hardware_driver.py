@@ -48,6 +48,7 @@ import os
 import struct
 import sys
 import time
+from typing import Iterable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import rclpy
@@ -127,6 +128,23 @@ def decode_command(data: bytes) -> tuple[int, list[str], list[float]]:
         off += 8 * n
     n = count(8)
     return sec * NS + nanosec, names, list(struct.unpack_from(f'<{n}d', data, off))
+
+
+def joint_commands(data: bytes, joints: Iterable[str]) -> tuple[int, dict[str, float]] | None:
+    """(stamp [ns], {joint: v [V]}) of a combined command, its entries matched by name.
+
+    Entries of other names are ignored, a joint left out is absent; None if the bytes are
+    not a little-endian JointState, or ``name`` and ``effort`` differ in length, or a name
+    repeats.
+    """
+    try:
+        stamp, names, effort = decode_command(data)
+    except (ValueError, struct.error, UnicodeDecodeError):
+        return None
+    if len(names) != len(effort) or len(set(names)) != len(names):
+        return None
+    wanted = set(joints)
+    return stamp, {j: v for j, v in zip(names, effort) if j in wanted}
 
 
 class ToyArm:
@@ -341,15 +359,10 @@ class Driver(Node):
         rejected whole; a joint it leaves out is not answered by it.
         """
         now = time.monotonic()
-        try:
-            stamp, names, effort = decode_command(data)
-        except (ValueError, struct.error, UnicodeDecodeError):
-            return  # not a little-endian JointState
-        if len(names) != len(effort) or len(set(names)) != len(names):
-            return
-        for joint, v in zip(names, effort):
-            if joint in self.index:
-                self.take(joint, stamp, v, now)
+        got = joint_commands(data, self.index)
+        if got is not None:
+            for joint, v in got[1].items():
+                self.take(joint, stamp=got[0], v=v, now=now)
 
     def take(self, joint: str, stamp: int, v: float, now: float) -> None:
         """Check stamp and value; lockstep: advance once every joint answered k."""

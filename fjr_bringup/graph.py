@@ -229,12 +229,29 @@ def plan_graph(
 def check_manager_params(composed: bool, manager_params: dict[str, object] | None) -> None:
     """Without ``composed`` only ``thresholds.*`` may be given (to the plant node).
 
+    With ``composed`` and a driver hardware (fjr/TopicBridge), the driver is fjr's plant
+    node, which reads the per-joint commands only: a combined command topic is refused.
+
     Raises
     ------
     FjrError
-        Naming the controller-manager parameters given to a graph without the manager.
+        Naming the controller-manager parameters given to a graph without the manager, or
+        the combined command topic the plant node cannot read.
     """
     if composed:
+        from fjr_hardware.topic_bridge_gen import TopicBridgeParams
+        from fjr_manager.node_params import HARDWARE_PARAMS_PREFIX
+
+        key = f'{HARDWARE_PARAMS_PREFIX}.{TopicBridgeParams.names().joint_commands_topic}'
+        topic = (manager_params or {}).get(key)
+        if topic and _driver_hardware(dict(manager_params or {})):
+            raise FjrError(
+                f"{key}={topic}: fjr run starts fjr's plant node as the driver, and it reads "
+                'the per-joint /<joint>/voltage_command topics only; leave '
+                f'{key} unset, or start your own driver (examples/hardware_driver.py '
+                f'--joint-commands-topic {topic}) with a controller manager and trajectory '
+                'node started by hand (docs/contract.md § 11)'
+            )
         return
     other = sorted(k for k in manager_params or {} if not k.startswith(THRESHOLDS_PREFIX))
     if other:

@@ -25,6 +25,14 @@ def test_the_table_shows_each_figure_with_its_verdict():
                 'sample_to_command_ms': {'p99_ms': 0.6},
             },
             'ratio_p99_manager_over_pingpong_mean': 1.6,
+            'manager_realtime_combined': {
+                'answered_fraction': 0.999,
+                'sample_to_command_ms': {'p99_ms': 0.5},
+            },
+            'ratio_p99_manager_combined_over_pingpong_mean': 1.25,
+            'ratio_p99_manager_best_over_pingpong_mean': 1.25,
+            'best_mode': 'combined',
+            'answered_fraction_best_mode': 0.999,
         },
     }
     doc['targets'] = evaluate_targets(doc)
@@ -35,5 +43,11 @@ def test_the_table_shows_each_figure_with_its_verdict():
     assert '**5.00×**' in six and six.endswith('| **no** |')
     assert next(r for r in rows if 'answered' in r).endswith('99.50 % | ≥ 99 % | yes |')
     assert next(r for r in rows if 'the ping-pong p99' in r).endswith('| **no** |')
+    combined = next(r for r in rows if 'joint_commands_topic' in r)
+    assert '99.90 %' in combined and '1.25×' in combined and combined.endswith('| yes |')
+    # the targets judge the better command mode and show both
+    t = doc['targets']['topic_bridge_latency_ratio']
+    assert t['met'] and t['best_mode'] == 'combined' and t['ratio_per_joint'] == 1.6
+    assert doc['targets']['topic_bridge_answered']['met']
     served = next(r for r in rows if 'SimPlant, real time' in r and 'served' in r)
     assert '| - |' in served  # not measured: no verdict

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import struct
 import subprocess
 import sys
 
@@ -130,6 +131,46 @@ def test_the_example_reads_raw_commands_as_rclpy_serialises_them(
     assert decode(serialize_message(msg)) == (sec * 10**9 + nanosec, names, eff)
     with pytest.raises(ValueError):
         decode(b'\x01\x00\x00\x00' + bytes(8))  # big-endian CDR
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    entries=st.lists(
+        st.tuples(
+            st.sampled_from(JOINTS + ['gripper', 'joint1_motor']),
+            st.floats(allow_nan=True, allow_infinity=True),
+        ),
+        max_size=6,
+    ),
+    extra_effort=st.integers(-1, 1),
+    stamp=st.integers(0, 2**31 * 10**9 - 1),  # sec is an int32
+    position=_floats,
+)
+def test_the_example_matches_a_combined_command_by_name_as_rclpy_serialises_it(
+    entries, extra_effort, stamp, position
+):
+    """``--joint-commands-topic``: one JointState with every joint, in any order, matched by
+    name (other names ignored, a joint left out absent); name and effort of different lengths
+    or a repeated name: rejected whole (None). Against rclpy's serialisation."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    names = [n for n, _ in entries]
+    effort = [v for _, v in entries] + [0.5] * max(0, extra_effort)
+    if extra_effort < 0:
+        effort = effort[:-1]
+    msg = JointState(name=names, effort=effort, position=position)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+    got = _EXAMPLE.joint_commands(serialize_message(msg), JOINTS)
+    if len(names) != len(effort) or len(set(names)) != len(names):
+        assert got is None
+        return
+    assert got is not None
+    assert got[0] == stamp
+    expected = {n: v for n, v in entries if n in JOINTS}
+    assert got[1].keys() == expected.keys()
+    for n, v in expected.items():  # NaN compares unequal: compare the bits
+        assert struct.pack('<d', got[1][n]) == struct.pack('<d', v)
 
 
 _EXAMPLE = _example_module()

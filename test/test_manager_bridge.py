@@ -30,6 +30,20 @@ def _start(args: list[str]) -> subprocess.Popen:
     )
 
 
+def _stopped(procs: dict[str, subprocess.Popen]) -> dict[str, str]:
+    """Stop the processes still running; their logs by name."""
+    for p in procs.values():
+        stop_process(p)
+    return {n: p.stdout.read() if p.stdout else '' for n, p in procs.items()}
+
+
+def _summary(driver: subprocess.CompletedProcess, manager_code: int, logs: dict) -> dict:
+    """The example driver's JSON summary, once it and the manager ended with 0."""
+    assert driver.returncode == 0, driver.stdout + driver.stderr + logs['manager']
+    assert manager_code == 0, logs['manager']
+    return json.loads(driver.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.graph
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domain_id, mode):
@@ -75,12 +89,8 @@ def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domai
         )
         manager_code = procs['manager'].wait(WAIT_S)
     finally:
-        for p in procs.values():
-            stop_process(p)
-        logs = {n: p.stdout.read() if p.stdout else '' for n, p in procs.items()}
-    assert driver.returncode == 0, driver.stdout + driver.stderr + logs['manager']
-    assert manager_code == 0, logs['manager']
-    summary = json.loads(driver.stdout.strip().splitlines()[-1])
+        logs = _stopped(procs)
+    summary = _summary(driver, manager_code, logs)
     assert summary['unknown_stamps'] == 0, summary  # every command answers a sample stamp
     assert summary['reference_t0_ns'] == summary['t0_ns'], summary  # t_0 = sample 0
     if mode == 'lockstep':
@@ -168,3 +178,125 @@ def test_fjr_run_composed_with_the_topic_bridge_drives_the_plant_node(
         return
     assert int(final['values']['served_periods']) > 0, final
     assert run.t_cmd.size > 0 and np.isin(run.t_cmd, run.t).all()  # each answers a sample
+
+
+#: The bridge's combined command topic (hardware parameter ``joint_commands_topic``).
+COMBINED = '/joint_commands'
+
+
+def test_fjr_run_refuses_a_combined_command_topic_for_the_plant_node(tmp_path):
+    """fjr's plant node, the driver of ``fjr run --composed --hardware fjr/TopicBridge``,
+    reads per-joint commands only: refused at planning, naming the alternative."""
+    from fjr_bringup.graph import plan_graph
+    from fjr_msgs_py.errors import FjrError
+    from fjr_sim.scenario import load_scenario
+
+    manager = {
+        'hardware.plugin': 'fjr/TopicBridge',
+        'hardware.params.joint_commands_topic': COMBINED,
+    }
+    with pytest.raises(FjrError, match='per-joint .*examples/hardware_driver.py'):
+        plan_graph(load_scenario('sim1'), tmp_path, 0.3, False, True, manager)
+    assert not (tmp_path / 'params.yaml').exists()
+
+
+def _recorded_graph(tmp_path: Path, mode: str, commands: str) -> tuple[dict, object]:
+    """Trajectory, manager (TopicBridge), recorder and the example driver, started by hand.
+
+    ``commands``: the bridge's ``joint_commands_topic`` and the driver's option ('' = per
+    joint). Returns the driver's summary and the bag read. Lockstep: every process ends by
+    itself; real time: the manager and the driver do, the recorder is stopped after them.
+    """
+    import yaml
+
+    from fjr_bag.bag_read import read_run
+    from fjr_sim.scenario import load_scenario
+    from fjr_sim.simulate import run_info
+
+    manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 20.0)
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    info = tmp_path / 'run_info.json'
+    info.write_text(json.dumps(run_info(load_scenario('sim1'), mode, manager_s)))
+    pfile = manager_params(
+        tmp_path,
+        mode,
+        manager_s,
+        **{
+            'hardware.params.joint_commands_topic': commands,
+            'hardware.params.realtime.sample_timeout_s': 5.0,
+            # the recorder takes the per-joint commands the hosted controllers publish
+            'lockstep.min_command_subscribers': 1,
+            'realtime.priority': 0,
+            'realtime.pin_cpu': False,
+        },
+    )
+    params = yaml.safe_load(pfile.read_text())
+    params['recorder'] = {
+        'ros__parameters': {
+            'bag_path': str(tmp_path / 'bag'),
+            'joint_names': JOINTS,
+            'run_info_file': str(info),
+            'stop_after_stamp_ns': round(manager_s * 1e9) if mode == 'lockstep' else 0,
+            'expected_publishers.states': 'plant',
+            # combined: only the hosted controllers publish per-joint commands
+            'expected_publishers.commands': (
+                '{joint}_controller' if commands else 'topic_bridge,{joint}_controller'
+            ),
+        }
+    }
+    pfile.write_text(yaml.safe_dump(params))
+    args = ['--ros-args', '--params-file', str(pfile)]
+    procs = {
+        'recorder': _start(['-m', 'fjr_record.recorder', *args]),
+        'trajectory': _start(['-m', 'fjr_controller.trajectory_node', *args]),
+        'manager': _start(['-m', 'fjr_manager.node', *args]),
+    }
+    try:
+        wait_for = 'topic_bridge,recorder' + (',trajectory' if mode == 'realtime' else '')
+        driver = subprocess.run(
+            [sys.executable, str(DRIVER), '--mode', mode, '--duration', str(driver_s)]
+            + ['--wait-for', wait_for]
+            + (['--joint-commands-topic', commands] if commands else []),
+            capture_output=True,
+            text=True,
+            timeout=WAIT_S,
+        )
+        manager_code = procs['manager'].wait(WAIT_S)
+        if mode == 'lockstep':
+            procs['recorder'].wait(WAIT_S)
+    finally:
+        logs = _stopped(procs)
+    summary = _summary(driver, manager_code, logs)
+    assert procs['recorder'].returncode == 0, logs['recorder']
+    return summary, read_run(tmp_path / 'bag')
+
+
+@pytest.mark.graph
+def test_combined_commands_record_the_same_per_joint_commands_as_per_joint_mode(
+    tmp_path, ros_domain_id
+):
+    """Lockstep: with ``joint_commands_topic`` the driver gets one message per answer, and
+    the bag's per-joint commands (the hosted controllers') are those of per-joint mode, bit
+    for bit, as are the samples."""
+    runs = {
+        c: _recorded_graph(tmp_path / (c.strip('/') or 'per_joint'), 'lockstep', c)
+        for c in ('', COMBINED)
+    }
+    steps = round(0.3 / 0.001) + 1
+    for commands, (summary, run) in runs.items():
+        assert summary['commands'] == (commands or 'per joint')
+        assert summary['received'] == {j: steps for j in JOINTS}, summary
+        assert run.t_cmd.size == steps
+    (_, a), (_, b) = runs.values()
+    for field in ('t', 'theta', 'theta_m', 'current', 'voltage', 't_cmd'):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+@pytest.mark.graph
+def test_combined_commands_in_real_time_answer_and_are_recorded_per_joint(tmp_path, ros_domain_id):
+    summary, run = _recorded_graph(tmp_path, 'realtime', COMBINED)
+    assert summary['commands'] == COMBINED and summary['unknown_stamps'] == 0, summary
+    assert all(0 < n <= summary['published'] for n in summary['received'].values()), summary
+    # the bag has per-joint commands, each answering a recorded sample
+    assert run.t_cmd.size > 0 and np.isin(run.t_cmd, run.t).all()
+    assert np.all(np.isfinite(run.voltage))

@@ -618,6 +618,36 @@ def test_bridge_drives_the_example_driver(bridges, mode, commands):
         assert hw.stats()['samples_returned'] == writes
 
 
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_the_example_refuses_a_foreign_commander_on_the_combined_topic(
+    bridges, rclpy_context, mode
+):
+    """A node other than the bridge publishes the combined command topic: the example
+    driver puts 0 V on every motor and exits 6, naming it; the bridge itself is allowed."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    intruder = rclpy.create_node('intruder', context=rclpy_context)
+    try:
+        intruder.create_publisher(JointState, COMBINED, 10)
+        hw = bridges(mode, joint_commands_topic=COMBINED)
+        wait_for(
+            lambda: (
+                {i.node_name for i in hw.node.get_publishers_info_by_topic(COMBINED)}
+                >= {'intruder', 'topic_bridge'}
+            ),
+            WAIT_S,
+            'both publishers of the combined topic in the graph',
+        )
+        proc = _start_example(mode, 0.3, '--joint-commands-topic', COMBINED)
+        out, err = proc.communicate(timeout=WAIT_S)
+    finally:
+        intruder.destroy_node()
+    assert proc.returncode == 6, out + err
+    assert "foreign commander(s) ['intruder'] on /joint_commands" in err, err
+    assert "'topic_bridge'" not in err.split('expected only')[0], err
+
+
 def test_contract_page_lists_the_bridge_parameters():
     from fjr_params.spec import spec_table
 
