@@ -131,8 +131,11 @@ def create_loop_publishers(
 
     A hardware on the topic contract (fjr/TopicBridge): its driver publishes
     ``/joint_states`` and ``/clock`` (``publishes_states``), the bridge the commands
-    (``publishes_commands``). The manager then does not even create those publishers (None):
-    a second publisher in the graph is foreign to the trajectory node and the recorder.
+    (``publishes_commands``; False for a bridge with ``joint_commands_topic``, which sends one
+    combined message: the hosted controllers then publish the per-joint commands after the
+    write, for the recorder and tools). The manager then does not even create the states'
+    publishers (None): a second publisher in the graph is foreign to the trajectory node and
+    the recorder.
     The robot description (``robot_description`` or the hardware's) is published latched.
     """
     own = not hardware.publishes_states
