@@ -59,6 +59,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import rclpy
 from rclpy.context import Context
+from rclpy.exceptions import InvalidTopicNameException
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.validate_full_topic_name import validate_full_topic_name
@@ -110,7 +111,7 @@ def combined_topic_problem(topic: str, joint_names: list[str]) -> str:
     """
     try:
         validate_full_topic_name(topic)
-    except Exception as exc:  # noqa: BLE001 - rclpy's InvalidTopicNameException
+    except InvalidTopicNameException as exc:
         return f'not a valid absolute topic name ({str(exc).splitlines()[0].rstrip(":")})'
     taken = {JOINT_STATES, CLOCK, DIAGNOSTICS, REFERENCE, *map(command_topic, joint_names)}
     if topic in taken:
