@@ -13,7 +13,8 @@ per answer (the bridge's ``joint_commands_topic`` = :data:`COMBINED`, the exampl
 ``--joint-commands-topic``); and, in the same run, the inter-process ping-pong round trip
 (``bench.pingpong``, EventsExecutor) just before and just after. The issue-20 target: p99
 sample→command <= 1.5x the ping-pong p99 -- a ratio per mode (its rounds' mean p99 over the
-ping-pongs' mean p99); ``bench/targets.json`` judges the better mode and shows both. Also a
+ping-pongs' mean p99; of every command, as the target says, and also of each complete
+answer's last command); ``bench/targets.json`` judges the better mode and shows both. Also a
 lockstep run: steps per second through the bridge. The driver, the trajectory node and both
 ping-pong processes run at SCHED_FIFO :data:`COMPANION_PRIORITY` off the last CPU where the
 OS allows (as ``fjr run --realtime --composed`` starts its companions; ``--no-fifo``: normal
@@ -178,6 +179,7 @@ def bridge_run(mode: str, duration: float, commands: str = '') -> dict[str, Any]
             min(summary['received'].values()) / max(1, summary['published']), 4
         )
         res['sample_to_command_ms'] = summary['latency']
+        res['sample_to_answer_ms'] = summary['answer_latency']  # every joint's command there
     else:
         res['steps_per_s'] = round(steps / wall, 1) if wall > 0 else None
         res['round_trip_ms'] = summary['round_trip']
@@ -290,6 +292,7 @@ def manager_run(duration: float, commands: str = '', **manager: Any) -> dict[str
         'unknown_stamps': summary['unknown_stamps'],
         'answered_fraction': round(min(min(summary['received'].values()), periods) / periods, 4),
         'sample_to_command_ms': summary['latency'],
+        'sample_to_answer_ms': summary['answer_latency'],  # every joint's command there
     }
 
 
@@ -364,6 +367,11 @@ def run(quick: bool, domain_id: int | None = None, rounds: int = 2) -> dict[str,
         'answered_fraction_best_mode': (
             min(x['answered_fraction'] for x in mgr[best]) if best else None
         ),
+        # p99 of the last joint's command of each complete answer (per joint: the n-th)
+        'ratio_p99_answer_manager_over_pingpong_mean': {
+            m: _ratio([(x.get('sample_to_answer_ms') or {}).get('p99_ms') for x in mgr[m]], pp99)
+            for m in MODES
+        },
         'ratio_p99_bridge_over_pingpong_mean': _ratio(
             [_p99(x) for x in bridge['per_joint']], pp99
         ),

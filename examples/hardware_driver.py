@@ -36,7 +36,8 @@ not answered by it. Only the commanders of ``--commanders`` may publish the comm
 commander, checked at start-up and every 0.1 s, and ends the run at 0 V with exit 6.
 It reports on ``/diagnostics`` (status name = its node name) at the start, at the end and on a
 fault, and at the end prints one JSON line: samples published, commands received per joint,
-how many answered which stamp, t_0 and the reference's t_0, sample->command latency.
+how many answered which stamp, t_0 and the reference's t_0, sample->command latency (of
+every command, and of the last joint's command of each complete answer).
 """
 
 from __future__ import annotations
@@ -208,6 +209,7 @@ class Driver(Node):
         self.last_cmd_ns = {j: -1 for j in joints}
         self.published = 0
         self.latency: list[float] = []  # real time: command arrival - its sample's publish
+        self.answer_latency: list[float] = []  # real time: the same, of an answer's last joint
         self.round_trip: list[float] = []  # lockstep: sample k's publish -> its last answer
         self.published_at: dict[int, float] = {}
         self.pub = self.create_publisher(JointState, '/joint_states', qos(True, 1000))
@@ -380,6 +382,8 @@ class Driver(Node):
         if self.mode == 'realtime':
             self.v[i] = v  # applied the moment it arrives
             self.latency.append(now - self.published_at[stamp])
+            if len(self.answers[stamp]) == len(self.joints):
+                self.answer_latency.append(self.latency[-1])
             return
         if stamp != self.k * self.period_ns:
             return
@@ -455,6 +459,7 @@ class Driver(Node):
             't0_ns': self.t0,
             'reference_t0_ns': self.reference_t0,
             'latency': percentiles_ms(self.latency),
+            'answer_latency': percentiles_ms(self.answer_latency),
             'round_trip': percentiles_ms(self.round_trip),
             'slowest_steps_ms': sorted(
                 ((round(1e3 * x, 3), k) for k, x in enumerate(self.round_trip)), reverse=True
