@@ -28,6 +28,13 @@ def _met(doc: dict[str, Any], name: str) -> str:
     return '-' if met is None else ('yes' if met else '**no**')
 
 
+def _both(a: str, b: str) -> str:
+    """The verdict of two figures judged together: no if either is no, yes if both are."""
+    if '**no**' in (a, b):
+        return '**no**'
+    return 'yes' if a == b == 'yes' else '-'
+
+
 def _judged(value: Any, limit: float, upper: bool) -> str:
     """A target bench/targets.json does not hold, judged here."""
     if value is None:
@@ -115,12 +122,15 @@ def table(doc: dict[str, Any]) -> str:
     comb = tb.get('manager_realtime_combined')
     if comb:  # the bridge's joint_commands_topic: one command message per answer
         c_ratio = tb.get('ratio_p99_manager_combined_over_pingpong_mean')
+        c_met = _both(
+            _judged(comb.get('answered_fraction'), 0.99, False), _judged(c_ratio, 1.5, True)
+        )
         rows.append(
-            f'| … one combined command per answer (`joint_commands_topic`): answered '
-            f'{_pct(comb.get("answered_fraction"))}, p99 '
+            f'| … one combined command per answer (`joint_commands_topic`): answered, p99 '
+            f'sample→command | {_pct(comb.get("answered_fraction"))}, '
             f'{_num(_get(comb, "sample_to_command_ms", "p99_ms"), " ms", 3)} = '
-            f'{_num(c_ratio, "×")} the ping-pong p99 | ≤ 1.5× | '
-            f'{_judged(c_ratio, 1.5, True)} |'
+            f'{_num(c_ratio, "×")} the ping-pong p99 | ≥ 99 %, ≤ 1.5× | '
+            f'{c_met} |'
         )
     return '\n'.join(rows)
 
