@@ -450,7 +450,10 @@ def _start(np_: NodeProcess, env: dict[str, str], echo: bool) -> None:
         preexec_fn=preexec,
     )
     if np_.priority > 0:
-        print(f'{np_.name}: {describe_policy(np_.proc.pid)}', file=sys.stderr, flush=True)
+        from fjr_rt.watchdog import ensure_watchdog
+
+        said = f'{describe_policy(np_.proc.pid)}; {ensure_watchdog(np_.proc.pid)}'
+        print(f'{np_.name}: {said}', file=sys.stderr, flush=True)
     elif np_.nice:
         print(f'{np_.name}: {describe_nice(np_.proc.pid)}', file=sys.stderr, flush=True)
     if echo:  # the node's log lines go to the log file and to our stderr

@@ -20,6 +20,7 @@ from rclpy.signals import SignalHandlerOptions
 from fjr_msgs_py.contract import EXECUTORS
 from fjr_params.spec import wants_help
 from fjr_ros.ros_params import ParameterStartupError, report_startup_error
+from fjr_rt.watchdog import demote, ensure_watchdog
 
 #: Environment variable selecting the executor: ``events`` (default) is rclpy's C++
 #: ``rclpy.experimental.EventsExecutor``; ``single`` is the SingleThreadedExecutor.
@@ -271,6 +272,10 @@ def run_process(process: NodeProcess, args: list[str] | None = None) -> int:
             if process.nodes and rclpy.ok():
                 process.on_shutdown()
         finally:
+            # The motors have their last command: nothing from here on is real-time work,
+            # and a shutdown that waits on a peer (a flush, DDS's own teardown) must not
+            # spin at real-time priority (fjr_rt.watchdog).
+            demote(os.getpid())
             try:
                 code = process.close() or code
                 flush_until = time.monotonic() + FLUSH_S
@@ -396,7 +401,7 @@ def realtime_priority(pin_cpu: bool = False, priority: int = 0) -> str:
     loop then is not preempted by the recorder or other processes. Each step that the OS
     refuses is skipped and said so; nothing else changes.
     """
-    said = []
+    said = [ensure_watchdog()]  # before the thread's priority and CPU: it inherits neither
     priority = priority or RT_PRIORITY
     cpus = sorted(os.sched_getaffinity(0))
     if pin_cpu and len(cpus) > 1:

@@ -46,7 +46,7 @@ LAYERS: dict[str, frozenset[str]] = {
     'fjr_rt': frozenset({'fjr_params', 'fjr_msgs_py'}),
     # floor 0.5, the rclpy helpers: QoS and diagnostics, declaring ParamSpecs, spinning,
     # the node launcher
-    'fjr_ros': frozenset({'fjr_params', 'fjr_msgs_py'}),
+    'fjr_ros': frozenset({'fjr_params', 'fjr_msgs_py', 'fjr_rt'}),
     # the robot: parameter declaration and typed parameters, URDF, kinematics, rigid-body
     # dynamics, sensors
     'fjr_robot': frozenset({'fjr_jit', 'fjr_rt', 'fjr_params', 'fjr_msgs_py'}),
