@@ -65,7 +65,8 @@ def test_example_driver_drives_the_controllers(tmp_path, mode):
                     text=True,
                 )
             )
-        duration = 0.5
+        # real time: 2 s, so a loaded machine still leaves every controller fresh samples
+        duration = 0.5 if mode == 'lockstep' else 2.0
         driver = subprocess.run(
             [sys.executable, str(DRIVER), '--mode', mode, '--duration', str(duration)],
             env=env,

@@ -317,7 +317,7 @@ def test_realtime_plant_zeroes_the_motor_and_stops_on_a_foreign_commander(tmp_pa
     g = GraphThread(
         load_scenario('sim1', ['plant:progress_period_s=0.2']),
         out,
-        60.0,
+        600.0,  # ended by the intruder (an event), however late it comes up
         ros_domain_id,
         realtime=True,
     )

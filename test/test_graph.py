@@ -271,13 +271,18 @@ def test_realtime_graph_reports_timing(tmp_path, ros_domain_id):
         manager_params=THRESHOLDS_OFF,  # the plant's: a loaded machine must not fail it
     )
     run = read_run(res.bag)
-    assert run.t.size > 100
     stats = [
         d['values']
         for d in run.diagnostics
         if d['name'] == 'plant' and 'served_periods' in d['values']
     ]
     assert stats, 'no timing statistics recorded on /diagnostics'
+    # however loaded the machine (a late tick publishes one sample for the periods it
+    # missed): the bag holds a sample of every step but the missed ones
+    final = [d['values'] for d in run.diagnostics if d['name'] == 'plant'][-1]
+    steps, missed = int(final['step']), int(final['missed_steps'])
+    assert steps == 1000 and run.t.size >= 2, (steps, run.t.size)
+    assert abs((run.t.size - 1) + missed - steps) <= 2, (run.t.size, missed, steps)
     assert all(float(s['missed_steps']) >= 0 for s in stats)
     # The command latency is there once a command came (a loaded machine may keep the
     # controllers from answering in so short a run: then there is nothing to time).

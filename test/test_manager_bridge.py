@@ -3,13 +3,15 @@
 Three processes started by hand, as a user with a robot would: the trajectory node, the
 controller manager (``hardware.plugin: fjr/TopicBridge``, its controllers hosted) and the
 example driver, which waits for the bridge's subscription (and, in real time, the trajectory
-node's) before its sample 0. Nothing is timed: each process ends by itself, bounded.
+node's) before its sample 0. Nothing is timed: each process ends by itself, bounded (in real
+time the driver is stopped once the manager is done).
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+import signal
 import subprocess
 import sys
 
@@ -37,6 +39,32 @@ def _stopped(procs: dict[str, subprocess.Popen]) -> dict[str, str]:
     return {n: p.stdout.read() if p.stdout else '' for n, p in procs.items()}
 
 
+def _drive(
+    argv: list[str], mode: str, manager: subprocess.Popen
+) -> tuple[subprocess.CompletedProcess, int]:
+    """The example driver against ``manager``: (the driver's result, the manager's exit code).
+
+    Lockstep: the driver runs its duration and ends by itself. Real time: it runs until the
+    manager's run is over (its ``--duration`` is a bound it never reaches), then SIGINT ends
+    it with its summary: a driver that ran a fixed time fell silent before a manager that a
+    loaded machine started slowly was done (a silent driver: exit 7).
+    """
+    cmd = [sys.executable, str(DRIVER), *argv]
+    if mode == 'lockstep':
+        driver = subprocess.run(cmd, capture_output=True, text=True, timeout=WAIT_S)
+        return driver, manager.wait(WAIT_S)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        code = manager.wait(WAIT_S)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=WAIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err), code
+
+
 def _summary(driver: subprocess.CompletedProcess, manager_code: int, logs: dict) -> dict:
     """The example driver's JSON summary, once it and the manager ended with 0."""
     assert driver.returncode == 0, driver.stdout + driver.stderr + logs['manager']
@@ -47,11 +75,8 @@ def _summary(driver: subprocess.CompletedProcess, manager_code: int, logs: dict)
 @pytest.mark.graph
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domain_id, mode):
-    # Real time: the manager's run is shorter than the driver's, so it ends before the
-    # driver falls silent (which would be a fault: a silent driver).
-    # (the driver's clock starts when it sees the bridge, before the manager has loaded its
-    # controllers and stepped: a loaded machine may take seconds there)
-    manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 20.0)
+    # Real time: the driver runs until the manager's run is over (_drive).
+    manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 600.0)
     pfile = manager_params(
         tmp_path,
         mode,
@@ -72,22 +97,11 @@ def test_manager_with_topic_bridge_drives_the_example_driver(tmp_path, ros_domai
     }
     try:
         wait_for = 'topic_bridge' + (',trajectory' if mode == 'realtime' else '')
-        driver = subprocess.run(
-            [
-                sys.executable,
-                str(DRIVER),
-                '--mode',
-                mode,
-                '--duration',
-                str(driver_s),
-                '--wait-for',
-                wait_for,
-            ],
-            capture_output=True,
-            text=True,
-            timeout=WAIT_S,
+        driver, manager_code = _drive(
+            ['--mode', mode, '--duration', str(driver_s), '--wait-for', wait_for],
+            mode,
+            procs['manager'],
         )
-        manager_code = procs['manager'].wait(WAIT_S)
     finally:
         logs = _stopped(procs)
     summary = _summary(driver, manager_code, logs)
@@ -154,6 +168,9 @@ def test_fjr_run_composed_with_the_topic_bridge_drives_the_plant_node(
         # no SCHED_FIFO busy loop on the CPUs the other jobs of a test run need
         'realtime.priority': 0,
         'realtime.pin_cpu': False,
+        # the driver (the plant node, normal scheduling) may pause > 0.1 s on a loaded
+        # machine; a dead one still fails the run, later
+        'hardware.params.realtime.sample_timeout_s': 5.0,
     }
     res = run_graph(
         sc,
@@ -213,7 +230,7 @@ def _recorded_graph(tmp_path: Path, mode: str, commands: str) -> tuple[dict, obj
     from fjr_sim.scenario import load_scenario
     from fjr_sim.simulate import run_info
 
-    manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 20.0)
+    manager_s, driver_s = (0.3, 0.3) if mode == 'lockstep' else (0.3, 600.0)  # _drive
     tmp_path.mkdir(parents=True, exist_ok=True)
     info = tmp_path / 'run_info.json'
     info.write_text(json.dumps(run_info(load_scenario('sim1'), mode, manager_s)))
@@ -253,15 +270,12 @@ def _recorded_graph(tmp_path: Path, mode: str, commands: str) -> tuple[dict, obj
     }
     try:
         wait_for = 'topic_bridge,recorder' + (',trajectory' if mode == 'realtime' else '')
-        driver = subprocess.run(
-            [sys.executable, str(DRIVER), '--mode', mode, '--duration', str(driver_s)]
-            + ['--wait-for', wait_for]
+        driver, manager_code = _drive(
+            ['--mode', mode, '--duration', str(driver_s), '--wait-for', wait_for]
             + (['--joint-commands-topic', commands] if commands else []),
-            capture_output=True,
-            text=True,
-            timeout=WAIT_S,
+            mode,
+            procs['manager'],
         )
-        manager_code = procs['manager'].wait(WAIT_S)
         if mode == 'lockstep':
             procs['recorder'].wait(WAIT_S)
     finally:

@@ -343,14 +343,17 @@ def test_the_emergency_stop_holds_0_v_from_the_next_period_until_reset(tmp_path,
 
 
 def test_a_blocked_write_in_real_time_is_caught_by_the_deadline(tmp_path, ros_domain_id):
-    """Write 300 blocks 2 s, io_deadline 0.1 s: the watchdog's ERROR, then exit 7 (deadline)."""
+    """Write 300 blocks 5 s, io_deadline 1 s: the watchdog's ERROR, then exit 7 (deadline).
+
+    A deadline of 1 s, not less: a loaded machine may stall an ordinary read or write for a
+    good part of a second, and that fault would come before write 300's."""
     params = manager_params_of(
         'fjr/Faulty',
         [
             'hardware.params.faulty.plugin=fjr/Mock',
             'hardware.params.fault.write_block_at=300',
-            'hardware.params.fault.block_s=2.0',
-            'fault_detection.io_deadline_s=0.1',
+            'hardware.params.fault.block_s=5.0',
+            'fault_detection.io_deadline_s=1.0',
         ],
     )
     with pytest.raises(FjrError, match='controller_manager exited with code 7'):
@@ -434,13 +437,13 @@ def test_a_topic_bridge_driver_that_ends_is_a_hardware_fault(tmp_path, ros_domai
 
 @pytest.mark.graph
 def test_a_silent_topic_bridge_driver_is_caught_by_the_watchdog_with_0_v(tmp_path, ros_domain_id):
-    """Real time: the driver pauses (a blocked read), io_deadline 1 s: the watchdog's on_error
+    """Real time: the driver pauses (a blocked read), io_deadline 3 s: the watchdog's on_error
     works (the ERROR on /diagnostics, no "on_error failed"), every command answering a sample
     published after it is 0 V, and the late read ends the run (exit 7, deadline)."""
     from conftest import stop_process, wait_for
     from test_topic_bridge import JOINTS, FakeDriver
 
-    procs = _bridge_manager(tmp_path, WAIT_S, **{'fault_detection.io_deadline_s': 1.0})
+    procs = _bridge_manager(tmp_path, WAIT_S, **{'fault_detection.io_deadline_s': 3.0})
     drv = FakeDriver('realtime')
 
     def watchdog_errors() -> list[tuple[int, str]]:

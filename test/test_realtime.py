@@ -102,19 +102,29 @@ def test_realtime_controller_computes_from_one_sample_only(rclpy_context):
         node.destroy_node()
 
 
-def test_realtime_controller_skips_a_stale_sample_instead_of_answering_late(rclpy_context):
+def test_realtime_controller_skips_a_stale_sample_instead_of_answering_late(
+    rclpy_context, monkeypatch
+):
+    from types import SimpleNamespace
+
+    from fjr_controller import stepping
+
+    # the stepper's clock stands still: a slow machine must not age the fresh sample
+    now = time.time_ns()
+    monkeypatch.setattr(
+        stepping, 'time', SimpleNamespace(time_ns=lambda: now, monotonic=time.monotonic)
+    )
     node, sent = _controller(rclpy_context, 'realtime')  # max age: 2 periods (default)
     try:
         traj = load_scenario('sim1').trajectory_params()
-        t0 = time.time_ns() - 10_000 * PERIOD_NS
+        t0 = now - 10_000 * PERIOD_NS
         pos, vel = window_points(traj, 0, 20_001, 0.001)
         node._on_reference(encode_window(grid_window(t0, JOINTS, 0, PERIOD_NS, pos, vel)))
         rng = np.random.default_rng(1)
         for k in range(100):  # 10 s old: a backlog that must not be worked through
             node._on_sample(_sample(t0 + k * PERIOD_NS, rng)[0])
         assert sent == [] and node.stepper.skipped_late == 100
-        now_k = (time.time_ns() - t0) // PERIOD_NS
-        node._on_sample(_sample(t0 + now_k * PERIOD_NS, rng)[0])  # fresh: answered at once
+        node._on_sample(_sample(now, rng)[0])  # fresh (t0 + 10 000 periods): answered at once
         assert len(sent) == 1
     finally:
         node.destroy_node()
@@ -197,7 +207,9 @@ def test_stopped_controller_does_not_work_through_a_backlog(tmp_path, ros_domain
             assert time.monotonic() < deadline and proc.poll() is None, 'no answer after CONT'
             publish_now()
             ex.spin_once(timeout_sec=0.01)
-        during = [a for a in answers if first <= a <= last]
+        # open: a stamp equal to first (or last) may be an answer from before the stop (after
+        # the continue) to a sample published in the same millisecond
+        during = [a for a in answers if first < a < last]
         assert len(during) <= 3, len(during)
     finally:
         if proc.poll() is None:
@@ -312,7 +324,9 @@ def test_realtime_manager_answers_its_first_sample(tmp_path, ros_domain_id):
         composed=True,
         domain_id=ros_domain_id,
         echo_plant=False,
-        manager_params=NO_THRESHOLDS,
+        # the wait for the trajectory's first window ends when it arrives; a loaded machine
+        # may start the trajectory process later than the default 10 s
+        manager_params={**NO_THRESHOLDS, 'realtime.reference_wait_s': 600.0},
     )
     assert all(code == 0 for code in res.returncodes.values()), res.returncodes
     run = read_run(res.bag)

@@ -58,10 +58,10 @@ CS_EVERY = 10
 WINDOW = 500
 #: Motor constants [N m/A] recorded in the run description.
 KM = [0.5, 0.25, 2.0]
-#: Wall-clock bounds [s].
-START_TIMEOUT = 20.0
-EXIT_TIMEOUT = 20.0
-ACK_TIMEOUT = 20.0
+#: Wall-clock bounds [s] (each ends at its event; only a loaded machine comes near them).
+START_TIMEOUT = 120.0
+EXIT_TIMEOUT = 120.0
+ACK_TIMEOUT = 120.0
 STREAM_SPECS = [
     s
     for s in contract_topics(JOINTS)

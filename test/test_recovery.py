@@ -74,9 +74,9 @@ CHUNK_BYTES = 2**20
 #: Bytes an MCAP Message record adds to the CDR: opcode 1 + length 8 + channel 2 + sequence 4
 #: + log time 8 + publish time 8.
 RECORD_OVERHEAD = 31
-#: Wall-clock bounds [s].
-START_TIMEOUT = 20.0
-FLUSH_TIMEOUT = 20.0
+#: Wall-clock bounds [s] (each ends at its event; only a loaded machine comes near them).
+START_TIMEOUT = 120.0
+FLUSH_TIMEOUT = 120.0
 STREAM_SPECS = [
     s
     for s in contract_topics(JOINTS)
@@ -824,13 +824,18 @@ def test_sigkill_mid_stream_recovers_a_contiguous_prefix(
 ) -> None:
     """SIGKILL while messages flow at 1 kHz: a contiguous prefix of whole chunks survives."""
     kill_at = 2500  # about 2.1 MiB of records published by then: >= 2 chunks written
+    killed: list[int] = []
 
     def on_step(k: int) -> bool:
-        if k == kill_at:
+        # from step 2500 on, once the recorder has a chunk on disk (a loaded machine may
+        # keep it behind the publisher for seconds)
+        if not killed and k >= kill_at and recorder.mcap.exists() and recorder.mcap.stat().st_size:
             recorder.proc.send_signal(signal.SIGKILL)
-        return k < kill_at + 200  # keep publishing past the kill
+            killed.append(k)
+        return not killed or k < killed[0] + 200  # keep publishing past the kill
 
-    published = publish(graph, 3000, on_step)
+    published = publish(graph, 120_000, on_step)
+    assert killed, 'the recorder wrote no chunk in 120 000 steps'
     assert recorder.proc.wait(timeout=10) == -signal.SIGKILL
     run, disk = check_killed_bag(recorder, published)
     assert run.recovery['files'][0]['chunks'] >= 1
@@ -864,9 +869,10 @@ def test_full_disk_stops_the_recorder_with_a_recoverable_bag(
     """The disk fills while the recorder writes its second chunk: it says so, naming the bag
     and the error, exits 9, and leaves a bag that reads up to its last complete chunk."""
 
-    published = publish(graph, 6000, lambda k: recorder.proc.poll() is None)
+    # until the recorder stops (however far behind the publisher a loaded machine keeps it)
+    published = publish(graph, 120_000, lambda k: recorder.proc.poll() is None)
     assert recorder.proc.wait(timeout=FLUSH_TIMEOUT) == ExitCode.RECORD_FAILED, recorder.output()
-    assert published.steps() < 6000, 'the recorder never stopped: the disk did not fill'
+    assert published.steps() < 120_000, 'the recorder never stopped: the disk did not fill'
     text = recorder.output()
     assert f'cannot write the bag {recorder.bag}' in text, text
     assert 'No space left on device (ENOSPC)' in text, text

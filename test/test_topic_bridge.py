@@ -508,16 +508,22 @@ def test_on_error_from_the_watchdog_while_read_blocks_latches_0_V(bridges, drive
             errors.append(exc)
         fired.append(time.time_ns())  # a sample stamped later was published after the latch
 
-    wd = IoWatchdog(200_000_000, on_fired)  # 0.2 s: the driver pauses until it fires
+    wd = IoWatchdog(2_000_000_000, on_fired)  # 2 s: the driver pauses until it fires
     stop = threading.Event()
+    armed = threading.Event()  # once the driver answers (its discovery is not watched)
+    watching = threading.Event()  # the loop has armed once: every read from now on is watched
     loop_errors: list[BaseException] = []
 
     def loop() -> None:  # the manager's loop: read (watched), write
         try:
             while not stop.is_set():
-                wd.arm('read')
+                watched = armed.is_set()
+                if watched:
+                    wd.arm('read')
+                    watching.set()
                 hw.read(time.time_ns(), PERIOD_NS)
-                wd.disarm()
+                if watched:
+                    wd.disarm()
                 hw.write(time.time_ns(), PERIOD_NS, np.ones(3))
         except BaseException as exc:  # noqa: BLE001 - reported by the assertion below
             loop_errors.append(exc)
@@ -526,7 +532,9 @@ def test_on_error_from_the_watchdog_while_read_blocks_latches_0_V(bridges, drive
     thread.start()
     try:
         wait_for(lambda: drv.complete >= 20, WAIT_S, 'answered samples')
-        drv.paused.set()  # silent: the loop's read blocks
+        armed.set()
+        wait_for(watching.is_set, WAIT_S, 'the loop watched')
+        drv.paused.set()  # silent: the loop's next read blocks
         wait_for(lambda: fired, WAIT_S, 'the watchdog')
         drv.paused.clear()
 

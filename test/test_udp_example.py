@@ -74,7 +74,12 @@ def test_the_udp_board_through_the_manager_in_real_time(board, tmp_path, ros_dom
         composed=True,
         domain_id=ros_domain_id,
         echo_plant=False,
-        manager_params={'hardware.plugin': PLUGIN, 'hardware.params.port': board, **NO_THRESHOLDS},
+        manager_params={
+            'hardware.plugin': PLUGIN,
+            'hardware.params.port': board,
+            'hardware.params.deadline_s': 10.0,  # a loaded machine may stall the board > 1 s
+            **NO_THRESHOLDS,
+        },
     )
     assert res.returncodes['controller_manager'] == 0
     run = read_run(res.bag)
