@@ -12,7 +12,7 @@ back".
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial, reduce
 import json
 from pathlib import Path
@@ -80,6 +80,46 @@ class Run:
     recovered: bool = False
     messages_read: int = 0
     recovery: dict[str, Any] = field(default_factory=dict)
+
+
+#: The run's state arrays, one row per plant sample (what :func:`controlled_span` trims).
+STATE_FIELDS = (
+    't',
+    'theta',
+    'theta_dot',
+    'joint_torque',
+    'theta_m',
+    'theta_m_dot',
+    'motor_torque',
+    'current',
+)
+
+
+def controlled_span(run: Run) -> tuple[Run, int]:
+    """The run up to one period after its last command, and how many samples came later.
+
+    The metrics judge the controllers while they were in charge. A hardware driver that
+    outlives the controller manager (``fjr run --composed --hardware fjr/TopicBridge`` in
+    real time: the plant node as driver has no end of its own) goes on publishing samples
+    until it is stopped, its motors at 0 V by its command timeout, and the recorder keeps
+    them: the bag holds what happened, the metrics leave it out. A run whose last sample is
+    answered (every lockstep and offline run, a six-process run) is returned as it is.
+
+    Returns
+    -------
+    run : Run
+        ``run``, or a copy whose state arrays end at the last command's stamp + ε.
+    after : int
+        The samples after that (0: ``run`` itself).
+    """
+    if not run.t.size or not run.t_cmd.size:
+        return run, 0
+    eps = float(run.info.get('control_period_s') or 0.001)
+    keep = run.t <= float(np.max(run.t_cmd)) + eps * (1.0 + 1e-6)
+    after = int(run.t.size - np.count_nonzero(keep))
+    if not after:
+        return run, 0
+    return replace(run, **{f: getattr(run, f)[keep] for f in STATE_FIELDS}), after
 
 
 def read_run(path: Path) -> Run:

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from fjr_bag.bag_read import Run
+from fjr_bag.bag_read import Run, controlled_span
 from fjr_bag.errors import BagError
 from fjr_msgs_py.chatter import CHATTER_FROM_S, CHATTER_JUMP_V
 from fjr_msgs_py.controller_params_gen import ControllerNodeParams
@@ -127,7 +127,12 @@ def all_finite(run: Run) -> bool:
 
 
 def run_metrics(run: Run) -> dict[str, Any]:
-    """Everything ``metrics.json`` holds for one run."""
+    """Everything ``metrics.json`` holds for one run, over its controlled span.
+
+    :func:`~fjr_bag.bag_read.controlled_span`: ``samples_after_last_command`` is there only
+    when samples were left out.
+    """
+    run, after = controlled_span(run)
     t, _ = tracking_error(run)
     return {
         'scenario': run.info.get('scenario'),
@@ -143,6 +148,7 @@ def run_metrics(run: Run) -> dict[str, Any]:
         # what differs from the scenario's files (run labels name it), only when something does
         **({'overrides': list(run.info['overrides'])} if run.info.get('overrides') else {}),
         **({'latency': dict(run.info['latency'])} if run.info.get('latency') else {}),
+        **({'samples_after_last_command': after} if after else {}),
     }
 
 

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
-from fjr_bag.bag_read import Run
+from fjr_bag.bag_read import Run, controlled_span
 from fjr_bag.errors import BagError
 from fjr_sim.metrics import joint_metrics, motor_velocity_bound, run_metrics
 
@@ -103,6 +103,34 @@ def test_run_metrics_on_synthetic_run() -> None:
     assert m['samples'] == 13 and m['duration_s'] == 6.0 and m['all_finite'] is False  # NaN Ia
     r.current = np.zeros((13, 2))
     assert run_metrics(r)['all_finite'] is True
+
+
+def test_samples_after_the_last_command_are_left_out_of_the_metrics() -> None:
+    """A driver that outlived the controllers (its motors at 0 V): its later samples stay in
+    the bag, not in the metrics; a run whose last sample is answered is judged whole."""
+    whole = _synthetic_run()
+    whole.info['control_period_s'] = 0.5
+    assert controlled_span(whole) == (whole, 0)
+    assert 'samples_after_last_command' not in run_metrics(whole)
+    r = _synthetic_run()
+    r.info['control_period_s'] = 0.5
+    r.t_cmd, r.voltage = r.t_cmd[:9], r.voltage[:9]  # commands up to t = 4.0 s
+    r.theta[10:] += 5.0  # what the driver's samples after the last command + ε show
+    cut, after = controlled_span(r)
+    assert after == 3 and cut.t.size == 10 and cut.t[-1] == 4.5  # one period after 4.0 s
+    assert cut.current.shape == (10, 2) and cut.t_ref.size == 13 and r.t.size == 13
+    m = run_metrics(r)
+    assert m['samples_after_last_command'] == 3 and m['samples'] == 10
+    assert m['duration_s'] == 4.5
+    by_hand = _synthetic_run()
+    by_hand.t_cmd, by_hand.voltage = by_hand.t_cmd[:9], by_hand.voltage[:9]
+    for f in ('t', 'theta', 'theta_dot', 'joint_torque', 'theta_m', 'theta_m_dot'):
+        setattr(by_hand, f, getattr(by_hand, f)[:10])
+    by_hand.motor_torque, by_hand.current = by_hand.motor_torque[:10], by_hand.current[:10]
+    expected = joint_metrics(by_hand)
+    for j, got in m['joints'].items():
+        assert_allclose(list(got.values()), list(expected[j].values()), rtol=0, atol=0)
+    assert_allclose(m['joints']['a']['max_abs_error_rad'], 0.5)  # not the +5 rad after
 
 
 def test_metrics_use_only_matching_reference_stamps() -> None:
