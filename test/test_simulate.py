@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader
 from sim_cases import JOINTS
 import yaml
 
-from fjr_bag.bag_read import Run, read_run
+from fjr_bag.bag_read import STATE_FIELDS, Run, read_run
 from fjr_bag.bag_write import TYPESTORE
 from fjr_bag.errors import BagError
 from fjr_bringup.cli import main
@@ -56,21 +56,7 @@ WINDOW = 500
 #: Windows 0 and 1 at the start, then one each time the run enters a window.
 N_WINDOWS = N_STEPS // WINDOW + 2
 #: Fields of a Run that hold recorded data.
-RUN_ARRAYS = (
-    't',
-    'theta',
-    'theta_dot',
-    'joint_torque',
-    'theta_m',
-    'theta_m_dot',
-    'motor_torque',
-    'current',
-    't_ref',
-    'theta_d',
-    'theta_d_dot',
-    't_cmd',
-    'voltage',
-)
+RUN_ARRAYS = (*STATE_FIELDS, 't_ref', 'theta_d', 'theta_d_dot', 't_cmd', 'voltage')
 
 
 @pytest.fixture(scope='module')
