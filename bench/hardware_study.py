@@ -251,30 +251,6 @@ def _gap_figures(run: Any, after_s: float = 0.05) -> dict[str, Any]:
     return out
 
 
-def _commanded(run: Any) -> Any:
-    """``run`` restricted to the samples its commands span (first to last answered stamp).
-
-    The driver-process graph's plant runs from before the manager's first read until it is
-    stopped after the manager's end, at 0 V there (command timeout): those samples are not
-    the law's (the arm sags under gravity) and would count in max |e|.
-    """
-    import dataclasses
-
-    if run.t_cmd.size == 0:
-        return run
-    keep = (run.t >= run.t_cmd[0]) & (run.t <= run.t_cmd[-1])
-    n = run.t.size
-    return dataclasses.replace(
-        run,
-        **{
-            f.name: getattr(run, f.name)[keep]
-            for f in dataclasses.fields(run)
-            if isinstance(getattr(run, f.name), np.ndarray)
-            and getattr(run, f.name).shape[:1] == (n,)
-        },
-    )
-
-
 def _sample_gaps(t: np.ndarray, over_s: float = 0.005) -> list[list[float]]:
     """The sample stamps' gaps longer than ``over_s``: [start since the first sample [s],
     length [ms]] each (the driver stalled; RT throttling stops a CPU's real-time threads for
@@ -341,7 +317,7 @@ def realtime(
 
     from bench.common import LoadMonitor, steal_s_per_cpu
     from bench.realtime_bench import _plant_final
-    from fjr_bag.bag_read import read_run
+    from fjr_bag.bag_read import controlled_span, read_run
     from fjr_bringup.graph import run_graph
     from fjr_msgs_py.errors import FjrError
     from fjr_sim.metrics import run_metrics
@@ -409,8 +385,8 @@ def realtime(
                 path.write_text(json.dumps(rows, indent=2))
                 continue
             run = read_run(res.bag)
-            if graph == 'driver process':
-                run = _commanded(run)
+            if graph == 'driver process':  # its plant runs before and after the manager
+                run = controlled_span(run)[0]
             final = _plant_final(run)
             m = _worst(run_metrics(run))
             rows.append(

@@ -95,31 +95,35 @@ STATE_FIELDS = (
 )
 
 
-def controlled_span(run: Run) -> tuple[Run, int]:
-    """The run up to one period after its last command, and how many samples came later.
+def controlled_span(run: Run) -> tuple[Run, int, int]:
+    """The run from its first command's stamp to one period after its last one.
 
     The metrics judge the controllers while they were in charge. A hardware driver that
     outlives the controller manager (``fjr run --composed --hardware fjr/TopicBridge`` in
-    real time: the plant node as driver has no end of its own) goes on publishing samples
-    until it is stopped, its motors at 0 V by its command timeout, and the recorder keeps
-    them: the bag holds what happened, the metrics leave it out. A run whose last sample is
-    answered (every lockstep and offline run, a six-process run) is returned as it is.
+    real time: the plant node as driver has no end of its own) publishes samples before the
+    manager's first read and after its last command, until it is stopped, its motors at 0 V
+    by its command timeout (the arm sags under gravity); the recorder keeps them: the bag
+    holds what happened, the metrics leave it out. A run whose first and last samples are
+    answered (every lockstep and offline run) is returned as it is.
 
     Returns
     -------
     run : Run
-        ``run``, or a copy whose state arrays end at the last command's stamp + ε.
-    after : int
-        The samples after that (0: ``run`` itself).
+        ``run``, or a copy whose state arrays hold only the controlled span.
+    before, after : int
+        The samples left out before it and after it (both 0: ``run`` itself).
     """
     if not run.t.size or not run.t_cmd.size:
-        return run, 0
+        return run, 0, 0
     eps = float(run.info.get('control_period_s') or 0.001)
-    keep = run.t <= float(np.max(run.t_cmd)) + eps * (1.0 + 1e-6)
-    after = int(run.t.size - np.count_nonzero(keep))
-    if not after:
-        return run, 0
-    return replace(run, **{f: getattr(run, f)[keep] for f in STATE_FIELDS}), after
+    first, last = float(np.min(run.t_cmd)), float(np.max(run.t_cmd))
+    early = run.t < first - 1e-6 * eps
+    late = run.t > last + eps * (1.0 + 1e-6)
+    before, after = int(np.count_nonzero(early)), int(np.count_nonzero(late))
+    if not (before or after):
+        return run, 0, 0
+    keep = ~(early | late)
+    return replace(run, **{f: getattr(run, f)[keep] for f in STATE_FIELDS}), before, after
 
 
 def read_run(path: Path) -> Run:

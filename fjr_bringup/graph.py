@@ -759,11 +759,12 @@ def run_and_report(
     )
     text, rows, _ = rows_report(rows)
     print(text)
-    if metrics.get('samples_after_last_command'):
+    outside = [metrics.get(f'samples_{w}_command', 0) for w in ('before_first', 'after_last')]
+    if any(outside):
         print(
-            f'metrics up to the last command: the {metrics["samples_after_last_command"]} '
-            'samples after it (the driver, its motors at 0 V, until it was stopped) are in '
-            'the bag, not in the metrics'
+            f'metrics over the commanded span: the {outside[0]} samples before the first '
+            f'command and the {outside[1]} after the last (the driver, its motors at 0 V) '
+            'are in the bag, not in the metrics'
         )
     if report_dir is not None:
         from fjr_report.run_report import write_report

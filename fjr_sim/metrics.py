@@ -129,10 +129,10 @@ def all_finite(run: Run) -> bool:
 def run_metrics(run: Run) -> dict[str, Any]:
     """Everything ``metrics.json`` holds for one run, over its controlled span.
 
-    :func:`~fjr_bag.bag_read.controlled_span`: ``samples_after_last_command`` is there only
-    when samples were left out.
+    :func:`~fjr_bag.bag_read.controlled_span`: ``samples_before_first_command`` and
+    ``samples_after_last_command`` are there only when samples were left out.
     """
-    run, after = controlled_span(run)
+    run, before, after = controlled_span(run)
     t, _ = tracking_error(run)
     return {
         'scenario': run.info.get('scenario'),
@@ -148,6 +148,7 @@ def run_metrics(run: Run) -> dict[str, Any]:
         # what differs from the scenario's files (run labels name it), only when something does
         **({'overrides': list(run.info['overrides'])} if run.info.get('overrides') else {}),
         **({'latency': dict(run.info['latency'])} if run.info.get('latency') else {}),
+        **({'samples_before_first_command': before} if before else {}),
         **({'samples_after_last_command': after} if after else {}),
     }
 

@@ -110,14 +110,14 @@ def test_samples_after_the_last_command_are_left_out_of_the_metrics() -> None:
     the bag, not in the metrics; a run whose last sample is answered is judged whole."""
     whole = _synthetic_run()
     whole.info['control_period_s'] = 0.5
-    assert controlled_span(whole) == (whole, 0)
+    assert controlled_span(whole) == (whole, 0, 0)
     assert 'samples_after_last_command' not in run_metrics(whole)
     r = _synthetic_run()
     r.info['control_period_s'] = 0.5
     r.t_cmd, r.voltage = r.t_cmd[:9], r.voltage[:9]  # commands up to t = 4.0 s
     r.theta[10:] += 5.0  # what the driver's samples after the last command + ε show
-    cut, after = controlled_span(r)
-    assert after == 3 and cut.t.size == 10 and cut.t[-1] == 4.5  # one period after 4.0 s
+    cut, before, after = controlled_span(r)
+    assert (before, after) == (0, 3) and cut.t.size == 10 and cut.t[-1] == 4.5  # 4.0 s + ε
     assert cut.current.shape == (10, 2) and cut.t_ref.size == 13 and r.t.size == 13
     m = run_metrics(r)
     assert m['samples_after_last_command'] == 3 and m['samples'] == 10
@@ -131,6 +131,12 @@ def test_samples_after_the_last_command_are_left_out_of_the_metrics() -> None:
     for j, got in m['joints'].items():
         assert_allclose(list(got.values()), list(expected[j].values()), rtol=0, atol=0)
     assert_allclose(m['joints']['a']['max_abs_error_rad'], 0.5)  # not the +5 rad after
+    # and before the first command (the driver's samples before the manager's first read)
+    r.t_cmd, r.voltage = r.t_cmd[2:], r.voltage[2:]  # commands from t = 1.0 s on
+    cut, before, after = controlled_span(r)
+    assert (before, after) == (2, 3) and cut.t[0] == 1.0 and cut.t.size == 8
+    m = run_metrics(r)
+    assert m['samples_before_first_command'] == 2 and m['samples'] == 8
 
 
 def test_metrics_use_only_matching_reference_stamps() -> None:
