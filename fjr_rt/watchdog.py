@@ -230,6 +230,9 @@ def ensure_watchdog(pid: int | None = None) -> str:
     on every CPU (whatever the calling thread has), then takes its own.
     """
     me = os.getpid() if pid is None else pid
+    for watched, proc in list(_started.items()):  # reap the watchdogs whose process ended
+        if watched != me and proc.poll() is not None:
+            del _started[watched]
     if os.environ.get(WATCHDOG_ENV, '1') == '0':
         return f'CPU watchdog off ({WATCHDOG_ENV}=0)'
     running = _started.get(me)
