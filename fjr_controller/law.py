@@ -547,9 +547,14 @@ class KernelLaw:
     def load(self) -> None:
         """Load (or compile) the law's kernel now, not in its first step.
 
-        Where the first step is on a deadline (real time); idempotent.
+        Where the first step is on a deadline (real time); idempotent. The dispatcher alone
+        loads no machine code: that happens at its first call for a signature (measured:
+        the manager's first step took 253 ms for its three hosted controllers, 257 periods
+        missed). So it is called once here, with the step's argument types, on scratch
+        copies of the gains, state and output: the law's own state is untouched.
         """
         self.kernel = dispatcher(self.kernel)  # the compiled one, called directly
+        self.kernel(self._gains.copy(), self._state.copy(), *([0.0] * 7), 1e-3, self._out.copy())
 
     @property
     def params(self) -> Any:

@@ -383,3 +383,33 @@ def test_load_makes_the_same_steps() -> None:
     for k in range(5):
         a, b = step(lazy, thd=0.1 * k, th=0.01 * k), step(loaded, thd=0.1 * k, th=0.01 * k)
         assert a == b
+
+
+_LOAD_CHECK = r"""
+import sys
+sys.path.insert(0, sys.argv[1])
+from fjr_controller.law import VoltageLaw
+from fjr_jit.jit import dispatcher
+from fjr_sim.scenario import load_scenario
+
+params = load_scenario('sim1').law_params('joint1')
+assert not dispatcher(VoltageLaw.kernel).signatures  # a fresh process: nothing loaded yet
+law = VoltageLaw(params)
+law.load()
+assert dispatcher(VoltageLaw.kernel).signatures, 'load() loaded no machine code'
+assert not law.state.any(), 'load() changed the law state'
+fresh = VoltageLaw(params)
+args = dict(theta_d=0.3, theta_d_dot=0.1, theta=0.2, theta_dot=0.0, theta_m=20.0,
+            theta_m_dot=1.0, i_a=0.5, dt=1e-3)
+assert law.step(**args) == fresh.step(**args)
+print('ok')
+"""
+
+
+def test_load_loads_the_machine_code_before_the_first_step_and_keeps_the_state():
+    """Real time calls ``load()`` before the first sample: the first step must not pay for
+    the kernel's machine code (a fresh process, so nothing was loaded before)."""
+    r = subprocess.run(
+        [sys.executable, '-c', _LOAD_CHECK, str(ROOT)], capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0 and r.stdout.strip() == 'ok', r.stdout + r.stderr
