@@ -30,7 +30,7 @@ ALLOWED: dict[str, tuple[frozenset[str], str]] = {
     **{
         path: (frozenset(names.split()), _RUN_INFO)
         for path, names in (
-            ('fjr_bag/bag_read.py', 'joint_names'),
+            ('fjr_bag/bag_read.py', 'joint_names control_period_s'),
             ('fjr_bag/bag_repair.py', 'joint_names'),
             ('fjr_sim/claims.py', 'u_max_v'),
             ('fjr_bringup/cli.py', 'duration_s controller'),
