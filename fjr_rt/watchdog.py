@@ -106,10 +106,21 @@ def thread_ids(pid: int) -> list[int]:
 
 
 def thread_cpu_ns(pid: int, tid: int) -> int | None:
-    """CPU time [ns] thread ``tid`` of ``pid`` used (``schedstat``; None: gone or unreadable)."""
+    """CPU time [ns] thread ``tid`` of ``pid`` used (None: gone or unreadable).
+
+    ``schedstat`` (nanoseconds); where the kernel has none, ``stat``'s utime + stime (clock
+    ticks).
+    """
+    base = f'/proc/{pid}/task/{tid}'
     try:
-        with open(f'/proc/{pid}/task/{tid}/schedstat', 'rb') as f:
+        with open(f'{base}/schedstat', 'rb') as f:
             return int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        with open(f'{base}/stat', 'rb') as f:
+            fields = f.read().decode(errors='replace').rsplit(')', 1)[-1].split()
+        return (int(fields[11]) + int(fields[12])) * 1_000_000_000 // os.sysconf('SC_CLK_TCK')
     except (OSError, ValueError, IndexError):
         return None
 

@@ -54,6 +54,29 @@ def test_thread_cpu_times_of_this_process_grow():
     assert thread_ids(2**22 + 12345) == []
 
 
+def test_thread_cpu_time_without_schedstat_comes_from_stat(monkeypatch):
+    import builtins
+
+    from fjr_rt import watchdog
+
+    real_open = builtins.open
+
+    def no_schedstat(path, *args, **kwargs):
+        if str(path).endswith('/schedstat'):
+            raise FileNotFoundError(path)
+        return real_open(path, *args, **kwargs)
+
+    t_end = time.thread_time() + 0.05
+    while time.thread_time() < t_end:
+        pass
+    monkeypatch.setattr(builtins, 'open', no_schedstat)
+    ns = watchdog.thread_cpu_ns(os.getpid(), os.getpid())
+    monkeypatch.undo()
+    # clock ticks (10 ms at USER_HZ 100): within a tick or two of the thread's CPU time
+    now = time.thread_time_ns()
+    assert ns is not None and abs(ns - now) <= max(3e7, 0.02 * now), (ns, now)
+
+
 def test_usage_errors(capsys):
     assert main([]) == 2
     assert main(['x1']) == 2
