@@ -759,11 +759,12 @@ def run_and_report(
     )
     text, rows, _ = rows_report(rows)
     print(text)
-    outside = [metrics.get(f'samples_{w}_command', 0) for w in ('before_first', 'after_last')]
-    if any(outside):
+    before = metrics.get('samples_before_first_command', 0)
+    after = metrics.get('samples_after_last_command', 0)
+    if before or after:
         print(
-            f'metrics over the commanded span: the {outside[0]} samples before the first '
-            f'command and the {outside[1]} after the last (the driver, its motors at 0 V) '
+            f'metrics over the commanded span: the {before} samples before the first '
+            f'command and the {after} after the last (the driver, its motors at 0 V) '
             'are in the bag, not in the metrics'
         )
     if report_dir is not None:

@@ -23,10 +23,13 @@ from typing import Any
 
 import pytest
 
+from fjr_bag.bag_read import STATE_FIELDS
 from fjr_bringup.rosenv import lease_domain, localhost_env
 
 #: A test using one of these fixtures starts ROS 2 (they hand out the session's domain or an
 #: initialised rclpy context).
+#: Fields of a Run that hold recorded data (the state arrays, the reference, the commands).
+RUN_ARRAYS = (*STATE_FIELDS, 't_ref', 'theta_d', 'theta_d_dot', 't_cmd', 'voltage')
 GRAPH_FIXTURES = frozenset({'ros_domain_id', 'stream_graph', 'rclpy_context'})
 #: Modules whose every test starts ROS 2 without one of those fixtures (node processes on
 #: the inherited ROS_DOMAIN_ID, or rclpy contexts of their own).

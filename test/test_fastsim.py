@@ -11,6 +11,7 @@ import filecmp
 import json
 from pathlib import Path
 
+from conftest import RUN_ARRAYS
 import numpy as np
 import pytest
 
@@ -87,21 +88,7 @@ def test_run_from_arrays_equals_the_bag_read_back(tmp_path):
     back = read_run(tmp_path / 'bag')
     run = arrays.to_run(run_info(sc, 'offline', 0.3), tmp_path / 'bag', loop_settings(sc)[1])
     assert run.info == back.info and run.joint_names == back.joint_names
-    for name in (
-        't',
-        'theta',
-        'theta_dot',
-        'joint_torque',
-        'theta_m',
-        'theta_m_dot',
-        'motor_torque',
-        'current',
-        't_ref',
-        'theta_d',
-        'theta_d_dot',
-        't_cmd',
-        'voltage',
-    ):
+    for name in RUN_ARRAYS:
         np.testing.assert_array_equal(getattr(run, name), getattr(back, name), err_msg=name)
     assert sorted(run.controller_state) == sorted(back.controller_state)
     for name, values in back.controller_state.items():

@@ -30,7 +30,7 @@ import time
 from typing import Any
 import warnings
 
-from conftest import STREAM_PUBLISHER_EXPECTED, RecorderProcess, StreamGraph, wait_for
+from conftest import RUN_ARRAYS, STREAM_PUBLISHER_EXPECTED, RecorderProcess, StreamGraph, wait_for
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.exceptions import McapError
@@ -167,23 +167,6 @@ def cut_copy(mcap_file: Path, offset: int, bag_dir: Path) -> Path:
 def recovered_triples(path: Path) -> list[tuple[str, int, bytes]]:
     rec = recover_mcap(path)
     return [(rec.channels[m.channel_id].topic, m.log_time, m.data) for m in rec.messages]
-
-
-RUN_ARRAYS = (
-    't',
-    'theta',
-    'theta_dot',
-    'joint_torque',
-    'theta_m',
-    'theta_m_dot',
-    'motor_torque',
-    'current',
-    't_ref',
-    'theta_d',
-    'theta_d_dot',
-    't_cmd',
-    'voltage',
-)
 
 
 def assert_prefix_of(run: Run, ref: Run) -> None:

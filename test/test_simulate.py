@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 import warnings
 
+from conftest import RUN_ARRAYS
 from mcap.reader import make_reader
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
@@ -19,7 +20,7 @@ from rosbags.highlevel import AnyReader
 from sim_cases import JOINTS
 import yaml
 
-from fjr_bag.bag_read import STATE_FIELDS, Run, read_run
+from fjr_bag.bag_read import Run, read_run
 from fjr_bag.bag_write import TYPESTORE
 from fjr_bag.errors import BagError
 from fjr_bringup.cli import main
@@ -55,8 +56,6 @@ CS_EVERY = 10
 WINDOW = 500
 #: Windows 0 and 1 at the start, then one each time the run enters a window.
 N_WINDOWS = N_STEPS // WINDOW + 2
-#: Fields of a Run that hold recorded data.
-RUN_ARRAYS = (*STATE_FIELDS, 't_ref', 'theta_d', 'theta_d_dot', 't_cmd', 'voltage')
 
 
 @pytest.fixture(scope='module')
