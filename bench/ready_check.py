@@ -36,6 +36,7 @@ CASES: dict[str, list[str]] = {
     'D': ['--counts', '1048576', '--velocity', 'measured', '--latency', '0.5', '--jitter', '0.5'],
     'E': ['--counts', '16384', '--noise', '1e-4', '--velocity', 'difference', '--latency', '2'],
     'F': ['--counts', '2048', '--noise', '1e-4', '--velocity', 'difference'],
+    'G': ['--counts', '16384', '--noise', '1e-4', '--velocity', 'difference', '--latency', '4'],
 }
 FULL_S = 20.0
 

@@ -171,6 +171,34 @@ def _thread_name(pid: int, tid: int) -> str:
         return '?'
 
 
+def process_name(pid: int) -> str:
+    """What process ``pid`` runs (:func:`program_of` its command line); ``'?'`` unreadable."""
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as f:
+            argv = [a.decode(errors='replace') for a in f.read().split(b'\0') if a]
+    except OSError:
+        return '?'
+    return program_of(argv)
+
+
+def program_of(argv: list[str]) -> str:
+    """The module of ``python -m MODULE``, the script of ``python SCRIPT``, else the program.
+
+    ``python -m fjr_ros.launch MODULE …`` (how fjr's graph starts a node): MODULE. ``'?'`` for
+    an empty command line (a process that ended).
+    """
+    if not argv:
+        return '?'
+    program = os.path.basename(argv[0])
+    if '-m' in argv[:-1]:
+        i = argv.index('-m') + 1
+        rest = [a for a in argv[i + 1 : i + 2] if not a.startswith('-')]
+        return rest[0] if argv[i] == 'fjr_ros.launch' and rest else argv[i]
+    if program.startswith('python') and len(argv) > 1 and not argv[1].startswith('-'):
+        return os.path.basename(argv[1])
+    return program
+
+
 def _say(text: str) -> None:
     try:
         os.write(2, (text + '\n').encode())
@@ -186,6 +214,7 @@ def watch(
 ) -> int:
     """Watch process ``pid`` until it ends (module docstring); returns how often it demoted."""
     started = _start_time(pid)
+    name = process_name(pid)
     monitor = BusyMonitor(window_s, fraction)
     demotions = 0
     while started is not None and _start_time(pid) == started:
@@ -202,7 +231,7 @@ def watch(
             monitor.reset()
             _say(
                 f'fjr_rt.watchdog: ERROR: thread {tid} ({_thread_name(pid, tid)}) of process '
-                f'{pid} used {100 * used:.0f} % of a CPU for {window_s:g} s at real-time '
+                f'{pid} ({name}) used {100 * used:.0f} % of a CPU for {window_s:g} s at real-time '
                 f'priority (a thread that no longer blocks); {n} thread(s) of the process '
                 'demoted to normal scheduling (SCHED_OTHER)'
             )

@@ -52,9 +52,9 @@ if TYPE_CHECKING:  # NumPy and the scenarios when the study runs, not for every 
 #: (sim1_hardware's; docs/hardware_law.md: τ = 20 ms is unstable, 5 ms chatters at 1 ms).
 SUGGESTED_TAU_S = 0.01
 SUGGESTED_OBSERVER_RAD_PER_S = 5.0
-#: The time-delay estimate's filter τd [s] suggested with them (sim1_hardware's: the stability
-#: map of docs/hardware_law.md), and gap-aware steps on.
-SUGGESTED_TDE_S = 0.001
+#: The time-delay estimate's filter τd [s] suggested with them (sim1_hardware's: latency beyond
+#: one period and the stability map of docs/hardware_law.md), and gap-aware steps on.
+SUGGESTED_TDE_S = 0.003
 #: The TDE filter's τd tried after the hardware settings' own gave no ready answer, in control
 #: periods, largest first (only those below the settings' τd): the filter's pole
 #: α = e^(−ε/τd) is e^(−2) at ε/2, e^(−4) < 2 % at ε/4 (the filter nearly off) and 0 at 0 (off:
@@ -62,7 +62,7 @@ SUGGESTED_TDE_S = 0.001
 #: law's difference quotients and the latency are counted in. Its lag adds to the latency
 #: in the time-delay estimate's loop (docs/hardware_law.md, case D).
 TDE_LADDER_PERIODS = (0.5, 0.25, 0.0)
-#: Configurations sampled for the smallest link inertia of each joint.
+#: Configurations sampled for the range of each joint's link inertia.
 INERTIA_SAMPLES = 400
 
 
@@ -150,8 +150,8 @@ class Criteria:
     max_error_ratio: float = 1.25
 
 
-def smallest_inertias(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.ndarray:
-    """The smallest D_ii [kg m²] of each joint over configurations in the reference's range.
+def inertia_range(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.ndarray:
+    """The smallest and largest D_ii [kg m²] of each joint over the reference's range, (2, n).
 
     Each joint's angle is drawn uniformly between the smallest and largest value of its θd
     over the run (seeded), plus θ = 0 and the range's corners.
@@ -170,26 +170,48 @@ def smallest_inertias(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.
     qs = [np.zeros(plant.n), lo, hi, *rng.uniform(lo, hi, size=(samples, plant.n))]
     if plant.n <= 4:
         qs.extend(np.array(c) for c in itertools.product(*zip(lo, hi)))
-    return np.min([np.diag(mass_matrix(plant.arm, q)) for q in qs], axis=0)
+    d = np.array([np.diag(mass_matrix(plant.arm, q)) for q in qs])
+    return np.stack([d.min(axis=0), d.max(axis=0)])
+
+
+def smallest_inertias(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.ndarray:
+    """The smallest D_ii [kg m²] of each joint over the reference's range (``inertia_range``)."""
+    return inertia_range(scenario, samples)[0]
+
+
+def spring_rates(scenario: Scenario) -> np.ndarray:
+    """The suggested K̂/M̂ [1/s²] of each joint: K over √(min D_ii · max D_ii).
+
+    The geometric mean of the inertia range: the model's error is at most √(max/min) either
+    way. K over the smallest inertia (the largest K/M) chatters from two periods of latency on
+    Sim 1's joint 1, whose D_11 spans 0.067–2.2 kg m²; far below the range (300 1/s² there) the
+    observer is unstable (docs/hardware_law.md, "Choosing K̂/M̂").
+    """
+    import numpy as np
+
+    d = inertia_range(scenario)
+    k = np.asarray(scenario.plant_params().motor.k, dtype=float)
+    return k / np.sqrt(d[0] * d[1])
 
 
 def hardware_settings(scenario: Scenario) -> tuple[str, ...]:
     """The hardware settings of every joint as ``--set`` overrides.
 
     None (``()``) when the scenario sets an observer on every joint (its own settings are
-    used); else suggested: K̂/M̂ = K / smallest D_ii, r̂ = the gear, τ and ω_o as suggested.
+    used); else suggested: K̂/M̂ from :func:`spring_rates`, r̂ = the gear, τ, τd and ω_o as
+    suggested.
     """
     names = scenario.joint_names
     if all(scenario.law_params(j).observer_bandwidth > 0 for j in names):
         return ()
     m = scenario.plant_params().motor
-    d_min = smallest_inertias(scenario)
+    rates = spring_rates(scenario)
     out = []
     for i, j in enumerate(names):
         node = f'{j}_controller'
         out += [
             f'{node}:hw.observer_bandwidth_rad_per_s={SUGGESTED_OBSERVER_RAD_PER_S}',
-            f'{node}:hw.observer_spring_rate_per_s2={float(m.k[i]) / d_min[i]:.6g}',
+            f'{node}:hw.observer_spring_rate_per_s2={float(rates[i]):.6g}',
             f'{node}:hw.observer_gear_ratio={float(m.r[i])}',
             f'{node}:hw.md_filter_s={SUGGESTED_TAU_S}',
             f'{node}:hw.md_filter_order=1',

@@ -421,11 +421,14 @@ def test_tde_filter_vanishing_is_the_papers_law() -> None:
 def test_drops_do_not_make_sim1_hardware_chatter(tmp_path: Path) -> None:
     """The latency emulator drops 10 % of the samples (gaps of 2 ε and more): without
     gap-aware steps the observer's and filter's long steps kick the voltage by > 2 V after
-    gaps (chatter counted from t = 1 s); gap-aware, not once in 2 s (deterministic: seeded)."""
+    gaps (chatter counted from t = 1 s); gap-aware, not once in 2 s (deterministic: seeded).
+    On sim1_hardware's settings before 2026-12-22 (joint 1's K̂/M̂ = 7 500 1/s², τd = 1 ms),
+    whose stiff observer model makes a gap's long step kick hard enough to show in 2 s."""
     model = LatencyModel(latency_s=0.0002, drop=0.1, seed=4)
+    stiff = ['joint1_controller:hw.observer_spring_rate_per_s2=7500', 'hw.tde_filter_s=0.001']
     got = {}
     for gap in (False, True):
-        sc = load_scenario('sim1_hardware', [f'hw.gap_aware={str(gap).lower()}'])
+        sc = load_scenario('sim1_hardware', [*stiff, f'hw.gap_aware={str(gap).lower()}'])
         m = simulate(sc, tmp_path / str(gap), 2.0, latency=model, bag=False).metrics
         got[gap] = max(j['chattering_steps_per_s'] for j in m['joints'].values())
     assert got[False] > 0.0

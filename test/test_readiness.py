@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
@@ -20,6 +21,7 @@ from fjr_study.readiness import (
     Verdict,
     edges,
     hardware_settings,
+    inertia_range,
     plan,
     smallest_inertias,
     tde_ladder,
@@ -27,15 +29,21 @@ from fjr_study.readiness import (
 )
 
 
-def test_suggested_settings_use_the_smallest_link_inertia() -> None:
-    """Joint 3 of the arm moves a constant inertia (D_33 = 0.25 kg m²): K̂/M̂ = 500/0.25."""
+def test_suggested_settings_use_the_geometric_mean_of_the_link_inertia_range() -> None:
+    """Joint 3 of the arm moves a constant inertia (D_33 = 0.25 kg m²): K̂/M̂ = 500/0.25;
+    joint 1's D_11 spans 0.0666-2.2175 kg m²: K̂/M̂ = 500/√(0.0666 · 2.2175) (sim1_hardware's)."""
     sc = load_scenario('sim1')
-    d = smallest_inertias(sc)
-    assert_allclose(d[2], 0.25, rtol=1e-12)
-    assert d[0] < d[1]  # joint 1 nearly folds onto its axis
+    lo, hi = inertia_range(sc)
+    assert_allclose(smallest_inertias(sc), lo)
+    assert_allclose([lo[2], hi[2]], [0.25, 0.25], rtol=1e-12)
+    assert lo[0] < lo[1] and np.all(lo <= hi)  # joint 1 nearly folds onto its axis
     sets = dict(s.split('=') for s in hardware_settings(sc))
+    rates = [float(sets[f'joint{i}_controller:hw.observer_spring_rate_per_s2']) for i in (1, 2, 3)]
+    assert_allclose(rates, 500.0 / np.sqrt(lo * hi), rtol=1e-5)
+    assert_allclose(rates[2], 2000.0, rtol=1e-5)
+    shipped = load_scenario('sim1_hardware')
     assert_allclose(
-        float(sets['joint3_controller:hw.observer_spring_rate_per_s2']), 2000.0, rtol=1e-5
+        [shipped.law_params(f'joint{i}').spring_rate for i in (1, 2, 3)], rates, rtol=2e-3
     )
     # a scenario with its own hardware settings keeps them
     assert hardware_settings(load_scenario('sim1_hardware')) == ()
@@ -173,10 +181,13 @@ def test_ready_yes_for_sim1_hardwares_sensors(tmp_path: Path, capsys) -> None:
 
 def test_ready_finds_a_shorter_tde_filter_for_case_d(tmp_path: Path, capsys) -> None:
     """Case D of docs/hardware_law.md: exact angles, measured velocities, 0.5–1.0 ms jittered
-    latency. τd = 1 ms (sim1_hardware's) chatters; the check tries the shorter τd and says yes
+    latency, on the settings sim1_hardware had before (joint 1's K̂/M̂ = K / smallest D_11 =
+    7 500 1/s², τd = 1 ms), which chatter there; the check tries the shorter τd and says yes
     with one that passes at the facts and at a harsher fact of its own (simulated, seeded:
     the same on any machine)."""
     args = ['--counts', '1048576', '--velocity', 'measured', '--latency', '0.5']
+    args += ['--set', 'joint1_controller:hw.observer_spring_rate_per_s2=7500']
+    args += ['--set', 'hw.tde_filter_s=0.001']
     code = main(['ready', *args, '--jitter', '0.5', '--duration', '4', '--out', str(tmp_path)])
     out = capsys.readouterr().out
     assert code == 0, out

@@ -145,6 +145,7 @@ def test_a_spinning_fifo_thread_is_demoted_and_said_so():
     assert r.returncode == 0, (r.stdout, r.stderr)
     assert 'demoted' in r.stdout.splitlines()
     assert 'fjr_rt.watchdog: ERROR: thread' in r.stderr, r.stderr
+    assert f' ({Path(sys.executable).name}) used ' in r.stderr  # `python -c`: the program
     assert 'demoted to normal scheduling (SCHED_OTHER)' in r.stderr
     pid = int(r.stdout.split('CPU watchdog pid ')[1].split()[0])
     _wait_gone(pid)  # the watchdog ended with its process
@@ -157,3 +158,23 @@ def test_a_fifo_thread_that_sleeps_every_period_is_left_alone():
     assert r.returncode == 0, (r.stdout, r.stderr)
     assert r.stdout.splitlines()[-1] == 'fifo', (r.stdout, r.stderr)
     assert 'fjr_rt.watchdog' not in r.stderr
+
+
+def test_program_of_names_the_module_the_script_or_the_program() -> None:
+    from fjr_rt.watchdog import process_name, program_of
+
+    py = '/usr/bin/python3.11'
+    assert program_of([py, '-m', 'fjr_manager.node', '--ros-args']) == 'fjr_manager.node'
+    launch = [py, '-m', 'fjr_ros.launch', 'fjr_record.recorder', '--ros-args', '-r', 'x']
+    assert program_of(launch) == 'fjr_record.recorder'
+    assert program_of([py, '-m', 'fjr_ros.launch', '--help']) == 'fjr_ros.launch'
+    assert program_of([py, '/x/examples/hardware_driver.py', '--mode', 'lockstep']) == (
+        'hardware_driver.py'
+    )
+    assert program_of([py, '-c', 'pass']) == 'python3.11'
+    assert program_of(['/usr/bin/stress-ng', '--cpu', '2']) == 'stress-ng'
+    assert program_of([]) == '?'
+    assert process_name(os.getpid()) == program_of(
+        open(f'/proc/{os.getpid()}/cmdline', 'rb').read().decode().split('\0')[:-1]
+    )
+    assert process_name(2**22 + 12345) == '?'  # no such process
