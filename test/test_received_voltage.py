@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
@@ -44,8 +44,12 @@ def test_applied_record_integrates_the_switches_of_a_period() -> None:
     st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(-30.0, 30.0)), max_size=6),
     st.floats(-30.0, 30.0),
 )
+@example(switches=[(1.192092896e-07, 0.0)], v0=1.0)  # a switch 0.12 ns into the period
 def test_mean_is_the_piecewise_mean_of_what_was_applied(switches, v0) -> None:
-    """Any commands at any instants of one period: the reported mean is ∫ v dt / ε."""
+    """Any commands at any instants of one period: the reported mean is ∫ v dt / ε, to the
+    record's resolution: it says since when the last voltage is in force to the nanosecond
+    (docs/contract.md), so a last switch less than 0.5 ns after the period's start counts as
+    at the start (the exact voltage in force), an error of at most |Δv| · 0.5 ns / ε."""
     switches = sorted(switches)
     rec = AppliedRecord(1)
     rec.set(np.array([v0]), 0.0)
@@ -59,7 +63,8 @@ def test_mean_is_the_piecewise_mean_of_what_was_applied(switches, v0) -> None:
     snap = rec.snapshot(0)
     got = r.report(1_000_000, (snap.volt_seconds[0], snap.volts[0], int(snap.since_ns[0])))
     assert got is not None
-    assert abs(got - want) <= 1e-9 * (1.0 + abs(want))
+    span = max(vs) - min(vs)
+    assert abs(got - want) <= 1e-9 * (1.0 + abs(want)) + span * 0.5e-9 / EPS
 
 
 def test_report_modes_and_limits() -> None:
