@@ -536,6 +536,12 @@ def main() -> int:
             code = code or node.exit_code or 4
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # re-raised unless the run was stopped (below)
+        # SIGINT shuts rclpy's context down at once, and a timer callback that was running
+        # then fails to publish ("publisher's context is invalid"): that is the stop, not a
+        # fault. Anything raised while the context is still valid is a fault.
+        if rclpy.ok():
+            raise
     finally:
         if rclpy.ok():
             if node.failed:
