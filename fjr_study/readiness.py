@@ -174,11 +174,6 @@ def inertia_range(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.ndar
     return np.stack([d.min(axis=0), d.max(axis=0)])
 
 
-def smallest_inertias(scenario: Scenario, samples: int = INERTIA_SAMPLES) -> np.ndarray:
-    """The smallest D_ii [kg m²] of each joint over the reference's range (``inertia_range``)."""
-    return inertia_range(scenario, samples)[0]
-
-
 def spring_rates(scenario: Scenario) -> np.ndarray:
     """The suggested K̂/M̂ [1/s²] of each joint: K over √(min D_ii · max D_ii).
 

@@ -23,7 +23,6 @@ from fjr_study.readiness import (
     hardware_settings,
     inertia_range,
     plan,
-    smallest_inertias,
     tde_ladder,
     verdict_of,
 )
@@ -34,7 +33,6 @@ def test_suggested_settings_use_the_geometric_mean_of_the_link_inertia_range() -
     joint 1's D_11 spans 0.0666-2.2175 kg m²: K̂/M̂ = 500/√(0.0666 · 2.2175) (sim1_hardware's)."""
     sc = load_scenario('sim1')
     lo, hi = inertia_range(sc)
-    assert_allclose(smallest_inertias(sc), lo)
     assert_allclose([lo[2], hi[2]], [0.25, 0.25], rtol=1e-12)
     assert lo[0] < lo[1] and np.all(lo <= hi)  # joint 1 nearly folds onto its axis
     sets = dict(s.split('=') for s in hardware_settings(sc))

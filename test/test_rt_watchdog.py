@@ -174,7 +174,6 @@ def test_program_of_names_the_module_the_script_or_the_program() -> None:
     assert program_of([py, '-c', 'pass']) == 'python3.11'
     assert program_of(['/usr/bin/stress-ng', '--cpu', '2']) == 'stress-ng'
     assert program_of([]) == '?'
-    assert process_name(os.getpid()) == program_of(
-        open(f'/proc/{os.getpid()}/cmdline', 'rb').read().decode().split('\0')[:-1]
-    )
+    cmdline = Path(f'/proc/{os.getpid()}/cmdline').read_bytes().decode()
+    assert process_name(os.getpid()) == program_of(cmdline.split('\0')[:-1])
     assert process_name(2**22 + 12345) == '?'  # no such process
